@@ -1,0 +1,262 @@
+"""Inverse dynamics by Lagrange multipliers (thesis eqs. 4.23, 4.45, 4.46).
+
+    Phi_q^T lambda = g - M qdd
+
+M is the constant mass matrix of the basic rigid bodies (eq. 4.45), g the generalized gravity
+and external forces. In M qdd + Phi_q^T lambda = g the constraint forces are -Phi_q^T lambda:
+
+* joint moments: a driver row equals c·sin(theta - phi), so its constraint force is the torque
+  tau = c·lambda about the joint axis, exerted by the proximal body on the distal body in the
+  +phi sense. Reported moments follow Winter: moment = -anatomical_sign · tau (conventions);
+* reaction forces: rows P_distal - P_proximal = 0 give the force -lambda on the distal body;
+  the massless talus link transmits the same force from the leg to the rear-foot;
+* knee: the point driver gives the force of the thigh on the leg at P9, the vector drivers a
+  couple v7 × (-lambda_x) + v8 × (-lambda_y).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .conventions import DOF_NAMES, REACTION_JOINTS, REACTION_PROXIMAL_FRAME
+from .errors import ConvergenceError, InvalidForceError
+from .kinematics import (
+    DriverSample,
+    LinearizedSystem,
+    acceleration_rhs,
+    factors_for,
+    position_terms,
+    solve_position,
+    velocity_rhs,
+    POSITION_TOLERANCE,
+)
+from . import _kernels
+from .model import BODY_STRUCTURE, FRAME_NAMES, LOADABLE_BODIES, N_COORDINATES, LegFootModel, _cross, _S
+
+Array = NDArray[np.float64]
+
+_FRAME_INDEX = {name: i for i, name in enumerate(FRAME_NAMES)}
+_BODY_SLOTS = {name: np.array([_S[s] for s in slots], dtype=np.intp) for name, slots in BODY_STRUCTURE.items()}
+_LINK_SLOTS = np.array([_S[s] for s in ("P7", "P8", "v5", "v6", "v7", "v8")], dtype=np.intp)
+
+
+@dataclass
+class ExternalLoad:
+    """A ground reaction force on the foot: force (N, lab) applied at the centre of pressure
+    (m, lab) plus a free moment (N·m, lab; usually about the vertical), carried by ``body``
+    ("toes", "midfoot" or "rearfoot")."""
+
+    body: str
+    force: Array
+    point: Array
+    free_moment: Array
+
+
+def external_generalized_force(model: LegFootModel, q: Array, load: ExternalLoad) -> Array:
+    """Generalized force (63) of a force at a point of a body plus a free moment.
+
+    The point's body coordinates c solve X c = p - r_i with X = [r_j - r_i, u, v]; the force
+    maps by C(c)^T (eq. 4.35). A moment T maps to 1/2 [T]x X^-T on the columns of X (its
+    virtual power is T·omega with [omega]x = dX/dt X^-1)."""
+    try:
+        body = LOADABLE_BODIES[load.body]
+    except KeyError:
+        raise InvalidForceError(f"body: expected one of {sorted(LOADABLE_BODIES)}, got {load.body!r}") from None
+    f = np.asarray(load.force, dtype=float)
+    p = np.asarray(load.point, dtype=float)
+    t = np.asarray(load.free_moment, dtype=float)
+    for name, v in (("force", f), ("point", p), ("free_moment", t)):
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise InvalidForceError(f"{name}: expected 3 finite values, got {v!r}")
+    out = np.zeros(N_COORDINATES)
+    _kernels.external_force(q, _BODY_SLOTS[body], f, p, t, out)
+    return out
+
+
+@dataclass
+class FrameResult:
+    """Everything one frame of inverse dynamics gives. SI units, lab frame unless stated."""
+
+    q: Array
+    qd: Array
+    qdd: Array
+    multipliers: Array
+    joint_angles: Array
+    """(7) rad, anatomical conventions, in ``DOF_NAMES`` order."""
+    joint_torques: Array
+    """(7) N·m, torque of the proximal on the distal body about the joint axis (+phi sense)."""
+    joint_moments: Array
+    """(7) N·m, Winter's convention (plantarflexion, eversion, adduction, lateral->medial +)."""
+    reaction_forces: Array
+    """(4, 3) N, force of the proximal on the distal body at mtp, midtarsal, talocalcaneal,
+    talocrural (``REACTION_JOINTS`` order), lab frame."""
+    reaction_forces_local: Array
+    """(4, 3) N, the same in the proximal body's frame (``REACTION_PROXIMAL_FRAME``)."""
+    knee_force: Array
+    """(3) N, force of the thigh on the leg at P9."""
+    knee_moment: Array
+    """(3) N·m, couple of the thigh on the leg."""
+    residual: float
+    """max |Phi| at the solved position."""
+    iterations: int
+
+    def as_dict(self) -> dict[str, float]:
+        """Flat named values (for tables and messages)."""
+        out: dict[str, float] = {}
+        for k, name in enumerate(DOF_NAMES):
+            out[f"{name}_angle_rad"] = float(self.joint_angles[k])
+            out[f"{name}_moment_nm"] = float(self.joint_moments[k])
+        for j, name in enumerate(REACTION_JOINTS):
+            for a, axis in enumerate("xyz"):
+                out[f"{name}_force_{axis}_n"] = float(self.reaction_forces[j, a])
+        return out
+
+
+def multipliers_to_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...]:
+    """Joint torques/moments, reaction forces (lab and proximal frames), knee wrench from the
+    Lagrange multipliers. Works on a leading batch axis too."""
+    torques = model.driver_scale * lam[..., model.rows_angle_drivers]
+    moments = -model.anatomical_sign * torques
+    qs = q.reshape(q.shape[:-1] + (-1, 3))
+    link = lam[..., model.rows_talus_link]
+    d = qs[..., _S["P7"], :] - qs[..., _S["P8"], :]
+    f_talus = -(2.0 * link[..., 0:1] * d + link[..., 2:3] * qs[..., _S["v5"], :]
+                + link[..., 3:4] * qs[..., _S["v6"], :])
+    forces = np.stack([-lam[..., model.rows_mtp_point], -lam[..., model.rows_midtarsal_point],
+                       f_talus, f_talus], axis=-2)
+    frames = model.body_frames(q)
+    idx = [_FRAME_INDEX[REACTION_PROXIMAL_FRAME[j]] for j in REACTION_JOINTS]
+    local = np.einsum("...jki,...jk->...ji", frames[..., idx, :, :], forces)
+    knee_force = -lam[..., model.rows_knee_point]
+    knee_moment = (_cross(qs[..., _S["v7"], :], -lam[..., model.rows_knee_x])
+                   + _cross(qs[..., _S["v8"], :], -lam[..., model.rows_knee_y]))
+    return torques, moments, forces, local, knee_force, knee_moment
+
+
+def frame_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...]:
+    """``multipliers_to_results`` for one frame, compiled."""
+    torques = model.driver_scale * lam[model.rows_angle_drivers]
+    moments = -model.anatomical_sign * torques
+    forces = np.empty((4, 3))
+    local = np.empty((4, 3))
+    kf = np.empty(3)
+    km = np.empty(3)
+    args = getattr(model, "_reaction_args", None)
+    if args is None:
+        idx = [_FRAME_INDEX[REACTION_PROXIMAL_FRAME[j]] for j in REACTION_JOINTS]
+        args = (np.array(model.rows_mtp_point, dtype=np.intp), np.array(model.rows_midtarsal_point, dtype=np.intp),
+                np.array(model.rows_talus_link, dtype=np.intp), np.array(model.rows_knee_point, dtype=np.intp),
+                np.array(model.rows_knee_x, dtype=np.intp), np.array(model.rows_knee_y, dtype=np.intp),
+                _LINK_SLOTS, np.ascontiguousarray(model._frame_slots[idx]),
+                np.ascontiguousarray(model._frame_xref_inv[idx]))
+        model._reaction_args = args
+    _kernels.reactions(q, lam, *args, forces, local, kf, km)
+    return torques, moments, forces, local, kf, km
+
+
+class InverseDynamicsSolver:
+    """Per-frame inverse dynamics of one model (streaming path).
+
+    Holds the previous frame's solution to warm-start the next position analysis: the guess is
+    q + qd·dt + qdd·dt²/2 of the previous frame (``dt`` = time since it), or the closed-form
+    forward kinematics of the drivers when there is no previous frame (or with
+    ``warm_start="forward_kinematics"``, used by the batch path).
+    """
+
+    def __init__(self, model: LegFootModel, *, redundancy: str = "reduced",
+                 tolerance: float = POSITION_TOLERANCE, warm_start: str = "previous") -> None:
+        if warm_start not in ("previous", "forward_kinematics"):
+            raise ValueError(f"warm_start: expected 'previous' or 'forward_kinematics', got {warm_start!r}")
+        self.warm_start = warm_start
+        self.model = model
+        self.redundancy = redundancy
+        self.tolerance = tolerance
+        self._q: Array | None = None
+        self._qd = np.zeros(N_COORDINATES)
+        self._qdd = np.zeros(N_COORDINATES)
+        self._time: float | None = None
+        self.frames_solved = 0
+
+    def reset(self) -> None:
+        """Forget the previous frame (after a gap)."""
+        self._q = None
+        self._time = None
+
+    def solve(self, drivers: DriverSample, load: ExternalLoad | None = None, *,
+              time_s: float | None = None, frame: int | None = None) -> FrameResult:
+        m = self.model
+        if self._q is None or time_s is None or self._time is None or self.warm_start == "forward_kinematics":
+            guess = m.forward_kinematics(drivers.angles, drivers.knee_point, drivers.knee_x, drivers.knee_y)
+        else:
+            dt = time_s - self._time
+            guess = self._q + dt * self._qd + (0.5 * dt * dt) * self._qdd
+        factors = factors_for(m, drivers)
+        pos, jac, system = solve_position(m, guess, drivers, tolerance=self.tolerance,
+                                          redundancy=self.redundancy, frame=frame, factors=factors)
+        q = pos.q
+        qd = system.solve(velocity_rhs(m, q, drivers, factors))
+        qdd = system.solve(acceleration_rhs(m, q, qd, drivers, factors))
+        rhs = m.gravity_force - m.mass_matrix @ qdd
+        if load is not None:
+            rhs = rhs + external_generalized_force(m, q, load)
+        lam = system.solve_transposed(rhs)
+        torques, moments, forces, local, kf, km = frame_results(m, q, lam)
+        self._q, self._qd, self._qdd, self._time = q, qd, qdd, time_s
+        self.frames_solved += 1
+        return FrameResult(q, qd, qdd, lam, m.joint_angles(q), torques, moments, forces, local, kf, km,
+                           pos.residual, pos.iterations)
+
+
+@dataclass
+class TrialResult:
+    """Inverse dynamics of a whole trial: the ``FrameResult`` fields stacked over frames."""
+
+    time_s: Array
+    q: Array
+    qd: Array
+    qdd: Array
+    joint_angles: Array
+    joint_torques: Array
+    joint_moments: Array
+    reaction_forces: Array
+    reaction_forces_local: Array
+    knee_force: Array
+    knee_moment: Array
+    residual: Array
+    iterations: Array
+
+
+def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSample,
+                           loads: list[ExternalLoad | None] | None = None, *,
+                           tolerance: float = POSITION_TOLERANCE,
+                           redundancy: str = "reduced") -> TrialResult:
+    """Whole-trial inverse dynamics (batch path): driver arrays over N frames (leading axis of
+    every ``DriverSample`` field) and one optional load per frame. Each frame starts from the
+    closed-form forward kinematics of its drivers, so frames are independent and a failed
+    frame names itself; output arrays are preallocated once for the trial."""
+    time_s = np.asarray(time_s, dtype=float)
+    n = time_s.shape[0]
+    if loads is not None and len(loads) != n:
+        raise InvalidForceError(f"loads: expected one entry per frame ({n}), got {len(loads)}")
+    fields = {f: np.asarray(getattr(drivers, f), dtype=float) for f in DriverSample.__dataclass_fields__}
+    for name, arr in fields.items():
+        if arr.shape[0] != n:
+            raise InvalidForceError(f"drivers.{name}: expected {n} frames, got {arr.shape[0]}")
+    solver = InverseDynamicsSolver(model, redundancy=redundancy, tolerance=tolerance,
+                                   warm_start="forward_kinematics")
+    nc = N_COORDINATES
+    res = TrialResult(time_s, np.empty((n, nc)), np.empty((n, nc)), np.empty((n, nc)), np.empty((n, 7)),
+                      np.empty((n, 7)), np.empty((n, 7)), np.empty((n, 4, 3)), np.empty((n, 4, 3)),
+                      np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n, dtype=int))
+    for k in range(n):
+        d = DriverSample(**{name: arr[k] for name, arr in fields.items()})
+        r = solver.solve(d, None if loads is None else loads[k], time_s=float(time_s[k]), frame=k)
+        res.q[k], res.qd[k], res.qdd[k] = r.q, r.qd, r.qdd
+        res.joint_angles[k], res.joint_torques[k], res.joint_moments[k] = r.joint_angles, r.joint_torques, r.joint_moments
+        res.reaction_forces[k], res.reaction_forces_local[k] = r.reaction_forces, r.reaction_forces_local
+        res.knee_force[k], res.knee_moment[k] = r.knee_force, r.knee_moment
+        res.residual[k], res.iterations[k] = r.residual, r.iterations
+    return res

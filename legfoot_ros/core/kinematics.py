@@ -1,0 +1,232 @@
+"""Kinematic analysis in natural coordinates (thesis section 4.2, eqs. 4.3-4.10).
+
+Constraint residual Phi(q, t), Jacobian Phi_q, velocity right-hand side nu (eq. 4.7) and
+acceleration right-hand side gamma (eq. 4.9) of every row of a ``LegFootModel``. The row
+evaluations are compiled loops (``_kernels``, numba): the profile of a vectorized numpy version
+spent 90 % of a frame in the overhead of ~60 small array operations per evaluation.
+
+A row is sum_k w_k(t) * term_k(q) + (L q)_row - b_row(t) + const_row, where each term is a dot
+product x·y or a triple product x·(y×z) of linear vector expressions (point differences or unit
+vectors) and w_k(t) is 1 (structural rows) or sin/cos of a driver angle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import lapack
+
+from .errors import ConvergenceError, InvalidDriverError, SingularConfigurationError
+from . import _kernels
+from .model import N_ANGLE_DRIVERS, N_COORDINATES, LegFootModel, _cross
+
+Array = NDArray[np.float64]
+
+POSITION_TOLERANCE = 1e-11
+"""Newton-Raphson stops when max |Phi| <= this (rows in m² or dimensionless)."""
+MAX_ITERATIONS = 25
+
+
+@dataclass
+class DriverSample:
+    """Driver values at one instant or over frames (leading axes), SI units.
+
+    ``angles`` are the anatomical joint angles (..., 7, rad, conventions table) with their first
+    and second time derivatives; the knee pose is the point P9 (m) and the orthonormal leg axes
+    x = v7, y = v8 (lab frame) with the knee frame's angular velocity and acceleration (rad/s,
+    rad/s², lab frame).
+    """
+
+    angles: Array
+    angular_velocity: Array
+    angular_acceleration: Array
+    knee_point: Array
+    knee_velocity: Array
+    knee_acceleration: Array
+    knee_x: Array
+    knee_y: Array
+    knee_omega: Array
+    knee_alpha: Array
+
+    def knee_targets(self) -> tuple[Array, Array, Array]:
+        """(b, b_dot, b_ddot) of the 9 knee driver rows: P9, v7, v8 and their derivatives."""
+        x, y, w, a = self.knee_x, self.knee_y, self.knee_omega, self.knee_alpha
+        xd, yd = _cross(w, x), _cross(w, y)
+        xdd = _cross(a, x) + _cross(w, xd)
+        ydd = _cross(a, y) + _cross(w, yd)
+        b = np.concatenate([self.knee_point, x, y], axis=-1)
+        bd = np.concatenate([self.knee_velocity, xd, yd], axis=-1)
+        bdd = np.concatenate([self.knee_acceleration, xdd, ydd], axis=-1)
+        return b, bd, bdd
+
+
+def check_driver_sample(d: DriverSample, *, orthonormal_tolerance: float = 1e-6) -> None:
+    """Refuse non-finite driver values or a knee frame that is not orthonormal."""
+    for name in ("angles", "angular_velocity", "angular_acceleration"):
+        v = np.asarray(getattr(d, name))
+        if v.shape[-1] != N_ANGLE_DRIVERS:
+            raise InvalidDriverError(f"{name}: expected {N_ANGLE_DRIVERS} values per frame, got shape {v.shape}")
+    for name in ("angles", "angular_velocity", "angular_acceleration", "knee_point", "knee_velocity",
+                 "knee_acceleration", "knee_x", "knee_y", "knee_omega", "knee_alpha"):
+        v = np.asarray(getattr(d, name))
+        if not np.all(np.isfinite(v)):
+            bad = np.argwhere(~np.isfinite(v.reshape(-1, v.shape[-1])).all(axis=-1)).ravel()
+            raise InvalidDriverError(f"{name}: non-finite values at frame(s) {bad[:10].tolist()}")
+    x, y = np.asarray(d.knee_x), np.asarray(d.knee_y)
+    err = np.max(np.abs(np.stack([np.einsum("...i,...i", x, x) - 1, np.einsum("...i,...i", y, y) - 1,
+                                  np.einsum("...i,...i", x, y)])))
+    if err > orthonormal_tolerance:
+        raise InvalidDriverError(f"knee_x/knee_y: expected orthonormal leg axes, deviation {err:.2e} "
+                                 f"> {orthonormal_tolerance:.0e}")
+
+
+def _factors(model: LegFootModel, d: DriverSample) -> "FrameFactors":
+    """Row weights w, dw/dt, d²w/dt² for factor indices [1, sin theta_k, -cos theta_k] and the
+    knee driver targets, computed once per frame."""
+    f = np.empty((3, 1 + 2 * N_ANGLE_DRIVERS))
+    knee = np.empty((3, 9))
+    _kernels.frame_factors(d.angles, d.angular_velocity, d.angular_acceleration, model.driver_offsets,
+                           model.anatomical_sign, d.knee_point, d.knee_velocity, d.knee_acceleration,
+                           d.knee_x, d.knee_y, d.knee_omega, d.knee_alpha, f, knee)
+    return FrameFactors(f, knee)
+
+
+@dataclass
+class FrameFactors:
+    """Per-frame time functions of the driver rows: ``weights`` (3, 15) = w, dw/dt, d²w/dt²;
+    ``knee`` (3, 9) = knee targets and their first and second derivatives."""
+
+    weights: Array
+    knee: Array
+
+
+def _structure(model: LegFootModel) -> tuple:
+    cached = getattr(model, "_kernel_args", None)
+    if cached is None:
+        rows, cols = np.nonzero(model.linear)
+        cached = (model.expr_a, model.expr_b, model.dot_row, model.dot_i, model.dot_j, model.dot_coef,
+                  model.dot_factor, model.tri_row, model.tri_i, model.tri_j, model.tri_l, model.tri_coef,
+                  model.tri_factor, rows.astype(np.intp), cols.astype(np.intp), model.linear[rows, cols].copy(),
+                  model.const, model.rows_knee)
+        model._kernel_args = cached
+    return cached
+
+
+def position_terms(model: LegFootModel, q: Array, d: DriverSample,
+                   factors: FrameFactors | None = None) -> tuple[Array, Array]:
+    """Phi (67) and Phi_q (67, 63) at q and the drivers' time."""
+    fac = factors or _factors(model, d)
+    phi = np.empty(model.n_equations)
+    jac = np.empty((model.n_equations, N_COORDINATES))
+    _kernels.position(q, fac.weights[0], fac.knee[0], *_structure(model), phi, jac)
+    return phi, jac
+
+
+def velocity_rhs(model: LegFootModel, q: Array, d: DriverSample,
+                 factors: FrameFactors | None = None) -> Array:
+    """nu = -dPhi/dt (67), eq. 4.7."""
+    fac = factors or _factors(model, d)
+    out = np.empty(model.n_equations)
+    _kernels.velocity(q, fac.weights[1], fac.knee[1], *_structure(model), out)
+    return out
+
+
+def acceleration_rhs(model: LegFootModel, q: Array, qd: Array, d: DriverSample,
+                     factors: FrameFactors | None = None) -> Array:
+    """gamma = -(Phi_tt + 2 Phi_qt qd + (Phi_q qd)_q qd) (67), eq. 4.9."""
+    fac = factors or _factors(model, d)
+    out = np.empty(model.n_equations)
+    _kernels.acceleration(q, qd, fac.weights, fac.knee[2], *_structure(model), out)
+    return out
+
+
+@dataclass
+class PositionSolution:
+    """Result of the position analysis of one frame."""
+
+    q: Array
+    iterations: int
+    residual: float
+    """max |Phi| over all 67 rows at the solution."""
+
+
+class LinearizedSystem:
+    """The constraint Jacobian at a solved configuration, factorized once and reused for the
+    velocity, acceleration and multiplier solves of that frame.
+
+    ``redundancy="reduced"``: LU of the 63 independent rows (the 4 redundant rows get zero
+    multipliers). ``"minimum_norm"``: SVD pseudo-inverse of all 67 rows (least squares,
+    minimum-norm multipliers, as Apollo's eq. 4.10).
+    """
+
+    def __init__(self, model: LegFootModel, jac: Array, redundancy: str = "reduced") -> None:
+        self.model = model
+        self.redundancy = redundancy
+        n = model.n_independent
+        if redundancy == "reduced":
+            # factor J^T: the transpose of the C-ordered rows is Fortran-ordered, so LAPACK
+            # works in place without a copy; J x = b is then the transposed solve.
+            self.lu, self.piv, info = lapack.dgetrf(jac[:n].T, overwrite_a=1)
+            if info > 0:
+                raise SingularConfigurationError(f"constraint Jacobian is singular (pivot {info})")
+        elif redundancy == "minimum_norm":
+            self.pinv = np.linalg.pinv(jac, rcond=1e-10)
+        else:
+            raise ValueError(f"redundancy: expected 'reduced' or 'minimum_norm', got {redundancy!r}")
+
+    def solve(self, rhs: Array) -> Array:
+        """x with Phi_q x = rhs (rhs over all 67 rows)."""
+        if self.redundancy == "reduced":
+            x, _ = lapack.dgetrs(self.lu, self.piv, rhs[: self.model.n_independent], trans=1)
+            return x
+        return self.pinv @ rhs
+
+    def solve_transposed(self, rhs: Array) -> Array:
+        """lambda (67) with Phi_q^T lambda = rhs (63)."""
+        if self.redundancy == "reduced":
+            lam = np.zeros(self.model.n_equations)
+            lam[: self.model.n_independent], _ = lapack.dgetrs(self.lu, self.piv, rhs, trans=0)
+            return lam
+        return self.pinv.T @ rhs
+
+
+def solve_position(model: LegFootModel, q_guess: Array, d: DriverSample, *,
+                   tolerance: float = POSITION_TOLERANCE, max_iterations: int = MAX_ITERATIONS,
+                   redundancy: str = "reduced", frame: int | None = None,
+                   factors: FrameFactors | None = None
+                   ) -> tuple[PositionSolution, Array, LinearizedSystem]:
+    """Newton-Raphson on Phi(q, t) = 0 (eq. 4.5) from ``q_guess``.
+
+    Returns the solution, the Jacobian at it and its factorization. Raises ``ConvergenceError``
+    when max |Phi| stays above ``tolerance`` after ``max_iterations`` steps.
+    """
+    factors = factors or _factors(model, d)
+    q = np.array(q_guess, dtype=float)
+    residual = np.inf
+    for it in range(max_iterations + 1):
+        phi, jac = position_terms(model, q, d, factors)
+        residual = float(np.max(np.abs(phi)))
+        system = LinearizedSystem(model, jac, redundancy)
+        if residual <= tolerance:
+            return PositionSolution(q, it, residual), jac, system
+        if not np.isfinite(residual) or it == max_iterations:
+            break
+        q -= system.solve(phi)
+    raise ConvergenceError(frame, max_iterations, residual, tolerance)
+
+
+def solve_velocity(system: LinearizedSystem, nu: Array) -> Array:
+    """qd from Phi_q qd = nu (eq. 4.7)."""
+    return system.solve(nu)
+
+
+def solve_acceleration(system: LinearizedSystem, gamma: Array) -> Array:
+    """qdd from Phi_q qdd = gamma (eq. 4.9)."""
+    return system.solve(gamma)
+
+
+def factors_for(model: LegFootModel, d: DriverSample) -> FrameFactors:
+    """Row weights of a driver sample, computed once and shared by the analyses of a frame."""
+    return _factors(model, d)
