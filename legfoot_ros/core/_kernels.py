@@ -353,3 +353,76 @@ def forward_kinematics(delta, knee_point, kx, ky, knee_xref_inv, p9_ref, tree_ax
             for c in range(3):
                 acc += rs[fr, r, c] * q_ref[3 * s + c]
             out[3 * s + r] = acc + (ts[fr, r] if s < 9 else 0.0)
+
+
+# ---------------------------------------------------------------- whole-trial loops
+@njit(cache=True)
+def factors_batch(angles, angvel, angacc, offsets, sign, knee_point, knee_vel, knee_acc, kx, ky,
+                  omega, alpha, f, knee):
+    for k in range(angles.shape[0]):
+        frame_factors(angles[k], angvel[k], angacc[k], offsets, sign, knee_point[k], knee_vel[k], knee_acc[k],
+                      kx[k], ky[k], omega[k], alpha[k], f[k], knee[k])
+
+
+@njit(cache=True)
+def forward_kinematics_batch(delta, knee_point, kx, ky, knee_xref_inv, p9_ref, tree_axis, tree_point,
+                             tree_dof, slot_frame, q_ref, out):
+    for k in range(delta.shape[0]):
+        forward_kinematics(delta[k], knee_point[k], kx[k], ky[k], knee_xref_inv, p9_ref, tree_axis,
+                           tree_point, tree_dof, slot_frame, q_ref, out[k])
+
+
+@njit(cache=True)
+def position_batch(q, f, knee, expr_a, expr_b, dot_row, dot_i, dot_j, dot_coef, dot_factor,
+                   tri_row, tri_i, tri_j, tri_l, tri_coef, tri_factor, lin_rows, lin_cols, lin_vals,
+                   const, knee_rows, phi, jac):
+    for k in range(q.shape[0]):
+        position(q[k], f[k, 0], knee[k, 0], expr_a, expr_b, dot_row, dot_i, dot_j, dot_coef, dot_factor,
+                 tri_row, tri_i, tri_j, tri_l, tri_coef, tri_factor, lin_rows, lin_cols, lin_vals,
+                 const, knee_rows, phi[k], jac[k])
+
+
+@njit(cache=True)
+def velocity_batch(q, f, knee, expr_a, expr_b, dot_row, dot_i, dot_j, dot_coef, dot_factor,
+                   tri_row, tri_i, tri_j, tri_l, tri_coef, tri_factor, lin_rows, lin_cols, lin_vals,
+                   const, knee_rows, nu):
+    for k in range(q.shape[0]):
+        velocity(q[k], f[k, 1], knee[k, 1], expr_a, expr_b, dot_row, dot_i, dot_j, dot_coef, dot_factor,
+                 tri_row, tri_i, tri_j, tri_l, tri_coef, tri_factor, lin_rows, lin_cols, lin_vals,
+                 const, knee_rows, nu[k])
+
+
+@njit(cache=True)
+def acceleration_batch(q, qd, f, knee, expr_a, expr_b, dot_row, dot_i, dot_j, dot_coef, dot_factor,
+                       tri_row, tri_i, tri_j, tri_l, tri_coef, tri_factor, lin_rows, lin_cols, lin_vals,
+                       const, knee_rows, gamma):
+    for k in range(q.shape[0]):
+        acceleration(q[k], qd[k], f[k], knee[k, 2], expr_a, expr_b, dot_row, dot_i, dot_j, dot_coef,
+                     dot_factor, tri_row, tri_i, tri_j, tri_l, tri_coef, tri_factor, lin_rows, lin_cols,
+                     lin_vals, const, knee_rows, gamma[k])
+
+
+@njit(cache=True)
+def external_force_batch(q, body_slots, body_index, force, point, moment, out):
+    """Add each frame's load (body_index < 0: none) to out (N, 63)."""
+    for k in range(q.shape[0]):
+        b = body_index[k]
+        if b >= 0:
+            external_force(q[k], body_slots[b], force[k], point[k], moment[k], out[k])
+
+
+@njit(cache=True)
+def reactions_batch(q, lam, rows_mtp, rows_midtarsal, rows_link, rows_knee_point, rows_knee_x, rows_knee_y,
+                    link_slots, proximal_slots, proximal_xref_inv, forces, local, knee_force, knee_moment):
+    for k in range(q.shape[0]):
+        reactions(q[k], lam[k], rows_mtp, rows_midtarsal, rows_link, rows_knee_point, rows_knee_x, rows_knee_y,
+                  link_slots, proximal_slots, proximal_xref_inv, forces[k], local[k], knee_force[k],
+                  knee_moment[k])
+
+
+@njit(cache=True)
+def driver_angles_batch(q, expr_a, expr_b, dot_i, dot_j, dot_coef, dot_factor, tri_i, tri_j, tri_l,
+                        tri_coef, tri_factor, n_drivers, out):
+    for k in range(q.shape[0]):
+        driver_angles(q[k], expr_a, expr_b, dot_i, dot_j, dot_coef, dot_factor, tri_i, tri_j, tri_l,
+                      tri_coef, tri_factor, n_drivers, out[k])

@@ -22,9 +22,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .conventions import DOF_NAMES, REACTION_JOINTS, REACTION_PROXIMAL_FRAME
-from .errors import ConvergenceError, InvalidForceError
+from .errors import InvalidDriverError, InvalidForceError, SingularConfigurationError
+from scipy.linalg import lapack
+
 from .kinematics import (
     DriverSample,
+    FrameFactors,
+    check_driver_sample,
+    kernel_structure,
     LinearizedSystem,
     acceleration_rhs,
     factors_for,
@@ -136,14 +141,8 @@ def multipliers_to_results(model: LegFootModel, q: Array, lam: Array) -> tuple[A
     return torques, moments, forces, local, knee_force, knee_moment
 
 
-def frame_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...]:
-    """``multipliers_to_results`` for one frame, compiled."""
-    torques = model.driver_scale * lam[model.rows_angle_drivers]
-    moments = -model.anatomical_sign * torques
-    forces = np.empty((4, 3))
-    local = np.empty((4, 3))
-    kf = np.empty(3)
-    km = np.empty(3)
+def reaction_structure(model: LegFootModel) -> tuple:
+    """Row and slot index arrays that the reaction kernels need (cached on the model)."""
     args = getattr(model, "_reaction_args", None)
     if args is None:
         idx = [_FRAME_INDEX[REACTION_PROXIMAL_FRAME[j]] for j in REACTION_JOINTS]
@@ -153,6 +152,18 @@ def frame_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...
                 _LINK_SLOTS, np.ascontiguousarray(model._frame_slots[idx]),
                 np.ascontiguousarray(model._frame_xref_inv[idx]))
         model._reaction_args = args
+    return args
+
+
+def frame_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...]:
+    """``multipliers_to_results`` for one frame, compiled."""
+    torques = model.driver_scale * lam[model.rows_angle_drivers]
+    moments = -model.anatomical_sign * torques
+    forces = np.empty((4, 3))
+    local = np.empty((4, 3))
+    kf = np.empty(3)
+    km = np.empty(3)
+    args = reaction_structure(model)
     _kernels.reactions(q, lam, *args, forces, local, kf, km)
     return torques, moments, forces, local, kf, km
 
@@ -194,7 +205,7 @@ class InverseDynamicsSolver:
             dt = time_s - self._time
             guess = self._q + dt * self._qd + (0.5 * dt * dt) * self._qdd
         factors = factors_for(m, drivers)
-        pos, jac, system = solve_position(m, guess, drivers, tolerance=self.tolerance,
+        pos, system = solve_position(m, guess, drivers, tolerance=self.tolerance,
                                           redundancy=self.redundancy, frame=frame, factors=factors)
         q = pos.q
         qd = system.solve(velocity_rhs(m, q, drivers, factors))
@@ -231,32 +242,92 @@ class TrialResult:
 
 def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSample,
                            loads: list[ExternalLoad | None] | None = None, *,
-                           tolerance: float = POSITION_TOLERANCE,
-                           redundancy: str = "reduced") -> TrialResult:
+                           tolerance: float = POSITION_TOLERANCE, chunk: int = 1024) -> TrialResult:
     """Whole-trial inverse dynamics (batch path): driver arrays over N frames (leading axis of
-    every ``DriverSample`` field) and one optional load per frame. Each frame starts from the
-    closed-form forward kinematics of its drivers, so frames are independent and a failed
-    frame names itself; output arrays are preallocated once for the trial."""
+    every ``DriverSample`` field) and one optional load per frame.
+
+    The same equations and kernels as the streaming path, run frame-parallel: each frame starts
+    from the closed-form forward kinematics of its drivers (frames are independent, a failed
+    frame names itself), frames still above ``tolerance`` get Newton-Raphson steps, and each
+    frame's Jacobian is LU-factorized once for its velocity, acceleration and multiplier
+    solves. Work arrays are per ``chunk`` of frames, so memory scales with the trial."""
+    m = model
     time_s = np.asarray(time_s, dtype=float)
     n = time_s.shape[0]
-    if loads is not None and len(loads) != n:
-        raise InvalidForceError(f"loads: expected one entry per frame ({n}), got {len(loads)}")
-    fields = {f: np.asarray(getattr(drivers, f), dtype=float) for f in DriverSample.__dataclass_fields__}
+    fields = {f: np.ascontiguousarray(getattr(drivers, f), dtype=float) for f in DriverSample.__dataclass_fields__}
     for name, arr in fields.items():
         if arr.shape[0] != n:
-            raise InvalidForceError(f"drivers.{name}: expected {n} frames, got {arr.shape[0]}")
-    solver = InverseDynamicsSolver(model, redundancy=redundancy, tolerance=tolerance,
-                                   warm_start="forward_kinematics")
-    nc = N_COORDINATES
-    res = TrialResult(time_s, np.empty((n, nc)), np.empty((n, nc)), np.empty((n, nc)), np.empty((n, 7)),
+            raise InvalidDriverError(f"drivers.{name}: expected {n} frames, got {arr.shape[0]}")
+    check_driver_sample(drivers)
+    body_index = np.full(n, -1, dtype=np.intp)
+    force, point, moment = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+    if loads is not None:
+        if len(loads) != n:
+            raise InvalidForceError(f"loads: expected one entry per frame ({n}), got {len(loads)}")
+        order = list(BODY_STRUCTURE)
+        for k, load in enumerate(loads):
+            if load is None:
+                continue
+            if load.body not in LOADABLE_BODIES:
+                raise InvalidForceError(f"loads[{k}].body: expected one of {sorted(LOADABLE_BODIES)}, got {load.body!r}")
+            body_index[k] = order.index(LOADABLE_BODIES[load.body])
+            force[k], point[k], moment[k] = load.force, load.point, load.free_moment
+        bad = ~np.all(np.isfinite(np.hstack([force, point, moment])), axis=1)
+        if np.any(bad):
+            raise InvalidForceError(f"loads: non-finite force, point or moment at frame(s) {np.flatnonzero(bad)[:10].tolist()}")
+    body_slots = np.array([_BODY_SLOTS[b] for b in BODY_STRUCTURE], dtype=np.intp)
+    st = kernel_structure(m)
+    nc, ne, ni = N_COORDINATES, m.n_equations, m.n_independent
+    out = TrialResult(time_s, np.empty((n, nc)), np.empty((n, nc)), np.empty((n, nc)), np.empty((n, 7)),
                       np.empty((n, 7)), np.empty((n, 7)), np.empty((n, 4, 3)), np.empty((n, 4, 3)),
-                      np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n, dtype=int))
-    for k in range(n):
-        d = DriverSample(**{name: arr[k] for name, arr in fields.items()})
-        r = solver.solve(d, None if loads is None else loads[k], time_s=float(time_s[k]), frame=k)
-        res.q[k], res.qd[k], res.qdd[k] = r.q, r.qd, r.qdd
-        res.joint_angles[k], res.joint_torques[k], res.joint_moments[k] = r.joint_angles, r.joint_torques, r.joint_moments
-        res.reaction_forces[k], res.reaction_forces_local[k] = r.reaction_forces, r.reaction_forces_local
-        res.knee_force[k], res.knee_moment[k] = r.knee_force, r.knee_moment
-        res.residual[k], res.iterations[k] = r.residual, r.iterations
-    return res
+                      np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.zeros(n, dtype=int))
+    for a in range(0, n, chunk):
+        b = min(n, a + chunk)
+        c = b - a
+        d = {k: v[a:b] for k, v in fields.items()}
+        f = np.empty((c, 3, 15))
+        knee = np.empty((c, 3, 9))
+        _kernels.factors_batch(d["angles"], d["angular_velocity"], d["angular_acceleration"], m.driver_offsets,
+                               m.anatomical_sign, d["knee_point"], d["knee_velocity"], d["knee_acceleration"],
+                               d["knee_x"], d["knee_y"], d["knee_omega"], d["knee_alpha"], f, knee)
+        q = out.q[a:b]
+        _kernels.forward_kinematics_batch(d["angles"] * m.anatomical_sign, d["knee_point"], d["knee_x"],
+                                          d["knee_y"], *m._fk_args, q)
+        phi = np.empty((c, ne))
+        jac = np.empty((c, ne, nc))
+        _kernels.position_batch(q, f, knee, *st, phi, jac)
+        res = np.max(np.abs(phi), axis=1)
+        for k in np.flatnonzero(res > tolerance):  # closed form not exact enough: Newton-Raphson
+            dk = DriverSample(**{name: v[k] for name, v in d.items()})
+            fac = FrameFactors(f[k], knee[k])
+            pos, _ = solve_position(m, q[k], dk, tolerance=tolerance, frame=a + int(k), factors=fac)
+            q[k] = pos.q
+            out.iterations[a + k] = pos.iterations
+            phi[k], jac[k] = position_terms(m, q[k], dk, fac)
+            res[k] = pos.residual
+        out.residual[a:b] = res
+        nu = np.empty((c, ne))
+        _kernels.velocity_batch(q, f, knee, *st, nu)
+        qd, qdd = out.qd[a:b], out.qdd[a:b]
+        piv = np.empty((c, ni), dtype=np.int32)
+        getrf, getrs = lapack.dgetrf, lapack.dgetrs
+        for k in range(c):
+            lu, piv[k], info = getrf(jac[k, :ni].T, overwrite_a=1)
+            if info > 0:
+                raise SingularConfigurationError(f"constraint Jacobian is singular at frame {a + k}")
+            qd[k] = getrs(lu, piv[k], nu[k, :ni], trans=1)[0]
+        gamma = np.empty((c, ne))
+        _kernels.acceleration_batch(q, qd, f, knee, *st, gamma)
+        for k in range(c):
+            qdd[k] = getrs(jac[k, :ni].T, piv[k], gamma[k, :ni], trans=1)[0]
+        rhs = m.gravity_force - qdd @ m.mass_matrix.T
+        _kernels.external_force_batch(q, body_slots, body_index[a:b], force[a:b], point[a:b], moment[a:b], rhs)
+        lam = np.zeros((c, ne))
+        for k in range(c):
+            lam[k, :ni] = getrs(jac[k, :ni].T, piv[k], rhs[k], trans=0)[0]
+        out.joint_torques[a:b] = m.driver_scale * lam[:, m.rows_angle_drivers]
+        out.joint_moments[a:b] = -m.anatomical_sign * out.joint_torques[a:b]
+        _kernels.reactions_batch(q, lam, *reaction_structure(m), out.reaction_forces[a:b],
+                                 out.reaction_forces_local[a:b], out.knee_force[a:b], out.knee_moment[a:b])
+        out.joint_angles[a:b] = m.joint_angles(q)
+    return out

@@ -102,7 +102,8 @@ class FrameFactors:
     knee: Array
 
 
-def _structure(model: LegFootModel) -> tuple:
+def kernel_structure(model: LegFootModel) -> tuple:
+    """The structure arrays the row kernels take (cached on the model)."""
     cached = getattr(model, "_kernel_args", None)
     if cached is None:
         rows, cols = np.nonzero(model.linear)
@@ -120,7 +121,7 @@ def position_terms(model: LegFootModel, q: Array, d: DriverSample,
     fac = factors or _factors(model, d)
     phi = np.empty(model.n_equations)
     jac = np.empty((model.n_equations, N_COORDINATES))
-    _kernels.position(q, fac.weights[0], fac.knee[0], *_structure(model), phi, jac)
+    _kernels.position(q, fac.weights[0], fac.knee[0], *kernel_structure(model), phi, jac)
     return phi, jac
 
 
@@ -129,7 +130,7 @@ def velocity_rhs(model: LegFootModel, q: Array, d: DriverSample,
     """nu = -dPhi/dt (67), eq. 4.7."""
     fac = factors or _factors(model, d)
     out = np.empty(model.n_equations)
-    _kernels.velocity(q, fac.weights[1], fac.knee[1], *_structure(model), out)
+    _kernels.velocity(q, fac.weights[1], fac.knee[1], *kernel_structure(model), out)
     return out
 
 
@@ -138,7 +139,7 @@ def acceleration_rhs(model: LegFootModel, q: Array, qd: Array, d: DriverSample,
     """gamma = -(Phi_tt + 2 Phi_qt qd + (Phi_q qd)_q qd) (67), eq. 4.9."""
     fac = factors or _factors(model, d)
     out = np.empty(model.n_equations)
-    _kernels.acceleration(q, qd, fac.weights, fac.knee[2], *_structure(model), out)
+    _kernels.acceleration(q, qd, fac.weights, fac.knee[2], *kernel_structure(model), out)
     return out
 
 
@@ -196,10 +197,11 @@ def solve_position(model: LegFootModel, q_guess: Array, d: DriverSample, *,
                    tolerance: float = POSITION_TOLERANCE, max_iterations: int = MAX_ITERATIONS,
                    redundancy: str = "reduced", frame: int | None = None,
                    factors: FrameFactors | None = None
-                   ) -> tuple[PositionSolution, Array, LinearizedSystem]:
+                   ) -> tuple[PositionSolution, LinearizedSystem]:
     """Newton-Raphson on Phi(q, t) = 0 (eq. 4.5) from ``q_guess``.
 
-    Returns the solution, the Jacobian at it and its factorization. Raises ``ConvergenceError``
+    Returns the solution and the factorization of the Jacobian at it (which overwrites that
+    Jacobian: call ``position_terms`` again to inspect it). Raises ``ConvergenceError``
     when max |Phi| stays above ``tolerance`` after ``max_iterations`` steps.
     """
     factors = factors or _factors(model, d)
@@ -210,7 +212,7 @@ def solve_position(model: LegFootModel, q_guess: Array, d: DriverSample, *,
         residual = float(np.max(np.abs(phi)))
         system = LinearizedSystem(model, jac, redundancy)
         if residual <= tolerance:
-            return PositionSolution(q, it, residual), jac, system
+            return PositionSolution(q, it, residual), system
         if not np.isfinite(residual) or it == max_iterations:
             break
         q -= system.solve(phi)

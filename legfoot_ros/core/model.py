@@ -407,8 +407,12 @@ class LegFootModel:
         """phi (..., 7): the driver angles of a configuration, rad (before offsets and signs)."""
         q = np.asarray(q, dtype=float)
         if q.ndim > 1:
-            return np.array([self.driver_angles_raw(row) for row in q.reshape(-1, N_COORDINATES)]
-                            ).reshape(q.shape[:-1] + (N_ANGLE_DRIVERS,))
+            flat = np.ascontiguousarray(q.reshape(-1, N_COORDINATES))
+            res = np.empty((flat.shape[0], N_ANGLE_DRIVERS))
+            _kernels.driver_angles_batch(flat, self.expr_a, self.expr_b, self.dot_i, self.dot_j, self.dot_coef,
+                                         self.dot_factor, self.tri_i, self.tri_j, self.tri_l, self.tri_coef,
+                                         self.tri_factor, N_ANGLE_DRIVERS, res)
+            return res.reshape(q.shape[:-1] + (N_ANGLE_DRIVERS,))
         out = np.empty(N_ANGLE_DRIVERS)
         _kernels.driver_angles(q, self.expr_a, self.expr_b, self.dot_i, self.dot_j, self.dot_coef,
                                self.dot_factor, self.tri_i, self.tri_j, self.tri_l, self.tri_coef,
