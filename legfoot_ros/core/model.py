@@ -317,6 +317,8 @@ class LegFootModel:
         t = np.array([[1.0, -1.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
         self.body_mass = {}
         self.body_com_coeffs = {}
+        self.body_mass_matrices: dict[str, Array] = {}
+        """Each body's constant 12 x 12 mass matrix (eq. 4.45) on its (r_i, r_j, u, v)."""
         for body in anth.bodies:
             ri, rj, u, v = BODY_STRUCTURE[body.name]
             p = anth.points
@@ -335,7 +337,9 @@ class LegFootModel:
             mbar = t @ block @ t.T
             slots = [_S[ri], _S[rj], _S[u], _S[v]]
             cols = np.concatenate([np.arange(3 * s, 3 * s + 3) for s in slots])
-            m_global[np.ix_(cols, cols)] += np.kron(mbar, np.eye(3))
+            block12 = np.kron(mbar, np.eye(3))
+            self.body_mass_matrices[body.name] = block12
+            m_global[np.ix_(cols, cols)] += block12
             weights = np.array([1.0 - a[0], a[0], a[1], a[2]])
             for w, s in zip(weights, slots):
                 g_global[3 * s:3 * s + 3] += w * body.mass_kg * self.gravity

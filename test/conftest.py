@@ -1,0 +1,58 @@
+"""Shared fixtures: scaled subjects and an analytic manufactured motion with exact derivatives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from legfoot_ros.core import DriverSample, LegFootModel, scale_subject
+
+
+def rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues rotation matrix about a unit axis."""
+    a = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * k @ k
+
+
+class ManufacturedMotion:
+    """Smooth analytic trajectories of all 13 DOF: seven joint angles (sums of sines) and a knee
+    frame that translates and rotates about a fixed lab axis, with exact derivatives."""
+
+    amp = np.array([0.35, 0.12, 0.06, 0.09, 0.45, 0.18, 0.12])
+    freq = np.array([5.0, 6.0, 7.0, 3.0, 4.0, 5.5, 6.5])
+    phase = np.arange(7.0)
+    axis = np.array([0.3, 0.9, 0.2]) / np.linalg.norm([0.3, 0.9, 0.2])
+
+    def __call__(self, t: float) -> DriverSample:
+        a, w, p = self.amp, self.freq, self.phase
+        ang = a * np.sin(w * t + p) + 0.05
+        angd = a * w * np.cos(w * t + p)
+        angdd = -a * w * w * np.sin(w * t + p)
+        kp = np.array([0.4 * t, 0.02 * np.sin(3 * t), 0.5 + 0.03 * np.cos(4 * t)])
+        kv = np.array([0.4, 0.06 * np.cos(3 * t), -0.12 * np.sin(4 * t)])
+        ka = np.array([0.0, -0.18 * np.sin(3 * t), -0.48 * np.cos(4 * t)])
+        th, thd, thdd = 0.5 * np.sin(2 * t), np.cos(2 * t), -2 * np.sin(2 * t)
+        r = rotation(self.axis, th) @ rotation([0.0, 0.0, 1.0], 0.3)
+        return DriverSample(ang, angd, angdd, kp, kv, ka, r[:, 0].copy(), r[:, 1].copy(),
+                            self.axis * thd, self.axis * thdd)
+
+
+@pytest.fixture(scope="session")
+def motion() -> ManufacturedMotion:
+    return ManufacturedMotion()
+
+
+@pytest.fixture(scope="session", params=["right", "left"])
+def model(request) -> LegFootModel:
+    return LegFootModel(scale_subject(87.0, 1.87, 0.27, request.param))
+
+
+@pytest.fixture(scope="session")
+def right_model() -> LegFootModel:
+    return LegFootModel(scale_subject(87.0, 1.87, 0.27, "right"))
+
+
+def configuration(model: LegFootModel, d: DriverSample) -> np.ndarray:
+    """Consistent q of a driver sample (closed-form forward kinematics)."""
+    return model.forward_kinematics(d.angles, d.knee_point, d.knee_x, d.knee_y)
