@@ -1,0 +1,384 @@
+"""``legfoot``: the command line of legfoot_ros.
+
+Subcommands:
+
+* ``legfoot anthropometry``: scale the model to a subject and print the segments, bodies,
+  points and vectors (a table, or ``--json``);
+* ``legfoot demo``: anthropometry + whole-trial inverse dynamics of the built-in synthetic walk,
+  written to ``--out DIR`` (anthropometry.json, results.csv, summary.json);
+* ``legfoot conventions``: the table of joint names and sign conventions.
+
+Exit status: 0 success, 1 failure while running, 2 bad command line or subject parameters.
+All numerical work is done by ``legfoot_ros.core`` (imported lazily, so ``--help`` is fast);
+this module parses arguments, calls the core and formats what it returns.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, NoReturn, Sequence
+
+from legfoot_ros import __version__
+
+PROG = "legfoot"
+
+SIDES: tuple[str, ...] = ("right", "left")
+"""Same as ``legfoot_ros.core.conventions.SIDES`` (repeated here so that ``--help`` does not
+import the compiled core; test_cli checks they agree)."""
+
+SUBJECT_FLAGS: dict[str, str] = {
+    "mass_kg": "--mass",
+    "height_m": "--height",
+    "foot_length_m": "--foot-length",
+    "side": "--side",
+}
+"""Core argument names (``InvalidSubjectError.argument``) -> command-line flags."""
+
+DEFAULT_SUBJECT: dict[str, Any] = {"mass_kg": 87.0, "height_m": 1.87, "foot_length_m": 0.27, "side": "right"}
+"""The thesis's subject 1 (chapter VI)."""
+
+MAX_CYCLES = 1000
+G_M_S2 = 9.81
+"""Standard gravity used for body weight (the model's default lab gravity is (0, 0, -9.81))."""
+
+
+class UsageError(Exception):
+    """A bad command line: reported on one line of stderr, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors raise ``UsageError`` instead of printing the usage block."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
+
+
+# ---------------------------------------------------------------------------- argument types
+def _number(text: str) -> float:
+    """A float as typed; range checks are the core's (validate_subject)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def _cycles(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of gait cycles, got {text!r}") from None
+    if not 1 <= n <= MAX_CYCLES:
+        raise argparse.ArgumentTypeError(f"expected 1 to {MAX_CYCLES} gait cycles, got {n}")
+    return n
+
+
+def _add_subject_options(p: argparse.ArgumentParser, *, required: bool) -> None:
+    d = DEFAULT_SUBJECT
+    dflt = (lambda key, unit: "" if required else f" (default {d[key]:g} {unit})")  # noqa: E731
+    p.add_argument("--mass", dest="mass_kg", type=_number, required=required, default=None if required else d["mass_kg"],
+                   metavar="KG", help="body mass in kg" + dflt("mass_kg", "kg"))
+    p.add_argument("--height", dest="height_m", type=_number, required=required,
+                   default=None if required else d["height_m"], metavar="M",
+                   help="body height in m" + dflt("height_m", "m"))
+    p.add_argument("--foot-length", dest="foot_length_m", type=_number, required=required,
+                   default=None if required else d["foot_length_m"], metavar="M",
+                   help="foot length (heel to longest toe) in m" + dflt("foot_length_m", "m"))
+    p.add_argument("--side", dest="side", choices=SIDES, required=required,
+                   default=None if required else d["side"],
+                   help="which leg: right or left (a left leg is the mirror image, y -> -y)"
+                        + ("" if required else " (default right)"))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``legfoot`` and its subcommands."""
+    top = _Parser(prog=PROG, description="13-DOF leg-and-foot inverse dynamics (legfoot_ros).",
+                  epilog="Exit status: 0 success, 1 failure while running, 2 bad arguments. "
+                         f"Run '{PROG} COMMAND --help' for the options of a command.")
+    top.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = top.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("anthropometry", help="scale the model to a subject and print it",
+                       description="Scale the leg-foot model to a subject (thesis table 3.18, tables "
+                                   "4.2-4.4) and print segments (length m, mass kg, centre of mass mm, "
+                                   "principal inertias kg·m²), bodies, points P1-P9 (mm, model frame) and "
+                                   "unit vectors v1-v12.")
+    _add_subject_options(p, required=True)
+    p.add_argument("--json", action="store_true",
+                   help="print the full description as JSON (SI units, named in the keys: _m, _kg, _kgm2)")
+    p.set_defaults(handler=cmd_anthropometry)
+
+    p = sub.add_parser("demo", help="inverse dynamics of the built-in synthetic walk",
+                       description="Scale the model, generate the built-in synthetic walk (100 Hz; not a "
+                                   "measured motion), run whole-trial inverse dynamics and write "
+                                   "DIR/anthropometry.json, DIR/results.csv (one row per frame, units in the "
+                                   "column names) and DIR/summary.json. The default subject is the thesis's "
+                                   "subject 1.")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="output directory (created if missing; existing files are overwritten)")
+    _add_subject_options(p, required=False)
+    p.add_argument("--cycles", type=_cycles, default=2, metavar="N",
+                   help="number of gait cycles of 1.1 s each (default 2)")
+    p.set_defaults(handler=cmd_demo)
+
+    p = sub.add_parser("conventions", help="print the joint names and sign conventions",
+                       description="Print the table of degrees of freedom, axes and sign conventions "
+                                   "(angles in rad/deg, moments in N·m, Winter's convention) as Markdown.")
+    p.set_defaults(handler=cmd_conventions)
+    return top
+
+
+# ---------------------------------------------------------------------------- helpers
+def _scale(args: argparse.Namespace):
+    """scale_subject from the parsed options; InvalidSubjectError propagates."""
+    from legfoot_ros.core import scale_subject
+    return scale_subject(args.mass_kg, args.height_m, args.foot_length_m, args.side)
+
+
+def _subject_error_message(prog: str, err: Exception) -> str:
+    """One line naming the flag as the user typed it instead of the core's argument name."""
+    argument = getattr(err, "argument", "")
+    text = str(err)
+    if argument and text.startswith(f"{argument}: "):
+        text = text[len(argument) + 2:]
+    flag = SUBJECT_FLAGS.get(argument, argument)
+    return f"{prog}: error: {flag}: {text}" if flag else f"{prog}: error: {text}"
+
+
+def _fmt_num(x: float, fmt: str) -> str:
+    """format(x, fmt) without a "-0.00" for values that round to zero."""
+    s = format(x, fmt)
+    return format(0.0, fmt) if float(s) == 0.0 else s
+
+
+def _fmt_vec(v: Sequence[float], scale: float = 1.0, fmt: str = "8.2f") -> str:
+    return " ".join(_fmt_num(float(x) * scale, fmt) for x in v)
+
+
+def anthropometry_table(anth) -> str:
+    """A readable, aligned text table of an ``Anthropometry``."""
+    from legfoot_ros.core.anthropometry import POINT_NAMES, VECTOR_NAMES
+    s = anth.subject
+    out = [f"Subject: {s.mass_kg:g} kg, {s.height_m:g} m, foot length {s.foot_length_m:g} m, {s.side} leg",
+           "Model frame of the reference pose: origin talocrural joint P8, x forward, y left, z up.",
+           "",
+           "Segments (table 3.18; CoM relative to the adjacent joint; inertias principal, about the CoM)",
+           f"  {'segment':<9} {'length m':>9} {'mass kg':>8} {'rel. to':>11}   {'CoM x y z mm':^26}"
+           f"   {'Ixx':>10} {'Iyy':>10} {'Izz':>10}  kg·m²"]
+    for name, seg in anth.segments.items():
+        out.append(f"  {name:<9} {seg.length_m:9.4f} {seg.mass_kg:8.4f} {seg.adjacent_joint:>11}   "
+                   f"{_fmt_vec(seg.com_m, 1000.0)}   " + " ".join(f"{i:10.3e}" for i in seg.inertia_kgm2))
+    out += ["",
+            "Bodies (split segments carry half the mass and inertia; CoM in the model frame)",
+            f"  {'#':>1} {'body':<10} {'segment':<9} {'mass kg':>8}   {'CoM x y z mm':^26}"
+            f"   {'Ixx':>10} {'Iyy':>10} {'Izz':>10}  kg·m²   points / vectors"]
+    for b in anth.bodies:
+        out.append(f"  {b.index:>1} {b.name:<10} {b.segment:<9} {b.mass_kg:8.4f}   {_fmt_vec(b.com_m, 1000.0)}   "
+                   + " ".join(f"{i:10.3e}" for i in b.inertia_kgm2)
+                   + f"   {', '.join(b.points)} / {', '.join(b.vectors)}")
+    out += ["", "Points (model frame, mm)", f"  {'':<4}{'name':<20} {'x':>8} {'y':>8} {'z':>8}"]
+    for p, xyz in anth.points.items():
+        out.append(f"  {p:<4}{POINT_NAMES[p]:<20} {_fmt_vec(xyz, 1000.0)}")
+    out += ["", "Unit vectors (model frame)", f"  {'':<4}{'name':<26} {'x':>8} {'y':>8} {'z':>8}"]
+    for v, xyz in anth.vectors.items():
+        out.append(f"  {v:<4}{VECTOR_NAMES[v]:<26} {_fmt_vec(xyz, fmt='8.4f')}")
+    if anth.notes:
+        out += ["", "Notes"] + [f"  - {n}" for n in anth.notes]
+    return "\n".join(out)
+
+
+def _csv_value(x: float) -> str:
+    return "" if not math.isfinite(x) else format(x, ".10g")
+
+
+def result_columns() -> list[str]:
+    """Column names of results.csv, in order."""
+    from legfoot_ros.core import DOF_NAMES, REACTION_JOINTS
+    cols = ["time_s", "gait_phase"]
+    for dof in DOF_NAMES:
+        cols += [f"{dof}_angle_deg", f"{dof}_moment_nm", f"{dof}_moment_nm_per_kg"]
+    for joint in REACTION_JOINTS:
+        cols += [f"{joint}_force_{a}_n" for a in "xyz"]
+    cols += [f"knee_force_{a}_n" for a in "xyz"] + [f"knee_moment_{a}_nm" for a in "xyz"]
+    cols += [f"grf_{a}_n" for a in "xyz"] + [f"cop_{a}_m" for a in "xyz"]
+    cols += ["loaded_body", "constraint_residual"]
+    return cols
+
+
+def write_results_csv(path: Path, trial, result, mass_kg: float, grf) -> None:
+    """One row per frame; the units are in the column names. COP is empty without contact."""
+    from legfoot_ros.core import DOF_NAMES, REACTION_JOINTS
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(result_columns())
+        for k in range(len(result.time_s)):
+            row = [_csv_value(result.time_s[k]), _csv_value(trial.gait_phase[k])]
+            for j in range(len(DOF_NAMES)):
+                moment = float(result.joint_moments[k, j])
+                row += [_csv_value(math.degrees(result.joint_angles[k, j])), _csv_value(moment),
+                        _csv_value(moment / mass_kg)]
+            for j in range(len(REACTION_JOINTS)):
+                row += [_csv_value(v) for v in result.reaction_forces[k, j]]
+            row += [_csv_value(v) for v in result.knee_force[k]] + [_csv_value(v) for v in result.knee_moment[k]]
+            row += [_csv_value(v) for v in grf[k]] + [_csv_value(v) for v in trial.cop_m[k]]
+            row += [trial.loaded_body[k], _csv_value(result.residual[k])]
+            w.writerow(row)
+
+
+def demo_summary(model, trial, result, grf, processing_s: float, cycles: int) -> dict[str, Any]:
+    """summary.json: peaks per DOF, GRF, residual and the whole-system force balance."""
+    import numpy as np
+    from legfoot_ros.core import DOF_NAMES
+    subject = model.anthropometry.subject
+    mass = subject.mass_kg
+    n = len(result.time_s)
+    dofs: dict[str, Any] = {}
+    for j, dof in enumerate(DOF_NAMES):
+        mom = result.joint_moments[:, j]
+        ang = np.degrees(result.joint_angles[:, j])
+        pos, neg = max(float(mom.max()), 0.0), min(float(mom.min()), 0.0)
+        dofs[dof] = {"peak_positive_moment_nm": pos, "peak_negative_moment_nm": neg,
+                     "peak_positive_moment_nm_per_kg": pos / mass, "peak_negative_moment_nm_per_kg": neg / mass,
+                     "angle_min_deg": float(ang.min()), "angle_max_deg": float(ang.max()),
+                     "angle_range_deg": float(ang.max() - ang.min())}
+    # Newton for the whole leg-foot system: sum m_i a_i = GRF + M g + knee force (thigh on leg)
+    com_acc = model.com_positions(result.qdd)                    # (N, 6, 3)
+    momentum_rate = np.einsum("b,nbi->ni", model.body_masses, com_acc)
+    external = grf + model.total_mass * model.gravity + result.knee_force
+    balance = np.linalg.norm(momentum_rate - external, axis=1)
+    dt = np.diff(result.time_s)
+    return {
+        "motion": "synthetic",
+        "note": "The motion is the built-in synthetic walk (legfoot_ros.core.synthetic), plausible "
+                "but not measured: the numbers demonstrate the pipeline, they are not gait data.",
+        "subject": {"mass_kg": mass, "height_m": subject.height_m, "foot_length_m": subject.foot_length_m},
+        "side": subject.side,
+        "frames": n,
+        "rate_hz": round(float(1.0 / np.median(dt)), 6) if n > 1 else None,
+        "duration_s": float(result.time_s[-1] - result.time_s[0]) if n else 0.0,
+        "gait_cycles": cycles,
+        "units": "moments N·m (Winter: plantarflexion, eversion, adduction, lateral->medial +) and N·m/kg; "
+                 "angles deg (dorsiflexion, abduction, inversion, medial->lateral +)",
+        "dofs": dofs,
+        "peak_vertical_grf_bw": float(grf[:, 2].max() / (mass * G_M_S2)) if n else 0.0,
+        "max_constraint_residual": float(result.residual.max()),
+        "balance_error_max_n": float(balance.max()),
+        "balance_error_definition": "max over frames of |sum_i m_i a_i - (GRF + M g + knee force)|, N",
+        "processing_time_s": processing_s,
+        "frames_per_s": n / processing_s if processing_s > 0 else None,
+        "processing_note": "wall time of inverse_dynamics_trial in this process, including loading the "
+                           "compiled kernels on first use",
+    }
+
+
+# ---------------------------------------------------------------------------- subcommands
+def cmd_anthropometry(args: argparse.Namespace) -> int:
+    """Print the scaled anthropometry as a table or JSON."""
+    anth = _scale(args)
+    if args.json:
+        print(json.dumps(anth.to_dict(), indent=2))
+    else:
+        print(anthropometry_table(anth))
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Anthropometry + whole-trial inverse dynamics of the synthetic walk, written to --out."""
+    import numpy as np
+    anth = _scale(args)
+    from legfoot_ros.core import LegFootModel, inverse_dynamics_trial
+    from legfoot_ros.core.synthetic import synthetic_walk
+
+    out: Path = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"{PROG} demo: error: --out: cannot create directory {str(out)!r}: "
+                         f"{e.strerror or e}") from None
+    model = LegFootModel(anth)
+    trial = synthetic_walk(model, cycles=args.cycles)
+    t0 = time.perf_counter()
+    result = inverse_dynamics_trial(model, trial.time_s, trial.drivers, trial.loads)
+    processing_s = time.perf_counter() - t0
+    # the force actually applied to the model in each frame (zero where no load is given)
+    grf = np.array([ld.force if ld is not None else np.zeros(3) for ld in trial.loads], dtype=float)
+    summary = demo_summary(model, trial, result, grf, processing_s, args.cycles)
+    summary["files"] = {"anthropometry": "anthropometry.json", "results": "results.csv", "summary": "summary.json"}
+
+    (out / "anthropometry.json").write_text(json.dumps(anth.to_dict(), indent=2) + "\n", encoding="utf-8")
+    write_results_csv(out / "results.csv", trial, result, anth.subject.mass_kg, grf)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+
+    s = anth.subject
+    tc = summary["dofs"]["talocrural_flexion"]
+    print(f"legfoot demo: synthetic walk (not measured), {s.side} leg, {s.mass_kg:g} kg, {s.height_m:g} m, "
+          f"foot {s.foot_length_m:g} m")
+    lines = [
+        ("frames", f"{summary['frames']} at {summary['rate_hz']:g} Hz ({args.cycles} gait cycles, "
+                   f"{summary['duration_s']:.2f} s)"),
+        ("peak talocrural moment", f"{tc['peak_positive_moment_nm_per_kg']:.3f} N·m/kg plantarflexion "
+                                   f"({tc['peak_positive_moment_nm']:.1f} N·m)"),
+        ("peak vertical GRF", f"{summary['peak_vertical_grf_bw']:.3f} BW"),
+        ("force balance error", f"{summary['balance_error_max_n']:.2e} N (max over frames)"),
+        ("max constraint residual", f"{summary['max_constraint_residual']:.2e}"),
+        ("inverse dynamics", f"{processing_s * 1000:.1f} ms ({summary['frames_per_s']:.0f} frames/s)"),
+        ("files", f"{out}/anthropometry.json, results.csv, summary.json"),
+    ]
+    for label, text in lines:
+        print(f"  {label:<25}{text}")
+    return 0
+
+
+def cmd_conventions(args: argparse.Namespace) -> int:
+    """Print the sign-convention table."""
+    from legfoot_ros.core.conventions import conventions_markdown
+    print(conventions_markdown())
+    return 0
+
+
+# ---------------------------------------------------------------------------- entry point
+def _silence_stdout() -> None:
+    """After a closed pipe, point stdout at /dev/null so the interpreter's final flush is quiet."""
+    import os
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``legfoot``; returns the exit status (0, 1 or 2) instead of raising SystemExit."""
+    parser = build_parser()
+    try:
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as e:  # --help, --version
+            return e.code if isinstance(e.code, int) else 0
+        from legfoot_ros.core.errors import InvalidSubjectError, LegfootError
+        try:
+            return args.handler(args)
+        except InvalidSubjectError as e:
+            print(_subject_error_message(f"{PROG} {args.command}", e), file=sys.stderr)
+            return 2
+        except LegfootError as e:
+            print(f"{PROG} {args.command}: error: {e}", file=sys.stderr)
+            return 1
+        except BrokenPipeError:  # e.g. `legfoot anthropometry ... | head`
+            _silence_stdout()
+            return 0
+        except OSError as e:
+            print(f"{PROG} {args.command}: error: {e}", file=sys.stderr)
+            return 1
+    except UsageError as e:
+        print(e, file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,296 @@
+"""The `legfoot` command line: anthropometry, demo, conventions, errors and help.
+
+Most tests call `legfoot_ros.cli.main([...])` in-process (fast); one runs the installed
+console script to prove the entry point works. Expected anthropometry values are computed here
+from thesis table 3.18 directly, not taken from the core.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from legfoot_ros import __version__
+from legfoot_ros.cli import SIDES, main
+
+REPO = Path(__file__).resolve().parents[1]
+
+MASS, HEIGHT, FOOT = 87.0, 1.87, 0.27
+
+# Table 3.18: mass % of body mass, length % of foot length (leg: of height), radii of gyration %.
+TABLE_3_18 = {
+    "toes": (0.289, 27.0, "foot", (30.29, 30.29, 42.84)),
+    "midfoot": (0.676, 33.0, "foot", (39.81, 41.18, 43.70)),
+    "rearfoot": (1.014, 40.0, "foot", (21.94, 34.21, 34.28)),
+    "leg": (4.943, 24.0, "height", (27.11, 25.31, 8.60)),
+}
+
+DOFS = ("mtp_flexion", "midtarsal_flexion", "midtarsal_abduction", "midfoot_rotation",
+        "talocrural_flexion", "talocalcaneal_inversion", "leg_rotation")
+REACTIONS = ("mtp", "midtarsal", "talocalcaneal", "talocrural")
+
+
+def _subject_args(mass=MASS, height=HEIGHT, foot=FOOT, side="right"):
+    return ["--mass", str(mass), "--height", str(height), "--foot-length", str(foot), "--side", side]
+
+
+def _anthropometry_json(capsys, **kw) -> dict:
+    assert main(["anthropometry", *_subject_args(**kw), "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+# ------------------------------------------------------------------ anthropometry
+def test_anthropometry_json_keys_and_units(capsys):
+    """--json prints Anthropometry.to_dict(): subject, segments, bodies, points, vectors, with
+    the units in the key names (length_m, mass_kg, com_m, inertia_kgm2, model_frame_m)."""
+    d = _anthropometry_json(capsys)
+    for key in ("subject", "segments", "bodies", "points", "vectors"):
+        assert key in d
+    assert d["subject"] == {"mass_kg": MASS, "height_m": HEIGHT, "foot_length_m": FOOT, "side": "right"}
+    assert set(d["segments"]) == set(TABLE_3_18)
+    for seg in d["segments"].values():
+        for key in ("length_m", "mass_kg", "com_m", "inertia_kgm2"):
+            assert key in seg
+    assert [b["index"] for b in d["bodies"]] == [1, 2, 3, 4, 5, 6]
+    assert all("mass_kg" in b and "com_model_frame_m" in b for b in d["bodies"])
+    assert list(d["points"]) == [f"P{i}" for i in range(1, 10)]
+    assert all("name" in p and len(p["model_frame_m"]) == 3 for p in d["points"].values())
+    assert list(d["vectors"]) == [f"v{i}" for i in range(1, 13)]
+    for v in d["vectors"].values():
+        assert math.isclose(math.hypot(*v["model_frame"]), 1.0, abs_tol=1e-12)
+
+
+def test_anthropometry_json_matches_table_3_18(capsys):
+    """Every segment's length, mass and principal inertias equal the arithmetic of table 3.18
+    done here: mass = m% M, length = L% (foot length or height), I = m (r% L)²; the toes'
+    mass is 0.289 % of the body mass."""
+    d = _anthropometry_json(capsys)
+    assert math.isclose(d["segments"]["toes"]["mass_kg"], 0.00289 * MASS, rel_tol=1e-12)
+    for name, (mass_pct, len_pct, ref, radii_pct) in TABLE_3_18.items():
+        seg = d["segments"][name]
+        mass = mass_pct / 100.0 * MASS
+        length = len_pct / 100.0 * (FOOT if ref == "foot" else HEIGHT)
+        inertia = [mass * (r / 100.0 * length) ** 2 for r in radii_pct]
+        assert math.isclose(seg["mass_kg"], mass, rel_tol=1e-12), name
+        assert math.isclose(seg["length_m"], length, rel_tol=1e-12), name
+        for got, want in zip(seg["inertia_kgm2"], inertia):
+            assert math.isclose(got, want, rel_tol=1e-12), name
+    body_mass = {b["name"]: b["mass_kg"] for b in d["bodies"]}
+    assert math.isclose(body_mass["midfoot_a"] + body_mass["midfoot_b"], 0.00676 * MASS, rel_tol=1e-12)
+    assert math.isclose(body_mass["leg_a"] + body_mass["leg_b"], 0.04943 * MASS, rel_tol=1e-12)
+
+
+def test_anthropometry_left_is_mirror_of_right(capsys):
+    """The left leg's points and vectors are the right leg's with y -> -y; masses are the same."""
+    right = _anthropometry_json(capsys, side="right")
+    left = _anthropometry_json(capsys, side="left")
+    assert left["subject"]["side"] == "left"
+    for p, r in right["points"].items():
+        x, y, z = r["model_frame_m"]
+        assert left["points"][p]["model_frame_m"] == pytest.approx([x, -y, z], abs=1e-15)
+    for v, r in right["vectors"].items():
+        x, y, z = r["model_frame"]
+        assert left["vectors"][v]["model_frame"] == pytest.approx([x, -y, z], abs=1e-15)
+    assert right["points"]["P7"]["model_frame_m"][1] != 0.0  # the mirror is not trivial
+    for name in TABLE_3_18:
+        assert left["segments"][name]["mass_kg"] == right["segments"][name]["mass_kg"]
+
+
+def test_anthropometry_table_output(capsys):
+    """Without --json a readable table lists the four segments, six bodies, P1-P9 with their
+    names, v1-v12, and says the units (m, kg, mm, kg·m²)."""
+    assert main(["anthropometry", *_subject_args()]) == 0
+    out = capsys.readouterr().out
+    for word in ("toes", "midfoot", "rearfoot", "leg", "midfoot_a", "leg_b", "talocrural", "toe_tip",
+                 "length m", "mass kg", "mm", "kg·m²"):
+        assert word in out
+    for i in range(1, 10):
+        assert f"P{i} " in out
+    for i in range(1, 13):
+        assert f"v{i} " in out
+    assert "-0.00 " not in out and "-0.0000 " not in out
+    toes = next(line for line in out.splitlines() if line.strip().startswith("toes "))
+    assert f"{0.00289 * MASS:.4f}" in toes
+
+
+BAD_INPUTS = [
+    (["--mass", "0"], "--mass"),
+    (["--mass", "-3"], "--mass"),
+    (["--mass", "nan"], "--mass"),
+    (["--mass", "abc"], "--mass"),
+    (["--height", "0"], "--height"),
+    (["--height", "1.7", "--foot-length", "0.6"], "--foot-length"),
+    (["--height", "1.7", "--foot-length", "0.4"], "--foot-length"),   # foot/height 0.24: implausible
+    (["--side", "middle"], "--side"),
+]
+
+
+@pytest.mark.parametrize("override, flag", BAD_INPUTS, ids=[" ".join(o) for o, _ in BAD_INPUTS])
+def test_anthropometry_bad_input_exits_2_naming_the_flag(capsys, override, flag):
+    """A bad subject value (zero, negative, non-finite, implausible, unknown side, not a number)
+    exits with status 2 and one stderr line naming the flag as typed; no traceback."""
+    args = dict(zip(_subject_args()[0::2], _subject_args()[1::2]))
+    args.update(dict(zip(override[0::2], override[1::2])))
+    argv = ["anthropometry"] + [x for kv in args.items() for x in kv]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert flag in lines[0]
+    assert "_kg" not in lines[0] and "_m:" not in lines[0]  # core names are mapped to flags
+    assert "Traceback" not in captured.err
+
+
+def test_demo_bad_subject_exits_2(capsys, tmp_path):
+    """demo validates the subject the same way and writes nothing when it is bad."""
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--mass", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "--mass" in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_sides_match_core():
+    """The CLI's side choices are the core's (kept separately so --help skips the core import)."""
+    from legfoot_ros.core.conventions import SIDES as CORE_SIDES
+    assert SIDES == CORE_SIDES
+
+
+# ------------------------------------------------------------------ demo
+@pytest.fixture(scope="module")
+def demo_dir(tmp_path_factory):
+    """One run of `legfoot demo` (default subject, 2 cycles) shared by the demo tests."""
+    out = tmp_path_factory.mktemp("demo") / "new" / "dir"
+    assert main(["demo", "--out", str(out)]) == 0
+    return out
+
+
+def test_demo_writes_three_files(demo_dir):
+    """demo creates the missing output directory and writes anthropometry.json (the subject 1
+    anthropometry), results.csv and summary.json."""
+    for name in ("anthropometry.json", "results.csv", "summary.json"):
+        assert (demo_dir / name).is_file()
+    anth = json.loads((demo_dir / "anthropometry.json").read_text())
+    assert anth["subject"] == {"mass_kg": 87.0, "height_m": 1.87, "foot_length_m": 0.27, "side": "right"}
+
+
+def test_demo_results_csv_columns_and_rows(demo_dir):
+    """results.csv has one row per frame (= summary frames, 2 cycles at 100 Hz) and every
+    listed column; COP is empty exactly when no body is loaded."""
+    summary = json.loads((demo_dir / "summary.json").read_text())
+    with open(demo_dir / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == summary["frames"] == int(round(2 * 1.1 * 100)) + 1
+    cols = set(rows[0])
+    want = {"time_s", "gait_phase", "loaded_body", "constraint_residual"}
+    for dof in DOFS:
+        want |= {f"{dof}_angle_deg", f"{dof}_moment_nm", f"{dof}_moment_nm_per_kg"}
+    for joint in REACTIONS:
+        want |= {f"{joint}_force_{a}_n" for a in "xyz"}
+    for a in "xyz":
+        want |= {f"knee_force_{a}_n", f"knee_moment_{a}_nm", f"grf_{a}_n", f"cop_{a}_m"}
+    assert want <= cols, want - cols
+    times = [float(r["time_s"]) for r in rows]
+    assert times == sorted(times)
+    for r in rows:
+        contact = r["loaded_body"] != ""
+        assert (r["cop_x_m"] != "") == contact
+        if contact:
+            assert r["loaded_body"] in ("toes", "midfoot", "rearfoot")
+        else:
+            assert float(r["grf_z_n"]) == 0.0
+        assert math.isclose(float(r["talocrural_flexion_moment_nm_per_kg"]),
+                            float(r["talocrural_flexion_moment_nm"]) / 87.0, rel_tol=1e-8, abs_tol=1e-12)
+    assert any(r["loaded_body"] for r in rows) and not all(r["loaded_body"] for r in rows)
+
+
+def test_demo_summary_physics(demo_dir):
+    """summary.json: whole-system force balance error < 1e-8 N; the peak talocrural moment is
+    positive (plantarflexion, Winter) and 0.5-2.5 N·m/kg; a note says the motion is synthetic."""
+    s = json.loads((demo_dir / "summary.json").read_text())
+    assert s["balance_error_max_n"] < 1e-8
+    tc = s["dofs"]["talocrural_flexion"]
+    assert tc["peak_positive_moment_nm"] > 0.0
+    assert tc["peak_positive_moment_nm"] > -tc["peak_negative_moment_nm"]
+    assert 0.5 <= tc["peak_positive_moment_nm_per_kg"] <= 2.5
+    assert math.isclose(tc["peak_positive_moment_nm_per_kg"], tc["peak_positive_moment_nm"] / 87.0, rel_tol=1e-12)
+    assert set(s["dofs"]) == set(DOFS)
+    for d in s["dofs"].values():
+        assert d["angle_range_deg"] >= 0.0
+    assert s["subject"]["mass_kg"] == 87.0 and s["side"] == "right"
+    assert s["rate_hz"] == pytest.approx(100.0)
+    assert 0.5 < s["peak_vertical_grf_bw"] < 2.0
+    assert s["max_constraint_residual"] < 1e-9
+    assert s["processing_time_s"] > 0 and s["frames_per_s"] > 0
+    assert "synthetic" in s["note"]
+
+
+def test_demo_prints_summary(tmp_path, capsys):
+    """demo prints frames, peak talocrural moment in N·m/kg, peak vertical GRF in BW, the balance
+    error and where the files are; --side left and --cycles work."""
+    out = tmp_path / "left"
+    assert main(["demo", "--out", str(out), "--side", "left", "--cycles", "1"]) == 0
+    text = capsys.readouterr().out
+    for word in ("frames", "N·m/kg", "BW", "balance", str(out)):
+        assert word in text
+    s = json.loads((out / "summary.json").read_text())
+    assert s["side"] == "left" and s["frames"] == 111
+    assert s["balance_error_max_n"] < 1e-8
+    assert 0.5 <= s["dofs"]["talocrural_flexion"]["peak_positive_moment_nm_per_kg"] <= 2.5
+
+
+# ------------------------------------------------------------------ conventions, help, version
+def test_conventions_prints_table(capsys):
+    """conventions prints the Markdown table of the core (one row per DOF)."""
+    from legfoot_ros.core.conventions import conventions_markdown
+    assert main(["conventions"]) == 0
+    out = capsys.readouterr().out
+    assert out.strip() == conventions_markdown()
+    for dof in DOFS:
+        assert f"`{dof}`" in out
+
+
+@pytest.mark.parametrize("argv, words", [
+    ([], ["anthropometry", "demo", "conventions", "--version"]),
+    (["anthropometry"], ["--mass", "kg", "--height", "--foot-length", " m", "--side", "--json"]),
+    (["demo"], ["--out", "--side", "--cycles", "--mass", "kg", "--height", "--foot-length", "87"]),
+    (["conventions"], ["conventions", "N·m"]),
+])
+def test_help_exits_0_and_lists_options(capsys, argv, words):
+    """--help of the top level and of each subcommand exits 0 and mentions its options (with units)."""
+    assert main([*argv, "--help"]) == 0
+    out = capsys.readouterr().out
+    for w in words:
+        assert w in out
+
+
+def test_version(capsys):
+    """--version prints the package version."""
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"legfoot {__version__}"
+
+
+def test_missing_command_and_unknown_option_exit_2(capsys):
+    """No subcommand, or an unknown option, is a usage error: status 2, one stderr line."""
+    assert main([]) == 2
+    assert main(["demo", "--out", "x", "--frobnicate"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 2 and "Traceback" not in err
+
+
+def test_console_script_entry_point():
+    """The installed `legfoot` console script (pip install -e . into .venv, next to this
+    interpreter) and `python -m legfoot_ros.cli` both run --help with status 0."""
+    script = Path(sys.executable).parent / "legfoot"
+    assert script.exists(), f"{script} missing: run ./dev env"
+    for cmd in ([str(script), "--help"], [sys.executable, "-m", "legfoot_ros.cli", "--help"]):
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=REPO, env=os.environ.copy())
+        assert proc.returncode == 0, (cmd, proc.stderr)
+        assert "usage: legfoot" in proc.stdout and "demo" in proc.stdout
