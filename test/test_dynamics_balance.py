@@ -162,3 +162,13 @@ def test_streaming_and_batch_paths_agree(right_model):
         r = solver.solve(d, trial.loads[k], time_s=float(trial.time_s[k]))
         assert np.allclose(r.joint_moments, batch.joint_moments[k], atol=1e-7)
         assert np.allclose(r.reaction_forces, batch.reaction_forces[k], atol=1e-6)
+
+
+def test_batch_minimum_norm_equals_reduced(right_model):
+    """The whole-trial path with minimum-norm multipliers gives the reduced path's moments."""
+    trial = synthetic_walk(right_model, cycles=1, rate_hz=25.0)
+    a = inverse_dynamics_trial(right_model, trial.time_s, trial.drivers, trial.loads)
+    b = inverse_dynamics_trial(right_model, trial.time_s, trial.drivers, trial.loads, redundancy="minimum_norm")
+    assert np.allclose(a.joint_moments, b.joint_moments, atol=1e-7)
+    assert np.allclose(a.reaction_forces, b.reaction_forces, atol=1e-6)
+    assert np.array_equal(trial.drivers.at(3).angles, trial.drivers.angles[3])

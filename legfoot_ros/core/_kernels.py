@@ -167,7 +167,8 @@ def acceleration(q, qd, f, knee_bdd, expr_a, expr_b, dot_row, dot_i, dot_j, dot_
 def frame_factors(angles, angvel, angacc, offsets, sign, knee_point, knee_vel, knee_acc,
                   kx, ky, omega, alpha, f, knee):
     """Fill f (3, 15) = row weights [1, sin theta, -cos theta] and their time derivatives, and
-    knee (3, 9) = knee driver targets (P9, v7, v8) with first and second derivatives."""
+    knee (3, 9) = knee driver targets (P9, v7, v8) with first and second derivatives.
+    Returns the knee axes' largest deviation from orthonormality (NaN if any input is NaN)."""
     f[0, 0] = 1.0
     f[1, 0] = 0.0
     f[2, 0] = 0.0
@@ -199,6 +200,17 @@ def frame_factors(angles, angvel, angacc, offsets, sign, knee_point, knee_vel, k
         knee[0, o], knee[0, o + 1], knee[0, o + 2] = v[0], v[1], v[2]
         knee[1, o], knee[1, o + 1], knee[1, o + 2] = d0, d1, d2
         knee[2, o], knee[2, o + 1], knee[2, o + 2] = e0 + g0, e1 + g1, e2 + g2
+    dev = max(abs(kx[0] * kx[0] + kx[1] * kx[1] + kx[2] * kx[2] - 1.0),
+              abs(ky[0] * ky[0] + ky[1] * ky[1] + ky[2] * ky[2] - 1.0),
+              abs(kx[0] * ky[0] + kx[1] * ky[1] + kx[2] * ky[2]))
+    total = dev
+    for k in range(3):
+        total += knee[0, k] + knee[1, k] + knee[2, k] + omega[k] + alpha[k]
+    for k in range(1, f.shape[1]):
+        total += f[1, k] + f[2, k]
+    if total != total:  # a NaN or inf somewhere
+        return np.nan
+    return dev
 
 
 @njit(cache=True)

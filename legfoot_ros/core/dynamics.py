@@ -28,6 +28,7 @@ from scipy.linalg import lapack
 from .kinematics import (
     DriverSample,
     FrameFactors,
+    Workspace,
     check_driver_sample,
     kernel_structure,
     LinearizedSystem,
@@ -189,6 +190,7 @@ class InverseDynamicsSolver:
         self._qd = np.zeros(N_COORDINATES)
         self._qdd = np.zeros(N_COORDINATES)
         self._time: float | None = None
+        self._work = Workspace(model)
         self.frames_solved = 0
 
     def reset(self) -> None:
@@ -204,12 +206,13 @@ class InverseDynamicsSolver:
         else:
             dt = time_s - self._time
             guess = self._q + dt * self._qd + (0.5 * dt * dt) * self._qdd
-        factors = factors_for(m, drivers)
-        pos, system = solve_position(m, guess, drivers, tolerance=self.tolerance,
-                                          redundancy=self.redundancy, frame=frame, factors=factors)
+        w = self._work
+        factors = factors_for(m, drivers, w.factors, frame)
+        pos, system = solve_position(m, guess, drivers, tolerance=self.tolerance, redundancy=self.redundancy,
+                                     frame=frame, factors=factors, work=w)
         q = pos.q
-        qd = system.solve(velocity_rhs(m, q, drivers, factors))
-        qdd = system.solve(acceleration_rhs(m, q, qd, drivers, factors))
+        qd = system.solve(velocity_rhs(m, q, drivers, factors, w))
+        qdd = system.solve(acceleration_rhs(m, q, qd, drivers, factors, w))
         rhs = m.gravity_force - m.mass_matrix @ qdd
         if load is not None:
             rhs = rhs + external_generalized_force(m, q, load)
@@ -242,7 +245,8 @@ class TrialResult:
 
 def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSample,
                            loads: list[ExternalLoad | None] | None = None, *,
-                           tolerance: float = POSITION_TOLERANCE, chunk: int = 1024) -> TrialResult:
+                           tolerance: float = POSITION_TOLERANCE, chunk: int = 32,
+                           redundancy: str = "reduced") -> TrialResult:
     """Whole-trial inverse dynamics (batch path): driver arrays over N frames (leading axis of
     every ``DriverSample`` field) and one optional load per frame.
 
@@ -250,7 +254,10 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
     from the closed-form forward kinematics of its drivers (frames are independent, a failed
     frame names itself), frames still above ``tolerance`` get Newton-Raphson steps, and each
     frame's Jacobian is LU-factorized once for its velocity, acceleration and multiplier
-    solves. Work arrays are per ``chunk`` of frames, so memory scales with the trial."""
+    solves. Work arrays are per ``chunk`` of frames (32: the Jacobians stay in cache between
+    the kernels and LAPACK, measured 1.3x faster than 1024), so memory scales with the trial."""
+    if redundancy != "reduced":
+        return _trial_frame_by_frame(model, time_s, drivers, loads, tolerance, redundancy)
     m = model
     time_s = np.asarray(time_s, dtype=float)
     n = time_s.shape[0]
@@ -331,3 +338,22 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
                                  out.reaction_forces_local[a:b], out.knee_force[a:b], out.knee_moment[a:b])
         out.joint_angles[a:b] = m.joint_angles(q)
     return out
+
+
+def _trial_frame_by_frame(model: LegFootModel, time_s: Array, drivers: DriverSample,
+                          loads: list[ExternalLoad | None] | None, tolerance: float, redundancy: str) -> TrialResult:
+    """The per-frame solver over a trial (used for ``redundancy="minimum_norm"``)."""
+    time_s = np.asarray(time_s, dtype=float)
+    n = time_s.shape[0]
+    if loads is not None and len(loads) != n:
+        raise InvalidForceError(f"loads: expected one entry per frame ({n}), got {len(loads)}")
+    solver = InverseDynamicsSolver(model, redundancy=redundancy, tolerance=tolerance, warm_start="forward_kinematics")
+    frames = [solver.solve(drivers.at(k), None if loads is None else loads[k], time_s=float(time_s[k]), frame=k)
+              for k in range(n)]
+
+    def stack(name: str) -> Array:
+        return np.array([getattr(r, name) for r in frames])
+
+    return TrialResult(time_s, stack("q"), stack("qd"), stack("qdd"), stack("joint_angles"), stack("joint_torques"),
+                       stack("joint_moments"), stack("reaction_forces"), stack("reaction_forces_local"),
+                       stack("knee_force"), stack("knee_moment"), stack("residual"), stack("iterations"))

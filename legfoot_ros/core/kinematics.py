@@ -27,6 +27,8 @@ Array = NDArray[np.float64]
 POSITION_TOLERANCE = 1e-11
 """Newton-Raphson stops when max |Phi| <= this (rows in m² or dimensionless)."""
 MAX_ITERATIONS = 25
+KNEE_ORTHONORMAL_TOLERANCE = 1e-6
+"""Largest |x·x - 1|, |y·y - 1|, |x·y| accepted for the knee driver axes."""
 
 
 @dataclass
@@ -50,6 +52,10 @@ class DriverSample:
     knee_omega: Array
     knee_alpha: Array
 
+    def at(self, frame: int) -> "DriverSample":
+        """The sample of one frame of a whole-trial sample (views, no copies)."""
+        return DriverSample(*(getattr(self, f)[frame] for f in self.__dataclass_fields__))
+
     def knee_targets(self) -> tuple[Array, Array, Array]:
         """(b, b_dot, b_ddot) of the 9 knee driver rows: P9, v7, v8 and their derivatives."""
         x, y, w, a = self.knee_x, self.knee_y, self.knee_omega, self.knee_alpha
@@ -62,7 +68,7 @@ class DriverSample:
         return b, bd, bdd
 
 
-def check_driver_sample(d: DriverSample, *, orthonormal_tolerance: float = 1e-6) -> None:
+def check_driver_sample(d: DriverSample, *, orthonormal_tolerance: float = 1e-6) -> None:  # noqa: D401
     """Refuse non-finite driver values or a knee frame that is not orthonormal."""
     for name in ("angles", "angular_velocity", "angular_acceleration"):
         v = np.asarray(getattr(d, name))
@@ -82,15 +88,22 @@ def check_driver_sample(d: DriverSample, *, orthonormal_tolerance: float = 1e-6)
                                  f"> {orthonormal_tolerance:.0e}")
 
 
-def _factors(model: LegFootModel, d: DriverSample) -> "FrameFactors":
+def _factors(model: LegFootModel, d: DriverSample, out: "FrameFactors | None" = None,
+             frame: int | None = None) -> "FrameFactors":
     """Row weights w, dw/dt, d²w/dt² for factor indices [1, sin theta_k, -cos theta_k] and the
-    knee driver targets, computed once per frame."""
-    f = np.empty((3, 1 + 2 * N_ANGLE_DRIVERS))
-    knee = np.empty((3, 9))
-    _kernels.frame_factors(d.angles, d.angular_velocity, d.angular_acceleration, model.driver_offsets,
-                           model.anatomical_sign, d.knee_point, d.knee_velocity, d.knee_acceleration,
-                           d.knee_x, d.knee_y, d.knee_omega, d.knee_alpha, f, knee)
-    return FrameFactors(f, knee)
+    knee driver targets, computed once per frame. Refuses non-finite driver values and a knee
+    frame that is not orthonormal (``InvalidDriverError``)."""
+    if out is None:
+        out = FrameFactors(np.empty((3, 1 + 2 * N_ANGLE_DRIVERS)), np.empty((3, 9)))
+    deviation = _kernels.frame_factors(d.angles, d.angular_velocity, d.angular_acceleration, model.driver_offsets,
+                                       model.anatomical_sign, d.knee_point, d.knee_velocity, d.knee_acceleration,
+                                       d.knee_x, d.knee_y, d.knee_omega, d.knee_alpha, out.weights, out.knee)
+    if not deviation <= KNEE_ORTHONORMAL_TOLERANCE:  # also catches NaN
+        where = "" if frame is None else f" at frame {frame}"
+        check_driver_sample(d)  # names the non-finite field
+        raise InvalidDriverError(f"knee_x/knee_y{where}: expected orthonormal leg axes, deviation "
+                                 f"{deviation:.2e} > {KNEE_ORTHONORMAL_TOLERANCE:.0e}")
+    return out
 
 
 @dataclass
@@ -115,30 +128,44 @@ def kernel_structure(model: LegFootModel) -> tuple:
     return cached
 
 
+class Workspace:
+    """Preallocated arrays of one frame's analyses (reused frame after frame)."""
+
+    def __init__(self, model: LegFootModel) -> None:
+        self.phi = np.empty(model.n_equations)
+        self.jac = np.empty((model.n_equations, N_COORDINATES))
+        self.nu = np.empty(model.n_equations)
+        self.gamma = np.empty(model.n_equations)
+        self.factors = FrameFactors(np.empty((3, 1 + 2 * N_ANGLE_DRIVERS)), np.empty((3, 9)))
+
+
 def position_terms(model: LegFootModel, q: Array, d: DriverSample,
-                   factors: FrameFactors | None = None) -> tuple[Array, Array]:
-    """Phi (67) and Phi_q (67, 63) at q and the drivers' time."""
+                   factors: FrameFactors | None = None, work: Workspace | None = None) -> tuple[Array, Array]:
+    """Phi (67) and Phi_q (67, 63) at q and the drivers' time (into ``work`` when given)."""
     fac = factors or _factors(model, d)
-    phi = np.empty(model.n_equations)
-    jac = np.empty((model.n_equations, N_COORDINATES))
+    if work is None:
+        phi = np.empty(model.n_equations)
+        jac = np.empty((model.n_equations, N_COORDINATES))
+    else:
+        phi, jac = work.phi, work.jac
     _kernels.position(q, fac.weights[0], fac.knee[0], *kernel_structure(model), phi, jac)
     return phi, jac
 
 
 def velocity_rhs(model: LegFootModel, q: Array, d: DriverSample,
-                 factors: FrameFactors | None = None) -> Array:
+                 factors: FrameFactors | None = None, work: Workspace | None = None) -> Array:
     """nu = -dPhi/dt (67), eq. 4.7."""
     fac = factors or _factors(model, d)
-    out = np.empty(model.n_equations)
+    out = np.empty(model.n_equations) if work is None else work.nu
     _kernels.velocity(q, fac.weights[1], fac.knee[1], *kernel_structure(model), out)
     return out
 
 
 def acceleration_rhs(model: LegFootModel, q: Array, qd: Array, d: DriverSample,
-                     factors: FrameFactors | None = None) -> Array:
+                     factors: FrameFactors | None = None, work: Workspace | None = None) -> Array:
     """gamma = -(Phi_tt + 2 Phi_qt qd + (Phi_q qd)_q qd) (67), eq. 4.9."""
     fac = factors or _factors(model, d)
-    out = np.empty(model.n_equations)
+    out = np.empty(model.n_equations) if work is None else work.gamma
     _kernels.acceleration(q, qd, fac.weights, fac.knee[2], *kernel_structure(model), out)
     return out
 
@@ -196,7 +223,7 @@ class LinearizedSystem:
 def solve_position(model: LegFootModel, q_guess: Array, d: DriverSample, *,
                    tolerance: float = POSITION_TOLERANCE, max_iterations: int = MAX_ITERATIONS,
                    redundancy: str = "reduced", frame: int | None = None,
-                   factors: FrameFactors | None = None
+                   factors: FrameFactors | None = None, work: Workspace | None = None
                    ) -> tuple[PositionSolution, LinearizedSystem]:
     """Newton-Raphson on Phi(q, t) = 0 (eq. 4.5) from ``q_guess``.
 
@@ -208,7 +235,7 @@ def solve_position(model: LegFootModel, q_guess: Array, d: DriverSample, *,
     q = np.array(q_guess, dtype=float)
     residual = np.inf
     for it in range(max_iterations + 1):
-        phi, jac = position_terms(model, q, d, factors)
+        phi, jac = position_terms(model, q, d, factors, work)
         residual = float(np.max(np.abs(phi)))
         system = LinearizedSystem(model, jac, redundancy)
         if residual <= tolerance:
@@ -229,6 +256,7 @@ def solve_acceleration(system: LinearizedSystem, gamma: Array) -> Array:
     return system.solve(gamma)
 
 
-def factors_for(model: LegFootModel, d: DriverSample) -> FrameFactors:
+def factors_for(model: LegFootModel, d: DriverSample, out: FrameFactors | None = None,
+                frame: int | None = None) -> FrameFactors:
     """Row weights of a driver sample, computed once and shared by the analyses of a frame."""
-    return _factors(model, d)
+    return _factors(model, d, out, frame)

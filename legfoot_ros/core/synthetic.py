@@ -127,7 +127,7 @@ def synthetic_walk(model: LegFootModel, *, cycles: int = 2, rate_hz: float = 100
     x = np.clip(phase / STANCE_FRACTION, 0.0, 1.0)
     stance = phase < STANCE_FRACTION
     grf = np.zeros((n, 3))
-    grf[:, 2] = weight * (1.0 * np.sin(np.pi * x) + 0.2 * np.sin(3 * np.pi * x)) * stance
+    grf[:, 2] = weight * (1.25 * np.sin(np.pi * x) + 0.35 * np.sin(3 * np.pi * x)) * stance  # peaks ~1.13 BW
     grf[:, 0] = -0.2 * weight * np.sin(2 * np.pi * x) * stance
     grf[:, 1] = 0.05 * weight * np.sin(np.pi * x) * stance * -y0 / abs(y0)
     free = np.zeros((n, 3))
@@ -137,7 +137,9 @@ def synthetic_walk(model: LegFootModel, *, cycles: int = 2, rate_hz: float = 100
     loads: list[ExternalLoad | None] = []
     heel_to_mtp = 0.7  # fraction of stance at which the COP reaches the MTP joint
     for k in range(n):
-        if not stance[k] or grf[k, 2] < 20.0:
+        if not stance[k] or grf[k, 2] < 20.0:  # contact threshold: no load, no force
+            grf[k] = 0.0
+            free[k] = 0.0
             bodies.append("")
             loads.append(None)
             continue
