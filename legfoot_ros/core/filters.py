@@ -1,0 +1,622 @@
+"""Signal conditioning: low-pass Butterworth filtering of marker and force-plate signals.
+
+The thesis (chapter V, MODEL-NOTES item 9) filtered whole trials offline with a 3rd-order
+low-pass Butterworth filter: 6 Hz for marker trajectories (100 Hz cameras), 16 Hz for the
+force plates (1000 Hz). Three modes are offered here:
+
+* ``zero_phase`` / ``zero_phase_derivatives``: the thesis's offline mode (forward-backward,
+  zero phase), gap-aware: NaN samples split a channel into segments filtered on their own.
+* ``CausalButterworth``: streaming, one pass, no look-ahead; it has the phase lag of the
+  single-pass design (group delay for slow signals: 0.052 s at 6 Hz / 100 Hz, 0.020 s at
+  16 Hz / 1000 Hz, order 3; ``group_delay_s``).
+* ``FixedLagSmoother``: streaming zero-phase estimate of the frame ``lag_frames`` back, with
+  a fixed, stated delay ``lag_frames / rate_hz`` seconds; velocities and accelerations too.
+
+Frequency-response facts (checked in ``test/test_core_filters.py``):
+
+* a single pass of the Butterworth design of any order is -3.01 dB (|H| = 1/sqrt 2) at the
+  cutoff, with a phase lag;
+* forward-backward squares the magnitude: -6.02 dB (|H|² = 1/2) at the cutoff, zero phase at
+  every frequency, twice the roll-off (order 3: 120 dB/decade). Its own -3 dB point lies below
+  the nominal cutoff (order 3: at about 0.86 fc, 5.2 Hz for fc = 6 Hz).
+
+Units: rates and cutoffs in Hz; a signal in any unit u, its derivatives in u/s and u/s².
+Frames are along ``axis`` (default 0); every other index is a channel filtered on its own.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Final, Literal, overload
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import signal
+
+from .errors import LegfootError
+
+FloatArray = NDArray[np.float64]
+
+THESIS_MARKER_CUTOFF_HZ: Final[float] = 6.0
+"""Cutoff the thesis applied to marker trajectories (3rd-order Butterworth, zero phase)."""
+THESIS_FORCE_CUTOFF_HZ: Final[float] = 16.0
+"""Cutoff the thesis applied to force-plate signals (3rd-order Butterworth, zero phase)."""
+THESIS_ORDER: Final[int] = 3
+MAX_ORDER: Final[int] = 10
+
+
+class FilterConfigError(LegfootError, ValueError):
+    """A filter parameter (rate, cutoff, order, padding, lag, channel count) is not acceptable."""
+
+
+class SignalShapeError(LegfootError, ValueError):
+    """A signal, sample or block does not have the expected shape."""
+
+
+class SignalValueError(LegfootError, ValueError):
+    """A signal holds ±inf (NaN marks a gap; infinities are refused)."""
+
+
+# --------------------------------------------------------------------------- design
+
+
+def _check_design(cutoff_hz: float, rate_hz: float, order: int) -> None:
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 1 <= order <= MAX_ORDER:
+        raise FilterConfigError(f"order: expected an integer in 1..{MAX_ORDER}, got {order!r}")
+    if not (isinstance(rate_hz, (int, float, np.number)) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise FilterConfigError(f"rate_hz: expected a finite sampling rate > 0 Hz, got {rate_hz!r}")
+    nyquist = rate_hz / 2.0
+    if not (isinstance(cutoff_hz, (int, float, np.number)) and math.isfinite(cutoff_hz)
+            and 0.0 < cutoff_hz < nyquist):
+        raise FilterConfigError(
+            f"cutoff_hz: expected 0 < cutoff < Nyquist = {nyquist:g} Hz (rate {rate_hz:g} Hz), "
+            f"got {cutoff_hz!r}")
+
+
+def butterworth_sos(cutoff_hz: float, rate_hz: float, order: int = THESIS_ORDER) -> FloatArray:
+    """Low-pass Butterworth design as second-order sections, shape (ceil(order/2), 6).
+
+    One pass is -3.01 dB at ``cutoff_hz`` (Hz); ``rate_hz`` is the sampling rate (Hz).
+    Raises ``FilterConfigError`` for cutoff <= 0 or >= Nyquist, a bad rate or order.
+    """
+    _check_design(cutoff_hz, rate_hz, order)
+    return np.asarray(signal.butter(int(order), float(cutoff_hz), btype="lowpass", fs=float(rate_hz),
+                                    output="sos"), dtype=float)
+
+
+def default_padlen(sos: FloatArray) -> int:
+    """Frames of odd extension that ``scipy.signal.sosfiltfilt`` uses by default (12 for order 3).
+
+    ``zero_phase`` pads each segment with this many frames at both ends; a segment must be
+    longer than the padding (at least ``padlen + 1`` frames) to be filtered.
+    """
+    n_sections = sos.shape[0]
+    zeros = min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum()))
+    return 3 * (2 * n_sections + 1 - zeros)
+
+
+def _check_padlen(padlen: int | None, sos: FloatArray) -> int:
+    if padlen is None:
+        return default_padlen(sos)
+    if isinstance(padlen, bool) or not isinstance(padlen, (int, np.integer)) or padlen < 0:
+        raise FilterConfigError(f"padlen: expected an integer >= 0 frames or None, got {padlen!r}")
+    return int(padlen)
+
+
+def _as_signal(x: ArrayLike, name: str) -> FloatArray:
+    arr = np.asarray(x, dtype=float)
+    if np.isinf(arr).any():
+        raise SignalValueError(f"{name}: expected finite values or NaN for gaps, got "
+                               f"{int(np.isinf(arr).sum())} infinite sample(s)")
+    return arr
+
+
+def _runs(valid: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """(start, stop) half-open index ranges of the True runs of a 1-D mask."""
+    d = np.diff(np.concatenate(([0], valid.astype(np.int8), [0])))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def _pattern_groups(finite: NDArray[np.bool_]) -> list[tuple[NDArray[np.intp], list[tuple[int, int]]]]:
+    """Columns of a (frames, channels) mask grouped by identical gap pattern, with their runs."""
+    if finite.shape[1] == 0:
+        return []
+    patterns, inverse = np.unique(finite.T, axis=0, return_inverse=True)
+    inverse = np.asarray(inverse).reshape(-1)
+    return [(np.flatnonzero(inverse == g), _runs(p)) for g, p in enumerate(patterns)]
+
+
+# --------------------------------------------------------------------------- offline
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A contiguous run of finite samples of one channel: frames ``start`` to ``stop - 1``."""
+
+    channel: tuple[int, ...]
+    start: int
+    stop: int
+    filtered: bool
+
+    @property
+    def n_frames(self) -> int:
+        return self.stop - self.start
+
+
+@dataclass(frozen=True)
+class FilterReport:
+    """What ``zero_phase`` did: every finite segment of every channel, filtered or not.
+
+    ``channel`` indices address the non-frame axes of the input (``()`` for a 1-D signal).
+    Segments shorter than ``min_segment_frames`` (= ``padlen + 1``) were left unfiltered.
+    """
+
+    rate_hz: float
+    cutoff_hz: float
+    order: int
+    padlen: int
+    segments: tuple[Segment, ...]
+
+    @property
+    def min_segment_frames(self) -> int:
+        return self.padlen + 1
+
+    @property
+    def too_short(self) -> tuple[Segment, ...]:
+        """Segments returned unfiltered because they are shorter than the padding needs."""
+        return tuple(s for s in self.segments if not s.filtered)
+
+
+def _frames_first(arr: FloatArray, axis: int) -> tuple[FloatArray, tuple[int, ...]]:
+    if arr.ndim == 0:
+        raise SignalShapeError("x: expected an array with a frame axis, got a scalar")
+    try:
+        moved = np.moveaxis(arr, axis, 0)
+    except np.exceptions.AxisError as exc:
+        raise SignalShapeError(f"axis: expected an axis of a {arr.ndim}-D signal, got {axis}") from exc
+    return np.ascontiguousarray(moved).reshape(moved.shape[0], math.prod(moved.shape[1:])), moved.shape
+
+
+def zero_phase(x: ArrayLike, rate_hz: float, cutoff_hz: float, order: int = THESIS_ORDER, axis: int = 0,
+               *, padlen: int | None = None) -> tuple[FloatArray, FilterReport]:
+    """Whole-trial zero-phase low-pass filtering (forward-backward Butterworth, as the thesis did).
+
+    The thesis used order 3 with 6 Hz for markers and 16 Hz for force plates. Each channel's
+    NaN samples split it into finite segments, each filtered on its own by
+    ``scipy.signal.sosfiltfilt`` with odd extension of ``padlen`` frames (default
+    ``default_padlen``: 12 for order 3); segments of at most ``padlen`` frames are returned
+    unfiltered and listed in ``report.too_short``; gaps stay NaN. Magnitude response |H|² of the
+    single-pass design: -6.02 dB at the cutoff, zero phase. Returns (filtered x, report).
+    """
+    sos = butterworth_sos(cutoff_hz, rate_hz, order)
+    pad = _check_padlen(padlen, sos)
+    arr = _as_signal(x, "x")
+    flat, shape = _frames_first(arr, axis)
+    out = np.full_like(flat, np.nan)
+    segments: list[Segment] = []
+    for cols, runs in _pattern_groups(np.isfinite(flat)):
+        for start, stop in runs:
+            piece = flat[start:stop][:, cols]
+            filtered = stop - start > pad
+            out[start:stop, cols] = (signal.sosfiltfilt(sos, piece, axis=0, padtype="odd", padlen=pad)
+                                     if filtered else piece)
+            segments += [Segment(tuple(int(i) for i in np.unravel_index(c, shape[1:])), start, stop, filtered)
+                         for c in cols]
+    segments.sort(key=lambda s: (s.channel, s.start))
+    report = FilterReport(float(rate_hz), float(cutoff_hz), int(order), pad, tuple(segments))
+    return np.moveaxis(out.reshape(shape), 0, axis), report
+
+
+def _stencil_derivatives(z: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+    """First and second derivatives along axis 0 of one finite segment (units/s, units/s²).
+
+    Second-order central differences inside; second-order one-sided differences at the two
+    ends (4 points for the second derivative). A 3-frame segment gets the constant 3-point
+    second difference; segments under 3 frames get NaN (no derivative can be estimated).
+    """
+    m = z.shape[0]
+    d1 = np.full_like(z, np.nan)
+    d2 = np.full_like(z, np.nan)
+    if m < 3:
+        return d1, d2
+    d1[1:-1] = (z[2:] - z[:-2]) / (2.0 * dt)
+    d1[0] = (-3.0 * z[0] + 4.0 * z[1] - z[2]) / (2.0 * dt)
+    d1[-1] = (3.0 * z[-1] - 4.0 * z[-2] + z[-3]) / (2.0 * dt)
+    d2[1:-1] = (z[2:] - 2.0 * z[1:-1] + z[:-2]) / dt ** 2
+    if m == 3:
+        d2[0] = d2[-1] = d2[1]
+    else:
+        d2[0] = (2.0 * z[0] - 5.0 * z[1] + 4.0 * z[2] - z[3]) / dt ** 2
+        d2[-1] = (2.0 * z[-1] - 5.0 * z[-2] + 4.0 * z[-3] - z[-4]) / dt ** 2
+    return d1, d2
+
+
+@overload
+def zero_phase_derivatives(x: ArrayLike, rate_hz: float, cutoff_hz: float, order: int = ..., axis: int = ...,
+                           *, padlen: int | None = ..., with_report: Literal[False] = ...
+                           ) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+@overload
+def zero_phase_derivatives(x: ArrayLike, rate_hz: float, cutoff_hz: float, order: int = ..., axis: int = ...,
+                           *, padlen: int | None = ..., with_report: Literal[True]
+                           ) -> tuple[FloatArray, FloatArray, FloatArray, FilterReport]: ...
+def zero_phase_derivatives(x: ArrayLike, rate_hz: float, cutoff_hz: float, order: int = THESIS_ORDER,
+                           axis: int = 0, *, padlen: int | None = None, with_report: bool = False):
+    """Zero-phase filtered signal and its first and second time derivatives (u, u/s, u/s²).
+
+    The derivatives are those of the filtered signal ``zero_phase`` returns: second-order
+    central differences of it, one-sided second-order differences at each segment's ends, so
+    they are consistent with the filter (differencing is linear and commutes with it). They are
+    NaN in gaps and on segments under 3 frames; segments too short to filter are differenced
+    unfiltered (see ``report.too_short``, returned with ``with_report=True``).
+    """
+    xf, report = zero_phase(x, rate_hz, cutoff_hz, order, axis, padlen=padlen)
+    flat, shape = _frames_first(xf, axis)
+    d1 = np.full_like(flat, np.nan)
+    d2 = np.full_like(flat, np.nan)
+    dt = 1.0 / float(rate_hz)
+    for cols, runs in _pattern_groups(np.isfinite(flat)):
+        for start, stop in runs:
+            a, b = _stencil_derivatives(flat[start:stop][:, cols], dt)
+            d1[start:stop, cols] = a
+            d2[start:stop, cols] = b
+    dx = np.moveaxis(d1.reshape(shape), 0, axis)
+    ddx = np.moveaxis(d2.reshape(shape), 0, axis)
+    return (xf, dx, ddx, report) if with_report else (xf, dx, ddx)
+
+
+# --------------------------------------------------------------------------- streaming
+
+
+def _close_segment(sos: FloatArray, zi_unit: FloatArray, y: FloatArray, x_tail: FloatArray,
+                   state: FloatArray) -> FloatArray:
+    """Backward pass that ends a segment as ``sosfiltfilt`` ends a signal, per channel (columns).
+
+    ``y`` (m, C): forward-pass outputs of the segment's last m frames; ``x_tail`` (pad + 1, C):
+    its last raw samples, oldest first; ``state`` (n_sections, C, 2): forward state after the
+    last frame. The raw tail is odd-extended by ``pad`` frames and run through the forward
+    filter, then the backward pass starts at the steady state of the extension's last value.
+    Returns the zero-phase estimates of the m frames.
+    """
+    pad = x_tail.shape[0] - 1
+    if pad > 0:
+        ext = 2.0 * x_tail[-1] - x_tail[-2::-1]
+        y_ext, _ = signal.sosfilt(sos, ext, axis=0, zi=state.transpose(0, 2, 1))
+        y = np.concatenate((y, y_ext), axis=0)
+    rev = y[::-1]
+    z, _ = signal.sosfilt(sos, rev, axis=0, zi=zi_unit[:, :, None] * rev[0][None, None, :])
+    return z[::-1][: y.shape[0] - pad]
+
+
+
+def _check_channels(n_channels: int) -> int:
+    if isinstance(n_channels, bool) or not isinstance(n_channels, (int, np.integer)) or n_channels < 1:
+        raise FilterConfigError(f"n_channels: expected an integer >= 1, got {n_channels!r}")
+    return int(n_channels)
+
+
+class CausalButterworth:
+    """Streaming one-pass low-pass Butterworth over ``n_channels`` channels, gap-aware.
+
+    Carries the ``sosfilt`` state between calls, so any chunking of the input by ``step``
+    (one frame) and ``process`` (a block) gives the output of one ``scipy.signal.sosfilt``
+    call with ``zi = sosfilt_zi(sos) * x[0]`` (the first sample's steady state, no start-up
+    transient for a constant signal). Single pass: -3.01 dB at the cutoff, causal phase lag.
+
+    Per channel, a NaN sample gives a NaN output and does not touch the state; the frame after
+    a gap re-initializes the channel at the steady state of its first valid sample. Gaps (NaN
+    runs) are counted in ``gap_count``, NaN frames in ``nan_frames``.
+    """
+
+    def __init__(self, n_channels: int, rate_hz: float, cutoff_hz: float, order: int = THESIS_ORDER) -> None:
+        self.n_channels = _check_channels(n_channels)
+        self.sos = butterworth_sos(cutoff_hz, rate_hz, order)
+        self.rate_hz, self.cutoff_hz, self.order = float(rate_hz), float(cutoff_hz), int(order)
+        self._zi_unit = signal.sosfilt_zi(self.sos)  # (n_sections, 2), steady state for input 1
+        n_sec = self.sos.shape[0]
+        self._state = np.zeros((n_sec, self.n_channels, 2))
+        self._active = np.zeros(self.n_channels, dtype=bool)
+        self._in_gap = np.zeros(self.n_channels, dtype=bool)
+        self._gap_count = np.zeros(self.n_channels, dtype=np.int64)
+        self._nan_frames = np.zeros(self.n_channels, dtype=np.int64)
+        self.frames_seen = 0
+
+    # -- inspection
+    @property
+    def gap_count(self) -> NDArray[np.int64]:
+        """Number of NaN runs seen so far, per channel."""
+        return self._gap_count.copy()
+
+    @property
+    def nan_frames(self) -> NDArray[np.int64]:
+        """Number of NaN samples seen so far, per channel."""
+        return self._nan_frames.copy()
+
+    @property
+    def active(self) -> NDArray[np.bool_]:
+        """Channels whose last sample was valid (their state is live)."""
+        return self._active.copy()
+
+    @property
+    def state(self) -> FloatArray:
+        """Copy of the carried ``sosfilt`` state, shape (n_sections, n_channels, 2)."""
+        return self._state.copy()
+
+    def group_delay_s(self, frequency_hz: float = 0.0) -> float:
+        """Group delay of the single-pass design at ``frequency_hz`` (s); its lag for slow signals."""
+        b, a = signal.sos2tf(self.sos)
+        w = 2.0 * math.pi * float(frequency_hz) / self.rate_hz
+        _, gd = signal.group_delay((b, a), w=[max(w, 1e-9)])
+        return float(gd[0]) / self.rate_hz
+
+    def reset(self) -> None:
+        """Forget all state and counters."""
+        self._state[...] = 0.0
+        self._active[...] = False
+        self._in_gap[...] = False
+        self._gap_count[...] = 0
+        self._nan_frames[...] = 0
+        self.frames_seen = 0
+
+    # -- filtering
+    def _check(self, arr: FloatArray, ndim: int, name: str) -> None:
+        expected = (self.n_channels,) if ndim == 1 else ("m", self.n_channels)
+        if arr.ndim != ndim or arr.shape[-1] != self.n_channels:
+            raise SignalShapeError(f"{name}: expected shape {expected}, got {arr.shape}")
+
+    def step(self, sample: ArrayLike) -> FloatArray:
+        """Filter one frame, shape (n_channels,); NaN in, NaN out, per channel."""
+        x = _as_signal(sample, "sample")
+        self._check(x, 1, "sample")
+        valid = np.isfinite(x)
+        missing = ~valid
+        self._gap_count += missing & ~self._in_gap
+        self._nan_frames += missing
+        self._in_gap = missing
+        start = valid & ~self._active
+        if start.any():
+            self._state[:, start, :] = self._zi_unit[:, None, :] * x[start][None, :, None]
+        self._active = valid
+        self.frames_seen += 1
+        y = np.full(self.n_channels, np.nan)
+        if not valid.any():
+            return y
+        every = bool(valid.all())
+        s = self._state if every else self._state[:, valid, :]
+        v = x if every else x[valid]
+        for i, (b0, b1, b2, _a0, a1, a2) in enumerate(self.sos):  # transposed direct form II, as sosfilt
+            out = b0 * v + s[i, :, 0]
+            s[i, :, 0] = b1 * v - a1 * out + s[i, :, 1]
+            s[i, :, 1] = b2 * v - a2 * out
+            v = out
+        if not every:
+            self._state[:, valid, :] = s
+        y[valid] = v
+        return y
+
+    def process(self, block: ArrayLike) -> FloatArray:
+        """Filter several frames, shape (m, n_channels); same result as m calls of ``step``."""
+        x = _as_signal(block, "block")
+        self._check(x, 2, "block")
+        m = x.shape[0]
+        if m == 0:
+            return np.empty((0, self.n_channels))
+        finite = np.isfinite(x)
+        if finite.all():
+            start = ~self._active
+            if start.any():
+                self._state[:, start, :] = self._zi_unit[:, None, :] * x[0, start][None, :, None]
+            y, zf = signal.sosfilt(self.sos, x, axis=0, zi=self._state.transpose(0, 2, 1))
+            self._state = np.ascontiguousarray(zf.transpose(0, 2, 1))
+            self._active[...] = True
+            self._in_gap[...] = False
+            self.frames_seen += m
+            return y
+        y = np.full_like(x, np.nan)
+        for c in range(self.n_channels):
+            col = finite[:, c]
+            missing = ~col
+            prev = np.concatenate(([self._in_gap[c]], missing[:-1]))
+            self._gap_count[c] += int((missing & ~prev).sum())
+            self._nan_frames[c] += int(missing.sum())
+            for start, stop in _runs(col):
+                if not (start == 0 and self._active[c]):
+                    self._state[:, c, :] = self._zi_unit * x[start, c]
+                y[start:stop, c], self._state[:, c, :] = signal.sosfilt(self.sos, x[start:stop, c],
+                                                                       zi=self._state[:, c, :])
+            self._in_gap[c] = bool(missing[-1])
+            self._active[c] = bool(col[-1])
+        self.frames_seen += m
+        return y
+
+
+class FixedLagSmoother:
+    """Streaming zero-phase low-pass estimate with a fixed delay of ``lag_frames`` frames.
+
+    After the sample of frame k, ``step`` returns the estimate for frame k - lag (NaN while
+    k < lag); the delay is ``lag_s = lag_frames / rate_hz`` seconds for values, velocities
+    and accelerations alike.
+
+    Window (the choice made here): the forward pass is the causal filter carried over the
+    whole history (``CausalButterworth``: exact, no window start transient); the backward pass
+    runs over the last ``lag + 4`` forward outputs plus ``padlen`` frames of odd extension of
+    the latest raw samples (pushed through the forward filter), started from the steady
+    state, exactly as ``sosfiltfilt`` ends a trial. So the estimate equals ``zero_phase`` with
+    the future beyond frame k replaced by its odd extension; the difference shrinks as the lag
+    grows: RMS about 0.9 %, 0.17 %, 0.03 % of the range for lags 5, 10, 20 at 100 Hz, 6 Hz, on
+    a smooth signal; derivatives need more lag (acceleration about 33 %, 4 %, 0.7 % of its range).
+    Memory: fixed ring buffers of ``window_frames = lag + padlen + 4`` frames. Where the whole
+    window is one segment the estimate is a precomputed linear combination of the buffers
+    (the explicit backward pass up to rounding, and cheap); near gaps the pass is run explicitly.
+
+    Gap-aware per channel: frames in gaps come out NaN; a segment that ended before the
+    delayed frame's estimate is due is closed with odd padding at its true last frame, as
+    ``zero_phase`` does (segments of at most ``padlen`` frames are then returned unfiltered);
+    a running segment shorter than the padding uses a shorter padding. Near segment starts the
+    forward pass starts at the first sample's steady state (no look-back), which differs from
+    the whole-trial start for about 1 / cutoff seconds. Derivatives: the stencils of
+    ``zero_phase_derivatives`` applied to the estimate around the delayed frame.
+    """
+
+    DERIVATIVE_MARGIN: Final[int] = 3  # frames before the delayed one needed by the one-sided stencils
+
+    def __init__(self, n_channels: int, rate_hz: float, cutoff_hz: float, lag_frames: int,
+                 order: int = THESIS_ORDER, *, padlen: int | None = None) -> None:
+        if isinstance(lag_frames, bool) or not isinstance(lag_frames, (int, np.integer)) or lag_frames < 0:
+            raise FilterConfigError(f"lag_frames: expected an integer >= 0 frames, got {lag_frames!r}")
+        self._causal = CausalButterworth(n_channels, rate_hz, cutoff_hz, order)
+        self.n_channels = self._causal.n_channels
+        self.sos = self._causal.sos
+        self.rate_hz, self.cutoff_hz, self.order = float(rate_hz), float(cutoff_hz), int(order)
+        self.lag_frames = int(lag_frames)
+        self.padlen = _check_padlen(padlen, self.sos)
+        self.window_frames = self.lag_frames + self.padlen + self.DERIVATIVE_MARGIN + 1
+        n_sec, L, C = self.sos.shape[0], self.window_frames, self.n_channels
+        self._zi_unit = signal.sosfilt_zi(self.sos)
+        self._x = np.full((L, C), np.nan)          # raw samples (NaN in gaps), ring
+        self._y = np.full((L, C), np.nan)          # forward-pass output, ring
+        self._s = np.zeros((L, n_sec, C, 2))       # forward state after each frame, ring
+        self.frames_seen = 0
+        self._weights = self._fast_weights()
+
+    @property
+    def lag_s(self) -> float:
+        """Delay of every output (s)."""
+        return self.lag_frames / self.rate_hz
+
+    @property
+    def gap_count(self) -> NDArray[np.int64]:
+        """Number of NaN runs seen so far, per channel."""
+        return self._causal.gap_count
+
+    def buffers(self) -> dict[str, FloatArray]:
+        """The fixed-size arrays this object holds (for inspection; do not modify)."""
+        return {"x": self._x, "y": self._y, "state": self._s, "causal_state": self._causal._state}
+
+    def reset(self) -> None:
+        """Forget all history."""
+        self._causal.reset()
+        self._x[...] = np.nan
+        self._y[...] = np.nan
+        self._s[...] = 0.0
+        self.frames_seen = 0
+
+    # -- internals
+    def _ring(self, first: int, last: int) -> NDArray[np.intp]:
+        return np.arange(first, last + 1) % self.window_frames
+
+    def _backward(self, a: int, e: int, pad: int, cols: NDArray[np.intp]) -> FloatArray:
+        """Zero-phase estimate of frames a..e of ``cols``, the segment ending at e (padding ``pad``)."""
+        ie = e % self.window_frames
+        return _close_segment(self.sos, self._zi_unit, self._y[self._ring(a, e)][:, cols],
+                              self._x[self._ring(e - pad, e)][:, cols], self._s[ie][:, cols, :])
+
+    def _fast_weights(self) -> FloatArray:
+        """Linear weights (3, K) giving value, velocity and acceleration at the delayed frame from
+        the features [forward outputs n-3..k, raw samples k-padlen..k, forward state at k]."""
+        m, p, n_sec = self.lag_frames + self.DERIVATIVE_MARGIN + 1, self.padlen + 1, self.sos.shape[0]
+        eye = np.eye(m + p + 2 * n_sec)  # each column a unit impulse on one feature
+        z = _close_segment(self.sos, self._zi_unit, eye[:m], eye[m:m + p],
+                           eye[m + p:].reshape(n_sec, 2, -1).transpose(0, 2, 1))
+        d1, d2 = _stencil_derivatives(z, 1.0 / self.rate_hz)
+        i = self.DERIVATIVE_MARGIN
+        return np.stack((z[i], d1[i], d2[i]))
+
+    def _estimate(self, n: int, derivatives: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Estimates for frame n (<= newest frame) from the buffers."""
+        C, L = self.n_channels, self.window_frames
+        value, d1, d2 = (np.full(C, np.nan) for _ in range(3))
+        k = self.frames_seen - 1
+        if n < 0 or n > k:
+            return value, d1, d2
+        dt = 1.0 / self.rate_hz
+        oldest = k - L + 1
+        valid = np.isfinite(self._x[self._ring(oldest, k)])  # (L, C), row i = frame oldest + i
+        margin = self.DERIVATIVE_MARGIN
+        fast = valid.all(axis=0)
+        if fast.all() and n == k - self.lag_frames:  # one segment over the whole window: linear weights
+            ik = k % L
+            features = np.concatenate((self._y[self._ring(n - margin, k)], self._x[self._ring(k - self.padlen, k)],
+                                       self._s[ik].transpose(0, 2, 1).reshape(-1, C)))
+            est = self._weights @ features
+            return est[0], est[1], est[2]
+        if fast.any():  # the whole window is one segment: backward pass from k, full padding
+            cols = np.flatnonzero(fast)
+            a = n - margin
+            z = self._backward(a, k, self.padlen, cols)
+            value[cols] = z[n - a]
+            if derivatives:
+                g1, g2 = _stencil_derivatives(z, dt)
+                d1[cols], d2[cols] = g1[n - a], g2[n - a]
+        for c in np.flatnonzero(~fast):
+            col = valid[:, c]
+            i = n - oldest
+            if not col[i]:
+                continue
+            e = i
+            while e + 1 < L and col[e + 1]:
+                e += 1
+            s = i
+            while s > 0 and col[s - 1]:
+                s -= 1
+            seg_len = e - s + 1
+            ended = e < L - 1
+            a = max(s, i - margin)
+            if ended and seg_len <= self.padlen:  # as zero_phase: too short, unfiltered
+                z = self._x[self._ring(oldest + a, oldest + e), c][:, None]
+            else:
+                z = self._backward(oldest + a, oldest + e, min(self.padlen, seg_len - 1), np.array([c]))
+            value[c] = z[i - a, 0]
+            if derivatives:
+                g1, g2 = _stencil_derivatives(z, dt)
+                d1[c], d2[c] = g1[i - a, 0], g2[i - a, 0]
+        return value, d1, d2
+
+    def _push(self, sample: ArrayLike) -> None:
+        y = self._causal.step(sample)
+        j = self.frames_seen % self.window_frames
+        self._x[j] = np.asarray(sample, dtype=float)
+        self._y[j] = y
+        self._s[j] = self._causal._state
+        self.frames_seen += 1
+
+    # -- public streaming API
+    @overload
+    def step(self, sample: ArrayLike, derivatives: Literal[False] = ...) -> FloatArray: ...
+    @overload
+    def step(self, sample: ArrayLike, derivatives: Literal[True]) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+    def step(self, sample: ArrayLike, derivatives: bool = False):
+        """Take frame k (n_channels,), return the estimate for frame k - lag.
+
+        With ``derivatives=True`` returns (value u, velocity u/s, acceleration u/s²) at k - lag.
+        """
+        self._push(sample)
+        value, d1, d2 = self._estimate(self.frames_seen - 1 - self.lag_frames, derivatives)
+        return (value, d1, d2) if derivatives else value
+
+    @overload
+    def process(self, block: ArrayLike, derivatives: Literal[False] = ...) -> FloatArray: ...
+    @overload
+    def process(self, block: ArrayLike, derivatives: Literal[True]
+                ) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+    def process(self, block: ArrayLike, derivatives: bool = False):
+        """``step`` over the rows of a block (m, n_channels); row i is the estimate lag frames back."""
+        x = _as_signal(block, "block")
+        if x.ndim != 2 or x.shape[1] != self.n_channels:
+            raise SignalShapeError(f"block: expected shape (m, {self.n_channels}), got {x.shape}")
+        outs = [self.step(row, True) for row in x] if derivatives else [self.step(row) for row in x]
+        if not derivatives:
+            return np.array(outs).reshape(len(x), self.n_channels)
+        return tuple(np.array([o[i] for o in outs]).reshape(len(x), self.n_channels) for i in range(3))
+
+    @overload
+    def tail(self, derivatives: Literal[False] = ...) -> FloatArray: ...
+    @overload
+    def tail(self, derivatives: Literal[True]) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+    def tail(self, derivatives: bool = False):
+        """Estimates of the last ``lag_frames`` frames, taking the newest sample as the end of
+        the signal (as ``zero_phase`` ends a trial); shape (lag, n_channels). Changes nothing."""
+        k = self.frames_seen - 1
+        rows = [self._estimate(n, derivatives) for n in range(k - self.lag_frames + 1, k + 1)]
+        out = tuple(np.array([r[i] for r in rows]).reshape(self.lag_frames, self.n_channels) for i in range(3))
+        return out if derivatives else out[0]
