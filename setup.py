@@ -37,6 +37,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', files_in('config')),
+        ('share/' + package_name + '/config/markers', files_in(os.path.join('config', 'markers'))),
         ('share/' + package_name + '/bags', files_in('bags')),
     ],
     install_requires=['setuptools'],

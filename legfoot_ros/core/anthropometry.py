@@ -148,6 +148,14 @@ class Body:
     """Centre of mass in the model frame of the reference pose, m."""
     points: tuple[str, ...]
     vectors: tuple[str, ...]
+    inertia_axes: Vec3 | None = None
+    """Principal axes (3 x 3, columns) of ``inertia_kgm2`` in the model frame; None: the
+    model frame's own axes (the theoretical model)."""
+
+    def inertia_tensor(self) -> NDArray[np.float64]:
+        """Inertia tensor about the centre of mass in the model frame, kg·m²."""
+        d = np.diag(self.inertia_kgm2)
+        return d if self.inertia_axes is None else self.inertia_axes @ d @ self.inertia_axes.T
 
 
 @dataclass(frozen=True)

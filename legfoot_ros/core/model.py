@@ -233,7 +233,6 @@ class LegFootModel:
             "leg_rotation": ([(l89, e("v7"), e("v12"))], [(1.0, e("v7"), e("v12"), e("P8", "P9"))], l89),
         }
         del v
-        self.driver_scale = np.zeros(N_ANGLE_DRIVERS)
         self.rows_angle_drivers = []
         for k, name in enumerate(DOF_NAMES):
             s = spec[name]
@@ -251,7 +250,6 @@ class LegFootModel:
                     b.dots.append((row, i, j, coef, 1 + k))
                 for coef, i, j, l in sin_tris:
                     b.tris.append((row, i, j, l, coef, 8 + k))
-            self.driver_scale[k] = scale
         self.rows_knee_point = b.linear_rows("driver.knee_point", "driver", [("P9", 1.0)])
         self.rows_knee_x = b.linear_rows("driver.knee_x", "driver", [("v7", 1.0)])
         self.rows_knee_y = b.linear_rows("driver.knee_y", "driver", [("v8", 1.0)])
@@ -310,6 +308,14 @@ class LegFootModel:
         self._cos_from_tris = split(self.tri_factor, self.tri_coef, 1)
         self._sin_from_dots = split(self.dot_factor, self.dot_coef, 8)
         self._sin_from_tris = split(self.tri_factor, self.tri_coef, 8)
+        # c = |(F_cos, F_sin)| at the reference pose: the constant of c·sin(theta - phi). It
+        # equals |u_p||w_p||a| for the projections of u, w normal to a, which the constraints
+        # keep constant (for orthogonal u, a it is the product of the lengths given above).
+        e = self.vector_expressions(self.q_reference)
+        dots = np.einsum("...i,...i->...", e[self.dot_i], e[self.dot_j])
+        tris = _triple(e[self.tri_i], e[self.tri_j], e[self.tri_l])
+        self.driver_scale = np.hypot(dots @ self._cos_from_dots + tris @ self._cos_from_tris,
+                                     dots @ self._sin_from_dots + tris @ self._sin_from_tris)
 
     def _build_mass(self, anth: Anthropometry) -> None:
         m_global = np.zeros((N_COORDINATES, N_COORDINATES))
@@ -326,7 +332,7 @@ class LegFootModel:
             x = np.column_stack([p[rj] - p[ri], vec[u], vec[v]])
             xinv = np.linalg.inv(x)
             d = body.com_m - p[ri]
-            inertia = np.diag(body.inertia_kgm2)
+            inertia = body.inertia_tensor()
             second = body.mass_kg * np.outer(d, d) + 0.5 * np.trace(inertia) * np.eye(3) - inertia
             a = xinv @ d
             z = xinv @ second @ xinv.T

@@ -1,0 +1,171 @@
+"""Marker protocol, marker maps, calibration and marker-driven joint angles (thesis ch. V)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import rotation
+from legfoot_ros.adapters.marker_maps import load_marker_map, shipped_marker_maps
+from legfoot_ros.core import DOF_NAMES, LegFootModel
+from legfoot_ros.core.calibration import CalibrationError, calibrate
+from legfoot_ros.core.drivers import marker_drivers, with_derivatives
+from legfoot_ros.core.filters import zero_phase
+from legfoot_ros.core.protocol import MarkerMapError, ProtocolMarkers, apply_marker_map
+from legfoot_ros.core.trial import MarkerData
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+CHIBA = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
+
+
+def _c3d_markers(path: Path) -> MarkerData:
+    """Markers of a C3D file in m (a minimal reader for these tests; the adapters have the real one)."""
+    ezc3d = pytest.importorskip("ezc3d")
+    if not path.exists():
+        pytest.skip(f"shared data not found: {path}")
+    c = ezc3d.c3d(str(path))
+    labels = list(c["parameters"]["POINT"]["LABELS"]["value"])
+    pts = c["data"]["points"][:3].transpose(2, 1, 0) / 1000.0
+    pts[np.all(pts == 0, axis=2)] = np.nan
+    rate = float(c["parameters"]["POINT"]["RATE"]["value"][0])
+    return MarkerData(labels, pts, rate, np.arange(pts.shape[0]) / rate)
+
+
+@pytest.fixture(scope="module")
+def chiba() -> MarkerData:
+    return _c3d_markers(CHIBA)
+
+
+def _filtered(pm: ProtocolMarkers) -> ProtocolMarkers:
+    pm.positions = {k: zero_phase(v, pm.rate_hz, 6.0)[0] for k, v in pm.positions.items()}
+    return pm
+
+
+def test_shipped_maps_load_and_say_what_they_construct():
+    """The three shipped maps load; chiba measures all eleven dynamic landmarks, rehazenter
+    constructs the navicular and cuboid and has no toe markers, opensim builds the malleoli and
+    knee markers from the static trial through the shank cluster."""
+    assert {"chiba_msfoot", "rehazenter_2014001", "opensim_gait2354"} <= set(shipped_marker_maps())
+    for name in ("chiba_msfoot", "rehazenter_2014001", "opensim_gait2354"):
+        m = load_marker_map(name)
+        assert set(m.sides) == {"right", "left"}
+    chiba = load_marker_map("chiba_msfoot").side("right")
+    assert all(chiba[m].kind == "label" for m in ("M1", "M2", "M3", "M4", "M5", "M6", "M7", "M8", "M9", "M12", "M13"))
+    reha = load_marker_map("rehazenter_2014001").side("left")
+    assert reha["M5"].kind == "combination" and "M1" not in reha and "M2" not in reha
+    osim = load_marker_map("opensim_gait2354").side("right")
+    assert osim["M7"].kind == "static_cluster" and osim["M7"].static_label == "R.Ankle.Med"
+
+
+@pytest.mark.parametrize("text, field", [
+    ("name: x\nsides:\n  right:\n    M14: RHEE\n", "M14"),
+    ("name: x\nsides:\n  middle:\n    M1: A\n", "middle"),
+    ("name: x\nsides:\n  right:\n    M5: {combination: {A: 0.5, B: 0.6}}\n", "sum to 1"),
+    ("name: x\nsides:\n  right:\n    M7: {static_cluster: [A, B], static_label: C}\n", "static_cluster"),
+    ("name: x\nsides: [1, 2\n", "YAML"),
+    ("just text\n", "sides"),
+])
+def test_malformed_marker_maps_are_refused_by_name(tmp_path, text, field):
+    """A malformed map file gives MarkerMapError naming the file and the offending field."""
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(MarkerMapError) as err:
+        load_marker_map(path)
+    assert "bad.yaml" in str(err.value) and field in str(err.value)
+
+
+def test_unknown_map_and_missing_label_are_named(chiba):
+    """An unknown map name lists the shipped maps; a label the trial lacks names the map, side,
+    protocol marker and label."""
+    with pytest.raises(MarkerMapError, match="shipped maps"):
+        load_marker_map("no_such_lab")
+    m = load_marker_map("rehazenter_2014001")  # R_FM1 etc. are not in a chiba trial
+    with pytest.raises(MarkerMapError, match=r"rehazenter_2014001.*right M3.*'R_FM1'"):
+        apply_marker_map(chiba, m, "right", source=str(CHIBA))
+
+
+def _rigid_markers(model: LegFootModel, pose: dict[str, np.ndarray], angles: np.ndarray, kp, kx, ky) -> dict:
+    """Markers carried rigidly by the model's bodies from the reference pose: knee markers on
+    leg_a, malleoli on leg_b, heel, navicular, cuboid and metatarsal heads on the rear-foot (a
+    rigid foot: midtarsal and mid-foot angles zero), toe markers on the toes."""
+    owner = {"M12": "leg_a", "M13": "leg_a", "M7": "leg_b", "M8": "leg_b", "M9": "rearfoot", "M5": "rearfoot",
+             "M6": "rearfoot", "M3": "rearfoot", "M4": "rearfoot", "M1": "toes", "M2": "toes"}
+    ref = model.reference_slots
+    q = model.forward_kinematics(angles, kp, kx, ky).reshape(-1, 3)
+    from legfoot_ros.core.model import BODY_STRUCTURE, SLOTS
+    out = {}
+    for m, body in owner.items():
+        ri, rj, u, v = BODY_STRUCTURE[body]
+        qs = {s: q[SLOTS.index(s)] for s in (ri, rj, u, v)}
+        x = np.column_stack([qs[rj] - qs[ri], qs[u], qs[v]])
+        xr = np.column_stack([ref[rj] - ref[ri], ref[u], ref[v]])
+        origin = pose["M7"] * 0.5 + pose["M8"] * 0.5  # the model frame's origin (P8) in the pose
+        out[m] = qs[ri] + x @ np.linalg.solve(xr, (pose[m] - origin) - ref[ri])
+    return out
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_marker_drivers_recover_imposed_joint_angles(chiba, side):
+    """Markers moved rigidly with the model's bodies for known MTP, talocrural, talocalcaneal and
+    leg-rotation angles and a known knee pose give back exactly those angles (1e-9 rad) and the
+    knee pose: the marker-to-driver path inverts the model's forward kinematics."""
+    pm = _filtered(apply_marker_map(chiba, load_marker_map("chiba_msfoot"), side))
+    cal = calibrate(pm, mass_kg=57.0, height_m=1.555, static=False)
+    model = LegFootModel(cal.anthropometry)
+    k = int(cal.reference.split()[1])
+    pose = {m: p[k] for m, p in pm.positions.items()}
+    rng = np.random.default_rng(11)
+    n = 6
+    angles = np.zeros((n, 7))
+    for name in ("mtp_flexion", "talocrural_flexion", "talocalcaneal_inversion", "leg_rotation"):
+        angles[:, DOF_NAMES.index(name)] = rng.uniform(-0.4, 0.4, n)
+    frames = {m: np.empty((n, 3)) for m in ("M1", "M2", "M3", "M4", "M5", "M6", "M7", "M8", "M9", "M12", "M13")}
+    kps, kxs, kys = [], [], []
+    for i in range(n):
+        r = rotation(rng.normal(size=3), rng.uniform(-0.5, 0.5))
+        kx, ky = r @ model.reference_slots["v7"], r @ model.reference_slots["v8"]
+        kp = rng.normal(scale=0.2, size=3)
+        for m, p in _rigid_markers(model, pose, angles[i], kp, kx, ky).items():
+            frames[m][i] = p
+        kps.append(kp), kxs.append(kx), kys.append(ky)
+    synth = ProtocolMarkers(side, np.arange(n) / 100.0, 100.0, frames, {m: "measured" for m in frames})
+    drv = marker_drivers(model, cal, synth)
+    assert np.allclose(drv.angles, angles, atol=1e-9)
+    assert np.allclose(drv.knee_x, np.array(kxs), atol=1e-9)
+    assert np.allclose(drv.knee_y, np.array(kys), atol=1e-9)
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_model_driven_by_markers_follows_the_measured_foot(chiba, side):
+    """On a real walking trial the model, driven by the angles and knee pose measured from the
+    markers, puts its heel (P6) and MTP centre (P3) within a few millimetres of the measured
+    ones (median < 5 mm, max < 20 mm), and the angles stay in physiological ranges."""
+    pm = _filtered(apply_marker_map(chiba, load_marker_map("chiba_msfoot"), side))
+    cal = calibrate(pm, mass_kg=57.0, height_m=1.555, static=False)
+    model = LegFootModel(cal.anthropometry)
+    drv = with_derivatives(marker_drivers(model, cal, pm), pm.rate_hz)
+    ok = np.all(np.isfinite(drv.angles), axis=1)
+    errs = []
+    for k in np.flatnonzero(ok)[::10]:
+        q = model.forward_kinematics(drv.angles[k], drv.knee_point[k], drv.knee_x[k], drv.knee_y[k]).reshape(-1, 3)
+        mtp = 0.5 * (pm.positions["M3"][k] + pm.positions["M4"][k])
+        errs += [np.linalg.norm(q[5] - pm.positions["M9"][k]), np.linalg.norm(q[2] - mtp)]
+    errs = np.array(errs)
+    assert np.median(errs) < 0.005 and errs.max() < 0.02
+    deg = np.degrees(drv.angles[ok])
+    limits = {"mtp_flexion": (-40, 80), "midtarsal_flexion": (-25, 25), "midtarsal_abduction": (-20, 20),
+              "midfoot_rotation": (-15, 15), "talocrural_flexion": (-40, 30), "talocalcaneal_inversion": (-20, 25),
+              "leg_rotation": (-20, 20)}
+    for k, name in enumerate(DOF_NAMES):
+        lo, hi = limits[name]
+        assert lo < deg[:, k].min() and deg[:, k].max() < hi, (name, deg[:, k].min(), deg[:, k].max())
+
+
+def test_calibration_names_missing_markers(chiba):
+    """Calibrating without the markers that define the segment frames names them."""
+    pm = apply_marker_map(chiba, load_marker_map("chiba_msfoot"), "right")
+    del pm.positions["M7"], pm.positions["M5"]
+    with pytest.raises(CalibrationError, match=r"\['M5', 'M7'\]"):
+        calibrate(pm, mass_kg=57.0, height_m=1.555, static=False)
