@@ -1,0 +1,611 @@
+"""The one writer (and reader) of legfoot rosbag2 recordings.
+
+A recording is a rosbag2 directory holding one MCAP file and a ``metadata.yaml`` of rosbag2
+metadata version 9 (the version ROS 2 Jazzy's ``ros2 bag`` writes, rosbag2 0.26), written with
+`rosbags <https://gitlab.com/ternaris/rosbags>`_, so no ROS installation is needed. Messages
+are CDR-serialized **standard** ROS 2 Jazzy types only (``rosbags.typesys`` store
+``Stores.ROS2_JAZZY``); the MCAP schemas carry their ``ros2msg`` definitions, so ``ros2 bag
+play``, ``ros2 bag info`` and Foxglove read a recording as it is. Every time is an integer count
+of nanoseconds (``stamp_ns``): it is both the header stamp and the bag's log time.
+
+Topics (the constants of this module; QoS offered is reliable, keep-last 10, volatile unless
+marked *latched*: reliable, keep-last 1, transient local):
+
+=========================================  =====================================
+topic                                      type
+=========================================  =====================================
+``/legfoot/markers`` (MARKERS_TOPIC)       sensor_msgs/msg/PointCloud2
+``/legfoot/markers/filtered``              sensor_msgs/msg/PointCloud2
+``/legfoot/markers/labels`` *latched*      std_msgs/msg/String (JSON)
+``/legfoot/forceplate<n>/wrench``          geometry_msgs/msg/WrenchStamped
+``/legfoot/forceplate<n>/wrench/filtered`` geometry_msgs/msg/WrenchStamped
+``/legfoot/forceplate<n>/cop``             geometry_msgs/msg/PointStamped
+``/legfoot/joint_states``                  sensor_msgs/msg/JointState
+``/legfoot/reaction/<joint>``              geometry_msgs/msg/WrenchStamped
+``/legfoot/segments``                      geometry_msgs/msg/PoseArray
+``/diagnostics``                           diagnostic_msgs/msg/DiagnosticArray
+``/legfoot/summary`` *latched*             std_msgs/msg/String (JSON)
+=========================================  =====================================
+
+* Force plates are numbered n = 1, 2, ... (:func:`forceplate_topic`), e.g.
+  ``/legfoot/forceplate1/wrench``. The number is part of the ``forceplate<n>`` token because
+  ROS 2 rejects a topic whose name token starts with a digit (``/legfoot/forceplate/1/wrench``
+  cannot be published, nor played back by ``ros2 bag play``). The plate wrench is the
+  ground's force on the foot and the free moment, expressed at the centre of pressure, whose
+  position the ``cop`` topic carries.
+* ``<joint>`` is one of :data:`REACTION_JOINTS`: mtp, midtarsal, talocalcaneal, talocrural and
+  knee (:func:`reaction_topic`); the wrench is the joint reaction force and moment.
+* Joint states carry the seven DOF of ``legfoot_ros.core.DOF_NAMES``: position in rad, velocity
+  in rad/s, effort (the joint moment) in N·m.
+* ``/legfoot/segments`` holds the poses of the six bodies in :data:`SEGMENT_BODIES` order.
+* ``/legfoot/markers/labels`` holds ``{"labels": [...], "frame_id": "lab"}``, the protocol's
+  marker labels in the order of the points of every marker cloud. It is written once, and again
+  whenever the labels change, on a transient-local, reliable, keep-last-1 connection, so that a
+  player latches it: a node started after playback began still receives the labels. In
+  ``metadata.yaml`` (and in the MCAP channel's ``offered_qos_profiles`` metadata) the profile
+  is written as rosbag2 Jazzy writes it, with policy names::
+
+      - history: keep_last
+        depth: 1
+        reliability: reliable
+        durability: transient_local
+        deadline: {sec: 9223372036, nsec: 854775807}
+        ...
+
+Use::
+
+    with RecordingWriter("out/walk1") as rec:
+        rec.write_marker_labels(labels, stamp_ns=t0)
+        for t, xyz in frames:
+            rec.write_markers(xyz, stamp_ns=t)
+        rec.write_string(SUMMARY_TOPIC, stamp_ns=t_end, text=json.dumps(summary))
+    messages = read_recording("out/walk1")      # {topic: [(stamp_ns, msg), ...]}
+"""
+
+from __future__ import annotations
+
+import json
+import operator
+import re
+import shutil
+from collections.abc import Iterable, Mapping, Sequence
+from functools import cache
+from os import PathLike
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Final, Literal
+
+import numpy as np
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from ruamel.yaml import YAML
+
+from legfoot_ros.core.errors import LegfootError
+
+__all__ = [
+    "MARKERS_TOPIC", "MARKERS_FILTERED_TOPIC", "MARKER_LABELS_TOPIC", "JOINT_STATES_TOPIC",
+    "SEGMENTS_TOPIC", "DIAGNOSTICS_TOPIC", "SUMMARY_TOPIC", "REACTION_JOINTS", "FORCEPLATE_KINDS",
+    "SEGMENT_BODIES", "LAB_FRAME", "BAG_VERSION", "CLOUD_POINT_DTYPE", "RecordingError",
+    "RecordingExistsError", "RecordingWriter", "forceplate_topic", "reaction_topic",
+    "rotation_to_quaternion", "read_recording", "recording_summary", "typestore",
+]
+
+MARKERS_TOPIC: Final = "/legfoot/markers"
+MARKERS_FILTERED_TOPIC: Final = "/legfoot/markers/filtered"
+MARKER_LABELS_TOPIC: Final = "/legfoot/markers/labels"
+JOINT_STATES_TOPIC: Final = "/legfoot/joint_states"
+SEGMENTS_TOPIC: Final = "/legfoot/segments"
+DIAGNOSTICS_TOPIC: Final = "/diagnostics"
+SUMMARY_TOPIC: Final = "/legfoot/summary"
+LAB_FRAME: Final = "lab"
+
+#: Joints with a ``/legfoot/reaction/<joint>`` topic (the core's REACTION_JOINTS plus the knee).
+REACTION_JOINTS: Final[tuple[str, ...]] = ("mtp", "midtarsal", "talocalcaneal", "talocrural", "knee")
+#: ``kind`` of :func:`forceplate_topic` -> topic suffix.
+FORCEPLATE_KINDS: Final[Mapping[str, str]] = {
+    "wrench": "wrench", "wrench_filtered": "wrench/filtered", "cop": "cop"}
+#: Order of the poses of ``/legfoot/segments``.
+SEGMENT_BODIES: Final[tuple[str, ...]] = ("toes", "midfoot_a", "midfoot_b", "rearfoot", "leg_a", "leg_b")
+
+#: rosbag2 metadata version written: 9 is what ROS 2 Jazzy (rosbag2 0.26) writes and reads.
+BAG_VERSION: Final = 9
+#: Topics whose connection is offered transient local (latched) by default.
+LATCHED_TOPICS: Final[frozenset[str]] = frozenset({MARKER_LABELS_TOPIC, SUMMARY_TOPIC})
+
+#: One point of a marker cloud (little endian, 16 bytes): the layout of PointCloud2.data.
+CLOUD_POINT_DTYPE: Final = np.dtype(
+    {"names": ["x", "y", "z", "label_index"], "formats": ["<f4", "<f4", "<f4", "<u4"],
+     "offsets": [0, 4, 8, 12], "itemsize": 16})
+
+_INFINITE = QosTime(9223372036, 854775807)     # RMW_DURATION_INFINITE, as recorded by Jazzy
+
+
+def _qos(durability: QosDurability, depth: int) -> Qos:
+    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, durability, _INFINITE, _INFINITE,
+               QosLiveliness.AUTOMATIC, _INFINITE, False)
+
+
+_QOS_LATCHED: Final = _qos(QosDurability.TRANSIENT_LOCAL, 1)
+_QOS_STREAM: Final = _qos(QosDurability.VOLATILE, 10)
+
+_TOPIC_RE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
+_STRING = "std_msgs/msg/String"
+_CLOUD = "sensor_msgs/msg/PointCloud2"
+_WRENCH = "geometry_msgs/msg/WrenchStamped"
+_POINT = "geometry_msgs/msg/PointStamped"
+_JOINTS = "sensor_msgs/msg/JointState"
+_POSES = "geometry_msgs/msg/PoseArray"
+_DIAG = "diagnostic_msgs/msg/DiagnosticArray"
+
+
+class RecordingError(LegfootError, ValueError):
+    """A recording cannot be written as asked (bad argument, closed writer, wrong type)."""
+
+
+class RecordingExistsError(RecordingError, FileExistsError):
+    """The recording's path exists already and ``overwrite`` was not given."""
+
+
+@cache
+def typestore():
+    """The ROS 2 Jazzy type store of ``rosbags`` used to (de)serialize every message."""
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+# ------------------------------------------------------------------------------------------ topics
+
+def forceplate_topic(n: int, kind: str = "wrench") -> str:
+    """Topic of force plate ``n`` (1, 2, ...): ``kind`` 'wrench', 'wrench_filtered' or 'cop'.
+
+    >>> forceplate_topic(2, "wrench_filtered")
+    '/legfoot/forceplate2/wrench/filtered'
+
+    The plate number is part of the ``forceplate<n>`` token: ROS 2 rejects a name token that
+    starts with a digit (``/legfoot/forceplate/2/...`` cannot be published or played back).
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise RecordingError(f"force plate number: expected an integer >= 1, got {n!r}")
+    if kind not in FORCEPLATE_KINDS:
+        raise RecordingError(f"force plate topic kind: expected one of {sorted(FORCEPLATE_KINDS)}, got {kind!r}")
+    return f"/legfoot/forceplate{int(n)}/{FORCEPLATE_KINDS[kind]}"
+
+
+def reaction_topic(joint: str) -> str:
+    """Topic of a joint reaction wrench, ``joint`` in :data:`REACTION_JOINTS`.
+
+    >>> reaction_topic("knee")
+    '/legfoot/reaction/knee'
+    """
+    if joint not in REACTION_JOINTS:
+        raise RecordingError(f"reaction joint: expected one of {list(REACTION_JOINTS)}, got {joint!r}")
+    return f"/legfoot/reaction/{joint}"
+
+
+# -------------------------------------------------------------------------------------- quaternions
+
+def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) of rotation matrices ``(..., 3, 3)``, shape ``(..., 4)``.
+
+    Shepperd's method: the largest of 4w², 4x², 4y², 4z² (from the trace and the diagonal) is
+    taken from a square root and the other three components from off-diagonal sums/differences
+    divided by it, so no division by a small number occurs, near 180° included. The result is
+    normalised and has w >= 0 (q and -q are the same rotation).
+    """
+    r = np.asarray(rotation, dtype=float)
+    if r.ndim < 2 or r.shape[-2:] != (3, 3):
+        raise RecordingError(f"rotation: expected shape (..., 3, 3), got {r.shape}")
+    r00, r01, r02 = r[..., 0, 0], r[..., 0, 1], r[..., 0, 2]
+    r10, r11, r12 = r[..., 1, 0], r[..., 1, 1], r[..., 1, 2]
+    r20, r21, r22 = r[..., 2, 0], r[..., 2, 1], r[..., 2, 2]
+    # 4·(w², x², y², z²) - 1 up to a common term: pick the largest of these.
+    cand = np.stack([r00 + r11 + r22, r00 - r11 - r22, -r00 + r11 - r22, -r00 - r11 + r22], axis=-1)
+    k = np.argmax(cand, axis=-1)
+    s = 2.0 * np.sqrt(np.maximum(1.0 + np.take_along_axis(cand, k[..., None], axis=-1)[..., 0], 0.0))
+    safe = np.where(s > 0.0, s, 1.0)                       # s >= 1 for a rotation; guards garbage input
+    q = np.zeros(r.shape[:-2] + (4,))
+    cases = [  # (x, y, z, w) for k = 0 (w largest), 1 (x), 2 (y), 3 (z); s = 4·(largest component)
+        (r21 - r12, r02 - r20, r10 - r01, s * s / 4.0),
+        (s * s / 4.0, r01 + r10, r02 + r20, r21 - r12),
+        (r01 + r10, s * s / 4.0, r12 + r21, r02 - r20),
+        (r02 + r20, r12 + r21, s * s / 4.0, r10 - r01),
+    ]
+    for i, comps in enumerate(cases):
+        sel = k == i
+        for j, c in enumerate(comps):
+            q[..., j] = np.where(sel, c / safe, q[..., j])
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., 3:4] < 0.0, -q, q)
+
+
+# ------------------------------------------------------------------------------------------ helpers
+
+def _stamp(stamp_ns: object) -> int:
+    if isinstance(stamp_ns, bool):
+        raise RecordingError(f"stamp_ns: expected integer nanoseconds, got {stamp_ns!r}")
+    try:
+        value = operator.index(stamp_ns)
+    except TypeError:
+        raise RecordingError(f"stamp_ns: expected integer nanoseconds, got {stamp_ns!r}") from None
+    if not 0 <= value < 2**31 * 10**9:
+        raise RecordingError(f"stamp_ns: expected 0 <= stamp_ns < 2**31 s (int32 seconds), got {value}")
+    return value
+
+
+def _vector(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise RecordingError(f"{name}: expected numbers of shape {shape}, got {value!r}") from None
+    if arr.shape != shape:
+        raise RecordingError(f"{name}: expected shape {shape}, got {arr.shape}")
+    return arr
+
+
+def _text(name: str, value: object) -> str:
+    if not isinstance(value, str):
+        raise RecordingError(f"{name}: expected a string, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _check_topic(topic: object) -> str:
+    if not isinstance(topic, str) or not _TOPIC_RE.match(topic):
+        raise RecordingError("topic: expected an absolute ROS 2 topic name (tokens of letters, digits and _, "
+                             f"none starting with a digit), got {topic!r}")
+    return topic
+
+
+def _remove_existing(path: Path) -> None:
+    """Delete an existing recording (a rosbag2 directory, or a lone file) for ``overwrite``."""
+    if not path.is_dir() or path.is_symlink():
+        path.unlink()
+        return
+    allowed = (".mcap", ".db3", ".zstd", ".yaml", ".tmp")
+    entries = list(path.iterdir())
+    foreign = [e.name for e in entries if not e.is_file() or not e.name.endswith(allowed)]
+    if foreign:
+        raise RecordingExistsError(
+            f"{path}: exists and is not a rosbag2 recording (holds {foreign[:3]}); not deleting it")
+    shutil.rmtree(path)
+
+
+# ------------------------------------------------------------------------------------------- writer
+
+class RecordingWriter:
+    """Writes one rosbag2 recording (MCAP storage, metadata version 9) with typed methods.
+
+    ``RecordingWriter(path, overwrite=False)`` creates the rosbag2 directory ``path`` at once
+    (:class:`RecordingExistsError`, naming the path, if it exists; ``overwrite=True`` deletes an
+    existing recording first). Use it as a context manager, or call :meth:`close`: on leaving
+    the ``with`` block the bag is closed into a valid recording (MCAP summary and
+    ``metadata.yaml``) **even when an exception is propagating**, so the messages written
+    before the error stay readable. Connections are added on a topic's first message; a topic
+    keeps the type of its first message.
+
+    ``counts`` is ``{topic: messages written}`` and ``topics`` is ``{topic: message type}``,
+    both in order of first use.
+    """
+
+    def __init__(self, path: str | PathLike, *, overwrite: bool = False) -> None:
+        self._path = Path(path)
+        if self._path.exists() or self._path.is_symlink():
+            if not overwrite:
+                raise RecordingExistsError(
+                    f"{self._path}: recording exists already; pass overwrite=True to replace it")
+            _remove_existing(self._path)
+        self._store = typestore()
+        self._writer: Writer | None = Writer(self._path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._connections: dict[str, Any] = {}
+        self._counts: dict[str, int] = {}
+        self._labels: tuple[str, ...] | None = None
+
+    # -- state
+    @property
+    def path(self) -> Path:
+        """The rosbag2 directory."""
+        return self._path
+
+    @property
+    def closed(self) -> bool:
+        return self._writer is None
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic (a copy)."""
+        return dict(self._counts)
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """Message type per topic (a copy)."""
+        return {t: c.msgtype for t, c in self._connections.items()}
+
+    @property
+    def labels(self) -> tuple[str, ...] | None:
+        """The marker labels last written (None before :meth:`write_marker_labels`)."""
+        return self._labels
+
+    # -- lifetime
+    def close(self) -> None:
+        """Finish the bag (MCAP summary, ``metadata.yaml``). Idempotent."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            writer.close()
+
+    def __enter__(self) -> RecordingWriter:
+        if self._writer is None:
+            raise RecordingError(f"{self._path}: recording is closed")
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> Literal[False]:
+        if exc_type is None:
+            self.close()
+            return False
+        try:            # keep what was written before the error: close normally, never abort
+            self.close()
+        except Exception as close_error:     # noqa: BLE001 - the original exception matters more
+            exc.add_note(f"closing recording {self._path} failed too: {close_error!r}")
+        return False
+
+    # -- low level
+    def _write(self, topic: str, msgtype: str, msg: object, stamp_ns: int,
+               qos: Qos | None = None) -> None:
+        if self._writer is None:
+            raise RecordingError(f"{self._path}: recording is closed")
+        conn = self._connections.get(topic)
+        if conn is None:
+            if qos is None:
+                qos = _QOS_LATCHED if topic in LATCHED_TOPICS else _QOS_STREAM
+            conn = self._writer.add_connection(topic, msgtype, typestore=self._store,
+                                               offered_qos_profiles=[qos])
+            self._connections[topic] = conn
+            self._counts[topic] = 0
+        elif conn.msgtype != msgtype:
+            raise RecordingError(f"topic {topic}: carries {conn.msgtype}, cannot write a {msgtype}")
+        elif qos is not None and conn.ext.offered_qos_profiles != [qos]:
+            raise RecordingError(f"topic {topic}: its QoS was fixed by its first message")
+        self._writer.write(conn, stamp_ns, self._store.serialize_cdr(msg, msgtype))
+        self._counts[topic] += 1
+
+    def _header(self, stamp_ns: int, frame_id: object) -> object:
+        t = self._store.types
+        return t["std_msgs/msg/Header"](
+            stamp=t["builtin_interfaces/msg/Time"](sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
+            frame_id=_text("frame_id", frame_id))
+
+    def _vec3(self, name: str, value: object) -> object:
+        x, y, z = _vector(name, value, (3,)).tolist()
+        return self._store.types["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)
+
+    # -- typed writers
+    def write_marker_labels(self, labels: Sequence[str], *, stamp_ns: int, frame_id: str = LAB_FRAME) -> bool:
+        """Write the marker labels (``std_msgs/msg/String`` JSON on ``/legfoot/markers/labels``).
+
+        The text is ``{"labels": [...], "frame_id": "lab"}``, on a transient-local, reliable,
+        keep-last-1 connection (latched on playback). Labels identical to the last ones written
+        are not written again. Returns whether a message was written. The labels set the order
+        and the number of points of the following marker clouds.
+        """
+        stamp = _stamp(stamp_ns)
+        if isinstance(labels, str) or not isinstance(labels, Iterable):
+            raise RecordingError(f"labels: expected a list of strings, got {labels!r}")
+        labels = tuple(labels)
+        bad = [x for x in labels if not isinstance(x, str) or not x]
+        if not labels or bad:
+            raise RecordingError(f"labels: expected a non-empty list of non-empty strings, got {list(labels)!r}")
+        if len(set(labels)) != len(labels):
+            dup = sorted({x for x in labels if labels.count(x) > 1})
+            raise RecordingError(f"labels: expected unique labels, got duplicates {dup}")
+        _text("frame_id", frame_id)
+        if labels == self._labels:
+            return False
+        text = json.dumps({"labels": list(labels), "frame_id": frame_id})
+        self._write(MARKER_LABELS_TOPIC, _STRING, self._store.types[_STRING](data=text), stamp, _QOS_LATCHED)
+        self._labels = labels
+        return True
+
+    def write_markers(self, positions_m: np.ndarray, *, stamp_ns: int, topic: str = MARKERS_TOPIC,
+                      frame_id: str = LAB_FRAME) -> None:
+        """Write marker positions as ``sensor_msgs/msg/PointCloud2``.
+
+        ``positions_m`` is ``(M, 3)`` in m, one row per protocol marker in the order of the
+        labels last written with :meth:`write_marker_labels` (required first; M must equal
+        their number), NaN rows for occluded markers. The cloud is unordered: height 1,
+        width M, is_dense False (NaN points are kept, not dropped), little endian, point_step
+        16, row_step 16·M, fields (PointField name / offset / datatype / count):
+
+        =============  ======  =============  =====
+        x              0       FLOAT32 (7)    1
+        y              4       FLOAT32 (7)    1
+        z              8       FLOAT32 (7)    1
+        label_index    12      UINT32 (6)     1
+        =============  ======  =============  =====
+
+        ``label_index`` of point i is i, its index in the label list, so a consumer can drop
+        NaN points and still name the rest. See :data:`CLOUD_POINT_DTYPE`.
+        """
+        stamp = _stamp(stamp_ns)
+        topic = _check_topic(topic)
+        if self._labels is None:
+            raise RecordingError("write_markers: write the marker labels first (write_marker_labels)")
+        m = len(self._labels)
+        pos = np.asarray(positions_m, dtype=float)
+        if pos.shape != (m, 3):
+            raise RecordingError(f"positions_m: expected shape ({m}, 3), one row per marker label "
+                                 f"{list(self._labels)}, got {pos.shape}")
+        points = np.zeros(m, dtype=CLOUD_POINT_DTYPE)
+        points["x"], points["y"], points["z"] = pos[:, 0], pos[:, 1], pos[:, 2]
+        points["label_index"] = np.arange(m, dtype=np.uint32)
+        t = self._store.types
+        field = t["sensor_msgs/msg/PointField"]
+        fields = [field(name="x", offset=0, datatype=field.FLOAT32, count=1),
+                  field(name="y", offset=4, datatype=field.FLOAT32, count=1),
+                  field(name="z", offset=8, datatype=field.FLOAT32, count=1),
+                  field(name="label_index", offset=12, datatype=field.UINT32, count=1)]
+        msg = t[_CLOUD](header=self._header(stamp, frame_id), height=1, width=m, fields=fields,
+                        is_bigendian=False, point_step=CLOUD_POINT_DTYPE.itemsize,
+                        row_step=CLOUD_POINT_DTYPE.itemsize * m,
+                        data=np.frombuffer(points.tobytes(), dtype=np.uint8), is_dense=False)
+        self._write(topic, _CLOUD, msg, stamp)
+
+    def write_wrench(self, topic: str, *, stamp_ns: int, frame_id: str, force_n: np.ndarray,
+                     torque_nm: np.ndarray) -> None:
+        """Write a ``geometry_msgs/msg/WrenchStamped`` (force in N, torque in N·m)."""
+        stamp = _stamp(stamp_ns)
+        topic = _check_topic(topic)
+        t = self._store.types
+        msg = t[_WRENCH](header=self._header(stamp, frame_id), wrench=t["geometry_msgs/msg/Wrench"](
+            force=self._vec3("force_n", force_n), torque=self._vec3("torque_nm", torque_nm)))
+        self._write(topic, _WRENCH, msg, stamp)
+
+    def write_point(self, topic: str, *, stamp_ns: int, frame_id: str, point_m: np.ndarray) -> None:
+        """Write a ``geometry_msgs/msg/PointStamped`` (m)."""
+        stamp = _stamp(stamp_ns)
+        topic = _check_topic(topic)
+        x, y, z = _vector("point_m", point_m, (3,)).tolist()
+        t = self._store.types
+        msg = t[_POINT](header=self._header(stamp, frame_id), point=t["geometry_msgs/msg/Point"](x=x, y=y, z=z))
+        self._write(topic, _POINT, msg, stamp)
+
+    def write_joint_state(self, *, stamp_ns: int, names: Sequence[str], position: np.ndarray,
+                          velocity: np.ndarray | None = None, effort: np.ndarray | None = None,
+                          topic: str = JOINT_STATES_TOPIC, frame_id: str = "") -> None:
+        """Write a ``sensor_msgs/msg/JointState``: position rad, velocity rad/s, effort N·m.
+
+        ``velocity`` and ``effort`` may be None (written empty, as JointState allows);
+        otherwise every array has one value per name.
+        """
+        stamp = _stamp(stamp_ns)
+        topic = _check_topic(topic)
+        if isinstance(names, str):
+            raise RecordingError(f"names: expected a list of strings, got {names!r}")
+        names = [_text("names[]", n) for n in names]
+        n = len(names)
+        arrays = {}
+        for key, value in (("position", position), ("velocity", velocity), ("effort", effort)):
+            arrays[key] = np.zeros(0) if value is None and key != "position" else _vector(key, value, (n,))
+        msg = self._store.types[_JOINTS](header=self._header(stamp, frame_id), name=names, **arrays)
+        self._write(topic, _JOINTS, msg, stamp)
+
+    def write_poses(self, *, stamp_ns: int, frame_id: str, positions_m: np.ndarray,
+                    quaternions_xyzw: np.ndarray, topic: str = SEGMENTS_TOPIC) -> None:
+        """Write a ``geometry_msgs/msg/PoseArray``: positions ``(B, 3)`` m, quaternions ``(B, 4)``
+        x, y, z, w (see :func:`rotation_to_quaternion`), B poses in :data:`SEGMENT_BODIES`
+        order on ``/legfoot/segments``."""
+        stamp = _stamp(stamp_ns)
+        topic = _check_topic(topic)
+        pos = np.asarray(positions_m, dtype=float)
+        if pos.ndim != 2 or pos.shape[1] != 3:
+            raise RecordingError(f"positions_m: expected shape (B, 3), got {pos.shape}")
+        quat = _vector("quaternions_xyzw", quaternions_xyzw, (pos.shape[0], 4))
+        t = self._store.types
+        pose, point = t["geometry_msgs/msg/Pose"], t["geometry_msgs/msg/Point"]
+        orient = t["geometry_msgs/msg/Quaternion"]
+        poses = [pose(position=point(x=p[0], y=p[1], z=p[2]), orientation=orient(x=q[0], y=q[1], z=q[2], w=q[3]))
+                 for p, q in zip(pos.tolist(), quat.tolist())]
+        self._write(topic, _POSES, t[_POSES](header=self._header(stamp, frame_id), poses=poses), stamp)
+
+    def write_diagnostics(self, *, stamp_ns: int, statuses: Sequence[Mapping[str, Any]],
+                          topic: str = DIAGNOSTICS_TOPIC) -> None:
+        """Write a ``diagnostic_msgs/msg/DiagnosticArray``.
+
+        Each status is a dict: ``name`` (str), ``level`` (0 OK, 1 WARN, 2 ERROR, 3 STALE),
+        ``message`` (str), and optionally ``hardware_id`` (str, default '') and ``values``
+        (``dict[str, str]``, written as KeyValue pairs in dict order).
+        """
+        stamp = _stamp(stamp_ns)
+        topic = _check_topic(topic)
+        t = self._store.types
+        status_t, kv = t["diagnostic_msgs/msg/DiagnosticStatus"], t["diagnostic_msgs/msg/KeyValue"]
+        out = []
+        for i, st in enumerate(statuses):
+            if not isinstance(st, Mapping):
+                raise RecordingError(f"statuses[{i}]: expected a dict, got {st!r}")
+            unknown = set(st) - {"name", "level", "message", "hardware_id", "values"}
+            if unknown or "name" not in st or "level" not in st:
+                raise RecordingError(f"statuses[{i}]: expected keys name, level, message, hardware_id, values; "
+                                     f"got {sorted(st)}")
+            level = st["level"]
+            if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not 0 <= level <= 3:
+                raise RecordingError(f"statuses[{i}].level: expected 0 (OK), 1 (WARN), 2 (ERROR) or 3 (STALE), "
+                                     f"got {level!r}")
+            values = st.get("values") or {}
+            if not isinstance(values, Mapping):
+                raise RecordingError(f"statuses[{i}].values: expected a dict[str, str], got {values!r}")
+            pairs = [kv(key=_text(f"statuses[{i}].values key", k), value=_text(f"statuses[{i}].values[{k!r}]", v))
+                     for k, v in values.items()]
+            out.append(status_t(level=int(level), name=_text(f"statuses[{i}].name", st["name"]),
+                                message=_text(f"statuses[{i}].message", st.get("message", "")),
+                                hardware_id=_text(f"statuses[{i}].hardware_id", st.get("hardware_id", "")),
+                                values=pairs))
+        self._write(topic, _DIAG, t[_DIAG](header=self._header(stamp, ""), status=out), stamp)
+
+    def write_string(self, topic: str, *, stamp_ns: int, text: str, latched: bool | None = None) -> None:
+        """Write a ``std_msgs/msg/String`` (metadata, e.g. the JSON ``/legfoot/summary``).
+
+        ``latched`` offers the topic transient local (default: True for the topics of
+        :data:`LATCHED_TOPICS`); it is fixed by the topic's first message.
+        """
+        stamp = _stamp(stamp_ns)
+        topic = _check_topic(topic)
+        if topic == MARKER_LABELS_TOPIC:
+            raise RecordingError(f"{topic}: write the labels with write_marker_labels")
+        qos = None if latched is None else (_QOS_LATCHED if latched else _QOS_STREAM)
+        self._write(topic, _STRING, self._store.types[_STRING](data=_text("text", text)), stamp, qos)
+
+
+# ------------------------------------------------------------------------------------------- reader
+
+def read_recording(path: str | PathLike, *,
+                   topics: Iterable[str] | None = None) -> dict[str, list[tuple[int, object]]]:
+    """Every message of a recording, deserialized: ``{topic: [(log time ns, message), ...]}``.
+
+    Messages are rosbags dataclasses of the Jazzy type store (``msg.header.stamp.sec``,
+    ``msg.data`` as a numpy array, ...), in log-time order per topic. ``topics`` restricts
+    the topics read; every topic of the recording is a key, even without messages.
+    """
+    store = typestore()
+    wanted = None if topics is None else set(topics)
+    out: dict[str, list[tuple[int, object]]] = {}
+    with Reader(Path(path)) as reader:
+        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+        for c in conns:
+            out.setdefault(c.topic, [])
+            if c.msgtype not in store.types:
+                raise RecordingError(
+                    f"{path}: topic {c.topic} has type {c.msgtype}, not a ROS 2 Jazzy standard type")
+        if conns:
+            for conn, stamp, raw in reader.messages(connections=conns):
+                out[conn.topic].append((stamp, store.deserialize_cdr(raw, conn.msgtype)))
+    return out
+
+
+def recording_summary(path: str | PathLike) -> dict[str, Any]:
+    """What a recording holds, as JSON-able data::
+
+        {"path", "storage" ('mcap'), "version" (rosbag2 metadata version), "message_count",
+         "start_ns", "end_ns" (first and last log time), "duration_ns", "duration_s",
+         "topics": {topic: {"type", "count", "durability" ('transient_local', 'volatile', ...)}}}
+    """
+    path = Path(path)
+    topics: dict[str, dict[str, Any]] = {}
+    with Reader(path) as reader:
+        for c in reader.connections:
+            entry = topics.setdefault(c.topic, {"type": c.msgtype, "count": 0, "durability": None})
+            entry["count"] += c.msgcount
+            qos = getattr(c.ext, "offered_qos_profiles", None)
+            if qos:
+                entry["durability"] = qos[0].durability.name.lower()
+        count = reader.message_count
+        start = reader.start_time if count else 0
+        end = reader.end_time - 1 if count else 0          # rosbags' end_time is exclusive
+        meta = path / "metadata.yaml"
+        version = None
+        storage = None
+        if meta.is_file():
+            info = YAML(typ="safe").load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+            version, storage = info.get("version"), info.get("storage_identifier")
+    return {"path": str(path), "storage": storage, "version": version, "message_count": count,
+            "start_ns": start, "end_ns": end, "duration_ns": end - start, "duration_s": (end - start) / 1e9,
+            "topics": topics}

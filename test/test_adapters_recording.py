@@ -1,0 +1,522 @@
+"""legfoot_ros.adapters.recording: rosbag2 (MCAP) recordings of standard ROS 2 Jazzy messages.
+
+A 50-frame recording holding every message type is written once (module fixture) and read back
+three ways: rosbags' Reader with the Jazzy type store, the plain ``mcap`` library, and the
+module's own ``read_recording``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+from ruamel.yaml import YAML
+
+from legfoot_ros.adapters import recording as rec
+from legfoot_ros.adapters.recording import (
+    CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC,
+    MARKERS_TOPIC, REACTION_JOINTS, SEGMENT_BODIES, SEGMENTS_TOPIC, SUMMARY_TOPIC, RecordingError,
+    RecordingExistsError, RecordingWriter, forceplate_topic, reaction_topic, read_recording,
+    recording_summary, rotation_to_quaternion,
+)
+
+STORE = get_typestore(Stores.ROS2_JAZZY)
+FRAMES = 50
+T0 = 1_700_000_000_123_456_789          # ns
+DT = 10_000_000                         # 100 Hz
+LABELS = ["RKNE", "RLMAL", "RHEE", "RMT1", "RMT5", "RTOE"]
+DOF = ["mtp_flexion", "midtarsal_flexion", "midtarsal_abduction", "midfoot_rotation",
+       "talocrural_flexion", "talocalcaneal_inversion", "leg_rotation"]
+PLATES = (1, 2)
+PLATE_KINDS = ("wrench", "wrench_filtered", "cop")
+
+
+# ---------------------------------------------------------------------------------------- helpers
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices of unit quaternions (..., 4) x, y, z, w (the textbook formula)."""
+    x, y, z, w = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def axis_angle_quat(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    axis = np.asarray(axis, dtype=float)
+    axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    half = np.asarray(angle, dtype=float)[..., None] / 2
+    return np.concatenate([axis * np.sin(half), np.cos(half)], axis=-1)
+
+
+class Expected:
+    """The known values written at frame i (deterministic)."""
+
+    def __init__(self) -> None:
+        rng = np.random.default_rng(7)
+        self.stamps = T0 + DT * np.arange(FRAMES)
+        self.markers = rng.normal(0.0, 0.4, (FRAMES, len(LABELS), 3)) + [0.0, 0.0, 0.5]
+        self.markers[10:20, 2] = np.nan                  # RHEE occluded
+        self.markers[45:, 5] = np.nan                    # RTOE occluded
+        self.filtered = self.markers * 0.5 + 0.01
+        self.force = rng.normal(0.0, 300.0, (FRAMES, len(PLATES), 2, 3))   # raw, filtered
+        self.torque = rng.normal(0.0, 5.0, (FRAMES, len(PLATES), 2, 3))
+        self.cop = rng.normal(0.0, 0.2, (FRAMES, len(PLATES), 3))
+        self.angle = rng.normal(0.0, 0.3, (FRAMES, 7))
+        self.velocity = rng.normal(0.0, 3.0, (FRAMES, 7))
+        self.effort = rng.normal(0.0, 50.0, (FRAMES, 7))
+        self.reaction_f = rng.normal(0.0, 400.0, (FRAMES, len(REACTION_JOINTS), 3))
+        self.reaction_m = rng.normal(0.0, 20.0, (FRAMES, len(REACTION_JOINTS), 3))
+        self.seg_pos = rng.normal(0.0, 0.3, (FRAMES, 6, 3))
+        q = rng.normal(size=(FRAMES, 6, 4))
+        q /= np.linalg.norm(q, axis=-1, keepdims=True)
+        self.seg_quat = rotation_to_quaternion(quat_to_matrix(q))
+        self.summary = json.dumps({"frames": FRAMES, "peak_moment_nm": 123.5})
+
+    def diagnostics(self, i: int) -> list[dict]:
+        return [{"name": "legfoot: solver", "level": i % 3, "message": f"frame {i}",
+                 "hardware_id": "qualisys", "values": {"frame": str(i), "residual": f"{1e-9 * i:.3e}"}},
+                {"name": "legfoot: markers", "level": 0, "message": "ok", "hardware_id": "", "values": {}}]
+
+
+EXPECTED_TYPES = {
+    MARKER_LABELS_TOPIC: "std_msgs/msg/String", MARKERS_TOPIC: "sensor_msgs/msg/PointCloud2",
+    MARKERS_FILTERED_TOPIC: "sensor_msgs/msg/PointCloud2", JOINT_STATES_TOPIC: "sensor_msgs/msg/JointState",
+    SEGMENTS_TOPIC: "geometry_msgs/msg/PoseArray", DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
+    SUMMARY_TOPIC: "std_msgs/msg/String",
+    **{forceplate_topic(n, k): "geometry_msgs/msg/PointStamped" if k == "cop" else "geometry_msgs/msg/WrenchStamped"
+       for n in PLATES for k in PLATE_KINDS},
+    **{reaction_topic(j): "geometry_msgs/msg/WrenchStamped" for j in REACTION_JOINTS},
+}
+EXPECTED_COUNTS = {t: 1 if t in (MARKER_LABELS_TOPIC, SUMMARY_TOPIC) else FRAMES for t in EXPECTED_TYPES}
+
+
+def write_full_recording(path: Path, e: Expected) -> dict[str, int]:
+    with RecordingWriter(path) as w:
+        assert w.write_marker_labels(LABELS, stamp_ns=int(e.stamps[0]))
+        for i, t in enumerate(e.stamps.tolist()):
+            w.write_markers(e.markers[i], stamp_ns=t)
+            w.write_markers(e.filtered[i], stamp_ns=t, topic=MARKERS_FILTERED_TOPIC)
+            for p, n in enumerate(PLATES):
+                for f, kind in enumerate(("wrench", "wrench_filtered")):
+                    w.write_wrench(forceplate_topic(n, kind), stamp_ns=t, frame_id="lab",
+                                   force_n=e.force[i, p, f], torque_nm=e.torque[i, p, f])
+                w.write_point(forceplate_topic(n, "cop"), stamp_ns=t, frame_id="lab", point_m=e.cop[i, p])
+            w.write_joint_state(stamp_ns=t, names=DOF, position=e.angle[i], velocity=e.velocity[i],
+                                effort=e.effort[i])
+            for j, joint in enumerate(REACTION_JOINTS):
+                w.write_wrench(reaction_topic(joint), stamp_ns=t, frame_id="lab",
+                               force_n=e.reaction_f[i, j], torque_nm=e.reaction_m[i, j])
+            w.write_poses(stamp_ns=t, frame_id="lab", positions_m=e.seg_pos[i], quaternions_xyzw=e.seg_quat[i])
+            w.write_diagnostics(stamp_ns=t, statuses=e.diagnostics(i))
+        w.write_string(SUMMARY_TOPIC, stamp_ns=int(e.stamps[-1]), text=e.summary)
+        assert w.topics == EXPECTED_TYPES
+        return w.counts
+
+
+def stamp_ns(header) -> int:
+    return header.stamp.sec * 10**9 + header.stamp.nanosec
+
+
+def check_messages(messages: dict[str, list[tuple[int, object]]], e: Expected) -> None:
+    """Every message equals what was written (float32 precision for clouds, exact otherwise)."""
+    assert set(messages) == set(EXPECTED_TYPES)
+    assert {t: len(v) for t, v in messages.items()} == EXPECTED_COUNTS
+    (t_lab, lab), = messages[MARKER_LABELS_TOPIC]
+    assert t_lab == e.stamps[0]
+    assert json.loads(lab.data) == {"labels": LABELS, "frame_id": "lab"}
+    (t_sum, summ), = messages[SUMMARY_TOPIC]
+    assert t_sum == e.stamps[-1] and summ.data == e.summary
+    for i, t in enumerate(e.stamps.tolist()):
+        for topic, want in ((MARKERS_TOPIC, e.markers[i]), (MARKERS_FILTERED_TOPIC, e.filtered[i])):
+            ts, m = messages[topic][i]
+            assert ts == t and stamp_ns(m.header) == t and m.header.frame_id == "lab"
+            assert (m.height, m.width, m.is_dense, m.is_bigendian) == (1, len(LABELS), False, False)
+            assert (m.point_step, m.row_step) == (16, 16 * len(LABELS))
+            assert [(f.name, f.offset, f.datatype, f.count) for f in m.fields] == [
+                ("x", 0, 7, 1), ("y", 4, 7, 1), ("z", 8, 7, 1), ("label_index", 12, 6, 1)]
+            pts = np.frombuffer(m.data.tobytes(), dtype=CLOUD_POINT_DTYPE)
+            got = np.stack([pts["x"], pts["y"], pts["z"]], axis=-1)
+            assert got.dtype == np.float32
+            np.testing.assert_array_equal(got, want.astype(np.float32))     # NaN == NaN here
+            np.testing.assert_array_equal(pts["label_index"], np.arange(len(LABELS)))
+        for p, n in enumerate(PLATES):
+            for f, kind in enumerate(("wrench", "wrench_filtered")):
+                ts, m = messages[forceplate_topic(n, kind)][i]
+                assert ts == t and stamp_ns(m.header) == t and m.header.frame_id == "lab"
+                w = m.wrench
+                assert [w.force.x, w.force.y, w.force.z] == e.force[i, p, f].tolist()
+                assert [w.torque.x, w.torque.y, w.torque.z] == e.torque[i, p, f].tolist()
+            ts, m = messages[forceplate_topic(n, "cop")][i]
+            assert ts == t and stamp_ns(m.header) == t
+            assert [m.point.x, m.point.y, m.point.z] == e.cop[i, p].tolist()
+        ts, m = messages[JOINT_STATES_TOPIC][i]
+        assert ts == t and stamp_ns(m.header) == t and list(m.name) == DOF
+        assert m.position.tolist() == e.angle[i].tolist()
+        assert m.velocity.tolist() == e.velocity[i].tolist()
+        assert m.effort.tolist() == e.effort[i].tolist()
+        for j, joint in enumerate(REACTION_JOINTS):
+            ts, m = messages[reaction_topic(joint)][i]
+            assert ts == t
+            w = m.wrench
+            assert [w.force.x, w.force.y, w.force.z] == e.reaction_f[i, j].tolist()
+            assert [w.torque.x, w.torque.y, w.torque.z] == e.reaction_m[i, j].tolist()
+        ts, m = messages[SEGMENTS_TOPIC][i]
+        assert ts == t and stamp_ns(m.header) == t and len(m.poses) == len(SEGMENT_BODIES)
+        assert [[p.position.x, p.position.y, p.position.z] for p in m.poses] == e.seg_pos[i].tolist()
+        assert [[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]
+                for p in m.poses] == e.seg_quat[i].tolist()
+        ts, m = messages[DIAGNOSTICS_TOPIC][i]
+        assert ts == t and stamp_ns(m.header) == t
+        assert [{"name": s.name, "level": s.level, "message": s.message, "hardware_id": s.hardware_id,
+                 "values": {kv.key: kv.value for kv in s.values}} for s in m.status] == e.diagnostics(i)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory) -> tuple[Path, Expected, dict[str, int]]:
+    path = tmp_path_factory.mktemp("rec") / "walk"
+    e = Expected()
+    counts = write_full_recording(path, e)
+    return path, e, counts
+
+
+def mcap_file(path: Path) -> Path:
+    files = sorted(path.glob("*.mcap"))
+    assert len(files) == 1, files
+    return files[0]
+
+
+# ------------------------------------------------------------------------------------- round trip
+
+def test_writer_counts_messages_per_topic(recorded):
+    """The writer's ``counts`` give the messages written per topic, and ``topics`` their types."""
+    _, _, counts = recorded
+    assert counts == EXPECTED_COUNTS
+
+
+def test_roundtrip_rosbags_reader(recorded):
+    """rosbags' Reader + the Jazzy type store deserialize every message to the values written:
+    cloud points to float32 precision (NaN kept), everything else exactly, header stamps and log
+    times equal to stamp_ns."""
+    path, e, _ = recorded
+    messages: dict[str, list] = {}
+    with Reader(path) as reader:
+        assert {c.topic: c.msgtype for c in reader.connections} == EXPECTED_TYPES
+        for conn, t, raw in reader.messages():
+            messages.setdefault(conn.topic, []).append((t, STORE.deserialize_cdr(raw, conn.msgtype)))
+    check_messages(messages, e)
+
+
+def test_roundtrip_read_recording(recorded):
+    """read_recording returns every message per topic, deserialized, equal to what was written."""
+    path, e, _ = recorded
+    check_messages(read_recording(path), e)
+    only = read_recording(path, topics=[MARKER_LABELS_TOPIC, SUMMARY_TOPIC])
+    assert set(only) == {MARKER_LABELS_TOPIC, SUMMARY_TOPIC}
+
+
+def test_roundtrip_plain_mcap(recorded):
+    """The plain mcap library reads the file: profile ros2, one channel per topic (cdr), schemas
+    named by the standard ROS 2 types with ros2msg encoding, message counts per channel as
+    written, and the CDR payloads decode to the values written."""
+    path, e, _ = recorded
+    with mcap_file(path).open("rb") as f:
+        reader = make_reader(f)
+        assert reader.get_header().profile == "ros2"
+        summary = reader.get_summary()
+        channels = summary.channels
+        assert len(channels) == len(EXPECTED_TYPES)
+        assert {c.topic: summary.schemas[c.schema_id].name for c in channels.values()} == EXPECTED_TYPES
+        assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
+        assert {s.name for s in summary.schemas.values()} == set(EXPECTED_TYPES.values())
+        assert all(s.data for s in summary.schemas.values())
+        assert {c.message_encoding for c in channels.values()} == {"cdr"}
+        stats = summary.statistics
+        assert stats.message_count == sum(EXPECTED_COUNTS.values())
+        assert {channels[cid].topic: n for cid, n in stats.channel_message_counts.items()} == EXPECTED_COUNTS
+        messages: dict[str, list] = {}
+        for schema, channel, message in reader.iter_messages():
+            assert message.log_time == message.publish_time
+            messages.setdefault(channel.topic, []).append(
+                (message.log_time, STORE.deserialize_cdr(message.data, schema.name)))
+    check_messages(messages, e)
+
+
+def test_metadata_yaml_counts_and_latched_labels(recorded):
+    """metadata.yaml (rosbag2 version 9, mcap) lists every topic with its type and message count;
+    the labels topic is offered reliable + transient local (keep last 1) so a player latches it,
+    streams volatile; the MCAP channel metadata carries the same profiles."""
+    path, _, _ = recorded
+    info = YAML(typ="safe").load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap"
+    assert info["relative_file_paths"] == [mcap_file(path).name]
+    assert info["message_count"] == sum(EXPECTED_COUNTS.values())
+    assert info["starting_time"]["nanoseconds_since_epoch"] == T0
+    assert info["duration"]["nanoseconds"] == (FRAMES - 1) * DT
+    topics = {x["topic_metadata"]["name"]: x for x in info["topics_with_message_count"]}
+    assert {t: x["message_count"] for t, x in topics.items()} == EXPECTED_COUNTS
+    assert {t: x["topic_metadata"]["type"] for t, x in topics.items()} == EXPECTED_TYPES
+    assert all(x["topic_metadata"]["serialization_format"] == "cdr" for x in topics.values())
+    assert all(x["topic_metadata"]["type_description_hash"].startswith("RIHS01_") for x in topics.values())
+    (labels_qos,) = topics[MARKER_LABELS_TOPIC]["topic_metadata"]["offered_qos_profiles"]
+    assert labels_qos["durability"] == "transient_local"
+    assert labels_qos["reliability"] == "reliable"
+    assert labels_qos["history"] == "keep_last" and labels_qos["depth"] == 1
+    (markers_qos,) = topics[MARKERS_TOPIC]["topic_metadata"]["offered_qos_profiles"]
+    assert markers_qos["durability"] == "volatile" and markers_qos["reliability"] == "reliable"
+    with mcap_file(path).open("rb") as f:
+        channels = make_reader(f).get_summary().channels.values()
+    by_topic = {c.topic: YAML(typ="safe").load(c.metadata["offered_qos_profiles"]) for c in channels}
+    assert by_topic[MARKER_LABELS_TOPIC][0]["durability"] == "transient_local"
+    assert by_topic[MARKERS_TOPIC][0]["durability"] == "volatile"
+
+
+def test_recording_summary(recorded):
+    """recording_summary gives the topics with type, count and durability, the message count,
+    the first/last log time and the duration."""
+    path, _, _ = recorded
+    s = recording_summary(path)
+    assert s["storage"] == "mcap" and s["version"] == 9
+    assert s["message_count"] == sum(EXPECTED_COUNTS.values())
+    assert {t: v["type"] for t, v in s["topics"].items()} == EXPECTED_TYPES
+    assert {t: v["count"] for t, v in s["topics"].items()} == EXPECTED_COUNTS
+    assert s["topics"][MARKER_LABELS_TOPIC]["durability"] == "transient_local"
+    assert s["topics"][MARKERS_TOPIC]["durability"] == "volatile"
+    assert (s["start_ns"], s["end_ns"], s["duration_ns"]) == (T0, T0 + (FRAMES - 1) * DT, (FRAMES - 1) * DT)
+    json.dumps(s)
+
+
+def test_nan_survives_in_pointcloud(recorded):
+    """Occluded markers stay NaN points in the cloud (is_dense False), other points are finite,
+    and label_index still names each point after dropping the NaN ones."""
+    path, e, _ = recorded
+    clouds = read_recording(path, topics=[MARKERS_TOPIC])[MARKERS_TOPIC]
+    pts = np.frombuffer(clouds[12][1].data.tobytes(), dtype=CLOUD_POINT_DTYPE)
+    xyz = np.stack([pts["x"], pts["y"], pts["z"]], -1)
+    assert np.isnan(xyz[2]).all() and np.isfinite(np.delete(xyz, 2, axis=0)).all()
+    visible = pts[~np.isnan(pts["x"])]
+    assert [LABELS[k] for k in visible["label_index"]] == [x for x in LABELS if x != "RHEE"]
+    assert not clouds[12][1].is_dense
+    last = np.frombuffer(clouds[-1][1].data.tobytes(), dtype=CLOUD_POINT_DTYPE)
+    assert np.isnan(last["z"][5]) and np.isnan(e.markers[-1, 5]).all()
+
+
+def test_rclpy_deserializes_the_payloads(recorded):
+    """The payloads are what ROS 2 Jazzy itself reads: rclpy deserializes one message of each
+    type into the real message classes with the values written."""
+    pytest.importorskip("rclpy")
+    from importlib import import_module
+
+    from rclpy.serialization import deserialize_message
+
+    def get_message(name: str) -> type:
+        package, _, typename = name.split("/")
+        return getattr(import_module(f"{package}.msg"), typename)
+    path, e, _ = recorded
+    seen = set()
+    with mcap_file(path).open("rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            if schema.name in seen:
+                continue
+            seen.add(schema.name)
+            msg = deserialize_message(message.data, get_message(schema.name))
+            if schema.name == "sensor_msgs/msg/PointCloud2":
+                assert msg.width == len(LABELS) and [f.name for f in msg.fields][-1] == "label_index"
+                pts = np.frombuffer(bytes(msg.data), dtype=CLOUD_POINT_DTYPE)
+                np.testing.assert_array_equal(pts["x"], e.markers[0, :, 0].astype(np.float32))
+            elif schema.name == "sensor_msgs/msg/JointState":
+                assert list(msg.name) == DOF and list(msg.effort) == e.effort[0].tolist()
+            elif schema.name == "diagnostic_msgs/msg/DiagnosticArray":
+                assert msg.status[0].level == b"\x00" and msg.status[0].values[0].value == "0"
+            elif schema.name == "geometry_msgs/msg/PoseArray":
+                assert msg.poses[0].orientation.w == e.seg_quat[0, 0, 3]
+    assert seen == set(EXPECTED_TYPES.values())
+
+
+def test_type_hashes_match_the_jazzy_interfaces(recorded):
+    """Each topic's type_description_hash in metadata.yaml is the RIHS01 hash that the installed
+    ROS 2 Jazzy interface packages publish for that type (share/<pkg>/msg/<Type>.json)."""
+    import sys
+    path, _, _ = recorded
+    info = YAML(typ="safe").load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    checked = 0
+    for x in info["topics_with_message_count"]:
+        name = x["topic_metadata"]["type"]
+        package, _, typename = name.split("/")
+        desc = Path(sys.prefix) / "share" / package / "msg" / f"{typename}.json"
+        if not desc.is_file():
+            continue
+        hashes = {h["type_name"]: h["hash_string"] for h in json.loads(desc.read_text())["type_hashes"]}
+        assert x["topic_metadata"]["type_description_hash"] == hashes[name], name
+        checked += 1
+    if not checked:
+        pytest.skip("no ROS 2 interface descriptions installed")
+
+
+# ------------------------------------------------------------------------------- failure behaviour
+
+def test_exception_inside_with_leaves_a_readable_bag(tmp_path):
+    """An exception inside the ``with`` block propagates, and the bag is still closed properly:
+    metadata.yaml exists and the messages written before the error read back."""
+    path = tmp_path / "crash"
+    with pytest.raises(RuntimeError, match="boom"):
+        with RecordingWriter(path) as w:
+            w.write_marker_labels(["A", "B"], stamp_ns=100)
+            for k in range(3):
+                w.write_markers(np.full((2, 3), float(k)), stamp_ns=200 + k)
+            raise RuntimeError("boom")
+    assert w.closed
+    assert (path / "metadata.yaml").is_file()
+    messages = read_recording(path)
+    assert [t for t, _ in messages[MARKERS_TOPIC]] == [200, 201, 202]
+    assert len(messages[MARKER_LABELS_TOPIC]) == 1
+    with mcap_file(path).open("rb") as f:
+        assert make_reader(f).get_summary().statistics.message_count == 4
+    with pytest.raises(RecordingError, match="closed"):
+        w.write_string("/x", stamp_ns=1, text="late")
+
+
+def test_existing_path_is_not_overwritten(tmp_path):
+    """Writing into an existing path raises an error naming the path and leaves it untouched;
+    overwrite=True replaces an existing recording but refuses a directory that is not one."""
+    path = tmp_path / "taken"
+    path.mkdir()
+    (path / "keep.txt").write_text("mine")
+    with pytest.raises(RecordingExistsError, match=str(path)) as info:
+        RecordingWriter(path)
+    assert isinstance(info.value, FileExistsError)
+    assert (path / "keep.txt").read_text() == "mine"
+    with pytest.raises(RecordingExistsError, match=str(path)):
+        RecordingWriter(path, overwrite=True)
+    assert (path / "keep.txt").read_text() == "mine"
+
+    bag = tmp_path / "bag"
+    with RecordingWriter(bag) as w:
+        w.write_string("/legfoot/note", stamp_ns=1, text="first")
+    with pytest.raises(RecordingExistsError, match=str(bag)):
+        RecordingWriter(bag)
+    with RecordingWriter(bag, overwrite=True) as w:
+        w.write_string("/legfoot/note", stamp_ns=2, text="second")
+    assert [(t, m.data) for t, m in read_recording(bag)["/legfoot/note"]] == [(2, "second")]
+
+
+def test_labels_written_once_and_again_on_change(tmp_path):
+    """Labels are written once, not again when unchanged, again when they change; clouds must
+    follow the current labels (count and order), and markers need labels first."""
+    with RecordingWriter(tmp_path / "lab") as w:
+        with pytest.raises(RecordingError, match="labels first"):
+            w.write_markers(np.zeros((2, 3)), stamp_ns=0)
+        assert w.write_marker_labels(["A", "B"], stamp_ns=0)
+        assert not w.write_marker_labels(["A", "B"], stamp_ns=5)
+        w.write_markers(np.zeros((2, 3)), stamp_ns=10)
+        assert w.write_marker_labels(["A", "B", "C"], stamp_ns=20)
+        with pytest.raises(RecordingError, match=r"\(3, 3\)"):
+            w.write_markers(np.zeros((2, 3)), stamp_ns=30)
+        w.write_markers(np.ones((3, 3)), stamp_ns=30)
+        with pytest.raises(RecordingError, match="duplicates"):
+            w.write_marker_labels(["A", "A"], stamp_ns=40)
+        with pytest.raises(RecordingError, match="write_marker_labels"):
+            w.write_string(MARKER_LABELS_TOPIC, stamp_ns=40, text="{}")
+        assert w.counts == {MARKER_LABELS_TOPIC: 2, MARKERS_TOPIC: 2}
+    msgs = read_recording(tmp_path / "lab")
+    assert [json.loads(m.data)["labels"] for _, m in msgs[MARKER_LABELS_TOPIC]] == [["A", "B"], ["A", "B", "C"]]
+    assert [m.width for _, m in msgs[MARKERS_TOPIC]] == [2, 3]
+
+
+def test_arguments_are_checked(tmp_path):
+    """Bad arguments raise RecordingError naming the argument: float or negative stamps, wrong
+    shapes, invalid topic names, a topic reused with another type, bad diagnostic levels."""
+    with RecordingWriter(tmp_path / "args") as w:
+        with pytest.raises(RecordingError, match="stamp_ns"):
+            w.write_point("/p", stamp_ns=1.5, frame_id="lab", point_m=[0, 0, 0])
+        with pytest.raises(RecordingError, match="stamp_ns"):
+            w.write_point("/p", stamp_ns=-1, frame_id="lab", point_m=[0, 0, 0])
+        with pytest.raises(RecordingError, match="point_m"):
+            w.write_point("/p", stamp_ns=1, frame_id="lab", point_m=[0, 0])
+        with pytest.raises(RecordingError, match="topic"):
+            w.write_point("/legfoot/forceplate/1/cop", stamp_ns=1, frame_id="lab", point_m=[0, 0, 0])
+        with pytest.raises(RecordingError, match="effort"):
+            w.write_joint_state(stamp_ns=1, names=["a", "b"], position=[0, 0], effort=[1.0])
+        with pytest.raises(RecordingError, match="level"):
+            w.write_diagnostics(stamp_ns=1, statuses=[{"name": "x", "level": 7, "message": ""}])
+        with pytest.raises(RecordingError, match="values"):
+            w.write_diagnostics(stamp_ns=1, statuses=[{"name": "x", "level": 0, "values": {"n": 1}}])
+        with pytest.raises(RecordingError, match="quaternions_xyzw"):
+            w.write_poses(stamp_ns=1, frame_id="lab", positions_m=np.zeros((2, 3)), quaternions_xyzw=np.zeros((3, 4)))
+        w.write_point("/p", stamp_ns=np.int64(1), frame_id="lab", point_m=[0, 0, 0])
+        with pytest.raises(RecordingError, match="geometry_msgs/msg/PointStamped"):
+            w.write_string("/p", stamp_ns=2, text="x")
+        w.write_joint_state(stamp_ns=3, names=["a"], position=[0.5])
+    (_, js), = read_recording(tmp_path / "args")[JOINT_STATES_TOPIC]
+    assert js.position.tolist() == [0.5] and js.velocity.size == 0 and js.effort.size == 0
+
+
+def test_topic_helpers():
+    """forceplate_topic and reaction_topic build the project's topic names (valid ROS 2 names:
+    no token starts with a digit) and reject unknown plates, kinds and joints; the reaction
+    joints are the core's plus the knee."""
+    from legfoot_ros.core import REACTION_JOINTS as CORE_REACTION_JOINTS
+    assert forceplate_topic(1) == "/legfoot/forceplate1/wrench"
+    assert forceplate_topic(2, "wrench_filtered") == "/legfoot/forceplate2/wrench/filtered"
+    assert forceplate_topic(3, "cop") == "/legfoot/forceplate3/cop"
+    assert reaction_topic("talocalcaneal") == "/legfoot/reaction/talocalcaneal"
+    assert set(REACTION_JOINTS) == set(CORE_REACTION_JOINTS) | {"knee"}
+    for bad in (0, -1, True, 1.0):
+        with pytest.raises(RecordingError, match="force plate number"):
+            forceplate_topic(bad)
+    with pytest.raises(RecordingError, match="kind"):
+        forceplate_topic(1, "force")
+    with pytest.raises(RecordingError, match="reaction joint"):
+        reaction_topic("hip")
+    try:
+        from rclpy.validate_full_topic_name import validate_full_topic_name
+    except ImportError:
+        return
+    for topic in EXPECTED_TYPES:
+        validate_full_topic_name(topic)
+
+
+# ------------------------------------------------------------------------------------ quaternions
+
+def test_rotation_to_quaternion_roundtrip():
+    """rotation_to_quaternion (Shepperd) round-trips rotation matrices to 1e-12: random
+    rotations, angles at and near 180° (about random and coordinate axes), near 0°, batched
+    shapes; the quaternion is unit, has w >= 0 and equals the generating one up to sign."""
+    rng = np.random.default_rng(11)
+    q_rand = rng.normal(size=(2000, 4))
+    axes = np.concatenate([rng.normal(size=(600, 3)), np.eye(3), [[1, 1, 0], [1, -1, 1], [0, 1, -1]]])
+    near_pi = np.pi - np.concatenate([np.zeros(606 // 3), np.full(606 // 3, 1e-9), np.full(606 - 2 * (606 // 3), 1e-6)])
+    near_zero = np.concatenate([np.zeros(200), np.full(200, 1e-12), np.full(206, 1e-7)])
+    q_true = np.concatenate([
+        q_rand / np.linalg.norm(q_rand, axis=-1, keepdims=True),
+        axis_angle_quat(axes, near_pi), axis_angle_quat(axes, near_zero),
+        axis_angle_quat(axes, -near_pi),
+    ])
+    r = quat_to_matrix(q_true)
+    q = rotation_to_quaternion(r)
+    assert q.shape == q_true.shape
+    np.testing.assert_allclose(quat_to_matrix(q), r, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, rtol=0, atol=1e-14)
+    assert (q[:, 3] >= 0).all()
+    sign = np.where(np.sum(q * q_true, axis=-1) < 0, -1.0, 1.0)[:, None]
+    np.testing.assert_allclose(q, sign * q_true, rtol=0, atol=1e-12)
+    batched = rotation_to_quaternion(r[:60].reshape(3, 4, 5, 3, 3))
+    assert batched.shape == (3, 4, 5, 4)
+    np.testing.assert_array_equal(batched.reshape(60, 4), q[:60])
+    np.testing.assert_array_equal(rotation_to_quaternion(np.eye(3)), [0.0, 0.0, 0.0, 1.0])
+    with pytest.raises(RecordingError, match="rotation"):
+        rotation_to_quaternion(np.eye(4))
+
+
+def test_module_exports():
+    """The names in __all__ exist (constants documented in the module docstring)."""
+    for name in rec.__all__:
+        assert hasattr(rec, name), name
+    for topic in (MARKERS_TOPIC, MARKERS_FILTERED_TOPIC, MARKER_LABELS_TOPIC, JOINT_STATES_TOPIC,
+                  SEGMENTS_TOPIC, DIAGNOSTICS_TOPIC, SUMMARY_TOPIC):
+        assert topic in rec.__doc__.replace("``", "")
