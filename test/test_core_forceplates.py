@@ -1,0 +1,402 @@
+"""Force plates to foot loads: contact threshold, resampling to the frames, combining wrenches,
+which foot stands on which plate, and which foot body carries the load (MODEL-NOTES item 8)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from legfoot_ros.core.forceplates import (
+    SHARED,
+    InvalidFootMarkersError,
+    InvalidPlateError,
+    apply_contact_threshold,
+    assign_plates,
+    combine_wrenches,
+    loaded_body,
+    resample_plate,
+)
+from legfoot_ros.core.trial import ForcePlateData
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+CHIBA = DATA / "chiba_msfoot"
+
+# --------------------------------------------------------------------------- synthetic feet and plates
+
+# Right foot, foot frame (x forward, y left, z up), heel M9 at the origin; a left foot mirrors y.
+# Midtarsal point (M5+M6)/2 at x = 0.095 m, MTP point (M3+M4)/2 at x = 0.17 m, M2 on the axis.
+FOOT = {
+    "M1": (0.24, 0.030, 0.025), "M2": (0.20, 0.000, 0.030), "M3": (0.18, 0.035, 0.025),
+    "M4": (0.16, -0.040, 0.020), "M5": (0.10, 0.030, 0.050), "M6": (0.09, -0.035, 0.030),
+    "M7": (0.03, 0.030, 0.090), "M8": (0.02, -0.030, 0.080), "M9": (0.00, 0.000, 0.030),
+}
+MIDTARSAL_X, MTP_X = 0.095, 0.17
+RATE, PLATE_RATE = 150.0, 1500.0
+
+
+def foot_markers(heel_xyz: np.ndarray, side: str) -> dict[str, np.ndarray]:
+    """Protocol markers of a foot whose heel point (sole level) follows ``heel_xyz`` (frames, 3)."""
+    mirror = np.array([1.0, -1.0 if side == "left" else 1.0, 1.0])
+    return {m: heel_xyz + np.asarray(p) * mirror for m, p in FOOT.items()}
+
+
+def plate(name: str, x0: float, x1: float, y0: float, y1: float, t: np.ndarray, force: np.ndarray,
+          cop: np.ndarray, free: np.ndarray | None = None) -> ForcePlateData:
+    corners = np.array([[x1, y0, 0.0], [x0, y0, 0.0], [x0, y1, 0.0], [x1, y1, 0.0]])  # clockwise, as in C3D files
+    return ForcePlateData(name, 1.0 / (t[1] - t[0]), t, force, cop,
+                          np.zeros_like(force) if free is None else free, corners)
+
+
+def stance_plate(name, x0, x1, y0, y1, t, ic, to, heel_x, heel_y, weight=700.0) -> ForcePlateData:
+    """A plate loaded by one flat-foot stance from ``ic`` to ``to`` (s): fast 15 ms edges, a
+    COP walking from 2 cm ahead of the heel to 24 cm (heel -> toes)."""
+    tau = np.clip((t - ic) / (to - ic), 0.0, 1.0)
+    ramp = np.clip((t - ic) / 0.015, 0, 1) * np.clip((to - t) / 0.015, 0, 1)
+    fz = weight * ramp * (1.0 - 0.25 * np.sin(np.pi * tau) ** 2)
+    force = np.stack([-0.15 * fz * np.cos(np.pi * tau), 0.02 * fz, fz], axis=1)
+    cop = np.stack([heel_x + 0.02 + 0.22 * tau, np.full_like(t, heel_y), np.zeros_like(t)], axis=1)
+    cop[fz <= 0] = np.nan
+    free = np.zeros_like(force)
+    free[:, 2] = 2.0 * np.sin(np.pi * tau) * (fz > 0)
+    return plate(name, x0, x1, y0, y1, t, force, cop, free)
+
+
+def walk(t: np.ndarray, steps: list[tuple[float, float, float]], y: float, side: str,
+         height: float = 0.05, width_s: float = 0.02) -> dict[str, np.ndarray]:
+    """Markers of a foot walking through flat stances ``steps`` = [(ic, to, heel x)] (s, s, m).
+    The foot rises by ``height`` in a smooth step (normal CDF, ``width_s``) centred on each TO and
+    comes down by the same step centred on the next IC, so that its vertical velocity has a
+    Gaussian peak exactly at TO and a trough exactly at IC (the features of the foot-velocity
+    algorithm); forward it moves between stances with a speed peaking at mid-swing."""
+    from scipy.special import ndtr
+
+    heel = np.zeros((t.size, 3))
+    heel[:, 1] = y
+    heel[:, 0] = steps[0][2]
+    for (ic, to, x), nxt in zip(steps, steps[1:] + [None]):
+        if nxt is None:
+            heel[t >= ic, 0] = x
+            continue
+        heel[:, 2] += height * (ndtr((t - to) / width_s) - ndtr((t - nxt[0]) / width_s))
+        st = (t >= ic) & (t <= to)
+        heel[st, 0] = x
+        sw = (t > to) & (t < nxt[0])
+        s = (t[sw] - to) / (nxt[0] - to)
+        heel[sw, 0] = x + (nxt[2] - x) * (s - np.sin(2 * np.pi * s) / (2 * np.pi))
+    return foot_markers(heel, side)
+
+
+@pytest.fixture(scope="module")
+def two_plate_walk():
+    """Right foot on plate A (x 0..0.5 m) from 0.20 to 0.86 s, left foot on plate B
+    (x 0.6..1.1 m) from 0.75 to 1.41 s; the right foot swings over B while the left stands on it."""
+    t = np.arange(0.0, 1.6, 1 / RATE)
+    tp = np.arange(0.0, 1.6, 1 / PLATE_RATE)
+    right = walk(t, [(-0.90, -0.24, -1.15), (0.20, 0.86, 0.05), (1.30, 1.96, 1.25)], -0.08, "right")
+    left = walk(t, [(-0.35, 0.31, -0.55), (0.75, 1.41, 0.65), (1.85, 2.51, 1.85)], 0.08, "left")
+    plates = [stance_plate("A", 0.0, 0.5, -0.25, 0.25, tp, 0.20, 0.86, 0.05, -0.08),
+              stance_plate("B", 0.6, 1.1, -0.25, 0.25, tp, 0.75, 1.41, 0.65, 0.08)]
+    return t, {"right": right, "left": left}, plates
+
+
+# --------------------------------------------------------------------------- threshold, resampling, combining
+
+
+def test_contact_threshold_zeroes_subthreshold_force_and_nans_their_cop():
+    """Samples below 20 N get zero force and free moment and a NaN COP; loaded samples keep
+    their values; a NaN force sample stays NaN and is not contact; the input is not modified."""
+    t = np.arange(6) / PLATE_RATE
+    fz = np.array([0.0, 5.0, 19.9, 20.0, 400.0, np.nan])
+    force = np.stack([np.full(6, 3.0), np.full(6, -2.0), fz], axis=1)
+    cop = np.tile([0.3, 0.1, 0.0], (6, 1))
+    free = np.tile([0.0, 0.0, 1.5], (6, 1))
+    p = plate("P", 0, 0.4, 0, 0.6, t, force, cop, free)
+    out, contact = apply_contact_threshold(p, 20.0)
+    assert contact.tolist() == [False, False, False, True, True, False]
+    assert np.all(out.force_n[:3] == 0) and np.all(out.free_moment_nm[:3] == 0)
+    assert np.all(np.isnan(out.cop_m[[0, 1, 2, 5]])) and np.allclose(out.cop_m[3:5], [0.3, 0.1, 0.0])
+    assert np.allclose(out.force_n[3:5], force[3:5]) and np.isnan(out.force_n[5, 2])
+    assert p.force_n[1, 2] == 5.0 and np.all(np.isfinite(p.cop_m))
+    with pytest.raises(InvalidPlateError, match="threshold_n"):
+        apply_contact_threshold(p, -1.0)
+
+
+def test_resample_averages_within_frames_and_weights_the_cop_by_vertical_force():
+    """Box-car average over each frame interval, centred on the frame (10 plate samples per
+    150 Hz frame; the two samples on the edges count half): a ramp averages to its value at the
+    frame; the COP is the Fz-weighted mean over loaded samples only; the averaged wrench keeps
+    the mean moment about the origin (free moment plus transfer); frames past the plate's
+    recording are NaN."""
+    tp = np.arange(300) / PLATE_RATE
+    t = np.arange(45) / RATE
+    fz = 100.0 + 1000.0 * tp
+    force = np.stack([0.1 * fz, -0.05 * fz, fz], axis=1)
+    cop = np.stack([0.2 + tp, 0.3 - 0.5 * tp, np.zeros_like(tp)], axis=1)
+    free = np.zeros_like(force)
+    free[:, 2] = 1.0
+    unl = np.arange(95, 100)  # frame 10 (samples 95..105 around sample 100): first half unloaded
+    force[unl] = 0.0
+    cop[unl] = np.nan
+    free[unl] = 0.0
+    r = resample_plate(plate("P", 0, 1, 0, 1, tp, force, cop, free), t)
+    assert r.rate_hz == pytest.approx(RATE) and r.force_n.shape == (t.size, 3)
+    assert r.force_n[5, 2] == pytest.approx(100.0 + 1000.0 * t[5], rel=1e-12)
+    j = np.arange(95, 106)
+    w = np.ones(j.size)
+    w[[0, -1]] = 0.5
+    assert np.allclose(r.force_n[10], (w[:, None] * force[j]).sum(0) / w.sum())
+    ok = j >= 100
+    wf = w[ok] * force[j[ok], 2]
+    assert np.allclose(r.cop_m[10], (wf[:, None] * cop[j[ok]]).sum(0) / wf.sum())
+    moment = lambda f, p, m: np.cross(p, f) + m  # noqa: E731 - moment about the lab origin
+    expected = (w[ok, None] * moment(force[j[ok]], cop[j[ok]], free[j[ok]])).sum(0) / w.sum()
+    assert np.allclose(moment(r.force_n[10], r.cop_m[10], r.free_moment_nm[10]), expected)
+    assert np.allclose(r.free_moment_nm[10, :2], 0.0, atol=1e-12)  # coplanar COPs: vertical
+    assert np.all(np.isnan(r.force_n[31:])) and np.all(np.isnan(r.cop_m[31:]))
+
+
+def test_combine_wrenches_sums_forces_weights_cop_and_transfers_moments():
+    """Two coplanar wrenches: F = F1 + F2, p = (Fz1 p1 + Fz2 p2)/(Fz1 + Fz2), T = T1 + T2 +
+    sum (p_i - p) x F_i; the combination has the same moment about any point and a vertical T."""
+    f = np.array([[[10.0, -20.0, 300.0]], [[-5.0, 30.0, 100.0]]])
+    p = np.array([[[0.1, 0.2, 0.0]], [[0.4, 0.25, 0.0]]])
+    m = np.array([[[0.0, 0.0, 1.0]], [[0.0, 0.0, -0.5]]])
+    F, P, T = combine_wrenches(f, p, m)
+    assert np.allclose(F[0], [5.0, 10.0, 400.0])
+    assert np.allclose(P[0], (300 * p[0, 0] + 100 * p[1, 0]) / 400)
+    q = np.array([1.3, -0.7, 0.4])
+    assert np.allclose(np.cross(P[0] - q, F[0]) + T[0], sum(np.cross(p[i, 0] - q, f[i, 0]) + m[i, 0] for i in range(2)))
+    assert np.allclose(T[0, :2], 0.0)
+
+
+# --------------------------------------------------------------------------- foot on plate
+
+
+def test_each_foot_steps_on_its_own_plate(two_plate_walk):
+    """Right foot on A, left on B: each plate is owned by its foot for the whole contact
+    (hysteresis through the light-load edges), each FootLoad carries its plate's force and
+    plate index, nothing is flagged although the right foot swings over B while B is loaded."""
+    t, feet, plates = two_plate_walk
+    a = assign_plates(plates, feet, t)
+    loaded = [np.flatnonzero(a.plates[i].force_n[:, 2] > 0) for i in range(2)]
+    assert set(a.owner[0, loaded[0]]) == {"right"} and set(a.owner[1, loaded[1]]) == {"left"}
+    r, l = a["right"], a["left"]
+    for load, i in ((r, 0), (l, 1)):  # its own plate only, also in double support
+        own = a.plates[i].force_n[:, 2] > 0
+        assert np.allclose(load.force_n[own], a.plates[i].force_n[own]) and np.all(load.force_n[~own] == 0)
+    assert (a.plates[0].force_n[:, 2] > 20)[a.plates[1].force_n[:, 2] > 20].any()  # double support happens
+    assert set(r.plate_index[r.contact]) == {0} and set(l.plate_index[l.contact]) == {1}
+    assert np.all(r.plate_index[~(a.plates[0].force_n[:, 2] > 0)] == -1)
+    for load in (r, l):
+        assert not any(flag.any() for flag in load.flags.values())
+        assert np.all(np.isnan(load.cop_m[~load.contact]))
+    k = int(np.flatnonzero(r.contact)[10])
+    ext = r.external_load(k)
+    assert ext is not None and ext.body == r.body[k] and np.allclose(ext.force, r.force_n[k])
+    assert r.external_load(0) is None
+
+
+def test_crossover_step_follows_the_foot_not_the_plate_side():
+    """Cross-over: the right foot lands on the plate lying on the left (y > 0) while the left
+    foot stands on the plate on the right; owners follow the COP under each foot."""
+    t = np.arange(0.0, 1.0, 1 / RATE)
+    tp = np.arange(0.0, 1.0, 1 / PLATE_RATE)
+    right = foot_markers(np.tile([0.05, 0.10, 0.0], (t.size, 1)), "right")
+    left = foot_markers(np.tile([0.06, -0.12, 0.0], (t.size, 1)), "left")
+    plates = [stance_plate("L-side", 0.0, 0.5, 0.0, 0.4, tp, 0.2, 0.8, 0.05, 0.10),
+              stance_plate("R-side", 0.0, 0.5, -0.4, -0.002, tp, 0.1, 0.7, 0.06, -0.12)]
+    a = assign_plates(plates, {"right": right, "left": left}, t)
+    assert set(a.owner[0][a.plates[0].force_n[:, 2] > 0]) == {"right"}
+    assert set(a.owner[1][a.plates[1].force_n[:, 2] > 0]) == {"left"}
+
+
+def test_both_feet_on_one_plate_are_flagged_shared_and_assigned_to_neither():
+    """Both feet standing on one plate: every loaded frame is 'shared', neither foot gets the
+    force (NaN, flagged 'shared'), nothing is split between them."""
+    t = np.arange(0.0, 0.6, 1 / RATE)
+    tp = np.arange(0.0, 0.6, 1 / PLATE_RATE)
+    right = foot_markers(np.tile([0.10, -0.10, 0.0], (t.size, 1)), "right")
+    left = foot_markers(np.tile([0.10, 0.10, 0.0], (t.size, 1)), "left")
+    fz = np.full(tp.size, 700.0)
+    cop = np.tile([0.22, 0.0, 0.0], (tp.size, 1))  # between the feet
+    p = plate("big", 0.0, 0.6, -0.3, 0.3, tp, np.stack([0 * fz, 0 * fz, fz], 1), cop)
+    a = assign_plates([p], {"right": right, "left": left}, t)
+    inside = (t > 0.01) & (t < 0.59)
+    assert set(a.owner[0][inside]) == {SHARED}
+    for side in ("right", "left"):
+        assert a[side].flags["shared"][inside].all()
+        assert np.all(np.isnan(a[side].force_n[inside])) and not a[side].contact[inside].any()
+
+
+def test_second_foot_joining_a_plate_turns_it_shared_then_back():
+    """A foot stands alone on a long plate, the other foot lands on it, then the first lifts
+    off: owner first foot -> 'shared' while both are planted on it -> second foot."""
+    t = np.arange(0.0, 1.2, 1 / RATE)
+    tp = np.arange(0.0, 1.2, 1 / PLATE_RATE)
+    right = walk(t, [(-1.0, 0.7, 0.05), (1.5, 2.0, 1.2)], -0.08, "right")
+    left = walk(t, [(-1.0, -0.6, -0.6), (0.4, 2.0, 0.65)], 0.08, "left")
+    wr = np.clip((0.7 - tp) / 0.3, 0, 1) * (tp < 0.7)
+    wl = np.clip((tp - 0.4) / 0.3, 0, 1) * (tp >= 0.4)
+    f = np.zeros((tp.size, 3))
+    f[:, 2] = 700.0 * (wr + wl)
+    xr, xl = 0.05 + 0.10, 0.65 + 0.10
+    cop = np.zeros((tp.size, 3))
+    cop[:, 0] = (wr * xr + wl * xl) / np.maximum(wr + wl, 1e-9)
+    cop[:, 1] = (wr * -0.08 + wl * 0.08) / np.maximum(wr + wl, 1e-9)
+    p = plate("long", 0.0, 1.0, -0.25, 0.25, tp, f, cop)
+    a = assign_plates([p], {"right": right, "left": left}, t)
+    o = a.owner[0]
+    assert o[int(0.2 * RATE)] == "right" and o[int(0.55 * RATE)] == SHARED and o[int(0.9 * RATE)] == "left"
+    seq = [x for i, x in enumerate(o) if x and (i == 0 or x != o[i - 1])]
+    assert seq == ["right", SHARED, "left"]
+
+
+def test_a_foot_on_two_plates_gets_their_sum():
+    """Heel on plate A, forefoot on plate B: both plates go to that foot; force summed, COP
+    Fz-weighted, moments transferred (same moment about the origin), flagged 'multi_plate',
+    plate index = the plate with more vertical force."""
+    t = np.arange(0.0, 0.5, 1 / RATE)
+    tp = np.arange(0.0, 0.5, 1 / PLATE_RATE)
+    right = foot_markers(np.tile([0.40, 0.0, 0.0], (t.size, 1)), "right")
+    left = foot_markers(np.tile([-0.8, 0.2, 0.0], (t.size, 1)), "left")
+    left["M9"][:, 2] += 0.2  # left foot elsewhere, in the air
+    one = np.ones(tp.size)
+    fa = np.stack([10 * one, 0 * one, 400 * one], 1)
+    fb = np.stack([-4 * one, 3 * one, 250 * one], 1)
+    ca = np.tile([0.45, 0.0, 0.0], (tp.size, 1))
+    cb = np.tile([0.58, 0.01, 0.0], (tp.size, 1))
+    ta = np.tile([0.0, 0.0, 0.5], (tp.size, 1))
+    pa = plate("A", 0.0, 0.5, -0.25, 0.25, tp, fa, ca, ta)
+    pb = plate("B", 0.504, 1.0, -0.25, 0.25, tp, fb, cb)
+    a = assign_plates([pa, pb], {"right": right, "left": left}, t)
+    r = a["right"]
+    k = 30
+    assert a.owner[0, k] == "right" and a.owner[1, k] == "right" and r.flags["multi_plate"][k]
+    assert np.allclose(r.force_n[k], fa[0] + fb[0])
+    assert np.allclose(r.cop_m[k], (400 * ca[0] + 250 * cb[0]) / 650)
+    about_origin = np.cross(ca[0], fa[0]) + ta[0] + np.cross(cb[0], fb[0])
+    assert np.allclose(np.cross(r.cop_m[k], r.force_n[k]) + r.free_moment_nm[k], about_origin)
+    assert r.plate_index[k] == 0 and not a["left"].contact.any()
+
+
+def test_assignment_errors_name_what_was_expected():
+    """Marker arrays of the wrong length, unknown sides and plates with mismatched shapes are
+    refused with named errors."""
+    t = np.arange(10) / RATE
+    p = plate("P", 0, 1, 0, 1, t, np.zeros((10, 3)), np.full((10, 3), np.nan))
+    with pytest.raises(InvalidFootMarkersError, match=r"expected shape \(10, 3\)"):
+        assign_plates([p], {"right": {"M9": np.zeros((9, 3))}}, t)
+    with pytest.raises(InvalidFootMarkersError, match="'right'"):
+        assign_plates([p], {"middle": {"M9": np.zeros((10, 3))}}, t)
+    bad = plate("Q", 0, 1, 0, 1, t, np.zeros((10, 3)), np.zeros((9, 3)))
+    with pytest.raises(InvalidPlateError, match="cop_m"):
+        assign_plates([bad], {"right": {"M9": np.zeros((10, 3))}}, t)
+
+
+# --------------------------------------------------------------------------- body under the COP
+
+
+def test_cop_walking_heel_to_toe_loads_rearfoot_then_midfoot_then_toes():
+    """A COP moving from behind the heel to beyond the hallux along a yawed, raised foot gives
+    'rearfoot' up to the midtarsal point (M5+M6)/2, 'midfoot' up to the MTP point (M3+M4)/2,
+    then 'toes', in that order; a NaN COP or a missing marker gives ''."""
+    yaw = np.deg2rad(30.0)
+    rot = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    s = np.linspace(-0.0195, 0.2605, 141)  # no sample exactly on a boundary
+    n = s.size
+    origin = np.array([0.3, -0.2, 0.0])
+    markers = {m: np.tile(origin + rot @ np.asarray(p), (n, 1)) for m, p in FOOT.items()}
+    cop = origin + (rot @ np.stack([s, np.full(n, 0.01), np.zeros(n)])).T
+    body = loaded_body(cop, markers)
+    expected = ["rearfoot" if x < MIDTARSAL_X else "midfoot" if x < MTP_X else "toes" for x in s]
+    assert body == expected
+    runs = [b for i, b in enumerate(body) if i == 0 or b != body[i - 1]]
+    assert runs == ["rearfoot", "midfoot", "toes"]
+    cop[5] = np.nan
+    markers["M5"][7] = np.nan
+    body = loaded_body(cop, markers)
+    assert body[5] == "" and body[7] == "" and body[6] == expected[6]
+    with pytest.raises(InvalidFootMarkersError, match="M6"):
+        loaded_body(cop, {k: v for k, v in markers.items() if k != "M6"})
+
+
+def test_synthetic_stance_body_sequence(two_plate_walk):
+    """In the synthetic walk each stance's COP runs heel -> toes, so each foot's body sequence
+    over its contact is rearfoot -> midfoot -> toes."""
+    t, feet, plates = two_plate_walk
+    a = assign_plates(plates, feet, t)
+    for side in ("right", "left"):
+        b = [x for x, c in zip(a[side].body, a[side].contact) if c]
+        assert [x for i, x in enumerate(b) if i == 0 or x != b[i - 1]] == ["rearfoot", "midfoot", "toes"]
+
+
+# --------------------------------------------------------------------------- real trials
+
+MAP = {"M1": "HLX", "M2": "TOE", "M3": "DMT1", "M4": "DMT5", "M5": "NAV", "M6": "PMT5",
+       "M7": "ANKM", "M8": "ANK", "M9": "HEE"}  # chiba_msfoot/SOURCE.txt landmark mapping
+
+
+@lru_cache(maxsize=None)
+def chiba_trial(name: str):
+    """(time_s, feet, plates, events) of a chiba trial: through ``adapters.read_trial`` when the
+    adapters are importable, else a minimal ezc3d reader (plates as ezc3d computes them)."""
+    path = CHIBA / f"{name}.c3d"
+    if not path.exists():
+        pytest.skip(f"shared data not found: {path}")
+    try:
+        from legfoot_ros.adapters.readers import read_trial
+    except ImportError:
+        read_trial = None
+    if read_trial is not None:
+        tr = read_trial(path)
+        t = tr.markers.time_s
+        feet = {s: {m: tr.markers.trajectory(pre + lab) for m, lab in MAP.items()} for s, pre in (("right", "R"), ("left", "L"))}
+        return t, feet, tr.plates, [(e.label, e.context, e.time_s) for e in tr.events]
+    ezc3d = pytest.importorskip("ezc3d")
+    c = ezc3d.c3d(str(path), extract_forceplat_data=True)
+    h, prm = c["header"], c["parameters"]
+    rate, arate = float(h["points"]["frame_rate"]), float(h["analogs"]["frame_rate"])
+    labels = list(prm["POINT"]["LABELS"]["value"])
+    pts = c["data"]["points"][:3] / 1000.0
+    t = np.arange(pts.shape[2]) / rate
+    feet = {s: {m: pts[:, labels.index(pre + lab), :].T.copy() for m, lab in MAP.items()}
+            for s, pre in (("right", "R"), ("left", "L"))}
+    plates = []
+    for i, pl in enumerate(c["data"]["platform"]):
+        f = pl["force"].T.astype(float)  # ezc3d: force of the plate on the foot, lab frame, N
+        plates.append(ForcePlateData(f"FP{i + 1}", arate, np.arange(f.shape[0]) / arate, f,
+                                     pl["center_of_pressure"].T / 1000.0, pl["Tz"].T / 1000.0, pl["corners"].T / 1000.0))
+    ev, first = prm["EVENT"], h["points"]["first_frame"]
+    events = [(lab, ctx, float(tt) - first / rate)
+              for lab, ctx, tt in zip(ev["LABELS"]["value"], ev["CONTEXTS"]["value"], np.array(ev["TIMES"]["value"])[1])]
+    return t, feet, plates, events
+
+
+@pytest.mark.parametrize("name, expected", [
+    ("walkNorm_NP1023a03", {"FP1": {"right"}, "FP2": set(), "FP3": {"left"}, "FP4": {"left"}}),
+    ("walkNorm_NP1023a04", {"FP1": {"left"}, "FP2": set(), "FP3": {"right"}, "FP4": {"right"}}),
+    ("walkNorm_NP1001a16", {"FP1": {"right"}, "FP2": set(), "FP3": {"left"}, "FP4": {"left"}}),
+])
+def test_real_trials_assign_plates_as_the_source_describes(name, expected):
+    """On the chiba C3D trials every loaded plate goes wholly to the foot that SOURCE.txt names
+    (right on FP1 in a03/a16, right on FP3 and FP4 in a04, FP2 never loaded), with no shared,
+    unmatched or multi-plate frames, and each stance's COP runs rearfoot -> midfoot -> toes."""
+    t, feet, plates, _ = chiba_trial(name)
+    a = assign_plates(plates, feet, t)
+    for i, p in enumerate(plates):
+        owners = set(a.owner[i]) - {""}
+        assert owners == expected[p.name], (p.name, owners)
+    for side in ("right", "left"):
+        load = a[side]
+        assert not load.flags["shared"].any() and not load.flags["multi_plate"].any()
+        c = load.contact
+        d = np.diff(np.concatenate(([0], c.astype(int), [0])))
+        for start, stop in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+            b = [x for x in load.body[start:stop]]
+            rank = [{"rearfoot": 0, "midfoot": 1, "toes": 2}[x] for x in b]
+            assert rank[0] == 0 and rank[-1] == 2
+            # mostly monotonic: a few frames of COP jitter at a boundary are tolerated
+            assert np.sum(np.diff(rank) < 0) <= 2
