@@ -1,0 +1,403 @@
+"""One entry point for every trial file, and what the format readers share.
+
+``read_trial(path)`` dispatches on the extension:
+
+=========  =========================================================================
+``.c3d``   :func:`legfoot_ros.adapters.c3d.read_c3d` (ezc3d; markers, plates, subject, events)
+``.tsv``   :func:`legfoot_ros.adapters.qtm_tsv.read_qtm_tsv` (QTM 3D export + ``_f_N`` force files)
+``.trc``   :func:`legfoot_ros.adapters.opensim.read_opensim` (markers + ``<stem>_grf.mot``)
+=========  =========================================================================
+
+Every reader returns a :class:`~legfoot_ros.core.trial.Trial` in SI units in a right-handed,
+Z-up lab frame. How the vertical is found (``vertical_axis="auto"``), in this order:
+
+1. force plates with corners: the normal of the plates' corner plane gives the axis; the side
+   of the plates on which the markers are gives "up";
+2. a file parameter (C3D ``POINT:Y_SCREEN``, the axis drawn upwards on screen);
+3. plates without corners (OpenSim .mot): the direction of the loaded ground reaction force
+   (the ground pushes the foot up);
+4. the markers alone: the progression axis (largest travel of the marker cloud over the trial)
+   is set aside and the vertical is the remaining axis with the largest spread of the markers
+   within a frame (a standing or walking body is taller than it is wide or deep); "up" is the
+   side of positive coordinates (labs put the origin on the floor).
+
+``vertical_axis="x"|"y"|"z"`` forces the axis (the sign still comes from the cues above);
+``"+y"``/``"-y"`` etc. force the sign too. A file whose vertical is not +z is rotated:
+``p_lab = R^T p_file`` with ``Trial.lab_to_file = R``; the lab x axis is the first file axis
+that is not the vertical (so OpenSim's X-forward, Y-up files give lab x = file x, lab y =
+-file z, lab z = file y).
+
+Plate samples whose vertical ground reaction force is below :data:`COP_MIN_VERTICAL_FORCE_N`
+have a NaN centre of pressure and a zero free moment. This is only the reader's guard against
+dividing noise by noise: the contact threshold proper is a later stage's decision, and the
+force itself is kept as measured at every sample.
+"""
+
+from __future__ import annotations
+
+import warnings
+from contextlib import contextmanager
+from os import PathLike
+from pathlib import Path
+from typing import Iterator, Sequence
+
+import numpy as np
+
+from legfoot_ros.core.trial import Array, ForcePlateData, Trial
+
+from .errors import MissingFileError, MissingItemError, TrialFileError, UnknownFormatError
+
+COP_MIN_VERTICAL_FORCE_N = 10.0
+"""Below this vertical ground reaction force (N) a reader leaves the COP NaN (and the free
+moment zero). Small on purpose: a guard against noise, not the contact threshold."""
+
+AXIS_NAMES = "xyz"
+SUPPORTED_SUFFIXES = (".c3d", ".tsv", ".trc")
+
+
+@contextmanager
+def quiet_nan() -> Iterator[None]:
+    """Silence numpy's warnings about all-NaN slices and divisions by zero (handled by hand)."""
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        yield
+
+
+# --------------------------------------------------------------------------------------------
+# Files
+# --------------------------------------------------------------------------------------------
+
+def check_file(path: str | PathLike) -> Path:
+    """``path`` as a Path, or :class:`MissingFileError` if it is not an existing file."""
+    p = Path(path)
+    if not p.exists():
+        raise MissingFileError(p)
+    if not p.is_file():
+        raise MissingFileError(p, got="a directory" if p.is_dir() else "not a regular file")
+    return p
+
+
+def read_text_lines(path: Path) -> list[str]:
+    """The file's lines (UTF-8, with or without BOM; Latin-1 as a fallback), without line ends."""
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise TrialFileError(path, "file", "a readable file", f"{type(exc).__name__}: {exc}") from exc
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")
+    if "\x00" in text:
+        raise UnknownFormatError(path, "content", "a text file", "binary data (NUL bytes)")
+    return text.splitlines()
+
+
+def select_markers(path: Path, labels: list[str], positions: Array,
+                   wanted: Sequence[str] | None) -> tuple[list[str], Array]:
+    """Keep only the ``wanted`` markers, in that order; :class:`MissingItemError` names those
+    the file lacks."""
+    if wanted is None:
+        return labels, positions
+    if isinstance(wanted, str):
+        wanted = [wanted]
+    index = {}
+    for i, label in enumerate(labels):
+        index.setdefault(label, i)
+    missing = [w for w in wanted if w not in index]
+    if missing:
+        item = (f"marker {missing[0]!r}" if len(missing) == 1
+                else "markers " + ", ".join(repr(m) for m in missing))
+        raise MissingItemError(path, item, f"among the file's {len(labels)} marker labels", "absent")
+    cols = [index[w] for w in wanted]
+    return list(wanted), positions[:, cols, :]
+
+
+# --------------------------------------------------------------------------------------------
+# Vertical axis and the lab frame
+# --------------------------------------------------------------------------------------------
+
+def parse_vertical_axis(spec: str, path: str | PathLike = "<argument>") -> tuple[int | None, int | None]:
+    """``"auto"`` → (None, None); ``"y"`` → (1, None); ``"-z"`` → (2, -1)."""
+    if not isinstance(spec, str):
+        raise TrialFileError(path, "argument vertical_axis", "'auto', 'x', 'y', 'z' (optionally signed)",
+                             repr(spec))
+    s = spec.strip().lower()
+    if s == "auto":
+        return None, None
+    sign = None
+    if s[:1] in "+-" and len(s) == 2:
+        sign = 1 if s[0] == "+" else -1
+        s = s[1:]
+    if s not in ("x", "y", "z"):
+        raise TrialFileError(path, "argument vertical_axis", "'auto', 'x', 'y', 'z' (optionally signed)",
+                             repr(spec))
+    return AXIS_NAMES.index(s), sign
+
+
+def lab_to_file_rotation(axis: int, sign: int) -> Array:
+    """R with ``p_file = R p_lab`` for a file whose up direction is ``sign`` times file axis
+    ``axis``: lab z = up, lab x = the first file axis that is not the vertical, lab y = z × x."""
+    e = np.eye(3)
+    z = sign * e[axis]
+    x = e[1] if axis == 0 else e[0]
+    y = np.cross(z, x)
+    return np.column_stack([x, y, z])
+
+
+def axis_label(axis: int, sign: int) -> str:
+    return ("+" if sign > 0 else "-") + AXIS_NAMES[axis]
+
+
+def plate_frame(corners: Array) -> tuple[Array, Array]:
+    """Rotation (columns: plate x, y, z in the file/lab frame) and centre of a plate from its
+    corners in C3D order (1: +x+y, 2: -x+y, 3: -x-y, 4: +x-y of the plate frame): x along
+    corner1 - corner2, y along corner1 - corner4 (made orthogonal), z = x × y. For the usual
+    corner order of a floor plate z points down, as the plates' own frames do."""
+    c = np.asarray(corners, dtype=float)
+    x = c[0] - c[1]
+    y = c[0] - c[3]
+    z = np.cross(x, y)
+    y = np.cross(z, x)
+    rot = np.column_stack([x / np.linalg.norm(x), y / np.linalg.norm(y), z / np.linalg.norm(z)])
+    return rot, c.mean(axis=0)
+
+
+def corners_vertical_cue(corners_list: Sequence[Array]) -> tuple[int, Array, list[str]] | None:
+    """(axis, mean unit normal, notes) from the plates' corner planes, or None without usable
+    corners."""
+    normals = []
+    for c in corners_list:
+        c = np.asarray(c, dtype=float)
+        if c.shape != (4, 3) or not np.all(np.isfinite(c)):
+            continue
+        n = np.cross(c[0] - c[2], c[1] - c[3])  # diagonals: robust to corner order
+        norm = np.linalg.norm(n)
+        if norm > 0:
+            normals.append(n / norm)
+    if not normals:
+        return None
+    axes = [int(np.argmax(np.abs(n))) for n in normals]
+    axis = max(set(axes), key=axes.count)
+    notes = []
+    if len(set(axes)) > 1:
+        notes.append(f"plate corner planes disagree on the vertical axis ({[AXIS_NAMES[a] for a in axes]}); "
+                     f"took the majority {AXIS_NAMES[axis]}")
+    aligned = [n if n[axis] > 0 else -n for n in normals]
+    mean = np.mean(aligned, axis=0)
+    return axis, mean / np.linalg.norm(mean), notes
+
+
+def markers_vertical_cue(positions_m: Array) -> tuple[int, int] | None:
+    """(axis, sign) from the marker cloud (see the module docstring), or None without markers."""
+    p = np.asarray(positions_m, dtype=float)
+    if p.ndim != 3 or p.size == 0:
+        return None
+    frames = np.isfinite(p).all(axis=2).sum(axis=1) >= 2
+    if not frames.any():
+        return None
+    p = p[frames]
+    with quiet_nan():
+        spread = np.nanmedian(np.nanmax(p, axis=1) - np.nanmin(p, axis=1), axis=0)
+        centroid = np.nanmedian(p, axis=1)
+        travel = np.nanmax(centroid, axis=0) - np.nanmin(centroid, axis=0)
+        candidates = [0, 1, 2]
+        order = np.argsort(travel)[::-1]
+        if travel[order[0]] > 0.5 and travel[order[0]] > 1.5 * travel[order[1]]:
+            candidates.remove(int(order[0]))
+        axis = max(candidates, key=lambda a: spread[a])
+        median = np.nanmedian(p[..., axis])
+    return axis, (1 if median >= 0 else -1)
+
+
+def force_vertical_cue(forces: Sequence[Array], minimum_n: float = 50.0) -> tuple[int, int] | None:
+    """(axis, sign) from ground-on-foot forces: the mean direction of the loaded samples."""
+    loaded = [f[np.linalg.norm(f, axis=1) > minimum_n] for f in forces if f.size]
+    loaded = [f for f in loaded if len(f)]
+    if not loaded:
+        return None
+    mean = np.mean(np.concatenate(loaded), axis=0)
+    axis = int(np.argmax(np.abs(mean)))
+    return axis, (1 if mean[axis] > 0 else -1)
+
+
+def resolve_vertical(spec: str, path: str | PathLike, *, positions_m: Array | None = None,
+                     plate_corners_m: Sequence[Array] = (), parameter_hint: tuple[int, int, str] | None = None,
+                     ground_forces: Sequence[Array] = ()) -> tuple[Array, list[str]]:
+    """The lab_to_file rotation R of a file and notes saying how its vertical was found.
+
+    ``positions_m`` markers (frames, markers, 3) in the file frame, m; ``plate_corners_m`` the
+    plates' corners in the file frame, m; ``parameter_hint`` (axis, sign, what) from a file
+    parameter; ``ground_forces`` ground-on-foot forces in the file frame (plates without corners).
+    """
+    want_axis, want_sign = parse_vertical_axis(spec, path)
+    plate_cue = corners_vertical_cue(plate_corners_m) if len(plate_corners_m) else None
+    marker_cue = markers_vertical_cue(positions_m) if positions_m is not None else None
+    force_cue = force_vertical_cue(ground_forces) if len(ground_forces) else None
+    notes: list[str] = []
+    axis_how = sign_how = None
+    axis = sign = None
+
+    if want_axis is not None:
+        axis, axis_how = want_axis, "given by the caller"
+    elif plate_cue is not None:
+        axis, axis_how = plate_cue[0], "the force plates' corner planes"
+        notes.extend(plate_cue[2])
+    elif parameter_hint is not None:
+        axis, axis_how = parameter_hint[0], parameter_hint[2]
+    elif force_cue is not None:
+        axis, axis_how = force_cue[0], "the direction of the loaded ground reaction force"
+    elif marker_cue is not None:
+        axis, axis_how = marker_cue[0], "the marker cloud (largest spread within a frame, progression axis set aside)"
+    else:
+        axis, axis_how = 2, "nothing to tell (no plates, parameter or markers): assumed"
+
+    if want_sign is not None:
+        sign, sign_how = want_sign, "given by the caller"
+    elif plate_cue is not None and plate_cue[0] == axis and positions_m is not None and marker_cue is not None:
+        level = float(np.mean([np.mean(np.asarray(c)[:, axis]) for c in plate_corners_m
+                               if np.all(np.isfinite(c))]))
+        with quiet_nan():
+            median = float(np.nanmedian(np.asarray(positions_m)[..., axis]))
+        sign, sign_how = (1 if median >= level else -1), "the markers' side of the plates"
+    elif parameter_hint is not None and parameter_hint[0] == axis:
+        sign, sign_how = parameter_hint[1], parameter_hint[2]
+    elif force_cue is not None and force_cue[0] == axis:
+        sign, sign_how = force_cue[1], "the ground reaction force pushing up"
+    elif marker_cue is not None and marker_cue[0] == axis:
+        sign, sign_how = marker_cue[1], "the markers' coordinates being positive (origin on the floor)"
+    else:
+        sign, sign_how = 1, "nothing to tell: assumed positive"
+
+    rot = lab_to_file_rotation(axis, sign)
+    how = axis_how if sign_how == axis_how else f"{axis_how}; up side from {sign_how}"
+    if axis == 2 and sign == 1:
+        notes.append(f"vertical axis: file +z (from {how}); no rotation")
+    else:
+        notes.append(f"vertical axis: file {axis_label(axis, sign)} (from {how}); rotated to Z-up: "
+                     f"p_lab = R^T p_file, lab_to_file R = {np.rint(rot).astype(int).tolist()}")
+    if marker_cue is not None and want_axis is None and (marker_cue[0] != axis):
+        notes.append(f"the marker cloud alone would suggest {axis_label(*marker_cue)} as up")
+    return rot, notes
+
+
+def detect_vertical_axis(trial: Trial) -> tuple[str, int, str]:
+    """The vertical of a Trial as it stands (after a reader's conversion it should be ('z', +1)):
+    (axis letter, sign, what told)."""
+    corners = [pl.corners_m for pl in trial.plates if np.all(np.isfinite(pl.corners_m))]
+    cue = corners_vertical_cue(corners) if corners else None
+    positions = trial.markers.positions_m
+    if cue is not None:
+        axis = cue[0]
+        level = float(np.mean([c[:, axis].mean() for c in corners]))
+        with quiet_nan():
+            median = float(np.nanmedian(positions[..., axis])) if positions.size else np.nan
+        sign = 1 if not np.isfinite(median) or median >= level else -1
+        return AXIS_NAMES[axis], sign, "plates"
+    fcue = force_vertical_cue([pl.force_n for pl in trial.plates])
+    if fcue is not None:
+        return AXIS_NAMES[fcue[0]], fcue[1], "forces"
+    mcue = markers_vertical_cue(positions)
+    if mcue is not None:
+        return AXIS_NAMES[mcue[0]], mcue[1], "markers"
+    return "z", 1, "nothing"
+
+
+# --------------------------------------------------------------------------------------------
+# Plates
+# --------------------------------------------------------------------------------------------
+
+def plate_up(rot_plate: Array, centre: Array, positions_m: Array | None, fallback_up: Array) -> Array:
+    """The unit normal of a plate's surface pointing out of the plate, towards the subject: the
+    side of the markers (median position) when there are markers, else the side of
+    ``fallback_up``. Independent of the lab's vertical, so a wrong vertical_axis cannot flip
+    the force."""
+    n = -np.asarray(rot_plate, dtype=float)[:, 2]
+    reference = None
+    if positions_m is not None and np.isfinite(positions_m).any():
+        with quiet_nan():
+            reference = np.nanmedian(np.asarray(positions_m).reshape(-1, 3), axis=0) - centre
+    side = reference if reference is not None and np.all(np.isfinite(reference)) else fallback_up
+    return n if float(n @ side) >= 0 else -n
+
+
+def ground_on_foot_sign(force_file: Array, up_file: Array,
+                        threshold_n: float = COP_MIN_VERTICAL_FORCE_N) -> int | None:
+    """+1 if the loaded samples of ``force_file`` push along ``up_file`` (the plate's outward
+    normal: it is the ground's force on the foot), -1 if they push against it (the foot's force
+    on the plate), None if the plate is never loaded."""
+    v = force_file @ up_file
+    loaded = np.abs(v) >= threshold_n
+    if not loaded.any():
+        return None
+    return 1 if float(np.sum(v[loaded])) >= 0 else -1
+
+
+def plate_in_lab(name: str, rate_hz: float, time_s: Array, force_file: Array, cop_file: Array,
+                 free_moment_file: Array, corners_file: Array, lab_to_file: Array,
+                 threshold_n: float = COP_MIN_VERTICAL_FORCE_N) -> ForcePlateData:
+    """A ForcePlateData in the Z-up lab frame from ground-on-foot quantities in the file frame
+    (SI): rotates, sets the COP NaN and the free moment zero below ``threshold_n`` vertical."""
+    r = np.asarray(lab_to_file, dtype=float)
+    force = np.asarray(force_file, dtype=float) @ r
+    cop = np.asarray(cop_file, dtype=float) @ r
+    moment = np.asarray(free_moment_file, dtype=float) @ r
+    corners = np.asarray(corners_file, dtype=float) @ r
+    unloaded = ~(force[:, 2] >= threshold_n)
+    cop = cop.copy()
+    cop[unloaded] = np.nan
+    moment = np.where(unloaded[:, None], 0.0, moment)
+    moment[~np.isfinite(moment)] = 0.0
+    return ForcePlateData(name=name, rate_hz=float(rate_hz), time_s=np.asarray(time_s, dtype=float),
+                          force_n=force, cop_m=cop, free_moment_nm=moment, corners_m=corners)
+
+
+def length_unit_scale(unit: str) -> float | None:
+    """Metres per unit for 'mm', 'cm', 'm' (case-insensitive), else None."""
+    return {"mm": 1e-3, "millimeter": 1e-3, "millimeters": 1e-3, "millimetre": 1e-3, "millimetres": 1e-3,
+            "cm": 1e-2, "m": 1.0, "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1.0}.get(
+        unit.strip().lower())
+
+
+# --------------------------------------------------------------------------------------------
+# Dispatch
+# --------------------------------------------------------------------------------------------
+
+def read_trial(path: str | PathLike, *, force_files: Sequence[str | PathLike] | None = None,
+               vertical_axis: str = "auto", markers: Sequence[str] | None = None,
+               subject: dict[str, float] | None = None) -> Trial:
+    """Read a trial file by its extension (.c3d, .tsv, .trc).
+
+    ``force_files``: QTM force TSVs for a .tsv (default: ``<stem>_f_1.tsv``, ``_f_2`` ... next to
+    it) or the GRF .mot for a .trc (default ``<stem>_grf.mot``); not used for .c3d.
+    ``markers``: keep only these labels (MissingItemError if one is absent).
+    ``subject``: values that override or complete what the file says (mass_kg, height_m, ...).
+    """
+    p = check_file(path)
+    suffix = p.suffix.lower()
+    if suffix == ".c3d":
+        if force_files:
+            raise TrialFileError(p, "argument force_files", "none for a C3D (its plates are inside)",
+                                 f"{len(force_files)} file(s)")
+        from .c3d import read_c3d
+        return read_c3d(p, markers=markers, vertical_axis=vertical_axis, subject=subject)
+    if suffix == ".tsv":
+        from .qtm_tsv import read_qtm_tsv
+        return read_qtm_tsv(p, force_files, markers=markers, vertical_axis=vertical_axis, subject=subject)
+    if suffix == ".trc":
+        from .opensim import read_opensim
+        mot = None
+        if force_files:
+            if len(force_files) != 1:
+                raise TrialFileError(p, "argument force_files", "one GRF .mot for a .trc",
+                                     f"{len(force_files)} files")
+            mot = force_files[0]
+        return read_opensim(p, mot, markers=markers, vertical_axis=vertical_axis, subject=subject)
+    if suffix == ".mot":
+        raise UnknownFormatError(p, "extension '.mot'", "a marker file (.c3d, .tsv or .trc)",
+                                 "an OpenSim motion/GRF file", "read the .trc and pass the .mot as force_files")
+    raise UnknownFormatError(p, f"extension {suffix or '(none)'!r}",
+                             "one of " + ", ".join(SUPPORTED_SUFFIXES), suffix or "no extension")
+
+
+__all__ = ["COP_MIN_VERTICAL_FORCE_N", "read_trial", "detect_vertical_axis", "lab_to_file_rotation",
+           "plate_frame", "check_file"]
