@@ -17,6 +17,9 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <!-- rosbags, mcap, rerun-sdk and ezc3d have no rosdep keys: install them with
        `pip install -r requirements.txt` (pinned versions, see README). -->
 

@@ -6,6 +6,9 @@ Subcommands:
   points and vectors (a table, or ``--json``);
 * ``legfoot demo``: anthropometry + whole-trial inverse dynamics of the built-in synthetic walk,
   written to ``--out DIR`` (anthropometry.json, results.csv, summary.json);
+* ``legfoot calibrate``: a subject model (subject.yaml) from a static trial;
+* ``legfoot process``: a recorded trial to joint angles, moments, reaction forces, a recording
+  and report figures (``cli_process``);
 * ``legfoot conventions``: the table of joint names and sign conventions.
 
 Exit status: 0 success, 1 failure while running, 2 bad command line or subject parameters.
@@ -125,6 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cycles", type=_cycles, default=2, metavar="N",
                    help="number of gait cycles of 1.1 s each (default 2)")
     p.set_defaults(handler=cmd_demo)
+
+    from legfoot_ros.cli_process import add_parsers
+    add_parsers(sub)
 
     p = sub.add_parser("conventions", help="print the joint names and sign conventions",
                        description="Print the table of degrees of freedom, axes and sign conventions "

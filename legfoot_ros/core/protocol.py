@@ -100,6 +100,8 @@ class ProtocolMarkers:
     positions: dict[str, Array]
     provenance: dict[str, str] = field(default_factory=dict)
     """M -> 'measured (label)' or 'constructed: ...'; missing markers are absent."""
+    raw: dict[str, Array] = field(default_factory=dict)
+    """The trajectories before gap filling and filtering, when ``positions`` were processed."""
 
     @property
     def measured(self) -> list[str]:

@@ -1,0 +1,101 @@
+"""Whole-trial throughput of ``legfoot process`` on the shared real trials (issue #3, section 7).
+
+Run:  .venv/bin/python benchmarks/bench_process.py [--json] [--repeats N]
+
+For every shared trial: reading the file, the pipeline (markers, gaps, filters, calibration,
+drivers, plates, events, inverse dynamics) and writing results.csv + summary.json, timed in
+one process after a warm-up (interpreter start and numba compilation excluded), as frames
+per second of the trial's marker frames. The recording and the report figures are timed
+separately. Target: >= 5,000 frames/s for the full pipeline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from legfoot_ros.adapters.marker_maps import load_marker_map  # noqa: E402
+from legfoot_ros.adapters.process_outputs import write_results_csv, write_summary  # noqa: E402
+from legfoot_ros.adapters.readers import read_trial  # noqa: E402
+from legfoot_ros.pipeline import process_trial  # noqa: E402
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+TRIALS = [
+    ("chiba_msfoot/walkNorm_NP1023a03.c3d", "right", "chiba_msfoot", None, {}),
+    ("chiba_msfoot/walkNorm_NP1023a04.c3d", "right", "chiba_msfoot", None, {}),
+    ("chiba_msfoot/walkNorm_NP1001a16.c3d", "right", "chiba_msfoot", None, {}),
+    ("rehazenter_2014001/2014001_C1_01.c3d", "right", "rehazenter_2014001", "rehazenter_2014001/2014001_ST.c3d", {}),
+    ("opensim_gait2354/subject01_walk1.trc", "right", "opensim_gait2354", "opensim_gait2354/subject01_static.trc",
+     {"mass_kg": 72.6, "height_m": 1.80}),
+]
+
+
+def run_once(rel: str, side: str, mmap: str, static: str | None, subject: dict, out: Path) -> dict:
+    t0 = time.perf_counter()
+    trial = read_trial(DATA / rel)
+    st = read_trial(DATA / static) if static else None
+    t1 = time.perf_counter()
+    subj = {**trial.subject, **subject}
+    r = process_trial(trial, load_marker_map(mmap), side, mass_kg=subj["mass_kg"], height_m=subj["height_m"], static=st)
+    t2 = time.perf_counter()
+    write_results_csv(r, out / "results.csv")
+    write_summary(r, out / "summary.json")
+    t3 = time.perf_counter()
+    from legfoot_ros.adapters.process_recording import write_process_recording
+    write_process_recording(r, trial, out / "recording")
+    t4 = time.perf_counter()
+    return {"frames": len(r.time_s), "read_s": t1 - t0, "pipeline_s": t2 - t1, "write_s": t3 - t2,
+            "recording_s": t4 - t3, **{f"stage_{k}": v for k, v in r.timing_s.items()}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--repeats", type=int, default=3, help="timed passes over the trials (best is kept)")
+    args = ap.parse_args(argv)
+    if not DATA.is_dir():
+        print(f"shared data not found at {DATA}", file=sys.stderr)
+        return 1
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        run_once(*TRIALS[0], out)  # warm-up: numba kernels, imports
+        best: dict[str, dict] = {}
+        for _ in range(args.repeats):
+            for spec in TRIALS:
+                res = run_once(*spec, out)
+                core = res["read_s"] + res["pipeline_s"] + res["write_s"]
+                if spec[0] not in best or core < best[spec[0]]["full_s"]:
+                    best[spec[0]] = {**res, "full_s": core}
+    frames = sum(b["frames"] for b in best.values())
+    full = sum(b["full_s"] for b in best.values())
+    pipe = sum(b["pipeline_s"] for b in best.values())
+    result = {
+        "process_frames_per_s": frames / full,
+        "pipeline_only_frames_per_s": frames / pipe,
+        "recording_frames_per_s": frames / sum(b["recording_s"] for b in best.values()),
+        "frames": frames,
+        "trials": {k: {kk: round(vv, 5) if isinstance(vv, float) else vv for kk, vv in v.items()}
+                   for k, v in best.items()},
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print("legfoot process throughput on the shared trials (best of", args.repeats, "passes)")
+        for k, v in best.items():
+            print(f"  {k:42s} {v['frames']:5d} frames  read {v['read_s'] * 1e3:6.1f} ms  pipeline "
+                  f"{v['pipeline_s'] * 1e3:6.1f} ms  write {v['write_s'] * 1e3:6.1f} ms  recording {v['recording_s'] * 1e3:6.1f} ms")
+        print(f"  full (read + pipeline + csv/json): {result['process_frames_per_s']:8.0f} frames/s   (target 5000)")
+        print(f"  pipeline only:                     {result['pipeline_only_frames_per_s']:8.0f} frames/s")
+        print(f"  recording (MCAP):                  {result['recording_frames_per_s']:8.0f} frames/s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,198 @@
+"""Files of ``legfoot process``: results.csv, summary.json and subject.yaml (calibration)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..core.calibration import Calibration, calibrate
+from ..core.conventions import DOF_NAMES, REACTION_JOINTS
+from ..core.protocol import ProtocolMarkers
+from ..pipeline import (
+    QUALITY_COP_OUTSIDE_FOOT,
+    QUALITY_FILLED,
+    QUALITY_MISSING_MARKERS,
+    QUALITY_SHARED_PLATE,
+    QUALITY_UNMEASURED_CONTACT,
+    ProcessResult,
+)
+from .errors import TrialFileError
+
+QUALITY_NAMES = {
+    QUALITY_MISSING_MARKERS: "missing_markers",
+    QUALITY_FILLED: "gap_filled",
+    QUALITY_SHARED_PLATE: "shared_plate",
+    QUALITY_UNMEASURED_CONTACT: "unmeasured_contact",
+    QUALITY_COP_OUTSIDE_FOOT: "cop_outside_foot",
+}
+
+
+def quality_text(flags: int) -> str:
+    """'ok' or the names of the set quality bits joined by '|'."""
+    names = [name for bit, name in QUALITY_NAMES.items() if flags & bit]
+    return "|".join(names) if names else "ok"
+
+
+def gait_phase_pct(result: ProcessResult) -> np.ndarray:
+    """Per frame, the 0-100 % position in its stride (NaN outside every stride)."""
+    out = np.full(len(result.time_s), np.nan)
+    for s in result.strides:
+        inside = (result.time_s >= s.start_s) & (result.time_s <= s.end_s)
+        out[inside] = 100.0 * (result.time_s[inside] - s.start_s) / s.duration_s
+    return out
+
+
+def _fmt(v: float) -> str:
+    return "" if not math.isfinite(v) else f"{v:.6g}"
+
+
+def results_columns() -> list[str]:
+    cols = ["time_s", "gait_phase_pct"]
+    for d in DOF_NAMES:
+        cols += [f"{d}_angle_deg", f"{d}_moment_nm", f"{d}_moment_nm_per_kg"]
+    for j in REACTION_JOINTS:
+        cols += [f"{j}_force_{a}_n" for a in "xyz"]
+    cols += [f"knee_force_{a}_n" for a in "xyz"] + [f"knee_moment_{a}_nm" for a in "xyz"]
+    cols += [f"grf_{a}_n" for a in "xyz"] + [f"cop_{a}_m" for a in "xyz"] + ["free_moment_z_nm"]
+    cols += ["loaded_body", "kinetics", "quality", "quality_flags", "constraint_residual"]
+    return cols
+
+
+def write_results_csv(result: ProcessResult, path: Path) -> None:
+    """One row per frame (columns: ``results_columns``); empty cells where a value is not
+    computed (no kinetics, no contact). Reaction forces: force of the proximal on the distal
+    body, lab frame; GRF: force of the ground on the foot; moments: Winter's signs."""
+    k = result.kinetics
+    mass = result.calibration.anthropometry.subject.mass_kg
+    phase = gait_phase_pct(result)
+    body = result.loaded_body
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(results_columns())
+        for i, t in enumerate(result.time_s):
+            row = [f"{t:.6f}", _fmt(phase[i])]
+            for j in range(7):
+                m = k.joint_moments[i, j]
+                row += [_fmt(math.degrees(result.drivers.angles[i, j])), _fmt(m), _fmt(m / mass)]
+            for j in range(4):
+                row += [_fmt(v) for v in k.reaction_forces[i, j]]
+            row += [_fmt(v) for v in k.knee_force[i]] + [_fmt(v) for v in k.knee_moment[i]]
+            contact = bool(result.load.contact[i])
+            row += [_fmt(v) for v in result.load.force_n[i]]
+            row += [_fmt(v) for v in (result.load.cop_m[i] if contact else [np.nan] * 3)]
+            row += [_fmt(result.load.free_moment_nm[i, 2])]
+            row += [body[i], "1" if result.valid[i] else "0", str(int(result.quality[i])),
+                    quality_text(int(result.quality[i])), _fmt(k.residual[i])]
+            w.writerow(row)
+
+
+def stride_peaks(result: ProcessResult) -> list[dict]:
+    """Per stride: events and, where the stance has kinetics, the peak moments."""
+    mass = result.calibration.anthropometry.subject.mass_kg
+    out = []
+    for s in result.strides:
+        inside = (result.time_s >= s.start_s) & (result.time_s <= s.end_s)
+        stance = inside & (result.time_s <= s.toe_off_s)
+        coverage = float(result.valid[stance].mean()) if stance.any() else 0.0
+        entry = {"start_s": s.start_s, "toe_off_s": s.toe_off_s, "end_s": s.end_s,
+                 "duration_s": s.duration_s, "stance_pct": 100.0 * s.stance_fraction,
+                 "stance_kinetics_coverage": coverage}
+        if coverage >= 0.9 and result.load.contact[stance].any():
+            peaks = {}
+            for j, d in enumerate(DOF_NAMES):
+                m = result.kinetics.joint_moments[inside, j]
+                if np.isfinite(m).any():
+                    peaks[d] = {"max_nm": float(np.nanmax(m)), "min_nm": float(np.nanmin(m)),
+                                "max_nm_per_kg": float(np.nanmax(m) / mass), "min_nm_per_kg": float(np.nanmin(m) / mass)}
+            entry["moment_peaks"] = peaks
+            fz = result.load.force_n[stance, 2]
+            entry["peak_vertical_grf_bw"] = float(np.nanmax(fz) / (mass * 9.81))
+        else:
+            entry["moment_peaks"] = None
+            entry["why_no_kinetics"] = "stance not measured by a force plate (or markers missing)"
+        out.append(entry)
+    return out
+
+
+def summary(result: ProcessResult, *, timing_s: dict[str, float] | None = None) -> dict:
+    """The summary.json content."""
+    cal = result.calibration
+    n = len(result.time_s)
+    q = result.quality
+    return {
+        "source": result.source,
+        "side": result.side,
+        "subject": cal.anthropometry.to_dict()["subject"],
+        "frames": n,
+        "rate_hz": result.rate_hz,
+        "frames_with_kinetics": int(result.valid.sum()),
+        "frames_flagged": {name: int(np.count_nonzero(q & bit)) for bit, name in QUALITY_NAMES.items()},
+        "events": [{"side": e.side, "kind": e.kind, "time_s": e.time_s, "source": e.source,
+                    "kinematic_error_s": None if not math.isfinite(e.kinematic_error_s) else e.kinematic_error_s}
+                   for e in result.events],
+        "strides": stride_peaks(result),
+        "measured": {"markers": {m: p for m, p in cal.markers.items()}, "geometry": cal.measured,
+                     "joint_angles": result.measured_dofs},
+        "assumed": cal.assumed + [f"{d} held at 0 (not measurable with this marker set)"
+                                  for d in DOF_NAMES if d not in result.measured_dofs],
+        "reference_pose": cal.reference,
+        "gaps": {m: [{"start_frame": a, "end_frame": b, "method": meth} for a, b, meth in g]
+                 for m, g in result.gap_summary.items() if g},
+        "options": vars(result.options),
+        "max_constraint_residual": float(np.nanmax(result.kinetics.residual)) if result.valid.any() else None,
+        "timing_s": timing_s or result.timing_s,
+        "notes": result.notes,
+        "quality_flags": {name: bit for bit, name in QUALITY_NAMES.items()},
+    }
+
+
+def write_summary(result: ProcessResult, path: Path, **kw) -> dict:
+    doc = summary(result, **kw)
+    path.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
+    return doc
+
+
+# ------------------------------------------------------------------ subject.yaml
+
+
+def write_subject(calibration: Calibration, pm_reference: dict[str, np.ndarray], *, marker_map: str,
+                  static: bool, path: Path) -> None:
+    """subject.yaml: what ``legfoot process --subject`` needs to rebuild the same model (subject
+    data, reference marker pose) plus the derived geometry and what was measured vs. assumed."""
+    doc = {
+        "format": "legfoot_ros subject 1",
+        "marker_map": marker_map,
+        "static": static,
+        "reference_markers_m": {m: [float(x) for x in p] for m, p in pm_reference.items()
+                                if np.all(np.isfinite(p))},
+        **calibration.to_dict(),
+    }
+    path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+
+
+def read_subject(path: Path) -> tuple[Calibration, dict]:
+    """Rebuild the calibration stored by ``write_subject``."""
+    try:
+        doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise TrialFileError(f"{path}: cannot read the subject file ({exc.strerror})") from None
+    except yaml.YAMLError as exc:
+        raise TrialFileError(f"{path}: not valid YAML ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != "legfoot_ros subject 1":
+        raise TrialFileError(f"{path}: expected a subject file written by 'legfoot calibrate' "
+                             f"(format: legfoot_ros subject 1)")
+    try:
+        subj = doc["subject"]
+        markers = {m: np.array(v, dtype=float)[None, :] for m, v in doc["reference_markers_m"].items()}
+        pm = ProtocolMarkers(subj["side"], np.zeros(1), 1.0, markers, dict(doc.get("markers", {})))
+        cal = calibrate(pm, mass_kg=subj["mass_kg"], height_m=subj["height_m"], foot_length_m=subj["foot_length_m"],
+                        static=True, source=str(doc.get("reference_pose", path)))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise TrialFileError(f"{path}: field missing or malformed ({exc})") from None
+    cal.reference = str(doc.get("reference_pose", cal.reference))
+    return cal, doc

@@ -1,0 +1,226 @@
+"""``legfoot calibrate`` and ``legfoot process``: a recorded trial to joint kinetics."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from legfoot_ros.core.errors import LegfootError
+
+
+class _Progress:
+    """A one-line progress bar on stderr when it is a terminal (or when ``force``)."""
+
+    def __init__(self, label: str, *, enabled: bool) -> None:
+        self.label = label
+        self.enabled = enabled
+
+    def __call__(self, stage: str, fraction: float) -> None:
+        if not self.enabled:
+            return
+        width = 30
+        done = int(round(width * max(0.0, min(1.0, fraction))))
+        sys.stderr.write(f"\r{self.label} [{'#' * done}{'.' * (width - done)}] {100 * fraction:3.0f}% {stage:<20}")
+        sys.stderr.flush()
+        if fraction >= 1.0:
+            sys.stderr.write("\n")
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not v > 0 or v != v or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite positive number, got {text!r}")
+    return v
+
+
+def _frames(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of frames, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected 0 or more frames, got {v}")
+    return v
+
+
+def add_parsers(sub) -> None:
+    """Register ``calibrate`` and ``process`` on the ``legfoot`` subparsers."""
+    p = sub.add_parser("calibrate", help="build a subject model from a static trial",
+                       description="Build the subject's model from a static trial: the mean marker pose is the "
+                                   "reference pose (all joint angles zero), joints and axes come from the "
+                                   "markers (thesis table 5.4), masses and inertias from table 3.18. Writes "
+                                   "a subject.yaml that 'legfoot process --subject' reads and that records "
+                                   "what was measured and what was assumed.")
+    p.add_argument("static", type=Path, metavar="STATIC", help="static trial (.c3d, QTM .tsv or OpenSim .trc)")
+    p.add_argument("--markers", required=True, metavar="MAP",
+                   help="marker map: a shipped name (chiba_msfoot, rehazenter_2014001, opensim_gait2354) or a "
+                        "YAML file")
+    p.add_argument("--side", choices=("right", "left"), required=True, help="which leg")
+    p.add_argument("--mass", dest="mass_kg", type=_positive, metavar="KG",
+                   help="body mass in kg (default: the file's subject data)")
+    p.add_argument("--height", dest="height_m", type=_positive, metavar="M",
+                   help="body height in m (default: the file's subject data)")
+    p.add_argument("--foot-length", dest="foot_length_m", type=_positive, metavar="M",
+                   help="foot length in m (default: measured from the markers)")
+    p.add_argument("--vertical-axis", default="auto", metavar="AXIS",
+                   help="the lab's vertical: auto (default), x, y, z, or signed (+y, -z ...)")
+    p.add_argument("--out", type=Path, required=True, metavar="FILE", help="subject file to write (YAML)")
+    p.set_defaults(handler=cmd_calibrate)
+
+    p = sub.add_parser("process", help="joint angles, moments and reaction forces of a recorded trial",
+                       description="Process one leg of a recorded walking trial: marker map, gap filling, "
+                                   "Butterworth filtering, calibration, joint angles, force plates, inverse "
+                                   "dynamics, gait events and strides. Writes DIR/results.csv, "
+                                   "DIR/summary.json, DIR/recording/ (rosbag2 MCAP) and DIR/report/ (PNG "
+                                   "figures on the gait-cycle axis). Frames without measured markers or "
+                                   "without a measured ground load during contact get no kinetics and a "
+                                   "quality flag.")
+    p.add_argument("trial", type=Path, metavar="TRIAL", help="walking trial (.c3d, QTM .tsv or OpenSim .trc)")
+    who = p.add_mutually_exclusive_group()
+    who.add_argument("--static", type=Path, metavar="STATIC",
+                     help="static trial to calibrate from (else: a quiet stance frame of the trial)")
+    who.add_argument("--subject", type=Path, metavar="YAML", help="subject file from 'legfoot calibrate'")
+    p.add_argument("--markers", required=True, metavar="MAP",
+                   help="marker map: a shipped name (chiba_msfoot, rehazenter_2014001, opensim_gait2354) or a "
+                        "YAML file")
+    p.add_argument("--side", choices=("right", "left"), required=True, help="which leg")
+    p.add_argument("--mass", dest="mass_kg", type=_positive, metavar="KG",
+                   help="body mass in kg (default: the file's subject data)")
+    p.add_argument("--height", dest="height_m", type=_positive, metavar="M",
+                   help="body height in m (default: the file's subject data)")
+    p.add_argument("--foot-length", dest="foot_length_m", type=_positive, metavar="M",
+                   help="foot length in m (default: measured from the markers)")
+    p.add_argument("--force-file", action="append", type=Path, default=None, metavar="FILE",
+                   help="force file of a QTM .tsv trial (repeat per plate; default: <stem>_f_N.tsv beside it)")
+    p.add_argument("--vertical-axis", default="auto", metavar="AXIS",
+                   help="the lab's vertical: auto (default), x, y, z, or signed (+y, -z ...)")
+    p.add_argument("--marker-cutoff", type=_positive, default=6.0, metavar="HZ",
+                   help="marker low-pass cutoff in Hz (default 6, thesis)")
+    p.add_argument("--force-cutoff", type=_positive, default=16.0, metavar="HZ",
+                   help="force-plate low-pass cutoff in Hz (default 16, thesis)")
+    p.add_argument("--max-gap", type=_frames, default=10, metavar="FRAMES",
+                   help="longest marker gap filled, in frames (default 10); longer gaps stay gaps")
+    p.add_argument("--threshold", type=_positive, default=20.0, metavar="N",
+                   help="contact threshold on the vertical force in N (default 20)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="output directory (created if missing; existing files are overwritten)")
+    p.add_argument("--no-recording", action="store_true", help="do not write DIR/recording/")
+    p.add_argument("--no-report", action="store_true", help="do not write DIR/report/")
+    p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
+    p.set_defaults(handler=cmd_process)
+
+
+def _subject_numbers(args: argparse.Namespace, subject: dict, path: Path) -> tuple[float, float]:
+    mass = args.mass_kg if args.mass_kg is not None else subject.get("mass_kg")
+    height = args.height_m if args.height_m is not None else subject.get("height_m")
+    missing = [flag for flag, v in (("--mass", mass), ("--height", height)) if v is None]
+    if missing:
+        raise LegfootError(f"{path}: the file has no subject {' and '.join(f[2:] for f in missing)}; "
+                           f"give {' and '.join(missing)}")
+    return float(mass), float(height)
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """legfoot calibrate STATIC ..."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.process_outputs import write_subject
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.core.calibration import calibrate, reference_pose
+    from legfoot_ros.core.protocol import apply_marker_map
+
+    mmap = load_marker_map(args.markers)
+    static = read_trial(args.static, vertical_axis=args.vertical_axis)
+    mass, height = _subject_numbers(args, static.subject, args.static)
+    pm = apply_marker_map(static.markers, mmap, args.side, static=static.markers, source=str(args.static))
+    cal = calibrate(pm, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m, static=True,
+                    source=str(args.static))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_subject(cal, reference_pose(pm, None), marker_map=mmap.name, static=True, path=args.out)
+    print(f"legfoot calibrate: {args.side} leg, {mass:g} kg, {height:g} m, foot {cal.anthropometry.subject.foot_length_m:.3f} m")
+    print(f"  measured: {', '.join(cal.measured)}")
+    print(f"  assumed:  {', '.join(cal.assumed)}")
+    print(f"  wrote {args.out}")
+    return 0
+
+
+def cmd_process(args: argparse.Namespace) -> int:
+    """legfoot process TRIAL ..."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.process_outputs import read_subject, write_results_csv, write_summary
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.pipeline import ProcessOptions, process_trial
+
+    t_start = time.perf_counter()
+    mmap = load_marker_map(args.markers)
+    trial = read_trial(args.trial, force_files=args.force_file, vertical_axis=args.vertical_axis)
+    t_read = time.perf_counter()
+    calibration = None
+    static = None
+    if args.subject is not None:
+        calibration, doc = read_subject(args.subject)
+        if calibration.anthropometry.subject.side != args.side:
+            raise LegfootError(f"{args.subject}: the subject file is for the {calibration.anthropometry.subject.side} "
+                               f"leg, --side says {args.side}")
+        mass, height = calibration.anthropometry.subject.mass_kg, calibration.anthropometry.subject.height_m
+    else:
+        if args.static is not None:
+            static = read_trial(args.static, vertical_axis=args.vertical_axis)
+        mass, height = _subject_numbers(args, trial.subject, args.trial)
+    options = ProcessOptions(args.marker_cutoff, args.force_cutoff, args.max_gap, args.threshold)
+    show = args.progress or sys.stderr.isatty()
+    progress = _Progress(f"legfoot process {args.trial.name}", enabled=show)
+    result = process_trial(trial, mmap, args.side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
+                           static=static, calibration=calibration, options=options, progress=progress)
+    t_done = time.perf_counter()
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    write_results_csv(result, out / "results.csv")
+    written = ["results.csv", "summary.json"]
+    if not args.no_recording:
+        from legfoot_ros.adapters.process_recording import write_process_recording
+        write_process_recording(result, trial, out / "recording")
+        written.append("recording/")
+        progress("recording", 0.95)
+    if not args.no_report:
+        from legfoot_ros.adapters.process_report import write_process_report
+        write_process_report(result, out / "report")
+        written.append("report/")
+    progress("done", 1.0)
+    timing = {"read_s": t_read - t_start, "process_s": t_done - t_read,
+              "frames_per_s": len(result.time_s) / max(t_done - t_read, 1e-9), **result.timing_s}
+    doc = write_summary(result, out / "summary.json", timing_s=timing)
+    _print_summary(result, doc, out, written)
+    return 0
+
+
+def _print_summary(result, doc: dict, out: Path, written: list[str]) -> None:
+    import numpy as np
+    from legfoot_ros.core.conventions import DOF_NAMES
+
+    mass = result.calibration.anthropometry.subject.mass_kg
+    k = result.kinetics
+    tc = DOF_NAMES.index("talocrural_flexion")
+    peak = np.nanmax(k.joint_moments[:, tc]) / mass if result.valid.any() else float("nan")
+    fz = np.nanmax(np.where(result.load.contact, result.load.force_n[:, 2], np.nan)) / (mass * 9.81) \
+        if result.load.contact.any() else float("nan")
+    print(f"legfoot process: {result.source} ({result.side} leg, {mass:g} kg)")
+    print(f"  frames                   {len(result.time_s)} at {result.rate_hz:g} Hz, "
+          f"{int(result.valid.sum())} with kinetics")
+    print(f"  strides                  {len(result.strides)} "
+          f"({sum(1 for s in doc['strides'] if s.get('moment_peaks'))} with force-plate stance)")
+    print(f"  peak talocrural moment   {peak:.3f} N·m/kg (plantarflexion +)")
+    print(f"  peak vertical GRF        {fz:.3f} BW")
+    print(f"  reference pose           {result.calibration.reference}")
+    print(f"  processing               {doc['timing_s']['process_s'] * 1e3:.0f} ms "
+          f"({doc['timing_s']['frames_per_s']:.0f} frames/s)")
+    print(f"  wrote                    {', '.join(str(out / w) for w in written)}")
+
+
+def _json(o) -> str:
+    return json.dumps(o)

@@ -1,0 +1,107 @@
+"""``legfoot calibrate`` and ``legfoot process`` end to end on shared real trials."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from legfoot_ros.adapters.process_outputs import results_columns
+from legfoot_ros.cli import main
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
+REHA = DATA / "rehazenter_2014001"
+OSIM = DATA / "opensim_gait2354"
+
+pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason=f"shared data not found at {DATA}")
+
+
+def _csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_process_writes_results_summary_recording_and_report(tmp_path, capsys):
+    """A chiba trial gives results.csv (one row per marker frame, every documented column),
+    summary.json (strides with their events and per-stride moment peaks, what was measured vs.
+    assumed, flagged frame counts), a rosbag2 MCAP recording readable with rosbags, and the
+    report figures."""
+    out = tmp_path / "out"
+    assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "peak talocrural moment" in text
+    rows = _csv(out / "results.csv")
+    assert len(rows) == 552
+    assert list(rows[0]) == results_columns()
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["frames"] == 552 and doc["side"] == "right"
+    assert doc["subject"]["mass_kg"] == pytest.approx(57.0)
+    with_kinetics = [s for s in doc["strides"] if s["moment_peaks"]]
+    assert with_kinetics, doc["strides"]
+    peak = with_kinetics[0]["moment_peaks"]["talocrural_flexion"]["max_nm_per_kg"]
+    assert 1.0 < peak < 1.9
+    assert doc["measured"]["markers"]["M5"].startswith("measured")
+    assert any("talus" in a for a in doc["assumed"])
+    assert doc["frames_flagged"]["unmeasured_contact"] > 0  # the steps off the plates
+    # frames without kinetics have empty moment cells, never numbers
+    for row in rows:
+        if row["kinetics"] == "0":
+            assert row["talocrural_flexion_moment_nm"] == ""
+    from legfoot_ros.adapters.recording import forceplate_topic, read_recording
+    rec = read_recording(out / "recording")
+    assert len(rec["/legfoot/markers"]) == 552
+    assert len(rec["/legfoot/joint_states"]) == doc["frames_with_kinetics"]
+    assert forceplate_topic(1, "wrench") in rec and "/legfoot/reaction/talocrural" in rec
+    for name in ("angles.png", "grf.png", "moments.png", "reaction_forces.png"):
+        assert (out / "report" / name).stat().st_size > 10_000
+
+
+def test_calibrate_then_process_with_subject_equals_process_with_static(tmp_path, capsys):
+    """A subject.yaml from 'legfoot calibrate' rebuilds exactly the model that '--static' builds:
+    the same moments to 1e-9 N·m."""
+    subject = tmp_path / "subject.yaml"
+    static, trial = REHA / "2014001_ST.c3d", REHA / "2014001_C1_01.c3d"
+    assert main(["calibrate", str(static), "--markers", "rehazenter_2014001", "--side", "right",
+                 "--mass", "67", "--height", "1.655", "--out", str(subject)]) == 0
+    assert "assumed" in capsys.readouterr().out
+    common = ["--markers", "rehazenter_2014001", "--side", "right", "--no-recording", "--no-report"]
+    assert main(["process", str(trial), "--static", str(static), "--out", str(tmp_path / "a"), *common]) == 0
+    assert main(["process", str(trial), "--subject", str(subject), "--out", str(tmp_path / "b"), *common]) == 0
+    a, b = _csv(tmp_path / "a" / "results.csv"), _csv(tmp_path / "b" / "results.csv")
+    col = "talocrural_flexion_moment_nm"
+    va = np.array([float(r[col]) if r[col] else np.nan for r in a])
+    vb = np.array([float(r[col]) if r[col] else np.nan for r in b])
+    assert np.isfinite(va).sum() > 100
+    assert np.allclose(va, vb, atol=1e-9, equal_nan=True)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["process", "nope.c3d", "--markers", "chiba_msfoot", "--side", "right", "--out", "X"], "nope.c3d"),
+    (["process", str(CHIBA03), "--markers", "no_such_map", "--side", "right", "--out", "X"], "no_such_map"),
+    (["process", str(OSIM / "subject01_walk1.trc"), "--markers", "opensim_gait2354", "--side", "right",
+      "--static", str(OSIM / "subject01_static.trc"), "--out", "X"], "--mass"),
+    (["process", str(CHIBA03), "--markers", "rehazenter_2014001", "--side", "right", "--out", "X"], "R_FM1"),
+    (["process", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right", "--max-gap", "-1", "--out", "X"],
+     "--max-gap"),
+])
+def test_user_errors_are_one_line_messages(tmp_path, capsys, monkeypatch, argv, needle):
+    """A missing file, an unknown map, missing subject data, a map that does not fit the trial
+    and a bad option each exit non-zero with a message naming the item, without a traceback."""
+    monkeypatch.chdir(tmp_path)
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code in (1, 2)
+    assert needle in err and "Traceback" not in err
+
+
+def test_truncated_c3d_is_named(tmp_path, capsys):
+    """A truncated C3D file gives an error naming the file."""
+    bad = tmp_path / "cut.c3d"
+    bad.write_bytes(CHIBA03.read_bytes()[: 200_000])
+    code = main(["process", str(bad), "--markers", "chiba_msfoot", "--side", "right", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 1 and "cut.c3d" in err and "Traceback" not in err
