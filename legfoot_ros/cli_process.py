@@ -77,7 +77,8 @@ def add_parsers(sub) -> None:
                        description="Process one leg of a recorded walking trial: marker map, gap filling, "
                                    "Butterworth filtering, calibration, joint angles, force plates, inverse "
                                    "dynamics, gait events and strides. Writes DIR/results.csv, "
-                                   "DIR/summary.json, DIR/recording/ (rosbag2 MCAP) and DIR/report/ (PNG "
+                                   "DIR/summary.json, DIR/thesis_angles.csv (the thesis's table 5.3/5.5 "
+                                   "marker angles for comparison), DIR/recording/ (rosbag2 MCAP) and DIR/report/ (PNG "
                                    "figures on the gait-cycle axis). Frames without measured markers or "
                                    "without a measured ground load during contact get no kinetics and a "
                                    "quality flag.")
@@ -152,7 +153,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def cmd_process(args: argparse.Namespace) -> int:
     """legfoot process TRIAL ..."""
     from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.process_outputs import read_subject, write_results_csv, write_summary
+    from legfoot_ros.adapters.process_outputs import (read_subject, write_results_csv, write_summary,
+                                                      write_thesis_angles_csv)
     from legfoot_ros.adapters.readers import read_trial
     from legfoot_ros.pipeline import ProcessOptions, process_trial
 
@@ -181,7 +183,8 @@ def cmd_process(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     write_results_csv(result, out / "results.csv")
-    written = ["results.csv", "summary.json"]
+    write_thesis_angles_csv(result, out / "thesis_angles.csv")
+    written = ["results.csv", "summary.json", "thesis_angles.csv"]
     if not args.no_recording:
         from legfoot_ros.adapters.process_recording import write_process_recording
         write_process_recording(result, trial, out / "recording")

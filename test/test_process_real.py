@@ -158,3 +158,19 @@ def test_ankle_moment_shape_matches_the_labs_plug_in_gait():
     corr = np.corrcoef(ours, theirs)[0, 1]
     assert corr > 0.9
     assert 0.6 < ours.max() / theirs.max() < 1.5
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_joint_angles_agree_with_the_thesis_marker_angles(side):
+    """The model's joint angles (rotations about the joint axes from the reference pose) and the
+    thesis's own kinematic angles of table 5.3 (angles between table 5.2 marker vectors) are two
+    independent definitions of the same motions: each pair correlates positively (> 0.9) over
+    the trial on both legs, which checks the sign conventions against the thesis's."""
+    from legfoot_ros.core.protocol import thesis_angles
+
+    r = run(CHIBA / "walkNorm_NP1023a03.c3d", side, "chiba_msfoot")
+    th = thesis_angles(r.markers)
+    for k, name in enumerate(DOF_NAMES):
+        a = th["table_5_3." + name]
+        ok = np.isfinite(a) & np.isfinite(r.drivers.angles[:, k])
+        assert np.corrcoef(a[ok], r.drivers.angles[ok, k])[0, 1] > 0.9, name

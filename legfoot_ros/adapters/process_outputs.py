@@ -91,6 +91,20 @@ def write_results_csv(result: ProcessResult, path: Path) -> None:
             w.writerow(row)
 
 
+def write_thesis_angles_csv(result: ProcessResult, path: Path) -> None:
+    """The thesis's own marker angles (table 5.3 kinematic angles, table 5.5 driver angles),
+    deg, one row per frame, beside the model's joint angles (``protocol.thesis_angles``)."""
+    from ..core.protocol import thesis_angles
+
+    th = thesis_angles(result.markers)
+    keys = sorted(th)
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s"] + [f"{k}_deg" for k in keys])
+        for i, t in enumerate(result.time_s):
+            w.writerow([f"{t:.6f}"] + [_fmt(math.degrees(th[k][i])) for k in keys])
+
+
 def stride_peaks(result: ProcessResult) -> list[dict]:
     """Per stride: events and, where the stance has kinetics, the peak moments."""
     mass = result.calibration.anthropometry.subject.mass_kg

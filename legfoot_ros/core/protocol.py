@@ -239,3 +239,63 @@ def segment_frames(pm: ProtocolMarkers) -> dict[str, Array]:
         out["toes"] = _frame(xt, s * np.cross(p["M4"] - p["M3"], xt))
         out["toes_origin"] = mtp
     return out
+
+
+THESIS_ANGLE_NAMES: Final[tuple[str, ...]] = (
+    "mtp_flexion", "midtarsal_flexion", "midtarsal_abduction", "talocrural_flexion",
+    "talocalcaneal_inversion", "midfoot_rotation", "leg_rotation")
+"""Table 5.3's phi_1..phi_7, named after the joint motion they measure (thesis order)."""
+
+
+def _unsigned(a: Array, b: Array) -> Array:
+    """atan2(|a × b|, a · b): the unsigned angle between two vectors (frames, 3), rad."""
+    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.einsum("ni,ni->n", a, b))
+
+
+def thesis_angles(pm: ProtocolMarkers) -> dict[str, Array]:
+    """The thesis's own marker angles, rad, for comparison with the model's joint angles:
+    ``table_5_3.<name>`` (kinematic angles, table 5.3: atan2 of the cross and dot products of
+    the table 5.2 vectors, minus pi/2, times the table's sign) and ``table_5_5.<name>`` (the
+    driver angles of table 5.5; the talocrural one with both vectors projected on the plane
+    normal to the malleolar axis). A left leg is mirrored (y -> -y) into a right leg first, so
+    the table's right-foot signs mean the same anatomical motion on both sides. Angles whose
+    markers are missing are absent."""
+    m = {k: v * np.array([1.0, -1.0, 1.0]) if pm.side == "left" else v for k, v in pm.positions.items()}
+    right = ProtocolMarkers("right", pm.time_s, pm.rate_hz, m, pm.provenance)
+    f = segment_frames(right)
+    out: dict[str, Array] = {}
+    half = np.pi / 2
+    if "leg" in f:
+        x_leg, z_leg = f["leg"][:, :, 0], f["leg"][:, :, 2]
+        v_tc = _unit(m["M8"] - m["M7"])
+        out["table_5_3.leg_rotation"] = _unsigned(x_leg, v_tc) - half
+        out["table_5_5.leg_rotation"] = _unsigned(z_leg, v_tc)
+    if "rearfoot" in f and "leg" in f:
+        x_rf, y_rf, z_rf = (f["rearfoot"][:, :, i] for i in range(3))
+        out["table_5_3.talocrural_flexion"] = -(_unsigned(x_rf, z_leg) - half)
+        out["table_5_3.talocalcaneal_inversion"] = -(_unsigned(y_rf, z_leg) - half)
+        out["table_5_5.talocalcaneal_inversion"] = _unsigned(z_leg, y_rf)
+        if pm.has("M5", "M6", "M9"):
+            # v_RFT: from the talus (M10/M11 midpoint, else the ankle centre) to the midtarsal centre
+            top = 0.5 * (m["M10"] + m["M11"]) if pm.has("M10", "M11") else 0.5 * (m["M7"] + m["M8"])
+            v_rft = _unit(0.5 * (m["M5"] + m["M6"]) - top)
+
+            def proj(v: Array) -> Array:
+                return v - np.einsum("ni,ni->n", v, v_tc)[:, None] * v_tc
+
+            out["table_5_5.talocrural_flexion"] = _unsigned(proj(z_leg), proj(v_rft))
+    if "midfoot_1" in f and "rearfoot" in f:
+        x1 = f["midfoot_1"][:, :, 0]
+        x2, z2 = f["midfoot_2"][:, :, 0], f["midfoot_2"][:, :, 2]
+        out["table_5_3.midtarsal_flexion"] = -(_unsigned(z_rf, x1) - half)
+        out["table_5_3.midtarsal_abduction"] = _unsigned(y_rf, x1) - half
+        v_mtp = _unit(m["M4"] - m["M3"])
+        out["table_5_3.midfoot_rotation"] = _unsigned(z2, v_mtp) - half
+        out["table_5_5.midtarsal_flexion"] = _unsigned(z2, -x_rf)
+        out["table_5_5.midtarsal_abduction"] = _unsigned(x2, y_rf)
+        out["table_5_5.midfoot_rotation"] = _unsigned(z2, v_mtp)
+        if "toes" in f:
+            z_t = f["toes"][:, :, 2]
+            out["table_5_3.mtp_flexion"] = -(_unsigned(-x1, z_t) - half)
+            out["table_5_5.mtp_flexion"] = _unsigned(-x1, z_t)
+    return out
