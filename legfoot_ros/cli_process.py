@@ -49,15 +49,8 @@ def _frames(text: str) -> int:
     return v
 
 
-def add_parsers(sub) -> None:
-    """Register ``calibrate`` and ``process`` on the ``legfoot`` subparsers."""
-    p = sub.add_parser("calibrate", help="build a subject model from a static trial",
-                       description="Build the subject's model from a static trial: the mean marker pose is the "
-                                   "reference pose (all joint angles zero), joints and axes come from the "
-                                   "markers (thesis table 5.4), masses and inertias from table 3.18. Writes "
-                                   "a subject.yaml that 'legfoot process --subject' reads and that records "
-                                   "what was measured and what was assumed.")
-    p.add_argument("static", type=Path, metavar="STATIC", help="static trial (.c3d, QTM .tsv or OpenSim .trc)")
+def _add_leg_options(p: argparse.ArgumentParser) -> None:
+    """--markers, --side and the subject numbers, shared by calibrate and process."""
     p.add_argument("--markers", required=True, metavar="MAP",
                    help="marker map: a shipped name (chiba_msfoot, rehazenter_2014001, opensim_gait2354) or a "
                         "YAML file")
@@ -68,6 +61,18 @@ def add_parsers(sub) -> None:
                    help="body height in m (default: the file's subject data)")
     p.add_argument("--foot-length", dest="foot_length_m", type=_positive, metavar="M",
                    help="foot length in m (default: measured from the markers)")
+
+
+def add_parsers(sub) -> None:
+    """Register ``calibrate`` and ``process`` on the ``legfoot`` subparsers."""
+    p = sub.add_parser("calibrate", help="build a subject model from a static trial",
+                       description="Build the subject's model from a static trial: the mean marker pose is the "
+                                   "reference pose (all joint angles zero), joints and axes come from the "
+                                   "markers (thesis table 5.4), masses and inertias from table 3.18. Writes "
+                                   "a subject.yaml that 'legfoot process --subject' reads and that records "
+                                   "what was measured and what was assumed.")
+    p.add_argument("static", type=Path, metavar="STATIC", help="static trial (.c3d, QTM .tsv or OpenSim .trc)")
+    _add_leg_options(p)
     p.add_argument("--vertical-axis", default="auto", metavar="AXIS",
                    help="the lab's vertical: auto (default), x, y, z, or signed (+y, -z ...)")
     p.add_argument("--out", type=Path, required=True, metavar="FILE", help="subject file to write (YAML)")
@@ -87,16 +92,7 @@ def add_parsers(sub) -> None:
     who.add_argument("--static", type=Path, metavar="STATIC",
                      help="static trial to calibrate from (else: a quiet stance frame of the trial)")
     who.add_argument("--subject", type=Path, metavar="YAML", help="subject file from 'legfoot calibrate'")
-    p.add_argument("--markers", required=True, metavar="MAP",
-                   help="marker map: a shipped name (chiba_msfoot, rehazenter_2014001, opensim_gait2354) or a "
-                        "YAML file")
-    p.add_argument("--side", choices=("right", "left"), required=True, help="which leg")
-    p.add_argument("--mass", dest="mass_kg", type=_positive, metavar="KG",
-                   help="body mass in kg (default: the file's subject data)")
-    p.add_argument("--height", dest="height_m", type=_positive, metavar="M",
-                   help="body height in m (default: the file's subject data)")
-    p.add_argument("--foot-length", dest="foot_length_m", type=_positive, metavar="M",
-                   help="foot length in m (default: measured from the markers)")
+    _add_leg_options(p)
     p.add_argument("--force-file", action="append", type=Path, default=None, metavar="FILE",
                    help="force file of a QTM .tsv trial (repeat per plate; default: <stem>_f_N.tsv beside it)")
     p.add_argument("--vertical-axis", default="auto", metavar="AXIS",

@@ -124,8 +124,7 @@ class FrameResult:
 def multipliers_to_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...]:
     """Joint torques/moments, reaction forces (lab and proximal frames), knee wrench from the
     Lagrange multipliers. Works on a leading batch axis too."""
-    torques = model.driver_scale * lam[..., model.rows_angle_drivers]
-    moments = -model.anatomical_sign * torques
+    torques, moments = joint_torques_and_moments(model, lam)
     qs = q.reshape(q.shape[:-1] + (-1, 3))
     link = lam[..., model.rows_talus_link]
     d = qs[..., _S["P7"], :] - qs[..., _S["P8"], :]
@@ -156,10 +155,16 @@ def reaction_structure(model: LegFootModel) -> tuple:
     return args
 
 
+def joint_torques_and_moments(model: LegFootModel, lam: Array) -> tuple[Array, Array]:
+    """Torques about the joint axes (c · lambda of the angle drivers, proximal on distal, +phi
+    sense) and Winter's moments (-anatomical_sign · torque), N·m; any leading batch shape."""
+    torques = model.driver_scale * lam[..., model.rows_angle_drivers]
+    return torques, -model.anatomical_sign * torques
+
+
 def frame_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...]:
     """``multipliers_to_results`` for one frame, compiled."""
-    torques = model.driver_scale * lam[model.rows_angle_drivers]
-    moments = -model.anatomical_sign * torques
+    torques, moments = joint_torques_and_moments(model, lam)
     forces = np.empty((4, 3))
     local = np.empty((4, 3))
     kf = np.empty(3)
@@ -332,8 +337,7 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
         lam = np.zeros((c, ne))
         for k in range(c):
             lam[k, :ni] = getrs(jac[k, :ni].T, piv[k], rhs[k], trans=0)[0]
-        out.joint_torques[a:b] = m.driver_scale * lam[:, m.rows_angle_drivers]
-        out.joint_moments[a:b] = -m.anatomical_sign * out.joint_torques[a:b]
+        out.joint_torques[a:b], out.joint_moments[a:b] = joint_torques_and_moments(m, lam)
         _kernels.reactions_batch(q, lam, *reaction_structure(m), out.reaction_forces[a:b],
                                  out.reaction_forces_local[a:b], out.knee_force[a:b], out.knee_moment[a:b])
         out.joint_angles[a:b] = m.joint_angles(q)
