@@ -169,3 +169,24 @@ def test_calibration_names_missing_markers(chiba):
     del pm.positions["M7"], pm.positions["M5"]
     with pytest.raises(CalibrationError, match=r"\['M5', 'M7'\]"):
         calibrate(pm, mass_kg=57.0, height_m=1.555, static=False)
+
+
+def test_static_markers_m10_m11_define_the_talus_link(chiba):
+    """With the static-only markers M10/M11 the talus link point P7 is their midpoint and the
+    talocalcaneal axis v5 their direction (table 5.4), and the calibration says so instead of
+    assuming the thesis's theoretical link."""
+    pm = _filtered(apply_marker_map(chiba, load_marker_map("chiba_msfoot"), "right"))
+    from legfoot_ros.core.calibration import quiet_frame
+    k = quiet_frame(pm)
+    ankle = 0.5 * (pm.positions["M7"][k] + pm.positions["M8"][k])
+    axis = np.array([0.7, 0.3, 0.6]) / np.linalg.norm([0.7, 0.3, 0.6])
+    centre = ankle + np.array([-0.045, 0.005, -0.04])
+    static = ProtocolMarkers("right", np.zeros(1), 100.0,
+                             {**{m: p[k][None] for m, p in pm.positions.items()},
+                              "M10": (centre + 0.02 * axis)[None], "M11": (centre - 0.02 * axis)[None]},
+                             dict(pm.provenance))
+    cal = calibrate(static, mass_kg=57.0, height_m=1.555, static=True)
+    assert np.allclose(cal.anthropometry.points["P7"], centre - ankle, atol=1e-12)
+    assert np.allclose(cal.anthropometry.vectors["v5"], axis, atol=1e-12)
+    assert any("M10" in m for m in cal.measured) and not any("talus" in a for a in cal.assumed)
+    LegFootModel(cal.anthropometry)  # a consistent model
