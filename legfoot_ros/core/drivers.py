@@ -113,19 +113,35 @@ def _vee(m: Array) -> Array:
     return 0.5 * np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]], axis=1)
 
 
+def _d2(x: Array, dt: float) -> Array:
+    """Second derivative: the 3-point central difference (x[k+1] - 2x[k] + x[k-1]) / dt², the
+    same stencil as the streaming path; one-sided (4-point) at the ends."""
+    out = np.empty_like(x)
+    out[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (dt * dt)
+    if len(x) >= 4:
+        out[0] = (2.0 * x[0] - 5.0 * x[1] + 4.0 * x[2] - x[3]) / (dt * dt)
+        out[-1] = (2.0 * x[-1] - 5.0 * x[-2] + 4.0 * x[-3] - x[-4]) / (dt * dt)
+    else:
+        out[0], out[-1] = out[1] if len(x) > 2 else 0.0, out[-2] if len(x) > 2 else 0.0
+    return out
+
+
 def with_derivatives(md: MarkerDrivers, rate_hz: float) -> DriverSample:
-    """DriverSample with time derivatives by second-order central differences of the (filtered)
-    driver signals; the knee frame's angular velocity from dR/dt R^T and its acceleration from
-    the derivative of that."""
+    """DriverSample with time derivatives of the (filtered) driver signals by central differences
+    (first: np.gradient, second: the 3-point stencil); the knee frame's angular velocity from
+    dR/dt R^T and its angular acceleration from d²R/dt² = ([alpha]x + [omega]x²) R. The streaming
+    path (``streaming``) uses the same formulas on a 3-frame window."""
     dt = 1.0 / rate_hz
-    g = lambda x: np.gradient(x, dt, axis=0)  # noqa: E731
-    ang_v = g(md.angles)
-    ang_a = g(ang_v)
-    kv = g(md.knee_point)
-    ka = g(kv)
+    ang_v = np.gradient(md.angles, dt, axis=0)
+    ang_a = _d2(md.angles, dt)
+    kv = np.gradient(md.knee_point, dt, axis=0)
+    ka = _d2(md.knee_point, dt)
     z = np.cross(md.knee_x, md.knee_y)
     r = np.stack([md.knee_x, md.knee_y, z], axis=-1)
-    rd = g(r)
-    omega = _vee(rd @ np.swapaxes(r, 1, 2))
-    alpha = g(omega)
+    rt = np.swapaxes(r, 1, 2)
+    omega = _vee(np.gradient(r, dt, axis=0) @ rt)
+    w = np.zeros(omega.shape[:1] + (3, 3))
+    w[:, 0, 1], w[:, 0, 2], w[:, 1, 2] = -omega[:, 2], omega[:, 1], -omega[:, 0]
+    w[:, 1, 0], w[:, 2, 0], w[:, 2, 1] = omega[:, 2], -omega[:, 1], omega[:, 0]
+    alpha = _vee((_d2(r, dt) - w @ w @ r) @ rt)
     return DriverSample(md.angles, ang_v, ang_a, md.knee_point, kv, ka, md.knee_x, md.knee_y, omega, alpha)
