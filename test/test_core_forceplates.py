@@ -400,3 +400,350 @@ def test_real_trials_assign_plates_as_the_source_describes(name, expected):
             assert rank[0] == 0 and rank[-1] == 2
             # mostly monotonic: a few frames of COP jitter at a boundary are tolerated
             assert np.sum(np.diff(rank) < 0) <= 2
+
+
+# --------------------------------------------------------------------------- slow reference of assign_plates
+#
+# A direct, per-frame implementation of the rules documented in ``assign_plates`` /
+# ``resample_plate`` / ``apply_contact_threshold`` / ``loaded_body`` (plain Python loops, no
+# shared code with the module), against which the optimized implementation is checked on the
+# real trials: identical owners, contacts, bodies, plate indices and flags, forces equal to
+# rounding.
+
+def _ref_threshold(p: ForcePlateData, thr: float) -> ForcePlateData:
+    force = np.array(p.force_n, dtype=float)
+    cop = np.array(p.cop_m, dtype=float)
+    free = np.array(p.free_moment_nm, dtype=float)
+    for i in range(force.shape[0]):
+        fz = force[i, 2]
+        if np.isnan(fz):
+            cop[i] = np.nan
+        elif fz < thr:
+            force[i] = 0.0
+            free[i] = 0.0
+            cop[i] = np.nan
+    return ForcePlateData(p.name, p.rate_hz, np.array(p.time_s, dtype=float), force, cop, free,
+                          np.array(p.corners_m, dtype=float))
+
+
+def _ref_resample(p: ForcePlateData, t: np.ndarray) -> ForcePlateData:
+    """Per frame: weight 1 for samples strictly inside the frame interval, 1/2 on an edge."""
+    pt = p.time_s
+    edges = np.concatenate(([t[0] - (t[1] - t[0]) / 2], 0.5 * (t[1:] + t[:-1]), [t[-1] + (t[-1] - t[-2]) / 2]))
+    eps = 1e-6 * float(np.median(np.diff(pt)))
+    force, cop, free = np.full((t.size, 3), np.nan), np.full((t.size, 3), np.nan), np.full((t.size, 3), np.nan)
+    for k in range(t.size):
+        a, b = edges[k], edges[k + 1]
+        w = ((pt > a + eps) & (pt < b - eps)) + 0.5 * ((np.abs(pt - a) <= eps) | (np.abs(pt - b) <= eps))
+        sel = np.flatnonzero(w)
+        n = 0.0
+        sf, st, sfz, sfzp, spxf, sfl = np.zeros(3), np.zeros(3), 0.0, np.zeros(3), np.zeros(3), np.zeros(3)
+        for i in sel:
+            f = p.force_n[i]
+            if not np.all(np.isfinite(f)):
+                continue
+            n += w[i]
+            sf += w[i] * f
+            st += w[i] * np.where(np.isfinite(p.free_moment_nm[i]), p.free_moment_nm[i], 0.0)
+            c = p.cop_m[i]
+            if np.all(np.isfinite(c)) and f[2] > 0:
+                sfz += w[i] * f[2]
+                sfzp += w[i] * f[2] * c
+                spxf += w[i] * np.cross(c, f)
+                sfl += w[i] * f
+        if n <= 0:
+            continue
+        force[k] = sf / n
+        if sfz > 0:
+            cop[k] = sfzp / sfz
+            free[k] = (st + spxf - np.cross(cop[k], sfl)) / n
+        else:
+            free[k] = st / n
+    return ForcePlateData(p.name, 1.0 / float(np.median(np.diff(t))), t.copy(), force, cop, free,
+                          np.array(p.corners_m, dtype=float))
+
+
+def _ref_cross(o, a, b) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def _ref_hull(points: np.ndarray):
+    """CCW convex hull (monotone chain) of the finite distinct points, None if not an area."""
+    pts = sorted({(float(x), float(y)) for x, y in points if np.isfinite(x) and np.isfinite(y)})
+    if len(pts) < 3:
+        return None
+    lower, upper = [], []
+    for p in pts:
+        while len(lower) >= 2 and _ref_cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    for p in reversed(pts):
+        while len(upper) >= 2 and _ref_cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    hull = lower[:-1] + upper[:-1]
+    return hull if len(hull) >= 3 else None
+
+
+def _ref_area(poly) -> float:
+    return 0.5 * sum(poly[i][0] * poly[(i + 1) % len(poly)][1] - poly[(i + 1) % len(poly)][0] * poly[i][1]
+                     for i in range(len(poly)))
+
+
+def _ref_distance(point, poly) -> float:
+    if poly is None or not np.all(np.isfinite(point)):
+        return np.nan
+    px, py = point
+    if all(_ref_cross(poly[i], poly[(i + 1) % len(poly)], (px, py)) >= 0 for i in range(len(poly))):
+        return 0.0
+    best = np.inf
+    for i in range(len(poly)):
+        (ax, ay), (bx, by) = poly[i], poly[(i + 1) % len(poly)]
+        ex, ey = bx - ax, by - ay
+        s = min(max(((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+        best = min(best, float(np.hypot(px - ax - s * ex, py - ay - s * ey)))
+    return best
+
+
+def _ref_overlap(poly, plate_poly) -> float:
+    """Fraction of the foot polygon over the plate (Sutherland-Hodgman), 0 without polygon."""
+    if poly is None or _ref_area(poly) <= 0:
+        return 0.0
+    out = list(poly)
+    for i in range(len(plate_poly)):
+        a, b = plate_poly[i], plate_poly[(i + 1) % len(plate_poly)]
+        inp, out = out, []
+        for j in range(len(inp)):
+            cur, prev = inp[j], inp[j - 1]
+            sc, sp = _ref_cross(a, b, cur), _ref_cross(a, b, prev)
+            cut = (prev[0] + (cur[0] - prev[0]) * (sp / (sp - sc)), prev[1] + (cur[1] - prev[1]) * (sp / (sp - sc))) \
+                if (sc >= 0) != (sp >= 0) else None
+            if sc >= 0:
+                if sp < 0:
+                    out.append(cut)
+                out.append(cur)
+            elif sp >= 0:
+                out.append(cut)
+    return _ref_area(out) / _ref_area(poly) if len(out) >= 3 else 0.0
+
+
+def _ref_planted(markers, t, height, speed) -> np.ndarray:
+    out = np.zeros(t.size, dtype=bool)
+    for label in ("M1", "M2", "M3", "M4", "M5", "M6", "M9"):
+        if label not in markers or not np.any(np.isfinite(markers[label][:, 2])):
+            continue
+        x = np.asarray(markers[label], dtype=float)
+        zmin = np.nanmin(x[:, 2])
+        v = np.gradient(x[:, :2], t, axis=0)
+        for k in range(t.size):
+            if x[k, 2] <= zmin + height and np.hypot(v[k, 0], v[k, 1]) <= speed:
+                out[k] = True
+    return out
+
+
+def _ref_body(cop, markers) -> list[str]:
+    out = []
+    for k in range(cop.shape[0]):
+        heel = markers["M9"][k, :2]
+        mtp = 0.5 * (markers["M3"][k, :2] + markers["M4"][k, :2])
+        mid = 0.5 * (markers["M5"][k, :2] + markers["M6"][k, :2])
+        toe = markers["M2"][k, :2] if "M2" in markers and np.all(np.isfinite(markers["M2"][k, :2])) else mtp
+        with np.errstate(invalid="ignore", divide="ignore"):
+            axis = (toe - heel) / np.linalg.norm(toe - heel)
+        s, s_mt, s_mtp = (float(np.dot(x - heel, axis)) for x in (cop[k, :2], mid, mtp))
+        if not (np.isfinite(s) and np.isfinite(s_mt) and np.isfinite(s_mtp)):
+            out.append("")
+        else:
+            out.append("rearfoot" if s < s_mt else "midfoot" if s < s_mtp else "toes")
+    return out
+
+
+def reference_assign_plates(plates, feet, t, threshold_n=20.0, max_cop_distance_m=0.05, release_distance_m=0.10,
+                            min_overlap=0.15, planted_height_m=0.03, planted_speed_m_s=1.0) -> dict:
+    """The documented rule of ``assign_plates``, frame by frame; returns owner, frame plates and
+    per side force/cop/free/body/contact/plate_index/flags/plate_samples."""
+    n = t.size
+    sides = [s for s in ("right", "left") if s in feet]
+    native = [_ref_threshold(p, threshold_n) for p in plates]
+    at_frames = [q if q.time_s.shape == t.shape and np.allclose(q.time_s, t, rtol=0, atol=1e-9)
+                 else _ref_resample(q, t) for q in native]
+    polys = {s: [_ref_hull(np.array([feet[s][m][k, :2] if m in feet[s] else (np.nan, np.nan)
+                                     for m in ("M1", "M2", "M3", "M4", "M5", "M6", "M9")])) for k in range(n)]
+             for s in sides}
+    planted = {s: _ref_planted(feet[s], t, planted_height_m, planted_speed_m_s) for s in sides}
+    owner = np.full((len(plates), n), "", dtype=object)
+    sharing = [[set() for _ in range(n)] for _ in plates]
+    for ip, p in enumerate(at_frames):
+        plate_poly = _ref_hull(p.corners_m[:, :2])
+        fz = p.force_n[:, 2]
+        k = 0
+        while k < n:
+            if not (np.isfinite(fz[k]) and fz[k] > 0):
+                k += 1
+                continue
+            start = k
+            while k < n and np.isfinite(fz[k]) and fz[k] > 0:
+                k += 1
+            run = range(start, k)  # a loaded run
+            frames = [j for j in run if fz[j] >= threshold_n]
+            state = None
+            for j in frames:
+                d = {s: _ref_distance(p.cop_m[j, :2], polys[s][j]) for s in sides}
+                on = [s for s in sides if planted[s][j] and (
+                    _ref_overlap(polys[s][j], plate_poly) >= min_overlap or d[s] <= max_cop_distance_m)]
+                if state is not None and state not in on and not d[state] > release_distance_m:
+                    on.append(state)
+                if len(on) >= 2:
+                    owner[ip, j], sharing[ip][j], state = "shared", set(on), None
+                elif state is not None and (not d[state] > release_distance_m or state in on):
+                    owner[ip, j] = state
+                else:
+                    near = sorted((d[s], s) for s in sides if d[s] <= max_cop_distance_m)
+                    state = near[0][1] if near else on[0] if len(on) == 1 else None
+                    owner[ip, j] = state or "unmatched"
+            for j in run:
+                if frames and fz[j] < threshold_n:
+                    nearest = min(frames, key=lambda x: (abs(x - j), x))
+                    owner[ip, j], sharing[ip][j] = owner[ip, nearest], sharing[ip][nearest]
+    out = {"owner": owner, "plates": at_frames}
+    edges = np.concatenate(([t[0] - (t[1] - t[0]) / 2], 0.5 * (t[1:] + t[:-1]), [t[-1] + (t[-1] - t[-2]) / 2]))
+    for s in sides:
+        force, cop, free = np.zeros((n, 3)), np.full((n, 3), np.nan), np.zeros((n, 3))
+        plate_index = np.full(n, -1)
+        flags = {name: np.zeros(n, dtype=bool) for name in ("shared", "multi_plate", "cop_off_foot")}
+        for k in range(n):
+            mine = [ip for ip in range(len(plates)) if owner[ip, k] == s]
+            if any(s in sharing[ip][k] for ip in range(len(plates))):
+                flags["shared"][k] = True
+                force[k] = cop[k] = free[k] = np.nan
+                continue
+            flags["multi_plate"][k] = len(mine) >= 2
+            if mine:
+                plate_index[k] = max(mine, key=lambda ip: (at_frames[ip].force_n[k, 2], -ip))
+            fs = [np.nan_to_num(at_frames[ip].force_n[k]) for ip in mine]
+            ps = [at_frames[ip].cop_m[k] for ip in mine]
+            loaded = [i for i in range(len(mine)) if np.all(np.isfinite(ps[i])) and fs[i][2] > 0]
+            force[k] = sum(fs, np.zeros(3))
+            if any(not np.all(np.isfinite(at_frames[ip].force_n[k])) for ip in mine):
+                force[k] = np.nan
+            free[k] = sum((np.nan_to_num(at_frames[ip].free_moment_nm[k]) for ip in mine), np.zeros(3))
+            sfz = sum(fs[i][2] for i in loaded)
+            if sfz > 0:
+                cop[k] = sum(fs[i][2] * ps[i] for i in loaded) / sfz
+                free[k] += sum(np.cross(ps[i] - cop[k], fs[i]) for i in loaded)
+        contact = np.isfinite(force[:, 2]) & (np.nan_to_num(force[:, 2]) >= threshold_n)
+        cop[~contact] = np.nan
+        for k in np.flatnonzero(contact):
+            flags["cop_off_foot"][k] = _ref_distance(cop[k, :2], polys[s][k]) > release_distance_m
+        body = _ref_body(cop, feet[s]) if all(m in feet[s] for m in ("M9", "M3", "M4", "M5", "M6")) else [""] * n
+        samples = {}
+        for ip, p in enumerate(native):
+            involved = [owner[ip, k] == s or s in sharing[ip][k] for k in range(n)]
+            if not any(involved):
+                continue
+            fz = np.zeros(p.time_s.size)
+            for i, ti in enumerate(p.time_s):
+                k = int(np.searchsorted(edges, ti, side="right")) - 1
+                if 0 <= k < n and owner[ip, k] == s:
+                    fz[i] = p.force_n[i, 2]
+                elif 0 <= k < n and involved[k]:
+                    fz[i] = np.nan
+            samples[ip] = (p.time_s, fz)
+        out[s] = dict(force_n=force, cop_m=cop, free_moment_nm=free, body=body, contact=contact,
+                      plate_index=plate_index, flags=flags, plate_samples=samples)
+    return out
+
+
+def assert_matches_reference(plates, feet, t, **kw) -> None:
+    a = assign_plates(plates, feet, t, **kw)
+    ref = reference_assign_plates(plates, feet, t, **kw)
+    assert a.owner.shape == ref["owner"].shape and a.owner.tolist() == ref["owner"].tolist()
+    close = dict(rtol=1e-12, atol=1e-9, equal_nan=True)
+    for p, q in zip(a.plates, ref["plates"]):
+        for attr in ("force_n", "cop_m", "free_moment_nm"):
+            np.testing.assert_allclose(getattr(p, attr), getattr(q, attr), **close, err_msg=f"{p.name} {attr}")
+    for side in feet:
+        load, r = a[side], ref[side]
+        for attr in ("force_n", "cop_m", "free_moment_nm"):
+            np.testing.assert_allclose(getattr(load, attr), r[attr], **close, err_msg=f"{side} {attr}")
+        assert load.body == r["body"], side
+        assert np.array_equal(load.contact, r["contact"]) and np.array_equal(load.plate_index, r["plate_index"])
+        assert load.flags.keys() == r["flags"].keys()
+        for name, flag in load.flags.items():
+            assert np.array_equal(flag, r["flags"][name]), (side, name)
+        assert load.plate_samples.keys() == r["plate_samples"].keys()
+        for ip, (pt, fz) in load.plate_samples.items():
+            assert np.array_equal(pt, r["plate_samples"][ip][0])
+            np.testing.assert_array_equal(fz, r["plate_samples"][ip][1])
+
+
+@lru_cache(maxsize=None)
+def rehazenter_trial():
+    """(time_s, feet, plates) of the rehazenter walking trial, protocol markers by its marker map."""
+    path = DATA / "rehazenter_2014001" / "2014001_C1_01.c3d"
+    if not path.exists():
+        pytest.skip(f"shared data not found: {path}")
+    try:
+        from legfoot_ros.adapters.marker_maps import load_marker_map
+        from legfoot_ros.adapters.readers import read_trial
+    except ImportError:
+        pytest.skip("adapters not importable")
+    from legfoot_ros.core.protocol import apply_marker_map
+
+    tr = read_trial(path)
+    mm = load_marker_map("rehazenter_2014001")
+    feet = {s: apply_marker_map(tr.markers, mm, s).positions for s in ("right", "left")}
+    return tr.markers.time_s, feet, tr.plates
+
+
+REFERENCE_VARIANTS = {
+    "defaults": {},
+    "10N-tight": {"threshold_n": 10.0, "max_cop_distance_m": 0.0, "release_distance_m": 0.02, "min_overlap": 0.6},
+    "strict": {"max_cop_distance_m": 0.01, "release_distance_m": 0.01, "min_overlap": 1.0, "planted_speed_m_s": 0.3},
+}
+
+
+@pytest.mark.parametrize("variant", list(REFERENCE_VARIANTS))
+@pytest.mark.parametrize("name", ["walkNorm_NP1023a03", "walkNorm_NP1023a04", "walkNorm_NP1001a16", "2014001_C1_01"])
+def test_assign_plates_matches_the_per_frame_reference_on_real_trials(name, variant):
+    """The vectorised/compiled assignment gives what the documented rule gives frame by frame
+    (slow reference above) on the three chiba trials and the rehazenter trial (with 'shared'
+    frames), at the defaults and at parameters that exercise 'unmatched', hysteresis releases
+    and 'cop_off_foot': owners, contacts, bodies, plate indices, flags and plate samples
+    identical; forces, COPs and free moments equal to rounding."""
+    if name.startswith("walkNorm"):
+        t, feet, plates, _ = chiba_trial(name)
+    else:
+        t, feet, plates = rehazenter_trial()
+    assert_matches_reference(plates, feet, t, **REFERENCE_VARIANTS[variant])
+
+
+def test_assign_plates_matches_the_reference_on_synthetic_cases(two_plate_walk):
+    """Also where the real trials have no example: a foot on two plates (sum, 'multi_plate'),
+    a second foot joining a plate ('shared' then handed over), plates already at the frame
+    times (no resampling), a foot without markers over the plate ('unmatched')."""
+    t, feet, plates = two_plate_walk
+    assert_matches_reference(plates, feet, t)
+    tf = np.arange(0.0, 0.5, 1 / RATE)
+    right = foot_markers(np.tile([0.40, 0.0, 0.0], (tf.size, 1)), "right")
+    left = foot_markers(np.tile([-0.8, 0.2, 0.0], (tf.size, 1)), "left")
+    one = np.ones(tf.size)
+    pa = plate("A", 0.0, 0.5, -0.25, 0.25, tf, np.stack([10 * one, 0 * one, 400 * one], 1),
+               np.tile([0.45, 0.0, 0.0], (tf.size, 1)), np.tile([0.0, 0.0, 0.5], (tf.size, 1)))
+    pb = plate("B", 0.504, 1.0, -0.25, 0.25, tf, np.stack([-4 * one, 3 * one, 250 * one], 1),
+               np.tile([0.58, 0.01, 0.0], (tf.size, 1)))
+    far = plate("C", 2.0, 2.5, -0.25, 0.25, tf, np.stack([0 * one, 0 * one, 300 * one], 1),
+                np.tile([2.2, 0.0, 0.0], (tf.size, 1)))
+    assert_matches_reference([pa, pb, far], {"right": right, "left": left}, tf)
+    t = np.arange(0.0, 1.2, 1 / RATE)
+    tp = np.arange(0.0, 1.2, 1 / PLATE_RATE)
+    right = walk(t, [(-1.0, 0.7, 0.05), (1.5, 2.0, 1.2)], -0.08, "right")
+    left = walk(t, [(-1.0, -0.6, -0.6), (0.4, 2.0, 0.65)], 0.08, "left")
+    wr = np.clip((0.7 - tp) / 0.3, 0, 1) * (tp < 0.7)
+    wl = np.clip((tp - 0.4) / 0.3, 0, 1) * (tp >= 0.4)
+    f = np.zeros((tp.size, 3))
+    f[:, 2] = 700.0 * (wr + wl)
+    cop = np.zeros((tp.size, 3))
+    cop[:, 0] = (wr * 0.15 + wl * 0.75) / np.maximum(wr + wl, 1e-9)
+    cop[:, 1] = (wr * -0.08 + wl * 0.08) / np.maximum(wr + wl, 1e-9)
+    assert_matches_reference([plate("long", 0.0, 1.0, -0.25, 0.25, tp, f, cop)], {"right": right, "left": left}, t)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Mapping
 
 import numpy as np
@@ -175,6 +176,13 @@ def plate_events(load: FootLoad, threshold_n: float = 20.0, min_contact_s: float
 # --------------------------------------------------------------------------- kinematics (FVA)
 
 
+@lru_cache(maxsize=32)
+def _butter2(wn: float) -> tuple[Array, Array]:
+    """2nd-order Butterworth low-pass (b, a) at normalised cutoff ``wn`` (designed once per
+    cutoff: the design costs more than filtering a trial; the arrays are not to be modified)."""
+    return butter(2, wn)
+
+
 def _parabolic(t: Array, y: Array, k: int) -> float:
     """Sub-sample time of the extremum of y at sample k (parabola through k-1, k, k+1)."""
     if k <= 0 or k >= len(y) - 1:
@@ -225,7 +233,7 @@ def kinematic_events(
         if cutoff_hz is not None:
             if not 0 < cutoff_hz < fs / 2:
                 raise InvalidEventInputError(f"cutoff_hz: expected 0 < cutoff < {fs / 2:g} Hz (Nyquist), got {cutoff_hz!r}")
-            bb, aa = butter(2, cutoff_hz / (fs / 2))
+            bb, aa = _butter2(cutoff_hz / (fs / 2))
             if b - a > 3 * max(len(aa), len(bb)):
                 c = filtfilt(bb, aa, c, axis=0)
         # velocities between frames (first differences at the mid-times): no central-difference

@@ -18,10 +18,13 @@ With every p_i in one horizontal plane the horizontal components of the transfer
 
 from __future__ import annotations
 
+import math
+import warnings
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from .errors import LegfootError
@@ -109,17 +112,13 @@ def apply_contact_threshold(plate: ForcePlateData, threshold_n: float = 20.0) ->
     (Fz >= threshold). NaN force samples (missing data) stay NaN and are not in contact."""
     _check_plate(plate)
     thr = _check_threshold(threshold_n)
-    force = np.array(plate.force_n, dtype=float)
+    force = np.asarray(plate.force_n, dtype=float)
     fz = force[:, 2]
-    finite = np.isfinite(fz)
-    contact = np.zeros(fz.shape, dtype=bool)
-    contact[finite] = fz[finite] >= thr
-    off = finite & ~contact
-    cop = np.array(plate.cop_m, dtype=float)
-    free = np.array(plate.free_moment_nm, dtype=float)
-    force[off] = 0.0
-    free[off] = 0.0
-    cop[~contact] = np.nan
+    contact = fz >= thr  # False at NaN
+    off = np.isfinite(fz) & ~contact
+    force = np.where(off[:, None], 0.0, force)
+    free = np.where(off[:, None], 0.0, np.asarray(plate.free_moment_nm, dtype=float))
+    cop = np.where(contact[:, None], np.asarray(plate.cop_m, dtype=float), np.nan)
     out = replace(plate, time_s=np.array(plate.time_s, dtype=float), force_n=force, cop_m=cop,
                   free_moment_nm=free, corners_m=np.array(plate.corners_m, dtype=float))
     return out, contact
@@ -132,12 +131,46 @@ def _frame_bounds(time_s: Array) -> Array:
                            [time_s[-1] + (time_s[-1] - time_s[-2]) / 2]))
 
 
-def _window_sum(values: Array, idx: tuple[NDArray[np.intp], NDArray[np.intp]]) -> Array:
-    """Sums over the frame windows; a sample lying on a window edge counts half to each side."""
-    lo, hi = idx  # first sample at/after each edge, first sample past each edge
-    c = np.concatenate((np.zeros((1,) + values.shape[1:]), np.cumsum(values, axis=0)))
-    inner = c[lo[1:]] - c[hi[:-1]]
-    return inner + 0.5 * (c[hi[:-1]] - c[lo[:-1]]) + 0.5 * (c[hi[1:]] - c[lo[1:]])
+@njit(cache=True)
+def _window_sums(force, cop, free, lo, hi):
+    """Sums over the frame windows of the per-sample terms of ``resample_plate``, (frames, 16):
+    [valid, F (3), T (3), Fz p (3), p x F (3), F of the loaded samples (3)] with F, T the finite
+    force and free moment (0 where unknown) and p, F of the loaded samples (finite COP, Fz > 0;
+    0 otherwise). ``lo``/``hi`` per window edge: first sample at/after it, first sample past it;
+    a sample lying on an edge counts half to each side. The sums are differences of running
+    sums (accumulated in sample order)."""
+    ns = force.shape[0]
+    c = np.zeros((ns + 1, 16))
+    acc = np.zeros(16)
+    v = np.zeros(16)
+    for i in range(ns):
+        fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]
+        valid = np.isfinite(fx) and np.isfinite(fy) and np.isfinite(fz)
+        for j in range(16):
+            v[j] = 0.0
+        if valid:
+            v[0] = 1.0
+            v[1], v[2], v[3] = fx, fy, fz
+            for j in range(3):
+                if np.isfinite(free[i, j]):
+                    v[4 + j] = free[i, j]
+            px, py, pz = cop[i, 0], cop[i, 1], cop[i, 2]
+            if np.isfinite(px) and np.isfinite(py) and np.isfinite(pz) and fz > 0:
+                v[7], v[8], v[9] = fz * px, fz * py, fz * pz
+                v[10] = py * fz - pz * fy
+                v[11] = pz * fx - px * fz
+                v[12] = px * fy - py * fx
+                v[13], v[14], v[15] = fx, fy, fz
+        for j in range(16):
+            acc[j] = v[j] if i == 0 else acc[j] + v[j]
+            c[i + 1, j] = acc[j]
+    nf = lo.size - 1
+    out = np.empty((nf, 16))
+    for k in range(nf):
+        for j in range(16):
+            inner = c[lo[k + 1], j] - c[hi[k], j]
+            out[k, j] = inner + 0.5 * (c[hi[k], j] - c[lo[k], j]) + 0.5 * (c[hi[k + 1], j] - c[lo[k + 1], j])
+    return out
 
 
 def resample_plate(plate: ForcePlateData, time_s: Array) -> ForcePlateData:
@@ -159,24 +192,12 @@ def resample_plate(plate: ForcePlateData, time_s: Array) -> ForcePlateData:
     eps = 1e-6 * float(np.median(np.diff(pt))) if pt.size > 1 else 1e-12
     idx = (np.searchsorted(pt, bounds - eps, side="left"), np.searchsorted(pt, bounds + eps, side="right"))
 
-    force = np.asarray(plate.force_n, dtype=float)
-    cop = np.asarray(plate.cop_m, dtype=float)
-    free = np.asarray(plate.free_moment_nm, dtype=float)
-    valid = np.all(np.isfinite(force), axis=1)
-    f0 = np.where(valid[:, None], force, 0.0)
-    t0 = np.where(valid[:, None] & np.isfinite(free), free, 0.0)
-    loaded = valid & np.all(np.isfinite(cop), axis=1) & (f0[:, 2] > 0)
-    fl = np.where(loaded[:, None], f0, 0.0)
-    pl = np.where(loaded[:, None], cop, 0.0)
-    fz = fl[:, 2]
-
-    n = _window_sum(valid.astype(float), idx)
-    sum_f = _window_sum(f0, idx)
-    sum_t = _window_sum(t0, idx)
-    sum_fz = _window_sum(fz, idx)
-    sum_fzp = _window_sum(fz[:, None] * pl, idx)
-    sum_pxf = _window_sum(np.cross(pl, fl), idx)
-    sum_fl = _window_sum(fl, idx)
+    sums = _window_sums(np.ascontiguousarray(plate.force_n, dtype=float),
+                        np.ascontiguousarray(plate.cop_m, dtype=float),
+                        np.ascontiguousarray(plate.free_moment_nm, dtype=float), idx[0], idx[1])
+    n, sum_f, sum_t = sums[:, 0], sums[:, 1:4], sums[:, 4:7]
+    sum_fzp, sum_pxf, sum_fl = sums[:, 7:10], sums[:, 10:13], sums[:, 13:16]
+    sum_fz = sum_fl[:, 2]
 
     with np.errstate(invalid="ignore", divide="ignore"):
         mean_f = sum_f / n[:, None]
@@ -222,88 +243,185 @@ def combine_wrenches(forces: Array, cops: Array, free_moments: Array) -> tuple[A
 
 
 # --------------------------------------------------------------------------- planar geometry
+#
+# Compiled (numba) loops over frames: a sole outline has at most seven vertices and a plate
+# four, so per-frame numpy calls would cost far more in overhead than the arithmetic. A
+# polygon is stored as a padded (frames, vertices, 2) array and a vertex count per frame
+# (0: no polygon, i.e. fewer than three distinct finite points or all of them collinear).
 
 
-def _hull(points: Array) -> Array | None:
-    """Counter-clockwise convex hull of finite 2-D points (monotone chain); None if < 3."""
-    pts = points[np.all(np.isfinite(points), axis=1)]
-    if len(pts) < 3:
-        return None
-    pts = np.unique(pts, axis=0)
-    if len(pts) < 3:
-        return None
-    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list = []
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    hull = np.array(lower[:-1] + upper[:-1])
-    return hull if len(hull) >= 3 else None
+@njit(cache=True)
+def _cross3(ox, oy, ax, ay, bx, by):
+    return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
 
 
-def _area(poly: Array) -> float:
-    x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+@njit(cache=True)
+def _hulls(points):
+    """Counter-clockwise convex hulls (Andrew's monotone chain, collinear points dropped) of
+    the finite points of each frame, ``points`` (frames, m, 2): (vertices (frames, m, 2),
+    counts (frames,)); count 0 where the hull has fewer than three vertices."""
+    n, m = points.shape[0], points.shape[1]
+    hull = np.full((n, m, 2), np.nan)
+    count = np.zeros(n, dtype=np.int64)
+    q = np.empty((m, 2))
+    h = np.empty((2 * m + 1, 2))
+    for k in range(n):
+        c = 0
+        for i in range(m):
+            x, y = points[k, i, 0], points[k, i, 1]
+            if np.isfinite(x) and np.isfinite(y):
+                # insertion sort by (x, y)
+                j = c - 1
+                while j >= 0 and (q[j, 0] > x or (q[j, 0] == x and q[j, 1] > y)):
+                    q[j + 1, 0] = q[j, 0]
+                    q[j + 1, 1] = q[j, 1]
+                    j -= 1
+                q[j + 1, 0] = x
+                q[j + 1, 1] = y
+                c += 1
+        if c < 3:
+            continue
+        u = 1  # drop repeated points
+        for i in range(1, c):
+            if q[i, 0] != q[u - 1, 0] or q[i, 1] != q[u - 1, 1]:
+                q[u, 0] = q[i, 0]
+                q[u, 1] = q[i, 1]
+                u += 1
+        if u < 3:
+            continue
+        kk = 0
+        for i in range(u):  # lower chain
+            while kk >= 2 and _cross3(h[kk - 2, 0], h[kk - 2, 1], h[kk - 1, 0], h[kk - 1, 1], q[i, 0], q[i, 1]) <= 0:
+                kk -= 1
+            h[kk, 0] = q[i, 0]
+            h[kk, 1] = q[i, 1]
+            kk += 1
+        t = kk + 1
+        for i in range(u - 2, -1, -1):  # upper chain
+            while kk >= t and _cross3(h[kk - 2, 0], h[kk - 2, 1], h[kk - 1, 0], h[kk - 1, 1], q[i, 0], q[i, 1]) <= 0:
+                kk -= 1
+            h[kk, 0] = q[i, 0]
+            h[kk, 1] = q[i, 1]
+            kk += 1
+        kk -= 1  # the last point repeats the first
+        if kk < 3:
+            continue
+        for i in range(kk):
+            hull[k, i, 0] = h[i, 0]
+            hull[k, i, 1] = h[i, 1]
+        count[k] = kk
+    return hull, count
 
 
-def _distance_to_polygon(point: Array, poly: Array | None) -> float:
-    """Horizontal distance (m) from a point to a convex CCW polygon; 0 inside; NaN if unknown."""
-    if poly is None or not np.all(np.isfinite(point)):
-        return float("nan")
-    a = poly
-    b = np.roll(poly, -1, axis=0)
-    e = b - a
-    w = point - a
-    if np.all(e[:, 0] * w[:, 1] - e[:, 1] * w[:, 0] >= 0):
-        return 0.0
-    s = np.clip(np.einsum("ij,ij->i", w, e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
-    d = w - s[:, None] * e
-    return float(np.min(np.hypot(d[:, 0], d[:, 1])))
+@njit(cache=True)
+def _area(poly, c):
+    """Signed area of the polygon poly[:c] (positive counter-clockwise)."""
+    s1 = 0.0
+    s2 = 0.0
+    for i in range(c):
+        j = (i + 1) % c
+        s1 += poly[i, 0] * poly[j, 1]
+        s2 += poly[i, 1] * poly[j, 0]
+    return 0.5 * (s1 - s2)
 
 
-def _clip(subject: Array, clipper: Array) -> Array:
-    """Sutherland-Hodgman: part of convex polygon ``subject`` inside convex CCW ``clipper``."""
-    out = list(subject)
-    for i in range(len(clipper)):
-        a, b = clipper[i], clipper[(i + 1) % len(clipper)]
-        inp, out = out, []
-        if not inp:
-            break
+@njit(cache=True)
+def _distances(hull, count, point, frames):
+    """Horizontal distance (m) from ``point[k, :2]`` to the convex CCW polygon of frame k,
+    for k in ``frames``: 0 inside (or on the edge), NaN without polygon or point."""
+    out = np.full(frames.size, np.nan)
+    for r in range(frames.size):
+        k = frames[r]
+        c = count[k]
+        px, py = point[k, 0], point[k, 1]
+        if c == 0 or not (np.isfinite(px) and np.isfinite(py)):
+            continue
+        inside = True
+        for i in range(c):
+            j = (i + 1) % c
+            ex, ey = hull[k, j, 0] - hull[k, i, 0], hull[k, j, 1] - hull[k, i, 1]
+            wx, wy = px - hull[k, i, 0], py - hull[k, i, 1]
+            if ex * wy - ey * wx < 0:
+                inside = False
+                break
+        if inside:
+            out[r] = 0.0
+            continue
+        best = np.inf
+        for i in range(c):
+            j = (i + 1) % c
+            ex, ey = hull[k, j, 0] - hull[k, i, 0], hull[k, j, 1] - hull[k, i, 1]
+            wx, wy = px - hull[k, i, 0], py - hull[k, i, 1]
+            s = (wx * ex + wy * ey) / (ex * ex + ey * ey)
+            s = min(max(s, 0.0), 1.0)
+            d = math.hypot(wx - s * ex, wy - s * ey)
+            if d < best:
+                best = d
+        out[r] = best
+    return out
 
-        def side(p):
-            return (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
 
-        for j in range(len(inp)):
-            cur, prev = inp[j], inp[j - 1]
-            sc, sp = side(cur), side(prev)
-            if sc >= 0:
-                if sp < 0:
-                    out.append(prev + (cur - prev) * (sp / (sp - sc)))
-                out.append(cur)
-            elif sp >= 0:
-                out.append(prev + (cur - prev) * (sp / (sp - sc)))
-    return np.array(out)
+@njit(cache=True)
+def _overlaps(hull, count, clipper, frames):
+    """Fraction of the area of frame k's convex polygon lying inside the convex CCW polygon
+    ``clipper`` (Sutherland-Hodgman clipping), for k in ``frames``; 0 without polygon."""
+    out = np.zeros(frames.size)
+    nc = clipper.shape[0]
+    size = hull.shape[1] * 2 ** nc + 1
+    buf_a = np.empty((size, 2))
+    buf_b = np.empty((size, 2))
+    for r in range(frames.size):
+        k = frames[r]
+        c = count[k]
+        if c == 0:
+            continue
+        area = _area(hull[k], c)
+        if area <= 0:
+            continue
+        inp, res = buf_a, buf_b
+        for i in range(c):
+            inp[i, 0] = hull[k, i, 0]
+            inp[i, 1] = hull[k, i, 1]
+        ni = c
+        for e in range(nc):
+            if ni == 0:
+                break
+            ax, ay = clipper[e, 0], clipper[e, 1]
+            bx, by = clipper[(e + 1) % nc, 0], clipper[(e + 1) % nc, 1]
+            no = 0
+            for j in range(ni):
+                cx, cy = inp[j, 0], inp[j, 1]
+                jp = j - 1 if j > 0 else ni - 1
+                qx, qy = inp[jp, 0], inp[jp, 1]
+                sc = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+                sp = (bx - ax) * (qy - ay) - (by - ay) * (qx - ax)
+                if sc >= 0:
+                    if sp < 0:
+                        f = sp / (sp - sc)
+                        res[no, 0] = qx + (cx - qx) * f
+                        res[no, 1] = qy + (cy - qy) * f
+                        no += 1
+                    res[no, 0] = cx
+                    res[no, 1] = cy
+                    no += 1
+                elif sp >= 0:
+                    f = sp / (sp - sc)
+                    res[no, 0] = qx + (cx - qx) * f
+                    res[no, 1] = qy + (cy - qy) * f
+                    no += 1
+            inp, res = res, inp
+            ni = no
+        out[r] = _area(inp, ni) / area if ni >= 3 else 0.0
+    return out
 
 
-def _overlap_fraction(poly: Array | None, plate_poly: Array) -> float:
-    """Fraction of the foot polygon's area lying over the plate (0 if unknown)."""
-    if poly is None:
-        return 0.0
-    area = _area(poly)
-    if area <= 0:
-        return 0.0
-    inter = _clip(poly, plate_poly)
-    return _area(inter) / area if len(inter) >= 3 else 0.0
+def _sole_points(markers: Mapping[str, Array], n: int) -> Array:
+    """Horizontal positions (frames, sole markers, 2) of the sole markers, NaN where missing."""
+    pts = np.full((n, len(SOLE_MARKERS), 2), np.nan)
+    for i, label in enumerate(SOLE_MARKERS):
+        if label in markers:
+            pts[:, i, :] = np.asarray(markers[label], dtype=float)[:, :2]
+    return pts
 
 
 # --------------------------------------------------------------------------- body under the COP
@@ -313,6 +431,9 @@ def _marker(markers: Mapping[str, Array], label: str, frames: int) -> Array:
     if label in markers:
         return np.asarray(markers[label], dtype=float)
     return np.full((frames, 3), np.nan)
+
+
+_BODIES = np.array(["", "rearfoot", "midfoot", "toes"], dtype=object)
 
 
 def loaded_body(cop: Array, foot_markers: Mapping[str, Array]) -> list[str]:
@@ -345,17 +466,9 @@ def loaded_body(cop: Array, foot_markers: Mapping[str, Array]) -> list[str]:
     s = np.einsum("ij,ij->i", c[:, :2] - heel, axis)
     s_mt = np.einsum("ij,ij->i", midtarsal - heel, axis)
     s_mtp = np.einsum("ij,ij->i", mtp - heel, axis)
-    out: list[str] = []
-    for k in range(n):
-        if not (np.isfinite(s[k]) and np.isfinite(s_mt[k]) and np.isfinite(s_mtp[k])):
-            out.append("")
-        elif s[k] < s_mt[k]:
-            out.append("rearfoot")
-        elif s[k] < s_mtp[k]:
-            out.append("midfoot")
-        else:
-            out.append("toes")
-    return out
+    known = np.isfinite(s) & np.isfinite(s_mt) & np.isfinite(s_mtp)
+    region = np.where(~known, 0, np.where(s < s_mt, 1, np.where(s < s_mtp, 2, 3)))
+    return _BODIES[region].tolist()
 
 
 # --------------------------------------------------------------------------- foot on plate
@@ -418,10 +531,10 @@ class PlateAssignment:
 
 
 def _plate_polygon(plate: ForcePlateData) -> Array:
-    poly = _hull(np.asarray(plate.corners_m, dtype=float)[:, :2])
-    if poly is None:
+    hull, count = _hulls(np.ascontiguousarray(np.asarray(plate.corners_m, dtype=float)[None, :, :2]))
+    if count[0] == 0:
         raise InvalidPlateError(f"plate {plate.name!r} corners_m: expected 4 corners spanning an area")
-    return poly
+    return np.ascontiguousarray(hull[0, :count[0]])
 
 
 def _runs(mask: BoolArray) -> list[tuple[int, int]]:
@@ -433,19 +546,17 @@ def _runs(mask: BoolArray) -> list[tuple[int, int]]:
 def _planted(markers: Mapping[str, Array], time_s: Array, height_m: float, speed_m_s: float) -> BoolArray:
     """True where some sole marker is both low (within ``height_m`` of its lowest height in the
     trial) and slow (horizontal speed <= ``speed_m_s``): the foot rests on the ground."""
-    n = time_s.size
-    out = np.zeros(n, dtype=bool)
-    for label in SOLE_MARKERS:
-        if label not in markers:
-            continue
-        x = np.asarray(markers[label], dtype=float)
-        if not np.any(np.isfinite(x[:, 2])):
-            continue
-        low = x[:, 2] <= np.nanmin(x[:, 2]) + height_m
-        v = np.gradient(x[:, :2], time_s, axis=0)
-        slow = np.hypot(v[:, 0], v[:, 1]) <= speed_m_s
-        out |= low & slow
-    return out
+    labels = [label for label in SOLE_MARKERS if label in markers]
+    if not labels:
+        return np.zeros(time_s.size, dtype=bool)
+    x = np.stack([np.asarray(markers[label], dtype=float) for label in labels], axis=1)  # (frames, m, 3)
+    z = x[:, :, 2]
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN markers: never low
+        low = z <= np.nanmin(z, axis=0) + height_m
+    v = np.gradient(x[:, :, :2], time_s, axis=0)
+    slow = np.hypot(v[..., 0], v[..., 1]) <= speed_m_s
+    return np.any(low & slow, axis=1)
 
 
 def _at_frames(plate: ForcePlateData, time_s: Array, threshold_n: float) -> tuple[ForcePlateData, ForcePlateData]:
@@ -501,73 +612,107 @@ def assign_plates(
             f"max_cop_distance_m, release_distance_m: expected 0 <= acquire <= release (m), got "
             f"{max_cop_distance_m!r}, {release_distance_m!r}")
     sides = [s for s in SIDES if s in feet]
+    ns = len(sides)
 
     native_plates, frame_plates = zip(*[_at_frames(p, t, thr) for p in plates]) if plates else ((), ())
     native_plates, frame_plates = list(native_plates), list(frame_plates)
-    polys = {s: [_hull(np.stack([_marker(feet[s], m, n)[k, :2] for m in SOLE_MARKERS])) for k in range(n)]
-             for s in sides}
-    planted = {s: _planted(feet[s], t, planted_height_m, planted_speed_m_s) for s in sides}
+    hulls = [_hulls(_sole_points(feet[s], n)) for s in sides]
+    planted = [_planted(feet[s], t, planted_height_m, planted_speed_m_s) for s in sides]
 
-    owner = np.full((len(plates), n), "", dtype=object)
-    shared_with: list[dict[int, list[str]]] = [dict() for _ in plates]
+    # owner codes: side index, _shared(ns), _unmatched(ns + 1), unloaded (ns + 2)
+    code = np.full((len(plates), n), ns + 2, dtype=np.intp)
+    shared_by = np.zeros((len(plates), ns, n), dtype=bool)  # feet that share plate ip at frame k
     for ip, plate in enumerate(frame_plates):
         plate_poly = _plate_polygon(plate)
         fz = plate.force_n[:, 2]
         loaded = np.isfinite(fz) & (fz > 0)
         contact = loaded & (fz >= thr)
+        frames = np.flatnonzero(contact)
+        if frames.size == 0:
+            continue
+        cop = np.ascontiguousarray(plate.cop_m, dtype=float)
+        dist, on = [], []
+        for i in range(ns):
+            d = _distances(*hulls[i], cop, frames)
+            pl = planted[i][frames]
+            ov = np.zeros(frames.size)
+            if pl.any():
+                ov[pl] = _overlaps(*hulls[i], plate_poly, frames[pl])
+            on.append((pl & ((ov >= min_overlap) | (d <= max_cop_distance_m))).tolist())
+            dist.append(d.tolist())
+        decided = _decide(sides, dist, on, max_cop_distance_m, release_distance_m)
         for start, stop in _runs(loaded):
-            frames = [k for k in range(start, stop) if contact[k]]
-            if not frames:
+            lo, hi = np.searchsorted(frames, (start, stop))
+            if lo == hi:
                 continue
-            state: str | None = None
-            for k in frames:
-                cop = plate.cop_m[k, :2]
-                d = {s: _distance_to_polygon(cop, polys[s][k]) for s in sides}
-                on = [s for s in sides if planted[s][k] and (
-                    _overlap_fraction(polys[s][k], plate_poly) >= min_overlap or d[s] <= max_cop_distance_m)]
-                if state is not None and state not in on and not d[state] > release_distance_m:
-                    on.append(state)
-                if len(on) >= 2:
-                    owner[ip, k] = SHARED
-                    shared_with[ip][k] = on
-                    state = None
-                    continue
-                if state is not None and (not d[state] > release_distance_m or state in on):
-                    owner[ip, k] = state
-                    continue
-                near = sorted((d[s], s) for s in sides if d[s] <= max_cop_distance_m)
-                if near:
-                    state = near[0][1]
-                elif len(on) == 1:
-                    state = on[0]
-                else:
-                    state = None
-                owner[ip, k] = state if state is not None else UNMATCHED
+            fr = frames[lo:hi]
+            codes, shared_sets = decided(lo, hi)
+            code[ip, fr] = codes
+            for r, who in shared_sets:
+                shared_by[ip, who, fr[r]] = True
             # edge frames below the threshold take the nearest decision of the run
-            fr = np.array(frames)
-            for k in range(start, stop):
-                if not contact[k]:
-                    j = fr[np.argmin(np.abs(fr - k))]
-                    owner[ip, k] = owner[ip, j]
-                    if j in shared_with[ip]:
-                        shared_with[ip][k] = shared_with[ip][j]
+            ks = np.arange(start, stop)[~contact[start:stop]]
+            if ks.size:
+                pos = np.searchsorted(fr, ks)
+                before = fr[np.maximum(pos - 1, 0)]
+                after = fr[np.minimum(pos, fr.size - 1)]
+                j = np.where((pos > 0) & ((pos == fr.size) | (ks - before <= after - ks)), before, after)
+                code[ip, ks] = code[ip, j]
+                shared_by[ip][:, ks] = shared_by[ip][:, j]
 
-    loads = {s: _foot_load(s, t, frame_plates, native_plates, owner, shared_with, feet[s], thr, polys[s],
-                           release_distance_m) for s in sides}
+    labels = np.array(sides + [SHARED, UNMATCHED, ""], dtype=object)
+    owner = labels[code]
+    loads = {s: _foot_load(s, t, frame_plates, native_plates, code == i, shared_by[:, i, :], feet[s], thr,
+                           hulls[i], release_distance_m) for i, s in enumerate(sides)}
     return PlateAssignment(feet=loads, owner=owner, plates=frame_plates)
 
 
+def _decide(sides: list[str], dist: list[list[float]], on: list[list[bool]], acquire_m: float, release_m: float):
+    """The per-frame rule of ``assign_plates`` over the contact frames of one plate: ``dist[i][r]``
+    COP distance to foot i's polygon and ``on[i][r]`` foot i on the plate at contact frame r.
+    Returns a function of a run's contact frames [lo, hi) giving (owner codes per frame, [(r - lo,
+    sharing feet)]); the state (the foot holding the plate) starts afresh in each run."""
+    ns = len(sides)
+
+    def run(lo: int, hi: int) -> tuple[list[int], list[tuple[int, list[int]]]]:
+        codes: list[int] = []
+        shared: list[tuple[int, list[int]]] = []
+        state = -1
+        for r in range(lo, hi):
+            onr = [i for i in range(ns) if on[i][r]]
+            if state >= 0 and state not in onr and not dist[state][r] > release_m:
+                onr.append(state)
+            if len(onr) >= 2:
+                codes.append(ns)
+                shared.append((r - lo, onr))
+                state = -1
+                continue
+            if state >= 0 and (not dist[state][r] > release_m or state in onr):
+                codes.append(state)
+                continue
+            best = -1
+            for i in range(ns):
+                if dist[i][r] <= acquire_m and (best < 0 or (dist[i][r], sides[i]) < (dist[best][r], sides[best])):
+                    best = i
+            if best >= 0:
+                state = best
+            elif len(onr) == 1:
+                state = onr[0]
+            else:
+                state = -1
+            codes.append(state if state >= 0 else ns + 1)
+        return codes, shared
+
+    return run
+
+
 def _foot_load(side: str, t: Array, plates: list[ForcePlateData], native: list[ForcePlateData],
-               owner: NDArray[np.object_],
-               shared_with: list[dict[int, list[str]]], markers: Mapping[str, Array], thr: float,
-               polys: list[Array | None], release_m: float) -> FootLoad:
+               mine: BoolArray, shared_by: BoolArray, markers: Mapping[str, Array], thr: float,
+               hull: tuple[Array, NDArray[np.int64]], release_m: float) -> FootLoad:
+    """Load of one foot: ``mine`` (plates, frames) the plates it owns, ``shared_by`` (plates,
+    frames) the plates it shares with the other foot."""
     n = t.size
-    mine = owner == side  # (plates, frames)
-    shared = np.zeros(n, dtype=bool)
-    for ip in range(len(plates)):
-        for k, who in shared_with[ip].items():
-            if side in who:
-                shared[k] = True
+    shared = shared_by.any(axis=0)
     if plates:
         f = np.stack([np.where(mine[i][:, None], p.force_n, 0.0) for i, p in enumerate(plates)])
         c = np.stack([np.where(mine[i][:, None], p.cop_m, np.nan) for i, p in enumerate(plates)])
@@ -585,14 +730,16 @@ def _foot_load(side: str, t: Array, plates: list[ForcePlateData], native: list[F
     free[shared] = np.nan
     contact = np.isfinite(force[:, 2]) & (np.nan_to_num(force[:, 2]) >= thr)
     cop[~contact] = np.nan
-    off_foot = np.array([bool(contact[k]) and _distance_to_polygon(cop[k, :2], polys[k]) > release_m
-                         for k in range(n)], dtype=bool)
+    off_foot = np.zeros(n, dtype=bool)
+    frames = np.flatnonzero(contact)
+    if frames.size:
+        off_foot[frames] = _distances(*hull, np.ascontiguousarray(cop), frames) > release_m
     needed = all(label in markers for label in ("M9", "M3", "M4", "M5", "M6"))
     body = loaded_body(cop, markers) if needed else [""] * n
     samples: dict[int, tuple[Array, Array]] = {}
     bounds = _frame_bounds(t)
     for ip, p in enumerate(native):
-        involved = mine[ip] | np.array([side in shared_with[ip].get(k, ()) for k in range(n)])
+        involved = mine[ip] | shared_by[ip]
         if not involved.any():
             continue
         pt = np.asarray(p.time_s, dtype=float)
