@@ -6,6 +6,7 @@ skip only when that folder is absent.
 """
 from __future__ import annotations
 
+import re
 import struct
 from pathlib import Path
 
@@ -13,7 +14,8 @@ import numpy as np
 import pytest
 
 from legfoot_ros.adapters import read_trial
-from legfoot_ros.adapters.c3d import read_c3d
+from legfoot_ros.adapters.c3d import (_dec_to_ieee, c3d_layout, raw_analog_counts, raw_points, read_c3d,
+                                      read_c3d_raw, scale_analogs, unwrap_16bit)
 from legfoot_ros.adapters.errors import (MissingFileError, MissingItemError, TrialFileError, TruncatedFileError,
                                          UnknownFormatError)
 from legfoot_ros.adapters.readers import COP_MIN_VERTICAL_FORCE_N, detect_vertical_axis, plate_frame
@@ -146,12 +148,29 @@ def test_vertical_grf_peaks_near_body_weight(trials):
         assert 0.95 < pl.force_n[:, 2].max() / weight < 1.1, pl.name
 
 
+def _wrapped_samples(c, plate_index: int) -> np.ndarray:
+    """Samples of a plate (ezc3d reading) where one of its channels has a 16-bit wrap undone by
+    the reader: there our plate and ezc3d's (which keeps the wrap) must differ."""
+    analog = c["parameters"]["ANALOG"]
+    scale = np.asarray(analog["SCALE"]["value"], dtype=float) * float(analog["GEN_SCALE"]["value"][0])
+    offset = np.abs(np.asarray(analog["OFFSET"]["value"], dtype=float))
+    channels = np.asarray(c["parameters"]["FORCE_PLATFORM"]["CHANNEL"]["value"])[:6, plate_index] - 1
+    values = c["data"]["analogs"][0]
+    changed = np.zeros(values.shape[1], dtype=bool)
+    for ch in channels:
+        info = unwrap_16bit(values[ch] / scale[ch] + offset[ch])
+        if info["offset"] is not None:
+            changed |= info["offset"] != 0
+    return changed
+
+
 @needs_data
 def test_force_cop_and_free_moment_agree_with_ezc3d_platform_module(trials):
     """Our computation from CHANNEL/ORIGIN/CORNERS and the analog channels agrees with ezc3d's own
     force-platform extraction (an independent implementation) to 1e-6 relative: force (relative
     to the plate's peak), COP (relative to the plate's size) and free moment (relative to its
-    peak), wherever both define them (loaded samples)."""
+    peak), wherever both define them (loaded samples) and the reader has not undone a 16-bit wrap
+    of a moment channel (NP1001a16: FP1, FP3, FP4, where ezc3d keeps the wrapped moments)."""
     import ezc3d
 
     for name in CHIBA + REHA[:1]:
@@ -159,12 +178,17 @@ def test_force_cop_and_free_moment_agree_with_ezc3d_platform_module(trials):
         c = ezc3d.c3d(str(_path(name)), extract_forceplat_data=True)
         assert len(c["data"]["platform"]) == len(t.plates)
         r = t.lab_to_file
-        for pl, ez in zip(t.plates, c["data"]["platform"]):
+        for k, (pl, ez) in enumerate(zip(t.plates, c["data"]["platform"])):
             assert ez["unit_force"] == "N" and ez["unit_position"] == "mm" and ez["unit_moment"] == "Nmm"
             force = ez["force"].T @ r
             scale = max(np.abs(force).max(), 1e-12)
             assert np.abs(pl.force_n - force).max() <= 1e-6 * scale, (name, pl.name)
-            loaded = np.isfinite(pl.cop_m[:, 0])
+            wrapped = _wrapped_samples(c, k)
+            if name == "walkNorm_NP1001a16.c3d" and pl.name != "FP2":
+                assert wrapped.sum() > 10, pl.name
+            else:
+                assert not wrapped.any(), (name, pl.name)
+            loaded = np.isfinite(pl.cop_m[:, 0]) & ~wrapped
             if not loaded.any():
                 continue
             cop = ez["center_of_pressure"].T[loaded] @ r * 1e-3
@@ -172,6 +196,79 @@ def test_force_cop_and_free_moment_agree_with_ezc3d_platform_module(trials):
             assert np.abs(pl.cop_m[loaded] - cop).max() <= 1e-6 * size, (name, pl.name)
             tz = ez["Tz"].T[loaded] @ r * 1e-3
             assert np.abs(pl.free_moment_nm[loaded] - tz).max() <= 1e-6 * np.abs(tz).max(), (name, pl.name)
+
+
+@needs_data
+def test_own_parser_reads_what_ezc3d_reads():
+    """The reader parses the parameter and data sections itself (numpy, ~10x faster than ezc3d):
+    on every shared C3D its parameters (values, shapes, strings), frame rate, first frame, marker
+    samples (NaN where the residual is negative) and scaled analog channels are those ezc3d gives,
+    bit for bit."""
+    import ezc3d
+
+    for name in CHIBA + REHA:
+        path = _path(name)
+        raw = read_c3d_raw(path, c3d_layout(path))
+        c = ezc3d.c3d(str(path))
+        assert raw["rate"] == c["header"]["points"]["frame_rate"]
+        assert raw["first_frame"] == c["header"]["points"]["first_frame"]
+        assert raw["rate"] * raw["samples_per_frame"] == c["header"]["analogs"]["frame_rate"]
+        points = np.transpose(c["data"]["points"][:3], (2, 1, 0))
+        np.testing.assert_array_equal(raw_points(raw), points)
+        analogs = scale_analogs(raw, np.arange(raw["n_analogs"]), raw_analog_counts(raw))
+        np.testing.assert_array_equal(analogs, c["data"]["analogs"][0])
+        for group, entries in c["parameters"].items():
+            for key, entry in entries.items():
+                if key == "__METADATA__" or (group, key) == ("FORCE_PLATFORM", "CAL_MATRIX"):
+                    continue  # CAL_MATRIX: an empty default ezc3d adds when a file has none
+                ours = raw["params"][group][key]["value"]
+                if isinstance(entry["value"], list):
+                    assert ours == entry["value"], (name, group, key)
+                else:
+                    np.testing.assert_array_equal(ours, entry["value"], err_msg=f"{name} {group}:{key}")
+
+
+@needs_data
+def test_wrapped_moments_of_np1001a16_are_unwrapped(trials):
+    """In walkNorm_NP1001a16 the plate moments are 16-bit counts (float words holding integers
+    within [-32768, 32767], ANALOG:SCALE 1 N·mm) that wrapped when |M| passed 32768 N·mm; unwrapped,
+    the right foot's COP on FP1 (at the marker frames, force-weighted over each frame's samples)
+    runs from the heel to the toes along the walking direction: never more than 5 mm back from
+    its furthest point, never more than 3 cm between consecutive frames (it jumped ~20 cm back
+    before), over more than 10 cm; a note names the file, plate, channel and samples."""
+    t = trials["walkNorm_NP1001a16.c3d"]
+    pl = t.plates[0]
+    assert pl.name == "FP1"
+    per = int(round(pl.rate_hz / t.markers.rate_hz))
+    n_frames = len(t.markers.time_s)
+    weights = np.ones(per + 1) if per % 2 == 0 else np.ones(per)
+    if per % 2 == 0:
+        weights[[0, -1]] = 0.5
+    idx = np.arange(n_frames)[:, None] * per + np.arange(weights.size)[None, :] - weights.size // 2
+    inside = (idx >= 0) & (idx < len(pl.time_s))
+    idx = np.clip(idx, 0, len(pl.time_s) - 1)
+    fz = pl.force_n[:, 2]
+    loaded = np.isfinite(pl.cop_m[:, 0]) & (fz > 0)
+    w = np.where(inside, weights, 0.0) * np.where(loaded, fz, 0.0)[idx]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cop = np.einsum("fk,fkj->fj", w, np.nan_to_num(pl.cop_m)[idx]) / w.sum(axis=1)[:, None]
+    mean_fz = (np.where(inside, weights, 0.0) * fz[idx]).sum(axis=1) / np.where(inside, weights, 0.0).sum(axis=1)
+    stance = np.flatnonzero(mean_fz > 50.0)
+    assert len(stance) > 60 and np.all(np.diff(stance) == 1)
+    heel = np.nanmean(t.markers.trajectory("RHEE")[stance], axis=0)
+    toe = np.nanmean(t.markers.trajectory("RTOE")[stance], axis=0)
+    ahead = (toe - heel)[:2] / np.linalg.norm((toe - heel)[:2])
+    s = cop[stance, :2] @ ahead
+    assert np.all(np.linalg.norm(np.diff(cop[stance], axis=0), axis=1) <= 0.03)
+    assert np.all(np.maximum.accumulate(s) - s <= 0.005)
+    assert s[-1] - s[0] > 0.10
+    assert abs(s[0] - heel[:2] @ ahead) < 0.03 and s[-1] > toe[:2] @ ahead - 0.02
+    notes = [n for n in t.notes if n.startswith("walkNorm_NP1001a16.c3d: FP1 channel") and "wrap-around undone" in n]
+    assert {n.split("(")[1].split(")")[0] for n in notes} == {"Moment.Mx1", "Moment.My1"}
+    for n in notes:
+        count = int(re.search(r"(\d+) samples unwrapped", n).group(1))
+        assert 0 < count < len(pl.time_s) // 10
+        assert "65536 counts = 65536 Nmm" in n and "ANALOG:FORMAT SIGNED" in n
 
 
 @needs_data
@@ -365,12 +462,17 @@ def _int_parameter(c, group: str, name: str, values, shape) -> None:
     c._storage["parameters"].add_parameter(group, param)
 
 
-def _write_synthetic(path: Path, ptype: int, origin_mm, cal=None, n_frames: int = 20, per_frame: int = 10):
+def _write_synthetic(path: Path, ptype: int, origin_mm, cal=None, n_frames: int = 20, per_frame: int = 10,
+                     tamper=None):
+    """A one-plate C3D carrying the known load; ``tamper(channels)`` may alter the channels
+    (channels x samples) before they are written."""
     import ezc3d
 
     n = n_frames * per_frame
     force, cop, free = _known_load(n)
     channels = _plate_channels(ptype, force, cop, free, origin_mm, cal)
+    if tamper is not None:
+        channels = tamper(channels)
     c = ezc3d.c3d()
     c["parameters"]["POINT"]["RATE"]["value"] = [100.0]
     c["parameters"]["POINT"]["LABELS"]["value"] = ("HEAD", "KNEE", "HEEL")
@@ -426,3 +528,166 @@ def test_synthetic_plate_types_recover_a_known_load(tmp_path, ptype, origin_mm):
     np.testing.assert_allclose(-ez["force"].T, pl.force_n, rtol=0, atol=1e-6 * np.abs(force).max())
     np.testing.assert_allclose(ez["center_of_pressure"].T * 1e-3, pl.cop_m, rtol=0, atol=1e-9)
     np.testing.assert_allclose(-ez["Tz"].T * 1e-3, pl.free_moment_nm, rtol=0, atol=1e-6 * 4.0)
+
+
+def _wrap16(counts: np.ndarray) -> np.ndarray:
+    """What a signed 16-bit word keeps of integer counts: (counts + 32768) mod 65536 - 32768."""
+    return np.mod(counts + 32768.0, 65536.0) - 32768.0
+
+
+def test_a_wrapped_smooth_moment_comes_back_exactly():
+    """A smooth moment signal (integer counts, up to ~2.7 times the 16-bit range, unloaded ~0 at
+    both ends), wrapped as a 16-bit word would store it, is unwrapped exactly, every wrap found;
+    unsigned words (FORMAT UNSIGNED, 0..65535) too; a channel whose numbers go beyond the 16-bit
+    range is left alone."""
+    t = np.linspace(0.0, 1.0, 3000)
+    stance = np.clip((t - 0.2) / 0.6, 0.0, 1.0)
+    true = np.round(90000.0 * np.sin(np.pi * stance) * np.cos(2.5 * np.pi * stance) + 40.0 * np.sin(40 * t))
+    wrapped = _wrap16(true)
+    assert np.abs(wrapped).max() <= 32768 and np.abs(np.diff(wrapped)).max() > 60000
+    info = unwrap_16bit(wrapped)
+    np.testing.assert_array_equal(wrapped + info["offset"], true)
+    assert info["wraps"] == np.count_nonzero(np.diff(np.floor((true + 32768) / 65536)))
+    assert info["unwrapped"] == np.count_nonzero(wrapped != true) and info["ambiguous"] is None
+    unsigned = np.mod(true + 30000.0, 65536.0)
+    back = unsigned + unwrap_16bit(unsigned, unsigned=True)["offset"]
+    np.testing.assert_array_equal(back, true + 30000.0)
+    assert unwrap_16bit(true)["offset"] is None  # beyond the 16-bit range: not a wrapped word
+
+
+def test_dec_floats_convert_as_ezc3d_converts_them():
+    """DEC (VAX F) floats: 16-bit halves swapped, exponent lowered by 2 (1.0 is 80 40 00 00)."""
+    dec = np.array([[0x80, 0x40, 0, 0], [0x40, 0xC1, 0, 0], [0xBB, 0x45, 0, 0x80], [0, 0, 0, 0]], dtype=np.uint8)
+    np.testing.assert_array_equal(_dec_to_ieee(dec.ravel()), np.array([1.0, -3.0, 1500.0, 0.0], dtype=np.float32))
+
+
+def test_a_jump_that_is_not_a_clean_wrap_is_left_and_flagged():
+    """A jump of 40000 counts (more than half the range, but 25536 from a wrap: neither a clean
+    wrap nor an ordinary step) is not unwrapped; the samples whose value depends on it are
+    flagged (the reader sets their COP NaN)."""
+    x = np.round(2000.0 * np.sin(np.linspace(0.0, 6.0, 1000))) - 20000.0
+    x[400:450] += 40000.0  # -20000 -> +20000 and back
+    info = unwrap_16bit(x)
+    assert info["wraps"] == 0 and info["jumps"] == 2 and not np.any(info["offset"])
+    np.testing.assert_array_equal(np.flatnonzero(info["ambiguous"]), np.arange(400, 450))
+
+
+def test_reader_unwraps_a_synthetic_plate_and_flags_an_ambiguous_jump(tmp_path):
+    """A TYPE 2 plate whose moment channels (integer N·mm) are stored wrapped at the 16-bit range
+    reads exactly as the same plate stored unwrapped (force, COP, free moment), with a note per
+    wrapped channel naming the file, plate, channel and samples; a jump that is not a clean wrap
+    leaves the COP NaN on the samples it affects, and a note says so."""
+    origin = (1.5, -2.0, -40.0)
+    plain = tmp_path / "plain.c3d"
+    _write_synthetic(plain, 2, origin, tamper=np.round)
+    wrapped = tmp_path / "wrapped.c3d"
+    _write_synthetic(wrapped, 2, origin, tamper=lambda ch: np.vstack([np.round(ch[:3]), _wrap16(np.round(ch[3:]))]))
+    a, b = read_c3d(plain), read_c3d(wrapped)
+    assert not any("wrap" in n for n in a.notes)
+    for key in ("force_n", "cop_m", "free_moment_nm"):
+        np.testing.assert_array_equal(getattr(b.plates[0], key), getattr(a.plates[0], key), err_msg=key)
+    notes = [n for n in b.notes if "wrap-around undone" in n]
+    assert notes and all(n.startswith("wrapped.c3d: FP1 channel ") for n in notes)
+    assert any("(ch5)" in n for n in notes)  # My: +-45000 N·mm, wraps twice
+    np.testing.assert_allclose(b.plates[0].cop_m, _known_load(200)[1], atol=2e-3)  # N·mm rounding
+
+    def jump(ch):
+        ch = np.round(ch)
+        ch[3, 80:120] = np.clip(ch[3, 80:120] + 40000.0, -32768, 32767)  # Mx: -28000..6600 N·mm
+        return ch
+    odd = tmp_path / "jump.c3d"
+    _write_synthetic(odd, 2, origin, tamper=jump)
+    c = read_c3d(odd)
+    cop = c.plates[0].cop_m
+    assert np.all(np.isnan(cop[80:120])) and np.all(np.isfinite(cop[:80])) and np.all(np.isfinite(cop[120:]))
+    assert any("jump.c3d: FP1 channel 4 (ch4)" in n and "COP set NaN on 40 samples" in n for n in c.notes)
+
+
+# --------------------------------------------------------------------------------------------
+# Hand-built C3D files: integer storage, big-endian (MIPS) processor
+# --------------------------------------------------------------------------------------------
+
+def _c3d_bytes(endian: str, as_float: bool, points: np.ndarray, analogs: np.ndarray, rate: float,
+               point_scale: float, scale, offset, gen: float) -> bytes:
+    """A minimal C3D: header, POINT and ANALOG groups, data. ``points`` (frames, points, 4) and
+    ``analogs`` (frames * samples per frame, channels) are the stored words (residual word
+    included); ``endian`` '<' (Intel, processor 84) or '>' (MIPS, 86)."""
+    n_frames, n_points = points.shape[:2]
+    n_channels = analogs.shape[1]
+    per_frame = analogs.shape[0] // n_frames
+    i2, f4 = endian + "h", endian + "f"
+
+    def record(gid: int, name: str, body: bytes) -> bytes:
+        return struct.pack("bb", len(name), gid) + name.encode() + struct.pack(endian + "H", len(body) + 2) + body
+
+    def param(name: str, kind: int, dims: list, data: bytes) -> bytes:
+        return record(1 if name.startswith("P:") else 2, name[2:],
+                      struct.pack("bB", kind, len(dims)) + bytes(dims) + data + b"\0")
+
+    def chars(values: list[str], width: int) -> bytes:
+        return "".join(v.ljust(width) for v in values).encode()
+
+    labels = [f"M{i}" for i in range(n_points)]
+    records = [record(-1, "POINT", b"\0"), record(-2, "ANALOG", b"\0"),
+               param("P:USED", 2, [], struct.pack(i2, n_points)),
+               param("P:SCALE", 4, [], struct.pack(f4, -abs(point_scale) if as_float else point_scale)),
+               param("P:RATE", 4, [], struct.pack(f4, rate)),
+               param("P:FRAMES", 2, [], struct.pack(i2, n_frames)),
+               param("P:LABELS", -1, [4, n_points], chars(labels, 4)),
+               param("P:UNITS", -1, [2], b"mm"),
+               param("A:USED", 2, [], struct.pack(i2, n_channels)),
+               param("A:RATE", 4, [], struct.pack(f4, rate * per_frame)),
+               param("A:GEN_SCALE", 4, [], struct.pack(f4, gen)),
+               param("A:SCALE", 4, [n_channels], struct.pack(endian + f"{n_channels}f", *scale)),
+               param("A:OFFSET", 2, [n_channels], struct.pack(endian + f"{n_channels}h", *offset)),
+               param("A:LABELS", -1, [3, n_channels], chars([f"A{i}" for i in range(n_channels)], 3)),
+               param("A:FORMAT", -1, [6], b"SIGNED")]
+    records[-1] = records[-1][:2 + len("FORMAT")] + b"\0\0" + records[-1][4 + len("FORMAT"):]  # last: offset 0
+    section = b"".join(records)
+    n_blocks = (4 + len(section)) // 512 + 1
+    params = (struct.pack("BBBB", 1, 0x50, n_blocks, 86 if endian == ">" else 84) + section).ljust(512 * n_blocks, b"\0")
+    data_start = 2 + n_blocks
+    header = struct.pack(endian + "BBHHHHH", 2, 0x50, n_points, n_channels * per_frame, 1, n_frames, 0)
+    header += struct.pack(f4, -abs(point_scale) if as_float else point_scale)
+    header += struct.pack(endian + "HH", data_start, per_frame) + struct.pack(f4, rate)
+    word = f4[1] if as_float else i2[1]
+    frames = b"".join(np.concatenate([points[k].ravel(), analogs[k * per_frame:(k + 1) * per_frame].ravel()])
+                      .astype(endian + word).tobytes() for k in range(n_frames))
+    return header.ljust(512, b"\0") + params + frames
+
+
+def test_integer_and_big_endian_files_read_as_ezc3d_reads_them(tmp_path):
+    """Integer storage (markers times POINT:SCALE, a negative residual word = invalid; analogs
+    (word - |OFFSET|) * SCALE * GEN_SCALE, a negative OFFSET taken by magnitude) reads bit for bit
+    as ezc3d reads it; the same file written for a MIPS (big-endian) processor, which ezc3d
+    refuses, reads to the same values, in integer and in float storage."""
+    import ezc3d
+
+    rng = np.random.default_rng(5)
+    n_frames, n_points, per_frame, n_channels = 6, 3, 2, 4
+    points = rng.integers(-3000, 3000, size=(n_frames, n_points, 4)).astype(float)
+    points[..., 3] = rng.integers(0, 100, size=(n_frames, n_points))
+    points[2, 1, 3] = -1  # invalid
+    points[3, 2, :3] = 0  # exactly (0, 0, 0)
+    analogs = rng.integers(-30000, 30000, size=(n_frames * per_frame, n_channels)).astype(float)
+    scale, offset, gen = [0.5, 2.0, 1.0, -0.25], [10, -5, 0, 3], 1.5
+    args = (points, analogs, 100.0, 0.1, scale, offset, gen)
+    intel = tmp_path / "intel_int.c3d"
+    intel.write_bytes(_c3d_bytes("<", False, *args))
+    c = ezc3d.c3d(str(intel))
+    raw = read_c3d_raw(intel, c3d_layout(intel))
+    assert not raw["float"] and raw["n_frames"] == n_frames and raw["samples_per_frame"] == per_frame
+    np.testing.assert_array_equal(raw_points(raw), np.transpose(c["data"]["points"][:3], (2, 1, 0)))
+    expected = scale_analogs(raw, np.arange(n_channels), raw_analog_counts(raw))
+    np.testing.assert_array_equal(expected, c["data"]["analogs"][0])
+    trial = read_c3d(intel, vertical_axis="+z")
+    assert np.isnan(trial.markers.positions_m[2, 1]).all() and np.isnan(trial.markers.positions_m[3, 2]).all()
+    np.testing.assert_allclose(trial.markers.positions_m[0, 0], points[0, 0, :3] * 0.1e-3, rtol=1e-6)
+    for endian, as_float in ((">", False), (">", True), ("<", True)):
+        other = tmp_path / f"{'mips' if endian == '>' else 'intel'}_{'float' if as_float else 'int'}.c3d"
+        stored = (points * np.array([0.1, 0.1, 0.1, 1.0]) if as_float else points, analogs)
+        other.write_bytes(_c3d_bytes(endian, as_float, *stored, *args[2:]))
+        raw2 = read_c3d_raw(other, c3d_layout(other))
+        assert raw2["float"] == as_float and raw2["params"]["POINT"]["LABELS"]["value"] == ["M0", "M1", "M2"]
+        np.testing.assert_allclose(raw_points(raw2), raw_points(raw), rtol=1e-6, atol=0)
+        np.testing.assert_array_equal(scale_analogs(raw2, np.arange(n_channels), raw_analog_counts(raw2)), expected)

@@ -1,4 +1,11 @@
-"""C3D reader (via ezc3d): markers, force plates (computed here), subject data and events.
+"""C3D reader: markers, force plates (computed here), subject data and events.
+
+The header, parameter and data sections are parsed here with numpy (Intel, DEC and MIPS
+processor formats, float or integer storage): ~1.5 ms for a 4 MB Vicon trial where ezc3d takes
+~70 ms to build its per-sample objects. The values are those ezc3d reads, bit for bit (a test
+checks every parameter, marker sample and analog sample of the shared trials), including how
+ezc3d reconciles the header with POINT:FRAMES/RATE/USED and ANALOG:USED/RATE; ezc3d itself is
+only used by the tests, as the reference.
 
 What it does with a C3D file, in SI units and a Z-up lab frame (see ``readers`` for the lab):
 
@@ -9,9 +16,17 @@ What it does with a C3D file, in SI units and a Z-up lab frame (see ``readers`` 
 * **Force plates** of TYPE 2, 3 and 4 are computed here from the analog channels and the
   FORCE_PLATFORM parameters, not by ezc3d's platform module (a test compares the two):
 
-  - the analog samples are those ezc3d returns, already ``(raw - ANALOG:OFFSET) ·
-    ANALOG:SCALE · ANALOG:GEN_SCALE`` (a test re-reads raw words from the file to check it);
+  - the analog samples are ``(stored - |ANALOG:OFFSET|) · ANALOG:SCALE · ANALOG:GEN_SCALE``
+    (as ezc3d; a test re-reads raw words from the file to check it; integer words are signed,
+    or unsigned when ANALOG:FORMAT is UNSIGNED, as the C3D manual says);
     channel units from ANALOG:UNITS (N, kN; N·mm, N·m), type 4 outputs in N and N·POINT:UNITS;
+  - **16-bit wrap-around**: a plate channel whose stored numbers all lie within the range of a
+    16-bit word but jump by nearly the whole range (65536 counts, i.e. 65536 · |SCALE| ·
+    GEN_SCALE in the channel's unit) between two samples has overflowed the word (NP1001a16's
+    moments: integer N·mm stored as floats, wrapped at ±32768 N·mm although ANALOG:BITS says
+    12). Clean wraps are undone (:func:`unwrap_16bit`; a note names the file, plate, channel and
+    the samples unwrapped); samples that depend on a jump that is not a clean wrap keep their
+    stored value and get a NaN COP (and a zero free moment), with a note;
   - TYPE 2: channels Fx Fy Fz Mx My Mz about the plate's origin O, in plate coordinates;
     TYPE 4: the same after ``[F; M] = CAL_MATRIX · channels`` (6×6 per plate, column order);
     TYPE 3 (Kistler, 8 channels fx12 fx34 fy14 fy23 fz1 fz2 fz3 fz4), with a, b the sensor
@@ -53,8 +68,8 @@ import numpy as np
 from legfoot_ros.core.trial import Array, ForcePlateData, MarkerData, Trial, TrialEvent
 
 from .errors import MissingItemError, TrialFileError, TruncatedFileError, UnknownFormatError
-from .readers import (COP_MIN_VERTICAL_FORCE_N, check_file, ground_on_foot_sign, length_unit_scale, plate_frame,
-                      plate_in_lab, plate_up, quiet_nan, resolve_vertical, select_markers)
+from .readers import (COP_MIN_VERTICAL_FORCE_N, check_file, ground_on_foot_sign, length_unit_scale, marker_reference,
+                      nanmedian, plate_frame, plate_in_lab, plate_up, quiet_nan, resolve_vertical, select_markers)
 
 MODEL_OUTPUT_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
 FORCE_UNITS = {"n": 1.0, "newton": 1.0, "newtons": 1.0, "kn": 1000.0}
@@ -64,7 +79,7 @@ PLATE_CHANNELS = {2: 6, 3: 8, 4: 6}
 
 
 # --------------------------------------------------------------------------------------------
-# Raw header check (before ezc3d sees the file: ezc3d crashes on some truncated files)
+# Raw header check (before the sections are parsed: a truncated file is named as such)
 # --------------------------------------------------------------------------------------------
 
 def c3d_layout(path: Path) -> dict:
@@ -230,6 +245,274 @@ def events_from_params(params, start_s: float) -> list[TrialEvent]:
 
 
 # --------------------------------------------------------------------------------------------
+# Parameter and data sections (read here with numpy; ezc3d reads the same values, a test checks)
+# --------------------------------------------------------------------------------------------
+
+PARAM_TYPES = {-1: "CHAR", 1: "BYTE", 2: "INT", 4: "FLOAT"}
+
+
+def _dec_to_ieee(raw: Array) -> Array:
+    """DEC (VAX F) floats, as 4-byte groups, to IEEE float32: the two 16-bit halves swapped and
+    the exponent lowered by 2 (a factor 4), as ezc3d and the C3D manual do it."""
+    b = np.asarray(raw, dtype=np.uint8).reshape(-1, 4)
+    out = np.empty_like(b)
+    out[:, 0], out[:, 1], out[:, 2] = b[:, 2], b[:, 3], b[:, 0]
+    out[:, 3] = np.where(b[:, 1] != 0, b[:, 1] - 1, b[:, 1])
+    return out.reshape(-1).view("<f4")
+
+
+def _floats(buf, offset: int, count: int, processor: int) -> Array:
+    """``count`` float32 words at ``offset`` in the file's processor format, as float32."""
+    if processor == 85:
+        return _dec_to_ieee(np.frombuffer(buf, dtype=np.uint8, count=4 * count, offset=offset))
+    return np.frombuffer(buf, dtype=(">f4" if processor == 86 else "<f4"), count=count, offset=offset)
+
+
+def _c3d_string(raw: bytes) -> str:
+    raw = raw.replace(b"\x00", b"")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")
+    return text.rstrip(" ")
+
+
+def _c3d_strings(data: bytes, width: int) -> list[str]:
+    """Consecutive ``width``-byte strings, NULs dropped, trailing spaces removed (as ezc3d)."""
+    if data.isascii():
+        text = data.decode("ascii")
+        if "\x00" in text:
+            return [text[k:k + width].replace("\x00", "").rstrip(" ") for k in range(0, len(text), width)]
+        return [text[k:k + width].rstrip(" ") for k in range(0, len(text), width)]
+    return [_c3d_string(data[k:k + width]) for k in range(0, len(data), width)]
+
+
+def read_parameters(buf: bytes, param_start: int, processor: int) -> dict:
+    """The parameter section as ``{group: {name: {"type", "value", "description"}}}`` with the
+    values as ezc3d gives them: INT/BYTE as int arrays and FLOAT as float arrays shaped by the
+    dimensions (first index fastest), CHAR as a list of strings (first dimension = length, NULs
+    dropped, trailing spaces removed). Records are followed by their "offset to next" word."""
+    endian = ">" if processor == 86 else "<"
+    u16 = struct.Struct(endian + "H")
+    i16 = np.dtype(endian + "i2")
+    size = len(buf)
+    groups: dict[int, str] = {}
+    by_group: dict[int, dict] = {}
+    pos = param_start + 4
+    while pos + 2 <= size:
+        n_chars = buf[pos] - 256 if buf[pos] > 127 else buf[pos]
+        if n_chars == 0:
+            break
+        gid = buf[pos + 1] - 256 if buf[pos + 1] > 127 else buf[pos + 1]
+        at = pos + 2 + abs(n_chars)
+        name = _c3d_string(buf[pos + 2:at])
+        offset_next = u16.unpack_from(buf, at)[0]
+        nxt = at + offset_next if offset_next else 0
+        at += 2
+        if gid < 0:
+            groups[-gid] = name
+        elif gid > 0:
+            type_code = buf[at] - 256 if buf[at] > 127 else buf[at]
+            if type_code not in PARAM_TYPES:
+                raise ValueError(f"parameter {name}: type {type_code} (expected -1, 1, 2 or 4)")
+            n_dims = buf[at + 1]
+            dims = list(buf[at + 2:at + 2 + n_dims])
+            if len(dims) < n_dims:
+                raise ValueError(f"parameter {name}: dimensions past the end of the file")
+            at += 2 + n_dims
+            count = 1
+            for dim in dims:
+                count *= dim
+            if type_code == -1:
+                data = buf[at:at + count]
+                if len(data) < count:
+                    raise ValueError(f"parameter {name}: {count} characters past the end of the file")
+                width = dims[0] if dims else 1
+                if len(dims) <= 1:
+                    value = [_c3d_string(data)] if width else []
+                elif width:
+                    value = _c3d_strings(data, width)
+                else:  # zero-length strings: still one (empty) string per element
+                    value = [""] * int(np.prod(dims[1:]))
+            else:
+                nbytes = abs(type_code)
+                if at + count * nbytes > size:
+                    raise ValueError(f"parameter {name}: {count} values past the end of the file")
+                if type_code == 4:
+                    flat = _floats(buf, at, count, processor).astype(float)
+                else:
+                    flat = np.frombuffer(buf, np.int8 if type_code == 1 else i16, count, at).astype(int)
+                value = flat.reshape(dims if dims else [1], order="F")
+            at += count * abs(type_code)
+            desc_len = buf[at] if at < size else 0
+            desc = _c3d_string(buf[at + 1:at + 1 + desc_len])
+            by_group.setdefault(gid, {})[name] = {"type": PARAM_TYPES[type_code], "value": value,
+                                                  "description": desc}
+        if not nxt or nxt <= pos:
+            break
+        pos = nxt
+    params: dict[str, dict] = {}
+    for gid, name in groups.items():
+        params.setdefault(name, {}).update(by_group.pop(gid, {}))
+    for gid, entries in by_group.items():  # parameters of an undeclared group
+        params.setdefault(f"GROUP{gid}", {}).update(entries)
+    return params
+
+
+def _int_param(params, group: str, name: str) -> int | None:
+    v = _first_number(_param(params, group, name))
+    if v is None or not np.isfinite(v):
+        return None
+    return int(v)
+
+
+def read_c3d_raw(path: Path, layout: dict) -> dict:
+    """Header, parameters and data section of a C3D, read with numpy (a test checks every
+    value against ezc3d). The header is reconciled with the parameters as ezc3d does it:
+    POINT:FRAMES (when non-zero), POINT:RATE, POINT:USED, ANALOG:USED and ANALOG:RATE /
+    POINT:RATE samples per frame override the header words.
+
+    Returns a dict: ``params``; ``first_frame`` (0-based), ``rate``, ``n_frames``,
+    ``n_points``, ``n_analogs``, ``samples_per_frame``; the data ``block`` (frames, words per
+    frame) as stored (float32 or int16, not copied) that :func:`raw_points`,
+    :func:`raw_analog_counts` and :func:`scale_analogs` decode; the per-channel
+    ``analog_scale`` (ANALOG:SCALE, 1 where missing), ``analog_offset`` (|ANALOG:OFFSET|, 0
+    where missing) and ``analog_gen_scale``. TruncatedFileError when the data section holds
+    fewer frames than announced."""
+    buf = path.read_bytes()
+    processor, is_float = layout["processor"], layout["float"]
+    endian = ">" if processor == 86 else "<"
+    params = read_parameters(buf, (buf[0] - 1) * 512, processor)
+    words = np.frombuffer(buf, endian + "u2", 12, 0)
+    first_word, last_word = int(words[3]), int(words[4])
+    first0 = first_word - 1 if first_word else 0
+    last0 = last_word - 1 if (last_word and first_word) else last_word
+    header_rate = float(_floats(buf, 20, 1, processor)[0])
+    n_frames = last0 - first0 + 1
+
+    frames_param = _param(params, "POINT", "FRAMES")
+    if frames_param is not None and np.size(frames_param):
+        f = float(np.ravel(frames_param)[0])
+        if np.ravel(frames_param).dtype.kind == "i" and f < 0:
+            f += 65536.0  # an INT parameter holding an unsigned count
+        if int(f) != 0 and int(f) != n_frames:
+            n_frames = int(f)
+    rate = header_rate
+    point_rate = _first_number(_param(params, "POINT", "RATE"))
+    n_points = _int_param(params, "POINT", "USED")
+    n_points = int(words[1]) if n_points is None else n_points
+    if point_rate is not None and int(point_rate * 1e4) != int(header_rate * 1e4):
+        if not (point_rate == 0.0 and n_points != 0):
+            rate = float(np.float32(point_rate))
+    per_frame = int(words[9])
+    analog_rate_param = _first_number(_param(params, "ANALOG", "RATE"))
+    if point_rate is not None and int(point_rate) == 0:
+        per_frame = 1
+    elif point_rate is not None and analog_rate_param is not None:
+        if int(analog_rate_param / point_rate) != per_frame and not (per_frame == 1 and "SHADOW" in params):
+            per_frame = int(analog_rate_param / point_rate)
+    n_analogs = _int_param(params, "ANALOG", "USED")
+    if n_analogs is None:
+        n_analogs = int(words[2]) // per_frame if per_frame else 0
+    if per_frame == 0:
+        n_analogs = 0
+    if n_points < 0 or n_analogs < 0 or n_frames < 0:
+        raise ValueError(f"negative counts: {n_points} points, {n_analogs} analog channels, {n_frames} frames")
+
+    word = 4 if is_float else 2
+    frame_words = 4 * n_points + per_frame * n_analogs
+    start = (int(words[8]) - 1) * 512
+    available = (len(buf) - start) // (frame_words * word) if frame_words and start >= 0 else 0
+    if n_frames and frame_words and available < n_frames:
+        raise TruncatedFileError(path, "C3D data section",
+                                 f"{n_frames} frames of {n_points} points and {per_frame} x {n_analogs} analog values",
+                                 f"{max(available, 0)} complete frames")
+    count = n_frames * frame_words
+    if is_float:
+        block = _floats(buf, start, count, processor).reshape(n_frames, frame_words)
+    else:
+        block = np.frombuffer(buf, endian + "i2", count, start).reshape(n_frames, frame_words)
+    if is_float:  # the residual word's sign flags an invalid sample: the sign bit of the 4th float
+        sign_bytes = np.frombuffer(buf, np.uint8, count * 4, start).reshape(n_frames, frame_words * 4)
+        sign_bytes = sign_bytes[:, {84: 15, 85: 13, 86: 12}[processor]:16 * n_points:16]
+        point_scale = 1.0
+    else:  # ... or of the 4th 16-bit word
+        sign_bytes = None
+        point_scale = _first_number(_param(params, "POINT", "SCALE"))
+        point_scale = abs(point_scale) if point_scale else abs(float(_floats(buf, 12, 1, processor)[0]))
+
+    fmt = _strings(_param(params, "ANALOG", "FORMAT"))
+    unsigned = not is_float and bool(fmt) and fmt[0].upper() == "UNSIGNED"
+    scales = _numbers(_param(params, "ANALOG", "SCALE"))
+    offsets = _numbers(_param(params, "ANALOG", "OFFSET"))
+    for name in ("SCALE", "OFFSET"):
+        k = 2
+        while _param(params, "ANALOG", f"{name}{k}") is not None:
+            more = _numbers(_param(params, "ANALOG", f"{name}{k}"))
+            if name == "SCALE":
+                scales = np.concatenate([scales, more])
+            else:
+                offsets = np.concatenate([offsets, more])
+            k += 1
+    gen = _first_number(_param(params, "ANALOG", "GEN_SCALE"))
+    scale_ch, offset_ch = np.ones(n_analogs), np.zeros(n_analogs)
+    m = min(n_analogs, scales.size)
+    scale_ch[:m] = scales[:m]
+    m = min(n_analogs, offsets.size)
+    offset_ch[:m] = np.abs(offsets[:m])
+    return {"params": params, "processor": processor, "float": is_float, "first_frame": first0, "rate": rate,
+            "n_frames": n_frames, "n_points": n_points, "n_analogs": n_analogs, "samples_per_frame": per_frame,
+            "block": block, "sign_bytes": sign_bytes, "point_scale": point_scale,
+            "analog_unsigned": unsigned, "analog_scale": scale_ch, "analog_offset": offset_ch,
+            "analog_gen_scale": 1.0 if gen is None else gen,
+            "short_scale_or_offset": scales.size < n_analogs or offsets.size < n_analogs}
+
+
+def raw_points(raw: dict, columns: Sequence[int] | None = None, scale: float = 1.0,
+               zeros_invalid: bool = False) -> Array:
+    """Marker samples (frames, points, 3) of the ``columns`` points (all by default) as stored
+    (integer files: times POINT:SCALE) times ``scale``, NaN where the residual word is negative
+    (as ezc3d) and, with ``zeros_invalid``, where the sample is exactly (0, 0, 0)."""
+    n_points, n_frames = raw["n_points"], raw["n_frames"]
+    cols = np.arange(n_points) if columns is None else np.asarray(columns, dtype=int)
+    pts = raw["block"][:, :4 * n_points].reshape(n_frames, n_points, 4)
+    xyz = np.empty((n_frames, cols.size, 3))
+    cuts = np.flatnonzero(np.diff(cols) != 1) + 1  # copy runs of consecutive points as slices
+    for a, b in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [cols.size]))):
+        if b > a:
+            xyz[:, a:b, :] = pts[:, cols[a]:cols[a] + (b - a), :3]
+    if raw["float"]:
+        invalid = (raw["sign_bytes"][:, cols] & 0x80) != 0
+    else:
+        xyz *= raw["point_scale"]  # int16 -> float is exact, as ezc3d's float(int) * POINT:SCALE
+        invalid = pts[:, cols, 3] < 0
+    if zeros_invalid:
+        invalid |= (xyz[..., 0] == 0) & (xyz[..., 1] == 0) & (xyz[..., 2] == 0)
+    xyz *= np.where(invalid, np.nan, scale)[..., None]
+    return xyz
+
+
+def raw_analog_counts(raw: dict, channels: Sequence[int] | None = None) -> Array:
+    """The stored analog numbers (channels, samples) of ``channels`` (all by default), float32
+    (integer files: signed words, or unsigned when ANALOG:FORMAT is UNSIGNED)."""
+    n_analogs, per_frame = raw["n_analogs"], raw["samples_per_frame"]
+    rows = np.arange(n_analogs) if channels is None else np.asarray(channels, dtype=int)
+    data = raw["block"][:, 4 * raw["n_points"]:].reshape(raw["n_frames"] * per_frame, n_analogs)[:, rows].T
+    if raw["analog_unsigned"]:
+        data = data.astype(np.int32) & 0xFFFF  # the same words read as unsigned
+    return data.astype(np.float32)
+
+
+def scale_analogs(raw: dict, channels: Sequence[int], counts: Array) -> Array:
+    """(counts - |ANALOG:OFFSET|) · ANALOG:SCALE · ANALOG:GEN_SCALE per channel, in ezc3d's order
+    of operations (the subtraction in float32), float64."""
+    rows = np.asarray(channels, dtype=int)
+    off = raw["analog_offset"][rows].astype(np.float32)[:, None]
+    return (np.asarray(counts, dtype=np.float32) - off).astype(float) * raw["analog_scale"][rows, None] \
+        * raw["analog_gen_scale"]
+
+
+# --------------------------------------------------------------------------------------------
 # Force plates
 # --------------------------------------------------------------------------------------------
 
@@ -290,6 +573,107 @@ def _length_name(scale: float) -> str:
     return {1e-3: "mm", 1e-2: "cm", 1.0: "m"}.get(scale, f"({scale:g} m)")
 
 
+WORD_RANGE = 65536
+"""Counts a 16-bit analog word can hold; a sample that overflows it wraps by this much."""
+
+
+def unwrap_16bit(counts: Array, unsigned: bool = False) -> dict:
+    """Undo the wrap-around of a 16-bit analog channel (one channel's stored numbers, before
+    ANALOG:OFFSET/SCALE): where consecutive samples jump by more than half of the 65536-count
+    range, the signal very likely crossed the end of the range (+32767 -> -32768 or back); it is
+    unwrapped when the step, less the range, is a plausible sample-to-sample change.
+
+    Only a channel whose stored numbers all lie within the 16-bit range ([-32768, 32767], or
+    [0, 65535] when unsigned) can have wrapped: others are left alone. A wrap is *plausible*
+    when the unwrapped step is at most ``limit`` = max(8 x the 99.9th percentile of the
+    channel's ordinary steps, 1024 counts), and never more than a quarter of the range; a jump
+    of more than half the range whose unwrapped step is larger than that is *ambiguous* (a
+    wrap or a genuine jump). The plausible wraps are undone (cumulative multiples of 65536).
+    Unwrapping fixes the signal only up to one multiple of 65536 for the whole channel: the one
+    taken keeps the channel nearest zero (smallest median magnitude), as a force-plate channel
+    is about zero unloaded and swings both ways loaded; with an unloaded plate most of the time
+    that is the multiple that leaves most samples as stored. Samples whose value depends on how
+    the ambiguous jumps are read are reported, not changed.
+
+    Returns a dict: ``offset`` (samples, multiples of 65536 counts to add, float), ``wraps``
+    (plausible wraps undone), ``unwrapped`` (samples changed), ``ambiguous`` (bool mask of the
+    samples that cannot be decided), ``jumps`` (ambiguous jumps), ``limit``."""
+    x = np.asarray(counts, dtype=float)
+    n = x.size
+    none = {"offset": None, "wraps": 0, "unwrapped": 0, "ambiguous": None, "jumps": 0, "limit": 0.0}
+    if n < 2:
+        return none
+    half = WORD_RANGE / 2
+    lo, hi = (0.0, WORD_RANGE - 1.0) if unsigned else (-half, half - 1.0)
+    with np.errstate(invalid="ignore"):
+        step = np.diff(x)
+        big = np.abs(step) > half
+    if not big.any():
+        return none
+    finite = x[np.isfinite(x)]
+    if finite.min() < lo or finite.max() > hi:
+        return none  # not a 16-bit signal: its numbers go beyond what the word holds
+    ordinary = np.abs(step[~big & np.isfinite(step)])
+    typical = float(np.percentile(ordinary, 99.9)) if ordinary.size else 0.0
+    limit = min(WORD_RANGE / 4, max(8.0 * typical, WORD_RANGE / 64))
+    where = np.flatnonzero(big)
+    direction = -np.sign(step[where])  # add the range after a downward wrap (+32767 -> -32768)
+    plausible = np.abs(step[where] + direction * WORD_RANGE) <= limit
+
+    def offsets(mask: Array) -> Array:
+        k = np.zeros(n)
+        np.add.at(k, where[mask] + 1, direction[mask])
+        k = np.cumsum(k)
+        best, best_size = 0.0, np.inf
+        for m in np.unique(k):  # the global multiple: the one that keeps the channel nearest zero
+            size = nanmedian(np.abs(x + (k - m) * WORD_RANGE))
+            if size < best_size:
+                best, best_size = m, size
+        return (k - best) * WORD_RANGE
+
+    k_plausible = offsets(plausible)
+    ambiguous = None
+    if not plausible.all():
+        ambiguous = offsets(np.ones_like(plausible)) != k_plausible
+    return {"offset": k_plausible, "wraps": int(plausible.sum()), "unwrapped": int(np.count_nonzero(k_plausible)),
+            "ambiguous": ambiguous, "jumps": int((~plausible).sum()), "limit": limit}
+
+
+def unwrap_plate_channels(p: Path, plate: str, raw: dict, idx: Array, counts: Array, channels: Array,
+                          labels: list[str], units: list[str], notes: list[str]) -> Array | None:
+    """:func:`unwrap_16bit` on each of a plate's channels: ``channels`` (scaled, channels x
+    samples) is corrected in place (offset x 65536 x |SCALE| x GEN_SCALE added where a wrap was
+    undone) and a note names the file, plate, channel and samples. Returns the mask of samples
+    whose COP cannot be trusted (an ambiguous jump), or None."""
+    unreliable = None
+    fmt = _strings(_param(raw["params"], "ANALOG", "FORMAT"))
+    bits = _first_number(_param(raw["params"], "ANALOG", "BITS"))
+    for j, ch in enumerate(idx):
+        info = unwrap_16bit(counts[j], raw["analog_unsigned"])
+        if info["offset"] is None:
+            continue
+        label = labels[ch] if ch < len(labels) else f"channel {ch + 1}"
+        unit = units[j] if j < len(units) and units[j] else "stored units"
+        step = WORD_RANGE * raw["analog_scale"][ch] * raw["analog_gen_scale"]
+        storage = (f"stored as {'float' if raw['float'] else 'integer'} words, ANALOG:FORMAT "
+                   f"{fmt[0] if fmt else '(absent)'}, BITS {f'{bits:g}' if bits is not None else '(absent)'}, "
+                   f"SCALE {raw['analog_scale'][ch]:g}, OFFSET {raw['analog_offset'][ch]:g}, GEN_SCALE "
+                   f"{raw['analog_gen_scale']:g}; the stored values lie within the 16-bit range, so a wrap is "
+                   f"65536 counts = {abs(step):g} {unit}")
+        what = f"{p.name}: {plate} channel {ch + 1} ({label})"
+        if info["wraps"]:
+            channels[j] += info["offset"] * (raw["analog_scale"][ch] * raw["analog_gen_scale"])
+            notes.append(f"{what}: 16-bit wrap-around undone: {info['wraps']} wraps, {info['unwrapped']} samples "
+                         f"unwrapped by a multiple of 65536 counts ({storage})")
+        if info["ambiguous"] is not None:
+            bad = info["ambiguous"]
+            unreliable = bad if unreliable is None else (unreliable | bad)
+            notes.append(f"{what}: {info['jumps']} jumps of more than half the 16-bit range that are not clean "
+                         f"wraps (unwrapped step > {info['limit']:g} counts): left as stored, COP set NaN on "
+                         f"{int(bad.sum())} samples of {plate} whose value depends on them")
+    return unreliable
+
+
 def cop_and_free_moment(force: Array, moment_c: Array) -> tuple[Array, Array]:
     """COP on the working surface and free moment about the plate normal (plate coordinates,
     the surface centre as origin): x = -M_Cy/Fz, y = M_Cx/Fz, Tz = M_Cz - (x Fy - y Fx)."""
@@ -319,15 +703,16 @@ def read_c3d(path: str | PathLike, *, markers: Sequence[str] | None = None, vert
         layout = c3d_layout(p)
     except OSError as exc:
         raise TrialFileError(p, "file", "a readable file", f"{type(exc).__name__}: {exc}") from exc
-    import ezc3d  # the only place this package imports it
-
     try:
-        c = ezc3d.c3d(str(p), extract_forceplat_data=False)
-    except Exception as exc:  # ezc3d raises OSError/RuntimeError/ValueError on bad files
-        raise TrialFileError(p, "C3D structure", "a file ezc3d can parse", f"{type(exc).__name__}: {exc}") from exc
+        raw = read_c3d_raw(p, layout)
+    except TrialFileError:
+        raise
+    except Exception as exc:  # malformed parameter section or header words
+        raise TrialFileError(p, "C3D structure", "a readable C3D parameter and data section",
+                             f"{type(exc).__name__}: {exc}") from exc
     try:
         with quiet_nan():  # corrupt samples (NaN, inf) stay NaN without warnings
-            return _trial_from_ezc3d(p, c, layout, markers, vertical_axis, subject, cop_threshold_n)
+            return _trial_from_raw(p, raw, layout, markers, vertical_axis, subject, cop_threshold_n)
     except TrialFileError:
         raise
     except Exception as exc:  # malformed parameters: wrap, name the file
@@ -335,25 +720,20 @@ def read_c3d(path: str | PathLike, *, markers: Sequence[str] | None = None, vert
                              f"{type(exc).__name__}: {exc}") from exc
 
 
-def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, vertical_axis: str,
-                      subject_override: dict[str, float] | None, threshold_n: float) -> Trial:
-    notes: list[str] = [f"C3D read with ezc3d; processor type {layout['processor']}, "
+def _trial_from_raw(p: Path, raw: dict, layout: dict, wanted: Sequence[str] | None, vertical_axis: str,
+                    subject_override: dict[str, float] | None, threshold_n: float) -> Trial:
+    notes: list[str] = [f"C3D read; processor type {layout['processor']}, "
                         f"{'float' if layout['float'] else 'integer'} storage"]
-    params = c["parameters"]
-    header = c["header"]
-    rate = float(header["points"]["frame_rate"])
-    first0 = int(header["points"]["first_frame"])  # 0-based in ezc3d
-    n_frames_header = int(header["points"]["last_frame"]) - first0 + 1
-    points = np.asarray(c["data"]["points"], dtype=float)
-    n_frames = points.shape[2]
-    if n_frames != n_frames_header:
-        raise TruncatedFileError(p, "C3D data section", f"{n_frames_header} frames (header)", f"{n_frames} frames")
+    params = raw["params"]
+    rate = float(raw["rate"])
+    first0 = int(raw["first_frame"])
+    n_frames = int(raw["n_frames"])
     if not rate > 0:
         raise TrialFileError(p, "C3D header point rate", "a positive rate", rate)
 
     # ---- markers
     labels = point_labels(params)
-    n_points = points.shape[1]
+    n_points = int(raw["n_points"])
     if len(labels) < n_points:
         labels += [f"POINT{i + 1}" for i in range(len(labels), n_points)]
         notes.append(f"POINT:LABELS shorter than POINT:USED; unnamed points labelled POINT<n>")
@@ -365,27 +745,23 @@ def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, ve
     if len(keep) < n_points:
         notes.append(f"left out {n_points - len(keep)} model-output points (POINT:{'/'.join(MODEL_OUTPUT_GROUPS)})")
     unit_list = _strings(_param(params, "POINT", "UNITS"))
-    xyz = np.transpose(points[:3][:, keep, :], (2, 1, 0))  # (frames, markers, 3)
     if unit_list and unit_list[0]:
         scale = length_unit_scale(unit_list[0])
         if scale is None:
             raise TrialFileError(p, "field POINT:UNITS", "mm, cm or m", repr(unit_list[0]))
         notes.append(f"marker units {unit_list[0]} -> m")
     else:
+        stored = raw_points(raw, keep)
         with quiet_nan():
-            big = np.nanmedian(np.abs(xyz)) > 10.0 if np.isfinite(xyz).any() else True
+            big = np.nanmedian(np.abs(stored)) > 10.0 if np.isfinite(stored).any() else True
         scale = 1e-3 if big else 1.0
         notes.append(f"POINT:UNITS absent; marker units guessed as {'mm' if big else 'm'} from magnitudes")
-    residuals = np.asarray(c["data"]["meta_points"]["residuals"], dtype=float)
-    invalid = np.zeros(xyz.shape[:2], dtype=bool)
-    if residuals.size:
-        invalid |= (residuals[0][keep, :] < 0).T
-    invalid |= np.all(xyz == 0.0, axis=2)
-    xyz = xyz * scale
-    xyz[invalid] = np.nan
+    # (frames, markers, 3) in m, NaN where the residual is negative or the sample is (0, 0, 0)
+    xyz = raw_points(raw, keep, scale, zeros_invalid=True)
     labels = [labels[i] for i in keep]
-    dupes = sorted({lab for lab in labels if labels.count(lab) > 1})
-    if dupes:
+    if len(set(labels)) < len(labels):
+        seen: set[str] = set()
+        dupes = sorted({lab for lab in labels if lab in seen or seen.add(lab)})
         notes.append(f"duplicate marker labels (the first is used by name): {dupes}")
     labels, xyz = select_markers(p, labels, xyz, wanted)
 
@@ -396,40 +772,49 @@ def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, ve
     if y_screen and re.fullmatch(r"[+-]?[XYZxyz]", y_screen[0]):
         s = y_screen[0]
         hint = ("XYZ".index(s[-1].upper()), -1 if s.startswith("-") else 1, f"POINT:Y_SCREEN = {s}")
-    rot, vnotes = resolve_vertical(vertical_axis, p, positions_m=xyz,
+    reference = marker_reference(xyz)  # median marker position: the up side of the plates
+    rot, vnotes = resolve_vertical(vertical_axis, p, positions_m=xyz, marker_median=reference,
                                    plate_corners_m=[d["corners"] for d in plate_defs], parameter_hint=hint)
     notes += vnotes
     up_file = rot[:, 2]
 
     plates: list[ForcePlateData] = []
     if plate_defs:
-        analogs = np.asarray(c["data"]["analogs"], dtype=float)
-        analogs = analogs[0] if analogs.ndim == 3 else analogs
-        analog_rate = float(header["analogs"]["frame_rate"])
-        n_samples = analogs.shape[1] if analogs.ndim == 2 else 0
-        per_frame = int(round(analog_rate / rate)) if rate > 0 else 0
-        if n_samples != n_frames * per_frame:
-            raise TruncatedFileError(p, "C3D analog data", f"{n_frames * per_frame} samples per channel",
-                                     f"{n_samples}")
+        per_frame = int(raw["samples_per_frame"])
+        n_channels = int(raw["n_analogs"])
+        analog_rate = per_frame * rate
+        n_samples = n_frames * per_frame
         analog_units = _strings(_param(params, "ANALOG", "UNITS"))
-        notes.append("analog samples as scaled by ezc3d: (raw - ANALOG:OFFSET) * ANALOG:SCALE * ANALOG:GEN_SCALE")
+        analog_labels = _strings(_param(params, "ANALOG", "LABELS"))
+        notes.append("analog samples: (stored - |ANALOG:OFFSET|) * ANALOG:SCALE * ANALOG:GEN_SCALE"
+                     + (" (ANALOG:FORMAT UNSIGNED: integer words read as unsigned)" if raw["analog_unsigned"] else ""))
+        if raw["short_scale_or_offset"]:
+            notes.append("ANALOG:SCALE or OFFSET shorter than ANALOG:USED: missing scales taken as 1, offsets as 0")
         time = np.arange(n_samples) / analog_rate
         for d in plate_defs:
             idx = d["channels"]
-            if idx.size and (idx.min() < 0 or idx.max() >= analogs.shape[0]):
+            if idx.size and (idx.min() < 0 or idx.max() >= n_channels):
                 raise TrialFileError(p, f"plate {d['index'] + 1} FORCE_PLATFORM:CHANNEL",
-                                     f"channels 1..{analogs.shape[0]}", (idx + 1).tolist())
+                                     f"channels 1..{n_channels}", (idx + 1).tolist())
+            name = f"FP{d['index'] + 1}"
             units = [analog_units[i] if i < len(analog_units) else "" for i in idx]
+            counts = raw_analog_counts(raw, idx)
+            channels = scale_analogs(raw, idx, counts)
+            wnotes: list[str] = []
+            unreliable = unwrap_plate_channels(p, name, raw, idx, counts, channels, analog_labels, units, wnotes)
             pnotes: list[str] = []
-            force, moment_c = plate_wrench(p, d["index"], d["type"], analogs[idx], d["origin"], d["cal"],
+            force, moment_c = plate_wrench(p, d["index"], d["type"], channels, d["origin"], d["cal"],
                                            units, scale, pnotes)
             cop_p, free_p = cop_and_free_moment(force, moment_c)
+            if unreliable is not None:
+                cop_p[unreliable] = np.nan
+                free_p[unreliable] = np.nan  # -> 0 in plate_in_lab, as wherever the COP is NaN
             r_p, centre = plate_frame(d["corners"])
             f_file = force @ r_p.T
             cop_file = cop_p @ r_p.T + centre
             free_file = free_p @ r_p.T
-            sign = ground_on_foot_sign(f_file, plate_up(r_p, centre, xyz, up_file), threshold_n)
-            name = f"FP{d['index'] + 1}"
+            sign = ground_on_foot_sign(f_file, plate_up(r_p, centre, None, up_file, reference=reference),
+                                       threshold_n)
             desc = f"{name}: C3D TYPE {d['type']}"
             if sign is None:
                 desc += ", never loaded (channels kept as stored)"
@@ -439,6 +824,7 @@ def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, ve
             else:
                 desc += ", channels hold the force of the foot on the plate (negated)"
             notes.append(desc + (f"; channel units {sorted(set(u for u in units if u))}" if any(units) else ""))
+            notes.extend(wnotes)
             notes.extend(pnotes)
             plates.append(plate_in_lab(name, analog_rate, time, sign * f_file, cop_file, sign * free_file,
                                        d["corners"], rot, threshold_n))

@@ -3,7 +3,7 @@
 ``read_trial(path)`` dispatches on the extension:
 
 =========  =========================================================================
-``.c3d``   :func:`legfoot_ros.adapters.c3d.read_c3d` (ezc3d; markers, plates, subject, events)
+``.c3d``   :func:`legfoot_ros.adapters.c3d.read_c3d` (markers, plates, subject, events)
 ``.tsv``   :func:`legfoot_ros.adapters.qtm_tsv.read_qtm_tsv` (QTM 3D export + ``_f_N`` force files)
 ``.trc``   :func:`legfoot_ros.adapters.opensim.read_opensim` (markers + ``<stem>_grf.mot``)
 =========  =========================================================================
@@ -61,6 +61,28 @@ def quiet_nan() -> Iterator[None]:
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         yield
+
+
+def nanmedian(a: Array, axis: int | None = None) -> Array | float:
+    """``np.nanmedian`` (the same values, NaN for an all-NaN slice, no warning) by one sort along
+    ``axis`` (NaNs sort last) instead of numpy's masked-array path, which is several times slower
+    on (frames, markers, 3) marker arrays; over the whole array by one partition."""
+    a = np.asarray(a, dtype=float)
+    if axis is None:  # one partition at the middle (np.median partitions twice, ~6x slower)
+        v = a[~np.isnan(a)]
+        n = v.size
+        if n == 0:
+            return float("nan")
+        k = n // 2
+        part = np.partition(v, k)
+        return float(part[k]) if n % 2 else float((part[:k].max() + part[k]) / 2)
+    s = np.sort(np.moveaxis(a, axis, -1), axis=-1)
+    m = s.shape[-1]
+    n = m - np.count_nonzero(np.isnan(s), axis=-1)
+    lo = np.take_along_axis(s, np.maximum((n - 1) // 2, 0)[..., None], axis=-1)[..., 0]
+    hi = np.take_along_axis(s, np.minimum(n // 2, m - 1)[..., None], axis=-1)[..., 0]
+    with np.errstate(all="ignore"):
+        return np.where(n > 0, (lo + hi) / 2, np.nan)
 
 
 # --------------------------------------------------------------------------------------------
@@ -187,25 +209,32 @@ def corners_vertical_cue(corners_list: Sequence[Array]) -> tuple[int, Array, lis
     return axis, mean / np.linalg.norm(mean), notes
 
 
-def markers_vertical_cue(positions_m: Array) -> tuple[int, int] | None:
-    """(axis, sign) from the marker cloud (see the module docstring), or None without markers."""
+def markers_vertical_cue(positions_m: Array, reference: Array | None = None) -> tuple[int, int] | None:
+    """(axis, sign) from the marker cloud (see the module docstring), or None without markers.
+    ``reference``: the :func:`marker_reference` of ``positions_m`` when already computed (it
+    gives the sign when every frame counts)."""
     p = np.asarray(positions_m, dtype=float)
-    if p.ndim != 3 or p.size == 0:
+    if p.ndim != 3 or p.size == 0 or p.shape[2] != 3:
         return None
-    frames = np.isfinite(p).all(axis=2).sum(axis=1) >= 2
+    finite = np.isfinite(p)
+    finite = finite[..., 0] & finite[..., 1] & finite[..., 2]
+    frames = np.count_nonzero(finite, axis=1) >= 2
     if not frames.any():
         return None
-    p = p[frames]
+    seen = ~np.isnan(p).all(axis=0).all(axis=1)  # markers never seen change no median, max or min
+    q = p[frames] if not frames.all() else p
+    q = np.ascontiguousarray(q.transpose(2, 0, 1)[:, :, seen] if not seen.all()
+                             else q.transpose(2, 0, 1))  # (3, frames, markers): reduce contiguously
     with quiet_nan():
-        spread = np.nanmedian(np.nanmax(p, axis=1) - np.nanmin(p, axis=1), axis=0)
-        centroid = np.nanmedian(p, axis=1)
-        travel = np.nanmax(centroid, axis=0) - np.nanmin(centroid, axis=0)
+        spread = nanmedian(np.fmax.reduce(q, axis=2) - np.fmin.reduce(q, axis=2), axis=1)
+        centroid = nanmedian(q, axis=2)  # (3, frames): per-frame median of the markers
+        travel = np.fmax.reduce(centroid, axis=1) - np.fmin.reduce(centroid, axis=1)
         candidates = [0, 1, 2]
         order = np.argsort(travel)[::-1]
         if travel[order[0]] > 0.5 and travel[order[0]] > 1.5 * travel[order[1]]:
             candidates.remove(int(order[0]))
         axis = max(candidates, key=lambda a: spread[a])
-        median = np.nanmedian(p[..., axis])
+        median = reference[axis] if reference is not None and frames.all() else nanmedian(q[axis])
     return axis, (1 if median >= 0 else -1)
 
 
@@ -222,16 +251,18 @@ def force_vertical_cue(forces: Sequence[Array], minimum_n: float = 50.0) -> tupl
 
 def resolve_vertical(spec: str, path: str | PathLike, *, positions_m: Array | None = None,
                      plate_corners_m: Sequence[Array] = (), parameter_hint: tuple[int, int, str] | None = None,
-                     ground_forces: Sequence[Array] = ()) -> tuple[Array, list[str]]:
+                     ground_forces: Sequence[Array] = (),
+                     marker_median: Array | None = None) -> tuple[Array, list[str]]:
     """The lab_to_file rotation R of a file and notes saying how its vertical was found.
 
     ``positions_m`` markers (frames, markers, 3) in the file frame, m; ``plate_corners_m`` the
     plates' corners in the file frame, m; ``parameter_hint`` (axis, sign, what) from a file
-    parameter; ``ground_forces`` ground-on-foot forces in the file frame (plates without corners).
+    parameter; ``ground_forces`` ground-on-foot forces in the file frame (plates without corners);
+    ``marker_median`` the :func:`marker_reference` of ``positions_m`` if the caller has it.
     """
     want_axis, want_sign = parse_vertical_axis(spec, path)
     plate_cue = corners_vertical_cue(plate_corners_m) if len(plate_corners_m) else None
-    marker_cue = markers_vertical_cue(positions_m) if positions_m is not None else None
+    marker_cue = markers_vertical_cue(positions_m, marker_median) if positions_m is not None else None
     force_cue = force_vertical_cue(ground_forces) if len(ground_forces) else None
     notes: list[str] = []
     axis_how = sign_how = None
@@ -256,8 +287,8 @@ def resolve_vertical(spec: str, path: str | PathLike, *, positions_m: Array | No
     elif plate_cue is not None and plate_cue[0] == axis and positions_m is not None and marker_cue is not None:
         level = float(np.mean([np.mean(np.asarray(c)[:, axis]) for c in plate_corners_m
                                if np.all(np.isfinite(c))]))
-        with quiet_nan():
-            median = float(np.nanmedian(np.asarray(positions_m)[..., axis]))
+        median = (marker_median[axis] if marker_median is not None
+                  else nanmedian(np.asarray(positions_m, dtype=float)[..., axis]))
         sign, sign_how = (1 if median >= level else -1), "the markers' side of the plates"
     elif parameter_hint is not None and parameter_hint[0] == axis:
         sign, sign_how = parameter_hint[1], parameter_hint[2]
@@ -306,17 +337,29 @@ def detect_vertical_axis(trial: Trial) -> tuple[str, int, str]:
 # Plates
 # --------------------------------------------------------------------------------------------
 
-def plate_up(rot_plate: Array, centre: Array, positions_m: Array | None, fallback_up: Array) -> Array:
+def marker_reference(positions_m: Array | None) -> Array | None:
+    """The median marker position (each coordinate over every frame and marker, NaNs left out),
+    or None without a finite marker sample: what :func:`plate_up` compares a plate with."""
+    if positions_m is None:
+        return None
+    p = np.asarray(positions_m, dtype=float).reshape(-1, 3)
+    if not np.isfinite(p).any():
+        return None
+    return np.array([nanmedian(p[:, k]) for k in range(3)])
+
+
+def plate_up(rot_plate: Array, centre: Array, positions_m: Array | None, fallback_up: Array, *,
+             reference: Array | None = None) -> Array:
     """The unit normal of a plate's surface pointing out of the plate, towards the subject: the
     side of the markers (median position) when there are markers, else the side of
     ``fallback_up``. Independent of the lab's vertical, so a wrong vertical_axis cannot flip
-    the force."""
+    the force. ``reference``: the markers' :func:`marker_reference`, when already computed
+    (then ``positions_m`` is not used)."""
     n = -np.asarray(rot_plate, dtype=float)[:, 2]
-    reference = None
-    if positions_m is not None and np.isfinite(positions_m).any():
-        with quiet_nan():
-            reference = np.nanmedian(np.asarray(positions_m).reshape(-1, 3), axis=0) - centre
-    side = reference if reference is not None and np.all(np.isfinite(reference)) else fallback_up
+    if reference is None:
+        reference = marker_reference(positions_m)
+    side = reference - centre if reference is not None else None
+    side = side if side is not None and np.all(np.isfinite(side)) else fallback_up
     return n if float(n @ side) >= 0 else -n
 
 
