@@ -157,8 +157,9 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
 
     pm, filled_any, gaps = _protocol(trial, mmap, side, static, options)
     other_side = "left" if side == "right" else "right"
-    try:
-        other, _, _ = _protocol(trial, mmap, other_side, static, options)
+    try:  # the other foot only tells which plate it stands on: its mapped markers suffice
+        other = apply_marker_map(trial.markers, mmap, other_side, static=None if static is None else static.markers,
+                                 source=trial.source)
         feet = {side: pm.positions, other_side: other.positions}
     except LegfootError as exc:
         feet = {side: pm.positions}

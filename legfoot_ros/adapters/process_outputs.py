@@ -63,32 +63,36 @@ def results_columns() -> list[str]:
     return cols
 
 
+def _formatted(values: np.ndarray) -> np.ndarray:
+    """'%.6g' strings of a float array, '' where not finite (vectorized)."""
+    out = np.char.mod("%.6g", np.nan_to_num(values, nan=0.0, posinf=0.0, neginf=0.0))
+    out[~np.isfinite(values)] = ""
+    return out
+
+
 def write_results_csv(result: ProcessResult, path: Path) -> None:
     """One row per frame (columns: ``results_columns``); empty cells where a value is not
     computed (no kinetics, no contact). Reaction forces: force of the proximal on the distal
     body, lab frame; GRF: force of the ground on the foot; moments: Winter's signs."""
     k = result.kinetics
+    n = len(result.time_s)
     mass = result.calibration.anthropometry.subject.mass_kg
-    phase = gait_phase_pct(result)
+    contact = result.load.contact
+    per_dof = np.stack([np.degrees(result.drivers.angles), k.joint_moments, k.joint_moments / mass], axis=2)
+    cop = np.where(contact[:, None], result.load.cop_m, np.nan)
+    numeric = np.concatenate([
+        gait_phase_pct(result)[:, None], per_dof.reshape(n, -1), k.reaction_forces.reshape(n, -1), k.knee_force,
+        k.knee_moment, result.load.force_n, cop, result.load.free_moment_nm[:, 2:3]], axis=1)
+    cells = _formatted(numeric)
     body = result.loaded_body
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(results_columns())
-        for i, t in enumerate(result.time_s):
-            row = [f"{t:.6f}", _fmt(phase[i])]
-            for j in range(7):
-                m = k.joint_moments[i, j]
-                row += [_fmt(math.degrees(result.drivers.angles[i, j])), _fmt(m), _fmt(m / mass)]
-            for j in range(4):
-                row += [_fmt(v) for v in k.reaction_forces[i, j]]
-            row += [_fmt(v) for v in k.knee_force[i]] + [_fmt(v) for v in k.knee_moment[i]]
-            contact = bool(result.load.contact[i])
-            row += [_fmt(v) for v in result.load.force_n[i]]
-            row += [_fmt(v) for v in (result.load.cop_m[i] if contact else [np.nan] * 3)]
-            row += [_fmt(result.load.free_moment_nm[i, 2])]
-            row += [body[i], "1" if result.valid[i] else "0", str(int(result.quality[i])),
-                    quality_text(int(result.quality[i])), _fmt(k.residual[i])]
-            w.writerow(row)
+        residual = _formatted(k.residual)
+        for i in range(n):
+            q = int(result.quality[i])
+            w.writerow([f"{result.time_s[i]:.6f}", *cells[i], body[i], "1" if result.valid[i] else "0", str(q),
+                        quality_text(q), residual[i]])
 
 
 def write_thesis_angles_csv(result: ProcessResult, path: Path) -> None:
