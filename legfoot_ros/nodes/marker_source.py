@@ -1,0 +1,607 @@
+"""``legfoot_marker_source``: replays a trial as marker and force-plate frames on the graph.
+
+Input (parameter ``input``):
+
+* a capture file that :func:`~legfoot_ros.adapters.readers.read_trial` reads (.c3d, .tsv, .trc).
+  The marker map (``markers``: shipped name or YAML path; required) maps the lab's labels onto the
+  protocol markers M1..M13 of **every side the map defines**, and every camera frame becomes one
+  marker cloud of both legs (26 points for a two-sided map, labels ``right/M1`` .. ``right/M13``,
+  ``left/M1`` .. ``left/M13``; a marker the map lacks or the camera lost is a NaN point, so the
+  layout never changes). ``static`` (optional) is the static trial for static-cluster markers.
+* a rosbag2 directory (MCAP or any storage rosbags reads) holding our topics (``legfoot process``
+  recordings, ``legfoot_recorder`` output, or anyone's): every message is re-published on its
+  topic with its type, with the bag's relative log times scaled by ``rate``; ``/diagnostics`` and
+  ``/legfoot/source/done`` of the bag are not replayed (the node publishes its own).
+
+Published (QoS reliable, keep-last ``qos_depth``, volatile unless *latched*: reliable,
+keep-last 1, transient local; frame_id ``lab``):
+
+=========================================  =======================================================
+``/legfoot/markers``                       PointCloud2, one per camera frame (layout: ``messages``)
+``/legfoot/markers/labels`` *latched*      String JSON ``{"labels": [...], "frame_id": "lab"}``
+``/legfoot/forceplate<n>/wrench``          WrenchStamped: ground on foot (N) and free moment (N·m)
+                                           at the centre of pressure, n = 1, 2, ... in file order
+``/legfoot/forceplate<n>/cop``             PointStamped: the centre of pressure (m), NaN unloaded
+``/diagnostics``                           DiagnosticArray at 1 Hz: frames published / dropped /
+                                           late, achieved rate
+``/legfoot/source/done`` *latched*         String JSON at the end: messages published per topic
+=========================================  =======================================================
+
+Plates (``plate_samples``): ``frame`` (default) publishes one wrench and one COP per plate and
+camera frame, with the frame's stamp: the plate samples of the frame's interval box-averaged
+exactly as offline (``core.forceplates.resample_plate``: mean force, Fz-weighted COP, free moment
+with the COP transfer term) — what the streaming dynamics consumes, one message per frame, at
+1/10 of the messages of a 1500 Hz plate; ``all`` publishes every plate sample at the plate rate,
+stamped with its own sample time, each batch together with the camera frame whose interval holds
+it. No contact threshold is applied (the consumer's decision); the reader's COP is NaN and the
+free moment zero below 10 N.
+
+Timing and stamps: frame k of the trial is published at wall time ``t_play + (t_k - t_first) /
+rate`` (``rate`` 1.0 = real time, 2.0 = twice as fast, 0 = as fast as possible; may be changed
+while playing), within ``[start_s, stop_s]`` of trial time (``stop_s`` < 0: to the end). Its
+header stamp is its capture time: ``stamp_origin + t_k`` (trial time, s, from the file's first
+frame), where ``stamp_origin`` (s since the epoch) defaults (-1) to the wall time when playback
+starts; bag messages are restamped ``stamp_origin + (stamp - first log time of the bag)``. With
+``loop`` the trial repeats and the origin advances by the window's span plus one frame period per
+pass, so stamps keep increasing. Frames that are late are published late, never skipped
+(``frames_dropped`` counts only failed publishes).
+
+QoS depth (``qos_depth``, default 1000): a sample that the transport drops (a busy subscriber's
+shared-memory port overflows) is resent from the publisher's history, so the history has to hold
+every message published until the subscriber's acknowledgement; at ``rate`` 10 (13,500 messages/s
+on the chiba trial) a depth of 100 lost 1-7 % of the frames to a recorder on a 2-core machine,
+1000 none. ``plate_samples: all`` at real time (12,000 messages/s) is at the limit of a Python
+subscriber: ``legfoot_recorder`` keeps up without a ``.rrd``, not always with one.
+
+``wait_for_subscribers`` N > 0 holds playback until N subscribers are matched on
+``/legfoot/markers`` (then at most 1 s more for N on every other topic), so that no frame is lost
+to discovery. ``exit_when_done`` ends the process after the done message is acknowledged.
+
+Parameters are declared with descriptors and validated; a bad value is refused with a reason (at
+start-up the node then exits with status 2 and the reason on stderr).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import String
+
+from ..adapters.recording import (DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
+                                  forceplate_topic)
+from . import messages as mm
+
+NODE_NAME = "legfoot_marker_source"
+DONE_TOPIC = "/legfoot/source/done"
+PLATE_MODES = ("frame", "all")
+CAPTURE_SUFFIXES = (".c3d", ".tsv", ".trc")
+#: Topics of a bag that are not replayed (the node publishes its own).
+NOT_REPLAYED = frozenset({DIAGNOSTICS_TOPIC, DONE_TOPIC})
+SUBSCRIBER_GRACE_S = 1.0
+
+
+class SourceError(ValueError):
+    """The input cannot be replayed as asked (names the parameter and the reason)."""
+
+
+def stream_qos(depth: int) -> QoSProfile:
+    """Reliable, volatile, keep-last ``depth``."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def latched_qos() -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+# ----------------------------------------------------------------------------------- the playlist
+
+@dataclass
+class Event:
+    """What is published at one instant of trial time: ``build(origin_ns)`` -> [(topic, msg)]."""
+
+    t_s: float
+    build: Callable[[int], list[tuple[str, Any]]]
+    marker_frame: bool
+
+
+@dataclass
+class Playlist:
+    """A replayable input: topics and types, latched messages (published once) and the events."""
+
+    description: str
+    topics: dict[str, type]
+    latched: dict[str, type]
+    events: list[Event]
+    latched_messages: Callable[[], list[tuple[str, Any]]] = lambda: []
+    period_s: float = 0.0
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def span_s(self) -> float:
+        return self.events[-1].t_s - self.events[0].t_s if self.events else 0.0
+
+
+def _window(t: np.ndarray, start_s: float, stop_s: float, t0: float | None = None) -> np.ndarray:
+    """Indices of the times ``t`` within [start_s, stop_s] after ``t0`` (default t[0])."""
+    if t0 is None:
+        t0 = float(t[0]) if t.size else 0.0
+    rel = t - t0
+    keep = rel >= start_s - 1e-9
+    if stop_s >= 0:
+        keep &= rel <= stop_s + 1e-9
+    return np.flatnonzero(keep)
+
+
+def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop_s: float,
+                     plate_samples: str) -> Playlist:
+    """The playlist of a capture file: one event per camera frame (markers of every side of the
+    map; each plate's box-averaged wrench and COP, or all its samples of that frame)."""
+    from ..adapters.marker_maps import load_marker_map
+    from ..adapters.readers import read_trial
+    from ..core.forceplates import resample_plate
+    from ..core.protocol import PROTOCOL_MARKERS, apply_marker_map
+
+    if not markers:
+        raise SourceError(f"markers: a marker map (shipped name or YAML path) is needed to replay the capture "
+                          f"file {path}")
+    try:
+        mmap = load_marker_map(markers)
+        trial = read_trial(path)
+        static_trial = read_trial(static) if static else None
+    except (ValueError, OSError) as exc:
+        raise SourceError(str(exc)) from exc
+    sides = [s for s in ("right", "left") if s in mmap.sides]
+    n_frames = len(trial.markers.time_s)
+    clouds = []
+    for side in sides:
+        try:
+            pm = apply_marker_map(trial.markers, mmap, side,
+                                  static=None if static_trial is None else static_trial.markers, source=str(path))
+        except ValueError as exc:
+            raise SourceError(str(exc)) from exc
+        nan = np.full((n_frames, 3), np.nan)
+        clouds.append(np.stack([pm.positions.get(m, nan) for m in PROTOCOL_MARKERS], axis=1))
+    positions = np.concatenate(clouds, axis=1)                       # (F, 13 * sides, 3)
+    labels = mm.leg_labels(sides)
+    t = np.asarray(trial.markers.time_s, dtype=float)
+    frames = _window(t, start_s, stop_s)
+    if frames.size == 0:
+        raise SourceError(f"start_s/stop_s: the window [{start_s}, {stop_s}] s holds no frame of {path} "
+                          f"(0 to {t[-1] - t[0]:.3f} s)")
+    period = 1.0 / float(trial.markers.rate_hz)
+    topics: dict[str, type] = {MARKERS_TOPIC: mm.message_class("sensor_msgs/msg/PointCloud2")}
+    wrench_t, point_t = mm.message_class("geometry_msgs/msg/WrenchStamped"), mm.message_class(
+        "geometry_msgs/msg/PointStamped")
+    plates = []
+    for n, plate in enumerate(trial.plates, start=1):
+        topics[forceplate_topic(n, "wrench")] = wrench_t
+        topics[forceplate_topic(n, "cop")] = point_t
+        if plate_samples == "frame":
+            avg = resample_plate(plate, t)
+            plates.append((n, t, avg.force_n, avg.cop_m, avg.free_moment_nm, None))
+        else:
+            pt = np.asarray(plate.time_s, dtype=float)
+            edges = np.concatenate(([-np.inf], 0.5 * (t[1:] + t[:-1]), [np.inf]))
+            # the frame whose interval [edge, next edge) holds the sample; a sample on an edge (to
+            # rounding) goes to the later frame
+            owner = np.searchsorted(edges - 1e-9, pt, side="right") - 1
+            starts = np.searchsorted(owner, np.arange(n_frames + 1), side="left")
+            plates.append((n, pt, plate.force_n, plate.cop_m, plate.free_moment_nm, starts))
+
+    def build(k: int) -> Callable[[int], list[tuple[str, Any]]]:
+        def make(origin_ns: int) -> list[tuple[str, Any]]:
+            stamp = origin_ns + mm.seconds_to_ns(t[k])
+            out: list[tuple[str, Any]] = [(MARKERS_TOPIC, mm.cloud_from_markers(positions[k], stamp))]
+            for n, pt, force, cop, moment, starts in plates:
+                rows = range(k, k + 1) if starts is None else range(starts[k], starts[k + 1])
+                for i in rows:
+                    s = stamp if starts is None else origin_ns + mm.seconds_to_ns(pt[i])
+                    out.append((forceplate_topic(n, "wrench"), mm.wrench_msg(force[i], moment[i], s)))
+                    out.append((forceplate_topic(n, "cop"), mm.point_msg(cop[i], s)))
+            return out
+        return make
+
+    events = [Event(float(t[k]), build(int(k)), True) for k in frames]
+    labels_type = mm.message_class("std_msgs/msg/String")
+    what = f"{path.name}: {len(frames)} of {n_frames} frames at {trial.markers.rate_hz:g} Hz, sides {sides}, " \
+           f"{len(trial.plates)} plates ({plate_samples})"
+    return Playlist(what, topics, {MARKER_LABELS_TOPIC: labels_type}, events,
+                    lambda: [(MARKER_LABELS_TOPIC, mm.labels_msg(labels, LAB_FRAME))], period, list(trial.notes))
+
+
+def bag_playlist(path: Path, start_s: float, stop_s: float) -> Playlist:
+    """The playlist of a rosbag2 directory: its messages grouped by log time, restamped."""
+    from rosbags.rosbag2 import Reader
+
+    try:
+        reader = Reader(path)
+        reader.open()
+    except Exception as exc:                        # noqa: BLE001 - rosbags raises several types
+        raise SourceError(f"input: {path}: not a readable rosbag2 recording ({exc})") from exc
+    topics: dict[str, type] = {}
+    latched: dict[str, type] = {}
+    notes: list[str] = []
+    conns = []
+    try:
+        for c in reader.connections:
+            if c.topic in NOT_REPLAYED:
+                continue
+            try:
+                cls = mm.message_class(c.msgtype)
+            except mm.MessageError as exc:
+                notes.append(f"{c.topic}: not replayed ({exc})")
+                continue
+            qos = getattr(c.ext, "offered_qos_profiles", None) or []
+            durable = any(getattr(q.durability, "name", "").lower() == "transient_local" for q in qos)
+            (latched if durable or c.topic in LATCHED_TOPICS else topics)[c.topic] = cls
+            conns.append(c)
+        raw = [(stamp, c.topic, bytes(data)) for c, stamp, data in reader.messages(connections=conns)] if conns else []
+    finally:
+        reader.close()
+    if not raw:
+        raise SourceError(f"input: {path}: the recording holds no message to replay")
+    raw.sort(key=lambda r: r[0])
+    t0 = raw[0][0]
+    classes = {**topics, **latched}
+    groups: dict[int, list[tuple[str, bytes]]] = {}
+    latched_raw: list[tuple[str, bytes]] = []
+    first_latched: set[str] = set()
+    for stamp, topic, data in raw:
+        if topic in latched and topic not in first_latched:
+            latched_raw.append((topic, data))          # the first latched message goes out before playback
+            first_latched.add(topic)
+            continue
+        groups.setdefault(stamp, []).append((topic, data))
+    stamps = np.array(sorted(groups), dtype=np.int64)
+    rel = (stamps - t0) / 1e9
+    keep = _window(rel, start_s, stop_s, 0.0)
+    if keep.size == 0:
+        raise SourceError(f"start_s/stop_s: the window [{start_s}, {stop_s}] s holds no message of {path}")
+
+    def restamp(msg: Any, origin_ns: int) -> Any:
+        h = getattr(msg, "header", None)
+        if h is not None and hasattr(h, "stamp"):
+            h.stamp = mm.time_msg(origin_ns + (mm.stamp_ns_of(h.stamp) - t0))
+        return msg
+
+    def build(items: list[tuple[str, bytes]]) -> Callable[[int], list[tuple[str, Any]]]:
+        def make(origin_ns: int) -> list[tuple[str, Any]]:
+            return [(topic, restamp(deserialize_message(data, classes[topic]), origin_ns)) for topic, data in items]
+        return make
+
+    events = [Event(float(rel[i]), build(groups[int(stamps[i])]), any(tp == MARKERS_TOPIC for tp, _ in
+                                                                       groups[int(stamps[i])])) for i in keep]
+    marker_times = [e.t_s for e in events if e.marker_frame]
+    period = float(np.median(np.diff(marker_times))) if len(marker_times) > 1 else 0.0
+
+    def latched_messages() -> list[tuple[str, Any]]:
+        return [(topic, deserialize_message(data, classes[topic])) for topic, data in latched_raw]
+
+    what = f"{path.name}: rosbag2, {len(events)} instants, {sum(len(groups[int(stamps[i])]) for i in keep)} " \
+           f"messages on {len(classes)} topics"
+    return Playlist(what, topics, latched, events, latched_messages, period, notes)
+
+
+def load_playlist(input_path: str, markers: str, static: str, start_s: float, stop_s: float,
+                  plate_samples: str) -> Playlist:
+    p = Path(input_path)
+    if p.is_dir():
+        return bag_playlist(p, start_s, stop_s)
+    if p.suffix.lower() == ".mcap" and p.is_file():
+        return bag_playlist(p.parent, start_s, stop_s)
+    return capture_playlist(p, markers, static, start_s, stop_s, plate_samples)
+
+
+# ----------------------------------------------------------------------------------------- the node
+
+def _number(p: Parameter) -> float | None:
+    if p.type_ in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER):
+        return float(p.value)
+    return None
+
+
+class MarkerSourceNode(Node):
+    """Replays ``input`` (see the module docstring) once the parameters are valid."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.add_on_set_parameters_callback(self._validate)
+        self.add_post_set_parameters_callback(self._apply)
+        ro = dict(read_only=True)
+        num = dict(dynamic_typing=True)                # accept 10 as well as 10.0 for a double
+        self.declare_parameter("input", "", ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, description="capture file (.c3d/.tsv/.trc) or rosbag2 directory",
+            **ro))
+        self.declare_parameter("markers", "", ParameterDescriptor(
+            description="marker map: shipped name (e.g. chiba_msfoot) or YAML path; needed for capture files",
+            **ro))
+        self.declare_parameter("static", "", ParameterDescriptor(
+            description="static trial file for static-cluster markers ('' none)", **ro))
+        self.declare_parameter("rate", 1.0, ParameterDescriptor(
+            description="replay rate factor: 1.0 real time, 2.0 twice as fast, 0 as fast as possible",
+            additional_constraints=">= 0", **num))
+        self.declare_parameter("loop", False, ParameterDescriptor(description="repeat the trial forever"))
+        self.declare_parameter("start_s", 0.0, ParameterDescriptor(
+            description="start of the replayed window, s of trial time from the first frame", **ro, **num))
+        self.declare_parameter("stop_s", -1.0, ParameterDescriptor(
+            description="end of the replayed window, s of trial time (< 0: to the end)", **ro, **num))
+        self.declare_parameter("wait_for_subscribers", 0, ParameterDescriptor(
+            description="hold playback until this many subscribers are matched on /legfoot/markers",
+            additional_constraints=">= 0", **ro))
+        self.declare_parameter("stamp_origin", -1.0, ParameterDescriptor(
+            description="epoch (s) added to trial time to stamp frames; < 0: wall time at playback start",
+            **ro, **num))
+        self.declare_parameter("plate_samples", "frame", ParameterDescriptor(
+            description="'frame': plates box-averaged per camera frame; 'all': every plate sample", **ro))
+        self.declare_parameter("qos_depth", 1000, ParameterDescriptor(
+            description="keep-last depth of the reliable stream topics (the writer history that lost "
+                        "samples are resent from)",
+            additional_constraints=">= 1", **ro))
+        self.declare_parameter("exit_when_done", False, ParameterDescriptor(
+            description="end the process once the done message is acknowledged", **ro))
+
+        g = self.get_parameter
+        self.rate = float(g("rate").value)
+        self.loop = bool(g("loop").value)
+        self.exit_when_done = bool(g("exit_when_done").value)
+        self.wait_for = int(g("wait_for_subscribers").value)
+        self._origin_param = float(g("stamp_origin").value)
+        self.playlist = load_playlist(str(g("input").value), str(g("markers").value), str(g("static").value),
+                                      float(g("start_s").value), float(g("stop_s").value),
+                                      str(g("plate_samples").value))
+        depth = int(g("qos_depth").value)
+        self._pubs = {topic: self.create_publisher(cls, topic, stream_qos(depth))
+                      for topic, cls in self.playlist.topics.items()}
+        self._pubs.update({topic: self.create_publisher(cls, topic, latched_qos())
+                           for topic, cls in self.playlist.latched.items()})
+        self._diag_pub = self.create_publisher(mm.message_class("diagnostic_msgs/msg/DiagnosticArray"),
+                                               DIAGNOSTICS_TOPIC, stream_qos(depth))
+        self._done_pub = self.create_publisher(String, DONE_TOPIC, latched_qos())
+        self.counts: dict[str, int] = {topic: 0 for topic in self._pubs}
+        self.frames_total = sum(e.marker_frame for e in self.playlist.events)
+        self.frames_published = 0
+        self.frames_dropped = 0
+        self.frames_late = 0
+        self.passes = 0
+        self.state = "waiting" if self.wait_for else "starting"
+        self.finished = False
+        self.done_text = ""
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._t_start: float | None = None
+        self._t_end: float | None = None
+        self._trial_played_s = 0.0
+        self._last_diag = (time.monotonic(), 0)
+        self.get_logger().info(f"replaying {self.playlist.description} at rate {self.rate:g}"
+                               + (f", waiting for {self.wait_for} subscriber(s) on {MARKERS_TOPIC}"
+                                  if self.wait_for else ""))
+        for note in self.playlist.notes:
+            self.get_logger().debug(note)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._thread = threading.Thread(target=self._play_guarded, name="legfoot_marker_source_play", daemon=True)
+        self._thread.start()
+
+    # -- parameters
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        """on-set callback: refuse a bad value with a reason naming the parameter."""
+        for p in params:
+            reason = self._check(p)
+            if reason:
+                return SetParametersResult(successful=False, reason=f"{p.name}: {reason}")
+        return SetParametersResult(successful=True)
+
+    def _apply(self, params: list[Parameter]) -> None:
+        """post-set callback: the parameters that may change while playing (rate, loop)."""
+        for p in params:
+            if p.name == "rate":
+                self.rate = float(p.value)
+            elif p.name == "loop":
+                self.loop = bool(p.value)
+
+    @staticmethod
+    def _check(p: Parameter) -> str:
+        name, v = p.name, p.value
+        if name in ("rate", "start_s", "stop_s", "stamp_origin"):
+            x = _number(p)
+            if x is None or not math.isfinite(x):
+                return f"expected a finite number, got {v!r}"
+            if name == "rate" and not x >= 0.0:
+                return f"expected a replay rate factor >= 0 (1.0 real time, 0 as fast as possible), got {v!r}"
+            if name == "start_s" and x < 0.0:
+                return f"expected a trial time >= 0 s, got {v!r}"
+            if name == "stamp_origin" and x >= 2**31:
+                return f"expected an epoch in s below 2**31 (or < 0 for wall time), got {v!r}"
+        elif name == "input":
+            if not isinstance(v, str) or not v:
+                return "required: a capture file (.c3d, .tsv, .trc) or a rosbag2 directory"
+            path = Path(v)
+            if not path.exists():
+                return f"{v}: no such file or directory"
+            if path.is_file() and path.suffix.lower() not in CAPTURE_SUFFIXES + (".mcap",):
+                return (f"{v}: expected a capture file ({', '.join(CAPTURE_SUFFIXES)}) or a rosbag2 directory, "
+                        f"got a {path.suffix or 'suffix-less'} file")
+            if path.is_dir() and not (path / "metadata.yaml").is_file() and not list(path.glob("*.mcap")):
+                return f"{v}: a directory but not a rosbag2 recording (no metadata.yaml or .mcap)"
+        elif name == "static":
+            if v and not Path(v).is_file():
+                return f"{v}: no such file"
+        elif name == "plate_samples":
+            if v not in PLATE_MODES:
+                return f"expected one of {list(PLATE_MODES)}, got {v!r}"
+        elif name == "wait_for_subscribers":
+            if not isinstance(v, int) or v < 0:
+                return f"expected an integer >= 0, got {v!r}"
+        elif name == "qos_depth":
+            if not isinstance(v, int) or v < 1:
+                return f"expected an integer >= 1, got {v!r}"
+        return ""
+
+    # -- playback
+    def _play_guarded(self) -> None:
+        try:
+            self._play()
+        except Exception as exc:                         # noqa: BLE001 - report and end, never hang
+            if not self._stop.is_set():
+                self.get_logger().error(f"playback failed: {type(exc).__name__}: {exc}")
+                self.state = "failed"
+                self.finished = True
+
+    def _publish(self, topic: str, msg: Any) -> bool:
+        try:
+            self._pubs[topic].publish(msg)
+        except Exception as exc:                         # noqa: BLE001 - a context shut down mid-publish
+            if not self._stop.is_set():
+                self.get_logger().warning(f"{topic}: publish failed: {exc}")
+            return False
+        with self._lock:
+            self.counts[topic] += 1
+        return True
+
+    def _wait_for_subscribers(self) -> None:
+        if self.wait_for <= 0:
+            return
+        markers = self._pubs.get(MARKERS_TOPIC)
+        while markers is not None and not self._stop.is_set() and markers.get_subscription_count() < self.wait_for:
+            time.sleep(0.01)
+        deadline = time.monotonic() + SUBSCRIBER_GRACE_S
+        while not self._stop.is_set() and time.monotonic() < deadline and any(
+                p.get_subscription_count() < self.wait_for for p in self._pubs.values()):
+            time.sleep(0.01)
+
+    def _play(self) -> None:
+        self._wait_for_subscribers()
+        if self._stop.is_set():
+            return
+        events = self.playlist.events
+        origin_ns = (time.time_ns() if self._origin_param < 0 else mm.seconds_to_ns(self._origin_param))
+        t_first = events[0].t_s
+        step_ns = mm.seconds_to_ns(self.playlist.span_s + self.playlist.period_s)
+        for topic, msg in self.playlist.latched_messages():
+            self._publish(topic, msg)
+        self.state = "playing"
+        self._t_start = time.monotonic()
+        late_s = max(self.playlist.period_s, 0.005)
+        while not self._stop.is_set():
+            anchor_wall, anchor_t, rate = time.monotonic(), t_first, self.rate
+            for ev in events:
+                if self._stop.is_set():
+                    return
+                if self.rate != rate:                 # re-anchor on a rate change
+                    anchor_wall, anchor_t, rate = time.monotonic(), ev.t_s, self.rate
+                if rate > 0:
+                    due = anchor_wall + (ev.t_s - anchor_t) / rate
+                    wait = due - time.monotonic()
+                    if wait > 0:
+                        self._stop.wait(wait)
+                    elif -wait > late_s and ev.marker_frame:
+                        self.frames_late += 1
+                ok = True
+                for topic, msg in ev.build(origin_ns):
+                    ok &= self._publish(topic, msg)
+                if ev.marker_frame:
+                    if ok:
+                        self.frames_published += 1
+                    else:
+                        self.frames_dropped += 1
+                self._trial_played_s = self.passes * (self.playlist.span_s + self.playlist.period_s) + (
+                    ev.t_s - t_first)
+            self.passes += 1
+            if not self.loop:
+                break
+            origin_ns += step_ns
+        self._t_end = time.monotonic()
+        self._finish()
+
+    def _finish(self) -> None:
+        elapsed = (self._t_end or time.monotonic()) - (self._t_start or time.monotonic())
+        with self._lock:
+            counts = dict(self.counts)
+        summary = {"node": self.get_name(), "input": str(self.get_parameter("input").value),
+                   "published": counts, "marker_frames": self.frames_published,
+                   "frames_dropped": self.frames_dropped, "frames_late": self.frames_late,
+                   "passes": self.passes, "wall_s": round(elapsed, 4),
+                   "rate_achieved": round(self._trial_played_s / elapsed, 4) if elapsed > 0 else None}
+        self.done_text = json.dumps(summary)
+        self._done_pub.publish(String(data=self.done_text))
+        self.state = "done"
+        self._publish_diagnostics()
+        self.get_logger().info(f"done: {self.frames_published} marker frames in {elapsed:.3f} s; {counts}")
+        if self.exit_when_done:
+            for pub in [*self._pubs.values(), self._done_pub]:
+                pub.wait_for_all_acked(Duration(seconds=5.0))
+            self.finished = True
+
+    # -- diagnostics
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        t_prev, n_prev = self._last_diag
+        fps = (self.frames_published - n_prev) / (now - t_prev) if now > t_prev else 0.0
+        self._last_diag = (now, self.frames_published)
+        elapsed = ((self._t_end or now) - self._t_start) if self._t_start else 0.0
+        level = 0 if self.frames_dropped == 0 and self.state != "failed" else (2 if self.state == "failed" else 1)
+        with self._lock:
+            published = sum(self.counts.values())
+        status = {"name": f"{self.get_name()}: playback", "level": level, "hardware_id": NODE_NAME,
+                  "message": self.state,
+                  "values": {"frames_published": str(self.frames_published), "frames_total": str(self.frames_total),
+                             "frames_dropped": str(self.frames_dropped), "frames_late": str(self.frames_late),
+                             "messages_published": str(published), "rate_achieved_fps": f"{fps:.1f}",
+                             "rate_factor": f"{self._trial_played_s / elapsed:.3f}" if elapsed > 0 else "",
+                             "rate_requested": f"{self.rate:g}", "passes": str(self.passes)}}
+        try:
+            self._diag_pub.publish(mm.diagnostics_msg([status], time.time_ns()))
+        except Exception:                               # noqa: BLE001 - shutting down
+            pass
+
+    def stop(self) -> None:
+        """Stop playback (idempotent) and join the playback thread."""
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=5.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point: ``legfoot_marker_source --ros-args -p input:=... -p markers:=...``."""
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = MarkerSourceNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not node.finished:
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (InvalidParameterValueException, InvalidParameterTypeException, SourceError) as exc:
+        print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
+        status = 2
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,406 @@
+"""``legfoot_recorder``: records the graph into a rosbag2 MCAP and a rerun ``.rrd``.
+
+Parameters (declared with descriptors, validated; a bad value is refused with a reason):
+
+* ``out`` (required): output directory. The bag is ``<out>/recording`` (rosbag2, MCAP, metadata
+  version 9, written by :class:`~legfoot_ros.adapters.recording.RecordingWriter`), the summary
+  ``<out>/recorder_summary.json``. An existing ``<out>/recording`` is refused unless
+  ``overwrite`` is true.
+* ``rrd``: path of a rerun ``.rrd`` file to write ('' none; :mod:`legfoot_ros.adapters.rerun_log`).
+* ``topics``: topic names or ``fnmatch`` patterns (default ``["/legfoot/*", "/diagnostics"]``).
+  The known topics of ``adapters.recording`` that match (markers, labels, plates 1..8, joint
+  states, reactions, segments, summary, source done, diagnostics) are subscribed at once, so
+  nothing is lost to discovery; other matching topics of a supported type are subscribed when
+  they appear in the graph (checked every second).
+* ``spawn_viewer`` (false) and ``viewer_port`` (9876): also stream to a rerun viewer started on
+  127.0.0.1.
+* ``qos_depth`` (1000): keep-last depth of the reliable subscriptions (a deep queue, so that a
+  burst faster than the recorder writes is buffered, not dropped).
+
+Every message is converted back to arrays (:mod:`legfoot_ros.nodes.messages`) and written with
+the writer's typed ``write_*`` methods, so the bag has exactly the layouts of a ``legfoot process``
+recording; the header stamp is the log time (String messages, which have none, get the receive
+time). Supported types: PointCloud2 (marker clouds, with the labels of ``/legfoot/markers/labels``;
+clouds that arrive before the labels are held and written after them, and the labels are logged
+no later than the first cloud), WrenchStamped, PointStamped, JointState, PoseArray,
+DiagnosticArray and String. The labels, ``/legfoot/summary`` and ``/legfoot/source/done`` are
+subscribed transient local (latched).
+
+``executor``: ``events`` (default; ``rclpy.experimental.EventsExecutor``, which dispatches about
+twice the messages per second of the other: on the chiba trial it records every plate sample of
+``plate_samples:=all`` at real time, ~12,000 messages/s) or ``single_threaded``.
+
+SIGINT and SIGTERM end the node cleanly: the handlers only set a flag; the node then processes
+what DDS has already delivered (until no message came for 0.3 s, at most 3 s), and the bag is closed (MCAP summary and ``metadata.yaml``),
+the ``.rrd`` flushed with its footer, the per-topic counts logged and printed and written to
+``recorder_summary.json``.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from ..adapters.recording import (DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC,
+                                  MARKERS_TOPIC, REACTION_JOINTS, SEGMENT_BODIES, SEGMENTS_TOPIC, SUMMARY_TOPIC,
+                                  RecordingError, RecordingWriter, forceplate_topic, reaction_topic)
+from . import messages as mm
+from .marker_source import DONE_TOPIC, latched_qos, stream_qos
+
+NODE_NAME = "legfoot_recorder"
+DEFAULT_TOPICS = ["/legfoot/*", DIAGNOSTICS_TOPIC]
+MAX_KNOWN_PLATES = 8
+EXECUTORS = ("events", "single_threaded")
+DRAIN_QUIET_S = 0.3
+DRAIN_MAX_S = 3.0
+LATCHED = frozenset({MARKER_LABELS_TOPIC, SUMMARY_TOPIC, DONE_TOPIC})
+SUPPORTED_TYPES = ("sensor_msgs/msg/PointCloud2", "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PointStamped",
+                   "sensor_msgs/msg/JointState", "geometry_msgs/msg/PoseArray", "diagnostic_msgs/msg/DiagnosticArray",
+                   "std_msgs/msg/String")
+_PLATE_RE_PREFIX = "/legfoot/forceplate"
+
+
+def known_topics() -> dict[str, str]:
+    """The topics of ``adapters.recording`` (plates 1..8) and the source's done topic -> type."""
+    out = {MARKERS_TOPIC: "sensor_msgs/msg/PointCloud2", MARKERS_FILTERED_TOPIC: "sensor_msgs/msg/PointCloud2",
+           MARKER_LABELS_TOPIC: "std_msgs/msg/String"}
+    for n in range(1, MAX_KNOWN_PLATES + 1):
+        out[forceplate_topic(n, "wrench")] = "geometry_msgs/msg/WrenchStamped"
+        out[forceplate_topic(n, "wrench_filtered")] = "geometry_msgs/msg/WrenchStamped"
+        out[forceplate_topic(n, "cop")] = "geometry_msgs/msg/PointStamped"
+    out[JOINT_STATES_TOPIC] = "sensor_msgs/msg/JointState"
+    for joint in REACTION_JOINTS:
+        out[reaction_topic(joint)] = "geometry_msgs/msg/WrenchStamped"
+    out[SEGMENTS_TOPIC] = "geometry_msgs/msg/PoseArray"
+    out[SUMMARY_TOPIC] = "std_msgs/msg/String"
+    out[DONE_TOPIC] = "std_msgs/msg/String"
+    out[DIAGNOSTICS_TOPIC] = "diagnostic_msgs/msg/DiagnosticArray"
+    return out
+
+
+def _plate_number(topic: str) -> int | None:
+    if not topic.startswith(_PLATE_RE_PREFIX):
+        return None
+    token = topic[len(_PLATE_RE_PREFIX):].split("/", 1)[0]
+    return int(token) if token.isdigit() else None
+
+
+class RecorderNode(Node):
+    """Subscribes to the matching topics and writes the bag (and the rerun recording)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.add_on_set_parameters_callback(self._validate)
+        ro = dict(read_only=True)
+        self.declare_parameter("out", "", ParameterDescriptor(
+            description="output directory: <out>/recording (rosbag2 MCAP), <out>/recorder_summary.json", **ro))
+        self.declare_parameter("rrd", "", ParameterDescriptor(description="rerun .rrd file to write ('' none)", **ro))
+        self.declare_parameter("topics", DEFAULT_TOPICS, ParameterDescriptor(
+            description="topic names or fnmatch patterns to record", **ro))
+        self.declare_parameter("spawn_viewer", False, ParameterDescriptor(
+            description="also stream to a rerun viewer started on 127.0.0.1", **ro))
+        self.declare_parameter("viewer_port", 9876, ParameterDescriptor(
+            description="port of the spawned rerun viewer", additional_constraints="1..65535", **ro))
+        self.declare_parameter("qos_depth", 1000, ParameterDescriptor(
+            description="keep-last depth of the reliable subscriptions", additional_constraints=">= 1", **ro))
+        self.declare_parameter("overwrite", False, ParameterDescriptor(
+            description="replace an existing <out>/recording", **ro))
+        self.declare_parameter("executor", "events", ParameterDescriptor(
+            description="'events' (rclpy.experimental.EventsExecutor, the faster) or "
+                        "'single_threaded' (rclpy.executors.SingleThreadedExecutor)", **ro))
+        g = self.get_parameter
+        self.executor_kind = str(g("executor").value)
+        self.out = Path(str(g("out").value))
+        self.patterns = [str(p) for p in g("topics").value]
+        self.depth = int(g("qos_depth").value)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.writer = RecordingWriter(self.out / "recording", overwrite=bool(g("overwrite").value))
+        rrd = str(g("rrd").value)
+        self.rerun = None
+        if rrd or bool(g("spawn_viewer").value):
+            from ..adapters.rerun_log import RerunLog
+            self.rerun = RerunLog(rrd or None, spawn_viewer=bool(g("spawn_viewer").value),
+                                  port=int(g("viewer_port").value))
+        self.rrd = rrd
+        self.received: dict[str, int] = {}
+        self.skipped: dict[str, int] = {}
+        self.errors: list[str] = []
+        self._labels: list[str] | None = None
+        self._pending_labels: tuple[list[str], str, int] | None = None
+        self._held_clouds: list[tuple[str, Any]] = []
+        self._last_wrench: dict[int, tuple[int, np.ndarray]] = {}
+        self._rerun_plate_ns: dict[int, int] = {}
+        self._subs: dict[str, Any] = {}
+        self._t0 = self._last_message = time.monotonic()
+        self.closed = False
+        for topic, msgtype in known_topics().items():
+            if self._wanted(topic):
+                self._subscribe(topic, msgtype, topic in LATCHED)
+        self.create_timer(1.0, self._discover)
+        self.get_logger().info(f"recording {len(self._subs)} topics to {self.writer.path}"
+                               + (f" and {rrd}" if rrd else ""))
+
+    # -- parameters
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            reason = self._check(p)
+            if reason:
+                return SetParametersResult(successful=False, reason=f"{p.name}: {reason}")
+        return SetParametersResult(successful=True)
+
+    @staticmethod
+    def _check(p: Parameter) -> str:
+        v = p.value
+        if p.name == "out":
+            if not v:
+                return "required: the output directory"
+            if Path(v).exists() and not Path(v).is_dir():
+                return f"{v}: exists and is not a directory"
+        elif p.name == "rrd":
+            if v and (Path(v).is_dir() or not v.endswith(".rrd")):
+                return f"expected a file path ending in .rrd (or '' for none), got {v!r}"
+        elif p.name == "topics":
+            bad = [t for t in (v or []) if not isinstance(t, str) or not t.startswith("/")]
+            if not v or bad:
+                return f"expected absolute topic names or patterns (e.g. '/legfoot/*'), got {list(v or [])!r}"
+        elif p.name == "viewer_port":
+            if not isinstance(v, int) or not 1 <= v <= 65535:
+                return f"expected a port 1..65535, got {v!r}"
+        elif p.name == "executor":
+            if v not in EXECUTORS:
+                return f"expected one of {list(EXECUTORS)}, got {v!r}"
+        elif p.name == "qos_depth":
+            if not isinstance(v, int) or v < 1:
+                return f"expected an integer >= 1, got {v!r}"
+        return ""
+
+    # -- subscriptions
+    def _wanted(self, topic: str) -> bool:
+        return any(fnmatch.fnmatchcase(topic, pat) for pat in self.patterns)
+
+    def _subscribe(self, topic: str, msgtype: str, latched: bool) -> None:
+        cls = mm.message_class(msgtype)
+        handler = self._handler(topic, msgtype)
+        self._subs[topic] = self.create_subscription(
+            cls, topic, lambda msg, _t=topic, _h=handler: self._on_message(_t, _h, msg),
+            latched_qos() if latched else stream_qos(self.depth))
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or not self._wanted(topic):
+                continue
+            supported = [t for t in types if t in SUPPORTED_TYPES]
+            if not supported:
+                if topic not in self.skipped:
+                    self.skipped[topic] = 0
+                    self.get_logger().warning(f"{topic}: type {types} not recorded (supported: {SUPPORTED_TYPES})")
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+            self._subscribe(topic, supported[0], latched or topic in LATCHED)
+            self.get_logger().info(f"recording {topic} ({supported[0]}) found in the graph")
+
+    def _on_message(self, topic: str, handler: Callable[[str, Any], None], msg: Any) -> None:
+        if self.closed:
+            return
+        self.received[topic] = self.received.get(topic, 0) + 1
+        self._last_message = time.monotonic()
+        try:
+            handler(topic, msg)
+        except (RecordingError, mm.MessageError, ValueError) as exc:
+            self.skipped[topic] = self.skipped.get(topic, 0) + 1
+            if len(self.errors) < 50:
+                self.errors.append(f"{topic}: {exc}")
+                self.get_logger().warning(f"{topic}: message not recorded: {exc}")
+
+    def _handler(self, topic: str, msgtype: str) -> Callable[[str, Any], None]:
+        if topic == MARKER_LABELS_TOPIC:
+            return self._on_labels
+        return {"sensor_msgs/msg/PointCloud2": self._on_cloud, "geometry_msgs/msg/WrenchStamped": self._on_wrench,
+                "geometry_msgs/msg/PointStamped": self._on_point, "sensor_msgs/msg/JointState": self._on_joints,
+                "geometry_msgs/msg/PoseArray": self._on_poses, "diagnostic_msgs/msg/DiagnosticArray": self._on_diag,
+                "std_msgs/msg/String": self._on_string}[msgtype]
+
+    # -- handlers: message -> arrays -> RecordingWriter (+ rerun)
+    def _on_labels(self, topic: str, msg: Any) -> None:
+        labels, frame_id = mm.labels_from_msg(msg)
+        recv = time.time_ns()
+        if self._held_clouds:                 # clouds came first: labels stamped at the first of them
+            first = min(mm.stamp_ns_of(m) for _, m in self._held_clouds)
+            self.writer.write_marker_labels(labels, stamp_ns=min(recv, first), frame_id=frame_id)
+            self._labels = labels
+            held, self._held_clouds = self._held_clouds, []
+            for t, m in held:
+                self._on_message_cloud_now(t, m)
+        else:                                 # written with the next cloud, no later than its stamp
+            self._pending_labels = (labels, frame_id, recv)
+
+    def _flush_pending_labels(self, stamp_ns: int) -> None:
+        if self._pending_labels is not None:
+            labels, frame_id, recv = self._pending_labels
+            self._pending_labels = None
+            self.writer.write_marker_labels(labels, stamp_ns=min(recv, stamp_ns), frame_id=frame_id)
+            self._labels = labels
+
+    def _on_cloud(self, topic: str, msg: Any) -> None:
+        stamp = mm.stamp_ns_of(msg)
+        self._flush_pending_labels(stamp)
+        if self._labels is None:
+            self._held_clouds.append((topic, msg))
+            return
+        self._on_message_cloud_now(topic, msg)
+
+    def _on_message_cloud_now(self, topic: str, msg: Any) -> None:
+        stamp = mm.stamp_ns_of(msg)
+        pos = mm.markers_from_cloud(msg, len(self._labels))
+        self.writer.write_markers(pos, stamp_ns=stamp, topic=topic, frame_id=msg.header.frame_id)
+        if self.rerun is not None and topic == MARKERS_TOPIC:
+            self.rerun.markers(stamp, self._labels, pos)
+
+    def _on_wrench(self, topic: str, msg: Any) -> None:
+        stamp = mm.stamp_ns_of(msg)
+        force, torque = mm.wrench_from_msg(msg)
+        self.writer.write_wrench(topic, stamp_ns=stamp, frame_id=msg.header.frame_id, force_n=force, torque_nm=torque)
+        n = _plate_number(topic)
+        if n is not None and topic == forceplate_topic(n, "wrench"):
+            self._last_wrench[n] = (stamp, force)
+
+    def _on_point(self, topic: str, msg: Any) -> None:
+        stamp = mm.stamp_ns_of(msg)
+        point = mm.point_from_msg(msg)
+        self.writer.write_point(topic, stamp_ns=stamp, frame_id=msg.header.frame_id, point_m=point)
+        n = _plate_number(topic)
+        if self.rerun is not None and n is not None and topic == forceplate_topic(n, "cop"):
+            last = self._last_wrench.get(n)
+            # at most one arrow per plate and 5 ms of capture time (plates may stream at 1-2 kHz)
+            if last is not None and last[0] == stamp and stamp - self._rerun_plate_ns.get(n, -10**18) >= 5_000_000:
+                self._rerun_plate_ns[n] = stamp
+                self.rerun.plate(stamp, n, last[1], point)
+
+    def _on_joints(self, topic: str, msg: Any) -> None:
+        stamp = mm.stamp_ns_of(msg)
+        names, position, velocity, effort = mm.joint_state_from_msg(msg)
+        self.writer.write_joint_state(stamp_ns=stamp, names=names, position=position, velocity=velocity,
+                                      effort=effort, topic=topic, frame_id=msg.header.frame_id)
+        if self.rerun is not None and topic == JOINT_STATES_TOPIC:
+            self.rerun.joint_state(stamp, names, position, effort)
+
+    def _on_poses(self, topic: str, msg: Any) -> None:
+        stamp = mm.stamp_ns_of(msg)
+        pos, quat = mm.poses_from_msg(msg)
+        self.writer.write_poses(stamp_ns=stamp, frame_id=msg.header.frame_id, positions_m=pos,
+                                quaternions_xyzw=quat, topic=topic)
+        if self.rerun is not None and topic == SEGMENTS_TOPIC:
+            names = SEGMENT_BODIES if len(pos) == len(SEGMENT_BODIES) else [f"pose{i}" for i in range(len(pos))]
+            self.rerun.segments(stamp, pos, quat, names)
+
+    def _on_diag(self, topic: str, msg: Any) -> None:
+        self.writer.write_diagnostics(stamp_ns=mm.stamp_ns_of(msg), statuses=mm.diagnostics_from_msg(msg), topic=topic)
+
+    def _on_string(self, topic: str, msg: Any) -> None:
+        self.writer.write_string(topic, stamp_ns=time.time_ns(), text=msg.data, latched=topic in LATCHED)
+
+    # -- the end
+    def drain(self, executor: Any) -> None:
+        """Process what DDS has already delivered: spin until no message came for
+        :data:`DRAIN_QUIET_S` (at least that long, at most :data:`DRAIN_MAX_S`)."""
+        start = time.monotonic()
+        while True:
+            now = time.monotonic()
+            if now - start >= DRAIN_MAX_S or (now - start >= DRAIN_QUIET_S and now - self._last_message >= DRAIN_QUIET_S):
+                return
+            executor.spin_once(timeout_sec=0.05)
+
+    def close(self, stopped_by: str | None = None) -> dict[str, Any]:
+        """Close the bag and the rerun recording and write the summary (idempotent)."""
+        if self.closed:
+            return self.summary
+        self.closed = True
+        if self._pending_labels is not None:
+            self._flush_pending_labels(self._pending_labels[2])
+        if self._held_clouds:                 # no labels ever came: name the points by index
+            width = max(int(m.width) * int(m.height) for _, m in self._held_clouds)
+            first = min(mm.stamp_ns_of(m) for _, m in self._held_clouds)
+            self.writer.write_marker_labels([f"point{i}" for i in range(width)], stamp_ns=first)
+            self._labels = [f"point{i}" for i in range(width)]
+            self.errors.append(f"{MARKER_LABELS_TOPIC}: no labels received; clouds written with labels point0..")
+            held, self._held_clouds = self._held_clouds, []
+            for t, m in held:
+                try:
+                    self._on_message_cloud_now(t, m)
+                except (RecordingError, mm.MessageError) as exc:
+                    self.skipped[t] = self.skipped.get(t, 0) + 1
+                    self.errors.append(f"{t}: {exc}")
+        counts = self.writer.counts
+        self.writer.close()
+        if self.rerun is not None:
+            self.rerun.close()
+        self.summary = {"node": NODE_NAME, "recording": str(self.writer.path), "rrd": self.rrd or None,
+                        "written": counts, "messages": int(sum(counts.values())), "received": dict(self.received),
+                        "skipped": dict(self.skipped), "errors": self.errors, "stopped_by": stopped_by,
+                        "wall_s": round(time.monotonic() - self._t0, 3)}
+        (self.out / "recorder_summary.json").write_text(json.dumps(self.summary, indent=2) + "\n", encoding="utf-8")
+        return self.summary
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point: ``legfoot_recorder --ros-args -p out:=DIR [-p rrd:=FILE.rrd]``.
+
+    SIGINT and SIGTERM only set a flag (checked between callbacks), so a message being written is
+    never cut in half; the bag is then closed into a valid recording."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = {"signal": None}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop["signal"] = signal.Signals(signum).name
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    status = 0
+    try:
+        node = RecorderNode()
+        executor = EventsExecutor() if node.executor_kind == "events" else SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and stop["signal"] is None:
+            executor.spin_once(timeout_sec=0.1)
+        if rclpy.ok():
+            node.drain(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (InvalidParameterValueException, InvalidParameterTypeException, RecordingError) as exc:
+        print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
+        status = 2
+    finally:
+        if node is not None:
+            summary = node.close(stop["signal"])
+            lines = [f"{NODE_NAME}: {summary['messages']} messages written to {summary['recording']}"
+                     + (f" (stopped by {stop['signal']})" if stop["signal"] else "")]
+            lines += [f"  {topic:45s} {n:8d}" for topic, n in summary["written"].items()]
+            text = "\n".join(lines)
+            node.get_logger().info(lines[0])
+            print(text, flush=True)
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

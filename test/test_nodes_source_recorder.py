@@ -1,0 +1,426 @@
+"""The marker source and recorder nodes: message conversions (no DDS), then a real graph.
+
+The graph tests start ``legfoot_marker_source`` and ``legfoot_recorder`` as separate processes
+(``python -m legfoot_ros.nodes.<node> --ros-args ...``) with LOCALHOST discovery and a
+ROS_DOMAIN_ID of their own, each in its own process group (killed in ``finally``), and read
+what the recorder wrote with rosbags, the ``mcap`` reader and rerun's footer check.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from legfoot_ros.adapters.recording import (CLOUD_POINT_DTYPE, MARKER_LABELS_TOPIC, MARKERS_TOPIC, RecordingWriter,
+                                            forceplate_topic, read_recording)
+from legfoot_ros.nodes import messages as mm
+
+TRIAL = Path("/work/shared/data/chiba_msfoot/walkNorm_NP1023a03.c3d")
+needs_trial = pytest.mark.skipif(not TRIAL.is_file(), reason=f"shared trial {TRIAL} not present")
+SIDES = ["right", "left"]
+
+
+# ------------------------------------------------------------------------------ message round trips
+
+def _raw_messages(path: Path) -> dict[str, list[bytes]]:
+    from rosbags.rosbag2 import Reader
+    out: dict[str, list[bytes]] = {}
+    with Reader(path) as reader:
+        for conn, _, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(bytes(raw))
+    return out
+
+
+def test_messages_are_byte_identical_to_the_recording_adapter(tmp_path):
+    """Every message built by nodes.messages equals, field by field, what rclpy deserializes
+    from the CDR bytes that RecordingWriter writes for the same arrays: marker cloud (fields,
+    offsets, label_index, data bytes with a NaN point), labels JSON, plate wrench, COP, joint
+    state, segment poses, diagnostics. (The CDR bytes themselves differ only in alignment
+    padding, which Fast CDR leaves unset.)"""
+    from rclpy.serialization import deserialize_message
+
+    stamp = 1_700_000_123_456_789_012
+    labels = mm.leg_labels(SIDES)
+    pos = np.random.default_rng(1).normal(size=(26, 3))
+    pos[3] = np.nan
+    statuses = [{"name": "src: playback", "level": 1, "message": "late", "hardware_id": "hw",
+                 "values": {"frames": "3", "rate": "1.0"}}]
+    quat = np.array([[0.0, 0.0, 0.0, 1.0], [0.5, 0.5, 0.5, 0.5]])
+    with RecordingWriter(tmp_path / "bag") as w:
+        w.write_marker_labels(labels, stamp_ns=stamp)
+        w.write_markers(pos, stamp_ns=stamp)
+        w.write_wrench(forceplate_topic(1), stamp_ns=stamp, frame_id="lab", force_n=[1, 2, 700], torque_nm=[0, 0, 3])
+        w.write_point(forceplate_topic(1, "cop"), stamp_ns=stamp, frame_id="lab", point_m=[0.1, 0.2, 0.0])
+        w.write_joint_state(stamp_ns=stamp, names=["a", "b"], position=[0.1, 0.2], velocity=[1, 2], effort=[3, 4])
+        w.write_poses(stamp_ns=stamp, frame_id="lab", positions_m=[[1, 2, 3], [4, 5, 6]], quaternions_xyzw=quat)
+        w.write_diagnostics(stamp_ns=stamp, statuses=statuses)
+    raw = _raw_messages(tmp_path / "bag")
+    ours = {
+        MARKER_LABELS_TOPIC: mm.labels_msg(labels),
+        MARKERS_TOPIC: mm.cloud_from_markers(pos, stamp),
+        forceplate_topic(1): mm.wrench_msg([1, 2, 700], [0, 0, 3], stamp),
+        forceplate_topic(1, "cop"): mm.point_msg([0.1, 0.2, 0.0], stamp),
+        "/legfoot/joint_states": mm.joint_state_msg(["a", "b"], [0.1, 0.2], stamp, velocity=[1, 2], effort=[3, 4]),
+        "/legfoot/segments": mm.poses_msg([[1, 2, 3], [4, 5, 6]], quat, stamp),
+        "/diagnostics": mm.diagnostics_msg(statuses, stamp),
+    }
+    assert set(raw) == set(ours)
+    for topic, msg in ours.items():
+        assert deserialize_message(raw[topic][0], type(msg)) == msg, topic
+
+
+def test_messages_round_trip_arrays_and_stamps():
+    """numpy -> message -> numpy gives the arrays back (float32 for cloud points), and stamps
+    survive ns -> builtin_interfaces/Time -> ns, negative and sub-second ones included."""
+    stamp = mm.seconds_to_ns(1_797_000_000.123456789)
+    pos = np.array([[0.1, 0.2, 0.3], [np.nan, np.nan, np.nan], [1.5, -2.5, 3.25]])
+    cloud = mm.cloud_from_markers(pos, stamp, "lab")
+    back = mm.markers_from_cloud(cloud)
+    np.testing.assert_allclose(back, pos.astype(np.float32), equal_nan=True)
+    assert mm.stamp_ns_of(cloud) == stamp and cloud.header.frame_id == "lab"
+    assert [(f.name, f.offset, f.datatype) for f in cloud.fields] == [
+        (n, CLOUD_POINT_DTYPE.fields[n][1], d) for n, d in (("x", 7), ("y", 7), ("z", 7), ("label_index", 6))]
+    for ns in (0, 1, 999_999_999, 10**9, -1, -1_500_000_000, 2**31 * 10**9 - 1):
+        t = mm.time_msg(ns)
+        assert 0 <= t.nanosec < 10**9 and mm.stamp_ns_of(t) == ns
+    assert mm.ns_to_seconds(mm.seconds_to_ns(12.3456789)) == pytest.approx(12.3456789, abs=1e-9)
+
+    f, tq = mm.wrench_from_msg(mm.wrench_msg([1.0, -2.0, 700.5], [0.0, 0.1, -3.0], stamp))
+    assert f.tolist() == [1.0, -2.0, 700.5] and tq.tolist() == [0.0, 0.1, -3.0]
+    assert mm.point_from_msg(mm.point_msg([0.1, np.nan, 0.0], stamp))[0] == 0.1
+    names, p, v, e = mm.joint_state_from_msg(mm.joint_state_msg(["a", "b"], [0.1, 0.2], stamp, effort=[5.0, 6.0]))
+    assert names == ["a", "b"] and p.tolist() == [0.1, 0.2] and v is None and e.tolist() == [5.0, 6.0]
+    q = np.array([[0.0, 0.0, 0.0, 1.0]])
+    pp, qq = mm.poses_from_msg(mm.poses_msg([[1.0, 2.0, 3.0]], q, stamp))
+    assert pp.tolist() == [[1.0, 2.0, 3.0]] and qq.tolist() == q.tolist()
+    st = [{"name": "n", "level": 2, "message": "m", "hardware_id": "h", "values": {"k": "v"}}]
+    assert mm.diagnostics_from_msg(mm.diagnostics_msg(st, stamp)) == st
+    labels, frame = mm.labels_from_msg(mm.labels_msg(["right/M1", "left/M1"]))
+    assert labels == ["right/M1", "left/M1"] and frame == "lab"
+    with pytest.raises(mm.MessageError, match="labels"):
+        mm.labels_from_msg(mm.string_msg("not json"))
+    with pytest.raises(mm.MessageError, match="positions_m"):
+        mm.cloud_from_markers(np.zeros((3, 2)), stamp)
+
+
+def test_foreign_cloud_layouts_and_protocol_columns():
+    """Clouds of other layouts are read by their fields: big-endian float64 xyz without a
+    label_index (point i is row i), and a cloud whose NaN points were dropped (rows placed by
+    label_index). protocol_columns finds M1..M13 of one side in prefixed and plain labels."""
+    from sensor_msgs.msg import PointCloud2, PointField
+
+    xyz = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    msg = PointCloud2(height=1, width=2, is_bigendian=True, point_step=24, row_step=48, is_dense=True,
+                      fields=[PointField(name=n, offset=8 * i, datatype=PointField.FLOAT64, count=1)
+                              for i, n in enumerate("xyz")])
+    msg.data = xyz.astype(">f8").tobytes()
+    np.testing.assert_array_equal(mm.markers_from_cloud(msg), xyz)
+
+    points = np.zeros(2, dtype=CLOUD_POINT_DTYPE)
+    points["x"], points["label_index"] = [7.0, 9.0], [1, 3]
+    sparse = mm.cloud_from_markers(np.zeros((2, 3)), 0)
+    sparse.data = points.tobytes()
+    got = mm.markers_from_cloud(sparse, n_labels=4)
+    assert got[1, 0] == 7.0 and got[3, 0] == 9.0 and np.isnan(got[0]).all() and np.isnan(got[2]).all()
+
+    cols = mm.protocol_columns(mm.leg_labels(SIDES), "left")
+    assert cols.tolist() == list(range(13, 26))
+    plain = mm.protocol_columns(["M2", "M1", "x"], "right")
+    assert plain[:2].tolist() == [1, 0] and (plain[2:] == -1).all()
+
+
+# ------------------------------------------------------------------------------------- the graph
+
+def _env(offset: int) -> dict[str, str]:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_DOMAIN_ID=str(1 + (os.getpid() * 7 + offset) % 100), PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return env
+
+
+class Graph:
+    """Processes of one test, each in its own process group; ``close`` kills what is left."""
+
+    def __init__(self, tmp: Path, offset: int) -> None:
+        self.tmp, self.env, self.procs = tmp, _env(offset), {}
+
+    def start(self, name: str, module: str, **params: object) -> subprocess.Popen:
+        args = [sys.executable, "-m", f"legfoot_ros.nodes.{module}", "--ros-args"]
+        for key, value in params.items():
+            args += ["-p", f"{key}:={json.dumps(value) if isinstance(value, (list, bool)) else value}"]
+        out = open(self.tmp / f"{name}.out", "w")
+        err = open(self.tmp / f"{name}.err", "w")
+        proc = subprocess.Popen(args, env=self.env, stdin=subprocess.DEVNULL, stdout=out, stderr=err,
+                                start_new_session=True)
+        self.procs[name] = (proc, out, err)
+        return proc
+
+    def text(self, name: str) -> str:
+        return (self.tmp / f"{name}.out").read_text() + (self.tmp / f"{name}.err").read_text()
+
+    def wait(self, name: str, timeout: float) -> int:
+        proc = self.procs[name][0]
+        try:
+            return proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"{name} did not end within {timeout} s:\n{self.text(name)}")
+
+    def signal(self, name: str, sig: int) -> None:
+        os.killpg(self.procs[name][0].pid, sig)
+
+    def wait_for_text(self, name: str, needle: str, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while needle not in self.text(name):
+            if time.monotonic() > deadline or self.procs[name][0].poll() is not None:
+                pytest.fail(f"{name}: no {needle!r} within {timeout} s:\n{self.text(name)}")
+            time.sleep(0.05)
+
+    def close(self) -> None:
+        for proc, out, err in self.procs.values():
+            if proc.poll() is None:
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                proc.wait(timeout=10)
+            out.close()
+            err.close()
+
+
+def _mcap_counts(bag: Path) -> tuple[dict[str, int], dict[str, tuple[str, str, str]]]:
+    from mcap.reader import make_reader
+    counts: dict[str, int] = {}
+    kinds: dict[str, tuple[str, str, str]] = {}
+    (mcap_file,) = bag.glob("*.mcap")
+    with open(mcap_file, "rb") as f:
+        for schema, channel, _ in make_reader(f).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            kinds[channel.topic] = (schema.name, schema.encoding, channel.message_encoding)
+    return counts, kinds
+
+
+def _metadata(bag: Path) -> dict:
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return info
+
+
+def _mapped_trial() -> tuple[np.ndarray, np.ndarray]:
+    """Time (F,) and the protocol markers of both legs (F, 26, 3) as the source maps them."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.core.protocol import PROTOCOL_MARKERS, apply_marker_map
+    trial = read_trial(TRIAL)
+    mmap = load_marker_map("chiba_msfoot")
+    n = len(trial.markers.time_s)
+    legs = []
+    for side in SIDES:
+        pm = apply_marker_map(trial.markers, mmap, side)
+        legs.append(np.stack([pm.positions.get(m, np.full((n, 3), np.nan)) for m in PROTOCOL_MARKERS], 1))
+    return trial.markers.time_s, np.concatenate(legs, 1)
+
+
+@needs_trial
+def test_graph_replays_the_chiba_trial_and_records_every_frame(tmp_path):
+    """The source replays the chiba trial (552 frames at 150 Hz, rate 10) and waits for one
+    subscriber: it is started 1.5 s before the recorder, and still no frame is lost. After the
+    source's done message (it exits once every message is acknowledged) the recorder gets SIGINT
+    and closes a valid bag: exactly 552 marker clouds (rosbags and the mcap reader agree; 1/150 s
+    apart; the points are the mapped protocol markers of both legs), the labels once, 552 wrenches
+    and COPs of each loaded plate (1, 3, 4), the done JSON, a metadata.yaml (version 9, mcap, the
+    same counts) and recorder_summary.json; the .rrd is non-empty, has its footer and holds the
+    markers and the GRF arrows."""
+    g = Graph(tmp_path, 0)
+    out = tmp_path / "rec"
+    rrd = out / "view.rrd"
+    try:
+        t0 = time.monotonic()
+        g.start("source", "marker_source", input=TRIAL, markers="chiba_msfoot", rate=10.0,
+                wait_for_subscribers=1, exit_when_done=True)
+        time.sleep(1.5)
+        g.start("recorder", "recorder", out=out, rrd=rrd)
+        assert g.wait("source", 60) == 0, g.text("source")
+        t_source = time.monotonic() - t0
+        g.signal("recorder", signal.SIGINT)
+        assert g.wait("recorder", 30) == 0, g.text("recorder")
+        print(f"source ran {t_source:.1f} s (start-up, wait, 0.37 s of replay, acknowledgements)")
+    finally:
+        g.close()
+    assert "stopped by SIGINT" in g.text("recorder")
+
+    bag = out / "recording"
+    msgs = read_recording(bag)
+    clouds = msgs[MARKERS_TOPIC]
+    assert len(clouds) == 552
+    (labels_msg,) = msgs[MARKER_LABELS_TOPIC]
+    labels, frame_id = mm.labels_from_msg(labels_msg[1])
+    assert labels == mm.leg_labels(SIDES) and frame_id == "lab"
+    stamps = np.array([mm.stamp_ns_of(m) for _, m in clouds])
+    assert labels_msg[0] <= stamps[0]
+    np.testing.assert_allclose(np.diff(stamps), 1e9 / 150, atol=2)
+    assert [s for s, _ in clouds] == stamps.tolist()                     # log time = capture stamp
+    t, expected = _mapped_trial()
+    got = np.stack([mm.markers_from_cloud(m, len(labels)) for _, m in clouds])
+    np.testing.assert_allclose(got, expected.astype(np.float32), rtol=0, atol=1e-6, equal_nan=True)
+    np.testing.assert_allclose((stamps - stamps[0]) / 1e9, t - t[0], atol=1e-8)
+    for n in (1, 3, 4):
+        wrenches = msgs[forceplate_topic(n, "wrench")]
+        assert len(wrenches) == 552 and len(msgs[forceplate_topic(n, "cop")]) == 552
+        assert max(m.wrench.force.z for _, m in wrenches) > 500.0
+        assert [mm.stamp_ns_of(m) for _, m in wrenches] == stamps.tolist()
+    (done,) = msgs["/legfoot/source/done"]
+    summary = json.loads(done[1].data)
+    assert summary["published"][MARKERS_TOPIC] == 552 and summary["frames_dropped"] == 0
+    print(f"source: {summary['marker_frames']} frames in {summary['wall_s']} s, rate {summary['rate_achieved']}x")
+
+    counts, kinds = _mcap_counts(bag)
+    assert counts[MARKERS_TOPIC] == 552 and counts[MARKER_LABELS_TOPIC] == 1
+    assert kinds[MARKERS_TOPIC] == ("sensor_msgs/msg/PointCloud2", "ros2msg", "cdr")
+    info = _metadata(bag)
+    assert info["version"] == 9 and info["storage_identifier"] == "mcap"
+    meta_counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    assert meta_counts == counts and info["message_count"] == sum(counts.values())
+    rec_summary = json.loads((out / "recorder_summary.json").read_text())
+    assert rec_summary["written"] == counts and not rec_summary["skipped"]
+
+    import rerun_bindings
+    assert rrd.stat().st_size > 10_000 and rerun_bindings.check_for_rrd_footer(str(rrd))
+    entities = {str(c.entity_path) for c in rerun_bindings.RrdReaderInternal(str(rrd)).stream()}
+    assert {"/lab/markers", "/lab/grf/forceplate1", "/plates/fz_n/forceplate3"} <= entities
+
+
+@needs_trial
+def test_sigterm_closes_a_valid_bag_of_a_trial_window(tmp_path):
+    """A window of the trial (start_s 1.0 to stop_s 1.5: 76 frames) at real time, plates at the
+    plate rate (plate_samples all: 10 samples per frame and plate, each stamped with its own
+    time); the recorder is ended with SIGTERM and still leaves a valid bag and metadata.yaml."""
+    g = Graph(tmp_path, 1)
+    out = tmp_path / "rec"
+    try:
+        g.start("recorder", "recorder", out=out)
+        g.start("source", "marker_source", input=TRIAL, markers="chiba_msfoot", rate=1.0, start_s=1.0,
+                stop_s=1.5, plate_samples="all", wait_for_subscribers=1)
+        g.wait_for_text("source", "done:", 60)
+        g.signal("recorder", signal.SIGTERM)
+        assert g.wait("recorder", 30) == 0, g.text("recorder")
+    finally:
+        g.close()
+    assert "stopped by SIGTERM" in g.text("recorder")
+    bag = out / "recording"
+    msgs = read_recording(bag)
+    clouds = msgs[MARKERS_TOPIC]
+    assert len(clouds) == 76
+    t0 = mm.stamp_ns_of(clouds[0][1])
+    wrenches = msgs[forceplate_topic(3, "wrench")]
+    assert len(wrenches) == 760
+    ws = np.array([mm.stamp_ns_of(m) for _, m in wrenches])
+    np.testing.assert_allclose(np.diff(ws), 1e9 / 1500, atol=2)
+    assert abs(ws[0] - t0) <= 1e9 / 150 / 2 + 2                              # within frame 0's interval
+    info = _metadata(bag)
+    assert info["message_count"] == sum(len(v) for v in msgs.values())
+    counts, _ = _mcap_counts(bag)
+    assert counts[MARKERS_TOPIC] == 76
+
+
+def test_bag_input_is_replayed_with_its_relative_timing(tmp_path):
+    """A rosbag2 recording (written by RecordingWriter with trial-time stamps 0, 10, ... 190 ms)
+    given as ``input`` is re-published topic by topic: the recorder gets its 20 clouds, 20
+    wrenches and the latched labels, restamped to stamp_origin + the recorded offset."""
+    src = tmp_path / "in_bag"
+    with RecordingWriter(src) as w:
+        w.write_marker_labels(["M1", "M2"], stamp_ns=0)
+        for k in range(20):
+            w.write_markers([[k, 0.0, 0.0], [0.0, k, np.nan]], stamp_ns=k * 10_000_000)
+            w.write_wrench(forceplate_topic(2), stamp_ns=k * 10_000_000, frame_id="lab",
+                           force_n=[0, 0, 10.0 * k], torque_nm=[0, 0, 0])
+    origin = 1_800_000_000
+    g = Graph(tmp_path, 2)
+    out = tmp_path / "rec"
+    try:
+        g.start("recorder", "recorder", out=out)
+        g.start("source", "marker_source", input=src, rate=2.0, stamp_origin=origin, wait_for_subscribers=1,
+                exit_when_done=True)
+        assert g.wait("source", 60) == 0, g.text("source")
+        g.signal("recorder", signal.SIGINT)
+        assert g.wait("recorder", 30) == 0, g.text("recorder")
+    finally:
+        g.close()
+    msgs = read_recording(out / "recording")
+    clouds = msgs[MARKERS_TOPIC]
+    assert len(clouds) == 20 and len(msgs[forceplate_topic(2)]) == 20
+    assert mm.labels_from_msg(msgs[MARKER_LABELS_TOPIC][0][1])[0] == ["M1", "M2"]
+    stamps = [mm.stamp_ns_of(m) for _, m in clouds]
+    assert stamps == [origin * 10**9 + k * 10_000_000 for k in range(20)]
+    assert [mm.markers_from_cloud(m)[0, 0] for _, m in clouds] == list(range(20))
+    assert [m.wrench.force.z for _, m in msgs[forceplate_topic(2)]] == [10.0 * k for k in range(20)]
+
+
+PROBE = textwrap.dedent("""
+    import json, sys
+    import rclpy
+    from rclpy.parameter import Parameter
+    from legfoot_ros.nodes.marker_source import MarkerSourceNode
+    rclpy.init()
+    node = MarkerSourceNode(parameter_overrides=[
+        Parameter('input', value=sys.argv[1]), Parameter('markers', value='chiba_msfoot'),
+        Parameter('wait_for_subscribers', value=1)])
+    out = {}
+    for name, value in (('rate', -1.0), ('rate', float('nan')), ('rate', 2), ('rate', 0.5),
+                        ('input', '/elsewhere.c3d'), ('loop', True)):
+        r = node.set_parameters([Parameter(name, value=value)])[0]
+        out[f'{name}={value}'] = [r.successful, r.reason]
+    out['rate_now'] = node.rate
+    node.stop(); node.destroy_node(); rclpy.shutdown()
+    print(json.dumps(out))
+""")
+
+
+@needs_trial
+def test_bad_parameters_are_refused_with_a_reason(tmp_path):
+    """At start-up a bad rate, a missing input and a recorder without ``out`` end the node with
+    status 2 and the reason on stderr; on a running source, set_parameters refuses a negative or
+    NaN rate and a change of the read-only input, each with a reason, and accepts a new rate
+    (integer or float) and loop."""
+    env = _env(3)
+    run = dict(env=env, stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
+    mod = [sys.executable, "-m"]
+    procs = {
+        "rate": subprocess.Popen(mod + ["legfoot_ros.nodes.marker_source", "--ros-args", "-p", f"input:={TRIAL}",
+                                        "-p", "markers:=chiba_msfoot", "-p", "rate:=-2.0"], env=env,
+                                 stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                 start_new_session=True),
+        "input": subprocess.Popen(mod + ["legfoot_ros.nodes.marker_source", "--ros-args", "-p",
+                                         f"input:={tmp_path / 'missing.c3d'}"], env=env, stdin=subprocess.DEVNULL,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True),
+        "out": subprocess.Popen(mod + ["legfoot_ros.nodes.recorder"], env=env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True),
+    }
+    try:
+        probe = subprocess.run([sys.executable, "-c", PROBE, str(TRIAL)], **run)
+        results = {name: (p.wait(timeout=60), p.stderr.read()) for name, p in procs.items()}
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
+            p.stdout.close()
+            p.stderr.close()
+    assert results["rate"][0] == 2 and "rate: expected a replay rate factor >= 0" in results["rate"][1]
+    assert results["input"][0] == 2 and "missing.c3d: no such file or directory" in results["input"][1]
+    assert results["out"][0] == 2 and "out: required" in results["out"][1]
+    assert probe.returncode == 0, probe.stderr
+    got = json.loads(probe.stdout.strip().splitlines()[-1])
+    assert got["rate=-1.0"][0] is False and "rate: expected a replay rate factor >= 0" in got["rate=-1.0"][1]
+    assert got["rate=nan"][0] is False and "finite" in got["rate=nan"][1]
+    assert got["rate=2"] == [True, ""] and got["rate=0.5"] == [True, ""] and got["rate_now"] == 0.5
+    assert got["input=/elsewhere.c3d"][0] is False and "read-only" in got["input=/elsewhere.c3d"][1]
+    assert got["loop=True"][0] is True
