@@ -39,6 +39,7 @@ setup(
         ('share/' + package_name + '/config', files_in('config')),
         ('share/' + package_name + '/config/markers', files_in(os.path.join('config', 'markers'))),
         ('share/' + package_name + '/bags', files_in('bags')),
+        ('share/' + package_name + '/bags/synthetic_walk', files_in(os.path.join('bags', 'synthetic_walk'))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -50,6 +51,14 @@ setup(
     entry_points={
         'console_scripts': [
             'legfoot = legfoot_ros.cli:main',
+            'legfoot_marker_source = legfoot_ros.nodes.marker_source:main',
+            'legfoot_filter = legfoot_ros.nodes.filter:main',
+            'legfoot_dynamics = legfoot_ros.nodes.dynamics:main',
+            'legfoot_recorder = legfoot_ros.nodes.recorder:main',
+            'marker_source = legfoot_ros.nodes.marker_source:main',
+            'filter = legfoot_ros.nodes.filter:main',
+            'dynamics = legfoot_ros.nodes.dynamics:main',
+            'recorder = legfoot_ros.nodes.recorder:main',
         ],
     },
 )

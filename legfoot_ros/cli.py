@@ -131,6 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from legfoot_ros.cli_process import add_parsers
     add_parsers(sub)
+    from legfoot_ros.cli_synth import add_parsers as add_synth
+    add_synth(sub)
 
     p = sub.add_parser("conventions", help="print the joint names and sign conventions",
                        description="Print the table of degrees of freedom, axes and sign conventions "

@@ -32,7 +32,16 @@ from .protocol import PROTOCOL_MARKERS, ProtocolMarkers, segment_frames
 
 Array = NDArray[np.float64]
 
-MODES = ("causal", "fixed_lag")
+MODES = ("causal", "fixed_lag", "prefiltered")
+"""``prefiltered``: the inputs were filtered upstream (the filter node); only the derivative
+frame of lag remains."""
+
+
+class _Identity:
+    """A pass-through 'filter' for inputs filtered upstream."""
+
+    def step(self, sample: Array) -> Array:
+        return np.asarray(sample, dtype=float)
 
 
 class StreamingConfigError(LegfootError, ValueError):
@@ -81,9 +90,12 @@ class StreamingLegProcessor:
             self._mf = FixedLagSmoother(n_m, rate_hz, marker_cutoff_hz, lag_frames)
             self._ff = FixedLagSmoother(9, rate_hz, force_cutoff_hz, lag_frames)
             self.lag_frames = int(lag_frames) + 1
-        else:
+        elif mode == "causal":
             self._mf = CausalButterworth(n_m, rate_hz, marker_cutoff_hz)
             self._ff = CausalButterworth(9, rate_hz, force_cutoff_hz)
+            self.lag_frames = 1
+        else:
+            self._mf = self._ff = _Identity()
             self.lag_frames = 1
         self._times: deque[float] = deque(maxlen=self.lag_frames + 3)
         self._contacts: deque[bool] = deque(maxlen=self.lag_frames + 3)

@@ -1,0 +1,308 @@
+"""``legfoot_dynamics``: joint angles, moments and internal reaction forces for every frame.
+
+Subscribes (reliable; the labels latched): ``/legfoot/markers/filtered`` (or ``markers_topic``),
+``/legfoot/markers/labels``, and per plate n = 1..``plates``: ``/legfoot/forceplate<n>/wrench``
++``/filtered`` and ``/legfoot/forceplate<n>/cop`` + ``/filtered`` (the suffix when
+``filtered`` is true). Each camera frame (markers and plates of one stamp) goes through
+``core.streaming.StreamingLegProcessor``: with ``mode`` ``prefiltered`` (default, behind the
+filter node) only the derivative frame of lag is added; ``causal``/``fixed_lag`` filter here.
+A plate loads this foot when its vertical force reaches ``threshold_n`` and its centre of
+pressure lies inside this foot's outline and not inside the other foot's (both: shared, no
+load, flagged); plates under the same foot are combined.
+
+Publishes (stamp = the frame's capture time): ``/legfoot/joint_states`` (JointState, reliable:
+the seven DOF, position rad, velocity rad/s, effort = moment N·m, Winter's signs),
+``/legfoot/joint_states/best_effort`` (the same, best effort, keep last 1: for controllers),
+``/legfoot/reaction/<joint>`` for mtp, midtarsal, talocalcaneal, talocrural (force of the
+proximal on the distal body, N, lab frame) and knee (force and moment of the thigh on the leg),
+``/legfoot/segments`` (PoseArray of the six bodies), ``/diagnostics`` at 1 Hz (frames in/out,
+frames without kinetics, gaps in the frame stamps, constraint residual, processing latency).
+A frame without kinetics publishes no joint state (it is counted and in the diagnostics).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..adapters.recording import forceplate_topic, reaction_topic, rotation_to_quaternion
+from ..core.conventions import DOF_NAMES, REACTION_JOINTS
+from ..core.forceplates import combine_wrenches
+from ..core.model import BODY_STRUCTURE, SLOTS
+from ..core.streaming import MODES, StreamingLegProcessor
+from ..pipeline import _cop_outside_foot
+from . import messages as mm
+from ._framing import FrameAssembler
+
+_BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
+
+
+def _axis_points(marks: dict) -> tuple[np.ndarray, np.ndarray] | None:
+    heel = marks.get("M9")
+    toe = next((marks[m] for m in ("M2", "M1") if m in marks and np.all(np.isfinite(marks[m]))), None)
+    if toe is None and "M3" in marks and "M4" in marks:
+        toe = 0.5 * (marks["M3"] + marks["M4"])
+    if heel is None or toe is None or not (np.all(np.isfinite(heel)) and np.all(np.isfinite(toe))):
+        return None
+    return heel[0, :2], toe[0, :2]
+
+
+def _inside(cop: np.ndarray, marks: dict) -> bool:
+    """True when the foot's heel and toe markers are known (the outline test can be made)."""
+    return _axis_points(marks) is not None
+
+
+def _foot_distance(cop: np.ndarray, marks: dict) -> float:
+    """Horizontal distance (m) from the COP to the foot's heel-toe segment; inf if unknown."""
+    ends = _axis_points(marks)
+    if ends is None:
+        return float("inf")
+    a, b = ends
+    ab = b - a
+    t = float(np.clip(np.dot(cop[:2] - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0))
+    return float(np.linalg.norm(cop[:2] - (a + t * ab)))
+
+
+class DynamicsNode(Node):
+    """Per-frame inverse dynamics of one leg on the graph (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("legfoot_dynamics")
+        d = self.declare_parameter
+        d("subject", "", ParameterDescriptor(description="subject.yaml from 'legfoot calibrate' (required; gives the side)",
+                                             read_only=True))
+        d("plates", 2, ParameterDescriptor(description="number of force plates (topics forceplate1..N)", read_only=True))
+        d("filtered", True, ParameterDescriptor(description="subscribe the filter node's outputs", read_only=True))
+        d("markers_topic", "", ParameterDescriptor(description="marker cloud topic ('' = by 'filtered')", read_only=True))
+        d("mode", "prefiltered", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
+        d("lag_frames", 10, ParameterDescriptor(description="fixed_lag window lag in frames", read_only=True))
+        d("rate_hz", 0.0, ParameterDescriptor(description="frame rate (0: from the first frames' stamps)", read_only=True))
+        d("threshold_n", 20.0, ParameterDescriptor(description="contact threshold on the vertical force, N"))
+        d("summary_path", "", ParameterDescriptor(description="JSON summary written at shutdown ('' = none)"))
+        self.add_on_set_parameters_callback(self._check)
+        p = lambda n: self.get_parameter(n).value  # noqa: E731
+        for name in ("subject", "plates", "mode", "lag_frames", "rate_hz", "threshold_n"):
+            ok = self._check([self.get_parameter(name)])
+            if not ok.successful:
+                raise ValueError(ok.reason)
+        from ..adapters.process_outputs import read_subject
+        self.calibration, _ = read_subject(Path(p("subject")))
+        self.side = self.calibration.anthropometry.subject.side
+        self.other = "left" if self.side == "right" else "right"
+        self.n_plates = int(p("plates"))
+        self.mode = p("mode")
+        self.lag = int(p("lag_frames"))
+        self.rate_hz = float(p("rate_hz"))
+        self.processor: StreamingLegProcessor | None = None
+        self.assembler = FrameAssembler(self.n_plates)
+        self.labels: list[str] | None = None
+        self.cols = self.other_cols = None
+        self._first_stamps: list[int] = []
+        self._early: list = []
+        self.frames_in = self.frames_out = self.no_kinetics = self.shared = self.gaps = 0
+        self._last_stamp: int | None = None
+        self._latency: list[float] = []
+        self._residual = 0.0
+        self._recv_time: dict[int, float] = {}
+        self._pushed: dict[int, int] = {}
+
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        fast = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+        suffix = "/filtered" if p("filtered") else ""
+        topic = p("markers_topic") or ("/legfoot/markers" + suffix)
+        self.create_subscription(mm.String, "/legfoot/markers/labels", self._on_labels, latched)
+        self.create_subscription(mm.PointCloud2, topic, self._on_markers, reliable)
+        for n in range(1, self.n_plates + 1):
+            self.create_subscription(mm.WrenchStamped, forceplate_topic(n, "wrench") + suffix,
+                                     lambda m, n=n: self._emit(self.assembler.add_wrench(
+                                         n, mm.stamp_ns_of(m.header), *mm.wrench_from_msg(m))), reliable)
+            self.create_subscription(mm.PointStamped, forceplate_topic(n, "cop") + suffix,
+                                     lambda m, n=n: self._emit(self.assembler.add_cop(
+                                         n, mm.stamp_ns_of(m.header), mm.point_from_msg(m))), reliable)
+        self.pub_js = self.create_publisher(mm.JointState, "/legfoot/joint_states", reliable)
+        self.pub_fast = self.create_publisher(mm.JointState, "/legfoot/joint_states/best_effort", fast)
+        self.pub_reaction = {j: self.create_publisher(mm.WrenchStamped, reaction_topic(j), reliable)
+                             for j in (*REACTION_JOINTS, "knee")}
+        self.pub_segments = self.create_publisher(mm.PoseArray, "/legfoot/segments", reliable)
+        self.pub_diag = self.create_publisher(mm.DiagnosticArray, "/diagnostics", reliable)
+        self.create_timer(1.0, self._diagnostics)
+        self.get_logger().info(f"{self.side} leg, mode {self.mode}, {self.n_plates} plates, markers on {topic}")
+
+    # ------------------------------------------------------------------ parameters
+    def _check(self, params) -> SetParametersResult:
+        for prm in params:
+            v = prm.value
+            if prm.name == "subject" and (not v or not Path(v).is_file()):
+                return SetParametersResult(successful=False, reason=f"subject: expected a subject.yaml file, got {v!r}")
+            if prm.name == "plates" and not (isinstance(v, int) and 0 <= v <= 16):
+                return SetParametersResult(successful=False, reason=f"plates: expected 0..16, got {v!r}")
+            if prm.name == "mode" and v not in MODES:
+                return SetParametersResult(successful=False, reason=f"mode: expected one of {MODES}, got {v!r}")
+            if prm.name == "lag_frames" and not (isinstance(v, int) and v >= 0):
+                return SetParametersResult(successful=False, reason=f"lag_frames: expected >= 0, got {v!r}")
+            if prm.name == "rate_hz" and not (isinstance(v, float) and v >= 0.0):
+                return SetParametersResult(successful=False, reason=f"rate_hz: expected >= 0 Hz, got {v!r}")
+            if prm.name == "threshold_n" and not (isinstance(v, float) and v > 0.0):
+                return SetParametersResult(successful=False, reason=f"threshold_n: expected > 0 N, got {v!r}")
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_labels(self, msg) -> None:
+        labels, _ = mm.labels_from_msg(msg)
+        self.labels = labels
+        self.cols = mm.protocol_columns(labels, self.side)
+        self.other_cols = mm.protocol_columns(labels, self.other)
+
+    def _on_markers(self, msg) -> None:
+        stamp = mm.stamp_ns_of(msg.header)
+        self._recv_time[stamp] = time.perf_counter()
+        if len(self._recv_time) > 256:
+            self._recv_time.pop(next(iter(self._recv_time)))
+        self.frames_in += 1
+        self._emit(self.assembler.add_markers(stamp, mm.markers_from_cloud(msg)))
+
+    def _emit(self, frames) -> None:
+        for f in frames:
+            self._process(f)
+
+    def _leg(self, cloud: np.ndarray, cols) -> np.ndarray:
+        out = np.full((13, 3), np.nan)
+        if cols is not None:
+            ok = cols >= 0
+            out[ok] = cloud[cols[ok]]
+        return out
+
+    def _process(self, f) -> None:
+        if self.cols is None:
+            self.no_kinetics += 1
+            return
+        if self.processor is None:
+            self._first_stamps.append(f.stamp_ns)
+            self._early.append(f)
+            if self.rate_hz <= 0.0 and len(self._first_stamps) < 2:
+                return
+            rate = self.rate_hz or 1e9 / (self._first_stamps[1] - self._first_stamps[0])
+            self.processor = StreamingLegProcessor(self.calibration, rate_hz=rate, mode=self.mode,
+                                                   lag_frames=self.lag, threshold_n=float(self.get_parameter("threshold_n").value))
+            self.dt_ns = 1e9 / rate
+            early, self._early = self._early, []
+            for e in early:
+                self._run(e)
+            return
+        self._run(f)
+
+    def _run(self, f) -> None:
+        if self._last_stamp is not None and f.stamp_ns - self._last_stamp > 1.5 * self.dt_ns:
+            self.gaps += 1
+        self._last_stamp = f.stamp_ns
+        own = self._leg(f.markers, self.cols)
+        other = self._leg(f.markers, self.other_cols)
+        marks = {m: own[i][None] for i, m in enumerate(mm.PROTOCOL_MARKERS) if np.all(np.isfinite(own[i]))}
+        omarks = {m: other[i][None] for i, m in enumerate(mm.PROTOCOL_MARKERS) if np.all(np.isfinite(other[i]))}
+        thr = float(self.get_parameter("threshold_n").value)
+        loads = []
+        for n in range(1, self.n_plates + 1):
+            pl = f.plate(n)
+            if pl is None or not np.all(np.isfinite(pl)) or pl[2] < thr:
+                continue
+            cop = pl[3:6][None]
+            mine = not _cop_outside_foot(cop, marks)[0] and _inside(cop, marks)
+            if not mine:
+                continue
+            d_mine, d_other = _foot_distance(pl[3:6], marks), _foot_distance(pl[3:6], omarks)
+            if d_other < d_mine:  # the other foot is nearer: its plate
+                continue
+            if _inside(cop, omarks) and not _cop_outside_foot(cop, omarks)[0] and abs(d_other - d_mine) < 0.02:
+                self.shared += 1  # both feet over the COP: the load cannot be split, no load
+                continue
+            loads.append(pl)
+        plate = None
+        if loads:
+            arr = np.array(loads)[:, None, :]  # (plates, 1 frame, 9)
+            force, cop, free = combine_wrenches(arr[..., 0:3], arr[..., 3:6], arr[..., 6:9])
+            plate = np.concatenate([force[0], cop[0], free[0]])
+        self._pushed[self.processor.frames_in] = f.stamp_ns  # frame index -> exact stamp
+        if len(self._pushed) > 64:
+            self._pushed.pop(next(iter(self._pushed)))
+        out = self.processor.push(f.stamp_ns * 1e-9, own, plate)
+        if out is None:
+            return
+        self.frames_out += 1
+        stamp = self._pushed.get(out.frame, int(round(out.time_s * 1e9)))
+        r = out.result
+        if r is None:
+            self.no_kinetics += 1
+            return
+        js = mm.joint_state_msg(list(DOF_NAMES), out.drivers.angles, stamp, velocity=out.drivers.angular_velocity,
+                                effort=r.joint_moments)
+        self.pub_js.publish(js)
+        self.pub_fast.publish(js)
+        for j, name in enumerate(REACTION_JOINTS):
+            self.pub_reaction[name].publish(mm.wrench_msg(r.reaction_forces[j], np.zeros(3), stamp))
+        self.pub_reaction["knee"].publish(mm.wrench_msg(r.knee_force, r.knee_moment, stamp))
+        q = r.q.reshape(-1, 3)
+        frames = self.processor.model.body_frames(r.q)[:6]
+        self.pub_segments.publish(mm.poses_msg(q[_BODY_ORIGIN], rotation_to_quaternion(frames), stamp))
+        self._residual = max(self._residual, r.residual)
+        t_in = self._recv_time.get(stamp)
+        if t_in is not None:
+            self._latency.append(1e3 * (time.perf_counter() - t_in))
+
+    # ------------------------------------------------------------------ reporting
+    def stats(self) -> dict:
+        lat = np.array(self._latency[-10000:]) if self._latency else np.array([np.nan])
+        return {"side": self.side, "mode": self.mode, "frames_in": self.frames_in, "frames_out": self.frames_out,
+                "frames_without_kinetics": self.no_kinetics, "frames_shared_plate": self.shared,
+                "stamp_gaps": self.gaps, "incomplete_frames": self.assembler.incomplete,
+                "max_constraint_residual": self._residual,
+                "latency_ms_median": float(np.median(lat)), "latency_ms_p99": float(np.percentile(lat, 99)),
+                "lag_frames": None if self.processor is None else self.processor.lag_frames}
+
+    def _diagnostics(self) -> None:
+        s = self.stats()
+        self.pub_diag.publish(mm.diagnostics_msg([{
+            "name": "legfoot_dynamics", "level": 0 if s["stamp_gaps"] == 0 else 1,
+            "message": "ok" if s["stamp_gaps"] == 0 else f"{s['stamp_gaps']} gaps in the frames",
+            "hardware_id": "legfoot_dynamics", "values": {k: str(v) for k, v in s.items()}}],
+            self.get_clock().now().nanoseconds))
+
+    def finish(self) -> None:
+        path = self.get_parameter("summary_path").value
+        if path:
+            Path(path).write_text(json.dumps(self.stats(), indent=2))
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    try:
+        node = DynamicsNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        print(f"legfoot_dynamics: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    finally:
+        if node is not None:
+            node.finish()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()

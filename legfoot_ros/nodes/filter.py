@@ -1,0 +1,175 @@
+"""``legfoot_filter``: streaming Butterworth smoothing of markers and force plates.
+
+Subscribes ``/legfoot/markers`` (+ the latched labels) and per plate n = 1..``plates``
+``/legfoot/forceplate<n>/wrench`` and ``/cop``; each camera frame (markers and plates of one
+stamp) is filtered channel by channel with the offline design (3rd order; ``marker_cutoff_hz``
+6, ``force_cutoff_hz`` 16):
+
+* ``mode`` ``causal``: sosfilt with carried state (chunked equals one-shot), no delay beyond the
+  filter's own group delay;
+* ``mode`` ``fixed_lag``: zero-phase smoothing over a sliding window; the output for frame k is
+  published when frame k + ``lag_frames`` has arrived (stated lag ``lag_frames`` frames).
+
+Gap-aware: an occluded marker (NaN) or an unloaded plate does not poison the state. As offline,
+a plate's force and free moment are zero below ``threshold_n`` and its COP undefined (NaN).
+Publishes, stamped with the capture time of the frame they estimate, each plate's
+``/legfoot/forceplate<n>/wrench/filtered`` and ``/legfoot/forceplate<n>/cop/filtered`` first,
+then ``/legfoot/markers/filtered`` (so a consumer has the plates when the markers arrive).
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from collections import deque
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..adapters.recording import forceplate_topic
+from ..core.filters import CausalButterworth, FixedLagSmoother
+from . import messages as mm
+from ._framing import FrameAssembler
+
+MODES = ("causal", "fixed_lag")
+
+
+class FilterNode(Node):
+    """Streaming low-pass filter of the marker and force-plate frames."""
+
+    def __init__(self) -> None:
+        super().__init__("legfoot_filter")
+        d = self.declare_parameter
+        d("mode", "fixed_lag", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
+        d("lag_frames", 10, ParameterDescriptor(description="fixed_lag: output delay in frames", read_only=True))
+        d("rate_hz", 0.0, ParameterDescriptor(description="frame rate (0: from the first frames' stamps)", read_only=True))
+        d("marker_cutoff_hz", 6.0, ParameterDescriptor(description="marker cutoff, Hz", read_only=True))
+        d("force_cutoff_hz", 16.0, ParameterDescriptor(description="force-plate cutoff, Hz", read_only=True))
+        d("threshold_n", 20.0, ParameterDescriptor(description="contact threshold on the vertical force, N",
+                                                   read_only=True))
+        d("plates", 2, ParameterDescriptor(description="number of force plates", read_only=True))
+        for name in ("mode", "lag_frames", "rate_hz", "marker_cutoff_hz", "force_cutoff_hz", "threshold_n", "plates"):
+            ok = self._check([self.get_parameter(name)])
+            if not ok.successful:
+                raise ValueError(ok.reason)
+        self.add_on_set_parameters_callback(self._check)
+        p = lambda n: self.get_parameter(n).value  # noqa: E731
+        self.mode, self.lag = p("mode"), int(p("lag_frames"))
+        self.n_plates = int(p("plates"))
+        self.threshold = float(p("threshold_n"))
+        self.assembler = FrameAssembler(self.n_plates)
+        self._stamps: deque[int] = deque(maxlen=self.lag + 2)
+        self._first: list = []
+        self.mf = self.ff = None
+        self.frames_in = self.frames_out = 0
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+        self.create_subscription(mm.PointCloud2, "/legfoot/markers", self._on_markers, reliable)
+        self.pub_markers = self.create_publisher(mm.PointCloud2, "/legfoot/markers/filtered", reliable)
+        self.pub_wrench, self.pub_cop = {}, {}
+        for n in range(1, self.n_plates + 1):
+            self.create_subscription(mm.WrenchStamped, forceplate_topic(n, "wrench"),
+                                     lambda m, n=n: self._emit(self.assembler.add_wrench(
+                                         n, mm.stamp_ns_of(m.header), *mm.wrench_from_msg(m))), reliable)
+            self.create_subscription(mm.PointStamped, forceplate_topic(n, "cop"),
+                                     lambda m, n=n: self._emit(self.assembler.add_cop(
+                                         n, mm.stamp_ns_of(m.header), mm.point_from_msg(m))), reliable)
+            self.pub_wrench[n] = self.create_publisher(mm.WrenchStamped, forceplate_topic(n, "wrench_filtered"), reliable)
+            self.pub_cop[n] = self.create_publisher(mm.PointStamped, forceplate_topic(n, "cop") + "/filtered", reliable)
+
+    def _check(self, params) -> SetParametersResult:
+        for prm in params:
+            v = prm.value
+            bad = ((prm.name == "mode" and v not in MODES)
+                   or (prm.name in ("lag_frames", "plates") and not (isinstance(v, int) and v >= 0))
+                   or (prm.name == "rate_hz" and not (isinstance(v, float) and v >= 0.0))
+                   or (prm.name in ("marker_cutoff_hz", "force_cutoff_hz", "threshold_n")
+                       and not (isinstance(v, float) and v > 0.0)))
+            if bad:
+                return SetParametersResult(successful=False, reason=f"{prm.name}: value {v!r} not accepted "
+                                                                    f"(mode in {MODES}; counts >= 0; Hz and N > 0)")
+        return SetParametersResult(successful=True)
+
+    def _on_markers(self, msg) -> None:
+        self.frames_in += 1
+        self._emit(self.assembler.add_markers(mm.stamp_ns_of(msg.header), mm.markers_from_cloud(msg)))
+
+    def _emit(self, frames) -> None:
+        for f in frames:
+            self._process(f)
+
+    def _make_filters(self, n_markers: int, rate: float) -> None:
+        p = lambda n: float(self.get_parameter(n).value)  # noqa: E731
+        nm, nf = 3 * n_markers, 9 * self.n_plates
+        if self.mode == "fixed_lag":
+            self.mf = FixedLagSmoother(nm, rate, p("marker_cutoff_hz"), self.lag)
+            self.ff = FixedLagSmoother(max(nf, 1), rate, p("force_cutoff_hz"), self.lag)
+            self.delay = self.lag
+        else:
+            self.mf = CausalButterworth(nm, rate, p("marker_cutoff_hz"))
+            self.ff = CausalButterworth(max(nf, 1), rate, p("force_cutoff_hz"))
+            self.delay = 0
+        self._stamps = deque(maxlen=self.delay + 2)
+
+    def _process(self, f) -> None:
+        if self.mf is None:
+            self._first.append(f)
+            rate = float(self.get_parameter("rate_hz").value)
+            if rate <= 0.0:
+                if len(self._first) < 2:
+                    return
+                rate = 1e9 / (self._first[1].stamp_ns - self._first[0].stamp_ns)
+            self._make_filters(f.markers.shape[0], rate)
+            first, self._first = self._first, []
+            for e in first:
+                self._run(e)
+            return
+        self._run(f)
+
+    def _run(self, f) -> None:
+        plates = np.zeros(max(9 * self.n_plates, 1))
+        for n in range(1, self.n_plates + 1):
+            pl = f.plate(n)
+            s = slice(9 * (n - 1), 9 * n)
+            if pl is not None and np.all(np.isfinite(pl)) and pl[2] >= self.threshold:
+                plates[s] = pl
+            else:
+                plates[s] = [0.0, 0.0, 0.0, np.nan, np.nan, np.nan, 0.0, 0.0, 0.0]
+        mk = self.mf.step(f.markers.reshape(-1)).reshape(-1, 3)
+        ld = self.ff.step(plates)
+        self._stamps.append(f.stamp_ns)
+        if len(self._stamps) <= self.delay:
+            return
+        stamp = self._stamps[-1 - self.delay]
+        for n in range(1, self.n_plates + 1):
+            v = ld[9 * (n - 1):9 * n]
+            self.pub_wrench[n].publish(mm.wrench_msg(np.nan_to_num(v[0:3]), np.nan_to_num(v[6:9]), stamp))
+            self.pub_cop[n].publish(mm.point_msg(v[3:6], stamp))
+        self.pub_markers.publish(mm.cloud_from_markers(mk, stamp))
+        self.frames_out += 1
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    try:
+        node = FilterNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        print(f"legfoot_filter: error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()

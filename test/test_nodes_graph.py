@@ -1,0 +1,82 @@
+"""The node graph as separate processes on Fast DDS (this machine only): marker source ->
+filter (fixed lag) -> dynamics, with the recorder, replaying a shared real trial."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "rehazenter_2014001"
+pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason=f"shared data not found at {DATA}")
+LAG = 10
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
+    return env
+
+
+def _node(module: str, *params: str, log: Path) -> subprocess.Popen:
+    args = [sys.executable, "-m", f"legfoot_ros.nodes.{module}", "--ros-args"]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, env=_env(), stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def test_replay_through_filter_and_dynamics(tmp_path):
+    """Every frame the source plays reaches the dynamics node through the fixed-lag filter (all
+    but the filter's lag of 10 frames, which wait for frames after the end), the dynamics node
+    publishes a joint state for every frame it completes, the recorder's bag reads back, and
+    the moments are physical: peak plantarflexion 0.8-1.5 N·m/kg for this slow walker."""
+    from legfoot_ros.cli import main
+
+    subject = tmp_path / "subject.yaml"
+    assert main(["calibrate", str(DATA / "2014001_ST.c3d"), "--markers", "rehazenter_2014001", "--side", "right",
+                 "--mass", "67", "--height", "1.655", "--out", str(subject)]) == 0
+    summary = tmp_path / "dynamics.json"
+    procs = [
+        _node("dynamics", f"subject:={subject}", "plates:=2", f"summary_path:={summary}", log=tmp_path / "dyn.log"),
+        _node("filter", "plates:=2", "mode:=fixed_lag", f"lag_frames:={LAG}", log=tmp_path / "filter.log"),
+        _node("recorder", f"out:={tmp_path / 'rec'}", log=tmp_path / "rec.log"),
+    ]
+    try:
+        time.sleep(3.0)
+        src = subprocess.run([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
+                              "-p", f"input:={DATA / '2014001_C1_01.c3d'}", "-p", "markers:=rehazenter_2014001",
+                              "-p", "rate:=2.0", "-p", "wait_for_subscribers:=2", "-p", "exit_when_done:=true"],
+                             env=_env(), capture_output=True, text=True, timeout=120)
+        assert src.returncode == 0, src.stdout + src.stderr
+        time.sleep(3.0)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+    stats = json.loads(summary.read_text())
+    frames = 387
+    assert stats["frames_in"] == frames - LAG
+    assert stats["frames_out"] == stats["frames_in"] - 2  # the rate estimate and the derivative frame
+    assert stats["stamp_gaps"] == 0 and stats["incomplete_frames"] == 0
+    from legfoot_ros.adapters.recording import read_recording
+    rec = read_recording(tmp_path / "rec" / "recording")
+    assert len(rec["/legfoot/markers"]) == frames
+    assert len(rec["/legfoot/markers/filtered"]) == frames - LAG
+    js = rec["/legfoot/joint_states"]
+    assert len(js) == stats["frames_out"] - stats["frames_without_kinetics"]
+    effort = np.array([m.effort for _, m in js])
+    peak = effort[:, 4].max() / 67.0
+    assert 0.8 < peak < 1.5
