@@ -115,6 +115,8 @@ class DynamicsNode(Node):
         self._residual = 0.0
         self._recv_time: dict[int, float] = {}
         self._pushed: dict[int, int] = {}
+        self._peak = np.full(7, -np.inf)
+        self.published = 0
 
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
@@ -256,6 +258,8 @@ class DynamicsNode(Node):
         frames = self.processor.model.body_frames(r.q)[:6]
         self.pub_segments.publish(mm.poses_msg(q[_BODY_ORIGIN], rotation_to_quaternion(frames), stamp))
         self._residual = max(self._residual, r.residual)
+        self._peak = np.fmax(self._peak, r.joint_moments)
+        self.published += 1
         t_in = self._recv_time.get(stamp)
         if t_in is not None:
             self._latency.append(1e3 * (time.perf_counter() - t_in))
@@ -266,7 +270,8 @@ class DynamicsNode(Node):
         return {"side": self.side, "mode": self.mode, "frames_in": self.frames_in, "frames_out": self.frames_out,
                 "frames_without_kinetics": self.no_kinetics, "frames_shared_plate": self.shared,
                 "stamp_gaps": self.gaps, "incomplete_frames": self.assembler.incomplete,
-                "max_constraint_residual": self._residual,
+                "max_constraint_residual": self._residual, "joint_states_published": self.published,
+                "peak_moments_nm": dict(zip(DOF_NAMES, [float(v) for v in self._peak])),
                 "latency_ms_median": float(np.median(lat)), "latency_ms_p99": float(np.percentile(lat, 99)),
                 "lag_frames": None if self.processor is None else self.processor.lag_frames}
 
