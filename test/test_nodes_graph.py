@@ -78,3 +78,25 @@ def test_replay_through_filter_and_dynamics(tmp_path):
     from legfoot_ros.adapters.recording import read_recording
     rec = read_recording(tmp_path / "rec" / "recording")  # a valid bag (its completeness: test_nodes_source_recorder)
     assert len(rec["/legfoot/markers"]) == frames and rec["/legfoot/markers/labels"]
+
+
+def test_legfoot_replay_of_the_bundled_sample(tmp_path, monkeypatch):
+    """'legfoot replay' runs the four nodes as separate processes on the bundled synthetic
+    sample: the filter passes every frame but its lag, the dynamics node takes every filtered
+    frame, and the output folder has the recording, the rerun file and the summary."""
+    from legfoot_ros.cli import main
+
+    root = Path(__file__).resolve().parents[1]
+    for k, v in _env().items():
+        monkeypatch.setenv(k, v)
+    out = tmp_path / "replay"
+    assert main(["replay", str(root / "bags" / "synthetic_walk.tsv"), "--markers",
+                 str(root / "config" / "markers" / "legfoot_synthetic.yaml"), "--static",
+                 str(root / "bags" / "synthetic_static.tsv"), "--out", str(out), "--rate", "3"]) == 0
+    doc = json.loads((out / "summary.json").read_text())
+    frames = 331
+    assert doc["filter_node"]["frames_in"] == frames
+    assert doc["filter_node"]["frames_out"] == frames - 10
+    assert doc["dynamics_node"]["frames_in"] == frames - 10
+    assert doc["dynamics_node"]["joint_states_published"] > 0
+    assert (out / "recording" / "metadata.yaml").exists() and (out / "legfoot.rrd").stat().st_size > 0

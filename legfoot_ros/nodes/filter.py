@@ -52,6 +52,7 @@ class FilterNode(Node):
         d("threshold_n", 20.0, ParameterDescriptor(description="contact threshold on the vertical force, N",
                                                    read_only=True))
         d("plates", 2, ParameterDescriptor(description="number of force plates", read_only=True))
+        d("summary_path", "", ParameterDescriptor(description="JSON summary written at shutdown ('' = none)"))
         for name in ("mode", "lag_frames", "rate_hz", "marker_cutoff_hz", "force_cutoff_hz", "threshold_n", "plates"):
             ok = self._check([self.get_parameter(name)])
             if not ok.successful:
@@ -166,6 +167,13 @@ def main(args: list[str] | None = None) -> None:
         sys.exit(2)
     finally:
         if node is not None:
+            path = node.get_parameter("summary_path").value
+            if path:
+                import json
+                from pathlib import Path
+                Path(path).write_text(json.dumps({"mode": node.mode, "lag_frames": node.lag,
+                                                  "frames_in": node.frames_in, "frames_out": node.frames_out,
+                                                  "incomplete_frames": node.assembler.incomplete}, indent=2))
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
