@@ -83,16 +83,17 @@ def write_results_csv(result: ProcessResult, path: Path) -> None:
     numeric = np.concatenate([
         gait_phase_pct(result)[:, None], per_dof.reshape(n, -1), k.reaction_forces.reshape(n, -1), k.knee_force,
         k.knee_moment, result.load.force_n, cop, result.load.free_moment_nm[:, 2:3]], axis=1)
-    cells = _formatted(numeric)
+    numeric = np.where(np.isfinite(numeric), numeric, np.nan)
+    row_fmt = ",".join(["%.6g"] * numeric.shape[1])
     body = result.loaded_body
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(results_columns())
-        residual = _formatted(k.residual)
-        for i in range(n):
-            q = int(result.quality[i])
-            w.writerow([f"{result.time_s[i]:.6f}", *cells[i], body[i], "1" if result.valid[i] else "0", str(q),
-                        quality_text(q), residual[i]])
+    residual = _formatted(k.residual)
+    lines = [",".join(results_columns())]
+    for i, row in enumerate(numeric.tolist()):
+        q = int(result.quality[i])
+        cells = (row_fmt % tuple(row)).replace("nan", "")  # empty cells where not computed
+        lines.append(f"{result.time_s[i]:.6f},{cells},{body[i]},{1 if result.valid[i] else 0},{q},"
+                     f"{quality_text(q)},{residual[i]}")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 def write_thesis_angles_csv(result: ProcessResult, path: Path) -> None:
