@@ -22,16 +22,11 @@ A frame without kinetics publishes no joint state (it is counted and in the diag
 
 from __future__ import annotations
 
-import json
-import signal
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -43,6 +38,7 @@ from ..core.streaming import MODES, StreamingLegProcessor
 from ..pipeline import _cop_outside_foot
 from . import messages as mm
 from ._framing import FrameAssembler
+from ._run import run_node
 
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
 
@@ -283,30 +279,8 @@ class DynamicsNode(Node):
             "hardware_id": "legfoot_dynamics", "values": {k: str(v) for k, v in s.items()}}],
             self.get_clock().now().nanoseconds))
 
-    def finish(self) -> None:
-        path = self.get_parameter("summary_path").value
-        if path:
-            Path(path).write_text(json.dumps(self.stats(), indent=2))
-
-
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
-    try:
-        node = DynamicsNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(f"legfoot_dynamics: error: {exc}", file=sys.stderr)
-        sys.exit(2)
-    finally:
-        if node is not None:
-            node.finish()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    run_node(DynamicsNode, "legfoot_dynamics", args)
 
 
 if __name__ == "__main__":

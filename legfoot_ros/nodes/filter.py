@@ -19,14 +19,10 @@ then ``/legfoot/markers/filtered`` (so a consumer has the plates when the marker
 
 from __future__ import annotations
 
-import signal
-import sys
 from collections import deque
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -34,6 +30,7 @@ from ..adapters.recording import forceplate_topic
 from ..core.filters import CausalButterworth, FixedLagSmoother
 from . import messages as mm
 from ._framing import FrameAssembler
+from ._run import run_node
 
 MODES = ("causal", "fixed_lag")
 
@@ -152,31 +149,13 @@ class FilterNode(Node):
         self.pub_markers.publish(mm.cloud_from_markers(mk, stamp))
         self.frames_out += 1
 
+    def stats(self) -> dict:
+        return {"mode": self.mode, "lag_frames": self.lag, "frames_in": self.frames_in,
+                "frames_out": self.frames_out, "incomplete_frames": self.assembler.incomplete}
+
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
-    try:
-        node = FilterNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(f"legfoot_filter: error: {exc}", file=sys.stderr)
-        sys.exit(2)
-    finally:
-        if node is not None:
-            path = node.get_parameter("summary_path").value
-            if path:
-                import json
-                from pathlib import Path
-                Path(path).write_text(json.dumps({"mode": node.mode, "lag_frames": node.lag,
-                                                  "frames_in": node.frames_in, "frames_out": node.frames_out,
-                                                  "incomplete_frames": node.assembler.incomplete}, indent=2))
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+    run_node(FilterNode, "legfoot_filter", args)
 
 
 if __name__ == "__main__":
