@@ -89,3 +89,17 @@ def test_streaming_settings_are_validated(offline):
         StreamingLegProcessor(result.calibration, rate_hz=100.0, mode="psychic")
     with pytest.raises(StreamingConfigError, match="rate_hz"):
         StreamingLegProcessor(result.calibration, rate_hz=0.0)
+
+
+def test_stance_off_the_plates_gives_no_kinetics(offline):
+    """As offline, a foot on the ground but off the force plates has an unmeasured load: the
+    stream gives no kinetics for it ('unmeasured contact') instead of a made-up swing-like result:
+    at least 90 % of the frames the offline pipeline flags so are withheld by the stream."""
+    from legfoot_ros.pipeline import QUALITY_UNMEASURED_CONTACT
+
+    result, load = offline
+    _, frames = _stream(result, load, "fixed_lag", 10)
+    flagged = [k for k in frames if result.quality[k] & QUALITY_UNMEASURED_CONTACT]
+    assert len(flagged) > 50
+    withheld = [k for k in flagged if frames[k].result is None and frames[k].reason == "unmeasured contact"]
+    assert len(withheld) >= 0.9 * len(flagged)

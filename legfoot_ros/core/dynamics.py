@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .conventions import DOF_NAMES, REACTION_JOINTS, REACTION_PROXIMAL_FRAME
-from .errors import InvalidDriverError, InvalidForceError, SingularConfigurationError
+from .errors import ConvergenceError, InvalidDriverError, InvalidForceError, SingularConfigurationError
 from scipy.linalg import lapack
 
 from .kinematics import (
@@ -197,6 +197,8 @@ class InverseDynamicsSolver:
         self._time: float | None = None
         self._work = Workspace(model)
         self.frames_solved = 0
+        self.restarts = 0
+        """Frames whose warm-started Newton-Raphson failed and was restarted from forward kinematics."""
 
     def reset(self) -> None:
         """Forget the previous frame (after a gap)."""
@@ -213,8 +215,18 @@ class InverseDynamicsSolver:
             guess = self._q + dt * self._qd + (0.5 * dt * dt) * self._qdd
         w = self._work
         factors = factors_for(m, drivers, w.factors, frame)
-        pos, system = solve_position(m, guess, drivers, tolerance=self.tolerance, redundancy=self.redundancy,
-                                     frame=frame, factors=factors, work=w)
+        try:
+            pos, system = solve_position(m, guess, drivers, tolerance=self.tolerance, redundancy=self.redundancy,
+                                         frame=frame, factors=factors, work=w)
+        except ConvergenceError:
+            if self.warm_start == "forward_kinematics" or self._q is None:
+                raise
+            # the extrapolated guess was too far (e.g. after a pause): start again from the
+            # closed-form forward kinematics, then fail loudly if that does not converge either
+            guess = m.forward_kinematics(drivers.angles, drivers.knee_point, drivers.knee_x, drivers.knee_y)
+            pos, system = solve_position(m, guess, drivers, tolerance=self.tolerance, redundancy=self.redundancy,
+                                         frame=frame, factors=factors, work=w)
+            self.restarts += 1
         q = pos.q
         qd = system.solve(velocity_rhs(m, q, drivers, factors, w))
         qdd = system.solve(acceleration_rhs(m, q, qd, drivers, factors, w))

@@ -105,6 +105,8 @@ class StreamingLegProcessor:
         self.frames_in = 0
         self.frames_out = 0
         self.frames_without_kinetics = 0
+        self.frames_unmeasured_contact = 0
+        self._lowest = np.full(3, np.inf)  # running minimum height of M9, M3, M4 (m): the floor under them
 
     @property
     def lag_s(self) -> float:
@@ -162,6 +164,7 @@ class StreamingLegProcessor:
         self.frames_out += 1
         if d0 is None or d1 is None or d2 is None:
             self.frames_without_kinetics += 1
+            self.solver.reset()
             return StreamFrame(t1, f1, mk1, None, None, None, "", "markers missing")
         h0, h1 = t1 - t0, t2 - t1
         dt = 0.5 * (h0 + h1)
@@ -180,10 +183,31 @@ class StreamingLegProcessor:
         drivers = DriverSample(a1, va, aa, p1, vp, ap, r1[:, 0].copy(), r1[:, 1].copy(), omega, alpha)
         load = None
         body = ""
+        planted = self._planted(self._window[0][2], mk1, self._window[2][2], h0 + h1)
         if np.all(np.isfinite(ld1)) and ld1[2] >= self.threshold_n:
             pos = {m: mk1[i][None, :] for i, m in enumerate(PROTOCOL_MARKERS)}
             body = loaded_body(ld1[3:6][None, :], pos)[0]
             if body:
                 load = ExternalLoad(body, ld1[0:3].copy(), ld1[3:6].copy(), ld1[6:9].copy())
+        if load is None and planted:
+            # as offline: a foot on the ground off the plates has an unmeasured load, no kinetics
+            self.frames_without_kinetics += 1
+            self.frames_unmeasured_contact += 1
+            self.solver.reset()  # the next solved frame is not the successor of the last one
+            return StreamFrame(t1, f1, mk1, drivers, None, None, "", "unmeasured contact")
         result = self.solver.solve(drivers, load, time_s=t1, frame=f1)
         return StreamFrame(t1, f1, mk1, drivers, result, load, body, "")
+
+    _SOLE = (PROTOCOL_MARKERS.index("M9"), PROTOCOL_MARKERS.index("M3"), PROTOCOL_MARKERS.index("M4"))
+
+    def _planted(self, before: Array, now: Array, after: Array, span_s: float) -> bool:
+        """The foot rests on the ground by its markers (the offline rule, streaming): a sole marker
+        (heel, metatarsal heads) within 3 cm of its lowest height so far and moving slower than
+        0.5 m/s horizontally."""
+        idx = list(self._SOLE)
+        z = now[idx, 2]
+        ok = np.isfinite(z)
+        self._lowest[ok] = np.minimum(self._lowest[ok], z[ok])
+        speed = np.linalg.norm((after[idx, :2] - before[idx, :2]) / span_s, axis=1)
+        with np.errstate(invalid="ignore"):
+            return bool(np.any(ok & (z < self._lowest + 0.03) & (speed < 0.5)))
