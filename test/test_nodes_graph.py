@@ -34,8 +34,8 @@ def _node(module: str, *params: str, log: Path) -> subprocess.Popen:
 
 
 def test_replay_through_filter_and_dynamics(tmp_path):
-    """Every frame the source plays reaches the dynamics node through the fixed-lag filter (all
-    but the filter's lag of 10 frames, which wait for frames after the end), the dynamics node
+    """Every frame the source plays reaches the dynamics node through the fixed-lag filter (the
+    filter flushes its last 10 frames when the source says it is done), the dynamics node
     publishes a joint state for every frame it completes (its own counts), the recorder's bag
     reads back with every source frame, and the moments are physical: peak plantarflexion
     0.8-1.5 N·m/kg for this slow walker."""
@@ -69,8 +69,8 @@ def test_replay_through_filter_and_dynamics(tmp_path):
                 os.killpg(p.pid, signal.SIGKILL)
     stats = json.loads(summary.read_text())
     frames = 387
-    assert stats["frames_in"] == frames - LAG
-    assert stats["frames_out"] == stats["frames_in"] - 2  # the rate estimate and the derivative frame
+    assert stats["frames_in"] == frames  # the filter flushes its last LAG frames when the source is done
+    assert stats["frames_out"] == frames - 2  # the first and the last frame lack a neighbour for derivatives
     assert stats["stamp_gaps"] == 0 and stats["incomplete_frames"] == 0
     assert stats["joint_states_published"] == stats["frames_out"] - stats["frames_without_kinetics"]
     peak = stats["peak_moments_nm"]["talocrural_flexion"] / 67.0
@@ -82,8 +82,8 @@ def test_replay_through_filter_and_dynamics(tmp_path):
 
 def test_legfoot_replay_of_the_bundled_sample(tmp_path, monkeypatch):
     """'legfoot replay' runs the four nodes as separate processes on the bundled synthetic
-    sample: the filter passes every frame but its lag, the dynamics node takes every filtered
-    frame, and the output folder has the recording, the rerun file and the summary."""
+    sample: every frame passes the filter and reaches the dynamics node, and the output folder
+    has the recording, the rerun file and the summary."""
     from legfoot_ros.cli import main
 
     root = Path(__file__).resolve().parents[1]
@@ -96,7 +96,7 @@ def test_legfoot_replay_of_the_bundled_sample(tmp_path, monkeypatch):
     doc = json.loads((out / "summary.json").read_text())
     frames = 331
     assert doc["filter_node"]["frames_in"] == frames
-    assert doc["filter_node"]["frames_out"] == frames - 10
-    assert doc["dynamics_node"]["frames_in"] == frames - 10
+    assert doc["filter_node"]["frames_out"] == frames
+    assert doc["dynamics_node"]["frames_in"] == frames
     assert doc["dynamics_node"]["joint_states_published"] > 0
     assert (out / "recording" / "metadata.yaml").exists() and (out / "legfoot.rrd").stat().st_size > 0

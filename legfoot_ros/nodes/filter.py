@@ -24,7 +24,7 @@ from collections import deque
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..adapters.recording import forceplate_topic
 from ..core.filters import CausalButterworth, FixedLagSmoother
@@ -65,7 +65,11 @@ class FilterNode(Node):
         self.mf = self.ff = None
         self.frames_in = self.frames_out = 0
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(mm.PointCloud2, "/legfoot/markers", self._on_markers, reliable)
+        self.create_subscription(mm.String, "/legfoot/source/done", self._on_done, latched)
+        self.flushed = False
         self.pub_markers = self.create_publisher(mm.PointCloud2, "/legfoot/markers/filtered", reliable)
         self.pub_wrench, self.pub_cop = {}, {}
         for n in range(1, self.n_plates + 1):
@@ -90,6 +94,24 @@ class FilterNode(Node):
                 return SetParametersResult(successful=False, reason=f"{prm.name}: value {v!r} not accepted "
                                                                     f"(mode in {MODES}; counts >= 0; Hz and N > 0)")
         return SetParametersResult(successful=True)
+
+    def _on_done(self, msg) -> None:
+        """The source has played its last frame: flush what is pending and, for the fixed-lag
+        filter, the last ``lag`` frames (their window ends with the trial, as offline)."""
+        if self.flushed:
+            return
+        self.flushed = True
+        for f in self.assembler.flush():
+            self._process(f)
+        if self.mode != "fixed_lag" or self.mf is None or self.delay == 0:
+            return
+        n = min(self.delay, len(self._stamps))
+        if n == 0:
+            return
+        markers = self.mf.tail()[-n:]
+        plates = self.ff.tail()[-n:]
+        for stamp, mk, ld in zip(list(self._stamps)[-n:], markers, plates):
+            self._publish(stamp, mk.reshape(-1, 3), ld)
 
     def _on_markers(self, msg) -> None:
         self.frames_in += 1
@@ -141,7 +163,9 @@ class FilterNode(Node):
         self._stamps.append(f.stamp_ns)
         if len(self._stamps) <= self.delay:
             return
-        stamp = self._stamps[-1 - self.delay]
+        self._publish(self._stamps[-1 - self.delay], mk, ld)
+
+    def _publish(self, stamp: int, mk, ld) -> None:
         for n in range(1, self.n_plates + 1):
             v = ld[9 * (n - 1):9 * n]
             self.pub_wrench[n].publish(mm.wrench_msg(np.nan_to_num(v[0:3]), np.nan_to_num(v[6:9]), stamp))
