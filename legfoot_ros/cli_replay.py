@@ -49,6 +49,18 @@ def _start(module: str, params: dict, env: dict, log: Path) -> subprocess.Popen:
     return subprocess.Popen(args, env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
 
 
+def wait_ready(logs: list[Path], timeout_s: float = 60.0) -> None:
+    """Wait until every node log says 'ready' (its subscriptions exist), so that no frame is lost
+    to a node still starting (loading its model, importing rclpy)."""
+    end = time.monotonic() + timeout_s
+    pending = list(logs)
+    while pending and time.monotonic() < end:
+        pending = [p for p in pending if not (p.exists() and "ready" in p.read_text(errors="replace"))]
+        time.sleep(0.1)
+    if pending:
+        raise LegfootError(f"nodes not ready after {timeout_s:.0f} s: {', '.join(str(p) for p in pending)}")
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     if not args.rate > 0:
         raise LegfootError(f"--rate: expected a positive rate factor, got {args.rate}")
@@ -82,6 +94,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     }
     t0 = time.perf_counter()
     try:
+        wait_ready([logs / "dynamics.log", logs / "filter.log"])
+        time.sleep(1.0)  # their subscriptions' discovery on loopback
         src = subprocess.run([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
                               "-p", f"input:={args.input}", "-p", f"markers:={args.markers}", "-p", f"rate:={args.rate}",
                               "-p", "wait_for_subscribers:=2", "-p", "exit_when_done:=true"],

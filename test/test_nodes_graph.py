@@ -51,7 +51,9 @@ def test_replay_through_filter_and_dynamics(tmp_path):
         _node("recorder", f"out:={tmp_path / 'rec'}", log=tmp_path / "rec.log"),
     ]
     try:
-        time.sleep(3.0)
+        from legfoot_ros.cli_replay import wait_ready
+        wait_ready([tmp_path / "dyn.log", tmp_path / "filter.log"])
+        time.sleep(1.5)  # discovery on loopback
         src = subprocess.run([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
                               "-p", f"input:={DATA / '2014001_C1_01.c3d'}", "-p", "markers:=rehazenter_2014001",
                               "-p", "rate:=1.0", "-p", "wait_for_subscribers:=2", "-p", "exit_when_done:=true"],

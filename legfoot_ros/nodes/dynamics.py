@@ -136,7 +136,7 @@ class DynamicsNode(Node):
         self.pub_segments = self.create_publisher(mm.PoseArray, "/legfoot/segments", reliable)
         self.pub_diag = self.create_publisher(mm.DiagnosticArray, "/diagnostics", reliable)
         self.create_timer(1.0, self._diagnostics)
-        self.get_logger().info(f"{self.side} leg, mode {self.mode}, {self.n_plates} plates, markers on {topic}")
+        self.get_logger().info(f"ready: {self.side} leg, mode {self.mode}, {self.n_plates} plates, markers on {topic}")
 
     # ------------------------------------------------------------------ parameters
     def _check(self, params) -> SetParametersResult:

@@ -81,6 +81,7 @@ class FilterNode(Node):
                                          n, mm.stamp_ns_of(m.header), mm.point_from_msg(m))), reliable)
             self.pub_wrench[n] = self.create_publisher(mm.WrenchStamped, forceplate_topic(n, "wrench_filtered"), reliable)
             self.pub_cop[n] = self.create_publisher(mm.PointStamped, forceplate_topic(n, "cop") + "/filtered", reliable)
+        self.get_logger().info(f"ready: mode {self.mode}, lag {self.lag} frames, {self.n_plates} plates")
 
     def _check(self, params) -> SetParametersResult:
         for prm in params:
