@@ -55,6 +55,7 @@ setup(
             'legfoot_filter = legfoot_ros.nodes.filter:main',
             'legfoot_dynamics = legfoot_ros.nodes.dynamics:main',
             'legfoot_recorder = legfoot_ros.nodes.recorder:main',
+            'legfoot_orthosis_controller = legfoot_ros.nodes.orthosis_controller:main',
             'marker_source = legfoot_ros.nodes.marker_source:main',
             'filter = legfoot_ros.nodes.filter:main',
             'dynamics = legfoot_ros.nodes.dynamics:main',

@@ -1,0 +1,88 @@
+"""``legfoot_orthosis_controller``: an example ankle-orthosis controller on the joint states.
+
+Subscribes ``/legfoot/joint_states/best_effort`` (best effort, keep last 1: always the newest
+frame, never a queue of stale ones) and publishes on ``/orthosis/ankle_torque_command``
+(``std_msgs/Float64``, N·m, plantarflexion +) an assistive torque: a fraction ``gain`` of the
+measured talocrural plantarflexion moment, only while it is positive (push-off assistance),
+limited to ``max_torque_nm`` and rate-limited by ``max_rate_nm_s``. It also publishes the command
+as a ``geometry_msgs/WrenchStamped`` (torque about the joint's local y, stamped with the frame's
+capture time) on ``/orthosis/ankle_torque_command/stamped``, so that a recording can relate each
+command to its frame. An example only: not a medical device.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+
+from ..core.conventions import DOF_NAMES
+from . import messages as mm
+from ._run import run_node
+
+
+def assist_torque(moment_nm: float, previous_nm: float, dt_s: float, *, gain: float, max_torque_nm: float,
+                  max_rate_nm_s: float) -> float:
+    """The control law: gain * max(moment, 0), clipped to [0, max_torque] and rate limited."""
+    target = float(np.clip(gain * max(moment_nm, 0.0), 0.0, max_torque_nm))
+    step = max_rate_nm_s * max(dt_s, 0.0)
+    return float(np.clip(target, previous_nm - step, previous_nm + step))
+
+
+class OrthosisControllerNode(Node):
+    """Example controller (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("legfoot_orthosis_controller")
+        d = self.declare_parameter
+        d("gain", 0.3, ParameterDescriptor(description="fraction of the plantarflexion moment to assist (0..1)"))
+        d("max_torque_nm", 30.0, ParameterDescriptor(description="torque limit, N·m (> 0)"))
+        d("max_rate_nm_s", 500.0, ParameterDescriptor(description="torque rate limit, N·m/s (> 0)"))
+        self.add_on_set_parameters_callback(self._check)
+        for name in ("gain", "max_torque_nm", "max_rate_nm_s"):
+            ok = self._check([self.get_parameter(name)])
+            if not ok.successful:
+                raise ValueError(ok.reason)
+        self._k = DOF_NAMES.index("talocrural_flexion")
+        self._last = 0.0
+        self._last_t: float | None = None
+        self.commands = 0
+        fast = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+        self.create_subscription(mm.JointState, "/legfoot/joint_states/best_effort", self._on_state, fast)
+        self.pub = self.create_publisher(Float64, "/orthosis/ankle_torque_command", 10)
+        self.pub_stamped = self.create_publisher(mm.WrenchStamped, "/orthosis/ankle_torque_command/stamped", 10)
+        self.get_logger().info("ready: assisting push-off on /orthosis/ankle_torque_command")
+
+    def _check(self, params) -> SetParametersResult:
+        for p in params:
+            v = p.value
+            if p.name == "gain" and not (isinstance(v, float) and 0.0 <= v <= 1.0):
+                return SetParametersResult(successful=False, reason=f"gain: expected 0..1, got {v!r}")
+            if p.name in ("max_torque_nm", "max_rate_nm_s") and not (isinstance(v, float) and v > 0.0):
+                return SetParametersResult(successful=False, reason=f"{p.name}: expected > 0, got {v!r}")
+        return SetParametersResult(successful=True)
+
+    def _on_state(self, msg) -> None:
+        names, _, _, effort = mm.joint_state_from_msg(msg)
+        if effort is None or len(effort) <= self._k or names[self._k] != "talocrural_flexion":
+            return
+        stamp = mm.stamp_ns_of(msg.header)
+        t = stamp * 1e-9
+        dt = 0.0 if self._last_t is None else t - self._last_t
+        g = lambda n: float(self.get_parameter(n).value)  # noqa: E731
+        self._last = assist_torque(float(effort[self._k]), self._last, dt, gain=g("gain"),
+                                   max_torque_nm=g("max_torque_nm"), max_rate_nm_s=g("max_rate_nm_s"))
+        self._last_t = t
+        self.pub.publish(Float64(data=self._last))
+        self.pub_stamped.publish(mm.wrench_msg(np.zeros(3), np.array([0.0, self._last, 0.0]), stamp))
+        self.commands += 1
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(OrthosisControllerNode, "legfoot_orthosis_controller", args)
+
+
+if __name__ == "__main__":
+    main()

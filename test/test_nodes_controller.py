@@ -1,0 +1,61 @@
+"""The example orthosis controller: its control law and its node on a real (local) graph."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from legfoot_ros.nodes.orthosis_controller import assist_torque
+
+
+def test_control_law_assists_push_off_within_limits():
+    """Torque = gain x plantarflexion moment while it is positive, never negative, clipped to
+    the limit and rate limited."""
+    kw = dict(gain=0.3, max_torque_nm=30.0, max_rate_nm_s=500.0)
+    assert assist_torque(100.0, 29.0, 1.0, **kw) == pytest.approx(30.0)     # clipped
+    assert assist_torque(50.0, 15.0, 1.0, **kw) == pytest.approx(15.0)      # 0.3 * 50
+    assert assist_torque(-40.0, 0.0, 1.0, **kw) == 0.0                      # dorsiflexion moment: none
+    assert assist_torque(100.0, 0.0, 0.01, **kw) == pytest.approx(5.0)     # 500 N·m/s * 10 ms
+
+
+def test_controller_node_commands_from_best_effort_joint_states(monkeypatch):
+    """A test publisher sends best-effort joint states with a known plantarflexion moment; the
+    node (a separate process, localhost discovery) answers with the assisted torque command."""
+    import rclpy
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+
+    from legfoot_ros.core import DOF_NAMES
+    from legfoot_ros.nodes import messages as mm
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(150 + os.getpid() % 50))
+    for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID"):
+        monkeypatch.setenv(k, env[k])
+    proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.orthosis_controller", "--ros-args",
+                             "-p", "gain:=0.5", "-p", "max_rate_nm_s:=100000.0"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    rclpy.init()
+    try:
+        node = rclpy.create_node("controller_test")
+        got: list[float] = []
+        node.create_subscription(Float64, "/orthosis/ankle_torque_command", lambda m: got.append(m.data), 10)
+        fast = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
+        pub = node.create_publisher(mm.JointState, "/legfoot/joint_states/best_effort", fast)
+        effort = np.zeros(7)
+        effort[DOF_NAMES.index("talocrural_flexion")] = 40.0
+        end = time.monotonic() + 20.0
+        k = 0
+        while time.monotonic() < end and len(got) < 3:
+            pub.publish(mm.joint_state_msg(list(DOF_NAMES), np.zeros(7), 10**9 + k * 10**7, effort=effort))
+            k += 1
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert got and got[-1] == pytest.approx(20.0)
+    finally:
+        rclpy.shutdown()
+        os.killpg(proc.pid, 2)
+        proc.wait(timeout=20)
