@@ -27,7 +27,7 @@ from .core.dynamics import ExternalLoad, TrialResult, inverse_dynamics_trial
 from .core.errors import LegfootError
 from .core.events import IC, TO, GaitEvent, Stride, detect_events, strides
 from .core.filters import zero_phase
-from .core.forceplates import FootLoad, assign_plates
+from .core.forceplates import FootLoad, assign_plates, cop_outside_foot
 from .core.gaps import fill_gaps
 from .core.kinematics import DriverSample
 from .core.model import LegFootModel
@@ -230,7 +230,7 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     planted = _kinematic_contact(pm) | stance
     unmeasured = planted & ~load.contact & ~shared
     quality[unmeasured] |= QUALITY_UNMEASURED_CONTACT
-    outside = load.contact & _cop_outside_foot(load.cop_m, pm.positions)
+    outside = load.contact & cop_outside_foot(load.cop_m, pm.positions)
     quality[outside] |= QUALITY_COP_OUTSIDE_FOOT
     valid = finite & ~shared & ~unmeasured & ~outside
 
@@ -247,28 +247,6 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     step("inverse dynamics", 0.9)
     return ProcessResult(trial.source, side, pm.time_s, pm.rate_hz, cal, model, pm, drivers, kin, load, valid,
                          quality, options, md.measured_dofs, events, strides(events, side), gaps, timing, notes)
-
-
-def _cop_outside_foot(cop: Array, markers: dict[str, Array]) -> NDArray[np.bool_]:
-    """Frames whose COP is outside the foot's outline: along the heel (M9) -> toe axis more than
-    3 cm behind the heel or 5 cm beyond the toe marker (M2, M1 or the MTP centre), or more than
-    8 cm from that axis (horizontal distances)."""
-    n = cop.shape[0]
-    heel = markers.get("M9")
-    toe = markers.get("M2", markers.get("M1"))
-    if toe is None and "M3" in markers and "M4" in markers:
-        toe = 0.5 * (markers["M3"] + markers["M4"])
-    if heel is None or toe is None:
-        return np.zeros(n, dtype=bool)
-    axis = toe[:, :2] - heel[:, :2]
-    length = np.linalg.norm(axis, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = axis / length[:, None]
-        rel = cop[:, :2] - heel[:, :2]
-        along = np.einsum("ni,ni->n", rel, u)
-        across = np.abs(rel[:, 0] * u[:, 1] - rel[:, 1] * u[:, 0])
-        out = (along < -0.03) | (along > length + 0.05) | (across > 0.08)
-    return out & np.all(np.isfinite(cop), axis=1)
 
 
 def _event_markers(markers: dict[str, Array]) -> dict[str, Array]:

@@ -40,7 +40,7 @@ from .kinematics import (
     POSITION_TOLERANCE,
 )
 from . import _kernels
-from .model import BODY_STRUCTURE, FRAME_NAMES, LOADABLE_BODIES, N_COORDINATES, LegFootModel, _cross, _S
+from .model import BODY_STRUCTURE, FRAME_NAMES, LOADABLE_BODIES, N_COORDINATES, LegFootModel, _S
 
 Array = NDArray[np.float64]
 
@@ -121,26 +121,6 @@ class FrameResult:
         return out
 
 
-def multipliers_to_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...]:
-    """Joint torques/moments, reaction forces (lab and proximal frames), knee wrench from the
-    Lagrange multipliers. Works on a leading batch axis too."""
-    torques, moments = joint_torques_and_moments(model, lam)
-    qs = q.reshape(q.shape[:-1] + (-1, 3))
-    link = lam[..., model.rows_talus_link]
-    d = qs[..., _S["P7"], :] - qs[..., _S["P8"], :]
-    f_talus = -(2.0 * link[..., 0:1] * d + link[..., 2:3] * qs[..., _S["v5"], :]
-                + link[..., 3:4] * qs[..., _S["v6"], :])
-    forces = np.stack([-lam[..., model.rows_mtp_point], -lam[..., model.rows_midtarsal_point],
-                       f_talus, f_talus], axis=-2)
-    frames = model.body_frames(q)
-    idx = [_FRAME_INDEX[REACTION_PROXIMAL_FRAME[j]] for j in REACTION_JOINTS]
-    local = np.einsum("...jki,...jk->...ji", frames[..., idx, :, :], forces)
-    knee_force = -lam[..., model.rows_knee_point]
-    knee_moment = (_cross(qs[..., _S["v7"], :], -lam[..., model.rows_knee_x])
-                   + _cross(qs[..., _S["v8"], :], -lam[..., model.rows_knee_y]))
-    return torques, moments, forces, local, knee_force, knee_moment
-
-
 def reaction_structure(model: LegFootModel) -> tuple:
     """Row and slot index arrays that the reaction kernels need (cached on the model)."""
     args = getattr(model, "_reaction_args", None)
@@ -163,7 +143,8 @@ def joint_torques_and_moments(model: LegFootModel, lam: Array) -> tuple[Array, A
 
 
 def frame_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...]:
-    """``multipliers_to_results`` for one frame, compiled."""
+    """Joint torques/moments, reaction forces (lab and proximal frames) and the knee wrench of one
+    frame from its Lagrange multipliers (compiled ``_kernels.reactions``)."""
     torques, moments = joint_torques_and_moments(model, lam)
     forces = np.empty((4, 3))
     local = np.empty((4, 3))

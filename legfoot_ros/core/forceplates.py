@@ -753,3 +753,52 @@ def _foot_load(side: str, t: Array, plates: list[ForcePlateData], native: list[F
                     contact=contact, plate_index=plate_index,
                     flags={"shared": shared, "multi_plate": multi, "cop_off_foot": off_foot},
                     plate_samples=samples)
+
+
+# --------------------------------------------------------------------------- COP and foot outline
+
+
+def foot_axis(markers: Mapping[str, Array]) -> tuple[Array, Array] | None:
+    """Horizontal heel and toe points (frames, 2) of a foot: M9, and M2, else M1, else the MTP
+    centre (M3+M4)/2; None when the heel or every toe marker is missing."""
+    heel = markers.get("M9")
+    toe = markers.get("M2", markers.get("M1"))
+    if toe is None and "M3" in markers and "M4" in markers:
+        toe = 0.5 * (np.asarray(markers["M3"]) + np.asarray(markers["M4"]))
+    if heel is None or toe is None:
+        return None
+    return np.asarray(heel, dtype=float)[:, :2], np.asarray(toe, dtype=float)[:, :2]
+
+
+def cop_outside_foot(cop: Array, markers: Mapping[str, Array]) -> BoolArray:
+    """Frames whose COP is outside the foot's outline: along the heel -> toe axis more than 3 cm
+    behind the heel or 5 cm beyond the toe marker, or more than 8 cm from that axis (horizontal
+    distances). False where the foot axis is unknown."""
+    n = cop.shape[0]
+    ends = foot_axis(markers)
+    if ends is None:
+        return np.zeros(n, dtype=bool)
+    heel, toe = ends
+    axis = toe - heel
+    length = np.linalg.norm(axis, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = axis / length[:, None]
+        rel = cop[:, :2] - heel
+        along = np.einsum("ni,ni->n", rel, u)
+        across = np.abs(rel[:, 0] * u[:, 1] - rel[:, 1] * u[:, 0])
+        out = (along < -0.03) | (along > length + 0.05) | (across > 0.08)
+    return out & np.all(np.isfinite(cop), axis=1)
+
+
+def distance_to_foot(cop: Array, markers: Mapping[str, Array]) -> Array:
+    """Horizontal distance (frames,) m from the COP to the foot's heel-toe segment; inf where the
+    foot axis is unknown."""
+    ends = foot_axis(markers)
+    if ends is None:
+        return np.full(cop.shape[0], np.inf)
+    a, b = ends
+    ab = b - a
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.clip(np.einsum("ni,ni->n", cop[:, :2] - a, ab) / np.einsum("ni,ni->n", ab, ab), 0.0, 1.0)
+        d = np.linalg.norm(cop[:, :2] - (a + t[:, None] * ab), axis=1)
+    return np.where(np.isfinite(d), d, np.inf)

@@ -20,7 +20,7 @@ from scipy.linalg import lapack
 
 from .errors import ConvergenceError, InvalidDriverError, SingularConfigurationError
 from . import _kernels
-from .model import N_ANGLE_DRIVERS, N_COORDINATES, LegFootModel, _cross
+from .model import N_ANGLE_DRIVERS, N_COORDINATES, LegFootModel
 
 Array = NDArray[np.float64]
 
@@ -56,16 +56,6 @@ class DriverSample:
         """The sample of one frame of a whole-trial sample (views, no copies)."""
         return DriverSample(*(getattr(self, f)[frame] for f in self.__dataclass_fields__))
 
-    def knee_targets(self) -> tuple[Array, Array, Array]:
-        """(b, b_dot, b_ddot) of the 9 knee driver rows: P9, v7, v8 and their derivatives."""
-        x, y, w, a = self.knee_x, self.knee_y, self.knee_omega, self.knee_alpha
-        xd, yd = _cross(w, x), _cross(w, y)
-        xdd = _cross(a, x) + _cross(w, xd)
-        ydd = _cross(a, y) + _cross(w, yd)
-        b = np.concatenate([self.knee_point, x, y], axis=-1)
-        bd = np.concatenate([self.knee_velocity, xd, yd], axis=-1)
-        bdd = np.concatenate([self.knee_acceleration, xdd, ydd], axis=-1)
-        return b, bd, bdd
 
 
 def check_driver_sample(d: DriverSample, *, orthonormal_tolerance: float = 1e-6) -> None:  # noqa: D401
@@ -244,16 +234,6 @@ def solve_position(model: LegFootModel, q_guess: Array, d: DriverSample, *,
             break
         q -= system.solve(phi)
     raise ConvergenceError(frame, max_iterations, residual, tolerance)
-
-
-def solve_velocity(system: LinearizedSystem, nu: Array) -> Array:
-    """qd from Phi_q qd = nu (eq. 4.7)."""
-    return system.solve(nu)
-
-
-def solve_acceleration(system: LinearizedSystem, gamma: Array) -> Array:
-    """qdd from Phi_q qdd = gamma (eq. 4.9)."""
-    return system.solve(gamma)
 
 
 def factors_for(model: LegFootModel, d: DriverSample, out: FrameFactors | None = None,

@@ -32,41 +32,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..adapters.recording import forceplate_topic, reaction_topic, rotation_to_quaternion
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS
-from ..core.forceplates import combine_wrenches
+from ..core.forceplates import combine_wrenches, cop_outside_foot, distance_to_foot
 from ..core.model import BODY_STRUCTURE, SLOTS
 from ..core.streaming import MODES, StreamingLegProcessor
-from ..pipeline import _cop_outside_foot
 from . import messages as mm
 from ._framing import FrameAssembler
 from ._run import run_node
 
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
-
-
-def _axis_points(marks: dict) -> tuple[np.ndarray, np.ndarray] | None:
-    heel = marks.get("M9")
-    toe = next((marks[m] for m in ("M2", "M1") if m in marks and np.all(np.isfinite(marks[m]))), None)
-    if toe is None and "M3" in marks and "M4" in marks:
-        toe = 0.5 * (marks["M3"] + marks["M4"])
-    if heel is None or toe is None or not (np.all(np.isfinite(heel)) and np.all(np.isfinite(toe))):
-        return None
-    return heel[0, :2], toe[0, :2]
-
-
-def _inside(cop: np.ndarray, marks: dict) -> bool:
-    """True when the foot's heel and toe markers are known (the outline test can be made)."""
-    return _axis_points(marks) is not None
-
-
-def _foot_distance(cop: np.ndarray, marks: dict) -> float:
-    """Horizontal distance (m) from the COP to the foot's heel-toe segment; inf if unknown."""
-    ends = _axis_points(marks)
-    if ends is None:
-        return float("inf")
-    a, b = ends
-    ab = b - a
-    t = float(np.clip(np.dot(cop[:2] - a, ab) / max(np.dot(ab, ab), 1e-12), 0.0, 1.0))
-    return float(np.linalg.norm(cop[:2] - (a + t * ab)))
 
 
 class DynamicsNode(Node):
@@ -216,13 +189,12 @@ class DynamicsNode(Node):
             if pl is None or not np.all(np.isfinite(pl)) or pl[2] < thr:
                 continue
             cop = pl[3:6][None]
-            mine = not _cop_outside_foot(cop, marks)[0] and _inside(cop, marks)
-            if not mine:
+            d_mine, d_other = distance_to_foot(cop, marks)[0], distance_to_foot(cop, omarks)[0]
+            if not np.isfinite(d_mine) or cop_outside_foot(cop, marks)[0]:
                 continue
-            d_mine, d_other = _foot_distance(pl[3:6], marks), _foot_distance(pl[3:6], omarks)
             if d_other < d_mine:  # the other foot is nearer: its plate
                 continue
-            if _inside(cop, omarks) and not _cop_outside_foot(cop, omarks)[0] and abs(d_other - d_mine) < 0.02:
+            if np.isfinite(d_other) and not cop_outside_foot(cop, omarks)[0] and abs(d_other - d_mine) < 0.02:
                 self.shared += 1  # both feet over the COP: the load cannot be split, no load
                 continue
             loads.append(pl)
