@@ -276,6 +276,49 @@ def test_fixed_lag_short_closed_segment_is_unfiltered_like_zero_phase():
     assert np.array_equal(est[110:118, 2], x[110:118, 2])
 
 
+def test_fixed_lag_segment_inside_the_lag_equals_zero_phase_from_its_start_to_its_end():
+    """A segment that starts after a gap and ends before the next within the lag (40 frames,
+    lag 45) is estimated exactly as zero_phase filters it: odd padding at both ends, so values,
+    velocities and accelerations agree to rounding, its first frames included."""
+    x = smooth_signal(300)
+    x[:100, 0] = np.nan
+    x[140:, 0] = np.nan
+    lag = 45
+    sm = FixedLagSmoother(3, RATE, CUTOFF, lag)
+    v, d1, d2 = sm.process(x, derivatives=True)
+    r0, r1, r2 = zero_phase_derivatives(x, RATE, CUTOFF)
+    seg = slice(100, 140)
+    out = slice(100 + lag, 140 + lag)
+    assert np.max(np.abs(v[out, 0] - r0[seg, 0])) < 1e-10 * np.ptp(r0[seg, 0])
+    assert np.max(np.abs(d1[out, 0] - r1[seg, 0])) < 1e-8 * np.ptp(r1[seg, 0])
+    assert np.max(np.abs(d2[out, 0] - r2[seg, 0])) < 1e-8 * np.ptp(r2[seg, 0])
+
+
+@pytest.mark.parametrize("lag", [0, 3, 12, 30])
+def test_compiled_streaming_filters_equal_their_numpy_reference(lag):
+    """The compiled step of both streaming filters gives the numpy reference path's numbers
+    (to rounding, 1e-10 relative) on a signal with gaps of every kind (short, long, all
+    channels at once), for the delayed frame and for the tail; the gap counters agree."""
+    rng = np.random.default_rng(7)
+    x = np.concatenate([smooth_signal(400), smooth_signal(400, seed=1)[:, :2] + rng.standard_normal((400, 2))], axis=1)
+    x[100:110, 0] = np.nan
+    x[118:130, 0] = np.nan
+    x[200:202, 1] = np.nan
+    x[150:260, 2] = np.nan
+    x[300:303, :] = np.nan
+    sm = FixedLagSmoother(5, RATE, CUTOFF, lag)
+    fast, ref = CausalButterworth(5, RATE, CUTOFF), CausalButterworth(5, RATE, CUTOFF)
+    for k in range(len(x)):
+        a, b = fast.step(x[k]), ref._step_reference(x[k])
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+        sm._push(x[k])
+        for n in sorted({k - lag, k - lag // 2, k - 1, k}):
+            for got, want in zip(sm._estimate(n, True), sm._estimate_reference(n, True)):
+                np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10 * (1 + np.nanmax(np.abs(want), initial=0)))
+    assert fast.gap_count.tolist() == ref.gap_count.tolist() == [3, 2, 2, 1, 1]
+    assert fast.nan_frames.tolist() == ref.nan_frames.tolist()
+
+
 def test_fixed_lag_memory_is_flat():
     """After 10,000 steps every array the smoother holds has the shape and size it had at
     construction (fixed ring buffers, no per-frame growth)."""

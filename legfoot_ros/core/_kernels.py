@@ -438,3 +438,431 @@ def driver_angles_batch(q, expr_a, expr_b, dot_i, dot_j, dot_coef, dot_factor, t
     for k in range(q.shape[0]):
         driver_angles(q[k], expr_a, expr_b, dot_i, dot_j, dot_coef, dot_factor, tri_i, tri_j, tri_l,
                       tri_coef, tri_factor, n_drivers, out[k])
+
+
+# --------------------------------------------------------------------------- streaming filters
+# (``filters.CausalButterworth`` / ``filters.FixedLagSmoother`` fast paths; the Python code
+# there is the reference they are tested against.)
+
+
+@njit(cache=True)
+def causal_step(x, sos, zi_unit, state, active, in_gap, gap_count, nan_frames, y):
+    """One frame of the gap-aware transposed-direct-form-II ``sosfilt`` over channels.
+
+    x (C,) in, y (C,) out (NaN where x is NaN); state (n_sec, C, 2), active/in_gap (C,) bool,
+    gap_count/nan_frames (C,) int64 are updated in place, as ``CausalButterworth.step`` does."""
+    n_sec = sos.shape[0]
+    for c in range(x.shape[0]):
+        v = x[c]
+        if not np.isfinite(v):
+            if not in_gap[c]:
+                gap_count[c] += 1
+            nan_frames[c] += 1
+            in_gap[c] = True
+            active[c] = False
+            y[c] = np.nan
+            continue
+        in_gap[c] = False
+        if not active[c]:
+            for i in range(n_sec):
+                state[i, c, 0] = zi_unit[i, 0] * v
+                state[i, c, 1] = zi_unit[i, 1] * v
+        active[c] = True
+        for i in range(n_sec):
+            out = sos[i, 0] * v + state[i, c, 0]
+            state[i, c, 0] = sos[i, 1] * v - sos[i, 4] * out + state[i, c, 1]
+            state[i, c, 1] = sos[i, 2] * v - sos[i, 5] * out
+            v = out
+        y[c] = v
+
+
+@njit(cache=True)
+def _sos_run(sos, z, state, out):
+    """Filter the 1-D ``z`` through ``sos`` from ``state`` (n_sec, 2; updated) into ``out``."""
+    n_sec = sos.shape[0]
+    for t in range(z.shape[0]):
+        v = z[t]
+        for i in range(n_sec):
+            o = sos[i, 0] * v + state[i, 0]
+            state[i, 0] = sos[i, 1] * v - sos[i, 4] * o + state[i, 1]
+            state[i, 1] = sos[i, 2] * v - sos[i, 5] * o
+            v = o
+        out[t] = v
+
+
+@njit(cache=True)
+def fixed_lag_push(x, j, L, pad, sos, zi_unit, state, active, in_gap, gap_count, nan_frames, xr, yr, sr, run):
+    """Take one frame into a ``FixedLagSmoother``'s rings at slot ``j``: causal step, raw sample,
+    forward output and state; ``run`` (C,) counts each channel's consecutive finite samples.
+
+    When a segment reaches ``pad + 1`` samples its forward pass is redone from the odd extension
+    of its start (``2 x_s - x_{s+pad..s+1}``, steady state of the first extended value), as
+    ``sosfiltfilt`` starts a signal, and the carried state replaced by the redone one."""
+    C = x.shape[0]
+    n_sec = sos.shape[0]
+    y = np.empty(C)
+    causal_step(x, sos, zi_unit, state, active, in_gap, gap_count, nan_frames, y)
+    st = np.empty((n_sec, 2))
+    ext = np.empty(2 * pad + 1)
+    out = np.empty(2 * pad + 1)
+    for c in range(C):
+        xr[j, c] = x[c]
+        yr[j, c] = y[c]
+        for i in range(n_sec):
+            sr[j, i, c, 0] = state[i, c, 0]
+            sr[j, i, c, 1] = state[i, c, 1]
+        if np.isfinite(x[c]):
+            run[c] += 1
+        else:
+            run[c] = 0
+        if pad > 0 and run[c] == pad + 1:
+            x0 = xr[(j - pad) % L, c]
+            for t in range(pad):
+                ext[t] = 2.0 * x0 - xr[(j - t) % L, c]  # 2 x_s - x_{s+pad-t}
+            for t in range(pad + 1):
+                ext[pad + t] = xr[(j - pad + t) % L, c]
+            for i in range(n_sec):
+                st[i, 0] = zi_unit[i, 0] * ext[0]
+                st[i, 1] = zi_unit[i, 1] * ext[0]
+            # run the extension, then the segment frame by frame, keeping the states
+            _sos_run(sos, ext[:pad], st, out)
+            for t in range(pad + 1):
+                jj = (j - pad + t) % L
+                _sos_run(sos, ext[pad + t:pad + t + 1], st, out[pad + t:pad + t + 1])
+                yr[jj, c] = out[pad + t]
+                for i in range(n_sec):
+                    sr[jj, i, c, 0] = st[i, 0]
+                    sr[jj, i, c, 1] = st[i, 1]
+            for i in range(n_sec):
+                state[i, c, 0] = st[i, 0]
+                state[i, c, 1] = st[i, 1]
+
+
+@njit(cache=True)
+def _stencil_at(z, m, i, dt):
+    """First and second derivative at index i of z[:m], the stencils of
+    ``filters._stencil_derivatives`` (central inside, one-sided at the ends)."""
+    if m < 3:
+        return np.nan, np.nan
+    if i == 0:
+        d1 = (-3.0 * z[0] + 4.0 * z[1] - z[2]) / (2.0 * dt)
+    elif i == m - 1:
+        d1 = (3.0 * z[m - 1] - 4.0 * z[m - 2] + z[m - 3]) / (2.0 * dt)
+    else:
+        d1 = (z[i + 1] - z[i - 1]) / (2.0 * dt)
+    if i > 0 and i < m - 1:
+        d2 = (z[i + 1] - 2.0 * z[i] + z[i - 1]) / dt ** 2
+    elif m == 3:
+        d2 = (z[2] - 2.0 * z[1] + z[0]) / dt ** 2
+    elif i == 0:
+        d2 = (2.0 * z[0] - 5.0 * z[1] + 4.0 * z[2] - z[3]) / dt ** 2
+    else:
+        d2 = (2.0 * z[m - 1] - 5.0 * z[m - 2] + 4.0 * z[m - 3] - z[m - 4]) / dt ** 2
+    return d1, d2
+
+
+@njit(cache=True)
+def fixed_lag_estimate(n, k, L, lag, pad, margin, dt, derivatives, sos, zi_unit, weights, xr, yr, sr, run,
+                       value, d1, d2):
+    """Estimates of frame ``n`` (<= newest frame ``k``) of every channel from the rings, as
+    ``FixedLagSmoother._estimate_reference``: the linear ``weights`` (3, K) where the whole
+    window is one segment and n = k - lag; else the explicit backward pass of the segment
+    holding n, closed at its last frame in the window (odd padding), or the raw samples of a
+    closed segment of at most ``pad`` frames."""
+    C = xr.shape[1]
+    n_sec = sos.shape[0]
+    oldest = k - L + 1
+    value[:] = np.nan
+    d1[:] = np.nan
+    d2[:] = np.nan
+    if n < 0 or n > k:
+        return
+    m_fast = lag + margin + 1
+    buf = np.empty(L + pad)
+    z = np.empty(L + pad)
+    st = np.empty((n_sec, 2))
+    for c in range(C):
+        if run[c] >= L and n == k - lag:
+            e0 = 0.0
+            e1 = 0.0
+            e2 = 0.0
+            f = 0
+            for t in range(m_fast):
+                v = yr[(n - margin + t) % L, c]
+                e0 += weights[0, f] * v
+                e1 += weights[1, f] * v
+                e2 += weights[2, f] * v
+                f += 1
+            for t in range(pad + 1):
+                v = xr[(k - pad + t) % L, c]
+                e0 += weights[0, f] * v
+                e1 += weights[1, f] * v
+                e2 += weights[2, f] * v
+                f += 1
+            ik = k % L
+            for i in range(n_sec):
+                for q in range(2):
+                    v = sr[ik, i, c, q]
+                    e0 += weights[0, f] * v
+                    e1 += weights[1, f] * v
+                    e2 += weights[2, f] * v
+                    f += 1
+            value[c] = e0
+            d1[c] = e1
+            d2[c] = e2
+            continue
+        # segment bounds (window rows, row r = frame oldest + r)
+        i = n - oldest
+        if not np.isfinite(xr[n % L, c]) or i < 0:
+            continue
+        e = i
+        while e + 1 < L and np.isfinite(xr[(oldest + e + 1) % L, c]):
+            e += 1
+        s = i
+        while s > 0 and np.isfinite(xr[(oldest + s - 1) % L, c]):
+            s -= 1
+        seg_len = e - s + 1
+        ended = e < L - 1
+        a = max(s, i - margin)
+        m = e - a + 1
+        if ended and seg_len <= pad:
+            for t in range(m):
+                z[t] = xr[(oldest + a + t) % L, c]
+        else:
+            p = min(pad, seg_len - 1)
+            for t in range(m):
+                buf[t] = yr[(oldest + a + t) % L, c]
+            ie = (oldest + e) % L
+            if p > 0:
+                xe = xr[ie, c]
+                for t in range(p):
+                    z[t] = 2.0 * xe - xr[(oldest + e - 1 - t) % L, c]
+                for q in range(n_sec):
+                    st[q, 0] = sr[ie, q, c, 0]
+                    st[q, 1] = sr[ie, q, c, 1]
+                _sos_run(sos, z[:p], st, buf[m:m + p])
+            tot = m + p
+            for t in range(tot):  # reversed
+                z[t] = buf[tot - 1 - t]
+            for q in range(n_sec):
+                st[q, 0] = zi_unit[q, 0] * z[0]
+                st[q, 1] = zi_unit[q, 1] * z[0]
+            _sos_run(sos, z[:tot], st, buf[:tot])
+            for t in range(m):  # reverse back; the first m are frames a..e
+                z[t] = buf[tot - 1 - t]
+        value[c] = z[i - a]
+        if derivatives:
+            g1, g2 = _stencil_at(z, m, i - a, dt)
+            d1[c] = g1
+            d2[c] = g2
+
+
+# --------------------------------------------------------------------------- streaming kinematics
+# (one frame of ``protocol.segment_frames`` + ``drivers.raw_driver_angles``; ``streaming`` uses
+# them, and the tests compare them with those reference functions.)
+
+
+@njit(cache=True, error_model="numpy")
+def _frame_into(x0, x1, x2, h0, h1, h2, out):
+    """``protocol._frame``: columns x = unit(x), y = unit(hint × x), z = x × y, into out (3, 3)."""
+    nx = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
+    y0, y1, y2 = _cross(h0, h1, h2, x0, x1, x2)
+    ny = np.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    y0, y1, y2 = y0 / ny, y1 / ny, y2 / ny
+    z0, z1, z2 = _cross(x0, x1, x2, y0, y1, y2)
+    out[0, 0], out[1, 0], out[2, 0] = x0, x1, x2
+    out[0, 1], out[1, 1], out[2, 1] = y0, y1, y2
+    out[0, 2], out[1, 2], out[2, 2] = z0, z1, z2
+
+
+@njit(cache=True, error_model="numpy")
+def segment_frames_one(p, s, frames, ok, origins):
+    """Table 5.2 frames of one frame of the 13 protocol markers p (13, 3), NaN rows missing, side
+    sign s: frames (6, 3, 3) in ``protocol.SEGMENT_FRAMES`` order, ok (6,) where the frame's
+    markers exist (as the keys ``segment_frames`` returns), origins (6, 3)."""
+    fin = np.empty(13, dtype=np.bool_)
+    for i in range(13):
+        fin[i] = np.isfinite(p[i, 0]) and np.isfinite(p[i, 1]) and np.isfinite(p[i, 2])
+    ok[:] = False
+    if fin[6] and fin[7] and fin[11] and fin[12]:  # M7 M8 M12 M13
+        a = 0.5 * (p[6] + p[7])
+        kn = 0.5 * (p[11] + p[12])
+        d = kn - a
+        nd = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        z0, z1, z2 = d[0] / nd, d[1] / nd, d[2] / nd
+        lk = p[12] - p[11]
+        la = p[7] - p[6]
+        c0, c1, c2 = _cross(z0, z1, z2, lk[0], lk[1], lk[2])
+        _frame_into(s * c0, s * c1, s * c2, z0, z1, z2, frames[0])
+        c0, c1, c2 = _cross(z0, z1, z2, la[0], la[1], la[2])
+        _frame_into(s * c0, s * c1, s * c2, z0, z1, z2, frames[1])
+        ok[0] = ok[1] = True
+        origins[0] = kn
+        origins[1] = a
+    if fin[4] and fin[5] and fin[8]:  # M5 M6 M9
+        mid = 0.5 * (p[4] + p[5])
+        x = mid - p[8]
+        lat = p[5] - p[4]
+        c0, c1, c2 = _cross(lat[0], lat[1], lat[2], x[0], x[1], x[2])
+        _frame_into(x[0], x[1], x[2], s * c0, s * c1, s * c2, frames[2])
+        ok[2] = True
+        origins[2] = p[8]
+        if fin[2] and fin[3]:  # M3 M4
+            mtp = 0.5 * (p[2] + p[3])
+            xm = mtp - mid
+            v = p[3] - p[2]
+            c0, c1, c2 = _cross(v[0], v[1], v[2], xm[0], xm[1], xm[2])
+            _frame_into(xm[0], xm[1], xm[2], s * c0, s * c1, s * c2, frames[3])
+            c0, c1, c2 = _cross(lat[0], lat[1], lat[2], xm[0], xm[1], xm[2])
+            _frame_into(xm[0], xm[1], xm[2], s * c0, s * c1, s * c2, frames[4])
+            ok[3] = ok[4] = True
+            origins[3] = mid
+            origins[4] = mid
+    toe = 1 if fin[1] else 0  # M2, else M1
+    if fin[toe] and fin[2] and fin[3]:
+        mtp = 0.5 * (p[2] + p[3])
+        xt = p[toe] - mtp
+        v = p[3] - p[2]
+        c0, c1, c2 = _cross(v[0], v[1], v[2], xt[0], xt[1], xt[2])
+        _frame_into(xt[0], xt[1], xt[2], s * c0, s * c1, s * c2, frames[5])
+        ok[5] = True
+        origins[5] = mtp
+
+
+@njit(cache=True, error_model="numpy")
+def _driver_angle(u, w, a):
+    """``drivers._angle`` of one frame: atan2(a·(u_p × w_p), u_p · w_p), projections normal to a."""
+    na = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    a0, a1, a2 = a[0] / na, a[1] / na, a[2] / na
+    du = u[0] * a0 + u[1] * a1 + u[2] * a2
+    dw = w[0] * a0 + w[1] * a1 + w[2] * a2
+    u0, u1, u2 = u[0] - du * a0, u[1] - du * a1, u[2] - du * a2
+    w0, w1, w2 = w[0] - dw * a0, w[1] - dw * a1, w[2] - dw * a2
+    c0, c1, c2 = _cross(u0, u1, u2, w0, w1, w2)
+    return np.arctan2(a0 * c0 + a1 * c1 + a2 * c2, u0 * w0 + u1 * w1 + u2 * w2)
+
+
+@njit(cache=True, error_model="numpy")
+def stream_drivers(p, s, vec_frame, vec_local, needed, ref_phi, sign, mtp_fixed, angles, knee, leg):
+    """Joint angles (7, rad), knee point (3, m) and leg frame (3, 3) of one frame of protocol
+    markers p (13, 3). The 12 model vectors of ``drivers.raw_driver_angles`` (order: v2, v10 of
+    midfoot_a; v9 of toes; v4 of rearfoot; v3 of midfoot_b; P5-P6 of rearfoot; P3-P4 of
+    midfoot_b; v6 of leg_b; v5 of rearfoot; v12 of leg_b; v7, P8-P9 of leg_a) are
+    F[vec_frame] @ vec_local (vec_local = F_ref^T v_ref). Returns False (outputs undefined)
+    when a needed frame (``needed`` (6,) bool) is missing or not finite."""
+    frames = np.empty((6, 3, 3))
+    ok = np.empty(6, dtype=np.bool_)
+    origins = np.empty((6, 3))
+    segment_frames_one(p, s, frames, ok, origins)
+    for f in range(6):
+        if needed[f] or f == 0:
+            if not ok[f]:
+                return False
+            for i in range(3):
+                for j in range(3):
+                    if not np.isfinite(frames[f, i, j]):
+                        return False
+    v = np.empty((12, 3))
+    for q in range(12):
+        F = frames[vec_frame[q]]
+        for i in range(3):
+            v[q, i] = F[i, 0] * vec_local[q, 0] + F[i, 1] * vec_local[q, 1] + F[i, 2] * vec_local[q, 2]
+    phi = np.empty(7)
+    phi[0] = _driver_angle(v[1], v[2], v[0])
+    phi[1] = _driver_angle(v[5], v[4], v[3])
+    phi[2] = _driver_angle(v[3], v[6], v[4])
+    phi[3] = _driver_angle(v[4], v[1], v[6])
+    c65 = np.empty(3)
+    c54 = np.empty(3)
+    c65[0], c65[1], c65[2] = _cross(v[7, 0], v[7, 1], v[7, 2], v[8, 0], v[8, 1], v[8, 2])
+    c54[0], c54[1], c54[2] = _cross(v[8, 0], v[8, 1], v[8, 2], v[3, 0], v[3, 1], v[3, 2])
+    phi[4] = _driver_angle(v[9], c65, v[7])
+    phi[5] = _driver_angle(c65, c54, v[8])
+    phi[6] = _driver_angle(v[10], v[9], v[11])
+    for q in range(7):
+        d = phi[q] - ref_phi[q]
+        angles[q] = sign[q] * np.arctan2(np.sin(d), np.cos(d))
+    if mtp_fixed:
+        angles[0] = 0.0
+    knee[:] = origins[0]
+    leg[:, :] = frames[0]
+    return True
+
+
+@njit(cache=True)
+def _vee_into(m, out):
+    out[0] = 0.5 * (m[2, 1] - m[1, 2])
+    out[1] = 0.5 * (m[0, 2] - m[2, 0])
+    out[2] = 0.5 * (m[1, 0] - m[0, 1])
+
+
+@njit(cache=True)
+def window_derivatives(rows, kind, h, vel, acc, omega, alpha):
+    """Time derivatives of one frame's drivers from neighbouring frames, rows (m, 19) = angles (7),
+    knee point (3), knee frame R (9, row-major), oldest first; the stencils of
+    ``drivers.with_derivatives``. kind 0: central, rows 0..2, output row 1, h = span t2 - t0;
+    1: end, 4 rows, output row 3 (first derivative (x3 - x2)/h, second 4-point one-sided);
+    2: start, 4 rows, output row 0; 3: end, 3 rows, output row 2 (second: the 3-point value);
+    4: start, 3 rows, output row 0 (h the frame spacing for kinds 1-4). Angular velocity
+    omega = vee(dR/dt R^T), acceleration alpha = vee((d²R/dt² - [omega]x² R) R^T)."""
+    n = rows.shape[1]
+    if kind == 0:
+        dt = 0.5 * h
+        for i in range(n):
+            vel[i] = (rows[2, i] - rows[0, i]) / h
+            acc[i] = (rows[2, i] - 2 * rows[1, i] + rows[0, i]) / (dt * dt)
+        r = 1
+    elif kind == 1:
+        for i in range(n):
+            vel[i] = (rows[3, i] - rows[2, i]) / h
+            acc[i] = (2.0 * rows[3, i] - 5.0 * rows[2, i] + 4.0 * rows[1, i] - rows[0, i]) / (h * h)
+        r = 3
+    elif kind == 2:
+        for i in range(n):
+            vel[i] = (rows[1, i] - rows[0, i]) / h
+            acc[i] = (2.0 * rows[0, i] - 5.0 * rows[1, i] + 4.0 * rows[2, i] - rows[3, i]) / (h * h)
+        r = 0
+    elif kind == 3:
+        for i in range(n):
+            vel[i] = (rows[2, i] - rows[1, i]) / h
+            acc[i] = (rows[2, i] - 2.0 * rows[1, i] + rows[0, i]) / (h * h)
+        r = 2
+    else:
+        for i in range(n):
+            vel[i] = (rows[1, i] - rows[0, i]) / h
+            acc[i] = (rows[2, i] - 2.0 * rows[1, i] + rows[0, i]) / (h * h)
+        r = 0
+    R = rows[r, 10:19].copy().reshape(3, 3)
+    rd = vel[10:19].copy().reshape(3, 3)
+    rdd = acc[10:19].copy().reshape(3, 3)
+    _vee_into(rd @ R.T, omega)
+    w = np.zeros((3, 3))
+    w[0, 1], w[0, 2], w[1, 2] = -omega[2], omega[1], -omega[0]
+    w[1, 0], w[2, 0], w[2, 1] = omega[2], -omega[1], omega[0]
+    _vee_into((rdd - w @ w @ R) @ R.T, alpha)
+
+
+@njit(cache=True, error_model="numpy")
+def loaded_region(cop, p):
+    """``forceplates.loaded_body`` of one frame: 0 '' (unknown), 1 rearfoot, 2 midfoot, 3 toes,
+    for the COP (3,) and the 13 protocol markers p (13, 3)."""
+    hx, hy = p[8, 0], p[8, 1]
+    mx, my = 0.5 * (p[2, 0] + p[3, 0]), 0.5 * (p[2, 1] + p[3, 1])
+    tx, ty = 0.5 * (p[4, 0] + p[5, 0]), 0.5 * (p[4, 1] + p[5, 1])
+    ox, oy = p[1, 0], p[1, 1]
+    if not (np.isfinite(ox) and np.isfinite(oy)):
+        ox, oy = mx, my
+    ax, ay = ox - hx, oy - hy
+    na = np.sqrt(ax * ax + ay * ay)
+    ax, ay = ax / na, ay / na
+    s = (cop[0] - hx) * ax + (cop[1] - hy) * ay
+    s_mt = (tx - hx) * ax + (ty - hy) * ay
+    s_mtp = (mx - hx) * ax + (my - hy) * ay
+    if not (np.isfinite(s) and np.isfinite(s_mt) and np.isfinite(s_mtp)):
+        return 0
+    if s < s_mt:
+        return 1
+    if s < s_mtp:
+        return 2
+    return 3

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import signal
 
+from . import _kernels
 from .errors import LegfootError
 
 FloatArray = NDArray[np.float64]
@@ -365,18 +366,32 @@ class CausalButterworth:
             raise SignalShapeError(f"{name}: expected shape {expected}, got {arr.shape}")
 
     def step(self, sample: ArrayLike) -> FloatArray:
-        """Filter one frame, shape (n_channels,); NaN in, NaN out, per channel."""
+        """Filter one frame, shape (n_channels,); NaN in, NaN out, per channel (compiled kernel;
+        ``_step_reference`` is the same in numpy)."""
+        x = np.ascontiguousarray(sample, dtype=float)
+        if x.shape != (self.n_channels,):
+            self._check(x, 1, "sample")
+        if np.isinf(x).any():
+            _as_signal(x, "sample")
+        y = np.empty(self.n_channels)
+        _kernels.causal_step(x, self.sos, self._zi_unit, self._state, self._active, self._in_gap,
+                             self._gap_count, self._nan_frames, y)
+        self.frames_seen += 1
+        return y
+
+    def _step_reference(self, sample: ArrayLike) -> FloatArray:
+        """``step`` in numpy (the reference the kernel is tested against)."""
         x = _as_signal(sample, "sample")
         self._check(x, 1, "sample")
         valid = np.isfinite(x)
         missing = ~valid
         self._gap_count += missing & ~self._in_gap
         self._nan_frames += missing
-        self._in_gap = missing
+        self._in_gap[...] = missing
         start = valid & ~self._active
         if start.any():
             self._state[:, start, :] = self._zi_unit[:, None, :] * x[start][None, :, None]
-        self._active = valid
+        self._active[...] = valid
         self.frames_seen += 1
         y = np.full(self.n_channels, np.nan)
         if not valid.any():
@@ -452,10 +467,14 @@ class FixedLagSmoother:
     Gap-aware per channel: frames in gaps come out NaN; a segment that ended before the
     delayed frame's estimate is due is closed with odd padding at its true last frame, as
     ``zero_phase`` does (segments of at most ``padlen`` frames are then returned unfiltered);
-    a running segment shorter than the padding uses a shorter padding. Near segment starts the
-    forward pass starts at the first sample's steady state (no look-back), which differs from
-    the whole-trial start for about 1 / cutoff seconds. Derivatives: the stencils of
-    ``zero_phase_derivatives`` applied to the estimate around the delayed frame.
+    a running segment shorter than the padding uses a shorter padding. Segment starts (the
+    first frame, the frame after a gap) are those of ``zero_phase`` too: once ``padlen + 1``
+    samples of a segment are in, its forward pass is redone from the odd extension of its
+    start, as ``sosfiltfilt`` starts a signal (before that, from the first sample's steady
+    state). So a segment that starts and ends within the window is estimated exactly as
+    ``zero_phase`` filters it. Derivatives: the stencils of ``zero_phase_derivatives``
+    applied to the estimate around the delayed frame. ``step`` runs compiled kernels
+    (``_estimate_reference`` is the numpy path they are tested against).
     """
 
     DERIVATIVE_MARGIN: Final[int] = 3  # frames before the delayed one needed by the one-sided stencils
@@ -476,8 +495,9 @@ class FixedLagSmoother:
         self._x = np.full((L, C), np.nan)          # raw samples (NaN in gaps), ring
         self._y = np.full((L, C), np.nan)          # forward-pass output, ring
         self._s = np.zeros((L, n_sec, C, 2))       # forward state after each frame, ring
+        self._run = np.zeros(C, dtype=np.int64)    # consecutive finite samples up to the newest, per channel
         self.frames_seen = 0
-        self._weights = self._fast_weights()
+        self._weights = np.ascontiguousarray(self._fast_weights())
 
     @property
     def lag_s(self) -> float:
@@ -499,6 +519,7 @@ class FixedLagSmoother:
         self._x[...] = np.nan
         self._y[...] = np.nan
         self._s[...] = 0.0
+        self._run[...] = 0
         self.frames_seen = 0
 
     # -- internals
@@ -523,7 +544,17 @@ class FixedLagSmoother:
         return np.stack((z[i], d1[i], d2[i]))
 
     def _estimate(self, n: int, derivatives: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Estimates for frame n (<= newest frame) from the buffers."""
+        """Estimates for frame n (<= newest frame) from the buffers (compiled kernel)."""
+        C = self.n_channels
+        value, d1, d2 = np.empty(C), np.empty(C), np.empty(C)
+        _kernels.fixed_lag_estimate(int(n), self.frames_seen - 1, self.window_frames, self.lag_frames, self.padlen,
+                                    self.DERIVATIVE_MARGIN, 1.0 / self.rate_hz, bool(derivatives), self.sos,
+                                    self._zi_unit, self._weights, self._x, self._y, self._s, self._run,
+                                    value, d1, d2)
+        return value, d1, d2
+
+    def _estimate_reference(self, n: int, derivatives: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``_estimate`` in numpy/scipy (the reference the kernel is tested against)."""
         C, L = self.n_channels, self.window_frames
         value, d1, d2 = (np.full(C, np.nan) for _ in range(3))
         k = self.frames_seen - 1
@@ -573,11 +604,16 @@ class FixedLagSmoother:
         return value, d1, d2
 
     def _push(self, sample: ArrayLike) -> None:
-        y = self._causal.step(sample)
-        j = self.frames_seen % self.window_frames
-        self._x[j] = np.asarray(sample, dtype=float)
-        self._y[j] = y
-        self._s[j] = self._causal._state
+        c = self._causal
+        x = np.ascontiguousarray(sample, dtype=float)
+        if x.shape != (self.n_channels,):
+            c._check(x, 1, "sample")
+        if np.isinf(x).any():
+            _as_signal(x, "sample")
+        _kernels.fixed_lag_push(x, self.frames_seen % self.window_frames, self.window_frames, self.padlen, self.sos,
+                                self._zi_unit, c._state, c._active, c._in_gap, c._gap_count, c._nan_frames,
+                                self._x, self._y, self._s, self._run)
+        c.frames_seen += 1
         self.frames_seen += 1
 
     # -- public streaming API
