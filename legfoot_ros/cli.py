@@ -135,6 +135,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_synth(sub)
     from legfoot_ros.cli_replay import add_parsers as add_replay
     add_replay(sub)
+    from legfoot_ros.cli_qtm import add_parsers as add_qtm
+    add_qtm(sub)
 
     p = sub.add_parser("conventions", help="print the joint names and sign conventions",
                        description="Print the table of degrees of freedom, axes and sign conventions "
