@@ -31,7 +31,10 @@ def offline():
     return result, load
 
 
-def _stream(result, load, mode: str, lag: int):
+def _stream(result, load, mode: str, lag: int, every: bool = False):
+    """Feed the trial's raw protocol markers and this foot's plate load (the frame-rate load
+    the offline pipeline filters: sub-threshold force included, COP only in contact) frame by
+    frame; ``every``: with ``push_all`` and ``flush`` (every input frame comes out)."""
     from legfoot_ros.core.protocol import PROTOCOL_MARKERS
 
     n = len(result.time_s)
@@ -40,10 +43,17 @@ def _stream(result, load, mode: str, lag: int):
     out = {}
     for k in range(n):
         plate = None
-        if load.contact[k] and np.all(np.isfinite(load.cop_m[k])):
-            plate = np.concatenate([load.force_n[k], load.cop_m[k], load.free_moment_nm[k]])
-        frame = sp.push(result.time_s[k], raw[k], plate)
-        if frame is not None:
+        if np.all(np.isfinite(load.force_n[k])) and np.any(load.force_n[k] != 0):
+            cop = load.cop_m[k] if load.contact[k] else np.full(3, np.nan)
+            plate = np.concatenate([load.force_n[k], cop, load.free_moment_nm[k]])
+        frames = sp.push_all(result.time_s[k], raw[k], plate) if every else [sp.push(result.time_s[k], raw[k], plate)]
+        for frame in frames:
+            if frame is not None:
+                assert frame.frame not in out
+                out[frame.frame] = frame
+    if every:
+        for frame in sp.flush():
+            assert frame.frame not in out
             out[frame.frame] = frame
     return sp, out
 
@@ -55,21 +65,108 @@ def _rms_over_peak(result, frames) -> np.ndarray:
     return np.sqrt(np.mean((ours - off) ** 2, axis=0)) / np.max(np.abs(off), axis=0), len(ks)
 
 
+LAG_1PC = 37
+"""Fixed lag (frames, 150 Hz: 247 ms + 1 derivative frame) from which every joint moment of the
+stream is within 1 % RMS of its offline peak over the plate stance of this trial (measured
+curve, benchmarks/bench_lag_error.py: MTP 5.8 % at 20 frames, 1.4 % at 30, 0.9 % at 37, 0.2 %
+at 40, 0.05 % at 60, 0 once the lag spans the stance)."""
+
+
 def test_fixed_lag_stream_reproduces_the_offline_moments(offline):
-    """Fed frame by frame with the raw markers and the plate load, the fixed-lag stream (lag 20
-    frames) gives the offline pipeline's joint moments over the plate stance: talocrural and
-    talocalcaneal within 1 % RMS of their peaks, every DOF within 6 % (the small MTP moment is
-    the most sensitive: millimetres of foot position change its lever arm); outputs are
-    exactly lag + 1 frames behind and every input frame comes out."""
+    """Fed frame by frame with the raw markers and the plate load, the fixed-lag stream at lag
+    37 frames gives the offline pipeline's joint moments over the plate stance within 1 % RMS of
+    each DOF's peak, MTP included. The MTP moment is the most sensitive: its peak (about 7 N·m)
+    is small next to the force on the toes (about 500 N), so the millimetre-level common shift
+    of the marker estimates that the unknown future beyond the lag leaves (zero_phase's
+    backward pass sees the odd extension instead) moves its lever arm by a visible fraction,
+    and near the midfoot/toes boundary it can flip which body carries the COP. Outputs are
+    exactly lag + 1 frames behind; ``push`` leaves out the first frame and the last lag + 1."""
     result, load = offline
-    sp, frames = _stream(result, load, "fixed_lag", 20)
+    sp, frames = _stream(result, load, "fixed_lag", LAG_1PC)
     rel, count = _rms_over_peak(result, frames)
     assert count > 80
-    assert rel[DOF_NAMES.index("talocrural_flexion")] < 0.01
-    assert rel[DOF_NAMES.index("talocalcaneal_inversion")] < 0.01
-    assert np.all(rel < 0.06), rel
-    assert sp.lag_frames == 21 and sp.lag_s == pytest.approx(21 / 150.0)
-    assert sp.frames_out == len(result.time_s) - 21 - 1  # the last frame waits for its successor
+    assert np.all(rel <= 0.01), dict(zip(DOF_NAMES, rel))
+    assert sp.lag_frames == LAG_1PC + 1 and sp.lag_s == pytest.approx((LAG_1PC + 1) / 150.0)
+    assert sp.frames_out == len(result.time_s) - (LAG_1PC + 1) - 1
+    assert sorted(frames) == list(range(1, len(result.time_s) - LAG_1PC - 1))
+
+
+def test_a_lag_spanning_the_stance_gives_the_offline_moments(offline):
+    """With a lag longer than the stance (90 frames = 0.6 s), every stance frame is estimated
+    after its load segment ended, so nothing is left that differs from the offline pipeline
+    (same filters with odd padding at both ends of the COP segment, sub-threshold force filtered
+    as offline, same differences, same planted and loaded-body rules): RMS < 0.01 % of the peaks."""
+    result, load = offline
+    _, frames = _stream(result, load, "fixed_lag", 90)
+    rel, count = _rms_over_peak(result, frames)
+    assert count > 80
+    assert np.all(rel < 1e-4), dict(zip(DOF_NAMES, rel))
+
+
+@pytest.mark.parametrize("mode,lag", [("fixed_lag", 20), ("causal", 0), ("prefiltered", 0)])
+def test_push_all_and_flush_give_every_input_frame_once_in_order(offline, mode, lag):
+    """``push_all`` plus ``flush`` give every input frame exactly once, in order, in each mode.
+    In fixed_lag mode the last frames come out as the offline pipeline ends a trial (odd padding
+    at the newest sample, one-sided differences at the last frame): the drivers of the last
+    frames equal the offline ones (angles 1e-9 rad, accelerations 1e-6 rad/s²)."""
+    result, load = offline
+    n = len(result.time_s)
+    sp, frames = _stream(result, load, mode, lag, every=True)
+    assert list(frames) == list(range(n)) and sp.frames_out == n
+    if mode == "fixed_lag":
+        d = result.drivers
+        for k in range(n - lag + 1, n):  # the frames flush estimates, and their neighbours
+            got = frames[k].drivers
+            assert np.max(np.abs(got.angles - d.angles[k])) < 1e-9
+            assert np.max(np.abs(got.angular_velocity - d.angular_velocity[k])) < 1e-7
+            assert np.max(np.abs(got.angular_acceleration - d.angular_acceleration[k])) < 1e-6
+            assert np.max(np.abs(got.knee_alpha - d.knee_alpha[k])) < 1e-6
+    assert sp.flush() == []  # a flushed processor holds nothing
+
+
+def test_compiled_frame_kinematics_equal_the_reference_functions(offline):
+    """Per frame, the compiled kinematics give what segment_frames + raw_driver_angles,
+    loaded_body and the numpy planted rule give (1e-12), on every frame of the trial and with
+    markers taken away (M2 missing: the toes frame falls back to M1; a rearfoot marker missing:
+    no drivers)."""
+    from legfoot_ros.core import _kernels
+    from legfoot_ros.core.forceplates import loaded_body
+    from legfoot_ros.core.protocol import PROTOCOL_MARKERS
+
+    result, load = offline
+    sp = StreamingLegProcessor(result.calibration, rate_hz=result.rate_hz, mode="prefiltered")
+    n = len(result.time_s)
+    mk = np.stack([result.markers.positions[m] for m in PROTOCOL_MARKERS if m in result.markers.positions], axis=1)
+    full = np.full((n, 13, 3), np.nan)
+    full[:, [PROTOCOL_MARKERS.index(m) for m in result.markers.positions]] = mk
+    no_m2 = full.copy()
+    no_m2[:, PROTOCOL_MARKERS.index("M2")] = np.nan
+    no_m9 = full[:5].copy()
+    no_m9[:, PROTOCOL_MARKERS.index("M9")] = np.nan
+    checked = 0
+    for frames in (full, no_m2, no_m9):
+        for k in range(len(frames)):
+            got, want = sp._drivers_of(frames[k]), sp._drivers_of_reference(frames[k])
+            assert (got is None) == (want is None)
+            if want is None:
+                continue
+            np.testing.assert_allclose(got[:7], want[0], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(got[7:10], want[1], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(got[10:].reshape(3, 3), want[2], rtol=0, atol=1e-12)
+            checked += 1
+    assert checked == 2 * n
+    cop = np.where(load.contact[:, None], load.cop_m, np.nan)
+    pos = {m: full[:, i] for i, m in enumerate(PROTOCOL_MARKERS)}
+    want = loaded_body(cop, pos)
+    assert [("", "rearfoot", "midfoot", "toes")[_kernels.loaded_region(cop[k], full[k])] for k in range(n)] == want
+    assert {"rearfoot", "midfoot", "toes"} <= set(want)
+    fast = np.full(3, np.inf)
+    ref = StreamingLegProcessor(result.calibration, rate_hz=result.rate_hz, mode="prefiltered")
+    sole = np.array(ref._SOLE, dtype=np.int64)
+    for k in range(1, n - 1):
+        got = _kernels.planted_step(full[k - 1], full[k], full[k + 1], 2 / 150.0, sole, fast)
+        assert got == ref._planted(full[k - 1], full[k], full[k + 1], 2 / 150.0)
+    np.testing.assert_array_equal(fast, ref._lowest)
 
 
 def test_causal_stream_differs_by_a_measured_amount(offline):

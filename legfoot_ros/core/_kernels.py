@@ -866,3 +866,23 @@ def loaded_region(cop, p):
     if s < s_mtp:
         return 2
     return 3
+
+
+@njit(cache=True)
+def planted_step(before, now, after, span_s, sole, lowest):
+    """``streaming.StreamingLegProcessor._planted``: a sole marker (rows ``sole`` of the (13, 3)
+    markers) within 3 cm of its lowest height so far (``lowest`` (3,), updated) and moving
+    slower than 0.5 m/s horizontally between ``before`` and ``after`` (``span_s`` apart)."""
+    out = False
+    for q in range(sole.shape[0]):
+        i = sole[q]
+        z = now[i, 2]
+        if not np.isfinite(z):
+            continue
+        if z < lowest[q]:
+            lowest[q] = z
+        vx = (after[i, 0] - before[i, 0]) / span_s
+        vy = (after[i, 1] - before[i, 1]) / span_s
+        if z < lowest[q] + 0.03 and np.sqrt(vx * vx + vy * vy) < 0.5:
+            out = True
+    return out
