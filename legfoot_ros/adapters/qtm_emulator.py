@@ -357,15 +357,17 @@ class QtmEmulator:
         return self._call(self._drop, float(refuse_s))
 
     def restart_measurement(self, labels: Sequence[str] | None = None,
-                            rename: dict[str, str] | None = None) -> None:
+                            rename: dict[str, str] | None = None, *, events: bool = True) -> None:
         """End the measurement and start a new one now: RTfromFileStopped and RTfromFileStarted
         events, frame numbers and timestamps from the start again, from the trial's first frame.
         ``labels`` (trial labels) and ``rename`` (served name per trial label) change the label
-        set served from then on (parameters and 3D component)."""
+        set served from then on (parameters and 3D component). ``events=False``: no events (a
+        client then sees only the frame numbers going back)."""
+        relabel = None
         if labels is not None or rename:
-            self._call(self._relabel, list(labels) if labels is not None else
-                       [self.trial.markers.labels[c] for c in self._cols], rename)
-        self._call(self._restart)
+            relabel = (list(labels) if labels is not None else [self.trial.markers.labels[c] for c in self._cols],
+                       rename)
+        self._call(self._restart, events, relabel)  # one step in the server loop: no frame in between
 
     def start_measurement(self) -> None:
         """Start the measurement now if none is running (as a master client's ``Start``)."""
@@ -422,20 +424,20 @@ class QtmEmulator:
             loop.create_task(reopen())
         return n
 
-    async def _relabel(self, labels: list[str], rename: dict[str, str] | None) -> None:
-        self._set_labels(labels, rename)
-
-    async def _restart(self) -> None:
-        if self._running:
+    async def _restart(self, events: bool = True,
+                       relabel: tuple[list[str], dict[str, str] | None] | None = None) -> None:
+        if relabel is not None:
+            self._set_labels(*relabel)
+        if self._running and events:
             self._broadcast_event(EVENT_RT_FROM_FILE_STOPPED)
-        self._begin()
+        self._begin(events)
 
     async def _start_measurement_async(self) -> None:
         if not self._running:
             self._begin()
 
-    def _begin(self) -> None:
-        """Start a measurement at frame 0 now (events to every client)."""
+    def _begin(self, events: bool = True) -> None:
+        """Start a measurement at frame 0 now (an event to every client)."""
         self._running = True
         self._state = EVENT_RT_FROM_FILE_STARTED
         self._g_next = 0
@@ -445,7 +447,8 @@ class QtmEmulator:
             c.last_g = None
             c.first_g = 0
             c.next_time_s = 0.0
-        self._broadcast_event(EVENT_RT_FROM_FILE_STARTED)
+        if events:
+            self._broadcast_event(EVENT_RT_FROM_FILE_STARTED)
         assert self._wake is not None
         self._wake.set()
 

@@ -438,8 +438,12 @@ class QtmLiveClient:
 
     def stop(self) -> None:
         """Ask :meth:`run` to return (thread-safe)."""
-        if self._loop is not None and self._stop is not None:
-            self._loop.call_soon_threadsafe(self._stop.set)
+        loop, stop = self._loop, self._stop
+        if loop is not None and stop is not None:
+            try:
+                loop.call_soon_threadsafe(stop.set)
+            except RuntimeError:  # the loop has ended: run() is over already
+                pass
 
     async def run(self, on_frame: FrameCallback, on_status: StatusCallback | None = None) -> None:
         """Connect, stream and deliver frames until :meth:`stop` (see the class docstring)."""
@@ -471,6 +475,7 @@ class QtmLiveClient:
                     await self._sleep(self.backoff_initial_s)
         finally:
             self._close_conn()
+            self._loop = None
 
     # ------------------------------------------------------------------ internals
     def _status(self, status: QtmStatus) -> None:

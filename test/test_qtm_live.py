@@ -1,0 +1,253 @@
+"""The live QTM adapter (qtm_live, on the qtm-rt SDK) against the in-process emulator.
+
+Reference values come from read_trial of the same file (markers in m, plates as ground-on-foot
+force, COP and free moment in the lab frame): what the adapter delivers from the stream must
+equal what the file reader gives, to float32 rounding. Connection losses, restarts and label
+changes are made with the emulator's hooks; the adapter must report them with the frame
+numbers that the frames themselves show. 127.0.0.1 and ephemeral ports only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("qtm_rt")
+
+from legfoot_ros.adapters.qtm_emulator import QtmEmulator  # noqa: E402
+from legfoot_ros.adapters.qtm_live import (ConnectFailed, Connected, ConnectionLost, FramesSkipped,  # noqa: E402
+                                           LabelsChanged, LiveFrame, MeasurementRestarted, MeasurementStarted,
+                                           MeasurementStopped, QtmConnectionError, QtmLiveClient, QtmLiveThread,
+                                           QtmStatus, parse_parameters)
+from legfoot_ros.adapters.readers import read_trial  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SYNTHETIC = ROOT / "bags" / "synthetic_walk.tsv"
+C3D = Path("/work/shared/data/chiba_msfoot/walkNorm_NP1023a03.c3d")
+
+
+@pytest.fixture(scope="module")
+def synthetic():
+    return read_trial(SYNTHETIC)
+
+
+@pytest.fixture(scope="module")
+def c3d_trial():
+    if not C3D.is_file():
+        pytest.skip(f"shared trial {C3D} not available")
+    return read_trial(C3D)
+
+
+def collect(thread: QtmLiveThread, until, timeout: float = 8.0) -> tuple[list[LiveFrame], list[QtmStatus]]:
+    """Frames and statuses from the thread wrapper until ``until(frames, statuses)`` or timeout."""
+    frames: list[LiveFrame] = []
+    statuses: list[QtmStatus] = []
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        f = thread.get(0.05)
+        if f is not None:
+            frames.append(f)
+        statuses += thread.statuses()
+        if until(frames, statuses):
+            break
+    statuses += thread.statuses()
+    return frames, statuses
+
+
+def of(statuses, kind):
+    return [s for s in statuses if isinstance(s, kind)]
+
+
+def assert_frames_equal_trial(frames: list[LiveFrame], trial, first_index: int = 0) -> None:
+    """Markers, timestamps and every plate sample of ``frames`` equal the Trial's (read_trial)."""
+    rate = trial.markers.rate_hz
+    idx = np.array([first_index + f.frame_number - frames[0].frame_number for f in frames])
+    np.testing.assert_allclose([f.timestamp_s for f in frames], idx / rate, atol=1e-6)
+    pos = np.array([f.positions_m for f in frames])
+    ref = trial.markers.positions_m[idx]
+    np.testing.assert_array_equal(np.isnan(pos), np.isnan(ref))
+    np.testing.assert_allclose(pos, ref, rtol=2e-7, atol=1e-9, equal_nan=True)
+    assert frames[0].labels == tuple(trial.markers.labels)
+    for k, plate in enumerate(trial.plates):
+        force = np.concatenate([f.plates[k].force_n for f in frames])
+        cop = np.concatenate([f.plates[k].cop_m for f in frames])
+        free = np.concatenate([f.plates[k].free_moment_nm for f in frames])
+        times = np.concatenate([f.plates[k].time_s for f in frames])
+        lo = int(np.searchsorted(plate.time_s, idx[0] / rate - 1e-9))
+        sl = slice(lo, lo + len(force))
+        assert len(force) == len(plate.force_n[sl]) > 0
+        np.testing.assert_allclose(times, plate.time_s[sl], atol=1e-6)
+        np.testing.assert_allclose(force, plate.force_n[sl], rtol=1e-6, atol=1e-4)
+        np.testing.assert_array_equal(np.isnan(cop), np.isnan(plate.cop_m[sl]))
+        np.testing.assert_allclose(cop, plate.cop_m[sl], rtol=1e-6, atol=1e-6, equal_nan=True)
+        np.testing.assert_allclose(free, plate.free_moment_nm[sl], rtol=1e-5, atol=1e-4)
+
+
+# ---------------------------------------------------------------------------- values
+def test_every_frame_in_order_equals_read_trial_c3d(c3d_trial):
+    """The whole C3D trial through emulator and adapter (plate axes, QTM's default): every
+    frame 1..552 in order, none skipped, timestamps = index / 150 Hz, markers in m equal to
+    read_trial's (NaN where occluded), and every force sample of the 4 plates equals the
+    Trial's force, COP and free moment (ground on foot, lab frame)."""
+    n = len(c3d_trial.markers.time_s)
+    with QtmEmulator(c3d_trial, rate_scale=8.0) as emu, QtmLiveThread("127.0.0.1", emu.port, queue_size=n) as th:
+        frames, statuses = collect(th, lambda fr, st: len(fr) >= n)
+        params = th.parameters
+    assert [f.frame_number for f in frames] == list(range(1, n + 1))
+    assert all(f.skipped_before == 0 for f in frames)
+    assert_frames_equal_trial(frames, c3d_trial)
+    assert params.camera_rate_hz == c3d_trial.markers.rate_hz
+    assert params.force_rates_hz == tuple(p.rate_hz for p in c3d_trial.plates)
+    for setup, plate in zip(params.plates, c3d_trial.plates):
+        np.testing.assert_allclose(setup.corners_m, plate.corners_m, atol=1e-8)
+    assert of(statuses, Connected) and of(statuses, MeasurementStarted)
+    assert not of(statuses, FramesSkipped) and not of(statuses, MeasurementRestarted)
+
+
+def test_synthetic_sample_in_lab_axes_async_api(synthetic):
+    """The async API (QtmLiveClient.run with callbacks) on the bundled synthetic sample, the
+    force data in lab axes: every frame equals read_trial's, the end of the measurement is
+    reported (MeasurementStopped after the last frame)."""
+    n = len(synthetic.markers.time_s)
+    with QtmEmulator(synthetic, rate_scale=8.0, force_coordinates="lab") as emu:
+        client = QtmLiveClient("127.0.0.1", emu.port, force_coordinates="lab")
+        frames: list[LiveFrame] = []
+        statuses: list[QtmStatus] = []
+
+        def on_status(s):
+            statuses.append(s)
+            if isinstance(s, MeasurementStopped):
+                client.stop()
+
+        asyncio.run(asyncio.wait_for(client.run(frames.append, on_status), 15))
+    assert [f.frame_number for f in frames] == list(range(1, n + 1))
+    assert_frames_equal_trial(frames, synthetic)
+    assert of(statuses, MeasurementStopped)[0].last_frame_number == n
+
+
+# ---------------------------------------------------------------------------- connection loss
+def test_connection_drop_reconnects_and_counts_the_gap(synthetic):
+    """The emulator cuts the connection mid-stream and refuses connections for 0.3 s while the
+    measurement goes on: the adapter reports ConnectionLost, failed attempts with growing
+    backoff delays, a second Connected, and FramesSkipped whose count equals the gap in the
+    frame numbers of the frames delivered on both sides of it; the frames after it still equal
+    the file's."""
+    with QtmEmulator(synthetic, rate_scale=2.0) as emu, \
+            QtmLiveThread("127.0.0.1", emu.port, queue_size=1000, backoff_initial_s=0.02, backoff_max_s=0.1) as th:
+        before, st1 = collect(th, lambda fr, st: len(fr) >= 20)
+        emu.drop_clients(refuse_s=0.3)
+        after, st2 = collect(th, lambda fr, st: any(f.session == 2 for f in fr) and len(fr) >= 30)
+    statuses = st1 + st2
+    frames = before + after
+    lost = of(statuses, ConnectionLost)
+    assert len(lost) == 1
+    fails = of(statuses, ConnectFailed)
+    assert len(fails) >= 2
+    delays = [s.retry_in_s for s in fails]
+    assert delays == sorted(delays) and delays[0] == pytest.approx(0.02) and max(delays) <= 0.1
+    assert len(of(statuses, Connected)) == 2
+    i = next(k for k, f in enumerate(frames) if f.session == 2)
+    gap = frames[i].frame_number - frames[i - 1].frame_number - 1
+    assert gap > 0
+    skipped = of(statuses, FramesSkipped)
+    assert len(skipped) == 1 and skipped[0].count == gap and skipped[0].during_reconnect
+    assert frames[i].skipped_before == gap and th.stats.frames_skipped == gap
+    assert lost[0].last_frame_number == frames[i - 1].frame_number
+    assert [f.frame_number for f in frames[i:]] == list(range(frames[i].frame_number,
+                                                             frames[i].frame_number + len(frames) - i))
+    assert_frames_equal_trial(frames[i:], synthetic, first_index=frames[i].frame_number - 1)
+
+
+def test_gives_up_after_max_attempts():
+    """Nothing listening: max_attempts=3 failures in a row end run() with QtmConnectionError
+    naming the address and the attempts; the delays between them double from the initial one."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # closed again: nothing listens there
+    client = QtmLiveClient("127.0.0.1", port, backoff_initial_s=0.01, backoff_max_s=1.0, max_attempts=3)
+    statuses: list[QtmStatus] = []
+    with pytest.raises(QtmConnectionError) as err:
+        asyncio.run(asyncio.wait_for(client.run(lambda f: None, statuses.append), 10))
+    assert f"127.0.0.1:{port}" in str(err.value) and "3 attempts" in str(err.value)
+    fails = of(statuses, ConnectFailed)
+    assert [s.retry_in_s for s in fails] == [0.01, 0.02, None]
+
+
+# ---------------------------------------------------------------------------- restarts and labels
+def test_measurement_restart_with_events_and_label_change(synthetic):
+    """restart_measurement with 5 labels fewer: the adapter reports MeasurementRestarted
+    (cause: QTM's start event) and LabelsChanged naming the removed labels; the frames after
+    it start again at frame 1 with the new labels and their positions equal the file's."""
+    keep = synthetic.markers.labels[5:]
+    removed = tuple(synthetic.markers.labels[:5])
+    with QtmEmulator(synthetic, rate_scale=4.0) as emu, QtmLiveThread("127.0.0.1", emu.port, queue_size=1000) as th:
+        before, st1 = collect(th, lambda fr, st: len(fr) >= 10)
+        emu.restart_measurement(labels=keep)
+        after, st2 = collect(th, lambda fr, st: any(f.measurement == 2 for f in fr) and len(fr) >= 20)
+    statuses = st1 + st2
+    restarted = of(statuses, MeasurementRestarted)
+    assert len(restarted) == 1 and "Started" in restarted[0].cause
+    changed = of(statuses, LabelsChanged)
+    assert len(changed) == 1 and changed[0].removed == removed and changed[0].new == tuple(keep)
+    new = [f for f in before + after if f.measurement == 2]
+    assert new[0].frame_number == 1 and restarted[0].first_frame == 1
+    assert all(f.labels == tuple(keep) for f in new)
+    cols = [synthetic.markers.labels.index(lab) for lab in keep]
+    ref = synthetic.markers.positions_m[[f.frame_number - 1 for f in new]][:, cols]
+    np.testing.assert_allclose(np.array([f.positions_m for f in new]), ref, rtol=2e-7, atol=1e-9, equal_nan=True)
+    assert not of(statuses, FramesSkipped)
+
+
+def test_restart_without_events_is_seen_from_the_frame_numbers(synthetic):
+    """A restart that QTM does not announce (no events), with 2 labels fewer: the frame numbers
+    going back are reported as a restart, and the 3D component's marker count no longer
+    matching the parameters makes the adapter read them again and report the label change."""
+    keep = synthetic.markers.labels[:-2]
+    with QtmEmulator(synthetic, rate_scale=4.0) as emu, QtmLiveThread("127.0.0.1", emu.port, queue_size=1000) as th:
+        before, st1 = collect(th, lambda fr, st: len(fr) >= 10)
+        emu.restart_measurement(labels=keep, events=False)
+        after, st2 = collect(th, lambda fr, st: any(f.measurement == 2 for f in fr) and len(fr) >= 20)
+    statuses = st1 + st2
+    restarted = of(statuses, MeasurementRestarted)
+    assert len(restarted) == 1 and "went back" in restarted[0].cause
+    assert restarted[0].previous_frame == max(f.frame_number for f in before + after if f.measurement == 1)
+    changed = of(statuses, LabelsChanged)
+    assert len(changed) == 1 and changed[0].removed == tuple(synthetic.markers.labels[-2:])
+    assert all(f.labels == tuple(keep) for f in before + after if f.measurement == 2)
+
+
+# ---------------------------------------------------------------------------- queue policy
+def test_bounded_queue_drops_the_oldest_and_counts(synthetic):
+    """A consumer that does not read: a queue of 5 keeps the 5 newest frames; every other
+    delivered frame is counted as dropped."""
+    with QtmEmulator(synthetic, rate_scale=10.0) as emu, QtmLiveThread("127.0.0.1", emu.port, queue_size=5) as th:
+        t0 = time.monotonic()
+        while th.stats.frames_delivered < 60 and time.monotonic() - t0 < 8:
+            time.sleep(0.02)
+        th.client.stop()
+        time.sleep(0.2)
+        delivered = th.stats.frames_delivered
+        frames = th.drain()
+    assert len(frames) == 5 and th.stats.queue_dropped == delivered - 5
+    assert [f.frame_number for f in frames] == list(range(delivered - 4, delivered + 1))
+
+
+def test_parameters_with_y_up_are_rotated_like_the_readers():
+    """AxisUpwards +Y: plate corners come out in the Z-up lab frame with the readers' rotation
+    (lab x = QTM x, lab y = -QTM z, lab z = QTM y)."""
+    xml = ("<QTM_Parameters_Ver_1.25><General><Frequency>100</Frequency></General><The_3D>"
+           "<AxisUpwards>+Y</AxisUpwards><Labels>1</Labels><Label><Name>A</Name></Label></The_3D>"
+           "<Force><Unit_Length>mm</Unit_Length><Unit_Force>N</Unit_Force><Plate><Force_Plate_Index>1"
+           "</Force_Plate_Index><Frequency>1000</Frequency><Name>P</Name><Location>"
+           "<Corner1><X>600</X><Y>0</Y><Z>400</Z></Corner1><Corner2><X>0</X><Y>0</Y><Z>400</Z></Corner2>"
+           "<Corner3><X>0</X><Y>0</Y><Z>0</Z></Corner3><Corner4><X>600</X><Y>0</Y><Z>0</Z></Corner4>"
+           "</Location></Plate></Force></QTM_Parameters_Ver_1.25>")
+    p = parse_parameters(xml)
+    assert p.labels == ("A",) and p.camera_rate_hz == 100.0
+    np.testing.assert_allclose(p.plates[0].corners_m, [[0.6, -0.4, 0], [0, -0.4, 0], [0, 0, 0], [0.6, 0, 0]],
+                               atol=1e-12)
