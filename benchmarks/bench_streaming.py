@@ -1,0 +1,133 @@
+"""Per-frame cost of the streaming leg processor and of the streaming filters (issue #4).
+
+Run:  ./dev legfoot-python benchmarks/bench_streaming.py [--json] [--repeats N]
+  or  .venv/bin/python benchmarks/bench_streaming.py
+
+Prints the median and 99th percentile of ``StreamingLegProcessor.push`` in microseconds for
+each mode (13 markers x 3 + 9 load channels, inverse dynamics included) on a real trial
+(chiba_msfoot walkNorm_NP1023a03, right leg, 150 Hz, from the shared data; exit status 2
+without it), and of one ``step`` of ``CausalButterworth`` and ``FixedLagSmoother`` (lags 20 and
+30) over 96 channels (the filter node: 26 markers x 3 + 2 plates x 9). Targets on the 2-core
+reference machine: push median <= 250 us prefiltered, <= 400 us fixed_lag/causal; filter
+step <= 150 us. Measured after a warm-up that compiles the numba kernels.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from legfoot_ros.core.filters import CausalButterworth, FixedLagSmoother  # noqa: E402
+from legfoot_ros.core.protocol import PROTOCOL_MARKERS  # noqa: E402
+from legfoot_ros.core.streaming import StreamingLegProcessor  # noqa: E402
+
+TRIAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
+
+
+def real_trial():
+    """(calibration, rate Hz, time (n,), raw markers (n, 13, 3), plate rows (n, 9) or None per frame)."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.core.forceplates import assign_plates
+    from legfoot_ros.core.protocol import apply_marker_map
+    from legfoot_ros.pipeline import process_trial
+
+    trial = read_trial(TRIAL)
+    mmap = load_marker_map("chiba_msfoot")
+    result = process_trial(trial, mmap, "right", mass_kg=57.0, height_m=1.555)
+    feet = {s: apply_marker_map(trial.markers, mmap, s).positions for s in ("right", "left")}
+    load = assign_plates(trial.plates, feet, result.time_s)["right"]
+    n = len(result.time_s)
+    raw = np.stack([result.markers.raw.get(m, np.full((n, 3), np.nan)) for m in PROTOCOL_MARKERS], axis=1)
+    plates = []
+    for k in range(n):
+        p = None
+        if np.all(np.isfinite(load.force_n[k])) and np.any(load.force_n[k] != 0):
+            cop = load.cop_m[k] if load.contact[k] else np.full(3, np.nan)
+            p = np.concatenate([load.force_n[k], cop, load.free_moment_nm[k]])
+        plates.append(p)
+    return result.calibration, result.rate_hz, result.time_s, raw, plates, result
+
+
+def push_times(cal, rate, t, raw, plates, mode: str, lag: int, repeats: int) -> np.ndarray:
+    """Wall time of every push (us) over ``repeats`` passes of the trial."""
+    out = []
+    for _ in range(repeats):
+        sp = StreamingLegProcessor(cal, rate_hz=rate, mode=mode, lag_frames=lag)
+        for k in range(len(t)):
+            t0 = time.perf_counter()
+            sp.push(t[k], raw[k], plates[k])
+            out.append(time.perf_counter() - t0)
+    return np.array(out) * 1e6
+
+
+def step_times(make, frames: int = 3000, channels: int = 96) -> np.ndarray:
+    """Wall time of every ``step`` (us) on a random walk, with a few short gaps."""
+    rng = np.random.default_rng(0)
+    x = np.cumsum(rng.standard_normal((frames, channels)), axis=0)
+    x[1000:1005, :3] = np.nan
+    f = make(channels)
+    out = []
+    for k in range(frames):
+        t0 = time.perf_counter()
+        f.step(x[k])
+        out.append(time.perf_counter() - t0)
+    return np.array(out[100:]) * 1e6
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--repeats", type=int, default=5, help="passes over the trial per mode (default 5)")
+    ap.add_argument("--lag", type=int, default=20, help="fixed_lag lag in frames (default 20)")
+    args = ap.parse_args(argv)
+
+    if not TRIAL.exists():
+        print(f"shared data not found: {TRIAL}", file=sys.stderr)
+        return 2
+    cal, rate, t, raw, plates, _ = real_trial()
+    push_times(cal, rate, t[:200], raw, plates, "fixed_lag", args.lag, 1)  # warm-up: compile the kernels
+    result: dict[str, float | int | str] = {"trial": TRIAL.name, "rate_hz": rate, "frames": len(t), "lag_frames": args.lag}
+    for mode in ("prefiltered", "causal", "fixed_lag"):
+        us = push_times(cal, rate, t, raw, plates, mode, args.lag, args.repeats)
+        result[f"push_{mode}_median_us"] = float(np.median(us))
+        result[f"push_{mode}_p99_us"] = float(np.percentile(us, 99))
+    filters = {
+        "causal": lambda c: CausalButterworth(c, 1000.0, 6.0),
+        "fixed_lag_20": lambda c: FixedLagSmoother(c, 1000.0, 6.0, 20),
+        "fixed_lag_30": lambda c: FixedLagSmoother(c, 1000.0, 6.0, 30),
+    }
+    for name, make in filters.items():
+        step_times(make, 200)  # warm-up
+        us = step_times(make)
+        result[f"step96_{name}_median_us"] = float(np.median(us))
+        result[f"step96_{name}_p99_us"] = float(np.percentile(us, 99))
+    result.update({"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count()})
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"legfoot_ros streaming benchmark ({TRIAL.name}, right leg, {rate:g} Hz, {len(t)} frames x {args.repeats})")
+    targets = {"prefiltered": 250, "causal": 400, "fixed_lag": 400}
+    for mode, target in targets.items():
+        lag = f" (lag {args.lag})" if mode == "fixed_lag" else ""
+        print(f"  push, {mode + lag:<18} median {result[f'push_{mode}_median_us']:8.1f} us"
+              f"   p99 {result[f'push_{mode}_p99_us']:8.1f} us   (target median {target})")
+    for name in filters:
+        print(f"  filter step, 96 channels, {name:<13} median {result[f'step96_{name}_median_us']:7.1f} us"
+              f"   p99 {result[f'step96_{name}_p99_us']:7.1f} us   (target 150)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
