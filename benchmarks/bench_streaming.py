@@ -97,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"shared data not found: {TRIAL}", file=sys.stderr)
         return 2
     cal, rate, t, raw, plates, _ = real_trial()
-    push_times(cal, rate, t[:200], raw, plates, "fixed_lag", args.lag, 1)  # warm-up: compile the kernels
+    for mode in ("prefiltered", "causal", "fixed_lag"):  # warm-up: compile every kernel path (loads too)
+        push_times(cal, rate, t, raw, plates, mode, args.lag, 1)
     result: dict[str, float | int | str] = {"trial": TRIAL.name, "rate_hz": rate, "frames": len(t), "lag_frames": args.lag}
     for mode in ("prefiltered", "causal", "fixed_lag"):
         us = push_times(cal, rate, t, raw, plates, mode, args.lag, args.repeats)
