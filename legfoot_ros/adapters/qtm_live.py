@@ -338,6 +338,15 @@ def _component_force(packet) -> list[tuple[int, int, np.ndarray]] | None:
     return out
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b of (n, 3) arrays (np.cross costs ~40 µs of overhead on a few rows)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
 def convert_plate(setup: PlateSetup, params: QtmParameters, records: np.ndarray, first_number: int,
                   timestamp_s: float, *, force_coordinates: str = "plate", force_sign: str = "on_plate",
                   cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N) -> PlateSamples:
@@ -356,7 +365,7 @@ def convert_plate(setup: PlateSetup, params: QtmParameters, records: np.ndarray,
         f, m, c = f @ r_p.T, m @ r_p.T, c @ r_p.T + centre
     normal = r_p[:, 2]
     with np.errstate(invalid="ignore"):
-        free = m - np.cross(c - centre, f)
+        free = m - _cross(c - centre, f)
         free = (free @ normal)[:, None] * normal
     free[~np.isfinite(free)] = 0.0
     sign = -1.0 if force_sign == "on_plate" else 1.0
