@@ -356,3 +356,32 @@ def test_loop_restart_and_drop_hooks(synthetic):
     back = next(i for i in range(1, len(numbers)) if numbers[i] < numbers[i - 1])
     assert numbers[back] == 1
     assert dropped == 1
+
+
+def test_cli_serves_a_file_until_sigterm(tmp_path):
+    """`legfoot qtm-emulator FILE --port 0 --rate 5` prints the port it listens on; the SDK
+    streams from it; SIGTERM stops it with exit status 0 and a summary line."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.cli", "qtm-emulator", str(SYNTHETIC), "--port", "0",
+                             "--rate", "5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=str(ROOT), env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        first = proc.stdout.readline()
+        second = proc.stdout.readline()
+        assert "22 of 22 labels" in first, first
+        port = int(second.split("127.0.0.1:")[1].split()[0])
+
+        async def main():
+            conn = await connect(port)
+            packets = await stream(conn, 3)
+            conn.disconnect()
+            return [p.framenumber for p in packets]
+        assert run(main()) == [1, 2, 3]
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, err
+    assert "stopped: 1 connections" in out

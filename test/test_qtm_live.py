@@ -251,3 +251,81 @@ def test_parameters_with_y_up_are_rotated_like_the_readers():
     assert p.labels == ("A",) and p.camera_rate_hz == 100.0
     np.testing.assert_allclose(p.plates[0].corners_m, [[0.6, -0.4, 0], [0, -0.4, 0], [0, 0, 0], [0.6, 0, 0]],
                                atol=1e-12)
+
+
+def _silent_server(xml: str, answer_probe: bool):
+    """A TCP server that answers the handshake and GetParameters like QTM, then sends no data;
+    it answers GetState (with an Event) only if ``answer_probe``. Returns (port, stop)."""
+    import struct
+    import threading
+    srv = socket.create_server(("127.0.0.1", 0))
+    srv.settimeout(0.1)
+    done = threading.Event()
+
+    def reply(conn, ptype, text):
+        body = text.encode() + b"\0"
+        conn.sendall(struct.pack("<II", 8 + len(body), ptype) + body)
+
+    def serve():
+        conns = []
+        while not done.is_set():
+            try:
+                conn, _ = srv.accept()
+            except socket.timeout:
+                continue
+            conns.append(conn)
+            conn.settimeout(0.1)
+            reply(conn, 1, "QTM RT Interface connected")
+            buf = b""
+            while not done.is_set():
+                try:
+                    chunk = conn.recv(4096)
+                except socket.timeout:
+                    continue
+                except OSError:
+                    break
+                if not chunk:
+                    break
+                buf += chunk
+                while len(buf) >= 8:
+                    size, _ = struct.unpack("<II", buf[:8])
+                    if len(buf) < size:
+                        break
+                    cmd, buf = buf[8:size].rstrip(b"\0").decode().lower(), buf[size:]
+                    if cmd.startswith("version"):
+                        reply(conn, 1, "Version set to 1.25")
+                    elif cmd.startswith("getparameters"):
+                        reply(conn, 2, xml)
+                    elif cmd.startswith("getstate") and answer_probe:
+                        conn.sendall(struct.pack("<II", 9, 6) + bytes([1]))  # Event: Connected
+        for c in conns:
+            c.close()
+        srv.close()
+
+    t = threading.Thread(target=serve, daemon=True)
+    t.start()
+    return srv.getsockname()[1], lambda: (done.set(), t.join(2))
+
+
+@pytest.mark.parametrize("answer_probe", [True, False])
+def test_stalled_stream_is_probed(synthetic, answer_probe):
+    """Connected but no data for stall_timeout_s: the adapter sends GetState; answered ->
+    a Stalled status (the connection is kept); not answered -> ConnectionLost naming the
+    silence, and a new connection attempt."""
+    from legfoot_ros.adapters.qtm_live import Stalled
+    xml = QtmEmulator(synthetic).parameters_xml()
+    port, stop = _silent_server(xml, answer_probe)
+    th = QtmLiveThread("127.0.0.1", port, stall_timeout_s=0.3, command_timeout_s=0.3, backoff_initial_s=0.05)
+    try:
+        th.start()
+        want = Stalled if answer_probe else ConnectionLost
+        _, statuses = collect(th, lambda fr, st: bool(of(st, want)) and (answer_probe or len(of(st, Connected)) >= 2),
+                              timeout=6)
+    finally:
+        th.stop()
+        stop()
+    if answer_probe:
+        assert of(statuses, Stalled) and not of(statuses, ConnectionLost)
+    else:
+        lost = of(statuses, ConnectionLost)
+        assert lost and "no answer" in lost[0].reason and len(of(statuses, Connected)) >= 2

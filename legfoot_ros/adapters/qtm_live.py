@@ -392,7 +392,7 @@ class QtmLiveClient:
     :class:`QtmConnectionError`). Both callbacks are called in the event loop's thread and
     must return quickly. ``frames``: QTM's 'allframes', 'frequency:n' or 'frequencydivisor:n'.
     ``stall_timeout_s``: no data for that long while a measurement runs -> the connection is
-    probed (a command); no answer -> treated as lost.
+    probed (GetState, answered by an event); no answer within ``command_timeout_s`` -> lost.
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT, *, version: str = PROTOCOL_VERSION,
@@ -439,6 +439,7 @@ class QtmLiveClient:
         self._plate_by_id: dict[int, PlateSetup] = {}
         self._mismatch_refetched = False
         self._mismatch_reported = False
+        self._probing = False
 
     # ------------------------------------------------------------------ public
     def backoff_delay(self, attempt: int) -> float:
@@ -573,15 +574,23 @@ class QtmLiveClient:
         from qtm_rt.protocol import QRTCommandException
         assert self._stop is not None and self._lost is not None
         self._last_packet = time.perf_counter()
-        try:
-            await conn.stream_frames(frames=self.frames, components=list(COMPONENTS), on_packet=self._on_packet)
-        except asyncio.TimeoutError:
-            pass  # no data yet (no measurement running): keep listening
-        except QRTCommandException as exc:
-            self._status(ConnectionLost(f"QTM refused StreamFrames {self.frames} 3D Force: {exc}",
-                                        last_frame_number=self._last_fn, reason=str(exc)))
-            self._close_conn()
-            return
+        # the SDK's stream_frames returns with the first Data packet: wait for it, a loss or stop()
+        started = asyncio.ensure_future(conn.stream_frames(frames=self.frames, components=list(COMPONENTS),
+                                                           on_packet=self._on_packet))
+        waiters = [asyncio.ensure_future(self._stop.wait()), asyncio.ensure_future(self._lost.wait())]
+        await asyncio.wait([started, *waiters], return_when=asyncio.FIRST_COMPLETED)
+        for w in waiters:
+            w.cancel()
+        if not started.done():
+            started.add_done_callback(lambda t: t.cancelled() or t.exception())  # retrieved: no warning
+        else:
+            exc = started.exception()
+            if isinstance(exc, QRTCommandException):
+                self._status(ConnectionLost(f"QTM refused StreamFrames {self.frames} 3D Force: {exc}",
+                                            last_frame_number=self._last_fn, reason=str(exc)))
+                self._close_conn()
+                return
+            # asyncio.TimeoutError: no data yet (no measurement running): keep listening
         stalled_reported = False
         while not self._stop.is_set() and not self._lost.is_set():
             waiters = [asyncio.ensure_future(self._stop.wait()), asyncio.ensure_future(self._lost.wait())]
@@ -591,12 +600,18 @@ class QtmLiveClient:
                 w.cancel()
             idle = time.perf_counter() - self._last_packet
             if self._measuring and idle > self.stall_timeout_s and not self._lost.is_set():
+                # GetState is answered with an Event, outside the SDK's command/reply queue (in which an
+                # unanswered StreamFrames would take the reply of any other command)
+                self._probing = True
                 try:
-                    await asyncio.wait_for(conn.qtm_version(), self.command_timeout_s)
+                    await asyncio.wait_for(conn.get_state(), self.command_timeout_s)
                 except (asyncio.TimeoutError, QRTCommandException, Exception) as exc:  # noqa: BLE001
-                    self._lost_reason = f"no data for {idle:.1f} s and no answer to a command ({type(exc).__name__})"
+                    self._lost_reason = (f"no data for {idle:.1f} s and no answer to GetState within "
+                                         f"{self.command_timeout_s:g} s ({type(exc).__name__})")
                     self._lost.set()
                     break
+                finally:
+                    self._probing = False
                 if not stalled_reported:
                     self._status(Stalled(f"connected, but no data for {idle:.1f} s (expected frames at "
                                          f"{self.parameters.camera_rate_hz if self.parameters else 0:g} Hz)",
@@ -613,6 +628,9 @@ class QtmLiveClient:
 
     def _on_event(self, event) -> None:
         name = getattr(event, "name", str(event))
+        if self._probing:  # the answer to our GetState probe: the state, not a change
+            self._probing = False
+            return
         self._status(QtmEventReceived(f"QTM event {name}", event=name))
         if name in _START_EVENTS:
             self._measuring = True
