@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import logging
 import math
 import threading
 import time
@@ -53,6 +54,10 @@ from legfoot_ros.core.errors import LegfootError
 
 from .readers import (AXIS_NAMES, COP_MIN_VERTICAL_FORCE_N, lab_to_file_rotation, length_unit_scale,
                       plate_frame, plate_in_lab)
+
+logging.getLogger("qtm_rt").addHandler(logging.NullHandler())
+# the SDK logs each refused connection as an error; here they are ConnectFailed statuses, so keep
+# them off stderr unless the application configures logging itself
 
 DEFAULT_PORT = 22223
 PROTOCOL_VERSION = "1.25"
