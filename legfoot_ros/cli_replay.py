@@ -39,26 +39,160 @@ def add_parsers(sub) -> None:
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
     p.add_argument("--plates", type=int, default=2, metavar="N", help="number of force plates (default 2)")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
+    p.add_argument("--no-recorder", action="store_true",
+                   help="run the graph without the recorder (no DIR/recording/: only the summary; benchmarks)")
     p.set_defaults(handler=cmd_replay)
 
 
-def _start(module: str, params: dict, env: dict, log: Path) -> subprocess.Popen:
+def _start(module: str, params: dict, env: dict, log: Path, append: bool = False) -> subprocess.Popen:
     args = [sys.executable, "-m", f"legfoot_ros.nodes.{module}", "--ros-args"]
     for k, v in params.items():
         args += ["-p", f"{k}:={v}"]
-    return subprocess.Popen(args, env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
+    return subprocess.Popen(args, env=env, stdout=open(log, "a" if append else "w"), stderr=subprocess.STDOUT,
+                            start_new_session=True)
 
 
-def wait_ready(logs: list[Path], timeout_s: float = 60.0) -> None:
+def _read(path: Path) -> str:
+    return path.read_text(errors="replace") if path.exists() else ""
+
+
+class Graph:
+    """The node processes of one replay: started, watched (a node that dies while the trial plays
+    is restarted, as launch's ``respawn``; each restart is recorded) and stopped with SIGINT.
+    Their pids are in ``logs/pids.json``."""
+
+    MAX_RESTARTS = 3
+
+    def __init__(self, specs: dict[str, tuple[str, dict]], env: dict, logs: Path) -> None:
+        self.specs, self.env, self.logs = specs, env, logs
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.pids: dict[str, int] = {}
+        self.restarts: list[dict] = []
+        self._t0 = time.monotonic()
+
+    def _params(self, name: str, incarnation: int) -> dict:
+        params = dict(self.specs[name][1])
+        if name != "recorder":
+            suffix = "" if incarnation == 0 else f".{incarnation}"
+            params["timing_path"] = self.logs / f"{name}_timing{suffix}.npy"
+        return params
+
+    def start(self, name: str, incarnation: int = 0) -> None:
+        module = self.specs[name][0]
+        self.procs[name] = _start(module, self._params(name, incarnation), self.env, self.logs / f"{name}.log",
+                                  append=incarnation > 0)
+        self.pids[name] = self.procs[name].pid
+        self.write_pids()
+
+    def start_all(self) -> None:
+        for name in self.specs:
+            self.start(name)
+
+    def write_pids(self) -> None:
+        (self.logs / "pids.json").write_text(json.dumps(self.pids))
+
+    def respawn_dead(self, names: tuple[str, ...]) -> None:
+        for name in names:
+            p = self.procs.get(name)
+            if p is None or p.poll() is None:
+                continue
+            mine = [r for r in self.restarts if r["node"] == name]
+            if len(mine) >= self.MAX_RESTARTS:
+                continue
+            self.restarts.append({"node": name, "exit_status": p.returncode,
+                                  "at_s": round(time.monotonic() - self._t0, 3)})
+            print(f"legfoot replay: {name} node ended (exit {p.returncode}); restarting it", file=sys.stderr)
+            self.start(name, incarnation=len(mine) + 1)
+
+    def stop_all(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT)
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+
+
+def _timing_summary(logs: Path, recording: Path, summary: dict) -> dict:
+    """Latency percentiles per stage (``nodes._timing``) and the source frames that have no joint
+    state in the recording (frames lost, e.g. while a node was restarting)."""
+    import numpy as np
+
+    from legfoot_ros.nodes._timing import load_marks, missing_frames, stage_latency
+
+    source = load_marks(logs / "source_timing.npy")
+    out: dict = {"latency_ms": {}, "frames_missing": {"frames": None, "runs": []}}
+    if source is None:
+        return out
+    marks = {}
+    for stage in ("filter", "dynamics"):
+        parts = [m for m in (load_marks(f) for f in sorted(logs.glob(f"{stage}_timing*.npy"))) if m is not None]
+        if parts:
+            marks[stage] = np.concatenate(parts)
+    if "filter" in marks:
+        out["latency_ms"]["filter"] = stage_latency(source, marks["filter"])
+    if "dynamics" in marks:
+        out["latency_ms"]["dynamics"] = stage_latency(source, marks["dynamics"], marks.get("filter"))
+    period = float(np.median(np.diff(np.sort(source[:, 0])))) if len(source) > 1 else 0.0
+    if not recording.exists():  # no recorder: the dynamics node's own marks of what it published
+        out["frames_missing"] = missing_frames(source[:, 0], marks.get("dynamics", np.zeros((0, 3), np.int64))[:, 0],
+                                               period)
+        out["frames_missing"]["from"] = "dynamics node timing marks"
+        return out
+    try:
+        from legfoot_ros.adapters.recording import read_recording
+        rec = read_recording(recording, topics=["/legfoot/joint_states"])
+        stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                           for _, m in rec.get("/legfoot/joint_states", [])], dtype=np.int64)
+    except Exception as exc:  # noqa: BLE001 - a summary must still be written
+        out["frames_missing"]["error"] = f"{recording}: {exc}"
+        return out
+    out["frames_missing"] = missing_frames(source[:, 0], stamps, period)
+    out["frames_missing"]["from"] = "joint states in the recording"
+    return out
+
+
+def wait_ready(logs: list[Path], timeout_s: float = 60.0, procs: dict[str, subprocess.Popen] | None = None) -> None:
     """Wait until every node log says 'ready' (its subscriptions exist), so that no frame is lost
-    to a node still starting (loading its model, importing rclpy)."""
+    to a node still starting (loading its model, importing rclpy); a node that ends meanwhile
+    is an error naming its log."""
     end = time.monotonic() + timeout_s
     pending = list(logs)
     while pending and time.monotonic() < end:
+        for name, proc in (procs or {}).items():
+            if proc.poll() is not None:
+                raise LegfootError(f"the {name} node ended at start-up (exit {proc.returncode}); "
+                                   f"see {logs[0].parent / (name + '.log')}")
         pending = [p for p in pending if not (p.exists() and "ready" in p.read_text(errors="replace"))]
         time.sleep(0.1)
     if pending:
         raise LegfootError(f"nodes not ready after {timeout_s:.0f} s: {', '.join(str(p) for p in pending)}")
+
+
+RECORDED_OUTPUTS = ("/legfoot/markers/filtered", "/legfoot/joint_states", "/legfoot/segments",
+                    "/legfoot/reaction/talocrural")
+"""Outputs of the filter and dynamics nodes that the recorder must hear before the source plays."""
+
+
+def wait_matched(log: Path, topics: tuple[str, ...], timeout_s: float = 15.0,
+                 procs: dict[str, subprocess.Popen] | None = None) -> None:
+    """Wait until the recorder's log says a publisher is matched on each of ``topics`` (DDS
+    discovery between the nodes, up to a second or two on loopback), so that the recording
+    misses no frame; after ``timeout_s`` go on with a warning naming the topics."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        text = _read(log)
+        missing = [t for t in topics if f"publisher matched: {t}\n" not in text + "\n"]
+        if not missing:
+            return
+        for name, proc in (procs or {}).items():
+            if proc.poll() is not None:
+                raise LegfootError(f"the {name} node ended at start-up (exit {proc.returncode}); see its log in {log.parent}")
+        time.sleep(0.05)
+    print(f"legfoot replay: warning: the recorder has no publisher on {missing} after {timeout_s:g} s; "
+          "it may miss their first frames", file=sys.stderr)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -82,36 +216,55 @@ def cmd_replay(args: argparse.Namespace) -> int:
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200))
+    # Fast DDS sends from the publishing thread instead of handing the sample to its async
+    # writer thread: measured 0.3-0.5 ms less per hop on loopback
+    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
-    nodes = {
-        "dynamics": _start("dynamics", {"subject": subject, "plates": args.plates,
-                                        "summary_path": out / "dynamics_summary.json"}, env, logs / "dynamics.log"),
-        "filter": _start("filter", {"plates": args.plates, "mode": args.filter, "lag_frames": args.lag,
-                                    "summary_path": out / "filter_summary.json"}, env, logs / "filter.log"),
-        "recorder": _start("recorder", {"out": out, "overwrite": "true",
-                                        "rrd": "" if args.no_rrd else out / "legfoot.rrd"}, env, logs / "recorder.log"),
+    for stale in ("source_summary.json", "dynamics_summary.json", "filter_summary.json", "recorder_summary.json"):
+        (out / stale).unlink(missing_ok=True)
+    specs = {
+        "dynamics": ("dynamics", {"subject": subject, "plates": args.plates,
+                                  "summary_path": out / "dynamics_summary.json"}),
+        "filter": ("filter", {"plates": args.plates, "mode": args.filter, "lag_frames": args.lag,
+                              "summary_path": out / "filter_summary.json"}),
+        "recorder": ("recorder", {"out": out, "overwrite": "true", **({} if args.no_rrd else {"rrd": out / "legfoot.rrd"})}),
     }
+    if args.no_recorder:
+        del specs["recorder"]
+    graph = Graph(specs, env, logs)
     t0 = time.perf_counter()
+    source_log = logs / "source.log"
+    for old in logs.glob("*_timing*.npy"):
+        old.unlink()
     try:
-        wait_ready([logs / "dynamics.log", logs / "filter.log"])
-        time.sleep(1.0)  # their subscriptions' discovery on loopback
-        src = subprocess.run([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
-                              "-p", f"input:={args.input}", "-p", f"markers:={args.markers}", "-p", f"rate:={args.rate}",
-                              "-p", "wait_for_subscribers:=2", "-p", "exit_when_done:=true"],
-                             env=env, stdout=open(logs / "source.log", "w"), stderr=subprocess.STDOUT)
+        graph.start_all()
+        wait_ready([logs / f"{name}.log" for name in specs], procs=graph.procs)
+        if "recorder" in specs:
+            wait_matched(logs / "recorder.log", RECORDED_OUTPUTS, procs=graph.procs)
+        src = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
+                                "-p", f"input:={args.input}", "-p", f"markers:={args.markers}", "-p", f"rate:={args.rate}",
+                                "-p", f"wait_for_subscribers:={1 if args.no_recorder else 2}", "-p", "exit_when_done:=true",
+                                "-p", f"timing_path:={logs / 'source_timing.npy'}",
+                                "-p", f"summary_path:={out / 'source_summary.json'}"],
+                               env=env, stdout=open(source_log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
+        graph.pids["source"] = src.pid
+        graph.write_pids()
+        while src.poll() is None:
+            graph.respawn_dead(("dynamics", "filter"))
+            time.sleep(0.05)
         if src.returncode != 0:
-            raise LegfootError(f"marker source failed (exit {src.returncode}); see {logs / 'source.log'}")
-        time.sleep(3.0)  # drain: the graph's last frames and the recorder's queues
+            raise LegfootError(f"marker source failed (exit {src.returncode}); see {source_log}")
+        # every frame out of the dynamics node: it says 'done' once it has all the filter's frames
+        end = time.monotonic() + 60.0
+        while time.monotonic() < end and "done:" not in _read(logs / "dynamics.log"):
+            graph.respawn_dead(("dynamics", "filter"))
+            time.sleep(0.05)
+        if "done:" not in _read(logs / "dynamics.log"):
+            print(f"legfoot replay: warning: the dynamics node did not report done; see {logs / 'dynamics.log'}",
+                  file=sys.stderr)
     finally:
-        for p in nodes.values():
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGINT)
-        for p in nodes.values():
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
+        graph.stop_all()
     elapsed = time.perf_counter() - t0
 
     def load(name: str) -> dict:
@@ -119,13 +272,21 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return json.loads(path.read_text()) if path.exists() else {}
 
     summary = {"input": str(args.input), "rate": args.rate, "filter": args.filter, "lag_frames": args.lag,
-               "elapsed_s": elapsed, "filter_node": load("filter_summary.json"),
+               "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
+               "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),
                "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}
+    summary.update(_timing_summary(logs, out / ("recording" if "recorder" in specs else "no-recorder"), summary))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     d = summary["dynamics_node"]
-    print(f"legfoot replay: {args.input} at {args.rate:g}x, filter {args.filter}")
+    lat = summary.get("latency_ms", {}).get("dynamics", {})
+    proc, e2e = lat.get("processing", {}), lat.get("end_to_end", {})
+    print(f"legfoot replay: {args.input} at {args.rate:g}x, filter {args.filter}"
+          + (f" (lag {args.lag} frames)" if args.filter == "fixed_lag" else ""))
+    print(f"  source    frames {summary['source_node'].get('marker_frames')}")
     print(f"  filter    frames in {summary['filter_node'].get('frames_in')}  out {summary['filter_node'].get('frames_out')}")
-    print(f"  dynamics  frames in {d.get('frames_in')}  out {d.get('frames_out')}  joint states {d.get('joint_states_published')}"
-          f"  latency median {d.get('latency_ms_median', float('nan')):.1f} ms  p99 {d.get('latency_ms_p99', float('nan')):.1f} ms")
+    print(f"  dynamics  frames in {d.get('frames_in')}  out {d.get('frames_out')}  with kinetics {d.get('frames_with_kinetics')}"
+          f"  missing {summary['frames_missing']['frames']}" + (f"  restarts {len(graph.restarts)}" if graph.restarts else ""))
+    print(f"  latency   source -> dynamics publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
+          f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
     print(f"  wrote     {out / 'recording'}, {out / 'summary.json'}" + ("" if args.no_rrd else f", {out / 'legfoot.rrd'}"))
     return 0

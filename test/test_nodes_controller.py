@@ -21,6 +21,7 @@ def test_control_law_assists_push_off_within_limits():
     assert assist_torque(50.0, 15.0, 1.0, **kw) == pytest.approx(15.0)      # 0.3 * 50
     assert assist_torque(-40.0, 0.0, 1.0, **kw) == 0.0                      # dorsiflexion moment: none
     assert assist_torque(100.0, 0.0, 0.01, **kw) == pytest.approx(5.0)     # 500 N·m/s * 10 ms
+    assert assist_torque(float("nan"), 20.0, 0.01, **kw) == pytest.approx(15.0)  # no kinetics: ramps down
 
 
 def test_controller_node_commands_from_best_effort_joint_states(monkeypatch):

@@ -1,104 +1,210 @@
-"""The node graph as separate processes on Fast DDS (this machine only): marker source ->
-filter (fixed lag) -> dynamics, with the recorder, replaying a shared real trial."""
+"""The node graph as separate processes on Fast DDS (this machine only), through ``legfoot
+replay``: marker source -> filter -> dynamics, with the recorder. Shared real trials and the
+bundled sample; every frame in comes out, the recording reads back with rosbags and with the
+mcap reader, the fixed-lag graph reproduces ``legfoot process``, and a killed dynamics node is
+restarted with the gap reported."""
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import signal
-import subprocess
-import sys
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "rehazenter_2014001"
-pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason=f"shared data not found at {DATA}")
-LAG = 10
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data"
+REHAZENTER = DATA / "rehazenter_2014001"
+CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
+needs_data = pytest.mark.skipif(not (REHAZENTER.is_dir() and CHIBA03.exists()), reason=f"shared data not found in {DATA}")
 
 
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
-    return env
+@pytest.fixture(autouse=True)
+def _local_ros(monkeypatch):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
 
 
-def _node(module: str, *params: str, log: Path) -> subprocess.Popen:
-    args = [sys.executable, "-m", f"legfoot_ros.nodes.{module}", "--ros-args"]
-    for p in params:
-        args += ["-p", p]
-    return subprocess.Popen(args, env=_env(), stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
-
-
-def test_replay_through_filter_and_dynamics(tmp_path):
-    """Every frame the source plays reaches the dynamics node through the fixed-lag filter (the
-    filter flushes its last 10 frames when the source says it is done), the dynamics node
-    publishes a joint state for every frame it completes (its own counts), the recorder's bag
-    reads back with every source frame, and the moments are physical: peak plantarflexion
-    0.8-1.5 N·m/kg for this slow walker."""
+def _legfoot(*args: str) -> None:
     from legfoot_ros.cli import main
+    assert main(list(args)) == 0
 
-    subject = tmp_path / "subject.yaml"
-    assert main(["calibrate", str(DATA / "2014001_ST.c3d"), "--markers", "rehazenter_2014001", "--side", "right",
-                 "--mass", "67", "--height", "1.655", "--out", str(subject)]) == 0
-    summary = tmp_path / "dynamics.json"
-    procs = [
-        _node("dynamics", f"subject:={subject}", "plates:=2", f"summary_path:={summary}", log=tmp_path / "dyn.log"),
-        _node("filter", "plates:=2", "mode:=fixed_lag", f"lag_frames:={LAG}", log=tmp_path / "filter.log"),
-        _node("recorder", f"out:={tmp_path / 'rec'}", log=tmp_path / "rec.log"),
-    ]
-    try:
-        from legfoot_ros.cli_replay import wait_ready
-        wait_ready([tmp_path / "dyn.log", tmp_path / "filter.log"])
-        time.sleep(1.5)  # discovery on loopback
-        src = subprocess.run([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
-                              "-p", f"input:={DATA / '2014001_C1_01.c3d'}", "-p", "markers:=rehazenter_2014001",
-                              "-p", "rate:=1.0", "-p", "wait_for_subscribers:=2", "-p", "exit_when_done:=true"],
-                             env=_env(), capture_output=True, text=True, timeout=120)
-        assert src.returncode == 0, src.stdout + src.stderr
-        time.sleep(6.0)  # let the recorder drain its queues before it is stopped
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-    stats = json.loads(summary.read_text())
-    frames = 387
-    assert stats["frames_in"] == frames  # the filter flushes its last LAG frames when the source is done
-    assert stats["frames_out"] == frames - 2  # the first and the last frame lack a neighbour for derivatives
-    assert stats["stamp_gaps"] == 0 and stats["incomplete_frames"] == 0
-    assert stats["joint_states_published"] == stats["frames_out"] - stats["frames_without_kinetics"]
-    peak = stats["peak_moments_nm"]["talocrural_flexion"] / 67.0
-    assert 0.8 < peak < 1.5
+
+def _stamps(msgs) -> np.ndarray:
+    return np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in msgs], dtype=np.int64)
+
+
+def _mcap_counts(recording: Path) -> dict[str, int]:
+    """Messages per topic read with the plain ``mcap`` reader (no rosbags, no project code)."""
+    from mcap.reader import make_reader
+    counts: dict[str, int] = {}
+    (path,) = recording.glob("*.mcap")
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        schemas = {c.topic: reader.get_summary().schemas[c.schema_id].name
+                   for c in reader.get_summary().channels.values()}
+        for _, channel, _ in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    assert schemas["/legfoot/joint_states"] == "sensor_msgs/msg/JointState"  # self-describing
+    return counts
+
+
+@pytest.fixture(scope="module")
+def rehazenter_subject(tmp_path_factory) -> Path:
+    subject = tmp_path_factory.mktemp("rh") / "subject.yaml"
+    _legfoot("calibrate", str(REHAZENTER / "2014001_ST.c3d"), "--markers", "rehazenter_2014001", "--side", "right",
+             "--mass", "67", "--height", "1.655", "--out", str(subject))
+    return subject
+
+
+@needs_data
+def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path, rehazenter_subject):
+    """A shared real trial (387 frames at 100 Hz) at real time: every frame the source plays goes
+    through the filter (fixed lag 10; it flushes its last 10 frames at the end) and out of the
+    dynamics node, the recording holds a joint state for each of them (read with rosbags and
+    with the mcap reader alike), and the moments are physical: peak plantarflexion 0.8-1.5
+    N·m/kg for this slow walker."""
     from legfoot_ros.adapters.recording import read_recording
-    rec = read_recording(tmp_path / "rec" / "recording")  # a valid bag (its completeness: test_nodes_source_recorder)
-    assert len(rec["/legfoot/markers"]) == frames and rec["/legfoot/markers/labels"]
 
-
-def test_legfoot_replay_of_the_bundled_sample(tmp_path, monkeypatch):
-    """'legfoot replay' runs the four nodes as separate processes on the bundled synthetic
-    sample: every frame passes the filter and reaches the dynamics node, and the output folder
-    has the recording, the rerun file and the summary."""
-    from legfoot_ros.cli import main
-
-    root = Path(__file__).resolve().parents[1]
-    for k, v in _env().items():
-        monkeypatch.setenv(k, v)
     out = tmp_path / "replay"
-    assert main(["replay", str(root / "bags" / "synthetic_walk.tsv"), "--markers",
-                 str(root / "config" / "markers" / "legfoot_synthetic.yaml"), "--static",
-                 str(root / "bags" / "synthetic_static.tsv"), "--out", str(out), "--rate", "3"]) == 0
+    _legfoot("replay", str(REHAZENTER / "2014001_C1_01.c3d"), "--markers", "rehazenter_2014001",
+             "--subject", str(rehazenter_subject), "--out", str(out), "--no-rrd")
+    doc = json.loads((out / "summary.json").read_text())
+    frames = 387
+    assert doc["source_node"]["marker_frames"] == frames
+    assert doc["filter_node"]["frames_in"] == doc["filter_node"]["frames_out"] == frames
+    dyn = doc["dynamics_node"]
+    assert dyn["frames_in"] == dyn["frames_out"] == dyn["joint_states_published"] == frames
+    assert dyn["stamp_gaps"] == 0 and dyn["incomplete_frames"] == 0 and dyn["frames_missing"] == 0
+    assert doc["frames_missing"]["frames"] == 0 and not doc["restarts"]
+    lat = doc["latency_ms"]["dynamics"]["processing"]
+    assert lat["frames"] > 0.9 * frames and 0 < lat["median_ms"] < lat["p99_ms"]
+    assert 0.8 < dyn["peak_moments_nm"]["talocrural_flexion"] / 67.0 < 1.5
+    rec = read_recording(out / "recording")
+    assert len(rec["/legfoot/markers"]) == len(rec["/legfoot/joint_states"]) == frames
+    assert rec["/legfoot/markers/labels"]
+    counts = _mcap_counts(out / "recording")
+    assert counts["/legfoot/joint_states"] == counts["/legfoot/markers"] == frames
+    assert counts["/legfoot/reaction/talocrural"] == dyn["frames_with_kinetics"]
+
+
+def test_bundled_sample_at_ten_times_real_time(tmp_path):
+    """The bundled synthetic sample played at 10x (331 frames in 0.33 s) through the four nodes:
+    nothing is lost between the nodes or in the recording, and the output folder has the
+    recording, the rerun file and the summary."""
+    out = tmp_path / "replay"
+    _legfoot("replay", str(ROOT / "bags" / "synthetic_walk.tsv"), "--markers",
+             str(ROOT / "config" / "markers" / "legfoot_synthetic.yaml"), "--static",
+             str(ROOT / "bags" / "synthetic_static.tsv"), "--out", str(out), "--rate", "10")
     doc = json.loads((out / "summary.json").read_text())
     frames = 331
-    assert doc["filter_node"]["frames_in"] == frames
+    assert doc["source_node"]["marker_frames"] == frames
     assert doc["filter_node"]["frames_out"] == frames
-    assert doc["dynamics_node"]["frames_in"] == frames
-    assert doc["dynamics_node"]["joint_states_published"] > 0
+    assert doc["dynamics_node"]["frames_out"] == frames
+    assert doc["frames_missing"]["frames"] == 0
     assert (out / "recording" / "metadata.yaml").exists() and (out / "legfoot.rrd").stat().st_size > 0
+    assert _mcap_counts(out / "recording")["/legfoot/joint_states"] == frames
+
+
+def _moments_by_frame(recording: Path, rate_hz: float, n: int) -> np.ndarray:
+    """Joint moments (n, 7) of the recording's joint states, by frame index (NaN: none)."""
+    from legfoot_ros.adapters.recording import read_recording
+    js = read_recording(recording, topics=["/legfoot/joint_states"])["/legfoot/joint_states"]
+    st = _stamps(js)
+    k = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
+    out = np.full((n, 7), np.nan)
+    out[k] = np.array([np.asarray(m.effort, dtype=float) for _, m in js])
+    return out
+
+
+@pytest.fixture(scope="module")
+def chiba_offline(tmp_path_factory):
+    """``legfoot process`` of chiba a03 (right leg, 150 Hz, 552 frames): subject and moments."""
+    from legfoot_ros.core.conventions import DOF_NAMES
+    d = tmp_path_factory.mktemp("chiba")
+    subject = d / "subject.yaml"
+    _legfoot("calibrate", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right", "--mass", "57",
+             "--height", "1.555", "--out", str(subject))
+    _legfoot("process", str(CHIBA03), "--markers", "chiba_msfoot", "--subject", str(subject), "--side", "right",
+             "--out", str(d / "process"), "--no-recording", "--no-report")
+    rows = list(csv.DictReader(open(d / "process" / "results.csv")))
+    moments = np.array([[float(r[f"{dof}_moment_nm"] or "nan") for dof in DOF_NAMES] for r in rows])
+    return subject, moments
+
+
+def _graph_vs_offline(tmp_path, subject, offline, mode: str, lag: int) -> np.ndarray:
+    out = tmp_path / mode
+    _legfoot("replay", str(CHIBA03), "--markers", "chiba_msfoot", "--subject", str(subject), "--out", str(out),
+             "--filter", mode, "--lag", str(lag), "--plates", "4", "--no-rrd")
+    ours = _moments_by_frame(out / "recording", 150.0, len(offline))
+    both = np.isfinite(ours).all(axis=1) & np.isfinite(offline).all(axis=1)
+    assert both.sum() > 250  # the plate stances of both feet's plates under the right foot
+    return np.sqrt(np.mean((ours[both] - offline[both]) ** 2, axis=0)) / np.max(np.abs(offline[both]), axis=0)
+
+
+@needs_data
+def test_fixed_lag_graph_reproduces_legfoot_process(tmp_path, chiba_offline):
+    """The moments of a fixed-lag replay (lag 37 frames = 247 ms at 150 Hz) through the separate
+    filter and dynamics processes match ``legfoot process`` of the same file: RMS difference
+    within 1 % of the peak for every one of the seven DOF, over the frames both give kinetics."""
+    subject, offline = chiba_offline
+    rel = _graph_vs_offline(tmp_path, subject, offline, "fixed_lag", 37)
+    assert np.all(rel <= 0.01), rel
+
+
+@needs_data
+def test_causal_graph_differs_from_legfoot_process_by_a_measured_amount(tmp_path, chiba_offline):
+    """The causal filter (no look-ahead, no lag beyond its group delay) lags the zero-phase
+    offline result: its talocrural moment differs by a few percent of the peak and no DOF by more
+    than 30 % (measured; README, 'Streaming accuracy')."""
+    from legfoot_ros.core.conventions import DOF_NAMES
+    subject, offline = chiba_offline
+    rel = _graph_vs_offline(tmp_path, subject, offline, "causal", 0)
+    assert np.all(rel < 0.30) and rel[DOF_NAMES.index("talocrural_flexion")] > 0.02, rel
+
+
+@needs_data
+def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_path, rehazenter_subject):
+    """SIGKILL the dynamics process while the trial plays (at 0.4x, about 10 s): the launcher
+    restarts it, the restarted node picks up the stream (joint states after the gap), the
+    recorder's file stays a valid recording, and the summary names the restart and the run of
+    frames that have no output."""
+    from legfoot_ros.adapters.recording import read_recording
+
+    out = tmp_path / "replay"
+    result: dict[str, object] = {}
+
+    def run() -> None:
+        from legfoot_ros.cli import main
+        result["status"] = main(["replay", str(REHAZENTER / "2014001_C1_01.c3d"), "--markers", "rehazenter_2014001",
+                                 "--subject", str(rehazenter_subject), "--out", str(out), "--rate", "0.4", "--no-rrd"])
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    source_log = out / "logs" / "source.log"
+    end = time.monotonic() + 60
+    while time.monotonic() < end and not (source_log.exists() and "replaying" in source_log.read_text()):
+        time.sleep(0.05)
+    time.sleep(2.0)  # about a second of playback
+    pid = json.loads((out / "logs" / "pids.json").read_text())["dynamics"]
+    os.kill(pid, signal.SIGKILL)
+    thread.join(timeout=180)
+    assert not thread.is_alive() and result["status"] == 0
+    doc = json.loads((out / "summary.json").read_text())
+    assert [r["node"] for r in doc["restarts"]] == ["dynamics"] and doc["restarts"][0]["exit_status"] == -9
+    frames = 387
+    assert doc["filter_node"]["frames_out"] == frames            # upstream of the kill: untouched
+    gap = doc["frames_missing"]
+    assert 0 < gap["frames"] < frames and gap["runs"]
+    first_s, last_s, n = gap["runs"][0]
+    assert n >= 10 and last_s < 3.87                             # the restarted node produced the rest
+    rec = read_recording(out / "recording")                      # valid after the publisher vanished
+    js = _stamps(rec["/legfoot/joint_states"])
+    rel = (js - js.min()) * 1e-9
+    assert np.any(rel > last_s) and len(js) == frames - gap["frames"]
+    assert _mcap_counts(out / "recording")["/legfoot/joint_states"] == len(js)

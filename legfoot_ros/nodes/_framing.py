@@ -26,55 +26,122 @@ class PendingFrame:
 
 
 class FrameAssembler:
-    """Collects the messages of each stamp; a frame is complete when its markers and every
-    plate's wrench and COP are in, or when markers of a later stamp arrive (then it goes with
-    what it has). Bounded: at most ``max_pending`` stamps are kept."""
+    """Collects the messages of each stamp and hands out frames in stamp order. A frame is
+    complete when its markers and every plate's wrench and COP are in. The topics arrive
+    independently (a busy node receives them in any interleaving), so an incomplete frame waits
+    while up to ``patience`` newer frames have their markers; then it goes with what it has
+    (counted in ``incomplete``). Bounded: at most ``max_pending`` stamps are kept (the oldest
+    frame beyond goes out incomplete), and plate messages of a stamp already handed out are
+    counted in ``late`` and dropped."""
 
-    def __init__(self, n_plates: int, max_pending: int = 64) -> None:
+    def __init__(self, n_plates: int, max_pending: int = 512, patience: int = 200) -> None:
         self.n_plates = n_plates
         self.max_pending = max_pending
+        self.patience = patience
         self._frames: OrderedDict[int, PendingFrame] = OrderedDict()
+        self._with_markers = 0
+        self._last_out: int | None = None
         self.incomplete = 0
+        self.late = 0
 
-    def _get(self, stamp: int) -> PendingFrame:
+    def _get(self, stamp: int) -> PendingFrame | None:
+        if self._last_out is not None and stamp <= self._last_out:
+            self.late += 1
+            return None
         f = self._frames.get(stamp)
         if f is None:
-            f = self._frames[stamp] = PendingFrame(stamp)
-            while len(self._frames) > self.max_pending:
-                self._frames.popitem(last=False)
+            f = PendingFrame(stamp)
+            if self._frames and stamp < next(reversed(self._frames)):  # keep the dict in stamp order
+                items = sorted([*self._frames.items(), (stamp, f)])
+                self._frames = OrderedDict(items)
+            else:
+                self._frames[stamp] = f
         return f
 
     def add_markers(self, stamp: int, markers: np.ndarray) -> list[PendingFrame]:
-        self._get(stamp).markers = markers
-        return self._ready(stamp)
+        f = self._get(stamp)
+        if f is None:
+            return []
+        if f.markers is None:
+            self._with_markers += 1
+        f.markers = markers
+        return self._ready()
 
     def add_wrench(self, n: int, stamp: int, force: np.ndarray, torque: np.ndarray) -> list[PendingFrame]:
-        self._get(stamp).wrench[n] = (force, torque)
-        return self._ready(stamp)
+        f = self._get(stamp)
+        if f is None:
+            return []
+        f.wrench[n] = (force, torque)
+        return self._ready()
 
     def add_cop(self, n: int, stamp: int, cop: np.ndarray) -> list[PendingFrame]:
-        self._get(stamp).cop[n] = cop
-        return self._ready(stamp)
+        f = self._get(stamp)
+        if f is None:
+            return []
+        f.cop[n] = cop
+        return self._ready()
 
     def _complete(self, f: PendingFrame) -> bool:
         return f.markers is not None and len(f.wrench) == self.n_plates and len(f.cop) == self.n_plates
 
-    def _ready(self, newest: int) -> list[PendingFrame]:
+    def _pop_first(self) -> PendingFrame:
+        stamp, f = self._frames.popitem(last=False)
+        if f.markers is not None:
+            self._with_markers -= 1
+        self._last_out = stamp
+        return f
+
+    def _ready(self) -> list[PendingFrame]:
         out: list[PendingFrame] = []
-        newest_markers = max((s for s, f in self._frames.items() if f.markers is not None), default=None)
-        for stamp in list(self._frames):
-            f = self._frames[stamp]
-            if f.markers is None:
-                continue
-            if self._complete(f) or (newest_markers is not None and stamp < newest_markers):
-                if not self._complete(f):
+        while self._frames:
+            f = next(iter(self._frames.values()))
+            if self._complete(f):
+                out.append(self._pop_first())
+            elif self._with_markers - (f.markers is not None) > self.patience or len(self._frames) > self.max_pending:
+                self._pop_first()
+                if f.markers is not None:
                     self.incomplete += 1
-                out.append(self._frames.pop(stamp))
+                    out.append(f)
             else:
                 break
-        return sorted(out, key=lambda f: f.stamp_ns)
+        return out
 
     def flush(self) -> list[PendingFrame]:
-        out = [f for f in self._frames.values() if f.markers is not None]
-        self._frames.clear()
+        """Every pending frame with markers, in stamp order (the end of the stream)."""
+        out = []
+        while self._frames:
+            f = self._pop_first()
+            if f.markers is not None:
+                if not self._complete(f):
+                    self.incomplete += 1
+                out.append(f)
         return out
+
+
+class EndOfStream:
+    """When a stage may finish: the upstream stage has said it is done with ``expected`` frames,
+    and either they are all in or nothing new came for ``quiet_s`` (frames lost upstream; the
+    done message travels on its own topic, so it can overtake the last frames)."""
+
+    def __init__(self, quiet_s: float = 1.0) -> None:
+        self.quiet_s = quiet_s
+        self.expected: int | None = None
+        self.upstream: object = None
+        self._since = 0.0
+
+    def announce(self, text: str, now_s: float, count_keys: tuple[str, ...] = ("frames_out", "marker_frames")) -> None:
+        """The upstream done message (JSON text with the frame count under one of ``count_keys``)."""
+        import json
+        try:
+            doc = json.loads(text)
+        except ValueError:
+            doc = {}
+        self.upstream = doc
+        n = next((doc[k] for k in count_keys if isinstance(doc, dict) and isinstance(doc.get(k), int)), None)
+        self.expected = -1 if n is None else int(n)
+        self._since = now_s
+
+    def due(self, frames_in: int, last_input_s: float, now_s: float) -> bool:
+        if self.expected is None:
+            return False
+        return frames_in >= self.expected or now_s - max(self._since, last_input_s) >= self.quiet_s

@@ -10,19 +10,28 @@ from typing import Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 
 def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
-    """Create the node and spin it; SIGINT/SIGTERM end it cleanly. A node with ``stats()`` and a
-    ``summary_path`` parameter writes its statistics there as JSON on the way out. A bad
-    parameter (ValueError at start) is one line on stderr and exit status 2."""
+    """Create the node and spin it on rclpy's EventsExecutor (several times less overhead per
+    message than the SingleThreadedExecutor: what lets a Python node keep up with 1000 Hz
+    frames); SIGINT/SIGTERM end it cleanly. A node with ``stats()`` and a ``summary_path``
+    parameter writes its statistics there as JSON on the way out, one with a ``clock``
+    (``FrameClock``) and a ``timing_path`` parameter its per-frame publish times. A bad parameter
+    (ValueError at start) is one line on stderr and exit status 2."""
     rclpy.init(args=args)
     node = None
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
         node = factory()
-        rclpy.spin(node)
+        import os
+        from rclpy.executors import SingleThreadedExecutor
+        executor = SingleThreadedExecutor() if os.environ.get("LEGFOOT_EXECUTOR") == "single" else EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok():  # spin_once, not spin(): the C++ spin would not return to Python for the signals
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as exc:
@@ -33,6 +42,9 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
             path = node.get_parameter("summary_path").value if node.has_parameter("summary_path") else ""
             if path and hasattr(node, "stats"):
                 Path(path).write_text(json.dumps(node.stats(), indent=2))
+            timing = node.get_parameter("timing_path").value if node.has_parameter("timing_path") else ""
+            if timing and getattr(node, "clock", None) is not None:
+                node.clock.save(timing)
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()

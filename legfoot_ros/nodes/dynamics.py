@@ -17,12 +17,23 @@ the seven DOF, position rad, velocity rad/s, effort = moment N·m, Winter's sign
 proximal on the distal body, N, lab frame) and knee (force and moment of the thigh on the leg),
 ``/legfoot/segments`` (PoseArray of the six bodies), ``/diagnostics`` at 1 Hz (frames in/out,
 frames without kinetics, gaps in the frame stamps, constraint residual, processing latency).
-A frame without kinetics publishes no joint state (it is counted and in the diagnostics).
+Every frame comes out as a joint state: a frame without kinetics (markers missing, a load that
+no plate measured) has NaN efforts (and NaN positions/velocities where the markers were
+missing); the reactions and segments are published only for frames with kinetics.
+
+End of a replay: when the upstream stage says it is done (``/legfoot/filter/done``, or
+``/legfoot/source/done`` when ``filtered`` is false; latched String JSON with its frame count),
+the node waits until it has every announced frame (or 1 s without a new one: frames lost while
+it was down), emits the frames its derivative stencil still holds (one-sided at the end, as
+offline), logs ``done: ...``, writes ``summary_path`` and publishes its statistics on
+``/legfoot/dynamics/done`` (latched). ``timing_path``: per-frame publish times (``_timing``).
 """
 
 from __future__ import annotations
 
+import json
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -36,10 +47,19 @@ from ..core.forceplates import combine_wrenches, cop_outside_foot, distance_to_f
 from ..core.model import BODY_STRUCTURE, SLOTS
 from ..core.streaming import MODES, StreamingLegProcessor
 from . import messages as mm
-from ._framing import FrameAssembler
+from ._framing import EndOfStream, FrameAssembler
 from ._run import run_node
+from ._timing import FrameClock
 
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
+
+
+def _set_stamp(header, stamp_ns: int) -> None:
+    header.stamp.sec, header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+
+
+def _set_vec(vec, values: np.ndarray) -> None:
+    vec.x, vec.y, vec.z = (float(v) for v in values)
 
 
 class DynamicsNode(Node):
@@ -57,7 +77,8 @@ class DynamicsNode(Node):
         d("lag_frames", 10, ParameterDescriptor(description="fixed_lag window lag in frames", read_only=True))
         d("rate_hz", 0.0, ParameterDescriptor(description="frame rate (0: from the first frames' stamps)", read_only=True))
         d("threshold_n", 20.0, ParameterDescriptor(description="contact threshold on the vertical force, N"))
-        d("summary_path", "", ParameterDescriptor(description="JSON summary written at shutdown ('' = none)"))
+        d("summary_path", "", ParameterDescriptor(description="JSON summary written when done and at shutdown ('' = none)"))
+        d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy) written at shutdown ('' = none)"))
         self.add_on_set_parameters_callback(self._check)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         for name in ("subject", "plates", "mode", "lag_frames", "rate_hz", "threshold_n"):
@@ -78,14 +99,23 @@ class DynamicsNode(Node):
         self.cols = self.other_cols = None
         self._first_stamps: list[int] = []
         self._early: list = []
-        self.frames_in = self.frames_out = self.no_kinetics = self.shared = self.gaps = 0
+        self.frames_in = self.frames_out = self.no_kinetics = self.shared = self.gaps = self.no_labels = 0
         self._last_stamp: int | None = None
-        self._latency: list[float] = []
+        self._last_recv = 0.0
+        self._latency: deque[float] = deque(maxlen=100_000)
         self._residual = 0.0
         self._recv_time: dict[int, float] = {}
         self._pushed: dict[int, int] = {}
         self._peak = np.full(7, -np.inf)
         self.published = 0
+        self.with_kinetics = 0
+        self.clock = FrameClock()
+        self._newest_stamp = 0
+        self.expected_frames: int | None = None
+        self.done = False
+        self.end = EndOfStream()
+        self.out_of_order = 0
+        self._held: deque = deque(maxlen=2000)  # frames that came before the labels
 
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
@@ -107,9 +137,35 @@ class DynamicsNode(Node):
         self.pub_reaction = {j: self.create_publisher(mm.WrenchStamped, reaction_topic(j), reliable)
                              for j in (*REACTION_JOINTS, "knee")}
         self.pub_segments = self.create_publisher(mm.PoseArray, "/legfoot/segments", reliable)
+        self._reaction_msgs = {j: mm.wrench_msg(np.zeros(3), np.zeros(3), 0) for j in self.pub_reaction}
+        self._segments_msg = mm.poses_msg(np.zeros((6, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (6, 1)), 0)
         self.pub_diag = self.create_publisher(mm.DiagnosticArray, "/diagnostics", reliable)
+        self.pub_done = self.create_publisher(mm.String, "/legfoot/dynamics/done", latched)
+        upstream = "/legfoot/filter/done" if p("filtered") else "/legfoot/source/done"
+        self.create_subscription(mm.String, upstream, self._on_upstream_done, latched)
         self.create_timer(1.0, self._diagnostics)
-        self.get_logger().info(f"ready: {self.side} leg, mode {self.mode}, {self.n_plates} plates, markers on {topic}")
+        self.create_timer(0.1, self._check_done)
+        self.warm_up_s = self._warm_up()
+        self.get_logger().info(f"ready: {self.side} leg, mode {self.mode}, {self.n_plates} plates, markers on {topic} "
+                               f"(compiled kernels warmed up in {self.warm_up_s:.2f} s)")
+
+    def _warm_up(self) -> float:
+        """Run a throw-away processor over a few frames of a standing foot with a heel load, so
+        that the first real frames do not wait for the compiled kernels to load (about 0.4 s);
+        returns the time it took, s."""
+        t0 = time.perf_counter()
+        from ..synth import synthetic_static
+        trial = synthetic_static(duration_s=0.1, rate_hz=100.0)
+        prefix = "R_" if self.side == "right" else "L_"
+        idx = [trial.markers.labels.index(prefix + m) for m in mm.PROTOCOL_MARKERS]
+        proc = StreamingLegProcessor(self.calibration, rate_hz=100.0, mode=self.mode, lag_frames=self.lag)
+        heel = mm.PROTOCOL_MARKERS.index("M9")
+        for k, t in enumerate(trial.markers.time_s):
+            marks = trial.markers.positions_m[k][idx]
+            cop = np.array([marks[heel, 0] + 0.03, marks[heel, 1], 0.0])
+            proc.push_all(float(t), marks, np.concatenate([[0.0, 0.0, 600.0], cop, [0.0, 0.0, 0.0]]))
+        proc.flush()
+        return time.perf_counter() - t0
 
     # ------------------------------------------------------------------ parameters
     def _check(self, params) -> SetParametersResult:
@@ -135,9 +191,39 @@ class DynamicsNode(Node):
         self.labels = labels
         self.cols = mm.protocol_columns(labels, self.side)
         self.other_cols = mm.protocol_columns(labels, self.other)
+        held, self._held = list(self._held), deque(maxlen=self._held.maxlen)
+        for f in held:
+            self._process(f)
+
+    def _on_upstream_done(self, msg) -> None:
+        self.end.announce(msg.data, time.monotonic())
+        self._check_done()
+
+    def _check_done(self) -> None:
+        """Finish once every announced frame is in, or nothing came for 1 s (frames lost upstream)."""
+        if self.done or not self.end.due(self.frames_in, self._last_recv, time.monotonic()):
+            return
+        self.expected_frames = self.end.expected
+        self.done = True
+        for f in self.assembler.flush():
+            self._process(f)
+        if self.processor is not None:
+            for out in self.processor.flush():
+                self._publish_frame(out, 0)  # trigger 0: the end of the stream
+        s = self.stats()
+        path = self.get_parameter("summary_path").value
+        if path:
+            Path(path).write_text(json.dumps(s, indent=2))
+        self.pub_done.publish(mm.String(data=json.dumps(s)))
+        self.get_logger().info(f"done: {self.frames_in} of {self.expected_frames} frames in, {self.frames_out} out, "
+                               f"{self.with_kinetics} with kinetics")
 
     def _on_markers(self, msg) -> None:
         stamp = mm.stamp_ns_of(msg.header)
+        self._last_recv = time.monotonic()
+        if self.done:
+            self.out_of_order += 1  # after the end of the stream: counted, not processed
+            return
         self._recv_time[stamp] = time.perf_counter()
         if len(self._recv_time) > 256:
             self._recv_time.pop(next(iter(self._recv_time)))
@@ -156,8 +242,10 @@ class DynamicsNode(Node):
         return out
 
     def _process(self, f) -> None:
-        if self.cols is None:
-            self.no_kinetics += 1
+        if self.cols is None:  # no label list yet (its latched topic is discovered on its own): hold
+            if len(self._held) == self._held.maxlen:
+                self.no_labels += 1  # the oldest held frame is lost: counted
+            self._held.append(f)
             return
         if self.processor is None:
             self._first_stamps.append(f.stamp_ns)
@@ -175,6 +263,9 @@ class DynamicsNode(Node):
         self._run(f)
 
     def _run(self, f) -> None:
+        if self._last_stamp is not None and f.stamp_ns <= self._last_stamp:
+            self.out_of_order += 1  # a stamp at or before the last one: counted, not processed
+            return
         if self._last_stamp is not None and f.stamp_ns - self._last_stamp > 1.5 * self.dt_ns:
             self.gaps += 1
         self._last_stamp = f.stamp_ns
@@ -206,42 +297,71 @@ class DynamicsNode(Node):
         self._pushed[self.processor.frames_in] = f.stamp_ns  # frame index -> exact stamp
         if len(self._pushed) > 64:
             self._pushed.pop(next(iter(self._pushed)))
-        out = self.processor.push(f.stamp_ns * 1e-9, own, plate)
-        if out is None:
-            return
+        self._newest_stamp = f.stamp_ns
+        for out in self.processor.push_all(f.stamp_ns * 1e-9, own, plate):
+            self._publish_frame(out, f.stamp_ns)
+
+    def _publish_frame(self, out, trigger_ns: int) -> None:
+        """Publish one estimated frame (``trigger_ns``: the newest input it needed)."""
         self.frames_out += 1
         stamp = self._pushed.get(out.frame, int(round(out.time_s * 1e9)))
         r = out.result
+        nan7 = np.full(7, np.nan)
+        drv = out.drivers
+        effort = nan7 if r is None else r.joint_moments
+        js = mm.joint_state_msg(list(DOF_NAMES), nan7 if drv is None else drv.angles, stamp,
+                                velocity=nan7 if drv is None else drv.angular_velocity, effort=effort)
+        self.pub_js.publish(js)
+        self.pub_fast.publish(js)
+        self.published += 1
+        self.clock.mark(stamp, trigger_ns)
+        t_in = self._recv_time.get(trigger_ns)
+        if t_in is not None:
+            self._latency.append(1e3 * (time.perf_counter() - t_in))
         if r is None:
             self.no_kinetics += 1
             return
-        js = mm.joint_state_msg(list(DOF_NAMES), out.drivers.angles, stamp, velocity=out.drivers.angular_velocity,
-                                effort=r.joint_moments)
-        self.pub_js.publish(js)
-        self.pub_fast.publish(js)
+        self.with_kinetics += 1
+        # reused messages, fields set in place: several times cheaper than building them
+        # (rclpy serializes on publish, so a message may be changed right after)
         for j, name in enumerate(REACTION_JOINTS):
-            self.pub_reaction[name].publish(mm.wrench_msg(r.reaction_forces[j], np.zeros(3), stamp))
-        self.pub_reaction["knee"].publish(mm.wrench_msg(r.knee_force, r.knee_moment, stamp))
-        q = r.q.reshape(-1, 3)
-        frames = self.processor.model.body_frames(r.q)[:6]
-        self.pub_segments.publish(mm.poses_msg(q[_BODY_ORIGIN], rotation_to_quaternion(frames), stamp))
+            msg = self._reaction_msgs[name]
+            _set_stamp(msg.header, stamp)
+            _set_vec(msg.wrench.force, r.reaction_forces[j])
+            self.pub_reaction[name].publish(msg)
+        msg = self._reaction_msgs["knee"]
+        _set_stamp(msg.header, stamp)
+        _set_vec(msg.wrench.force, r.knee_force)
+        _set_vec(msg.wrench.torque, r.knee_moment)
+        self.pub_reaction["knee"].publish(msg)
+        q = r.q.reshape(-1, 3)[_BODY_ORIGIN].tolist()
+        quat = rotation_to_quaternion(self.processor.model.body_frames(r.q)[:6]).tolist()
+        msg = self._segments_msg
+        _set_stamp(msg.header, stamp)
+        for pose, p, qq in zip(msg.poses, q, quat):
+            pose.position.x, pose.position.y, pose.position.z = p
+            o = pose.orientation
+            o.x, o.y, o.z, o.w = qq
+        self.pub_segments.publish(msg)
         self._residual = max(self._residual, r.residual)
         self._peak = np.fmax(self._peak, r.joint_moments)
-        self.published += 1
-        t_in = self._recv_time.get(stamp)
-        if t_in is not None:
-            self._latency.append(1e3 * (time.perf_counter() - t_in))
 
     # ------------------------------------------------------------------ reporting
     def stats(self) -> dict:
-        lat = np.array(self._latency[-10000:]) if self._latency else np.array([np.nan])
+        """Counts and figures; latency_ms_*: this node's own time from receiving the markers of
+        the newest frame an output needs to publishing that output, ms."""
+        lat = np.array(self._latency) if self._latency else np.array([np.nan])
         return {"side": self.side, "mode": self.mode, "frames_in": self.frames_in, "frames_out": self.frames_out,
                 "frames_without_kinetics": self.no_kinetics, "frames_shared_plate": self.shared,
+                "frames_dropped_without_labels": self.no_labels, "frames_dropped_out_of_order": self.out_of_order,
                 "stamp_gaps": self.gaps, "incomplete_frames": self.assembler.incomplete,
                 "max_constraint_residual": self._residual, "joint_states_published": self.published,
-                "peak_moments_nm": dict(zip(DOF_NAMES, [float(v) for v in self._peak])),
+                "frames_with_kinetics": self.with_kinetics,
+                "peak_moments_nm": dict(zip(DOF_NAMES, [float(v) if np.isfinite(v) else None for v in self._peak])),
                 "latency_ms_median": float(np.median(lat)), "latency_ms_p99": float(np.percentile(lat, 99)),
-                "lag_frames": None if self.processor is None else self.processor.lag_frames}
+                "lag_frames": None if self.processor is None else self.processor.lag_frames,
+                "done": self.done, "frames_expected": self.expected_frames,
+                "frames_missing": None if self.expected_frames is None else max(self.expected_frames - self.frames_in, 0)}
 
     def _diagnostics(self) -> None:
         s = self.stats()

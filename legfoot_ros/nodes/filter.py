@@ -15,10 +15,16 @@ a plate's force and free moment are zero below ``threshold_n`` and its COP undef
 Publishes, stamped with the capture time of the frame they estimate, each plate's
 ``/legfoot/forceplate<n>/wrench/filtered`` and ``/legfoot/forceplate<n>/cop/filtered`` first,
 then ``/legfoot/markers/filtered`` (so a consumer has the plates when the markers arrive).
+When the source says it is done (``/legfoot/source/done``) the filter flushes its last frames
+and says so on ``/legfoot/filter/done`` (latched String JSON ``{"frames_in", "frames_out",
+"source": ...}``), so the dynamics node knows how many frames to expect. ``timing_path``:
+per-frame publish times (``_timing``).
 """
 
 from __future__ import annotations
 
+import json
+import time
 from collections import deque
 
 import numpy as np
@@ -29,8 +35,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ..adapters.recording import forceplate_topic
 from ..core.filters import CausalButterworth, FixedLagSmoother
 from . import messages as mm
-from ._framing import FrameAssembler
+from ._framing import EndOfStream, FrameAssembler
 from ._run import run_node
+from ._timing import FrameClock
 
 MODES = ("causal", "fixed_lag")
 
@@ -50,6 +57,7 @@ class FilterNode(Node):
                                                    read_only=True))
         d("plates", 2, ParameterDescriptor(description="number of force plates", read_only=True))
         d("summary_path", "", ParameterDescriptor(description="JSON summary written at shutdown ('' = none)"))
+        d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy) written at shutdown ('' = none)"))
         for name in ("mode", "lag_frames", "rate_hz", "marker_cutoff_hz", "force_cutoff_hz", "threshold_n", "plates"):
             ok = self._check([self.get_parameter(name)])
             if not ok.successful:
@@ -70,6 +78,14 @@ class FilterNode(Node):
         self.create_subscription(mm.PointCloud2, "/legfoot/markers", self._on_markers, reliable)
         self.create_subscription(mm.String, "/legfoot/source/done", self._on_done, latched)
         self.flushed = False
+        self.end = EndOfStream()
+        self._last_recv = 0.0
+        self.late_frames = 0
+        self._recv: dict[int, int] = {}
+        self._latency: deque[float] = deque(maxlen=100_000)
+        self.create_timer(0.1, self._check_done)
+        self.clock = FrameClock()
+        self.pub_done = self.create_publisher(mm.String, "/legfoot/filter/done", latched)
         self.pub_markers = self.create_publisher(mm.PointCloud2, "/legfoot/markers/filtered", reliable)
         self.pub_wrench, self.pub_cop = {}, {}
         for n in range(1, self.n_plates + 1):
@@ -81,7 +97,15 @@ class FilterNode(Node):
                                          n, mm.stamp_ns_of(m.header), mm.point_from_msg(m))), reliable)
             self.pub_wrench[n] = self.create_publisher(mm.WrenchStamped, forceplate_topic(n, "wrench_filtered"), reliable)
             self.pub_cop[n] = self.create_publisher(mm.PointStamped, forceplate_topic(n, "cop") + "/filtered", reliable)
-        self.get_logger().info(f"ready: mode {self.mode}, lag {self.lag} frames, {self.n_plates} plates")
+        t0 = time.perf_counter()
+        for cls in (CausalButterworth, FixedLagSmoother):  # load the compiled kernels before the first frame
+            f = cls(3, 100.0, 6.0) if cls is CausalButterworth else cls(3, 100.0, 6.0, max(self.lag, 1))
+            for k in range(3 * max(self.lag, 1) + 40):
+                f.step(np.full(3, np.nan if k == 5 else float(k)))
+            if cls is FixedLagSmoother:
+                f.tail()
+        self.get_logger().info(f"ready: mode {self.mode}, lag {self.lag} frames, {self.n_plates} plates "
+                               f"(kernels warmed up in {time.perf_counter() - t0:.2f} s)")
 
     def _check(self, params) -> SetParametersResult:
         for prm in params:
@@ -97,25 +121,37 @@ class FilterNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_done(self, msg) -> None:
-        """The source has played its last frame: flush what is pending and, for the fixed-lag
-        filter, the last ``lag`` frames (their window ends with the trial, as offline)."""
-        if self.flushed:
+        self.end.announce(msg.data, time.monotonic())
+        self._check_done()
+
+    def _check_done(self) -> None:
+        """Once the source's last frame is in (or nothing came for 1 s after its done message):
+        flush what is pending and, for the fixed-lag filter, the last ``lag`` frames (their
+        window ends with the trial, as offline), then say done."""
+        if self.flushed or not self.end.due(self.frames_in, self._last_recv, time.monotonic()):
             return
         self.flushed = True
         for f in self.assembler.flush():
             self._process(f)
-        if self.mode != "fixed_lag" or self.mf is None or self.delay == 0:
-            return
-        n = min(self.delay, len(self._stamps))
-        if n == 0:
-            return
-        markers = self.mf.tail()[-n:]
-        plates = self.ff.tail()[-n:]
-        for stamp, mk, ld in zip(list(self._stamps)[-n:], markers, plates):
-            self._publish(stamp, mk.reshape(-1, 3), ld)
+        n = min(self.delay, len(self._stamps)) if self.mode == "fixed_lag" and self.mf is not None else 0
+        if n > 0:
+            markers = self.mf.tail()[-n:]
+            plates = self.ff.tail()[-n:]
+            for stamp, mk, ld in zip(list(self._stamps)[-n:], markers, plates):
+                self._publish(stamp, mk.reshape(-1, 3), ld)
+        self.pub_done.publish(mm.String(data=json.dumps({"frames_in": self.frames_in, "frames_out": self.frames_out,
+                                                          "source": self.end.upstream})))
+        self.get_logger().info(f"done: {self.frames_in} frames in, {self.frames_out} out")
 
     def _on_markers(self, msg) -> None:
+        self._last_recv = time.monotonic()
+        if self.flushed:
+            self.late_frames += 1  # after the end of the stream: counted, not filtered
+            return
         self.frames_in += 1
+        self._recv[mm.stamp_ns_of(msg.header)] = time.monotonic_ns()
+        if len(self._recv) > 256:
+            self._recv.pop(next(iter(self._recv)))
         self._emit(self.assembler.add_markers(mm.stamp_ns_of(msg.header), mm.markers_from_cloud(msg)))
 
     def _emit(self, frames) -> None:
@@ -172,11 +208,18 @@ class FilterNode(Node):
             self.pub_wrench[n].publish(mm.wrench_msg(np.nan_to_num(v[0:3]), np.nan_to_num(v[6:9]), stamp))
             self.pub_cop[n].publish(mm.point_msg(v[3:6], stamp))
         self.pub_markers.publish(mm.cloud_from_markers(mk, stamp))
+        trigger = self._stamps[-1] if self._stamps and not self.flushed else 0  # 0: the end of the stream
+        self.clock.mark(stamp, trigger)
+        if trigger in self._recv:
+            self._latency.append(1e-6 * (time.monotonic_ns() - self._recv[trigger]))
         self.frames_out += 1
 
     def stats(self) -> dict:
         return {"mode": self.mode, "lag_frames": self.lag, "frames_in": self.frames_in,
-                "frames_out": self.frames_out, "incomplete_frames": self.assembler.incomplete}
+                "frames_out": self.frames_out, "incomplete_frames": self.assembler.incomplete,
+                "frames_after_done": self.late_frames, "done": self.flushed,
+                "latency_ms_median": float(np.median(self._latency)) if self._latency else None,
+                "latency_ms_p99": float(np.percentile(self._latency, 99)) if self._latency else None}
 
 
 def main(args: list[str] | None = None) -> None:

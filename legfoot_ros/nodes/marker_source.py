@@ -54,7 +54,7 @@ on the chiba trial) a depth of 100 lost 1-7 % of the frames to a recorder on a 2
 subscriber: ``legfoot_recorder`` keeps up without a ``.rrd``, not always with one.
 
 ``wait_for_subscribers`` N > 0 holds playback until N subscribers are matched on
-``/legfoot/markers`` (then at most 1 s more for N on every other topic), so that no frame is lost
+``/legfoot/markers`` (then at most 5 s more for N on every other topic), so that no frame is lost
 to discovery. ``exit_when_done`` ends the process after the done message is acknowledged.
 
 Parameters are declared with descriptors and validated; a bad value is refused with a reason (at
@@ -87,6 +87,7 @@ from std_msgs.msg import String
 from ..adapters.recording import (DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
                                   forceplate_topic)
 from . import messages as mm
+from ._timing import FrameClock
 
 NODE_NAME = "legfoot_marker_source"
 DONE_TOPIC = "/legfoot/source/done"
@@ -94,7 +95,7 @@ PLATE_MODES = ("frame", "all")
 CAPTURE_SUFFIXES = (".c3d", ".tsv", ".trc")
 #: Topics of a bag that are not replayed (the node publishes its own).
 NOT_REPLAYED = frozenset({DIAGNOSTICS_TOPIC, DONE_TOPIC})
-SUBSCRIBER_GRACE_S = 1.0
+SUBSCRIBER_GRACE_S = 5.0
 
 
 class SourceError(ValueError):
@@ -358,6 +359,10 @@ class MarkerSourceNode(Node):
             additional_constraints=">= 1", **ro))
         self.declare_parameter("exit_when_done", False, ParameterDescriptor(
             description="end the process once the done message is acknowledged", **ro))
+        self.declare_parameter("summary_path", "", ParameterDescriptor(
+            description="the done summary (JSON) is also written to this file ('' none)", **ro))
+        self.declare_parameter("timing_path", "", ParameterDescriptor(
+            description="per-frame publish times (.npy, see nodes._timing) written at exit ('' none)", **ro))
 
         g = self.get_parameter
         self.rate = float(g("rate").value)
@@ -379,6 +384,7 @@ class MarkerSourceNode(Node):
         self.counts: dict[str, int] = {topic: 0 for topic in self._pubs}
         self.frames_total = sum(e.marker_frame for e in self.playlist.events)
         self.frames_published = 0
+        self.clock = FrameClock()
         self.frames_dropped = 0
         self.frames_late = 0
         self.passes = 0
@@ -486,6 +492,11 @@ class MarkerSourceNode(Node):
         while not self._stop.is_set() and time.monotonic() < deadline and any(
                 p.get_subscription_count() < self.wait_for for p in self._pubs.values()):
             time.sleep(0.01)
+        short = {t: p.get_subscription_count() for t, p in self._pubs.items()
+                 if p.get_subscription_count() < self.wait_for}
+        if short:
+            self.get_logger().info(f"playing although these topics have fewer than {self.wait_for} subscribers "
+                                   f"after {SUBSCRIBER_GRACE_S:g} s: {short}")
 
     def _play(self) -> None:
         self._wait_for_subscribers()
@@ -515,9 +526,14 @@ class MarkerSourceNode(Node):
                     elif -wait > late_s and ev.marker_frame:
                         self.frames_late += 1
                 ok = True
-                for topic, msg in ev.build(origin_ns):
+                messages = ev.build(origin_ns)
+                t_ns = time.monotonic_ns()
+                for topic, msg in messages:
                     ok &= self._publish(topic, msg)
                 if ev.marker_frame:
+                    stamp = next((mm.stamp_ns_of(m.header) for tp, m in messages if tp == MARKERS_TOPIC), None)
+                    if stamp is not None:
+                        self.clock.mark(stamp, stamp, t_ns)
                     if ok:
                         self.frames_published += 1
                     else:
@@ -541,6 +557,9 @@ class MarkerSourceNode(Node):
                    "passes": self.passes, "wall_s": round(elapsed, 4),
                    "rate_achieved": round(self._trial_played_s / elapsed, 4) if elapsed > 0 else None}
         self.done_text = json.dumps(summary)
+        path = str(self.get_parameter("summary_path").value)
+        if path:
+            Path(path).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         self._done_pub.publish(String(data=self.done_text))
         self.state = "done"
         self._publish_diagnostics()
@@ -598,6 +617,9 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if node is not None:
             node.stop()
+            timing = str(node.get_parameter("timing_path").value)
+            if timing:
+                node.clock.save(timing)
             node.destroy_node()
         rclpy.try_shutdown()
     return status

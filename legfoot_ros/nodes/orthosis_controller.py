@@ -25,8 +25,11 @@ from ._run import run_node
 
 def assist_torque(moment_nm: float, previous_nm: float, dt_s: float, *, gain: float, max_torque_nm: float,
                   max_rate_nm_s: float) -> float:
-    """The control law: gain * max(moment, 0), clipped to [0, max_torque] and rate limited."""
-    target = float(np.clip(gain * max(moment_nm, 0.0), 0.0, max_torque_nm))
+    """The control law: gain * max(moment, 0), clipped to [0, max_torque] and rate limited. An
+    unknown moment (NaN: the frame had no kinetics) asks for no assistance, so the command ramps
+    down at the rate limit."""
+    known = moment_nm if np.isfinite(moment_nm) else 0.0
+    target = float(np.clip(gain * max(known, 0.0), 0.0, max_torque_nm))
     step = max_rate_nm_s * max(dt_s, 0.0)
     return float(np.clip(target, previous_nm - step, previous_nm + step))
 

@@ -54,7 +54,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from ..adapters.recording import (DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC,
@@ -152,8 +152,10 @@ class RecorderNode(Node):
         for topic, msgtype in known_topics().items():
             if self._wanted(topic):
                 self._subscribe(topic, msgtype, topic in LATCHED)
+        self._matched: set[str] = set()
         self.create_timer(1.0, self._discover)
-        self.get_logger().info(f"recording {len(self._subs)} topics to {self.writer.path}"
+        self.create_timer(0.1, self._log_matches)
+        self.get_logger().info(f"ready: recording {len(self._subs)} topics to {self.writer.path}"
                                + (f" and {rrd}" if rrd else ""))
 
     # -- parameters
@@ -194,12 +196,22 @@ class RecorderNode(Node):
     def _wanted(self, topic: str) -> bool:
         return any(fnmatch.fnmatchcase(topic, pat) for pat in self.patterns)
 
-    def _subscribe(self, topic: str, msgtype: str, latched: bool) -> None:
+    def _subscribe(self, topic: str, msgtype: str, latched: bool, best_effort: bool = False) -> None:
         cls = mm.message_class(msgtype)
         handler = self._handler(topic, msgtype)
+        qos = latched_qos() if latched else stream_qos(self.depth)
+        if best_effort:  # a reliable reader would not match a best-effort writer
+            qos.reliability = ReliabilityPolicy.BEST_EFFORT
         self._subs[topic] = self.create_subscription(
-            cls, topic, lambda msg, _t=topic, _h=handler: self._on_message(_t, _h, msg),
-            latched_qos() if latched else stream_qos(self.depth))
+            cls, topic, lambda msg, _t=topic, _h=handler: self._on_message(_t, _h, msg), qos)
+
+    def _log_matches(self) -> None:
+        """Log each subscribed topic once a publisher is matched ("publisher matched: TOPIC"), so
+        a launcher can start the source only once the recorder hears every node."""
+        for topic, sub in self._subs.items():
+            if topic not in self._matched and sub.get_publisher_count() > 0:
+                self._matched.add(topic)
+                self.get_logger().info(f"publisher matched: {topic}")
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
@@ -213,7 +225,8 @@ class RecorderNode(Node):
                 continue
             infos = self.get_publishers_info_by_topic(topic)
             latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
-            self._subscribe(topic, supported[0], latched or topic in LATCHED)
+            best_effort = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
+            self._subscribe(topic, supported[0], latched or topic in LATCHED, best_effort)
             self.get_logger().info(f"recording {topic} ({supported[0]}) found in the graph")
 
     def _on_message(self, topic: str, handler: Callable[[str, Any], None], msg: Any) -> None:
