@@ -22,6 +22,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -116,14 +117,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="print the full description as JSON (SI units, named in the keys: _m, _kg, _kgm2)")
     p.set_defaults(handler=cmd_anthropometry)
 
-    p = sub.add_parser("demo", help="inverse dynamics of the built-in synthetic walk",
-                       description="Scale the model, generate the built-in synthetic walk (100 Hz; not a "
-                                   "measured motion), run whole-trial inverse dynamics and write "
-                                   "DIR/anthropometry.json, DIR/results.csv (one row per frame, units in the "
-                                   "column names) and DIR/summary.json. The default subject is the thesis's "
-                                   "subject 1.")
+    p = sub.add_parser("demo", help="the main job on the bundled sample: play it through the node graph",
+                       description="Play the bundled sample recording (bags/synthetic_walk: a synthetic walk "
+                                   "made by the model, markers with the lab-style labels R_M1.., 1000 Hz plates) "
+                                   "through the node graph, as 'legfoot replay' does: calibrate the subject from "
+                                   "bags/synthetic_static.tsv, start the filter (fixed lag), dynamics and "
+                                   "recorder nodes as separate processes, play the sample in real time and "
+                                   "write DIR/recording/ (rosbag2 MCAP), DIR/legfoot.rrd and DIR/summary.json. "
+                                   "With --offline: scale the model, generate the built-in synthetic walk, run "
+                                   "whole-trial inverse dynamics in this process and write "
+                                   "DIR/anthropometry.json, DIR/results.csv and DIR/summary.json (the subject "
+                                   "options apply only there; the default subject is the thesis's subject 1).")
     p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="output directory (created if missing; existing files are overwritten)")
+    p.add_argument("--offline", action="store_true",
+                   help="whole-trial inverse dynamics of the built-in walk in this process, no node graph")
+    p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor for the graph (default 1)")
     _add_subject_options(p, required=False)
     p.add_argument("--cycles", type=_cycles, default=2, metavar="N",
                    help="number of gait cycles of 1.1 s each (default 2)")
@@ -137,6 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_replay(sub)
     from legfoot_ros.cli_qtm import add_parsers as add_qtm
     add_qtm(sub)
+    from legfoot_ros.cli_live import add_parsers as add_live
+    add_live(sub)
 
     p = sub.add_parser("conventions", help="print the joint names and sign conventions",
                        description="Print the table of degrees of freedom, axes and sign conventions "
@@ -299,8 +310,34 @@ def cmd_anthropometry(args: argparse.Namespace) -> int:
     return 0
 
 
+def sample_dir() -> Path:
+    """The bundled sample: ``bags/`` of the source tree, or ``share/legfoot_ros/bags`` of an
+    installed package (pip or colcon)."""
+    here = Path(__file__).resolve().parents[1] / "bags"
+    if (here / "synthetic_walk" / "metadata.yaml").is_file():
+        return here
+    for prefix in (Path(sys.prefix), *(Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p)):
+        cand = prefix / "share" / "legfoot_ros" / "bags"
+        if (cand / "synthetic_walk" / "metadata.yaml").is_file():
+            return cand
+    raise UsageError(f"{PROG} demo: error: the bundled sample (bags/synthetic_walk) was not found next to the "
+                     f"package ({here}) nor in share/legfoot_ros/bags")
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Anthropometry + whole-trial inverse dynamics of the synthetic walk, written to --out."""
+    """The bundled sample through the node graph (default), or with --offline anthropometry +
+    whole-trial inverse dynamics of the built-in synthetic walk, written to --out."""
+    if not args.offline:
+        flags = {"mass_kg": "--mass", "height_m": "--height", "foot_length_m": "--foot-length", "side": "--side"}
+        given = [flag for key, flag in flags.items() if getattr(args, key) != DEFAULT_SUBJECT[key]]
+        if args.cycles != 2:
+            given.append("--cycles")
+        if given:
+            raise UsageError(f"{PROG} demo: error: {', '.join(given)}: these options apply to --offline only "
+                             "(the bundled sample has its own subject and length)")
+        bags = sample_dir()
+        return main(["replay", str(bags / "synthetic_walk"), "--markers", "legfoot_synthetic", "--static",
+                     str(bags / "synthetic_static.tsv"), "--out", str(args.out), "--rate", str(args.rate)])
     import numpy as np
     anth = _scale(args)
     from legfoot_ros.core import LegFootModel, inverse_dynamics_trial

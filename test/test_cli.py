@@ -151,7 +151,7 @@ def test_anthropometry_bad_input_exits_2_naming_the_flag(capsys, override, flag)
 def test_demo_bad_subject_exits_2(capsys, tmp_path):
     """demo validates the subject the same way and writes nothing when it is bad."""
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--mass", "-1"]) == 2
+    assert main(["demo", "--offline", "--out", str(out), "--mass", "-1"]) == 2
     err = capsys.readouterr().err
     assert "--mass" in err and "Traceback" not in err
     assert not out.exists()
@@ -168,7 +168,7 @@ def test_sides_match_core():
 def demo_dir(tmp_path_factory):
     """One run of `legfoot demo` (default subject, 2 cycles) shared by the demo tests."""
     out = tmp_path_factory.mktemp("demo") / "new" / "dir"
-    assert main(["demo", "--out", str(out)]) == 0
+    assert main(["demo", "--offline", "--out", str(out)]) == 0
     return out
 
 
@@ -236,7 +236,7 @@ def test_demo_prints_summary(tmp_path, capsys):
     """demo prints frames, peak talocrural moment in N·m/kg, peak vertical GRF in BW, the balance
     error and where the files are; --side left and --cycles work."""
     out = tmp_path / "left"
-    assert main(["demo", "--out", str(out), "--side", "left", "--cycles", "1"]) == 0
+    assert main(["demo", "--offline", "--out", str(out), "--side", "left", "--cycles", "1"]) == 0
     text = capsys.readouterr().out
     for word in ("frames", "N·m/kg", "BW", "balance", str(out)):
         assert word in text

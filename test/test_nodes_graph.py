@@ -93,14 +93,13 @@ def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path
     assert counts["/legfoot/reaction/talocrural"] == dyn["frames_with_kinetics"]
 
 
-def test_bundled_sample_at_ten_times_real_time(tmp_path):
-    """The bundled synthetic sample played at 10x (331 frames in 0.33 s) through the four nodes:
-    nothing is lost between the nodes or in the recording, and the output folder has the
-    recording, the rerun file and the summary."""
-    out = tmp_path / "replay"
-    _legfoot("replay", str(ROOT / "bags" / "synthetic_walk.tsv"), "--markers",
-             str(ROOT / "config" / "markers" / "legfoot_synthetic.yaml"), "--static",
-             str(ROOT / "bags" / "synthetic_static.tsv"), "--out", str(out), "--rate", "10")
+def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_time(tmp_path):
+    """``legfoot demo`` (the main job) plays the bundled rosbag2 sample, whose markers carry the
+    lab-style labels R_M1.. and whose plates run at 1000 Hz, through the four nodes; at 10x
+    (331 frames in 0.33 s) nothing is lost between the nodes or in the recording, and the output
+    folder has the recording, the rerun file and the summary."""
+    out = tmp_path / "demo"
+    _legfoot("demo", "--out", str(out), "--rate", "10")
     doc = json.loads((out / "summary.json").read_text())
     frames = 331
     assert doc["source_node"]["marker_frames"] == frames
@@ -109,6 +108,15 @@ def test_bundled_sample_at_ten_times_real_time(tmp_path):
     assert doc["frames_missing"]["frames"] == 0
     assert (out / "recording" / "metadata.yaml").exists() and (out / "legfoot.rrd").stat().st_size > 0
     assert _mcap_counts(out / "recording")["/legfoot/joint_states"] == frames
+    assert doc["dynamics_node"]["frames_with_kinetics"] > 100  # both plate stances of the right foot
+
+
+def test_demo_subject_options_need_offline(capsys):
+    """The graph demo plays the sample's own subject: a subject option without --offline is
+    refused (exit 2) with the option named."""
+    from legfoot_ros.cli import main
+    assert main(["demo", "--out", "x", "--mass", "70"]) == 2
+    assert "--mass" in capsys.readouterr().err
 
 
 def _moments_by_frame(recording: Path, rate_hz: float, n: int) -> np.ndarray:

@@ -408,13 +408,18 @@ def length_unit_scale(unit: str) -> float | None:
 def read_trial(path: str | PathLike, *, force_files: Sequence[str | PathLike] | None = None,
                vertical_axis: str = "auto", markers: Sequence[str] | None = None,
                subject: dict[str, float] | None = None) -> Trial:
-    """Read a trial file by its extension (.c3d, .tsv, .trc).
+    """Read a trial file by its extension (.c3d, .tsv, .trc), or a rosbag2 recording directory
+    of our topics (``recording.read_recording_trial``; its labels are mapped like a file's).
 
     ``force_files``: QTM force TSVs for a .tsv (default: ``<stem>_f_1.tsv``, ``_f_2`` ... next to
     it) or the GRF .mot for a .trc (default ``<stem>_grf.mot``); not used for .c3d.
     ``markers``: keep only these labels (MissingItemError if one is absent).
     ``subject``: values that override or complete what the file says (mass_kg, height_m, ...).
     """
+    d = Path(path)
+    if d.is_dir() and ((d / "metadata.yaml").is_file() or any(d.glob("*.mcap"))):
+        from .recording import read_recording_trial
+        return read_recording_trial(d)
     p = check_file(path)
     suffix = p.suffix.lower()
     if suffix == ".c3d":

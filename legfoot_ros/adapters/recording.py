@@ -82,6 +82,7 @@ from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
 
 from legfoot_ros.core.errors import LegfootError
+from legfoot_ros.core.trial import ForcePlateData, MarkerData, Trial
 
 __all__ = [
     "MARKERS_TOPIC", "MARKERS_FILTERED_TOPIC", "MARKER_LABELS_TOPIC", "JOINT_STATES_TOPIC",
@@ -609,3 +610,81 @@ def recording_summary(path: str | PathLike) -> dict[str, Any]:
     return {"path": str(path), "storage": storage, "version": version, "message_count": count,
             "start_ns": start, "end_ns": end, "duration_ns": end - start, "duration_s": (end - start) / 1e9,
             "topics": topics}
+
+
+def _cloud_positions(msg: Any, n_labels: int) -> np.ndarray:
+    """(n_labels, 3) float64 of a marker cloud written as RecordingWriter writes them (points
+    placed by ``label_index``; missing points NaN)."""
+    names = [f.name for f in msg.fields]
+    if names[:3] != ["x", "y", "z"] or "label_index" not in names or int(msg.point_step) != 16:
+        raise RecordingError(f"marker cloud: expected fields x, y, z, label_index (16-byte points), got {names} "
+                             f"({msg.point_step}-byte points)")
+    pts = np.frombuffer(bytes(msg.data), dtype=CLOUD_POINT_DTYPE, count=int(msg.width) * int(msg.height))
+    out = np.full((n_labels, 3), np.nan)
+    idx = pts["label_index"].astype(np.int64)
+    ok = idx < n_labels
+    out[idx[ok]] = np.stack([pts["x"], pts["y"], pts["z"]], axis=1)[ok].astype(float)
+    return out
+
+
+def read_recording_trial(path: str | PathLike) -> Trial:
+    """A rosbag2 recording of our topics (anyone's that carries them) as a :class:`Trial`, so
+    that it can be mapped and processed like a capture file: markers from ``/legfoot/markers``
+    with the labels of ``/legfoot/markers/labels`` (the lab's own labels, e.g. ``R_M1``, or
+    protocol labels), the rate from the stamps; each ``/legfoot/forceplate<n>/wrench`` at its
+    own stamps with the ``cop`` of the same stamp (NaN without one: an unloaded plate). Times are
+    from the first marker frame's stamp. Plate corners are not in a recording (NaN)."""
+    rec = read_recording(path)
+    p = Path(path)
+    if not rec.get(MARKERS_TOPIC):
+        raise RecordingError(f"{p}: no {MARKERS_TOPIC} messages; a trial needs the marker clouds")
+    if not rec.get(MARKER_LABELS_TOPIC):
+        raise RecordingError(f"{p}: no {MARKER_LABELS_TOPIC} message; the marker clouds cannot be named")
+    doc = json.loads(rec[MARKER_LABELS_TOPIC][-1][1].data)
+    labels = list(doc["labels"]) if isinstance(doc, dict) else list(doc)
+    stamps = np.array([_header_ns(m) for _, m in rec[MARKERS_TOPIC]], dtype=np.int64)
+    order = np.argsort(stamps, kind="stable")
+    stamps = stamps[order]
+    if len(stamps) < 2 or np.any(np.diff(stamps) <= 0):
+        raise RecordingError(f"{p}: {MARKERS_TOPIC}: expected at least 2 frames with increasing stamps, "
+                             f"got {len(stamps)} frame(s)" + (" with repeated stamps" if len(stamps) > 1 else ""))
+    positions = np.stack([_cloud_positions(rec[MARKERS_TOPIC][i][1], len(labels)) for i in order])
+    t0 = stamps[0]
+    rate = 1e9 / float(np.median(np.diff(stamps)))
+    plates = []
+    n = 1
+    while forceplate_topic(n, "wrench") in rec:
+        wr = rec[forceplate_topic(n, "wrench")]
+        ws = np.array([_header_ns(m) for _, m in wr], dtype=np.int64)
+        force = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in wr], dtype=float)
+        torque = np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z] for _, m in wr], dtype=float)
+        cops = {_header_ns(m): (m.point.x, m.point.y, m.point.z) for _, m in rec.get(forceplate_topic(n, "cop"), [])}
+        cop = np.array([cops.get(int(s), (np.nan, np.nan, np.nan)) for s in ws], dtype=float).reshape(-1, 3)
+        prate = 1e9 / float(np.median(np.diff(ws))) if len(ws) > 1 else rate
+        plates.append(ForcePlateData(f"plate {n}", prate, (ws - t0) * 1e-9, force.reshape(-1, 3), cop,
+                                     torque.reshape(-1, 3), _corners_from_cop(cop)))
+        n += 1
+    markers = MarkerData(labels, positions, rate, (stamps - t0) * 1e-9)
+    return Trial(source=str(p), markers=markers, plates=plates,
+                 notes=[f"rosbag2 recording {p}: {len(stamps)} marker frames at {rate:.6g} Hz, {len(plates)} plates; "
+                        f"plate corners are not recorded: taken as the bounding box of the recorded centres of "
+                        f"pressure plus {PLATE_MARGIN_M * 100:g} cm"])
+
+
+PLATE_MARGIN_M: Final = 0.05
+
+
+def _corners_from_cop(cop: np.ndarray) -> np.ndarray:
+    """(4, 3) corners of the COP's bounding box widened by PLATE_MARGIN_M (a plate never loaded:
+    a 1 cm square at the origin, far from any foot)."""
+    ok = np.isfinite(cop).all(axis=1)
+    if not ok.any():
+        lo, hi, z = np.array([-0.005, -0.005]), np.array([0.005, 0.005]), 0.0
+    else:
+        lo, hi = cop[ok, :2].min(axis=0) - PLATE_MARGIN_M, cop[ok, :2].max(axis=0) + PLATE_MARGIN_M
+        z = float(np.median(cop[ok, 2]))
+    return np.array([[lo[0], lo[1], z], [hi[0], lo[1], z], [hi[0], hi[1], z], [lo[0], hi[1], z]])
+
+
+def _header_ns(msg: Any) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)

@@ -9,9 +9,14 @@ Input (parameter ``input``):
   ``left/M1`` .. ``left/M13``; a marker the map lacks or the camera lost is a NaN point, so the
   layout never changes). ``static`` (optional) is the static trial for static-cluster markers.
 * a rosbag2 directory (MCAP or any storage rosbags reads) holding our topics (``legfoot process``
-  recordings, ``legfoot_recorder`` output, or anyone's): every message is re-published on its
-  topic with its type, with the bag's relative log times scaled by ``rate``; ``/diagnostics`` and
-  ``/legfoot/source/done`` of the bag are not replayed (the node publishes its own).
+  recordings, ``legfoot_recorder`` output, or anyone's): without ``markers``, every message is
+  re-published on its topic with its type, with the bag's relative log times scaled by ``rate``;
+  ``/diagnostics`` and ``/legfoot/source/done`` of the bag are not replayed (the node publishes
+  its own). With ``markers``, the recording is read as a trial
+  (``adapters.recording.read_recording_trial``: the clouds with the lab's own labels, the plates
+  at their own rate) and played like a capture file: labels mapped onto the protocol, plates
+  per camera frame (the bundled ``bags/synthetic_walk`` has labels ``R_M1``.. and 1000 Hz
+  plates).
 
 Published (QoS reliable, keep-last ``qos_depth``, volatile unless *latched*: reliable,
 keep-last 1, transient local; frame_id ``lab``):
@@ -305,10 +310,12 @@ def bag_playlist(path: Path, start_s: float, stop_s: float) -> Playlist:
 def load_playlist(input_path: str, markers: str, static: str, start_s: float, stop_s: float,
                   plate_samples: str) -> Playlist:
     p = Path(input_path)
-    if p.is_dir():
-        return bag_playlist(p, start_s, stop_s)
     if p.suffix.lower() == ".mcap" and p.is_file():
-        return bag_playlist(p.parent, start_s, stop_s)
+        p = p.parent
+    if p.is_dir() and not markers:
+        return bag_playlist(p, start_s, stop_s)
+    # a capture file, or a recording with a marker map: its (lab's own) labels are mapped onto
+    # the protocol and its plates resampled per camera frame, as for a capture file
     return capture_playlist(p, markers, static, start_s, stop_s, plate_samples)
 
 
