@@ -52,6 +52,7 @@ setup(
         'console_scripts': [
             'legfoot = legfoot_ros.cli:main',
             'legfoot_marker_source = legfoot_ros.nodes.marker_source:main',
+            'legfoot_qtm_source = legfoot_ros.nodes.qtm_source:main',
             'legfoot_filter = legfoot_ros.nodes.filter:main',
             'legfoot_dynamics = legfoot_ros.nodes.dynamics:main',
             'legfoot_recorder = legfoot_ros.nodes.recorder:main',

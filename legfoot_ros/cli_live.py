@@ -1,0 +1,202 @@
+"""``legfoot live``: run the node graph on QTM's live stream (separate processes).
+
+Starts ``legfoot_dynamics``, ``legfoot_filter`` and ``legfoot_recorder`` as ``legfoot replay``
+does, then ``legfoot_qtm_source`` (which connects to QTM once the filter and the recorder are
+matched, so no frame is lost to discovery), runs until SIGINT/SIGTERM or ``--duration`` seconds,
+then stops the source first (its done message lets the filter and dynamics nodes finish their
+last frames), waits for the dynamics node's ``done:``, stops the graph with SIGINT and writes
+DIR/summary.json (frames per node, QTM frames skipped, reconnects, latency) beside
+DIR/recording/ (rosbag2 MCAP) and DIR/legfoot.rrd. DDS discovery stays on this machine unless
+ROS_AUTOMATIC_DISCOVERY_RANGE is set otherwise in the environment.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from legfoot_ros.core.errors import LegfootError
+
+DEFAULT_QTM_PORT = 22223
+SOURCE_STOP_TIMEOUT_S = 20.0
+DONE_TIMEOUT_S = 60.0
+
+
+class LiveArgumentError(LegfootError):
+    """A ``legfoot live`` option has a value it cannot use (says what was expected and what came)."""
+
+
+def parse_qtm(text: str) -> tuple[str, int]:
+    """``HOST[:PORT]`` -> (host, port); port 22223 (QTM's little-endian port) when omitted."""
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        host, port = text, str(DEFAULT_QTM_PORT)
+    if not host:
+        raise argparse.ArgumentTypeError(f"expected HOST[:PORT], got {text!r}")
+    try:
+        n = int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected HOST[:PORT] with a numeric port, got {text!r}") from None
+    if not 1 <= n <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a TCP port of 1 to 65535, got {n}")
+    return host, n
+
+
+def _duration(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return v
+
+
+def add_parsers(sub) -> None:
+    """Register ``live`` on the ``legfoot`` subparsers."""
+    p = sub.add_parser("live", help="run the node graph on a live QTM stream (qtm source, filter, dynamics, recorder)",
+                       description=__doc__.split("\n\n")[1])
+    p.add_argument("--qtm", type=parse_qtm, required=True, metavar="HOST[:PORT]",
+                   help="QTM RT server (default port 22223)")
+    p.add_argument("--markers", required=True, metavar="MAP", help="marker map (shipped name or YAML)")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--subject", type=Path, metavar="YAML", help="subject file from 'legfoot calibrate'")
+    who.add_argument("--static", type=Path, metavar="STATIC", help="static trial to calibrate from")
+    p.add_argument("--side", choices=("right", "left"), default="right", help="leg for --static (default right)")
+    p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass for --static, kg")
+    p.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height for --static, m")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
+    p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
+    p.add_argument("--plates", type=int, default=2, metavar="N", help="number of force plates (default 2)")
+    p.add_argument("--plate-samples", choices=("frame", "all"), default="frame",
+                   help="plates box-averaged per camera frame (default) or every force sample")
+    p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
+    p.add_argument("--duration", type=_duration, metavar="S", help="stop after S seconds (default: SIGINT/SIGTERM)")
+    p.set_defaults(handler=cmd_live)
+
+
+def _stop_requested() -> tuple[threading.Event, dict]:
+    """An event set by SIGINT/SIGTERM (main thread only), and the previous handlers."""
+    ev = threading.Event()
+    previous: dict = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda *_: ev.set())
+    return ev, previous
+
+
+def cmd_live(args: argparse.Namespace) -> int:
+    from legfoot_ros.cli_replay import RECORDED_OUTPUTS, Graph, _read, _timing_summary, wait_matched, wait_ready
+
+    if args.plates < 0:
+        raise LiveArgumentError(f"--plates: expected a count >= 0, got {args.plates}")
+    host, port = args.qtm
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    subject = args.subject
+    if subject is None:
+        from legfoot_ros.cli import main as legfoot
+        subject = out / "subject.yaml"
+        cal = ["calibrate", str(args.static), "--markers", args.markers, "--side", args.side, "--out", str(subject)]
+        if args.mass_kg:
+            cal += ["--mass", str(args.mass_kg)]
+        if args.height_m:
+            cal += ["--height", str(args.height_m)]
+        if legfoot(cal) != 0:
+            return 1
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200))
+    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
+    logs = out / "logs"
+    logs.mkdir(exist_ok=True)
+    for stale in ("source_summary.json", "dynamics_summary.json", "filter_summary.json", "recorder_summary.json"):
+        (out / stale).unlink(missing_ok=True)
+    for old in logs.glob("*_timing*.npy"):
+        old.unlink()
+    specs = {
+        "dynamics": ("dynamics", {"subject": subject, "plates": args.plates,
+                                  "summary_path": out / "dynamics_summary.json"}),
+        "filter": ("filter", {"plates": args.plates, "mode": args.filter, "lag_frames": args.lag,
+                              "summary_path": out / "filter_summary.json"}),
+        "recorder": ("recorder", {"out": out, "overwrite": "true",
+                                  **({} if args.no_rrd else {"rrd": out / "legfoot.rrd"})}),
+        "source": ("qtm_source", {"qtm_host": host, "qtm_port": port, "markers": args.markers,
+                                  "plates": args.plates, "plate_samples": args.plate_samples,
+                                  "wait_for_subscribers": 2, "summary_path": out / "source_summary.json"}),
+    }
+    graph = Graph(specs, env, logs)
+    stop, previous = _stop_requested()
+    t0 = time.perf_counter()
+    warnings: list[str] = []
+    try:
+        for name in ("dynamics", "filter", "recorder"):
+            graph.start(name)
+        wait_ready([logs / f"{n}.log" for n in ("dynamics", "filter", "recorder")], procs=graph.procs)
+        wait_matched(logs / "recorder.log", RECORDED_OUTPUTS, procs=graph.procs)
+        graph.start("source")
+        wait_ready([logs / "source.log"], procs={"source": graph.procs["source"]})
+        print(f"legfoot live: streaming from QTM at {host}:{port} into {out}"
+              + (f" for {args.duration:g} s" if args.duration else "; Ctrl-C to stop"), flush=True)
+        end = None if args.duration is None else time.monotonic() + args.duration
+        src = graph.procs["source"]
+        while not stop.is_set() and (end is None or time.monotonic() < end):
+            if src.poll() is not None:
+                raise LegfootError(f"the qtm source ended (exit {src.returncode}); see {logs / 'source.log'}")
+            graph.respawn_dead(("dynamics", "filter"))
+            stop.wait(0.05)
+        # the source first: its done message lets the filter and dynamics finish their last frames
+        if src.poll() is None:
+            os.killpg(src.pid, signal.SIGINT)
+        try:
+            src.wait(timeout=SOURCE_STOP_TIMEOUT_S)
+        except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
+            warnings.append(f"the qtm source did not stop within {SOURCE_STOP_TIMEOUT_S:g} s")
+        deadline = time.monotonic() + DONE_TIMEOUT_S
+        while time.monotonic() < deadline and "done:" not in _read(logs / "dynamics.log"):
+            graph.respawn_dead(("dynamics", "filter"))
+            time.sleep(0.05)
+        if "done:" not in _read(logs / "dynamics.log"):
+            warnings.append(f"the dynamics node did not report done; see {logs / 'dynamics.log'}")
+    finally:
+        graph.stop_all()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    for w in warnings:
+        print(f"legfoot live: warning: {w}", file=sys.stderr)
+    elapsed = time.perf_counter() - t0
+
+    def load(name: str) -> dict:
+        path = out / name
+        return json.loads(path.read_text()) if path.exists() else {}
+
+    src_doc = load("source_summary.json")
+    summary = {"qtm": f"{host}:{port}", "markers": args.markers, "filter": args.filter, "lag_frames": args.lag,
+               "plate_samples": args.plate_samples, "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
+               "qtm_frames_skipped": src_doc.get("frames_skipped"), "reconnects": src_doc.get("reconnects"),
+               "warnings": warnings, "source_node": src_doc, "filter_node": load("filter_summary.json"),
+               "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}
+    summary.update(_timing_summary(logs, out / "recording", summary))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    d = summary["dynamics_node"]
+    lat = summary.get("latency_ms", {}).get("dynamics", {})
+    proc, e2e = lat.get("processing", {}), lat.get("end_to_end", {})
+    print(f"legfoot live: QTM {host}:{port}, filter {args.filter}"
+          + (f" (lag {args.lag} frames)" if args.filter == "fixed_lag" else "") + f", {elapsed:.1f} s")
+    print(f"  source    frames {src_doc.get('marker_frames')}  QTM frames skipped {src_doc.get('frames_skipped')}"
+          f"  reconnects {src_doc.get('reconnects')}  not mapped {src_doc.get('frames_unmapped')}")
+    print(f"  filter    frames in {summary['filter_node'].get('frames_in')}  out {summary['filter_node'].get('frames_out')}")
+    print(f"  dynamics  frames in {d.get('frames_in')}  out {d.get('frames_out')}  with kinetics "
+          f"{d.get('frames_with_kinetics')}  missing {summary['frames_missing']['frames']}")
+    print(f"  latency   source -> dynamics publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
+          f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
+    print(f"  wrote     {out / 'recording'}, {out / 'summary.json'}" + ("" if args.no_rrd else f", {out / 'legfoot.rrd'}"))
+    return 0

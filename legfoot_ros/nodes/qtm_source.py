@@ -1,0 +1,570 @@
+"""``legfoot_qtm_source``: live marker and force-plate frames from QTM on the graph.
+
+Connects to Qualisys Track Manager's RT server (``qtm_host``:``qtm_port``) through
+:class:`~legfoot_ros.adapters.qtm_live.QtmLiveThread` (asyncio client in a background thread,
+reconnecting with exponential backoff, frames handed over through a bounded queue) and publishes
+what the replay source (``legfoot_marker_source``) publishes for a capture file, with the same
+topics, types and QoS, so that the filter, dynamics and recorder nodes cannot tell them apart:
+
+=========================================  =======================================================
+``/legfoot/markers``                       PointCloud2 of both legs (every side of the marker map,
+                                           labels ``right/M1`` .. ``left/M13``), one per camera frame
+``/legfoot/markers/labels`` *latched*      String JSON ``{"labels": [...], "frame_id": "lab"}``
+``/legfoot/forceplate<n>/wrench``          WrenchStamped: ground on foot (N), free moment (N·m)
+``/legfoot/forceplate<n>/cop``             PointStamped: the centre of pressure (m), NaN unloaded
+``/diagnostics``                           DiagnosticArray at 1 Hz: frames published, frames skipped
+                                           (from QTM's frame numbers), frames not mapped, reconnects,
+                                           connection state, label-map state
+``/legfoot/source/done`` *latched*         String JSON at shutdown: ``marker_frames`` published
+=========================================  =======================================================
+
+Plates are numbered n = 1, 2, ... in QTM's order. ``plate_samples``: ``frame`` (default) one
+wrench and COP per plate and camera frame, the samples of the frame's interval (midpoint to the
+previous frame .. midpoint to the next) box-averaged by ``core.forceplates.resample_plate``
+exactly as the replay source does for a file (QTM sends the samples of [t_k, t_k+1) with frame
+k, so the average of frame k needs frames k-1 and k: no extra delay); ``all`` every force sample
+with its own stamp.
+
+Stamps: ``stamp_origin`` (s since the epoch) + QTM's frame timestamp (measurement clock), not the
+arrival time; ``stamp_origin`` < 0 (default): the wall time at the first frame minus that frame's
+timestamp (the first frame is stamped with its arrival time). When QTM restarts its measurement
+(timestamps start again) the origin advances so that stamps keep increasing by one frame period.
+
+Labels: the marker map (``markers``, shipped name or YAML path, required; ``static`` optional for
+static-cluster markers) is applied to each frame with ``core.protocol.apply_marker_map`` — the
+function the file path uses — checked once per label set; a label set the map does not fit is
+reported (log, diagnostics) and its frames are not published until QTM sends a set that fits.
+Connection losses, measurement restarts and label changes are logged and reported in
+``/diagnostics``; the node stays alive.
+
+``wait_for_subscribers`` N > 0: do not connect to QTM before N subscribers are matched on
+``/legfoot/markers`` (then at most 5 s more for N on the other topics, ``plates`` plate topics
+are created up front for that). On SIGINT/SIGTERM the node stops the client, publishes the
+frames still queued and the done message, waits for it to be acknowledged, and exits.
+Parameters are declared with descriptors and validated; a bad value is refused with a reason (at
+start-up the node exits with status 2 and the reason on stderr).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
+
+from ..adapters.recording import DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
+from . import messages as mm
+from ._timing import FrameClock
+from .marker_source import DONE_TOPIC, PLATE_MODES, SUBSCRIBER_GRACE_S, latched_qos, stream_qos
+
+NODE_NAME = "legfoot_qtm_source"
+
+
+class QtmSourceError(ValueError):
+    """The live source cannot start as asked (names the parameter, what was expected and what came)."""
+
+
+class LabelMapper:
+    """Protocol marker positions of both legs from one QTM frame's labels, through
+    ``apply_marker_map`` on a one-frame ``MarkerData`` (checked once per label set)."""
+
+    def __init__(self, mmap: Any, sides: list[str], labels: tuple[str, ...], static: Any = None) -> None:
+        from ..core.protocol import PROTOCOL_MARKERS
+        from ..core.trial import MarkerData
+        self._mmap, self._sides, self._static = mmap, sides, static
+        self._markers = list(PROTOCOL_MARKERS)
+        self._labels = list(labels)
+        self._md = MarkerData
+        self.labels = labels
+        self.positions(np.full((len(labels), 3), np.nan))  # raises MarkerMapError when the map does not fit
+
+    def positions(self, positions_m: np.ndarray) -> np.ndarray:
+        """(13 * sides, 3) protocol positions (m, lab frame) from the frame's (labels, 3) positions."""
+        from ..core.protocol import apply_marker_map
+        md = self._md(self._labels, positions_m[None, :, :], 1.0, np.zeros(1))
+        out = np.full((len(self._markers) * len(self._sides), 3), np.nan)
+        for s, side in enumerate(self._sides):
+            pm = apply_marker_map(md, self._mmap, side, static=self._static, source="QTM")
+            base = s * len(self._markers)
+            for i, m in enumerate(self._markers):
+                p = pm.positions.get(m)
+                if p is not None:
+                    out[base + i] = p[0]
+        return out
+
+
+class PlateAverager:
+    """Box-averages one plate's samples onto camera frames as ``resample_plate`` does for a file:
+    frame k's window is [midpoint to frame k-1, midpoint to frame k+1], fed by the samples QTM
+    sent with frames k-1 and k."""
+
+    def __init__(self, name: str, rate_hz: float, corners_m: np.ndarray) -> None:
+        self.name, self.rate_hz, self.corners_m = name, rate_hz, np.asarray(corners_m, dtype=float)
+        self._prev: Any = None
+        self._prev_t: float | None = None
+
+    def reset(self) -> None:
+        self._prev, self._prev_t = None, None
+
+    def frame(self, t_s: float, period_s: float, samples: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(force N, COP m, free moment N·m) of the frame at ``t_s`` (s, QTM's clock)."""
+        from ..core.forceplates import resample_plate
+        from ..core.trial import ForcePlateData
+        follows = self._prev_t is not None and abs(t_s - period_s - self._prev_t) < 0.5 * period_s
+        prev_t = self._prev_t if follows else t_s - period_s
+        parts = [p for p in ((self._prev if follows else None), samples) if p is not None and len(p.time_s)]
+        self._prev, self._prev_t = samples, t_s
+        if not parts:
+            nan = np.full(3, np.nan)
+            return nan, nan.copy(), nan.copy()
+        cat = ForcePlateData(self.name, self.rate_hz, np.concatenate([p.time_s for p in parts]),
+                             np.concatenate([p.force_n for p in parts]), np.concatenate([p.cop_m for p in parts]),
+                             np.concatenate([p.free_moment_nm for p in parts]), self.corners_m)
+        avg = resample_plate(cat, np.array([prev_t, t_s, t_s + period_s]))
+        return avg.force_n[1], avg.cop_m[1], avg.free_moment_nm[1]
+
+
+def _warm_up() -> None:
+    """Run the per-frame code paths once (numba kernels of ``resample_plate`` loaded or compiled,
+    the qtm-rt SDK imported) so that the first live frames are not held up by seconds of start-up
+    work, which would queue frames and release them to the graph in a burst."""
+    from types import SimpleNamespace
+
+    from ..adapters import qtm_live  # noqa: F401 - imports qtm-rt's modules
+    av = PlateAverager("warm-up", 1000.0, np.array([[0.0, 0, 0], [0.5, 0, 0], [0.5, 0.5, 0], [0, 0.5, 0]]))
+    for k in range(3):
+        t = 0.01 * k + 0.001 * np.arange(10)
+        force = np.tile([0.0, 0.0, 100.0], (10, 1))
+        av.frame(0.01 * k, 0.01, SimpleNamespace(time_s=t, force_n=force, cop_m=np.full((10, 3), 0.2),
+                                                 free_moment_nm=np.zeros((10, 3))))
+    mm.cloud_from_markers(np.zeros((2, 3)), 0)
+    mm.wrench_msg(np.zeros(3), np.zeros(3), 0)
+    mm.point_msg(np.zeros(3), 0)
+
+
+def _number(p: Parameter) -> float | None:
+    if p.type_ in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER):
+        return float(p.value)
+    return None
+
+
+class QtmSourceNode(Node):
+    """Publishes QTM's live stream as the replay source publishes a file (module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.add_on_set_parameters_callback(self._validate)
+        ro = dict(read_only=True)
+        num = dict(dynamic_typing=True)
+        d = self.declare_parameter
+        d("qtm_host", "127.0.0.1", ParameterDescriptor(type=ParameterType.PARAMETER_STRING,
+                                                       description="QTM RT server host name or address", **ro))
+        d("qtm_port", 22223, ParameterDescriptor(description="QTM RT server TCP port (22223: little endian)",
+                                                 additional_constraints="1 to 65535", **ro))
+        d("markers", "", ParameterDescriptor(description="marker map: shipped name or YAML path (required)", **ro))
+        d("static", "", ParameterDescriptor(description="static trial for static-cluster markers ('' none)", **ro))
+        d("plate_samples", "frame", ParameterDescriptor(
+            description="'frame': plates box-averaged per camera frame; 'all': every force sample", **ro))
+        d("plates", 2, ParameterDescriptor(description="plate topics created before connecting (discovery)",
+                                           additional_constraints=">= 0", **ro))
+        d("stamp_origin", -1.0, ParameterDescriptor(
+            description="epoch (s) added to QTM's timestamps; < 0: wall time at the first frame", **ro, **num))
+        d("wait_for_subscribers", 0, ParameterDescriptor(
+            description="connect to QTM only once this many subscribers are matched on /legfoot/markers",
+            additional_constraints=">= 0", **ro))
+        d("qos_depth", 1000, ParameterDescriptor(description="keep-last depth of the reliable stream topics",
+                                                 additional_constraints=">= 1", **ro))
+        d("queue_size", 4096, ParameterDescriptor(description="frames buffered between the QTM thread and ROS",
+                                                  additional_constraints=">= 1", **ro))
+        d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy, nodes._timing)", **ro))
+        d("summary_path", "", ParameterDescriptor(description="the done summary (JSON) also written here", **ro))
+
+        g = lambda name: self.get_parameter(name).value  # noqa: E731
+        self.host, self.port = str(g("qtm_host")), int(g("qtm_port"))
+        self.plate_mode = str(g("plate_samples"))
+        self.wait_for = int(g("wait_for_subscribers"))
+        self._origin_param = float(g("stamp_origin"))
+        self._load_map(str(g("markers")), str(g("static")))
+        self.depth = int(g("qos_depth"))
+        self._queue_size = int(g("queue_size"))
+        wrench_t, point_t = mm.message_class("geometry_msgs/msg/WrenchStamped"), mm.message_class(
+            "geometry_msgs/msg/PointStamped")
+        self._wrench_t, self._point_t = wrench_t, point_t
+        self._pubs: dict[str, Any] = {MARKERS_TOPIC: self.create_publisher(
+            mm.message_class("sensor_msgs/msg/PointCloud2"), MARKERS_TOPIC, stream_qos(self.depth))}
+        for n in range(1, int(g("plates")) + 1):
+            self._plate_pubs(n)
+        self._labels_pub = self.create_publisher(String, MARKER_LABELS_TOPIC, latched_qos())
+        self._diag_pub = self.create_publisher(mm.message_class("diagnostic_msgs/msg/DiagnosticArray"),
+                                               DIAGNOSTICS_TOPIC, stream_qos(self.depth))
+        self._done_pub = self.create_publisher(String, DONE_TOPIC, latched_qos())
+        self._labels_pub.publish(mm.labels_msg(self.protocol_labels, LAB_FRAME))
+
+        _warm_up()
+        self.clock = FrameClock()
+        self.counts: dict[str, int] = {}
+        self.frames_received = 0
+        self.frames_published = 0
+        self.frames_skipped = 0
+        self.frames_unmapped = 0
+        self.restarts = 0
+        self.label_changes = 0
+        self.connections = 0
+        self.connection_losses = 0
+        self.connection_state = "not connected"
+        self.label_state = "no labels yet"
+        self.skips: list[dict] = []
+        self.events: list[str] = []
+        self.finished = False
+        self._mapper: LabelMapper | None = None
+        self._mapper_error = ""
+        self._mapper_labels: tuple[str, ...] | None = None
+        self._last_fn: int | None = None
+        self._last_measurement: int | None = None
+        self._origin_ns: int | None = None
+        self._offset_ns = 0
+        self._last_rel_ns: int | None = None
+        self._period_s = 0.0
+        self._averagers: dict[int, PlateAverager] = {}
+        self._last_diag = (time.monotonic(), 0)
+        self._t_first: float | None = None
+        self._stop = threading.Event()
+        self.live = None
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._thread = threading.Thread(target=self._run_guarded, name="legfoot_qtm_source", daemon=True)
+        self._thread.start()
+        self.get_logger().info(f"ready: QTM at {self.host}:{self.port}, marker map {self.mmap.name!r} "
+                               f"(sides {self.sides}), plates {self.plate_mode}"
+                               + (f", waiting for {self.wait_for} subscriber(s)" if self.wait_for else ""))
+
+    # -- parameters
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            reason = self._check(p)
+            if reason:
+                return SetParametersResult(successful=False, reason=f"{p.name}: {reason}")
+        return SetParametersResult(successful=True)
+
+    @staticmethod
+    def _check(p: Parameter) -> str:
+        name, v = p.name, p.value
+        if name == "qtm_host":
+            if not isinstance(v, str) or not v.strip():
+                return f"expected a host name or address, got {v!r}"
+        elif name == "qtm_port":
+            if not isinstance(v, int) or not 1 <= v <= 65535:
+                return f"expected a TCP port of 1 to 65535, got {v!r}"
+        elif name == "markers":
+            if not isinstance(v, str) or not v:
+                return "required: a marker map (shipped name such as legfoot_synthetic, or a YAML path)"
+        elif name == "static":
+            if not isinstance(v, str) or (v and not Path(v).is_file()):
+                return f"expected '' or a static trial file, got {v!r} (no such file)"
+        elif name == "plate_samples":
+            if v not in PLATE_MODES:
+                return f"expected one of {list(PLATE_MODES)}, got {v!r}"
+        elif name == "stamp_origin":
+            x = _number(p)
+            if x is None or not math.isfinite(x) or x >= 2**31:
+                return f"expected a finite epoch in s below 2**31 (or < 0 for wall time), got {v!r}"
+        elif name in ("plates", "wait_for_subscribers"):
+            if not isinstance(v, int) or v < 0:
+                return f"expected an integer >= 0, got {v!r}"
+        elif name in ("qos_depth", "queue_size"):
+            if not isinstance(v, int) or v < 1:
+                return f"expected an integer >= 1, got {v!r}"
+        return ""
+
+    def _load_map(self, markers: str, static: str) -> None:
+        from ..adapters.marker_maps import load_marker_map
+        from ..adapters.readers import read_trial
+        try:
+            self.mmap = load_marker_map(markers)
+            self.static = read_trial(static).markers if static else None
+        except (ValueError, OSError) as exc:
+            raise QtmSourceError(f"markers/static: expected a marker map and an optional static trial, got "
+                                 f"{markers!r}, {static!r}: {exc}") from exc
+        self.sides = [s for s in ("right", "left") if s in self.mmap.sides]
+        if not self.sides:
+            raise QtmSourceError(f"markers: expected a map with a right or left side, got {sorted(self.mmap.sides)}")
+        self.protocol_labels = mm.leg_labels(self.sides)
+
+    def _plate_pubs(self, n: int) -> None:
+        for kind, cls in (("wrench", self._wrench_t), ("cop", self._point_t)):
+            topic = forceplate_topic(n, kind)
+            if topic not in self._pubs:
+                self._pubs[topic] = self.create_publisher(cls, topic, stream_qos(self.depth))
+
+    # -- the bridge thread
+    def _run_guarded(self) -> None:
+        try:
+            self._run()
+        except Exception as exc:  # noqa: BLE001 - report, never hang
+            if not self._stop.is_set():
+                self.get_logger().error(f"live source failed: {type(exc).__name__}: {exc}")
+                self.connection_state = f"failed: {exc}"
+
+    def _wait_for_subscribers(self) -> None:
+        if self.wait_for <= 0:
+            return
+        markers = self._pubs[MARKERS_TOPIC]
+        while not self._stop.is_set() and markers.get_subscription_count() < self.wait_for:
+            time.sleep(0.01)
+        deadline = time.monotonic() + SUBSCRIBER_GRACE_S
+        while not self._stop.is_set() and time.monotonic() < deadline and any(
+                p.get_subscription_count() < self.wait_for for p in self._pubs.values()):
+            time.sleep(0.01)
+
+    def _run(self) -> None:
+        from ..adapters.qtm_live import QtmLiveThread
+        self._wait_for_subscribers()
+        if self._stop.is_set():
+            return
+        self.connection_state = "connecting"
+        self.live = QtmLiveThread(self.host, self.port, queue_size=self._queue_size).start()
+        while not self._stop.is_set():
+            frame = self.live.get(0.05)
+            self._handle_statuses()
+            if frame is not None:
+                self._handle(frame)
+
+    def drain(self) -> None:
+        """Stop the QTM client and publish what it still had queued (call after the thread ended)."""
+        if self.live is None:
+            return
+        self.live.stop()
+        self._handle_statuses()
+        for frame in self.live.drain():
+            self._handle(frame)
+
+    def _handle_statuses(self) -> None:
+        from ..adapters import qtm_live as q
+        assert self.live is not None
+        log = self.get_logger()
+        for st in self.live.statuses():
+            if isinstance(st, q.Connected):
+                self.connections += 1
+                self.connection_state = "connected"
+                log.info(st.message if self.connections == 1 else f"reconnected ({self.connections - 1}): {st.message}")
+            elif isinstance(st, q.ConnectFailed):
+                self.connection_state = f"connect failed (attempt {st.attempt}): {st.reason}"
+                if st.attempt == 1 or st.attempt % 10 == 0:
+                    log.warning(st.message)
+            elif isinstance(st, q.ConnectionLost):
+                self.connection_losses += 1
+                self.connection_state = "connection lost, reconnecting"
+                log.warning(st.message)
+            elif isinstance(st, q.MeasurementRestarted):
+                log.warning(f"{st.message}; stamps continue after the last frame")
+            elif isinstance(st, q.LabelsChanged):
+                log.warning(st.message)
+            elif isinstance(st, (q.FramesSkipped, q.Stalled, q.MeasurementStopped, q.MeasurementStarted)):
+                log.info(st.message)
+            elif isinstance(st, q.QtmEventReceived):
+                log.debug(st.message)
+            else:
+                log.warning(st.message)
+            if not isinstance(st, q.QtmEventReceived):
+                self.events.append(st.message)
+                del self.events[:-50]
+
+    def _mapper_for(self, labels: tuple[str, ...]) -> LabelMapper | None:
+        from ..core.protocol import MarkerMapError
+        if self._mapper is not None and self._mapper.labels == labels:
+            return self._mapper
+        if self._mapper is None and self._mapper_error and self._mapper_labels == labels:
+            return None
+        self._mapper_labels = labels
+        if self.label_state != "no labels yet":
+            self.label_changes += 1
+        try:
+            self._mapper = LabelMapper(self.mmap, self.sides, labels, self.static)
+            self._mapper_error = ""
+            self.label_state = f"mapped: {len(labels)} QTM labels onto {len(self.protocol_labels)} protocol markers"
+            self.get_logger().info(self.label_state)
+        except MarkerMapError as exc:
+            self._mapper = None
+            self._mapper_error = str(exc)
+            self.label_state = f"does not fit: {exc}"
+            self.get_logger().error(f"QTM's {len(labels)} labels do not fit the marker map; frames are not "
+                                    f"published until they do: {exc}")
+        return self._mapper
+
+    def _publish(self, topic: str, msg: Any) -> None:
+        self._pubs[topic].publish(msg)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def _handle(self, frame: Any) -> None:
+        """Map and publish one LiveFrame (positions m, plates ground on foot, lab frame)."""
+        self.frames_received += 1
+        params = self.live.parameters if self.live is not None else None
+        if params is not None and params.camera_rate_hz > 0:
+            self._period_s = 1.0 / params.camera_rate_hz
+        # skipped frames from QTM's frame numbers (within one measurement; queue drops included)
+        new_measurement = self._last_measurement is not None and frame.measurement != self._last_measurement
+        if self._last_fn is not None and not new_measurement and frame.frame_number > self._last_fn + 1:
+            gap = frame.frame_number - self._last_fn - 1
+            self.frames_skipped += gap
+            self.skips.append({"after_frame": self._last_fn, "next_frame": frame.frame_number, "frames": gap})
+            for av in self._averagers.values():
+                av.reset()
+        ts_ns = mm.seconds_to_ns(frame.timestamp_s)
+        if self._origin_ns is None:
+            self._origin_ns = (time.time_ns() - ts_ns if self._origin_param < 0
+                               else mm.seconds_to_ns(self._origin_param))
+        if new_measurement:
+            self.restarts += 1
+            if self._last_rel_ns is not None:
+                self._offset_ns = self._last_rel_ns + mm.seconds_to_ns(self._period_s) - ts_ns
+            for av in self._averagers.values():
+                av.reset()
+        self._last_fn, self._last_measurement = frame.frame_number, frame.measurement
+        mapper = self._mapper_for(tuple(frame.labels))
+        if mapper is None:
+            self.frames_unmapped += 1
+            return
+        positions = mapper.positions(np.asarray(frame.positions_m, dtype=float))
+        rel_ns = self._offset_ns + ts_ns
+        stamp = self._origin_ns + rel_ns
+        self._last_rel_ns = rel_ns
+        messages: list[tuple[str, Any]] = [(MARKERS_TOPIC, mm.cloud_from_markers(positions, stamp))]
+        plates = params.plates if params is not None else ()
+        for n, ps in enumerate(frame.plates, start=1):
+            if f"/legfoot/forceplate{n}/wrench" not in self._pubs:
+                self._plate_pubs(n)
+            if self.plate_mode == "frame":
+                av = self._averagers.get(n)
+                if av is None:
+                    setup = plates[n - 1] if n - 1 < len(plates) else None
+                    rate = setup.rate_hz if setup is not None else 1.0
+                    corners = setup.corners_m if setup is not None else np.eye(4, 3)
+                    av = self._averagers[n] = PlateAverager(ps.name, rate, corners)
+                f, c, m = av.frame(frame.timestamp_s, self._period_s or 0.01, ps)
+                messages.append((forceplate_topic(n, "wrench"), mm.wrench_msg(f, m, stamp)))
+                messages.append((forceplate_topic(n, "cop"), mm.point_msg(c, stamp)))
+            else:
+                for i in range(len(ps.time_s)):
+                    s = self._origin_ns + self._offset_ns + mm.seconds_to_ns(ps.time_s[i])
+                    messages.append((forceplate_topic(n, "wrench"), mm.wrench_msg(ps.force_n[i], ps.free_moment_nm[i], s)))
+                    messages.append((forceplate_topic(n, "cop"), mm.point_msg(ps.cop_m[i], s)))
+        t_ns = time.monotonic_ns()
+        for topic, msg in messages:
+            self._publish(topic, msg)
+        self.clock.mark(stamp, stamp, t_ns)
+        self.frames_published += 1
+        if self._t_first is None:
+            self._t_first = time.monotonic()
+
+    # -- diagnostics and the end
+    def summary(self) -> dict:
+        stats = self.live.stats if self.live is not None else None
+        return {"node": self.get_name(), "qtm": f"{self.host}:{self.port}", "marker_frames": self.frames_published,
+                "frames_received": self.frames_received, "frames_skipped": self.frames_skipped,
+                "skips": self.skips[:100], "frames_unmapped": self.frames_unmapped,
+                "connections": self.connections, "reconnects": max(self.connections - 1, 0),
+                "connection_losses": self.connection_losses, "measurement_restarts": self.restarts,
+                "label_changes": self.label_changes, "queue_dropped": stats.queue_dropped if stats else 0,
+                "adapter_frames_skipped": stats.frames_skipped if stats else 0,
+                "last_frame_number": self._last_fn, "published": dict(self.counts),
+                "connection_state": self.connection_state, "label_map": self.label_state,
+                "wall_s": round(time.monotonic() - self._t_first, 4) if self._t_first else 0.0}
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        t_prev, n_prev = self._last_diag
+        fps = (self.frames_published - n_prev) / (now - t_prev) if now > t_prev else 0.0
+        self._last_diag = (now, self.frames_published)
+        s = self.summary()
+        bad_map = self._mapper_error != ""
+        level = 2 if bad_map or self.connection_state.startswith("failed") else (
+            0 if self.connection_state == "connected" and not self.frames_skipped else 1)
+        values = {k: str(s[k]) for k in ("marker_frames", "frames_received", "frames_skipped", "frames_unmapped",
+                                         "reconnects", "connection_losses", "measurement_restarts",
+                                         "label_changes", "queue_dropped", "last_frame_number")}
+        values.update({"frames_published": str(self.frames_published), "connection": self.connection_state,
+                       "label_map": self.label_state, "rate_achieved_fps": f"{fps:.1f}",
+                       "last_event": self.events[-1] if self.events else ""})
+        status = {"name": f"{self.get_name()}: live", "level": level, "hardware_id": NODE_NAME,
+                  "message": f"{self.connection_state}; label map {self.label_state}", "values": values}
+        try:
+            self._diag_pub.publish(mm.diagnostics_msg([status], time.time_ns()))
+        except Exception:  # noqa: BLE001 - shutting down
+            pass
+
+    def finish(self) -> None:
+        """Stop, publish what is queued, the done message and the last diagnostics; wait for acks."""
+        self.stop()
+        self.drain()
+        self.connection_state = "stopped"
+        s = self.summary()
+        text = json.dumps(s)
+        path = str(self.get_parameter("summary_path").value)
+        if path:
+            Path(path).write_text(json.dumps(s, indent=2) + "\n", encoding="utf-8")
+        self._done_pub.publish(String(data=text))
+        self._publish_diagnostics()
+        self.get_logger().info(f"done: {self.frames_published} marker frames, {self.frames_skipped} skipped, "
+                               f"{s['reconnects']} reconnects")
+        for pub in [*self._pubs.values(), self._done_pub]:
+            pub.wait_for_all_acked(Duration(seconds=5.0))
+
+    def stop(self) -> None:
+        """Stop the bridge thread (idempotent)."""
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=5.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point: ``legfoot_qtm_source --ros-args -p markers:=MAP [-p qtm_host:=H ...]``."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = None
+    status = 0
+    try:
+        node = QtmSourceNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        node.finish()
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:      # let the latched done message and diagnostics go out
+            executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (InvalidParameterValueException, InvalidParameterTypeException, QtmSourceError) as exc:
+        print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
+        status = 2
+    finally:
+        if node is not None:
+            node.stop()
+            if node.live is not None:
+                node.live.stop()
+            timing = str(node.get_parameter("timing_path").value)
+            if timing:
+                node.clock.save(timing)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,192 @@
+"""``legfoot live``: the node graph on a live QTM stream, against the in-process QTM emulator over
+real TCP on loopback (127.0.0.1, an ephemeral port), with ``legfoot live`` as a subprocess
+stopped with SIGINT as a user would.
+
+References are independent of the live path: the file itself (``read_trial``: frame count and
+times) and ``legfoot replay`` of the same file through the same filter and dynamics nodes. The
+emulator plays the bundled synthetic walk (331 frames at 100 Hz, two 1000 Hz plates) at twice
+real time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("qtm_rt")
+
+from legfoot_ros.adapters.qtm_emulator import QtmEmulator  # noqa: E402
+from legfoot_ros.adapters.readers import read_trial  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+WALK = ROOT / "bags" / "synthetic_walk.tsv"
+STATIC = ROOT / "bags" / "synthetic_static.tsv"
+MAP = ROOT / "config" / "markers" / "legfoot_synthetic.yaml"
+RATE_SCALE = 2.0
+LAG = 10
+
+
+@pytest.fixture(autouse=True)
+def _local_ros(monkeypatch):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(110 + os.getpid() % 90))
+
+
+@pytest.fixture(scope="module")
+def subject(tmp_path_factory) -> Path:
+    from legfoot_ros.cli import main
+    path = tmp_path_factory.mktemp("subject") / "subject.yaml"
+    assert main(["calibrate", str(STATIC), "--markers", str(MAP), "--side", "right", "--out", str(path)]) == 0
+    return path
+
+
+@pytest.fixture(scope="module")
+def trial():
+    return read_trial(WALK)
+
+
+def _stamps(msgs) -> np.ndarray:
+    return np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in msgs], dtype=np.int64)
+
+
+def _moments(recording: Path, rate_hz: float, n: int) -> np.ndarray:
+    """Joint moments (n, 7) by frame index from the joint states' stamps (NaN: no frame)."""
+    from legfoot_ros.adapters.recording import read_recording
+    js = read_recording(recording, topics=["/legfoot/joint_states"])["/legfoot/joint_states"]
+    st = _stamps(js)
+    k = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
+    out = np.full((n, 7), np.nan)
+    out[k] = np.array([np.asarray(m.effort, dtype=float) for _, m in js])
+    return out
+
+
+def _run_live(emu: QtmEmulator, port: int, subject: Path, out: Path, during=None, timeout_s: float = 40.0) -> dict:
+    """``legfoot live`` against the emulator until it has sent its last frame (plus 0.5 s), then
+    SIGINT; ``during(emu)`` is called once the stream has started. Returns summary.json."""
+    cmd = [sys.executable, "-c", "import sys; from legfoot_ros.cli import main; sys.exit(main(sys.argv[1:]))",
+           "live", "--qtm", f"127.0.0.1:{port}", "--markers", str(MAP), "--subject", str(subject),
+           "--out", str(out), "--filter", "fixed_lag", "--lag", str(LAG), "--no-rrd"]
+    out.mkdir(parents=True, exist_ok=True)
+    log = open(out / "live.log", "w")
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ))
+    try:
+        end = time.monotonic() + timeout_s
+        while emu.stats["frames_sent"] == 0 and time.monotonic() < end and proc.poll() is None:
+            time.sleep(0.02)
+        if during is not None:
+            during(emu)
+        while emu.running and time.monotonic() < end and proc.poll() is None:
+            time.sleep(0.02)
+        time.sleep(0.5)
+        assert proc.poll() is None, (out / "live.log").read_text()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=60) == 0, (out / "live.log").read_text()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        log.close()
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tmp_path, subject, trial):
+    """The emulator serves the bundled walk once (no loop): the live source publishes every one of
+    its frames, in order, stamped origin + QTM timestamp (the recording's marker stamps are
+    exactly the file's frame times after the first, 10 ms apart), nothing is skipped or lost
+    through the filter and the dynamics node, and the joint moments equal those of ``legfoot
+    replay`` of the same file with the same filter (fixed lag 10) to 1e-3 of each DOF's peak.
+    Why that tolerance: the only difference between the two paths is QTM's wire format, float32
+    marker positions in mm (0.06 µm resolution here) and float32 forces (1e-5 N at 1 kN, as the
+    adapter test shows); differentiated twice at 100 Hz the marker rounding gives ~0.01 m/s²,
+    far below 1e-3 of the moments. The box-averaged plate wrench is computed from the live
+    samples as from the file's."""
+    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.cli import main
+
+    n = len(trial.markers.time_s)
+    emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
+    port = emu.start()
+    try:
+        doc = _run_live(emu, port, subject, tmp_path / "live")
+    finally:
+        emu.stop()
+    src = doc["source_node"]
+    assert src["marker_frames"] == n and src["frames_skipped"] == 0 and src["reconnects"] == 0
+    assert src["frames_unmapped"] == 0 and doc["qtm_frames_skipped"] == 0
+    assert doc["filter_node"]["frames_out"] == n and doc["dynamics_node"]["frames_out"] == n
+    assert doc["frames_missing"]["frames"] == 0
+    lat = doc["latency_ms"]["dynamics"]["processing"]
+    assert lat["frames"] > 0.9 * n and lat["median_ms"] > 0
+
+    rec = read_recording(tmp_path / "live" / "recording", topics=["/legfoot/markers", "/legfoot/forceplate1/wrench"])
+    st = _stamps(rec["/legfoot/markers"])
+    assert len(st) == n
+    expected = np.array([round(float(t) * 1e9) for t in trial.markers.time_s], dtype=np.int64)
+    assert np.array_equal(st - st[0], expected - expected[0])          # in order, QTM's times
+    assert np.all(np.diff(st) == round(1e9 / trial.markers.rate_hz))   # 10 ms exactly
+    assert np.array_equal(_stamps(rec["/legfoot/forceplate1/wrench"]), st)  # one wrench per frame, same stamp
+
+    rp = tmp_path / "replay"
+    assert main(["replay", str(WALK), "--markers", str(MAP), "--subject", str(subject), "--out", str(rp),
+                 "--filter", "fixed_lag", "--lag", str(LAG), "--rate", str(RATE_SCALE), "--no-rrd"]) == 0
+    live_m = _moments(tmp_path / "live" / "recording", trial.markers.rate_hz, n)
+    replay_m = _moments(rp / "recording", trial.markers.rate_hz, n)
+    assert np.array_equal(np.isfinite(live_m), np.isfinite(replay_m))
+    both = np.isfinite(live_m).all(axis=1)
+    assert both.sum() > 100
+    peak = np.max(np.abs(replay_m[both]), axis=0)
+    rel = np.max(np.abs(live_m[both] - replay_m[both]), axis=0) / peak
+    assert np.all(rel <= 1e-3), rel
+
+
+def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames(tmp_path, subject, trial):
+    """The emulator cuts the connection after about 100 frames and refuses new ones for 0.3 s
+    (the measurement goes on): the source reconnects, the frames QTM sent meanwhile are counted
+    as skipped, and that count equals the gap in QTM's frame numbers that the recording's stamps
+    show (and the frames published plus skipped are the file's frames); the last /diagnostics of
+    the source reports the reconnect and the same count; the graph stays alive and every frame
+    after the gap gets a joint state."""
+    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.nodes import messages as mm
+
+    n = len(trial.markers.time_s)
+    emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
+    port = emu.start()
+
+    def drop(e: QtmEmulator) -> None:
+        end = time.monotonic() + 20
+        while e.stats["frames_sent"] < 100 and time.monotonic() < end:
+            time.sleep(0.005)
+        assert e.drop_clients(refuse_s=0.3) == 1
+
+    try:
+        doc = _run_live(emu, port, subject, tmp_path / "live", during=drop)
+    finally:
+        emu.stop()
+    src = doc["source_node"]
+    rec = read_recording(tmp_path / "live" / "recording",
+                         topics=["/legfoot/markers", "/legfoot/joint_states", "/diagnostics"])
+    st = _stamps(rec["/legfoot/markers"])
+    period = round(1e9 / trial.markers.rate_hz)
+    k = (st - st[0]) // period
+    assert np.array_equal((st - st[0]) % period, np.zeros_like(st))
+    gaps = np.diff(k) - 1
+    assert np.all(gaps >= 0) and np.count_nonzero(gaps) == 1          # in order, one gap
+    assert src["reconnects"] == 1 and doc["reconnects"] == 1
+    assert src["frames_skipped"] == doc["qtm_frames_skipped"] == int(gaps.sum()) > 0
+    assert src["marker_frames"] + src["frames_skipped"] == n == len(st) + int(gaps.sum())
+    diag = [s for _, m in rec["/diagnostics"] for s in mm.diagnostics_from_msg(m)
+            if s["hardware_id"] == "legfoot_qtm_source"]
+    assert diag and diag[-1]["values"]["reconnects"] == "1"
+    assert diag[-1]["values"]["frames_skipped"] == str(src["frames_skipped"])
+    js = _stamps(rec["/legfoot/joint_states"])
+    after = st[1:][gaps > 0][0]                                      # first frame after the gap
+    assert np.count_nonzero(js >= after) == np.count_nonzero(st >= after) > 100
+    assert doc["frames_missing"]["frames"] == 0
