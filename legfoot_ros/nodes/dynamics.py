@@ -54,13 +54,6 @@ from ._timing import FrameClock
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
 
 
-def _set_stamp(header, stamp_ns: int) -> None:
-    header.stamp.sec, header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
-
-
-def _set_vec(vec, values: np.ndarray) -> None:
-    vec.x, vec.y, vec.z = (float(v) for v in values)
-
 
 class DynamicsNode(Node):
     """Per-frame inverse dynamics of one leg on the graph (see the module docstring)."""
@@ -326,18 +319,18 @@ class DynamicsNode(Node):
         # (rclpy serializes on publish, so a message may be changed right after)
         for j, name in enumerate(REACTION_JOINTS):
             msg = self._reaction_msgs[name]
-            _set_stamp(msg.header, stamp)
-            _set_vec(msg.wrench.force, r.reaction_forces[j])
+            mm.set_stamp(msg.header, stamp)
+            mm.set_vec3(msg.wrench.force, r.reaction_forces[j])
             self.pub_reaction[name].publish(msg)
         msg = self._reaction_msgs["knee"]
-        _set_stamp(msg.header, stamp)
-        _set_vec(msg.wrench.force, r.knee_force)
-        _set_vec(msg.wrench.torque, r.knee_moment)
+        mm.set_stamp(msg.header, stamp)
+        mm.set_vec3(msg.wrench.force, r.knee_force)
+        mm.set_vec3(msg.wrench.torque, r.knee_moment)
         self.pub_reaction["knee"].publish(msg)
         q = r.q.reshape(-1, 3)[_BODY_ORIGIN].tolist()
         quat = rotation_to_quaternion(self.processor.model.body_frames(r.q)[:6]).tolist()
         msg = self._segments_msg
-        _set_stamp(msg.header, stamp)
+        mm.set_stamp(msg.header, stamp)
         for pose, p, qq in zip(msg.poses, q, quat):
             pose.position.x, pose.position.y, pose.position.z = p
             o = pose.orientation

@@ -213,14 +213,23 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
             starts = np.searchsorted(owner, np.arange(n_frames + 1), side="left")
             plates.append((n, pt, plate.force_n, plate.cop_m, plate.free_moment_nm, starts))
 
+    # one message per topic, refilled for every frame (published before the next is made)
+    cloud_msg = mm.cloud_from_markers(positions[0], 0)
+    plate_msgs = {n: (mm.wrench_msg(np.zeros(3), np.zeros(3), 0), mm.point_msg(np.zeros(3), 0))
+                  for n, *_ in plates}
+
     def build(k: int) -> Callable[[int], list[tuple[str, Any]]]:
         def make(origin_ns: int) -> list[tuple[str, Any]]:
             stamp = origin_ns + mm.seconds_to_ns(t[k])
-            out: list[tuple[str, Any]] = [(MARKERS_TOPIC, mm.cloud_from_markers(positions[k], stamp))]
+            out: list[tuple[str, Any]] = [(MARKERS_TOPIC, mm.fill_cloud(cloud_msg, positions[k], stamp))]
             for n, pt, force, cop, moment, starts in plates:
-                rows = range(k, k + 1) if starts is None else range(starts[k], starts[k + 1])
-                for i in rows:
-                    s = stamp if starts is None else origin_ns + mm.seconds_to_ns(pt[i])
+                if starts is None:
+                    w, c = plate_msgs[n]
+                    out.append((forceplate_topic(n, "wrench"), mm.fill_wrench(w, force[k], moment[k], stamp)))
+                    out.append((forceplate_topic(n, "cop"), mm.fill_point(c, cop[k], stamp)))
+                    continue
+                for i in range(starts[k], starts[k + 1]):  # every sample: messages of their own
+                    s = origin_ns + mm.seconds_to_ns(pt[i])
                     out.append((forceplate_topic(n, "wrench"), mm.wrench_msg(force[i], moment[i], s)))
                     out.append((forceplate_topic(n, "cop"), mm.point_msg(cop[i], s)))
             return out

@@ -353,3 +353,44 @@ def message_type_name(cls_or_msg: Any) -> str:
     cls = cls_or_msg if isinstance(cls_or_msg, type) else type(cls_or_msg)
     pkg, kind = cls.__module__.split(".")[:2]
     return f"{pkg}/{kind}/{cls.__name__}"
+
+
+# ------------------------------------------------------------------ reused messages (hot paths)
+# A node publishing every frame sets the fields of one message per topic in place instead of
+# building new messages (several times cheaper in rclpy); rclpy serializes on publish, so the
+# message may be changed right after.
+
+def set_stamp(hdr: Header, stamp_ns: int) -> None:
+    """Set ``hdr.stamp`` to ``stamp_ns`` (ns since the epoch)."""
+    hdr.stamp.sec, hdr.stamp.nanosec = divmod(int(stamp_ns), _NS)
+
+
+def set_vec3(vec: Vector3 | Point, values: np.ndarray) -> None:
+    """Set x, y, z of a Vector3 or Point from 3 values."""
+    vec.x, vec.y, vec.z = (float(v) for v in values)
+
+
+def fill_wrench(msg: WrenchStamped, force_n: np.ndarray, torque_nm: np.ndarray, stamp_ns: int) -> WrenchStamped:
+    set_stamp(msg.header, stamp_ns)
+    set_vec3(msg.wrench.force, force_n)
+    set_vec3(msg.wrench.torque, torque_nm)
+    return msg
+
+
+def fill_point(msg: PointStamped, point_m: np.ndarray, stamp_ns: int) -> PointStamped:
+    set_stamp(msg.header, stamp_ns)
+    set_vec3(msg.point, point_m)
+    return msg
+
+
+def fill_cloud(msg: PointCloud2, positions_m: np.ndarray, stamp_ns: int) -> PointCloud2:
+    """A cloud made by :func:`cloud_from_markers` with new positions (same number of markers)."""
+    pos = np.asarray(positions_m, dtype=float)
+    if pos.shape != (int(msg.width), 3):
+        raise MessageError(f"positions_m: expected shape ({msg.width}, 3) as the cloud, got {pos.shape}")
+    points = np.zeros(pos.shape[0], dtype=CLOUD_POINT_DTYPE)
+    points["x"], points["y"], points["z"] = pos[:, 0], pos[:, 1], pos[:, 2]
+    points["label_index"] = np.arange(pos.shape[0], dtype=np.uint32)
+    set_stamp(msg.header, stamp_ns)
+    msg.data = points.tobytes()
+    return msg
