@@ -79,6 +79,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--plate-samples", choices=("frame", "all"), default="frame",
                    help="plates box-averaged per camera frame (default) or every force sample")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
+    p.add_argument("--stamp-origin", type=float, default=-1.0, metavar="EPOCH_S",
+                   help="stamps = EPOCH_S + QTM's timestamp (default: wall time at the first frame)")
     p.add_argument("--duration", type=_duration, metavar="S", help="stop after S seconds (default: SIGINT/SIGTERM)")
     p.set_defaults(handler=cmd_live)
 
@@ -131,7 +133,7 @@ def cmd_live(args: argparse.Namespace) -> int:
                                   **({} if args.no_rrd else {"rrd": out / "legfoot.rrd"})}),
         "source": ("qtm_source", {"qtm_host": host, "qtm_port": port, "markers": args.markers,
                                   "plates": args.plates, "plate_samples": args.plate_samples,
-                                  "wait_for_subscribers": 2, "summary_path": out / "source_summary.json"}),
+                                  "wait_for_subscribers": 2, "stamp_origin": float(args.stamp_origin), "summary_path": out / "source_summary.json"}),
     }
     graph = Graph(specs, env, logs)
     stop, previous = _stop_requested()

@@ -190,3 +190,47 @@ def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames
     after = st[1:][gaps > 0][0]                                      # first frame after the gap
     assert np.count_nonzero(js >= after) == np.count_nonzero(st >= after) > 100
     assert doc["frames_missing"]["frames"] == 0
+
+
+def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp_path, subject, trial):
+    """QTM restarts its measurement with R_M1 renamed (the marker map needs R_M1): the source
+    publishes none of those frames (counted as not mapped; /diagnostics says the map does not
+    fit, at level ERROR), stays alive, and when QTM restarts again with the original labels it
+    publishes again, its stamps still increasing (the origin advances over each restart); every
+    published frame gets a joint state."""
+    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.nodes import messages as mm
+
+    emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
+    port = emu.start()
+    labels = list(trial.markers.labels)
+    seen: dict[str, int] = {}
+
+    def relabel(e: QtmEmulator) -> None:
+        end = time.monotonic() + 20
+        while e.stats["frames_sent"] < 60 and time.monotonic() < end:
+            time.sleep(0.005)
+        e.restart_measurement(rename={"R_M1": "X_M1"})
+        time.sleep(1.2)                       # over a 1 Hz diagnostics tick
+        seen["before_recovery"] = e.stats["frames_sent"]
+        e.restart_measurement(labels=labels)
+
+    try:
+        doc = _run_live(emu, port, subject, tmp_path / "live", during=relabel)
+    finally:
+        emu.stop()
+    src = doc["source_node"]
+    n = len(trial.markers.time_s)
+    assert src["measurement_restarts"] == 2 and src["label_changes"] == 2 and src["reconnects"] == 0
+    assert src["frames_unmapped"] > 0
+    assert src["marker_frames"] + src["frames_unmapped"] == src["frames_received"]
+    assert src["marker_frames"] >= n + 60                              # the whole last measurement
+    rec = read_recording(tmp_path / "live" / "recording",
+                         topics=["/legfoot/markers", "/legfoot/joint_states", "/diagnostics"])
+    st = _stamps(rec["/legfoot/markers"])
+    assert len(st) == src["marker_frames"] and np.all(np.diff(st) > 0)
+    assert len(_stamps(rec["/legfoot/joint_states"])) == len(st) and doc["frames_missing"]["frames"] == 0
+    diag = [s for _, m in rec["/diagnostics"] for s in mm.diagnostics_from_msg(m)
+            if s["hardware_id"] == "legfoot_qtm_source"]
+    assert any(s["level"] == 2 and "does not fit" in s["values"]["label_map"] for s in diag)
+    assert diag[-1]["values"]["label_map"].startswith("mapped")
