@@ -18,7 +18,8 @@ Figures (ms, median and p99 over the frames):
   frame + the filter's lag + 1 for the central differences) to the joint state's publish: what
   the live path adds (TCP, qtm-rt decoding, the source, DDS, filter, dynamics);
 * end to end: the send of the joint state's own frame to its publish (lags included);
-* QTM hop: the send of a frame to the source's publish of its marker cloud.
+* QTM hop: the send of a frame to the source's publish of its marker cloud; wire -> filter: the
+  send of the newest frame the filtered frame needed to the filter's publish.
 
     .venv/bin/python benchmarks/bench_live.py                  # 100 and 300 Hz, 10 s each
     .venv/bin/python benchmarks/bench_live.py --rates 300 --seconds 20 --json
@@ -115,6 +116,7 @@ def run(rate_hz: int, seconds: float, lag_ms: float, work: Path) -> dict:
     dyn = dyn[dyn[:, 0] <= stamp_of(max(sent) - lag - 1)]
     lat = stage_latency(wire, dyn, filt)
     hop = stage_latency(wire, source)["end_to_end"]
+    to_filter = stage_latency(wire, filt[filt[:, 0] <= stamp_of(max(sent) - lag - 1)])["processing"]
     src = doc["source_node"]
     return {"rate_hz": rate_hz, "seconds": round(cycles * 1.1, 1), "lag_frames": lag,
             "lag_ms": round(1e3 * lag / rate_hz, 1), "frames_sent": len(sent),
@@ -122,6 +124,7 @@ def run(rate_hz: int, seconds: float, lag_ms: float, work: Path) -> dict:
             "frames_dynamics_out": doc["dynamics_node"].get("frames_out"),
             "frames_missing": doc["frames_missing"]["frames"],
             "wire_to_joint_state_ms": lat["processing"], "end_to_end_ms": lat["end_to_end"], "qtm_hop_ms": hop,
+            "wire_to_filter_ms": to_filter,
             "graph_processing_ms": doc["latency_ms"].get("dynamics", {}).get("processing")}
 
 
@@ -145,13 +148,13 @@ def main() -> int:
     print(f"live graph latency (QTM emulator -> legfoot live, fixed_lag {args.lag_ms:g} ms, recorder on; "
           f"{os.cpu_count()} CPUs)")
     print(f"{'rate':>6} {'sent':>6} {'out':>6} {'skip':>5} {'miss':>5} {'wire med':>9} {'wire p99':>9} "
-          f"{'hop med':>8} {'hop p99':>8} {'e2e med':>8} {'e2e p99':>8}")
+          f"{'hop med':>8} {'hop p99':>8} {'filt med':>8} {'e2e med':>8} {'e2e p99':>8}")
     nan = float("nan")
     for r in rows:
-        w, h, e = r["wire_to_joint_state_ms"], r["qtm_hop_ms"], r["end_to_end_ms"]
+        w, h, e, f = r["wire_to_joint_state_ms"], r["qtm_hop_ms"], r["end_to_end_ms"], r["wire_to_filter_ms"]
         print(f"{r['rate_hz']:>4}Hz {r['frames_sent']:>6} {r['frames_dynamics_out']:>6} {r['frames_skipped']:>5} "
               f"{r['frames_missing']:>5} {w.get('median_ms') or nan:>7.2f}ms {w.get('p99_ms') or nan:>7.2f}ms "
-              f"{h.get('median_ms') or nan:>6.2f}ms {h.get('p99_ms') or nan:>6.2f}ms "
+              f"{h.get('median_ms') or nan:>6.2f}ms {h.get('p99_ms') or nan:>6.2f}ms {f.get('median_ms') or nan:>6.2f}ms "
               f"{e.get('median_ms') or nan:>6.1f}ms {e.get('p99_ms') or nan:>6.1f}ms")
     print("wire: emulator send of the newest frame needed -> joint state publish (lags excluded); "
           "hop: send -> source publish; e2e: own frame's send -> joint state publish (lags included)")

@@ -133,7 +133,8 @@ def cmd_live(args: argparse.Namespace) -> int:
                                   **({} if args.no_rrd else {"rrd": out / "legfoot.rrd"})}),
         "source": ("qtm_source", {"qtm_host": host, "qtm_port": port, "markers": args.markers,
                                   "plates": args.plates, "plate_samples": args.plate_samples,
-                                  "wait_for_subscribers": 2, "stamp_origin": float(args.stamp_origin), "summary_path": out / "source_summary.json"}),
+                                  "wait_for_subscribers": 2, "stamp_origin": float(args.stamp_origin),
+                                  "summary_path": out / "source_summary.json"}),
     }
     graph = Graph(specs, env, logs)
     stop, previous = _stop_requested()

@@ -460,7 +460,8 @@ class QtmSourceNode(Node):
             else:
                 for i in range(len(ps.time_s)):
                     s = self._origin_ns + self._offset_ns + mm.seconds_to_ns(ps.time_s[i])
-                    messages.append((forceplate_topic(n, "wrench"), mm.wrench_msg(ps.force_n[i], ps.free_moment_nm[i], s)))
+                    messages.append((forceplate_topic(n, "wrench"),
+                                     mm.wrench_msg(ps.force_n[i], ps.free_moment_nm[i], s)))
                     messages.append((forceplate_topic(n, "cop"), mm.point_msg(ps.cop_m[i], s)))
         t_ns = time.monotonic_ns()
         for topic, msg in messages:
