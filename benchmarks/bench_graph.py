@@ -30,23 +30,24 @@ ROOT = Path(__file__).resolve().parents[1]
 LEGFOOT = [sys.executable, "-m", "legfoot_ros.cli"]
 
 
-def run(rate_hz: int, seconds: float, lag_ms: float, recorder: bool, work: Path) -> dict:
+def run(rate_hz: int, seconds: float, lag_ms: float, recorder: bool, work: Path, filter_in: str = "node") -> dict:
     cycles = max(3, math.ceil(seconds / 1.1))
     trial = work / f"synth_{rate_hz}_{cycles}"
     if not (trial / "synthetic_walk.tsv").exists():
         subprocess.run([*LEGFOOT, "synth", "--out", str(trial), "--cycles", str(cycles), "--rate", str(rate_hz)],
                        check=True, stdout=subprocess.DEVNULL)
     lag = max(1, round(lag_ms * 1e-3 * rate_hz))
-    out = work / f"replay_{rate_hz}_{'rec' if recorder else 'norec'}"
+    out = work / f"replay_{rate_hz}_{'rec' if recorder else 'norec'}_{filter_in}"
     cmd = [*LEGFOOT, "replay", str(trial / "synthetic_walk.tsv"), "--markers",
            str(ROOT / "config" / "markers" / "legfoot_synthetic.yaml"), "--static", str(trial / "synthetic_static.tsv"),
-           "--out", str(out), "--lag", str(lag), "--no-rrd"] + ([] if recorder else ["--no-recorder"])
+           "--out", str(out), "--lag", str(lag), "--no-rrd", "--filter-in", filter_in] + ([] if recorder else ["--no-recorder"])
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     doc = json.loads((out / "summary.json").read_text())
     lat = doc["latency_ms"].get("dynamics", {})
     flt = doc["latency_ms"].get("filter", {})
     d = doc["dynamics_node"]
-    return {"rate_hz": rate_hz, "seconds": round(cycles * 1.1, 1), "recorder": recorder, "lag_frames": lag,
+    return {"rate_hz": rate_hz, "seconds": round(cycles * 1.1, 1), "recorder": recorder, "filter_in": filter_in,
+            "lag_frames": lag,
             "lag_ms": round(1e3 * lag / rate_hz, 1),
             "frames_source": doc["source_node"].get("marker_frames"),
             "frames_filter_out": doc["filter_node"].get("frames_out"), "frames_dynamics_out": d.get("frames_out"),
@@ -63,17 +64,19 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="trial length per rate, s (default 10)")
     ap.add_argument("--lag-ms", type=float, default=100.0, help="fixed_lag lag, ms (default 100)")
     ap.add_argument("--no-recorder", action="store_true", help="run without the recorder node")
+    ap.add_argument("--filter-in", choices=("node", "dynamics"), default="node",
+                    help="the filter as its own node (default) or inside the dynamics node")
     ap.add_argument("--work", type=Path, default=None, help="working directory (default: a temporary one)")
     ap.add_argument("--json", action="store_true", help="print JSON")
     args = ap.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     work = args.work or Path(tempfile.mkdtemp(prefix="legfoot_bench_graph_"))
     work.mkdir(parents=True, exist_ok=True)
-    rows = [run(r, args.seconds, args.lag_ms, not args.no_recorder, work) for r in args.rates]
+    rows = [run(r, args.seconds, args.lag_ms, not args.no_recorder, work, args.filter_in) for r in args.rates]
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
-    print(f"node graph latency (legfoot replay, fixed_lag {args.lag_ms:g} ms, recorder "
+    print(f"node graph latency (legfoot replay, fixed_lag {args.lag_ms:g} ms, filter in {args.filter_in}, recorder "
           f"{'off' if args.no_recorder else 'on'}; {os.cpu_count()} CPUs)")
     print(f"{'rate':>6} {'frames':>7} {'out':>7} {'missing':>7} {'proc med':>9} {'proc p99':>9} "
           f"{'filt med':>9} {'e2e med':>8} {'e2e p99':>8}")

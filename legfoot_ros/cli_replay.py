@@ -39,6 +39,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
     p.add_argument("--plates", type=int, default=2, metavar="N", help="number of force plates (default 2)")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
+    p.add_argument("--filter-in", choices=("node", "dynamics"), default="node",
+                   help="where the filter runs: its own node (default; filtered topics recorded) or inside the "
+                        "dynamics node (one process and one hop less: the low-latency, high-rate setup)")
     p.add_argument("--no-recorder", action="store_true",
                    help="run the graph without the recorder (no DIR/recording/: only the summary; benchmarks)")
     p.set_defaults(handler=cmd_replay)
@@ -232,6 +235,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
     }
     if args.no_recorder:
         del specs["recorder"]
+    if args.filter_in == "dynamics":
+        del specs["filter"]
+        specs["dynamics"][1].update({"filtered": "false", "mode": args.filter, "lag_frames": args.lag})
     graph = Graph(specs, env, logs)
     t0 = time.perf_counter()
     source_log = logs / "source.log"
@@ -241,7 +247,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         graph.start_all()
         wait_ready([logs / f"{name}.log" for name in specs], procs=graph.procs)
         if "recorder" in specs:
-            wait_matched(logs / "recorder.log", RECORDED_OUTPUTS, procs=graph.procs)
+            wanted = tuple(t for t in RECORDED_OUTPUTS if "filter" in specs or not t.endswith("/filtered"))
+            wait_matched(logs / "recorder.log", wanted, procs=graph.procs)
         src = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
                                 "-p", f"input:={args.input}", "-p", f"markers:={args.markers}", "-p", f"rate:={args.rate}",
                                 "-p", f"wait_for_subscribers:={1 if args.no_recorder else 2}", "-p", "exit_when_done:=true",
@@ -251,14 +258,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
         graph.pids["source"] = src.pid
         graph.write_pids()
         while src.poll() is None:
-            graph.respawn_dead(("dynamics", "filter"))
+            graph.respawn_dead(tuple(n for n in ("dynamics", "filter") if n in specs))
             time.sleep(0.05)
         if src.returncode != 0:
             raise LegfootError(f"marker source failed (exit {src.returncode}); see {source_log}")
         # every frame out of the dynamics node: it says 'done' once it has all the filter's frames
         end = time.monotonic() + 60.0
         while time.monotonic() < end and "done:" not in _read(logs / "dynamics.log"):
-            graph.respawn_dead(("dynamics", "filter"))
+            graph.respawn_dead(tuple(n for n in ("dynamics", "filter") if n in specs))
             time.sleep(0.05)
         if "done:" not in _read(logs / "dynamics.log"):
             print(f"legfoot replay: warning: the dynamics node did not report done; see {logs / 'dynamics.log'}",
@@ -272,6 +279,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return json.loads(path.read_text()) if path.exists() else {}
 
     summary = {"input": str(args.input), "rate": args.rate, "filter": args.filter, "lag_frames": args.lag,
+               "filter_in": args.filter_in,
                "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
                "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),
                "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}

@@ -196,9 +196,9 @@ def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_p
     thread.start()
     source_log = out / "logs" / "source.log"
     end = time.monotonic() + 60
-    while time.monotonic() < end and not (source_log.exists() and "replaying" in source_log.read_text()):
-        time.sleep(0.05)
-    time.sleep(2.0)  # about a second of playback
+    while time.monotonic() < end and not (source_log.exists() and "]: playing" in source_log.read_text()):
+        time.sleep(0.02)
+    time.sleep(1.0)  # 0.4 s of the trial played
     pid = json.loads((out / "logs" / "pids.json").read_text())["dynamics"]
     os.kill(pid, signal.SIGKILL)
     thread.join(timeout=180)

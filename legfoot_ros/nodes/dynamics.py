@@ -32,6 +32,7 @@ offline), logs ``done: ...``, writes ``summary_path`` and publishes its statisti
 from __future__ import annotations
 
 import json
+import struct
 import time
 from collections import deque
 from pathlib import Path
@@ -52,6 +53,7 @@ from ._run import run_node
 from ._timing import FrameClock
 
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
+_NAN7 = [float("nan")] * 7
 
 
 
@@ -73,6 +75,7 @@ class DynamicsNode(Node):
         d("summary_path", "", ParameterDescriptor(description="JSON summary written when done and at shutdown ('' = none)"))
         d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy) written at shutdown ('' = none)"))
         self.add_on_set_parameters_callback(self._check)
+        self.add_post_set_parameters_callback(self._applied)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         for name in ("subject", "plates", "mode", "lag_frames", "rate_hz", "threshold_n"):
             ok = self._check([self.get_parameter(name)])
@@ -83,6 +86,7 @@ class DynamicsNode(Node):
         self.side = self.calibration.anthropometry.subject.side
         self.other = "left" if self.side == "right" else "right"
         self.n_plates = int(p("plates"))
+        self.threshold_n = float(p("threshold_n"))
         self.mode = p("mode")
         self.lag = int(p("lag_frames"))
         self.rate_hz = float(p("rate_hz"))
@@ -108,6 +112,7 @@ class DynamicsNode(Node):
         self.done = False
         self.end = EndOfStream()
         self.out_of_order = 0
+        self.malformed = 0
         self._held: deque = deque(maxlen=2000)  # frames that came before the labels
 
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -117,19 +122,21 @@ class DynamicsNode(Node):
         suffix = "/filtered" if p("filtered") else ""
         topic = p("markers_topic") or ("/legfoot/markers" + suffix)
         self.create_subscription(mm.String, "/legfoot/markers/labels", self._on_labels, latched)
-        self.create_subscription(mm.PointCloud2, topic, self._on_markers, reliable)
+        # serialized messages: the few fields are read from the CDR bytes (messages.*_from_raw)
+        self.create_subscription(mm.PointCloud2, topic, self._on_markers, reliable, raw=True)
         for n in range(1, self.n_plates + 1):
             self.create_subscription(mm.WrenchStamped, forceplate_topic(n, "wrench") + suffix,
-                                     lambda m, n=n: self._emit(self.assembler.add_wrench(
-                                         n, mm.stamp_ns_of(m.header), *mm.wrench_from_msg(m))), reliable)
+                                     lambda b, n=n: self._on_plate_raw("wrench", n, b),
+                                     reliable, raw=True)
             self.create_subscription(mm.PointStamped, forceplate_topic(n, "cop") + suffix,
-                                     lambda m, n=n: self._emit(self.assembler.add_cop(
-                                         n, mm.stamp_ns_of(m.header), mm.point_from_msg(m))), reliable)
+                                     lambda b, n=n: self._on_plate_raw("cop", n, b),
+                                     reliable, raw=True)
         self.pub_js = self.create_publisher(mm.JointState, "/legfoot/joint_states", reliable)
         self.pub_fast = self.create_publisher(mm.JointState, "/legfoot/joint_states/best_effort", fast)
         self.pub_reaction = {j: self.create_publisher(mm.WrenchStamped, reaction_topic(j), reliable)
                              for j in (*REACTION_JOINTS, "knee")}
         self.pub_segments = self.create_publisher(mm.PoseArray, "/legfoot/segments", reliable)
+        self._js_msg = mm.joint_state_msg(list(DOF_NAMES), np.zeros(7), 0, velocity=np.zeros(7), effort=np.zeros(7))
         self._reaction_msgs = {j: mm.wrench_msg(np.zeros(3), np.zeros(3), 0) for j in self.pub_reaction}
         self._segments_msg = mm.poses_msg(np.zeros((6, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (6, 1)), 0)
         self.pub_diag = self.create_publisher(mm.DiagnosticArray, "/diagnostics", reliable)
@@ -178,6 +185,11 @@ class DynamicsNode(Node):
                 return SetParametersResult(successful=False, reason=f"threshold_n: expected > 0 N, got {v!r}")
         return SetParametersResult(successful=True)
 
+    def _applied(self, params) -> None:
+        for prm in params:
+            if prm.name == "threshold_n":
+                self.threshold_n = float(prm.value)
+
     # ------------------------------------------------------------------ inputs
     def _on_labels(self, msg) -> None:
         labels, _ = mm.labels_from_msg(msg)
@@ -211,8 +223,12 @@ class DynamicsNode(Node):
         self.get_logger().info(f"done: {self.frames_in} of {self.expected_frames} frames in, {self.frames_out} out, "
                                f"{self.with_kinetics} with kinetics")
 
-    def _on_markers(self, msg) -> None:
-        stamp = mm.stamp_ns_of(msg.header)
+    def _on_markers(self, raw: bytes) -> None:
+        try:
+            stamp, markers = mm.cloud_from_raw(raw)
+        except (mm.MessageError, ValueError, struct.error) as exc:
+            self._malformed("markers", exc)
+            return
         self._last_recv = time.monotonic()
         if self.done:
             self.out_of_order += 1  # after the end of the stream: counted, not processed
@@ -221,7 +237,24 @@ class DynamicsNode(Node):
         if len(self._recv_time) > 256:
             self._recv_time.pop(next(iter(self._recv_time)))
         self.frames_in += 1
-        self._emit(self.assembler.add_markers(stamp, mm.markers_from_cloud(msg)))
+        self._emit(self.assembler.add_markers(stamp, markers))
+
+    def _on_plate_raw(self, kind: str, n: int, raw: bytes) -> None:
+        try:
+            if kind == "wrench":
+                frames = self.assembler.add_wrench(n, *mm.wrench_from_raw(raw))
+            else:
+                frames = self.assembler.add_cop(n, *mm.point_from_raw(raw))
+        except (mm.MessageError, ValueError, struct.error) as exc:
+            self._malformed(f"forceplate{n}/{kind}", exc)
+            return
+        self._emit(frames)
+
+    def _malformed(self, topic: str, exc: Exception) -> None:
+        """A message that cannot be read: counted, logged (the first few), not processed."""
+        self.malformed += 1
+        if self.malformed <= 10:
+            self.get_logger().warning(f"{topic}: message not readable, skipped ({exc})")
 
     def _emit(self, frames) -> None:
         for f in frames:
@@ -263,15 +296,18 @@ class DynamicsNode(Node):
             self.gaps += 1
         self._last_stamp = f.stamp_ns
         own = self._leg(f.markers, self.cols)
-        other = self._leg(f.markers, self.other_cols)
-        marks = {m: own[i][None] for i, m in enumerate(mm.PROTOCOL_MARKERS) if np.all(np.isfinite(own[i]))}
-        omarks = {m: other[i][None] for i, m in enumerate(mm.PROTOCOL_MARKERS) if np.all(np.isfinite(other[i]))}
-        thr = float(self.get_parameter("threshold_n").value)
+        thr = self.threshold_n
         loads = []
+        marks = omarks = None
         for n in range(1, self.n_plates + 1):
             pl = f.plate(n)
             if pl is None or not np.all(np.isfinite(pl)) or pl[2] < thr:
                 continue
+            if marks is None:  # only for a loaded plate: which foot is over its COP
+                other = self._leg(f.markers, self.other_cols)
+                marks = {m: own[i][None] for i, m in enumerate(mm.PROTOCOL_MARKERS) if np.all(np.isfinite(own[i]))}
+                omarks = {m: other[i][None] for i, m in enumerate(mm.PROTOCOL_MARKERS)
+                          if np.all(np.isfinite(other[i]))}
             cop = pl[3:6][None]
             d_mine, d_other = distance_to_foot(cop, marks)[0], distance_to_foot(cop, omarks)[0]
             if not np.isfinite(d_mine) or cop_outside_foot(cop, marks)[0]:
@@ -288,7 +324,7 @@ class DynamicsNode(Node):
             force, cop, free = combine_wrenches(arr[..., 0:3], arr[..., 3:6], arr[..., 6:9])
             plate = np.concatenate([force[0], cop[0], free[0]])
         self._pushed[self.processor.frames_in] = f.stamp_ns  # frame index -> exact stamp
-        if len(self._pushed) > 64:
+        if len(self._pushed) > 64 + self.lag:
             self._pushed.pop(next(iter(self._pushed)))
         self._newest_stamp = f.stamp_ns
         for out in self.processor.push_all(f.stamp_ns * 1e-9, own, plate):
@@ -299,11 +335,12 @@ class DynamicsNode(Node):
         self.frames_out += 1
         stamp = self._pushed.get(out.frame, int(round(out.time_s * 1e9)))
         r = out.result
-        nan7 = np.full(7, np.nan)
         drv = out.drivers
-        effort = nan7 if r is None else r.joint_moments
-        js = mm.joint_state_msg(list(DOF_NAMES), nan7 if drv is None else drv.angles, stamp,
-                                velocity=nan7 if drv is None else drv.angular_velocity, effort=effort)
+        js = self._js_msg  # reused, names set once
+        mm.set_stamp(js.header, stamp)
+        js.position = _NAN7 if drv is None else drv.angles.tolist()
+        js.velocity = _NAN7 if drv is None else drv.angular_velocity.tolist()
+        js.effort = _NAN7 if r is None else r.joint_moments.tolist()
         self.pub_js.publish(js)
         self.pub_fast.publish(js)
         self.published += 1
@@ -347,6 +384,7 @@ class DynamicsNode(Node):
         return {"side": self.side, "mode": self.mode, "frames_in": self.frames_in, "frames_out": self.frames_out,
                 "frames_without_kinetics": self.no_kinetics, "frames_shared_plate": self.shared,
                 "frames_dropped_without_labels": self.no_labels, "frames_dropped_out_of_order": self.out_of_order,
+                "messages_malformed": self.malformed,
                 "stamp_gaps": self.gaps, "incomplete_frames": self.assembler.incomplete,
                 "max_constraint_residual": self._residual, "joint_states_published": self.published,
                 "frames_with_kinetics": self.with_kinetics,

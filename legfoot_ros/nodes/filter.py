@@ -24,6 +24,7 @@ per-frame publish times (``_timing``).
 from __future__ import annotations
 
 import json
+import struct
 import time
 from collections import deque
 
@@ -75,7 +76,7 @@ class FilterNode(Node):
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(mm.PointCloud2, "/legfoot/markers", self._on_markers, reliable)
+        self.create_subscription(mm.PointCloud2, "/legfoot/markers", self._on_markers, reliable, raw=True)
         self.create_subscription(mm.String, "/legfoot/source/done", self._on_done, latched)
         self.flushed = False
         self._wrench_msg = mm.wrench_msg(np.zeros(3), np.zeros(3), 0)  # reused: fields set per frame
@@ -84,6 +85,7 @@ class FilterNode(Node):
         self.end = EndOfStream()
         self._last_recv = 0.0
         self.late_frames = 0
+        self.malformed = 0
         self._recv: dict[int, int] = {}
         self._latency: deque[float] = deque(maxlen=100_000)
         self.create_timer(0.1, self._check_done)
@@ -92,12 +94,13 @@ class FilterNode(Node):
         self.pub_markers = self.create_publisher(mm.PointCloud2, "/legfoot/markers/filtered", reliable)
         self.pub_wrench, self.pub_cop = {}, {}
         for n in range(1, self.n_plates + 1):
+            # serialized messages: the few fields are read from the CDR bytes (messages.*_from_raw)
             self.create_subscription(mm.WrenchStamped, forceplate_topic(n, "wrench"),
-                                     lambda m, n=n: self._emit(self.assembler.add_wrench(
-                                         n, mm.stamp_ns_of(m.header), *mm.wrench_from_msg(m))), reliable)
+                                     lambda b, n=n: self._on_plate_raw("wrench", n, b),
+                                     reliable, raw=True)
             self.create_subscription(mm.PointStamped, forceplate_topic(n, "cop"),
-                                     lambda m, n=n: self._emit(self.assembler.add_cop(
-                                         n, mm.stamp_ns_of(m.header), mm.point_from_msg(m))), reliable)
+                                     lambda b, n=n: self._on_plate_raw("cop", n, b),
+                                     reliable, raw=True)
             self.pub_wrench[n] = self.create_publisher(mm.WrenchStamped, forceplate_topic(n, "wrench_filtered"), reliable)
             self.pub_cop[n] = self.create_publisher(mm.PointStamped, forceplate_topic(n, "cop") + "/filtered", reliable)
         t0 = time.perf_counter()
@@ -151,11 +154,33 @@ class FilterNode(Node):
         if self.flushed:
             self.late_frames += 1  # after the end of the stream: counted, not filtered
             return
+        try:
+            stamp, markers = mm.cloud_from_raw(msg)
+        except (mm.MessageError, ValueError, struct.error) as exc:
+            self._malformed("markers", exc)
+            return
         self.frames_in += 1
-        self._recv[mm.stamp_ns_of(msg.header)] = time.monotonic_ns()
+        self._recv[stamp] = time.monotonic_ns()
         if len(self._recv) > 256:
             self._recv.pop(next(iter(self._recv)))
-        self._emit(self.assembler.add_markers(mm.stamp_ns_of(msg.header), mm.markers_from_cloud(msg)))
+        self._emit(self.assembler.add_markers(stamp, markers))
+
+    def _on_plate_raw(self, kind: str, n: int, raw: bytes) -> None:
+        try:
+            if kind == "wrench":
+                frames = self.assembler.add_wrench(n, *mm.wrench_from_raw(raw))
+            else:
+                frames = self.assembler.add_cop(n, *mm.point_from_raw(raw))
+        except (mm.MessageError, ValueError, struct.error) as exc:
+            self._malformed(f"forceplate{n}/{kind}", exc)
+            return
+        self._emit(frames)
+
+    def _malformed(self, topic: str, exc: Exception) -> None:
+        """A message that cannot be read: counted, logged (the first few), not processed."""
+        self.malformed += 1
+        if self.malformed <= 10:
+            self.get_logger().warning(f"{topic}: message not readable, skipped ({exc})")
 
     def _emit(self, frames) -> None:
         for f in frames:
@@ -223,7 +248,7 @@ class FilterNode(Node):
     def stats(self) -> dict:
         return {"mode": self.mode, "lag_frames": self.lag, "frames_in": self.frames_in,
                 "frames_out": self.frames_out, "incomplete_frames": self.assembler.incomplete,
-                "frames_after_done": self.late_frames, "done": self.flushed,
+                "frames_after_done": self.late_frames, "done": self.flushed, "messages_malformed": self.malformed,
                 "latency_ms_median": float(np.median(self._latency)) if self._latency else None,
                 "latency_ms_p99": float(np.percentile(self._latency, 99)) if self._latency else None}
 

@@ -525,6 +525,7 @@ class MarkerSourceNode(Node):
         for topic, msg in self.playlist.latched_messages():
             self._publish(topic, msg)
         self.state = "playing"
+        self.get_logger().info("playing")
         self._t_start = time.monotonic()
         late_s = max(self.playlist.period_s, 0.005)
         while not self._stop.is_set():

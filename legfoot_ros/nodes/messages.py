@@ -28,6 +28,7 @@ import importlib
 import json
 import math
 import re
+import struct
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -394,3 +395,97 @@ def fill_cloud(msg: PointCloud2, positions_m: np.ndarray, stamp_ns: int) -> Poin
     set_stamp(msg.header, stamp_ns)
     msg.data = points.tobytes()
     return msg
+
+
+# ------------------------------------------------------------------ serialized (raw) inputs
+# The hot subscriptions of the filter and dynamics nodes take the serialized message (rclpy
+# ``raw=True``) and read the few fields they need from its CDR bytes (little-endian XCDR1: a
+# 4-byte encapsulation header, then every primitive aligned to its size from there): a third
+# cheaper than rclpy building the Python message. Checked against rclpy.serialization.
+
+_CDR_LE = b"\x00\x01"
+_HEADER = struct.Struct("<iII")
+_U32 = struct.Struct("<I")
+_U32x3 = struct.Struct("<III")
+
+
+def _cdr_body(raw: bytes, what: str) -> memoryview:
+    if len(raw) < 16 or raw[:2] != _CDR_LE:
+        raise MessageError(f"{what}: expected little-endian CDR (encapsulation 00 01), got {bytes(raw[:4])!r}")
+    return memoryview(raw)[4:]
+
+
+def _after_header(body: memoryview) -> tuple[int, int]:
+    """(stamp ns, offset of the first field after the Header)."""
+    sec, nanosec, n = _HEADER.unpack_from(body, 0)
+    return sec * _NS + nanosec, 12 + n
+
+
+def _align(offset: int, size: int) -> int:
+    return (offset + size - 1) & ~(size - 1)
+
+
+def wrench_from_raw(raw: bytes) -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp ns, force (3,), torque (3,)) of a serialized geometry_msgs/WrenchStamped."""
+    body = _cdr_body(raw, "WrenchStamped")
+    stamp, o = _after_header(body)
+    v = np.frombuffer(body, dtype="<f8", count=6, offset=_align(o, 8))
+    return stamp, v[0:3].copy(), v[3:6].copy()
+
+
+def point_from_raw(raw: bytes) -> tuple[int, np.ndarray]:
+    """(stamp ns, point (3,)) of a serialized geometry_msgs/PointStamped."""
+    body = _cdr_body(raw, "PointStamped")
+    stamp, o = _after_header(body)
+    return stamp, np.frombuffer(body, dtype="<f8", count=3, offset=_align(o, 8)).copy()
+
+
+class _RawCloud:
+    """The fields of a serialized PointCloud2 that :func:`markers_from_cloud` reads."""
+
+    __slots__ = ("header", "height", "width", "fields", "is_bigendian", "point_step", "row_step", "data")
+
+    def __init__(self, raw: bytes) -> None:
+        body = _cdr_body(raw, "PointCloud2")
+        self.header, o = _after_header(body)
+        o = _align(o, 4)
+        self.height, self.width, n_fields = _U32x3.unpack_from(body, o)
+        o += 12
+        fields = []
+        for _ in range(n_fields):
+            o = _align(o, 4)
+            (n,) = _U32.unpack_from(body, o)
+            name = bytes(body[o + 4:o + 3 + n]).decode()
+            o = _align(o + 4 + n, 4)
+            (offset,) = _U32.unpack_from(body, o)
+            datatype = body[o + 4]
+            o = _align(o + 5, 4)
+            (count,) = _U32.unpack_from(body, o)
+            o += 4
+            fields.append(PointField(name=name, offset=offset, datatype=datatype, count=count))
+        self.fields = fields
+        self.is_bigendian = bool(body[o])
+        o = _align(o + 1, 4)
+        self.point_step, self.row_step, n_data = _U32x3.unpack_from(body, o)
+        o += 12
+        if o + n_data > len(body):
+            raise MessageError(f"PointCloud2: {n_data} data bytes announced, {len(body) - o} present")
+        self.data = np.frombuffer(body, dtype=np.uint8, count=n_data, offset=o)
+
+
+def cloud_from_raw(raw: bytes, n_labels: int | None = None) -> tuple[int, np.ndarray]:
+    """(stamp ns, marker positions (M, 3) m) of a serialized PointCloud2 (as ``markers_from_cloud``)."""
+    cloud = _RawCloud(raw)
+    f = cloud.fields
+    if (len(f) == 4 and not cloud.is_bigendian and int(cloud.point_step) == 16 and int(cloud.height) == 1
+            and [(x.name, x.offset, x.datatype) for x in f] == [(n, o, d) for n, o, d in _POINT_FIELDS]
+            and cloud.data.size >= 16 * int(cloud.width)):
+        # our own layout (cloud_from_markers): read the points directly
+        pts = cloud.data[:16 * int(cloud.width)].view(CLOUD_POINT_DTYPE)
+        index = pts["label_index"].astype(np.int64)
+        m = int(n_labels) if n_labels is not None else (int(index.max()) + 1 if index.size else 0)
+        if index.size and index.max() < m:
+            out = np.full((m, 3), np.nan)
+            out[index, 0], out[index, 1], out[index, 2] = pts["x"], pts["y"], pts["z"]
+            return cloud.header, out
+    return cloud.header, markers_from_cloud(cloud, n_labels)
