@@ -32,6 +32,7 @@ STATIC = ROOT / "bags" / "synthetic_static.tsv"
 MAP = ROOT / "config" / "markers" / "legfoot_synthetic.yaml"
 RATE_SCALE = 2.0
 LAG = 10
+REAL = ROOT.parent / "shared" / "data" / "rehazenter_2014001"
 
 
 @pytest.fixture(autouse=True)
@@ -68,11 +69,12 @@ def _moments(recording: Path, rate_hz: float, n: int) -> np.ndarray:
     return out
 
 
-def _run_live(emu: QtmEmulator, port: int, subject: Path, out: Path, during=None, timeout_s: float = 40.0) -> dict:
+def _run_live(emu: QtmEmulator, port: int, subject: Path, out: Path, during=None, timeout_s: float = 40.0,
+              markers: str = str(MAP)) -> dict:
     """``legfoot live`` against the emulator until it has sent its last frame (plus 0.5 s), then
     SIGINT; ``during(emu)`` is called once the stream has started. Returns summary.json."""
     cmd = [sys.executable, "-c", "import sys; from legfoot_ros.cli import main; sys.exit(main(sys.argv[1:]))",
-           "live", "--qtm", f"127.0.0.1:{port}", "--markers", str(MAP), "--subject", str(subject),
+           "live", "--qtm", f"127.0.0.1:{port}", "--markers", markers, "--subject", str(subject),
            "--out", str(out), "--filter", "fixed_lag", "--lag", str(LAG), "--no-rrd"]
     out.mkdir(parents=True, exist_ok=True)
     log = open(out / "live.log", "w")
@@ -96,9 +98,23 @@ def _run_live(emu: QtmEmulator, port: int, subject: Path, out: Path, during=None
     return json.loads((out / "summary.json").read_text())
 
 
-def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tmp_path, subject, trial):
-    """The emulator serves the bundled walk once (no loop): the live source publishes every one of
-    its frames, in order, stamped origin + QTM timestamp (the recording's marker stamps are
+@pytest.fixture(scope="module")
+def real(tmp_path_factory):
+    """A shared real trial (387 frames at 100 Hz, 2 plates, the lab's own labels) and its subject."""
+    from legfoot_ros.cli import main
+    if not REAL.is_dir():
+        pytest.skip(f"shared data not found at {REAL}")
+    path = tmp_path_factory.mktemp("real") / "subject.yaml"
+    assert main(["calibrate", str(REAL / "2014001_ST.c3d"), "--markers", "rehazenter_2014001", "--side", "right",
+                 "--mass", "67", "--height", "1.655", "--out", str(path)]) == 0
+    return REAL / "2014001_C1_01.c3d", "rehazenter_2014001", path
+
+
+@pytest.mark.parametrize("which", ["bundled", "real"])
+def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tmp_path, which, request):
+    """The emulator serves a trial once (no loop; the bundled walk, and a shared real trial with
+    its lab's labels and plates in plate axes): the live source publishes every one of its
+    frames, in order, stamped origin + QTM timestamp (the recording's marker stamps are
     exactly the file's frame times after the first, 10 ms apart), nothing is skipped or lost
     through the filter and the dynamics node, and the joint moments equal those of ``legfoot
     replay`` of the same file with the same filter (fixed lag 10) to 1e-3 of each DOF's peak.
@@ -110,11 +126,17 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     from legfoot_ros.adapters.recording import read_recording
     from legfoot_ros.cli import main
 
+    if which == "real":
+        walk, markers, subject = request.getfixturevalue("real")
+        trial = read_trial(walk)
+    else:
+        walk, markers, subject = WALK, str(MAP), request.getfixturevalue("subject")
+        trial = request.getfixturevalue("trial")
     n = len(trial.markers.time_s)
     emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
     port = emu.start()
     try:
-        doc = _run_live(emu, port, subject, tmp_path / "live")
+        doc = _run_live(emu, port, subject, tmp_path / "live", markers=markers)
     finally:
         emu.stop()
     src = doc["source_node"]
@@ -134,7 +156,7 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     assert np.array_equal(_stamps(rec["/legfoot/forceplate1/wrench"]), st)  # one wrench per frame, same stamp
 
     rp = tmp_path / "replay"
-    assert main(["replay", str(WALK), "--markers", str(MAP), "--subject", str(subject), "--out", str(rp),
+    assert main(["replay", str(walk), "--markers", markers, "--subject", str(subject), "--out", str(rp),
                  "--filter", "fixed_lag", "--lag", str(LAG), "--rate", str(RATE_SCALE), "--no-rrd"]) == 0
     live_m = _moments(tmp_path / "live" / "recording", trial.markers.rate_hz, n)
     replay_m = _moments(rp / "recording", trial.markers.rate_hz, n)

@@ -187,14 +187,28 @@ def resample_plate(plate: ForcePlateData, time_s: Array) -> ForcePlateData:
     does not enter the averages."""
     _check_plate(plate)
     t = _check_time(time_s)
-    pt = np.asarray(plate.time_s, dtype=float)
+    mean_f, p, mean_t = box_average(np.asarray(plate.time_s, dtype=float), plate.force_n, plate.cop_m,
+                                    plate.free_moment_nm, t)
+    rate = float(1.0 / np.median(np.diff(t)))
+    return replace(plate, rate_hz=rate, time_s=t.copy(), force_n=mean_f, cop_m=p, free_moment_nm=mean_t,
+                   corners_m=np.array(plate.corners_m, dtype=float))
+
+
+
+def box_average(sample_time_s: Array, force_n: Array, cop_m: Array, free_moment_nm: Array,
+                time_s: Array) -> tuple[Array, Array, Array]:
+    """The averages of :func:`resample_plate` (force N, COP m, free moment N·m, each (frames, 3))
+    from bare sample arrays, unchecked: for a stream that averages a few samples per frame (the
+    live source), where building and checking a ``ForcePlateData`` would cost more than the sums."""
+    pt = np.asarray(sample_time_s, dtype=float)
+    t = np.asarray(time_s, dtype=float)
     bounds = _frame_bounds(t)
     eps = 1e-6 * float(np.median(np.diff(pt))) if pt.size > 1 else 1e-12
     idx = (np.searchsorted(pt, bounds - eps, side="left"), np.searchsorted(pt, bounds + eps, side="right"))
 
-    sums = _window_sums(np.ascontiguousarray(plate.force_n, dtype=float),
-                        np.ascontiguousarray(plate.cop_m, dtype=float),
-                        np.ascontiguousarray(plate.free_moment_nm, dtype=float), idx[0], idx[1])
+    sums = _window_sums(np.ascontiguousarray(force_n, dtype=float),
+                        np.ascontiguousarray(cop_m, dtype=float),
+                        np.ascontiguousarray(free_moment_nm, dtype=float), idx[0], idx[1])
     n, sum_f, sum_t = sums[:, 0], sums[:, 1:4], sums[:, 4:7]
     sum_fzp, sum_pxf, sum_fl = sums[:, 7:10], sums[:, 10:13], sums[:, 13:16]
     sum_fz = sum_fl[:, 2]
@@ -208,10 +222,7 @@ def resample_plate(plate: ForcePlateData, time_s: Array) -> ForcePlateData:
     mean_f[empty] = np.nan
     mean_t[empty] = np.nan
     p[empty] = np.nan
-    rate = float(1.0 / np.median(np.diff(t)))
-    return replace(plate, rate_hz=rate, time_s=t.copy(), force_n=mean_f, cop_m=p, free_moment_nm=mean_t,
-                   corners_m=np.array(plate.corners_m, dtype=float))
-
+    return mean_f, p, mean_t
 
 def combine_wrenches(forces: Array, cops: Array, free_moments: Array) -> tuple[Array, Array, Array]:
     """Sum of several wrenches per frame, ``forces``/``cops``/``free_moments`` of shape

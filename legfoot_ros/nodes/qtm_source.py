@@ -123,8 +123,7 @@ class PlateAverager:
 
     def frame(self, t_s: float, period_s: float, samples: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(force N, COP m, free moment N·m) of the frame at ``t_s`` (s, QTM's clock)."""
-        from ..core.forceplates import resample_plate
-        from ..core.trial import ForcePlateData
+        from ..core.forceplates import box_average
         follows = self._prev_t is not None and abs(t_s - period_s - self._prev_t) < 0.5 * period_s
         prev_t = self._prev_t if follows else t_s - period_s
         parts = [p for p in ((self._prev if follows else None), samples) if p is not None and len(p.time_s)]
@@ -132,11 +131,10 @@ class PlateAverager:
         if not parts:
             nan = np.full(3, np.nan)
             return nan, nan.copy(), nan.copy()
-        cat = ForcePlateData(self.name, self.rate_hz, np.concatenate([p.time_s for p in parts]),
-                             np.concatenate([p.force_n for p in parts]), np.concatenate([p.cop_m for p in parts]),
-                             np.concatenate([p.free_moment_nm for p in parts]), self.corners_m)
-        avg = resample_plate(cat, np.array([prev_t, t_s, t_s + period_s]))
-        return avg.force_n[1], avg.cop_m[1], avg.free_moment_nm[1]
+        f, c, m = box_average(np.concatenate([p.time_s for p in parts]), np.concatenate([p.force_n for p in parts]),
+                              np.concatenate([p.cop_m for p in parts]), np.concatenate([p.free_moment_nm for p in parts]),
+                              np.array([prev_t, t_s, t_s + period_s]))
+        return f[1], c[1], m[1]
 
 
 def _warm_up() -> None:
@@ -217,6 +215,8 @@ class QtmSourceNode(Node):
 
         _warm_up()
         self.clock = FrameClock()
+        self._cloud_msg: Any = None
+        self._plate_msgs: dict[int, tuple[Any, Any]] = {}
         self.counts: dict[str, int] = {}
         self.frames_received = 0
         self.frames_published = 0
@@ -442,7 +442,10 @@ class QtmSourceNode(Node):
         rel_ns = self._offset_ns + ts_ns
         stamp = self._origin_ns + rel_ns
         self._last_rel_ns = rel_ns
-        messages: list[tuple[str, Any]] = [(MARKERS_TOPIC, mm.cloud_from_markers(positions, stamp))]
+        if self._cloud_msg is None or int(self._cloud_msg.width) != positions.shape[0]:
+            self._cloud_msg = mm.cloud_from_markers(positions, stamp)
+        # reused messages, refilled per frame (published before the next frame is made)
+        messages: list[tuple[str, Any]] = [(MARKERS_TOPIC, mm.fill_cloud(self._cloud_msg, positions, stamp))]
         plates = params.plates if params is not None else ()
         for n, ps in enumerate(frame.plates, start=1):
             if f"/legfoot/forceplate{n}/wrench" not in self._pubs:
@@ -455,8 +458,11 @@ class QtmSourceNode(Node):
                     corners = setup.corners_m if setup is not None else np.eye(4, 3)
                     av = self._averagers[n] = PlateAverager(ps.name, rate, corners)
                 f, c, m = av.frame(frame.timestamp_s, self._period_s or 0.01, ps)
-                messages.append((forceplate_topic(n, "wrench"), mm.wrench_msg(f, m, stamp)))
-                messages.append((forceplate_topic(n, "cop"), mm.point_msg(c, stamp)))
+                if n not in self._plate_msgs:
+                    self._plate_msgs[n] = (mm.wrench_msg(np.zeros(3), np.zeros(3), 0), mm.point_msg(np.zeros(3), 0))
+                w_msg, c_msg = self._plate_msgs[n]
+                messages.append((forceplate_topic(n, "wrench"), mm.fill_wrench(w_msg, f, m, stamp)))
+                messages.append((forceplate_topic(n, "cop"), mm.fill_point(c_msg, c, stamp)))
             else:
                 for i in range(len(ps.time_s)):
                     s = self._origin_ns + self._offset_ns + mm.seconds_to_ns(ps.time_s[i])
