@@ -47,12 +47,17 @@ def add_parsers(sub) -> None:
     p.set_defaults(handler=cmd_replay)
 
 
-def _start(module: str, params: dict, env: dict, log: Path, append: bool = False) -> subprocess.Popen:
+RECORDER_NICENESS = 10
+"""The recorder runs at a lower CPU priority: it is not on the latency path (its queues absorb
+a delay), the filter and dynamics nodes are."""
+
+
+def _start(module: str, params: dict, env: dict, log: Path, append: bool = False, nice: int = 0) -> subprocess.Popen:
     args = [sys.executable, "-m", f"legfoot_ros.nodes.{module}", "--ros-args"]
     for k, v in params.items():
         args += ["-p", f"{k}:={v}"]
     return subprocess.Popen(args, env=env, stdout=open(log, "a" if append else "w"), stderr=subprocess.STDOUT,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=(lambda: os.nice(nice)) if nice else None)
 
 
 def _read(path: Path) -> str:
@@ -83,7 +88,7 @@ class Graph:
     def start(self, name: str, incarnation: int = 0) -> None:
         module = self.specs[name][0]
         self.procs[name] = _start(module, self._params(name, incarnation), self.env, self.logs / f"{name}.log",
-                                  append=incarnation > 0)
+                                  append=incarnation > 0, nice=RECORDER_NICENESS if module == "recorder" else 0)
         self.pids[name] = self.procs[name].pid
         self.write_pids()
 

@@ -352,6 +352,22 @@ class RecordingWriter:
     # -- low level
     def _write(self, topic: str, msgtype: str, msg: object, stamp_ns: int,
                qos: Qos | None = None) -> None:
+        self._write_cdr(topic, msgtype, None, stamp_ns, qos, msg)
+
+    def write_serialized(self, topic: str, msgtype: str, data: bytes, *, stamp_ns: int) -> None:
+        """Write a message that is already CDR-serialized (as a ROS 2 subscription receives it
+        with ``raw=True``, encapsulation header included): what a recorder does without
+        decoding. ``msgtype`` must be a Jazzy standard type."""
+        topic = _check_topic(topic)
+        if msgtype not in self._store.types:
+            raise RecordingError(f"topic {topic}: type {msgtype} is not a ROS 2 Jazzy standard type")
+        if len(data) < 4 or bytes(data[:2]) not in (b"\x00\x01", b"\x00\x00"):
+            raise RecordingError(f"topic {topic}: expected CDR bytes (encapsulation 00 01 or 00 00), "
+                                 f"got {bytes(data[:4])!r}")
+        self._write_cdr(topic, msgtype, bytes(data), _stamp(stamp_ns), None, None)
+
+    def _write_cdr(self, topic: str, msgtype: str, data: bytes | None, stamp_ns: int,
+                   qos: Qos | None, msg: object) -> None:
         if self._writer is None:
             raise RecordingError(f"{self._path}: recording is closed")
         conn = self._connections.get(topic)
@@ -366,7 +382,7 @@ class RecordingWriter:
             raise RecordingError(f"topic {topic}: carries {conn.msgtype}, cannot write a {msgtype}")
         elif qos is not None and conn.ext.offered_qos_profiles != [qos]:
             raise RecordingError(f"topic {topic}: its QoS was fixed by its first message")
-        self._writer.write(conn, stamp_ns, self._store.serialize_cdr(msg, msgtype))
+        self._writer.write(conn, stamp_ns, self._store.serialize_cdr(msg, msgtype) if data is None else data)
         self._counts[topic] += 1
 
     def _header(self, stamp_ns: int, frame_id: object) -> object:

@@ -165,6 +165,12 @@ class DynamicsNode(Node):
             cop = np.array([marks[heel, 0] + 0.03, marks[heel, 1], 0.0])
             proc.push_all(float(t), marks, np.concatenate([[0.0, 0.0, 600.0], cop, [0.0, 0.0, 0.0]]))
         proc.flush()
+        # the plate-to-foot rule of _run (its compiled kernels too)
+        marks = {m: trial.markers.positions_m[0][i][None] for m, i in zip(mm.PROTOCOL_MARKERS, idx)}
+        cop = marks["M9"] + np.array([[0.03, 0.0, 0.0]])
+        distance_to_foot(cop, marks), cop_outside_foot(cop, marks)
+        two = np.zeros((2, 1, 3))
+        combine_wrenches(two + [0.0, 0.0, 300.0], two + cop, two)
         return time.perf_counter() - t0
 
     # ------------------------------------------------------------------ parameters

@@ -421,6 +421,15 @@ def _after_header(body: memoryview) -> tuple[int, int]:
     return sec * _NS + nanosec, 12 + n
 
 
+def header_of_raw(raw: bytes, what: str = "message") -> tuple[int, str]:
+    """(stamp ns, frame_id) of a serialized message that starts with a std_msgs/Header."""
+    body = _cdr_body(raw, what)
+    sec, nanosec, n = _HEADER.unpack_from(body, 0)
+    if n < 1 or 12 + n > len(body):
+        raise MessageError(f"{what}: header frame_id of {n} bytes does not fit a {len(body)}-byte message")
+    return sec * _NS + nanosec, bytes(body[12:11 + n]).decode(errors="replace")
+
+
 def _align(offset: int, size: int) -> int:
     return (offset + size - 1) & ~(size - 1)
 

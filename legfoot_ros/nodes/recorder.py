@@ -42,6 +42,7 @@ import fnmatch
 import json
 import signal
 import sys
+import struct
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -74,6 +75,9 @@ SUPPORTED_TYPES = ("sensor_msgs/msg/PointCloud2", "geometry_msgs/msg/WrenchStamp
                    "sensor_msgs/msg/JointState", "geometry_msgs/msg/PoseArray", "diagnostic_msgs/msg/DiagnosticArray",
                    "std_msgs/msg/String")
 _PLATE_RE_PREFIX = "/legfoot/forceplate"
+RAW_TYPES = frozenset({"geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PointStamped",
+                       "sensor_msgs/msg/JointState", "geometry_msgs/msg/PoseArray"})
+"""Stamped types written as received, without decoding (the stamp is read from the CDR header)."""
 
 
 def known_topics() -> dict[str, str]:
@@ -202,8 +206,29 @@ class RecorderNode(Node):
         qos = latched_qos() if latched else stream_qos(self.depth)
         if best_effort:  # a reliable reader would not match a best-effort writer
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
+        if msgtype == "sensor_msgs/msg/PointCloud2" and not self._rerun_needs(topic):
+            self._subs[topic] = self.create_subscription(
+                cls, topic, lambda raw, _t=topic: self._on_message(_t, self._on_cloud_raw, raw), qos, raw=True)
+            return
+        if msgtype in RAW_TYPES and not self._rerun_needs(topic):
+            # written as received (CDR bytes), not decoded: several times cheaper per message
+            self._subs[topic] = self.create_subscription(
+                cls, topic, lambda raw, _t=topic, _m=msgtype: self._on_message(_t, self._on_raw(_m), raw), qos,
+                raw=True)
+            return
         self._subs[topic] = self.create_subscription(
             cls, topic, lambda msg, _t=topic, _h=handler: self._on_message(_t, _h, msg), qos)
+
+    def _rerun_needs(self, topic: str) -> bool:
+        """Topics whose values the rerun recording shows (decoded for it)."""
+        return self.rerun is not None and (topic in (MARKERS_TOPIC, JOINT_STATES_TOPIC, SEGMENTS_TOPIC)
+                                           or _plate_number(topic) is not None)
+
+    def _on_raw(self, msgtype: str) -> Callable[[str, Any], None]:
+        def write(topic: str, raw: bytes) -> None:
+            stamp, _ = mm.header_of_raw(raw, topic)
+            self.writer.write_serialized(topic, msgtype, raw, stamp_ns=stamp)
+        return write
 
     def _log_matches(self) -> None:
         """Log each subscribed topic once a publisher is matched ("publisher matched: TOPIC"), so
@@ -236,7 +261,7 @@ class RecorderNode(Node):
         self._last_message = time.monotonic()
         try:
             handler(topic, msg)
-        except (RecordingError, mm.MessageError, ValueError) as exc:
+        except (RecordingError, mm.MessageError, ValueError, struct.error) as exc:
             self.skipped[topic] = self.skipped.get(topic, 0) + 1
             if len(self.errors) < 50:
                 self.errors.append(f"{topic}: {exc}")
@@ -270,6 +295,17 @@ class RecorderNode(Node):
             self._pending_labels = None
             self.writer.write_marker_labels(labels, stamp_ns=min(recv, stamp_ns), frame_id=frame_id)
             self._labels = labels
+
+    def _on_cloud_raw(self, topic: str, raw: bytes) -> None:
+        """A serialized marker cloud: written as received once the labels are known (decoded
+        and held before, as ``_on_cloud`` holds them)."""
+        stamp, _ = mm.header_of_raw(raw, topic)
+        self._flush_pending_labels(stamp)
+        if self._labels is None:
+            from rclpy.serialization import deserialize_message
+            self._held_clouds.append((topic, deserialize_message(raw, mm.PointCloud2)))
+            return
+        self.writer.write_serialized(topic, "sensor_msgs/msg/PointCloud2", raw, stamp_ns=stamp)
 
     def _on_cloud(self, topic: str, msg: Any) -> None:
         stamp = mm.stamp_ns_of(msg)
