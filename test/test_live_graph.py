@@ -256,3 +256,27 @@ def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp
             if s["hardware_id"] == "legfoot_qtm_source"]
     assert any(s["level"] == 2 and "does not fit" in s["values"]["label_map"] for s in diag)
     assert diag[-1]["values"]["label_map"].startswith("mapped")
+
+
+def test_label_mapper_gather_path_equals_the_marker_map():
+    """A map that only renames labels is applied as an index gather (found by probing the map),
+    giving exactly what ``apply_marker_map`` gives, occluded markers included; a map that
+    constructs markers (rehazenter: navicular and cuboid from others) keeps the full path."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.nodes.qtm_source import LabelMapper
+
+    walk = read_trial(WALK)
+    mapper = LabelMapper(load_marker_map(str(MAP)), ["right", "left"], tuple(walk.markers.labels))
+    assert mapper._gather is not None
+    reference = LabelMapper(load_marker_map(str(MAP)), ["right", "left"], tuple(walk.markers.labels))
+    reference._gather = None
+    for k in (0, 57, 200):
+        x = walk.markers.positions_m[k].copy()
+        x[[3, 15]] = np.nan
+        a, b = mapper.positions(x), reference.positions(x)
+        assert np.array_equal(np.isnan(a), np.isnan(b)) and np.array_equal(a[~np.isnan(a)], b[~np.isnan(b)])
+    if REAL.is_dir():
+        real = read_trial(REAL / "2014001_C1_01.c3d")
+        rmap = load_marker_map("rehazenter_2014001")
+        assert LabelMapper(rmap, [s for s in ("right", "left") if s in rmap.sides],
+                           tuple(real.markers.labels))._gather is None

@@ -91,10 +91,40 @@ class LabelMapper:
         self._labels = list(labels)
         self._md = MarkerData
         self.labels = labels
+        self._gather: np.ndarray | None = None
         self.positions(np.full((len(labels), 3), np.nan))  # raises MarkerMapError when the map does not fit
+        self._gather = self._pure_relabel()
+
+    def _pure_relabel(self) -> np.ndarray | None:
+        """When the map only renames (every protocol point is one label's position, nothing
+        constructed), the label index per protocol point (-1: absent), found by mapping two
+        random probe frames; else None (every frame goes through ``apply_marker_map``)."""
+        rng = np.random.default_rng(0)
+        n = len(self._labels)
+        gather = None
+        for _ in range(2):
+            probe = rng.uniform(-1.0, 1.0, (n, 3))
+            out = self.positions(probe)
+            idx = np.full(len(out), -1)
+            for k, row in enumerate(out):
+                if np.all(np.isnan(row)):
+                    continue
+                hit = np.flatnonzero(np.all(probe == row, axis=1))
+                if hit.size != 1:
+                    return None
+                idx[k] = hit[0]
+            if gather is not None and not np.array_equal(gather, idx):
+                return None
+            gather = idx
+        return gather
 
     def positions(self, positions_m: np.ndarray) -> np.ndarray:
         """(13 * sides, 3) protocol positions (m, lab frame) from the frame's (labels, 3) positions."""
+        if self._gather is not None:
+            out = np.full((len(self._gather), 3), np.nan)
+            ok = self._gather >= 0
+            out[ok] = positions_m[self._gather[ok]]
+            return out
         from ..core.protocol import apply_marker_map
         md = self._md(self._labels, positions_m[None, :, :], 1.0, np.zeros(1))
         out = np.full((len(self._markers) * len(self._sides), 3), np.nan)
