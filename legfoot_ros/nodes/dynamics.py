@@ -54,6 +54,8 @@ from ._timing import FrameClock
 
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
 _NAN7 = [float("nan")] * 7
+LABELS_GRACE_S = 5.0
+"""How long the end of the stream waits for the labels of frames held without them, s."""
 
 
 
@@ -214,6 +216,8 @@ class DynamicsNode(Node):
         """Finish once every announced frame is in, or nothing came for 1 s (frames lost upstream)."""
         if self.done or not self.end.due(self.frames_in, self._last_recv, time.monotonic()):
             return
+        if self._held and time.monotonic() - self._last_recv < LABELS_GRACE_S:
+            return  # frames still wait for the labels (a latched topic discovered on its own)
         self.expected_frames = self.end.expected
         self.done = True
         for f in self.assembler.flush():

@@ -357,7 +357,7 @@ class QtmSourceNode(Node):
             time.sleep(0.01)
         deadline = time.monotonic() + SUBSCRIBER_GRACE_S
         while not self._stop.is_set() and time.monotonic() < deadline and any(
-                p.get_subscription_count() < self.wait_for for p in self._pubs.values()):
+                p.get_subscription_count() < self.wait_for for p in [*self._pubs.values(), self._labels_pub]):
             time.sleep(0.01)
 
     def _run(self) -> None:
