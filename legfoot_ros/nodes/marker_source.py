@@ -92,6 +92,7 @@ from std_msgs.msg import String
 from ..adapters.recording import (DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
                                   forceplate_topic)
 from . import messages as mm
+from ._run import quiet_gc
 from ._timing import FrameClock
 
 NODE_NAME = "legfoot_marker_source"
@@ -622,6 +623,7 @@ def main(args: list[str] | None = None) -> int:
     status = 0
     try:
         node = MarkerSourceNode()
+        quiet_gc()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not node.finished:

@@ -69,6 +69,7 @@ from std_msgs.msg import String
 
 from ..adapters.recording import DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
 from . import messages as mm
+from ._run import quiet_gc
 from ._timing import FrameClock
 from .marker_source import DONE_TOPIC, PLATE_MODES, SUBSCRIBER_GRACE_S, latched_qos, stream_qos
 
@@ -577,6 +578,7 @@ def main(args: list[str] | None = None) -> int:
     status = 0
     try:
         node = QtmSourceNode()
+        quiet_gc()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set():

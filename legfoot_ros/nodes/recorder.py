@@ -62,6 +62,7 @@ from ..adapters.recording import (DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_
                                   MARKERS_TOPIC, REACTION_JOINTS, SEGMENT_BODIES, SEGMENTS_TOPIC, SUMMARY_TOPIC,
                                   RecordingError, RecordingWriter, forceplate_topic, reaction_topic)
 from . import messages as mm
+from ._run import quiet_gc
 from .marker_source import DONE_TOPIC, latched_qos, stream_qos
 
 NODE_NAME = "legfoot_recorder"
@@ -424,6 +425,7 @@ def main(args: list[str] | None = None) -> int:
     status = 0
     try:
         node = RecorderNode()
+        quiet_gc()
         executor = EventsExecutor() if node.executor_kind == "events" else SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and stop["signal"] is None:
