@@ -4,6 +4,7 @@ markers and the plate messages of one camera frame alike."""
 
 from __future__ import annotations
 
+import struct
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
@@ -145,3 +146,34 @@ class EndOfStream:
         if self.expected is None:
             return False
         return frames_in >= self.expected or now_s - max(self._since, last_input_s) >= self.quiet_s
+
+
+class FrameInputs:
+    """The plate inputs shared by the filter and dynamics nodes (a mixin of their Node class):
+    serialized wrench/COP messages into ``self.assembler``, the frames it completes to
+    ``self._process``; unreadable messages counted in ``self.malformed`` and logged."""
+
+    assembler: FrameAssembler
+    malformed: int
+
+    def _on_plate_raw(self, kind: str, n: int, raw: bytes) -> None:
+        from . import messages as mm
+        try:
+            if kind == "wrench":
+                frames = self.assembler.add_wrench(n, *mm.wrench_from_raw(raw))
+            else:
+                frames = self.assembler.add_cop(n, *mm.point_from_raw(raw))
+        except (mm.MessageError, ValueError, struct.error) as exc:
+            self._malformed(f"forceplate{n}/{kind}", exc)
+            return
+        self._emit(frames)
+
+    def _malformed(self, topic: str, exc: Exception) -> None:
+        """A message that cannot be read: counted, logged (the first few), not processed."""
+        self.malformed += 1
+        if self.malformed <= 10:
+            self.get_logger().warning(f"{topic}: message not readable, skipped ({exc})")  # type: ignore[attr-defined]
+
+    def _emit(self, frames: list[PendingFrame]) -> None:
+        for f in frames:
+            self._process(f)  # type: ignore[attr-defined]

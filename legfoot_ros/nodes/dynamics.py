@@ -48,7 +48,7 @@ from ..core.forceplates import combine_wrenches, cop_outside_foot, distance_to_f
 from ..core.model import BODY_STRUCTURE, SLOTS
 from ..core.streaming import MODES, StreamingLegProcessor
 from . import messages as mm
-from ._framing import EndOfStream, FrameAssembler
+from ._framing import EndOfStream, FrameAssembler, FrameInputs
 from ._run import run_node
 from ._timing import FrameClock
 
@@ -59,7 +59,7 @@ LABELS_GRACE_S = 5.0
 
 
 
-class DynamicsNode(Node):
+class DynamicsNode(FrameInputs, Node):
     """Per-frame inverse dynamics of one leg on the graph (see the module docstring)."""
 
     def __init__(self) -> None:
@@ -249,26 +249,6 @@ class DynamicsNode(Node):
         self.frames_in += 1
         self._emit(self.assembler.add_markers(stamp, markers))
 
-    def _on_plate_raw(self, kind: str, n: int, raw: bytes) -> None:
-        try:
-            if kind == "wrench":
-                frames = self.assembler.add_wrench(n, *mm.wrench_from_raw(raw))
-            else:
-                frames = self.assembler.add_cop(n, *mm.point_from_raw(raw))
-        except (mm.MessageError, ValueError, struct.error) as exc:
-            self._malformed(f"forceplate{n}/{kind}", exc)
-            return
-        self._emit(frames)
-
-    def _malformed(self, topic: str, exc: Exception) -> None:
-        """A message that cannot be read: counted, logged (the first few), not processed."""
-        self.malformed += 1
-        if self.malformed <= 10:
-            self.get_logger().warning(f"{topic}: message not readable, skipped ({exc})")
-
-    def _emit(self, frames) -> None:
-        for f in frames:
-            self._process(f)
 
     def _leg(self, cloud: np.ndarray, cols) -> np.ndarray:
         out = np.full((13, 3), np.nan)

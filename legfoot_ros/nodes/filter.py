@@ -36,14 +36,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ..adapters.recording import forceplate_topic
 from ..core.filters import CausalButterworth, FixedLagSmoother
 from . import messages as mm
-from ._framing import EndOfStream, FrameAssembler
+from ._framing import EndOfStream, FrameAssembler, FrameInputs
 from ._run import run_node
 from ._timing import FrameClock
 
 MODES = ("causal", "fixed_lag")
 
 
-class FilterNode(Node):
+class FilterNode(FrameInputs, Node):
     """Streaming low-pass filter of the marker and force-plate frames."""
 
     def __init__(self) -> None:
@@ -165,26 +165,6 @@ class FilterNode(Node):
             self._recv.pop(next(iter(self._recv)))
         self._emit(self.assembler.add_markers(stamp, markers))
 
-    def _on_plate_raw(self, kind: str, n: int, raw: bytes) -> None:
-        try:
-            if kind == "wrench":
-                frames = self.assembler.add_wrench(n, *mm.wrench_from_raw(raw))
-            else:
-                frames = self.assembler.add_cop(n, *mm.point_from_raw(raw))
-        except (mm.MessageError, ValueError, struct.error) as exc:
-            self._malformed(f"forceplate{n}/{kind}", exc)
-            return
-        self._emit(frames)
-
-    def _malformed(self, topic: str, exc: Exception) -> None:
-        """A message that cannot be read: counted, logged (the first few), not processed."""
-        self.malformed += 1
-        if self.malformed <= 10:
-            self.get_logger().warning(f"{topic}: message not readable, skipped ({exc})")
-
-    def _emit(self, frames) -> None:
-        for f in frames:
-            self._process(f)
 
     def _make_filters(self, n_markers: int, rate: float) -> None:
         p = lambda n: float(self.get_parameter(n).value)  # noqa: E731
