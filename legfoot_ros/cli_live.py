@@ -96,34 +96,17 @@ def _stop_requested() -> tuple[threading.Event, dict]:
 
 
 def cmd_live(args: argparse.Namespace) -> int:
-    from legfoot_ros.cli_replay import RECORDED_OUTPUTS, Graph, _read, _timing_summary, wait_matched, wait_ready
+    from legfoot_ros.cli_replay import (RECORDED_OUTPUTS, Graph, _read, _timing_summary, prepare_run, wait_matched,
+                                        wait_ready)
 
     if args.plates < 0:
         raise LiveArgumentError(f"--plates: expected a count >= 0, got {args.plates}")
     host, port = args.qtm
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    subject = args.subject
-    if subject is None:
-        from legfoot_ros.cli import main as legfoot
-        subject = out / "subject.yaml"
-        cal = ["calibrate", str(args.static), "--markers", args.markers, "--side", args.side, "--out", str(subject)]
-        if args.mass_kg:
-            cal += ["--mass", str(args.mass_kg)]
-        if args.height_m:
-            cal += ["--height", str(args.height_m)]
-        if legfoot(cal) != 0:
-            return 1
-    env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200))
-    env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
-    logs = out / "logs"
-    logs.mkdir(exist_ok=True)
-    for stale in ("source_summary.json", "dynamics_summary.json", "filter_summary.json", "recorder_summary.json"):
-        (out / stale).unlink(missing_ok=True)
-    for old in logs.glob("*_timing*.npy"):
-        old.unlink()
+    prepared = prepare_run(args)
+    if prepared is None:
+        return 1
+    subject, env, logs = prepared
     specs = {
         "dynamics": ("dynamics", {"subject": subject, "plates": args.plates,
                                   "summary_path": out / "dynamics_summary.json"}),

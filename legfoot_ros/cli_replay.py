@@ -203,11 +203,11 @@ def wait_matched(log: Path, topics: tuple[str, ...], timeout_s: float = 15.0,
           "it may miss their first frames", file=sys.stderr)
 
 
-def cmd_replay(args: argparse.Namespace) -> int:
-    if not args.rate > 0:
-        raise LegfootError(f"--rate: expected a positive rate factor, got {args.rate}")
-    if not args.input.exists():
-        raise LegfootError(f"{args.input}: no such file or recording")
+def prepare_run(args: argparse.Namespace) -> tuple[Path, dict[str, str], Path] | None:
+    """What a graph run (replay or live) needs before its nodes start: ``args.out`` created, the
+    subject (``args.subject``, or calibrated from ``args.static`` into DIR/subject.yaml; None if
+    that fails), the nodes' environment (this machine only unless widened) and DIR/logs/ without
+    the summaries and timing marks of an earlier run."""
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     subject = args.subject
@@ -220,7 +220,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         if args.height_m:
             cal += ["--height", str(args.height_m)]
         if legfoot(cal) != 0:
-            return 1
+            return None
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200))
@@ -231,6 +231,21 @@ def cmd_replay(args: argparse.Namespace) -> int:
     logs.mkdir(exist_ok=True)
     for stale in ("source_summary.json", "dynamics_summary.json", "filter_summary.json", "recorder_summary.json"):
         (out / stale).unlink(missing_ok=True)
+    for old in logs.glob("*_timing*.npy"):
+        old.unlink()
+    return subject, env, logs
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    if not args.rate > 0:
+        raise LegfootError(f"--rate: expected a positive rate factor, got {args.rate}")
+    if not args.input.exists():
+        raise LegfootError(f"{args.input}: no such file or recording")
+    out: Path = args.out
+    prepared = prepare_run(args)
+    if prepared is None:
+        return 1
+    subject, env, logs = prepared
     specs = {
         "dynamics": ("dynamics", {"subject": subject, "plates": args.plates,
                                   "summary_path": out / "dynamics_summary.json"}),
@@ -246,8 +261,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
     graph = Graph(specs, env, logs)
     t0 = time.perf_counter()
     source_log = logs / "source.log"
-    for old in logs.glob("*_timing*.npy"):
-        old.unlink()
     try:
         graph.start_all()
         wait_ready([logs / f"{name}.log" for name in specs], procs=graph.procs)
