@@ -38,9 +38,7 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     try:
         node = factory()
         quiet_gc()
-        import os
-        from rclpy.executors import SingleThreadedExecutor
-        executor = SingleThreadedExecutor() if os.environ.get("LEGFOOT_EXECUTOR") == "single" else EventsExecutor()
+        executor = EventsExecutor()
         executor.add_node(node)
         while rclpy.ok():  # spin_once, not spin(): the C++ spin would not return to Python for the signals
             executor.spin_once(timeout_sec=0.1)
