@@ -96,8 +96,8 @@ def _stop_requested() -> tuple[threading.Event, dict]:
 
 
 def cmd_live(args: argparse.Namespace) -> int:
-    from legfoot_ros.cli_replay import (RECORDED_OUTPUTS, Graph, _read, _timing_summary, prepare_run, wait_matched,
-                                        wait_ready)
+    from legfoot_ros.cli_replay import (RECORDED_OUTPUTS, Graph, _read, _timing_summary, graph_specs, prepare_run,
+                                        wait_matched, wait_ready)
 
     if args.plates < 0:
         raise LiveArgumentError(f"--plates: expected a count >= 0, got {args.plates}")
@@ -108,12 +108,7 @@ def cmd_live(args: argparse.Namespace) -> int:
         return 1
     subject, env, logs = prepared
     specs = {
-        "dynamics": ("dynamics", {"subject": subject, "plates": args.plates,
-                                  "summary_path": out / "dynamics_summary.json"}),
-        "filter": ("filter", {"plates": args.plates, "mode": args.filter, "lag_frames": args.lag,
-                              "summary_path": out / "filter_summary.json"}),
-        "recorder": ("recorder", {"out": out, "overwrite": "true",
-                                  **({} if args.no_rrd else {"rrd": out / "legfoot.rrd"})}),
+        **graph_specs(args, subject),
         "source": ("qtm_source", {"qtm_host": host, "qtm_port": port, "markers": args.markers,
                                   "plates": args.plates, "plate_samples": args.plate_samples,
                                   "wait_for_subscribers": 2, "stamp_origin": float(args.stamp_origin),

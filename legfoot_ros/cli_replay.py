@@ -236,6 +236,18 @@ def prepare_run(args: argparse.Namespace) -> tuple[Path, dict[str, str], Path] |
     return subject, env, logs
 
 
+def graph_specs(args: argparse.Namespace, subject: Path) -> dict[str, tuple[str, dict]]:
+    """The filter, dynamics and recorder nodes of a run (replay or live): name -> (module, parameters)."""
+    out: Path = args.out
+    return {
+        "dynamics": ("dynamics", {"subject": subject, "plates": args.plates,
+                                  "summary_path": out / "dynamics_summary.json"}),
+        "filter": ("filter", {"plates": args.plates, "mode": args.filter, "lag_frames": args.lag,
+                              "summary_path": out / "filter_summary.json"}),
+        "recorder": ("recorder", {"out": out, "overwrite": "true", **({} if args.no_rrd else {"rrd": out / "legfoot.rrd"})}),
+    }
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     if not args.rate > 0:
         raise LegfootError(f"--rate: expected a positive rate factor, got {args.rate}")
@@ -246,13 +258,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if prepared is None:
         return 1
     subject, env, logs = prepared
-    specs = {
-        "dynamics": ("dynamics", {"subject": subject, "plates": args.plates,
-                                  "summary_path": out / "dynamics_summary.json"}),
-        "filter": ("filter", {"plates": args.plates, "mode": args.filter, "lag_frames": args.lag,
-                              "summary_path": out / "filter_summary.json"}),
-        "recorder": ("recorder", {"out": out, "overwrite": "true", **({} if args.no_rrd else {"rrd": out / "legfoot.rrd"})}),
-    }
+    specs = graph_specs(args, subject)
     if args.no_recorder:
         del specs["recorder"]
     if args.filter_in == "dynamics":

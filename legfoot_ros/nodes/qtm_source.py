@@ -71,7 +71,7 @@ from ..adapters.recording import DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOP
 from . import messages as mm
 from ._run import quiet_gc
 from ._timing import FrameClock
-from .marker_source import DONE_TOPIC, PLATE_MODES, SUBSCRIBER_GRACE_S, latched_qos, stream_qos
+from .marker_source import DONE_TOPIC, PLATE_MODES, SUBSCRIBER_GRACE_S, _number, latched_qos, stream_qos
 
 NODE_NAME = "legfoot_qtm_source"
 
@@ -184,12 +184,6 @@ def _warm_up() -> None:
     mm.cloud_from_markers(np.zeros((2, 3)), 0)
     mm.wrench_msg(np.zeros(3), np.zeros(3), 0)
     mm.point_msg(np.zeros(3), 0)
-
-
-def _number(p: Parameter) -> float | None:
-    if p.type_ in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER):
-        return float(p.value)
-    return None
 
 
 class QtmSourceNode(Node):
