@@ -123,6 +123,7 @@ def cmd_live(args: argparse.Namespace) -> int:
             graph.start(name)
         wait_ready([logs / f"{n}.log" for n in ("dynamics", "filter", "recorder")], procs=graph.procs)
         wait_matched(logs / "recorder.log", RECORDED_OUTPUTS, procs=graph.procs)
+        wait_matched(logs / "dynamics.log", ("/legfoot/markers/filtered",), procs=graph.procs)
         graph.start("source")
         wait_ready([logs / "source.log"], procs={"source": graph.procs["source"]})
         print(f"legfoot live: streaming from QTM at {host}:{port} into {out}"

@@ -273,6 +273,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         if "recorder" in specs:
             wanted = tuple(t for t in RECORDED_OUTPUTS if "filter" in specs or not t.endswith("/filtered"))
             wait_matched(logs / "recorder.log", wanted, procs=graph.procs)
+        if "filter" in specs:  # the dynamics node hears the filter (the source waits for its own subscribers)
+            wait_matched(logs / "dynamics.log", ("/legfoot/markers/filtered",), procs=graph.procs)
         src = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
                                 "-p", f"input:={args.input}", "-p", f"markers:={args.markers}", "-p", f"rate:={args.rate}",
                                 "-p", f"wait_for_subscribers:={1 if args.no_recorder else 2}", "-p", "exit_when_done:=true",

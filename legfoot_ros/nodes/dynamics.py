@@ -125,7 +125,8 @@ class DynamicsNode(FrameInputs, Node):
         topic = p("markers_topic") or ("/legfoot/markers" + suffix)
         self.create_subscription(mm.String, "/legfoot/markers/labels", self._on_labels, latched)
         # serialized messages: the few fields are read from the CDR bytes (messages.*_from_raw)
-        self.create_subscription(mm.PointCloud2, topic, self._on_markers, reliable, raw=True)
+        self._markers_sub = self.create_subscription(mm.PointCloud2, topic, self._on_markers, reliable, raw=True)
+        self._markers_topic, self._markers_matched = topic, False
         for n in range(1, self.n_plates + 1):
             self.create_subscription(mm.WrenchStamped, forceplate_topic(n, "wrench") + suffix,
                                      lambda b, n=n: self._on_plate_raw("wrench", n, b),
@@ -147,6 +148,7 @@ class DynamicsNode(FrameInputs, Node):
         self.create_subscription(mm.String, upstream, self._on_upstream_done, latched)
         self.create_timer(1.0, self._diagnostics)
         self.create_timer(0.1, self._check_done)
+        self.create_timer(0.1, self._log_match)
         self.warm_up_s = self._warm_up()
         self.get_logger().info(f"ready: {self.side} leg, mode {self.mode}, {self.n_plates} plates, markers on {topic} "
                                f"(compiled kernels warmed up in {self.warm_up_s:.2f} s)")
@@ -207,6 +209,13 @@ class DynamicsNode(FrameInputs, Node):
         held, self._held = list(self._held), deque(maxlen=self._held.maxlen)
         for f in held:
             self._process(f)
+
+    def _log_match(self) -> None:
+        """Log "publisher matched: TOPIC" once the marker input hears a publisher, so that a
+        launcher starts the source only once this node hears the filter."""
+        if not self._markers_matched and self._markers_sub.get_publisher_count() > 0:
+            self._markers_matched = True
+            self.get_logger().info(f"publisher matched: {self._markers_topic}")
 
     def _on_upstream_done(self, msg) -> None:
         self.end.announce(msg.data, time.monotonic())
