@@ -6,7 +6,7 @@ on 127.0.0.1) and runs ``legfoot live`` on it (qtm source, filter ``fixed_lag``,
 recorder; separate processes on Fast DDS, this machine only) until the emulator has sent its
 last frame, then SIGINT.
 
-Clocks: the emulator's ``on_frame_sent`` hook gives ``time.perf_counter()`` after a frame is
+Clocks: the emulator's ``on_frame_sent`` hook gives ``time.perf_counter()`` just before a frame is
 written to the socket; on Linux that is ``clock_gettime(CLOCK_MONOTONIC)`` (checked at start), the
 clock of ``time.monotonic_ns`` that the nodes' timing marks use (``nodes._timing``), shared by all
 processes of the machine, so perf_counter s * 1e9 is comparable with the marks. Frames are joined
@@ -111,6 +111,7 @@ def run(rate_hz: int, seconds: float, lag_ms: float, work: Path) -> dict:
 
     wire = np.array([(stamp_of(fn), stamp_of(fn), int(round(t * 1e9))) for fn, t in sorted(sent.items())],
                     dtype=np.int64)
+    np.save(logs / "wire_timing.npy", wire)  # the emulator's send marks, for a closer look
     source, filt, dyn = _marks(logs, "source"), _marks(logs, "filter"), _marks(logs, "dynamics")
     # the last lag + 1 frames come out only when the source says done (at SIGINT): not streaming figures
     dyn = dyn[dyn[:, 0] <= stamp_of(max(sent) - lag - 1)]

@@ -258,25 +258,28 @@ def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp
     assert diag[-1]["values"]["label_map"].startswith("mapped")
 
 
-def test_label_mapper_gather_path_equals_the_marker_map():
-    """A map that only renames labels is applied as an index gather (found by probing the map),
-    giving exactly what ``apply_marker_map`` gives, occluded markers included; a map that
-    constructs markers (rehazenter: navicular and cuboid from others) keeps the full path."""
+def test_label_mapper_equals_the_marker_map_frame_by_frame():
+    """The live source maps each frame with ``FrameMarkerMap`` (labels looked up and static
+    cluster offsets computed once per label set); it gives what ``apply_marker_map`` gives for
+    the whole trial, frame by frame, occluded markers included: renamed labels and static
+    clusters (the bundled sample with its static trial) and combinations (rehazenter's navicular
+    and cuboid from other markers, shared real trial)."""
     from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.core.protocol import PROTOCOL_MARKERS, apply_marker_map
     from legfoot_ros.nodes.qtm_source import LabelMapper
 
-    walk = read_trial(WALK)
-    mapper = LabelMapper(load_marker_map(str(MAP)), ["right", "left"], tuple(walk.markers.labels))
-    assert mapper._gather is not None
-    reference = LabelMapper(load_marker_map(str(MAP)), ["right", "left"], tuple(walk.markers.labels))
-    reference._gather = None
-    for k in (0, 57, 200):
-        x = walk.markers.positions_m[k].copy()
-        x[[3, 15]] = np.nan
-        a, b = mapper.positions(x), reference.positions(x)
-        assert np.array_equal(np.isnan(a), np.isnan(b)) and np.array_equal(a[~np.isnan(a)], b[~np.isnan(b)])
+    cases = [(read_trial(WALK), load_marker_map(str(MAP)), read_trial(STATIC).markers)]
     if REAL.is_dir():
-        real = read_trial(REAL / "2014001_C1_01.c3d")
-        rmap = load_marker_map("rehazenter_2014001")
-        assert LabelMapper(rmap, [s for s in ("right", "left") if s in rmap.sides],
-                           tuple(real.markers.labels))._gather is None
+        cases.append((read_trial(REAL / "2014001_C1_01.c3d"), load_marker_map("rehazenter_2014001"), None))
+    for trial, mmap, static in cases:
+        sides = [s for s in ("right", "left") if s in mmap.sides]
+        markers = trial.markers
+        markers.positions_m[::7, 3] = np.nan            # occlusions, also of cluster and combination labels
+        markers.positions_m[::11, len(markers.labels) // 2] = np.nan
+        whole = [apply_marker_map(markers, mmap, side, static=static) for side in sides]
+        mapper = LabelMapper(mmap, sides, tuple(markers.labels), static)
+        for k in range(0, len(markers.time_s), 5):
+            got = mapper.positions(markers.positions_m[k])
+            want = np.concatenate([np.stack([pm.positions[m][k] if m in pm.positions else np.full(3, np.nan)
+                                             for m in PROTOCOL_MARKERS]) for pm in whole])
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12, equal_nan=True)

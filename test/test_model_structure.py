@@ -169,3 +169,32 @@ def test_left_leg_is_the_mirror_image(motion):
     # mirrored knee pose: point and leg axes mirrored (mirrored v8 is the left leg's v8)
     q_left = left.forward_kinematics(d.angles, m @ d.knee_point, m @ d.knee_x, m @ d.knee_y).reshape(-1, 3)
     assert np.allclose(q_left, q_right @ m, atol=1e-12)
+
+
+def test_frame_quaternions_match_scipy_rotations(model):
+    """The segment poses' quaternions (compiled Shepperd) are scipy's (an independent
+    implementation) for the body frames of a configuration, and for rotations near 180° about
+    each axis and the identity, where a naive formula divides by almost zero; w >= 0."""
+    from scipy.spatial.transform import Rotation
+
+    from legfoot_ros.core import _kernels
+
+    rng = np.random.default_rng(11)
+    q = configuration(model, _random_sample(model, rng))
+    frames = model.body_frames(q)
+    want = Rotation.from_matrix(frames).as_quat()  # x, y, z, w
+    want *= np.where(want[:, 3:4] < 0.0, -1.0, 1.0)
+    np.testing.assert_allclose(model.frame_quaternions(q), want, atol=1e-12)
+
+    hard = [rotation(axis, np.pi - 1e-9) for axis in np.eye(3)] + [np.eye(3)]
+    hard += [rotation(rng.normal(size=3), a) for a in rng.uniform(-np.pi, np.pi, 40)]
+    hard = np.array(hard)
+    got = np.empty((len(hard), 4))
+    _kernels.quaternions_xyzw(hard, got)
+    ref = Rotation.from_matrix(hard).as_quat()
+    ref *= np.where(ref[:, 3:4] < 0.0, -1.0, 1.0)
+    # at 180° q and -q both have w = 0: compare the rotations they make
+    np.testing.assert_allclose(Rotation.from_quat(got).as_matrix(), hard, atol=1e-9)
+    np.testing.assert_allclose(np.abs(got), np.abs(ref), atol=1e-8)
+    assert np.all(got[:, 3] >= 0.0)
+    np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-14)

@@ -60,7 +60,7 @@ Tests and benchmarks use it in-process: ``QtmEmulator(trial).start()`` (port 0: 
 port, returned), :meth:`QtmEmulator.drop_clients` (cut every connection, optionally refusing
 new ones for a while), :meth:`QtmEmulator.restart_measurement` (frame numbers start again,
 events sent, optionally another label set), :attr:`QtmEmulator.on_frame_sent` (a hook with the
-frame number and ``time.perf_counter()`` after a frame is written), :meth:`QtmEmulator.stop`.
+frame number and ``time.perf_counter()`` just before a frame is written), :meth:`QtmEmulator.stop`.
 Everything binds to 127.0.0.1 unless told otherwise.
 """
 
@@ -252,7 +252,8 @@ class QtmEmulator:
         self._cols = np.zeros(0, dtype=int)
         self._set_labels(labels if labels is not None else mk.labels)
         self.on_frame_sent: Callable[[int, float], None] | None = None
-        """Called in the server thread after each frame is written: (frame number, perf_counter s)."""
+        """Called in the server thread after each frame is written: (frame number, perf_counter s
+        just before the write)."""
         self.stats = {"connections": 0, "commands": 0, "errors_sent": 0, "frames_sent": 0,
                       "measurements": 0, "dropped_connections": 0}
         self._clients: list[_Client] = []
@@ -493,6 +494,7 @@ class QtmEmulator:
 
     def _send_frame(self, g: int) -> None:
         sent = False
+        t_send = time.perf_counter()  # before the write: a client may have the frame before this thread goes on
         for c in self._clients:
             if not c.streaming or c.transport.is_closing():
                 continue
@@ -509,7 +511,7 @@ class QtmEmulator:
             self.stats["frames_sent"] += 1
             hook = self.on_frame_sent
             if hook is not None:
-                hook(FIRST_FRAME_NUMBER + g, time.perf_counter())
+                hook(FIRST_FRAME_NUMBER + g, t_send)
 
     def _wants(self, c: _Client, g: int) -> bool:
         if c.mode == "allframes":

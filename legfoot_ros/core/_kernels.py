@@ -886,3 +886,31 @@ def planted_step(before, now, after, span_s, sole, lowest):
         if z < lowest[q] + 0.03 and np.sqrt(vx * vx + vy * vy) < 0.5:
             out = True
     return out
+
+
+@njit(cache=True)
+def quaternions_xyzw(r, out):
+    """Unit quaternions out (n, 4), x, y, z, w with w >= 0, of rotation matrices r (n, 3, 3), by
+    Shepperd's method (the largest of 4w², 4x², 4y², 4z² from a square root, no division by a
+    small number, near 180° included)."""
+    for i in range(r.shape[0]):
+        m = r[i]
+        t = m[0, 0] + m[1, 1] + m[2, 2]
+        if t >= m[0, 0] and t >= m[1, 1] and t >= m[2, 2]:
+            s = 2.0 * np.sqrt(max(1.0 + t, 0.0))
+            x, y, z, w = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1], s * s / 4.0
+        elif m[0, 0] >= m[1, 1] and m[0, 0] >= m[2, 2]:
+            s = 2.0 * np.sqrt(max(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 0.0))
+            x, y, z, w = s * s / 4.0, m[0, 1] + m[1, 0], m[0, 2] + m[2, 0], m[2, 1] - m[1, 2]
+        elif m[1, 1] >= m[2, 2]:
+            s = 2.0 * np.sqrt(max(1.0 - m[0, 0] + m[1, 1] - m[2, 2], 0.0))
+            x, y, z, w = m[0, 1] + m[1, 0], s * s / 4.0, m[1, 2] + m[2, 1], m[0, 2] - m[2, 0]
+        else:
+            s = 2.0 * np.sqrt(max(1.0 - m[0, 0] - m[1, 1] + m[2, 2], 0.0))
+            x, y, z, w = m[0, 2] + m[2, 0], m[1, 2] + m[2, 1], s * s / 4.0, m[1, 0] - m[0, 1]
+        norm = np.sqrt(x * x + y * y + z * z + w * w)
+        if norm == 0.0:
+            norm = 1.0
+        if w < 0.0:
+            norm = -norm
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = x / norm, y / norm, z / norm, w / norm

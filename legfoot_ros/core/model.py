@@ -446,6 +446,13 @@ class LegFootModel:
         x = np.stack([qs[..., s[:, 1], :] - qs[..., s[:, 0], :], qs[..., s[:, 2], :], qs[..., s[:, 3], :]], axis=-1)
         return x @ self._frame_xref_inv
 
+    def frame_quaternions(self, q: Array) -> Array:
+        """Unit quaternions (7, 4), x, y, z, w with w >= 0, of the frames of :meth:`body_frames`
+        for one configuration q (63) (compiled: for the per-frame segment poses)."""
+        out = np.empty((len(self._frame_slots), 4))
+        _kernels.quaternions_xyzw(np.ascontiguousarray(self.body_frames(np.asarray(q, dtype=float))), out)
+        return out
+
     def com_positions(self, q: Array) -> Array:
         """Centres of mass (..., 6, 3) of the bodies in ``BODY_STRUCTURE`` order, m."""
         return np.einsum("bij,...j->...bi", self.com_matrix, q)

@@ -14,6 +14,7 @@ mirrored leg flips every cross product.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
 from typing import Final
 
 import numpy as np
@@ -130,6 +131,19 @@ def _cluster_frame(points: list[Array]) -> tuple[Array, Array]:
     return a, np.stack([x, y, n], axis=-1)
 
 
+def _static_offset(mmap: MarkerMap, side: str, m: str, src: MarkerSource, static: MarkerData,
+                   get: Callable[[str, MarkerData, str], Array]) -> Array:
+    """The static-cluster marker's position (3,) in its cluster's frame, m: the mean over the
+    static trial's frames where it and its cluster are visible."""
+    o_s, f_s = _cluster_frame([get(lab, static, f"{m} (static)") for lab in src.labels])
+    target = get(src.static_label or "", static, f"{m} (static)")
+    local = np.nanmean(np.einsum("nji,nj->ni", f_s, target - o_s), axis=0)
+    if not np.all(np.isfinite(local)):
+        raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: {src.static_label} or its cluster "
+                             f"never visible in the static trial")
+    return local
+
+
 def apply_marker_map(markers: MarkerData, mmap: MarkerMap, side: str, *,
                      static: MarkerData | None = None, source: str = "") -> ProtocolMarkers:
     """Protocol trajectories of one leg from a trial's markers.
@@ -162,19 +176,72 @@ def apply_marker_map(markers: MarkerData, mmap: MarkerMap, side: str, *,
                     continue
                 raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: built from the static trial "
                                      f"({src.static_label}), but no static trial was given")
-            o_s, f_s = _cluster_frame([get(lab, static, f"{m} (static)") for lab in src.labels])
-            target = get(src.static_label or "", static, f"{m} (static)")
-            local = np.einsum("nji,nj->ni", f_s, target - o_s)
-            local = np.nanmean(local, axis=0)
-            if not np.all(np.isfinite(local)):
-                raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: {src.static_label} or its cluster "
-                                     f"never visible in the static trial")
+            local = _static_offset(mmap, side, m, src, static, get)
             o_d, f_d = _cluster_frame([get(lab, markers, m) for lab in src.labels])
             positions[m] = o_d + np.einsum("nij,j->ni", f_d, local)
         else:
             raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: unknown source kind {src.kind!r}")
         provenance[m] = src.describe()
     return ProtocolMarkers(side, markers.time_s, markers.rate_hz, positions, provenance)
+
+
+class FrameMarkerMap:
+    """:func:`apply_marker_map` of one side for single frames of a fixed label list (a live
+    stream): the labels are looked up and the static trial's cluster offsets computed once, so a
+    frame costs a gather and a few cluster frames. Same results as ``apply_marker_map`` on a
+    one-frame trial (test); raises ``MarkerMapError`` as it does when the labels do not fit."""
+
+    def __init__(self, labels: Sequence[str], mmap: MarkerMap, side: str, *, static: MarkerData | None = None,
+                 source: str = "") -> None:
+        index = {lab: i for i, lab in enumerate(labels)}
+        probe = MarkerData(list(labels), np.full((1, len(labels), 3), np.nan), 1.0, np.zeros(1))
+        where = f" in {source}" if source else ""
+
+        def get(label: str, data: MarkerData, what: str) -> Array:
+            if label not in data.labels:
+                raise MarkerMapError(
+                    f"marker map {mmap.name!r}, {side} {what}: label {label!r} not found{where}; "
+                    f"the trial has {len(data.labels)} labels, e.g. {data.labels[:12]}")
+            return data.trajectory(label)
+
+        spec = mmap.side(side)
+        gather = np.full(len(PROTOCOL_MARKERS), -1)
+        self._combos: list[tuple[int, Array, Array]] = []   # (row, label indices, weights)
+        clusters: list[tuple[int, list[int], Array]] = []   # (row, 3 label indices, offset)
+        for k, m in enumerate(PROTOCOL_MARKERS):
+            src = spec.get(m, MarkerSource("none"))
+            for lab in src.labels:
+                get(lab, probe, m)
+            if src.kind == "label":
+                gather[k] = index[src.labels[0]]
+            elif src.kind == "combination":
+                self._combos.append((k, np.array([index[lab] for lab in src.labels]), np.asarray(src.weights)))
+            elif src.kind == "static_cluster":
+                if static is None:
+                    if m in STATIC_ONLY:
+                        continue
+                    raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: built from the static trial "
+                                         f"({src.static_label}), but no static trial was given")
+                clusters.append((k, [index[lab] for lab in src.labels], _static_offset(mmap, side, m, src, static,
+                                                                                        get)))
+            elif src.kind != "none":
+                raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: unknown source kind {src.kind!r}")
+        self._gather, self._has = np.where(gather >= 0, gather, 0), gather >= 0
+        self._cluster_rows = np.array([c[0] for c in clusters], dtype=int)
+        self._cluster_labels = np.array([c[1] for c in clusters], dtype=int).reshape(-1, 3)
+        self._cluster_offsets = np.array([c[2] for c in clusters]).reshape(-1, 3)
+
+    def positions(self, frame_m: Array) -> Array:
+        """Protocol positions (13, 3) (NaN: absent) from one frame's (labels, 3) positions, m."""
+        out = np.where(self._has[:, None], frame_m[self._gather], np.nan)
+        for k, idx, w in self._combos:
+            out[k] = w @ frame_m[idx]
+        if self._cluster_rows.size:
+            p = frame_m[self._cluster_labels]                       # (clusters, 3 markers, 3)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                origin, axes = _cluster_frame([p[:, 0], p[:, 1], p[:, 2]])
+            out[self._cluster_rows] = origin + np.einsum("nij,nj->ni", axes, self._cluster_offsets)
+        return out
 
 
 def _unit(v: Array) -> Array:

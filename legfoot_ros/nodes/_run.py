@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import inspect
 import json
 import signal
 import sys
@@ -15,11 +16,18 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 
-def quiet_gc() -> None:
-    """After start-up: the objects made so far (modules, model, compiled kernels) never become
-    garbage, so keep them out of the collector's scans, and collect young objects less often, so
-    that a full collection does not stall a frame for milliseconds (measured at 300 Hz: p99 of
-    the graph 4-10 ms instead of 6-19 ms)."""
+def settle_after_start_up() -> None:
+    """Once a node is built, before its first frame:
+
+    * the garbage collector: the objects made so far (modules, model, compiled kernels) never
+      become garbage, so they are kept out of its scans, and young objects are collected less
+      often, so that a full collection does not stall a frame for milliseconds (measured at
+      300 Hz: p99 of the graph 4-10 ms instead of 6-19 ms);
+    * rclpy's logger: its first message after new modules were imported looks up every module's
+      source file (``inspect.getframeinfo``), 100-150 ms here; done now, not when the first
+      stream message is logged (it held the live source's first frames back by 150 ms).
+    """
+    inspect.getframeinfo(inspect.currentframe())
     gc.collect()
     gc.freeze()
     gc.set_threshold(50_000, 20, 100)
@@ -37,7 +45,7 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
         node = factory()
-        quiet_gc()
+        settle_after_start_up()
         executor = EventsExecutor()
         executor.add_node(node)
         while rclpy.ok():  # spin_once, not spin(): the C++ spin would not return to Python for the signals

@@ -42,7 +42,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..adapters.recording import forceplate_topic, reaction_topic, rotation_to_quaternion
+from ..adapters.recording import forceplate_topic, reaction_topic
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS
 from ..core.forceplates import combine_wrenches, cop_outside_foot, distance_to_foot
 from ..core.model import BODY_STRUCTURE, SLOTS
@@ -53,7 +53,8 @@ from ._run import run_node
 from ._timing import FrameClock
 
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
-_NAN7 = [float("nan")] * 7
+_NAN7 = np.full(7, np.nan)
+_ZERO3 = np.zeros(3)
 LABELS_GRACE_S = 5.0
 """How long the end of the stream waits for the labels of frames held without them, s."""
 
@@ -139,9 +140,10 @@ class DynamicsNode(FrameInputs, Node):
         self.pub_reaction = {j: self.create_publisher(mm.WrenchStamped, reaction_topic(j), reliable)
                              for j in (*REACTION_JOINTS, "knee")}
         self.pub_segments = self.create_publisher(mm.PoseArray, "/legfoot/segments", reliable)
-        self._js_msg = mm.joint_state_msg(list(DOF_NAMES), np.zeros(7), 0, velocity=np.zeros(7), effort=np.zeros(7))
-        self._reaction_msgs = {j: mm.wrench_msg(np.zeros(3), np.zeros(3), 0) for j in self.pub_reaction}
-        self._segments_msg = mm.poses_msg(np.zeros((6, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (6, 1)), 0)
+        # outputs kept serialized, values rewritten in place per frame (messages.Serialized*)
+        self._js_cdr = mm.SerializedJointState(list(DOF_NAMES))
+        self._reaction_cdr = {j: mm.SerializedWrench() for j in self.pub_reaction}
+        self._segments_cdr = mm.SerializedPoses(len(_BODY_ORIGIN))
         self.pub_diag = self.create_publisher(mm.DiagnosticArray, "/diagnostics", reliable)
         self.pub_done = self.create_publisher(mm.String, "/legfoot/dynamics/done", latched)
         upstream = "/legfoot/filter/done" if p("filtered") else "/legfoot/source/done"
@@ -335,11 +337,8 @@ class DynamicsNode(FrameInputs, Node):
         stamp = self._pushed.get(out.frame, int(round(out.time_s * 1e9)))
         r = out.result
         drv = out.drivers
-        js = self._js_msg  # reused, names set once
-        mm.set_stamp(js.header, stamp)
-        js.position = _NAN7 if drv is None else drv.angles.tolist()
-        js.velocity = _NAN7 if drv is None else drv.angular_velocity.tolist()
-        js.effort = _NAN7 if r is None else r.joint_moments.tolist()
+        js = self._js_cdr.encode(_NAN7 if drv is None else drv.angles, _NAN7 if drv is None else drv.angular_velocity,
+                                 _NAN7 if r is None else r.joint_moments, stamp)
         self.pub_js.publish(js)
         self.pub_fast.publish(js)
         self.published += 1
@@ -351,27 +350,12 @@ class DynamicsNode(FrameInputs, Node):
             self.no_kinetics += 1
             return
         self.with_kinetics += 1
-        # reused messages, fields set in place: several times cheaper than building them
-        # (rclpy serializes on publish, so a message may be changed right after)
         for j, name in enumerate(REACTION_JOINTS):
-            msg = self._reaction_msgs[name]
-            mm.set_stamp(msg.header, stamp)
-            mm.set_vec3(msg.wrench.force, r.reaction_forces[j])
-            self.pub_reaction[name].publish(msg)
-        msg = self._reaction_msgs["knee"]
-        mm.set_stamp(msg.header, stamp)
-        mm.set_vec3(msg.wrench.force, r.knee_force)
-        mm.set_vec3(msg.wrench.torque, r.knee_moment)
-        self.pub_reaction["knee"].publish(msg)
-        q = r.q.reshape(-1, 3)[_BODY_ORIGIN].tolist()
-        quat = rotation_to_quaternion(self.processor.model.body_frames(r.q)[:6]).tolist()
-        msg = self._segments_msg
-        mm.set_stamp(msg.header, stamp)
-        for pose, p, qq in zip(msg.poses, q, quat):
-            pose.position.x, pose.position.y, pose.position.z = p
-            o = pose.orientation
-            o.x, o.y, o.z, o.w = qq
-        self.pub_segments.publish(msg)
+            self.pub_reaction[name].publish(self._reaction_cdr[name].encode(r.reaction_forces[j], _ZERO3, stamp))
+        self.pub_reaction["knee"].publish(self._reaction_cdr["knee"].encode(r.knee_force, r.knee_moment, stamp))
+        positions = r.q.reshape(-1, 3)[_BODY_ORIGIN]
+        quat = self.processor.model.frame_quaternions(r.q)[:6]
+        self.pub_segments.publish(self._segments_cdr.encode(positions, quat, stamp))
         self._residual = max(self._residual, r.residual)
         self._peak = np.fmax(self._peak, r.joint_moments)
 

@@ -79,9 +79,10 @@ class FilterNode(FrameInputs, Node):
         self.create_subscription(mm.PointCloud2, "/legfoot/markers", self._on_markers, reliable, raw=True)
         self.create_subscription(mm.String, "/legfoot/source/done", self._on_done, latched)
         self.flushed = False
-        self._wrench_msg = mm.wrench_msg(np.zeros(3), np.zeros(3), 0)  # reused: fields set per frame
-        self._cop_msg = mm.point_msg(np.zeros(3), 0)
-        self._cloud_msg = None
+        # outputs kept serialized, values rewritten in place per frame (messages.Serialized*)
+        self._wrench_cdr = mm.SerializedWrench()
+        self._cop_cdr = mm.SerializedPoint()
+        self._cloud_cdr: mm.SerializedCloud | None = None
         self.end = EndOfStream()
         self._last_recv = 0.0
         self.late_frames = 0
@@ -213,12 +214,11 @@ class FilterNode(FrameInputs, Node):
     def _publish(self, stamp: int, mk, ld) -> None:
         for n in range(1, self.n_plates + 1):
             v = ld[9 * (n - 1):9 * n]
-            self.pub_wrench[n].publish(mm.fill_wrench(self._wrench_msg, np.nan_to_num(v[0:3]), np.nan_to_num(v[6:9]),
-                                                      stamp))
-            self.pub_cop[n].publish(mm.fill_point(self._cop_msg, v[3:6], stamp))
-        if self._cloud_msg is None or int(self._cloud_msg.width) != mk.shape[0]:
-            self._cloud_msg = mm.cloud_from_markers(mk, stamp)
-        self.pub_markers.publish(mm.fill_cloud(self._cloud_msg, mk, stamp))
+            self.pub_wrench[n].publish(self._wrench_cdr.encode(np.nan_to_num(v[0:3]), np.nan_to_num(v[6:9]), stamp))
+            self.pub_cop[n].publish(self._cop_cdr.encode(v[3:6], stamp))
+        if self._cloud_cdr is None or self._cloud_cdr.width != mk.shape[0]:
+            self._cloud_cdr = mm.SerializedCloud(mk.shape[0])
+        self.pub_markers.publish(self._cloud_cdr.encode(mk, stamp))
         trigger = self._stamps[-1] if self._stamps and not self.flushed else 0  # 0: the end of the stream
         self.clock.mark(stamp, trigger)
         if trigger in self._recv:

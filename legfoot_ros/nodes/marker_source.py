@@ -92,7 +92,7 @@ from std_msgs.msg import String
 from ..adapters.recording import (DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
                                   forceplate_topic)
 from . import messages as mm
-from ._run import quiet_gc
+from ._run import settle_after_start_up
 from ._timing import FrameClock
 
 NODE_NAME = "legfoot_marker_source"
@@ -215,19 +215,19 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
             plates.append((n, pt, plate.force_n, plate.cop_m, plate.free_moment_nm, starts))
 
     # one message per topic, refilled for every frame (published before the next is made)
-    cloud_msg = mm.cloud_from_markers(positions[0], 0)
-    plate_msgs = {n: (mm.wrench_msg(np.zeros(3), np.zeros(3), 0), mm.point_msg(np.zeros(3), 0))
-                  for n, *_ in plates}
+    # (kept serialized: rclpy publishes the bytes as they are, messages.Serialized*)
+    cloud_cdr = mm.SerializedCloud(positions.shape[1])
+    plate_cdrs = {n: (mm.SerializedWrench(), mm.SerializedPoint()) for n, *_ in plates}
 
     def build(k: int) -> Callable[[int], list[tuple[str, Any]]]:
         def make(origin_ns: int) -> list[tuple[str, Any]]:
             stamp = origin_ns + mm.seconds_to_ns(t[k])
-            out: list[tuple[str, Any]] = [(MARKERS_TOPIC, mm.fill_cloud(cloud_msg, positions[k], stamp))]
+            out: list[tuple[str, Any]] = [(MARKERS_TOPIC, cloud_cdr.encode(positions[k], stamp))]
             for n, pt, force, cop, moment, starts in plates:
                 if starts is None:
-                    w, c = plate_msgs[n]
-                    out.append((forceplate_topic(n, "wrench"), mm.fill_wrench(w, force[k], moment[k], stamp)))
-                    out.append((forceplate_topic(n, "cop"), mm.fill_point(c, cop[k], stamp)))
+                    w, c = plate_cdrs[n]
+                    out.append((forceplate_topic(n, "wrench"), w.encode(force[k], moment[k], stamp)))
+                    out.append((forceplate_topic(n, "cop"), c.encode(cop[k], stamp)))
                     continue
                 for i in range(starts[k], starts[k + 1]):  # every sample: messages of their own
                     s = origin_ns + mm.seconds_to_ns(pt[i])
@@ -549,7 +549,7 @@ class MarkerSourceNode(Node):
                 for topic, msg in messages:
                     ok &= self._publish(topic, msg)
                 if ev.marker_frame:
-                    stamp = next((mm.stamp_ns_of(m.header) for tp, m in messages if tp == MARKERS_TOPIC), None)
+                    stamp = next((mm.stamp_ns_of(m) for tp, m in messages if tp == MARKERS_TOPIC), None)
                     if stamp is not None:
                         self.clock.mark(stamp, stamp, t_ns)
                     if ok:
@@ -623,7 +623,7 @@ def main(args: list[str] | None = None) -> int:
     status = 0
     try:
         node = MarkerSourceNode()
-        quiet_gc()
+        settle_after_start_up()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not node.finished:

@@ -30,7 +30,7 @@ import math
 import re
 import struct
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -47,7 +47,9 @@ __all__ = [
     "cloud_from_markers", "markers_from_cloud", "labels_msg", "labels_from_msg", "protocol_columns",
     "leg_labels", "wrench_msg", "wrench_from_msg", "point_msg", "point_from_msg", "joint_state_msg",
     "joint_state_from_msg", "poses_msg", "poses_from_msg", "diagnostics_msg", "diagnostics_from_msg",
-    "string_msg", "message_class", "message_type_name",
+    "string_msg", "message_class", "message_type_name", "header_of_raw", "wrench_from_raw", "point_from_raw",
+    "cloud_from_raw", "SerializedMessage", "SerializedWrench", "SerializedPoint", "SerializedJointState",
+    "SerializedPoses", "SerializedCloud",
 ]
 
 _NS = 10**9
@@ -78,7 +80,10 @@ def time_msg(stamp_ns: int) -> Time:
 
 
 def stamp_ns_of(stamp: Time | Header | Any) -> int:
-    """Nanoseconds of a ``builtin_interfaces/Time``, a ``Header`` or a message with a header."""
+    """Nanoseconds of a ``builtin_interfaces/Time``, a ``Header`` or a message with a header
+    (also serialized: CDR bytes)."""
+    if isinstance(stamp, (bytes, bytearray, memoryview)):
+        return header_of_raw(stamp)[0]
     if hasattr(stamp, "header"):
         stamp = stamp.header
     if hasattr(stamp, "stamp"):
@@ -356,47 +361,6 @@ def message_type_name(cls_or_msg: Any) -> str:
     return f"{pkg}/{kind}/{cls.__name__}"
 
 
-# ------------------------------------------------------------------ reused messages (hot paths)
-# A node publishing every frame sets the fields of one message per topic in place instead of
-# building new messages (several times cheaper in rclpy); rclpy serializes on publish, so the
-# message may be changed right after.
-
-def set_stamp(hdr: Header, stamp_ns: int) -> None:
-    """Set ``hdr.stamp`` to ``stamp_ns`` (ns since the epoch)."""
-    hdr.stamp.sec, hdr.stamp.nanosec = divmod(int(stamp_ns), _NS)
-
-
-def set_vec3(vec: Vector3 | Point, values: np.ndarray) -> None:
-    """Set x, y, z of a Vector3 or Point from 3 values."""
-    vec.x, vec.y, vec.z = (float(v) for v in values)
-
-
-def fill_wrench(msg: WrenchStamped, force_n: np.ndarray, torque_nm: np.ndarray, stamp_ns: int) -> WrenchStamped:
-    set_stamp(msg.header, stamp_ns)
-    set_vec3(msg.wrench.force, force_n)
-    set_vec3(msg.wrench.torque, torque_nm)
-    return msg
-
-
-def fill_point(msg: PointStamped, point_m: np.ndarray, stamp_ns: int) -> PointStamped:
-    set_stamp(msg.header, stamp_ns)
-    set_vec3(msg.point, point_m)
-    return msg
-
-
-def fill_cloud(msg: PointCloud2, positions_m: np.ndarray, stamp_ns: int) -> PointCloud2:
-    """A cloud made by :func:`cloud_from_markers` with new positions (same number of markers)."""
-    pos = np.asarray(positions_m, dtype=float)
-    if pos.shape != (int(msg.width), 3):
-        raise MessageError(f"positions_m: expected shape ({msg.width}, 3) as the cloud, got {pos.shape}")
-    points = np.zeros(pos.shape[0], dtype=CLOUD_POINT_DTYPE)
-    points["x"], points["y"], points["z"] = pos[:, 0], pos[:, 1], pos[:, 2]
-    points["label_index"] = np.arange(pos.shape[0], dtype=np.uint32)
-    set_stamp(msg.header, stamp_ns)
-    msg.data = points.tobytes()
-    return msg
-
-
 # ------------------------------------------------------------------ serialized (raw) inputs
 # The hot subscriptions of the filter and dynamics nodes take the serialized message (rclpy
 # ``raw=True``) and read the few fields they need from its CDR bytes (little-endian XCDR1: a
@@ -449,6 +413,15 @@ def point_from_raw(raw: bytes) -> tuple[int, np.ndarray]:
     return stamp, np.frombuffer(body, dtype="<f8", count=3, offset=_align(o, 8)).copy()
 
 
+class _Field(NamedTuple):
+    """A PointField of a serialized cloud (the attributes :func:`markers_from_cloud` reads)."""
+
+    name: str
+    offset: int
+    datatype: int
+    count: int
+
+
 class _RawCloud:
     """The fields of a serialized PointCloud2 that :func:`markers_from_cloud` reads."""
 
@@ -471,7 +444,7 @@ class _RawCloud:
             o = _align(o + 5, 4)
             (count,) = _U32.unpack_from(body, o)
             o += 4
-            fields.append(PointField(name=name, offset=offset, datatype=datatype, count=count))
+            fields.append(_Field(name, offset, datatype, count))
         self.fields = fields
         self.is_bigendian = bool(body[o])
         o = _align(o + 1, 4)
@@ -498,3 +471,145 @@ def cloud_from_raw(raw: bytes, n_labels: int | None = None) -> tuple[int, np.nda
             out[index, 0], out[index, 1], out[index, 2] = pts["x"], pts["y"], pts["z"]
             return cloud.header, out
     return cloud.header, markers_from_cloud(cloud, n_labels)
+
+
+# ------------------------------------------------------------------ serialized (raw) outputs
+# The hot publishers keep each message serialized and rewrite its stamp and numbers in place:
+# rclpy publishes ``bytes`` as they are (``publish_raw``), which skips the conversion of the
+# Python message to C and its serialization (10-30 us per message, 3 us left). A message whose
+# strings and sequence lengths are fixed keeps one CDR layout whatever its values, so the offsets
+# of its float64 fields are found once, in rclpy's own serialization of a template whose fields
+# hold marker values. (rclpy leaves CDR padding bytes unset, so the tests compare what rclpy's
+# deserializer reads, not the bytes.)
+
+_STAMP = struct.Struct("<iI")
+
+
+def _marker_values(n: int, block: int) -> list[float]:
+    """n distinct doubles unlike anything a message holds, to find a field block's offset."""
+    return [-1.0e300 * (1.0 + 1.0e-6 * (1000 * block + i + 1)) for i in range(n)]
+
+
+class SerializedMessage:
+    """The CDR bytes of one message of fixed layout whose stamp and float64 blocks are rewritten
+    in place; :meth:`data` gives the bytes to publish (a copy, so the next frame can be written
+    while DDS still holds this one)."""
+
+    __slots__ = ("_buf", "_blocks", "msgtype")
+
+    def __init__(self, template: Any, markers: Sequence[Sequence[float]]) -> None:
+        """``template``: an rclpy message starting with a std_msgs/Header whose float64 blocks
+        hold ``markers`` (one list per block, from :func:`_marker_values`)."""
+        from rclpy.serialization import serialize_message
+        self.msgtype = message_type_name(template)
+        self._buf = bytearray(serialize_message(template))
+        if self._buf[:2] != _CDR_LE:
+            raise MessageError(f"{self.msgtype}: rclpy serialized with encapsulation {bytes(self._buf[:2])!r}, "
+                               "expected little-endian CDR 00 01")
+        self._blocks = []
+        for values in markers:
+            key = np.asarray(values, dtype="<f8").tobytes()
+            at = self._buf.find(key)
+            if at < 0 or self._buf.find(key, at + 1) >= 0:
+                raise MessageError(f"{self.msgtype}: a block of {len(values)} float64 fields not found once")
+            self._blocks.append(np.frombuffer(self._buf, dtype="<f8", count=len(values), offset=at))
+
+    def set_stamp(self, stamp_ns: int) -> None:
+        _STAMP.pack_into(self._buf, 4, *divmod(int(stamp_ns), _NS))
+
+    def data(self) -> bytes:
+        return bytes(self._buf)
+
+
+class SerializedWrench(SerializedMessage):
+    """A geometry_msgs/WrenchStamped (force N, torque N·m) kept serialized."""
+
+    __slots__ = ()
+
+    def __init__(self, frame_id: str = LAB_FRAME) -> None:
+        v = _marker_values(6, 0)
+        super().__init__(wrench_msg(v[:3], v[3:], 0, frame_id), [v])
+
+    def encode(self, force_n: Any, torque_nm: Any, stamp_ns: int) -> bytes:
+        b = self._blocks[0]
+        b[0:3] = force_n
+        b[3:6] = torque_nm
+        self.set_stamp(stamp_ns)
+        return bytes(self._buf)
+
+
+class SerializedPoint(SerializedMessage):
+    """A geometry_msgs/PointStamped (m) kept serialized."""
+
+    __slots__ = ()
+
+    def __init__(self, frame_id: str = LAB_FRAME) -> None:
+        v = _marker_values(3, 0)
+        super().__init__(point_msg(v, 0, frame_id), [v])
+
+    def encode(self, point_m: Any, stamp_ns: int) -> bytes:
+        self._blocks[0][:] = point_m
+        self.set_stamp(stamp_ns)
+        return bytes(self._buf)
+
+
+class SerializedJointState(SerializedMessage):
+    """A sensor_msgs/JointState of fixed names (position rad, velocity rad/s, effort N·m)."""
+
+    __slots__ = ()
+
+    def __init__(self, names: Sequence[str], frame_id: str = "") -> None:
+        n = len(names)
+        blocks = [_marker_values(n, b) for b in range(3)]
+        super().__init__(joint_state_msg(names, blocks[0], 0, velocity=blocks[1], effort=blocks[2],
+                                         frame_id=frame_id), blocks)
+
+    def encode(self, position: Any, velocity: Any, effort: Any, stamp_ns: int) -> bytes:
+        p, v, e = self._blocks
+        p[:], v[:], e[:] = position, velocity, effort
+        self.set_stamp(stamp_ns)
+        return bytes(self._buf)
+
+
+class SerializedPoses(SerializedMessage):
+    """A geometry_msgs/PoseArray of a fixed number of poses (positions m, quaternions x, y, z, w)."""
+
+    __slots__ = ("_poses",)
+
+    def __init__(self, n_poses: int, frame_id: str = LAB_FRAME) -> None:
+        v = _marker_values(7 * int(n_poses), 0)
+        block = np.asarray(v).reshape(-1, 7)
+        super().__init__(poses_msg(block[:, :3], block[:, 3:], 0, frame_id), [v])
+        self._poses = self._blocks[0].reshape(-1, 7)
+
+    def encode(self, positions_m: Any, quaternions_xyzw: Any, stamp_ns: int) -> bytes:
+        self._poses[:, :3] = positions_m
+        self._poses[:, 3:] = quaternions_xyzw
+        self.set_stamp(stamp_ns)
+        return bytes(self._buf)
+
+
+class SerializedCloud(SerializedMessage):
+    """A marker cloud of :func:`cloud_from_markers` (M points, m) kept serialized."""
+
+    __slots__ = ("_xyz", "width")
+
+    def __init__(self, n_markers: int, frame_id: str = LAB_FRAME) -> None:
+        m = int(n_markers)
+        pattern = np.arange(1, 3 * m + 1, dtype=float).reshape(m, 3) * -1.0e30
+        super().__init__(cloud_from_markers(pattern, 0, frame_id), [])
+        points = np.zeros(m, dtype=CLOUD_POINT_DTYPE)
+        points["x"], points["y"], points["z"] = pattern[:, 0], pattern[:, 1], pattern[:, 2]
+        points["label_index"] = np.arange(m, dtype=np.uint32)
+        key = points.tobytes()
+        at = self._buf.find(key)
+        if at < 0 or self._buf.find(key, at + 1) >= 0:
+            raise MessageError(f"PointCloud2: the data of {m} points not found once in its serialization")
+        self.width = m
+        self._xyz = np.frombuffer(self._buf, dtype="<f4", count=4 * m, offset=at).reshape(m, 4)[:, :3]
+
+    def encode(self, positions_m: Any, stamp_ns: int) -> bytes:
+        """``positions_m`` (M, 3), m (NaN kept)."""
+        self._xyz[:] = positions_m
+        self.set_stamp(stamp_ns)
+        return bytes(self._buf)

@@ -69,7 +69,7 @@ from std_msgs.msg import String
 
 from ..adapters.recording import DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
 from . import messages as mm
-from ._run import quiet_gc
+from ._run import settle_after_start_up
 from ._timing import FrameClock
 from .marker_source import DONE_TOPIC, PLATE_MODES, SUBSCRIBER_GRACE_S, _number, latched_qos, stream_qos
 
@@ -81,62 +81,20 @@ class QtmSourceError(ValueError):
 
 
 class LabelMapper:
-    """Protocol marker positions of both legs from one QTM frame's labels, through
-    ``apply_marker_map`` on a one-frame ``MarkerData`` (checked once per label set)."""
+    """Protocol marker positions of both legs from one QTM frame's labels
+    (``core.protocol.FrameMarkerMap`` per side, built once per label set; raises
+    ``MarkerMapError`` when the map does not fit the labels)."""
 
     def __init__(self, mmap: Any, sides: list[str], labels: tuple[str, ...], static: Any = None) -> None:
-        from ..core.protocol import PROTOCOL_MARKERS
-        from ..core.trial import MarkerData
-        self._mmap, self._sides, self._static = mmap, sides, static
-        self._markers = list(PROTOCOL_MARKERS)
-        self._labels = list(labels)
-        self._md = MarkerData
+        from ..core.protocol import FrameMarkerMap
         self.labels = labels
-        self._gather: np.ndarray | None = None
-        self.positions(np.full((len(labels), 3), np.nan))  # raises MarkerMapError when the map does not fit
-        self._gather = self._pure_relabel()
-
-    def _pure_relabel(self) -> np.ndarray | None:
-        """When the map only renames (every protocol point is one label's position, nothing
-        constructed), the label index per protocol point (-1: absent), found by mapping two
-        random probe frames; else None (every frame goes through ``apply_marker_map``)."""
-        rng = np.random.default_rng(0)
-        n = len(self._labels)
-        gather = None
-        for _ in range(2):
-            probe = rng.uniform(-1.0, 1.0, (n, 3))
-            out = self.positions(probe)
-            idx = np.full(len(out), -1)
-            for k, row in enumerate(out):
-                if np.all(np.isnan(row)):
-                    continue
-                hit = np.flatnonzero(np.all(probe == row, axis=1))
-                if hit.size != 1:
-                    return None
-                idx[k] = hit[0]
-            if gather is not None and not np.array_equal(gather, idx):
-                return None
-            gather = idx
-        return gather
+        self._maps = [FrameMarkerMap(labels, mmap, side, static=static, source="QTM") for side in sides]
 
     def positions(self, positions_m: np.ndarray) -> np.ndarray:
         """(13 * sides, 3) protocol positions (m, lab frame) from the frame's (labels, 3) positions."""
-        if self._gather is not None:
-            out = np.full((len(self._gather), 3), np.nan)
-            ok = self._gather >= 0
-            out[ok] = positions_m[self._gather[ok]]
-            return out
-        from ..core.protocol import apply_marker_map
-        md = self._md(self._labels, positions_m[None, :, :], 1.0, np.zeros(1))
-        out = np.full((len(self._markers) * len(self._sides), 3), np.nan)
-        for s, side in enumerate(self._sides):
-            pm = apply_marker_map(md, self._mmap, side, static=self._static, source="QTM")
-            base = s * len(self._markers)
-            for i, m in enumerate(self._markers):
-                p = pm.positions.get(m)
-                if p is not None:
-                    out[base + i] = p[0]
-        return out
+        if len(self._maps) == 1:
+            return self._maps[0].positions(positions_m)
+        return np.concatenate([m.positions(positions_m) for m in self._maps])
 
 
 class PlateAverager:
@@ -174,16 +132,20 @@ def _warm_up() -> None:
     work, which would queue frames and release them to the graph in a burst."""
     from types import SimpleNamespace
 
-    from ..adapters import qtm_live  # noqa: F401 - imports qtm-rt's modules
+    import qtm_rt  # noqa: F401 - the SDK's modules, imported by the client only when it connects
+    import qtm_rt.packet  # noqa: F401
+    import qtm_rt.protocol  # noqa: F401
+
+    from ..adapters import qtm_live  # noqa: F401
     av = PlateAverager("warm-up", 1000.0, np.array([[0.0, 0, 0], [0.5, 0, 0], [0.5, 0.5, 0], [0, 0.5, 0]]))
     for k in range(3):
         t = 0.01 * k + 0.001 * np.arange(10)
         force = np.tile([0.0, 0.0, 100.0], (10, 1))
         av.frame(0.01 * k, 0.01, SimpleNamespace(time_s=t, force_n=force, cop_m=np.full((10, 3), 0.2),
                                                  free_moment_nm=np.zeros((10, 3))))
-    mm.cloud_from_markers(np.zeros((2, 3)), 0)
-    mm.wrench_msg(np.zeros(3), np.zeros(3), 0)
-    mm.point_msg(np.zeros(3), 0)
+    mm.SerializedCloud(2).encode(np.zeros((2, 3)), 0)
+    mm.SerializedWrench().encode(np.zeros(3), np.zeros(3), 0)
+    mm.SerializedPoint().encode(np.zeros(3), 0)
 
 
 class QtmSourceNode(Node):
@@ -240,8 +202,9 @@ class QtmSourceNode(Node):
 
         _warm_up()
         self.clock = FrameClock()
-        self._cloud_msg: Any = None
-        self._plate_msgs: dict[int, tuple[Any, Any]] = {}
+        # outputs kept serialized, values rewritten in place per frame (messages.Serialized*)
+        self._cloud_cdr: mm.SerializedCloud | None = None
+        self._plate_cdrs: dict[int, tuple[mm.SerializedWrench, mm.SerializedPoint]] = {}
         self.counts: dict[str, int] = {}
         self.frames_received = 0
         self.frames_published = 0
@@ -271,11 +234,13 @@ class QtmSourceNode(Node):
         self._stop = threading.Event()
         self.live = None
         self.create_timer(1.0, self._publish_diagnostics)
-        self._thread = threading.Thread(target=self._run_guarded, name="legfoot_qtm_source", daemon=True)
-        self._thread.start()
+        # logged before the bridge thread starts: rclpy's first log call looks up every module's
+        # file (0.2 s here), which would otherwise hold back the first frames
         self.get_logger().info(f"ready: QTM at {self.host}:{self.port}, marker map {self.mmap.name!r} "
                                f"(sides {self.sides}), plates {self.plate_mode}"
                                + (f", waiting for {self.wait_for} subscriber(s)" if self.wait_for else ""))
+        self._thread = threading.Thread(target=self._run_guarded, name="legfoot_qtm_source", daemon=True)
+        self._thread.start()
 
     # -- parameters
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
@@ -467,10 +432,10 @@ class QtmSourceNode(Node):
         rel_ns = self._offset_ns + ts_ns
         stamp = self._origin_ns + rel_ns
         self._last_rel_ns = rel_ns
-        if self._cloud_msg is None or int(self._cloud_msg.width) != positions.shape[0]:
-            self._cloud_msg = mm.cloud_from_markers(positions, stamp)
-        # reused messages, refilled per frame (published before the next frame is made)
-        messages: list[tuple[str, Any]] = [(MARKERS_TOPIC, mm.fill_cloud(self._cloud_msg, positions, stamp))]
+        if self._cloud_cdr is None or self._cloud_cdr.width != positions.shape[0]:
+            self._cloud_cdr = mm.SerializedCloud(positions.shape[0])
+        # serialized messages rewritten per frame (the bytes are copies: safe to publish)
+        messages: list[tuple[str, Any]] = [(MARKERS_TOPIC, self._cloud_cdr.encode(positions, stamp))]
         plates = params.plates if params is not None else ()
         for n, ps in enumerate(frame.plates, start=1):
             if f"/legfoot/forceplate{n}/wrench" not in self._pubs:
@@ -483,11 +448,11 @@ class QtmSourceNode(Node):
                     corners = setup.corners_m if setup is not None else np.eye(4, 3)
                     av = self._averagers[n] = PlateAverager(ps.name, rate, corners)
                 f, c, m = av.frame(frame.timestamp_s, self._period_s or 0.01, ps)
-                if n not in self._plate_msgs:
-                    self._plate_msgs[n] = (mm.wrench_msg(np.zeros(3), np.zeros(3), 0), mm.point_msg(np.zeros(3), 0))
-                w_msg, c_msg = self._plate_msgs[n]
-                messages.append((forceplate_topic(n, "wrench"), mm.fill_wrench(w_msg, f, m, stamp)))
-                messages.append((forceplate_topic(n, "cop"), mm.fill_point(c_msg, c, stamp)))
+                if n not in self._plate_cdrs:
+                    self._plate_cdrs[n] = (mm.SerializedWrench(), mm.SerializedPoint())
+                w_cdr, c_cdr = self._plate_cdrs[n]
+                messages.append((forceplate_topic(n, "wrench"), w_cdr.encode(f, m, stamp)))
+                messages.append((forceplate_topic(n, "cop"), c_cdr.encode(c, stamp)))
             else:
                 for i in range(len(ps.time_s)):
                     s = self._origin_ns + self._offset_ns + mm.seconds_to_ns(ps.time_s[i])
@@ -572,7 +537,7 @@ def main(args: list[str] | None = None) -> int:
     status = 0
     try:
         node = QtmSourceNode()
-        quiet_gc()
+        settle_after_start_up()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set():

@@ -7,7 +7,10 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   ``<out>/recorder_summary.json``. An existing ``<out>/recording`` is refused unless
   ``overwrite`` is true.
 * ``rrd``: path of a rerun ``.rrd`` file to write ('' none; :mod:`legfoot_ros.adapters.rerun_log`).
-* ``topics``: topic names or ``fnmatch`` patterns (default ``["/legfoot/*", "/diagnostics"]``).
+* ``topics``: topic names or ``fnmatch`` patterns (default ``["/legfoot/*", "/diagnostics"]``);
+  ``exclude``: names or patterns left out (default ``["/legfoot/joint_states/best_effort"]``: the
+  controller-facing copy of ``/legfoot/joint_states``, the same messages; recording it would
+  double the joint-state traffic for nothing; ``[""]`` excludes nothing).
   The known topics of ``adapters.recording`` that match (markers, labels, plates 1..8, joint
   states, reactions, segments, summary, source done, diagnostics) are subscribed at once, so
   nothing is lost to discovery; other matching topics of a supported type are subscribed when
@@ -62,11 +65,12 @@ from ..adapters.recording import (DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_
                                   MARKERS_TOPIC, REACTION_JOINTS, SEGMENT_BODIES, SEGMENTS_TOPIC, SUMMARY_TOPIC,
                                   RecordingError, RecordingWriter, forceplate_topic, reaction_topic)
 from . import messages as mm
-from ._run import quiet_gc
+from ._run import settle_after_start_up
 from .marker_source import DONE_TOPIC, latched_qos, stream_qos
 
 NODE_NAME = "legfoot_recorder"
 DEFAULT_TOPICS = ["/legfoot/*", DIAGNOSTICS_TOPIC]
+DEFAULT_EXCLUDE = [JOINT_STATES_TOPIC + "/best_effort"]
 MAX_KNOWN_PLATES = 8
 EXECUTORS = ("events", "single_threaded")
 DRAIN_QUIET_S = 0.3
@@ -118,6 +122,8 @@ class RecorderNode(Node):
         self.declare_parameter("rrd", "", ParameterDescriptor(description="rerun .rrd file to write ('' none)", **ro))
         self.declare_parameter("topics", DEFAULT_TOPICS, ParameterDescriptor(
             description="topic names or fnmatch patterns to record", **ro))
+        self.declare_parameter("exclude", DEFAULT_EXCLUDE, ParameterDescriptor(
+            description="topic names or fnmatch patterns not to record ([''] none)", **ro))
         self.declare_parameter("spawn_viewer", False, ParameterDescriptor(
             description="also stream to a rerun viewer started on 127.0.0.1", **ro))
         self.declare_parameter("viewer_port", 9876, ParameterDescriptor(
@@ -133,6 +139,7 @@ class RecorderNode(Node):
         self.executor_kind = str(g("executor").value)
         self.out = Path(str(g("out").value))
         self.patterns = [str(p) for p in g("topics").value]
+        self.excluded = [str(p) for p in g("exclude").value if p]
         self.depth = int(g("qos_depth").value)
         self.out.mkdir(parents=True, exist_ok=True)
         self.writer = RecordingWriter(self.out / "recording", overwrite=bool(g("overwrite").value))
@@ -186,6 +193,10 @@ class RecorderNode(Node):
             bad = [t for t in (v or []) if not isinstance(t, str) or not t.startswith("/")]
             if not v or bad:
                 return f"expected absolute topic names or patterns (e.g. '/legfoot/*'), got {list(v or [])!r}"
+        elif p.name == "exclude":
+            bad = [t for t in (v or []) if not isinstance(t, str) or (t and not t.startswith("/"))]
+            if bad:
+                return f"expected absolute topic names or patterns, or [''] for none, got {list(v or [])!r}"
         elif p.name == "viewer_port":
             if not isinstance(v, int) or not 1 <= v <= 65535:
                 return f"expected a port 1..65535, got {v!r}"
@@ -199,7 +210,8 @@ class RecorderNode(Node):
 
     # -- subscriptions
     def _wanted(self, topic: str) -> bool:
-        return any(fnmatch.fnmatchcase(topic, pat) for pat in self.patterns)
+        return (any(fnmatch.fnmatchcase(topic, pat) for pat in self.patterns)
+                and not any(fnmatch.fnmatchcase(topic, pat) for pat in self.excluded))
 
     def _subscribe(self, topic: str, msgtype: str, latched: bool, best_effort: bool = False) -> None:
         cls = mm.message_class(msgtype)
@@ -425,7 +437,7 @@ def main(args: list[str] | None = None) -> int:
     status = 0
     try:
         node = RecorderNode()
-        quiet_gc()
+        settle_after_start_up()
         executor = EventsExecutor() if node.executor_kind == "events" else SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and stop["signal"] is None:

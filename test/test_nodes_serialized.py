@@ -1,0 +1,81 @@
+"""The nodes' serialized (CDR) hot paths against rclpy's own serialization (no DDS).
+
+The writers (``messages.Serialized*``) rewrite a template's bytes in place; rclpy's deserializer,
+an independent reader of the same bytes, must give the message the plain builders make, for
+random values, stamps across the second boundary, NaN and the frame ids the nodes use. The
+readers (``messages.*_from_raw``) must read what rclpy's serializer wrote.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+from legfoot_ros.core.conventions import DOF_NAMES
+from legfoot_ros.nodes import messages as mm
+
+STAMPS = [0, 999_999_999, 1_000_000_000, 1_797_198_645_147_029_045]
+
+
+@pytest.mark.parametrize("frame_id", ["lab", "", "a_longer_frame_name"])
+def test_serialized_writers_decode_to_the_messages_the_builders_make(frame_id):
+    rng = np.random.default_rng(7)
+    wrench, point = mm.SerializedWrench(frame_id), mm.SerializedPoint(frame_id)
+    joints = mm.SerializedJointState(list(DOF_NAMES), frame_id)
+    poses, cloud = mm.SerializedPoses(6, frame_id), mm.SerializedCloud(26, frame_id)
+    for stamp in STAMPS:  # the same template rewritten frame after frame
+        f, t = rng.normal(size=(2, 3)) * 100.0
+        assert deserialize_message(wrench.encode(f, t, stamp), mm.WrenchStamped) == mm.wrench_msg(f, t, stamp, frame_id)
+        p = rng.normal(size=3)
+        assert deserialize_message(point.encode(p, stamp), mm.PointStamped) == mm.point_msg(p, stamp, frame_id)
+        pos, vel, eff = rng.normal(size=(3, 7))
+        eff[2] = np.nan  # a frame without kinetics has NaN efforts
+        got = deserialize_message(joints.encode(pos, vel, eff, stamp), mm.JointState)
+        want = mm.joint_state_msg(list(DOF_NAMES), pos, stamp, velocity=vel, effort=eff, frame_id=frame_id)
+        assert got.name == want.name and mm.stamp_ns_of(got) == stamp and got.header.frame_id == frame_id
+        np.testing.assert_array_equal(np.array([got.position, got.velocity, got.effort]), [pos, vel, eff])
+        xyz, quat = rng.normal(size=(6, 3)), rng.normal(size=(6, 4))
+        assert deserialize_message(poses.encode(xyz, quat, stamp), mm.PoseArray) == mm.poses_msg(xyz, quat, stamp,
+                                                                                                 frame_id)
+        markers = rng.normal(size=(26, 3))
+        markers[[3, 17]] = np.nan  # occluded markers stay NaN points
+        raw = cloud.encode(markers, stamp)
+        back = deserialize_message(raw, mm.PointCloud2)
+        built = mm.cloud_from_markers(markers, stamp, frame_id)
+        assert (back.header, back.width, back.fields, back.point_step) == (built.header, built.width, built.fields,
+                                                                         built.point_step)
+        assert bytes(back.data) == bytes(built.data)  # float32 x, y, z and the label index, NaN bit patterns too
+        assert mm.stamp_ns_of(raw) == stamp
+
+
+def test_encoded_bytes_are_a_snapshot_not_a_view():
+    """A message handed to DDS must not change when the next frame is written."""
+    wrench = mm.SerializedWrench()
+    first = wrench.encode([1.0, 2.0, 3.0], [0.0, 0.0, 0.5], 10)
+    wrench.encode([9.0, 9.0, 9.0], [9.0, 9.0, 9.0], 20)
+    force, torque = mm.wrench_from_msg(deserialize_message(first, mm.WrenchStamped))
+    assert force.tolist() == [1.0, 2.0, 3.0] and torque.tolist() == [0.0, 0.0, 0.5]
+
+
+def test_raw_readers_read_what_rclpy_serialized():
+    rng = np.random.default_rng(3)
+    f, t, p = rng.normal(size=(3, 3))
+    stamp = STAMPS[-1]
+    s, force, torque = mm.wrench_from_raw(serialize_message(mm.wrench_msg(f, t, stamp)))
+    assert s == stamp and force.tolist() == f.tolist() and torque.tolist() == t.tolist()
+    s, point = mm.point_from_raw(serialize_message(mm.point_msg(p, stamp, "some_frame")))
+    assert s == stamp and point.tolist() == p.tolist()
+    markers = rng.normal(size=(13, 3)).astype(np.float32).astype(float)
+    markers[5] = np.nan
+    s, back = mm.cloud_from_raw(serialize_message(mm.cloud_from_markers(markers, stamp)))
+    assert s == stamp
+    np.testing.assert_array_equal(back, markers)
+    assert mm.header_of_raw(serialize_message(mm.point_msg(p, stamp, "some_frame"))) == (stamp, "some_frame")
+
+
+def test_raw_readers_refuse_bytes_that_are_not_little_endian_cdr():
+    with pytest.raises(mm.MessageError, match="WrenchStamped: expected little-endian CDR"):
+        mm.wrench_from_raw(b"\x01\x00\x00\x00" + bytes(64))
+    with pytest.raises(mm.MessageError, match="PointCloud2"):
+        mm.cloud_from_raw(b"\x00\x01")
