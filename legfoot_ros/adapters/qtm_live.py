@@ -46,11 +46,12 @@ import threading
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
-from typing import Awaitable, Callable, Sequence
+from typing import Callable
 
 import numpy as np
 
 from legfoot_ros.core.errors import LegfootError
+from legfoot_ros.core.vectors import cross
 
 from .readers import (AXIS_NAMES, COP_MIN_VERTICAL_FORCE_N, lab_to_file_rotation, length_unit_scale,
                       plate_frame, plate_in_lab)
@@ -343,14 +344,6 @@ def _component_force(packet) -> list[tuple[int, int, np.ndarray]] | None:
     return out
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise a × b of (n, 3) arrays (np.cross costs ~40 µs of overhead on a few rows)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
-
 
 def convert_plate(setup: PlateSetup, params: QtmParameters, records: np.ndarray, first_number: int,
                   timestamp_s: float, *, force_coordinates: str = "plate", force_sign: str = "on_plate",
@@ -370,7 +363,7 @@ def convert_plate(setup: PlateSetup, params: QtmParameters, records: np.ndarray,
         f, m, c = f @ r_p.T, m @ r_p.T, c @ r_p.T + centre
     normal = r_p[:, 2]
     with np.errstate(invalid="ignore"):
-        free = m - _cross(c - centre, f)
+        free = m - cross(c - centre, f)
         free = (free @ normal)[:, None] * normal
     free[~np.isfinite(free)] = 0.0
     sign = -1.0 if force_sign == "on_plate" else 1.0
@@ -769,13 +762,15 @@ class QtmLiveThread:
     dropped (``drop='oldest'``, keeps the newest data) or the new one (``drop='newest'``), and
     counted in ``stats.queue_dropped``. Statuses go into a second bounded queue (read with
     :meth:`statuses`) and to ``on_status`` (called in the background thread) if given.
+    ``on_frame``: called in the background thread with each frame instead of queueing it (no
+    thread hand-over; it must be quick and must not raise).
     ``client_kwargs`` are :class:`QtmLiveClient`'s options. :attr:`error` holds what ended the
     client (e.g. :class:`QtmConnectionError` after ``max_attempts``), else None.
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT, *, queue_size: int = 256,
                  drop: str = "oldest", on_status: StatusCallback | None = None, status_queue_size: int = 1000,
-                 **client_kwargs) -> None:
+                 on_frame: FrameCallback | None = None, **client_kwargs) -> None:
         if queue_size < 1:
             raise QtmLiveError(f"queue_size: expected >= 1, got {queue_size!r}")
         if drop not in ("oldest", "newest"):
@@ -787,6 +782,7 @@ class QtmLiveThread:
         self._status_q: collections.deque[QtmStatus] = collections.deque(maxlen=status_queue_size)
         self._cond = threading.Condition()
         self._on_status = on_status
+        self._on_frame = on_frame
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None
         self._connected = threading.Event()
@@ -881,7 +877,7 @@ class QtmLiveThread:
 
     def _main(self) -> None:
         try:
-            asyncio.run(self.client.run(self._put_frame, self._put_status))
+            asyncio.run(self.client.run(self._on_frame or self._put_frame, self._put_status))
         except BaseException as exc:  # noqa: BLE001 - kept for the owner
             self.error = exc
         finally:

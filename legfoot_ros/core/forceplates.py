@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from .errors import LegfootError
 from .trial import ForcePlateData
+from .vectors import cross
 
 if TYPE_CHECKING:  # pragma: no cover
     from .dynamics import ExternalLoad
@@ -216,7 +217,7 @@ def box_average(sample_time_s: Array, force_n: Array, cop_m: Array, free_moment_
     with np.errstate(invalid="ignore", divide="ignore"):
         mean_f = sum_f / n[:, None]
         p = np.where(sum_fz[:, None] > 0, sum_fzp / sum_fz[:, None], np.nan)
-        transfer = np.where(sum_fz[:, None] > 0, sum_pxf - np.cross(np.nan_to_num(p), sum_fl), 0.0)
+        transfer = np.where(sum_fz[:, None] > 0, sum_pxf - cross(np.where(np.isnan(p), 0.0, p), sum_fl), 0.0)
         mean_t = (sum_t + transfer) / n[:, None]
     empty = n <= 0
     mean_f[empty] = np.nan

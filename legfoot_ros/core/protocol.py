@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from .conventions import side_sign
 from .errors import LegfootError
 from .trial import MarkerData
+from .vectors import cross
 
 Array = NDArray[np.float64]
 
@@ -125,9 +126,9 @@ def _cluster_frame(points: list[Array]) -> tuple[Array, Array]:
     a, b, c = points
     x = b - a
     x = x / np.linalg.norm(x, axis=-1, keepdims=True)
-    n = np.cross(x, c - a)
+    n = cross(x, c - a)
     n = n / np.linalg.norm(n, axis=-1, keepdims=True)
-    y = np.cross(n, x)
+    y = cross(n, x)
     return a, np.stack([x, y, n], axis=-1)
 
 

@@ -2,7 +2,10 @@
 
 Connects to Qualisys Track Manager's RT server (``qtm_host``:``qtm_port``) through
 :class:`~legfoot_ros.adapters.qtm_live.QtmLiveThread` (asyncio client in a background thread,
-reconnecting with exponential backoff, frames handed over through a bounded queue) and publishes
+reconnecting with exponential backoff) and publishes each frame from that thread as it arrives
+(``handoff`` ``inline``: rclpy's publishers are thread-safe and a publish does not wait, so
+neither loop blocks; ``queue``: frames go through a bounded queue to a thread of their own, one
+thread wake-up more per frame, 0.3-0.5 ms on the 2-core VM). It publishes
 what the replay source (``legfoot_marker_source``) publishes for a capture file, with the same
 topics, types and QoS, so that the filter, dynamics and recorder nodes cannot tell them apart:
 
@@ -78,6 +81,9 @@ NODE_NAME = "legfoot_qtm_source"
 
 class QtmSourceError(ValueError):
     """The live source cannot start as asked (names the parameter, what was expected and what came)."""
+
+
+HANDOFFS = ("inline", "queue")
 
 
 class LabelMapper:
@@ -174,8 +180,12 @@ class QtmSourceNode(Node):
             additional_constraints=">= 0", **ro))
         d("qos_depth", 1000, ParameterDescriptor(description="keep-last depth of the reliable stream topics",
                                                  additional_constraints=">= 1", **ro))
-        d("queue_size", 4096, ParameterDescriptor(description="frames buffered between the QTM thread and ROS",
-                                                  additional_constraints=">= 1", **ro))
+        d("queue_size", 4096, ParameterDescriptor(description="frames buffered between the QTM thread and ROS "
+                                                              "(handoff 'queue')", additional_constraints=">= 1", **ro))
+        d("handoff", "inline", ParameterDescriptor(
+            description="'inline': each frame is mapped and published in the QTM client's thread as it arrives "
+                        "(no thread hand-over: 0.3-0.5 ms less); 'queue': through the bounded queue to a thread "
+                        "of its own", **ro))
         d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy, nodes._timing)", **ro))
         d("summary_path", "", ParameterDescriptor(description="the done summary (JSON) also written here", **ro))
 
@@ -187,6 +197,8 @@ class QtmSourceNode(Node):
         self._load_map(str(g("markers")), str(g("static")))
         self.depth = int(g("qos_depth"))
         self._queue_size = int(g("queue_size"))
+        self.handoff = str(g("handoff"))
+        self.frames_failed = 0
         wrench_t, point_t = mm.message_class("geometry_msgs/msg/WrenchStamped"), mm.message_class(
             "geometry_msgs/msg/PointStamped")
         self._wrench_t, self._point_t = wrench_t, point_t
@@ -275,6 +287,9 @@ class QtmSourceNode(Node):
         elif name in ("plates", "wait_for_subscribers"):
             if not isinstance(v, int) or v < 0:
                 return f"expected an integer >= 0, got {v!r}"
+        elif name == "handoff":
+            if v not in HANDOFFS:
+                return f"expected one of {list(HANDOFFS)}, got {v!r}"
         elif name in ("qos_depth", "queue_size"):
             if not isinstance(v, int) or v < 1:
                 return f"expected an integer >= 1, got {v!r}"
@@ -326,12 +341,28 @@ class QtmSourceNode(Node):
         if self._stop.is_set():
             return
         self.connection_state = "connecting"
-        self.live = QtmLiveThread(self.host, self.port, queue_size=self._queue_size).start()
+        inline = self.handoff == "inline"
+        self.live = QtmLiveThread(self.host, self.port, queue_size=self._queue_size,
+                                  on_frame=self._handle_inline if inline else None).start()
         while not self._stop.is_set():
+            if inline:
+                self._stop.wait(0.05)
+                self._handle_statuses()
+                continue
             frame = self.live.get(0.05)
             self._handle_statuses()
             if frame is not None:
                 self._handle(frame)
+
+    def _handle_inline(self, frame: Any) -> None:
+        """``_handle`` in the QTM client's thread: an error is logged and counted (the frame is
+        lost, ``frames_failed``), never raised into the client."""
+        try:
+            self._handle(frame)
+        except Exception as exc:  # noqa: BLE001 - the client's loop must go on
+            self.frames_failed += 1
+            if self.frames_failed <= 10:
+                self.get_logger().error(f"frame {frame.frame_number} not published: {type(exc).__name__}: {exc}")
 
     def drain(self) -> None:
         """Stop the QTM client and publish what it still had queued (call after the thread ended)."""
@@ -472,6 +503,7 @@ class QtmSourceNode(Node):
         stats = self.live.stats if self.live is not None else None
         return {"node": self.get_name(), "qtm": f"{self.host}:{self.port}", "marker_frames": self.frames_published,
                 "frames_received": self.frames_received, "frames_skipped": self.frames_skipped,
+                "frames_failed": self.frames_failed,
                 "skips": self.skips[:100], "frames_unmapped": self.frames_unmapped,
                 "connections": self.connections, "reconnects": max(self.connections - 1, 0),
                 "connection_losses": self.connection_losses, "measurement_restarts": self.restarts,

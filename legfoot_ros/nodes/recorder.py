@@ -19,6 +19,12 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   127.0.0.1.
 * ``qos_depth`` (1000): keep-last depth of the reliable subscriptions (a deep queue, so that a
   burst faster than the recorder writes is buffered, not dropped).
+* ``poll_period_ms`` (10): the stream topics (all but the latched ones) are subscribed on a
+  second node, ``legfoot_recorder_streams``, that is never spun; a timer takes what they hold
+  every ``poll_period_ms`` and writes it in stamp order. The recorder then wakes 100 times a
+  second instead of for each of the ~15 messages of a frame, which leaves the CPU to the
+  latency-critical nodes (at 1000 Hz frames it halves its share). 0: a callback per message.
+  ``qos_depth`` must hold a poll period of messages (1000 at 1000 Hz is 1 s).
 
 Every message is converted back to arrays (:mod:`legfoot_ros.nodes.messages`) and written with
 the writer's typed ``write_*`` methods, so the bag has exactly the layouts of a ``legfoot process``
@@ -103,6 +109,14 @@ def known_topics() -> dict[str, str]:
     return out
 
 
+def _stamp_or_zero(msg: Any) -> int:
+    """Header stamp (ns) of a message or its CDR bytes; 0 for one without a header."""
+    try:
+        return mm.stamp_ns_of(msg)
+    except (AttributeError, mm.MessageError, struct.error):
+        return 0
+
+
 def _plate_number(topic: str) -> int | None:
     if not topic.startswith(_PLATE_RE_PREFIX):
         return None
@@ -130,6 +144,9 @@ class RecorderNode(Node):
             description="port of the spawned rerun viewer", additional_constraints="1..65535", **ro))
         self.declare_parameter("qos_depth", 1000, ParameterDescriptor(
             description="keep-last depth of the reliable subscriptions", additional_constraints=">= 1", **ro))
+        self.declare_parameter("poll_period_ms", 10.0, ParameterDescriptor(
+            description="take the stream topics in batches this often, ms (0: a callback per message)",
+            additional_constraints="0 or 1..1000", **ro))
         self.declare_parameter("overwrite", False, ParameterDescriptor(
             description="replace an existing <out>/recording", **ro))
         self.declare_parameter("executor", "events", ParameterDescriptor(
@@ -161,6 +178,15 @@ class RecorderNode(Node):
         self._subs: dict[str, Any] = {}
         self._t0 = self._last_message = time.monotonic()
         self.closed = False
+        poll_ms = float(g("poll_period_ms").value)
+        self._polled: list[tuple[str, Any, Callable[[str, Any], None]]] = []
+        self._streams: Node | None = None
+        if poll_ms > 0:
+            # a second node, never spun: its subscriptions are taken by the _poll timer, so the
+            # recorder does not wake for each of the ~15 messages of a frame (CPU the graph's
+            # latency-critical nodes need on a small machine)
+            self._streams = rclpy.create_node(NODE_NAME + "_streams", context=self.context)
+            self.create_timer(poll_ms * 1e-3, self._poll)
         for topic, msgtype in known_topics().items():
             if self._wanted(topic):
                 self._subscribe(topic, msgtype, topic in LATCHED)
@@ -203,6 +229,9 @@ class RecorderNode(Node):
         elif p.name == "executor":
             if v not in EXECUTORS:
                 return f"expected one of {list(EXECUTORS)}, got {v!r}"
+        elif p.name == "poll_period_ms":
+            if not isinstance(v, float) or not (v == 0.0 or 1.0 <= v <= 1000.0):
+                return f"expected 0 (a callback per message) or 1..1000 ms, got {v!r}"
         elif p.name == "qos_depth":
             if not isinstance(v, int) or v < 1:
                 return f"expected an integer >= 1, got {v!r}"
@@ -215,22 +244,36 @@ class RecorderNode(Node):
 
     def _subscribe(self, topic: str, msgtype: str, latched: bool, best_effort: bool = False) -> None:
         cls = mm.message_class(msgtype)
-        handler = self._handler(topic, msgtype)
         qos = latched_qos() if latched else stream_qos(self.depth)
         if best_effort:  # a reliable reader would not match a best-effort writer
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
-        if msgtype == "sensor_msgs/msg/PointCloud2" and not self._rerun_needs(topic):
-            self._subs[topic] = self.create_subscription(
-                cls, topic, lambda raw, _t=topic: self._on_message(_t, self._on_cloud_raw, raw), qos, raw=True)
-            return
-        if msgtype in RAW_TYPES and not self._rerun_needs(topic):
-            # written as received (CDR bytes), not decoded: several times cheaper per message
-            self._subs[topic] = self.create_subscription(
-                cls, topic, lambda raw, _t=topic, _m=msgtype: self._on_message(_t, self._on_raw(_m), raw), qos,
-                raw=True)
-            return
-        self._subs[topic] = self.create_subscription(
-            cls, topic, lambda msg, _t=topic, _h=handler: self._on_message(_t, _h, msg), qos)
+        raw = msgtype in RAW_TYPES or msgtype == "sensor_msgs/msg/PointCloud2"
+        raw = raw and not self._rerun_needs(topic)
+        if msgtype == "sensor_msgs/msg/PointCloud2" and raw:
+            handler = self._on_cloud_raw
+        elif raw:  # written as received (CDR bytes), not decoded: several times cheaper per message
+            handler = self._on_raw(msgtype)
+        else:
+            handler = self._handler(topic, msgtype)
+        if self._streams is not None and not latched:
+            # polled: taken in batches by _poll (no callback of its own)
+            sub = self._streams.create_subscription(cls, topic, lambda _m: None, qos, raw=raw)
+            self._polled.append((topic, sub, handler))
+        else:
+            sub = self.create_subscription(cls, topic, lambda msg, _t=topic, _h=handler: self._on_message(_t, _h, msg),
+                                           qos, raw=raw)
+        self._subs[topic] = sub
+
+    def _poll(self) -> None:
+        """Take what the polled subscriptions hold and handle it in stamp order."""
+        batch = []
+        for topic, sub, handler in self._polled:
+            with sub.handle:
+                while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                    batch.append((_stamp_or_zero(taken[0]), len(batch), topic, handler, taken[0]))
+        batch.sort(key=lambda b: (b[0], b[1]))
+        for _, _, topic, handler, msg in batch:
+            self._on_message(topic, handler, msg)
 
     def _rerun_needs(self, topic: str) -> bool:
         """Topics whose values the rerun recording shows (decoded for it)."""
@@ -393,6 +436,8 @@ class RecorderNode(Node):
         """Close the bag and the rerun recording and write the summary (idempotent)."""
         if self.closed:
             return self.summary
+        if self._polled:
+            self._poll()  # what the polled subscriptions still hold
         self.closed = True
         if self._pending_labels is not None:
             self._flush_pending_labels(self._pending_labels[2])
@@ -458,6 +503,8 @@ def main(args: list[str] | None = None) -> int:
             text = "\n".join(lines)
             node.get_logger().info(lines[0])
             print(text, flush=True)
+            if node._streams is not None:
+                node._streams.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
         for s, h in previous.items():
