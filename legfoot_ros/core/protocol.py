@@ -132,10 +132,30 @@ def _cluster_frame(points: list[Array]) -> tuple[Array, Array]:
     return a, np.stack([x, y, n], axis=-1)
 
 
-def _static_offset(mmap: MarkerMap, side: str, m: str, src: MarkerSource, static: MarkerData,
-                   get: Callable[[str, MarkerData, str], Array]) -> Array:
+def _label_getter(mmap: MarkerMap, side: str, source: str) -> Callable[[str, MarkerData, str], Array]:
+    """``get(label, data, what)``: the trajectory of ``label`` in ``data``, or a MarkerMapError
+    naming the map, side, protocol marker (``what``), label and where it was looked for."""
+    where = f" in {source}" if source else ""
+
+    def get(label: str, data: MarkerData, what: str) -> Array:
+        if label not in data.labels:
+            raise MarkerMapError(
+                f"marker map {mmap.name!r}, {side} {what}: label {label!r} not found{where}; "
+                f"the trial has {len(data.labels)} labels, e.g. {data.labels[:12]}")
+        return data.trajectory(label)
+    return get
+
+
+def _static_offset(mmap: MarkerMap, side: str, m: str, src: MarkerSource, static: MarkerData | None,
+                   get: Callable[[str, MarkerData, str], Array]) -> Array | None:
     """The static-cluster marker's position (3,) in its cluster's frame, m: the mean over the
-    static trial's frames where it and its cluster are visible."""
+    static trial's frames where it and its cluster are visible. Without a static trial: None
+    for M10/M11 (they exist only there), else a MarkerMapError."""
+    if static is None:
+        if m in STATIC_ONLY:
+            return None
+        raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: built from the static trial "
+                             f"({src.static_label}), but no static trial was given")
     o_s, f_s = _cluster_frame([get(lab, static, f"{m} (static)") for lab in src.labels])
     target = get(src.static_label or "", static, f"{m} (static)")
     local = np.nanmean(np.einsum("nji,nj->ni", f_s, target - o_s), axis=0)
@@ -151,17 +171,10 @@ def apply_marker_map(markers: MarkerData, mmap: MarkerMap, side: str, *,
 
     Raises ``MarkerMapError`` naming the map, side, protocol marker and label when a label the
     map needs is not in the trial (or in the static trial for static-cluster markers)."""
-    where = f" in {source}" if source else ""
     spec = mmap.side(side)
     positions: dict[str, Array] = {}
     provenance: dict[str, str] = {}
-
-    def get(label: str, data: MarkerData, what: str) -> Array:
-        if label not in data.labels:
-            raise MarkerMapError(
-                f"marker map {mmap.name!r}, {side} {what}: label {label!r} not found{where}; "
-                f"the trial has {len(data.labels)} labels, e.g. {data.labels[:12]}")
-        return data.trajectory(label)
+    get = _label_getter(mmap, side, source)
 
     for m in PROTOCOL_MARKERS:
         src = spec.get(m, MarkerSource("none"))
@@ -172,12 +185,9 @@ def apply_marker_map(markers: MarkerData, mmap: MarkerMap, side: str, *,
         elif src.kind == "combination":
             positions[m] = sum(w * get(lab, markers, m) for w, lab in zip(src.weights, src.labels))
         elif src.kind == "static_cluster":
-            if static is None:
-                if m in STATIC_ONLY:
-                    continue
-                raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: built from the static trial "
-                                     f"({src.static_label}), but no static trial was given")
             local = _static_offset(mmap, side, m, src, static, get)
+            if local is None:
+                continue
             o_d, f_d = _cluster_frame([get(lab, markers, m) for lab in src.labels])
             positions[m] = o_d + np.einsum("nij,j->ni", f_d, local)
         else:
@@ -196,15 +206,7 @@ class FrameMarkerMap:
                  source: str = "") -> None:
         index = {lab: i for i, lab in enumerate(labels)}
         probe = MarkerData(list(labels), np.full((1, len(labels), 3), np.nan), 1.0, np.zeros(1))
-        where = f" in {source}" if source else ""
-
-        def get(label: str, data: MarkerData, what: str) -> Array:
-            if label not in data.labels:
-                raise MarkerMapError(
-                    f"marker map {mmap.name!r}, {side} {what}: label {label!r} not found{where}; "
-                    f"the trial has {len(data.labels)} labels, e.g. {data.labels[:12]}")
-            return data.trajectory(label)
-
+        get = _label_getter(mmap, side, source)
         spec = mmap.side(side)
         gather = np.full(len(PROTOCOL_MARKERS), -1)
         self._combos: list[tuple[int, Array, Array]] = []   # (row, label indices, weights)
@@ -218,13 +220,9 @@ class FrameMarkerMap:
             elif src.kind == "combination":
                 self._combos.append((k, np.array([index[lab] for lab in src.labels]), np.asarray(src.weights)))
             elif src.kind == "static_cluster":
-                if static is None:
-                    if m in STATIC_ONLY:
-                        continue
-                    raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: built from the static trial "
-                                         f"({src.static_label}), but no static trial was given")
-                clusters.append((k, [index[lab] for lab in src.labels], _static_offset(mmap, side, m, src, static,
-                                                                                        get)))
+                local = _static_offset(mmap, side, m, src, static, get)
+                if local is not None:
+                    clusters.append((k, [index[lab] for lab in src.labels], local))
             elif src.kind != "none":
                 raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: unknown source kind {src.kind!r}")
         self._gather, self._has = np.where(gather >= 0, gather, 0), gather >= 0

@@ -51,6 +51,7 @@ from . import messages as mm
 from ._framing import EndOfStream, FrameAssembler, FrameInputs
 from ._run import run_node
 from ._timing import FrameClock
+from .marker_source import stream_qos
 
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
 _NAN7 = np.full(7, np.nan)
@@ -118,7 +119,7 @@ class DynamicsNode(FrameInputs, Node):
         self.malformed = 0
         self._held: deque = deque(maxlen=2000)  # frames that came before the labels
 
-        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+        reliable = stream_qos()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         fast = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)

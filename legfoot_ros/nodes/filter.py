@@ -39,6 +39,7 @@ from . import messages as mm
 from ._framing import EndOfStream, FrameAssembler, FrameInputs
 from ._run import run_node
 from ._timing import FrameClock
+from .marker_source import stream_qos
 
 MODES = ("causal", "fixed_lag")
 
@@ -73,7 +74,7 @@ class FilterNode(FrameInputs, Node):
         self._first: list = []
         self.mf = self.ff = None
         self.frames_in = self.frames_out = 0
-        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+        reliable = stream_qos()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(mm.PointCloud2, "/legfoot/markers", self._on_markers, reliable, raw=True)

@@ -51,11 +51,12 @@ starts; bag messages are restamped ``stamp_origin + (stamp - first log time of t
 pass, so stamps keep increasing. Frames that are late are published late, never skipped
 (``frames_dropped`` counts only failed publishes).
 
-QoS depth (``qos_depth``, default 1000): a sample that the transport drops (a busy subscriber's
-shared-memory port overflows) is resent from the publisher's history, so the history has to hold
-every message published until the subscriber's acknowledgement; at ``rate`` 10 (13,500 messages/s
-on the chiba trial) a depth of 100 lost 1-7 % of the frames to a recorder on a 2-core machine,
-1000 none. ``plate_samples: all`` at real time (12,000 messages/s) is at the limit of a Python
+QoS depth (``qos_depth``, default :data:`STREAM_DEPTH`, 5000): a sample that the transport drops
+(a busy subscriber's shared-memory port overflows) is resent from the publisher's history, so the
+history has to hold every message published until the subscriber's acknowledgement; at ``rate``
+10 (13,500 messages/s on the chiba trial) a depth of 100 lost 1-7 % of the frames to a recorder
+on a 2-core machine, 1000 none; at 1000 Hz frames a subscriber that falls more than the depth
+behind in a burst loses samples (1000 lost up to 4000 frames of a minute on 2 cores). ``plate_samples: all`` at real time (12,000 messages/s) is at the limit of a Python
 subscriber: ``legfoot_recorder`` keeps up without a ``.rrd``, not always with one.
 
 ``wait_for_subscribers`` N > 0 holds playback until N subscribers are matched on
@@ -108,7 +109,13 @@ class SourceError(ValueError):
     """The input cannot be replayed as asked (names the parameter and the reason)."""
 
 
-def stream_qos(depth: int) -> QoSProfile:
+STREAM_DEPTH = 5000
+"""Keep-last depth of the reliable stream topics: 5 s of frames at 1000 Hz, so a subscriber may
+fall that far behind in a burst (2 cores short for a moment) and catch up without losing a
+sample; the history only grows to it while a subscriber lags."""
+
+
+def stream_qos(depth: int = STREAM_DEPTH) -> QoSProfile:
     """Reliable, volatile, keep-last ``depth``."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
@@ -370,7 +377,7 @@ class MarkerSourceNode(Node):
             **ro, **num))
         self.declare_parameter("plate_samples", "frame", ParameterDescriptor(
             description="'frame': plates box-averaged per camera frame; 'all': every plate sample", **ro))
-        self.declare_parameter("qos_depth", 1000, ParameterDescriptor(
+        self.declare_parameter("qos_depth", STREAM_DEPTH, ParameterDescriptor(
             description="keep-last depth of the reliable stream topics (the writer history that lost "
                         "samples are resent from)",
             additional_constraints=">= 1", **ro))

@@ -74,7 +74,8 @@ from ..adapters.recording import DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOP
 from . import messages as mm
 from ._run import settle_after_start_up
 from ._timing import FrameClock
-from .marker_source import DONE_TOPIC, PLATE_MODES, SUBSCRIBER_GRACE_S, _number, latched_qos, stream_qos
+from .marker_source import (DONE_TOPIC, PLATE_MODES, STREAM_DEPTH, SUBSCRIBER_GRACE_S, _number, latched_qos,
+                            stream_qos)
 
 NODE_NAME = "legfoot_qtm_source"
 
@@ -178,7 +179,7 @@ class QtmSourceNode(Node):
         d("wait_for_subscribers", 0, ParameterDescriptor(
             description="connect to QTM only once this many subscribers are matched on /legfoot/markers",
             additional_constraints=">= 0", **ro))
-        d("qos_depth", 1000, ParameterDescriptor(description="keep-last depth of the reliable stream topics",
+        d("qos_depth", STREAM_DEPTH, ParameterDescriptor(description="keep-last depth of the reliable stream topics",
                                                  additional_constraints=">= 1", **ro))
         d("queue_size", 4096, ParameterDescriptor(description="frames buffered between the QTM thread and ROS "
                                                               "(handoff 'queue')", additional_constraints=">= 1", **ro))

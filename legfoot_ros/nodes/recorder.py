@@ -17,14 +17,14 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   they appear in the graph (checked every second).
 * ``spawn_viewer`` (false) and ``viewer_port`` (9876): also stream to a rerun viewer started on
   127.0.0.1.
-* ``qos_depth`` (1000): keep-last depth of the reliable subscriptions (a deep queue, so that a
+* ``qos_depth`` (5000, ``marker_source.STREAM_DEPTH``): keep-last depth of the reliable subscriptions (a deep queue, so that a
   burst faster than the recorder writes is buffered, not dropped).
 * ``poll_period_ms`` (10): the stream topics (all but the latched ones) are subscribed on a
   second node, ``legfoot_recorder_streams``, that is never spun; a timer takes what they hold
   every ``poll_period_ms`` and writes it in stamp order. The recorder then wakes 100 times a
   second instead of for each of the ~15 messages of a frame, which leaves the CPU to the
   latency-critical nodes (at 1000 Hz frames it halves its share). 0: a callback per message.
-  ``qos_depth`` must hold a poll period of messages (1000 at 1000 Hz is 1 s).
+  ``qos_depth`` must hold a poll period of messages.
 
 Every message is converted back to arrays (:mod:`legfoot_ros.nodes.messages`) and written with
 the writer's typed ``write_*`` methods, so the bag has exactly the layouts of a ``legfoot process``
@@ -72,7 +72,7 @@ from ..adapters.recording import (DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_
                                   RecordingError, RecordingWriter, forceplate_topic, reaction_topic)
 from . import messages as mm
 from ._run import settle_after_start_up
-from .marker_source import DONE_TOPIC, latched_qos, stream_qos
+from .marker_source import DONE_TOPIC, STREAM_DEPTH, latched_qos, stream_qos
 
 NODE_NAME = "legfoot_recorder"
 DEFAULT_TOPICS = ["/legfoot/*", DIAGNOSTICS_TOPIC]
@@ -142,7 +142,7 @@ class RecorderNode(Node):
             description="also stream to a rerun viewer started on 127.0.0.1", **ro))
         self.declare_parameter("viewer_port", 9876, ParameterDescriptor(
             description="port of the spawned rerun viewer", additional_constraints="1..65535", **ro))
-        self.declare_parameter("qos_depth", 1000, ParameterDescriptor(
+        self.declare_parameter("qos_depth", STREAM_DEPTH, ParameterDescriptor(
             description="keep-last depth of the reliable subscriptions", additional_constraints=">= 1", **ro))
         self.declare_parameter("poll_period_ms", 10.0, ParameterDescriptor(
             description="take the stream topics in batches this often, ms (0: a callback per message)",
