@@ -1,0 +1,87 @@
+"""The dynamics node's own work per frame, in process, without DDS (issue #4), on demand.
+
+Builds ``legfoot_dynamics`` (rclpy node, its publishers have no subscribers) with the bundled
+synthetic subject, and feeds it the serialized messages the marker source publishes for each
+frame of the bundled sample (a cloud of both legs and a wrench and a COP per plate, CDR bytes as
+they come off the wire), calling the node's own input callbacks. The time per frame is what the
+node spends on a frame besides rclpy's take and Fast DDS: decoding, frame assembly, plates to the
+foot, the streaming filter and inverse dynamics, encoding and publish calls. It is also a
+gauge of the machine: compare it between runs before comparing graph latencies.
+
+    .venv/bin/python benchmarks/bench_dynamics_node.py [--mode fixed_lag|prefiltered] [--repeats 3]
+    .venv/bin/python benchmarks/bench_dynamics_node.py --trial /tmp/synth_1000 --lag 100   # legfoot synth --rate 1000
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--mode", choices=("fixed_lag", "prefiltered", "causal"), default="fixed_lag",
+                    help="fixed_lag/causal: the filter inside the node (--filter-in dynamics); prefiltered: behind "
+                         "the filter node")
+    ap.add_argument("--repeats", type=int, default=3, help="passes over the trial, each with a fresh node")
+    ap.add_argument("--trial", type=Path, default=ROOT / "bags",
+                    help="a 'legfoot synth --out DIR' folder (default: the bundled sample in bags/)")
+    ap.add_argument("--lag", type=int, default=10, help="fixed_lag lag, frames (default 10)")
+    args = ap.parse_args()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    work = Path(tempfile.mkdtemp(prefix="legfoot_bench_dyn_"))
+    subject = work / "subject.yaml"
+    subprocess.run([sys.executable, "-m", "legfoot_ros.cli", "calibrate", str(args.trial / "synthetic_static.tsv"),
+                    "--markers", "legfoot_synthetic", "--side", "right", "--out", str(subject)],
+                   check=True, stdout=subprocess.DEVNULL)
+
+    import rclpy
+
+    from legfoot_ros.nodes.dynamics import DynamicsNode
+    from legfoot_ros.nodes.marker_source import MARKERS_TOPIC, capture_playlist
+
+    playlist = capture_playlist(args.trial / "synthetic_walk.tsv", "legfoot_synthetic",
+                                args.trial / "synthetic_static.tsv", 0.0, float("inf"), "frame")
+    frames = [[(topic, bytes(msg)) for topic, msg in ev.build(10**18)] for ev in playlist.events]
+    rclpy.init(args=["--ros-args", "-p", f"subject:={subject}", "-p", f"mode:={args.mode}", "-p", f"lag_frames:={args.lag}",
+                     "-p", f"filtered:={'true' if args.mode == 'prefiltered' else 'false'}"])
+    per_frame = []
+    try:
+        for _ in range(args.repeats):
+            node = DynamicsNode()
+            for _topic, msg in playlist.latched_messages():
+                node._on_labels(msg)
+            inputs = []
+            for msgs in frames:
+                for topic, raw in msgs:
+                    if topic == MARKERS_TOPIC:
+                        inputs.append((node._on_markers, (raw,)))
+                    else:
+                        n = int(topic.split("forceplate")[1].split("/")[0])
+                        inputs.append((node._on_plate_raw, ("wrench" if topic.endswith("wrench") else "cop", n, raw)))
+            t0 = time.perf_counter()
+            for call, a in inputs:
+                call(*a)
+            per_frame.append((time.perf_counter() - t0) / len(frames))
+            kinetic = node.with_kinetics
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    us = 1e6 * np.array(per_frame)
+    print(f"dynamics node, mode {args.mode}, {len(frames)} frames of {args.trial / 'synthetic_walk.tsv'} "
+          f"({kinetic} with kinetics), "
+          f"{os.cpu_count()} CPUs: {np.median(us):.0f} us per frame (passes: {', '.join(f'{u:.0f}' for u in us)})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
