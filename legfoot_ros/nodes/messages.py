@@ -492,8 +492,8 @@ def _marker_values(n: int, block: int) -> list[float]:
 
 class SerializedMessage:
     """The CDR bytes of one message of fixed layout whose stamp and float64 blocks are rewritten
-    in place; :meth:`data` gives the bytes to publish (a copy, so the next frame can be written
-    while DDS still holds this one)."""
+    in place; a subclass's ``encode`` returns the bytes to publish (a copy, so the next frame can
+    be written while DDS still holds this one)."""
 
     __slots__ = ("_buf", "_blocks", "msgtype")
 
@@ -516,9 +516,6 @@ class SerializedMessage:
 
     def set_stamp(self, stamp_ns: int) -> None:
         _STAMP.pack_into(self._buf, 4, *divmod(int(stamp_ns), _NS))
-
-    def data(self) -> bytes:
-        return bytes(self._buf)
 
 
 class SerializedWrench(SerializedMessage):
