@@ -514,8 +514,10 @@ class SerializedMessage:
                 raise MessageError(f"{self.msgtype}: a block of {len(values)} float64 fields not found once")
             self._blocks.append(np.frombuffer(self._buf, dtype="<f8", count=len(values), offset=at))
 
-    def set_stamp(self, stamp_ns: int) -> None:
+    def _stamped(self, stamp_ns: int) -> bytes:
+        """Write the stamp; the bytes to publish (a copy of the template)."""
         _STAMP.pack_into(self._buf, 4, *divmod(int(stamp_ns), _NS))
+        return bytes(self._buf)
 
 
 class SerializedWrench(SerializedMessage):
@@ -531,8 +533,7 @@ class SerializedWrench(SerializedMessage):
         b = self._blocks[0]
         b[0:3] = force_n
         b[3:6] = torque_nm
-        self.set_stamp(stamp_ns)
-        return bytes(self._buf)
+        return self._stamped(stamp_ns)
 
 
 class SerializedPoint(SerializedMessage):
@@ -546,8 +547,7 @@ class SerializedPoint(SerializedMessage):
 
     def encode(self, point_m: Any, stamp_ns: int) -> bytes:
         self._blocks[0][:] = point_m
-        self.set_stamp(stamp_ns)
-        return bytes(self._buf)
+        return self._stamped(stamp_ns)
 
 
 class SerializedJointState(SerializedMessage):
@@ -564,8 +564,7 @@ class SerializedJointState(SerializedMessage):
     def encode(self, position: Any, velocity: Any, effort: Any, stamp_ns: int) -> bytes:
         p, v, e = self._blocks
         p[:], v[:], e[:] = position, velocity, effort
-        self.set_stamp(stamp_ns)
-        return bytes(self._buf)
+        return self._stamped(stamp_ns)
 
 
 class SerializedPoses(SerializedMessage):
@@ -582,8 +581,7 @@ class SerializedPoses(SerializedMessage):
     def encode(self, positions_m: Any, quaternions_xyzw: Any, stamp_ns: int) -> bytes:
         self._poses[:, :3] = positions_m
         self._poses[:, 3:] = quaternions_xyzw
-        self.set_stamp(stamp_ns)
-        return bytes(self._buf)
+        return self._stamped(stamp_ns)
 
 
 class SerializedCloud(SerializedMessage):
@@ -608,5 +606,4 @@ class SerializedCloud(SerializedMessage):
     def encode(self, positions_m: Any, stamp_ns: int) -> bytes:
         """``positions_m`` (M, 3), m (NaN kept)."""
         self._xyz[:] = positions_m
-        self.set_stamp(stamp_ns)
-        return bytes(self._buf)
+        return self._stamped(stamp_ns)

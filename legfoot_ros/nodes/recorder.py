@@ -17,8 +17,9 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   they appear in the graph (checked every second).
 * ``spawn_viewer`` (false) and ``viewer_port`` (9876): also stream to a rerun viewer started on
   127.0.0.1.
-* ``qos_depth`` (5000, ``marker_source.STREAM_DEPTH``): keep-last depth of the reliable subscriptions (a deep queue, so that a
-  burst faster than the recorder writes is buffered, not dropped).
+* ``qos_depth`` (5000, ``marker_source.STREAM_DEPTH``): keep-last depth of the reliable
+  subscriptions (a deep queue, so that a burst faster than the recorder writes is buffered, not
+  dropped).
 * ``poll_period_ms`` (10): the stream topics (all but the latched ones) are subscribed on a
   second node, ``legfoot_recorder_streams``, that is never spun; a timer takes what they hold
   every ``poll_period_ms`` and writes it in stamp order. The recorder then wakes 100 times a
