@@ -30,7 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 LEGFOOT = [sys.executable, "-m", "legfoot_ros.cli"]
 
 
-def run(rate_hz: int, seconds: float, lag_ms: float, recorder: bool, work: Path, filter_in: str = "node") -> dict:
+def run(rate_hz: int, seconds: float, lag_ms: float, recorder: bool, work: Path, filter_in: str = "node",
+        cpu_latency_us: int | None = None) -> dict:
     cycles = max(3, math.ceil(seconds / 1.1))
     trial = work / f"synth_{rate_hz}_{cycles}"
     if not (trial / "synthetic_walk.tsv").exists():
@@ -41,6 +42,8 @@ def run(rate_hz: int, seconds: float, lag_ms: float, recorder: bool, work: Path,
     cmd = [*LEGFOOT, "replay", str(trial / "synthetic_walk.tsv"), "--markers",
            str(ROOT / "config" / "markers" / "legfoot_synthetic.yaml"), "--static", str(trial / "synthetic_static.tsv"),
            "--out", str(out), "--lag", str(lag), "--no-rrd", "--filter-in", filter_in] + ([] if recorder else ["--no-recorder"])
+    if cpu_latency_us is not None:
+        cmd += ["--cpu-latency-us", str(cpu_latency_us)]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     doc = json.loads((out / "summary.json").read_text())
     lat = doc["latency_ms"].get("dynamics", {})
@@ -67,17 +70,21 @@ def main() -> int:
     ap.add_argument("--filter-in", choices=("node", "dynamics"), default="node",
                     help="the filter as its own node (default) or inside the dynamics node")
     ap.add_argument("--work", type=Path, default=None, help="working directory (default: a temporary one)")
+    ap.add_argument("--cpu-latency-us", type=int, default=None, metavar="US",
+                    help="legfoot replay --cpu-latency-us US (hold the CPUs' wake-up latency; needs root)")
     ap.add_argument("--json", action="store_true", help="print JSON")
     args = ap.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     work = args.work or Path(tempfile.mkdtemp(prefix="legfoot_bench_graph_"))
     work.mkdir(parents=True, exist_ok=True)
-    rows = [run(r, args.seconds, args.lag_ms, not args.no_recorder, work, args.filter_in) for r in args.rates]
+    rows = [run(r, args.seconds, args.lag_ms, not args.no_recorder, work, args.filter_in, args.cpu_latency_us)
+            for r in args.rates]
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
     print(f"node graph latency (legfoot replay, fixed_lag {args.lag_ms:g} ms, filter in {args.filter_in}, recorder "
-          f"{'off' if args.no_recorder else 'on'}; {os.cpu_count()} CPUs)")
+          f"{'off' if args.no_recorder else 'on'}; {os.cpu_count()} CPUs; CPU wake-up latency "
+          f"{'not bounded' if args.cpu_latency_us is None else f'held at {args.cpu_latency_us} us'})")
     print(f"{'rate':>6} {'frames':>7} {'out':>7} {'missing':>7} {'proc med':>9} {'proc p99':>9} "
           f"{'filt med':>9} {'e2e med':>8} {'e2e p99':>8}")
     for r in rows:

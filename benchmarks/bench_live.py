@@ -66,7 +66,7 @@ def _marks(logs: Path, stage: str) -> np.ndarray:
     return np.concatenate(parts)
 
 
-def run(rate_hz: int, seconds: float, lag_ms: float, work: Path) -> dict:
+def run(rate_hz: int, seconds: float, lag_ms: float, work: Path, cpu_latency_us: int | None = None) -> dict:
     from legfoot_ros.adapters.qtm_emulator import FIRST_FRAME_NUMBER, QtmEmulator
     from legfoot_ros.nodes._timing import stage_latency
 
@@ -84,6 +84,8 @@ def run(rate_hz: int, seconds: float, lag_ms: float, work: Path) -> dict:
     cmd = [*LEGFOOT, "live", "--qtm", f"127.0.0.1:{port}", "--markers",
            str(ROOT / "config" / "markers" / "legfoot_synthetic.yaml"), "--static", str(trial / "synthetic_static.tsv"),
            "--out", str(out), "--lag", str(lag), "--no-rrd", "--stamp-origin", str(ORIGIN_S)]
+    if cpu_latency_us is not None:
+        cmd += ["--cpu-latency-us", str(cpu_latency_us)]
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "live.log", "w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
@@ -135,6 +137,8 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="trial length per rate, s (default 10)")
     ap.add_argument("--lag-ms", type=float, default=100.0, help="fixed_lag lag, ms (default 100)")
     ap.add_argument("--work", type=Path, default=None, help="working directory (default: a temporary one)")
+    ap.add_argument("--cpu-latency-us", type=int, default=None, metavar="US",
+                    help="legfoot live --cpu-latency-us US (hold the CPUs' wake-up latency; needs root)")
     ap.add_argument("--json", action="store_true", help="print JSON")
     args = ap.parse_args()
     _check_clocks()
@@ -142,12 +146,13 @@ def main() -> int:
     os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
     work = args.work or Path(tempfile.mkdtemp(prefix="legfoot_bench_live_"))
     work.mkdir(parents=True, exist_ok=True)
-    rows = [run(r, args.seconds, args.lag_ms, work) for r in args.rates]
+    rows = [run(r, args.seconds, args.lag_ms, work, args.cpu_latency_us) for r in args.rates]
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
     print(f"live graph latency (QTM emulator -> legfoot live, fixed_lag {args.lag_ms:g} ms, recorder on; "
-          f"{os.cpu_count()} CPUs)")
+          f"{os.cpu_count()} CPUs; CPU wake-up latency "
+          f"{'not bounded' if args.cpu_latency_us is None else f'held at {args.cpu_latency_us} us'})")
     print(f"{'rate':>6} {'sent':>6} {'out':>6} {'skip':>5} {'miss':>5} {'wire med':>9} {'wire p99':>9} "
           f"{'hop med':>8} {'hop p99':>8} {'filt med':>8} {'e2e med':>8} {'e2e p99':>8}")
     nan = float("nan")

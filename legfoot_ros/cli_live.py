@@ -82,6 +82,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--stamp-origin", type=float, default=-1.0, metavar="EPOCH_S",
                    help="stamps = EPOCH_S + QTM's timestamp (default: wall time at the first frame)")
     p.add_argument("--duration", type=_duration, metavar="S", help="stop after S seconds (default: SIGINT/SIGTERM)")
+    from legfoot_ros.cli_replay import add_cpu_latency_option
+    add_cpu_latency_option(p)
     p.set_defaults(handler=cmd_live)
 
 
@@ -96,15 +98,17 @@ def _stop_requested() -> tuple[threading.Event, dict]:
 
 
 def cmd_live(args: argparse.Namespace) -> int:
-    from legfoot_ros.cli_replay import (RECORDED_OUTPUTS, Graph, _read, _timing_summary, graph_specs, prepare_run,
-                                        wait_matched, wait_ready)
+    from legfoot_ros.cli_replay import (RECORDED_OUTPUTS, Graph, _read, _timing_summary, graph_specs,
+                                        hold_cpu_latency, prepare_run, wait_matched, wait_ready)
 
     if args.plates < 0:
         raise LiveArgumentError(f"--plates: expected a count >= 0, got {args.plates}")
     host, port = args.qtm
     out: Path = args.out
+    hold = hold_cpu_latency(args.cpu_latency_us)  # first: a refused request stops the run before anything starts
     prepared = prepare_run(args)
     if prepared is None:
+        hold.close()
         return 1
     subject, env, logs = prepared
     specs = {
@@ -150,6 +154,7 @@ def cmd_live(args: argparse.Namespace) -> int:
             warnings.append(f"the dynamics node did not report done; see {logs / 'dynamics.log'}")
     finally:
         graph.stop_all()
+        hold.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     for w in warnings:
@@ -162,7 +167,8 @@ def cmd_live(args: argparse.Namespace) -> int:
 
     src_doc = load("source_summary.json")
     summary = {"qtm": f"{host}:{port}", "markers": args.markers, "filter": args.filter, "lag_frames": args.lag,
-               "plate_samples": args.plate_samples, "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
+               "plate_samples": args.plate_samples,
+               "cpu_latency_us": args.cpu_latency_us, "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
                "qtm_frames_skipped": src_doc.get("frames_skipped"), "reconnects": src_doc.get("reconnects"),
                "warnings": warnings, "source_node": src_doc, "filter_node": load("filter_summary.json"),
                "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}

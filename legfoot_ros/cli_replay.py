@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import ExitStack
 from pathlib import Path
 
 from legfoot_ros.core.errors import LegfootError
@@ -44,7 +45,36 @@ def add_parsers(sub) -> None:
                         "dynamics node (one process and one hop less: the low-latency, high-rate setup)")
     p.add_argument("--no-recorder", action="store_true",
                    help="run the graph without the recorder (no DIR/recording/: only the summary; benchmarks)")
+    add_cpu_latency_option(p)
     p.set_defaults(handler=cmd_replay)
+
+
+def _microseconds(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of microseconds, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected microseconds >= 0, got {v}")
+    return v
+
+
+def add_cpu_latency_option(p: argparse.ArgumentParser) -> None:
+    """``--cpu-latency-us`` of the graph commands (replay, live)."""
+    p.add_argument("--cpu-latency-us", type=_microseconds, default=None, metavar="US",
+                   help="while the graph runs, keep every CPU out of idle states that take longer than US "
+                        "microseconds to wake (Linux /dev/cpu_dma_latency; 0: the CPUs poll): less latency at "
+                        "low frame rates, more power; needs root or write access to the device")
+
+
+def hold_cpu_latency(max_us: int | None) -> ExitStack:
+    """The CPU wake-up latency bound of a graph run, held until the stack is closed (nothing
+    held without the option); raises ``CpuLatencyError`` when the kernel refuses it."""
+    from legfoot_ros.adapters.cpu_latency import CpuLatencyHold
+    stack = ExitStack()
+    if max_us is not None:
+        stack.enter_context(CpuLatencyHold(max_us))
+    return stack
 
 
 RECORDER_NICENESS = 10
@@ -254,8 +284,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if not args.input.exists():
         raise LegfootError(f"{args.input}: no such file or recording")
     out: Path = args.out
+    hold = hold_cpu_latency(args.cpu_latency_us)  # first: a refused request stops the run before anything starts
     prepared = prepare_run(args)
     if prepared is None:
+        hold.close()
         return 1
     subject, env, logs = prepared
     specs = graph_specs(args, subject)
@@ -298,6 +330,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
                   file=sys.stderr)
     finally:
         graph.stop_all()
+        hold.close()
     elapsed = time.perf_counter() - t0
 
     def load(name: str) -> dict:
@@ -305,7 +338,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return json.loads(path.read_text()) if path.exists() else {}
 
     summary = {"input": str(args.input), "rate": args.rate, "filter": args.filter, "lag_frames": args.lag,
-               "filter_in": args.filter_in,
+               "filter_in": args.filter_in, "cpu_latency_us": args.cpu_latency_us,
                "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
                "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),
                "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}

@@ -15,8 +15,11 @@ from legfoot_ros.core.forceplates import (
     InvalidPlateError,
     apply_contact_threshold,
     assign_plates,
+    box_average,
+    box_average_window,
     combine_wrenches,
     loaded_body,
+    plate_records_to_lab,
     resample_plate,
 )
 from legfoot_ros.core.trial import ForcePlateData
@@ -156,6 +159,80 @@ def test_resample_averages_within_frames_and_weights_the_cop_by_vertical_force()
     assert np.allclose(moment(r.force_n[10], r.cop_m[10], r.free_moment_nm[10]), expected)
     assert np.allclose(r.free_moment_nm[10, :2], 0.0, atol=1e-12)  # coplanar COPs: vertical
     assert np.all(np.isnan(r.force_n[31:])) and np.all(np.isnan(r.cop_m[31:]))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_one_window_of_a_stream_averages_as_box_average(seed):
+    """The live source's compiled one-frame average (direct weighted sums over the window)
+    equals ``box_average`` (running sums and searchsorted over frame edges) for the frame
+    between two others: two batches of 1000 Hz samples around a 100 Hz frame, with samples on
+    both window edges (half weight), unknown forces, unloaded and COP-less samples, unknown
+    free moments; no sample in the window gives NaN."""
+    rng = np.random.default_rng(seed)
+    t_prev, t_now, period = 0.49, 0.50, 0.01
+    n = int(rng.integers(12, 22))
+    ts = t_prev - 0.004 + 0.001 * np.arange(n)  # hits the edges 0.495 and 0.505 (to rounding)
+    ts[np.argmin(np.abs(ts - 0.495))] = 0.5 * (t_prev + t_now)  # exactly on the edges
+    ts[np.argmin(np.abs(ts - 0.505))] = 0.5 * (t_now + (t_now + period))
+    force = np.column_stack([rng.normal(0, 50, n), rng.normal(0, 50, n), rng.uniform(-20, 800, n)])
+    cop = np.column_stack([rng.uniform(0, 0.5, n), rng.uniform(0, 0.6, n), np.zeros(n)])
+    free = np.column_stack([np.zeros(n), np.zeros(n), rng.normal(0, 3, n)])
+    force[rng.integers(0, n)] = np.nan
+    cop[rng.integers(0, n)] = np.nan
+    free[rng.integers(0, n), 2] = np.nan
+    f, c, m = box_average(ts, force, cop, free, np.array([t_prev, t_now, t_now + period]))
+    out = np.empty(9)
+    box_average_window(ts, force, cop, free, 0.5 * (t_prev + t_now), 0.5 * (t_now + (t_now + period)), out)
+    np.testing.assert_allclose(out[0:3], f[1], rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(out[3:6], c[1], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(out[6:9], m[1], rtol=1e-12, atol=1e-9)
+    box_average_window(ts, force, cop, free, 1.0, 1.01, out)
+    assert np.all(np.isnan(out))
+
+
+def _records_to_lab_reference(rec, unit, rot, centre, in_plate, sign, lab, thr):
+    """The force conversion of ``qtm_tsv`` (module docstring) and ``readers.plate_in_lab``,
+    written out with numpy."""
+    f, m, p = rec[:, 0:3].astype(float), rec[:, 3:6].astype(float), rec[:, 6:9].astype(float) * unit
+    if in_plate:
+        f, m, p = f @ rot.T, m @ rot.T, p @ rot.T + centre
+    normal = rot[:, 2]
+    with np.errstate(invalid="ignore"):
+        free = m - np.cross(p - centre, f)
+    free = (free @ normal)[:, None] * normal
+    free[~np.isfinite(free)] = 0.0
+    force, cop, freel = (sign * f) @ lab, p @ lab, (sign * free) @ lab
+    off = ~(force[:, 2] >= thr)
+    cop[off] = np.nan
+    freel[off] = 0.0
+    freel[~np.isfinite(freel)] = 0.0
+    return force, (sign * m) @ lab, cop, freel
+
+
+@pytest.mark.parametrize("in_plate", [True, False])
+def test_compiled_plate_records_to_lab_follow_the_file_readers_formulas(in_plate):
+    """QTM force records (float32, plate or capture axes, mm) of a plate turned 90° in its plane,
+    with a lab frame rotated from the capture frame, to lab ground-on-foot force, moment, COP
+    (NaN below the threshold) and free moment: the compiled conversion equals the numpy
+    formulas of the file readers, unknown samples included."""
+    rng = np.random.default_rng(3)
+    n = 40
+    rec = np.column_stack([rng.normal(0, 80, (n, 2)), rng.uniform(-900, 30, n), rng.normal(0, 40, (n, 3)),
+                           rng.uniform(-250, 250, (n, 2)), np.zeros(n)]).astype(np.float32)
+    rec[5] = np.nan
+    rec[7, 6:9] = np.nan
+    rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # plate x along capture y
+    centre = np.array([0.3, 0.2, 0.0])
+    lab = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # v_lab = v_file @ lab (Y up -> Z up)
+    outs = [np.empty((n, 3)) for _ in range(4)]
+    plate_records_to_lab(np.frombuffer(rec.tobytes(), dtype=np.float32).reshape(n, 9), 1e-3, rot, centre, in_plate,
+                         -1.0, lab, 20.0, *outs)
+    for got, want in zip(outs, _records_to_lab_reference(rec, 1e-3, rot, centre, in_plate, -1.0, lab, 20.0)):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+    force, _, cop, free = outs
+    assert np.isnan(force[5]).all() and np.isnan(cop[5]).all() and (free[5] == 0).all()
+    loaded = force[:, 2] >= 20.0
+    assert loaded.sum() > 10 and np.isnan(cop[~loaded]).all() and (free[~loaded] == 0).all()
 
 
 def test_combine_wrenches_sums_forces_weights_cop_and_transfers_moments():

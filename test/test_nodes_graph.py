@@ -35,6 +35,17 @@ def _legfoot(*args: str) -> None:
     assert main(list(args)) == 0
 
 
+def _held_open(path: Path) -> bool:
+    """Whether this process has ``path`` open."""
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            if os.readlink(f"/proc/self/fd/{fd}") == str(path):
+                return True
+        except OSError:
+            pass
+    return False
+
+
 def _stamps(msgs) -> np.ndarray:
     return np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in msgs], dtype=np.int64)
 
@@ -63,18 +74,26 @@ def rehazenter_subject(tmp_path_factory) -> Path:
 
 
 @needs_data
-def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path, rehazenter_subject):
+def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path, rehazenter_subject, monkeypatch):
     """A shared real trial (387 frames at 100 Hz) at real time: every frame the source plays goes
     through the filter (fixed lag 10; it flushes its last 10 frames at the end) and out of the
     dynamics node, the recording holds a joint state for each of them (read with rosbags and
     with the mcap reader alike), and the moments are physical: peak plantarflexion 0.8-1.5
-    N·m/kg for this slow walker."""
+    N·m/kg for this slow walker. With ``--cpu-latency-us`` the request is written before the
+    graph starts and withdrawn when it has stopped (a stand-in file for the PM QoS device)."""
+    from legfoot_ros.adapters import cpu_latency
     from legfoot_ros.adapters.recording import read_recording
 
+    device = tmp_path / "cpu_dma_latency"
+    device.write_bytes(b"")
+    monkeypatch.setattr(cpu_latency, "DEVICE", device)
     out = tmp_path / "replay"
     _legfoot("replay", str(REHAZENTER / "2014001_C1_01.c3d"), "--markers", "rehazenter_2014001",
-             "--subject", str(rehazenter_subject), "--out", str(out), "--no-rrd")
+             "--subject", str(rehazenter_subject), "--out", str(out), "--no-rrd", "--cpu-latency-us", "0")
+    assert device.read_bytes() == b"\x00\x00\x00\x00"
+    assert not _held_open(device)
     doc = json.loads((out / "summary.json").read_text())
+    assert doc["cpu_latency_us"] == 0
     frames = 387
     assert doc["source_node"]["marker_frames"] == frames
     assert doc["filter_node"]["frames_in"] == doc["filter_node"]["frames_out"] == frames

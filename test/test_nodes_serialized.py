@@ -74,6 +74,48 @@ def test_raw_readers_read_what_rclpy_serialized():
     assert mm.header_of_raw(serialize_message(mm.point_msg(p, stamp, "some_frame"))) == (stamp, "some_frame")
 
 
+def test_cloud_reader_remembers_our_layout_and_still_reads_every_cloud_by_its_fields():
+    """``cloud_from_raw`` skips parsing the fields of a cloud whose layout bytes it has seen
+    (a stream's every cloud after the first); each cloud of a stream that mixes widths, stamps,
+    frame ids, a cloud whose NaN points were dropped and a foreign layout of the same size still
+    decodes as rclpy's deserializer + the generic ``markers_from_cloud`` read it."""
+    from sensor_msgs.msg import PointField
+
+    rng = np.random.default_rng(5)
+    clouds = []
+    for k in range(12):
+        width = (26, 13)[k % 2]
+        markers = rng.normal(size=(width, 3)).astype(np.float32).astype(float)
+        markers[rng.integers(0, width)] = np.nan
+        clouds.append(mm.SerializedCloud(width, ("lab", "world")[k % 3 == 0]).encode(markers, STAMPS[k % 4] + k))
+    sparse = mm.cloud_from_markers(np.zeros((26, 3)), 7)  # same size as a 26-point cloud of ours
+    pts = np.zeros(26, dtype=mm.CLOUD_POINT_DTYPE)
+    pts["x"], pts["label_index"] = np.arange(26.0), np.arange(26)[::-1]
+    sparse.data = pts.tobytes()
+    clouds.append(serialize_message(sparse))
+    foreign = mm.cloud_from_markers(rng.normal(size=(26, 3)), 8)  # our size and names, x and y swapped
+    foreign.fields = [PointField(name=n, offset=o, datatype=d, count=1) for n, o, d in
+                      (("x", 4, PointField.FLOAT32), ("y", 0, PointField.FLOAT32), ("z", 8, PointField.FLOAT32),
+                       ("label_index", 12, PointField.UINT32))]
+    clouds.append(serialize_message(foreign))
+    unnamed = mm.cloud_from_markers(np.zeros((26, 3)), 9)  # no x, y, z: refused by both readers
+    unnamed.fields = [PointField(name=n, offset=o, datatype=PointField.FLOAT32, count=1)
+                      for n, o in (("a", 0), ("b", 4), ("c", 8), ("d", 12))]
+    clouds.append(serialize_message(unnamed))
+    for raw in clouds + clouds[:3]:
+        msg = deserialize_message(raw, mm.PointCloud2)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        try:
+            want = mm.markers_from_cloud(msg)
+        except (mm.MessageError, ValueError) as exc:  # a layout the generic reader refuses
+            with pytest.raises(type(exc)):
+                mm.cloud_from_raw(raw)
+            continue
+        got_stamp, got = mm.cloud_from_raw(raw)
+        assert got_stamp == stamp
+        np.testing.assert_array_equal(got, want)
+
+
 def test_raw_readers_refuse_bytes_that_are_not_little_endian_cdr():
     with pytest.raises(mm.MessageError, match="WrenchStamped: expected little-endian CDR"):
         mm.wrench_from_raw(b"\x01\x00\x00\x00" + bytes(64))

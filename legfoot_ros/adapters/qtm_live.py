@@ -51,10 +51,9 @@ from typing import Callable
 import numpy as np
 
 from legfoot_ros.core.errors import LegfootError
-from legfoot_ros.core.vectors import cross
+from legfoot_ros.core.forceplates import plate_records_to_lab
 
-from .readers import (AXIS_NAMES, COP_MIN_VERTICAL_FORCE_N, lab_to_file_rotation, length_unit_scale,
-                      plate_frame, plate_in_lab)
+from .readers import AXIS_NAMES, COP_MIN_VERTICAL_FORCE_N, lab_to_file_rotation, length_unit_scale, plate_frame
 
 logging.getLogger("qtm_rt").addHandler(logging.NullHandler())
 # the SDK logs each refused connection as an error; here they are ConnectFailed statuses, so keep
@@ -349,28 +348,17 @@ def convert_plate(setup: PlateSetup, params: QtmParameters, records: np.ndarray,
                   timestamp_s: float, *, force_coordinates: str = "plate", force_sign: str = "on_plate",
                   cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N) -> PlateSamples:
     """QTM force records (samples, 9: F N, M N·m, application point in Unit_Length) -> SI lab
-    ground-on-foot samples, as ``qtm_tsv`` converts a force file."""
-    raw = np.asarray(records, dtype=float)
-    n = len(raw)
+    ground-on-foot samples, as ``qtm_tsv`` converts a force file (compiled:
+    ``core.forceplates.plate_records_to_lab``, one call per plate and frame)."""
+    n = len(records)
     numbers = first_number + np.arange(n)
     times = timestamp_s + np.arange(n) / setup.rate_hz
-    if n == 0:
-        empty = np.zeros((0, 3))
-        return PlateSamples(setup.index, setup.name, numbers, times, empty, empty.copy(), empty.copy(), empty.copy())
-    f, m, c = raw[:, 0:3], raw[:, 3:6], raw[:, 6:9] * params.length_unit_m
-    r_p, centre = setup.rotation, setup.centre_m
-    if force_coordinates == "plate":
-        f, m, c = f @ r_p.T, m @ r_p.T, c @ r_p.T + centre
-    normal = r_p[:, 2]
-    with np.errstate(invalid="ignore"):
-        free = m - cross(c - centre, f)
-        free = (free @ normal)[:, None] * normal
-    free[~np.isfinite(free)] = 0.0
-    sign = -1.0 if force_sign == "on_plate" else 1.0
-    pd = plate_in_lab(setup.name, setup.rate_hz, times, sign * f, c, sign * free, setup.corners_qtm_m,
-                      params.lab_to_qtm, cop_threshold_n)
-    return PlateSamples(setup.index, setup.name, numbers, times, pd.force_n, (sign * m) @ params.lab_to_qtm,
-                        pd.cop_m, pd.free_moment_nm)
+    out = np.empty((4, n, 3))
+    if n:
+        plate_records_to_lab(np.ascontiguousarray(records, dtype=np.float32), params.length_unit_m, setup.rotation,
+                             setup.centre_m, force_coordinates == "plate", -1.0 if force_sign == "on_plate" else 1.0,
+                             params.lab_to_qtm, cop_threshold_n, out[0], out[1], out[2], out[3])
+    return PlateSamples(setup.index, setup.name, numbers, times, out[0], out[1], out[2], out[3])
 
 
 # ============================================================================ the client

@@ -914,3 +914,41 @@ def quaternions_xyzw(r, out):
         if w < 0.0:
             norm = -norm
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = x / norm, y / norm, z / norm, w / norm
+
+
+@njit(cache=True, error_model="numpy")
+def protocol_frame(frame_m, gather, combo_rows, combo_idx, combo_w, cluster_rows, cluster_labels, cluster_offsets,
+                   out):
+    """One frame of ``protocol.FrameMarkerMap.positions``: ``out`` (13, 3) = the frame's label
+    positions ``frame_m`` (labels, 3) gathered (``gather`` -1: absent, NaN), weighted label
+    combinations (``combo_idx``/``combo_w`` rows padded with -1/0) and static-cluster markers
+    (origin + axes @ offset of the frame of three cluster markers: x to the second, z normal to
+    the plane with the third, y = z × x)."""
+    for k in range(out.shape[0]):
+        g = gather[k]
+        for c in range(3):
+            out[k, c] = frame_m[g, c] if g >= 0 else np.nan
+    for r in range(combo_rows.shape[0]):
+        k = combo_rows[r]
+        for c in range(3):
+            acc = 0.0
+            for j in range(combo_idx.shape[1]):
+                if combo_idx[r, j] >= 0:
+                    acc += combo_w[r, j] * frame_m[combo_idx[r, j], c]
+            out[k, c] = acc
+    for r in range(cluster_rows.shape[0]):
+        ia, ib, ic = cluster_labels[r, 0], cluster_labels[r, 1], cluster_labels[r, 2]
+        ax, ay, az = frame_m[ia, 0], frame_m[ia, 1], frame_m[ia, 2]
+        x0, x1, x2 = frame_m[ib, 0] - ax, frame_m[ib, 1] - ay, frame_m[ib, 2] - az
+        nx = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
+        c0, c1, c2 = frame_m[ic, 0] - ax, frame_m[ic, 1] - ay, frame_m[ic, 2] - az
+        n0, n1, n2 = _cross(x0, x1, x2, c0, c1, c2)
+        nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        n0, n1, n2 = n0 / nn, n1 / nn, n2 / nn
+        y0, y1, y2 = _cross(n0, n1, n2, x0, x1, x2)
+        o0, o1, o2 = cluster_offsets[r, 0], cluster_offsets[r, 1], cluster_offsets[r, 2]
+        k = cluster_rows[r]
+        out[k, 0] = ax + x0 * o0 + y0 * o1 + n0 * o2
+        out[k, 1] = ay + x1 * o0 + y1 * o1 + n1 * o2
+        out[k, 2] = az + x2 * o0 + y2 * o1 + n2 * o2

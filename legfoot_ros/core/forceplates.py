@@ -225,6 +225,122 @@ def box_average(sample_time_s: Array, force_n: Array, cop_m: Array, free_moment_
     p[empty] = np.nan
     return mean_f, p, mean_t
 
+@njit(cache=True)
+def box_average_window(sample_time_s: Array, force_n: Array, cop_m: Array, free_moment_nm: Array,
+                       start_s: float, end_s: float, out: Array) -> None:
+    """One frame's :func:`box_average` (compiled, for a stream): the samples (sorted times, s)
+    averaged over the window [``start_s``, ``end_s``], a sample within 1e-6 of the median sample
+    spacing of an edge counting half, as ``box_average`` weighs the samples of a frame window.
+    ``out`` (9,): force N, COP m, free moment N·m (NaN without a sample; COP NaN without a
+    loaded sample)."""
+    ns = sample_time_s.shape[0]
+    eps = 1e-12
+    if ns > 1:
+        eps = 1e-6 * np.median(np.diff(sample_time_s))
+    s = np.zeros(16)
+    for i in range(ns):
+        t = sample_time_s[i]
+        if start_s - eps <= t <= start_s + eps or end_s - eps <= t <= end_s + eps:
+            w = 0.5
+        elif start_s + eps < t < end_s - eps:
+            w = 1.0
+        else:
+            continue
+        fx, fy, fz = force_n[i, 0], force_n[i, 1], force_n[i, 2]
+        if not (np.isfinite(fx) and np.isfinite(fy) and np.isfinite(fz)):
+            continue
+        s[0] += w
+        s[1] += w * fx
+        s[2] += w * fy
+        s[3] += w * fz
+        for j in range(3):
+            if np.isfinite(free_moment_nm[i, j]):
+                s[4 + j] += w * free_moment_nm[i, j]
+        px, py, pz = cop_m[i, 0], cop_m[i, 1], cop_m[i, 2]
+        if np.isfinite(px) and np.isfinite(py) and np.isfinite(pz) and fz > 0:
+            s[7] += w * fz * px
+            s[8] += w * fz * py
+            s[9] += w * fz * pz
+            s[10] += w * (py * fz - pz * fy)
+            s[11] += w * (pz * fx - px * fz)
+            s[12] += w * (px * fy - py * fx)
+            s[13] += w * fx
+            s[14] += w * fy
+            s[15] += w * fz
+    n = s[0]
+    if n <= 0:
+        out[:] = np.nan
+        return
+    for j in range(3):
+        out[j] = s[1 + j] / n
+    sfz = s[15]
+    if sfz > 0:
+        px, py, pz = s[7] / sfz, s[8] / sfz, s[9] / sfz
+        out[3], out[4], out[5] = px, py, pz
+        # mean free moment + the transfer of the loaded samples' moments to the mean COP
+        out[6] = (s[4] + s[10] - (py * s[15] - pz * s[14])) / n
+        out[7] = (s[5] + s[11] - (pz * s[13] - px * s[15])) / n
+        out[8] = (s[6] + s[12] - (px * s[14] - py * s[13])) / n
+    else:
+        out[3] = out[4] = out[5] = np.nan
+        for j in range(3):
+            out[6 + j] = s[4 + j] / n
+
+
+@njit(cache=True)
+def plate_records_to_lab(records: NDArray[np.float32], length_unit_m: float, plate_rotation: Array,
+                         plate_centre_m: Array, in_plate_frame: bool, sign: float, lab_to_file: Array,
+                         threshold_n: float, force_n: Array, moment_nm: Array, cop_m: Array,
+                         free_moment_nm: Array) -> None:
+    """Force-plate records (samples, 9: force N, moment N·m, application point in length units;
+    plate frame when ``in_plate_frame``, else the file's lab frame) -> the lab frame (Z up)
+    ground-on-foot ``force_n``, ``moment_nm`` (the records' moment, rotated and signed),
+    ``cop_m`` (NaN below ``threshold_n`` vertical) and the vertical-to-plate ``free_moment_nm``
+    (M - (p - centre) x F projected on the plate normal; 0 below the threshold or unknown),
+    each (samples, 3), filled in place. ``plate_rotation``: plate -> file frame (columns: plate
+    axes); ``sign`` -1 for records of the force on the plate; ``lab_to_file``: v_lab = v_file @ it.
+    The compiled form of ``adapters.qtm_tsv``'s force conversion with ``readers.plate_in_lab``."""
+    r, c0, lab = plate_rotation, plate_centre_m, lab_to_file
+    nx, ny, nz = r[0, 2], r[1, 2], r[2, 2]
+    f = np.empty(3)
+    m = np.empty(3)
+    p = np.empty(3)
+    for i in range(records.shape[0]):
+        for j in range(3):
+            f[j] = records[i, j]
+            m[j] = records[i, 3 + j]
+            p[j] = records[i, 6 + j] * length_unit_m
+        if in_plate_frame:
+            f0, f1, f2 = f[0], f[1], f[2]
+            m0, m1, m2 = m[0], m[1], m[2]
+            p0, p1, p2 = p[0], p[1], p[2]
+            for j in range(3):
+                f[j] = r[j, 0] * f0 + r[j, 1] * f1 + r[j, 2] * f2
+                m[j] = r[j, 0] * m0 + r[j, 1] * m1 + r[j, 2] * m2
+                p[j] = r[j, 0] * p0 + r[j, 1] * p1 + r[j, 2] * p2 + c0[j]
+        dx, dy, dz = p[0] - c0[0], p[1] - c0[1], p[2] - c0[2]
+        tx = m[0] - (dy * f[2] - dz * f[1])
+        ty = m[1] - (dz * f[0] - dx * f[2])
+        tz = m[2] - (dx * f[1] - dy * f[0])
+        along = tx * nx + ty * ny + tz * nz
+        free = np.array([along * nx, along * ny, along * nz])
+        for j in range(3):
+            if not np.isfinite(free[j]):
+                free[j] = 0.0
+        for j in range(3):
+            force_n[i, j] = sign * (f[0] * lab[0, j] + f[1] * lab[1, j] + f[2] * lab[2, j])
+            moment_nm[i, j] = sign * (m[0] * lab[0, j] + m[1] * lab[1, j] + m[2] * lab[2, j])
+            cop_m[i, j] = p[0] * lab[0, j] + p[1] * lab[1, j] + p[2] * lab[2, j]
+            free_moment_nm[i, j] = sign * (free[0] * lab[0, j] + free[1] * lab[1, j] + free[2] * lab[2, j])
+        if not force_n[i, 2] >= threshold_n:
+            for j in range(3):
+                cop_m[i, j] = np.nan
+                free_moment_nm[i, j] = 0.0
+        for j in range(3):
+            if not np.isfinite(free_moment_nm[i, j]):
+                free_moment_nm[i, j] = 0.0
+
+
 def combine_wrenches(forces: Array, cops: Array, free_moments: Array) -> tuple[Array, Array, Array]:
     """Sum of several wrenches per frame, ``forces``/``cops``/``free_moments`` of shape
     (n_wrenches, frames, 3): F = sum F_i, p = sum(Fz_i p_i)/sum(Fz_i), T = sum T_i +

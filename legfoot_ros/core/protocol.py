@@ -20,6 +20,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _kernels
 from .conventions import side_sign
 from .errors import LegfootError
 from .trial import MarkerData
@@ -225,21 +226,27 @@ class FrameMarkerMap:
                     clusters.append((k, [index[lab] for lab in src.labels], local))
             elif src.kind != "none":
                 raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: unknown source kind {src.kind!r}")
-        self._gather, self._has = np.where(gather >= 0, gather, 0), gather >= 0
-        self._cluster_rows = np.array([c[0] for c in clusters], dtype=int)
-        self._cluster_labels = np.array([c[1] for c in clusters], dtype=int).reshape(-1, 3)
-        self._cluster_offsets = np.array([c[2] for c in clusters]).reshape(-1, 3)
+        self._gather = gather
+        width = max([len(idx) for _, idx, _ in self._combos], default=0)
+        self._combo_rows = np.array([k for k, _, _ in self._combos], dtype=np.int64)
+        self._combo_idx = np.full((len(self._combos), width), -1, dtype=np.int64)
+        self._combo_w = np.zeros((len(self._combos), width))
+        for r, (_, idx, w) in enumerate(self._combos):
+            self._combo_idx[r, :len(idx)], self._combo_w[r, :len(w)] = idx, w
+        self._cluster_rows = np.array([c[0] for c in clusters], dtype=np.int64)
+        self._cluster_labels = np.array([c[1] for c in clusters], dtype=np.int64).reshape(-1, 3)
+        self._cluster_offsets = np.array([c[2] for c in clusters], dtype=float).reshape(-1, 3)
+        self._n_labels = len(labels)
 
     def positions(self, frame_m: Array) -> Array:
-        """Protocol positions (13, 3) (NaN: absent) from one frame's (labels, 3) positions, m."""
-        out = np.where(self._has[:, None], frame_m[self._gather], np.nan)
-        for k, idx, w in self._combos:
-            out[k] = w @ frame_m[idx]
-        if self._cluster_rows.size:
-            p = frame_m[self._cluster_labels]                       # (clusters, 3 markers, 3)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                origin, axes = _cluster_frame([p[:, 0], p[:, 1], p[:, 2]])
-            out[self._cluster_rows] = origin + np.einsum("nij,nj->ni", axes, self._cluster_offsets)
+        """Protocol positions (13, 3) (NaN: absent) from one frame's (labels, 3) positions, m
+        (compiled: ``_kernels.protocol_frame``)."""
+        frame = np.ascontiguousarray(frame_m, dtype=float)
+        if frame.shape != (self._n_labels, 3):
+            raise MarkerMapError(f"frame: expected ({self._n_labels}, 3) positions, one per label, got {frame.shape}")
+        out = np.empty((len(PROTOCOL_MARKERS), 3))
+        _kernels.protocol_frame(frame, self._gather, self._combo_rows, self._combo_idx, self._combo_w,
+                                self._cluster_rows, self._cluster_labels, self._cluster_offsets, out)
         return out
 
 

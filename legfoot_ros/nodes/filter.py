@@ -213,9 +213,10 @@ class FilterNode(FrameInputs, Node):
         self._publish(self._stamps[-1 - self.delay], mk, ld)
 
     def _publish(self, stamp: int, mk, ld) -> None:
+        known = np.where(np.isfinite(ld), ld, 0.0)  # a wrench unknown or unloaded is published as zero
         for n in range(1, self.n_plates + 1):
-            v = ld[9 * (n - 1):9 * n]
-            self.pub_wrench[n].publish(self._wrench_cdr.encode(np.nan_to_num(v[0:3]), np.nan_to_num(v[6:9]), stamp))
+            v, k = ld[9 * (n - 1):9 * n], known[9 * (n - 1):9 * n]
+            self.pub_wrench[n].publish(self._wrench_cdr.encode(k[0:3], k[6:9], stamp))
             self.pub_cop[n].publish(self._cop_cdr.encode(v[3:6], stamp))
         if self._cloud_cdr is None or self._cloud_cdr.width != mk.shape[0]:
             self._cloud_cdr = mm.SerializedCloud(mk.shape[0])

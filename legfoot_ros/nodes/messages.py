@@ -425,12 +425,14 @@ class _Field(NamedTuple):
 class _RawCloud:
     """The fields of a serialized PointCloud2 that :func:`markers_from_cloud` reads."""
 
-    __slots__ = ("header", "height", "width", "fields", "is_bigendian", "point_step", "row_step", "data")
+    __slots__ = ("header", "height", "width", "fields", "is_bigendian", "point_step", "row_step", "data",
+                 "layout_start", "data_start")
 
     def __init__(self, raw: bytes) -> None:
         body = _cdr_body(raw, "PointCloud2")
         self.header, o = _after_header(body)
         o = _align(o, 4)
+        self.layout_start = o
         self.height, self.width, n_fields = _U32x3.unpack_from(body, o)
         o += 12
         fields = []
@@ -453,10 +455,42 @@ class _RawCloud:
         if o + n_data > len(body):
             raise MessageError(f"PointCloud2: {n_data} data bytes announced, {len(body) - o} present")
         self.data = np.frombuffer(body, dtype=np.uint8, count=n_data, offset=o)
+        self.data_start = o
+
+
+_OWN_LAYOUTS: dict[int, tuple[bytes, int, int]] = {}
+"""Clouds of our own layout seen so far: size of the body after the header -> (the layout bytes
+from height to the data length, points, offset of the points after the header)."""
+
+
+def _own_points(raw: bytes) -> tuple[int, np.ndarray] | None:
+    """(stamp ns, points) of a cloud whose layout bytes equal one seen before, else None."""
+    body = _cdr_body(raw, "PointCloud2")
+    stamp, o = _after_header(body)
+    o = _align(o, 4)
+    known = _OWN_LAYOUTS.get(len(body) - o)
+    if known is None or body[o:o + len(known[0])] != known[0]:
+        return None
+    return stamp, np.frombuffer(body, dtype=CLOUD_POINT_DTYPE, count=known[1], offset=o + known[2])
+
+
+def _positions(pts: np.ndarray, n_labels: int | None) -> np.ndarray | None:
+    index = pts["label_index"].astype(np.int64)
+    m = int(n_labels) if n_labels is not None else (int(index.max()) + 1 if index.size else 0)
+    if index.size and index.max() >= m:
+        return None
+    out = np.full((m, 3), np.nan)
+    out[index, 0], out[index, 1], out[index, 2] = pts["x"], pts["y"], pts["z"]
+    return out
 
 
 def cloud_from_raw(raw: bytes, n_labels: int | None = None) -> tuple[int, np.ndarray]:
     """(stamp ns, marker positions (M, 3) m) of a serialized PointCloud2 (as ``markers_from_cloud``)."""
+    fast = _own_points(raw)
+    if fast is not None:  # a layout seen before (a stream's every cloud after the first): no parsing
+        out = _positions(fast[1], n_labels)
+        if out is not None:
+            return fast[0], out
     cloud = _RawCloud(raw)
     f = cloud.fields
     if (len(f) == 4 and not cloud.is_bigendian and int(cloud.point_step) == 16 and int(cloud.height) == 1
@@ -464,11 +498,12 @@ def cloud_from_raw(raw: bytes, n_labels: int | None = None) -> tuple[int, np.nda
             and cloud.data.size >= 16 * int(cloud.width)):
         # our own layout (cloud_from_markers): read the points directly
         pts = cloud.data[:16 * int(cloud.width)].view(CLOUD_POINT_DTYPE)
-        index = pts["label_index"].astype(np.int64)
-        m = int(n_labels) if n_labels is not None else (int(index.max()) + 1 if index.size else 0)
-        if index.size and index.max() < m:
-            out = np.full((m, 3), np.nan)
-            out[index, 0], out[index, 1], out[index, 2] = pts["x"], pts["y"], pts["z"]
+        o, start = cloud.layout_start, cloud.data_start
+        if len(_OWN_LAYOUTS) < 64:
+            body = memoryview(raw)[4:]
+            _OWN_LAYOUTS[len(body) - o] = (bytes(body[o:start]), int(cloud.width), start - o)
+        out = _positions(pts, n_labels)
+        if out is not None:
             return cloud.header, out
     return cloud.header, markers_from_cloud(cloud, n_labels)
 

@@ -119,18 +119,23 @@ class PlateAverager:
 
     def frame(self, t_s: float, period_s: float, samples: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(force N, COP m, free moment N·m) of the frame at ``t_s`` (s, QTM's clock)."""
-        from ..core.forceplates import box_average
+        from ..core.forceplates import box_average_window
         follows = self._prev_t is not None and abs(t_s - period_s - self._prev_t) < 0.5 * period_s
         prev_t = self._prev_t if follows else t_s - period_s
         parts = [p for p in ((self._prev if follows else None), samples) if p is not None and len(p.time_s)]
         self._prev, self._prev_t = samples, t_s
-        if not parts:
-            nan = np.full(3, np.nan)
-            return nan, nan.copy(), nan.copy()
-        f, c, m = box_average(np.concatenate([p.time_s for p in parts]), np.concatenate([p.force_n for p in parts]),
-                              np.concatenate([p.cop_m for p in parts]), np.concatenate([p.free_moment_nm for p in parts]),
-                              np.array([prev_t, t_s, t_s + period_s]))
-        return f[1], c[1], m[1]
+        out = np.full(9, np.nan)
+        if parts:
+            if len(parts) == 1:
+                p = parts[0]
+                t, f, c, m = p.time_s, p.force_n, p.cop_m, p.free_moment_nm
+            else:
+                a, b = parts
+                t, f, c, m = (np.concatenate((a.time_s, b.time_s)), np.concatenate((a.force_n, b.force_n)),
+                              np.concatenate((a.cop_m, b.cop_m)), np.concatenate((a.free_moment_nm, b.free_moment_nm)))
+            # the window of box_average for the frame times (prev_t, t_s, t_s + period): midpoints
+            box_average_window(t, f, c, m, 0.5 * (prev_t + t_s), 0.5 * (t_s + (t_s + period_s)), out)
+        return out[0:3], out[3:6], out[6:9]
 
 
 def _warm_up() -> None:
@@ -150,6 +155,10 @@ def _warm_up() -> None:
         force = np.tile([0.0, 0.0, 100.0], (10, 1))
         av.frame(0.01 * k, 0.01, SimpleNamespace(time_s=t, force_n=force, cop_m=np.full((10, 3), 0.2),
                                                  free_moment_nm=np.zeros((10, 3))))
+    from ..core.forceplates import plate_records_to_lab
+    records = np.frombuffer(np.ones((4, 9), dtype="<f4").tobytes(), dtype="<f4").reshape(4, 9)  # read-only, as a packet's
+    plate_records_to_lab(records, 1e-3, np.eye(3), np.zeros(3), True, -1.0, np.eye(3), 20.0,
+                         *(np.empty((4, 3)) for _ in range(4)))
     mm.SerializedCloud(2).encode(np.zeros((2, 3)), 0)
     mm.SerializedWrench().encode(np.zeros(3), np.zeros(3), 0)
     mm.SerializedPoint().encode(np.zeros(3), 0)
