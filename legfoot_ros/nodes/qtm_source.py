@@ -23,8 +23,8 @@ topics, types and QoS, so that the filter, dynamics and recorder nodes cannot te
 
 Plates are numbered n = 1, 2, ... in QTM's order. ``plate_samples``: ``frame`` (default) one
 wrench and COP per plate and camera frame, the samples of the frame's interval (midpoint to the
-previous frame .. midpoint to the next) box-averaged by ``core.forceplates.resample_plate``
-exactly as the replay source does for a file (QTM sends the samples of [t_k, t_k+1) with frame
+previous frame .. midpoint to the next) box-averaged as ``core.forceplates.resample_plate``
+averages a file for the replay source (compiled for one frame: ``box_average_window``; QTM sends the samples of [t_k, t_k+1) with frame
 k, so the average of frame k needs frames k-1 and k: no extra delay); ``all`` every force sample
 with its own stamp.
 
@@ -105,7 +105,8 @@ class LabelMapper:
 
 
 class PlateAverager:
-    """Box-averages one plate's samples onto camera frames as ``resample_plate`` does for a file:
+    """Box-averages one plate's samples onto camera frames as ``resample_plate`` does for a file
+    (``core.forceplates.box_average_window``, one compiled call per frame):
     frame k's window is [midpoint to frame k-1, midpoint to frame k+1], fed by the samples QTM
     sent with frames k-1 and k."""
 
