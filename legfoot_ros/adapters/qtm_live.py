@@ -355,7 +355,9 @@ def convert_plate(setup: PlateSetup, params: QtmParameters, records: np.ndarray,
     times = timestamp_s + np.arange(n) / setup.rate_hz
     out = np.empty((4, n, 3))
     if n:
-        plate_records_to_lab(np.ascontiguousarray(records, dtype=np.float32), params.length_unit_m, setup.rotation,
+        rec = np.asarray(records)  # the packet's float32 as they are (no copy), anything else as float64
+        rec = np.ascontiguousarray(rec, dtype=np.float32 if rec.dtype == np.float32 else float)
+        plate_records_to_lab(rec, params.length_unit_m, setup.rotation,
                              setup.centre_m, force_coordinates == "plate", -1.0 if force_sign == "on_plate" else 1.0,
                              params.lab_to_qtm, cop_threshold_n, out[0], out[1], out[2], out[3])
     return PlateSamples(setup.index, setup.name, numbers, times, out[0], out[1], out[2], out[3])

@@ -288,7 +288,7 @@ def box_average_window(sample_time_s: Array, force_n: Array, cop_m: Array, free_
 
 
 @njit(cache=True)
-def plate_records_to_lab(records: NDArray[np.float32], length_unit_m: float, plate_rotation: Array,
+def plate_records_to_lab(records: Array | NDArray[np.float32], length_unit_m: float, plate_rotation: Array,
                          plate_centre_m: Array, in_plate_frame: bool, sign: float, lab_to_file: Array,
                          threshold_n: float, force_n: Array, moment_nm: Array, cop_m: Array,
                          free_moment_nm: Array) -> None:
@@ -323,21 +323,18 @@ def plate_records_to_lab(records: NDArray[np.float32], length_unit_m: float, pla
         ty = m[1] - (dz * f[0] - dx * f[2])
         tz = m[2] - (dx * f[1] - dy * f[0])
         along = tx * nx + ty * ny + tz * nz
-        free = np.array([along * nx, along * ny, along * nz])
-        for j in range(3):
-            if not np.isfinite(free[j]):
-                free[j] = 0.0
+        free0, free1, free2 = along * nx, along * ny, along * nz
+        free0 = free0 if np.isfinite(free0) else 0.0
+        free1 = free1 if np.isfinite(free1) else 0.0
+        free2 = free2 if np.isfinite(free2) else 0.0
         for j in range(3):
             force_n[i, j] = sign * (f[0] * lab[0, j] + f[1] * lab[1, j] + f[2] * lab[2, j])
             moment_nm[i, j] = sign * (m[0] * lab[0, j] + m[1] * lab[1, j] + m[2] * lab[2, j])
             cop_m[i, j] = p[0] * lab[0, j] + p[1] * lab[1, j] + p[2] * lab[2, j]
-            free_moment_nm[i, j] = sign * (free[0] * lab[0, j] + free[1] * lab[1, j] + free[2] * lab[2, j])
+            free_moment_nm[i, j] = sign * (free0 * lab[0, j] + free1 * lab[1, j] + free2 * lab[2, j])
         if not force_n[i, 2] >= threshold_n:
             for j in range(3):
                 cop_m[i, j] = np.nan
-                free_moment_nm[i, j] = 0.0
-        for j in range(3):
-            if not np.isfinite(free_moment_nm[i, j]):
                 free_moment_nm[i, j] = 0.0
 
 

@@ -210,7 +210,7 @@ class FrameMarkerMap:
         get = _label_getter(mmap, side, source)
         spec = mmap.side(side)
         gather = np.full(len(PROTOCOL_MARKERS), -1)
-        self._combos: list[tuple[int, Array, Array]] = []   # (row, label indices, weights)
+        combos: list[tuple[int, Array, Array]] = []   # (row, label indices, weights)
         clusters: list[tuple[int, list[int], Array]] = []   # (row, 3 label indices, offset)
         for k, m in enumerate(PROTOCOL_MARKERS):
             src = spec.get(m, MarkerSource("none"))
@@ -219,7 +219,7 @@ class FrameMarkerMap:
             if src.kind == "label":
                 gather[k] = index[src.labels[0]]
             elif src.kind == "combination":
-                self._combos.append((k, np.array([index[lab] for lab in src.labels]), np.asarray(src.weights)))
+                combos.append((k, np.array([index[lab] for lab in src.labels]), np.asarray(src.weights)))
             elif src.kind == "static_cluster":
                 local = _static_offset(mmap, side, m, src, static, get)
                 if local is not None:
@@ -227,11 +227,11 @@ class FrameMarkerMap:
             elif src.kind != "none":
                 raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: unknown source kind {src.kind!r}")
         self._gather = gather
-        width = max([len(idx) for _, idx, _ in self._combos], default=0)
-        self._combo_rows = np.array([k for k, _, _ in self._combos], dtype=np.int64)
-        self._combo_idx = np.full((len(self._combos), width), -1, dtype=np.int64)
-        self._combo_w = np.zeros((len(self._combos), width))
-        for r, (_, idx, w) in enumerate(self._combos):
+        width = max([len(idx) for _, idx, _ in combos], default=0)
+        self._combo_rows = np.array([k for k, _, _ in combos], dtype=np.int64)
+        self._combo_idx = np.full((len(combos), width), -1, dtype=np.int64)
+        self._combo_w = np.zeros((len(combos), width))
+        for r, (_, idx, w) in enumerate(combos):
             self._combo_idx[r, :len(idx)], self._combo_w[r, :len(w)] = idx, w
         self._cluster_rows = np.array([c[0] for c in clusters], dtype=np.int64)
         self._cluster_labels = np.array([c[1] for c in clusters], dtype=np.int64).reshape(-1, 3)
