@@ -9,6 +9,7 @@ second half of the stream in MB per minute: a bounded node shows ~0 (its rings a
 full by then); a per-frame leak shows as a steady slope.
 
     .venv/bin/python benchmarks/bench_memory.py                    # 300 Hz, 110 s
+    .venv/bin/python benchmarks/bench_memory.py --loop-minutes 15  # the 110 s trial again and again
     .venv/bin/python benchmarks/bench_memory.py --rate 1000 --seconds 60 --filter-in dynamics
 """
 
@@ -45,6 +46,8 @@ def main() -> int:
     ap.add_argument("--rate", type=int, default=300, help="camera rate, Hz (default 300)")
     ap.add_argument("--seconds", type=float, default=110.0,
                     help="trial length, s (default and most 110: legfoot synth makes 3 to 100 gait cycles of 1.1 s)")
+    ap.add_argument("--loop-minutes", type=float, default=0.0,
+                    help="play the trial again and again for this long (legfoot replay --loop-for; default: once)")
     ap.add_argument("--every", type=float, default=2.0, help="sampling period, s (default 2)")
     ap.add_argument("--filter-in", choices=("node", "dynamics"), default="node")
     ap.add_argument("--work", type=Path, default=None, help="working directory (default: a temporary one)")
@@ -61,7 +64,8 @@ def main() -> int:
     out = work / "replay"
     cmd = [*LEGFOOT, "replay", str(trial / "synthetic_walk.tsv"), "--markers", "legfoot_synthetic", "--static",
            str(trial / "synthetic_static.tsv"), "--out", str(out), "--lag", str(max(1, round(0.1 * args.rate))),
-           "--no-rrd", "--filter-in", args.filter_in]
+           "--no-rrd", "--filter-in", args.filter_in] + (
+               ["--loop-for", str(60.0 * args.loop_minutes)] if args.loop_minutes > 0 else [])
     samples: dict[str, list[tuple[float, float]]] = {}
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     t0 = time.monotonic()
@@ -80,8 +84,10 @@ def main() -> int:
         if proc.poll() is None:
             proc.kill()
     doc = json.loads((out / "summary.json").read_text())
-    print(f"memory of the graph's nodes: {args.rate} Hz, {cycles * 1.1:.0f} s trial, filter in {args.filter_in}, "
-          f"recorder on; frames missing {doc['frames_missing']['frames']}")
+    print(f"memory of the graph's nodes: {args.rate} Hz, {cycles * 1.1:.0f} s trial"
+          + (f" played {doc['source_node'].get('passes')} times ({args.loop_minutes:g} min)" if args.loop_minutes > 0 else "")
+          + f", filter in {args.filter_in}, recorder on; frames {doc['source_node'].get('marker_frames')}, "
+          f"missing {doc['frames_missing']['frames']}")
     print(f"  {'node':<10} {'samples':>7} {'RSS streaming':>14} {'RSS end':>9} {'slope, 2nd half':>16}")
     for node, rows in sorted(samples.items()):
         t, mb = np.array(rows).T

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -36,6 +37,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass for --static, kg")
     p.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height for --static, m")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor (1 = real time)")
+    p.add_argument("--loop-for", type=float, default=None, metavar="S",
+                   help="play INPUT again and again until S seconds of wall time have passed (the pass under "
+                        "way is completed; stamps keep increasing): a soak run")
     p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
     p.add_argument("--plates", type=int, default=2, metavar="N", help="number of force plates (default 2)")
@@ -281,6 +285,8 @@ def graph_specs(args: argparse.Namespace, subject: Path) -> dict[str, tuple[str,
 def cmd_replay(args: argparse.Namespace) -> int:
     if not args.rate > 0:
         raise LegfootError(f"--rate: expected a positive rate factor, got {args.rate}")
+    if args.loop_for is not None and not (math.isfinite(args.loop_for) and args.loop_for > 0):
+        raise LegfootError(f"--loop-for: expected a positive number of seconds, got {args.loop_for}")
     if not args.input.exists():
         raise LegfootError(f"{args.input}: no such file or recording")
     out: Path = args.out
@@ -310,6 +316,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         src = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
                                 "-p", f"input:={args.input}", "-p", f"markers:={args.markers}", "-p", f"rate:={args.rate}",
                                 "-p", f"wait_for_subscribers:={1 if args.no_recorder else 2}", "-p", "exit_when_done:=true",
+                                *(["-p", "loop:=true", "-p", f"loop_for_s:={float(args.loop_for)}"] if args.loop_for else []),
                                 "-p", f"timing_path:={logs / 'source_timing.npy'}",
                                 "-p", f"summary_path:={out / 'source_summary.json'}"],
                                env=env, stdout=open(source_log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
@@ -337,7 +344,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         path = out / name
         return json.loads(path.read_text()) if path.exists() else {}
 
-    summary = {"input": str(args.input), "rate": args.rate, "filter": args.filter, "lag_frames": args.lag,
+    summary = {"input": str(args.input), "rate": args.rate, "loop_for_s": args.loop_for, "filter": args.filter,
+               "lag_frames": args.lag,
                "filter_in": args.filter_in, "cpu_latency_us": args.cpu_latency_us,
                "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
                "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),

@@ -130,6 +130,30 @@ def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_ti
     assert doc["dynamics_node"]["frames_with_kinetics"] > 100  # both plate stances of the right foot
 
 
+def test_replay_loop_for_plays_the_trial_again_until_the_time_is_up(tmp_path, capsys):
+    """``--loop-for``: the bundled sample (331 frames, 3.3 s) at 10x repeats until 0.5 s of wall
+    time have passed, the pass under way completed: whole passes, every frame of every pass out
+    of the dynamics node and in the recording, stamps increasing from pass to pass."""
+    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.cli import main
+
+    out = tmp_path / "loop"
+    _legfoot("replay", str(ROOT / "bags" / "synthetic_walk"), "--markers", "legfoot_synthetic", "--static",
+             str(ROOT / "bags" / "synthetic_static.tsv"), "--out", str(out), "--rate", "10", "--loop-for", "0.5",
+             "--no-rrd")
+    doc = json.loads((out / "summary.json").read_text())
+    passes = doc["source_node"]["passes"]
+    assert passes >= 2 and doc["loop_for_s"] == 0.5
+    frames = 331 * passes
+    assert doc["source_node"]["marker_frames"] == frames
+    assert doc["dynamics_node"]["frames_out"] == frames and doc["frames_missing"]["frames"] == 0
+    stamps = _stamps(read_recording(out / "recording")["/legfoot/joint_states"])
+    assert stamps.size == frames and np.all(np.diff(stamps) > 0)
+    assert main(["replay", "x", "--markers", "m", "--static", "s", "--out", str(tmp_path / "no"),
+                 "--loop-for", "0"]) == 1
+    assert "--loop-for: expected a positive number of seconds, got 0.0" in capsys.readouterr().err
+
+
 def test_demo_subject_options_need_offline(capsys):
     """The graph demo plays the sample's own subject: a subject option without --offline is
     refused (exit 2) with the option named."""

@@ -302,14 +302,17 @@ def test_graph_replays_the_chiba_trial_and_records_every_frame(tmp_path):
 def test_sigterm_closes_a_valid_bag_of_a_trial_window(tmp_path):
     """A window of the trial (start_s 1.0 to stop_s 1.5: 76 frames) at real time, plates at the
     plate rate (plate_samples all: 10 samples per frame and plate, each stamped with its own
-    time); the recorder is ended with SIGTERM and still leaves a valid bag and metadata.yaml."""
+    time); once the source has every message acknowledged, the recorder is ended with SIGTERM and
+    still leaves a valid bag, with every message, and metadata.yaml."""
     g = Graph(tmp_path, 1)
     out = tmp_path / "rec"
     try:
         g.start("recorder", "recorder", out=out)
         g.start("source", "marker_source", input=TRIAL, markers="chiba_msfoot", rate=1.0, start_s=1.0,
-                stop_s=1.5, plate_samples="all", wait_for_subscribers=1)
-        g.wait_for_text("source", "done:", 60)
+                stop_s=1.5, plate_samples="all", wait_for_subscribers=1, exit_when_done=True)
+        # the source ends once the recorder has acknowledged every message (a sample the
+        # transport dropped under load is resent before that), so SIGTERM finds them all in
+        assert g.wait("source", 60) == 0, g.text("source")
         g.signal("recorder", signal.SIGTERM)
         assert g.wait("recorder", 30) == 0, g.text("recorder")
     finally:
@@ -386,8 +389,8 @@ PROBE = textwrap.dedent("""
 
 @needs_trial
 def test_bad_parameters_are_refused_with_a_reason(tmp_path):
-    """At start-up a bad rate, a missing input and a recorder without ``out`` end the node with
-    status 2 and the reason on stderr; on a running source, set_parameters refuses a negative or
+    """At start-up a bad rate, a missing input, a negative ``loop_for_s`` and a recorder without
+    ``out`` end the node with status 2 and the reason on stderr; on a running source, set_parameters refuses a negative or
     NaN rate and a change of the read-only input, each with a reason, and accepts a new rate
     (integer or float) and loop."""
     env = _env(3)
@@ -403,6 +406,11 @@ def test_bad_parameters_are_refused_with_a_reason(tmp_path):
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True),
         "out": subprocess.Popen(mod + ["legfoot_ros.nodes.recorder"], env=env, stdin=subprocess.DEVNULL,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True),
+        "loop_for_s": subprocess.Popen(mod + ["legfoot_ros.nodes.marker_source", "--ros-args", "-p",
+                                              f"input:={TRIAL}", "-p", "markers:=chiba_msfoot", "-p", "loop:=true",
+                                              "-p", "loop_for_s:=-1.0"], env=env, stdin=subprocess.DEVNULL,
+                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                       start_new_session=True),
     }
     try:
         probe = subprocess.run([sys.executable, "-c", PROBE, str(TRIAL)], **run)
@@ -416,6 +424,7 @@ def test_bad_parameters_are_refused_with_a_reason(tmp_path):
             p.stderr.close()
     assert results["rate"][0] == 2 and "rate: expected a replay rate factor >= 0" in results["rate"][1]
     assert results["input"][0] == 2 and "missing.c3d: no such file or directory" in results["input"][1]
+    assert results["loop_for_s"][0] == 2 and "loop_for_s: expected a wall time >= 0 s" in results["loop_for_s"][1]
     assert results["out"][0] == 2 and "out: required" in results["out"][1]
     assert probe.returncode == 0, probe.stderr
     got = json.loads(probe.stdout.strip().splitlines()[-1])

@@ -48,7 +48,9 @@ header stamp is its capture time: ``stamp_origin + t_k`` (trial time, s, from th
 frame), where ``stamp_origin`` (s since the epoch) defaults (-1) to the wall time when playback
 starts; bag messages are restamped ``stamp_origin + (stamp - first log time of the bag)``. With
 ``loop`` the trial repeats and the origin advances by the window's span plus one frame period per
-pass, so stamps keep increasing. Frames that are late are published late, never skipped
+pass, so stamps keep increasing; ``loop_for_s`` > 0 ends the repeats once that much wall time has
+passed since playback started (the pass under way is completed), then the node says done as
+after a single pass (a soak run of fixed length). Frames that are late are published late, never skipped
 (``frames_dropped`` counts only failed publishes).
 
 QoS depth (``qos_depth``, default :data:`STREAM_DEPTH`, 5000): a sample that the transport drops
@@ -365,6 +367,9 @@ class MarkerSourceNode(Node):
             description="replay rate factor: 1.0 real time, 2.0 twice as fast, 0 as fast as possible",
             additional_constraints=">= 0", **num))
         self.declare_parameter("loop", False, ParameterDescriptor(description="repeat the trial forever"))
+        self.declare_parameter("loop_for_s", 0.0, ParameterDescriptor(
+            description="with loop: stop repeating after this many s of wall time (the pass under way is "
+                        "completed; 0: never)", additional_constraints=">= 0", **ro, **num))
         self.declare_parameter("start_s", 0.0, ParameterDescriptor(
             description="start of the replayed window, s of trial time from the first frame", **ro, **num))
         self.declare_parameter("stop_s", -1.0, ParameterDescriptor(
@@ -391,6 +396,7 @@ class MarkerSourceNode(Node):
         g = self.get_parameter
         self.rate = float(g("rate").value)
         self.loop = bool(g("loop").value)
+        self.loop_for_s = float(g("loop_for_s").value)
         self.exit_when_done = bool(g("exit_when_done").value)
         self.wait_for = int(g("wait_for_subscribers").value)
         self._origin_param = float(g("stamp_origin").value)
@@ -450,7 +456,7 @@ class MarkerSourceNode(Node):
     @staticmethod
     def _check(p: Parameter) -> str:
         name, v = p.name, p.value
-        if name in ("rate", "start_s", "stop_s", "stamp_origin"):
+        if name in ("rate", "start_s", "stop_s", "stamp_origin", "loop_for_s"):
             x = _number(p)
             if x is None or not math.isfinite(x):
                 return f"expected a finite number, got {v!r}"
@@ -458,6 +464,8 @@ class MarkerSourceNode(Node):
                 return f"expected a replay rate factor >= 0 (1.0 real time, 0 as fast as possible), got {v!r}"
             if name == "start_s" and x < 0.0:
                 return f"expected a trial time >= 0 s, got {v!r}"
+            if name == "loop_for_s" and x < 0.0:
+                return f"expected a wall time >= 0 s (0: loop until stopped), got {v!r}"
             if name == "stamp_origin" and x >= 2**31:
                 return f"expected an epoch in s below 2**31 (or < 0 for wall time), got {v!r}"
         elif name == "input":
@@ -566,7 +574,7 @@ class MarkerSourceNode(Node):
                 self._trial_played_s = self.passes * (self.playlist.span_s + self.playlist.period_s) + (
                     ev.t_s - t_first)
             self.passes += 1
-            if not self.loop:
+            if not self.loop or (self.loop_for_s > 0 and time.monotonic() - self._t_start >= self.loop_for_s):
                 break
             origin_ns += step_ns
         self._t_end = time.monotonic()
