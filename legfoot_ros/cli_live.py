@@ -98,17 +98,22 @@ def _stop_requested() -> tuple[threading.Event, dict]:
 
 
 def cmd_live(args: argparse.Namespace) -> int:
-    from legfoot_ros.cli_replay import (RECORDED_OUTPUTS, Graph, _read, _timing_summary, graph_specs,
-                                        hold_cpu_latency, prepare_run, wait_matched, wait_ready)
+    from legfoot_ros.cli_replay import hold_cpu_latency
 
     if args.plates < 0:
         raise LiveArgumentError(f"--plates: expected a count >= 0, got {args.plates}")
+    with hold_cpu_latency(args.cpu_latency_us):  # first: a refused request stops the run before anything starts
+        return _live(args)
+
+
+def _live(args: argparse.Namespace) -> int:
+    from legfoot_ros.cli_replay import (RECORDED_OUTPUTS, Graph, _read, _timing_summary, graph_specs, prepare_run,
+                                        wait_matched, wait_ready)
+
     host, port = args.qtm
     out: Path = args.out
-    hold = hold_cpu_latency(args.cpu_latency_us)  # first: a refused request stops the run before anything starts
     prepared = prepare_run(args)
     if prepared is None:
-        hold.close()
         return 1
     subject, env, logs = prepared
     specs = {
@@ -154,7 +159,6 @@ def cmd_live(args: argparse.Namespace) -> int:
             warnings.append(f"the dynamics node did not report done; see {logs / 'dynamics.log'}")
     finally:
         graph.stop_all()
-        hold.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     for w in warnings:

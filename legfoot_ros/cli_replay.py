@@ -289,11 +289,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
         raise LegfootError(f"--loop-for: expected a positive number of seconds, got {args.loop_for}")
     if not args.input.exists():
         raise LegfootError(f"{args.input}: no such file or recording")
+    with hold_cpu_latency(args.cpu_latency_us):  # first: a refused request stops the run before anything starts
+        return _replay(args)
+
+
+def _replay(args: argparse.Namespace) -> int:
     out: Path = args.out
-    hold = hold_cpu_latency(args.cpu_latency_us)  # first: a refused request stops the run before anything starts
     prepared = prepare_run(args)
     if prepared is None:
-        hold.close()
         return 1
     subject, env, logs = prepared
     specs = graph_specs(args, subject)
@@ -337,7 +340,6 @@ def cmd_replay(args: argparse.Namespace) -> int:
                   file=sys.stderr)
     finally:
         graph.stop_all()
-        hold.close()
     elapsed = time.perf_counter() - t0
 
     def load(name: str) -> dict:

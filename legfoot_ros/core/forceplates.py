@@ -133,6 +133,30 @@ def _frame_bounds(time_s: Array) -> Array:
 
 
 @njit(cache=True)
+def _sample_terms(force, cop, free, i, v):
+    """Sample i's terms of the box average into ``v`` (16,): [valid, F (3), T (3), Fz p (3),
+    p x F (3), F of a loaded sample (3)], F and T finite (0 where unknown), the loaded terms only
+    with a finite COP and Fz > 0; all 0 for a sample without a finite force."""
+    for j in range(16):
+        v[j] = 0.0
+    fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]
+    if not (np.isfinite(fx) and np.isfinite(fy) and np.isfinite(fz)):
+        return
+    v[0] = 1.0
+    v[1], v[2], v[3] = fx, fy, fz
+    for j in range(3):
+        if np.isfinite(free[i, j]):
+            v[4 + j] = free[i, j]
+    px, py, pz = cop[i, 0], cop[i, 1], cop[i, 2]
+    if np.isfinite(px) and np.isfinite(py) and np.isfinite(pz) and fz > 0:
+        v[7], v[8], v[9] = fz * px, fz * py, fz * pz
+        v[10] = py * fz - pz * fy
+        v[11] = pz * fx - px * fz
+        v[12] = px * fy - py * fx
+        v[13], v[14], v[15] = fx, fy, fz
+
+
+@njit(cache=True)
 def _window_sums(force, cop, free, lo, hi):
     """Sums over the frame windows of the per-sample terms of ``resample_plate``, (frames, 16):
     [valid, F (3), T (3), Fz p (3), p x F (3), F of the loaded samples (3)] with F, T the finite
@@ -145,23 +169,7 @@ def _window_sums(force, cop, free, lo, hi):
     acc = np.zeros(16)
     v = np.zeros(16)
     for i in range(ns):
-        fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]
-        valid = np.isfinite(fx) and np.isfinite(fy) and np.isfinite(fz)
-        for j in range(16):
-            v[j] = 0.0
-        if valid:
-            v[0] = 1.0
-            v[1], v[2], v[3] = fx, fy, fz
-            for j in range(3):
-                if np.isfinite(free[i, j]):
-                    v[4 + j] = free[i, j]
-            px, py, pz = cop[i, 0], cop[i, 1], cop[i, 2]
-            if np.isfinite(px) and np.isfinite(py) and np.isfinite(pz) and fz > 0:
-                v[7], v[8], v[9] = fz * px, fz * py, fz * pz
-                v[10] = py * fz - pz * fy
-                v[11] = pz * fx - px * fz
-                v[12] = px * fy - py * fx
-                v[13], v[14], v[15] = fx, fy, fz
+        _sample_terms(force, cop, free, i, v)
         for j in range(16):
             acc[j] = v[j] if i == 0 else acc[j] + v[j]
             c[i + 1, j] = acc[j]
@@ -238,6 +246,7 @@ def box_average_window(sample_time_s: Array, force_n: Array, cop_m: Array, free_
     if ns > 1:
         eps = 1e-6 * np.median(np.diff(sample_time_s))
     s = np.zeros(16)
+    v = np.zeros(16)
     for i in range(ns):
         t = sample_time_s[i]
         if start_s - eps <= t <= start_s + eps or end_s - eps <= t <= end_s + eps:
@@ -246,27 +255,9 @@ def box_average_window(sample_time_s: Array, force_n: Array, cop_m: Array, free_
             w = 1.0
         else:
             continue
-        fx, fy, fz = force_n[i, 0], force_n[i, 1], force_n[i, 2]
-        if not (np.isfinite(fx) and np.isfinite(fy) and np.isfinite(fz)):
-            continue
-        s[0] += w
-        s[1] += w * fx
-        s[2] += w * fy
-        s[3] += w * fz
-        for j in range(3):
-            if np.isfinite(free_moment_nm[i, j]):
-                s[4 + j] += w * free_moment_nm[i, j]
-        px, py, pz = cop_m[i, 0], cop_m[i, 1], cop_m[i, 2]
-        if np.isfinite(px) and np.isfinite(py) and np.isfinite(pz) and fz > 0:
-            s[7] += w * fz * px
-            s[8] += w * fz * py
-            s[9] += w * fz * pz
-            s[10] += w * (py * fz - pz * fy)
-            s[11] += w * (pz * fx - px * fz)
-            s[12] += w * (px * fy - py * fx)
-            s[13] += w * fx
-            s[14] += w * fy
-            s[15] += w * fz
+        _sample_terms(force_n, cop_m, free_moment_nm, i, v)
+        for j in range(16):
+            s[j] += w * v[j]
     n = s[0]
     if n <= 0:
         out[:] = np.nan
