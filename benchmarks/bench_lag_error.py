@@ -6,7 +6,7 @@ Run:  ./dev legfoot-python benchmarks/bench_lag_error.py [--json] [--lags-ms 20,
 For real trials from the shared data (chiba_msfoot walkNorm_NP1023a03 right leg, and a04 when
 present), processes the trial offline (``pipeline.process_trial``, zero-phase filters), then
 streams the raw markers and the foot's frame-rate plate load through
-``StreamingLegProcessor(mode="fixed_lag")`` at each lag and prints, per DOF, the RMS difference
+``LegProcessor(stage="fixed_lag")`` at each lag and prints, per DOF, the RMS difference
 of the joint moments over the plate stance in % of the offline peak, with the end-to-end delay
 of the output (lag + 1 derivative frame, ms). The issue's target is <= 1 % for every DOF.
 """
@@ -24,8 +24,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from legfoot_ros.core.conventions import DOF_NAMES  # noqa: E402
-from legfoot_ros.core.protocol import PROTOCOL_MARKERS  # noqa: E402
-from legfoot_ros.core.streaming import StreamingLegProcessor  # noqa: E402
+from legfoot_ros.core.leg import LegProcessor  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "chiba_msfoot"
 TRIALS = (("walkNorm_NP1023a03.c3d", "right"), ("walkNorm_NP1023a04.c3d", "right"))
@@ -33,37 +32,24 @@ SUBJECT = {"mass_kg": 57.0, "height_m": 1.555}
 
 
 def offline(path: Path, side: str):
-    """(offline ProcessResult, raw markers (n, 13, 3), plate rows (9,) or None per frame)."""
+    """(whole-trial ProcessResult, LegInputs) of one trial."""
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.core.forceplates import assign_plates
-    from legfoot_ros.core.protocol import apply_marker_map
-    from legfoot_ros.pipeline import process_trial
+    from legfoot_ros.pipeline import leg_inputs, process_trial
 
     trial = read_trial(path)
     mmap = load_marker_map("chiba_msfoot")
-    result = process_trial(trial, mmap, side, **SUBJECT)
-    feet = {s: apply_marker_map(trial.markers, mmap, s).positions for s in ("right", "left")}
-    load = assign_plates(trial.plates, feet, result.time_s)[side]
-    n = len(result.time_s)
-    raw = np.stack([result.markers.raw.get(m, np.full((n, 3), np.nan)) for m in PROTOCOL_MARKERS], axis=1)
-    plates = []
-    for k in range(n):
-        p = None
-        if np.all(np.isfinite(load.force_n[k])) and np.any(load.force_n[k] != 0):
-            cop = load.cop_m[k] if load.contact[k] else np.full(3, np.nan)
-            p = np.concatenate([load.force_n[k], cop, load.free_moment_nm[k]])
-        plates.append(p)
-    return result, raw, plates
+    return process_trial(trial, mmap, side, **SUBJECT), leg_inputs(trial, mmap, side)
 
 
-def rms_over_peak(result, raw, plates, lag: int) -> tuple[np.ndarray, int]:
-    """Per DOF RMS(stream - offline) / max|offline| of the joint moments over the plate stance
-    frames both computed, and how many frames that is."""
-    sp = StreamingLegProcessor(result.calibration, rate_hz=result.rate_hz, mode="fixed_lag", lag_frames=lag)
+def rms_over_peak(result, inp, lag: int) -> tuple[np.ndarray, int]:
+    """Per DOF RMS(stream - whole trial) / max|whole trial| of the joint moments over the plate
+    stance frames both computed, and how many frames that is."""
+    sp = LegProcessor(result.calibration, rate_hz=result.rate_hz, stage="fixed_lag", lag_frames=lag,
+                      n_plates=inp.plates.shape[1], plate_outlines=inp.plate_outlines)
     got = {}
     for k in range(len(result.time_s)):
-        for f in sp.push_all(result.time_s[k], raw[k], plates[k]):
+        for f in sp.push_all(inp.time_s[k], inp.own_m[k], inp.other_m[k], inp.plates[k]):
             got[f.frame] = f
     for f in sp.flush():
         got[f.frame] = f
@@ -89,12 +75,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     report = []
     for path, side in trials:
-        result, raw, plates = offline(path, side)
+        result, inp = offline(path, side)
         rate = result.rate_hz
         rows = []
         for ms in lags_ms:
             lag = max(0, int(round(ms * 1e-3 * rate)))
-            rel, count = rms_over_peak(result, raw, plates, lag)
+            rel, count = rms_over_peak(result, inp, lag)
             rows.append({"lag_ms": ms, "lag_frames": lag, "delay_ms": 1e3 * (lag + 1) / rate, "stance_frames": count,
                          "rms_over_peak_pct": {d: float(100 * r) for d, r in zip(DOF_NAMES, rel)},
                          "max_pct": float(100 * np.nanmax(rel)) if count else float("nan")})

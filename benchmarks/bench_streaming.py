@@ -3,8 +3,9 @@
 Run:  ./dev legfoot-python benchmarks/bench_streaming.py [--json] [--repeats N]
   or  .venv/bin/python benchmarks/bench_streaming.py
 
-Prints the median and 99th percentile of ``StreamingLegProcessor.push`` in microseconds for
-each mode (13 markers x 3 + 9 load channels, inverse dynamics included) on a real trial
+Prints the median and 99th percentile of ``LegProcessor.push`` in microseconds for each filter
+stage (both legs' 26 markers and every plate in; plate-to-foot rule, planted rule, drivers and
+inverse dynamics included; "prefiltered" = the ``none`` stage) on a real trial
 (chiba_msfoot walkNorm_NP1023a03, right leg, 150 Hz, from the shared data; exit status 2
 without it), and of one ``step`` of ``CausalButterworth`` and ``FixedLagSmoother`` (lags 20 and
 30) over 96 channels (the filter node: 26 markers x 3 + 2 plates x 9). Targets on the 2-core
@@ -29,45 +30,34 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from legfoot_ros.core.filters import CausalButterworth, FixedLagSmoother  # noqa: E402
-from legfoot_ros.core.protocol import PROTOCOL_MARKERS  # noqa: E402
-from legfoot_ros.core.streaming import StreamingLegProcessor  # noqa: E402
+from legfoot_ros.core.leg import LegProcessor  # noqa: E402
 
+MODES = ("prefiltered", "causal", "fixed_lag")
+STAGE = {"prefiltered": "none", "causal": "causal", "fixed_lag": "fixed_lag"}
+"""Benchmark rows (names kept from earlier figures) -> leg processor filter stages."""
 TRIAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 
 
 def real_trial():
-    """(calibration, rate Hz, time (n,), raw markers (n, 13, 3), plate rows (n, 9) or None per frame)."""
+    """(offline ProcessResult, LegInputs) of the trial."""
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.core.forceplates import assign_plates
-    from legfoot_ros.core.protocol import apply_marker_map
-    from legfoot_ros.pipeline import process_trial
+    from legfoot_ros.pipeline import leg_inputs, process_trial
 
     trial = read_trial(TRIAL)
     mmap = load_marker_map("chiba_msfoot")
-    result = process_trial(trial, mmap, "right", mass_kg=57.0, height_m=1.555)
-    feet = {s: apply_marker_map(trial.markers, mmap, s).positions for s in ("right", "left")}
-    load = assign_plates(trial.plates, feet, result.time_s)["right"]
-    n = len(result.time_s)
-    raw = np.stack([result.markers.raw.get(m, np.full((n, 3), np.nan)) for m in PROTOCOL_MARKERS], axis=1)
-    plates = []
-    for k in range(n):
-        p = None
-        if np.all(np.isfinite(load.force_n[k])) and np.any(load.force_n[k] != 0):
-            cop = load.cop_m[k] if load.contact[k] else np.full(3, np.nan)
-            p = np.concatenate([load.force_n[k], cop, load.free_moment_nm[k]])
-        plates.append(p)
-    return result.calibration, result.rate_hz, result.time_s, raw, plates, result
+    return process_trial(trial, mmap, "right", mass_kg=57.0, height_m=1.555), leg_inputs(trial, mmap, "right")
 
 
-def push_times(cal, rate, t, raw, plates, mode: str, lag: int, repeats: int) -> np.ndarray:
+def push_times(result, inp, stage: str, lag: int, repeats: int) -> np.ndarray:
     """Wall time of every push (us) over ``repeats`` passes of the trial."""
     out = []
     for _ in range(repeats):
-        sp = StreamingLegProcessor(cal, rate_hz=rate, mode=mode, lag_frames=lag)
-        for k in range(len(t)):
+        sp = LegProcessor(result.calibration, rate_hz=inp.rate_hz, stage=stage, lag_frames=lag,
+                          n_plates=inp.plates.shape[1], plate_outlines=inp.plate_outlines)
+        for k in range(len(inp.time_s)):
             t0 = time.perf_counter()
-            sp.push(t[k], raw[k], plates[k])
+            sp.push(inp.time_s[k], inp.own_m[k], inp.other_m[k], inp.plates[k])
             out.append(time.perf_counter() - t0)
     return np.array(out) * 1e6
 
@@ -96,12 +86,14 @@ def main(argv: list[str] | None = None) -> int:
     if not TRIAL.exists():
         print(f"shared data not found: {TRIAL}", file=sys.stderr)
         return 2
-    cal, rate, t, raw, plates, _ = real_trial()
-    for mode in ("prefiltered", "causal", "fixed_lag"):  # warm-up: compile every kernel path (loads too)
-        push_times(cal, rate, t, raw, plates, mode, args.lag, 1)
-    result: dict[str, float | int | str] = {"trial": TRIAL.name, "rate_hz": rate, "frames": len(t), "lag_frames": args.lag}
-    for mode in ("prefiltered", "causal", "fixed_lag"):
-        us = push_times(cal, rate, t, raw, plates, mode, args.lag, args.repeats)
+    offline, inp = real_trial()
+    rate, t = inp.rate_hz, inp.time_s
+    for mode in MODES:  # warm-up: compile every kernel path (loads too)
+        push_times(offline, inp, STAGE[mode], args.lag, 1)
+    result: dict[str, float | int | str] = {"trial": TRIAL.name, "rate_hz": rate, "frames": len(t), "lag_frames": args.lag,
+                                            "plates": int(inp.plates.shape[1])}
+    for mode in MODES:
+        us = push_times(offline, inp, STAGE[mode], args.lag, args.repeats)
         result[f"push_{mode}_median_us"] = float(np.median(us))
         result[f"push_{mode}_p99_us"] = float(np.percentile(us, 99))
     filters = {

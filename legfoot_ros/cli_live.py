@@ -120,7 +120,7 @@ def _live(args: argparse.Namespace) -> int:
         **graph_specs(args, subject),
         "source": ("qtm_source", {"qtm_host": host, "qtm_port": port, "markers": args.markers,
                                   "plates": args.plates, "plate_samples": args.plate_samples,
-                                  "wait_for_subscribers": 2, "stamp_origin": float(args.stamp_origin),
+                                  "wait_for_subscribers": 3, "stamp_origin": float(args.stamp_origin),
                                   "summary_path": out / "source_summary.json"}),
     }
     graph = Graph(specs, env, logs)
@@ -132,7 +132,6 @@ def _live(args: argparse.Namespace) -> int:
             graph.start(name)
         wait_ready([logs / f"{n}.log" for n in ("dynamics", "filter", "recorder")], procs=graph.procs)
         wait_matched(logs / "recorder.log", RECORDED_OUTPUTS, procs=graph.procs)
-        wait_matched(logs / "dynamics.log", ("/legfoot/markers/filtered",), procs=graph.procs)
         graph.start("source")
         wait_ready([logs / "source.log"], procs={"source": graph.procs["source"]})
         print(f"legfoot live: streaming from QTM at {host}:{port} into {out}"

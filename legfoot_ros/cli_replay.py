@@ -176,7 +176,7 @@ def _timing_summary(logs: Path, recording: Path, summary: dict) -> dict:
     if "filter" in marks:
         out["latency_ms"]["filter"] = stage_latency(source, marks["filter"])
     if "dynamics" in marks:
-        out["latency_ms"]["dynamics"] = stage_latency(source, marks["dynamics"], marks.get("filter"))
+        out["latency_ms"]["dynamics"] = stage_latency(source, marks["dynamics"])
     period = float(np.median(np.diff(np.sort(source[:, 0])))) if len(source) > 1 else 0.0
     if not recording.exists():  # no recorder: the dynamics node's own marks of what it published
         out["frames_missing"] = missing_frames(source[:, 0], marks.get("dynamics", np.zeros((0, 3), np.int64))[:, 0],
@@ -274,8 +274,10 @@ def graph_specs(args: argparse.Namespace, subject: Path) -> dict[str, tuple[str,
     """The filter, dynamics and recorder nodes of a run (replay or live): name -> (module, parameters)."""
     out: Path = args.out
     return {
-        "dynamics": ("dynamics", {"subject": subject, "plates": args.plates,
-                                  "summary_path": out / "dynamics_summary.json"}),
+        # the dynamics node filters its own inputs (the leg processor's filter stage), so its answer does
+        # not depend on whether the filter node runs beside it for the filtered topics
+        "dynamics": ("dynamics", {"subject": subject, "plates": args.plates, "filtered": "false", "mode": args.filter,
+                                  "lag_frames": args.lag, "summary_path": out / "dynamics_summary.json"}),
         "filter": ("filter", {"plates": args.plates, "mode": args.filter, "lag_frames": args.lag,
                               "summary_path": out / "filter_summary.json"}),
         "recorder": ("recorder", {"out": out, "overwrite": "true", **({} if args.no_rrd else {"rrd": out / "legfoot.rrd"})}),
@@ -304,7 +306,6 @@ def _replay(args: argparse.Namespace) -> int:
         del specs["recorder"]
     if args.filter_in == "dynamics":
         del specs["filter"]
-        specs["dynamics"][1].update({"filtered": "false", "mode": args.filter, "lag_frames": args.lag})
     graph = Graph(specs, env, logs)
     t0 = time.perf_counter()
     source_log = logs / "source.log"
@@ -314,11 +315,9 @@ def _replay(args: argparse.Namespace) -> int:
         if "recorder" in specs:
             wanted = tuple(t for t in RECORDED_OUTPUTS if "filter" in specs or not t.endswith("/filtered"))
             wait_matched(logs / "recorder.log", wanted, procs=graph.procs)
-        if "filter" in specs:  # the dynamics node hears the filter (the source waits for its own subscribers)
-            wait_matched(logs / "dynamics.log", ("/legfoot/markers/filtered",), procs=graph.procs)
         src = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
                                 "-p", f"input:={args.input}", "-p", f"markers:={args.markers}", "-p", f"rate:={args.rate}",
-                                "-p", f"wait_for_subscribers:={1 if args.no_recorder else 2}", "-p", "exit_when_done:=true",
+                                "-p", f"wait_for_subscribers:={sum(n in specs for n in ('dynamics', 'filter', 'recorder'))}", "-p", "exit_when_done:=true",
                                 *(["-p", "loop:=true", "-p", f"loop_for_s:={float(args.loop_for)}"] if args.loop_for else []),
                                 "-p", f"timing_path:={logs / 'source_timing.npy'}",
                                 "-p", f"summary_path:={out / 'source_summary.json'}"],

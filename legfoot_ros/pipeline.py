@@ -20,34 +20,21 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from .core.calibration import Calibration, calibrate
+from .core.calibration import ANGLE_ZERO_FRAMES, Calibration, calibrate
 from .core.conventions import DOF_NAMES, side_sign
-from .core.drivers import marker_drivers, with_derivatives
-from .core.dynamics import ExternalLoad, TrialResult, inverse_dynamics_trial
+from .core.dynamics import TrialResult
 from .core.errors import LegfootError
-from .core.events import IC, TO, GaitEvent, Stride, detect_events, strides
-from .core.filters import zero_phase
-from .core.forceplates import FootLoad, assign_plates, cop_outside_foot
+from .core.events import GaitEvent, Stride, detect_events, strides
+from .core.forceplates import FootLoad, assign_plates, resample_plate
 from .core.gaps import fill_gaps
 from .core.kinematics import DriverSample
+from .core.leg import (QUALITY_COP_OUTSIDE_FOOT, QUALITY_FILLED, QUALITY_MISSING_MARKERS, QUALITY_RIGID_FAULT,
+                       QUALITY_SHARED_PLATE, QUALITY_UNMEASURED_CONTACT, LegFrame, LegOptions, LegProcessor)
 from .core.model import LegFootModel
-from .core.protocol import MarkerMap, ProtocolMarkers, apply_marker_map
+from .core.protocol import PROTOCOL_MARKERS, MarkerMap, ProtocolMarkers, apply_marker_map
 from .core.trial import ForcePlateData, Trial
 
 Array = NDArray[np.float64]
-
-QUALITY_MISSING_MARKERS = 1
-"""A marker the drivers need is missing (a gap longer than the fill limit): no kinetics."""
-QUALITY_FILLED = 2
-"""A marker sample of this frame was gap-filled (kinetics computed, flagged)."""
-QUALITY_SHARED_PLATE = 4
-"""The foot stands on a plate the other foot also loads: load unknown, no kinetics."""
-QUALITY_UNMEASURED_CONTACT = 8
-"""The foot is on the ground off the plates: its load is not measured, no kinetics."""
-QUALITY_COP_OUTSIDE_FOOT = 16
-"""The centre of pressure lies outside the foot (more than 3 cm behind the heel marker, 5 cm
-beyond the toe marker or 8 cm beside the foot's long axis): the load cannot be this foot's
-alone (e.g. the other foot on the same plate), no kinetics."""
 
 RIGID_GROUPS = {
     "leg": ["M7", "M8", "M12", "M13"],
@@ -106,7 +93,7 @@ class ProcessResult:
 
 def _protocol(trial: Trial, mmap: MarkerMap, side: str, static: Trial | None,
               options: ProcessOptions) -> tuple[ProtocolMarkers, NDArray[np.bool_], dict]:
-    """Protocol markers of one leg: mapped, gap-filled, filtered; and the filled mask."""
+    """Protocol markers of one leg: mapped (``raw``) and gap-filled (``positions``); the filled mask."""
     pm = apply_marker_map(trial.markers, mmap, side, static=None if static is None else static.markers,
                           source=trial.source)
     names = [m for m in pm.positions]
@@ -115,28 +102,71 @@ def _protocol(trial: Trial, mmap: MarkerMap, side: str, static: Trial | None,
     filled, report, mask = fill_gaps(stack, names, pm.rate_hz, max_gap_frames=options.max_gap_frames,
                                      rigid_groups=groups)
     pm.raw = {m: stack[:, i, :] for i, m in enumerate(names)}  # as mapped, before filling and filtering
-    smooth, _ = zero_phase(filled, pm.rate_hz, options.marker_cutoff_hz)
-    pm.positions = {m: smooth[:, i, :] for i, m in enumerate(names)}
+    pm.positions = {m: filled[:, i, :] for i, m in enumerate(names)}
     gaps = {m: [(g.start_frame, g.end_frame, g.method) for g in report.gaps.get(m, [])] for m in names}
     return pm, mask.any(axis=1), gaps
 
 
-def _filter_load(load: FootLoad, rate_hz: float, cutoff_hz: float, threshold_n: float) -> FootLoad:
-    """16 Hz zero-phase filtering of the foot's force and free moment; the COP is filtered
-    within each contact only (it is undefined outside); the contact threshold is applied again
-    to the filtered force."""
-    f = np.where(np.isfinite(load.force_n), load.force_n, np.nan)
-    force, _ = zero_phase(f, rate_hz, cutoff_hz)
-    moment, _ = zero_phase(np.where(np.isfinite(load.free_moment_nm), load.free_moment_nm, np.nan), rate_hz,
-                           cutoff_hz)
-    cop_in = np.where(load.contact[:, None], load.cop_m, np.nan)
-    cop, _ = zero_phase(cop_in, rate_hz, cutoff_hz)
-    contact = load.contact & (force[:, 2] >= threshold_n)
-    force = np.where(contact[:, None] | ~np.isfinite(force), force, 0.0)
-    moment = np.where(contact[:, None] | ~np.isfinite(moment), moment, 0.0)
-    cop = np.where(contact[:, None], cop, np.nan)
-    return FootLoad(load.side, load.time_s, force, cop, moment, list(load.body), contact, load.plate_index,
-                    dict(load.flags))
+def _plates_at_frames(plates: list[ForcePlateData], time_s: Array) -> Array:
+    """(frames, plates, 9) each plate's wrench box-averaged over each frame (force N, COP m,
+    free moment N·m; ``resample_plate``), as the marker source publishes it per frame."""
+    out = np.full((time_s.size, len(plates), 9), np.nan)
+    for i, p in enumerate(plates):
+        r = resample_plate(p, time_s)
+        out[:, i, 0:3], out[:, i, 3:6], out[:, i, 6:9] = r.force_n, r.cop_m, r.free_moment_nm
+    return out
+
+
+@dataclass
+class LegInputs:
+    """A trial as the leg processor takes it frame by frame (what the marker source publishes):
+    both legs' mapped protocol markers and every plate box-averaged to the frames."""
+
+    time_s: Array
+    rate_hz: float
+    own_m: Array
+    """(frames, 13, 3) m, this leg, NaN where missing."""
+    other_m: Array
+    """(frames, 13, 3) m, the other leg."""
+    plates: Array
+    """(frames, plates, 9): force N, COP m, free moment N·m (``_plates_at_frames``)."""
+    plate_outlines: list[Array]
+
+
+def leg_inputs(trial: Trial, mmap: MarkerMap, side: str, *, static: Trial | None = None) -> LegInputs:
+    """The raw per-frame inputs of one leg of a trial (no gap filling, no filtering)."""
+    own = apply_marker_map(trial.markers, mmap, side, static=None if static is None else static.markers,
+                           source=trial.source)
+    n = len(own.time_s)
+    legs = [np.full((n, 13, 3), np.nan), np.full((n, 13, 3), np.nan)]
+    other_side = "left" if side == "right" else "right"
+    try:
+        other = apply_marker_map(trial.markers, mmap, other_side, static=None if static is None else static.markers,
+                                 source=trial.source).positions
+    except LegfootError:
+        other = {}
+    for leg, pos in zip(legs, (own.positions, other)):
+        for i, m in enumerate(PROTOCOL_MARKERS):
+            if m in pos:
+                leg[:, i] = pos[m]
+    plates = [_with_outline(p, []) for p in trial.plates]
+    return LegInputs(own.time_s, own.rate_hz, legs[0], legs[1], _plates_at_frames(plates, own.time_s),
+                     [np.asarray(p.corners_m, dtype=float) for p in plates])
+
+
+def leg_calibration(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, height_m: float,
+                    foot_length_m: float | None = None, static: Trial | None = None) -> Calibration:
+    """The subject's model for one leg, as every path makes it: from the static trial's mean pose
+    (angles zero there), else from the walking trial's quietest stance frame for the geometry with
+    the angles zero where adjacent segments' marker frames align (no frame of the walk is taken
+    as neutral)."""
+    if static is not None:
+        pm_static = apply_marker_map(static.markers, mmap, side, static=static.markers, source=static.source)
+        return calibrate(pm_static, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m, static=True,
+                         source=static.source)
+    pm = apply_marker_map(trial.markers, mmap, side, static=None, source=trial.source)
+    return calibrate(pm, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m, static=False,
+                     source=trial.source)
 
 
 def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, height_m: float,
@@ -157,96 +187,103 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
 
     pm, filled_any, gaps = _protocol(trial, mmap, side, static, options)
     other_side = "left" if side == "right" else "right"
-    try:  # the other foot only tells which plate it stands on: its mapped markers suffice
+    n = len(pm.time_s)
+    other_raw = np.full((n, 13, 3), np.nan)
+    try:  # the other foot tells which plate it stands on: its mapped markers suffice
         other = apply_marker_map(trial.markers, mmap, other_side, static=None if static is None else static.markers,
                                  source=trial.source)
-        feet = {side: pm.positions, other_side: other.positions}
+        for i, m in enumerate(PROTOCOL_MARKERS):
+            if m in other.positions:
+                other_raw[:, i] = other.positions[m]
+        other_markers = other.positions
     except LegfootError as exc:
-        feet = {side: pm.positions}
+        other_markers = None
         notes.append(f"{other_side} leg markers unavailable for plate assignment: {exc}")
     step("markers", 0.2)
 
     if calibration is not None:
         cal = calibration
         notes.append(f"subject model from a subject file (reference pose: {cal.reference})")
-    elif static is not None:
-        pm_static = apply_marker_map(static.markers, mmap, side, static=static.markers, source=static.source)
-        cal = calibrate(pm_static, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m, static=True,
-                        source=static.source)
     else:
-        cal = calibrate(pm, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m, static=False,
-                        source=trial.source)
-        notes.append("no static trial: the reference pose is a quiet stance frame and the talus link and "
-                     "talocalcaneal axis are the thesis's theoretical ones")
-    model = LegFootModel(cal.anthropometry)
+        cal = leg_calibration(trial, mmap, side, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m,
+                              static=static)
+    if cal.angle_zero == ANGLE_ZERO_FRAMES:
+        notes.append("no static trial: the model's geometry comes from a quiet stance frame of the walk, the joint "
+                     "angles are zero where adjacent segments' marker frames align (not in a pose of the walk), and "
+                     "the talus link and talocalcaneal axis are the thesis's theoretical ones")
     step("calibration", 0.3)
 
-    md = marker_drivers(model, cal, pm)
+    plates: list[ForcePlateData] = [_with_outline(p, notes) for p in trial.plates]
+    if not plates:
+        notes.append("no force plates: kinetics only where the foot is off the ground")
+    own_raw = np.stack([pm.raw.get(m, np.full((n, 3), np.nan)) for m in PROTOCOL_MARKERS], axis=1)
+    proc = LegProcessor(cal, rate_hz=pm.rate_hz, stage="zero_phase", n_plates=len(plates),
+                        plate_outlines=[p.corners_m for p in plates],
+                        options=LegOptions(options.marker_cutoff_hz, options.force_cutoff_hz,
+                                           options.contact_threshold_n))
+    frames = proc.run_trial(pm.time_s, own_raw, other_raw, _plates_at_frames(plates, pm.time_s))
+    if [f.frame for f in frames] != list(range(n)):
+        raise ProcessingError(f"{trial.source}: the leg processor gave {len(frames)} frames for {n}")
+    pm.positions = {m: np.stack([f.markers_m[i] for f in frames]) for i, m in enumerate(PROTOCOL_MARKERS)
+                    if m in pm.positions}
+    step("inverse dynamics", 0.8)
+
+    drivers = _driver_arrays(frames)
+    measured = list(DOF_NAMES) if cal.body_frame["toes"] == "toes" else [d for d in DOF_NAMES if d != "mtp_flexion"]
     for k, name in enumerate(DOF_NAMES):
-        col = md.angles[:, k]
-        if name in md.measured_dofs and np.isfinite(col).any() and np.nanmax(col) - np.nanmin(col) < 1e-6:
-            md.measured_dofs.remove(name)
+        col = drivers.angles[:, k]
+        if name in measured and np.isfinite(col).any() and np.nanmax(col) - np.nanmin(col) < 1e-6:
+            measured.remove(name)
             notes.append(f"{name}: not measured (the marker set makes this joint rigid: its markers are "
                          f"constructed from one segment's markers); held at its reference value")
-    drivers = with_derivatives(md, pm.rate_hz)
-    finite = np.all(np.isfinite(np.concatenate([
-        drivers.angles, drivers.angular_acceleration, drivers.knee_point, drivers.knee_acceleration,
-        drivers.knee_x, drivers.knee_y, drivers.knee_alpha], axis=1)), axis=1)
-    step("drivers", 0.4)
-
-    n = len(pm.time_s)
-    plates: list[ForcePlateData] = [_with_outline(p, notes) for p in trial.plates]
-    if plates:
-        assignment = assign_plates(plates, feet, pm.time_s, threshold_n=options.contact_threshold_n)
-        load = _filter_load(assignment[side], pm.rate_hz, options.force_cutoff_hz, options.contact_threshold_n)
-    else:
-        z = np.zeros((n, 3))
-        load = FootLoad(side, pm.time_s, z, np.full((n, 3), np.nan), z.copy(), [""] * n, np.zeros(n, bool),
-                        np.full(n, -1, dtype=np.intp), {})
-        notes.append("no force plates: kinetics only where the foot is off the ground")
-    from .core.forceplates import loaded_body
-    load.body = loaded_body(load.cop_m, pm.positions)
-    step("force plates", 0.5)
-
-    events = detect_events(pm.time_s, {s_: _event_markers(m) for s_, m in feet.items()}, {side: load},
-                           threshold_n=options.contact_threshold_n)
-    own = [e for e in events if e.side == side]
-    stance = np.zeros(n, dtype=bool)
-    for e in own:
-        if e.kind == IC:
-            nxt = [x.time_s for x in own if x.kind == TO and x.time_s > e.time_s]
-            stance |= (pm.time_s >= e.time_s) & (pm.time_s <= (nxt[0] if nxt else pm.time_s[-1]))
-    first_to = [x.time_s for x in own if x.kind == TO]
-    first_ic = [x.time_s for x in own if x.kind == IC]
-    if first_to and (not first_ic or first_to[0] < first_ic[0]):  # the trial starts in stance
-        stance |= pm.time_s <= first_to[0]
-    step("events", 0.55)
-
-    quality = np.zeros(n, dtype=int)
-    quality[~finite] |= QUALITY_MISSING_MARKERS
-    quality[filled_any] |= QUALITY_FILLED
-    shared = load.flags.get("shared", np.zeros(n, bool))
-    quality[shared] |= QUALITY_SHARED_PLATE
-    planted = _kinematic_contact(pm) | stance
-    unmeasured = planted & ~load.contact & ~shared
-    quality[unmeasured] |= QUALITY_UNMEASURED_CONTACT
-    outside = load.contact & cop_outside_foot(load.cop_m, pm.positions)
-    quality[outside] |= QUALITY_COP_OUTSIDE_FOOT
-    valid = finite & ~shared & ~unmeasured & ~outside
-
-    idx = np.flatnonzero(valid)
-    loads: list[ExternalLoad | None] = [load.external_load(int(k)) for k in idx]
-    sub = DriverSample(*(np.ascontiguousarray(getattr(drivers, f)[idx]) for f in DriverSample.__dataclass_fields__))
     kin = _empty_result(pm.time_s)
-    if idx.size:
-        res = inverse_dynamics_trial(model, pm.time_s[idx], sub, loads)
-        for name in TrialResult.__dataclass_fields__:
-            if name == "time_s":
-                continue
-            getattr(kin, name)[idx] = getattr(res, name)
-    step("inverse dynamics", 0.9)
-    return ProcessResult(trial.source, side, pm.time_s, pm.rate_hz, cal, model, pm, drivers, kin, load, valid,
-                         quality, options, md.measured_dofs, events, strides(events, side), gaps, timing, notes)
+    for f in frames:
+        if f.result is not None:
+            for name in TrialResult.__dataclass_fields__:
+                if name != "time_s":
+                    getattr(kin, name)[f.frame] = getattr(f.result, name)
+    load = _foot_load(side, pm.time_s, frames)
+    quality = np.array([f.quality for f in frames], dtype=int)
+    quality[filled_any] |= QUALITY_FILLED
+    valid = np.array([f.result is not None for f in frames])
+
+    feet = {side: pm.positions}
+    if other_markers is not None:
+        feet[other_side] = other_markers
+    event_loads = {side: assign_plates(plates, feet, pm.time_s, threshold_n=options.contact_threshold_n)[side]} \
+        if plates else {}
+    events = detect_events(pm.time_s, {s_: _event_markers(m) for s_, m in feet.items()}, event_loads,
+                           threshold_n=options.contact_threshold_n)
+    step("events", 0.9)
+    return ProcessResult(trial.source, side, pm.time_s, pm.rate_hz, cal, proc.model, pm, drivers, kin, load, valid,
+                         quality, options, measured, events, strides(events, side), gaps, timing, notes)
+
+
+def _driver_arrays(frames: list[LegFrame]) -> DriverSample:
+    """The reported drivers of every frame stacked (angles from the calibration's zero; NaN
+    where the markers were missing)."""
+    n = len(frames)
+    shapes = {"angles": 7, "angular_velocity": 7, "angular_acceleration": 7, "knee_point": 3, "knee_velocity": 3,
+              "knee_acceleration": 3, "knee_x": 3, "knee_y": 3, "knee_omega": 3, "knee_alpha": 3}
+    out = {k: np.full((n, w), np.nan) for k, w in shapes.items()}
+    for k, f in enumerate(frames):
+        if f.drivers is None:
+            continue
+        for name in shapes:
+            out[name][k] = getattr(f.drivers, name)
+        out["angles"][k] = f.joint_angles
+    return DriverSample(**out)
+
+
+def _foot_load(side: str, time_s: Array, frames: list[LegFrame]) -> FootLoad:
+    """This foot's filtered load at every frame, as the leg processor used it."""
+    fl = np.stack([f.foot_load for f in frames])
+    shared = np.array([bool(f.quality & QUALITY_SHARED_PLATE) for f in frames])
+    multi = np.array([f.plates_summed >= 2 for f in frames])
+    return FootLoad(side, time_s, fl[:, 0:3].copy(), fl[:, 3:6].copy(), fl[:, 6:9].copy(),
+                    [f.loaded_body for f in frames], np.array([f.contact for f in frames]),
+                    np.array([f.plate_index for f in frames], dtype=np.intp),
+                    {"shared": shared, "multi_plate": multi})
 
 
 def _event_markers(markers: dict[str, Array]) -> dict[str, Array]:
@@ -279,23 +316,6 @@ def _with_outline(plate: ForcePlateData, notes: list[str]) -> ForcePlateData:
     return replace(plate, corners_m=corners)
 
 
-def _kinematic_contact(pm: ProtocolMarkers) -> NDArray[np.bool_]:
-    """Frames in which the foot rests on the ground by its markers: a sole marker (heel or
-    metatarsal heads) within 3 cm of its lowest height in the trial and moving slower than
-    0.5 m/s horizontally."""
-    n = len(pm.time_s)
-    out = np.zeros(n, dtype=bool)
-    for m in ("M9", "M3", "M4"):
-        p = pm.positions.get(m)
-        if p is None:
-            continue
-        z = p[:, 2]
-        low = z < np.nanmin(z) + 0.03
-        v = np.linalg.norm(np.gradient(p[:, :2], 1.0 / pm.rate_hz, axis=0), axis=1)
-        out |= low & (v < 0.5)
-    return out
-
-
 def _empty_result(time_s: Array) -> TrialResult:
     n = len(time_s)
     nan = lambda *s: np.full((n, *s), np.nan)  # noqa: E731
@@ -305,4 +325,4 @@ def _empty_result(time_s: Array) -> TrialResult:
 
 __all__ = ["ProcessOptions", "ProcessResult", "ProcessingError", "process_trial", "DOF_NAMES",
            "QUALITY_MISSING_MARKERS", "QUALITY_FILLED", "QUALITY_SHARED_PLATE", "QUALITY_UNMEASURED_CONTACT",
-           "QUALITY_COP_OUTSIDE_FOOT"]
+           "QUALITY_COP_OUTSIDE_FOOT", "QUALITY_RIGID_FAULT", "leg_calibration", "leg_inputs", "LegInputs"]

@@ -93,9 +93,14 @@ def test_swing_moments_are_small_and_reactions_mirror_the_ground_force(path, sid
 @pytest.mark.parametrize("path, side, mmap, static, subject", CASES)
 def test_angles_are_physiological(path, side, mmap, static, subject):
     """Joint angles stay within physiological ranges of walking (deg) and the measured ankle
-    goes through a plantarflexion of at least 10 deg from its maximum dorsiflexion."""
+    goes through a plantarflexion of at least 10 deg from its maximum dorsiflexion. Without a
+    static trial the angles are zero where the segments' marker frames align, so they carry the
+    subject's standing offsets (tibial torsion, the toe marker's height): then the excursion
+    about the trial's median is what must stay within the ranges."""
     r = run(path, side, mmap, static, **subject)
     deg = np.degrees(r.drivers.angles[np.all(np.isfinite(r.drivers.angles), axis=1)])
+    if static is None:
+        deg = deg - np.median(deg, axis=0)
     limits = {"mtp_flexion": (-40, 80), "midtarsal_flexion": (-30, 30), "midtarsal_abduction": (-25, 25),
               "midfoot_rotation": (-20, 20), "talocrural_flexion": (-45, 35), "talocalcaneal_inversion": (-25, 25),
               "leg_rotation": (-25, 25)}

@@ -48,6 +48,12 @@ BODY_FRAME: dict[str, str] = {
 }
 """Marker frame (table 5.2) that carries each body."""
 
+ANGLE_ZERO_POSE = "reference pose"
+"""Joint angles are zero in the static trial's mean pose."""
+ANGLE_ZERO_FRAMES = "segment marker frames"
+"""Joint angles are zero where adjacent segments' marker frames (table 5.2) are aligned: the
+reference without a static trial (no frame of the walk is taken as neutral)."""
+
 REQUIRED_MARKERS = ("M3", "M4", "M5", "M6", "M7", "M8", "M9", "M12", "M13")
 
 
@@ -70,12 +76,27 @@ class Calibration:
     assumed: list[str] = field(default_factory=list)
     markers: dict[str, str] = field(default_factory=dict)
     """Protocol marker -> provenance (measured / constructed)."""
+    reference_markers_m: dict[str, Array] = field(default_factory=dict)
+    """Protocol marker -> its position (3,) m in the reference pose (lab frame)."""
+    angle_zero: str = ANGLE_ZERO_POSE
+    """Where the joint angles are zero: ``ANGLE_ZERO_POSE`` (the reference pose, a static trial)
+    or ``ANGLE_ZERO_FRAMES`` (adjacent segments' marker frames aligned: no static trial)."""
+
+    @property
+    def sole_heights_m(self) -> dict[str, float]:
+        """Height (m) of each sole marker in the reference pose, when that pose is a static
+        trial (the floor under the foot for ``contact.planted``); {} otherwise."""
+        if self.angle_zero != ANGLE_ZERO_POSE:
+            return {}
+        return {m: float(p[2]) for m, p in self.reference_markers_m.items()
+                if m in ("M1", "M2", "M3", "M4", "M5", "M6", "M9") and np.all(np.isfinite(p))}
 
     def to_dict(self) -> dict:
         """A JSON/YAML-ready record: subject, geometry, and what was measured vs. assumed."""
         return {
             "subject": self.anthropometry.to_dict()["subject"],
             "reference_pose": self.reference,
+            "angle_zero": self.angle_zero,
             "measured": self.measured,
             "assumed": self.assumed,
             "markers": self.markers,
@@ -243,7 +264,9 @@ def calibrate(pm: ProtocolMarkers, *, mass_kg: float, height_m: float, foot_leng
     if not has_toes:
         body_frame["toes"] = "midfoot_1"
     ref_frames = {k: v for k, v in frames3.items() if not k.endswith("_origin")}
-    return Calibration(anth, ref_frames, body_frame, reference, measured, assumed, dict(pm.provenance))
+    return Calibration(anth, ref_frames, body_frame, reference, measured, assumed, dict(pm.provenance),
+                       {m: np.asarray(p, dtype=float).copy() for m, p in pose.items()},
+                       ANGLE_ZERO_POSE if static else ANGLE_ZERO_FRAMES)
 
 
 def _check_geometry(anth: Anthropometry, source: str) -> None:

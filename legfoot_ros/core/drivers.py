@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .calibration import Calibration
+from .calibration import ANGLE_ZERO_FRAMES, Calibration
 from .conventions import DOF_NAMES
 from .kinematics import DriverSample
 from .model import LegFootModel
@@ -76,6 +76,22 @@ def raw_driver_angles(model: LegFootModel, rotations: dict[str, Array]) -> Array
     phi[:, 5] = _angle(np.cross(v6, v5), np.cross(v5, v4), v5)
     phi[:, 6] = _angle(vec("leg_a", "v7"), vec("leg_b", "v12"), seg("leg_a", "P8", "P9"))
     return phi
+
+
+def angle_zero_offset(model: LegFootModel, calibration: Calibration) -> Array:
+    """(7,) rad added to the model's joint angles to report them from the calibration's zero.
+    The model's angles are zero in its reference pose; with a static trial (``ANGLE_ZERO_POSE``)
+    that is the reported zero too (offset 0). Without one (``ANGLE_ZERO_FRAMES``) the reported
+    zero is the pose in which every body's marker frame is the same frame (R_b = F_b,ref^T), so
+    the offset is the model's angle of that pose, negated."""
+    if calibration.angle_zero != ANGLE_ZERO_FRAMES:
+        return np.zeros(7)
+    rot = {b: calibration.reference_frames[f].T[None] for b, f in calibration.body_frame.items()}
+    d = raw_driver_angles(model, {b: np.eye(3)[None] for b in rot})[0] - raw_driver_angles(model, rot)[0]
+    out = model.anatomical_sign * np.arctan2(np.sin(d), np.cos(d))
+    if calibration.body_frame["toes"] != "toes":
+        out[DOF_NAMES.index("mtp_flexion")] = 0.0
+    return out
 
 
 def marker_drivers(model: LegFootModel, calibration: Calibration, pm: ProtocolMarkers) -> MarkerDrivers:

@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from .contact import planted
 from .errors import LegfootError
 from .trial import ForcePlateData
 from .vectors import cross
@@ -660,19 +661,18 @@ def _runs(mask: BoolArray) -> list[tuple[int, int]]:
 
 
 def _planted(markers: Mapping[str, Array], time_s: Array, height_m: float, speed_m_s: float) -> BoolArray:
-    """True where some sole marker is both low (within ``height_m`` of its lowest height in the
-    trial) and slow (horizontal speed <= ``speed_m_s``): the foot rests on the ground."""
+    """``contact.planted`` over the sole markers, the floor under each being its lowest height
+    in the trial (the whole trial is known here), speeds by central differences."""
     labels = [label for label in SOLE_MARKERS if label in markers]
     if not labels:
         return np.zeros(time_s.size, dtype=bool)
     x = np.stack([np.asarray(markers[label], dtype=float) for label in labels], axis=1)  # (frames, m, 3)
     z = x[:, :, 2]
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN markers: never low
-        low = z <= np.nanmin(z, axis=0) + height_m
+        floor = np.nanmin(z, axis=0)
     v = np.gradient(x[:, :, :2], time_s, axis=0)
-    slow = np.hypot(v[..., 0], v[..., 1]) <= speed_m_s
-    return np.any(low & slow, axis=1)
+    return planted(z, np.hypot(v[..., 0], v[..., 1]), floor, speed_m_s, height_m)
 
 
 def _at_frames(plate: ForcePlateData, time_s: Array, threshold_n: float) -> tuple[ForcePlateData, ForcePlateData]:
@@ -783,40 +783,81 @@ def assign_plates(
     return PlateAssignment(feet=loads, owner=owner, plates=frame_plates)
 
 
+class PlateOwnership:
+    """Which foot stands on one plate, contact frame by contact frame: the rule of
+    ``assign_plates`` and of the streaming leg processor (one implementation, with state).
+
+    Per contact frame, ``dist[i]`` is the horizontal distance (m) from the plate's COP to foot
+    i's sole polygon (NaN unknown) and ``on[i]`` says foot i is on the plate (planted, and its
+    polygon over the plate or holding the COP within ``acquire_m``). Two feet on the plate ->
+    shared; otherwise the foot holding the plate keeps it while the COP stays within
+    ``release_m`` of it (or it is still on the plate); failing that the nearest foot within
+    ``acquire_m``, else the only foot on the plate, takes it; else nobody (unmatched). Call
+    ``reset`` when the plate is unloaded (a new loaded run starts afresh)."""
+
+    def __init__(self, n_feet: int, acquire_m: float, release_m: float, sides: Sequence[str] = SIDES) -> None:
+        self.n_feet = int(n_feet)
+        self.acquire_m = float(acquire_m)
+        self.release_m = float(release_m)
+        self.sides = tuple(sides)
+        self.state = -1
+
+    @property
+    def shared_code(self) -> int:
+        return self.n_feet
+
+    @property
+    def unmatched_code(self) -> int:
+        return self.n_feet + 1
+
+    def reset(self) -> None:
+        """The plate is unloaded: nobody holds it."""
+        self.state = -1
+
+    def step(self, dist: Sequence[float], on: Sequence[bool]) -> tuple[int, list[int]]:
+        """Owner code of this contact frame (foot index, ``shared_code`` or ``unmatched_code``)
+        and the feet sharing the plate ([] unless shared)."""
+        ns = self.n_feet
+        state = self.state
+        onr = [i for i in range(ns) if on[i]]
+        if state >= 0 and state not in onr and not dist[state] > self.release_m:
+            onr.append(state)
+        if len(onr) >= 2:
+            self.state = -1
+            return ns, onr
+        if state >= 0 and (not dist[state] > self.release_m or state in onr):
+            return state, []
+        best = -1
+        for i in range(ns):
+            if dist[i] <= self.acquire_m and (best < 0 or (dist[i], self.sides[i]) < (dist[best], self.sides[best])):
+                best = i
+        if best >= 0:
+            state = best
+        elif len(onr) == 1:
+            state = onr[0]
+        else:
+            state = -1
+        self.state = state
+        return (state if state >= 0 else ns + 1), []
+
+
 def _decide(sides: list[str], dist: list[list[float]], on: list[list[bool]], acquire_m: float, release_m: float):
-    """The per-frame rule of ``assign_plates`` over the contact frames of one plate: ``dist[i][r]``
-    COP distance to foot i's polygon and ``on[i][r]`` foot i on the plate at contact frame r.
-    Returns a function of a run's contact frames [lo, hi) giving (owner codes per frame, [(r - lo,
-    sharing feet)]); the state (the foot holding the plate) starts afresh in each run."""
+    """``PlateOwnership`` over the contact frames of one plate: ``dist[i][r]`` COP distance to
+    foot i's polygon and ``on[i][r]`` foot i on the plate at contact frame r. Returns a function
+    of a run's contact frames [lo, hi) giving (owner codes per frame, [(r - lo, sharing feet)]);
+    the state starts afresh in each run."""
     ns = len(sides)
+    owner = PlateOwnership(ns, acquire_m, release_m, sides)
 
     def run(lo: int, hi: int) -> tuple[list[int], list[tuple[int, list[int]]]]:
         codes: list[int] = []
         shared: list[tuple[int, list[int]]] = []
-        state = -1
+        owner.reset()
         for r in range(lo, hi):
-            onr = [i for i in range(ns) if on[i][r]]
-            if state >= 0 and state not in onr and not dist[state][r] > release_m:
-                onr.append(state)
-            if len(onr) >= 2:
-                codes.append(ns)
-                shared.append((r - lo, onr))
-                state = -1
-                continue
-            if state >= 0 and (not dist[state][r] > release_m or state in onr):
-                codes.append(state)
-                continue
-            best = -1
-            for i in range(ns):
-                if dist[i][r] <= acquire_m and (best < 0 or (dist[i][r], sides[i]) < (dist[best][r], sides[best])):
-                    best = i
-            if best >= 0:
-                state = best
-            elif len(onr) == 1:
-                state = onr[0]
-            else:
-                state = -1
-            codes.append(state if state >= 0 else ns + 1)
+            code, who = owner.step([dist[i][r] for i in range(ns)], [on[i][r] for i in range(ns)])
+            codes.append(code)
+            if who:
+                shared.append((r - lo, who))
         return codes, shared
 
     return run

@@ -1,14 +1,13 @@
 """``legfoot_dynamics``: joint angles, moments and internal reaction forces for every frame.
 
-Subscribes (reliable; the labels latched): ``/legfoot/markers/filtered`` (or ``markers_topic``),
+Subscribes (reliable; the labels latched): ``/legfoot/markers`` (or ``markers_topic``),
 ``/legfoot/markers/labels``, and per plate n = 1..``plates``: ``/legfoot/forceplate<n>/wrench``
-+``/filtered`` and ``/legfoot/forceplate<n>/cop`` + ``/filtered`` (the suffix when
-``filtered`` is true). Each camera frame (markers and plates of one stamp) goes through
-``core.streaming.StreamingLegProcessor``: with ``mode`` ``prefiltered`` (default, behind the
-filter node) only the derivative frame of lag is added; ``causal``/``fixed_lag`` filter here.
-A plate loads this foot when its vertical force reaches ``threshold_n`` and its centre of
-pressure lies inside this foot's outline and not inside the other foot's (both: shared, no
-load, flagged); plates under the same foot are combined.
+and ``/legfoot/forceplate<n>/cop`` (+ ``/filtered`` when ``filtered`` is true). Each camera
+frame (both legs' markers and every plate of one stamp) goes through the leg processor
+(``core.leg.LegProcessor``), the same one ``legfoot process`` runs over a whole trial: its
+filter stage (``mode`` ``fixed_lag``, default, or ``causal``; ``prefiltered`` behind the filter
+node), the plate-to-foot rule, the planted rule, the drivers and the inverse dynamics. The node
+only wires topics to it.
 
 Publishes (stamp = the frame's capture time): ``/legfoot/joint_states`` (JointState, reliable:
 the seven DOF, position rad, velocity rad/s, effort = moment N·m, Winter's signs),
@@ -44,9 +43,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..adapters.recording import forceplate_topic, reaction_topic
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS
-from ..core.forceplates import combine_wrenches, cop_outside_foot, distance_to_foot
+from ..core.leg import QUALITY_SHARED_PLATE, LegOptions, LegProcessor
 from ..core.model import BODY_STRUCTURE, SLOTS
-from ..core.streaming import MODES, StreamingLegProcessor
 from . import messages as mm
 from ._framing import EndOfStream, FrameAssembler, FrameInputs
 from ._run import run_node
@@ -55,7 +53,11 @@ from .marker_source import stream_qos
 
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
 _NAN7 = np.full(7, np.nan)
+_NAN9 = np.full(9, np.nan)
 _ZERO3 = np.zeros(3)
+MODES = ("fixed_lag", "causal", "prefiltered")
+"""``prefiltered``: the markers and plates come filtered upstream (``markers_topic``/``filtered``)."""
+_STAGE = {"fixed_lag": "fixed_lag", "causal": "causal", "prefiltered": "none"}
 LABELS_GRACE_S = 5.0
 """How long the end of the stream waits for the labels of frames held without them, s."""
 
@@ -70,9 +72,10 @@ class DynamicsNode(FrameInputs, Node):
         d("subject", "", ParameterDescriptor(description="subject.yaml from 'legfoot calibrate' (required; gives the side)",
                                              read_only=True))
         d("plates", 2, ParameterDescriptor(description="number of force plates (topics forceplate1..N)", read_only=True))
-        d("filtered", True, ParameterDescriptor(description="subscribe the filter node's outputs", read_only=True))
+        d("filtered", False, ParameterDescriptor(description="subscribe the filter node's outputs (mode prefiltered)",
+                                                 read_only=True))
         d("markers_topic", "", ParameterDescriptor(description="marker cloud topic ('' = by 'filtered')", read_only=True))
-        d("mode", "prefiltered", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
+        d("mode", "fixed_lag", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
         d("lag_frames", 10, ParameterDescriptor(description="fixed_lag window lag in frames", read_only=True))
         d("rate_hz", 0.0, ParameterDescriptor(description="frame rate (0: from the first frames' stamps)", read_only=True))
         d("threshold_n", 20.0, ParameterDescriptor(description="contact threshold on the vertical force, N"))
@@ -94,7 +97,7 @@ class DynamicsNode(FrameInputs, Node):
         self.mode = p("mode")
         self.lag = int(p("lag_frames"))
         self.rate_hz = float(p("rate_hz"))
-        self.processor: StreamingLegProcessor | None = None
+        self.processor: LegProcessor | None = None
         self.assembler = FrameAssembler(self.n_plates)
         self.labels: list[str] | None = None
         self.cols = self.other_cols = None
@@ -118,6 +121,7 @@ class DynamicsNode(FrameInputs, Node):
         self.out_of_order = 0
         self.malformed = 0
         self._held: deque = deque(maxlen=2000)  # frames that came before the labels
+        self._plates = np.full((self.n_plates, 9), np.nan)
 
         reliable = stream_qos()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
@@ -157,27 +161,26 @@ class DynamicsNode(FrameInputs, Node):
                                f"(compiled kernels warmed up in {self.warm_up_s:.2f} s)")
 
     def _warm_up(self) -> float:
-        """Run a throw-away processor over a few frames of a standing foot with a heel load, so
-        that the first real frames do not wait for the compiled kernels to load (about 0.4 s);
-        returns the time it took, s."""
+        """Run a throw-away processor over a few frames of a standing foot with a heel load on a
+        plate, so that the first real frames do not wait for the compiled kernels to load
+        (about 0.4 s); returns the time it took, s."""
         t0 = time.perf_counter()
         from ..synth import synthetic_static
         trial = synthetic_static(duration_s=0.1, rate_hz=100.0)
         prefix = "R_" if self.side == "right" else "L_"
+        oprefix = "L_" if self.side == "right" else "R_"
         idx = [trial.markers.labels.index(prefix + m) for m in mm.PROTOCOL_MARKERS]
-        proc = StreamingLegProcessor(self.calibration, rate_hz=100.0, mode=self.mode, lag_frames=self.lag)
+        oidx = [trial.markers.labels.index(oprefix + m) for m in mm.PROTOCOL_MARKERS]
+        proc = LegProcessor(self.calibration, rate_hz=100.0, stage=_STAGE[self.mode], lag_frames=self.lag,
+                            n_plates=max(self.n_plates, 1))
         heel = mm.PROTOCOL_MARKERS.index("M9")
         for k, t in enumerate(trial.markers.time_s):
             marks = trial.markers.positions_m[k][idx]
             cop = np.array([marks[heel, 0] + 0.03, marks[heel, 1], 0.0])
-            proc.push_all(float(t), marks, np.concatenate([[0.0, 0.0, 600.0], cop, [0.0, 0.0, 0.0]]))
+            plates = np.zeros((max(self.n_plates, 1), 9))
+            plates[0] = np.concatenate([[0.0, 0.0, 600.0], cop, [0.0, 0.0, 0.0]])
+            proc.push_all(float(t), marks, trial.markers.positions_m[k][oidx], plates)
         proc.flush()
-        # the plate-to-foot rule of _run (its compiled kernels too)
-        marks = {m: trial.markers.positions_m[0][i][None] for m, i in zip(mm.PROTOCOL_MARKERS, idx)}
-        cop = marks["M9"] + np.array([[0.03, 0.0, 0.0]])
-        distance_to_foot(cop, marks), cop_outside_foot(cop, marks)
-        two = np.zeros((2, 1, 3))
-        combine_wrenches(two + [0.0, 0.0, 300.0], two + cop, two)
         return time.perf_counter() - t0
 
     # ------------------------------------------------------------------ parameters
@@ -281,8 +284,9 @@ class DynamicsNode(FrameInputs, Node):
             if self.rate_hz <= 0.0 and len(self._first_stamps) < 2:
                 return
             rate = self.rate_hz or 1e9 / (self._first_stamps[1] - self._first_stamps[0])
-            self.processor = StreamingLegProcessor(self.calibration, rate_hz=rate, mode=self.mode,
-                                                   lag_frames=self.lag, threshold_n=float(self.get_parameter("threshold_n").value))
+            self.processor = LegProcessor(self.calibration, rate_hz=rate, stage=_STAGE[self.mode], lag_frames=self.lag,
+                                          n_plates=self.n_plates,
+                                          options=LegOptions(contact_threshold_n=float(self.get_parameter("threshold_n").value)))
             self.dt_ns = 1e9 / rate
             early, self._early = self._early, []
             for e in early:
@@ -298,38 +302,16 @@ class DynamicsNode(FrameInputs, Node):
             self.gaps += 1
         self._last_stamp = f.stamp_ns
         own = self._leg(f.markers, self.cols)
-        thr = self.threshold_n
-        loads = []
-        marks = omarks = None
+        other = self._leg(f.markers, self.other_cols)
+        plates = self._plates
         for n in range(1, self.n_plates + 1):
             pl = f.plate(n)
-            if pl is None or not np.all(np.isfinite(pl)) or pl[2] < thr:
-                continue
-            if marks is None:  # only for a loaded plate: which foot is over its COP
-                other = self._leg(f.markers, self.other_cols)
-                marks = {m: own[i][None] for i, m in enumerate(mm.PROTOCOL_MARKERS) if np.all(np.isfinite(own[i]))}
-                omarks = {m: other[i][None] for i, m in enumerate(mm.PROTOCOL_MARKERS)
-                          if np.all(np.isfinite(other[i]))}
-            cop = pl[3:6][None]
-            d_mine, d_other = distance_to_foot(cop, marks)[0], distance_to_foot(cop, omarks)[0]
-            if not np.isfinite(d_mine) or cop_outside_foot(cop, marks)[0]:
-                continue
-            if d_other < d_mine:  # the other foot is nearer: its plate
-                continue
-            if np.isfinite(d_other) and not cop_outside_foot(cop, omarks)[0] and abs(d_other - d_mine) < 0.02:
-                self.shared += 1  # both feet over the COP: the load cannot be split, no load
-                continue
-            loads.append(pl)
-        plate = None
-        if loads:
-            arr = np.array(loads)[:, None, :]  # (plates, 1 frame, 9)
-            force, cop, free = combine_wrenches(arr[..., 0:3], arr[..., 3:6], arr[..., 6:9])
-            plate = np.concatenate([force[0], cop[0], free[0]])
+            plates[n - 1] = _NAN9 if pl is None else pl
         self._pushed[self.processor.frames_in] = f.stamp_ns  # frame index -> exact stamp
         if len(self._pushed) > 64 + self.lag:
             self._pushed.pop(next(iter(self._pushed)))
         self._newest_stamp = f.stamp_ns
-        for out in self.processor.push_all(f.stamp_ns * 1e-9, own, plate):
+        for out in self.processor.push_all(f.stamp_ns * 1e-9, own, other, plates):
             self._publish_frame(out, f.stamp_ns)
 
     def _publish_frame(self, out, trigger_ns: int) -> None:
@@ -338,7 +320,7 @@ class DynamicsNode(FrameInputs, Node):
         stamp = self._pushed.get(out.frame, int(round(out.time_s * 1e9)))
         r = out.result
         drv = out.drivers
-        js = self._js_cdr.encode(_NAN7 if drv is None else drv.angles, _NAN7 if drv is None else drv.angular_velocity,
+        js = self._js_cdr.encode(_NAN7 if drv is None else out.joint_angles, _NAN7 if drv is None else drv.angular_velocity,
                                  _NAN7 if r is None else r.joint_moments, stamp)
         self.pub_js.publish(js)
         self.pub_fast.publish(js)
@@ -366,7 +348,7 @@ class DynamicsNode(FrameInputs, Node):
         the newest frame an output needs to publishing that output, ms."""
         lat = np.array(self._latency) if self._latency else np.array([np.nan])
         return {"side": self.side, "mode": self.mode, "frames_in": self.frames_in, "frames_out": self.frames_out,
-                "frames_without_kinetics": self.no_kinetics, "frames_shared_plate": self.shared,
+                "frames_without_kinetics": self.no_kinetics, "frames_shared_plate": 0 if self.processor is None else self.processor.counts[QUALITY_SHARED_PLATE],
                 "frames_dropped_without_labels": self.no_labels, "frames_dropped_out_of_order": self.out_of_order,
                 "messages_malformed": self.malformed,
                 "stamp_gaps": self.gaps, "incomplete_frames": self.assembler.incomplete,

@@ -1,0 +1,594 @@
+"""One leg processor: protocol markers of both legs and every force plate in, this leg's joint
+kinetics out, frame by frame. ``legfoot process`` (a whole trial), ``legfoot replay`` and
+``legfoot live`` (the dynamics node) all run it; only its filter stage differs.
+
+Per camera frame (``push``): the 13 protocol markers of this leg and of the other leg (NaN where
+occluded) and each plate's box-averaged wrench (force N, COP m, free moment N·m, lab frame, the
+ground on the foot) come in. Then, once each:
+
+1. **Filter stage** (``stage``): markers low-pass at ``marker_cutoff_hz``, each plate's force and
+   free moment at ``force_cutoff_hz`` over the whole stream and its COP within contact only
+   (3rd-order Butterworth). ``zero_phase`` (the whole trial at once, ``run_trial``), ``fixed_lag``
+   (zero phase over a sliding window, ``lag_frames`` of delay), ``causal`` (one pass, no
+   look-ahead) or ``none`` (inputs filtered upstream).
+2. **Drivers**: joint angles and knee pose from the filtered markers (compiled
+   ``segment_frames`` + driver angles), derivatives by central differences over the neighbouring
+   frames (one frame of lag; one-sided at the ends of a stream).
+3. **Plates to this foot**: per plate, the ownership rule ``forceplates.PlateOwnership`` (which
+   foot stands on it, hysteresis, shared plates) on the filtered plate and both feet's sole
+   outlines; this foot's plates combined (``combine_wrenches``); contact = the combined vertical
+   force at the threshold; the loaded body from where the COP falls (``loaded_region``).
+4. **Planted** (``contact.planted``): a foot on the ground off the plates has an unmeasured load.
+5. **Inverse dynamics** of the frames that have drivers and a known load (warm-started).
+
+Each frame gets a ``quality`` word (``QUALITY_*``): why it has no kinetics, or that it is
+flagged. Memory is fixed (ring buffers only). ``flush`` ends a stream and gives the frames still
+held, as a whole trial ends; ``push_all`` also gives the stream's first frame, so every input
+frame comes out of ``push_all`` + ``flush``, in order.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _kernels
+from .calibration import Calibration
+from .contact import (GROUND_SPEED_M_S, ON_PLATE_SPEED_M_S, PLANTED_HEIGHT_M, SOLE_CONTACT_MARKERS, planted)
+from .conventions import side_sign
+from .drivers import angle_zero_offset, raw_driver_angles
+from .dynamics import ExternalLoad, FrameResult, InverseDynamicsSolver
+from .errors import LegfootError
+from .filters import CausalButterworth, FixedLagSmoother, zero_phase
+from .forceplates import SOLE_MARKERS, PlateOwnership, _distances, _hulls, _overlaps, combine_wrenches, cop_outside_foot
+from .kinematics import DriverSample
+from .model import LegFootModel
+from .protocol import PROTOCOL_MARKERS, SEGMENT_FRAMES
+
+Array = NDArray[np.float64]
+
+STAGES: Final[tuple[str, ...]] = ("zero_phase", "fixed_lag", "causal", "none")
+"""Filter stages: ``zero_phase`` only through ``run_trial`` (it needs the whole trial)."""
+
+QUALITY_MISSING_MARKERS: Final[int] = 1
+"""A marker the drivers or the load's body need is missing: no kinetics."""
+QUALITY_FILLED: Final[int] = 2
+"""A marker sample of this frame was gap-filled (whole trials only; kinetics computed, flagged)."""
+QUALITY_SHARED_PLATE: Final[int] = 4
+"""The foot stands on a plate the other foot also loads: load unknown, no kinetics."""
+QUALITY_UNMEASURED_CONTACT: Final[int] = 8
+"""The foot is on the ground off the plates: its load is not measured, no kinetics."""
+QUALITY_COP_OUTSIDE_FOOT: Final[int] = 16
+"""The centre of pressure lies outside the foot (``forceplates.cop_outside_foot``): the load
+cannot be this foot's alone, no kinetics."""
+QUALITY_RIGID_FAULT: Final[int] = 32
+"""A distance between markers of one rigid segment departs from the reference pose (a label
+swap or a jump): no kinetics."""
+
+REASONS: Final[dict[int, str]] = {
+    QUALITY_MISSING_MARKERS: "markers missing", QUALITY_SHARED_PLATE: "plate shared with the other foot",
+    QUALITY_UNMEASURED_CONTACT: "unmeasured contact", QUALITY_COP_OUTSIDE_FOOT: "COP outside the foot",
+    QUALITY_RIGID_FAULT: "marker fault in a rigid segment"}
+NO_KINETICS: Final[int] = (QUALITY_MISSING_MARKERS | QUALITY_SHARED_PLATE | QUALITY_UNMEASURED_CONTACT
+                           | QUALITY_COP_OUTSIDE_FOOT | QUALITY_RIGID_FAULT)
+
+PLATE_ACQUIRE_M: Final[float] = 0.05
+"""A foot takes a plate when the COP is within this horizontal distance of its sole outline, m."""
+PLATE_RELEASE_M: Final[float] = 0.10
+"""The foot holding a plate keeps it while the COP stays within this distance, m."""
+PLATE_MIN_OVERLAP: Final[float] = 0.15
+"""A planted foot whose sole outline lies over a plate by this fraction of its area is on it."""
+
+_BODIES = ("", "rearfoot", "midfoot", "toes")
+_VECTORS = (("midfoot_a", "v2"), ("midfoot_a", "v10"), ("toes", "v9"), ("rearfoot", "v4"), ("midfoot_b", "v3"),
+            ("rearfoot", ("P5", "P6")), ("midfoot_b", ("P3", "P4")), ("leg_b", "v6"), ("rearfoot", "v5"),
+            ("leg_b", "v12"), ("leg_a", "v7"), ("leg_a", ("P8", "P9")))
+"""The model vectors the driver kernel measures: (body, slot or (slot a, slot b) for a - b)."""
+_IDX = {m: i for i, m in enumerate(PROTOCOL_MARKERS)}
+_SOLE_OUTLINE = np.array([_IDX[m] for m in SOLE_MARKERS], dtype=np.int64)
+_SOLE_CONTACT = np.array([_IDX[m] for m in SOLE_CONTACT_MARKERS], dtype=np.int64)
+
+
+class LegConfigError(LegfootError, ValueError):
+    """A leg processor setting is not acceptable."""
+
+
+@dataclass(frozen=True)
+class LegOptions:
+    """Signal conditioning and contact settings (thesis defaults; SI)."""
+
+    marker_cutoff_hz: float = 6.0
+    force_cutoff_hz: float = 16.0
+    contact_threshold_n: float = 20.0
+
+
+@dataclass
+class LegFrame:
+    """This leg at one (delayed) frame."""
+
+    time_s: float
+    frame: int
+    markers_m: Array
+    """(13, 3) filtered protocol markers of this leg, NaN where unknown."""
+    drivers: DriverSample | None
+    """The model's drivers (angles from the model's reference pose), None without markers."""
+    joint_angles: Array | None
+    """(7,) rad, the reported anatomical angles (``drivers.angles`` + the calibration's offset)."""
+    result: FrameResult | None
+    """None when the frame has no kinetics (see ``quality``)."""
+    load: ExternalLoad | None
+    foot_load: Array
+    """(9,) this foot's filtered load: force (N), COP (m), free moment (N·m); force 0 off the
+    plates, NaN where unknown (a shared plate), COP NaN without contact."""
+    contact: bool
+    plate_index: int
+    """The plate carrying most of this foot's vertical force, -1 for none."""
+    plates_summed: int
+    loaded_body: str
+    planted: bool
+    quality: int
+
+    @property
+    def reason(self) -> str:
+        """'' or why the frame has no kinetics."""
+        return "; ".join(r for bit, r in REASONS.items() if self.quality & bit)
+
+
+@dataclass(eq=False)
+class _Entry:
+    """One filtered frame in the derivative window."""
+
+    frame: int
+    time_s: float
+    own: Array
+    other: Array
+    plates: Array
+    """(P, 9) filtered plates, COP NaN without contact."""
+    row: Array | None
+    """angles (7), knee point (3), knee frame (9, row-major); None without drivers."""
+
+
+class _Identity:
+    """The ``none`` stage: inputs were filtered upstream."""
+
+    frames_seen = 0
+
+    def step(self, sample: Array) -> Array:
+        return np.array(sample, dtype=float)
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+
+class LegProcessor:
+    """One leg, frame by frame (see the module docstring).
+
+    ``n_plates`` plates come with every frame; ``plate_outlines`` (P entries of (4, 3) corners
+    in m, or None) let a planted foot that covers a plate count as on it even with the COP
+    between both feet (a plate without an outline uses the COP distance alone)."""
+
+    def __init__(self, calibration: Calibration, *, rate_hz: float, stage: str = "fixed_lag", lag_frames: int = 10,
+                 n_plates: int = 0, plate_outlines: list[Array | None] | None = None,
+                 options: LegOptions | None = None) -> None:
+        if stage not in STAGES:
+            raise LegConfigError(f"stage: expected one of {STAGES}, got {stage!r}")
+        if not (isinstance(rate_hz, (int, float, np.floating)) and rate_hz > 0):
+            raise LegConfigError(f"rate_hz: expected a positive frame rate, got {rate_hz!r}")
+        if isinstance(n_plates, bool) or not isinstance(n_plates, (int, np.integer)) or n_plates < 0:
+            raise LegConfigError(f"n_plates: expected a whole number >= 0, got {n_plates!r}")
+        self.options = options or LegOptions()
+        if not self.options.contact_threshold_n > 0:
+            raise LegConfigError(f"contact_threshold_n: expected > 0 N, got {self.options.contact_threshold_n!r}")
+        self.calibration = calibration
+        self.side = calibration.anthropometry.subject.side
+        self.model = LegFootModel(calibration.anthropometry)
+        self.solver = InverseDynamicsSolver(self.model)
+        self.rate_hz = float(rate_hz)
+        self.stage = stage
+        self.n_plates = int(n_plates)
+        self.threshold_n = float(self.options.contact_threshold_n)
+        n_m = 2 * 3 * len(PROTOCOL_MARKERS)
+        n_p = max(9 * self.n_plates, 1)
+        o = self.options
+        if stage == "fixed_lag":
+            self._mf = FixedLagSmoother(n_m, rate_hz, o.marker_cutoff_hz, lag_frames)
+            self._pf = FixedLagSmoother(n_p, rate_hz, o.force_cutoff_hz, lag_frames)
+            self.lag_frames = int(lag_frames) + 1
+        elif stage == "causal":
+            self._mf = CausalButterworth(n_m, rate_hz, o.marker_cutoff_hz)
+            self._pf = CausalButterworth(n_p, rate_hz, o.force_cutoff_hz)
+            self.lag_frames = 1
+        else:  # none; zero_phase filters the whole trial in run_trial, then pushes it through unfiltered
+            self._mf = self._pf = _Identity()
+            self.lag_frames = 1
+        self._times: deque[float] = deque(maxlen=self.lag_frames + 3)
+        self._window: deque[_Entry] = deque(maxlen=4)
+        self._emitted_first = False
+        # driver kernel inputs: each model vector as (marker frame, its coordinates in that frame's reference pose)
+        self._side_sign = float(side_sign(self.side))
+        self._other_sign = -self._side_sign
+        self._ref_phi = raw_driver_angles(self.model, {b: np.eye(3)[None] for b in calibration.body_frame})[0]
+        self.angle_offset = angle_zero_offset(self.model, calibration)
+        """(7,) rad added to the model's angles to report them from the calibration's zero."""
+        ref = self.model.reference_slots
+        fidx = {f: i for i, f in enumerate(SEGMENT_FRAMES)}
+        self._vec_frame = np.array([fidx[calibration.body_frame[b]] for b, _ in _VECTORS], dtype=np.int64)
+        self._vec_local = np.array([
+            calibration.reference_frames[calibration.body_frame[b]].T
+            @ (ref[v] if isinstance(v, str) else ref[v[0]] - ref[v[1]]) for b, v in _VECTORS])
+        self._needed = np.array([f in calibration.body_frame.values() for f in SEGMENT_FRAMES])
+        self._sign = np.ascontiguousarray(self.model.anatomical_sign, dtype=float)
+        self._mtp_fixed = calibration.body_frame["toes"] != "toes"
+        # plates
+        self._owners = [PlateOwnership(2, PLATE_ACQUIRE_M, PLATE_RELEASE_M, (self.side, "other"))
+                        for _ in range(self.n_plates)]
+        outlines = list(plate_outlines) if plate_outlines is not None else [None] * self.n_plates
+        if len(outlines) != self.n_plates:
+            raise LegConfigError(f"plate_outlines: expected {self.n_plates} entries, got {len(outlines)}")
+        self._outlines = [_outline(c) for c in outlines]
+        # floors under the sole markers (contact.planted): reference-pose heights, then running minima
+        ref_heights = calibration.sole_heights_m
+        self._floor_seed = np.array([ref_heights.get(m, np.nan) for m in SOLE_CONTACT_MARKERS]) \
+            if ref_heights else np.full(len(SOLE_CONTACT_MARKERS), np.nan)
+        self._floor_seed_outline = np.full(len(SOLE_MARKERS), np.nan)
+        for i, m in enumerate(SOLE_MARKERS):
+            if ref_heights and m in ref_heights:
+                self._floor_seed_outline[i] = ref_heights[m]
+        self._floor = np.full(len(SOLE_CONTACT_MARKERS), np.inf)
+        self._floor_outline = np.full((2, len(SOLE_MARKERS)), np.inf)
+        self._rigid = _rigid_reference(calibration)
+        self.frames_in = 0
+        self.frames_out = 0
+        self.frames_without_kinetics = 0
+        self.counts: dict[int, int] = {bit: 0 for bit in REASONS}
+        self.reset()
+
+    @property
+    def lag_s(self) -> float:
+        """Delay of the outputs behind the inputs, s (causal: plus the filter's group delay)."""
+        return self.lag_frames / self.rate_hz
+
+    # ------------------------------------------------------------------ streaming API
+    def push(self, time_s: float, own_m: Array, other_m: Array | None = None,
+             plates: Array | None = None) -> LegFrame | None:
+        """Take one frame: ``own_m`` and ``other_m`` (13, 3) in ``PROTOCOL_MARKERS`` order (NaN
+        when occluded; ``other_m`` None when the other leg is not tracked), ``plates`` (P, 9)
+        each plate's force (N), COP (m), free moment (N·m), lab frame, NaN when unknown.
+        Returns the estimate of the frame ``lag_frames`` back, or None while the pipeline fills."""
+        out = self._push(time_s, own_m, other_m, plates, False)
+        return out[-1] if out else None
+
+    def push_all(self, time_s: float, own_m: Array, other_m: Array | None = None,
+                 plates: Array | None = None) -> list[LegFrame]:
+        """``push`` that also returns the stream's first frame: every input frame comes out of
+        ``push_all`` + ``flush``, in order."""
+        return self._push(time_s, own_m, other_m, plates, True)
+
+    def _plates_in(self, plates: Array | None) -> Array:
+        """Filter input (P * 9) of one frame's plates: force and free moment as measured (NaN
+        unknown), COP only in contact (NaN below the threshold), as ``_filter_plates``."""
+        if self.n_plates == 0:
+            return np.zeros(1)
+        if plates is None:
+            return np.full(9 * self.n_plates, np.nan)
+        p = np.array(plates, dtype=float)
+        if p.shape != (self.n_plates, 9):
+            raise LegConfigError(f"plates: expected shape ({self.n_plates}, 9) (force, COP, free moment), got {p.shape}")
+        with np.errstate(invalid="ignore"):
+            p[~(p[:, 2] >= self.threshold_n), 3:6] = np.nan
+        return p.reshape(-1)
+
+    def _push(self, time_s: float, own_m: Array, other_m: Array | None, plates: Array | None,
+              first: bool) -> list[LegFrame]:
+        self.frames_in += 1
+        own = np.asarray(own_m, dtype=float).reshape(-1)
+        other = np.full(39, np.nan) if other_m is None else np.asarray(other_m, dtype=float).reshape(-1)
+        if own.shape != (39,) or other.shape != (39,):
+            raise LegConfigError(f"markers: expected (13, 3) per leg, got {np.shape(own_m)} and {np.shape(other_m)}")
+        mk = self._mf.step(np.concatenate([own, other])).reshape(2, 13, 3)
+        pl = self._pf.step(self._plates_in(plates))
+        self._times.append(float(time_s))
+        delay = self.lag_frames - 1  # filter delay in frames (fixed_lag: its lag; causal, none: 0)
+        if len(self._times) <= delay:
+            return []
+        self._add(self.frames_in - 1 - delay, self._times[-1 - delay], mk[0], mk[1], pl)
+        return self._due(first)
+
+    def _due(self, first: bool) -> list[LegFrame]:
+        """The frames the window completes: its middle one (central differences) and, once per
+        stream, with ``first``, the stream's first frame (one-sided)."""
+        w = len(self._window)
+        if w < 3:
+            return []
+        out = []
+        if not self._emitted_first:
+            self._emitted_first = True
+            if first:
+                out.append(self._solve(w - 3, 4))
+        out.append(self._solve(w - 2, 0))
+        return out
+
+    def _add(self, frame: int, time_s: float, own: Array, other: Array, plates: Array) -> None:
+        p = plates[:9 * self.n_plates].reshape(self.n_plates, 9)
+        self._window.append(_Entry(frame, time_s, own, other, p, self._drivers_of(own)))
+
+    def flush(self) -> list[LegFrame]:
+        """End the stream: the estimates of every frame still held, oldest first (fixed_lag: the
+        smoother takes the newest sample as the end of the signal, as ``zero_phase`` ends a
+        trial; every stage: the last frame with one-sided differences). Then a new stream starts
+        at the next ``push`` (filters, windows, warm start, plate owners and floors reset; frame
+        numbers go on)."""
+        out: list[LegFrame] = []
+        if isinstance(self._mf, FixedLagSmoother) and self._mf.frames_seen:
+            lag = self._mf.lag_frames
+            mks = self._mf.tail().reshape(lag, 2, 13, 3)
+            pls = self._pf.tail()
+            times = list(self._times)
+            for j in range(max(0, lag - self._mf.frames_seen), lag):
+                self._add(self.frames_in - lag + j, times[j - lag], mks[j, 0], mks[j, 1], pls[j])
+                out += self._due(True)
+        w = len(self._window)
+        if w >= 3:
+            out.append(self._solve(w - 1, 1 if w == 4 else 3))
+        self.reset()
+        return out
+
+    def reset(self) -> None:
+        """Forget the stream (filters, windows, warm start, plate owners, floors); counters stay."""
+        for f in (self._mf, self._pf):
+            f.reset()
+        self._times.clear()
+        self._window.clear()
+        self.solver.reset()
+        for o in self._owners:
+            o.reset()
+        self._floor[...] = np.where(np.isfinite(self._floor_seed), self._floor_seed, np.inf)
+        self._floor_outline[...] = np.where(np.isfinite(self._floor_seed_outline), self._floor_seed_outline, np.inf)
+        self._emitted_first = False
+
+    # ------------------------------------------------------------------ whole trial
+    def run_trial(self, time_s: Array, own_m: Array, other_m: Array | None = None,
+                  plates: Array | None = None) -> list[LegFrame]:
+        """A whole trial at once: ``own_m``/``other_m`` (n, 13, 3), ``plates`` (n, P, 9). With the
+        ``zero_phase`` stage the markers and plates are filtered forward-backward over the whole
+        trial (``zero_phase``, gap-aware) and every frame then goes through the per-frame steps;
+        other stages stream the trial. Returns every frame, in order."""
+        t = np.asarray(time_s, dtype=float)
+        n = t.size
+        own = np.asarray(own_m, dtype=float)
+        other = np.full((n, 13, 3), np.nan) if other_m is None else np.asarray(other_m, dtype=float)
+        if own.shape != (n, 13, 3) or other.shape != (n, 13, 3):
+            raise LegConfigError(f"markers: expected ({n}, 13, 3) per leg, got {own.shape} and {other.shape}")
+        pl = np.full((n, self.n_plates, 9), np.nan) if plates is None else np.asarray(plates, dtype=float)
+        if pl.shape != (n, self.n_plates, 9):
+            raise LegConfigError(f"plates: expected ({n}, {self.n_plates}, 9), got {pl.shape}")
+        out: list[LegFrame] = []
+        if self.stage == "zero_phase":
+            o = self.options
+            mk, _ = zero_phase(np.concatenate([own.reshape(n, -1), other.reshape(n, -1)], axis=1), self.rate_hz,
+                               o.marker_cutoff_hz)
+            mk = mk.reshape(n, 2, 13, 3)
+            pin = np.stack([self._plates_in(pl[k]) for k in range(n)]) if self.n_plates else np.zeros((n, 1))
+            pf, _ = zero_phase(pin, self.rate_hz, o.force_cutoff_hz)
+            self.frames_in += n
+            for k in range(n):
+                self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k])
+                out += self._due(True)
+        else:
+            for k in range(n):
+                out += self._push(float(t[k]), own[k], other[k], pl[k], True)
+        return out + self.flush()
+
+    # ------------------------------------------------------------------ per frame
+    def _drivers_of(self, markers: Array) -> Array | None:
+        """Driver row of one frame of filtered markers (13, 3): angles (7, rad), knee point
+        (3, m), leg frame (9, row-major); None where a needed marker frame is missing."""
+        row = np.empty(19)
+        leg = np.empty((3, 3))
+        if not _kernels.stream_drivers(markers, self._side_sign, self._vec_frame, self._vec_local, self._needed,
+                                       self._ref_phi, self._sign, self._mtp_fixed, row[:7], row[7:10], leg):
+            return None
+        row[10:] = leg.reshape(9)
+        return row
+
+    def _solve(self, i: int, kind: int) -> LegFrame:
+        """Kinetics of window entry ``i`` (kind: the derivative stencil of
+        ``_kernels.window_derivatives``; 0 = central around entry i)."""
+        win = list(self._window)
+        cur = win[i]
+        rows = {0: win[i - 1:i + 2], 1: win[i - 3:i + 1], 2: win[i:i + 4], 3: win[i - 2:i + 1], 4: win[i:i + 3]}[kind]
+        if kind == 0:
+            before, after = rows[0], rows[2]
+        else:
+            k = (1, 3, 0, 2, 0)[kind]
+            before, after = (rows[k], rows[k + 1]) if k == 0 else (rows[k - 1], rows[k])
+        span = after.time_s - before.time_s
+        self.frames_out += 1
+        quality = 0
+        drivers = None
+        if any(e.row is None for e in rows):
+            quality |= QUALITY_MISSING_MARKERS
+        else:
+            h = (rows[2].time_s - rows[0].time_s) if kind == 0 else (rows[-1].time_s - rows[0].time_s) / (len(rows) - 1)
+            r = np.stack([e.row for e in rows])
+            vel, acc, omega, alpha = np.empty(19), np.empty(19), np.empty(3), np.empty(3)
+            _kernels.window_derivatives(r, kind, h, vel, acc, omega, alpha)
+            row = cur.row
+            drivers = DriverSample(row[:7].copy(), vel[:7], acc[:7], row[7:10].copy(), vel[7:10], acc[7:10],
+                                   row[10:19:3].copy(), row[11:19:3].copy(), omega, alpha)
+        if self._rigid is not None and _rigid_fault(cur.own, self._rigid):
+            quality |= QUALITY_RIGID_FAULT
+        # planted: this foot at rest on the ground; both feet on a plate (a faster limit)
+        speed = _speed(before.own, after.own, span)
+        z = cur.own[:, 2]
+        np.fmin(self._floor, np.where(np.isfinite(z[_SOLE_CONTACT]), z[_SOLE_CONTACT], np.inf), out=self._floor)
+        on_ground = bool(planted(z[_SOLE_CONTACT], speed[_SOLE_CONTACT], self._floor, GROUND_SPEED_M_S))
+        foot, plate_index, summed, shared, owned = self._foot_load(cur, before, after, span)
+        if shared:
+            quality |= QUALITY_SHARED_PLATE
+        contact = bool(foot[2] >= self.threshold_n) and bool(np.isfinite(foot[3:6]).all())
+        body = ""
+        load = None
+        if contact:
+            if cop_outside_foot(foot[None, 3:6], _as_markers(cur.own))[0]:
+                quality |= QUALITY_COP_OUTSIDE_FOOT
+            body = _BODIES[_kernels.loaded_region(foot[3:6], cur.own)]
+            if not body:
+                quality |= QUALITY_MISSING_MARKERS
+            load = ExternalLoad(body, foot[0:3].copy(), foot[3:6].copy(), foot[6:9].copy()) if body else None
+        elif on_ground and not shared:
+            quality |= QUALITY_UNMEASURED_CONTACT
+        if not contact:
+            foot[3:6] = np.nan
+        result = None
+        if quality & NO_KINETICS or drivers is None:
+            self.frames_without_kinetics += 1
+            for bit in REASONS:
+                if quality & bit:
+                    self.counts[bit] += 1
+            self.solver.reset()  # the next solved frame is not the successor of the last one
+            load = None
+        else:
+            result = self.solver.solve(drivers, load, time_s=cur.time_s, frame=cur.frame)
+            result.joint_angles = result.joint_angles + self.angle_offset
+        angles = None if drivers is None else drivers.angles + self.angle_offset
+        return LegFrame(cur.time_s, cur.frame, cur.own, drivers, angles, result, load, foot, contact,
+                        plate_index if contact else -1, summed, body, on_ground, quality)
+
+    def _foot_load(self, cur: _Entry, before: _Entry, after: _Entry,
+                   span: float) -> tuple[Array, int, int, bool, list[int]]:
+        """This foot's load at ``cur`` from the plates it owns: (load (9,), plate carrying most
+        of it, plates summed, shared, owned plate indices)."""
+        foot = np.array([0.0, 0.0, 0.0, np.nan, np.nan, np.nan, 0.0, 0.0, 0.0])
+        if self.n_plates == 0:
+            return foot, -1, 0, False, []
+        owned: list[int] = []
+        shared = False
+        unknown = False
+        hulls = None
+        on_plate = None
+        for ip in range(self.n_plates):
+            p = cur.plates[ip]
+            fz = p[2]
+            owner = self._owners[ip]
+            if not np.isfinite(fz):  # the plate's force is unknown: so is this foot's if it holds the plate
+                unknown = unknown or owner.state == 0
+                continue
+            if fz <= 0.0:
+                owner.reset()
+                continue
+            if fz < self.threshold_n or not np.isfinite(p[3:6]).all():
+                if owner.state == 0:  # a light load on the plate this foot holds stays its own
+                    owned.append(ip)
+                continue
+            if hulls is None:
+                hulls, on_plate = self._feet(cur, before, after, span)
+            dist = [float(_distances(h, c, p[None, 3:6], _ZERO)[0]) for h, c in hulls]
+            dist = [d if np.isfinite(d) else np.inf for d in dist]
+            on = [False, False]
+            for f in range(2):
+                if on_plate[f]:
+                    ov = 0.0
+                    if self._outlines[ip] is not None:
+                        ov = float(_overlaps(hulls[f][0], hulls[f][1], self._outlines[ip], _ZERO)[0])
+                    on[f] = ov >= PLATE_MIN_OVERLAP or dist[f] <= PLATE_ACQUIRE_M
+            code, who = owner.step(dist, on)
+            if code == 0:
+                owned.append(ip)
+            elif code == owner.shared_code and 0 in who:
+                shared = True
+        if shared or unknown:
+            foot[:] = np.nan
+            return foot, -1, 0, shared, owned
+        if not owned:
+            return foot, -1, 0, False, owned
+        sel = cur.plates[owned]
+        if len(owned) == 1:
+            foot[:] = sel[0]
+            foot[6:9] = np.where(np.isfinite(sel[0, 6:9]), sel[0, 6:9], 0.0)
+        else:
+            f, c, m = combine_wrenches(sel[:, None, 0:3], sel[:, None, 3:6], np.nan_to_num(sel[:, None, 6:9]))
+            foot[0:3], foot[3:6], foot[6:9] = f[0], c[0], m[0]
+        plate_index = owned[int(np.argmax(sel[:, 2]))]
+        return foot, plate_index, len(owned), False, owned
+
+    def _feet(self, cur: _Entry, before: _Entry, after: _Entry, span: float) -> tuple[list, list[bool]]:
+        """Sole outlines (hull, count) of this and the other foot, and whether each is planted
+        on a plate (``contact.planted`` with the on-plate speed, floors as running minima)."""
+        hulls = []
+        on = []
+        for f, (now, b, a) in enumerate(((cur.own, before.own, after.own), (cur.other, before.other, after.other))):
+            pts = np.ascontiguousarray(now[_SOLE_OUTLINE, :2][None])
+            hulls.append(_hulls(pts))
+            z = now[_SOLE_OUTLINE, 2]
+            np.fmin(self._floor_outline[f], np.where(np.isfinite(z), z, np.inf), out=self._floor_outline[f])
+            sp = _speed(b, a, span)[_SOLE_OUTLINE]
+            on.append(bool(planted(z, sp, self._floor_outline[f], ON_PLATE_SPEED_M_S, PLANTED_HEIGHT_M)))
+        return hulls, on
+
+
+_ZERO = np.zeros(1, dtype=np.int64)
+
+
+def _speed(before: Array, after: Array, span: float) -> Array:
+    """Horizontal speeds (13,) m/s of the markers between two frames ``span`` s apart."""
+    d = (after[:, :2] - before[:, :2]) / span
+    return np.hypot(d[:, 0], d[:, 1])
+
+
+def _as_markers(p: Array) -> dict[str, Array]:
+    return {m: p[i][None] for i, m in enumerate(PROTOCOL_MARKERS) if np.all(np.isfinite(p[i]))}
+
+
+def _outline(corners: Array | None) -> Array | None:
+    """A plate's outline as a CCW polygon (k, 2) for ``_overlaps``, or None."""
+    if corners is None:
+        return None
+    c = np.asarray(corners, dtype=float)
+    if c.shape != (4, 3) or not np.all(np.isfinite(c)):
+        return None
+    hull, count = _hulls(np.ascontiguousarray(c[None, :, :2]))
+    return np.ascontiguousarray(hull[0, :count[0]]) if count[0] >= 3 else None
+
+
+RIGID_PAIRS: Final[tuple[tuple[str, str], ...]] = (
+    ("M7", "M8"), ("M7", "M12"), ("M7", "M13"), ("M8", "M12"), ("M8", "M13"), ("M12", "M13"),
+    ("M5", "M9"), ("M6", "M9"), ("M5", "M6"))
+"""Marker pairs of one rigid segment each (leg: malleoli and knee; rear-foot: heel, navicular,
+cuboid) whose distance the per-frame fault check compares with the reference pose."""
+RIGID_TOLERANCE_M: Final[float] = 0.03
+"""A rigid-pair distance may depart from its reference-pose value by this much, m (skin motion
+over the malleoli and knee moves markers 1-2 cm; a swapped label or a jump moves them more)."""
+RIGID_TOLERANCE_FRACTION: Final[float] = 0.25
+"""... or by this fraction of the reference distance (short pairs), whichever is larger."""
+
+
+def _rigid_reference(cal: Calibration) -> Array | None:
+    """(pairs, 3): marker indices a, b and their reference-pose distance (m), or None."""
+    pose = cal.reference_markers_m
+    if not pose:
+        return None
+    rows = []
+    for a, b in RIGID_PAIRS:
+        if a in pose and b in pose and np.all(np.isfinite(pose[a])) and np.all(np.isfinite(pose[b])):
+            rows.append((_IDX[a], _IDX[b], float(np.linalg.norm(np.asarray(pose[a]) - np.asarray(pose[b])))))
+    return np.array(rows) if rows else None
+
+
+def _rigid_fault(p: Array, ref: Array) -> bool:
+    """A rigid pair of this frame's markers (13, 3) farther from its reference distance than the
+    tolerance (pairs with a missing marker are skipped)."""
+    a, b, d0 = ref[:, 0].astype(int), ref[:, 1].astype(int), ref[:, 2]
+    d = np.linalg.norm(p[a] - p[b], axis=1)
+    with np.errstate(invalid="ignore"):
+        bad = np.abs(d - d0) > np.maximum(RIGID_TOLERANCE_M, RIGID_TOLERANCE_FRACTION * d0)
+    return bool(np.any(bad))
+
+
+__all__ = ["LegProcessor", "LegFrame", "LegOptions", "LegConfigError", "STAGES", "QUALITY_MISSING_MARKERS",
+           "QUALITY_FILLED", "QUALITY_SHARED_PLATE", "QUALITY_UNMEASURED_CONTACT", "QUALITY_COP_OUTSIDE_FOOT",
+           "QUALITY_RIGID_FAULT", "NO_KINETICS", "REASONS"]

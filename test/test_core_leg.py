@@ -1,0 +1,223 @@
+"""The one leg processor (``core.leg``): its streaming stages against its whole-trial form on a
+real trial, every frame out, the compiled per-frame kinematics against numpy reference formulas
+written here, and its settings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from legfoot_ros.core import DOF_NAMES
+from legfoot_ros.core.leg import QUALITY_UNMEASURED_CONTACT, LegConfigError, LegProcessor
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
+pytestmark = pytest.mark.skipif(not CHIBA03.exists(), reason=f"shared data not found: {CHIBA03}")
+
+
+@pytest.fixture(scope="module")
+def offline():
+    """``legfoot process`` of chiba a03 (right leg) and the raw per-frame inputs a stream gets:
+    both legs' mapped markers and every plate box-averaged to the frames."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.core.protocol import PROTOCOL_MARKERS, apply_marker_map
+    from legfoot_ros.pipeline import _plates_at_frames, _with_outline, process_trial
+
+    trial = read_trial(CHIBA03)
+    mmap = load_marker_map("chiba_msfoot")
+    result = process_trial(trial, mmap, "right", mass_kg=57.0, height_m=1.555)
+    n = len(result.time_s)
+    legs = {}
+    for s in ("right", "left"):
+        pos = apply_marker_map(trial.markers, mmap, s).positions
+        legs[s] = np.stack([pos.get(m, np.full((n, 3), np.nan)) for m in PROTOCOL_MARKERS], axis=1)
+    plates = [_with_outline(p, []) for p in trial.plates]
+    return result, legs, plates, _plates_at_frames(plates, result.time_s)
+
+
+def _stream(offline, stage: str, lag: int, every: bool = False):
+    """Feed the trial frame by frame; ``every``: with ``push_all`` and ``flush``."""
+    result, legs, plates, pl = offline
+    sp = LegProcessor(result.calibration, rate_hz=result.rate_hz, stage=stage, lag_frames=lag,
+                      n_plates=len(plates), plate_outlines=[p.corners_m for p in plates])
+    out = {}
+    for k in range(len(result.time_s)):
+        args = (result.time_s[k], legs["right"][k], legs["left"][k], pl[k])
+        frames = sp.push_all(*args) if every else [sp.push(*args)]
+        for frame in frames:
+            if frame is not None:
+                assert frame.frame not in out
+                out[frame.frame] = frame
+    if every:
+        for frame in sp.flush():
+            assert frame.frame not in out
+            out[frame.frame] = frame
+    return sp, out
+
+
+def _rms_over_peak(result, frames) -> tuple[np.ndarray, int]:
+    ks = [k for k, f in frames.items() if f.result is not None and result.valid[k] and result.load.contact[k]]
+    ours = np.array([frames[k].result.joint_moments for k in ks])
+    off = result.kinetics.joint_moments[ks]
+    return np.sqrt(np.mean((ours - off) ** 2, axis=0)) / np.max(np.abs(off), axis=0), len(ks)
+
+
+LAG_1PC = 37
+"""Fixed lag (frames, 150 Hz: 247 ms + 1 derivative frame) from which every joint moment of the
+stream is within 1 % RMS of its whole-trial peak over the plate stance of this trial
+(benchmarks/bench_lag_error.py prints the curve)."""
+
+
+def test_fixed_lag_stream_reproduces_the_whole_trial_moments(offline):
+    """Fed frame by frame with the raw markers of both legs and every plate, the fixed-lag stream
+    at lag 37 frames gives the whole-trial joint moments over the plate stance within 1 % RMS of
+    each DOF's peak: the same processor, only the filter stage differs (the future beyond the
+    lag replaced by the odd extension). Outputs are lag + 1 frames behind; ``push`` leaves out
+    the first frame and the last lag + 1."""
+    result = offline[0]
+    sp, frames = _stream(offline, "fixed_lag", LAG_1PC)
+    rel, count = _rms_over_peak(result, frames)
+    assert count > 80
+    assert np.all(rel <= 0.01), dict(zip(DOF_NAMES, rel))
+    assert sp.lag_frames == LAG_1PC + 1 and sp.lag_s == pytest.approx((LAG_1PC + 1) / 150.0)
+    assert sp.frames_out == len(result.time_s) - (LAG_1PC + 1) - 1
+    assert sorted(frames) == list(range(1, len(result.time_s) - LAG_1PC - 1))
+
+
+def test_a_lag_spanning_the_stance_gives_the_whole_trial_answer(offline):
+    """With a lag longer than the stance (90 frames = 0.6 s) every stance frame is estimated
+    after its plate's load segment ended, so the stream's filters see what the whole-trial
+    filter sees there: moments within 0.01 % RMS of the peaks, and the same frames carry
+    kinetics (within 2 % of them)."""
+    result = offline[0]
+    _, frames = _stream(offline, "fixed_lag", 90)
+    rel, count = _rms_over_peak(result, frames)
+    assert count > 80
+    assert np.all(rel < 1e-4), dict(zip(DOF_NAMES, rel))
+    ks = sorted(frames)
+    ours = {k for k in ks if frames[k].result is not None}
+    theirs = {k for k in ks if result.valid[k]}
+    assert len(ours ^ theirs) <= 0.02 * len(theirs), sorted(ours ^ theirs)
+
+
+@pytest.mark.parametrize("stage,lag", [("fixed_lag", 20), ("causal", 0), ("none", 0)])
+def test_push_all_and_flush_give_every_input_frame_once_in_order(offline, stage, lag):
+    """``push_all`` plus ``flush`` give every input frame exactly once, in order, in each stage.
+    With fixed_lag the last frames come out as the whole trial ends (odd padding at the newest
+    sample, one-sided differences at the last frame): the drivers of the last frames equal the
+    whole-trial ones (angles 1e-9 rad, accelerations 1e-6 rad/s²)."""
+    result = offline[0]
+    n = len(result.time_s)
+    sp, frames = _stream(offline, stage, lag, every=True)
+    assert list(frames) == list(range(n)) and sp.frames_out == n
+    if stage == "fixed_lag":
+        d = result.drivers
+        for k in range(n - lag + 1, n):
+            got = frames[k]
+            assert np.max(np.abs(got.joint_angles - d.angles[k])) < 1e-9
+            assert np.max(np.abs(got.drivers.angular_velocity - d.angular_velocity[k])) < 1e-7
+            assert np.max(np.abs(got.drivers.angular_acceleration - d.angular_acceleration[k])) < 1e-6
+            assert np.max(np.abs(got.drivers.knee_alpha - d.knee_alpha[k])) < 1e-6
+    assert sp.flush() == []  # a flushed processor holds nothing
+
+
+def _reference_drivers(cal, model, side: str, markers: np.ndarray):
+    """Joint angles (7), knee point (3) and leg frame (3, 3) of one frame of markers (13, 3), by
+    the numpy functions ``segment_frames`` and ``raw_driver_angles`` (the formulas the compiled
+    kernel implements)."""
+    from legfoot_ros.core.drivers import raw_driver_angles
+    from legfoot_ros.core.protocol import PROTOCOL_MARKERS, ProtocolMarkers, segment_frames
+
+    pos = {m: markers[i][None, :] for i, m in enumerate(PROTOCOL_MARKERS) if np.all(np.isfinite(markers[i]))}
+    frames = segment_frames(ProtocolMarkers(side, np.zeros(1), 100.0, pos))
+    rot = {}
+    for body, fname in cal.body_frame.items():
+        f = frames.get(fname)
+        if f is None or not np.all(np.isfinite(f)):
+            return None
+        rot[body] = f @ cal.reference_frames[fname].T
+    ref = raw_driver_angles(model, {b: np.eye(3)[None] for b in cal.body_frame})[0]
+    d = raw_driver_angles(model, rot)[0] - ref
+    angles = model.anatomical_sign * np.arctan2(np.sin(d), np.cos(d))
+    if cal.body_frame["toes"] != "toes":
+        angles[DOF_NAMES.index("mtp_flexion")] = 0.0
+    return angles, frames["leg_origin"][0], frames["leg"][0]
+
+
+def test_compiled_frame_kinematics_equal_the_reference_formulas(offline):
+    """Per frame, the compiled kinematics give what segment_frames + raw_driver_angles and
+    loaded_body give (1e-12), on every frame of the trial and with markers taken away (M2
+    missing: the toes frame falls back to M1; a rearfoot marker missing: no drivers)."""
+    from legfoot_ros.core import _kernels
+    from legfoot_ros.core.forceplates import loaded_body
+    from legfoot_ros.core.protocol import PROTOCOL_MARKERS
+
+    result = offline[0]
+    sp = LegProcessor(result.calibration, rate_hz=result.rate_hz, stage="none")
+    n = len(result.time_s)
+    full = np.full((n, 13, 3), np.nan)
+    for m, p in result.markers.positions.items():
+        full[:, PROTOCOL_MARKERS.index(m)] = p
+    no_m2 = full.copy()
+    no_m2[:, PROTOCOL_MARKERS.index("M2")] = np.nan
+    no_m9 = full[:5].copy()
+    no_m9[:, PROTOCOL_MARKERS.index("M9")] = np.nan
+    checked = 0
+    for frames in (full, no_m2, no_m9):
+        for k in range(len(frames)):
+            got = sp._drivers_of(frames[k])
+            want = _reference_drivers(result.calibration, sp.model, "right", frames[k])
+            assert (got is None) == (want is None)
+            if want is None:
+                continue
+            np.testing.assert_allclose(got[:7], want[0], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(got[7:10], want[1], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(got[10:].reshape(3, 3), want[2], rtol=0, atol=1e-12)
+            checked += 1
+    assert checked == 2 * n
+    load = result.load
+    cop = np.where(load.contact[:, None], load.cop_m, np.nan)
+    pos = {m: full[:, i] for i, m in enumerate(PROTOCOL_MARKERS)}
+    want = loaded_body(cop, pos)
+    assert [("", "rearfoot", "midfoot", "toes")[_kernels.loaded_region(cop[k], full[k])] for k in range(n)] == want
+    assert {"rearfoot", "midfoot", "toes"} <= set(want)
+
+
+def test_causal_stream_differs_by_a_measured_amount(offline):
+    """The causal stream (no look-ahead) lags the zero-phase result: its moments differ by about
+    10-20 % RMS of the peaks over the stance (measured; the price of 1 frame of lag)."""
+    result = offline[0]
+    _, frames = _stream(offline, "causal", 0)
+    rel, count = _rms_over_peak(result, frames)
+    assert count > 80
+    assert np.all(rel < 0.25) and rel[DOF_NAMES.index("talocrural_flexion")] > 0.02
+
+
+def test_settings_are_validated(offline):
+    """An unknown stage, a non-positive rate, a negative plate count and plates of the wrong
+    shape are refused with the setting named."""
+    cal = offline[0].calibration
+    with pytest.raises(LegConfigError, match="stage"):
+        LegProcessor(cal, rate_hz=100.0, stage="psychic")
+    with pytest.raises(LegConfigError, match="rate_hz"):
+        LegProcessor(cal, rate_hz=0.0)
+    with pytest.raises(LegConfigError, match="n_plates"):
+        LegProcessor(cal, rate_hz=100.0, n_plates=-1)
+    sp = LegProcessor(cal, rate_hz=100.0, stage="none", n_plates=2)
+    with pytest.raises(LegConfigError, match="plates"):
+        sp.push(0.0, np.zeros((13, 3)), None, np.zeros((3, 9)))
+
+
+def test_stance_off_the_plates_gives_no_kinetics(offline):
+    """A foot on the ground but off the force plates has an unmeasured load: the stream gives no
+    kinetics for it ('unmeasured contact'), as the whole trial does: at least 90 % of the frames
+    the whole trial flags so are withheld by the stream."""
+    result = offline[0]
+    _, frames = _stream(offline, "fixed_lag", 10)
+    flagged = [k for k in frames if result.quality[k] & QUALITY_UNMEASURED_CONTACT]
+    assert len(flagged) > 50
+    withheld = [k for k in flagged if frames[k].result is None and frames[k].quality & QUALITY_UNMEASURED_CONTACT]
+    assert len(withheld) >= 0.9 * len(flagged)
