@@ -410,10 +410,14 @@ def main(argv: list[str] | None = None) -> int:
         except SystemExit as e:  # --help, --version
             return e.code if isinstance(e.code, int) else 0
         from legfoot_ros.core.errors import InvalidSubjectError, LegfootError
+        from legfoot_ros.core.guards import InputRefusedError
         try:
             return args.handler(args)
         except InvalidSubjectError as e:
             print(_subject_error_message(f"{PROG} {args.command}", e), file=sys.stderr)
+            return 2
+        except InputRefusedError as e:  # implausible inputs (wrong side, a static that moves): refused
+            print(f"{PROG} {args.command}: refused: {e}", file=sys.stderr)
             return 2
         except LegfootError as e:
             print(f"{PROG} {args.command}: error: {e}", file=sys.stderr)

@@ -54,7 +54,9 @@ def _add_leg_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--markers", required=True, metavar="MAP",
                    help="marker map: a shipped name (chiba_msfoot, rehazenter_2014001, opensim_gait2354) or a "
                         "YAML file")
-    p.add_argument("--side", choices=("right", "left"), required=True, help="which leg")
+    p.add_argument("--side", choices=("right", "left", "auto"), required=True,
+                   help="which leg; auto: the map's side (right when both are mapped), confirmed by the medial/"
+                        "lateral marker geometry. A side the markers contradict is refused")
     p.add_argument("--mass", dest="mass_kg", type=_positive, metavar="KG",
                    help="body mass in kg (default: the file's subject data)")
     p.add_argument("--height", dest="height_m", type=_positive, metavar="M",
@@ -128,15 +130,19 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.process_outputs import write_subject
     from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.core.calibration import calibrate, reference_pose
+    from legfoot_ros.core.calibration import reference_pose
     from legfoot_ros.core.protocol import apply_marker_map
+
+    from legfoot_ros.pipeline import leg_calibration, select_side
 
     mmap = load_marker_map(args.markers)
     static = read_trial(args.static, vertical_axis=args.vertical_axis)
     mass, height = _subject_numbers(args, static.subject, args.static)
+    args.side, side_warnings = select_side(static, mmap, args.side)
+    cal = leg_calibration(static, mmap, args.side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
+                          static=static)
     pm = apply_marker_map(static.markers, mmap, args.side, static=static.markers, source=str(args.static))
-    cal = calibrate(pm, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m, static=True,
-                    source=str(args.static))
+    print_warnings("legfoot calibrate", side_warnings + cal.warnings)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_subject(cal, reference_pose(pm, None), marker_map=mmap.name, static=True, path=args.out)
     print(f"legfoot calibrate: {args.side} leg, {mass:g} kg, {height:g} m, foot {cal.anthropometry.subject.foot_length_m:.3f} m")
@@ -152,12 +158,13 @@ def cmd_process(args: argparse.Namespace) -> int:
     from legfoot_ros.adapters.process_outputs import (read_subject, write_results_csv, write_summary,
                                                       write_thesis_angles_csv)
     from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import ProcessOptions, process_trial
+    from legfoot_ros.pipeline import ProcessOptions, process_trial, select_side
 
     t_start = time.perf_counter()
     mmap = load_marker_map(args.markers)
     trial = read_trial(args.trial, force_files=args.force_file, vertical_axis=args.vertical_axis)
     t_read = time.perf_counter()
+    args.side, side_warnings = select_side(trial, mmap, args.side)
     calibration = None
     static = None
     if args.subject is not None:
@@ -176,6 +183,7 @@ def cmd_process(args: argparse.Namespace) -> int:
     result = process_trial(trial, mmap, args.side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
                            static=static, calibration=calibration, options=options, progress=progress)
     t_done = time.perf_counter()
+    result.warnings[:0] = side_warnings
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     write_results_csv(result, out / "results.csv")
@@ -195,7 +203,14 @@ def cmd_process(args: argparse.Namespace) -> int:
               "frames_per_s": len(result.time_s) / max(t_done - t_read, 1e-9), **result.timing_s}
     doc = write_summary(result, out / "summary.json", timing_s=timing)
     _print_summary(result, doc, out, written)
+    print_warnings("legfoot process", result.warnings)
     return 0
+
+
+def print_warnings(prog: str, warnings) -> None:
+    """Each flagged finding on one line of stderr (they are in summary.json 'warnings' too)."""
+    for w in warnings:
+        print(f"{prog}: warning [{w.code}]: {w.message}", file=sys.stderr)
 
 
 def _print_summary(result, doc: dict, out: Path, written: list[str]) -> None:

@@ -27,6 +27,7 @@ from .core.errors import LegfootError
 from .core.events import GaitEvent, Stride, detect_events, strides
 from .core.forceplates import FootLoad, assign_plates, resample_plate
 from .core.gaps import fill_gaps
+from .core.guards import InputWarning, check_segment_lengths, check_side, check_static
 from .core.kinematics import DriverSample
 from .core.leg import (QUALITY_COP_OUTSIDE_FOOT, QUALITY_FILLED, QUALITY_MISSING_MARKERS, QUALITY_RIGID_FAULT,
                        QUALITY_SHARED_PLATE, QUALITY_UNMEASURED_CONTACT, LegFrame, LegOptions, LegProcessor)
@@ -85,6 +86,8 @@ class ProcessResult:
     gap_summary: dict[str, list[tuple[int, int, str]]] = field(default_factory=dict)
     timing_s: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    warnings: list[InputWarning] = field(default_factory=list)
+    """Flagged findings about the inputs (``guards``, the leg processor): summary.json 'warnings'."""
 
     @property
     def loaded_body(self) -> list[str]:
@@ -154,19 +157,56 @@ def leg_inputs(trial: Trial, mmap: MarkerMap, side: str, *, static: Trial | None
                      [np.asarray(p.corners_m, dtype=float) for p in plates])
 
 
+NO_STATIC_WARNING = "no_static_trial"
+
+
+def select_side(trial: Trial, mmap: MarkerMap, side: str) -> tuple[str, list[InputWarning]]:
+    """The leg to process, checked against the marker geometry (``guards.check_side``: the
+    medial/lateral markers against the walking direction and the vertical). ``side`` 'right' or
+    'left' is refused (``WrongSideError``) when the markers are the other leg's or some medial
+    and lateral labels are swapped; 'auto' takes the map's only side, or with both sides mapped
+    the right one, once the geometry confirms it (the other side is checked too: a map with one
+    side's labels swapped is refused either way)."""
+    if side != "auto":
+        check_side(apply_marker_map(trial.markers, mmap, side, source=trial.source).positions, side,
+                   source=trial.source)
+        return side, []
+    sides = [s for s in ("right", "left") if s in mmap.sides and mmap.sides[s]]
+    if not sides:
+        raise ProcessingError(f"marker map {mmap.name!r}: no side to process")
+    for s in sides:
+        check_side(apply_marker_map(trial.markers, mmap, s, source=trial.source).positions, s, source=trial.source)
+    chosen = sides[0]
+    why = "the map's only side" if len(sides) == 1 else "both legs are mapped; --side left for the other"
+    return chosen, [InputWarning("side_auto", f"{trial.source}: --side auto: the {chosen} leg ({why}); its "
+                                              f"medial/lateral markers confirm it")]
+
+
 def leg_calibration(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, height_m: float,
                     foot_length_m: float | None = None, static: Trial | None = None) -> Calibration:
-    """The subject's model for one leg, as every path makes it: from the static trial's mean pose
-    (angles zero there), else from the walking trial's quietest stance frame for the geometry with
-    the angles zero where adjacent segments' marker frames align (no frame of the walk is taken
-    as neutral)."""
+    """The subject's model for one leg, as every path makes it, with the inputs checked
+    (``guards``): from the static trial's mean pose (angles zero there; a static trial that moves
+    or is the other leg is refused), else from the walking trial's quietest stance frame for the
+    geometry with the angles zero where adjacent segments' marker frames align (no frame of the
+    walk is taken as neutral; flagged ``no_static_trial``). Segment lengths against the subject's
+    numbers are flagged in ``Calibration.warnings``."""
     if static is not None:
         pm_static = apply_marker_map(static.markers, mmap, side, static=static.markers, source=static.source)
-        return calibrate(pm_static, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m, static=True,
-                         source=static.source)
-    pm = apply_marker_map(trial.markers, mmap, side, static=None, source=trial.source)
-    return calibrate(pm, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m, static=False,
-                     source=trial.source)
+        check_static(pm_static.positions, pm_static.rate_hz, source=static.source)
+        check_side(pm_static.positions, side, source=static.source)
+        cal = calibrate(pm_static, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m, static=True,
+                        source=static.source)
+    else:
+        pm = apply_marker_map(trial.markers, mmap, side, static=None, source=trial.source)
+        cal = calibrate(pm, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m, static=False,
+                        source=trial.source)
+        cal.warnings.append(InputWarning(NO_STATIC_WARNING, (
+            f"{trial.source}: no static trial: the model's geometry comes from {cal.reference}; the joint angles are "
+            f"zero where adjacent segments' marker frames align, so they include the subject's standing offsets "
+            f"(e.g. tibial torsion in leg_rotation); give --static for angles from a standing pose")))
+    cal.warnings += check_segment_lengths(cal, height_m=height_m, foot_length_m=foot_length_m,
+                                          source=(static or trial).source)
+    return cal
 
 
 def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, height_m: float,
@@ -255,8 +295,9 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     events = detect_events(pm.time_s, {s_: _event_markers(m) for s_, m in feet.items()}, event_loads,
                            threshold_n=options.contact_threshold_n)
     step("events", 0.9)
+    warnings = list(cal.warnings) + proc.warnings(trial.source)
     return ProcessResult(trial.source, side, pm.time_s, pm.rate_hz, cal, proc.model, pm, drivers, kin, load, valid,
-                         quality, options, measured, events, strides(events, side), gaps, timing, notes)
+                         quality, options, measured, events, strides(events, side), gaps, timing, notes, warnings)
 
 
 def _driver_arrays(frames: list[LegFrame]) -> DriverSample:
@@ -325,4 +366,4 @@ def _empty_result(time_s: Array) -> TrialResult:
 
 __all__ = ["ProcessOptions", "ProcessResult", "ProcessingError", "process_trial", "DOF_NAMES",
            "QUALITY_MISSING_MARKERS", "QUALITY_FILLED", "QUALITY_SHARED_PLATE", "QUALITY_UNMEASURED_CONTACT",
-           "QUALITY_COP_OUTSIDE_FOOT", "QUALITY_RIGID_FAULT", "leg_calibration", "leg_inputs", "LegInputs"]
+           "QUALITY_COP_OUTSIDE_FOOT", "QUALITY_RIGID_FAULT", "leg_calibration", "leg_inputs", "LegInputs", "select_side"]

@@ -17,6 +17,7 @@ from ..pipeline import (
     QUALITY_COP_OUTSIDE_FOOT,
     QUALITY_FILLED,
     QUALITY_MISSING_MARKERS,
+    QUALITY_RIGID_FAULT,
     QUALITY_SHARED_PLATE,
     QUALITY_UNMEASURED_CONTACT,
     ProcessResult,
@@ -29,6 +30,7 @@ QUALITY_NAMES = {
     QUALITY_SHARED_PLATE: "shared_plate",
     QUALITY_UNMEASURED_CONTACT: "unmeasured_contact",
     QUALITY_COP_OUTSIDE_FOOT: "cop_outside_foot",
+    QUALITY_RIGID_FAULT: "rigid_segment_fault",
 }
 
 
@@ -160,6 +162,8 @@ def summary(result: ProcessResult, *, timing_s: dict[str, float] | None = None) 
         "assumed": cal.assumed + [f"{d} held at 0 (not measurable with this marker set)"
                                   for d in DOF_NAMES if d not in result.measured_dofs],
         "reference_pose": cal.reference,
+        "angle_zero": cal.angle_zero,
+        "warnings": [w.to_dict() for w in result.warnings],
         "gaps": {m: [{"start_frame": a, "end_frame": b, "method": meth} for a, b, meth in g]
                  for m, g in result.gap_summary.items() if g},
         "options": vars(result.options),
@@ -210,7 +214,7 @@ def read_subject(path: Path) -> tuple[Calibration, dict]:
         markers = {m: np.array(v, dtype=float)[None, :] for m, v in doc["reference_markers_m"].items()}
         pm = ProtocolMarkers(subj["side"], np.zeros(1), 1.0, markers, dict(doc.get("markers", {})))
         cal = calibrate(pm, mass_kg=subj["mass_kg"], height_m=subj["height_m"], foot_length_m=subj["foot_length_m"],
-                        static=True, source=str(doc.get("reference_pose", path)))
+                        static=bool(doc.get("static", True)), frame=0, source=str(doc.get("reference_pose", path)))
     except (KeyError, TypeError, ValueError) as exc:
         raise TrialFileError(f"{path}: field missing or malformed ({exc})") from None
     cal.reference = str(doc.get("reference_pose", cal.reference))

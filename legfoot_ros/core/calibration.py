@@ -82,6 +82,9 @@ class Calibration:
     """Where the joint angles are zero: ``ANGLE_ZERO_POSE`` (the reference pose, a static trial)
     or ``ANGLE_ZERO_FRAMES`` (adjacent segments' marker frames aligned: no static trial)."""
 
+    warnings: list = field(default_factory=list)
+    """``guards.InputWarning`` findings about the inputs the calibration was made from."""
+
     @property
     def sole_heights_m(self) -> dict[str, float]:
         """Height (m) of each sole marker in the reference pose, when that pose is a static

@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import Final
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
@@ -31,14 +32,34 @@ ON_PLATE_SPEED_M_S: Final[float] = 1.0
 """Horizontal speed limit of a sole marker of a foot standing on (or landing on) a plate, m/s."""
 
 
+@njit(cache=True)
+def planted_frame(z: Array, speed: Array, floor: Array, speed_m_s: float, height_m: float) -> bool:
+    """The rule for one frame: some sole marker with height ``z`` (m) within ``height_m`` of its
+    ``floor`` (m) and horizontal ``speed`` (m/s) at most ``speed_m_s``; NaN never counts."""
+    for i in range(z.shape[0]):
+        if z[i] <= floor[i] + height_m and speed[i] <= speed_m_s:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _planted_frames(z, speed, floor, speed_m_s, height_m):
+    out = np.zeros(z.shape[0], dtype=np.bool_)
+    for k in range(z.shape[0]):
+        out[k] = planted_frame(z[k], speed[k], floor[k], speed_m_s, height_m)
+    return out
+
+
 def planted(z: Array, speed: Array, floor: Array, speed_m_s: float = GROUND_SPEED_M_S,
             height_m: float = PLANTED_HEIGHT_M) -> NDArray[np.bool_]:
-    """The rule, over the last axis (the sole markers): any marker with height ``z`` (m) within
-    ``height_m`` of its ``floor`` (m) and horizontal ``speed`` (m/s) at most ``speed_m_s``.
-    Unknown values (NaN) never count. Works on one frame (k,) or on frames (n, k)."""
-    with np.errstate(invalid="ignore"):
-        ok = (z <= floor + height_m) & (speed <= speed_m_s)
-    return np.any(ok, axis=-1)
+    """``planted_frame`` over frames: ``z``, ``speed`` (n, k) or (k,), ``floor`` (n, k) or (k,)
+    (broadcast over frames)."""
+    z2 = np.atleast_2d(np.asarray(z, dtype=float))
+    sp = np.broadcast_to(np.asarray(speed, dtype=float), z2.shape)
+    fl = np.broadcast_to(np.asarray(floor, dtype=float), z2.shape)
+    out = _planted_frames(np.ascontiguousarray(z2), np.ascontiguousarray(sp), np.ascontiguousarray(fl),
+                          float(speed_m_s), float(height_m))
+    return out if np.ndim(z) == 2 else out[0]
 
 
 def running_floor(z: Array, seed: Array | None = None) -> Array:
@@ -54,4 +75,4 @@ def running_floor(z: Array, seed: Array | None = None) -> Array:
 
 
 __all__ = ["SOLE_CONTACT_MARKERS", "PLANTED_HEIGHT_M", "GROUND_SPEED_M_S", "ON_PLATE_SPEED_M_S", "planted",
-           "running_floor"]
+           "planted_frame", "running_floor"]

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Mapping, Sequence
+from typing import TYPE_CHECKING, Final, Mapping, Sequence
 
 import numpy as np
 from numba import njit
@@ -783,24 +783,62 @@ def assign_plates(
     return PlateAssignment(feet=loads, owner=owner, plates=frame_plates)
 
 
+@njit(cache=True)
+def ownership_step(state: int, dist: Array, on: NDArray[np.bool_], rank: NDArray[np.int64], acquire_m: float,
+                   release_m: float, who: NDArray[np.bool_]) -> tuple[int, int]:
+    """The plate ownership rule for one contact frame of one plate (see ``PlateOwnership``):
+    ``state`` the foot holding the plate (-1 none), ``dist`` (feet,) COP distance to each sole
+    outline (m, NaN unknown), ``on`` (feet,) foot on the plate, ``rank`` (feet,) tie-break order.
+    Returns (owner code: foot index, feet = shared, feet + 1 = unmatched; the new state) and
+    marks the sharing feet in ``who``."""
+    ns = dist.shape[0]
+    n_on = 0
+    for i in range(ns):
+        who[i] = on[i]
+        if on[i]:
+            n_on += 1
+    if state >= 0 and not on[state] and not dist[state] > release_m:
+        who[state] = True
+        n_on += 1
+    if n_on >= 2:
+        return ns, -1
+    for i in range(ns):
+        who[i] = False
+    if state >= 0 and (not dist[state] > release_m or on[state]):
+        return state, state
+    best = -1
+    for i in range(ns):
+        if dist[i] <= acquire_m and (best < 0 or dist[i] < dist[best]
+                                     or (dist[i] == dist[best] and rank[i] < rank[best])):
+            best = i
+    if best >= 0:
+        return best, best
+    if n_on == 1:
+        for i in range(ns):
+            if on[i]:
+                return i, i
+    return ns + 1, -1
+
+
 class PlateOwnership:
     """Which foot stands on one plate, contact frame by contact frame: the rule of
-    ``assign_plates`` and of the streaming leg processor (one implementation, with state).
+    ``assign_plates`` and of the leg processor (one implementation, ``ownership_step``).
 
     Per contact frame, ``dist[i]`` is the horizontal distance (m) from the plate's COP to foot
     i's sole polygon (NaN unknown) and ``on[i]`` says foot i is on the plate (planted, and its
     polygon over the plate or holding the COP within ``acquire_m``). Two feet on the plate ->
     shared; otherwise the foot holding the plate keeps it while the COP stays within
     ``release_m`` of it (or it is still on the plate); failing that the nearest foot within
-    ``acquire_m``, else the only foot on the plate, takes it; else nobody (unmatched). Call
-    ``reset`` when the plate is unloaded (a new loaded run starts afresh)."""
+    ``acquire_m`` (ties by side name), else the only foot on the plate, takes it; else nobody
+    (unmatched). Call ``reset`` when the plate is unloaded (a new loaded run starts afresh)."""
 
     def __init__(self, n_feet: int, acquire_m: float, release_m: float, sides: Sequence[str] = SIDES) -> None:
         self.n_feet = int(n_feet)
         self.acquire_m = float(acquire_m)
         self.release_m = float(release_m)
-        self.sides = tuple(sides)
+        self.rank = np.argsort(np.argsort(np.array(list(sides)[:self.n_feet], dtype=object))).astype(np.int64)
         self.state = -1
+        self._who = np.zeros(self.n_feet, dtype=np.bool_)
 
     @property
     def shared_code(self) -> int:
@@ -817,28 +855,9 @@ class PlateOwnership:
     def step(self, dist: Sequence[float], on: Sequence[bool]) -> tuple[int, list[int]]:
         """Owner code of this contact frame (foot index, ``shared_code`` or ``unmatched_code``)
         and the feet sharing the plate ([] unless shared)."""
-        ns = self.n_feet
-        state = self.state
-        onr = [i for i in range(ns) if on[i]]
-        if state >= 0 and state not in onr and not dist[state] > self.release_m:
-            onr.append(state)
-        if len(onr) >= 2:
-            self.state = -1
-            return ns, onr
-        if state >= 0 and (not dist[state] > self.release_m or state in onr):
-            return state, []
-        best = -1
-        for i in range(ns):
-            if dist[i] <= self.acquire_m and (best < 0 or (dist[i], self.sides[i]) < (dist[best], self.sides[best])):
-                best = i
-        if best >= 0:
-            state = best
-        elif len(onr) == 1:
-            state = onr[0]
-        else:
-            state = -1
-        self.state = state
-        return (state if state >= 0 else ns + 1), []
+        code, self.state = ownership_step(self.state, np.asarray(dist, dtype=float), np.asarray(on, dtype=np.bool_),
+                                          self.rank, self.acquire_m, self.release_m, self._who)
+        return code, ([i for i in range(self.n_feet) if self._who[i]] if code == self.n_feet else [])
 
 
 def _decide(sides: list[str], dist: list[list[float]], on: list[list[bool]], acquire_m: float, release_m: float):
@@ -915,47 +934,35 @@ def _foot_load(side: str, t: Array, plates: list[ForcePlateData], native: list[F
 # --------------------------------------------------------------------------- COP and foot outline
 
 
-def foot_axis(markers: Mapping[str, Array]) -> tuple[Array, Array] | None:
-    """Horizontal heel and toe points (frames, 2) of a foot: M9, and M2, else M1, else the MTP
-    centre (M3+M4)/2; None when the heel or every toe marker is missing."""
-    heel = markers.get("M9")
-    toe = markers.get("M2", markers.get("M1"))
-    if toe is None and "M3" in markers and "M4" in markers:
-        toe = 0.5 * (np.asarray(markers["M3"]) + np.asarray(markers["M4"]))
-    if heel is None or toe is None:
-        return None
-    return np.asarray(heel, dtype=float)[:, :2], np.asarray(toe, dtype=float)[:, :2]
+COP_BEHIND_HEEL_M: Final[float] = 0.03
+"""A COP more than this far behind the heel marker along the foot's axis is outside the foot, m."""
+COP_BEYOND_TOE_M: Final[float] = 0.05
+"""... more than this far beyond the toe marker (the COP runs past the marker near toe-off), m."""
+COP_BESIDE_AXIS_M: Final[float] = 0.08
+"""... or more than this far beside the heel-toe axis (half a foot's width plus margin), m."""
 
 
-def cop_outside_foot(cop: Array, markers: Mapping[str, Array]) -> BoolArray:
-    """Frames whose COP is outside the foot's outline: along the heel -> toe axis more than 3 cm
-    behind the heel or 5 cm beyond the toe marker, or more than 8 cm from that axis (horizontal
-    distances). False where the foot axis is unknown."""
-    n = cop.shape[0]
-    ends = foot_axis(markers)
-    if ends is None:
-        return np.zeros(n, dtype=bool)
-    heel, toe = ends
-    axis = toe - heel
-    length = np.linalg.norm(axis, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = axis / length[:, None]
-        rel = cop[:, :2] - heel
-        along = np.einsum("ni,ni->n", rel, u)
-        across = np.abs(rel[:, 0] * u[:, 1] - rel[:, 1] * u[:, 0])
-        out = (along < -0.03) | (along > length + 0.05) | (across > 0.08)
-    return out & np.all(np.isfinite(cop), axis=1)
-
-
-def distance_to_foot(cop: Array, markers: Mapping[str, Array]) -> Array:
-    """Horizontal distance (frames,) m from the COP to the foot's heel-toe segment; inf where the
-    foot axis is unknown."""
-    ends = foot_axis(markers)
-    if ends is None:
-        return np.full(cop.shape[0], np.inf)
-    a, b = ends
-    ab = b - a
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.clip(np.einsum("ni,ni->n", cop[:, :2] - a, ab) / np.einsum("ni,ni->n", ab, ab), 0.0, 1.0)
-        d = np.linalg.norm(cop[:, :2] - (a + t[:, None] * ab), axis=1)
-    return np.where(np.isfinite(d), d, np.inf)
+@njit(cache=True)
+def cop_outside_frame(cop: Array, p: Array) -> bool:
+    """The COP (3,) lies outside the foot of protocol markers p (13, 3): along the horizontal
+    heel M9 -> toe axis (M2, else M1, else the MTP centre) more than ``COP_BEHIND_HEEL_M``
+    behind the heel or ``COP_BEYOND_TOE_M`` beyond the toe marker, or more than
+    ``COP_BESIDE_AXIS_M`` from that axis. False where the axis or the COP is unknown."""
+    if not (np.isfinite(cop[0]) and np.isfinite(cop[1]) and np.isfinite(cop[2])):
+        return False
+    hx, hy = p[8, 0], p[8, 1]
+    if np.isfinite(p[1, 0]) and np.isfinite(p[1, 1]):
+        tx, ty = p[1, 0], p[1, 1]
+    elif np.isfinite(p[0, 0]) and np.isfinite(p[0, 1]):
+        tx, ty = p[0, 0], p[0, 1]
+    else:
+        tx, ty = 0.5 * (p[2, 0] + p[3, 0]), 0.5 * (p[2, 1] + p[3, 1])
+    ax, ay = tx - hx, ty - hy
+    length = math.hypot(ax, ay)
+    if not (np.isfinite(length) and length > 0.0):
+        return False
+    ux, uy = ax / length, ay / length
+    rx, ry = cop[0] - hx, cop[1] - hy
+    along = rx * ux + ry * uy
+    across = abs(rx * uy - ry * ux)
+    return along < -COP_BEHIND_HEEL_M or along > length + COP_BEYOND_TOE_M or across > COP_BESIDE_AXIS_M

@@ -29,22 +29,27 @@ frame comes out of ``push_all`` + ``flush``, in order.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from . import _kernels
 from .calibration import Calibration
-from .contact import (GROUND_SPEED_M_S, ON_PLATE_SPEED_M_S, PLANTED_HEIGHT_M, SOLE_CONTACT_MARKERS, planted)
+from .contact import (GROUND_SPEED_M_S, ON_PLATE_SPEED_M_S, PLANTED_HEIGHT_M, SOLE_CONTACT_MARKERS,
+                      planted_frame)
 from .conventions import side_sign
 from .drivers import angle_zero_offset, raw_driver_angles
 from .dynamics import ExternalLoad, FrameResult, InverseDynamicsSolver
 from .errors import LegfootError
 from .filters import CausalButterworth, FixedLagSmoother, zero_phase
-from .forceplates import SOLE_MARKERS, PlateOwnership, _distances, _hulls, _overlaps, combine_wrenches, cop_outside_foot
+from .guards import InputWarning
+from .forceplates import (SOLE_MARKERS, _distances, _hulls, _overlaps, combine_wrenches, cop_outside_frame,
+                          ownership_step)
 from .kinematics import DriverSample
 from .model import LegFootModel
 from .protocol import PROTOCOL_MARKERS, SEGMENT_FRAMES
@@ -75,6 +80,17 @@ REASONS: Final[dict[int, str]] = {
     QUALITY_RIGID_FAULT: "marker fault in a rigid segment"}
 NO_KINETICS: Final[int] = (QUALITY_MISSING_MARKERS | QUALITY_SHARED_PLATE | QUALITY_UNMEASURED_CONTACT
                            | QUALITY_COP_OUTSIDE_FOOT | QUALITY_RIGID_FAULT)
+
+WARNING_OF: Final[dict[int, tuple[str, str]]] = {
+    QUALITY_RIGID_FAULT: ("rigid_segment_fault", "have a marker that leaves its rigid segment (a label swap or a "
+                                                 "jump): no kinetics there"),
+    QUALITY_UNMEASURED_CONTACT: ("contact_off_plates", "have the foot on the ground off every plate read: its load "
+                                                       "is not measured, no kinetics there"),
+    QUALITY_COP_OUTSIDE_FOOT: ("cop_outside_foot", "have the centre of pressure of this foot's plates outside the "
+                                                   "foot: the load cannot be this foot's alone, no kinetics there"),
+    QUALITY_SHARED_PLATE: ("shared_plate", "have both feet on one plate: the load cannot be split, no kinetics there"),
+}
+"""Frame flags that also make a warning (code, what the frames have)."""
 
 PLATE_ACQUIRE_M: Final[float] = 0.05
 """A foot takes a plate when the COP is within this horizontal distance of its sole outline, m."""
@@ -150,6 +166,8 @@ class _Entry:
     """(P, 9) filtered plates, COP NaN without contact."""
     row: Array | None
     """angles (7), knee point (3), knee frame (9, row-major); None without drivers."""
+    raw_fault: bool = False
+    """The frame's markers as they came in (before filtering) have a rigid-segment fault."""
 
 
 class _Identity:
@@ -186,7 +204,9 @@ class LegProcessor:
         self.calibration = calibration
         self.side = calibration.anthropometry.subject.side
         self.model = LegFootModel(calibration.anthropometry)
-        self.solver = InverseDynamicsSolver(self.model)
+        # each frame from the closed-form forward kinematics of its drivers: measured faster than the previous
+        # frame's extrapolation (fewer Newton steps), and a frame's answer does not depend on the frames before it
+        self.solver = InverseDynamicsSolver(self.model, warm_start="forward_kinematics")
         self.rate_hz = float(rate_hz)
         self.stage = stage
         self.n_plates = int(n_plates)
@@ -206,6 +226,7 @@ class LegProcessor:
             self._mf = self._pf = _Identity()
             self.lag_frames = 1
         self._times: deque[float] = deque(maxlen=self.lag_frames + 3)
+        self._faults: deque[bool] = deque(maxlen=self.lag_frames + 3)
         self._window: deque[_Entry] = deque(maxlen=4)
         self._emitted_first = False
         # driver kernel inputs: each model vector as (marker frame, its coordinates in that frame's reference pose)
@@ -224,12 +245,20 @@ class LegProcessor:
         self._sign = np.ascontiguousarray(self.model.anatomical_sign, dtype=float)
         self._mtp_fixed = calibration.body_frame["toes"] != "toes"
         # plates
-        self._owners = [PlateOwnership(2, PLATE_ACQUIRE_M, PLATE_RELEASE_M, (self.side, "other"))
-                        for _ in range(self.n_plates)]
+        self._states = np.full(self.n_plates, -1, dtype=np.int64)  # foot holding each plate: 0 this, 1 the other
+        self._rank = np.array([0, 1] if self.side < ("left" if self.side == "right" else "right") else [1, 0],
+                              dtype=np.int64)  # ties between the feet go by side name, as in assign_plates
+        self._owned = np.zeros(self.n_plates, dtype=np.bool_)
         outlines = list(plate_outlines) if plate_outlines is not None else [None] * self.n_plates
         if len(outlines) != self.n_plates:
             raise LegConfigError(f"plate_outlines: expected {self.n_plates} entries, got {len(outlines)}")
-        self._outlines = [_outline(c) for c in outlines]
+        self._outline_xy = np.full((max(self.n_plates, 1), 4, 2), np.nan)
+        self._outline_n = np.zeros(max(self.n_plates, 1), dtype=np.int64)
+        for i, c in enumerate(outlines):
+            poly = _outline(c)
+            if poly is not None:
+                self._outline_xy[i, :len(poly)] = poly
+                self._outline_n[i] = len(poly)
         # floors under the sole markers (contact.planted): reference-pose heights, then running minima
         ref_heights = calibration.sole_heights_m
         self._floor_seed = np.array([ref_heights.get(m, np.nan) for m in SOLE_CONTACT_MARKERS]) \
@@ -292,10 +321,11 @@ class LegProcessor:
         mk = self._mf.step(np.concatenate([own, other])).reshape(2, 13, 3)
         pl = self._pf.step(self._plates_in(plates))
         self._times.append(float(time_s))
+        self._faults.append(self._rigid is not None and _rigid_fault(own.reshape(13, 3), self._rigid))
         delay = self.lag_frames - 1  # filter delay in frames (fixed_lag: its lag; causal, none: 0)
         if len(self._times) <= delay:
             return []
-        self._add(self.frames_in - 1 - delay, self._times[-1 - delay], mk[0], mk[1], pl)
+        self._add(self.frames_in - 1 - delay, self._times[-1 - delay], mk[0], mk[1], pl, self._faults[-1 - delay])
         return self._due(first)
 
     def _due(self, first: bool) -> list[LegFrame]:
@@ -312,9 +342,9 @@ class LegProcessor:
         out.append(self._solve(w - 2, 0))
         return out
 
-    def _add(self, frame: int, time_s: float, own: Array, other: Array, plates: Array) -> None:
+    def _add(self, frame: int, time_s: float, own: Array, other: Array, plates: Array, raw_fault: bool) -> None:
         p = plates[:9 * self.n_plates].reshape(self.n_plates, 9)
-        self._window.append(_Entry(frame, time_s, own, other, p, self._drivers_of(own)))
+        self._window.append(_Entry(frame, time_s, own, other, p, self._drivers_of(own), raw_fault))
 
     def flush(self) -> list[LegFrame]:
         """End the stream: the estimates of every frame still held, oldest first (fixed_lag: the
@@ -327,9 +357,9 @@ class LegProcessor:
             lag = self._mf.lag_frames
             mks = self._mf.tail().reshape(lag, 2, 13, 3)
             pls = self._pf.tail()
-            times = list(self._times)
+            times, faults = list(self._times), list(self._faults)
             for j in range(max(0, lag - self._mf.frames_seen), lag):
-                self._add(self.frames_in - lag + j, times[j - lag], mks[j, 0], mks[j, 1], pls[j])
+                self._add(self.frames_in - lag + j, times[j - lag], mks[j, 0], mks[j, 1], pls[j], faults[j - lag])
                 out += self._due(True)
         w = len(self._window)
         if w >= 3:
@@ -342,13 +372,25 @@ class LegProcessor:
         for f in (self._mf, self._pf):
             f.reset()
         self._times.clear()
+        self._faults.clear()
         self._window.clear()
         self.solver.reset()
-        for o in self._owners:
-            o.reset()
+        self._states[...] = -1
         self._floor[...] = np.where(np.isfinite(self._floor_seed), self._floor_seed, np.inf)
-        self._floor_outline[...] = np.where(np.isfinite(self._floor_seed_outline), self._floor_seed_outline, np.inf)
+        self._floor_outline[0] = np.where(np.isfinite(self._floor_seed_outline), self._floor_seed_outline, np.inf)
+        self._floor_outline[1] = np.inf  # the other leg's reference heights are not known here
         self._emitted_first = False
+
+    def warnings(self, source: str = "") -> list[InputWarning]:
+        """What the frames so far flag (``WARNING_OF``), as ``guards.InputWarning``: a count of
+        frames per cause that a user should know about."""
+        where = f"{source}: " if source else ""
+        out = []
+        for bit, (code, text) in WARNING_OF.items():
+            k = self.counts[bit]
+            if k:
+                out.append(InputWarning(code, f"{where}{k} of {self.frames_out} frames {text} ({self.side} leg)"))
+        return out
 
     # ------------------------------------------------------------------ whole trial
     def run_trial(self, time_s: Array, own_m: Array, other_m: Array | None = None,
@@ -376,7 +418,8 @@ class LegProcessor:
             pf, _ = zero_phase(pin, self.rate_hz, o.force_cutoff_hz)
             self.frames_in += n
             for k in range(n):
-                self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k])
+                fault = self._rigid is not None and _rigid_fault(own[k], self._rigid)
+                self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k], fault)
                 out += self._due(True)
         else:
             for k in range(n):
@@ -420,21 +463,24 @@ class LegProcessor:
             row = cur.row
             drivers = DriverSample(row[:7].copy(), vel[:7], acc[:7], row[7:10].copy(), vel[7:10], acc[7:10],
                                    row[10:19:3].copy(), row[11:19:3].copy(), omega, alpha)
-        if self._rigid is not None and _rigid_fault(cur.own, self._rigid):
+        # a marker fault as the frame came in, or left in the filtered frame (the filter spreads a swap over
+        # its neighbours: their kinematics are off too)
+        if cur.raw_fault or (self._rigid is not None and _rigid_fault(cur.own, self._rigid)):
             quality |= QUALITY_RIGID_FAULT
         # planted: this foot at rest on the ground; both feet on a plate (a faster limit)
         speed = _speed(before.own, after.own, span)
         z = cur.own[:, 2]
         np.fmin(self._floor, np.where(np.isfinite(z[_SOLE_CONTACT]), z[_SOLE_CONTACT], np.inf), out=self._floor)
-        on_ground = bool(planted(z[_SOLE_CONTACT], speed[_SOLE_CONTACT], self._floor, GROUND_SPEED_M_S))
-        foot, plate_index, summed, shared, owned = self._foot_load(cur, before, after, span)
+        on_ground = planted_frame(z[_SOLE_CONTACT], speed[_SOLE_CONTACT], self._floor, GROUND_SPEED_M_S,
+                                  PLANTED_HEIGHT_M)
+        foot, plate_index, summed, shared = self._foot_load(cur, before, after, span)
         if shared:
             quality |= QUALITY_SHARED_PLATE
         contact = bool(foot[2] >= self.threshold_n) and bool(np.isfinite(foot[3:6]).all())
         body = ""
         load = None
         if contact:
-            if cop_outside_foot(foot[None, 3:6], _as_markers(cur.own))[0]:
+            if cop_outside_frame(foot[3:6], cur.own):
                 quality |= QUALITY_COP_OUTSIDE_FOOT
             body = _BODIES[_kernels.loaded_region(foot[3:6], cur.own)]
             if not body:
@@ -460,75 +506,108 @@ class LegProcessor:
                         plate_index if contact else -1, summed, body, on_ground, quality)
 
     def _foot_load(self, cur: _Entry, before: _Entry, after: _Entry,
-                   span: float) -> tuple[Array, int, int, bool, list[int]]:
-        """This foot's load at ``cur`` from the plates it owns: (load (9,), plate carrying most
-        of it, plates summed, shared, owned plate indices)."""
+                   span: float) -> tuple[Array, int, int, bool]:
+        """This foot's load at ``cur`` from the plates it owns (``_plates_frame``): (load (9,),
+        the plate carrying most of it, plates summed, shared)."""
         foot = np.array([0.0, 0.0, 0.0, np.nan, np.nan, np.nan, 0.0, 0.0, 0.0])
         if self.n_plates == 0:
-            return foot, -1, 0, False, []
-        owned: list[int] = []
-        shared = False
-        unknown = False
-        hulls = None
-        on_plate = None
-        for ip in range(self.n_plates):
-            p = cur.plates[ip]
-            fz = p[2]
-            owner = self._owners[ip]
-            if not np.isfinite(fz):  # the plate's force is unknown: so is this foot's if it holds the plate
-                unknown = unknown or owner.state == 0
-                continue
-            if fz <= 0.0:
-                owner.reset()
-                continue
-            if fz < self.threshold_n or not np.isfinite(p[3:6]).all():
-                if owner.state == 0:  # a light load on the plate this foot holds stays its own
-                    owned.append(ip)
-                continue
-            if hulls is None:
-                hulls, on_plate = self._feet(cur, before, after, span)
-            dist = [float(_distances(h, c, p[None, 3:6], _ZERO)[0]) for h, c in hulls]
-            dist = [d if np.isfinite(d) else np.inf for d in dist]
-            on = [False, False]
-            for f in range(2):
-                if on_plate[f]:
-                    ov = 0.0
-                    if self._outlines[ip] is not None:
-                        ov = float(_overlaps(hulls[f][0], hulls[f][1], self._outlines[ip], _ZERO)[0])
-                    on[f] = ov >= PLATE_MIN_OVERLAP or dist[f] <= PLATE_ACQUIRE_M
-            code, who = owner.step(dist, on)
-            if code == 0:
-                owned.append(ip)
-            elif code == owner.shared_code and 0 in who:
-                shared = True
-        if shared or unknown:
+            return foot, -1, 0, False
+        owned = self._owned
+        flags = _plates_frame(cur.own, cur.other, before.own, after.own, before.other, after.other, span, cur.plates,
+                              self._outline_xy, self._outline_n, self._states, self._rank, self._floor_outline,
+                              self.threshold_n, owned)
+        if flags & 1 or flags & 2:  # shared, or a plate of unknown force that this foot holds
             foot[:] = np.nan
-            return foot, -1, 0, shared, owned
-        if not owned:
-            return foot, -1, 0, False, owned
-        sel = cur.plates[owned]
-        if len(owned) == 1:
+            return foot, -1, 0, bool(flags & 1)
+        idx = np.flatnonzero(owned)
+        if idx.size == 0:
+            return foot, -1, 0, False
+        sel = cur.plates[idx]
+        if idx.size == 1:
             foot[:] = sel[0]
             foot[6:9] = np.where(np.isfinite(sel[0, 6:9]), sel[0, 6:9], 0.0)
         else:
             f, c, m = combine_wrenches(sel[:, None, 0:3], sel[:, None, 3:6], np.nan_to_num(sel[:, None, 6:9]))
             foot[0:3], foot[3:6], foot[6:9] = f[0], c[0], m[0]
-        plate_index = owned[int(np.argmax(sel[:, 2]))]
-        return foot, plate_index, len(owned), False, owned
+        return foot, int(idx[int(np.argmax(sel[:, 2]))]), int(idx.size), False
 
-    def _feet(self, cur: _Entry, before: _Entry, after: _Entry, span: float) -> tuple[list, list[bool]]:
-        """Sole outlines (hull, count) of this and the other foot, and whether each is planted
-        on a plate (``contact.planted`` with the on-plate speed, floors as running minima)."""
-        hulls = []
-        on = []
-        for f, (now, b, a) in enumerate(((cur.own, before.own, after.own), (cur.other, before.other, after.other))):
-            pts = np.ascontiguousarray(now[_SOLE_OUTLINE, :2][None])
-            hulls.append(_hulls(pts))
-            z = now[_SOLE_OUTLINE, 2]
-            np.fmin(self._floor_outline[f], np.where(np.isfinite(z), z, np.inf), out=self._floor_outline[f])
-            sp = _speed(b, a, span)[_SOLE_OUTLINE]
-            on.append(bool(planted(z, sp, self._floor_outline[f], ON_PLATE_SPEED_M_S, PLANTED_HEIGHT_M)))
-        return hulls, on
+
+@njit(cache=True)
+def _feet_frame(own, other, own_b, own_a, oth_b, oth_a, span, floor_outline, hull, count, on):
+    """Sole outlines (hull (2, 7, 2), count (2,)) of this and the other foot and whether each is
+    planted on a plate (``contact.planted_frame``, on-plate speed, floors as running minima,
+    updated)."""
+    pts = np.empty((1, _SOLE_OUTLINE.shape[0], 2))
+    z = np.empty(_SOLE_OUTLINE.shape[0])
+    sp = np.empty(_SOLE_OUTLINE.shape[0])
+    for f in range(2):
+        now = own if f == 0 else other
+        b = own_b if f == 0 else oth_b
+        a = own_a if f == 0 else oth_a
+        for j in range(_SOLE_OUTLINE.shape[0]):
+            i = _SOLE_OUTLINE[j]
+            pts[0, j, 0] = now[i, 0]
+            pts[0, j, 1] = now[i, 1]
+            z[j] = now[i, 2]
+            if z[j] < floor_outline[f, j]:
+                floor_outline[f, j] = z[j]
+            sp[j] = math.hypot((a[i, 0] - b[i, 0]) / span, (a[i, 1] - b[i, 1]) / span)
+        h, c = _hulls(pts)
+        hull[f] = h[0]
+        count[f] = c[0]
+        on[f] = planted_frame(z, sp, floor_outline[f], ON_PLATE_SPEED_M_S, PLANTED_HEIGHT_M)
+
+
+@njit(cache=True)
+def _plates_frame(own, other, own_b, own_a, oth_b, oth_a, span, plates, outline_xy, outline_n, states, rank,
+                  floor_outline, thr, owned):
+    """The plate-to-foot rule of one frame over every plate (P, 9): per loaded plate in contact,
+    ``ownership_step`` on the COP's distances to both sole outlines and on which feet are on it
+    (planted, and over the plate by ``PLATE_MIN_OVERLAP`` of the outline or holding the COP within
+    ``PLATE_ACQUIRE_M``); an unloaded plate resets its owner; a light load (below ``thr``) stays
+    with the foot that holds the plate. Marks this foot's plates in ``owned`` (P,); returns flags:
+    1 this foot shares a plate, 2 a plate of unknown force is this foot's."""
+    n = plates.shape[0]
+    flags = 0
+    hull = np.full((2, _SOLE_OUTLINE.shape[0], 2), np.nan)
+    count = np.zeros(2, dtype=np.int64)
+    on_plate = np.zeros(2, dtype=np.bool_)
+    _feet_frame(own, other, own_b, own_a, oth_b, oth_a, span, floor_outline, hull, count, on_plate)
+    dist = np.empty(2)
+    on = np.zeros(2, dtype=np.bool_)
+    who = np.zeros(2, dtype=np.bool_)
+    point = np.empty((1, 3))
+    zero = np.zeros(1, dtype=np.int64)
+    for ip in range(n):
+        owned[ip] = False
+        fz = plates[ip, 2]
+        if not np.isfinite(fz):
+            if states[ip] == 0:
+                flags |= 2
+            continue
+        if fz <= 0.0:
+            states[ip] = -1
+            continue
+        if fz < thr or not (np.isfinite(plates[ip, 3]) and np.isfinite(plates[ip, 4])):
+            if states[ip] == 0:
+                owned[ip] = True
+            continue
+        point[0, 0], point[0, 1], point[0, 2] = plates[ip, 3], plates[ip, 4], plates[ip, 5]
+        for f in range(2):
+            d = _distances(hull[f:f + 1], count[f:f + 1], point, zero)[0]
+            dist[f] = d if np.isfinite(d) else np.inf
+            on[f] = False
+            if on_plate[f]:
+                ov = 0.0
+                if outline_n[ip] >= 3:
+                    ov = _overlaps(hull[f:f + 1], count[f:f + 1], outline_xy[ip, :outline_n[ip]], zero)[0]
+                on[f] = ov >= PLATE_MIN_OVERLAP or dist[f] <= PLATE_ACQUIRE_M
+        code, states[ip] = ownership_step(states[ip], dist, on, rank, PLATE_ACQUIRE_M, PLATE_RELEASE_M, who)
+        if code == 0:
+            owned[ip] = True
+        elif code == 2 and who[0]:
+            flags |= 1
+    return flags
 
 
 _ZERO = np.zeros(1, dtype=np.int64)
@@ -538,10 +617,6 @@ def _speed(before: Array, after: Array, span: float) -> Array:
     """Horizontal speeds (13,) m/s of the markers between two frames ``span`` s apart."""
     d = (after[:, :2] - before[:, :2]) / span
     return np.hypot(d[:, 0], d[:, 1])
-
-
-def _as_markers(p: Array) -> dict[str, Array]:
-    return {m: p[i][None] for i, m in enumerate(PROTOCOL_MARKERS) if np.all(np.isfinite(p[i]))}
 
 
 def _outline(corners: Array | None) -> Array | None:
