@@ -30,12 +30,13 @@ def add_parsers(sub) -> None:
     p.add_argument("input", type=Path, metavar="INPUT", help="rosbag2 recording or capture file (.c3d, .tsv, .trc)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--markers", required=True, metavar="MAP", help="marker map (shipped name or YAML)")
-    who = p.add_mutually_exclusive_group(required=True)
+    who = p.add_mutually_exclusive_group()
     who.add_argument("--subject", type=Path, metavar="YAML", help="subject file from 'legfoot calibrate'")
     who.add_argument("--static", type=Path, metavar="STATIC", help="static trial to calibrate from")
-    p.add_argument("--side", choices=("right", "left"), default="right", help="leg for --static (default right)")
-    p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass for --static, kg")
-    p.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height for --static, m")
+    p.add_argument("--side", choices=("right", "left", "auto"), default="right",
+                   help="leg to calibrate (default right; auto: from the map and the marker geometry)")
+    p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass, kg (default: the file's)")
+    p.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height, m (default: the file's)")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor (1 = real time)")
     p.add_argument("--loop-for", type=float, default=None, metavar="S",
                    help="play INPUT again and again until S seconds of wall time have passed (the pass under "
@@ -245,13 +246,17 @@ def prepare_run(args: argparse.Namespace) -> tuple[Path, dict[str, str], Path] |
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     subject = args.subject
-    if subject is None:
+    args.warnings = []
+    if subject is None and args.static is None:  # replay only (live requires one): as `legfoot process` does
+        subject = out / "subject.yaml"
+        args.warnings = calibrate_from_trial(args, subject)
+    elif subject is None:
         from legfoot_ros.cli import main as legfoot
         subject = out / "subject.yaml"
         cal = ["calibrate", str(args.static), "--markers", args.markers, "--side", args.side, "--out", str(subject)]
-        if args.mass_kg:
+        if args.mass_kg is not None:
             cal += ["--mass", str(args.mass_kg)]
-        if args.height_m:
+        if args.height_m is not None:
             cal += ["--height", str(args.height_m)]
         if legfoot(cal) != 0:
             return None
@@ -268,6 +273,37 @@ def prepare_run(args: argparse.Namespace) -> tuple[Path, dict[str, str], Path] |
     for old in logs.glob("*_timing*.npy"):
         old.unlink()
     return subject, env, logs
+
+
+def calibrate_from_trial(args: argparse.Namespace, subject: Path) -> list:
+    """Without --subject or --static: the subject's model from the input trial itself, exactly as
+    ``legfoot process`` makes it (``pipeline.leg_calibration``: the side checked against the
+    marker geometry, geometry from the quietest stance frame, angles zero where the segments'
+    marker frames align), written to ``subject``; returns its warnings (``guards.InputWarning``).
+    Refusals raise (``InputRefusedError``: exit 2)."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.process_outputs import write_subject
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.cli_process import print_warnings
+    from legfoot_ros.pipeline import leg_calibration, select_side
+
+    trial = read_trial(args.input)
+    mmap = load_marker_map(args.markers)
+    args.side, warnings = select_side(trial, mmap, args.side)
+    mass = args.mass_kg if args.mass_kg is not None else (trial.subject or {}).get("mass_kg")
+    height = args.height_m if args.height_m is not None else (trial.subject or {}).get("height_m")
+    missing = [flag for flag, v in (("--mass", mass), ("--height", height)) if v is None]
+    if missing:
+        raise LegfootError(f"{args.input}: the file has no subject {' and '.join(f[2:] for f in missing)}; "
+                           f"give {' and '.join(missing)} (or --subject/--static)")
+    for flag, v in (("--mass", mass), ("--height", height)):
+        if not (math.isfinite(float(v)) and float(v) > 0):
+            raise LegfootError(f"{flag}: expected a positive number, got {v}")
+    cal = leg_calibration(trial, mmap, args.side, mass_kg=float(mass), height_m=float(height))
+    write_subject(cal, cal.reference_markers_m, marker_map=mmap.name, static=False, path=subject)
+    warnings += cal.warnings
+    print_warnings("legfoot replay", warnings)
+    return warnings
 
 
 def graph_specs(args: argparse.Namespace, subject: Path) -> dict[str, tuple[str, dict]]:
@@ -351,6 +387,7 @@ def _replay(args: argparse.Namespace) -> int:
                "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
                "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),
                "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}
+    summary["warnings"] = [w.to_dict() for w in args.warnings] + list(summary["dynamics_node"].get("warnings", []))
     summary.update(_timing_summary(logs, out / ("recording" if "recorder" in specs else "no-recorder"), summary))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     d = summary["dynamics_node"]
@@ -365,4 +402,6 @@ def _replay(args: argparse.Namespace) -> int:
     print(f"  latency   source -> dynamics publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
           f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
     print(f"  wrote     {out / 'recording'}, {out / 'summary.json'}" + ("" if args.no_rrd else f", {out / 'legfoot.rrd'}"))
+    for w in summary["dynamics_node"].get("warnings", []):
+        print(f"legfoot replay: warning [{w['code']}]: {w['message']}", file=sys.stderr)
     return 0

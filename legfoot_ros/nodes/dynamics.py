@@ -358,15 +358,20 @@ class DynamicsNode(FrameInputs, Node):
                 "latency_ms_median": float(np.median(lat)), "latency_ms_p99": float(np.percentile(lat, 99)),
                 "lag_frames": None if self.processor is None else self.processor.lag_frames,
                 "done": self.done, "frames_expected": self.expected_frames,
+                "warnings": [] if self.processor is None else [w.to_dict() for w in self.processor.warnings()],
                 "frames_missing": None if self.expected_frames is None else max(self.expected_frames - self.frames_in, 0)}
 
     def _diagnostics(self) -> None:
         s = self.stats()
-        self.pub_diag.publish(mm.diagnostics_msg([{
+        statuses = [{
             "name": "legfoot_dynamics", "level": 0 if s["stamp_gaps"] == 0 else 1,
             "message": "ok" if s["stamp_gaps"] == 0 else f"{s['stamp_gaps']} gaps in the frames",
-            "hardware_id": "legfoot_dynamics", "values": {k: str(v) for k, v in s.items()}}],
-            self.get_clock().now().nanoseconds))
+            "hardware_id": "legfoot_dynamics", "values": {k: str(v) for k, v in s.items() if k != "warnings"}}]
+        if s["warnings"]:  # the leg processor's input findings, one status with a value per code
+            statuses.append({"name": "legfoot_dynamics/input_warnings", "level": 1,
+                             "message": ", ".join(w["code"] for w in s["warnings"]), "hardware_id": "legfoot_dynamics",
+                             "values": {w["code"]: w["message"] for w in s["warnings"]}})
+        self.pub_diag.publish(mm.diagnostics_msg(statuses, self.get_clock().now().nanoseconds))
 
 def main(args: list[str] | None = None) -> None:
     run_node(DynamicsNode, "legfoot_dynamics", args)
