@@ -47,7 +47,8 @@ def main() -> int:
     import rclpy
 
     from legfoot_ros.nodes.dynamics import DynamicsNode
-    from legfoot_ros.nodes.marker_source import MARKERS_TOPIC, capture_playlist
+    from legfoot_ros.nodes.marker_source import capture_playlist
+    from legfoot_ros.wire import MARKERS_TOPIC, forceplate_topic, plate_number
 
     playlist = capture_playlist(args.trial / "synthetic_walk.tsv", "legfoot_synthetic",
                                 args.trial / "synthetic_static.tsv", 0.0, float("inf"), "frame")
@@ -66,8 +67,9 @@ def main() -> int:
                     if topic == MARKERS_TOPIC:
                         inputs.append((node._on_markers, (raw,)))
                     else:
-                        n = int(topic.split("forceplate")[1].split("/")[0])
-                        inputs.append((node._on_plate_raw, ("wrench" if topic.endswith("wrench") else "cop", n, raw)))
+                        n = plate_number(topic)
+                        kind = "wrench" if topic == forceplate_topic(n, "wrench") else "cop"
+                        inputs.append((node._on_plate_raw, (kind, n, raw)))
             t0 = time.perf_counter()
             for call, a in inputs:
                 call(*a)

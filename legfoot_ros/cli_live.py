@@ -1,13 +1,15 @@
 """``legfoot live``: run the node graph on QTM's live stream (separate processes).
 
-Starts ``legfoot_dynamics``, ``legfoot_filter`` and ``legfoot_recorder`` as ``legfoot replay``
-does, then ``legfoot_qtm_source`` (which connects to QTM once the filter and the recorder are
-matched, so no frame is lost to discovery), runs until SIGINT/SIGTERM or ``--duration`` seconds,
-then stops the source first (its done message lets the filter and dynamics nodes finish their
-last frames), waits for the dynamics node's ``done:``, stops the graph with SIGINT and writes
-DIR/summary.json (frames per node, QTM frames skipped, reconnects, latency) beside
-DIR/recording/ (rosbag2 MCAP) and DIR/legfoot.rrd. DDS discovery stays on this machine unless
-ROS_AUTOMATIC_DISCOVERY_RANGE is set otherwise in the environment.
+Asks QTM how many force plates it has (every plate is read unless --plates says fewer), starts
+``legfoot_dynamics``, ``legfoot_filter`` and ``legfoot_recorder`` as ``legfoot replay`` does and
+waits until they say on their ready topics that the graph is ready, then ``legfoot_qtm_source``
+(which connects to QTM once the filter and the recorder are matched, so no frame is lost to
+discovery), runs until SIGINT/SIGTERM or ``--duration`` seconds, then stops the source first (its
+done message lets the filter and dynamics nodes finish their last frames), waits for the
+dynamics node's done message, stops the graph with SIGINT and writes DIR/summary.json (frames
+per node, QTM frames skipped, reconnects, latency) beside DIR/recording/ (rosbag2 MCAP) and
+DIR/legfoot.rrd. DDS discovery stays on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE is set
+otherwise in the environment.
 """
 
 from __future__ import annotations
@@ -27,10 +29,8 @@ from legfoot_ros.core.errors import LegfootError
 DEFAULT_QTM_PORT = 22223
 SOURCE_STOP_TIMEOUT_S = 20.0
 DONE_TIMEOUT_S = 60.0
-
-
-class LiveArgumentError(LegfootError):
-    """A ``legfoot live`` option has a value it cannot use (says what was expected and what came)."""
+PLATES_PROBE_S = 10.0
+"""How long ``legfoot live`` without --plates tries to read QTM's force parameters."""
 
 
 def parse_qtm(text: str) -> tuple[str, int]:
@@ -75,14 +75,14 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
-    p.add_argument("--plates", type=int, default=2, metavar="N", help="number of force plates (default 2)")
+    from legfoot_ros.cli_replay import add_cpu_latency_option, add_plates_option
+    add_plates_option(p, "QTM has")
     p.add_argument("--plate-samples", choices=("frame", "all"), default="frame",
                    help="plates box-averaged per camera frame (default) or every force sample")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
     p.add_argument("--stamp-origin", type=float, default=-1.0, metavar="EPOCH_S",
                    help="stamps = EPOCH_S + QTM's timestamp (default: wall time at the first frame)")
     p.add_argument("--duration", type=_duration, metavar="S", help="stop after S seconds (default: SIGINT/SIGTERM)")
-    from legfoot_ros.cli_replay import add_cpu_latency_option
     add_cpu_latency_option(p)
     p.set_defaults(handler=cmd_live)
 
@@ -97,44 +97,73 @@ def _stop_requested() -> tuple[threading.Event, dict]:
     return ev, previous
 
 
+def qtm_plates(host: str, port: int, timeout_s: float = PLATES_PROBE_S):
+    """The force plates QTM has (``adapters.plate_inventory.PlateInventory``), from one short
+    connection that reads its parameters (no streaming); retried for ``timeout_s`` while QTM
+    cannot be reached, then an error that says to give --plates."""
+    from legfoot_ros.adapters.plate_inventory import qtm_plates as inventory
+    from legfoot_ros.adapters.qtm_live import QtmLiveError, fetch_parameters
+
+    end = time.monotonic() + timeout_s
+    said = False
+    while True:
+        try:
+            return inventory(fetch_parameters(host, port, timeout_s=min(3.0, timeout_s)), f"QTM at {host}:{port}")
+        except QtmLiveError as exc:
+            if time.monotonic() >= end:
+                raise LegfootError(f"cannot read QTM's force plates: {exc}; start QTM's real-time server first, or "
+                                   "give --plates N to start without asking") from None
+            if not said:
+                print(f"legfoot live: waiting for QTM at {host}:{port} to read its force plates ({exc})",
+                      file=sys.stderr, flush=True)
+                said = True
+            time.sleep(0.5)
+
+
 def cmd_live(args: argparse.Namespace) -> int:
     from legfoot_ros.cli_replay import hold_cpu_latency
 
-    if args.plates < 0:
-        raise LiveArgumentError(f"--plates: expected a count >= 0, got {args.plates}")
     with hold_cpu_latency(args.cpu_latency_us):  # first: a refused request stops the run before anything starts
         return _live(args)
 
 
 def _live(args: argparse.Namespace) -> int:
-    from legfoot_ros.cli_replay import (RECORDED_OUTPUTS, Graph, _read, _timing_summary, graph_specs, prepare_run,
-                                        wait_matched, wait_ready)
+    from legfoot_ros.cli_replay import (Graph, _timing_summary, choose_plates, graph_specs, prepare_run,
+                                        source_plates_check)
 
     host, port = args.qtm
     out: Path = args.out
+    if args.plates is None:  # every plate QTM has
+        inventory = qtm_plates(host, port)
+        plates = choose_plates(None, inventory, "legfoot live")
+    else:  # as asked, without asking QTM; the source says later if QTM has more
+        inventory, plates = None, args.plates
     prepared = prepare_run(args)
     if prepared is None:
         return 1
     subject, env, logs = prepared
     specs = {
-        **graph_specs(args, subject),
+        **graph_specs(args, subject, plates),
         "source": ("qtm_source", {"qtm_host": host, "qtm_port": port, "markers": args.markers,
-                                  "plates": args.plates, "plate_samples": args.plate_samples,
+                                  "plates": plates, "plate_samples": args.plate_samples,
                                   "wait_for_subscribers": 2, "stamp_origin": float(args.stamp_origin),
                                   "summary_path": out / "source_summary.json"}),
     }
+    from legfoot_ros.nodes._watch import GraphWatch
+
     graph = Graph(specs, env, logs)
     stop, previous = _stop_requested()
     t0 = time.perf_counter()
     warnings: list[str] = []
+    told: list[str] = []  # warnings printed as they came (the plates QTM streams)
+    watch = GraphWatch(env)
+    watch.on_ready.append(source_plates_check(plates, inventory.count if inventory else plates, "legfoot live", told))
     try:
         for name in ("dynamics", "filter", "recorder"):
             graph.start(name)
-        wait_ready([logs / f"{n}.log" for n in ("dynamics", "filter", "recorder")], procs=graph.procs)
-        wait_matched(logs / "recorder.log", RECORDED_OUTPUTS, procs=graph.procs)
-        wait_matched(logs / "dynamics.log", ("/legfoot/markers/filtered",), procs=graph.procs)
+        watch.wait_ready(graph.procs, logs, warn=warnings.append)
         graph.start("source")
-        wait_ready([logs / "source.log"], procs={"source": graph.procs["source"]})
+        watch.wait_ready({"source": graph.procs["source"]}, logs, warn=warnings.append)
         print(f"legfoot live: streaming from QTM at {host}:{port} into {out}"
               + (f" for {args.duration:g} s" if args.duration else "; Ctrl-C to stop"), flush=True)
         end = None if args.duration is None else time.monotonic() + args.duration
@@ -143,7 +172,7 @@ def _live(args: argparse.Namespace) -> int:
             if src.poll() is not None:
                 raise LegfootError(f"the qtm source ended (exit {src.returncode}); see {logs / 'source.log'}")
             graph.respawn_dead(("dynamics", "filter"))
-            stop.wait(0.05)
+            watch.spin(0.05)
         # the source first: its done message lets the filter and dynamics finish their last frames
         if src.poll() is None:
             os.killpg(src.pid, signal.SIGINT)
@@ -151,14 +180,12 @@ def _live(args: argparse.Namespace) -> int:
             src.wait(timeout=SOURCE_STOP_TIMEOUT_S)
         except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
             warnings.append(f"the qtm source did not stop within {SOURCE_STOP_TIMEOUT_S:g} s")
-        deadline = time.monotonic() + DONE_TIMEOUT_S
-        while time.monotonic() < deadline and "done:" not in _read(logs / "dynamics.log"):
-            graph.respawn_dead(("dynamics", "filter"))
-            time.sleep(0.05)
-        if "done:" not in _read(logs / "dynamics.log"):
-            warnings.append(f"the dynamics node did not report done; see {logs / 'dynamics.log'}")
+        respawn = lambda: graph.respawn_dead(("dynamics", "filter"))  # noqa: E731
+        if watch.wait_done("dynamics", DONE_TIMEOUT_S, between=respawn) is None:
+            warnings.append(f"the dynamics node did not say done on its done topic; see {logs / 'dynamics.log'}")
     finally:
         graph.stop_all()
+        watch.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     for w in warnings:
@@ -172,9 +199,10 @@ def _live(args: argparse.Namespace) -> int:
     src_doc = load("source_summary.json")
     summary = {"qtm": f"{host}:{port}", "markers": args.markers, "filter": args.filter, "lag_frames": args.lag,
                "plate_samples": args.plate_samples,
+               "plates": {"read": plates, "in_qtm": inventory.count if inventory else None, "requested": args.plates},
                "cpu_latency_us": args.cpu_latency_us, "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
                "qtm_frames_skipped": src_doc.get("frames_skipped"), "reconnects": src_doc.get("reconnects"),
-               "warnings": warnings, "source_node": src_doc, "filter_node": load("filter_summary.json"),
+               "warnings": told + warnings, "source_node": src_doc, "filter_node": load("filter_summary.json"),
                "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}
     summary.update(_timing_summary(logs, out / "recording", summary))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

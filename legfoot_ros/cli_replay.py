@@ -1,11 +1,16 @@
 """``legfoot replay``: play a recording or capture file through the node graph (separate processes).
 
-Starts ``legfoot_dynamics``, ``legfoot_filter`` and ``legfoot_recorder``, then
-``legfoot_marker_source`` (which waits until the filter and the recorder are matched, so no frame
-is lost to discovery), waits for the source to finish and the graph to drain, stops the nodes
-with SIGINT, and writes DIR/summary.json (frames in and out per node, lags, latency) beside
+Counts the force plates of INPUT (every plate is read unless --plates says fewer), starts
+``legfoot_dynamics``, ``legfoot_filter`` and ``legfoot_recorder``, waits until each says on
+its ready topic that it is up and hears what it must (the graph is ready), then starts
+``legfoot_marker_source`` (which waits for its subscribers, so no frame is lost to discovery),
+waits for the source to finish and the dynamics node's done message, stops the nodes with
+SIGINT, and writes DIR/summary.json (frames in and out per node, lags, latency) beside
 DIR/recording/ (rosbag2 MCAP) and DIR/legfoot.rrd. DDS discovery stays on this machine unless
 ROS_AUTOMATIC_DISCOVERY_RANGE is set otherwise in the environment.
+
+Readiness and the end of the run come through ROS (``nodes._watch.GraphWatch``: the ready and
+done topics of ``legfoot_ros.wire``), never from the nodes' log text.
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ def add_parsers(sub) -> None:
                         "way is completed; stamps keep increasing): a soak run")
     p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
-    p.add_argument("--plates", type=int, default=2, metavar="N", help="number of force plates (default 2)")
+    add_plates_option(p, "INPUT has")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
     p.add_argument("--filter-in", choices=("node", "dynamics"), default="node",
                    help="where the filter runs: its own node (default; filtered topics recorded) or inside the "
@@ -61,6 +66,62 @@ def _microseconds(text: str) -> int:
     if v < 0:
         raise argparse.ArgumentTypeError(f"expected microseconds >= 0, got {v}")
     return v
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of plates, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a count >= 0, got {v}")
+    return v
+
+
+def add_plates_option(p: argparse.ArgumentParser, where: str) -> None:
+    """``--plates`` of the graph commands (replay, live): default every plate."""
+    p.add_argument("--plates", type=_count, default=None, metavar="N",
+                   help=f"read force plates 1..N only (default: every plate {where}); a loaded plate left out "
+                        "gives no kinetics and a warning")
+
+
+def choose_plates(requested: int | None, inventory, prog: str) -> int:
+    """The number of plates the graph reads: every plate of ``inventory``
+    (``adapters.plate_inventory.PlateInventory``) unless ``requested``; a request beyond the
+    plates there are is refused (those topics would never carry a message), one that leaves
+    loaded plates out is warned about on stderr."""
+    if requested is None:
+        return inventory.count
+    if requested > inventory.count:
+        from legfoot_ros.cli import UsageError
+        raise UsageError(f"{prog}: error: --plates {requested}: {inventory.source} has {inventory.count} "
+                         f"force plate{'s' if inventory.count != 1 else ''}")
+    left = inventory.not_read(requested)
+    if left:
+        what = "loaded plate" if inventory.loaded is not None else "plate"
+        print(f"{prog}: warning: --plates {requested} leaves out {what}{'s' if len(left) > 1 else ''} "
+              f"{', '.join(map(str, left))} of {inventory.source} ({inventory.count} plates): no kinetics from "
+              f"{'their' if len(left) > 1 else 'its'} loads", file=sys.stderr)
+    return requested
+
+
+def source_plates_check(read: int, known: int, prog: str, warnings: list[str] | None = None):
+    """A ``GraphWatch.on_ready`` callback: warn (once per count) when the source says it
+    publishes more force plates than the graph reads and than were known when it started
+    (e.g. QTM set up with more plates since)."""
+    said: set[int] = set()
+
+    def check(doc: dict) -> None:
+        n = doc.get("plates")
+        if doc.get("role") != "source" or not isinstance(n, int) or n <= max(read, known) or n in said:
+            return
+        said.add(n)
+        text = (f"the source publishes {n} force plates ({doc.get('plates_from', 'its input')}) but the graph "
+                f"reads {read}: plates {read + 1}..{n} give no kinetics")
+        print(f"{prog}: warning: {text}", file=sys.stderr, flush=True)
+        if warnings is not None:
+            warnings.append(text)
+    return check
 
 
 def add_cpu_latency_option(p: argparse.ArgumentParser) -> None:
@@ -86,16 +147,17 @@ RECORDER_NICENESS = 10
 a delay), the filter and dynamics nodes are."""
 
 
+def _param(value: object) -> str:
+    """A parameter value for ``-p name:=value`` (lists as JSON: YAML flow sequences)."""
+    return json.dumps([str(v) for v in value]) if isinstance(value, (list, tuple)) else str(value)
+
+
 def _start(module: str, params: dict, env: dict, log: Path, append: bool = False, nice: int = 0) -> subprocess.Popen:
     args = [sys.executable, "-m", f"legfoot_ros.nodes.{module}", "--ros-args"]
     for k, v in params.items():
-        args += ["-p", f"{k}:={v}"]
+        args += ["-p", f"{k}:={_param(v)}"]
     return subprocess.Popen(args, env=env, stdout=open(log, "a" if append else "w"), stderr=subprocess.STDOUT,
                             start_new_session=True, preexec_fn=(lambda: os.nice(nice)) if nice else None)
-
-
-def _read(path: Path) -> str:
-    return path.read_text(errors="replace") if path.exists() else ""
 
 
 class Graph:
@@ -185,9 +247,10 @@ def _timing_summary(logs: Path, recording: Path, summary: dict) -> dict:
         return out
     try:
         from legfoot_ros.adapters.recording import read_recording
-        rec = read_recording(recording, topics=["/legfoot/joint_states"])
+        from legfoot_ros.wire import JOINT_STATES_TOPIC
+        rec = read_recording(recording, topics=[JOINT_STATES_TOPIC])
         stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-                           for _, m in rec.get("/legfoot/joint_states", [])], dtype=np.int64)
+                           for _, m in rec.get(JOINT_STATES_TOPIC, [])], dtype=np.int64)
     except Exception as exc:  # noqa: BLE001 - a summary must still be written
         out["frames_missing"]["error"] = f"{recording}: {exc}"
         return out
@@ -196,45 +259,11 @@ def _timing_summary(logs: Path, recording: Path, summary: dict) -> dict:
     return out
 
 
-def wait_ready(logs: list[Path], timeout_s: float = 60.0, procs: dict[str, subprocess.Popen] | None = None) -> None:
-    """Wait until every node log says 'ready' (its subscriptions exist), so that no frame is lost
-    to a node still starting (loading its model, importing rclpy); a node that ends meanwhile
-    is an error naming its log."""
-    end = time.monotonic() + timeout_s
-    pending = list(logs)
-    while pending and time.monotonic() < end:
-        for name, proc in (procs or {}).items():
-            if proc.poll() is not None:
-                raise LegfootError(f"the {name} node ended at start-up (exit {proc.returncode}); "
-                                   f"see {logs[0].parent / (name + '.log')}")
-        pending = [p for p in pending if not (p.exists() and "ready" in p.read_text(errors="replace"))]
-        time.sleep(0.1)
-    if pending:
-        raise LegfootError(f"nodes not ready after {timeout_s:.0f} s: {', '.join(str(p) for p in pending)}")
-
-
-RECORDED_OUTPUTS = ("/legfoot/markers/filtered", "/legfoot/joint_states", "/legfoot/segments",
-                    "/legfoot/reaction/talocrural")
-"""Outputs of the filter and dynamics nodes that the recorder must hear before the source plays."""
-
-
-def wait_matched(log: Path, topics: tuple[str, ...], timeout_s: float = 15.0,
-                 procs: dict[str, subprocess.Popen] | None = None) -> None:
-    """Wait until the recorder's log says a publisher is matched on each of ``topics`` (DDS
-    discovery between the nodes, up to a second or two on loopback), so that the recording
-    misses no frame; after ``timeout_s`` go on with a warning naming the topics."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        text = _read(log)
-        missing = [t for t in topics if f"publisher matched: {t}\n" not in text + "\n"]
-        if not missing:
-            return
-        for name, proc in (procs or {}).items():
-            if proc.poll() is not None:
-                raise LegfootError(f"the {name} node ended at start-up (exit {proc.returncode}); see its log in {log.parent}")
-        time.sleep(0.05)
-    print(f"legfoot replay: warning: the recorder has no publisher on {missing} after {timeout_s:g} s; "
-          "it may miss their first frames", file=sys.stderr)
+def recorded_outputs(with_filter: bool) -> list[str]:
+    """The outputs the recorder must hear before the source starts (``wire.RECORDED_OUTPUTS``;
+    the filter node's only when it runs)."""
+    from legfoot_ros.wire import FILTERED_SUFFIX, RECORDED_OUTPUTS
+    return [t for t in RECORDED_OUTPUTS if with_filter or not t.endswith(FILTERED_SUFFIX)]
 
 
 def prepare_run(args: argparse.Namespace) -> tuple[Path, dict[str, str], Path] | None:
@@ -270,15 +299,19 @@ def prepare_run(args: argparse.Namespace) -> tuple[Path, dict[str, str], Path] |
     return subject, env, logs
 
 
-def graph_specs(args: argparse.Namespace, subject: Path) -> dict[str, tuple[str, dict]]:
-    """The filter, dynamics and recorder nodes of a run (replay or live): name -> (module, parameters)."""
+def graph_specs(args: argparse.Namespace, subject: Path, plates: int,
+                with_filter: bool = True) -> dict[str, tuple[str, dict]]:
+    """The filter, dynamics and recorder nodes of a run (replay or live) reading force plates
+    1..``plates``: name -> (module, parameters). The recorder says it is ready once it hears
+    the outputs of ``recorded_outputs``."""
     out: Path = args.out
     return {
-        "dynamics": ("dynamics", {"subject": subject, "plates": args.plates,
+        "dynamics": ("dynamics", {"subject": subject, "plates": plates,
                                   "summary_path": out / "dynamics_summary.json"}),
-        "filter": ("filter", {"plates": args.plates, "mode": args.filter, "lag_frames": args.lag,
+        "filter": ("filter", {"plates": plates, "mode": args.filter, "lag_frames": args.lag,
                               "summary_path": out / "filter_summary.json"}),
-        "recorder": ("recorder", {"out": out, "overwrite": "true", **({} if args.no_rrd else {"rrd": out / "legfoot.rrd"})}),
+        "recorder": ("recorder", {"out": out, "overwrite": "true", "ready_when_matched": recorded_outputs(with_filter),
+                                  **({} if args.no_rrd else {"rrd": out / "legfoot.rrd"})}),
     }
 
 
@@ -293,29 +326,43 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return _replay(args)
 
 
+def read_input_plates(path: Path):
+    """The force plates of the replay's input (``adapters.plate_inventory.input_plates``)."""
+    from legfoot_ros.adapters.plate_inventory import input_plates
+    try:
+        return input_plates(path)
+    except (ValueError, OSError) as exc:  # the readers' errors name the file and what is wrong
+        raise LegfootError(f"{path}: cannot read its force plates: {exc}") from exc
+
+
 def _replay(args: argparse.Namespace) -> int:
     out: Path = args.out
+    inventory = read_input_plates(args.input)
+    plates = choose_plates(args.plates, inventory, "legfoot replay")
     prepared = prepare_run(args)
     if prepared is None:
         return 1
     subject, env, logs = prepared
-    specs = graph_specs(args, subject)
+    specs = graph_specs(args, subject, plates, with_filter=args.filter_in == "node")
     if args.no_recorder:
         del specs["recorder"]
     if args.filter_in == "dynamics":
         del specs["filter"]
         specs["dynamics"][1].update({"filtered": "false", "mode": args.filter, "lag_frames": args.lag})
+    from legfoot_ros.nodes._watch import GraphWatch
+
     graph = Graph(specs, env, logs)
     t0 = time.perf_counter()
     source_log = logs / "source.log"
+    stages = tuple(n for n in ("dynamics", "filter") if n in specs)
+    watch = GraphWatch(env)
+    watch.on_ready.append(source_plates_check(plates, inventory.count, "legfoot replay"))
     try:
         graph.start_all()
-        wait_ready([logs / f"{name}.log" for name in specs], procs=graph.procs)
-        if "recorder" in specs:
-            wanted = tuple(t for t in RECORDED_OUTPUTS if "filter" in specs or not t.endswith("/filtered"))
-            wait_matched(logs / "recorder.log", wanted, procs=graph.procs)
-        if "filter" in specs:  # the dynamics node hears the filter (the source waits for its own subscribers)
-            wait_matched(logs / "dynamics.log", ("/legfoot/markers/filtered",), procs=graph.procs)
+        # each node says on its ready topic when it is up and hears what it must (the dynamics
+        # node the filter, the recorder the filter's and dynamics node's outputs)
+        watch.wait_ready(graph.procs, logs,
+                         warn=lambda text: print(f"legfoot replay: warning: {text}", file=sys.stderr))
         src = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
                                 "-p", f"input:={args.input}", "-p", f"markers:={args.markers}", "-p", f"rate:={args.rate}",
                                 "-p", f"wait_for_subscribers:={1 if args.no_recorder else 2}", "-p", "exit_when_done:=true",
@@ -326,20 +373,18 @@ def _replay(args: argparse.Namespace) -> int:
         graph.pids["source"] = src.pid
         graph.write_pids()
         while src.poll() is None:
-            graph.respawn_dead(tuple(n for n in ("dynamics", "filter") if n in specs))
-            time.sleep(0.05)
+            graph.respawn_dead(stages)
+            watch.spin(0.05)
         if src.returncode != 0:
             raise LegfootError(f"marker source failed (exit {src.returncode}); see {source_log}")
-        # every frame out of the dynamics node: it says 'done' once it has all the filter's frames
-        end = time.monotonic() + 60.0
-        while time.monotonic() < end and "done:" not in _read(logs / "dynamics.log"):
-            graph.respawn_dead(tuple(n for n in ("dynamics", "filter") if n in specs))
-            time.sleep(0.05)
-        if "done:" not in _read(logs / "dynamics.log"):
-            print(f"legfoot replay: warning: the dynamics node did not report done; see {logs / 'dynamics.log'}",
-                  file=sys.stderr)
+        # every frame out of the dynamics node: it says done (its latched done topic) once it
+        # has all the filter's frames
+        if watch.wait_done("dynamics", 60.0, between=lambda: graph.respawn_dead(stages)) is None:
+            print(f"legfoot replay: warning: the dynamics node did not say done on its done topic; see "
+                  f"{logs / 'dynamics.log'}", file=sys.stderr)
     finally:
         graph.stop_all()
+        watch.close()
     elapsed = time.perf_counter() - t0
 
     def load(name: str) -> dict:
@@ -348,6 +393,8 @@ def _replay(args: argparse.Namespace) -> int:
 
     summary = {"input": str(args.input), "rate": args.rate, "loop_for_s": args.loop_for, "filter": args.filter,
                "lag_frames": args.lag,
+               "plates": {"read": plates, "in_input": inventory.count, "loaded": list(inventory.loaded or []),
+                          "requested": args.plates},
                "filter_in": args.filter_in, "cpu_latency_us": args.cpu_latency_us,
                "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
                "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),
@@ -359,7 +406,8 @@ def _replay(args: argparse.Namespace) -> int:
     proc, e2e = lat.get("processing", {}), lat.get("end_to_end", {})
     print(f"legfoot replay: {args.input} at {args.rate:g}x, filter {args.filter}"
           + (f" (lag {args.lag} frames)" if args.filter == "fixed_lag" else ""))
-    print(f"  source    frames {summary['source_node'].get('marker_frames')}")
+    print(f"  source    frames {summary['source_node'].get('marker_frames')}  plates {plates} read of "
+          f"{inventory.count}" + (f" (loaded: {', '.join(map(str, inventory.loaded))})" if inventory.loaded else ""))
     print(f"  filter    frames in {summary['filter_node'].get('frames_in')}  out {summary['filter_node'].get('frames_out')}")
     print(f"  dynamics  frames in {d.get('frames_in')}  out {d.get('frames_out')}  with kinetics {d.get('frames_with_kinetics')}"
           f"  missing {summary['frames_missing']['frames']}" + (f"  restarts {len(graph.restarts)}" if graph.restarts else ""))

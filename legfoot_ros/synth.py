@@ -56,6 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
+from . import wire
 from .core.anthropometry import scale_subject
 from .core.conventions import DOF_NAMES, side_sign
 from .core.dynamics import ExternalLoad, TrialResult
@@ -640,7 +641,7 @@ def synthetic_truth(time_s: Array, side: str = "right", *, mass_kg: float = 87.0
 
 # ------------------------------------------------------------------------------------------ files
 
-SUBJECT_TOPIC: Final = "/legfoot/subject"
+SUBJECT_TOPIC: Final = wire.SUBJECT_TOPIC
 WALK_NAME: Final = "synthetic_walk"
 STATIC_NAME: Final = "synthetic_static"
 
@@ -675,10 +676,10 @@ def write_recording(trial: Trial, path: str | PathLike) -> dict[str, int]:
                 w.write_markers(mk.positions_m[i], stamp_ns=stamp)
                 continue
             plate = trial.plates[kind]
-            w.write_wrench(forceplate_topic(kind + 1, "wrench"), stamp_ns=stamp, frame_id="lab",
+            w.write_wrench(forceplate_topic(kind + 1, "wrench"), stamp_ns=stamp, frame_id=wire.LAB_FRAME,
                            force_n=plate.force_n[i], torque_nm=plate.free_moment_nm[i])
             if np.all(np.isfinite(plate.cop_m[i])):
-                w.write_point(forceplate_topic(kind + 1, "cop"), stamp_ns=stamp, frame_id="lab",
+                w.write_point(forceplate_topic(kind + 1, "cop"), stamp_ns=stamp, frame_id=wire.LAB_FRAME,
                               point_m=plate.cop_m[i])
         return dict(w.counts)
 
@@ -756,11 +757,11 @@ degree, and the model's own inverse dynamics of the exact motion
 {listing}
 
 - `{WALK_NAME}/`: rosbag2 (MCAP, metadata version 9) on the project's topics
-  (`legfoot_ros/adapters/recording.py`): `/legfoot/markers/labels` (latched JSON),
-  `/legfoot/subject` (latched JSON: mass_kg, height_m, foot_length_m), `/legfoot/markers`
-  (a PointCloud2 per camera frame, NaN points where occluded), `/legfoot/forceplate<n>/wrench`
+  (`legfoot_ros/adapters/recording.py`): `{wire.MARKER_LABELS_TOPIC}` (latched JSON),
+  `{wire.SUBJECT_TOPIC}` (latched JSON: mass_kg, height_m, foot_length_m), `{wire.MARKERS_TOPIC}`
+  (a PointCloud2 per camera frame, NaN points where occluded), `{wire.FORCEPLATE_PREFIX}<n>/wrench`
   (per plate sample: the ground's force on the foot and the free moment, at the COP) and
-  `/legfoot/forceplate<n>/cop` (per loaded plate sample). Stamps start at
+  `{wire.FORCEPLATE_PREFIX}<n>/cop` (per loaded plate sample). Stamps start at
   2026-01-01T00:00:00Z.
 - `{WALK_NAME}.tsv`, `{WALK_NAME}_f_1.tsv`, `{WALK_NAME}_f_2.tsv`: the same trial as a QTM TSV
   export (3D file plus one force file per plate, lab coordinates, the subject in DESCRIPTION,

@@ -457,21 +457,24 @@ def test_arguments_are_checked(tmp_path):
 
 
 def test_topic_helpers():
-    """forceplate_topic and reaction_topic build the project's topic names (valid ROS 2 names:
-    no token starts with a digit) and reject unknown plates, kinds and joints; the reaction
-    joints are the core's plus the knee."""
+    """forceplate_topic and reaction_topic (the wire contract's, re-exported by the recording
+    adapter) build the project's topic names (valid ROS 2 names: no token starts with a digit)
+    and reject unknown plates, kinds and joints; the reaction joints are the core's plus the
+    knee."""
+    from legfoot_ros import wire
     from legfoot_ros.core import REACTION_JOINTS as CORE_REACTION_JOINTS
+    assert forceplate_topic is wire.forceplate_topic and reaction_topic is wire.reaction_topic
     assert forceplate_topic(1) == "/legfoot/forceplate1/wrench"
     assert forceplate_topic(2, "wrench_filtered") == "/legfoot/forceplate2/wrench/filtered"
     assert forceplate_topic(3, "cop") == "/legfoot/forceplate3/cop"
     assert reaction_topic("talocalcaneal") == "/legfoot/reaction/talocalcaneal"
     assert set(REACTION_JOINTS) == set(CORE_REACTION_JOINTS) | {"knee"}
     for bad in (0, -1, True, 1.0):
-        with pytest.raises(RecordingError, match="force plate number"):
+        with pytest.raises(wire.WireError, match="force plate number"):
             forceplate_topic(bad)
-    with pytest.raises(RecordingError, match="kind"):
+    with pytest.raises(wire.WireError, match="kind"):
         forceplate_topic(1, "force")
-    with pytest.raises(RecordingError, match="reaction joint"):
+    with pytest.raises(wire.WireError, match="reaction joint"):
         reaction_topic("hip")
     try:
         from rclpy.validate_full_topic_name import validate_full_topic_name

@@ -23,6 +23,7 @@ import pytest
 
 pytest.importorskip("qtm_rt")
 
+from legfoot_ros import wire  # noqa: E402
 from legfoot_ros.adapters.qtm_emulator import QtmEmulator  # noqa: E402
 from legfoot_ros.adapters.readers import read_trial  # noqa: E402
 
@@ -61,7 +62,7 @@ def _stamps(msgs) -> np.ndarray:
 def _moments(recording: Path, rate_hz: float, n: int) -> np.ndarray:
     """Joint moments (n, 7) by frame index from the joint states' stamps (NaN: no frame)."""
     from legfoot_ros.adapters.recording import read_recording
-    js = read_recording(recording, topics=["/legfoot/joint_states"])["/legfoot/joint_states"]
+    js = read_recording(recording, topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC]
     st = _stamps(js)
     k = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
     out = np.full((n, 7), np.nan)
@@ -142,18 +143,21 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     src = doc["source_node"]
     assert src["marker_frames"] == n and src["frames_skipped"] == 0 and src["reconnects"] == 0
     assert src["frames_unmapped"] == 0 and doc["qtm_frames_skipped"] == 0
+    # no --plates: every plate QTM has (asked before the graph starts), no warning about them
+    assert doc["plates"] == {"read": len(trial.plates), "in_qtm": len(trial.plates), "requested": None}
+    assert not doc["warnings"], doc["warnings"]
     assert doc["filter_node"]["frames_out"] == n and doc["dynamics_node"]["frames_out"] == n
     assert doc["frames_missing"]["frames"] == 0
     lat = doc["latency_ms"]["dynamics"]["processing"]
     assert lat["frames"] > 0.9 * n and lat["median_ms"] > 0
 
-    rec = read_recording(tmp_path / "live" / "recording", topics=["/legfoot/markers", "/legfoot/forceplate1/wrench"])
-    st = _stamps(rec["/legfoot/markers"])
+    rec = read_recording(tmp_path / "live" / "recording", topics=[wire.MARKERS_TOPIC, wire.forceplate_topic(1)])
+    st = _stamps(rec[wire.MARKERS_TOPIC])
     assert len(st) == n
     expected = np.array([round(float(t) * 1e9) for t in trial.markers.time_s], dtype=np.int64)
     assert np.array_equal(st - st[0], expected - expected[0])          # in order, QTM's times
     assert np.all(np.diff(st) == round(1e9 / trial.markers.rate_hz))   # 10 ms exactly
-    assert np.array_equal(_stamps(rec["/legfoot/forceplate1/wrench"]), st)  # one wrench per frame, same stamp
+    assert np.array_equal(_stamps(rec[wire.forceplate_topic(1)]), st)  # one wrench per frame, same stamp
 
     rp = tmp_path / "replay"
     assert main(["replay", str(walk), "--markers", markers, "--subject", str(subject), "--out", str(rp),
@@ -194,8 +198,8 @@ def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames
         emu.stop()
     src = doc["source_node"]
     rec = read_recording(tmp_path / "live" / "recording",
-                         topics=["/legfoot/markers", "/legfoot/joint_states", "/diagnostics"])
-    st = _stamps(rec["/legfoot/markers"])
+                         topics=[wire.MARKERS_TOPIC, wire.JOINT_STATES_TOPIC, wire.DIAGNOSTICS_TOPIC])
+    st = _stamps(rec[wire.MARKERS_TOPIC])
     period = round(1e9 / trial.markers.rate_hz)
     k = (st - st[0]) // period
     assert np.array_equal((st - st[0]) % period, np.zeros_like(st))
@@ -204,11 +208,11 @@ def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames
     assert src["reconnects"] == 1 and doc["reconnects"] == 1
     assert src["frames_skipped"] == doc["qtm_frames_skipped"] == int(gaps.sum()) > 0
     assert src["marker_frames"] + src["frames_skipped"] == n == len(st) + int(gaps.sum())
-    diag = [s for _, m in rec["/diagnostics"] for s in mm.diagnostics_from_msg(m)
+    diag = [s for _, m in rec[wire.DIAGNOSTICS_TOPIC] for s in mm.diagnostics_from_msg(m)
             if s["hardware_id"] == "legfoot_qtm_source"]
     assert diag and diag[-1]["values"]["reconnects"] == "1"
     assert diag[-1]["values"]["frames_skipped"] == str(src["frames_skipped"])
-    js = _stamps(rec["/legfoot/joint_states"])
+    js = _stamps(rec[wire.JOINT_STATES_TOPIC])
     after = st[1:][gaps > 0][0]                                      # first frame after the gap
     assert np.count_nonzero(js >= after) == np.count_nonzero(st >= after) > 100
     assert doc["frames_missing"]["frames"] == 0
@@ -248,11 +252,11 @@ def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp
     assert src["marker_frames"] + src["frames_unmapped"] == src["frames_received"]
     assert src["marker_frames"] >= n + 60                              # the whole last measurement
     rec = read_recording(tmp_path / "live" / "recording",
-                         topics=["/legfoot/markers", "/legfoot/joint_states", "/diagnostics"])
-    st = _stamps(rec["/legfoot/markers"])
+                         topics=[wire.MARKERS_TOPIC, wire.JOINT_STATES_TOPIC, wire.DIAGNOSTICS_TOPIC])
+    st = _stamps(rec[wire.MARKERS_TOPIC])
     assert len(st) == src["marker_frames"] and np.all(np.diff(st) > 0)
-    assert len(_stamps(rec["/legfoot/joint_states"])) == len(st) and doc["frames_missing"]["frames"] == 0
-    diag = [s for _, m in rec["/diagnostics"] for s in mm.diagnostics_from_msg(m)
+    assert len(_stamps(rec[wire.JOINT_STATES_TOPIC])) == len(st) and doc["frames_missing"]["frames"] == 0
+    diag = [s for _, m in rec[wire.DIAGNOSTICS_TOPIC] for s in mm.diagnostics_from_msg(m)
             if s["hardware_id"] == "legfoot_qtm_source"]
     assert any(s["level"] == 2 and "does not fit" in s["values"]["label_map"] for s in diag)
     assert diag[-1]["values"]["label_map"].startswith("mapped")

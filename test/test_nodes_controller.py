@@ -28,10 +28,10 @@ def test_controller_node_commands_from_best_effort_joint_states(monkeypatch):
     """A test publisher sends best-effort joint states with a known plantarflexion moment; the
     node (a separate process, localhost discovery) answers with the assisted torque command."""
     import rclpy
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64
 
-    from legfoot_ros.core import DOF_NAMES
+    from legfoot_ros import wire
+    from legfoot_ros.nodes import _qos
     from legfoot_ros.nodes import messages as mm
 
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(150 + os.getpid() % 50))
@@ -45,14 +45,13 @@ def test_controller_node_commands_from_best_effort_joint_states(monkeypatch):
         node = rclpy.create_node("controller_test")
         got: list[float] = []
         node.create_subscription(Float64, "/orthosis/ankle_torque_command", lambda m: got.append(m.data), 10)
-        fast = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-        pub = node.create_publisher(mm.JointState, "/legfoot/joint_states/best_effort", fast)
+        pub = node.create_publisher(mm.JointState, wire.JOINT_STATES_BEST_EFFORT_TOPIC, _qos.profile(wire.CONTROL_QOS))
         effort = np.zeros(7)
-        effort[DOF_NAMES.index("talocrural_flexion")] = 40.0
+        effort[wire.REPORTED_JOINTS.index("talocrural_flexion")] = 40.0
         end = time.monotonic() + 20.0
         k = 0
         while time.monotonic() < end and len(got) < 3:
-            pub.publish(mm.joint_state_msg(list(DOF_NAMES), np.zeros(7), 10**9 + k * 10**7, effort=effort))
+            pub.publish(mm.joint_state_msg(list(wire.REPORTED_JOINTS), np.zeros(7), 10**9 + k * 10**7, effort=effort))
             k += 1
             rclpy.spin_once(node, timeout_sec=0.05)
         assert got and got[-1] == pytest.approx(20.0)

@@ -17,11 +17,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from legfoot_ros import wire
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 REHAZENTER = DATA / "rehazenter_2014001"
 CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
+CHIBA04 = DATA / "chiba_msfoot" / "walkNorm_NP1023a04.c3d"
 needs_data = pytest.mark.skipif(not (REHAZENTER.is_dir() and CHIBA03.exists()), reason=f"shared data not found in {DATA}")
+needs_a04 = pytest.mark.skipif(not CHIBA04.exists(), reason=f"shared trial {CHIBA04} not found")
+WORDLESS_LOGS = "[{severity}] [{name}]: {time}"
+"""rcutils' console format without the message: the nodes' logs then hold no word they log."""
 
 
 @pytest.fixture(autouse=True)
@@ -61,7 +67,7 @@ def _mcap_counts(recording: Path) -> dict[str, int]:
                    for c in reader.get_summary().channels.values()}
         for _, channel, _ in reader.iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-    assert schemas["/legfoot/joint_states"] == "sensor_msgs/msg/JointState"  # self-describing
+    assert schemas["/legfoot/joint_states"] == "sensor_msgs/msg/JointState"  # self-describing (the contract's name)
     return counts
 
 
@@ -105,11 +111,11 @@ def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path
     assert lat["frames"] > 0.9 * frames and 0 < lat["median_ms"] < lat["p99_ms"]
     assert 0.8 < dyn["peak_moments_nm"]["talocrural_flexion"] / 67.0 < 1.5
     rec = read_recording(out / "recording")
-    assert len(rec["/legfoot/markers"]) == len(rec["/legfoot/joint_states"]) == frames
-    assert rec["/legfoot/markers/labels"]
+    assert len(rec[wire.MARKERS_TOPIC]) == len(rec[wire.JOINT_STATES_TOPIC]) == frames
+    assert rec[wire.MARKER_LABELS_TOPIC]
     counts = _mcap_counts(out / "recording")
-    assert counts["/legfoot/joint_states"] == counts["/legfoot/markers"] == frames
-    assert counts["/legfoot/reaction/talocrural"] == dyn["frames_with_kinetics"]
+    assert counts[wire.JOINT_STATES_TOPIC] == counts[wire.MARKERS_TOPIC] == frames
+    assert counts[wire.reaction_topic("talocrural")] == dyn["frames_with_kinetics"]
 
 
 def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_time(tmp_path):
@@ -126,7 +132,7 @@ def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_ti
     assert doc["dynamics_node"]["frames_out"] == frames
     assert doc["frames_missing"]["frames"] == 0
     assert (out / "recording" / "metadata.yaml").exists() and (out / "legfoot.rrd").stat().st_size > 0
-    assert _mcap_counts(out / "recording")["/legfoot/joint_states"] == frames
+    assert _mcap_counts(out / "recording")[wire.JOINT_STATES_TOPIC] == frames
     assert doc["dynamics_node"]["frames_with_kinetics"] > 100  # both plate stances of the right foot
 
 
@@ -147,7 +153,7 @@ def test_replay_loop_for_plays_the_trial_again_until_the_time_is_up(tmp_path, ca
     frames = 331 * passes
     assert doc["source_node"]["marker_frames"] == frames
     assert doc["dynamics_node"]["frames_out"] == frames and doc["frames_missing"]["frames"] == 0
-    stamps = _stamps(read_recording(out / "recording")["/legfoot/joint_states"])
+    stamps = _stamps(read_recording(out / "recording")[wire.JOINT_STATES_TOPIC])
     assert stamps.size == frames and np.all(np.diff(stamps) > 0)
     assert main(["replay", "x", "--markers", "m", "--static", "s", "--out", str(tmp_path / "no"),
                  "--loop-for", "0"]) == 1
@@ -165,7 +171,7 @@ def test_demo_subject_options_need_offline(capsys):
 def _moments_by_frame(recording: Path, rate_hz: float, n: int) -> np.ndarray:
     """Joint moments (n, 7) of the recording's joint states, by frame index (NaN: none)."""
     from legfoot_ros.adapters.recording import read_recording
-    js = read_recording(recording, topics=["/legfoot/joint_states"])["/legfoot/joint_states"]
+    js = read_recording(recording, topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC]
     st = _stamps(js)
     k = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
     out = np.full((n, 7), np.nan)
@@ -191,7 +197,7 @@ def chiba_offline(tmp_path_factory):
 def _graph_vs_offline(tmp_path, subject, offline, mode: str, lag: int) -> np.ndarray:
     out = tmp_path / mode
     _legfoot("replay", str(CHIBA03), "--markers", "chiba_msfoot", "--subject", str(subject), "--out", str(out),
-             "--filter", mode, "--lag", str(lag), "--plates", "4", "--no-rrd")
+             "--filter", mode, "--lag", str(lag), "--no-rrd")  # every plate (right foot on 1, left on 3, 4)
     ours = _moments_by_frame(out / "recording", 150.0, len(offline))
     both = np.isfinite(ours).all(axis=1) & np.isfinite(offline).all(axis=1)
     assert both.sum() > 250  # the plate stances of both feet's plates under the right foot
@@ -235,12 +241,17 @@ def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_p
         result["status"] = main(["replay", str(REHAZENTER / "2014001_C1_01.c3d"), "--markers", "rehazenter_2014001",
                                  "--subject", str(rehazenter_subject), "--out", str(out), "--rate", "0.4", "--no-rrd"])
 
-    thread = threading.Thread(target=run)
-    thread.start()
-    source_log = out / "logs" / "source.log"
-    end = time.monotonic() + 60
-    while time.monotonic() < end and not (source_log.exists() and "]: playing" in source_log.read_text()):
-        time.sleep(0.02)
+    from legfoot_ros.nodes._watch import GraphWatch
+
+    watch = GraphWatch(os.environ, name="test_watch")  # the source's state on its ready topic
+    try:
+        thread = threading.Thread(target=run)
+        thread.start()
+        end = time.monotonic() + 60
+        while time.monotonic() < end and (watch.ready.get("source") or {}).get("state") != "playing":
+            watch.spin(0.02)
+    finally:
+        watch.close()
     time.sleep(1.0)  # 0.4 s of the trial played
     pid = json.loads((out / "logs" / "pids.json").read_text())["dynamics"]
     os.kill(pid, signal.SIGKILL)
@@ -255,7 +266,155 @@ def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_p
     first_s, last_s, n = gap["runs"][0]
     assert n >= 10 and last_s < 3.87                             # the restarted node produced the rest
     rec = read_recording(out / "recording")                      # valid after the publisher vanished
-    js = _stamps(rec["/legfoot/joint_states"])
+    js = _stamps(rec[wire.JOINT_STATES_TOPIC])
     rel = (js - js.min()) * 1e-9
     assert np.any(rel > last_s) and len(js) == frames - gap["frames"]
-    assert _mcap_counts(out / "recording")["/legfoot/joint_states"] == len(js)
+    assert _mcap_counts(out / "recording")[wire.JOINT_STATES_TOPIC] == len(js)
+
+
+def _node_graph(tmp_path: Path, env: dict, specs: dict):
+    from legfoot_ros.cli_replay import Graph
+    logs = tmp_path / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    return Graph(specs, env, logs), logs
+
+
+def test_the_launchers_readiness_comes_from_ros_not_from_the_logs(tmp_path, monkeypatch):
+    """The launcher's readiness function (``GraphWatch.wait_ready``) against filter, dynamics
+    and recorder nodes started here, whose logs carry no words (rcutils' format without the
+    message): it returns once each node's own ready document (its pid) says ready, the dynamics
+    node with every input matched to the filter's publishers, the recorder with the outputs of
+    RECORDED_OUTPUTS matched; the logs hold no "ready" or "matched" for anyone to read. A node
+    that ends at start-up (a subject file that is not there) is an error naming its log."""
+    from legfoot_ros import wire
+    from legfoot_ros.cli_replay import recorded_outputs
+    from legfoot_ros.nodes._watch import GraphWatch, NodeEndedError
+
+    subject = tmp_path / "subject.yaml"
+    _legfoot("calibrate", str(ROOT / "bags" / "synthetic_static.tsv"), "--markers", "legfoot_synthetic", "--side",
+             "right", "--out", str(subject))
+    monkeypatch.setenv("RCUTILS_CONSOLE_OUTPUT_FORMAT", WORDLESS_LOGS)
+    env = dict(os.environ)
+    specs = {"dynamics": ("dynamics", {"subject": subject, "plates": 2}),
+             "filter": ("filter", {"plates": 2}),
+             "recorder": ("recorder", {"out": tmp_path / "rec", "ready_when_matched": recorded_outputs(True)})}
+    graph, logs = _node_graph(tmp_path, env, specs)
+    watch = GraphWatch(env, name="test_watch")
+    try:
+        t0 = time.monotonic()
+        graph.start_all()
+        watch.wait_ready(graph.procs, logs, warn=pytest.fail)
+        print(f"graph ready in {time.monotonic() - t0:.2f} s")
+        docs = {role: watch.ready_of(role, graph.procs[role].pid) for role in specs}
+        assert all(d is not None and d["ready"] and not d["waiting_for"] for d in docs.values()), docs
+        dyn = docs["dynamics"]["inputs"]
+        assert set(dyn) == {wire.MARKERS_FILTERED_TOPIC} | {wire.forceplate_topic(n, k) for n in (1, 2)
+                                                             for k in ("wrench_filtered", "cop_filtered")}
+        assert all(n >= 1 for n in dyn.values()) and docs["dynamics"]["plates"] == 2
+        assert set(docs["recorder"]["inputs"]) == set(wire.RECORDED_OUTPUTS)
+        assert all(n >= 1 for n in docs["recorder"]["inputs"].values())
+    finally:
+        graph.stop_all()
+        watch.close()
+    text = "".join((logs / f"{name}.log").read_text() for name in specs)
+    assert "[INFO] [legfoot_dynamics]" in text and not any(w in text for w in ("ready", "matched", "up:")), text
+
+    bad, bad_logs = _node_graph(tmp_path / "bad", env, {"dynamics": ("dynamics", {"subject": tmp_path / "none.yaml"})})
+    watch = GraphWatch(env, name="test_watch")
+    try:
+        bad.start_all()
+        with pytest.raises(NodeEndedError, match=r"the dynamics node ended at start-up \(exit 2\); see .*dynamics\.log"):
+            watch.wait_ready(bad.procs, bad_logs)
+    finally:
+        bad.stop_all()
+        watch.close()
+
+
+def test_replay_runs_while_the_nodes_logs_say_nothing(tmp_path, monkeypatch):
+    """``legfoot replay`` of the bundled sample at 10x with the nodes' log lines stripped of
+    their words (rcutils' format without the message): readiness and the end of the run come
+    through ROS, so every frame still goes through, and the summary is complete."""
+    monkeypatch.setenv("RCUTILS_CONSOLE_OUTPUT_FORMAT", WORDLESS_LOGS)
+    out = tmp_path / "wordless"
+    _legfoot("replay", str(ROOT / "bags" / "synthetic_walk"), "--markers", "legfoot_synthetic", "--static",
+             str(ROOT / "bags" / "synthetic_static.tsv"), "--out", str(out), "--rate", "10", "--no-rrd")
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["source_node"]["marker_frames"] == doc["dynamics_node"]["frames_out"] == 331
+    assert doc["dynamics_node"]["done"] and doc["frames_missing"]["frames"] == 0
+    assert doc["plates"] == {"read": 2, "in_input": 2, "loaded": [1, 2], "requested": None}
+    logs = "".join(p.read_text() for p in (out / "logs").glob("*.log"))
+    assert "[legfoot_dynamics]" in logs and not any(w in logs for w in ("ready", "matched", "done:"))
+
+
+@pytest.fixture(scope="module")
+def chiba04_offline(tmp_path_factory):
+    """``legfoot process`` of chiba a04 (right leg: the right foot on plates 3 and 4; 150 Hz):
+    subject (calibrated from the trial itself) and moments by frame."""
+    from legfoot_ros.core.conventions import DOF_NAMES
+    d = tmp_path_factory.mktemp("chiba04")
+    subject = d / "subject.yaml"
+    _legfoot("calibrate", str(CHIBA04), "--markers", "chiba_msfoot", "--side", "right", "--mass", "57",
+             "--height", "1.555", "--out", str(subject))
+    _legfoot("process", str(CHIBA04), "--markers", "chiba_msfoot", "--subject", str(subject), "--side", "right",
+             "--out", str(d / "process"), "--no-recording", "--no-report")
+    rows = list(csv.DictReader(open(d / "process" / "results.csv")))
+    moments = np.array([[float(r[f"{dof}_moment_nm"] or "nan") for dof in DOF_NAMES] for r in rows])
+    grf_z = np.array([float(r["grf_z_n"] or "nan") for r in rows])
+    return subject, moments, grf_z
+
+
+@needs_a04
+def test_replay_reads_every_plate_by_default(tmp_path, chiba04_offline):
+    """chiba a04 has four plates, the right foot on plates 3 and 4: ``legfoot replay`` without
+    --plates reads all four, so the right foot's stance frames (the 200 frames where ``legfoot
+    process`` of the same trial loads the foot; with the old default of 2 plates 2 of them had
+    kinetics) get kinetics, as does every other frame where ``legfoot process`` has them, and
+    the moments agree with it (fixed lag 10: talocrural within 2 % RMS of its peak, every DOF
+    within 5 %)."""
+    from legfoot_ros.core.conventions import DOF_NAMES
+
+    subject, offline, grf_z = chiba04_offline
+    out = tmp_path / "replay"
+    _legfoot("replay", str(CHIBA04), "--markers", "chiba_msfoot", "--subject", str(subject), "--out", str(out),
+             "--no-rrd")
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["plates"] == {"read": 4, "in_input": 4, "loaded": [1, 3, 4], "requested": None}
+    ours = _moments_by_frame(out / "recording", 150.0, len(offline))
+    theirs = np.isfinite(offline).all(axis=1)
+    mine = np.isfinite(ours).all(axis=1)
+    stance = np.nan_to_num(grf_z) > 20.0  # the right foot on plates 3 and 4
+    print(f"frames with kinetics: process {theirs.sum()}, replay {mine.sum()}, both {(theirs & mine).sum()}; "
+          f"stance {stance.sum()}, with kinetics in the replay {(stance & mine).sum()}")
+    assert stance.sum() >= 190 and (stance & mine).sum() >= stance.sum() - 2
+    assert theirs.sum() > 300 and (theirs & mine).sum() >= theirs.sum() - 3
+    # a few more at the edges of a stance, where the offline rules flag the frame (unmeasured
+    # contact, COP outside the foot) and the streaming node's simpler plate rule does not
+    extra = np.flatnonzero(mine & ~theirs)
+    near = np.array([np.abs(np.flatnonzero(theirs) - i).min() for i in extra], dtype=int)
+    assert len(extra) <= 10 and np.all(near <= 3), (extra, near)
+    both = theirs & mine
+    rel = np.sqrt(np.mean((ours[both] - offline[both]) ** 2, axis=0)) / np.max(np.abs(offline[both]), axis=0)
+    assert rel[DOF_NAMES.index("talocrural_flexion")] < 0.02 and np.all(rel < 0.05), rel
+    assert doc["dynamics_node"]["frames_with_kinetics"] == mine.sum()
+
+
+@needs_a04
+def test_fewer_plates_than_the_file_has_are_warned_about(tmp_path, capsys):
+    """--plates N below the plates of the input is the user's choice, told on stderr when it
+    leaves loaded plates out (naming them); more than the input has is refused (exit 2)."""
+    from legfoot_ros.adapters.plate_inventory import input_plates
+    from legfoot_ros.cli import main
+    from legfoot_ros.cli_replay import choose_plates
+
+    inv = input_plates(CHIBA04)
+    assert (inv.count, inv.loaded, inv.not_read(2)) == (4, (1, 3, 4), (3, 4))
+    assert choose_plates(None, inv, "legfoot replay") == 4 and capsys.readouterr().err == ""
+    assert choose_plates(2, inv, "legfoot replay") == 2
+    err = capsys.readouterr().err
+    assert "legfoot replay: warning: --plates 2 leaves out loaded plates 3, 4 of" in err and "no kinetics" in err
+    assert choose_plates(3, inv, "legfoot replay") == 3 and "loaded plate 4 of" in capsys.readouterr().err
+    assert main(["replay", str(CHIBA04), "--markers", "chiba_msfoot", "--static", str(CHIBA04), "--out",
+                 str(tmp_path / "no"), "--plates", "5"]) == 2
+    assert "--plates 5:" in capsys.readouterr().err and not (tmp_path / "no").exists()
+    assert main(["replay", str(CHIBA04), "--markers", "chiba_msfoot", "--static", str(CHIBA04), "--out",
+                 str(tmp_path / "no"), "--plates", "-1"]) == 2

@@ -21,9 +21,10 @@ import numpy as np
 import pytest
 import yaml
 
-from legfoot_ros.adapters.recording import (CLOUD_POINT_DTYPE, MARKER_LABELS_TOPIC, MARKERS_TOPIC, RecordingWriter,
-                                            forceplate_topic, read_recording)
+from legfoot_ros import wire
+from legfoot_ros.adapters.recording import RecordingWriter, read_recording
 from legfoot_ros.nodes import messages as mm
+from legfoot_ros.wire import CLOUD_POINT_DTYPE, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
 
 TRIAL = Path("/work/shared/data/chiba_msfoot/walkNorm_NP1023a03.c3d")
 needs_trial = pytest.mark.skipif(not TRIAL.is_file(), reason=f"shared trial {TRIAL} not present")
@@ -70,9 +71,9 @@ def test_messages_are_byte_identical_to_the_recording_adapter(tmp_path):
         MARKERS_TOPIC: mm.cloud_from_markers(pos, stamp),
         forceplate_topic(1): mm.wrench_msg([1, 2, 700], [0, 0, 3], stamp),
         forceplate_topic(1, "cop"): mm.point_msg([0.1, 0.2, 0.0], stamp),
-        "/legfoot/joint_states": mm.joint_state_msg(["a", "b"], [0.1, 0.2], stamp, velocity=[1, 2], effort=[3, 4]),
-        "/legfoot/segments": mm.poses_msg([[1, 2, 3], [4, 5, 6]], quat, stamp),
-        "/diagnostics": mm.diagnostics_msg(statuses, stamp),
+        wire.JOINT_STATES_TOPIC: mm.joint_state_msg(["a", "b"], [0.1, 0.2], stamp, velocity=[1, 2], effort=[3, 4]),
+        wire.SEGMENTS_TOPIC: mm.poses_msg([[1, 2, 3], [4, 5, 6]], quat, stamp),
+        wire.DIAGNOSTICS_TOPIC: mm.diagnostics_msg(statuses, stamp),
     }
     assert set(raw) == set(ours)
     for topic, msg in ours.items():
@@ -277,7 +278,7 @@ def test_graph_replays_the_chiba_trial_and_records_every_frame(tmp_path):
         assert len(wrenches) == 552 and len(msgs[forceplate_topic(n, "cop")]) == 552
         assert max(m.wrench.force.z for _, m in wrenches) > 500.0
         assert [mm.stamp_ns_of(m) for _, m in wrenches] == stamps.tolist()
-    (done,) = msgs["/legfoot/source/done"]
+    (done,) = msgs[wire.SOURCE_DONE_TOPIC]
     summary = json.loads(done[1].data)
     assert summary["published"][MARKERS_TOPIC] == 552 and summary["frames_dropped"] == 0
     print(f"source: {summary['marker_frames']} frames in {summary['wall_s']} s, rate {summary['rate_achieved']}x")

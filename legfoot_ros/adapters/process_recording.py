@@ -13,6 +13,7 @@ from ..core.model import BODY_STRUCTURE
 from ..core.protocol import PROTOCOL_MARKERS
 from ..core.trial import Trial
 from ..pipeline import ProcessResult
+from ..wire import LAB_FRAME, MARKERS_FILTERED_TOPIC, SUMMARY_TOPIC
 from .recording import RecordingWriter, forceplate_topic, reaction_topic, rotation_to_quaternion
 
 
@@ -45,18 +46,18 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path) -> 
         for k, t in enumerate(result.time_s):
             ns = _ns(t)
             w.write_markers(rawarr[k], stamp_ns=ns)
-            w.write_markers(filt[k], stamp_ns=ns, topic="/legfoot/markers/filtered")
+            w.write_markers(filt[k], stamp_ns=ns, topic=MARKERS_FILTERED_TOPIC)
             if result.valid[k]:
                 kin = result.kinetics
                 w.write_joint_state(stamp_ns=ns, names=list(DOF_NAMES), position=result.drivers.angles[k].tolist(),
                                     velocity=result.drivers.angular_velocity[k].tolist(),
                                     effort=kin.joint_moments[k].tolist())
                 for j, name in enumerate(REACTION_JOINTS):
-                    w.write_wrench(reaction_topic(name), stamp_ns=ns, frame_id="lab",
+                    w.write_wrench(reaction_topic(name), stamp_ns=ns, frame_id=LAB_FRAME,
                                    force_n=kin.reaction_forces[k, j], torque_nm=np.zeros(3))
-                w.write_wrench(reaction_topic("knee"), stamp_ns=ns, frame_id="lab", force_n=kin.knee_force[k],
+                w.write_wrench(reaction_topic("knee"), stamp_ns=ns, frame_id=LAB_FRAME, force_n=kin.knee_force[k],
                                torque_nm=kin.knee_moment[k])
-                w.write_poses(stamp_ns=ns, frame_id="lab", positions_m=origins[k], quaternions_xyzw=quats[k])
+                w.write_poses(stamp_ns=ns, frame_id=LAB_FRAME, positions_m=origins[k], quaternions_xyzw=quats[k])
             w.write_diagnostics(stamp_ns=ns, statuses=[{
                 "name": "legfoot_process: frame", "level": 0 if result.valid[k] else 1,
                 "message": "ok" if result.valid[k] else "no kinetics", "hardware_id": "legfoot_process",
@@ -67,11 +68,11 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path) -> 
             for i, t in enumerate(plate.time_s):
                 ns = _ns(float(t))
                 cop = plate.cop_m[i]
-                w.write_wrench(forceplate_topic(n, "wrench"), stamp_ns=ns, frame_id="lab",
+                w.write_wrench(forceplate_topic(n, "wrench"), stamp_ns=ns, frame_id=LAB_FRAME,
                                force_n=plate.force_n[i], torque_nm=plate.free_moment_nm[i])
                 if np.all(np.isfinite(cop)):
-                    w.write_point(forceplate_topic(n, "cop"), stamp_ns=ns, frame_id="lab", point_m=cop)
-        w.write_string("/legfoot/summary", stamp_ns=_ns(result.time_s[-1]),
+                    w.write_point(forceplate_topic(n, "cop"), stamp_ns=ns, frame_id=LAB_FRAME, point_m=cop)
+        w.write_string(SUMMARY_TOPIC, stamp_ns=_ns(result.time_s[-1]),
                        text=json.dumps({"source": result.source, "side": result.side,
                                         "frames": len(result.time_s), "frames_with_kinetics": int(result.valid.sum())}))
         return dict(w.counts)

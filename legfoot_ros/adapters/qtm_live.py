@@ -744,6 +744,40 @@ class QtmLiveClient:
         return 0
 
 
+# ============================================================================ one look at the parameters
+def fetch_parameters(host: str = "127.0.0.1", port: int = DEFAULT_PORT, *, version: str = PROTOCOL_VERSION,
+                     timeout_s: float = 3.0) -> QtmParameters:
+    """Connect once, read QTM's parameters (General, 3D, Force) and disconnect, without
+    streaming: what a launcher asks before it starts the graph (how many force plates QTM has).
+    :class:`QtmConnectionError` when QTM cannot be reached or does not answer within
+    ``timeout_s``; :class:`QtmParametersError` when the parameters cannot be used."""
+    import qtm_rt
+    from qtm_rt.protocol import QRTCommandException
+
+    where = f"QTM at {host}:{port}"
+
+    async def probe() -> QtmParameters:
+        try:
+            conn = await asyncio.wait_for(qtm_rt.connect(host, port, version=version, timeout=timeout_s),
+                                          timeout_s + 2.0)
+        except (asyncio.TimeoutError, OSError) as exc:
+            raise QtmConnectionError(f"{where}: expected an RT server, got {type(exc).__name__} {exc}") from None
+        if conn is None:
+            raise QtmConnectionError(f"{where}: expected an RT server accepting protocol {version}, got a refused "
+                                     "connection or version")
+        try:
+            xml = await asyncio.wait_for(conn.get_parameters(["general", "3d", "force"]), timeout_s)
+        except (asyncio.TimeoutError, QRTCommandException) as exc:
+            raise QtmConnectionError(f"{where}: expected the parameters General 3D Force, got "
+                                     f"{type(exc).__name__} {exc}") from None
+        finally:
+            if conn.has_transport():
+                conn.disconnect()
+        return parse_parameters(xml)
+
+    return asyncio.run(probe())
+
+
 # ============================================================================ thread wrapper
 class QtmLiveThread:
     """A :class:`QtmLiveClient` in a background thread with its own asyncio loop.

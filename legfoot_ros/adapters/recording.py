@@ -8,8 +8,9 @@ are CDR-serialized **standard** ROS 2 Jazzy types only (``rosbags.typesys`` stor
 play``, ``ros2 bag info`` and Foxglove read a recording as it is. Every time is an integer count
 of nanoseconds (``stamp_ns``): it is both the header stamp and the bag's log time.
 
-Topics (the constants of this module; QoS offered is reliable, keep-last 10, volatile unless
-marked *latched*: reliable, keep-last 1, transient local):
+Topics (the constants of the wire contract, :mod:`legfoot_ros.wire`, re-exported here; QoS
+offered is ``wire.RECORDED_STREAM_QOS``: reliable, keep-last 10, volatile, unless marked
+*latched*, ``wire.LATCHED_QOS``: reliable, keep-last 1, transient local):
 
 =========================================  =====================================
 topic                                      type
@@ -20,6 +21,7 @@ topic                                      type
 ``/legfoot/forceplate<n>/wrench``          geometry_msgs/msg/WrenchStamped
 ``/legfoot/forceplate<n>/wrench/filtered`` geometry_msgs/msg/WrenchStamped
 ``/legfoot/forceplate<n>/cop``             geometry_msgs/msg/PointStamped
+``/legfoot/forceplate<n>/cop/filtered``    geometry_msgs/msg/PointStamped
 ``/legfoot/joint_states``                  sensor_msgs/msg/JointState
 ``/legfoot/reaction/<joint>``              geometry_msgs/msg/WrenchStamped
 ``/legfoot/segments``                      geometry_msgs/msg/PoseArray
@@ -64,7 +66,6 @@ Use::
 
 from __future__ import annotations
 
-import json
 import operator
 import re
 import shutil
@@ -81,63 +82,46 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
 
+from legfoot_ros import wire
 from legfoot_ros.core.errors import LegfootError
 from legfoot_ros.core.trial import ForcePlateData, MarkerData, Trial
+from legfoot_ros.wire import (CLOUD_FIELDS, CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATE_KINDS,
+                              JOINT_STATES_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC,
+                              MARKERS_FILTERED_TOPIC, MARKERS_TOPIC, REACTION_JOINTS, SEGMENT_BODIES, SEGMENTS_TOPIC,
+                              SUMMARY_TOPIC, forceplate_topic, reaction_topic)
 
 __all__ = [
     "MARKERS_TOPIC", "MARKERS_FILTERED_TOPIC", "MARKER_LABELS_TOPIC", "JOINT_STATES_TOPIC",
     "SEGMENTS_TOPIC", "DIAGNOSTICS_TOPIC", "SUMMARY_TOPIC", "REACTION_JOINTS", "FORCEPLATE_KINDS",
-    "SEGMENT_BODIES", "LAB_FRAME", "BAG_VERSION", "CLOUD_POINT_DTYPE", "RecordingError",
+    "SEGMENT_BODIES", "LAB_FRAME", "BAG_VERSION", "CLOUD_POINT_DTYPE", "LATCHED_TOPICS", "RecordingError",
     "RecordingExistsError", "RecordingWriter", "forceplate_topic", "reaction_topic",
     "rotation_to_quaternion", "read_recording", "recording_summary", "typestore",
 ]
 
-MARKERS_TOPIC: Final = "/legfoot/markers"
-MARKERS_FILTERED_TOPIC: Final = "/legfoot/markers/filtered"
-MARKER_LABELS_TOPIC: Final = "/legfoot/markers/labels"
-JOINT_STATES_TOPIC: Final = "/legfoot/joint_states"
-SEGMENTS_TOPIC: Final = "/legfoot/segments"
-DIAGNOSTICS_TOPIC: Final = "/diagnostics"
-SUMMARY_TOPIC: Final = "/legfoot/summary"
-LAB_FRAME: Final = "lab"
-
-#: Joints with a ``/legfoot/reaction/<joint>`` topic (the core's REACTION_JOINTS plus the knee).
-REACTION_JOINTS: Final[tuple[str, ...]] = ("mtp", "midtarsal", "talocalcaneal", "talocrural", "knee")
-#: ``kind`` of :func:`forceplate_topic` -> topic suffix.
-FORCEPLATE_KINDS: Final[Mapping[str, str]] = {
-    "wrench": "wrench", "wrench_filtered": "wrench/filtered", "cop": "cop"}
-#: Order of the poses of ``/legfoot/segments``.
-SEGMENT_BODIES: Final[tuple[str, ...]] = ("toes", "midfoot_a", "midfoot_b", "rearfoot", "leg_a", "leg_b")
-
 #: rosbag2 metadata version written: 9 is what ROS 2 Jazzy (rosbag2 0.26) writes and reads.
 BAG_VERSION: Final = 9
-#: Topics whose connection is offered transient local (latched) by default.
-LATCHED_TOPICS: Final[frozenset[str]] = frozenset({MARKER_LABELS_TOPIC, SUMMARY_TOPIC})
-
-#: One point of a marker cloud (little endian, 16 bytes): the layout of PointCloud2.data.
-CLOUD_POINT_DTYPE: Final = np.dtype(
-    {"names": ["x", "y", "z", "label_index"], "formats": ["<f4", "<f4", "<f4", "<u4"],
-     "offsets": [0, 4, 8, 12], "itemsize": 16})
 
 _INFINITE = QosTime(9223372036, 854775807)     # RMW_DURATION_INFINITE, as recorded by Jazzy
 
 
-def _qos(durability: QosDurability, depth: int) -> Qos:
-    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE, durability, _INFINITE, _INFINITE,
-               QosLiveliness.AUTOMATIC, _INFINITE, False)
+def _qos(spec: wire.Qos) -> Qos:
+    """The rosbags ``Qos`` of a contract profile, with Jazzy's infinite durations."""
+    return Qos(QosHistory[spec.history.upper()], spec.depth, QosReliability[spec.reliability.upper()],
+               QosDurability[spec.durability.upper()], _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE,
+               False)
 
 
-_QOS_LATCHED: Final = _qos(QosDurability.TRANSIENT_LOCAL, 1)
-_QOS_STREAM: Final = _qos(QosDurability.VOLATILE, 10)
+_QOS_LATCHED: Final = _qos(wire.LATCHED_QOS)
+_QOS_STREAM: Final = _qos(wire.RECORDED_STREAM_QOS)
 
 _TOPIC_RE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
-_STRING = "std_msgs/msg/String"
-_CLOUD = "sensor_msgs/msg/PointCloud2"
-_WRENCH = "geometry_msgs/msg/WrenchStamped"
-_POINT = "geometry_msgs/msg/PointStamped"
-_JOINTS = "sensor_msgs/msg/JointState"
-_POSES = "geometry_msgs/msg/PoseArray"
-_DIAG = "diagnostic_msgs/msg/DiagnosticArray"
+_STRING = wire.STRING
+_CLOUD = wire.POINT_CLOUD2
+_WRENCH = wire.WRENCH_STAMPED
+_POINT = wire.POINT_STAMPED
+_JOINTS = wire.JOINT_STATE
+_POSES = wire.POSE_ARRAY
+_DIAG = wire.DIAGNOSTIC_ARRAY
 
 
 class RecordingError(LegfootError, ValueError):
@@ -152,35 +136,6 @@ class RecordingExistsError(RecordingError, FileExistsError):
 def typestore():
     """The ROS 2 Jazzy type store of ``rosbags`` used to (de)serialize every message."""
     return get_typestore(Stores.ROS2_JAZZY)
-
-
-# ------------------------------------------------------------------------------------------ topics
-
-def forceplate_topic(n: int, kind: str = "wrench") -> str:
-    """Topic of force plate ``n`` (1, 2, ...): ``kind`` 'wrench', 'wrench_filtered' or 'cop'.
-
-    >>> forceplate_topic(2, "wrench_filtered")
-    '/legfoot/forceplate2/wrench/filtered'
-
-    The plate number is part of the ``forceplate<n>`` token: ROS 2 rejects a name token that
-    starts with a digit (``/legfoot/forceplate/2/...`` cannot be published or played back).
-    """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise RecordingError(f"force plate number: expected an integer >= 1, got {n!r}")
-    if kind not in FORCEPLATE_KINDS:
-        raise RecordingError(f"force plate topic kind: expected one of {sorted(FORCEPLATE_KINDS)}, got {kind!r}")
-    return f"/legfoot/forceplate{int(n)}/{FORCEPLATE_KINDS[kind]}"
-
-
-def reaction_topic(joint: str) -> str:
-    """Topic of a joint reaction wrench, ``joint`` in :data:`REACTION_JOINTS`.
-
-    >>> reaction_topic("knee")
-    '/legfoot/reaction/knee'
-    """
-    if joint not in REACTION_JOINTS:
-        raise RecordingError(f"reaction joint: expected one of {list(REACTION_JOINTS)}, got {joint!r}")
-    return f"/legfoot/reaction/{joint}"
 
 
 # -------------------------------------------------------------------------------------- quaternions
@@ -417,7 +372,7 @@ class RecordingWriter:
         _text("frame_id", frame_id)
         if labels == self._labels:
             return False
-        text = json.dumps({"labels": list(labels), "frame_id": frame_id})
+        text = wire.labels_text(labels, frame_id)
         self._write(MARKER_LABELS_TOPIC, _STRING, self._store.types[_STRING](data=text), stamp, _QOS_LATCHED)
         self._labels = labels
         return True
@@ -456,10 +411,8 @@ class RecordingWriter:
         points["label_index"] = np.arange(m, dtype=np.uint32)
         t = self._store.types
         field = t["sensor_msgs/msg/PointField"]
-        fields = [field(name="x", offset=0, datatype=field.FLOAT32, count=1),
-                  field(name="y", offset=4, datatype=field.FLOAT32, count=1),
-                  field(name="z", offset=8, datatype=field.FLOAT32, count=1),
-                  field(name="label_index", offset=12, datatype=field.UINT32, count=1)]
+        fields = [field(name=name, offset=offset, datatype=datatype, count=count)
+                  for name, offset, datatype, count in CLOUD_FIELDS]
         msg = t[_CLOUD](header=self._header(stamp, frame_id), height=1, width=m, fields=fields,
                         is_bigendian=False, point_step=CLOUD_POINT_DTYPE.itemsize,
                         row_step=CLOUD_POINT_DTYPE.itemsize * m,
@@ -656,8 +609,7 @@ def read_recording_trial(path: str | PathLike) -> Trial:
         raise RecordingError(f"{p}: no {MARKERS_TOPIC} messages; a trial needs the marker clouds")
     if not rec.get(MARKER_LABELS_TOPIC):
         raise RecordingError(f"{p}: no {MARKER_LABELS_TOPIC} message; the marker clouds cannot be named")
-    doc = json.loads(rec[MARKER_LABELS_TOPIC][-1][1].data)
-    labels = list(doc["labels"]) if isinstance(doc, dict) else list(doc)
+    labels, _ = wire.parse_labels_text(rec[MARKER_LABELS_TOPIC][-1][1].data)
     stamps = np.array([_header_ns(m) for _, m in rec[MARKERS_TOPIC]], dtype=np.int64)
     order = np.argsort(stamps, kind="stable")
     stamps = stamps[order]

@@ -5,8 +5,10 @@ adapters, and hold no numerics of their own.
   rosbag2 recording as marker clouds and force-plate wrenches.
 * :mod:`.recorder` (``legfoot_recorder``): records the graph's topics into a rosbag2 MCAP and a
   rerun ``.rrd``.
-* :mod:`.messages`: numpy <-> standard message conversions with the layouts of
-  ``legfoot_ros.adapters.recording``.
+* :mod:`.messages`: numpy <-> standard message conversions with the layouts of the wire
+  contract, ``legfoot_ros.wire`` (topic names, QoS, frame ids, the marker cloud).
+* :mod:`._qos`: the contract's QoS data as ``rclpy.qos.QoSProfile``; :mod:`._ready`: a node's
+  latched ready document; :mod:`._watch`: the launcher's own node that waits for them.
 
 Importing this package does not import rclpy; the modules do.
 """

@@ -27,6 +27,11 @@ the node waits until it has every announced frame (or 1 s without a new one: fra
 it was down), emits the frames its derivative stencil still holds (one-sided at the end, as
 offline), logs ``done: ...``, writes ``summary_path`` and publishes its statistics on
 ``/legfoot/dynamics/done`` (latched). ``timing_path``: per-frame publish times (``_timing``).
+
+Readiness: once its subscriptions exist and its kernels are warmed up, and (behind the filter
+node, ``filtered`` true) once its marker and plate inputs hear a publisher, it says so on
+``/legfoot/dynamics/ready`` (latched JSON, ``wire.ready_text``): a launcher starts the source
+then. Topic names, QoS and the reported joints: :mod:`legfoot_ros.wire`.
 """
 
 from __future__ import annotations
@@ -40,18 +45,19 @@ from pathlib import Path
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..adapters.recording import forceplate_topic, reaction_topic
+from .. import wire
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS
 from ..core.forceplates import combine_wrenches, cop_outside_foot, distance_to_foot
 from ..core.model import BODY_STRUCTURE, SLOTS
 from ..core.streaming import MODES, StreamingLegProcessor
+from ..wire import forceplate_topic, reaction_topic
+from . import _qos
 from . import messages as mm
 from ._framing import EndOfStream, FrameAssembler, FrameInputs
+from ._ready import Readiness
 from ._run import run_node
 from ._timing import FrameClock
-from .marker_source import stream_qos
 
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
 _NAN7 = np.full(7, np.nan)
@@ -65,7 +71,7 @@ class DynamicsNode(FrameInputs, Node):
     """Per-frame inverse dynamics of one leg on the graph (see the module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__("legfoot_dynamics")
+        super().__init__(wire.NODE_NAMES["dynamics"])
         d = self.declare_parameter
         d("subject", "", ParameterDescriptor(description="subject.yaml from 'legfoot calibrate' (required; gives the side)",
                                              read_only=True))
@@ -119,42 +125,47 @@ class DynamicsNode(FrameInputs, Node):
         self.malformed = 0
         self._held: deque = deque(maxlen=2000)  # frames that came before the labels
 
-        reliable = stream_qos()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        fast = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-        suffix = "/filtered" if p("filtered") else ""
-        topic = p("markers_topic") or ("/legfoot/markers" + suffix)
-        self.create_subscription(mm.String, "/legfoot/markers/labels", self._on_labels, latched)
+        reliable = _qos.stream()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
+        latched = _qos.latched()
+        fast = _qos.control()
+        suffix = wire.FILTERED_SUFFIX if p("filtered") else ""
+        topic = p("markers_topic") or (wire.MARKERS_TOPIC + suffix)
+        self.create_subscription(mm.String, wire.MARKER_LABELS_TOPIC, self._on_labels, latched)
         # serialized messages: the few fields are read from the CDR bytes (messages.*_from_raw)
         self._markers_sub = self.create_subscription(mm.PointCloud2, topic, self._on_markers, reliable, raw=True)
-        self._markers_topic, self._markers_matched = topic, False
+        inputs = {topic: self._markers_sub}
         for n in range(1, self.n_plates + 1):
-            self.create_subscription(mm.WrenchStamped, forceplate_topic(n, "wrench") + suffix,
-                                     lambda b, n=n: self._on_plate_raw("wrench", n, b),
-                                     reliable, raw=True)
-            self.create_subscription(mm.PointStamped, forceplate_topic(n, "cop") + suffix,
-                                     lambda b, n=n: self._on_plate_raw("cop", n, b),
-                                     reliable, raw=True)
-        self.pub_js = self.create_publisher(mm.JointState, "/legfoot/joint_states", reliable)
-        self.pub_fast = self.create_publisher(mm.JointState, "/legfoot/joint_states/best_effort", fast)
+            inputs[forceplate_topic(n, "wrench") + suffix] = self.create_subscription(
+                mm.WrenchStamped, forceplate_topic(n, "wrench") + suffix,
+                lambda b, n=n: self._on_plate_raw("wrench", n, b),
+                reliable, raw=True)
+            inputs[forceplate_topic(n, "cop") + suffix] = self.create_subscription(
+                mm.PointStamped, forceplate_topic(n, "cop") + suffix,
+                lambda b, n=n: self._on_plate_raw("cop", n, b),
+                reliable, raw=True)
+        self.pub_js = self.create_publisher(mm.JointState, wire.JOINT_STATES_TOPIC, reliable)
+        self.pub_fast = self.create_publisher(mm.JointState, wire.JOINT_STATES_BEST_EFFORT_TOPIC, fast)
         self.pub_reaction = {j: self.create_publisher(mm.WrenchStamped, reaction_topic(j), reliable)
-                             for j in (*REACTION_JOINTS, "knee")}
-        self.pub_segments = self.create_publisher(mm.PoseArray, "/legfoot/segments", reliable)
+                             for j in wire.REACTION_JOINTS}
+        self.pub_segments = self.create_publisher(mm.PoseArray, wire.SEGMENTS_TOPIC, reliable)
         # outputs kept serialized, values rewritten in place per frame (messages.Serialized*)
-        self._js_cdr = mm.SerializedJointState(list(DOF_NAMES))
+        self._js_cdr = mm.SerializedJointState(list(wire.REPORTED_JOINTS))
         self._reaction_cdr = {j: mm.SerializedWrench() for j in self.pub_reaction}
         self._segments_cdr = mm.SerializedPoses(len(_BODY_ORIGIN))
-        self.pub_diag = self.create_publisher(mm.DiagnosticArray, "/diagnostics", reliable)
-        self.pub_done = self.create_publisher(mm.String, "/legfoot/dynamics/done", latched)
-        upstream = "/legfoot/filter/done" if p("filtered") else "/legfoot/source/done"
+        self.pub_diag = self.create_publisher(mm.DiagnosticArray, wire.DIAGNOSTICS_TOPIC, reliable)
+        self.pub_done = self.create_publisher(mm.String, wire.DYNAMICS_DONE_TOPIC, latched)
+        upstream = wire.FILTER_DONE_TOPIC if p("filtered") else wire.SOURCE_DONE_TOPIC
         self.create_subscription(mm.String, upstream, self._on_upstream_done, latched)
         self.create_timer(1.0, self._diagnostics)
         self.create_timer(0.1, self._check_done)
-        self.create_timer(0.1, self._log_match)
+        # behind the filter node its inputs must hear the filter before a launcher starts the
+        # source; straight from the source (filtered false) there is nothing to wait for
+        self.readiness = Readiness(self, "dynamics", inputs if p("filtered") else None)
         self.warm_up_s = self._warm_up()
-        self.get_logger().info(f"ready: {self.side} leg, mode {self.mode}, {self.n_plates} plates, markers on {topic} "
+        self.get_logger().info(f"up: {self.side} leg, mode {self.mode}, {self.n_plates} plates, markers on {topic} "
                                f"(compiled kernels warmed up in {self.warm_up_s:.2f} s)")
+        self.readiness.start(side=self.side, mode=self.mode, plates=self.n_plates, markers_topic=topic,
+                             warm_up_s=round(self.warm_up_s, 3))
 
     def _warm_up(self) -> float:
         """Run a throw-away processor over a few frames of a standing foot with a heel load, so
@@ -212,13 +223,6 @@ class DynamicsNode(FrameInputs, Node):
         held, self._held = list(self._held), deque(maxlen=self._held.maxlen)
         for f in held:
             self._process(f)
-
-    def _log_match(self) -> None:
-        """Log "publisher matched: TOPIC" once the marker input hears a publisher, so that a
-        launcher starts the source only once this node hears the filter."""
-        if not self._markers_matched and self._markers_sub.get_publisher_count() > 0:
-            self._markers_matched = True
-            self.get_logger().info(f"publisher matched: {self._markers_topic}")
 
     def _on_upstream_done(self, msg) -> None:
         self.end.announce(msg.data, time.monotonic())

@@ -18,7 +18,9 @@ then ``/legfoot/markers/filtered`` (so a consumer has the plates when the marker
 When the source says it is done (``/legfoot/source/done``) the filter flushes its last frames
 and says so on ``/legfoot/filter/done`` (latched String JSON ``{"frames_in", "frames_out",
 "source": ...}``), so the dynamics node knows how many frames to expect. ``timing_path``:
-per-frame publish times (``_timing``).
+per-frame publish times (``_timing``). Once its subscriptions and publishers exist and its
+kernels are warmed up it says so on ``/legfoot/filter/ready`` (latched JSON, ``wire.ready_text``).
+Topic names and QoS: :mod:`legfoot_ros.wire`.
 """
 
 from __future__ import annotations
@@ -31,15 +33,16 @@ from collections import deque
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..adapters.recording import forceplate_topic
+from .. import wire
 from ..core.filters import CausalButterworth, FixedLagSmoother
+from ..wire import forceplate_topic
+from . import _qos
 from . import messages as mm
 from ._framing import EndOfStream, FrameAssembler, FrameInputs
+from ._ready import Readiness
 from ._run import run_node
 from ._timing import FrameClock
-from .marker_source import stream_qos
 
 MODES = ("causal", "fixed_lag")
 
@@ -48,7 +51,7 @@ class FilterNode(FrameInputs, Node):
     """Streaming low-pass filter of the marker and force-plate frames."""
 
     def __init__(self) -> None:
-        super().__init__("legfoot_filter")
+        super().__init__(wire.NODE_NAMES["filter"])
         d = self.declare_parameter
         d("mode", "fixed_lag", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
         d("lag_frames", 10, ParameterDescriptor(description="fixed_lag: output delay in frames", read_only=True))
@@ -74,11 +77,10 @@ class FilterNode(FrameInputs, Node):
         self._first: list = []
         self.mf = self.ff = None
         self.frames_in = self.frames_out = 0
-        reliable = stream_qos()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(mm.PointCloud2, "/legfoot/markers", self._on_markers, reliable, raw=True)
-        self.create_subscription(mm.String, "/legfoot/source/done", self._on_done, latched)
+        reliable = _qos.stream()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
+        latched = _qos.latched()
+        self.create_subscription(mm.PointCloud2, wire.MARKERS_TOPIC, self._on_markers, reliable, raw=True)
+        self.create_subscription(mm.String, wire.SOURCE_DONE_TOPIC, self._on_done, latched)
         self.flushed = False
         # outputs kept serialized, values rewritten in place per frame (messages.Serialized*)
         self._wrench_cdr = mm.SerializedWrench()
@@ -92,8 +94,8 @@ class FilterNode(FrameInputs, Node):
         self._latency: deque[float] = deque(maxlen=100_000)
         self.create_timer(0.1, self._check_done)
         self.clock = FrameClock()
-        self.pub_done = self.create_publisher(mm.String, "/legfoot/filter/done", latched)
-        self.pub_markers = self.create_publisher(mm.PointCloud2, "/legfoot/markers/filtered", reliable)
+        self.pub_done = self.create_publisher(mm.String, wire.FILTER_DONE_TOPIC, latched)
+        self.pub_markers = self.create_publisher(mm.PointCloud2, wire.MARKERS_FILTERED_TOPIC, reliable)
         self.pub_wrench, self.pub_cop = {}, {}
         for n in range(1, self.n_plates + 1):
             # serialized messages: the few fields are read from the CDR bytes (messages.*_from_raw)
@@ -104,7 +106,7 @@ class FilterNode(FrameInputs, Node):
                                      lambda b, n=n: self._on_plate_raw("cop", n, b),
                                      reliable, raw=True)
             self.pub_wrench[n] = self.create_publisher(mm.WrenchStamped, forceplate_topic(n, "wrench_filtered"), reliable)
-            self.pub_cop[n] = self.create_publisher(mm.PointStamped, forceplate_topic(n, "cop") + "/filtered", reliable)
+            self.pub_cop[n] = self.create_publisher(mm.PointStamped, forceplate_topic(n, "cop_filtered"), reliable)
         t0 = time.perf_counter()
         for cls in (CausalButterworth, FixedLagSmoother):  # load the compiled kernels before the first frame
             f = cls(3, 100.0, 6.0) if cls is CausalButterworth else cls(3, 100.0, 6.0, max(self.lag, 1))
@@ -112,8 +114,12 @@ class FilterNode(FrameInputs, Node):
                 f.step(np.full(3, np.nan if k == 5 else float(k)))
             if cls is FixedLagSmoother:
                 f.tail()
-        self.get_logger().info(f"ready: mode {self.mode}, lag {self.lag} frames, {self.n_plates} plates "
-                               f"(kernels warmed up in {time.perf_counter() - t0:.2f} s)")
+        warm_up_s = time.perf_counter() - t0
+        self.get_logger().info(f"up: mode {self.mode}, lag {self.lag} frames, {self.n_plates} plates "
+                               f"(kernels warmed up in {warm_up_s:.2f} s)")
+        # its input is the source, which a launcher starts once the graph is ready: nothing to wait for
+        self.readiness = Readiness(self, "filter")
+        self.readiness.start(plates=self.n_plates, mode=self.mode, lag_frames=self.lag, warm_up_s=round(warm_up_s, 3))
 
     def _check(self, params) -> SetParametersResult:
         for prm in params:

@@ -11,8 +11,9 @@ Input (parameter ``input``):
 * a rosbag2 directory (MCAP or any storage rosbags reads) holding our topics (``legfoot process``
   recordings, ``legfoot_recorder`` output, or anyone's): without ``markers``, every message is
   re-published on its topic with its type, with the bag's relative log times scaled by ``rate``;
-  ``/diagnostics`` and ``/legfoot/source/done`` of the bag are not replayed (the node publishes
-  its own). With ``markers``, the recording is read as a trial
+  ``/diagnostics`` and the done and ready topics of the bag (``/legfoot/<role>/done``,
+  ``/legfoot/<role>/ready``) are not replayed (the node publishes its own; a recorded stage's end
+  would end the live stages). With ``markers``, the recording is read as a trial
   (``adapters.recording.read_recording_trial``: the clouds with the lab's own labels, the plates
   at their own rate) and played like a capture file: labels mapped onto the protocol, plates
   per camera frame (the bundled ``bags/synthetic_walk`` has labels ``R_M1``.. and 1000 Hz
@@ -65,6 +66,12 @@ subscriber: ``legfoot_recorder`` keeps up without a ``.rrd``, not always with on
 ``/legfoot/markers`` (then at most 5 s more for N on every other topic), so that no frame is lost
 to discovery. ``exit_when_done`` ends the process after the done message is acknowledged.
 
+Once its publishers exist the node says so on ``/legfoot/source/ready`` (latched JSON,
+``wire.ready_text``) with the number of force plates it publishes (``plates``, topics
+forceplate1..N), the loaded ones (``plates_loaded``, vertical force >= 20 N at some sample) and
+its ``state`` (``waiting`` for subscribers, ``playing``, ``done``). Topic names and QoS:
+:mod:`legfoot_ros.wire`.
+
 Parameters are declared with descriptors and validated; a bad value is refused with a reason (at
 start-up the node then exits with status 2 and the reason on stderr).
 """
@@ -88,44 +95,30 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 
-from ..adapters.recording import (DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
-                                  forceplate_topic)
+from .. import wire
+from ..wire import (DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_TOPIC, STREAM_DEPTH,
+                    forceplate_topic)
+from . import _qos
 from . import messages as mm
+from ._ready import Readiness
 from ._run import settle_after_start_up
 from ._timing import FrameClock
 
-NODE_NAME = "legfoot_marker_source"
-DONE_TOPIC = "/legfoot/source/done"
+NODE_NAME = wire.NODE_NAMES["marker_source"]
+DONE_TOPIC = wire.SOURCE_DONE_TOPIC
 PLATE_MODES = ("frame", "all")
 CAPTURE_SUFFIXES = (".c3d", ".tsv", ".trc")
 #: Topics of a bag that are not replayed (the node publishes its own).
-NOT_REPLAYED = frozenset({DIAGNOSTICS_TOPIC, DONE_TOPIC})
+NOT_REPLAYED = frozenset({DIAGNOSTICS_TOPIC, wire.SOURCE_DONE_TOPIC, wire.FILTER_DONE_TOPIC,
+                          wire.DYNAMICS_DONE_TOPIC, *wire.READY_TOPICS})
 SUBSCRIBER_GRACE_S = 5.0
 
 
 class SourceError(ValueError):
     """The input cannot be replayed as asked (names the parameter and the reason)."""
-
-
-STREAM_DEPTH = 5000
-"""Keep-last depth of the reliable stream topics: 5 s of frames at 1000 Hz, so a subscriber may
-fall that far behind in a burst (2 cores short for a moment) and catch up without losing a
-sample; the history only grows to it while a subscriber lags."""
-
-
-def stream_qos(depth: int = STREAM_DEPTH) -> QoSProfile:
-    """Reliable, volatile, keep-last ``depth``."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-
-
-def latched_qos() -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 # ----------------------------------------------------------------------------------- the playlist
@@ -150,6 +143,13 @@ class Playlist:
     latched_messages: Callable[[], list[tuple[str, Any]]] = lambda: []
     period_s: float = 0.0
     notes: list[str] = field(default_factory=list)
+    plates_loaded: tuple[int, ...] | None = None
+    """Numbers of the plates that carry a load (None: not known)."""
+
+    @property
+    def plates(self) -> int:
+        """Force plates published: the highest n of the forceplate<n> topics."""
+        return max((wire.plate_number(t) or 0 for t in self.topics), default=0)
 
     @property
     def span_s(self) -> float:
@@ -172,6 +172,7 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
     """The playlist of a capture file: one event per camera frame (markers of every side of the
     map; each plate's box-averaged wrench and COP, or all its samples of that frame)."""
     from ..adapters.marker_maps import load_marker_map
+    from ..adapters.plate_inventory import loaded_plates
     from ..adapters.readers import read_trial
     from ..core.forceplates import resample_plate
     from ..core.protocol import PROTOCOL_MARKERS, apply_marker_map
@@ -250,7 +251,8 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
     what = f"{path.name}: {len(frames)} of {n_frames} frames at {trial.markers.rate_hz:g} Hz, sides {sides}, " \
            f"{len(trial.plates)} plates ({plate_samples})"
     return Playlist(what, topics, {MARKER_LABELS_TOPIC: labels_type}, events,
-                    lambda: [(MARKER_LABELS_TOPIC, mm.labels_msg(labels, LAB_FRAME))], period, list(trial.notes))
+                    lambda: [(MARKER_LABELS_TOPIC, mm.labels_msg(labels, LAB_FRAME))], period, list(trial.notes),
+                    loaded_plates(trial.plates))
 
 
 def bag_playlist(path: Path, start_s: float, stop_s: float) -> Playlist:
@@ -375,7 +377,7 @@ class MarkerSourceNode(Node):
         self.declare_parameter("stop_s", -1.0, ParameterDescriptor(
             description="end of the replayed window, s of trial time (< 0: to the end)", **ro, **num))
         self.declare_parameter("wait_for_subscribers", 0, ParameterDescriptor(
-            description="hold playback until this many subscribers are matched on /legfoot/markers",
+            description=f"hold playback until this many subscribers are matched on {MARKERS_TOPIC}",
             additional_constraints=">= 0", **ro))
         self.declare_parameter("stamp_origin", -1.0, ParameterDescriptor(
             description="epoch (s) added to trial time to stamp frames; < 0: wall time at playback start",
@@ -404,13 +406,13 @@ class MarkerSourceNode(Node):
                                       float(g("start_s").value), float(g("stop_s").value),
                                       str(g("plate_samples").value))
         depth = int(g("qos_depth").value)
-        self._pubs = {topic: self.create_publisher(cls, topic, stream_qos(depth))
+        self._pubs = {topic: self.create_publisher(cls, topic, _qos.stream(depth))
                       for topic, cls in self.playlist.topics.items()}
-        self._pubs.update({topic: self.create_publisher(cls, topic, latched_qos())
+        self._pubs.update({topic: self.create_publisher(cls, topic, _qos.latched())
                            for topic, cls in self.playlist.latched.items()})
-        self._diag_pub = self.create_publisher(mm.message_class("diagnostic_msgs/msg/DiagnosticArray"),
-                                               DIAGNOSTICS_TOPIC, stream_qos(depth))
-        self._done_pub = self.create_publisher(String, DONE_TOPIC, latched_qos())
+        self._diag_pub = self.create_publisher(mm.message_class(wire.DIAGNOSTIC_ARRAY), DIAGNOSTICS_TOPIC,
+                                               _qos.stream(depth))
+        self._done_pub = self.create_publisher(String, DONE_TOPIC, _qos.latched())
         self.counts: dict[str, int] = {topic: 0 for topic in self._pubs}
         self.frames_total = sum(e.marker_frame for e in self.playlist.events)
         self.frames_published = 0
@@ -433,6 +435,11 @@ class MarkerSourceNode(Node):
         for note in self.playlist.notes:
             self.get_logger().debug(note)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.readiness = Readiness(self, "source")
+        self.readiness.start(state=self.state, input=str(g("input").value), plates=self.playlist.plates,
+                             plates_loaded=None if self.playlist.plates_loaded is None
+                             else list(self.playlist.plates_loaded), plates_from="input",
+                             marker_frames=self.frames_total)
         self._thread = threading.Thread(target=self._play_guarded, name="legfoot_marker_source_play", daemon=True)
         self._thread.start()
 
@@ -501,6 +508,7 @@ class MarkerSourceNode(Node):
             if not self._stop.is_set():
                 self.get_logger().error(f"playback failed: {type(exc).__name__}: {exc}")
                 self.state = "failed"
+                self.readiness.set(state=self.state)
                 self.finished = True
 
     def _publish(self, topic: str, msg: Any) -> bool:
@@ -541,6 +549,7 @@ class MarkerSourceNode(Node):
         for topic, msg in self.playlist.latched_messages():
             self._publish(topic, msg)
         self.state = "playing"
+        self.readiness.set(state=self.state)
         self.get_logger().info("playing")
         self._t_start = time.monotonic()
         late_s = max(self.playlist.period_s, 0.005)
@@ -595,6 +604,7 @@ class MarkerSourceNode(Node):
             Path(path).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         self._done_pub.publish(String(data=self.done_text))
         self.state = "done"
+        self.readiness.set(state=self.state)
         self._publish_diagnostics()
         self.get_logger().info(f"done: {self.frames_published} marker frames in {elapsed:.3f} s; {counts}")
         if self.exit_when_done:

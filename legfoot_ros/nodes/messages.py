@@ -1,4 +1,5 @@
-"""numpy <-> ROS 2 standard messages (rclpy classes), with the layouts of ``adapters.recording``.
+"""numpy <-> ROS 2 standard messages (rclpy classes), with the layouts of the wire contract
+(:mod:`legfoot_ros.wire`) that ``adapters.recording`` writes too.
 
 Every message built here is the live twin of what :class:`~legfoot_ros.adapters.recording.RecordingWriter`
 writes into a bag, so a node's output recorded by ``legfoot_recorder`` and a ``legfoot process``
@@ -6,7 +7,7 @@ recording look alike:
 
 * marker clouds: ``sensor_msgs/PointCloud2``, height 1, width M, little endian, ``is_dense``
   False (NaN points kept), point_step 16, fields ``x`` 0 FLOAT32, ``y`` 4 FLOAT32, ``z`` 8 FLOAT32,
-  ``label_index`` 12 UINT32 (:data:`~legfoot_ros.adapters.recording.CLOUD_POINT_DTYPE`); point i
+  ``label_index`` 12 UINT32 (:data:`~legfoot_ros.wire.CLOUD_FIELDS`, ``wire.CLOUD_POINT_DTYPE``); point i
   has label_index i, its index in the label list;
 * marker labels: ``std_msgs/String`` with the JSON text ``{"labels": [...], "frame_id": "lab"}``;
 * plate wrenches ``geometry_msgs/WrenchStamped`` (ground on foot, N, and the free moment, N·m, at
@@ -25,7 +26,6 @@ No DDS is needed for anything here: only the rclpy message classes.
 from __future__ import annotations
 
 import importlib
-import json
 import math
 import re
 import struct
@@ -39,8 +39,9 @@ from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, Quaternion, 
 from sensor_msgs.msg import JointState, PointCloud2, PointField
 from std_msgs.msg import Header, String
 
-from ..adapters.recording import CLOUD_POINT_DTYPE, LAB_FRAME
+from .. import wire
 from ..core.protocol import PROTOCOL_MARKERS
+from ..wire import CLOUD_FIELDS, CLOUD_POINT_DTYPE, LAB_FRAME
 
 __all__ = [
     "MessageError", "seconds_to_ns", "ns_to_seconds", "time_msg", "stamp_ns_of", "header",
@@ -113,8 +114,7 @@ def _vec3(v: Vector3 | Point) -> np.ndarray:
 
 # ------------------------------------------------------------------------------------------ markers
 
-_POINT_FIELDS = (("x", 0, PointField.FLOAT32), ("y", 4, PointField.FLOAT32), ("z", 8, PointField.FLOAT32),
-                 ("label_index", 12, PointField.UINT32))
+assert (wire.POINTFIELD_FLOAT32, wire.POINTFIELD_UINT32) == (PointField.FLOAT32, PointField.UINT32)
 _FIELD_DTYPES = {PointField.INT8: "i1", PointField.UINT8: "u1", PointField.INT16: "i2", PointField.UINT16: "u2",
                  PointField.INT32: "i4", PointField.UINT32: "u4", PointField.FLOAT32: "f4",
                  PointField.FLOAT64: "f8"}
@@ -132,7 +132,7 @@ def cloud_from_markers(positions_m: np.ndarray, stamp_ns: int, frame_id: str = L
     msg = PointCloud2()
     msg.header = header(stamp_ns, frame_id)
     msg.height, msg.width = 1, m
-    msg.fields = [PointField(name=n, offset=o, datatype=d, count=1) for n, o, d in _POINT_FIELDS]
+    msg.fields = [PointField(name=n, offset=o, datatype=d, count=c) for n, o, d, c in CLOUD_FIELDS]
     msg.is_bigendian = False
     msg.point_step = CLOUD_POINT_DTYPE.itemsize
     msg.row_step = CLOUD_POINT_DTYPE.itemsize * m
@@ -198,26 +198,19 @@ def labels_msg(labels: Sequence[str], frame_id: str = LAB_FRAME) -> String:
         raise MessageError(f"labels: expected a non-empty list of non-empty strings, got {labels!r}")
     if len(set(labels)) != len(labels):
         raise MessageError(f"labels: expected unique labels, got {labels!r}")
-    return String(data=json.dumps({"labels": labels, "frame_id": frame_id}))
+    return String(data=wire.labels_text(labels, frame_id))
 
 
 def labels_from_msg(msg: Any) -> tuple[list[str], str]:
     """(labels, frame_id) of a labels message; :class:`MessageError` if it is not that JSON."""
     try:
-        doc = json.loads(msg.data)
-        labels = doc["labels"]
-        frame_id = doc.get("frame_id", LAB_FRAME)
-    except (ValueError, KeyError, TypeError, AttributeError):
-        raise MessageError(f"marker labels: expected JSON {{'labels': [...], 'frame_id': ...}}, "
-                           f"got {getattr(msg, 'data', msg)!r:.120}") from None
-    if not isinstance(labels, list) or not all(isinstance(x, str) for x in labels):
-        raise MessageError(f"marker labels: 'labels' must be a list of strings, got {labels!r:.120}")
-    return labels, str(frame_id)
+        return wire.parse_labels_text(msg.data)
+    except (wire.WireError, TypeError, AttributeError) as exc:
+        raise MessageError(str(exc) if isinstance(exc, wire.WireError) else
+                           f"marker labels: expected a String of JSON, got {msg!r:.120}") from None
 
 
-def leg_labels(sides: Sequence[str]) -> list[str]:
-    """Cloud labels of the marker source: ``<side>/M1`` .. ``<side>/M13`` for each side, in order."""
-    return [f"{side}/{m}" for side in sides for m in PROTOCOL_MARKERS]
+leg_labels = wire.leg_labels
 
 
 _LABEL_RE = re.compile(r"^(?:(right|left)/)?(M(?:[1-9]|1[0-3]))$")
@@ -494,7 +487,7 @@ def cloud_from_raw(raw: bytes, n_labels: int | None = None) -> tuple[int, np.nda
     cloud = _RawCloud(raw)
     f = cloud.fields
     if (len(f) == 4 and not cloud.is_bigendian and int(cloud.point_step) == 16 and int(cloud.height) == 1
-            and [(x.name, x.offset, x.datatype) for x in f] == [(n, o, d) for n, o, d in _POINT_FIELDS]
+            and [(x.name, x.offset, x.datatype) for x in f] == [(n, o, d) for n, o, d, _ in CLOUD_FIELDS]
             and cloud.data.size >= 16 * int(cloud.width)):
         # our own layout (cloud_from_markers): read the points directly
         pts = cloud.data[:16 * int(cloud.width)].view(CLOUD_POINT_DTYPE)

@@ -15,10 +15,10 @@ from __future__ import annotations
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
-from ..core.conventions import DOF_NAMES
+from .. import wire
+from . import _qos
 from . import messages as mm
 from ._run import run_node
 
@@ -48,12 +48,11 @@ class OrthosisControllerNode(Node):
             ok = self._check([self.get_parameter(name)])
             if not ok.successful:
                 raise ValueError(ok.reason)
-        self._k = DOF_NAMES.index("talocrural_flexion")
+        self._k = wire.REPORTED_JOINTS.index("talocrural_flexion")
         self._last = 0.0
         self._last_t: float | None = None
         self.commands = 0
-        fast = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST)
-        self.create_subscription(mm.JointState, "/legfoot/joint_states/best_effort", self._on_state, fast)
+        self.create_subscription(mm.JointState, wire.JOINT_STATES_BEST_EFFORT_TOPIC, self._on_state, _qos.control())
         self.pub = self.create_publisher(Float64, "/orthosis/ankle_torque_command", 10)
         self.pub_stamped = self.create_publisher(mm.WrenchStamped, "/orthosis/ankle_torque_command/stamped", 10)
         self.get_logger().info("ready: assisting push-off on /orthosis/ankle_torque_command")

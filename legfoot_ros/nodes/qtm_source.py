@@ -44,6 +44,12 @@ Connection losses, measurement restarts and label changes are logged and reporte
 ``/legfoot/markers`` (then at most 5 s more for N on the other topics, ``plates`` plate topics
 are created up front for that). On SIGINT/SIGTERM the node stops the client, publishes the
 frames still queued and the done message, waits for it to be acknowledged, and exits.
+
+Readiness: once its publishers exist the node says so on ``/legfoot/source/ready`` (latched
+JSON, ``wire.ready_text``: ``plates`` = the ``plates`` topics created, ``plates_from``
+``parameter``); on each connection it says it again with QTM's own plate count
+(``plates_from`` ``qtm``, ``connected`` true), so a launcher can tell when QTM streams plates
+the graph does not read. Topic names and QoS: :mod:`legfoot_ros.wire`.
 Parameters are declared with descriptors and validated; a bad value is refused with a reason (at
 start-up the node exits with status 2 and the reason on stderr).
 """
@@ -70,14 +76,17 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
-from ..adapters.recording import DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
+from .. import wire
+from ..wire import (DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, MARKERS_TOPIC, SOURCE_DONE_TOPIC, STREAM_DEPTH,
+                    forceplate_topic)
+from . import _qos
 from . import messages as mm
+from ._ready import Readiness
 from ._run import settle_after_start_up
 from ._timing import FrameClock
-from .marker_source import (DONE_TOPIC, PLATE_MODES, STREAM_DEPTH, SUBSCRIBER_GRACE_S, _number, latched_qos,
-                            stream_qos)
+from .marker_source import PLATE_MODES, SUBSCRIBER_GRACE_S, _number
 
-NODE_NAME = "legfoot_qtm_source"
+NODE_NAME = wire.NODE_NAMES["qtm_source"]
 
 
 class QtmSourceError(ValueError):
@@ -187,7 +196,7 @@ class QtmSourceNode(Node):
         d("stamp_origin", -1.0, ParameterDescriptor(
             description="epoch (s) added to QTM's timestamps; < 0: wall time at the first frame", **ro, **num))
         d("wait_for_subscribers", 0, ParameterDescriptor(
-            description="connect to QTM only once this many subscribers are matched on /legfoot/markers",
+            description=f"connect to QTM only once this many subscribers are matched on {MARKERS_TOPIC}",
             additional_constraints=">= 0", **ro))
         d("qos_depth", STREAM_DEPTH, ParameterDescriptor(description="keep-last depth of the reliable stream topics",
                                                  additional_constraints=">= 1", **ro))
@@ -210,17 +219,16 @@ class QtmSourceNode(Node):
         self._queue_size = int(g("queue_size"))
         self.handoff = str(g("handoff"))
         self.frames_failed = 0
-        wrench_t, point_t = mm.message_class("geometry_msgs/msg/WrenchStamped"), mm.message_class(
-            "geometry_msgs/msg/PointStamped")
+        wrench_t, point_t = mm.message_class(wire.WRENCH_STAMPED), mm.message_class(wire.POINT_STAMPED)
         self._wrench_t, self._point_t = wrench_t, point_t
         self._pubs: dict[str, Any] = {MARKERS_TOPIC: self.create_publisher(
-            mm.message_class("sensor_msgs/msg/PointCloud2"), MARKERS_TOPIC, stream_qos(self.depth))}
+            mm.message_class(wire.POINT_CLOUD2), MARKERS_TOPIC, _qos.stream(self.depth))}
         for n in range(1, int(g("plates")) + 1):
             self._plate_pubs(n)
-        self._labels_pub = self.create_publisher(String, MARKER_LABELS_TOPIC, latched_qos())
-        self._diag_pub = self.create_publisher(mm.message_class("diagnostic_msgs/msg/DiagnosticArray"),
-                                               DIAGNOSTICS_TOPIC, stream_qos(self.depth))
-        self._done_pub = self.create_publisher(String, DONE_TOPIC, latched_qos())
+        self._labels_pub = self.create_publisher(String, MARKER_LABELS_TOPIC, _qos.latched())
+        self._diag_pub = self.create_publisher(mm.message_class(wire.DIAGNOSTIC_ARRAY), DIAGNOSTICS_TOPIC,
+                                               _qos.stream(self.depth))
+        self._done_pub = self.create_publisher(String, SOURCE_DONE_TOPIC, _qos.latched())
         self._labels_pub.publish(mm.labels_msg(self.protocol_labels, LAB_FRAME))
 
         _warm_up()
@@ -259,9 +267,12 @@ class QtmSourceNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         # logged before the bridge thread starts: rclpy's first log call looks up every module's
         # file (0.2 s here), which would otherwise hold back the first frames
-        self.get_logger().info(f"ready: QTM at {self.host}:{self.port}, marker map {self.mmap.name!r} "
+        self.get_logger().info(f"up: QTM at {self.host}:{self.port}, marker map {self.mmap.name!r} "
                                f"(sides {self.sides}), plates {self.plate_mode}"
                                + (f", waiting for {self.wait_for} subscriber(s)" if self.wait_for else ""))
+        self.readiness = Readiness(self, "source")
+        self.readiness.start(qtm=f"{self.host}:{self.port}", plates=int(g("plates")), plates_loaded=None,
+                             plates_from="parameter", connected=False)
         self._thread = threading.Thread(target=self._run_guarded, name="legfoot_qtm_source", daemon=True)
         self._thread.start()
 
@@ -324,7 +335,7 @@ class QtmSourceNode(Node):
         for kind, cls in (("wrench", self._wrench_t), ("cop", self._point_t)):
             topic = forceplate_topic(n, kind)
             if topic not in self._pubs:
-                self._pubs[topic] = self.create_publisher(cls, topic, stream_qos(self.depth))
+                self._pubs[topic] = self.create_publisher(cls, topic, _qos.stream(self.depth))
 
     # -- the bridge thread
     def _run_guarded(self) -> None:
@@ -392,6 +403,8 @@ class QtmSourceNode(Node):
             if isinstance(st, q.Connected):
                 self.connections += 1
                 self.connection_state = "connected"
+                if st.parameters is not None:  # QTM's own plate count (what the stream carries)
+                    self.readiness.set(plates=len(st.parameters.plates), plates_from="qtm", connected=True)
                 log.info(st.message if self.connections == 1 else f"reconnected ({self.connections - 1}): {st.message}")
             elif isinstance(st, q.ConnectFailed):
                 self.connection_state = f"connect failed (attempt {st.attempt}): {st.reason}"
@@ -480,7 +493,7 @@ class QtmSourceNode(Node):
         messages: list[tuple[str, Any]] = [(MARKERS_TOPIC, self._cloud_cdr.encode(positions, stamp))]
         plates = params.plates if params is not None else ()
         for n, ps in enumerate(frame.plates, start=1):
-            if f"/legfoot/forceplate{n}/wrench" not in self._pubs:
+            if forceplate_topic(n, "wrench") not in self._pubs:
                 self._plate_pubs(n)
             if self.plate_mode == "frame":
                 av = self._averagers.get(n)

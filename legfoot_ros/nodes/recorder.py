@@ -8,16 +8,22 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   ``overwrite`` is true.
 * ``rrd``: path of a rerun ``.rrd`` file to write ('' none; :mod:`legfoot_ros.adapters.rerun_log`).
 * ``topics``: topic names or ``fnmatch`` patterns (default ``["/legfoot/*", "/diagnostics"]``);
-  ``exclude``: names or patterns left out (default ``["/legfoot/joint_states/best_effort"]``: the
-  controller-facing copy of ``/legfoot/joint_states``, the same messages; recording it would
-  double the joint-state traffic for nothing; ``[""]`` excludes nothing).
-  The known topics of ``adapters.recording`` that match (markers, labels, plates 1..8, joint
-  states, reactions, segments, summary, source done, diagnostics) are subscribed at once, so
-  nothing is lost to discovery; other matching topics of a supported type are subscribed when
-  they appear in the graph (checked every second).
+  ``exclude``: names or patterns left out (default ``["/legfoot/joint_states/best_effort",
+  "/legfoot/*/ready"]``: the controller-facing copy of ``/legfoot/joint_states``, the same
+  messages, recording it would double the joint-state traffic for nothing; and the nodes' ready
+  documents, start-up control; ``[""]`` excludes nothing).
+  The known topics of the wire contract that match (``wire.graph_topics``: markers, labels,
+  plates 1..8 and their filtered versions, joint states, reactions, segments, summary, done
+  topics, diagnostics) are subscribed at once, each with its contract QoS, so nothing is lost to
+  discovery; other matching topics of a supported type are subscribed when they appear in the
+  graph (checked every second).
+* ``ready_when_matched``: topics (names, ``[""]`` none, the default) whose publishers must be
+  matched before the node says it is ready on ``/legfoot/recorder/ready`` (latched JSON,
+  ``wire.ready_text``; a launcher passes the filter and dynamics outputs of
+  ``wire.RECORDED_OUTPUTS`` and starts the source once the recorder hears them).
 * ``spawn_viewer`` (false) and ``viewer_port`` (9876): also stream to a rerun viewer started on
   127.0.0.1.
-* ``qos_depth`` (5000, ``marker_source.STREAM_DEPTH``): keep-last depth of the reliable
+* ``qos_depth`` (5000, ``wire.STREAM_DEPTH``): keep-last depth of the reliable
   subscriptions (a deep queue, so that a burst faster than the recorder writes is buffered, not
   dropped).
 * ``poll_period_ms`` (10): the stream topics (all but the latched ones) are subscribed on a
@@ -33,8 +39,8 @@ recording; the header stamp is the log time (String messages, which have none, g
 time). Supported types: PointCloud2 (marker clouds, with the labels of ``/legfoot/markers/labels``;
 clouds that arrive before the labels are held and written after them, and the labels are logged
 no later than the first cloud), WrenchStamped, PointStamped, JointState, PoseArray,
-DiagnosticArray and String. The labels, ``/legfoot/summary`` and ``/legfoot/source/done`` are
-subscribed transient local (latched).
+DiagnosticArray and String. The latched topics of the contract (``wire.LATCHED_TOPICS``: the
+labels, ``/legfoot/summary``, the done topics) are subscribed transient local.
 
 ``executor``: ``events`` (default; ``rclpy.experimental.EventsExecutor``, which dispatches about
 twice the messages per second of the other: on the chiba trial it records every plate sample of
@@ -68,46 +74,32 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from ..adapters.recording import (DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC,
-                                  MARKERS_TOPIC, REACTION_JOINTS, SEGMENT_BODIES, SEGMENTS_TOPIC, SUMMARY_TOPIC,
-                                  RecordingError, RecordingWriter, forceplate_topic, reaction_topic)
+from .. import wire
+from ..adapters.recording import RecordingError, RecordingWriter
+from ..wire import (DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_TOPIC, SEGMENT_BODIES,
+                    SEGMENTS_TOPIC, STREAM_DEPTH, forceplate_topic)
+from . import _qos
 from . import messages as mm
+from ._ready import Readiness
 from ._run import settle_after_start_up
-from .marker_source import DONE_TOPIC, STREAM_DEPTH, latched_qos, stream_qos
 
-NODE_NAME = "legfoot_recorder"
-DEFAULT_TOPICS = ["/legfoot/*", DIAGNOSTICS_TOPIC]
-DEFAULT_EXCLUDE = [JOINT_STATES_TOPIC + "/best_effort"]
+NODE_NAME = wire.NODE_NAMES["recorder"]
+DEFAULT_TOPICS = [wire.NAMESPACE + "/*", DIAGNOSTICS_TOPIC]
+DEFAULT_EXCLUDE = [wire.JOINT_STATES_BEST_EFFORT_TOPIC, wire.READY_PATTERN]
 MAX_KNOWN_PLATES = 8
 EXECUTORS = ("events", "single_threaded")
 DRAIN_QUIET_S = 0.3
 DRAIN_MAX_S = 3.0
-LATCHED = frozenset({MARKER_LABELS_TOPIC, SUMMARY_TOPIC, DONE_TOPIC})
-SUPPORTED_TYPES = ("sensor_msgs/msg/PointCloud2", "geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PointStamped",
-                   "sensor_msgs/msg/JointState", "geometry_msgs/msg/PoseArray", "diagnostic_msgs/msg/DiagnosticArray",
-                   "std_msgs/msg/String")
-_PLATE_RE_PREFIX = "/legfoot/forceplate"
-RAW_TYPES = frozenset({"geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PointStamped",
-                       "sensor_msgs/msg/JointState", "geometry_msgs/msg/PoseArray"})
+LATCHED = wire.LATCHED_TOPICS
+SUPPORTED_TYPES = (wire.POINT_CLOUD2, wire.WRENCH_STAMPED, wire.POINT_STAMPED, wire.JOINT_STATE, wire.POSE_ARRAY,
+                   wire.DIAGNOSTIC_ARRAY, wire.STRING)
+RAW_TYPES = frozenset({wire.WRENCH_STAMPED, wire.POINT_STAMPED, wire.JOINT_STATE, wire.POSE_ARRAY})
 """Stamped types written as received, without decoding (the stamp is read from the CDR header)."""
 
 
 def known_topics() -> dict[str, str]:
-    """The topics of ``adapters.recording`` (plates 1..8) and the source's done topic -> type."""
-    out = {MARKERS_TOPIC: "sensor_msgs/msg/PointCloud2", MARKERS_FILTERED_TOPIC: "sensor_msgs/msg/PointCloud2",
-           MARKER_LABELS_TOPIC: "std_msgs/msg/String"}
-    for n in range(1, MAX_KNOWN_PLATES + 1):
-        out[forceplate_topic(n, "wrench")] = "geometry_msgs/msg/WrenchStamped"
-        out[forceplate_topic(n, "wrench_filtered")] = "geometry_msgs/msg/WrenchStamped"
-        out[forceplate_topic(n, "cop")] = "geometry_msgs/msg/PointStamped"
-    out[JOINT_STATES_TOPIC] = "sensor_msgs/msg/JointState"
-    for joint in REACTION_JOINTS:
-        out[reaction_topic(joint)] = "geometry_msgs/msg/WrenchStamped"
-    out[SEGMENTS_TOPIC] = "geometry_msgs/msg/PoseArray"
-    out[SUMMARY_TOPIC] = "std_msgs/msg/String"
-    out[DONE_TOPIC] = "std_msgs/msg/String"
-    out[DIAGNOSTICS_TOPIC] = "diagnostic_msgs/msg/DiagnosticArray"
-    return out
+    """The graph's topics of the wire contract (plates 1..8) -> type."""
+    return wire.graph_topics(MAX_KNOWN_PLATES)
 
 
 def _stamp_or_zero(msg: Any) -> int:
@@ -118,11 +110,7 @@ def _stamp_or_zero(msg: Any) -> int:
         return 0
 
 
-def _plate_number(topic: str) -> int | None:
-    if not topic.startswith(_PLATE_RE_PREFIX):
-        return None
-    token = topic[len(_PLATE_RE_PREFIX):].split("/", 1)[0]
-    return int(token) if token.isdigit() else None
+_plate_number = wire.plate_number
 
 
 class RecorderNode(Node):
@@ -153,6 +141,9 @@ class RecorderNode(Node):
         self.declare_parameter("executor", "events", ParameterDescriptor(
             description="'events' (rclpy.experimental.EventsExecutor, the faster) or "
                         "'single_threaded' (rclpy.executors.SingleThreadedExecutor)", **ro))
+        self.declare_parameter("ready_when_matched", [""], ParameterDescriptor(
+            description=f"topics whose publishers must be matched before {wire.ready_topic('recorder')} says "
+                        "ready ([''] none)", **ro))
         g = self.get_parameter
         self.executor_kind = str(g("executor").value)
         self.out = Path(str(g("out").value))
@@ -190,12 +181,13 @@ class RecorderNode(Node):
             self.create_timer(poll_ms * 1e-3, self._poll)
         for topic, msgtype in known_topics().items():
             if self._wanted(topic):
-                self._subscribe(topic, msgtype, topic in LATCHED)
-        self._matched: set[str] = set()
+                self._subscribe(topic, msgtype, wire.topic_qos(topic))
         self.create_timer(1.0, self._discover)
-        self.create_timer(0.1, self._log_matches)
-        self.get_logger().info(f"ready: recording {len(self._subs)} topics to {self.writer.path}"
+        self.get_logger().info(f"up: recording {len(self._subs)} topics to {self.writer.path}"
                                + (f" and {rrd}" if rrd else ""))
+        required = [str(t) for t in g("ready_when_matched").value if t]
+        self.readiness = Readiness(self, "recorder", {t: (lambda t=t: self._matched_publishers(t)) for t in required})
+        self.readiness.start(topics=len(self._subs), recording=str(self.writer.path))
 
     # -- parameters
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
@@ -219,7 +211,11 @@ class RecorderNode(Node):
         elif p.name == "topics":
             bad = [t for t in (v or []) if not isinstance(t, str) or not t.startswith("/")]
             if not v or bad:
-                return f"expected absolute topic names or patterns (e.g. '/legfoot/*'), got {list(v or [])!r}"
+                return f"expected absolute topic names or patterns (e.g. '{wire.NAMESPACE}/*'), got {list(v or [])!r}"
+        elif p.name == "ready_when_matched":
+            bad = [t for t in (v or []) if not isinstance(t, str) or (t and not t.startswith("/"))]
+            if bad:
+                return f"expected absolute topic names, or [''] for none, got {list(v or [])!r}"
         elif p.name == "exclude":
             bad = [t for t in (v or []) if not isinstance(t, str) or (t and not t.startswith("/"))]
             if bad:
@@ -243,11 +239,12 @@ class RecorderNode(Node):
         return (any(fnmatch.fnmatchcase(topic, pat) for pat in self.patterns)
                 and not any(fnmatch.fnmatchcase(topic, pat) for pat in self.excluded))
 
-    def _subscribe(self, topic: str, msgtype: str, latched: bool, best_effort: bool = False) -> None:
+    def _subscribe(self, topic: str, msgtype: str, spec: wire.Qos) -> None:
+        """Subscribe ``topic`` with the contract's QoS ``spec`` (a stream topic with the node's
+        ``qos_depth``; a best-effort one best effort: a reliable reader would not match it)."""
         cls = mm.message_class(msgtype)
-        qos = latched_qos() if latched else stream_qos(self.depth)
-        if best_effort:  # a reliable reader would not match a best-effort writer
-            qos.reliability = ReliabilityPolicy.BEST_EFFORT
+        latched = spec.latched
+        qos = _qos.profile(spec if latched else spec.with_depth(self.depth))
         raw = msgtype in RAW_TYPES or msgtype == "sensor_msgs/msg/PointCloud2"
         raw = raw and not self._rerun_needs(topic)
         if msgtype == "sensor_msgs/msg/PointCloud2" and raw:
@@ -287,13 +284,10 @@ class RecorderNode(Node):
             self.writer.write_serialized(topic, msgtype, raw, stamp_ns=stamp)
         return write
 
-    def _log_matches(self) -> None:
-        """Log each subscribed topic once a publisher is matched ("publisher matched: TOPIC"), so
-        a launcher can start the source only once the recorder hears every node."""
-        for topic, sub in self._subs.items():
-            if topic not in self._matched and sub.get_publisher_count() > 0:
-                self._matched.add(topic)
-                self.get_logger().info(f"publisher matched: {topic}")
+    def _matched_publishers(self, topic: str) -> int:
+        """Publishers matched with this node's subscription of ``topic`` (0 while not subscribed)."""
+        sub = self._subs.get(topic)
+        return 0 if sub is None else int(sub.get_publisher_count())
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
@@ -308,7 +302,10 @@ class RecorderNode(Node):
             infos = self.get_publishers_info_by_topic(topic)
             latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
             best_effort = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
-            self._subscribe(topic, supported[0], latched or topic in LATCHED, best_effort)
+            spec = wire.LATCHED_QOS if latched or topic in LATCHED else wire.STREAM_QOS
+            if best_effort:
+                spec = wire.Qos("best_effort", spec.durability, spec.history, spec.depth)
+            self._subscribe(topic, supported[0], spec)
             self.get_logger().info(f"recording {topic} ({supported[0]}) found in the graph")
 
     def _on_message(self, topic: str, handler: Callable[[str, Any], None], msg: Any) -> None:

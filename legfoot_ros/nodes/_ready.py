@@ -1,0 +1,69 @@
+"""A node's readiness on ROS: the latched ``/legfoot/<role>/ready`` document of the wire
+contract (``wire.ready_text``), kept up to date.
+
+A node builds a :class:`Readiness` once its subscriptions exist, names the inputs that must hear
+a publisher before it is ready (``required``; none: ready at once) and calls :meth:`start` when
+its start-up work is done (compiled kernels warmed up). From then on a timer checks the
+required subscriptions' matched publishers and publishes the document again whenever what it
+says changes (latched, keep last 1: a launcher that comes later gets the newest). Launchers
+read it instead of the node's log."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from std_msgs.msg import String
+
+from .. import wire
+from . import _qos
+
+CHECK_PERIOD_S = 0.1
+
+
+class Readiness:
+    """Publishes ``role``'s ready document for ``node`` (see the module docstring)."""
+
+    def __init__(self, node: Any, role: str, required: Mapping[str, Any] | None = None, **info: Any) -> None:
+        self.node, self.role = node, role
+        self.required = dict(required or {})
+        """topic -> subscription whose matched publishers make the node ready (or a function
+        returning that count, for a subscription made later)."""
+        self.info = dict(info)
+        self.started = False
+        self.ready = False
+        self._last: tuple | None = None
+        self._pub = node.create_publisher(String, wire.ready_topic(role), _qos.latched())
+        self._timer = None
+
+    def start(self, **info: Any) -> None:
+        """The node's start-up is done: publish now, then keep the document up to date."""
+        self.info.update(info)
+        self.started = True
+        self.update()
+        if self.required and not self.ready:
+            self._timer = self.node.create_timer(CHECK_PERIOD_S, self.update)
+
+    def set(self, **info: Any) -> None:
+        """Change what the document says besides readiness (e.g. a source's plate count)."""
+        self.info.update(info)
+        if self.started:
+            self.update()
+
+    def update(self) -> None:
+        counts = {t: int(sub() if callable(sub) else sub.get_publisher_count()) for t, sub in self.required.items()}
+        waiting = [t for t, n in counts.items() if n == 0]
+        ready = self.started and not waiting
+        key = (ready, tuple(waiting), tuple(sorted(self.info.items(), key=lambda kv: kv[0])).__repr__())
+        if key == self._last:
+            return
+        self._last = key
+        if ready and not self.ready:
+            what = f"; inputs matched: {', '.join(counts)}" if counts else ""
+            self.node.get_logger().info(f"ready on {wire.ready_topic(self.role)}{what}")
+        self.ready = ready
+        self._pub.publish(String(data=wire.ready_text(self.role, self.node.get_name(), ready=ready, inputs=counts,
+                                                      waiting_for=waiting, **self.info)))
+        if ready and self._timer is not None:  # matched once is enough: the launcher starts the source now
+            self._timer.cancel()
+            self._timer = None

@@ -1,0 +1,181 @@
+"""The launcher's own rclpy node: it learns through ROS, not from the nodes' log text, when the
+graph is ready and when a stage is done.
+
+:class:`GraphWatch` joins the graph's domain (the same ``ROS_DOMAIN_ID`` and
+``ROS_AUTOMATIC_DISCOVERY_RANGE`` as the node processes it starts) and subscribes to every
+``/legfoot/<role>/ready`` and ``/legfoot/<role>/done`` topic of the wire contract (latched, so
+a document published before the watch was discovered still arrives). :meth:`GraphWatch.wait_ready`
+returns once each expected node process has said it is ready (its subscriptions exist and,
+where it matters, its inputs are matched); a process that ends meanwhile is an error naming its
+log. What a node still waits for is reported with the graph API's view of the topic (how many
+publishers the graph has), so a stuck start-up says where it is stuck.
+
+It has its own ``rclpy.Context`` (and no signal handlers), so it can run inside a process that
+uses rclpy otherwise, e.g. a test.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
+
+from .. import wire
+from ..core.errors import LegfootError
+from . import _qos
+
+START_TIMEOUT_S = 60.0
+"""How long a node may take to come up (rclpy import, model, compiled kernels warmed up)."""
+MATCH_TIMEOUT_S = 15.0
+"""How long after that the inputs may take to be matched (DDS discovery, a second or two on
+loopback) before the run goes on with a warning."""
+
+
+class NodeEndedError(LegfootError):
+    """A node process ended while the graph was starting (names the node and its log)."""
+
+
+@contextmanager
+def _environ(values: Mapping[str, str]) -> Iterator[None]:
+    """``os.environ`` with ``values`` while the block runs (rcl reads the discovery range from the
+    environment when the context is initialised)."""
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+class GraphWatch:
+    """A small node of the launcher that hears the graph's ready and done documents."""
+
+    def __init__(self, env: Mapping[str, str], name: str = "legfoot_launcher") -> None:
+        domain = int(env.get("ROS_DOMAIN_ID") or 0)
+        discovery = {k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS") if k in env}
+        self.context = Context()
+        with _environ(discovery):
+            rclpy.init(context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(f"{name}_{os.getpid()}", context=self.context, enable_rosout=False,
+                                      start_parameter_services=False)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.ready: dict[str, dict[str, Any]] = {}
+        """role -> the newest ready document heard."""
+        self.done: dict[str, dict[str, Any]] = {}
+        """role -> the newest done document heard (its JSON)."""
+        self.on_ready: list[Callable[[dict[str, Any]], None]] = []
+        """Called with every ready document as it arrives (e.g. to compare a source's plates)."""
+        latched = _qos.latched()
+        for role in wire.ROLES:
+            self.node.create_subscription(String, wire.ready_topic(role), self._on_ready, latched)
+        for role in ("source", "filter", "dynamics"):
+            self.node.create_subscription(String, wire.done_topic(role),
+                                          lambda msg, role=role: self._on_done(role, msg), latched)
+
+    # -- callbacks
+    def _on_ready(self, msg: String) -> None:
+        try:
+            doc = wire.parse_ready(msg.data)
+        except wire.WireError:
+            return
+        self.ready[doc["role"]] = doc
+        for f in self.on_ready:
+            f(doc)
+
+    def _on_done(self, role: str, msg: String) -> None:
+        import json
+        try:
+            doc = json.loads(msg.data)
+        except ValueError:
+            doc = {"text": msg.data}
+        self.done[role] = doc if isinstance(doc, dict) else {"value": doc}
+
+    # -- waiting
+    def spin(self, seconds: float = 0.05) -> None:
+        """Handle what has arrived, for about ``seconds``."""
+        end = time.monotonic() + seconds
+        while True:
+            self.executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
+            if time.monotonic() >= end:
+                return
+
+    def ready_of(self, role: str, pid: int | None = None) -> dict[str, Any] | None:
+        """The newest ready document of ``role`` (of the process ``pid``, when given)."""
+        doc = self.ready.get(role)
+        if doc is None or (pid is not None and doc.get("pid") != pid):
+            return None
+        return doc
+
+    def _waiting(self, role: str, doc: dict[str, Any] | None) -> str:
+        if doc is None:
+            return f"{role} (not up: no {wire.ready_topic(role)})"
+        topics = doc.get("waiting_for") or []
+        seen = ", ".join(f"{t}: {self.node.count_publishers(t)} publisher(s) in the graph" for t in topics)
+        return f"{role} (waiting for a matched publisher on {seen or 'its inputs'})"
+
+    def wait_ready(self, procs: Mapping[str, subprocess.Popen], logs: Path, *,
+                   start_timeout_s: float = START_TIMEOUT_S, match_timeout_s: float = MATCH_TIMEOUT_S,
+                   warn: Callable[[str], None] | None = None) -> None:
+        """Wait until the node process of each role in ``procs`` has published a ready document
+        saying ``ready`` (its own: the pid is checked). A process that ends meanwhile raises
+        :class:`NodeEndedError` naming ``logs/<role>.log``; a node not up after
+        ``start_timeout_s`` raises :class:`LegfootError`; one up but with inputs still
+        unmatched ``match_timeout_s`` later is reported to ``warn`` and the run goes on (it may
+        miss the first frames of those inputs)."""
+        t0 = time.monotonic()
+        up_at: float | None = None
+        while True:
+            for role, proc in procs.items():
+                if proc.poll() is not None:
+                    raise NodeEndedError(f"the {role} node ended at start-up (exit {proc.returncode}); "
+                                         f"see {logs / (role + '.log')}")
+            docs = {role: self.ready_of(role, proc.pid) for role, proc in procs.items()}
+            if all(d is not None and d["ready"] for d in docs.values()):
+                return
+            now = time.monotonic()
+            if all(d is not None for d in docs.values()):
+                up_at = up_at if up_at is not None else now
+                if now - up_at > match_timeout_s:
+                    pending = [self._waiting(r, d) for r, d in docs.items() if not d["ready"]]
+                    if warn is not None:
+                        warn(f"after {match_timeout_s:g} s still {'; '.join(pending)}; "
+                             "the recording may miss their first frames")
+                    return
+            elif now - t0 > start_timeout_s:
+                pending = [self._waiting(r, d) for r, d in docs.items() if d is None or not d["ready"]]
+                raise LegfootError(f"nodes not ready after {start_timeout_s:.0f} s: {'; '.join(pending)}; "
+                                   f"see their logs in {logs}")
+            self.spin(0.05)
+
+    def wait_done(self, role: str, timeout_s: float, between: Callable[[], None] | None = None) -> dict | None:
+        """The done document of ``role`` once it has been published (None after ``timeout_s``);
+        ``between`` is called between the spins (e.g. to restart a node that died)."""
+        end = time.monotonic() + timeout_s
+        while role not in self.done and time.monotonic() < end:
+            if between is not None:
+                between()
+            self.spin(0.05)
+        return self.done.get(role)
+
+    def close(self) -> None:
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+            self.node.destroy_node()
+        finally:
+            if self.context.ok():
+                rclpy.shutdown(context=self.context)
