@@ -116,8 +116,9 @@ def source_plates_check(read: int, known: int, prog: str, warnings: list[str] | 
         if doc.get("role") != "source" or not isinstance(n, int) or n <= max(read, known) or n in said:
             return
         said.add(n)
+        left = f"plate {n} gives" if n == read + 1 else f"plates {read + 1}..{n} give"
         text = (f"the source publishes {n} force plates ({doc.get('plates_from', 'its input')}) but the graph "
-                f"reads {read}: plates {read + 1}..{n} give no kinetics")
+                f"reads {read}: {left} no kinetics")
         print(f"{prog}: warning: {text}", file=sys.stderr, flush=True)
         if warnings is not None:
             warnings.append(text)

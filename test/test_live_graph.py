@@ -287,3 +287,50 @@ def test_label_mapper_equals_the_marker_map_frame_by_frame():
             want = np.concatenate([np.stack([pm.positions[m][k] if m in pm.positions else np.full(3, np.nan)
                                              for m in PROTOCOL_MARKERS]) for pm in whole])
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-12, equal_nan=True)
+
+def test_plates_are_asked_of_qtm_and_the_live_source_says_what_it_streams(tmp_path, trial, monkeypatch, capsys):
+    """``legfoot live`` without --plates asks QTM for its force plates before the graph starts
+    (the emulator of the bundled walk: 2; a QTM that cannot be reached is an error that says to
+    give --plates). The live source started for 1 plate says so on its ready topic, then, once
+    connected, QTM's own count (2, ``plates_from`` qtm), and the launcher's check warns on
+    stderr that plate 2 is not read."""
+    from legfoot_ros.cli_live import qtm_plates
+    from legfoot_ros.cli_replay import source_plates_check
+    from legfoot_ros.core.errors import LegfootError
+    from legfoot_ros.nodes._watch import GraphWatch
+
+    emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
+    port = emu.start()
+    env = dict(os.environ)
+    watch = GraphWatch(env, name="test_watch")
+    proc = None
+    try:
+        inv = qtm_plates("127.0.0.1", port)
+        assert (inv.count, inv.loaded) == (len(trial.plates), None) == (2, None)
+        assert emu.stats["frames_sent"] == 0 and not emu.running        # asked, nothing streamed
+        log = open(tmp_path / "source.log", "w")
+        proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.qtm_source", "--ros-args", "-p",
+                                 "qtm_host:=127.0.0.1", "-p", f"qtm_port:={port}", "-p", f"markers:={MAP}",
+                                 "-p", "plates:=1"], env=env, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        seen = []
+        watch.on_ready.append(seen.append)
+        told: list[str] = []
+        watch.on_ready.append(source_plates_check(1, 1, "legfoot live", told))
+        end = time.monotonic() + 40
+        while time.monotonic() < end and not any(d.get("plates_from") == "qtm" for d in seen):
+            assert proc.poll() is None, (tmp_path / "source.log").read_text()
+            watch.spin(0.05)
+        docs = [d for d in seen if d["role"] == "source" and d["pid"] == proc.pid]
+        assert docs and docs[0]["plates"] == 1 and docs[0]["plates_from"] == "parameter"
+        assert docs[-1]["plates"] == 2 and docs[-1]["plates_from"] == "qtm" and docs[-1]["connected"]
+        assert told == ["the source publishes 2 force plates (qtm) but the graph reads 1: plate 2 gives no kinetics"]
+        assert "legfoot live: warning: the source publishes 2 force plates" in capsys.readouterr().err
+    finally:
+        if proc is not None and proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+            proc.wait(timeout=30)
+        watch.close()
+        emu.stop()
+    with pytest.raises(LegfootError, match="give --plates N"):
+        qtm_plates("127.0.0.1", port, timeout_s=0.5)

@@ -16,6 +16,7 @@ uses rclpy otherwise, e.g. a test.
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import time
@@ -98,7 +99,6 @@ class GraphWatch:
             f(doc)
 
     def _on_done(self, role: str, msg: String) -> None:
-        import json
         try:
             doc = json.loads(msg.data)
         except ValueError:
