@@ -164,19 +164,21 @@ def cmd_process(args: argparse.Namespace) -> int:
     mmap = load_marker_map(args.markers)
     trial = read_trial(args.trial, force_files=args.force_file, vertical_axis=args.vertical_axis)
     t_read = time.perf_counter()
-    args.side, side_warnings = select_side(trial, mmap, args.side)
     calibration = None
     static = None
     if args.subject is not None:
         calibration, doc = read_subject(args.subject)
-        if calibration.anthropometry.subject.side != args.side:
-            raise LegfootError(f"{args.subject}: the subject file is for the {calibration.anthropometry.subject.side} "
-                               f"leg, --side says {args.side}")
+        if args.side == "auto":  # the subject file's leg, checked against the trial's geometry below
+            args.side = calibration.anthropometry.subject.side
         mass, height = calibration.anthropometry.subject.mass_kg, calibration.anthropometry.subject.height_m
     else:
         if args.static is not None:
             static = read_trial(args.static, vertical_axis=args.vertical_axis)
         mass, height = _subject_numbers(args, trial.subject, args.trial)
+    args.side, side_warnings = select_side(trial, mmap, args.side)
+    if calibration is not None and calibration.anthropometry.subject.side != args.side:
+        raise LegfootError(f"{args.subject}: the subject file is for the {calibration.anthropometry.subject.side} "
+                           f"leg, --side says {args.side}")
     options = ProcessOptions(args.marker_cutoff, args.force_cutoff, args.max_gap, args.threshold)
     show = args.progress or sys.stderr.isatty()
     progress = _Progress(f"legfoot process {args.trial.name}", enabled=show)

@@ -322,7 +322,9 @@ def test_plates_are_asked_of_qtm_and_the_live_source_says_what_it_streams(tmp_pa
             assert proc.poll() is None, (tmp_path / "source.log").read_text()
             watch.spin(0.05)
         docs = [d for d in seen if d["role"] == "source" and d["pid"] == proc.pid]
-        assert docs and docs[0]["plates"] == 1 and docs[0]["plates_from"] == "parameter"
+        # the latched topic keeps the newest document only: the first one (before the source connected)
+        # is seen unless the source connects before this node subscribes
+        assert docs and all(d["plates"] == 1 for d in docs if d["plates_from"] == "parameter")
         assert docs[-1]["plates"] == 2 and docs[-1]["plates_from"] == "qtm" and docs[-1]["connected"]
         assert told == ["the source publishes 2 force plates (qtm) but the graph reads 1: plate 2 gives no kinetics"]
         assert "legfoot live: warning: the source publishes 2 force plates" in capsys.readouterr().err

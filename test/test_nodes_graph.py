@@ -181,13 +181,12 @@ def _moments_by_frame(recording: Path, rate_hz: float, n: int) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def chiba_offline(tmp_path_factory):
-    """``legfoot process`` of chiba a03 (right leg, 150 Hz, 552 frames): subject and moments."""
+    """``legfoot process`` of chiba a03 (right leg, 150 Hz, 552 frames), calibrated from the trial
+    itself (no static trial), and its moments; the replays calibrate the same way (no subject)."""
     from legfoot_ros.core.conventions import DOF_NAMES
     d = tmp_path_factory.mktemp("chiba")
-    subject = d / "subject.yaml"
-    _legfoot("calibrate", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right", "--mass", "57",
-             "--height", "1.555", "--out", str(subject))
-    _legfoot("process", str(CHIBA03), "--markers", "chiba_msfoot", "--subject", str(subject), "--side", "right",
+    subject = None
+    _legfoot("process", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right",
              "--out", str(d / "process"), "--no-recording", "--no-report")
     rows = list(csv.DictReader(open(d / "process" / "results.csv")))
     moments = np.array([[float(r[f"{dof}_moment_nm"] or "nan") for dof in DOF_NAMES] for r in rows])
@@ -196,7 +195,8 @@ def chiba_offline(tmp_path_factory):
 
 def _graph_vs_offline(tmp_path, subject, offline, mode: str, lag: int) -> np.ndarray:
     out = tmp_path / mode
-    _legfoot("replay", str(CHIBA03), "--markers", "chiba_msfoot", "--subject", str(subject), "--out", str(out),
+    who = [] if subject is None else ["--subject", str(subject)]
+    _legfoot("replay", str(CHIBA03), "--markers", "chiba_msfoot", *who, "--out", str(out),
              "--filter", mode, "--lag", str(lag), "--no-rrd")  # every plate (right foot on 1, left on 3, 4)
     ours = _moments_by_frame(out / "recording", 150.0, len(offline))
     both = np.isfinite(ours).all(axis=1) & np.isfinite(offline).all(axis=1)
@@ -295,7 +295,7 @@ def test_the_launchers_readiness_comes_from_ros_not_from_the_logs(tmp_path, monk
              "right", "--out", str(subject))
     monkeypatch.setenv("RCUTILS_CONSOLE_OUTPUT_FORMAT", WORDLESS_LOGS)
     env = dict(os.environ)
-    specs = {"dynamics": ("dynamics", {"subject": subject, "plates": 2}),
+    specs = {"dynamics": ("dynamics", {"subject": subject, "plates": 2, "filtered": "true", "mode": "prefiltered"}),
              "filter": ("filter", {"plates": 2}),
              "recorder": ("recorder", {"out": tmp_path / "rec", "ready_when_matched": recorded_outputs(True)})}
     graph, logs = _node_graph(tmp_path, env, specs)
@@ -352,10 +352,8 @@ def chiba04_offline(tmp_path_factory):
     subject (calibrated from the trial itself) and moments by frame."""
     from legfoot_ros.core.conventions import DOF_NAMES
     d = tmp_path_factory.mktemp("chiba04")
-    subject = d / "subject.yaml"
-    _legfoot("calibrate", str(CHIBA04), "--markers", "chiba_msfoot", "--side", "right", "--mass", "57",
-             "--height", "1.555", "--out", str(subject))
-    _legfoot("process", str(CHIBA04), "--markers", "chiba_msfoot", "--subject", str(subject), "--side", "right",
+    subject = None  # both calibrate from the trial itself (a walking trial is no static trial)
+    _legfoot("process", str(CHIBA04), "--markers", "chiba_msfoot", "--side", "right",
              "--out", str(d / "process"), "--no-recording", "--no-report")
     rows = list(csv.DictReader(open(d / "process" / "results.csv")))
     moments = np.array([[float(r[f"{dof}_moment_nm"] or "nan") for dof in DOF_NAMES] for r in rows])
@@ -375,7 +373,7 @@ def test_replay_reads_every_plate_by_default(tmp_path, chiba04_offline):
 
     subject, offline, grf_z = chiba04_offline
     out = tmp_path / "replay"
-    _legfoot("replay", str(CHIBA04), "--markers", "chiba_msfoot", "--subject", str(subject), "--out", str(out),
+    _legfoot("replay", str(CHIBA04), "--markers", "chiba_msfoot", "--out", str(out),
              "--no-rrd")
     doc = json.loads((out / "summary.json").read_text())
     assert doc["plates"] == {"read": 4, "in_input": 4, "loaded": [1, 3, 4], "requested": None}
@@ -385,7 +383,8 @@ def test_replay_reads_every_plate_by_default(tmp_path, chiba04_offline):
     stance = np.nan_to_num(grf_z) > 20.0  # the right foot on plates 3 and 4
     print(f"frames with kinetics: process {theirs.sum()}, replay {mine.sum()}, both {(theirs & mine).sum()}; "
           f"stance {stance.sum()}, with kinetics in the replay {(stance & mine).sum()}")
-    assert stance.sum() >= 190 and (stance & mine).sum() >= stance.sum() - 2
+    # stance frames flagged by process too (COP outside the foot at its edges) have none in either
+    assert stance.sum() >= 190 and (stance & mine).sum() >= (stance & theirs).sum() - 2 >= stance.sum() - 10
     assert theirs.sum() > 300 and (theirs & mine).sum() >= theirs.sum() - 3
     # a few more at the edges of a stance, where the offline rules flag the frame (unmeasured
     # contact, COP outside the foot) and the streaming node's simpler plate rule does not

@@ -298,18 +298,15 @@ class LegProcessor:
         return self._push(time_s, own_m, other_m, plates, True)
 
     def _plates_in(self, plates: Array | None) -> Array:
-        """Filter input (P * 9) of one frame's plates: force and free moment as measured (NaN
-        unknown), COP only in contact (NaN below the threshold), as ``_filter_plates``."""
+        """Filter input (P * 9) of one frame's plates (``plate_filter_input``)."""
         if self.n_plates == 0:
             return np.zeros(1)
         if plates is None:
             return np.full(9 * self.n_plates, np.nan)
-        p = np.array(plates, dtype=float)
+        p = np.asarray(plates, dtype=float)
         if p.shape != (self.n_plates, 9):
             raise LegConfigError(f"plates: expected shape ({self.n_plates}, 9) (force, COP, free moment), got {p.shape}")
-        with np.errstate(invalid="ignore"):
-            p[~(p[:, 2] >= self.threshold_n), 3:6] = np.nan
-        return p.reshape(-1)
+        return plate_filter_input(p, self.threshold_n)
 
     def _push(self, time_s: float, own_m: Array, other_m: Array | None, plates: Array | None,
               first: bool) -> list[LegFrame]:
@@ -610,6 +607,17 @@ def _plates_frame(own, other, own_b, own_a, oth_b, oth_a, span, plates, outline_
     return flags
 
 
+def plate_filter_input(plates: Array, threshold_n: float) -> Array:
+    """What the filter stage takes of one frame's plates (P, 9): (P * 9,) with each plate's force
+    and free moment as measured (NaN unknown) and its COP only in contact (NaN where the vertical
+    force is below ``threshold_n``, N: a COP is undefined there). The filter node publishes the
+    same filtered signals."""
+    p = np.array(plates, dtype=float)
+    with np.errstate(invalid="ignore"):
+        p[~(p[:, 2] >= threshold_n), 3:6] = np.nan
+    return p.reshape(-1)
+
+
 _ZERO = np.zeros(1, dtype=np.int64)
 
 
@@ -664,6 +672,6 @@ def _rigid_fault(p: Array, ref: Array) -> bool:
     return bool(np.any(bad))
 
 
-__all__ = ["LegProcessor", "LegFrame", "LegOptions", "LegConfigError", "STAGES", "QUALITY_MISSING_MARKERS",
+__all__ = ["plate_filter_input", "LegProcessor", "LegFrame", "LegOptions", "LegConfigError", "STAGES", "QUALITY_MISSING_MARKERS",
            "QUALITY_FILLED", "QUALITY_SHARED_PLATE", "QUALITY_UNMEASURED_CONTACT", "QUALITY_COP_OUTSIDE_FOOT",
            "QUALITY_RIGID_FAULT", "NO_KINETICS", "REASONS"]

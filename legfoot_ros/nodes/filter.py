@@ -10,8 +10,10 @@ stamp) is filtered channel by channel with the offline design (3rd order; ``mark
 * ``mode`` ``fixed_lag``: zero-phase smoothing over a sliding window; the output for frame k is
   published when frame k + ``lag_frames`` has arrived (stated lag ``lag_frames`` frames).
 
-Gap-aware: an occluded marker (NaN) or an unloaded plate does not poison the state. As offline,
-a plate's force and free moment are zero below ``threshold_n`` and its COP undefined (NaN).
+Gap-aware: an occluded marker (NaN) or an unloaded plate does not poison the state. The plates
+are filtered as the leg processor's filter stage takes them (``core.leg.plate_filter_input``):
+force and free moment as measured, the COP only where the vertical force reaches
+``threshold_n`` (undefined, NaN, below it).
 Publishes, stamped with the capture time of the frame they estimate, each plate's
 ``/legfoot/forceplate<n>/wrench/filtered`` and ``/legfoot/forceplate<n>/cop/filtered`` first,
 then ``/legfoot/markers/filtered`` (so a consumer has the plates when the markers arrive).
@@ -36,6 +38,7 @@ from rclpy.node import Node
 
 from .. import wire
 from ..core.filters import CausalButterworth, FixedLagSmoother
+from ..core.leg import plate_filter_input
 from ..wire import forceplate_topic
 from . import _qos
 from . import messages as mm
@@ -43,6 +46,8 @@ from ._framing import EndOfStream, FrameAssembler, FrameInputs
 from ._ready import Readiness
 from ._run import run_node
 from ._timing import FrameClock
+
+_NAN9 = np.full(9, np.nan)
 
 MODES = ("causal", "fixed_lag")
 
@@ -72,6 +77,7 @@ class FilterNode(FrameInputs, Node):
         self.mode, self.lag = p("mode"), int(p("lag_frames"))
         self.n_plates = int(p("plates"))
         self.threshold = float(p("threshold_n"))
+        self._raw_plates = np.full((self.n_plates, 9), np.nan)
         self.assembler = FrameAssembler(self.n_plates)
         self._stamps: deque[int] = deque(maxlen=self.lag + 2)
         self._first: list = []
@@ -203,14 +209,11 @@ class FilterNode(FrameInputs, Node):
         self._run(f)
 
     def _run(self, f) -> None:
-        plates = np.zeros(max(9 * self.n_plates, 1))
+        raw = self._raw_plates
         for n in range(1, self.n_plates + 1):
             pl = f.plate(n)
-            s = slice(9 * (n - 1), 9 * n)
-            if pl is not None and np.all(np.isfinite(pl)) and pl[2] >= self.threshold:
-                plates[s] = pl
-            else:
-                plates[s] = [0.0, 0.0, 0.0, np.nan, np.nan, np.nan, 0.0, 0.0, 0.0]
+            raw[n - 1] = _NAN9 if pl is None else pl
+        plates = plate_filter_input(raw, self.threshold) if self.n_plates else np.zeros(1)
         mk = self.mf.step(f.markers.reshape(-1)).reshape(-1, 3)
         ld = self.ff.step(plates)
         self._stamps.append(f.stamp_ns)
