@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 from functools import lru_cache
+from itertools import combinations
 from pathlib import Path
 
 import numpy as np
@@ -18,9 +19,10 @@ from legfoot_ros.core.calibration import calibrate
 from legfoot_ros.core.guards import (FOOT_TO_HEIGHT_BOUNDS, LEG_TO_HEIGHT_BOUNDS, STATIC_MAX_SPEED_M_S,
                                      STATIC_MAX_SPREAD_M, WARNING_CODES, InputRefusedError, InputWarning,
                                      MovingStaticError, WrongSideError, check_segment_lengths, check_side,
-                                     check_static, detect_side, rigid_segment_faults, segment_lengths,
-                                     static_motion)
-from legfoot_ros.core.protocol import MarkerMap, ProtocolMarkers, apply_marker_map
+                                     check_static, detect_side, rigid_frame_departures, rigid_reference,
+                                     rigid_segment_faults, segment_lengths, static_motion)
+from legfoot_ros.core.protocol import PROTOCOL_MARKERS, MarkerMap, ProtocolMarkers, apply_marker_map
+from legfoot_ros.pipeline import leg_calibration
 from legfoot_ros.synth import synthetic_static
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -353,27 +355,140 @@ def test_segment_length_bounds_contain_winters_ratios():
 CLEAN = [("chiba03", "right"), ("chiba03", "left"), ("chiba04", "right"), ("chiba04", "left"),
          ("chiba16", "right"), ("chiba16", "left"), ("reha", "right"), ("reha", "left"), ("osim", "right"),
          ("osim_static", "right"), ("osim_static", "left"), ("reha_static", "right")]
+REFERENCES = ["trial", "calibration"]
+"""The rigid-segment reference: the trial's own typical shape (``reference_pose=None``) or the
+subject's calibration pose, made the way the pipeline makes it (``leg_calibration``)."""
+STATIC_OF = {"reha": REHA / "2014001_ST.c3d", "reha_static": REHA / "2014001_ST.c3d",
+             "osim": OSIM / "subject01_static.trc", "osim_static": OSIM / "subject01_static.trc"}
+
+
+def mass(case: str) -> float:
+    if case.startswith("osim"):
+        return OSIM_SUBJECT["mass_kg"]
+    if case.startswith("reha"):
+        return float(_read(TRIALS["reha"][0]).subject["mass_kg"])  # the static file has none
+    return float(_read(TRIALS[case][0]).subject["mass_kg"])
+
+
+@lru_cache(maxsize=None)
+def calibration_pose(case: str, side: str) -> dict[str, np.ndarray]:
+    """The subject's calibration reference pose as ``legfoot process`` makes it: the static
+    trial's mean (rehazenter, OpenSim), else the walk's quietest stance frame (chiba)."""
+    static = STATIC_OF.get(case)
+    cal = leg_calibration(_read(TRIALS[case][0]), _map(case), side, mass_kg=mass(case), height_m=height(case),
+                          static=None if static is None else _read(static))
+    return cal.reference_markers_m
+
+
+def faults(p: dict[str, np.ndarray], rate_hz: float, case: str, side: str, reference: str, source: str = ""):
+    """``rigid_segment_faults`` against the trial's shape or the calibration pose."""
+    if reference == "trial":
+        return rigid_segment_faults(p, rate_hz, source=source)
+    return rigid_segment_faults(p, rate_hz, reference_pose=calibration_pose(case, side), side=side, source=source)
+
+
+def stack13(p: dict[str, np.ndarray]) -> np.ndarray:
+    n = len(next(iter(p.values())))
+    x = np.full((n, 13, 3), np.nan)
+    for i, m in enumerate(PROTOCOL_MARKERS):
+        if m in p:
+            x[:, i] = p[m]
+    return x
+
+
+def numpy_kabsch(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation and translation with b ≈ R a + t, least squares, det R = +1 (numpy SVD)."""
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return r, cb - r @ ca
+
+
+def numpy_frame(p: np.ndarray, ref: guards.RigidReference) -> tuple[np.ndarray, int]:
+    """The per-frame rule written again in numpy, from the docstrings: each marker's departure
+    (m) and the code (bit 1 a departure over its group's tolerance, bit 2 a medial/lateral pair
+    of the wrong order in a flat-foot frame whose heel and MTP markers are not faulty)."""
+    out = np.full(13, np.nan)
+    code, suspect = 0, False
+    for g in range(len(ref.groups)):
+        k = int(ref.counts[g])
+        idx = ref.markers[g, :k]
+        cur, pos = p[idx], ref.positions[g, :k]
+        ok = np.all(np.isfinite(cur), axis=1)
+        dep = np.full(k, np.nan)
+        for i, j in combinations(range(k), 2):
+            if ok[i] and ok[j]:
+                e = abs(np.linalg.norm(cur[i] - cur[j]) - ref.distances[g, i, j])
+                dep[i], dep[j] = np.fmax(dep[i], e), np.fmax(dep[j], e)
+        if k == 4 and ok.all():
+            for j in range(k):
+                if not ref.loo[g, j]:
+                    continue
+                others = [i for i in range(k) if i != j]
+                r, t = numpy_kabsch(pos[others], cur[others])
+                dep[j] = np.fmax(dep[j], np.linalg.norm(r @ pos[j] + t - cur[j]))
+        over = dep > ref.tolerances[g]
+        if over.any():
+            code |= 1
+            suspect |= bool(set(idx[over]) & {2, 3, 8})  # M3, M4, M9
+        out[idx] = np.fmax(out[idx], dep)
+    f = 0.5 * (p[2] + p[3]) - p[8]
+    horizontal = np.hypot(f[0], f[1])
+    if not suspect and np.isfinite(f).all() and horizontal >= abs(f[2]) and np.linalg.norm(f) >= 0.05:
+        left = np.array([-f[1], f[0], 0.0]) / horizontal
+        for (a, b), sign in zip(ref.pairs, ref.pair_signs):
+            d = (p[b] - p[a]) @ left
+            if np.isfinite(d) and d * sign < -guards.PAIR_MIN_OFFSET_M:
+                code |= 2
+    return out, code
+
+
+def faulty_trial(case: str, side: str) -> tuple[ProtocolMarkers, dict[str, np.ndarray]]:
+    """The case's markers with made-up faults: M7/M8 swapped (in the first 15 flat-foot frames
+    in a row), M5 5 cm up, M3/M5 swapped, M12 occluded, M9 5 cm forward, each for 15 frames at
+    a different place."""
+    pm = protocol(case, side)
+    p = {m: a.copy() for m, a in pm.positions.items()}
+    n = len(pm.time_s)
+    f = 0.5 * (p["M3"] + p["M4"]) - p["M9"]
+    flat = np.convolve(np.hypot(f[:, 0], f[:, 1]) >= np.abs(f[:, 2]), np.ones(15), "valid") == 15
+    at = [slice(int(f * n), int(f * n) + 15) for f in (0.1, 0.3, 0.5, 0.7, 0.85)]
+    at[0] = slice(int(np.argmax(flat)), int(np.argmax(flat)) + 15)
+    assert flat.any() and at[0].stop <= at[1].start
+    p["M7"][at[0]], p["M8"][at[0]] = pm.positions["M8"][at[0]], pm.positions["M7"][at[0]]
+    p["M5"][at[1]] += [0.0, 0.0, 0.05]
+    if "M3" in p and "M5" in p:
+        p["M3"][at[2]], p["M5"][at[2]] = pm.positions["M5"][at[2]], pm.positions["M3"][at[2]]
+    p["M12"][at[3]] = np.nan
+    p["M9"][at[4]] += [0.05, 0.0, 0.0]
+    return pm, p
 
 
 @needs_data
 @pytest.mark.parametrize("case, side", CLEAN)
-def test_real_trials_have_no_rigid_segment_faults(case, side):
+@pytest.mark.parametrize("reference", REFERENCES)
+def test_real_trials_have_no_rigid_segment_faults(case, side, reference):
     """The real trials' rigid groups keep their shape (skin motion and the foot's small joints
-    stay within the tolerances) and no medial/lateral pair reverses: zero flagged frames."""
+    stay within the tolerances) and no medial/lateral pair reverses: zero flagged frames, against
+    the trial's own typical shape and against the subject's calibration pose (a static trial's
+    mean or, for chiba, the walk's quietest stance frame)."""
     pm = protocol(case, side)
-    mask, warnings = rigid_segment_faults(pm, pm.rate_hz, source=case)
+    mask, warnings = faults(pm.positions, pm.rate_hz, case, side, reference, source=case)
     assert mask.shape == (len(pm.time_s),) and not mask.any() and warnings == []
 
 
 @needs_data
-def test_a_real_midfoot_marker_artefact_is_found():
+@pytest.mark.parametrize("reference", REFERENCES)
+def test_a_real_midfoot_marker_artefact_is_found(reference):
     """OpenSim's left walking trial has a real artefact: L.Midfoot.Sup leaves the foot's shape
     by up to 3.5 cm in 4-5 frames three times (M5 = 2 Sup - Lat doubles it). The flagged frames
     are those: every frame where the raw L.Midfoot.Sup's distance to another left-foot marker
     departs from its median by more than 2.5 cm is flagged, and every flagged frame has such a
-    departure of more than 1 cm."""
+    departure of more than 1 cm (against the trial's shape: 13 frames; against the static
+    trial's pose: 14)."""
     pm = protocol("osim", "left")
-    mask, warnings = rigid_segment_faults(pm, pm.rate_hz, source="subject01_walk1.trc")
+    mask, warnings = faults(pm.positions, pm.rate_hz, "osim", "left", reference, source="subject01_walk1.trc")
     raw = _read(TRIALS["osim"][0]).markers
     sup = raw.trajectory("L.Midfoot.Sup")
     dev = np.zeros(len(mask))
@@ -392,11 +507,13 @@ SWAPS = [("M7", "M8"), ("M12", "M13"), ("M7", "M12"), ("M8", "M13"), ("M3", "M4"
 
 @needs_data
 @pytest.mark.parametrize("case, side", [("chiba03", "right"), ("chiba16", "left"), ("reha", "right")])
-def test_a_label_swap_mid_trial_is_flagged_on_exactly_its_frames(case, side):
+@pytest.mark.parametrize("reference", REFERENCES)
+def test_a_label_swap_mid_trial_is_flagged_on_exactly_its_frames(case, side, reference):
     """Two labels of one rigid segment exchanged for 20 frames mid-trial: a swap between
     markers 4-35 cm apart breaks the segment's shape, a medial/lateral swap (which keeps every
-    distance) reverses the pair's order; the mask is exactly those 20 frames and the warning
-    names them and the markers."""
+    distance) reverses the pair's order and, against a fixed reference, mirrors the four-marker
+    group (the other three put the marker on the other side); the mask is exactly those 20
+    frames and the warning names them and the markers."""
     pm = protocol(case, side)
     p, n = pm.positions, len(pm.time_s)
     frames = slice(n // 2 - 10, n // 2 + 10)
@@ -406,7 +523,7 @@ def test_a_label_swap_mid_trial_is_flagged_on_exactly_its_frames(case, side):
         if a not in p or b not in p:
             continue
         q = with_frames(p, {a: p[b][frames], b: p[a][frames]}, frames)
-        mask, warnings = rigid_segment_faults(q, pm.rate_hz, source=case)
+        mask, warnings = faults(q, pm.rate_hz, case, side, reference, source=case)
         assert np.array_equal(mask, expected), (a, b, np.flatnonzero(mask))
         msg = warnings[0].message
         assert f"frames {n // 2 - 10}-{n // 2 + 9}" in msg and (a in msg or b in msg)
@@ -415,7 +532,8 @@ def test_a_label_swap_mid_trial_is_flagged_on_exactly_its_frames(case, side):
 @needs_data
 @pytest.mark.parametrize("case, side", [("chiba03", "right"), ("chiba16", "left"), ("reha", "right"),
                                         ("osim", "right")])
-def test_a_5cm_jump_of_a_leg_or_forefoot_marker_is_flagged_on_exactly_its_frames(case, side):
+@pytest.mark.parametrize("reference", REFERENCES)
+def test_a_5cm_jump_of_a_leg_or_forefoot_marker_is_flagged_on_exactly_its_frames(case, side, reference):
     """A marker of the leg or fore-foot group displaced 5 cm for 20 frames (a ghost or a merged
     marker), in any of the six axis directions: the other three markers of its group put it
     where it was, 5 cm away, beyond the 2.5-3 cm tolerance; exactly those frames are flagged."""
@@ -427,14 +545,16 @@ def test_a_5cm_jump_of_a_leg_or_forefoot_marker_is_flagged_on_exactly_its_frames
             for sign in (1.0, -1.0):
                 step = np.zeros(3)
                 step[axis] = 0.05 * sign
-                mask, warnings = rigid_segment_faults(with_frames(p, {m: p[m][frames] + step}, frames), pm.rate_hz)
+                mask, warnings = faults(with_frames(p, {m: p[m][frames] + step}, frames), pm.rate_hz, case, side,
+                                        reference)
                 assert mask.sum() == 20 and mask[frames].all(), (m, axis, sign, np.flatnonzero(mask))
                 assert m in warnings[0].message
 
 
 @needs_data
 @pytest.mark.parametrize("case, side", [("chiba03", "right"), ("reha", "right"), ("osim", "right")])
-def test_a_5cm_ghost_behind_the_heel_is_flagged(case, side):
+@pytest.mark.parametrize("reference", REFERENCES)
+def test_a_5cm_ghost_behind_the_heel_is_flagged(case, side, reference):
     """M9 jumps 5 cm backward along the foot (a reflection behind the heel): its distances to
     M5 and M6 grow by ~4 cm; exactly those frames are flagged. (M9 has only the three-marker
     rear-foot group: a jump across the M5-M6-M9 plane, up or down, changes those distances by
@@ -445,21 +565,168 @@ def test_a_5cm_ghost_behind_the_heel_is_flagged(case, side):
     back = 0.5 * (p["M3"] + p["M4"]) - p["M9"]
     back[:, 2] = 0.0
     back = -back / np.linalg.norm(back, axis=1, keepdims=True)
-    mask, _ = rigid_segment_faults(with_frames(p, {"M9": p["M9"][frames] + 0.05 * back[frames]}, frames), pm.rate_hz)
+    mask, _ = faults(with_frames(p, {"M9": p["M9"][frames] + 0.05 * back[frames]}, frames), pm.rate_hz, case, side,
+                     reference)
     assert mask.sum() == 20 and mask[frames].all()
+
+
+# the per-frame kernel
+
+
+def test_kabsch_fit_matches_numpy_svd():
+    """The kernel's 3x3 Kabsch (Jacobi eigenvectors of H^T H, no allocation) puts a left-out
+    point where numpy's SVD Kabsch does, within 1e-9 m, for random shapes moved rigidly, with
+    noise, with two markers swapped (a mirror image: still a rotation, never a reflection) and
+    for nearly flat ones; fewer than three non-collinear points give no fit."""
+    rng = np.random.default_rng(7)
+    out = np.empty(3)
+    for k in range(600):
+        ref = rng.normal(size=(4, 3)) * 0.1
+        if k % 5 == 0:
+            ref[:, 2] *= 1e-3
+        rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        rot *= np.sign(np.linalg.det(rot))
+        cur = ref @ rot.T + rng.normal(size=3) + rng.normal(size=(4, 3)) * (0.0, 0.003, 0.05)[k % 3]
+        if k % 4 == 0:
+            cur[[0, 1]] = cur[[1, 0]]
+        skip = k % 4
+        assert guards._kabsch_predict(ref, cur, 4, skip, out)
+        others = [i for i in range(4) if i != skip]
+        r, t = numpy_kabsch(ref[others], cur[others])
+        np.testing.assert_allclose(out, r @ ref[skip] + t, rtol=0, atol=1e-9)
+    line = np.array([[0.0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.0, 0.1, 0]])
+    assert not guards._kabsch_predict(line, line, 4, 3, out)
+
+
+@needs_data
+@pytest.mark.parametrize("reference", REFERENCES + ["distances only"])
+@pytest.mark.parametrize("case, side", [("chiba03", "right"), ("chiba16", "left"), ("reha", "right"),
+                                        ("osim", "left")])
+def test_kernel_matches_a_numpy_reference_and_the_trial_is_the_kernel_looped(case, side, reference):
+    """On a trial with made-up faults and an occlusion (and OpenSim's real midfoot artefact):
+    ``rigid_frame_departures`` called frame by frame gives the departures and codes of the
+    rule written again in numpy (``numpy_frame``), and ``rigid_segment_faults`` flags exactly
+    the frames whose code is not 0. "distances only": the calibration reference without its
+    leave-one-out fits, so that the M7/M8 swap is left to the pair order (code 2 alone)."""
+    pm, p = faulty_trial(case, side)
+    if reference == "trial":
+        ref = guards._trial_reference({m: np.asarray(a) for m, a in p.items()}, len(pm.time_s), None)
+    else:
+        ref = rigid_reference(calibration_pose(case, side), side)
+        d = np.linalg.norm(ref.positions[:, :, None] - ref.positions[:, None, :], axis=3)
+        assert np.allclose(ref.distances, np.where(np.isnan(ref.distances), np.nan, d), equal_nan=True)
+        assert np.isnan(ref.distances[:, range(4), range(4)]).all()
+        for g, k in enumerate(ref.counts):  # leave-one-out where the other three span a plane
+            for j in range(4):
+                spread = 0.0
+                if k == 4:
+                    others = ref.positions[g, [i for i in range(k) if i != j]]
+                    spread = np.linalg.svd(others - others.mean(axis=0), compute_uv=False)[1] / np.sqrt(3)
+                assert ref.loo[g, j] == (spread >= guards.LOO_MIN_SPREAD_M)
+        if reference == "distances only":
+            ref = ref._replace(loo=np.zeros_like(ref.loo))
+    x = stack13(p)
+    out = np.empty(13)
+    codes = np.empty(len(x), dtype=int)
+    for t, frame in enumerate(x):
+        codes[t] = rigid_frame_departures(frame, ref, out)
+        expected, code = numpy_frame(frame, ref)
+        np.testing.assert_allclose(out, expected, rtol=0, atol=1e-9, equal_nan=True, err_msg=f"frame {t}")
+        assert codes[t] == code, t
+    assert (codes & 1).any() and (codes == 0).any()
+    if reference == "distances only":
+        assert (codes & 2).any()
+    masks = [rigid_segment_faults(p, pm.rate_hz, reference_pose=ref)[0]]
+    if reference == "trial":
+        masks.append(rigid_segment_faults(p, pm.rate_hz)[0])
+    elif reference == "calibration":
+        masks.append(rigid_segment_faults(p, pm.rate_hz, reference_pose=calibration_pose(case, side), side=side)[0])
+    for mask in masks:
+        assert np.array_equal(mask, codes != 0)
+
+
+@needs_data
+def test_a_medial_lateral_swap_is_judged_only_when_the_foot_is_flat():
+    """The pair order needs a forward direction of this frame: the horizontal heel -> MTP-centre
+    line when the foot is within 45 deg of flat. In the other frames (push-off, swing: a quarter
+    of chiba's) a swap of M7/M8 gives no code 2; it still gives code 1 there, against the
+    calibration pose, because the swap mirrors the leg group: the other three markers put each
+    swapped one 6 or more times the tolerance away."""
+    pm = protocol("chiba03", "right")
+    p = pm.positions
+    ref = rigid_reference(calibration_pose("chiba03", "right"), "right")
+    f = 0.5 * (p["M3"] + p["M4"]) - p["M9"]
+    flat = np.hypot(f[:, 0], f[:, 1]) >= np.abs(f[:, 2])
+    assert 0.1 < 1 - flat.mean() < 0.4
+    x = stack13(dict(p, M7=p["M8"], M8=p["M7"]))
+    out = np.empty(13)
+    codes = np.array([rigid_frame_departures(frame, ref, out) for frame in x])
+    assert np.all(codes & 1)
+    assert np.array_equal((codes & 2) > 0, flat)
+
+
+@needs_data
+def test_rigid_reference_from_a_partial_pose():
+    """Markers missing from the reference pose (absent or NaN) are left out of the groups: a
+    group keeps what it has if at least two (leave-one-out fits only with four), a pair is
+    checked only with both markers. Markers of the trial the reference lacks are not judged
+    (departure NaN); the clean trial stays clean, a swap of M7/M12 is still found."""
+    pose = dict(calibration_pose("chiba03", "right"))
+    del pose["M1"], pose["M13"]
+    pose["M4"] = np.full(3, np.nan)
+    ref = rigid_reference(pose, "right")
+    names = [ref.marker_names(g) for g in range(len(ref.groups))]
+    assert names == [["M7", "M8", "M12"], ["M5", "M6", "M9"], ["M3", "M5", "M6"], ["M2", "M3"]]
+    assert not ref.loo.any()
+    assert [tuple(r) for r in ref.pairs] == [(4, 5), (6, 7)] and list(ref.pair_signs) == [-1.0, -1.0]
+    pm = protocol("chiba03", "right")
+    out = np.empty(13)
+    rigid_frame_departures(stack13(pm.positions)[100], ref, out)
+    assert np.isnan(out[[0, 3, 9, 10, 12]]).all() and np.isfinite(out[[1, 2, 4, 5, 6, 7, 8, 11]]).all()
+    assert not rigid_segment_faults(pm, pm.rate_hz, reference_pose=pose, side="right")[0].any()
+    p, n = pm.positions, len(pm.time_s)
+    frames = slice(n // 2 - 10, n // 2 + 10)
+    q = with_frames(p, {"M7": p["M12"][frames], "M12": p["M7"][frames]}, frames)
+    mask, _ = rigid_segment_faults(q, pm.rate_hz, reference_pose=pose, side="right")
+    assert mask.sum() == 20 and mask[frames].all()
+
+
+def test_rigid_reference_arguments_are_checked():
+    """The reference pose's names and shapes, and the side, are checked; a reference pose
+    needs a side; a malformed frame is refused by the kernel."""
+    from legfoot_ros.core.guards import GuardArgumentError
+    pose = {"M7": np.zeros(3), "M8": np.ones(3)}
+    with pytest.raises(GuardArgumentError, match="R.Ankle"):
+        rigid_reference({"R.Ankle": np.zeros(3)}, "right")
+    with pytest.raises(GuardArgumentError, match="M7"):
+        rigid_reference({"M7": np.zeros((2, 3))}, "right")
+    with pytest.raises(GuardArgumentError, match="side"):
+        rigid_reference(pose, "up")
+    with pytest.raises(GuardArgumentError, match="side"):
+        rigid_segment_faults({"M7": np.zeros((5, 3))}, 100.0, reference_pose=pose)
+    with pytest.raises(ValueError, match="13"):
+        rigid_frame_departures(np.zeros((12, 3)), rigid_reference(pose, "left"), np.empty(13))
 
 
 def test_occluded_frames_are_not_faults_and_a_single_frame_passes():
     """NaN (occluded) samples are judged on the markers present, never flagged themselves; a
-    one-frame trial has no median shape to depart from."""
+    one-frame trial has no median shape to depart from, and against a reference pose it is
+    judged like any frame (here: the synthetic static's mean pose, clean; M7 5 cm off,
+    flagged); an empty trial gives an empty mask."""
     st = synthetic_static()
     pm = apply_marker_map(st.markers, load_marker_map("legfoot_synthetic"), "right", static=st.markers)
     p = {m: a.copy() for m, a in pm.positions.items()}
     p["M7"][10:30] = np.nan
-    mask, warnings = rigid_segment_faults(p, pm.rate_hz)
-    assert not mask.any() and warnings == []
-    one = {m: a[:1] for m, a in pm.positions.items()}
-    assert not rigid_segment_faults(one, pm.rate_hz)[0].any()
+    pose = {m: np.nanmean(a, axis=0) for m, a in pm.positions.items()}
+    for kw in ({}, {"reference_pose": pose, "side": "right"}):
+        mask, warnings = rigid_segment_faults(p, pm.rate_hz, **kw)
+        assert not mask.any() and warnings == []
+        one = {m: a[:1] for m, a in pm.positions.items()}
+        assert not rigid_segment_faults(one, pm.rate_hz, **kw)[0].any()
+        assert rigid_segment_faults({m: a[:0] for m, a in p.items()}, pm.rate_hz, **kw)[0].shape == (0,)
+    jumped = dict(one, M7=one["M7"] + [0.05, 0.0, 0.0])
+    mask, warnings = rigid_segment_faults(jumped, pm.rate_hz, reference_pose=pose, side="right")
+    assert mask.tolist() == [True] and "M7" in warnings[0].message and "reference pose" in warnings[0].message
     check_static(one, pm.rate_hz)
 
 

@@ -13,6 +13,11 @@ the file, side and markers) when the results would be meaningless, and a flag
 (``InputWarning``, a stable ``code`` and a one-line message) when they are doubtful. Every
 threshold is a module constant whose docstring says why it has that value; the values were
 checked against the real trials of ``../shared/data`` (docs/guards.md lists what they gave).
+
+The rigid-segment rule is a compiled per-frame kernel, ``rigid_frame_departures``, against a
+reference shape built once from the subject's calibration pose (``rigid_reference``): it needs
+no other frame, so the streaming leg processor and the whole-trial ``rigid_segment_faults`` (a
+compiled loop of the same code) apply one rule.
 """
 
 from __future__ import annotations
@@ -20,16 +25,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from itertools import combinations
-from typing import Final, Union
+from typing import Final, NamedTuple, Union
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from .calibration import Calibration
 from .conventions import side_sign
 from .errors import LegfootError
-from .protocol import LANDMARKS, ProtocolMarkers
+from .protocol import LANDMARKS, PROTOCOL_MARKERS, ProtocolMarkers
 
 Array = NDArray[np.float64]
 PositionsLike = Union[Mapping[str, ArrayLike], ProtocolMarkers]
@@ -107,7 +112,9 @@ FOOT_FLAT_MAX_PITCH_DEG: Final[float] = 45.0
 of horizontal; then its horizontal part is at least 0.7 of the 14-32 cm heel-to-MTP length,
 far more than a foot's transverse tilt can turn. Steeper frames (push-off, early swing: the
 chiba trials reach 89 deg, heel straight above the MTP) take the direction of the nearest flat
-frame; taking every frame's own line, 1-5 % of the chiba frames voted for the wrong side."""
+frame; taking every frame's own line, 1-5 % of the chiba frames voted for the wrong side.
+``rigid_frame_departures`` judges a frame alone: in a steeper frame it does not judge the
+medial/lateral order (20-26 % of chiba's frames, 19 % of OpenSim's, 3-7 % of rehazenter's)."""
 
 MIN_HEEL_TO_MTP_M: Final[float] = 0.05
 """A heel -> MTP-centre line shorter than 5 cm (a real one is 14-32 cm) gives no direction."""
@@ -198,21 +205,29 @@ RIGID_SEGMENTS: Final[tuple[RigidGroup, ...]] = (
 )
 """The gap-filling groups of ``pipeline.RIGID_GROUPS``, with tolerances from the real trials.
 A marker's departure is the larger of (a) the change of its distance to a group partner from
-that distance's trial median and (b) its distance from where the group's other markers (>= 3,
-rigid fit to the group's typical frame) put it. Largest departures in the shared trials
-(clean trials: chiba both legs, rehazenter, OpenSim right): leg 1.0 cm (a) / 1.7 cm (b), the
-child at 150 Hz (soft tissue at the fibular head); rearfoot 0.7 cm (a); forefoot 1.4 / 2.1 cm
-(the tarsometatarsal joints are not quite rigid); toes 1.6 / 2.8 cm (the group spans the MTP
-joint: the hallux marker M1 rotates with the toes against M3, M4). The tolerances are 1.4-3.6
-times those: 2.5, 2.5, 3.0, 4.0 cm. A label swap inside a segment moves markers by their
-spacing (4-35 cm); a jump of 5 cm is caught on the leg and fore-foot in any direction."""
+the reference distance and (b) its distance from where the group's other markers (>= 3, rigid
+fit of the reference shape) put it. The reference is the subject's calibration pose (a static
+trial's mean; chiba has no static trial: the walk's quietest stance frame) or, without one,
+the trial's own typical shape (distance medians, typical frame). Largest departures in the
+clean shared trials (chiba both legs, rehazenter both legs, OpenSim right), (a) / (b), against
+the calibration pose | the trial's shape: leg 1.1 / 2.0 | 1.0 / 1.7 cm (the child at 150 Hz:
+soft tissue at the fibular head; OpenSim's leg markers are carried by one cluster: 0); rearfoot
+0.8 | 0.7 cm (a); forefoot 1.6 / 1.8 | 1.4 / 2.1 cm (the tarsometatarsal joints are not quite
+rigid); toes 2.1 / 2.3 | 1.6 / 1.8 cm (the group spans the MTP joint: the hallux marker M1
+rotates with the toes against M3, M4). A quiet stance frame or a static standing pose as the
+reference does not make them larger than the tolerances, which stay 2.5, 2.5, 3.0, 4.0 cm:
+1.25-3 times the largest. Above them: a label swap inside a segment moves markers by their
+spacing (4-35 cm); a 5 cm jump of a leg or fore-foot marker in any axis direction, in any frame
+of those trials, departs at least 3.0 cm (M8; leg) and 3.3 cm (M5; fore-foot) from the
+calibration pose's shape."""
 
 LOO_MIN_SPREAD_M: Final[float] = 0.01
 """The markers that predict a left-out one must span a plane: their second principal RMS extent
 must be at least 1 cm (OpenSim's M2 is M1 itself, so M1, M2, M4 lie on a line and cannot)."""
 
 MIN_REFERENCE_FRAMES: Final[int] = 3
-"""A rigid group needs at least 3 frames with all its markers to have a trial median shape."""
+"""Without a reference pose, a rigid group needs at least 3 frames with all its markers to have
+a trial median shape."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -604,132 +619,496 @@ def check_segment_lengths(positions: PositionsLike | Calibration, *, height_m: f
 
 # --------------------------------------------------------------------------------------------
 # 4. rigid segments
+#
+# One rule for every path: ``rigid_frame_departures`` judges one frame (13 protocol markers)
+# against a ``RigidReference`` built once from a reference pose; ``rigid_segment_faults`` is a
+# compiled loop of the same per-frame code over a trial; the streaming leg processor can call
+# the kernel frame by frame (the future is not needed).
+
+_M3, _M4, _M9 = PROTOCOL_MARKERS.index("M3"), PROTOCOL_MARKERS.index("M4"), PROTOCOL_MARKERS.index("M9")
+_N_MARKERS = len(PROTOCOL_MARKERS)
+_MAX_GROUP = max(len(g.markers) for g in RIGID_SEGMENTS)
+_TAN_FLAT = math.tan(math.radians(FOOT_FLAT_MAX_PITCH_DEG))
+_WORK = 15  # scratch floats of ``_frame``
 
 
-def _kabsch(ref: Array, cur: Array) -> tuple[Array, Array]:
-    """Rotations (n, 3, 3) and translations (n, 3) with cur[t] ≈ R[t] @ ref + t[t] in the least-
-    squares sense; ref (k, 3), cur (n, k, 3)."""
-    ca = ref.mean(axis=0)
-    cb = cur.mean(axis=1)
-    h = np.einsum("ki,nkj->nij", ref - ca, cur - cb[:, None, :])
-    u, _, vt = np.linalg.svd(h)
-    v = np.transpose(vt, (0, 2, 1))
-    ut = np.transpose(u, (0, 2, 1))
-    d = np.sign(np.linalg.det(v @ ut))
-    d[d == 0] = 1.0
-    dmat = np.zeros((len(cur), 3, 3))
-    dmat[:, 0, 0] = dmat[:, 1, 1] = 1.0
-    dmat[:, 2, 2] = d
-    r = v @ dmat @ ut
-    return r, cb - np.einsum("nij,j->ni", r, ca)
+class RigidReference(NamedTuple):
+    """The reference shape of the rigid segments, built once (``rigid_reference``) and passed
+    to the compiled kernel ``rigid_frame_departures``: plain numpy arrays, G groups (those of
+    ``RIGID_SEGMENTS`` with at least two markers in the reference) of up to four slots each,
+    P medial/lateral pairs. Marker indices are positions in ``PROTOCOL_MARKERS`` (M1 = 0)."""
+
+    groups: NDArray[np.int64]
+    """(G,) index of each group in ``RIGID_SEGMENTS``."""
+    markers: NDArray[np.int64]
+    """(G, 4) the group's markers (-1 in unused slots)."""
+    counts: NDArray[np.int64]
+    """(G,) markers per group (2-4)."""
+    positions: Array
+    """(G, 4, 3) reference positions, m (NaN in unused slots)."""
+    distances: Array
+    """(G, 4, 4) reference distance of each pair of slots, m (NaN on the diagonal and unused)."""
+    tolerances: Array
+    """(G,) how far a marker may depart from its group's shape, m (``RigidGroup.tolerance_m``)."""
+    loo: NDArray[np.bool_]
+    """(G, 4) whether the slot's group partners (>= 3) span a plane (``LOO_MIN_SPREAD_M``) in
+    the reference, so that they can put it by a rigid fit."""
+    pairs: NDArray[np.int64]
+    """(P, 2) medial and lateral marker of each pair of ``SIDE_PAIRS`` in the reference."""
+    pair_signs: Array
+    """(P,) the sign (lateral - medial) · (up × forward) must have: -1 right leg, +1 left, 0 for
+    a pair that is not checked."""
+
+    def marker_names(self, g: int) -> list[str]:
+        return [PROTOCOL_MARKERS[int(i)] for i in self.markers[g, :int(self.counts[g])]]
 
 
-def _group_departures(p: dict[str, Array], n: int, group: RigidGroup) -> tuple[list[str], Array, Array] | None:
-    """(markers, distance departures (n, k), leave-one-out departures (n, k)) of one group, m,
-    NaN where not measured; None when fewer than 2 markers or ``MIN_REFERENCE_FRAMES`` frames."""
-    ms = [m for m in group.markers if m in p]
-    if len(ms) < 2:
-        return None
-    x = np.stack([p[m] for m in ms], axis=1)  # (n, k, 3)
-    complete = np.all(np.isfinite(x).reshape(n, -1), axis=1)
-    if complete.sum() < MIN_REFERENCE_FRAMES:
-        return None
-    k = len(ms)
-    pairs = list(combinations(range(k), 2))
-    dist = np.stack([np.linalg.norm(x[:, i] - x[:, j], axis=1) for i, j in pairs], axis=1)  # (n, pairs)
-    median = np.nanmedian(np.where(np.isfinite(dist), dist, np.nan), axis=0)
-    dev = np.abs(dist - median)
-    by_dist = np.full((n, k), np.nan)
-    for c, (i, j) in enumerate(pairs):
-        for m_idx in (i, j):
-            by_dist[:, m_idx] = np.fmax(by_dist[:, m_idx], dev[:, c])
-    loo = np.full((n, k), np.nan)
-    if k >= 4:
-        # the group's typical frame: the complete frame whose distances are nearest the medians
-        ref = x[np.flatnonzero(complete)[np.argmin(np.nansum(dev[complete], axis=1))]]
-        for j in range(k):
-            others = [i for i in range(k) if i != j]
-            sv = np.linalg.svd(ref[others] - ref[others].mean(axis=0), compute_uv=False)
-            if sv[1] / math.sqrt(len(others)) < LOO_MIN_SPREAD_M:
+def _pair_sign(side: str) -> float:
+    """The sign of (lateral - medial) · (up × forward) on ``side``: -1 right, +1 left."""
+    try:
+        return -float(side_sign(side))
+    except ValueError as exc:
+        raise GuardArgumentError(str(exc)) from None
+
+
+def _build_reference(shapes: list[tuple[int, list[int], Array, Array]],
+                     pairs: list[tuple[int, int, float]]) -> RigidReference:
+    """``shapes``: (group index, marker indices, positions (k, 3), distances (k, k)) per group;
+    ``pairs``: (medial, lateral, expected sign)."""
+    g_n = len(shapes)
+    markers = np.full((g_n, _MAX_GROUP), -1, dtype=np.int64)
+    counts = np.zeros(g_n, dtype=np.int64)
+    positions = np.full((g_n, _MAX_GROUP, 3), np.nan)
+    distances = np.full((g_n, _MAX_GROUP, _MAX_GROUP), np.nan)
+    tolerances = np.zeros(g_n)
+    loo = np.zeros((g_n, _MAX_GROUP), dtype=np.bool_)
+    groups = np.zeros(g_n, dtype=np.int64)
+    for g, (gi, idx, pos, dist) in enumerate(shapes):
+        k = len(idx)
+        groups[g], counts[g], tolerances[g] = gi, k, RIGID_SEGMENTS[gi].tolerance_m
+        markers[g, :k] = idx
+        positions[g, :k] = pos
+        distances[g, :k, :k] = dist
+        np.fill_diagonal(distances[g], np.nan)
+        if k >= 4:
+            for j in range(k):
+                others = pos[[i for i in range(k) if i != j]]
+                sv = np.linalg.svd(others - others.mean(axis=0), compute_uv=False)
+                loo[g, j] = sv[1] / math.sqrt(len(others)) >= LOO_MIN_SPREAD_M
+    pr = np.array([(a, b) for a, b, _ in pairs], dtype=np.int64).reshape(-1, 2)
+    signs = np.array([s for _, _, s in pairs], dtype=float)
+    return RigidReference(groups, markers, counts, positions, distances, tolerances, loo, pr, signs)
+
+
+def rigid_reference(pose: Mapping[str, ArrayLike] | Calibration, side: str) -> RigidReference:
+    """The reference shape of each rigid segment from one reference pose.
+
+    ``pose``: protocol marker -> (3,) position, m, lab frame: the subject's calibration pose
+    (``Calibration.reference_markers_m``: a static trial's mean, or the quietest stance frame
+    of a walk; a ``Calibration`` is taken for its pose). Markers missing from it (absent or not
+    finite) are left out of the groups; a group keeps the markers it has if they are at least
+    two. ``side`` gives the sign every medial/lateral pair of ``SIDE_PAIRS`` present must
+    have."""
+    sign = _pair_sign(side)
+    if isinstance(pose, Calibration):
+        pose = pose.reference_markers_m
+    have: dict[str, Array] = {}
+    for m, v in pose.items():
+        if m not in PROTOCOL_MARKERS:
+            raise GuardArgumentError(f"reference pose: {m!r} is not a protocol marker (M1..M13)")
+        a = np.asarray(v, dtype=float).reshape(-1)
+        if a.shape != (3,):
+            raise GuardArgumentError(f"reference pose[{m!r}]: expected a (3,) position in m, got shape "
+                                     f"{np.shape(v)}")
+        if np.all(np.isfinite(a)):
+            have[m] = a
+    shapes = []
+    for gi, group in enumerate(RIGID_SEGMENTS):
+        ms = [m for m in group.markers if m in have]
+        if len(ms) < 2:
+            continue
+        pos = np.stack([have[m] for m in ms])
+        shapes.append((gi, [PROTOCOL_MARKERS.index(m) for m in ms], pos,
+                       np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2)))
+    pairs = [(PROTOCOL_MARKERS.index(a), PROTOCOL_MARKERS.index(b), sign) for a, b in SIDE_PAIRS
+             if a in have and b in have]
+    return _build_reference(shapes, pairs)
+
+
+def _trial_reference(p: dict[str, Array], n: int, side: str | None) -> RigidReference:
+    """A trial's own reference: per group, the trial medians of its distances and the positions
+    of its typical frame (the complete frame whose distances are nearest the medians); the
+    pairs' signs from ``side``, else from each pair's trial-long median order (a pair whose
+    median is within ``PAIR_MIN_OFFSET_M`` is not checked). A group needs
+    ``MIN_REFERENCE_FRAMES`` complete frames."""
+    shapes = []
+    for gi, group in enumerate(RIGID_SEGMENTS):
+        ms = [m for m in group.markers if m in p]
+        if len(ms) < 2:
+            continue
+        x = np.stack([p[m] for m in ms], axis=1)  # (n, k, 3)
+        complete = np.all(np.isfinite(x).reshape(n, 3 * len(ms)), axis=1)
+        if complete.sum() < MIN_REFERENCE_FRAMES:
+            continue
+        dist = np.linalg.norm(x[:, :, None, :] - x[:, None, :, :], axis=3)  # (n, k, k)
+        median = np.median(dist[complete], axis=0)
+        typical = np.flatnonzero(complete)[np.argmin(np.abs(dist[complete] - median).sum(axis=(1, 2)))]
+        shapes.append((gi, [PROTOCOL_MARKERS.index(m) for m in ms], x[typical], median))
+    if side is not None:
+        sign = _pair_sign(side)
+        pairs = [(PROTOCOL_MARKERS.index(a), PROTOCOL_MARKERS.index(b), sign) for a, b in SIDE_PAIRS
+                 if a in p and b in p]
+    else:
+        pairs = []
+        offsets, _ = _lateral_offsets(p, n)
+        for med, lat, d in offsets.values():
+            ok = np.isfinite(d)
+            median = float(np.median(d[ok])) if ok.any() else 0.0
+            s = math.copysign(1.0, median) if abs(median) > PAIR_MIN_OFFSET_M else 0.0
+            pairs.append((PROTOCOL_MARKERS.index(med), PROTOCOL_MARKERS.index(lat), s))
+    return _build_reference(shapes, pairs)
+
+
+@njit(cache=True)
+def _jacobi_rotation(app, aqq, apq):
+    """(c, s, t) of the Jacobi rotation that zeroes a_pq of a symmetric matrix."""
+    theta = (aqq - app) / (2.0 * apq)
+    t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
+    if theta < 0.0:
+        t = -t
+    c = 1.0 / math.sqrt(t * t + 1.0)
+    return c, t * c, t
+
+
+@njit(cache=True)
+def _sym3_eigen(a00, a01, a02, a11, a12, a22):
+    """Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations (scalars, no
+    arrays): (w0, w1, w2, v00, v01, v02, v10, v11, v12, v20, v21, v22), the eigenvalues w_j and
+    the eigenvectors as the columns j of v_ij."""
+    v00, v01, v02, v10, v11, v12, v20, v21, v22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    for _sweep in range(50):
+        off = a01 * a01 + a02 * a02 + a12 * a12
+        if off == 0.0 or off <= 1e-30 * (a00 * a00 + a11 * a11 + a22 * a22):
+            break
+        if a01 != 0.0:  # (p, q) = (0, 1), r = 2
+            c, s, t = _jacobi_rotation(a00, a11, a01)
+            a00, a11, a01 = a00 - t * a01, a11 + t * a01, 0.0
+            a02, a12 = c * a02 - s * a12, s * a02 + c * a12
+            v00, v01 = c * v00 - s * v01, s * v00 + c * v01
+            v10, v11 = c * v10 - s * v11, s * v10 + c * v11
+            v20, v21 = c * v20 - s * v21, s * v20 + c * v21
+        if a02 != 0.0:  # (0, 2), r = 1
+            c, s, t = _jacobi_rotation(a00, a22, a02)
+            a00, a22, a02 = a00 - t * a02, a22 + t * a02, 0.0
+            a01, a12 = c * a01 - s * a12, s * a01 + c * a12
+            v00, v02 = c * v00 - s * v02, s * v00 + c * v02
+            v10, v12 = c * v10 - s * v12, s * v10 + c * v12
+            v20, v22 = c * v20 - s * v22, s * v20 + c * v22
+        if a12 != 0.0:  # (1, 2), r = 0
+            c, s, t = _jacobi_rotation(a11, a22, a12)
+            a11, a22, a12 = a11 - t * a12, a22 + t * a12, 0.0
+            a01, a02 = c * a01 - s * a02, s * a01 + c * a02
+            v01, v02 = c * v01 - s * v02, s * v01 + c * v02
+            v11, v12 = c * v11 - s * v12, s * v11 + c * v12
+            v21, v22 = c * v21 - s * v22, s * v21 + c * v22
+    return a00, a11, a22, v00, v01, v02, v10, v11, v12, v20, v21, v22
+
+
+@njit(cache=True)
+def _kabsch_predict(ref, cur, count, skip, out):
+    """Least-squares rigid fit (Kabsch: a rotation, no reflection) of the reference points
+    ``ref[s]`` onto ``cur[s]`` for the slots s < ``count`` other than ``skip`` (at least 3;
+    ``ref``, ``cur`` (slots, 3)), applied to ``ref[skip]``: where the others put that point,
+    into ``out`` (3,). False when the current points do not span a plane (no defined fit).
+
+    With H = sum_i (a_i - mean a)(b_i - mean b)^T = U S V^T (a reference, b current) the
+    rotation is V U^T, built as v1 u1^T + v2 u2^T + (v1 x v2)(u1 x u2)^T from the two largest
+    singular pairs (eigenvectors v of H^T H by Jacobi, u = H v / s): a proper rotation, also
+    when H has rank 2, as it always has for three points. Scalars only: no allocation."""
+    k = 0
+    ca0 = ca1 = ca2 = cb0 = cb1 = cb2 = 0.0
+    for i in range(count):
+        if i != skip:
+            k += 1
+            ca0 += ref[i, 0]
+            ca1 += ref[i, 1]
+            ca2 += ref[i, 2]
+            cb0 += cur[i, 0]
+            cb1 += cur[i, 1]
+            cb2 += cur[i, 2]
+    ca0 /= k
+    ca1 /= k
+    ca2 /= k
+    cb0 /= k
+    cb1 /= k
+    cb2 /= k
+    h00 = h01 = h02 = h10 = h11 = h12 = h20 = h21 = h22 = 0.0
+    for i in range(count):
+        if i != skip:
+            a0, a1, a2 = ref[i, 0] - ca0, ref[i, 1] - ca1, ref[i, 2] - ca2
+            b0, b1, b2 = cur[i, 0] - cb0, cur[i, 1] - cb1, cur[i, 2] - cb2
+            h00 += a0 * b0
+            h01 += a0 * b1
+            h02 += a0 * b2
+            h10 += a1 * b0
+            h11 += a1 * b1
+            h12 += a1 * b2
+            h20 += a2 * b0
+            h21 += a2 * b1
+            h22 += a2 * b2
+    # H^T H = V S^2 V^T
+    w0, w1, w2, e00, e01, e02, e10, e11, e12, e20, e21, e22 = _sym3_eigen(
+        h00 * h00 + h10 * h10 + h20 * h20, h00 * h01 + h10 * h11 + h20 * h21, h00 * h02 + h10 * h12 + h20 * h22,
+        h01 * h01 + h11 * h11 + h21 * h21, h01 * h02 + h11 * h12 + h21 * h22, h02 * h02 + h12 * h12 + h22 * h22)
+    # the two largest: (w_a, column a), (w_b, column b)
+    if w0 >= w1 and w0 >= w2:
+        wa, va0, va1, va2 = w0, e00, e10, e20
+        wb, vb0, vb1, vb2 = (w1, e01, e11, e21) if w1 >= w2 else (w2, e02, e12, e22)
+    elif w1 >= w2:
+        wa, va0, va1, va2 = w1, e01, e11, e21
+        wb, vb0, vb1, vb2 = (w0, e00, e10, e20) if w0 >= w2 else (w2, e02, e12, e22)
+    else:
+        wa, va0, va1, va2 = w2, e02, e12, e22
+        wb, vb0, vb1, vb2 = (w0, e00, e10, e20) if w0 >= w1 else (w1, e01, e11, e21)
+    if not (wa > 0.0 and wb > 1e-12 * wa):
+        return False
+    sa, sb = math.sqrt(wa), math.sqrt(wb)
+    ua0 = (h00 * va0 + h01 * va1 + h02 * va2) / sa
+    ua1 = (h10 * va0 + h11 * va1 + h12 * va2) / sa
+    ua2 = (h20 * va0 + h21 * va1 + h22 * va2) / sa
+    ub0 = (h00 * vb0 + h01 * vb1 + h02 * vb2) / sb
+    ub1 = (h10 * vb0 + h11 * vb1 + h12 * vb2) / sb
+    ub2 = (h20 * vb0 + h21 * vb1 + h22 * vb2) / sb
+    uc0, uc1, uc2 = ua1 * ub2 - ua2 * ub1, ua2 * ub0 - ua0 * ub2, ua0 * ub1 - ua1 * ub0
+    vc0, vc1, vc2 = va1 * vb2 - va2 * vb1, va2 * vb0 - va0 * vb2, va0 * vb1 - va1 * vb0
+    c0, c1, c2 = ref[skip, 0] - ca0, ref[skip, 1] - ca1, ref[skip, 2] - ca2
+    da = ua0 * c0 + ua1 * c1 + ua2 * c2
+    db = ub0 * c0 + ub1 * c1 + ub2 * c2
+    dc = uc0 * c0 + uc1 * c1 + uc2 * c2
+    out[0] = cb0 + va0 * da + vb0 * db + vc0 * dc
+    out[1] = cb1 + va1 * da + vb1 * db + vc1 * dc
+    out[2] = cb2 + va2 * da + vb2 * db + vc2 * dc
+    return True
+
+
+@njit(cache=True)
+def _frame(p, ref, dep, offsets, work):
+    """The rule, for one frame: ``p`` (13, 3) protocol markers (NaN missing); per group slot
+    its departure into ``dep`` (G, 4) (m, NaN unknown), per pair its (lateral - medial) ·
+    (up × forward) into ``offsets`` (P,) (m, NaN where not judged); returns the code of
+    ``rigid_frame_departures``. ``work``: >= ``_WORK`` scratch floats."""
+    g_n = ref.markers.shape[0]
+    cur = work[:12].reshape((_MAX_GROUP, 3))
+    pred = work[12:15]
+    code = 0
+    forward_suspect = False
+    for g in range(g_n):
+        k = ref.counts[g]
+        tol = ref.tolerances[g]
+        for s in range(_MAX_GROUP):
+            dep[g, s] = np.nan
+        complete = True
+        for s in range(k):
+            m = ref.markers[g, s]
+            ok = True
+            for c in range(3):
+                cur[s, c] = p[m, c]
+                if not math.isfinite(p[m, c]):
+                    ok = False
+            if not ok:
+                complete = False
+                for c in range(3):
+                    cur[s, c] = np.nan
+        # (a) distance to each partner against the reference distance
+        for i in range(k):
+            if not math.isfinite(cur[i, 0]):
                 continue
-            rows = np.flatnonzero(np.all(np.isfinite(x[:, others + [j]]).reshape(n, -1), axis=1))
-            if rows.size == 0:
-                continue
-            r, t = _kabsch(ref[others], x[rows][:, others])
-            predicted = np.einsum("nij,j->ni", r, ref[j]) + t
-            loo[rows, j] = np.linalg.norm(predicted - x[rows, j], axis=1)
-    return ms, by_dist, loo
+            for j in range(i + 1, k):
+                if not math.isfinite(cur[j, 0]):
+                    continue
+                d = math.sqrt((cur[i, 0] - cur[j, 0]) ** 2 + (cur[i, 1] - cur[j, 1]) ** 2
+                              + (cur[i, 2] - cur[j, 2]) ** 2)
+                e = abs(d - ref.distances[g, i, j])
+                if not (dep[g, i] >= e):
+                    dep[g, i] = e
+                if not (dep[g, j] >= e):
+                    dep[g, j] = e
+        # (b) distance from where the other markers put it (rigid fit of the reference)
+        if k >= 4 and complete:
+            for j in range(k):
+                if not ref.loo[g, j]:
+                    continue
+                if _kabsch_predict(ref.positions[g], cur, k, j, pred):
+                    e = math.sqrt((pred[0] - cur[j, 0]) ** 2 + (pred[1] - cur[j, 1]) ** 2
+                                  + (pred[2] - cur[j, 2]) ** 2)
+                    if not (dep[g, j] >= e):
+                        dep[g, j] = e
+        for s in range(k):
+            if dep[g, s] > tol:
+                code |= 1
+                m = ref.markers[g, s]
+                if m == _M3 or m == _M4 or m == _M9:
+                    forward_suspect = True
+    # medial/lateral order along up × forward, forward this frame's horizontal heel -> MTP
+    # centre when the foot is within FOOT_FLAT_MAX_PITCH_DEG of flat (not from markers that
+    # have just left their segment)
+    p_n = ref.pairs.shape[0]
+    for r in range(p_n):
+        offsets[r] = np.nan
+    f0 = 0.5 * (p[_M3, 0] + p[_M4, 0]) - p[_M9, 0]
+    f1 = 0.5 * (p[_M3, 1] + p[_M4, 1]) - p[_M9, 1]
+    f2 = 0.5 * (p[_M3, 2] + p[_M4, 2]) - p[_M9, 2]
+    horizontal = math.sqrt(f0 * f0 + f1 * f1)
+    flat = (not forward_suspect and math.isfinite(horizontal) and math.isfinite(f2)
+            and horizontal * _TAN_FLAT >= abs(f2)
+            and horizontal * horizontal + f2 * f2 >= MIN_HEEL_TO_MTP_M * MIN_HEEL_TO_MTP_M)
+    if flat:
+        l0, l1 = -f1 / horizontal, f0 / horizontal  # up × forward: the subject's left
+        for r in range(p_n):
+            a, b = ref.pairs[r, 0], ref.pairs[r, 1]
+            d = (p[b, 0] - p[a, 0]) * l0 + (p[b, 1] - p[a, 1]) * l1
+            if math.isfinite(d):
+                offsets[r] = d
+                if d * ref.pair_signs[r] < -PAIR_MIN_OFFSET_M:
+                    code |= 2
+    return code
+
+
+@njit(cache=True)
+def rigid_frame_departures(p, ref, out):
+    """Judge one frame against the reference shape (compiled; cost: docs/guards.md).
+
+    ``p``: (13, 3) float64 protocol marker positions M1..M13 (``PROTOCOL_MARKERS`` order), m,
+    NaN where missing; ``ref``: a ``RigidReference``; ``out`` (13,) float64 receives each
+    marker's departure from its rigid segment, m (the largest over its groups; NaN unknown:
+    missing, not in a group, or no partner present): the larger of the change of its distance
+    to each group partner from the reference distance and, in groups of four, its distance
+    from where the other three put it (Kabsch fit of the reference shape). Returns a code:
+    0 ok; bit 1 (1) a departure over its group's tolerance; bit 2 (2) a medial/lateral pair
+    of the wrong order for the side by more than ``PAIR_MIN_OFFSET_M`` along up × forward,
+    forward being this frame's horizontal heel M9 -> MTP centre (M3+M4)/2 when the foot is
+    within ``FOOT_FLAT_MAX_PITCH_DEG`` of flat (not judged otherwise, nor when M3, M4 or M9
+    departs from its segment: the frame is flagged then anyway); 3 both."""
+    if p.shape[0] < _N_MARKERS or p.shape[1] < 3 or out.shape[0] < _N_MARKERS:
+        raise ValueError("rigid_frame_departures: p must be (13, 3) and out (13,)")
+    g_n = ref.markers.shape[0]
+    p_n = ref.pairs.shape[0]
+    buf = np.empty(g_n * _MAX_GROUP + p_n + _WORK)
+    dep = buf[:g_n * _MAX_GROUP].reshape((g_n, _MAX_GROUP))
+    offsets = buf[g_n * _MAX_GROUP:g_n * _MAX_GROUP + p_n]
+    code = _frame(p, ref, dep, offsets, buf[g_n * _MAX_GROUP + p_n:])
+    for m in range(_N_MARKERS):
+        out[m] = np.nan
+    for g in range(g_n):
+        for s in range(ref.counts[g]):
+            m = ref.markers[g, s]
+            e = dep[g, s]
+            if math.isfinite(e) and not (out[m] >= e):
+                out[m] = e
+    return code
+
+
+@njit(cache=True)
+def _trial_departures(x, ref, dep, offsets, codes):
+    """``_frame`` over the frames of ``x`` (n, 13, 3): ``dep`` (n, G, 4), ``offsets`` (n, P),
+    ``codes`` (n,)."""
+    work = np.empty(_WORK)
+    for t in range(x.shape[0]):
+        codes[t] = _frame(x[t], ref, dep[t], offsets[t], work)
+
+
+def _stack13(p: dict[str, Array], n: int) -> Array:
+    x = np.full((n, _N_MARKERS, 3), np.nan)
+    for i, m in enumerate(PROTOCOL_MARKERS):
+        if m in p:
+            x[:, i] = p[m]
+    return x
 
 
 def rigid_segment_faults(positions: PositionsLike, rate_hz: float, *,
+                         reference_pose: Mapping[str, ArrayLike] | Calibration | RigidReference | None = None,
+                         side: str | None = None,
                          source: str = "") -> tuple[NDArray[np.bool_], list[InputWarning]]:
     """Frames with a label swap or a jump inside a rigid segment, and one warning summarising them.
 
-    For each group of ``RIGID_SEGMENTS`` a marker departs from its segment by the larger of the
-    change of its distances to its partners from their trial medians and, in groups of four,
-    its distance from where the other three put it (rigid fit to the group's typical frame). A
-    frame is flagged when a departure exceeds the group's tolerance, or when a medial/lateral
-    pair (``SIDE_PAIRS``) is reversed relative to its trial-long order by more than
-    ``PAIR_MIN_OFFSET_M`` (a medial/lateral swap leaves every distance unchanged). Frames
-    with occluded markers are judged on the markers they have. Returns the (frames,) mask and
-    ``[InputWarning('rigid_segment_fault', ...)]``, or an empty list when no frame is flagged.
-    The medians make a fault lasting less than half the trial stand out."""
+    Each frame is judged by ``rigid_frame_departures`` (a compiled loop over the frames: the
+    rule the streaming leg processor applies frame by frame) against a fixed reference shape:
+
+    * ``reference_pose`` given (the subject's calibration pose, protocol marker -> (3,) m, e.g.
+      ``Calibration.reference_markers_m`` or the ``Calibration``): the shape of that pose
+      (``rigid_reference(reference_pose, side)``; ``side`` is then required), or a
+      ``RigidReference`` already built (``side`` unused);
+    * None: the trial's own typical shape (per group the trial medians of its distances and
+      the positions of its typical frame, the complete frame nearest those medians; a group
+      needs ``MIN_REFERENCE_FRAMES`` complete frames), and the medial/lateral order ``side``
+      says or, without ``side``, each pair's trial-long order. The medians make a fault lasting
+      less than half the trial stand out.
+
+    A frame is flagged when a marker's departure exceeds its group's tolerance or a
+    medial/lateral pair (``SIDE_PAIRS``) has the wrong order by more than ``PAIR_MIN_OFFSET_M``
+    (a medial/lateral swap leaves every distance unchanged). Frames with occluded markers are
+    judged on the markers they have. Returns the (frames,) mask and
+    ``[InputWarning('rigid_segment_fault', ...)]``, or an empty list when no frame is flagged."""
     if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
         raise GuardArgumentError(f"rate_hz: expected a finite positive marker rate in Hz, got {rate_hz!r}")
     p, n = _as_positions(positions)
-    mask = np.zeros(n, dtype=bool)
+    if isinstance(reference_pose, RigidReference):
+        ref = reference_pose
+    elif reference_pose is not None:
+        if side is None:
+            raise GuardArgumentError("side: a reference pose needs the side ('right' or 'left') its "
+                                     "medial/lateral pairs are judged for")
+        ref = rigid_reference(reference_pose, side)
+    else:
+        ref = _trial_reference(p, n, side)
+    g_n, p_n = len(ref.groups), len(ref.pairs)
+    dep = np.full((n, g_n, _MAX_GROUP), np.nan)
+    offsets = np.full((n, p_n), np.nan)
+    codes = np.zeros(n, dtype=np.int64)
+    if n:
+        _trial_departures(_stack13(p, n), ref, dep, offsets, codes)
+    mask = codes != 0
+    if not mask.any():
+        return mask, []
     per_marker: dict[str, NDArray[np.bool_]] = {}
     worst: dict[str, tuple[float, str]] = {}
-    for group in RIGID_SEGMENTS:
-        got = _group_departures(p, n, group)
-        if got is None:
-            continue
-        ms, by_dist, loo = got
-        dep = np.fmax(by_dist, loo)  # (n, k)
+    for g in range(g_n):
+        group = RIGID_SEGMENTS[int(ref.groups[g])]
+        ms = ref.marker_names(g)
+        d = dep[:, g, :len(ms)]
         with np.errstate(invalid="ignore"):
-            over = dep > group.tolerance_m
+            over = d > ref.tolerances[g]
         frames = np.flatnonzero(over.any(axis=1))
         if frames.size == 0:
             continue
-        mask[frames] = True
         # the markers involved: those departing at least half as far as the frame's worst one
-        frame_max = np.nanmax(np.where(over, dep, np.nan)[frames], axis=1)
+        frame_max = np.nanmax(np.where(over, d, np.nan)[frames], axis=1)
         for j, m in enumerate(ms):
-            blamed = over[frames, j] & (dep[frames, j] >= 0.5 * frame_max)
+            blamed = over[frames, j] & (d[frames, j] >= 0.5 * frame_max)
             if blamed.any():
                 hit = per_marker.setdefault(m, np.zeros(n, dtype=bool))
                 hit[frames[blamed]] = True
-                top = float(np.nanmax(dep[frames[blamed], j]))
+                top = float(np.nanmax(d[frames[blamed], j]))
                 if top > worst.get(m, (0.0, ""))[0]:
                     worst[m] = (top, f"{group.name}: up to {100 * top:.1f} cm off its segment's shape, "
-                                     f"tolerance {100 * group.tolerance_m:g} cm")
-    # a fault at the heel or metatarsal heads would turn the forward direction: those frames
-    # take their neighbours' direction
-    offsets, _ = _lateral_offsets(p, n, exclude=mask.copy())
+                                     f"tolerance {100 * ref.tolerances[g]:g} cm")
     reversed_pairs: dict[str, int] = {}
-    for name, (med, lat, d) in offsets.items():
-        ok = np.isfinite(d)
-        if not ok.any():
-            continue
-        median = float(np.median(d[ok]))
-        if abs(median) <= PAIR_MIN_OFFSET_M:
-            continue
+    for r in range(p_n):
         with np.errstate(invalid="ignore"):
-            flip = np.isfinite(d) & (d * math.copysign(1.0, median) < -PAIR_MIN_OFFSET_M)
+            flip = offsets[:, r] * ref.pair_signs[r] < -PAIR_MIN_OFFSET_M
         if flip.any():
-            mask |= flip
-            reversed_pairs[name] = int(flip.sum())
+            med, lat = PROTOCOL_MARKERS[int(ref.pairs[r, 0])], PROTOCOL_MARKERS[int(ref.pairs[r, 1])]
+            reversed_pairs[f"{med}/{lat}"] = int(flip.sum())
             for m in (med, lat):
                 per_marker.setdefault(m, np.zeros(n, dtype=bool))[flip] = True
-    if not mask.any():
-        return mask, []
     flagged = np.flatnonzero(mask)
     parts = [f"{m} {int(per_marker[m].sum())} frames ({worst[m][1]})" if m in worst else
              f"{m} {int(per_marker[m].sum())} frames" for m in sorted(per_marker, key=lambda s: int(s[1:]))]
     parts += [f"medial/lateral order of {k} reversed in {c} frames" for k, c in reversed_pairs.items()]
+    against = "the reference pose" if reference_pose is not None else "the trial's typical shape"
     msg = (f"{_where(source)}: {flagged.size} of {n} frames (frames {_frame_ranges(flagged)}, "
-           f"{flagged[0] / rate_hz:.2f}-{flagged[-1] / rate_hz:.2f} s after the first) have a marker that leaves its rigid segment "
-           f"(label swap or jump); markers involved: {'; '.join(parts)}")
+           f"{flagged[0] / rate_hz:.2f}-{flagged[-1] / rate_hz:.2f} s after the first) have a marker that leaves its "
+           f"rigid segment (label swap or jump; judged against {against}); markers involved: {'; '.join(parts)}")
     return mask, [InputWarning("rigid_segment_fault", msg)]
 
 
@@ -737,5 +1116,5 @@ __all__: Sequence[str] = [
     "InputWarning", "WARNING_CODES", "GuardArgumentError", "InputRefusedError", "WrongSideError",
     "MovingStaticError", "SIDE_PAIRS", "PairVote", "SideEvidence", "detect_side", "check_side", "StaticMotion",
     "static_motion", "check_static", "SegmentLengths", "segment_lengths", "check_segment_lengths", "RigidGroup",
-    "RIGID_SEGMENTS", "rigid_segment_faults",
+    "RIGID_SEGMENTS", "RigidReference", "rigid_reference", "rigid_frame_departures", "rigid_segment_faults",
 ]
