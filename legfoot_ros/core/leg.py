@@ -47,7 +47,7 @@ from .drivers import angle_zero_offset, raw_driver_angles
 from .dynamics import ExternalLoad, FrameResult, InverseDynamicsSolver
 from .errors import LegfootError
 from .filters import CausalButterworth, FixedLagSmoother, zero_phase
-from .guards import InputWarning
+from .guards import InputWarning, RigidReference, rigid_frame_departures, rigid_reference
 from .forceplates import (SOLE_MARKERS, _distances, _hulls, _overlaps, combine_wrenches, cop_outside_frame,
                           ownership_step)
 from .kinematics import DriverSample
@@ -71,8 +71,9 @@ QUALITY_COP_OUTSIDE_FOOT: Final[int] = 16
 """The centre of pressure lies outside the foot (``forceplates.cop_outside_foot``): the load
 cannot be this foot's alone, no kinetics."""
 QUALITY_RIGID_FAULT: Final[int] = 32
-"""A distance between markers of one rigid segment departs from the reference pose (a label
-swap or a jump): no kinetics."""
+"""A marker leaves its rigid segment's reference shape, or a medial/lateral pair is reversed
+(``guards.rigid_frame_departures`` against the calibration's reference pose: a label swap or a
+jump): no kinetics."""
 
 REASONS: Final[dict[int, str]] = {
     QUALITY_MISSING_MARKERS: "markers missing", QUALITY_SHARED_PLATE: "plate shared with the other foot",
@@ -269,7 +270,9 @@ class LegProcessor:
                 self._floor_seed_outline[i] = ref_heights[m]
         self._floor = np.full(len(SOLE_CONTACT_MARKERS), np.inf)
         self._floor_outline = np.full((2, len(SOLE_MARKERS)), np.inf)
-        self._rigid = _rigid_reference(calibration)
+        self._rigid = rigid_reference(calibration.reference_markers_m, self.side) \
+            if calibration.reference_markers_m else None
+        self._departures = np.empty(len(PROTOCOL_MARKERS))
         self.frames_in = 0
         self.frames_out = 0
         self.frames_without_kinetics = 0
@@ -318,7 +321,7 @@ class LegProcessor:
         mk = self._mf.step(np.concatenate([own, other])).reshape(2, 13, 3)
         pl = self._pf.step(self._plates_in(plates))
         self._times.append(float(time_s))
-        self._faults.append(self._rigid is not None and _rigid_fault(own.reshape(13, 3), self._rigid))
+        self._faults.append(self._rigid is not None and _rigid_fault(own.reshape(13, 3), self._rigid, self._departures))
         delay = self.lag_frames - 1  # filter delay in frames (fixed_lag: its lag; causal, none: 0)
         if len(self._times) <= delay:
             return []
@@ -415,7 +418,7 @@ class LegProcessor:
             pf, _ = zero_phase(pin, self.rate_hz, o.force_cutoff_hz)
             self.frames_in += n
             for k in range(n):
-                fault = self._rigid is not None and _rigid_fault(own[k], self._rigid)
+                fault = self._rigid is not None and _rigid_fault(own[k], self._rigid, self._departures)
                 self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k], fault)
                 out += self._due(True)
         else:
@@ -462,7 +465,7 @@ class LegProcessor:
                                    row[10:19:3].copy(), row[11:19:3].copy(), omega, alpha)
         # a marker fault as the frame came in, or left in the filtered frame (the filter spreads a swap over
         # its neighbours: their kinematics are off too)
-        if cur.raw_fault or (self._rigid is not None and _rigid_fault(cur.own, self._rigid)):
+        if cur.raw_fault or (self._rigid is not None and _rigid_fault(cur.own, self._rigid, self._departures)):
             quality |= QUALITY_RIGID_FAULT
         # planted: this foot at rest on the ground; both feet on a plate (a faster limit)
         speed = _speed(before.own, after.own, span)
@@ -638,38 +641,10 @@ def _outline(corners: Array | None) -> Array | None:
     return np.ascontiguousarray(hull[0, :count[0]]) if count[0] >= 3 else None
 
 
-RIGID_PAIRS: Final[tuple[tuple[str, str], ...]] = (
-    ("M7", "M8"), ("M7", "M12"), ("M7", "M13"), ("M8", "M12"), ("M8", "M13"), ("M12", "M13"),
-    ("M5", "M9"), ("M6", "M9"), ("M5", "M6"))
-"""Marker pairs of one rigid segment each (leg: malleoli and knee; rear-foot: heel, navicular,
-cuboid) whose distance the per-frame fault check compares with the reference pose."""
-RIGID_TOLERANCE_M: Final[float] = 0.03
-"""A rigid-pair distance may depart from its reference-pose value by this much, m (skin motion
-over the malleoli and knee moves markers 1-2 cm; a swapped label or a jump moves them more)."""
-RIGID_TOLERANCE_FRACTION: Final[float] = 0.25
-"""... or by this fraction of the reference distance (short pairs), whichever is larger."""
-
-
-def _rigid_reference(cal: Calibration) -> Array | None:
-    """(pairs, 3): marker indices a, b and their reference-pose distance (m), or None."""
-    pose = cal.reference_markers_m
-    if not pose:
-        return None
-    rows = []
-    for a, b in RIGID_PAIRS:
-        if a in pose and b in pose and np.all(np.isfinite(pose[a])) and np.all(np.isfinite(pose[b])):
-            rows.append((_IDX[a], _IDX[b], float(np.linalg.norm(np.asarray(pose[a]) - np.asarray(pose[b])))))
-    return np.array(rows) if rows else None
-
-
-def _rigid_fault(p: Array, ref: Array) -> bool:
-    """A rigid pair of this frame's markers (13, 3) farther from its reference distance than the
-    tolerance (pairs with a missing marker are skipped)."""
-    a, b, d0 = ref[:, 0].astype(int), ref[:, 1].astype(int), ref[:, 2]
-    d = np.linalg.norm(p[a] - p[b], axis=1)
-    with np.errstate(invalid="ignore"):
-        bad = np.abs(d - d0) > np.maximum(RIGID_TOLERANCE_M, RIGID_TOLERANCE_FRACTION * d0)
-    return bool(np.any(bad))
+def _rigid_fault(p: Array, ref: RigidReference, out: Array) -> bool:
+    """``guards.rigid_frame_departures`` of one frame's markers (13, 3): a marker off its rigid
+    segment's reference shape, or a medial/lateral pair reversed."""
+    return rigid_frame_departures(p, ref, out) != 0
 
 
 __all__ = ["plate_filter_input", "LegProcessor", "LegFrame", "LegOptions", "LegConfigError", "STAGES", "QUALITY_MISSING_MARKERS",
