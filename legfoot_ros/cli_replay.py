@@ -437,7 +437,10 @@ def _replay(args: argparse.Namespace) -> int:
                "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
                "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),
                "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}
-    summary["warnings"] = [w.to_dict() for w in args.warnings] + list(summary["dynamics_node"].get("warnings", []))
+    # the launcher's findings (side, calibration), then the dynamics node's not already said (by code)
+    said = [w.to_dict() for w in args.warnings]
+    summary["warnings"] = said + [w for w in summary["dynamics_node"].get("warnings", [])
+                                  if w["code"] not in {x["code"] for x in said}]
     summary.update(_timing_summary(logs, out / ("recording" if "recorder" in specs else "no-recorder"), summary))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     d = summary["dynamics_node"]
@@ -453,6 +456,6 @@ def _replay(args: argparse.Namespace) -> int:
     print(f"  latency   source -> dynamics publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
           f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
     print(f"  wrote     {out / 'recording'}, {out / 'summary.json'}" + ("" if args.no_rrd else f", {out / 'legfoot.rrd'}"))
-    for w in summary["dynamics_node"].get("warnings", []):
+    for w in summary["warnings"][len(args.warnings):]:  # the launcher's own were printed as they came
         print(f"legfoot replay: warning [{w['code']}]: {w['message']}", file=sys.stderr)
     return 0

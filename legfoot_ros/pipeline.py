@@ -27,7 +27,7 @@ from .core.errors import LegfootError
 from .core.events import GaitEvent, Stride, detect_events, strides
 from .core.forceplates import FootLoad, assign_plates, resample_plate
 from .core.gaps import fill_gaps
-from .core.guards import InputWarning, check_segment_lengths, check_side, check_static
+from .core.guards import InputWarning, calibration_warnings, check_side, check_static
 from .core.kinematics import DriverSample
 from .core.leg import (QUALITY_COP_OUTSIDE_FOOT, QUALITY_FILLED, QUALITY_MISSING_MARKERS, QUALITY_RIGID_FAULT,
                        QUALITY_SHARED_PLATE, QUALITY_UNMEASURED_CONTACT, LegFrame, LegOptions, LegProcessor)
@@ -157,9 +157,6 @@ def leg_inputs(trial: Trial, mmap: MarkerMap, side: str, *, static: Trial | None
                      [np.asarray(p.corners_m, dtype=float) for p in plates])
 
 
-NO_STATIC_WARNING = "no_static_trial"
-
-
 def select_side(trial: Trial, mmap: MarkerMap, side: str) -> tuple[str, list[InputWarning]]:
     """The leg to process, checked against the marker geometry (``guards.check_side``: the
     medial/lateral markers against the walking direction and the vertical). ``side`` 'right' or
@@ -200,12 +197,7 @@ def leg_calibration(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float,
         pm = apply_marker_map(trial.markers, mmap, side, static=None, source=trial.source)
         cal = calibrate(pm, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m, static=False,
                         source=trial.source)
-        cal.warnings.append(InputWarning(NO_STATIC_WARNING, (
-            f"{trial.source}: no static trial: the model's geometry comes from {cal.reference}; the joint angles are "
-            f"zero where adjacent segments' marker frames align, so they include the subject's standing offsets "
-            f"(e.g. tibial torsion in leg_rotation); give --static for angles from a standing pose")))
-    cal.warnings += check_segment_lengths(cal, height_m=height_m, foot_length_m=foot_length_m,
-                                          source=(static or trial).source)
+    cal.warnings += calibration_warnings(cal, foot_length_m=foot_length_m, source=(static or trial).source)
     return cal
 
 

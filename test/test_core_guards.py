@@ -103,8 +103,10 @@ def test_warning_and_error_shapes():
     from legfoot_ros.core.errors import LegfootError
     for cls in (WrongSideError, MovingStaticError):
         assert issubclass(cls, InputRefusedError) and issubclass(cls, LegfootError) and issubclass(cls, ValueError)
-    assert {"foot_length_vs_height", "foot_length_vs_markers", "leg_length_vs_height",
-            "rigid_segment_fault"} == set(WARNING_CODES)
+    from legfoot_ros.core.leg import WARNING_OF
+    emitted = {"foot_length_vs_height", "foot_length_vs_markers", "leg_length_vs_height", "rigid_segment_fault",
+               "no_static_trial", "side_auto"} | {code for code, _ in WARNING_OF.values()}
+    assert emitted == set(WARNING_CODES)
 
 
 def test_thresholds_are_documented_constants():

@@ -64,6 +64,12 @@ WARNING_CODES: Final[dict[str, str]] = {
     "foot_length_vs_markers": "the given foot length disagrees with the heel-to-toe distance of the markers",
     "leg_length_vs_height": "the knee-to-ankle distance of the markers is outside the plausible fraction of the "
                             "height (wrong height, or knee/ankle markers misplaced)",
+    "no_static_trial": "no static trial was given: the joint angles are zero where adjacent segments' marker frames "
+                       "align, so they include the subject's standing offsets (e.g. tibial torsion)",
+    "side_auto": "--side auto chose the leg (which one and why is in the message)",
+    "contact_off_plates": "frames where the foot is on the ground off every plate read: no kinetics there",
+    "cop_outside_foot": "frames where this foot's plates have their centre of pressure outside the foot: no kinetics",
+    "shared_plate": "frames where both feet stand on one plate: the load cannot be split, no kinetics",
     "rigid_segment_fault": "in some frames a marker leaves its rigid segment (a label swap or a jump): those "
                            "frames' kinematics are wrong",
 }
@@ -1112,9 +1118,32 @@ def rigid_segment_faults(positions: PositionsLike, rate_hz: float, *,
     return mask, [InputWarning("rigid_segment_fault", msg)]
 
 
+NO_STATIC_TRIAL: Final[str] = "no_static_trial"
+
+
+def calibration_warnings(calibration: Calibration, *, foot_length_m: float | None = None,
+                         source: str = "") -> list[InputWarning]:
+    """What a subject's model flags about the inputs it was made from, wherever it is used
+    (``legfoot process``, ``calibrate``, the dynamics node of replay and live): segment lengths
+    against the subject's height (``check_segment_lengths``) and, without a static trial,
+    ``no_static_trial`` (the angles are zero where adjacent segments' marker frames align)."""
+    from .calibration import ANGLE_ZERO_FRAMES
+
+    where = _where(source or calibration.reference)
+    out = []
+    if calibration.angle_zero == ANGLE_ZERO_FRAMES:
+        out.append(InputWarning(NO_STATIC_TRIAL, (
+            f"{where}: no static trial: the model's geometry comes from {calibration.reference}; the joint angles "
+            f"are zero where adjacent segments' marker frames align, so they include the subject's standing "
+            f"offsets (e.g. tibial torsion in leg_rotation); give a static trial for angles from a standing pose")))
+    return out + check_segment_lengths(calibration, height_m=calibration.anthropometry.subject.height_m,
+                                       foot_length_m=foot_length_m, source=source or calibration.reference)
+
+
 __all__: Sequence[str] = [
     "InputWarning", "WARNING_CODES", "GuardArgumentError", "InputRefusedError", "WrongSideError",
     "MovingStaticError", "SIDE_PAIRS", "PairVote", "SideEvidence", "detect_side", "check_side", "StaticMotion",
     "static_motion", "check_static", "SegmentLengths", "segment_lengths", "check_segment_lengths", "RigidGroup",
     "RIGID_SEGMENTS", "RigidReference", "rigid_reference", "rigid_frame_departures", "rigid_segment_faults",
+    "calibration_warnings", "NO_STATIC_TRIAL",
 ]

@@ -47,6 +47,7 @@ from rclpy.node import Node
 
 from .. import wire
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS
+from ..core.guards import calibration_warnings
 from ..core.leg import QUALITY_SHARED_PLATE, LegOptions, LegProcessor
 from ..core.model import BODY_STRUCTURE, SLOTS
 from ..wire import forceplate_topic, reaction_topic
@@ -96,6 +97,7 @@ class DynamicsNode(FrameInputs, Node):
                 raise ValueError(ok.reason)
         from ..adapters.process_outputs import read_subject
         self.calibration, _ = read_subject(Path(p("subject")))
+        self.input_warnings = calibration_warnings(self.calibration, source=str(p("subject")))
         self.side = self.calibration.anthropometry.subject.side
         self.other = "left" if self.side == "right" else "right"
         self.n_plates = int(p("plates"))
@@ -362,7 +364,8 @@ class DynamicsNode(FrameInputs, Node):
                 "latency_ms_median": float(np.median(lat)), "latency_ms_p99": float(np.percentile(lat, 99)),
                 "lag_frames": None if self.processor is None else self.processor.lag_frames,
                 "done": self.done, "frames_expected": self.expected_frames,
-                "warnings": [] if self.processor is None else [w.to_dict() for w in self.processor.warnings()],
+                "warnings": [w.to_dict() for w in self.input_warnings]
+                + ([] if self.processor is None else [w.to_dict() for w in self.processor.warnings()]),
                 "frames_missing": None if self.expected_frames is None else max(self.expected_frames - self.frames_in, 0)}
 
     def _diagnostics(self) -> None:
