@@ -10,7 +10,8 @@ from scipy import signal
 from legfoot_ros.core.errors import LegfootError
 from legfoot_ros.core.filters import (
     THESIS_FORCE_CUTOFF_HZ, THESIS_MARKER_CUTOFF_HZ, CausalButterworth, FilterConfigError, FixedLagSmoother,
-    SignalShapeError, SignalValueError, butterworth_sos, default_padlen, zero_phase, zero_phase_derivatives)
+    SignalShapeError, SignalValueError, _close_segment, _stencil_derivatives, butterworth_sos, default_padlen,
+    zero_phase, zero_phase_derivatives)
 
 RATE, CUTOFF = 100.0, 6.0
 
@@ -294,11 +295,112 @@ def test_fixed_lag_segment_inside_the_lag_equals_zero_phase_from_its_start_to_it
     assert np.max(np.abs(d2[out, 0] - r2[seg, 0])) < 1e-8 * np.ptp(r2[seg, 0])
 
 
+class _CausalReference:
+    """``CausalButterworth.step`` in numpy (the reference of its compiled kernel): per frame,
+    transposed direct form II section by section over the finite channels, as ``sosfilt``; a NaN
+    sample gives NaN and leaves the channel's state alone, the first finite sample after a gap
+    (or the first one) restarts the channel at its steady state ``sosfilt_zi * x``."""
+
+    def __init__(self, n_channels: int, rate_hz: float, cutoff_hz: float) -> None:
+        self.sos = butterworth_sos(cutoff_hz, rate_hz)
+        self.zi_unit = signal.sosfilt_zi(self.sos)
+        self.state = np.zeros((self.sos.shape[0], n_channels, 2))
+        self.active = np.zeros(n_channels, dtype=bool)
+        self.in_gap = np.zeros(n_channels, dtype=bool)
+        self.gap_count = np.zeros(n_channels, dtype=np.int64)
+        self.nan_frames = np.zeros(n_channels, dtype=np.int64)
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        valid = np.isfinite(x)
+        missing = ~valid
+        self.gap_count += missing & ~self.in_gap
+        self.nan_frames += missing
+        self.in_gap[...] = missing
+        start = valid & ~self.active
+        if start.any():
+            self.state[:, start, :] = self.zi_unit[:, None, :] * x[start][None, :, None]
+        self.active[...] = valid
+        y = np.full(x.shape, np.nan)
+        s = self.state[:, valid, :]
+        v = x[valid]
+        for i, (b0, b1, b2, _a0, a1, a2) in enumerate(self.sos):
+            out = b0 * v + s[i, :, 0]
+            s[i, :, 0] = b1 * v - a1 * out + s[i, :, 1]
+            s[i, :, 1] = b2 * v - a2 * out
+            v = out
+        self.state[:, valid, :] = s
+        y[valid] = v
+        return y
+
+
+def _fixed_lag_estimate_reference(sm: FixedLagSmoother, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The estimates of frame n (value, velocity, acceleration) from a ``FixedLagSmoother``'s
+    rings in numpy/scipy (the reference of the compiled ``_estimate``): where the whole window is
+    one segment and n is the delayed frame, the smoother's linear weights on the features
+    [forward outputs n - margin..k, raw samples k - padlen..k, forward state at k]; otherwise the
+    explicit backward pass (``_close_segment``: odd extension of the segment's last raw samples
+    through the forward filter, then ``sosfilt`` backwards from the steady state) of the segment
+    holding n, closed at its last frame in the window, or the raw samples of a closed segment of
+    at most ``padlen`` frames; derivatives by ``_stencil_derivatives`` of that estimate."""
+    C, L = sm.n_channels, sm.window_frames
+    value, d1, d2 = (np.full(C, np.nan) for _ in range(3))
+    k = sm.frames_seen - 1
+    if n < 0 or n > k:
+        return value, d1, d2
+    x, y, state = sm._x, sm._y, sm._s
+
+    def ring(first: int, last: int) -> np.ndarray:
+        return np.arange(first, last + 1) % L
+
+    def backward(a: int, e: int, pad: int, cols: np.ndarray) -> np.ndarray:
+        return _close_segment(sm.sos, signal.sosfilt_zi(sm.sos), y[ring(a, e)][:, cols], x[ring(e - pad, e)][:, cols],
+                              state[e % L][:, cols, :])
+
+    dt = 1.0 / sm.rate_hz
+    oldest = k - L + 1
+    valid = np.isfinite(x[ring(oldest, k)])  # (L, C), row i = frame oldest + i
+    margin = sm.DERIVATIVE_MARGIN
+    fast = valid.all(axis=0)
+    if fast.all() and n == k - sm.lag_frames:
+        features = np.concatenate((y[ring(n - margin, k)], x[ring(k - sm.padlen, k)],
+                                   state[k % L].transpose(0, 2, 1).reshape(-1, C)))
+        est = sm._weights @ features
+        return est[0], est[1], est[2]
+    if fast.any():  # the whole window is one segment: backward pass from k, full padding
+        cols = np.flatnonzero(fast)
+        a = n - margin
+        z = backward(a, k, sm.padlen, cols)
+        value[cols] = z[n - a]
+        g1, g2 = _stencil_derivatives(z, dt)
+        d1[cols], d2[cols] = g1[n - a], g2[n - a]
+    for c in np.flatnonzero(~fast):
+        col = valid[:, c]
+        i = n - oldest
+        if not col[i]:
+            continue
+        e = i
+        while e + 1 < L and col[e + 1]:
+            e += 1
+        s = i
+        while s > 0 and col[s - 1]:
+            s -= 1
+        seg_len = e - s + 1
+        a = max(s, i - margin)
+        if e < L - 1 and seg_len <= sm.padlen:  # closed and too short: unfiltered, as zero_phase
+            z = x[ring(oldest + a, oldest + e), c][:, None]
+        else:
+            z = backward(oldest + a, oldest + e, min(sm.padlen, seg_len - 1), np.array([c]))
+        value[c] = z[i - a, 0]
+        g1, g2 = _stencil_derivatives(z, dt)
+        d1[c], d2[c] = g1[i - a, 0], g2[i - a, 0]
+    return value, d1, d2
+
+
 @pytest.mark.parametrize("lag", [0, 3, 12, 30])
 def test_compiled_streaming_filters_equal_their_numpy_reference(lag):
-    """The compiled step of both streaming filters gives the numpy reference path's numbers
-    (to rounding, 1e-10 relative) on a signal with gaps of every kind (short, long, all
-    channels at once), for the delayed frame and for the tail; the gap counters agree."""
+    """The compiled step of both streaming filters gives the numpy reference's numbers (to
+    rounding, 1e-10 relative) on a signal with gaps of every kind (short, long, all channels at
+    once), for the delayed frame and for the tail; the gap counters agree."""
     rng = np.random.default_rng(7)
     x = np.concatenate([smooth_signal(400), smooth_signal(400, seed=1)[:, :2] + rng.standard_normal((400, 2))], axis=1)
     x[100:110, 0] = np.nan
@@ -307,16 +409,17 @@ def test_compiled_streaming_filters_equal_their_numpy_reference(lag):
     x[150:260, 2] = np.nan
     x[300:303, :] = np.nan
     sm = FixedLagSmoother(5, RATE, CUTOFF, lag)
-    fast, ref = CausalButterworth(5, RATE, CUTOFF), CausalButterworth(5, RATE, CUTOFF)
+    fast, ref = CausalButterworth(5, RATE, CUTOFF), _CausalReference(5, RATE, CUTOFF)
     for k in range(len(x)):
-        a, b = fast.step(x[k]), ref._step_reference(x[k])
+        a, b = fast.step(x[k]), ref.step(x[k])
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
         sm._push(x[k])
         for n in sorted({k - lag, k - lag // 2, k - 1, k}):
-            for got, want in zip(sm._estimate(n, True), sm._estimate_reference(n, True)):
+            for got, want in zip(sm._estimate(n, True), _fixed_lag_estimate_reference(sm, n)):
                 np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10 * (1 + np.nanmax(np.abs(want), initial=0)))
     assert fast.gap_count.tolist() == ref.gap_count.tolist() == [3, 2, 2, 1, 1]
     assert fast.nan_frames.tolist() == ref.nan_frames.tolist()
+    np.testing.assert_allclose(fast.state, ref.state, rtol=1e-12, atol=1e-12)
 
 
 def test_fixed_lag_memory_is_flat():

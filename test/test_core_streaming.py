@@ -124,13 +124,51 @@ def test_push_all_and_flush_give_every_input_frame_once_in_order(offline, mode, 
     assert sp.flush() == []  # a flushed processor holds nothing
 
 
+def _drivers_reference(sp: StreamingLegProcessor, markers: np.ndarray):
+    """Joint angles (7), knee point (3) and leg frame (3, 3) of one frame of markers (13, 3) by
+    the offline functions, ``segment_frames`` and ``raw_driver_angles`` on the body rotations
+    from the calibration's reference frames (what the compiled ``_drivers_of`` computes); None
+    where a frame the calibration needs is missing or not finite."""
+    from legfoot_ros.core.drivers import raw_driver_angles
+    from legfoot_ros.core.protocol import PROTOCOL_MARKERS, ProtocolMarkers, segment_frames
+
+    pos = {m: markers[i][None, :] for i, m in enumerate(PROTOCOL_MARKERS) if np.all(np.isfinite(markers[i]))}
+    frames = segment_frames(ProtocolMarkers(sp.side, np.zeros(1), sp.rate_hz, pos))
+    cal = sp.calibration
+    rot = {}
+    for body, fname in cal.body_frame.items():
+        f = frames.get(fname)
+        if f is None or not np.all(np.isfinite(f)):
+            return None
+        rot[body] = f @ cal.reference_frames[fname].T
+    ref_phi = raw_driver_angles(sp.model, {b: np.eye(3)[None] for b in cal.body_frame})[0]
+    d = raw_driver_angles(sp.model, rot)[0] - ref_phi
+    angles = sp.model.anatomical_sign * np.arctan2(np.sin(d), np.cos(d))
+    if cal.body_frame["toes"] != "toes":
+        angles[DOF_NAMES.index("mtp_flexion")] = 0.0
+    return angles, frames["leg_origin"][0], frames["leg"][0]
+
+
+def _planted_reference(before, now, after, span_s, sole, lowest) -> bool:
+    """The streaming planted rule in numpy: a sole marker (rows ``sole``) within 3 cm of its
+    lowest height so far (``lowest``, updated) and moving slower than 0.5 m/s horizontally
+    between ``before`` and ``after``, ``span_s`` apart."""
+    idx = list(sole)
+    z = now[idx, 2]
+    ok = np.isfinite(z)
+    lowest[ok] = np.minimum(lowest[ok], z[ok])
+    speed = np.linalg.norm((after[idx, :2] - before[idx, :2]) / span_s, axis=1)
+    with np.errstate(invalid="ignore"):
+        return bool(np.any(ok & (z < lowest + 0.03) & (speed < 0.5)))
+
+
 def test_compiled_frame_kinematics_equal_the_reference_functions(offline):
     """Per frame, the compiled kinematics give what segment_frames + raw_driver_angles,
     loaded_body and the numpy planted rule give (1e-12), on every frame of the trial and with
     markers taken away (M2 missing: the toes frame falls back to M1; a rearfoot marker missing:
     no drivers)."""
-    from legfoot_ros.core import _kernels
     from legfoot_ros.core.forceplates import loaded_body
+    from legfoot_ros.core.kernels.streaming import loaded_region, planted_step
     from legfoot_ros.core.protocol import PROTOCOL_MARKERS
 
     result, load = offline
@@ -146,7 +184,7 @@ def test_compiled_frame_kinematics_equal_the_reference_functions(offline):
     checked = 0
     for frames in (full, no_m2, no_m9):
         for k in range(len(frames)):
-            got, want = sp._drivers_of(frames[k]), sp._drivers_of_reference(frames[k])
+            got, want = sp._drivers_of(frames[k]), _drivers_reference(sp, frames[k])
             assert (got is None) == (want is None)
             if want is None:
                 continue
@@ -158,15 +196,17 @@ def test_compiled_frame_kinematics_equal_the_reference_functions(offline):
     cop = np.where(load.contact[:, None], load.cop_m, np.nan)
     pos = {m: full[:, i] for i, m in enumerate(PROTOCOL_MARKERS)}
     want = loaded_body(cop, pos)
-    assert [("", "rearfoot", "midfoot", "toes")[_kernels.loaded_region(cop[k], full[k])] for k in range(n)] == want
+    assert [("", "rearfoot", "midfoot", "toes")[loaded_region(cop[k], full[k])] for k in range(n)] == want
     assert {"rearfoot", "midfoot", "toes"} <= set(want)
-    fast = np.full(3, np.inf)
-    ref = StreamingLegProcessor(result.calibration, rate_hz=result.rate_hz, mode="prefiltered")
-    sole = np.array(ref._SOLE, dtype=np.int64)
+    sole = np.array([PROTOCOL_MARKERS.index(m) for m in ("M9", "M3", "M4")], dtype=np.int64)
+    fast, ref = np.full(3, np.inf), np.full(3, np.inf)
+    planted = 0
     for k in range(1, n - 1):
-        got = _kernels.planted_step(full[k - 1], full[k], full[k + 1], 2 / 150.0, sole, fast)
-        assert got == ref._planted(full[k - 1], full[k], full[k + 1], 2 / 150.0)
-    np.testing.assert_array_equal(fast, ref._lowest)
+        got = planted_step(full[k - 1], full[k], full[k + 1], 2 / 150.0, sole, fast)
+        assert got == _planted_reference(full[k - 1], full[k], full[k + 1], 2 / 150.0, sole, ref)
+        planted += got
+    assert 0 < planted < n - 2
+    np.testing.assert_array_equal(fast, ref)
 
 
 def test_causal_stream_differs_by_a_measured_amount(offline):

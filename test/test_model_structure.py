@@ -177,7 +177,7 @@ def test_frame_quaternions_match_scipy_rotations(model):
     each axis and the identity, where a naive formula divides by almost zero; w >= 0."""
     from scipy.spatial.transform import Rotation
 
-    from legfoot_ros.core import _kernels
+    from legfoot_ros.core.kernels.geometry import quaternions_xyzw
 
     rng = np.random.default_rng(11)
     q = configuration(model, _random_sample(model, rng))
@@ -190,7 +190,7 @@ def test_frame_quaternions_match_scipy_rotations(model):
     hard += [rotation(rng.normal(size=3), a) for a in rng.uniform(-np.pi, np.pi, 40)]
     hard = np.array(hard)
     got = np.empty((len(hard), 4))
-    _kernels.quaternions_xyzw(hard, got)
+    quaternions_xyzw(hard, got)
     ref = Rotation.from_matrix(hard).as_quat()
     ref *= np.where(ref[:, 3:4] < 0.0, -1.0, 1.0)
     # at 180° q and -q both have w = 0: compare the rotations they make

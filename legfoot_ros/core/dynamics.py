@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .conventions import DOF_NAMES, REACTION_JOINTS, REACTION_PROXIMAL_FRAME
+from .conventions import DOF_NAMES, REACTION_JOINTS
 from .errors import ConvergenceError, InvalidDriverError, InvalidForceError, SingularConfigurationError
 from scipy.linalg import lapack
 
@@ -30,7 +30,6 @@ from .kinematics import (
     FrameFactors,
     Workspace,
     check_driver_sample,
-    kernel_structure,
     LinearizedSystem,
     acceleration_rhs,
     factors_for,
@@ -39,14 +38,12 @@ from .kinematics import (
     velocity_rhs,
     POSITION_TOLERANCE,
 )
-from . import _kernels
-from .model import BODY_STRUCTURE, FRAME_NAMES, LOADABLE_BODIES, N_COORDINATES, LegFootModel, _S
+from .kernels import rows as row_kernels
+from .model import BODY_STRUCTURE, LOADABLE_BODIES, N_COORDINATES, LegFootModel, _S
 
 Array = NDArray[np.float64]
 
-_FRAME_INDEX = {name: i for i, name in enumerate(FRAME_NAMES)}
 _BODY_SLOTS = {name: np.array([_S[s] for s in slots], dtype=np.intp) for name, slots in BODY_STRUCTURE.items()}
-_LINK_SLOTS = np.array([_S[s] for s in ("P7", "P8", "v5", "v6", "v7", "v8")], dtype=np.intp)
 
 
 @dataclass
@@ -78,7 +75,7 @@ def external_generalized_force(model: LegFootModel, q: Array, load: ExternalLoad
         if v.shape != (3,) or not np.all(np.isfinite(v)):
             raise InvalidForceError(f"{name}: expected 3 finite values, got {v!r}")
     out = np.zeros(N_COORDINATES)
-    _kernels.external_force(q, _BODY_SLOTS[body], f, p, t, out)
+    row_kernels.external_force(q, _BODY_SLOTS[body], f, p, t, out)
     return out
 
 
@@ -121,20 +118,6 @@ class FrameResult:
         return out
 
 
-def reaction_structure(model: LegFootModel) -> tuple:
-    """Row and slot index arrays that the reaction kernels need (cached on the model)."""
-    args = getattr(model, "_reaction_args", None)
-    if args is None:
-        idx = [_FRAME_INDEX[REACTION_PROXIMAL_FRAME[j]] for j in REACTION_JOINTS]
-        args = (np.array(model.rows_mtp_point, dtype=np.intp), np.array(model.rows_midtarsal_point, dtype=np.intp),
-                np.array(model.rows_talus_link, dtype=np.intp), np.array(model.rows_knee_point, dtype=np.intp),
-                np.array(model.rows_knee_x, dtype=np.intp), np.array(model.rows_knee_y, dtype=np.intp),
-                _LINK_SLOTS, np.ascontiguousarray(model._frame_slots[idx]),
-                np.ascontiguousarray(model._frame_xref_inv[idx]))
-        model._reaction_args = args
-    return args
-
-
 def joint_torques_and_moments(model: LegFootModel, lam: Array) -> tuple[Array, Array]:
     """Torques about the joint axes (c · lambda of the angle drivers, proximal on distal, +phi
     sense) and Winter's moments (-anatomical_sign · torque), N·m; any leading batch shape."""
@@ -144,14 +127,13 @@ def joint_torques_and_moments(model: LegFootModel, lam: Array) -> tuple[Array, A
 
 def frame_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...]:
     """Joint torques/moments, reaction forces (lab and proximal frames) and the knee wrench of one
-    frame from its Lagrange multipliers (compiled ``_kernels.reactions``)."""
+    frame from its Lagrange multipliers (compiled ``kernels.rows.reactions``)."""
     torques, moments = joint_torques_and_moments(model, lam)
     forces = np.empty((4, 3))
     local = np.empty((4, 3))
     kf = np.empty(3)
     km = np.empty(3)
-    args = reaction_structure(model)
-    _kernels.reactions(q, lam, *args, forces, local, kf, km)
+    row_kernels.reactions(q, lam, model._reaction_args, forces, local, kf, km)
     return torques, moments, forces, local, kf, km
 
 
@@ -281,7 +263,7 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
         if np.any(bad):
             raise InvalidForceError(f"loads: non-finite force, point or moment at frame(s) {np.flatnonzero(bad)[:10].tolist()}")
     body_slots = np.array([_BODY_SLOTS[b] for b in BODY_STRUCTURE], dtype=np.intp)
-    st = kernel_structure(m)
+    st = m._constraint_args
     nc, ne, ni = N_COORDINATES, m.n_equations, m.n_independent
     out = TrialResult(time_s, np.empty((n, nc)), np.empty((n, nc)), np.empty((n, nc)), np.empty((n, 7)),
                       np.empty((n, 7)), np.empty((n, 7)), np.empty((n, 4, 3)), np.empty((n, 4, 3)),
@@ -292,15 +274,15 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
         d = {k: v[a:b] for k, v in fields.items()}
         f = np.empty((c, 3, 15))
         knee = np.empty((c, 3, 9))
-        _kernels.factors_batch(d["angles"], d["angular_velocity"], d["angular_acceleration"], m.driver_offsets,
-                               m.anatomical_sign, d["knee_point"], d["knee_velocity"], d["knee_acceleration"],
-                               d["knee_x"], d["knee_y"], d["knee_omega"], d["knee_alpha"], f, knee)
+        row_kernels.factors_batch(d["angles"], d["angular_velocity"], d["angular_acceleration"], d["knee_point"],
+                                  d["knee_velocity"], d["knee_acceleration"], d["knee_x"], d["knee_y"],
+                                  d["knee_omega"], d["knee_alpha"], m._driver_args, f, knee)
         q = out.q[a:b]
-        _kernels.forward_kinematics_batch(d["angles"] * m.anatomical_sign, d["knee_point"], d["knee_x"],
-                                          d["knee_y"], *m._fk_args, q)
+        row_kernels.forward_kinematics_batch(d["angles"] * m.anatomical_sign, d["knee_point"], d["knee_x"],
+                                             d["knee_y"], m._tree_args, q)
         phi = np.empty((c, ne))
         jac = np.empty((c, ne, nc))
-        _kernels.position_batch(q, f, knee, *st, phi, jac)
+        row_kernels.position_batch(q, f, knee, st, phi, jac)
         res = np.max(np.abs(phi), axis=1)
         for k in np.flatnonzero(res > tolerance):  # closed form not exact enough: Newton-Raphson
             dk = DriverSample(**{name: v[k] for name, v in d.items()})
@@ -312,7 +294,7 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
             res[k] = pos.residual
         out.residual[a:b] = res
         nu = np.empty((c, ne))
-        _kernels.velocity_batch(q, f, knee, *st, nu)
+        row_kernels.velocity_batch(q, f, knee, st, nu)
         qd, qdd = out.qd[a:b], out.qdd[a:b]
         piv = np.empty((c, ni), dtype=np.int32)
         getrf, getrs = lapack.dgetrf, lapack.dgetrs
@@ -322,17 +304,17 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
                 raise SingularConfigurationError(f"constraint Jacobian is singular at frame {a + k}")
             qd[k] = getrs(lu, piv[k], nu[k, :ni], trans=1)[0]
         gamma = np.empty((c, ne))
-        _kernels.acceleration_batch(q, qd, f, knee, *st, gamma)
+        row_kernels.acceleration_batch(q, qd, f, knee, st, gamma)
         for k in range(c):
             qdd[k] = getrs(jac[k, :ni].T, piv[k], gamma[k, :ni], trans=1)[0]
         rhs = m.gravity_force - qdd @ m.mass_matrix.T
-        _kernels.external_force_batch(q, body_slots, body_index[a:b], force[a:b], point[a:b], moment[a:b], rhs)
+        row_kernels.external_force_batch(q, body_slots, body_index[a:b], force[a:b], point[a:b], moment[a:b], rhs)
         lam = np.zeros((c, ne))
         for k in range(c):
             lam[k, :ni] = getrs(jac[k, :ni].T, piv[k], rhs[k], trans=0)[0]
         out.joint_torques[a:b], out.joint_moments[a:b] = joint_torques_and_moments(m, lam)
-        _kernels.reactions_batch(q, lam, *reaction_structure(m), out.reaction_forces[a:b],
-                                 out.reaction_forces_local[a:b], out.knee_force[a:b], out.knee_moment[a:b])
+        row_kernels.reactions_batch(q, lam, m._reaction_args, out.reaction_forces[a:b],
+                                    out.reaction_forces_local[a:b], out.knee_force[a:b], out.knee_moment[a:b])
         out.joint_angles[a:b] = m.joint_angles(q)
     return out
 

@@ -34,8 +34,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import signal
 
-from . import _kernels
 from .errors import LegfootError
+from .kernels import filters as filter_kernels, packed
+from .kernels.filters import CausalState, LagRings, LagTables, SosTables
 
 FloatArray = NDArray[np.float64]
 
@@ -321,6 +322,9 @@ class CausalButterworth:
         self._gap_count = np.zeros(self.n_channels, dtype=np.int64)
         self._nan_frames = np.zeros(self.n_channels, dtype=np.int64)
         self.frames_seen = 0
+        # the compiled step's design and state (the same arrays, updated in place)
+        self._tables = packed(SosTables(self.sos, self._zi_unit))
+        self._data = packed(CausalState(self._state, self._active, self._in_gap, self._gap_count, self._nan_frames))
 
     # -- inspection
     @property
@@ -366,47 +370,16 @@ class CausalButterworth:
             raise SignalShapeError(f"{name}: expected shape {expected}, got {arr.shape}")
 
     def step(self, sample: ArrayLike) -> FloatArray:
-        """Filter one frame, shape (n_channels,); NaN in, NaN out, per channel (compiled kernel;
-        ``_step_reference`` is the same in numpy)."""
+        """Filter one frame, shape (n_channels,); NaN in, NaN out, per channel (compiled kernel,
+        ``kernels.filters.causal_step``)."""
         x = np.ascontiguousarray(sample, dtype=float)
         if x.shape != (self.n_channels,):
             self._check(x, 1, "sample")
         if np.isinf(x).any():
             _as_signal(x, "sample")
         y = np.empty(self.n_channels)
-        _kernels.causal_step(x, self.sos, self._zi_unit, self._state, self._active, self._in_gap,
-                             self._gap_count, self._nan_frames, y)
+        filter_kernels.causal_step(x, self._tables, self._data, y)
         self.frames_seen += 1
-        return y
-
-    def _step_reference(self, sample: ArrayLike) -> FloatArray:
-        """``step`` in numpy (the reference the kernel is tested against)."""
-        x = _as_signal(sample, "sample")
-        self._check(x, 1, "sample")
-        valid = np.isfinite(x)
-        missing = ~valid
-        self._gap_count += missing & ~self._in_gap
-        self._nan_frames += missing
-        self._in_gap[...] = missing
-        start = valid & ~self._active
-        if start.any():
-            self._state[:, start, :] = self._zi_unit[:, None, :] * x[start][None, :, None]
-        self._active[...] = valid
-        self.frames_seen += 1
-        y = np.full(self.n_channels, np.nan)
-        if not valid.any():
-            return y
-        every = bool(valid.all())
-        s = self._state if every else self._state[:, valid, :]
-        v = x if every else x[valid]
-        for i, (b0, b1, b2, _a0, a1, a2) in enumerate(self.sos):  # transposed direct form II, as sosfilt
-            out = b0 * v + s[i, :, 0]
-            s[i, :, 0] = b1 * v - a1 * out + s[i, :, 1]
-            s[i, :, 1] = b2 * v - a2 * out
-            v = out
-        if not every:
-            self._state[:, valid, :] = s
-        y[valid] = v
         return y
 
     def process(self, block: ArrayLike) -> FloatArray:
@@ -422,7 +395,7 @@ class CausalButterworth:
             if start.any():
                 self._state[:, start, :] = self._zi_unit[:, None, :] * x[0, start][None, :, None]
             y, zf = signal.sosfilt(self.sos, x, axis=0, zi=self._state.transpose(0, 2, 1))
-            self._state = np.ascontiguousarray(zf.transpose(0, 2, 1))
+            self._state[...] = zf.transpose(0, 2, 1)  # in place: the kernel's state is this array
             self._active[...] = True
             self._in_gap[...] = False
             self.frames_seen += m
@@ -474,7 +447,7 @@ class FixedLagSmoother:
     state). So a segment that starts and ends within the window is estimated exactly as
     ``zero_phase`` filters it. Derivatives: the stencils of ``zero_phase_derivatives``
     applied to the estimate around the delayed frame. ``step`` runs compiled kernels
-    (``_estimate_reference`` is the numpy path they are tested against).
+    (``kernels.filters``; the tests compare them with a numpy/scipy reference).
     """
 
     DERIVATIVE_MARGIN: Final[int] = 3  # frames before the delayed one needed by the one-sided stencils
@@ -498,6 +471,9 @@ class FixedLagSmoother:
         self._run = np.zeros(C, dtype=np.int64)    # consecutive finite samples up to the newest, per channel
         self.frames_seen = 0
         self._weights = np.ascontiguousarray(self._fast_weights())
+        self._tables = packed(LagTables(self.sos, self._zi_unit, self._weights, L, self.lag_frames, self.padlen,
+                                        self.DERIVATIVE_MARGIN, 1.0 / self.rate_hz))
+        self._rings = packed(LagRings(self._x, self._y, self._s, self._run))
 
     @property
     def lag_s(self) -> float:
@@ -523,15 +499,6 @@ class FixedLagSmoother:
         self.frames_seen = 0
 
     # -- internals
-    def _ring(self, first: int, last: int) -> NDArray[np.intp]:
-        return np.arange(first, last + 1) % self.window_frames
-
-    def _backward(self, a: int, e: int, pad: int, cols: NDArray[np.intp]) -> FloatArray:
-        """Zero-phase estimate of frames a..e of ``cols``, the segment ending at e (padding ``pad``)."""
-        ie = e % self.window_frames
-        return _close_segment(self.sos, self._zi_unit, self._y[self._ring(a, e)][:, cols],
-                              self._x[self._ring(e - pad, e)][:, cols], self._s[ie][:, cols, :])
-
     def _fast_weights(self) -> FloatArray:
         """Linear weights (3, K) giving value, velocity and acceleration at the delayed frame from
         the features [forward outputs n-3..k, raw samples k-padlen..k, forward state at k]."""
@@ -547,60 +514,8 @@ class FixedLagSmoother:
         """Estimates for frame n (<= newest frame) from the buffers (compiled kernel)."""
         C = self.n_channels
         value, d1, d2 = np.empty(C), np.empty(C), np.empty(C)
-        _kernels.fixed_lag_estimate(int(n), self.frames_seen - 1, self.window_frames, self.lag_frames, self.padlen,
-                                    self.DERIVATIVE_MARGIN, 1.0 / self.rate_hz, bool(derivatives), self.sos,
-                                    self._zi_unit, self._weights, self._x, self._y, self._s, self._run,
-                                    value, d1, d2)
-        return value, d1, d2
-
-    def _estimate_reference(self, n: int, derivatives: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """``_estimate`` in numpy/scipy (the reference the kernel is tested against)."""
-        C, L = self.n_channels, self.window_frames
-        value, d1, d2 = (np.full(C, np.nan) for _ in range(3))
-        k = self.frames_seen - 1
-        if n < 0 or n > k:
-            return value, d1, d2
-        dt = 1.0 / self.rate_hz
-        oldest = k - L + 1
-        valid = np.isfinite(self._x[self._ring(oldest, k)])  # (L, C), row i = frame oldest + i
-        margin = self.DERIVATIVE_MARGIN
-        fast = valid.all(axis=0)
-        if fast.all() and n == k - self.lag_frames:  # one segment over the whole window: linear weights
-            ik = k % L
-            features = np.concatenate((self._y[self._ring(n - margin, k)], self._x[self._ring(k - self.padlen, k)],
-                                       self._s[ik].transpose(0, 2, 1).reshape(-1, C)))
-            est = self._weights @ features
-            return est[0], est[1], est[2]
-        if fast.any():  # the whole window is one segment: backward pass from k, full padding
-            cols = np.flatnonzero(fast)
-            a = n - margin
-            z = self._backward(a, k, self.padlen, cols)
-            value[cols] = z[n - a]
-            if derivatives:
-                g1, g2 = _stencil_derivatives(z, dt)
-                d1[cols], d2[cols] = g1[n - a], g2[n - a]
-        for c in np.flatnonzero(~fast):
-            col = valid[:, c]
-            i = n - oldest
-            if not col[i]:
-                continue
-            e = i
-            while e + 1 < L and col[e + 1]:
-                e += 1
-            s = i
-            while s > 0 and col[s - 1]:
-                s -= 1
-            seg_len = e - s + 1
-            ended = e < L - 1
-            a = max(s, i - margin)
-            if ended and seg_len <= self.padlen:  # as zero_phase: too short, unfiltered
-                z = self._x[self._ring(oldest + a, oldest + e), c][:, None]
-            else:
-                z = self._backward(oldest + a, oldest + e, min(self.padlen, seg_len - 1), np.array([c]))
-            value[c] = z[i - a, 0]
-            if derivatives:
-                g1, g2 = _stencil_derivatives(z, dt)
-                d1[c], d2[c] = g1[i - a, 0], g2[i - a, 0]
+        filter_kernels.fixed_lag_estimate(int(n), self.frames_seen - 1, bool(derivatives), self._tables, self._rings,
+                                          value, d1, d2)
         return value, d1, d2
 
     def _push(self, sample: ArrayLike) -> None:
@@ -610,9 +525,7 @@ class FixedLagSmoother:
             c._check(x, 1, "sample")
         if np.isinf(x).any():
             _as_signal(x, "sample")
-        _kernels.fixed_lag_push(x, self.frames_seen % self.window_frames, self.window_frames, self.padlen, self.sos,
-                                self._zi_unit, c._state, c._active, c._in_gap, c._gap_count, c._nan_frames,
-                                self._x, self._y, self._s, self._run)
+        filter_kernels.fixed_lag_push(x, self.frames_seen % self.window_frames, self._tables, c._data, self._rings)
         c.frames_seen += 1
         self.frames_seen += 1
 

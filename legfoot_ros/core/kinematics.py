@@ -2,7 +2,7 @@
 
 Constraint residual Phi(q, t), Jacobian Phi_q, velocity right-hand side nu (eq. 4.7) and
 acceleration right-hand side gamma (eq. 4.9) of every row of a ``LegFootModel``. The row
-evaluations are compiled loops (``_kernels``, numba): the profile of a vectorized numpy version
+evaluations are compiled loops (``kernels.rows``, numba): the profile of a vectorized numpy version
 spent 90 % of a frame in the overhead of ~60 small array operations per evaluation.
 
 A row is sum_k w_k(t) * term_k(q) + (L q)_row - b_row(t) + const_row, where each term is a dot
@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from scipy.linalg import lapack
 
 from .errors import ConvergenceError, InvalidDriverError, SingularConfigurationError
-from . import _kernels
+from .kernels import rows as row_kernels
 from .model import N_ANGLE_DRIVERS, N_COORDINATES, LegFootModel
 
 Array = NDArray[np.float64]
@@ -85,9 +85,9 @@ def _factors(model: LegFootModel, d: DriverSample, out: "FrameFactors | None" = 
     frame that is not orthonormal (``InvalidDriverError``)."""
     if out is None:
         out = FrameFactors(np.empty((3, 1 + 2 * N_ANGLE_DRIVERS)), np.empty((3, 9)))
-    deviation = _kernels.frame_factors(d.angles, d.angular_velocity, d.angular_acceleration, model.driver_offsets,
-                                       model.anatomical_sign, d.knee_point, d.knee_velocity, d.knee_acceleration,
-                                       d.knee_x, d.knee_y, d.knee_omega, d.knee_alpha, out.weights, out.knee)
+    deviation = row_kernels.frame_factors(d.angles, d.angular_velocity, d.angular_acceleration, d.knee_point,
+                                          d.knee_velocity, d.knee_acceleration, d.knee_x, d.knee_y, d.knee_omega,
+                                          d.knee_alpha, model._driver_args, out.weights, out.knee)
     if not deviation <= KNEE_ORTHONORMAL_TOLERANCE:  # also catches NaN
         where = "" if frame is None else f" at frame {frame}"
         check_driver_sample(d)  # names the non-finite field
@@ -103,19 +103,6 @@ class FrameFactors:
 
     weights: Array
     knee: Array
-
-
-def kernel_structure(model: LegFootModel) -> tuple:
-    """The structure arrays the row kernels take (cached on the model)."""
-    cached = getattr(model, "_kernel_args", None)
-    if cached is None:
-        rows, cols = np.nonzero(model.linear)
-        cached = (model.expr_a, model.expr_b, model.dot_row, model.dot_i, model.dot_j, model.dot_coef,
-                  model.dot_factor, model.tri_row, model.tri_i, model.tri_j, model.tri_l, model.tri_coef,
-                  model.tri_factor, rows.astype(np.intp), cols.astype(np.intp), model.linear[rows, cols].copy(),
-                  model.const, model.rows_knee)
-        model._kernel_args = cached
-    return cached
 
 
 class Workspace:
@@ -138,7 +125,7 @@ def position_terms(model: LegFootModel, q: Array, d: DriverSample,
         jac = np.empty((model.n_equations, N_COORDINATES))
     else:
         phi, jac = work.phi, work.jac
-    _kernels.position(q, fac.weights[0], fac.knee[0], *kernel_structure(model), phi, jac)
+    row_kernels.position(q, fac.weights[0], fac.knee[0], model._constraint_args, phi, jac)
     return phi, jac
 
 
@@ -147,7 +134,7 @@ def velocity_rhs(model: LegFootModel, q: Array, d: DriverSample,
     """nu = -dPhi/dt (67), eq. 4.7."""
     fac = factors or _factors(model, d)
     out = np.empty(model.n_equations) if work is None else work.nu
-    _kernels.velocity(q, fac.weights[1], fac.knee[1], *kernel_structure(model), out)
+    row_kernels.velocity(q, fac.weights[1], fac.knee[1], model._constraint_args, out)
     return out
 
 
@@ -156,7 +143,7 @@ def acceleration_rhs(model: LegFootModel, q: Array, qd: Array, d: DriverSample,
     """gamma = -(Phi_tt + 2 Phi_qt qd + (Phi_q qd)_q qd) (67), eq. 4.9."""
     fac = factors or _factors(model, d)
     out = np.empty(model.n_equations) if work is None else work.gamma
-    _kernels.acceleration(q, qd, fac.weights, fac.knee[2], *kernel_structure(model), out)
+    row_kernels.acceleration(q, qd, fac.weights, fac.knee[2], model._constraint_args, out)
     return out
 
 

@@ -51,9 +51,10 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _kernels
 from .anthropometry import Anthropometry
-from .conventions import DOF_CONVENTIONS, DOF_NAMES, side_sign
+from .conventions import DOF_CONVENTIONS, DOF_NAMES, REACTION_JOINTS, REACTION_PROXIMAL_FRAME, side_sign
+from .kernels import geometry, packed, rows as row_kernels
+from .kernels.rows import ConstraintTables, DriverTables, ReactionTables, TreeTables
 
 Array = NDArray[np.float64]
 
@@ -176,6 +177,9 @@ class LegFootModel:
         """anatomical angle = anatomical_sign * (phi - phi0); moment = -anatomical_sign * torque."""
         self.driver_offsets = self.driver_angles_raw(self.q_reference)
         """phi0: the driver angles of the reference pose (rad)."""
+        self.driver_tables = DriverTables(self.driver_offsets, self.anatomical_sign)
+        """Joint angle -> driver angle, theta = offsets + sign * angle (``kernels.rows.frame_factors``)."""
+        self._driver_args = packed(self.driver_tables)
 
     # ------------------------------------------------------------------ structure
     def _build_equations(self, ref: dict[str, Array]) -> None:
@@ -285,18 +289,22 @@ class LegFootModel:
         self.linear = lin
         self.rows_knee = np.array(self.rows_knee_point + self.rows_knee_x + self.rows_knee_y, dtype=np.intp)
 
-        # flat scatter indices into a (rows x (N_SLOTS+1) x 3) Jacobian, zero slot dropped later
-        width = 3 * (N_SLOTS + 1)
-        self._jac_width = width
-        comp = np.arange(3)
-        ea, eb = self.expr_a, self.expr_b
-        dot_slots = np.stack([ea[self.dot_i], eb[self.dot_i], ea[self.dot_j], eb[self.dot_j]], axis=1)
-        tri_slots = np.stack([ea[self.tri_i], eb[self.tri_i], ea[self.tri_j], eb[self.tri_j],
-                              ea[self.tri_l], eb[self.tri_l]], axis=1)
-        self._jac_idx_dot = (self.dot_row[:, None, None] * width + 3 * dot_slots[:, :, None] + comp).ravel()
-        self._jac_idx_tri = (self.tri_row[:, None, None] * width + 3 * tri_slots[:, :, None] + comp).ravel()
-        self._jac_idx = np.concatenate([self._jac_idx_dot, self._jac_idx_tri])
-        self._row_idx = np.concatenate([self.dot_row, self.tri_row])
+        lin_rows, lin_cols = np.nonzero(lin)
+        self.constraint_tables = ConstraintTables(
+            expr=np.ascontiguousarray(np.column_stack([self.expr_a, self.expr_b]), dtype=np.intp),
+            dot_terms=np.ascontiguousarray(np.column_stack([self.dot_row, self.dot_i, self.dot_j, self.dot_factor]),
+                                           dtype=np.intp),
+            dot_coef=self.dot_coef,
+            tri_terms=np.ascontiguousarray(np.column_stack([self.tri_row, self.tri_i, self.tri_j, self.tri_l,
+                                                            self.tri_factor]), dtype=np.intp),
+            tri_coef=self.tri_coef,
+            lin_terms=np.ascontiguousarray(np.column_stack([lin_rows, lin_cols]), dtype=np.intp),
+            lin_coef=lin[lin_rows, lin_cols].copy(),
+            const=self.const,
+            knee_rows=self.rows_knee,
+        )
+        """The row structure the compiled row kernels take (``kernels.rows``)."""
+        self._constraint_args = packed(self.constraint_tables)  # the form per-frame callers pass
         # F_cos / F_sin of each angle driver as linear maps of the term values
         def split(factor: np.ndarray, coef: np.ndarray, offset: int) -> np.ndarray:
             m = np.zeros((len(factor), N_ANGLE_DRIVERS))
@@ -372,6 +380,20 @@ class LegFootModel:
             ri, rj, u, v = FRAME_STRUCTURE[f]
             xref.append(np.column_stack([ref[rj] - ref[ri], ref[u], ref[v]]))
         self._frame_xref_inv = np.linalg.inv(np.array(xref))
+        proximal = [FRAME_NAMES.index(REACTION_PROXIMAL_FRAME[j]) for j in REACTION_JOINTS]
+        self.reaction_tables = ReactionTables(
+            rows_mtp=np.array(self.rows_mtp_point, dtype=np.intp),
+            rows_midtarsal=np.array(self.rows_midtarsal_point, dtype=np.intp),
+            rows_link=np.array(self.rows_talus_link, dtype=np.intp),
+            rows_knee_point=np.array(self.rows_knee_point, dtype=np.intp),
+            rows_knee_x=np.array(self.rows_knee_x, dtype=np.intp),
+            rows_knee_y=np.array(self.rows_knee_y, dtype=np.intp),
+            link_slots=np.array([_S[s] for s in ("P7", "P8", "v5", "v6", "v7", "v8")], dtype=np.intp),
+            proximal_slots=np.ascontiguousarray(self._frame_slots[proximal]),
+            proximal_xref_inv=np.ascontiguousarray(self._frame_xref_inv[proximal]),
+        )
+        """Rows and slots of the reaction forces and the knee wrench (``kernels.rows.reactions``)."""
+        self._reaction_args = packed(self.reaction_tables)
 
     def _build_kinematic_tree(self, ref: dict[str, Array]) -> None:
         def unit(a: Array) -> Array:
@@ -398,13 +420,15 @@ class LegFootModel:
         x = np.column_stack([ref["v7"], ref["v8"], np.cross(ref["v7"], ref["v8"])])
         self._knee_xref_inv = np.linalg.inv(x)
         frame_order = ("leg_a",) + self._tree_frames
-        self._fk_args = (
-            self._knee_xref_inv, ref["P9"].copy(),
-            np.array([a for _, a, _ in self._tree]), np.array([p for _, _, p in self._tree]),
-            np.array([k for k, _, _ in self._tree], dtype=np.intp),
-            np.array([frame_order.index(self._slot_owner[s]) for s in SLOTS], dtype=np.intp),
-            self.q_reference.copy(),
+        self.tree_tables = TreeTables(
+            knee_xref_inv=self._knee_xref_inv, p9_ref=ref["P9"].copy(),
+            axis=np.array([a for _, a, _ in self._tree]), point=np.array([p for _, _, p in self._tree]),
+            dof=np.array([k for k, _, _ in self._tree], dtype=np.intp),
+            slot_frame=np.array([frame_order.index(self._slot_owner[s]) for s in SLOTS], dtype=np.intp),
+            q_ref=self.q_reference.copy(),
         )
+        """The kinematic tree of the closed-form forward kinematics (``kernels.rows.forward_kinematics``)."""
+        self._tree_args = packed(self.tree_tables)
 
     # ------------------------------------------------------------------ evaluation
     def vector_expressions(self, q: Array) -> Array:
@@ -419,14 +443,10 @@ class LegFootModel:
         if q.ndim > 1:
             flat = np.ascontiguousarray(q.reshape(-1, N_COORDINATES))
             res = np.empty((flat.shape[0], N_ANGLE_DRIVERS))
-            _kernels.driver_angles_batch(flat, self.expr_a, self.expr_b, self.dot_i, self.dot_j, self.dot_coef,
-                                         self.dot_factor, self.tri_i, self.tri_j, self.tri_l, self.tri_coef,
-                                         self.tri_factor, N_ANGLE_DRIVERS, res)
+            row_kernels.driver_angles_batch(flat, self._constraint_args, res)
             return res.reshape(q.shape[:-1] + (N_ANGLE_DRIVERS,))
         out = np.empty(N_ANGLE_DRIVERS)
-        _kernels.driver_angles(q, self.expr_a, self.expr_b, self.dot_i, self.dot_j, self.dot_coef,
-                               self.dot_factor, self.tri_i, self.tri_j, self.tri_l, self.tri_coef,
-                               self.tri_factor, N_ANGLE_DRIVERS, out)
+        row_kernels.driver_angles(q, self._constraint_args, out)
         return out
 
     def joint_angles(self, q: Array) -> Array:
@@ -450,7 +470,7 @@ class LegFootModel:
         """Unit quaternions (7, 4), x, y, z, w with w >= 0, of the frames of :meth:`body_frames`
         for one configuration q (63) (compiled: for the per-frame segment poses)."""
         out = np.empty((len(self._frame_slots), 4))
-        _kernels.quaternions_xyzw(np.ascontiguousarray(self.body_frames(np.asarray(q, dtype=float))), out)
+        geometry.quaternions_xyzw(np.ascontiguousarray(self.body_frames(np.asarray(q, dtype=float))), out)
         return out
 
     def com_positions(self, q: Array) -> Array:
@@ -466,9 +486,9 @@ class LegFootModel:
             return np.array([self.forward_kinematics(a, p, x, y) for a, p, x, y in
                              zip(angles, np.asarray(knee_point), np.asarray(knee_x), np.asarray(knee_y))])
         out = np.empty(N_COORDINATES)
-        _kernels.forward_kinematics(self.anatomical_sign * angles, np.asarray(knee_point, dtype=float),
-                                    np.asarray(knee_x, dtype=float), np.asarray(knee_y, dtype=float),
-                                    *self._fk_args, out)
+        row_kernels.forward_kinematics(self.anatomical_sign * angles, np.asarray(knee_point, dtype=float),
+                                       np.asarray(knee_x, dtype=float), np.asarray(knee_y, dtype=float),
+                                       self._tree_args, out)
         return out
 
     def describe(self) -> dict:

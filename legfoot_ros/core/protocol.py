@@ -20,9 +20,10 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _kernels
 from .conventions import side_sign
 from .errors import LegfootError
+from .kernels import packed, streaming as stream_kernels
+from .kernels.streaming import MarkerMapTables
 from .trial import MarkerData
 from .vectors import cross
 
@@ -226,27 +227,26 @@ class FrameMarkerMap:
                     clusters.append((k, [index[lab] for lab in src.labels], local))
             elif src.kind != "none":
                 raise MarkerMapError(f"marker map {mmap.name!r}, {side} {m}: unknown source kind {src.kind!r}")
-        self._gather = gather
         width = max([len(idx) for _, idx, _ in combos], default=0)
-        self._combo_rows = np.array([k for k, _, _ in combos], dtype=np.int64)
-        self._combo_idx = np.full((len(combos), width), -1, dtype=np.int64)
-        self._combo_w = np.zeros((len(combos), width))
+        combo_idx = np.full((len(combos), width), -1, dtype=np.int64)
+        combo_w = np.zeros((len(combos), width))
         for r, (_, idx, w) in enumerate(combos):
-            self._combo_idx[r, :len(idx)], self._combo_w[r, :len(w)] = idx, w
-        self._cluster_rows = np.array([c[0] for c in clusters], dtype=np.int64)
-        self._cluster_labels = np.array([c[1] for c in clusters], dtype=np.int64).reshape(-1, 3)
-        self._cluster_offsets = np.array([c[2] for c in clusters], dtype=float).reshape(-1, 3)
+            combo_idx[r, :len(idx)], combo_w[r, :len(w)] = idx, w
+        self._tables = packed(MarkerMapTables(
+            gather=gather, combo_rows=np.array([k for k, _, _ in combos], dtype=np.int64), combo_idx=combo_idx,
+            combo_w=combo_w, cluster_rows=np.array([c[0] for c in clusters], dtype=np.int64),
+            cluster_labels=np.array([c[1] for c in clusters], dtype=np.int64).reshape(-1, 3),
+            cluster_offsets=np.array([c[2] for c in clusters], dtype=float).reshape(-1, 3)))
         self._n_labels = len(labels)
 
     def positions(self, frame_m: Array) -> Array:
         """Protocol positions (13, 3) (NaN: absent) from one frame's (labels, 3) positions, m
-        (compiled: ``_kernels.protocol_frame``)."""
+        (compiled: ``kernels.streaming.protocol_frame``)."""
         frame = np.ascontiguousarray(frame_m, dtype=float)
         if frame.shape != (self._n_labels, 3):
             raise MarkerMapError(f"frame: expected ({self._n_labels}, 3) positions, one per label, got {frame.shape}")
         out = np.empty((len(PROTOCOL_MARKERS), 3))
-        _kernels.protocol_frame(frame, self._gather, self._combo_rows, self._combo_idx, self._combo_w,
-                                self._cluster_rows, self._cluster_labels, self._cluster_offsets, out)
+        stream_kernels.protocol_frame(frame, self._tables, out)
         return out
 
 

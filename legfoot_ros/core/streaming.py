@@ -15,8 +15,8 @@ last frame), as ``pipeline.process_trial`` ends a trial; ``push_all`` also gives
 first frame (one-sided differences), so every input frame comes out.
 
 Per frame the marker geometry, driver angles, derivatives, loaded body and planted test run
-in compiled kernels (``_kernels``); ``_drivers_of_reference`` is the numpy path they are tested
-against.
+in compiled kernels (``kernels.streaming``); the tests compare them with the offline functions
+(``segment_frames`` + ``raw_driver_angles``, ``loaded_body``) and a numpy planted rule.
 """
 
 from __future__ import annotations
@@ -27,16 +27,17 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _kernels
 from .calibration import Calibration
-from .conventions import DOF_NAMES, side_sign
+from .conventions import side_sign
 from .drivers import raw_driver_angles
 from .dynamics import ExternalLoad, FrameResult, InverseDynamicsSolver
 from .errors import LegfootError
 from .filters import CausalButterworth, FixedLagSmoother
+from .kernels import packed, streaming as stream_kernels
+from .kernels.streaming import StreamDriverTables
 from .kinematics import DriverSample
 from .model import LegFootModel
-from .protocol import PROTOCOL_MARKERS, SEGMENT_FRAMES, ProtocolMarkers, segment_frames
+from .protocol import PROTOCOL_MARKERS, SEGMENT_FRAMES
 
 Array = NDArray[np.float64]
 
@@ -140,6 +141,8 @@ class StreamingLegProcessor:
         self._needed = np.array([f in calibration.body_frame.values() for f in SEGMENT_FRAMES])
         self._sign = np.ascontiguousarray(self.model.anatomical_sign, dtype=float)
         self._mtp_fixed = calibration.body_frame["toes"] != "toes"
+        self._driver_tables = packed(StreamDriverTables(self._side_sign, self._vec_frame, self._vec_local, self._needed,
+                                                        self._ref_phi, self._sign, self._mtp_fixed))
         self._sole = np.array(self._SOLE, dtype=np.int64)
         self.frames_in = 0
         self.frames_out = 0
@@ -160,30 +163,10 @@ class StreamingLegProcessor:
         row = np.empty(19)
         knee = row[7:10]
         leg = np.empty((3, 3))
-        if not _kernels.stream_drivers(markers, self._side_sign, self._vec_frame, self._vec_local, self._needed,
-                                       self._ref_phi, self._sign, self._mtp_fixed, row[:7], knee, leg):
+        if not stream_kernels.stream_drivers(markers, self._driver_tables, row[:7], knee, leg):
             return None
         row[10:] = leg.reshape(9)
         return row
-
-    def _drivers_of_reference(self, markers: Array) -> tuple[Array, Array, Array] | None:
-        """Joint angles (7), knee point (3) and leg frame (3, 3) of one frame of filtered markers,
-        by ``segment_frames`` and ``raw_driver_angles`` (the reference of ``_drivers_of``)."""
-        pos = {m: markers[i][None, :] for i, m in enumerate(PROTOCOL_MARKERS) if np.all(np.isfinite(markers[i]))}
-        pm = ProtocolMarkers(self.side, np.zeros(1), self.rate_hz, pos)
-        frames = segment_frames(pm)
-        cal = self.calibration
-        rot = {}
-        for body, fname in cal.body_frame.items():
-            f = frames.get(fname)
-            if f is None or not np.all(np.isfinite(f)):
-                return None
-            rot[body] = f @ cal.reference_frames[fname].T
-        d = raw_driver_angles(self.model, rot)[0] - self._ref_phi
-        angles = self.model.anatomical_sign * np.arctan2(np.sin(d), np.cos(d))
-        if cal.body_frame["toes"] != "toes":
-            angles[DOF_NAMES.index("mtp_flexion")] = 0.0
-        return angles, frames["leg_origin"][0], frames["leg"][0]
 
     # -- streaming API
     def _load_in(self, plate: Array | None) -> tuple[Array, bool]:
@@ -286,7 +269,7 @@ class StreamingLegProcessor:
     # -- one output frame
     def _solve(self, i: int, kind: int) -> StreamFrame:
         """Kinetics of window entry ``i`` (kind: the derivative stencil of
-        ``_kernels.window_derivatives``; 0 = central around entry i)."""
+        ``kernels.streaming.window_derivatives``; 0 = central around entry i)."""
         win = list(self._window)
         cur = win[i]
         rows = {0: win[i - 1:i + 2], 1: win[i - 3:i + 1], 2: win[i:i + 4], 3: win[i - 2:i + 1], 4: win[i:i + 3]}[kind]
@@ -305,16 +288,16 @@ class StreamingLegProcessor:
             span = after.time_s - before.time_s
         r = np.stack([e.row for e in rows])
         vel, acc, omega, alpha = np.empty(19), np.empty(19), np.empty(3), np.empty(3)
-        _kernels.window_derivatives(r, kind, h, vel, acc, omega, alpha)
+        stream_kernels.window_derivatives(r, kind, h, vel, acc, omega, alpha)
         row = cur.row
         drivers = DriverSample(row[:7].copy(), vel[:7], acc[:7], row[7:10].copy(), vel[7:10], acc[7:10],
                                row[10:19:3].copy(), row[11:19:3].copy(), omega, alpha)
         load = None
         body = ""
-        planted = _kernels.planted_step(before.markers, cur.markers, after.markers, span, self._sole, self._lowest)
+        planted = stream_kernels.planted_step(before.markers, cur.markers, after.markers, span, self._sole, self._lowest)
         ld1 = cur.load
         if ld1[2] >= self.threshold_n and np.isfinite(ld1).all():
-            body = _BODIES[_kernels.loaded_region(ld1[3:6], cur.markers)]
+            body = _BODIES[stream_kernels.loaded_region(ld1[3:6], cur.markers)]
             if body:
                 load = ExternalLoad(body, ld1[0:3].copy(), ld1[3:6].copy(), ld1[6:9].copy())
         if load is None and planted:
@@ -327,15 +310,3 @@ class StreamingLegProcessor:
         return StreamFrame(cur.time_s, cur.frame, cur.markers, drivers, result, load, body, "")
 
     _SOLE = (PROTOCOL_MARKERS.index("M9"), PROTOCOL_MARKERS.index("M3"), PROTOCOL_MARKERS.index("M4"))
-
-    def _planted(self, before: Array, now: Array, after: Array, span_s: float) -> bool:
-        """The foot rests on the ground by its markers (the offline rule, streaming): a sole marker
-        (heel, metatarsal heads) within 3 cm of its lowest height so far and moving slower than
-        0.5 m/s horizontally (numpy reference of ``_kernels.planted_step``)."""
-        idx = list(self._SOLE)
-        z = now[idx, 2]
-        ok = np.isfinite(z)
-        self._lowest[ok] = np.minimum(self._lowest[ok], z[ok])
-        speed = np.linalg.norm((after[idx, :2] - before[idx, :2]) / span_s, axis=1)
-        with np.errstate(invalid="ignore"):
-            return bool(np.any(ok & (z < self._lowest + 0.03) & (speed < 0.5)))

@@ -1,0 +1,40 @@
+"""Compiled (numba) kernels of the core, by job; their Python callers live in the core modules.
+
+* ``rows``: the constraint rows of ``model``/``kinematics`` (residual and Jacobian, velocity and
+  acceleration right-hand sides, row weights of the drivers, driver angles), the reactions and
+  external forces of ``dynamics``, the closed-form forward kinematics, and their whole-trial
+  (batch) loops;
+* ``filters``: the streaming filters of ``filters`` (causal step, fixed-lag push and estimate);
+* ``streaming``: one frame of marker kinematics for ``streaming`` and ``protocol`` (segment
+  frames, driver angles, derivative stencils, loaded region, planted test, marker map);
+* ``geometry``: small 3-D helpers (cross and triple products, rotations, frames, quaternions).
+
+Model/data split (as Pinocchio's ``Model``/``Data``): a kernel takes the fixed arrays of its
+model as one ``typing.NamedTuple`` of tables (``rows.ConstraintTables``, ``rows.TreeTables``,
+``filters.LagTables``, ...), built once per model, and the per-call inputs and preallocated
+outputs or workspace as arrays. Numpy references of the kernels are in the tests, which compare
+the two (``test/test_core_streaming.py``, ``test/test_core_filters.py``, ...).
+
+Passing tables from Python: numba's dispatcher computes a type fingerprint of every argument
+on every call, and for a NamedTuple it reads the class name and encodes every field name each
+time (measured, numba 0.61: about 0.6 us + 0.08 us per field per call, against 0.04 us per
+array for a plain tuple or positional arrays). So per-frame callers pass ``packed(tables)``, the
+plain tuple of the same arrays (kept next to the NamedTuple, built once), and every kernel starts
+by rebuilding the NamedTuple from it (``ConstraintTables(*tables)``: free at run time, it only
+names the tuple's members for the compiler); a kernel therefore takes either form.
+
+Cache: every kernel is ``cache=True`` (compiled once, kept on disk in ``__pycache__``). Numba
+checks only the source file of the cached function, not the files of the kernels it calls: after
+editing ``geometry.py`` (called from the other three), delete this package's ``__pycache__``
+(or touch the calling modules) so the callers are recompiled.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+
+def packed(tables: NamedTuple) -> tuple:
+    """The plain tuple of a tables NamedTuple, for passing from Python on a per-frame path
+    (see the package docstring: typed as fast as positional arrays)."""
+    return tuple(tables)
