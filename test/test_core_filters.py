@@ -422,6 +422,24 @@ def test_compiled_streaming_filters_equal_their_numpy_reference(lag):
     np.testing.assert_allclose(fast.state, ref.state, rtol=1e-12, atol=1e-12)
 
 
+def test_streaming_filters_refuse_infinite_samples_and_keep_their_state():
+    """A frame holding ±inf is refused by ``step`` of both streaming filters (SignalValueError,
+    NaN being the gap marker) and changes nothing: the following frames come out as from a
+    filter that never saw it, gap counters included."""
+    x = smooth_signal(60)
+    bad = x[30].copy()
+    bad[1] = -np.inf
+    for make in (lambda: CausalButterworth(3, RATE, CUTOFF), lambda: FixedLagSmoother(3, RATE, CUTOFF, 5)):
+        hit, clean = make(), make()
+        for k in range(60):
+            if k == 30:
+                with pytest.raises(SignalValueError, match="infinite"):
+                    hit.step(bad)
+            np.testing.assert_array_equal(hit.step(x[k]), clean.step(x[k]))
+        assert hit.frames_seen == clean.frames_seen == 60
+        assert hit.gap_count.tolist() == clean.gap_count.tolist() == [0, 0, 0]
+
+
 def test_fixed_lag_memory_is_flat():
     """After 10,000 steps every array the smoother holds has the shape and size it had at
     construction (fixed ring buffers, no per-frame growth)."""

@@ -375,10 +375,9 @@ class CausalButterworth:
         x = np.ascontiguousarray(sample, dtype=float)
         if x.shape != (self.n_channels,):
             self._check(x, 1, "sample")
-        if np.isinf(x).any():
-            _as_signal(x, "sample")
         y = np.empty(self.n_channels)
-        filter_kernels.causal_step(x, self._tables, self._data, y)
+        if not filter_kernels.causal_step(x, self._tables, self._data, y):
+            _as_signal(x, "sample")  # ±inf: raises (the kernel changed nothing)
         self.frames_seen += 1
         return y
 
@@ -523,9 +522,9 @@ class FixedLagSmoother:
         x = np.ascontiguousarray(sample, dtype=float)
         if x.shape != (self.n_channels,):
             c._check(x, 1, "sample")
-        if np.isinf(x).any():
-            _as_signal(x, "sample")
-        filter_kernels.fixed_lag_push(x, self.frames_seen % self.window_frames, self._tables, c._data, self._rings)
+        if not filter_kernels.fixed_lag_push(x, self.frames_seen % self.window_frames, self._tables, c._data,
+                                             self._rings):
+            _as_signal(x, "sample")  # ±inf: raises (the kernel changed nothing)
         c.frames_seen += 1
         self.frames_seen += 1
 

@@ -76,11 +76,15 @@ def causal_step(x, tables, data, y):
 
     x (C,) in, y (C,) out (NaN where x is NaN); ``data`` (``CausalState``) is updated in place,
     as ``CausalButterworth.step`` describes: a NaN sample leaves the state alone, the first
-    sample after a gap restarts its channel at that sample's steady state."""
+    sample after a gap restarts its channel at that sample's steady state. Returns False, and
+    changes nothing, when a sample is ±inf (the caller refuses the frame)."""
     t = SosTables(*tables)
     d = CausalState(*data)
     sos, zi_unit, state = t.sos, t.zi_unit, d.state
     n_sec = sos.shape[0]
+    for c in range(x.shape[0]):
+        if np.isinf(x[c]):
+            return False
     for c in range(x.shape[0]):
         v = x[c]
         if not np.isfinite(v):
@@ -103,6 +107,7 @@ def causal_step(x, tables, data, y):
             state[i, c, 1] = sos[i, 2] * v - sos[i, 5] * out
             v = out
         y[c] = v
+    return True
 
 
 @njit(cache=True)
@@ -127,7 +132,8 @@ def fixed_lag_push(x, j, tables, causal, rings):
 
     When a segment reaches ``pad + 1`` samples its forward pass is redone from the odd extension
     of its start (``2 x_s - x_{s+pad..s+1}``, steady state of the first extended value), as
-    ``sosfiltfilt`` starts a signal, and the carried state replaced by the redone one."""
+    ``sosfiltfilt`` starts a signal, and the carried state replaced by the redone one. Returns
+    False, and changes nothing, when a sample is ±inf."""
     t = LagTables(*tables)
     r = LagRings(*rings)
     cs = CausalState(*causal)
@@ -136,7 +142,8 @@ def fixed_lag_push(x, j, tables, causal, rings):
     C = x.shape[0]
     n_sec = sos.shape[0]
     y = np.empty(C)
-    causal_step(x, (sos, zi_unit), causal, y)  # as CausalButterworth passes them: one compiled form
+    if not causal_step(x, (sos, zi_unit), causal, y):  # tables as CausalButterworth passes them: one compiled form
+        return False
     st = np.empty((n_sec, 2))
     ext = np.empty(2 * pad + 1)
     out = np.empty(2 * pad + 1)
@@ -171,6 +178,7 @@ def fixed_lag_push(x, j, tables, causal, rings):
             for i in range(n_sec):
                 state[i, c, 0] = st[i, 0]
                 state[i, c, 1] = st[i, 1]
+    return True
 
 
 @njit(cache=True)
