@@ -79,8 +79,13 @@ def causal_step(x, tables, data, y):
     sample after a gap restarts its channel at that sample's steady state. Returns False, and
     changes nothing, when a sample is ±inf (the caller refuses the frame)."""
     t = SosTables(*tables)
-    d = CausalState(*data)
-    sos, zi_unit, state = t.sos, t.zi_unit, d.state
+    return _causal_step(x, t.sos, t.zi_unit, CausalState(*data), y)
+
+
+@njit(cache=True, inline="always")
+def _causal_step(x, sos, zi_unit, d, y):
+    """``causal_step`` with the ``CausalState`` itself (also the first part of ``fixed_lag_push``)."""
+    state, active, in_gap, gap_count, nan_frames = d.state, d.active, d.in_gap, d.gap_count, d.nan_frames
     n_sec = sos.shape[0]
     for c in range(x.shape[0]):
         if np.isinf(x[c]):
@@ -88,19 +93,19 @@ def causal_step(x, tables, data, y):
     for c in range(x.shape[0]):
         v = x[c]
         if not np.isfinite(v):
-            if not d.in_gap[c]:
-                d.gap_count[c] += 1
-            d.nan_frames[c] += 1
-            d.in_gap[c] = True
-            d.active[c] = False
+            if not in_gap[c]:
+                gap_count[c] += 1
+            nan_frames[c] += 1
+            in_gap[c] = True
+            active[c] = False
             y[c] = np.nan
             continue
-        d.in_gap[c] = False
-        if not d.active[c]:
+        in_gap[c] = False
+        if not active[c]:
             for i in range(n_sec):
                 state[i, c, 0] = zi_unit[i, 0] * v
                 state[i, c, 1] = zi_unit[i, 1] * v
-        d.active[c] = True
+        active[c] = True
         for i in range(n_sec):
             out = sos[i, 0] * v + state[i, c, 0]
             state[i, c, 0] = sos[i, 1] * v - sos[i, 4] * out + state[i, c, 1]
@@ -142,7 +147,7 @@ def fixed_lag_push(x, j, tables, causal, rings):
     C = x.shape[0]
     n_sec = sos.shape[0]
     y = np.empty(C)
-    if not causal_step(x, (sos, zi_unit), causal, y):  # tables as CausalButterworth passes them: one compiled form
+    if not _causal_step(x, sos, zi_unit, cs, y):
         return False
     st = np.empty((n_sec, 2))
     ext = np.empty(2 * pad + 1)

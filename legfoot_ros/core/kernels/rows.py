@@ -10,6 +10,13 @@ E_e = Q[a_e] - Q[b_e] (Q the 21 slots of q, slot 21 meaning zero) and w_k = coef
 with f = [1, sin theta_1..7, -cos theta_1..7] (or their time derivatives). The model's
 structure is in the ``ConstraintTables`` (``LegFootModel.constraint_tables``); these loops only
 do arithmetic. The Python wrappers are in ``kinematics``, ``dynamics`` and ``model``.
+
+Each per-frame kernel ``name(..., tables, ...)`` is a thin entry that names the tables
+(``ConstraintTables(*tables)``) and calls its body ``_name(..., t, ...)``, inlined by numba (as
+into the batch loops, which build the NamedTuple once per call). The bodies read the table
+fields into locals once, outside their loops: numba counts references to every array taken out
+of a tuple, and such counting inside the loops, or across a call boundary, cost up to a third of
+the small kernels (measured on ``reactions``).
 """
 
 from __future__ import annotations
@@ -130,31 +137,36 @@ def _add_grad(jac, row, a, b, w, g0, g1, g2):
 
 @njit(cache=True)
 def position(q, f0, knee_b, tables, phi, jac):
-    """Fill phi (rows) and jac (rows x 63) at q; f0 (15) row weights, knee_b (9) knee targets."""
-    t = ConstraintTables(*tables)
-    ex = t.expr
+    """Fill phi (rows) and jac (rows x 63) at q; f0 (15) row weights, knee_b (9) knee targets,
+    ``tables`` the ``ConstraintTables`` (or their packed tuple)."""
+    _position(q, f0, knee_b, ConstraintTables(*tables), phi, jac)
+
+
+@njit(cache=True, inline="always")
+def _position(q, f0, knee_b, t, phi, jac):
+    """``position`` with the NamedTuple itself (also the batch loop's body)."""
+    ex, dt, dot_coef, tt, tri_coef = t.expr, t.dot_terms, t.dot_coef, t.tri_terms, t.tri_coef
+    lin, lin_coef, knee_rows = t.lin_terms, t.lin_coef, t.knee_rows
     e = expressions(q, ex)
     phi[:] = t.const
     jac[:, :] = 0.0
-    for k in range(t.lin_terms.shape[0]):
-        r = t.lin_terms[k, 0]
-        col = t.lin_terms[k, 1]
-        phi[r] += t.lin_coef[k] * q[col]
-        jac[r, col] += t.lin_coef[k]
-    for k in range(t.knee_rows.shape[0]):
-        phi[t.knee_rows[k]] -= knee_b[k]
-    dt = t.dot_terms
+    for k in range(lin.shape[0]):
+        r = lin[k, 0]
+        col = lin[k, 1]
+        phi[r] += lin_coef[k] * q[col]
+        jac[r, col] += lin_coef[k]
+    for k in range(knee_rows.shape[0]):
+        phi[knee_rows[k]] -= knee_b[k]
     for k in range(dt.shape[0]):
-        w = t.dot_coef[k] * f0[dt[k, 3]]
+        w = dot_coef[k] * f0[dt[k, 3]]
         r = dt[k, 0]
         i = dt[k, 1]
         j = dt[k, 2]
         phi[r] += w * (e[i, 0] * e[j, 0] + e[i, 1] * e[j, 1] + e[i, 2] * e[j, 2])
         _add_grad(jac, r, ex[i, 0], ex[i, 1], w, e[j, 0], e[j, 1], e[j, 2])
         _add_grad(jac, r, ex[j, 0], ex[j, 1], w, e[i, 0], e[i, 1], e[i, 2])
-    tt = t.tri_terms
     for k in range(tt.shape[0]):
-        w = t.tri_coef[k] * f0[tt[k, 4]]
+        w = tri_coef[k] * f0[tt[k, 4]]
         r = tt[k, 0]
         i = tt[k, 1]
         j = tt[k, 2]
@@ -174,21 +186,25 @@ def position(q, f0, knee_b, tables, phi, jac):
 @njit(cache=True)
 def velocity(q, f1, knee_bd, tables, nu):
     """Fill nu = -dPhi/dt (q held fixed); f1 (15) dw/dt, knee_bd (9) the knee targets' rates."""
-    t = ConstraintTables(*tables)
+    _velocity(q, f1, knee_bd, ConstraintTables(*tables), nu)
+
+
+@njit(cache=True, inline="always")
+def _velocity(q, f1, knee_bd, t, nu):
+    """``velocity`` with the NamedTuple itself (also the batch loop's body)."""
+    dt, dot_coef, tt, tri_coef, knee_rows = t.dot_terms, t.dot_coef, t.tri_terms, t.tri_coef, t.knee_rows
     e = expressions(q, t.expr)
     nu[:] = 0.0
-    for k in range(t.knee_rows.shape[0]):
-        nu[t.knee_rows[k]] += knee_bd[k]
-    dt = t.dot_terms
+    for k in range(knee_rows.shape[0]):
+        nu[knee_rows[k]] += knee_bd[k]
     for k in range(dt.shape[0]):
-        w = t.dot_coef[k] * f1[dt[k, 3]]
+        w = dot_coef[k] * f1[dt[k, 3]]
         if w != 0.0:
             i = dt[k, 1]
             j = dt[k, 2]
             nu[dt[k, 0]] -= w * (e[i, 0] * e[j, 0] + e[i, 1] * e[j, 1] + e[i, 2] * e[j, 2])
-    tt = t.tri_terms
     for k in range(tt.shape[0]):
-        w = t.tri_coef[k] * f1[tt[k, 4]]
+        w = tri_coef[k] * f1[tt[k, 4]]
         if w != 0.0:
             i = tt[k, 1]
             j = tt[k, 2]
@@ -200,16 +216,21 @@ def velocity(q, f1, knee_bd, tables, nu):
 @njit(cache=True)
 def acceleration(q, qd, f, knee_bdd, tables, gamma):
     """Fill gamma = -(Phi_tt + 2 Phi_qt qd + (Phi_q qd)_q qd); f is (3, 15): w, dw/dt, d²w/dt²."""
-    t = ConstraintTables(*tables)
+    _acceleration(q, qd, f, knee_bdd, ConstraintTables(*tables), gamma)
+
+
+@njit(cache=True, inline="always")
+def _acceleration(q, qd, f, knee_bdd, t, gamma):
+    """``acceleration`` with the NamedTuple itself (also the batch loop's body)."""
+    dt, dot_coef, tt, tri_coef, knee_rows = t.dot_terms, t.dot_coef, t.tri_terms, t.tri_coef, t.knee_rows
     e = expressions(q, t.expr)
     ed = expressions(qd, t.expr)
     gamma[:] = 0.0
-    for k in range(t.knee_rows.shape[0]):
-        gamma[t.knee_rows[k]] += knee_bdd[k]
-    dt = t.dot_terms
+    for k in range(knee_rows.shape[0]):
+        gamma[knee_rows[k]] += knee_bdd[k]
     for k in range(dt.shape[0]):
         fa = dt[k, 3]
-        c = t.dot_coef[k]
+        c = dot_coef[k]
         i = dt[k, 1]
         j = dt[k, 2]
         v = e[i, 0] * e[j, 0] + e[i, 1] * e[j, 1] + e[i, 2] * e[j, 2]
@@ -217,10 +238,9 @@ def acceleration(q, qd, f, knee_bdd, tables, gamma):
               + e[i, 0] * ed[j, 0] + e[i, 1] * ed[j, 1] + e[i, 2] * ed[j, 2])
         vdd = 2.0 * (ed[i, 0] * ed[j, 0] + ed[i, 1] * ed[j, 1] + ed[i, 2] * ed[j, 2])
         gamma[dt[k, 0]] -= c * (f[2, fa] * v + 2.0 * f[1, fa] * vd + f[0, fa] * vdd)
-    tt = t.tri_terms
     for k in range(tt.shape[0]):
         fa = tt[k, 4]
-        c = t.tri_coef[k]
+        c = tri_coef[k]
         i = tt[k, 1]
         j = tt[k, 2]
         m = tt[k, 3]
@@ -245,7 +265,13 @@ def frame_factors(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky
     knee (3, 9) = knee driver targets (P9, v7, v8) with first and second derivatives, from one
     frame's drivers (the fields of ``kinematics.DriverSample``) and the ``DriverTables``.
     Returns the knee axes' largest deviation from orthonormality (NaN if any input is NaN)."""
-    t = DriverTables(*tables)
+    return _frame_factors(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega, alpha,
+                          DriverTables(*tables), f, knee)
+
+
+@njit(cache=True, inline="always")
+def _frame_factors(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega, alpha, t, f, knee):
+    """``frame_factors`` with the NamedTuple itself (also the batch loop's body)."""
     offsets, sign = t.offsets, t.sign
     f[0, 0] = 1.0
     f[1, 0] = 0.0
@@ -295,24 +321,28 @@ def frame_factors(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky
 def driver_angles(q, tables, out):
     """out (7) = phi = atan2(F_sin, F_cos) of every angle driver at q, rad (factor 1..n: F_cos,
     n+1..2n: F_sin of driver k, n = out.shape[0])."""
-    t = ConstraintTables(*tables)
+    _driver_angles(q, ConstraintTables(*tables), out)
+
+
+@njit(cache=True, inline="always")
+def _driver_angles(q, t, out):
+    """``driver_angles`` with the NamedTuple itself (also the batch loop's body)."""
+    dt, dot_coef, tt, tri_coef = t.dot_terms, t.dot_coef, t.tri_terms, t.tri_coef
     n_drivers = out.shape[0]
     e = expressions(q, t.expr)
     fc = np.zeros(n_drivers)
     fs = np.zeros(n_drivers)
-    dt = t.dot_terms
     for k in range(dt.shape[0]):
         fa = dt[k, 3]
         if fa == 0:
             continue
         i = dt[k, 1]
         j = dt[k, 2]
-        v = t.dot_coef[k] * (e[i, 0] * e[j, 0] + e[i, 1] * e[j, 1] + e[i, 2] * e[j, 2])
+        v = dot_coef[k] * (e[i, 0] * e[j, 0] + e[i, 1] * e[j, 1] + e[i, 2] * e[j, 2])
         if fa <= n_drivers:
             fc[fa - 1] += v
         else:
             fs[fa - 1 - n_drivers] += v
-    tt = t.tri_terms
     for k in range(tt.shape[0]):
         fa = tt[k, 4]
         if fa == 0:
@@ -320,7 +350,7 @@ def driver_angles(q, tables, out):
         i = tt[k, 1]
         j = tt[k, 2]
         m = tt[k, 3]
-        v = t.tri_coef[k] * triple(e[i, 0], e[i, 1], e[i, 2], e[j, 0], e[j, 1], e[j, 2], e[m, 0], e[m, 1], e[m, 2])
+        v = tri_coef[k] * triple(e[i, 0], e[i, 1], e[i, 2], e[j, 0], e[j, 1], e[j, 2], e[m, 0], e[m, 1], e[m, 2])
         if fa <= n_drivers:
             fc[fa - 1] += v
         else:
@@ -347,18 +377,24 @@ def reactions(q, lam, tables, forces, local, knee_force, knee_moment):
     """Reaction forces (4, 3) of the proximal on the distal body (mtp, midtarsal,
     talocalcaneal, talocrural) in the lab and the proximal frames, and the knee wrench, from
     the multipliers lam and the ``ReactionTables``."""
-    t = ReactionTables(*tables)
-    ls = t.link_slots
+    _reactions(q, lam, ReactionTables(*tables), forces, local, knee_force, knee_moment)
+
+
+@njit(cache=True, inline="always")
+def _reactions(q, lam, t, forces, local, knee_force, knee_moment):
+    """``reactions`` with the NamedTuple itself (also the batch loop's body)."""
+    ls, rl, kx, ky = t.link_slots, t.rows_link, t.rows_knee_x, t.rows_knee_y
+    rows_mtp, rows_midtarsal, rows_knee_point = t.rows_mtp, t.rows_midtarsal, t.rows_knee_point
+    proximal_slots, proximal_xref_inv = t.proximal_slots, t.proximal_xref_inv
     p7, p8, v5, v6, v7, v8 = 3 * ls[0], 3 * ls[1], 3 * ls[2], 3 * ls[3], 3 * ls[4], 3 * ls[5]
-    rl, kx, ky = t.rows_link, t.rows_knee_x, t.rows_knee_y
     for c in range(3):
-        forces[0, c] = -lam[t.rows_mtp[c]]
-        forces[1, c] = -lam[t.rows_midtarsal[c]]
+        forces[0, c] = -lam[rows_mtp[c]]
+        forces[1, c] = -lam[rows_midtarsal[c]]
         d = q[p7 + c] - q[p8 + c]
         ft = -(2.0 * lam[rl[0]] * d + lam[rl[2]] * q[v5 + c] + lam[rl[3]] * q[v6 + c])
         forces[2, c] = ft
         forces[3, c] = ft
-        knee_force[c] = -lam[t.rows_knee_point[c]]
+        knee_force[c] = -lam[rows_knee_point[c]]
     x0, x1, x2 = cross(q[v7], q[v7 + 1], q[v7 + 2], -lam[kx[0]], -lam[kx[1]], -lam[kx[2]])
     y0, y1, y2 = cross(q[v8], q[v8 + 1], q[v8 + 2], -lam[ky[0]], -lam[ky[1]], -lam[ky[2]])
     knee_moment[0] = x0 + y0
@@ -366,7 +402,7 @@ def reactions(q, lam, tables, forces, local, knee_force, knee_moment):
     knee_moment[2] = x2 + y2
     rot = np.empty((3, 3))
     for j in range(4):
-        frame_rotation(q, t.proximal_slots[j], t.proximal_xref_inv[j], rot)
+        frame_rotation(q, proximal_slots[j], proximal_xref_inv[j], rot)
         for c in range(3):
             local[j, c] = rot[0, c] * forces[j, 0] + rot[1, c] * forces[j, 1] + rot[2, c] * forces[j, 2]
 
@@ -408,7 +444,8 @@ def forward_kinematics(delta, knee_point, kx, ky, tables, out):
     by the tree joints' angles delta (7, rad, driver sense) from the knee pose.
 
     Frame 0 is leg_a (the knee frame), frame k+1 the child of tree joint k; ``slot_frame``
-    gives the frame that carries each slot (``TreeTables``)."""
+    gives the frame that carries each slot (``TreeTables``). (No separate inlined body, unlike
+    the row kernels: measured 0.4 us slower per call so; the batch loop passes the tables on.)"""
     t = TreeTables(*tables)
     nj = t.dof.shape[0]
     rs = np.empty((nj + 1, 3, 3))
@@ -438,13 +475,14 @@ def forward_kinematics(delta, knee_point, kx, ky, tables, out):
 
 
 # ----------------------------------------------------------------------------- whole-trial loops
-# (the tables are passed on as they came: one compiled form of each per-frame kernel)
+# (the NamedTuple built once per call, the bodies compiled once for the per-frame entries and these)
 @njit(cache=True)
 def factors_batch(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega, alpha, tables, f, knee):
     """``frame_factors`` of every frame (leading axis of every input and output)."""
+    t = DriverTables(*tables)
     for k in range(angles.shape[0]):
-        frame_factors(angles[k], angvel[k], angacc[k], knee_point[k], knee_vel[k], knee_acc[k],
-                      kx[k], ky[k], omega[k], alpha[k], tables, f[k], knee[k])
+        _frame_factors(angles[k], angvel[k], angacc[k], knee_point[k], knee_vel[k], knee_acc[k],
+                       kx[k], ky[k], omega[k], alpha[k], t, f[k], knee[k])
 
 
 @njit(cache=True)
@@ -456,20 +494,23 @@ def forward_kinematics_batch(delta, knee_point, kx, ky, tables, out):
 @njit(cache=True)
 def position_batch(q, f, knee, tables, phi, jac):
     """``position`` of every frame: f (N, 3, 15) and knee (N, 3, 9) as ``frame_factors`` gives them."""
+    t = ConstraintTables(*tables)
     for k in range(q.shape[0]):
-        position(q[k], f[k, 0], knee[k, 0], tables, phi[k], jac[k])
+        _position(q[k], f[k, 0], knee[k, 0], t, phi[k], jac[k])
 
 
 @njit(cache=True)
 def velocity_batch(q, f, knee, tables, nu):
+    t = ConstraintTables(*tables)
     for k in range(q.shape[0]):
-        velocity(q[k], f[k, 1], knee[k, 1], tables, nu[k])
+        _velocity(q[k], f[k, 1], knee[k, 1], t, nu[k])
 
 
 @njit(cache=True)
 def acceleration_batch(q, qd, f, knee, tables, gamma):
+    t = ConstraintTables(*tables)
     for k in range(q.shape[0]):
-        acceleration(q[k], qd[k], f[k], knee[k, 2], tables, gamma[k])
+        _acceleration(q[k], qd[k], f[k], knee[k, 2], t, gamma[k])
 
 
 @njit(cache=True)
@@ -483,11 +524,13 @@ def external_force_batch(q, body_slots, body_index, force, point, moment, out):
 
 @njit(cache=True)
 def reactions_batch(q, lam, tables, forces, local, knee_force, knee_moment):
+    t = ReactionTables(*tables)
     for k in range(q.shape[0]):
-        reactions(q[k], lam[k], tables, forces[k], local[k], knee_force[k], knee_moment[k])
+        _reactions(q[k], lam[k], t, forces[k], local[k], knee_force[k], knee_moment[k])
 
 
 @njit(cache=True)
 def driver_angles_batch(q, tables, out):
+    t = ConstraintTables(*tables)
     for k in range(q.shape[0]):
-        driver_angles(q[k], tables, out[k])
+        _driver_angles(q[k], t, out[k])

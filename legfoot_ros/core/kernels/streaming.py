@@ -115,22 +115,22 @@ def stream_drivers(p, tables, angles, knee, leg):
     v7, P8-P9 of leg_a) are F[vec_frame] @ vec_local. Returns False (outputs undefined) when a
     needed frame is missing or not finite."""
     t = StreamDriverTables(*tables)
+    needed, vec_frame, vec_local, ref_phi, sign = t.needed, t.vec_frame, t.vec_local, t.ref_phi, t.sign
     frames = np.empty((6, 3, 3))
     ok = np.empty(6, dtype=np.bool_)
     origins = np.empty((6, 3))
     segment_frames_one(p, t.side_sign, frames, ok, origins)
     for f in range(6):
-        if t.needed[f] or f == 0:
+        if needed[f] or f == 0:
             if not ok[f]:
                 return False
             for i in range(3):
                 for j in range(3):
                     if not np.isfinite(frames[f, i, j]):
                         return False
-    vec_local = t.vec_local
     v = np.empty((12, 3))
     for q in range(12):
-        F = frames[t.vec_frame[q]]
+        F = frames[vec_frame[q]]
         for i in range(3):
             v[q, i] = F[i, 0] * vec_local[q, 0] + F[i, 1] * vec_local[q, 1] + F[i, 2] * vec_local[q, 2]
     phi = np.empty(7)
@@ -146,8 +146,8 @@ def stream_drivers(p, tables, angles, knee, leg):
     phi[5] = projected_angle(c65, c54, v[8])
     phi[6] = projected_angle(v[10], v[9], v[11])
     for q in range(7):
-        d = phi[q] - t.ref_phi[q]
-        angles[q] = t.sign[q] * np.arctan2(np.sin(d), np.cos(d))
+        d = phi[q] - ref_phi[q]
+        angles[q] = sign[q] * np.arctan2(np.sin(d), np.cos(d))
     if t.mtp_fixed:
         angles[0] = 0.0
     knee[:] = origins[0]
@@ -253,21 +253,21 @@ def protocol_frame(frame_m, tables, out):
     static-cluster markers (origin + axes @ offset of the frame of three cluster markers: x to
     the second, z normal to the plane with the third, y = z × x), per the ``MarkerMapTables``."""
     t = MarkerMapTables(*tables)
+    gather, combo_rows, combo_idx, combo_w = t.gather, t.combo_rows, t.combo_idx, t.combo_w
+    cluster_rows, labels, offsets = t.cluster_rows, t.cluster_labels, t.cluster_offsets
     for k in range(out.shape[0]):
-        g = t.gather[k]
+        g = gather[k]
         for c in range(3):
             out[k, c] = frame_m[g, c] if g >= 0 else np.nan
-    combo_idx, combo_w = t.combo_idx, t.combo_w
-    for r in range(t.combo_rows.shape[0]):
-        k = t.combo_rows[r]
+    for r in range(combo_rows.shape[0]):
+        k = combo_rows[r]
         for c in range(3):
             acc = 0.0
             for j in range(combo_idx.shape[1]):
                 if combo_idx[r, j] >= 0:
                     acc += combo_w[r, j] * frame_m[combo_idx[r, j], c]
             out[k, c] = acc
-    labels, offsets = t.cluster_labels, t.cluster_offsets
-    for r in range(t.cluster_rows.shape[0]):
+    for r in range(cluster_rows.shape[0]):
         ia, ib, ic = labels[r, 0], labels[r, 1], labels[r, 2]
         ax, ay, az = frame_m[ia, 0], frame_m[ia, 1], frame_m[ia, 2]
         x0, x1, x2 = frame_m[ib, 0] - ax, frame_m[ib, 1] - ay, frame_m[ib, 2] - az
@@ -279,7 +279,7 @@ def protocol_frame(frame_m, tables, out):
         n0, n1, n2 = n0 / nn, n1 / nn, n2 / nn
         y0, y1, y2 = cross(n0, n1, n2, x0, x1, x2)
         o0, o1, o2 = offsets[r, 0], offsets[r, 1], offsets[r, 2]
-        k = t.cluster_rows[r]
+        k = cluster_rows[r]
         out[k, 0] = ax + x0 * o0 + y0 * o1 + n0 * o2
         out[k, 1] = ay + x1 * o0 + y1 * o1 + n1 * o2
         out[k, 2] = az + x2 * o0 + y2 * o1 + n2 * o2
