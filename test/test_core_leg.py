@@ -151,8 +151,7 @@ def test_compiled_frame_kinematics_equal_the_reference_formulas(offline):
     """Per frame, the compiled kinematics give what segment_frames + raw_driver_angles and
     loaded_body give (1e-12), on every frame of the trial and with markers taken away (M2
     missing: the toes frame falls back to M1; a rearfoot marker missing: no drivers)."""
-    from legfoot_ros.core import _kernels
-    from legfoot_ros.core.forceplates import loaded_body
+    from legfoot_ros.core.kernels.streaming import loaded_region
     from legfoot_ros.core.protocol import PROTOCOL_MARKERS
 
     result = offline[0]
@@ -180,10 +179,65 @@ def test_compiled_frame_kinematics_equal_the_reference_formulas(offline):
     assert checked == 2 * n
     load = result.load
     cop = np.where(load.contact[:, None], load.cop_m, np.nan)
-    pos = {m: full[:, i] for i, m in enumerate(PROTOCOL_MARKERS)}
-    want = loaded_body(cop, pos)
-    assert [("", "rearfoot", "midfoot", "toes")[_kernels.loaded_region(cop[k], full[k])] for k in range(n)] == want
+    want = _reference_loaded_body(cop, full)
+    assert [("", "rearfoot", "midfoot", "toes")[loaded_region(cop[k], full[k])] for k in range(n)] == want
     assert {"rearfoot", "midfoot", "toes"} <= set(want)
+
+
+def _reference_loaded_body(cop: np.ndarray, p: np.ndarray) -> list[str]:
+    """MODEL-NOTES item 8 in numpy: the COP's coordinate along the horizontal heel M9 -> M2 axis
+    (the MTP centre without M2) against the midtarsal (M5+M6)/2 and MTP (M3+M4)/2 centres."""
+    heel, mtp = p[:, 8, :2], 0.5 * (p[:, 2, :2] + p[:, 3, :2])
+    mid, toe = 0.5 * (p[:, 4, :2] + p[:, 5, :2]), p[:, 1, :2]
+    toe = np.where(np.all(np.isfinite(toe), axis=1)[:, None], toe, mtp)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        axis = (toe - heel) / np.linalg.norm(toe - heel, axis=1)[:, None]
+        s = np.einsum("ij,ij->i", cop[:, :2] - heel, axis)
+        s_mt = np.einsum("ij,ij->i", mid - heel, axis)
+        s_mtp = np.einsum("ij,ij->i", mtp - heel, axis)
+    known = np.isfinite(s) & np.isfinite(s_mt) & np.isfinite(s_mtp)
+    return [("" if not k else "rearfoot" if a < b else "midfoot" if a < c else "toes")
+            for k, a, b, c in zip(known, s, s_mt, s_mtp)]
+
+
+def test_compiled_contact_rules_equal_numpy_formulas(offline):
+    """The planted rule (``contact.planted_frame``) and the COP-outside-the-foot rule
+    (``forceplates.cop_outside_frame``) equal their numpy formulas written here, on every frame of
+    the trial's markers with speeds between neighbouring frames and the floor as a running
+    minimum, and on COPs placed around the foot."""
+    from legfoot_ros.core.contact import GROUND_SPEED_M_S, PLANTED_HEIGHT_M, planted_frame
+    from legfoot_ros.core.forceplates import cop_outside_frame
+    from legfoot_ros.core.protocol import PROTOCOL_MARKERS
+
+    result = offline[0]
+    n = len(result.time_s)
+    full = np.full((n, 13, 3), np.nan)
+    for m, p in result.markers.positions.items():
+        full[:, PROTOCOL_MARKERS.index(m)] = p
+    sole = [PROTOCOL_MARKERS.index(m) for m in ("M9", "M3", "M4")]
+    floor = np.full(3, np.inf)
+    count = 0
+    for k in range(1, n - 1):
+        z = full[k, sole, 2]
+        floor = np.fmin(floor, np.where(np.isfinite(z), z, np.inf))
+        v = (full[k + 1, sole, :2] - full[k - 1, sole, :2]) * (result.rate_hz / 2)
+        speed = np.hypot(v[:, 0], v[:, 1])
+        want = bool(np.any((z <= floor + PLANTED_HEIGHT_M) & (speed <= GROUND_SPEED_M_S)))
+        assert planted_frame(z, speed, floor, GROUND_SPEED_M_S, PLANTED_HEIGHT_M) == want
+        count += want
+    assert 0.2 * n < count < 0.8 * n
+    rng = np.random.default_rng(3)
+    outside = 0
+    for k in rng.integers(0, n, 200):
+        p = full[k]
+        heel, toe = p[8, :2], p[1, :2]
+        u = (toe - heel) / np.linalg.norm(toe - heel)
+        along, across = rng.uniform(-0.1, np.linalg.norm(toe - heel) + 0.1), rng.uniform(-0.12, 0.12)
+        cop = np.array([*(heel + along * u + across * np.array([-u[1], u[0]])), 0.0])
+        want = along < -0.03 or along > np.linalg.norm(toe - heel) + 0.05 or abs(across) > 0.08
+        assert cop_outside_frame(cop, p) == want
+        outside += want
+    assert 20 < outside < 180
 
 
 def test_causal_stream_differs_by_a_measured_amount(offline):

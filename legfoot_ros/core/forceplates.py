@@ -555,14 +555,17 @@ _BODIES = np.array(["", "rearfoot", "midfoot", "toes"], dtype=object)
 
 def loaded_body(cop: Array, foot_markers: Mapping[str, Array]) -> list[str]:
     """Per frame, the foot body whose sole region holds the COP's horizontal projection
-    (MODEL-NOTES item 8): along the foot's long axis, heel M9 -> M2 (horizontal; the MTP
-    midpoint where M2 is missing), the coordinate s of the COP is compared with those of the
-    midtarsal point (M5+M6)/2 and the MTP point (M3+M4)/2: s below the midtarsal point ->
-    'rearfoot' (behind the heel included), below the MTP point -> 'midfoot', beyond -> 'toes'.
-    '' where the COP or a needed marker is NaN. ``cop`` (frames, 3) m, lab frame.
+    (``kernels.streaming.loaded_region``, the leg processor's rule, over every frame): along the
+    foot's long axis, heel M9 -> M2 (horizontal; the MTP midpoint where M2 is missing), the
+    COP's coordinate below the midtarsal point (M5+M6)/2 -> 'rearfoot' (behind the heel
+    included), below the MTP point (M3+M4)/2 -> 'midfoot', beyond -> 'toes'. '' where the COP or
+    a needed marker is NaN. ``cop`` (frames, 3) m, lab frame.
 
     Limitation: the anatomical midtarsal and MTP lines are oblique; a COP under the head of the
     first metatarsal (distal of the MTP midpoint) already counts as 'toes'."""
+    from .kernels.streaming import loaded_regions
+    from .protocol import PROTOCOL_MARKERS
+
     c = np.asarray(cop, dtype=float)
     if c.ndim != 2 or c.shape[1] != 3:
         raise InvalidFootMarkersError(f"cop: expected shape (frames, 3), got {c.shape}")
@@ -572,20 +575,11 @@ def loaded_body(cop: Array, foot_markers: Mapping[str, Array]) -> list[str]:
         if label not in foot_markers:
             raise InvalidFootMarkersError(
                 f"foot_markers: expected M9, M3, M4, M5, M6 (and M2) for the body regions, missing {label!r}")
-    heel = _marker(foot_markers, "M9", n)[:, :2]
-    mtp = 0.5 * (_marker(foot_markers, "M3", n) + _marker(foot_markers, "M4", n))[:, :2]
-    midtarsal = 0.5 * (_marker(foot_markers, "M5", n) + _marker(foot_markers, "M6", n))[:, :2]
-    toe = _marker(foot_markers, "M2", n)[:, :2]
-    toe = np.where(np.all(np.isfinite(toe), axis=1)[:, None], toe, mtp)
-    axis = toe - heel
-    with np.errstate(invalid="ignore", divide="ignore"):
-        axis = axis / np.linalg.norm(axis, axis=1)[:, None]
-    s = np.einsum("ij,ij->i", c[:, :2] - heel, axis)
-    s_mt = np.einsum("ij,ij->i", midtarsal - heel, axis)
-    s_mtp = np.einsum("ij,ij->i", mtp - heel, axis)
-    known = np.isfinite(s) & np.isfinite(s_mt) & np.isfinite(s_mtp)
-    region = np.where(~known, 0, np.where(s < s_mt, 1, np.where(s < s_mtp, 2, 3)))
-    return _BODIES[region].tolist()
+    p = np.full((n, len(PROTOCOL_MARKERS), 3), np.nan)
+    for i, m in enumerate(PROTOCOL_MARKERS):
+        if m in foot_markers:
+            p[:, i] = np.asarray(foot_markers[m], dtype=float)
+    return _BODIES[loaded_regions(np.ascontiguousarray(c), p)].tolist()
 
 
 # --------------------------------------------------------------------------- foot on plate

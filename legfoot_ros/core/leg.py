@@ -38,7 +38,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from . import _kernels
 from .calibration import Calibration
 from .contact import (GROUND_SPEED_M_S, ON_PLATE_SPEED_M_S, PLANTED_HEIGHT_M, SOLE_CONTACT_MARKERS,
                       planted_frame)
@@ -47,6 +46,8 @@ from .drivers import angle_zero_offset, raw_driver_angles
 from .dynamics import ExternalLoad, FrameResult, InverseDynamicsSolver
 from .errors import LegfootError
 from .filters import CausalButterworth, FixedLagSmoother, zero_phase
+from .kernels import packed, streaming as stream_kernels
+from .kernels.streaming import StreamDriverTables
 from .guards import InputWarning, RigidReference, rigid_frame_departures, rigid_reference
 from .forceplates import (SOLE_MARKERS, _distances, _hulls, _overlaps, combine_wrenches, cop_outside_frame,
                           ownership_step)
@@ -245,6 +246,8 @@ class LegProcessor:
         self._needed = np.array([f in calibration.body_frame.values() for f in SEGMENT_FRAMES])
         self._sign = np.ascontiguousarray(self.model.anatomical_sign, dtype=float)
         self._mtp_fixed = calibration.body_frame["toes"] != "toes"
+        self._driver_tables = packed(StreamDriverTables(self._side_sign, self._vec_frame, self._vec_local, self._needed,
+                                                        self._ref_phi, self._sign, self._mtp_fixed))
         # plates
         self._states = np.full(self.n_plates, -1, dtype=np.int64)  # foot holding each plate: 0 this, 1 the other
         self._rank = np.array([0, 1] if self.side < ("left" if self.side == "right" else "right") else [1, 0],
@@ -432,15 +435,14 @@ class LegProcessor:
         (3, m), leg frame (9, row-major); None where a needed marker frame is missing."""
         row = np.empty(19)
         leg = np.empty((3, 3))
-        if not _kernels.stream_drivers(markers, self._side_sign, self._vec_frame, self._vec_local, self._needed,
-                                       self._ref_phi, self._sign, self._mtp_fixed, row[:7], row[7:10], leg):
+        if not stream_kernels.stream_drivers(markers, self._driver_tables, row[:7], row[7:10], leg):
             return None
         row[10:] = leg.reshape(9)
         return row
 
     def _solve(self, i: int, kind: int) -> LegFrame:
         """Kinetics of window entry ``i`` (kind: the derivative stencil of
-        ``_kernels.window_derivatives``; 0 = central around entry i)."""
+        ``kernels.streaming.window_derivatives``; 0 = central around entry i)."""
         win = list(self._window)
         cur = win[i]
         rows = {0: win[i - 1:i + 2], 1: win[i - 3:i + 1], 2: win[i:i + 4], 3: win[i - 2:i + 1], 4: win[i:i + 3]}[kind]
@@ -459,7 +461,7 @@ class LegProcessor:
             h = (rows[2].time_s - rows[0].time_s) if kind == 0 else (rows[-1].time_s - rows[0].time_s) / (len(rows) - 1)
             r = np.stack([e.row for e in rows])
             vel, acc, omega, alpha = np.empty(19), np.empty(19), np.empty(3), np.empty(3)
-            _kernels.window_derivatives(r, kind, h, vel, acc, omega, alpha)
+            stream_kernels.window_derivatives(r, kind, h, vel, acc, omega, alpha)
             row = cur.row
             drivers = DriverSample(row[:7].copy(), vel[:7], acc[:7], row[7:10].copy(), vel[7:10], acc[7:10],
                                    row[10:19:3].copy(), row[11:19:3].copy(), omega, alpha)
@@ -482,7 +484,7 @@ class LegProcessor:
         if contact:
             if cop_outside_frame(foot[3:6], cur.own):
                 quality |= QUALITY_COP_OUTSIDE_FOOT
-            body = _BODIES[_kernels.loaded_region(foot[3:6], cur.own)]
+            body = _BODIES[stream_kernels.loaded_region(foot[3:6], cur.own)]
             if not body:
                 quality |= QUALITY_MISSING_MARKERS
             load = ExternalLoad(body, foot[0:3].copy(), foot[3:6].copy(), foot[6:9].copy()) if body else None
