@@ -15,13 +15,14 @@ model as one ``typing.NamedTuple`` of tables (``rows.ConstraintTables``, ``rows.
 outputs or workspace as arrays. Numpy references of the kernels are in the tests, which compare
 the two (``test/test_core_streaming.py``, ``test/test_core_filters.py``, ...).
 
-Passing tables from Python: numba's dispatcher computes a type fingerprint of every argument
-on every call, and for a NamedTuple it reads the class name and encodes every field name each
-time (measured, numba 0.61: about 0.6 us + 0.08 us per field per call, against 0.04 us per
-array for a plain tuple or positional arrays). So per-frame callers pass ``packed(tables)``, the
-plain tuple of the same arrays (kept next to the NamedTuple, built once), and every kernel starts
-by rebuilding the NamedTuple from it (``ConstraintTables(*tables)``: free at run time, it only
-names the tuple's members for the compiler); a kernel therefore takes either form.
+Passing tables from Python: numba's dispatcher types every argument on every call, and a
+NamedTuple it fingerprints with its class and field names each time (measured: ``rows.position``
+with the 9-field ``ConstraintTables`` 2.4 us per call given the plain tuple, 3.5 us given the
+NamedTuple); a plain tuple of arrays costs about what the same arrays cost as positional
+arguments. So per-frame callers pass ``packed(tables)``, the plain tuple of the same arrays (kept
+next to the NamedTuple, built once), and every kernel starts by naming it again
+(``ConstraintTables(*tables)``, which only tells the compiler the members' names); a kernel
+therefore takes either form.
 
 Cache: every kernel is ``cache=True`` (compiled once, kept on disk in ``__pycache__``). Numba
 checks only the source file of the cached function, not the files of the kernels it calls: after
