@@ -120,12 +120,14 @@ def test_a_static_trial_gives_a_pose_reference_without_the_no_static_warning(tmp
     assert "no_static_trial" not in [w["code"] for w in doc["warnings"]]
 
 
-def test_a_label_swap_mid_trial_withholds_those_frames_kinetics():
+@pytest.mark.parametrize("stage", ["zero_phase", "fixed_lag", "causal"])
+def test_a_label_swap_mid_trial_withholds_those_frames_kinetics(stage):
     """Two labels of one rigid segment swapped for 20 frames mid-stance (the heel and the
     navicular markers of the right foot): the leg processor flags those frames, and the
-    neighbours the 6 Hz filter spreads the swap into (at most 12 frames either side at 150 Hz),
+    neighbours the 6 Hz filter spreads the swap into (within 1/cutoff either side, plus the lag),
     gives them no kinetics, and its warnings say how many; the same trial unswapped has no such
-    frame."""
+    frame. The same in every filter stage: the whole trial (process) and the streams (replay,
+    live)."""
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.readers import read_trial
     from legfoot_ros.core.leg import QUALITY_RIGID_FAULT, LegProcessor
@@ -138,7 +140,7 @@ def test_a_label_swap_mid_trial_withholds_those_frames_kinetics():
     inp = leg_inputs(trial, mmap, "right")
 
     def run(own):
-        sp = LegProcessor(cal, rate_hz=inp.rate_hz, stage="zero_phase", n_plates=inp.plates.shape[1],
+        sp = LegProcessor(cal, rate_hz=inp.rate_hz, stage=stage, lag_frames=20, n_plates=inp.plates.shape[1],
                           plate_outlines=inp.plate_outlines)
         return sp, sp.run_trial(inp.time_s, own, inp.other_m, inp.plates)
 
@@ -151,7 +153,8 @@ def test_a_label_swap_mid_trial_withholds_those_frames_kinetics():
     swapped[mid:mid + 20, [i, j]] = swapped[mid:mid + 20, [j, i]]
     sp, frames = run(swapped)
     flagged = {f.frame for f in frames if f.quality & QUALITY_RIGID_FAULT}
-    assert set(range(mid, mid + 20)) <= flagged <= set(range(mid - 12, mid + 32)), sorted(flagged)
+    reach = int(np.ceil(inp.rate_hz / 6.0)) + sp.lag_frames  # the 6 Hz filter's reach, plus the stage's lag
+    assert set(range(mid, mid + 20)) <= flagged <= set(range(mid - reach, mid + 20 + reach)), sorted(flagged)
     assert all(frames[k].result is None for k in flagged)
     assert any(w.code == "rigid_segment_fault" and f"{len(flagged)} of" in w.message for w in sp.warnings())
     assert np.isfinite(frames[mid - 10].result.joint_moments).all()

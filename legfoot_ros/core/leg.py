@@ -276,6 +276,11 @@ class LegProcessor:
         self._rigid = rigid_reference(calibration.reference_markers_m, self.side) \
             if calibration.reference_markers_m else None
         self._departures = np.empty(len(PROTOCOL_MARKERS))
+        self._fault_support = int(math.ceil(self.rate_hz / self.options.marker_cutoff_hz)) + self.lag_frames
+        """Frames around a raw marker fault whose filtered markers may carry it (about the filter's
+        impulse response, 1 / cutoff either side, plus the stage's lag)."""
+        self._recent_faults: deque[int] = deque(maxlen=64)
+        """Input frames of the latest raw marker faults (known as they come in, ahead of the output)."""
         self.frames_in = 0
         self.frames_out = 0
         self.frames_without_kinetics = 0
@@ -324,7 +329,10 @@ class LegProcessor:
         mk = self._mf.step(np.concatenate([own, other])).reshape(2, 13, 3)
         pl = self._pf.step(self._plates_in(plates))
         self._times.append(float(time_s))
-        self._faults.append(self._rigid is not None and _rigid_fault(own.reshape(13, 3), self._rigid, self._departures))
+        fault = self._rigid is not None and _rigid_fault(own.reshape(13, 3), self._rigid, self._departures)
+        self._faults.append(fault)
+        if fault:
+            self._recent_faults.append(self.frames_in - 1)
         delay = self.lag_frames - 1  # filter delay in frames (fixed_lag: its lag; causal, none: 0)
         if len(self._times) <= delay:
             return []
@@ -376,6 +384,7 @@ class LegProcessor:
             f.reset()
         self._times.clear()
         self._faults.clear()
+        self._recent_faults.clear()
         self._window.clear()
         self.solver.reset()
         self._states[...] = -1
@@ -420,9 +429,15 @@ class LegProcessor:
             pin = np.stack([self._plates_in(pl[k]) for k in range(n)]) if self.n_plates else np.zeros((n, 1))
             pf, _ = zero_phase(pin, self.rate_hz, o.force_cutoff_hz)
             self.frames_in += n
+            raw = np.array([self._rigid is not None and _rigid_fault(own[k], self._rigid, self._departures)
+                            for k in range(n)], dtype=bool)
+            ahead = iter(np.flatnonzero(raw).tolist() + [n + self._fault_support + 1])
+            nxt = next(ahead)
             for k in range(n):
-                fault = self._rigid is not None and _rigid_fault(own[k], self._rigid, self._departures)
-                self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k], fault)
+                while nxt <= k + self._fault_support:  # faults become known ahead of the frames they smear into
+                    self._recent_faults.append(nxt)
+                    nxt = next(ahead)
+                self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k], bool(raw[k]))
                 out += self._due(True)
         else:
             for k in range(n):
@@ -465,9 +480,13 @@ class LegProcessor:
             row = cur.row
             drivers = DriverSample(row[:7].copy(), vel[:7], acc[:7], row[7:10].copy(), vel[7:10], acc[7:10],
                                    row[10:19:3].copy(), row[11:19:3].copy(), omega, alpha)
-        # a marker fault as the frame came in, or left in the filtered frame (the filter spreads a swap over
-        # its neighbours: their kinematics are off too)
-        if cur.raw_fault or (self._rigid is not None and _rigid_fault(cur.own, self._rigid, self._departures)):
+        # a marker fault as the frame came in, or left in the filtered frame: the filter spreads a swap over
+        # its neighbours (their kinematics are off too), so near a raw fault the filtered frame is checked too
+        if cur.raw_fault:
+            quality |= QUALITY_RIGID_FAULT
+        elif (self._rigid is not None and self.stage != "none"
+              and any(abs(f - cur.frame) <= self._fault_support for f in self._recent_faults)
+              and _rigid_fault(cur.own, self._rigid, self._departures)):
             quality |= QUALITY_RIGID_FAULT
         # planted: this foot at rest on the ground; both feet on a plate (a faster limit)
         speed = _speed(before.own, after.own, span)
