@@ -1,6 +1,6 @@
 """Per-frame and whole-trial speed of kinematic analysis + inverse dynamics (issue #2).
 
-Run:  ./dev legfoot-python benchmarks/bench_frame.py [--json] [--frames N]
+Run:  .venv/bin/python benchmarks/bench_frame.py [--json] [--frames N]
   or  .venv/bin/python benchmarks/bench_frame.py
 
 Prints, for one frame on one core (position, velocity and acceleration analysis, multipliers,

@@ -1,6 +1,6 @@
 """Error of the fixed-lag stream against the offline pipeline, versus the lag (issue #4).
 
-Run:  ./dev legfoot-python benchmarks/bench_lag_error.py [--json] [--lags-ms 20,40,...]
+Run:  .venv/bin/python benchmarks/bench_lag_error.py [--json] [--lags-ms 20,40,...]
   or  .venv/bin/python benchmarks/bench_lag_error.py
 
 For real trials from the shared data (chiba_msfoot walkNorm_NP1023a03 right leg, and a04 when

@@ -1,6 +1,6 @@
 """Per-frame cost of the streaming leg processor and of the streaming filters (issue #4).
 
-Run:  ./dev legfoot-python benchmarks/bench_streaming.py [--json] [--repeats N]
+Run:  .venv/bin/python benchmarks/bench_streaming.py [--json] [--repeats N]
   or  .venv/bin/python benchmarks/bench_streaming.py
 
 Prints the median and 99th percentile of ``LegProcessor.push`` in microseconds for each filter
