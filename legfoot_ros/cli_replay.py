@@ -277,19 +277,9 @@ def prepare_run(args: argparse.Namespace) -> tuple[Path, dict[str, str], Path] |
     out.mkdir(parents=True, exist_ok=True)
     subject = args.subject
     args.warnings = []
-    if subject is None and args.static is None:  # replay only (live requires one): as `legfoot process` does
+    if subject is None:  # from --static, or (replay only: live requires one) from INPUT as `legfoot process` does
         subject = out / "subject.yaml"
-        args.warnings = calibrate_from_trial(args, subject)
-    elif subject is None:
-        from legfoot_ros.cli import main as legfoot
-        subject = out / "subject.yaml"
-        cal = ["calibrate", str(args.static), "--markers", args.markers, "--side", args.side, "--out", str(subject)]
-        if args.mass_kg is not None:
-            cal += ["--mass", str(args.mass_kg)]
-        if args.height_m is not None:
-            cal += ["--height", str(args.height_m)]
-        if legfoot(cal) != 0:
-            return None
+        args.warnings = calibrate_subject(args, subject)
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200))
@@ -305,35 +295,51 @@ def prepare_run(args: argparse.Namespace) -> tuple[Path, dict[str, str], Path] |
     return subject, env, logs
 
 
-def calibrate_from_trial(args: argparse.Namespace, subject: Path) -> list:
-    """Without --subject or --static: the subject's model from the input trial itself, exactly as
-    ``legfoot process`` makes it (``pipeline.leg_calibration``: the side checked against the
-    marker geometry, geometry from the quietest stance frame, angles zero where the segments'
-    marker frames align), written to ``subject``; returns its warnings (``guards.InputWarning``).
-    Refusals raise (``InputRefusedError``: exit 2)."""
+def calibrate_subject(args: argparse.Namespace, subject: Path) -> list:
+    """The subject's model of a graph run, exactly as ``legfoot calibrate``/``process`` make it
+    (``pipeline.select_side`` and ``pipeline.leg_calibration``: the side checked against the
+    marker geometry, a static trial that moves refused; without --static the geometry from the
+    input trial's quietest stance frame and the angles zero where the segments' marker frames
+    align), written to ``subject``; returns its warnings (``guards.InputWarning``). Refusals raise
+    (``InputRefusedError``: exit 2)."""
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.process_outputs import write_subject
     from legfoot_ros.adapters.readers import read_trial
     from legfoot_ros.cli_process import print_warnings
     from legfoot_ros.pipeline import leg_calibration, select_side
 
-    trial = read_trial(args.input)
+    static = read_trial(args.static) if args.static is not None else None
+    trial = static if static is not None else read_trial(args.input)
+    source = args.static if static is not None else args.input
     mmap = load_marker_map(args.markers)
     args.side, warnings = select_side(trial, mmap, args.side)
     mass = args.mass_kg if args.mass_kg is not None else (trial.subject or {}).get("mass_kg")
     height = args.height_m if args.height_m is not None else (trial.subject or {}).get("height_m")
     missing = [flag for flag, v in (("--mass", mass), ("--height", height)) if v is None]
     if missing:
-        raise LegfootError(f"{args.input}: the file has no subject {' and '.join(f[2:] for f in missing)}; "
-                           f"give {' and '.join(missing)} (or --subject/--static)")
+        raise LegfootError(f"{source}: the file has no subject {' and '.join(f[2:] for f in missing)}; "
+                           f"give {' and '.join(missing)}" + ("" if static is not None else " (or --subject/--static)"))
     for flag, v in (("--mass", mass), ("--height", height)):
         if not (math.isfinite(float(v)) and float(v) > 0):
             raise LegfootError(f"{flag}: expected a positive number, got {v}")
-    cal = leg_calibration(trial, mmap, args.side, mass_kg=float(mass), height_m=float(height))
-    write_subject(cal, cal.reference_markers_m, marker_map=mmap.name, static=False, path=subject)
+    cal = leg_calibration(trial, mmap, args.side, mass_kg=float(mass), height_m=float(height), static=static)
+    write_subject(cal, cal.reference_markers_m, marker_map=mmap.name, static=static is not None, path=subject)
     warnings += cal.warnings
-    print_warnings("legfoot replay", warnings)
+    print_warnings(f"legfoot {args.command}", warnings)
     return warnings
+
+
+def check_input_side(args: argparse.Namespace, subject: Path) -> None:
+    """The input trial's markers against the subject's leg (``guards.check_side``): a subject
+    file or static trial of one leg replayed over markers of the other, or over a map with
+    medial and lateral labels swapped, is refused (``WrongSideError``: exit 2)."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.process_outputs import read_subject
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.pipeline import select_side
+
+    side = read_subject(subject)[0].anthropometry.subject.side
+    select_side(read_trial(args.input), load_marker_map(args.markers), side)
 
 
 def graph_specs(args: argparse.Namespace, subject: Path, plates: int,
@@ -382,6 +388,8 @@ def _replay(args: argparse.Namespace) -> int:
     if prepared is None:
         return 1
     subject, env, logs = prepared
+    if args.subject is not None or args.static is not None:
+        check_input_side(args, subject)
     specs = graph_specs(args, subject, plates, with_filter=args.filter_in == "node")
     if args.no_recorder:
         del specs["recorder"]

@@ -158,3 +158,25 @@ def test_a_label_swap_mid_trial_withholds_those_frames_kinetics(stage):
     assert all(frames[k].result is None for k in flagged)
     assert any(w.code == "rigid_segment_fault" and f"{len(flagged)} of" in w.message for w in sp.warnings())
     assert np.isfinite(frames[mid - 10].result.joint_moments).all()
+
+
+def test_replay_refuses_the_wrong_side_before_any_node_starts(tmp_path, capsys):
+    """``legfoot replay`` checks the side as ``process`` does, before it starts a node: without
+    a subject (calibrated from the trial), and with a subject file of the right leg over a map
+    whose right entries are the left foot's labels: exit 2, one line, no node logs."""
+    swapped = _map(tmp_path, "sides", lambda s: s.update(right=s["left"], left=s["right"]))
+    code, err = _run(capsys, "replay", str(A03), "--markers", str(swapped), "--side", "right",
+                     "--out", str(tmp_path / "r1"), "--no-rrd")
+    assert code == 2 and "markers are on a left leg" in err and "Traceback" not in err
+    assert not (tmp_path / "r1" / "logs" / "dynamics.log").exists()
+    subject = tmp_path / "subject.yaml"
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.process_outputs import write_subject
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.pipeline import leg_calibration
+    cal = leg_calibration(read_trial(A03), load_marker_map("chiba_msfoot"), "right", mass_kg=57.0, height_m=1.555)
+    write_subject(cal, cal.reference_markers_m, marker_map="chiba_msfoot", static=False, path=subject)
+    code, err = _run(capsys, "replay", str(A03), "--markers", str(swapped), "--subject", str(subject),
+                     "--out", str(tmp_path / "r2"), "--no-rrd")
+    assert code == 2 and "markers are on a left leg" in err
+    assert not (tmp_path / "r2" / "logs" / "dynamics.log").exists()
