@@ -175,7 +175,7 @@ def cmd_process(args: argparse.Namespace) -> int:
         if args.static is not None:
             static = read_trial(args.static, vertical_axis=args.vertical_axis)
         mass, height = _subject_numbers(args, trial.subject, args.trial)
-    args.side, side_warnings = select_side(trial, mmap, args.side)
+    args.side, side_warnings = select_side(trial, mmap, args.side, static=static)
     if calibration is not None and calibration.anthropometry.subject.side != args.side:
         raise LegfootError(f"{args.subject}: the subject file is for the {calibration.anthropometry.subject.side} "
                            f"leg, --side says {args.side}")

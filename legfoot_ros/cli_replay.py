@@ -309,15 +309,17 @@ def calibrate_subject(args: argparse.Namespace, subject: Path) -> list:
     from legfoot_ros.pipeline import leg_calibration, select_side
 
     static = read_trial(args.static) if args.static is not None else None
-    trial = static if static is not None else read_trial(args.input)
-    source = args.static if static is not None else args.input
+    walk = read_trial(args.input) if getattr(args, "input", None) is not None else None  # live has no input file
+    trial = static if static is not None else walk
     mmap = load_marker_map(args.markers)
-    args.side, warnings = select_side(trial, mmap, args.side)
-    mass = args.mass_kg if args.mass_kg is not None else (trial.subject or {}).get("mass_kg")
-    height = args.height_m if args.height_m is not None else (trial.subject or {}).get("height_m")
+    args.side, warnings = select_side(trial, mmap, args.side, static=static)
+    # the subject's numbers as `legfoot process` takes them: the options, else the files' subject data
+    known = {**((walk.subject if walk is not None else None) or {}), **((static.subject if static else None) or {})}
+    mass = args.mass_kg if args.mass_kg is not None else known.get("mass_kg")
+    height = args.height_m if args.height_m is not None else known.get("height_m")
     missing = [flag for flag, v in (("--mass", mass), ("--height", height)) if v is None]
     if missing:
-        raise LegfootError(f"{source}: the file has no subject {' and '.join(f[2:] for f in missing)}; "
+        raise LegfootError(f"{args.static or args.input}: the file has no subject {' and '.join(f[2:] for f in missing)}; "
                            f"give {' and '.join(missing)}" + ("" if static is not None else " (or --subject/--static)"))
     for flag, v in (("--mass", mass), ("--height", height)):
         if not (math.isfinite(float(v)) and float(v) > 0):
@@ -339,7 +341,8 @@ def check_input_side(args: argparse.Namespace, subject: Path) -> None:
     from legfoot_ros.pipeline import select_side
 
     side = read_subject(subject)[0].anthropometry.subject.side
-    select_side(read_trial(args.input), load_marker_map(args.markers), side)
+    static = read_trial(args.static) if args.static is not None else None
+    select_side(read_trial(args.input), load_marker_map(args.markers), side, static=static)
 
 
 def graph_specs(args: argparse.Namespace, subject: Path, plates: int,
@@ -411,6 +414,7 @@ def _replay(args: argparse.Namespace) -> int:
                          warn=lambda text: print(f"legfoot replay: warning: {text}", file=sys.stderr))
         src = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
                                 "-p", f"input:={args.input}", "-p", f"markers:={args.markers}", "-p", f"rate:={args.rate}",
+                                *(["-p", f"static:={args.static}"] if args.static is not None else []),
                                 "-p", f"wait_for_subscribers:={sum(n in specs for n in ('dynamics', 'filter', 'recorder'))}", "-p", "exit_when_done:=true",
                                 *(["-p", "loop:=true", "-p", f"loop_for_s:={float(args.loop_for)}"] if args.loop_for else []),
                                 "-p", f"timing_path:={logs / 'source_timing.npy'}",

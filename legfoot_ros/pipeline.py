@@ -25,7 +25,7 @@ from .core.conventions import DOF_NAMES, side_sign
 from .core.dynamics import TrialResult
 from .core.errors import LegfootError
 from .core.events import GaitEvent, Stride, detect_events, strides
-from .core.forceplates import FootLoad, assign_plates, resample_plate
+from .core.forceplates import FootLoad, assign_plates, resample_plate, with_outline
 from .core.gaps import fill_gaps
 from .core.guards import InputWarning, calibration_warnings, check_side, check_static
 from .core.kinematics import DriverSample
@@ -157,22 +157,28 @@ def leg_inputs(trial: Trial, mmap: MarkerMap, side: str, *, static: Trial | None
                      [np.asarray(p.corners_m, dtype=float) for p in plates])
 
 
-def select_side(trial: Trial, mmap: MarkerMap, side: str) -> tuple[str, list[InputWarning]]:
+def select_side(trial: Trial, mmap: MarkerMap, side: str, *,
+                static: Trial | None = None) -> tuple[str, list[InputWarning]]:
     """The leg to process, checked against the marker geometry (``guards.check_side``: the
     medial/lateral markers against the walking direction and the vertical). ``side`` 'right' or
     'left' is refused (``WrongSideError``) when the markers are the other leg's or some medial
     and lateral labels are swapped; 'auto' takes the map's only side, or with both sides mapped
     the right one, once the geometry confirms it (the other side is checked too: a map with one
-    side's labels swapped is refused either way)."""
+    side's labels swapped is refused either way). ``static``: the static trial, for maps that
+    carry markers of it in segment clusters."""
+    st = None if static is None else static.markers
+
+    def mapped(s: str) -> dict:
+        return apply_marker_map(trial.markers, mmap, s, static=st, source=trial.source).positions
+
     if side != "auto":
-        check_side(apply_marker_map(trial.markers, mmap, side, source=trial.source).positions, side,
-                   source=trial.source)
+        check_side(mapped(side), side, source=trial.source)
         return side, []
     sides = [s for s in ("right", "left") if s in mmap.sides and mmap.sides[s]]
     if not sides:
         raise ProcessingError(f"marker map {mmap.name!r}: no side to process")
     for s in sides:
-        check_side(apply_marker_map(trial.markers, mmap, s, source=trial.source).positions, s, source=trial.source)
+        check_side(mapped(s), s, source=trial.source)
     chosen = sides[0]
     why = "the map's only side" if len(sides) == 1 else "both legs are mapped; --side left for the other"
     return chosen, [InputWarning("side_auto", f"{trial.source}: --side auto: the {chosen} leg ({why}); its "
@@ -332,21 +338,11 @@ def _event_markers(markers: dict[str, Array]) -> dict[str, Array]:
 
 
 def _with_outline(plate: ForcePlateData, notes: list[str]) -> ForcePlateData:
-    """A plate without corners (e.g. OpenSim .mot) gets the rectangle spanned by its loaded
-    centres of pressure plus 5 cm as its outline, for deciding which foot stands on it."""
-    c = np.asarray(plate.corners_m, dtype=float)
-    if c.shape == (4, 3) and np.all(np.isfinite(c)):
-        return plate
-    cop = plate.cop_m[np.all(np.isfinite(plate.cop_m), axis=1)]
-    if cop.size == 0:
-        lo = hi = np.zeros(3)
-    else:
-        lo, hi = cop.min(axis=0) - 0.05, cop.max(axis=0) + 0.05
-    z = float(np.nanmedian(cop[:, 2])) if cop.size else 0.0
-    corners = np.array([[lo[0], lo[1], z], [hi[0], lo[1], z], [hi[0], hi[1], z], [lo[0], hi[1], z]])
-    notes.append(f"plate {plate.name}: no corners in the file; outline = extent of its COP + 5 cm")
-    from dataclasses import replace
-    return replace(plate, corners_m=corners)
+    """``forceplates.with_outline``, its note kept in ``notes``."""
+    out, note = with_outline(plate)
+    if note:
+        notes.append(note)
+    return out
 
 
 def _empty_result(time_s: Array) -> TrialResult:

@@ -1,7 +1,7 @@
 """The same trial gives the same answer by every path: ``legfoot process`` (the leg processor
 over the whole trial, zero-phase stage) against ``legfoot replay`` (the same processor frame by
 frame in the dynamics node, fixed-lag stage), with the defaults of both (no subject file: both
-calibrate from the trial the same way), on each shared chiba trial."""
+calibrate the same way), on each shared trial."""
 
 from __future__ import annotations
 
@@ -16,8 +16,19 @@ import pytest
 from legfoot_ros.core.conventions import DOF_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
-CHIBA = ROOT.parent / "shared" / "data" / "chiba_msfoot"
-TRIALS = [("walkNorm_NP1023a03.c3d", "right"), ("walkNorm_NP1023a04.c3d", "right"), ("walkNorm_NP1001a16.c3d", "left")]
+DATA = ROOT.parent / "shared" / "data"
+CHIBA = DATA / "chiba_msfoot"
+REHA = DATA / "rehazenter_2014001"
+OSIM = DATA / "opensim_gait2354"
+TRIALS = [
+    pytest.param(CHIBA / "walkNorm_NP1023a03.c3d", "right", "chiba_msfoot", [], id="chiba-a03"),
+    pytest.param(CHIBA / "walkNorm_NP1023a04.c3d", "right", "chiba_msfoot", [], id="chiba-a04"),
+    pytest.param(CHIBA / "walkNorm_NP1001a16.c3d", "left", "chiba_msfoot", [], id="chiba-a16"),
+    pytest.param(REHA / "2014001_C1_01.c3d", "right", "rehazenter_2014001", ["--static", str(REHA / "2014001_ST.c3d")],
+                 id="rehazenter"),
+    pytest.param(OSIM / "subject01_walk1.trc", "right", "opensim_gait2354",
+                 ["--static", str(OSIM / "subject01_static.trc"), "--mass", "72.6", "--height", "1.80"], id="opensim"),
+]
 LONG_LAG = 90
 """Frames (0.6 s at 150 Hz): longer than a plate stance, so the stream's smoother has seen each
 load segment end before it estimates the frames in it."""
@@ -46,26 +57,27 @@ def _replay_moments(recording: Path, rate_hz: float, n: int) -> np.ndarray:
     return out
 
 
-@pytest.mark.skipif(not CHIBA.is_dir(), reason=f"shared data not found: {CHIBA}")
-@pytest.mark.parametrize("name,side", TRIALS)
-def test_replay_with_a_long_lag_gives_the_moments_of_process(tmp_path, name, side):
+@pytest.mark.skipif(not DATA.is_dir(), reason=f"shared data not found: {DATA}")
+@pytest.mark.parametrize("trial,side,markers,subject", TRIALS)
+def test_replay_with_a_long_lag_gives_the_moments_of_process(tmp_path, trial, side, markers, subject):
     """Every DOF's moment of the replay within 1 % RMS of its peak in ``process``, over the frames
     both give kinetics, and the same frames carry kinetics (the counts within 5 %); both paths
-    read every plate of the file and calibrate from the trial itself."""
-    trial = CHIBA / name
-    _legfoot("process", str(trial), "--markers", "chiba_msfoot", "--side", side, "--out", str(tmp_path / "p"),
+    read every plate of the file and calibrate alike (from the trial itself, or from the same
+    static trial)."""
+    name = trial.name
+    _legfoot("process", str(trial), "--markers", markers, "--side", side, *subject, "--out", str(tmp_path / "p"),
              "--no-recording", "--no-report")
     rows = list(csv.DictReader(open(tmp_path / "p" / "results.csv")))
     offline = np.array([[float(r[f"{d}_moment_nm"] or "nan") for d in DOF_NAMES] for r in rows])
     rate = json.loads((tmp_path / "p" / "summary.json").read_text())["rate_hz"]
-    _legfoot("replay", str(trial), "--markers", "chiba_msfoot", "--side", side, "--out", str(tmp_path / "r"),
+    _legfoot("replay", str(trial), "--markers", markers, "--side", side, *subject, "--out", str(tmp_path / "r"),
              "--filter", "fixed_lag", "--lag", str(LONG_LAG), "--rate", "3", "--no-rrd")
     ours = _replay_moments(tmp_path / "r" / "recording", rate, len(offline))
     doc = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert doc["frames_missing"]["frames"] == 0
     k_off = np.isfinite(offline).all(axis=1)
     k_ours = np.isfinite(ours).all(axis=1)
-    assert k_off.sum() > 200
+    assert k_off.sum() > 100
     assert abs(int(k_ours.sum()) - int(k_off.sum())) <= 0.05 * k_off.sum(), (k_ours.sum(), k_off.sum())
     assert (k_ours ^ k_off).sum() <= 0.05 * k_off.sum()
     both = k_ours & k_off

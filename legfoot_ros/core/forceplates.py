@@ -183,6 +183,23 @@ def _window_sums(force, cop, free, lo, hi):
     return out
 
 
+def with_outline(plate: ForcePlateData) -> tuple[ForcePlateData, str]:
+    """A plate without corners (e.g. OpenSim .mot) gets the rectangle spanned by its loaded
+    centres of pressure plus 5 cm as its outline (for deciding which foot stands on it), at the
+    median COP height; returns (the plate, a note saying so, '' when it had corners)."""
+    c = np.asarray(plate.corners_m, dtype=float)
+    if c.shape == (4, 3) and np.all(np.isfinite(c)):
+        return plate, ""
+    cop = plate.cop_m[np.all(np.isfinite(plate.cop_m), axis=1)]
+    if cop.size == 0:
+        lo = hi = np.zeros(3)
+    else:
+        lo, hi = cop.min(axis=0) - 0.05, cop.max(axis=0) + 0.05
+    z = float(np.nanmedian(cop[:, 2])) if cop.size else 0.0
+    corners = np.array([[lo[0], lo[1], z], [hi[0], lo[1], z], [hi[0], hi[1], z], [lo[0], hi[1], z]])
+    return replace(plate, corners_m=corners), f"plate {plate.name}: no corners in the file; outline = extent of its COP + 5 cm"
+
+
 def resample_plate(plate: ForcePlateData, time_s: Array) -> ForcePlateData:
     """Plate samples brought to the frame times ``time_s`` (s) by averaging the samples whose
     times fall inside each frame's interval [midpoint to the previous frame, midpoint to the

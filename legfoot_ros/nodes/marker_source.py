@@ -174,7 +174,7 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
     from ..adapters.marker_maps import load_marker_map
     from ..adapters.plate_inventory import loaded_plates
     from ..adapters.readers import read_trial
-    from ..core.forceplates import resample_plate
+    from ..core.forceplates import resample_plate, with_outline
     from ..core.protocol import PROTOCOL_MARKERS, apply_marker_map
 
     if not markers:
@@ -210,6 +210,7 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
         "geometry_msgs/msg/PointStamped")
     plates = []
     for n, plate in enumerate(trial.plates, start=1):
+        plate = with_outline(plate)[0]  # as `legfoot process` takes a plate without corners
         topics[forceplate_topic(n, "wrench")] = wrench_t
         topics[forceplate_topic(n, "cop")] = point_t
         if plate_samples == "frame":
