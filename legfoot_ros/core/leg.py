@@ -489,11 +489,7 @@ class LegProcessor:
               and _rigid_fault(cur.own, self._rigid, self._departures)):
             quality |= QUALITY_RIGID_FAULT
         # planted: this foot at rest on the ground; both feet on a plate (a faster limit)
-        speed = _speed(before.own, after.own, span)
-        z = cur.own[:, 2]
-        np.fmin(self._floor, np.where(np.isfinite(z[_SOLE_CONTACT]), z[_SOLE_CONTACT], np.inf), out=self._floor)
-        on_ground = planted_frame(z[_SOLE_CONTACT], speed[_SOLE_CONTACT], self._floor, GROUND_SPEED_M_S,
-                                  PLANTED_HEIGHT_M)
+        on_ground = _on_ground(cur.own, before.own, after.own, span, self._floor)
         foot, plate_index, summed, shared = self._foot_load(cur, before, after, span)
         if shared:
             quality |= QUALITY_SHARED_PLATE
@@ -551,6 +547,23 @@ class LegProcessor:
             f, c, m = combine_wrenches(sel[:, None, 0:3], sel[:, None, 3:6], np.nan_to_num(sel[:, None, 6:9]))
             foot[0:3], foot[3:6], foot[6:9] = f[0], c[0], m[0]
         return foot, int(idx[int(np.argmax(sel[:, 2]))]), int(idx.size), False
+
+
+@njit(cache=True)
+def _on_ground(now, before, after, span, floor):
+    """This foot at rest on the ground (``contact.planted_frame`` over ``SOLE_CONTACT_MARKERS``
+    with the ground speed limit; horizontal speeds between ``before`` and ``after``, ``span`` s
+    apart); the floor heights (running minima) updated."""
+    k = _SOLE_CONTACT.shape[0]
+    z = np.empty(k)
+    sp = np.empty(k)
+    for j in range(k):
+        i = _SOLE_CONTACT[j]
+        z[j] = now[i, 2]
+        if z[j] < floor[j]:
+            floor[j] = z[j]
+        sp[j] = math.hypot((after[i, 0] - before[i, 0]) / span, (after[i, 1] - before[i, 1]) / span)
+    return planted_frame(z, sp, floor, GROUND_SPEED_M_S, PLANTED_HEIGHT_M)
 
 
 @njit(cache=True)
@@ -637,18 +650,11 @@ def plate_filter_input(plates: Array, threshold_n: float) -> Array:
     force is below ``threshold_n``, N: a COP is undefined there). The filter node publishes the
     same filtered signals."""
     p = np.array(plates, dtype=float)
-    with np.errstate(invalid="ignore"):
-        p[~(p[:, 2] >= threshold_n), 3:6] = np.nan
+    p[~(p[:, 2] >= threshold_n), 3:6] = np.nan  # a NaN force compares False: its COP is unknown too
     return p.reshape(-1)
 
 
 _ZERO = np.zeros(1, dtype=np.int64)
-
-
-def _speed(before: Array, after: Array, span: float) -> Array:
-    """Horizontal speeds (13,) m/s of the markers between two frames ``span`` s apart."""
-    d = (after[:, :2] - before[:, :2]) / span
-    return np.hypot(d[:, 0], d[:, 1])
 
 
 def _outline(corners: Array | None) -> Array | None:
