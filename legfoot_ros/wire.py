@@ -49,7 +49,7 @@ __all__ = [
     "Qos", "STREAM_DEPTH", "STREAM_QOS", "LATCHED_QOS", "CONTROL_QOS", "RECORDED_STREAM_QOS", "stream_qos",
     "topic_qos", "POINT_CLOUD2", "WRENCH_STAMPED", "POINT_STAMPED", "JOINT_STATE", "POSE_ARRAY",
     "DIAGNOSTIC_ARRAY", "STRING", "graph_topics", "POINTFIELD_UINT32", "POINTFIELD_FLOAT32", "CLOUD_FIELDS",
-    "CLOUD_POINT_DTYPE", "CLOUD_POINT_STEP", "labels_text", "parse_labels_text", "leg_labels", "REPORTED_JOINTS",
+    "CLOUD_POINT_DTYPE", "CLOUD_POINT_STEP", "labels_text", "parse_labels_text", "plate_outlines_of", "leg_labels", "REPORTED_JOINTS",
     "DOF_NAMES", "REACTION_JOINTS", "SEGMENT_BODIES", "ready_text", "parse_ready", "WireError",
 ]
 
@@ -294,9 +294,29 @@ CLOUD_POINT_DTYPE: Final = np.dtype(
 CLOUD_POINT_STEP: Final = CLOUD_POINT_DTYPE.itemsize
 
 
-def labels_text(labels: Sequence[str], frame_id: str = LAB_FRAME) -> str:
-    """The text of a :data:`MARKER_LABELS_TOPIC` message: ``{"labels": [...], "frame_id": "lab"}``."""
-    return json.dumps({"labels": list(labels), "frame_id": frame_id})
+def labels_text(labels: Sequence[str], frame_id: str = LAB_FRAME,
+                plate_outlines: Sequence[Sequence[Sequence[float]] | None] | None = None) -> str:
+    """The text of a :data:`MARKER_LABELS_TOPIC` message: ``{"labels": [...], "frame_id": "lab"}``
+    and, when the source knows them, ``"plate_outlines"``: per plate 1..N its four corners
+    ``[[x, y, z], ...]`` in m, lab frame (or null): the leg processor's plate-to-foot rule uses
+    them (a planted foot covering a plate stands on it), as ``legfoot process`` does."""
+    doc: dict = {"labels": list(labels), "frame_id": frame_id}
+    if plate_outlines is not None:
+        doc["plate_outlines"] = [None if c is None else [[float(v) for v in row] for row in c] for c in plate_outlines]
+    return json.dumps(doc)
+
+
+def plate_outlines_of(text: str) -> list | None:
+    """The ``plate_outlines`` of a labels message's text (per plate (4, 3) corners or None), or
+    None when the source gave none."""
+    try:
+        doc = json.loads(text)
+    except ValueError:
+        return None
+    out = doc.get("plate_outlines") if isinstance(doc, dict) else None
+    if not isinstance(out, list):
+        return None
+    return [None if c is None else c for c in out]
 
 
 def parse_labels_text(text: str) -> tuple[list[str], str]:

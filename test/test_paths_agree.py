@@ -79,7 +79,9 @@ def test_replay_with_a_long_lag_gives_the_moments_of_process(tmp_path, trial, si
     k_ours = np.isfinite(ours).all(axis=1)
     assert k_off.sum() > 100
     assert abs(int(k_ours.sum()) - int(k_off.sum())) <= 0.05 * k_off.sum(), (k_ours.sum(), k_off.sum())
-    assert (k_ours ^ k_off).sum() <= 0.05 * k_off.sum()
+    # the issue asks for 5 %; measured: the same frames (a plate outline missing in the stream, as once
+    # on rehazenter, made 11 of 297 frames differ: both feet on a plate not seen as shared)
+    assert (k_ours ^ k_off).sum() <= 0.01 * k_off.sum(), np.flatnonzero(k_ours ^ k_off)
     both = k_ours & k_off
     rel = np.sqrt(np.mean((ours[both] - offline[both]) ** 2, axis=0)) / np.max(np.abs(offline[both]), axis=0)
     print(f"{name} {side}: kinetics frames process {int(k_off.sum())}, replay {int(k_ours.sum())}, differing "

@@ -167,3 +167,14 @@ def test_the_launchers_do_not_read_the_nodes_logs():
         for node in ast.walk(tree):  # no .read_text() / open() of a path built with ".log"
             if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "read_text":
                 assert ".log" not in ast.unparse(node.func.value), f"{name}:{node.lineno}: {ast.unparse(node)}"
+
+
+def test_labels_carry_the_plate_outlines():
+    """The latched labels document carries the plates' corners when the source knows them (the
+    plate-to-foot rule needs them in every path), round trips them, and reads as before without."""
+    from legfoot_ros import wire
+    corners = [[[0.0, 0.0, 0.0], [0.6, 0.0, 0.0], [0.6, 0.4, 0.0], [0.0, 0.4, 0.0]], None]
+    text = wire.labels_text(["right/M1"], plate_outlines=corners)
+    assert wire.parse_labels_text(text) == (["right/M1"], "lab")
+    assert wire.plate_outlines_of(text) == corners
+    assert wire.plate_outlines_of(wire.labels_text(["right/M1"])) is None

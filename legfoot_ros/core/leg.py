@@ -253,16 +253,9 @@ class LegProcessor:
         self._rank = np.array([0, 1] if self.side < ("left" if self.side == "right" else "right") else [1, 0],
                               dtype=np.int64)  # ties between the feet go by side name, as in assign_plates
         self._owned = np.zeros(self.n_plates, dtype=np.bool_)
-        outlines = list(plate_outlines) if plate_outlines is not None else [None] * self.n_plates
-        if len(outlines) != self.n_plates:
-            raise LegConfigError(f"plate_outlines: expected {self.n_plates} entries, got {len(outlines)}")
         self._outline_xy = np.full((max(self.n_plates, 1), 4, 2), np.nan)
         self._outline_n = np.zeros(max(self.n_plates, 1), dtype=np.int64)
-        for i, c in enumerate(outlines):
-            poly = _outline(c)
-            if poly is not None:
-                self._outline_xy[i, :len(poly)] = poly
-                self._outline_n[i] = len(poly)
+        self.set_plate_outlines(plate_outlines)
         # floors under the sole markers (contact.planted): reference-pose heights, then running minima
         ref_heights = calibration.sole_heights_m
         self._floor_seed = np.array([ref_heights.get(m, np.nan) for m in SOLE_CONTACT_MARKERS]) \
@@ -291,6 +284,19 @@ class LegProcessor:
     def lag_s(self) -> float:
         """Delay of the outputs behind the inputs, s (causal: plus the filter's group delay)."""
         return self.lag_frames / self.rate_hz
+
+    def set_plate_outlines(self, plate_outlines: list[Array | None] | None) -> None:
+        """The plates' outlines (P entries of (4, 3) corners, m, lab frame, or None each)."""
+        outlines = list(plate_outlines) if plate_outlines is not None else [None] * self.n_plates
+        if len(outlines) != self.n_plates:
+            raise LegConfigError(f"plate_outlines: expected {self.n_plates} entries, got {len(outlines)}")
+        self._outline_xy[...] = np.nan
+        self._outline_n[...] = 0
+        for i, c in enumerate(outlines):
+            poly = _outline(c)
+            if poly is not None:
+                self._outline_xy[i, :len(poly)] = poly
+                self._outline_n[i] = len(poly)
 
     # ------------------------------------------------------------------ streaming API
     def push(self, time_s: float, own_m: Array, other_m: Array | None = None,

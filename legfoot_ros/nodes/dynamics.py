@@ -130,6 +130,7 @@ class DynamicsNode(FrameInputs, Node):
         self.malformed = 0
         self._held: deque = deque(maxlen=2000)  # frames that came before the labels
         self._plates = np.full((self.n_plates, 9), np.nan)
+        self.plate_outlines: list | None = None
 
         reliable = _qos.stream()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
         latched = _qos.latched()
@@ -223,6 +224,11 @@ class DynamicsNode(FrameInputs, Node):
     def _on_labels(self, msg) -> None:
         labels, _ = mm.labels_from_msg(msg)
         self.labels = labels
+        outlines = wire.plate_outlines_of(msg.data)
+        if outlines is not None:  # the plates' corners, for the plate-to-foot rule (as legfoot process has them)
+            self.plate_outlines = (list(outlines) + [None] * self.n_plates)[:self.n_plates]
+            if self.processor is not None:
+                self.processor.set_plate_outlines(self.plate_outlines)
         self.cols = mm.protocol_columns(labels, self.side)
         self.other_cols = mm.protocol_columns(labels, self.other)
         held, self._held = list(self._held), deque(maxlen=self._held.maxlen)
@@ -291,7 +297,7 @@ class DynamicsNode(FrameInputs, Node):
                 return
             rate = self.rate_hz or 1e9 / (self._first_stamps[1] - self._first_stamps[0])
             self.processor = LegProcessor(self.calibration, rate_hz=rate, stage=_STAGE[self.mode], lag_frames=self.lag,
-                                          n_plates=self.n_plates,
+                                          n_plates=self.n_plates, plate_outlines=self.plate_outlines,
                                           options=LegOptions(contact_threshold_n=float(self.get_parameter("threshold_n").value)))
             self.dt_ns = 1e9 / rate
             early, self._early = self._early, []

@@ -209,8 +209,10 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
     wrench_t, point_t = mm.message_class("geometry_msgs/msg/WrenchStamped"), mm.message_class(
         "geometry_msgs/msg/PointStamped")
     plates = []
+    outlines = []
     for n, plate in enumerate(trial.plates, start=1):
         plate = with_outline(plate)[0]  # as `legfoot process` takes a plate without corners
+        outlines.append(np.asarray(plate.corners_m, dtype=float).tolist())
         topics[forceplate_topic(n, "wrench")] = wrench_t
         topics[forceplate_topic(n, "cop")] = point_t
         if plate_samples == "frame":
@@ -252,7 +254,8 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
     what = f"{path.name}: {len(frames)} of {n_frames} frames at {trial.markers.rate_hz:g} Hz, sides {sides}, " \
            f"{len(trial.plates)} plates ({plate_samples})"
     return Playlist(what, topics, {MARKER_LABELS_TOPIC: labels_type}, events,
-                    lambda: [(MARKER_LABELS_TOPIC, mm.labels_msg(labels, LAB_FRAME))], period, list(trial.notes),
+                    lambda: [(MARKER_LABELS_TOPIC, mm.labels_msg(labels, LAB_FRAME, outlines))], period,
+                    list(trial.notes),
                     loaded_plates(trial.plates))
 
 

@@ -189,8 +189,9 @@ def markers_from_cloud(msg: Any, n_labels: int | None = None) -> np.ndarray:
     return out
 
 
-def labels_msg(labels: Sequence[str], frame_id: str = LAB_FRAME) -> String:
-    """The labels message: JSON ``{"labels": [...], "frame_id": ...}`` (as ``write_marker_labels``)."""
+def labels_msg(labels: Sequence[str], frame_id: str = LAB_FRAME, plate_outlines: Sequence | None = None) -> String:
+    """The labels message: JSON ``{"labels": [...], "frame_id": ..., "plate_outlines": ...}``
+    (``wire.labels_text``; as ``write_marker_labels``)."""
     if isinstance(labels, str) or not isinstance(labels, Iterable):
         raise MessageError(f"labels: expected a list of strings, got {labels!r}")
     labels = list(labels)
@@ -198,7 +199,7 @@ def labels_msg(labels: Sequence[str], frame_id: str = LAB_FRAME) -> String:
         raise MessageError(f"labels: expected a non-empty list of non-empty strings, got {labels!r}")
     if len(set(labels)) != len(labels):
         raise MessageError(f"labels: expected unique labels, got {labels!r}")
-    return String(data=wire.labels_text(labels, frame_id))
+    return String(data=wire.labels_text(labels, frame_id, plate_outlines))
 
 
 def labels_from_msg(msg: Any) -> tuple[list[str], str]:

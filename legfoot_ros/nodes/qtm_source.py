@@ -405,6 +405,9 @@ class QtmSourceNode(Node):
                 self.connection_state = "connected"
                 if st.parameters is not None:  # QTM's own plate count (what the stream carries)
                     self.readiness.set(plates=len(st.parameters.plates), plates_from="qtm", connected=True)
+                    # the plates' outlines in the lab frame for the plate-to-foot rule, on the latched labels
+                    self._labels_pub.publish(mm.labels_msg(self.protocol_labels, LAB_FRAME,
+                                                           [p.corners_m.tolist() for p in st.parameters.plates]))
                 log.info(st.message if self.connections == 1 else f"reconnected ({self.connections - 1}): {st.message}")
             elif isinstance(st, q.ConnectFailed):
                 self.connection_state = f"connect failed (attempt {st.attempt}): {st.reason}"
