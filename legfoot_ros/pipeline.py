@@ -27,7 +27,7 @@ from .core.errors import LegfootError
 from .core.events import GaitEvent, Stride, detect_events, strides
 from .core.forceplates import FootLoad, assign_plates, resample_plate, with_outline
 from .core.gaps import fill_gaps
-from .core.guards import InputWarning, calibration_warnings, check_side, check_static
+from .core.guards import RIGID_SEGMENTS, InputWarning, calibration_warnings, check_side, check_static
 from .core.kinematics import DriverSample
 from .core.leg import (QUALITY_COP_OUTSIDE_FOOT, QUALITY_FILLED, QUALITY_MISSING_MARKERS, QUALITY_RIGID_FAULT,
                        QUALITY_SHARED_PLATE, QUALITY_UNMEASURED_CONTACT, LegFrame, LegOptions, LegProcessor)
@@ -37,12 +37,7 @@ from .core.trial import ForcePlateData, Trial
 
 Array = NDArray[np.float64]
 
-RIGID_GROUPS = {
-    "leg": ["M7", "M8", "M12", "M13"],
-    "rearfoot": ["M5", "M6", "M9"],
-    "forefoot": ["M3", "M4", "M5", "M6"],
-    "toes": ["M1", "M2", "M3", "M4"],
-}
+RIGID_GROUPS = {g.name: list(g.markers) for g in RIGID_SEGMENTS}
 """Markers taken as one rigid cluster for gap filling (a gap is filled from at least three
 other visible markers of one of its groups)."""
 
@@ -134,6 +129,9 @@ class LegInputs:
     plates: Array
     """(frames, plates, 9): force N, COP m, free moment N·m (``_plates_at_frames``)."""
     plate_outlines: list[Array]
+    plate_data: list[ForcePlateData] = field(default_factory=list)
+    """The trial's plates at their own rate, each with an outline (``forceplates.with_outline``)."""
+    notes: list[str] = field(default_factory=list)
 
 
 def leg_inputs(trial: Trial, mmap: MarkerMap, side: str, *, static: Trial | None = None) -> LegInputs:
@@ -143,18 +141,20 @@ def leg_inputs(trial: Trial, mmap: MarkerMap, side: str, *, static: Trial | None
     n = len(own.time_s)
     legs = [np.full((n, 13, 3), np.nan), np.full((n, 13, 3), np.nan)]
     other_side = "left" if side == "right" else "right"
-    try:
+    notes: list[str] = []
+    try:  # the other foot tells which plate it stands on: its mapped markers suffice
         other = apply_marker_map(trial.markers, mmap, other_side, static=None if static is None else static.markers,
                                  source=trial.source).positions
-    except LegfootError:
+    except LegfootError as exc:
         other = {}
+        notes.append(f"{other_side} leg markers unavailable for plate assignment: {exc}")
     for leg, pos in zip(legs, (own.positions, other)):
         for i, m in enumerate(PROTOCOL_MARKERS):
             if m in pos:
                 leg[:, i] = pos[m]
-    plates = [_with_outline(p, []) for p in trial.plates]
+    plates = [_with_outline(p, notes) for p in trial.plates]
     return LegInputs(own.time_s, own.rate_hz, legs[0], legs[1], _plates_at_frames(plates, own.time_s),
-                     [np.asarray(p.corners_m, dtype=float) for p in plates])
+                     [np.asarray(p.corners_m, dtype=float) for p in plates], plates, notes)
 
 
 def select_side(trial: Trial, mmap: MarkerMap, side: str, *,
@@ -226,17 +226,10 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     pm, filled_any, gaps = _protocol(trial, mmap, side, static, options)
     other_side = "left" if side == "right" else "right"
     n = len(pm.time_s)
-    other_raw = np.full((n, 13, 3), np.nan)
-    try:  # the other foot tells which plate it stands on: its mapped markers suffice
-        other = apply_marker_map(trial.markers, mmap, other_side, static=None if static is None else static.markers,
-                                 source=trial.source)
-        for i, m in enumerate(PROTOCOL_MARKERS):
-            if m in other.positions:
-                other_raw[:, i] = other.positions[m]
-        other_markers = other.positions
-    except LegfootError as exc:
-        other_markers = None
-        notes.append(f"{other_side} leg markers unavailable for plate assignment: {exc}")
+    inp = leg_inputs(trial, mmap, side, static=static)  # the other leg and the plates, as a stream has them
+    notes += inp.notes
+    other_markers = {m: inp.other_m[:, i] for i, m in enumerate(PROTOCOL_MARKERS)
+                     if np.isfinite(inp.other_m[:, i]).any()} or None
     step("markers", 0.2)
 
     if calibration is not None:
@@ -251,15 +244,16 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
                      "the talus link and talocalcaneal axis are the thesis's theoretical ones")
     step("calibration", 0.3)
 
-    plates: list[ForcePlateData] = [_with_outline(p, notes) for p in trial.plates]
+    plates = inp.plate_data
     if not plates:
         notes.append("no force plates: kinetics only where the foot is off the ground")
-    own_raw = np.stack([pm.raw.get(m, np.full((n, 3), np.nan)) for m in PROTOCOL_MARKERS], axis=1)
+    # this leg gap-filled (whole trials only), the other leg and the plates as the stream gets them
+    own_filled = np.stack([pm.positions.get(m, np.full((n, 3), np.nan)) for m in PROTOCOL_MARKERS], axis=1)
     proc = LegProcessor(cal, rate_hz=pm.rate_hz, stage="zero_phase", n_plates=len(plates),
-                        plate_outlines=[p.corners_m for p in plates],
+                        plate_outlines=inp.plate_outlines,
                         options=LegOptions(options.marker_cutoff_hz, options.force_cutoff_hz,
                                            options.contact_threshold_n))
-    frames = proc.run_trial(pm.time_s, own_raw, other_raw, _plates_at_frames(plates, pm.time_s))
+    frames = proc.run_trial(pm.time_s, own_filled, inp.other_m, inp.plates)
     if [f.frame for f in frames] != list(range(n)):
         raise ProcessingError(f"{trial.source}: the leg processor gave {len(frames)} frames for {n}")
     pm.positions = {m: np.stack([f.markers_m[i] for f in frames]) for i, m in enumerate(PROTOCOL_MARKERS)

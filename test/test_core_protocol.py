@@ -11,7 +11,6 @@ from conftest import rotation
 from legfoot_ros.adapters.marker_maps import load_marker_map, shipped_marker_maps
 from legfoot_ros.core import DOF_NAMES, LegFootModel
 from legfoot_ros.core.calibration import CalibrationError, calibrate
-from legfoot_ros.core.drivers import marker_drivers, with_derivatives
 from legfoot_ros.core.filters import zero_phase
 from legfoot_ros.core.protocol import MarkerMapError, ProtocolMarkers, apply_marker_map
 from legfoot_ros.core.trial import MarkerData
@@ -131,10 +130,32 @@ def test_marker_drivers_recover_imposed_joint_angles(chiba, side):
             frames[m][i] = p
         kps.append(kp), kxs.append(kx), kys.append(ky)
     synth = ProtocolMarkers(side, np.arange(n) / 100.0, 100.0, frames, {m: "measured" for m in frames})
-    drv = marker_drivers(model, cal, synth)
+    drv = _processor_drivers(cal, synth)
     assert np.allclose(drv.angles, angles, atol=1e-9)
     assert np.allclose(drv.knee_x, np.array(kxs), atol=1e-9)
     assert np.allclose(drv.knee_y, np.array(kys), atol=1e-9)
+
+
+def _processor_drivers(cal, pm: ProtocolMarkers):
+    """The model's drivers (angles from the model's reference pose, knee pose) of every frame, as
+    the leg processor measures them from the markers (its compiled per-frame path; no filter)."""
+    from types import SimpleNamespace
+
+    from legfoot_ros.core.leg import LegProcessor
+    from legfoot_ros.core.protocol import PROTOCOL_MARKERS
+
+    n = len(pm.time_s)
+    own = np.full((n, 13, 3), np.nan)
+    for i, m in enumerate(PROTOCOL_MARKERS):
+        if m in pm.positions:
+            own[:, i] = pm.positions[m]
+    frames = LegProcessor(cal, rate_hz=pm.rate_hz, stage="none").run_trial(pm.time_s, own)
+    out = {f: np.full((n, w), np.nan) for f, w in (("angles", 7), ("knee_point", 3), ("knee_x", 3), ("knee_y", 3))}
+    for fr in frames:
+        if fr.drivers is not None:
+            for f in out:
+                out[f][fr.frame] = getattr(fr.drivers, f)
+    return SimpleNamespace(**out)
 
 
 @pytest.mark.parametrize("side", ["right", "left"])
@@ -145,7 +166,7 @@ def test_model_driven_by_markers_follows_the_measured_foot(chiba, side):
     pm = _filtered(apply_marker_map(chiba, load_marker_map("chiba_msfoot"), side))
     cal = calibrate(pm, mass_kg=57.0, height_m=1.555, static=False)
     model = LegFootModel(cal.anthropometry)
-    drv = with_derivatives(marker_drivers(model, cal, pm), pm.rate_hz)
+    drv = _processor_drivers(cal, pm)
     ok = np.all(np.isfinite(drv.angles), axis=1)
     errs = []
     for k in np.flatnonzero(ok)[::10]:

@@ -179,3 +179,28 @@ def test_joint_angles_agree_with_the_thesis_marker_angles(side):
         a = th["table_5_3." + name]
         ok = np.isfinite(a) & np.isfinite(r.drivers.angles[:, k])
         assert np.corrcoef(a[ok], r.drivers.angles[ok, k])[0, 1] > 0.9, name
+
+
+def test_a_short_gap_is_filled_and_a_long_one_is_not():
+    """A marker of the leg occluded for 6 frames mid-stance (within the 10-frame fill limit) is
+    filled from its rigid segment and those frames keep their kinetics, flagged gap_filled; the
+    same marker gone for 30 frames stays a gap: those frames get no kinetics (missing_markers)."""
+    from legfoot_ros.pipeline import QUALITY_FILLED, QUALITY_MISSING_MARKERS
+
+    base = run(CHIBA / "walkNorm_NP1023a03.c3d", "right", "chiba_msfoot")
+    stance = np.flatnonzero(_stance(base))
+    mid = int(stance[len(stance) // 2])
+    mmap = load_marker_map("chiba_msfoot")
+    label = mmap.side("right")["M8"].labels[0]
+    for length, kinetics in ((6, True), (30, False)):
+        trial = read_trial(CHIBA / "walkNorm_NP1023a03.c3d")
+        i = trial.markers.labels.index(label)
+        trial.markers.positions_m[mid:mid + length, i] = np.nan
+        r = process_trial(trial, mmap, "right", mass_kg=57.0, height_m=1.555)
+        gap = slice(mid, mid + length)
+        if kinetics:
+            assert r.valid[gap].all() and np.all(r.quality[gap] & QUALITY_FILLED)
+            rel = np.abs(r.kinetics.joint_moments[gap] - base.kinetics.joint_moments[gap]).max(axis=0)
+            assert np.all(rel <= 0.05 * np.abs(base.kinetics.joint_moments[stance]).max(axis=0)), rel
+        else:
+            assert not r.valid[gap].any() and np.all(r.quality[gap] & QUALITY_MISSING_MARKERS)

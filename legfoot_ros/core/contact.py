@@ -62,17 +62,5 @@ def planted(z: Array, speed: Array, floor: Array, speed_m_s: float = GROUND_SPEE
     return out if np.ndim(z) == 2 else out[0]
 
 
-def running_floor(z: Array, seed: Array | None = None) -> Array:
-    """Floor height under each sole marker at every frame, (n, k) m: the lowest finite height so
-    far (NaN samples skipped), starting from ``seed`` (k,) (reference-pose heights) if given."""
-    zz = np.where(np.isfinite(z), z, np.inf)
-    if seed is not None:
-        zz = np.vstack([np.where(np.isfinite(seed), seed, np.inf)[None], zz])
-        out = np.minimum.accumulate(zz, axis=0)[1:]
-    else:
-        out = np.minimum.accumulate(zz, axis=0)
-    return np.where(np.isfinite(out), out, np.nan)
-
-
 __all__ = ["SOLE_CONTACT_MARKERS", "PLANTED_HEIGHT_M", "GROUND_SPEED_M_S", "ON_PLATE_SPEED_M_S", "planted",
-           "planted_frame", "running_floor"]
+           "planted_frame"]

@@ -9,36 +9,22 @@ drivers, table 5.5) because measured segments do not move exactly as the model's
     phi = atan2(a · (u_p × w_p), u_p · w_p),   anatomical angle = sign · (phi - phi_ref).
 
 The knee drivers are the knee centre and the leg frame's x and y axes (table 5.5).
+
+The per-frame path is the compiled ``kernels.streaming.stream_drivers`` (the leg processor);
+``raw_driver_angles`` here gives the reference-pose angles its tables are built from and is the
+formula the tests hold the kernel to.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .calibration import ANGLE_ZERO_FRAMES, Calibration
 from .conventions import DOF_NAMES
-from .kinematics import DriverSample
 from .model import LegFootModel
-from .protocol import ProtocolMarkers, segment_frames
 
 Array = NDArray[np.float64]
-
-
-@dataclass
-class MarkerDrivers:
-    """Driver values (no derivatives yet) over the frames of a trial; NaN where markers miss."""
-
-    time_s: Array
-    angles: Array
-    """(frames, 7) anatomical joint angles, rad, ``DOF_NAMES`` order."""
-    knee_point: Array
-    knee_x: Array
-    knee_y: Array
-    measured_dofs: list[str]
-    """DOFs measured from markers; the others are held at zero (e.g. MTP without toe markers)."""
 
 
 def _project(v: Array, a: Array) -> Array:
@@ -92,72 +78,3 @@ def angle_zero_offset(model: LegFootModel, calibration: Calibration) -> Array:
     if calibration.body_frame["toes"] != "toes":
         out[DOF_NAMES.index("mtp_flexion")] = 0.0
     return out
-
-
-def marker_drivers(model: LegFootModel, calibration: Calibration, pm: ProtocolMarkers) -> MarkerDrivers:
-    """The seven joint angles and the knee pose of every frame from protocol markers (already
-    filtered). Frames whose markers are missing give NaN."""
-    frames = segment_frames(pm)
-    n = len(pm.time_s)
-    rotations = {}
-    for body, fname in calibration.body_frame.items():
-        f = frames.get(fname)
-        if f is None:
-            f = np.full((n, 3, 3), np.nan)
-        rotations[body] = f @ calibration.reference_frames[fname].T
-    phi_ref = raw_driver_angles(model, {b: np.eye(3)[None] for b in rotations})[0]
-    phi = raw_driver_angles(model, rotations)
-    d = phi - phi_ref
-    angles = model.anatomical_sign * np.arctan2(np.sin(d), np.cos(d))
-    measured = list(DOF_NAMES)
-    if calibration.body_frame["toes"] != "toes":
-        angles[:, DOF_NAMES.index("mtp_flexion")] = 0.0
-        measured.remove("mtp_flexion")
-    # continuous angles (no 2 pi jumps) over each finite run
-    ok = np.isfinite(angles)
-    for k in range(7):
-        col = angles[:, k]
-        good = ok[:, k]
-        if good.any():
-            col[good] = np.unwrap(col[good])
-    leg = frames.get("leg", np.full((n, 3, 3), np.nan))
-    knee = frames.get("leg_origin", np.full((n, 3), np.nan))
-    return MarkerDrivers(pm.time_s, angles, knee, leg[:, :, 0].copy(), leg[:, :, 1].copy(), measured)
-
-
-def _vee(m: Array) -> Array:
-    return 0.5 * np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]], axis=1)
-
-
-def _d2(x: Array, dt: float) -> Array:
-    """Second derivative: the 3-point central difference (x[k+1] - 2x[k] + x[k-1]) / dt², the
-    same stencil as the streaming path; one-sided (4-point) at the ends."""
-    out = np.empty_like(x)
-    out[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (dt * dt)
-    if len(x) >= 4:
-        out[0] = (2.0 * x[0] - 5.0 * x[1] + 4.0 * x[2] - x[3]) / (dt * dt)
-        out[-1] = (2.0 * x[-1] - 5.0 * x[-2] + 4.0 * x[-3] - x[-4]) / (dt * dt)
-    else:
-        out[0], out[-1] = out[1] if len(x) > 2 else 0.0, out[-2] if len(x) > 2 else 0.0
-    return out
-
-
-def with_derivatives(md: MarkerDrivers, rate_hz: float) -> DriverSample:
-    """DriverSample with time derivatives of the (filtered) driver signals by central differences
-    (first: np.gradient, second: the 3-point stencil); the knee frame's angular velocity from
-    dR/dt R^T and its angular acceleration from d²R/dt² = ([alpha]x + [omega]x²) R. The streaming
-    path (``streaming``) uses the same formulas on a 3-frame window."""
-    dt = 1.0 / rate_hz
-    ang_v = np.gradient(md.angles, dt, axis=0)
-    ang_a = _d2(md.angles, dt)
-    kv = np.gradient(md.knee_point, dt, axis=0)
-    ka = _d2(md.knee_point, dt)
-    z = np.cross(md.knee_x, md.knee_y)
-    r = np.stack([md.knee_x, md.knee_y, z], axis=-1)
-    rt = np.swapaxes(r, 1, 2)
-    omega = _vee(np.gradient(r, dt, axis=0) @ rt)
-    w = np.zeros(omega.shape[:1] + (3, 3))
-    w[:, 0, 1], w[:, 0, 2], w[:, 1, 2] = -omega[:, 2], omega[:, 1], -omega[:, 0]
-    w[:, 1, 0], w[:, 2, 0], w[:, 2, 1] = omega[:, 2], -omega[:, 1], omega[:, 0]
-    alpha = _vee((_d2(r, dt) - w @ w @ r) @ rt)
-    return DriverSample(md.angles, ang_v, ang_a, md.knee_point, kv, ka, md.knee_x, md.knee_y, omega, alpha)

@@ -209,7 +209,7 @@ RIGID_SEGMENTS: Final[tuple[RigidGroup, ...]] = (
     RigidGroup("forefoot", ("M3", "M4", "M5", "M6"), 0.030),
     RigidGroup("toes", ("M1", "M2", "M3", "M4"), 0.040),
 )
-"""The gap-filling groups of ``pipeline.RIGID_GROUPS``, with tolerances from the real trials.
+"""The rigid groups (``pipeline.RIGID_GROUPS``, gap filling, is made of them), with tolerances from the real trials.
 A marker's departure is the larger of (a) the change of its distance to a group partner from
 the reference distance and (b) its distance from where the group's other markers (>= 3, rigid
 fit of the reference shape) put it. The reference is the subject's calibration pose (a static

@@ -158,7 +158,7 @@ def stream_drivers(p, tables, angles, knee, leg):
 def window_derivatives(rows, kind, h, vel, acc, omega, alpha):
     """Time derivatives of one frame's drivers from neighbouring frames, rows (m, 19) = angles (7),
     knee point (3), knee frame R (9, row-major), oldest first; the stencils of
-    ``drivers.with_derivatives``. kind 0: central, rows 0..2, output row 1, h = span t2 - t0;
+    the whole-trial stencils (``np.gradient``, 3-point second differences). kind 0: central, rows 0..2, output row 1, h = span t2 - t0;
     1: end, 4 rows, output row 3 (first derivative (x3 - x2)/h, second 4-point one-sided);
     2: start, 4 rows, output row 0; 3: end, 3 rows, output row 2 (second: the 3-point value);
     4: start, 3 rows, output row 0 (h the frame spacing for kinds 1-4). Angular velocity
