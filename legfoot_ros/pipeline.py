@@ -29,7 +29,8 @@ from .core.forceplates import FootLoad, assign_plates, resample_plate, with_outl
 from .core.gaps import fill_gaps
 from .core.guards import RIGID_SEGMENTS, InputWarning, calibration_warnings, check_side, check_static
 from .core.kinematics import DriverSample
-from .core.leg import (QUALITY_COP_OUTSIDE_FOOT, QUALITY_FILLED, QUALITY_MISSING_MARKERS, QUALITY_RIGID_FAULT,
+from .core.leg import (QUALITY_COP_OUTSIDE_FOOT, QUALITY_FILLED, QUALITY_LOAD_UNKNOWN, QUALITY_MISSING_MARKERS,
+                       QUALITY_RIGID_FAULT,
                        QUALITY_SHARED_PLATE, QUALITY_UNMEASURED_CONTACT, LegFrame, LegOptions, LegProcessor)
 from .core.model import LegFootModel
 from .core.protocol import PROTOCOL_MARKERS, MarkerMap, ProtocolMarkers, apply_marker_map
@@ -348,4 +349,4 @@ def _empty_result(time_s: Array) -> TrialResult:
 
 __all__ = ["ProcessOptions", "ProcessResult", "ProcessingError", "process_trial", "DOF_NAMES",
            "QUALITY_MISSING_MARKERS", "QUALITY_FILLED", "QUALITY_SHARED_PLATE", "QUALITY_UNMEASURED_CONTACT",
-           "QUALITY_COP_OUTSIDE_FOOT", "QUALITY_RIGID_FAULT", "leg_calibration", "leg_inputs", "LegInputs", "select_side"]
+           "QUALITY_COP_OUTSIDE_FOOT", "QUALITY_RIGID_FAULT", "QUALITY_LOAD_UNKNOWN", "leg_calibration", "leg_inputs", "LegInputs", "select_side"]

@@ -275,3 +275,25 @@ def test_stance_off_the_plates_gives_no_kinetics(offline):
     assert len(flagged) > 50
     withheld = [k for k in flagged if frames[k].result is None and frames[k].quality & QUALITY_UNMEASURED_CONTACT]
     assert len(withheld) >= 0.9 * len(flagged)
+
+
+@pytest.mark.parametrize("stage", ["zero_phase", "causal"])
+def test_a_plate_dropout_under_the_foot_gives_no_kinetics(offline, stage):
+    """The plate under the stance foot loses its signal for 10 frames (NaN force, COP and free
+    moment): those frames have an unknown load, so they get no kinetics (``plate_force_unknown``)
+    instead of being solved as if the foot carried nothing; frames away from the dropout keep theirs."""
+    from legfoot_ros.core.leg import QUALITY_LOAD_UNKNOWN
+
+    result, legs, plates, pl = offline
+    loaded = np.flatnonzero(result.valid & result.load.contact)
+    mid = int(loaded[len(loaded) // 2])
+    ip = int(result.load.plate_index[mid])
+    cut = pl.copy()
+    cut[mid:mid + 10, ip] = np.nan
+    sp = LegProcessor(result.calibration, rate_hz=result.rate_hz, stage=stage, n_plates=len(plates),
+                      plate_outlines=[p.corners_m for p in plates])
+    frames = sp.run_trial(result.time_s, legs["right"], legs["left"], cut)
+    for k in range(mid, mid + 10):
+        assert frames[k].result is None and frames[k].quality & QUALITY_LOAD_UNKNOWN, k
+    assert frames[mid - 15].result is not None and frames[mid + 25].result is not None
+    assert any(w.code == "plate_force_unknown" for w in sp.warnings())

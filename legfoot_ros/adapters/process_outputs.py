@@ -17,6 +17,7 @@ from ..pipeline import (
     QUALITY_COP_OUTSIDE_FOOT,
     QUALITY_FILLED,
     QUALITY_MISSING_MARKERS,
+    QUALITY_LOAD_UNKNOWN,
     QUALITY_RIGID_FAULT,
     QUALITY_SHARED_PLATE,
     QUALITY_UNMEASURED_CONTACT,
@@ -31,6 +32,7 @@ QUALITY_NAMES = {
     QUALITY_UNMEASURED_CONTACT: "unmeasured_contact",
     QUALITY_COP_OUTSIDE_FOOT: "cop_outside_foot",
     QUALITY_RIGID_FAULT: "rigid_segment_fault",
+    QUALITY_LOAD_UNKNOWN: "plate_force_unknown",
 }
 
 

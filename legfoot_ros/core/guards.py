@@ -70,6 +70,8 @@ WARNING_CODES: Final[dict[str, str]] = {
     "contact_off_plates": "frames where the foot is on the ground off every plate read: no kinetics there",
     "cop_outside_foot": "frames where this foot's plates have their centre of pressure outside the foot: no kinetics",
     "shared_plate": "frames where both feet stand on one plate: the load cannot be split, no kinetics",
+    "plate_force_unknown": "frames where a plate this foot stands on has no known force (a dropout of its signal): "
+                           "no kinetics",
     "rigid_segment_fault": "in some frames a marker leaves its rigid segment (a label swap or a jump): those "
                            "frames' kinematics are wrong",
 }

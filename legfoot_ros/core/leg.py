@@ -76,12 +76,16 @@ QUALITY_RIGID_FAULT: Final[int] = 32
 (``guards.rigid_frame_departures`` against the calibration's reference pose: a label swap or a
 jump): no kinetics."""
 
+QUALITY_LOAD_UNKNOWN: Final[int] = 64
+"""A plate this foot stands on has no known force in this frame (a dropout of the plate's
+signal): its load is unknown, no kinetics."""
+
 REASONS: Final[dict[int, str]] = {
     QUALITY_MISSING_MARKERS: "markers missing", QUALITY_SHARED_PLATE: "plate shared with the other foot",
     QUALITY_UNMEASURED_CONTACT: "unmeasured contact", QUALITY_COP_OUTSIDE_FOOT: "COP outside the foot",
-    QUALITY_RIGID_FAULT: "marker fault in a rigid segment"}
+    QUALITY_RIGID_FAULT: "marker fault in a rigid segment", QUALITY_LOAD_UNKNOWN: "plate force unknown"}
 NO_KINETICS: Final[int] = (QUALITY_MISSING_MARKERS | QUALITY_SHARED_PLATE | QUALITY_UNMEASURED_CONTACT
-                           | QUALITY_COP_OUTSIDE_FOOT | QUALITY_RIGID_FAULT)
+                           | QUALITY_COP_OUTSIDE_FOOT | QUALITY_RIGID_FAULT | QUALITY_LOAD_UNKNOWN)
 
 WARNING_OF: Final[dict[int, tuple[str, str]]] = {
     QUALITY_RIGID_FAULT: ("rigid_segment_fault", "have a marker that leaves its rigid segment (a label swap or a "
@@ -91,6 +95,8 @@ WARNING_OF: Final[dict[int, tuple[str, str]]] = {
     QUALITY_COP_OUTSIDE_FOOT: ("cop_outside_foot", "have the centre of pressure of this foot's plates outside the "
                                                    "foot: the load cannot be this foot's alone, no kinetics there"),
     QUALITY_SHARED_PLATE: ("shared_plate", "have both feet on one plate: the load cannot be split, no kinetics there"),
+    QUALITY_LOAD_UNKNOWN: ("plate_force_unknown", "have no known force on a plate this foot stands on (a dropout of "
+                                                  "the plate's signal): no kinetics there"),
 }
 """Frame flags that also make a warning (code, what the frames have)."""
 
@@ -496,9 +502,11 @@ class LegProcessor:
             quality |= QUALITY_RIGID_FAULT
         # planted: this foot at rest on the ground; both feet on a plate (a faster limit)
         on_ground = _on_ground(cur.own, before.own, after.own, span, self._floor)
-        foot, plate_index, summed, shared = self._foot_load(cur, before, after, span)
+        foot, plate_index, summed, shared, unknown = self._foot_load(cur, before, after, span)
         if shared:
             quality |= QUALITY_SHARED_PLATE
+        if unknown:
+            quality |= QUALITY_LOAD_UNKNOWN
         contact = bool(foot[2] >= self.threshold_n) and bool(np.isfinite(foot[3:6]).all())
         body = ""
         load = None
@@ -509,7 +517,7 @@ class LegProcessor:
             if not body:
                 quality |= QUALITY_MISSING_MARKERS
             load = ExternalLoad(body, foot[0:3].copy(), foot[3:6].copy(), foot[6:9].copy()) if body else None
-        elif on_ground and not shared:
+        elif on_ground and not (shared or unknown):
             quality |= QUALITY_UNMEASURED_CONTACT
         if not contact:
             foot[3:6] = np.nan
@@ -529,22 +537,22 @@ class LegProcessor:
                         plate_index if contact else -1, summed, body, on_ground, quality)
 
     def _foot_load(self, cur: _Entry, before: _Entry, after: _Entry,
-                   span: float) -> tuple[Array, int, int, bool]:
+                   span: float) -> tuple[Array, int, int, bool, bool]:
         """This foot's load at ``cur`` from the plates it owns (``_plates_frame``): (load (9,),
-        the plate carrying most of it, plates summed, shared)."""
+        the plate carrying most of it, plates summed, shared, a held plate's force unknown)."""
         foot = np.array([0.0, 0.0, 0.0, np.nan, np.nan, np.nan, 0.0, 0.0, 0.0])
         if self.n_plates == 0:
-            return foot, -1, 0, False
+            return foot, -1, 0, False, False
         owned = self._owned
         flags = _plates_frame(cur.own, cur.other, before.own, after.own, before.other, after.other, span, cur.plates,
                               self._outline_xy, self._outline_n, self._states, self._rank, self._floor_outline,
                               self.threshold_n, owned)
         if flags & 1 or flags & 2:  # shared, or a plate of unknown force that this foot holds
             foot[:] = np.nan
-            return foot, -1, 0, bool(flags & 1)
+            return foot, -1, 0, bool(flags & 1), bool(flags & 2)
         idx = np.flatnonzero(owned)
         if idx.size == 0:
-            return foot, -1, 0, False
+            return foot, -1, 0, False, False
         sel = cur.plates[idx]
         if idx.size == 1:
             foot[:] = sel[0]
@@ -552,7 +560,7 @@ class LegProcessor:
         else:
             f, c, m = combine_wrenches(sel[:, None, 0:3], sel[:, None, 3:6], np.nan_to_num(sel[:, None, 6:9]))
             foot[0:3], foot[3:6], foot[6:9] = f[0], c[0], m[0]
-        return foot, int(idx[int(np.argmax(sel[:, 2]))]), int(idx.size), False
+        return foot, int(idx[int(np.argmax(sel[:, 2]))]), int(idx.size), False, False
 
 
 @njit(cache=True)
@@ -682,4 +690,4 @@ def _rigid_fault(p: Array, ref: RigidReference, out: Array) -> bool:
 
 __all__ = ["plate_filter_input", "LegProcessor", "LegFrame", "LegOptions", "LegConfigError", "STAGES", "QUALITY_MISSING_MARKERS",
            "QUALITY_FILLED", "QUALITY_SHARED_PLATE", "QUALITY_UNMEASURED_CONTACT", "QUALITY_COP_OUTSIDE_FOOT",
-           "QUALITY_RIGID_FAULT", "NO_KINETICS", "REASONS"]
+           "QUALITY_RIGID_FAULT", "QUALITY_LOAD_UNKNOWN", "NO_KINETICS", "REASONS"]
