@@ -117,7 +117,7 @@ def run(rate_hz: int, seconds: float, lag_ms: float, work: Path, cpu_latency_us:
     source, filt, dyn = _marks(logs, "source"), _marks(logs, "filter"), _marks(logs, "dynamics")
     # the last lag + 1 frames come out only when the source says done (at SIGINT): not streaming figures
     dyn = dyn[dyn[:, 0] <= stamp_of(max(sent) - lag - 1)]
-    lat = stage_latency(wire, dyn, filt)
+    lat = stage_latency(wire, dyn)  # the dynamics node hears the source itself (its own filter stage)
     hop = stage_latency(wire, source)["end_to_end"]
     to_filter = stage_latency(wire, filt[filt[:, 0] <= stamp_of(max(sent) - lag - 1)])["processing"]
     src = doc["source_node"]
