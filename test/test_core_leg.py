@@ -23,19 +23,13 @@ def offline():
     both legs' mapped markers and every plate box-averaged to the frames."""
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.core.protocol import PROTOCOL_MARKERS, apply_marker_map
-    from legfoot_ros.pipeline import _plates_at_frames, _with_outline, process_trial
+    from legfoot_ros.pipeline import leg_inputs, process_trial
 
     trial = read_trial(CHIBA03)
     mmap = load_marker_map("chiba_msfoot")
     result = process_trial(trial, mmap, "right", mass_kg=57.0, height_m=1.555)
-    n = len(result.time_s)
-    legs = {}
-    for s in ("right", "left"):
-        pos = apply_marker_map(trial.markers, mmap, s).positions
-        legs[s] = np.stack([pos.get(m, np.full((n, 3), np.nan)) for m in PROTOCOL_MARKERS], axis=1)
-    plates = [_with_outline(p, []) for p in trial.plates]
-    return result, legs, plates, _plates_at_frames(plates, result.time_s)
+    inp = leg_inputs(trial, mmap, "right")
+    return result, {"right": inp.own_m, "left": inp.other_m}, inp.plate_data, inp.plates
 
 
 def _stream(offline, stage: str, lag: int, every: bool = False):

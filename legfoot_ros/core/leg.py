@@ -668,9 +668,6 @@ def plate_filter_input(plates: Array, threshold_n: float) -> Array:
     return p.reshape(-1)
 
 
-_ZERO = np.zeros(1, dtype=np.int64)
-
-
 def _outline(corners: Array | None) -> Array | None:
     """A plate's outline as a CCW polygon (k, 2) for ``_overlaps``, or None."""
     if corners is None:

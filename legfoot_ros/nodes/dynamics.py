@@ -111,7 +111,7 @@ class DynamicsNode(FrameInputs, Node):
         self.cols = self.other_cols = None
         self._first_stamps: list[int] = []
         self._early: list = []
-        self.frames_in = self.frames_out = self.no_kinetics = self.shared = self.gaps = self.no_labels = 0
+        self.frames_in = self.frames_out = self.no_kinetics = self.gaps = self.no_labels = 0
         self._last_stamp: int | None = None
         self._last_recv = 0.0
         self._latency: deque[float] = deque(maxlen=100_000)
@@ -217,8 +217,10 @@ class DynamicsNode(FrameInputs, Node):
 
     def _applied(self, params) -> None:
         for prm in params:
-            if prm.name == "threshold_n":
+            if prm.name == "threshold_n":  # takes effect from the next frame
                 self.threshold_n = float(prm.value)
+                if self.processor is not None:
+                    self.processor.threshold_n = self.threshold_n
 
     # ------------------------------------------------------------------ inputs
     def _on_labels(self, msg) -> None:
@@ -298,7 +300,7 @@ class DynamicsNode(FrameInputs, Node):
             rate = self.rate_hz or 1e9 / (self._first_stamps[1] - self._first_stamps[0])
             self.processor = LegProcessor(self.calibration, rate_hz=rate, stage=_STAGE[self.mode], lag_frames=self.lag,
                                           n_plates=self.n_plates, plate_outlines=self.plate_outlines,
-                                          options=LegOptions(contact_threshold_n=float(self.get_parameter("threshold_n").value)))
+                                          options=LegOptions(contact_threshold_n=self.threshold_n))
             self.dt_ns = 1e9 / rate
             early, self._early = self._early, []
             for e in early:
