@@ -211,14 +211,20 @@ class Graph:
             self.start(name, incarnation=len(mine) + 1)
 
     def stop_all(self) -> None:
-        for p in self.procs.values():
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGINT)
-        for p in self.procs.values():
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
+        """SIGINT the recorder first and wait for it to close its bag, then the other nodes: a
+        reliable sample the recorder has not yet received is resent only while its publisher
+        lives, so the publishers outlive the recorder's drain."""
+        first = [p for name, p in self.procs.items() if name == "recorder"]
+        rest = [p for name, p in self.procs.items() if name != "recorder"]
+        for group in (first, rest):
+            for p in group:
+                if p.poll() is None:
+                    os.killpg(p.pid, signal.SIGINT)
+            for p in group:
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
 
 
 def _timing_summary(logs: Path, recording: Path, summary: dict) -> dict:

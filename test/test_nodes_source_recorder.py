@@ -434,3 +434,66 @@ def test_bad_parameters_are_refused_with_a_reason(tmp_path):
     assert got["rate=2"] == [True, ""] and got["rate=0.5"] == [True, ""] and got["rate_now"] == 0.5
     assert got["input=/elsewhere.c3d"][0] is False and "read-only" in got["input=/elsewhere.c3d"][1]
     assert got["loop=True"][0] is True
+
+
+ANNOUNCER = textwrap.dedent("""
+    import json, sys, time
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    from legfoot_ros import wire
+    announced, sent = int(sys.argv[1]), int(sys.argv[2])
+    rclpy.init()
+    node = rclpy.create_node("announcer")
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    joints = node.create_publisher(JointState, wire.JOINT_STATES_TOPIC, QoSProfile(depth=100))
+    done = node.create_publisher(String, wire.DYNAMICS_DONE_TOPIC, latched)
+    deadline = time.monotonic() + 20
+    while joints.get_subscription_count() < 1 or done.get_subscription_count() < 1:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if time.monotonic() > deadline:
+            sys.exit("no recorder matched")
+    for i in range(sent):
+        msg = JointState(name=["talocrural_dorsiflexion"], position=[0.1 * i], velocity=[0.0], effort=[1.0])
+        msg.header.stamp.sec = 1 + i
+        joints.publish(msg)
+    done.publish(String(data=json.dumps({"joint_states_published": announced})))
+    for pub in (joints, done):
+        pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+    print("sent", flush=True)
+    while True:
+        rclpy.spin_once(node, timeout_sec=0.1)
+""")
+
+
+@pytest.mark.parametrize("announced,sent", [(3, 3), (5, 3)])
+def test_the_recorder_ends_on_the_joint_states_the_dynamics_node_announced(tmp_path, announced, sent):
+    """At SIGINT the recorder has what the dynamics node's done document announced
+    (``joint_states_published``): all of them, and no error; or, when fewer came within
+    ``announced_wait_s``, the summary names the topic and the shortfall (nothing lost silently)."""
+    g = Graph(tmp_path, 4 + announced)
+    out = tmp_path / "rec"
+    try:
+        g.start("recorder", "recorder", out=out, announced_wait_s=1.0)
+        args = [sys.executable, "-c", ANNOUNCER, str(announced), str(sent)]
+        o, e = open(tmp_path / "announcer.out", "w"), open(tmp_path / "announcer.err", "w")
+        g.procs["announcer"] = (subprocess.Popen(args, env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e,
+                                                 start_new_session=True), o, e)
+        g.wait_for_text("announcer", "sent", 60)
+        t0 = time.monotonic()
+        g.signal("recorder", signal.SIGINT)
+        assert g.wait("recorder", 30) == 0, g.text("recorder")
+        took = time.monotonic() - t0
+    finally:
+        g.close()
+    summary = json.loads((out / "recorder_summary.json").read_text())
+    assert summary["joint_states_announced"] == announced
+    assert summary["written"][wire.JOINT_STATES_TOPIC] == sent
+    short = [e for e in summary["errors"] if e.startswith(wire.JOINT_STATES_TOPIC)]
+    if sent == announced:
+        assert short == []
+    else:
+        assert short == [f"{wire.JOINT_STATES_TOPIC}: {sent} of the {announced} joint states the dynamics node "
+                         f"announced on {wire.DYNAMICS_DONE_TOPIC} were recorded"]
+        assert took >= 1.0  # it waited announced_wait_s for the rest

@@ -26,6 +26,11 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
 * ``qos_depth`` (5000, ``wire.STREAM_DEPTH``): keep-last depth of the reliable
   subscriptions (a deep queue, so that a burst faster than the recorder writes is buffered, not
   dropped).
+* ``announced_wait_s`` (15): at the end (SIGINT/SIGTERM), when the dynamics node's done
+  document (``/legfoot/dynamics/done``, its ``joint_states_published``) announced more joint
+  states than were recorded, the recorder keeps receiving until they are all in, at most this
+  long; a shortfall is then written to the summary's ``errors`` and logged. Without that
+  document the end waits until no message came for 0.3 s (at most 3 s).
 * ``poll_period_ms`` (10): the stream topics (all but the latched ones) are subscribed on a
   second node, ``legfoot_recorder_streams``, that is never spun; a timer takes what they hold
   every ``poll_period_ms`` and writes it in stamp order. The recorder then wakes 100 times a
@@ -136,6 +141,10 @@ class RecorderNode(Node):
         self.declare_parameter("poll_period_ms", 10.0, ParameterDescriptor(
             description="take the stream topics in batches this often, ms (0: a callback per message)",
             additional_constraints="0 or 1..1000", **ro))
+        self.declare_parameter("announced_wait_s", 15.0, ParameterDescriptor(
+            description="at the end, wait at most this long for joint states the dynamics node's done "
+                        "document announced and the recorder has not yet received, s",
+            additional_constraints="0..600", **ro))
         self.declare_parameter("overwrite", False, ParameterDescriptor(
             description="replace an existing <out>/recording", **ro))
         self.declare_parameter("executor", "events", ParameterDescriptor(
@@ -150,6 +159,7 @@ class RecorderNode(Node):
         self.patterns = [str(p) for p in g("topics").value]
         self.excluded = [str(p) for p in g("exclude").value if p]
         self.depth = int(g("qos_depth").value)
+        self.announced_wait_s = float(g("announced_wait_s").value)
         self.out.mkdir(parents=True, exist_ok=True)
         self.writer = RecordingWriter(self.out / "recording", overwrite=bool(g("overwrite").value))
         rrd = str(g("rrd").value)
@@ -169,6 +179,7 @@ class RecorderNode(Node):
         self._rerun_plate_ns: dict[int, int] = {}
         self._subs: dict[str, Any] = {}
         self._t0 = self._last_message = time.monotonic()
+        self.joint_states_announced: int | None = None  # from the dynamics node's done document
         self.closed = False
         poll_ms = float(g("poll_period_ms").value)
         self._polled: list[tuple[str, Any, Callable[[str, Any], None]]] = []
@@ -229,6 +240,9 @@ class RecorderNode(Node):
         elif p.name == "poll_period_ms":
             if not isinstance(v, float) or not (v == 0.0 or 1.0 <= v <= 1000.0):
                 return f"expected 0 (a callback per message) or 1..1000 ms, got {v!r}"
+        elif p.name == "announced_wait_s":
+            if not isinstance(v, float) or not 0.0 <= v <= 600.0:
+                return f"expected 0..600 s, got {v!r}"
         elif p.name == "qos_depth":
             if not isinstance(v, int) or v < 1:
                 return f"expected an integer >= 1, got {v!r}"
@@ -418,15 +432,34 @@ class RecorderNode(Node):
 
     def _on_string(self, topic: str, msg: Any) -> None:
         self.writer.write_string(topic, stamp_ns=time.time_ns(), text=msg.data, latched=topic in LATCHED)
+        if topic == wire.DYNAMICS_DONE_TOPIC:
+            try:
+                announced = json.loads(msg.data).get("joint_states_published")
+            except (ValueError, AttributeError):
+                announced = None
+            if isinstance(announced, int) and not isinstance(announced, bool):
+                self.joint_states_announced = announced
+
+    def _joint_states_written(self) -> int:
+        return int(self.writer.counts.get(JOINT_STATES_TOPIC, 0))
 
     # -- the end
     def drain(self, executor: Any) -> None:
         """Process what DDS has already delivered: spin until no message came for
-        :data:`DRAIN_QUIET_S` (at least that long, at most :data:`DRAIN_MAX_S`)."""
+        :data:`DRAIN_QUIET_S` (at least that long, at most :data:`DRAIN_MAX_S`). When the
+        dynamics node's done document announced how many joint states it published, wait for
+        them all instead (at most ``announced_wait_s``): quiet is not the end while
+        announced samples are still on their way."""
         start = time.monotonic()
         while True:
             now = time.monotonic()
-            if now - start >= DRAIN_MAX_S or (now - start >= DRAIN_QUIET_S and now - self._last_message >= DRAIN_QUIET_S):
+            if self._polled:
+                self._poll()
+            announced = self.joint_states_announced
+            if announced is not None:
+                if self._joint_states_written() >= announced or now - start >= self.announced_wait_s:
+                    return
+            elif now - start >= DRAIN_MAX_S or (now - start >= DRAIN_QUIET_S and now - self._last_message >= DRAIN_QUIET_S):
                 return
             executor.spin_once(timeout_sec=0.05)
 
@@ -453,11 +486,17 @@ class RecorderNode(Node):
                     self.skipped[t] = self.skipped.get(t, 0) + 1
                     self.errors.append(f"{t}: {exc}")
         counts = self.writer.counts
+        announced = self.joint_states_announced
+        if announced is not None and counts.get(JOINT_STATES_TOPIC, 0) < announced:
+            self.errors.append(f"{JOINT_STATES_TOPIC}: {counts.get(JOINT_STATES_TOPIC, 0)} of the {announced} joint "
+                               f"states the dynamics node announced on {wire.DYNAMICS_DONE_TOPIC} were recorded")
+            self.get_logger().warning(self.errors[-1])
         self.writer.close()
         if self.rerun is not None:
             self.rerun.close()
         self.summary = {"node": NODE_NAME, "recording": str(self.writer.path), "rrd": self.rrd or None,
                         "written": counts, "messages": int(sum(counts.values())), "received": dict(self.received),
+                        "joint_states_announced": announced,
                         "skipped": dict(self.skipped), "errors": self.errors, "stopped_by": stopped_by,
                         "wall_s": round(time.monotonic() - self._t0, 3)}
         (self.out / "recorder_summary.json").write_text(json.dumps(self.summary, indent=2) + "\n", encoding="utf-8")
