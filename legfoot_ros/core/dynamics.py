@@ -23,27 +23,29 @@ from numpy.typing import NDArray
 
 from .conventions import DOF_NAMES, REACTION_JOINTS
 from .errors import ConvergenceError, InvalidDriverError, InvalidForceError, SingularConfigurationError
-from scipy.linalg import lapack
-
 from .kinematics import (
+    KNEE_ORTHONORMAL_TOLERANCE,
+    MAX_ITERATIONS,
+    POSITION_TOLERANCE,
     DriverSample,
-    FrameFactors,
     Workspace,
-    check_driver_sample,
-    LinearizedSystem,
     acceleration_rhs,
+    check_driver_sample,
     factors_for,
-    position_terms,
     solve_position,
     velocity_rhs,
-    POSITION_TOLERANCE,
 )
 from .kernels import rows as row_kernels
-from .model import BODY_STRUCTURE, LOADABLE_BODIES, N_COORDINATES, LegFootModel, _S
+from .kernels import solve as solve_kernels
+from .model import BODY_STRUCTURE, LOADABLE_BODIES, N_ANGLE_DRIVERS, N_COORDINATES, LegFootModel, _S
 
 Array = NDArray[np.float64]
 
 _BODY_SLOTS = {name: np.array([_S[s] for s in slots], dtype=np.intp) for name, slots in BODY_STRUCTURE.items()}
+_NO_LOAD = np.empty(0, dtype=np.intp)
+_FORWARD_KINEMATICS = np.empty(0)
+"""An empty guess: ``kernels.solve.frame`` starts from the closed-form forward kinematics."""
+_ZERO3 = np.zeros(3)
 
 
 @dataclass
@@ -137,19 +139,62 @@ def frame_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...
     return torques, moments, forces, local, kf, km
 
 
+_SOLVE_ERRORS = (solve_kernels.KNEE_NOT_ORTHONORMAL, solve_kernels.NOT_CONVERGED, solve_kernels.SINGULAR,
+                 solve_kernels.LOAD_NOT_FINITE)
+
+
+def _raise_for(status: int, d: DriverSample, frame: int | None, iterations: int, residual: float,
+               deviation: float, tolerance: float) -> None:
+    """The error of a ``kernels.solve`` status (``d``: that frame's drivers)."""
+    where = "" if frame is None else f" at frame {frame}"
+    if status == solve_kernels.KNEE_NOT_ORTHONORMAL:
+        if not np.isfinite(deviation):
+            check_driver_sample(d)  # names the non-finite field
+        raise InvalidDriverError(f"knee_x/knee_y{where}: expected orthonormal leg axes, deviation "
+                                 f"{deviation:.2e} > {KNEE_ORTHONORMAL_TOLERANCE:.0e}")
+    if status == solve_kernels.NOT_CONVERGED:
+        raise ConvergenceError(frame, iterations, residual, tolerance)
+    if status == solve_kernels.SINGULAR:
+        raise SingularConfigurationError(f"constraint Jacobian is singular{where}")
+    if status == solve_kernels.LOAD_NOT_FINITE:
+        raise InvalidForceError(f"load{where}: expected finite force, point and free moment")
+
+
+def _load_slots(load: ExternalLoad | None) -> Array:
+    if load is None:
+        return _NO_LOAD
+    try:
+        return _BODY_SLOTS[LOADABLE_BODIES[load.body]]
+    except KeyError:
+        raise InvalidForceError(f"body: expected one of {sorted(LOADABLE_BODIES)}, got {load.body!r}") from None
+
+
+def _frame_work(model: LegFootModel) -> tuple:
+    """Preallocated work arrays of ``kernels.solve.frame``."""
+    ne, n = model.n_equations, model.n_independent
+    return (np.empty((3, 1 + 2 * N_ANGLE_DRIVERS)), np.empty((3, 9)), np.empty(ne), np.empty((ne, N_COORDINATES)),
+            np.empty((n, n)), np.empty(n, dtype=np.intp), np.empty(ne), np.empty(n + 1, dtype=np.intp),
+            np.empty(n * n, dtype=np.intp), np.empty(n * n))
+
+
 class InverseDynamicsSolver:
     """Per-frame inverse dynamics of one model (streaming path).
 
-    Holds the previous frame's solution to warm-start the next position analysis: the guess is
-    q + qd·dt + qdd·dt²/2 of the previous frame (``dt`` = time since it), or the closed-form
-    forward kinematics of the drivers when there is no previous frame (or with
-    ``warm_start="forward_kinematics"``, used by the batch path).
+    ``redundancy="reduced"`` (the default) solves a frame in one compiled call
+    (``kernels.solve.frame``); ``"minimum_norm"`` takes the multipliers of all 67 rows by
+    least squares (Python steps, for comparison). The first guess of the position analysis is
+    the closed-form forward kinematics of the drivers (``warm_start="forward_kinematics"``, exact
+    up to rounding, so no Newton step is needed) or the previous frame's solution extrapolated,
+    q + qd·dt + qdd·dt²/2 (``"previous"``, the default), which falls back to forward kinematics
+    when it does not converge.
     """
 
     def __init__(self, model: LegFootModel, *, redundancy: str = "reduced",
                  tolerance: float = POSITION_TOLERANCE, warm_start: str = "previous") -> None:
         if warm_start not in ("previous", "forward_kinematics"):
             raise ValueError(f"warm_start: expected 'previous' or 'forward_kinematics', got {warm_start!r}")
+        if redundancy not in ("reduced", "minimum_norm"):
+            raise ValueError(f"redundancy: expected 'reduced' or 'minimum_norm', got {redundancy!r}")
         self.warm_start = warm_start
         self.model = model
         self.redundancy = redundancy
@@ -157,8 +202,10 @@ class InverseDynamicsSolver:
         self._q: Array | None = None
         self._qd = np.zeros(N_COORDINATES)
         self._qdd = np.zeros(N_COORDINATES)
+        self._guess = np.empty(N_COORDINATES)
         self._time: float | None = None
         self._work = Workspace(model)
+        self._frame_work = _frame_work(model)
         self.frames_solved = 0
         self.restarts = 0
         """Frames whose warm-started Newton-Raphson failed and was restarted from forward kinematics."""
@@ -168,28 +215,59 @@ class InverseDynamicsSolver:
         self._q = None
         self._time = None
 
+    def _guess_for(self, time_s: float | None) -> Array:
+        """The extrapolated previous solution, or an empty array (forward kinematics)."""
+        if self._q is None or time_s is None or self._time is None or self.warm_start == "forward_kinematics":
+            return _FORWARD_KINEMATICS
+        dt = time_s - self._time
+        np.multiply(self._qdd, 0.5 * dt * dt, out=self._guess)
+        self._guess += self._q
+        self._guess += dt * self._qd
+        return self._guess
+
     def solve(self, drivers: DriverSample, load: ExternalLoad | None = None, *,
               time_s: float | None = None, frame: int | None = None) -> FrameResult:
-        m = self.model
-        if self._q is None or time_s is None or self._time is None or self.warm_start == "forward_kinematics":
-            guess = m.forward_kinematics(drivers.angles, drivers.knee_point, drivers.knee_x, drivers.knee_y)
-        else:
-            dt = time_s - self._time
-            guess = self._q + dt * self._qd + (0.5 * dt * dt) * self._qdd
-        w = self._work
-        factors = factors_for(m, drivers, w.factors, frame)
-        try:
-            pos, system = solve_position(m, guess, drivers, tolerance=self.tolerance, redundancy=self.redundancy,
-                                         frame=frame, factors=factors, work=w)
-        except ConvergenceError:
-            if self.warm_start == "forward_kinematics" or self._q is None:
-                raise
+        if self.redundancy != "reduced":
+            return self._solve_minimum_norm(drivers, load, time_s, frame)
+        d, m = drivers, self.model
+        slots = _load_slots(load)
+        force, point, moment = (_ZERO3, _ZERO3, _ZERO3) if load is None else (
+            np.asarray(load.force, dtype=float), np.asarray(load.point, dtype=float),
+            np.asarray(load.free_moment, dtype=float))
+        if force.shape != (3,) or point.shape != (3,) or moment.shape != (3,):
+            raise InvalidForceError(f"load: expected force, point and free_moment of 3 values each, got shapes "
+                                    f"{force.shape}, {point.shape}, {moment.shape}")
+        out = (np.empty(N_COORDINATES), np.empty(N_COORDINATES), np.empty(N_COORDINATES), np.empty(m.n_equations),
+               np.empty((4, 3)), np.empty((4, 3)), np.empty(3), np.empty(3), np.empty(7), np.empty(7), np.empty(7))
+        guess = self._guess_for(time_s)
+        args = (d.angles, d.angular_velocity, d.angular_acceleration, d.knee_point, d.knee_velocity,
+                d.knee_acceleration, d.knee_x, d.knee_y, d.knee_omega, d.knee_alpha)
+        status, iterations, residual, deviation = solve_kernels.frame(
+            *args, guess, m.solve_args, slots, force, point, moment, self.tolerance, MAX_ITERATIONS,
+            KNEE_ORTHONORMAL_TOLERANCE, self._frame_work, out)
+        if status == solve_kernels.NOT_CONVERGED and guess.size:
             # the extrapolated guess was too far (e.g. after a pause): start again from the
             # closed-form forward kinematics, then fail loudly if that does not converge either
-            guess = m.forward_kinematics(drivers.angles, drivers.knee_point, drivers.knee_x, drivers.knee_y)
-            pos, system = solve_position(m, guess, drivers, tolerance=self.tolerance, redundancy=self.redundancy,
-                                         frame=frame, factors=factors, work=w)
+            status, iterations, residual, deviation = solve_kernels.frame(
+                *args, _FORWARD_KINEMATICS, m.solve_args, slots, force, point, moment, self.tolerance,
+                MAX_ITERATIONS, KNEE_ORTHONORMAL_TOLERANCE, self._frame_work, out)
             self.restarts += 1
+        if status != solve_kernels.OK:
+            _raise_for(status, d, frame, iterations, residual, deviation, self.tolerance)
+        q, qd, qdd, lam, forces, local, kf, km, angles, torques, moments = out
+        self._q, self._qd, self._qdd, self._time = q, qd, qdd, time_s
+        self.frames_solved += 1
+        return FrameResult(q, qd, qdd, lam, angles, torques, moments, forces, local, kf, km, residual, iterations)
+
+    def _solve_minimum_norm(self, drivers: DriverSample, load: ExternalLoad | None, time_s: float | None,
+                            frame: int | None) -> FrameResult:
+        """The multipliers of all 67 rows by the SVD pseudo-inverse (Apollo's eq. 4.10)."""
+        m = self.model
+        guess = m.forward_kinematics(drivers.angles, drivers.knee_point, drivers.knee_x, drivers.knee_y)
+        w = self._work
+        factors = factors_for(m, drivers, w.factors, frame)
+        pos, system = solve_position(m, guess, drivers, tolerance=self.tolerance, redundancy="minimum_norm",
+                                     frame=frame, factors=factors, work=w)
         q = pos.q
         qd = system.solve(velocity_rhs(m, q, drivers, factors, w))
         qdd = system.solve(acceleration_rhs(m, q, qd, drivers, factors, w))
@@ -225,17 +303,14 @@ class TrialResult:
 
 def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSample,
                            loads: list[ExternalLoad | None] | None = None, *,
-                           tolerance: float = POSITION_TOLERANCE, chunk: int = 32,
-                           redundancy: str = "reduced") -> TrialResult:
+                           tolerance: float = POSITION_TOLERANCE, redundancy: str = "reduced") -> TrialResult:
     """Whole-trial inverse dynamics (batch path): driver arrays over N frames (leading axis of
     every ``DriverSample`` field) and one optional load per frame.
 
-    The same equations and kernels as the streaming path, run frame-parallel: each frame starts
-    from the closed-form forward kinematics of its drivers (frames are independent, a failed
-    frame names itself), frames still above ``tolerance`` get Newton-Raphson steps, and each
-    frame's Jacobian is LU-factorized once for its velocity, acceleration and multiplier
-    solves. Work arrays are per ``chunk`` of frames (32: the Jacobians stay in cache between
-    the kernels and LAPACK, measured 1.3x faster than 1024), so memory scales with the trial."""
+    The per-frame kernel of the streaming path (``kernels.solve.frame``) in one compiled loop
+    over the frames (``kernels.solve.frames``): each frame starts from the closed-form forward
+    kinematics of its drivers, so frames are independent and a failed frame names itself.
+    Memory scales with the trial (the outputs; the work arrays are one frame's)."""
     if redundancy != "reduced":
         return _trial_frame_by_frame(model, time_s, drivers, loads, tolerance, redundancy)
     m = model
@@ -263,59 +338,22 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
         if np.any(bad):
             raise InvalidForceError(f"loads: non-finite force, point or moment at frame(s) {np.flatnonzero(bad)[:10].tolist()}")
     body_slots = np.array([_BODY_SLOTS[b] for b in BODY_STRUCTURE], dtype=np.intp)
-    st = m._constraint_args
-    nc, ne, ni = N_COORDINATES, m.n_equations, m.n_independent
+    nc = N_COORDINATES
     out = TrialResult(time_s, np.empty((n, nc)), np.empty((n, nc)), np.empty((n, nc)), np.empty((n, 7)),
                       np.empty((n, 7)), np.empty((n, 7)), np.empty((n, 4, 3)), np.empty((n, 4, 3)),
-                      np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.zeros(n, dtype=int))
-    for a in range(0, n, chunk):
-        b = min(n, a + chunk)
-        c = b - a
-        d = {k: v[a:b] for k, v in fields.items()}
-        f = np.empty((c, 3, 15))
-        knee = np.empty((c, 3, 9))
-        row_kernels.factors_batch(d["angles"], d["angular_velocity"], d["angular_acceleration"], d["knee_point"],
-                                  d["knee_velocity"], d["knee_acceleration"], d["knee_x"], d["knee_y"],
-                                  d["knee_omega"], d["knee_alpha"], m._driver_args, f, knee)
-        q = out.q[a:b]
-        row_kernels.forward_kinematics_batch(d["angles"] * m.anatomical_sign, d["knee_point"], d["knee_x"],
-                                             d["knee_y"], m._tree_args, q)
-        phi = np.empty((c, ne))
-        jac = np.empty((c, ne, nc))
-        row_kernels.position_batch(q, f, knee, st, phi, jac)
-        res = np.max(np.abs(phi), axis=1)
-        for k in np.flatnonzero(res > tolerance):  # closed form not exact enough: Newton-Raphson
-            dk = DriverSample(**{name: v[k] for name, v in d.items()})
-            fac = FrameFactors(f[k], knee[k])
-            pos, _ = solve_position(m, q[k], dk, tolerance=tolerance, frame=a + int(k), factors=fac)
-            q[k] = pos.q
-            out.iterations[a + k] = pos.iterations
-            phi[k], jac[k] = position_terms(m, q[k], dk, fac)
-            res[k] = pos.residual
-        out.residual[a:b] = res
-        nu = np.empty((c, ne))
-        row_kernels.velocity_batch(q, f, knee, st, nu)
-        qd, qdd = out.qd[a:b], out.qdd[a:b]
-        piv = np.empty((c, ni), dtype=np.int32)
-        getrf, getrs = lapack.dgetrf, lapack.dgetrs
-        for k in range(c):
-            lu, piv[k], info = getrf(jac[k, :ni].T, overwrite_a=1)
-            if info > 0:
-                raise SingularConfigurationError(f"constraint Jacobian is singular at frame {a + k}")
-            qd[k] = getrs(lu, piv[k], nu[k, :ni], trans=1)[0]
-        gamma = np.empty((c, ne))
-        row_kernels.acceleration_batch(q, qd, f, knee, st, gamma)
-        for k in range(c):
-            qdd[k] = getrs(jac[k, :ni].T, piv[k], gamma[k, :ni], trans=1)[0]
-        rhs = m.gravity_force - qdd @ m.mass_matrix.T
-        row_kernels.external_force_batch(q, body_slots, body_index[a:b], force[a:b], point[a:b], moment[a:b], rhs)
-        lam = np.zeros((c, ne))
-        for k in range(c):
-            lam[k, :ni] = getrs(jac[k, :ni].T, piv[k], rhs[k], trans=0)[0]
-        out.joint_torques[a:b], out.joint_moments[a:b] = joint_torques_and_moments(m, lam)
-        row_kernels.reactions_batch(q, lam, m._reaction_args, out.reaction_forces[a:b],
-                                    out.reaction_forces_local[a:b], out.knee_force[a:b], out.knee_moment[a:b])
-        out.joint_angles[a:b] = m.joint_angles(q)
+                      np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.zeros(n, dtype=np.int64))
+    lam = np.empty((n, m.n_equations))
+    status, deviation = np.zeros(n, dtype=np.int64), np.zeros(n)
+    solved = solve_kernels.frames(
+        *fields.values(), m.solve_args, body_slots, body_index, force, point, moment, tolerance, MAX_ITERATIONS,
+        KNEE_ORTHONORMAL_TOLERANCE, _frame_work(m),
+        (out.q, out.qd, out.qdd, lam, out.reaction_forces, out.reaction_forces_local, out.knee_force,
+         out.knee_moment, out.joint_angles, out.joint_torques, out.joint_moments),
+        status, out.iterations, out.residual, deviation)
+    if solved < n:
+        k = solved
+        _raise_for(int(status[k]), drivers.at(k), k, int(out.iterations[k]), float(out.residual[k]),
+                   float(deviation[k]), tolerance)
     return out
 
 

@@ -996,9 +996,11 @@ def rigid_frame_departures(p, ref, out):
     of the wrong order for the side by more than ``PAIR_MIN_OFFSET_M`` along up × forward,
     forward being this frame's horizontal heel M9 -> MTP centre (M3+M4)/2 when the foot is
     within ``FOOT_FLAT_MAX_PITCH_DEG`` of flat (not judged otherwise, nor when M3, M4 or M9
-    departs from its segment: the frame is flagged then anyway); 3 both."""
+    departs from its segment: the frame is flagged then anyway); 3 both. ``ref`` may also be
+    its ``kernels.packed`` tuple (the per-frame form)."""
     if p.shape[0] < _N_MARKERS or p.shape[1] < 3 or out.shape[0] < _N_MARKERS:
         raise ValueError("rigid_frame_departures: p must be (13, 3) and out (13,)")
+    ref = RigidReference(*ref)  # either form: per-frame callers pass kernels.packed(ref)
     g_n = ref.markers.shape[0]
     p_n = ref.pairs.shape[0]
     buf = np.empty(g_n * _MAX_GROUP + p_n + _WORK)

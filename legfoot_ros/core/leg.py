@@ -236,6 +236,7 @@ class LegProcessor:
         self._times: deque[float] = deque(maxlen=self.lag_frames + 3)
         self._faults: deque[bool] = deque(maxlen=self.lag_frames + 3)
         self._window: deque[_Entry] = deque(maxlen=4)
+        self._rows3, self._rows4 = np.empty((3, 19)), np.empty((4, 19))  # driver rows of a derivative stencil
         self._emitted_first = False
         # driver kernel inputs: each model vector as (marker frame, its coordinates in that frame's reference pose)
         self._side_sign = float(side_sign(self.side))
@@ -274,6 +275,7 @@ class LegProcessor:
         self._floor_outline = np.full((2, len(SOLE_MARKERS)), np.inf)
         self._rigid = rigid_reference(calibration.reference_markers_m, self.side) \
             if calibration.reference_markers_m else None
+        self._rigid_args = None if self._rigid is None else packed(self._rigid)
         self._departures = np.empty(len(PROTOCOL_MARKERS))
         self._fault_support = int(math.ceil(self.rate_hz / self.options.marker_cutoff_hz)) + self.lag_frames
         """Frames around a raw marker fault whose filtered markers may carry it (about the filter's
@@ -341,7 +343,7 @@ class LegProcessor:
         mk = self._mf.step(np.concatenate([own, other])).reshape(2, 13, 3)
         pl = self._pf.step(self._plates_in(plates))
         self._times.append(float(time_s))
-        fault = self._rigid is not None and _rigid_fault(own.reshape(13, 3), self._rigid, self._departures)
+        fault = self._rigid is not None and _rigid_fault(own.reshape(13, 3), self._rigid_args, self._departures)
         self._faults.append(fault)
         if fault:
             self._recent_faults.append(self.frames_in - 1)
@@ -441,7 +443,7 @@ class LegProcessor:
             pin = np.stack([self._plates_in(pl[k]) for k in range(n)]) if self.n_plates else np.zeros((n, 1))
             pf, _ = zero_phase(pin, self.rate_hz, o.force_cutoff_hz)
             self.frames_in += n
-            raw = np.array([self._rigid is not None and _rigid_fault(own[k], self._rigid, self._departures)
+            raw = np.array([self._rigid is not None and _rigid_fault(own[k], self._rigid_args, self._departures)
                             for k in range(n)], dtype=bool)
             ahead = iter(np.flatnonzero(raw).tolist() + [n + self._fault_support + 1])
             nxt = next(ahead)
@@ -472,7 +474,10 @@ class LegProcessor:
         ``kernels.streaming.window_derivatives``; 0 = central around entry i)."""
         win = list(self._window)
         cur = win[i]
-        rows = {0: win[i - 1:i + 2], 1: win[i - 3:i + 1], 2: win[i:i + 4], 3: win[i - 2:i + 1], 4: win[i:i + 3]}[kind]
+        if kind == 0:
+            rows = win[i - 1:i + 2]
+        else:
+            rows = {1: win[i - 3:i + 1], 2: win[i:i + 4], 3: win[i - 2:i + 1], 4: win[i:i + 3]}[kind]
         if kind == 0:
             before, after = rows[0], rows[2]
         else:
@@ -486,7 +491,9 @@ class LegProcessor:
             quality |= QUALITY_MISSING_MARKERS
         else:
             h = (rows[2].time_s - rows[0].time_s) if kind == 0 else (rows[-1].time_s - rows[0].time_s) / (len(rows) - 1)
-            r = np.stack([e.row for e in rows])
+            r = self._rows3 if len(rows) == 3 else self._rows4
+            for j, e in enumerate(rows):
+                r[j] = e.row
             vel, acc, omega, alpha = np.empty(19), np.empty(19), np.empty(3), np.empty(3)
             stream_kernels.window_derivatives(r, kind, h, vel, acc, omega, alpha)
             row = cur.row
@@ -498,7 +505,7 @@ class LegProcessor:
             quality |= QUALITY_RIGID_FAULT
         elif (self._rigid is not None and self.stage != "none"
               and any(abs(f - cur.frame) <= self._fault_support for f in self._recent_faults)
-              and _rigid_fault(cur.own, self._rigid, self._departures)):
+              and _rigid_fault(cur.own, self._rigid_args, self._departures)):
             quality |= QUALITY_RIGID_FAULT
         # planted: this foot at rest on the ground; both feet on a plate (a faster limit)
         on_ground = _on_ground(cur.own, before.own, after.own, span, self._floor)
@@ -550,17 +557,31 @@ class LegProcessor:
         if flags & 1 or flags & 2:  # shared, or a plate of unknown force that this foot holds
             foot[:] = np.nan
             return foot, -1, 0, bool(flags & 1), bool(flags & 2)
-        idx = np.flatnonzero(owned)
-        if idx.size == 0:
-            return foot, -1, 0, False, False
-        sel = cur.plates[idx]
-        if idx.size == 1:
-            foot[:] = sel[0]
-            foot[6:9] = np.where(np.isfinite(sel[0, 6:9]), sel[0, 6:9], 0.0)
-        else:
+        count, best = _one_owned(cur.plates, owned, foot)
+        if count > 1:
+            sel = cur.plates[owned]
             f, c, m = combine_wrenches(sel[:, None, 0:3], sel[:, None, 3:6], np.nan_to_num(sel[:, None, 6:9]))
             foot[0:3], foot[3:6], foot[6:9] = f[0], c[0], m[0]
-        return foot, int(idx[int(np.argmax(sel[:, 2]))]), int(idx.size), False, False
+        return foot, best, count, False, False
+
+
+@njit(cache=True)
+def _one_owned(plates, owned, foot):
+    """How many plates this foot owns and the one with the largest vertical force (-1: none);
+    with exactly one, its wrench into ``foot`` (9,) (an unknown free moment as 0). Several are
+    summed by the caller (``combine_wrenches``)."""
+    count = 0
+    best = -1
+    for i in range(plates.shape[0]):
+        if owned[i]:
+            count += 1
+            if best < 0 or plates[i, 2] > plates[best, 2]:
+                best = i
+    if count == 1:
+        for c in range(9):
+            v = plates[best, c]
+            foot[c] = 0.0 if c >= 6 and not np.isfinite(v) else v
+    return count, best
 
 
 @njit(cache=True)
@@ -663,9 +684,19 @@ def plate_filter_input(plates: Array, threshold_n: float) -> Array:
     and free moment as measured (NaN unknown) and its COP only in contact (NaN where the vertical
     force is below ``threshold_n``, N: a COP is undefined there). The filter node publishes the
     same filtered signals."""
-    p = np.array(plates, dtype=float)
-    p[~(p[:, 2] >= threshold_n), 3:6] = np.nan  # a NaN force compares False: its COP is unknown too
-    return p.reshape(-1)
+    p = np.ascontiguousarray(plates, dtype=float)
+    out = np.empty(p.size)
+    _plate_input(p, float(threshold_n), out)
+    return out
+
+
+@njit(cache=True)
+def _plate_input(plates, threshold_n, out):
+    """``plate_filter_input`` into ``out`` (P * 9,)."""
+    for i in range(plates.shape[0]):
+        contact = plates[i, 2] >= threshold_n  # a NaN force compares False: its COP is unknown too
+        for c in range(9):
+            out[9 * i + c] = plates[i, c] if (contact or c < 3 or c > 5) else np.nan
 
 
 def _outline(corners: Array | None) -> Array | None:
@@ -679,7 +710,7 @@ def _outline(corners: Array | None) -> Array | None:
     return np.ascontiguousarray(hull[0, :count[0]]) if count[0] >= 3 else None
 
 
-def _rigid_fault(p: Array, ref: RigidReference, out: Array) -> bool:
+def _rigid_fault(p: Array, ref: RigidReference | tuple, out: Array) -> bool:
     """``guards.rigid_frame_departures`` of one frame's markers (13, 3): a marker off its rigid
     segment's reference shape, or a medial/lateral pair reversed."""
     return rigid_frame_departures(p, ref, out) != 0

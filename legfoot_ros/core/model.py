@@ -180,6 +180,10 @@ class LegFootModel:
         self.driver_tables = DriverTables(self.driver_offsets, self.anatomical_sign)
         """Joint angle -> driver angle, theta = offsets + sign * angle (``kernels.rows.frame_factors``)."""
         self._driver_args = packed(self.driver_tables)
+        self.solve_args = (self._driver_args, self._tree_args, self._constraint_args, self._reaction_args,
+                           _csr(self.mass_matrix), self.gravity_force, self.driver_scale,
+                           np.asarray(self.rows_angle_drivers, dtype=np.intp))
+        """Everything ``kernels.solve.frame`` needs of the model, packed once."""
 
     # ------------------------------------------------------------------ structure
     def _build_equations(self, ref: dict[str, Array]) -> None:
@@ -517,3 +521,10 @@ def _cross(a: Array, b: Array) -> Array:
 
 def _triple(x: Array, y: Array, z: Array) -> Array:
     return np.einsum("...i,...i->...", x, _cross(y, z))
+
+
+def _csr(a: Array) -> tuple[NDArray[np.intp], NDArray[np.intp], Array]:
+    """(indptr, indices, values) of the nonzeros of a 2-D array by rows."""
+    rows, cols = np.nonzero(a)
+    indptr = np.searchsorted(rows, np.arange(a.shape[0] + 1)).astype(np.intp)
+    return indptr, cols.astype(np.intp), np.ascontiguousarray(a[rows, cols], dtype=float)

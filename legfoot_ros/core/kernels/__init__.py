@@ -7,6 +7,8 @@
 * ``filters``: the streaming filters of ``filters`` (causal step, fixed-lag push and estimate);
 * ``streaming``: one frame of marker kinematics for ``streaming`` and ``protocol`` (segment
   frames, driver angles, derivative stencils, loaded region, planted test, marker map);
+* ``solve``: one frame of inverse dynamics in one call (the ``rows`` kernels in sequence and a
+  sparse-aware LU), and its whole-trial loop;
 * ``geometry``: small 3-D helpers (cross and triple products, rotations, frames, quaternions).
 
 Model/data split (as Pinocchio's ``Model``/``Data``): a kernel takes the fixed arrays of its
