@@ -9,8 +9,8 @@ inverse dynamics included; "prefiltered" = the ``none`` stage) on a real trial
 (chiba_msfoot walkNorm_NP1023a03, right leg, 150 Hz, from the shared data; exit status 2
 without it), and of one ``step`` of ``CausalButterworth`` and ``FixedLagSmoother`` (lags 20 and
 30) over 96 channels (the filter node: 26 markers x 3 + 2 plates x 9). Targets on the 2-core
-reference machine: push median <= 250 us prefiltered, <= 400 us fixed_lag/causal; filter
-step <= 150 us. Measured after a warm-up that compiles the numba kernels.
+reference machine: push median <= 100 us prefiltered (the processor's frame: drivers, plates,
+inverse dynamics), <= 400 us fixed_lag/causal; filter step <= 150 us. Measured after a warm-up that compiles the numba kernels.
 """
 
 from __future__ import annotations
@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(result))
         return 0
     print(f"legfoot_ros streaming benchmark ({TRIAL.name}, right leg, {rate:g} Hz, {len(t)} frames x {args.repeats})")
-    targets = {"prefiltered": 250, "causal": 400, "fixed_lag": 400}
+    targets = {"prefiltered": 100, "causal": 400, "fixed_lag": 400}
     for mode, target in targets.items():
         lag = f" (lag {args.lag})" if mode == "fixed_lag" else ""
         print(f"  push, {mode + lag:<18} median {result[f'push_{mode}_median_us']:8.1f} us"
