@@ -19,9 +19,7 @@ this module parses arguments, calls the core and formats what it returns.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
-import math
 import os
 import sys
 import time
@@ -215,42 +213,28 @@ def anthropometry_table(anth) -> str:
     return "\n".join(out)
 
 
-def _csv_value(x: float) -> str:
-    return "" if not math.isfinite(x) else format(x, ".10g")
+def write_demo_results(path: Path, model, trial, result, mass_kg: float, grf) -> None:
+    """results.csv of the demo: the columns of ``legfoot process`` (``process_outputs``), every
+    frame with kinetics; the progression frame from the ankle point's travel."""
+    import numpy as np
+    from legfoot_ros.adapters.process_outputs import write_results_table
+    from legfoot_ros.core.model import SLOTS
+    from legfoot_ros.core.power import joint_power
+    from legfoot_ros.core.progression import progression_frame
 
-
-def result_columns() -> list[str]:
-    """Column names of results.csv, in order."""
-    from legfoot_ros.core import DOF_NAMES, REACTION_JOINTS
-    cols = ["time_s", "gait_phase"]
-    for dof in DOF_NAMES:
-        cols += [f"{dof}_angle_deg", f"{dof}_moment_nm", f"{dof}_moment_nm_per_kg"]
-    for joint in REACTION_JOINTS:
-        cols += [f"{joint}_force_{a}_n" for a in "xyz"]
-    cols += [f"knee_force_{a}_n" for a in "xyz"] + [f"knee_moment_{a}_nm" for a in "xyz"]
-    cols += [f"grf_{a}_n" for a in "xyz"] + [f"cop_{a}_m" for a in "xyz"]
-    cols += ["loaded_body", "constraint_residual"]
-    return cols
-
-
-def write_results_csv(path: Path, trial, result, mass_kg: float, grf) -> None:
-    """One row per frame; the units are in the column names. COP is empty without contact."""
-    from legfoot_ros.core import DOF_NAMES, REACTION_JOINTS
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(result_columns())
-        for k in range(len(result.time_s)):
-            row = [_csv_value(result.time_s[k]), _csv_value(trial.gait_phase[k])]
-            for j in range(len(DOF_NAMES)):
-                moment = float(result.joint_moments[k, j])
-                row += [_csv_value(math.degrees(result.joint_angles[k, j])), _csv_value(moment),
-                        _csv_value(moment / mass_kg)]
-            for j in range(len(REACTION_JOINTS)):
-                row += [_csv_value(v) for v in result.reaction_forces[k, j]]
-            row += [_csv_value(v) for v in result.knee_force[k]] + [_csv_value(v) for v in result.knee_moment[k]]
-            row += [_csv_value(v) for v in grf[k]] + [_csv_value(v) for v in trial.cop_m[k]]
-            row += [trial.loaded_body[k], _csv_value(result.residual[k])]
-            w.writerow(row)
+    n = len(result.time_s)
+    qs = result.q.reshape(n, -1, 3)
+    frame = progression_frame(qs[:, SLOTS.index("P8")], source="synthetic walk")
+    free = np.array([ld.free_moment[2] if ld is not None else np.nan for ld in trial.loads])
+    write_results_table(
+        path, time_s=result.time_s, gait_phase_pct=100.0 * np.asarray(trial.gait_phase), angles_rad=result.joint_angles,
+        angular_velocity_rad_s=trial.drivers.angular_velocity, moments_nm=result.joint_moments,
+        power_w=joint_power(result.joint_torques, trial.drivers.angular_velocity, model.anatomical_sign),
+        mass_kg=mass_kg, reaction_forces_n=result.reaction_forces,
+        reaction_forces_proximal_n=result.reaction_forces_local, knee_force_n=result.knee_force,
+        knee_moment_nm=result.knee_moment, grf_n=grf, cop_m=trial.cop_m, free_moment_z_nm=free, progression=frame,
+        loaded_body=list(trial.loaded_body), kinetics=np.ones(n, dtype=bool), quality=np.zeros(n, dtype=int),
+        residual=result.residual)
 
 
 def demo_summary(model, trial, result, grf, processing_s: float, cycles: int) -> dict[str, Any]:
@@ -360,7 +344,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     summary["files"] = {"anthropometry": "anthropometry.json", "results": "results.csv", "summary": "summary.json"}
 
     (out / "anthropometry.json").write_text(json.dumps(anth.to_dict(), indent=2) + "\n", encoding="utf-8")
-    write_results_csv(out / "results.csv", trial, result, anth.subject.mass_kg, grf)
+    write_demo_results(out / "results.csv", model, trial, result, anth.subject.mass_kg, grf)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
 
     s = anth.subject

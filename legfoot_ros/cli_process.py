@@ -111,6 +111,8 @@ def add_parsers(sub) -> None:
                    help="output directory (created if missing; existing files are overwritten)")
     p.add_argument("--no-recording", action="store_true", help="do not write DIR/recording/")
     p.add_argument("--no-report", action="store_true", help="do not write DIR/report/")
+    p.add_argument("--figure-format", choices=("png", "svg", "pdf"), default="png",
+                   help="file format of the report's figures (default png)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
     p.set_defaults(handler=cmd_process)
 
@@ -198,7 +200,7 @@ def cmd_process(args: argparse.Namespace) -> int:
         progress("recording", 0.95)
     if not args.no_report:
         from legfoot_ros.adapters.process_report import write_process_report
-        write_process_report(result, out / "report")
+        write_process_report(result, out / "report", figure_format=args.figure_format)
         written.append("report/")
     progress("done", 1.0)
     timing = {"read_s": t_read - t_start, "process_s": t_done - t_read,

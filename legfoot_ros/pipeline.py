@@ -33,6 +33,8 @@ from .core.leg import (QUALITY_COP_OUTSIDE_FOOT, QUALITY_FILLED, QUALITY_LOAD_UN
                        QUALITY_RIGID_FAULT,
                        QUALITY_SHARED_PLATE, QUALITY_UNMEASURED_CONTACT, LegFrame, LegOptions, LegProcessor)
 from .core.model import LegFootModel
+from .core.power import joint_power
+from .core.progression import ProgressionError, ProgressionFrame, progression_frame
 from .core.protocol import PROTOCOL_MARKERS, MarkerMap, ProtocolMarkers, apply_marker_map
 from .core.trial import ForcePlateData, Trial
 
@@ -84,6 +86,14 @@ class ProcessResult:
     notes: list[str] = field(default_factory=list)
     warnings: list[InputWarning] = field(default_factory=list)
     """Flagged findings about the inputs (``guards``, the leg processor): summary.json 'warnings'."""
+    progression: ProgressionFrame | None = None
+    """The walking direction's frame (ap, ml, vertical), None when the data gives none (a note says why)."""
+
+    @property
+    def joint_power_w(self) -> Array:
+        """(frames, 7) power of each joint's net moment, W, positive = generation (``core.power``);
+        NaN where there are no kinetics."""
+        return joint_power(self.kinetics.joint_torques, self.drivers.angular_velocity, self.model.anatomical_sign)
 
     @property
     def loaded_body(self) -> list[str]:
@@ -289,8 +299,17 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
                            threshold_n=options.contact_threshold_n)
     step("events", 0.9)
     warnings = list(cal.warnings) + proc.warnings(trial.source)
+    progression = None
+    try:
+        fore = [pm.positions[m] for m in ("M3", "M4") if m in pm.positions]
+        progression = progression_frame(pm.positions.get("M9", np.full((n, 3), np.nan)),
+                                        np.mean(fore, axis=0) if fore else None, source=trial.source)
+        notes.append(f"progression frame: {progression.how}")
+    except ProgressionError as exc:
+        notes.append(f"no progression frame, the ap/ml/vertical columns are empty: {exc}")
     return ProcessResult(trial.source, side, pm.time_s, pm.rate_hz, cal, proc.model, pm, drivers, kin, load, valid,
-                         quality, options, measured, events, strides(events, side), gaps, timing, notes, warnings)
+                         quality, options, measured, events, strides(events, side), gaps, timing, notes, warnings,
+                         progression)
 
 
 def _driver_arrays(frames: list[LegFrame]) -> DriverSample:

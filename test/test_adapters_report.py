@@ -7,8 +7,10 @@ import warnings
 import numpy as np
 import pytest
 
+from legfoot_ros.core.conventions import DOF_NAMES
+
 from legfoot_ros.adapters.report import (
-    FILES,
+    FIGURES,
     cycle_curves,
     cycle_stats,
     reference_keys,
@@ -165,7 +167,7 @@ def test_write_report_three_strides_writes_four_valid_pngs(tmp_path):
            np.tile(np.sin(np.linspace(0, np.pi, 101)), (4, 1))}
     paths = write_report(out, **_synthetic_trial(), toe_off_pct=[60.0, 61.0, np.nan],
                          title="synthetic", reference=ref)
-    assert [p.name for p in paths] == list(FILES)
+    assert [p.name for p in paths] == [f"{n}.png" for n in FIGURES if n != "powers"]
     for p in paths:
         assert p.parent == out
         img = _check_png(p)
@@ -179,7 +181,7 @@ def test_write_report_zero_strides_plots_against_time(tmp_path):
     trial.update(strides=[], side="left")
     ref = {"grf.z": np.ones((2, 101))}
     paths = write_report(tmp_path, **trial, toe_off_pct=None, title="no strides", reference=ref)
-    assert sorted(p.name for p in paths) == sorted(FILES)
+    assert sorted(p.name for p in paths) == sorted(f"{n}.png" for n in FIGURES if n != "powers")
     for p in paths:
         _check_png(p)
 
@@ -213,3 +215,39 @@ def test_write_report_rejects_bad_arguments(tmp_path):
     assert not any((tmp_path / d).exists() for d in "abcd")
     assert "moments.talocrural_flexion" in reference_keys()
     assert "reaction_forces.talocrural.z" in reference_keys()
+
+
+def _svg_texts(paths) -> dict[str, str]:
+    return {p.stem: p.read_text(encoding="utf-8") for p in paths}
+
+
+def test_powers_one_stride_not_measured_and_svg(tmp_path):
+    """With powers the report has a powers figure (W/kg, 'generation' on its axes); a DOF left
+    out of ``measured`` says 'not measured' in its angle, moment and power panels and the
+    others do not; one stride gives neither '± 1 SD' nor 'mean' in titles and legends (three
+    do); SVG and PDF are written when asked (SVG text kept as text to read it back)."""
+    import matplotlib
+
+    trial = _synthetic_trial(n_strides=1)
+    power = trial["moments_nm"] * 0.5
+    measured = [d for d in DOF_NAMES if d != "mtp_flexion"]
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        one = _svg_texts(write_report(tmp_path / "one", **trial, toe_off_pct=[60.0], title="one",
+                                      powers_w=power, measured=measured, figure_format="svg"))
+        three = _svg_texts(write_report(tmp_path / "three", **_synthetic_trial(n_strides=3), toe_off_pct=[60.0] * 3,
+                                        title="three", figure_format="svg"))
+    assert sorted(one) == sorted(FIGURES)
+    assert "W/kg" in one["powers"] and "generation" in one["powers"]
+    for name in ("angles", "moments", "powers"):
+        assert one[name].count("not measured") == 1, name
+    assert "not measured" not in one["grf"]
+    for text in one.values():
+        assert "± 1 SD" not in text and "±1 SD" not in text and "mean over strides" not in text
+        assert "1 stride" in text
+    assert all("±1 SD" in text and "mean over strides" in text for text in three.values())
+    pdf = write_report(tmp_path / "pdf", **trial, toe_off_pct=None, title="pdf", figure_format="pdf")
+    assert all(p.suffix == ".pdf" and p.read_bytes()[:5] == b"%PDF-" for p in pdf)
+    with pytest.raises(ValueError, match="figure_format"):
+        write_report(tmp_path / "bad", **trial, toe_off_pct=None, title="x", figure_format="jpg")
+    with pytest.raises(ValueError, match="measured"):
+        write_report(tmp_path / "bad", **trial, toe_off_pct=None, title="x", measured=["ankle"])

@@ -189,9 +189,11 @@ def test_demo_results_csv_columns_and_rows(demo_dir):
         rows = list(csv.DictReader(f))
     assert len(rows) == summary["frames"] == int(round(2 * 1.1 * 100)) + 1
     cols = set(rows[0])
-    want = {"time_s", "gait_phase", "loaded_body", "constraint_residual"}
+    from legfoot_ros.adapters.process_outputs import results_columns
+    assert list(rows[0]) == results_columns()  # the columns of legfoot process, in its order
+    want = {"time_s", "gait_phase_pct", "loaded_body", "constraint_residual"}
     for dof in DOFS:
-        want |= {f"{dof}_angle_deg", f"{dof}_moment_nm", f"{dof}_moment_nm_per_kg"}
+        want |= {f"{dof}_angle_deg", f"{dof}_moment_nm", f"{dof}_moment_nm_per_kg", f"{dof}_power_w"}
     for joint in REACTIONS:
         want |= {f"{joint}_force_{a}_n" for a in "xyz"}
     for a in "xyz":
@@ -199,6 +201,9 @@ def test_demo_results_csv_columns_and_rows(demo_dir):
     assert want <= cols, want - cols
     times = [float(r["time_s"]) for r in rows]
     assert times == sorted(times)
+    phase = [float(r["gait_phase_pct"]) for r in rows]
+    assert min(phase) == 0.0 and 99.0 < max(phase) < 100.0  # % of the gait cycle
+    assert all(r["kinetics"] == "1" and r["quality_flags"] == "ok" for r in rows)
     for r in rows:
         contact = r["loaded_body"] != ""
         assert (r["cop_x_m"] != "") == contact
@@ -207,7 +212,7 @@ def test_demo_results_csv_columns_and_rows(demo_dir):
         else:
             assert float(r["grf_z_n"]) == 0.0
         assert math.isclose(float(r["talocrural_flexion_moment_nm_per_kg"]),
-                            float(r["talocrural_flexion_moment_nm"]) / 87.0, rel_tol=1e-8, abs_tol=1e-12)
+                            float(r["talocrural_flexion_moment_nm"]) / 87.0, rel_tol=1e-5, abs_tol=1e-12)  # 6 digits each
     assert any(r["loaded_body"] for r in rows) and not all(r["loaded_body"] for r in rows)
 
 

@@ -56,7 +56,7 @@ def test_process_writes_results_summary_recording_and_report(tmp_path, capsys):
     assert len(rec["/legfoot/markers"]) == 552
     assert len(rec["/legfoot/joint_states"]) == doc["frames_with_kinetics"]
     assert forceplate_topic(1, "wrench") in rec and "/legfoot/reaction/talocrural" in rec
-    for name in ("angles.png", "grf.png", "moments.png", "reaction_forces.png"):
+    for name in ("angles.png", "grf.png", "moments.png", "powers.png", "reaction_forces.png"):
         assert (out / "report" / name).stat().st_size > 10_000
 
 

@@ -204,3 +204,43 @@ def test_a_short_gap_is_filled_and_a_long_one_is_not():
             assert np.all(rel <= 0.05 * np.abs(base.kinetics.joint_moments[stance]).max(axis=0)), rel
         else:
             assert not r.valid[gap].any() and np.all(r.quality[gap] & QUALITY_MISSING_MARKERS)
+
+
+def _longest_stance(r: ProcessResult) -> np.ndarray:
+    idx = np.flatnonzero(_stance(r))
+    runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+    return max(runs, key=len)
+
+
+@pytest.mark.parametrize("path, side, mmap, static, subject", [c for c in CASES if "reha" not in c.id])
+def test_progression_axes_show_braking_propulsion_and_a_medial_push(path, side, mmap, static, subject):
+    """In the progression frame (from the walking direction, whatever the lab's axes) the GRF
+    of a whole stance on a plate brakes first (ap < 0 over its first quarter) and propels last
+    (ap > 0 over its last quarter), pushes the foot medially on average (ml, + to the walker's
+    left: > 0 for a right foot, < 0 for a left), and its vertical component is the lab's z; the
+    reaction forces' components keep their length. (The very slow rehazenter walk has no plate
+    stance with propulsion; the OpenSim trial is a treadmill walk: the frame comes from the
+    heel's to-and-fro line.)"""
+    r = run(path, side, mmap, static, **subject)
+    run_ = _longest_stance(r)
+    g = r.progression.components(r.load.force_n[run_])
+    q = max(1, len(run_) // 4)
+    assert g[:q, 0].mean() < 0 < g[-q:, 0].mean()
+    assert (g[:, 1].mean() > 0) == (side == "right")
+    np.testing.assert_allclose(g[:, 2], r.load.force_n[run_, 2])
+    rf = r.kinetics.reaction_forces[run_]
+    np.testing.assert_allclose(np.linalg.norm(r.progression.components(rf), axis=-1), np.linalg.norm(rf, axis=-1))
+
+
+@pytest.mark.parametrize("path, side, mmap, static, subject", [c for c in CASES if "reha" not in c.id])
+def test_ankle_power_bursts_at_push_off(path, side, mmap, static, subject):
+    """Talocrural power (moment x angular velocity, generation +) peaks at push-off: its
+    maximum over the last 40 % of a plate stance is 1.5-4.5 W/kg (the A2 burst of normal
+    walking, about 3 W/kg in Winter's data) and larger than any absorption in that stance."""
+    r = run(path, side, mmap, static, **subject)
+    run_ = _longest_stance(r)
+    mass = r.calibration.anthropometry.subject.mass_kg
+    p = r.joint_power_w[run_, DOF_NAMES.index("talocrural_flexion")] / mass
+    late = p[int(0.6 * len(run_)):]
+    assert 1.5 <= late.max() <= 4.5
+    assert late.max() > -p.min()

@@ -12,6 +12,7 @@ import yaml
 
 from ..core.calibration import Calibration, calibrate
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS
+from ..core.progression import ProgressionFrame
 from ..core.protocol import ProtocolMarkers
 from ..pipeline import (
     QUALITY_COP_OUTSIDE_FOOT,
@@ -55,14 +56,24 @@ def _fmt(v: float) -> str:
     return "" if not math.isfinite(v) else f"{v:.6g}"
 
 
+PROGRESSION_AXES = ("ap", "ml", "vertical")
+
+
 def results_columns() -> list[str]:
+    """The columns of results.csv, in order (the README's output table lists each)."""
     cols = ["time_s", "gait_phase_pct"]
     for d in DOF_NAMES:
-        cols += [f"{d}_angle_deg", f"{d}_moment_nm", f"{d}_moment_nm_per_kg"]
+        cols += [f"{d}_angle_deg", f"{d}_velocity_deg_s", f"{d}_moment_nm", f"{d}_moment_nm_per_kg",
+                 f"{d}_power_w", f"{d}_power_w_per_kg"]
     for j in REACTION_JOINTS:
         cols += [f"{j}_force_{a}_n" for a in "xyz"]
+    for j in REACTION_JOINTS:
+        cols += [f"{j}_force_{a}_n" for a in PROGRESSION_AXES]
+    for j in REACTION_JOINTS:
+        cols += [f"{j}_force_proximal_{a}_n" for a in "xyz"]
     cols += [f"knee_force_{a}_n" for a in "xyz"] + [f"knee_moment_{a}_nm" for a in "xyz"]
-    cols += [f"grf_{a}_n" for a in "xyz"] + [f"cop_{a}_m" for a in "xyz"] + ["free_moment_z_nm"]
+    cols += [f"grf_{a}_n" for a in "xyz"] + [f"grf_{a}_n" for a in PROGRESSION_AXES]
+    cols += [f"cop_{a}_m" for a in "xyz"] + ["free_moment_z_nm"]
     cols += ["loaded_body", "kinetics", "quality", "quality_flags", "constraint_residual"]
     return cols
 
@@ -75,29 +86,52 @@ def _formatted(values: np.ndarray) -> np.ndarray:
 
 
 def write_results_csv(result: ProcessResult, path: Path) -> None:
-    """One row per frame (columns: ``results_columns``); empty cells where a value is not
-    computed (no kinetics, no contact). Reaction forces: force of the proximal on the distal
-    body, lab frame; GRF: force of the ground on the foot; moments: Winter's signs."""
+    """results.csv of a processed leg (``write_results_table``): empty cells where a value is
+    not computed (no kinetics, no contact)."""
     k = result.kinetics
-    n = len(result.time_s)
-    mass = result.calibration.anthropometry.subject.mass_kg
-    contact = result.load.contact
-    per_dof = np.stack([np.degrees(result.drivers.angles), k.joint_moments, k.joint_moments / mass], axis=2)
-    cop = np.where(contact[:, None], result.load.cop_m, np.nan)
+    cop = np.where(result.load.contact[:, None], result.load.cop_m, np.nan)
+    write_results_table(
+        path, time_s=result.time_s, gait_phase_pct=gait_phase_pct(result), angles_rad=result.drivers.angles,
+        angular_velocity_rad_s=result.drivers.angular_velocity, moments_nm=k.joint_moments,
+        power_w=result.joint_power_w, mass_kg=result.calibration.anthropometry.subject.mass_kg,
+        reaction_forces_n=k.reaction_forces, reaction_forces_proximal_n=k.reaction_forces_local,
+        knee_force_n=k.knee_force, knee_moment_nm=k.knee_moment, grf_n=result.load.force_n, cop_m=cop,
+        free_moment_z_nm=result.load.free_moment_nm[:, 2], progression=result.progression,
+        loaded_body=result.loaded_body, kinetics=result.valid, quality=result.quality, residual=k.residual)
+
+
+def write_results_table(path: Path, *, time_s: np.ndarray, gait_phase_pct: np.ndarray, angles_rad: np.ndarray,
+                        angular_velocity_rad_s: np.ndarray, moments_nm: np.ndarray, power_w: np.ndarray,
+                        mass_kg: float, reaction_forces_n: np.ndarray, reaction_forces_proximal_n: np.ndarray,
+                        knee_force_n: np.ndarray, knee_moment_nm: np.ndarray, grf_n: np.ndarray, cop_m: np.ndarray,
+                        free_moment_z_nm: np.ndarray, progression: ProgressionFrame | None, loaded_body: list[str],
+                        kinetics: np.ndarray, quality: np.ndarray, residual: np.ndarray) -> None:
+    """One row per frame, columns ``results_columns`` (SI units in the names; angles and their
+    rates in deg and deg/s), empty cells where a value is NaN. Reaction forces: force of the
+    proximal on the distal body, in the lab frame, the progression frame (``progression``; empty
+    when None) and the proximal body's frame; GRF: force of the ground on the foot; moments:
+    Winter's signs; power: generation +. The one writer of results.csv (process and the demo)."""
+    n = len(time_s)
+    per_dof = np.stack([np.degrees(angles_rad), np.degrees(angular_velocity_rad_s), moments_nm, moments_nm / mass_kg,
+                        power_w, power_w / mass_kg], axis=2)
+    if progression is None:
+        rf_prog, grf_prog = np.full((n, 4, 3), np.nan), np.full((n, 3), np.nan)
+    else:
+        rf_prog, grf_prog = progression.components(reaction_forces_n), progression.components(grf_n)
     numeric = np.concatenate([
-        gait_phase_pct(result)[:, None], per_dof.reshape(n, -1), k.reaction_forces.reshape(n, -1), k.knee_force,
-        k.knee_moment, result.load.force_n, cop, result.load.free_moment_nm[:, 2:3]], axis=1)
+        np.asarray(gait_phase_pct, dtype=float)[:, None], per_dof.reshape(n, -1), reaction_forces_n.reshape(n, -1),
+        rf_prog.reshape(n, -1), reaction_forces_proximal_n.reshape(n, -1), knee_force_n, knee_moment_nm,
+        grf_n, grf_prog, cop_m, np.asarray(free_moment_z_nm, dtype=float)[:, None]], axis=1)
     numeric = np.where(np.isfinite(numeric), numeric, np.nan)
     row_fmt = ",".join(["%.6g"] * numeric.shape[1])
-    body = result.loaded_body
-    residual = _formatted(k.residual)
+    res = _formatted(np.asarray(residual, dtype=float))
     lines = [",".join(results_columns())]
     for i, row in enumerate(numeric.tolist()):
-        q = int(result.quality[i])
+        q = int(quality[i])
         cells = (row_fmt % tuple(row)).replace("nan", "")  # empty cells where not computed
-        lines.append(f"{result.time_s[i]:.6f},{cells},{body[i]},{1 if result.valid[i] else 0},{q},"
-                     f"{quality_text(q)},{residual[i]}")
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        lines.append(f"{time_s[i]:.6f},{cells},{loaded_body[i]},{1 if kinetics[i] else 0},{q},"
+                     f"{quality_text(q)},{res[i]}")
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 def write_thesis_angles_csv(result: ProcessResult, path: Path) -> None:
@@ -138,8 +172,33 @@ def stride_peaks(result: ProcessResult) -> list[dict]:
         else:
             entry["moment_peaks"] = None
             entry["why_no_kinetics"] = "stance not measured by a force plate (or markers missing)"
+        entry.update(stride_work(result, inside, coverage >= 0.9 and bool(result.load.contact[stance].any())))
         out.append(entry)
     return out
+
+
+MIN_WORK_COVERAGE = 0.9
+"""Least fraction of a stride's frame intervals with power for its work to be reported."""
+
+
+def stride_work(result: ProcessResult, inside: np.ndarray, stance_measured: bool) -> dict:
+    """Per DOF the positive and negative work of the net joint moment over one stride's frames
+    (``inside``), J and J/kg (``core.power.work``), when the stance was measured and power covers
+    at least ``MIN_WORK_COVERAGE`` of the stride; else ``work`` is None with the reason."""
+    from ..core.power import coverage, work
+
+    mass = result.calibration.anthropometry.subject.mass_kg
+    p = result.joint_power_w[inside]
+    cov = float(np.min(coverage(p))) if p.shape[0] >= 2 else 0.0
+    if not stance_measured or cov < MIN_WORK_COVERAGE:
+        why = ("stance not measured by a force plate (or markers missing)" if not stance_measured else
+               f"power over {cov:.0%} of the stride, expected >= {MIN_WORK_COVERAGE:.0%}")
+        return {"work": None, "why_no_work": why, "work_coverage": cov}
+    pos, neg = work(result.time_s[inside], p)
+    return {"work": {d: {"positive_j": float(pos[j]), "negative_j": float(neg[j]),
+                         "positive_j_per_kg": float(pos[j] / mass), "negative_j_per_kg": float(neg[j] / mass)}
+                     for j, d in enumerate(DOF_NAMES) if d in result.measured_dofs},
+            "work_coverage": cov}
 
 
 def summary(result: ProcessResult, *, timing_s: dict[str, float] | None = None) -> dict:
@@ -164,6 +223,7 @@ def summary(result: ProcessResult, *, timing_s: dict[str, float] | None = None) 
         "assumed": cal.assumed + [f"{d} held at 0 (not measurable with this marker set)"
                                   for d in DOF_NAMES if d not in result.measured_dofs],
         "reference_pose": cal.reference,
+        "progression_frame": None if result.progression is None else result.progression.to_dict(),
         "angle_zero": cal.angle_zero,
         "warnings": [w.to_dict() for w in result.warnings],
         "gaps": {m: [{"start_frame": a, "end_frame": b, "method": meth} for a, b, meth in g]

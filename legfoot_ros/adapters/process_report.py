@@ -10,14 +10,17 @@ from ..pipeline import ProcessResult
 from .report import write_report
 
 
-def write_process_report(result: ProcessResult, out_dir: Path, reference: dict | None = None) -> list[Path]:
-    """Angles, GRF (body weights), moments (N·m/kg) and reaction forces on the gait-cycle axis,
-    mean ± SD over the strides. Kinetic curves only where the frames have kinetics (NaN
-    elsewhere, so strides whose stance was off the plates drop out of the kinetic panels)."""
+def write_process_report(result: ProcessResult, out_dir: Path, reference: dict | None = None, *,
+                         figure_format: str = "png") -> list[Path]:
+    """Angles, GRF (body weights), moments (N·m/kg), powers (W/kg) and reaction forces on the
+    gait-cycle axis, mean ± SD over the strides. Kinetic curves only where the frames have
+    kinetics (NaN elsewhere, so strides whose stance was off the plates drop out of the kinetic
+    panels); joints the marker set cannot measure are marked so."""
     strides = [(s.start_s, s.end_s) for s in result.strides]
     toe_off = [100.0 * s.stance_fraction for s in result.strides] or None
     valid = result.valid[:, None]
     moments = np.where(valid, result.kinetics.joint_moments, np.nan)
+    powers = np.where(valid, result.joint_power_w, np.nan)
     grf = np.where(valid & result.load.contact[:, None], result.load.force_n, np.where(valid, 0.0, np.nan))
     reactions = np.where(result.valid[:, None, None], result.kinetics.reaction_forces, np.nan)
     title = f"{Path(result.source).name}, {result.side} leg"
@@ -27,4 +30,5 @@ def write_process_report(result: ProcessResult, out_dir: Path, reference: dict |
         return write_report(out_dir, time_s=result.time_s, strides=strides, toe_off_pct=toe_off,
                             body_mass_kg=result.calibration.anthropometry.subject.mass_kg, side=result.side,
                             angles_rad=result.drivers.angles, moments_nm=moments, grf_n=grf,
-                            reaction_forces_n=reactions, title=title, reference=reference)
+                            reaction_forces_n=reactions, powers_w=powers, measured=result.measured_dofs,
+                            title=title, reference=reference, figure_format=figure_format)

@@ -2,12 +2,12 @@
 
 :func:`cycle_curves` cuts a trial's signals into strides and resamples each stride on
 0..100 % of its own duration; :func:`cycle_stats` gives the mean and ±1 SD over strides;
-:func:`write_report` draws four PNG figures (``angles.png``, ``grf.png``, ``moments.png``,
-``reaction_forces.png``) with the mean curve, the ±1 SD band, a dashed line at the mean
+:func:`write_report` draws the figures of ``FIGURES`` (angles, GRF, moments, powers, reaction
+forces; PNG, SVG or PDF) with the mean curve, the ±1 SD band, a dashed line at the mean
 toe-off, a zero line and the number of strides in every panel title.
 
 Units of the figures: angles in degrees; joint moments in N·m/kg (divided by body mass, as the
-thesis); ground reaction and internal reaction forces in body weights, BW = m·g with
+thesis); joint powers in W/kg (generation +); ground reaction and internal reaction forces in body weights, BW = m·g with
 g = 9.81 m/s² (the thesis normalizes by body mass; 1 BW = 9.81 N/kg). Sign labels come from
 :mod:`legfoot_ros.core.conventions`.
 
@@ -43,7 +43,9 @@ MAX_NAN_FRACTION = 0.2
 FIGSIZE_IN = (12.0, 8.0)
 DPI = 100
 AXES = ("x", "y", "z")
-FILES = ("angles.png", "grf.png", "moments.png", "reaction_forces.png")
+FIGURES = ("angles", "grf", "moments", "powers", "reaction_forces")
+"""The report's figures, one file each: ``<name>.<format>``."""
+FORMATS = ("png", "svg", "pdf")
 
 _MEAN_COLOR = "C0"
 _REF_COLORS = ("C3", "C2", "C4", "C1", "C5")
@@ -158,6 +160,7 @@ class _Panel:
     title: str
     ylabel: str
     data: np.ndarray  # (frames,) in display units
+    measured: bool = True  # False: the marker set cannot measure this joint; drawn as "not measured"
 
 
 def _pretty(name: str) -> str:
@@ -169,16 +172,23 @@ def _wrap(text: str, width: int = 28) -> str:
     return "\n".join(textwrap.wrap(text, width)) or text
 
 
-def _angle_panels(angles_deg: np.ndarray) -> list[_Panel]:
+def _angle_panels(angles_deg: np.ndarray, measured: set[str]) -> list[_Panel]:
     return [_Panel(f"angles.{c.name}", _pretty(c.name),
-                   "deg\n" + _wrap(f"{c.positive_angle.replace('->', '→')}\u00a0+"), angles_deg[:, i])
+                   "deg\n" + _wrap(f"{c.positive_angle.replace('->', '→')}\u00a0+"), angles_deg[:, i],
+                   c.name in measured)
             for i, c in enumerate(DOF_CONVENTIONS)]
 
 
-def _moment_panels(moments_nkg: np.ndarray) -> list[_Panel]:
+def _moment_panels(moments_nkg: np.ndarray, measured: set[str]) -> list[_Panel]:
     return [_Panel(f"moments.{c.name}", _pretty(c.name) + " moment",
                    "N·m/kg\n" + _wrap(f"{c.positive_moment.replace('->', '→')}\u00a0+"),
-                   moments_nkg[:, i])
+                   moments_nkg[:, i], c.name in measured)
+            for i, c in enumerate(DOF_CONVENTIONS)]
+
+
+def _power_panels(power_wkg: np.ndarray, measured: set[str]) -> list[_Panel]:
+    return [_Panel(f"powers.{c.name}", _pretty(c.name) + " power", "W/kg\ngeneration\u00a0+", power_wkg[:, i],
+                   c.name in measured)
             for i, c in enumerate(DOF_CONVENTIONS)]
 
 
@@ -193,7 +203,7 @@ def _reaction_panels(rf_bw: np.ndarray) -> list[_Panel]:
 
 def reference_keys() -> list[str]:
     """Panel keys a ``reference`` entry of :func:`write_report` may name."""
-    keys = [f"angles.{n}" for n in DOF_NAMES] + [f"moments.{n}" for n in DOF_NAMES]
+    keys = [f"angles.{n}" for n in DOF_NAMES] + [f"moments.{n}" for n in DOF_NAMES] + [f"powers.{n}" for n in DOF_NAMES]
     keys += [f"grf.{a}" for a in AXES]
     keys += [f"reaction_forces.{j}.{a}" for j in REACTION_JOINTS for a in AXES]
     return keys
@@ -230,14 +240,24 @@ def _nstr(st: CycleStats) -> str:
 def _draw_panel(ax, panel: _Panel, *, time_s, strides, points, toe_off, refs, cycle: bool,
                 dropped_log: list[str]):
     ax.axhline(0.0, color="0.35", lw=0.8, zorder=1)
+    if not panel.measured:
+        ax.text(0.5, 0.5, "not measured\n(the marker set makes\nthis joint rigid)", transform=ax.transAxes,
+                ha="center", va="center", fontsize=9, color="0.3")
+        ax.set_title(panel.title, fontsize=9)
+        ax.set_ylabel(panel.ylabel, fontsize=8)
+        ax.tick_params(labelsize=8)
+        if cycle:
+            ax.set_xlim(0.0, 100.0)
+        return
     if cycle:
         x = np.linspace(0.0, 100.0, points)
         st = cycle_stats(cycle_curves(time_s, panel.data, strides, points))
         for k in np.flatnonzero(st.dropped):
             dropped_log.append(f"{panel.key}: stride {k}")
-        ax.fill_between(x, st.mean - st.sd, st.mean + st.sd, color=_MEAN_COLOR, alpha=0.25,
-                        lw=0, label="±1 SD", zorder=2)
-        ax.plot(x, st.mean, color=_MEAN_COLOR, lw=1.8, label="mean", zorder=3)
+        if len(strides) > 1:
+            ax.fill_between(x, st.mean - st.sd, st.mean + st.sd, color=_MEAN_COLOR, alpha=0.25,
+                            lw=0, label="±1 SD", zorder=2)
+        ax.plot(x, st.mean, color=_MEAN_COLOR, lw=1.8, label="mean" if len(strides) > 1 else "stride", zorder=3)
         if toe_off is not None:
             ax.axvline(toe_off, color="0.2", ls="--", lw=1.0, label=f"toe-off {toe_off:.0f} %",
                        zorder=1)
@@ -263,15 +283,18 @@ def _draw_panel(ax, panel: _Panel, *, time_s, strides, points, toe_off, refs, cy
     ax.grid(True, lw=0.3, alpha=0.5)
 
 
-def _legend_handles(cycle: bool, toe_off):
+def _legend_handles(cycle: bool, toe_off, n_strides: int):
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     if not cycle:
         return [Line2D([], [], color=_MEAN_COLOR, lw=1.4, label="trial"),
                 Line2D([], [], color="0.35", lw=0.8, label="zero")]
-    h = [Line2D([], [], color=_MEAN_COLOR, lw=1.8, label="mean over strides"),
-         Patch(color=_MEAN_COLOR, alpha=0.25, label="±1 SD")]
+    if n_strides == 1:
+        h = [Line2D([], [], color=_MEAN_COLOR, lw=1.8, label="the one stride")]
+    else:
+        h = [Line2D([], [], color=_MEAN_COLOR, lw=1.8, label="mean over strides"),
+             Patch(color=_MEAN_COLOR, alpha=0.25, label="±1 SD")]
     if toe_off is not None:
         h.append(Line2D([], [], color="0.2", ls="--", lw=1.0, label=f"mean toe-off ({toe_off:.0f} %)"))
     h.append(Line2D([], [], color="0.35", lw=0.8, label="zero"))
@@ -280,7 +303,7 @@ def _legend_handles(cycle: bool, toe_off):
 
 def _figure(path: Path, panels: list[_Panel], grid: tuple[int, int], *, suptitle: str,
             notes: str, time_s, strides, points, toe_off, refs, cycle: bool,
-            dropped_log: list[str]) -> Path:
+            dropped_log: list[str], figure_format: str) -> Path:
     from matplotlib.figure import Figure
 
     nrows, ncols = grid
@@ -294,7 +317,7 @@ def _figure(path: Path, panels: list[_Panel], grid: tuple[int, int], *, suptitle
     for ax in axes[-1]:
         ax.set_xlabel(xlabel, fontsize=9)
     spare = flat[len(panels):]
-    handles = _legend_handles(cycle, toe_off)
+    handles = _legend_handles(cycle, toe_off, len(strides))
     if spare:
         # a free grid cell holds the legend and the notes; the panel above it gets its x ticks
         for ax in spare:
@@ -313,23 +336,28 @@ def _figure(path: Path, panels: list[_Panel], grid: tuple[int, int], *, suptitle
                    frameon=False)
         fig.suptitle(suptitle + "\n" + "\n".join(textwrap.wrap("; ".join(notes.splitlines()), 150)),
                      fontsize=10)
-    fig.savefig(path, dpi=DPI, format="png")
+    path = path.with_suffix("." + figure_format)
+    fig.savefig(path, dpi=DPI, format=figure_format)
     return path
 
 
 def write_report(out_dir: str | PathLike, *, time_s, strides: Sequence[tuple[float, float]],
                  toe_off_pct: Sequence[float] | None, body_mass_kg: float, side: str,
                  angles_rad, moments_nm, grf_n, reaction_forces_n, title: str,
+                 powers_w=None, measured: Sequence[str] | None = None,
                  reference: Mapping[str, np.ndarray] | None = None,
-                 points: int = 101) -> list[Path]:
-    """Write ``angles.png``, ``grf.png``, ``moments.png``, ``reaction_forces.png`` into
-    ``out_dir`` (created if missing) and return their paths.
+                 points: int = 101, figure_format: str = "png") -> list[Path]:
+    """Write ``angles``, ``grf``, ``moments``, ``powers`` (when ``powers_w`` is given) and
+    ``reaction_forces`` figures (``FIGURES``) as ``<name>.<figure_format>`` (png, svg or pdf)
+    into ``out_dir`` (created if missing) and return their paths.
 
     Arrays are per frame of ``time_s``: ``angles_rad`` (frames, 7) and ``moments_nm``
     (frames, 7) in :data:`~legfoot_ros.core.conventions.DOF_NAMES` order and sign convention,
     ``grf_n`` (frames, 3), ``reaction_forces_n`` (frames, 4, 3) in
-    :data:`~legfoot_ros.core.conventions.REACTION_JOINTS` order. Angles are drawn in degrees,
-    moments in N·m/kg, forces in body weights (BW = ``body_mass_kg`` · 9.81 m/s²).
+    :data:`~legfoot_ros.core.conventions.REACTION_JOINTS` order, ``powers_w`` (frames, 7)
+    joint powers, W, generation +. Angles are drawn in degrees, moments in N·m/kg, powers in
+    W/kg, forces in body weights (BW = ``body_mass_kg`` · 9.81 m/s²). DOFs not in ``measured``
+    (default: all) are drawn as "not measured". With one stride there is no SD.
 
     ``strides`` (start, end) in s; ``toe_off_pct`` per stride in % of its cycle (NaN allowed;
     the dashed line is at their mean). With no strides the figures show the whole trial against
@@ -353,8 +381,15 @@ def write_report(out_dir: str | PathLike, *, time_s, strides: Sequence[tuple[flo
             raise ValueError(f"{name}: expected shape {(n,) + shape}, got {a.shape}")
         return a
 
+    if figure_format not in FORMATS:
+        raise ValueError(f"figure_format: expected one of {FORMATS}, got {figure_format!r}")
     angles = arr("angles_rad", angles_rad, (len(DOF_NAMES),))
     moments = arr("moments_nm", moments_nm, (len(DOF_NAMES),))
+    powers = None if powers_w is None else arr("powers_w", powers_w, (len(DOF_NAMES),))
+    shown = set(DOF_NAMES if measured is None else measured)
+    unknown = shown - set(DOF_NAMES)
+    if unknown:
+        raise ValueError(f"measured: expected DOF names {DOF_NAMES}, got {sorted(unknown)}")
     grf = arr("grf_n", grf_n, (3,))
     rf = arr("reaction_forces_n", reaction_forces_n, (len(REACTION_JOINTS), 3))
     refs = _parse_reference(reference)
@@ -370,8 +405,10 @@ def write_report(out_dir: str | PathLike, *, time_s, strides: Sequence[tuple[flo
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 
-    if cycle:
-        mode = f"{len(spans)} stride{'s' if len(spans) != 1 else ''}, mean ± 1 SD, 0–100 % gait cycle"
+    if cycle and len(spans) == 1:
+        mode = "1 stride, 0–100 % gait cycle"
+    elif cycle:
+        mode = f"{len(spans)} strides, mean ± 1 SD, 0–100 % gait cycle"
     else:
         mode = "NO STRIDES: whole trial against time (s), not gait-cycle %"
     head = f"{title} — {side} side — {mode}"
@@ -383,25 +420,33 @@ def write_report(out_dir: str | PathLike, *, time_s, strides: Sequence[tuple[flo
     elif refs:
         base.append("reference curves not drawn (no gait cycle)")
     common = dict(time_s=t, strides=spans, points=points, toe_off=toe_off,
-                  refs=refs if cycle else {}, cycle=cycle)
+                  refs=refs if cycle else {}, cycle=cycle, figure_format=figure_format)
 
     dropped: list[str] = []
     paths = [
-        _figure(out / "angles.png", _angle_panels(np.degrees(angles)), (2, 4),
+        _figure(out / "angles", _angle_panels(np.degrees(angles), shown), (2, 4),
                 suptitle=f"Joint angles (deg) — {head}",
                 notes="\n".join(base + ["angles in degrees; sign: '+' direction on each y label"]),
                 dropped_log=dropped, **common),
-        _figure(out / "grf.png", _grf_panels(grf / bw), (2, 2),
+        _figure(out / "grf", _grf_panels(grf / bw), (2, 2),
                 suptitle=f"Ground reaction force (BW) — {head}",
                 notes="\n".join(base + ["ground reaction force on the foot in body weights, "
                                         "lab frame components (z up)"]),
                 dropped_log=dropped, **common),
-        _figure(out / "moments.png", _moment_panels(moments / m), (2, 4),
+        _figure(out / "moments", _moment_panels(moments / m, shown), (2, 4),
                 suptitle=f"Joint moments (N·m/kg) — {head}",
                 notes="\n".join(base + ["net moment of the proximal on the distal segment, "
                                         "divided by body mass; '+' sense on each y label"]),
                 dropped_log=dropped, **common),
-        _figure(out / "reaction_forces.png", _reaction_panels(rf / bw), (4, 3),
+    ]
+    if powers is not None:
+        paths.append(_figure(out / "powers", _power_panels(powers / m, shown), (2, 4),
+                             suptitle=f"Joint powers (W/kg) — {head}",
+                             notes="\n".join(base + ["power of the net joint moment (moment × joint angular "
+                                                     "velocity), divided by body mass; + generation, − absorption"]),
+                             dropped_log=dropped, **common))
+    paths += [
+        _figure(out / "reaction_forces", _reaction_panels(rf / bw), (4, 3),
                 suptitle=f"Internal joint reaction forces (BW) — {head}",
                 notes="\n".join(base + ["force of the proximal on the distal body"]),
                 dropped_log=dropped, **common),

@@ -75,6 +75,21 @@ REACTION_PROXIMAL_FRAME: Final[dict[str, str]] = {
 }
 """Frame in which each reaction force is also reported (the proximal body of the joint)."""
 
+QUANTITY_CONVENTIONS: Final[tuple[tuple[str, str, str], ...]] = (
+    ("joint angular velocity `<dof>_velocity_deg_s`", "deg/s", "the angle's + direction"),
+    ("joint power `<dof>_power_w`, `_w_per_kg`", "W, W/kg",
+     "generation: the net joint moment does positive work on the segments (moment and joint rotation in "
+     "the same sense; power = -moment x angle rate with the signs above)"),
+    ("joint work per stride `positive_j`, `negative_j`", "J, J/kg", "generated (positive), absorbed (negative)"),
+    ("`grf_ap_n`, `<joint>_force_ap_n`", "N", "forward, along the walking direction (progression frame)"),
+    ("`grf_ml_n`, `<joint>_force_ml_n`", "N", "to the walker's left (vertical x ap), for both legs"),
+    ("`grf_vertical_n`, `<joint>_force_vertical_n`", "N", "up (the lab's z)"),
+    ("`grf_{x,y,z}_n`, `<joint>_force_{x,y,z}_n`", "N", "the lab's axes (z up)"),
+    ("`<joint>_force_proximal_{x,y,z}_n`", "N", "the proximal body's axes (the foot frame in the reference pose)"),
+)
+"""Signs of the derived quantities (name, unit, + direction): the second table of
+``conventions_markdown`` and of the README."""
+
 SIDES: Final[tuple[str, ...]] = ("right", "left")
 
 
@@ -97,4 +112,6 @@ def conventions_markdown() -> str:
         lines.append(
             f"| `{c.name}` | {c.proximal} → {c.distal} | {c.axis} | {c.positive_angle} | {c.positive_moment} |"
         )
+    lines += ["", "| quantity | unit | + |", "|---|---|---|"]
+    lines += [f"| {name} | {unit} | {plus} |" for name, unit, plus in QUANTITY_CONVENTIONS]
     return "\n".join(lines)
