@@ -49,14 +49,22 @@ def _frames(text: str) -> int:
     return v
 
 
-def _add_leg_options(p: argparse.ArgumentParser) -> None:
-    """--markers, --side and the subject numbers, shared by calibrate and process."""
+def _add_leg_options(p: argparse.ArgumentParser, *, both: bool = False) -> None:
+    """--markers, --side and the subject numbers, shared by calibrate and process (``both``:
+    --side both, the default when the map and the trial have both legs)."""
     p.add_argument("--markers", required=True, metavar="MAP",
                    help="marker map: a shipped name (chiba_msfoot, rehazenter_2014001, opensim_gait2354) or a "
                         "YAML file")
-    p.add_argument("--side", choices=("right", "left", "auto"), required=True,
-                   help="which leg; auto: the map's side (right when both are mapped), confirmed by the medial/"
-                        "lateral marker geometry. A side the markers contradict is refused")
+    if both:
+        p.add_argument("--side", choices=("right", "left", "auto", "both"), default=None,
+                       help="which leg; both (the default when the map and the trial have both legs' markers): "
+                            "DIR/right/ and DIR/left/ and a report with both; auto: the map's side (right when "
+                            "both are mapped). Each side is confirmed by the medial/lateral marker geometry; a side "
+                            "the markers contradict is refused")
+    else:
+        p.add_argument("--side", choices=("right", "left", "auto"), required=True,
+                       help="which leg; auto: the map's side (right when both are mapped), confirmed by the medial/"
+                            "lateral marker geometry. A side the markers contradict is refused")
     p.add_argument("--mass", dest="mass_kg", type=_positive, metavar="KG",
                    help="body mass in kg (default: the file's subject data)")
     p.add_argument("--height", dest="height_m", type=_positive, metavar="M",
@@ -94,7 +102,7 @@ def add_parsers(sub) -> None:
     who.add_argument("--static", type=Path, metavar="STATIC",
                      help="static trial to calibrate from (else: a quiet stance frame of the trial)")
     who.add_argument("--subject", type=Path, metavar="YAML", help="subject file from 'legfoot calibrate'")
-    _add_leg_options(p)
+    _add_leg_options(p, both=True)
     p.add_argument("--force-file", action="append", type=Path, default=None, metavar="FILE",
                    help="force file of a QTM .tsv trial (repeat per plate; default: <stem>_f_N.tsv beside it)")
     p.add_argument("--vertical-axis", default="auto", metavar="AXIS",
@@ -157,10 +165,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def cmd_process(args: argparse.Namespace) -> int:
     """legfoot process TRIAL ..."""
     from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.process_outputs import (read_subject, write_results_csv, write_summary,
-                                                      write_thesis_angles_csv)
+    from legfoot_ros.adapters.process_outputs import read_subject
     from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import ProcessOptions, process_trial, select_side
+    from legfoot_ros.pipeline import ProcessOptions, legs_in_trial
 
     t_start = time.perf_counter()
     mmap = load_marker_map(args.markers)
@@ -170,25 +177,53 @@ def cmd_process(args: argparse.Namespace) -> int:
     static = None
     if args.subject is not None:
         calibration, doc = read_subject(args.subject)
-        if args.side == "auto":  # the subject file's leg, checked against the trial's geometry below
-            args.side = calibration.anthropometry.subject.side
+        subject_side = calibration.anthropometry.subject.side
+        if args.side == "both":
+            raise LegfootError(f"{args.subject}: a subject file holds one leg's model (the {subject_side} leg); "
+                               f"give --side {subject_side}, or --static for both legs")
+        if args.side in (None, "auto"):  # the subject file's leg, checked against the trial's geometry below
+            args.side = subject_side
         mass, height = calibration.anthropometry.subject.mass_kg, calibration.anthropometry.subject.height_m
     else:
         if args.static is not None:
             static = read_trial(args.static, vertical_axis=args.vertical_axis)
         mass, height = _subject_numbers(args, trial.subject, args.trial)
-    args.side, side_warnings = select_side(trial, mmap, args.side, static=static)
-    if calibration is not None and calibration.anthropometry.subject.side != args.side:
-        raise LegfootError(f"{args.subject}: the subject file is for the {calibration.anthropometry.subject.side} "
-                           f"leg, --side says {args.side}")
+    if args.side is None:
+        args.side = "both" if len(legs_in_trial(trial, mmap, static=static)) == 2 else "auto"
     options = ProcessOptions(args.marker_cutoff, args.force_cutoff, args.max_gap, args.threshold)
+    if args.side != "both":
+        _process_leg(args, trial, mmap, args.side, static, calibration, options, mass, height, args.out, t_read,
+                     t_start)
+        return 0
+    legs = legs_in_trial(trial, mmap, static=static)
+    if len(legs) < 2:
+        raise LegfootError(f"{args.trial}: --side both: the trial has markers of the {' and '.join(legs) or 'no'} "
+                           f"leg only (marker map {mmap.name!r}); give --side {legs[0] if legs else 'right'}")
+    results = {}
+    for side in legs:
+        t_leg = time.perf_counter()
+        results[side] = _process_leg(args, trial, mmap, side, static, None, options, mass, height,
+                                     args.out / side, t_leg, t_leg)
+    _write_both(args, results)
+    return 0
+
+
+def _process_leg(args: argparse.Namespace, trial, mmap, side: str, static, calibration, options, mass: float,
+                 height: float, out: Path, t_read: float, t_start: float):
+    """One leg: select (check) the side, process, write DIR's files; returns (result, summary)."""
+    from legfoot_ros.adapters.process_outputs import write_results_csv, write_summary, write_thesis_angles_csv
+    from legfoot_ros.pipeline import process_trial, select_side
+
+    side, side_warnings = select_side(trial, mmap, side, static=static)
+    if calibration is not None and calibration.anthropometry.subject.side != side:
+        raise LegfootError(f"{args.subject}: the subject file is for the {calibration.anthropometry.subject.side} "
+                           f"leg, --side says {side}")
     show = args.progress or sys.stderr.isatty()
-    progress = _Progress(f"legfoot process {args.trial.name}", enabled=show)
-    result = process_trial(trial, mmap, args.side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
+    progress = _Progress(f"legfoot process {args.trial.name} ({side})", enabled=show)
+    result = process_trial(trial, mmap, side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
                            static=static, calibration=calibration, options=options, progress=progress)
     t_done = time.perf_counter()
     result.warnings[:0] = side_warnings
-    out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     write_results_csv(result, out / "results.csv")
     write_thesis_angles_csv(result, out / "thesis_angles.csv")
@@ -208,7 +243,25 @@ def cmd_process(args: argparse.Namespace) -> int:
     doc = write_summary(result, out / "summary.json", timing_s=timing)
     _print_summary(result, doc, out, written)
     print_warnings("legfoot process", result.warnings)
-    return 0
+    return result, doc
+
+
+def _write_both(args: argparse.Namespace, results: dict) -> None:
+    """DIR/summary.json over both legs and, unless --no-report, DIR/report/ with both legs on
+    the same axes."""
+    from legfoot_ros.adapters.process_outputs import both_legs_summary
+
+    out: Path = args.out
+    doc = both_legs_summary({side: r for side, (r, _) in results.items()}, {side: d for side, (_, d) in results.items()})
+    (out / "summary.json").write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
+    written = [str(out / "summary.json")] + [str(out / side) + "/" for side in results]
+    if not args.no_report:
+        from legfoot_ros.adapters.process_report import write_both_legs_report
+        write_both_legs_report({side: r for side, (r, _) in results.items()}, out / "report",
+                               figure_format=args.figure_format)
+        written.append(str(out / "report") + "/")
+    print(f"legfoot process: both legs of {args.trial}")
+    print(f"  wrote                    {', '.join(written)}")
 
 
 def print_warnings(prog: str, warnings) -> None:

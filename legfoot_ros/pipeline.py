@@ -35,7 +35,7 @@ from .core.leg import (QUALITY_COP_OUTSIDE_FOOT, QUALITY_FILLED, QUALITY_LOAD_UN
 from .core.model import LegFootModel
 from .core.power import joint_power
 from .core.progression import ProgressionError, ProgressionFrame, progression_frame
-from .core.protocol import PROTOCOL_MARKERS, MarkerMap, ProtocolMarkers, apply_marker_map
+from .core.protocol import PROTOCOL_MARKERS, MarkerMap, MarkerMapError, ProtocolMarkers, apply_marker_map
 from .core.trial import ForcePlateData, Trial
 
 Array = NDArray[np.float64]
@@ -166,6 +166,24 @@ def leg_inputs(trial: Trial, mmap: MarkerMap, side: str, *, static: Trial | None
     plates = [_with_outline(p, notes) for p in trial.plates]
     return LegInputs(own.time_s, own.rate_hz, legs[0], legs[1], _plates_at_frames(plates, own.time_s),
                      [np.asarray(p.corners_m, dtype=float) for p in plates], plates, notes)
+
+
+def legs_in_trial(trial: Trial, mmap: MarkerMap, *, static: Trial | None = None) -> list[str]:
+    """The legs ('right', 'left', in that order) whose markers the map finds in the trial: every
+    label the map needs for that side is there (``apply_marker_map`` does not refuse it) and its
+    heel marker M9 is seen."""
+    out = []
+    for s in ("right", "left"):
+        if not mmap.sides.get(s):
+            continue
+        try:
+            pos = apply_marker_map(trial.markers, mmap, s, static=None if static is None else static.markers,
+                                   source=trial.source).positions
+        except MarkerMapError:
+            continue
+        if "M9" in pos and np.isfinite(pos["M9"]).all(axis=1).any():
+            out.append(s)
+    return out
 
 
 def select_side(trial: Trial, mmap: MarkerMap, side: str, *,

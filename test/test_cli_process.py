@@ -105,3 +105,33 @@ def test_truncated_c3d_is_named(tmp_path, capsys):
     code = main(["process", str(bad), "--markers", "chiba_msfoot", "--side", "right", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 1 and "cut.c3d" in err and "Traceback" not in err
+
+
+def test_both_legs_by_default_equal_each_leg_alone(tmp_path, capsys):
+    """Without --side, a map and trial with both legs give DIR/right/ and DIR/left/, each the
+    one-leg outputs of --side right and --side left (the same results.csv), DIR/summary.json
+    over both (each leg's summary, the warnings with their side) and DIR/report/ with both legs
+    on the same axes; --side both with a subject file (one leg's model) is refused."""
+    both = tmp_path / "both"
+    assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--out", str(both), "--no-recording"]) == 0
+    for side in ("right", "left"):
+        alone = tmp_path / side
+        assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--side", side, "--out", str(alone),
+                     "--no-recording", "--no-report"]) == 0
+        assert (both / side / "results.csv").read_text() == (alone / "results.csv").read_text()
+        one = json.loads((alone / "summary.json").read_text())
+        doc = json.loads((both / "summary.json").read_text())
+        assert doc["legs"][side]["side"] == side and doc["legs"][side]["strides"] == one["strides"]
+    doc = json.loads((both / "summary.json").read_text())
+    assert doc["sides"] == ["right", "left"] and doc["subject"]["mass_kg"] == pytest.approx(57.0)
+    assert {w["side"] for w in doc["warnings"]} == {"right", "left"}
+    for name in ("angles.png", "moments.png", "powers.png", "grf.png", "reaction_forces.png"):
+        assert (both / "report" / name).stat().st_size > 10_000
+        assert (both / "right" / "report" / name).is_file()
+    capsys.readouterr()
+    subject = tmp_path / "subject.yaml"
+    assert main(["calibrate", str(REHA / "2014001_ST.c3d"), "--markers", "rehazenter_2014001", "--side", "right",
+                 "--mass", "67", "--height", "1.655", "--out", str(subject)]) == 0
+    assert main(["process", str(REHA / "2014001_C1_01.c3d"), "--markers", "rehazenter_2014001", "--subject",
+                 str(subject), "--side", "both", "--out", str(tmp_path / "x")]) == 1
+    assert "a subject file holds one leg's model (the right leg)" in capsys.readouterr().err

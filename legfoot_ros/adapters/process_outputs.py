@@ -236,6 +236,24 @@ def summary(result: ProcessResult, *, timing_s: dict[str, float] | None = None) 
     }
 
 
+def both_legs_summary(results: dict[str, ProcessResult], docs: dict[str, dict]) -> dict:
+    """DIR/summary.json of a both-legs run: the trial and subject once, each leg's own summary
+    (as in DIR/<side>/summary.json) under ``legs``, and every leg's warnings with its side."""
+    first = next(iter(results.values()))
+    out = {
+        "source": first.source,
+        "sides": list(results),
+        "subject": {k: v for k, v in docs[first.side]["subject"].items() if k in ("mass_kg", "height_m")},
+        "legs": {side: {"dir": side, **docs[side]} for side in results},
+        "warnings": [{"side": side, **w} for side in results for w in docs[side]["warnings"]],
+    }
+    spt = {side: docs[side]["spatiotemporal"][side] for side in results
+           if isinstance(docs[side].get("spatiotemporal"), dict) and side in docs[side]["spatiotemporal"]}
+    if spt:
+        out["spatiotemporal"] = spt
+    return out
+
+
 def write_summary(result: ProcessResult, path: Path, **kw) -> dict:
     doc = summary(result, **kw)
     path.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")

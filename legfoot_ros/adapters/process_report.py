@@ -2,33 +2,47 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..pipeline import ProcessResult
-from .report import write_report
+from .report import LegCurves, write_legs_report
 
 
-def write_process_report(result: ProcessResult, out_dir: Path, reference: dict | None = None, *,
-                         figure_format: str = "png") -> list[Path]:
-    """Angles, GRF (body weights), moments (N·m/kg), powers (W/kg) and reaction forces on the
-    gait-cycle axis, mean ± SD over the strides. Kinetic curves only where the frames have
-    kinetics (NaN elsewhere, so strides whose stance was off the plates drop out of the kinetic
-    panels); joints the marker set cannot measure are marked so."""
-    strides = [(s.start_s, s.end_s) for s in result.strides]
-    toe_off = [100.0 * s.stance_fraction for s in result.strides] or None
+def leg_curves(result: ProcessResult) -> LegCurves:
+    """One processed leg as report curves. Kinetic curves only where the frames have kinetics
+    (NaN elsewhere, so strides whose stance was off the plates drop out of the kinetic panels);
+    joints the marker set cannot measure are marked so."""
     valid = result.valid[:, None]
     moments = np.where(valid, result.kinetics.joint_moments, np.nan)
     powers = np.where(valid, result.joint_power_w, np.nan)
     grf = np.where(valid & result.load.contact[:, None], result.load.force_n, np.where(valid, 0.0, np.nan))
     reactions = np.where(result.valid[:, None, None], result.kinetics.reaction_forces, np.nan)
-    title = f"{Path(result.source).name}, {result.side} leg"
-    import warnings
+    return LegCurves(result.side, result.time_s, [(s.start_s, s.end_s) for s in result.strides],
+                     [100.0 * s.stance_fraction for s in result.strides] or None, result.drivers.angles, moments, grf,
+                     reactions, powers, result.measured_dofs)
+
+
+def write_process_report(result: ProcessResult, out_dir: Path, reference: dict | None = None, *,
+                         normative: dict | None = None, figure_format: str = "png") -> list[Path]:
+    """Angles, GRF (body weights), moments (N·m/kg), powers (W/kg) and reaction forces of one
+    leg on the gait-cycle axis, mean ± SD over the strides (``normative``: grey bands)."""
+    return _write([result], out_dir, reference, normative, figure_format)
+
+
+def write_both_legs_report(results: dict[str, ProcessResult], out_dir: Path, *, normative: dict | None = None,
+                           figure_format: str = "png") -> list[Path]:
+    """The same figures with both legs on the same axes (right green, left red)."""
+    return _write([results[s] for s in ("right", "left") if s in results], out_dir, None, normative, figure_format)
+
+
+def _write(results: list[ProcessResult], out_dir: Path, reference, normative, figure_format: str) -> list[Path]:
+    first = results[0]
+    title = Path(first.source).name + ("" if len(results) > 1 else f", {first.side} leg")
     with warnings.catch_warnings():  # strides without force-plate stance drop out of the kinetic panels by design
         warnings.simplefilter("ignore", RuntimeWarning)
-        return write_report(out_dir, time_s=result.time_s, strides=strides, toe_off_pct=toe_off,
-                            body_mass_kg=result.calibration.anthropometry.subject.mass_kg, side=result.side,
-                            angles_rad=result.drivers.angles, moments_nm=moments, grf_n=grf,
-                            reaction_forces_n=reactions, powers_w=powers, measured=result.measured_dofs,
-                            title=title, reference=reference, figure_format=figure_format)
+        return write_legs_report(out_dir, [leg_curves(r) for r in results],
+                                 body_mass_kg=first.calibration.anthropometry.subject.mass_kg, title=title,
+                                 reference=reference, normative=normative, figure_format=figure_format)

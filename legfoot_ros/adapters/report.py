@@ -155,12 +155,50 @@ def cycle_stats(curves, max_nan_fraction: float = MAX_NAN_FRACTION) -> CycleStat
 
 
 @dataclass
+class LegCurves:
+    """One leg's signals for a report, per frame of ``time_s`` (s): ``angles_rad`` and
+    ``moments_nm`` (frames, 7) in ``DOF_NAMES`` order and sign convention, ``grf_n`` (frames, 3),
+    ``reaction_forces_n`` (frames, 4, 3) in ``REACTION_JOINTS`` order, ``powers_w`` (frames, 7)
+    joint powers, W, generation + (None: no power figure); ``strides`` (start, end) in s,
+    ``toe_off_pct`` per stride (% of its cycle, NaN allowed); ``measured`` the DOFs the marker
+    set measures (None: all)."""
+
+    side: str
+    time_s: np.ndarray
+    strides: Sequence[tuple[float, float]]
+    toe_off_pct: Sequence[float] | None
+    angles_rad: np.ndarray
+    moments_nm: np.ndarray
+    grf_n: np.ndarray
+    reaction_forces_n: np.ndarray
+    powers_w: np.ndarray | None = None
+    measured: Sequence[str] | None = None
+
+
+@dataclass
+class _Leg:
+    """A checked ``LegCurves``: display colour, strides, mean toe-off."""
+
+    side: str
+    time_s: np.ndarray
+    strides: list[tuple[float, float]]
+    toe_off: float | None
+    color: str
+    measured: set[str]
+
+
+@dataclass
 class _Panel:
-    key: str          # reference key, e.g. "moments.talocrural_flexion"
+    key: str                 # reference key, e.g. "moments.talocrural_flexion"
     title: str
     ylabel: str
-    data: np.ndarray  # (frames,) in display units
-    measured: bool = True  # False: the marker set cannot measure this joint; drawn as "not measured"
+    data: list[np.ndarray]   # per leg, (frames,) in display units
+    measured: list[bool]     # per leg; False: the marker set cannot measure this joint ("not measured")
+
+
+_LEG_COLORS = {"right": "C2", "left": "C3"}
+"""Colours of the legs when a report shows both (the gait labs' right green, left red)."""
+_NORM_COLOR = "0.55"
 
 
 def _pretty(name: str) -> str:
@@ -172,37 +210,39 @@ def _wrap(text: str, width: int = 28) -> str:
     return "\n".join(textwrap.wrap(text, width)) or text
 
 
-def _angle_panels(angles_deg: np.ndarray, measured: set[str]) -> list[_Panel]:
-    return [_Panel(f"angles.{c.name}", _pretty(c.name),
-                   "deg\n" + _wrap(f"{c.positive_angle.replace('->', '→')}\u00a0+"), angles_deg[:, i],
-                   c.name in measured)
+def _dof_panels(kind: str, title: str, ylabels: list[str], data: list[np.ndarray], legs: list[_Leg]) -> list[_Panel]:
+    return [_Panel(f"{kind}.{c.name}", _pretty(c.name) + title, ylabels[i], [d[:, i] for d in data],
+                   [c.name in leg.measured for leg in legs])
             for i, c in enumerate(DOF_CONVENTIONS)]
 
 
-def _moment_panels(moments_nkg: np.ndarray, measured: set[str]) -> list[_Panel]:
-    return [_Panel(f"moments.{c.name}", _pretty(c.name) + " moment",
-                   "N·m/kg\n" + _wrap(f"{c.positive_moment.replace('->', '→')}\u00a0+"),
-                   moments_nkg[:, i], c.name in measured)
-            for i, c in enumerate(DOF_CONVENTIONS)]
+def _angle_panels(angles_deg: list[np.ndarray], legs: list[_Leg]) -> list[_Panel]:
+    return _dof_panels("angles", "", ["deg\n" + _wrap(f"{c.positive_angle.replace('->', '→')}\u00a0+")
+                                      for c in DOF_CONVENTIONS], angles_deg, legs)
 
 
-def _power_panels(power_wkg: np.ndarray, measured: set[str]) -> list[_Panel]:
-    return [_Panel(f"powers.{c.name}", _pretty(c.name) + " power", "W/kg\ngeneration\u00a0+", power_wkg[:, i],
-                   c.name in measured)
-            for i, c in enumerate(DOF_CONVENTIONS)]
+def _moment_panels(moments_nkg: list[np.ndarray], legs: list[_Leg]) -> list[_Panel]:
+    return _dof_panels("moments", " moment", ["N·m/kg\n" + _wrap(f"{c.positive_moment.replace('->', '→')}\u00a0+")
+                                              for c in DOF_CONVENTIONS], moments_nkg, legs)
 
 
-def _grf_panels(grf_bw: np.ndarray) -> list[_Panel]:
-    return [_Panel(f"grf.{a}", f"GRF {a}", f"BW\n{a} +", grf_bw[:, i]) for i, a in enumerate(AXES)]
+def _power_panels(power_wkg: list[np.ndarray], legs: list[_Leg]) -> list[_Panel]:
+    return _dof_panels("powers", " power", ["W/kg\ngeneration\u00a0+"] * len(DOF_CONVENTIONS), power_wkg, legs)
 
 
-def _reaction_panels(rf_bw: np.ndarray) -> list[_Panel]:
-    return [_Panel(f"reaction_forces.{j}.{a}", f"{_pretty(j)} {a}", f"BW\n{a} +", rf_bw[:, r, i])
+def _grf_panels(grf_bw: list[np.ndarray], legs: list[_Leg]) -> list[_Panel]:
+    return [_Panel(f"grf.{a}", f"GRF {a}", f"BW\n{a} +", [g[:, i] for g in grf_bw], [True] * len(legs))
+            for i, a in enumerate(AXES)]
+
+
+def _reaction_panels(rf_bw: list[np.ndarray], legs: list[_Leg]) -> list[_Panel]:
+    return [_Panel(f"reaction_forces.{j}.{a}", f"{_pretty(j)} {a}", f"BW\n{a} +", [f[:, r, i] for f in rf_bw],
+                   [True] * len(legs))
             for r, j in enumerate(REACTION_JOINTS) for i, a in enumerate(AXES)]
 
 
 def reference_keys() -> list[str]:
-    """Panel keys a ``reference`` entry of :func:`write_report` may name."""
+    """Panel keys a ``reference`` or ``normative`` entry of :func:`write_report` may name."""
     keys = [f"angles.{n}" for n in DOF_NAMES] + [f"moments.{n}" for n in DOF_NAMES] + [f"powers.{n}" for n in DOF_NAMES]
     keys += [f"grf.{a}" for a in AXES]
     keys += [f"reaction_forces.{j}.{a}" for j in REACTION_JOINTS for a in AXES]
@@ -230,6 +270,25 @@ def _parse_reference(reference: Mapping | None) -> dict[str, list[tuple[str, np.
     return out
 
 
+def _parse_normative(normative: Mapping | None) -> dict[str, tuple[np.ndarray, np.ndarray, int]]:
+    """{panel key: (mean, sd, n)} of a normative band in the figure's units on 0..100 %."""
+    out: dict[str, tuple[np.ndarray, np.ndarray, int]] = {}
+    valid = set(reference_keys())
+    for key, band in (normative or {}).items():
+        if key not in valid:
+            raise ValueError(f"normative {key!r}: expected a panel key, one of {sorted(valid)}")
+        try:
+            mean, sd, n = band
+        except (TypeError, ValueError):
+            raise ValueError(f"normative {key!r}: expected (mean, sd, n), got {band!r}") from None
+        mean, sd = np.asarray(mean, dtype=float), np.asarray(sd, dtype=float)
+        if mean.ndim != 1 or mean.shape != sd.shape or mean.size < 2:
+            raise ValueError(f"normative {key!r}: expected mean and sd of one shape (points,), got {mean.shape}, "
+                             f"{sd.shape}")
+        out[key] = (mean, sd, int(n))
+    return out
+
+
 def _nstr(st: CycleStats) -> str:
     n_all, n = st.n_strides, int(st.n_used)
     if n == n_all:
@@ -237,10 +296,10 @@ def _nstr(st: CycleStats) -> str:
     return f"n = {n} of {n_all} ({n_all - n} dropped: >{MAX_NAN_FRACTION:.0%} NaN)"
 
 
-def _draw_panel(ax, panel: _Panel, *, time_s, strides, points, toe_off, refs, cycle: bool,
+def _draw_panel(ax, panel: _Panel, *, legs: list[_Leg], points, refs, norms, cycle: bool,
                 dropped_log: list[str]):
     ax.axhline(0.0, color="0.35", lw=0.8, zorder=1)
-    if not panel.measured:
+    if not any(panel.measured):
         ax.text(0.5, 0.5, "not measured\n(the marker set makes\nthis joint rigid)", transform=ax.transAxes,
                 ha="center", va="center", fontsize=9, color="0.3")
         ax.set_title(panel.title, fontsize=9)
@@ -251,16 +310,32 @@ def _draw_panel(ax, panel: _Panel, *, time_s, strides, points, toe_off, refs, cy
         return
     if cycle:
         x = np.linspace(0.0, 100.0, points)
-        st = cycle_stats(cycle_curves(time_s, panel.data, strides, points))
-        for k in np.flatnonzero(st.dropped):
-            dropped_log.append(f"{panel.key}: stride {k}")
-        if len(strides) > 1:
-            ax.fill_between(x, st.mean - st.sd, st.mean + st.sd, color=_MEAN_COLOR, alpha=0.25,
-                            lw=0, label="±1 SD", zorder=2)
-        ax.plot(x, st.mean, color=_MEAN_COLOR, lw=1.8, label="mean" if len(strides) > 1 else "stride", zorder=3)
-        if toe_off is not None:
-            ax.axvline(toe_off, color="0.2", ls="--", lw=1.0, label=f"toe-off {toe_off:.0f} %",
-                       zorder=1)
+        if panel.key in norms:
+            mean, sd, n = norms[panel.key]
+            xn = np.linspace(0.0, 100.0, mean.size)
+            ax.fill_between(xn, mean - sd, mean + sd, color=_NORM_COLOR, alpha=0.3, lw=0,
+                            label=f"normative ±1 SD (n = {n})", zorder=1.5)
+        counts = []
+        for leg, data, measured in zip(legs, panel.data, panel.measured):
+            if not measured:
+                counts.append(f"{leg.side[0].upper()} not measured")
+                continue
+            st = cycle_stats(cycle_curves(leg.time_s, data, leg.strides, points))
+            for k in np.flatnonzero(st.dropped):
+                dropped_log.append(f"{panel.key}: {leg.side} stride {k}" if len(legs) > 1 else f"{panel.key}: stride {k}")
+            if len(leg.strides) > 1:
+                ax.fill_between(x, st.mean - st.sd, st.mean + st.sd, color=leg.color, alpha=0.25,
+                                lw=0, label="±1 SD", zorder=2)
+            ax.plot(x, st.mean, color=leg.color, lw=1.8, label="mean" if len(leg.strides) > 1 else "stride",
+                    zorder=3)
+            if leg.toe_off is not None:
+                ax.axvline(leg.toe_off, color=leg.color if len(legs) > 1 else "0.2", ls="--", lw=1.0,
+                           label=f"toe-off {leg.toe_off:.0f} %", zorder=1)
+            if len(legs) == 1:
+                counts.append(_nstr(st))
+            else:
+                n_all, n = st.n_strides, int(st.n_used)
+                counts.append(f"{leg.side[0].upper()} n = {n}" + (f" of {n_all}" if n != n_all else ""))
         ref_lines = []
         for r, (label, c) in enumerate(refs.get(panel.key, ())):
             with warnings.catch_warnings():
@@ -273,36 +348,44 @@ def _draw_panel(ax, panel: _Panel, *, time_s, strides, points, toe_off, refs, cy
             ax.legend(handles=ref_lines, loc="best", fontsize=7, framealpha=0.8)
         ax.set_xlim(0.0, 100.0)
         ax.set_xticks(np.arange(0, 101, 20))
-        ax.set_title(f"{panel.title}\n{_nstr(st)}", fontsize=9)
+        ax.set_title(f"{panel.title}\n{', '.join(counts)}", fontsize=9)
     else:
-        ax.plot(time_s, panel.data, color=_MEAN_COLOR, lw=1.4, label="trial", zorder=3)
-        ax.set_xlim(time_s[0], time_s[-1])
+        for leg, data, measured in zip(legs, panel.data, panel.measured):
+            if measured:
+                ax.plot(leg.time_s, data, color=leg.color, lw=1.4, label=f"{leg.side} trial", zorder=3)
+        ax.set_xlim(min(leg.time_s[0] for leg in legs), max(leg.time_s[-1] for leg in legs))
         ax.set_title(f"{panel.title}\nno strides: whole trial vs time", fontsize=9)
     ax.set_ylabel(panel.ylabel, fontsize=8)
     ax.tick_params(labelsize=8)
     ax.grid(True, lw=0.3, alpha=0.5)
 
 
-def _legend_handles(cycle: bool, toe_off, n_strides: int):
+def _legend_handles(cycle: bool, legs: list[_Leg], norm_n: int | None):
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     if not cycle:
-        return [Line2D([], [], color=_MEAN_COLOR, lw=1.4, label="trial"),
-                Line2D([], [], color="0.35", lw=0.8, label="zero")]
-    if n_strides == 1:
-        h = [Line2D([], [], color=_MEAN_COLOR, lw=1.8, label="the one stride")]
-    else:
-        h = [Line2D([], [], color=_MEAN_COLOR, lw=1.8, label="mean over strides"),
-             Patch(color=_MEAN_COLOR, alpha=0.25, label="±1 SD")]
-    if toe_off is not None:
-        h.append(Line2D([], [], color="0.2", ls="--", lw=1.0, label=f"mean toe-off ({toe_off:.0f} %)"))
+        return [Line2D([], [], color=leg.color, lw=1.4, label=f"{leg.side} trial" if len(legs) > 1 else "trial")
+                for leg in legs] + [Line2D([], [], color="0.35", lw=0.8, label="zero")]
+    h = []
+    for leg in legs:
+        name = f"{leg.side} " if len(legs) > 1 else ""
+        if len(leg.strides) == 1:
+            h.append(Line2D([], [], color=leg.color, lw=1.8, label=f"{name}the one stride"))
+        else:
+            h += [Line2D([], [], color=leg.color, lw=1.8, label=f"{name}mean over strides"),
+                  Patch(color=leg.color, alpha=0.25, label=f"{name}±1 SD")]
+        if leg.toe_off is not None:
+            h.append(Line2D([], [], color=leg.color if len(legs) > 1 else "0.2", ls="--", lw=1.0,
+                            label=f"{name}mean toe-off ({leg.toe_off:.0f} %)"))
+    if norm_n is not None:
+        h.append(Patch(color=_NORM_COLOR, alpha=0.3, label=f"normative mean ±1 SD (n = {norm_n})"))
     h.append(Line2D([], [], color="0.35", lw=0.8, label="zero"))
     return h
 
 
 def _figure(path: Path, panels: list[_Panel], grid: tuple[int, int], *, suptitle: str,
-            notes: str, time_s, strides, points, toe_off, refs, cycle: bool,
+            notes: str, legs: list[_Leg], points, refs, norms, cycle: bool,
             dropped_log: list[str], figure_format: str) -> Path:
     from matplotlib.figure import Figure
 
@@ -311,13 +394,14 @@ def _figure(path: Path, panels: list[_Panel], grid: tuple[int, int], *, suptitle
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
     flat = list(axes.ravel())
     for ax, panel in zip(flat, panels):
-        _draw_panel(ax, panel, time_s=time_s, strides=strides, points=points, toe_off=toe_off,
-                    refs=refs, cycle=cycle, dropped_log=dropped_log)
+        _draw_panel(ax, panel, legs=legs, points=points, refs=refs, norms=norms, cycle=cycle,
+                    dropped_log=dropped_log)
     xlabel = "gait cycle (%)" if cycle else "time (s) — no strides"
     for ax in axes[-1]:
         ax.set_xlabel(xlabel, fontsize=9)
     spare = flat[len(panels):]
-    handles = _legend_handles(cycle, toe_off, len(strides))
+    norm_n = max((n for key, (_, _, n) in norms.items() if any(p.key == key for p in panels)), default=None)
+    handles = _legend_handles(cycle, legs, norm_n)
     if spare:
         # a free grid cell holds the legend and the notes; the panel above it gets its x ticks
         for ax in spare:
@@ -329,10 +413,11 @@ def _figure(path: Path, panels: list[_Panel], grid: tuple[int, int], *, suptitle
         box = spare[0]
         box.legend(handles=handles, loc="upper left", fontsize=9, frameon=False)
         text = "\n".join(_wrap(line, 46) for line in notes.splitlines())
-        box.text(0.0, 0.45, text, transform=box.transAxes, va="top", ha="left", fontsize=8)
+        box.text(0.0, 0.45 if len(handles) <= 5 else 0.2, text, transform=box.transAxes, va="top", ha="left",
+                 fontsize=8)
         fig.suptitle(suptitle, fontsize=12)
     else:
-        fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=9,
+        fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 6), fontsize=9,
                    frameon=False)
         fig.suptitle(suptitle + "\n" + "\n".join(textwrap.wrap("; ".join(notes.splitlines()), 150)),
                      fontsize=10)
@@ -346,10 +431,12 @@ def write_report(out_dir: str | PathLike, *, time_s, strides: Sequence[tuple[flo
                  angles_rad, moments_nm, grf_n, reaction_forces_n, title: str,
                  powers_w=None, measured: Sequence[str] | None = None,
                  reference: Mapping[str, np.ndarray] | None = None,
+                 normative: Mapping[str, tuple] | None = None,
                  points: int = 101, figure_format: str = "png") -> list[Path]:
-    """Write ``angles``, ``grf``, ``moments``, ``powers`` (when ``powers_w`` is given) and
+    """One leg's report (:func:`write_legs_report` with one :class:`LegCurves`): the
+    ``angles``, ``grf``, ``moments``, ``powers`` (when ``powers_w`` is given) and
     ``reaction_forces`` figures (``FIGURES``) as ``<name>.<figure_format>`` (png, svg or pdf)
-    into ``out_dir`` (created if missing) and return their paths.
+    in ``out_dir`` (created if missing); returns their paths.
 
     Arrays are per frame of ``time_s``: ``angles_rad`` (frames, 7) and ``moments_nm``
     (frames, 7) in :data:`~legfoot_ros.core.conventions.DOF_NAMES` order and sign convention,
@@ -364,93 +451,123 @@ def write_report(out_dir: str | PathLike, *, time_s, strides: Sequence[tuple[flo
     time (s) and say so. ``reference`` overlays curves already in the figure's units on the
     gait-cycle axis: ``{"<panel key>[ <legend label>]": array (strides, points)}``, e.g.
     ``{"moments.talocrural_flexion lab ankle moment": curves}``; the dashed line is their mean
-    (keys: :func:`reference_keys`). References are not drawn against time.
+    (keys: :func:`reference_keys`). ``normative``: ``{panel key: (mean, sd, n)}`` on 0..100 %
+    in the figure's units, drawn as a grey band behind the curves. References and bands are not
+    drawn against time.
     """
-    t = _as_time(time_s)
-    n = t.size
-    spans = _as_strides(strides)
-    if side not in SIDES:
-        raise ValueError(f"side: expected one of {SIDES}, got {side!r}")
+    leg = LegCurves(side, time_s, strides, toe_off_pct, angles_rad, moments_nm, grf_n, reaction_forces_n,
+                    powers_w, measured)
+    return write_legs_report(out_dir, [leg], body_mass_kg=body_mass_kg, title=title, reference=reference,
+                             normative=normative, points=points, figure_format=figure_format)
+
+
+def write_legs_report(out_dir: str | PathLike, legs: Sequence[LegCurves], *, body_mass_kg: float, title: str,
+                      reference: Mapping[str, np.ndarray] | None = None,
+                      normative: Mapping[str, tuple] | None = None, points: int = 101,
+                      figure_format: str = "png") -> list[Path]:
+    """The report of one or both legs on the same axes (both: right green, left red, each its
+    own mean ± SD over its strides and its toe-off); see :func:`write_report` for the figures,
+    units and arguments. The power figure is drawn when every leg has powers."""
+    if not legs:
+        raise ValueError("legs: expected one or two legs, got none")
+    if figure_format not in FORMATS:
+        raise ValueError(f"figure_format: expected one of {FORMATS}, got {figure_format!r}")
     m = float(body_mass_kg)
     if not (math.isfinite(m) and m > 0):
         raise ValueError(f"body_mass_kg: expected a positive number, got {body_mass_kg!r}")
+    sides = [leg.side for leg in legs]
+    for sd in sides:
+        if sd not in SIDES:
+            raise ValueError(f"side: expected one of {SIDES}, got {sd!r}")
+    if len(set(sides)) != len(sides):
+        raise ValueError(f"legs: expected different sides, got {sides}")
+    checked: list[_Leg] = []
+    arrays = {"angles": [], "moments": [], "grf": [], "rf": [], "powers": []}
+    for leg in legs:
+        t = _as_time(leg.time_s)
+        n = t.size
 
-    def arr(name, a, shape):
-        a = np.asarray(a, dtype=float)
-        if a.shape != (n,) + shape:
-            raise ValueError(f"{name}: expected shape {(n,) + shape}, got {a.shape}")
-        return a
+        def arr(name, a, shape, _n=n, _side=leg.side):
+            a = np.asarray(a, dtype=float)
+            if a.shape != (_n,) + shape:
+                where = f"{_side} " if len(legs) > 1 else ""
+                raise ValueError(f"{where}{name}: expected shape {(_n,) + shape}, got {a.shape}")
+            return a
 
-    if figure_format not in FORMATS:
-        raise ValueError(f"figure_format: expected one of {FORMATS}, got {figure_format!r}")
-    angles = arr("angles_rad", angles_rad, (len(DOF_NAMES),))
-    moments = arr("moments_nm", moments_nm, (len(DOF_NAMES),))
-    powers = None if powers_w is None else arr("powers_w", powers_w, (len(DOF_NAMES),))
-    shown = set(DOF_NAMES if measured is None else measured)
-    unknown = shown - set(DOF_NAMES)
-    if unknown:
-        raise ValueError(f"measured: expected DOF names {DOF_NAMES}, got {sorted(unknown)}")
-    grf = arr("grf_n", grf_n, (3,))
-    rf = arr("reaction_forces_n", reaction_forces_n, (len(REACTION_JOINTS), 3))
+        arrays["angles"].append(arr("angles_rad", leg.angles_rad, (len(DOF_NAMES),)))
+        arrays["moments"].append(arr("moments_nm", leg.moments_nm, (len(DOF_NAMES),)))
+        arrays["powers"].append(None if leg.powers_w is None else arr("powers_w", leg.powers_w, (len(DOF_NAMES),)))
+        arrays["grf"].append(arr("grf_n", leg.grf_n, (3,)))
+        arrays["rf"].append(arr("reaction_forces_n", leg.reaction_forces_n, (len(REACTION_JOINTS), 3)))
+        shown = set(DOF_NAMES if leg.measured is None else leg.measured)
+        unknown = shown - set(DOF_NAMES)
+        if unknown:
+            raise ValueError(f"measured: expected DOF names {DOF_NAMES}, got {sorted(unknown)}")
+        spans = _as_strides(leg.strides)
+        toe_off = None
+        if spans and leg.toe_off_pct is not None and len(leg.toe_off_pct):
+            to = np.asarray(leg.toe_off_pct, dtype=float)
+            if np.any(np.isfinite(to)):
+                toe_off = float(np.nanmean(to))
+        color = _LEG_COLORS[leg.side] if len(legs) > 1 else _MEAN_COLOR
+        checked.append(_Leg(leg.side, t, spans, toe_off, color, shown))
     refs = _parse_reference(reference)
+    norms = _parse_normative(normative)
 
-    cycle = len(spans) > 0
-    toe_off = None
-    if cycle and toe_off_pct is not None and len(toe_off_pct):
-        to = np.asarray(toe_off_pct, dtype=float)
-        if np.any(np.isfinite(to)):
-            toe_off = float(np.nanmean(to))
-
+    cycle = all(leg.strides for leg in checked)
     bw = m * G
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 
-    if cycle and len(spans) == 1:
-        mode = "1 stride, 0–100 % gait cycle"
-    elif cycle:
-        mode = f"{len(spans)} strides, mean ± 1 SD, 0–100 % gait cycle"
-    else:
+    counts = [len(leg.strides) for leg in checked]
+    if not cycle:
         mode = "NO STRIDES: whole trial against time (s), not gait-cycle %"
-    head = f"{title} — {side} side — {mode}"
+    elif len(checked) > 1:
+        mode = ", ".join(f"{leg.side} {len(leg.strides)} stride{'s' if len(leg.strides) != 1 else ''}"
+                         for leg in checked) + (", mean ± 1 SD" if max(counts) > 1 else "") + ", 0–100 % gait cycle"
+    elif counts[0] == 1:
+        mode = "1 stride, 0–100 % gait cycle"
+    else:
+        mode = f"{counts[0]} strides, mean ± 1 SD, 0–100 % gait cycle"
+    head = f"{title} — {' and '.join(sides)} side{'s' if len(sides) > 1 else ''} — {mode}"
     base = [f"body mass {m:g} kg; 1 BW = m·9.81 = {bw:.0f} N"]
     if cycle:
-        base.append(f"mean toe-off {toe_off:.0f} % (dashed)" if toe_off is not None
-                    else "toe-off not given")
+        tos = [f"{leg.side} {leg.toe_off:.0f} %" if len(checked) > 1 else f"{leg.toe_off:.0f} %"
+               for leg in checked if leg.toe_off is not None]
+        base.append(f"mean toe-off {', '.join(tos)} (dashed)" if tos else "toe-off not given")
         base.append(f"strides with >{MAX_NAN_FRACTION:.0%} NaN in a curve are dropped from it")
-    elif refs:
-        base.append("reference curves not drawn (no gait cycle)")
-    common = dict(time_s=t, strides=spans, points=points, toe_off=toe_off,
-                  refs=refs if cycle else {}, cycle=cycle, figure_format=figure_format)
+    elif refs or norms:
+        base.append("reference curves and bands not drawn (no gait cycle)")
+    common = dict(legs=checked, points=points, refs=refs if cycle else {}, norms=norms if cycle else {},
+                  cycle=cycle, figure_format=figure_format)
 
     dropped: list[str] = []
     paths = [
-        _figure(out / "angles", _angle_panels(np.degrees(angles), shown), (2, 4),
+        _figure(out / "angles", _angle_panels([np.degrees(a) for a in arrays["angles"]], checked), (2, 4),
                 suptitle=f"Joint angles (deg) — {head}",
                 notes="\n".join(base + ["angles in degrees; sign: '+' direction on each y label"]),
                 dropped_log=dropped, **common),
-        _figure(out / "grf", _grf_panels(grf / bw), (2, 2),
+        _figure(out / "grf", _grf_panels([g / bw for g in arrays["grf"]], checked), (2, 2),
                 suptitle=f"Ground reaction force (BW) — {head}",
                 notes="\n".join(base + ["ground reaction force on the foot in body weights, "
                                         "lab frame components (z up)"]),
                 dropped_log=dropped, **common),
-        _figure(out / "moments", _moment_panels(moments / m, shown), (2, 4),
+        _figure(out / "moments", _moment_panels([a / m for a in arrays["moments"]], checked), (2, 4),
                 suptitle=f"Joint moments (N·m/kg) — {head}",
                 notes="\n".join(base + ["net moment of the proximal on the distal segment, "
                                         "divided by body mass; '+' sense on each y label"]),
                 dropped_log=dropped, **common),
     ]
-    if powers is not None:
-        paths.append(_figure(out / "powers", _power_panels(powers / m, shown), (2, 4),
+    if all(p is not None for p in arrays["powers"]):
+        paths.append(_figure(out / "powers", _power_panels([p / m for p in arrays["powers"]], checked), (2, 4),
                              suptitle=f"Joint powers (W/kg) — {head}",
                              notes="\n".join(base + ["power of the net joint moment (moment × joint angular "
                                                      "velocity), divided by body mass; + generation, − absorption"]),
                              dropped_log=dropped, **common))
-    paths += [
-        _figure(out / "reaction_forces", _reaction_panels(rf / bw), (4, 3),
-                suptitle=f"Internal joint reaction forces (BW) — {head}",
-                notes="\n".join(base + ["force of the proximal on the distal body"]),
-                dropped_log=dropped, **common),
-    ]
+    paths.append(_figure(out / "reaction_forces", _reaction_panels([f / bw for f in arrays["rf"]], checked), (4, 3),
+                         suptitle=f"Internal joint reaction forces (BW) — {head}",
+                         notes="\n".join(base + ["force of the proximal on the distal body"]),
+                         dropped_log=dropped, **common))
     if dropped:
         warnings.warn("write_report: strides dropped (>20 % NaN): " + ", ".join(dropped),
                       RuntimeWarning, stacklevel=2)
