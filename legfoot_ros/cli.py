@@ -138,6 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from legfoot_ros.cli_process import add_parsers
     add_parsers(sub)
+    from legfoot_ros.cli_normative import add_parsers as add_normative
+    add_normative(sub)
     from legfoot_ros.cli_synth import add_parsers as add_synth
     add_synth(sub)
     from legfoot_ros.cli_replay import add_parsers as add_replay

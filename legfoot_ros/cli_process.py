@@ -121,6 +121,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--no-report", action="store_true", help="do not write DIR/report/")
     p.add_argument("--figure-format", choices=("png", "svg", "pdf"), default="png",
                    help="file format of the report's figures (default png)")
+    p.add_argument("--normative", type=Path, metavar="FILE",
+                   help="band file of 'legfoot normative build': drawn grey behind the curves, and the subject's "
+                        "curves compared with it in summary.json ('normative')")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
     p.set_defaults(handler=cmd_process)
 
@@ -170,6 +173,10 @@ def cmd_process(args: argparse.Namespace) -> int:
     from legfoot_ros.pipeline import ProcessOptions, legs_in_trial
 
     t_start = time.perf_counter()
+    args.bands = None
+    if args.normative is not None:
+        from legfoot_ros.adapters.normative_file import read_bands
+        args.bands = read_bands(args.normative)[0]
     mmap = load_marker_map(args.markers)
     trial = read_trial(args.trial, force_files=args.force_file, vertical_axis=args.vertical_axis)
     t_read = time.perf_counter()
@@ -235,12 +242,14 @@ def _process_leg(args: argparse.Namespace, trial, mmap, side: str, static, calib
         progress("recording", 0.95)
     if not args.no_report:
         from legfoot_ros.adapters.process_report import write_process_report
-        write_process_report(result, out / "report", figure_format=args.figure_format)
+        write_process_report(result, out / "report", figure_format=args.figure_format,
+                             normative=_band_panels(args.bands))
         written.append("report/")
     progress("done", 1.0)
     timing = {"read_s": t_read - t_start, "process_s": t_done - t_read,
               "frames_per_s": len(result.time_s) / max(t_done - t_read, 1e-9), **result.timing_s}
-    doc = write_summary(result, out / "summary.json", timing_s=timing)
+    doc = write_summary(result, out / "summary.json", timing_s=timing,
+                        normative=None if args.bands is None else (str(args.normative), args.bands))
     _print_summary(result, doc, out, written)
     print_warnings("legfoot process", result.warnings)
     return result, doc
@@ -258,10 +267,17 @@ def _write_both(args: argparse.Namespace, results: dict) -> None:
     if not args.no_report:
         from legfoot_ros.adapters.process_report import write_both_legs_report
         write_both_legs_report({side: r for side, (r, _) in results.items()}, out / "report",
-                               figure_format=args.figure_format)
+                               figure_format=args.figure_format, normative=_band_panels(args.bands))
         written.append(str(out / "report") + "/")
     print(f"legfoot process: both legs of {args.trial}")
     print(f"  wrote                    {', '.join(written)}")
+
+
+def _band_panels(bands) -> dict | None:
+    """Normative bands as the report's ``normative`` argument ({panel key: (mean, sd, n)})."""
+    if bands is None:
+        return None
+    return {key: (b.mean, b.sd, b.n) for key, b in bands.items()}
 
 
 def print_warnings(prog: str, warnings) -> None:

@@ -387,3 +387,42 @@ def _empty_result(time_s: Array) -> TrialResult:
 __all__ = ["ProcessOptions", "ProcessResult", "ProcessingError", "process_trial", "DOF_NAMES",
            "QUALITY_MISSING_MARKERS", "QUALITY_FILLED", "QUALITY_SHARED_PLATE", "QUALITY_UNMEASURED_CONTACT",
            "QUALITY_COP_OUTSIDE_FOOT", "QUALITY_RIGID_FAULT", "QUALITY_LOAD_UNKNOWN", "leg_calibration", "leg_inputs", "LegInputs", "select_side"]
+
+
+MIN_STANCE_KINETICS = 0.9
+"""Least fraction of a stride's stance with kinetics for its kinetic values (peaks, work,
+normative curves) to be reported."""
+
+
+def stride_kinetics(result: ProcessResult, stride: Stride) -> tuple[float, bool]:
+    """(fraction of the stride's stance frames with kinetics, whether the stride's kinetics
+    count: at least ``MIN_STANCE_KINETICS`` of the stance and a measured contact in it)."""
+    t = result.time_s
+    stance = (t >= stride.start_s) & (t <= stride.toe_off_s)
+    coverage = float(result.valid[stance].mean()) if stance.any() else 0.0
+    return coverage, coverage >= MIN_STANCE_KINETICS and bool(result.load.contact[stance].any())
+
+
+def stride_curves(result: ProcessResult, points: int = 101) -> dict[str, list[Array]]:
+    """Each stride's curves on 0..100 % of its cycle (``events.normalize_to_cycle``), by
+    ``core.normative`` key: ``angles.<dof>`` (deg) of every stride, ``moments.<dof>`` (N·m/kg)
+    and ``powers.<dof>`` (W/kg) of the strides whose kinetics count (``stride_kinetics``); only
+    the DOFs the marker set measures."""
+    from .core.events import normalize_to_cycle
+
+    mass = result.calibration.anthropometry.subject.mass_kg
+    valid = result.valid[:, None]
+    series = {"angles": np.degrees(result.drivers.angles),
+              "moments": np.where(valid, result.kinetics.joint_moments, np.nan) / mass,
+              "powers": np.where(valid, result.joint_power_w, np.nan) / mass}
+    out: dict[str, list[Array]] = {}
+    for stride in result.strides:
+        kinetic = stride_kinetics(result, stride)[1]
+        for kind, values in series.items():
+            if kind != "angles" and not kinetic:
+                continue
+            cyc = normalize_to_cycle(result.time_s, values, stride, points)
+            for j, d in enumerate(DOF_NAMES):
+                if d in result.measured_dofs:
+                    out.setdefault(f"{kind}.{d}", []).append(cyc[:, j])
+    return out

@@ -23,6 +23,7 @@ from ..pipeline import (
     QUALITY_SHARED_PLATE,
     QUALITY_UNMEASURED_CONTACT,
     ProcessResult,
+    stride_kinetics,
 )
 from .errors import TrialFileError
 
@@ -155,11 +156,11 @@ def stride_peaks(result: ProcessResult) -> list[dict]:
     for s in result.strides:
         inside = (result.time_s >= s.start_s) & (result.time_s <= s.end_s)
         stance = inside & (result.time_s <= s.toe_off_s)
-        coverage = float(result.valid[stance].mean()) if stance.any() else 0.0
+        coverage, kinetic = stride_kinetics(result, s)
         entry = {"start_s": s.start_s, "toe_off_s": s.toe_off_s, "end_s": s.end_s,
                  "duration_s": s.duration_s, "stance_pct": 100.0 * s.stance_fraction,
                  "stance_kinetics_coverage": coverage}
-        if coverage >= 0.9 and result.load.contact[stance].any():
+        if kinetic:
             peaks = {}
             for j, d in enumerate(DOF_NAMES):
                 m = result.kinetics.joint_moments[inside, j]
@@ -172,7 +173,7 @@ def stride_peaks(result: ProcessResult) -> list[dict]:
         else:
             entry["moment_peaks"] = None
             entry["why_no_kinetics"] = "stance not measured by a force plate (or markers missing)"
-        entry.update(stride_work(result, inside, coverage >= 0.9 and bool(result.load.contact[stance].any())))
+        entry.update(stride_work(result, inside, kinetic))
         out.append(entry)
     return out
 
@@ -254,8 +255,28 @@ def both_legs_summary(results: dict[str, ProcessResult], docs: dict[str, dict]) 
     return out
 
 
-def write_summary(result: ProcessResult, path: Path, **kw) -> dict:
+def normative_comparison(result: ProcessResult, source: str, bands: dict) -> dict:
+    """summary.json 'normative': per curve of the band file, the subject's mean curve over its
+    strides against the band (``core.normative.compare``: RMS z, % of the cycle within 1 SD)."""
+    from ..core.normative import POINTS, compare
+    from ..pipeline import stride_curves
+
+    points = next(iter(bands.values())).mean.size if bands else POINTS
+    curves = stride_curves(result, points)
+    with np.errstate(invalid="ignore"):
+        import warnings as _w
+        with _w.catch_warnings():
+            _w.simplefilter("ignore", RuntimeWarning)
+            means = {k: np.nanmean(np.array(v), axis=0) for k, v in curves.items()}
+    return {"file": source, "definition": "z = (subject's mean curve - band mean) / band SD per point of the "
+                                          "gait cycle; rms_z over the cycle, within_1sd_pct of the points",
+            "curves": compare(means, bands)}
+
+
+def write_summary(result: ProcessResult, path: Path, *, normative: tuple[str, dict] | None = None, **kw) -> dict:
     doc = summary(result, **kw)
+    if normative is not None:
+        doc["normative"] = normative_comparison(result, *normative)
     path.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
     return doc
 

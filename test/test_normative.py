@@ -1,0 +1,108 @@
+"""Normative bands: the statistics on constructed curves, a band file built from shared trials
+against the same band recomputed here from the trials' own results.csv, and another trial
+checked against it."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from legfoot_ros.adapters.normative_file import NormativeFileError, read_bands
+from legfoot_ros.cli import main
+from legfoot_ros.core.normative import SD_FLOOR_FRACTION, Band, NormativeError, build_bands, compare
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+CHIBA = DATA / "chiba_msfoot"
+
+
+def test_band_statistics_and_z_scores_of_constructed_curves():
+    """Strides mean(p) + c_k * s(p) with c = -1, 0, 1: the band's mean is mean(p) and its SD
+    s(p) (sample SD of -1, 0, 1 is 1); a subject at mean + 0.5 s has rms z 0.5 and is within
+    1 SD everywhere, at mean + 2 s rms z 2 and nowhere within; a NaN stride point is left out
+    of that point only; one stride is no band."""
+    p = np.linspace(0, 1, 101)
+    mean, s = np.sin(2 * np.pi * p) * 10, 1.0 + p
+    curves = [mean + c * s for c in (-1.0, 0.0, 1.0)]
+    bands = build_bands({"angles.talocrural_flexion": curves, "moments.mtp_flexion": [mean]})
+    assert set(bands) == {"angles.talocrural_flexion"} and bands["angles.talocrural_flexion"].n == 3
+    b = bands["angles.talocrural_flexion"]
+    np.testing.assert_allclose(b.mean, mean, atol=1e-12)
+    np.testing.assert_allclose(b.sd, s, atol=1e-12)
+    holed = [c.copy() for c in curves]
+    holed[0][50] = np.nan
+    h = build_bands({"angles.talocrural_flexion": holed})["angles.talocrural_flexion"]
+    assert h.mean[50] == pytest.approx(np.mean([curves[1][50], curves[2][50]]))
+    np.testing.assert_allclose(np.delete(h.mean, 50), np.delete(mean, 50), atol=1e-12)
+    near = compare({"angles.talocrural_flexion": mean + 0.5 * s}, bands)["angles.talocrural_flexion"]
+    far = compare({"angles.talocrural_flexion": mean + 2.0 * s}, bands)["angles.talocrural_flexion"]
+    assert near["rms_z"] == pytest.approx(0.5) and near["within_1sd_pct"] == 100.0
+    assert far["rms_z"] == pytest.approx(2.0) and far["within_1sd_pct"] == 0.0
+    # a band that hardly varies: its SD counts as SD_FLOOR_FRACTION of the mean's range
+    flat = {"moments.mtp_flexion": Band(mean, np.full(101, 1e-9), 5)}
+    z = compare({"moments.mtp_flexion": mean + 1.0}, flat)["moments.mtp_flexion"]["rms_z"]
+    assert z == pytest.approx(1.0 / (SD_FLOOR_FRACTION * np.ptp(mean)))
+    with pytest.raises(NormativeError, match="curve 'ankle'"):
+        build_bands({"ankle": curves})
+
+
+def _cycle(t: np.ndarray, y: np.ndarray, a: float, b: float) -> np.ndarray:
+    x = np.linspace(a, b, 101)
+    return np.interp(x, t, y, left=np.nan, right=np.nan)
+
+
+@pytest.mark.skipif(not CHIBA.is_dir(), reason=f"shared data not found at {CHIBA}")
+def test_a_band_from_shared_trials_and_another_trial_checked_against_it(tmp_path, capsys):
+    """``normative build`` over chiba a03 (both legs) gives a talocrural moment band equal to
+    the mean and SD recomputed here from a03's own results.csv and strides (np.interp on each
+    stride, kinetic strides only); a04 (the same adult, another trial, a little faster: its
+    peak is above this narrow 3-stride band) is close to it (rms z under 2), its sign-flipped
+    curve is not (rms z over 3); the band file is drawn in the report and refused by name when malformed."""
+    band_file = tmp_path / "band.json"
+    assert main(["normative", "build", str(CHIBA / "walkNorm_NP1023a03.c3d"), "--markers", "chiba_msfoot",
+                 "--out", str(band_file)]) == 0
+    bands, doc = read_bands(band_file)
+    assert {leg["side"] for leg in doc["legs"]} == {"right", "left"}
+    # the same band from a03's results.csv
+    assert main(["process", str(CHIBA / "walkNorm_NP1023a03.c3d"), "--markers", "chiba_msfoot", "--out",
+                 str(tmp_path / "a03"), "--no-recording", "--no-report"]) == 0
+    strides = []
+    for side in ("right", "left"):
+        rows = list(csv.DictReader(open(tmp_path / "a03" / side / "results.csv")))
+        t = np.array([float(r["time_s"]) for r in rows])
+        m = np.array([float(r["talocrural_flexion_moment_nm_per_kg"] or "nan") for r in rows])
+        for s in json.loads((tmp_path / "a03" / side / "summary.json").read_text())["strides"]:
+            if s["moment_peaks"]:
+                strides.append(_cycle(t, m, s["start_s"], s["end_s"]))
+    band = bands["moments.talocrural_flexion"]
+    assert band.n == len(strides) >= 2
+    ok = np.all(np.isfinite(strides), axis=0)
+    np.testing.assert_allclose(band.mean[ok], np.mean(strides, axis=0)[ok], atol=2e-3)
+    np.testing.assert_allclose(band.sd[ok], np.std(strides, axis=0, ddof=1)[ok], atol=2e-3)
+    # another trial against it
+    out = tmp_path / "a04"
+    assert main(["process", str(CHIBA / "walkNorm_NP1023a04.c3d"), "--markers", "chiba_msfoot", "--side", "right",
+                 "--normative", str(band_file), "--out", str(out), "--no-recording"]) == 0
+    cmp = json.loads((out / "summary.json").read_text())["normative"]["curves"]["moments.talocrural_flexion"]
+    assert cmp["rms_z"] < 2.0
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    t = np.array([float(r["time_s"]) for r in rows])
+    m = np.array([float(r["talocrural_flexion_moment_nm_per_kg"] or "nan") for r in rows])
+    s = [s for s in json.loads((out / "summary.json").read_text())["strides"] if s["moment_peaks"]][0]
+    mine = _cycle(t, m, s["start_s"], s["end_s"])
+    flipped = compare({"moments.talocrural_flexion": -mine}, bands)["moments.talocrural_flexion"]
+    assert flipped["rms_z"] > 3.0
+    assert (out / "report" / "moments.png").stat().st_size > 10_000
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"format": "legfoot_ros normative 1", "points": 101,
+                               "curves": {"moments.talocrural_flexion": {"mean": [0.0] * 100, "sd": [1.0] * 101,
+                                                                         "n": 3}}}))
+    with pytest.raises(NormativeFileError, match="bad.json: curves.moments.talocrural_flexion: expected 101"):
+        read_bands(bad)
+    capsys.readouterr()
+    assert main(["process", str(CHIBA / "walkNorm_NP1023a04.c3d"), "--markers", "chiba_msfoot", "--side", "right",
+                 "--normative", str(bad), "--out", str(tmp_path / "x")]) != 0
+    assert "bad.json: curves.moments.talocrural_flexion" in capsys.readouterr().err
