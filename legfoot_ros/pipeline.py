@@ -84,6 +84,9 @@ class ProcessResult:
     notes: list[str] = field(default_factory=list)
     warnings: list[InputWarning] = field(default_factory=list)
     """Flagged findings about the inputs (``guards``, the leg processor): summary.json 'warnings'."""
+    other_markers: dict[str, Array] = field(default_factory=dict)
+    """The other leg's mapped protocol markers (m, lab; NaN where missing; not gap-filled or
+    filtered), as the events used them; empty when the other leg is not tracked."""
 
     @property
     def loaded_body(self) -> list[str]:
@@ -290,7 +293,8 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     step("events", 0.9)
     warnings = list(cal.warnings) + proc.warnings(trial.source)
     return ProcessResult(trial.source, side, pm.time_s, pm.rate_hz, cal, proc.model, pm, drivers, kin, load, valid,
-                         quality, options, measured, events, strides(events, side), gaps, timing, notes, warnings)
+                         quality, options, measured, events, strides(events, side), gaps, timing, notes, warnings,
+                         other_markers=other_markers or {})
 
 
 def _driver_arrays(frames: list[LegFrame]) -> DriverSample:

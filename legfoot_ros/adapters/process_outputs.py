@@ -24,6 +24,7 @@ from ..pipeline import (
     ProcessResult,
 )
 from .errors import TrialFileError
+from .process_spatiotemporal import spatiotemporal_summary
 
 QUALITY_NAMES = {
     QUALITY_MISSING_MARKERS: "missing_markers",
@@ -159,6 +160,7 @@ def summary(result: ProcessResult, *, timing_s: dict[str, float] | None = None) 
                     "kinematic_error_s": None if not math.isfinite(e.kinematic_error_s) else e.kinematic_error_s}
                    for e in result.events],
         "strides": stride_peaks(result),
+        "spatiotemporal": spatiotemporal_summary(result),
         "measured": {"markers": {m: p for m, p in cal.markers.items()}, "geometry": cal.measured,
                      "joint_angles": result.measured_dofs},
         "assumed": cal.assumed + [f"{d} held at 0 (not measurable with this marker set)"

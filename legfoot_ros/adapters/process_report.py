@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..pipeline import ProcessResult
+from .process_spatiotemporal import write_spatiotemporal_page
 from .report import write_report
 
 
@@ -21,10 +22,11 @@ def write_process_report(result: ProcessResult, out_dir: Path, reference: dict |
     grf = np.where(valid & result.load.contact[:, None], result.load.force_n, np.where(valid, 0.0, np.nan))
     reactions = np.where(result.valid[:, None, None], result.kinetics.reaction_forces, np.nan)
     title = f"{Path(result.source).name}, {result.side} leg"
+    first = write_spatiotemporal_page(result, out_dir)  # the first page: spatiotemporal parameters
     import warnings
     with warnings.catch_warnings():  # strides without force-plate stance drop out of the kinetic panels by design
         warnings.simplefilter("ignore", RuntimeWarning)
-        return write_report(out_dir, time_s=result.time_s, strides=strides, toe_off_pct=toe_off,
+        return [first] + write_report(out_dir, time_s=result.time_s, strides=strides, toe_off_pct=toe_off,
                             body_mass_kg=result.calibration.anthropometry.subject.mass_kg, side=result.side,
                             angles_rad=result.drivers.angles, moments_nm=moments, grf_n=grf,
                             reaction_forces_n=reactions, title=title, reference=reference)

@@ -1,0 +1,117 @@
+"""Spatiotemporal parameters of ``legfoot process``: summary.json ``spatiotemporal`` and the
+report's first page (``report/spatiotemporal.png``). The numbers come from
+:mod:`legfoot_ros.core.spatiotemporal` (definitions: docs/spatiotemporal.md)."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+from ..core.spatiotemporal import HEEL, PARAMETERS, Spatiotemporal, spatiotemporal
+from ..pipeline import ProcessResult
+
+FILE = "spatiotemporal.png"
+"""The report page's file name."""
+
+LABELS = {
+    "walking_speed_m_s": ("Walking speed", "m/s", 2),
+    "cadence_steps_per_min": ("Cadence", "steps/min", 1),
+    "stride_time_s": ("Stride time", "s", 3),
+    "stride_length_m": ("Stride length", "m", 3),
+    "step_length_m": ("Step length", "m", 3),
+    "step_width_m": ("Step width", "m", 3),
+    "stance_pct": ("Stance", "% stride", 1),
+    "swing_pct": ("Swing", "% stride", 1),
+    "double_support_pct": ("Double support", "% stride", 1),
+}
+"""Parameter -> (label, unit, decimals) on the report page."""
+
+
+def spatiotemporal_of(result: ProcessResult) -> Spatiotemporal:
+    """Both feet's parameters from the heel markers as mapped (this leg's before gap filling
+    and filtering, the other leg's as the events used them: the same treatment for both) and
+    the trial's gait events of both feet."""
+    other = "left" if result.side == "right" else "right"
+    own = result.markers.raw.get(HEEL, result.markers.positions.get(HEEL))
+    heels = {result.side: own, other: result.other_markers.get(HEEL)}
+    return spatiotemporal(result.time_s, heels, result.events)
+
+
+def spatiotemporal_summary(result: ProcessResult) -> dict:
+    """summary.json ``spatiotemporal``: ``progression`` and, per side, ``n_strides``,
+    ``n_steps``, each parameter as {mean, sd, n[, reason][, excluded]}, ``per_stride`` and
+    ``per_step``."""
+    doc = spatiotemporal_of(result).to_dict()
+    doc["heel_marker"] = f"{HEEL} (posterior calcaneus), as mapped, at each foot's own initial contacts"
+    doc["definitions"] = "docs/spatiotemporal.md"
+    return doc
+
+
+def _cell(stat: dict, decimals: int) -> str:
+    if stat["mean"] is None:
+        return "—"
+    sd = "" if stat["sd"] is None else f" ± {stat['sd']:.{decimals}f}"
+    return f"{stat['mean']:.{decimals}f}{sd}  (n={stat['n']})"
+
+
+def write_spatiotemporal_page(result: ProcessResult, out_dir: Path) -> Path:
+    """``out_dir/spatiotemporal.png``: a table of the parameters per side (mean ± SD, n), the
+    progression direction and, for each missing value, the reason."""
+    from matplotlib.figure import Figure
+
+    from .report import DPI, FIGSIZE_IN
+
+    doc = spatiotemporal_summary(result)
+    sides = ("right", "left")
+    rows = []
+    for name in PARAMETERS:
+        label, unit, dec = LABELS[name]
+        rows.append([label, unit] + [_cell(doc[s][name], dec) for s in sides])
+    counts = ["Strides / steps", ""] + [f"{doc[s]['n_strides']} / {doc[s]['n_steps']}" for s in sides]
+    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI, layout="constrained")
+    ax = fig.subplots()
+    ax.set_axis_off()
+    table = ax.table(cellText=rows + [counts], colLabels=["parameter", "unit", "right", "left"],
+                     loc="upper center", cellLoc="left", colLoc="left", colWidths=[0.24, 0.12, 0.3, 0.3])
+    table.auto_set_font_size(False)
+    table.set_fontsize(11)
+    table.scale(1.0, 1.6)
+    for (r, _), cell in table.get_celld().items():
+        if r == 0:
+            cell.set_text_props(weight="bold")
+    prog = doc["progression"]
+    notes = []
+    if prog["direction"] is not None:
+        dx, dy, _ = prog["direction"]
+        notes.append(f"progression direction (lab x, y) = ({dx:.3f}, {dy:.3f}), from the heels' horizontal "
+                     f"displacement ({prog['heel_travel_m']:.2f} m); step width is perpendicular to it")
+    else:
+        notes.append(prog.get("reason", "no progression direction"))
+    notes.append(f"heel marker {doc['heel_marker']}; mean ± SD over strides (step length and width over "
+                 f"steps); walking speed = stride length / stride time; cadence = 120 / stride time")
+    for s in sides:  # one line per distinct reason, naming the parameters it concerns
+        if doc[s].get("reason"):
+            notes.append(f"{s}: {doc[s]['reason']}")
+            continue
+        why: dict[str, list[str]] = {}
+        for name in PARAMETERS:
+            stat = doc[s][name]
+            if stat["mean"] is None:  # the reason, unless it is the progression's (the first line)
+                texts = [stat["reason"]] if stat["reason"] != prog.get("reason") else []
+            else:
+                texts = [f"left out {e}" for e in stat.get("excluded", [])]
+            for text in texts:
+                why.setdefault(text, []).append(LABELS[name][0].lower())
+        notes += [f"{s} {', '.join(names)}: {text}" for text, names in why.items()]
+    text = "\n".join("\n".join(textwrap.wrap(n, 150)) for n in notes[:14])
+    ax.text(0.0, 0.40, text, transform=ax.transAxes, va="top", ha="left", fontsize=8.5)
+    fig.suptitle(f"Spatiotemporal parameters — {Path(result.source).name} (processed: {result.side} leg)",
+                 fontsize=12)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / FILE
+    fig.savefig(path, dpi=DPI, format="png")
+    return path
+
+
+__all__ = ["FILE", "spatiotemporal_of", "spatiotemporal_summary", "write_spatiotemporal_page"]
