@@ -88,6 +88,9 @@ class ProcessResult:
     """Flagged findings about the inputs (``guards``, the leg processor): summary.json 'warnings'."""
     progression: ProgressionFrame | None = None
     """The walking direction's frame (ap, ml, vertical), None when the data gives none (a note says why)."""
+    other_markers: dict[str, Array] = field(default_factory=dict)
+    """The other leg's mapped protocol markers (m, lab; NaN where missing; not gap-filled or
+    filtered), as the events used them; empty when the other leg is not tracked."""
 
     @property
     def joint_power_w(self) -> Array:
@@ -319,15 +322,17 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     warnings = list(cal.warnings) + proc.warnings(trial.source)
     progression = None
     try:
-        fore = [pm.positions[m] for m in ("M3", "M4") if m in pm.positions]
-        progression = progression_frame(pm.positions.get("M9", np.full((n, 3), np.nan)),
-                                        np.mean(fore, axis=0) if fore else None, source=trial.source)
+        # the heels as mapped (this leg's before gap filling and filtering, like the other leg's)
+        raw = {**pm.positions, **getattr(pm, "raw", {})}
+        fore = [raw[m] for m in ("M3", "M4") if m in raw]
+        heels = [raw.get("M9", np.full((n, 3), np.nan)), (other_markers or {}).get("M9")]
+        progression = progression_frame(heels, np.mean(fore, axis=0) if fore else None, source=trial.source)
         notes.append(f"progression frame: {progression.how}")
     except ProgressionError as exc:
         notes.append(f"no progression frame, the ap/ml/vertical columns are empty: {exc}")
     return ProcessResult(trial.source, side, pm.time_s, pm.rate_hz, cal, proc.model, pm, drivers, kin, load, valid,
                          quality, options, measured, events, strides(events, side), gaps, timing, notes, warnings,
-                         progression)
+                         progression, other_markers=other_markers or {})
 
 
 def _driver_arrays(frames: list[LegFrame]) -> DriverSample:

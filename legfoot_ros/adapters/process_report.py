@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..pipeline import ProcessResult
+from .process_spatiotemporal import write_spatiotemporal_page
 from .report import LegCurves, write_legs_report
 
 
@@ -41,8 +42,10 @@ def write_both_legs_report(results: dict[str, ProcessResult], out_dir: Path, *, 
 def _write(results: list[ProcessResult], out_dir: Path, reference, normative, figure_format: str) -> list[Path]:
     first = results[0]
     title = Path(first.source).name + ("" if len(results) > 1 else f", {first.side} leg")
+    # the first page: spatiotemporal parameters of both feet (each leg's run has both feet's events)
+    pages = [write_spatiotemporal_page(first, out_dir, figure_format=figure_format)]
     with warnings.catch_warnings():  # strides without force-plate stance drop out of the kinetic panels by design
         warnings.simplefilter("ignore", RuntimeWarning)
-        return write_legs_report(out_dir, [leg_curves(r) for r in results],
-                                 body_mass_kg=first.calibration.anthropometry.subject.mass_kg, title=title,
-                                 reference=reference, normative=normative, figure_format=figure_format)
+        return pages + write_legs_report(out_dir, [leg_curves(r) for r in results],
+                                         body_mass_kg=first.calibration.anthropometry.subject.mass_kg, title=title,
+                                         reference=reference, normative=normative, figure_format=figure_format)

@@ -3,8 +3,8 @@ medio-lateral, vertical).
 
 The lab frame has z up (every reader turns its file that way); its x and y depend on how the
 lab laid out its walkway. The progression frame keeps z as ``vertical`` and takes ``ap`` as
-the walking direction, horizontal, from the data: the horizontal displacement of the foot's
-heel marker from its first to its last position in the trial. When the heel travels less than
+the walking direction, horizontal, from the data: the horizontal displacement of the heel
+markers from their first to their last position in the trial (summed over the feet tracked). When the heel travels less than
 :data:`MIN_TRAVEL_M` (a treadmill) the walking direction is the line along which the heel moves
 to and fro (its horizontal positions' principal axis), forward being the way the foot points
 (heel to the metatarsal heads); the foot's own axis is not used as the direction, because it
@@ -54,24 +54,40 @@ class ProgressionFrame:
                 "vertical_lab": self.rotation[2].tolist(), "how": self.how, "heel_travel_m": self.travel_m}
 
 
-def progression_frame(heel_m: Array, forefoot_m: Array | None = None, *, source: str = "") -> ProgressionFrame:
-    """The progression frame of a trial from the heel marker's trajectory (n, 3), m, lab frame
-    (NaN where missing) and, for a treadmill, a forefoot point's trajectory (n, 3) (the
-    metatarsal heads' midpoint) for the forward sense. Raises ``ProgressionError`` naming ``source`` when neither
-    gives a horizontal direction."""
+def progression_frame(heels_m: Array | list[Array | None], forefoot_m: Array | None = None, *,
+                      source: str = "") -> ProgressionFrame:
+    """The progression frame of a trial from the heel markers' trajectories: one (n, 3) array
+    or a list of them (the processed foot's first, then the other foot's, or None), m, lab
+    frame, NaN where missing; the walking direction is their horizontal displacements from
+    first to last tracked sample, summed, and ``travel_m`` their mean length. For a treadmill,
+    a forefoot point's trajectory (n, 3) of the first heel's foot (the metatarsal heads'
+    midpoint) gives the forward sense. Raises ``ProgressionError`` naming ``source`` when
+    neither gives a horizontal direction."""
     where = f"{source}: " if source else ""
-    heel = np.asarray(heel_m, dtype=float)
-    if heel.ndim != 2 or heel.shape[1] != 3:
-        raise ProgressionError(f"{where}heel trajectory: expected (frames, 3), got {heel.shape}")
+    listed = [heels_m] if isinstance(heels_m, np.ndarray) else list(heels_m)
+    tracks = []
+    for i, h in enumerate(listed):
+        if h is None:
+            continue
+        arr = np.asarray(h, dtype=float)
+        if arr.ndim != 2 or arr.shape[1] != 3:
+            raise ProgressionError(f"{where}heel trajectory: expected (frames, 3), got {arr.shape}")
+        tracks.append(arr)
+    if not tracks:
+        raise ProgressionError(f"{where}no walking direction: no heel trajectory given")
+    heel = tracks[0]
     ok = np.all(np.isfinite(heel), axis=1)
-    travel = 0.0
-    if ok.sum() >= 2:
-        first, last = heel[ok][0], heel[ok][-1]
-        d = np.array([last[0] - first[0], last[1] - first[1], 0.0])
-        travel = float(np.hypot(d[0], d[1]))
-        if travel >= MIN_TRAVEL_M:
-            return _frame(d / travel, f"walking direction: the heel's horizontal travel over the trial "
-                                      f"({travel:.2f} m)", travel)
+    total, used = np.zeros(3), 0
+    for arr in tracks:
+        seen = np.flatnonzero(np.all(np.isfinite(arr), axis=1))
+        if seen.size >= 2:
+            total[:2] += arr[seen[-1], :2] - arr[seen[0], :2]
+            used += 1
+    travel = float(np.hypot(total[0], total[1])) / used if used else 0.0
+    if used and travel >= MIN_TRAVEL_M:
+        what = "the heel's" if used == 1 else "the heels' mean"
+        return _frame(total / np.hypot(total[0], total[1]),
+                      f"walking direction: {what} horizontal travel over the trial ({travel:.2f} m)", travel)
     if forefoot_m is not None and ok.sum() >= 2:
         # a treadmill: the heel moves to and fro along the belt, the line of its horizontal
         # positions' largest spread; forward is the sense the foot points along it
