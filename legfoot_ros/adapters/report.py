@@ -390,7 +390,10 @@ def _figure(path: Path, panels: list[_Panel], grid: tuple[int, int], *, suptitle
     from matplotlib.figure import Figure
 
     nrows, ncols = grid
-    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI, layout="constrained")
+    # a fixed layout: matplotlib's constrained layout measures every text several times (about
+    # 0.5 s a figure here, most of a process run's wall time)
+    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI)
+    fig.subplots_adjust(left=0.07, right=0.985, bottom=0.07, top=0.86, wspace=0.42, hspace=0.62 if nrows < 4 else 0.85)
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
     flat = list(axes.ravel())
     for ax, panel in zip(flat, panels):
@@ -417,7 +420,8 @@ def _figure(path: Path, panels: list[_Panel], grid: tuple[int, int], *, suptitle
                  fontsize=8)
         fig.suptitle(suptitle, fontsize=12)
     else:
-        fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 6), fontsize=9,
+        fig.subplots_adjust(bottom=0.13)
+        fig.legend(handles=handles, loc="lower center", ncols=min(len(handles), 6), fontsize=9,
                    frameon=False)
         fig.suptitle(suptitle + "\n" + "\n".join(textwrap.wrap("; ".join(notes.splitlines()), 150)),
                      fontsize=10)
