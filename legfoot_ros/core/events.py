@@ -6,7 +6,8 @@ Two sources, both giving sub-frame times in s (the time base of the inputs):
   a threshold (default 20 N), linearly interpolated between samples (at the plates' own
   rate where the FootLoad carries its plate samples); contacts shorter than
   ``min_contact_s`` are noise and dropped; an end that touches the trial's edge or unknown
-  (NaN) force has no event;
+  (NaN) force has no event (a contact interrupted by unknown force, e.g. the other foot
+  over the plate, keeps the events of its observed ends);
 * kinematics, the foot-velocity algorithm (FVA) of O'Connor et al. (2007), foot markers only:
   the foot centre is the midpoint of the heel (M9) and toe (M2) markers, low-pass filtered
   (2nd-order zero-phase Butterworth, 7 Hz by default); velocities are first differences at
@@ -15,10 +16,17 @@ Two sources, both giving sub-frame times in s (the time base of the inputs):
   velocity before it (both refined to sub-frame time by a parabola through the extreme sample
   and its neighbours). It is direction-free (horizontal speed, not one lab axis) and needs a
   mid-swing inside the data: the first IC / last TO of a trial may be missed. O'Connor et al.
-  report errors of 16 +- 15 ms (IC) and 9 +- 15 ms (TO) against force plates.
+  report errors of 16 +- 15 ms (IC) and 9 +- 15 ms (TO) against force plates. An extreme
+  must stand out from its neighbourhood by a tenth of the vertical-velocity range on both
+  sides, except next to the end of the data, where the side the trial did not record is not
+  asked for (``_extremes``) provided the foot is out of swing there (horizontal speed below
+  the mid-swing threshold): a slow walker's last foot strike a few frames before the end of
+  the trial has a vertical-velocity trough whose recovery (the fore-foot lowering for
+  0.1-0.3 s after the heel lands) the trial cuts off.
 
 ``detect_events`` prefers the plate event where both exist and stores the kinematic
-estimate's error (kinematic - plate) on it.
+estimate's error (kinematic - plate) on it. The trial file's own events (source 'file'), the
+choice between them and the detected ones and the comparison of the two: ``file_events``.
 """
 
 from __future__ import annotations
@@ -52,14 +60,17 @@ class StrideOutOfRangeError(LegfootError, ValueError):
 @dataclass(frozen=True)
 class GaitEvent:
     """One gait event: ``side`` 'right'|'left', ``kind`` 'IC'|'TO', ``time_s`` (s),
-    ``source`` 'plate'|'kinematic'; ``kinematic_error_s`` = kinematic estimate - plate time
-    (s) for a plate event with a kinematic counterpart, NaN otherwise."""
+    ``source`` 'file' (the trial file's own event, ``file_events``), 'plate' or 'kinematic'
+    (detected); ``kinematic_error_s`` = kinematic estimate - plate time (s) for a plate event
+    with a kinematic counterpart, NaN otherwise; ``label``: the file's label of a file event
+    ('' for detected ones)."""
 
     side: str
     kind: str
     time_s: float
     source: str
     kinematic_error_s: float = math.nan
+    label: str = ""
 
 
 @dataclass(frozen=True)
@@ -107,6 +118,17 @@ def contact_intervals(
     ends linearly interpolated at the threshold crossing; runs separated by a gap of at most
     ``merge_gap_s`` are merged; runs lasting less than ``min_contact_s`` are dropped. An end
     at the first/last sample or next to a NaN sample is NaN (not observed)."""
+    return [(ic, to) for _, ic, _, to in _contact_spans(time_s, vertical_force_n, threshold_n, min_contact_s,
+                                                       merge_gap_s)]
+
+
+def _contact_spans(
+    time_s: Array, vertical_force_n: Array, threshold_n: float, min_contact_s: float, merge_gap_s: float,
+) -> list[tuple[float, float, float, float]]:
+    """``contact_intervals`` with the observed extent of each contact: (start, IC, stop, TO) in s,
+    start/stop = IC/TO where observed, else the first/last sample of the run above the
+    threshold (the run's own ends, not the data's: a run cut by unknown force ends where the
+    force was last known)."""
     t, fz = _check_series(time_s, vertical_force_n, "vertical_force_n")
     if fz.ndim != 1:
         raise InvalidEventInputError(f"vertical_force_n: expected shape ({t.size},), got {fz.shape}")
@@ -122,7 +144,7 @@ def contact_intervals(
             merged[-1][1] = r[1]
         else:
             merged.append(r)
-    out: list[tuple[float, float]] = []
+    out: list[tuple[float, float, float, float]] = []
     n = t.size
     for a, b in merged:
         def crossing(i: int, j: int) -> float:  # between sample i (one side) and j (other side)
@@ -130,10 +152,10 @@ def contact_intervals(
 
         ic = crossing(a - 1, a) if a > 0 and finite[a - 1] else math.nan
         to = crossing(b - 1, b) if b < n and finite[b] else math.nan
-        start = t[a] if math.isnan(ic) else ic
-        stop = t[b - 1] if math.isnan(to) else to
+        start = float(t[a]) if math.isnan(ic) else ic
+        stop = float(t[b - 1]) if math.isnan(to) else to
         if stop - start >= min_contact_s:
-            out.append((ic, to))
+            out.append((start, ic, stop, to))
     return out
 
 
@@ -149,10 +171,9 @@ def plate_events(load: FootLoad, threshold_n: float = 20.0, min_contact_s: float
     if load.plate_samples:
         spans: list[list[float]] = []  # [start, ic, stop, to]
         for pt, fz in load.plate_samples.values():
-            for ic, to in contact_intervals(pt, fz, threshold_n, 0.0, merge_gap_s):
-                start = pt[0] if math.isnan(ic) else ic
-                stop = pt[-1] if math.isnan(to) else to
-                spans.append([start, ic, stop, to])
+            # a contact cut by unknown force (the other foot on the plate: NaN) spans only its
+            # known samples, so the observed end of each part still gives its event
+            spans.extend(list(sp) for sp in _contact_spans(pt, fz, threshold_n, 0.0, merge_gap_s))
         spans.sort(key=lambda s: s[0])
         merged: list[list[float]] = []
         for sp in spans:
@@ -194,6 +215,36 @@ def _parabolic(t: Array, y: Array, k: int) -> float:
     off = float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
     dt = t[k + 1] - t[k] if off > 0 else t[k] - t[k - 1]
     return float(t[k] + off * dt)
+
+
+def _extremes(x: Array, min_drop: float) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
+    """Indices of the local maxima of ``x`` that stand out by at least ``min_drop``, and which
+    of them stand out only on one side because the data end on the other.
+
+    A maximum's drop on each side is down to the lowest sample before the signal rises above
+    the maximum again (scipy's bases). Normally both drops must reach ``min_drop`` (the
+    prominence). A side on which the signal never rises above the maximum again before the
+    data end is *cut off*: its drop is only as deep as the data went, so the maximum is judged
+    by its other side alone (by the deeper drop when both sides are cut: the highest sample
+    of the data); those are flagged in the second array. This keeps an extreme close to the
+    end of the data whose recovery the trial did not record, e.g. the last foot strike of a
+    slow walk, where the foot keeps lowering onto its fore-foot for 0.1-0.3 s after the heel
+    lands and the vertical velocity recovers slowly from its trough."""
+    k, props = find_peaks(x, prominence=(None, None))
+    if not k.size:
+        return k, np.zeros(0, dtype=bool)
+    lb, rb = props["left_bases"], props["right_bases"]
+    drop_left, drop_right = x[k] - x[lb], x[k] - x[rb]
+    # running maxima from each end: is any sample before / after the peak higher than it?
+    before = np.concatenate(([-np.inf], np.maximum.accumulate(x)[:-1]))[k]
+    after = np.concatenate((np.maximum.accumulate(x[::-1])[::-1][1:], [-np.inf]))[k]
+    left_cut, right_cut = ~(before > x[k]), ~(after > x[k])
+    both = np.minimum(drop_left, drop_right)
+    drop = np.where(right_cut & ~left_cut, drop_left, both)
+    drop = np.where(left_cut & ~right_cut, drop_right, drop)
+    drop = np.where(left_cut & right_cut, np.maximum(drop_left, drop_right), drop)
+    keep = drop >= min_drop
+    return k[keep], (both < min_drop)[keep]
 
 
 def kinematic_events(
@@ -247,8 +298,15 @@ def kinematic_events(
             continue
         swing, _ = find_peaks(vh, height=min_swing_speed_fraction * vmax, distance=max(1, int(0.3 * fs)))
         zr = float(np.ptp(vz))
-        troughs, _ = find_peaks(-vz, prominence=min_vertical_fraction * zr)
-        peaks, _ = find_peaks(vz, prominence=min_vertical_fraction * zr)
+        troughs, t_cut = _extremes(-vz, min_vertical_fraction * zr)
+        peaks, p_cut = _extremes(vz, min_vertical_fraction * zr)
+        # an extreme cut off by the end of the data counts only where the foot is out of swing
+        # (horizontal speed below the mid-swing threshold): at the real ICs and TOs of the
+        # shared trials it is 0.05-0.21 and 0.26-0.46 of the maximum, while filter edge effects
+        # in mid-swing make a spurious peak and trough where it is above 0.8
+        out_of_swing = vh < min_swing_speed_fraction * vmax
+        troughs = troughs[~t_cut | out_of_swing[troughs]]
+        peaks = peaks[~p_cut | out_of_swing[peaks]]
         bounds = np.concatenate(([-1], swing, [len(vz)]))
         for i, m in enumerate(swing):
             nxt, prv = bounds[i + 2], bounds[i]
