@@ -49,6 +49,16 @@ def _frames(text: str) -> int:
     return v
 
 
+def _event_labels(text: str) -> dict[str, list[str]]:
+    """--event-labels KIND=LABEL,... (``core.file_events.parse_event_labels``)."""
+    from legfoot_ros.core.file_events import EventLabelError, parse_event_labels
+
+    try:
+        return parse_event_labels(text)
+    except EventLabelError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _add_leg_options(p: argparse.ArgumentParser) -> None:
     """--markers, --side and the subject numbers, shared by calibrate and process."""
     p.add_argument("--markers", required=True, metavar="MAP",
@@ -107,6 +117,16 @@ def add_parsers(sub) -> None:
                    help="longest marker gap filled, in frames (default 10); longer gaps stay gaps")
     p.add_argument("--threshold", type=_positive, default=20.0, metavar="N",
                    help="contact threshold on the vertical force in N (default 20)")
+    p.add_argument("--events", choices=("auto", "file", "detect"), default="auto",
+                   help="which gait events make the strides: file (the trial file's own, e.g. the C3D EVENT "
+                        "group), detect (from the plates and the foot markers), auto (default: per foot the "
+                        "file's when they make a stride, else detected). The file's are compared with the "
+                        "detected ones in summary.json either way")
+    p.add_argument("--event-labels", type=_event_labels, default=None, metavar="KIND=LABEL,...",
+                   help="the file's event labels per kind, over the marker map's and the defaults (Foot Strike, "
+                        "Heel Strike, FS, IC -> IC; Foot Off, Toe Off, FO, TO -> TO): e.g. IC=mFS,TO=mFO,"
+                        "ignore=eFS; a kind named here takes only the labels named (case-insensitive, a trailing "
+                        "number allowed: 'Foot Strike1')")
     p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="output directory (created if missing; existing files are overwritten)")
     p.add_argument("--no-recording", action="store_true", help="do not write DIR/recording/")
@@ -179,7 +199,8 @@ def cmd_process(args: argparse.Namespace) -> int:
     if calibration is not None and calibration.anthropometry.subject.side != args.side:
         raise LegfootError(f"{args.subject}: the subject file is for the {calibration.anthropometry.subject.side} "
                            f"leg, --side says {args.side}")
-    options = ProcessOptions(args.marker_cutoff, args.force_cutoff, args.max_gap, args.threshold)
+    options = ProcessOptions(args.marker_cutoff, args.force_cutoff, args.max_gap, args.threshold,
+                             events=args.events, event_labels=args.event_labels)
     show = args.progress or sys.stderr.isatty()
     progress = _Progress(f"legfoot process {args.trial.name}", enabled=show)
     result = process_trial(trial, mmap, args.side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,

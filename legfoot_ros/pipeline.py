@@ -6,7 +6,8 @@ Butterworth (3rd order, 6 Hz markers, 16 Hz plates); subject calibration (static
 quiet frame of the walking trial with theoretical talus axes); joint angles and knee pose from
 the markers with derivatives of the filtered signals; plates to feet and, frame by frame, to
 the body of the foot under the centre of pressure; inverse dynamics of the frames that have
-all drivers and a known load; gait events, strides and the gait-cycle axis.
+all drivers and a known load; gait events (the file's own or detected: ``ProcessOptions.events``),
+strides and the gait-cycle axis.
 
 Frames that cannot give kinetics are never made up: they carry NaN and a quality flag.
 """
@@ -25,6 +26,7 @@ from .core.conventions import DOF_NAMES, side_sign
 from .core.dynamics import TrialResult
 from .core.errors import LegfootError
 from .core.events import GaitEvent, Stride, detect_events, strides
+from .core.file_events import EventSelection, event_labels, select_events
 from .core.forceplates import FootLoad, assign_plates, resample_plate, with_outline
 from .core.gaps import fill_gaps
 from .core.guards import RIGID_SEGMENTS, InputWarning, calibration_warnings, check_side, check_static
@@ -55,6 +57,10 @@ class ProcessOptions:
     force_cutoff_hz: float = 16.0
     max_gap_frames: int = 10
     contact_threshold_n: float = 20.0
+    events: str = "auto"
+    """Which events make the strides: 'auto', 'file' or 'detect' (``core.file_events``)."""
+    event_labels: dict[str, list[str]] | None = None
+    """File-event labels per kind ('IC', 'TO', 'ignore') over the marker map's (``--event-labels``)."""
 
 
 @dataclass
@@ -84,6 +90,8 @@ class ProcessResult:
     notes: list[str] = field(default_factory=list)
     warnings: list[InputWarning] = field(default_factory=list)
     """Flagged findings about the inputs (``guards``, the leg processor): summary.json 'warnings'."""
+    event_selection: EventSelection | None = None
+    """Where ``events`` came from (file or detected), the detected ones and their comparison."""
 
     @property
     def loaded_body(self) -> list[str]:
@@ -215,6 +223,8 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     """Process one leg of a trial (see the module docstring)."""
     options = options or ProcessOptions()
     side_sign(side)
+    event_args = _event_args(trial, mmap, options)
+    select_events(trial.events, [], side, **event_args)  # a file event that cannot be used stops here, not late
     timing: dict[str, float] = {}
     notes: list[str] = list(trial.notes)
     t0 = time.perf_counter()
@@ -283,14 +293,28 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     feet = {side: pm.positions}
     if other_markers is not None:
         feet[other_side] = other_markers
-    event_loads = {side: assign_plates(plates, feet, pm.time_s, threshold_n=options.contact_threshold_n)[side]} \
+    # both feet's plate loads: the other foot's plate events are detected too (for the comparison)
+    event_loads = dict(assign_plates(plates, feet, pm.time_s, threshold_n=options.contact_threshold_n).feet) \
         if plates else {}
-    events = detect_events(pm.time_s, {s_: _event_markers(m) for s_, m in feet.items()}, event_loads,
-                           threshold_n=options.contact_threshold_n)
+    detected = detect_events(pm.time_s, {s_: _event_markers(m) for s_, m in feet.items()}, event_loads,
+                             threshold_n=options.contact_threshold_n)
+    chosen = select_events(trial.events, detected, side, **event_args)
+    notes += chosen.notes
+    events = chosen.events
     step("events", 0.9)
-    warnings = list(cal.warnings) + proc.warnings(trial.source)
+    warnings = list(cal.warnings) + proc.warnings(trial.source) + chosen.warnings
     return ProcessResult(trial.source, side, pm.time_s, pm.rate_hz, cal, proc.model, pm, drivers, kin, load, valid,
-                         quality, options, measured, events, strides(events, side), gaps, timing, notes, warnings)
+                         quality, options, measured, events, strides(events, side), gaps, timing, notes, warnings,
+                         chosen)
+
+
+def _event_args(trial: Trial, mmap: MarkerMap, options: ProcessOptions) -> dict:
+    """``select_events`` keywords for a trial: the mode, the label map (defaults, the marker
+    map's ``events:``, the options'), the trial's frame range (s) and one frame (s)."""
+    tm = trial.markers.time_s
+    return dict(mode=options.events, labels=event_labels(mmap.events, options.event_labels, map_name=mmap.name),
+                time_range_s=(float(tm[0]), float(tm[-1])) if tm.size else (0.0, 0.0),
+                frame_s=1.0 / trial.markers.rate_hz, source=trial.source)
 
 
 def _driver_arrays(frames: list[LegFrame]) -> DriverSample:

@@ -105,7 +105,8 @@ def test_warning_and_error_shapes():
         assert issubclass(cls, InputRefusedError) and issubclass(cls, LegfootError) and issubclass(cls, ValueError)
     from legfoot_ros.core.leg import WARNING_OF
     emitted = {"foot_length_vs_height", "foot_length_vs_markers", "leg_length_vs_height", "rigid_segment_fault",
-               "no_static_trial", "side_auto"} | {code for code, _ in WARNING_OF.values()}
+               "no_static_trial", "side_auto"} | {code for code, _ in WARNING_OF.values()} | \
+        {"event_label_unmapped", "event_unusable", "events_disagree"}  # core.file_events
     assert emitted == set(WARNING_CODES)
 
 

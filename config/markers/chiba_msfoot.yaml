@@ -30,3 +30,15 @@ sides:
     M9: LHEE
     M12: LTUB
     M13: LFIB
+# The files' EVENT group (context Right, one stance on a plate), written by
+# fmoissenet/GaitEventsAlgorithms NormSubjects/MAIN_SOFAMEA2020.m: mFS/mFO are measured on
+# the force plates (first/last sample above a 10 N threshold, written 2 and 3 frames late:
+# frame index + first frame over the rate), eFS/eFO the same events estimated from the
+# RDMT5/RHEE markers by Ghoussayni's velocity threshold, 3-4 (FS) and 6 (FO) frames before
+# them. The measured ones are the events; the estimates are left out (a note says so).
+# One stance only: no stride, so --events auto detects this foot's events (--events file:
+# the stance, no gait-cycle axis).
+events:
+  IC: [mFS]
+  TO: [mFO]
+  ignore: [eFS, eFO]

@@ -10,6 +10,10 @@ Format::
         M5: {combination: {R_FCC: 0.42, R_FM1: 0.58}}   # weights sum to 1 (a midpoint: 0.5, 0.5)
         M7: {static_cluster: [R.Shank.Upper, R.Shank.Front, R.Shank.Rear], static_label: R.Ankle.Med}
       left: ...
+    events:                                        # optional: the lab's file-event labels
+      IC: [mFS]                                    # a label or a list; replaces the defaults
+      TO: [mFO]
+      ignore: [eFS, eFO]                           # left out with a note (not flagged)
 
 Protocol markers not listed are absent (the output says which were measured and which
 constructed).
@@ -23,6 +27,7 @@ from pathlib import Path
 
 import yaml
 
+from ..core.file_events import EventLabelError, label_lists
 from ..core.protocol import PROTOCOL_MARKERS, MarkerMap, MarkerMapError, MarkerSource
 
 
@@ -98,4 +103,12 @@ def load_marker_map(name_or_path: str | os.PathLike) -> MarkerMap:
             if marker not in PROTOCOL_MARKERS:
                 raise MarkerMapError(f"{path}: sides.{side}.{marker}: not a protocol marker (M1..M13)")
             sides[side][marker] = _source(str(path), side, marker, value)
-    return MarkerMap(str(doc.get("name", path.stem)), str(doc.get("description", "")), sides, str(path))
+    events = doc.get("events") or {}
+    if not isinstance(events, dict):
+        raise MarkerMapError(f"{path}: events: expected {{IC: [labels], TO: [labels], ignore: [labels]}}, "
+                             f"got {events!r}")
+    try:
+        event_lists = label_lists(events, f"{path}: events")
+    except EventLabelError as exc:
+        raise MarkerMapError(str(exc)) from None
+    return MarkerMap(str(doc.get("name", path.stem)), str(doc.get("description", "")), sides, str(path), event_lists)

@@ -156,8 +156,10 @@ def summary(result: ProcessResult, *, timing_s: dict[str, float] | None = None) 
         "frames_with_kinetics": int(result.valid.sum()),
         "frames_flagged": {name: int(np.count_nonzero(q & bit)) for bit, name in QUALITY_NAMES.items()},
         "events": [{"side": e.side, "kind": e.kind, "time_s": e.time_s, "source": e.source,
-                    "kinematic_error_s": None if not math.isfinite(e.kinematic_error_s) else e.kinematic_error_s}
+                    "kinematic_error_s": None if not math.isfinite(e.kinematic_error_s) else e.kinematic_error_s,
+                    "label": e.label or None}
                    for e in result.events],
+        **_event_keys(result),
         "strides": stride_peaks(result),
         "measured": {"markers": {m: p for m, p in cal.markers.items()}, "geometry": cal.measured,
                      "joint_angles": result.measured_dofs},
@@ -174,6 +176,16 @@ def summary(result: ProcessResult, *, timing_s: dict[str, float] | None = None) 
         "notes": result.notes,
         "quality_flags": {name: bit for bit, name in QUALITY_NAMES.items()},
     }
+
+
+def _event_keys(result: ProcessResult) -> dict:
+    """summary.json ``event_selection`` (mode, per foot 'file' or 'detected', the label map,
+    unmapped and ignored labels) and ``event_comparison`` (each file event against the nearest
+    detected one: ``difference_s`` = detected - file, s, null when none within ``window_s``)."""
+    sel = result.event_selection
+    if sel is None:
+        return {}
+    return {"event_selection": sel.selection_dict(), "event_comparison": sel.comparison_dict()}
 
 
 def write_summary(result: ProcessResult, path: Path, **kw) -> dict:

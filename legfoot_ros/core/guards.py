@@ -74,6 +74,13 @@ WARNING_CODES: Final[dict[str, str]] = {
                            "no kinetics",
     "rigid_segment_fault": "in some frames a marker leaves its rigid segment (a label swap or a jump): those "
                            "frames' kinematics are wrong",
+    "event_label_unmapped": "file events whose labels map to neither IC nor TO (nor the map's ignore list): not "
+                            "used; name them in the marker map's events: section or with --event-labels",
+    "event_unusable": "file events outside the trial's frames, or (with --events detect) with a context that "
+                      "names no foot: left out",
+    "events_disagree": "file events whose nearest detected event of the same foot and kind (within 0.25 s) is "
+                       "more than 50 ms away: the file and the detection disagree on when the foot lands or "
+                       "leaves",
 }
 """Every ``InputWarning.code`` this module emits, with what it means for the user."""
 

@@ -86,6 +86,9 @@ class MarkerMap:
     description: str
     sides: dict[str, dict[str, MarkerSource]]
     source: str = ""
+    events: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """The lab's file-event labels: {'IC': (...), 'TO': (...), 'ignore': (...)} (any subset;
+    ``file_events.event_labels``); empty: the default labels."""
 
     def side(self, side: str) -> dict[str, MarkerSource]:
         try:
