@@ -56,7 +56,7 @@ def _event_labels(text: str) -> dict[str, list[str]]:
     try:
         return parse_event_labels(text)
     except EventLabelError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--event-labels: ")) from None
 
 
 def _add_leg_options(p: argparse.ArgumentParser) -> None:
