@@ -304,6 +304,7 @@ def _draw_panel(ax, panel: _Panel, *, legs: list[_Leg], points, refs, norms, cyc
                 ha="center", va="center", fontsize=9, color="0.3")
         ax.set_title(panel.title, fontsize=9)
         ax.set_ylabel(panel.ylabel, fontsize=8)
+        ax.set_yticks([])
         ax.tick_params(labelsize=8)
         if cycle:
             ax.set_xlim(0.0, 100.0)
@@ -371,7 +372,7 @@ def _legend_handles(cycle: bool, legs: list[_Leg], norm_n: int | None):
     for leg in legs:
         name = f"{leg.side} " if len(legs) > 1 else ""
         if len(leg.strides) == 1:
-            h.append(Line2D([], [], color=leg.color, lw=1.8, label=f"{name}the one stride"))
+            h.append(Line2D([], [], color=leg.color, lw=1.8, label=f"{leg.side}, 1 stride" if name else "the one stride"))
         else:
             h += [Line2D([], [], color=leg.color, lw=1.8, label=f"{name}mean over strides"),
                   Patch(color=leg.color, alpha=0.25, label=f"{name}±1 SD")]
@@ -415,15 +416,15 @@ def _figure(path: Path, panels: list[_Panel], grid: tuple[int, int], *, suptitle
                 above.set_xlabel(xlabel, fontsize=9)
         box = spare[0]
         box.legend(handles=handles, loc="upper left", fontsize=9, frameon=False)
-        text = "\n".join(_wrap(line, 46) for line in notes.splitlines())
+        text = "\n".join(_wrap(line, 40) for line in notes.splitlines())
         box.text(0.0, 0.45 if len(handles) <= 5 else 0.2, text, transform=box.transAxes, va="top", ha="left",
                  fontsize=8)
-        fig.suptitle(suptitle, fontsize=12)
+        fig.suptitle("\n".join(textwrap.wrap(suptitle, 120)), fontsize=12)
     else:
         fig.subplots_adjust(bottom=0.13)
         fig.legend(handles=handles, loc="lower center", ncols=min(len(handles), 6), fontsize=9,
                    frameon=False)
-        fig.suptitle(suptitle + "\n" + "\n".join(textwrap.wrap("; ".join(notes.splitlines()), 150)),
+        fig.suptitle("\n".join(textwrap.wrap(suptitle, 130) + textwrap.wrap("; ".join(notes.splitlines()), 150)),
                      fontsize=10)
     path = path.with_suffix("." + figure_format)
     fig.savefig(path, dpi=DPI, format=figure_format)
