@@ -241,8 +241,9 @@ def test_process_gives_the_grf_and_the_models_own_moments(processed):
     """The processed sample's vertical GRF peaks at ~1.13 body weight, its talocrural moment
     peaks positive (plantarflexion) at 1.0-2.0 N·m/kg, and over the plate stance every joint
     moment follows the model's own inverse dynamics of the exact motion (synthetic_truth):
-    RMS differences under 2 % of the talocrural peak (~150 N·m); the plate's heel strike at
-    1.1 s and the kinematic ones within 50 ms of the true ones."""
+    RMS differences under 2 % of the talocrural peak (~150 N·m); the strides are the sample's
+    own (true) events, and among the detected ones compared with them the plate's heel strike is
+    at 1.1 s and the kinematic ones within 50 ms of the true ones."""
     rows, t, valid = processed["rows"], processed["time"], processed["valid"]
     grf = np.nanmax(_column(rows, "grf_z_n")) / (MASS * G)
     assert 1.08 < grf < 1.18
@@ -257,10 +258,14 @@ def test_process_gives_the_grf_and_the_models_own_moments(processed):
         got, want = _column(rows, f"{name}_moment_nm")[sel], truth.result.joint_moments[sel, j]
         rms = float(np.sqrt(np.mean((got - want) ** 2)))
         assert rms < 0.02 * peak, (name, rms, peak)
+    # the sample's own (true) events make the strides; the detected ones are compared with them
     ic = [e for e in processed["summary"]["events"] if e["side"] == "right" and e["kind"] == "IC"]
-    plate_ic = [e for e in ic if e["source"] == "plate"]
-    assert len(plate_ic) == 1 and abs(plate_ic[0]["time_s"] - 1.1) < 0.005
-    assert all(abs(e["time_s"] - round(e["time_s"] / 1.1) * 1.1) < 0.05 for e in ic)  # kinematic ICs too
+    assert ic and all(e["source"] == "file" and abs(e["time_s"] - round(e["time_s"] / 1.1) * 1.1) < 1e-6 for e in ic)
+    found = [c for c in processed["summary"]["event_comparison"]["events"]
+             if c["side"] == "right" and c["kind"] == "IC" and c["detected_source"] is not None]
+    plate_ic = [c for c in found if c["detected_source"] == "plate"]
+    assert len(plate_ic) == 1 and abs(plate_ic[0]["detected_time_s"] - 1.1) < 0.005
+    assert len(found) >= 2 and all(abs(c["difference_s"]) < 0.05 for c in found)  # kinematic ICs too
 
 
 # ------------------------------------------------------------------------------ the command
