@@ -39,6 +39,16 @@ def _positive(text: str) -> float:
     return v
 
 
+def _jobs(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of worker processes, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected 1 or more worker processes, got {v}")
+    return v
+
+
 def _frames(text: str) -> int:
     try:
         v = int(text)
@@ -107,7 +117,9 @@ def add_parsers(sub) -> None:
                                    "figures on the gait-cycle axis). Frames without measured markers or "
                                    "without a measured ground load during contact get no kinetics and a "
                                    "quality flag.")
-    p.add_argument("trial", type=Path, metavar="TRIAL", help="walking trial (.c3d, QTM .tsv or OpenSim .trc)")
+    p.add_argument("trials", type=Path, nargs="+", metavar="TRIAL",
+                   help="walking trial(s) (.c3d, QTM .tsv or OpenSim .trc), or a folder of them (a visit): several "
+                        "are processed on --jobs worker processes into DIR/<trial>/, with a report over all")
     who = p.add_mutually_exclusive_group()
     who.add_argument("--static", type=Path, metavar="STATIC",
                      help="static trial to calibrate from (else: a quiet stance frame of the trial)")
@@ -145,6 +157,8 @@ def add_parsers(sub) -> None:
                    help="band file of 'legfoot normative build': drawn grey behind the curves, and the subject's "
                         "curves compared with it in summary.json ('normative')")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
+    p.add_argument("--jobs", type=_jobs, default=None, metavar="N",
+                   help="worker processes for several trials (default: the CPU count)")
     p.set_defaults(handler=cmd_process)
 
 
@@ -186,58 +200,98 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def cmd_process(args: argparse.Namespace) -> int:
-    """legfoot process TRIAL ..."""
+    """legfoot process TRIAL [TRIAL ... | FOLDER] ..."""
+    args.bands = None
+    if args.normative is not None:
+        from legfoot_ros.adapters.normative_file import read_bands
+        args.bands = read_bands(args.normative)[0]
+    paths = trial_paths(args.trials, static=args.static)
+    if len(paths) == 1 and not args.trials[0].is_dir():
+        process_one(args, paths[0], args.out, quiet=False)
+        return 0
+    from legfoot_ros.cli_visit import process_visit
+    return process_visit(args, paths)
+
+
+TRIAL_SUFFIXES = (".c3d", ".tsv", ".trc")
+
+
+def trial_paths(given: list[Path], *, static: Path | None = None) -> list[Path]:
+    """The trials of ``given`` (files, or folders: their .c3d, .tsv and .trc files, sorted, without
+    QTM force files ``*_f_<n>.tsv`` and the ``--static`` file), each once."""
+    import re
+
+    out: list[Path] = []
+    skip = {static.resolve()} if static is not None else set()
+    for g in given:
+        if g.is_dir():
+            found = sorted(p for p in g.iterdir() if p.is_file() and p.suffix.lower() in TRIAL_SUFFIXES
+                           and not re.search(r"_f_\d+\.tsv$", p.name, re.IGNORECASE) and p.resolve() not in skip)
+            if not found:
+                raise LegfootError(f"{g}: no trial files (.c3d, .tsv, .trc) in the folder")
+            out += found
+        else:
+            out.append(g)
+    seen: set[Path] = set()
+    unique = []
+    for p in out:
+        if p.resolve() not in seen:
+            seen.add(p.resolve())
+            unique.append(p)
+    return unique
+
+
+def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool) -> dict:
+    """One trial into ``out``: its legs (``--side``), their files, and with both legs the
+    both-legs summary and report. Returns {"legs": {side: (ProcessResult, summary)}}."""
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.process_outputs import read_subject
     from legfoot_ros.adapters.readers import read_trial
     from legfoot_ros.pipeline import ProcessOptions, legs_in_trial
 
     t_start = time.perf_counter()
-    args.bands = None
-    if args.normative is not None:
-        from legfoot_ros.adapters.normative_file import read_bands
-        args.bands = read_bands(args.normative)[0]
     mmap = load_marker_map(args.markers)
-    trial = read_trial(args.trial, force_files=args.force_file, vertical_axis=args.vertical_axis)
+    trial = read_trial(path, force_files=args.force_file, vertical_axis=args.vertical_axis)
     t_read = time.perf_counter()
     calibration = None
     static = None
+    side = args.side
     if args.subject is not None:
         calibration, doc = read_subject(args.subject)
         subject_side = calibration.anthropometry.subject.side
-        if args.side == "both":
+        if side == "both":
             raise LegfootError(f"{args.subject}: a subject file holds one leg's model (the {subject_side} leg); "
                                f"give --side {subject_side}, or --static for both legs")
-        if args.side in (None, "auto"):  # the subject file's leg, checked against the trial's geometry below
-            args.side = subject_side
+        if side in (None, "auto"):  # the subject file's leg, checked against the trial's geometry below
+            side = subject_side
         mass, height = calibration.anthropometry.subject.mass_kg, calibration.anthropometry.subject.height_m
     else:
         if args.static is not None:
             static = read_trial(args.static, vertical_axis=args.vertical_axis)
-        mass, height = _subject_numbers(args, trial.subject, args.trial)
-    if args.side is None:
-        args.side = "both" if len(legs_in_trial(trial, mmap, static=static)) == 2 else "auto"
+        mass, height = _subject_numbers(args, trial.subject, path)
+    if side is None:
+        side = "both" if len(legs_in_trial(trial, mmap, static=static)) == 2 else "auto"
     options = ProcessOptions(args.marker_cutoff, args.force_cutoff, args.max_gap, args.threshold,
                              events=args.events, event_labels=args.event_labels)
-    if args.side != "both":
-        _process_leg(args, trial, mmap, args.side, static, calibration, options, mass, height, args.out, t_read,
-                     t_start)
-        return 0
+    if side != "both":
+        result, doc = _process_leg(args, path, trial, mmap, side, static, calibration, options, mass, height, out,
+                                   t_read, t_start, quiet=quiet)
+        return {"legs": {result.side: (result, doc)}}
     legs = legs_in_trial(trial, mmap, static=static)
     if len(legs) < 2:
-        raise LegfootError(f"{args.trial}: --side both: the trial has markers of the {' and '.join(legs) or 'no'} "
+        raise LegfootError(f"{path}: --side both: the trial has markers of the {' and '.join(legs) or 'no'} "
                            f"leg only (marker map {mmap.name!r}); give --side {legs[0] if legs else 'right'}")
     results = {}
-    for side in legs:
+    for leg in legs:
         t_leg = time.perf_counter()
-        results[side] = _process_leg(args, trial, mmap, side, static, None, options, mass, height,
-                                     args.out / side, t_leg, t_leg)
-    _write_both(args, results)
-    return 0
+        results[leg] = _process_leg(args, path, trial, mmap, leg, static, None, options, mass, height, out / leg,
+                                    t_leg, t_leg, quiet=quiet)
+    _write_both(args, path, out, results, quiet=quiet)
+    return {"legs": results}
 
 
-def _process_leg(args: argparse.Namespace, trial, mmap, side: str, static, calibration, options, mass: float,
-                 height: float, out: Path, t_read: float, t_start: float):
+def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, static, calibration, options,
+                 mass: float, height: float, out: Path, t_read: float, t_start: float, *, quiet: bool):
     """One leg: select (check) the side, process, write DIR's files; returns (result, summary)."""
     from legfoot_ros.adapters.process_outputs import write_results_csv, write_summary, write_thesis_angles_csv
     from legfoot_ros.pipeline import process_trial, select_side
@@ -246,8 +300,8 @@ def _process_leg(args: argparse.Namespace, trial, mmap, side: str, static, calib
     if calibration is not None and calibration.anthropometry.subject.side != side:
         raise LegfootError(f"{args.subject}: the subject file is for the {calibration.anthropometry.subject.side} "
                            f"leg, --side says {side}")
-    show = args.progress or sys.stderr.isatty()
-    progress = _Progress(f"legfoot process {args.trial.name} ({side})", enabled=show)
+    show = not quiet and (args.progress or sys.stderr.isatty())
+    progress = _Progress(f"legfoot process {path.name} ({side})", enabled=show)
     result = process_trial(trial, mmap, side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
                            static=static, calibration=calibration, options=options, progress=progress)
     t_done = time.perf_counter()
@@ -271,17 +325,17 @@ def _process_leg(args: argparse.Namespace, trial, mmap, side: str, static, calib
               "frames_per_s": len(result.time_s) / max(t_done - t_read, 1e-9), **result.timing_s}
     doc = write_summary(result, out / "summary.json", timing_s=timing,
                         normative=None if args.bands is None else (str(args.normative), args.bands))
-    _print_summary(result, doc, out, written)
-    print_warnings("legfoot process", result.warnings)
+    if not quiet:
+        _print_summary(result, doc, out, written)
+        print_warnings("legfoot process", result.warnings)
     return result, doc
 
 
-def _write_both(args: argparse.Namespace, results: dict) -> None:
-    """DIR/summary.json over both legs and, unless --no-report, DIR/report/ with both legs on
-    the same axes."""
+def _write_both(args: argparse.Namespace, path: Path, out: Path, results: dict, *, quiet: bool) -> None:
+    """``out``/summary.json over both legs and, unless --no-report, ``out``/report/ with both
+    legs on the same axes."""
     from legfoot_ros.adapters.process_outputs import both_legs_summary
 
-    out: Path = args.out
     doc = both_legs_summary({side: r for side, (r, _) in results.items()}, {side: d for side, (_, d) in results.items()})
     (out / "summary.json").write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
     written = [str(out / "summary.json")] + [str(out / side) + "/" for side in results]
@@ -290,8 +344,9 @@ def _write_both(args: argparse.Namespace, results: dict) -> None:
         write_both_legs_report({side: r for side, (r, _) in results.items()}, out / "report",
                                figure_format=args.figure_format, normative=_band_panels(args.bands))
         written.append(str(out / "report") + "/")
-    print(f"legfoot process: both legs of {args.trial}")
-    print(f"  wrote                    {', '.join(written)}")
+    if not quiet:
+        print(f"legfoot process: both legs of {path}")
+        print(f"  wrote                    {', '.join(written)}")
 
 
 def _band_panels(bands) -> dict | None:

@@ -175,6 +175,39 @@ class LegCurves:
     measured: Sequence[str] | None = None
 
 
+def pool_legs(legs: Sequence[LegCurves], masses_kg: Sequence[float], reference_mass_kg: float) -> list[LegCurves]:
+    """Several trials' curves as one leg per side (right first): each side's trials one after the
+    other on a shifted time axis (1 s apart), so every stride of every trial is one stride of the
+    pooled leg; kinetic arrays scaled by ``reference_mass_kg / mass`` of their trial, so that the
+    figures' division by the reference mass gives each trial's own N·m/kg, W/kg and BW. DOFs
+    measured in every trial stay measured."""
+    if len(legs) != len(masses_kg):
+        raise ValueError(f"masses_kg: expected one per leg ({len(legs)}), got {len(masses_kg)}")
+    out = []
+    for side in SIDES:
+        group = [(leg, m) for leg, m in zip(legs, masses_kg) if leg.side == side]
+        if not group:
+            continue
+        shift, parts = 0.0, []
+        for leg, m in group:
+            t = _as_time(leg.time_s)
+            k = float(reference_mass_kg) / float(m)
+            offset = shift - t[0]
+            parts.append((t + offset, [(a + offset, b + offset) for a, b in _as_strides(leg.strides)],
+                          list(leg.toe_off_pct or [np.nan] * len(leg.strides)), leg, k))
+            shift = t[-1] + offset + 1.0
+        cat = lambda name: np.concatenate([getattr(p[3], name) * (1.0 if name == "angles_rad" else p[4])  # noqa: E731
+                                           for p in parts])
+        measured = set(DOF_NAMES)
+        for leg, _ in group:
+            measured &= set(DOF_NAMES if leg.measured is None else leg.measured)
+        powers = None if any(leg.powers_w is None for leg, _ in group) else cat("powers_w")
+        out.append(LegCurves(side, np.concatenate([p[0] for p in parts]), [s for p in parts for s in p[1]],
+                             [x for p in parts for x in p[2]], cat("angles_rad"), cat("moments_nm"), cat("grf_n"),
+                             cat("reaction_forces_n"), powers, sorted(measured, key=DOF_NAMES.index)))
+    return out
+
+
 @dataclass
 class _Leg:
     """A checked ``LegCurves``: display colour, strides, mean toe-off."""

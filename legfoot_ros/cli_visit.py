@@ -1,0 +1,137 @@
+"""``legfoot process`` of several trials (a visit): worker processes, one progress bar, a run
+summary and a report over every stride of every trial.
+
+Each trial goes to ``DIR/<trial stem>/`` exactly as a one-trial run writes ``DIR/`` (both legs:
+``DIR/<stem>/right/``, ``left/``). A trial that fails is recorded with its error in
+``DIR/summary.json`` and the run goes on; the exit status is 1 when any failed. ``DIR/report/``
+pools every stride of every processed trial per side (mean ± SD).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import sys
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from legfoot_ros.core.errors import LegfootError
+
+
+def _out_dirs(paths: list[Path], out: Path) -> list[Path]:
+    """``out/<stem>`` per trial, a suffix ``_2``, ``_3`` ... where stems repeat."""
+    seen: dict[str, int] = {}
+    dirs = []
+    for p in paths:
+        n = seen.get(p.stem, 0) + 1
+        seen[p.stem] = n
+        dirs.append(out / (p.stem if n == 1 else f"{p.stem}_{n}"))
+    return dirs
+
+
+def _run(args: argparse.Namespace, path: Path, out: Path) -> dict:
+    """One trial in a worker: its outputs in ``out``, and what the run's summary and report need
+    (per leg: counts, warnings, the report curves and the body mass). Never raises: an error
+    is returned with its kind."""
+    from legfoot_ros.cli_process import process_one
+    from legfoot_ros.core.guards import InputRefusedError
+
+    t0 = time.perf_counter()
+    entry: dict = {"trial": str(path), "out": str(out)}
+    try:
+        done = process_one(args, path, out, quiet=True)
+    except InputRefusedError as exc:
+        return {**entry, "status": "refused", "error": str(exc), "wall_s": time.perf_counter() - t0}
+    except (LegfootError, OSError) as exc:
+        return {**entry, "status": "error", "error": str(exc), "wall_s": time.perf_counter() - t0}
+    except Exception as exc:  # noqa: BLE001 - a bug on one trial must not lose the others; its trace is kept
+        return {**entry, "status": "error", "error": f"internal error: {type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(), "wall_s": time.perf_counter() - t0}
+    from legfoot_ros.adapters.process_report import leg_curves
+
+    legs = {}
+    for side, (result, doc) in done["legs"].items():
+        legs[side] = {"strides": len(doc["strides"]),
+                      "strides_with_kinetics": sum(1 for s in doc["strides"] if s.get("moment_peaks")),
+                      "frames": doc["frames"], "frames_with_kinetics": doc["frames_with_kinetics"],
+                      "warnings": [w["code"] for w in doc["warnings"]],
+                      "curves": leg_curves(result), "mass_kg": result.calibration.anthropometry.subject.mass_kg}
+    return {**entry, "status": "ok", "legs": legs, "wall_s": time.perf_counter() - t0}
+
+
+def process_visit(args: argparse.Namespace, paths: list[Path]) -> int:
+    """Process ``paths`` into ``args.out`` on ``args.jobs`` workers (default the CPU count)."""
+    from legfoot_ros.cli_process import _Progress
+
+    t0 = time.perf_counter()
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    dirs = _out_dirs(paths, out)
+    jobs = min(args.jobs or os.cpu_count() or 1, len(paths))
+    show = args.progress or sys.stderr.isatty()
+    progress = _Progress(f"legfoot process: {len(paths)} trials on {jobs} workers", enabled=show)
+    progress("starting", 0.0)
+    done: list[dict] = [{}] * len(paths)
+    if jobs == 1:
+        for i, (p, d) in enumerate(zip(paths, dirs)):
+            done[i] = _run(args, p, d)
+            progress(f"{i + 1}/{len(paths)} trials", (i + 1) / len(paths))
+    else:
+        # fork: the workers start with the modules and compiled kernels already loaded
+        ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else None)
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            futures = {pool.submit(_run, args, p, d): i for i, (p, d) in enumerate(zip(paths, dirs))}
+            for n, fut in enumerate(as_completed(futures), start=1):
+                done[futures[fut]] = fut.result()
+                progress(f"{n}/{len(paths)} trials", n / len(paths))
+    ok = [d for d in done if d["status"] == "ok"]
+    written = []
+    if ok and not args.no_report:
+        written.append(_visit_report(args, ok, out / "report"))
+    summary = {
+        "trials": [{k: v for k, v in d.items() if k != "legs"}
+                   | ({"legs": {s: {k: v for k, v in leg.items() if k not in ("curves", "mass_kg")}
+                                for s, leg in d["legs"].items()}} if "legs" in d else {})
+                   for d in done],
+        "processed": len(ok), "failed": len(done) - len(ok), "jobs": jobs,
+        "strides": {side: sum(d["legs"][side]["strides"] for d in ok if side in d["legs"]) for side in ("right", "left")},
+        "wall_s": time.perf_counter() - t0,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    print(f"legfoot process: {len(ok)} of {len(paths)} trials processed on {jobs} workers in "
+          f"{summary['wall_s']:.1f} s")
+    for d in done:
+        name = Path(d["trial"]).name
+        if d["status"] == "ok":
+            legs = ", ".join(f"{s} {leg['strides']} strides ({leg['strides_with_kinetics']} with kinetics)"
+                             for s, leg in d["legs"].items())
+            warned = sorted({w for leg in d["legs"].values() for w in leg["warnings"]})
+            print(f"  ok       {name}: {legs}" + (f"; warnings: {', '.join(warned)}" if warned else ""))
+        else:
+            print(f"  {d['status']:<8} {name}: {d['error']}")
+    print(f"  wrote    {out / 'summary.json'}" + "".join(f", {w}" for w in written) + f", {out}/<trial>/")
+    for d in done:
+        if d["status"] != "ok":
+            print(f"legfoot process: {d['status']}: {d['trial']}: {d['error']}", file=sys.stderr)
+    return 0 if len(ok) == len(done) else 1
+
+
+def _visit_report(args: argparse.Namespace, ok: list[dict], out: Path) -> str:
+    """Every stride of every processed trial, per side, in one report (``report.pool_legs``)."""
+    import warnings
+
+    from legfoot_ros.adapters.report import pool_legs, write_legs_report
+    from legfoot_ros.cli_process import _band_panels
+
+    legs = [leg for d in ok for leg in d["legs"].values()]
+    mass = legs[0]["mass_kg"]
+    pooled = pool_legs([leg["curves"] for leg in legs], [leg["mass_kg"] for leg in legs], mass)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        write_legs_report(out, pooled, body_mass_kg=mass, title=f"visit: {len(ok)} trials",
+                          normative=_band_panels(args.bands), figure_format=args.figure_format)
+    return str(out) + "/"
