@@ -6,7 +6,10 @@ For every shared trial: reading the file, the pipeline (markers, gaps, filters, 
 drivers, plates, events, inverse dynamics) and writing results.csv + summary.json, timed in
 one process after a warm-up (interpreter start and numba compilation excluded), as frames
 per second of the trial's marker frames. The recording and the report figures are timed
-separately. Target: >= 5,000 frames/s for the full pipeline.
+separately. Target: >= 5,000 frames/s for the full pipeline. Then ``legfoot process`` as a whole
+new process (one trial, one leg, with and without report and recording; the imports alone),
+and a visit of the three chiba trials on 1 and on 2 workers (issue #13: one trial <= 1.5 s, N
+trials close to N / jobs times one).
 """
 
 from __future__ import annotations
@@ -55,6 +58,34 @@ def run_once(rel: str, side: str, mmap: str, static: str | None, subject: dict, 
             "recording_s": t4 - t3, **{f"stage_{k}": v for k, v in r.timing_s.items()}}
 
 
+def whole_process(argv: list[str], out: Path, repeats: int) -> float:
+    """Median wall time (s) of ``legfoot ARGV --out OUT`` as a new process (interpreter start,
+    imports, numba cache loads, report and recording included)."""
+    import shutil
+    import statistics
+    import subprocess
+
+    times = []
+    for _ in range(repeats):
+        shutil.rmtree(out, ignore_errors=True)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "legfoot_ros.cli", *argv, "--out", str(out)], check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def import_time() -> float:
+    """Wall time (s) of a new process that imports what ``legfoot process`` loads and exits."""
+    import subprocess
+
+    code = ("import legfoot_ros.cli_process, legfoot_ros.pipeline, legfoot_ros.adapters.process_outputs, "
+            "legfoot_ros.adapters.process_recording, legfoot_ros.adapters.process_report, matplotlib.figure")
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], check=True)
+    return time.perf_counter() - t0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -73,6 +104,16 @@ def main(argv: list[str] | None = None) -> int:
                 core = res["read_s"] + res["pipeline_s"] + res["write_s"]
                 if spec[0] not in best or core < best[spec[0]]["full_s"]:
                     best[spec[0]] = {**res, "full_s": core}
+        chiba = str(DATA / "chiba_msfoot")
+        one = [str(DATA / TRIALS[0][0]), "--markers", "chiba_msfoot", "--side", "right"]
+        whole = {"one_leg_s": whole_process(["process", *one], out / "w1", args.repeats),
+                 "one_leg_no_report_no_recording_s": whole_process(["process", *one, "--no-report", "--no-recording"],
+                                                                   out / "w2", args.repeats),
+                 "imports_s": import_time(),
+                 "visit_3_trials_jobs1_s": whole_process(["process", chiba, "--markers", "chiba_msfoot", "--side",
+                                                          "right", "--jobs", "1"], out / "w3", 1),
+                 "visit_3_trials_jobs2_s": whole_process(["process", chiba, "--markers", "chiba_msfoot", "--side",
+                                                          "right", "--jobs", "2"], out / "w4", 1)}
     frames = sum(b["frames"] for b in best.values())
     full = sum(b["full_s"] for b in best.values())
     pipe = sum(b["pipeline_s"] for b in best.values())
@@ -81,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         "pipeline_only_frames_per_s": frames / pipe,
         "recording_frames_per_s": frames / sum(b["recording_s"] for b in best.values()),
         "frames": frames,
+        "whole_process": whole,
         "trials": {k: {kk: round(vv, 5) if isinstance(vv, float) else vv for kk, vv in v.items()}
                    for k, v in best.items()},
     }
@@ -94,6 +136,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  full (read + pipeline + csv/json): {result['process_frames_per_s']:8.0f} frames/s   (target 5000)")
         print(f"  pipeline only:                     {result['pipeline_only_frames_per_s']:8.0f} frames/s")
         print(f"  recording (MCAP):                  {result['recording_frames_per_s']:8.0f} frames/s")
+        print(f"  whole process, {TRIALS[0][0]} right leg (median of {args.repeats}):")
+        print(f"    report and recording             {whole['one_leg_s']:6.2f} s   (target 1.5 s, issue #13)")
+        print(f"    --no-report --no-recording       {whole['one_leg_no_report_no_recording_s']:6.2f} s")
+        print(f"    imports alone                    {whole['imports_s']:6.2f} s")
+        print(f"  visit of the 3 chiba trials (right leg): --jobs 1 {whole['visit_3_trials_jobs1_s']:.2f} s, --jobs 2 "
+              f"{whole['visit_3_trials_jobs2_s']:.2f} s (ratio {whole['visit_3_trials_jobs1_s'] / whole['visit_3_trials_jobs2_s']:.2f})")
     return 0
 
 
