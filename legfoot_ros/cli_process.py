@@ -145,6 +145,11 @@ def add_parsers(sub) -> None:
                    help="band file of 'legfoot normative build': drawn grey behind the curves, and the subject's "
                         "curves compared with it in summary.json ('normative')")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
+    from legfoot_ros.adapters.exports import export_kinds
+    p.add_argument("--export", type=export_kinds, default=(), metavar="c3d,opensim",
+                   help="also write the results in the lab's formats: c3d, a copy of the C3D trial with the "
+                        "outputs added as points (DIR/<stem>_legfoot.c3d, both legs in one file); opensim, "
+                        "angles.mot and moments.sto beside each leg's results.csv")
     p.set_defaults(handler=cmd_process)
 
 
@@ -266,6 +271,10 @@ def _process_leg(args: argparse.Namespace, trial, mmap, side: str, static, calib
         write_process_report(result, out / "report", figure_format=args.figure_format,
                              normative=_band_panels(args.bands))
         written.append("report/")
+    if args.export:  # the lab's formats (adapters.exports); the C3D once the run's last leg is done
+        from legfoot_ros.adapters.exports import export_leg
+        written += export_leg(args.export, result, out, trial_dir=args.out,
+                              legs=("right", "left") if args.side == "both" else (side,))
     progress("done", 1.0)
     timing = {"read_s": t_read - t_start, "process_s": t_done - t_read,
               "frames_per_s": len(result.time_s) / max(t_done - t_read, 1e-9), **result.timing_s}
