@@ -159,6 +159,11 @@ def add_parsers(sub) -> None:
     p.add_argument("--progress", action="store_true", help="show the progress bar even when stderr is not a terminal")
     p.add_argument("--jobs", type=_jobs, default=None, metavar="N",
                    help="worker processes for several trials (default: the CPU count)")
+    from legfoot_ros.adapters.exports import export_kinds
+    p.add_argument("--export", type=export_kinds, default=(), metavar="c3d,opensim",
+                   help="also write the results in the lab's formats: c3d, a copy of the C3D trial with the "
+                        "outputs added as points (DIR/<stem>_legfoot.c3d, both legs in one file); opensim, "
+                        "angles.mot and moments.sto beside each leg's results.csv")
     p.set_defaults(handler=cmd_process)
 
 
@@ -285,13 +290,14 @@ def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool)
     for leg in legs:
         t_leg = time.perf_counter()
         results[leg] = _process_leg(args, path, trial, mmap, leg, static, None, options, mass, height, out / leg,
-                                    t_leg, t_leg, quiet=quiet)
+                                    t_leg, t_leg, quiet=quiet, trial_dir=out, legs=tuple(legs))
     _write_both(args, path, out, results, quiet=quiet)
     return {"legs": results}
 
 
 def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, static, calibration, options,
-                 mass: float, height: float, out: Path, t_read: float, t_start: float, *, quiet: bool):
+                 mass: float, height: float, out: Path, t_read: float, t_start: float, *, quiet: bool,
+                 trial_dir: Path | None = None, legs: tuple[str, ...] | None = None):
     """One leg: select (check) the side, process, write DIR's files; returns (result, summary)."""
     from legfoot_ros.adapters.process_outputs import write_results_csv, write_summary, write_thesis_angles_csv
     from legfoot_ros.pipeline import process_trial, select_side
@@ -320,6 +326,9 @@ def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, s
         write_process_report(result, out / "report", figure_format=args.figure_format,
                              normative=_band_panels(args.bands))
         written.append("report/")
+    if args.export:  # the lab's formats (adapters.exports); the C3D once the run's last leg is done
+        from legfoot_ros.adapters.exports import export_leg
+        written += export_leg(args.export, result, out, trial_dir=trial_dir or out, legs=legs or (side,))
     progress("done", 1.0)
     timing = {"read_s": t_read - t_start, "process_s": t_done - t_read,
               "frames_per_s": len(result.time_s) / max(t_done - t_read, 1e-9), **result.timing_s}
