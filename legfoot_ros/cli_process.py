@@ -139,6 +139,9 @@ def add_parsers(sub) -> None:
                    help="output directory (created if missing; existing files are overwritten)")
     p.add_argument("--no-recording", action="store_true", help="do not write DIR/recording/")
     p.add_argument("--no-report", action="store_true", help="do not write DIR/report/")
+    p.add_argument("--no-rrd", action="store_true",
+                   help="do not write DIR/legfoot.rrd (rerun: markers, segments, GRF and joint reaction forces as "
+                        "arrows, the plots on the capture and the gait-cycle timelines; 'rerun DIR/legfoot.rrd')")
     p.add_argument("--figure-format", choices=("png", "svg", "pdf"), default="png",
                    help="file format of the report's figures (default png)")
     p.add_argument("--normative", type=Path, metavar="FILE",
@@ -261,6 +264,10 @@ def _process_leg(args: argparse.Namespace, trial, mmap, side: str, static, calib
         write_process_recording(result, trial, out / "recording")
         written.append("recording/")
         progress("recording", 0.95)
+    if not args.no_rrd:
+        from legfoot_ros.adapters.process_rerun import RRD_NAME, write_process_rrd
+        write_process_rrd(result, out / RRD_NAME)
+        written.append(RRD_NAME)
     if not args.no_report:
         from legfoot_ros.adapters.process_report import write_process_report
         write_process_report(result, out / "report", figure_format=args.figure_format,

@@ -36,11 +36,7 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path) -> 
     nan = np.full((n, 3), np.nan)
     filt = np.stack([result.markers.positions.get(m, nan) for m in labels], 1)
     rawarr = np.stack([result.markers.raw.get(m, nan) for m in labels], 1)
-    q = result.kinetics.q
-    frames = result.model.body_frames(np.nan_to_num(q))
-    quats = rotation_to_quaternion(frames[:, :6])
-    origins = np.stack([q.reshape(len(q), -1, 3)[:, i] for i in
-                        [_slot(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]], axis=1)
+    origins, quats = segment_poses(result)
     with RecordingWriter(path, overwrite=True) as w:
         w.write_marker_labels(labels, stamp_ns=_ns(result.time_s[0]))
         for k, t in enumerate(result.time_s):
@@ -76,6 +72,32 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path) -> 
                        text=json.dumps({"source": result.source, "side": result.side,
                                         "frames": len(result.time_s), "frames_with_kinetics": int(result.valid.sum())}))
         return dict(w.counts)
+
+
+JOINT_POINTS: dict[str, str] = {"mtp": "P2", "midtarsal": "P4", "talocalcaneal": "P7", "talocrural": "P8",
+                                "knee": "P9"}
+"""The model point at each joint centre (``docs/model.md``): MTP P2 (≡ P3), midtarsal P4 (≡ P5),
+talocalcaneal P7, talocrural P8, knee P9: where ``REACTION_JOINTS`` and the knee force act."""
+
+
+def segment_poses(result: ProcessResult) -> tuple[np.ndarray, np.ndarray]:
+    """The six bodies' poses (``BODY_STRUCTURE`` order, = ``wire.SEGMENT_BODIES``) from the
+    solved configuration ``kinetics.q``: origins (frames, 6, 3) m (each body's first point) and
+    unit quaternions (frames, 6, 4) x, y, z, w, lab frame; NaN at frames without kinetics."""
+    q = result.kinetics.q
+    frames = result.model.body_frames(np.nan_to_num(q))
+    quats = rotation_to_quaternion(frames[:, :6])
+    origins = np.stack([q.reshape(len(q), -1, 3)[:, i] for i in
+                        [_slot(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]], axis=1)
+    quats[~np.all(np.isfinite(q), axis=1)] = np.nan
+    return origins, quats
+
+
+def joint_points(result: ProcessResult) -> np.ndarray:
+    """(frames, 5, 3) m: the joint centres of ``JOINT_POINTS`` (mtp, midtarsal, talocalcaneal,
+    talocrural, knee) in the solved configuration ``kinetics.q``, lab frame; NaN without kinetics."""
+    q = result.kinetics.q.reshape(len(result.kinetics.q), -1, 3)
+    return np.stack([q[:, _slot(p)] for p in JOINT_POINTS.values()], axis=1)
 
 
 def _slot(name: str) -> int:

@@ -1,0 +1,124 @@
+"""The rerun recording of ``legfoot process``: ``DIR/legfoot.rrd``, the layout and blueprint of
+``legfoot replay``'s (``adapters.rerun_log``), from a whole processed leg at once.
+
+What is in it (each entity sent in one ``rr.send_columns`` call):
+
+* ``/lab/markers``: this leg's filtered protocol markers and the other leg's mapped ones
+  (``right/M9``, ``left/M9`` ...), per frame;
+* ``/lab/segments/<body>``: the six bodies' poses where the frame has kinetics (cleared
+  elsewhere: the solved configuration exists only there);
+* ``/lab/grf/<side>_foot``: the foot's ground reaction force as the inverse dynamics used it
+  (filtered, summed over the plates under the foot, results.csv ``grf_*``) from its COP, at
+  frames with a contact and a measured load, and ``/plates/fz_n/<side>_foot`` its vertical
+  component (0 off contact, a gap where not measured, as results.csv);
+* ``/lab/reactions/<joint>``: each joint's reaction force (mtp, midtarsal, talocalcaneal,
+  talocrural: the proximal body on the distal; knee: the thigh on the leg), results.csv
+  ``<joint>_force_{x,y,z}_n``, as an arrow from the joint centre (1 mm per N, like the GRF);
+* ``/joints/angle_deg/<dof>``, ``/joints/moment_nm/<dof>``, ``/joints/power_w/<dof>``: the
+  measured DOFs' angles (deg), moments (N·m) and powers (W), NaN (a gap) without kinetics.
+
+Timelines: ``capture`` (s, results.csv ``time_s``) for everything, and ``gait_phase_pct`` (% of
+the stride, results.csv ``gait_phase_pct``, from ``process_outputs.gait_phase_pct``) for the
+plots: every scalar series is sent again per stride as ``<series>/stride<k>`` (k from 1, in
+``result.strides`` order; the frames results.csv puts in that stride) on that timeline only, so
+that selecting it in the viewer's time panel overlays the strides on the gait-cycle axis, one
+curve each (one entity over several strides would zig-zag between them). The 3-D entities are
+on ``capture`` only.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..core.conventions import DOF_NAMES, REACTION_JOINTS
+from ..core.protocol import PROTOCOL_MARKERS
+from ..pipeline import ProcessResult
+from ..wire import SEGMENT_BODIES
+from .process_outputs import gait_phase_pct
+from .process_recording import JOINT_POINTS, joint_points, segment_poses
+from .rerun_log import RerunLog
+
+__all__ = ["RRD_NAME", "RrdSummary", "stride_of_frame", "write_process_rrd"]
+
+RRD_NAME = "legfoot.rrd"
+"""The file name in a leg's output directory."""
+
+
+@dataclass(frozen=True)
+class RrdSummary:
+    """What :func:`write_process_rrd` wrote: the file, its frames and strides, the seconds it took."""
+
+    path: Path
+    frames: int
+    strides: int
+    seconds: float
+
+
+def stride_of_frame(result: ProcessResult) -> np.ndarray:
+    """Per frame, the index in ``result.strides`` of the stride whose gait phase results.csv
+    gives it (``process_outputs.gait_phase_pct``: a frame on a shared boundary goes to the later
+    stride), -1 outside every stride."""
+    owner = np.full(len(result.time_s), -1)
+    for k, s in enumerate(result.strides):
+        owner[(result.time_s >= s.start_s) & (result.time_s <= s.end_s)] = k
+    return owner
+
+
+def write_process_rrd(result: ProcessResult, path: Path) -> RrdSummary:
+    """Write ``path`` (a ``.rrd``, replaced if it exists) for one processed leg: see the module
+    docstring. Opens with ``rerun PATH``."""
+    t0 = time.perf_counter()
+    path = Path(path)
+    if path.exists():
+        path.unlink()
+    t = np.asarray(result.time_s, dtype=float)
+    n = len(t)
+    other = "left" if result.side == "right" else "right"
+    log = RerunLog(path, application_id="legfoot_process", powers=True,
+                   recording_name=f"{Path(result.source).name} ({result.side} leg)")
+    try:
+        labels, columns = [], []
+        for side, markers in ((result.side, result.markers.positions), (other, result.other_markers)):
+            for m in PROTOCOL_MARKERS:
+                if m in markers:
+                    labels.append(f"{side}/{m}")
+                    columns.append(np.asarray(markers[m], dtype=float))
+        log.markers_columns(t, labels, np.stack(columns, axis=1) if columns else np.zeros((n, 0, 3)))
+
+        origins, quats = segment_poses(result)
+        log.segments_columns(t, SEGMENT_BODIES, origins, quats)
+
+        load = result.load
+        cop = np.where(load.contact[:, None], load.cop_m, np.nan)  # as results.csv: no COP off contact
+        force = np.asarray(load.force_n, dtype=float)
+        log.grf_columns(f"{result.side}_foot", t, force, cop)
+
+        kin = result.kinetics
+        points = joint_points(result)
+        forces = {**{j: kin.reaction_forces[:, i] for i, j in enumerate(REACTION_JOINTS)}, "knee": kin.knee_force}
+        for i, joint in enumerate(JOINT_POINTS):
+            log.reaction_columns(joint, t, forces[joint], points[:, i])
+
+        valid = result.valid[:, None]
+        series = {"angle_deg": np.degrees(result.drivers.angles),
+                  "moment_nm": np.where(valid, kin.joint_moments, np.nan),
+                  "power_w": np.where(valid, result.joint_power_w, np.nan)}
+        plots = [(f"/joints/{kind}/{d}", d, values[:, k]) for kind, values in series.items()
+                 for k, d in enumerate(DOF_NAMES) if d in result.measured_dofs]
+        for entity, name, values in plots:
+            log.series_columns(entity, name, t, values)
+        plots.append((f"/plates/fz_n/{result.side}_foot", f"{result.side} foot", force[:, 2]))  # sent by grf_columns
+        phase, owner = gait_phase_pct(result), stride_of_frame(result)
+        for k in range(len(result.strides)):
+            inside = owner == k
+            if not inside.any():
+                continue
+            for entity, name, values in plots:
+                log.cycle_columns(f"{entity}/stride{k + 1}", f"{name} stride {k + 1}", phase[inside], values[inside])
+    finally:
+        log.close()
+    return RrdSummary(path, n, len(result.strides), time.perf_counter() - t0)
