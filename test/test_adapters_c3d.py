@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 
 from legfoot_ros.adapters import read_trial
-from legfoot_ros.adapters.c3d import (_dec_to_ieee, c3d_layout, raw_analog_counts, raw_points, read_c3d,
-                                      read_c3d_raw, scale_analogs, unwrap_16bit)
+from legfoot_ros.adapters.c3d import AnalogCalibration, plate_analogs, read_c3d, stored_counts, unwrap_16bit
 from legfoot_ros.adapters.errors import (MissingFileError, MissingItemError, TrialFileError, TruncatedFileError,
                                          UnknownFormatError)
 from legfoot_ros.adapters.readers import COP_MIN_VERTICAL_FORCE_N, detect_vertical_axis, plate_frame
@@ -199,33 +198,37 @@ def test_force_cop_and_free_moment_agree_with_ezc3d_platform_module(trials):
 
 
 @needs_data
-def test_own_parser_reads_what_ezc3d_reads():
-    """The reader parses the parameter and data sections itself (numpy, ~10x faster than ezc3d):
-    on every shared C3D its parameters (values, shapes, strings), frame rate, first frame, marker
-    samples (NaN where the residual is negative) and scaled analog channels are those ezc3d gives,
-    bit for bit."""
+def test_stored_numbers_behind_ezc3d_analogs_are_the_file_words():
+    """The 16-bit unwrapping works on the stored numbers: recovered from ezc3d's scaled samples
+    (:func:`stored_counts`), they are the float words of every analog channel of every shared
+    C3D, read straight from the data section, bit for bit; the reader's markers are ezc3d's
+    samples in m (NaN where ezc3d has NaN or the sample is exactly (0, 0, 0))."""
     import ezc3d
 
     for name in CHIBA + REHA:
         path = _path(name)
-        raw = read_c3d_raw(path, c3d_layout(path))
         c = ezc3d.c3d(str(path))
-        assert raw["rate"] == c["header"]["points"]["frame_rate"]
-        assert raw["first_frame"] == c["header"]["points"]["first_frame"]
-        assert raw["rate"] * raw["samples_per_frame"] == c["header"]["analogs"]["frame_rate"]
-        points = np.transpose(c["data"]["points"][:3], (2, 1, 0))
-        np.testing.assert_array_equal(raw_points(raw), points)
-        analogs = scale_analogs(raw, np.arange(raw["n_analogs"]), raw_analog_counts(raw))
-        np.testing.assert_array_equal(analogs, c["data"]["analogs"][0])
-        for group, entries in c["parameters"].items():
-            for key, entry in entries.items():
-                if key == "__METADATA__" or (group, key) == ("FORCE_PLATFORM", "CAL_MATRIX"):
-                    continue  # CAL_MATRIX: an empty default ezc3d adds when a file has none
-                ours = raw["params"][group][key]["value"]
-                if isinstance(entry["value"], list):
-                    assert ours == entry["value"], (name, group, key)
-                else:
-                    np.testing.assert_array_equal(ours, entry["value"], err_msg=f"{name} {group}:{key}")
+        raw = path.read_bytes()
+        words = struct.unpack("<12H", raw[:24])
+        n_points, analog_per_frame, data_start = words[1], words[2], words[8]
+        values = c["data"]["analogs"][0]
+        n_frames = c["data"]["points"].shape[2]
+        block = np.frombuffer(raw, dtype="<f4", count=n_frames * (4 * n_points + analog_per_frame),
+                              offset=(data_start - 1) * 512).reshape(n_frames, -1)[:, 4 * n_points:]
+        if values.shape[0]:
+            stored = block.reshape(-1, values.shape[0]).T
+            cal = AnalogCalibration.from_params(c["parameters"], values.shape[0], True)
+            np.testing.assert_array_equal(stored_counts(values, cal, np.arange(values.shape[0])), stored,
+                                          err_msg=name)
+        trial = read_c3d(path)
+        point = c["parameters"]["POINT"]
+        labels = point["LABELS"]["value"] + (point["LABELS2"]["value"] if "LABELS2" in point else [])
+        mine = [k for k, lab in enumerate(trial.markers.labels) if labels.count(lab) == 1]
+        expected = np.transpose(c["data"]["points"][:3, [labels.index(trial.markers.labels[k]) for k in mine]],
+                                (2, 1, 0)) * 1e-3
+        expected[np.all(expected == 0, axis=2)] = np.nan
+        assert len(mine) > 40
+        np.testing.assert_array_equal(trial.markers.positions_m[:, mine], expected, err_msg=name)
 
 
 @needs_data
@@ -463,9 +466,12 @@ def _int_parameter(c, group: str, name: str, values, shape) -> None:
 
 
 def _write_synthetic(path: Path, ptype: int, origin_mm, cal=None, n_frames: int = 20, per_frame: int = 10,
-                     tamper=None):
+                     tamper=None, zero=None, point_units: str = "mm", units: list[str] | None = None,
+                     leave_out: tuple[str, ...] = ()):
     """A one-plate C3D carrying the known load; ``tamper(channels)`` may alter the channels
-    (channels x samples) before they are written."""
+    (channels x samples) before they are written; ``zero`` = FORCE_PLATFORM:ZERO (first, last);
+    ``point_units``, ``units`` (ANALOG:UNITS) replace the right units; FORCE_PLATFORM parameters
+    named in ``leave_out`` are not written (ezc3d writes its empty default instead)."""
     import ezc3d
 
     n = n_frames * per_frame
@@ -479,11 +485,11 @@ def _write_synthetic(path: Path, ptype: int, origin_mm, cal=None, n_frames: int 
     pts = np.ones((4, 3, n_frames))
     pts[:3, :, :] = np.array([[800.0, 300.0, 1700.0], [800.0, 300.0, 500.0], [750.0, 300.0, 60.0]]).T[:, :, None]
     c["data"]["points"] = pts
-    c.add_parameter("POINT", "UNITS", ["mm"])
+    c.add_parameter("POINT", "UNITS", [point_units])
     c["parameters"]["ANALOG"]["RATE"]["value"] = [100.0 * per_frame]
     k = channels.shape[0]
     c["parameters"]["ANALOG"]["LABELS"]["value"] = tuple(f"ch{i + 1}" for i in range(k))
-    units = {2: ["N"] * 3 + ["Nmm"] * 3, 3: ["N"] * 8, 4: ["V"] * 6}[ptype]
+    units = units or {2: ["N"] * 3 + ["Nmm"] * 3, 3: ["N"] * 8, 4: ["V"] * 6}[ptype]
     c["parameters"]["ANALOG"]["UNITS"]["value"] = tuple(units)
     c["data"]["analogs"] = channels[None, :, :]
     plate_corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float) * HALF
@@ -491,10 +497,14 @@ def _write_synthetic(path: Path, ptype: int, origin_mm, cal=None, n_frames: int 
     _int_parameter(c, "FORCE_PLATFORM", "USED", [1], (1,))
     _int_parameter(c, "FORCE_PLATFORM", "TYPE", [ptype], (1,))
     _int_parameter(c, "FORCE_PLATFORM", "CHANNEL", np.arange(1, k + 1), (k, 1))
-    c.add_parameter("FORCE_PLATFORM", "CORNERS", (corners_lab.T * 1e3).reshape(3, 4, 1))
-    c.add_parameter("FORCE_PLATFORM", "ORIGIN", np.asarray(origin_mm, dtype=float).reshape(3, 1))
-    if cal is not None:
+    if "CORNERS" not in leave_out:
+        c.add_parameter("FORCE_PLATFORM", "CORNERS", (corners_lab.T * 1e3).reshape(3, 4, 1))
+    if "ORIGIN" not in leave_out:
+        c.add_parameter("FORCE_PLATFORM", "ORIGIN", np.asarray(origin_mm, dtype=float).reshape(3, 1))
+    if cal is not None and "CAL_MATRIX" not in leave_out:
         c.add_parameter("FORCE_PLATFORM", "CAL_MATRIX", cal.reshape(6, 6, 1))
+    if zero is not None:
+        _int_parameter(c, "FORCE_PLATFORM", "ZERO", zero, (2,))
     c.write(str(path))
     return force, cop, free
 
@@ -555,12 +565,6 @@ def test_a_wrapped_smooth_moment_comes_back_exactly():
     assert unwrap_16bit(true)["offset"] is None  # beyond the 16-bit range: not a wrapped word
 
 
-def test_dec_floats_convert_as_ezc3d_converts_them():
-    """DEC (VAX F) floats: 16-bit halves swapped, exponent lowered by 2 (1.0 is 80 40 00 00)."""
-    dec = np.array([[0x80, 0x40, 0, 0], [0x40, 0xC1, 0, 0], [0xBB, 0x45, 0, 0x80], [0, 0, 0, 0]], dtype=np.uint8)
-    np.testing.assert_array_equal(_dec_to_ieee(dec.ravel()), np.array([1.0, -3.0, 1500.0, 0.0], dtype=np.float32))
-
-
 def test_a_jump_that_is_not_a_clean_wrap_is_left_and_flagged():
     """A jump of 40000 counts (more than half the range, but 25536 from a wrap: neither a clean
     wrap nor an ordinary step) is not unwrapped; the samples whose value depends on it are
@@ -603,19 +607,109 @@ def test_reader_unwraps_a_synthetic_plate_and_flags_an_ambiguous_jump(tmp_path):
     assert any("jump.c3d: FP1 channel 4 (ch4)" in n and "COP set NaN on 40 samples" in n for n in c.notes)
 
 
+def _unloaded_with_offset(offset):
+    """A tamper: the plate unloaded (channels 0) over the first 3 frames (30 samples), then a
+    constant offset per channel on every sample (a plate not zeroed before the trial)."""
+    def tamper(channels):
+        channels = channels.copy()
+        channels[:, :30] = 0.0
+        return channels + np.asarray(offset, dtype=float)[:, None]
+    return tamper
+
+
+@pytest.mark.parametrize("ptype, offset", [(2, [12.0, -8.0, 25.0, 1500.0, -900.0, 300.0]),
+                                           (4, [0.02, -0.01, 0.05, 0.004, -0.003, 0.002])])
+def test_force_platform_zero_removes_a_constant_offset(tmp_path, ptype, offset):
+    """A plate whose channels carry a constant offset (TYPE 2 in N and N·mm; TYPE 4 in V, before
+    its CAL_MATRIX) and FORCE_PLATFORM:ZERO = [1, 3] covering its unloaded frames reads as the
+    same plate written without the offset (force, COP, free moment), with a note giving the
+    baselines; with ZERO = [0, 0], or none, or a range past the file's frames or over frames
+    where the plate is loaded (notes say so), the offset stays in the forces."""
+    origin = (1.5, -2.0, -40.0)
+    rng = np.random.default_rng(ptype)
+    cal = np.diag([500.0, 500.0, 1000.0, 300e3, 250e3, 150e3]) + rng.normal(0.0, 5.0, (6, 6)) if ptype == 4 else None
+    clean = tmp_path / "clean.c3d"
+    _write_synthetic(clean, ptype, origin, cal, tamper=_unloaded_with_offset(np.zeros(6)))
+    reference = read_c3d(clean).plates[0]
+    assert np.all(reference.force_n[:30] == 0.0)
+    zeroed = tmp_path / "zeroed.c3d"
+    _write_synthetic(zeroed, ptype, origin, cal, tamper=_unloaded_with_offset(offset), zero=(1, 3))
+    trial = read_c3d(zeroed)
+    pl = trial.plates[0]
+    peak = np.abs(reference.force_n).max()
+    np.testing.assert_allclose(pl.force_n, reference.force_n, rtol=0, atol=1e-6 * peak)
+    np.testing.assert_allclose(pl.cop_m, reference.cop_m, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(pl.free_moment_nm, reference.free_moment_nm, rtol=0, atol=1e-5)
+    note = next(n for n in trial.notes if "FORCE_PLATFORM:ZERO" in n)
+    assert note.startswith("FP1: FORCE_PLATFORM:ZERO (mean of frames 1-3, 30 samples): baseline removed per channel: ")
+    assert f"{offset[2]:.4g} {'N' if ptype == 2 else 'V'}" in note
+    for zero, name in (((0, 0), "zero_none.c3d"), (None, "no_zero.c3d"), ((15, 40), "zero_past.c3d"),
+                       ((5, 8), "zero_loaded.c3d")):
+        path = tmp_path / name
+        _write_synthetic(path, ptype, origin, cal, tamper=_unloaded_with_offset(offset), zero=zero)
+        kept = read_c3d(path)
+        unloaded = np.abs(kept.plates[0].force_n[:30]).max(axis=0)
+        assert unloaded.max() > 5.0 and np.ptp(kept.plates[0].force_n[:30], axis=0).max() < 1e-6, name
+        assert any("beyond the file's 20 frames: not applied" in n for n in kept.notes) == (zero == (15, 40)), name
+        assert any("FP1: FORCE_PLATFORM:ZERO (mean of frames 5-8, 40 samples): not applied, its vertical force is"
+                   in n and "the plate is loaded in those frames" in n for n in kept.notes) == (zero == (5, 8)), name
+        assert not any("baseline removed" in n for n in kept.notes), name
+
+
+def test_missing_plate_parameters_and_wrong_units_are_named(tmp_path):
+    """A plate without CORNERS or ORIGIN, a TYPE 4 plate without CAL_MATRIX, marker units or a
+    plate channel unit the reader does not know: each raises a TrialFileError naming the file
+    and the field, saying what was expected and what came."""
+    origin = (1.5, -2.0, -40.0)
+    cases = [("no_corners", dict(leave_out=("CORNERS",)), MissingItemError,
+              "field FORCE_PLATFORM:CORNERS: expected 4 corners for each of 1 plates, got 0 values"),
+             ("no_origin", dict(leave_out=("ORIGIN",)), MissingItemError,
+              "field FORCE_PLATFORM:ORIGIN: expected 3 values for each of 1 plates, got 0 values"),
+             ("no_cal", dict(ptype=4, leave_out=("CAL_MATRIX",)), MissingItemError,
+              "plate 1 FORCE_PLATFORM:CAL_MATRIX: expected a 6x6 matrix (TYPE 4), got 0 values"),
+             ("inches", dict(point_units="in"), TrialFileError, "field POINT:UNITS: expected mm, cm or m, got 'in'"),
+             ("pounds", dict(units=["lbf"] * 3 + ["Nmm"] * 3), TrialFileError,
+              "plate 1 (TYPE 2) channel 1 unit: expected a force (N, kN) or moment (N·mm, N·m) unit, got 'lbf'")]
+    for name, kwargs, error, message in cases:
+        path = tmp_path / f"{name}.c3d"
+        ptype = kwargs.pop("ptype", 2)
+        _write_synthetic(path, ptype, origin, np.eye(6) if ptype == 4 else None, **kwargs)
+        with pytest.raises(error) as err:
+            read_trial(path)
+        assert str(err.value) == f"{path}: {message}", name
+
+
 # --------------------------------------------------------------------------------------------
-# Hand-built C3D files: integer storage, big-endian (MIPS) processor
+# Hand-built C3D files: integer storage, DEC and MIPS processors, malformed parameter sections
 # --------------------------------------------------------------------------------------------
 
-def _c3d_bytes(endian: str, as_float: bool, points: np.ndarray, analogs: np.ndarray, rate: float,
-               point_scale: float, scale, offset, gen: float) -> bytes:
+def _ieee_to_dec(data: bytes) -> bytes:
+    """Little-endian IEEE float32 words as DEC (VAX F) floats: the 16-bit halves swapped and the
+    exponent raised by 2 (1.0 is 80 40 00 00); zero stays zero."""
+    b = np.frombuffer(data, dtype=np.uint8).reshape(-1, 4)
+    out = np.zeros_like(b)
+    nonzero = b.any(axis=1)
+    out[nonzero] = np.column_stack([b[:, 2], b[:, 3] + 1, b[:, 0], b[:, 1]])[nonzero]
+    return out.tobytes()
+
+
+def _c3d_bytes(processor: int, as_float: bool, points: np.ndarray, analogs: np.ndarray, rate: float,
+               point_scale: float, scale, offset, gen: float, fmt: str = "SIGNED",
+               frames_param: int | None = None) -> bytes:
     """A minimal C3D: header, POINT and ANALOG groups, data. ``points`` (frames, points, 4) and
     ``analogs`` (frames * samples per frame, channels) are the stored words (residual word
-    included); ``endian`` '<' (Intel, processor 84) or '>' (MIPS, 86)."""
+    included); ``processor`` 84 (Intel), 85 (DEC: little-endian integers, DEC floats) or 86
+    (MIPS, big-endian). ``scale``/``offset`` may be shorter than the channels (a malformed
+    file); ``frames_param`` is POINT:FRAMES (default: the frames given)."""
     n_frames, n_points = points.shape[:2]
     n_channels = analogs.shape[1]
     per_frame = analogs.shape[0] // n_frames
-    i2, f4 = endian + "h", endian + "f"
+    endian = ">" if processor == 86 else "<"
+    i2 = endian + "h"
+
+    def floats(*values) -> bytes:
+        data = struct.pack(endian + f"{len(values)}f", *values)
+        return _ieee_to_dec(data) if processor == 85 else data
 
     def record(gid: int, name: str, body: bytes) -> bytes:
         return struct.pack("bb", len(name), gid) + name.encode() + struct.pack(endian + "H", len(body) + 2) + body
@@ -630,64 +724,184 @@ def _c3d_bytes(endian: str, as_float: bool, points: np.ndarray, analogs: np.ndar
     labels = [f"M{i}" for i in range(n_points)]
     records = [record(-1, "POINT", b"\0"), record(-2, "ANALOG", b"\0"),
                param("P:USED", 2, [], struct.pack(i2, n_points)),
-               param("P:SCALE", 4, [], struct.pack(f4, -abs(point_scale) if as_float else point_scale)),
-               param("P:RATE", 4, [], struct.pack(f4, rate)),
-               param("P:FRAMES", 2, [], struct.pack(i2, n_frames)),
+               param("P:SCALE", 4, [], floats(-abs(point_scale) if as_float else point_scale)),
+               param("P:RATE", 4, [], floats(rate)),
+               param("P:FRAMES", 2, [], struct.pack(i2, n_frames if frames_param is None else frames_param)),
                param("P:LABELS", -1, [4, n_points], chars(labels, 4)),
                param("P:UNITS", -1, [2], b"mm"),
                param("A:USED", 2, [], struct.pack(i2, n_channels)),
-               param("A:RATE", 4, [], struct.pack(f4, rate * per_frame)),
-               param("A:GEN_SCALE", 4, [], struct.pack(f4, gen)),
-               param("A:SCALE", 4, [n_channels], struct.pack(endian + f"{n_channels}f", *scale)),
-               param("A:OFFSET", 2, [n_channels], struct.pack(endian + f"{n_channels}h", *offset)),
+               param("A:RATE", 4, [], floats(rate * per_frame)),
+               param("A:GEN_SCALE", 4, [], floats(gen)),
+               param("A:SCALE", 4, [len(scale)], floats(*scale)),
+               param("A:OFFSET", 2, [len(offset)], struct.pack(endian + f"{len(offset)}h", *offset)),
                param("A:LABELS", -1, [3, n_channels], chars([f"A{i}" for i in range(n_channels)], 3)),
-               param("A:FORMAT", -1, [6], b"SIGNED")]
+               param("A:FORMAT", -1, [len(fmt)], fmt.encode())]
     records[-1] = records[-1][:2 + len("FORMAT")] + b"\0\0" + records[-1][4 + len("FORMAT"):]  # last: offset 0
     section = b"".join(records)
     n_blocks = (4 + len(section)) // 512 + 1
-    params = (struct.pack("BBBB", 1, 0x50, n_blocks, 86 if endian == ">" else 84) + section).ljust(512 * n_blocks, b"\0")
+    params = (struct.pack("BBBB", 1, 0x50, n_blocks, processor) + section).ljust(512 * n_blocks, b"\0")
     data_start = 2 + n_blocks
     header = struct.pack(endian + "BBHHHHH", 2, 0x50, n_points, n_channels * per_frame, 1, n_frames, 0)
-    header += struct.pack(f4, -abs(point_scale) if as_float else point_scale)
-    header += struct.pack(endian + "HH", data_start, per_frame) + struct.pack(f4, rate)
-    word = f4[1] if as_float else i2[1]
-    frames = b"".join(np.concatenate([points[k].ravel(), analogs[k * per_frame:(k + 1) * per_frame].ravel()])
-                      .astype(endian + word).tobytes() for k in range(n_frames))
+    header += floats(-abs(point_scale) if as_float else point_scale)
+    header += struct.pack(endian + "HH", data_start, per_frame) + floats(rate)
+    words = [np.concatenate([points[k].ravel(), analogs[k * per_frame:(k + 1) * per_frame].ravel()])
+             for k in range(n_frames)]
+    frames = np.concatenate(words).astype(endian + ("f" if as_float else "h")).tobytes()
+    if as_float and processor == 85:
+        frames = _ieee_to_dec(frames)
     return header.ljust(512, b"\0") + params + frames
 
 
-def test_integer_and_big_endian_files_read_as_ezc3d_reads_them(tmp_path):
-    """Integer storage (markers times POINT:SCALE, a negative residual word = invalid; analogs
-    (word - |OFFSET|) * SCALE * GEN_SCALE, a negative OFFSET taken by magnitude) reads bit for bit
-    as ezc3d reads it; the same file written for a MIPS (big-endian) processor, which ezc3d
-    refuses, reads to the same values, in integer and in float storage."""
-    import ezc3d
-
-    rng = np.random.default_rng(5)
+def _hand_built_words(seed: int = 5):
+    """Stored words of a 6-frame, 3-point, 4-channel trial (2 samples per frame): points with a
+    residual word (one sample invalid, one exactly (0, 0, 0)), integer analog counts."""
+    rng = np.random.default_rng(seed)
     n_frames, n_points, per_frame, n_channels = 6, 3, 2, 4
     points = rng.integers(-3000, 3000, size=(n_frames, n_points, 4)).astype(float)
     points[..., 3] = rng.integers(0, 100, size=(n_frames, n_points))
     points[2, 1, 3] = -1  # invalid
     points[3, 2, :3] = 0  # exactly (0, 0, 0)
     analogs = rng.integers(-30000, 30000, size=(n_frames * per_frame, n_channels)).astype(float)
+    return points, analogs
+
+
+def test_integer_dec_files_read_and_mips_files_are_refused(tmp_path):
+    """Integer storage: markers are the words times POINT:SCALE, a negative residual word =
+    invalid, (0, 0, 0) invalid; the analog words come back from ezc3d's scaled samples exactly
+    ((word - |OFFSET|) * SCALE * GEN_SCALE, a negative OFFSET taken by magnitude), and as unsigned
+    words when ANALOG:FORMAT is UNSIGNED. The same trial written for a DEC processor (integer and
+    float storage) reads to the same values; a MIPS (big-endian) file, which ezc3d does not read,
+    is refused by name."""
+    import ezc3d
+
+    points, analogs = _hand_built_words()
     scale, offset, gen = [0.5, 2.0, 1.0, -0.25], [10, -5, 0, 3], 1.5
     args = (points, analogs, 100.0, 0.1, scale, offset, gen)
     intel = tmp_path / "intel_int.c3d"
-    intel.write_bytes(_c3d_bytes("<", False, *args))
-    c = ezc3d.c3d(str(intel))
-    raw = read_c3d_raw(intel, c3d_layout(intel))
-    assert not raw["float"] and raw["n_frames"] == n_frames and raw["samples_per_frame"] == per_frame
-    np.testing.assert_array_equal(raw_points(raw), np.transpose(c["data"]["points"][:3], (2, 1, 0)))
-    expected = scale_analogs(raw, np.arange(n_channels), raw_analog_counts(raw))
-    np.testing.assert_array_equal(expected, c["data"]["analogs"][0])
+    intel.write_bytes(_c3d_bytes(84, False, *args))
     trial = read_c3d(intel, vertical_axis="+z")
-    assert np.isnan(trial.markers.positions_m[2, 1]).all() and np.isnan(trial.markers.positions_m[3, 2]).all()
-    np.testing.assert_allclose(trial.markers.positions_m[0, 0], points[0, 0, :3] * 0.1e-3, rtol=1e-6)
-    for endian, as_float in ((">", False), (">", True), ("<", True)):
-        other = tmp_path / f"{'mips' if endian == '>' else 'intel'}_{'float' if as_float else 'int'}.c3d"
-        stored = (points * np.array([0.1, 0.1, 0.1, 1.0]) if as_float else points, analogs)
-        other.write_bytes(_c3d_bytes(endian, as_float, *stored, *args[2:]))
-        raw2 = read_c3d_raw(other, c3d_layout(other))
-        assert raw2["float"] == as_float and raw2["params"]["POINT"]["LABELS"]["value"] == ["M0", "M1", "M2"]
-        np.testing.assert_allclose(raw_points(raw2), raw_points(raw), rtol=1e-6, atol=0)
-        np.testing.assert_array_equal(scale_analogs(raw2, np.arange(n_channels), raw_analog_counts(raw2)), expected)
+    mk = trial.markers.positions_m
+    assert mk.shape == (6, 3, 3) and trial.markers.rate_hz == 100.0
+    assert np.isnan(mk[2, 1]).all() and np.isnan(mk[3, 2]).all() and np.isfinite(mk).sum() == 3 * (18 - 2)
+    np.testing.assert_allclose(mk[0, 0], points[0, 0, :3] * 0.1e-3, rtol=1e-6)
+    c = ezc3d.c3d(str(intel))
+    cal = AnalogCalibration.from_params(c["parameters"], 4, False)
+    np.testing.assert_array_equal(cal.offset, [10, 5, 0, 3])
+    counts = stored_counts(c["data"]["analogs"][0], cal, range(4))
+    np.testing.assert_array_equal(counts, analogs.T)
+    scaled, _ = plate_analogs(c["data"]["analogs"][0], cal, range(4))
+    np.testing.assert_allclose(scaled, (analogs - np.abs(offset)).T * np.array(scale)[:, None] * gen, rtol=1e-12)
+
+    unsigned = tmp_path / "intel_unsigned.c3d"
+    unsigned.write_bytes(_c3d_bytes(84, False, *args, fmt="UNSIGNED"))
+    cu = ezc3d.c3d(str(unsigned))
+    cal_u = AnalogCalibration.from_params(cu["parameters"], 4, False)
+    assert cal_u.unsigned
+    scaled_u, counts_u = plate_analogs(cu["data"]["analogs"][0], cal_u, range(4))
+    words_u = np.mod(analogs, 65536.0).T
+    np.testing.assert_array_equal(counts_u, words_u)
+    np.testing.assert_allclose(scaled_u, (words_u - np.abs(offset)[:, None]) * np.array(scale)[:, None] * gen,
+                               rtol=1e-12)
+
+    for as_float in (False, True):
+        dec = tmp_path / f"dec_{'float' if as_float else 'int'}.c3d"
+        stored = points * np.array([0.1, 0.1, 0.1, 1.0]) if as_float else points
+        dec.write_bytes(_c3d_bytes(85, as_float, stored, *args[1:]))
+        d = ezc3d.c3d(str(dec))
+        np.testing.assert_allclose(read_c3d(dec, vertical_axis="+z").markers.positions_m, mk, rtol=1e-6, atol=0)
+        np.testing.assert_array_equal(d["data"]["analogs"][0], c["data"]["analogs"][0])
+        assert any("processor type 85 (DEC)" in n for n in read_c3d(dec, vertical_axis="+z").notes)
+    mips = tmp_path / "mips.c3d"
+    mips.write_bytes(_c3d_bytes(86, True, *args))
+    with pytest.raises(UnknownFormatError, match="mips.c3d: C3D parameter section processor type: expected 84 "
+                                                 r"\(Intel\) or 85 \(DEC\).*got 86 \(MIPS\)"):
+        read_trial(mips)
+
+
+def test_analog_lists_shorter_than_the_channels_are_refused_by_name(tmp_path):
+    """ANALOG:SCALE or OFFSET with fewer values than ANALOG:USED (ezc3d reads past such a list:
+    garbage samples, or a crash for an empty one) is refused with a MissingItemError naming
+    the file and the field, before ezc3d reads the file."""
+    points, analogs = _hand_built_words()
+    cases = {"short_scale": ([0.5, 2.0], [10, -5, 0, 3], "ANALOG:SCALE: expected 4 values (ANALOG:USED), got 2"),
+             "short_offset": ([1.0] * 4, [10], "ANALOG:OFFSET: expected 4 values (ANALOG:USED), got 1"),
+             "no_offset": ([1.0] * 4, [], "ANALOG:OFFSET: expected 4 values (ANALOG:USED), got 0")}
+    for name, (scale, offset, message) in cases.items():
+        path = tmp_path / f"{name}.c3d"
+        path.write_bytes(_c3d_bytes(84, True, points, analogs, 100.0, 0.1, scale, offset, 1.0))
+        with pytest.raises(MissingItemError) as err:
+            read_trial(path)
+        assert f"{path}: field {message}" in str(err.value)
+
+
+def test_a_file_ending_before_its_point_frames_is_truncated(tmp_path):
+    """POINT:FRAMES announcing more frames than the data section holds (the header's own frame
+    range fits the file): ezc3d stops at the end of the file without a word; the reader raises a
+    TruncatedFileError naming the file and both counts."""
+    points, analogs = _hand_built_words()
+    path = tmp_path / "short.c3d"
+    path.write_bytes(_c3d_bytes(84, True, points, analogs, 100.0, 0.1, [1.0] * 4, [0] * 4, 1.0, frames_param=9))
+    with pytest.raises(TruncatedFileError) as err:
+        read_trial(path)
+    assert f"{path}: C3D data section: expected 9 frames (POINT:FRAMES or the header), got 6 complete frames" \
+        == str(err.value)
+
+
+def test_malformed_parameter_records_are_refused_by_name(tmp_path):
+    """Parameter records ezc3d would read past, loop over or crash on (it checks a record's end
+    against its "offset to next" word only after reading it): more than 127 dimensions (ezc3d
+    reads the count signed), an unknown type, a record that does not end where its offset
+    says, are refused with a TrialFileError naming the file and the record."""
+    points, analogs = _hand_built_words()
+    good = _c3d_bytes(84, True, points, analogs, 100.0, 0.1, [1.0] * 4, [0] * 4, 1.0)
+    pos = good.index(b"\x04\x02USED")  # ANALOG:USED: name length 4, group 2
+    cases = {"dims": (pos + 9, 145, "expected 0 to 127 dimensions (at least 1 for CHAR), got 145"),
+             "type": (pos + 8, 3, "expected type -1 (CHAR), 1 (BYTE), 2 (INT) or 4 (FLOAT), got 3"),
+             "offset": (pos + 6, 9, f"expected a record ending at byte {pos + 6 + 9} (its offset to the next record), "
+                                    f"got one ending at byte {pos + 6 + 7}")}
+    for name, (where, value, message) in cases.items():
+        damaged = bytearray(good)
+        damaged[where] = value
+        path = tmp_path / f"{name}.c3d"
+        path.write_bytes(bytes(damaged))
+        with pytest.raises(TrialFileError) as err:
+            read_trial(path)
+        assert str(err.value) == f"{path}: C3D parameter record 'USED' at byte {pos}: {message}", name
+
+
+@needs_data
+def test_damaged_parameter_sections_never_crash_the_process(tmp_path):
+    """Random bytes written over the parameter section of a real C3D (40 damaged copies, one of
+    them a dimension count that made ezc3d crash the interpreter) either read or raise a
+    TrialFileError: run in a child process, which must exit normally."""
+    script = f"""
+import numpy as np, sys
+from pathlib import Path
+from legfoot_ros.adapters.c3d import read_c3d
+from legfoot_ros.adapters.errors import TrialFileError
+src = np.frombuffer(Path({str(_path("2014001_C1_01.c3d"))!r}).read_bytes(), dtype=np.uint8)
+start = (int(src[0]) - 1) * 512
+stop = start + 512 * int(src[start + 2])
+path = Path({str(tmp_path / "damaged.c3d")!r})
+outcomes = set()
+for k in range(40):
+    rng = np.random.default_rng(k)
+    damaged = src.copy()
+    where = rng.integers(start + 4, stop, size=int(rng.integers(1, 20)))
+    damaged[where] = rng.integers(0, 256, size=where.size).astype(np.uint8)
+    path.write_bytes(damaged.tobytes())
+    try:
+        read_c3d(path)
+        outcomes.add("read")
+    except TrialFileError as exc:
+        assert str(path) in str(exc), exc
+        outcomes.add("TrialFileError")
+print(sorted(outcomes))
+"""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
+                          cwd=Path(__file__).resolve().parents[1], stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stdout.strip() == "['TrialFileError', 'read']"

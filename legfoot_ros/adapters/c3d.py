@@ -1,24 +1,27 @@
 """C3D reader: markers, force plates (computed here), subject data and events.
 
-The header, parameter and data sections are parsed here with numpy (Intel, DEC and MIPS
-processor formats, float or integer storage): ~1.5 ms for a 4 MB Vicon trial where ezc3d takes
-~70 ms to build its per-sample objects. The values are those ezc3d reads, bit for bit (a test
-checks every parameter, marker sample and analog sample of the shared trials), including how
-ezc3d reconciles the header with POINT:FRAMES/RATE/USED and ANALOG:USED/RATE; ezc3d itself is
-only used by the tests, as the reference.
+The file is read by ezc3d (the declared dependency: header, parameters, Intel and DEC processor
+formats, float or integer storage, the header reconciled with POINT:FRAMES/RATE/USED and
+ANALOG:USED/RATE). Before ezc3d sees it, :func:`c3d_layout` checks the header, the size of the
+parameter and data sections and the ANALOG lists ezc3d indexes without a bound check, so that a
+cut or malformed file is refused by name instead of read half (ezc3d stops silently at the end
+of a short file), read as garbage or crashing the process (an ANALOG:OFFSET shorter than
+ANALOG:USED); MIPS (big-endian) files, which ezc3d does not read, are refused the same way.
 
 What it does with a C3D file, in SI units and a Z-up lab frame (see ``readers`` for the lab):
 
 * **Markers**: POINT:LABELS (+ LABELS2, LABELS3 ... past 255 points), scaled by POINT:UNITS
   (mm, cm or m). Points that Vicon lists in POINT:ANGLES/FORCES/MOMENTS/POWERS/SCALARS/
   REACTIONS are model outputs in other units, not markers: they are left out (a note says how
-  many). A sample with a negative residual (the C3D "invalid" flag) or exactly (0, 0, 0) is NaN.
+  many). A sample with a negative residual (the C3D "invalid" flag, NaN from ezc3d) or exactly
+  (0, 0, 0) is NaN.
 * **Force plates** of TYPE 2, 3 and 4 are computed here from the analog channels and the
   FORCE_PLATFORM parameters, not by ezc3d's platform module (a test compares the two):
 
-  - the analog samples are ``(stored - |ANALOG:OFFSET|) · ANALOG:SCALE · ANALOG:GEN_SCALE``
-    (as ezc3d; a test re-reads raw words from the file to check it; integer words are signed,
-    or unsigned when ANALOG:FORMAT is UNSIGNED, as the C3D manual says);
+  - the analog samples are ezc3d's ``(stored - |ANALOG:OFFSET|) · ANALOG:SCALE ·
+    ANALOG:GEN_SCALE``; integer words are signed, or unsigned when ANALOG:FORMAT is UNSIGNED,
+    as the C3D manual says (ezc3d reads them signed: such channels are recomputed from the
+    stored words, see :func:`stored_counts`);
     channel units from ANALOG:UNITS (N, kN; N·mm, N·m), type 4 outputs in N and N·POINT:UNITS;
   - **16-bit wrap-around**: a plate channel whose stored numbers all lie within the range of a
     16-bit word but jump by nearly the whole range (65536 counts, i.e. 65536 · |SCALE| ·
@@ -27,6 +30,11 @@ What it does with a C3D file, in SI units and a Z-up lab frame (see ``readers`` 
     12). Clean wraps are undone (:func:`unwrap_16bit`; a note names the file, plate, channel and
     the samples unwrapped); samples that depend on a jump that is not a clean wrap keep their
     stored value and get a NaN COP (and a zero free moment), with a note;
+  - **FORCE_PLATFORM:ZERO** = [first, last] (1-based marker frames of the file, [0, 0] or
+    last < first: none): the mean of each plate channel over those frames' samples (after any
+    unwrapping) is subtracted from the channel, and a note gives the baselines; a range beyond
+    the file's frames, or one whose mean is a vertical force above ``ZERO_MAX_BASELINE_N``
+    (50 N: the plate was loaded then), is not applied (a note says so);
   - TYPE 2: channels Fx Fy Fz Mx My Mz about the plate's origin O, in plate coordinates;
     TYPE 4: the same after ``[F; M] = CAL_MATRIX · channels`` (6×6 per plate, column order);
     TYPE 3 (Kistler, 8 channels fx12 fx34 fy14 fy23 fz1 fz2 fz3 fz4), with a, b the sensor
@@ -48,8 +56,8 @@ What it does with a C3D file, in SI units and a Z-up lab frame (see ``readers`` 
     vertical, so a wrong ``vertical_axis`` cannot flip the forces;
   - the COP is NaN while the vertical force is below ``COP_MIN_VERTICAL_FORCE_N`` (10 N), where
     the free moment is set to zero; nothing is resampled (plates keep the analog rate, their
-    ``time_s`` starts with the first marker frame); FORCE_PLATFORM:ZERO baselines and the TYPE 3
-    FPCOPPOLY correction are not applied (a note says so when the file has them).
+    ``time_s`` starts with the first marker frame); the TYPE 3 FPCOPPOLY correction is not
+    applied (a note says so when the file has it).
 * **Subject**: PROCESSING:Bodymass / Height (mm → m) and any *FootLength parameter, or the
   SUBJECT group's LABELS/VALUES/UNITS (weight, height, foot length); ``subject=`` overrides.
 * **Events**: EVENT:LABELS / CONTEXTS / TIMES (minutes, seconds) in s from the first frame.
@@ -59,6 +67,7 @@ from __future__ import annotations
 
 import re
 import struct
+from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
 from typing import Sequence
@@ -76,53 +85,56 @@ FORCE_UNITS = {"n": 1.0, "newton": 1.0, "newtons": 1.0, "kn": 1000.0}
 MOMENT_UNITS = {"nmm": 1e-3, "n.mm": 1e-3, "n*mm": 1e-3, "n·mm": 1e-3, "nm": 1.0, "n.m": 1.0, "n*m": 1.0,
                 "n·m": 1.0, "knm": 1000.0}  # keys lower case, spaces removed
 PLATE_CHANNELS = {2: 6, 3: 8, 4: 6}
+PROCESSORS = {84: "Intel", 85: "DEC", 86: "MIPS"}
 
 
 # --------------------------------------------------------------------------------------------
-# Raw header check (before the sections are parsed: a truncated file is named as such)
+# What the file announces (before ezc3d reads it: a cut or malformed file is named as such)
 # --------------------------------------------------------------------------------------------
 
 def c3d_layout(path: Path) -> dict:
-    """What the 512-byte header says about the file: processor, float or integer storage,
-    points, analog values per frame, frames, data start, and the byte size that implies.
+    """What the header and parameter section say about the file, checked before ezc3d reads it.
+
+    Returns a dict: ``processor`` (84 Intel, 85 DEC), ``float`` storage, ``points``,
+    ``analog_per_frame`` (header words), ``first_frame``, ``last_frame``, ``data_start``
+    (block), ``size`` (bytes), ``expected_size`` (bytes the header's counts imply),
+    ``frames`` (POINT:FRAMES when non-zero, else the header's frame range: what ezc3d reads,
+    unless the file ends first), ``parameters`` (see :func:`parameter_records`).
 
     Raises TruncatedFileError when the file is shorter than its header and parameter section
-    announce, UnknownFormatError when it is not a C3D."""
-    size = path.stat().st_size
-    with path.open("rb") as fh:
-        head = fh.read(512)
-        if len(head) < 512:
-            raise TruncatedFileError(path, "C3D header", "512 bytes", f"{len(head)} bytes")
-        if head[1] != 0x50:
-            raise UnknownFormatError(path, "C3D header byte 2", "0x50 (the C3D key)", f"0x{head[1]:02x}",
-                                     "not a C3D file")
-        param_start = (head[0] - 1) * 512
-        if head[0] < 2:
-            raise UnknownFormatError(path, "C3D header byte 1 (parameter block)", ">= 2", head[0])
-        fh.seek(param_start)
-        phead = fh.read(4)
-    if len(phead) < 4:
+    announce, UnknownFormatError when it is not a C3D or is a MIPS (big-endian) one, which
+    ezc3d does not read, TrialFileError naming the parameter when a record of the parameter
+    section is malformed, and MissingItemError naming the field when a list ezc3d indexes
+    without a bound check is too short (see :func:`check_indexed_parameters`)."""
+    buf = path.read_bytes()
+    size = len(buf)
+    if size < 512:
+        raise TruncatedFileError(path, "C3D header", "512 bytes", f"{size} bytes")
+    if buf[1] != 0x50:
+        raise UnknownFormatError(path, "C3D header byte 2", "0x50 (the C3D key)", f"0x{buf[1]:02x}",
+                                 "not a C3D file")
+    if buf[0] < 2:
+        raise UnknownFormatError(path, "C3D header byte 1 (parameter block)", ">= 2", buf[0])
+    param_start = (buf[0] - 1) * 512
+    if size < param_start + 4:
         raise TruncatedFileError(path, "C3D parameter section", f"a parameter block at byte {param_start}",
                                  f"a {size}-byte file")
-    n_param_blocks, processor = phead[2], phead[3]
-    if processor not in (84, 85, 86):
-        raise UnknownFormatError(path, "C3D parameter section processor type", "84 (Intel), 85 (DEC) or 86 (MIPS)",
-                                 processor)
-    endian = ">" if processor == 86 else "<"
-    words = struct.unpack(endian + "12H", head[:24])
-    n_points, analog_per_frame, first, last, data_start = words[1], words[2], words[3], words[4], words[8]
-    if processor == 85:  # DEC float: the sign bit is the top bit of the second byte
-        is_float = bool(head[13] & 0x80)
-    else:
-        is_float = struct.unpack(endian + "f", head[12:16])[0] < 0
-    word = 4 if is_float else 2
-    layout = {"processor": processor, "float": is_float, "points": n_points,
-              "analog_per_frame": analog_per_frame, "first_frame": first, "last_frame": last,
-              "data_start": data_start, "size": size}
+    n_param_blocks, processor = buf[param_start + 2], buf[param_start + 3]
+    if processor not in (84, 85):
+        raise UnknownFormatError(path, "C3D parameter section processor type",
+                                 "84 (Intel) or 85 (DEC), the formats ezc3d reads",
+                                 f"{processor} ({PROCESSORS.get(processor, 'unknown')})")
     param_end = param_start + n_param_blocks * 512
     if size < param_end:
         raise TruncatedFileError(path, "C3D parameter section", f"{n_param_blocks} blocks up to byte {param_end}",
                                  f"a {size}-byte file")
+    words = struct.unpack("<12H", buf[:24])
+    n_points, analog_per_frame, first, last, data_start = words[1], words[2], words[3], words[4], words[8]
+    is_float = bool(buf[13] & 0x80) if processor == 85 else struct.unpack("<f", buf[12:16])[0] < 0
+    word = 4 if is_float else 2
+    layout = {"processor": processor, "float": is_float, "points": n_points,
+              "analog_per_frame": analog_per_frame, "first_frame": first, "last_frame": last,
+              "data_start": data_start, "size": size}
     n_frames = last - first + 1
     if data_start >= 2 and n_frames > 0:
         expected = (data_start - 1) * 512 + n_frames * (n_points * 4 + analog_per_frame) * word
@@ -133,11 +145,113 @@ def c3d_layout(path: Path) -> dict:
                 f"{expected} bytes ({n_frames} frames of {n_points} points and {analog_per_frame} analog values, "
                 f"{'float' if is_float else 'integer'} storage, data from block {data_start})",
                 f"{size} bytes")
+    params = parameter_records(path, buf, param_start, processor)
+    layout["parameters"] = params
+    frames = params.get(("POINT", "FRAMES"))
+    count = frames[2] if frames and frames[2] is not None and np.isfinite(frames[2]) else 0.0
+    if frames and frames[0] == 2 and count < 0:
+        count += 65536.0  # an INT parameter holding an unsigned count
+    layout["frames"] = int(count) if int(count) != 0 else max(n_frames, 0)
+    check_indexed_parameters(path, params, analog_per_frame // words[9] if words[9] else 0)
     return layout
 
 
+def parameter_records(path: Path, buf: bytes, param_start: int,
+                      processor: int) -> dict[tuple[str, str], tuple[int, int, float | None]]:
+    """``(GROUP, NAME) -> (type, number of values, first value)`` of the parameter section of
+    the file ``buf`` (types: -1 CHAR, number of strings, no value; 1 BYTE, 2 INT, 4 FLOAT).
+
+    The records are walked as ezc3d reads them (name, "offset to next", type, dimensions, data,
+    description), and each must be one ezc3d can read: a known type, at most 127 dimensions, a
+    CHAR parameter with dimensions, a description of at most 127 characters (ezc3d reads these
+    bytes signed), and its end where its "offset to next" points (ezc3d's own check, which it
+    makes only after reading the record, however large) or, for the last, within the file.
+    Otherwise TrialFileError names the record (TruncatedFileError when the file ends first)."""
+    groups: dict[int, str] = {}
+    found: list[tuple[int, str, tuple[int, int, float | None]]] = []
+    size = len(buf)
+    pos = param_start + 4
+    while True:
+        if pos + 2 > size:
+            raise TruncatedFileError(path, "C3D parameter section", f"a parameter record at byte {pos}",
+                                     f"the end of the {size}-byte file")
+        n_chars, gid = struct.unpack_from("<bb", buf, pos)
+        if n_chars == 0:
+            break
+        at = pos + 2 + abs(n_chars)
+        name = buf[pos + 2:at].decode("latin-1").strip()
+        what = f"C3D {'group' if gid < 0 else 'parameter'} record {name!r} at byte {pos}"
+        body = buf[at:at + 264]  # offset (2), type, dimensions (1 + up to 127 + 1), description length
+        if len(body) < 4:
+            raise TruncatedFileError(path, what, "a complete record", f"the end of the {size}-byte file")
+        offset_next = struct.unpack_from("<H", body)[0]
+        nxt = at + offset_next if offset_next else 0
+        at += 2
+        value = None
+        if gid < 0:
+            groups[-gid] = name
+        else:
+            ptype, n_dims = struct.unpack_from("<bb", buf, at)
+            if ptype not in (-1, 1, 2, 4):
+                raise TrialFileError(path, what, "type -1 (CHAR), 1 (BYTE), 2 (INT) or 4 (FLOAT)", ptype)
+            if n_dims < 0 or (ptype == -1 and n_dims == 0):
+                raise TrialFileError(path, what, "0 to 127 dimensions (at least 1 for CHAR)", buf[at + 1])
+            dims = list(buf[at + 2:at + 2 + n_dims])
+            at += 2 + n_dims
+            count = int(np.prod(dims)) if dims else 1
+            if ptype in (1, 2, 4) and count and at + ptype <= size:
+                raw = buf[at:at + ptype]
+                if ptype == 4 and processor == 85:  # DEC: 16-bit halves swapped, exponent 2 above IEEE
+                    value = struct.unpack("<f", raw[2:4] + raw[0:2])[0] / 4.0
+                else:
+                    value = float(struct.unpack({1: "<b", 2: "<h", 4: "<f"}[ptype], raw)[0])
+            at += count * abs(ptype)
+            found.append((gid, name, (ptype, int(np.prod(dims[1:])) if ptype == -1 else count, value)))
+        if at < size and buf[at] > 127:
+            raise TrialFileError(path, what, "a description of at most 127 characters", buf[at])
+        end = at + 1 + (buf[at] if at < size else 0)
+        if end > size:
+            raise TruncatedFileError(path, what, f"a record up to byte {end}", f"the end of the {size}-byte file")
+        if nxt and end != nxt:
+            raise TrialFileError(path, what, f"a record ending at byte {nxt} (its offset to the next record)",
+                                 f"one ending at byte {end}")
+        if not nxt:
+            break
+        pos = nxt
+    return {(groups.get(gid, f"GROUP{gid}"), name): entry for gid, name, entry in found}
+
+
+def check_indexed_parameters(path: Path, params: dict[tuple[str, str], tuple[int, int, float | None]],
+                             header_channels: int) -> None:
+    """The lists ezc3d indexes without a bound check must be long enough: POINT:USED, SCALE,
+    RATE, FRAMES and ANALOG:USED, RATE, GEN_SCALE, when present, one value; ANALOG:SCALE and
+    OFFSET (with SCALE2, OFFSET2 ...) a value per channel of ANALOG:USED (else the header's
+    count, ``header_channels``): a short list gives garbage samples, an empty one a crash.
+    The SHADOW group's files are let through (ezc3d gives them default scales and offsets).
+    Raises MissingItemError naming the field."""
+    for group, name in (("POINT", "USED"), ("POINT", "SCALE"), ("POINT", "RATE"), ("POINT", "FRAMES"),
+                        ("ANALOG", "USED"), ("ANALOG", "RATE"), ("ANALOG", "GEN_SCALE")):
+        entry = params.get((group, name))
+        if entry is not None and (entry[0] == -1 or entry[1] < 1):
+            raise MissingItemError(path, f"field {group}:{name}", "one number",
+                                   "text" if entry[0] == -1 else "no value")
+    used = params.get(("ANALOG", "USED"))
+    n = int(used[2]) if used and used[2] is not None and np.isfinite(used[2]) else header_channels
+    if n <= 0 or any(group == "SHADOW" for group, _ in params):
+        return
+    for name in ("SCALE", "OFFSET"):
+        count, k = 0, 1
+        while ("ANALOG", name if k == 1 else f"{name}{k}") in params:
+            count += params[("ANALOG", name if k == 1 else f"{name}{k}")][1]
+            k += 1
+        if count < n:
+            raise MissingItemError(path, f"field ANALOG:{name}", f"{n} values (ANALOG:USED)",
+                                   f"{count}" + ("" if k > 1 else " (absent)"),
+                                   "ezc3d reads every channel with its own scale and offset")
+
+
 # --------------------------------------------------------------------------------------------
-# Parameters
+# Parameters (as ezc3d gives them)
 # --------------------------------------------------------------------------------------------
 
 def _param(params, group: str, name: str, default=None):
@@ -245,271 +359,64 @@ def events_from_params(params, start_s: float) -> list[TrialEvent]:
 
 
 # --------------------------------------------------------------------------------------------
-# Parameter and data sections (read here with numpy; ezc3d reads the same values, a test checks)
+# Analog channels (ezc3d's scaled samples, and the stored numbers behind them)
 # --------------------------------------------------------------------------------------------
 
-PARAM_TYPES = {-1: "CHAR", 1: "BYTE", 2: "INT", 4: "FLOAT"}
+@dataclass(frozen=True)
+class AnalogCalibration:
+    """How ezc3d scaled the analog channels: ``value = (stored - offset) · scale · gen`` with
+    ``scale`` (ANALOG:SCALE + SCALE2 ..., per channel), ``offset`` (|ANALOG:OFFSET| + OFFSET2
+    ..., per channel) and ``gen`` (ANALOG:GEN_SCALE); ``unsigned`` when integer words are to be
+    read unsigned (ANALOG:FORMAT UNSIGNED), ``is_float`` for float storage."""
+
+    scale: Array
+    offset: Array
+    gen: float
+    unsigned: bool
+    is_float: bool
+
+    @classmethod
+    def from_params(cls, params, n_channels: int, is_float: bool) -> "AnalogCalibration":
+        lists = {}
+        for name in ("SCALE", "OFFSET"):
+            values, k = [_numbers(_param(params, "ANALOG", name))], 2
+            while _param(params, "ANALOG", f"{name}{k}") is not None:
+                values.append(_numbers(_param(params, "ANALOG", f"{name}{k}")))
+                k += 1
+            full = np.concatenate(values)
+            lists[name] = np.concatenate([full, np.full(max(n_channels - full.size, 0), np.nan)])[:n_channels]
+        fmt = _strings(_param(params, "ANALOG", "FORMAT"))
+        gen = _first_number(_param(params, "ANALOG", "GEN_SCALE"))
+        return cls(scale=lists["SCALE"], offset=np.abs(lists["OFFSET"]), gen=1.0 if gen is None else gen,
+                   unsigned=not is_float and bool(fmt) and fmt[0].upper() == "UNSIGNED", is_float=is_float)
 
 
-def _dec_to_ieee(raw: Array) -> Array:
-    """DEC (VAX F) floats, as 4-byte groups, to IEEE float32: the two 16-bit halves swapped and
-    the exponent lowered by 2 (a factor 4), as ezc3d and the C3D manual do it."""
-    b = np.asarray(raw, dtype=np.uint8).reshape(-1, 4)
-    out = np.empty_like(b)
-    out[:, 0], out[:, 1], out[:, 2] = b[:, 2], b[:, 3], b[:, 0]
-    out[:, 3] = np.where(b[:, 1] != 0, b[:, 1] - 1, b[:, 1])
-    return out.reshape(-1).view("<f4")
-
-
-def _floats(buf, offset: int, count: int, processor: int) -> Array:
-    """``count`` float32 words at ``offset`` in the file's processor format, as float32."""
-    if processor == 85:
-        return _dec_to_ieee(np.frombuffer(buf, dtype=np.uint8, count=4 * count, offset=offset))
-    return np.frombuffer(buf, dtype=(">f4" if processor == 86 else "<f4"), count=count, offset=offset)
-
-
-def _c3d_string(raw: bytes) -> str:
-    raw = raw.replace(b"\x00", b"")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    return text.rstrip(" ")
-
-
-def _c3d_strings(data: bytes, width: int) -> list[str]:
-    """Consecutive ``width``-byte strings, NULs dropped, trailing spaces removed (as ezc3d)."""
-    if data.isascii():
-        text = data.decode("ascii")
-        if "\x00" in text:
-            return [text[k:k + width].replace("\x00", "").rstrip(" ") for k in range(0, len(text), width)]
-        return [text[k:k + width].rstrip(" ") for k in range(0, len(text), width)]
-    return [_c3d_string(data[k:k + width]) for k in range(0, len(data), width)]
-
-
-def read_parameters(buf: bytes, param_start: int, processor: int) -> dict:
-    """The parameter section as ``{group: {name: {"type", "value", "description"}}}`` with the
-    values as ezc3d gives them: INT/BYTE as int arrays and FLOAT as float arrays shaped by the
-    dimensions (first index fastest), CHAR as a list of strings (first dimension = length, NULs
-    dropped, trailing spaces removed). Records are followed by their "offset to next" word."""
-    endian = ">" if processor == 86 else "<"
-    u16 = struct.Struct(endian + "H")
-    i16 = np.dtype(endian + "i2")
-    size = len(buf)
-    groups: dict[int, str] = {}
-    by_group: dict[int, dict] = {}
-    pos = param_start + 4
-    while pos + 2 <= size:
-        n_chars = buf[pos] - 256 if buf[pos] > 127 else buf[pos]
-        if n_chars == 0:
-            break
-        gid = buf[pos + 1] - 256 if buf[pos + 1] > 127 else buf[pos + 1]
-        at = pos + 2 + abs(n_chars)
-        name = _c3d_string(buf[pos + 2:at])
-        offset_next = u16.unpack_from(buf, at)[0]
-        nxt = at + offset_next if offset_next else 0
-        at += 2
-        if gid < 0:
-            groups[-gid] = name
-        elif gid > 0:
-            type_code = buf[at] - 256 if buf[at] > 127 else buf[at]
-            if type_code not in PARAM_TYPES:
-                raise ValueError(f"parameter {name}: type {type_code} (expected -1, 1, 2 or 4)")
-            n_dims = buf[at + 1]
-            dims = list(buf[at + 2:at + 2 + n_dims])
-            if len(dims) < n_dims:
-                raise ValueError(f"parameter {name}: dimensions past the end of the file")
-            at += 2 + n_dims
-            count = 1
-            for dim in dims:
-                count *= dim
-            if type_code == -1:
-                data = buf[at:at + count]
-                if len(data) < count:
-                    raise ValueError(f"parameter {name}: {count} characters past the end of the file")
-                width = dims[0] if dims else 1
-                if len(dims) <= 1:
-                    value = [_c3d_string(data)] if width else []
-                elif width:
-                    value = _c3d_strings(data, width)
-                else:  # zero-length strings: still one (empty) string per element
-                    value = [""] * int(np.prod(dims[1:]))
-            else:
-                nbytes = abs(type_code)
-                if at + count * nbytes > size:
-                    raise ValueError(f"parameter {name}: {count} values past the end of the file")
-                if type_code == 4:
-                    flat = _floats(buf, at, count, processor).astype(float)
-                else:
-                    flat = np.frombuffer(buf, np.int8 if type_code == 1 else i16, count, at).astype(int)
-                value = flat.reshape(dims if dims else [1], order="F")
-            at += count * abs(type_code)
-            desc_len = buf[at] if at < size else 0
-            desc = _c3d_string(buf[at + 1:at + 1 + desc_len])
-            by_group.setdefault(gid, {})[name] = {"type": PARAM_TYPES[type_code], "value": value,
-                                                  "description": desc}
-        if not nxt or nxt <= pos:
-            break
-        pos = nxt
-    params: dict[str, dict] = {}
-    for gid, name in groups.items():
-        params.setdefault(name, {}).update(by_group.pop(gid, {}))
-    for gid, entries in by_group.items():  # parameters of an undeclared group
-        params.setdefault(f"GROUP{gid}", {}).update(entries)
-    return params
-
-
-def _int_param(params, group: str, name: str) -> int | None:
-    v = _first_number(_param(params, group, name))
-    if v is None or not np.isfinite(v):
-        return None
-    return int(v)
-
-
-def read_c3d_raw(path: Path, layout: dict) -> dict:
-    """Header, parameters and data section of a C3D, read with numpy (a test checks every
-    value against ezc3d). The header is reconciled with the parameters as ezc3d does it:
-    POINT:FRAMES (when non-zero), POINT:RATE, POINT:USED, ANALOG:USED and ANALOG:RATE /
-    POINT:RATE samples per frame override the header words.
-
-    Returns a dict: ``params``; ``first_frame`` (0-based), ``rate``, ``n_frames``,
-    ``n_points``, ``n_analogs``, ``samples_per_frame``; the data ``block`` (frames, words per
-    frame) as stored (float32 or int16, not copied) that :func:`raw_points`,
-    :func:`raw_analog_counts` and :func:`scale_analogs` decode; the per-channel
-    ``analog_scale`` (ANALOG:SCALE, 1 where missing), ``analog_offset`` (|ANALOG:OFFSET|, 0
-    where missing) and ``analog_gen_scale``. TruncatedFileError when the data section holds
-    fewer frames than announced."""
-    buf = path.read_bytes()
-    processor, is_float = layout["processor"], layout["float"]
-    endian = ">" if processor == 86 else "<"
-    params = read_parameters(buf, (buf[0] - 1) * 512, processor)
-    words = np.frombuffer(buf, endian + "u2", 12, 0)
-    first_word, last_word = int(words[3]), int(words[4])
-    first0 = first_word - 1 if first_word else 0
-    last0 = last_word - 1 if (last_word and first_word) else last_word
-    header_rate = float(_floats(buf, 20, 1, processor)[0])
-    n_frames = last0 - first0 + 1
-
-    frames_param = _param(params, "POINT", "FRAMES")
-    if frames_param is not None and np.size(frames_param):
-        f = float(np.ravel(frames_param)[0])
-        if np.ravel(frames_param).dtype.kind == "i" and f < 0:
-            f += 65536.0  # an INT parameter holding an unsigned count
-        if int(f) != 0 and int(f) != n_frames:
-            n_frames = int(f)
-    rate = header_rate
-    point_rate = _first_number(_param(params, "POINT", "RATE"))
-    n_points = _int_param(params, "POINT", "USED")
-    n_points = int(words[1]) if n_points is None else n_points
-    if point_rate is not None and int(point_rate * 1e4) != int(header_rate * 1e4):
-        if not (point_rate == 0.0 and n_points != 0):
-            rate = float(np.float32(point_rate))
-    per_frame = int(words[9])
-    analog_rate_param = _first_number(_param(params, "ANALOG", "RATE"))
-    if point_rate is not None and int(point_rate) == 0:
-        per_frame = 1
-    elif point_rate is not None and analog_rate_param is not None:
-        if int(analog_rate_param / point_rate) != per_frame and not (per_frame == 1 and "SHADOW" in params):
-            per_frame = int(analog_rate_param / point_rate)
-    n_analogs = _int_param(params, "ANALOG", "USED")
-    if n_analogs is None:
-        n_analogs = int(words[2]) // per_frame if per_frame else 0
-    if per_frame == 0:
-        n_analogs = 0
-    if n_points < 0 or n_analogs < 0 or n_frames < 0:
-        raise ValueError(f"negative counts: {n_points} points, {n_analogs} analog channels, {n_frames} frames")
-
-    word = 4 if is_float else 2
-    frame_words = 4 * n_points + per_frame * n_analogs
-    start = (int(words[8]) - 1) * 512
-    available = (len(buf) - start) // (frame_words * word) if frame_words and start >= 0 else 0
-    if n_frames and frame_words and available < n_frames:
-        raise TruncatedFileError(path, "C3D data section",
-                                 f"{n_frames} frames of {n_points} points and {per_frame} x {n_analogs} analog values",
-                                 f"{max(available, 0)} complete frames")
-    count = n_frames * frame_words
-    if is_float:
-        block = _floats(buf, start, count, processor).reshape(n_frames, frame_words)
-    else:
-        block = np.frombuffer(buf, endian + "i2", count, start).reshape(n_frames, frame_words)
-    if is_float:  # the residual word's sign flags an invalid sample: the sign bit of the 4th float
-        sign_bytes = np.frombuffer(buf, np.uint8, count * 4, start).reshape(n_frames, frame_words * 4)
-        sign_bytes = sign_bytes[:, {84: 15, 85: 13, 86: 12}[processor]:16 * n_points:16]
-        point_scale = 1.0
-    else:  # ... or of the 4th 16-bit word
-        sign_bytes = None
-        point_scale = _first_number(_param(params, "POINT", "SCALE"))
-        point_scale = abs(point_scale) if point_scale else abs(float(_floats(buf, 12, 1, processor)[0]))
-
-    fmt = _strings(_param(params, "ANALOG", "FORMAT"))
-    unsigned = not is_float and bool(fmt) and fmt[0].upper() == "UNSIGNED"
-    scales = _numbers(_param(params, "ANALOG", "SCALE"))
-    offsets = _numbers(_param(params, "ANALOG", "OFFSET"))
-    for name in ("SCALE", "OFFSET"):
-        k = 2
-        while _param(params, "ANALOG", f"{name}{k}") is not None:
-            more = _numbers(_param(params, "ANALOG", f"{name}{k}"))
-            if name == "SCALE":
-                scales = np.concatenate([scales, more])
-            else:
-                offsets = np.concatenate([offsets, more])
-            k += 1
-    gen = _first_number(_param(params, "ANALOG", "GEN_SCALE"))
-    scale_ch, offset_ch = np.ones(n_analogs), np.zeros(n_analogs)
-    m = min(n_analogs, scales.size)
-    scale_ch[:m] = scales[:m]
-    m = min(n_analogs, offsets.size)
-    offset_ch[:m] = np.abs(offsets[:m])
-    return {"params": params, "processor": processor, "float": is_float, "first_frame": first0, "rate": rate,
-            "n_frames": n_frames, "n_points": n_points, "n_analogs": n_analogs, "samples_per_frame": per_frame,
-            "block": block, "sign_bytes": sign_bytes, "point_scale": point_scale,
-            "analog_unsigned": unsigned, "analog_scale": scale_ch, "analog_offset": offset_ch,
-            "analog_gen_scale": 1.0 if gen is None else gen,
-            "short_scale_or_offset": scales.size < n_analogs or offsets.size < n_analogs}
-
-
-def raw_points(raw: dict, columns: Sequence[int] | None = None, scale: float = 1.0,
-               zeros_invalid: bool = False) -> Array:
-    """Marker samples (frames, points, 3) of the ``columns`` points (all by default) as stored
-    (integer files: times POINT:SCALE) times ``scale``, NaN where the residual word is negative
-    (as ezc3d) and, with ``zeros_invalid``, where the sample is exactly (0, 0, 0)."""
-    n_points, n_frames = raw["n_points"], raw["n_frames"]
-    cols = np.arange(n_points) if columns is None else np.asarray(columns, dtype=int)
-    pts = raw["block"][:, :4 * n_points].reshape(n_frames, n_points, 4)
-    xyz = np.empty((n_frames, cols.size, 3))
-    cuts = np.flatnonzero(np.diff(cols) != 1) + 1  # copy runs of consecutive points as slices
-    for a, b in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [cols.size]))):
-        if b > a:
-            xyz[:, a:b, :] = pts[:, cols[a]:cols[a] + (b - a), :3]
-    if raw["float"]:
-        invalid = (raw["sign_bytes"][:, cols] & 0x80) != 0
-    else:
-        xyz *= raw["point_scale"]  # int16 -> float is exact, as ezc3d's float(int) * POINT:SCALE
-        invalid = pts[:, cols, 3] < 0
-    if zeros_invalid:
-        invalid |= (xyz[..., 0] == 0) & (xyz[..., 1] == 0) & (xyz[..., 2] == 0)
-    xyz *= np.where(invalid, np.nan, scale)[..., None]
-    return xyz
-
-
-def raw_analog_counts(raw: dict, channels: Sequence[int] | None = None) -> Array:
-    """The stored analog numbers (channels, samples) of ``channels`` (all by default), float32
-    (integer files: signed words, or unsigned when ANALOG:FORMAT is UNSIGNED)."""
-    n_analogs, per_frame = raw["n_analogs"], raw["samples_per_frame"]
-    rows = np.arange(n_analogs) if channels is None else np.asarray(channels, dtype=int)
-    data = raw["block"][:, 4 * raw["n_points"]:].reshape(raw["n_frames"] * per_frame, n_analogs)[:, rows].T
-    if raw["analog_unsigned"]:
-        data = data.astype(np.int32) & 0xFFFF  # the same words read as unsigned
-    return data.astype(np.float32)
-
-
-def scale_analogs(raw: dict, channels: Sequence[int], counts: Array) -> Array:
-    """(counts - |ANALOG:OFFSET|) · ANALOG:SCALE · ANALOG:GEN_SCALE per channel, in ezc3d's order
-    of operations (the subtraction in float32), float64."""
+def stored_counts(values: Array, cal: AnalogCalibration, channels: Sequence[int]) -> Array:
+    """The stored numbers (channels, samples), float32, behind ezc3d's scaled samples ``values``
+    (channels, samples) of ``channels``: ``float32(value / (scale · gen)) + float32(offset)``.
+    ezc3d computes ``float32(stored - offset)`` before scaling in float64, so this is the stored
+    word exactly for integer words (read signed, as ezc3d reads them) and for float words
+    whenever that float32 subtraction was exact (OFFSET 0, or integer numbers); NaN where
+    scale · gen is 0 (nothing is left to recover)."""
     rows = np.asarray(channels, dtype=int)
-    off = raw["analog_offset"][rows].astype(np.float32)[:, None]
-    return (np.asarray(counts, dtype=np.float32) - off).astype(float) * raw["analog_scale"][rows, None] \
-        * raw["analog_gen_scale"]
+    factor = cal.scale[rows] * cal.gen
+    with np.errstate(all="ignore"):
+        scaled = np.where(factor[:, None] != 0, values / factor[:, None], np.nan).astype(np.float32)
+    return scaled + cal.offset[rows].astype(np.float32)[:, None]
+
+
+def plate_analogs(values: Array, cal: AnalogCalibration, channels: Sequence[int]) -> tuple[Array, Array]:
+    """A plate's channels, scaled (channels x samples, float64: ezc3d's samples, or for unsigned
+    integer words ``(word - |OFFSET|) · SCALE · GEN_SCALE`` in ezc3d's order of operations), and
+    the stored numbers they come from (float32, unsigned words as such), for the 16-bit
+    unwrapping."""
+    rows = np.asarray(channels, dtype=int)
+    counts = stored_counts(values, cal, rows)
+    if not cal.unsigned:
+        return np.array(values, dtype=float), counts
+    counts = np.where(counts < 0, counts + np.float32(65536), counts).astype(np.float32)
+    off = cal.offset[rows].astype(np.float32)[:, None]
+    return (counts - off).astype(float) * cal.scale[rows, None] * cal.gen, counts
 
 
 # --------------------------------------------------------------------------------------------
@@ -639,30 +546,30 @@ def unwrap_16bit(counts: Array, unsigned: bool = False) -> dict:
             "ambiguous": ambiguous, "jumps": int((~plausible).sum()), "limit": limit}
 
 
-def unwrap_plate_channels(p: Path, plate: str, raw: dict, idx: Array, counts: Array, channels: Array,
-                          labels: list[str], units: list[str], notes: list[str]) -> Array | None:
+def unwrap_plate_channels(p: Path, plate: str, params, cal: AnalogCalibration, idx: Array, counts: Array,
+                          channels: Array, labels: list[str], units: list[str], notes: list[str]) -> Array | None:
     """:func:`unwrap_16bit` on each of a plate's channels: ``channels`` (scaled, channels x
     samples) is corrected in place (offset x 65536 x |SCALE| x GEN_SCALE added where a wrap was
     undone) and a note names the file, plate, channel and samples. Returns the mask of samples
     whose COP cannot be trusted (an ambiguous jump), or None."""
     unreliable = None
-    fmt = _strings(_param(raw["params"], "ANALOG", "FORMAT"))
-    bits = _first_number(_param(raw["params"], "ANALOG", "BITS"))
+    fmt = _strings(_param(params, "ANALOG", "FORMAT"))
+    bits = _first_number(_param(params, "ANALOG", "BITS"))
     for j, ch in enumerate(idx):
-        info = unwrap_16bit(counts[j], raw["analog_unsigned"])
+        info = unwrap_16bit(counts[j], cal.unsigned)
         if info["offset"] is None:
             continue
         label = labels[ch] if ch < len(labels) else f"channel {ch + 1}"
         unit = units[j] if j < len(units) and units[j] else "stored units"
-        step = WORD_RANGE * raw["analog_scale"][ch] * raw["analog_gen_scale"]
-        storage = (f"stored as {'float' if raw['float'] else 'integer'} words, ANALOG:FORMAT "
+        step = WORD_RANGE * cal.scale[ch] * cal.gen
+        storage = (f"stored as {'float' if cal.is_float else 'integer'} words, ANALOG:FORMAT "
                    f"{fmt[0] if fmt else '(absent)'}, BITS {f'{bits:g}' if bits is not None else '(absent)'}, "
-                   f"SCALE {raw['analog_scale'][ch]:g}, OFFSET {raw['analog_offset'][ch]:g}, GEN_SCALE "
-                   f"{raw['analog_gen_scale']:g}; the stored values lie within the 16-bit range, so a wrap is "
+                   f"SCALE {cal.scale[ch]:g}, OFFSET {cal.offset[ch]:g}, GEN_SCALE "
+                   f"{cal.gen:g}; the stored values lie within the 16-bit range, so a wrap is "
                    f"65536 counts = {abs(step):g} {unit}")
         what = f"{p.name}: {plate} channel {ch + 1} ({label})"
         if info["wraps"]:
-            channels[j] += info["offset"] * (raw["analog_scale"][ch] * raw["analog_gen_scale"])
+            channels[j] += info["offset"] * (cal.scale[ch] * cal.gen)
             notes.append(f"{what}: 16-bit wrap-around undone: {info['wraps']} wraps, {info['unwrapped']} samples "
                          f"unwrapped by a multiple of 65536 counts ({storage})")
         if info["ambiguous"] is not None:
@@ -672,6 +579,50 @@ def unwrap_plate_channels(p: Path, plate: str, raw: dict, idx: Array, counts: Ar
                          f"wraps (unwrapped step > {info['limit']:g} counts): left as stored, COP set NaN on "
                          f"{int(bad.sum())} samples of {plate} whose value depends on them")
     return unreliable
+
+
+def zero_frames(params, n_frames: int, notes: list[str]) -> tuple[int, int] | None:
+    """FORCE_PLATFORM:ZERO as (first, last) 1-based marker frames of the file when it names a
+    baseline within the file's ``n_frames`` ([0, 0] or last < first: none, no note); a range
+    beyond the file is not applied (a note says so)."""
+    zero = _numbers(_param(params, "FORCE_PLATFORM", "ZERO"))
+    if zero.size < 2 or not np.all(np.isfinite(zero[:2])):
+        return None
+    first, last = int(zero[0]), int(zero[1])
+    if first < 1 or last < first:
+        return None
+    if last > n_frames:
+        notes.append(f"FORCE_PLATFORM:ZERO = [{first}, {last}] lies beyond the file's {n_frames} frames: "
+                     f"not applied")
+        return None
+    return first, last
+
+
+ZERO_MAX_BASELINE_N = 50.0
+"""A FORCE_PLATFORM:ZERO baseline whose vertical force is larger than this (N) is not applied:
+the plate was loaded during those frames (a foot on it, a cropped trial), not merely offset."""
+
+
+def zero_baseline(p: Path, name: str, d: dict, channels: Array, frames: tuple[int, int], per_frame: int,
+                  units: list[str], length_scale: float, notes: list[str]) -> None:
+    """Subtract from each of a plate's channels (channels x samples, in place) its mean over the
+    samples of the marker frames ``frames`` (FORCE_PLATFORM:ZERO, 1-based, inclusive), unless
+    that mean amounts to a vertical force above :data:`ZERO_MAX_BASELINE_N`; a channel without
+    a finite sample there is left alone. A note gives the baselines, or why none was removed."""
+    first, last = frames
+    window = slice((first - 1) * per_frame, last * per_frame)
+    with quiet_nan():
+        base = np.nanmean(channels[:, window], axis=1)
+    base = np.where(np.isfinite(base), base, 0.0)
+    force, _ = plate_wrench(p, d["index"], d["type"], base[:, None], d["origin"], d["cal"], units, length_scale, [])
+    what = f"{name}: FORCE_PLATFORM:ZERO (mean of frames {first}-{last}, {window.stop - window.start} samples)"
+    if abs(force[0, 2]) > ZERO_MAX_BASELINE_N:
+        notes.append(f"{what}: not applied, its vertical force is {abs(force[0, 2]):.4g} N (more than "
+                     f"{ZERO_MAX_BASELINE_N:g} N: the plate is loaded in those frames)")
+        return
+    channels -= base[:, None]
+    values = ", ".join(f"{b:.4g}" + (f" {u}" if u else "") for b, u in zip(base, units))
+    notes.append(f"{what}: baseline removed per channel: {values}")
 
 
 def cop_and_free_moment(force: Array, moment_c: Array) -> tuple[Array, Array]:
@@ -701,18 +652,17 @@ def read_c3d(path: str | PathLike, *, markers: Sequence[str] | None = None, vert
     p = check_file(path)
     try:
         layout = c3d_layout(p)
-    except OSError as exc:
-        raise TrialFileError(p, "file", "a readable file", f"{type(exc).__name__}: {exc}") from exc
-    try:
-        raw = read_c3d_raw(p, layout)
     except TrialFileError:
         raise
-    except Exception as exc:  # malformed parameter section or header words
-        raise TrialFileError(p, "C3D structure", "a readable C3D parameter and data section",
+    except OSError as exc:
+        raise TrialFileError(p, "file", "a readable file", f"{type(exc).__name__}: {exc}") from exc
+    except Exception as exc:  # a header or parameter record the checks did not foresee
+        raise TrialFileError(p, "C3D structure", "a readable C3D header and parameter section",
                              f"{type(exc).__name__}: {exc}") from exc
+    c = read_ezc3d(p, layout)
     try:
         with quiet_nan():  # corrupt samples (NaN, inf) stay NaN without warnings
-            return _trial_from_raw(p, raw, layout, markers, vertical_axis, subject, cop_threshold_n)
+            return _trial_from_ezc3d(p, c, layout, markers, vertical_axis, subject, cop_threshold_n)
     except TrialFileError:
         raise
     except Exception as exc:  # malformed parameters: wrap, name the file
@@ -720,20 +670,39 @@ def read_c3d(path: str | PathLike, *, markers: Sequence[str] | None = None, vert
                              f"{type(exc).__name__}: {exc}") from exc
 
 
-def _trial_from_raw(p: Path, raw: dict, layout: dict, wanted: Sequence[str] | None, vertical_axis: str,
-                    subject_override: dict[str, float] | None, threshold_n: float) -> Trial:
-    notes: list[str] = [f"C3D read; processor type {layout['processor']}, "
-                        f"{'float' if layout['float'] else 'integer'} storage"]
-    params = raw["params"]
-    rate = float(raw["rate"])
-    first0 = int(raw["first_frame"])
-    n_frames = int(raw["n_frames"])
+def read_ezc3d(p: Path, layout: dict):
+    """``ezc3d.c3d(p)``, its exceptions wrapped into TrialFileError naming the file, and
+    TruncatedFileError when it read fewer frames than ``layout`` (:func:`c3d_layout`) announces
+    (ezc3d stops silently at the end of the file)."""
+    import ezc3d
+
+    try:
+        c = ezc3d.c3d(str(p))
+    except Exception as exc:  # RuntimeError, ValueError, IndexError ... from the C++ reader
+        raise TrialFileError(p, "C3D structure", "a C3D file ezc3d can read", f"{type(exc).__name__}: {exc}") from exc
+    n_read = int(np.shape(c["data"]["points"])[2])
+    if n_read < layout["frames"]:
+        raise TruncatedFileError(p, "C3D data section", f"{layout['frames']} frames (POINT:FRAMES or the header)",
+                                 f"{n_read} complete frames")
+    return c
+
+
+def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, vertical_axis: str,
+                      subject_override: dict[str, float] | None, threshold_n: float) -> Trial:
+    import ezc3d
+
+    notes: list[str] = [f"C3D read with ezc3d {ezc3d.__version__}; processor type {layout['processor']} "
+                        f"({PROCESSORS[layout['processor']]}), {'float' if layout['float'] else 'integer'} storage"]
+    params = c["parameters"]
+    rate = float(c["header"]["points"]["frame_rate"])
+    first0 = int(c["header"]["points"]["first_frame"])  # 0-based
+    points = c["data"]["points"]  # (4, points, frames) in file units, NaN where the residual is negative
+    n_points, n_frames = int(points.shape[1]), int(points.shape[2])
     if not rate > 0:
         raise TrialFileError(p, "C3D header point rate", "a positive rate", rate)
 
     # ---- markers
     labels = point_labels(params)
-    n_points = int(raw["n_points"])
     if len(labels) < n_points:
         labels += [f"POINT{i + 1}" for i in range(len(labels), n_points)]
         notes.append(f"POINT:LABELS shorter than POINT:USED; unnamed points labelled POINT<n>")
@@ -744,6 +713,8 @@ def _trial_from_raw(p: Path, raw: dict, layout: dict, wanted: Sequence[str] | No
     keep = [i for i, lab in enumerate(labels) if lab not in model_outputs]
     if len(keep) < n_points:
         notes.append(f"left out {n_points - len(keep)} model-output points (POINT:{'/'.join(MODEL_OUTPUT_GROUPS)})")
+    # (frames, markers, 3) as stored, then in m, NaN where the residual is negative or the sample is (0, 0, 0)
+    xyz = np.ascontiguousarray(points[:3, keep, :].transpose(2, 1, 0))
     unit_list = _strings(_param(params, "POINT", "UNITS"))
     if unit_list and unit_list[0]:
         scale = length_unit_scale(unit_list[0])
@@ -751,13 +722,12 @@ def _trial_from_raw(p: Path, raw: dict, layout: dict, wanted: Sequence[str] | No
             raise TrialFileError(p, "field POINT:UNITS", "mm, cm or m", repr(unit_list[0]))
         notes.append(f"marker units {unit_list[0]} -> m")
     else:
-        stored = raw_points(raw, keep)
         with quiet_nan():
-            big = np.nanmedian(np.abs(stored)) > 10.0 if np.isfinite(stored).any() else True
+            big = np.nanmedian(np.abs(xyz)) > 10.0 if np.isfinite(xyz).any() else True
         scale = 1e-3 if big else 1.0
         notes.append(f"POINT:UNITS absent; marker units guessed as {'mm' if big else 'm'} from magnitudes")
-    # (frames, markers, 3) in m, NaN where the residual is negative or the sample is (0, 0, 0)
-    xyz = raw_points(raw, keep, scale, zeros_invalid=True)
+    zero = (xyz[..., 0] == 0) & (xyz[..., 1] == 0) & (xyz[..., 2] == 0)
+    xyz *= np.where(zero, np.nan, scale)[..., None]
     labels = [labels[i] for i in keep]
     if len(set(labels)) < len(labels):
         seen: set[str] = set()
@@ -780,16 +750,17 @@ def _trial_from_raw(p: Path, raw: dict, layout: dict, wanted: Sequence[str] | No
 
     plates: list[ForcePlateData] = []
     if plate_defs:
-        per_frame = int(raw["samples_per_frame"])
-        n_channels = int(raw["n_analogs"])
+        analogs = c["data"]["analogs"][0]  # (channels, samples), scaled by ezc3d
+        n_channels = int(analogs.shape[0])
+        per_frame = int(round(float(c["header"]["analogs"]["frame_rate"]) / rate))
         analog_rate = per_frame * rate
         n_samples = n_frames * per_frame
+        cal = AnalogCalibration.from_params(params, n_channels, layout["float"])
         analog_units = _strings(_param(params, "ANALOG", "UNITS"))
         analog_labels = _strings(_param(params, "ANALOG", "LABELS"))
         notes.append("analog samples: (stored - |ANALOG:OFFSET|) * ANALOG:SCALE * ANALOG:GEN_SCALE"
-                     + (" (ANALOG:FORMAT UNSIGNED: integer words read as unsigned)" if raw["analog_unsigned"] else ""))
-        if raw["short_scale_or_offset"]:
-            notes.append("ANALOG:SCALE or OFFSET shorter than ANALOG:USED: missing scales taken as 1, offsets as 0")
+                     + (" (ANALOG:FORMAT UNSIGNED: integer words read as unsigned)" if cal.unsigned else ""))
+        baseline = zero_frames(params, n_frames, notes)
         time = np.arange(n_samples) / analog_rate
         for d in plate_defs:
             idx = d["channels"]
@@ -798,10 +769,12 @@ def _trial_from_raw(p: Path, raw: dict, layout: dict, wanted: Sequence[str] | No
                                      f"channels 1..{n_channels}", (idx + 1).tolist())
             name = f"FP{d['index'] + 1}"
             units = [analog_units[i] if i < len(analog_units) else "" for i in idx]
-            counts = raw_analog_counts(raw, idx)
-            channels = scale_analogs(raw, idx, counts)
+            channels, counts = plate_analogs(analogs[idx, :n_samples], cal, idx)
             wnotes: list[str] = []
-            unreliable = unwrap_plate_channels(p, name, raw, idx, counts, channels, analog_labels, units, wnotes)
+            unreliable = unwrap_plate_channels(p, name, params, cal, idx, counts, channels, analog_labels, units,
+                                               wnotes)
+            if baseline is not None:
+                zero_baseline(p, name, d, channels, baseline, per_frame, units, scale, wnotes)
             pnotes: list[str] = []
             force, moment_c = plate_wrench(p, d["index"], d["type"], channels, d["origin"], d["cal"],
                                            units, scale, pnotes)
@@ -874,9 +847,6 @@ def _plate_definitions(p: Path, params, length_scale: float, notes: list[str]) -
         raise MissingItemError(p, "field FORCE_PLATFORM:ORIGIN", f"3 values for each of {n} plates",
                                f"{origin.size} values")
     origin = origin.reshape(3, -1, order="F") if origin.ndim != 2 else origin
-    zero = _numbers(_param(params, "FORCE_PLATFORM", "ZERO"))
-    if zero.size >= 2 and zero[0] >= 1 and zero[1] >= zero[0]:
-        notes.append(f"FORCE_PLATFORM:ZERO = {zero[:2].astype(int).tolist()} not applied (no baseline removed)")
     if _param(params, "FORCE_PLATFORM", "FPCOPPOLY") is not None and np.any(types[:n] == 3):
         notes.append("FORCE_PLATFORM:FPCOPPOLY (Kistler COP correction) not applied")
     defs = []
@@ -904,4 +874,6 @@ def _plate_definitions(p: Path, params, length_scale: float, notes: list[str]) -
     return defs
 
 
-__all__ = ["read_c3d", "c3d_layout"]
+__all__ = ["read_c3d", "c3d_layout", "read_ezc3d", "point_labels", "subject_from_params", "events_from_params",
+           "AnalogCalibration", "stored_counts", "plate_analogs", "unwrap_16bit", "plate_wrench",
+           "cop_and_free_moment"]
