@@ -39,34 +39,21 @@ def _positive(text: str) -> float:
     return v
 
 
-def _jobs(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number of worker processes, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected 1 or more worker processes, got {v}")
-    return v
+def _whole_number(what: str, minimum: int):
+    """An argparse type: a whole number of ``what`` >= ``minimum``."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number of {what}, got {text!r}") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"expected {minimum} or more {what}, got {v}")
+        return v
+    return parse
 
 
-def _frames(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number of frames, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected 0 or more frames, got {v}")
-    return v
-
-
-def _event_labels(text: str) -> dict[str, list[str]]:
-    """--event-labels KIND=LABEL,... (``core.file_events.parse_event_labels``)."""
-    from legfoot_ros.core.file_events import EventLabelError, parse_event_labels
-
-    try:
-        return parse_event_labels(text)
-    except EventLabelError as exc:
-        raise argparse.ArgumentTypeError(str(exc).removeprefix("--event-labels: ")) from None
+_jobs = _whole_number("worker processes", 1)
+_frames = _whole_number("frames", 0)
 
 
 def _add_leg_options(p: argparse.ArgumentParser, *, both: bool = False) -> None:

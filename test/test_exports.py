@@ -104,20 +104,21 @@ def both(tmp_path_factory) -> Path:
     return out
 
 
-def _labels(point) -> list[str]:
-    out, i = list(point["LABELS"]["value"]), 2
-    while f"LABELS{i}" in point:
-        out += point[f"LABELS{i}"]["value"]
+def _continued(point, name: str) -> list[str]:
+    """A POINT string list with its C3D continuations (NAME, NAME2, NAME3 ...)."""
+    out, i = list(point[name]["value"]), 2
+    while f"{name}{i}" in point:
+        out += point[f"{name}{i}"]["value"]
         i += 1
     return out
+
+
+def _labels(point) -> list[str]:
+    return _continued(point, "LABELS")
 
 
 def _descriptions(point) -> list[str]:
-    out, i = list(point["DESCRIPTIONS"]["value"]), 2
-    while f"DESCRIPTIONS{i}" in point:
-        out += point[f"DESCRIPTIONS{i}"]["value"]
-        i += 1
-    return out
+    return _continued(point, "DESCRIPTIONS")
 
 
 def check_c3d_against_csv(c3d_path: Path, leg_dirs: dict[str, Path]) -> dict[str, int]:
