@@ -56,6 +56,16 @@ _jobs = _whole_number("worker processes", 1)
 _frames = _whole_number("frames", 0)
 
 
+def _event_labels(text: str) -> dict[str, list[str]]:
+    """--event-labels KIND=LABEL,... (``core.file_events.parse_event_labels``)."""
+    from legfoot_ros.core.file_events import EventLabelError, parse_event_labels
+
+    try:
+        return parse_event_labels(text)
+    except EventLabelError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--event-labels: ")) from None
+
+
 def _add_leg_options(p: argparse.ArgumentParser, *, both: bool = False) -> None:
     """--markers, --side and the subject numbers, shared by calibrate and process (``both``:
     --side both, the default when the map and the trial have both legs)."""
