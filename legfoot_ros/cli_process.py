@@ -106,14 +106,16 @@ def add_parsers(sub) -> None:
     p.set_defaults(handler=cmd_calibrate)
 
     p = sub.add_parser("process", help="joint angles, moments and reaction forces of a recorded trial",
-                       description="Process one leg of a recorded walking trial: marker map, gap filling, "
+                       description="Process a recorded walking trial (both legs when the map and the trial "
+                                   "have them), or several trials or a folder of them: marker map, gap filling, "
                                    "Butterworth filtering, calibration, joint angles, force plates, inverse "
                                    "dynamics, gait events and strides. Writes DIR/results.csv, "
                                    "DIR/summary.json, DIR/thesis_angles.csv (the thesis's table 5.3/5.5 "
-                                   "marker angles for comparison), DIR/recording/ (rosbag2 MCAP) and DIR/report/ (PNG "
-                                   "figures on the gait-cycle axis). Frames without measured markers or "
-                                   "without a measured ground load during contact get no kinetics and a "
-                                   "quality flag.")
+                                   "marker angles for comparison), DIR/recording/ (rosbag2 MCAP), DIR/legfoot.rrd "
+                                   "(rerun) and DIR/report/ (figures on the gait-cycle axis); both legs: DIR/right/, "
+                                   "DIR/left/ and a report of both; several trials: DIR/<trial>/ each and a report "
+                                   "over all. Frames without measured markers or without a measured ground load "
+                                   "during contact get no kinetics and a quality flag.")
     p.add_argument("trials", type=Path, nargs="+", metavar="TRIAL",
                    help="walking trial(s) (.c3d, QTM .tsv or OpenSim .trc), or a folder of them (a visit): several "
                         "are processed on --jobs worker processes into DIR/<trial>/, with a report over all")
