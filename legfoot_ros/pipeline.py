@@ -337,7 +337,7 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     progression = None
     try:
         # the heels as mapped (this leg's before gap filling and filtering, like the other leg's)
-        raw = {**pm.positions, **getattr(pm, "raw", {})}
+        raw = {**pm.positions, **pm.raw}
         fore = [raw[m] for m in ("M3", "M4") if m in raw]
         heels = [raw.get("M9", np.full((n, 3), np.nan)), (other_markers or {}).get("M9")]
         progression = progression_frame(heels, np.mean(fore, axis=0) if fore else None, source=trial.source)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -267,11 +268,9 @@ def normative_comparison(result: ProcessResult, source: str, bands: dict) -> dic
 
     points = next(iter(bands.values())).mean.size if bands else POINTS
     curves = stride_curves(result, points)
-    with np.errstate(invalid="ignore"):
-        import warnings as _w
-        with _w.catch_warnings():
-            _w.simplefilter("ignore", RuntimeWarning)
-            means = {k: np.nanmean(np.array(v), axis=0) for k, v in curves.items()}
+    with warnings.catch_warnings():  # a point no stride has is NaN, by design
+        warnings.simplefilter("ignore", RuntimeWarning)
+        means = {k: np.nanmean(np.array(v), axis=0) for k, v in curves.items()}
     return {"file": source, "definition": "z = (subject's mean curve - band mean) / band SD per point of the "
                                           "gait cycle; rms_z over the cycle, within_1sd_pct of the points",
             "curves": compare(means, bands)}
