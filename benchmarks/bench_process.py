@@ -65,13 +65,17 @@ def whole_process(argv: list[str], out: Path, repeats: int) -> float:
     import statistics
     import subprocess
 
+    # as on a user's machine after the first run: bytecode cached (a session may set
+    # PYTHONDONTWRITEBYTECODE, which makes every start compile the package's sources again)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     times = []
-    for _ in range(repeats):
+    for k in range(repeats + 1):  # the first run writes the bytecode and is not timed
         shutil.rmtree(out, ignore_errors=True)
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "legfoot_ros.cli", *argv, "--out", str(out)], check=True,
+        subprocess.run([sys.executable, "-m", "legfoot_ros.cli", *argv, "--out", str(out)], check=True, env=env,
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        times.append(time.perf_counter() - t0)
+        if k:
+            times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
 
@@ -80,9 +84,11 @@ def import_time() -> float:
     import subprocess
 
     code = ("import legfoot_ros.cli_process, legfoot_ros.pipeline, legfoot_ros.adapters.process_outputs, "
-            "legfoot_ros.adapters.process_recording, legfoot_ros.adapters.process_report, matplotlib.figure")
+            "legfoot_ros.adapters.process_recording, legfoot_ros.adapters.process_report")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], check=True)
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
     return time.perf_counter() - t0
 
 
@@ -107,8 +113,11 @@ def main(argv: list[str] | None = None) -> int:
         chiba = str(DATA / "chiba_msfoot")
         one = [str(DATA / TRIALS[0][0]), "--markers", "chiba_msfoot", "--side", "right"]
         whole = {"one_leg_s": whole_process(["process", *one], out / "w1", args.repeats),
+                 "one_leg_no_rrd_s": whole_process(["process", *one, "--no-rrd"], out / "w1b", args.repeats),
                  "one_leg_no_report_no_recording_s": whole_process(["process", *one, "--no-report", "--no-recording"],
                                                                    out / "w2", args.repeats),
+                 "one_leg_results_only_s": whole_process(["process", *one, "--no-report", "--no-recording", "--no-rrd"],
+                                                         out / "w2b", args.repeats),
                  "imports_s": import_time(),
                  "visit_3_trials_jobs1_s": whole_process(["process", chiba, "--markers", "chiba_msfoot", "--side",
                                                           "right", "--jobs", "1"], out / "w3", 1),
@@ -137,8 +146,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  pipeline only:                     {result['pipeline_only_frames_per_s']:8.0f} frames/s")
         print(f"  recording (MCAP):                  {result['recording_frames_per_s']:8.0f} frames/s")
         print(f"  whole process, {TRIALS[0][0]} right leg (median of {args.repeats}):")
-        print(f"    report and recording             {whole['one_leg_s']:6.2f} s   (target 1.5 s, issue #13)")
+        print(f"    report, recording and rerun file {whole['one_leg_s']:6.2f} s   (target 1.5 s, issue #13)")
+        print(f"    --no-rrd (report and recording)  {whole['one_leg_no_rrd_s']:6.2f} s")
         print(f"    --no-report --no-recording       {whole['one_leg_no_report_no_recording_s']:6.2f} s")
+        print(f"    results only (also --no-rrd)     {whole['one_leg_results_only_s']:6.2f} s")
         print(f"    imports alone                    {whole['imports_s']:6.2f} s")
         print(f"  visit of the 3 chiba trials (right leg): --jobs 1 {whole['visit_3_trials_jobs1_s']:.2f} s, --jobs 2 "
               f"{whole['visit_3_trials_jobs2_s']:.2f} s (ratio {whole['visit_3_trials_jobs1_s'] / whole['visit_3_trials_jobs2_s']:.2f})")

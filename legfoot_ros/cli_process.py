@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 from legfoot_ros.core.errors import LegfootError
 
@@ -27,6 +29,92 @@ class _Progress:
         sys.stderr.flush()
         if fraction >= 1.0:
             sys.stderr.write("\n")
+
+
+class _RrdWriter:
+    """A forked child that imports rerun at once (0.4 s, on another core while this process reads
+    and processes the trial) and then writes each ``.rrd`` whose columns (``process_rerun.RrdColumns``)
+    are sent to it. Where there is no fork, :meth:`submit` writes at once. :meth:`close` waits and
+    raises ``LegfootError`` naming the file that could not be written."""
+
+    def __init__(self) -> None:
+        self._pid: int | None = None
+        if not hasattr(os, "fork"):
+            return
+        sys.stdout.flush()
+        sys.stderr.flush()
+        jobs_r, jobs_w = os.pipe()
+        done_r, done_w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child: never returns
+            os.close(jobs_w)
+            os.close(done_r)
+            os._exit(_rrd_child(jobs_r, done_w))
+        os.close(jobs_r)
+        os.close(done_w)
+        self._pid, self._jobs, self._done = pid, os.fdopen(jobs_w, "wb"), os.fdopen(done_r, "rb")
+
+    def submit(self, result, path: Path) -> None:
+        """Write ``path`` for one processed leg (``ProcessResult``), in the child."""
+        from legfoot_ros.adapters.process_rerun import log_rrd, rrd_columns
+
+        if self._pid is None:
+            log_rrd(rrd_columns(result), path)
+            return
+        import pickle
+
+        try:
+            pickle.dump((rrd_columns(result), Path(path)), self._jobs, protocol=pickle.HIGHEST_PROTOCOL)
+            self._jobs.flush()
+        except BrokenPipeError:
+            pass  # the child is gone: close() says why
+
+    def close(self, *, check: bool = True) -> None:
+        if self._pid is None:
+            return
+        import pickle
+
+        pid, self._pid = self._pid, None
+        try:
+            self._jobs.close()
+        except BrokenPipeError:
+            pass
+        try:
+            errors = pickle.load(self._done)
+        except (EOFError, pickle.UnpicklingError):
+            errors = None
+        self._done.close()
+        _, status = os.waitpid(pid, 0)
+        if check and errors:
+            raise LegfootError("; ".join(errors))
+        if check and (errors is None or status != 0):
+            raise LegfootError(f"the rerun file writer process ended with status {status}")
+
+
+def _rrd_child(jobs_fd: int, done_fd: int) -> int:
+    """The body of ``_RrdWriter``'s child: write each job's ``.rrd``; send back the errors."""
+    import pickle
+
+    errors: list[str] = []
+    try:
+        from legfoot_ros.adapters import rerun_log  # noqa: F401 - the import is the point: it is the slow part
+        from legfoot_ros.adapters.process_rerun import log_rrd
+
+        with os.fdopen(jobs_fd, "rb") as jobs:
+            while True:
+                try:
+                    columns, path = pickle.load(jobs)
+                except EOFError:
+                    break
+                try:
+                    log_rrd(columns, path)
+                except Exception as exc:  # noqa: BLE001 - reported to the parent, which names the file
+                    errors.append(f"{path}: {type(exc).__name__}: {exc}")
+    except BaseException as exc:  # noqa: BLE001
+        errors.append(f"the rerun file writer: {type(exc).__name__}: {exc}")
+    with os.fdopen(done_fd, "wb") as done:
+        pickle.dump(errors, done)
+    return 0
 
 
 def _positive(text: str) -> float:
@@ -251,12 +339,26 @@ def trial_paths(given: list[Path], *, static: Path | None = None) -> list[Path]:
 def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool) -> dict:
     """One trial into ``out``: its legs (``--side``), their files, and with both legs the
     both-legs summary and report. Returns {"legs": {side: (ProcessResult, summary)}}."""
+    t_start = time.perf_counter()
+    rrd = None if args.no_rrd else _RrdWriter()
+    try:
+        legs = _process_trial(args, path, out, rrd, t_start, quiet=quiet)
+    except BaseException:
+        if rrd is not None:
+            rrd.close(check=False)
+        raise
+    if rrd is not None:
+        rrd.close()
+    return legs
+
+
+def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWriter | None, t_start: float, *,
+                   quiet: bool) -> dict:
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.process_outputs import read_subject
     from legfoot_ros.adapters.readers import read_trial
     from legfoot_ros.pipeline import ProcessOptions, legs_in_trial
 
-    t_start = time.perf_counter()
     mmap = load_marker_map(args.markers)
     trial = read_trial(path, force_files=args.force_file, vertical_axis=args.vertical_axis)
     t_read = time.perf_counter()
@@ -282,7 +384,7 @@ def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool)
                              events=args.events, event_labels=args.event_labels)
     if side != "both":
         result, doc = _process_leg(args, path, trial, mmap, side, static, calibration, options, mass, height, out,
-                                   t_read, t_start, quiet=quiet)
+                                   t_read, t_start, quiet=quiet, rrd=rrd)
         return {"legs": {result.side: (result, doc)}}
     legs = legs_in_trial(trial, mmap, static=static)
     if len(legs) < 2:
@@ -292,14 +394,14 @@ def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool)
     for leg in legs:
         t_leg = time.perf_counter()
         results[leg] = _process_leg(args, path, trial, mmap, leg, static, None, options, mass, height, out / leg,
-                                    t_leg, t_leg, quiet=quiet, trial_dir=out, legs=tuple(legs))
+                                    t_leg, t_leg, quiet=quiet, rrd=rrd, trial_dir=out, legs=tuple(legs))
     _write_both(args, path, out, results, quiet=quiet)
     return {"legs": results}
 
 
 def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, static, calibration, options,
                  mass: float, height: float, out: Path, t_read: float, t_start: float, *, quiet: bool,
-                 trial_dir: Path | None = None, legs: tuple[str, ...] | None = None):
+                 rrd: _RrdWriter | None = None, trial_dir: Path | None = None, legs: tuple[str, ...] | None = None):
     """One leg: select (check) the side, process, write DIR's files; returns (result, summary)."""
     from legfoot_ros.adapters.process_outputs import write_results_csv, write_summary, write_thesis_angles_csv
     from legfoot_ros.pipeline import process_trial, select_side
@@ -318,15 +420,15 @@ def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, s
     write_results_csv(result, out / "results.csv")
     write_thesis_angles_csv(result, out / "thesis_angles.csv")
     written = ["results.csv", "summary.json", "thesis_angles.csv"]
+    if rrd is not None:
+        from legfoot_ros.adapters.process_rerun import RRD_NAME
+        rrd.submit(result, out / RRD_NAME)
+        written.append(RRD_NAME)
     if not args.no_recording:
         from legfoot_ros.adapters.process_recording import write_process_recording
         write_process_recording(result, trial, out / "recording")
         written.append("recording/")
         progress("recording", 0.95)
-    if not args.no_rrd:
-        from legfoot_ros.adapters.process_rerun import RRD_NAME, write_process_rrd
-        write_process_rrd(result, out / RRD_NAME)
-        written.append(RRD_NAME)
     if not args.no_report:
         from legfoot_ros.adapters.process_report import write_process_report
         write_process_report(result, out / "report", figure_format=args.figure_format,

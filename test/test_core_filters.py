@@ -82,12 +82,13 @@ def test_single_pass_is_minus_3db_and_forward_backward_minus_6db_at_cutoff(cutof
 
 def test_zero_phase_without_gaps_is_sosfiltfilt_with_odd_padding():
     """Without gaps, zero_phase is scipy's sosfiltfilt (odd extension, padlen 12 for order 3) along
-    the frame axis, for any axis position, and reports one filtered segment per channel."""
+    the frame axis (to rounding: core.dsp's own sosfiltfilt), for any axis position, and reports
+    one filtered segment per channel."""
     x = smooth_signal(500)
     sos = butterworth_sos(CUTOFF, RATE)
     assert default_padlen(sos) == 12
     xf, report = zero_phase(x, RATE, CUTOFF)
-    assert np.array_equal(xf, signal.sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=12))
+    np.testing.assert_allclose(xf, signal.sosfiltfilt(sos, x, axis=0, padtype="odd", padlen=12), rtol=0, atol=1e-12)
     assert [(s.channel, s.start, s.stop, s.filtered) for s in report.segments] == \
         [((c,), 0, 500, True) for c in range(3)]
     xt, _ = zero_phase(x.T, RATE, CUTOFF, axis=1)

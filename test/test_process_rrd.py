@@ -243,3 +243,17 @@ def test_columns_refuse_arrays_of_the_wrong_shape(tmp_path):
             log.markers_columns(np.arange(3.0), ["a", "b"], np.zeros((3, 3, 3)))
     finally:
         log.close()
+
+
+def test_a_rerun_file_that_cannot_be_written_fails_the_run_and_names_it(tmp_path, capsys):
+    """The .rrd is written by a forked child process (rerun's import on another core); when it
+    fails (here DIR/legfoot.rrd is a directory) the run still writes the other outputs, then
+    exits 1 with the file and the child's error, never 0."""
+    out = tmp_path / "out"
+    (out / "legfoot.rrd").mkdir(parents=True)
+    rc = main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right", "--out", str(out),
+               "--no-recording", "--no-report"])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert f"{out / 'legfoot.rrd'}:" in err and "IsADirectoryError" in err
+    assert (out / "results.csv").is_file()

@@ -40,9 +40,8 @@ from ..pipeline import ProcessResult
 from ..wire import SEGMENT_BODIES
 from .process_outputs import gait_phase_pct
 from .process_recording import JOINT_POINTS, joint_points, segment_poses
-from .rerun_log import RerunLog
 
-__all__ = ["RRD_NAME", "RrdSummary", "stride_of_frame", "write_process_rrd"]
+__all__ = ["RRD_NAME", "RrdColumns", "RrdSummary", "log_rrd", "rrd_columns", "stride_of_frame", "write_process_rrd"]
 
 RRD_NAME = "legfoot.rrd"
 """The file name in a leg's output directory."""
@@ -68,57 +67,92 @@ def stride_of_frame(result: ProcessResult) -> np.ndarray:
     return owner
 
 
-def write_process_rrd(result: ProcessResult, path: Path) -> RrdSummary:
-    """Write ``path`` (a ``.rrd``, replaced if it exists) for one processed leg: see the module
-    docstring. Opens with ``rerun PATH``."""
+@dataclass(frozen=True)
+class RrdColumns:
+    """What a leg's ``.rrd`` shows, as plain arrays (picklable, no rerun import): time ``t`` (s),
+    per frame."""
+
+    title: str
+    side: str
+    t: np.ndarray
+    marker_labels: list[str]
+    markers_m: np.ndarray
+    """(frames, markers, 3), lab."""
+    origins_m: np.ndarray
+    quaternions_xyzw: np.ndarray
+    force_n: np.ndarray
+    """(frames, 3): the foot's ground reaction force."""
+    cop_m: np.ndarray
+    reactions: list[tuple[str, np.ndarray, np.ndarray]]
+    """(joint, force (frames, 3) N, point (frames, 3) m)."""
+    plots: list[tuple[str, str, np.ndarray]]
+    """(entity, name, values (frames,)) of the scalar series on ``capture``."""
+    strides: list[tuple[np.ndarray, np.ndarray]]
+    """Per stride: (its frames' mask, their gait phase %)."""
+
+
+def rrd_columns(result: ProcessResult) -> RrdColumns:
+    """The arrays :func:`log_rrd` sends for one processed leg (see the module docstring)."""
+    t = np.asarray(result.time_s, dtype=float)
+    n = len(t)
+    other = "left" if result.side == "right" else "right"
+    labels, columns = [], []
+    for side, markers in ((result.side, result.markers.positions), (other, result.other_markers)):
+        for m in PROTOCOL_MARKERS:
+            if m in markers:
+                labels.append(f"{side}/{m}")
+                columns.append(np.asarray(markers[m], dtype=float))
+    origins, quats = segment_poses(result)
+    load = result.load
+    cop = np.where(load.contact[:, None], load.cop_m, np.nan)  # as results.csv: no COP off contact
+    force = np.asarray(load.force_n, dtype=float)
+    kin = result.kinetics
+    points = joint_points(result)
+    forces = {**{j: kin.reaction_forces[:, i] for i, j in enumerate(REACTION_JOINTS)}, "knee": kin.knee_force}
+    valid = result.valid[:, None]
+    series = {"angle_deg": np.degrees(result.drivers.angles),
+              "moment_nm": np.where(valid, kin.joint_moments, np.nan),
+              "power_w": np.where(valid, result.joint_power_w, np.nan)}
+    plots = [(f"/joints/{kind}/{d}", d, values[:, k]) for kind, values in series.items()
+             for k, d in enumerate(DOF_NAMES) if d in result.measured_dofs]
+    phase, owner = gait_phase_pct(result), stride_of_frame(result)
+    strides = [(owner == k, phase[owner == k]) for k in range(len(result.strides))]
+    return RrdColumns(f"{Path(result.source).name} ({result.side} leg)", result.side, t, labels,
+                      np.stack(columns, axis=1) if columns else np.zeros((n, 0, 3)), origins, quats, force, cop,
+                      [(joint, forces[joint], points[:, i]) for i, joint in enumerate(JOINT_POINTS)], plots, strides)
+
+
+def log_rrd(columns: RrdColumns, path: Path) -> RrdSummary:
+    """Write ``path`` (a ``.rrd``, replaced if it exists) from :func:`rrd_columns`. Opens with
+    ``rerun PATH``."""
+    from .rerun_log import RerunLog
+
     t0 = time.perf_counter()
     path = Path(path)
     if path.exists():
         path.unlink()
-    t = np.asarray(result.time_s, dtype=float)
-    n = len(t)
-    other = "left" if result.side == "right" else "right"
-    log = RerunLog(path, application_id="legfoot_process", powers=True,
-                   recording_name=f"{Path(result.source).name} ({result.side} leg)")
+    c, t = columns, columns.t
+    log = RerunLog(path, application_id="legfoot_process", powers=True, recording_name=c.title)
     try:
-        labels, columns = [], []
-        for side, markers in ((result.side, result.markers.positions), (other, result.other_markers)):
-            for m in PROTOCOL_MARKERS:
-                if m in markers:
-                    labels.append(f"{side}/{m}")
-                    columns.append(np.asarray(markers[m], dtype=float))
-        log.markers_columns(t, labels, np.stack(columns, axis=1) if columns else np.zeros((n, 0, 3)))
-
-        origins, quats = segment_poses(result)
-        log.segments_columns(t, SEGMENT_BODIES, origins, quats)
-
-        load = result.load
-        cop = np.where(load.contact[:, None], load.cop_m, np.nan)  # as results.csv: no COP off contact
-        force = np.asarray(load.force_n, dtype=float)
-        log.grf_columns(f"{result.side}_foot", t, force, cop)
-
-        kin = result.kinetics
-        points = joint_points(result)
-        forces = {**{j: kin.reaction_forces[:, i] for i, j in enumerate(REACTION_JOINTS)}, "knee": kin.knee_force}
-        for i, joint in enumerate(JOINT_POINTS):
-            log.reaction_columns(joint, t, forces[joint], points[:, i])
-
-        valid = result.valid[:, None]
-        series = {"angle_deg": np.degrees(result.drivers.angles),
-                  "moment_nm": np.where(valid, kin.joint_moments, np.nan),
-                  "power_w": np.where(valid, result.joint_power_w, np.nan)}
-        plots = [(f"/joints/{kind}/{d}", d, values[:, k]) for kind, values in series.items()
-                 for k, d in enumerate(DOF_NAMES) if d in result.measured_dofs]
-        for entity, name, values in plots:
+        log.markers_columns(t, c.marker_labels, c.markers_m)
+        log.segments_columns(t, SEGMENT_BODIES, c.origins_m, c.quaternions_xyzw)
+        log.grf_columns(f"{c.side}_foot", t, c.force_n, c.cop_m)
+        for joint, force, point in c.reactions:
+            log.reaction_columns(joint, t, force, point)
+        for entity, name, values in c.plots:
             log.series_columns(entity, name, t, values)
-        plots.append((f"/plates/fz_n/{result.side}_foot", f"{result.side} foot", force[:, 2]))  # sent by grf_columns
-        phase, owner = gait_phase_pct(result), stride_of_frame(result)
-        for k in range(len(result.strides)):
-            inside = owner == k
+        plots = [*c.plots, (f"/plates/fz_n/{c.side}_foot", f"{c.side} foot", c.force_n[:, 2])]  # sent by grf_columns
+        for k, (inside, phase) in enumerate(c.strides):
             if not inside.any():
                 continue
             for entity, name, values in plots:
-                log.cycle_columns(f"{entity}/stride{k + 1}", f"{name} stride {k + 1}", phase[inside], values[inside])
+                log.cycle_columns(f"{entity}/stride{k + 1}", f"{name} stride {k + 1}", phase, values[inside])
     finally:
         log.close()
-    return RrdSummary(path, n, len(result.strides), time.perf_counter() - t0)
+    return RrdSummary(path, len(t), len(c.strides), time.perf_counter() - t0)
+
+
+def write_process_rrd(result: ProcessResult, path: Path) -> RrdSummary:
+    """Write ``path`` (a ``.rrd``, replaced if it exists) for one processed leg: see the module
+    docstring. Opens with ``rerun PATH``."""
+    return log_rrd(rrd_columns(result), path)

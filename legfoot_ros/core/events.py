@@ -38,7 +38,7 @@ from typing import Mapping
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import butter, filtfilt, find_peaks
+from .dsp import butter_lowpass_sos, find_peaks, sosfiltfilt
 
 from .errors import LegfootError
 from .forceplates import FootLoad, SIDES
@@ -197,11 +197,16 @@ def plate_events(load: FootLoad, threshold_n: float = 20.0, min_contact_s: float
 # --------------------------------------------------------------------------- kinematics (FVA)
 
 
+_PADLEN_2ND_ORDER = 9
+"""Frames of odd extension for the 2nd-order filter: ``scipy.signal.filtfilt``'s default for
+(b, a) of 3 coefficients, 3 · 3."""
+
+
 @lru_cache(maxsize=32)
-def _butter2(wn: float) -> tuple[Array, Array]:
-    """2nd-order Butterworth low-pass (b, a) at normalised cutoff ``wn`` (designed once per
-    cutoff: the design costs more than filtering a trial; the arrays are not to be modified)."""
-    return butter(2, wn)
+def _butter2(cutoff_hz: float, rate_hz: float) -> Array:
+    """2nd-order Butterworth low-pass (one section) at ``cutoff_hz`` for ``rate_hz`` (designed
+    once per cutoff: the design costs more than filtering a trial; not to be modified)."""
+    return butter_lowpass_sos(2, cutoff_hz, rate_hz)
 
 
 def _parabolic(t: Array, y: Array, k: int) -> float:
@@ -230,7 +235,7 @@ def _extremes(x: Array, min_drop: float) -> tuple[NDArray[np.intp], NDArray[np.b
     end of the data whose recovery the trial did not record, e.g. the last foot strike of a
     slow walk, where the foot keeps lowering onto its fore-foot for 0.1-0.3 s after the heel
     lands and the vertical velocity recovers slowly from its trough."""
-    k, props = find_peaks(x, prominence=(None, None))
+    k, props = find_peaks(x, prominence=True)
     if not k.size:
         return k, np.zeros(0, dtype=bool)
     lb, rb = props["left_bases"], props["right_bases"]
@@ -284,9 +289,8 @@ def kinematic_events(
         if cutoff_hz is not None:
             if not 0 < cutoff_hz < fs / 2:
                 raise InvalidEventInputError(f"cutoff_hz: expected 0 < cutoff < {fs / 2:g} Hz (Nyquist), got {cutoff_hz!r}")
-            bb, aa = _butter2(cutoff_hz / (fs / 2))
-            if b - a > 3 * max(len(aa), len(bb)):
-                c = filtfilt(bb, aa, c, axis=0)
+            if b - a > _PADLEN_2ND_ORDER:
+                c = sosfiltfilt(_butter2(cutoff_hz, fs), c, _PADLEN_2ND_ORDER)
         # velocities between frames (first differences at the mid-times): no central-difference
         # smearing of the sharp vertical-speed extremes at lift-off and touch-down
         v = np.diff(c, axis=0) / np.diff(ts)[:, None]

@@ -32,8 +32,7 @@ from typing import Final, Literal, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
-
+from . import dsp
 from .errors import LegfootError
 from .kernels import filters as filter_kernels, packed
 from .kernels.filters import CausalState, LagRings, LagTables, SosTables
@@ -83,8 +82,7 @@ def butterworth_sos(cutoff_hz: float, rate_hz: float, order: int = THESIS_ORDER)
     Raises ``FilterConfigError`` for cutoff <= 0 or >= Nyquist, a bad rate or order.
     """
     _check_design(cutoff_hz, rate_hz, order)
-    return np.asarray(signal.butter(int(order), float(cutoff_hz), btype="lowpass", fs=float(rate_hz),
-                                    output="sos"), dtype=float)
+    return dsp.butter_lowpass_sos(int(order), float(cutoff_hz), float(rate_hz))
 
 
 def default_padlen(sos: FloatArray) -> int:
@@ -186,13 +184,14 @@ def zero_phase(x: ArrayLike, rate_hz: float, cutoff_hz: float, order: int = THES
 
     The thesis used order 3 with 6 Hz for markers and 16 Hz for force plates. Each channel's
     NaN samples split it into finite segments, each filtered on its own by
-    ``scipy.signal.sosfiltfilt`` with odd extension of ``padlen`` frames (default
+    ``dsp.sosfiltfilt`` (``scipy.signal.sosfiltfilt``'s) with odd extension of ``padlen`` frames (default
     ``default_padlen``: 12 for order 3); segments of at most ``padlen`` frames are returned
     unfiltered and listed in ``report.too_short``; gaps stay NaN. Magnitude response |H|² of the
     single-pass design: -6.02 dB at the cutoff, zero phase. Returns (filtered x, report).
     """
     sos = butterworth_sos(cutoff_hz, rate_hz, order)
     pad = _check_padlen(padlen, sos)
+    zi = dsp.sosfilt_zi(sos)
     arr = _as_signal(x, "x")
     flat, shape = _frames_first(arr, axis)
     out = np.full_like(flat, np.nan)
@@ -201,8 +200,7 @@ def zero_phase(x: ArrayLike, rate_hz: float, cutoff_hz: float, order: int = THES
         for start, stop in runs:
             piece = flat[start:stop][:, cols]
             filtered = stop - start > pad
-            out[start:stop, cols] = (signal.sosfiltfilt(sos, piece, axis=0, padtype="odd", padlen=pad)
-                                     if filtered else piece)
+            out[start:stop, cols] = dsp.sosfiltfilt(sos, piece, pad, zi) if filtered else piece
             segments += [Segment(tuple(int(i) for i in np.unravel_index(c, shape[1:])), start, stop, filtered)
                          for c in cols]
     segments.sort(key=lambda s: (s.channel, s.start))
@@ -283,10 +281,10 @@ def _close_segment(sos: FloatArray, zi_unit: FloatArray, y: FloatArray, x_tail: 
     pad = x_tail.shape[0] - 1
     if pad > 0:
         ext = 2.0 * x_tail[-1] - x_tail[-2::-1]
-        y_ext, _ = signal.sosfilt(sos, ext, axis=0, zi=state.transpose(0, 2, 1))
+        y_ext = dsp.sosfilt(sos, ext, state.copy())
         y = np.concatenate((y, y_ext), axis=0)
     rev = y[::-1]
-    z, _ = signal.sosfilt(sos, rev, axis=0, zi=zi_unit[:, :, None] * rev[0][None, None, :])
+    z = dsp.sosfilt(sos, rev, zi_unit[:, None, :] * rev[0][None, :, None])
     return z[::-1][: y.shape[0] - pad]
 
 
@@ -314,7 +312,7 @@ class CausalButterworth:
         self.n_channels = _check_channels(n_channels)
         self.sos = butterworth_sos(cutoff_hz, rate_hz, order)
         self.rate_hz, self.cutoff_hz, self.order = float(rate_hz), float(cutoff_hz), int(order)
-        self._zi_unit = signal.sosfilt_zi(self.sos)  # (n_sections, 2), steady state for input 1
+        self._zi_unit = dsp.sosfilt_zi(self.sos)  # (n_sections, 2), steady state for input 1
         n_sec = self.sos.shape[0]
         self._state = np.zeros((n_sec, self.n_channels, 2))
         self._active = np.zeros(self.n_channels, dtype=bool)
@@ -349,10 +347,8 @@ class CausalButterworth:
 
     def group_delay_s(self, frequency_hz: float = 0.0) -> float:
         """Group delay of the single-pass design at ``frequency_hz`` (s); its lag for slow signals."""
-        b, a = signal.sos2tf(self.sos)
         w = 2.0 * math.pi * float(frequency_hz) / self.rate_hz
-        _, gd = signal.group_delay((b, a), w=[max(w, 1e-9)])
-        return float(gd[0]) / self.rate_hz
+        return dsp.group_delay_sos(self.sos, w) / self.rate_hz
 
     def reset(self) -> None:
         """Forget all state and counters."""
@@ -393,8 +389,7 @@ class CausalButterworth:
             start = ~self._active
             if start.any():
                 self._state[:, start, :] = self._zi_unit[:, None, :] * x[0, start][None, :, None]
-            y, zf = signal.sosfilt(self.sos, x, axis=0, zi=self._state.transpose(0, 2, 1))
-            self._state[...] = zf.transpose(0, 2, 1)  # in place: the kernel's state is this array
+            y = dsp.sosfilt(self.sos, x, self._state)  # in place: the kernel's state is this array
             self._active[...] = True
             self._in_gap[...] = False
             self.frames_seen += m
@@ -409,8 +404,9 @@ class CausalButterworth:
             for start, stop in _runs(col):
                 if not (start == 0 and self._active[c]):
                     self._state[:, c, :] = self._zi_unit * x[start, c]
-                y[start:stop, c], self._state[:, c, :] = signal.sosfilt(self.sos, x[start:stop, c],
-                                                                       zi=self._state[:, c, :])
+                piece_state = self._state[:, c:c + 1, :].copy()
+                y[start:stop, c] = dsp.sosfilt(self.sos, x[start:stop, c:c + 1], piece_state)[:, 0]
+                self._state[:, c, :] = piece_state[:, 0, :]
             self._in_gap[c] = bool(missing[-1])
             self._active[c] = bool(col[-1])
         self.frames_seen += m
@@ -463,7 +459,7 @@ class FixedLagSmoother:
         self.padlen = _check_padlen(padlen, self.sos)
         self.window_frames = self.lag_frames + self.padlen + self.DERIVATIVE_MARGIN + 1
         n_sec, L, C = self.sos.shape[0], self.window_frames, self.n_channels
-        self._zi_unit = signal.sosfilt_zi(self.sos)
+        self._zi_unit = dsp.sosfilt_zi(self.sos)
         self._x = np.full((L, C), np.nan)          # raw samples (NaN in gaps), ring
         self._y = np.full((L, C), np.nan)          # forward-pass output, ring
         self._s = np.zeros((L, n_sec, C, 2))       # forward state after each frame, ring

@@ -27,7 +27,6 @@ from typing import Final, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import CubicSpline
 
 from .errors import LegfootError
 
@@ -181,6 +180,8 @@ def _spline_fill(p: FloatArray, vis: NDArray[np.bool_], m: int, start: int, stop
     after = after[: next((i for i, f in enumerate(after) if not vis[f, m]), len(after))]
     if len(before) < MIN_SPLINE_CONTEXT or len(after) < MIN_SPLINE_CONTEXT:
         return None
+    from scipy.interpolate import CubicSpline  # here: scipy.interpolate costs 0.5 s, and most trials fill no gap
+
     frames = np.array(before + after)
     spline = CubicSpline(frames / rate_hz, p[frames, m], axis=0)
     return spline(np.arange(start, stop) / rate_hz)

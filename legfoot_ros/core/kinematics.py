@@ -16,7 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import lapack
 
 from .errors import ConvergenceError, InvalidDriverError, SingularConfigurationError
 from .kernels import rows as row_kernels
@@ -171,6 +170,8 @@ class LinearizedSystem:
         self.redundancy = redundancy
         n = model.n_independent
         if redundancy == "reduced":
+            from scipy.linalg import lapack  # here, not at import: scipy.linalg costs 0.2 s of a process run
+
             # factor J^T: the transpose of the C-ordered rows is Fortran-ordered, so LAPACK
             # works in place without a copy; J x = b is then the transposed solve.
             self.lu, self.piv, info = lapack.dgetrf(jac[:n].T, overwrite_a=1)
@@ -184,6 +185,8 @@ class LinearizedSystem:
     def solve(self, rhs: Array) -> Array:
         """x with Phi_q x = rhs (rhs over all 67 rows)."""
         if self.redundancy == "reduced":
+            from scipy.linalg import lapack
+
             x, _ = lapack.dgetrs(self.lu, self.piv, rhs[: self.model.n_independent], trans=1)
             return x
         return self.pinv @ rhs
@@ -191,6 +194,8 @@ class LinearizedSystem:
     def solve_transposed(self, rhs: Array) -> Array:
         """lambda (67) with Phi_q^T lambda = rhs (63)."""
         if self.redundancy == "reduced":
+            from scipy.linalg import lapack
+
             lam = np.zeros(self.model.n_equations)
             lam[: self.model.n_independent], _ = lapack.dgetrs(self.lu, self.piv, rhs, trans=0)
             return lam

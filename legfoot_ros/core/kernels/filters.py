@@ -307,3 +307,20 @@ def fixed_lag_estimate(n, k, derivatives, tables, rings, value, d1, d2):
             g1, g2 = _stencil_at(z, m, i - a, dt)
             d1[c] = g1
             d2[c] = g2
+
+
+@njit(cache=True)
+def sos_columns(sos, x, state, out):
+    """Filter every column of ``x`` (frames, C) through ``sos`` from ``state`` (n_sec, C, 2;
+    updated to the state after the last frame) into ``out`` (frames, C): ``sosfilt`` along
+    axis 0, transposed direct form II (``dsp.sosfilt``)."""
+    n_sec = sos.shape[0]
+    for c in range(x.shape[1]):
+        for t in range(x.shape[0]):
+            v = x[t, c]
+            for i in range(n_sec):
+                o = sos[i, 0] * v + state[i, c, 0]
+                state[i, c, 0] = sos[i, 1] * v - sos[i, 4] * o + state[i, c, 1]
+                state[i, c, 1] = sos[i, 2] * v - sos[i, 5] * o
+                v = o
+            out[t, c] = v
