@@ -86,6 +86,26 @@ def import_time() -> float:
     return time.perf_counter() - t0
 
 
+def report_ms(out: Path, repeats: int) -> dict[str, float]:
+    """Best in-process wall time (ms) of the report of the first trial, one leg (the spatiotemporal
+    page and ``write_legs_report``: ``write_process_report``), per figure format."""
+    from legfoot_ros.adapters.process_report import write_process_report
+
+    rel, side, mmap, _, subject = TRIALS[0]
+    trial = read_trial(DATA / rel)
+    subj = {**trial.subject, **subject}
+    r = process_trial(trial, load_marker_map(mmap), side, mass_kg=subj["mass_kg"], height_m=subj["height_m"])
+    best = {}
+    for fmt in ("svg", "png"):
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            write_process_report(r, out / f"report_{fmt}", figure_format=fmt)
+            times.append(time.perf_counter() - t0)
+        best[fmt] = 1e3 * min(times)
+    return best
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -104,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
                 core = res["read_s"] + res["pipeline_s"] + res["write_s"]
                 if spec[0] not in best or core < best[spec[0]]["full_s"]:
                     best[spec[0]] = {**res, "full_s": core}
+        report = report_ms(out, args.repeats)
         chiba = str(DATA / "chiba_msfoot")
         one = [str(DATA / TRIALS[0][0]), "--markers", "chiba_msfoot", "--side", "right"]
         whole = {"one_leg_s": whole_process(["process", *one], out / "w1", args.repeats),
@@ -123,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         "recording_frames_per_s": frames / sum(b["recording_s"] for b in best.values()),
         "frames": frames,
         "whole_process": whole,
+        "report_ms": report,
         "trials": {k: {kk: round(vv, 5) if isinstance(vv, float) else vv for kk, vv in v.items()}
                    for k, v in best.items()},
     }
@@ -136,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  full (read + pipeline + csv/json): {result['process_frames_per_s']:8.0f} frames/s   (target 5000)")
         print(f"  pipeline only:                     {result['pipeline_only_frames_per_s']:8.0f} frames/s")
         print(f"  recording (MCAP):                  {result['recording_frames_per_s']:8.0f} frames/s")
+        print(f"  report svg / png (in process, right leg):  {report['svg']:.0f} / {report['png']:.0f} ms")
         print(f"  whole process, {TRIALS[0][0]} right leg (median of {args.repeats}):")
         print(f"    report and recording             {whole['one_leg_s']:6.2f} s   (target 1.5 s, issue #13)")
         print(f"    --no-report --no-recording       {whole['one_leg_no_report_no_recording_s']:6.2f} s")

@@ -153,8 +153,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--no-rrd", action="store_true",
                    help="do not write DIR/legfoot.rrd (rerun: markers, segments, GRF and joint reaction forces as "
                         "arrows, the plots on the capture and the gait-cycle timelines; 'rerun DIR/legfoot.rrd')")
-    p.add_argument("--figure-format", choices=("png", "svg", "pdf"), default="png",
-                   help="file format of the report's figures (default png)")
+    p.add_argument("--figure-format", choices=("svg", "png", "pdf"), default="svg",
+                   help="file format of the report's figures: svg (default, fast: the package's own writer, "
+                        "milliseconds a page), png or pdf (through matplotlib: about 1-2 s more a report)")
     p.add_argument("--normative", type=Path, metavar="FILE",
                    help="band file of 'legfoot normative build': drawn grey behind the curves, and the subject's "
                         "curves compared with it in summary.json ('normative')")

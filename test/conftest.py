@@ -56,3 +56,13 @@ def right_model() -> LegFootModel:
 def configuration(model: LegFootModel, d: DriverSample) -> np.ndarray:
     """Consistent q of a driver sample (closed-form forward kinematics)."""
     return model.forward_kinematics(d.angles, d.knee_point, d.knee_x, d.knee_y)
+
+
+def svg_texts(path) -> list[str]:
+    """The lines of text of an SVG report page, in document order; the file must parse as XML
+    and be an <svg> of the report's 1200 × 800 px viewBox."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(open(path, "rb").read())
+    assert root.tag == "{http://www.w3.org/2000/svg}svg" and root.get("viewBox") == "0 0 1200 800", path
+    return [t.text or "" for t in root.iter("{http://www.w3.org/2000/svg}text")]

@@ -1,8 +1,14 @@
-"""Tests of the gait-cycle report: stride resampling, mean/SD with the NaN rule, PNG figures."""
+"""Tests of the gait-cycle report: stride resampling, mean/SD with the NaN rule, the figures (SVG by
+default without matplotlib, PNG and PDF through matplotlib)."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import warnings
+import xml.etree.ElementTree as ET
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -157,16 +163,29 @@ def _check_png(path):
     return img
 
 
+def _check_svg(path) -> ET.Element:
+    """The file parses as XML: an <svg> of a 1200 × 800 px viewBox (12 × 8 in at 100 dpi)."""
+    assert path.is_file() and path.suffix == ".svg"
+    root = ET.fromstring(path.read_bytes())
+    assert root.tag == "{http://www.w3.org/2000/svg}svg"
+    assert root.get("viewBox") == "0 0 1200 800"
+    return root
+
+
+def _texts(root: ET.Element) -> list[str]:
+    return [t.text or "" for t in root.iter("{http://www.w3.org/2000/svg}text")]
+
+
 def test_write_report_three_strides_writes_four_valid_pngs(tmp_path):
     """A synthetic 3-stride trial (with a reference ankle moment overlaid) writes angles.png,
-    grf.png, moments.png and reaction_forces.png into a new nested directory; each starts with
-    the PNG signature and reads back with matplotlib as an image larger than 500×500 px
-    (12×8 in at 100 dpi)."""
+    grf.png, moments.png and reaction_forces.png through matplotlib into a new nested
+    directory; each starts with the PNG signature and reads back with matplotlib as an image
+    of 1200×800 px (12×8 in at 100 dpi)."""
     out = tmp_path / "new" / "report"
     ref = {"moments.talocrural_flexion lab ankle moment":
            np.tile(np.sin(np.linspace(0, np.pi, 101)), (4, 1))}
     paths = write_report(out, **_synthetic_trial(), toe_off_pct=[60.0, 61.0, np.nan],
-                         title="synthetic", reference=ref)
+                         title="synthetic", reference=ref, figure_format="png")
     assert [p.name for p in paths] == [f"{n}.png" for n in FIGURES if n != "powers"]
     for p in paths:
         assert p.parent == out
@@ -174,16 +193,45 @@ def test_write_report_three_strides_writes_four_valid_pngs(tmp_path):
         assert img.shape[:2] == (800, 1200)
 
 
+def test_the_default_svg_report_has_the_reference_and_needs_no_matplotlib(tmp_path):
+    """The default format is SVG, written in a new process that never imports matplotlib; the
+    reference curve is a dashed line named in the moments panel's legend, and the panel
+    titles count the strides."""
+    code = f"""
+import sys
+import numpy as np
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+from test_adapters_report import _synthetic_trial
+from legfoot_ros.adapters.report import write_report
+ref = {{"moments.talocrural_flexion lab ankle moment": np.tile(np.sin(np.linspace(0, np.pi, 101)), (4, 1))}}
+paths = write_report({str(tmp_path)!r}, **_synthetic_trial(), toe_off_pct=[60.0, 61.0, 59.0], title="t", reference=ref)
+print(",".join(p.name for p in paths))
+assert "matplotlib" not in sys.modules, "matplotlib imported"
+"""
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip().split(",") == [f"{n}.svg" for n in FIGURES if n != "powers"]
+    texts = _texts(_check_svg(tmp_path / "moments.svg"))
+    assert "lab ankle moment (mean, n = 4)" in texts
+    assert texts.count("n = 3 strides") == 7
+    root = _check_svg(tmp_path / "angles.svg")
+    assert "mean toe-off (60 %)" in _texts(root)
+
+
 def test_write_report_zero_strides_plots_against_time(tmp_path):
-    """With no strides (and no toe-off) the four figures are still written as valid PNGs
-    (drawn against time), and a reference is accepted but not drawn."""
+    """With no strides (and no toe-off) the four figures are still written as valid SVGs
+    (drawn against time, said in the titles and the x label), and a reference is accepted but
+    not drawn."""
     trial = _synthetic_trial()
     trial.update(strides=[], side="left")
     ref = {"grf.z": np.ones((2, 101))}
     paths = write_report(tmp_path, **trial, toe_off_pct=None, title="no strides", reference=ref)
-    assert sorted(p.name for p in paths) == sorted(f"{n}.png" for n in FIGURES if n != "powers")
+    assert sorted(p.name for p in paths) == sorted(f"{n}.svg" for n in FIGURES if n != "powers")
     for p in paths:
-        _check_png(p)
+        texts = _texts(_check_svg(p))
+        assert "no strides: whole trial vs time" in texts
+        assert "time (s) — no strides" in texts
+        assert not any("(mean, n = 2)" in t for t in texts)
 
 
 def test_write_report_warns_about_dropped_strides(tmp_path):
@@ -218,24 +266,22 @@ def test_write_report_rejects_bad_arguments(tmp_path):
 
 
 def _svg_texts(paths) -> dict[str, str]:
-    return {p.stem: p.read_text(encoding="utf-8") for p in paths}
+    """Each SVG's texts, one line each (titles and labels are split into lines)."""
+    return {p.stem: "\n".join(_texts(_check_svg(p))) for p in paths}
 
 
 def test_powers_one_stride_not_measured_and_svg(tmp_path):
     """With powers the report has a powers figure (W/kg, 'generation' on its axes); a DOF left
     out of ``measured`` says 'not measured' in its angle, moment and power panels and the
     others do not; one stride gives neither '± 1 SD' nor 'mean' in titles and legends (three
-    do); SVG and PDF are written when asked (SVG text kept as text to read it back)."""
-    import matplotlib
-
+    do); PDF is written through matplotlib when asked."""
     trial = _synthetic_trial(n_strides=1)
     power = trial["moments_nm"] * 0.5
     measured = [d for d in DOF_NAMES if d != "mtp_flexion"]
-    with matplotlib.rc_context({"svg.fonttype": "none"}):
-        one = _svg_texts(write_report(tmp_path / "one", **trial, toe_off_pct=[60.0], title="one",
-                                      powers_w=power, measured=measured, figure_format="svg"))
-        three = _svg_texts(write_report(tmp_path / "three", **_synthetic_trial(n_strides=3), toe_off_pct=[60.0] * 3,
-                                        title="three", figure_format="svg"))
+    one = _svg_texts(write_report(tmp_path / "one", **trial, toe_off_pct=[60.0], title="one",
+                                  powers_w=power, measured=measured))
+    three = _svg_texts(write_report(tmp_path / "three", **_synthetic_trial(n_strides=3), toe_off_pct=[60.0] * 3,
+                                    title="three", figure_format="svg"))
     assert sorted(one) == sorted(FIGURES)
     assert "W/kg" in one["powers"] and "generation" in one["powers"]
     for name in ("angles", "moments", "powers"):
@@ -251,3 +297,24 @@ def test_powers_one_stride_not_measured_and_svg(tmp_path):
         write_report(tmp_path / "bad", **trial, toe_off_pct=None, title="x", figure_format="jpg")
     with pytest.raises(ValueError, match="measured"):
         write_report(tmp_path / "bad", **trial, toe_off_pct=None, title="x", measured=["ankle"])
+
+
+def test_a_table_page_in_svg_and_through_matplotlib(tmp_path):
+    """The spatiotemporal page's table (a TableView) as SVG: the title, the bold header and every
+    cell as text, escaped; as PNG through matplotlib: a 1200×800 px image."""
+    from legfoot_ros.adapters.report_figure import TableView, write_table
+
+    view = TableView("Spatiotemporal <test> & co", ["parameter", "unit", "right", "left"],
+                     [["Walking speed", "m/s", "1.18 ± 0.06  (n=2)", "—"], ["Strides / steps", "", "2 / 3", "3 / 4"]],
+                     [0.24, 0.12, 0.3, 0.3], "note one\nnote <two>")
+    svg = write_table(view, tmp_path / "page", "svg")
+    assert svg.name == "page.svg"
+    root = _check_svg(svg)
+    texts = _texts(root)
+    assert texts[0] == "Spatiotemporal <test> & co"
+    for cell in ("parameter", "Walking speed", "1.18 ± 0.06  (n=2)", "—", "3 / 4", "note <two>"):
+        assert cell in texts
+    bold = [t.text for t in root.iter("{http://www.w3.org/2000/svg}text") if t.get("font-weight") == "bold"]
+    assert bold == ["parameter", "unit", "right", "left"]
+    img = _check_png(write_table(view, tmp_path / "page", "png"))
+    assert img.shape[:2] == (800, 1200)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import svg_texts
 
 from legfoot_ros.adapters.process_outputs import results_columns
 from legfoot_ros.cli import main
@@ -29,7 +30,7 @@ def test_process_writes_results_summary_recording_and_report(tmp_path, capsys):
     """A chiba trial gives results.csv (one row per marker frame, every documented column),
     summary.json (strides with their events and per-stride moment peaks, what was measured vs.
     assumed, flagged frame counts), a rosbag2 MCAP recording readable with rosbags, and the
-    report figures."""
+    report figures (SVG by default, the stride count in the panel titles)."""
     out = tmp_path / "out"
     assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right", "--out", str(out)]) == 0
     text = capsys.readouterr().out
@@ -56,8 +57,12 @@ def test_process_writes_results_summary_recording_and_report(tmp_path, capsys):
     assert len(rec["/legfoot/markers"]) == 552
     assert len(rec["/legfoot/joint_states"]) == doc["frames_with_kinetics"]
     assert forceplate_topic(1, "wrench") in rec and "/legfoot/reaction/talocrural" in rec
-    for name in ("angles.png", "grf.png", "moments.png", "powers.png", "reaction_forces.png"):
-        assert (out / "report" / name).stat().st_size > 10_000
+    n = len(doc["strides"])
+    for name in ("angles", "grf", "moments", "powers", "reaction_forces"):
+        counts = [t for t in svg_texts(out / "report" / f"{name}.svg") if t.startswith("n = ")]
+        assert counts and all(t == f"n = {n} strides" or f" of {n} " in t for t in counts), (name, counts)
+    assert "Walking speed" in svg_texts(out / "report" / "spatiotemporal.svg")
+    assert not list((out / "report").glob("*.png"))
 
 
 def test_calibrate_then_process_with_subject_equals_process_with_static(tmp_path, capsys):
@@ -125,8 +130,9 @@ def test_both_legs_by_default_equal_each_leg_alone(tmp_path, capsys):
     doc = json.loads((both / "summary.json").read_text())
     assert doc["sides"] == ["right", "left"] and doc["subject"]["mass_kg"] == pytest.approx(57.0)
     assert {w["side"] for w in doc["warnings"]} == {"right", "left"}
-    for name in ("angles.png", "moments.png", "powers.png", "grf.png", "reaction_forces.png"):
-        assert (both / "report" / name).stat().st_size > 10_000
+    for name in ("angles.svg", "moments.svg", "powers.svg", "grf.svg", "reaction_forces.svg"):
+        texts = svg_texts(both / "report" / name)
+        assert "right mean over strides" in texts and "left mean over strides" in texts, name
         assert (both / "right" / "report" / name).is_file()
     capsys.readouterr()
     subject = tmp_path / "subject.yaml"

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import svg_texts
 
 from legfoot_ros.adapters.normative_file import NormativeFileError, read_bands
 from legfoot_ros.cli import main
@@ -95,7 +96,7 @@ def test_a_band_from_shared_trials_and_another_trial_checked_against_it(tmp_path
     mine = _cycle(t, m, s["start_s"], s["end_s"])
     flipped = compare({"moments.talocrural_flexion": -mine}, bands)["moments.talocrural_flexion"]
     assert flipped["rms_z"] > 3.0
-    assert (out / "report" / "moments.png").stat().st_size > 10_000
+    assert any(t.startswith("normative mean ±1 SD (n = ") for t in svg_texts(out / "report" / "moments.svg"))
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"format": "legfoot_ros normative 1", "points": 101,
                                "curves": {"moments.talocrural_flexion": {"mean": [0.0] * 100, "sd": [1.0] * 101,

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import svg_texts
 
 from legfoot_ros.adapters.marker_maps import load_marker_map
 from legfoot_ros.adapters.process_outputs import summary
@@ -224,7 +225,7 @@ def test_a_treadmill_trial_gives_times_and_phases_but_no_lengths():
 def test_process_writes_the_spatiotemporal_block_and_the_report_page(tmp_path, capsys):
     """``legfoot process`` on chiba NP1023a03 writes summary.json ``spatiotemporal`` with the
     documented keys per side (the values equal the independent ones) and the report page
-    report/spatiotemporal.png."""
+    report/spatiotemporal.svg (the table's values as text)."""
     from legfoot_ros.adapters.process_spatiotemporal import FILE
     from legfoot_ros.cli import main
 
@@ -241,7 +242,10 @@ def test_process_writes_the_spatiotemporal_block_and_the_report_page(tmp_path, c
         assert keys | {"n_strides", "n_steps", "per_stride", "per_step"} <= set(st[side])
         assert st[side]["n_strides"] >= 2
     _check_against_independent(doc, independent(path, heels, doc["events"]))
-    assert (out / "report" / FILE).stat().st_size > 10_000
+    texts = svg_texts(out / "report" / FILE)
+    assert texts[0].startswith("Spatiotemporal parameters — walkNorm_NP1023a03.c3d")
+    speed = st["right"]["walking_speed_m_s"]
+    assert f"{speed['mean']:.2f} ± {speed['sd']:.2f}  (n={speed['n']})" in texts
 
 
 def test_the_very_slow_walk_with_the_files_own_events():

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
+from conftest import svg_texts
 
 from legfoot_ros.cli import main
 
@@ -29,7 +30,7 @@ def test_a_folder_on_two_workers_equals_each_trial_alone_and_survives_a_bad_tria
     (visit / "broken.c3d").write_bytes((CHIBA / "walkNorm_NP1023a03.c3d").read_bytes()[:3000])
     out = tmp_path / "out"
     rc = main(["process", str(visit), "--markers", "chiba_msfoot", "--side", "right", "--jobs", "2",
-               "--out", str(out), "--no-recording", "--figure-format", "svg"])
+               "--out", str(out), "--no-recording"])
     assert rc == 1
     err = capsys.readouterr().err
     assert "broken.c3d" in err
@@ -46,8 +47,8 @@ def test_a_folder_on_two_workers_equals_each_trial_alone_and_survives_a_bad_tria
         assert (out / name / "results.csv").read_text() == (alone / "results.csv").read_text()
     strides = sum(t["legs"]["right"]["strides"] for t in doc["trials"] if t["status"] == "ok")
     assert doc["strides"]["right"] == strides >= 4
-    text = (out / "report" / "moments.svg").read_text()
-    assert f"right {strides} strides" in text or f"{strides} strides" in text
+    texts = svg_texts(out / "report" / "moments.svg")
+    assert any(f" — {strides} strides, mean ± 1 SD" in t for t in texts), texts[:3]
 
 
 def test_trial_list_skips_force_files_and_the_static(tmp_path):

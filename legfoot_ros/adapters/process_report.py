@@ -1,4 +1,5 @@
-"""Report figures of ``legfoot process`` (thesis figures 6.2-6.17 layout), via ``report``."""
+"""Report figures of ``legfoot process`` (thesis figures 6.2-6.17 layout), via ``report``:
+SVG by default (no matplotlib), PNG or PDF through matplotlib."""
 
 from __future__ import annotations
 
@@ -27,14 +28,14 @@ def leg_curves(result: ProcessResult) -> LegCurves:
 
 
 def write_process_report(result: ProcessResult, out_dir: Path, reference: dict | None = None, *,
-                         normative: dict | None = None, figure_format: str = "png") -> list[Path]:
+                         normative: dict | None = None, figure_format: str = "svg") -> list[Path]:
     """Angles, GRF (body weights), moments (N·m/kg), powers (W/kg) and reaction forces of one
     leg on the gait-cycle axis, mean ± SD over the strides (``normative``: grey bands)."""
     return _write([result], out_dir, reference, normative, figure_format)
 
 
 def write_both_legs_report(results: dict[str, ProcessResult], out_dir: Path, *, normative: dict | None = None,
-                           figure_format: str = "png") -> list[Path]:
+                           figure_format: str = "svg") -> list[Path]:
     """The same figures with both legs on the same axes (right green, left red)."""
     return _write([results[s] for s in ("right", "left") if s in results], out_dir, None, normative, figure_format)
 

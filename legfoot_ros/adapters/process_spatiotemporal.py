@@ -1,5 +1,5 @@
 """Spatiotemporal parameters of ``legfoot process``: summary.json ``spatiotemporal`` and the
-report's first page (``report/spatiotemporal.png``). The numbers come from
+report's first page (``report/spatiotemporal.svg``, or .png/.pdf). The numbers come from
 :mod:`legfoot_ros.core.spatiotemporal` (definitions: docs/spatiotemporal.md)."""
 
 from __future__ import annotations
@@ -9,9 +9,10 @@ from pathlib import Path
 
 from ..core.spatiotemporal import HEEL, PARAMETERS, Spatiotemporal, spatiotemporal
 from ..pipeline import ProcessResult
+from .report_figure import TableView, check_format, write_table
 
-FILE = "spatiotemporal.png"
-"""The report page's file name."""
+FILE = "spatiotemporal.svg"
+"""The report page's file name (the default format; another format changes the suffix)."""
 
 LABELS = {
     "walking_speed_m_s": ("Walking speed", "m/s", 2),
@@ -54,31 +55,16 @@ def _cell(stat: dict, decimals: int) -> str:
     return f"{stat['mean']:.{decimals}f}{sd}  (n={stat['n']})"
 
 
-def write_spatiotemporal_page(result: ProcessResult, out_dir: Path, *, figure_format: str = "png") -> Path:
-    """``out_dir/spatiotemporal.<figure_format>``: a table of the parameters per side (mean ± SD, n), the
-    progression direction and, for each missing value, the reason."""
-    from matplotlib.figure import Figure
-
-    from .report import DPI, FIGSIZE_IN
-
+def spatiotemporal_table(result: ProcessResult) -> TableView:
+    """The report page's content: the parameters per side (mean ± SD, n), the progression
+    direction and, for each missing value, the reason."""
     doc = spatiotemporal_summary(result)
     sides = ("right", "left")
     rows = []
     for name in PARAMETERS:
         label, unit, dec = LABELS[name]
         rows.append([label, unit] + [_cell(doc[s][name], dec) for s in sides])
-    counts = ["Strides / steps", ""] + [f"{doc[s]['n_strides']} / {doc[s]['n_steps']}" for s in sides]
-    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI, layout="constrained")
-    ax = fig.subplots()
-    ax.set_axis_off()
-    table = ax.table(cellText=rows + [counts], colLabels=["parameter", "unit", "right", "left"],
-                     loc="upper center", cellLoc="left", colLoc="left", colWidths=[0.24, 0.12, 0.3, 0.3])
-    table.auto_set_font_size(False)
-    table.set_fontsize(11)
-    table.scale(1.0, 1.6)
-    for (r, _), cell in table.get_celld().items():
-        if r == 0:
-            cell.set_text_props(weight="bold")
+    rows.append(["Strides / steps", ""] + [f"{doc[s]['n_strides']} / {doc[s]['n_steps']}" for s in sides])
     prog = doc["progression"]
     notes = []
     if prog["direction"] is not None:
@@ -103,15 +89,19 @@ def write_spatiotemporal_page(result: ProcessResult, out_dir: Path, *, figure_fo
             for text in texts:
                 why.setdefault(text, []).append(LABELS[name][0].lower())
         notes += [f"{s} {', '.join(names)}: {text}" for text, names in why.items()]
-    text = "\n".join("\n".join(textwrap.wrap(n, 150)) for n in notes[:14])
-    ax.text(0.0, 0.40, text, transform=ax.transAxes, va="top", ha="left", fontsize=8.5)
-    fig.suptitle(f"Spatiotemporal parameters — {Path(result.source).name} (processed: {result.side} leg)",
-                 fontsize=12)
+    return TableView(f"Spatiotemporal parameters — {Path(result.source).name} (processed: {result.side} leg)",
+                     ["parameter", "unit", "right", "left"], rows, [0.24, 0.12, 0.3, 0.3],
+                     "\n".join("\n".join(textwrap.wrap(n, 150)) for n in notes[:14]))
+
+
+def write_spatiotemporal_page(result: ProcessResult, out_dir: Path, *, figure_format: str = "svg") -> Path:
+    """``out_dir/spatiotemporal.<figure_format>`` (svg, the default and fast; png or pdf through
+    matplotlib): the table of :func:`spatiotemporal_table`."""
+    check_format(figure_format)
+    view = spatiotemporal_table(result)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    path = (out / FILE).with_suffix("." + figure_format)
-    fig.savefig(path, dpi=DPI, format=figure_format)
-    return path
+    return write_table(view, out / FILE, figure_format)
 
 
-__all__ = ["FILE", "spatiotemporal_of", "spatiotemporal_summary", "write_spatiotemporal_page"]
+__all__ = ["FILE", "spatiotemporal_of", "spatiotemporal_summary", "spatiotemporal_table", "write_spatiotemporal_page"]

@@ -3,7 +3,7 @@
 :func:`cycle_curves` cuts a trial's signals into strides and resamples each stride on
 0..100 % of its own duration; :func:`cycle_stats` gives the mean and ±1 SD over strides;
 :func:`write_report` draws the figures of ``FIGURES`` (angles, GRF, moments, powers, reaction
-forces; PNG, SVG or PDF) with the mean curve, the ±1 SD band, a dashed line at the mean
+forces; SVG by default, PNG or PDF) with the mean curve, the ±1 SD band, a dashed line at the mean
 toe-off, a zero line and the number of strides in every panel title.
 
 Units of the figures: angles in degrees; joint moments in N·m/kg (divided by body mass, as the
@@ -16,8 +16,10 @@ NaN there. The mean and SD are ``nanmean``/``nanstd`` (sample SD, ``ddof=1``) ov
 a stride with more than 20 % of its points NaN in one curve is dropped from that curve and
 reported (``CycleStats.dropped`` and the panel title).
 
-Matplotlib is imported only by :func:`write_report`, through its object API (``Figure`` +
-Agg canvas): no pyplot, no global backend switch, no display.
+The panels' contents (curves, bands, titles, legends) are computed once as
+:class:`~.report_figure.FigureView` and drawn by :mod:`.report_figure`: SVG by the package's
+own writer (:mod:`.svg_plot`, no matplotlib, milliseconds a page), PNG and PDF through
+matplotlib's object API (``Figure`` + Agg canvas, imported only then; about 0.3 s a page).
 """
 
 from __future__ import annotations
@@ -34,18 +36,23 @@ import numpy as np
 
 from legfoot_ros.core.conventions import DOF_CONVENTIONS, DOF_NAMES, REACTION_JOINTS, SIDES
 
+from .report_figure import FORMATS  # noqa: F401 (the figure formats, as report.FORMATS)
+from .report_figure import (DPI, FIGSIZE_IN, ZERO_COLOR, Band, Curve, FigureView, LegendEntry, PanelView, VLine,
+                            check_format, write_figure)
+from .svg_plot import Margins
+
 G = 9.81
 """Gravity used for body weight, m/s² (BW = body_mass_kg · G)."""
 
 MAX_NAN_FRACTION = 0.2
 """A stride with more NaN than this fraction of its points in a curve is dropped from it."""
 
-FIGSIZE_IN = (12.0, 8.0)
-DPI = 100
 AXES = ("x", "y", "z")
 FIGURES = ("angles", "grf", "moments", "powers", "reaction_forces")
 """The report's figures, one file each: ``<name>.<format>``."""
-FORMATS = ("png", "svg", "pdf")
+CYCLE_TICKS = (0.0, 20.0, 40.0, 60.0, 80.0, 100.0)
+"""x ticks of the gait-cycle axis, %."""
+NOT_MEASURED = "not measured\n(the marker set makes\nthis joint rigid)"
 
 _MEAN_COLOR = "C0"
 _REF_COLORS = ("C3", "C2", "C4", "C1", "C5")
@@ -329,139 +336,96 @@ def _nstr(st: CycleStats) -> str:
     return f"n = {n} of {n_all} ({n_all - n} dropped: >{MAX_NAN_FRACTION:.0%} NaN)"
 
 
-def _draw_panel(ax, panel: _Panel, *, legs: list[_Leg], points, refs, norms, cycle: bool,
-                dropped_log: list[str]):
-    ax.axhline(0.0, color="0.35", lw=0.8, zorder=1)
+def _panel_view(panel: _Panel, *, legs: list[_Leg], points: int, refs, norms, cycle: bool,
+                dropped_log: list[str]) -> PanelView:
+    """What one panel shows: mean ± SD per leg over its strides (strides dropped by the NaN
+    rule appended to ``dropped_log``), the normative band, the references, the toe-off lines
+    and the stride counts in the title; against time when there are no strides."""
+    xlim = (0.0, 100.0) if cycle else (min(leg.time_s[0] for leg in legs), max(leg.time_s[-1] for leg in legs))
+    ticks = CYCLE_TICKS if cycle else None
     if not any(panel.measured):
-        ax.text(0.5, 0.5, "not measured\n(the marker set makes\nthis joint rigid)", transform=ax.transAxes,
-                ha="center", va="center", fontsize=9, color="0.3")
-        ax.set_title(panel.title, fontsize=9)
-        ax.set_ylabel(panel.ylabel, fontsize=8)
-        ax.set_yticks([])
-        ax.tick_params(labelsize=8)
-        if cycle:
-            ax.set_xlim(0.0, 100.0)
-        return
-    if cycle:
-        x = np.linspace(0.0, 100.0, points)
-        if panel.key in norms:
-            mean, sd, n = norms[panel.key]
-            xn = np.linspace(0.0, 100.0, mean.size)
-            ax.fill_between(xn, mean - sd, mean + sd, color=_NORM_COLOR, alpha=0.3, lw=0,
-                            label=f"normative ±1 SD (n = {n})", zorder=1.5)
-        counts = []
-        for leg, data, measured in zip(legs, panel.data, panel.measured):
-            if not measured:
-                counts.append(f"{leg.side[0].upper()} not measured")
-                continue
-            st = cycle_stats(cycle_curves(leg.time_s, data, leg.strides, points))
-            for k in np.flatnonzero(st.dropped):
-                dropped_log.append(f"{panel.key}: {leg.side} stride {k}" if len(legs) > 1 else f"{panel.key}: stride {k}")
-            if len(leg.strides) > 1:
-                ax.fill_between(x, st.mean - st.sd, st.mean + st.sd, color=leg.color, alpha=0.25,
-                                lw=0, label="±1 SD", zorder=2)
-            ax.plot(x, st.mean, color=leg.color, lw=1.8, label="mean" if len(leg.strides) > 1 else "stride",
-                    zorder=3)
-            if leg.toe_off is not None:
-                ax.axvline(leg.toe_off, color=leg.color if len(legs) > 1 else "0.2", ls="--", lw=1.0,
-                           label=f"toe-off {leg.toe_off:.0f} %", zorder=1)
-            if len(legs) == 1:
-                counts.append(_nstr(st))
-            else:
-                n_all, n = st.n_strides, int(st.n_used)
-                counts.append(f"{leg.side[0].upper()} n = {n}" + (f" of {n_all}" if n != n_all else ""))
-        ref_lines = []
-        for r, (label, c) in enumerate(refs.get(panel.key, ())):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                m = np.nanmean(c, axis=0)
-            ref_lines += ax.plot(np.linspace(0.0, 100.0, c.shape[1]), m,
-                                 color=_REF_COLORS[r % len(_REF_COLORS)], ls="--", lw=1.6,
-                                 label=f"{label} (mean, n = {c.shape[0]})", zorder=4)
-        if ref_lines:
-            ax.legend(handles=ref_lines, loc="best", fontsize=7, framealpha=0.8)
-        ax.set_xlim(0.0, 100.0)
-        ax.set_xticks(np.arange(0, 101, 20))
-        ax.set_title(f"{panel.title}\n{', '.join(counts)}", fontsize=9)
-    else:
-        for leg, data, measured in zip(legs, panel.data, panel.measured):
-            if measured:
-                ax.plot(leg.time_s, data, color=leg.color, lw=1.4, label=f"{leg.side} trial", zorder=3)
-        ax.set_xlim(min(leg.time_s[0] for leg in legs), max(leg.time_s[-1] for leg in legs))
-        ax.set_title(f"{panel.title}\nno strides: whole trial vs time", fontsize=9)
-    ax.set_ylabel(panel.ylabel, fontsize=8)
-    ax.tick_params(labelsize=8)
-    ax.grid(True, lw=0.3, alpha=0.5)
-
-
-def _legend_handles(cycle: bool, legs: list[_Leg], norm_n: int | None):
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
+        return PanelView(panel.title, panel.ylabel, xlim, ticks, not_measured=NOT_MEASURED)
+    view = PanelView(panel.title, panel.ylabel, xlim, ticks)
     if not cycle:
-        return [Line2D([], [], color=leg.color, lw=1.4, label=f"{leg.side} trial" if len(legs) > 1 else "trial")
-                for leg in legs] + [Line2D([], [], color="0.35", lw=0.8, label="zero")]
+        view.curves = [Curve(leg.time_s, data, leg.color, 1.4) for leg, data, measured
+                       in zip(legs, panel.data, panel.measured) if measured]
+        view.title = f"{panel.title}\nno strides: whole trial vs time"
+        return view
+    x = np.linspace(0.0, 100.0, points)
+    if panel.key in norms:
+        mean, sd, _ = norms[panel.key]
+        view.bands.append(Band(np.linspace(0.0, 100.0, mean.size), mean - sd, mean + sd, _NORM_COLOR, 0.3, 1.5))
+    counts = []
+    for leg, data, measured in zip(legs, panel.data, panel.measured):
+        if not measured:
+            counts.append(f"{leg.side[0].upper()} not measured")
+            continue
+        st = cycle_stats(cycle_curves(leg.time_s, data, leg.strides, points))
+        for k in np.flatnonzero(st.dropped):
+            dropped_log.append(f"{panel.key}: {leg.side} stride {k}" if len(legs) > 1 else f"{panel.key}: stride {k}")
+        if len(leg.strides) > 1:
+            view.bands.append(Band(x, st.mean - st.sd, st.mean + st.sd, leg.color, 0.25, 2.0))
+        view.curves.append(Curve(x, st.mean, leg.color, 1.8))
+        if leg.toe_off is not None:
+            view.vlines.append(VLine(leg.toe_off, leg.color if len(legs) > 1 else "0.2"))
+        if len(legs) == 1:
+            counts.append(_nstr(st))
+        else:
+            n_all, n = st.n_strides, int(st.n_used)
+            counts.append(f"{leg.side[0].upper()} n = {n}" + (f" of {n_all}" if n != n_all else ""))
+    for r, (label, c) in enumerate(refs.get(panel.key, ())):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            m = np.nanmean(c, axis=0)
+        col = _REF_COLORS[r % len(_REF_COLORS)]
+        view.curves.append(Curve(np.linspace(0.0, 100.0, c.shape[1]), m, col, 1.6, dashed=True, zorder=4.0))
+        view.legend.append(LegendEntry(f"{label} (mean, n = {c.shape[0]})", col, lw=1.6, dashed=True))
+    view.title = f"{panel.title}\n{', '.join(counts)}"
+    return view
+
+
+def _legend_entries(cycle: bool, legs: list[_Leg], norm_n: int | None) -> list[LegendEntry]:
+    zero = LegendEntry("zero", ZERO_COLOR, lw=0.8)
+    if not cycle:
+        trials = [LegendEntry(f"{leg.side} trial" if len(legs) > 1 else "trial", leg.color, lw=1.4) for leg in legs]
+        return trials + [zero]
     h = []
     for leg in legs:
         name = f"{leg.side} " if len(legs) > 1 else ""
         if len(leg.strides) == 1:
-            h.append(Line2D([], [], color=leg.color, lw=1.8, label=f"{leg.side}, 1 stride" if name else "the one stride"))
+            h.append(LegendEntry(f"{leg.side}, 1 stride" if name else "the one stride", leg.color, lw=1.8))
         else:
-            h += [Line2D([], [], color=leg.color, lw=1.8, label=f"{name}mean over strides"),
-                  Patch(color=leg.color, alpha=0.25, label=f"{name}±1 SD")]
+            h += [LegendEntry(f"{name}mean over strides", leg.color, lw=1.8),
+                  LegendEntry(f"{name}±1 SD", leg.color, "patch", alpha=0.25)]
         if leg.toe_off is not None:
-            h.append(Line2D([], [], color=leg.color if len(legs) > 1 else "0.2", ls="--", lw=1.0,
-                            label=f"{name}mean toe-off ({leg.toe_off:.0f} %)"))
+            h.append(LegendEntry(f"{name}mean toe-off ({leg.toe_off:.0f} %)", leg.color if len(legs) > 1 else "0.2",
+                                 dashed=True))
     if norm_n is not None:
-        h.append(Patch(color=_NORM_COLOR, alpha=0.3, label=f"normative mean ±1 SD (n = {norm_n})"))
-    h.append(Line2D([], [], color="0.35", lw=0.8, label="zero"))
-    return h
+        h.append(LegendEntry(f"normative mean ±1 SD (n = {norm_n})", _NORM_COLOR, "patch", alpha=0.3))
+    return h + [zero]
 
 
 def _figure(path: Path, panels: list[_Panel], grid: tuple[int, int], *, suptitle: str,
             notes: str, legs: list[_Leg], points, refs, norms, cycle: bool,
             dropped_log: list[str], figure_format: str) -> Path:
-    from matplotlib.figure import Figure
-
     nrows, ncols = grid
-    # a fixed layout: matplotlib's constrained layout measures every text several times (about
-    # 0.5 s a figure here, most of a process run's wall time)
-    fig = Figure(figsize=FIGSIZE_IN, dpi=DPI)
-    fig.subplots_adjust(left=0.07, right=0.985, bottom=0.07, top=0.86, wspace=0.42, hspace=0.62 if nrows < 4 else 0.85)
-    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
-    flat = list(axes.ravel())
-    for ax, panel in zip(flat, panels):
-        _draw_panel(ax, panel, legs=legs, points=points, refs=refs, norms=norms, cycle=cycle,
-                    dropped_log=dropped_log)
-    xlabel = "gait cycle (%)" if cycle else "time (s) — no strides"
-    for ax in axes[-1]:
-        ax.set_xlabel(xlabel, fontsize=9)
-    spare = flat[len(panels):]
+    views = [_panel_view(p, legs=legs, points=points, refs=refs, norms=norms, cycle=cycle, dropped_log=dropped_log)
+             for p in panels]
     norm_n = max((n for key, (_, _, n) in norms.items() if any(p.key == key for p in panels)), default=None)
-    handles = _legend_handles(cycle, legs, norm_n)
+    spare = nrows * ncols > len(panels)
     if spare:
-        # a free grid cell holds the legend and the notes; the panel above it gets its x ticks
-        for ax in spare:
-            ax.set_axis_off()
-            above = flat[flat.index(ax) - ncols] if flat.index(ax) >= ncols else None
-            if above is not None:
-                above.tick_params(labelbottom=True)
-                above.set_xlabel(xlabel, fontsize=9)
-        box = spare[0]
-        box.legend(handles=handles, loc="upper left", fontsize=9, frameon=False)
-        text = "\n".join(_wrap(line, 40) for line in notes.splitlines())
-        box.text(0.0, 0.45 if len(handles) <= 5 else 0.2, text, transform=box.transAxes, va="top", ha="left",
-                 fontsize=8)
-        fig.suptitle("\n".join(textwrap.wrap(suptitle, 120)), fontsize=12)
+        head = "\n".join(textwrap.wrap(suptitle, 120))
+        text = "\n".join(_wrap(line, 34) for line in notes.splitlines())
     else:
-        fig.subplots_adjust(bottom=0.13)
-        fig.legend(handles=handles, loc="lower center", ncols=min(len(handles), 6), fontsize=9,
-                   frameon=False)
-        fig.suptitle("\n".join(textwrap.wrap(suptitle, 130) + textwrap.wrap("; ".join(notes.splitlines()), 150)),
-                     fontsize=10)
-    path = path.with_suffix("." + figure_format)
-    fig.savefig(path, dpi=DPI, format=figure_format)
-    return path
+        head = "\n".join(textwrap.wrap(suptitle, 130) + textwrap.wrap("; ".join(notes.splitlines()), 150))
+        text = ""
+    fontsize = 12.0 if spare else 10.0
+    # each suptitle line past three moves the panels down by one line (1.2 font sizes, px -> fraction)
+    top = 0.86 - max(0, head.count("\n") - 2) * 1.2 * fontsize * (DPI / 72) / (FIGSIZE_IN[1] * DPI)
+    view = FigureView(grid, views, "gait cycle (%)" if cycle else "time (s) — no strides",
+                      _legend_entries(cycle, legs, norm_n), head, fontsize, text,
+                      Margins(bottom=0.07 if spare else 0.13, top=top, hspace=0.62 if nrows < 4 else 0.85))
+    return write_figure(view, path, figure_format)
 
 
 def write_report(out_dir: str | PathLike, *, time_s, strides: Sequence[tuple[float, float]],
@@ -470,11 +434,11 @@ def write_report(out_dir: str | PathLike, *, time_s, strides: Sequence[tuple[flo
                  powers_w=None, measured: Sequence[str] | None = None,
                  reference: Mapping[str, np.ndarray] | None = None,
                  normative: Mapping[str, tuple] | None = None,
-                 points: int = 101, figure_format: str = "png") -> list[Path]:
+                 points: int = 101, figure_format: str = "svg") -> list[Path]:
     """One leg's report (:func:`write_legs_report` with one :class:`LegCurves`): the
     ``angles``, ``grf``, ``moments``, ``powers`` (when ``powers_w`` is given) and
-    ``reaction_forces`` figures (``FIGURES``) as ``<name>.<figure_format>`` (png, svg or pdf)
-    in ``out_dir`` (created if missing); returns their paths.
+    ``reaction_forces`` figures (``FIGURES``) as ``<name>.<figure_format>`` (svg, the default
+    and fast; png or pdf through matplotlib) in ``out_dir`` (created if missing); returns their paths.
 
     Arrays are per frame of ``time_s``: ``angles_rad`` (frames, 7) and ``moments_nm``
     (frames, 7) in :data:`~legfoot_ros.core.conventions.DOF_NAMES` order and sign convention,
@@ -502,14 +466,13 @@ def write_report(out_dir: str | PathLike, *, time_s, strides: Sequence[tuple[flo
 def write_legs_report(out_dir: str | PathLike, legs: Sequence[LegCurves], *, body_mass_kg: float, title: str,
                       reference: Mapping[str, np.ndarray] | None = None,
                       normative: Mapping[str, tuple] | None = None, points: int = 101,
-                      figure_format: str = "png") -> list[Path]:
+                      figure_format: str = "svg") -> list[Path]:
     """The report of one or both legs on the same axes (both: right green, left red, each its
     own mean ± SD over its strides and its toe-off); see :func:`write_report` for the figures,
     units and arguments. The power figure is drawn when every leg has powers."""
     if not legs:
         raise ValueError("legs: expected one or two legs, got none")
-    if figure_format not in FORMATS:
-        raise ValueError(f"figure_format: expected one of {FORMATS}, got {figure_format!r}")
+    check_format(figure_format)
     m = float(body_mass_kg)
     if not (math.isfinite(m) and m > 0):
         raise ValueError(f"body_mass_kg: expected a positive number, got {body_mass_kg!r}")
