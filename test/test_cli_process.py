@@ -141,3 +141,25 @@ def test_both_legs_by_default_equal_each_leg_alone(tmp_path, capsys):
     assert main(["process", str(REHA / "2014001_C1_01.c3d"), "--markers", "rehazenter_2014001", "--subject",
                  str(subject), "--side", "both", "--out", str(tmp_path / "x")]) == 1
     assert "a subject file holds one leg's model (the right leg)" in capsys.readouterr().err
+
+
+def test_process_loads_only_what_it_uses(tmp_path):
+    """``legfoot process`` with its default outputs (results, MCAP recording, SVG report, rerun
+    file) never imports scipy.signal/scipy.stats (core.dsp has the filters and peak finding),
+    matplotlib (the SVG report is the package's own) or rerun (the .rrd is written by a forked
+    child) into the main process: together they were 1.4 s of a 1.5 s budget (issue #13)."""
+    import subprocess
+    import sys
+
+    probe = ("import json, sys\nfrom legfoot_ros.cli import main\n"
+             f"rc = main(['process', {str(CHIBA03)!r}, '--markers', 'chiba_msfoot', '--side', 'right', "
+             f"'--out', {str(tmp_path / 'out')!r}])\n"
+             "print(json.dumps({'rc': rc, 'modules': sorted(sys.modules)}))\n")
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    doc = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert doc["rc"] == 0, proc.stderr
+    loaded = [m for m in doc["modules"] if m.split(".")[0] in ("matplotlib", "rerun")
+              or m.startswith(("scipy.signal", "scipy.stats"))]
+    assert not loaded, loaded
+    assert (tmp_path / "out" / "legfoot.rrd").stat().st_size > 100_000
+    assert (tmp_path / "out" / "report" / "moments.svg").is_file()
