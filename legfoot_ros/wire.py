@@ -188,7 +188,8 @@ _HISTORY = ("keep_last", "keep_all")
 @dataclass(frozen=True)
 class Qos:
     """A QoS profile as plain data (the policy names of rosbag2's metadata); the nodes make an
-    ``rclpy.qos.QoSProfile`` of it (``nodes._qos.profile``), the recordings a rosbags ``Qos``."""
+    ``rclpy.qos.QoSProfile`` of it (``nodes._qos.profile``), the recordings their rosbag2
+    metadata profile (``adapters.rosbag2_mcap.qos_profile_v9``)."""
 
     reliability: str
     durability: str

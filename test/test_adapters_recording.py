@@ -177,11 +177,35 @@ def check_messages(messages: dict[str, list[tuple[int, object]]], e: Expected) -
                  "values": {kv.key: kv.value for kv in s.values}} for s in m.status] == e.diagnostics(i)
 
 
-@pytest.fixture(scope="module")
-def recorded(tmp_path_factory) -> tuple[Path, Expected, dict[str, int]]:
-    path = tmp_path_factory.mktemp("rec") / "walk"
+def write_full_recording_batched(path: Path, e: Expected) -> dict[str, int]:
+    """The recording of :func:`write_full_recording`, each topic written as one batch."""
+    with RecordingWriter(path) as w:
+        assert w.write_marker_labels(LABELS, stamp_ns=int(e.stamps[0]))
+        w.write_markers_batch(e.markers, stamps_ns=e.stamps)
+        w.write_markers_batch(e.filtered, stamps_ns=e.stamps, topic=MARKERS_FILTERED_TOPIC)
+        for p, n in enumerate(PLATES):
+            for f, kind in enumerate(("wrench", "wrench_filtered")):
+                w.write_wrenches(forceplate_topic(n, kind), stamps_ns=e.stamps, frame_id="lab",
+                                 forces_n=e.force[:, p, f], torques_nm=e.torque[:, p, f])
+            w.write_points(forceplate_topic(n, "cop"), stamps_ns=e.stamps, frame_id="lab", points_m=e.cop[:, p])
+        w.write_joint_states(stamps_ns=e.stamps, names=DOF, position=e.angle, velocity=e.velocity, effort=e.effort)
+        for j, joint in enumerate(REACTION_JOINTS):
+            w.write_wrenches(reaction_topic(joint), stamps_ns=e.stamps, frame_id="lab",
+                             forces_n=e.reaction_f[:, j], torques_nm=e.reaction_m[:, j])
+        w.write_poses_batch(stamps_ns=e.stamps, frame_id="lab", positions_m=e.seg_pos, quaternions_xyzw=e.seg_quat)
+        w.write_diagnostics_batch(stamps_ns=e.stamps, statuses=[e.diagnostics(i) for i in range(FRAMES)])
+        w.write_string(SUMMARY_TOPIC, stamp_ns=int(e.stamps[-1]), text=e.summary)
+        assert w.topics == EXPECTED_TYPES
+        return w.counts
+
+
+@pytest.fixture(scope="module", params=["single", "batched"])
+def recorded(request, tmp_path_factory) -> tuple[Path, Expected, dict[str, int]]:
+    """The full recording written message by message, or topic by topic with the batched writers."""
+    path = tmp_path_factory.mktemp(f"rec_{request.param}") / "walk"
     e = Expected()
-    counts = write_full_recording(path, e)
+    write = write_full_recording if request.param == "single" else write_full_recording_batched
+    counts = write(path, e)
     return path, e, counts
 
 
@@ -234,7 +258,8 @@ def test_roundtrip_plain_mcap(recorded):
         assert {c.topic: summary.schemas[c.schema_id].name for c in channels.values()} == EXPECTED_TYPES
         assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
         assert {s.name for s in summary.schemas.values()} == set(EXPECTED_TYPES.values())
-        assert all(s.data for s in summary.schemas.values())
+        for s in summary.schemas.values():       # self-describing: the full definition, as rosbags writes it
+            assert s.data.decode() == STORE.generate_msgdef(s.name, ros_version=2)[0], s.name
         assert {c.message_encoding for c in channels.values()} == {"cdr"}
         stats = summary.statistics
         assert stats.message_count == sum(EXPECTED_COUNTS.values())
@@ -358,6 +383,244 @@ def test_type_hashes_match_the_jazzy_interfaces(recorded):
         pytest.skip("no ROS 2 interface descriptions installed")
 
 
+# --------------------------------------------------------------------------------- batched writers
+
+FRAME_IDS = ["", "a", "ab", "abc", "lab", "lab_frame", "é"]     # empty, odd and even lengths, UTF-8
+
+
+def _header(stamp: int, frame_id: str):
+    t = STORE.types
+    return t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=stamp // 10**9, nanosec=stamp % 10**9),
+                                    frame_id=frame_id)
+
+
+def _same_as_rosbags(rows: np.ndarray, msgs: list, msgtype: str) -> None:
+    assert rows.dtype == np.uint8 and rows.shape[0] == len(msgs)
+    for i, msg in enumerate(msgs):
+        assert rows[i].tobytes() == STORE.serialize_cdr(msg, msgtype).tobytes(), (msgtype, i)
+
+
+@pytest.mark.parametrize("frame_id", FRAME_IDS)
+def test_batched_cdr_equals_rosbags_serialize_cdr(frame_id):
+    """Every batched serializer gives, per message, exactly the bytes of rosbags'
+    ``serialize_cdr`` of the same message: NaN values kept bit for bit, empty and odd-length
+    frame ids (which change the padding), empty sequences, stamps up to 2**31 s."""
+    from legfoot_ros.adapters import cdr_batch
+    t = STORE.types
+    rng = np.random.default_rng(len(frame_id))
+    n = 7
+    stamps = np.concatenate([[0, 999_999_999, 2**31 * 10**9 - 1], rng.integers(0, 2**31 * 10**9, n - 3)])
+    vec = rng.normal(0.0, 100.0, (n, 4, 3))
+    vec[1, 0, 2] = vec[3, 1, 0] = np.nan
+    vec[4, 2, 1] = -0.0
+
+    def v3(name, x):
+        return t[name](x=x[0], y=x[1], z=x[2])
+    _same_as_rosbags(cdr_batch.wrench_stamped(stamps, frame_id, vec[:, 0], vec[:, 1]), [
+        t["geometry_msgs/msg/WrenchStamped"](header=_header(int(s), frame_id), wrench=t["geometry_msgs/msg/Wrench"](
+            force=v3("geometry_msgs/msg/Vector3", f), torque=v3("geometry_msgs/msg/Vector3", m)))
+        for s, f, m in zip(stamps, vec[:, 0].tolist(), vec[:, 1].tolist())], "geometry_msgs/msg/WrenchStamped")
+    _same_as_rosbags(cdr_batch.point_stamped(stamps, frame_id, vec[:, 0]), [
+        t["geometry_msgs/msg/PointStamped"](header=_header(int(s), frame_id), point=v3("geometry_msgs/msg/Point", p))
+        for s, p in zip(stamps, vec[:, 0].tolist())], "geometry_msgs/msg/PointStamped")
+    for names in ([], ["q"], DOF, ["ab", "cde"]):
+        j = len(names)
+        pos, vel, eff = rng.normal(size=(3, n, j))
+        if j:
+            pos[2, 0] = np.nan
+        for v, f in ((vel, eff), (None, None), (vel, None), (None, eff)):
+            _same_as_rosbags(cdr_batch.joint_state(stamps, frame_id, names, pos, v, f), [
+                t["sensor_msgs/msg/JointState"](header=_header(int(s), frame_id), name=names, position=pos[i],
+                                                velocity=np.zeros(0) if v is None else v[i],
+                                                effort=np.zeros(0) if f is None else f[i])
+                for i, s in enumerate(stamps)], "sensor_msgs/msg/JointState")
+    for m in (0, 1, len(LABELS)):
+        xyz = rng.normal(size=(n, m, 3))
+        if m:
+            xyz[2, 0] = np.nan
+        msgs = []
+        for i, s in enumerate(stamps):
+            pts = np.zeros(m, dtype=CLOUD_POINT_DTYPE)
+            pts["x"], pts["y"], pts["z"] = xyz[i, :, 0], xyz[i, :, 1], xyz[i, :, 2]
+            pts["label_index"] = np.arange(m)
+            fields = [t["sensor_msgs/msg/PointField"](name=a, offset=b, datatype=c, count=d)
+                      for a, b, c, d in rec.CLOUD_FIELDS]
+            msgs.append(t["sensor_msgs/msg/PointCloud2"](
+                header=_header(int(s), frame_id), height=1, width=m, fields=fields, is_bigendian=False, point_step=16,
+                row_step=16 * m, data=np.frombuffer(pts.tobytes(), dtype=np.uint8), is_dense=False))
+        _same_as_rosbags(cdr_batch.point_cloud(stamps, frame_id, xyz), msgs, "sensor_msgs/msg/PointCloud2")
+    for b in (0, 1, 6):
+        pos, quat = rng.normal(size=(n, b, 3)), rng.normal(size=(n, b, 4))
+        if b:
+            quat[0, 0, 3] = np.nan
+        _same_as_rosbags(cdr_batch.pose_array(stamps, frame_id, pos, quat), [
+            t["geometry_msgs/msg/PoseArray"](header=_header(int(s), frame_id), poses=[
+                t["geometry_msgs/msg/Pose"](position=v3("geometry_msgs/msg/Point", p),
+                                            orientation=t["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]))
+                for p, q in zip(pos[i].tolist(), quat[i].tolist())])
+            for i, s in enumerate(stamps)], "geometry_msgs/msg/PoseArray")
+    status_t, kv = t["diagnostic_msgs/msg/DiagnosticStatus"], t["diagnostic_msgs/msg/KeyValue"]
+    for statuses in ([], [(0, "", "", "", [])], [(3, frame_id, "ab" + frame_id, "x", [("k", frame_id), ("", "vé")])],
+                     [(1, "a", "bc", "def", []), (2, "legfoot: solver", "frame 1", "", [("residual", "1.000e-09")])]):
+        for s in stamps.tolist():
+            msg = t["diagnostic_msgs/msg/DiagnosticArray"](header=_header(s, frame_id), status=[
+                status_t(level=lv, name=nm, message=ms, hardware_id=hw, values=[kv(key=k, value=v) for k, v in vals])
+                for lv, nm, ms, hw, vals in statuses])
+            assert cdr_batch.diagnostic_array(s, frame_id, statuses) == \
+                STORE.serialize_cdr(msg, "diagnostic_msgs/msg/DiagnosticArray").tobytes()
+    for text in ("", frame_id, "x" * 5, json.dumps({"labels": LABELS, "é": 1})):
+        assert cdr_batch.string_message(text) == \
+            STORE.serialize_cdr(t["std_msgs/msg/String"](data=text), "std_msgs/msg/String").tobytes()
+
+
+def test_batched_writers_write_the_messages_of_the_single_ones(tmp_path):
+    """A recording written with the batched writers holds, per topic, the same message bytes at
+    the same log times as one written message by message, and the same topics, types and QoS."""
+    e = Expected()
+    write_full_recording(tmp_path / "single", e)
+    write_full_recording_batched(tmp_path / "batched", e)
+
+    def content(path):
+        with Reader(path) as reader:
+            conns = {c.topic: (c.msgtype, c.ext) for c in reader.connections}
+            msgs: dict[str, list] = {}
+            for conn, t, raw in reader.messages():
+                msgs.setdefault(conn.topic, []).append((t, bytes(raw)))
+        return conns, msgs
+    assert content(tmp_path / "single") == content(tmp_path / "batched")
+
+
+def test_wire_type_definitions_are_rosbags_own():
+    """The schemas and type hashes written for the wire types without the type store
+    (``ros2_definitions``) are exactly what rosbags generates (regenerate the module with
+    ``python -m legfoot_ros.adapters.ros2_definitions`` when this fails)."""
+    from legfoot_ros import wire
+    from legfoot_ros.adapters.ros2_definitions import DEFINITIONS, generate
+    assert set(DEFINITIONS) == {wire.STRING, wire.POINT_CLOUD2, wire.WRENCH_STAMPED, wire.POINT_STAMPED,
+                                wire.JOINT_STATE, wire.POSE_ARRAY, wire.DIAGNOSTIC_ARRAY}
+    assert DEFINITIONS == generate(list(DEFINITIONS))
+
+
+def test_batched_recording_needs_no_type_store(tmp_path):
+    """Strings and the batched writers never build rosbags' type store (0.1 s at a process's start)."""
+    rec.typestore.cache_clear()
+    with RecordingWriter(tmp_path / "lean") as w:
+        w.write_marker_labels(["A"], stamp_ns=1)
+        w.write_markers_batch(np.zeros((2, 1, 3)), stamps_ns=[1, 2])
+        w.write_wrenches("/w", stamps_ns=[1], frame_id="lab", forces_n=np.ones((1, 3)), torques_nm=np.ones((1, 3)))
+        w.write_serialized("/s", "std_msgs/msg/String", bytes.fromhex("00010000020000006100"), stamp_ns=3)
+        w.write_string(SUMMARY_TOPIC, stamp_ns=2, text="{}")
+    assert rec.typestore.cache_info().currsize == 0
+    assert [m.data for _, m in read_recording(tmp_path / "lean")["/s"]] == ["a"]
+
+
+def test_big_batches_span_chunks_compressed_and_indexed(tmp_path):
+    """A batch larger than a chunk is split over zstd chunks (each smaller than its raw data,
+    CRCs valid); each chunk's message index points at the message records of its channel at
+    their log times; readers get the messages in log-time order, also where a batch's stamps
+    are not sorted and single messages are interleaved."""
+    import zstandard
+    n = 20_000
+    rng = np.random.default_rng(3)
+    stamps = np.arange(n, dtype=np.int64) * 1_000_000
+    stamps[[10, 11]] = stamps[[11, 10]]                     # out of order within the batch
+    force = rng.normal(0.0, 300.0, (n, 3)).round(1)          # compressible, like plate samples
+    path = tmp_path / "big"
+    with RecordingWriter(path) as w:
+        w.write_string("/legfoot/note", stamp_ns=5_500_000, text="between")
+        w.write_wrenches(forceplate_topic(1), stamps_ns=stamps, frame_id="lab", forces_n=force,
+                         torques_nm=np.zeros((n, 3)))
+        w.write_string("/legfoot/note", stamp_ns=3_000_000, text="earlier")
+    msgs = read_recording(path)
+    wr = msgs[forceplate_topic(1)]
+    assert [t for t, _ in wr] == sorted(stamps.tolist())
+    order = np.argsort(stamps, kind="stable")
+    got = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in wr])
+    np.testing.assert_array_equal(got, force[order])
+    assert [(t, m.data) for t, m in msgs["/legfoot/note"]] == [(3_000_000, "earlier"), (5_500_000, "between")]
+    with mcap_file(path).open("rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        chunks = summary.chunk_indexes
+        assert len(chunks) >= 2                             # 2.7 MB of records, 1 MiB chunks
+        assert {c.compression for c in chunks} == {"zstd"}
+        assert all(c.compressed_size < c.uncompressed_size for c in chunks)
+        times = [m.log_time for _, _, m in reader.iter_messages(log_time_order=True)]
+        assert times == sorted(times) and len(times) == n + 2
+        raw = mcap_file(path).read_bytes()
+    import struct
+    seen = 0
+    for c in chunks:
+        head = c.chunk_start_offset + 9
+        start, end, size, crc, clen = struct.unpack_from("<QQQII", raw, head)
+        comp = raw[head + 32 + clen:head + 32 + clen + 8]
+        (dlen,) = struct.unpack("<Q", comp)
+        data = zstandard.ZstdDecompressor().decompress(raw[head + 40 + clen:head + 40 + clen + dlen],
+                                                       max_output_size=size)
+        assert len(data) == size == c.uncompressed_size
+        for cid, offset in c.message_index_offsets.items():
+            assert raw[offset] == 0x07
+            ch, nbytes = struct.unpack_from("<HI", raw, offset + 9)
+            assert ch == cid
+            entries = np.frombuffer(raw, dtype="<u8", count=nbytes // 8, offset=offset + 15).reshape(-1, 2)
+            assert np.all(np.diff(entries[:, 0].astype(np.int64)) >= 0)
+            for log_time, pos in entries.tolist():
+                assert data[pos] == 0x05
+                mch, _, mlog, mpub = struct.unpack_from("<HIQQ", data, pos + 9)
+                assert (mch, mlog, mpub) == (cid, log_time, log_time)
+                assert start <= log_time <= end
+            seen += len(entries)
+    assert seen == n + 2
+
+
+def test_batched_arguments_are_checked(tmp_path):
+    """The batched writers check like the single ones, naming the argument and what was
+    expected: integer stamps (N,) in range, one row per stamp, labels first, the topic's type,
+    the number of status lists; an empty batch writes nothing (no topic)."""
+    z3 = np.zeros((2, 3))
+    with RecordingWriter(tmp_path / "args") as w:
+        with pytest.raises(RecordingError, match="stamps_ns: expected .N,. integer"):
+            w.write_wrenches("/w", stamps_ns=[1.0, 2.0], frame_id="lab", forces_n=z3, torques_nm=z3)
+        with pytest.raises(RecordingError, match="stamps_ns: expected .N,. integer"):
+            w.write_points("/p", stamps_ns=[[1, 2]], frame_id="lab", points_m=z3)
+        with pytest.raises(RecordingError, match="stamps_ns: expected 0 <= stamp"):
+            w.write_points("/p", stamps_ns=[-1, 2], frame_id="lab", points_m=z3)
+        with pytest.raises(RecordingError, match="stamps_ns"):
+            w.write_points("/p", stamps_ns=[True, False], frame_id="lab", points_m=z3)
+        with pytest.raises(RecordingError, match=r"torques_nm: expected shape \(2, 3\)"):
+            w.write_wrenches("/w", stamps_ns=[1, 2], frame_id="lab", forces_n=z3, torques_nm=np.zeros((3, 3)))
+        with pytest.raises(RecordingError, match="frame_id"):
+            w.write_points("/p", stamps_ns=[1, 2], frame_id=None, points_m=z3)
+        with pytest.raises(RecordingError, match="topic"):
+            w.write_points("/legfoot/forceplate/1/cop", stamps_ns=[1, 2], frame_id="lab", points_m=z3)
+        with pytest.raises(RecordingError, match="labels first"):
+            w.write_markers_batch(np.zeros((2, 2, 3)), stamps_ns=[1, 2])
+        w.write_marker_labels(["A", "B"], stamp_ns=0)
+        with pytest.raises(RecordingError, match=r"positions_m: expected shape \(2, 2, 3\)"):
+            w.write_markers_batch(np.zeros((2, 3, 3)), stamps_ns=[1, 2])
+        with pytest.raises(RecordingError, match="effort"):
+            w.write_joint_states(stamps_ns=[1, 2], names=["a"], position=np.zeros((2, 1)), effort=np.zeros((2, 2)))
+        with pytest.raises(RecordingError, match="names"):
+            w.write_joint_states(stamps_ns=[1, 2], names="ab", position=np.zeros((2, 2)))
+        with pytest.raises(RecordingError, match="quaternions_xyzw"):
+            w.write_poses_batch(stamps_ns=[1, 2], frame_id="lab", positions_m=np.zeros((2, 6, 3)),
+                                quaternions_xyzw=np.zeros((2, 5, 4)))
+        with pytest.raises(RecordingError, match="statuses: expected 2 lists"):
+            w.write_diagnostics_batch(stamps_ns=[1, 2], statuses=[[]])
+        with pytest.raises(RecordingError, match=r"statuses\[1\]\[0\].level"):
+            w.write_diagnostics_batch(stamps_ns=[1, 2], statuses=[[], [{"name": "x", "level": 9}]])
+        w.write_points("/p", stamps_ns=[1, 2], frame_id="lab", points_m=z3)
+        with pytest.raises(RecordingError, match="geometry_msgs/msg/PointStamped"):
+            w.write_wrenches("/p", stamps_ns=[3], frame_id="lab", forces_n=np.zeros((1, 3)), torques_nm=np.zeros((1, 3)))
+        w.write_wrenches("/empty", stamps_ns=np.zeros(0, dtype=np.int64), frame_id="lab", forces_n=np.zeros((0, 3)),
+                         torques_nm=np.zeros((0, 3)))
+        w.write_points("/p", stamps_ns=[], frame_id="lab", points_m=np.zeros((0, 3)))
+        assert w.counts == {MARKER_LABELS_TOPIC: 1, "/p": 2}
+    with pytest.raises(RecordingError, match="closed"):
+        w.write_points("/p", stamps_ns=[5], frame_id="lab", points_m=np.zeros((1, 3)))
+    assert [t for t, _ in read_recording(tmp_path / "args")["/p"]] == [1, 2]
+
+
 # ------------------------------------------------------------------------------- failure behaviour
 
 def test_exception_inside_with_leaves_a_readable_bag(tmp_path):
@@ -369,14 +632,17 @@ def test_exception_inside_with_leaves_a_readable_bag(tmp_path):
             w.write_marker_labels(["A", "B"], stamp_ns=100)
             for k in range(3):
                 w.write_markers(np.full((2, 3), float(k)), stamp_ns=200 + k)
+            w.write_wrenches(forceplate_topic(1), stamps_ns=[300, 301], frame_id="lab", forces_n=np.ones((2, 3)),
+                             torques_nm=np.zeros((2, 3)))
             raise RuntimeError("boom")
     assert w.closed
     assert (path / "metadata.yaml").is_file()
     messages = read_recording(path)
     assert [t for t, _ in messages[MARKERS_TOPIC]] == [200, 201, 202]
+    assert [t for t, _ in messages[forceplate_topic(1)]] == [300, 301]
     assert len(messages[MARKER_LABELS_TOPIC]) == 1
     with mcap_file(path).open("rb") as f:
-        assert make_reader(f).get_summary().statistics.message_count == 4
+        assert make_reader(f).get_summary().statistics.message_count == 6
     with pytest.raises(RecordingError, match="closed"):
         w.write_string("/x", stamp_ns=1, text="late")
 

@@ -113,7 +113,7 @@ def test_sample_regenerates_identically_from_the_command(tmp_path, capsys):
 
 
 def test_sample_is_a_few_megabytes():
-    """Everything in bags/ together stays under 5 MB (it is about 1.8 MB)."""
+    """Everything in bags/ together stays under 5 MB (it is about 1.1 MB)."""
     total = sum(p.stat().st_size for p in BAGS.rglob("*") if p.is_file())
     assert total < 5_000_000, f"bags/ holds {total / 1e6:.2f} MB"
     for name in SAMPLE_FILES:

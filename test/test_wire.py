@@ -76,8 +76,11 @@ def test_qos_is_data_and_becomes_the_same_rclpy_and_rosbags_profiles():
     p = _qos.latched()
     assert (p.reliability, p.durability, p.depth) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL, 1)
     assert _qos.control().reliability == ReliabilityPolicy.BEST_EFFORT
-    assert recording._QOS_LATCHED.durability.name.lower() == "transient_local" and recording._QOS_LATCHED.depth == 1
-    assert recording._QOS_STREAM.depth == wire.RECORDED_STREAM_QOS.depth
+    from legfoot_ros.adapters.rosbag2_mcap import qos_profile_v9
+    assert recording._QOS_LATCHED is wire.LATCHED_QOS and recording._QOS_STREAM is wire.RECORDED_STREAM_QOS
+    latched = qos_profile_v9(recording._QOS_LATCHED)
+    assert (latched["durability"], latched["reliability"], latched["depth"]) == ("transient_local", "reliable", 1)
+    assert qos_profile_v9(recording._QOS_STREAM)["depth"] == wire.RECORDED_STREAM_QOS.depth
     assert recording.LATCHED_TOPICS is wire.LATCHED_TOPICS
 
 

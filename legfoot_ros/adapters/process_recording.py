@@ -21,12 +21,18 @@ def _ns(t: float) -> int:
     return int(round(t * 1e9))
 
 
+def _ns_array(t: np.ndarray) -> np.ndarray:
+    """(N,) int64 ns of times in s, rounded as :func:`_ns` rounds (half to even)."""
+    return np.rint(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
+
+
 def write_process_recording(result: ProcessResult, trial: Trial, path: Path) -> dict[str, int]:
     """Write ``path`` (a rosbag2 directory, replaced if it exists): protocol markers raw and
     filtered, every plate's wrench at its centre of pressure and the COP at the plate rate, joint
     states (angle rad, angular velocity rad/s, moment N·m as effort), reaction forces of the four
     joints and the knee, the six bodies' poses, diagnostics per frame and a JSON summary.
-    Returns the message count per topic."""
+    Each topic is written as one batch (``RecordingWriter.write_*_batch``, ``write_wrenches``,
+    ...); every message's log time is its header stamp. Returns the message count per topic."""
     import shutil
 
     if path.exists():
@@ -37,37 +43,36 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path) -> 
     filt = np.stack([result.markers.positions.get(m, nan) for m in labels], 1)
     rawarr = np.stack([result.markers.raw.get(m, nan) for m in labels], 1)
     origins, quats = segment_poses(result)
+    stamps = _ns_array(result.time_s)
+    valid = np.asarray(result.valid, dtype=bool)
+    vs = stamps[valid]
+    kin = result.kinetics
+    loaded_body = result.loaded_body            # a property computed on each access
     with RecordingWriter(path, overwrite=True) as w:
         w.write_marker_labels(labels, stamp_ns=_ns(result.time_s[0]))
-        for k, t in enumerate(result.time_s):
-            ns = _ns(t)
-            w.write_markers(rawarr[k], stamp_ns=ns)
-            w.write_markers(filt[k], stamp_ns=ns, topic=MARKERS_FILTERED_TOPIC)
-            if result.valid[k]:
-                kin = result.kinetics
-                w.write_joint_state(stamp_ns=ns, names=list(DOF_NAMES), position=result.drivers.angles[k].tolist(),
-                                    velocity=result.drivers.angular_velocity[k].tolist(),
-                                    effort=kin.joint_moments[k].tolist())
-                for j, name in enumerate(REACTION_JOINTS):
-                    w.write_wrench(reaction_topic(name), stamp_ns=ns, frame_id=LAB_FRAME,
-                                   force_n=kin.reaction_forces[k, j], torque_nm=np.zeros(3))
-                w.write_wrench(reaction_topic("knee"), stamp_ns=ns, frame_id=LAB_FRAME, force_n=kin.knee_force[k],
-                               torque_nm=kin.knee_moment[k])
-                w.write_poses(stamp_ns=ns, frame_id=LAB_FRAME, positions_m=origins[k], quaternions_xyzw=quats[k])
-            w.write_diagnostics(stamp_ns=ns, statuses=[{
-                "name": "legfoot_process: frame", "level": 0 if result.valid[k] else 1,
-                "message": "ok" if result.valid[k] else "no kinetics", "hardware_id": "legfoot_process",
-                "values": {"quality": str(int(result.quality[k])),
-                           "constraint_residual": f"{result.kinetics.residual[k]:.3e}",
-                           "loaded_body": result.loaded_body[k]}}])
-        for n, plate in enumerate(trial.plates, start=1):
-            for i, t in enumerate(plate.time_s):
-                ns = _ns(float(t))
-                cop = plate.cop_m[i]
-                w.write_wrench(forceplate_topic(n, "wrench"), stamp_ns=ns, frame_id=LAB_FRAME,
-                               force_n=plate.force_n[i], torque_nm=plate.free_moment_nm[i])
-                if np.all(np.isfinite(cop)):
-                    w.write_point(forceplate_topic(n, "cop"), stamp_ns=ns, frame_id=LAB_FRAME, point_m=cop)
+        w.write_markers_batch(rawarr, stamps_ns=stamps)
+        w.write_markers_batch(filt, stamps_ns=stamps, topic=MARKERS_FILTERED_TOPIC)
+        w.write_joint_states(stamps_ns=vs, names=list(DOF_NAMES), position=result.drivers.angles[valid],
+                             velocity=result.drivers.angular_velocity[valid], effort=kin.joint_moments[valid])
+        for j, name in enumerate(REACTION_JOINTS):
+            w.write_wrenches(reaction_topic(name), stamps_ns=vs, frame_id=LAB_FRAME,
+                             forces_n=kin.reaction_forces[valid, j], torques_nm=np.zeros((len(vs), 3)))
+        w.write_wrenches(reaction_topic("knee"), stamps_ns=vs, frame_id=LAB_FRAME, forces_n=kin.knee_force[valid],
+                         torques_nm=kin.knee_moment[valid])
+        w.write_poses_batch(stamps_ns=vs, frame_id=LAB_FRAME, positions_m=origins[valid],
+                            quaternions_xyzw=quats[valid])
+        w.write_diagnostics_batch(stamps_ns=stamps, statuses=[[{
+            "name": "legfoot_process: frame", "level": 0 if valid[k] else 1,
+            "message": "ok" if valid[k] else "no kinetics", "hardware_id": "legfoot_process",
+            "values": {"quality": str(int(result.quality[k])), "constraint_residual": f"{kin.residual[k]:.3e}",
+                       "loaded_body": loaded_body[k]}}] for k in range(n)])
+        for p, plate in enumerate(trial.plates, start=1):
+            ps = _ns_array(plate.time_s)
+            w.write_wrenches(forceplate_topic(p, "wrench"), stamps_ns=ps, frame_id=LAB_FRAME,
+                             forces_n=plate.force_n, torques_nm=plate.free_moment_nm)
+            loaded = np.all(np.isfinite(plate.cop_m), axis=1)
+            w.write_points(forceplate_topic(p, "cop"), stamps_ns=ps[loaded], frame_id=LAB_FRAME,
+                           points_m=plate.cop_m[loaded])
         w.write_string(SUMMARY_TOPIC, stamp_ns=_ns(result.time_s[-1]),
                        text=json.dumps({"source": result.source, "side": result.side,
                                         "frames": len(result.time_s), "frames_with_kinetics": int(result.valid.sum())}))

@@ -1,12 +1,24 @@
 """The one writer (and reader) of legfoot rosbag2 recordings.
 
-A recording is a rosbag2 directory holding one MCAP file and a ``metadata.yaml`` of rosbag2
-metadata version 9 (the version ROS 2 Jazzy's ``ros2 bag`` writes, rosbag2 0.26), written with
-`rosbags <https://gitlab.com/ternaris/rosbags>`_, so no ROS installation is needed. Messages
-are CDR-serialized **standard** ROS 2 Jazzy types only (``rosbags.typesys`` store
-``Stores.ROS2_JAZZY``); the MCAP schemas carry their ``ros2msg`` definitions, so ``ros2 bag
-play``, ``ros2 bag info`` and Foxglove read a recording as it is. Every time is an integer count
-of nanoseconds (``stamp_ns``): it is both the header stamp and the bag's log time.
+A recording is a rosbag2 directory holding one MCAP file (zstd-compressed chunks) and a
+``metadata.yaml`` of rosbag2 metadata version 9 (the version ROS 2 Jazzy's ``ros2 bag`` writes,
+rosbag2 0.26), written by :mod:`legfoot_ros.adapters.rosbag2_mcap` without a ROS installation
+and read with `rosbags <https://gitlab.com/ternaris/rosbags>`_. Messages are CDR-serialized
+**standard** ROS 2 Jazzy types only (``rosbags.typesys`` store ``Stores.ROS2_JAZZY``); the MCAP
+schemas carry their full ``ros2msg`` definitions, so ``ros2 bag play``, ``ros2 bag info`` and
+Foxglove read a recording as it is. Every time is an integer count of nanoseconds
+(``stamp_ns``): it is both the header stamp and the bag's log time.
+
+Each typed writer has a batched form that writes N messages of one topic in one call, for a
+recording made from arrays (``legfoot process``): :meth:`RecordingWriter.write_wrenches`,
+:meth:`~RecordingWriter.write_points`, :meth:`~RecordingWriter.write_joint_states`,
+:meth:`~RecordingWriter.write_markers_batch`, :meth:`~RecordingWriter.write_poses_batch` and
+:meth:`~RecordingWriter.write_diagnostics_batch`. They serialize with numpy
+(:mod:`legfoot_ros.adapters.cdr_batch`, byte for byte what the single-message writers write
+through rosbags' ``serialize_cdr``) and hand the N records to the MCAP chunk at once. Strings
+and the batched writers need no rosbags type store (the schemas of the wire types are in
+:mod:`legfoot_ros.adapters.ros2_definitions`), so it is built only for the other writers and
+the readers.
 
 Topics (the constants of the wire contract, :mod:`legfoot_ros.wire`, re-exported here; QoS
 offered is ``wire.RECORDED_STREAM_QOS``: reliable, keep-last 10, volatile, unless marked
@@ -60,6 +72,8 @@ Use::
         rec.write_marker_labels(labels, stamp_ns=t0)
         for t, xyz in frames:
             rec.write_markers(xyz, stamp_ns=t)
+        rec.write_wrenches(forceplate_topic(1), stamps_ns=plate_ns, frame_id="lab",
+                           forces_n=force, torques_nm=free_moment)      # (N,), (N, 3), (N, 3)
         rec.write_string(SUMMARY_TOPIC, stamp_ns=t_end, text=json.dumps(summary))
     messages = read_recording("out/walk1")      # {topic: [(stamp_ns, msg), ...]}
 """
@@ -70,6 +84,7 @@ import operator
 import re
 import shutil
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from functools import cache
 from os import PathLike
 from pathlib import Path
@@ -77,12 +92,11 @@ from types import TracebackType
 from typing import Any, Final, Literal
 
 import numpy as np
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
-from ruamel.yaml import YAML
 
-from legfoot_ros import wire
+from legfoot_ros import __version__, wire
+from legfoot_ros.adapters import cdr_batch
+from legfoot_ros.adapters.ros2_definitions import DEFINITIONS
+from legfoot_ros.adapters.rosbag2_mcap import BAG_VERSION, Rosbag2McapStorage
 from legfoot_ros.core.errors import LegfootError
 from legfoot_ros.core.trial import ForcePlateData, MarkerData, Trial
 from legfoot_ros.wire import (CLOUD_FIELDS, CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATE_KINDS,
@@ -98,21 +112,8 @@ __all__ = [
     "rotation_to_quaternion", "read_recording", "recording_summary", "typestore",
 ]
 
-#: rosbag2 metadata version written: 9 is what ROS 2 Jazzy (rosbag2 0.26) writes and reads.
-BAG_VERSION: Final = 9
-
-_INFINITE = QosTime(9223372036, 854775807)     # RMW_DURATION_INFINITE, as recorded by Jazzy
-
-
-def _qos(spec: wire.Qos) -> Qos:
-    """The rosbags ``Qos`` of a contract profile, with Jazzy's infinite durations."""
-    return Qos(QosHistory[spec.history.upper()], spec.depth, QosReliability[spec.reliability.upper()],
-               QosDurability[spec.durability.upper()], _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE,
-               False)
-
-
-_QOS_LATCHED: Final = _qos(wire.LATCHED_QOS)
-_QOS_STREAM: Final = _qos(wire.RECORDED_STREAM_QOS)
+_QOS_LATCHED: Final = wire.LATCHED_QOS
+_QOS_STREAM: Final = wire.RECORDED_STREAM_QOS
 
 _TOPIC_RE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
 _STRING = wire.STRING
@@ -134,8 +135,21 @@ class RecordingExistsError(RecordingError, FileExistsError):
 
 @cache
 def typestore():
-    """The ROS 2 Jazzy type store of ``rosbags`` used to (de)serialize every message."""
+    """The ROS 2 Jazzy type store of ``rosbags`` used to (de)serialize messages (built on first use)."""
+    from rosbags.typesys import Stores, get_typestore
+
     return get_typestore(Stores.ROS2_JAZZY)
+
+
+@cache
+def _type_info(msgtype: str) -> tuple[str, str]:
+    """(ros2msg definition, RIHS01 hash) of a Jazzy type: the wire types from
+    :mod:`ros2_definitions` (no type store needed), others from the type store."""
+    known = DEFINITIONS.get(msgtype)
+    if known is not None:
+        return known
+    store = typestore()
+    return store.generate_msgdef(msgtype, ros_version=2)[0], store.hash_rihs01(msgtype)
 
 
 # -------------------------------------------------------------------------------------- quaternions
@@ -198,10 +212,60 @@ def _vector(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
     return arr
 
 
+def _stamps(value: object) -> np.ndarray:
+    """(N,) int64 of integer nanoseconds, each a valid header stamp (0 <= stamp < 2**31 s)."""
+    arr = np.asarray(value)
+    if arr.ndim != 1 or (arr.size and (arr.dtype == bool or arr.dtype.kind not in "iu")):
+        raise RecordingError(f"stamps_ns: expected (N,) integer nanoseconds, got dtype {arr.dtype} shape {arr.shape}")
+    if arr.size and (int(arr.min()) < 0 or int(arr.max()) >= 2**31 * 10**9):
+        raise RecordingError("stamps_ns: expected 0 <= stamp < 2**31 s (int32 seconds), got "
+                             f"{int(arr.min())} .. {int(arr.max())}")
+    return arr.astype(np.int64)
+
+
+def _vectors(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+    """float64 array of exactly ``shape`` (one row per stamp)."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise RecordingError(f"{name}: expected numbers of shape {shape}, got {type(value).__name__}") from None
+    if arr.shape != shape:
+        raise RecordingError(f"{name}: expected shape {shape} (one row per stamp), got {arr.shape}")
+    return arr
+
+
 def _text(name: str, value: object) -> str:
     if not isinstance(value, str):
         raise RecordingError(f"{name}: expected a string, got {type(value).__name__} {value!r}")
     return value
+
+
+def _statuses(name: str, statuses: object) -> list[cdr_batch.Status]:
+    """Checked diagnostic statuses (dicts, see ``write_diagnostics``) as
+    (level, name, message, hardware_id, [(key, value), ...]) tuples."""
+    if isinstance(statuses, (str, Mapping)) or not isinstance(statuses, Iterable):
+        raise RecordingError(f"{name}: expected a list of status dicts, got {statuses!r}")
+    out = []
+    for i, st in enumerate(statuses):
+        if not isinstance(st, Mapping):
+            raise RecordingError(f"{name}[{i}]: expected a dict, got {st!r}")
+        unknown = set(st) - {"name", "level", "message", "hardware_id", "values"}
+        if unknown or "name" not in st or "level" not in st:
+            raise RecordingError(f"{name}[{i}]: expected keys name, level, message, hardware_id, values; "
+                                 f"got {sorted(st)}")
+        level = st["level"]
+        if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not 0 <= level <= 3:
+            raise RecordingError(f"{name}[{i}].level: expected 0 (OK), 1 (WARN), 2 (ERROR) or 3 (STALE), "
+                                 f"got {level!r}")
+        values = st.get("values") or {}
+        if not isinstance(values, Mapping):
+            raise RecordingError(f"{name}[{i}].values: expected a dict[str, str], got {values!r}")
+        pairs = [(_text(f"{name}[{i}].values key", k), _text(f"{name}[{i}].values[{k!r}]", v))
+                 for k, v in values.items()]
+        out.append((int(level), _text(f"{name}[{i}].name", st["name"]),
+                    _text(f"{name}[{i}].message", st.get("message", "")),
+                    _text(f"{name}[{i}].hardware_id", st.get("hardware_id", "")), pairs))
+    return out
 
 
 def _check_topic(topic: object) -> str:
@@ -227,6 +291,14 @@ def _remove_existing(path: Path) -> None:
 
 # ------------------------------------------------------------------------------------------- writer
 
+@dataclass(frozen=True)
+class _Connection:
+    """A topic of the recording: its MCAP channel id, message type and offered QoS."""
+    id: int
+    msgtype: str
+    qos: wire.Qos
+
+
 class RecordingWriter:
     """Writes one rosbag2 recording (MCAP storage, metadata version 9) with typed methods.
 
@@ -239,7 +311,9 @@ class RecordingWriter:
     keeps the type of its first message.
 
     ``counts`` is ``{topic: messages written}`` and ``topics`` is ``{topic: message type}``,
-    both in order of first use.
+    both in order of first use. Messages go into the current MCAP chunk; a chunk is
+    compressed and written once it holds about 1 MiB, so an interrupted process loses at most
+    that much (the summary and ``metadata.yaml`` are written on closing).
     """
 
     def __init__(self, path: str | PathLike, *, overwrite: bool = False) -> None:
@@ -249,14 +323,18 @@ class RecordingWriter:
                 raise RecordingExistsError(
                     f"{self._path}: recording exists already; pass overwrite=True to replace it")
             _remove_existing(self._path)
-        self._store = typestore()
-        self._writer: Writer | None = Writer(self._path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
-        self._writer.open()
-        self._connections: dict[str, Any] = {}
+        self._bag: Rosbag2McapStorage | None = Rosbag2McapStorage(
+            self._path, type_info=_type_info, library=f"legfoot_ros {__version__}")
+        self._connections: dict[str, _Connection] = {}
         self._counts: dict[str, int] = {}
         self._labels: tuple[str, ...] | None = None
 
     # -- state
+    @property
+    def _store(self) -> Any:
+        """The rosbags type store of the single-message writers (built on first use)."""
+        return typestore()
+
     @property
     def path(self) -> Path:
         """The rosbag2 directory."""
@@ -264,7 +342,7 @@ class RecordingWriter:
 
     @property
     def closed(self) -> bool:
-        return self._writer is None
+        return self._bag is None
 
     @property
     def counts(self) -> dict[str, int]:
@@ -283,13 +361,13 @@ class RecordingWriter:
 
     # -- lifetime
     def close(self) -> None:
-        """Finish the bag (MCAP summary, ``metadata.yaml``). Idempotent."""
-        writer, self._writer = self._writer, None
-        if writer is not None:
-            writer.close()
+        """Finish the bag (last chunk, MCAP summary, ``metadata.yaml``). Idempotent."""
+        bag, self._bag = self._bag, None
+        if bag is not None:
+            bag.close()
 
     def __enter__(self) -> RecordingWriter:
-        if self._writer is None:
+        if self._bag is None:
             raise RecordingError(f"{self._path}: recording is closed")
         return self
 
@@ -305,40 +383,58 @@ class RecordingWriter:
         return False
 
     # -- low level
+    def _channel(self, topic: str, msgtype: str, qos: wire.Qos | None = None, *, create: bool = True) -> int | None:
+        """The channel id of ``topic``, added with ``msgtype`` and ``qos`` (default: latched for
+        :data:`LATCHED_TOPICS`, else the recorded stream profile) on first use when ``create``;
+        checks that the recording is open and that the topic keeps its type and QoS."""
+        if self._bag is None:
+            raise RecordingError(f"{self._path}: recording is closed")
+        conn = self._connections.get(topic)
+        if conn is None:
+            if not create:
+                return None
+            if qos is None:
+                qos = _QOS_LATCHED if topic in LATCHED_TOPICS else _QOS_STREAM
+            conn = _Connection(self._bag.add_channel(topic, msgtype, qos), msgtype, qos)
+            self._connections[topic] = conn
+            self._counts[topic] = 0
+        elif conn.msgtype != msgtype:
+            raise RecordingError(f"topic {topic}: carries {conn.msgtype}, cannot write a {msgtype}")
+        elif qos is not None and conn.qos != qos:
+            raise RecordingError(f"topic {topic}: its QoS was fixed by its first message")
+        return conn.id
+
     def _write(self, topic: str, msgtype: str, msg: object, stamp_ns: int,
-               qos: Qos | None = None) -> None:
-        self._write_cdr(topic, msgtype, None, stamp_ns, qos, msg)
+               qos: wire.Qos | None = None) -> None:
+        self._channel(topic, msgtype, qos, create=False)
+        self._write_cdr(topic, msgtype, self._store.serialize_cdr(msg, msgtype), stamp_ns, qos)
 
     def write_serialized(self, topic: str, msgtype: str, data: bytes, *, stamp_ns: int) -> None:
         """Write a message that is already CDR-serialized (as a ROS 2 subscription receives it
         with ``raw=True``, encapsulation header included): what a recorder does without
         decoding. ``msgtype`` must be a Jazzy standard type."""
         topic = _check_topic(topic)
-        if msgtype not in self._store.types:
+        if msgtype not in DEFINITIONS and msgtype not in self._store.types:
             raise RecordingError(f"topic {topic}: type {msgtype} is not a ROS 2 Jazzy standard type")
         if len(data) < 4 or bytes(data[:2]) not in (b"\x00\x01", b"\x00\x00"):
             raise RecordingError(f"topic {topic}: expected CDR bytes (encapsulation 00 01 or 00 00), "
                                  f"got {bytes(data[:4])!r}")
-        self._write_cdr(topic, msgtype, bytes(data), _stamp(stamp_ns), None, None)
+        self._write_cdr(topic, msgtype, bytes(data), _stamp(stamp_ns), None)
 
-    def _write_cdr(self, topic: str, msgtype: str, data: bytes | None, stamp_ns: int,
-                   qos: Qos | None, msg: object) -> None:
-        if self._writer is None:
-            raise RecordingError(f"{self._path}: recording is closed")
-        conn = self._connections.get(topic)
-        if conn is None:
-            if qos is None:
-                qos = _QOS_LATCHED if topic in LATCHED_TOPICS else _QOS_STREAM
-            conn = self._writer.add_connection(topic, msgtype, typestore=self._store,
-                                               offered_qos_profiles=[qos])
-            self._connections[topic] = conn
-            self._counts[topic] = 0
-        elif conn.msgtype != msgtype:
-            raise RecordingError(f"topic {topic}: carries {conn.msgtype}, cannot write a {msgtype}")
-        elif qos is not None and conn.ext.offered_qos_profiles != [qos]:
-            raise RecordingError(f"topic {topic}: its QoS was fixed by its first message")
-        self._writer.write(conn, stamp_ns, self._store.serialize_cdr(msg, msgtype) if data is None else data)
+    def _write_cdr(self, topic: str, msgtype: str, data: bytes, stamp_ns: int, qos: wire.Qos | None) -> None:
+        cid = self._channel(topic, msgtype, qos)
+        assert self._bag is not None and cid is not None
+        self._bag.write(cid, stamp_ns, data)
         self._counts[topic] += 1
+
+    def _write_rows(self, topic: str, msgtype: str, stamps: np.ndarray, rows: np.ndarray) -> None:
+        """N messages serialized by :mod:`cdr_batch` (rows (N, S) uint8), log times = stamps."""
+        cid = self._channel(topic, msgtype, create=len(stamps) > 0)
+        if cid is None:
+            return
+        assert self._bag is not None
+        self._bag.write_rows(cid, stamps, rows)
+        self._counts[topic] += len(stamps)
 
     def _header(self, stamp_ns: int, frame_id: object) -> object:
         t = self._store.types
@@ -373,7 +469,7 @@ class RecordingWriter:
         if labels == self._labels:
             return False
         text = wire.labels_text(labels, frame_id)
-        self._write(MARKER_LABELS_TOPIC, _STRING, self._store.types[_STRING](data=text), stamp, _QOS_LATCHED)
+        self._write_cdr(MARKER_LABELS_TOPIC, _STRING, cdr_batch.string_message(text), stamp, _QOS_LATCHED)
         self._labels = labels
         return True
 
@@ -488,27 +584,9 @@ class RecordingWriter:
         topic = _check_topic(topic)
         t = self._store.types
         status_t, kv = t["diagnostic_msgs/msg/DiagnosticStatus"], t["diagnostic_msgs/msg/KeyValue"]
-        out = []
-        for i, st in enumerate(statuses):
-            if not isinstance(st, Mapping):
-                raise RecordingError(f"statuses[{i}]: expected a dict, got {st!r}")
-            unknown = set(st) - {"name", "level", "message", "hardware_id", "values"}
-            if unknown or "name" not in st or "level" not in st:
-                raise RecordingError(f"statuses[{i}]: expected keys name, level, message, hardware_id, values; "
-                                     f"got {sorted(st)}")
-            level = st["level"]
-            if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or not 0 <= level <= 3:
-                raise RecordingError(f"statuses[{i}].level: expected 0 (OK), 1 (WARN), 2 (ERROR) or 3 (STALE), "
-                                     f"got {level!r}")
-            values = st.get("values") or {}
-            if not isinstance(values, Mapping):
-                raise RecordingError(f"statuses[{i}].values: expected a dict[str, str], got {values!r}")
-            pairs = [kv(key=_text(f"statuses[{i}].values key", k), value=_text(f"statuses[{i}].values[{k!r}]", v))
-                     for k, v in values.items()]
-            out.append(status_t(level=int(level), name=_text(f"statuses[{i}].name", st["name"]),
-                                message=_text(f"statuses[{i}].message", st.get("message", "")),
-                                hardware_id=_text(f"statuses[{i}].hardware_id", st.get("hardware_id", "")),
-                                values=pairs))
+        out = [status_t(level=level, name=name, message=message, hardware_id=hardware_id,
+                        values=[kv(key=k, value=v) for k, v in pairs])
+               for level, name, message, hardware_id, pairs in _statuses("statuses", statuses)]
         self._write(topic, _DIAG, t[_DIAG](header=self._header(stamp, ""), status=out), stamp)
 
     def write_string(self, topic: str, *, stamp_ns: int, text: str, latched: bool | None = None) -> None:
@@ -522,7 +600,100 @@ class RecordingWriter:
         if topic == MARKER_LABELS_TOPIC:
             raise RecordingError(f"{topic}: write the labels with write_marker_labels")
         qos = None if latched is None else (_QOS_LATCHED if latched else _QOS_STREAM)
-        self._write(topic, _STRING, self._store.types[_STRING](data=_text("text", text)), stamp, qos)
+        self._write_cdr(topic, _STRING, cdr_batch.string_message(_text("text", text)), stamp, qos)
+
+    # -- batched writers: N messages of one topic at once (CDR by numpy, one block of records)
+    def write_wrenches(self, topic: str, *, stamps_ns: np.ndarray, frame_id: str, forces_n: np.ndarray,
+                       torques_nm: np.ndarray) -> None:
+        """Write N ``geometry_msgs/msg/WrenchStamped``: ``stamps_ns`` (N,) integer ns (header
+        stamp and log time), forces ``(N, 3)`` N and torques ``(N, 3)`` N·m in ``frame_id``;
+        the messages equal N :meth:`write_wrench` calls."""
+        topic = _check_topic(topic)
+        stamps = _stamps(stamps_ns)
+        n = len(stamps)
+        rows = cdr_batch.wrench_stamped(stamps, _text("frame_id", frame_id), _vectors("forces_n", forces_n, (n, 3)),
+                                        _vectors("torques_nm", torques_nm, (n, 3)))
+        self._write_rows(topic, _WRENCH, stamps, rows)
+
+    def write_points(self, topic: str, *, stamps_ns: np.ndarray, frame_id: str, points_m: np.ndarray) -> None:
+        """Write N ``geometry_msgs/msg/PointStamped``: ``stamps_ns`` (N,) integer ns, points
+        ``(N, 3)`` m in ``frame_id``; the messages equal N :meth:`write_point` calls."""
+        topic = _check_topic(topic)
+        stamps = _stamps(stamps_ns)
+        rows = cdr_batch.point_stamped(stamps, _text("frame_id", frame_id),
+                                       _vectors("points_m", points_m, (len(stamps), 3)))
+        self._write_rows(topic, _POINT, stamps, rows)
+
+    def write_joint_states(self, *, stamps_ns: np.ndarray, names: Sequence[str], position: np.ndarray,
+                           velocity: np.ndarray | None = None, effort: np.ndarray | None = None,
+                           topic: str = JOINT_STATES_TOPIC, frame_id: str = "") -> None:
+        """Write N ``sensor_msgs/msg/JointState`` with the same ``names`` (J of them):
+        ``stamps_ns`` (N,) integer ns, position ``(N, J)`` rad, velocity ``(N, J)`` rad/s,
+        effort ``(N, J)`` N·m (velocity/effort None: written empty); the messages equal N
+        :meth:`write_joint_state` calls."""
+        topic = _check_topic(topic)
+        stamps = _stamps(stamps_ns)
+        if isinstance(names, str):
+            raise RecordingError(f"names: expected a list of strings, got {names!r}")
+        names = [_text("names[]", x) for x in names]
+        shape = (len(stamps), len(names))
+        arrays = {key: None if value is None and key != "position" else _vectors(key, value, shape)
+                  for key, value in (("position", position), ("velocity", velocity), ("effort", effort))}
+        rows = cdr_batch.joint_state(stamps, _text("frame_id", frame_id), names, arrays["position"],
+                                     arrays["velocity"], arrays["effort"])
+        self._write_rows(topic, _JOINTS, stamps, rows)
+
+    def write_markers_batch(self, positions_m: np.ndarray, *, stamps_ns: np.ndarray, topic: str = MARKERS_TOPIC,
+                            frame_id: str = LAB_FRAME) -> None:
+        """Write N marker clouds (``sensor_msgs/msg/PointCloud2``, the layout of
+        :meth:`write_markers`): ``positions_m`` ``(N, M, 3)`` m in ``frame_id``, M = the number
+        of labels last written (required first), NaN rows for occluded markers; ``stamps_ns``
+        (N,) integer ns. The messages equal N :meth:`write_markers` calls."""
+        topic = _check_topic(topic)
+        stamps = _stamps(stamps_ns)
+        if self._labels is None:
+            raise RecordingError("write_markers_batch: write the marker labels first (write_marker_labels)")
+        m = len(self._labels)
+        pos = np.asarray(positions_m, dtype=float)
+        if pos.shape != (len(stamps), m, 3):
+            raise RecordingError(f"positions_m: expected shape ({len(stamps)}, {m}, 3), one row per stamp and marker "
+                                 f"label {list(self._labels)}, got {pos.shape}")
+        rows = cdr_batch.point_cloud(stamps, _text("frame_id", frame_id), pos)
+        self._write_rows(topic, _CLOUD, stamps, rows)
+
+    def write_poses_batch(self, *, stamps_ns: np.ndarray, frame_id: str, positions_m: np.ndarray,
+                          quaternions_xyzw: np.ndarray, topic: str = SEGMENTS_TOPIC) -> None:
+        """Write N ``geometry_msgs/msg/PoseArray`` of B poses each: positions ``(N, B, 3)`` m,
+        unit quaternions ``(N, B, 4)`` x, y, z, w, in ``frame_id``; ``stamps_ns`` (N,) integer
+        ns. The messages equal N :meth:`write_poses` calls."""
+        topic = _check_topic(topic)
+        stamps = _stamps(stamps_ns)
+        pos = np.asarray(positions_m, dtype=float)
+        if pos.ndim != 3 or pos.shape[0] != len(stamps) or pos.shape[2] != 3:
+            raise RecordingError(f"positions_m: expected shape ({len(stamps)}, B, 3), got {pos.shape}")
+        quat = _vectors("quaternions_xyzw", quaternions_xyzw, pos.shape[:2] + (4,))
+        rows = cdr_batch.pose_array(stamps, _text("frame_id", frame_id), pos, quat)
+        self._write_rows(topic, _POSES, stamps, rows)
+
+
+    def write_diagnostics_batch(self, *, stamps_ns: np.ndarray, statuses: Sequence[Sequence[Mapping[str, Any]]],
+                                topic: str = DIAGNOSTICS_TOPIC) -> None:
+        """Write N ``diagnostic_msgs/msg/DiagnosticArray``: ``stamps_ns`` (N,) integer ns and
+        ``statuses`` N lists of status dicts (as for :meth:`write_diagnostics`, whose messages
+        these equal; the strings may differ from message to message)."""
+        topic = _check_topic(topic)
+        stamps = _stamps(stamps_ns)
+        if isinstance(statuses, (str, Mapping)) or not isinstance(statuses, Sequence) or len(statuses) != len(stamps):
+            raise RecordingError(f"statuses: expected {len(stamps)} lists of status dicts, one per stamp, got "
+                                 f"{len(statuses) if isinstance(statuses, Sequence) else type(statuses).__name__}")
+        checked = [_statuses(f"statuses[{k}]", st) for k, st in enumerate(statuses)]
+        cid = self._channel(topic, _DIAG, create=len(stamps) > 0)
+        if cid is None:
+            return
+        assert self._bag is not None
+        for stamp, st in zip(stamps.tolist(), checked):
+            self._bag.write(cid, stamp, cdr_batch.diagnostic_array(stamp, "", st))
+        self._counts[topic] += len(stamps)
 
 
 # ------------------------------------------------------------------------------------------- reader
@@ -535,6 +706,8 @@ def read_recording(path: str | PathLike, *,
     ``msg.data`` as a numpy array, ...), in log-time order per topic. ``topics`` restricts
     the topics read; every topic of the recording is a key, even without messages.
     """
+    from rosbags.rosbag2 import Reader
+
     store = typestore()
     wanted = None if topics is None else set(topics)
     out: dict[str, list[tuple[int, object]]] = {}
@@ -558,6 +731,9 @@ def recording_summary(path: str | PathLike) -> dict[str, Any]:
          "start_ns", "end_ns" (first and last log time), "duration_ns", "duration_s",
          "topics": {topic: {"type", "count", "durability" ('transient_local', 'volatile', ...)}}}
     """
+    from rosbags.rosbag2 import Reader
+    from ruamel.yaml import YAML
+
     path = Path(path)
     topics: dict[str, dict[str, Any]] = {}
     with Reader(path) as reader:

@@ -1,0 +1,129 @@
+"""The rosbag2 recording of ``legfoot process`` (``adapters.process_recording``) holds the
+ProcessResult: written topic by topic with the batched writers, it reads back (rosbags) to the
+result's own arrays, message for message."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from legfoot_ros.adapters.marker_maps import load_marker_map
+from legfoot_ros.adapters.process_recording import segment_poses, write_process_recording
+from legfoot_ros.adapters.readers import read_trial
+from legfoot_ros.adapters.recording import (CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC,
+                                            MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC,
+                                            SEGMENTS_TOPIC, SUMMARY_TOPIC, forceplate_topic, reaction_topic,
+                                            read_recording, recording_summary)
+from legfoot_ros.core.conventions import DOF_NAMES, REACTION_JOINTS
+from legfoot_ros.core.protocol import PROTOCOL_MARKERS
+from legfoot_ros.pipeline import process_trial
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
+
+pytestmark = pytest.mark.skipif(not CHIBA03.is_file(), reason=f"shared data not found at {DATA}")
+
+
+@pytest.fixture(scope="module")
+def processed(tmp_path_factory):
+    trial = read_trial(CHIBA03)
+    result = process_trial(trial, load_marker_map("chiba_msfoot"), "right", mass_kg=trial.subject["mass_kg"],
+                           height_m=trial.subject["height_m"])
+    path = tmp_path_factory.mktemp("process") / "recording"
+    counts = write_process_recording(result, trial, path)
+    return result, trial, path, counts
+
+
+def _ns(t: np.ndarray) -> list[int]:
+    return [int(round(float(x) * 1e9)) for x in t]
+
+
+def _stamp(msg) -> int:
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+def test_recording_reads_back_to_the_process_result(processed):
+    """Every topic's messages equal the result's arrays: marker clouds (float32, NaN kept) raw and
+    filtered per frame, joint states, reaction wrenches and segment poses at the frames with
+    kinetics, diagnostics per frame, each plate's wrench per sample and its COP where loaded, the
+    labels and the summary; header stamp = log time = the sample's time in ns."""
+    result, trial, path, counts = processed
+    rec = read_recording(path)
+    assert {t: len(v) for t, v in rec.items()} == counts
+    for topic, msgs in rec.items():
+        assert all(t == _stamp(m) for t, m in msgs if hasattr(m, "header")), topic
+    n = len(result.time_s)
+    stamps = _ns(result.time_s)
+    valid = np.asarray(result.valid, dtype=bool)
+    vstamps = [s for s, ok in zip(stamps, valid) if ok]
+    labels = list(PROTOCOL_MARKERS)
+    assert json.loads(rec[MARKER_LABELS_TOPIC][0][1].data)["labels"] == labels
+    nan = np.full((n, 3), np.nan)
+    for topic, source in ((MARKERS_TOPIC, result.markers.raw), (MARKERS_FILTERED_TOPIC, result.markers.positions)):
+        want = np.stack([source.get(m, nan) for m in labels], 1).astype(np.float32)
+        assert [t for t, _ in rec[topic]] == stamps
+        pts = np.stack([np.frombuffer(m.data.tobytes(), dtype=CLOUD_POINT_DTYPE) for _, m in rec[topic]])
+        np.testing.assert_array_equal(np.stack([pts["x"], pts["y"], pts["z"]], -1), want)
+    js = rec[JOINT_STATES_TOPIC]
+    assert [t for t, _ in js] == vstamps and all(list(m.name) == list(DOF_NAMES) for _, m in js)
+    np.testing.assert_array_equal(np.stack([m.position for _, m in js]), result.drivers.angles[valid])
+    np.testing.assert_array_equal(np.stack([m.velocity for _, m in js]), result.drivers.angular_velocity[valid])
+    np.testing.assert_array_equal(np.stack([m.effort for _, m in js]), result.kinetics.joint_moments[valid])
+
+    def wrenches(topic):
+        msgs = rec[topic]
+        f = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in msgs]).reshape(-1, 3)
+        m_ = np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z] for _, m in msgs]).reshape(-1, 3)
+        return [t for t, _ in msgs], f, m_
+    kin = result.kinetics
+    for j, name in enumerate(REACTION_JOINTS):
+        t, f, m = wrenches(reaction_topic(name))
+        assert t == vstamps
+        np.testing.assert_array_equal(f, kin.reaction_forces[valid, j])
+        np.testing.assert_array_equal(m, 0.0)
+    t, f, m = wrenches(reaction_topic("knee"))
+    np.testing.assert_array_equal(f, kin.knee_force[valid])
+    np.testing.assert_array_equal(m, kin.knee_moment[valid])
+    origins, quats = segment_poses(result)
+    poses = rec[SEGMENTS_TOPIC]
+    assert [t for t, _ in poses] == vstamps
+    np.testing.assert_array_equal(
+        np.array([[[p.position.x, p.position.y, p.position.z] for p in msg.poses] for _, msg in poses]), origins[valid])
+    np.testing.assert_array_equal(np.array([[[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]
+                                             for p in msg.poses] for _, msg in poses]), quats[valid])
+    diag = rec[DIAGNOSTICS_TOPIC]
+    assert [t for t, _ in diag] == stamps
+    loaded_body = result.loaded_body
+    for k, (_, msg) in enumerate(diag):
+        (st,) = msg.status
+        assert (st.level, st.message) == ((0, "ok") if valid[k] else (1, "no kinetics"))
+        assert {kv.key: kv.value for kv in st.values} == {
+            "quality": str(int(result.quality[k])), "constraint_residual": f"{kin.residual[k]:.3e}",
+            "loaded_body": loaded_body[k]}
+    for p, plate in enumerate(trial.plates, start=1):
+        t, f, m = wrenches(forceplate_topic(p, "wrench"))
+        assert t == _ns(plate.time_s)
+        np.testing.assert_array_equal(f, plate.force_n)
+        np.testing.assert_array_equal(m, plate.free_moment_nm)
+        loaded = np.all(np.isfinite(plate.cop_m), axis=1)
+        cops = rec.get(forceplate_topic(p, "cop"), [])
+        assert [t for t, _ in cops] == [s for s, ok in zip(_ns(plate.time_s), loaded) if ok]
+        np.testing.assert_array_equal(np.array([[c.point.x, c.point.y, c.point.z] for _, c in cops]).reshape(-1, 3),
+                                      plate.cop_m[loaded])
+    summary = json.loads(rec[SUMMARY_TOPIC][0][1].data)
+    assert summary == {"source": result.source, "side": result.side, "frames": n,
+                       "frames_with_kinetics": int(valid.sum())}
+
+
+def test_recording_summary_and_size(processed):
+    """recording_summary counts the messages; the zstd-chunked file is a fraction of the raw
+    messages' size (about 1.1 MB for chiba a03, 28,880 messages)."""
+    result, trial, path, counts = processed
+    s = recording_summary(path)
+    assert s["message_count"] == sum(counts.values()) > 20_000
+    assert {t: v["count"] for t, v in s["topics"].items()} == counts
+    size = sum(p.stat().st_size for p in path.iterdir())
+    assert size < 2_000_000, size
