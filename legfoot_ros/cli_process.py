@@ -58,7 +58,7 @@ class _RrdWriter:
         """Write ``path`` for one processed leg (``ProcessResult``), in the child."""
         from legfoot_ros.adapters.process_rerun import log_rrd, rrd_columns
 
-        if self._pid is None:
+        if self._pid is None:  # no fork here
             log_rrd(rrd_columns(result), path)
             return
         import pickle
@@ -97,8 +97,8 @@ def _rrd_child(jobs_fd: int, done_fd: int) -> int:
 
     errors: list[str] = []
     try:
-        from legfoot_ros.adapters import rerun_log  # noqa: F401 - the import is the point: it is the slow part
-        from legfoot_ros.adapters.process_rerun import log_rrd
+        from legfoot_ros.adapters import rerun_log  # noqa: F401 - rerun's import, the slow part, before a job comes
+        from legfoot_ros.adapters.rrd_file import log_rrd
 
         with os.fdopen(jobs_fd, "rb") as jobs:
             while True:
@@ -303,7 +303,8 @@ def cmd_process(args: argparse.Namespace) -> int:
         args.bands = read_bands(args.normative)[0]
     paths = trial_paths(args.trials, static=args.static)
     if len(paths) == 1 and not args.trials[0].is_dir():
-        process_one(args, paths[0], args.out, quiet=False)
+        # the rerun writer forks first, before this process loads the compiled core
+        process_one(args, paths[0], args.out, quiet=False, rrd=None if args.no_rrd else _RrdWriter())
         return 0
     from legfoot_ros.cli_visit import process_visit
     return process_visit(args, paths)
@@ -337,11 +338,13 @@ def trial_paths(given: list[Path], *, static: Path | None = None) -> list[Path]:
     return unique
 
 
-def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool) -> dict:
+def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool, rrd: _RrdWriter | None = None) -> dict:
     """One trial into ``out``: its legs (``--side``), their files, and with both legs the
-    both-legs summary and report. Returns {"legs": {side: (ProcessResult, summary)}}."""
+    both-legs summary and report. Returns {"legs": {side: (ProcessResult, summary)}}. ``rrd``:
+    the rerun file writer to use (default: a new one unless --no-rrd); it is closed here."""
     t_start = time.perf_counter()
-    rrd = None if args.no_rrd else _RrdWriter()
+    if rrd is None and not args.no_rrd:
+        rrd = _RrdWriter()
     try:
         legs = _process_trial(args, path, out, rrd, t_start, quiet=quiet)
     except BaseException:

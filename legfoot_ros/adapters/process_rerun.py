@@ -28,8 +28,6 @@ on ``capture`` only.
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -40,21 +38,12 @@ from ..pipeline import ProcessResult
 from ..wire import SEGMENT_BODIES
 from .process_outputs import gait_phase_pct
 from .process_recording import JOINT_POINTS, joint_points, segment_poses
+from .rrd_file import RrdColumns, RrdSummary, log_rrd
 
 __all__ = ["RRD_NAME", "RrdColumns", "RrdSummary", "log_rrd", "rrd_columns", "stride_of_frame", "write_process_rrd"]
 
 RRD_NAME = "legfoot.rrd"
 """The file name in a leg's output directory."""
-
-
-@dataclass(frozen=True)
-class RrdSummary:
-    """What :func:`write_process_rrd` wrote: the file, its frames and strides, the seconds it took."""
-
-    path: Path
-    frames: int
-    strides: int
-    seconds: float
 
 
 def stride_of_frame(result: ProcessResult) -> np.ndarray:
@@ -65,30 +54,6 @@ def stride_of_frame(result: ProcessResult) -> np.ndarray:
     for k, s in enumerate(result.strides):
         owner[(result.time_s >= s.start_s) & (result.time_s <= s.end_s)] = k
     return owner
-
-
-@dataclass(frozen=True)
-class RrdColumns:
-    """What a leg's ``.rrd`` shows, as plain arrays (picklable, no rerun import): time ``t`` (s),
-    per frame."""
-
-    title: str
-    side: str
-    t: np.ndarray
-    marker_labels: list[str]
-    markers_m: np.ndarray
-    """(frames, markers, 3), lab."""
-    origins_m: np.ndarray
-    quaternions_xyzw: np.ndarray
-    force_n: np.ndarray
-    """(frames, 3): the foot's ground reaction force."""
-    cop_m: np.ndarray
-    reactions: list[tuple[str, np.ndarray, np.ndarray]]
-    """(joint, force (frames, 3) N, point (frames, 3) m)."""
-    plots: list[tuple[str, str, np.ndarray]]
-    """(entity, name, values (frames,)) of the scalar series on ``capture``."""
-    strides: list[tuple[np.ndarray, np.ndarray]]
-    """Per stride: (its frames' mask, their gait phase %)."""
 
 
 def rrd_columns(result: ProcessResult) -> RrdColumns:
@@ -118,38 +83,9 @@ def rrd_columns(result: ProcessResult) -> RrdColumns:
     phase, owner = gait_phase_pct(result), stride_of_frame(result)
     strides = [(owner == k, phase[owner == k]) for k in range(len(result.strides))]
     return RrdColumns(f"{Path(result.source).name} ({result.side} leg)", result.side, t, labels,
-                      np.stack(columns, axis=1) if columns else np.zeros((n, 0, 3)), origins, quats, force, cop,
+                      np.stack(columns, axis=1) if columns else np.zeros((n, 0, 3)), list(SEGMENT_BODIES), origins,
+                      quats, force, cop,
                       [(joint, forces[joint], points[:, i]) for i, joint in enumerate(JOINT_POINTS)], plots, strides)
-
-
-def log_rrd(columns: RrdColumns, path: Path) -> RrdSummary:
-    """Write ``path`` (a ``.rrd``, replaced if it exists) from :func:`rrd_columns`. Opens with
-    ``rerun PATH``."""
-    from .rerun_log import RerunLog
-
-    t0 = time.perf_counter()
-    path = Path(path)
-    if path.exists():
-        path.unlink()
-    c, t = columns, columns.t
-    log = RerunLog(path, application_id="legfoot_process", powers=True, recording_name=c.title)
-    try:
-        log.markers_columns(t, c.marker_labels, c.markers_m)
-        log.segments_columns(t, SEGMENT_BODIES, c.origins_m, c.quaternions_xyzw)
-        log.grf_columns(f"{c.side}_foot", t, c.force_n, c.cop_m)
-        for joint, force, point in c.reactions:
-            log.reaction_columns(joint, t, force, point)
-        for entity, name, values in c.plots:
-            log.series_columns(entity, name, t, values)
-        plots = [*c.plots, (f"/plates/fz_n/{c.side}_foot", f"{c.side} foot", c.force_n[:, 2])]  # sent by grf_columns
-        for k, (inside, phase) in enumerate(c.strides):
-            if not inside.any():
-                continue
-            for entity, name, values in plots:
-                log.cycle_columns(f"{entity}/stride{k + 1}", f"{name} stride {k + 1}", phase, values[inside])
-    finally:
-        log.close()
-    return RrdSummary(path, len(t), len(c.strides), time.perf_counter() - t0)
 
 
 def write_process_rrd(result: ProcessResult, path: Path) -> RrdSummary:
