@@ -20,7 +20,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numba</exec_depend>
-  <!-- rosbags, mcap, rerun-sdk, qtm-rt and ezc3d have no rosdep keys: install them with
+  <!-- rosbags, mcap, zstandard, rerun-sdk, qtm-rt and ezc3d have no rosdep keys: install them with
        `pip install -r requirements.txt` (pinned versions, see README). -->
 
   <test_depend>python3-pytest</test_depend>
