@@ -8,8 +8,8 @@ one process after a warm-up (interpreter start and numba compilation excluded), 
 per second of the trial's marker frames. The recording and the report figures are timed
 separately. Target: >= 5,000 frames/s for the full pipeline. Then ``legfoot process`` as a whole
 new process (one trial, one leg, with and without report and recording; the imports alone),
-and a visit of the three chiba trials on 1 and on 2 workers (issue #13: one trial <= 1.5 s, N
-trials close to N / jobs times one).
+and visits of the three chiba trials and of 12 (4 copies of each, in a temporary directory) on 1
+and on 2 workers (issue #13: one trial <= 1.5 s, N trials close to N / jobs times one).
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -132,6 +133,11 @@ def main(argv: list[str] | None = None) -> int:
                     best[spec[0]] = {**res, "full_s": core}
         report = report_ms(out, args.repeats)
         chiba = str(DATA / "chiba_msfoot")
+        visit = out / "visit12"  # a 12-trial visit: 4 copies of each chiba trial, in the temporary directory
+        visit.mkdir()
+        for k in range(4):
+            for trial in sorted((DATA / "chiba_msfoot").glob("*.c3d")):
+                shutil.copyfile(trial, visit / f"{trial.stem}_{k + 1}.c3d")
         one = [str(DATA / TRIALS[0][0]), "--markers", "chiba_msfoot", "--side", "right"]
         whole = {"one_leg_s": whole_process(["process", *one], out / "w1", args.repeats),
                  "one_leg_no_rrd_s": whole_process(["process", *one, "--no-rrd"], out / "w1b", args.repeats),
@@ -143,7 +149,11 @@ def main(argv: list[str] | None = None) -> int:
                  "visit_3_trials_jobs1_s": whole_process(["process", chiba, "--markers", "chiba_msfoot", "--side",
                                                           "right", "--jobs", "1"], out / "w3", 1),
                  "visit_3_trials_jobs2_s": whole_process(["process", chiba, "--markers", "chiba_msfoot", "--side",
-                                                          "right", "--jobs", "2"], out / "w4", 1)}
+                                                          "right", "--jobs", "2"], out / "w4", 1),
+                 "visit_12_trials_jobs1_s": whole_process(["process", str(visit), "--markers", "chiba_msfoot", "--side",
+                                                           "right", "--jobs", "1"], out / "w5", 1),
+                 "visit_12_trials_jobs2_s": whole_process(["process", str(visit), "--markers", "chiba_msfoot", "--side",
+                                                           "right", "--jobs", "2"], out / "w6", 1)}
     frames = sum(b["frames"] for b in best.values())
     full = sum(b["full_s"] for b in best.values())
     pipe = sum(b["pipeline_s"] for b in best.values())
@@ -174,8 +184,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"    --no-report --no-recording       {whole['one_leg_no_report_no_recording_s']:6.2f} s")
         print(f"    results only (also --no-rrd)     {whole['one_leg_results_only_s']:6.2f} s")
         print(f"    imports alone                    {whole['imports_s']:6.2f} s")
-        print(f"  visit of the 3 chiba trials (right leg): --jobs 1 {whole['visit_3_trials_jobs1_s']:.2f} s, --jobs 2 "
-              f"{whole['visit_3_trials_jobs2_s']:.2f} s (ratio {whole['visit_3_trials_jobs1_s'] / whole['visit_3_trials_jobs2_s']:.2f})")
+        for n in (3, 12):
+            one, two = whole[f"visit_{n}_trials_jobs1_s"], whole[f"visit_{n}_trials_jobs2_s"]
+            print(f"  visit of {n:2d} chiba trials (right leg): --jobs 1 {one:.2f} s, --jobs 2 {two:.2f} s (ratio "
+                  f"{one / two:.2f}; N x one trial / jobs = {n * whole['one_leg_s'] / 2:.1f} s)")
     return 0
 
 

@@ -56,15 +56,21 @@ class _RrdWriter:
 
     def submit(self, result, path: Path) -> None:
         """Write ``path`` for one processed leg (``ProcessResult``), in the child."""
-        from legfoot_ros.adapters.process_rerun import log_rrd, rrd_columns
+        from legfoot_ros.adapters.process_rerun import rrd_columns
 
+        self.submit_columns(rrd_columns(result), path)
+
+    def submit_columns(self, columns, path: Path) -> None:
+        """Write ``path`` from ``process_rerun.RrdColumns``, in the child."""
         if self._pid is None:  # no fork here
-            log_rrd(rrd_columns(result), path)
+            from legfoot_ros.adapters.rrd_file import log_rrd
+
+            log_rrd(columns, path)
             return
         import pickle
 
         try:
-            pickle.dump((rrd_columns(result), Path(path)), self._jobs, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump((columns, Path(path)), self._jobs, protocol=pickle.HIGHEST_PROTOCOL)
             self._jobs.flush()
         except BrokenPipeError:
             pass  # the child is gone: close() says why
@@ -89,6 +95,22 @@ class _RrdWriter:
             raise LegfootError("; ".join(errors))
         if check and (errors is None or status != 0):
             raise LegfootError(f"the rerun file writer process ended with status {status}")
+
+
+class RrdJobs:
+    """Stands in for ``_RrdWriter`` in a visit's worker process: keeps each leg's ``.rrd`` columns
+    for the parent, whose one writer child (one import of rerun per run) writes them."""
+
+    def __init__(self) -> None:
+        self.jobs: list[tuple[object, Path]] = []
+
+    def submit(self, result, path: Path) -> None:
+        from legfoot_ros.adapters.process_rerun import rrd_columns
+
+        self.jobs.append((rrd_columns(result), Path(path)))
+
+    def close(self, *, check: bool = True) -> None:
+        pass
 
 
 def _rrd_child(jobs_fd: int, done_fd: int) -> int:
@@ -303,8 +325,7 @@ def cmd_process(args: argparse.Namespace) -> int:
         args.bands = read_bands(args.normative)[0]
     paths = trial_paths(args.trials, static=args.static)
     if len(paths) == 1 and not args.trials[0].is_dir():
-        # the rerun writer forks first, before this process loads the compiled core
-        process_one(args, paths[0], args.out, quiet=False, rrd=None if args.no_rrd else _RrdWriter())
+        process_one(args, paths[0], args.out, quiet=False)
         return 0
     from legfoot_ros.cli_visit import process_visit
     return process_visit(args, paths)
@@ -338,25 +359,26 @@ def trial_paths(given: list[Path], *, static: Path | None = None) -> list[Path]:
     return unique
 
 
-def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool, rrd: _RrdWriter | None = None) -> dict:
+def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool,
+                rrd: _RrdWriter | RrdJobs | None = None) -> dict:
     """One trial into ``out``: its legs (``--side``), their files, and with both legs the
     both-legs summary and report. Returns {"legs": {side: (ProcessResult, summary)}}. ``rrd``:
-    the rerun file writer to use (default: a new one unless --no-rrd); it is closed here."""
+    the rerun file writer to use (the caller closes it); by default a new one (forked before the
+    compiled core loads), unless --no-rrd, closed here."""
     t_start = time.perf_counter()
-    if rrd is None and not args.no_rrd:
-        rrd = _RrdWriter()
+    if rrd is not None or args.no_rrd:
+        return _process_trial(args, path, out, rrd, t_start, quiet=quiet)
+    own = _RrdWriter()
     try:
-        legs = _process_trial(args, path, out, rrd, t_start, quiet=quiet)
+        legs = _process_trial(args, path, out, own, t_start, quiet=quiet)
     except BaseException:
-        if rrd is not None:
-            rrd.close(check=False)
+        own.close(check=False)
         raise
-    if rrd is not None:
-        rrd.close()
+    own.close()
     return legs
 
 
-def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWriter | None, t_start: float, *,
+def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWriter | RrdJobs | None, t_start: float, *,
                    quiet: bool) -> dict:
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.process_outputs import read_subject
@@ -405,7 +427,8 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
 
 def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, static, calibration, options,
                  mass: float, height: float, out: Path, t_read: float, t_start: float, *, quiet: bool,
-                 rrd: _RrdWriter | None = None, trial_dir: Path | None = None, legs: tuple[str, ...] | None = None):
+                 rrd: _RrdWriter | RrdJobs | None = None, trial_dir: Path | None = None,
+                 legs: tuple[str, ...] | None = None):
     """One leg: select (check) the side, process, write DIR's files; returns (result, summary)."""
     from legfoot_ros.adapters.process_outputs import write_results_csv, write_summary, write_thesis_angles_csv
     from legfoot_ros.pipeline import process_trial, select_side

@@ -33,17 +33,19 @@ def _out_dirs(paths: list[Path], out: Path) -> list[Path]:
     return dirs
 
 
-def _run(args: argparse.Namespace, path: Path, out: Path) -> dict:
+def _run(args: argparse.Namespace, path: Path, out: Path, rrd=None) -> dict:
     """One trial in a worker: its outputs in ``out``, and what the run's summary and report need
     (per leg: counts, warnings, the report curves and the body mass). Never raises: an error
-    is returned with its kind."""
-    from legfoot_ros.cli_process import process_one
+    is returned with its kind. ``rrd``: the run's rerun file writer when the trial runs in the
+    parent; in a worker the ``.rrd`` columns go back to the parent (``rrd_jobs``)."""
+    from legfoot_ros.cli_process import RrdJobs, process_one
     from legfoot_ros.core.guards import InputRefusedError
 
     t0 = time.perf_counter()
     entry: dict = {"trial": str(path), "out": str(out)}
+    jobs = None if args.no_rrd or rrd is not None else RrdJobs()  # a worker: no writer of its own
     try:
-        done = process_one(args, path, out, quiet=True)
+        done = process_one(args, path, out, quiet=True, rrd=rrd or jobs)
     except InputRefusedError as exc:
         return {**entry, "status": "refused", "error": str(exc), "wall_s": time.perf_counter() - t0}
     except (LegfootError, OSError) as exc:
@@ -60,14 +62,28 @@ def _run(args: argparse.Namespace, path: Path, out: Path) -> dict:
                       "frames": doc["frames"], "frames_with_kinetics": doc["frames_with_kinetics"],
                       "warnings": [w["code"] for w in doc["warnings"]],
                       "curves": leg_curves(result), "mass_kg": result.calibration.anthropometry.subject.mass_kg}
-    return {**entry, "status": "ok", "legs": legs, "wall_s": time.perf_counter() - t0}
+    return {**entry, "status": "ok", "legs": legs, "wall_s": time.perf_counter() - t0,
+            **({"rrd_jobs": jobs.jobs} if jobs is not None else {})}
 
 
 def process_visit(args: argparse.Namespace, paths: list[Path]) -> int:
     """Process ``paths`` into ``args.out`` on ``args.jobs`` workers (default the CPU count)."""
-    from legfoot_ros.cli_process import _Progress
+    from legfoot_ros.cli_process import _Progress, _RrdWriter
 
     t0 = time.perf_counter()
+    rrd = None if args.no_rrd else _RrdWriter()  # one import of rerun for the run, before the core loads
+    try:
+        return _visit(args, paths, rrd, t0)
+    except BaseException:
+        if rrd is not None:
+            rrd.close(check=False)
+        raise
+
+
+def _visit(args: argparse.Namespace, paths: list[Path], rrd, t0: float) -> int:
+    from legfoot_ros.cli_process import _Progress
+
+    import legfoot_ros.pipeline  # noqa: F401 - once here, not in every worker: numba and the core
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     dirs = _out_dirs(paths, out)
@@ -78,7 +94,7 @@ def process_visit(args: argparse.Namespace, paths: list[Path]) -> int:
     done: list[dict] = [{}] * len(paths)
     if jobs == 1:
         for i, (p, d) in enumerate(zip(paths, dirs)):
-            done[i] = _run(args, p, d)
+            done[i] = _run(args, p, d, rrd)
             progress(f"{i + 1}/{len(paths)} trials", (i + 1) / len(paths))
     else:
         # fork: the workers start with the modules and compiled kernels already loaded
@@ -87,7 +103,15 @@ def process_visit(args: argparse.Namespace, paths: list[Path]) -> int:
             futures = {pool.submit(_run, args, p, d): i for i, (p, d) in enumerate(zip(paths, dirs))}
             for n, fut in enumerate(as_completed(futures), start=1):
                 done[futures[fut]] = fut.result()
+                for columns, path in done[futures[fut]].pop("rrd_jobs", ()):
+                    rrd.submit_columns(columns, path)
                 progress(f"{n}/{len(paths)} trials", n / len(paths))
+    rrd_error = None
+    if rrd is not None:
+        try:
+            rrd.close()
+        except LegfootError as exc:  # a .rrd not written: said, and the run fails
+            rrd_error = str(exc)
     ok = [d for d in done if d["status"] == "ok"]
     written = []
     if ok and not args.no_report:
@@ -100,6 +124,7 @@ def process_visit(args: argparse.Namespace, paths: list[Path]) -> int:
         "processed": len(ok), "failed": len(done) - len(ok), "jobs": jobs,
         "strides": {side: sum(d["legs"][side]["strides"] for d in ok if side in d["legs"]) for side in ("right", "left")},
         "wall_s": time.perf_counter() - t0,
+        **({"rrd_error": rrd_error} if rrd_error else {}),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     print(f"legfoot process: {len(ok)} of {len(paths)} trials processed on {jobs} workers in "
@@ -117,7 +142,9 @@ def process_visit(args: argparse.Namespace, paths: list[Path]) -> int:
     for d in done:
         if d["status"] != "ok":
             print(f"legfoot process: {d['status']}: {d['trial']}: {d['error']}", file=sys.stderr)
-    return 0 if len(ok) == len(done) else 1
+    if rrd_error:
+        print(f"legfoot process: error: {rrd_error}", file=sys.stderr)
+    return 0 if len(ok) == len(done) and not rrd_error else 1
 
 
 def _visit_report(args: argparse.Namespace, ok: list[dict], out: Path) -> str:
