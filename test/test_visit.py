@@ -22,7 +22,9 @@ def test_a_folder_on_two_workers_equals_each_trial_alone_and_survives_a_bad_tria
     """A folder with two chiba trials and a truncated C3D, on 2 workers: DIR/<stem>/ of each good
     trial holds the same results.csv as a one-trial run; the truncated file is an error naming
     it in DIR/summary.json and on stderr, the others are processed, the exit status is 1; the
-    visit report pools every stride of the two trials (its title counts them)."""
+    visit report pools every stride of the two trials (its title counts them). Each good trial's
+    legfoot.rrd (written by the run's one rerun writer from the columns its worker sent back) is
+    that trial's, and the run summary keeps none of those columns."""
     visit = tmp_path / "visit"
     visit.mkdir()
     for name in ("walkNorm_NP1023a03.c3d", "walkNorm_NP1023a04.c3d"):
@@ -40,6 +42,12 @@ def test_a_folder_on_two_workers_equals_each_trial_alone_and_survives_a_bad_tria
     assert doc["processed"] == 2 and doc["failed"] == 1 and doc["jobs"] == 2
     broken = next(t for t in doc["trials"] if t["status"] == "error")
     assert "broken.c3d" in broken["error"]
+    assert not any("rrd_jobs" in t for t in doc["trials"])
+    from test_process_rrd import _rows
+
+    for name in ("walkNorm_NP1023a03", "walkNorm_NP1023a04"):
+        _, static, _ = _rows(out / name / "legfoot.rrd")
+        assert [f"{name}.c3d (right leg)"] in static["/__properties"]["RecordingInfo:name"]
     for name in ("walkNorm_NP1023a03", "walkNorm_NP1023a04"):
         alone = tmp_path / f"alone_{name}"
         assert main(["process", str(CHIBA / f"{name}.c3d"), "--markers", "chiba_msfoot", "--side", "right",
