@@ -60,13 +60,14 @@ def _stamps(msgs) -> np.ndarray:
 
 
 def _moments(recording: Path, rate_hz: float, n: int) -> np.ndarray:
-    """Joint moments (n, 7) by frame index from the joint states' stamps (NaN: no frame)."""
+    """Joint moments (n, 7) by frame index from the joint states' stamps (NaN: no frame): -effort
+    (the effort is in the sense of the joint's position, the moment in Winter's)."""
     from legfoot_ros.adapters.recording import read_recording
     js = read_recording(recording, topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC]
     st = _stamps(js)
     k = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
     out = np.full((n, 7), np.nan)
-    out[k] = np.array([np.asarray(m.effort, dtype=float) for _, m in js])
+    out[k] = np.array([-np.asarray(m.effort, dtype=float) for _, m in js])
     return out
 
 

@@ -25,8 +25,10 @@ def test_control_law_assists_push_off_within_limits():
 
 
 def test_controller_node_commands_from_best_effort_joint_states(monkeypatch):
-    """A test publisher sends best-effort joint states with a known plantarflexion moment; the
-    node (a separate process, localhost discovery) answers with the assisted torque command."""
+    """A test publisher sends best-effort joint states with a known plantarflexion moment of 40 N·m,
+    which is an effort of -40 N·m (effort in the sense of the dorsiflexion-positive angle, the ROS
+    convention); the node (a separate process, localhost discovery) answers with the assisted
+    plantarflexion torque 0.5 x 40. A positive effort (a dorsiflexion moment) gets none."""
     import rclpy
     from std_msgs.msg import Float64
 
@@ -47,7 +49,7 @@ def test_controller_node_commands_from_best_effort_joint_states(monkeypatch):
         node.create_subscription(Float64, "/orthosis/ankle_torque_command", lambda m: got.append(m.data), 10)
         pub = node.create_publisher(mm.JointState, wire.JOINT_STATES_BEST_EFFORT_TOPIC, _qos.profile(wire.CONTROL_QOS))
         effort = np.zeros(7)
-        effort[wire.REPORTED_JOINTS.index("talocrural_flexion")] = 40.0
+        effort[wire.REPORTED_JOINTS.index("talocrural_flexion")] = -40.0
         end = time.monotonic() + 20.0
         k = 0
         while time.monotonic() < end and len(got) < 3:
@@ -55,6 +57,14 @@ def test_controller_node_commands_from_best_effort_joint_states(monkeypatch):
             k += 1
             rclpy.spin_once(node, timeout_sec=0.05)
         assert got and got[-1] == pytest.approx(20.0)
+        got.clear()
+        effort[wire.REPORTED_JOINTS.index("talocrural_flexion")] = 40.0
+        end = time.monotonic() + 20.0
+        while time.monotonic() < end and len(got) < 3:
+            pub.publish(mm.joint_state_msg(list(wire.REPORTED_JOINTS), np.zeros(7), 10**9 + k * 10**7, effort=effort))
+            k += 1
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert got and got[-1] == 0.0
     finally:
         rclpy.shutdown()
         os.killpg(proc.pid, 2)

@@ -169,13 +169,14 @@ def test_demo_subject_options_need_offline(capsys):
 
 
 def _moments_by_frame(recording: Path, rate_hz: float, n: int) -> np.ndarray:
-    """Joint moments (n, 7) of the recording's joint states, by frame index (NaN: none)."""
+    """Joint moments (n, 7) of the recording's joint states, by frame index (NaN: none): -effort
+    (the effort is in the sense of the joint's position, the moment in Winter's)."""
     from legfoot_ros.adapters.recording import read_recording
     js = read_recording(recording, topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC]
     st = _stamps(js)
     k = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
     out = np.full((n, 7), np.nan)
-    out[k] = np.array([np.asarray(m.effort, dtype=float) for _, m in js])
+    out[k] = np.array([-np.asarray(m.effort, dtype=float) for _, m in js])
     return out
 
 

@@ -71,7 +71,12 @@ def test_recording_reads_back_to_the_process_result(processed):
     assert [t for t, _ in js] == vstamps and all(list(m.name) == list(DOF_NAMES) for _, m in js)
     np.testing.assert_array_equal(np.stack([m.position for _, m in js]), result.drivers.angles[valid])
     np.testing.assert_array_equal(np.stack([m.velocity for _, m in js]), result.drivers.angular_velocity[valid])
-    np.testing.assert_array_equal(np.stack([m.effort for _, m in js]), result.kinetics.joint_moments[valid])
+    effort = np.stack([m.effort for _, m in js])
+    np.testing.assert_array_equal(effort, -result.kinetics.joint_moments[valid])
+    # the ROS convention: effort is the generalized force of position, so effort x velocity is the
+    # joint's power (results.csv <dof>_power_w, generation +), for every DOF
+    velocity = np.stack([m.velocity for _, m in js])
+    np.testing.assert_allclose(effort * velocity, result.joint_power_w[valid], rtol=1e-12, atol=1e-9)
 
     def wrenches(topic):
         msgs = rec[topic]

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.conventions import DOF_NAMES, REACTION_JOINTS
+from ..core.conventions import DOF_NAMES, REACTION_JOINTS, joint_effort
 from ..core.model import BODY_STRUCTURE
 from ..core.protocol import PROTOCOL_MARKERS
 from ..core.trial import Trial
@@ -29,7 +29,7 @@ def _ns_array(t: np.ndarray) -> np.ndarray:
 def write_process_recording(result: ProcessResult, trial: Trial, path: Path) -> dict[str, int]:
     """Write ``path`` (a rosbag2 directory, replaced if it exists): protocol markers raw and
     filtered, every plate's wrench at its centre of pressure and the COP at the plate rate, joint
-    states (angle rad, angular velocity rad/s, moment N·m as effort), reaction forces of the four
+    states (angle rad, angular velocity rad/s, effort N·m in the angle's sense: ``joint_effort``, -moment), reaction forces of the four
     joints and the knee, the six bodies' poses, diagnostics per frame and a JSON summary.
     Each topic is written as one batch (``RecordingWriter.write_*_batch``, ``write_wrenches``,
     ...); every message's log time is its header stamp. Returns the message count per topic."""
@@ -53,7 +53,8 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path) -> 
         w.write_markers_batch(rawarr, stamps_ns=stamps)
         w.write_markers_batch(filt, stamps_ns=stamps, topic=MARKERS_FILTERED_TOPIC)
         w.write_joint_states(stamps_ns=vs, names=list(DOF_NAMES), position=result.drivers.angles[valid],
-                             velocity=result.drivers.angular_velocity[valid], effort=kin.joint_moments[valid])
+                             velocity=result.drivers.angular_velocity[valid],
+                             effort=joint_effort(kin.joint_moments[valid]))
         for j, name in enumerate(REACTION_JOINTS):
             w.write_wrenches(reaction_topic(name), stamps_ns=vs, frame_id=LAB_FRAME,
                              forces_n=kin.reaction_forces[valid, j], torques_nm=np.zeros((len(vs), 3)))

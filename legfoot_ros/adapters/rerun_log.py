@@ -195,15 +195,15 @@ class RerunLog:
             self._loaded[n] = False
 
     def joint_state(self, stamp_ns: int, names: Sequence[str], position_rad: np.ndarray,
-                    effort_nm: np.ndarray | None) -> None:
-        """Joint angles (rad, plotted in deg) and moments (N·m) by DOF name."""
+                    moment_nm: np.ndarray | None) -> None:
+        """Joint angles (rad, plotted in deg) and moments (N·m, Winter's sign as results.csv) by DOF name."""
         self._time(stamp_ns)
         pos = np.asarray(position_rad, dtype=float)
         for name, a in zip(names, pos):
             if np.isfinite(a):
                 self._scalar(f"/joints/angle_deg/{name}", name, np.degrees(a))
-        if effort_nm is not None:
-            for name, m in zip(names, np.asarray(effort_nm, dtype=float)):
+        if moment_nm is not None:
+            for name, m in zip(names, np.asarray(moment_nm, dtype=float)):
                 if np.isfinite(m):
                     self._scalar(f"/joints/moment_nm/{name}", name, m)
 

@@ -90,6 +90,28 @@ QUANTITY_CONVENTIONS: Final[tuple[tuple[str, str, str], ...]] = (
 """Signs of the derived quantities (name, unit, + direction): the second table of
 ``conventions_markdown`` and of the README."""
 
+JOINT_STATE_CONVENTIONS: Final[tuple[tuple[str, str, str], ...]] = (
+    ("`position`", "rad", "the angle's + direction (the table above)"),
+    ("`velocity`", "rad/s", "the angle's + direction"),
+    ("`effort`", "N·m", "the angle's + direction (the ROS convention: the torque that drives `position` up, "
+     "= -moment); results.csv's `<dof>_moment_nm` keep the moment's (Winter's) sign"),
+)
+"""Signs of the fields of every ``sensor_msgs/JointState`` the package publishes or records."""
+
+
+def joint_effort(moment_nm):
+    """JointState ``effort`` (N·m) from Winter's joint moments (the table's "moment +" sense):
+    the torque about the joint in the sense of its positive angle, the generalized force of the
+    ``position`` coordinate, which is ``-moment`` for every DOF (a plantarflexion moment is a
+    negative effort on a dorsiflexion-positive angle). Arrays of any shape, or a float."""
+    return -moment_nm
+
+
+def moment_from_joint_effort(effort_nm):
+    """Winter's joint moment (N·m) from a JointState ``effort`` (the inverse of :func:`joint_effort`)."""
+    return -effort_nm
+
+
 SIDES: Final[tuple[str, ...]] = ("right", "left")
 
 
@@ -114,4 +136,6 @@ def conventions_markdown() -> str:
         )
     lines += ["", "| quantity | unit | + |", "|---|---|---|"]
     lines += [f"| {name} | {unit} | {plus} |" for name, unit, plus in QUANTITY_CONVENTIONS]
+    lines += ["", "| JointState field | unit | + |", "|---|---|---|"]
+    lines += [f"| {name} | {unit} | {plus} |" for name, unit, plus in JOINT_STATE_CONVENTIONS]
     return "\n".join(lines)

@@ -10,7 +10,8 @@ node), the plate-to-foot rule, the planted rule, the drivers and the inverse dyn
 only wires topics to it.
 
 Publishes (stamp = the frame's capture time): ``/legfoot/joint_states`` (JointState, reliable:
-the seven DOF, position rad, velocity rad/s, effort = moment N·m, Winter's signs),
+the seven DOF, position rad, velocity rad/s, effort N·m in the sense of position, the ROS
+convention: ``conventions.joint_effort`` = -moment, results.csv keeping Winter's moment sign),
 ``/legfoot/joint_states/best_effort`` (the same, best effort, keep last 1: for controllers),
 ``/legfoot/reaction/<joint>`` for mtp, midtarsal, talocalcaneal, talocrural (force of the
 proximal on the distal body, N, lab frame) and knee (force and moment of the thigh on the leg),
@@ -46,7 +47,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 
 from .. import wire
-from ..core.conventions import DOF_NAMES, REACTION_JOINTS
+from ..core.conventions import DOF_NAMES, REACTION_JOINTS, joint_effort
 from ..core.guards import calibration_warnings
 from ..core.leg import QUALITY_SHARED_PLATE, LegOptions, LegProcessor
 from ..core.model import BODY_STRUCTURE, SLOTS
@@ -335,7 +336,7 @@ class DynamicsNode(FrameInputs, Node):
         r = out.result
         drv = out.drivers
         js = self._js_cdr.encode(_NAN7 if drv is None else out.joint_angles, _NAN7 if drv is None else drv.angular_velocity,
-                                 _NAN7 if r is None else r.joint_moments, stamp)
+                                 _NAN7 if r is None else joint_effort(r.joint_moments), stamp)
         self.pub_js.publish(js)
         self.pub_fast.publish(js)
         self.published += 1

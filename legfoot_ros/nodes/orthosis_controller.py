@@ -7,7 +7,9 @@ measured talocrural plantarflexion moment, only while it is positive (push-off a
 limited to ``max_torque_nm`` and rate-limited by ``max_rate_nm_s``. It also publishes the command
 as a ``geometry_msgs/WrenchStamped`` (torque about the joint's local y, stamped with the frame's
 capture time) on ``/orthosis/ankle_torque_command/stamped``, so that a recording can relate each
-command to its frame. An example only: not a medical device.
+command to its frame. The joint state's ``effort`` is in the sense of its ``position`` (the ROS
+convention; dorsiflexion + for ``talocrural_flexion``), so the plantarflexion moment is
+``-effort`` (``conventions.moment_from_joint_effort``). An example only: not a medical device.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from .. import wire
+from ..core.conventions import moment_from_joint_effort
 from . import _qos
 from . import messages as mm
 from ._run import run_node
@@ -74,7 +77,8 @@ class OrthosisControllerNode(Node):
         t = stamp * 1e-9
         dt = 0.0 if self._last_t is None else t - self._last_t
         g = lambda n: float(self.get_parameter(n).value)  # noqa: E731
-        self._last = assist_torque(float(effort[self._k]), self._last, dt, gain=g("gain"),
+        moment = moment_from_joint_effort(float(effort[self._k]))  # plantarflexion +
+        self._last = assist_torque(moment, self._last, dt, gain=g("gain"),
                                    max_torque_nm=g("max_torque_nm"), max_rate_nm_s=g("max_rate_nm_s"))
         self._last_t = t
         self.pub.publish(Float64(data=self._last))

@@ -80,6 +80,7 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from .. import wire
+from ..core.conventions import moment_from_joint_effort
 from ..adapters.recording import RecordingError, RecordingWriter
 from ..wire import (DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_TOPIC, SEGMENT_BODIES,
                     SEGMENTS_TOPIC, STREAM_DEPTH, forceplate_topic)
@@ -416,7 +417,8 @@ class RecorderNode(Node):
         self.writer.write_joint_state(stamp_ns=stamp, names=names, position=position, velocity=velocity,
                                       effort=effort, topic=topic, frame_id=msg.header.frame_id)
         if self.rerun is not None and topic == JOINT_STATES_TOPIC:
-            self.rerun.joint_state(stamp, names, position, effort)
+            # the plots show moments in results.csv's (Winter's) sign; the effort is -moment
+            self.rerun.joint_state(stamp, names, position, None if effort is None else moment_from_joint_effort(effort))
 
     def _on_poses(self, topic: str, msg: Any) -> None:
         stamp = mm.stamp_ns_of(msg)
