@@ -20,6 +20,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <!-- rosbags, mcap, zstandard, rerun-sdk, qtm-rt and ezc3d have no rosdep keys: install them with
        `pip install -r requirements.txt` (pinned versions, see README). -->
 

@@ -36,6 +36,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/launch', files_in('launch')),
         ('share/' + package_name + '/config', files_in('config')),
         ('share/' + package_name + '/config/markers', files_in(os.path.join('config', 'markers'))),
         ('share/' + package_name + '/bags', files_in('bags')),

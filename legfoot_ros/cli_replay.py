@@ -150,7 +150,10 @@ a delay), the filter and dynamics nodes are."""
 
 
 def _param(value: object) -> str:
-    """A parameter value for ``-p name:=value`` (lists as JSON: YAML flow sequences)."""
+    """A parameter value for ``-p name:=value`` (lists as JSON: YAML flow sequences; booleans
+    as true/false)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
     return json.dumps([str(v) for v in value]) if isinstance(value, (list, tuple)) else str(value)
 
 
@@ -267,13 +270,6 @@ def _timing_summary(logs: Path, recording: Path, summary: dict) -> dict:
     return out
 
 
-def recorded_outputs(with_filter: bool) -> list[str]:
-    """The outputs the recorder must hear before the source starts (``wire.RECORDED_OUTPUTS``;
-    the filter node's only when it runs)."""
-    from legfoot_ros.wire import FILTERED_SUFFIX, RECORDED_OUTPUTS
-    return [t for t in RECORDED_OUTPUTS if with_filter or not t.endswith(FILTERED_SUFFIX)]
-
-
 def prepare_run(args: argparse.Namespace) -> tuple[Path, dict[str, str], Path] | None:
     """What a graph run (replay or live) needs before its nodes start: ``args.out`` created, the
     subject (``args.subject``, or calibrated from ``args.static`` into DIR/subject.yaml; None if
@@ -352,21 +348,22 @@ def check_input_side(args: argparse.Namespace, subject: Path) -> None:
 
 
 def graph_specs(args: argparse.Namespace, subject: Path, plates: int,
-                with_filter: bool = True) -> dict[str, tuple[str, dict]]:
+                with_filter: bool = True, recorder: bool = True) -> dict[str, tuple[str, dict]]:
     """The filter, dynamics and recorder nodes of a run (replay or live) reading force plates
-    1..``plates``: name -> (module, parameters). The recorder says it is ready once it hears
-    the outputs of ``recorded_outputs``."""
-    out: Path = args.out
-    return {
-        # the dynamics node filters its own inputs (the leg processor's filter stage), so its answer does
-        # not depend on whether the filter node runs beside it for the filtered topics
-        "dynamics": ("dynamics", {"subject": subject, "plates": plates, "filtered": "false", "mode": args.filter,
-                                  "lag_frames": args.lag, "summary_path": out / "dynamics_summary.json"}),
-        "filter": ("filter", {"plates": plates, "mode": args.filter, "lag_frames": args.lag,
-                              "summary_path": out / "filter_summary.json"}),
-        "recorder": ("recorder", {"out": out, "overwrite": "true", "ready_when_matched": recorded_outputs(with_filter),
-                                  **({} if args.no_rrd else {"rrd": out / "legfoot.rrd"})}),
-    }
+    1..``plates`` (``graph.replay_nodes``, the definitions ``launch/legfoot.launch.py`` uses
+    too): name -> (module, parameters). The recorder says it is ready once it hears the outputs
+    of ``graph.recorded_outputs``."""
+    return {n.name: (n.module, n.parameters) for n in _replay_nodes(args, subject, plates, with_filter, recorder)
+            if n.name != "source"}
+
+
+def _replay_nodes(args: argparse.Namespace, subject: Path, plates: int, with_filter: bool, recorder: bool):
+    from legfoot_ros.graph import replay_nodes
+
+    return replay_nodes(input_path=getattr(args, "input", ""), markers=args.markers, subject=subject, plates=plates,
+                        out=args.out, filter_mode=args.filter, lag_frames=args.lag, rate=getattr(args, "rate", 1.0),
+                        static=getattr(args, "static", None), filter_in="node" if with_filter else "dynamics",
+                        recorder=recorder, rrd=not args.no_rrd, loop_for_s=getattr(args, "loop_for", None))
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -399,11 +396,9 @@ def _replay(args: argparse.Namespace) -> int:
     subject, env, logs = prepared
     if args.subject is not None or args.static is not None:
         check_input_side(args, subject)
-    specs = graph_specs(args, subject, plates, with_filter=args.filter_in == "node")
-    if args.no_recorder:
-        del specs["recorder"]
-    if args.filter_in == "dynamics":
-        del specs["filter"]
+    nodes = _replay_nodes(args, subject, plates, args.filter_in == "node", not args.no_recorder)
+    specs = {n.name: (n.module, n.parameters) for n in nodes if n.name != "source"}
+    source_params = next(n.parameters for n in nodes if n.name == "source")
     from legfoot_ros.nodes._watch import GraphWatch
 
     graph = Graph(specs, env, logs)
@@ -418,14 +413,7 @@ def _replay(args: argparse.Namespace) -> int:
         # node the filter, the recorder the filter's and dynamics node's outputs)
         watch.wait_ready(graph.procs, logs,
                          warn=lambda text: print(f"legfoot replay: warning: {text}", file=sys.stderr))
-        src = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.marker_source", "--ros-args",
-                                "-p", f"input:={args.input}", "-p", f"markers:={args.markers}", "-p", f"rate:={args.rate}",
-                                *(["-p", f"static:={args.static}"] if args.static is not None else []),
-                                "-p", f"wait_for_subscribers:={sum(n in specs for n in ('dynamics', 'filter', 'recorder'))}", "-p", "exit_when_done:=true",
-                                *(["-p", "loop:=true", "-p", f"loop_for_s:={float(args.loop_for)}"] if args.loop_for else []),
-                                "-p", f"timing_path:={logs / 'source_timing.npy'}",
-                                "-p", f"summary_path:={out / 'source_summary.json'}"],
-                               env=env, stdout=open(source_log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
+        src = _start("marker_source", {**source_params, "timing_path": logs / "source_timing.npy"}, env, source_log)
         graph.pids["source"] = src.pid
         graph.write_pids()
         while src.poll() is None:

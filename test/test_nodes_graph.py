@@ -288,7 +288,7 @@ def test_the_launchers_readiness_comes_from_ros_not_from_the_logs(tmp_path, monk
     RECORDED_OUTPUTS matched; the logs hold no "ready" or "matched" for anyone to read. A node
     that ends at start-up (a subject file that is not there) is an error naming its log."""
     from legfoot_ros import wire
-    from legfoot_ros.cli_replay import recorded_outputs
+    from legfoot_ros.graph import recorded_outputs
     from legfoot_ros.nodes._watch import GraphWatch, NodeEndedError
 
     subject = tmp_path / "subject.yaml"

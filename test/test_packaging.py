@@ -65,6 +65,7 @@ def test_colcon_build_installs_an_importable_ament_package(tmp_path):
     marker = install / 'share/ament_index/resource_index/packages' / PKG
     assert marker.is_file(), f'ament index marker missing:\n{proc.stdout}'
     assert (install / 'share' / PKG / 'package.xml').is_file()
+    assert (install / 'share' / PKG / 'launch' / 'legfoot.launch.py').is_file(), 'launch file not installed'
     script = install / 'lib' / PKG / 'legfoot'
     assert script.is_file(), 'console script not in lib/legfoot_ros (setup.cfg [install])'
 

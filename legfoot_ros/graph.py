@@ -1,0 +1,98 @@
+"""The node graph of a replay as data: which nodes, their executables and their parameters.
+
+One definition, read by the package's own launcher (``legfoot replay``, ``cli_replay``) and by
+``launch/legfoot.launch.py`` for users with a full ROS 2 install, so that both start the same
+graph. No rclpy and no ``launch`` here: plain data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Final
+
+from . import wire
+
+__all__ = ["FILTER_MODES", "FILTER_PLACES", "NodeSpec", "GraphError", "recorded_outputs", "replay_nodes"]
+
+FILTER_MODES: Final = ("causal", "fixed_lag")
+FILTER_PLACES: Final = ("node", "dynamics")
+"""Where the markers are filtered: the filter node (and the dynamics node's own stage) or the
+dynamics node alone."""
+
+
+class GraphError(ValueError):
+    """A graph parameter that cannot make a graph (names the parameter, what was expected)."""
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph: ``name`` (its role in the launcher: source, filter, dynamics,
+    recorder), ``module`` (``legfoot_ros.nodes.<module>``), ``executable`` (the console script
+    a ROS install runs), ``node_name`` (the ROS node name) and ``parameters`` (ROS parameter
+    values: str, int, float, bool or lists of str; paths as str). ``respawn``: restarted if it
+    dies while the graph runs (the stages, not the source or the recorder)."""
+
+    name: str
+    module: str
+    executable: str
+    node_name: str
+    parameters: dict[str, object] = field(default_factory=dict)
+    respawn: bool = False
+
+
+def recorded_outputs(with_filter: bool) -> list[str]:
+    """The outputs the recorder must hear before the source starts (``wire.RECORDED_OUTPUTS``;
+    the filter node's only when it runs)."""
+    return [t for t in wire.RECORDED_OUTPUTS if with_filter or not t.endswith(wire.FILTERED_SUFFIX)]
+
+
+def _spec(name: str, module: str, parameters: dict[str, object], respawn: bool = False) -> NodeSpec:
+    return NodeSpec(name, module, wire.NODE_NAMES[module], wire.NODE_NAMES[module],
+                    {k: (str(v) if isinstance(v, Path) else v) for k, v in parameters.items()}, respawn)
+
+
+def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, plates: int, out: str | Path,
+                 filter_mode: str = "fixed_lag", lag_frames: int = 10, rate: float = 1.0,
+                 static: str | Path | None = None, filter_in: str = "node", recorder: bool = True,
+                 rrd: bool = True, loop_for_s: float | None = None) -> list[NodeSpec]:
+    """The nodes of a replay of ``input_path`` (a recording, C3D, TSV or TRC) with the marker map
+    ``markers``, the subject file ``subject`` (``legfoot calibrate``), force plates 1..``plates``
+    and outputs in ``out`` (summaries, ``recording/``, ``legfoot.rrd``): the filter node (unless
+    ``filter_in`` is 'dynamics'), the dynamics node, the recorder (unless ``recorder`` is False)
+    and the marker source, which plays once the others listen (``wait_for_subscribers``) at
+    ``rate`` x real time, and ends the stream (``exit_when_done``)."""
+    if filter_mode not in FILTER_MODES:
+        raise GraphError(f"filter_mode: expected one of {FILTER_MODES}, got {filter_mode!r}")
+    if filter_in not in FILTER_PLACES:
+        raise GraphError(f"filter_in: expected one of {FILTER_PLACES}, got {filter_in!r}")
+    if isinstance(plates, bool) or not isinstance(plates, int) or plates < 0:
+        raise GraphError(f"plates: expected a whole number of force plates >= 0, got {plates!r}")
+    if isinstance(lag_frames, bool) or not isinstance(lag_frames, int) or lag_frames < 0:
+        raise GraphError(f"lag_frames: expected a whole number of frames >= 0, got {lag_frames!r}")
+    if not (isinstance(rate, (int, float)) and rate > 0):
+        raise GraphError(f"rate: expected a positive rate factor, got {rate!r}")
+    out = Path(out)
+    with_filter = filter_in == "node"
+    nodes = [
+        # the dynamics node filters its own inputs (the leg processor's filter stage), so its answer does
+        # not depend on whether the filter node runs beside it for the filtered topics
+        _spec("dynamics", "dynamics", {"subject": subject, "plates": plates, "filtered": False, "mode": filter_mode,
+                                       "lag_frames": lag_frames, "summary_path": out / "dynamics_summary.json"},
+              respawn=True),
+    ]
+    if with_filter:
+        nodes.append(_spec("filter", "filter", {"plates": plates, "mode": filter_mode, "lag_frames": lag_frames,
+                                                "summary_path": out / "filter_summary.json"}, respawn=True))
+    if recorder:
+        nodes.append(_spec("recorder", "recorder", {"out": out, "overwrite": True,
+                                                    "ready_when_matched": recorded_outputs(with_filter),
+                                                    **({"rrd": out / "legfoot.rrd"} if rrd else {})}))
+    listeners = len(nodes)
+    source = {"input": input_path, "markers": markers, "rate": float(rate),
+              **({"static": static} if static is not None else {}),
+              "wait_for_subscribers": listeners, "exit_when_done": True,
+              **({"loop": True, "loop_for_s": float(loop_for_s)} if loop_for_s else {}),
+              "summary_path": out / "source_summary.json"}
+    nodes.append(_spec("source", "marker_source", source))
+    return nodes
