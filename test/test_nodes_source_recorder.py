@@ -444,16 +444,24 @@ ANNOUNCER = textwrap.dedent("""
     from std_msgs.msg import String
     from legfoot_ros import wire
     announced, sent = int(sys.argv[1]), int(sys.argv[2])
+    late = float(sys.argv[3]) if len(sys.argv) > 3 else None  # the source's done first, the rest this much later
     rclpy.init()
     node = rclpy.create_node("announcer")
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     joints = node.create_publisher(JointState, wire.JOINT_STATES_TOPIC, QoSProfile(depth=100))
     done = node.create_publisher(String, wire.DYNAMICS_DONE_TOPIC, latched)
+    source_done = node.create_publisher(String, wire.SOURCE_DONE_TOPIC, latched)
     deadline = time.monotonic() + 20
-    while joints.get_subscription_count() < 1 or done.get_subscription_count() < 1:
+    while joints.get_subscription_count() < 1 or done.get_subscription_count() < 1 or \
+            source_done.get_subscription_count() < 1:
         rclpy.spin_once(node, timeout_sec=0.05)
         if time.monotonic() > deadline:
             sys.exit("no recorder matched")
+    if late is not None:
+        source_done.publish(String(data=json.dumps({"frames_published": sent})))
+        source_done.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+        print("source done", flush=True)
+        time.sleep(late)
     for i in range(sent):
         msg = JointState(name=["talocrural_dorsiflexion"], position=[0.1 * i], velocity=[0.0], effort=[1.0])
         msg.header.stamp.sec = 1 + i
@@ -497,3 +505,29 @@ def test_the_recorder_ends_on_the_joint_states_the_dynamics_node_announced(tmp_p
         assert short == [f"{wire.JOINT_STATES_TOPIC}: {sent} of the {announced} joint states the dynamics node "
                          f"announced on {wire.DYNAMICS_DONE_TOPIC} were recorded"]
         assert took >= 1.0  # it waited announced_wait_s for the rest
+
+
+def test_after_the_sources_end_the_recorder_waits_for_the_dynamics_nodes_announcement(tmp_path):
+    """SIGINT right after the source's done document, while the dynamics node (a publisher on its
+    done topic) is still to send its last joint states and its own done document (1.5 s later,
+    as its lag's frames come after the source's end on a loaded machine): the recorder waits for
+    that document and records all of them, where it used to stop after 0.3 s of quiet and lose
+    them (a replay's `frames_missing` equal to the lag)."""
+    g = Graph(tmp_path, 11)
+    out = tmp_path / "rec"
+    try:
+        g.start("recorder", "recorder", out=out, announced_wait_s=10.0)
+        args = [sys.executable, "-c", ANNOUNCER, "4", "4", "1.5"]
+        o, e = open(tmp_path / "announcer.out", "w"), open(tmp_path / "announcer.err", "w")
+        g.procs["announcer"] = (subprocess.Popen(args, env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e,
+                                                 start_new_session=True), o, e)
+        g.wait_for_text("announcer", "source done", 60)
+        time.sleep(0.2)  # the recorder has the source's document
+        g.signal("recorder", signal.SIGINT)
+        assert g.wait("recorder", 30) == 0, g.text("recorder")
+    finally:
+        g.close()
+    summary = json.loads((out / "recorder_summary.json").read_text())
+    assert summary["joint_states_announced"] == 4
+    assert summary["written"][wire.JOINT_STATES_TOPIC] == 4
+    assert not [e for e in summary["errors"] if e.startswith(wire.JOINT_STATES_TOPIC)]

@@ -29,8 +29,9 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
 * ``announced_wait_s`` (15): at the end (SIGINT/SIGTERM), when the dynamics node's done
   document (``/legfoot/dynamics/done``, its ``joint_states_published``) announced more joint
   states than were recorded, the recorder keeps receiving until they are all in, at most this
-  long; a shortfall is then written to the summary's ``errors`` and logged. Without that
-  document the end waits until no message came for 0.3 s (at most 3 s).
+  long; a shortfall is then written to the summary's ``errors`` and logged. After the source's
+  done document, a document a dynamics node has yet to send is waited for too (same bound).
+  Without them the end waits until no message came for 0.3 s (at most 3 s).
 * ``poll_period_ms`` (10): the stream topics (all but the latched ones) are subscribed on a
   second node, ``legfoot_recorder_streams``, that is never spun; a timer takes what they hold
   every ``poll_period_ms`` and writes it in stamp order. The recorder then wakes 100 times a
@@ -181,6 +182,7 @@ class RecorderNode(Node):
         self._subs: dict[str, Any] = {}
         self._t0 = self._last_message = time.monotonic()
         self.joint_states_announced: int | None = None  # from the dynamics node's done document
+        self.source_done = False  # the source said its stream ended (its done document)
         self.closed = False
         poll_ms = float(g("poll_period_ms").value)
         self._polled: list[tuple[str, Any, Callable[[str, Any], None]]] = []
@@ -434,6 +436,8 @@ class RecorderNode(Node):
 
     def _on_string(self, topic: str, msg: Any) -> None:
         self.writer.write_string(topic, stamp_ns=time.time_ns(), text=msg.data, latched=topic in LATCHED)
+        if topic == wire.SOURCE_DONE_TOPIC:
+            self.source_done = True
         if topic == wire.DYNAMICS_DONE_TOPIC:
             try:
                 announced = json.loads(msg.data).get("joint_states_published")
@@ -451,7 +455,11 @@ class RecorderNode(Node):
         :data:`DRAIN_QUIET_S` (at least that long, at most :data:`DRAIN_MAX_S`). When the
         dynamics node's done document announced how many joint states it published, wait for
         them all instead (at most ``announced_wait_s``): quiet is not the end while
-        announced samples are still on their way."""
+        announced samples are still on their way. When the source said its stream ended and a
+        dynamics node is there to announce (a publisher on its done topic) but its document has
+        not come yet, wait for it first (within the same bound): the dynamics node's last frames
+        (its lag) come after the source's end, and a loaded machine may hold them longer than
+        the quiet time."""
         start = time.monotonic()
         while True:
             now = time.monotonic()
@@ -461,6 +469,9 @@ class RecorderNode(Node):
             if announced is not None:
                 if self._joint_states_written() >= announced or now - start >= self.announced_wait_s:
                     return
+            elif self.source_done and now - start < self.announced_wait_s and \
+                    self.count_publishers(wire.DYNAMICS_DONE_TOPIC) > 0:
+                pass
             elif now - start >= DRAIN_MAX_S or (now - start >= DRAIN_QUIET_S and now - self._last_message >= DRAIN_QUIET_S):
                 return
             executor.spin_once(timeout_sec=0.05)
