@@ -42,13 +42,13 @@ from .core.protocol import PROTOCOL_MARKERS
 
 __all__ = [
     "NAMESPACE", "LAB_FRAME", "MARKERS_TOPIC", "FILTERED_SUFFIX", "MARKERS_FILTERED_TOPIC", "MARKER_LABELS_TOPIC",
-    "JOINT_STATES_TOPIC", "JOINT_STATES_BEST_EFFORT_TOPIC", "SEGMENTS_TOPIC", "DIAGNOSTICS_TOPIC", "SUMMARY_TOPIC",
+    "JOINT_STATES_TOPIC", "JOINT_STATES_BEST_EFFORT_TOPIC", "SEGMENTS_TOPIC", "VISUALIZATION_TOPIC", "DIAGNOSTICS_TOPIC", "SUMMARY_TOPIC",
     "SUBJECT_TOPIC", "FORCEPLATE_PREFIX", "FORCEPLATE_KINDS", "ROLES", "NODE_NAMES", "SOURCE_DONE_TOPIC",
     "FILTER_DONE_TOPIC", "DYNAMICS_DONE_TOPIC", "READY_TOPICS", "READY_PATTERN", "RECORDED_OUTPUTS", "LATCHED_TOPICS",
     "forceplate_topic", "reaction_topic", "done_topic", "ready_topic", "plate_number", "filtered",
     "Qos", "STREAM_DEPTH", "STREAM_QOS", "LATCHED_QOS", "CONTROL_QOS", "RECORDED_STREAM_QOS", "stream_qos",
     "topic_qos", "POINT_CLOUD2", "WRENCH_STAMPED", "POINT_STAMPED", "JOINT_STATE", "POSE_ARRAY",
-    "DIAGNOSTIC_ARRAY", "STRING", "graph_topics", "POINTFIELD_UINT32", "POINTFIELD_FLOAT32", "CLOUD_FIELDS",
+    "DIAGNOSTIC_ARRAY", "STRING", "MARKER_ARRAY", "graph_topics", "POINTFIELD_UINT32", "POINTFIELD_FLOAT32", "CLOUD_FIELDS",
     "CLOUD_POINT_DTYPE", "CLOUD_POINT_STEP", "labels_text", "parse_labels_text", "plate_outlines_of", "leg_labels", "REPORTED_JOINTS",
     "DOF_NAMES", "REACTION_JOINTS", "SEGMENT_BODIES", "ready_text", "parse_ready", "WireError",
 ]
@@ -76,6 +76,9 @@ JOINT_STATES_TOPIC: Final = "/legfoot/joint_states"
 JOINT_STATES_BEST_EFFORT_TOPIC: Final = JOINT_STATES_TOPIC + "/best_effort"
 """The same joint states, best effort keep last 1 (:data:`CONTROL_QOS`): for controllers."""
 SEGMENTS_TOPIC: Final = "/legfoot/segments"
+VISUALIZATION_TOPIC: Final = "/legfoot/visualization"
+"""MarkerArray for rviz2 and Foxglove (markers, segments, GRF and reaction arrows; lab frame),
+decimated by the dynamics node to its ``visualization_rate_hz``."""
 DIAGNOSTICS_TOPIC: Final = "/diagnostics"
 SUMMARY_TOPIC: Final = "/legfoot/summary"
 """Latched JSON summary of a ``legfoot process`` recording."""
@@ -221,7 +224,8 @@ sample; a sample the transport dropped is resent from the writer's history, so i
 every message until it is acknowledged. The history only grows to it while a subscriber lags."""
 
 STREAM_QOS: Final = Qos("reliable", "volatile", "keep_last", STREAM_DEPTH)
-"""Markers, plates, their filtered versions, joint states, reactions, segments, diagnostics."""
+"""Markers, plates, their filtered versions, joint states, reactions, segments, visualization,
+diagnostics."""
 LATCHED_QOS: Final = Qos("reliable", "transient_local", "keep_last", 1)
 """Labels, summaries, done and ready documents (:data:`LATCHED_TOPICS`)."""
 CONTROL_QOS: Final = Qos("best_effort", "volatile", "keep_last", 1)
@@ -253,6 +257,7 @@ JOINT_STATE: Final = "sensor_msgs/msg/JointState"
 POSE_ARRAY: Final = "geometry_msgs/msg/PoseArray"
 DIAGNOSTIC_ARRAY: Final = "diagnostic_msgs/msg/DiagnosticArray"
 STRING: Final = "std_msgs/msg/String"
+MARKER_ARRAY: Final = "visualization_msgs/msg/MarkerArray"
 
 
 def graph_topics(plates: int) -> dict[str, str]:
@@ -266,6 +271,7 @@ def graph_topics(plates: int) -> dict[str, str]:
     for joint in REACTION_JOINTS:
         out[reaction_topic(joint)] = WRENCH_STAMPED
     out[SEGMENTS_TOPIC] = POSE_ARRAY
+    out[VISUALIZATION_TOPIC] = MARKER_ARRAY
     out[SUMMARY_TOPIC] = STRING
     out[SOURCE_DONE_TOPIC] = STRING
     out[FILTER_DONE_TOPIC] = STRING

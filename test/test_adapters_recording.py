@@ -497,7 +497,7 @@ def test_wire_type_definitions_are_rosbags_own():
     from legfoot_ros import wire
     from legfoot_ros.adapters.ros2_definitions import DEFINITIONS, generate
     assert set(DEFINITIONS) == {wire.STRING, wire.POINT_CLOUD2, wire.WRENCH_STAMPED, wire.POINT_STAMPED,
-                                wire.JOINT_STATE, wire.POSE_ARRAY, wire.DIAGNOSTIC_ARRAY}
+                                wire.JOINT_STATE, wire.POSE_ARRAY, wire.DIAGNOSTIC_ARRAY, wire.MARKER_ARRAY}
     assert DEFINITIONS == generate(list(DEFINITIONS))
 
 

@@ -15,7 +15,10 @@ convention: ``conventions.joint_effort`` = -moment, results.csv keeping Winter's
 ``/legfoot/joint_states/best_effort`` (the same, best effort, keep last 1: for controllers),
 ``/legfoot/reaction/<joint>`` for mtp, midtarsal, talocalcaneal, talocrural (force of the
 proximal on the distal body, N, lab frame) and knee (force and moment of the thigh on the leg),
-``/legfoot/segments`` (PoseArray of the six bodies), ``/diagnostics`` at 1 Hz (frames in/out,
+``/legfoot/segments`` (PoseArray of the six bodies), ``/legfoot/visualization`` (MarkerArray for
+rviz2/Foxglove, lab frame: :mod:`.visualization`; at most ``visualization_rate_hz`` frames per
+second of capture time, default 30, 0 = off; a frame without kinetics deletes the segments and
+arrows), ``/diagnostics`` at 1 Hz (frames in/out,
 frames without kinetics, gaps in the frame stamps, constraint residual, processing latency).
 Every frame comes out as a joint state: a frame without kinetics (markers missing, a load that
 no plate measured) has NaN efforts (and NaN positions/velocities where the markers were
@@ -54,6 +57,7 @@ from ..core.model import BODY_STRUCTURE, SLOTS
 from ..wire import forceplate_topic, reaction_topic
 from . import _qos
 from . import messages as mm
+from . import visualization as viz
 from ._framing import EndOfStream, FrameAssembler, FrameInputs
 from ._ready import Readiness
 from ._run import run_node
@@ -89,10 +93,13 @@ class DynamicsNode(FrameInputs, Node):
         d("threshold_n", 20.0, ParameterDescriptor(description="contact threshold on the vertical force, N"))
         d("summary_path", "", ParameterDescriptor(description="JSON summary written when done and at shutdown ('' = none)"))
         d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy) written at shutdown ('' = none)"))
+        d("visualization_rate_hz", 30.0, ParameterDescriptor(
+            description="at most this many MarkerArrays per second of capture time on /legfoot/visualization (0 = off)",
+            read_only=True))
         self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._applied)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
-        for name in ("subject", "plates", "mode", "lag_frames", "rate_hz", "threshold_n"):
+        for name in ("subject", "plates", "mode", "lag_frames", "rate_hz", "threshold_n", "visualization_rate_hz"):
             ok = self._check([self.get_parameter(name)])
             if not ok.successful:
                 raise ValueError(ok.reason)
@@ -106,6 +113,9 @@ class DynamicsNode(FrameInputs, Node):
         self.mode = p("mode")
         self.lag = int(p("lag_frames"))
         self.rate_hz = float(p("rate_hz"))
+        self.viz_rate = viz.RateLimiter(float(p("visualization_rate_hz")))
+        self.viz_lifetime_s = viz.lifetime_s(self.viz_rate.rate_hz) if self.viz_rate.rate_hz > 0 else 0.0
+        self.visualizations = 0
         self.processor: LegProcessor | None = None
         self.assembler = FrameAssembler(self.n_plates)
         self.labels: list[str] | None = None
@@ -156,6 +166,8 @@ class DynamicsNode(FrameInputs, Node):
         self.pub_reaction = {j: self.create_publisher(mm.WrenchStamped, reaction_topic(j), reliable)
                              for j in wire.REACTION_JOINTS}
         self.pub_segments = self.create_publisher(mm.PoseArray, wire.SEGMENTS_TOPIC, reliable)
+        self.pub_viz = (self.create_publisher(mm.MarkerArray, wire.VISUALIZATION_TOPIC, reliable)
+                        if self.viz_rate.rate_hz > 0 else None)
         # outputs kept serialized, values rewritten in place per frame (messages.Serialized*)
         self._js_cdr = mm.SerializedJointState(list(wire.REPORTED_JOINTS))
         self._reaction_cdr = {j: mm.SerializedWrench() for j in self.pub_reaction}
@@ -214,6 +226,9 @@ class DynamicsNode(FrameInputs, Node):
                 return SetParametersResult(successful=False, reason=f"rate_hz: expected >= 0 Hz, got {v!r}")
             if prm.name == "threshold_n" and not (isinstance(v, float) and v > 0.0):
                 return SetParametersResult(successful=False, reason=f"threshold_n: expected > 0 N, got {v!r}")
+            if prm.name == "visualization_rate_hz" and not (isinstance(v, float) and 0.0 <= v <= 1000.0):
+                return SetParametersResult(successful=False,
+                                           reason=f"visualization_rate_hz: expected 0 (off) .. 1000 Hz, got {v!r}")
         return SetParametersResult(successful=True)
 
     def _applied(self, params) -> None:
@@ -344,6 +359,8 @@ class DynamicsNode(FrameInputs, Node):
         t_in = self._recv_time.get(trigger_ns)
         if t_in is not None:
             self._latency.append(1e3 * (time.perf_counter() - t_in))
+        if self.pub_viz is not None and self.viz_rate.due(stamp):
+            self._visualize(out, stamp)
         if r is None:
             self.no_kinetics += 1
             return
@@ -357,6 +374,17 @@ class DynamicsNode(FrameInputs, Node):
         self._residual = max(self._residual, r.residual)
         self._peak = np.fmax(self._peak, r.joint_moments)
 
+    def _visualize(self, out, stamp: int) -> None:
+        """Publish the frame's MarkerArray (after its joint states: off the controller's path)."""
+        r = out.result
+        load = np.asarray(out.foot_load, dtype=float)
+        reactions = None if r is None else np.vstack([r.reaction_forces, r.knee_force])
+        specs = viz.frame_markers(out.markers_m, q=None if r is None else r.q,
+                                  cop_m=load[3:6] if out.contact else None, grf_n=load[:3] if out.contact else None,
+                                  reaction_forces_n=reactions, lifetime=self.viz_lifetime_s)
+        self.pub_viz.publish(mm.marker_array_msg(specs, stamp))
+        self.visualizations += 1
+
     # ------------------------------------------------------------------ reporting
     def stats(self) -> dict:
         """Counts and figures; latency_ms_*: this node's own time from receiving the markers of
@@ -368,7 +396,7 @@ class DynamicsNode(FrameInputs, Node):
                 "messages_malformed": self.malformed,
                 "stamp_gaps": self.gaps, "incomplete_frames": self.assembler.incomplete,
                 "max_constraint_residual": self._residual, "joint_states_published": self.published,
-                "frames_with_kinetics": self.with_kinetics,
+                "frames_with_kinetics": self.with_kinetics, "visualizations_published": self.visualizations,
                 "peak_moments_nm": dict(zip(DOF_NAMES, [float(v) if np.isfinite(v) else None for v in self._peak])),
                 "latency_ms_median": float(np.median(lat)), "latency_ms_p99": float(np.percentile(lat, 99)),
                 "lag_frames": None if self.processor is None else self.processor.lag_frames,

@@ -14,7 +14,8 @@ recording look alike:
   the COP), COPs ``geometry_msgs/PointStamped`` (m), joint states ``sensor_msgs/JointState``
   (rad, rad/s, N·m), segment poses ``geometry_msgs/PoseArray`` (quaternions x, y, z, w),
   diagnostics ``diagnostic_msgs/DiagnosticArray`` (statuses as the dicts of
-  ``RecordingWriter.write_diagnostics``).
+  ``RecordingWriter.write_diagnostics``), the viewers' drawing ``visualization_msgs/MarkerArray``
+  (of :func:`legfoot_ros.nodes.visualization.frame_markers`).
 
 Times: a stamp is an integer count of nanoseconds (``stamp_ns``, as in the recording adapter) or
 seconds (float); :func:`time_msg` / :func:`stamp_ns_of` convert to and from
@@ -37,7 +38,9 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, Quaternion, Vector3, Wrench, WrenchStamped
 from sensor_msgs.msg import JointState, PointCloud2, PointField
-from std_msgs.msg import Header, String
+from builtin_interfaces.msg import Duration
+from std_msgs.msg import ColorRGBA, Header, String
+from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import wire
 from ..core.protocol import PROTOCOL_MARKERS
@@ -50,7 +53,7 @@ __all__ = [
     "joint_state_from_msg", "poses_msg", "poses_from_msg", "diagnostics_msg", "diagnostics_from_msg",
     "string_msg", "message_class", "message_type_name", "header_of_raw", "wrench_from_raw", "point_from_raw",
     "cloud_from_raw", "SerializedMessage", "SerializedWrench", "SerializedPoint", "SerializedJointState",
-    "SerializedPoses", "SerializedCloud",
+    "SerializedPoses", "SerializedCloud", "marker_array_msg", "marker_array_stamp_from_raw", "MarkerArray",
 ]
 
 _NS = 10**9
@@ -325,6 +328,39 @@ def diagnostics_from_msg(msg: Any) -> list[dict[str, Any]]:
     """The statuses as dicts (the input format of ``RecordingWriter.write_diagnostics``)."""
     return [{"name": s.name, "level": _level(s.level), "message": s.message, "hardware_id": s.hardware_id,
              "values": {kv.key: kv.value for kv in s.values}} for s in msg.status]
+
+
+def marker_array_msg(specs: Sequence[Any], stamp_ns: int) -> MarkerArray:
+    """MarkerArray of :class:`~legfoot_ros.nodes.visualization.MarkerSpec` s, every header at
+    ``stamp_ns`` in the spec's frame (lab); lifetime s -> Duration."""
+    stamp = time_msg(stamp_ns)
+    out = []
+    for sp in specs:
+        life = max(int(round(float(sp.lifetime_s) * _NS)), 0)
+        out.append(Marker(
+            header=Header(stamp=stamp, frame_id=sp.frame_id), ns=sp.ns, id=int(sp.id), type=int(sp.type),
+            action=int(sp.action), pose=Pose(orientation=Quaternion(w=1.0)),
+            scale=Vector3(x=float(sp.scale[0]), y=float(sp.scale[1]), z=float(sp.scale[2])),
+            color=ColorRGBA(r=float(sp.color[0]), g=float(sp.color[1]), b=float(sp.color[2]), a=float(sp.color[3])),
+            lifetime=Duration(sec=life // _NS, nanosec=life % _NS), frame_locked=False,
+            points=[Point(x=p[0], y=p[1], z=p[2]) for p in np.asarray(sp.points, dtype=float).tolist()]))
+    return MarkerArray(markers=out)
+
+
+def marker_array_stamp_from_raw(raw: bytes) -> int | None:
+    """Stamp (ns) of a serialized MarkerArray: its first marker's header stamp, None for an empty array."""
+    if len(raw) < 8 or bytes(raw[:2]) != _CDR_LE:
+        raise MessageError(f"MarkerArray: expected little-endian CDR (encapsulation 00 01), got {bytes(raw[:4])!r}")
+    (n,) = _U32.unpack_from(raw, 4)
+    if n == 0:
+        return None
+    if len(raw) < 16:
+        raise MessageError(f"MarkerArray: {n} markers do not fit a {len(raw)}-byte message")
+    sec, nanosec = _SEC_NANOSEC.unpack_from(raw, 8)
+    return sec * _NS + nanosec
+
+
+_SEC_NANOSEC = struct.Struct("<iI")
 
 
 def string_msg(text: str) -> String:

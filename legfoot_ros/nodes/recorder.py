@@ -13,7 +13,7 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   messages, recording it would double the joint-state traffic for nothing; and the nodes' ready
   documents, start-up control; ``[""]`` excludes nothing).
   The known topics of the wire contract that match (``wire.graph_topics``: markers, labels,
-  plates 1..8 and their filtered versions, joint states, reactions, segments, summary, done
+  plates 1..8 and their filtered versions, joint states, reactions, segments, visualization, summary, done
   topics, diagnostics) are subscribed at once, each with its contract QoS, so nothing is lost to
   discovery; other matching topics of a supported type are subscribed when they appear in the
   graph (checked every second).
@@ -44,7 +44,7 @@ recording; the header stamp is the log time (String messages, which have none, g
 time). Supported types: PointCloud2 (marker clouds, with the labels of ``/legfoot/markers/labels``;
 clouds that arrive before the labels are held and written after them, and the labels are logged
 no later than the first cloud), WrenchStamped, PointStamped, JointState, PoseArray,
-DiagnosticArray and String. The latched topics of the contract (``wire.LATCHED_TOPICS``: the
+DiagnosticArray, String and MarkerArray (``/legfoot/visualization``, written as received). The latched topics of the contract (``wire.LATCHED_TOPICS``: the
 labels, ``/legfoot/summary``, the done topics) are subscribed transient local.
 
 ``executor``: ``events`` (default; ``rclpy.experimental.EventsExecutor``, which dispatches about
@@ -98,9 +98,10 @@ DRAIN_QUIET_S = 0.3
 DRAIN_MAX_S = 3.0
 LATCHED = wire.LATCHED_TOPICS
 SUPPORTED_TYPES = (wire.POINT_CLOUD2, wire.WRENCH_STAMPED, wire.POINT_STAMPED, wire.JOINT_STATE, wire.POSE_ARRAY,
-                   wire.DIAGNOSTIC_ARRAY, wire.STRING)
-RAW_TYPES = frozenset({wire.WRENCH_STAMPED, wire.POINT_STAMPED, wire.JOINT_STATE, wire.POSE_ARRAY})
-"""Stamped types written as received, without decoding (the stamp is read from the CDR header)."""
+                   wire.DIAGNOSTIC_ARRAY, wire.STRING, wire.MARKER_ARRAY)
+RAW_TYPES = frozenset({wire.WRENCH_STAMPED, wire.POINT_STAMPED, wire.JOINT_STATE, wire.POSE_ARRAY, wire.MARKER_ARRAY})
+"""Stamped types written as received, without decoding (the stamp is read from the CDR header;
+a MarkerArray's from its first marker's header, the receive time for an empty one)."""
 
 
 def known_topics() -> dict[str, str]:
@@ -108,9 +109,11 @@ def known_topics() -> dict[str, str]:
     return wire.graph_topics(MAX_KNOWN_PLATES)
 
 
-def _stamp_or_zero(msg: Any) -> int:
+def _stamp_or_zero(msg: Any, msgtype: str = "") -> int:
     """Header stamp (ns) of a message or its CDR bytes; 0 for one without a header."""
     try:
+        if msgtype == wire.MARKER_ARRAY and isinstance(msg, (bytes, bytearray, memoryview)):
+            return mm.marker_array_stamp_from_raw(msg) or 0
         return mm.stamp_ns_of(msg)
     except (AttributeError, mm.MessageError, struct.error):
         return 0
@@ -281,9 +284,10 @@ class RecorderNode(Node):
         """Take what the polled subscriptions hold and handle it in stamp order."""
         batch = []
         for topic, sub, handler in self._polled:
+            msgtype = wire.MARKER_ARRAY if sub.msg_type is mm.MarkerArray else ""
             with sub.handle:
                 while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
-                    batch.append((_stamp_or_zero(taken[0]), len(batch), topic, handler, taken[0]))
+                    batch.append((_stamp_or_zero(taken[0], msgtype), len(batch), topic, handler, taken[0]))
         batch.sort(key=lambda b: (b[0], b[1]))
         for _, _, topic, handler, msg in batch:
             self._on_message(topic, handler, msg)
@@ -295,7 +299,11 @@ class RecorderNode(Node):
 
     def _on_raw(self, msgtype: str) -> Callable[[str, Any], None]:
         def write(topic: str, raw: bytes) -> None:
-            stamp, _ = mm.header_of_raw(raw, topic)
+            if msgtype == wire.MARKER_ARRAY:
+                stamp = mm.marker_array_stamp_from_raw(raw)
+                stamp = self.get_clock().now().nanoseconds if stamp is None else stamp
+            else:
+                stamp, _ = mm.header_of_raw(raw, topic)
             self.writer.write_serialized(topic, msgtype, raw, stamp_ns=stamp)
         return write
 
