@@ -134,6 +134,35 @@ def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_ti
     assert (out / "recording" / "metadata.yaml").exists() and (out / "legfoot.rrd").stat().st_size > 0
     assert _mcap_counts(out / "recording")[wire.JOINT_STATES_TOPIC] == frames
     assert doc["dynamics_node"]["frames_with_kinetics"] > 100  # both plate stances of the right foot
+    _check_visualization(out / "recording", doc["dynamics_node"]["visualizations_published"], 3.31)
+
+
+def _check_visualization(recording: Path, published: int, duration_s: float) -> None:
+    """The viewers' topic in the recording, in Foxglove's terms (mcap reader: schema
+    ``visualization_msgs/msg/MarkerArray``, encoding ros2msg with every dependent definition,
+    messages cdr) and rviz's (every marker in frame ``lab``; rosbags decodes it): every
+    MarkerArray the dynamics node published, at most 30 per second of capture time, with
+    sphere, line and arrow markers."""
+    from mcap.reader import make_reader
+
+    from legfoot_ros.adapters.recording import read_recording
+    (path,) = recording.glob("*.mcap")
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    (channel,) = [c for c in summary.channels.values() if c.topic == wire.VISUALIZATION_TOPIC]
+    schema = summary.schemas[channel.schema_id]
+    assert schema.name == "visualization_msgs/msg/MarkerArray" and schema.encoding == "ros2msg"
+    assert channel.message_encoding == "cdr"
+    text = schema.data.decode()
+    for dep in ("visualization_msgs/Marker", "std_msgs/Header", "std_msgs/ColorRGBA", "builtin_interfaces/Duration",
+                "geometry_msgs/Point"):
+        assert f"MSG: {dep}\n" in text
+    arrays = read_recording(recording, topics=[wire.VISUALIZATION_TOPIC])[wire.VISUALIZATION_TOPIC]
+    assert 0 < len(arrays) == published <= 30 * duration_s + 1
+    markers = [m for _, a in arrays for m in a.markers]
+    assert {m.header.frame_id for m in markers} == {wire.LAB_FRAME}
+    assert {(m.ns, m.type) for m in markers if m.action == 0} >= {("markers", 7), ("segments", 5), ("grf", 0),
+                                                                  ("reaction", 0)}
 
 
 def test_replay_loop_for_plays_the_trial_again_until_the_time_is_up(tmp_path, capsys):

@@ -94,7 +94,8 @@ class DynamicsNode(FrameInputs, Node):
         d("summary_path", "", ParameterDescriptor(description="JSON summary written when done and at shutdown ('' = none)"))
         d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy) written at shutdown ('' = none)"))
         d("visualization_rate_hz", 30.0, ParameterDescriptor(
-            description="at most this many MarkerArrays per second of capture time on /legfoot/visualization (0 = off)",
+            description=f"at most this many MarkerArrays per second of capture time on {wire.VISUALIZATION_TOPIC} "
+                        "(0 = off)",
             read_only=True))
         self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._applied)
