@@ -7,7 +7,7 @@ Arguments: ``input`` (a recording, C3D, TSV or TRC), ``subject`` (``legfoot cali
 subject.yaml), ``markers`` (a shipped marker map or a YAML file), ``plates`` (force plates read,
 default 2), ``out`` (outputs, default ``legfoot_out``), ``rate`` (playback rate factor, 1.0),
 ``filter_mode`` (fixed_lag or causal), ``lag_frames`` (10), ``filter_in`` (node or dynamics),
-``recorder`` (true/false), ``rrd`` (true/false). Unlike ``legfoot replay`` this file does not
+``recorder`` (true/false), ``rrd`` (true/false), ``namespace`` (default ``/legfoot``). Unlike ``legfoot replay`` this file does not
 calibrate from a static trial, count the plates of the input or write the run's summary.
 """
 
@@ -32,6 +32,7 @@ ARGUMENTS = {
     "filter_in": ("node", "node (the filter node runs) or dynamics"),
     "recorder": ("true", "record DIR/recording/"),
     "rrd": ("true", "write DIR/legfoot.rrd"),
+    "namespace": ("/legfoot", "ROS namespace of the nodes and topics"),
 }
 """Launch argument: (default, description)."""
 
@@ -45,9 +46,10 @@ def nodes_from_arguments(values: dict[str, str]) -> list:
     nodes = replay_nodes(input_path=values["input"], markers=values["markers"], subject=values["subject"],
                          plates=int(values["plates"]), out=values["out"], filter_mode=values["filter_mode"],
                          lag_frames=int(values["lag_frames"]), rate=float(values["rate"]),
-                         filter_in=values["filter_in"], recorder=_true(values["recorder"]), rrd=_true(values["rrd"]))
-    return [Node(package="legfoot_ros", executable=n.executable, name=n.node_name, parameters=[n.parameters],
-                 respawn=n.respawn, output="screen") for n in nodes]
+                         filter_in=values["filter_in"], recorder=_true(values["recorder"]), rrd=_true(values["rrd"]),
+                         namespace=values["namespace"])
+    return [Node(package="legfoot_ros", executable=n.executable, name=n.node_name, namespace=n.namespace,
+                 parameters=[n.parameters], respawn=n.respawn, output="screen") for n in nodes]
 
 
 def _nodes(context, *_args, **_kwargs) -> list:

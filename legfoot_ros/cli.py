@@ -131,6 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--offline", action="store_true",
                    help="whole-trial inverse dynamics of the built-in walk in this process, no node graph")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor for the graph (default 1)")
+    from legfoot_ros.cli_replay import add_namespace_option
+    add_namespace_option(p)
     _add_subject_options(p, required=False)
     p.add_argument("--cycles", type=_cycles, default=2, metavar="N",
                    help="number of gait cycles of 1.1 s each (default 2)")
@@ -323,7 +325,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
                              "(the bundled sample has its own subject and length)")
         bags = sample_dir()
         return main(["replay", str(bags / "synthetic_walk"), "--markers", "legfoot_synthetic", "--static",
-                     str(bags / "synthetic_static.tsv"), "--out", str(args.out), "--rate", str(args.rate)])
+                     str(bags / "synthetic_static.tsv"), "--out", str(args.out), "--rate", str(args.rate),
+                     "--namespace", args.namespace])
     import numpy as np
     anth = _scale(args)
     from legfoot_ros.core import LegFootModel, inverse_dynamics_trial

@@ -75,8 +75,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
-    from legfoot_ros.cli_replay import add_cpu_latency_option, add_plates_option
+    from legfoot_ros.cli_replay import add_cpu_latency_option, add_namespace_option, add_plates_option
     add_plates_option(p, "QTM has")
+    add_namespace_option(p)
     p.add_argument("--plate-samples", choices=("frame", "all"), default="frame",
                    help="plates box-averaged per camera frame (default) or every force sample")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
@@ -151,12 +152,12 @@ def _live(args: argparse.Namespace) -> int:
     }
     from legfoot_ros.nodes._watch import GraphWatch
 
-    graph = Graph(specs, env, logs)
+    graph = Graph(specs, env, logs, args.namespace)
     stop, previous = _stop_requested()
     t0 = time.perf_counter()
     warnings: list[str] = []
     told: list[str] = []  # warnings printed as they came (the plates QTM streams)
-    watch = GraphWatch(env)
+    watch = GraphWatch(env, namespace=args.namespace)
     watch.on_ready.append(source_plates_check(plates, inventory.count if inventory else plates, "legfoot live", told))
     try:
         for name in ("dynamics", "filter", "recorder"):

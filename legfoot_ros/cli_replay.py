@@ -50,6 +50,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
     add_plates_option(p, "INPUT has")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
+    add_namespace_option(p)
     p.add_argument("--filter-in", choices=("node", "dynamics"), default="node",
                    help="where the filter runs: its own node (default; filtered topics recorded) or inside the "
                         "dynamics node (one process and one hop less: the low-latency, high-rate setup)")
@@ -57,6 +58,24 @@ def add_parsers(sub) -> None:
                    help="run the graph without the recorder (no DIR/recording/: only the summary; benchmarks)")
     add_cpu_latency_option(p)
     p.set_defaults(handler=cmd_replay)
+
+
+def _namespace(text: str) -> str:
+    from legfoot_ros.wire import WireError, check_namespace
+    try:
+        return check_namespace(text)
+    except WireError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("namespace: ")) from None
+
+
+def add_namespace_option(p: argparse.ArgumentParser) -> None:
+    """``--namespace`` of the graph commands (replay, live, demo)."""
+    from legfoot_ros.wire import JOINT_STATES_TOPIC, MARKERS_TOPIC, NAMESPACE
+
+    p.add_argument("--namespace", type=_namespace, default=NAMESPACE, metavar="NS",
+                   help=f"ROS namespace of the graph's nodes and topics (default {NAMESPACE}: {MARKERS_TOPIC}, "
+                        f"{JOINT_STATES_TOPIC}, ...); e.g. /lab1/subject3 for a second subject on the same network. "
+                        f"Recordings keep the {NAMESPACE}/... names")
 
 
 def _microseconds(text: str) -> int:
@@ -157,8 +176,11 @@ def _param(value: object) -> str:
     return json.dumps([str(v) for v in value]) if isinstance(value, (list, tuple)) else str(value)
 
 
-def _start(module: str, params: dict, env: dict, log: Path, append: bool = False, nice: int = 0) -> subprocess.Popen:
+def _start(module: str, params: dict, env: dict, log: Path, append: bool = False, nice: int = 0,
+           namespace: str | None = None) -> subprocess.Popen:
     args = [sys.executable, "-m", f"legfoot_ros.nodes.{module}", "--ros-args"]
+    if namespace is not None:
+        args += ["-r", f"__ns:={namespace}"]
     for k, v in params.items():
         args += ["-p", f"{k}:={_param(v)}"]
     return subprocess.Popen(args, env=env, stdout=open(log, "a" if append else "w"), stderr=subprocess.STDOUT,
@@ -172,8 +194,8 @@ class Graph:
 
     MAX_RESTARTS = 3
 
-    def __init__(self, specs: dict[str, tuple[str, dict]], env: dict, logs: Path) -> None:
-        self.specs, self.env, self.logs = specs, env, logs
+    def __init__(self, specs: dict[str, tuple[str, dict]], env: dict, logs: Path, namespace: str | None = None) -> None:
+        self.specs, self.env, self.logs, self.namespace = specs, env, logs, namespace
         self.procs: dict[str, subprocess.Popen] = {}
         self.pids: dict[str, int] = {}
         self.restarts: list[dict] = []
@@ -189,7 +211,8 @@ class Graph:
     def start(self, name: str, incarnation: int = 0) -> None:
         module = self.specs[name][0]
         self.procs[name] = _start(module, self._params(name, incarnation), self.env, self.logs / f"{name}.log",
-                                  append=incarnation > 0, nice=RECORDER_NICENESS if module == "recorder" else 0)
+                                  append=incarnation > 0, nice=RECORDER_NICENESS if module == "recorder" else 0,
+                                  namespace=self.namespace)
         self.pids[name] = self.procs[name].pid
         self.write_pids()
 
@@ -363,7 +386,8 @@ def _replay_nodes(args: argparse.Namespace, subject: Path, plates: int, with_fil
     return replay_nodes(input_path=getattr(args, "input", ""), markers=args.markers, subject=subject, plates=plates,
                         out=args.out, filter_mode=args.filter, lag_frames=args.lag, rate=getattr(args, "rate", 1.0),
                         static=getattr(args, "static", None), filter_in="node" if with_filter else "dynamics",
-                        recorder=recorder, rrd=not args.no_rrd, loop_for_s=getattr(args, "loop_for", None))
+                        recorder=recorder, rrd=not args.no_rrd, loop_for_s=getattr(args, "loop_for", None),
+                        namespace=args.namespace)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -401,11 +425,11 @@ def _replay(args: argparse.Namespace) -> int:
     source_params = next(n.parameters for n in nodes if n.name == "source")
     from legfoot_ros.nodes._watch import GraphWatch
 
-    graph = Graph(specs, env, logs)
+    graph = Graph(specs, env, logs, args.namespace)
     t0 = time.perf_counter()
     source_log = logs / "source.log"
     stages = tuple(n for n in ("dynamics", "filter") if n in specs)
-    watch = GraphWatch(env)
+    watch = GraphWatch(env, namespace=args.namespace)
     watch.on_ready.append(source_plates_check(plates, inventory.count, "legfoot replay"))
     try:
         graph.start_all()
@@ -413,7 +437,8 @@ def _replay(args: argparse.Namespace) -> int:
         # node the filter, the recorder the filter's and dynamics node's outputs)
         watch.wait_ready(graph.procs, logs,
                          warn=lambda text: print(f"legfoot replay: warning: {text}", file=sys.stderr))
-        src = _start("marker_source", {**source_params, "timing_path": logs / "source_timing.npy"}, env, source_log)
+        src = _start("marker_source", {**source_params, "timing_path": logs / "source_timing.npy"}, env, source_log,
+                     namespace=args.namespace)
         graph.pids["source"] = src.pid
         graph.write_pids()
         while src.poll() is None:

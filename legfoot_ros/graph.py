@@ -31,7 +31,8 @@ class NodeSpec:
     recorder), ``module`` (``legfoot_ros.nodes.<module>``), ``executable`` (the console script
     a ROS install runs), ``node_name`` (the ROS node name) and ``parameters`` (ROS parameter
     values: str, int, float, bool or lists of str; paths as str). ``respawn``: restarted if it
-    dies while the graph runs (the stages, not the source or the recorder)."""
+    dies while the graph runs (the stages, not the source or the recorder); ``namespace`` the
+    node's ROS namespace."""
 
     name: str
     module: str
@@ -39,6 +40,8 @@ class NodeSpec:
     node_name: str
     parameters: dict[str, object] = field(default_factory=dict)
     respawn: bool = False
+    namespace: str = wire.NAMESPACE
+    """The node's ROS namespace: its topics go under it (``wire.in_namespace``)."""
 
 
 def recorded_outputs(with_filter: bool) -> list[str]:
@@ -47,21 +50,27 @@ def recorded_outputs(with_filter: bool) -> list[str]:
     return [t for t in wire.RECORDED_OUTPUTS if with_filter or not t.endswith(wire.FILTERED_SUFFIX)]
 
 
-def _spec(name: str, module: str, parameters: dict[str, object], respawn: bool = False) -> NodeSpec:
+def _spec(name: str, module: str, parameters: dict[str, object], namespace: str, respawn: bool = False) -> NodeSpec:
     return NodeSpec(name, module, wire.NODE_NAMES[module], wire.NODE_NAMES[module],
-                    {k: (str(v) if isinstance(v, Path) else v) for k, v in parameters.items()}, respawn)
+                    {k: (str(v) if isinstance(v, Path) else v) for k, v in parameters.items()}, respawn, namespace)
 
 
 def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, plates: int, out: str | Path,
                  filter_mode: str = "fixed_lag", lag_frames: int = 10, rate: float = 1.0,
                  static: str | Path | None = None, filter_in: str = "node", recorder: bool = True,
-                 rrd: bool = True, loop_for_s: float | None = None) -> list[NodeSpec]:
+                 rrd: bool = True, loop_for_s: float | None = None, namespace: str = wire.NAMESPACE) -> list[NodeSpec]:
     """The nodes of a replay of ``input_path`` (a recording, C3D, TSV or TRC) with the marker map
     ``markers``, the subject file ``subject`` (``legfoot calibrate``), force plates 1..``plates``
     and outputs in ``out`` (summaries, ``recording/``, ``legfoot.rrd``): the filter node (unless
     ``filter_in`` is 'dynamics'), the dynamics node, the recorder (unless ``recorder`` is False)
     and the marker source, which plays once the others listen (``wait_for_subscribers``) at
-    ``rate`` x real time, and ends the stream (``exit_when_done``)."""
+    ``rate`` x real time, and ends the stream (``exit_when_done``). Every node runs in
+    ``namespace`` (default ``/legfoot``), so its topics are ``<namespace>/markers``, ...; a
+    recording keeps the canonical ``/legfoot/...`` names."""
+    try:
+        namespace = wire.check_namespace(namespace)
+    except wire.WireError as exc:
+        raise GraphError(str(exc)) from None
     if filter_mode not in FILTER_MODES:
         raise GraphError(f"filter_mode: expected one of {FILTER_MODES}, got {filter_mode!r}")
     if filter_in not in FILTER_PLACES:
@@ -79,20 +88,20 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
         # not depend on whether the filter node runs beside it for the filtered topics
         _spec("dynamics", "dynamics", {"subject": subject, "plates": plates, "filtered": False, "mode": filter_mode,
                                        "lag_frames": lag_frames, "summary_path": out / "dynamics_summary.json"},
-              respawn=True),
+              namespace, respawn=True),
     ]
     if with_filter:
         nodes.append(_spec("filter", "filter", {"plates": plates, "mode": filter_mode, "lag_frames": lag_frames,
-                                                "summary_path": out / "filter_summary.json"}, respawn=True))
+                                                "summary_path": out / "filter_summary.json"}, namespace, respawn=True))
     if recorder:
         nodes.append(_spec("recorder", "recorder", {"out": out, "overwrite": True,
                                                     "ready_when_matched": recorded_outputs(with_filter),
-                                                    **({"rrd": out / "legfoot.rrd"} if rrd else {})}))
+                                                    **({"rrd": out / "legfoot.rrd"} if rrd else {})}, namespace))
     listeners = len(nodes)
     source = {"input": input_path, "markers": markers, "rate": float(rate),
               **({"static": static} if static is not None else {}),
               "wait_for_subscribers": listeners, "exit_when_done": True,
               **({"loop": True, "loop_for_s": float(loop_for_s)} if loop_for_s else {}),
               "summary_path": out / "source_summary.json"}
-    nodes.append(_spec("source", "marker_source", source))
+    nodes.append(_spec("source", "marker_source", source, namespace))
     return nodes

@@ -6,10 +6,15 @@ No rclpy here (plain constants and small functions; numpy for the cloud's point 
 recording adapter and the launcher import it without ROS, and the nodes turn the QoS data into
 ``rclpy.qos.QoSProfile`` with :func:`legfoot_ros.nodes._qos.profile`.
 
-* **Topics** (absolute names, unchanged since the first graph): :data:`MARKERS_TOPIC` and the
-  other ``*_TOPIC`` constants, :func:`forceplate_topic`, :func:`reaction_topic`,
-  :func:`done_topic`, :func:`ready_topic`; :func:`plate_number` reads a plate topic back.
-  A ROS 2 name token cannot start with a digit, hence ``/legfoot/forceplate<n>/...``.
+* **Topics**: :data:`MARKERS_TOPIC` and the other ``*_TOPIC`` constants, :func:`forceplate_topic`,
+  :func:`reaction_topic`, :func:`done_topic`, :func:`ready_topic` are the *canonical* names, those
+  of the default namespace :data:`NAMESPACE` (``/legfoot``); :func:`plate_number` reads a plate
+  topic back. A ROS 2 name token cannot start with a digit, hence ``/legfoot/forceplate<n>/...``.
+  On the wire a node puts them under its own namespace (:func:`in_namespace`: ``-r
+  __ns:=/subj1`` gives ``/subj1/markers``; a node started without one uses ``/legfoot``); a leg's
+  dynamics node of a both-legs graph lives in ``<ns>/right`` or ``<ns>/left`` (:func:`leg_topic`).
+  Recordings keep the canonical names (``/legfoot/...``, ``/legfoot/right/...``), whatever
+  namespace the graph ran in, so every reader and replay reads them alike.
 * **QoS** as data (:class:`Qos`): :data:`STREAM_QOS` (reliable, volatile, keep last
   :data:`STREAM_DEPTH`), :data:`LATCHED_QOS` (reliable, transient local, keep last 1),
   :data:`CONTROL_QOS` (best effort, keep last 1), :data:`RECORDED_STREAM_QOS` (what a
@@ -51,6 +56,7 @@ __all__ = [
     "DIAGNOSTIC_ARRAY", "STRING", "MARKER_ARRAY", "graph_topics", "POINTFIELD_UINT32", "POINTFIELD_FLOAT32", "CLOUD_FIELDS",
     "CLOUD_POINT_DTYPE", "CLOUD_POINT_STEP", "labels_text", "parse_labels_text", "plate_outlines_of", "leg_labels", "REPORTED_JOINTS",
     "DOF_NAMES", "REACTION_JOINTS", "SEGMENT_BODIES", "ready_text", "parse_ready", "WireError",
+    "check_namespace", "relative", "in_namespace", "leg_topic",
 ]
 
 
@@ -97,6 +103,57 @@ NODE_NAMES: Final[Mapping[str, str]] = {
     "marker_source": "legfoot_marker_source", "qtm_source": "legfoot_qtm_source", "filter": "legfoot_filter",
     "dynamics": "legfoot_dynamics", "recorder": "legfoot_recorder"}
 """ROS node names by module (both sources have the role 'source')."""
+
+
+_TOKEN = r"[A-Za-z_][A-Za-z0-9_]*"
+
+
+def check_namespace(namespace: str) -> str:
+    """A ROS 2 namespace for the graph: absolute, tokens of letters, digits and underscores not
+    starting with a digit (``/legfoot``, ``/lab1/subject_3``); a trailing slash is dropped."""
+    import re
+
+    ns = str(namespace).rstrip("/") if str(namespace) != "/" else "/"
+    if ns == "/" or not re.fullmatch(rf"(/{_TOKEN})+", ns):
+        raise WireError(f"namespace: expected an absolute ROS 2 namespace such as /legfoot or /lab1/subject_3 "
+                        f"(tokens of letters, digits, _; not starting with a digit), got {namespace!r}")
+    return ns
+
+
+def relative(topic: str) -> str:
+    """A canonical topic relative to :data:`NAMESPACE` (``/legfoot/markers`` -> ``markers``); a
+    topic outside it (``/diagnostics``) is returned as it is, absolute."""
+    return topic[len(NAMESPACE) + 1:] if topic.startswith(NAMESPACE + "/") else topic
+
+
+def in_namespace(topic: str, namespace: str) -> str:
+    """The name on the wire of canonical ``topic`` for a node in ``namespace`` (its ROS namespace;
+    ``/`` or empty, a node started without one: :data:`NAMESPACE`). Topics outside
+    :data:`NAMESPACE` (``/diagnostics``) stay where they are.
+
+    >>> in_namespace("/legfoot/markers", "/subj1")
+    '/subj1/markers'
+    """
+    rel = relative(topic)
+    if rel.startswith("/"):
+        return rel
+    ns = namespace.rstrip("/") if namespace and namespace != "/" else NAMESPACE
+    return f"{ns}/{rel}"
+
+
+def leg_topic(topic: str, side: str) -> str:
+    """The canonical name of a dynamics output of one leg of a both-legs graph: the leg's node
+    lives in ``<namespace>/<side>``.
+
+    >>> leg_topic("/legfoot/joint_states", "left")
+    '/legfoot/left/joint_states'
+    """
+    if side not in ("right", "left"):
+        raise WireError(f"side: expected 'right' or 'left', got {side!r}")
+    rel = relative(topic)
+    if rel.startswith("/"):
+        raise WireError(f"{topic}: not a topic of the {NAMESPACE} namespace")
+    return f"{NAMESPACE}/{side}/{rel}"
 
 
 def _role(role: str) -> str:

@@ -73,15 +73,16 @@ def test_the_launch_file_starts_the_launchers_graph(launch_file, tmp_path):
               "plates": "3", "out": str(tmp_path / "out"), "lag_frames": "20"}
     declared, nodes = _launched(launch_file, values)
     assert {"input", "subject", "markers", "plates", "out", "rate", "filter_mode", "lag_frames", "filter_in",
-            "recorder", "rrd"} <= set(declared)
+            "recorder", "rrd", "namespace"} <= set(declared)
     args = argparse.Namespace(input="trial.c3d", markers="chiba_msfoot", out=Path(values["out"]), filter="fixed_lag",
-                              lag=20, rate=1.0, static=None, no_rrd=False, loop_for=None)
+                              lag=20, rate=1.0, static=None, no_rrd=False, loop_for=None, namespace="/legfoot")
     launcher = _replay_nodes(args, Path(values["subject"]), 3, True, True)
     assert [n.kwargs["executable"] for n in nodes] == [n.executable for n in launcher]
     assert [n.kwargs["name"] for n in nodes] == [n.node_name for n in launcher]
     assert [n.kwargs["parameters"] for n in nodes] == [[n.parameters] for n in launcher]
     assert [n.kwargs["respawn"] for n in nodes] == [n.name in ("filter", "dynamics") for n in launcher]
     assert all(n.kwargs["package"] == "legfoot_ros" for n in nodes)
+    assert [n.kwargs["namespace"] for n in nodes] == [n.namespace for n in launcher] == ["/legfoot"] * 4
     specs = graph_specs(args, Path(values["subject"]), 3)
     by_name = {n.kwargs["name"]: n.kwargs["parameters"][0] for n in nodes}
     assert by_name["legfoot_dynamics"] == specs["dynamics"][1] and by_name["legfoot_recorder"] == specs["recorder"][1]

@@ -118,15 +118,54 @@ def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path
     assert counts[wire.reaction_topic("talocrural")] == dyn["frames_with_kinetics"]
 
 
+def _count_joint_states(topics: list[str], stop: threading.Event, counts: dict[str, int]) -> None:
+    """Count the joint states heard on each of ``topics`` (reliable, like the recorder) until ``stop``."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from legfoot_ros.nodes import _qos
+    from legfoot_ros.nodes import messages as mm
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node("namespace_probe", context=context)
+        for t in topics:
+            counts[t] = 0
+            node.create_subscription(mm.JointState, t, lambda _m, t=t: counts.__setitem__(t, counts[t] + 1),
+                                     _qos.stream())
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        rclpy.shutdown(context=context)
+
+
 def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_time(tmp_path):
     """``legfoot demo`` (the main job) plays the bundled rosbag2 sample, whose markers carry the
     lab-style labels R_M1.. and whose plates run at 1000 Hz, through the four nodes; at 10x
     (331 frames in 0.33 s) nothing is lost between the nodes or in the recording, and the output
-    folder has the recording, the rerun file and the summary."""
+    folder has the recording, the rerun file and the summary. Under ``--namespace
+    /lab1/subject_3`` every topic is under it: a listener hears every joint state on
+    /lab1/subject_3/joint_states and none on /legfoot/joint_states, while the recording keeps
+    the canonical /legfoot/... names."""
     out = tmp_path / "demo"
-    _legfoot("demo", "--out", str(out), "--rate", "10")
+    ns_topic = wire.in_namespace(wire.JOINT_STATES_TOPIC, "/lab1/subject_3")
+    assert ns_topic == "/lab1/subject_3/joint_states"
+    stop, heard = threading.Event(), {}
+    probe = threading.Thread(target=_count_joint_states, args=([ns_topic, wire.JOINT_STATES_TOPIC], stop, heard))
+    probe.start()
+    try:
+        _legfoot("demo", "--out", str(out), "--rate", "10", "--namespace", "/lab1/subject_3")
+        time.sleep(0.5)
+    finally:
+        stop.set()
+        probe.join(timeout=20)
     doc = json.loads((out / "summary.json").read_text())
     frames = 331
+    assert heard == {ns_topic: frames, wire.JOINT_STATES_TOPIC: 0}
     assert doc["source_node"]["marker_frames"] == frames
     assert doc["filter_node"]["frames_out"] == frames
     assert doc["dynamics_node"]["frames_out"] == frames

@@ -30,3 +30,9 @@ def latched() -> QoSProfile:
 def control() -> QoSProfile:
     """Best effort, keep last 1 (:data:`wire.CONTROL_QOS`)."""
     return profile(wire.CONTROL_QOS)
+
+
+def wire_name(node, topic: str, namespace: str | None = None) -> str:
+    """The name on the wire of the canonical ``topic`` (``wire.in_namespace``) for ``node``: under
+    its ROS namespace (``/legfoot`` when it was started without one), or under ``namespace``."""
+    return wire.in_namespace(topic, node.get_namespace() if namespace is None else namespace)

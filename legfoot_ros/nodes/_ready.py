@@ -33,7 +33,7 @@ class Readiness:
         self.started = False
         self.ready = False
         self._last: tuple | None = None
-        self._pub = node.create_publisher(String, wire.ready_topic(role), _qos.latched())
+        self._pub = node.create_publisher(String, _qos.wire_name(node, wire.ready_topic(role)), _qos.latched())
         self._timer = None
 
     def start(self, **info: Any) -> None:
@@ -60,7 +60,7 @@ class Readiness:
         self._last = key
         if ready and not self.ready:
             what = f"; inputs matched: {', '.join(counts)}" if counts else ""
-            self.node.get_logger().info(f"ready on {wire.ready_topic(self.role)}{what}")
+            self.node.get_logger().info(f"ready on {_qos.wire_name(self.node, wire.ready_topic(self.role))}{what}")
         self.ready = ready
         self._pub.publish(String(data=wire.ready_text(self.role, self.node.get_name(), ready=ready, inputs=counts,
                                                       waiting_for=waiting, **self.info)))

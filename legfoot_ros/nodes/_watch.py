@@ -65,7 +65,9 @@ def _environ(values: Mapping[str, str]) -> Iterator[None]:
 class GraphWatch:
     """A small node of the launcher that hears the graph's ready and done documents."""
 
-    def __init__(self, env: Mapping[str, str], name: str = "legfoot_launcher") -> None:
+    def __init__(self, env: Mapping[str, str], name: str = "legfoot_launcher", namespace: str = wire.NAMESPACE) -> None:
+        self.namespace = wire.check_namespace(namespace)
+        """The graph's namespace: the ready and done topics are heard under it."""
         domain = int(env.get("ROS_DOMAIN_ID") or 0)
         discovery = {k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS") if k in env}
         self.context = Context()
@@ -83,10 +85,13 @@ class GraphWatch:
         """Called with every ready document as it arrives (e.g. to compare a source's plates)."""
         latched = _qos.latched()
         for role in wire.ROLES:
-            self.node.create_subscription(String, wire.ready_topic(role), self._on_ready, latched)
+            self.node.create_subscription(String, self._name(wire.ready_topic(role)), self._on_ready, latched)
         for role in ("source", "filter", "dynamics"):
-            self.node.create_subscription(String, wire.done_topic(role),
+            self.node.create_subscription(String, self._name(wire.done_topic(role)),
                                           lambda msg, role=role: self._on_done(role, msg), latched)
+
+    def _name(self, topic: str) -> str:
+        return wire.in_namespace(topic, self.namespace)
 
     # -- callbacks
     def _on_ready(self, msg: String) -> None:
@@ -123,8 +128,8 @@ class GraphWatch:
 
     def _waiting(self, role: str, doc: dict[str, Any] | None) -> str:
         if doc is None:
-            return f"{role} (not up: no {wire.ready_topic(role)})"
-        topics = doc.get("waiting_for") or []
+            return f"{role} (not up: no {self._name(wire.ready_topic(role))})"
+        topics = [self._name(t) for t in doc.get("waiting_for") or []]
         seen = ", ".join(f"{t}: {self.node.count_publishers(t)} publisher(s) in the graph" for t in topics)
         return f"{role} (waiting for a matched publisher on {seen or 'its inputs'})"
 

@@ -87,6 +87,9 @@ class DynamicsNode(FrameInputs, Node):
         d("filtered", False, ParameterDescriptor(description="subscribe the filter node's outputs (mode prefiltered)",
                                                  read_only=True))
         d("markers_topic", "", ParameterDescriptor(description="marker cloud topic ('' = by 'filtered')", read_only=True))
+        d("inputs_namespace", "", ParameterDescriptor(
+            description="namespace of the input topics ('' = the node's own; a leg's node of a both-legs graph runs "
+                        "in <ns>/<side> and reads <ns>)", read_only=True))
         d("mode", "fixed_lag", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
         d("lag_frames", 10, ParameterDescriptor(description="fixed_lag window lag in frames", read_only=True))
         d("rate_hz", 0.0, ParameterDescriptor(description="frame rate (0: from the first frames' stamps)", read_only=True))
@@ -149,41 +152,46 @@ class DynamicsNode(FrameInputs, Node):
         fast = _qos.control()
         suffix = wire.FILTERED_SUFFIX if p("filtered") else ""
         topic = p("markers_topic") or (wire.MARKERS_TOPIC + suffix)
-        self.create_subscription(mm.String, wire.MARKER_LABELS_TOPIC, self._on_labels, latched)
+        inputs_ns = p("inputs_namespace") or None
+        if inputs_ns is not None:
+            inputs_ns = wire.check_namespace(inputs_ns)
+        src = lambda t: _qos.wire_name(self, t, inputs_ns)  # noqa: E731 - the inputs' names on the wire
+        out = lambda t: _qos.wire_name(self, t)  # noqa: E731 - the outputs': the node's own namespace
+        self.create_subscription(mm.String, src(wire.MARKER_LABELS_TOPIC), self._on_labels, latched)
         # serialized messages: the few fields are read from the CDR bytes (messages.*_from_raw)
-        self._markers_sub = self.create_subscription(mm.PointCloud2, topic, self._on_markers, reliable, raw=True)
-        inputs = {topic: self._markers_sub}
+        self._markers_sub = self.create_subscription(mm.PointCloud2, src(topic), self._on_markers, reliable, raw=True)
+        inputs = {src(topic): self._markers_sub}
         for n in range(1, self.n_plates + 1):
-            inputs[forceplate_topic(n, "wrench") + suffix] = self.create_subscription(
-                mm.WrenchStamped, forceplate_topic(n, "wrench") + suffix,
+            inputs[src(forceplate_topic(n, "wrench") + suffix)] = self.create_subscription(
+                mm.WrenchStamped, src(forceplate_topic(n, "wrench") + suffix),
                 lambda b, n=n: self._on_plate_raw("wrench", n, b),
                 reliable, raw=True)
-            inputs[forceplate_topic(n, "cop") + suffix] = self.create_subscription(
-                mm.PointStamped, forceplate_topic(n, "cop") + suffix,
+            inputs[src(forceplate_topic(n, "cop") + suffix)] = self.create_subscription(
+                mm.PointStamped, src(forceplate_topic(n, "cop") + suffix),
                 lambda b, n=n: self._on_plate_raw("cop", n, b),
                 reliable, raw=True)
-        self.pub_js = self.create_publisher(mm.JointState, wire.JOINT_STATES_TOPIC, reliable)
-        self.pub_fast = self.create_publisher(mm.JointState, wire.JOINT_STATES_BEST_EFFORT_TOPIC, fast)
-        self.pub_reaction = {j: self.create_publisher(mm.WrenchStamped, reaction_topic(j), reliable)
+        self.pub_js = self.create_publisher(mm.JointState, out(wire.JOINT_STATES_TOPIC), reliable)
+        self.pub_fast = self.create_publisher(mm.JointState, out(wire.JOINT_STATES_BEST_EFFORT_TOPIC), fast)
+        self.pub_reaction = {j: self.create_publisher(mm.WrenchStamped, out(reaction_topic(j)), reliable)
                              for j in wire.REACTION_JOINTS}
-        self.pub_segments = self.create_publisher(mm.PoseArray, wire.SEGMENTS_TOPIC, reliable)
-        self.pub_viz = (self.create_publisher(mm.MarkerArray, wire.VISUALIZATION_TOPIC, reliable)
+        self.pub_segments = self.create_publisher(mm.PoseArray, out(wire.SEGMENTS_TOPIC), reliable)
+        self.pub_viz = (self.create_publisher(mm.MarkerArray, out(wire.VISUALIZATION_TOPIC), reliable)
                         if self.viz_rate.rate_hz > 0 else None)
         # outputs kept serialized, values rewritten in place per frame (messages.Serialized*)
         self._js_cdr = mm.SerializedJointState(list(wire.REPORTED_JOINTS))
         self._reaction_cdr = {j: mm.SerializedWrench() for j in self.pub_reaction}
         self._segments_cdr = mm.SerializedPoses(len(_BODY_ORIGIN))
         self.pub_diag = self.create_publisher(mm.DiagnosticArray, wire.DIAGNOSTICS_TOPIC, reliable)
-        self.pub_done = self.create_publisher(mm.String, wire.DYNAMICS_DONE_TOPIC, latched)
+        self.pub_done = self.create_publisher(mm.String, out(wire.DYNAMICS_DONE_TOPIC), latched)
         upstream = wire.FILTER_DONE_TOPIC if p("filtered") else wire.SOURCE_DONE_TOPIC
-        self.create_subscription(mm.String, upstream, self._on_upstream_done, latched)
+        self.create_subscription(mm.String, src(upstream), self._on_upstream_done, latched)
         self.create_timer(1.0, self._diagnostics)
         self.create_timer(0.1, self._check_done)
         # behind the filter node its inputs must hear the filter before a launcher starts the
         # source; straight from the source (filtered false) there is nothing to wait for
         self.readiness = Readiness(self, "dynamics", inputs if p("filtered") else None)
         self.warm_up_s = self._warm_up()
-        self.get_logger().info(f"up: {self.side} leg, mode {self.mode}, {self.n_plates} plates, markers on {topic} "
+        self.get_logger().info(f"up: {self.side} leg, mode {self.mode}, {self.n_plates} plates, markers on {src(topic)} "
                                f"(compiled kernels warmed up in {self.warm_up_s:.2f} s)")
         self.readiness.start(side=self.side, mode=self.mode, plates=self.n_plates, markers_topic=topic,
                              warm_up_s=round(self.warm_up_s, 3))

@@ -85,8 +85,9 @@ class FilterNode(FrameInputs, Node):
         self.frames_in = self.frames_out = 0
         reliable = _qos.stream()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
         latched = _qos.latched()
-        self.create_subscription(mm.PointCloud2, wire.MARKERS_TOPIC, self._on_markers, reliable, raw=True)
-        self.create_subscription(mm.String, wire.SOURCE_DONE_TOPIC, self._on_done, latched)
+        name = lambda t: _qos.wire_name(self, t)  # noqa: E731 - canonical topic -> the name on the wire
+        self.create_subscription(mm.PointCloud2, name(wire.MARKERS_TOPIC), self._on_markers, reliable, raw=True)
+        self.create_subscription(mm.String, name(wire.SOURCE_DONE_TOPIC), self._on_done, latched)
         self.flushed = False
         # outputs kept serialized, values rewritten in place per frame (messages.Serialized*)
         self._wrench_cdr = mm.SerializedWrench()
@@ -100,19 +101,20 @@ class FilterNode(FrameInputs, Node):
         self._latency: deque[float] = deque(maxlen=100_000)
         self.create_timer(0.1, self._check_done)
         self.clock = FrameClock()
-        self.pub_done = self.create_publisher(mm.String, wire.FILTER_DONE_TOPIC, latched)
-        self.pub_markers = self.create_publisher(mm.PointCloud2, wire.MARKERS_FILTERED_TOPIC, reliable)
+        self.pub_done = self.create_publisher(mm.String, name(wire.FILTER_DONE_TOPIC), latched)
+        self.pub_markers = self.create_publisher(mm.PointCloud2, name(wire.MARKERS_FILTERED_TOPIC), reliable)
         self.pub_wrench, self.pub_cop = {}, {}
         for n in range(1, self.n_plates + 1):
             # serialized messages: the few fields are read from the CDR bytes (messages.*_from_raw)
-            self.create_subscription(mm.WrenchStamped, forceplate_topic(n, "wrench"),
+            self.create_subscription(mm.WrenchStamped, name(forceplate_topic(n, "wrench")),
                                      lambda b, n=n: self._on_plate_raw("wrench", n, b),
                                      reliable, raw=True)
-            self.create_subscription(mm.PointStamped, forceplate_topic(n, "cop"),
+            self.create_subscription(mm.PointStamped, name(forceplate_topic(n, "cop")),
                                      lambda b, n=n: self._on_plate_raw("cop", n, b),
                                      reliable, raw=True)
-            self.pub_wrench[n] = self.create_publisher(mm.WrenchStamped, forceplate_topic(n, "wrench_filtered"), reliable)
-            self.pub_cop[n] = self.create_publisher(mm.PointStamped, forceplate_topic(n, "cop_filtered"), reliable)
+            self.pub_wrench[n] = self.create_publisher(mm.WrenchStamped, name(forceplate_topic(n, "wrench_filtered")),
+                                                       reliable)
+            self.pub_cop[n] = self.create_publisher(mm.PointStamped, name(forceplate_topic(n, "cop_filtered")), reliable)
         t0 = time.perf_counter()
         for cls in (CausalButterworth, FixedLagSmoother):  # load the compiled kernels before the first frame
             f = cls(3, 100.0, 6.0) if cls is CausalButterworth else cls(3, 100.0, 6.0, max(self.lag, 1))

@@ -410,13 +410,14 @@ class MarkerSourceNode(Node):
                                       float(g("start_s").value), float(g("stop_s").value),
                                       str(g("plate_samples").value))
         depth = int(g("qos_depth").value)
-        self._pubs = {topic: self.create_publisher(cls, topic, _qos.stream(depth))
+        # the playlist's canonical topics (/legfoot/...) go out under this node's namespace
+        self._pubs = {topic: self.create_publisher(cls, _qos.wire_name(self, topic), _qos.stream(depth))
                       for topic, cls in self.playlist.topics.items()}
-        self._pubs.update({topic: self.create_publisher(cls, topic, _qos.latched())
+        self._pubs.update({topic: self.create_publisher(cls, _qos.wire_name(self, topic), _qos.latched())
                            for topic, cls in self.playlist.latched.items()})
         self._diag_pub = self.create_publisher(mm.message_class(wire.DIAGNOSTIC_ARRAY), DIAGNOSTICS_TOPIC,
                                                _qos.stream(depth))
-        self._done_pub = self.create_publisher(String, DONE_TOPIC, _qos.latched())
+        self._done_pub = self.create_publisher(String, _qos.wire_name(self, DONE_TOPIC), _qos.latched())
         self.counts: dict[str, int] = {topic: 0 for topic in self._pubs}
         self.frames_total = sum(e.marker_frame for e in self.playlist.events)
         self.frames_published = 0

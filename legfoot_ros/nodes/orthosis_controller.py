@@ -55,7 +55,8 @@ class OrthosisControllerNode(Node):
         self._last = 0.0
         self._last_t: float | None = None
         self.commands = 0
-        self.create_subscription(mm.JointState, wire.JOINT_STATES_BEST_EFFORT_TOPIC, self._on_state, _qos.control())
+        self.create_subscription(mm.JointState, _qos.wire_name(self, wire.JOINT_STATES_BEST_EFFORT_TOPIC), self._on_state,
+                                 _qos.control())
         self.pub = self.create_publisher(Float64, "/orthosis/ankle_torque_command", 10)
         self.pub_stamped = self.create_publisher(mm.WrenchStamped, "/orthosis/ankle_torque_command/stamped", 10)
         self.get_logger().info("ready: assisting push-off on /orthosis/ankle_torque_command")

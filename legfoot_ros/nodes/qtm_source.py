@@ -222,13 +222,13 @@ class QtmSourceNode(Node):
         wrench_t, point_t = mm.message_class(wire.WRENCH_STAMPED), mm.message_class(wire.POINT_STAMPED)
         self._wrench_t, self._point_t = wrench_t, point_t
         self._pubs: dict[str, Any] = {MARKERS_TOPIC: self.create_publisher(
-            mm.message_class(wire.POINT_CLOUD2), MARKERS_TOPIC, _qos.stream(self.depth))}
+            mm.message_class(wire.POINT_CLOUD2), _qos.wire_name(self, MARKERS_TOPIC), _qos.stream(self.depth))}
         for n in range(1, int(g("plates")) + 1):
             self._plate_pubs(n)
-        self._labels_pub = self.create_publisher(String, MARKER_LABELS_TOPIC, _qos.latched())
+        self._labels_pub = self.create_publisher(String, _qos.wire_name(self, MARKER_LABELS_TOPIC), _qos.latched())
         self._diag_pub = self.create_publisher(mm.message_class(wire.DIAGNOSTIC_ARRAY), DIAGNOSTICS_TOPIC,
                                                _qos.stream(self.depth))
-        self._done_pub = self.create_publisher(String, SOURCE_DONE_TOPIC, _qos.latched())
+        self._done_pub = self.create_publisher(String, _qos.wire_name(self, SOURCE_DONE_TOPIC), _qos.latched())
         self._labels_pub.publish(mm.labels_msg(self.protocol_labels, LAB_FRAME))
 
         _warm_up()
@@ -335,7 +335,7 @@ class QtmSourceNode(Node):
         for kind, cls in (("wrench", self._wrench_t), ("cop", self._point_t)):
             topic = forceplate_topic(n, kind)
             if topic not in self._pubs:
-                self._pubs[topic] = self.create_publisher(cls, topic, _qos.stream(self.depth))
+                self._pubs[topic] = self.create_publisher(cls, _qos.wire_name(self, topic), _qos.stream(self.depth))
 
     # -- the bridge thread
     def _run_guarded(self) -> None:

@@ -273,12 +273,13 @@ class RecorderNode(Node):
             handler = self._on_raw(msgtype)
         else:
             handler = self._handler(topic, msgtype)
+        name = _qos.wire_name(self, topic)  # the canonical topic under this node's namespace
         if self._streams is not None and not latched:
             # polled: taken in batches by _poll (no callback of its own)
-            sub = self._streams.create_subscription(cls, topic, lambda _m: None, qos, raw=raw)
+            sub = self._streams.create_subscription(cls, name, lambda _m: None, qos, raw=raw)
             self._polled.append((topic, sub, handler))
         else:
-            sub = self.create_subscription(cls, topic, lambda msg, _t=topic, _h=handler: self._on_message(_t, _h, msg),
+            sub = self.create_subscription(cls, name, lambda msg, _t=topic, _h=handler: self._on_message(_t, _h, msg),
                                            qos, raw=raw)
         self._subs[topic] = sub
 
@@ -314,8 +315,15 @@ class RecorderNode(Node):
         sub = self._subs.get(topic)
         return 0 if sub is None else int(sub.get_publisher_count())
 
+    def _canonical(self, name: str) -> str:
+        """The canonical topic (``/legfoot/...``) of a name on the wire in this node's namespace;
+        a name outside it as it is."""
+        prefix = _qos.wire_name(self, wire.NAMESPACE + "/x")[:-1]
+        return wire.NAMESPACE + "/" + name[len(prefix):] if name.startswith(prefix) else name
+
     def _discover(self) -> None:
-        for topic, types in self.get_topic_names_and_types():
+        for name, types in self.get_topic_names_and_types():
+            topic = self._canonical(name)
             if topic in self._subs or not self._wanted(topic):
                 continue
             supported = [t for t in types if t in SUPPORTED_TYPES]
@@ -324,7 +332,7 @@ class RecorderNode(Node):
                     self.skipped[topic] = 0
                     self.get_logger().warning(f"{topic}: type {types} not recorded (supported: {SUPPORTED_TYPES})")
                 continue
-            infos = self.get_publishers_info_by_topic(topic)
+            infos = self.get_publishers_info_by_topic(name)
             latched = bool(infos) and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
             best_effort = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos)
             spec = wire.LATCHED_QOS if latched or topic in LATCHED else wire.STREAM_QOS
@@ -478,7 +486,7 @@ class RecorderNode(Node):
                 if self._joint_states_written() >= announced or now - start >= self.announced_wait_s:
                     return
             elif self.source_done and now - start < self.announced_wait_s and \
-                    self.count_publishers(wire.DYNAMICS_DONE_TOPIC) > 0:
+                    self.count_publishers(_qos.wire_name(self, wire.DYNAMICS_DONE_TOPIC)) > 0:
                 pass
             elif now - start >= DRAIN_MAX_S or (now - start >= DRAIN_QUIET_S and now - self._last_message >= DRAIN_QUIET_S):
                 return
