@@ -63,11 +63,14 @@ def add_parsers(sub) -> None:
     """Register ``live`` on the ``legfoot`` subparsers."""
     p = sub.add_parser("live", help="run the node graph on a live QTM stream (qtm source, filter, dynamics, recorder)",
                        description=__doc__.split("\n\n")[1])
-    p.add_argument("--qtm", type=parse_qtm, required=True, metavar="HOST[:PORT]",
-                   help="QTM RT server (default port 22223)")
+    p.add_argument("--qtm", type=parse_qtm, metavar="HOST[:PORT]",
+                   help="QTM RT server (default port 22223); required unless --nodes has no source and --plates "
+                        "is given")
     p.add_argument("--markers", required=True, metavar="MAP", help="marker map (shipped name or YAML)")
-    who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--subject", type=Path, metavar="YAML", help="subject file from 'legfoot calibrate'")
+    who = p.add_mutually_exclusive_group()
+    who.add_argument("--subject", type=Path, metavar="YAML",
+                     help="subject file from 'legfoot calibrate' (this or --static: required where the dynamics "
+                          "node runs)")
     who.add_argument("--static", type=Path, metavar="STATIC", help="static trial to calibrate from")
     p.add_argument("--side", choices=("right", "left"), default="right", help="leg for --static (default right)")
     p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass for --static, kg")
@@ -75,8 +78,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
-    from legfoot_ros.cli_replay import add_cpu_latency_option, add_plates_option
+    from legfoot_ros.cli_replay import add_cpu_latency_option, add_nodes_option, add_plates_option
     add_plates_option(p, "QTM has")
+    add_nodes_option(p)
     p.add_argument("--plate-samples", choices=("frame", "all"), default="frame",
                    help="plates box-averaged per camera frame (default) or every force sample")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
@@ -128,26 +132,35 @@ def cmd_live(args: argparse.Namespace) -> int:
 
 
 def _live(args: argparse.Namespace) -> int:
-    from legfoot_ros.cli_replay import (Graph, _timing_summary, choose_plates, graph_specs, prepare_run,
+    from legfoot_ros.cli import UsageError
+    from legfoot_ros.cli_replay import (NODE_ROLES, Graph, choose_plates, chosen_nodes, graph_specs, prepare_run,
                                         source_plates_check)
 
-    host, port = args.qtm
+    local = chosen_nodes(args.nodes, list(NODE_ROLES), "legfoot live")
+    has_source = "source" in local
+    if args.qtm is None and (has_source or args.plates is None):
+        need = "the qtm source connects to it" if has_source else "to ask QTM's force plates (or give --plates N)"
+        raise UsageError(f"legfoot live: error: --qtm HOST[:PORT] is required: {need}")
+    if "dynamics" in local and args.subject is None and args.static is None:
+        raise UsageError("legfoot live: error: one of the arguments --subject --static is required "
+                         "(the dynamics node's subject)")
+    host, port = args.qtm if args.qtm is not None else ("", DEFAULT_QTM_PORT)
     out: Path = args.out
     if args.plates is None:  # every plate QTM has
         inventory = qtm_plates(host, port)
         plates = choose_plates(None, inventory, "legfoot live")
     else:  # as asked, without asking QTM; the source says later if QTM has more
         inventory, plates = None, args.plates
-    prepared = prepare_run(args)
+    prepared = prepare_run(args, subject_needed="dynamics" in local)
     if prepared is None:
         return 1
     subject, env, logs = prepared
     specs = {
-        **graph_specs(args, subject, plates),
-        "source": ("qtm_source", {"qtm_host": host, "qtm_port": port, "markers": args.markers,
-                                  "plates": plates, "plate_samples": args.plate_samples,
-                                  "wait_for_subscribers": 3, "stamp_origin": float(args.stamp_origin),
-                                  "summary_path": out / "source_summary.json"}),
+        **{k: v for k, v in graph_specs(args, subject or "", plates).items() if k in local},
+        **({"source": ("qtm_source", {"qtm_host": host, "qtm_port": port, "markers": args.markers,
+                                      "plates": plates, "plate_samples": args.plate_samples,
+                                      "wait_for_subscribers": 3, "stamp_origin": float(args.stamp_origin),
+                                      "summary_path": out / "source_summary.json"})} if has_source else {}),
     }
     from legfoot_ros.nodes._watch import GraphWatch
 
@@ -158,31 +171,44 @@ def _live(args: argparse.Namespace) -> int:
     told: list[str] = []  # warnings printed as they came (the plates QTM streams)
     watch = GraphWatch(env)
     watch.on_ready.append(source_plates_check(plates, inventory.count if inventory else plates, "legfoot live", told))
+    stages = tuple(n for n in ("dynamics", "filter") if n in specs)
+    respawn = lambda: graph.respawn_dead(stages)  # noqa: E731
     try:
         for name in ("dynamics", "filter", "recorder"):
-            graph.start(name)
+            if name in specs:
+                graph.start(name)
         watch.wait_ready(graph.procs, logs, warn=warnings.append)
-        graph.start("source")
-        watch.wait_ready({"source": graph.procs["source"]}, logs, warn=warnings.append)
-        print(f"legfoot live: streaming from QTM at {host}:{port} into {out}"
-              + (f" for {args.duration:g} s" if args.duration else "; Ctrl-C to stop"), flush=True)
+        if has_source:
+            graph.start("source")
+            watch.wait_ready({"source": graph.procs["source"]}, logs, warn=warnings.append)
+            print(f"legfoot live: streaming from QTM at {host}:{port} into {out}"
+                  + (f" for {args.duration:g} s" if args.duration else "; Ctrl-C to stop"), flush=True)
+        else:
+            print(f"legfoot live: {', '.join(local)} up; waiting for the qtm source on another host (ROS_DOMAIN_ID "
+                  f"{env.get('ROS_DOMAIN_ID', '0')}) until the dynamics node says done"
+                  + (f" or {args.duration:g} s" if args.duration else "") + "; Ctrl-C to stop", flush=True)
         end = None if args.duration is None else time.monotonic() + args.duration
-        src = graph.procs["source"]
+        src = graph.procs.get("source")
         while not stop.is_set() and (end is None or time.monotonic() < end):
-            if src.poll() is not None:
+            if src is not None and src.poll() is not None:
                 raise LegfootError(f"the qtm source ended (exit {src.returncode}); see {logs / 'source.log'}")
-            graph.respawn_dead(("dynamics", "filter"))
+            if src is None and "dynamics" in watch.done:  # the remote source stopped and the stages finished
+                break
+            respawn()
             watch.spin(0.05)
-        # the source first: its done message lets the filter and dynamics finish their last frames
-        if src.poll() is None:
-            os.killpg(src.pid, signal.SIGINT)
-        try:
-            src.wait(timeout=SOURCE_STOP_TIMEOUT_S)
-        except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
-            warnings.append(f"the qtm source did not stop within {SOURCE_STOP_TIMEOUT_S:g} s")
-        respawn = lambda: graph.respawn_dead(("dynamics", "filter"))  # noqa: E731
-        if watch.wait_done("dynamics", DONE_TIMEOUT_S, between=respawn) is None:
-            warnings.append(f"the dynamics node did not say done on its done topic; see {logs / 'dynamics.log'}")
+        if src is not None:
+            # the source first: its done message lets the filter and dynamics finish their last frames
+            if src.poll() is None:
+                os.killpg(src.pid, signal.SIGINT)
+            try:
+                src.wait(timeout=SOURCE_STOP_TIMEOUT_S)
+            except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
+                warnings.append(f"the qtm source did not stop within {SOURCE_STOP_TIMEOUT_S:g} s")
+            if watch.wait_done("dynamics", DONE_TIMEOUT_S, between=respawn) is None:
+                where = logs / "dynamics.log" if "dynamics" in specs else "the dynamics node's host"
+                warnings.append(f"the dynamics node did not say done on its done topic; see {where}")
+        elif "dynamics" not in watch.done:
+            warnings.append("stopped before the dynamics node said done")
     finally:
         graph.stop_all()
         watch.close()
@@ -204,6 +230,8 @@ def _live(args: argparse.Namespace) -> int:
                "qtm_frames_skipped": src_doc.get("frames_skipped"), "reconnects": src_doc.get("reconnects"),
                "warnings": told + warnings, "source_node": src_doc, "filter_node": load("filter_summary.json"),
                "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}
+    from legfoot_ros.cli_replay import _timing_summary
+    summary["nodes"] = list(local)
     summary.update(_timing_summary(logs, out / "recording", summary))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     d = summary["dynamics_node"]
@@ -218,5 +246,7 @@ def _live(args: argparse.Namespace) -> int:
           f"{d.get('frames_with_kinetics')}  missing {summary['frames_missing']['frames']}")
     print(f"  latency   source -> dynamics publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
           f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
-    print(f"  wrote     {out / 'recording'}, {out / 'summary.json'}" + ("" if args.no_rrd else f", {out / 'legfoot.rrd'}"))
+    wrote = ([out / "recording"] if "recorder" in local else []) + [out / "summary.json"] + \
+        ([out / "legfoot.rrd"] if "recorder" in local and not args.no_rrd else [])
+    print(f"  wrote     {', '.join(map(str, wrote))}")
     return 0

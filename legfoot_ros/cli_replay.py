@@ -23,6 +23,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Mapping
 from contextlib import ExitStack
 from pathlib import Path
 
@@ -55,8 +56,67 @@ def add_parsers(sub) -> None:
                         "dynamics node (one process and one hop less: the low-latency, high-rate setup)")
     p.add_argument("--no-recorder", action="store_true",
                    help="run the graph without the recorder (no DIR/recording/: only the summary; benchmarks)")
+    add_nodes_option(p)
+    p.add_argument("--duration", type=_seconds, default=None, metavar="S",
+                   help="with --nodes without source: stop after S seconds at the latest (default: when the "
+                        "dynamics node says done, or Ctrl-C)")
     add_cpu_latency_option(p)
     p.set_defaults(handler=cmd_replay)
+
+
+NODE_ROLES = ("source", "filter", "dynamics", "recorder")
+"""The nodes ``--nodes`` chooses from, in the order they are named in messages."""
+
+
+def _seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return v
+
+
+def _node_list(text: str) -> tuple[str, ...]:
+    """``--nodes`` value: a comma list of ``NODE_ROLES`` (each once, in the order given)."""
+    expected = f"expected a comma list of {', '.join(NODE_ROLES)}"
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"{expected}, got {text!r}")
+    unknown = [n for n in names if n not in NODE_ROLES]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown node{'s' if len(unknown) > 1 else ''} "
+                                         f"{', '.join(map(repr, unknown))}: {expected}")
+    return tuple(dict.fromkeys(names))
+
+
+def add_nodes_option(p: argparse.ArgumentParser) -> None:
+    """``--nodes`` of the graph commands (replay, live): which nodes this host runs."""
+    p.add_argument("--nodes", type=_node_list, default=None, metavar="LIST",
+                   help="run only these nodes here, a comma list of source, filter, dynamics, recorder (default "
+                        "all): the graph across hosts, e.g. --nodes source on the capture host and --nodes "
+                        "filter,dynamics,recorder on another, with the same ROS_DOMAIN_ID and discovery "
+                        "(ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET or ROS_DISCOVERY_SERVER; README 'Network')")
+
+
+def chosen_nodes(requested: tuple[str, ...] | None, graph: list[str], prog: str,
+                 why: dict[str, str] | None = None) -> tuple[str, ...]:
+    """The nodes of ``graph`` (names) this host runs: ``requested`` (``--nodes``), else all of
+    them; a requested node the graph does not have is a usage error saying why (``why``)."""
+    if requested is None:
+        return tuple(graph)
+    for name in requested:
+        if name not in graph:
+            from legfoot_ros.cli import UsageError
+            reason = (why or {}).get(name, "not part of this graph")
+            raise UsageError(f"{prog}: error: --nodes: {name}: {reason}")
+    return tuple(n for n in graph if n in requested)
+
+
+def is_partial(args: argparse.Namespace) -> bool:
+    """True when ``--nodes`` leaves part of the graph to other hosts."""
+    return getattr(args, "nodes", None) is not None and set(args.nodes) != set(NODE_ROLES)
 
 
 def _microseconds(text: str) -> int:
@@ -251,6 +311,9 @@ def _timing_summary(logs: Path, recording: Path, summary: dict) -> dict:
     if "dynamics" in marks:
         out["latency_ms"]["dynamics"] = stage_latency(source, marks["dynamics"])
     period = float(np.median(np.diff(np.sort(source[:, 0])))) if len(source) > 1 else 0.0
+    if not recording.exists() and "dynamics" not in marks:  # neither here (--nodes): not measured on this host
+        out["frames_missing"]["from"] = "not measured on this host (no recorder and no dynamics node here)"
+        return out
     if not recording.exists():  # no recorder: the dynamics node's own marks of what it published
         out["frames_missing"] = missing_frames(source[:, 0], marks.get("dynamics", np.zeros((0, 3), np.int64))[:, 0],
                                                period)
@@ -270,21 +333,34 @@ def _timing_summary(logs: Path, recording: Path, summary: dict) -> dict:
     return out
 
 
-def prepare_run(args: argparse.Namespace) -> tuple[Path, dict[str, str], Path] | None:
+def node_env(environ: Mapping[str, str], partial: bool) -> dict[str, str]:
+    """The nodes' environment: this machine only (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
+    unless the range is set, or ``ROS_DISCOVERY_SERVER`` names a discovery server (then SUBNET:
+    the server may be another host). A whole graph gets a domain of its own from the pid
+    unless ``ROS_DOMAIN_ID`` is set; a partial one (``--nodes``) must share the other hosts'
+    domain, so it keeps ROS's default (0) unless set."""
+    env = dict(environ)
+    if env.get("ROS_DISCOVERY_SERVER"):
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if not partial:
+        env.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200))
+    return env
+
+
+def prepare_run(args: argparse.Namespace, subject_needed: bool = True) -> tuple[Path | None, dict[str, str], Path] | None:
     """What a graph run (replay or live) needs before its nodes start: ``args.out`` created, the
     subject (``args.subject``, or calibrated from ``args.static`` into DIR/subject.yaml; None if
-    that fails), the nodes' environment (this machine only unless widened) and DIR/logs/ without
-    the summaries and timing marks of an earlier run."""
+    that fails or, ``subject_needed`` False, no dynamics node runs here), the nodes' environment
+    (``node_env``) and DIR/logs/ without the summaries and timing marks of an earlier run."""
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     subject = args.subject
     args.warnings = []
-    if subject is None:  # from --static, or (replay only: live requires one) from INPUT as `legfoot process` does
+    if subject is None and subject_needed:  # from --static, or (replay) from INPUT as `legfoot process` does
         subject = out / "subject.yaml"
         args.warnings = calibrate_subject(args, subject)
-    env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200))
+    env = node_env(os.environ, is_partial(args))
     # Fast DDS sends from the publishing thread instead of handing the sample to its async
     # writer thread: measured 0.3-0.5 ms less per hop on loopback
     env.setdefault("RMW_FASTRTPS_PUBLICATION_MODE", "SYNCHRONOUS")
@@ -386,24 +462,73 @@ def read_input_plates(path: Path):
         raise LegfootError(f"{path}: cannot read its force plates: {exc}") from exc
 
 
+def _play_source(graph: Graph, watch, source_params: dict, env: dict, logs: Path, stages: tuple[str, ...]) -> None:
+    """Start the marker source (it waits for its subscribers, here or on other hosts), wait
+    until it has played INPUT, then for the dynamics node's done message (here or elsewhere)."""
+    source_log = logs / "source.log"
+    src = _start("marker_source", {**source_params, "timing_path": logs / "source_timing.npy"}, env, source_log)
+    graph.pids["source"] = src.pid
+    graph.write_pids()
+    while src.poll() is None:
+        graph.respawn_dead(stages)
+        watch.spin(0.05)
+    if src.returncode != 0:
+        raise LegfootError(f"marker source failed (exit {src.returncode}); see {source_log}")
+    # every frame out of the dynamics node: it says done (its latched done topic) once it
+    # has all the filter's frames
+    if watch.wait_done("dynamics", 60.0, between=lambda: graph.respawn_dead(stages)) is None:
+        where = logs / "dynamics.log" if "dynamics" in stages else "the dynamics node's host"
+        print(f"legfoot replay: warning: the dynamics node did not say done on its done topic; see {where}",
+              file=sys.stderr)
+
+
+def _await_remote_source(args: argparse.Namespace, graph: Graph, watch, stages: tuple[str, ...],
+                         local: tuple[str, ...]) -> None:
+    """No source here (``--nodes``): run until the dynamics node (here or elsewhere) says done,
+    SIGINT/SIGTERM or ``--duration``."""
+    from legfoot_ros.cli_live import _stop_requested
+
+    stop, previous = _stop_requested()
+    end = None if args.duration is None else time.monotonic() + args.duration
+    print(f"legfoot replay: {', '.join(local)} up; waiting for the source on another host (ROS_DOMAIN_ID "
+          f"{graph.env.get('ROS_DOMAIN_ID', '0')}) until the dynamics node says done"
+          + (f" or {args.duration:g} s" if end else "") + "; Ctrl-C to stop", flush=True)
+    try:
+        while not stop.is_set() and (end is None or time.monotonic() < end) and "dynamics" not in watch.done:
+            graph.respawn_dead(stages)
+            watch.spin(0.05)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if "dynamics" not in watch.done:
+        print("legfoot replay: warning: stopped before the dynamics node said done", file=sys.stderr)
+
+
 def _replay(args: argparse.Namespace) -> int:
     out: Path = args.out
     inventory = read_input_plates(args.input)
     plates = choose_plates(args.plates, inventory, "legfoot replay")
-    prepared = prepare_run(args)
+    graph_names = [n.name for n in _replay_nodes(args, "", plates, args.filter_in == "node", not args.no_recorder)]
+    local = chosen_nodes(args.nodes, graph_names, "legfoot replay",
+                         {"filter": "--filter-in dynamics filters inside the dynamics node (no filter node)",
+                          "recorder": "--no-recorder runs the graph without one"})
+    if args.duration is not None and "source" in local:
+        from legfoot_ros.cli import UsageError
+        raise UsageError("legfoot replay: error: --duration: only for --nodes without source (with the source "
+                         "here the run ends when it has played INPUT)")
+    prepared = prepare_run(args, subject_needed="dynamics" in local)
     if prepared is None:
         return 1
     subject, env, logs = prepared
-    if args.subject is not None or args.static is not None:
+    if "dynamics" in local and (args.subject is not None or args.static is not None):
         check_input_side(args, subject)
-    nodes = _replay_nodes(args, subject, plates, args.filter_in == "node", not args.no_recorder)
-    specs = {n.name: (n.module, n.parameters) for n in nodes if n.name != "source"}
+    nodes = _replay_nodes(args, subject or "", plates, args.filter_in == "node", not args.no_recorder)
+    specs = {n.name: (n.module, n.parameters) for n in nodes if n.name != "source" and n.name in local}
     source_params = next(n.parameters for n in nodes if n.name == "source")
     from legfoot_ros.nodes._watch import GraphWatch
 
     graph = Graph(specs, env, logs)
     t0 = time.perf_counter()
-    source_log = logs / "source.log"
     stages = tuple(n for n in ("dynamics", "filter") if n in specs)
     watch = GraphWatch(env)
     watch.on_ready.append(source_plates_check(plates, inventory.count, "legfoot replay"))
@@ -413,19 +538,10 @@ def _replay(args: argparse.Namespace) -> int:
         # node the filter, the recorder the filter's and dynamics node's outputs)
         watch.wait_ready(graph.procs, logs,
                          warn=lambda text: print(f"legfoot replay: warning: {text}", file=sys.stderr))
-        src = _start("marker_source", {**source_params, "timing_path": logs / "source_timing.npy"}, env, source_log)
-        graph.pids["source"] = src.pid
-        graph.write_pids()
-        while src.poll() is None:
-            graph.respawn_dead(stages)
-            watch.spin(0.05)
-        if src.returncode != 0:
-            raise LegfootError(f"marker source failed (exit {src.returncode}); see {source_log}")
-        # every frame out of the dynamics node: it says done (its latched done topic) once it
-        # has all the filter's frames
-        if watch.wait_done("dynamics", 60.0, between=lambda: graph.respawn_dead(stages)) is None:
-            print(f"legfoot replay: warning: the dynamics node did not say done on its done topic; see "
-                  f"{logs / 'dynamics.log'}", file=sys.stderr)
+        if "source" in local:
+            _play_source(graph, watch, source_params, env, logs, stages)
+        else:
+            _await_remote_source(args, graph, watch, stages, local)
     finally:
         graph.stop_all()
         watch.close()
@@ -439,7 +555,7 @@ def _replay(args: argparse.Namespace) -> int:
                "lag_frames": args.lag,
                "plates": {"read": plates, "in_input": inventory.count, "loaded": list(inventory.loaded or []),
                           "requested": args.plates},
-               "filter_in": args.filter_in, "cpu_latency_us": args.cpu_latency_us,
+               "filter_in": args.filter_in, "nodes": list(local), "cpu_latency_us": args.cpu_latency_us,
                "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
                "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),
                "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}
@@ -461,7 +577,9 @@ def _replay(args: argparse.Namespace) -> int:
           f"  missing {summary['frames_missing']['frames']}" + (f"  restarts {len(graph.restarts)}" if graph.restarts else ""))
     print(f"  latency   source -> dynamics publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
           f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
-    print(f"  wrote     {out / 'recording'}, {out / 'summary.json'}" + ("" if args.no_rrd else f", {out / 'legfoot.rrd'}"))
+    wrote = ([out / "recording"] if "recorder" in local else []) + [out / "summary.json"] + \
+        ([out / "legfoot.rrd"] if "recorder" in local and not args.no_rrd else [])
+    print(f"  wrote     {', '.join(map(str, wrote))}")
     for w in summary["warnings"][len(args.warnings):]:  # the launcher's own were printed as they came
         print(f"legfoot replay: warning [{w['code']}]: {w['message']}", file=sys.stderr)
     return 0

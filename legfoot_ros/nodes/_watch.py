@@ -67,12 +67,14 @@ class GraphWatch:
 
     def __init__(self, env: Mapping[str, str], name: str = "legfoot_launcher") -> None:
         domain = int(env.get("ROS_DOMAIN_ID") or 0)
-        discovery = {k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS") if k in env}
+        discovery = {k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS",
+                                         "ROS_DISCOVERY_SERVER") if k in env}
         self.context = Context()
+        # the DDS participant may be made with the context or the first node: both under the env
         with _environ(discovery):
             rclpy.init(context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"{name}_{os.getpid()}", context=self.context, enable_rosout=False,
-                                      start_parameter_services=False)
+            self.node = rclpy.create_node(f"{name}_{os.getpid()}", context=self.context, enable_rosout=False,
+                                          start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.ready: dict[str, dict[str, Any]] = {}
