@@ -148,6 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_qtm(sub)
     from legfoot_ros.cli_live import add_parsers as add_live
     add_live(sub)
+    from legfoot_ros.cli_discovery import add_parsers as add_discovery
+    add_discovery(sub)
 
     p = sub.add_parser("conventions", help="print the joint names and sign conventions",
                        description="Print the table of degrees of freedom, axes and sign conventions "
