@@ -7,7 +7,9 @@ its ready topic that it is up and hears what it must (the graph is ready), then 
 waits for the source to finish and the dynamics node's done message, stops the nodes with
 SIGINT, and writes DIR/summary.json (frames in and out per node, lags, latency) beside
 DIR/recording/ (rosbag2 MCAP) and DIR/legfoot.rrd. DDS discovery stays on this machine unless
-ROS_AUTOMATIC_DISCOVERY_RANGE is set otherwise in the environment.
+ROS_AUTOMATIC_DISCOVERY_RANGE is set otherwise in the environment (or ROS_DISCOVERY_SERVER names
+a discovery server). --nodes runs part of the graph here, the rest on other hosts (README
+"Network"); without the source here the run ends when the dynamics node says done.
 
 Readiness and the end of the run come through ROS (``nodes._watch.GraphWatch``: the ready and
 done topics of ``legfoot_ros.wire``), never from the nodes' log text.

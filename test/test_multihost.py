@@ -102,3 +102,55 @@ def test_every_frame_crosses_three_hosts(tmp_path, lab_ok, subject, discovery):
     assert len(probe["commands"]) > 0 and set(probe["commands"][:, 0]) <= set(sent)  # the controller answered
     # the stream went over the capture host's link (markers and plates: far more than discovery)
     assert run["tx_bytes"]["capture"] > 500_000, run["tx_bytes"]
+
+
+# -- the options, without a graph
+
+@pytest.mark.parametrize("argv, words", [
+    (["replay", str(WALK), "--markers", str(MAP), "--nodes", "source,foo"], ["--nodes", "unknown node 'foo'"]),
+    (["replay", str(WALK), "--markers", str(MAP), "--nodes", ","], ["--nodes", "expected a comma list"]),
+    (["replay", str(WALK), "--markers", str(MAP), "--nodes", "filter", "--filter-in", "dynamics"],
+     ["--nodes: filter", "--filter-in dynamics"]),
+    (["replay", str(WALK), "--markers", str(MAP), "--nodes", "recorder", "--no-recorder"], ["--nodes: recorder"]),
+    (["replay", str(WALK), "--markers", str(MAP), "--nodes", "source", "--duration", "5"], ["--duration"]),
+    (["live", "--markers", str(MAP), "--nodes", "filter,dynamics"], ["--qtm", "--plates"]),
+    (["live", "--markers", str(MAP), "--nodes", "dynamics", "--plates", "2"], ["--subject", "--static"]),
+    (["discovery-server", "--address", "lab-host"], ["--address", "IPv4"]),
+])
+def test_bad_graph_options_are_one_line_naming_the_option(tmp_path, capsys, argv, words):
+    from legfoot_ros.cli import main
+    assert main([*argv, "--out", str(tmp_path / "out")] if argv[0] != "discovery-server" else argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and all(w in err for w in words), err
+
+
+def test_discovery_server_runs_the_wheels_tool_and_says_what_to_give_the_nodes(tmp_path):
+    import signal
+    import socket
+    import sys
+    import time
+
+    from legfoot_ros.adapters import netns_lab
+    from legfoot_ros.cli_discovery import server_command
+
+    cmd, env = server_command(11811, "127.0.0.1")
+    ldd = subprocess.run(["ldd", cmd[0]], env=env, capture_output=True, text=True).stdout
+    assert "not found" not in ldd, ldd
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # a free UDP port on loopback
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    log = tmp_path / "server.log"
+    with open(log, "w") as out:
+        p = subprocess.Popen([sys.executable, "-c", netns_lab.LAUNCH, "discovery-server", "--port", str(port)],
+                             stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        try:
+            end = time.monotonic() + 20
+            while "Server is running" not in log.read_text() and time.monotonic() < end and p.poll() is None:
+                time.sleep(0.1)
+            assert f"ROS_DISCOVERY_SERVER=127.0.0.1:{port}" in log.read_text(), log.read_text()
+            assert "Server is running" in log.read_text(), log.read_text()
+            os.killpg(p.pid, signal.SIGINT)
+            assert p.wait(timeout=20) == 0, log.read_text()
+        finally:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
