@@ -4,13 +4,14 @@ addresses, nothing linked to the machine's own interfaces), DDS over UDPv4 only 
 memory between the namespaces).
 
 * capture host: ``legfoot replay bags/synthetic_walk.tsv --nodes source`` (the bundled walk,
-  331 frames at 100 Hz, played at 4x: a replay, not the QTM emulator, so no TCP server and no
-  subject on that host);
+  331 frames at 100 Hz, played at 4x; no subject on that host), or (``live``) the QTM emulator
+  serving the same walk at 2x on the namespace's 127.0.0.1 and ``legfoot live --nodes source
+  --plates 2``, stopped with SIGINT once the emulator has sent every frame;
 * processing host (the hub): ``--nodes filter,dynamics,recorder``;
 * controller host: the example orthosis controller and a probe (``nodes._probe``) that counts
   the joint states and the controller's commands it hears.
 
-Both discovery modes: multicast (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, the links carry
+Replay in both discovery modes, live with multicast: multicast (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, the links carry
 multicast) and a discovery server (``legfoot discovery-server`` on the processing host,
 ``ROS_DISCOVERY_SERVER`` everywhere, multicast off on every link and no multicast route).
 Every frame the source published must be in the processing host's recording and at the probe,
@@ -63,8 +64,8 @@ def _stamps(msgs) -> np.ndarray:
     return np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in msgs], dtype=np.int64)
 
 
-@pytest.mark.parametrize("discovery", ["multicast", "server"])
-def test_every_frame_crosses_three_hosts(tmp_path, lab_ok, subject, discovery):
+@pytest.mark.parametrize("kind, discovery", [("replay", "multicast"), ("replay", "server"), ("live", "multicast")])
+def test_every_frame_crosses_three_hosts(tmp_path, lab_ok, subject, kind, discovery):
     from legfoot_ros.adapters.recording import read_recording
     from legfoot_ros.nodes._timing import load_marks
 
@@ -75,7 +76,8 @@ def test_every_frame_crosses_three_hosts(tmp_path, lab_ok, subject, discovery):
                                        capture_output=True, text=True).stdout
                 assert "MULTICAST" not in links, links
             run = split_replay(lab, tmp_path, walk=WALK, markers=str(MAP), subject=subject, discovery=discovery,
-                               env=dict(os.environ, LEGFOOT_LAB_DOMAIN=str(10 + os.getpid() % 90)))
+                               env=dict(os.environ, LEGFOOT_LAB_DOMAIN=str(10 + os.getpid() % 90)), kind=kind,
+                               rate=4.0 if kind == "replay" else 2.0)
             names = {lab.ns(h) for h in lab.hosts}
     except NetnsUnavailableError as exc:
         pytest.skip(f"network namespaces cannot be made here: {exc}")
@@ -87,8 +89,10 @@ def test_every_frame_crosses_three_hosts(tmp_path, lab_ok, subject, discovery):
 
     cap = json.loads((run["capture"] / "summary.json").read_text())
     proc = json.loads((run["processing"] / "summary.json").read_text())
-    assert cap["nodes"] == ["source"] and proc["nodes"] == ["dynamics", "filter", "recorder"]
+    assert cap["nodes"] == ["source"] and set(proc["nodes"]) == {"dynamics", "filter", "recorder"}
     assert cap["source_node"]["marker_frames"] == FRAMES
+    if kind == "live":  # the qtm source read every frame the emulator sent on the capture host
+        assert cap["source_node"]["frames_skipped"] == 0 and cap["source_node"]["reconnects"] == 0
     assert proc["filter_node"]["frames_out"] == FRAMES and proc["dynamics_node"]["frames_out"] == FRAMES
 
     sent = load_marks(run["capture"] / "logs" / "source_timing.npy")[:, 0]

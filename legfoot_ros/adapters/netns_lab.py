@@ -153,14 +153,40 @@ class NetnsLab:
 LAUNCH = "import sys; from legfoot_ros.cli import main; sys.exit(main(sys.argv[1:]))"
 
 
+EMULATE = """
+import sys, time
+from legfoot_ros.adapters.qtm_emulator import QtmEmulator
+from legfoot_ros.adapters.readers import read_trial
+emu = QtmEmulator(read_trial(sys.argv[1]), host="127.0.0.1", port=int(sys.argv[2]), rate_scale=float(sys.argv[3]))
+emu.start()
+print("listening", flush=True)
+while emu.stats["frames_sent"] == 0:
+    time.sleep(0.02)
+while emu.running:
+    time.sleep(0.02)
+print(f"sent {emu.stats['frames_sent']}", flush=True)
+try:
+    while True:
+        time.sleep(0.5)
+except KeyboardInterrupt:
+    emu.stop()
+"""
+"""The QTM emulator for the capture host of :func:`split_replay` (``kind='live'``): serves the
+trial once on 127.0.0.1 (the qtm source is on the same host), prints ``sent N`` when done."""
+QTM_PORT = 22223
+
+
 def split_replay(lab: NetnsLab, work, *, walk, markers: str, subject, discovery: str, rate: float = 4.0,
                  python: str | None = None, env: Mapping[str, str] | None = None,
-                 timeout_s: float = 90.0) -> dict:
+                 timeout_s: float = 90.0, kind: str = "replay", plates: int = 2) -> dict:
     """``legfoot replay`` of ``walk`` across the lab's hosts: the source (``--nodes source``) on ``capture``, filter, dynamics and recorder on
     ``processing`` (the hub), the example controller and a probe (``nodes._probe``) on
     ``controller``. ``discovery``: 'multicast' (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``) or
     'server' (``legfoot discovery-server`` on the processing host, ``ROS_DISCOVERY_SERVER`` on
-    all). DDS over UDPv4 only (``FASTDDS_BUILTIN_TRANSPORTS``: no shared memory between the
+    all). ``kind`` 'live': ``legfoot live --plates PLATES`` on both hosts instead, the capture
+    host's source reading the QTM emulator there (``EMULATE``, at ``rate`` x real time); once
+    it has sent every frame the capture host's launcher is stopped with SIGINT, as a user
+    would. DDS over UDPv4 only (``FASTDDS_BUILTIN_TRANSPORTS``: no shared memory between the
     namespaces, which share /dev/shm). Returns the paths, exit statuses and the bytes each host
     sent on its link."""
     import sys
@@ -191,13 +217,30 @@ def split_replay(lab: NetnsLab, work, *, walk, markers: str, subject, discovery:
                                logs["controller"])
         probe = lab.popen("controller", [python, "-m", "legfoot_ros.nodes._probe", str(probe_out), str(timeout_s)],
                           base, logs["controller"])
-        common = [str(walk), "--markers", markers, "--rate", str(rate), "--no-rrd"]
-        proc = lab.popen("processing", [python, "-c", LAUNCH, "replay", *common, "--subject", str(subject),
+        if kind == "replay":
+            common = ["replay", str(walk), "--markers", markers, "--rate", str(rate), "--no-rrd"]
+            source_args: list[str] = []
+        elif kind == "live":
+            emu_log = work / "emulator.log"
+            logs["emulator"] = open(emu_log, "w")
+            emu = lab.popen("capture", [python, "-c", EMULATE, str(walk), str(QTM_PORT), str(rate)], base,
+                            logs["emulator"])
+            common = ["live", "--markers", markers, "--plates", str(plates), "--no-rrd"]
+            source_args = ["--qtm", f"127.0.0.1:{QTM_PORT}"]
+        else:
+            raise ValueError(f"kind: expected 'replay' or 'live', got {kind!r}")
+        proc = lab.popen("processing", [python, "-c", LAUNCH, *common, "--subject", str(subject),
                                         "--out", str(work / "processing"), "--nodes", "filter,dynamics,recorder"],
                          base, logs["processing"])
-        cap = lab.popen("capture", [python, "-c", LAUNCH, "replay", *common, "--out", str(work / "capture"),
+        cap = lab.popen("capture", [python, "-c", LAUNCH, *common, *source_args, "--out", str(work / "capture"),
                                     "--nodes", "source"], base, logs["capture"])
         end = time.monotonic() + timeout_s
+        if kind == "live":  # the emulator has served the trial: stop the capture host as a user would
+            while time.monotonic() < end and "sent" not in emu_log.read_text() and cap.poll() is None:
+                time.sleep(0.1)
+            time.sleep(0.5)
+            lab.interrupt(cap)
+            lab.interrupt(emu)
         while time.monotonic() < end and (cap.poll() is None or proc.poll() is None or probe.poll() is None):
             time.sleep(0.1)
         status = {"capture": cap.poll(), "processing": proc.poll(), "probe": probe.poll()}
