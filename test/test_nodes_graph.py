@@ -412,7 +412,7 @@ def test_replay_runs_while_the_nodes_logs_say_nothing(tmp_path, monkeypatch):
     assert doc["dynamics_node"]["done"] and doc["frames_missing"]["frames"] == 0
     assert doc["plates"] == {"read": 2, "in_input": 2, "loaded": [1, 2], "requested": None}
     logs = "".join(p.read_text() for p in (out / "logs").glob("*.log"))
-    assert "[legfoot_dynamics]" in logs and not any(w in logs for w in ("ready", "matched", "done:"))
+    assert "[legfoot.legfoot_dynamics]" in logs and not any(w in logs for w in ("ready", "matched", "done:"))
 
 
 @pytest.fixture(scope="module")
