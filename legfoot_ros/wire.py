@@ -56,7 +56,7 @@ __all__ = [
     "DIAGNOSTIC_ARRAY", "STRING", "MARKER_ARRAY", "graph_topics", "POINTFIELD_UINT32", "POINTFIELD_FLOAT32", "CLOUD_FIELDS",
     "CLOUD_POINT_DTYPE", "CLOUD_POINT_STEP", "labels_text", "parse_labels_text", "plate_outlines_of", "leg_labels", "REPORTED_JOINTS",
     "DOF_NAMES", "REACTION_JOINTS", "SEGMENT_BODIES", "ready_text", "parse_ready", "WireError",
-    "check_namespace", "relative", "in_namespace", "leg_topic",
+    "check_namespace", "relative", "in_namespace", "leg_topic", "dynamics_outputs", "leg_topics",
 ]
 
 
@@ -315,6 +315,20 @@ POSE_ARRAY: Final = "geometry_msgs/msg/PoseArray"
 DIAGNOSTIC_ARRAY: Final = "diagnostic_msgs/msg/DiagnosticArray"
 STRING: Final = "std_msgs/msg/String"
 MARKER_ARRAY: Final = "visualization_msgs/msg/MarkerArray"
+
+
+def dynamics_outputs() -> dict[str, str]:
+    """The dynamics node's output topics (canonical, one leg in the graph's namespace) -> type."""
+    out = {JOINT_STATES_TOPIC: JOINT_STATE, JOINT_STATES_BEST_EFFORT_TOPIC: JOINT_STATE}
+    out.update({reaction_topic(joint): WRENCH_STAMPED for joint in REACTION_JOINTS})
+    out.update({SEGMENTS_TOPIC: POSE_ARRAY, VISUALIZATION_TOPIC: MARKER_ARRAY, DYNAMICS_DONE_TOPIC: STRING})
+    return out
+
+
+def leg_topics(sides: Iterable[str]) -> dict[str, str]:
+    """The outputs of one dynamics node per leg of ``sides``, each in ``<ns>/<side>``
+    (:func:`leg_topic`) -> type."""
+    return {leg_topic(t, side): kind for side in sides for t, kind in dynamics_outputs().items()}
 
 
 def graph_topics(plates: int) -> dict[str, str]:

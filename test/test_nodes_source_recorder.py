@@ -155,8 +155,10 @@ class Graph:
     def __init__(self, tmp: Path, offset: int) -> None:
         self.tmp, self.env, self.procs = tmp, _env(offset), {}
 
-    def start(self, name: str, module: str, **params: object) -> subprocess.Popen:
+    def start(self, name: str, module: str, *, namespace: str | None = None, **params: object) -> subprocess.Popen:
         args = [sys.executable, "-m", f"legfoot_ros.nodes.{module}", "--ros-args"]
+        if namespace is not None:
+            args += ["-r", f"__ns:={namespace}"]
         for key, value in params.items():
             args += ["-p", f"{key}:={json.dumps(value) if isinstance(value, (list, bool)) else value}"]
         out = open(self.tmp / f"{name}.out", "w")

@@ -17,6 +17,9 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   topics, diagnostics) are subscribed at once, each with its contract QoS, so nothing is lost to
   discovery; other matching topics of a supported type are subscribed when they appear in the
   graph (checked every second).
+* ``legs`` (``[""]``: none): the sides of a both-legs graph, whose dynamics nodes run in
+  ``<ns>/right`` and ``<ns>/left`` (``wire.leg_topics``): their outputs are subscribed at once and
+  recorded as ``/legfoot/<side>/...``, and each leg's done document is awaited like the graph's.
 * ``ready_when_matched``: topics (names, ``[""]`` none, the default) whose publishers must be
   matched before the node says it is ready on ``/legfoot/recorder/ready`` (latched JSON,
   ``wire.ready_text``; a launcher passes the filter and dynamics outputs of
@@ -92,7 +95,8 @@ from ._run import settle_after_start_up
 
 NODE_NAME = wire.NODE_NAMES["recorder"]
 DEFAULT_TOPICS = [wire.NAMESPACE + "/*", DIAGNOSTICS_TOPIC]
-DEFAULT_EXCLUDE = [wire.JOINT_STATES_BEST_EFFORT_TOPIC, wire.READY_PATTERN]
+DEFAULT_EXCLUDE = [wire.JOINT_STATES_BEST_EFFORT_TOPIC, wire.leg_topic(wire.JOINT_STATES_BEST_EFFORT_TOPIC, "right"),
+                   wire.leg_topic(wire.JOINT_STATES_BEST_EFFORT_TOPIC, "left"), wire.READY_PATTERN]
 MAX_KNOWN_PLATES = 8
 EXECUTORS = ("events", "single_threaded")
 DRAIN_QUIET_S = 0.3
@@ -133,6 +137,9 @@ class RecorderNode(Node):
         self.declare_parameter("out", "", ParameterDescriptor(
             description="output directory: <out>/recording (rosbag2 MCAP), <out>/recorder_summary.json", **ro))
         self.declare_parameter("rrd", "", ParameterDescriptor(description="rerun .rrd file to write ('' none)", **ro))
+        self.declare_parameter("legs", [""], ParameterDescriptor(
+            description="sides with a dynamics node of their own in <ns>/<side> (both legs at once: right, left; "
+                        "[''] none): their outputs are subscribed at once and their done documents awaited", **ro))
         self.declare_parameter("topics", DEFAULT_TOPICS, ParameterDescriptor(
             description="topic names or fnmatch patterns to record", **ro))
         self.declare_parameter("exclude", DEFAULT_EXCLUDE, ParameterDescriptor(
@@ -184,7 +191,9 @@ class RecorderNode(Node):
         self._rerun_plate_ns: dict[int, int] = {}
         self._subs: dict[str, Any] = {}
         self._t0 = self._last_message = time.monotonic()
-        self.joint_states_announced: int | None = None  # from the dynamics node's done document
+        self.legs = [str(v) for v in g("legs").value if v]
+        self.announced: dict[str, int] = {}
+        """joint-state topic -> the count its dynamics node's done document announced."""
         self.source_done = False  # the source said its stream ended (its done document)
         self.closed = False
         poll_ms = float(g("poll_period_ms").value)
@@ -196,7 +205,7 @@ class RecorderNode(Node):
             # latency-critical nodes need on a small machine)
             self._streams = rclpy.create_node(NODE_NAME + "_streams", context=self.context)
             self.create_timer(poll_ms * 1e-3, self._poll)
-        for topic, msgtype in known_topics().items():
+        for topic, msgtype in {**known_topics(), **wire.leg_topics(self.legs)}.items():
             if self._wanted(topic):
                 self._subscribe(topic, msgtype, wire.topic_qos(topic))
         self.create_timer(1.0, self._discover)
@@ -237,6 +246,10 @@ class RecorderNode(Node):
             bad = [t for t in (v or []) if not isinstance(t, str) or (t and not t.startswith("/"))]
             if bad:
                 return f"expected absolute topic names or patterns, or [''] for none, got {list(v or [])!r}"
+        elif p.name == "legs":
+            bad = [x for x in (v or []) if x not in ("right", "left", "")]
+            if bad or len({x for x in v or [] if x}) != len([x for x in v or [] if x]):
+                return f"expected sides right and/or left once each, or [''] for none, got {list(v or [])!r}"
         elif p.name == "viewer_port":
             if not isinstance(v, int) or not 1 <= v <= 65535:
                 return f"expected a port 1..65535, got {v!r}"
@@ -454,16 +467,33 @@ class RecorderNode(Node):
         self.writer.write_string(topic, stamp_ns=time.time_ns(), text=msg.data, latched=topic in LATCHED)
         if topic == wire.SOURCE_DONE_TOPIC:
             self.source_done = True
-        if topic == wire.DYNAMICS_DONE_TOPIC:
+        joints = self._done_topics().get(topic)
+        if joints is not None:
             try:
                 announced = json.loads(msg.data).get("joint_states_published")
             except (ValueError, AttributeError):
                 announced = None
             if isinstance(announced, int) and not isinstance(announced, bool):
-                self.joint_states_announced = announced
+                self.announced[joints] = announced
 
-    def _joint_states_written(self) -> int:
-        return int(self.writer.counts.get(JOINT_STATES_TOPIC, 0))
+    def _done_topics(self) -> dict[str, str]:
+        """Each dynamics node's done topic (the graph's, and one per leg of ``legs``) -> its joint states."""
+        out = {wire.DYNAMICS_DONE_TOPIC: JOINT_STATES_TOPIC}
+        out.update({wire.leg_topic(wire.DYNAMICS_DONE_TOPIC, s): wire.leg_topic(JOINT_STATES_TOPIC, s) for s in self.legs})
+        return out
+
+    @property
+    def joint_states_announced(self) -> int | None:
+        """What the graph's own dynamics node announced (None: no document)."""
+        return self.announced.get(JOINT_STATES_TOPIC)
+
+    def _all_announced_written(self) -> bool:
+        return all(int(self.writer.counts.get(t, 0)) >= n for t, n in self.announced.items())
+
+    def _awaited_announcements(self) -> bool:
+        """A dynamics node (a publisher on its done topic) has yet to send its done document."""
+        return any(joints not in self.announced and self.count_publishers(_qos.wire_name(self, done)) > 0
+                   for done, joints in self._done_topics().items())
 
     # -- the end
     def drain(self, executor: Any) -> None:
@@ -481,12 +511,11 @@ class RecorderNode(Node):
             now = time.monotonic()
             if self._polled:
                 self._poll()
-            announced = self.joint_states_announced
-            if announced is not None:
-                if self._joint_states_written() >= announced or now - start >= self.announced_wait_s:
+            waiting = self.source_done and self._awaited_announcements()
+            if self.announced and not waiting:
+                if self._all_announced_written() or now - start >= self.announced_wait_s:
                     return
-            elif self.source_done and now - start < self.announced_wait_s and \
-                    self.count_publishers(_qos.wire_name(self, wire.DYNAMICS_DONE_TOPIC)) > 0:
+            elif waiting and now - start < self.announced_wait_s:
                 pass
             elif now - start >= DRAIN_MAX_S or (now - start >= DRAIN_QUIET_S and now - self._last_message >= DRAIN_QUIET_S):
                 return
@@ -515,17 +544,21 @@ class RecorderNode(Node):
                     self.skipped[t] = self.skipped.get(t, 0) + 1
                     self.errors.append(f"{t}: {exc}")
         counts = self.writer.counts
+        done_of = {joints: done for done, joints in self._done_topics().items()}
+        for joints, n in self.announced.items():
+            if counts.get(joints, 0) < n:
+                self.errors.append(f"{joints}: {counts.get(joints, 0)} of the {n} joint states the dynamics node "
+                                   f"announced on {done_of[joints]} were recorded")
+                self.get_logger().warning(self.errors[-1])
         announced = self.joint_states_announced
-        if announced is not None and counts.get(JOINT_STATES_TOPIC, 0) < announced:
-            self.errors.append(f"{JOINT_STATES_TOPIC}: {counts.get(JOINT_STATES_TOPIC, 0)} of the {announced} joint "
-                               f"states the dynamics node announced on {wire.DYNAMICS_DONE_TOPIC} were recorded")
-            self.get_logger().warning(self.errors[-1])
         self.writer.close()
         if self.rerun is not None:
             self.rerun.close()
         self.summary = {"node": NODE_NAME, "recording": str(self.writer.path), "rrd": self.rrd or None,
                         "written": counts, "messages": int(sum(counts.values())), "received": dict(self.received),
                         "joint_states_announced": announced,
+                        **({"legs_announced": {s: self.announced.get(wire.leg_topic(JOINT_STATES_TOPIC, s))
+                                               for s in self.legs}} if self.legs else {}),
                         "skipped": dict(self.skipped), "errors": self.errors, "stopped_by": stopped_by,
                         "wall_s": round(time.monotonic() - self._t0, 3)}
         (self.out / "recorder_summary.json").write_text(json.dumps(self.summary, indent=2) + "\n", encoding="utf-8")
