@@ -41,8 +41,10 @@ def add_parsers(sub) -> None:
     who = p.add_mutually_exclusive_group()
     who.add_argument("--subject", type=Path, metavar="YAML", help="subject file from 'legfoot calibrate'")
     who.add_argument("--static", type=Path, metavar="STATIC", help="static trial to calibrate from")
-    p.add_argument("--side", choices=("right", "left", "auto"), default="right",
-                   help="leg to calibrate (default right; auto: from the map and the marker geometry)")
+    p.add_argument("--side", choices=("right", "left", "auto", "both"), default="right",
+                   help="leg to calibrate (default right; auto: from the map and the marker geometry); both: both "
+                        "legs at once, one dynamics node per leg in <namespace>/right and <namespace>/left "
+                        "(their topics /legfoot/right/joint_states, ...), each calibrated from --static or INPUT")
     p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass, kg (default: the file's)")
     p.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height, m (default: the file's)")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor (1 = real time)")
@@ -256,12 +258,17 @@ class Graph:
 
     MAX_RESTARTS = 3
 
-    def __init__(self, specs: dict[str, tuple[str, dict]], env: dict, logs: Path, namespace: str | None = None) -> None:
+    def __init__(self, specs: dict[str, tuple], env: dict, logs: Path, namespace: str | None = None) -> None:
+        """``specs``: name -> (module, parameters[, namespace]); ``namespace``: the nodes' default."""
         self.specs, self.env, self.logs, self.namespace = specs, env, logs, namespace
         self.procs: dict[str, subprocess.Popen] = {}
         self.pids: dict[str, int] = {}
         self.restarts: list[dict] = []
         self._t0 = time.monotonic()
+
+    def _namespace(self, name: str) -> str | None:
+        spec = self.specs[name]
+        return spec[2] if len(spec) > 2 else self.namespace
 
     def _params(self, name: str, incarnation: int) -> dict:
         params = dict(self.specs[name][1])
@@ -274,7 +281,7 @@ class Graph:
         module = self.specs[name][0]
         self.procs[name] = _start(module, self._params(name, incarnation), self.env, self.logs / f"{name}.log",
                                   append=incarnation > 0, nice=RECORDER_NICENESS if module == "recorder" else 0,
-                                  namespace=self.namespace)
+                                  namespace=self._namespace(name))
         self.pids[name] = self.procs[name].pid
         self.write_pids()
 
@@ -315,9 +322,12 @@ class Graph:
                     os.killpg(p.pid, signal.SIGKILL)
 
 
-def _timing_summary(logs: Path, recording: Path, summary: dict) -> dict:
+def _timing_summary(logs: Path, recording: Path, summary: dict, dynamics: str = "dynamics",
+                    joint_states_topic: str | None = None) -> dict:
     """Latency percentiles per stage (``nodes._timing``) and the source frames that have no joint
-    state in the recording (frames lost, e.g. while a node was restarting)."""
+    state in the recording (frames lost, e.g. while a node was restarting). ``dynamics``: the
+    dynamics node's name (its timing marks ``<name>_timing*.npy``; ``dynamics_<side>`` with both
+    legs), ``joint_states_topic`` its joint states in the recording (default the graph's)."""
     import numpy as np
 
     from legfoot_ros.nodes._timing import load_marks, missing_frames, stage_latency
@@ -327,8 +337,8 @@ def _timing_summary(logs: Path, recording: Path, summary: dict) -> dict:
     if source is None:
         return out
     marks = {}
-    for stage in ("filter", "dynamics"):
-        parts = [m for m in (load_marks(f) for f in sorted(logs.glob(f"{stage}_timing*.npy"))) if m is not None]
+    for stage, name in (("filter", "filter"), ("dynamics", dynamics)):
+        parts = [m for m in (load_marks(f) for f in sorted(logs.glob(f"{name}_timing*.npy"))) if m is not None]
         if parts:
             marks[stage] = np.concatenate(parts)
     if "filter" in marks:
@@ -347,9 +357,10 @@ def _timing_summary(logs: Path, recording: Path, summary: dict) -> dict:
     try:
         from legfoot_ros.adapters.recording import read_recording
         from legfoot_ros.wire import JOINT_STATES_TOPIC
-        rec = read_recording(recording, topics=[JOINT_STATES_TOPIC])
+        topic = joint_states_topic or JOINT_STATES_TOPIC
+        rec = read_recording(recording, topics=[topic])
         stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-                           for _, m in rec.get(JOINT_STATES_TOPIC, [])], dtype=np.int64)
+                           for _, m in rec.get(topic, [])], dtype=np.int64)
     except Exception as exc:  # noqa: BLE001 - a summary must still be written
         out["frames_missing"]["error"] = f"{recording}: {exc}"
         return out
@@ -458,14 +469,15 @@ def graph_specs(args: argparse.Namespace, subject: Path, plates: int,
             if n.name != "source"}
 
 
-def _replay_nodes(args: argparse.Namespace, subject: Path, plates: int, with_filter: bool, recorder: bool):
+def _replay_nodes(args: argparse.Namespace, subject: Path, plates: int, with_filter: bool, recorder: bool,
+                  legs: dict[str, Path] | None = None):
     from legfoot_ros.graph import replay_nodes
 
     return replay_nodes(input_path=getattr(args, "input", ""), markers=args.markers, subject=subject, plates=plates,
                         out=args.out, filter_mode=args.filter, lag_frames=args.lag, rate=getattr(args, "rate", 1.0),
                         static=getattr(args, "static", None), filter_in="node" if with_filter else "dynamics",
                         recorder=recorder, rrd=not args.no_rrd, loop_for_s=getattr(args, "loop_for", None),
-                        namespace=args.namespace)
+                        namespace=args.namespace, legs=legs)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -488,9 +500,11 @@ def read_input_plates(path: Path):
         raise LegfootError(f"{path}: cannot read its force plates: {exc}") from exc
 
 
-def _play_source(graph: Graph, watch, source_params: dict, env: dict, logs: Path, stages: tuple[str, ...]) -> None:
+def _play_source(graph: Graph, watch, source_params: dict, env: dict, logs: Path, stages: tuple[str, ...],
+                 dynamics: tuple[str, ...] = ("dynamics",)) -> None:
     """Start the marker source (it waits for its subscribers, here or on other hosts), wait
-    until it has played INPUT, then for the dynamics node's done message (here or elsewhere)."""
+    until it has played INPUT, then for each dynamics node's done message (here or elsewhere;
+    ``dynamics``: their names, one per leg with both legs)."""
     source_log = logs / "source.log"
     src = _start("marker_source", {**source_params, "timing_path": logs / "source_timing.npy"}, env, source_log,
                  namespace=graph.namespace)
@@ -503,10 +517,11 @@ def _play_source(graph: Graph, watch, source_params: dict, env: dict, logs: Path
         raise LegfootError(f"marker source failed (exit {src.returncode}); see {source_log}")
     # every frame out of the dynamics node: it says done (its latched done topic) once it
     # has all the filter's frames
-    if watch.wait_done("dynamics", 60.0, between=lambda: graph.respawn_dead(stages)) is None:
-        where = logs / "dynamics.log" if "dynamics" in stages else "the dynamics node's host"
-        print(f"legfoot replay: warning: the dynamics node did not say done on its done topic; see {where}",
-              file=sys.stderr)
+    for name in dynamics:
+        if watch.wait_done(name, 60.0, between=lambda: graph.respawn_dead(stages)) is None:
+            where = logs / f"{name}.log" if name in stages else "the dynamics node's host"
+            print(f"legfoot replay: warning: the {name.replace('_', ' ')} node did not say done on its done topic; "
+                  f"see {where}", file=sys.stderr)
 
 
 def _await_remote_source(args: argparse.Namespace, graph: Graph, watch, stages: tuple[str, ...],
@@ -543,21 +558,36 @@ def _replay(args: argparse.Namespace) -> int:
         from legfoot_ros.cli import UsageError
         raise UsageError("legfoot replay: error: --duration: only for --nodes without source (with the source "
                          "here the run ends when it has played INPUT)")
-    prepared = prepare_run(args, subject_needed="dynamics" in local)
+    both = args.side == "both"
+    if both and args.subject is not None:
+        raise LegfootError(f"{args.subject}: a subject file holds one leg's model; --side both calibrates each leg "
+                           f"from --static or INPUT")
+    if both and args.nodes is not None:
+        raise LegfootError("--side both: not with --nodes yet (both legs' dynamics nodes run on one host)")
+    prepared = prepare_run(args, subject_needed="dynamics" in local and not both)
     if prepared is None:
         return 1
     subject, env, logs = prepared
-    if "dynamics" in local and (args.subject is not None or args.static is not None):
+    legs: dict[str, Path] = {}
+    if both:
+        for side in ("right", "left"):
+            leg_args = argparse.Namespace(**{**vars(args), "side": side})
+            path = out / f"subject_{side}.yaml"
+            args.warnings += calibrate_subject(leg_args, path)
+            check_input_side(leg_args, path)
+            legs[side] = path
+    elif "dynamics" in local and (args.subject is not None or args.static is not None):
         check_input_side(args, subject)
-    nodes = _replay_nodes(args, subject or "", plates, args.filter_in == "node", not args.no_recorder)
-    specs = {n.name: (n.module, n.parameters) for n in nodes if n.name != "source" and n.name in local}
+    nodes = _replay_nodes(args, subject or "", plates, args.filter_in == "node", not args.no_recorder, legs or None)
+    specs = {n.name: (n.module, n.parameters, n.namespace) for n in nodes
+             if n.name != "source" and (n.name in local or n.name.startswith("dynamics_"))}
     source_params = next(n.parameters for n in nodes if n.name == "source")
     from legfoot_ros.nodes._watch import GraphWatch
 
     graph = Graph(specs, env, logs, args.namespace)
     t0 = time.perf_counter()
-    stages = tuple(n for n in ("dynamics", "filter") if n in specs)
-    watch = GraphWatch(env, namespace=args.namespace)
+    stages = tuple(n for n in specs if n.startswith("dynamics") or n == "filter")
+    watch = GraphWatch(env, namespace=args.namespace, legs=tuple(legs))
     watch.on_ready.append(source_plates_check(plates, inventory.count, "legfoot replay"))
     try:
         graph.start_all()
@@ -566,7 +596,8 @@ def _replay(args: argparse.Namespace) -> int:
         watch.wait_ready(graph.procs, logs,
                          warn=lambda text: print(f"legfoot replay: warning: {text}", file=sys.stderr))
         if "source" in local:
-            _play_source(graph, watch, source_params, env, logs, stages)
+            _play_source(graph, watch, source_params, env, logs, stages,
+                         tuple(f"dynamics_{side}" for side in legs) or ("dynamics",))
         else:
             _await_remote_source(args, graph, watch, stages, local)
     finally:
@@ -585,25 +616,41 @@ def _replay(args: argparse.Namespace) -> int:
                "filter_in": args.filter_in, "nodes": list(local), "cpu_latency_us": args.cpu_latency_us,
                "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
                "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),
-               "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}
-    # the launcher's findings (side, calibration), then the dynamics node's not already said (by code)
+               "recorder_node": load("recorder_summary.json")}
+    recording = out / ("recording" if "recorder" in specs else "no-recorder")
+    if legs:  # both legs: each leg's dynamics node, frames and latency under "legs"
+        from legfoot_ros.wire import JOINT_STATES_TOPIC, leg_topic
+        summary["legs"] = {side: {"subject": str(path), "dynamics_node": load(f"dynamics_{side}_summary.json"),
+                                  **_timing_summary(logs, recording, summary, f"dynamics_{side}",
+                                                    leg_topic(JOINT_STATES_TOPIC, side))}
+                           for side, path in legs.items()}
+        missing = [leg["frames_missing"]["frames"] for leg in summary["legs"].values()]
+        summary["frames_missing"] = {"frames": None if None in missing else sum(missing),
+                                     "from": "joint states of both legs in the recording"}
+        rows = [(f"dynamics {side[0].upper()}", leg["dynamics_node"], leg) for side, leg in summary["legs"].items()]
+    else:
+        summary["dynamics_node"] = load("dynamics_summary.json")
+        summary.update(_timing_summary(logs, recording, summary))
+        rows = [("dynamics", summary["dynamics_node"], summary)]
+    # the launcher's findings (side, calibration), then the dynamics nodes' not already said (by code)
     said = [w.to_dict() for w in args.warnings]
-    summary["warnings"] = said + [w for w in summary["dynamics_node"].get("warnings", [])
+    summary["warnings"] = said + [w for _, d, _ in rows for w in d.get("warnings", [])
                                   if w["code"] not in {x["code"] for x in said}]
-    summary.update(_timing_summary(logs, out / ("recording" if "recorder" in specs else "no-recorder"), summary))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    d = summary["dynamics_node"]
-    lat = summary.get("latency_ms", {}).get("dynamics", {})
-    proc, e2e = lat.get("processing", {}), lat.get("end_to_end", {})
     print(f"legfoot replay: {args.input} at {args.rate:g}x, filter {args.filter}"
           + (f" (lag {args.lag} frames)" if args.filter == "fixed_lag" else ""))
     print(f"  source    frames {summary['source_node'].get('marker_frames')}  plates {plates} read of "
           f"{inventory.count}" + (f" (loaded: {', '.join(map(str, inventory.loaded))})" if inventory.loaded else ""))
     print(f"  filter    frames in {summary['filter_node'].get('frames_in')}  out {summary['filter_node'].get('frames_out')}")
-    print(f"  dynamics  frames in {d.get('frames_in')}  out {d.get('frames_out')}  with kinetics {d.get('frames_with_kinetics')}"
-          f"  missing {summary['frames_missing']['frames']}" + (f"  restarts {len(graph.restarts)}" if graph.restarts else ""))
-    print(f"  latency   source -> dynamics publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
-          f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
+    for label, d, part in rows:
+        print(f"  {label:<9} frames in {d.get('frames_in')}  out {d.get('frames_out')}  with kinetics "
+              f"{d.get('frames_with_kinetics')}  missing {part['frames_missing']['frames']}"
+              + (f"  restarts {len(graph.restarts)}" if graph.restarts else ""))
+    for label, _, part in rows:
+        lat = part.get("latency_ms", {}).get("dynamics", {})
+        proc, e2e = lat.get("processing", {}), lat.get("end_to_end", {})
+        print(f"  latency   source -> {label} publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
+              f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
     wrote = ([out / "recording"] if "recorder" in local else []) + [out / "summary.json"] + \
         ([out / "legfoot.rrd"] if "recorder" in local and not args.no_rrd else [])
     print(f"  wrote     {', '.join(map(str, wrote))}")

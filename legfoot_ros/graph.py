@@ -7,6 +7,7 @@ graph. No rclpy and no ``launch`` here: plain data.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Final
@@ -44,10 +45,16 @@ class NodeSpec:
     """The node's ROS namespace: its topics go under it (``wire.in_namespace``)."""
 
 
-def recorded_outputs(with_filter: bool) -> list[str]:
+def recorded_outputs(with_filter: bool, legs: tuple[str, ...] = ()) -> list[str]:
     """The outputs the recorder must hear before the source starts (``wire.RECORDED_OUTPUTS``;
-    the filter node's only when it runs)."""
-    return [t for t in wire.RECORDED_OUTPUTS if with_filter or not t.endswith(wire.FILTERED_SUFFIX)]
+    the filter node's only when it runs; with ``legs``, each leg's dynamics outputs under
+    ``/legfoot/<side>``)."""
+    outputs = [t for t in wire.RECORDED_OUTPUTS if with_filter or not t.endswith(wire.FILTERED_SUFFIX)]
+    if not legs:
+        return outputs
+    dynamics = set(wire.dynamics_outputs())
+    return [t for t in outputs if t not in dynamics] + [wire.leg_topic(t, s) for s in legs for t in outputs
+                                                         if t in dynamics]
 
 
 def _spec(name: str, module: str, parameters: dict[str, object], namespace: str, respawn: bool = False) -> NodeSpec:
@@ -58,7 +65,8 @@ def _spec(name: str, module: str, parameters: dict[str, object], namespace: str,
 def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, plates: int, out: str | Path,
                  filter_mode: str = "fixed_lag", lag_frames: int = 10, rate: float = 1.0,
                  static: str | Path | None = None, filter_in: str = "node", recorder: bool = True,
-                 rrd: bool = True, loop_for_s: float | None = None, namespace: str = wire.NAMESPACE) -> list[NodeSpec]:
+                 rrd: bool = True, loop_for_s: float | None = None, namespace: str = wire.NAMESPACE,
+                 legs: Mapping[str, str | Path] | None = None) -> list[NodeSpec]:
     """The nodes of a replay of ``input_path`` (a recording, C3D, TSV or TRC) with the marker map
     ``markers``, the subject file ``subject`` (``legfoot calibrate``), force plates 1..``plates``
     and outputs in ``out`` (summaries, ``recording/``, ``legfoot.rrd``): the filter node (unless
@@ -66,7 +74,10 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
     and the marker source, which plays once the others listen (``wait_for_subscribers``) at
     ``rate`` x real time, and ends the stream (``exit_when_done``). Every node runs in
     ``namespace`` (default ``/legfoot``), so its topics are ``<namespace>/markers``, ...; a
-    recording keeps the canonical ``/legfoot/...`` names."""
+    recording keeps the canonical ``/legfoot/...`` names. ``legs`` ({side: subject file}, both
+    legs at once): one dynamics node per leg, ``dynamics_<side>`` in ``<namespace>/<side>``, reading
+    the graph's inputs from ``namespace`` (``subject`` is then not used); the recorder records
+    both legs' outputs."""
     try:
         namespace = wire.check_namespace(namespace)
     except wire.WireError as exc:
@@ -83,19 +94,27 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
         raise GraphError(f"rate: expected a positive rate factor, got {rate!r}")
     out = Path(out)
     with_filter = filter_in == "node"
-    nodes = [
-        # the dynamics node filters its own inputs (the leg processor's filter stage), so its answer does
-        # not depend on whether the filter node runs beside it for the filtered topics
-        _spec("dynamics", "dynamics", {"subject": subject, "plates": plates, "filtered": False, "mode": filter_mode,
-                                       "lag_frames": lag_frames, "summary_path": out / "dynamics_summary.json"},
-              namespace, respawn=True),
-    ]
+    # the dynamics node filters its own inputs (the leg processor's filter stage), so its answer does
+    # not depend on whether the filter node runs beside it for the filtered topics
+    dynamics = {"plates": plates, "filtered": False, "mode": filter_mode, "lag_frames": lag_frames}
+    if legs:
+        unknown = [s for s in legs if s not in ("right", "left")]
+        if unknown:
+            raise GraphError(f"legs: expected the sides right and left, got {sorted(legs)}")
+        nodes = [_spec(f"dynamics_{side}", "dynamics", {"subject": legs[side], **dynamics, "inputs_namespace": namespace,
+                                                        "summary_path": out / f"dynamics_{side}_summary.json"},
+                       f"{namespace}/{side}", respawn=True) for side in ("right", "left") if side in legs]
+    else:
+        nodes = [_spec("dynamics", "dynamics", {"subject": subject, **dynamics,
+                                                "summary_path": out / "dynamics_summary.json"}, namespace, respawn=True)]
     if with_filter:
         nodes.append(_spec("filter", "filter", {"plates": plates, "mode": filter_mode, "lag_frames": lag_frames,
                                                 "summary_path": out / "filter_summary.json"}, namespace, respawn=True))
     if recorder:
+        sides = tuple(s for s in ("right", "left") if s in (legs or {}))
         nodes.append(_spec("recorder", "recorder", {"out": out, "overwrite": True,
-                                                    "ready_when_matched": recorded_outputs(with_filter),
+                                                    "ready_when_matched": recorded_outputs(with_filter, sides),
+                                                    **({"legs": list(sides)} if sides else {}),
                                                     **({"rrd": out / "legfoot.rrd"} if rrd else {})}, namespace))
     listeners = len(nodes)
     source = {"input": input_path, "markers": markers, "rate": float(rate),

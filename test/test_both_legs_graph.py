@@ -106,3 +106,31 @@ def test_two_dynamics_nodes_one_per_leg_each_give_their_legs_moments(tmp_path):
         rel = np.sqrt(np.mean((ours[both] - offline[both]) ** 2, axis=0)) / np.max(np.abs(offline[both]), axis=0)
         print(f"{side}: {int(both.sum())} frames; RMS/peak % " + " ".join(f"{100 * r:.3f}" for r in rel), file=sys.stderr)
         assert np.all(rel <= 0.01), (side, dict(zip(DOF_NAMES, rel.round(4))))
+
+
+def test_replay_side_both_runs_a_dynamics_node_per_leg(tmp_path, monkeypatch, capsys):
+    """``legfoot replay --side both``: each leg calibrated (DIR/subject_<side>.yaml) and its own
+    dynamics node in /legfoot/<side>; every frame of both legs in the recording under
+    /legfoot/right/... and /legfoot/left/..., nothing missing, each leg's line in the console,
+    the summary's ``legs``; with --subject (one leg's model) it is refused."""
+    from legfoot_ros.adapters.recording import recording_summary
+    from legfoot_ros.cli import main
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(40 + __import__("os").getpid() % 50))
+    out = tmp_path / "both"
+    assert main(["replay", str(TRIAL), "--markers", "chiba_msfoot", "--side", "both", "--out", str(out), "--rate", "3",
+                 "--no-rrd"]) == 0
+    text = capsys.readouterr().out
+    assert "dynamics R frames in 552  out 552" in text and "dynamics L frames in 552  out 552" in text
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["frames_missing"]["frames"] == 0 and set(doc["legs"]) == {"right", "left"}
+    counts = recording_summary(out / "recording")["topics"]
+    for side in ("right", "left"):
+        assert (out / f"subject_{side}.yaml").is_file()
+        assert doc["legs"][side]["frames_missing"]["frames"] == 0
+        assert counts[wire.leg_topic(wire.JOINT_STATES_TOPIC, side)]["count"] == 552
+    assert wire.JOINT_STATES_TOPIC not in counts
+    assert main(["replay", str(TRIAL), "--markers", "chiba_msfoot", "--side", "both", "--subject",
+                 str(tmp_path / "s.yaml"), "--out", str(tmp_path / "x")]) == 1
+    assert "a subject file holds one leg" in capsys.readouterr().err

@@ -65,9 +65,11 @@ def _environ(values: Mapping[str, str]) -> Iterator[None]:
 class GraphWatch:
     """A small node of the launcher that hears the graph's ready and done documents."""
 
-    def __init__(self, env: Mapping[str, str], name: str = "legfoot_launcher", namespace: str = wire.NAMESPACE) -> None:
+    def __init__(self, env: Mapping[str, str], name: str = "legfoot_launcher", namespace: str = wire.NAMESPACE,
+                 legs: tuple[str, ...] = ()) -> None:
         self.namespace = wire.check_namespace(namespace)
-        """The graph's namespace: the ready and done topics are heard under it."""
+        """The graph's namespace: the ready and done topics are heard under it; with ``legs`` (both
+        legs at once) also each leg's dynamics node's, in ``<namespace>/<side>``, as ``dynamics_<side>``."""
         domain = int(env.get("ROS_DOMAIN_ID") or 0)
         discovery = {k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS",
                                          "ROS_DISCOVERY_SERVER") if k in env}
@@ -86,22 +88,27 @@ class GraphWatch:
         self.on_ready: list[Callable[[dict[str, Any]], None]] = []
         """Called with every ready document as it arrives (e.g. to compare a source's plates)."""
         latched = _qos.latched()
-        for role in wire.ROLES:
-            self.node.create_subscription(String, self._name(wire.ready_topic(role)), self._on_ready, latched)
-        for role in ("source", "filter", "dynamics"):
-            self.node.create_subscription(String, self._name(wire.done_topic(role)),
-                                          lambda msg, role=role: self._on_done(role, msg), latched)
+        ready = {role: self._name(wire.ready_topic(role)) for role in wire.ROLES}
+        done = {role: self._name(wire.done_topic(role)) for role in ("source", "filter", "dynamics")}
+        for side in legs:
+            ready[f"dynamics_{side}"] = wire.in_namespace(wire.ready_topic("dynamics"), f"{self.namespace}/{side}")
+            done[f"dynamics_{side}"] = wire.in_namespace(wire.done_topic("dynamics"), f"{self.namespace}/{side}")
+        self._ready_topics = ready
+        for key, topic in ready.items():
+            self.node.create_subscription(String, topic, lambda msg, key=key: self._on_ready(msg, key), latched)
+        for key, topic in done.items():
+            self.node.create_subscription(String, topic, lambda msg, key=key: self._on_done(key, msg), latched)
 
     def _name(self, topic: str) -> str:
         return wire.in_namespace(topic, self.namespace)
 
     # -- callbacks
-    def _on_ready(self, msg: String) -> None:
+    def _on_ready(self, msg: String, key: str | None = None) -> None:
         try:
             doc = wire.parse_ready(msg.data)
         except wire.WireError:
             return
-        self.ready[doc["role"]] = doc
+        self.ready[key or doc["role"]] = doc
         for f in self.on_ready:
             f(doc)
 
@@ -130,7 +137,7 @@ class GraphWatch:
 
     def _waiting(self, role: str, doc: dict[str, Any] | None) -> str:
         if doc is None:
-            return f"{role} (not up: no {self._name(wire.ready_topic(role))})"
+            return f"{role} (not up: no {self._ready_topics.get(role, role)})"
         topics = [self._name(t) for t in doc.get("waiting_for") or []]
         seen = ", ".join(f"{t}: {self.node.count_publishers(t)} publisher(s) in the graph" for t in topics)
         return f"{role} (waiting for a matched publisher on {seen or 'its inputs'})"
