@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import signal
 import sys
@@ -51,16 +50,6 @@ def parse_qtm(text: str) -> tuple[str, int]:
     return host, n
 
 
-def _duration(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
-    return v
-
-
 def add_parsers(sub) -> None:
     """Register ``live`` on the ``legfoot`` subparsers."""
     p = sub.add_parser("live", help="run the node graph on a live QTM stream (qtm source, filter, dynamics, recorder)",
@@ -80,7 +69,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
-    from legfoot_ros.cli_replay import add_cpu_latency_option, add_namespace_option, add_nodes_option, add_plates_option
+    from legfoot_ros.cli_replay import (_seconds, add_cpu_latency_option, add_namespace_option, add_nodes_option,
+                                        add_plates_option)
     add_plates_option(p, "QTM has")
     add_namespace_option(p)
     add_nodes_option(p)
@@ -89,7 +79,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
     p.add_argument("--stamp-origin", type=float, default=-1.0, metavar="EPOCH_S",
                    help="stamps = EPOCH_S + QTM's timestamp (default: wall time at the first frame)")
-    p.add_argument("--duration", type=_duration, metavar="S", help="stop after S seconds (default: SIGINT/SIGTERM)")
+    p.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds (default: SIGINT/SIGTERM)")
     add_cpu_latency_option(p)
     p.set_defaults(handler=cmd_live)
 

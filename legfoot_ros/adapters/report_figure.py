@@ -126,21 +126,20 @@ def check_format(figure_format: str) -> str:
 
 def write_figure(view: FigureView, path: Path, figure_format: str) -> Path:
     """``path`` with the suffix of ``figure_format``: the page drawn; returns that path."""
-    out = Path(path).with_suffix("." + check_format(figure_format))
-    if figure_format == "svg":
-        _svg_figure(view).save(out)
-    else:
-        _mpl_figure(view).savefig(out, dpi=DPI, format=figure_format)
-    return out
+    return _write(view, path, figure_format, _svg_figure, _mpl_figure)
 
 
 def write_table(view: TableView, path: Path, figure_format: str) -> Path:
     """``path`` with the suffix of ``figure_format``: the table page drawn; returns that path."""
+    return _write(view, path, figure_format, _svg_table, _mpl_table)
+
+
+def _write(view, path: Path, figure_format: str, svg, mpl) -> Path:
     out = Path(path).with_suffix("." + check_format(figure_format))
     if figure_format == "svg":
-        _svg_table(view).save(out)
+        svg(view).save(out)
     else:
-        _mpl_table(view).savefig(out, dpi=DPI, format=figure_format)
+        mpl(view).savefig(out, dpi=DPI, format=figure_format)
     return out
 
 
