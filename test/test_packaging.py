@@ -15,10 +15,10 @@ VENV_BIN = Path(sys.executable).parent
 
 # What a ROS 2 workspace needs of the source tree (everything else, e.g. .venv,
 # tests and benchmarks, stays out of the copy).
-PACKAGE_ITEMS = ['package.xml', 'setup.py', 'setup.cfg', 'resource', PKG, 'config', 'bags']
+PACKAGE_ITEMS = ['package.xml', 'setup.py', 'setup.cfg', 'resource', PKG, 'config', 'bags', 'launch']
 
 EXEC_DEPENDS = {'rclpy', 'sensor_msgs', 'geometry_msgs', 'std_msgs', 'diagnostic_msgs',
-                'python3-numpy', 'python3-scipy'}
+                'python3-numpy', 'python3-scipy', 'launch', 'launch_ros'}
 
 
 def _clean_env(**extra):
@@ -32,7 +32,8 @@ def _clean_env(**extra):
 
 def test_colcon_build_installs_an_importable_ament_package(tmp_path):
     """`colcon build` of a copy of the package in a fresh workspace succeeds; the install
-    has every source module, the ament index marker, `lib/legfoot_ros/legfoot` (for `ros2 run`), and
+    has every source module, the ament index marker, `lib/legfoot_ros/legfoot` (for `ros2 run`), the launch
+    file in `share/legfoot_ros/launch` (for `ros2 launch`), and
     `import legfoot_ros` from a foreign cwd with only the install's site-packages on
     PYTHONPATH loads the installed copy, not the source tree."""
     colcon = shutil.which('colcon', path=str(VENV_BIN)) or shutil.which('colcon')
