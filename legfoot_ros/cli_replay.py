@@ -25,7 +25,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from contextlib import ExitStack
 from pathlib import Path
 
@@ -445,6 +445,53 @@ def calibrate_subject(args: argparse.Namespace, subject: Path) -> list:
     return warnings
 
 
+def calibrate_legs(args: argparse.Namespace) -> dict[str, Path]:
+    """``--side both``: each leg's subject calibrated as :func:`calibrate_subject` does one leg's,
+    into DIR/subject_right.yaml and DIR/subject_left.yaml; its warnings added to ``args.warnings``."""
+    if args.subject is not None:
+        raise LegfootError(f"{args.subject}: a subject file holds one leg's model; --side both calibrates each leg "
+                           f"from --static" + (" or INPUT" if getattr(args, "input", None) is not None else ""))
+    legs = {}
+    for side in ("right", "left"):
+        path = args.out / f"subject_{side}.yaml"
+        args.warnings += calibrate_subject(argparse.Namespace(**{**vars(args), "side": side}), path)
+        legs[side] = path
+    return legs
+
+
+def dynamics_rows(summary: dict, legs: Mapping[str, Path], logs: Path, recording: Path,
+                  load: Callable[[str], dict]) -> list[tuple[str, dict, dict]]:
+    """The dynamics node's (or with ``legs`` each leg's) summary, frames missing and latency into
+    ``summary`` (``dynamics_node``, or ``legs``); returns (label, node summary, its part) per
+    node for the console."""
+    if not legs:
+        summary["dynamics_node"] = load("dynamics_summary.json")
+        summary.update(_timing_summary(logs, recording, summary))
+        return [("dynamics", summary["dynamics_node"], summary)]
+    from legfoot_ros.wire import JOINT_STATES_TOPIC, leg_topic
+    summary["legs"] = {side: {"subject": str(path), "dynamics_node": load(f"dynamics_{side}_summary.json"),
+                              **_timing_summary(logs, recording, summary, f"dynamics_{side}",
+                                                leg_topic(JOINT_STATES_TOPIC, side))}
+                       for side, path in legs.items()}
+    missing = [leg["frames_missing"]["frames"] for leg in summary["legs"].values()]
+    summary["frames_missing"] = {"frames": None if None in missing else sum(missing),
+                                 "from": "joint states of both legs in the recording"}
+    return [(f"dynamics {side[0].upper()}", leg["dynamics_node"], leg) for side, leg in summary["legs"].items()]
+
+
+def print_dynamics_rows(rows: list[tuple[str, dict, dict]], restarts: list) -> None:
+    """The console lines of :func:`dynamics_rows`: frames, then latency, per dynamics node."""
+    for label, d, part in rows:
+        print(f"  {label:<9} frames in {d.get('frames_in')}  out {d.get('frames_out')}  with kinetics "
+              f"{d.get('frames_with_kinetics')}  missing {part['frames_missing']['frames']}"
+              + (f"  restarts {len(restarts)}" if restarts else ""))
+    for label, _, part in rows:
+        lat = part.get("latency_ms", {}).get("dynamics", {})
+        proc, e2e = lat.get("processing", {}), lat.get("end_to_end", {})
+        print(f"  latency   source -> {label} publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
+              f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
+
+
 def check_input_side(args: argparse.Namespace, subject: Path) -> None:
     """The input trial's markers against the subject's leg (``guards.check_side``): a subject
     file or static trial of one leg replayed over markers of the other, or over a map with
@@ -459,14 +506,14 @@ def check_input_side(args: argparse.Namespace, subject: Path) -> None:
     select_side(read_trial(args.input), load_marker_map(args.markers), side, static=static)
 
 
-def graph_specs(args: argparse.Namespace, subject: Path, plates: int,
-                with_filter: bool = True, recorder: bool = True) -> dict[str, tuple[str, dict]]:
-    """The filter, dynamics and recorder nodes of a run (replay or live) reading force plates
-    1..``plates`` (``graph.replay_nodes``, the definitions ``launch/legfoot.launch.py`` uses
-    too): name -> (module, parameters). The recorder says it is ready once it hears the outputs
-    of ``graph.recorded_outputs``."""
-    return {n.name: (n.module, n.parameters) for n in _replay_nodes(args, subject, plates, with_filter, recorder)
-            if n.name != "source"}
+def graph_specs(args: argparse.Namespace, subject: Path, plates: int, with_filter: bool = True,
+                recorder: bool = True, legs: dict[str, Path] | None = None) -> dict[str, tuple[str, dict, str]]:
+    """The filter, dynamics (with ``legs``: one per leg) and recorder nodes of a run (replay or
+    live) reading force plates 1..``plates`` (``graph.replay_nodes``, the definitions
+    ``launch/legfoot.launch.py`` uses too): name -> (module, parameters, namespace). The
+    recorder says it is ready once it hears the outputs of ``graph.recorded_outputs``."""
+    return {n.name: (n.module, n.parameters, n.namespace)
+            for n in _replay_nodes(args, subject, plates, with_filter, recorder, legs) if n.name != "source"}
 
 
 def _replay_nodes(args: argparse.Namespace, subject: Path, plates: int, with_filter: bool, recorder: bool,
@@ -559,23 +606,16 @@ def _replay(args: argparse.Namespace) -> int:
         raise UsageError("legfoot replay: error: --duration: only for --nodes without source (with the source "
                          "here the run ends when it has played INPUT)")
     both = args.side == "both"
-    if both and args.subject is not None:
-        raise LegfootError(f"{args.subject}: a subject file holds one leg's model; --side both calibrates each leg "
-                           f"from --static or INPUT")
     if both and args.nodes is not None:
         raise LegfootError("--side both: not with --nodes yet (both legs' dynamics nodes run on one host)")
     prepared = prepare_run(args, subject_needed="dynamics" in local and not both)
     if prepared is None:
         return 1
     subject, env, logs = prepared
-    legs: dict[str, Path] = {}
+    legs = calibrate_legs(args) if both else {}
     if both:
-        for side in ("right", "left"):
-            leg_args = argparse.Namespace(**{**vars(args), "side": side})
-            path = out / f"subject_{side}.yaml"
-            args.warnings += calibrate_subject(leg_args, path)
-            check_input_side(leg_args, path)
-            legs[side] = path
+        for side, path in legs.items():
+            check_input_side(argparse.Namespace(**{**vars(args), "side": side}), path)
     elif "dynamics" in local and (args.subject is not None or args.static is not None):
         check_input_side(args, subject)
     nodes = _replay_nodes(args, subject or "", plates, args.filter_in == "node", not args.no_recorder, legs or None)
@@ -618,20 +658,7 @@ def _replay(args: argparse.Namespace) -> int:
                "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),
                "recorder_node": load("recorder_summary.json")}
     recording = out / ("recording" if "recorder" in specs else "no-recorder")
-    if legs:  # both legs: each leg's dynamics node, frames and latency under "legs"
-        from legfoot_ros.wire import JOINT_STATES_TOPIC, leg_topic
-        summary["legs"] = {side: {"subject": str(path), "dynamics_node": load(f"dynamics_{side}_summary.json"),
-                                  **_timing_summary(logs, recording, summary, f"dynamics_{side}",
-                                                    leg_topic(JOINT_STATES_TOPIC, side))}
-                           for side, path in legs.items()}
-        missing = [leg["frames_missing"]["frames"] for leg in summary["legs"].values()]
-        summary["frames_missing"] = {"frames": None if None in missing else sum(missing),
-                                     "from": "joint states of both legs in the recording"}
-        rows = [(f"dynamics {side[0].upper()}", leg["dynamics_node"], leg) for side, leg in summary["legs"].items()]
-    else:
-        summary["dynamics_node"] = load("dynamics_summary.json")
-        summary.update(_timing_summary(logs, recording, summary))
-        rows = [("dynamics", summary["dynamics_node"], summary)]
+    rows = dynamics_rows(summary, legs, logs, recording, load)
     # the launcher's findings (side, calibration), then the dynamics nodes' not already said (by code)
     said = [w.to_dict() for w in args.warnings]
     summary["warnings"] = said + [w for _, d, _ in rows for w in d.get("warnings", [])
@@ -642,15 +669,7 @@ def _replay(args: argparse.Namespace) -> int:
     print(f"  source    frames {summary['source_node'].get('marker_frames')}  plates {plates} read of "
           f"{inventory.count}" + (f" (loaded: {', '.join(map(str, inventory.loaded))})" if inventory.loaded else ""))
     print(f"  filter    frames in {summary['filter_node'].get('frames_in')}  out {summary['filter_node'].get('frames_out')}")
-    for label, d, part in rows:
-        print(f"  {label:<9} frames in {d.get('frames_in')}  out {d.get('frames_out')}  with kinetics "
-              f"{d.get('frames_with_kinetics')}  missing {part['frames_missing']['frames']}"
-              + (f"  restarts {len(graph.restarts)}" if graph.restarts else ""))
-    for label, _, part in rows:
-        lat = part.get("latency_ms", {}).get("dynamics", {})
-        proc, e2e = lat.get("processing", {}), lat.get("end_to_end", {})
-        print(f"  latency   source -> {label} publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
-              f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
+    print_dynamics_rows(rows, graph.restarts)
     wrote = ([out / "recording"] if "recorder" in local else []) + [out / "summary.json"] + \
         ([out / "legfoot.rrd"] if "recorder" in local and not args.no_rrd else [])
     print(f"  wrote     {', '.join(map(str, wrote))}")
