@@ -63,7 +63,9 @@ def add_parsers(sub) -> None:
                      help="subject file from 'legfoot calibrate' (this or --static: required where the dynamics "
                           "node runs)")
     who.add_argument("--static", type=Path, metavar="STATIC", help="static trial to calibrate from")
-    p.add_argument("--side", choices=("right", "left"), default="right", help="leg for --static (default right)")
+    p.add_argument("--side", choices=("right", "left", "both"), default="right",
+                   help="leg for --static (default right); both: both legs at once from --static, one dynamics node "
+                        "per leg in <namespace>/right and <namespace>/left")
     p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass for --static, kg")
     p.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height for --static, m")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
@@ -126,8 +128,8 @@ def cmd_live(args: argparse.Namespace) -> int:
 
 def _live(args: argparse.Namespace) -> int:
     from legfoot_ros.cli import UsageError
-    from legfoot_ros.cli_replay import (NODE_ROLES, Graph, choose_plates, chosen_nodes, graph_specs, prepare_run,
-                                        source_plates_check)
+    from legfoot_ros.cli_replay import (NODE_ROLES, Graph, calibrate_legs, choose_plates, chosen_nodes, dynamics_rows,
+                                        graph_specs, prepare_run, print_dynamics_rows, source_plates_check)
 
     local = chosen_nodes(args.nodes, list(NODE_ROLES), "legfoot live")
     has_source = "source" in local
@@ -144,17 +146,25 @@ def _live(args: argparse.Namespace) -> int:
         plates = choose_plates(None, inventory, "legfoot live")
     else:  # as asked, without asking QTM; the source says later if QTM has more
         inventory, plates = None, args.plates
-    prepared = prepare_run(args, subject_needed="dynamics" in local)
+    both = args.side == "both"
+    if both and args.nodes is not None:
+        raise LegfootError("--side both: not with --nodes yet (both legs' dynamics nodes run on one host)")
+    prepared = prepare_run(args, subject_needed="dynamics" in local and not both)
     if prepared is None:
         return 1
     subject, env, logs = prepared
+    legs = calibrate_legs(args) if both else {}
+    stage_specs = {k: v for k, v in graph_specs(args, subject or "", plates, legs=legs or None).items()
+                   if k in local or k.startswith("dynamics_")}
+    listeners = len(graph_specs(args, subject or "", plates, legs=legs or None))  # here or on other hosts
     specs = {
-        **{k: v for k, v in graph_specs(args, subject or "", plates).items() if k in local},
+        **stage_specs,
         **({"source": ("qtm_source", {"qtm_host": host, "qtm_port": port, "markers": args.markers,
                                       "plates": plates, "plate_samples": args.plate_samples,
-                                      "wait_for_subscribers": 3, "stamp_origin": float(args.stamp_origin),
+                                      "wait_for_subscribers": listeners, "stamp_origin": float(args.stamp_origin),
                                       "summary_path": out / "source_summary.json"})} if has_source else {}),
     }
+    dynamics = tuple(f"dynamics_{side}" for side in legs) or ("dynamics",)
     from legfoot_ros.nodes._watch import GraphWatch
 
     graph = Graph(specs, env, logs, args.namespace)
@@ -162,13 +172,13 @@ def _live(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     warnings: list[str] = []
     told: list[str] = []  # warnings printed as they came (the plates QTM streams)
-    watch = GraphWatch(env, namespace=args.namespace)
+    watch = GraphWatch(env, namespace=args.namespace, legs=tuple(legs))
     watch.on_ready.append(source_plates_check(plates, inventory.count if inventory else plates, "legfoot live", told))
-    stages = tuple(n for n in ("dynamics", "filter") if n in specs)
+    stages = tuple(n for n in specs if n.startswith("dynamics") or n == "filter")
     respawn = lambda: graph.respawn_dead(stages)  # noqa: E731
     try:
-        for name in ("dynamics", "filter", "recorder"):
-            if name in specs:
+        for name in specs:
+            if name != "source":
                 graph.start(name)
         watch.wait_ready(graph.procs, logs, warn=warnings.append)
         if has_source:
@@ -197,9 +207,10 @@ def _live(args: argparse.Namespace) -> int:
                 src.wait(timeout=SOURCE_STOP_TIMEOUT_S)
             except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
                 warnings.append(f"the qtm source did not stop within {SOURCE_STOP_TIMEOUT_S:g} s")
-            if watch.wait_done("dynamics", DONE_TIMEOUT_S, between=respawn) is None:
-                where = logs / "dynamics.log" if "dynamics" in specs else "the dynamics node's host"
-                warnings.append(f"the dynamics node did not say done on its done topic; see {where}")
+            for name in dynamics:
+                if watch.wait_done(name, DONE_TIMEOUT_S, between=respawn) is None:
+                    where = logs / f"{name}.log" if name in specs else "the dynamics node's host"
+                    warnings.append(f"the {name.replace('_', ' ')} node did not say done on its done topic; see {where}")
         elif "dynamics" not in watch.done:
             warnings.append("stopped before the dynamics node said done")
     finally:
@@ -222,23 +233,16 @@ def _live(args: argparse.Namespace) -> int:
                "cpu_latency_us": args.cpu_latency_us, "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
                "qtm_frames_skipped": src_doc.get("frames_skipped"), "reconnects": src_doc.get("reconnects"),
                "warnings": told + warnings, "source_node": src_doc, "filter_node": load("filter_summary.json"),
-               "dynamics_node": load("dynamics_summary.json"), "recorder_node": load("recorder_summary.json")}
-    from legfoot_ros.cli_replay import _timing_summary
+               "recorder_node": load("recorder_summary.json")}
     summary["nodes"] = list(local)
-    summary.update(_timing_summary(logs, out / "recording", summary))
+    rows = dynamics_rows(summary, legs, logs, out / "recording", load)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    d = summary["dynamics_node"]
-    lat = summary.get("latency_ms", {}).get("dynamics", {})
-    proc, e2e = lat.get("processing", {}), lat.get("end_to_end", {})
     print(f"legfoot live: QTM {host}:{port}, filter {args.filter}"
           + (f" (lag {args.lag} frames)" if args.filter == "fixed_lag" else "") + f", {elapsed:.1f} s")
     print(f"  source    frames {src_doc.get('marker_frames')}  QTM frames skipped {src_doc.get('frames_skipped')}"
           f"  reconnects {src_doc.get('reconnects')}  not mapped {src_doc.get('frames_unmapped')}")
     print(f"  filter    frames in {summary['filter_node'].get('frames_in')}  out {summary['filter_node'].get('frames_out')}")
-    print(f"  dynamics  frames in {d.get('frames_in')}  out {d.get('frames_out')}  with kinetics "
-          f"{d.get('frames_with_kinetics')}  missing {summary['frames_missing']['frames']}")
-    print(f"  latency   source -> dynamics publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
-          f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
+    print_dynamics_rows(rows, graph.restarts)
     wrote = ([out / "recording"] if "recorder" in local else []) + [out / "summary.json"] + \
         ([out / "legfoot.rrd"] if "recorder" in local and not args.no_rrd else [])
     print(f"  wrote     {', '.join(map(str, wrote))}")

@@ -71,12 +71,13 @@ def _moments(recording: Path, rate_hz: float, n: int) -> np.ndarray:
     return out
 
 
-def _run_live(emu: QtmEmulator, port: int, subject: Path, out: Path, during=None, timeout_s: float = 40.0,
-              markers: str = str(MAP)) -> dict:
+def _run_live(emu: QtmEmulator, port: int, subject: Path | None, out: Path, during=None, timeout_s: float = 40.0,
+              markers: str = str(MAP), who: list[str] | None = None) -> dict:
     """``legfoot live`` against the emulator until it has sent its last frame (plus 0.5 s), then
-    SIGINT; ``during(emu)`` is called once the stream has started. Returns summary.json."""
+    SIGINT; ``during(emu)`` is called once the stream has started; ``who``: the subject options
+    (default --subject SUBJECT). Returns summary.json."""
     cmd = [sys.executable, "-c", "import sys; from legfoot_ros.cli import main; sys.exit(main(sys.argv[1:]))",
-           "live", "--qtm", f"127.0.0.1:{port}", "--markers", markers, "--subject", str(subject),
+           "live", "--qtm", f"127.0.0.1:{port}", "--markers", markers, *(who or ["--subject", str(subject)]),
            "--out", str(out), "--filter", "fixed_lag", "--lag", str(LAG), "--no-rrd"]
     out.mkdir(parents=True, exist_ok=True)
     log = open(out / "live.log", "w")
@@ -337,3 +338,31 @@ def test_plates_are_asked_of_qtm_and_the_live_source_says_what_it_streams(tmp_pa
         emu.stop()
     with pytest.raises(LegfootError, match="give --plates N"):
         qtm_plates("127.0.0.1", port, timeout_s=0.5)
+
+
+def test_live_side_both_streams_a_dynamics_node_per_leg(tmp_path):
+    """``legfoot live --side both --static``: the shared real trial (both legs' markers) from the
+    emulator, each leg calibrated from the static trial and its own dynamics node in
+    /legfoot/<side>: every frame out of both, none missing, both legs' joint states recorded
+    under /legfoot/right/ and /legfoot/left/."""
+    from legfoot_ros.adapters.recording import recording_summary
+
+    if not REAL.is_dir():
+        pytest.skip(f"shared data not found at {REAL}")
+    trial = read_trial(REAL / "2014001_C1_01.c3d")
+    n = len(trial.markers.time_s)
+    emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
+    port = emu.start()
+    try:
+        doc = _run_live(emu, port, None, tmp_path / "live", markers="rehazenter_2014001",
+                        who=["--static", str(REAL / "2014001_ST.c3d"), "--mass", "67", "--height", "1.655",
+                             "--side", "both"])
+    finally:
+        emu.stop()
+    assert doc["source_node"]["marker_frames"] == n and doc["frames_missing"]["frames"] == 0
+    topics = recording_summary(tmp_path / "live" / "recording")["topics"]
+    for side in ("right", "left"):
+        assert doc["legs"][side]["dynamics_node"]["frames_out"] == n
+        assert doc["legs"][side]["frames_missing"]["frames"] == 0
+        assert topics[wire.leg_topic(wire.JOINT_STATES_TOPIC, side)]["count"] == n
+    assert wire.JOINT_STATES_TOPIC not in topics
