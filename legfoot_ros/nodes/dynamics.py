@@ -31,6 +31,11 @@ it was down), emits the frames its derivative stencil still holds (one-sided at 
 offline), logs ``done: ...``, writes ``summary_path`` and publishes its statistics on
 ``/legfoot/dynamics/done`` (latched). ``timing_path``: per-frame publish times (``_timing``).
 
+Names: the topics above are the canonical ones; on the wire they are under the node's namespace
+(``-r __ns:=/subj1``: ``/subj1/markers``, ``/subj1/joint_states``; ``/legfoot`` without one).
+``inputs_namespace`` reads the inputs from another namespace: a leg's node of a both-legs graph
+runs in ``<ns>/right`` or ``<ns>/left`` and reads the graph's ``<ns>``.
+
 Readiness: once its subscriptions exist and its kernels are warmed up, and (behind the filter
 node, ``filtered`` true) once its marker and plate inputs hear a publisher, it says so on
 ``/legfoot/dynamics/ready`` (latched JSON, ``wire.ready_text``): a launcher starts the source
