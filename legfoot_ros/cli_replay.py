@@ -41,10 +41,13 @@ def add_parsers(sub) -> None:
     who = p.add_mutually_exclusive_group()
     who.add_argument("--subject", type=Path, metavar="YAML", help="subject file from 'legfoot calibrate'")
     who.add_argument("--static", type=Path, metavar="STATIC", help="static trial to calibrate from")
+    from legfoot_ros.wire import JOINT_STATES_TOPIC, leg_topic
+
     p.add_argument("--side", choices=("right", "left", "auto", "both"), default="right",
                    help="leg to calibrate (default right; auto: from the map and the marker geometry); both: both "
                         "legs at once, one dynamics node per leg in <namespace>/right and <namespace>/left "
-                        "(their topics /legfoot/right/joint_states, ...), each calibrated from --static or INPUT")
+                        f"(their topics {leg_topic(JOINT_STATES_TOPIC, 'right')}, ...), each calibrated from --static "
+                        "or INPUT")
     p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass, kg (default: the file's)")
     p.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height, m (default: the file's)")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor (1 = real time)")

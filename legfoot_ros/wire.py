@@ -43,7 +43,6 @@ import numpy as np
 
 from .core.conventions import DOF_NAMES
 from .core.conventions import REACTION_JOINTS as _CORE_REACTION_JOINTS
-from .core.protocol import PROTOCOL_MARKERS
 
 __all__ = [
     "NAMESPACE", "LAB_FRAME", "MARKERS_TOPIC", "FILTERED_SUFFIX", "MARKERS_FILTERED_TOPIC", "MARKER_LABELS_TOPIC",
@@ -413,6 +412,8 @@ def parse_labels_text(text: str) -> tuple[list[str], str]:
 
 def leg_labels(sides: Iterable[str]) -> list[str]:
     """Cloud labels of the sources: ``<side>/M1`` .. ``<side>/M13`` for each side, in order."""
+    from .core.protocol import PROTOCOL_MARKERS  # here: core.protocol loads the compiled kernels (numba)
+
     return [f"{side}/{m}" for side in sides for m in PROTOCOL_MARKERS]
 
 

@@ -299,3 +299,17 @@ def test_console_script_entry_point():
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=REPO, env=os.environ.copy())
         assert proc.returncode == 0, (cmd, proc.stderr)
         assert "usage: legfoot" in proc.stdout and "demo" in proc.stdout
+
+
+def test_the_command_line_parser_loads_no_compiled_core():
+    """Building ``legfoot``'s parser (every command's options) imports neither numba nor scipy:
+    ``legfoot --help`` starts in about 0.15 s, and ``legfoot process`` forks its rerun writer
+    before the compiled core loads (issue #13)."""
+    import subprocess
+    import sys
+
+    probe = ("import sys\nfrom legfoot_ros.cli import build_parser\nbuild_parser()\n"
+             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'scipy', 'rclpy')))")
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]", proc.stdout
