@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, NoReturn, Sequence
 
 from legfoot_ros import __version__
+from legfoot_ros.cli_types import output_path
 
 PROG = "legfoot"
 
@@ -126,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "whole-trial inverse dynamics in this process and write "
                                    "DIR/anthropometry.json, DIR/results.csv and DIR/summary.json (the subject "
                                    "options apply only there; the default subject is the thesis's subject 1).")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+    p.add_argument("--out", type=output_path, required=True, metavar="DIR",
                    help="output directory (created if missing; existing files are overwritten)")
     p.add_argument("--offline", action="store_true",
                    help="whole-trial inverse dynamics of the built-in walk in this process, no node graph")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from legfoot_ros.cli_types import output_path
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -27,7 +28,7 @@ def add_parsers(sub) -> None:
                    help="legs to pool (default both: each trial's legs that the map finds)")
     b.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass for every trial")
     b.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height for every trial")
-    b.add_argument("--out", type=Path, required=True, metavar="FILE", help="band file to write (JSON)")
+    b.add_argument("--out", type=output_path, required=True, metavar="FILE", help="band file to write (JSON)")
     b.set_defaults(handler=cmd_normative_build)
 
 

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
+from legfoot_ros.cli_types import output_path
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -212,7 +213,7 @@ def add_parsers(sub) -> None:
     _add_leg_options(p)
     p.add_argument("--vertical-axis", default="auto", metavar="AXIS",
                    help="the lab's vertical: auto (default), x, y, z, or signed (+y, -z ...)")
-    p.add_argument("--out", type=Path, required=True, metavar="FILE", help="subject file to write (YAML)")
+    p.add_argument("--out", type=output_path, required=True, metavar="FILE", help="subject file to write (YAML)")
     p.set_defaults(handler=cmd_calibrate)
 
     p = sub.add_parser("process", help="joint angles, moments and reaction forces of a recorded trial",
@@ -256,7 +257,7 @@ def add_parsers(sub) -> None:
                         "Heel Strike, FS, IC -> IC; Foot Off, Toe Off, FO, TO -> TO): e.g. IC=mFS,TO=mFO,"
                         "ignore=eFS; a kind named here takes only the labels named (case-insensitive, a trailing "
                         "number allowed: 'Foot Strike1')")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+    p.add_argument("--out", type=output_path, required=True, metavar="DIR",
                    help="output directory (created if missing; existing files are overwritten)")
     p.add_argument("--no-recording", action="store_true", help="do not write DIR/recording/")
     p.add_argument("--no-report", action="store_true", help="do not write DIR/report/")

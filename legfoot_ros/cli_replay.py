@@ -29,6 +29,7 @@ from collections.abc import Callable, Mapping
 from contextlib import ExitStack
 from pathlib import Path
 
+from legfoot_ros.cli_types import output_path
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -36,7 +37,7 @@ def add_parsers(sub) -> None:
     p = sub.add_parser("replay", help="play a trial through the node graph (source, filter, dynamics, recorder)",
                        description=__doc__.split("\n\n")[1])
     p.add_argument("input", type=Path, metavar="INPUT", help="rosbag2 recording or capture file (.c3d, .tsv, .trc)")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    p.add_argument("--out", type=output_path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--markers", required=True, metavar="MAP", help="marker map (shipped name or YAML)")
     who = p.add_mutually_exclusive_group()
     who.add_argument("--subject", type=Path, metavar="YAML", help="subject file from 'legfoot calibrate'")
@@ -427,6 +428,9 @@ def calibrate_subject(args: argparse.Namespace, subject: Path) -> list:
 
     static = read_trial(args.static) if args.static is not None else None
     walk = read_trial(args.input) if getattr(args, "input", None) is not None else None  # live has no input file
+    if walk is not None:
+        from legfoot_ros.pipeline import check_walking_trial
+        check_walking_trial(walk)
     trial = static if static is not None else walk
     mmap = load_marker_map(args.markers)
     args.side, warnings = select_side(trial, mmap, args.side, static=static)

@@ -6,6 +6,8 @@ import argparse
 import math
 from pathlib import Path
 
+from legfoot_ros.cli_types import output_path
+
 MAX_CYCLES = 100
 DEFAULTS = {"cycles": 3, "rate_hz": 100.0, "seed": 0}
 """The arguments of the shipped sample (``legfoot synth --out bags``)."""
@@ -53,7 +55,7 @@ def add_parsers(sub) -> None:
                                    "files _f_1.tsv and _f_2.tsv (QTM TSV), DIR/synthetic_static.tsv (the static "
                                    "trial) and DIR/README.md. The defaults give the shipped sample exactly; "
                                    "the same arguments always give identical files.")
-    p.add_argument("--out", type=Path, default=Path("bags"), metavar="DIR",
+    p.add_argument("--out", type=output_path, default=Path("bags"), metavar="DIR",
                    help="output directory (default: bags; created if missing, the sample's files are replaced)")
     p.add_argument("--cycles", type=_cycles, default=DEFAULTS["cycles"], metavar="N",
                    help=f"gait cycles of 1.1 s (default {DEFAULTS['cycles']}; at least 3)")

@@ -51,6 +51,30 @@ class ProcessingError(LegfootError, RuntimeError):
     """The trial cannot be processed (names the reason)."""
 
 
+class TrialTooShortError(ProcessingError):
+    """A walking trial with fewer marker frames than the filters and derivatives need."""
+
+
+def min_trial_frames() -> int:
+    """Marker frames a walking trial needs: more than the zero-phase filter's odd padding (12 for
+    the thesis's 3rd order), so that the markers are filtered and differentiated, not passed
+    through raw (13 frames)."""
+    from .core.filters import THESIS_MARKER_CUTOFF_HZ, THESIS_ORDER, butterworth_sos, default_padlen
+
+    return default_padlen(butterworth_sos(THESIS_MARKER_CUTOFF_HZ, 100.0, THESIS_ORDER)) + 1
+
+
+def check_walking_trial(trial: Trial) -> None:
+    """Refuse a walking trial too short to process (0, 1, 2 ... frames): ``TrialTooShortError``
+    naming the file, its frame count and what is needed."""
+    n = len(trial.markers.time_s)
+    need = min_trial_frames()
+    if n < need:
+        raise TrialTooShortError(f"{trial.source}: {n} marker frame{'s' if n != 1 else ''}; a walking trial needs "
+                                 f"at least {need} (the markers are filtered forward and backward with "
+                                 f"{need - 1} frames of padding, then differentiated)")
+
+
 @dataclass
 class ProcessOptions:
     """Signal-conditioning settings (thesis defaults)."""
@@ -252,6 +276,7 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
                   calibration: Calibration | None = None, options: ProcessOptions | None = None,
                   progress: Callable[[str, float], None] | None = None) -> ProcessResult:
     """Process one leg of a trial (see the module docstring)."""
+    check_walking_trial(trial)
     options = options or ProcessOptions()
     side_sign(side)
     event_args = _event_args(trial, mmap, options)

@@ -163,3 +163,44 @@ def test_process_loads_only_what_it_uses(tmp_path):
     assert not loaded, loaded
     assert (tmp_path / "out" / "legfoot.rrd").stat().st_size > 100_000
     assert (tmp_path / "out" / "report" / "moments.svg").is_file()
+
+
+def _first_frames(path: Path, n: int, out: Path) -> Path:
+    """A copy of the C3D ``path`` cut to its first ``n`` frames (points and analogs), by ezc3d."""
+    import ezc3d
+
+    c = ezc3d.c3d(str(path))
+    ratio = int(round(c["parameters"]["ANALOG"]["RATE"]["value"][0] / c["parameters"]["POINT"]["RATE"]["value"][0]))
+    c["data"]["points"] = c["data"]["points"][:, :, :n]
+    c["data"]["analogs"] = c["data"]["analogs"][:, :, :n * ratio]
+    for key in ("residuals", "camera_masks"):
+        c["data"]["meta_points"][key] = c["data"]["meta_points"][key][:, :, :n]
+    c.write(str(out))
+    return out
+
+
+@pytest.mark.parametrize("frames", [1, 2, 12])
+def test_a_trial_too_short_to_filter_is_refused_by_name(tmp_path, capsys, frames):
+    """A walking trial of 1, 2 or 12 frames (fewer than the 13 the zero-phase filter's odd padding
+    needs): ``process`` and ``replay`` end with one line naming the file, its frame count and the
+    13 needed (exit 1), before any node starts; no traceback (a 1-frame C3D used to end in
+    ``np.gradient``'s)."""
+    short = _first_frames(CHIBA03, frames, tmp_path / f"first{frames}.c3d")
+    for cmd in (["process", str(short), "--markers", "chiba_msfoot", "--side", "right", "--out", str(tmp_path / "p")],
+                ["replay", str(short), "--markers", "chiba_msfoot", "--out", str(tmp_path / "r")]):
+        assert main(cmd) == 1
+        err = capsys.readouterr().err
+        assert f"{short}: {frames} marker frame" in err and "at least 13" in err and "Traceback" not in err
+    assert not (tmp_path / "r" / "logs" / "dynamics.log").exists()
+
+
+def test_an_empty_out_is_refused(tmp_path, capsys, monkeypatch):
+    """``--out ""`` (an empty path, the working directory) is a usage error (exit 2) naming the
+    option, for process and the graph commands, and nothing is written."""
+    monkeypatch.chdir(tmp_path)
+    for cmd in (["process", str(CHIBA03), "--markers", "chiba_msfoot", "--out", ""],
+                ["replay", str(CHIBA03), "--markers", "chiba_msfoot", "--out", " "],
+                ["calibrate", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right", "--out", ""]):
+        assert main(cmd) == 2
+        assert "argument --out: expected a directory or file path" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
