@@ -25,10 +25,9 @@ import os
 import sys
 from pathlib import Path
 
-import yaml
-
 from ..core.file_events import EventLabelError, label_lists
 from ..core.protocol import PROTOCOL_MARKERS, MarkerMap, MarkerMapError, MarkerSource
+from .yaml_files import read_yaml
 
 
 def marker_map_dirs() -> list[Path]:
@@ -86,10 +85,7 @@ def load_marker_map(name_or_path: str | os.PathLike) -> MarkerMap:
                                  f"shipped maps are {shipped_marker_maps()}")
     if not path.is_file():
         raise MarkerMapError(f"marker map {str(path)!r}: no such file")
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise MarkerMapError(f"marker map {str(path)!r}: not valid YAML ({exc})") from None
+    doc = read_yaml(path, "marker map", MarkerMapError)
     if not isinstance(doc, dict) or not isinstance(doc.get("sides"), dict):
         raise MarkerMapError(f"marker map {str(path)!r}: expected a mapping with 'sides: {{right: ..., left: ...}}'")
     sides: dict[str, dict[str, MarkerSource]] = {}

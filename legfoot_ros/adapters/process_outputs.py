@@ -314,12 +314,9 @@ def write_subject(calibration: Calibration, pm_reference: dict[str, np.ndarray],
 
 def read_subject(path: Path) -> tuple[Calibration, dict]:
     """Rebuild the calibration stored by ``write_subject``."""
-    try:
-        doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise TrialFileError(f"{path}: cannot read the subject file ({exc.strerror})") from None
-    except yaml.YAMLError as exc:
-        raise TrialFileError(f"{path}: not valid YAML ({exc})") from None
+    from .yaml_files import read_yaml
+
+    doc = read_yaml(path, "subject file", TrialFileError)
     if not isinstance(doc, dict) or doc.get("format") != "legfoot_ros subject 1":
         raise TrialFileError(f"{path}: expected a subject file written by 'legfoot calibrate' "
                              f"(format: legfoot_ros subject 1)")
