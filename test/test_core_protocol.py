@@ -85,6 +85,33 @@ def test_unknown_map_and_missing_label_are_named(chiba):
         apply_marker_map(chiba, m, "right", source=str(CHIBA))
 
 
+def test_a_mapped_label_that_appears_twice_is_refused_on_every_path(chiba):
+    """A trial whose labels hold one mapped label twice (here the right heel's): the offline map
+    (apply_marker_map) and the live one (FrameMarkerMap, the same label rule) both refuse, naming
+    the label and its two columns; neither silently takes one. A duplicate label the map does not
+    use is left alone."""
+    from dataclasses import replace
+
+    from legfoot_ros.core.protocol import FrameMarkerMap
+
+    m = load_marker_map("chiba_msfoot")
+    heel = m.sides["right"]["M9"].labels[0]
+    i, j = chiba.labels.index(heel), len(chiba.labels) - 1
+    labels = list(chiba.labels)
+    labels[j] = heel
+    twice = replace(chiba, labels=labels)
+    expected = rf"right M9: label '{heel}' appears 2 times.*columns \[{i}, {j}\]"
+    with pytest.raises(MarkerMapError, match=expected):
+        apply_marker_map(twice, m, "right", source=str(CHIBA))
+    with pytest.raises(MarkerMapError, match=expected):
+        FrameMarkerMap(labels, m, "right")
+    unused = list(chiba.labels)
+    left = [lab for lab in (m.sides["left"][k].labels[0] for k in ("M9", "M2")) if lab in unused]
+    assert len(left) == 2
+    unused[unused.index(left[0])] = left[1]  # the left leg's labels: not used by the right side's map
+    apply_marker_map(replace(chiba, labels=unused), m, "right", source=str(CHIBA))
+
+
 def _rigid_markers(model: LegFootModel, pose: dict[str, np.ndarray], angles: np.ndarray, kp, kx, ky) -> dict:
     """Markers carried rigidly by the model's bodies from the reference pose: knee markers on
     leg_a, malleoli on leg_b, heel, navicular, cuboid and metatarsal heads on the rear-foot (a

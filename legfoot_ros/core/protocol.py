@@ -147,6 +147,11 @@ def _label_getter(mmap: MarkerMap, side: str, source: str) -> Callable[[str, Mar
             raise MarkerMapError(
                 f"marker map {mmap.name!r}, {side} {what}: label {label!r} not found{where}; "
                 f"the trial has {len(data.labels)} labels, e.g. {data.labels[:12]}")
+        columns = [i for i, lab in enumerate(data.labels) if lab == label]
+        if len(columns) > 1:  # which one is the marker cannot be told: neither is taken
+            raise MarkerMapError(
+                f"marker map {mmap.name!r}, {side} {what}: label {label!r} appears {len(columns)} times{where} "
+                f"(marker columns {columns}); expected each mapped label once: rename or remove the duplicates")
         return data.trajectory(label)
     return get
 
