@@ -155,9 +155,9 @@ def _live(args: argparse.Namespace) -> int:
         return 1
     subject, env, logs = prepared
     legs = calibrate_legs(args) if both else {}
-    stage_specs = {k: v for k, v in graph_specs(args, subject or "", plates, legs=legs or None).items()
-                   if k in local or k.startswith("dynamics_")}
-    listeners = len(graph_specs(args, subject or "", plates, legs=legs or None))  # here or on other hosts
+    all_stages = graph_specs(args, subject or "", plates, legs=legs or None)
+    stage_specs = {k: v for k, v in all_stages.items() if k in local or k.startswith("dynamics_")}
+    listeners = len(all_stages)  # here or on other hosts
     specs = {
         **stage_specs,
         **({"source": ("qtm_source", {"qtm_host": host, "qtm_port": port, "markers": args.markers,

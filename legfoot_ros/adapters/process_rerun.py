@@ -40,7 +40,7 @@ from .process_outputs import gait_phase_pct
 from .process_recording import JOINT_POINTS, joint_points, segment_poses
 from .rrd_file import RrdColumns, RrdSummary, log_rrd
 
-__all__ = ["RRD_NAME", "RrdColumns", "RrdSummary", "log_rrd", "rrd_columns", "stride_of_frame", "write_process_rrd"]
+__all__ = ["RRD_NAME", "RrdColumns", "RrdSummary", "log_rrd", "rrd_columns", "stride_of_frame"]
 
 RRD_NAME = "legfoot.rrd"
 """The file name in a leg's output directory."""
@@ -86,9 +86,3 @@ def rrd_columns(result: ProcessResult) -> RrdColumns:
                       np.stack(columns, axis=1) if columns else np.zeros((n, 0, 3)), list(SEGMENT_BODIES), origins,
                       quats, force, cop,
                       [(joint, forces[joint], points[:, i]) for i, joint in enumerate(JOINT_POINTS)], plots, strides)
-
-
-def write_process_rrd(result: ProcessResult, path: Path) -> RrdSummary:
-    """Write ``path`` (a ``.rrd``, replaced if it exists) for one processed leg: see the module
-    docstring. Opens with ``rerun PATH``."""
-    return log_rrd(rrd_columns(result), path)

@@ -20,7 +20,7 @@ __all__ = ["RrdColumns", "RrdSummary", "log_rrd"]
 
 @dataclass(frozen=True)
 class RrdSummary:
-    """What :func:`write_process_rrd` wrote: the file, its frames and strides, the seconds it took."""
+    """What :func:`log_rrd` wrote: the file, its frames and strides, the seconds it took."""
 
     path: Path
     frames: int
