@@ -15,6 +15,7 @@ from ..core.calibration import Calibration, calibrate
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS
 from ..core.progression import ProgressionFrame
 from ..core.protocol import ProtocolMarkers
+from ..core.leg import QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING
 from ..pipeline import (
     QUALITY_COP_OUTSIDE_FOOT,
     QUALITY_FILLED,
@@ -37,6 +38,9 @@ QUALITY_NAMES = {
     QUALITY_COP_OUTSIDE_FOOT: "cop_outside_foot",
     QUALITY_RIGID_FAULT: "rigid_segment_fault",
     QUALITY_LOAD_UNKNOWN: "plate_force_unknown",
+    QUALITY_IMPLAUSIBLE_INPUT: "implausible_input",
+    QUALITY_SETTLING: "settling",
+    QUALITY_NOT_SOLVED: "not_solved",
 }
 
 

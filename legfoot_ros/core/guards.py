@@ -72,6 +72,10 @@ WARNING_CODES: Final[dict[str, str]] = {
     "shared_plate": "frames where both feet stand on one plate: the load cannot be split, no kinetics",
     "plate_force_unknown": "frames where a plate this foot stands on has no known force (a dropout of its signal): "
                            "no kinetics",
+    "implausible_input": "frames with a marker or plate value that is infinite or beyond the bounds of a "
+                         "measurement (core.screen): removed as a gap, no kinetics",
+    "model_not_solved": "frames whose drivers no pose of the model meets (no convergence, a singular "
+                        "configuration): no kinetics",
     "rigid_segment_fault": "in some frames a marker leaves its rigid segment (a label swap or a jump): those "
                            "frames' kinematics are wrong",
     "event_label_unmapped": "file events whose labels map to neither IC nor TO (nor the map's ignore list): not "

@@ -44,7 +44,8 @@ from .contact import (GROUND_SPEED_M_S, ON_PLATE_SPEED_M_S, PLANTED_HEIGHT_M, SO
 from .conventions import side_sign
 from .drivers import angle_zero_offset, raw_driver_angles
 from .dynamics import ExternalLoad, FrameResult, InverseDynamicsSolver
-from .errors import LegfootError
+from .errors import (ConvergenceError, InvalidDriverError, InvalidForceError, LegfootError,
+                     SingularConfigurationError)
 from .filters import CausalButterworth, FixedLagSmoother, zero_phase
 from .kernels import packed, streaming as stream_kernels
 from .kernels.streaming import StreamDriverTables
@@ -54,6 +55,7 @@ from .forceplates import (SOLE_MARKERS, _distances, _hulls, _overlaps, combine_w
 from .kinematics import DriverSample
 from .model import LegFootModel
 from .protocol import PROTOCOL_MARKERS, SEGMENT_FRAMES
+from .screen import FrameScreen
 
 Array = NDArray[np.float64]
 
@@ -80,12 +82,26 @@ QUALITY_LOAD_UNKNOWN: Final[int] = 64
 """A plate this foot stands on has no known force in this frame (a dropout of the plate's
 signal): its load is unknown, no kinetics."""
 
+QUALITY_IMPLAUSIBLE_INPUT: Final[int] = 128
+"""A marker or plate value of this frame was infinite or beyond the bounds of ``core.screen``
+(not a measurement): removed as a gap, no kinetics."""
+QUALITY_NOT_SOLVED: Final[int] = 512
+"""The inverse dynamics found no solution for the frame's drivers (no convergence, a singular
+constraint Jacobian, leg axes that are not orthonormal): no kinetics."""
+QUALITY_SETTLING: Final[int] = 256
+"""The stream's filter and derivative estimates restart (the stream's start, after a gap in the
+markers the drivers need, after a step in the frame times): no kinetics until they are valid
+again (``settle_frames``)."""
+
 REASONS: Final[dict[int, str]] = {
     QUALITY_MISSING_MARKERS: "markers missing", QUALITY_SHARED_PLATE: "plate shared with the other foot",
     QUALITY_UNMEASURED_CONTACT: "unmeasured contact", QUALITY_COP_OUTSIDE_FOOT: "COP outside the foot",
-    QUALITY_RIGID_FAULT: "marker fault in a rigid segment", QUALITY_LOAD_UNKNOWN: "plate force unknown"}
+    QUALITY_RIGID_FAULT: "marker fault in a rigid segment", QUALITY_LOAD_UNKNOWN: "plate force unknown",
+    QUALITY_IMPLAUSIBLE_INPUT: "input beyond bounds", QUALITY_SETTLING: "estimates settling after a restart",
+    QUALITY_NOT_SOLVED: "no solution of the model"}
 NO_KINETICS: Final[int] = (QUALITY_MISSING_MARKERS | QUALITY_SHARED_PLATE | QUALITY_UNMEASURED_CONTACT
-                           | QUALITY_COP_OUTSIDE_FOOT | QUALITY_RIGID_FAULT | QUALITY_LOAD_UNKNOWN)
+                           | QUALITY_COP_OUTSIDE_FOOT | QUALITY_RIGID_FAULT | QUALITY_LOAD_UNKNOWN
+                           | QUALITY_IMPLAUSIBLE_INPUT | QUALITY_SETTLING)
 
 WARNING_OF: Final[dict[int, tuple[str, str]]] = {
     QUALITY_RIGID_FAULT: ("rigid_segment_fault", "have a marker that leaves its rigid segment (a label swap or a "
@@ -97,6 +113,10 @@ WARNING_OF: Final[dict[int, tuple[str, str]]] = {
     QUALITY_SHARED_PLATE: ("shared_plate", "have both feet on one plate: the load cannot be split, no kinetics there"),
     QUALITY_LOAD_UNKNOWN: ("plate_force_unknown", "have no known force on a plate this foot stands on (a dropout of "
                                                   "the plate's signal): no kinetics there"),
+    QUALITY_IMPLAUSIBLE_INPUT: ("implausible_input", "have a marker or plate value that is infinite or beyond the "
+                                                     "bounds of a measurement (removed): no kinetics there"),
+    QUALITY_NOT_SOLVED: ("model_not_solved", "have drivers the model could not be solved for (no convergence or a "
+                                             "singular configuration): no kinetics there"),
 }
 """Frame flags that also make a warning (code, what the frames have)."""
 
@@ -119,6 +139,29 @@ _SOLE_CONTACT = np.array([_IDX[m] for m in SOLE_CONTACT_MARKERS], dtype=np.int64
 
 class LegConfigError(LegfootError, ValueError):
     """A leg processor setting is not acceptable."""
+
+
+GAP_STEP: Final[float] = 1.5
+"""A frame time more than 1.5 frame periods after the previous one is a step (frames were lost):
+the stream restarts (``LegProcessor.push``)."""
+
+
+def settle_frames(stage: str, rate_hz: float, marker_cutoff_hz: float, lag_frames: int, padlen: int) -> int:
+    """Frames after a stream (re)start whose estimates are not yet valid, by filter stage.
+
+    ``fixed_lag``: until the smoother has redone a segment's start from its odd extension (it
+    needs ``padlen + 1`` samples of the segment; before that it starts from the first sample's
+    steady state), i.e. ``padlen + 1 - lag_frames`` frames, none from a lag of ``padlen + 1``.
+    ``causal``: one period of the marker cutoff (``rate_hz / marker_cutoff_hz`` frames), the
+    time the restarted filter's transient takes to die out. ``zero_phase``: none (every segment
+    is filtered whole, with odd padding at both ends). Measured on chiba a03 (docs/guards.md):
+    without it, joint moments after a gap were off by up to 36 N·m (fixed lag 10) and 130 N·m
+    (causal) in the first frames, under 1 N·m past these counts."""
+    if stage == "fixed_lag":
+        return max(0, int(padlen) + 1 - int(lag_frames))
+    if stage == "causal":
+        return int(math.ceil(rate_hz / marker_cutoff_hz))
+    return 0
 
 
 @dataclass(frozen=True)
@@ -176,6 +219,10 @@ class _Entry:
     """angles (7), knee point (3), knee frame (9, row-major); None without drivers."""
     raw_fault: bool = False
     """The frame's markers as they came in (before filtering) have a rigid-segment fault."""
+    screened: bool = False
+    """A value of the frame as it came in was removed by ``core.screen``."""
+    settling: bool = False
+    """The frame is within ``settle_frames`` of a restart of the estimates."""
 
 
 class _Identity:
@@ -199,7 +246,7 @@ class LegProcessor:
 
     def __init__(self, calibration: Calibration, *, rate_hz: float, stage: str = "fixed_lag", lag_frames: int = 10,
                  n_plates: int = 0, plate_outlines: list[Array | None] | None = None,
-                 options: LegOptions | None = None) -> None:
+                 options: LegOptions | None = None, upstream_settle_frames: int | None = None) -> None:
         if stage not in STAGES:
             raise LegConfigError(f"stage: expected one of {STAGES}, got {stage!r}")
         if not (isinstance(rate_hz, (int, float, np.floating)) and rate_hz > 0):
@@ -233,8 +280,25 @@ class LegProcessor:
         else:  # none; zero_phase filters the whole trial in run_trial, then pushes it through unfiltered
             self._mf = self._pf = _Identity()
             self.lag_frames = 1
+        if stage == "none":  # the upstream filter's restarts show as gaps in its outputs
+            up = (settle_frames("causal", rate_hz, o.marker_cutoff_hz, 0, 0) if upstream_settle_frames is None
+                  else upstream_settle_frames)
+            if isinstance(up, bool) or not isinstance(up, (int, np.integer)) or up < 0:
+                raise LegConfigError(f"upstream_settle_frames: expected a whole number >= 0, got {up!r}")
+            self.settle_frames = int(up)
+        else:
+            self.settle_frames = settle_frames(stage, rate_hz, o.marker_cutoff_hz, int(lag_frames),
+                                               getattr(self._mf, "padlen", 0))
+        """Frames after a restart of the estimates that get no kinetics (``settle_frames``;
+        stage ``none``: the upstream filter's, ``upstream_settle_frames``, by default as if causal)."""
+        self._settle_left = 0
+        self.screen = FrameScreen()
+        """Counts, per kind, of the frames with a value removed (``core.screen``)."""
+        self.restarts = 0
+        """Steps in the frame times (more than ``GAP_STEP`` periods) after which the stream restarted."""
         self._times: deque[float] = deque(maxlen=self.lag_frames + 3)
         self._faults: deque[bool] = deque(maxlen=self.lag_frames + 3)
+        self._screened: deque[bool] = deque(maxlen=self.lag_frames + 3)
         self._window: deque[_Entry] = deque(maxlen=4)
         self._rows3, self._rows4 = np.empty((3, 19)), np.empty((4, 19))  # driver rows of a derivative stencil
         self._emitted_first = False
@@ -322,36 +386,51 @@ class LegProcessor:
         ``push_all`` + ``flush``, in order."""
         return self._push(time_s, own_m, other_m, plates, True)
 
-    def _plates_in(self, plates: Array | None) -> Array:
-        """Filter input (P * 9) of one frame's plates (``plate_filter_input``)."""
+    def _plates_in(self, plates: Array | None) -> tuple[Array, bool]:
+        """Filter input (P * 9) of one frame's plates (``plate_filter_input``), screened
+        (``core.screen``: True when a plate's values were removed)."""
         if self.n_plates == 0:
-            return np.zeros(1)
+            return np.zeros(1), False
         if plates is None:
-            return np.full(9 * self.n_plates, np.nan)
-        p = np.asarray(plates, dtype=float)
+            return np.full(9 * self.n_plates, np.nan), False
+        p = np.array(plates, dtype=float)
         if p.shape != (self.n_plates, 9):
             raise LegConfigError(f"plates: expected shape ({self.n_plates}, 9) (force, COP, free moment), got {p.shape}")
-        return plate_filter_input(p, self.threshold_n)
+        screened = self.screen.plates(p, self.threshold_n)
+        return plate_filter_input(p, self.threshold_n), screened
 
     def _push(self, time_s: float, own_m: Array, other_m: Array | None, plates: Array | None,
               first: bool) -> list[LegFrame]:
-        self.frames_in += 1
         own = np.asarray(own_m, dtype=float).reshape(-1)
         other = np.full(39, np.nan) if other_m is None else np.asarray(other_m, dtype=float).reshape(-1)
         if own.shape != (39,) or other.shape != (39,):
             raise LegConfigError(f"markers: expected (13, 3) per leg, got {np.shape(own_m)} and {np.shape(other_m)}")
-        mk = self._mf.step(np.concatenate([own, other])).reshape(2, 13, 3)
-        pl = self._pf.step(self._plates_in(plates))
-        self._times.append(float(time_s))
-        fault = self._rigid is not None and _rigid_fault(own.reshape(13, 3), self._rigid_args, self._departures)
+        t = float(time_s)
+        restart: list[LegFrame] = []
+        if self._times and not 0.0 < t - self._times[-1] <= GAP_STEP / self.rate_hz:
+            # frames were lost (or the clock stepped): the filters and derivatives would bridge the step as if
+            # it were one frame, so the stream ends here and a new one starts with this frame
+            self.restarts += 1
+            restart = self.flush()
+        self.frames_in += 1
+        both = np.concatenate([own, other])
+        screened = self.screen.markers(both.reshape(26, 3))
+        mk = self._mf.step(both).reshape(2, 13, 3)
+        plate_in, plate_screened = self._plates_in(plates)
+        screened = screened or plate_screened
+        pl = self._pf.step(plate_in)
+        self._times.append(t)
+        fault = self._rigid is not None and _rigid_fault(both[:39].reshape(13, 3), self._rigid_args, self._departures)
         self._faults.append(fault)
+        self._screened.append(screened)
         if fault:
             self._recent_faults.append(self.frames_in - 1)
         delay = self.lag_frames - 1  # filter delay in frames (fixed_lag: its lag; causal, none: 0)
         if len(self._times) <= delay:
-            return []
-        self._add(self.frames_in - 1 - delay, self._times[-1 - delay], mk[0], mk[1], pl, self._faults[-1 - delay])
-        return self._due(first)
+            return restart
+        self._add(self.frames_in - 1 - delay, self._times[-1 - delay], mk[0], mk[1], pl, self._faults[-1 - delay],
+                  self._screened[-1 - delay])
+        return restart + self._due(first)
 
     def _due(self, first: bool) -> list[LegFrame]:
         """The frames the window completes: its middle one (central differences) and, once per
@@ -367,9 +446,17 @@ class LegProcessor:
         out.append(self._solve(w - 2, 0))
         return out
 
-    def _add(self, frame: int, time_s: float, own: Array, other: Array, plates: Array, raw_fault: bool) -> None:
+    def _add(self, frame: int, time_s: float, own: Array, other: Array, plates: Array, raw_fault: bool,
+             screened: bool = False) -> None:
         p = plates[:9 * self.n_plates].reshape(self.n_plates, 9)
-        self._window.append(_Entry(frame, time_s, own, other, p, self._drivers_of(own), raw_fault))
+        row = self._drivers_of(own)
+        settling = False
+        if row is None:  # a gap in the markers the drivers need: the estimates restart after it
+            self._settle_left = self.settle_frames
+        elif self._settle_left > 0:
+            self._settle_left -= 1
+            settling = True
+        self._window.append(_Entry(frame, time_s, own, other, p, row, raw_fault, screened, settling))
 
     def flush(self) -> list[LegFrame]:
         """End the stream: the estimates of every frame still held, oldest first (fixed_lag: the
@@ -382,9 +469,10 @@ class LegProcessor:
             lag = self._mf.lag_frames
             mks = self._mf.tail().reshape(lag, 2, 13, 3)
             pls = self._pf.tail()
-            times, faults = list(self._times), list(self._faults)
+            times, faults, screened = list(self._times), list(self._faults), list(self._screened)
             for j in range(max(0, lag - self._mf.frames_seen), lag):
-                self._add(self.frames_in - lag + j, times[j - lag], mks[j, 0], mks[j, 1], pls[j], faults[j - lag])
+                self._add(self.frames_in - lag + j, times[j - lag], mks[j, 0], mks[j, 1], pls[j], faults[j - lag],
+                          screened[j - lag])
                 out += self._due(True)
         w = len(self._window)
         if w >= 3:
@@ -398,7 +486,9 @@ class LegProcessor:
             f.reset()
         self._times.clear()
         self._faults.clear()
+        self._screened.clear()
         self._recent_faults.clear()
+        self._settle_left = self.settle_frames  # a stream's start is a restart of the estimates
         self._window.clear()
         self.solver.reset()
         self._states[...] = -1
@@ -437,10 +527,17 @@ class LegProcessor:
         out: list[LegFrame] = []
         if self.stage == "zero_phase":
             o = self.options
-            mk, _ = zero_phase(np.concatenate([own.reshape(n, -1), other.reshape(n, -1)], axis=1), self.rate_hz,
-                               o.marker_cutoff_hz)
+            both = np.concatenate([own.reshape(n, -1), other.reshape(n, -1)], axis=1).reshape(n, 26, 3)
+            screened = np.array([self.screen.markers(both[k]) for k in range(n)], dtype=bool)
+            own = both[:, :13]
+            if self.n_plates:
+                ins = [self._plates_in(pl[k]) for k in range(n)]
+                pin = np.stack([i[0] for i in ins])
+                screened |= np.array([i[1] for i in ins], dtype=bool)
+            else:
+                pin = np.zeros((n, 1))
+            mk, _ = zero_phase(both.reshape(n, -1), self.rate_hz, o.marker_cutoff_hz)
             mk = mk.reshape(n, 2, 13, 3)
-            pin = np.stack([self._plates_in(pl[k]) for k in range(n)]) if self.n_plates else np.zeros((n, 1))
             pf, _ = zero_phase(pin, self.rate_hz, o.force_cutoff_hz)
             self.frames_in += n
             raw = np.array([self._rigid is not None and _rigid_fault(own[k], self._rigid_args, self._departures)
@@ -451,7 +548,7 @@ class LegProcessor:
                 while nxt <= k + self._fault_support:  # faults become known ahead of the frames they smear into
                     self._recent_faults.append(nxt)
                     nxt = next(ahead)
-                self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k], bool(raw[k]))
+                self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k], bool(raw[k]), bool(screened[k]))
                 out += self._due(True)
         else:
             for k in range(n):
@@ -501,6 +598,10 @@ class LegProcessor:
                                    row[10:19:3].copy(), row[11:19:3].copy(), omega, alpha)
         # a marker fault as the frame came in, or left in the filtered frame: the filter spreads a swap over
         # its neighbours (their kinematics are off too), so near a raw fault the filtered frame is checked too
+        if cur.screened:
+            quality |= QUALITY_IMPLAUSIBLE_INPUT
+        if cur.settling:
+            quality |= QUALITY_SETTLING
         if cur.raw_fault:
             quality |= QUALITY_RIGID_FAULT
         elif (self._rigid is not None and self.stage != "none"
@@ -537,8 +638,16 @@ class LegProcessor:
             self.solver.reset()  # the next solved frame is not the successor of the last one
             load = None
         else:
-            result = self.solver.solve(drivers, load, time_s=cur.time_s, frame=cur.frame)
-            result.joint_angles = result.joint_angles + self.angle_offset
+            try:
+                result = self.solver.solve(drivers, load, time_s=cur.time_s, frame=cur.frame)
+                result.joint_angles = result.joint_angles + self.angle_offset
+            except (ConvergenceError, SingularConfigurationError, InvalidDriverError, InvalidForceError):
+                # drivers inside the screen's bounds that no pose of the model meets: the frame has no kinetics
+                quality |= QUALITY_NOT_SOLVED
+                self.frames_without_kinetics += 1
+                self.counts[QUALITY_NOT_SOLVED] += 1
+                self.solver.reset()
+                load = None
         angles = None if drivers is None else drivers.angles + self.angle_offset
         return LegFrame(cur.time_s, cur.frame, cur.own, drivers, angles, result, load, foot, contact,
                         plate_index if contact else -1, summed, body, on_ground, quality)
