@@ -168,12 +168,30 @@ class FrameInputs:
             return
         self._emit(frames)
 
-    def _malformed(self, topic: str, exc: Exception) -> None:
-        """A message that cannot be read: counted, logged (the first few), not processed."""
+    def _malformed(self, topic: str, exc: Exception | str) -> None:
+        """A message that cannot be read (or that contradicts the labels): counted in total and per
+        topic (``malformed_by_topic``), logged (the first few), not processed."""
         self.malformed += 1
+        by = self.__dict__.setdefault("malformed_by_topic", {})
+        by[topic] = by.get(topic, 0) + 1
         if self.malformed <= 10:
             self.get_logger().warning(f"{topic}: message not readable, skipped ({exc})")  # type: ignore[attr-defined]
 
     def _emit(self, frames: list[PendingFrame]) -> None:
         for f in frames:
             self._process(f)  # type: ignore[attr-defined]
+
+
+def input_faults(stats: dict) -> dict[str, int]:
+    """What a node's statistics count as faults of its inputs, by kind (non-zero only): unreadable
+    messages per topic, screened values per kind, frames that failed, stream restarts, gaps."""
+    out: dict[str, int] = {}
+    for topic, n in (stats.get("messages_malformed_by_topic") or {}).items():
+        out[f"malformed {topic}"] = n
+    for kind, n in (stats.get("frames_screened") or {}).items():
+        out[kind] = n
+    for kind, n in (stats.get("frames_failed") or {}).items():
+        out[f"failed {kind}"] = n
+    for key in ("stream_restarts", "stamp_gaps", "frames_dropped_out_of_order"):
+        out[key] = stats.get(key) or 0
+    return {k: v for k, v in out.items() if v}

@@ -57,13 +57,14 @@ from rclpy.node import Node
 from .. import wire
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS, joint_effort
 from ..core.guards import calibration_warnings
-from ..core.leg import QUALITY_SHARED_PLATE, LegOptions, LegProcessor
+from ..core.leg import (QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING, QUALITY_SHARED_PLATE,
+                        LegOptions, LegProcessor)
 from ..core.model import BODY_STRUCTURE, SLOTS
 from ..wire import forceplate_topic, reaction_topic
 from . import _qos
 from . import messages as mm
 from . import visualization as viz
-from ._framing import EndOfStream, FrameAssembler, FrameInputs
+from ._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
 from ._ready import Readiness
 from ._run import run_node
 from ._timing import FrameClock
@@ -101,6 +102,9 @@ class DynamicsNode(FrameInputs, Node):
         d("threshold_n", 20.0, ParameterDescriptor(description="contact threshold on the vertical force, N"))
         d("summary_path", "", ParameterDescriptor(description="JSON summary written when done and at shutdown ('' = none)"))
         d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy) written at shutdown ('' = none)"))
+        d("upstream_settle_frames", -1, ParameterDescriptor(
+            description="mode prefiltered: frames the upstream filter takes to settle after a restart (its "
+                        "core.leg.settle_frames; -1 = as a causal filter at the stream's rate)", read_only=True))
         d("visualization_rate_hz", 30.0, ParameterDescriptor(
             description=f"at most this many MarkerArrays per second of capture time on {wire.VISUALIZATION_TOPIC} "
                         "(0 = off)",
@@ -108,7 +112,8 @@ class DynamicsNode(FrameInputs, Node):
         self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._applied)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
-        for name in ("subject", "plates", "mode", "lag_frames", "rate_hz", "threshold_n", "visualization_rate_hz"):
+        for name in ("subject", "plates", "mode", "lag_frames", "rate_hz", "threshold_n", "visualization_rate_hz",
+                     "upstream_settle_frames"):
             ok = self._check([self.get_parameter(name)])
             if not ok.successful:
                 raise ValueError(ok.reason)
@@ -148,6 +153,8 @@ class DynamicsNode(FrameInputs, Node):
         self.end = EndOfStream()
         self.out_of_order = 0
         self.malformed = 0
+        self.malformed_by_topic: dict[str, int] = {}
+        self.frames_failed: dict[str, int] = {}
         self._held: deque = deque(maxlen=2000)  # frames that came before the labels
         self._plates = np.full((self.n_plates, 9), np.nan)
         self.plate_outlines: list | None = None
@@ -240,6 +247,9 @@ class DynamicsNode(FrameInputs, Node):
                 return SetParametersResult(successful=False, reason=f"rate_hz: expected >= 0 Hz, got {v!r}")
             if prm.name == "threshold_n" and not (isinstance(v, float) and v > 0.0):
                 return SetParametersResult(successful=False, reason=f"threshold_n: expected > 0 N, got {v!r}")
+            if prm.name == "upstream_settle_frames" and not (isinstance(v, int) and v >= -1):
+                return SetParametersResult(successful=False,
+                                           reason=f"upstream_settle_frames: expected -1 (as causal) or >= 0, got {v!r}")
             if prm.name == "visualization_rate_hz" and not (isinstance(v, float) and 0.0 <= v <= 1000.0):
                 return SetParametersResult(successful=False,
                                            reason=f"visualization_rate_hz: expected 0 (off) .. 1000 Hz, got {v!r}")
@@ -302,6 +312,9 @@ class DynamicsNode(FrameInputs, Node):
         if self.done:
             self.out_of_order += 1  # after the end of the stream: counted, not processed
             return
+        if self.labels is not None and markers.shape[0] != len(self.labels):
+            self._malformed("markers", f"{markers.shape[0]} points for the {len(self.labels)} labels")
+            return
         self._recv_time[stamp] = time.perf_counter()
         if len(self._recv_time) > 256:
             self._recv_time.pop(next(iter(self._recv_time)))
@@ -328,9 +341,11 @@ class DynamicsNode(FrameInputs, Node):
             if self.rate_hz <= 0.0 and len(self._first_stamps) < 2:
                 return
             rate = self.rate_hz or 1e9 / (self._first_stamps[1] - self._first_stamps[0])
+            up = int(self.get_parameter("upstream_settle_frames").value)
             self.processor = LegProcessor(self.calibration, rate_hz=rate, stage=_STAGE[self.mode], lag_frames=self.lag,
                                           n_plates=self.n_plates, plate_outlines=self.plate_outlines,
-                                          options=LegOptions(contact_threshold_n=self.threshold_n))
+                                          options=LegOptions(contact_threshold_n=self.threshold_n),
+                                          upstream_settle_frames=None if up < 0 else up)
             self.dt_ns = 1e9 / rate
             early, self._early = self._early, []
             for e in early:
@@ -339,6 +354,19 @@ class DynamicsNode(FrameInputs, Node):
         self._run(f)
 
     def _run(self, f) -> None:
+        if f.markers.shape[0] != len(self.labels or ()):  # held before the labels came, and not their cloud
+            self._malformed("markers", f"{f.markers.shape[0]} points for the {len(self.labels or ())} labels")
+            return
+        try:
+            self._step(f)
+        except Exception as exc:  # noqa: BLE001 - no frame may end the node: counted, logged, the stream restarts
+            self.frames_failed[type(exc).__name__] = self.frames_failed.get(type(exc).__name__, 0) + 1
+            if sum(self.frames_failed.values()) <= 10:
+                self.get_logger().error(f"frame at {f.stamp_ns} ns not processed ({type(exc).__name__}: {exc}); "
+                                        "the stream restarts")
+            self.processor.reset()
+
+    def _step(self, f) -> None:
         if self._last_stamp is not None and f.stamp_ns <= self._last_stamp:
             self.out_of_order += 1  # a stamp at or before the last one: counted, not processed
             return
@@ -407,7 +435,13 @@ class DynamicsNode(FrameInputs, Node):
         return {"side": self.side, "mode": self.mode, "frames_in": self.frames_in, "frames_out": self.frames_out,
                 "frames_without_kinetics": self.no_kinetics, "frames_shared_plate": 0 if self.processor is None else self.processor.counts[QUALITY_SHARED_PLATE],
                 "frames_dropped_without_labels": self.no_labels, "frames_dropped_out_of_order": self.out_of_order,
-                "messages_malformed": self.malformed,
+                "messages_malformed": self.malformed, "messages_malformed_by_topic": dict(self.malformed_by_topic),
+                "frames_failed": dict(self.frames_failed),
+                "frames_screened": {} if self.processor is None else dict(self.processor.screen.counts),
+                "frames_implausible": 0 if self.processor is None else self.processor.counts[QUALITY_IMPLAUSIBLE_INPUT],
+                "frames_settling": 0 if self.processor is None else self.processor.counts[QUALITY_SETTLING],
+                "frames_not_solved": 0 if self.processor is None else self.processor.counts[QUALITY_NOT_SOLVED],
+                "stream_restarts": 0 if self.processor is None else self.processor.restarts,
                 "stamp_gaps": self.gaps, "incomplete_frames": self.assembler.incomplete,
                 "max_constraint_residual": self._residual, "joint_states_published": self.published,
                 "frames_with_kinetics": self.with_kinetics, "visualizations_published": self.visualizations,
@@ -421,9 +455,10 @@ class DynamicsNode(FrameInputs, Node):
 
     def _diagnostics(self) -> None:
         s = self.stats()
+        faults = input_faults(s)
         statuses = [{
-            "name": "legfoot_dynamics", "level": 0 if s["stamp_gaps"] == 0 else 1,
-            "message": "ok" if s["stamp_gaps"] == 0 else f"{s['stamp_gaps']} gaps in the frames",
+            "name": "legfoot_dynamics", "level": 0 if not faults else 1,
+            "message": "ok" if not faults else ", ".join(f"{k} {v}" for k, v in faults.items()),
             "hardware_id": "legfoot_dynamics", "values": {k: str(v) for k, v in s.items() if k != "warnings"}}]
         if s["warnings"]:  # the leg processor's input findings, one status with a value per code
             statuses.append({"name": "legfoot_dynamics/input_warnings", "level": 1,

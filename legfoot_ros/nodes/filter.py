@@ -38,11 +38,12 @@ from rclpy.node import Node
 
 from .. import wire
 from ..core.filters import CausalButterworth, FixedLagSmoother
-from ..core.leg import plate_filter_input
+from ..core.leg import GAP_STEP, plate_filter_input
+from ..core.screen import FrameScreen
 from ..wire import forceplate_topic
 from . import _qos
 from . import messages as mm
-from ._framing import EndOfStream, FrameAssembler, FrameInputs
+from ._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
 from ._ready import Readiness
 from ._run import run_node
 from ._timing import FrameClock
@@ -97,11 +98,18 @@ class FilterNode(FrameInputs, Node):
         self._last_recv = 0.0
         self.late_frames = 0
         self.malformed = 0
+        self.malformed_by_topic: dict[str, int] = {}
+        self.screen = FrameScreen()
+        self.restarts = 0
+        self.frames_failed: dict[str, int] = {}
+        self._n_markers: int | None = None
         self._recv: dict[int, int] = {}
         self._latency: deque[float] = deque(maxlen=100_000)
         self.create_timer(0.1, self._check_done)
         self.clock = FrameClock()
         self.pub_done = self.create_publisher(mm.String, name(wire.FILTER_DONE_TOPIC), latched)
+        self.pub_diag = self.create_publisher(mm.DiagnosticArray, wire.DIAGNOSTICS_TOPIC, reliable)
+        self.create_timer(1.0, self._diagnostics)
         self.pub_markers = self.create_publisher(mm.PointCloud2, name(wire.MARKERS_FILTERED_TOPIC), reliable)
         self.pub_wrench, self.pub_cop = {}, {}
         for n in range(1, self.n_plates + 1):
@@ -194,6 +202,7 @@ class FilterNode(FrameInputs, Node):
             self.ff = CausalButterworth(max(nf, 1), rate, p("force_cutoff_hz"))
             self.delay = 0
         self._stamps = deque(maxlen=self.delay + 2)
+        self.dt_ns = 1e9 / rate
 
     def _process(self, f) -> None:
         if self.mf is None:
@@ -211,12 +220,41 @@ class FilterNode(FrameInputs, Node):
         self._run(f)
 
     def _run(self, f) -> None:
+        if f.markers.shape[0] * 3 != self.mf.n_channels:
+            self._malformed("markers", f"{f.markers.shape[0]} points, the stream has {self.mf.n_channels // 3}")
+            return
+        if self._stamps and not 0 < f.stamp_ns - self._stamps[-1] <= GAP_STEP * self.dt_ns:
+            self._restart()  # frames were lost (or the clock stepped): the filters would bridge the step as one frame
+        try:
+            self._filter(f)
+        except Exception as exc:  # noqa: BLE001 - no frame may end the node: counted, logged, the filters restart
+            self.frames_failed[type(exc).__name__] = self.frames_failed.get(type(exc).__name__, 0) + 1
+            if sum(self.frames_failed.values()) <= 10:
+                self.get_logger().error(f"frame at {f.stamp_ns} ns not filtered ({type(exc).__name__}: {exc})")
+            self._restart(publish=False)
+
+    def _restart(self, publish: bool = True) -> None:
+        """End the filtered stream here (``publish``: the frames the fixed-lag window still holds,
+        as the end of a trial) and start a new one with the next frame."""
+        self.restarts += publish
+        n = min(self.delay, len(self._stamps)) if self.mode == "fixed_lag" and publish else 0
+        if n > 0:
+            for stamp, mk, ld in zip(list(self._stamps)[-n:], self.mf.tail()[-n:], self.ff.tail()[-n:]):
+                self._publish(stamp, mk.reshape(-1, 3), ld)
+        self.mf.reset()
+        self.ff.reset()
+        self._stamps.clear()
+
+    def _filter(self, f) -> None:
         raw = self._raw_plates
         for n in range(1, self.n_plates + 1):
             pl = f.plate(n)
             raw[n - 1] = _NAN9 if pl is None else pl
+        markers = np.array(f.markers, dtype=float)
+        self.screen.markers(markers)  # values no capture system measures become gaps (counted by kind)
+        self.screen.plates(raw, self.threshold)
         plates = plate_filter_input(raw, self.threshold) if self.n_plates else np.zeros(1)
-        mk = self.mf.step(f.markers.reshape(-1)).reshape(-1, 3)
+        mk = self.mf.step(markers.reshape(-1)).reshape(-1, 3)
         ld = self.ff.step(plates)
         self._stamps.append(f.stamp_ns)
         if len(self._stamps) <= self.delay:
@@ -242,8 +280,20 @@ class FilterNode(FrameInputs, Node):
         return {"mode": self.mode, "lag_frames": self.lag, "frames_in": self.frames_in,
                 "frames_out": self.frames_out, "incomplete_frames": self.assembler.incomplete,
                 "frames_after_done": self.late_frames, "done": self.flushed, "messages_malformed": self.malformed,
+                "messages_malformed_by_topic": dict(self.malformed_by_topic), "frames_screened": dict(self.screen.counts),
+                "frames_failed": dict(self.frames_failed), "stream_restarts": self.restarts,
                 "latency_ms_median": float(np.median(self._latency)) if self._latency else None,
                 "latency_ms_p99": float(np.percentile(self._latency, 99)) if self._latency else None}
+
+
+    def _diagnostics(self) -> None:
+        """1 Hz status: the input faults by kind (``input_faults``), level 1 (warn) when any."""
+        s = self.stats()
+        faults = input_faults(s)
+        self.pub_diag.publish(mm.diagnostics_msg([{
+            "name": "legfoot_filter", "level": 1 if faults else 0,
+            "message": ", ".join(f"{k} {v}" for k, v in faults.items()) or "ok", "hardware_id": "legfoot_filter",
+            "values": {k: str(v) for k, v in s.items()}}], self.get_clock().now().nanoseconds))
 
 
 def main(args: list[str] | None = None) -> None:

@@ -37,6 +37,12 @@ def assist_torque(moment_nm: float, previous_nm: float, dt_s: float, *, gain: fl
     return float(np.clip(target, previous_nm - step, previous_nm + step))
 
 
+_JOINT = "talocrural_flexion"
+MOMENT_BOUND_NM = 1000.0
+"""A talocrural moment beyond ±1 kN·m is no measurement (walking peaks near 1.5 N·m/kg): such a
+frame asks for no assistance, as a frame without kinetics does."""
+
+
 class OrthosisControllerNode(Node):
     """Example controller (see the module docstring)."""
 
@@ -51,10 +57,13 @@ class OrthosisControllerNode(Node):
             ok = self._check([self.get_parameter(name)])
             if not ok.successful:
                 raise ValueError(ok.reason)
-        self._k = wire.REPORTED_JOINTS.index("talocrural_flexion")
         self._last = 0.0
         self._last_t: float | None = None
         self.commands = 0
+        self.ignored: dict[str, int] = {}
+        """Joint states not used, by why (malformed, no ankle effort, stamp not advancing, beyond bound)."""
+        self.pub_diag = self.create_publisher(mm.DiagnosticArray, wire.DIAGNOSTICS_TOPIC, 10)
+        self.create_timer(1.0, self._diagnostics)
         self.create_subscription(mm.JointState, _qos.wire_name(self, wire.JOINT_STATES_BEST_EFFORT_TOPIC), self._on_state,
                                  _qos.control())
         self.pub = self.create_publisher(Float64, "/orthosis/ankle_torque_command", 10)
@@ -70,21 +79,47 @@ class OrthosisControllerNode(Node):
                 return SetParametersResult(successful=False, reason=f"{p.name}: expected > 0, got {v!r}")
         return SetParametersResult(successful=True)
 
+    def _ignore(self, kind: str) -> None:
+        self.ignored[kind] = self.ignored.get(kind, 0) + 1
+        if sum(self.ignored.values()) <= 10:
+            self.get_logger().warning(f"joint state ignored: {kind}")
+
     def _on_state(self, msg) -> None:
-        names, _, _, effort = mm.joint_state_from_msg(msg)
-        if effort is None or len(effort) <= self._k or names[self._k] != "talocrural_flexion":
+        try:
+            names, _, _, effort = mm.joint_state_from_msg(msg)
+        except (mm.MessageError, ValueError, TypeError):
+            self._ignore("malformed")
+            return
+        k = names.index(_JOINT) if _JOINT in names else -1
+        if effort is None or not 0 <= k < len(effort):
+            self._ignore("no talocrural_flexion effort")
             return
         stamp = mm.stamp_ns_of(msg.header)
         t = stamp * 1e-9
+        if self._last_t is not None and t <= self._last_t:
+            self._ignore("stamp not after the previous")  # a stale or repeated frame must not widen the rate limit
+            return
         dt = 0.0 if self._last_t is None else t - self._last_t
         g = lambda n: float(self.get_parameter(n).value)  # noqa: E731
-        moment = moment_from_joint_effort(float(effort[self._k]))  # plantarflexion +
+        moment = moment_from_joint_effort(float(effort[k]))  # plantarflexion +
+        if not np.isnan(moment) and not abs(moment) <= MOMENT_BOUND_NM:
+            self._ignore("moment beyond bound")
+            moment = float("nan")  # taken as unknown: no assistance
         self._last = assist_torque(moment, self._last, dt, gain=g("gain"),
                                    max_torque_nm=g("max_torque_nm"), max_rate_nm_s=g("max_rate_nm_s"))
         self._last_t = t
         self.pub.publish(Float64(data=self._last))
         self.pub_stamped.publish(mm.wrench_msg(np.zeros(3), np.array([0.0, self._last, 0.0]), stamp))
         self.commands += 1
+
+
+    def _diagnostics(self) -> None:
+        self.pub_diag.publish(mm.diagnostics_msg([{
+            "name": "legfoot_orthosis_controller", "level": 1 if self.ignored else 0,
+            "message": ", ".join(f"{k} {v}" for k, v in self.ignored.items()) or "ok",
+            "hardware_id": "legfoot_orthosis_controller",
+            "values": {"commands": str(self.commands), **{k: str(v) for k, v in self.ignored.items()}}}],
+            self.get_clock().now().nanoseconds))
 
 
 def main(args: list[str] | None = None) -> None:

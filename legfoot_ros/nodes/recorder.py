@@ -361,7 +361,7 @@ class RecorderNode(Node):
         self._last_message = time.monotonic()
         try:
             handler(topic, msg)
-        except (RecordingError, mm.MessageError, ValueError, struct.error) as exc:
+        except Exception as exc:  # noqa: BLE001 - a message that cannot be written is counted, never ends the node
             self.skipped[topic] = self.skipped.get(topic, 0) + 1
             if len(self.errors) < 50:
                 self.errors.append(f"{topic}: {exc}")
