@@ -9,6 +9,7 @@ Subcommands:
 * ``legfoot calibrate``: a subject model (subject.yaml) from a static trial;
 * ``legfoot process``: a recorded trial to joint angles, moments, reaction forces, a recording
   and report figures (``cli_process``);
+* ``legfoot recording recover DIR``: finish a recording cut short (``cli_recording``);
 * ``legfoot conventions``: the table of joint names and sign conventions.
 
 Exit status: 0 success, 1 failure while running, 2 bad command line or subject parameters.
@@ -153,6 +154,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_live(sub)
     from legfoot_ros.cli_discovery import add_parsers as add_discovery
     add_discovery(sub)
+    from legfoot_ros.cli_recording import add_parsers as add_recording
+    add_recording(sub)
 
     p = sub.add_parser("conventions", help="print the joint names and sign conventions",
                        description="Print the table of degrees of freedom, axes and sign conventions "

@@ -325,7 +325,7 @@ def cmd_process(args: argparse.Namespace) -> int:
         from legfoot_ros.adapters.normative_file import read_bands
         args.bands = read_bands(args.normative)[0]
     paths = trial_paths(args.trials, static=args.static)
-    if len(paths) == 1 and not args.trials[0].is_dir():
+    if len(paths) == 1 and (not args.trials[0].is_dir() or _is_recording(args.trials[0])):
         process_one(args, paths[0], args.out, quiet=False)
         return 0
     from legfoot_ros.cli_visit import process_visit
@@ -333,6 +333,11 @@ def cmd_process(args: argparse.Namespace) -> int:
 
 
 TRIAL_SUFFIXES = (".c3d", ".tsv", ".trc")
+
+
+def _is_recording(path: Path) -> bool:
+    from legfoot_ros.adapters.readers import is_recording
+    return is_recording(path)
 
 
 def trial_paths(given: list[Path], *, static: Path | None = None) -> list[Path]:
@@ -343,7 +348,7 @@ def trial_paths(given: list[Path], *, static: Path | None = None) -> list[Path]:
     out: list[Path] = []
     skip = {static.resolve()} if static is not None else set()
     for g in given:
-        if g.is_dir():
+        if g.is_dir() and not _is_recording(g):
             found = sorted(p for p in g.iterdir() if p.is_file() and p.suffix.lower() in TRIAL_SUFFIXES
                            and not re.search(r"_f_\d+\.tsv$", p.name, re.IGNORECASE) and p.resolve() not in skip)
             if not found:

@@ -75,5 +75,15 @@ class MissingFileError(TrialFileError, FileNotFoundError):
         TrialFileError.__init__(self, path, item, expected, got, detail)
 
 
+class RecordingFileError(TrialFileError):
+    """A rosbag2 recording given as input cannot be read: an empty file or directory, no MCAP,
+    damaged bytes (a chunk that does not decompress or fails its CRC), undecodable messages."""
+
+
+class RecordingCutShortError(RecordingFileError):
+    """A recording whose writer was stopped before closing it (killed): its MCAP ends without
+    the summary, or ``metadata.yaml`` is missing. ``legfoot recording recover DIR`` finishes it."""
+
+
 __all__ = ["TrialFileError", "TruncatedFileError", "UnknownFormatError", "MissingItemError",
-           "MissingFileError"]
+           "MissingFileError", "RecordingFileError", "RecordingCutShortError"]

@@ -405,6 +405,15 @@ def length_unit_scale(unit: str) -> float | None:
 # Dispatch
 # --------------------------------------------------------------------------------------------
 
+def is_recording(path: str | PathLike) -> bool:
+    """``path`` is meant as a rosbag2 recording: an ``.mcap`` file, or a directory holding
+    ``metadata.yaml`` or an ``.mcap`` file (whether it is readable is for the reader to say)."""
+    d = Path(path)
+    if d.suffix.lower() == ".mcap":
+        return d.is_file()
+    return d.is_dir() and ((d / "metadata.yaml").is_file() or any(d.glob("*.mcap")))
+
+
 def read_trial(path: str | PathLike, *, force_files: Sequence[str | PathLike] | None = None,
                vertical_axis: str = "auto", markers: Sequence[str] | None = None,
                subject: dict[str, float] | None = None) -> Trial:
@@ -417,7 +426,7 @@ def read_trial(path: str | PathLike, *, force_files: Sequence[str | PathLike] | 
     ``subject``: values that override or complete what the file says (mass_kg, height_m, ...).
     """
     d = Path(path)
-    if d.is_dir() and ((d / "metadata.yaml").is_file() or any(d.glob("*.mcap"))):
+    if is_recording(d):
         from .recording import read_recording_trial
         return read_recording_trial(d)
     p = check_file(path)

@@ -96,7 +96,9 @@ import numpy as np
 from legfoot_ros import __version__, wire
 from legfoot_ros.adapters import cdr_batch
 from legfoot_ros.adapters.ros2_definitions import DEFINITIONS
-from legfoot_ros.adapters.rosbag2_mcap import BAG_VERSION, Rosbag2McapStorage
+from legfoot_ros.adapters.errors import MissingFileError, RecordingCutShortError, RecordingFileError
+from legfoot_ros.adapters.rosbag2_mcap import (BAG_VERSION, CHUNK_PERIOD_S, MAGIC, McapDamageError, Recovery,
+                                               Rosbag2McapStorage, recover_mcap, scan_mcap)
 from legfoot_ros.core.errors import LegfootError
 from legfoot_ros.core.trial import ForcePlateData, MarkerData, Trial
 from legfoot_ros.wire import (CLOUD_FIELDS, CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATE_KINDS,
@@ -109,7 +111,8 @@ __all__ = [
     "SEGMENTS_TOPIC", "DIAGNOSTICS_TOPIC", "SUMMARY_TOPIC", "REACTION_JOINTS", "FORCEPLATE_KINDS",
     "SEGMENT_BODIES", "LAB_FRAME", "BAG_VERSION", "CLOUD_POINT_DTYPE", "LATCHED_TOPICS", "RecordingError",
     "RecordingExistsError", "RecordingWriter", "forceplate_topic", "reaction_topic",
-    "rotation_to_quaternion", "read_recording", "recording_summary", "typestore",
+    "rotation_to_quaternion", "read_recording", "recording_summary", "typestore", "check_recording",
+    "recover_recording", "RecordingFileError", "RecordingCutShortError",
 ]
 
 _QOS_LATCHED: Final = wire.LATCHED_QOS
@@ -312,11 +315,13 @@ class RecordingWriter:
 
     ``counts`` is ``{topic: messages written}`` and ``topics`` is ``{topic: message type}``,
     both in order of first use. Messages go into the current MCAP chunk; a chunk is
-    compressed and written once it holds about 1 MiB, so an interrupted process loses at most
-    that much (the summary and ``metadata.yaml`` are written on closing).
+    compressed, written and flushed once it holds about 1 MiB or is ``chunk_period_s`` old
+    (wall clock; checked on each write and by :meth:`flush_due`), so a killed process loses at
+    most that much: ``metadata.yaml`` is written at once and rewritten every few seconds, and
+    :func:`recover_recording` (``legfoot recording recover DIR``) finishes a recording cut short.
     """
 
-    def __init__(self, path: str | PathLike, *, overwrite: bool = False) -> None:
+    def __init__(self, path: str | PathLike, *, overwrite: bool = False, chunk_period_s: float = CHUNK_PERIOD_S) -> None:
         self._path = Path(path)
         if self._path.exists() or self._path.is_symlink():
             if not overwrite:
@@ -324,7 +329,7 @@ class RecordingWriter:
                     f"{self._path}: recording exists already; pass overwrite=True to replace it")
             _remove_existing(self._path)
         self._bag: Rosbag2McapStorage | None = Rosbag2McapStorage(
-            self._path, type_info=_type_info, library=f"legfoot_ros {__version__}")
+            self._path, type_info=_type_info, library=f"legfoot_ros {__version__}", chunk_period_s=chunk_period_s)
         self._connections: dict[str, _Connection] = {}
         self._counts: dict[str, int] = {}
         self._labels: tuple[str, ...] | None = None
@@ -360,6 +365,11 @@ class RecordingWriter:
         return self._labels
 
     # -- lifetime
+    def flush_due(self) -> None:
+        """Write the open chunk if it is older than the chunk period (call it from a timer)."""
+        if self._bag is not None:
+            self._bag.flush_due()
+
     def close(self) -> None:
         """Finish the bag (last chunk, MCAP summary, ``metadata.yaml``). Idempotent."""
         bag, self._bag = self._bag, None
@@ -698,6 +708,107 @@ class RecordingWriter:
 
 # ------------------------------------------------------------------------------------------- reader
 
+def _bag_dir(path: str | PathLike) -> Path:
+    """The rosbag2 directory of ``path`` (a directory, or an ``.mcap`` file in one)."""
+    p = Path(path)
+    return p.parent if p.suffix.lower() == ".mcap" and p.is_file() else p
+
+
+def _recover_hint(bag: Path) -> str:
+    return f"run `legfoot recording recover {bag}`"
+
+
+def check_recording(path: str | PathLike) -> Path:
+    """The rosbag2 directory of ``path`` (a directory, or an ``.mcap`` file in one) once it is
+    known to be readable: its MCAP file(s) start with the MCAP magic, every chunk decompresses
+    and matches its CRC, the file ends with its summary and ``metadata.yaml`` exists.
+
+    Raises :class:`MissingFileError`, :class:`RecordingFileError` (an empty file or directory,
+    not an MCAP file, damaged bytes) or :class:`RecordingCutShortError` (no summary or no
+    ``metadata.yaml``: a writer killed before closing; the message says to run
+    ``legfoot recording recover DIR``), each naming the file.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise MissingFileError(p)
+    bag = _bag_dir(p)
+    if not bag.is_dir():
+        raise RecordingFileError(p, "recording", "a rosbag2 directory or an .mcap file", "another file")
+    mcaps = sorted(bag.glob("*.mcap"))
+    if not mcaps:
+        got = "an empty directory" if not any(bag.iterdir()) else "no .mcap file in it"
+        raise RecordingFileError(bag, "recording", "a rosbag2 directory of MCAP storage (metadata.yaml and an "
+                                                   ".mcap file)", got)
+    for f in mcaps:
+        try:
+            scan = scan_mcap(f, messages=False)
+            with f.open("rb") as fh:
+                fh.seek(max(0, scan.size - len(MAGIC)))
+                ends_with_magic = fh.read(len(MAGIC)) == MAGIC
+        except OSError as exc:
+            raise RecordingFileError(f, "file", "a readable file", exc.strerror or str(exc)) from exc
+        if scan.data_end == 0:
+            assert scan.damage is not None
+            raise RecordingFileError(f, "content", "an MCAP file", scan.damage.reason)
+        if scan.complete:
+            continue
+        assert scan.damage is not None
+        kept = f"{len(scan.chunk_indexes)} complete chunk(s) before it"
+        if ends_with_magic:            # closed, then damaged: recovery would lose the rest of the file
+            raise RecordingFileError(f, f"byte {scan.damage.offset}", "an intact MCAP record",
+                                     f"{scan.damage.reason} ({kept})")
+        raise RecordingCutShortError(f, "end of file", "the MCAP summary and footer (a closed recording)",
+                                     f"{scan.damage.reason} at byte {scan.damage.offset}, {kept}: a recording cut "
+                                     f"short; {_recover_hint(bag)}")
+    if not (bag / "metadata.yaml").is_file():
+        raise RecordingCutShortError(bag, "metadata.yaml", "the rosbag2 metadata file", "none; "
+                                     f"{_recover_hint(bag)} to rebuild it")
+    return bag
+
+
+def _old_digests(bag: Path) -> dict[str, str]:
+    """topic -> type hash of an existing (possibly early) ``metadata.yaml``; {} if unreadable."""
+    import yaml
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        return {t["topic_metadata"]["name"]: str(t["topic_metadata"].get("type_description_hash", ""))
+                for t in info.get("topics_with_message_count") or []}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, yaml.YAMLError):
+        return {}
+
+
+def recover_recording(path: str | PathLike) -> Recovery:
+    """Finish a recording cut short (``legfoot recording recover DIR``): keep every complete
+    MCAP chunk from the start, drop the torn tail, write the summary, footer and magic, and
+    rewrite ``metadata.yaml`` with the true counts (:func:`rosbag2_mcap.recover_mcap`).
+    A complete recording is left as it is (its ``metadata.yaml`` rebuilt if missing).
+    Raises :class:`RecordingFileError` for what is not a recording at all."""
+    p = Path(path)
+    if not p.exists():
+        raise MissingFileError(p)
+    bag = _bag_dir(p)
+    mcaps = sorted(bag.glob("*.mcap")) if bag.is_dir() else []
+    if len(mcaps) != 1:
+        raise RecordingFileError(bag, "recording", "a rosbag2 directory holding one .mcap file",
+                                 f"{len(mcaps)} .mcap files" if bag.is_dir() else "not a directory")
+    old = _old_digests(bag)
+
+    def digest(topic: str, msgtype: str) -> str:
+        if old.get(topic):
+            return old[topic]
+        try:
+            return _type_info(msgtype)[1]
+        except Exception:                            # noqa: BLE001 - a type unknown to the store: no hash
+            return ""
+
+    try:
+        return recover_mcap(bag, mcaps[0], digest=digest)
+    except McapDamageError as exc:
+        raise RecordingFileError(mcaps[0], "content", "an MCAP file", exc.reason) from None
+    except OSError as exc:
+        raise RecordingFileError(mcaps[0], "file", "a readable and writable file", exc.strerror or str(exc)) from exc
+
+
 def read_recording(path: str | PathLike, *,
                    topics: Iterable[str] | None = None) -> dict[str, list[tuple[int, object]]]:
     """Every message of a recording, deserialized: ``{topic: [(log time ns, message), ...]}``.
@@ -708,19 +819,29 @@ def read_recording(path: str | PathLike, *,
     """
     from rosbags.rosbag2 import Reader
 
+    bag = check_recording(path)
     store = typestore()
     wanted = None if topics is None else set(topics)
     out: dict[str, list[tuple[int, object]]] = {}
-    with Reader(Path(path)) as reader:
-        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-        for c in conns:
-            out.setdefault(c.topic, [])
-            if c.msgtype not in store.types:
-                raise RecordingError(
-                    f"{path}: topic {c.topic} has type {c.msgtype}, not a ROS 2 Jazzy standard type")
-        if conns:
-            for conn, stamp, raw in reader.messages(connections=conns):
-                out[conn.topic].append((stamp, store.deserialize_cdr(raw, conn.msgtype)))
+    topic = None
+    try:
+        with Reader(bag) as reader:
+            conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+            for c in conns:
+                out.setdefault(c.topic, [])
+                if c.msgtype not in store.types:
+                    raise RecordingError(
+                        f"{path}: topic {c.topic} has type {c.msgtype}, not a ROS 2 Jazzy standard type")
+            if conns:
+                for conn, stamp, raw in reader.messages(connections=conns):
+                    topic = conn.topic
+                    out[conn.topic].append((stamp, store.deserialize_cdr(raw, conn.msgtype)))
+    except RecordingError:
+        raise
+    except (Exception, MemoryError) as exc:          # noqa: BLE001 - rosbags/zstd/CDR raise many types
+        item = f"topic {topic}" if topic else "rosbag2 reader"
+        raise RecordingFileError(bag, item, "a readable recording",
+                                 f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from exc
     return out
 
 

@@ -263,6 +263,12 @@ def bag_playlist(path: Path, start_s: float, stop_s: float) -> Playlist:
     """The playlist of a rosbag2 directory: its messages grouped by log time, restamped."""
     from rosbags.rosbag2 import Reader
 
+    from ..adapters.errors import TrialFileError
+    from ..adapters.recording import check_recording
+    try:
+        path = check_recording(path)
+    except TrialFileError as exc:                   # damaged, empty or cut short: the one check of every reader
+        raise SourceError(f"input: {exc}") from exc
     try:
         reader = Reader(path)
         reader.open()

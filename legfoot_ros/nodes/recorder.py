@@ -34,7 +34,13 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   states than were recorded, the recorder keeps receiving until they are all in, at most this
   long; a shortfall is then written to the summary's ``errors`` and logged. After the source's
   done document, a document a dynamics node has yet to send is waited for too (same bound).
+  The source's done document's ``published`` counts are awaited the same way (stream topics
+  recorded here), and what never came is counted per topic in ``recorder_summary.json``'s
+  ``missed`` (``{topic: n}``, also the shortfall of announced joint states) and printed.
   Without them the end waits until no message came for 0.3 s (at most 3 s).
+* ``chunk_period_s`` (1): the open MCAP chunk is written and flushed at least this often (and at
+  1 MiB), ``metadata.yaml`` at the start and every few seconds: a recorder killed (SIGKILL) leaves
+  a recording that ``legfoot recording recover DIR`` finishes, losing at most about this much.
 * ``poll_period_ms`` (10): the stream topics (all but the latched ones) are subscribed on a
   second node, ``legfoot_recorder_streams``, that is never spun; a timer takes what they hold
   every ``poll_period_ms`` and writes it in stamp order. The recorder then wakes 100 times a
@@ -86,6 +92,7 @@ from rclpy.signals import SignalHandlerOptions
 from .. import wire
 from ..core.conventions import moment_from_joint_effort
 from ..adapters.recording import RecordingError, RecordingWriter
+from ..adapters.rosbag2_mcap import CHUNK_PERIOD_S
 from ..wire import (DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_TOPIC, SEGMENT_BODIES,
                     SEGMENTS_TOPIC, STREAM_DEPTH, forceplate_topic)
 from . import _qos
@@ -157,6 +164,10 @@ class RecorderNode(Node):
             description="at the end, wait at most this long for joint states the dynamics node's done "
                         "document announced and the recorder has not yet received, s",
             additional_constraints="0..600", **ro))
+        self.declare_parameter("chunk_period_s", CHUNK_PERIOD_S, ParameterDescriptor(
+            description="write (and flush) the open MCAP chunk at least this often, s: a recorder killed "
+                        "loses at most about this much (legfoot recording recover DIR)",
+            additional_constraints="0.05..60", **ro))
         self.declare_parameter("overwrite", False, ParameterDescriptor(
             description="replace an existing <out>/recording", **ro))
         self.declare_parameter("executor", "events", ParameterDescriptor(
@@ -173,7 +184,9 @@ class RecorderNode(Node):
         self.depth = int(g("qos_depth").value)
         self.announced_wait_s = float(g("announced_wait_s").value)
         self.out.mkdir(parents=True, exist_ok=True)
-        self.writer = RecordingWriter(self.out / "recording", overwrite=bool(g("overwrite").value))
+        chunk_period_s = float(g("chunk_period_s").value)
+        self.writer = RecordingWriter(self.out / "recording", overwrite=bool(g("overwrite").value),
+                                      chunk_period_s=chunk_period_s)
         rrd = str(g("rrd").value)
         self.rerun = None
         if rrd or bool(g("spawn_viewer").value):
@@ -195,6 +208,8 @@ class RecorderNode(Node):
         self.announced: dict[str, int] = {}
         """joint-state topic -> the count its dynamics node's done document announced."""
         self.source_done = False  # the source said its stream ended (its done document)
+        self.source_announced: dict[str, int] = {}
+        """stream topic -> messages the source's done document says it published (``published``)."""
         self.closed = False
         poll_ms = float(g("poll_period_ms").value)
         self._polled: list[tuple[str, Any, Callable[[str, Any], None]]] = []
@@ -209,6 +224,7 @@ class RecorderNode(Node):
             if self._wanted(topic):
                 self._subscribe(topic, msgtype, wire.topic_qos(topic))
         self.create_timer(1.0, self._discover)
+        self.create_timer(min(chunk_period_s, 1.0) / 2, self._flush_chunk)
         self.get_logger().info(f"up: recording {len(self._subs)} topics to {self.writer.path}"
                                + (f" and {rrd}" if rrd else ""))
         required = [str(t) for t in g("ready_when_matched").value if t]
@@ -262,6 +278,9 @@ class RecorderNode(Node):
         elif p.name == "announced_wait_s":
             if not isinstance(v, float) or not 0.0 <= v <= 600.0:
                 return f"expected 0..600 s, got {v!r}"
+        elif p.name == "chunk_period_s":
+            if not isinstance(v, float) or not 0.05 <= v <= 60.0:
+                return f"expected 0.05..60 s, got {v!r}"
         elif p.name == "qos_depth":
             if not isinstance(v, int) or v < 1:
                 return f"expected an integer >= 1, got {v!r}"
@@ -467,6 +486,7 @@ class RecorderNode(Node):
         self.writer.write_string(topic, stamp_ns=time.time_ns(), text=msg.data, latched=topic in LATCHED)
         if topic == wire.SOURCE_DONE_TOPIC:
             self.source_done = True
+            self.source_announced = self._published_of(msg.data)
         joints = self._done_topics().get(topic)
         if joints is not None:
             try:
@@ -475,6 +495,31 @@ class RecorderNode(Node):
                 announced = None
             if isinstance(announced, int) and not isinstance(announced, bool):
                 self.announced[joints] = announced
+
+    def _published_of(self, text: str) -> dict[str, int]:
+        """The per-topic counts of a source's done document (``published``) of the stream topics
+        this node records (latched topics keep only their last message: not compared)."""
+        try:
+            published = json.loads(text).get("published")
+        except (ValueError, AttributeError):
+            return {}
+        if not isinstance(published, dict):
+            return {}
+        return {t: n for t, n in published.items() if isinstance(t, str) and isinstance(n, int)
+                and not isinstance(n, bool) and t not in LATCHED and self._wanted(t)}
+
+    def _flush_chunk(self) -> None:
+        if not self.closed:
+            self.writer.flush_due()
+
+    @property
+    def missed(self) -> dict[str, int]:
+        """Messages announced (source's and dynamics nodes' done documents) but not received
+        (source topics) or not recorded (joint states), per topic; only topics with a shortfall."""
+        out = {t: n - self.received.get(t, 0) for t, n in self.source_announced.items() if self.received.get(t, 0) < n}
+        counts = self.writer.counts
+        out.update({t: n - counts.get(t, 0) for t, n in self.announced.items() if counts.get(t, 0) < n})
+        return out
 
     def _done_topics(self) -> dict[str, str]:
         """Each dynamics node's done topic (the graph's, and one per leg of ``legs``) -> its joint states."""
@@ -488,7 +533,8 @@ class RecorderNode(Node):
         return self.announced.get(JOINT_STATES_TOPIC)
 
     def _all_announced_written(self) -> bool:
-        return all(int(self.writer.counts.get(t, 0)) >= n for t, n in self.announced.items())
+        return (all(int(self.writer.counts.get(t, 0)) >= n for t, n in self.announced.items())
+                and all(self.received.get(t, 0) >= n for t, n in self.source_announced.items()))
 
     def _awaited_announcements(self) -> bool:
         """A dynamics node (a publisher on its done topic) has yet to send its done document."""
@@ -512,7 +558,7 @@ class RecorderNode(Node):
             if self._polled:
                 self._poll()
             waiting = self.source_done and self._awaited_announcements()
-            if self.announced and not waiting:
+            if (self.announced or self.source_announced) and not waiting:
                 if self._all_announced_written() or now - start >= self.announced_wait_s:
                     return
             elif waiting and now - start < self.announced_wait_s:
@@ -550,7 +596,13 @@ class RecorderNode(Node):
                 self.errors.append(f"{joints}: {counts.get(joints, 0)} of the {n} joint states the dynamics node "
                                    f"announced on {done_of[joints]} were recorded")
                 self.get_logger().warning(self.errors[-1])
+        for topic, n in self.missed.items():
+            if topic in self.source_announced:
+                self.errors.append(f"{topic}: {n} of the {self.source_announced[topic]} messages the source announced "
+                                   f"on {wire.SOURCE_DONE_TOPIC} were not received")
+                self.get_logger().warning(self.errors[-1])
         announced = self.joint_states_announced
+        missed = self.missed
         self.writer.close()
         if self.rerun is not None:
             self.rerun.close()
@@ -559,6 +611,7 @@ class RecorderNode(Node):
                         "joint_states_announced": announced,
                         **({"legs_announced": {s: self.announced.get(wire.leg_topic(JOINT_STATES_TOPIC, s))
                                                for s in self.legs}} if self.legs else {}),
+                        "source_announced": dict(self.source_announced), "missed": missed,
                         "skipped": dict(self.skipped), "errors": self.errors, "stopped_by": stopped_by,
                         "wall_s": round(time.monotonic() - self._t0, 3)}
         (self.out / "recorder_summary.json").write_text(json.dumps(self.summary, indent=2) + "\n", encoding="utf-8")
@@ -599,6 +652,7 @@ def main(args: list[str] | None = None) -> int:
             lines = [f"{NODE_NAME}: {summary['messages']} messages written to {summary['recording']}"
                      + (f" (stopped by {stop['signal']})" if stop["signal"] else "")]
             lines += [f"  {topic:45s} {n:8d}" for topic, n in summary["written"].items()]
+            lines += [f"  missed {topic:38s} {n:8d}" for topic, n in summary["missed"].items()]
             text = "\n".join(lines)
             node.get_logger().info(lines[0])
             print(text, flush=True)
