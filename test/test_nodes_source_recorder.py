@@ -533,3 +533,112 @@ def test_after_the_sources_end_the_recorder_waits_for_the_dynamics_nodes_announc
     assert summary["joint_states_announced"] == 4
     assert summary["written"][wire.JOINT_STATES_TOPIC] == 4
     assert not [e for e in summary["errors"] if e.startswith(wire.JOINT_STATES_TOPIC)]
+
+
+STREAMER = textwrap.dedent("""
+    import json, sys, time
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from geometry_msgs.msg import WrenchStamped
+    from std_msgs.msg import String
+    from legfoot_ros import wire
+    stamps_path, count, announce = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+    rclpy.init()
+    node = rclpy.create_node("streamer")
+    topic = wire.forceplate_topic(1, "wrench")
+    pub = node.create_publisher(WrenchStamped, topic, QoSProfile(depth=1000))
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    done = node.create_publisher(String, wire.SOURCE_DONE_TOPIC, latched)
+    deadline = time.monotonic() + 20
+    while pub.get_subscription_count() < 1 or done.get_subscription_count() < 1:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if time.monotonic() > deadline:
+            sys.exit("no recorder matched")
+    out = open(stamps_path, "w")
+    i = 0
+    while count < 0 or i < count:          # count < 0: until killed, 200 Hz
+        ns = time.time_ns()
+        msg = WrenchStamped()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+        msg.wrench.force.z = float(i)
+        pub.publish(msg)
+        out.write(f"{ns}\\n")
+        out.flush()
+        i += 1
+        if i == 50:
+            print("streaming", flush=True)
+        time.sleep(0.005)
+    pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+    done.publish(String(data=json.dumps({"published": {topic: announce}, "marker_frames": 0})))
+    done.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+    print("sent", flush=True)
+    while True:
+        rclpy.spin_once(node, timeout_sec=0.1)
+""")
+
+
+def test_a_recorder_killed_mid_run_leaves_a_recording_recover_finishes(tmp_path):
+    """SIGKILL the recorder while a topic streams at 200 Hz: ``legfoot recording recover`` makes
+    the bag readable by rosbags and by the mcap reader, holding every message published up to
+    the chunk period (plus delivery slack) before the kill, without a gap."""
+    from legfoot_ros.cli import main as legfoot
+
+    period = 0.5
+    g = Graph(tmp_path, 61)
+    out = tmp_path / "rec"
+    stamps_file = tmp_path / "stamps.txt"
+    try:
+        g.start("recorder", "recorder", out=out, chunk_period_s=period)
+        args = [sys.executable, "-c", STREAMER, str(stamps_file), "-1", "0"]
+        o, e = open(tmp_path / "streamer.out", "w"), open(tmp_path / "streamer.err", "w")
+        g.procs["streamer"] = (subprocess.Popen(args, env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e,
+                                                start_new_session=True), o, e)
+        g.wait_for_text("streamer", "streaming", 60)
+        time.sleep(3.0)
+        kill_ns = time.time_ns()
+        g.signal("recorder", signal.SIGKILL)
+        g.wait("recorder", 10)
+    finally:
+        g.close()
+    bag = out / "recording"
+    assert not (out / "recorder_summary.json").exists()        # it was killed, not closed
+    assert legfoot(["recording", "recover", str(bag)]) == 0
+    topic = forceplate_topic(1, "wrench")
+    recorded = [s for s, _ in read_recording(bag)[topic]]      # rosbags
+    counts, _ = _mcap_counts(bag)                               # the mcap reader
+    assert counts[topic] == len(recorded)
+    published = [int(x) for x in stamps_file.read_text().split()]
+    assert recorded == [s for s in published if s <= recorded[-1]]   # a prefix of what was published, no gap
+    assert recorded[-1] >= kill_ns - int((period + 0.7) * 1e9), (kill_ns - recorded[-1]) / 1e9
+
+
+@pytest.mark.parametrize("published,announced", [(40, 40), (40, 55)])
+def test_the_recorder_counts_what_the_source_announced_and_it_missed(tmp_path, published, announced):
+    """The source's done document announces per-topic ``published`` counts: the recorder waits
+    for them (at most ``announced_wait_s``) and writes what never came to
+    recorder_summary.json's ``missed`` ({topic: n}), its errors and its console lines."""
+    g = Graph(tmp_path, 62 + announced)
+    out = tmp_path / "rec"
+    topic = forceplate_topic(1, "wrench")
+    try:
+        g.start("recorder", "recorder", out=out, announced_wait_s=1.0)
+        args = [sys.executable, "-c", STREAMER, str(tmp_path / "stamps.txt"), str(published), str(announced)]
+        o, e = open(tmp_path / "streamer.out", "w"), open(tmp_path / "streamer.err", "w")
+        g.procs["streamer"] = (subprocess.Popen(args, env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e,
+                                                start_new_session=True), o, e)
+        g.wait_for_text("streamer", "sent", 60)
+        g.signal("recorder", signal.SIGINT)
+        assert g.wait("recorder", 30) == 0, g.text("recorder")
+    finally:
+        g.close()
+    summary = json.loads((out / "recorder_summary.json").read_text())
+    assert summary["written"][topic] == published
+    assert summary["source_announced"] == {topic: announced}
+    if announced == published:
+        assert summary["missed"] == {} and not [x for x in summary["errors"] if x.startswith(topic)]
+    else:
+        assert summary["missed"] == {topic: announced - published}
+        assert [x for x in summary["errors"] if x.startswith(topic)] == [
+            f"{topic}: {announced - published} of the {announced} messages the source announced on "
+            f"{wire.SOURCE_DONE_TOPIC} were not received"]
+        assert f"missed {topic}" in g.text("recorder")
