@@ -155,3 +155,29 @@ def test_damaged_recordings_give_one_line_naming_the_file(tmp_path, capsys, kind
     assert rc == 1, err
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
     assert str(bag) in err and EXPECT[kind] in err, err
+
+
+def test_recover_refuses_a_closed_recording_damaged_later_and_leaves_it_as_it_is(tmp_path, capsys):
+    """Damaged bytes inside a closed recording are not a torn tail: recover exits 1 naming the
+    file and truncates nothing (the intact chunks after the damage stay)."""
+    w = _write_unclosed(tmp_path / "rec")
+    w.close()
+    (f,) = (tmp_path / "rec").glob("*.mcap")
+    first = scan_mcap(f).chunk_indexes[0]
+    data = bytearray(f.read_bytes())
+    data[first.chunk_start_offset + first.chunk_length // 2] ^= 0xFF
+    f.write_bytes(bytes(data))
+    assert main(["recording", "recover", str(tmp_path / "rec")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(f) in err and "not truncated" in err, err
+    assert f.read_bytes() == bytes(data)
+
+
+def test_recover_of_what_is_not_a_recording_is_one_line(tmp_path, capsys):
+    """An empty .mcap and a missing directory: exit 1, one line naming the path."""
+    (tmp_path / "rec").mkdir()
+    (tmp_path / "rec" / "rec.mcap").write_bytes(b"")
+    for path in (tmp_path / "rec", tmp_path / "missing"):
+        assert main(["recording", "recover", str(path)]) == 1
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and str(path) in err and "Traceback" not in err, err

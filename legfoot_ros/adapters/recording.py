@@ -855,7 +855,7 @@ def recording_summary(path: str | PathLike) -> dict[str, Any]:
     from rosbags.rosbag2 import Reader
     from ruamel.yaml import YAML
 
-    path = Path(path)
+    path = check_recording(path)
     topics: dict[str, dict[str, Any]] = {}
     with Reader(path) as reader:
         for c in reader.connections:

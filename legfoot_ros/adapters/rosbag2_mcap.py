@@ -427,6 +427,9 @@ class McapScan:
 
 
 _REC_HEAD = struct.Struct("<BQ")
+MAX_CHUNK_BYTES: Final = 1 << 30
+"""Uncompressed chunk size above which a chunk header is taken as damaged (ours are ~1 MiB);
+a bound on what one damaged length can make a reader allocate."""
 
 
 def _chunk_records(body: bytes, at: int) -> tuple[bytes, int, int, int, str]:
@@ -441,6 +444,8 @@ def _chunk_records(body: bytes, at: int) -> tuple[bytes, int, int, int, str]:
     raw = body[40 + nlen:40 + nlen + rlen]
     if len(raw) != rlen:
         raise McapDamageError(at, f"a chunk of {rlen} bytes of records holds {len(raw)}")
+    if usize > MAX_CHUNK_BYTES:
+        raise McapDamageError(at, f"a chunk that says it holds {usize} bytes (more than {MAX_CHUNK_BYTES})")
     if comp == "zstd":
         try:
             data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=usize)
