@@ -12,6 +12,11 @@ the uncompressed CRC and one message index per channel; the ``rosbag2`` metadata
 summary (schemas, channels, statistics, chunk indexes, metadata index, summary offsets) that
 readers seek to. A message's log time and publish time are both its ``stamp_ns``.
 
+Recordings survive a kill: chunks are bounded by size and time and flushed as written, and
+:func:`scan_mcap` / :func:`recover_mcap` read such a file record by record (each chunk
+CRC-checked), keep every complete chunk and finish it with a summary (``legfoot recording
+recover``).
+
 Batches of N messages of one size (:meth:`Rosbag2McapStorage.write_rows`) become N message
 records and their index entries with numpy, in one piece, instead of N Python calls; the small
 records (header, schema, channel, statistics, indexes, footer) are ``mcap.records``'.
@@ -25,6 +30,7 @@ the MCAP chunks, so the bag-level ``compression_format`` and ``compression_mode`
 
 from __future__ import annotations
 
+import io
 import os
 import struct
 import time
@@ -38,7 +44,7 @@ from typing import Any, BinaryIO, Final
 import numpy as np
 import yaml
 import zstandard
-from mcap.data_stream import RecordBuilder
+from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex, Schema,
                           Statistics, SummaryOffset)
@@ -115,7 +121,10 @@ class _Chunk:
 
 class Rosbag2McapStorage:
     """Writes a rosbag2 directory ``path`` (created; it must not exist) holding ``<name>.mcap``
-    and, on :meth:`close`, ``metadata.yaml``. Channels are numbered 1, 2, ... in order of
+    and ``metadata.yaml`` (written at once, rewritten at most every :data:`METADATA_PERIOD_S`
+    after a chunk, and exactly on :meth:`close`). A chunk is closed at ``chunk_size``
+    uncompressed bytes or ``chunk_period_s`` after its first record, written with its message
+    indexes and flushed (no fsync: it survives a killed process, not a power cut). Channels are numbered 1, 2, ... in order of
     :meth:`add_channel`; ``type_info(msgtype)`` gives a type's ``ros2msg`` definition (the
     schema) and RIHS01 hash."""
 
@@ -466,9 +475,6 @@ def _read_inner(data: bytes, at: int, scan: McapScan, entries: dict[int, list[tu
                 counts: dict[int, int]) -> tuple[int, int]:
     """Schemas, channels and messages of a chunk's records into ``scan`` / ``counts``;
     (first, last) log time. ``entries``: collect the (log time, offset) index entries too."""
-    from mcap.data_stream import ReadDataStream
-    import io
-
     pos, n = 0, len(data)
     lo, hi = 2**64 - 1, 0
     unpack = _REC_HEAD.unpack_from
@@ -516,13 +522,13 @@ def scan_mcap(path: Path, *, messages: bool = True) -> McapScan:
             scan.damage = McapDamageError(0, "no MCAP magic at the start" if size else "an empty file")
             return scan
         pos = len(MAGIC)
-        pending: tuple[int, int, int, int, int, str, dict[int, list[tuple[int, int]]]] | None = None
+        pending: tuple[int, int, int, int, int, str] | None = None    # the last chunk: start, length, times, size, compression
         index_offsets: dict[int, int] = {}
 
         def finish(at: int) -> None:
             nonlocal pending
             if pending is not None:
-                c_start, c_len, lo, hi, usize, comp, _ = pending
+                c_start, c_len, lo, hi, usize, comp = pending
                 has = lo <= hi
                 scan.chunk_indexes.append(ChunkIndex(
                     message_start_time=lo if has else 0, message_end_time=hi if has else 0,
@@ -549,6 +555,7 @@ def scan_mcap(path: Path, *, messages: bool = True) -> McapScan:
             if op == Opcode.CHUNK:
                 finish(pos)
                 body = f.read(length)
+                known = dict(scan.schemas), dict(scan.channels)
                 try:
                     data, c_lo, c_hi, usize, comp = _chunk_records(body, pos)
                     (nlen,) = struct.unpack_from("<I", body, 28)
@@ -560,11 +567,12 @@ def scan_mcap(path: Path, *, messages: bool = True) -> McapScan:
                     else:
                         lo, hi = (c_lo, c_hi) if c_lo or c_hi else (2**64 - 1, 0)
                 except McapDamageError as exc:
+                    scan.schemas, scan.channels = known    # nothing of a dropped chunk is kept
                     scan.damage = exc
                     break
                 for cid, k in counts.items():
                     scan.counts[cid] = scan.counts.get(cid, 0) + k
-                pending = (pos, 9 + length, lo, hi, usize, comp, entries)
+                pending = (pos, 9 + length, lo, hi, usize, comp)
                 scan.data_end = pos + 9 + length
                 scan.last_entries = entries
             elif op == Opcode.MESSAGE_INDEX:
@@ -595,13 +603,13 @@ def scan_mcap(path: Path, *, messages: bool = True) -> McapScan:
                 scan.damage = McapDamageError(pos, f"an unexpected record (opcode 0x{op:02x}) in the data section")
                 break
             pos += 9 + length
-        # torn: the last chunk's message indexes may be incomplete; they are rebuilt on recovery
+        # torn: the last chunk's message indexes may be incomplete; they are dropped and rebuilt
+        # on recovery (from last_entries)
         if pending is not None:
-            c_start, c_len = pending[0], pending[1]
-            if scan.data_end != c_start + c_len or index_offsets:
-                scan.data_end = c_start + c_len
+            c_end = pending[0] + pending[1]
+            scan.data_end = c_end
             index_offsets.clear()
-            finish(c_start + c_len)
+            finish(c_end)
         return scan
 
 
