@@ -181,3 +181,34 @@ def test_recover_of_what_is_not_a_recording_is_one_line(tmp_path, capsys):
         assert main(["recording", "recover", str(path)]) == 1
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and str(path) in err and "Traceback" not in err, err
+
+
+def test_another_writers_lz4_mcap_is_accepted_and_gets_its_metadata_rebuilt(tmp_path):
+    """An intact MCAP of another writer (the mcap library, lz4 chunks) without metadata.yaml:
+    the check asks for recovery, recover counts its messages, leaves the MCAP as it is and
+    writes metadata.yaml, and then the recording passes the check."""
+    from mcap.writer import CompressionType, Writer
+
+    from legfoot_ros.adapters.errors import RecordingCutShortError
+    from legfoot_ros.adapters.recording import check_recording, recover_recording
+
+    bag = tmp_path / "other"
+    bag.mkdir()
+    cdr = b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00"               # std_msgs/String "a"
+    with open(bag / "other.mcap", "wb") as f:
+        w = Writer(f, compression=CompressionType.LZ4)
+        w.start("ros2", "other")
+        sid = w.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        cid = w.register_channel("/chatter", "cdr", sid)
+        for i in range(500):
+            w.add_message(cid, T0 + i, cdr, T0 + i)
+        w.finish()
+    before = (bag / "other.mcap").read_bytes()
+    with pytest.raises(RecordingCutShortError, match="metadata.yaml"):
+        check_recording(bag)
+    rec = recover_recording(bag)
+    assert rec.already_complete and rec.messages == 500
+    assert (bag / "other.mcap").read_bytes() == before
+    assert check_recording(bag) == bag
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["message_count"] == 500 and info["topics_with_message_count"][0]["topic_metadata"]["name"] == "/chatter"

@@ -460,10 +460,18 @@ def _chunk_records(body: bytes, at: int) -> tuple[bytes, int, int, int, str]:
             data = zstandard.ZstdDecompressor().decompress(raw, max_output_size=usize)
         except zstandard.ZstdError as exc:
             raise McapDamageError(at, f"a chunk that does not decompress ({exc})") from None
+    elif comp == "lz4":                   # other writers' (ros2 bag record's presets)
+        try:
+            import lz4.frame
+            data = lz4.frame.decompress(raw)
+        except ImportError:
+            raise McapDamageError(at, "an lz4 chunk, and the lz4 package is not installed") from None
+        except RuntimeError as exc:
+            raise McapDamageError(at, f"a chunk that does not decompress ({exc})") from None
     elif comp == "":
         data = raw
     else:
-        raise McapDamageError(at, f"a chunk compressed with {comp!r} (expected zstd or none)")
+        raise McapDamageError(at, f"a chunk compressed with {comp!r} (expected zstd, lz4 or none)")
     if len(data) != usize:
         raise McapDamageError(at, f"a chunk of {len(data)} bytes where its header says {usize}")
     if crc and zlib.crc32(data) != crc:
@@ -597,7 +605,14 @@ def scan_mcap(path: Path, *, messages: bool = True) -> McapScan:
             elif op in (Opcode.HEADER, Opcode.METADATA, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.ATTACHMENT):
                 finish(pos)
                 scan.last_entries = {}
-                f.seek(length, 1)
+                if op in (Opcode.SCHEMA, Opcode.CHANNEL):     # other writers put them outside chunks too
+                    try:
+                        _read_inner(head + f.read(length), pos, scan, None, {})
+                    except McapDamageError as exc:
+                        scan.damage = exc
+                        break
+                else:
+                    f.seek(length, 1)
                 scan.data_end = pos + 9 + length
             else:
                 scan.damage = McapDamageError(pos, f"an unexpected record (opcode 0x{op:02x}) in the data section")
