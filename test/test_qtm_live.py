@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import socket
+import struct
 import time
 from pathlib import Path
 
@@ -329,3 +330,112 @@ def test_stalled_stream_is_probed(synthetic, answer_probe):
     else:
         lost = of(statuses, ConnectionLost)
         assert lost and "no answer" in lost[0].reason and len(of(statuses, Connected)) >= 2
+
+
+# ---------------------------------------------------------------------------- protocol faults (issue #15)
+from legfoot_ros.adapters.qtm_emulator import FrameFault  # noqa: E402
+from legfoot_ros.adapters.qtm_live import FrameDropped, ProtocolError, TimestampSteppedBack  # noqa: E402
+
+
+def test_size_0_header_is_a_protocol_error_the_connection_is_dropped_and_retried(synthetic):
+    """The emulator writes a header announcing 0 bytes before frame 20 (the SDK's receiver would
+    loop on it forever): the client reports one ProtocolError naming the size, loses and
+    re-opens the connection, and frames come again in a second session, without the process
+    spinning (CPU time well below the wall time of the run)."""
+    emu = QtmEmulator(synthetic, rate_scale=2.0)
+    emu.faults[20] = FrameFault(raw_before=struct.pack("<II", 0, 1))  # a Command packet of size 0
+    cpu0, t0 = time.process_time(), time.monotonic()
+    with emu, QtmLiveThread("127.0.0.1", emu.port, queue_size=1000, backoff_initial_s=0.02) as th:
+        frames, statuses = collect(th, lambda fr, st: any(f.session == 2 for f in fr) and len(fr) >= 40)
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - t0
+    errors = of(statuses, ProtocolError)
+    assert len(errors) == 1 and errors[0].dropped and "size 0" in errors[0].message
+    assert th.stats.protocol_errors == 1 and th.stats.connection_losses == 1
+    assert len(of(statuses, Connected)) == 2 and any(f.session == 2 for f in frames)
+    assert max(f.frame_number for f in frames if f.session == 1) < 20
+    assert cpu < 0.8 * wall, (cpu, wall)
+
+
+def test_malformed_force_component_drops_that_frame_with_one_line_and_no_traceback(synthetic, capfd):
+    """Frame 15's Force component announces 3 plates more than it carries: that frame is dropped
+    and counted (packets_malformed 1, one ProtocolError that keeps the connection), frame 16
+    follows on the same connection, and nothing (no SDK or asyncio traceback) reaches stderr."""
+    emu = QtmEmulator(synthetic, rate_scale=4.0)
+    emu.faults[15] = FrameFault(corrupt_force=True)
+    with emu, QtmLiveThread("127.0.0.1", emu.port, queue_size=1000) as th:
+        frames, statuses = collect(th, lambda fr, st: len(fr) >= 30)
+    numbers = [f.frame_number for f in frames]
+    assert 15 not in numbers and 14 in numbers and 16 in numbers
+    errors = of(statuses, ProtocolError)
+    assert len(errors) == 1 and not errors[0].dropped and "frame 15" in errors[0].message
+    assert th.stats.packets_malformed == 1 and th.stats.protocol_errors == 0 and th.stats.internal_errors == 0
+    assert th.stats.connections == 1 and not of(statuses, ConnectionLost)
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "data_received" not in err, err
+
+
+def test_duplicate_frame_numbers_are_dropped_and_counted_not_restarts(synthetic):
+    """Frame 20 is sent three times: the two copies are dropped (duplicates 2, FrameDropped
+    'duplicate'), the frames delivered are 1, 2, 3 ... without a gap, and no restart or skip
+    is reported."""
+    emu = QtmEmulator(synthetic, rate_scale=4.0)
+    emu.faults[20] = FrameFault(repeat=2)
+    with emu, QtmLiveThread("127.0.0.1", emu.port, queue_size=1000) as th:
+        frames, statuses = collect(th, lambda fr, st: len(fr) >= 40)
+    numbers = [f.frame_number for f in frames]
+    assert numbers == list(range(1, len(numbers) + 1))
+    dropped = of(statuses, FrameDropped)
+    assert [(d.cause, d.frame_number) for d in dropped] == [("duplicate", 20)] * 2
+    assert th.stats.duplicates == 2 and th.stats.restarts == 0 and th.stats.frames_skipped == 0
+    assert not of(statuses, MeasurementRestarted) and not of(statuses, FramesSkipped)
+    assert all(f.measurement == 1 for f in frames)
+
+
+def test_a_single_frame_number_stepping_back_is_a_stray_not_a_restart(synthetic):
+    """Frame 30 carries frame number 5 (a stray): it is dropped (stepped_back 1), the numbering
+    goes on at 31 in the same measurement, and the one real frame missing (30) is counted as
+    skipped; no restart."""
+    emu = QtmEmulator(synthetic, rate_scale=4.0)
+    emu.faults[30] = FrameFault(frame_number=5)
+    with emu, QtmLiveThread("127.0.0.1", emu.port, queue_size=1000) as th:
+        frames, statuses = collect(th, lambda fr, st: len(fr) >= 50)
+    numbers = [f.frame_number for f in frames]
+    assert numbers == [n for n in range(1, len(numbers) + 2) if n != 30]
+    dropped = of(statuses, FrameDropped)
+    assert [(d.cause, d.frame_number, d.previous_frame) for d in dropped] == [("stepped_back", 5, 29)]
+    assert th.stats.stepped_back == 1 and th.stats.restarts == 0 and th.stats.frames_skipped == 1
+    assert not of(statuses, MeasurementRestarted) and all(f.measurement == 1 for f in frames)
+
+
+def test_a_real_restart_without_events_counts_one_restart_and_keeps_its_first_frame(synthetic):
+    """The measurement restarts without QTM's events (frame numbers start again at 1 and go on):
+    one restart, no stray, no duplicate, and measurement 2 delivers frames 1, 2, 3 ... from its
+    first frame on."""
+    with QtmEmulator(synthetic, rate_scale=4.0) as emu, QtmLiveThread("127.0.0.1", emu.port, queue_size=1000) as th:
+        before, st1 = collect(th, lambda fr, st: len(fr) >= 20)
+        emu.restart_measurement(events=False)
+        after, st2 = collect(th, lambda fr, st: sum(f.measurement == 2 for f in fr) >= 20)
+    statuses = st1 + st2
+    second = [f.frame_number for f in before + after if f.measurement == 2]
+    assert second == list(range(1, len(second) + 1))
+    assert th.stats.restarts == 1 and len(of(statuses, MeasurementRestarted)) == 1
+    assert th.stats.stepped_back == 0 and th.stats.duplicates == 0 and not of(statuses, FrameDropped)
+
+
+def test_timestamp_stepping_back_while_frame_numbers_advance_is_counted_and_delivered(synthetic):
+    """From frame 40 on QTM's timestamps are 1 s earlier while the frame numbers go on: every
+    frame is delivered with QTM's own timestamp, the step is counted once (timestamps_back 1,
+    one TimestampSteppedBack naming frame 40), and it is neither a restart nor a drop."""
+    emu = QtmEmulator(synthetic, rate_scale=4.0)
+    emu.faults[40] = FrameFault(timestamp_step_us=-1_000_000)
+    with emu, QtmLiveThread("127.0.0.1", emu.port, queue_size=1000) as th:
+        frames, statuses = collect(th, lambda fr, st: len(fr) >= 60)
+    numbers = [f.frame_number for f in frames]
+    assert numbers == list(range(1, len(numbers) + 1))
+    ts = np.array([f.timestamp_s for f in frames])
+    rate = synthetic.markers.rate_hz
+    np.testing.assert_allclose(ts, (np.array(numbers) - 1) / rate - np.where(np.array(numbers) >= 40, 1.0, 0.0),
+                               atol=1e-6)
+    steps = of(statuses, TimestampSteppedBack)
+    assert len(steps) == 1 and steps[0].frame_number == 40 and th.stats.timestamps_back == 1
+    assert th.stats.restarts == 0 and th.stats.duplicates == th.stats.stepped_back == 0

@@ -48,7 +48,9 @@ follows), ``StreamFrames Stop`` (no reply), ``TakeControl [password]``, ``Releas
 else, a component it does not have, UDP streaming, an XML packet (SetParameters) or a malformed
 packet is answered with an Error packet naming what was expected and what came; the connection
 stays open (a header whose size cannot be right, < 8 bytes or > :data:`MAX_PACKET_BYTES`,
-closes that connection after the Error, since the byte stream cannot be re-synchronised).
+closes that connection after the Error, since the byte stream cannot be re-synchronised: so a
+connection holds at most that much of a partial packet). At most ``max_clients``
+(:data:`MAX_CLIENTS`) connections are served at once; one more gets an Error and is closed.
 
 The measurement is shared by every client, as in QTM: it starts when a client asks for frames
 while none is running (or with ``Start``), runs in real time times ``rate_scale`` whether
@@ -60,7 +62,9 @@ Tests and benchmarks use it in-process: ``QtmEmulator(trial).start()`` (port 0: 
 port, returned), :meth:`QtmEmulator.drop_clients` (cut every connection, optionally refusing
 new ones for a while), :meth:`QtmEmulator.restart_measurement` (frame numbers start again,
 events sent, optionally another label set), :attr:`QtmEmulator.on_frame_sent` (a hook with the
-frame number and ``time.perf_counter()`` just before a frame is written), :meth:`QtmEmulator.stop`.
+frame number and ``time.perf_counter()`` just before a frame is written), :attr:`QtmEmulator.faults`
+(:class:`FrameFault` by frame number: another frame number, duplicates, a timestamp step, a corrupt
+Force component, raw bytes such as a size-0 header), :meth:`QtmEmulator.stop`.
 Everything binds to 127.0.0.1 unless told otherwise.
 """
 
@@ -87,8 +91,11 @@ MIN_VERSION = (1, 18)
 MAX_VERSION = (1, 25)
 """Protocol versions accepted by ``Version`` (the qtm-rt 3.1 SDK asks for 1.25)."""
 FIRST_FRAME_NUMBER = 1
-MAX_PACKET_BYTES = 1 << 20
-"""A client packet announcing more than this (or fewer than 8 bytes) is malformed."""
+MAX_PACKET_BYTES = 64 << 10
+"""A client packet announcing more than this (or fewer than 8 bytes) is malformed: what one
+connection may hold as a partial packet (clients send commands of a few bytes)."""
+MAX_CLIENTS = 32
+"""Connections served at once; one more gets an Error packet and is closed."""
 MAX_CLIENT_BACKLOG_BYTES = 4 << 20
 """Frames are skipped for a client whose unsent data exceed this."""
 DEFAULT_PORT = 22223
@@ -117,6 +124,23 @@ _PLATE_HEADER = struct.Struct("<iii")
 
 class EmulatorError(LegfootError):
     """The emulator cannot serve what it was given (trial, labels, port)."""
+
+
+@dataclass(frozen=True)
+class FrameFault:
+    """A fault injected into one frame's Data packet (tests and benchmarks of a client), keyed by
+    frame number in :attr:`QtmEmulator.faults`; every field's default leaves the frame as it is."""
+
+    frame_number: int | None = None
+    """Send this frame number instead of the frame's own (e.g. a stray number stepping back)."""
+    repeat: int = 0
+    """Send the packet this many more times (duplicate frame numbers)."""
+    timestamp_step_us: int = 0
+    """From this frame on, timestamps are shifted by this (µs; < 0: QTM's clock steps back)."""
+    corrupt_force: bool = False
+    """The Force component announces 3 plates more than it carries (its size stays right)."""
+    raw_before: bytes = b""
+    """Bytes written to the client before the packet (e.g. a header announcing 0 bytes)."""
 
 
 def packet(ptype: int, payload: bytes = b"") -> bytes:
@@ -228,7 +252,9 @@ class QtmEmulator:
 
     def __init__(self, trial: Trial, *, host: str = "127.0.0.1", port: int = 0, rate_scale: float = 1.0,
                  loop: bool = False, labels: Sequence[str] | None = None, force_coordinates: str = "plate",
-                 cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N) -> None:
+                 cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N, max_clients: int = MAX_CLIENTS) -> None:
+        if not (isinstance(max_clients, int) and max_clients >= 1):
+            raise EmulatorError(f"max_clients: expected an integer >= 1, got {max_clients!r}")
         if not (isinstance(rate_scale, (int, float)) and math.isfinite(rate_scale) and rate_scale > 0):
             raise EmulatorError(f"rate_scale: expected a positive number, got {rate_scale!r}")
         if force_coordinates not in ("plate", "lab"):
@@ -254,8 +280,13 @@ class QtmEmulator:
         self.on_frame_sent: Callable[[int, float], None] | None = None
         """Called in the server thread after each frame is written: (frame number, perf_counter s
         just before the write)."""
+        self.max_clients = max_clients
+        self.faults: dict[int, FrameFault] = {}
+        """Faults to inject, by frame number (:class:`FrameFault`); set before the frame is due."""
+        self._ts_shift_us = 0
         self.stats = {"connections": 0, "commands": 0, "errors_sent": 0, "frames_sent": 0,
-                      "measurements": 0, "dropped_connections": 0}
+                      "measurements": 0, "dropped_connections": 0, "refused_connections": 0,
+                      "malformed_packets": 0}
         self._clients: list[_Client] = []
         self._aloop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
@@ -442,6 +473,7 @@ class QtmEmulator:
         self._running = True
         self._state = EVENT_RT_FROM_FILE_STARTED
         self._g_next = 0
+        self._ts_shift_us = 0
         self._t0 = asyncio.get_running_loop().time()
         self.stats["measurements"] += 1
         for c in self._clients:
@@ -494,6 +526,9 @@ class QtmEmulator:
 
     def _send_frame(self, g: int) -> None:
         sent = False
+        fault = self.faults.get(FIRST_FRAME_NUMBER + g) if self.faults else None
+        if fault is not None:
+            self._ts_shift_us += fault.timestamp_step_us
         t_send = time.perf_counter()  # before the write: a client may have the frame before this thread goes on
         for c in self._clients:
             if not c.streaming or c.transport.is_closing():
@@ -503,7 +538,10 @@ class QtmEmulator:
             if c.transport.get_write_buffer_size() > MAX_CLIENT_BACKLOG_BYTES:
                 c.frames_skipped += 1
                 continue
-            c.transport.write(self._data_packet(g, c.components, c.last_g))
+            data = self._data_packet(g, c.components, c.last_g, fault)
+            if fault is not None:
+                data = fault.raw_before + data * (1 + fault.repeat)
+            c.transport.write(data)
             c.last_g = g
             c.frames_sent += 1
             sent = True
@@ -525,10 +563,13 @@ class QtmEmulator:
         return False
 
     # ------------------------------------------------------------------ packets
-    def _data_packet(self, g: int, components: Sequence[str], last_g: int | None) -> bytes:
-        """The Data packet of global frame ``g``; force samples of the frames after ``last_g``."""
+    def _data_packet(self, g: int, components: Sequence[str], last_g: int | None,
+                     fault: FrameFault | None = None) -> bytes:
+        """The Data packet of global frame ``g``; force samples of the frames after ``last_g``;
+        ``fault``'s frame number and force corruption applied (its timestamp step is in
+        ``_ts_shift_us``)."""
         k = g % self.n_frames
-        timestamp_us = int(round(g * 1e6 / self.camera_rate_hz))
+        timestamp_us = int(round(g * 1e6 / self.camera_rate_hz)) + self._ts_shift_us
         parts = []
         for name in components:
             ctype = SERVED_COMPONENTS[name]
@@ -548,7 +589,8 @@ class QtmEmulator:
                 body = _3D_HEADER.pack(len(seen), 0, 0) + rec.tobytes()
             elif ctype == COMPONENT_FORCE:
                 first = g if last_g is None or last_g >= g or g - last_g > self.n_frames else last_g + 1
-                body = struct.pack("<i", len(self._plates)) + b"".join(
+                extra = 3 if fault is not None and fault.corrupt_force else 0
+                body = struct.pack("<i", len(self._plates) + extra) + b"".join(
                     self._plate_block(pl, first, g) for pl in self._plates)
             else:  # force single: the latest sample of the frame (NaN if none)
                 chunks = [struct.pack("<i", len(self._plates))]
@@ -558,7 +600,8 @@ class QtmEmulator:
                     chunks.append(struct.pack("<i", pl.index) + rec.tobytes())
                 body = b"".join(chunks)
             parts.append(_COMPONENT_HEADER.pack(_COMPONENT_HEADER.size + len(body), ctype) + body)
-        payload = _DATA_HEADER.pack(timestamp_us, (FIRST_FRAME_NUMBER + g) & 0xFFFFFFFF, len(parts)) + b"".join(parts)
+        number = FIRST_FRAME_NUMBER + g if fault is None or fault.frame_number is None else fault.frame_number
+        payload = _DATA_HEADER.pack(timestamp_us, number & 0xFFFFFFFF, len(parts)) + b"".join(parts)
         return packet(PACKET_DATA, payload)
 
     def _plate_block(self, pl: _PlateFeed, g_first: int, g_last: int) -> bytes:
@@ -637,6 +680,12 @@ class QtmEmulator:
 
     # ------------------------------------------------------------------ client handling
     def _client_connected(self, c: _Client) -> None:
+        if len(self._clients) >= self.max_clients:
+            self.stats["refused_connections"] += 1
+            self._error(c, f"Too many connections: expected at most {self.max_clients} clients at once, got one "
+                           f"more; closing the connection")
+            c.transport.close()
+            return
         self._clients.append(c)
         self.stats["connections"] += 1
         c.transport.write(text_packet(PACKET_COMMAND, "QTM RT Interface connected"))
@@ -659,6 +708,7 @@ class QtmEmulator:
         while len(c.buffer) >= _HEADER.size:
             size, ptype = _HEADER.unpack_from(c.buffer, 0)
             if size < _HEADER.size or size > MAX_PACKET_BYTES:
+                self.stats["malformed_packets"] += 1
                 self._error(c, f"Malformed packet: expected a size of 8 to {MAX_PACKET_BYTES} bytes in the "
                                f"header, got {size}; closing the connection")
                 c.buffer.clear()
@@ -844,5 +894,5 @@ def marker_map_labels(name_or_path: str, available: Sequence[str]) -> list[str]:
     return labels
 
 
-__all__ = ["QtmEmulator", "EmulatorError", "marker_map_labels", "MIN_VERSION", "MAX_VERSION",
+__all__ = ["QtmEmulator", "EmulatorError", "FrameFault", "MAX_CLIENTS", "MAX_PACKET_BYTES", "marker_map_labels", "MIN_VERSION", "MAX_VERSION",
            "FIRST_FRAME_NUMBER", "DEFAULT_PORT", "packet", "text_packet"]

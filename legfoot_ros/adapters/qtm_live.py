@@ -42,6 +42,7 @@ import asyncio
 import collections
 import logging
 import math
+import struct
 import threading
 import time
 import xml.etree.ElementTree as ET
@@ -62,6 +63,11 @@ logging.getLogger("qtm_rt").addHandler(logging.NullHandler())
 DEFAULT_PORT = 22223
 PROTOCOL_VERSION = "1.25"
 COMPONENTS = ("3d", "force")
+MAX_PACKET_BYTES = 16 << 20
+"""A packet header announcing more than this (or fewer than its own 8 bytes) is a protocol error:
+the connection is dropped (and retried) rather than buffered or spun on."""
+PACKET_TYPES = range(0, 9)
+"""The RT protocol's packet types (Error 0 .. QTMFile 8); any other is a protocol error."""
 
 
 # ============================================================================ errors
@@ -164,6 +170,18 @@ class LiveStats:
     label_changes: int = 0
     queue_dropped: int = 0
     last_frame_number: int | None = None
+    protocol_errors: int = 0
+    """Connections dropped for a packet header that cannot be right (size, type) or undecodable."""
+    packets_malformed: int = 0
+    """Data packets whose components could not be decoded (dropped, the connection kept)."""
+    duplicates: int = 0
+    """Frames dropped: the same frame number as the previous frame."""
+    stepped_back: int = 0
+    """Frames dropped: a single frame number below the previous one, the numbering going on after it."""
+    timestamps_back: int = 0
+    """Frames delivered whose QTM timestamp did not advance while their frame number did."""
+    internal_errors: int = 0
+    """Exceptions caught in the client's event loop (logged as one line each)."""
 
 
 # ============================================================================ statuses
@@ -242,6 +260,34 @@ class QtmEventReceived(QtmStatus):
     event: str = ""
 
 
+@dataclass
+class ProtocolError(QtmStatus):
+    """QTM sent bytes the client cannot use; ``dropped`` True: the connection is dropped and
+    retried (the stream cannot be re-synchronised), False: only that packet is dropped."""
+
+    reason: str = ""
+    dropped: bool = True
+
+
+@dataclass
+class FrameDropped(QtmStatus):
+    """A frame not delivered: ``cause`` 'duplicate' (the previous frame number again) or
+    'stepped_back' (one frame number below the previous one, the numbering going on after it)."""
+
+    frame_number: int = 0
+    previous_frame: int = 0
+    cause: str = ""
+
+
+@dataclass
+class TimestampSteppedBack(QtmStatus):
+    """QTM's timestamp did not advance while the frame number did (the frame is delivered)."""
+
+    frame_number: int = 0
+    timestamp_s: float = 0.0
+    previous_timestamp_s: float = 0.0
+
+
 # ============================================================================ parameters
 def _text(node: ET.Element | None, tag: str, what: str) -> str:
     child = node.find(tag) if node is not None else None
@@ -309,6 +355,7 @@ def parse_parameters(xml: str | bytes) -> QtmParameters:
 
 
 # ============================================================================ packet decoding
+_RT_HEADER = struct.Struct("<II")  # packet size (including these 8 bytes), type
 _3D_HEADER_SIZE = 8  # marker count uint32, drop rate int16, out-of-sync rate int16
 _PLATE_HEADER_SIZE = 12  # id, force count, force number (int32)
 
@@ -361,6 +408,70 @@ def convert_plate(setup: PlateSetup, params: QtmParameters, records: np.ndarray,
                              setup.centre_m, force_coordinates == "plate", -1.0 if force_sign == "on_plate" else 1.0,
                              params.lab_to_qtm, cop_threshold_n, out[0], out[1], out[2], out[3])
     return PlateSamples(setup.index, setup.name, numbers, times, out[0], out[1], out[2], out[3])
+
+
+# ============================================================================ a bounded receiver
+_GUARDED_PROTOCOL = None
+
+
+def _guarded_protocol_class():
+    """``qtm_rt.protocol.QTMProtocol`` with its byte stream checked before the SDK sees it
+    (built on first use: the SDK is imported only when connecting).
+
+    The SDK's receiver loops forever on a header announcing 0 bytes (it never advances) and
+    lets any exception out of ``data_received`` (asyncio then prints a traceback and closes the
+    transport). Here every header is checked (size 8 to :data:`MAX_PACKET_BYTES`, a known type);
+    a bad one, or an exception while the SDK handles a packet, calls ``on_protocol_error`` with
+    a one-line reason and aborts the transport (the client then reconnects)."""
+    global _GUARDED_PROTOCOL
+    if _GUARDED_PROTOCOL is not None:
+        return _GUARDED_PROTOCOL
+    from qtm_rt.protocol import QRTCommandException, QTMProtocol
+
+    class GuardedProtocol(QTMProtocol):
+        def __init__(self, *, on_protocol_error: Callable[[str], None], **kwargs) -> None:
+            super().__init__(**kwargs)
+            self.on_protocol_error = on_protocol_error
+            self._buf = bytearray()
+            self._failed = False
+
+        def data_received(self, data: bytes) -> None:
+            if self._failed:
+                return
+            buf = self._buf
+            buf += data
+            pos, n = 0, len(buf)
+            while n - pos >= 8:
+                size, ptype = _RT_HEADER.unpack_from(buf, pos)
+                if not (8 <= size <= MAX_PACKET_BYTES) or ptype not in PACKET_TYPES:
+                    self._fail(f"expected a packet header of 8 to {MAX_PACKET_BYTES} bytes and a type 0 to 8, got "
+                               f"size {size}, type {ptype}")
+                    return
+                if n - pos < size:
+                    break
+                pos += size
+            if pos == 0:
+                return
+            chunk = bytes(buf[:pos])
+            del buf[:pos]
+            try:
+                self._receiver.data_received(chunk)  # whole packets only: the SDK's buffer stays empty
+            except Exception as exc:  # noqa: BLE001 - the SDK's (or a callback's) failure: one line, not a traceback
+                self._fail(f"a packet could not be handled: {type(exc).__name__}: {exc}")
+
+        def _fail(self, reason: str) -> None:
+            self._failed = True
+            self._buf.clear()
+            self.on_protocol_error(reason)
+            for future in self.request_queue:  # commands waiting for a reply get the error at once
+                if not future.done():
+                    future.set_exception(QRTCommandException(f"protocol error: {reason}"))
+            self.request_queue.clear()
+            if self.transport is not None:
+                self.transport.abort()
+
+    _GUARDED_PROTOCOL = GuardedProtocol
+    return GuardedProtocol
 
 
 # ============================================================================ the client
@@ -428,6 +539,9 @@ class QtmLiveClient:
         self._mismatch_refetched = False
         self._mismatch_reported = False
         self._probing = False
+        self._held: LiveFrame | None = None
+        self._last_ts: float | None = None
+        self._protocol_error = ""
 
     # ------------------------------------------------------------------ public
     def backoff_delay(self, attempt: int) -> float:
@@ -447,6 +561,7 @@ class QtmLiveClient:
         """Connect, stream and deliver frames until :meth:`stop` (see the class docstring)."""
         self._on_frame, self._on_status = on_frame, on_status
         self._loop = asyncio.get_running_loop()
+        self._loop.set_exception_handler(self._loop_exception)
         self._stop = asyncio.Event()
         failures = 0
         try:
@@ -473,9 +588,50 @@ class QtmLiveClient:
                     await self._sleep(self.backoff_initial_s)
         finally:
             self._close_conn()
+            self._loop.set_exception_handler(None)
             self._loop = None
 
     # ------------------------------------------------------------------ internals
+    def _loop_exception(self, loop, context: dict) -> None:
+        """What asyncio would print as a traceback (a failed callback or transport): one status
+        line, counted in ``stats.internal_errors``."""
+        exc = context.get("exception")
+        self.stats.internal_errors += 1
+        what = f"{type(exc).__name__}: {exc}" if exc is not None else str(context.get("message", "?"))
+        self._status(QtmStatus(f"QTM client: {context.get('message', 'error')} ({what})"))
+
+    def _on_protocol_error(self, reason: str) -> None:
+        self.stats.protocol_errors += 1
+        self._protocol_error = f"protocol error: {reason}"
+        self._status(ProtocolError(f"QTM at {self.host}:{self.port}: {reason}; dropping the connection",
+                                   reason=reason, dropped=True))
+
+    async def _open(self):
+        """``qtm_rt.connect`` with :func:`_guarded_protocol_class`'s protocol; the connection, or
+        QtmConnectionError."""
+        from qtm_rt.protocol import QRTCommandException
+        from qtm_rt.qrt import QRTConnection
+
+        loop = asyncio.get_running_loop()
+        lost = self._lost
+
+        def on_disconnect(exc) -> None:
+            self._lost_reason = self._protocol_error or (f"{type(exc).__name__}: {exc}" if exc else "closed by QTM")
+            lost.set()
+
+        cls = _guarded_protocol_class()
+        _, protocol = await loop.create_connection(
+            lambda: cls(loop=loop, on_event=self._on_event, on_disconnect=on_disconnect,
+                        on_protocol_error=self._on_protocol_error), self.host, self.port)
+        try:
+            await protocol.set_version(self.version)
+        except QRTCommandException as exc:
+            if protocol.transport is not None:
+                protocol.transport.close()
+            raise QtmConnectionError(f"QTM at {self.host}:{self.port}: expected an RT server accepting protocol "
+                                     f"{self.version}, got {exc}") from None
+        return QRTConnection(protocol, timeout=self.command_timeout_s)
+
     def _status(self, status: QtmStatus) -> None:
         if self._on_status is not None:
             self._on_status(status)
@@ -501,27 +657,15 @@ class QtmLiveClient:
     async def _connect(self):
         """Connect, set the version, read the parameters; QtmConnectionError if QTM cannot be
         reached or does not answer as QTM."""
-        import qtm_rt
         from qtm_rt.protocol import QRTCommandException
 
         where = f"QTM at {self.host}:{self.port}"
         self._lost = asyncio.Event()
-        lost = self._lost
-
-        def on_disconnect(exc) -> None:
-            self._lost_reason = f"{type(exc).__name__}: {exc}" if exc else "closed by QTM"
-            lost.set()
-
+        self._protocol_error = ""
         try:
-            conn = await asyncio.wait_for(qtm_rt.connect(self.host, self.port, version=self.version,
-                                                         on_event=self._on_event, on_disconnect=on_disconnect,
-                                                         timeout=self.command_timeout_s),
-                                          self.command_timeout_s + 2.0)
+            conn = await asyncio.wait_for(self._open(), self.command_timeout_s + 2.0)
         except (asyncio.TimeoutError, OSError) as exc:
             raise QtmConnectionError(f"{where}: expected an RT server, got {type(exc).__name__} {exc}") from None
-        if conn is None:
-            raise QtmConnectionError(f"{where}: expected an RT server accepting protocol {self.version}, got "
-                                     f"a refused connection or version")
         self._conn = conn
         try:
             xml = await conn.get_parameters(["general", "3d", "force"])
@@ -573,7 +717,7 @@ class QtmLiveClient:
             started.add_done_callback(lambda t: t.cancelled() or t.exception())  # retrieved: no warning
         else:
             exc = started.exception()
-            if isinstance(exc, QRTCommandException):
+            if isinstance(exc, QRTCommandException) and not self._protocol_error:
                 self._status(ConnectionLost(f"QTM refused StreamFrames {self.frames} 3D Force: {exc}",
                                             last_frame_number=self._last_fn, reason=str(exc)))
                 self._close_conn()
@@ -612,6 +756,7 @@ class QtmLiveClient:
             self._status(ConnectionLost(f"connection to QTM at {self.host}:{self.port} lost after frame "
                                         f"{self._last_fn}: {self._lost_reason}; reconnecting",
                                         last_frame_number=self._last_fn, reason=self._lost_reason))
+        self._flush_held()
         self._close_conn()
 
     def _on_event(self, event) -> None:
@@ -670,8 +815,12 @@ class QtmLiveClient:
         params = self.parameters
         assert params is not None
         received = time.perf_counter()
-        fn, ts = int(packet.framenumber), packet.timestamp * 1e-6
-        c3d = _component_3d(packet)
+        try:
+            fn, ts = int(packet.framenumber), packet.timestamp * 1e-6
+            c3d = _component_3d(packet)
+        except (ValueError, IndexError, KeyError, struct.error) as exc:
+            self._malformed(packet, exc)
+            return
         if c3d is not None and c3d[0] != len(params.labels):
             if self._mismatch_refetched:  # read again already, still not matching: discard
                 self.stats.frames_discarded += 1
@@ -687,25 +836,34 @@ class QtmLiveClient:
             self._schedule_refetch()
             return
         self._mismatch_refetched = self._mismatch_reported = False
-        if c3d is None:
-            positions = np.full((len(params.labels), 3), np.nan)
-        else:
-            positions = (c3d[1].astype(float) * 1e-3) @ params.lab_to_qtm
-        plates = []
-        for pid, number, rec in _component_force(packet) or []:
-            setup = self._plate_by_id.get(pid)
-            if setup is None:
-                continue
-            plates.append(convert_plate(setup, params, rec, number, ts, force_coordinates=self.force_coordinates,
-                                        force_sign=self.force_sign, cop_threshold_n=self.cop_threshold_n))
-        skipped = self._sequence(fn)
-        self._last_fn = fn
-        self.stats.last_frame_number = fn
-        self.stats.frames_delivered += 1
-        frame = LiveFrame(fn, ts, received, params.labels, positions, tuple(plates), skipped,
-                          self._session, self._measurement)
-        if self._on_frame is not None:
-            self._on_frame(frame)
+        try:
+            if c3d is None:
+                positions = np.full((len(params.labels), 3), np.nan)
+            else:
+                positions = (c3d[1].astype(float) * 1e-3) @ params.lab_to_qtm
+            plates = []
+            for pid, number, rec in _component_force(packet) or []:
+                setup = self._plate_by_id.get(pid)
+                if setup is None:
+                    continue
+                plates.append(convert_plate(setup, params, rec, number, ts, force_coordinates=self.force_coordinates,
+                                            force_sign=self.force_sign, cop_threshold_n=self.cop_threshold_n))
+        except (ValueError, IndexError, KeyError, struct.error) as exc:
+            self._malformed(packet, exc)
+            return
+        self._accept(LiveFrame(fn, ts, received, params.labels, positions, tuple(plates), 0,
+                               self._session, self._measurement))
+
+    def _malformed(self, packet, exc: Exception) -> None:
+        """A Data packet whose components cannot be decoded: dropped and counted (the packet's
+        size was right, so the stream goes on); reported for the first 10, then every 100th."""
+        self.stats.packets_malformed += 1
+        n = self.stats.packets_malformed
+        if n <= 10 or n % 100 == 0:
+            fn = getattr(packet, "framenumber", "?")
+            self._status(ProtocolError(f"QTM at {self.host}:{self.port}: frame {fn} dropped: expected a Data packet "
+                                       f"with decodable 3D and Force components, got {type(exc).__name__}: {exc} "
+                                       f"({n} so far)", reason=str(exc), dropped=False))
 
     def _step(self) -> int:
         if self.frames.startswith("frequencydivisor:"):
@@ -714,22 +872,83 @@ class QtmLiveClient:
             return max(1, math.ceil(self.parameters.camera_rate_hz / float(self.frames.split(":", 1)[1]) - 1e-9))
         return 1
 
-    def _sequence(self, fn: int) -> int:
-        """Check frame number ``fn`` against the previous one; report restarts and skips;
-        returns the frames skipped just before it."""
+    def _drop(self, frame: LiveFrame, cause: str) -> None:
+        last = self._last_fn if self._last_fn is not None else 0
+        if cause == "duplicate":
+            self.stats.duplicates += 1
+            why = f"frame {frame.frame_number} dropped: a duplicate of the previous frame number"
+        else:
+            self.stats.stepped_back += 1
+            why = (f"frame {frame.frame_number} dropped: a stray frame number stepping back (expected after "
+                   f"{last}, the numbering went on after it)")
+        self._status(FrameDropped(why, frame_number=frame.frame_number, previous_frame=last, cause=cause))
+
+    def _accept(self, frame: LiveFrame) -> None:
+        """Classify ``frame`` by its frame number against the previous one and deliver or drop it.
+
+        A duplicate number is dropped ('duplicate'); a number below the previous one is held
+        until the next frame tells: if the numbering goes on from before it was a stray
+        (dropped, 'stepped_back'), if it goes on from the held one the measurement restarted
+        (both delivered, one restart counted; the held frame is one frame late). A QTM start
+        event makes the next frame a restart at once."""
+        cause, self._restart_cause = self._restart_cause, None
+        held, self._held = self._held, None
+        if held is not None:
+            if cause is None and self._last_fn is not None and held.frame_number < frame.frame_number <= self._last_fn:
+                self._deliver(held, f"frame numbers went back (expected after {self._last_fn}, got "
+                                    f"{held.frame_number}, then {frame.frame_number})")
+            else:  # the old numbering went on (or a start event came after it): a stray
+                self._drop(held, "stepped_back")
+        last = self._last_fn
+        if last is not None and cause is None:
+            if frame.frame_number == last:
+                self._drop(frame, "duplicate")
+                return
+            if frame.frame_number < last:
+                self._held = frame
+                return
+        self._deliver(frame, cause)
+
+    def _flush_held(self) -> None:
+        """At the end of a connection: a held frame nothing confirmed is dropped as a stray."""
+        held, self._held = self._held, None
+        if held is not None:
+            self._drop(held, "stepped_back")
+
+    def _deliver(self, frame: LiveFrame, restart: str | None) -> None:
+        ts = frame.timestamp_s
+        back = restart is None and self._last_ts is not None and ts <= self._last_ts
+        frame.skipped_before = self._sequence(frame.frame_number, restart)
+        if back and self._last_fn is not None:
+            self.stats.timestamps_back += 1
+            n = self.stats.timestamps_back
+            if n <= 10 or n % 100 == 0:
+                self._status(TimestampSteppedBack(
+                    f"frame {frame.frame_number}: QTM's timestamp did not advance (expected after "
+                    f"{self._last_ts:.6f} s, got {ts:.6f} s) while the frame number did; delivered ({n} so far)",
+                    frame_number=frame.frame_number, timestamp_s=ts, previous_timestamp_s=self._last_ts))
+        frame.measurement = self._measurement
+        self._last_fn, self._last_ts = frame.frame_number, ts
+        self.stats.last_frame_number = frame.frame_number
+        self.stats.frames_delivered += 1
+        if self._on_frame is not None:
+            self._on_frame(frame)
+
+    def _sequence(self, fn: int, cause: str | None) -> int:
+        """Check frame number ``fn`` against the previous one (``cause``: why it restarts the
+        measurement, or None); report starts, restarts and skips; returns the frames skipped
+        just before it."""
         last, first_of_session = self._last_fn, self._session_first
         self._session_first = False
-        cause, self._restart_cause = self._restart_cause, None
         if last is None:
             self._measurement += 1
             self._status(MeasurementStarted(f"measurement started at frame {fn}", first_frame=fn))
             return 0
-        if cause is not None or fn <= last:
+        if cause is not None:
             self._measurement += 1
             self.stats.restarts += 1
-            why = cause or f"frame numbers went back (expected after {last}, got {fn})"
-            self._status(MeasurementRestarted(f"measurement restarted: {why}; previous frame {last}, now {fn}",
-                                              previous_frame=last, first_frame=fn, cause=why))
+            self._status(MeasurementRestarted(f"measurement restarted: {cause}; previous frame {last}, now {fn}",
+                                              previous_frame=last, first_frame=fn, cause=cause))
             return 0
         step = self._step()
         if fn - last > step:
@@ -776,6 +995,22 @@ def fetch_parameters(host: str = "127.0.0.1", port: int = DEFAULT_PORT, *, versi
         return parse_parameters(xml)
 
     return asyncio.run(probe())
+
+
+def live_outcome_error(summary: dict) -> str:
+    """From a live source's summary (``nodes.qtm_source.QtmSourceNode.summary``: ``qtm``,
+    ``connections``, ``connect_failures``, ``last_connect_error``, ``frames_received``): '' when it connected and
+    received frames, else one line saying that it never connected (with the last reason) or
+    never received a frame: the rule by which the source and ``legfoot live`` exit 1."""
+    where = f"QTM at {summary.get('qtm', '?')}"
+    if not summary.get("connections"):
+        last = summary.get("last_connect_error") or "no attempt finished"
+        return (f"never connected to {where} ({summary.get('connect_failures', 0)} failed attempts; last: {last}); "
+                "is QTM's real-time server running and reachable?")
+    if not summary.get("frames_received"):
+        return (f"connected to {where} but received no frame (is a measurement running, or RT from file "
+                "playing?)")
+    return ""
 
 
 # ============================================================================ thread wrapper
@@ -912,5 +1147,6 @@ class QtmLiveThread:
 __all__ = ["QtmLiveClient", "QtmLiveThread", "LiveFrame", "PlateSamples", "PlateSetup", "QtmParameters",
            "LiveStats", "parse_parameters", "convert_plate", "QtmStatus", "Connected", "ConnectFailed",
            "ConnectionLost", "FramesSkipped", "MeasurementStarted", "MeasurementRestarted", "MeasurementStopped",
-           "LabelsChanged", "Stalled", "QtmEventReceived", "QtmLiveError", "QtmConnectionError",
-           "QtmProtocolError", "QtmParametersError", "DEFAULT_PORT"]
+           "LabelsChanged", "Stalled", "QtmEventReceived", "ProtocolError", "FrameDropped",
+           "TimestampSteppedBack", "QtmLiveError", "QtmConnectionError",
+           "QtmProtocolError", "QtmParametersError", "DEFAULT_PORT", "live_outcome_error"]
