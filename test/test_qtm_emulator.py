@@ -385,3 +385,46 @@ def test_cli_serves_a_file_until_sigterm(tmp_path):
         out, err = proc.communicate(timeout=10)
     assert proc.returncode == 0, err
     assert "stopped: 1 connections" in out
+
+
+# ---------------------------------------------------------------------------- bounds (issue #15)
+def _recv_packet(s: socket.socket) -> tuple[int, bytes]:
+    head = b""
+    while len(head) < 8:
+        chunk = s.recv(8 - len(head))
+        assert chunk, "closed before a packet"
+        head += chunk
+    size, ptype = struct.unpack("<II", head)
+    body = b""
+    while len(body) < size - 8:
+        body += s.recv(size - 8 - len(body))
+    return ptype, body
+
+
+def test_a_connection_holds_a_bounded_partial_packet_and_the_connections_are_bounded(synthetic):
+    """A client announcing a 1 MiB packet (more than the 64 KiB a command can need) gets an Error
+    naming the size and is closed instead of having the megabyte buffered; with max_clients 3 a
+    fourth connection gets an Error saying so and is closed, while the three are served; both
+    are counted in the emulator's stats."""
+    with QtmEmulator(synthetic, max_clients=3) as emu:
+        s = socket.create_connection(("127.0.0.1", emu.port), timeout=3)
+        _recv_packet(s)  # welcome
+        s.sendall(struct.pack("<II", 1 << 20, 1) + b"x" * 1000)
+        ptype, body = _recv_packet(s)
+        assert ptype == 0 and b"Malformed packet" in body and str(1 << 20).encode() in body
+        assert s.recv(100) == b""
+        s.close()
+        held = [socket.create_connection(("127.0.0.1", emu.port), timeout=3) for _ in range(3)]
+        for h in held:
+            assert _recv_packet(h)[0] == 1  # welcome
+        extra = socket.create_connection(("127.0.0.1", emu.port), timeout=3)
+        ptype, body = _recv_packet(extra)
+        assert ptype == 0 and b"Too many connections" in body and b"at most 3" in body
+        assert extra.recv(100) == b""
+        extra.close()
+        cmd = b"QTMVersion\0"
+        held[0].sendall(struct.pack("<II", 8 + len(cmd), 1) + cmd)
+        assert _recv_packet(held[0])[0] == 1
+        for h in held:
+            h.close()
+        assert emu.stats["refused_connections"] == 1 and emu.stats["malformed_packets"] == 1
