@@ -247,4 +247,15 @@ def _live(args: argparse.Namespace) -> int:
     wrote = ([out / "recording"] if "recorder" in local else []) + [out / "summary.json"] + \
         ([out / "legfoot.rrd"] if "recorder" in local and not args.no_rrd else [])
     print(f"  wrote     {', '.join(map(str, wrote))}")
+    if has_source:
+        print(f"  QTM       duplicates {src_doc.get('duplicates')}  stepped back {src_doc.get('stepped_back')}"
+              f"  timestamps back {src_doc.get('timestamps_back')}  protocol errors {src_doc.get('protocol_errors')}"
+              f"  malformed packets {src_doc.get('packets_malformed')}"
+              f"  restarts {src_doc.get('measurement_restarts')}")
+        from legfoot_ros.adapters.qtm_live import live_outcome_error
+        failed = live_outcome_error(src_doc) if src_doc else "the qtm source wrote no summary; see " + \
+            str(logs / "source.log")
+        if failed:
+            print(f"legfoot live: error: {failed}", file=sys.stderr)
+            return 1
     return 0

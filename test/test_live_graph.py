@@ -220,6 +220,79 @@ def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames
     assert doc["frames_missing"]["frames"] == 0
 
 
+def test_duplicate_stray_and_stepped_back_timestamp_are_classified_and_stamps_never_go_back(tmp_path, subject,
+                                                                                           trial):
+    """QTM sends frame 60 twice, frame 120 with the stray frame number 7, and from frame 180 on
+    timestamps 2 s earlier (frame numbers going on): the source drops the duplicate and the stray
+    (counted: duplicates 1, stepped_back 1, frame 120 missing), counts the timestamp step
+    (timestamps_back 1) and publishes every other frame with stamps that keep increasing by one
+    period per frame number (stamp_rebases 1, no restart); the filter and the dynamics node get
+    every published frame; the counts are in the source's summary, its last /diagnostics and
+    the console's last lines."""
+    from legfoot_ros.adapters.qtm_emulator import FrameFault
+    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.nodes import messages as mm
+
+    n = len(trial.markers.time_s)
+    emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
+    emu.faults.update({60: FrameFault(repeat=1), 120: FrameFault(frame_number=7),
+                       180: FrameFault(timestamp_step_us=-2_000_000)})
+    port = emu.start()
+    try:
+        doc = _run_live(emu, port, subject, tmp_path / "live")
+    finally:
+        emu.stop()
+    src = doc["source_node"]
+    assert (src["duplicates"], src["stepped_back"], src["timestamps_back"], src["stamp_rebases"]) == (1, 1, 1, 1)
+    assert src["measurement_restarts"] == 0 and src["frames_skipped"] == 1 and src["marker_frames"] == n - 1
+    rec = read_recording(tmp_path / "live" / "recording",
+                         topics=[wire.MARKERS_TOPIC, wire.JOINT_STATES_TOPIC, wire.DIAGNOSTICS_TOPIC])
+    st = _stamps(rec[wire.MARKERS_TOPIC])
+    period = round(1e9 / trial.markers.rate_hz)
+    steps = np.diff(st)
+    assert len(st) == n - 1 and np.all(steps > 0)
+    assert np.count_nonzero(np.abs(steps - period) > 1000) == 1          # only the stray's missing frame
+    assert abs(int(steps.max()) - 2 * period) <= 1000
+    assert doc["filter_node"]["frames_in"] == doc["filter_node"]["frames_out"] == n - 1
+    js = _stamps(rec[wire.JOINT_STATES_TOPIC])
+    assert len(js) == n - 1 and np.all(np.diff(js) > 0)
+    diag = [s for _, m in rec[wire.DIAGNOSTICS_TOPIC] for s in mm.diagnostics_from_msg(m)
+            if s["hardware_id"] == "legfoot_qtm_source"]
+    assert diag and (diag[-1]["values"]["duplicates"], diag[-1]["values"]["stepped_back"],
+                     diag[-1]["values"]["timestamps_back"]) == ("1", "1", "1")
+    console = (tmp_path / "live" / "live.log").read_text()
+    assert "duplicates 1  stepped back 1  timestamps back 1" in console
+
+
+def test_a_source_that_never_connects_exits_1_with_a_line_saying_so(tmp_path):
+    """The live source pointed at a port where nothing listens, stopped with SIGINT after a few
+    failed attempts: exit status 1 and one stderr line saying it never connected (address and
+    the last reason), no traceback; its summary counts the failed attempts and 0 frames."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    summary = tmp_path / "source_summary.json"
+    proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.qtm_source", "--ros-args", "-p",
+                             "qtm_host:=127.0.0.1", "-p", f"qtm_port:={port}", "-p", f"markers:={MAP}",
+                             "-p", f"summary_path:={summary}"], env=dict(os.environ), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        time.sleep(4.0)
+        assert proc.poll() is None
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err
+    lines = [ln for ln in err.splitlines() if "error:" in ln]
+    assert len(lines) == 1 and "never connected to QTM at 127.0.0.1:" + str(port) in lines[0], err
+    assert "Traceback" not in err
+    doc = json.loads(summary.read_text())
+    assert doc["connections"] == 0 and doc["connect_failures"] >= 1 and doc["marker_frames"] == 0
+
+
 def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp_path, subject, trial):
     """QTM restarts its measurement with R_M1 renamed (the marker map needs R_M1): the source
     publishes none of those frames (counted as not mapped; /diagnostics says the map does not

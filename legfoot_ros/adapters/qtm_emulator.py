@@ -894,5 +894,6 @@ def marker_map_labels(name_or_path: str, available: Sequence[str]) -> list[str]:
     return labels
 
 
-__all__ = ["QtmEmulator", "EmulatorError", "FrameFault", "MAX_CLIENTS", "MAX_PACKET_BYTES", "marker_map_labels", "MIN_VERSION", "MAX_VERSION",
+__all__ = ["QtmEmulator", "EmulatorError", "FrameFault", "MAX_CLIENTS", "MAX_PACKET_BYTES", "marker_map_labels",
+           "MIN_VERSION", "MAX_VERSION",
            "FIRST_FRAME_NUMBER", "DEFAULT_PORT", "packet", "text_packet"]

@@ -33,7 +33,13 @@ a row end :meth:`QtmLiveClient.run` with :class:`QtmConnectionError`), :class:`C
 :class:`FramesSkipped` (missing frame numbers: during a connection loss, or frames QTM did not
 send), :class:`MeasurementStarted`, :class:`MeasurementRestarted` (frame numbers went back, or a
 start event of QTM after frames), :class:`MeasurementStopped`, :class:`LabelsChanged`,
-:class:`Stalled` (connected but no data) and :class:`QtmEventReceived` (any QTM event).
+:class:`Stalled` (connected but no data), :class:`QtmEventReceived` (any QTM event),
+:class:`ProtocolError` (bytes the client cannot use: a bad header drops the connection, which is
+then retried; an undecodable Data packet is dropped), :class:`FrameDropped` (a duplicate frame
+number, or a stray one stepping back) and :class:`TimestampSteppedBack` (QTM's timestamp did not
+advance while the frame number did; the frame is delivered). Each is counted in :class:`LiveStats`.
+No traceback of the SDK or of asyncio reaches stderr: the stream is checked before the SDK parses
+it and the loop's exception handler turns anything else into one status line.
 """
 
 from __future__ import annotations
@@ -894,7 +900,8 @@ class QtmLiveClient:
         cause, self._restart_cause = self._restart_cause, None
         held, self._held = self._held, None
         if held is not None:
-            if cause is None and self._last_fn is not None and held.frame_number < frame.frame_number <= self._last_fn:
+            last = self._last_fn
+            if cause is None and last is not None and held.frame_number < frame.frame_number <= last:
                 self._deliver(held, f"frame numbers went back (expected after {self._last_fn}, got "
                                     f"{held.frame_number}, then {frame.frame_number})")
             else:  # the old numbering went on (or a start event came after it): a stray
@@ -999,8 +1006,8 @@ def fetch_parameters(host: str = "127.0.0.1", port: int = DEFAULT_PORT, *, versi
 
 def live_outcome_error(summary: dict) -> str:
     """From a live source's summary (``nodes.qtm_source.QtmSourceNode.summary``: ``qtm``,
-    ``connections``, ``connect_failures``, ``last_connect_error``, ``frames_received``): '' when it connected and
-    received frames, else one line saying that it never connected (with the last reason) or
+    ``connections``, ``connect_failures``, ``last_connect_error``, ``frames_received``): '' when
+    it connected and received frames, else one line saying that it never connected (with the last reason) or
     never received a frame: the rule by which the source and ``legfoot live`` exit 1."""
     where = f"QTM at {summary.get('qtm', '?')}"
     if not summary.get("connections"):

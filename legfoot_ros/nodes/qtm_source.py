@@ -31,7 +31,12 @@ with its own stamp.
 Stamps: ``stamp_origin`` (s since the epoch) + QTM's frame timestamp (measurement clock), not the
 arrival time; ``stamp_origin`` < 0 (default): the wall time at the first frame minus that frame's
 timestamp (the first frame is stamped with its arrival time). When QTM restarts its measurement
-(timestamps start again) the origin advances so that stamps keep increasing by one frame period.
+(timestamps start again), or its timestamp steps back or stands still while frame numbers advance,
+the origin advances so that stamps keep increasing by one frame period per frame number: no stamp
+on the wire goes back (counted in ``stamp_rebases`` besides restarts). Duplicate and stray frame
+numbers are dropped by the client and counted (``duplicates``, ``stepped_back``), as are protocol
+errors and undecodable packets; the counts are in the done summary and ``/diagnostics``. A source
+that never connected, or never got a frame, exits with status 1 and a line saying so.
 
 Labels: the marker map (``markers``, shipped name or YAML path, required; ``static`` optional for
 static-cluster markers) is applied to each frame with ``core.protocol.apply_marker_map`` — the
@@ -245,6 +250,9 @@ class QtmSourceNode(Node):
         self.label_changes = 0
         self.connections = 0
         self.connection_losses = 0
+        self.stamp_rebases = 0
+        self.connect_failures = 0
+        self.last_connect_error = ""
         self.connection_state = "not connected"
         self.label_state = "no labels yet"
         self.skips: list[dict] = []
@@ -410,6 +418,8 @@ class QtmSourceNode(Node):
                                                            [p.corners_m.tolist() for p in st.parameters.plates]))
                 log.info(st.message if self.connections == 1 else f"reconnected ({self.connections - 1}): {st.message}")
             elif isinstance(st, q.ConnectFailed):
+                self.connect_failures += 1
+                self.last_connect_error = st.reason
                 self.connection_state = f"connect failed (attempt {st.attempt}): {st.reason}"
                 if st.attempt == 1 or st.attempt % 10 == 0:
                     log.warning(st.message)
@@ -419,7 +429,7 @@ class QtmSourceNode(Node):
                 log.warning(st.message)
             elif isinstance(st, q.MeasurementRestarted):
                 log.warning(f"{st.message}; stamps continue after the last frame")
-            elif isinstance(st, q.LabelsChanged):
+            elif isinstance(st, (q.LabelsChanged, q.ProtocolError, q.FrameDropped, q.TimestampSteppedBack)):
                 log.warning(st.message)
             elif isinstance(st, (q.FramesSkipped, q.Stalled, q.MeasurementStopped, q.MeasurementStarted)):
                 log.info(st.message)
@@ -477,10 +487,16 @@ class QtmSourceNode(Node):
                                else mm.seconds_to_ns(self._origin_param))
         if new_measurement:
             self.restarts += 1
-            if self._last_rel_ns is not None:
-                self._offset_ns = self._last_rel_ns + mm.seconds_to_ns(self._period_s) - ts_ns
             for av in self._averagers.values():
                 av.reset()
+        if self._last_rel_ns is not None and (new_measurement or self._offset_ns + ts_ns <= self._last_rel_ns):
+            # QTM's clock started again or stepped back: stamps go on from the last one, a period per frame
+            # number (1 at a restart), so that no stamp on the wire goes back
+            frames_after = (1 if new_measurement or self._last_fn is None
+                            else max(1, frame.frame_number - self._last_fn))
+            self._offset_ns = self._last_rel_ns + frames_after * mm.seconds_to_ns(self._period_s) - ts_ns
+            if not new_measurement:
+                self.stamp_rebases += 1
         self._last_fn, self._last_measurement = frame.frame_number, frame.measurement
         mapper = self._mapper_for(tuple(frame.labels))
         if mapper is None:
@@ -534,8 +550,15 @@ class QtmSourceNode(Node):
                 "skips": self.skips[:100], "frames_unmapped": self.frames_unmapped,
                 "connections": self.connections, "reconnects": max(self.connections - 1, 0),
                 "connection_losses": self.connection_losses, "measurement_restarts": self.restarts,
+                "connect_failures": self.connect_failures, "last_connect_error": self.last_connect_error,
                 "label_changes": self.label_changes, "queue_dropped": stats.queue_dropped if stats else 0,
                 "adapter_frames_skipped": stats.frames_skipped if stats else 0,
+                "frames_missing": self.frames_skipped,
+                "duplicates": stats.duplicates if stats else 0, "stepped_back": stats.stepped_back if stats else 0,
+                "timestamps_back": stats.timestamps_back if stats else 0, "stamp_rebases": self.stamp_rebases,
+                "protocol_errors": stats.protocol_errors if stats else 0,
+                "packets_malformed": stats.packets_malformed if stats else 0,
+                "internal_errors": stats.internal_errors if stats else 0,
                 "last_frame_number": self._last_fn, "published": dict(self.counts),
                 "connection_state": self.connection_state, "label_map": self.label_state,
                 "wall_s": round(time.monotonic() - self._t_first, 4) if self._t_first else 0.0}
@@ -547,11 +570,15 @@ class QtmSourceNode(Node):
         self._last_diag = (now, self.frames_published)
         s = self.summary()
         bad_map = self._mapper_error != ""
+        anomalies = self.frames_skipped + sum(s[k] for k in ("duplicates", "stepped_back", "timestamps_back",
+                                                             "protocol_errors", "packets_malformed"))
         level = 2 if bad_map or self.connection_state.startswith("failed") else (
-            0 if self.connection_state == "connected" and not self.frames_skipped else 1)
+            0 if self.connection_state == "connected" and not anomalies else 1)
         values = {k: str(s[k]) for k in ("marker_frames", "frames_received", "frames_skipped", "frames_unmapped",
                                          "reconnects", "connection_losses", "measurement_restarts",
-                                         "label_changes", "queue_dropped", "last_frame_number")}
+                                         "label_changes", "queue_dropped", "last_frame_number", "duplicates",
+                                         "stepped_back", "timestamps_back", "stamp_rebases", "protocol_errors",
+                                         "packets_malformed")}
         values.update({"frames_published": str(self.frames_published), "connection": self.connection_state,
                        "label_map": self.label_state, "rate_achieved_fps": f"{fps:.1f}",
                        "last_event": self.events[-1] if self.events else ""})
@@ -579,6 +606,11 @@ class QtmSourceNode(Node):
         for pub in [*self._pubs.values(), self._done_pub]:
             pub.wait_for_all_acked(Duration(seconds=5.0))
 
+    def outcome_error(self) -> str:
+        """'' when QTM was reached and sent frames; else the one line saying what did not happen."""
+        from ..adapters.qtm_live import live_outcome_error
+        return live_outcome_error(self.summary())
+
     def stop(self) -> None:
         """Stop the bridge thread (idempotent)."""
         self._stop.set()
@@ -605,6 +637,10 @@ def main(args: list[str] | None = None) -> int:
         end = time.monotonic() + 0.3
         while time.monotonic() < end:      # let the latched done message and diagnostics go out
             executor.spin_once(timeout_sec=0.05)
+        failed = node.outcome_error()
+        if failed:
+            print(f"{NODE_NAME}: error: {failed}", file=sys.stderr)
+            status = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (InvalidParameterValueException, InvalidParameterTypeException, QtmSourceError) as exc:
