@@ -84,5 +84,7 @@ def cmd_qtm_emulator(args: argparse.Namespace) -> int:
         emu.stop()
     s = emu.stats
     print(f"  stopped: {s['connections']} connections, {s['measurements']} measurements, "
-          f"{s['frames_sent']} frames sent, {s['errors_sent']} error replies", flush=True)
+          f"{s['frames_sent']} frames sent, {s['errors_sent']} error replies, {s['refused_connections']} "
+          f"connections refused (over {emu.max_clients} at once), {s['malformed_packets']} malformed packets "
+          f"(connection closed)", flush=True)
     return 0

@@ -293,6 +293,25 @@ def test_a_source_that_never_connects_exits_1_with_a_line_saying_so(tmp_path):
     assert doc["connections"] == 0 and doc["connect_failures"] >= 1 and doc["marker_frames"] == 0
 
 
+def test_live_run_against_an_unreachable_qtm_exits_1_with_a_line_saying_so(tmp_path, subject):
+    """``legfoot live --plates 2 --duration 3`` (so QTM is not asked first) with nothing
+    listening at --qtm: the graph runs its 3 s, then the run exits 1 with one stderr line saying
+    it never connected to that address, and no traceback."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "live"
+    cmd = [sys.executable, "-c", "import sys; from legfoot_ros.cli import main; sys.exit(main(sys.argv[1:]))",
+           "live", "--qtm", f"127.0.0.1:{port}", "--markers", str(MAP), "--subject", str(subject), "--out", str(out),
+           "--plates", "2", "--duration", "3", "--no-rrd"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180, env=dict(os.environ))
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("legfoot live: error:")]
+    assert len(lines) == 1 and f"never connected to QTM at 127.0.0.1:{port}" in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
 def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp_path, subject, trial):
     """QTM restarts its measurement with R_M1 renamed (the marker map needs R_M1): the source
     publishes none of those frames (counted as not mapped; /diagnostics says the map does not
