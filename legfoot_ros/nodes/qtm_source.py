@@ -553,7 +553,6 @@ class QtmSourceNode(Node):
                 "connect_failures": self.connect_failures, "last_connect_error": self.last_connect_error,
                 "label_changes": self.label_changes, "queue_dropped": stats.queue_dropped if stats else 0,
                 "adapter_frames_skipped": stats.frames_skipped if stats else 0,
-                "frames_missing": self.frames_skipped,
                 "duplicates": stats.duplicates if stats else 0, "stepped_back": stats.stepped_back if stats else 0,
                 "timestamps_back": stats.timestamps_back if stats else 0, "stamp_rebases": self.stamp_rebases,
                 "protocol_errors": stats.protocol_errors if stats else 0,
