@@ -439,3 +439,40 @@ def test_timestamp_stepping_back_while_frame_numbers_advance_is_counted_and_deli
     steps = of(statuses, TimestampSteppedBack)
     assert len(steps) == 1 and steps[0].frame_number == 40 and th.stats.timestamps_back == 1
     assert th.stats.restarts == 0 and th.stats.duplicates == th.stats.stepped_back == 0
+
+
+def test_fetch_parameters_from_a_server_sending_a_size_0_header_fails_at_once(synthetic):
+    """A server that answers the connection with a Command header announcing 0 bytes (the SDK's
+    receiver would spin on it): the one-shot parameter probe of ``legfoot live`` raises
+    QtmConnectionError naming the size within its timeout instead of hanging."""
+    import socket as _socket
+    import threading
+
+    from legfoot_ros.adapters.qtm_live import fetch_parameters
+
+    server = _socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    port = server.getsockname()[1]
+
+    def serve() -> None:
+        conn, _ = server.accept()
+        conn.sendall(struct.pack("<II", 0, 1))
+        time.sleep(5)
+        conn.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    result: list = []
+
+    def probe() -> None:
+        try:
+            fetch_parameters("127.0.0.1", port, timeout_s=1.0)
+        except QtmConnectionError as exc:
+            result.append(exc)
+
+    t = threading.Thread(target=probe, daemon=True)
+    t.start()
+    t.join(6.0)
+    server.close()
+    assert not t.is_alive(), "fetch_parameters hangs on a size-0 header"
+    assert result and "size 0" in str(result[0]), result

@@ -480,6 +480,30 @@ def _guarded_protocol_class():
     return GuardedProtocol
 
 
+async def open_connection(host: str, port: int, version: str, timeout_s: float, *,
+                          on_event: Callable | None = None, on_disconnect: Callable | None = None,
+                          on_protocol_error: Callable[[str], None] | None = None):
+    """``qtm_rt.connect`` on :func:`_guarded_protocol_class`'s protocol: a ``QRTConnection``
+    with protocol ``version`` set (commands time out after ``timeout_s``), or
+    :class:`QtmConnectionError` when the version is refused or the stream is broken."""
+    from qtm_rt.protocol import QRTCommandException
+    from qtm_rt.qrt import QRTConnection
+
+    loop = asyncio.get_running_loop()
+    cls = _guarded_protocol_class()
+    _, protocol = await loop.create_connection(
+        lambda: cls(loop=loop, on_event=on_event, on_disconnect=on_disconnect,
+                    on_protocol_error=on_protocol_error or (lambda reason: None)), host, port)
+    try:
+        await protocol.set_version(version)
+    except QRTCommandException as exc:
+        if protocol.transport is not None:
+            protocol.transport.close()
+        raise QtmConnectionError(f"QTM at {host}:{port}: expected an RT server accepting protocol {version}, "
+                                 f"got {exc}") from None
+    return QRTConnection(protocol, timeout=timeout_s)
+
+
 # ============================================================================ the client
 _START_EVENTS = ("EventRTfromFileStarted", "EventCaptureStarted", "EventConnected")
 _STOP_EVENTS = ("EventRTfromFileStopped", "EventCaptureStopped", "EventConnectionClosed")
@@ -613,30 +637,16 @@ class QtmLiveClient:
                                    reason=reason, dropped=True))
 
     async def _open(self):
-        """``qtm_rt.connect`` with :func:`_guarded_protocol_class`'s protocol; the connection, or
-        QtmConnectionError."""
-        from qtm_rt.protocol import QRTCommandException
-        from qtm_rt.qrt import QRTConnection
-
-        loop = asyncio.get_running_loop()
+        """:func:`open_connection` with this client's callbacks (QtmConnectionError if refused)."""
         lost = self._lost
 
         def on_disconnect(exc) -> None:
             self._lost_reason = self._protocol_error or (f"{type(exc).__name__}: {exc}" if exc else "closed by QTM")
             lost.set()
 
-        cls = _guarded_protocol_class()
-        _, protocol = await loop.create_connection(
-            lambda: cls(loop=loop, on_event=self._on_event, on_disconnect=on_disconnect,
-                        on_protocol_error=self._on_protocol_error), self.host, self.port)
-        try:
-            await protocol.set_version(self.version)
-        except QRTCommandException as exc:
-            if protocol.transport is not None:
-                protocol.transport.close()
-            raise QtmConnectionError(f"QTM at {self.host}:{self.port}: expected an RT server accepting protocol "
-                                     f"{self.version}, got {exc}") from None
-        return QRTConnection(protocol, timeout=self.command_timeout_s)
+        return await open_connection(self.host, self.port, self.version, self.command_timeout_s,
+                                     on_event=self._on_event, on_disconnect=on_disconnect,
+                                     on_protocol_error=self._on_protocol_error)
 
     def _status(self, status: QtmStatus) -> None:
         if self._on_status is not None:
@@ -977,20 +987,15 @@ def fetch_parameters(host: str = "127.0.0.1", port: int = DEFAULT_PORT, *, versi
     streaming: what a launcher asks before it starts the graph (how many force plates QTM has).
     :class:`QtmConnectionError` when QTM cannot be reached or does not answer within
     ``timeout_s``; :class:`QtmParametersError` when the parameters cannot be used."""
-    import qtm_rt
     from qtm_rt.protocol import QRTCommandException
 
     where = f"QTM at {host}:{port}"
 
     async def probe() -> QtmParameters:
         try:
-            conn = await asyncio.wait_for(qtm_rt.connect(host, port, version=version, timeout=timeout_s),
-                                          timeout_s + 2.0)
+            conn = await asyncio.wait_for(open_connection(host, port, version, timeout_s), timeout_s + 2.0)
         except (asyncio.TimeoutError, OSError) as exc:
             raise QtmConnectionError(f"{where}: expected an RT server, got {type(exc).__name__} {exc}") from None
-        if conn is None:
-            raise QtmConnectionError(f"{where}: expected an RT server accepting protocol {version}, got a refused "
-                                     "connection or version")
         try:
             xml = await asyncio.wait_for(conn.get_parameters(["general", "3d", "force"]), timeout_s)
         except (asyncio.TimeoutError, QRTCommandException) as exc:
