@@ -44,11 +44,13 @@ def graph_losses(summary: Mapping) -> dict[str, int]:
         out[f"{label}: frames that went without their late plate messages (no kinetics)"] = _count(
             d.get("incomplete_frames"))
         out[f"{label}: plate messages after their frame had gone"] = _count(d.get("messages_late"))
+        out[f"{label}: marker frames stamped at or before one already processed"] = _count(d.get("frames_late"))
         out[f"{label}: frames dropped before the labels came"] = _count(d.get("frames_dropped_without_labels"))
         out[f"{label}: frames that failed"] = _count(d.get("frames_failed"))
     f = summary.get("filter_node") or {}
     out["filter: frames that went without their late plate messages"] = _count(f.get("incomplete_frames"))
     out["filter: frames that failed"] = _count(f.get("frames_failed"))
+    out["filter: marker frames stamped at or before one already filtered"] = _count(f.get("frames_late"))
     r = summary.get("recorder_node") or {}
     out["recorder: messages not recorded"] = _count(r.get("missed"))
     out["recorder: messages it could not write"] = _count(

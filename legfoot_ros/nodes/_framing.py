@@ -33,7 +33,8 @@ class FrameAssembler:
     while up to ``patience`` newer frames have their markers; then it goes with what it has
     (counted in ``incomplete``). Bounded: at most ``max_pending`` stamps are kept (the oldest
     frame beyond goes out incomplete), and plate messages of a stamp already handed out are
-    counted in ``late`` and dropped."""
+    counted in ``late`` and dropped (marker clouds of such a stamp in ``late_markers``: a frame
+    stamped at or before one already handed out)."""
 
     def __init__(self, n_plates: int, max_pending: int = 512, patience: int = 200) -> None:
         self.n_plates = n_plates
@@ -44,10 +45,14 @@ class FrameAssembler:
         self._last_out: int | None = None
         self.incomplete = 0
         self.late = 0
+        self.late_markers = 0
 
-    def _get(self, stamp: int) -> PendingFrame | None:
+    def _get(self, stamp: int, markers: bool = False) -> PendingFrame | None:
         if self._last_out is not None and stamp <= self._last_out:
-            self.late += 1
+            if markers:
+                self.late_markers += 1
+            else:
+                self.late += 1
             return None
         f = self._frames.get(stamp)
         if f is None:
@@ -60,7 +65,7 @@ class FrameAssembler:
         return f
 
     def add_markers(self, stamp: int, markers: np.ndarray) -> list[PendingFrame]:
-        f = self._get(stamp)
+        f = self._get(stamp, markers=True)
         if f is None:
             return []
         if f.markers is None:

@@ -442,7 +442,7 @@ class DynamicsNode(FrameInputs, Node):
                 "frames_settling": 0 if self.processor is None else self.processor.counts[QUALITY_SETTLING],
                 "frames_not_solved": 0 if self.processor is None else self.processor.counts[QUALITY_NOT_SOLVED],
                 "stream_restarts": 0 if self.processor is None else self.processor.restarts,
-                "stamp_gaps": self.gaps, "incomplete_frames": self.assembler.incomplete, "messages_late": self.assembler.late,
+                "stamp_gaps": self.gaps, "incomplete_frames": self.assembler.incomplete, "messages_late": self.assembler.late, "frames_late": self.assembler.late_markers,
                 "max_constraint_residual": self._residual, "joint_states_published": self.published,
                 "frames_with_kinetics": self.with_kinetics, "visualizations_published": self.visualizations,
                 "peak_moments_nm": dict(zip(DOF_NAMES, [float(v) if np.isfinite(v) else None for v in self._peak])),

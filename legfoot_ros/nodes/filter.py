@@ -278,7 +278,7 @@ class FilterNode(FrameInputs, Node):
 
     def stats(self) -> dict:
         return {"mode": self.mode, "lag_frames": self.lag, "frames_in": self.frames_in,
-                "frames_out": self.frames_out, "incomplete_frames": self.assembler.incomplete, "messages_late": self.assembler.late,
+                "frames_out": self.frames_out, "incomplete_frames": self.assembler.incomplete, "messages_late": self.assembler.late, "frames_late": self.assembler.late_markers,
                 "frames_after_done": self.late_frames, "done": self.flushed, "messages_malformed": self.malformed,
                 "messages_malformed_by_topic": dict(self.malformed_by_topic), "frames_screened": dict(self.screen.counts),
                 "frames_failed": dict(self.frames_failed), "stream_restarts": self.restarts,
