@@ -21,6 +21,7 @@ constructed).
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from pathlib import Path
@@ -60,7 +61,12 @@ def _source(path: str, side: str, marker: str, value: object) -> MarkerSource:
             weights = tuple(float(w) for w in comb.values())
         except (TypeError, ValueError):
             raise MarkerMapError(f"{where}: combination weights must be numbers, got {comb!r}") from None
-        if abs(sum(weights) - 1.0) > 1e-9:
+        for label, w in zip(comb, weights):
+            # NaN compares false with everything: without this a NaN weight passed the sum test below
+            if not math.isfinite(w) or w < 0.0:
+                raise MarkerMapError(f"{where}: combination weight of {str(label)!r}: expected a finite number "
+                                     f">= 0 (a point between the labels), got {comb[label]!r}")
+        if not abs(sum(weights) - 1.0) <= 1e-9:
             raise MarkerMapError(f"{where}: combination weights must sum to 1 (a point), got {sum(weights):g}")
         return MarkerSource("combination", tuple(str(k) for k in comb), weights)
     if isinstance(value, dict) and "static_cluster" in value:
