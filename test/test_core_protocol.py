@@ -64,7 +64,7 @@ def test_shipped_maps_load_and_say_what_they_construct():
     ("name: x\nsides:\n  right:\n    M5: {combination: {A: 0.5, B: 0.6}}\n", "sum to 1"),
     ("name: x\nsides:\n  right:\n    M5: {combination: {A: .nan, B: 0.5}}\n", "weight of 'A'"),
     ("name: x\nsides:\n  right:\n    M5: {combination: {A: 0.5, B: .inf}}\n", "weight of 'B'"),
-    ("name: x\nsides:\n  right:\n    M5: {combination: {A: -0.5, B: 1.5}}\n", "weight of 'A'"),
+    ("name: x\nsides:\n  right:\n    M5: {combination: {A: -.inf, B: .inf}}\n", "weight of 'A'"),
     ("name: x\nsides:\n  right:\n    M5: {combination: {A: .nan}}\n", "weight of 'A'"),
     ("name: x\nsides:\n  right:\n    M7: {static_cluster: [A, B], static_label: C}\n", "static_cluster"),
     ("name: x\nsides: [1, 2\n", "YAML"),

@@ -7,7 +7,7 @@ Format::
     sides:
       right:
         M1: RHLX                                   # a label
-        M5: {combination: {R_FCC: 0.42, R_FM1: 0.58}}   # weights sum to 1 (a midpoint: 0.5, 0.5)
+        M5: {combination: {R_FCC: 0.42, R_FM1: 0.58}}   # finite weights summing to 1 (a midpoint: 0.5, 0.5)
         M7: {static_cluster: [R.Shank.Upper, R.Shank.Front, R.Shank.Rear], static_label: R.Ankle.Med}
       left: ...
     events:                                        # optional: the lab's file-event labels
@@ -62,10 +62,12 @@ def _source(path: str, side: str, marker: str, value: object) -> MarkerSource:
         except (TypeError, ValueError):
             raise MarkerMapError(f"{where}: combination weights must be numbers, got {comb!r}") from None
         for label, w in zip(comb, weights):
-            # NaN compares false with everything: without this a NaN weight passed the sum test below
-            if not math.isfinite(w) or w < 0.0:
-                raise MarkerMapError(f"{where}: combination weight of {str(label)!r}: expected a finite number "
-                                     f">= 0 (a point between the labels), got {comb[label]!r}")
+            # NaN compares false with everything: without this a NaN weight passed the sum test below.
+            # Negative weights stay allowed: an affine combination (2*A - B, the shipped opensim map's M5)
+            # is a legitimate point beyond A.
+            if not math.isfinite(w):
+                raise MarkerMapError(f"{where}: combination weight of {str(label)!r}: expected a finite number, "
+                                     f"got {comb[label]!r}")
         if not abs(sum(weights) - 1.0) <= 1e-9:
             raise MarkerMapError(f"{where}: combination weights must sum to 1 (a point), got {sum(weights):g}")
         return MarkerSource("combination", tuple(str(k) for k in comb), weights)
