@@ -25,7 +25,7 @@ import threading
 import time
 from pathlib import Path
 
-from legfoot_ros.cli_types import output_path
+from legfoot_ros.cli_types import output_path, subject_number, subject_overrides_error
 from legfoot_ros.core.errors import LegfootError
 
 DEFAULT_QTM_PORT = 22223
@@ -67,8 +67,10 @@ def add_parsers(sub) -> None:
     p.add_argument("--side", choices=("right", "left", "both"), default="right",
                    help="leg for --static (default right); both: both legs at once from --static, one dynamics node "
                         "per leg in <namespace>/right and <namespace>/left")
-    p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass for --static, kg")
-    p.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height for --static, m")
+    p.add_argument("--mass", dest="mass_kg", type=subject_number("mass_kg"), metavar="KG",
+                   help="body mass for --static, kg, 2 to 400 (not with --subject)")
+    p.add_argument("--height", dest="height_m", type=subject_number("height_m"), metavar="M",
+                   help="body height for --static, m, 0.4 to 2.8 (not with --subject)")
     p.add_argument("--out", type=output_path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
@@ -132,6 +134,9 @@ def _live(args: argparse.Namespace) -> int:
     from legfoot_ros.cli_replay import (NODE_ROLES, Graph, calibrate_legs, choose_plates, chosen_nodes, dynamics_rows,
                                         graph_specs, prepare_run, print_dynamics_rows, source_plates_check)
 
+    refused = subject_overrides_error(args, "legfoot live")
+    if refused:
+        raise UsageError(refused)
     local = chosen_nodes(args.nodes, list(NODE_ROLES), "legfoot live")
     has_source = "source" in local
     if args.qtm is None and (has_source or args.plates is None):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from legfoot_ros.cli_types import output_path
+from legfoot_ros.cli_types import output_path, subject_number
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -26,8 +26,10 @@ def add_parsers(sub) -> None:
     b.add_argument("--markers", required=True, metavar="MAP", help="marker map (name or YAML file)")
     b.add_argument("--side", choices=("both", "right", "left"), default="both",
                    help="legs to pool (default both: each trial's legs that the map finds)")
-    b.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass for every trial")
-    b.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height for every trial")
+    b.add_argument("--mass", dest="mass_kg", type=subject_number("mass_kg"), metavar="KG",
+                   help="body mass for every trial, kg, 2 to 400")
+    b.add_argument("--height", dest="height_m", type=subject_number("height_m"), metavar="M",
+                   help="body height for every trial, m, 0.4 to 2.8")
     b.add_argument("--out", type=output_path, required=True, metavar="FILE", help="band file to write (JSON)")
     b.set_defaults(handler=cmd_normative_build)
 

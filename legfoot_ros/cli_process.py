@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from legfoot_ros.cli_types import output_path
+from legfoot_ros.cli_types import output_path, subject_number, subject_overrides_error
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -193,12 +193,12 @@ def _add_leg_options(p: argparse.ArgumentParser, *, both: bool = False) -> None:
         p.add_argument("--side", choices=("right", "left", "auto"), required=True,
                        help="which leg; auto: the map's side (right when both are mapped), confirmed by the medial/"
                             "lateral marker geometry. A side the markers contradict is refused")
-    p.add_argument("--mass", dest="mass_kg", type=_positive, metavar="KG",
-                   help="body mass in kg (default: the file's subject data)")
-    p.add_argument("--height", dest="height_m", type=_positive, metavar="M",
-                   help="body height in m (default: the file's subject data)")
-    p.add_argument("--foot-length", dest="foot_length_m", type=_positive, metavar="M",
-                   help="foot length in m (default: measured from the markers)")
+    p.add_argument("--mass", dest="mass_kg", type=subject_number("mass_kg"), metavar="KG",
+                   help="body mass in kg, 2 to 400 (default: the file's subject data)")
+    p.add_argument("--height", dest="height_m", type=subject_number("height_m"), metavar="M",
+                   help="body height in m, 0.4 to 2.8 (default: the file's subject data)")
+    p.add_argument("--foot-length", dest="foot_length_m", type=subject_number("foot_length_m"), metavar="M",
+                   help="foot length in m, 0.05 to 0.5 (default: measured from the markers)")
 
 
 def add_parsers(sub) -> None:
@@ -320,6 +320,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_process(args: argparse.Namespace) -> int:
     """legfoot process TRIAL [TRIAL ... | FOLDER] ..."""
+    refused = subject_overrides_error(args, "legfoot process")
+    if refused:
+        from legfoot_ros.cli import UsageError
+        raise UsageError(refused)
     args.bands = None
     if args.normative is not None:
         from legfoot_ros.adapters.normative_file import read_bands

@@ -29,7 +29,7 @@ from collections.abc import Callable, Mapping
 from contextlib import ExitStack
 from pathlib import Path
 
-from legfoot_ros.cli_types import output_path
+from legfoot_ros.cli_types import output_path, subject_number, subject_overrides_error
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -49,8 +49,10 @@ def add_parsers(sub) -> None:
                         "legs at once, one dynamics node per leg in <namespace>/right and <namespace>/left "
                         f"(their topics {leg_topic(JOINT_STATES_TOPIC, 'right')}, ...), each calibrated from --static "
                         "or INPUT")
-    p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass, kg (default: the file's)")
-    p.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height, m (default: the file's)")
+    p.add_argument("--mass", dest="mass_kg", type=subject_number("mass_kg"), metavar="KG",
+                   help="body mass, kg, 2 to 400 (default: the file's; not with --subject)")
+    p.add_argument("--height", dest="height_m", type=subject_number("height_m"), metavar="M",
+                   help="body height, m, 0.4 to 2.8 (default: the file's; not with --subject)")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor (1 = real time)")
     p.add_argument("--loop-for", type=float, default=None, metavar="S",
                    help="play INPUT again and again until S seconds of wall time have passed (the pass under "
@@ -535,6 +537,10 @@ def _replay_nodes(args: argparse.Namespace, subject: Path, plates: int, with_fil
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
+    refused = subject_overrides_error(args, "legfoot replay")
+    if refused:
+        from legfoot_ros.cli import UsageError
+        raise UsageError(refused)
     if not args.rate > 0:
         raise LegfootError(f"--rate: expected a positive rate factor, got {args.rate}")
     if args.loop_for is not None and not (math.isfinite(args.loop_for) and args.loop_for > 0):

@@ -12,3 +12,38 @@ def output_path(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"expected a directory or file path, got {text!r} (an empty path would "
                                          f"write into the working directory)")
     return Path(text)
+
+
+SUBJECT_OPTIONS: dict[str, str] = {"mass_kg": "--mass", "height_m": "--height", "foot_length_m": "--foot-length"}
+"""Subject numbers given on the command line: core argument name -> flag."""
+
+
+def subject_number(argument: str):
+    """An argparse type for a subject number (``argument``: mass_kg, height_m or foot_length_m):
+    a number within the core's bounds (``core.anthropometry.SUBJECT_BOUNDS``: mass 2-400 kg,
+    height 0.4-2.8 m, foot length 0.05-0.5 m), refused at parsing (exit 2) otherwise."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        from legfoot_ros.core.anthropometry import check_subject_value  # numpy only, not the compiled core
+        from legfoot_ros.core.errors import InvalidSubjectError
+        try:
+            return check_subject_value(argument, v)
+        except InvalidSubjectError as exc:
+            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{argument}: ")) from None
+    parse.__name__ = SUBJECT_OPTIONS[argument].lstrip("-")  # argparse names the type in its messages
+    return parse
+
+
+def subject_overrides_error(args: argparse.Namespace, prog: str) -> str | None:
+    """The usage error of subject numbers given with ``--subject`` (the subject file fixes the
+    model's mass, height and foot length: a number beside it would be ignored), or None."""
+    if getattr(args, "subject", None) is None:
+        return None
+    given = [flag for name, flag in SUBJECT_OPTIONS.items() if getattr(args, name, None) is not None]
+    if not given:
+        return None
+    return (f"{prog}: error: {', '.join(given)} not allowed with --subject (the subject file {args.subject} fixes "
+            f"the model's mass, height and foot length; calibrate again, or give --static, to change them)")

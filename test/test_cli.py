@@ -313,3 +313,42 @@ def test_the_command_line_parser_loads_no_compiled_core():
     proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]", proc.stdout
+
+
+# ------------------------------------------------------------------ subject numbers on every command
+_SUBJECT_COMMANDS = {
+    "process": ["process", "missing.c3d", "--markers", "chiba_msfoot", "--out", "OUT"],
+    "calibrate": ["calibrate", "missing.c3d", "--markers", "chiba_msfoot", "--side", "right", "--out", "OUT/s.yaml"],
+    "replay": ["replay", "missing.c3d", "--markers", "chiba_msfoot", "--out", "OUT"],
+    "live": ["live", "--markers", "chiba_msfoot", "--out", "OUT"],  # no --qtm: nothing could connect
+    "normative build": ["normative", "build", "missing.c3d", "--markers", "chiba_msfoot", "--out", "OUT/b.json"],
+}
+_BAD_SUBJECT_NUMBERS = [("--mass", "0"), ("--mass", "-70"), ("--mass", "nan"), ("--mass", "inf"), ("--mass", "7000"),
+                        ("--height", "0"), ("--height", "175"), ("--foot-length", "0"), ("--foot-length", "260")]
+
+
+_BAD_SUBJECT_CASES = [(c, f, v) for c in _SUBJECT_COMMANDS for f, v in _BAD_SUBJECT_NUMBERS
+                      if f != "--foot-length" or c in ("process", "calibrate")]  # the others have no --foot-length
+
+
+@pytest.mark.parametrize("command, flag, value", _BAD_SUBJECT_CASES, ids=[" ".join(c) for c in _BAD_SUBJECT_CASES])
+def test_subject_numbers_out_of_bounds_are_refused_on_every_command(capsys, tmp_path, command, flag, value):
+    """--mass/--height/--foot-length that are <= 0, non-finite or absurd (mass 2-400 kg, height
+    0.4-2.8 m, foot 0.05-0.5 m) are refused at parsing by every command that takes them: exit 2,
+    one line naming the flag and the bounds, nothing written."""
+    argv = [a.replace("OUT", str(tmp_path / "out")) for a in _SUBJECT_COMMANDS[command]]
+    assert main(argv + [flag, value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and flag in err[0] and " to " in err[0], err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", ["process", "replay", "live"])
+def test_subject_numbers_beside_a_subject_file_are_a_usage_error(capsys, tmp_path, command):
+    """--mass (or --height) with --subject would be ignored (the subject file fixes the model):
+    it is refused as a usage error, exit 2, naming both options, before anything runs."""
+    argv = [a.replace("OUT", str(tmp_path / "out")) for a in _SUBJECT_COMMANDS[command]]
+    assert main(argv + ["--subject", str(tmp_path / "subject.yaml"), "--mass", "70"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--mass" in err[0] and "--subject" in err[0], err
+    assert not (tmp_path / "out").exists()

@@ -30,6 +30,11 @@ FOOT_TO_HEIGHT_RANGE: Final[tuple[float, float]] = (0.10, 0.20)
 
 MASS_RANGE_KG: Final[tuple[float, float]] = (2.0, 400.0)
 HEIGHT_RANGE_M: Final[tuple[float, float]] = (0.4, 2.8)
+FOOT_LENGTH_RANGE_M: Final[tuple[float, float]] = (0.05, 0.5)
+
+SUBJECT_BOUNDS: Final[dict[str, tuple[tuple[float, float], str]]] = {
+    "mass_kg": (MASS_RANGE_KG, "kg"), "height_m": (HEIGHT_RANGE_M, "m"), "foot_length_m": (FOOT_LENGTH_RANGE_M, "m")}
+"""Bounds (inclusive) and unit of each subject number: what :func:`check_subject_value` accepts."""
 
 
 @dataclass(frozen=True)
@@ -211,20 +216,28 @@ def _finite_positive(argument: str, value: float, unit: str, bounds: tuple[float
         v = float(value)
     except (TypeError, ValueError):
         raise InvalidSubjectError(argument, f"expected a number in {unit}, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise InvalidSubjectError(argument, f"expected a finite positive value in {unit}, got {value!r}")
     lo, hi = bounds
+    if not math.isfinite(v) or v <= 0.0:
+        raise InvalidSubjectError(argument, f"expected a finite positive value in {unit} ({lo} to {hi} {unit}), "
+                                            f"got {value!r}")
     if not lo <= v <= hi:
         raise InvalidSubjectError(argument, f"expected {lo} to {hi} {unit}, got {v:g} {unit}"
                                   + (" (was it given in other units?)" if v > hi else ""))
     return v
 
 
+def check_subject_value(argument: str, value: float) -> float:
+    """``value`` as a float if it is finite, positive and within ``SUBJECT_BOUNDS[argument]``
+    (mass_kg, height_m, foot_length_m), else InvalidSubjectError naming ``argument``."""
+    bounds, unit = SUBJECT_BOUNDS[argument]
+    return _finite_positive(argument, value, unit, bounds)
+
+
 def validate_subject(mass_kg: float, height_m: float, foot_length_m: float, side: str) -> None:
     """Refuse implausible subject parameters with a message that names the argument."""
-    _finite_positive("mass_kg", mass_kg, "kg", MASS_RANGE_KG)
-    h = _finite_positive("height_m", height_m, "m", HEIGHT_RANGE_M)
-    f = _finite_positive("foot_length_m", foot_length_m, "m", (0.05, 0.5))
+    check_subject_value("mass_kg", mass_kg)
+    h = check_subject_value("height_m", height_m)
+    f = check_subject_value("foot_length_m", foot_length_m)
     lo, hi = FOOT_TO_HEIGHT_RANGE
     if not lo <= f / h <= hi:
         raise InvalidSubjectError(
