@@ -71,6 +71,9 @@ def add_parsers(sub) -> None:
                    help="body mass for --static, kg, 2 to 400 (not with --subject)")
     p.add_argument("--height", dest="height_m", type=subject_number("height_m"), metavar="M",
                    help="body height for --static, m, 0.4 to 2.8 (not with --subject)")
+    p.add_argument("--marker-units", choices=("mm", "cm", "m"), default=None,
+                   help="the --static file's marker unit in place of the one it states (checked against its markers "
+                        "otherwise); QTM streams millimetres")
     p.add_argument("--out", type=output_path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from legfoot_ros.cli_types import output_path, subject_number, subject_overrides_error
+from legfoot_ros.cli_types import add_marker_units_option, output_path, subject_number, subject_overrides_error
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -199,6 +199,7 @@ def _add_leg_options(p: argparse.ArgumentParser, *, both: bool = False) -> None:
                    help="body height in m, 0.4 to 2.8 (default: the file's subject data)")
     p.add_argument("--foot-length", dest="foot_length_m", type=subject_number("foot_length_m"), metavar="M",
                    help="foot length in m, 0.05 to 0.5 (default: measured from the markers)")
+    add_marker_units_option(p)
 
 
 def add_parsers(sub) -> None:
@@ -302,7 +303,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from legfoot_ros.pipeline import leg_calibration, select_side
 
     mmap = load_marker_map(args.markers)
-    static = read_trial(args.static, vertical_axis=args.vertical_axis)
+    static = read_trial(args.static, vertical_axis=args.vertical_axis, marker_units=args.marker_units)
     mass, height = _subject_numbers(args, static.subject, args.static)
     args.side, side_warnings = select_side(static, mmap, args.side)
     cal = leg_calibration(static, mmap, args.side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
@@ -391,7 +392,8 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
     from legfoot_ros.pipeline import ProcessOptions, legs_in_trial
 
     mmap = load_marker_map(args.markers)
-    trial = read_trial(path, force_files=args.force_file, vertical_axis=args.vertical_axis)
+    trial = read_trial(path, force_files=args.force_file, vertical_axis=args.vertical_axis,
+                       marker_units=args.marker_units)
     t_read = time.perf_counter()
     calibration = None
     static = None
@@ -407,7 +409,7 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
         mass, height = calibration.anthropometry.subject.mass_kg, calibration.anthropometry.subject.height_m
     else:
         if args.static is not None:
-            static = read_trial(args.static, vertical_axis=args.vertical_axis)
+            static = read_trial(args.static, vertical_axis=args.vertical_axis, marker_units=args.marker_units)
         mass, height = _subject_numbers(args, trial.subject, path)
     if side is None:
         side = "both" if len(legs_in_trial(trial, mmap, static=static)) == 2 else "auto"

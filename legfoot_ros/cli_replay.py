@@ -29,7 +29,7 @@ from collections.abc import Callable, Mapping
 from contextlib import ExitStack
 from pathlib import Path
 
-from legfoot_ros.cli_types import output_path, subject_number, subject_overrides_error
+from legfoot_ros.cli_types import add_marker_units_option, output_path, subject_number, subject_overrides_error
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -53,6 +53,7 @@ def add_parsers(sub) -> None:
                    help="body mass, kg, 2 to 400 (default: the file's; not with --subject)")
     p.add_argument("--height", dest="height_m", type=subject_number("height_m"), metavar="M",
                    help="body height, m, 0.4 to 2.8 (default: the file's; not with --subject)")
+    add_marker_units_option(p)
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor (1 = real time)")
     p.add_argument("--loop-for", type=float, default=None, metavar="S",
                    help="play INPUT again and again until S seconds of wall time have passed (the pass under "
@@ -428,8 +429,9 @@ def calibrate_subject(args: argparse.Namespace, subject: Path) -> list:
     from legfoot_ros.cli_process import print_warnings
     from legfoot_ros.pipeline import leg_calibration, select_side
 
-    static = read_trial(args.static) if args.static is not None else None
-    walk = read_trial(args.input) if getattr(args, "input", None) is not None else None  # live has no input file
+    units = getattr(args, "marker_units", None)
+    static = read_trial(args.static, marker_units=units) if args.static is not None else None
+    walk = read_trial(args.input, marker_units=units) if getattr(args, "input", None) is not None else None  # live: none
     if walk is not None:
         from legfoot_ros.pipeline import check_walking_trial
         check_walking_trial(walk)
@@ -511,8 +513,9 @@ def check_input_side(args: argparse.Namespace, subject: Path) -> None:
     from legfoot_ros.pipeline import select_side
 
     side = read_subject(subject)[0].anthropometry.subject.side
-    static = read_trial(args.static) if args.static is not None else None
-    select_side(read_trial(args.input), load_marker_map(args.markers), side, static=static)
+    static = read_trial(args.static, marker_units=args.marker_units) if args.static is not None else None
+    select_side(read_trial(args.input, marker_units=args.marker_units), load_marker_map(args.markers), side,
+                static=static)
 
 
 def graph_specs(args: argparse.Namespace, subject: Path, plates: int, with_filter: bool = True,
@@ -533,7 +536,7 @@ def _replay_nodes(args: argparse.Namespace, subject: Path, plates: int, with_fil
                         out=args.out, filter_mode=args.filter, lag_frames=args.lag, rate=getattr(args, "rate", 1.0),
                         static=getattr(args, "static", None), filter_in="node" if with_filter else "dynamics",
                         recorder=recorder, rrd=not args.no_rrd, loop_for_s=getattr(args, "loop_for", None),
-                        namespace=args.namespace, legs=legs)
+                        namespace=args.namespace, legs=legs, marker_units=getattr(args, "marker_units", None))
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -551,11 +554,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return _replay(args)
 
 
-def read_input_plates(path: Path):
+def read_input_plates(path: Path, marker_units: str | None = None):
     """The force plates of the replay's input (``adapters.plate_inventory.input_plates``)."""
     from legfoot_ros.adapters.plate_inventory import input_plates
     try:
-        return input_plates(path)
+        return input_plates(path, marker_units=marker_units)
     except (ValueError, OSError) as exc:  # the readers' errors name the file and what is wrong
         raise LegfootError(f"{path}: cannot read its force plates: {exc}") from exc
 
@@ -608,7 +611,7 @@ def _await_remote_source(args: argparse.Namespace, graph: Graph, watch, stages: 
 
 def _replay(args: argparse.Namespace) -> int:
     out: Path = args.out
-    inventory = read_input_plates(args.input)
+    inventory = read_input_plates(args.input, args.marker_units)
     plates = choose_plates(args.plates, inventory, "legfoot replay")
     graph_names = [n.name for n in _replay_nodes(args, "", plates, args.filter_in == "node", not args.no_recorder)]
     local = chosen_nodes(args.nodes, graph_names, "legfoot replay",

@@ -47,3 +47,13 @@ def subject_overrides_error(args: argparse.Namespace, prog: str) -> str | None:
         return None
     return (f"{prog}: error: {', '.join(given)} not allowed with --subject (the subject file {args.subject} fixes "
             f"the model's mass, height and foot length; calibrate again, or give --static, to change them)")
+
+
+MARKER_UNITS_HELP = ("the marker unit of the trial files (mm, cm or m) in place of the one they state (C3D "
+                     "POINT:UNITS, TRC Units, QTM's mm); without it the stated unit is checked against the markers' "
+                     "extent and a contradiction is refused")
+
+
+def add_marker_units_option(p: argparse.ArgumentParser) -> None:
+    """``--marker-units mm|cm|m`` (``adapters.readers.check_marker_units``: the override)."""
+    p.add_argument("--marker-units", choices=("mm", "cm", "m"), default=None, help=MARKER_UNITS_HELP)

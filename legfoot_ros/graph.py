@@ -66,7 +66,7 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
                  filter_mode: str = "fixed_lag", lag_frames: int = 10, rate: float = 1.0,
                  static: str | Path | None = None, filter_in: str = "node", recorder: bool = True,
                  rrd: bool = True, loop_for_s: float | None = None, namespace: str = wire.NAMESPACE,
-                 legs: Mapping[str, str | Path] | None = None) -> list[NodeSpec]:
+                 legs: Mapping[str, str | Path] | None = None, marker_units: str | None = None) -> list[NodeSpec]:
     """The nodes of a replay of ``input_path`` (a recording, C3D, TSV or TRC) with the marker map
     ``markers``, the subject file ``subject`` (``legfoot calibrate``), force plates 1..``plates``
     and outputs in ``out`` (summaries, ``recording/``, ``legfoot.rrd``): the filter node (unless
@@ -119,6 +119,7 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
     listeners = len(nodes)
     source = {"input": input_path, "markers": markers, "rate": float(rate),
               **({"static": static} if static is not None else {}),
+              **({"marker_units": marker_units} if marker_units else {}),
               "wait_for_subscribers": listeners, "exit_when_done": True,
               **({"loop": True, "loop_for_s": float(loop_for_s)} if loop_for_s else {}),
               "summary_path": out / "source_summary.json"}

@@ -15,8 +15,8 @@ import pytest
 
 from legfoot_ros.adapters import read_trial
 from legfoot_ros.adapters.c3d import AnalogCalibration, plate_analogs, read_c3d, stored_counts, unwrap_16bit
-from legfoot_ros.adapters.errors import (MissingFileError, MissingItemError, TrialFileError, TruncatedFileError,
-                                         UnknownFormatError)
+from legfoot_ros.adapters.errors import (ImplausibleUnitsError, MissingFileError, MissingItemError, TrialFileError,
+                                         TruncatedFileError, UnknownFormatError)
 from legfoot_ros.adapters.readers import COP_MIN_VERTICAL_FORCE_N, detect_vertical_axis, plate_frame
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -905,3 +905,27 @@ print(sorted(outcomes))
                           cwd=Path(__file__).resolve().parents[1], stdin=subprocess.DEVNULL)
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
     assert proc.stdout.strip() == "['TrialFileError', 'read']"
+
+
+@needs_data
+@pytest.mark.parametrize("units, looks", [("m", "mm"), ("cm", "mm")])
+def test_a_point_unit_the_markers_contradict_is_refused_unless_overridden(tmp_path, units, looks):
+    """A C3D whose POINT:UNITS says ``units`` over millimetre data is refused naming the file,
+    the field, the stated unit and what the data look like; ``marker_units='mm'`` reads it as
+    the original (markers and the plates, whose geometry is in POINT:UNITS too)."""
+    import ezc3d
+
+    src = _path("2014001_C1_01.c3d")
+    c = ezc3d.c3d(str(src))
+    c["parameters"]["POINT"]["UNITS"]["value"] = [units]
+    path = tmp_path / "lying.c3d"
+    c.write(str(path))
+    with pytest.raises(ImplausibleUnitsError) as err:
+        read_trial(path)
+    message = str(err.value)
+    assert message.startswith(f"{path}: field POINT:UNITS: expected marker coordinates plausible in {units} ")
+    assert f"the data look like {looks} " in message and "\n" not in message
+    given, original = read_trial(path, marker_units=looks), read_trial(src)
+    np.testing.assert_allclose(given.markers.positions_m, original.markers.positions_m, equal_nan=True)
+    for a, b in zip(given.plates, original.plates):
+        np.testing.assert_allclose(a.cop_m, b.cop_m, equal_nan=True)

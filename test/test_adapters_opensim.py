@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from legfoot_ros.adapters import read_trial
-from legfoot_ros.adapters.errors import (MissingFileError, MissingItemError, TrialFileError, TruncatedFileError,
-                                         UnknownFormatError)
+from legfoot_ros.adapters.errors import (ImplausibleUnitsError, MissingFileError, MissingItemError, TrialFileError,
+                                         TruncatedFileError, UnknownFormatError)
 from legfoot_ros.adapters.opensim import read_mot, read_opensim, read_trc
 from legfoot_ros.adapters.readers import detect_vertical_axis
 
@@ -296,3 +296,40 @@ def test_no_other_exception_type_escapes_on_damaged_files(tmp_path):
             read_trial(tmp_path / "small.trc")
         except TrialFileError as exc:
             assert ("small_grf.mot" if damaged_mot else "small.trc") in str(exc)
+
+
+def _trc_with(tmp_path: Path, units: str, factor: float, name: str = "walk.trc") -> Path:
+    """The shared walk TRC with the header's Units set to ``units`` and every coordinate times
+    ``factor`` (written with 6 decimals)."""
+    lines = WALK.read_text().splitlines()
+    keys, values = lines[1].split("\t"), lines[2].split("\t")
+    values[keys.index("Units")] = units
+    rows = []
+    for line in lines[5:]:
+        cells = line.split("\t")
+        if len(cells) > 2:
+            cells[2:] = [f"{float(c) * factor:.6f}" if c.strip() else c for c in cells[2:]]
+        rows.append("\t".join(cells))
+    path = tmp_path / name
+    path.write_text("\n".join(lines[:2] + ["\t".join(values)] + lines[3:5] + rows) + "\n")
+    return path
+
+
+@needs_data
+@pytest.mark.parametrize("units, factor, looks", [("m", 1.0, "mm"), ("mm", 1e-3, "m"), ("cm", 1.0, "mm")])
+def test_a_trc_unit_the_markers_contradict_is_refused_unless_overridden(tmp_path, units, factor, looks):
+    """A TRC whose header says ``units`` but whose markers are in ``looks`` (e.g. 'm' over mm
+    numbers: the body would span ~2000 m) is refused with one line naming the file, the Units
+    field, the stated unit, the markers' extent and the unit the data look like;
+    ``marker_units=looks`` reads it as the unscaled original (a note says it was given)."""
+    path = _trc_with(tmp_path, units, factor)
+    with pytest.raises(ImplausibleUnitsError) as err:
+        read_trial(path)
+    message = str(err.value)
+    assert "\n" not in message and message.startswith(f"{path}: field Units (line 3): ")
+    assert f"plausible in {units} " in message
+    assert f"the data look like {looks} " in message and f"--marker-units {looks}" in message
+    given = read_trial(path, marker_units=looks)
+    original = read_trial(WALK)
+    np.testing.assert_allclose(given.markers.positions_m, original.markers.positions_m, atol=2e-6, equal_nan=True)
+    assert any("given by the caller" in n for n in given.notes)

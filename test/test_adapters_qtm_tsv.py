@@ -11,8 +11,8 @@ import pytest
 
 from legfoot_ros.adapters import read_trial
 from legfoot_ros.adapters.c3d import read_c3d
-from legfoot_ros.adapters.errors import (MissingFileError, MissingItemError, TrialFileError, TruncatedFileError,
-                                         UnknownFormatError)
+from legfoot_ros.adapters.errors import (ImplausibleUnitsError, MissingFileError, MissingItemError, TrialFileError,
+                                         TruncatedFileError, UnknownFormatError)
 from legfoot_ros.adapters.qtm_tsv import (COP_DECIMALS, FORCE_DECIMALS, MARKER_DECIMALS, MOMENT_DECIMALS,
                                           TIME_DECIMALS, find_force_files, read_qtm_tsv, write_qtm_tsv)
 from legfoot_ros.adapters.readers import detect_vertical_axis
@@ -361,3 +361,22 @@ def test_no_other_exception_type_escapes_on_damaged_exports(tmp_path):
             read_qtm_tsv(path)
         except TrialFileError as exc:
             assert ("walk_f_1.tsv" if damaged_force else "walk.tsv") in str(exc)
+
+
+def test_a_tsv_whose_markers_are_not_mm_is_refused_unless_overridden(tmp_path):
+    """QTM writes mm without a unit field: a 3D TSV holding metres (a foot-sized cloud spanning
+    a fraction of a millimetre once read as mm) is refused naming the file and saying the data
+    look like m; ``marker_units='m'`` reads it so."""
+    text = MARKERS_3D
+    for mm in ("300.000", "301.000", "302.000", "303.000", "310.000", "311.000", "312.000", "313.000", "420.000",
+               "425.000", "60.000", "59.000", "57.000", "480.000", "481.000", "482.000", "483.000"):
+        text = text.replace(f"\t{mm}", f"\t{float(mm) / 1000:.6f}")
+    path = _write(tmp_path, text, None)
+    with pytest.raises(ImplausibleUnitsError) as err:
+        read_trial(path, force_files=[])
+    message = str(err.value)
+    assert message.startswith(f"{path}: marker coordinates (QTM TSV: mm): expected marker coordinates plausible in mm")
+    assert "the data look like m " in message
+    got = read_trial(path, force_files=[], marker_units="m").markers.positions_m
+    want = read_trial(_write(tmp_path, MARKERS_3D, None, stem="mm"), force_files=[]).markers.positions_m
+    np.testing.assert_allclose(got, want, atol=1e-9, equal_nan=True)

@@ -11,7 +11,8 @@ ANALOG:USED); MIPS (big-endian) files, which ezc3d does not read, are refused th
 What it does with a C3D file, in SI units and a Z-up lab frame (see ``readers`` for the lab):
 
 * **Markers**: POINT:LABELS (+ LABELS2, LABELS3 ... past 255 points), scaled by POINT:UNITS
-  (mm, cm or m). Points that Vicon lists in POINT:ANGLES/FORCES/MOMENTS/POWERS/SCALARS/
+  (mm, cm or m; refused when the markers' extent contradicts it, ``readers.check_marker_units``,
+  unless ``marker_units=`` gives the unit). Points that Vicon lists in POINT:ANGLES/FORCES/MOMENTS/POWERS/SCALARS/
   REACTIONS are model outputs in other units, not markers: they are left out (a note says how
   many). A sample with a negative residual (the C3D "invalid" flag, NaN from ezc3d) or exactly
   (0, 0, 0) is NaN.
@@ -77,8 +78,10 @@ import numpy as np
 from legfoot_ros.core.trial import Array, ForcePlateData, MarkerData, Trial, TrialEvent
 
 from .errors import MissingItemError, TrialFileError, TruncatedFileError, UnknownFormatError
-from .readers import (COP_MIN_VERTICAL_FORCE_N, check_file, ground_on_foot_sign, length_unit_scale, marker_reference,
-                      nanmedian, plate_frame, plate_in_lab, plate_up, quiet_nan, resolve_vertical, select_markers)
+from .readers import (COP_MIN_VERTICAL_FORCE_N, check_file, check_marker_units, ground_on_foot_sign, length_unit_scale,
+                      marker_reference,
+                      nanmedian, plate_frame, plate_in_lab, plate_up, quiet_nan, resolve_marker_unit, resolve_vertical,
+                      select_markers)
 
 MODEL_OUTPUT_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
 FORCE_UNITS = {"n": 1.0, "newton": 1.0, "newtons": 1.0, "kn": 1000.0}
@@ -643,11 +646,13 @@ def cop_and_free_moment(force: Array, moment_c: Array) -> tuple[Array, Array]:
 
 def read_c3d(path: str | PathLike, *, markers: Sequence[str] | None = None, vertical_axis: str = "auto",
              subject: dict[str, float] | None = None,
-             cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N) -> Trial:
+             cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N, marker_units: str | None = None) -> Trial:
     """Read a C3D file into a Trial (SI, Z-up lab). See the module docstring for the details.
 
     ``markers``: keep only these labels, in this order (MissingItemError names any absent one).
     ``vertical_axis``: 'auto' or 'x'/'y'/'z' (optionally '+'/'-' signed) for the file's up axis.
+    ``marker_units``: 'mm', 'cm' or 'm' in place of POINT:UNITS (which is otherwise checked
+    against the data: ``readers.check_marker_units``); it scales the plates' geometry too.
     """
     p = check_file(path)
     try:
@@ -662,7 +667,7 @@ def read_c3d(path: str | PathLike, *, markers: Sequence[str] | None = None, vert
     c = read_ezc3d(p, layout)
     try:
         with quiet_nan():  # corrupt samples (NaN, inf) stay NaN without warnings
-            return _trial_from_ezc3d(p, c, layout, markers, vertical_axis, subject, cop_threshold_n)
+            return _trial_from_ezc3d(p, c, layout, markers, vertical_axis, subject, cop_threshold_n, marker_units)
     except TrialFileError:
         raise
     except Exception as exc:  # malformed parameters: wrap, name the file
@@ -688,7 +693,8 @@ def read_ezc3d(p: Path, layout: dict):
 
 
 def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, vertical_axis: str,
-                      subject_override: dict[str, float] | None, threshold_n: float) -> Trial:
+                      subject_override: dict[str, float] | None, threshold_n: float,
+                      marker_units: str | None = None) -> Trial:
     import ezc3d
 
     notes: list[str] = [f"C3D read with ezc3d {ezc3d.__version__}; processor type {layout['processor']} "
@@ -716,18 +722,18 @@ def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, ve
     # (frames, markers, 3) as stored, then in m, NaN where the residual is negative or the sample is (0, 0, 0)
     xyz = np.ascontiguousarray(points[:3, keep, :].transpose(2, 1, 0))
     unit_list = _strings(_param(params, "POINT", "UNITS"))
-    if unit_list and unit_list[0]:
-        scale = length_unit_scale(unit_list[0])
-        if scale is None:
-            raise TrialFileError(p, "field POINT:UNITS", "mm, cm or m", repr(unit_list[0]))
-        notes.append(f"marker units {unit_list[0]} -> m")
-    else:
+    stated = unit_list[0] if unit_list and unit_list[0] else None
+    if stated is None and marker_units is None:
         with quiet_nan():
             big = np.nanmedian(np.abs(xyz)) > 10.0 if np.isfinite(xyz).any() else True
-        scale = 1e-3 if big else 1.0
-        notes.append(f"POINT:UNITS absent; marker units guessed as {'mm' if big else 'm'} from magnitudes")
+        scale, unit, check = (1e-3 if big else 1.0), ("mm" if big else "m"), False
+        notes.append(f"POINT:UNITS absent; marker units guessed as {unit} from magnitudes")
+    else:
+        scale, unit, check = resolve_marker_unit(p, "field POINT:UNITS", stated, marker_units, "mm", notes)
     zero = (xyz[..., 0] == 0) & (xyz[..., 1] == 0) & (xyz[..., 2] == 0)
     xyz *= np.where(zero, np.nan, scale)[..., None]
+    if check:
+        check_marker_units(p, "field POINT:UNITS", unit, xyz)
     labels = [labels[i] for i in keep]
     if len(set(labels)) < len(labels):
         seen: set[str] = set()

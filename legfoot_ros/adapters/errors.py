@@ -67,6 +67,11 @@ class MissingItemError(TrialFileError):
     """A required field, column, marker or plate is absent from the file."""
 
 
+class ImplausibleUnitsError(TrialFileError):
+    """The data contradict the unit the file states (markers that span 1400 m 'in metres'):
+    the field, the stated unit and what the data look like are named."""
+
+
 class MissingFileError(TrialFileError, FileNotFoundError):
     """The file does not exist (also a ``FileNotFoundError``)."""
 
@@ -76,4 +81,4 @@ class MissingFileError(TrialFileError, FileNotFoundError):
 
 
 __all__ = ["TrialFileError", "TruncatedFileError", "UnknownFormatError", "MissingItemError",
-           "MissingFileError"]
+           "ImplausibleUnitsError", "MissingFileError"]

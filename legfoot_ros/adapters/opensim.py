@@ -3,7 +3,8 @@
 TRC (``PathFileType 4 (X/Y/Z)``): line 2 names the header values of line 3 (DataRate,
 CameraRate, NumFrames, NumMarkers, Units, OrigDataRate, ...); line 4 ``Frame# Time <marker>
 '' '' ...``; line 5 ``X1 Y1 Z1 ...``; then one tab-separated row per frame. Units 'mm', 'cm' or
-'m' from the header; empty cells are gaps (NaN). OpenSim models are Y-up: the reader finds the
+'m' from the header (refused when the markers' extent contradicts it; ``marker_units=``
+overrides); empty cells are gaps (NaN). OpenSim models are Y-up: the reader finds the
 vertical (see ``readers``) and rotates into the Z-up lab (lab x = file x, lab y = -file z,
 lab z = file y for the usual X-forward, Y-up file), recording ``lab_to_file``.
 
@@ -31,8 +32,8 @@ import numpy as np
 from legfoot_ros.core.trial import Array, ForcePlateData, MarkerData, Trial
 
 from .errors import MissingItemError, TrialFileError, TruncatedFileError, UnknownFormatError
-from .readers import (COP_MIN_VERTICAL_FORCE_N, axis_label, check_file, force_vertical_cue, length_unit_scale,
-                      plate_in_lab, quiet_nan, read_text_lines, resolve_vertical, select_markers)
+from .readers import (COP_MIN_VERTICAL_FORCE_N, axis_label, check_file, check_marker_units, force_vertical_cue,
+                      plate_in_lab, quiet_nan, read_text_lines, resolve_marker_unit, resolve_vertical, select_markers)
 
 TRC_KEYS = ("DataRate", "CameraRate", "NumFrames", "NumMarkers", "Units")
 
@@ -142,24 +143,21 @@ def _read_trc_raw(path: Path) -> tuple[list[str], Array, float, float, str, list
 
 
 def read_trc(path: str | PathLike, *, markers: Sequence[str] | None = None, vertical_axis: str = "auto",
-             subject: dict[str, float] | None = None) -> Trial:
-    """Read an OpenSim .trc into a Trial (markers only) in the Z-up lab frame."""
+             subject: dict[str, float] | None = None, marker_units: str | None = None) -> Trial:
+    """Read an OpenSim .trc into a Trial (markers only) in the Z-up lab frame. ``marker_units``:
+    'mm', 'cm' or 'm' in place of the header's Units (otherwise checked against the data,
+    ``readers.check_marker_units``)."""
     with quiet_nan():
-        return _trc_trial(path, markers, vertical_axis, subject)[0]
+        return _trc_trial(path, markers, vertical_axis, subject, marker_units)[0]
 
 
-def _trc_trial(path, markers, vertical_axis, subject) -> tuple[Trial, float]:
+def _trc_trial(path, markers, vertical_axis, subject, marker_units=None) -> tuple[Trial, float]:
     p = check_file(path)
     labels, xyz, rate, t0, unit, notes = _read_trc_raw(p)
-    scale = length_unit_scale(unit) if unit else None
-    if scale is None:
-        if unit:
-            raise TrialFileError(p, "field Units (line 3)", "mm, cm or m", repr(unit))
-        scale = 1e-3
-        notes.append("TRC Units absent: mm assumed")
-    else:
-        notes.append(f"marker units {unit} -> m")
+    scale, unit, check = resolve_marker_unit(p, "field Units (line 3)", unit, marker_units, "mm", notes)
     xyz = xyz * scale
+    if check:
+        check_marker_units(p, "field Units (line 3)", unit, xyz)
     labels, xyz = select_markers(p, labels, xyz, markers)
     rot, vnotes = resolve_vertical(vertical_axis, p, positions_m=xyz)
     notes += vnotes
@@ -298,10 +296,12 @@ def _read_mot(path, lab_to_file, vertical_axis, time_origin_s, cop_threshold_n) 
 
 
 def read_opensim(trc: str | PathLike, mot: str | PathLike | None = None, *, markers: Sequence[str] | None = None,
-                 vertical_axis: str = "auto", subject: dict[str, float] | None = None) -> Trial:
-    """Read a .trc and its GRF .mot (default ``<stem>_grf.mot`` next to it, if present)."""
+                 vertical_axis: str = "auto", subject: dict[str, float] | None = None,
+                 marker_units: str | None = None) -> Trial:
+    """Read a .trc and its GRF .mot (default ``<stem>_grf.mot`` next to it, if present);
+    ``marker_units`` as :func:`read_trc`."""
     with quiet_nan():
-        trial, t0 = _trc_trial(trc, markers, vertical_axis, subject)
+        trial, t0 = _trc_trial(trc, markers, vertical_axis, subject, marker_units)
     p = Path(trc)
     if mot is None:
         candidate = p.with_name(f"{p.stem}_grf.mot")

@@ -52,11 +52,12 @@ def trial_plates(trial: Any, threshold_n: float = CONTACT_THRESHOLD_N) -> PlateI
     return PlateInventory(len(trial.plates), loaded_plates(trial.plates, threshold_n), str(trial.source))
 
 
-def input_plates(path: str | PathLike, threshold_n: float = CONTACT_THRESHOLD_N) -> PlateInventory:
+def input_plates(path: str | PathLike, threshold_n: float = CONTACT_THRESHOLD_N, *,
+                 marker_units: str | None = None) -> PlateInventory:
     """The plates of a capture file or rosbag2 recording, read as the replay source reads it
-    (``adapters.readers.read_trial``)."""
+    (``adapters.readers.read_trial``; ``marker_units`` as there)."""
     from .readers import read_trial
-    return trial_plates(read_trial(path), threshold_n)
+    return trial_plates(read_trial(path, marker_units=marker_units), threshold_n)
 
 
 def qtm_plates(parameters: Any, where: str = "QTM") -> PlateInventory:

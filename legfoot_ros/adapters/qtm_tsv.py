@@ -11,7 +11,9 @@ data (.tsv)" and "Force data (_f.tsv)"), lenient about optional lines:
     TRAJECTORY_TYPES ... (optional)   then optionally a column row 'Frame Time <name> X ...'
 
 then one tab-separated row per frame: optional frame number and time, then X Y Z of each
-marker in mm. A gap is written as 0.000 for all three coordinates (or left empty): read as NaN.
+marker in mm (a file without a unit field: refused when the markers' extent contradicts mm,
+``marker_units=`` overrides). A gap is written as 0.000 for all three coordinates (or left
+empty): read as NaN.
 
 Force file per plate (``<stem>_f_1.tsv``, ``<stem>_f_2.tsv`` ..., or ``<stem>_f.tsv``)::
 
@@ -56,8 +58,9 @@ import numpy as np
 from legfoot_ros.core.trial import Array, ForcePlateData, MarkerData, Trial, TrialEvent
 
 from .errors import MissingItemError, TrialFileError, TruncatedFileError, UnknownFormatError
-from .readers import (COP_MIN_VERTICAL_FORCE_N, check_file, ground_on_foot_sign, plate_frame, plate_in_lab,
-                      plate_up, quiet_nan, read_text_lines, resolve_vertical, select_markers)
+from .readers import (COP_MIN_VERTICAL_FORCE_N, check_file, check_marker_units, ground_on_foot_sign, plate_frame,
+                      plate_in_lab, plate_up, quiet_nan, read_text_lines, resolve_marker_unit, resolve_vertical,
+                      select_markers)
 
 FORCE_COLUMNS = ("Force_X", "Force_Y", "Force_Z", "Moment_X", "Moment_Y", "Moment_Z", "COP_X", "COP_Y", "COP_Z")
 CORNER_NAMES = ("POSX_POSY", "NEGX_POSY", "NEGX_NEGY", "POSX_NEGY")  # C3D corner order 1..4
@@ -184,22 +187,24 @@ def glob_escape(text: str) -> str:
 def read_qtm_tsv(marker_tsv: str | PathLike, force_tsvs: Sequence[str | PathLike] | None = None, *,
                  markers: Sequence[str] | None = None, vertical_axis: str = "auto",
                  force_coordinates: str = "auto", subject: dict[str, float] | None = None,
-                 cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N) -> Trial:
+                 cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N, marker_units: str | None = None) -> Trial:
     """Read a QTM 3D TSV and its force TSVs (default: found next to it) into a Trial.
 
     ``force_tsvs=[]`` reads no plates. ``force_coordinates``: 'auto' (from each file's
-    DESCRIPTION), 'plate' or 'lab'. See the module docstring for the conventions."""
+    DESCRIPTION), 'plate' or 'lab'. ``marker_units``: the 3D file's unit in place of QTM's mm
+    (which is otherwise checked against the data, ``readers.check_marker_units``). See the
+    module docstring for the conventions."""
     with quiet_nan():
         return _read_qtm_tsv(marker_tsv, force_tsvs, markers, vertical_axis, force_coordinates, subject,
-                             cop_threshold_n)
+                             cop_threshold_n, marker_units)
 
 
 def _read_qtm_tsv(marker_tsv, force_tsvs, markers, vertical_axis, force_coordinates, subject,
-                  cop_threshold_n) -> Trial:
+                  cop_threshold_n, marker_units=None) -> Trial:
     p = check_file(marker_tsv)
     if force_coordinates not in ("auto", "plate", "lab"):
         raise TrialFileError(p, "argument force_coordinates", "'auto', 'plate' or 'lab'", repr(force_coordinates))
-    notes: list[str] = ["QTM 3D TSV: marker coordinates in mm -> m"]
+    notes: list[str] = []
     parsed = _parse(p, lambda cells: cells[0].strip() == "Frame" and len(cells) > 1)
     if "DATA_INCLUDED" in parsed.fields and parsed.fields["DATA_INCLUDED"][:1] != ["3D"]:
         got = parsed.fields["DATA_INCLUDED"][0].strip() if parsed.fields["DATA_INCLUDED"] else "''"
@@ -238,8 +243,11 @@ def _read_qtm_tsv(marker_tsv, force_tsvs, markers, vertical_axis, force_coordina
     t0 = float(data[0, lead - 1]) if lead == 2 else 0.0
     xyz = data[:, lead:].reshape(len(data), m, 3)
     gaps = np.all(xyz == 0.0, axis=2)
-    xyz = xyz * 1e-3
+    scale, unit, check = resolve_marker_unit(p, "marker coordinates (QTM TSV: mm)", "mm", marker_units, "mm", notes)
+    xyz = xyz * scale
     xyz[gaps] = np.nan
+    if check:
+        check_marker_units(p, "marker coordinates (QTM TSV: mm)", unit, xyz)
     names, xyz = select_markers(p, names, xyz, markers)
 
     events = []

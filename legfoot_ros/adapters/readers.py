@@ -45,7 +45,7 @@ import numpy as np
 
 from legfoot_ros.core.trial import Array, ForcePlateData, Trial
 
-from .errors import MissingFileError, MissingItemError, TrialFileError, UnknownFormatError
+from .errors import ImplausibleUnitsError, MissingFileError, MissingItemError, TrialFileError, UnknownFormatError
 
 COP_MIN_VERTICAL_FORCE_N = 10.0
 """Below this vertical ground reaction force (N) a reader leaves the COP NaN (and the free
@@ -401,13 +401,92 @@ def length_unit_scale(unit: str) -> float | None:
         unit.strip().lower())
 
 
+MARKER_UNITS = ("mm", "cm", "m")
+"""The length units a marker file may state, and that ``marker_units=`` (``--marker-units``) may give."""
+
+MARKER_SPAN_RANGE_M = (0.01, 10.0)
+"""Plausible extent (m) of one frame's markers: the diagonal of their bounding box, median over
+the frames with two markers or more. From a 1 cm cluster to a whole body and a far reference marker: a foot alone
+spans ~0.1-0.3 m, a lower-limb set ~1 m. Millimetres read as metres span hundreds of 'metres',
+metres read as millimetres a few millimetres."""
+
+MARKER_COORDINATE_MAX_M = 100.0
+"""With no frame of two markers: the median coordinate magnitude (m) must not exceed this."""
+
+
+def marker_extent_m(positions_m: Array) -> tuple[str, float] | None:
+    """('span', median per-frame bounding-box diagonal, m) over the frames with >= 2 finite
+    markers, else ('coordinates', median |coordinate|, m) over the finite samples, else None."""
+    p = np.asarray(positions_m, dtype=float)
+    if p.ndim != 3 or p.size == 0:
+        return None
+    with quiet_nan():
+        finite = np.isfinite(p).all(axis=2)
+        frames = np.count_nonzero(finite, axis=1) >= 2
+        if frames.any():
+            q = np.where(finite[frames][..., None], p[frames], np.nan)
+            diag = np.linalg.norm(np.fmax.reduce(q, axis=1) - np.fmin.reduce(q, axis=1), axis=1)
+            return "span", float(nanmedian(diag))
+        v = np.abs(p[np.isfinite(p)])
+    return ("coordinates", float(nanmedian(v))) if v.size else None
+
+
+def check_marker_units(path: str | PathLike, field: str, stated: str, positions_m: Array) -> None:
+    """Refuse a marker unit the data contradict: ``positions_m`` (frames, markers, 3) are the
+    markers converted with the ``stated`` unit of the file's ``field`` (e.g. 'field POINT:UNITS',
+    'field Units (line 3)', 'format (QTM TSV: mm)'). Their extent (:func:`marker_extent_m`) must
+    lie in :data:`MARKER_SPAN_RANGE_M` (or the coordinates within :data:`MARKER_COORDINATE_MAX_M`),
+    else :class:`ImplausibleUnitsError` says what the data look like. The one unit rule of every
+    file reader; ``marker_units=`` (``--marker-units``) replaces the stated unit and skips it."""
+    found = marker_extent_m(positions_m)
+    if found is None:
+        return
+    kind, value = found
+    scale = length_unit_scale(stated) or 1.0
+    lo, hi = MARKER_SPAN_RANGE_M if kind == "span" else (0.0, MARKER_COORDINATE_MAX_M)
+    if lo <= value <= hi:
+        return
+    raw = value / scale  # the same extent in the file's numbers
+    fits = [u for u in MARKER_UNITS if lo <= raw * length_unit_scale(u) <= hi and u != stated.strip().lower()]
+    best = min(fits, key=lambda u: abs(np.log(raw * length_unit_scale(u)))) if fits else None
+    what = ("span" if kind == "span" else "have a median coordinate of")
+    got = (f"the markers {what} {value:.4g} m (median over the frames) read as {stated}"
+           + (f": the data look like {best}" if best else ""))
+    raise ImplausibleUnitsError(
+        path, field, f"marker coordinates plausible in {stated} ("
+        + (f"a frame's markers spanning {lo:g} to {hi:g} m" if kind == "span" else f"coordinates up to {hi:g} m")
+        + ")", got, f"give --marker-units {best} if they are" if best else "give --marker-units to state the unit")
+
+
+def resolve_marker_unit(path: str | PathLike, field: str, stated: str | None, given: str | None,
+                        default: str, notes: list[str]) -> tuple[float, str, bool]:
+    """(m per unit, unit, check) of a file's markers: the caller's ``given`` unit (a note says it
+    replaced the file's; not checked), else the file's ``stated`` one (checked with
+    :func:`check_marker_units`), else ``default`` (a note; checked)."""
+    if given is not None:
+        scale = length_unit_scale(given) if given.strip().lower() in MARKER_UNITS else None
+        if scale is None:
+            raise TrialFileError(path, "argument marker_units", " or ".join(MARKER_UNITS), repr(given))
+        notes.append(f"marker units {given} given by the caller (the file's {field}: {stated or 'absent'}); "
+                     f"the unit plausibility check is not applied")
+        return scale, given.strip().lower(), False
+    if stated:
+        scale = length_unit_scale(stated)
+        if scale is None:
+            raise TrialFileError(path, field, "mm, cm or m", repr(stated))
+        notes.append(f"marker units {stated} -> m")
+        return scale, stated, True
+    notes.append(f"{field} absent: marker units {default} assumed")
+    return length_unit_scale(default), default, True
+
+
 # --------------------------------------------------------------------------------------------
 # Dispatch
 # --------------------------------------------------------------------------------------------
 
 def read_trial(path: str | PathLike, *, force_files: Sequence[str | PathLike] | None = None,
                vertical_axis: str = "auto", markers: Sequence[str] | None = None,
-               subject: dict[str, float] | None = None) -> Trial:
+               subject: dict[str, float] | None = None, marker_units: str | None = None) -> Trial:
     """Read a trial file by its extension (.c3d, .tsv, .trc), or a rosbag2 recording directory
     of our topics (``recording.read_recording_trial``; its labels are mapped like a file's).
 
@@ -415,9 +494,15 @@ def read_trial(path: str | PathLike, *, force_files: Sequence[str | PathLike] | 
     it) or the GRF .mot for a .trc (default ``<stem>_grf.mot``); not used for .c3d.
     ``markers``: keep only these labels (MissingItemError if one is absent).
     ``subject``: values that override or complete what the file says (mass_kg, height_m, ...).
+    ``marker_units``: 'mm', 'cm' or 'm' in place of the file's marker unit (C3D POINT:UNITS, TRC
+    Units, QTM's mm), which is otherwise checked against the data (:func:`check_marker_units`);
+    not for a recording (its markers are in m by our topics' definition).
     """
     d = Path(path)
     if d.is_dir() and ((d / "metadata.yaml").is_file() or any(d.glob("*.mcap"))):
+        if marker_units is not None:
+            raise TrialFileError(d, "argument marker_units", "none for a recording (its markers are in m)",
+                                 repr(marker_units))
         from .recording import read_recording_trial
         return read_recording_trial(d)
     p = check_file(path)
@@ -427,10 +512,11 @@ def read_trial(path: str | PathLike, *, force_files: Sequence[str | PathLike] | 
             raise TrialFileError(p, "argument force_files", "none for a C3D (its plates are inside)",
                                  f"{len(force_files)} file(s)")
         from .c3d import read_c3d
-        return read_c3d(p, markers=markers, vertical_axis=vertical_axis, subject=subject)
+        return read_c3d(p, markers=markers, vertical_axis=vertical_axis, subject=subject, marker_units=marker_units)
     if suffix == ".tsv":
         from .qtm_tsv import read_qtm_tsv
-        return read_qtm_tsv(p, force_files, markers=markers, vertical_axis=vertical_axis, subject=subject)
+        return read_qtm_tsv(p, force_files, markers=markers, vertical_axis=vertical_axis, subject=subject,
+                            marker_units=marker_units)
     if suffix == ".trc":
         from .opensim import read_opensim
         mot = None
@@ -439,7 +525,8 @@ def read_trial(path: str | PathLike, *, force_files: Sequence[str | PathLike] | 
                 raise TrialFileError(p, "argument force_files", "one GRF .mot for a .trc",
                                      f"{len(force_files)} files")
             mot = force_files[0]
-        return read_opensim(p, mot, markers=markers, vertical_axis=vertical_axis, subject=subject)
+        return read_opensim(p, mot, markers=markers, vertical_axis=vertical_axis, subject=subject,
+                            marker_units=marker_units)
     if suffix == ".mot":
         raise UnknownFormatError(p, "extension '.mot'", "a marker file (.c3d, .tsv or .trc)",
                                  "an OpenSim motion/GRF file", "read the .trc and pass the .mot as force_files")

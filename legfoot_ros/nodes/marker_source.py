@@ -168,12 +168,14 @@ def _window(t: np.ndarray, start_s: float, stop_s: float, t0: float | None = Non
 
 
 def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop_s: float,
-                     plate_samples: str) -> Playlist:
+                     plate_samples: str, marker_units: str = "") -> Playlist:
     """The playlist of a capture file: one event per camera frame (markers of every side of the
-    map; each plate's box-averaged wrench and COP, or all its samples of that frame)."""
+    map; each plate's box-averaged wrench and COP, or all its samples of that frame).
+    ``marker_units``: the files' marker unit in place of theirs ('' : theirs, checked)."""
     from ..adapters.marker_maps import load_marker_map
     from ..adapters.plate_inventory import loaded_plates
     from ..adapters.readers import read_trial
+    from ..core.errors import LegfootError
     from ..core.forceplates import resample_plate, with_outline
     from ..core.protocol import PROTOCOL_MARKERS, apply_marker_map
 
@@ -182,9 +184,9 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
                           f"file {path}")
     try:
         mmap = load_marker_map(markers)
-        trial = read_trial(path)
-        static_trial = read_trial(static) if static else None
-    except (ValueError, OSError) as exc:
+        trial = read_trial(path, marker_units=marker_units or None)
+        static_trial = read_trial(static, marker_units=marker_units or None) if static else None
+    except (ValueError, OSError, LegfootError) as exc:  # the readers' errors name the file and the field
         raise SourceError(str(exc)) from exc
     sides = [s for s in ("right", "left") if s in mmap.sides]
     n_frames = len(trial.markers.time_s)
@@ -333,7 +335,7 @@ def bag_playlist(path: Path, start_s: float, stop_s: float) -> Playlist:
 
 
 def load_playlist(input_path: str, markers: str, static: str, start_s: float, stop_s: float,
-                  plate_samples: str) -> Playlist:
+                  plate_samples: str, marker_units: str = "") -> Playlist:
     p = Path(input_path)
     if p.suffix.lower() == ".mcap" and p.is_file():
         p = p.parent
@@ -341,7 +343,7 @@ def load_playlist(input_path: str, markers: str, static: str, start_s: float, st
         return bag_playlist(p, start_s, stop_s)
     # a capture file, or a recording with a marker map: its (lab's own) labels are mapped onto
     # the protocol and its plates resampled per camera frame, as for a capture file
-    return capture_playlist(p, markers, static, start_s, stop_s, plate_samples)
+    return capture_playlist(p, markers, static, start_s, stop_s, plate_samples, marker_units)
 
 
 # ----------------------------------------------------------------------------------------- the node
@@ -369,6 +371,9 @@ class MarkerSourceNode(Node):
             **ro))
         self.declare_parameter("static", "", ParameterDescriptor(
             description="static trial file for static-cluster markers ('' none)", **ro))
+        self.declare_parameter("marker_units", "", ParameterDescriptor(
+            description="mm, cm or m: the capture files' marker unit in place of theirs ('' : theirs, checked "
+                        "against the data)", **ro))
         self.declare_parameter("rate", 1.0, ParameterDescriptor(
             description="replay rate factor: 1.0 real time, 2.0 twice as fast, 0 as fast as possible",
             additional_constraints=">= 0", **num))
@@ -408,7 +413,7 @@ class MarkerSourceNode(Node):
         self._origin_param = float(g("stamp_origin").value)
         self.playlist = load_playlist(str(g("input").value), str(g("markers").value), str(g("static").value),
                                       float(g("start_s").value), float(g("stop_s").value),
-                                      str(g("plate_samples").value))
+                                      str(g("plate_samples").value), str(g("marker_units").value))
         depth = int(g("qos_depth").value)
         # the playlist's canonical topics (/legfoot/...) go out under this node's namespace
         self._pubs = {topic: self.create_publisher(cls, _qos.wire_name(self, topic), _qos.stream(depth))
