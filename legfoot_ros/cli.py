@@ -47,6 +47,8 @@ DEFAULT_SUBJECT: dict[str, Any] = {"mass_kg": 87.0, "height_m": 1.87, "foot_leng
 """The thesis's subject 1 (chapter VI)."""
 
 MAX_CYCLES = 1000
+ERROR_LINE_LIMIT = 2000
+"""Characters of an error line at most (``core.errors.printable``)."""
 G_M_S2 = 9.81
 """Standard gravity used for body weight (the model's default lab gravity is (0, 0, -9.81))."""
 
@@ -401,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
             args = parser.parse_args(argv)
         except SystemExit as e:  # --help, --version
             return e.code if isinstance(e.code, int) else 0
-        from legfoot_ros.core.errors import InvalidSubjectError, LegfootError
+        from legfoot_ros.core.errors import InvalidSubjectError, LegfootError, printable
         from legfoot_ros.core.guards import InputRefusedError
         try:
             return args.handler(args)
@@ -409,10 +411,10 @@ def main(argv: list[str] | None = None) -> int:
             print(_subject_error_message(f"{PROG} {args.command}", e), file=sys.stderr)
             return 2
         except InputRefusedError as e:  # implausible inputs (wrong side, a static that moves): refused
-            print(f"{PROG} {args.command}: refused: {e}", file=sys.stderr)
+            print(f"{PROG} {args.command}: refused: {printable(e, ERROR_LINE_LIMIT)}", file=sys.stderr)
             return 2
-        except LegfootError as e:
-            print(f"{PROG} {args.command}: error: {e}", file=sys.stderr)
+        except LegfootError as e:  # one line, printable: a damaged file's text is escaped, never raw
+            print(f"{PROG} {args.command}: error: {printable(e, ERROR_LINE_LIMIT)}", file=sys.stderr)
             return 1
         except BrokenPipeError:  # e.g. `legfoot anthropometry ... | head`
             _silence_stdout()

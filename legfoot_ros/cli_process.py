@@ -305,7 +305,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     mmap = load_marker_map(args.markers)
     static = read_trial(args.static, vertical_axis=args.vertical_axis, marker_units=args.marker_units)
     mass, height = _subject_numbers(args, static.subject, args.static)
-    args.side, side_warnings = select_side(static, mmap, args.side)
+    args.side, side_warnings = select_side(static, mmap, args.side, static=static)
     cal = leg_calibration(static, mmap, args.side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
                           static=static)
     pm = apply_marker_map(static.markers, mmap, args.side, static=static.markers, source=str(args.static))
@@ -509,8 +509,10 @@ def _band_panels(bands) -> dict | None:
 
 def print_warnings(prog: str, warnings) -> None:
     """Each flagged finding on one line of stderr (they are in summary.json 'warnings' too)."""
+    from legfoot_ros.core.errors import printable
+
     for w in warnings:
-        print(f"{prog}: warning [{w.code}]: {w.message}", file=sys.stderr)
+        print(f"{prog}: warning [{w.code}]: {printable(w.message, 2000)}", file=sys.stderr)
 
 
 def _print_summary(result, doc: dict, out: Path, written: list[str]) -> None:

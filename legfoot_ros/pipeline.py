@@ -75,6 +75,13 @@ def check_walking_trial(trial: Trial) -> None:
                                  f"{need - 1} frames of padding, then differentiated)")
 
 
+def check_static_trial(trial: Trial) -> None:
+    """Refuse a static trial without a marker frame (one frame is a legitimate static trial):
+    ``TrialTooShortError`` naming the file."""
+    if len(trial.markers.time_s) == 0:
+        raise TrialTooShortError(f"{trial.source}: 0 marker frames; a static trial needs at least 1")
+
+
 @dataclass
 class ProcessOptions:
     """Signal-conditioning settings (thesis defaults)."""
@@ -230,6 +237,9 @@ def select_side(trial: Trial, mmap: MarkerMap, side: str, *,
     the right one, once the geometry confirms it (the other side is checked too: a map with one
     side's labels swapped is refused either way). ``static``: the static trial, for maps that
     carry markers of it in segment clusters."""
+    for t in (trial, static):  # a walking trial of 0 frames is refused by check_walking_trial before
+        if t is not None:
+            check_static_trial(t)
     st = None if static is None else static.markers
 
     def mapped(s: str) -> dict:
@@ -258,6 +268,7 @@ def leg_calibration(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float,
     walk is taken as neutral; flagged ``no_static_trial``). Segment lengths against the subject's
     numbers are flagged in ``Calibration.warnings``."""
     if static is not None:
+        check_static_trial(static)
         pm_static = apply_marker_map(static.markers, mmap, side, static=static.markers, source=static.source)
         check_static(pm_static.positions, pm_static.rate_hz, source=static.source)
         check_side(pm_static.positions, side, source=static.source)

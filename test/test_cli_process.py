@@ -17,6 +17,7 @@ DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 REHA = DATA / "rehazenter_2014001"
 OSIM = DATA / "opensim_gait2354"
+REPO = Path(__file__).resolve().parents[1]
 
 pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason=f"shared data not found at {DATA}")
 
@@ -204,3 +205,90 @@ def test_an_empty_out_is_refused(tmp_path, capsys, monkeypatch):
         assert main(cmd) == 2
         assert "argument --out: expected a directory or file path" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
+
+
+def _garbled_c3d(tmp_path: Path) -> Path:
+    """The 1-frame static C3D with POINT:UNITS overwritten by control bytes and 240 characters."""
+    import ezc3d
+
+    c = ezc3d.c3d(str(REHA / "2014001_ST.c3d"))
+    c["parameters"]["POINT"]["UNITS"]["value"] = ["\x1b[2J\x07\x9b" + "Z" * 240]
+    path = tmp_path / "garbled.c3d"
+    c.write(str(path))
+    return path
+
+
+def _garbled_tsv(tmp_path: Path) -> Path:
+    """The bundled synthetic static TSV with an EVENT line of terminal control bytes and 3000
+    characters (the reader quotes the line it cannot read)."""
+    lines = (REPO / "bags" / "synthetic_static.tsv").read_text().splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("MARKER_NAMES"))
+    lines.insert(at, "EVENT\t\x1b]0;owned\x07\x1b[31m" + "x" * 3000 + "\tnot a frame")
+    path = tmp_path / "garbled.tsv"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("make, markers", [(_garbled_c3d, "rehazenter_2014001"), (_garbled_tsv, "legfoot_synthetic")])
+def test_a_damaged_field_is_shown_as_printable_text_of_bounded_length(tmp_path, capsys, make, markers):
+    """A file whose damaged field holds terminal control bytes and thousands of characters gives
+    one error line naming the file, with the bytes escaped (only printable characters reach the
+    terminal) and the field's text cut to a bounded length."""
+    path = make(tmp_path)
+    code = main(["calibrate", str(path), "--markers", markers, "--side", "right", "--mass", "70", "--height", "1.7",
+                 "--out", str(tmp_path / "s.yaml")])
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert code == 1 and len(lines) == 1 and str(path) in lines[0], err
+    assert lines[0].isprintable() and "\\x1b" in lines[0] and len(lines[0]) < 700, lines[0]
+    assert "more characters" in lines[0]
+
+
+def _zero_frame_c3d(src: Path, out: Path) -> Path:
+    """A copy of the C3D ``src`` whose header frame range (last = first - 1) and POINT:FRAMES
+    announce no frame (the data section is left as it was: ezc3d reads one frame of it)."""
+    import struct
+
+    b = bytearray(src.read_bytes())
+    struct.pack_into("<H", b, 8, struct.unpack_from("<H", b, 6)[0] - 1)
+    i = b.find(b"FRAMES", (b[0] - 1) * 512)
+    while not (b[i - 2] == 6 and b[i + 8] == 2):  # the INT record named FRAMES
+        i = b.find(b"FRAMES", i + 1)
+    struct.pack_into("<h", b, i + 10 + b[i + 9], 0)
+    out.write_bytes(bytes(b))
+    return out
+
+
+def _first_trc_frames(src: Path, n: int, out: Path) -> Path:
+    """A copy of the TRC ``src`` cut to its first ``n`` frames (NumFrames set to ``n``)."""
+    lines = src.read_text().splitlines()
+    keys, values = lines[1].split("\t"), lines[2].split("\t")
+    values[keys.index("NumFrames")] = str(n)
+    rows = [line for line in lines[5:] if line.strip()][:n]
+    out.write_text("\n".join(lines[:2] + ["\t".join(values)] + lines[3:5] + rows) + "\n")
+    return out
+
+
+@pytest.mark.parametrize("kind", ["c3d", "trc"])
+def test_a_static_trial_without_frames_is_refused_and_one_frame_calibrates(tmp_path, capsys, kind):
+    """``calibrate`` on a static trial announcing 0 frames (a C3D whose header and POINT:FRAMES say
+    none, from which ezc3d used to read a phantom frame; a TRC of no data row) ends with one
+    line naming the file and the frame count (exit 1), and ``process --static`` with it too;
+    a 1-frame static trial is legitimate and calibrates (the opensim map's static-cluster
+    markers from the static trial itself)."""
+    if kind == "c3d":
+        empty = _zero_frame_c3d(REHA / "2014001_ST.c3d", tmp_path / "empty.c3d")
+        one, markers, walk = REHA / "2014001_ST.c3d", "rehazenter_2014001", REHA / "2014001_C1_01.c3d"
+    else:
+        empty = _first_trc_frames(OSIM / "subject01_static.trc", 0, tmp_path / "empty.trc")
+        one = _first_trc_frames(OSIM / "subject01_static.trc", 1, tmp_path / "one.trc")
+        markers, walk = "opensim_gait2354", OSIM / "subject01_walk1.trc"
+    subject = ["--markers", markers, "--side", "right", "--mass", "70", "--height", "1.7"]
+    for argv in (["calibrate", str(empty), *subject, "--out", str(tmp_path / "s.yaml")],
+                 ["process", str(walk), "--static", str(empty), *subject, "--out", str(tmp_path / "p"),
+                  "--no-recording", "--no-report", "--no-rrd"]):
+        assert main(argv) == 1, argv
+        lines = capsys.readouterr().err.splitlines()
+        assert len(lines) == 1 and f"{empty}: " in lines[0] and "0 " in lines[0] and "at least 1" in lines[0], lines
+    assert main(["calibrate", str(one), *subject, "--out", str(tmp_path / "one.yaml")]) == 0, capsys.readouterr().err
+    assert (tmp_path / "one.yaml").is_file()

@@ -664,6 +664,9 @@ def read_c3d(path: str | PathLike, *, markers: Sequence[str] | None = None, vert
     except Exception as exc:  # a header or parameter record the checks did not foresee
         raise TrialFileError(p, "C3D structure", "a readable C3D header and parameter section",
                              f"{type(exc).__name__}: {exc}") from exc
+    if layout["frames"] == 0:  # ezc3d would read one frame of whatever follows the parameters
+        raise TrialFileError(p, "C3D frame count (header first/last frame, POINT:FRAMES)", "at least 1 frame",
+                             f"0 frames (header frames {layout['first_frame']} to {layout['last_frame']})")
     c = read_ezc3d(p, layout)
     try:
         with quiet_nan():  # corrupt samples (NaN, inf) stay NaN without warnings

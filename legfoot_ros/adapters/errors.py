@@ -15,7 +15,11 @@ from __future__ import annotations
 
 from os import PathLike
 
-from legfoot_ros.core.errors import LegfootError
+from legfoot_ros.core.errors import LegfootError, printable
+
+ITEM_LIMIT = 200
+"""Characters of each part of a message (item, expected, got, detail) at most: a damaged file's
+text is escaped and cut (``core.errors.printable``), never printed raw."""
 
 
 class TrialFileError(LegfootError):
@@ -37,16 +41,17 @@ class TrialFileError(LegfootError):
         self.detail = detail
         if item is None:
             self.path = None
-            super().__init__(str(path))
+            super().__init__(printable(path, 5 * ITEM_LIMIT))
             return
         self.path = str(path)
-        message = f"{self.path}: {item}"
+        message = f"{printable(self.path, 5 * ITEM_LIMIT)}: {printable(item, ITEM_LIMIT)}"
         if expected is not None:
-            message += f": expected {expected}"
+            message += f": expected {printable(expected, ITEM_LIMIT)}"
         if got is not None:
-            message += f", got {got}" if expected is not None else f": got {got}"
+            got_text = printable(got, ITEM_LIMIT)
+            message += f", got {got_text}" if expected is not None else f": got {got_text}"
         if detail:
-            message += f" ({detail})"
+            message += f" ({printable(detail, ITEM_LIMIT)})"
         super().__init__(message)
 
     def __reduce__(self):  # keep the named arguments through pickling (multiprocessing)

@@ -7,6 +7,17 @@ field or driver concerned.
 from __future__ import annotations
 
 
+def printable(text: object, limit: int = 200) -> str:
+    """``text`` for a one-line terminal message: characters that are not printable (control
+    bytes, newlines, escape sequences of a damaged file) written as Python escapes (``\\x1b``,
+    ``\\n``), and at most ``limit`` characters, the rest counted."""
+    s = str(text)
+    out = "".join(c if c.isprintable() else repr(c)[1:-1] for c in s)
+    if len(out) > limit:
+        out = f"{out[:limit]}... ({len(out) - limit} more characters)"
+    return out
+
+
 class LegfootError(Exception):
     """Base class of every error raised on purpose by legfoot_ros."""
 
