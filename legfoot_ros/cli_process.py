@@ -10,7 +10,8 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from legfoot_ros.cli_types import add_marker_units_option, output_path, subject_number, subject_overrides_error
+from legfoot_ros.cli_types import (add_marker_units_option, file_subject_number, output_path, subject_number,
+                                  subject_overrides_error)
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -289,6 +290,10 @@ def _subject_numbers(args: argparse.Namespace, subject: dict, path: Path) -> tup
     if missing:
         raise LegfootError(f"{path}: the file has no subject {' and '.join(f[2:] for f in missing)}; "
                            f"give {' and '.join(missing)}")
+    if args.mass_kg is None:
+        mass = file_subject_number(path, "mass_kg", mass)
+    if args.height_m is None:
+        height = file_subject_number(path, "height_m", height)
     return float(mass), float(height)
 
 

@@ -29,7 +29,8 @@ from collections.abc import Callable, Mapping
 from contextlib import ExitStack
 from pathlib import Path
 
-from legfoot_ros.cli_types import add_marker_units_option, output_path, subject_number, subject_overrides_error
+from legfoot_ros.cli_types import (add_marker_units_option, file_subject_number, output_path, subject_number,
+                                  subject_overrides_error)
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -446,9 +447,13 @@ def calibrate_subject(args: argparse.Namespace, subject: Path) -> list:
     if missing:
         raise LegfootError(f"{args.static or args.input}: the file has no subject {' and '.join(f[2:] for f in missing)}; "
                            f"give {' and '.join(missing)}" + ("" if static is not None else " (or --subject/--static)"))
-    for flag, v in (("--mass", mass), ("--height", height)):
-        if not (math.isfinite(float(v)) and float(v) > 0):
-            raise LegfootError(f"{flag}: expected a positive number, got {v}")
+    def source(name: str):  # the file a subject number came from (the static trial's win)
+        return args.static if static is not None and name in (static.subject or {}) else args.input
+
+    if args.mass_kg is None:
+        mass = file_subject_number(source("mass_kg"), "mass_kg", mass)
+    if args.height_m is None:
+        height = file_subject_number(source("height_m"), "height_m", height)
     cal = leg_calibration(trial, mmap, args.side, mass_kg=float(mass), height_m=float(height), static=static)
     write_subject(cal, cal.reference_markers_m, marker_map=mmap.name, static=static is not None, path=subject)
     warnings += cal.warnings

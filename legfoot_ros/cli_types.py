@@ -57,3 +57,16 @@ MARKER_UNITS_HELP = ("the marker unit of the trial files (mm, cm or m) in place 
 def add_marker_units_option(p: argparse.ArgumentParser) -> None:
     """``--marker-units mm|cm|m`` (``adapters.readers.check_marker_units``: the override)."""
     p.add_argument("--marker-units", choices=("mm", "cm", "m"), default=None, help=MARKER_UNITS_HELP)
+
+
+def file_subject_number(path: object, argument: str, value: object) -> float:
+    """A subject number taken from a trial file (``argument``: mass_kg or height_m) checked as the
+    option would be: out of the core's bounds it is bad data, a ``LegfootError`` (exit 1)
+    naming the file and the flag that overrides it, not a usage error of a flag not given."""
+    from legfoot_ros.core.anthropometry import check_subject_value
+    from legfoot_ros.core.errors import InvalidSubjectError, LegfootError
+    try:
+        return check_subject_value(argument, value)
+    except InvalidSubjectError as exc:
+        raise LegfootError(f"{path}: the file's subject {exc}; give {SUBJECT_OPTIONS[argument]} to use another "
+                           f"value") from None

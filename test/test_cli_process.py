@@ -292,3 +292,20 @@ def test_a_static_trial_without_frames_is_refused_and_one_frame_calibrates(tmp_p
         assert len(lines) == 1 and f"{empty}: " in lines[0] and "0 " in lines[0] and "at least 1" in lines[0], lines
     assert main(["calibrate", str(one), *subject, "--out", str(tmp_path / "one.yaml")]) == 0, capsys.readouterr().err
     assert (tmp_path / "one.yaml").is_file()
+
+
+@pytest.mark.parametrize("command", ["process", "replay"])
+def test_an_implausible_subject_mass_in_the_file_is_bad_data_naming_the_file(tmp_path, capsys, command):
+    """A C3D whose PROCESSING:Bodymass is 0 (no --mass given) ends with one line naming the file
+    and the flag that overrides it, exit 1 (bad data), not a usage error of a flag not given."""
+    import ezc3d
+
+    c = ezc3d.c3d(str(CHIBA03))
+    c["parameters"]["PROCESSING"]["Bodymass"]["value"] = [0.0]
+    path = tmp_path / "mass0.c3d"
+    c.write(str(path))
+    argv = [command, str(path), "--markers", "chiba_msfoot", "--out", str(tmp_path / "o")]
+    assert main(argv + (["--side", "right", "--no-recording", "--no-report", "--no-rrd"] if command == "process"
+                        else [])) == 1
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and f"{path}: the file's subject mass_kg" in lines[0] and "give --mass" in lines[0], lines
