@@ -309,3 +309,23 @@ def test_an_implausible_subject_mass_in_the_file_is_bad_data_naming_the_file(tmp
                         else [])) == 1
     lines = capsys.readouterr().err.splitlines()
     assert len(lines) == 1 and f"{path}: the file's subject mass_kg" in lines[0] and "give --mass" in lines[0], lines
+
+
+def test_calibrate_refuses_a_trc_unit_the_markers_contradict_unless_marker_units_is_given(tmp_path, capsys):
+    """``calibrate`` on a static TRC whose header says m over mm numbers ends with one line naming
+    the file, the Units field and what the data look like (exit 1); ``--marker-units mm`` reads it
+    and calibrates the same foot as the original file."""
+    lines = (OSIM / "subject01_static.trc").read_text().splitlines()
+    keys, values = lines[1].split("\t"), lines[2].split("\t")
+    assert values[keys.index("Units")] == "mm"
+    values[keys.index("Units")] = "m"
+    lying = tmp_path / "static_m.trc"
+    lying.write_text("\n".join(lines[:2] + ["\t".join(values)] + lines[3:]) + "\n")
+    subject = ["--markers", "opensim_gait2354", "--side", "right", "--mass", "72.6", "--height", "1.8"]
+    assert main(["calibrate", str(lying), *subject, "--out", str(tmp_path / "a.yaml")]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and f"{lying}: field Units (line 3)" in err[0] and "look like mm" in err[0], err
+    assert main(["calibrate", str(lying), *subject, "--marker-units", "mm", "--out", str(tmp_path / "b.yaml")]) == 0
+    assert main(["calibrate", str(OSIM / "subject01_static.trc"), *subject, "--out", str(tmp_path / "c.yaml")]) == 0
+    foot = [line for line in capsys.readouterr().out.splitlines() if line.startswith("legfoot calibrate:")]
+    assert len(foot) == 2 and foot[0] == foot[1], foot
