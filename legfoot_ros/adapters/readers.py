@@ -410,23 +410,28 @@ the frames with two markers or more. From a 1 cm cluster to a whole body and a f
 spans ~0.1-0.3 m, a lower-limb set ~1 m. Millimetres read as metres span hundreds of 'metres',
 metres read as millimetres a few millimetres."""
 
+EXTENT_FRAMES = 200
+"""Frames (at least, evenly spread) over which :func:`marker_extent_m` takes its median."""
+
 MARKER_COORDINATE_MAX_M = 100.0
 """With no frame of two markers: the median coordinate magnitude (m) must not exceed this."""
 
 
 def marker_extent_m(positions_m: Array) -> tuple[str, float] | None:
     """('span', median per-frame bounding-box diagonal, m) over the frames with >= 2 finite
-    markers, else ('coordinates', median |coordinate|, m) over the finite samples, else None."""
+    markers (every k-th frame of a long trial, see :data:`EXTENT_FRAMES`), else ('coordinates',
+    median |coordinate|, m) over the finite samples, else None."""
     p = np.asarray(positions_m, dtype=float)
     if p.ndim != 3 or p.size == 0:
         return None
+    p = p[::max(1, len(p) // EXTENT_FRAMES)]  # a median over ~200 evenly spread frames is as good
     with quiet_nan():
-        finite = np.isfinite(p).all(axis=2)
-        frames = np.count_nonzero(finite, axis=1) >= 2
+        q = np.ascontiguousarray(p.transpose(2, 0, 1))  # (3, frames, markers): reduce contiguously
+        frames = np.count_nonzero(np.isfinite(q).all(axis=0), axis=1) >= 2
         if frames.any():
-            q = np.where(finite[frames][..., None], p[frames], np.nan)
-            diag = np.linalg.norm(np.fmax.reduce(q, axis=1) - np.fmin.reduce(q, axis=1), axis=1)
-            return "span", float(nanmedian(diag))
+            q = q[:, frames]
+            extent = np.fmax.reduce(q, axis=2) - np.fmin.reduce(q, axis=2)  # NaNs left out
+            return "span", float(nanmedian(np.sqrt(np.sum(extent * extent, axis=0))))
         v = np.abs(p[np.isfinite(p)])
     return ("coordinates", float(nanmedian(v))) if v.size else None
 
