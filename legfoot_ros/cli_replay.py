@@ -432,7 +432,8 @@ def calibrate_subject(args: argparse.Namespace, subject: Path) -> list:
 
     units = getattr(args, "marker_units", None)
     static = read_trial(args.static, marker_units=units) if args.static is not None else None
-    walk = read_trial(args.input, marker_units=units) if getattr(args, "input", None) is not None else None  # live: none
+    has_input = getattr(args, "input", None) is not None  # live has no input file
+    walk = read_trial(args.input, marker_units=units) if has_input else None
     if walk is not None:
         from legfoot_ros.pipeline import check_walking_trial
         check_walking_trial(walk)
