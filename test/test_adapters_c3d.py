@@ -929,3 +929,19 @@ def test_a_point_unit_the_markers_contradict_is_refused_unless_overridden(tmp_pa
     np.testing.assert_allclose(given.markers.positions_m, original.markers.positions_m, equal_nan=True)
     for a, b in zip(given.plates, original.plates):
         np.testing.assert_allclose(a.cop_m, b.cop_m, equal_nan=True)
+
+
+@pytest.mark.parametrize("units, what", [(["kN"] * 3 + ["Nmm"] * 3, "force unit looks 1000 times too large"),
+                                         (["N"] * 3 + ["Nm"] * 3, "moment unit looks 1000 times too large")])
+def test_plate_channel_units_the_loads_contradict_are_refused(tmp_path, units, what):
+    """A TYPE 2 plate whose ANALOG:UNITS say kN over channels in N (a median loaded force of
+    hundreds of kN), or N·m over moments in N·mm (the COP tens of metres off the plate), is
+    refused naming the file, the field and the plate; the right units read (no error)."""
+    _write_synthetic(tmp_path / "right.c3d", 2, (1.5, -2.0, -40.0))
+    read_c3d(tmp_path / "right.c3d")
+    path = tmp_path / "lying.c3d"
+    _write_synthetic(path, 2, (1.5, -2.0, -40.0), units=units)
+    with pytest.raises(ImplausibleUnitsError) as err:
+        read_c3d(path)
+    assert str(err.value).startswith(f"{path}: field ANALOG:UNITS (FP1 channels [1, 2, 3, 4, 5, 6]): ")
+    assert what in str(err.value)

@@ -24,6 +24,8 @@ What it does with a C3D file, in SI units and a Z-up lab frame (see ``readers`` 
     as the C3D manual says (ezc3d reads them signed: such channels are recomputed from the
     stored words, see :func:`stored_counts`);
     channel units from ANALOG:UNITS (N, kN; N·mm, N·m), type 4 outputs in N and N·POINT:UNITS;
+    units the loaded samples contradict (a median force beyond 10 kN, a COP metres off the
+    plate) are refused (``readers.check_plate_units``);
   - **16-bit wrap-around**: a plate channel whose stored numbers all lie within the range of a
     16-bit word but jump by nearly the whole range (65536 counts, i.e. 65536 · |SCALE| ·
     GEN_SCALE in the channel's unit) between two samples has overflowed the word (NP1001a16's
@@ -78,10 +80,9 @@ import numpy as np
 from legfoot_ros.core.trial import Array, ForcePlateData, MarkerData, Trial, TrialEvent
 
 from .errors import MissingItemError, TrialFileError, TruncatedFileError, UnknownFormatError
-from .readers import (COP_MIN_VERTICAL_FORCE_N, check_file, check_marker_units, ground_on_foot_sign, length_unit_scale,
-                      marker_reference,
-                      nanmedian, plate_frame, plate_in_lab, plate_up, quiet_nan, resolve_marker_unit, resolve_vertical,
-                      select_markers)
+from .readers import (COP_MIN_VERTICAL_FORCE_N, check_file, check_marker_units, check_plate_units, ground_on_foot_sign,
+                      length_unit_scale, marker_reference, nanmedian, plate_frame, plate_in_lab, plate_up, quiet_nan,
+                      resolve_marker_unit, resolve_vertical, select_markers)
 
 MODEL_OUTPUT_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
 FORCE_UNITS = {"n": 1.0, "newton": 1.0, "newtons": 1.0, "kn": 1000.0}
@@ -788,6 +789,12 @@ def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, ve
             force, moment_c = plate_wrench(p, d["index"], d["type"], channels, d["origin"], d["cal"],
                                            units, scale, pnotes)
             cop_p, free_p = cop_and_free_moment(force, moment_c)
+            if d["type"] in (2, 3):  # their channels are in ANALOG:UNITS (TYPE 4: CAL_MATRIX outputs)
+                stated = ", ".join(sorted(set(u for u in units if u))) or "absent: N and N·POINT:UNITS assumed"
+                check_plate_units(p, f"field ANALOG:UNITS ({name} channels {(idx + 1).tolist()})", name, force,
+                                  cop_p if unreliable is None else np.where(unreliable[:, None], np.nan, cop_p),
+                                  float(np.max(np.linalg.norm(d["corners"] - d["corners"].mean(axis=0), axis=1))),
+                                  stated)
             if unreliable is not None:
                 cop_p[unreliable] = np.nan
                 free_p[unreliable] = np.nan  # -> 0 in plate_in_lab, as wherever the COP is NaN

@@ -463,6 +463,47 @@ def check_marker_units(path: str | PathLike, field: str, stated: str, positions_
         + ")", got, f"give --marker-units {best} if they are" if best else "give --marker-units to state the unit")
 
 
+PLATE_FORCE_MAX_N = 10_000.0
+"""Largest plausible median force (N) on a loaded plate: several body weights of a heavy person
+landing. A plate in kN read as N stays far below it; N read as kN goes far beyond."""
+
+PLATE_COP_MAX_M = 2.0
+"""Largest plausible median distance (m) of the loaded COP from the plate's centre (at least
+this, or twice the plate's half diagonal): moments 1000 times too large (N·mm read as N·m) put
+the COP tens of metres away."""
+
+
+def check_plate_units(path: str | PathLike, field: str, plate: str, force_n: Array, cop_m: Array,
+                      half_diagonal_m: float, stated: str) -> None:
+    """Refuse plate channel units (``field``, e.g. ANALOG:UNITS, saying ``stated``) that the
+    loaded samples contradict: the median force of the samples above a fifth of the plate's
+    peak beyond :data:`PLATE_FORCE_MAX_N`, or their COP (plate coordinates, origin at the
+    surface centre, m) a median beyond :data:`PLATE_COP_MAX_M` from the centre.
+    :class:`ImplausibleUnitsError` names the file, the field and the plate. A plate never loaded
+    (peak below 50 N) cannot be judged and passes."""
+    with quiet_nan():
+        f = np.linalg.norm(np.asarray(force_n, dtype=float), axis=1)
+        if not np.isfinite(f).any():
+            return
+        peak = float(np.nanpercentile(f, 99.0))
+        if not peak >= 50.0:
+            return
+        loaded = f >= 0.2 * peak
+        typical = float(nanmedian(f[loaded]))
+        if typical > PLATE_FORCE_MAX_N:
+            raise ImplausibleUnitsError(path, field, f"plate forces plausible in {stated} (a median loaded force up to "
+                                        f"{PLATE_FORCE_MAX_N / 1000:g} kN)",
+                                        f"{plate} loaded with a median {typical / 1000:.4g} kN: a force unit looks "
+                                        f"1000 times too large (N given as kN?)")
+        distance = float(nanmedian(np.linalg.norm(np.asarray(cop_m, dtype=float)[loaded, :2], axis=1)))
+        limit = max(PLATE_COP_MAX_M, 2.0 * half_diagonal_m)
+        if distance > limit:
+            raise ImplausibleUnitsError(path, field, f"plate moments plausible in {stated} (the loaded COP within "
+                                        f"{limit:g} m of the plate centre)",
+                                        f"{plate}'s COP a median {distance:.4g} m from its centre: a moment unit looks "
+                                        f"1000 times too large (N·mm given as N·m?)")
+
+
 def resolve_marker_unit(path: str | PathLike, field: str, stated: str | None, given: str | None,
                         default: str, notes: list[str]) -> tuple[float, str, bool]:
     """(m per unit, unit, check) of a file's markers: the caller's ``given`` unit (a note says it
