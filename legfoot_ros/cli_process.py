@@ -10,7 +10,8 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from legfoot_ros.cli_types import output_path
+from legfoot_ros.cli_types import (add_marker_units_option, file_subject_number, output_path, subject_number,
+                                  subject_overrides_error)
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -193,12 +194,13 @@ def _add_leg_options(p: argparse.ArgumentParser, *, both: bool = False) -> None:
         p.add_argument("--side", choices=("right", "left", "auto"), required=True,
                        help="which leg; auto: the map's side (right when both are mapped), confirmed by the medial/"
                             "lateral marker geometry. A side the markers contradict is refused")
-    p.add_argument("--mass", dest="mass_kg", type=_positive, metavar="KG",
-                   help="body mass in kg (default: the file's subject data)")
-    p.add_argument("--height", dest="height_m", type=_positive, metavar="M",
-                   help="body height in m (default: the file's subject data)")
-    p.add_argument("--foot-length", dest="foot_length_m", type=_positive, metavar="M",
-                   help="foot length in m (default: measured from the markers)")
+    p.add_argument("--mass", dest="mass_kg", type=subject_number("mass_kg"), metavar="KG",
+                   help="body mass in kg, 2 to 400 (default: the file's subject data)")
+    p.add_argument("--height", dest="height_m", type=subject_number("height_m"), metavar="M",
+                   help="body height in m, 0.4 to 2.8 (default: the file's subject data)")
+    p.add_argument("--foot-length", dest="foot_length_m", type=subject_number("foot_length_m"), metavar="M",
+                   help="foot length in m, 0.05 to 0.5 (default: measured from the markers)")
+    add_marker_units_option(p)
 
 
 def add_parsers(sub) -> None:
@@ -288,6 +290,10 @@ def _subject_numbers(args: argparse.Namespace, subject: dict, path: Path) -> tup
     if missing:
         raise LegfootError(f"{path}: the file has no subject {' and '.join(f[2:] for f in missing)}; "
                            f"give {' and '.join(missing)}")
+    if args.mass_kg is None:
+        mass = file_subject_number(path, "mass_kg", mass)
+    if args.height_m is None:
+        height = file_subject_number(path, "height_m", height)
     return float(mass), float(height)
 
 
@@ -302,9 +308,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from legfoot_ros.pipeline import leg_calibration, select_side
 
     mmap = load_marker_map(args.markers)
-    static = read_trial(args.static, vertical_axis=args.vertical_axis)
+    static = read_trial(args.static, vertical_axis=args.vertical_axis, marker_units=args.marker_units)
     mass, height = _subject_numbers(args, static.subject, args.static)
-    args.side, side_warnings = select_side(static, mmap, args.side)
+    args.side, side_warnings = select_side(static, mmap, args.side, static=static)
     cal = leg_calibration(static, mmap, args.side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
                           static=static)
     pm = apply_marker_map(static.markers, mmap, args.side, static=static.markers, source=str(args.static))
@@ -320,6 +326,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_process(args: argparse.Namespace) -> int:
     """legfoot process TRIAL [TRIAL ... | FOLDER] ..."""
+    refused = subject_overrides_error(args, "legfoot process")
+    if refused:
+        from legfoot_ros.cli import UsageError
+        raise UsageError(refused)
     args.bands = None
     if args.normative is not None:
         from legfoot_ros.adapters.normative_file import read_bands
@@ -392,7 +402,8 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
     from legfoot_ros.pipeline import ProcessOptions, legs_in_trial
 
     mmap = load_marker_map(args.markers)
-    trial = read_trial(path, force_files=args.force_file, vertical_axis=args.vertical_axis)
+    trial = read_trial(path, force_files=args.force_file, vertical_axis=args.vertical_axis,
+                       marker_units=args.marker_units)
     t_read = time.perf_counter()
     calibration = None
     static = None
@@ -408,7 +419,7 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
         mass, height = calibration.anthropometry.subject.mass_kg, calibration.anthropometry.subject.height_m
     else:
         if args.static is not None:
-            static = read_trial(args.static, vertical_axis=args.vertical_axis)
+            static = read_trial(args.static, vertical_axis=args.vertical_axis, marker_units=args.marker_units)
         mass, height = _subject_numbers(args, trial.subject, path)
     if side is None:
         side = "both" if len(legs_in_trial(trial, mmap, static=static)) == 2 else "auto"
@@ -508,8 +519,10 @@ def _band_panels(bands) -> dict | None:
 
 def print_warnings(prog: str, warnings) -> None:
     """Each flagged finding on one line of stderr (they are in summary.json 'warnings' too)."""
+    from legfoot_ros.core.errors import printable
+
     for w in warnings:
-        print(f"{prog}: warning [{w.code}]: {w.message}", file=sys.stderr)
+        print(f"{prog}: warning [{w.code}]: {printable(w.message, 2000)}", file=sys.stderr)
 
 
 def _print_summary(result, doc: dict, out: Path, written: list[str]) -> None:

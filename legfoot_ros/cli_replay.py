@@ -29,7 +29,8 @@ from collections.abc import Callable, Mapping
 from contextlib import ExitStack
 from pathlib import Path
 
-from legfoot_ros.cli_types import output_path
+from legfoot_ros.cli_types import (add_marker_units_option, file_subject_number, output_path, subject_number,
+                                  subject_overrides_error)
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -49,8 +50,11 @@ def add_parsers(sub) -> None:
                         "legs at once, one dynamics node per leg in <namespace>/right and <namespace>/left "
                         f"(their topics {leg_topic(JOINT_STATES_TOPIC, 'right')}, ...), each calibrated from --static "
                         "or INPUT")
-    p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass, kg (default: the file's)")
-    p.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height, m (default: the file's)")
+    p.add_argument("--mass", dest="mass_kg", type=subject_number("mass_kg"), metavar="KG",
+                   help="body mass, kg, 2 to 400 (default: the file's; not with --subject)")
+    p.add_argument("--height", dest="height_m", type=subject_number("height_m"), metavar="M",
+                   help="body height, m, 0.4 to 2.8 (default: the file's; not with --subject)")
+    add_marker_units_option(p)
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor (1 = real time)")
     p.add_argument("--loop-for", type=float, default=None, metavar="S",
                    help="play INPUT again and again until S seconds of wall time have passed (the pass under "
@@ -426,8 +430,10 @@ def calibrate_subject(args: argparse.Namespace, subject: Path) -> list:
     from legfoot_ros.cli_process import print_warnings
     from legfoot_ros.pipeline import leg_calibration, select_side
 
-    static = read_trial(args.static) if args.static is not None else None
-    walk = read_trial(args.input) if getattr(args, "input", None) is not None else None  # live has no input file
+    units = getattr(args, "marker_units", None)
+    static = read_trial(args.static, marker_units=units) if args.static is not None else None
+    has_input = getattr(args, "input", None) is not None  # live has no input file
+    walk = read_trial(args.input, marker_units=units) if has_input else None
     if walk is not None:
         from legfoot_ros.pipeline import check_walking_trial
         check_walking_trial(walk)
@@ -442,9 +448,13 @@ def calibrate_subject(args: argparse.Namespace, subject: Path) -> list:
     if missing:
         raise LegfootError(f"{args.static or args.input}: the file has no subject {' and '.join(f[2:] for f in missing)}; "
                            f"give {' and '.join(missing)}" + ("" if static is not None else " (or --subject/--static)"))
-    for flag, v in (("--mass", mass), ("--height", height)):
-        if not (math.isfinite(float(v)) and float(v) > 0):
-            raise LegfootError(f"{flag}: expected a positive number, got {v}")
+    def source(name: str):  # the file a subject number came from (the static trial's win)
+        return args.static if static is not None and name in (static.subject or {}) else args.input
+
+    if args.mass_kg is None:
+        mass = file_subject_number(source("mass_kg"), "mass_kg", mass)
+    if args.height_m is None:
+        height = file_subject_number(source("height_m"), "height_m", height)
     cal = leg_calibration(trial, mmap, args.side, mass_kg=float(mass), height_m=float(height), static=static)
     write_subject(cal, cal.reference_markers_m, marker_map=mmap.name, static=static is not None, path=subject)
     warnings += cal.warnings
@@ -509,8 +519,9 @@ def check_input_side(args: argparse.Namespace, subject: Path) -> None:
     from legfoot_ros.pipeline import select_side
 
     side = read_subject(subject)[0].anthropometry.subject.side
-    static = read_trial(args.static) if args.static is not None else None
-    select_side(read_trial(args.input), load_marker_map(args.markers), side, static=static)
+    static = read_trial(args.static, marker_units=args.marker_units) if args.static is not None else None
+    select_side(read_trial(args.input, marker_units=args.marker_units), load_marker_map(args.markers), side,
+                static=static)
 
 
 def graph_specs(args: argparse.Namespace, subject: Path, plates: int, with_filter: bool = True,
@@ -531,10 +542,14 @@ def _replay_nodes(args: argparse.Namespace, subject: Path, plates: int, with_fil
                         out=args.out, filter_mode=args.filter, lag_frames=args.lag, rate=getattr(args, "rate", 1.0),
                         static=getattr(args, "static", None), filter_in="node" if with_filter else "dynamics",
                         recorder=recorder, rrd=not args.no_rrd, loop_for_s=getattr(args, "loop_for", None),
-                        namespace=args.namespace, legs=legs)
+                        namespace=args.namespace, legs=legs, marker_units=getattr(args, "marker_units", None))
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
+    refused = subject_overrides_error(args, "legfoot replay")
+    if refused:
+        from legfoot_ros.cli import UsageError
+        raise UsageError(refused)
     if not args.rate > 0:
         raise LegfootError(f"--rate: expected a positive rate factor, got {args.rate}")
     if args.loop_for is not None and not (math.isfinite(args.loop_for) and args.loop_for > 0):
@@ -545,11 +560,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return _replay(args)
 
 
-def read_input_plates(path: Path):
+def read_input_plates(path: Path, marker_units: str | None = None):
     """The force plates of the replay's input (``adapters.plate_inventory.input_plates``)."""
     from legfoot_ros.adapters.plate_inventory import input_plates
     try:
-        return input_plates(path)
+        return input_plates(path, marker_units=marker_units)
     except (ValueError, OSError) as exc:  # the readers' errors name the file and what is wrong
         raise LegfootError(f"{path}: cannot read its force plates: {exc}") from exc
 
@@ -602,7 +617,7 @@ def _await_remote_source(args: argparse.Namespace, graph: Graph, watch, stages: 
 
 def _replay(args: argparse.Namespace) -> int:
     out: Path = args.out
-    inventory = read_input_plates(args.input)
+    inventory = read_input_plates(args.input, args.marker_units)
     plates = choose_plates(args.plates, inventory, "legfoot replay")
     graph_names = [n.name for n in _replay_nodes(args, "", plates, args.filter_in == "node", not args.no_recorder)]
     local = chosen_nodes(args.nodes, graph_names, "legfoot replay",

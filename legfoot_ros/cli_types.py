@@ -12,3 +12,61 @@ def output_path(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"expected a directory or file path, got {text!r} (an empty path would "
                                          f"write into the working directory)")
     return Path(text)
+
+
+SUBJECT_OPTIONS: dict[str, str] = {"mass_kg": "--mass", "height_m": "--height", "foot_length_m": "--foot-length"}
+"""Subject numbers given on the command line: core argument name -> flag."""
+
+
+def subject_number(argument: str):
+    """An argparse type for a subject number (``argument``: mass_kg, height_m or foot_length_m):
+    a number within the core's bounds (``core.anthropometry.SUBJECT_BOUNDS``: mass 2-400 kg,
+    height 0.4-2.8 m, foot length 0.05-0.5 m), refused at parsing (exit 2) otherwise."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        from legfoot_ros.core.anthropometry import check_subject_value  # numpy only, not the compiled core
+        from legfoot_ros.core.errors import InvalidSubjectError
+        try:
+            return check_subject_value(argument, v)
+        except InvalidSubjectError as exc:
+            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{argument}: ")) from None
+    parse.__name__ = SUBJECT_OPTIONS[argument].lstrip("-")  # argparse names the type in its messages
+    return parse
+
+
+def subject_overrides_error(args: argparse.Namespace, prog: str) -> str | None:
+    """The usage error of subject numbers given with ``--subject`` (the subject file fixes the
+    model's mass, height and foot length: a number beside it would be ignored), or None."""
+    if getattr(args, "subject", None) is None:
+        return None
+    given = [flag for name, flag in SUBJECT_OPTIONS.items() if getattr(args, name, None) is not None]
+    if not given:
+        return None
+    return (f"{prog}: error: {', '.join(given)} not allowed with --subject (the subject file {args.subject} fixes "
+            f"the model's mass, height and foot length; calibrate again, or give --static, to change them)")
+
+
+MARKER_UNITS_HELP = ("the marker unit of the trial files (mm, cm or m) in place of the one they state (C3D "
+                     "POINT:UNITS, TRC Units, QTM's mm); without it the stated unit is checked against the markers' "
+                     "extent and a contradiction is refused")
+
+
+def add_marker_units_option(p: argparse.ArgumentParser) -> None:
+    """``--marker-units mm|cm|m`` (``adapters.readers.check_marker_units``: the override)."""
+    p.add_argument("--marker-units", choices=("mm", "cm", "m"), default=None, help=MARKER_UNITS_HELP)
+
+
+def file_subject_number(path: object, argument: str, value: object) -> float:
+    """A subject number taken from a trial file (``argument``: mass_kg or height_m) checked as the
+    option would be: out of the core's bounds it is bad data, a ``LegfootError`` (exit 1)
+    naming the file and the flag that overrides it, not a usage error of a flag not given."""
+    from legfoot_ros.core.anthropometry import check_subject_value
+    from legfoot_ros.core.errors import InvalidSubjectError, LegfootError
+    try:
+        return check_subject_value(argument, value)
+    except InvalidSubjectError as exc:
+        raise LegfootError(f"{path}: the file's subject {exc}; give {SUBJECT_OPTIONS[argument]} to use another "
+                           f"value") from None

@@ -11,7 +11,8 @@ ANALOG:USED); MIPS (big-endian) files, which ezc3d does not read, are refused th
 What it does with a C3D file, in SI units and a Z-up lab frame (see ``readers`` for the lab):
 
 * **Markers**: POINT:LABELS (+ LABELS2, LABELS3 ... past 255 points), scaled by POINT:UNITS
-  (mm, cm or m). Points that Vicon lists in POINT:ANGLES/FORCES/MOMENTS/POWERS/SCALARS/
+  (mm, cm or m; refused when the markers' extent contradicts it, ``readers.check_marker_units``,
+  unless ``marker_units=`` gives the unit). Points that Vicon lists in POINT:ANGLES/FORCES/MOMENTS/POWERS/SCALARS/
   REACTIONS are model outputs in other units, not markers: they are left out (a note says how
   many). A sample with a negative residual (the C3D "invalid" flag, NaN from ezc3d) or exactly
   (0, 0, 0) is NaN.
@@ -23,6 +24,8 @@ What it does with a C3D file, in SI units and a Z-up lab frame (see ``readers`` 
     as the C3D manual says (ezc3d reads them signed: such channels are recomputed from the
     stored words, see :func:`stored_counts`);
     channel units from ANALOG:UNITS (N, kN; N·mm, N·m), type 4 outputs in N and N·POINT:UNITS;
+    units the loaded samples contradict (a median force beyond 10 kN, a COP metres off the
+    plate) are refused (``readers.check_plate_units``);
   - **16-bit wrap-around**: a plate channel whose stored numbers all lie within the range of a
     16-bit word but jump by nearly the whole range (65536 counts, i.e. 65536 · |SCALE| ·
     GEN_SCALE in the channel's unit) between two samples has overflowed the word (NP1001a16's
@@ -77,8 +80,9 @@ import numpy as np
 from legfoot_ros.core.trial import Array, ForcePlateData, MarkerData, Trial, TrialEvent
 
 from .errors import MissingItemError, TrialFileError, TruncatedFileError, UnknownFormatError
-from .readers import (COP_MIN_VERTICAL_FORCE_N, check_file, ground_on_foot_sign, length_unit_scale, marker_reference,
-                      nanmedian, plate_frame, plate_in_lab, plate_up, quiet_nan, resolve_vertical, select_markers)
+from .readers import (COP_MIN_VERTICAL_FORCE_N, check_file, check_marker_units, check_plate_units, ground_on_foot_sign,
+                      length_unit_scale, marker_reference, nanmedian, plate_frame, plate_in_lab, plate_up, quiet_nan,
+                      resolve_marker_unit, resolve_vertical, select_markers)
 
 MODEL_OUTPUT_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
 FORCE_UNITS = {"n": 1.0, "newton": 1.0, "newtons": 1.0, "kn": 1000.0}
@@ -643,11 +647,13 @@ def cop_and_free_moment(force: Array, moment_c: Array) -> tuple[Array, Array]:
 
 def read_c3d(path: str | PathLike, *, markers: Sequence[str] | None = None, vertical_axis: str = "auto",
              subject: dict[str, float] | None = None,
-             cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N) -> Trial:
+             cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N, marker_units: str | None = None) -> Trial:
     """Read a C3D file into a Trial (SI, Z-up lab). See the module docstring for the details.
 
     ``markers``: keep only these labels, in this order (MissingItemError names any absent one).
     ``vertical_axis``: 'auto' or 'x'/'y'/'z' (optionally '+'/'-' signed) for the file's up axis.
+    ``marker_units``: 'mm', 'cm' or 'm' in place of POINT:UNITS (which is otherwise checked
+    against the data: ``readers.check_marker_units``); it scales the plates' geometry too.
     """
     p = check_file(path)
     try:
@@ -659,10 +665,13 @@ def read_c3d(path: str | PathLike, *, markers: Sequence[str] | None = None, vert
     except Exception as exc:  # a header or parameter record the checks did not foresee
         raise TrialFileError(p, "C3D structure", "a readable C3D header and parameter section",
                              f"{type(exc).__name__}: {exc}") from exc
+    if layout["frames"] == 0:  # ezc3d would read one frame of whatever follows the parameters
+        raise TrialFileError(p, "C3D frame count (header first/last frame, POINT:FRAMES)", "at least 1 frame",
+                             f"0 frames (header frames {layout['first_frame']} to {layout['last_frame']})")
     c = read_ezc3d(p, layout)
     try:
         with quiet_nan():  # corrupt samples (NaN, inf) stay NaN without warnings
-            return _trial_from_ezc3d(p, c, layout, markers, vertical_axis, subject, cop_threshold_n)
+            return _trial_from_ezc3d(p, c, layout, markers, vertical_axis, subject, cop_threshold_n, marker_units)
     except TrialFileError:
         raise
     except Exception as exc:  # malformed parameters: wrap, name the file
@@ -688,7 +697,8 @@ def read_ezc3d(p: Path, layout: dict):
 
 
 def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, vertical_axis: str,
-                      subject_override: dict[str, float] | None, threshold_n: float) -> Trial:
+                      subject_override: dict[str, float] | None, threshold_n: float,
+                      marker_units: str | None = None) -> Trial:
     import ezc3d
 
     notes: list[str] = [f"C3D read with ezc3d {ezc3d.__version__}; processor type {layout['processor']} "
@@ -716,18 +726,18 @@ def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, ve
     # (frames, markers, 3) as stored, then in m, NaN where the residual is negative or the sample is (0, 0, 0)
     xyz = np.ascontiguousarray(points[:3, keep, :].transpose(2, 1, 0))
     unit_list = _strings(_param(params, "POINT", "UNITS"))
-    if unit_list and unit_list[0]:
-        scale = length_unit_scale(unit_list[0])
-        if scale is None:
-            raise TrialFileError(p, "field POINT:UNITS", "mm, cm or m", repr(unit_list[0]))
-        notes.append(f"marker units {unit_list[0]} -> m")
-    else:
+    stated = unit_list[0] if unit_list and unit_list[0] else None
+    if stated is None and marker_units is None:
         with quiet_nan():
             big = np.nanmedian(np.abs(xyz)) > 10.0 if np.isfinite(xyz).any() else True
-        scale = 1e-3 if big else 1.0
-        notes.append(f"POINT:UNITS absent; marker units guessed as {'mm' if big else 'm'} from magnitudes")
+        scale, unit, check = (1e-3 if big else 1.0), ("mm" if big else "m"), False
+        notes.append(f"POINT:UNITS absent; marker units guessed as {unit} from magnitudes")
+    else:
+        scale, unit, check = resolve_marker_unit(p, "field POINT:UNITS", stated, marker_units, "mm", notes)
     zero = (xyz[..., 0] == 0) & (xyz[..., 1] == 0) & (xyz[..., 2] == 0)
     xyz *= np.where(zero, np.nan, scale)[..., None]
+    if check:
+        check_marker_units(p, "field POINT:UNITS", unit, xyz)
     labels = [labels[i] for i in keep]
     if len(set(labels)) < len(labels):
         seen: set[str] = set()
@@ -779,6 +789,12 @@ def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, ve
             force, moment_c = plate_wrench(p, d["index"], d["type"], channels, d["origin"], d["cal"],
                                            units, scale, pnotes)
             cop_p, free_p = cop_and_free_moment(force, moment_c)
+            if d["type"] in (2, 3):  # their channels are in ANALOG:UNITS (TYPE 4: CAL_MATRIX outputs)
+                stated = ", ".join(sorted(set(u for u in units if u))) or "absent: N and N·POINT:UNITS assumed"
+                check_plate_units(p, f"field ANALOG:UNITS ({name} channels {(idx + 1).tolist()})", name, force,
+                                  cop_p if unreliable is None else np.where(unreliable[:, None], np.nan, cop_p),
+                                  float(np.max(np.linalg.norm(d["corners"] - d["corners"].mean(axis=0), axis=1))),
+                                  stated)
             if unreliable is not None:
                 cop_p[unreliable] = np.nan
                 free_p[unreliable] = np.nan  # -> 0 in plate_in_lab, as wherever the COP is NaN
