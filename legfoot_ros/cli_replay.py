@@ -231,6 +231,92 @@ def hold_cpu_latency(max_us: int | None) -> ExitStack:
     return stack
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""What stops a graph run as at its end (nodes stopped, recorder first; summary written): Ctrl-C,
+a kill, a closed terminal or dropped SSH session."""
+
+
+class RunInterrupted(BaseException):
+    """A stop signal came before the run's end (raised at the launcher's next spin; a
+    BaseException so that no ``except Exception`` on the way swallows it)."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+class AnotherRunError(LegfootError):
+    """Nodes of another run are alive on this run's ROS domain and namespace."""
+
+
+class StopSignals:
+    """The launcher's handlers of ``STOP_SIGNALS`` while a graph runs (main thread only): the
+    first signal is kept in ``signum`` (later ones change nothing), :meth:`check` raises
+    :class:`RunInterrupted` once one came. After SIGHUP a terminal stdout/stderr is pointed at
+    /dev/null: the launcher's last lines must not fail on a closed terminal."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict = {}
+
+    def __enter__(self) -> StopSignals:
+        import threading
+        if threading.current_thread() is threading.main_thread():
+            self._previous = {s: signal.signal(s, self._on_signal) for s in STOP_SIGNALS}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+
+    def _on_signal(self, signum: int, _frame) -> None:
+        if self.signum is None:
+            self.signum = signum
+        if signum == signal.SIGHUP:
+            _detach_terminal()
+
+    @property
+    def name(self) -> str | None:
+        """The signal's name (``SIGINT``), None when none came."""
+        return None if self.signum is None else signal.Signals(self.signum).name
+
+    def check(self) -> None:
+        if self.signum is not None:
+            raise RunInterrupted(self.signum)
+
+
+def _detach_terminal() -> None:
+    for fd in (1, 2):
+        try:
+            if os.isatty(fd):
+                os.dup2(os.open(os.devnull, os.O_WRONLY), fd)
+        except OSError:
+            pass
+
+
+def check_no_other_run(watch, roles: tuple[str, ...], env: Mapping[str, str],
+                       pids: Mapping[str, int] | None = None) -> None:
+    """Refuse (:class:`AnotherRunError`) when legfoot nodes of ``roles`` that this run did not
+    start are alive on its domain and namespace: before the nodes start, those the graph API
+    shows (``GraphWatch.other_nodes``); with ``pids`` (role -> pid started here, once they are
+    ready), the roles another process said it is ready in (what a slower discovery shows
+    only then)."""
+    from legfoot_ros.wire import NODE_NAMES
+
+    if pids is None:
+        wanted = {"dynamics" if r.startswith("dynamics") else r for r in roles}  # dynamics_<side>: legfoot_dynamics
+        names = {name for module, name in NODE_NAMES.items()
+                 if ("source" if module.endswith("source") else module) in wanted}
+        found = watch.other_nodes(names)
+    else:
+        found = [f"the {role} node" for role in watch.foreign_ready(pids)]
+    if found:
+        domain = env.get("ROS_DOMAIN_ID", "0")
+        raise AnotherRunError(f"nodes of another run are alive on ROS domain {domain}, namespace {watch.namespace}: "
+                              f"{', '.join(found)}; stop that run (its DIR/logs/pids.json has their pids), or run this "
+                              f"one on another domain (ROS_DOMAIN_ID=<0-232>) or --namespace")
+
+
 RECORDER_NICENESS = 10
 """The recorder runs at a lower CPU priority: it is not on the latency path (its queues absorb
 a delay), the filter and dynamics nodes are."""
@@ -246,13 +332,18 @@ def _param(value: object) -> str:
 
 def _start(module: str, params: dict, env: dict, log: Path, append: bool = False, nice: int = 0,
            namespace: str | None = None) -> subprocess.Popen:
+    """One node process, in a session of its own (a Ctrl-C at the terminal reaches the launcher
+    only, which stops the nodes in order) and owned by this process: it gets SIGINT when this
+    process ends, however it ends (``nodes._parent``)."""
+    from legfoot_ros.nodes._parent import LAUNCHER_PID_ENV, node_preexec
+
     args = [sys.executable, "-m", f"legfoot_ros.nodes.{module}", "--ros-args"]
     if namespace is not None:
         args += ["-r", f"__ns:={namespace}"]
     for k, v in params.items():
         args += ["-p", f"{k}:={_param(v)}"]
-    return subprocess.Popen(args, env=env, stdout=open(log, "a" if append else "w"), stderr=subprocess.STDOUT,
-                            start_new_session=True, preexec_fn=(lambda: os.nice(nice)) if nice else None)
+    return subprocess.Popen(args, env={**env, LAUNCHER_PID_ENV: str(os.getpid())}, stdout=open(log, "a" if append else "w"),
+                            stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=node_preexec(nice))
 
 
 class Graph:
@@ -310,12 +401,13 @@ class Graph:
             self.start(name, incarnation=len(mine) + 1)
 
     def stop_all(self) -> None:
-        """SIGINT the recorder first and wait for it to close its bag, then the other nodes: a
-        reliable sample the recorder has not yet received is resent only while its publisher
-        lives, so the publishers outlive the recorder's drain."""
-        first = [p for name, p in self.procs.items() if name == "recorder"]
-        rest = [p for name, p in self.procs.items() if name != "recorder"]
-        for group in (first, rest):
+        """SIGINT a source still running (an interrupted run: no more frames), then the recorder,
+        waiting for it to close its bag, then the other nodes: a reliable sample the recorder has
+        not yet received is resent only while its publisher lives, so the publishers outlive the
+        recorder's drain."""
+        groups = [[p for name, p in self.procs.items() if name == first] for first in ("source", "recorder")]
+        groups.append([p for name, p in self.procs.items() if name not in ("source", "recorder")])
+        for group in groups:
             for p in group:
                 if p.poll() is None:
                     os.killpg(p.pid, signal.SIGINT)
@@ -562,7 +654,7 @@ def _play_source(graph: Graph, watch, source_params: dict, env: dict, logs: Path
     source_log = logs / "source.log"
     src = _start("marker_source", {**source_params, "timing_path": logs / "source_timing.npy"}, env, source_log,
                  namespace=graph.namespace)
-    graph.pids["source"] = src.pid
+    graph.procs["source"], graph.pids["source"] = src, src.pid  # stopped with the graph if the run is interrupted
     graph.write_pids()
     while src.poll() is None:
         graph.respawn_dead(stages)
@@ -579,29 +671,22 @@ def _play_source(graph: Graph, watch, source_params: dict, env: dict, logs: Path
 
 
 def _await_remote_source(args: argparse.Namespace, graph: Graph, watch, stages: tuple[str, ...],
-                         local: tuple[str, ...]) -> None:
+                         local: tuple[str, ...], stops: StopSignals) -> None:
     """No source here (``--nodes``): run until the dynamics node (here or elsewhere) says done,
-    SIGINT/SIGTERM or ``--duration``."""
-    from legfoot_ros.cli_live import _stop_requested
-
-    stop, previous = _stop_requested()
+    a stop signal (here the expected end: no interruption) or ``--duration``."""
     end = None if args.duration is None else time.monotonic() + args.duration
     print(f"legfoot replay: {', '.join(local)} up; waiting for the source on another host (ROS_DOMAIN_ID "
           f"{graph.env.get('ROS_DOMAIN_ID', '0')}) until the dynamics node says done"
           + (f" or {args.duration:g} s" if end else "") + "; Ctrl-C to stop", flush=True)
-    try:
-        while not stop.is_set() and (end is None or time.monotonic() < end) and "dynamics" not in watch.done:
-            graph.respawn_dead(stages)
-            watch.spin(0.05)
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    watch.interrupt = None
+    while stops.signum is None and (end is None or time.monotonic() < end) and "dynamics" not in watch.done:
+        graph.respawn_dead(stages)
+        watch.spin(0.05)
     if "dynamics" not in watch.done:
         print("legfoot replay: warning: stopped before the dynamics node said done", file=sys.stderr)
 
 
 def _replay(args: argparse.Namespace) -> int:
-    out: Path = args.out
     inventory = read_input_plates(args.input)
     plates = choose_plates(args.plates, inventory, "legfoot replay")
     graph_names = [n.name for n in _replay_nodes(args, "", plates, args.filter_in == "node", not args.no_recorder)]
@@ -615,6 +700,26 @@ def _replay(args: argparse.Namespace) -> int:
     both = args.side == "both"
     if both and args.nodes is not None:
         raise LegfootError("--side both: not with --nodes yet (both legs' dynamics nodes run on one host)")
+    from legfoot_ros.nodes._watch import GraphWatch
+
+    # joined first: DDS discovers the nodes of a run already on the domain while the subject is
+    # calibrated (check_no_other_run)
+    watch = GraphWatch(node_env(os.environ, is_partial(args)), namespace=args.namespace,
+                       legs=("right", "left") if both else ())
+    try:
+        with StopSignals() as stops:
+            return _replay_run(args, watch, stops, inventory, plates, local)
+    finally:
+        watch.close()
+
+
+def _replay_run(args: argparse.Namespace, watch, stops: StopSignals, inventory, plates: int,
+                local: tuple[str, ...]) -> int:
+    """The replay once its inputs are checked: the graph run with ``watch`` (joined) while
+    ``stops`` catches the stop signals; the summary; the exit status (128 + the signal's number
+    when one interrupted the source's play)."""
+    out: Path = args.out
+    both = args.side == "both"
     prepared = prepare_run(args, subject_needed="dynamics" in local and not both)
     if prepared is None:
         return 1
@@ -629,27 +734,32 @@ def _replay(args: argparse.Namespace) -> int:
     specs = {n.name: (n.module, n.parameters, n.namespace) for n in nodes
              if n.name != "source" and (n.name in local or n.name.startswith("dynamics_"))}
     source_params = next(n.parameters for n in nodes if n.name == "source")
-    from legfoot_ros.nodes._watch import GraphWatch
-
+    roles = (*specs, *(("source",) if "source" in local else ()))
+    check_no_other_run(watch, roles, env)
     graph = Graph(specs, env, logs, args.namespace)
     t0 = time.perf_counter()
     stages = tuple(n for n in specs if n.startswith("dynamics") or n == "filter")
-    watch = GraphWatch(env, namespace=args.namespace, legs=tuple(legs))
     watch.on_ready.append(source_plates_check(plates, inventory.count, "legfoot replay"))
+    watch.interrupt = stops.check  # a stop signal ends the wait under way
     try:
+        stops.check()
         graph.start_all()
         # each node says on its ready topic when it is up and hears what it must (the dynamics
         # node the filter, the recorder the filter's and dynamics node's outputs)
         watch.wait_ready(graph.procs, logs,
                          warn=lambda text: print(f"legfoot replay: warning: {text}", file=sys.stderr))
+        check_no_other_run(watch, roles, env, {**graph.pids, **({"source": -1} if "source" in local else {})})
         if "source" in local:
             _play_source(graph, watch, source_params, env, logs, stages,
                          tuple(f"dynamics_{side}" for side in legs) or ("dynamics",))
         else:
-            _await_remote_source(args, graph, watch, stages, local)
+            _await_remote_source(args, graph, watch, stages, local, stops)
+    except RunInterrupted:
+        pass  # stopped as at the end; the summary says what was played
     finally:
+        watch.interrupt = None
         graph.stop_all()
-        watch.close()
+    interrupted = stops.name if "source" in local else None  # without the source here a signal is the end
     elapsed = time.perf_counter() - t0
 
     def load(name: str) -> dict:
@@ -661,7 +771,8 @@ def _replay(args: argparse.Namespace) -> int:
                "plates": {"read": plates, "in_input": inventory.count, "loaded": list(inventory.loaded or []),
                           "requested": args.plates},
                "filter_in": args.filter_in, "nodes": list(local), "cpu_latency_us": args.cpu_latency_us,
-               "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
+               "elapsed_s": round(elapsed, 3), "restarts": graph.restarts, "stopped_by": stops.name,
+               "interrupted": interrupted is not None,
                "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),
                "recorder_node": load("recorder_summary.json")}
     recording = out / ("recording" if "recorder" in specs else "no-recorder")
@@ -682,4 +793,8 @@ def _replay(args: argparse.Namespace) -> int:
     print(f"  wrote     {', '.join(map(str, wrote))}")
     for w in summary["warnings"][len(args.warnings):]:  # the launcher's own were printed as they came
         print(f"legfoot replay: warning [{w['code']}]: {w['message']}", file=sys.stderr)
+    if interrupted is not None:
+        print(f"legfoot replay: stopped by {interrupted} before the end of {args.input}: the graph was stopped as at "
+              f"the end; {out / 'summary.json'} and the recording hold what was played", file=sys.stderr)
+        return 128 + int(stops.signum)
     return 0

@@ -15,6 +15,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
+from ._parent import launcher_gone
+
 
 def settle_after_start_up() -> None:
     """Once a node is built, before its first frame:
@@ -38,7 +40,7 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     message than the SingleThreadedExecutor: what lets a Python node keep up with 1000 Hz
     frames); SIGINT/SIGTERM end it cleanly. A node with ``stats()`` and a ``summary_path``
     parameter writes its statistics there as JSON on the way out, one with a ``clock``
-    (``FrameClock``) and a ``timing_path`` parameter its per-frame publish times. A bad parameter
+    (``FrameClock``) and a ``timing_path`` parameter its per-frame publish times; it ends too when the launcher that started it has (``_parent``). A bad parameter
     (ValueError at start) is one line on stderr and exit status 2."""
     rclpy.init(args=args)
     node = None
@@ -48,7 +50,8 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
         settle_after_start_up()
         executor = EventsExecutor()
         executor.add_node(node)
-        while rclpy.ok():  # spin_once, not spin(): the C++ spin would not return to Python for the signals
+        # spin_once, not spin(): the C++ spin would not return to Python for the signals
+        while rclpy.ok() and not launcher_gone():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -20,7 +20,7 @@ import json
 import os
 import subprocess
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Collection, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -37,6 +37,12 @@ from . import _qos
 
 START_TIMEOUT_S = 60.0
 """How long a node may take to come up (rclpy import, model, compiled kernels warmed up)."""
+OTHERS_WAIT_S = 1.0
+"""How long after joining the domain the launcher listens for nodes of another run before it starts
+its own (DDS discovery of a running participant on loopback takes 0.2 to 3 s: what is not seen by
+then is seen in their ready documents while this run's nodes start, ``OTHERS_SEEN_S``)."""
+OTHERS_SEEN_S = 3.5
+"""By then a running participant has been discovered (Fast DDS announces every 3 s)."""
 MATCH_TIMEOUT_S = 15.0
 """How long after that the inputs may take to be matched (DDS discovery, a second or two on
 loopback) before the run goes on with a warning."""
@@ -81,12 +87,18 @@ class GraphWatch:
                                           start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.created = time.monotonic()
+        """When the watch joined the domain (discovery goes on in DDS's threads from then on)."""
         self.ready: dict[str, dict[str, Any]] = {}
         """role -> the newest ready document heard."""
+        self.ready_pids: dict[str, set[int]] = {}
+        """role -> the pids of every process that said it is ready in that role."""
         self.done: dict[str, dict[str, Any]] = {}
         """role -> the newest done document heard (its JSON)."""
         self.on_ready: list[Callable[[dict[str, Any]], None]] = []
         """Called with every ready document as it arrives (e.g. to compare a source's plates)."""
+        self.interrupt: Callable[[], None] | None = None
+        """Called before each spin: the launcher's stop check (it raises to end a wait)."""
         latched = _qos.latched()
         ready = {role: self._name(wire.ready_topic(role)) for role in wire.ROLES}
         done = {role: self._name(wire.done_topic(role)) for role in ("source", "filter", "dynamics")}
@@ -109,6 +121,8 @@ class GraphWatch:
         except wire.WireError:
             return
         self.ready[key or doc["role"]] = doc
+        if isinstance(doc.get("pid"), int):
+            self.ready_pids.setdefault(key or doc["role"], set()).add(doc["pid"])
         for f in self.on_ready:
             f(doc)
 
@@ -124,6 +138,8 @@ class GraphWatch:
         """Handle what has arrived, for about ``seconds``."""
         end = time.monotonic() + seconds
         while True:
+            if self.interrupt is not None:
+                self.interrupt()
             self.executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
             if time.monotonic() >= end:
                 return
@@ -175,6 +191,28 @@ class GraphWatch:
                 raise LegfootError(f"nodes not ready after {start_timeout_s:.0f} s: {'; '.join(pending)}; "
                                    f"see their logs in {logs}")
             self.spin(0.05)
+
+    def other_nodes(self, names: Collection[str], wait_s: float = OTHERS_WAIT_S) -> list[str]:
+        """The legfoot nodes named ``names`` (ROS node names, ``wire.NODE_NAMES``) alive in the
+        graph's namespace or below it, as the graph API sees them until ``wait_s`` after the watch
+        was created (returns as soon as one is seen): called before this run's nodes start, they belong to another run
+        on the same domain. Returns their full names, sorted."""
+        end = self.created + wait_s
+        prefix = self.namespace.rstrip("/") + "/"
+        while True:
+            found = sorted({f"{ns.rstrip('/')}/{name}" for name, ns in self.node.get_node_names_and_namespaces()
+                            if name in names and (ns == self.namespace or ns.startswith(prefix))})
+            if found or time.monotonic() >= end:
+                return found
+            self.spin(0.02)
+
+    def foreign_ready(self, pids: Mapping[str, int]) -> list[str]:
+        """The roles of ``pids`` (role -> the pid this run started) that a process with another
+        pid said it is ready in: a node of another run in this graph's namespace and domain
+        (heard until ``OTHERS_SEEN_S`` after the watch was created at least)."""
+        while time.monotonic() < self.created + OTHERS_SEEN_S:
+            self.spin(0.05)
+        return sorted(role for role, pid in pids.items() if self.ready_pids.get(role, set()) - {pid})
 
     def wait_done(self, role: str, timeout_s: float, between: Callable[[], None] | None = None) -> dict | None:
         """The done document of ``role`` once it has been published (None after ``timeout_s``);

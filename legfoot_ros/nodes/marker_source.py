@@ -104,6 +104,7 @@ from ..wire import (DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_
 from . import _qos
 from . import messages as mm
 from ._ready import Readiness
+from ._parent import launcher_gone
 from ._run import settle_after_start_up
 from ._timing import FrameClock
 
@@ -427,6 +428,7 @@ class MarkerSourceNode(Node):
         self.passes = 0
         self.state = "waiting" if self.wait_for else "starting"
         self.finished = False
+        self._stopped_summary = False
         self.done_text = ""
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -594,19 +596,26 @@ class MarkerSourceNode(Node):
         self._t_end = time.monotonic()
         self._finish()
 
-    def _finish(self) -> None:
-        elapsed = (self._t_end or time.monotonic()) - (self._t_start or time.monotonic())
+    def _summary(self, stopped_early: bool = False) -> dict:
+        """What was played (written to ``summary_path`` and sent as the done message)."""
+        elapsed = 0.0 if self._t_start is None else (self._t_end or time.monotonic()) - self._t_start
         with self._lock:
             counts = dict(self.counts)
         summary = {"node": self.get_name(), "input": str(self.get_parameter("input").value),
                    "published": counts, "marker_frames": self.frames_published,
                    "frames_dropped": self.frames_dropped, "frames_late": self.frames_late,
                    "passes": self.passes, "wall_s": round(elapsed, 4),
-                   "rate_achieved": round(self._trial_played_s / elapsed, 4) if elapsed > 0 else None}
-        self.done_text = json.dumps(summary)
+                   "rate_achieved": round(self._trial_played_s / elapsed, 4) if elapsed > 0 else None,
+                   "stopped_early": stopped_early}
         path = str(self.get_parameter("summary_path").value)
         if path:
             Path(path).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        return summary
+
+    def _finish(self) -> None:
+        summary = self._summary()
+        elapsed, counts = summary["wall_s"], summary["published"]
+        self.done_text = json.dumps(summary)
         self._done_pub.publish(String(data=self.done_text))
         self.state = "done"
         self.readiness.set(state=self.state)
@@ -640,10 +649,15 @@ class MarkerSourceNode(Node):
             pass
 
     def stop(self) -> None:
-        """Stop playback (idempotent) and join the playback thread."""
+        """Stop playback (idempotent) and join the playback thread; stopped before the end (a
+        signal), the summary of what was played is written with ``stopped_early``."""
         self._stop.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=5.0)
+        if self.state not in ("done", "failed") and not self._stopped_summary:
+            self._stopped_summary = True
+            self._t_end = self._t_end or time.monotonic()
+            self._summary(stopped_early=True)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -656,7 +670,7 @@ def main(args: list[str] | None = None) -> int:
         settle_after_start_up()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not node.finished:
+        while rclpy.ok() and not node.finished and not launcher_gone():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -82,6 +82,7 @@ from ..wire import (DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, MARKERS_T
 from . import _qos
 from . import messages as mm
 from ._ready import Readiness
+from ._parent import launcher_gone
 from ._run import settle_after_start_up
 from ._timing import FrameClock
 from .marker_source import PLATE_MODES, SUBSCRIBER_GRACE_S, _number
@@ -599,7 +600,7 @@ def main(args: list[str] | None = None) -> int:
         settle_after_start_up()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not stop.is_set():
+        while rclpy.ok() and not stop.is_set() and not launcher_gone():
             executor.spin_once(timeout_sec=0.1)
         node.finish()
         end = time.monotonic() + 0.3

@@ -91,6 +91,7 @@ from ..wire import (DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, 
 from . import _qos
 from . import messages as mm
 from ._ready import Readiness
+from ._parent import launcher_gone
 from ._run import settle_after_start_up
 
 NODE_NAME = wire.NODE_NAMES["recorder"]
@@ -586,6 +587,8 @@ def main(args: list[str] | None = None) -> int:
         executor.add_node(node)
         while rclpy.ok() and stop["signal"] is None:
             executor.spin_once(timeout_sec=0.1)
+            if launcher_gone():  # the launcher died (its parent-death signal did not come)
+                stop["signal"] = "launcher gone"
         if rclpy.ok():
             node.drain(executor)
     except (KeyboardInterrupt, ExternalShutdownException):

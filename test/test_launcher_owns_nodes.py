@@ -1,0 +1,173 @@
+"""The launcher owns its nodes (issue #15 point 6): ``legfoot replay`` of the bundled sample run as
+a user runs it, in a process of its own, then stopped by a signal. Its nodes (their pids are in
+DIR/logs/pids.json) do not outlive it whatever ends it; SIGINT and SIGHUP stop the graph as at the
+end of the trial (summary written, recording readable, exit 128 + the signal's number, one line);
+a run refuses to start while nodes of another run are alive on its domain; a node whose launcher
+is gone ends by itself."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from legfoot_ros import wire
+
+ROOT = Path(__file__).resolve().parents[1]
+BAGS = ROOT / "bags"
+GONE_S = 5.0
+"""How soon after the launcher ends its nodes must be gone."""
+
+
+def _env(domain_offset: int) -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(ROOT), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            "ROS_DOMAIN_ID": str(100 + (os.getpid() + domain_offset) % 100)}
+
+
+def _replay(out: Path, env: dict[str, str], rate: float = 0.2) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "legfoot_ros.cli", "replay", str(BAGS / "synthetic_walk"),
+                             "--markers", "legfoot_synthetic", "--static", str(BAGS / "synthetic_static.tsv"),
+                             "--out", str(out), "--rate", str(rate), "--no-rrd"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def _pids(out: Path) -> dict[str, int]:
+    path = out / "logs" / "pids.json"
+    try:
+        return json.loads(path.read_text()) if path.exists() else {}
+    except ValueError:  # being written
+        return {}
+
+
+def _wait_playing(proc: subprocess.Popen, out: Path, started: dict[str, int], timeout_s: float = 90.0) -> dict[str, int]:
+    """The run's pids once the source has played for a second (its log says it plays: the test's
+    own clock, the launcher does not read logs)."""
+    end = time.monotonic() + timeout_s
+    log = out / "logs" / "source.log"
+    while "source" not in _pids(out) or not log.exists() or ": playing" not in log.read_text(errors="replace"):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < end, "the source did not start"
+        time.sleep(0.1)
+    time.sleep(1.0)
+    started.update(_pids(out))
+    return _pids(out)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie (not yet reaped by init) is gone too
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _survivors(pids: dict[str, int], within_s: float = GONE_S) -> dict[str, int]:
+    end = time.monotonic() + within_s
+    while True:
+        left = {name: pid for name, pid in pids.items() if _alive(pid)}
+        if not left or time.monotonic() > end:
+            return left
+        time.sleep(0.1)
+
+
+@pytest.fixture
+def started():
+    """The pids a test's launcher started (``_wait_playing`` adds them): none is left running
+    after the test, whatever it asserted."""
+    pids: dict[str, int] = {}
+    yield pids
+    for pid in pids.values():
+        if _alive(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _joint_states(out: Path) -> int:
+    from legfoot_ros.adapters.recording import read_recording
+    return len(read_recording(out / "recording", topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC])
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGHUP], ids=["SIGINT", "SIGHUP"])
+def test_a_stop_signal_stops_the_graph_as_at_the_end(tmp_path, sig, started):
+    """Ctrl-C (SIGINT) or a closed terminal (SIGHUP) while the trial plays: the nodes are stopped
+    in order, every one of them is gone, the summary says what stopped the run, the recording
+    reads back with the frames played, the exit status is 128 + the signal and stderr has one
+    line about it, no traceback."""
+    out = tmp_path / "run"
+    proc = _replay(out, _env(0))
+    pids = _wait_playing(proc, out, started)
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + sig, stderr
+    assert "Traceback" not in stderr and f"stopped by {signal.Signals(sig).name}" in stderr, stderr
+    assert _survivors(pids, 1.0) == {}
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["stopped_by"] == signal.Signals(sig).name and doc["interrupted"] is True
+    played = doc["source_node"].get("marker_frames")
+    assert played and _joint_states(out) > 0
+
+
+def test_nodes_die_with_a_killed_launcher(tmp_path, started):
+    """SIGKILL of the launcher (nothing of it runs to clean up): each node gets its parent-death
+    signal and stops as on SIGINT within a few seconds; the recorder still closes its bag."""
+    out = tmp_path / "run"
+    proc = _replay(out, _env(1))
+    pids = _wait_playing(proc, out, started)
+    proc.kill()
+    proc.communicate(timeout=10)
+    assert _survivors(pids) == {}
+    assert (out / "recording" / "metadata.yaml").is_file()
+    assert _joint_states(out) > 0
+
+
+def test_a_run_refuses_to_start_beside_the_nodes_of_another(tmp_path):
+    """A filter node of another run alive on the domain (in the graph's namespace): the replay
+    refuses before its source plays, naming the node, the domain and what to do (exit 1)."""
+    from legfoot_ros.cli_replay import _start
+
+    env = _env(2)
+    other = _start("filter", {"plates": 2}, env, tmp_path / "other.log", namespace=wire.NAMESPACE)
+    end = time.monotonic() + 60
+    while "ready on" not in (tmp_path / "other.log").read_text(errors="replace"):
+        assert other.poll() is None and time.monotonic() < end, (tmp_path / "other.log").read_text()
+        time.sleep(0.1)
+    try:
+        out = tmp_path / "run"
+        proc = _replay(out, env)
+        stdout, stderr = proc.communicate(timeout=120)
+        assert proc.returncode == 1, stderr
+        line, = stderr.strip().splitlines()[-1:]
+        assert "filter" in line and f"ROS domain {env['ROS_DOMAIN_ID']}" in line
+        assert "ROS_DOMAIN_ID=" in line and "Traceback" not in stderr
+        assert "source" not in _pids(out)  # nothing played
+    finally:
+        os.killpg(other.pid, signal.SIGINT)
+        other.wait(timeout=30)
+
+
+def test_a_node_whose_launcher_is_gone_ends_by_itself(tmp_path):
+    """The fallback of the parent-death signal: a node started by a launcher (its pid in the
+    environment) that is not its parent any more ends cleanly on its own (exit 0, its summary
+    written) instead of running on."""
+    from legfoot_ros.nodes._parent import LAUNCHER_PID_ENV
+
+    summary = tmp_path / "filter_summary.json"
+    env = {**_env(3), LAUNCHER_PID_ENV: "1"}  # started "by" pid 1: its parent is this process
+    proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.filter", "--ros-args", "-p", "plates:=2",
+                             "-p", f"summary_path:={summary}"], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        assert proc.wait(timeout=60) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert summary.is_file()
