@@ -21,7 +21,6 @@ import json
 import os
 import signal
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -87,16 +86,6 @@ def add_parsers(sub) -> None:
     p.set_defaults(handler=cmd_live)
 
 
-def _stop_requested() -> tuple[threading.Event, dict]:
-    """An event set by SIGINT/SIGTERM (main thread only), and the previous handlers."""
-    ev = threading.Event()
-    previous: dict = {}
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, lambda *_: ev.set())
-    return ev, previous
-
-
 def qtm_plates(host: str, port: int, timeout_s: float = PLATES_PROBE_S):
     """The force plates QTM has (``adapters.plate_inventory.PlateInventory``), from one short
     connection that reads its parameters (no streaming); retried for ``timeout_s`` while QTM
@@ -129,8 +118,9 @@ def cmd_live(args: argparse.Namespace) -> int:
 
 def _live(args: argparse.Namespace) -> int:
     from legfoot_ros.cli import UsageError
-    from legfoot_ros.cli_replay import (NODE_ROLES, Graph, calibrate_legs, choose_plates, chosen_nodes, dynamics_rows,
-                                        graph_specs, prepare_run, print_dynamics_rows, source_plates_check)
+    from legfoot_ros.cli_replay import (NODE_ROLES, Graph, RunInterrupted, StopSignals, calibrate_legs,
+                                        check_no_other_run, choose_plates, chosen_nodes, dynamics_rows, graph_specs,
+                                        prepare_run, print_dynamics_rows, source_plates_check)
 
     local = chosen_nodes(args.nodes, list(NODE_ROLES), "legfoot live")
     has_source = "source" in local
@@ -169,56 +159,63 @@ def _live(args: argparse.Namespace) -> int:
     from legfoot_ros.nodes._watch import GraphWatch
 
     graph = Graph(specs, env, logs, args.namespace)
-    stop, previous = _stop_requested()
-    t0 = time.perf_counter()
-    warnings: list[str] = []
-    told: list[str] = []  # warnings printed as they came (the plates QTM streams)
-    watch = GraphWatch(env, namespace=args.namespace, legs=tuple(legs))
-    watch.on_ready.append(source_plates_check(plates, inventory.count if inventory else plates, "legfoot live", told))
-    stages = tuple(n for n in specs if n.startswith("dynamics") or n == "filter")
-    respawn = lambda: graph.respawn_dead(stages)  # noqa: E731
-    try:
-        for name in specs:
-            if name != "source":
-                graph.start(name)
-        watch.wait_ready(graph.procs, logs, warn=warnings.append)
-        if has_source:
-            graph.start("source")
-            watch.wait_ready({"source": graph.procs["source"]}, logs, warn=warnings.append)
-            print(f"legfoot live: streaming from QTM at {host}:{port} into {out}"
-                  + (f" for {args.duration:g} s" if args.duration else "; Ctrl-C to stop"), flush=True)
-        else:
-            print(f"legfoot live: {', '.join(local)} up; waiting for the qtm source on another host (ROS_DOMAIN_ID "
-                  f"{env.get('ROS_DOMAIN_ID', '0')}) until the dynamics node says done"
-                  + (f" or {args.duration:g} s" if args.duration else "") + "; Ctrl-C to stop", flush=True)
-        end = None if args.duration is None else time.monotonic() + args.duration
-        src = graph.procs.get("source")
-        while not stop.is_set() and (end is None or time.monotonic() < end):
-            if src is not None and src.poll() is not None:
-                raise LegfootError(f"the qtm source ended (exit {src.returncode}); see {logs / 'source.log'}")
-            if src is None and "dynamics" in watch.done:  # the remote source stopped and the stages finished
-                break
-            respawn()
-            watch.spin(0.05)
-        if src is not None:
-            # the source first: its done message lets the filter and dynamics finish their last frames
-            if src.poll() is None:
-                os.killpg(src.pid, signal.SIGINT)
+    with StopSignals() as stops:  # SIGINT, SIGTERM, SIGHUP: the stop of a live run
+        t0 = time.perf_counter()
+        warnings: list[str] = []
+        told: list[str] = []  # warnings printed as they came (the plates QTM streams)
+        watch = GraphWatch(env, namespace=args.namespace, legs=tuple(legs))
+        watch.on_ready.append(source_plates_check(plates, inventory.count if inventory else plates, "legfoot live", told))
+        stages = tuple(n for n in specs if n.startswith("dynamics") or n == "filter")
+        respawn = lambda: graph.respawn_dead(stages)  # noqa: E731
+        try:
+            check_no_other_run(watch, tuple(specs), env)
+            watch.interrupt = stops.check  # a stop signal while the graph starts ends the wait: stopped as at the end
             try:
-                src.wait(timeout=SOURCE_STOP_TIMEOUT_S)
-            except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
-                warnings.append(f"the qtm source did not stop within {SOURCE_STOP_TIMEOUT_S:g} s")
-            for name in dynamics:
-                if watch.wait_done(name, DONE_TIMEOUT_S, between=respawn) is None:
-                    where = logs / f"{name}.log" if name in specs else "the dynamics node's host"
-                    warnings.append(f"the {name.replace('_', ' ')} node did not say done on its done topic; see {where}")
-        elif "dynamics" not in watch.done:
-            warnings.append("stopped before the dynamics node said done")
-    finally:
-        graph.stop_all()
-        watch.close()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+                stops.check()
+                for name in specs:
+                    if name != "source":
+                        graph.start(name)
+                watch.wait_ready(graph.procs, logs, warn=warnings.append)
+                check_no_other_run(watch, tuple(specs), env,
+                                   {**graph.pids, **({"source": -1} if has_source else {})})
+                if has_source:
+                    graph.start("source")
+                    watch.wait_ready({"source": graph.procs["source"]}, logs, warn=warnings.append)
+                    print(f"legfoot live: streaming from QTM at {host}:{port} into {out}"
+                          + (f" for {args.duration:g} s" if args.duration else "; Ctrl-C to stop"), flush=True)
+                else:
+                    print(f"legfoot live: {', '.join(local)} up; waiting for the qtm source on another host (ROS_DOMAIN_ID "
+                          f"{env.get('ROS_DOMAIN_ID', '0')}) until the dynamics node says done"
+                          + (f" or {args.duration:g} s" if args.duration else "") + "; Ctrl-C to stop", flush=True)
+            except RunInterrupted:
+                pass
+            watch.interrupt = None
+            end = None if args.duration is None else time.monotonic() + args.duration
+            src = graph.procs.get("source")
+            while stops.signum is None and (end is None or time.monotonic() < end):
+                if src is not None and src.poll() is not None:
+                    raise LegfootError(f"the qtm source ended (exit {src.returncode}); see {logs / 'source.log'}")
+                if src is None and "dynamics" in watch.done:  # the remote source stopped and the stages finished
+                    break
+                respawn()
+                watch.spin(0.05)
+            if src is not None:
+                # the source first: its done message lets the filter and dynamics finish their last frames
+                if src.poll() is None:
+                    os.killpg(src.pid, signal.SIGINT)
+                try:
+                    src.wait(timeout=SOURCE_STOP_TIMEOUT_S)
+                except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
+                    warnings.append(f"the qtm source did not stop within {SOURCE_STOP_TIMEOUT_S:g} s")
+                for name in dynamics:
+                    if watch.wait_done(name, DONE_TIMEOUT_S, between=respawn) is None:
+                        where = logs / f"{name}.log" if name in specs else "the dynamics node's host"
+                        warnings.append(f"the {name.replace('_', ' ')} node did not say done on its done topic; see {where}")
+            elif "dynamics" not in watch.done:
+                warnings.append("stopped before the dynamics node said done")
+        finally:
+            graph.stop_all()
+            watch.close()
     for w in warnings:
         print(f"legfoot live: warning: {w}", file=sys.stderr)
     elapsed = time.perf_counter() - t0
@@ -232,6 +229,7 @@ def _live(args: argparse.Namespace) -> int:
                "plate_samples": args.plate_samples,
                "plates": {"read": plates, "in_qtm": inventory.count if inventory else None, "requested": args.plates},
                "cpu_latency_us": args.cpu_latency_us, "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
+               "stopped_by": stops.name,
                "qtm_frames_skipped": src_doc.get("frames_skipped"), "reconnects": src_doc.get("reconnects"),
                "warnings": told + warnings, "source_node": src_doc, "filter_node": load("filter_summary.json"),
                "recorder_node": load("recorder_summary.json")}

@@ -72,10 +72,10 @@ def _moments(recording: Path, rate_hz: float, n: int) -> np.ndarray:
 
 
 def _run_live(emu: QtmEmulator, port: int, subject: Path | None, out: Path, during=None, timeout_s: float = 40.0,
-              markers: str = str(MAP), who: list[str] | None = None) -> dict:
+              markers: str = str(MAP), who: list[str] | None = None, sig: int = signal.SIGINT) -> dict:
     """``legfoot live`` against the emulator until it has sent its last frame (plus 0.5 s), then
-    SIGINT; ``during(emu)`` is called once the stream has started; ``who``: the subject options
-    (default --subject SUBJECT). Returns summary.json."""
+    ``sig`` (SIGINT: Ctrl-C); ``during(emu)`` is called once the stream has started; ``who``: the
+    subject options (default --subject SUBJECT). Returns summary.json."""
     cmd = [sys.executable, "-c", "import sys; from legfoot_ros.cli import main; sys.exit(main(sys.argv[1:]))",
            "live", "--qtm", f"127.0.0.1:{port}", "--markers", markers, *(who or ["--subject", str(subject)]),
            "--out", str(out), "--filter", "fixed_lag", "--lag", str(LAG), "--no-rrd"]
@@ -92,13 +92,32 @@ def _run_live(emu: QtmEmulator, port: int, subject: Path | None, out: Path, duri
             time.sleep(0.02)
         time.sleep(0.5)
         assert proc.poll() is None, (out / "live.log").read_text()
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         assert proc.wait(timeout=60) == 0, (out / "live.log").read_text()
     finally:
         if proc.poll() is None:
             proc.kill()
         log.close()
     return json.loads((out / "summary.json").read_text())
+
+
+def test_a_closed_terminal_stops_live_as_ctrl_c_does(tmp_path, subject, trial):
+    """SIGHUP (the terminal closed, the SSH session dropped) is a stop request as SIGINT is: the
+    source first, then the graph (recorder first), summary.json written saying so, exit 0, and no
+    node of the run left running (issue #15 point 6)."""
+    emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
+    port = emu.start()
+    try:
+        doc = _run_live(emu, port, subject, tmp_path / "live", sig=signal.SIGHUP)
+    finally:
+        emu.stop()
+    assert doc["stopped_by"] == "SIGHUP" and doc["source_node"]["marker_frames"] == len(trial.markers.time_s)
+    pids = json.loads((tmp_path / "live" / "logs" / "pids.json").read_text())
+    left = [name for name, pid in pids.items() if Path(f"/proc/{pid}").exists()
+            and Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"]
+    for name in left:
+        os.kill(pids[name], signal.SIGKILL)
+    assert left == []
 
 
 @pytest.fixture(scope="module")
