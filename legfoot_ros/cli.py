@@ -128,7 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "DIR/anthropometry.json, DIR/results.csv and DIR/summary.json (the subject "
                                    "options apply only there; the default subject is the thesis's subject 1).")
     p.add_argument("--out", type=output_path, required=True, metavar="DIR",
-                   help="output directory (created if missing; existing files are overwritten)")
+                   help="output directory (created if missing; the files the demo writes are overwritten)")
+    from legfoot_ros.cli_types import add_overwrite_option
+    add_overwrite_option(p, "an existing DIR/recording/ (the graph demo)")
     p.add_argument("--offline", action="store_true",
                    help="whole-trial inverse dynamics of the built-in walk in this process, no node graph")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor for the graph (default 1)")
@@ -329,13 +331,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
         bags = sample_dir()
         return main(["replay", str(bags / "synthetic_walk"), "--markers", "legfoot_synthetic", "--static",
                      str(bags / "synthetic_static.tsv"), "--out", str(args.out), "--rate", str(args.rate),
-                     "--namespace", args.namespace])
+                     "--namespace", args.namespace, *(["--overwrite"] if args.overwrite else [])])
     import numpy as np
     anth = _scale(args)
     from legfoot_ros.core import LegFootModel, inverse_dynamics_trial
     from legfoot_ros.core.synthetic import synthetic_walk
 
     out: Path = args.out
+    from legfoot_ros.cli_types import check_output_dir
+    check_output_dir(out, f"{PROG} demo", overwrite=args.overwrite)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:

@@ -24,7 +24,7 @@ import sys
 import time
 from pathlib import Path
 
-from legfoot_ros.cli_types import output_path
+from legfoot_ros.cli_types import add_overwrite_option, output_path
 from legfoot_ros.core.errors import LegfootError
 
 DEFAULT_QTM_PORT = 22223
@@ -69,6 +69,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--mass", dest="mass_kg", type=float, metavar="KG", help="body mass for --static, kg")
     p.add_argument("--height", dest="height_m", type=float, metavar="M", help="body height for --static, m")
     p.add_argument("--out", type=output_path, required=True, metavar="DIR", help="output directory")
+    add_overwrite_option(p, "an existing DIR/recording/")
     p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
     from legfoot_ros.cli_replay import (_seconds, add_cpu_latency_option, add_namespace_option, add_nodes_option,

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from legfoot_ros.cli_types import output_path
+from legfoot_ros.cli_types import add_overwrite_option, check_output_dir, output_path
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -258,7 +258,8 @@ def add_parsers(sub) -> None:
                         "ignore=eFS; a kind named here takes only the labels named (case-insensitive, a trailing "
                         "number allowed: 'Foot Strike1')")
     p.add_argument("--out", type=output_path, required=True, metavar="DIR",
-                   help="output directory (created if missing; existing files are overwritten)")
+                   help="output directory (created if missing; the files this command writes are overwritten)")
+    add_overwrite_option(p, "a recording in DIR that another tool wrote (one legfoot wrote is replaced without it)")
     p.add_argument("--no-recording", action="store_true", help="do not write DIR/recording/")
     p.add_argument("--no-report", action="store_true", help="do not write DIR/report/")
     p.add_argument("--no-rrd", action="store_true",
@@ -320,6 +321,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_process(args: argparse.Namespace) -> int:
     """legfoot process TRIAL [TRIAL ... | FOLDER] ..."""
+    check_output_dir(args.out, "legfoot process", overwrite=args.overwrite, replace_own=True,
+                     find_recordings=not args.no_recording)
     args.bands = None
     if args.normative is not None:
         from legfoot_ros.adapters.normative_file import read_bands
@@ -454,7 +457,7 @@ def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, s
         written.append(RRD_NAME)
     if not args.no_recording:
         from legfoot_ros.adapters.process_recording import write_process_recording
-        write_process_recording(result, trial, out / "recording")
+        write_process_recording(result, trial, out / "recording", overwrite=getattr(args, "overwrite", False))
         written.append("recording/")
         progress("recording", 0.95)
     if not args.no_report:

@@ -29,7 +29,7 @@ from collections.abc import Callable, Mapping
 from contextlib import ExitStack
 from pathlib import Path
 
-from legfoot_ros.cli_types import output_path
+from legfoot_ros.cli_types import add_overwrite_option, check_output_dir, output_path
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -38,6 +38,7 @@ def add_parsers(sub) -> None:
                        description=__doc__.split("\n\n")[1])
     p.add_argument("input", type=Path, metavar="INPUT", help="rosbag2 recording or capture file (.c3d, .tsv, .trc)")
     p.add_argument("--out", type=output_path, required=True, metavar="DIR", help="output directory")
+    add_overwrite_option(p, "an existing DIR/recording/")
     p.add_argument("--markers", required=True, metavar="MAP", help="marker map (shipped name or YAML)")
     who = p.add_mutually_exclusive_group()
     who.add_argument("--subject", type=Path, metavar="YAML", help="subject file from 'legfoot calibrate'")
@@ -481,11 +482,16 @@ def node_env(environ: Mapping[str, str], partial: bool) -> dict[str, str]:
 
 
 def prepare_run(args: argparse.Namespace, subject_needed: bool = True) -> tuple[Path | None, dict[str, str], Path] | None:
-    """What a graph run (replay or live) needs before its nodes start: ``args.out`` created, the
+    """What a graph run (replay or live) needs before its nodes start: ``args.out`` checked
+    (``cli_types.check_output_dir``: no link out of it, no recording replaced without
+    --overwrite) and created, the
     subject (``args.subject``, or calibrated from ``args.static`` into DIR/subject.yaml; None if
     that fails or, ``subject_needed`` False, no dynamics node runs here), the nodes' environment
     (``node_env``) and DIR/logs/ without the summaries and timing marks of an earlier run."""
     out: Path = args.out
+    recorder = not getattr(args, "no_recorder", False) and (args.nodes is None or "recorder" in args.nodes)
+    check_output_dir(out, f"legfoot {args.command}", overwrite=getattr(args, "overwrite", False),
+                     recordings=(out / "recording",) if recorder else ())
     out.mkdir(parents=True, exist_ok=True)
     subject = args.subject
     args.warnings = []
@@ -623,7 +629,7 @@ def _replay_nodes(args: argparse.Namespace, subject: Path, plates: int, with_fil
                         out=args.out, filter_mode=args.filter, lag_frames=args.lag, rate=getattr(args, "rate", 1.0),
                         static=getattr(args, "static", None), filter_in="node" if with_filter else "dynamics",
                         recorder=recorder, rrd=not args.no_rrd, loop_for_s=getattr(args, "loop_for", None),
-                        namespace=args.namespace, legs=legs)
+                        namespace=args.namespace, legs=legs, overwrite=getattr(args, "overwrite", False))
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

@@ -12,3 +12,70 @@ def output_path(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"expected a directory or file path, got {text!r} (an empty path would "
                                          f"write into the working directory)")
     return Path(text)
+
+
+OUT_DEPTH = 4
+"""How deep below --out the output rules look (DIR/<trial>/<leg>/report/<file> is the deepest
+a command writes)."""
+
+
+def add_overwrite_option(p: argparse.ArgumentParser, what: str) -> None:
+    """``--overwrite`` of the commands that write DIR/recording/ (process, replay, live, demo)."""
+    p.add_argument("--overwrite", action="store_true",
+                   help=f"replace {what}; without it a run refuses to start (README 'Reliability'). What is not a "
+                        "recording, or a symbolic link, is never deleted")
+
+
+def _entries(out: Path, depth: int = OUT_DEPTH):
+    """The entries of ``out`` down to ``depth`` levels (``os.DirEntry``), links not followed."""
+    import os
+
+    stack = [(out, 1)]
+    while stack:
+        folder, level = stack.pop()
+        try:
+            entries = sorted(os.scandir(folder), key=lambda e: e.name)
+        except OSError:
+            continue
+        for e in entries:
+            yield e
+            if level < depth and not e.is_symlink() and e.is_dir(follow_symlinks=False):
+                stack.append((Path(e.path), level + 1))
+
+
+def links_out_of(out: Path, depth: int = OUT_DEPTH) -> list[tuple[Path, Path]]:
+    """The symbolic links in ``out`` (down to ``depth`` levels, links not followed) whose target
+    is outside ``out``: (link, target), sorted."""
+    if not out.is_dir():
+        return []
+    root = out.resolve()
+    links = [Path(e.path) for e in _entries(out, depth) if e.is_symlink()]
+    return sorted((p, p.resolve()) for p in links if not p.resolve().is_relative_to(root))
+
+
+def check_output_dir(out: Path, prog: str, *, overwrite: bool, recordings: tuple[Path, ...] = (),
+                     replace_own: bool = False, find_recordings: bool = False) -> None:
+    """The output-directory rules of every command that writes DIR, before it writes anything:
+    no symbolic link in DIR leads out of it (it is refused, naming it: results are never written
+    through it), and each recording to be written (``recordings``; with ``find_recordings`` every
+    ``recording`` folder in DIR as well) may be replaced (``adapters.recording.check_recording_path``:
+    ``overwrite`` any recording, ``replace_own`` one this package wrote). Raises ``UsageError``
+    (exit 2) with one line."""
+    from legfoot_ros.cli import UsageError
+
+    if not out.exists():
+        return
+    links = links_out_of(out)
+    if links:
+        (link, target), more = links[0], len(links) - 1
+        raise UsageError(f"{prog}: error: --out: {link} is a symbolic link to {target}, outside {out}"
+                         + (f" (and {more} more)" if more else "") + ": not followed, results are never written "
+                         "outside --out; remove it or choose another --out")
+    from legfoot_ros.adapters.recording import RecordingExistsError, check_recording_path
+
+    found = [Path(e.path) for e in _entries(out) if e.name == "recording"] if find_recordings else []
+    try:
+        for path in dict.fromkeys([*recordings, *found]):
+            check_recording_path(path, overwrite=overwrite, replace_own=replace_own)
+    except RecordingExistsError as exc:
+        raise UsageError(f"{prog}: error: {exc}") from None

@@ -66,7 +66,7 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
                  filter_mode: str = "fixed_lag", lag_frames: int = 10, rate: float = 1.0,
                  static: str | Path | None = None, filter_in: str = "node", recorder: bool = True,
                  rrd: bool = True, loop_for_s: float | None = None, namespace: str = wire.NAMESPACE,
-                 legs: Mapping[str, str | Path] | None = None) -> list[NodeSpec]:
+                 legs: Mapping[str, str | Path] | None = None, overwrite: bool = False) -> list[NodeSpec]:
     """The nodes of a replay of ``input_path`` (a recording, C3D, TSV or TRC) with the marker map
     ``markers``, the subject file ``subject`` (``legfoot calibrate``), force plates 1..``plates``
     and outputs in ``out`` (summaries, ``recording/``, ``legfoot.rrd``): the filter node (unless
@@ -77,7 +77,8 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
     recording keeps the canonical ``/legfoot/...`` names. ``legs`` ({side: subject file}, both
     legs at once): one dynamics node per leg, ``dynamics_<side>`` in ``<namespace>/<side>``, reading
     the graph's inputs from ``namespace`` (``subject`` is then not used); the recorder records
-    both legs' outputs."""
+    both legs' outputs. ``overwrite``: the recorder replaces an existing ``out/recording``; without
+    it the recorder refuses to start over one (``legfoot replay``/``live`` check before)."""
     try:
         namespace = wire.check_namespace(namespace)
     except wire.WireError as exc:
@@ -112,7 +113,7 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
                                                 "summary_path": out / "filter_summary.json"}, namespace, respawn=True))
     if recorder:
         sides = tuple(s for s in ("right", "left") if s in (legs or {}))
-        nodes.append(_spec("recorder", "recorder", {"out": out, "overwrite": True,
+        nodes.append(_spec("recorder", "recorder", {"out": out, "overwrite": bool(overwrite),
                                                     "ready_when_matched": recorded_outputs(with_filter, sides),
                                                     **({"legs": list(sides)} if sides else {}),
                                                     **({"rrd": out / "legfoot.rrd"} if rrd else {})}, namespace))

@@ -204,3 +204,91 @@ def test_an_empty_out_is_refused(tmp_path, capsys, monkeypatch):
         assert main(cmd) == 2
         assert "argument --out: expected a directory or file path" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
+
+
+# ------------------------------------------------------------------ the output directory rules (issue #15 point 9)
+BAGS = Path(__file__).resolve().parents[1] / "bags"
+SAMPLE = ["--markers", "legfoot_synthetic", "--static", str(BAGS / "synthetic_static.tsv")]
+
+
+def _other_tools_bag(path: Path) -> None:
+    """A rosbag2 directory written by another tool (the plain mcap writer: its own library name)."""
+    from mcap.writer import Writer
+    path.mkdir(parents=True)
+    with open(path / f"{path.name}.mcap", "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2")
+        w.finish()
+    (path / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: 9}\n")
+
+
+def _process(out: Path, *extra: str) -> int:
+    return main(["process", str(BAGS / "synthetic_walk.tsv"), *SAMPLE, "--side", "right", "--out", str(out),
+                 "--no-report", "--no-rrd", *extra])
+
+
+def test_process_replaces_only_the_recordings_it_wrote(tmp_path, capsys):
+    """DIR/recording/ written by legfoot is replaced by the next run; one another tool wrote is
+    refused (exit 2, one line naming it and --overwrite) and left as it was, replaced only with
+    --overwrite; a folder holding anything that is not a recording is never deleted."""
+    out = tmp_path / "out"
+    assert _process(out) == 0
+    assert _process(out) == 0  # its own recording: replaced
+    capsys.readouterr()
+    rec = out / "recording"
+    import shutil
+    shutil.rmtree(rec)
+    _other_tools_bag(rec)
+    before = {p.name: p.read_bytes() for p in rec.iterdir()}
+    assert _process(out) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(rec) in err[0] and "--overwrite" in err[0] and "another tool" in err[0]
+    assert {p.name: p.read_bytes() for p in rec.iterdir()} == before
+    assert _process(out, "--overwrite") == 0
+    from legfoot_ros.adapters.recording import written_by_legfoot
+    assert written_by_legfoot(rec)
+    (rec / "notes.txt").write_text("mine")
+    assert _process(out, "--overwrite") == 2
+    assert "notes.txt" in capsys.readouterr().err and (rec / "notes.txt").read_text() == "mine"
+
+
+@pytest.mark.parametrize("name", ["results.csv", "recording"])
+def test_process_never_writes_through_a_link_out_of_its_out(tmp_path, capsys, name):
+    """A symbolic link in DIR to somewhere outside it (a file the run would write, or its
+    recording folder) is refused before anything is written, naming the link (exit 2), with
+    --overwrite too; what it points to is untouched."""
+    out = tmp_path / "out"
+    out.mkdir()
+    elsewhere = tmp_path / "elsewhere"
+    if name == "recording":
+        _other_tools_bag(elsewhere)
+    else:
+        elsewhere.write_text("mine")
+    (out / name).symlink_to(elsewhere)
+    before = sorted(p.name for p in elsewhere.iterdir()) if elsewhere.is_dir() else elsewhere.read_text()
+    assert _process(out) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(out / name) in err[0] and "symbolic link" in err[0]
+    assert _process(out, "--overwrite") == 2
+    assert (sorted(p.name for p in elsewhere.iterdir()) if elsewhere.is_dir() else elsewhere.read_text()) == before
+    assert sorted(p.name for p in out.iterdir()) == [name]  # nothing written
+
+
+@pytest.mark.parametrize("command", ["replay", "live"])
+def test_a_graph_run_refuses_an_existing_recording_without_overwrite(tmp_path, capsys, command, monkeypatch):
+    """replay and live refuse to start over any existing DIR/recording/ (even their own: an
+    earlier run's bag is never replaced silently), exit 2, one line naming it and --overwrite,
+    before any node starts; the bag is left as it was."""
+    import shutil
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    out = tmp_path / "out"
+    out.mkdir()
+    shutil.copytree(BAGS / "synthetic_walk", out / "recording")
+    before = {p.name: p.read_bytes() for p in (out / "recording").iterdir()}
+    argv = (["replay", str(BAGS / "synthetic_walk"), *SAMPLE] if command == "replay" else
+            ["live", "--qtm", "127.0.0.1:9", "--plates", "2", "--duration", "1", *SAMPLE])
+    assert main([*argv, "--out", str(out), "--no-rrd"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(out / "recording") in err[0] and "--overwrite" in err[0], err
+    assert {p.name: p.read_bytes() for p in (out / "recording").iterdir()} == before
+    assert not (out / "logs").exists()

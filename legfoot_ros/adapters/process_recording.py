@@ -26,17 +26,15 @@ def _ns_array(t: np.ndarray) -> np.ndarray:
     return np.rint(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
 
 
-def write_process_recording(result: ProcessResult, trial: Trial, path: Path) -> dict[str, int]:
-    """Write ``path`` (a rosbag2 directory, replaced if it exists): protocol markers raw and
+def write_process_recording(result: ProcessResult, trial: Trial, path: Path, *,
+                            overwrite: bool = False) -> dict[str, int]:
+    """Write ``path`` (a rosbag2 directory; an existing one is replaced if this package wrote it,
+    or with ``overwrite`` if another tool did, ``recording.check_recording_path``): protocol markers raw and
     filtered, every plate's wrench at its centre of pressure and the COP at the plate rate, joint
     states (angle rad, angular velocity rad/s, effort N·m in the angle's sense: ``joint_effort``, -moment), reaction forces of the four
     joints and the knee, the six bodies' poses, diagnostics per frame and a JSON summary.
     Each topic is written as one batch (``RecordingWriter.write_*_batch``, ``write_wrenches``,
     ...); every message's log time is its header stamp. Returns the message count per topic."""
-    import shutil
-
-    if path.exists():
-        shutil.rmtree(path)
     labels = [m for m in PROTOCOL_MARKERS]
     n = len(result.time_s)
     nan = np.full((n, 3), np.nan)
@@ -48,7 +46,7 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path) -> 
     vs = stamps[valid]
     kin = result.kinetics
     loaded_body = result.loaded_body            # a property computed on each access
-    with RecordingWriter(path, overwrite=True) as w:
+    with RecordingWriter(path, overwrite=overwrite, replace_own=True) as w:
         w.write_marker_labels(labels, stamp_ns=_ns(result.time_s[0]))
         w.write_markers_batch(rawarr, stamps_ns=stamps)
         w.write_markers_batch(filt, stamps_ns=stamps, topic=MARKERS_FILTERED_TOPIC)

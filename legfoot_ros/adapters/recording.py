@@ -275,18 +275,74 @@ def _check_topic(topic: object) -> str:
     return topic
 
 
-def _remove_existing(path: Path) -> None:
-    """Delete an existing recording (a rosbag2 directory, or a lone file) for ``overwrite``."""
-    if not path.is_dir() or path.is_symlink():
-        path.unlink()
-        return
-    allowed = (".mcap", ".db3", ".zstd", ".yaml", ".tmp")
+WRITER_LIBRARY = "legfoot_ros"
+"""The start of the MCAP header's ``library`` field of every recording this package writes
+(``legfoot_ros <version>``): how a recording written by this tool is recognised."""
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+_BAG_FILES = (".mcap", ".db3", ".zstd", ".yaml", ".tmp")
+
+
+def written_by_legfoot(path: str | PathLike) -> bool:
+    """Whether ``path`` is a rosbag2 directory this package wrote: plain files only,
+    ``metadata.yaml`` and ``.mcap`` files, at least one ``.mcap``, each with an MCAP header whose
+    library is ``WRITER_LIBRARY ...`` (written first, so a bag whose recorder was killed before
+    closing it is recognised too)."""
+    import struct
+
+    path = Path(path)
+    if path.is_symlink() or not path.is_dir():
+        return False
     entries = list(path.iterdir())
-    foreign = [e.name for e in entries if not e.is_file() or not e.name.endswith(allowed)]
+    mcaps = [e for e in entries if e.suffix == ".mcap"]
+    if not mcaps or any(e.is_symlink() or not e.is_file() or e.suffix not in (".mcap", ".yaml") for e in entries):
+        return False
+    for m in mcaps:  # magic, then the Header record: opcode 0x01, u64 length, profile, library
+        with m.open("rb") as f:
+            head = f.read(8 + 1 + 8 + 4)
+            if len(head) < 21 or head[:8] != _MCAP_MAGIC or head[8] != 0x01:
+                return False
+            f.seek(struct.unpack_from("<I", head, 17)[0], 1)  # the profile
+            library = f.read(4 + len(WRITER_LIBRARY))[4:]
+        if library != WRITER_LIBRARY.encode():
+            return False
+    return True
+
+
+def check_recording_path(path: str | PathLike, *, overwrite: bool = False, replace_own: bool = False) -> str:
+    """The one rule for what may be where a recording is to be written (every writer, the
+    launcher's check before its recorder starts): returns what is there, ``"none"``, ``"empty"``
+    (an empty directory), ``"own"`` (``written_by_legfoot``) or ``"bag"`` (another rosbag2
+    recording), when it may be replaced; raises :class:`RecordingExistsError` naming ``path``
+    for a symbolic link (never followed out of the output directory), a file or folder that is
+    not a rosbag2 recording (never deleted), and an existing recording unless ``overwrite`` (or,
+    ``replace_own``, one this package wrote)."""
+    path = Path(path)
+    if path.is_symlink():
+        raise RecordingExistsError(f"{path}: is a symbolic link (to {path.readlink()}); not followed, not replaced: "
+                                   "remove it or choose another --out")
+    if not path.exists():
+        return "none"
+    if not path.is_dir():
+        raise RecordingExistsError(f"{path}: exists and is not a recording (a file); not deleting it")
+    entries = list(path.iterdir())
+    if not entries:
+        return "empty"
+    foreign = [e.name for e in entries if e.is_symlink() or not e.is_file() or not e.name.endswith(_BAG_FILES)]
     if foreign:
-        raise RecordingExistsError(
-            f"{path}: exists and is not a rosbag2 recording (holds {foreign[:3]}); not deleting it")
-    shutil.rmtree(path)
+        raise RecordingExistsError(f"{path}: exists and is not a rosbag2 recording (holds {foreign[:3]}); "
+                                   "not deleting it")
+    own = written_by_legfoot(path)
+    if overwrite or (replace_own and own):
+        return "own" if own else "bag"
+    writer = "written by legfoot" if own else "another tool's"
+    raise RecordingExistsError(f"{path}: a recording exists already ({writer}); give --overwrite to replace it, "
+                               "or choose another --out")
+
+
+def _remove_existing(path: Path, *, overwrite: bool, replace_own: bool) -> None:
+    """Delete what ``check_recording_path`` allows to be replaced."""
+    if check_recording_path(path, overwrite=overwrite, replace_own=replace_own) != "none":
+        shutil.rmtree(path)
 
 
 # ------------------------------------------------------------------------------------------- writer
@@ -303,8 +359,9 @@ class RecordingWriter:
     """Writes one rosbag2 recording (MCAP storage, metadata version 9) with typed methods.
 
     ``RecordingWriter(path, overwrite=False)`` creates the rosbag2 directory ``path`` at once
-    (:class:`RecordingExistsError`, naming the path, if it exists; ``overwrite=True`` deletes an
-    existing recording first). Use it as a context manager, or call :meth:`close`: on leaving
+    (:class:`RecordingExistsError`, naming the path, if a recording exists; ``overwrite=True``
+    deletes an existing recording first, ``replace_own=True`` one this package wrote; a symbolic
+    link or what is not a recording is never deleted: :func:`check_recording_path`). Use it as a context manager, or call :meth:`close`: on leaving
     the ``with`` block the bag is closed into a valid recording (MCAP summary and
     ``metadata.yaml``) **even when an exception is propagating**, so the messages written
     before the error stay readable. Connections are added on a topic's first message; a topic
@@ -316,13 +373,9 @@ class RecordingWriter:
     that much (the summary and ``metadata.yaml`` are written on closing).
     """
 
-    def __init__(self, path: str | PathLike, *, overwrite: bool = False) -> None:
+    def __init__(self, path: str | PathLike, *, overwrite: bool = False, replace_own: bool = False) -> None:
         self._path = Path(path)
-        if self._path.exists() or self._path.is_symlink():
-            if not overwrite:
-                raise RecordingExistsError(
-                    f"{self._path}: recording exists already; pass overwrite=True to replace it")
-            _remove_existing(self._path)
+        _remove_existing(self._path, overwrite=overwrite, replace_own=replace_own)
         self._bag: Rosbag2McapStorage | None = Rosbag2McapStorage(
             self._path, type_info=_type_info, library=f"legfoot_ros {__version__}")
         self._connections: dict[str, _Connection] = {}
