@@ -12,7 +12,10 @@ a discovery server). --nodes runs part of the graph here, the rest on other host
 "Network"); without the source here the run ends when the dynamics node says done.
 
 Readiness and the end of the run come through ROS (``nodes._watch.GraphWatch``: the ready and
-done topics of ``legfoot_ros.wire``), never from the nodes' log text.
+done topics of ``legfoot_ros.wire``), never from the nodes' log text. The launcher owns its nodes
+(``nodes._parent``: they stop when it ends, however it ends); SIGINT, SIGTERM and SIGHUP stop the
+run as its end does (``StopSignals``), and a run refuses to start beside the nodes of another run
+on its domain and namespace (``check_no_other_run``).
 """
 
 from __future__ import annotations
@@ -348,9 +351,10 @@ def _start(module: str, params: dict, env: dict, log: Path, append: bool = False
 
 
 class Graph:
-    """The node processes of one replay: started, watched (a node that dies while the trial plays
-    is restarted, as launch's ``respawn``; each restart is recorded) and stopped with SIGINT.
-    Their pids are in ``logs/pids.json``."""
+    """The node processes of one replay: started (owned by this process and the thread that
+    starts them, ``_start``), watched (a node that dies while the trial plays is restarted, as
+    launch's ``respawn``; each restart is recorded) and stopped with SIGINT. Their pids are in
+    ``logs/pids.json``."""
 
     MAX_RESTARTS = 3
 
@@ -489,7 +493,8 @@ def prepare_run(args: argparse.Namespace, subject_needed: bool = True) -> tuple[
     that fails or, ``subject_needed`` False, no dynamics node runs here), the nodes' environment
     (``node_env``) and DIR/logs/ without the summaries and timing marks of an earlier run."""
     out: Path = args.out
-    recorder = not getattr(args, "no_recorder", False) and (args.nodes is None or "recorder" in args.nodes)
+    nodes = getattr(args, "nodes", None)
+    recorder = not getattr(args, "no_recorder", False) and (nodes is None or "recorder" in nodes)
     check_output_dir(out, f"legfoot {args.command}", overwrite=getattr(args, "overwrite", False),
                      recordings=(out / "recording",) if recorder else ())
     out.mkdir(parents=True, exist_ok=True)
