@@ -4,7 +4,7 @@ Asks QTM how many force plates it has (every plate is read unless --plates says 
 ``legfoot_dynamics``, ``legfoot_filter`` and ``legfoot_recorder`` as ``legfoot replay`` does and
 waits until they say on their ready topics that the graph is ready, then ``legfoot_qtm_source``
 (which connects to QTM once the filter and the recorder are matched, so no frame is lost to
-discovery), runs until SIGINT/SIGTERM or ``--duration`` seconds, then stops the source first (its
+discovery), runs until SIGINT, SIGTERM or SIGHUP (exit 0) or ``--duration`` seconds, then stops the source first (its
 done message lets the filter and dynamics nodes finish their last frames), waits for the
 dynamics node's done message, stops the graph with SIGINT and writes DIR/summary.json (frames
 per node, QTM frames skipped, reconnects, latency) beside DIR/recording/ (rosbag2 MCAP) and
@@ -82,7 +82,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
     p.add_argument("--stamp-origin", type=float, default=-1.0, metavar="EPOCH_S",
                    help="stamps = EPOCH_S + QTM's timestamp (default: wall time at the first frame)")
-    p.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds (default: SIGINT/SIGTERM)")
+    p.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds (default: SIGINT, SIGTERM or SIGHUP)")
     add_cpu_latency_option(p)
     p.set_defaults(handler=cmd_live)
 

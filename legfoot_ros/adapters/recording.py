@@ -109,7 +109,8 @@ __all__ = [
     "SEGMENTS_TOPIC", "DIAGNOSTICS_TOPIC", "SUMMARY_TOPIC", "REACTION_JOINTS", "FORCEPLATE_KINDS",
     "SEGMENT_BODIES", "LAB_FRAME", "BAG_VERSION", "CLOUD_POINT_DTYPE", "LATCHED_TOPICS", "RecordingError",
     "RecordingExistsError", "RecordingWriter", "forceplate_topic", "reaction_topic",
-    "rotation_to_quaternion", "read_recording", "recording_summary", "typestore",
+    "rotation_to_quaternion", "read_recording", "recording_summary", "typestore", "WRITER_LIBRARY",
+    "written_by_legfoot", "check_recording_path",
 ]
 
 _QOS_LATCHED: Final = wire.LATCHED_QOS
