@@ -77,9 +77,7 @@ def run(*, rate_hz: int, minutes: float, every_s: float, filter_in: str, work: P
     duration = 60.0 * minutes
     cmd = [*LEGFOOT, "live", "--qtm", f"127.0.0.1:{port}", "--markers",
            str(ROOT / "config" / "markers" / "legfoot_synthetic.yaml"), "--static", str(trial / "synthetic_static.tsv"),
-           "--out", str(out), "--lag", str(max(1, round(0.1 * rate_hz))), "--no-rrd", "--duration", f"{duration:g}"]
-    if filter_in != "node":
-        cmd += ["--filter-in", filter_in]
+           "--out", str(out), "--lag", str(max(1, round(0.1 * rate_hz))), "--no-rrd", "--filter-in", filter_in, "--duration", f"{duration:g}"]
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     samples: dict[str, list[tuple[float, float]]] = {}
     out.mkdir(parents=True, exist_ok=True)

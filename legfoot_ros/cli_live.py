@@ -77,8 +77,9 @@ def add_parsers(sub) -> None:
     add_overwrite_option(p, "an existing DIR/recording/")
     p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
     p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
-    from legfoot_ros.cli_replay import (_seconds, add_cpu_latency_option, add_namespace_option, add_nodes_option,
-                                        add_plates_option)
+    from legfoot_ros.cli_replay import (_seconds, add_cpu_latency_option, add_filter_in_option, add_namespace_option,
+                                        add_nodes_option, add_plates_option)
+    add_filter_in_option(p)
     add_plates_option(p, "QTM has")
     add_namespace_option(p)
     add_nodes_option(p)
@@ -131,7 +132,9 @@ def _live(args: argparse.Namespace) -> int:
     refused = subject_overrides_error(args, "legfoot live")
     if refused:
         raise UsageError(refused)
-    local = chosen_nodes(args.nodes, list(NODE_ROLES), "legfoot live")
+    with_filter = args.filter_in == "node"
+    local = chosen_nodes(args.nodes, [r for r in NODE_ROLES if with_filter or r != "filter"], "legfoot live",
+                         {"filter": "--filter-in dynamics filters inside the dynamics node (no filter node)"})
     has_source = "source" in local
     if args.qtm is None and (has_source or args.plates is None):
         need = "the qtm source connects to it" if has_source else "to ask QTM's force plates (or give --plates N)"
@@ -154,7 +157,7 @@ def _live(args: argparse.Namespace) -> int:
         return 1
     subject, env, logs = prepared
     legs = calibrate_legs(args) if both else {}
-    all_stages = graph_specs(args, subject or "", plates, legs=legs or None)
+    all_stages = graph_specs(args, subject or "", plates, with_filter=with_filter, legs=legs or None)
     stage_specs = {k: v for k, v in all_stages.items() if k in local or k.startswith("dynamics_")}
     listeners = len(all_stages)  # here or on other hosts
     specs = {
@@ -244,6 +247,8 @@ def _live(args: argparse.Namespace) -> int:
                "recorder_node": load("recorder_summary.json")}
     summary["nodes"] = list(local)
     rows = dynamics_rows(summary, legs, logs, out / "recording", load)
+    from legfoot_ros.losses import graph_losses, input_faults_of, loss_lines
+    summary["losses"], summary["input_faults"] = graph_losses(summary), input_faults_of(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"legfoot live: QTM {host}:{port}, filter {args.filter}"
           + (f" (lag {args.lag} frames)" if args.filter == "fixed_lag" else "") + f", {elapsed:.1f} s")
@@ -254,6 +259,8 @@ def _live(args: argparse.Namespace) -> int:
     wrote = ([out / "recording"] if "recorder" in local else []) + [out / "summary.json"] + \
         ([out / "legfoot.rrd"] if "recorder" in local and not args.no_rrd else [])
     print(f"  wrote     {', '.join(map(str, wrote))}")
+    for line in loss_lines(summary):
+        print(line)
     if has_source:
         print(f"  QTM       duplicates {src_doc.get('duplicates')}  stepped back {src_doc.get('stepped_back')}"
               f"  timestamps back {src_doc.get('timestamps_back')}  protocol errors {src_doc.get('protocol_errors')}"
@@ -265,4 +272,8 @@ def _live(args: argparse.Namespace) -> int:
         if failed:
             print(f"legfoot live: error: {failed}", file=sys.stderr)
             return 1
+    if summary["losses"]:
+        print(f"legfoot live: error: the run lost what it was given ({'; '.join(summary['losses'])}); see "
+              f"{out / 'summary.json'} 'losses'", file=sys.stderr)
+        return 1
     return 0

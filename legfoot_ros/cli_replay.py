@@ -68,9 +68,7 @@ def add_parsers(sub) -> None:
     add_plates_option(p, "INPUT has")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
     add_namespace_option(p)
-    p.add_argument("--filter-in", choices=("node", "dynamics"), default="node",
-                   help="where the filter runs: its own node (default; filtered topics recorded) or inside the "
-                        "dynamics node (one process and one hop less: the low-latency, high-rate setup)")
+    add_filter_in_option(p)
     p.add_argument("--no-recorder", action="store_true",
                    help="run the graph without the recorder (no DIR/recording/: only the summary; benchmarks)")
     add_nodes_option(p)
@@ -627,6 +625,13 @@ def check_input_side(args: argparse.Namespace, subject: Path) -> None:
                 static=static)
 
 
+def add_filter_in_option(p: argparse.ArgumentParser) -> None:
+    """``--filter-in node|dynamics`` of replay and live."""
+    p.add_argument("--filter-in", choices=("node", "dynamics"), default="node",
+                   help="where the filter runs: its own node (default; filtered topics recorded) or inside the "
+                        "dynamics node (one process and one hop less: the low-latency, high-rate setup)")
+
+
 def graph_specs(args: argparse.Namespace, subject: Path, plates: int, with_filter: bool = True,
                 recorder: bool = True, legs: dict[str, Path] | None = None) -> dict[str, tuple[str, dict, str]]:
     """The filter, dynamics (with ``legs``: one per leg) and recorder nodes of a run (replay or
@@ -809,6 +814,8 @@ def _replay_run(args: argparse.Namespace, watch, stops: StopSignals, inventory, 
     said = [w.to_dict() for w in args.warnings]
     summary["warnings"] = said + [w for _, d, _ in rows for w in d.get("warnings", [])
                                   if w["code"] not in {x["code"] for x in said}]
+    from legfoot_ros.losses import graph_losses, input_faults_of, loss_lines
+    summary["losses"], summary["input_faults"] = graph_losses(summary), input_faults_of(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"legfoot replay: {args.input} at {args.rate:g}x, filter {args.filter}"
           + (f" (lag {args.lag} frames)" if args.filter == "fixed_lag" else ""))
@@ -819,10 +826,16 @@ def _replay_run(args: argparse.Namespace, watch, stops: StopSignals, inventory, 
     wrote = ([out / "recording"] if "recorder" in local else []) + [out / "summary.json"] + \
         ([out / "legfoot.rrd"] if "recorder" in local and not args.no_rrd else [])
     print(f"  wrote     {', '.join(map(str, wrote))}")
+    for line in loss_lines(summary):
+        print(line)
     for w in summary["warnings"][len(args.warnings):]:  # the launcher's own were printed as they came
         print(f"legfoot replay: warning [{w['code']}]: {w['message']}", file=sys.stderr)
     if interrupted is not None:
         print(f"legfoot replay: stopped by {interrupted} before the end of {args.input}: the graph was stopped as at "
               f"the end; {out / 'summary.json'} and the recording hold what was played", file=sys.stderr)
         return 128 + int(stops.signum)
+    if summary["losses"]:
+        print(f"legfoot replay: error: the run lost what it was given ({'; '.join(summary['losses'])}); see "
+              f"{out / 'summary.json'} 'losses'", file=sys.stderr)
+        return 1
     return 0
