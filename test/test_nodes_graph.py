@@ -300,8 +300,8 @@ def test_causal_graph_differs_from_legfoot_process_by_a_measured_amount(tmp_path
 def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_path, rehazenter_subject):
     """SIGKILL the dynamics process while the trial plays (at 0.4x, about 10 s): the launcher
     restarts it, the restarted node picks up the stream (joint states after the gap), the
-    recorder's file stays a valid recording, and the summary names the restart and the run of
-    frames that have no output."""
+    recorder's file stays a valid recording, the summary names the restart and the run of
+    frames that have no output, and the run exits 1 with the loss in its summary's ``losses``."""
     from legfoot_ros.adapters.recording import read_recording
 
     out = tmp_path / "replay"
@@ -327,9 +327,10 @@ def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_p
     pid = json.loads((out / "logs" / "pids.json").read_text())["dynamics"]
     os.kill(pid, signal.SIGKILL)
     thread.join(timeout=180)
-    assert not thread.is_alive() and result["status"] == 0
+    assert not thread.is_alive() and result["status"] == 1  # frames were lost: the exit status says so
     doc = json.loads((out / "summary.json").read_text())
     assert [r["node"] for r in doc["restarts"]] == ["dynamics"] and doc["restarts"][0]["exit_status"] == -9
+    assert doc["losses"]["frames without a joint state"] == doc["frames_missing"]["frames"]
     frames = 387
     assert doc["filter_node"]["frames_out"] == frames            # upstream of the kill: untouched
     gap = doc["frames_missing"]
