@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_memory import rss_mb  # the benchmarks' folder is the script's: on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -40,16 +41,6 @@ LEGFOOT = [sys.executable, "-m", "legfoot_ros.cli"]
 
 class SoakError(RuntimeError):
     """The soak did not give what it needs (says what was expected and what came)."""
-
-
-def rss_mb(pid: int) -> float | None:
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
-        return None
-    return None
 
 
 def slope_mb_per_h(rows: list[tuple[float, float]]) -> tuple[float, float, float]:
