@@ -33,6 +33,7 @@ ARGUMENTS = {
     "recorder": ("true", "record DIR/recording/"),
     "rrd": ("true", "write DIR/legfoot.rrd"),
     "namespace": ("/legfoot", "ROS namespace of the nodes and topics"),
+    "overwrite": ("false", "replace an existing out/recording (without it the recorder refuses to start)"),
 }
 """Launch argument: (default, description)."""
 
@@ -47,7 +48,7 @@ def nodes_from_arguments(values: dict[str, str]) -> list:
                          plates=int(values["plates"]), out=values["out"], filter_mode=values["filter_mode"],
                          lag_frames=int(values["lag_frames"]), rate=float(values["rate"]),
                          filter_in=values["filter_in"], recorder=_true(values["recorder"]), rrd=_true(values["rrd"]),
-                         namespace=values["namespace"])
+                         namespace=values["namespace"], overwrite=_true(values["overwrite"]))
     return [Node(package="legfoot_ros", executable=n.executable, name=n.node_name, namespace=n.namespace,
                  parameters=[n.parameters], respawn=n.respawn, output="screen") for n in nodes]
 

@@ -104,6 +104,16 @@ def test_the_launch_file_leaves_out_the_filter_and_recorder_when_asked(launch_fi
     assert nodes[1].kwargs["parameters"][0]["wait_for_subscribers"] == 1
 
 
+def test_the_recorder_replaces_an_earlier_recording_only_with_overwrite(launch_file):
+    """As the launcher's --overwrite: without it the recorder is told to refuse an existing
+    out/recording (nothing the run did not write is deleted)."""
+    base = {"input": "t.c3d", "subject": "s.yaml", "markers": "chiba_msfoot"}
+    for value, expected in (("false", False), ("true", True)):
+        _, nodes = _launched(launch_file, {**base, "overwrite": value})
+        (recorder,) = [n for n in nodes if n.kwargs["name"] == "legfoot_recorder"]
+        assert recorder.kwargs["parameters"][0]["overwrite"] is expected
+
+
 def test_a_bad_argument_is_named(launch_file):
     from legfoot_ros.graph import GraphError
 
