@@ -13,7 +13,8 @@ from ``DIR/logs/pids.json``) is sampled. Printed at the end:
   (``legfoot_ros.losses``: the same rule as the live command's last lines and exit status);
 * node restarts by the launcher;
 * per node: RSS once streaming (after the first tenth), at the end, and the slope over the second
-  half in MB per hour (a bounded node shows ~0; a per-frame leak a steady slope).
+  half in MB per hour (a bounded node shows ~0; a per-frame leak a steady slope); the samples
+  are kept in WORK/memory_samples.json.
 
     .venv/bin/python benchmarks/bench_soak.py                       # an hour at 300 Hz
     .venv/bin/python benchmarks/bench_soak.py --minutes 10 --rate 1000 --filter-in dynamics
@@ -97,6 +98,7 @@ def run(*, rate_hz: int, minutes: float, every_s: float, filter_in: str, work: P
     doc = json.loads(summary_path.read_text())
     memory = {node: dict(zip(("streaming_mb", "end_mb", "slope_mb_per_h"), slope_mb_per_h(rows)))
               for node, rows in sorted(samples.items()) if len(rows) >= 6}
+    (work / "memory_samples.json").write_text(json.dumps(samples))  # (s, MB) per node, for a closer look
     dyn = doc.get("dynamics_node") or {}
     return {"rate_hz": rate_hz, "minutes": minutes, "filter_in": filter_in, "exit_status": proc.returncode,
             "frames_sent": sent[0], "frames_source": (doc.get("source_node") or {}).get("marker_frames"),
