@@ -41,6 +41,22 @@ def rss_mb(pid: int) -> float | None:
     return None
 
 
+def sample_rss(proc: subprocess.Popen, pids_path: Path, every_s: float,
+               samples: dict[str, list[tuple[float, float]]], t0: float) -> None:
+    """Until ``proc`` ends, every ``every_s`` the RSS (MB) of each node in ``pids_path`` (the
+    launcher's DIR/logs/pids.json) into ``samples``: node -> [(s since ``t0``, MB)]."""
+    while proc.poll() is None:
+        time.sleep(every_s)
+        try:
+            pids = json.loads(pids_path.read_text())
+        except (OSError, ValueError):
+            continue
+        for node, pid in pids.items():
+            mb = rss_mb(int(pid))
+            if mb is not None:
+                samples.setdefault(node, []).append((time.monotonic() - t0, mb))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rate", type=int, default=300, help="camera rate, Hz (default 300)")
@@ -70,16 +86,7 @@ def main() -> int:
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     t0 = time.monotonic()
     try:
-        while proc.poll() is None:
-            time.sleep(args.every)
-            try:
-                pids = json.loads((out / "logs" / "pids.json").read_text())
-            except (OSError, ValueError):
-                continue
-            for node, pid in pids.items():
-                mb = rss_mb(int(pid))
-                if mb is not None:
-                    samples.setdefault(node, []).append((time.monotonic() - t0, mb))
+        sample_rss(proc, out / "logs" / "pids.json", args.every, samples, t0)
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bench_memory import rss_mb  # the benchmarks' folder is the script's: on sys.path
+from bench_memory import sample_rss  # the benchmarks' folder is the script's: on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -77,16 +77,7 @@ def run(*, rate_hz: int, minutes: float, every_s: float, filter_in: str, work: P
     with open(work / "live.log", "w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
         try:
-            while proc.poll() is None:
-                time.sleep(every_s)
-                try:
-                    pids = json.loads((out / "logs" / "pids.json").read_text())
-                except (OSError, ValueError):
-                    continue
-                for node, pid in pids.items():
-                    mb = rss_mb(int(pid))
-                    if mb is not None:
-                        samples.setdefault(node, []).append((time.monotonic() - t0, mb))
+            sample_rss(proc, out / "logs" / "pids.json", every_s, samples, t0)
             proc.wait(timeout=duration + 300)
         finally:
             if proc.poll() is None:

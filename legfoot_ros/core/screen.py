@@ -56,11 +56,7 @@ class FrameScreen:
         beyond = np.abs(markers) > MARKER_BOUND_M  # NaN compares False: an occlusion is no fault
         if not beyond.any():
             return False
-        bad = markers[beyond]
-        if np.isinf(bad).any():
-            self.counts[MARKER_NON_FINITE] += 1
-        if np.isfinite(bad).any():
-            self.counts[MARKER_BEYOND_BOUND] += 1
+        self._count(markers[beyond], MARKER_NON_FINITE, MARKER_BEYOND_BOUND)
         markers[beyond.any(axis=-1)] = np.nan
         return True
 
@@ -75,15 +71,13 @@ class FrameScreen:
         beyond[:, 3:6] &= loaded[:, None]
         if not beyond.any():
             return False
-        bad = plates[beyond]
-        if np.isinf(bad).any():
-            self.counts[PLATE_NON_FINITE] += 1
-        if np.isfinite(bad).any():
-            self.counts[PLATE_BEYOND_BOUND] += 1
+        self._count(plates[beyond], PLATE_NON_FINITE, PLATE_BEYOND_BOUND)
         plates[beyond.any(axis=1)] = np.nan
         return True
 
-    def reset(self) -> None:
-        """Zero the counts."""
-        for k in self.counts:
-            self.counts[k] = 0
+    def _count(self, removed: Array, non_finite: str, beyond: str) -> None:
+        """One frame more for each kind among the ``removed`` values (infinite, finite beyond a bound)."""
+        if np.isinf(removed).any():
+            self.counts[non_finite] += 1
+        if np.isfinite(removed).any():
+            self.counts[beyond] += 1

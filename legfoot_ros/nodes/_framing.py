@@ -160,6 +160,7 @@ class FrameInputs:
 
     assembler: FrameAssembler
     malformed: int
+    malformed_by_topic: dict[str, int]
 
     def _on_plate_raw(self, kind: str, n: int, raw: bytes) -> None:
         from . import messages as mm
@@ -177,7 +178,7 @@ class FrameInputs:
         """A message that cannot be read (or that contradicts the labels): counted in total and per
         topic (``malformed_by_topic``), logged (the first few), not processed."""
         self.malformed += 1
-        by = self.__dict__.setdefault("malformed_by_topic", {})
+        by = self.malformed_by_topic
         by[topic] = by.get(topic, 0) + 1
         if self.malformed <= 10:
             self.get_logger().warning(f"{topic}: message not readable, skipped ({exc})")  # type: ignore[attr-defined]
