@@ -47,12 +47,13 @@ from .core.conventions import REACTION_JOINTS as _CORE_REACTION_JOINTS
 __all__ = [
     "NAMESPACE", "LAB_FRAME", "MARKERS_TOPIC", "FILTERED_SUFFIX", "MARKERS_FILTERED_TOPIC", "MARKER_LABELS_TOPIC",
     "JOINT_STATES_TOPIC", "JOINT_STATES_BEST_EFFORT_TOPIC", "SEGMENTS_TOPIC", "VISUALIZATION_TOPIC", "DIAGNOSTICS_TOPIC", "SUMMARY_TOPIC",
-    "SUBJECT_TOPIC", "FORCEPLATE_PREFIX", "FORCEPLATE_KINDS", "ROLES", "NODE_NAMES", "SOURCE_DONE_TOPIC",
+    "SUBJECT_TOPIC", "FORCEPLATES_TOPIC", "FORCEPLATES_FILTERED_TOPIC", "FORCEPLATE_PREFIX", "FORCEPLATE_KINDS", "ROLES", "NODE_NAMES", "SOURCE_DONE_TOPIC",
     "FILTER_DONE_TOPIC", "DYNAMICS_DONE_TOPIC", "READY_TOPICS", "READY_PATTERN", "RECORDED_OUTPUTS", "LATCHED_TOPICS",
     "forceplate_topic", "reaction_topic", "done_topic", "ready_topic", "plate_number", "filtered",
     "Qos", "STREAM_DEPTH", "STREAM_QOS", "LATCHED_QOS", "CONTROL_QOS", "RECORDED_STREAM_QOS", "stream_qos",
     "topic_qos", "POINT_CLOUD2", "WRENCH_STAMPED", "POINT_STAMPED", "JOINT_STATE", "POSE_ARRAY",
-    "DIAGNOSTIC_ARRAY", "STRING", "MARKER_ARRAY", "graph_topics", "POINTFIELD_UINT32", "POINTFIELD_FLOAT32", "CLOUD_FIELDS",
+    "DIAGNOSTIC_ARRAY", "STRING", "MARKER_ARRAY", "graph_topics", "POINTFIELD_UINT32", "POINTFIELD_FLOAT32", "POINTFIELD_FLOAT64", "CLOUD_FIELDS",
+    "PLATE_CLOUD_FIELDS", "PLATE_POINT_DTYPE", "PLATE_POINT_STEP",
     "CLOUD_POINT_DTYPE", "CLOUD_POINT_STEP", "labels_text", "parse_labels_text", "plate_outlines_of", "leg_labels", "REPORTED_JOINTS",
     "DOF_NAMES", "REACTION_JOINTS", "SEGMENT_BODIES", "ready_text", "parse_ready", "WireError",
     "check_namespace", "relative", "in_namespace", "leg_topic", "dynamics_outputs", "leg_topics",
@@ -89,6 +90,11 @@ SUMMARY_TOPIC: Final = "/legfoot/summary"
 """Latched JSON summary of a ``legfoot process`` recording."""
 SUBJECT_TOPIC: Final = "/legfoot/subject"
 """Latched JSON subject (mass_kg, height_m, foot_length_m) of the bundled synthetic recording."""
+
+FORCEPLATES_TOPIC: Final = "/legfoot/forceplates"
+"""Every force plate of one camera frame in one PointCloud2 (:data:`PLATE_CLOUD_FIELDS`: one
+point per plate, its COP as x, y, z so that viewers draw it; the graph's plate input)."""
+FORCEPLATES_FILTERED_TOPIC: Final = FORCEPLATES_TOPIC + FILTERED_SUFFIX
 
 FORCEPLATE_PREFIX: Final = "/legfoot/forceplate"
 #: ``kind`` of :func:`forceplate_topic` -> topic suffix.
@@ -331,8 +337,10 @@ def leg_topics(sides: Iterable[str]) -> dict[str, str]:
 
 
 def graph_topics(plates: int) -> dict[str, str]:
-    """The data topics of the graph with plates 1..``plates`` -> message type (no ready topics)."""
-    out = {MARKERS_TOPIC: POINT_CLOUD2, MARKERS_FILTERED_TOPIC: POINT_CLOUD2, MARKER_LABELS_TOPIC: STRING}
+    """The data topics of the graph with plates 1..``plates`` -> message type (no ready topics;
+    the per-plate topics are published only on request, the plate cloud always)."""
+    out = {MARKERS_TOPIC: POINT_CLOUD2, MARKERS_FILTERED_TOPIC: POINT_CLOUD2, MARKER_LABELS_TOPIC: STRING,
+           FORCEPLATES_TOPIC: POINT_CLOUD2, FORCEPLATES_FILTERED_TOPIC: POINT_CLOUD2}
     for n in range(1, int(plates) + 1):
         for kind in FORCEPLATE_KINDS:
             out[forceplate_topic(n, kind)] = WRENCH_STAMPED if kind.startswith("wrench") else POINT_STAMPED
@@ -354,6 +362,7 @@ def graph_topics(plates: int) -> dict[str, str]:
 
 POINTFIELD_UINT32: Final = 6   # sensor_msgs/msg/PointField.UINT32
 POINTFIELD_FLOAT32: Final = 7  # sensor_msgs/msg/PointField.FLOAT32
+POINTFIELD_FLOAT64: Final = 8  # sensor_msgs/msg/PointField.FLOAT64
 
 CLOUD_FIELDS: Final[tuple[tuple[str, int, int, int], ...]] = (
     ("x", 0, POINTFIELD_FLOAT32, 1), ("y", 4, POINTFIELD_FLOAT32, 1), ("z", 8, POINTFIELD_FLOAT32, 1),
@@ -369,6 +378,26 @@ CLOUD_POINT_DTYPE: Final = np.dtype(
      "offsets": [0, 4, 8, 12], "itemsize": 16})
 """One point of a marker cloud (little endian, 16 bytes): the layout of PointCloud2.data."""
 CLOUD_POINT_STEP: Final = CLOUD_POINT_DTYPE.itemsize
+
+# ------------------------------------------------------------------------ the force-plate cloud
+
+_PLATE_NAMES: Final = ("force_x", "force_y", "force_z", "x", "y", "z", "free_moment_x", "free_moment_y",
+                       "free_moment_z")
+PLATE_CLOUD_FIELDS: Final[tuple[tuple[str, int, int, int], ...]] = (
+    *((name, 8 * i, POINTFIELD_FLOAT64, 1) for i, name in enumerate(_PLATE_NAMES)), ("plate", 72, POINTFIELD_UINT32, 1))
+"""The PointFields of :data:`FORCEPLATES_TOPIC` (name, offset, datatype, count): one point per
+plate of the graph (height 1, width P, little endian, point_step 80, ``is_dense`` False), in plate
+order; float64 ``force_x``, ``force_y``, ``force_z`` (the ground on the foot, N), ``x``, ``y``,
+``z`` (the centre of pressure, m; NaN when the plate is unloaded), ``free_moment_x``, ``_y``,
+``_z`` (N·m, about the COP), all lab frame, and uint32 ``plate`` (its number, 1..P). A plate
+whose signal is unknown that frame has NaN force. The first 72 bytes of a point are the core's
+(9,) plate row: force, COP, free moment."""
+
+PLATE_POINT_DTYPE: Final = np.dtype(
+    {"names": [*_PLATE_NAMES, "plate"], "formats": ["<f8"] * 9 + ["<u4"],
+     "offsets": [8 * i for i in range(9)] + [72], "itemsize": 80})
+"""One point of a force-plate cloud (little endian, 80 bytes, 4 of them padding)."""
+PLATE_POINT_STEP: Final = PLATE_POINT_DTYPE.itemsize
 
 
 def labels_text(labels: Sequence[str], frame_id: str = LAB_FRAME,

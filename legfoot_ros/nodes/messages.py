@@ -9,6 +9,9 @@ recording look alike:
   False (NaN points kept), point_step 16, fields ``x`` 0 FLOAT32, ``y`` 4 FLOAT32, ``z`` 8 FLOAT32,
   ``label_index`` 12 UINT32 (:data:`~legfoot_ros.wire.CLOUD_FIELDS`, ``wire.CLOUD_POINT_DTYPE``); point i
   has label_index i, its index in the label list;
+* force plates of one camera frame: ``sensor_msgs/PointCloud2``, one point per plate, point_step
+  80, float64 ``force_x/_y/_z`` (N), ``x``, ``y``, ``z`` (the COP, m), ``free_moment_x/_y/_z``
+  (N·m) and uint32 ``plate`` (:data:`~legfoot_ros.wire.PLATE_CLOUD_FIELDS`);
 * marker labels: ``std_msgs/String`` with the JSON text ``{"labels": [...], "frame_id": "lab"}``;
 * plate wrenches ``geometry_msgs/WrenchStamped`` (ground on foot, N, and the free moment, N·m, at
   the COP), COPs ``geometry_msgs/PointStamped`` (m), joint states ``sensor_msgs/JointState``
@@ -44,7 +47,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import wire
 from ..core.protocol import PROTOCOL_MARKERS
-from ..wire import CLOUD_FIELDS, CLOUD_POINT_DTYPE, LAB_FRAME
+from ..wire import CLOUD_FIELDS, CLOUD_POINT_DTYPE, LAB_FRAME, PLATE_CLOUD_FIELDS, PLATE_POINT_DTYPE
 
 __all__ = [
     "MessageError", "seconds_to_ns", "ns_to_seconds", "time_msg", "stamp_ns_of", "header",
@@ -53,7 +56,8 @@ __all__ = [
     "joint_state_from_msg", "poses_msg", "poses_from_msg", "diagnostics_msg", "diagnostics_from_msg",
     "string_msg", "message_class", "message_type_name", "header_of_raw", "wrench_from_raw", "point_from_raw",
     "cloud_from_raw", "SerializedMessage", "SerializedWrench", "SerializedPoint", "SerializedJointState",
-    "SerializedPoses", "SerializedCloud", "marker_array_msg", "marker_array_stamp_from_raw", "MarkerArray",
+    "SerializedPoses", "SerializedCloud", "SerializedPlates", "plates_cloud", "plates_from_cloud",
+    "plates_from_raw", "marker_array_msg", "marker_array_stamp_from_raw", "MarkerArray",
 ]
 
 _NS = 10**9
@@ -189,6 +193,67 @@ def markers_from_cloud(msg: Any, n_labels: int | None = None) -> np.ndarray:
         raise MessageError(f"PointCloud2: label_index {int(index.max())} out of range for {m} labels")
     out = np.full((m, 3), np.nan)
     out[index] = xyz
+    return out
+
+
+def plates_cloud(plates: np.ndarray, stamp_ns: int, frame_id: str = LAB_FRAME) -> PointCloud2:
+    """The force-plate cloud of one camera frame: ``plates`` (P, 9) per plate force (N), COP (m),
+    free moment (N·m), lab frame, NaN where unknown; point i is plate i + 1."""
+    p = np.asarray(plates, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 9:
+        raise MessageError(f"plates: expected shape (P, 9) (force, COP, free moment), got {p.shape}")
+    points = np.zeros(p.shape[0], dtype=PLATE_POINT_DTYPE)
+    for c, name in enumerate(PLATE_POINT_DTYPE.names[:9]):
+        points[name] = p[:, c]
+    points["plate"] = np.arange(1, p.shape[0] + 1, dtype=np.uint32)
+    msg = PointCloud2()
+    msg.header = header(stamp_ns, frame_id)
+    msg.height, msg.width = 1, p.shape[0]
+    msg.fields = [PointField(name=n, offset=o, datatype=d, count=c) for n, o, d, c in PLATE_CLOUD_FIELDS]
+    msg.is_bigendian = False
+    msg.point_step = PLATE_POINT_DTYPE.itemsize
+    msg.row_step = PLATE_POINT_DTYPE.itemsize * p.shape[0]
+    msg.data = points.tobytes()
+    msg.is_dense = False
+    return msg
+
+
+def plates_from_cloud(msg: Any, n_plates: int | None = None) -> np.ndarray:
+    """(P, 9) force (N), COP (m), free moment (N·m) per plate from a force-plate cloud (rclpy or
+    rosbags message, any endianness and field order with the names of
+    :data:`~legfoot_ros.wire.PLATE_CLOUD_FIELDS`). Row n - 1 is the point whose ``plate`` is n
+    (point order without that field); P is ``n_plates`` if given, else the largest plate number.
+    A plate without a point, or beyond P, is NaN / left out."""
+    fields = {f.name: f for f in msg.fields}
+    names = list(PLATE_POINT_DTYPE.names[:9])
+    missing = [n for n in names if n not in fields]
+    if missing:
+        raise MessageError(f"force-plate PointCloud2: no field(s) {missing}; fields are {sorted(fields)}")
+    endian = ">" if msg.is_bigendian else "<"
+    formats, offsets = [], []
+    wanted = names + (["plate"] if "plate" in fields else [])
+    for name in wanted:
+        f = fields[name]
+        code = _FIELD_DTYPES.get(int(f.datatype))
+        if code is None or int(f.count) != 1:
+            raise MessageError(f"force-plate PointCloud2 field {name!r}: unsupported datatype {f.datatype} / count {f.count}")
+        formats.append(endian + code)
+        offsets.append(int(f.offset))
+    step = int(msg.point_step)
+    n_points = int(msg.width) * int(msg.height)
+    dtype = np.dtype({"names": wanted, "formats": formats, "offsets": offsets, "itemsize": step})
+    raw = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data.tobytes(), dtype=np.uint8)
+    if raw.size < n_points * step:
+        raise MessageError(f"force-plate PointCloud2: data holds {raw.size} bytes, expected {n_points} points x {step}")
+    points = raw[: n_points * step].view(dtype)
+    number = points["plate"].astype(np.int64) if "plate" in wanted else np.arange(1, n_points + 1)
+    if number.size and number.min() < 1:
+        raise MessageError(f"force-plate PointCloud2: plate number {int(number.min())}, expected 1, 2, ...")
+    p = int(n_plates) if n_plates is not None else (int(number.max()) if number.size else 0)
+    out = np.full((p, 9), np.nan)
+    keep = number <= p
+    for c, name in enumerate(names):
+        out[number[keep] - 1, c] = points[name][keep]
     return out
 
 
@@ -443,6 +508,32 @@ def point_from_raw(raw: bytes) -> tuple[int, np.ndarray]:
     return stamp, np.frombuffer(body, dtype="<f8", count=3, offset=_align(o, 8)).copy()
 
 
+_PLATE_LAYOUTS: dict[int, tuple[bytes, int, int]] = {}
+"""Force-plate clouds of our own layout seen so far (as ``_OWN_LAYOUTS``)."""
+
+
+def plates_from_raw(raw: bytes, n_plates: int | None = None) -> tuple[int, np.ndarray]:
+    """(stamp ns, (P, 9) plates) of a serialized force-plate cloud (as :func:`plates_from_cloud`;
+    a cloud of the layout of :func:`plates_cloud` is read without parsing its fields again)."""
+    body = _cdr_body(raw, "PointCloud2")
+    stamp, o = _after_header(body)
+    o = _align(o, 4)
+    known = _PLATE_LAYOUTS.get(len(body) - o)
+    if known is not None and body[o:o + len(known[0])] == known[0] and (n_plates is None or n_plates == known[1]):
+        pts = np.frombuffer(body, dtype=PLATE_POINT_DTYPE, count=known[1], offset=o + known[2])
+        if np.array_equal(pts["plate"], np.arange(1, known[1] + 1)):
+            return stamp, pts.view(np.uint8).reshape(known[1], 80)[:, :72].copy().view("<f8").astype(float)
+    cloud = _RawCloud(raw)
+    f = cloud.fields
+    if ([(x.name, x.offset, x.datatype, x.count) for x in f] == list(PLATE_CLOUD_FIELDS) and not cloud.is_bigendian
+            and int(cloud.point_step) == 80 and int(cloud.height) == 1 and len(_PLATE_LAYOUTS) < 64):
+        full = memoryview(raw)[4:]
+        start = cloud.data_start
+        _PLATE_LAYOUTS[len(full) - cloud.layout_start] = (bytes(full[cloud.layout_start:start]), int(cloud.width),
+                                                           start - cloud.layout_start)
+    return cloud.header, plates_from_cloud(cloud, n_plates)
+
+
 class _Field(NamedTuple):
     """A PointField of a serialized cloud (the attributes :func:`markers_from_cloud` reads)."""
 
@@ -646,6 +737,30 @@ class SerializedPoses(SerializedMessage):
     def encode(self, positions_m: Any, quaternions_xyzw: Any, stamp_ns: int) -> bytes:
         self._poses[:, :3] = positions_m
         self._poses[:, 3:] = quaternions_xyzw
+        return self._stamped(stamp_ns)
+
+
+class SerializedPlates(SerializedMessage):
+    """A force-plate cloud of :func:`plates_cloud` (P plates) kept serialized."""
+
+    __slots__ = ("_values", "width")
+
+    def __init__(self, n_plates: int, frame_id: str = LAB_FRAME) -> None:
+        n = int(n_plates)
+        if n < 1:
+            raise MessageError(f"n_plates: expected >= 1, got {n_plates!r}")
+        pattern = np.arange(1, 9 * n + 1, dtype=float).reshape(n, 9) * -1.0e300
+        super().__init__(plates_cloud(pattern, 0, frame_id), [])
+        key = pattern[0].astype("<f8").tobytes()
+        at = self._buf.find(key)
+        if at < 0 or self._buf.find(key, at + 1) >= 0:
+            raise MessageError(f"force-plate PointCloud2: the data of {n} plates not found once in its serialization")
+        self.width = n
+        self._values = np.frombuffer(self._buf, dtype="<f8", count=10 * n, offset=at).reshape(n, 10)[:, :9]
+
+    def encode(self, plates: Any, stamp_ns: int) -> bytes:
+        """``plates`` (P, 9): force N, COP m, free moment N·m per plate (NaN kept)."""
+        self._values[:] = plates
         return self._stamped(stamp_ns)
 
 
