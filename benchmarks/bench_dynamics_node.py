@@ -3,7 +3,8 @@
 Builds ``legfoot_dynamics`` (rclpy node, its publishers have no subscribers) with the bundled
 synthetic subject, and feeds it the serialized messages the marker source publishes for each
 frame of the bundled sample (a cloud of both legs and a wrench and a COP per plate, CDR bytes as
-they come off the wire), calling the node's own input callbacks. The time per frame is what the
+they come off the wire: a marker cloud and a plate cloud per frame), calling the node's own input
+callbacks. The time per frame is what the
 node spends on a frame besides rclpy's take and Fast DDS: decoding, frame assembly, plates to the
 foot, the streaming filter and inverse dynamics, encoding and publish calls. It is also a
 gauge of the machine: compare it between runs before comparing graph latencies.
@@ -35,7 +36,9 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3, help="passes over the trial, each with a fresh node")
     ap.add_argument("--trial", type=Path, default=ROOT / "bags",
                     help="a 'legfoot synth --out DIR' folder (default: the bundled sample in bags/)")
-    ap.add_argument("--lag", type=int, default=10, help="fixed_lag lag, frames (default 10)")
+    ap.add_argument("--lag", type=int, default=None, help="fixed_lag lag, frames (default: the node's lag in ms)")
+    ap.add_argument("--no-controller", action="store_true", help="without the controller estimate")
+    ap.add_argument("--profile", action="store_true", help="print cProfile's top functions of the last pass")
     args = ap.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     work = Path(tempfile.mkdtemp(prefix="legfoot_bench_dyn_"))
@@ -48,12 +51,14 @@ def main() -> int:
 
     from legfoot_ros.nodes.dynamics import DynamicsNode
     from legfoot_ros.nodes.marker_source import capture_playlist
-    from legfoot_ros.wire import MARKERS_TOPIC, forceplate_topic, plate_number
+    from legfoot_ros.wire import MARKERS_TOPIC
 
     playlist = capture_playlist(args.trial / "synthetic_walk.tsv", "legfoot_synthetic",
                                 args.trial / "synthetic_static.tsv", 0.0, float("inf"), "frame")
     frames = [[(topic, bytes(msg)) for topic, msg in ev.build(10**18)] for ev in playlist.events]
-    rclpy.init(args=["--ros-args", "-p", f"subject:={subject}", "-p", f"mode:={args.mode}", "-p", f"lag_frames:={args.lag}",
+    lag = [] if args.lag is None else ["-p", f"lag_frames:={args.lag}", "-p", "lag_ms:=-1.0"]
+    rclpy.init(args=["--ros-args", "-p", f"subject:={subject}", "-p", f"mode:={args.mode}", *lag,
+                     "-p", f"controller:={'false' if args.no_controller else 'true'}",
                      "-p", f"filtered:={'true' if args.mode == 'prefiltered' else 'false'}"])
     per_frame = []
     try:
@@ -61,19 +66,21 @@ def main() -> int:
             node = DynamicsNode()
             for _topic, msg in playlist.latched_messages():
                 node._on_labels(msg)
-            inputs = []
-            for msgs in frames:
-                for topic, raw in msgs:
-                    if topic == MARKERS_TOPIC:
-                        inputs.append((node._on_markers, (raw,)))
-                    else:
-                        n = plate_number(topic)
-                        kind = "wrench" if topic == forceplate_topic(n, "wrench") else "cop"
-                        inputs.append((node._on_plate_raw, (kind, n, raw)))
+            inputs = [(node._on_markers_raw if topic == MARKERS_TOPIC else node._on_plates_raw, raw)
+                      for msgs in frames for topic, raw in msgs]
+            prof = None
+            if args.profile and _ == args.repeats - 1:
+                import cProfile
+                prof = cProfile.Profile()
+                prof.enable()
             t0 = time.perf_counter()
-            for call, a in inputs:
-                call(*a)
+            for call, raw in inputs:
+                call(raw)
             per_frame.append((time.perf_counter() - t0) / len(frames))
+            if prof is not None:
+                import pstats
+                prof.disable()
+                pstats.Stats(prof).sort_stats("tottime").print_stats(25)
             kinetic = node.with_kinetics
             node.destroy_node()
     finally:

@@ -75,10 +75,9 @@ def add_parsers(sub) -> None:
                         "otherwise); QTM streams millimetres")
     p.add_argument("--out", type=output_path, required=True, metavar="DIR", help="output directory")
     add_overwrite_option(p, "an existing DIR/recording/")
-    p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
-    p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
-    from legfoot_ros.cli_replay import (_seconds, add_cpu_latency_option, add_filter_in_option, add_namespace_option,
-                                        add_nodes_option, add_plates_option)
+    from legfoot_ros.cli_replay import (_seconds, add_cpu_latency_option, add_filter_in_option, add_lag_options,
+                                        add_namespace_option, add_nodes_option, add_plates_option)
+    add_lag_options(p)
     add_filter_in_option(p)
     add_plates_option(p, "QTM has")
     add_namespace_option(p)
@@ -238,6 +237,7 @@ def _live(args: argparse.Namespace) -> int:
 
     src_doc = load("source_summary.json")
     summary = {"qtm": f"{host}:{port}", "markers": args.markers, "filter": args.filter, "lag_frames": args.lag,
+               "lag_ms": args.lag_ms, "late_ms": args.late_ms,
                "plate_samples": args.plate_samples,
                "plates": {"read": plates, "in_qtm": inventory.count if inventory else None, "requested": args.plates},
                "cpu_latency_us": args.cpu_latency_us, "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
@@ -247,20 +247,24 @@ def _live(args: argparse.Namespace) -> int:
                "recorder_node": load("recorder_summary.json")}
     summary["nodes"] = list(local)
     rows = dynamics_rows(summary, legs, logs, out / "recording", load)
-    from legfoot_ros.losses import graph_losses, input_faults_of, loss_lines
+    from legfoot_ros.cli_replay import lag_text
+    from legfoot_ros.losses import graph_late, graph_losses, input_faults_of, late_line, loss_lines
     summary["losses"], summary["input_faults"] = graph_losses(summary), input_faults_of(summary)
+    summary["late"] = graph_late(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(f"legfoot live: QTM {host}:{port}, filter {args.filter}"
-          + (f" (lag {args.lag} frames)" if args.filter == "fixed_lag" else "") + f", {elapsed:.1f} s")
+    print(f"legfoot live: QTM {host}:{port}, filter {args.filter}" + lag_text(args) + f", {elapsed:.1f} s")
     print(f"  source    frames {src_doc.get('marker_frames')}  QTM frames skipped {src_doc.get('frames_skipped')}"
           f"  reconnects {src_doc.get('reconnects')}  not mapped {src_doc.get('frames_unmapped')}")
-    print(f"  filter    frames in {summary['filter_node'].get('frames_in')}  out {summary['filter_node'].get('frames_out')}")
+    if summary["filter_node"]:
+        print(f"  filter    frames in {summary['filter_node'].get('frames_in')}  out "
+              f"{summary['filter_node'].get('frames_out')}")
     print_dynamics_rows(rows, graph.restarts)
     wrote = ([out / "recording"] if "recorder" in local else []) + [out / "summary.json"] + \
         ([out / "legfoot.rrd"] if "recorder" in local and not args.no_rrd else [])
     print(f"  wrote     {', '.join(map(str, wrote))}")
     for line in loss_lines(summary):
         print(line)
+    print(late_line(summary))
     if has_source:
         print(f"  QTM       duplicates {src_doc.get('duplicates')}  stepped back {src_doc.get('stepped_back')}"
               f"  timestamps back {src_doc.get('timestamps_back')}  protocol errors {src_doc.get('protocol_errors')}"
@@ -275,5 +279,9 @@ def _live(args: argparse.Namespace) -> int:
     if summary["losses"]:
         print(f"legfoot live: error: the run lost what it was given ({'; '.join(summary['losses'])}); see "
               f"{out / 'summary.json'} 'losses'", file=sys.stderr)
+        return 1
+    if summary["late"]:
+        print(f"legfoot live: error: the graph did not keep real time ({'; '.join(summary['late'])}); see "
+              f"{out / 'summary.json'} 'late'", file=sys.stderr)
         return 1
     return 0

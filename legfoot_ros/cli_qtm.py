@@ -46,6 +46,9 @@ def add_parsers(sub) -> None:
                                                             "0: any free port, printed)")
     p.add_argument("--rate", dest="rate_scale", type=_rate, default=1.0, metavar="R",
                    help="speed: R times real time (default 1; timestamps stay the trial's)")
+    p.add_argument("--retime", action="store_true",
+                   help="with --rate R, serve the trial as a capture R times faster (camera and plate rates and "
+                        "timestamps R times the file's: a 150 Hz trial at --rate 2 streams as a 300 Hz capture)")
     p.add_argument("--loop", action="store_true", help="start again after the last frame (frame numbers and "
                                                       "timestamps keep increasing)")
     p.add_argument("--markers", metavar="MAP", default=None,
@@ -64,14 +67,15 @@ def cmd_qtm_emulator(args: argparse.Namespace) -> int:
     trial = read_trial(args.trial)
     labels = marker_map_labels(args.markers, trial.markers.labels) if args.markers else None
     emu = QtmEmulator(trial, host=args.host, port=args.port, rate_scale=args.rate_scale, loop=args.loop,
-                      labels=labels, force_coordinates=args.force_coordinates)
+                      labels=labels, force_coordinates=args.force_coordinates, retime=args.retime)
     port = emu.start()
     mk = trial.markers
     print(f"legfoot qtm-emulator: {args.trial} ({len(mk.time_s)} frames at {mk.rate_hz:g} Hz, "
           f"{len(emu.labels)} of {len(mk.labels)} labels, {len(trial.plates)} force plates"
           + (f" at {', '.join(f'{pl.rate_hz:g}' for pl in trial.plates)} Hz" if trial.plates else "") + ")", flush=True)
-    print(f"  listening on {args.host}:{port} (QTM RT protocol, little endian), {args.rate_scale:g}x real time"
-          f"{', looping' if args.loop else ''}; Ctrl-C to stop", flush=True)
+    print(f"  listening on {args.host}:{port} (QTM RT protocol, little endian), "
+          + (f"as a {emu.camera_rate_hz:g} Hz capture" if emu.retimed else f"{args.rate_scale:g}x real time")
+          + f"{', looping' if args.loop else ''}; Ctrl-C to stop", flush=True)
     done = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:

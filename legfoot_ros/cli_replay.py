@@ -63,8 +63,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--loop-for", type=float, default=None, metavar="S",
                    help="play INPUT again and again until S seconds of wall time have passed (the pass under "
                         "way is completed; stamps keep increasing): a soak run")
-    p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
-    p.add_argument("--lag", type=int, default=10, metavar="FRAMES", help="fixed_lag lag in frames (default 10)")
+    add_lag_options(p)
     add_plates_option(p, "INPUT has")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
     add_namespace_option(p)
@@ -598,16 +597,25 @@ def dynamics_rows(summary: dict, legs: Mapping[str, Path], logs: Path, recording
 
 
 def print_dynamics_rows(rows: list[tuple[str, dict, dict]], restarts: list) -> None:
-    """The console lines of :func:`dynamics_rows`: frames, then latency, per dynamics node."""
+    """The console lines of :func:`dynamics_rows`: frames, then latency and the controller
+    estimate's age at publish, per dynamics node."""
+    from legfoot_ros.wire import JOINT_STATES_BEST_EFFORT_TOPIC
     for label, d, part in rows:
         print(f"  {label:<9} frames in {d.get('frames_in')}  out {d.get('frames_out')}  with kinetics "
               f"{d.get('frames_with_kinetics')}  missing {part['frames_missing']['frames']}"
               + (f"  restarts {len(restarts)}" if restarts else ""))
-    for label, _, part in rows:
+    for label, d, part in rows:
         lat = part.get("latency_ms", {}).get("dynamics", {})
         proc, e2e = lat.get("processing", {}), lat.get("end_to_end", {})
         print(f"  latency   source -> {label} publish: median {proc.get('median_ms')} ms, p99 {proc.get('p99_ms')} ms"
               f" (excluding the lags); end to end median {e2e.get('median_ms')} ms")
+        c = d.get("controller") or {}
+        age = c.get("age_at_publish") or {}
+        if c:
+            print(f"  control   {label}: capture -> {JOINT_STATES_BEST_EFFORT_TOPIC.rsplit('/', 2)[-2]}/best_effort "
+                  f"median {age.get('median_ms')} ms, p99 {age.get('p99_ms')} ms, max {age.get('max_ms')} ms; "
+                  f"published {c.get('published')}, skipped {c.get('skipped')}, over {c.get('max_age_ms'):g} ms "
+                  f"not sent {c.get('stale')}")
 
 
 def check_input_side(args: argparse.Namespace, subject: Path) -> None:
@@ -627,9 +635,49 @@ def check_input_side(args: argparse.Namespace, subject: Path) -> None:
 
 def add_filter_in_option(p: argparse.ArgumentParser) -> None:
     """``--filter-in node|dynamics`` of replay and live."""
-    p.add_argument("--filter-in", choices=("node", "dynamics"), default="node",
-                   help="where the filter runs: its own node (default; filtered topics recorded) or inside the "
-                        "dynamics node (one process and one hop less: the low-latency, high-rate setup)")
+    p.add_argument("--filter-in", choices=("node", "dynamics"), default="dynamics",
+                   help="dynamics (default): the dynamics node filters its own inputs; node: also run the filter "
+                        "node, which publishes and records the filtered markers and plates (one process more)")
+
+
+def _milliseconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected milliseconds, got {text!r}") from None
+    if not (math.isfinite(v) and 0.0 <= v <= 10_000.0):
+        raise argparse.ArgumentTypeError(f"expected 0 to 10000 ms, got {text!r}")
+    return v
+
+
+def _late_ms(text: str) -> float:
+    v = _milliseconds(text)
+    if v < 1.0:
+        raise argparse.ArgumentTypeError(f"expected at least 1 ms, got {text!r}")
+    return v
+
+
+def add_lag_options(p: argparse.ArgumentParser) -> None:
+    """``--filter``, ``--lag-ms`` / ``--lag``, ``--late-ms`` of replay and live."""
+    from legfoot_ros.graph import LAG_MS, LATE_MS
+
+    p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
+    lag = p.add_mutually_exclusive_group()
+    lag.add_argument("--lag-ms", type=_milliseconds, default=None, metavar="MS",
+                     help=f"fixed_lag lag in ms, whatever the camera rate (default {LAG_MS:g}; rounded to frames)")
+    lag.add_argument("--lag", type=int, default=None, metavar="FRAMES", help="fixed_lag lag in frames instead")
+    p.add_argument("--late-ms", type=_late_ms, default=LATE_MS, metavar="MS",
+                   help=f"a frame published more than MS past its stated delay counts as late: the run then "
+                        f"ends with exit status 1, as for losses (default {LATE_MS:g})")
+
+
+def lag_text(args: argparse.Namespace) -> str:
+    """' (lag 67 ms)' / ' (lag 10 frames)' of the console's first line ('' for causal)."""
+    from legfoot_ros.graph import LAG_MS
+    if args.filter != "fixed_lag":
+        return ""
+    return f" (lag {args.lag} frames)" if args.lag is not None else \
+        f" (lag {LAG_MS if args.lag_ms is None else args.lag_ms:g} ms)"
 
 
 def graph_specs(args: argparse.Namespace, subject: Path, plates: int, with_filter: bool = True,
@@ -647,7 +695,8 @@ def _replay_nodes(args: argparse.Namespace, subject: Path, plates: int, with_fil
     from legfoot_ros.graph import replay_nodes
 
     return replay_nodes(input_path=getattr(args, "input", ""), markers=args.markers, subject=subject, plates=plates,
-                        out=args.out, filter_mode=args.filter, lag_frames=args.lag, rate=getattr(args, "rate", 1.0),
+                        out=args.out, filter_mode=args.filter, lag_frames=args.lag, lag_ms=args.lag_ms,
+                        late_ms=args.late_ms, rate=getattr(args, "rate", 1.0),
                         static=getattr(args, "static", None), filter_in="node" if with_filter else "dynamics",
                         recorder=recorder, rrd=not args.no_rrd, loop_for_s=getattr(args, "loop_for", None),
                         namespace=args.namespace, legs=legs, marker_units=getattr(args, "marker_units", None),
@@ -800,7 +849,7 @@ def _replay_run(args: argparse.Namespace, watch, stops: StopSignals, inventory, 
         return json.loads(path.read_text()) if path.exists() else {}
 
     summary = {"input": str(args.input), "rate": args.rate, "loop_for_s": args.loop_for, "filter": args.filter,
-               "lag_frames": args.lag,
+               "lag_frames": args.lag, "lag_ms": args.lag_ms, "late_ms": args.late_ms,
                "plates": {"read": plates, "in_input": inventory.count, "loaded": list(inventory.loaded or []),
                           "requested": args.plates},
                "filter_in": args.filter_in, "nodes": list(local), "cpu_latency_us": args.cpu_latency_us,
@@ -814,20 +863,23 @@ def _replay_run(args: argparse.Namespace, watch, stops: StopSignals, inventory, 
     said = [w.to_dict() for w in args.warnings]
     summary["warnings"] = said + [w for _, d, _ in rows for w in d.get("warnings", [])
                                   if w["code"] not in {x["code"] for x in said}]
-    from legfoot_ros.losses import graph_losses, input_faults_of, loss_lines
+    from legfoot_ros.losses import graph_late, graph_losses, input_faults_of, late_line, loss_lines
     summary["losses"], summary["input_faults"] = graph_losses(summary), input_faults_of(summary)
+    summary["late"] = graph_late(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(f"legfoot replay: {args.input} at {args.rate:g}x, filter {args.filter}"
-          + (f" (lag {args.lag} frames)" if args.filter == "fixed_lag" else ""))
+    print(f"legfoot replay: {args.input} at {args.rate:g}x, filter {args.filter}" + lag_text(args))
     print(f"  source    frames {summary['source_node'].get('marker_frames')}  plates {plates} read of "
           f"{inventory.count}" + (f" (loaded: {', '.join(map(str, inventory.loaded))})" if inventory.loaded else ""))
-    print(f"  filter    frames in {summary['filter_node'].get('frames_in')}  out {summary['filter_node'].get('frames_out')}")
+    if summary["filter_node"]:
+        print(f"  filter    frames in {summary['filter_node'].get('frames_in')}  out "
+              f"{summary['filter_node'].get('frames_out')}")
     print_dynamics_rows(rows, graph.restarts)
     wrote = ([out / "recording"] if "recorder" in local else []) + [out / "summary.json"] + \
         ([out / "legfoot.rrd"] if "recorder" in local and not args.no_rrd else [])
     print(f"  wrote     {', '.join(map(str, wrote))}")
     for line in loss_lines(summary):
         print(line)
+    print(late_line(summary))
     for w in summary["warnings"][len(args.warnings):]:  # the launcher's own were printed as they came
         print(f"legfoot replay: warning [{w['code']}]: {w['message']}", file=sys.stderr)
     if interrupted is not None:
@@ -837,5 +889,9 @@ def _replay_run(args: argparse.Namespace, watch, stops: StopSignals, inventory, 
     if summary["losses"]:
         print(f"legfoot replay: error: the run lost what it was given ({'; '.join(summary['losses'])}); see "
               f"{out / 'summary.json'} 'losses'", file=sys.stderr)
+        return 1
+    if summary["late"]:
+        print(f"legfoot replay: error: the graph did not keep real time ({'; '.join(summary['late'])}); see "
+              f"{out / 'summary.json'} 'late'", file=sys.stderr)
         return 1
     return 0

@@ -14,12 +14,12 @@ from typing import Final
 
 from . import wire
 
-__all__ = ["FILTER_MODES", "FILTER_PLACES", "NodeSpec", "GraphError", "recorded_outputs", "replay_nodes"]
+__all__ = ["FILTER_MODES", "FILTER_PLACES", "LAG_MS", "LATE_MS", "NodeSpec", "GraphError", "recorded_outputs", "replay_nodes"]
 
 FILTER_MODES: Final = ("causal", "fixed_lag")
 FILTER_PLACES: Final = ("node", "dynamics")
-"""Where the markers are filtered: the filter node (and the dynamics node's own stage) or the
-dynamics node alone."""
+"""Where the markers are filtered: the dynamics node alone (the default), or also the filter
+node, which publishes the filtered topics for viewers and recordings."""
 
 
 class GraphError(ValueError):
@@ -62,9 +62,16 @@ def _spec(name: str, module: str, parameters: dict[str, object], namespace: str,
                     {k: (str(v) if isinstance(v, Path) else v) for k, v in parameters.items()}, respawn, namespace)
 
 
+LAG_MS: Final = 67.0
+"""The recorded stream's default lag, ms (``lag_ms``)."""
+LATE_MS: Final = 100.0
+"""An output published more than this past its stated delay is late, ms (``nodes._age``)."""
+
+
 def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, plates: int, out: str | Path,
-                 filter_mode: str = "fixed_lag", lag_frames: int = 10, rate: float = 1.0,
-                 static: str | Path | None = None, filter_in: str = "node", recorder: bool = True,
+                 filter_mode: str = "fixed_lag", lag_frames: int | None = None, lag_ms: float | None = None,
+                 late_ms: float = LATE_MS, rate: float = 1.0,
+                 static: str | Path | None = None, filter_in: str = "dynamics", recorder: bool = True,
                  rrd: bool = True, loop_for_s: float | None = None, namespace: str = wire.NAMESPACE,
                  legs: Mapping[str, str | Path] | None = None, marker_units: str | None = None,
                  overwrite: bool = False) -> list[NodeSpec]:
@@ -90,15 +97,23 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
         raise GraphError(f"filter_in: expected one of {FILTER_PLACES}, got {filter_in!r}")
     if isinstance(plates, bool) or not isinstance(plates, int) or plates < 0:
         raise GraphError(f"plates: expected a whole number of force plates >= 0, got {plates!r}")
-    if isinstance(lag_frames, bool) or not isinstance(lag_frames, int) or lag_frames < 0:
+    if lag_frames is not None and (isinstance(lag_frames, bool) or not isinstance(lag_frames, int) or lag_frames < 0):
         raise GraphError(f"lag_frames: expected a whole number of frames >= 0, got {lag_frames!r}")
+    if lag_frames is not None and lag_ms is not None:
+        raise GraphError("lag_frames, lag_ms: give the lag in frames or in ms, not both")
+    if lag_ms is not None and not (isinstance(lag_ms, (int, float)) and 0.0 <= lag_ms <= 10_000.0):
+        raise GraphError(f"lag_ms: expected a lag of 0 to 10000 ms, got {lag_ms!r}")
+    if not (isinstance(late_ms, (int, float)) and 1.0 <= late_ms <= 600_000.0):
+        raise GraphError(f"late_ms: expected 1 to 600000 ms, got {late_ms!r}")
+    lag = {"lag_frames": int(lag_frames), "lag_ms": -1.0} if lag_frames is not None else \
+        {"lag_frames": 0, "lag_ms": float(LAG_MS if lag_ms is None else lag_ms)}
     if not (isinstance(rate, (int, float)) and rate > 0):
         raise GraphError(f"rate: expected a positive rate factor, got {rate!r}")
     out = Path(out)
     with_filter = filter_in == "node"
     # the dynamics node filters its own inputs (the leg processor's filter stage), so its answer does
     # not depend on whether the filter node runs beside it for the filtered topics
-    dynamics = {"plates": plates, "filtered": False, "mode": filter_mode, "lag_frames": lag_frames}
+    dynamics = {"plates": plates, "filtered": False, "mode": filter_mode, **lag, "late_ms": float(late_ms)}
     if legs:
         unknown = [s for s in legs if s not in ("right", "left")]
         if unknown:
@@ -110,7 +125,7 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
         nodes = [_spec("dynamics", "dynamics", {"subject": subject, **dynamics,
                                                 "summary_path": out / "dynamics_summary.json"}, namespace, respawn=True)]
     if with_filter:
-        nodes.append(_spec("filter", "filter", {"plates": plates, "mode": filter_mode, "lag_frames": lag_frames,
+        nodes.append(_spec("filter", "filter", {"plates": plates, "mode": filter_mode, **lag,
                                                 "summary_path": out / "filter_summary.json"}, namespace, respawn=True))
     if recorder:
         sides = tuple(s for s in ("right", "left") if s in (legs or {}))
@@ -122,7 +137,7 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
     source = {"input": input_path, "markers": markers, "rate": float(rate),
               **({"static": static} if static is not None else {}),
               **({"marker_units": marker_units} if marker_units else {}),
-              "wait_for_subscribers": listeners, "exit_when_done": True,
+              "wait_for_subscribers": listeners, "exit_when_done": True, "late_ms": float(late_ms),
               **({"loop": True, "loop_for_s": float(loop_for_s)} if loop_for_s else {}),
               "summary_path": out / "source_summary.json"}
     nodes.append(_spec("source", "marker_source", source, namespace))

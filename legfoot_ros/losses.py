@@ -1,6 +1,10 @@
 """What a graph run (``legfoot replay``, ``legfoot live``) lost, by cause, from the nodes'
 summaries: one rule for both launchers' last console lines and exit status.
 
+Lateness has its own rule (``graph_late``, ``late_line``): a frame a stage published more than
+``late_ms`` past its stated delay (``nodes._age``); a run with late frames ends with exit status 1
+too: it did not keep real time.
+
 A loss is something the graph failed to deliver that the input had: a frame without a joint
 state, a frame whose plate messages came too late for it (it went without them: no kinetics),
 a message the recorder did not write, a frame a node failed on. Faults of the input itself
@@ -12,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 
-__all__ = ["graph_losses", "input_faults_of", "loss_lines"]
+__all__ = ["graph_losses", "graph_late", "input_faults_of", "late_line", "loss_lines"]
 
 
 def _nodes(summary: Mapping) -> Iterable[tuple[str, Mapping]]:
@@ -56,6 +60,40 @@ def graph_losses(summary: Mapping) -> dict[str, int]:
     out["recorder: messages it could not write"] = _count(
         {k: v for k, v in (r.get("skipped") or {}).items() if v and k in (r.get("received") or {})})
     return {k: v for k, v in out.items() if v}
+
+
+def _age(d: Mapping) -> Mapping:
+    a = d.get("age_at_publish")
+    return a if isinstance(a, Mapping) else {}
+
+
+def graph_late(summary: Mapping) -> dict[str, int]:
+    """Frames published late, by stage (non-zero only): more than the stage's ``late_ms`` past
+    its stated delay (``nodes._age``): the source playing behind its schedule, the filter's
+    and each dynamics node's recorded outputs."""
+    out: dict[str, int] = {}
+    out["source: frames played late"] = _count(_age(summary.get("source_node") or {}).get("frames_late"))
+    out["filter: frames published late"] = _count(_age(summary.get("filter_node") or {}).get("frames_late"))
+    for label, d in _nodes(summary):
+        out[f"{label}: frames published late"] = _count(_age(d).get("frames_late"))
+    return {k: v for k, v in out.items() if v}
+
+
+def late_line(summary: Mapping) -> str:
+    """The console's line on real time: '  late      nothing (...)', the late frames by stage
+    with their worst age, or why ages were not measured."""
+    late = graph_late(summary)
+    bound = summary.get("late_ms") or "the bound"
+    worst = [f"{label} max {_age(d).get('max_ms')} ms past capture"
+             for label, d in [("source", summary.get("source_node") or {}), ("filter", summary.get("filter_node") or {}),
+                              *_nodes(summary)] if _age(d).get("frames_late")]
+    if late:
+        return "  late      " + "; ".join(f"{k} {v}" for k, v in late.items()) + f" (over {bound} ms past the stated " \
+            f"delays: {', '.join(worst)})"
+    unmeasured = sorted({d.get("age_not_measured_why") for _, d in _nodes(summary) if d.get("age_not_measured_why")})
+    if unmeasured:
+        return "  late      not measured: " + "; ".join(unmeasured)
+    return f"  late      nothing (every frame within {bound} ms of its stated delay)"
 
 
 def input_faults_of(summary: Mapping) -> dict[str, int]:

@@ -121,3 +121,50 @@ def test_raw_readers_refuse_bytes_that_are_not_little_endian_cdr():
         mm.wrench_from_raw(b"\x01\x00\x00\x00" + bytes(64))
     with pytest.raises(mm.MessageError, match="PointCloud2"):
         mm.cloud_from_raw(b"\x00\x01")
+
+
+@pytest.mark.parametrize("n_plates", [1, 4])
+def test_plate_cloud_writer_and_reader_against_rclpy_and_a_field_by_field_decode(n_plates):
+    """The plate cloud (``wire.PLATE_CLOUD_FIELDS``): what SerializedPlates writes, rclpy's
+    deserializer reads as the cloud plates_cloud builds; the raw reader reads it back (first
+    through the fields, then through the remembered layout), and a cloud with the fields in
+    another order and big endian, decoded by name, gives the same plates."""
+    from sensor_msgs.msg import PointCloud2, PointField
+
+    rng = np.random.default_rng(3)
+    writer = mm.SerializedPlates(n_plates)
+    for stamp in STAMPS:
+        plates = rng.normal(size=(n_plates, 9)) * 300.0
+        plates[0, 3:6] = np.nan  # an unloaded plate's COP
+        raw = writer.encode(plates, stamp)
+        msg = deserialize_message(raw, PointCloud2)
+        assert msg == mm.plates_cloud(plates, stamp)
+        assert [f.name for f in msg.fields] == ["force_x", "force_y", "force_z", "x", "y", "z", "free_moment_x",
+                                                "free_moment_y", "free_moment_z", "plate"]
+        for _ in range(2):
+            got_stamp, got = mm.plates_from_raw(raw)
+            assert got_stamp == stamp
+            np.testing.assert_array_equal(got, plates)
+        np.testing.assert_array_equal(mm.plates_from_raw(raw, n_plates + 2)[1][n_plates:], np.nan)
+    # another producer's layout: reversed field order, big endian, float32 forces
+    plates = rng.normal(size=(n_plates, 9))
+    names = ["force_x", "force_y", "force_z", "x", "y", "z", "free_moment_x", "free_moment_y", "free_moment_z"]
+    dtype = np.dtype({"names": ["plate", *names[::-1]], "formats": [">u4"] + [">f8"] * 9,
+                      "offsets": [0] + [4 + 8 * i for i in range(9)], "itemsize": 76})
+    pts = np.zeros(n_plates, dtype=dtype)
+    for c, name in enumerate(names):
+        pts[name] = plates[:, c]
+    pts["plate"] = np.arange(n_plates, 0, -1)  # points in reverse plate order
+    other = PointCloud2(height=1, width=n_plates, is_bigendian=True, point_step=76, row_step=76 * n_plates,
+                        data=pts.tobytes(), is_dense=False,
+                        fields=[PointField(name="plate", offset=0, datatype=PointField.UINT32, count=1)]
+                        + [PointField(name=n, offset=4 + 8 * i, datatype=PointField.FLOAT64, count=1)
+                           for i, n in enumerate(names[::-1])])
+    _, got = mm.plates_from_raw(serialize_message(other))
+    np.testing.assert_array_equal(got, plates[::-1])
+
+
+def test_with_stamp_rewrites_only_the_header_stamp():
+    msg = mm.wrench_msg(np.array([1.0, 2.0, 3.0]), np.array([4.0, 5.0, 6.0]), 5, "lab")
+    out = deserialize_message(mm.with_stamp(serialize_message(msg), STAMPS[-1]), mm.WrenchStamped)
+    assert mm.stamp_ns_of(out) == STAMPS[-1] and out.header.frame_id == "lab" and out.wrench == msg.wrench

@@ -245,6 +245,9 @@ class QtmEmulator:
     """Serve ``trial`` as a QTM RT server (see the module docstring).
 
     ``rate_scale``: wall-clock speed (2 = twice real time; timestamps stay trial time).
+    ``retime``: with ``rate_scale`` R, serve the trial as a capture R times faster instead: its
+    camera and plate rates (parameters XML) and timestamps are R times the file's, so a 150 Hz
+    trial at R = 2 streams as a 300 Hz capture, in real time (the motion is R times faster).
     ``loop``: start again after the last frame, frame numbers and timestamps increasing.
     ``labels``: the marker labels served, in this order (default: all of the trial's).
     ``force_coordinates``: 'plate' (QTM's default) or 'lab' axes for the force data.
@@ -252,6 +255,7 @@ class QtmEmulator:
 
     def __init__(self, trial: Trial, *, host: str = "127.0.0.1", port: int = 0, rate_scale: float = 1.0,
                  loop: bool = False, labels: Sequence[str] | None = None, force_coordinates: str = "plate",
+                 retime: bool = False,
                  cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N, max_clients: int = MAX_CLIENTS) -> None:
         if not (isinstance(max_clients, int) and max_clients >= 1):
             raise EmulatorError(f"max_clients: expected an integer >= 1, got {max_clients!r}")
@@ -274,6 +278,12 @@ class QtmEmulator:
         self._mm = np.ascontiguousarray(np.asarray(mk.positions_m, dtype=float) * 1e3, dtype="<f4")
         self._plates = [_plate_feed(i + 1, pl, self.camera_rate_hz, self.n_frames, force_coordinates,
                                     cop_threshold_n) for i, pl in enumerate(trial.plates)]
+        if retime:  # the same frames and samples, announced and timed as a faster capture
+            self.camera_rate_hz *= self.rate_scale
+            for pl in self._plates:
+                pl.rate_hz *= self.rate_scale
+            self.rate_scale = 1.0
+        self.retimed = bool(retime)
         self._labels: list[str] = []
         self._cols = np.zeros(0, dtype=int)
         self._set_labels(labels if labels is not None else mk.labels)

@@ -1,12 +1,13 @@
-"""Pairing marker clouds and plate messages of one camera frame (shared by the filter and the
-dynamics node). Frames are keyed by their header stamp (ns): the marker source stamps the
-markers and the plate messages of one camera frame alike."""
+"""Pairing the marker cloud and the force-plate cloud of one camera frame (shared by the filter
+and the dynamics node). Frames are keyed by their header stamp (ns): a source stamps the markers
+and the plates of one camera frame alike."""
 
 from __future__ import annotations
 
 import struct
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -15,26 +16,27 @@ import numpy as np
 class PendingFrame:
     stamp_ns: int
     markers: np.ndarray | None = None
-    wrench: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
-    cop: dict[int, np.ndarray] = field(default_factory=dict)
+    plates: np.ndarray | None = None
+    """(P, 9) force (N), COP (m), free moment (N·m) of every plate (``wire.FORCEPLATES_TOPIC``)."""
 
-    def plate(self, n: int) -> np.ndarray | None:
-        """(9,) force, COP, free moment of plate n, or None when a part is missing."""
-        if n not in self.wrench or n not in self.cop:
-            return None
-        f, t = self.wrench[n]
-        return np.concatenate([f, self.cop[n], t])
+    def plates_or_nan(self, n_plates: int) -> np.ndarray:
+        """(n_plates, 9): the frame's plates, NaN where the plate message is missing or short."""
+        out = np.full((n_plates, 9), np.nan)
+        if self.plates is not None:
+            k = min(n_plates, self.plates.shape[0])
+            out[:k] = self.plates[:k]
+        return out
 
 
 class FrameAssembler:
-    """Collects the messages of each stamp and hands out frames in stamp order. A frame is
-    complete when its markers and every plate's wrench and COP are in. The topics arrive
-    independently (a busy node receives them in any interleaving), so an incomplete frame waits
-    while up to ``patience`` newer frames have their markers; then it goes with what it has
-    (counted in ``incomplete``). Bounded: at most ``max_pending`` stamps are kept (the oldest
-    frame beyond goes out incomplete), and plate messages of a stamp already handed out are
-    counted in ``late`` and dropped (marker clouds of such a stamp in ``late_markers``: a frame
-    stamped at or before one already handed out)."""
+    """Pairs each stamp's marker cloud with its force-plate cloud and hands out frames in stamp
+    order. A frame is complete when its markers and (with plates) its plate cloud are in. The
+    two topics arrive independently (a busy node receives them in any interleaving), so an
+    incomplete frame waits while up to ``patience`` newer frames have their markers; then it
+    goes with what it has (counted in ``incomplete``). Bounded: at most ``max_pending`` stamps
+    are kept (the oldest frame beyond goes out incomplete), and plate clouds of a stamp already
+    handed out are counted in ``late`` and dropped (marker clouds of such a stamp in
+    ``late_markers``: a frame stamped at or before one already handed out)."""
 
     def __init__(self, n_plates: int, max_pending: int = 512, patience: int = 200) -> None:
         self.n_plates = n_plates
@@ -73,22 +75,16 @@ class FrameAssembler:
         f.markers = markers
         return self._ready()
 
-    def add_wrench(self, n: int, stamp: int, force: np.ndarray, torque: np.ndarray) -> list[PendingFrame]:
+    def add_plates(self, stamp: int, plates: np.ndarray) -> list[PendingFrame]:
+        """The plate cloud of ``stamp``: (P, 9) (plates beyond ``n_plates`` are not read)."""
         f = self._get(stamp)
         if f is None:
             return []
-        f.wrench[n] = (force, torque)
-        return self._ready()
-
-    def add_cop(self, n: int, stamp: int, cop: np.ndarray) -> list[PendingFrame]:
-        f = self._get(stamp)
-        if f is None:
-            return []
-        f.cop[n] = cop
+        f.plates = plates
         return self._ready()
 
     def _complete(self, f: PendingFrame) -> bool:
-        return f.markers is not None and len(f.wrench) == self.n_plates and len(f.cop) == self.n_plates
+        return f.markers is not None and (self.n_plates == 0 or f.plates is not None)
 
     def _pop_first(self) -> PendingFrame:
         stamp, f = self._frames.popitem(last=False)
@@ -153,26 +149,82 @@ class EndOfStream:
         return frames_in >= self.expected or now_s - max(self._since, last_input_s) >= self.quiet_s
 
 
+def take_pending(sub: Any) -> list[bytes]:
+    """Every message a raw subscription holds now (taken, so the executor will not call back
+    for them): how a node that is behind sees its backlog at once."""
+    out = []
+    with sub.handle:
+        while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+            out.append(taken[0])
+    return out
+
+
 class FrameInputs:
-    """The plate inputs shared by the filter and dynamics nodes (a mixin of their Node class):
-    serialized wrench/COP messages into ``self.assembler``, the frames it completes to
-    ``self._process``; unreadable messages counted in ``self.malformed`` and logged."""
+    """The frame inputs shared by the filter and dynamics nodes (a mixin of their Node class):
+    the marker and force-plate clouds (serialized) into ``self.assembler``; at each callback the
+    two subscriptions are drained (:func:`take_pending`), and the frames completed go to
+    ``self._process_batch`` (oldest first, so a node that is behind sees its whole backlog in
+    one call); unreadable messages counted in ``self.malformed`` and logged."""
 
     assembler: FrameAssembler
     malformed: int
     malformed_by_topic: dict[str, int]
+    _markers_sub: Any
+    _plates_sub: Any
 
-    def _on_plate_raw(self, kind: str, n: int, raw: bytes) -> None:
+    def _subscribe_frames(self, markers_topic: str, plates_topic: str | None, qos: Any) -> dict[str, Any]:
+        """Raw subscriptions of the marker cloud and (``plates_topic`` not None) the plate cloud,
+        names on the wire; returns {name: subscription}."""
+        from . import messages as mm
+        node: Any = self
+        self._markers_sub = node.create_subscription(mm.PointCloud2, markers_topic, self._on_markers_raw, qos,
+                                                     raw=True)
+        subs = {markers_topic: self._markers_sub}
+        self._plates_sub = None
+        if plates_topic is not None:
+            self._plates_sub = node.create_subscription(mm.PointCloud2, plates_topic, self._on_plates_raw, qos,
+                                                        raw=True)
+            subs[plates_topic] = self._plates_sub
+        return subs
+
+    def _on_markers_raw(self, raw: bytes) -> None:
+        self._drain([(raw, True)])
+
+    def _on_plates_raw(self, raw: bytes) -> None:
+        self._drain([(raw, False)])
+
+    def _drain(self, first: list[tuple[bytes, bool]]) -> None:
+        """The message of this callback and everything both subscriptions hold now, decoded and
+        added in stamp order (a backlog of markers is not paired before its plates are in)."""
+        items = first + [(raw, True) for raw in take_pending(self._markers_sub)]
+        if self._plates_sub is not None:
+            items += [(raw, False) for raw in take_pending(self._plates_sub)]
+        decoded = [d for raw, is_markers in items if (d := self._decode(raw, is_markers)) is not None]
+        if len(decoded) > 1:
+            decoded.sort(key=lambda d: d[0])
+        frames: list[PendingFrame] = []
+        for stamp, is_markers, value in decoded:
+            if is_markers:
+                if self._accept_markers(stamp, value):  # type: ignore[attr-defined]
+                    frames += self.assembler.add_markers(stamp, value)
+            else:
+                frames += self.assembler.add_plates(stamp, value)
+        if frames:
+            self._process_batch(frames)  # type: ignore[attr-defined]
+
+    def _decode(self, raw: bytes, is_markers: bool) -> tuple[int, bool, np.ndarray] | None:
+        """(stamp, is_markers, marker positions (M, 3) or plates (P, 9)) of a serialized cloud, or
+        None for one that cannot be read (counted per topic)."""
         from . import messages as mm
         try:
-            if kind == "wrench":
-                frames = self.assembler.add_wrench(n, *mm.wrench_from_raw(raw))
+            if is_markers:
+                stamp, value = mm.cloud_from_raw(raw)
             else:
-                frames = self.assembler.add_cop(n, *mm.point_from_raw(raw))
+                stamp, value = mm.plates_from_raw(raw, self.assembler.n_plates)
         except (mm.MessageError, ValueError, struct.error) as exc:
-            self._malformed(f"forceplate{n}/{kind}", exc)
-            return
-        self._emit(frames)
+            self._malformed("markers" if is_markers else "forceplates", exc)
+            return None
+        return stamp, is_markers, value
 
     def _malformed(self, topic: str, exc: Exception | str) -> None:
         """A message that cannot be read (or that contradicts the labels): counted in total and per
@@ -182,10 +234,6 @@ class FrameInputs:
         by[topic] = by.get(topic, 0) + 1
         if self.malformed <= 10:
             self.get_logger().warning(f"{topic}: message not readable, skipped ({exc})")  # type: ignore[attr-defined]
-
-    def _emit(self, frames: list[PendingFrame]) -> None:
-        for f in frames:
-            self._process(f)  # type: ignore[attr-defined]
 
 
 def input_faults(stats: dict) -> dict[str, int]:

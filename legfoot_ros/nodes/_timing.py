@@ -75,13 +75,14 @@ def _percentiles(ms: NDArray[np.float64]) -> dict[str, float | int | None]:
 
 def _map_trigger(stage: NDArray[np.int64], upstream: NDArray[np.int64]) -> NDArray[np.int64]:
     """``stage`` with its triggers (frames of the upstream stage's output) replaced by the
-    upstream stage's own triggers for those frames; rows without an upstream mark are dropped."""
+    upstream stage's own triggers for those frames; rows without an upstream mark are dropped
+    (a trigger 0, a frame flushed at the end of the stream, stays 0)."""
     order = np.argsort(upstream[:, 0], kind="stable")
     keys, trig = upstream[order, 0], upstream[order, 1]
     i = np.clip(np.searchsorted(keys, stage[:, 1]), 0, len(keys) - 1)
     ok = keys[i] == stage[:, 1]
     out = stage[ok].copy()
-    out[:, 1] = trig[i[ok]]
+    out[:, 1] = np.where(out[:, 1] == 0, 0, trig[i[ok]])
     return out
 
 
@@ -91,7 +92,9 @@ def stage_latency(source: NDArray[np.int64], stage: NDArray[np.int64],
     the frame's own source publish) of ``stage`` against ``source``, ms: frames, median, p99, max.
     ``upstream``: the marks of the stage between (the filter), whose outputs are ``stage``'s
     inputs: the trigger then goes through it back to the source frame. Frames whose source mark
-    is missing (played before a restart, or out of the ring) are left out.
+    is missing (played before a restart, or out of the ring) are left out, and so are frames a
+    stage flushed at the end of the stream (trigger 0: in a live run they go out at the stop,
+    seconds after their capture, which is no delay of the graph's).
     """
     if upstream is not None and upstream.size and stage.size:
         stage = _map_trigger(stage, upstream)
@@ -106,6 +109,7 @@ def stage_latency(source: NDArray[np.int64], stage: NDArray[np.int64],
 
     ok_t, t_trigger = lookup(stage[:, 1])
     ok_s, t_own = lookup(stage[:, 0])
+    ok_s &= stage[:, 1] != 0  # trigger 0: flushed at the end of the stream (a live stop), not by a new frame
     return {"processing": _percentiles((stage[ok_t, 2] - t_trigger[ok_t]) * 1e-6),
             "end_to_end": _percentiles((stage[ok_s, 2] - t_own[ok_s]) * 1e-6)}
 

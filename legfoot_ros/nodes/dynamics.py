@@ -1,9 +1,9 @@
 """``legfoot_dynamics``: joint angles, moments and internal reaction forces for every frame.
 
 Subscribes (reliable; the labels latched): ``/legfoot/markers`` (or ``markers_topic``),
-``/legfoot/markers/labels``, and per plate n = 1..``plates``: ``/legfoot/forceplate<n>/wrench``
-and ``/legfoot/forceplate<n>/cop`` (+ ``/filtered`` when ``filtered`` is true). Each camera
-frame (both legs' markers and every plate of one stamp) goes through the leg processor
+``/legfoot/markers/labels``, and with ``plates`` > 0 ``/legfoot/forceplates`` (every plate of a
+camera frame in one cloud; + ``/filtered`` when ``filtered`` is true). Each camera frame (both
+legs' markers and every plate of one stamp) goes through the leg processor
 (``core.leg.LegProcessor``), the same one ``legfoot process`` runs over a whole trial: its
 filter stage (``mode`` ``fixed_lag``, default, or ``causal``; ``prefiltered`` behind the filter
 node), the plate-to-foot rule, the planted rule, the drivers and the inverse dynamics. The node
@@ -12,7 +12,7 @@ only wires topics to it.
 Publishes (stamp = the frame's capture time): ``/legfoot/joint_states`` (JointState, reliable:
 the seven DOF, position rad, velocity rad/s, effort N·m in the sense of position, the ROS
 convention: ``conventions.joint_effort`` = -moment, results.csv keeping Winter's moment sign),
-``/legfoot/joint_states/best_effort`` (the same, best effort, keep last 1: for controllers),
+``/legfoot/joint_states/best_effort`` (best effort, keep last 1: the controller estimate, below),
 ``/legfoot/reaction/<joint>`` for mtp, midtarsal, talocalcaneal, talocrural (force of the
 proximal on the distal body, N, lab frame) and knee (force and moment of the thigh on the leg),
 ``/legfoot/segments`` (PoseArray of the six bodies), ``/legfoot/visualization`` (MarkerArray for
@@ -30,6 +30,16 @@ the node waits until it has every announced frame (or 1 s without a new one: fra
 it was down), emits the frames its derivative stencil still holds (one-sided at the end, as
 offline), logs ``done: ...``, writes ``summary_path`` and publishes its statistics on
 ``/legfoot/dynamics/done`` (latched). ``timing_path``: per-frame publish times (``_timing``).
+
+Controllers: with ``controller`` true (default) a second leg processor makes the controller
+estimate of each frame (``controller_lag_ms``; the newest frame's state as soon as it is in) for
+``/legfoot/joint_states/best_effort``, before the recorded stream's work for that frame. When the
+node is behind (several frames waiting: each callback drains both input subscriptions), it
+estimates only the newest and counts the others as ``controller_skipped``; an estimate older than
+``controller_max_age_ms`` at publish is not sent (``controller_stale``). Ages at publish (the
+frame's release by its source to the publish, ``_age``): per output, median, p99, max and the
+frames ``late`` (past the output's stated delay by more than ``late_ms``), in the summary and
+on ``/diagnostics``. Every stamp is the capture time of the frame the values describe.
 
 Names: the topics above are the canonical ones; on the wire they are under the node's namespace
 (``-r __ns:=/subj1``: ``/subj1/markers``, ``/subj1/joint_states``; ``/legfoot`` without one).
@@ -51,7 +61,7 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 
 from .. import wire
@@ -60,10 +70,11 @@ from ..core.guards import calibration_warnings
 from ..core.leg import (QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING, QUALITY_SHARED_PLATE,
                         LegOptions, LegProcessor)
 from ..core.model import BODY_STRUCTURE, SLOTS
-from ..wire import forceplate_topic, reaction_topic
+from ..wire import reaction_topic
 from . import _qos
 from . import messages as mm
 from . import visualization as viz
+from ._age import LATE_MS_DEFAULT, AgeStats, SourceClock
 from ._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
 from ._ready import Readiness
 from ._run import run_node
@@ -78,6 +89,20 @@ MODES = ("fixed_lag", "causal", "prefiltered")
 _STAGE = {"fixed_lag": "fixed_lag", "causal": "causal", "prefiltered": "none"}
 LABELS_GRACE_S = 5.0
 """How long the end of the stream waits for the labels of frames held without them, s."""
+LAG_MS_DEFAULT = 67.0
+"""The recorded stream's lag, ms (``lag_ms``)."""
+CONTROLLER_LAG_MS_DEFAULT = 10.0
+"""The controller estimate's lag, ms (``controller_lag_ms``)."""
+CONTROLLER_MAX_AGE_MS_DEFAULT = 50.0
+
+
+def _range(lo: float, hi: float) -> list[FloatingPointRange]:
+    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+
+
+def lag_frames_for(lag_ms: float, rate_hz: float) -> int:
+    """A lag in ms as whole frames at ``rate_hz`` (nearest)."""
+    return max(0, int(round(lag_ms * 1e-3 * rate_hz)))
 
 
 
@@ -97,7 +122,22 @@ class DynamicsNode(FrameInputs, Node):
             description="namespace of the input topics ('' = the node's own; a leg's node of a both-legs graph runs "
                         "in <ns>/<side> and reads <ns>)", read_only=True))
         d("mode", "fixed_lag", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
-        d("lag_frames", 10, ParameterDescriptor(description="fixed_lag window lag in frames", read_only=True))
+        d("lag_frames", 10, ParameterDescriptor(description="fixed_lag window lag in frames (with lag_ms < 0)",
+                                                read_only=True))
+        d("lag_ms", LAG_MS_DEFAULT, ParameterDescriptor(
+            description="fixed_lag window lag in ms, as whole frames at the stream's rate (< 0: lag_frames)",
+            read_only=True, floating_point_range=_range(-1.0, 10_000.0)))
+        d("late_ms", LATE_MS_DEFAULT, ParameterDescriptor(
+            description="an output published more than this past its stated delay is counted late, ms",
+            read_only=True, floating_point_range=_range(1.0, 600_000.0)))
+        d("controller", True, ParameterDescriptor(
+            description=f"the controller estimate on {wire.JOINT_STATES_BEST_EFFORT_TOPIC} (false: a copy of "
+                        f"{wire.JOINT_STATES_TOPIC})", read_only=True))
+        d("controller_lag_ms", CONTROLLER_LAG_MS_DEFAULT, ParameterDescriptor(
+            description="the controller estimate's lag, ms", read_only=True, floating_point_range=_range(0.0, 1000.0)))
+        d("controller_max_age_ms", CONTROLLER_MAX_AGE_MS_DEFAULT, ParameterDescriptor(
+            description="a controller estimate older than this at publish is not sent (counted), ms",
+            read_only=True, floating_point_range=_range(1.0, 10_000.0)))
         d("rate_hz", 0.0, ParameterDescriptor(description="frame rate (0: from the first frames' stamps)", read_only=True))
         d("threshold_n", 20.0, ParameterDescriptor(description="contact threshold on the vertical force, N"))
         d("summary_path", "", ParameterDescriptor(description="JSON summary written when done and at shutdown ('' = none)"))
@@ -126,6 +166,19 @@ class DynamicsNode(FrameInputs, Node):
         self.threshold_n = float(p("threshold_n"))
         self.mode = p("mode")
         self.lag = int(p("lag_frames"))
+        self.lag_ms = float(p("lag_ms"))
+        self.with_controller = bool(p("controller"))
+        self.controller_lag_ms = float(p("controller_lag_ms"))
+        self.source_clock = SourceClock()
+        self.age = AgeStats(float(p("late_ms")))
+        """Ages at publish of the recorded stream (joint states)."""
+        self.controller_age = AgeStats(float(p("controller_max_age_ms")))
+        """Ages at publish of the controller estimate (its stated delay is its lag; late = not sent)."""
+        self.controller_max_age_ms = float(p("controller_max_age_ms"))
+        self.controller: LegProcessor | None = None
+        self.controller_published = self.controller_skipped = self.controller_stale = 0
+        self.controller_failed: dict[str, int] = {}
+        self._controller_stamps: dict[int, int] = {}
         self.rate_hz = float(p("rate_hz"))
         self.viz_rate = viz.RateLimiter(float(p("visualization_rate_hz")))
         self.viz_lifetime_s = viz.lifetime_s(self.viz_rate.rate_hz) if self.viz_rate.rate_hz > 0 else 0.0
@@ -156,7 +209,6 @@ class DynamicsNode(FrameInputs, Node):
         self.malformed_by_topic: dict[str, int] = {}
         self.frames_failed: dict[str, int] = {}
         self._held: deque = deque(maxlen=2000)  # frames that came before the labels
-        self._plates = np.full((self.n_plates, 9), np.nan)
         self.plate_outlines: list | None = None
 
         reliable = _qos.stream()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
@@ -170,18 +222,10 @@ class DynamicsNode(FrameInputs, Node):
         src = lambda t: _qos.wire_name(self, t, inputs_ns)  # noqa: E731 - the inputs' names on the wire
         out = lambda t: _qos.wire_name(self, t)  # noqa: E731 - the outputs': the node's own namespace
         self.create_subscription(mm.String, src(wire.MARKER_LABELS_TOPIC), self._on_labels, latched)
+        self.create_subscription(mm.String, src(wire.ready_topic("source")), self._on_source_ready, latched)
         # serialized messages: the few fields are read from the CDR bytes (messages.*_from_raw)
-        self._markers_sub = self.create_subscription(mm.PointCloud2, src(topic), self._on_markers, reliable, raw=True)
-        inputs = {src(topic): self._markers_sub}
-        for n in range(1, self.n_plates + 1):
-            inputs[src(forceplate_topic(n, "wrench") + suffix)] = self.create_subscription(
-                mm.WrenchStamped, src(forceplate_topic(n, "wrench") + suffix),
-                lambda b, n=n: self._on_plate_raw("wrench", n, b),
-                reliable, raw=True)
-            inputs[src(forceplate_topic(n, "cop") + suffix)] = self.create_subscription(
-                mm.PointStamped, src(forceplate_topic(n, "cop") + suffix),
-                lambda b, n=n: self._on_plate_raw("cop", n, b),
-                reliable, raw=True)
+        inputs = self._subscribe_frames(src(topic), src(wire.FORCEPLATES_TOPIC + suffix) if self.n_plates else None,
+                                        reliable)
         self.pub_js = self.create_publisher(mm.JointState, out(wire.JOINT_STATES_TOPIC), reliable)
         self.pub_fast = self.create_publisher(mm.JointState, out(wire.JOINT_STATES_BEST_EFFORT_TOPIC), fast)
         self.pub_reaction = {j: self.create_publisher(mm.WrenchStamped, out(reaction_topic(j)), reliable)
@@ -274,8 +318,8 @@ class DynamicsNode(FrameInputs, Node):
         self.cols = mm.protocol_columns(labels, self.side)
         self.other_cols = mm.protocol_columns(labels, self.other)
         held, self._held = list(self._held), deque(maxlen=self._held.maxlen)
-        for f in held:
-            self._process(f)
+        if held:
+            self._process_batch(held)
 
     def _on_upstream_done(self, msg) -> None:
         self.end.announce(msg.data, time.monotonic())
@@ -289,8 +333,9 @@ class DynamicsNode(FrameInputs, Node):
             return  # frames still wait for the labels (a latched topic discovered on its own)
         self.expected_frames = self.end.expected
         self.done = True
-        for f in self.assembler.flush():
-            self._process(f)
+        rest = self.assembler.flush()
+        if rest:
+            self._process_batch(rest)
         if self.processor is not None:
             for out in self.processor.flush():
                 self._publish_frame(out, 0)  # trigger 0: the end of the stream
@@ -302,25 +347,40 @@ class DynamicsNode(FrameInputs, Node):
         self.get_logger().info(f"done: {self.frames_in} of {self.expected_frames} frames in, {self.frames_out} out, "
                                f"{self.with_kinetics} with kinetics")
 
-    def _on_markers(self, raw: bytes) -> None:
+    def _on_source_ready(self, msg) -> None:
         try:
-            stamp, markers = mm.cloud_from_raw(raw)
-        except (mm.MessageError, ValueError, struct.error) as exc:
-            self._malformed("markers", exc)
+            doc = wire.parse_ready(msg.data)
+        except wire.WireError:
             return
+        self.source_clock.update(doc.get("clock"))
+
+    def _accept_markers(self, stamp: int, markers: np.ndarray) -> bool:
+        """A decoded marker cloud: counted, timed, checked against the labels (FrameInputs)."""
         self._last_recv = time.monotonic()
         if self.done:
             self.out_of_order += 1  # after the end of the stream: counted, not processed
-            return
+            return False
         if self.labels is not None and markers.shape[0] != len(self.labels):
             self._malformed("markers", f"{markers.shape[0]} points for the {len(self.labels)} labels")
-            return
+            return False
         self._recv_time[stamp] = time.perf_counter()
         if len(self._recv_time) > 256:
             self._recv_time.pop(next(iter(self._recv_time)))
         self.frames_in += 1
-        self._emit(self.assembler.add_markers(stamp, markers))
+        return True
 
+    def _process_batch(self, frames: list) -> None:
+        """Frames completed by one callback, oldest first: the controller estimate of the newest
+        (the others skipped for it), then every frame's recorded outputs."""
+        ready = []
+        for f in frames:
+            ready += self._admit(f)
+        if not ready:
+            return
+        if self.controller is not None:
+            self._control(ready)
+        for item in ready:
+            self._run(item)
 
     def _leg(self, cloud: np.ndarray, cols) -> np.ndarray:
         out = np.full((13, 3), np.nan)
@@ -329,73 +389,127 @@ class DynamicsNode(FrameInputs, Node):
             out[ok] = cloud[cols[ok]]
         return out
 
-    def _process(self, f) -> None:
+    def _admit(self, f) -> list[tuple]:
+        """The frames ready for the processors (held before the labels, collected until the
+        rate is known): (stamp, own (13, 3), other (13, 3), plates (P, 9)) each."""
         if self.cols is None:  # no label list yet (its latched topic is discovered on its own): hold
             if len(self._held) == self._held.maxlen:
                 self.no_labels += 1  # the oldest held frame is lost: counted
             self._held.append(f)
-            return
-        if self.processor is None:
-            self._first_stamps.append(f.stamp_ns)
-            self._early.append(f)
-            if self.rate_hz <= 0.0 and len(self._first_stamps) < 2:
-                return
-            rate = self.rate_hz or 1e9 / (self._first_stamps[1] - self._first_stamps[0])
-            up = int(self.get_parameter("upstream_settle_frames").value)
-            self.processor = LegProcessor(self.calibration, rate_hz=rate, stage=_STAGE[self.mode], lag_frames=self.lag,
-                                          n_plates=self.n_plates, plate_outlines=self.plate_outlines,
-                                          options=LegOptions(contact_threshold_n=self.threshold_n),
-                                          upstream_settle_frames=None if up < 0 else up)
-            self.dt_ns = 1e9 / rate
-            early, self._early = self._early, []
-            for e in early:
-                self._run(e)
-            return
-        self._run(f)
-
-    def _run(self, f) -> None:
+            return []
         if f.markers.shape[0] != len(self.labels or ()):  # held before the labels came, and not their cloud
             self._malformed("markers", f"{f.markers.shape[0]} points for the {len(self.labels or ())} labels")
+            return []
+        if self._last_stamp is not None and f.stamp_ns <= self._last_stamp:
+            self.out_of_order += 1  # a stamp at or before the last one: counted, not processed
+            return []
+        item = (f.stamp_ns, self._leg(f.markers, self.cols), self._leg(f.markers, self.other_cols),
+                f.plates_or_nan(self.n_plates))
+        if self.processor is None:
+            self._first_stamps.append(f.stamp_ns)
+            self._early.append(item)
+            if self.rate_hz <= 0.0 and len(self._first_stamps) < 2:
+                self._last_stamp = f.stamp_ns
+                return []
+            rate = self.rate_hz or 1e9 / (self._first_stamps[1] - self._first_stamps[0])
+            self._make_processors(rate)
+            early, self._early = self._early, []
+            self._last_stamp = f.stamp_ns
+            return early
+        if f.stamp_ns - self._last_stamp > 1.5 * self.dt_ns:
+            self.gaps += 1
+        self._last_stamp = f.stamp_ns
+        return [item]
+
+    def _make_processors(self, rate: float) -> None:
+        up = int(self.get_parameter("upstream_settle_frames").value)
+        lag = lag_frames_for(self.lag_ms, rate) if self.lag_ms >= 0 else self.lag
+        self.lag = lag
+        make = lambda stage, lag_frames: LegProcessor(  # noqa: E731
+            self.calibration, rate_hz=rate, stage=stage, lag_frames=lag_frames, n_plates=self.n_plates,
+            plate_outlines=self.plate_outlines, options=LegOptions(contact_threshold_n=self.threshold_n),
+            upstream_settle_frames=None if up < 0 else up)
+        self.processor = make(_STAGE[self.mode], lag)
+        self.dt_ns = 1e9 / rate
+        self.age.stated_ms = 1e3 * self.source_clock.wall_delay_s(self.processor.lag_s)
+        if self.with_controller:
+            self.controller = make("fixed_lag" if self.mode != "prefiltered" else "none",
+                                   lag_frames_for(self.controller_lag_ms, rate))
+            self.controller_age.stated_ms = 1e3 * self.source_clock.wall_delay_s(self.controller.lag_s)
+
+    def _control(self, ready: list[tuple]) -> None:
+        """The controller estimate: every frame pushed, only the newest published."""
+        proc = self.controller
+        newest = None
+        for stamp, own, other, plates in ready:
+            self._controller_stamps[proc.frames_in] = stamp
+            if len(self._controller_stamps) > 64 + proc.lag_frames:
+                self._controller_stamps.pop(next(iter(self._controller_stamps)))
+            try:
+                outs = proc.push_all(stamp * 1e-9, own, other, plates)
+            except Exception as exc:  # noqa: BLE001 - counted; the estimate restarts, the recorded stream goes on
+                name = type(exc).__name__
+                self.controller_failed[name] = self.controller_failed.get(name, 0) + 1
+                proc.reset()
+                continue
+            if outs:
+                if newest is not None:
+                    self.controller_skipped += 1
+                newest = outs[-1]
+                self.controller_skipped += len(outs) - 1
+        if newest is None:
             return
+        stamp = self._controller_stamps.get(newest.frame, int(round(newest.time_s * 1e9)))
+        release = self.source_clock.release_ns(stamp, time.time_ns())
+        if release is not None:
+            age_ms = 1e-6 * (time.time_ns() - release)
+            if age_ms > self.controller_max_age_ms:
+                self.controller_stale += 1
+                self.controller_age.add(age_ms)
+                return
+        js = self._js_cdr.encode(*self._joint_values(newest), stamp)
+        self.pub_fast.publish(js)
+        if release is not None:
+            self.controller_age.add(1e-6 * (time.time_ns() - release))
+        self.controller_published += 1
+
+    def _run(self, item: tuple) -> None:
         try:
-            self._step(f)
+            self._step(item)
         except Exception as exc:  # noqa: BLE001 - no frame may end the node: counted, logged, the stream restarts
             self.frames_failed[type(exc).__name__] = self.frames_failed.get(type(exc).__name__, 0) + 1
             if sum(self.frames_failed.values()) <= 10:
-                self.get_logger().error(f"frame at {f.stamp_ns} ns not processed ({type(exc).__name__}: {exc}); "
+                self.get_logger().error(f"frame at {item[0]} ns not processed ({type(exc).__name__}: {exc}); "
                                         "the stream restarts")
             self.processor.reset()
 
-    def _step(self, f) -> None:
-        if self._last_stamp is not None and f.stamp_ns <= self._last_stamp:
-            self.out_of_order += 1  # a stamp at or before the last one: counted, not processed
-            return
-        if self._last_stamp is not None and f.stamp_ns - self._last_stamp > 1.5 * self.dt_ns:
-            self.gaps += 1
-        self._last_stamp = f.stamp_ns
-        own = self._leg(f.markers, self.cols)
-        other = self._leg(f.markers, self.other_cols)
-        plates = self._plates
-        for n in range(1, self.n_plates + 1):
-            pl = f.plate(n)
-            plates[n - 1] = _NAN9 if pl is None else pl
-        self._pushed[self.processor.frames_in] = f.stamp_ns  # frame index -> exact stamp
+    def _step(self, item: tuple) -> None:
+        stamp, own, other, plates = item
+        self._pushed[self.processor.frames_in] = stamp  # frame index -> exact stamp
         if len(self._pushed) > 64 + self.lag:
             self._pushed.pop(next(iter(self._pushed)))
-        self._newest_stamp = f.stamp_ns
-        for out in self.processor.push_all(f.stamp_ns * 1e-9, own, other, plates):
-            self._publish_frame(out, f.stamp_ns)
+        self._newest_stamp = stamp
+        for out in self.processor.push_all(stamp * 1e-9, own, other, plates):
+            self._publish_frame(out, stamp)
+
+    @staticmethod
+    def _joint_values(out) -> tuple:
+        r, drv = out.result, out.drivers
+        return (_NAN7 if drv is None else out.joint_angles, _NAN7 if drv is None else drv.angular_velocity,
+                _NAN7 if r is None else joint_effort(r.joint_moments))
 
     def _publish_frame(self, out, trigger_ns: int) -> None:
         """Publish one estimated frame (``trigger_ns``: the newest input it needed)."""
         self.frames_out += 1
         stamp = self._pushed.get(out.frame, int(round(out.time_s * 1e9)))
         r = out.result
-        drv = out.drivers
-        js = self._js_cdr.encode(_NAN7 if drv is None else out.joint_angles, _NAN7 if drv is None else drv.angular_velocity,
-                                 _NAN7 if r is None else joint_effort(r.joint_moments), stamp)
+        js = self._js_cdr.encode(*self._joint_values(out), stamp)
         self.pub_js.publish(js)
-        self.pub_fast.publish(js)
+        if self.controller is None:
+            self.pub_fast.publish(js)
+        release = self.source_clock.release_ns(stamp, time.time_ns()) if trigger_ns else None
+        if release is not None:  # (trigger 0: flushed at the end of the stream, not timed)
+            self.age.add(1e-6 * (time.time_ns() - release))
         self.published += 1
         self.clock.mark(stamp, trigger_ns)
         t_in = self._recv_time.get(trigger_ns)
@@ -447,7 +561,15 @@ class DynamicsNode(FrameInputs, Node):
                 "frames_with_kinetics": self.with_kinetics, "visualizations_published": self.visualizations,
                 "peak_moments_nm": dict(zip(DOF_NAMES, [float(v) if np.isfinite(v) else None for v in self._peak])),
                 "latency_ms_median": float(np.median(lat)), "latency_ms_p99": float(np.percentile(lat, 99)),
+                "age_at_publish": self.age.stats(), "frames_late_published": self.age.late,
+                "age_measured": bool(self.source_clock.measurable), "age_not_measured_why": self.source_clock.reason,
+                "controller": None if self.controller is None else {
+                    "lag_frames": self.controller.lag_frames, "published": self.controller_published,
+                    "skipped": self.controller_skipped, "stale": self.controller_stale,
+                    "failed": dict(self.controller_failed), "max_age_ms": self.controller_max_age_ms,
+                    "age_at_publish": self.controller_age.stats()},
                 "lag_frames": None if self.processor is None else self.processor.lag_frames,
+                "lag_ms": None if self.processor is None else round(1e3 * self.processor.lag_s, 3),
                 "done": self.done, "frames_expected": self.expected_frames,
                 "warnings": [w.to_dict() for w in self.input_warnings]
                 + ([] if self.processor is None else [w.to_dict() for w in self.processor.warnings()]),

@@ -1,7 +1,7 @@
 """``legfoot_filter``: streaming Butterworth smoothing of markers and force plates.
 
-Subscribes ``/legfoot/markers`` (+ the latched labels) and per plate n = 1..``plates``
-``/legfoot/forceplate<n>/wrench`` and ``/cop``; each camera frame (markers and plates of one
+Subscribes ``/legfoot/markers`` and (``plates`` > 0) ``/legfoot/forceplates``, the plate cloud;
+each camera frame (markers and plates of one
 stamp) is filtered channel by channel with the offline design (3rd order; ``marker_cutoff_hz``
 6, ``force_cutoff_hz`` 16):
 
@@ -14,9 +14,11 @@ Gap-aware: an occluded marker (NaN) or an unloaded plate does not poison the sta
 are filtered as the leg processor's filter stage takes them (``core.leg.plate_filter_input``):
 force and free moment as measured, the COP only where the vertical force reaches
 ``threshold_n`` (undefined, NaN, below it).
-Publishes, stamped with the capture time of the frame they estimate, each plate's
-``/legfoot/forceplate<n>/wrench/filtered`` and ``/legfoot/forceplate<n>/cop/filtered`` first,
-then ``/legfoot/markers/filtered`` (so a consumer has the plates when the markers arrive).
+Publishes, stamped with the capture time of the frame they estimate, the plate cloud
+``/legfoot/forceplates/filtered`` first (an unknown or unloaded plate's force as zero, its COP
+NaN), then ``/legfoot/markers/filtered`` (so a consumer has the plates when the markers arrive).
+Not in a graph by default (the dynamics node filters its own inputs): ``legfoot replay|live
+--filter-in node`` adds it, for viewers and recordings of the filtered signals.
 When the source says it is done (``/legfoot/source/done``) the filter flushes its last frames
 and says so on ``/legfoot/filter/done`` (latched String JSON ``{"frames_in", "frames_out",
 "source": ...}``), so the dynamics node knows how many frames to expect. ``timing_path``:
@@ -40,15 +42,13 @@ from .. import wire
 from ..core.filters import CausalButterworth, FixedLagSmoother
 from ..core.leg import GAP_STEP, plate_filter_input
 from ..core.screen import FrameScreen
-from ..wire import forceplate_topic
 from . import _qos
 from . import messages as mm
+from ._age import LATE_MS_DEFAULT, AgeStats, SourceClock
 from ._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
 from ._ready import Readiness
 from ._run import run_node
 from ._timing import FrameClock
-
-_NAN9 = np.full(9, np.nan)
 
 MODES = ("causal", "fixed_lag")
 
@@ -60,7 +60,12 @@ class FilterNode(FrameInputs, Node):
         super().__init__(wire.NODE_NAMES["filter"])
         d = self.declare_parameter
         d("mode", "fixed_lag", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
-        d("lag_frames", 10, ParameterDescriptor(description="fixed_lag: output delay in frames", read_only=True))
+        d("lag_frames", 10, ParameterDescriptor(description="fixed_lag: output delay in frames (with lag_ms < 0)",
+                                                read_only=True))
+        d("lag_ms", -1.0, ParameterDescriptor(description="fixed_lag: output delay in ms, as whole frames at the "
+                                                          "stream's rate (< 0: lag_frames)", read_only=True))
+        d("late_ms", LATE_MS_DEFAULT, ParameterDescriptor(
+            description="an output published more than this past the stated lag is counted late, ms", read_only=True))
         d("rate_hz", 0.0, ParameterDescriptor(description="frame rate (0: from the first frames' stamps)", read_only=True))
         d("marker_cutoff_hz", 6.0, ParameterDescriptor(description="marker cutoff, Hz", read_only=True))
         d("force_cutoff_hz", 16.0, ParameterDescriptor(description="force-plate cutoff, Hz", read_only=True))
@@ -69,13 +74,17 @@ class FilterNode(FrameInputs, Node):
         d("plates", 2, ParameterDescriptor(description="number of force plates", read_only=True))
         d("summary_path", "", ParameterDescriptor(description="JSON summary written at shutdown ('' = none)"))
         d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy) written at shutdown ('' = none)"))
-        for name in ("mode", "lag_frames", "rate_hz", "marker_cutoff_hz", "force_cutoff_hz", "threshold_n", "plates"):
+        for name in ("mode", "lag_frames", "lag_ms", "late_ms", "rate_hz", "marker_cutoff_hz", "force_cutoff_hz",
+                     "threshold_n", "plates"):
             ok = self._check([self.get_parameter(name)])
             if not ok.successful:
                 raise ValueError(ok.reason)
         self.add_on_set_parameters_callback(self._check)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
         self.mode, self.lag = p("mode"), int(p("lag_frames"))
+        self.lag_ms = float(p("lag_ms"))
+        self.source_clock = SourceClock()
+        self.age = AgeStats(float(p("late_ms")))
         self.n_plates = int(p("plates"))
         self.threshold = float(p("threshold_n"))
         self._raw_plates = np.full((self.n_plates, 9), np.nan)
@@ -87,12 +96,13 @@ class FilterNode(FrameInputs, Node):
         reliable = _qos.stream()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
         latched = _qos.latched()
         name = lambda t: _qos.wire_name(self, t)  # noqa: E731 - canonical topic -> the name on the wire
-        self.create_subscription(mm.PointCloud2, name(wire.MARKERS_TOPIC), self._on_markers, reliable, raw=True)
+        self._subscribe_frames(name(wire.MARKERS_TOPIC), name(wire.FORCEPLATES_TOPIC) if self.n_plates else None,
+                               reliable)
         self.create_subscription(mm.String, name(wire.SOURCE_DONE_TOPIC), self._on_done, latched)
+        self.create_subscription(mm.String, name(wire.ready_topic("source")), self._on_source_ready, latched)
         self.flushed = False
         # outputs kept serialized, values rewritten in place per frame (messages.Serialized*)
-        self._wrench_cdr = mm.SerializedWrench()
-        self._cop_cdr = mm.SerializedPoint()
+        self._plates_cdr = mm.SerializedPlates(self.n_plates) if self.n_plates else None
         self._cloud_cdr: mm.SerializedCloud | None = None
         self.end = EndOfStream()
         self._last_recv = 0.0
@@ -111,18 +121,8 @@ class FilterNode(FrameInputs, Node):
         self.pub_diag = self.create_publisher(mm.DiagnosticArray, wire.DIAGNOSTICS_TOPIC, reliable)
         self.create_timer(1.0, self._diagnostics)
         self.pub_markers = self.create_publisher(mm.PointCloud2, name(wire.MARKERS_FILTERED_TOPIC), reliable)
-        self.pub_wrench, self.pub_cop = {}, {}
-        for n in range(1, self.n_plates + 1):
-            # serialized messages: the few fields are read from the CDR bytes (messages.*_from_raw)
-            self.create_subscription(mm.WrenchStamped, name(forceplate_topic(n, "wrench")),
-                                     lambda b, n=n: self._on_plate_raw("wrench", n, b),
-                                     reliable, raw=True)
-            self.create_subscription(mm.PointStamped, name(forceplate_topic(n, "cop")),
-                                     lambda b, n=n: self._on_plate_raw("cop", n, b),
-                                     reliable, raw=True)
-            self.pub_wrench[n] = self.create_publisher(mm.WrenchStamped, name(forceplate_topic(n, "wrench_filtered")),
-                                                       reliable)
-            self.pub_cop[n] = self.create_publisher(mm.PointStamped, name(forceplate_topic(n, "cop_filtered")), reliable)
+        self.pub_plates = (self.create_publisher(mm.PointCloud2, name(wire.FORCEPLATES_FILTERED_TOPIC), reliable)
+                           if self.n_plates else None)
         t0 = time.perf_counter()
         for cls in (CausalButterworth, FixedLagSmoother):  # load the compiled kernels before the first frame
             f = cls(3, 100.0, 6.0) if cls is CausalButterworth else cls(3, 100.0, 6.0, max(self.lag, 1))
@@ -142,6 +142,8 @@ class FilterNode(FrameInputs, Node):
             v = prm.value
             bad = ((prm.name == "mode" and v not in MODES)
                    or (prm.name in ("lag_frames", "plates") and not (isinstance(v, int) and v >= 0))
+                   or (prm.name == "lag_ms" and not (isinstance(v, float) and v <= 10_000.0))
+                   or (prm.name == "late_ms" and not (isinstance(v, float) and v >= 1.0))
                    or (prm.name == "rate_hz" and not (isinstance(v, float) and v >= 0.0))
                    or (prm.name in ("marker_cutoff_hz", "force_cutoff_hz", "threshold_n")
                        and not (isinstance(v, float) and v > 0.0)))
@@ -149,6 +151,12 @@ class FilterNode(FrameInputs, Node):
                 return SetParametersResult(successful=False, reason=f"{prm.name}: value {v!r} not accepted "
                                                                     f"(mode in {MODES}; counts >= 0; Hz and N > 0)")
         return SetParametersResult(successful=True)
+
+    def _on_source_ready(self, msg) -> None:
+        try:
+            self.source_clock.update(wire.parse_ready(msg.data).get("clock"))
+        except wire.WireError:
+            pass
 
     def _on_done(self, msg) -> None:
         self.end.announce(msg.data, time.monotonic())
@@ -161,8 +169,7 @@ class FilterNode(FrameInputs, Node):
         if self.flushed or not self.end.due(self.frames_in, self._last_recv, time.monotonic()):
             return
         self.flushed = True
-        for f in self.assembler.flush():
-            self._process(f)
+        self._process_batch(self.assembler.flush())
         n = min(self.delay, len(self._stamps)) if self.mode == "fixed_lag" and self.mf is not None else 0
         if n > 0:
             markers = self.mf.tail()[-n:]
@@ -173,25 +180,26 @@ class FilterNode(FrameInputs, Node):
                                                           "source": self.end.upstream})))
         self.get_logger().info(f"done: {self.frames_in} frames in, {self.frames_out} out")
 
-    def _on_markers(self, msg) -> None:
+    def _accept_markers(self, stamp: int, markers: np.ndarray) -> bool:
+        """A decoded marker cloud (FrameInputs): counted and timed, or after the end refused."""
         self._last_recv = time.monotonic()
         if self.flushed:
             self.late_frames += 1  # after the end of the stream: counted, not filtered
-            return
-        try:
-            stamp, markers = mm.cloud_from_raw(msg)
-        except (mm.MessageError, ValueError, struct.error) as exc:
-            self._malformed("markers", exc)
-            return
+            return False
         self.frames_in += 1
         self._recv[stamp] = time.monotonic_ns()
         if len(self._recv) > 256:
             self._recv.pop(next(iter(self._recv)))
-        self._emit(self.assembler.add_markers(stamp, markers))
+        return True
 
+    def _process_batch(self, frames: list) -> None:
+        for f in frames:
+            self._process(f)
 
     def _make_filters(self, n_markers: int, rate: float) -> None:
         p = lambda n: float(self.get_parameter(n).value)  # noqa: E731
+        if self.lag_ms >= 0:
+            self.lag = max(0, int(round(self.lag_ms * 1e-3 * rate)))
         nm, nf = 3 * n_markers, 9 * self.n_plates
         if self.mode == "fixed_lag":
             self.mf = FixedLagSmoother(nm, rate, p("marker_cutoff_hz"), self.lag)
@@ -203,6 +211,7 @@ class FilterNode(FrameInputs, Node):
             self.delay = 0
         self._stamps = deque(maxlen=self.delay + 2)
         self.dt_ns = 1e9 / rate
+        self.age.stated_ms = 1e3 * self.source_clock.wall_delay_s(self.delay / rate)
 
     def _process(self, f) -> None:
         if self.mf is None:
@@ -247,9 +256,7 @@ class FilterNode(FrameInputs, Node):
 
     def _filter(self, f) -> None:
         raw = self._raw_plates
-        for n in range(1, self.n_plates + 1):
-            pl = f.plate(n)
-            raw[n - 1] = _NAN9 if pl is None else pl
+        raw[:] = f.plates_or_nan(self.n_plates)
         markers = np.array(f.markers, dtype=float)
         self.screen.markers(markers)  # values no capture system measures become gaps (counted by kind)
         self.screen.plates(raw, self.threshold)
@@ -262,11 +269,11 @@ class FilterNode(FrameInputs, Node):
         self._publish(self._stamps[-1 - self.delay], mk, ld)
 
     def _publish(self, stamp: int, mk, ld) -> None:
-        known = np.where(np.isfinite(ld), ld, 0.0)  # a wrench unknown or unloaded is published as zero
-        for n in range(1, self.n_plates + 1):
-            v, k = ld[9 * (n - 1):9 * n], known[9 * (n - 1):9 * n]
-            self.pub_wrench[n].publish(self._wrench_cdr.encode(k[0:3], k[6:9], stamp))
-            self.pub_cop[n].publish(self._cop_cdr.encode(v[3:6], stamp))
+        if self._plates_cdr is not None:
+            plates = ld[:9 * self.n_plates].reshape(self.n_plates, 9).copy()
+            wrench = plates[:, [0, 1, 2, 6, 7, 8]]
+            plates[:, [0, 1, 2, 6, 7, 8]] = np.where(np.isfinite(wrench), wrench, 0.0)  # unknown, unloaded: zero
+            self.pub_plates.publish(self._plates_cdr.encode(plates, stamp))
         if self._cloud_cdr is None or self._cloud_cdr.width != mk.shape[0]:
             self._cloud_cdr = mm.SerializedCloud(mk.shape[0])
         self.pub_markers.publish(self._cloud_cdr.encode(mk, stamp))
@@ -274,6 +281,9 @@ class FilterNode(FrameInputs, Node):
         self.clock.mark(stamp, trigger)
         if trigger in self._recv:
             self._latency.append(1e-6 * (time.monotonic_ns() - self._recv[trigger]))
+        release = self.source_clock.release_ns(stamp, time.time_ns()) if trigger else None
+        if release is not None:
+            self.age.add(1e-6 * (time.time_ns() - release))
         self.frames_out += 1
 
     def stats(self) -> dict:
@@ -282,6 +292,7 @@ class FilterNode(FrameInputs, Node):
                 "frames_after_done": self.late_frames, "done": self.flushed, "messages_malformed": self.malformed,
                 "messages_malformed_by_topic": dict(self.malformed_by_topic), "frames_screened": dict(self.screen.counts),
                 "frames_failed": dict(self.frames_failed), "stream_restarts": self.restarts,
+                "age_at_publish": self.age.stats(), "age_not_measured_why": self.source_clock.reason,
                 "latency_ms_median": float(np.median(self._latency)) if self._latency else None,
                 "latency_ms_p99": float(np.percentile(self._latency, 99)) if self._latency else None}
 

@@ -25,29 +25,39 @@ keep-last 1, transient local; frame_id ``lab``):
 =========================================  =======================================================
 ``/legfoot/markers``                       PointCloud2, one per camera frame (layout: ``messages``)
 ``/legfoot/markers/labels`` *latched*      String JSON ``{"labels": [...], "frame_id": "lab"}``
-``/legfoot/forceplate<n>/wrench``          WrenchStamped: ground on foot (N) and free moment (N·m)
-                                           at the centre of pressure, n = 1, 2, ... in file order
-``/legfoot/forceplate<n>/cop``             PointStamped: the centre of pressure (m), NaN unloaded
+``/legfoot/forceplates``                   PointCloud2 of every plate of the camera frame (one point
+                                           per plate, n = 1, 2, ... in file order: force N, COP m,
+                                           free moment N·m; ``wire.PLATE_CLOUD_FIELDS``)
+``/legfoot/forceplate<n>/wrench``          with ``plate_topics`` (or ``plate_samples`` all):
+                                           WrenchStamped, ground on foot (N) and free moment (N·m)
+``/legfoot/forceplate<n>/cop``             with ``plate_topics``: PointStamped, the COP (m), NaN
+                                           unloaded
 ``/diagnostics``                           DiagnosticArray at 1 Hz: frames published / dropped /
                                            late, achieved rate
 ``/legfoot/source/done`` *latched*         String JSON at the end: messages published per topic
 =========================================  =======================================================
 
-Plates (``plate_samples``): ``frame`` (default) publishes one wrench and one COP per plate and
-camera frame, with the frame's stamp: the plate samples of the frame's interval box-averaged
-exactly as offline (``core.forceplates.resample_plate``: mean force, Fz-weighted COP, free moment
-with the COP transfer term) — what the streaming dynamics consumes, one message per frame, at
-1/10 of the messages of a 1500 Hz plate; ``all`` publishes every plate sample at the plate rate,
-stamped with its own sample time, each batch together with the camera frame whose interval holds
-it. No contact threshold is applied (the consumer's decision); the reader's COP is NaN and the
+Plates: one plate cloud per camera frame, with the frame's stamp: each plate's samples of the
+frame's interval box-averaged exactly as offline (``core.forceplates.resample_plate``: mean force,
+Fz-weighted COP, free moment with the COP transfer term) — what the streaming dynamics consumes,
+one message per frame for all plates. ``plate_topics`` also publishes each plate's wrench and COP
+on topics of their own (for viewers that draw a WrenchStamped); ``plate_samples`` ``all``
+publishes there every plate sample at the plate rate, stamped with its own sample time, each
+batch together with the camera frame whose interval holds it (the cloud stays per frame). A
+recording of the earlier layout (plates only on their own topics) is played with the plate cloud
+made of them. No contact threshold is applied (the consumer's decision); the reader's COP is NaN and the
 free moment zero below 10 N.
 
 Timing and stamps: frame k of the trial is published at wall time ``t_play + (t_k - t_first) /
 rate`` (``rate`` 1.0 = real time, 2.0 = twice as fast, 0 = as fast as possible; may be changed
 while playing), within ``[start_s, stop_s]`` of trial time (``stop_s`` < 0: to the end). Its
-header stamp is its capture time: ``stamp_origin + t_k`` (trial time, s, from the file's first
-frame), where ``stamp_origin`` (s since the epoch) defaults (-1) to the wall time when playback
-starts; bag messages are restamped ``stamp_origin + (stamp - first log time of the bag)``. With
+header stamp is its capture time: ``stamp_origin + t_k`` (trial time, s), where ``stamp_origin``
+(s since the epoch) defaults (-1) to the wall time when the first frame is played minus its trial
+time, so that at rate 1 every frame is stamped with the wall time it is played at; bag messages
+are restamped ``stamp_origin + (stamp - first log time of the bag)``. The ready document's
+``clock`` (``{"stamp_ns", "wall_ns", "rate"}``, sent when playback starts and at each rate
+change) says which stamp is played at which wall time: the stages measure each frame's age at
+publish from it (``nodes._age``), at any rate. With
 ``loop`` the trial repeats and the origin advances by the window's span plus one frame period per
 pass, so stamps keep increasing; ``loop_for_s`` > 0 ends the repeats once that much wall time has
 passed since playback started (the pass under way is completed), then the node says done as
@@ -63,12 +73,12 @@ behind in a burst loses samples (1000 lost up to 4000 frames of a minute on 2 co
 subscriber: ``legfoot_recorder`` keeps up without a ``.rrd``, not always with one.
 
 ``wait_for_subscribers`` N > 0 holds playback until N subscribers are matched on
-``/legfoot/markers`` (then at most 5 s more for N on every other topic), so that no frame is lost
-to discovery. ``exit_when_done`` ends the process after the done message is acknowledged.
+``/legfoot/markers`` (then at most 5 s more for N on every other stream topic; the latched ones
+need no wait), so that no frame is lost to discovery. ``exit_when_done`` ends the process after the done message is acknowledged.
 
 Once its publishers exist the node says so on ``/legfoot/source/ready`` (latched JSON,
 ``wire.ready_text``) with the number of force plates it publishes (``plates``, topics
-forceplate1..N), the loaded ones (``plates_loaded``, vertical force >= 20 N at some sample) and
+plates 1..N of the cloud), the loaded ones (``plates_loaded``, vertical force >= 20 N at some sample) and
 its ``state`` (``waiting`` for subscribers, ``playing``, ``done``). Topic names and QoS:
 :mod:`legfoot_ros.wire`.
 
@@ -103,6 +113,7 @@ from ..wire import (DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_
                     forceplate_topic)
 from . import _qos
 from . import messages as mm
+from ._age import LATE_MS_DEFAULT, AgeStats
 from ._ready import Readiness
 from ._parent import launcher_gone
 from ._run import settle_after_start_up
@@ -146,11 +157,8 @@ class Playlist:
     notes: list[str] = field(default_factory=list)
     plates_loaded: tuple[int, ...] | None = None
     """Numbers of the plates that carry a load (None: not known)."""
-
-    @property
-    def plates(self) -> int:
-        """Force plates published: the highest n of the forceplate<n> topics."""
-        return max((wire.plate_number(t) or 0 for t in self.topics), default=0)
+    plates: int = 0
+    """Force plates published (points of the plate cloud, plates 1..N)."""
 
     @property
     def span_s(self) -> float:
@@ -169,10 +177,12 @@ def _window(t: np.ndarray, start_s: float, stop_s: float, t0: float | None = Non
 
 
 def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop_s: float,
-                     plate_samples: str, marker_units: str = "") -> Playlist:
+                     plate_samples: str, marker_units: str = "", plate_topics: bool = False) -> Playlist:
     """The playlist of a capture file: one event per camera frame (markers of every side of the
-    map; each plate's box-averaged wrench and COP, or all its samples of that frame).
-    ``marker_units``: the files' marker unit in place of theirs ('' : theirs, checked)."""
+    map; the plate cloud of every plate's box-averaged wrench and COP; with ``plate_topics`` each
+    plate's wrench and COP on its own topics too, and with ``plate_samples`` 'all' every sample of
+    that frame there). ``marker_units``: the files' marker unit in place of theirs ('' : theirs,
+    checked)."""
     from ..adapters.marker_maps import load_marker_map
     from ..adapters.plate_inventory import loaded_plates
     from ..adapters.readers import read_trial
@@ -208,43 +218,53 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
         raise SourceError(f"start_s/stop_s: the window [{start_s}, {stop_s}] s holds no frame of {path} "
                           f"(0 to {t[-1] - t[0]:.3f} s)")
     period = 1.0 / float(trial.markers.rate_hz)
-    topics: dict[str, type] = {MARKERS_TOPIC: mm.message_class("sensor_msgs/msg/PointCloud2")}
+    cloud_t = mm.message_class("sensor_msgs/msg/PointCloud2")
+    topics: dict[str, type] = {MARKERS_TOPIC: cloud_t}
     wrench_t, point_t = mm.message_class("geometry_msgs/msg/WrenchStamped"), mm.message_class(
         "geometry_msgs/msg/PointStamped")
-    plates = []
+    per_plate = plate_topics or plate_samples == "all"
+    n_plates = len(trial.plates)
+    framed = np.full((n_frames, max(n_plates, 1), 9), np.nan)   # per camera frame, every plate (the cloud)
+    samples = []                                                # plate_samples all: every sample
     outlines = []
     for n, plate in enumerate(trial.plates, start=1):
         plate = with_outline(plate)[0]  # as `legfoot process` takes a plate without corners
         outlines.append(np.asarray(plate.corners_m, dtype=float).tolist())
-        topics[forceplate_topic(n, "wrench")] = wrench_t
-        topics[forceplate_topic(n, "cop")] = point_t
-        if plate_samples == "frame":
-            avg = resample_plate(plate, t)
-            plates.append((n, t, avg.force_n, avg.cop_m, avg.free_moment_nm, None))
-        else:
+        if per_plate:
+            topics[forceplate_topic(n, "wrench")] = wrench_t
+            topics[forceplate_topic(n, "cop")] = point_t
+        avg = resample_plate(plate, t)
+        framed[:, n - 1, 0:3], framed[:, n - 1, 3:6], framed[:, n - 1, 6:9] = avg.force_n, avg.cop_m, avg.free_moment_nm
+        if plate_samples == "all":
             pt = np.asarray(plate.time_s, dtype=float)
             edges = np.concatenate(([-np.inf], 0.5 * (t[1:] + t[:-1]), [np.inf]))
             # the frame whose interval [edge, next edge) holds the sample; a sample on an edge (to
             # rounding) goes to the later frame
             owner = np.searchsorted(edges - 1e-9, pt, side="right") - 1
             starts = np.searchsorted(owner, np.arange(n_frames + 1), side="left")
-            plates.append((n, pt, plate.force_n, plate.cop_m, plate.free_moment_nm, starts))
+            samples.append((n, pt, plate.force_n, plate.cop_m, plate.free_moment_nm, starts))
+    if n_plates:
+        topics[wire.FORCEPLATES_TOPIC] = cloud_t
 
     # one message per topic, refilled for every frame (published before the next is made)
     # (kept serialized: rclpy publishes the bytes as they are, messages.Serialized*)
     cloud_cdr = mm.SerializedCloud(positions.shape[1])
-    plate_cdrs = {n: (mm.SerializedWrench(), mm.SerializedPoint()) for n, *_ in plates}
+    plates_cdr = mm.SerializedPlates(n_plates) if n_plates else None
+    plate_cdrs = {n: (mm.SerializedWrench(), mm.SerializedPoint()) for n in range(1, n_plates + 1)}
 
     def build(k: int) -> Callable[[int], list[tuple[str, Any]]]:
         def make(origin_ns: int) -> list[tuple[str, Any]]:
             stamp = origin_ns + mm.seconds_to_ns(t[k])
             out: list[tuple[str, Any]] = [(MARKERS_TOPIC, cloud_cdr.encode(positions[k], stamp))]
-            for n, pt, force, cop, moment, starts in plates:
-                if starts is None:
+            if plates_cdr is not None:
+                out.append((wire.FORCEPLATES_TOPIC, plates_cdr.encode(framed[k, :n_plates], stamp)))
+            if plate_samples == "frame" and per_plate:
+                for n in range(1, n_plates + 1):
                     w, c = plate_cdrs[n]
-                    out.append((forceplate_topic(n, "wrench"), w.encode(force[k], moment[k], stamp)))
-                    out.append((forceplate_topic(n, "cop"), c.encode(cop[k], stamp)))
-                    continue
+                    v = framed[k, n - 1]
+                    out.append((forceplate_topic(n, "wrench"), w.encode(v[0:3], v[6:9], stamp)))
+                    out.append((forceplate_topic(n, "cop"), c.encode(v[3:6], stamp)))
+            for n, pt, force, cop, moment, starts in samples:
                 for i in range(starts[k], starts[k + 1]):  # every sample: messages of their own
                     s = origin_ns + mm.seconds_to_ns(pt[i])
                     out.append((forceplate_topic(n, "wrench"), mm.wrench_msg(force[i], moment[i], s)))
@@ -258,12 +278,15 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
            f"{len(trial.plates)} plates ({plate_samples})"
     return Playlist(what, topics, {MARKER_LABELS_TOPIC: labels_type}, events,
                     lambda: [(MARKER_LABELS_TOPIC, mm.labels_msg(labels, LAB_FRAME, outlines))], period,
-                    list(trial.notes),
-                    loaded_plates(trial.plates))
+                    list(trial.notes), loaded_plates(trial.plates), n_plates)
 
 
-def bag_playlist(path: Path, start_s: float, stop_s: float) -> Playlist:
-    """The playlist of a rosbag2 directory: its messages grouped by log time, restamped."""
+def bag_playlist(path: Path, start_s: float, stop_s: float, plate_topics: bool = False) -> Playlist:
+    """The playlist of a rosbag2 directory: its messages grouped by log time, restamped (in their
+    CDR bytes where the type starts with a header). A recording of the earlier layout, with the
+    plates only on ``/legfoot/forceplate<n>/wrench`` and ``/cop``, is played with the plate cloud
+    made of them (``wire.FORCEPLATES_TOPIC``) and its per-plate topics only with
+    ``plate_topics``."""
     from rosbags.rosbag2 import Reader
 
     from ..adapters.errors import TrialFileError
@@ -279,6 +302,7 @@ def bag_playlist(path: Path, start_s: float, stop_s: float) -> Playlist:
         raise SourceError(f"input: {path}: not a readable rosbag2 recording ({exc})") from exc
     topics: dict[str, type] = {}
     latched: dict[str, type] = {}
+    types: dict[str, str] = {}
     notes: list[str] = []
     conns = []
     try:
@@ -293,12 +317,27 @@ def bag_playlist(path: Path, start_s: float, stop_s: float) -> Playlist:
             qos = getattr(c.ext, "offered_qos_profiles", None) or []
             durable = any(getattr(q.durability, "name", "").lower() == "transient_local" for q in qos)
             (latched if durable or c.topic in LATCHED_TOPICS else topics)[c.topic] = cls
+            types[c.topic] = c.msgtype
             conns.append(c)
         raw = [(stamp, c.topic, bytes(data)) for c, stamp, data in reader.messages(connections=conns)] if conns else []
     finally:
         reader.close()
     if not raw:
         raise SourceError(f"input: {path}: the recording holds no message to replay")
+    # the earlier layout: plates on topics of their own only (raw sources' wrench and COP, not /filtered)
+    old_plates = sorted({n for tp in topics if (n := wire.plate_number(tp)) is not None
+                         and tp in (forceplate_topic(n, "wrench"), forceplate_topic(n, "cop"))})
+    n_plates = max(old_plates, default=0)
+    convert = wire.FORCEPLATES_TOPIC not in topics and n_plates > 0
+    if convert:
+        topics[wire.FORCEPLATES_TOPIC] = mm.message_class("sensor_msgs/msg/PointCloud2")
+        notes.append(f"{path}: plates 1..{n_plates} on topics of their own: played as {wire.FORCEPLATES_TOPIC}")
+        if not plate_topics:
+            for n in old_plates:
+                for kind in ("wrench", "cop"):
+                    topics.pop(forceplate_topic(n, kind), None)
+    elif wire.FORCEPLATES_TOPIC in topics:
+        n_plates = 0
     raw.sort(key=lambda r: r[0])
     t0 = raw[0][0]
     classes = {**topics, **latched}
@@ -316,16 +355,40 @@ def bag_playlist(path: Path, start_s: float, stop_s: float) -> Playlist:
     keep = _window(rel, start_s, stop_s, 0.0)
     if keep.size == 0:
         raise SourceError(f"start_s/stop_s: the window [{start_s}, {stop_s}] s holds no message of {path}")
+    plates_cdr = mm.SerializedPlates(n_plates) if convert else None
+    if plates_cdr is None and wire.FORCEPLATES_TOPIC in topics:
+        n_plates = next((int(mm.plates_from_raw(d)[1].shape[0]) for _, tp, d in raw if tp == wire.FORCEPLATES_TOPIC), 0)
 
-    def restamp(msg: Any, origin_ns: int) -> Any:
-        h = getattr(msg, "header", None)
-        if h is not None and hasattr(h, "stamp"):
-            h.stamp = mm.time_msg(origin_ns + (mm.stamp_ns_of(h.stamp) - t0))
+    def restamp(topic: str, data: bytes, origin_ns: int) -> Any:
+        msgtype = types.get(topic, "")
+        if msgtype in mm.HEADER_FIRST_TYPES:
+            stamp, _ = mm.header_of_raw(data, topic)
+            return mm.with_stamp(data, origin_ns + (stamp - t0))
+        msg = deserialize_message(data, classes[topic])
+        for h in [getattr(msg, "header", None), *(getattr(m, "header", None) for m in getattr(msg, "markers", ()))]:
+            if h is not None and hasattr(h, "stamp"):
+                h.stamp = mm.time_msg(origin_ns + (mm.stamp_ns_of(h.stamp) - t0))
         return msg
 
     def build(items: list[tuple[str, bytes]]) -> Callable[[int], list[tuple[str, Any]]]:
+        plate_items = [(tp, d) for tp, d in items if convert and wire.plate_number(tp) in old_plates
+                       and tp in (forceplate_topic(wire.plate_number(tp), "wrench"),
+                                  forceplate_topic(wire.plate_number(tp), "cop"))]
+        marker_stamp = next((mm.header_of_raw(d, tp)[0] for tp, d in items if tp == MARKERS_TOPIC), None)
+
         def make(origin_ns: int) -> list[tuple[str, Any]]:
-            return [(topic, restamp(deserialize_message(data, classes[topic]), origin_ns)) for topic, data in items]
+            out = [(topic, restamp(topic, data, origin_ns)) for topic, data in items if topic in classes]
+            if plates_cdr is not None and plate_items and marker_stamp is not None:
+                plates = np.full((n_plates, 9), np.nan)
+                for tp, d in plate_items:
+                    n = wire.plate_number(tp)
+                    if tp == forceplate_topic(n, "wrench"):
+                        _, f, m = mm.wrench_from_raw(d)
+                        plates[n - 1, 0:3], plates[n - 1, 6:9] = f, m
+                    else:
+                        plates[n - 1, 3:6] = mm.point_from_raw(d)[1]
+                out.append((wire.FORCEPLATES_TOPIC, plates_cdr.encode(plates, origin_ns + (marker_stamp - t0))))
+            return out
         return make
 
     events = [Event(float(rel[i]), build(groups[int(stamps[i])]), any(tp == MARKERS_TOPIC for tp, _ in
@@ -338,19 +401,19 @@ def bag_playlist(path: Path, start_s: float, stop_s: float) -> Playlist:
 
     what = f"{path.name}: rosbag2, {len(events)} instants, {sum(len(groups[int(stamps[i])]) for i in keep)} " \
            f"messages on {len(classes)} topics"
-    return Playlist(what, topics, latched, events, latched_messages, period, notes)
+    return Playlist(what, topics, latched, events, latched_messages, period, notes, None, n_plates)
 
 
 def load_playlist(input_path: str, markers: str, static: str, start_s: float, stop_s: float,
-                  plate_samples: str, marker_units: str = "") -> Playlist:
+                  plate_samples: str, marker_units: str = "", plate_topics: bool = False) -> Playlist:
     p = Path(input_path)
     if p.suffix.lower() == ".mcap" and p.is_file():
         p = p.parent
     if p.is_dir() and not markers:
-        return bag_playlist(p, start_s, stop_s)
+        return bag_playlist(p, start_s, stop_s, plate_topics)
     # a capture file, or a recording with a marker map: its (lab's own) labels are mapped onto
     # the protocol and its plates resampled per camera frame, as for a capture file
-    return capture_playlist(p, markers, static, start_s, stop_s, plate_samples, marker_units)
+    return capture_playlist(p, markers, static, start_s, stop_s, plate_samples, marker_units, plate_topics)
 
 
 # ----------------------------------------------------------------------------------------- the node
@@ -400,10 +463,16 @@ class MarkerSourceNode(Node):
             **ro, **num))
         self.declare_parameter("plate_samples", "frame", ParameterDescriptor(
             description="'frame': plates box-averaged per camera frame; 'all': every plate sample", **ro))
+        self.declare_parameter("plate_topics", False, ParameterDescriptor(
+            description=f"also publish each plate on topics of its own ({wire.FORCEPLATE_PREFIX}<n>/wrench "
+                        f"and /cop) besides {wire.FORCEPLATES_TOPIC}", **ro))
         self.declare_parameter("qos_depth", STREAM_DEPTH, ParameterDescriptor(
             description="keep-last depth of the reliable stream topics (the writer history that lost "
                         "samples are resent from)",
             additional_constraints=">= 1", **ro))
+        self.declare_parameter("late_ms", LATE_MS_DEFAULT, ParameterDescriptor(
+            description="a frame published more than this after it was due is counted late, ms",
+            additional_constraints=">= 1", **ro, **num))
         self.declare_parameter("exit_when_done", False, ParameterDescriptor(
             description="end the process once the done message is acknowledged", **ro))
         self.declare_parameter("summary_path", "", ParameterDescriptor(
@@ -420,7 +489,8 @@ class MarkerSourceNode(Node):
         self._origin_param = float(g("stamp_origin").value)
         self.playlist = load_playlist(str(g("input").value), str(g("markers").value), str(g("static").value),
                                       float(g("start_s").value), float(g("stop_s").value),
-                                      str(g("plate_samples").value), str(g("marker_units").value))
+                                      str(g("plate_samples").value), str(g("marker_units").value),
+                                      bool(g("plate_topics").value))
         depth = int(g("qos_depth").value)
         # the playlist's canonical topics (/legfoot/...) go out under this node's namespace
         self._pubs = {topic: self.create_publisher(cls, _qos.wire_name(self, topic), _qos.stream(depth))
@@ -436,6 +506,8 @@ class MarkerSourceNode(Node):
         self.clock = FrameClock()
         self.frames_dropped = 0
         self.frames_late = 0
+        self.age = AgeStats(float(g("late_ms").value))
+        """Publish time minus due time of each frame (the source's own lateness)."""
         self.passes = 0
         self.state = "waiting" if self.wait_for else "starting"
         self.finished = False
@@ -510,6 +582,10 @@ class MarkerSourceNode(Node):
         elif name == "plate_samples":
             if v not in PLATE_MODES:
                 return f"expected one of {list(PLATE_MODES)}, got {v!r}"
+        elif name == "late_ms":
+            x = _number(p)
+            if x is None or not (math.isfinite(x) and x >= 1.0):
+                return f"expected a bound of at least 1 ms, got {v!r}"
         elif name == "wait_for_subscribers":
             if not isinstance(v, int) or v < 0:
                 return f"expected an integer >= 0, got {v!r}"
@@ -541,16 +617,20 @@ class MarkerSourceNode(Node):
         return True
 
     def _wait_for_subscribers(self) -> None:
+        """Hold playback until ``wait_for`` subscribers are matched on the markers, then at most
+        ``SUBSCRIBER_GRACE_S`` for as many on the other stream topics (the latched ones need no
+        wait: a subscriber that comes later gets their message)."""
         if self.wait_for <= 0:
             return
         markers = self._pubs.get(MARKERS_TOPIC)
         while markers is not None and not self._stop.is_set() and markers.get_subscription_count() < self.wait_for:
             time.sleep(0.01)
+        streams = {t: p for t, p in self._pubs.items() if t not in self.playlist.latched}
         deadline = time.monotonic() + SUBSCRIBER_GRACE_S
         while not self._stop.is_set() and time.monotonic() < deadline and any(
-                p.get_subscription_count() < self.wait_for for p in self._pubs.values()):
+                p.get_subscription_count() < self.wait_for for p in streams.values()):
             time.sleep(0.01)
-        short = {t: p.get_subscription_count() for t, p in self._pubs.items()
+        short = {t: p.get_subscription_count() for t, p in streams.items()
                  if p.get_subscription_count() < self.wait_for}
         if short:
             self.get_logger().info(f"playing although these topics have fewer than {self.wait_for} subscribers "
@@ -561,51 +641,68 @@ class MarkerSourceNode(Node):
         if self._stop.is_set():
             return
         events = self.playlist.events
-        origin_ns = (time.time_ns() if self._origin_param < 0 else mm.seconds_to_ns(self._origin_param))
         t_first = events[0].t_s
-        step_ns = mm.seconds_to_ns(self.playlist.span_s + self.playlist.period_s)
+        pass_s = self.playlist.span_s + self.playlist.period_s   # trial time of one pass (loop)
         for topic, msg in self.playlist.latched_messages():
             self._publish(topic, msg)
         self.state = "playing"
-        self.readiness.set(state=self.state)
         self.get_logger().info("playing")
-        self._t_start = time.monotonic()
         late_s = max(self.playlist.period_s, 0.005)
+        # one anchor for the whole run (re-anchored only when the rate changes): frame k of pass p
+        # is due at anchor_wall + (p * pass_s + t_k - anchor_t) / rate; its stamp is origin + that
+        # trial time. The origin is taken now, after the latched messages went out, so that a stamp
+        # is the wall time its frame is played at (at rate 1).
+        now_wall, now_mono = time.time_ns(), time.monotonic()
+        origin_ns = now_wall - mm.seconds_to_ns(t_first) if self._origin_param < 0 else \
+            mm.seconds_to_ns(self._origin_param)
+        anchor_mono, anchor_t, rate = now_mono, t_first, self.rate
+        self._state_clock(origin_ns + mm.seconds_to_ns(anchor_t), now_wall, rate)
+        self._t_start = now_mono
         while not self._stop.is_set():
-            anchor_wall, anchor_t, rate = time.monotonic(), t_first, self.rate
+            offset_s = self.passes * pass_s
             for ev in events:
                 if self._stop.is_set():
                     return
+                t_ev = offset_s + ev.t_s
                 if self.rate != rate:                 # re-anchor on a rate change
-                    anchor_wall, anchor_t, rate = time.monotonic(), ev.t_s, self.rate
+                    anchor_mono, anchor_t, rate = time.monotonic(), t_ev, self.rate
+                    self._state_clock(origin_ns + mm.seconds_to_ns(anchor_t), time.time_ns(), rate)
                 if rate > 0:
-                    due = anchor_wall + (ev.t_s - anchor_t) / rate
+                    due = anchor_mono + (t_ev - anchor_t) / rate
                     wait = due - time.monotonic()
                     if wait > 0:
                         self._stop.wait(wait)
                     elif -wait > late_s and ev.marker_frame:
                         self.frames_late += 1
+                    if ev.marker_frame:
+                        self.age.add(max(0.0, -1e3 * (due - time.monotonic())))
                 ok = True
-                messages = ev.build(origin_ns)
+                messages = ev.build(origin_ns + mm.seconds_to_ns(offset_s))
                 t_ns = time.monotonic_ns()
                 for topic, msg in messages:
                     ok &= self._publish(topic, msg)
                 if ev.marker_frame:
-                    stamp = next((mm.stamp_ns_of(m) for tp, m in messages if tp == MARKERS_TOPIC), None)
+                    stamp = next((mm.stamp_ns_of(m) if not isinstance(m, bytes) else mm.header_of_raw(m)[0]
+                                  for tp, m in messages if tp == MARKERS_TOPIC), None)
                     if stamp is not None:
                         self.clock.mark(stamp, stamp, t_ns)
                     if ok:
                         self.frames_published += 1
                     else:
                         self.frames_dropped += 1
-                self._trial_played_s = self.passes * (self.playlist.span_s + self.playlist.period_s) + (
-                    ev.t_s - t_first)
+                self._trial_played_s = t_ev - t_first
             self.passes += 1
             if not self.loop or (self.loop_for_s > 0 and time.monotonic() - self._t_start >= self.loop_for_s):
                 break
-            origin_ns += step_ns
         self._t_end = time.monotonic()
         self._finish()
+
+    def _state_clock(self, stamp_ns: int, wall_ns: int, rate: float) -> None:
+        """Say on the ready topic how stamps map to the wall clock (``_age.SourceClock``): the
+        frame stamped ``stamp_ns`` is played at ``wall_ns``, and ``rate`` stamp seconds per second
+        after it."""
+        self.readiness.set(state=self.state, clock={"stamp_ns": int(stamp_ns), "wall_ns": int(wall_ns),
+                                                    "rate": float(rate)})
 
     def _summary(self, stopped_early: bool = False) -> dict:
         """What was played (written to ``summary_path`` and sent as the done message)."""
@@ -615,6 +712,7 @@ class MarkerSourceNode(Node):
         summary = {"node": self.get_name(), "input": str(self.get_parameter("input").value),
                    "published": counts, "marker_frames": self.frames_published,
                    "frames_dropped": self.frames_dropped, "frames_late": self.frames_late,
+                   "age_at_publish": self.age.stats(),
                    "passes": self.passes, "wall_s": round(elapsed, 4),
                    "rate_achieved": round(self._trial_played_s / elapsed, 4) if elapsed > 0 else None,
                    "stopped_early": stopped_early}

@@ -57,7 +57,7 @@ __all__ = [
     "string_msg", "message_class", "message_type_name", "header_of_raw", "wrench_from_raw", "point_from_raw",
     "cloud_from_raw", "SerializedMessage", "SerializedWrench", "SerializedPoint", "SerializedJointState",
     "SerializedPoses", "SerializedCloud", "SerializedPlates", "plates_cloud", "plates_from_cloud",
-    "plates_from_raw", "marker_array_msg", "marker_array_stamp_from_raw", "MarkerArray",
+    "plates_from_raw", "with_stamp", "HEADER_FIRST_TYPES", "marker_array_msg", "marker_array_stamp_from_raw", "MarkerArray",
 ]
 
 _NS = 10**9
@@ -487,6 +487,20 @@ def header_of_raw(raw: bytes, what: str = "message") -> tuple[int, str]:
     if n < 1 or 12 + n > len(body):
         raise MessageError(f"{what}: header frame_id of {n} bytes does not fit a {len(body)}-byte message")
     return sec * _NS + nanosec, bytes(body[12:11 + n]).decode(errors="replace")
+
+
+HEADER_FIRST_TYPES = frozenset({"sensor_msgs/msg/PointCloud2", "geometry_msgs/msg/WrenchStamped",
+                                "geometry_msgs/msg/PointStamped", "sensor_msgs/msg/JointState",
+                                "geometry_msgs/msg/PoseArray", "diagnostic_msgs/msg/DiagnosticArray"})
+"""Types whose CDR starts with a std_msgs/Header: their stamp is bytes 4..12 (:func:`with_stamp`)."""
+
+
+def with_stamp(raw: bytes, stamp_ns: int) -> bytes:
+    """A copy of a serialized message of :data:`HEADER_FIRST_TYPES` with its header stamp set."""
+    _cdr_body(raw, "message")
+    buf = bytearray(raw)
+    _HEADER.pack_into(buf, 4, *divmod(int(stamp_ns), _NS), _HEADER.unpack_from(buf, 4)[2])
+    return bytes(buf)
 
 
 def _align(offset: int, size: int) -> int:

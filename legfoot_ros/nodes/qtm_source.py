@@ -13,20 +13,24 @@ topics, types and QoS, so that the filter, dynamics and recorder nodes cannot te
 ``/legfoot/markers``                       PointCloud2 of both legs (every side of the marker map,
                                            labels ``right/M1`` .. ``left/M13``), one per camera frame
 ``/legfoot/markers/labels`` *latched*      String JSON ``{"labels": [...], "frame_id": "lab"}``
-``/legfoot/forceplate<n>/wrench``          WrenchStamped: ground on foot (N), free moment (N·m)
-``/legfoot/forceplate<n>/cop``             PointStamped: the centre of pressure (m), NaN unloaded
+``/legfoot/forceplates``                   PointCloud2 of every plate of the camera frame (force N,
+                                           COP m, free moment N·m; ``wire.PLATE_CLOUD_FIELDS``)
+``/legfoot/forceplate<n>/wrench``          with ``plate_topics`` (or ``plate_samples`` all):
+                                           WrenchStamped, ground on foot (N), free moment (N·m)
+``/legfoot/forceplate<n>/cop``             with ``plate_topics``: PointStamped, the COP (m)
 ``/diagnostics``                           DiagnosticArray at 1 Hz: frames published, frames skipped
                                            (from QTM's frame numbers), frames not mapped, reconnects,
                                            connection state, label-map state
 ``/legfoot/source/done`` *latched*         String JSON at shutdown: ``marker_frames`` published
 =========================================  =======================================================
 
-Plates are numbered n = 1, 2, ... in QTM's order. ``plate_samples``: ``frame`` (default) one
-wrench and COP per plate and camera frame, the samples of the frame's interval (midpoint to the
+Plates are numbered n = 1, 2, ... in QTM's order. The plate cloud carries, per plate and camera
+frame, the samples of the frame's interval (midpoint to the
 previous frame .. midpoint to the next) box-averaged as ``core.forceplates.resample_plate``
 averages a file for the replay source (compiled for one frame: ``box_average_window``; QTM sends the samples of [t_k, t_k+1) with frame
-k, so the average of frame k needs frames k-1 and k: no extra delay); ``all`` every force sample
-with its own stamp.
+k, so the average of frame k needs frames k-1 and k: no extra delay). ``plate_topics`` also
+publishes each plate's averaged wrench and COP on topics of their own; ``plate_samples`` ``all``
+publishes there every force sample with its own stamp instead (the cloud stays per frame).
 
 Stamps: ``stamp_origin`` (s since the epoch) + QTM's frame timestamp (measurement clock), not the
 arrival time; ``stamp_origin`` < 0 (default): the wall time at the first frame minus that frame's
@@ -197,8 +201,12 @@ class QtmSourceNode(Node):
         d("static", "", ParameterDescriptor(description="static trial for static-cluster markers ('' none)", **ro))
         d("plate_samples", "frame", ParameterDescriptor(
             description="'frame': plates box-averaged per camera frame; 'all': every force sample", **ro))
-        d("plates", 2, ParameterDescriptor(description="plate topics created before connecting (discovery)",
+        d("plates", 2, ParameterDescriptor(description="plates the graph reads (their topics are created before "
+                                                       "connecting, for discovery)",
                                            additional_constraints=">= 0", **ro))
+        d("plate_topics", False, ParameterDescriptor(
+            description=f"also publish each plate on topics of its own ({wire.FORCEPLATE_PREFIX}<n>/wrench "
+                        f"and /cop) besides {wire.FORCEPLATES_TOPIC}", **ro))
         d("stamp_origin", -1.0, ParameterDescriptor(
             description="epoch (s) added to QTM's timestamps; < 0: wall time at the first frame", **ro, **num))
         d("wait_for_subscribers", 0, ParameterDescriptor(
@@ -218,6 +226,7 @@ class QtmSourceNode(Node):
         g = lambda name: self.get_parameter(name).value  # noqa: E731
         self.host, self.port = str(g("qtm_host")), int(g("qtm_port"))
         self.plate_mode = str(g("plate_samples"))
+        self.plate_topics = bool(g("plate_topics")) or self.plate_mode == "all"
         self.wait_for = int(g("wait_for_subscribers"))
         self._origin_param = float(g("stamp_origin"))
         self._load_map(str(g("markers")), str(g("static")))
@@ -229,6 +238,9 @@ class QtmSourceNode(Node):
         self._wrench_t, self._point_t = wrench_t, point_t
         self._pubs: dict[str, Any] = {MARKERS_TOPIC: self.create_publisher(
             mm.message_class(wire.POINT_CLOUD2), _qos.wire_name(self, MARKERS_TOPIC), _qos.stream(self.depth))}
+        self._plates_cdr: mm.SerializedPlates | None = None
+        if int(g("plates")) > 0:
+            self._plates_pub()
         for n in range(1, int(g("plates")) + 1):
             self._plate_pubs(n)
         self._labels_pub = self.create_publisher(String, _qos.wire_name(self, MARKER_LABELS_TOPIC), _qos.latched())
@@ -280,7 +292,10 @@ class QtmSourceNode(Node):
                                f"(sides {self.sides}), plates {self.plate_mode}"
                                + (f", waiting for {self.wait_for} subscriber(s)" if self.wait_for else ""))
         self.readiness = Readiness(self, "source")
-        self.readiness.start(qtm=f"{self.host}:{self.port}", plates=int(g("plates")), plates_loaded=None,
+        # stamps are QTM's timestamps on an origin taken from the wall clock at the first frame: capture
+        # times on the wall clock, the stages' ages at publish measured from them as they are (_age)
+        clock = {"stamp_ns": 0, "wall_ns": 0, "rate": 1.0} if self._origin_param < 0 else None
+        self.readiness.start(clock=clock, qtm=f"{self.host}:{self.port}", plates=int(g("plates")), plates_loaded=None,
                              plates_from="parameter", connected=False)
         self._thread = threading.Thread(target=self._run_guarded, name="legfoot_qtm_source", daemon=True)
         self._thread.start()
@@ -340,7 +355,15 @@ class QtmSourceNode(Node):
             raise QtmSourceError(f"markers: expected a map with a right or left side, got {sorted(self.mmap.sides)}")
         self.protocol_labels = mm.leg_labels(self.sides)
 
+    def _plates_pub(self) -> None:
+        if wire.FORCEPLATES_TOPIC not in self._pubs:
+            self._pubs[wire.FORCEPLATES_TOPIC] = self.create_publisher(
+                mm.message_class(wire.POINT_CLOUD2), _qos.wire_name(self, wire.FORCEPLATES_TOPIC),
+                _qos.stream(self.depth))
+
     def _plate_pubs(self, n: int) -> None:
+        if not self.plate_topics:
+            return
         for kind, cls in (("wrench", self._wrench_t), ("cop", self._point_t)):
             topic = forceplate_topic(n, kind)
             if topic not in self._pubs:
@@ -512,28 +535,38 @@ class QtmSourceNode(Node):
         # serialized messages rewritten per frame (the bytes are copies: safe to publish)
         messages: list[tuple[str, Any]] = [(MARKERS_TOPIC, self._cloud_cdr.encode(positions, stamp))]
         plates = params.plates if params is not None else ()
+        n_plates = len(frame.plates)
+        if n_plates:
+            self._plates_pub()
+            if self._plates_cdr is None or self._plates_cdr.width != n_plates:
+                self._plates_cdr = mm.SerializedPlates(n_plates)
+                self._frame_plates = np.full((n_plates, 9), np.nan)
         for n, ps in enumerate(frame.plates, start=1):
-            if forceplate_topic(n, "wrench") not in self._pubs:
+            if self.plate_topics and forceplate_topic(n, "wrench") not in self._pubs:
                 self._plate_pubs(n)
-            if self.plate_mode == "frame":
-                av = self._averagers.get(n)
-                if av is None:
-                    setup = plates[n - 1] if n - 1 < len(plates) else None
-                    rate = setup.rate_hz if setup is not None else 1.0
-                    corners = setup.corners_m if setup is not None else np.eye(4, 3)
-                    av = self._averagers[n] = PlateAverager(ps.name, rate, corners)
-                f, c, m = av.frame(frame.timestamp_s, self._period_s or 0.01, ps)
+            av = self._averagers.get(n)
+            if av is None:
+                setup = plates[n - 1] if n - 1 < len(plates) else None
+                rate = setup.rate_hz if setup is not None else 1.0
+                corners = setup.corners_m if setup is not None else np.eye(4, 3)
+                av = self._averagers[n] = PlateAverager(ps.name, rate, corners)
+            f, c, m = av.frame(frame.timestamp_s, self._period_s or 0.01, ps)
+            row = self._frame_plates[n - 1]
+            row[0:3], row[3:6], row[6:9] = f, c, m
+            if self.plate_mode == "frame" and self.plate_topics:
                 if n not in self._plate_cdrs:
                     self._plate_cdrs[n] = (mm.SerializedWrench(), mm.SerializedPoint())
                 w_cdr, c_cdr = self._plate_cdrs[n]
                 messages.append((forceplate_topic(n, "wrench"), w_cdr.encode(f, m, stamp)))
                 messages.append((forceplate_topic(n, "cop"), c_cdr.encode(c, stamp)))
-            else:
+            elif self.plate_mode == "all":
                 for i in range(len(ps.time_s)):
                     s = self._origin_ns + self._offset_ns + mm.seconds_to_ns(ps.time_s[i])
                     messages.append((forceplate_topic(n, "wrench"),
                                      mm.wrench_msg(ps.force_n[i], ps.free_moment_nm[i], s)))
                     messages.append((forceplate_topic(n, "cop"), mm.point_msg(ps.cop_m[i], s)))
+        if n_plates:
+            messages.insert(1, (wire.FORCEPLATES_TOPIC, self._plates_cdr.encode(self._frame_plates, stamp)))
         t_ns = time.monotonic_ns()
         for topic, msg in messages:
             self._publish(topic, msg)
