@@ -5,7 +5,9 @@ Run:  .venv/bin/python benchmarks/bench_streaming.py [--json] [--repeats N]
 
 Prints the median and 99th percentile of ``LegProcessor.push`` in microseconds for each filter
 stage (both legs' 26 markers and every plate in; plate-to-foot rule, planted rule, drivers and
-inverse dynamics included; "prefiltered" = the ``none`` stage) on a real trial
+inverse dynamics included; "prefiltered" = the ``none`` stage; "controller" = the controller
+estimator, which the dynamics node runs beside the main processor; "fixed_lag, solve=False" =
+a push that advances every rule but skips the inverse dynamics) on a real trial
 (chiba_msfoot walkNorm_NP1023a03, right leg, 150 Hz, from the shared data; exit status 2
 without it), and of one ``step`` of ``CausalButterworth`` and ``FixedLagSmoother`` (lags 20 and
 30) over 96 channels (the filter node: 26 markers x 3 + 2 plates x 9). Targets on the 2-core
@@ -32,8 +34,9 @@ import numpy as np  # noqa: E402
 from legfoot_ros.core.filters import CausalButterworth, FixedLagSmoother  # noqa: E402
 from legfoot_ros.core.leg import LegProcessor  # noqa: E402
 
-MODES = ("prefiltered", "causal", "fixed_lag")
-STAGE = {"prefiltered": "none", "causal": "causal", "fixed_lag": "fixed_lag"}
+MODES = ("prefiltered", "causal", "fixed_lag", "controller", "fixed_lag_unsolved")
+STAGE = {"prefiltered": "none", "causal": "causal", "fixed_lag": "fixed_lag", "controller": "controller",
+         "fixed_lag_unsolved": "fixed_lag"}
 """Benchmark rows (names kept from earlier figures) -> leg processor filter stages."""
 TRIAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 
@@ -49,15 +52,16 @@ def real_trial():
     return process_trial(trial, mmap, "right", mass_kg=57.0, height_m=1.555), leg_inputs(trial, mmap, "right")
 
 
-def push_times(result, inp, stage: str, lag: int, repeats: int) -> np.ndarray:
+def push_times(result, inp, stage: str, lag: int, repeats: int, solve: bool = True) -> np.ndarray:
     """Wall time of every push (us) over ``repeats`` passes of the trial."""
     out = []
     for _ in range(repeats):
-        sp = LegProcessor(result.calibration, rate_hz=inp.rate_hz, stage=stage, lag_frames=lag,
+        sp = LegProcessor(result.calibration, rate_hz=inp.rate_hz, stage=stage,
+                          lag_frames=lag if stage == "fixed_lag" else None,
                           n_plates=inp.plates.shape[1], plate_outlines=inp.plate_outlines)
         for k in range(len(inp.time_s)):
             t0 = time.perf_counter()
-            sp.push(inp.time_s[k], inp.own_m[k], inp.other_m[k], inp.plates[k])
+            sp.push(inp.time_s[k], inp.own_m[k], inp.other_m[k], inp.plates[k], solve=solve)
             out.append(time.perf_counter() - t0)
     return np.array(out) * 1e6
 
@@ -89,11 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     offline, inp = real_trial()
     rate, t = inp.rate_hz, inp.time_s
     for mode in MODES:  # warm-up: compile every kernel path (loads too)
-        push_times(offline, inp, STAGE[mode], args.lag, 1)
+        push_times(offline, inp, STAGE[mode], args.lag, 1, mode != "fixed_lag_unsolved")
     result: dict[str, float | int | str] = {"trial": TRIAL.name, "rate_hz": rate, "frames": len(t), "lag_frames": args.lag,
                                             "plates": int(inp.plates.shape[1])}
     for mode in MODES:
-        us = push_times(offline, inp, STAGE[mode], args.lag, args.repeats)
+        us = push_times(offline, inp, STAGE[mode], args.lag, args.repeats, mode != "fixed_lag_unsolved")
         result[f"push_{mode}_median_us"] = float(np.median(us))
         result[f"push_{mode}_p99_us"] = float(np.percentile(us, 99))
     filters = {
@@ -111,11 +115,12 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(result))
         return 0
     print(f"legfoot_ros streaming benchmark ({TRIAL.name}, right leg, {rate:g} Hz, {len(t)} frames x {args.repeats})")
-    targets = {"prefiltered": 100, "causal": 400, "fixed_lag": 400}
+    targets = {"prefiltered": 100, "causal": 400, "fixed_lag": 400, "controller": 400, "fixed_lag_unsolved": None}
     for mode, target in targets.items():
-        lag = f" (lag {args.lag})" if mode == "fixed_lag" else ""
-        print(f"  push, {mode + lag:<18} median {result[f'push_{mode}_median_us']:8.1f} us"
-              f"   p99 {result[f'push_{mode}_p99_us']:8.1f} us   (target median {target})")
+        name = {"fixed_lag": f"fixed_lag (lag {args.lag})", "fixed_lag_unsolved": "fixed_lag, solve=False"}.get(mode, mode)
+        goal = f"   (target median {target})" if target else ""
+        print(f"  push, {name:<22} median {result[f'push_{mode}_median_us']:8.1f} us"
+              f"   p99 {result[f'push_{mode}_p99_us']:8.1f} us{goal}")
     for name in filters:
         print(f"  filter step, 96 channels, {name:<13} median {result[f'step96_{name}_median_us']:7.1f} us"
               f"   p99 {result[f'step96_{name}_p99_us']:7.1f} us   (target 150)")

@@ -9,9 +9,9 @@ from scipy import signal
 
 from legfoot_ros.core.errors import LegfootError
 from legfoot_ros.core.filters import (
-    THESIS_FORCE_CUTOFF_HZ, THESIS_MARKER_CUTOFF_HZ, CausalButterworth, FilterConfigError, FixedLagSmoother,
-    SignalShapeError, SignalValueError, _close_segment, _stencil_derivatives, butterworth_sos, default_padlen,
-    zero_phase, zero_phase_derivatives)
+    THESIS_FORCE_CUTOFF_HZ, THESIS_MARKER_CUTOFF_HZ, CausalButterworth, DelayLine, FilterConfigError,
+    FixedLagSmoother, SignalShapeError, SignalValueError, _close_segment, _stencil_derivatives, butterworth_sos,
+    default_padlen, group_delay_frames, lag_frames_for, zero_phase, zero_phase_derivatives)
 
 RATE, CUTOFF = 100.0, 6.0
 
@@ -468,3 +468,54 @@ def test_fixed_lag_refuses_bad_lag():
     """lag_frames must be an integer >= 0."""
     with pytest.raises(FilterConfigError, match="lag_frames"):
         FixedLagSmoother(2, RATE, CUTOFF, -1)
+
+
+# ----------------------------------------------------------------------------- lag in time, delays
+
+
+@pytest.mark.parametrize("lag_ms, rate, frames", [(100.0, 100.0, 10), (100.0, 150.0, 15), (100.0, 300.0, 30),
+                                                  (67.0, 150.0, 10), (10.0, 150.0, 2), (5.0, 100.0, 1),
+                                                  (4.9, 100.0, 0), (0.0, 300.0, 0), (300.0, 1000.0, 300)])
+def test_a_lag_in_ms_is_the_nearest_whole_number_of_frames(lag_ms, rate, frames):
+    """lag_ms / 1000 * rate rounded to the nearest frame, halves up (10 ms at 150 Hz is 1.5 frames:
+    2), so a lag in time keeps its delay within half a frame at every rate."""
+    assert lag_frames_for(lag_ms, rate) == frames
+
+
+@pytest.mark.parametrize("lag_ms, rate, name", [(-1.0, 100.0, "lag_ms"), (float("nan"), 100.0, "lag_ms"),
+                                                (float("inf"), 100.0, "lag_ms"), (True, 100.0, "lag_ms"),
+                                                (10.0, 0.0, "rate_hz"), (10.0, float("nan"), "rate_hz")])
+def test_a_lag_rule_refuses_what_is_not_a_lag_or_a_rate(lag_ms, rate, name):
+    with pytest.raises(FilterConfigError, match=name):
+        lag_frames_for(lag_ms, rate)
+
+
+@pytest.mark.parametrize("rate, cutoff", [(100.0, 6.0), (150.0, 6.0), (300.0, 6.0), (150.0, 16.0), (1000.0, 16.0)])
+def test_group_delay_is_scipys_and_a_ramp_lags_by_exactly_it(rate, cutoff):
+    """The 0 Hz group delay in frames equals scipy.signal.group_delay of the same design (transfer
+    function form), and a ramp through the causal filter comes out as the ramp delayed by exactly
+    that many frames once the start transient has died out (unit DC gain, linear phase at 0 Hz)."""
+    tau = group_delay_frames(rate, cutoff)
+    b, a = signal.butter(3, cutoff, fs=rate)
+    _, gd = signal.group_delay((b, a), w=[1e-6], fs=rate)
+    assert tau == pytest.approx(float(gd[0]), rel=1e-6)
+    n = int(20 * rate / cutoff)
+    x = 0.3 + 0.01 * np.arange(n)  # a ramp, 0.01 per frame
+    y = CausalButterworth(1, rate, cutoff).process(x[:, None])[:, 0]
+    tail = slice(n // 2, n)
+    assert np.allclose(y[tail], 0.3 + 0.01 * (np.arange(n)[tail] - tau), atol=1e-9)
+
+
+def test_a_delay_line_gives_each_sample_back_its_delay_later():
+    """Sample k comes back at call k + frames (NaN before), per channel; 0 frames is a copy."""
+    x = np.arange(20.0)[:, None] * np.array([1.0, -2.0])
+    d = DelayLine(2, 3)
+    out = np.array([d.step(row) for row in x])
+    assert np.isnan(out[:3]).all() and np.array_equal(out[3:], x[:-3])
+    d.reset()
+    assert np.isnan(d.step(x[5])).all()
+    assert np.array_equal(DelayLine(2, 0).step(x[4]), x[4])
+    with pytest.raises(FilterConfigError, match="frames"):
+        DelayLine(2, -1)
+    with pytest.raises(SignalShapeError, match="sample"):
+        DelayLine(2, 1).step(np.zeros(3))

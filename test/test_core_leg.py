@@ -235,13 +235,25 @@ def test_compiled_contact_rules_equal_numpy_formulas(offline):
 
 
 def test_causal_stream_differs_by_a_measured_amount(offline):
-    """The causal stream (no look-ahead) lags the zero-phase result: its moments differ by about
-    10-20 % RMS of the peaks over the stance (measured; the price of 1 frame of lag)."""
+    """The causal stream (no look-ahead): as it was (``compensate_delay=False``: each output dated
+    1 frame back, its markers 53 ms and its plates 19 ms older than that) its moments differ by
+    5-20 % RMS of the peaks over the stance (measured: talocrural 11.4 %); with its plates held
+    back to the markers' group delay and its outputs dated by it (9 frames, 60 ms at 150 Hz) the
+    talocrural and midtarsal moments are within 1.5 % (measured 0.67, 0.84 %), every DOF within
+    8 % (the small MTP moment: 5.0 %)."""
     result = offline[0]
-    _, frames = _stream(offline, "causal", 0)
+    sp, frames = _stream(offline, "causal", 0)
     rel, count = _rms_over_peak(result, frames)
-    assert count > 80
-    assert np.all(rel < 0.25) and rel[DOF_NAMES.index("talocrural_flexion")] > 0.02
+    assert count > 80 and sp.lag_frames == 9
+    got = dict(zip(DOF_NAMES, rel))
+    assert got["talocrural_flexion"] < 0.015 and got["midtarsal_flexion"] < 0.015 and np.all(rel < 0.08), got
+    _, legs, plates, pl = offline
+    before = LegProcessor(result.calibration, rate_hz=result.rate_hz, stage="causal", n_plates=len(plates),
+                          plate_outlines=[p.corners_m for p in plates], compensate_delay=False)
+    assert before.lag_frames == 1
+    frames = {f.frame: f for f in before.run_trial(result.time_s, legs["right"], legs["left"], pl)}
+    rel, count = _rms_over_peak(result, frames)
+    assert count > 80 and np.all(rel < 0.25) and rel[DOF_NAMES.index("talocrural_flexion")] > 0.05
 
 
 def test_settings_are_validated(offline):

@@ -268,6 +268,60 @@ def zero_phase_derivatives(x: ArrayLike, rate_hz: float, cutoff_hz: float, order
 # --------------------------------------------------------------------------- streaming
 
 
+def lag_frames_for(lag_ms: float, rate_hz: float) -> int:
+    """A lag given in time as whole frames at a stream's rate: the nearest whole number to
+    ``lag_ms / 1000 * rate_hz`` (halves round up). The one rule every path uses (the leg
+    processor's ``lag_ms``, the nodes once they know the rate), so that a lag in ms gives the
+    same delay, and about the same accuracy, at any camera rate. ``lag_ms`` in ms, >= 0;
+    ``rate_hz`` in Hz, > 0."""
+    if isinstance(lag_ms, bool) or not (isinstance(lag_ms, (int, float, np.number)) and math.isfinite(lag_ms)
+                                        and lag_ms >= 0):
+        raise FilterConfigError(f"lag_ms: expected a finite lag >= 0 ms, got {lag_ms!r}")
+    if isinstance(rate_hz, bool) or not (isinstance(rate_hz, (int, float, np.number)) and math.isfinite(rate_hz)
+                                         and rate_hz > 0):
+        raise FilterConfigError(f"rate_hz: expected a finite frame rate > 0 Hz, got {rate_hz!r}")
+    # the small margin keeps a product that should be a whole number and a half (e.g. 10 ms at 150 Hz)
+    # from falling just below it in binary
+    return int(math.floor(float(lag_ms) * 1e-3 * float(rate_hz) + 0.5 + 1e-9))
+
+
+def group_delay_frames(rate_hz: float, cutoff_hz: float, order: int = THESIS_ORDER) -> float:
+    """Group delay at 0 Hz of the single-pass (causal) Butterworth design, in frames: how far a
+    slow signal (a ramp exactly, once the start transient has died out) lags behind its input.
+    0.052 s at 6 Hz, 0.018-0.020 s at 16 Hz, order 3, nearly independent of the rate."""
+    sos = butterworth_sos(cutoff_hz, rate_hz, order)
+    return float(dsp.group_delay_sos(sos, 0.0))
+
+
+class DelayLine:
+    """A fixed delay of ``frames`` frames over ``n_channels`` channels: ``step`` returns the
+    sample pushed ``frames`` calls before (NaN until then). Memory: a ring of ``frames + 1``
+    samples. Used to hold a faster-filtered signal back so that it lines up with a slower one."""
+
+    def __init__(self, n_channels: int, frames: int) -> None:
+        self.n_channels = _check_channels(n_channels)
+        if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 0:
+            raise FilterConfigError(f"frames: expected an integer >= 0 frames of delay, got {frames!r}")
+        self.frames = int(frames)
+        self._ring = np.full((self.frames + 1, self.n_channels), np.nan)
+        self.frames_seen = 0
+
+    def reset(self) -> None:
+        """Forget every held sample."""
+        self._ring[...] = np.nan
+        self.frames_seen = 0
+
+    def step(self, sample: ArrayLike) -> FloatArray:
+        """Take one sample (n_channels,), return the one ``frames`` samples back (a copy)."""
+        x = np.asarray(sample, dtype=float)
+        if x.shape != (self.n_channels,):
+            raise SignalShapeError(f"sample: expected shape ({self.n_channels},), got {x.shape}")
+        L = self.frames + 1
+        self._ring[self.frames_seen % L] = x
+        self.frames_seen += 1
+        return self._ring[self.frames_seen % L].copy() if self.frames else x.copy()
+
+
 def _close_segment(sos: FloatArray, zi_unit: FloatArray, y: FloatArray, x_tail: FloatArray,
                    state: FloatArray) -> FloatArray:
     """Backward pass that ends a segment as ``sosfiltfilt`` ends a signal, per channel (columns).

@@ -46,7 +46,8 @@ from .drivers import angle_zero_offset, raw_driver_angles
 from .dynamics import ExternalLoad, FrameResult, InverseDynamicsSolver
 from .errors import (ConvergenceError, InvalidDriverError, InvalidForceError, LegfootError,
                      SingularConfigurationError)
-from .filters import CausalButterworth, FixedLagSmoother, zero_phase
+from .filters import (CausalButterworth, DelayLine, FilterConfigError, FixedLagSmoother, group_delay_frames,
+                      lag_frames_for, zero_phase)
 from .kernels import packed, streaming as stream_kernels
 from .kernels.streaming import StreamDriverTables
 from .guards import InputWarning, RigidReference, rigid_frame_departures, rigid_reference
@@ -59,8 +60,15 @@ from .screen import FrameScreen
 
 Array = NDArray[np.float64]
 
-STAGES: Final[tuple[str, ...]] = ("zero_phase", "fixed_lag", "causal", "none")
-"""Filter stages: ``zero_phase`` only through ``run_trial`` (it needs the whole trial)."""
+STAGES: Final[tuple[str, ...]] = ("zero_phase", "fixed_lag", "causal", "none", "controller")
+"""Filter stages: ``zero_phase`` only through ``run_trial`` (it needs the whole trial);
+``controller`` the estimate of the newest frame for a controller (``LegProcessor``)."""
+
+DEFAULT_LAG_MS: Final[float] = 300.0
+"""The fixed-lag smoother's lag when neither ``lag_frames`` nor ``lag_ms`` is given, ms: the
+shortest (in 25 ms steps) that keeps every joint moment within about 1 % RMS of its peak of
+``legfoot process`` at 100, 150 and 300 Hz on the chiba and synthetic trials (worst 0.81 %,
+talocrural 0.04 %; docs/validation.md, benchmarks/bench_lag_error.py)."""
 
 QUALITY_MISSING_MARKERS: Final[int] = 1
 """A marker the drivers or the load's body need is missing: no kinetics."""
@@ -88,6 +96,9 @@ QUALITY_IMPLAUSIBLE_INPUT: Final[int] = 128
 QUALITY_NOT_SOLVED: Final[int] = 512
 """The inverse dynamics found no solution for the frame's drivers (no convergence, a singular
 constraint Jacobian, leg axes that are not orthonormal): no kinetics."""
+QUALITY_NOT_REQUESTED: Final[int] = 1024
+"""The frame was pushed with ``solve=False``: every rule advanced, the inverse dynamics were
+skipped on request (no kinetics; not a fault of the data)."""
 QUALITY_SETTLING: Final[int] = 256
 """The stream's filter and derivative estimates restart (the stream's start, after a gap in the
 markers the drivers need, after a step in the frame times): no kinetics until they are valid
@@ -98,7 +109,7 @@ REASONS: Final[dict[int, str]] = {
     QUALITY_UNMEASURED_CONTACT: "unmeasured contact", QUALITY_COP_OUTSIDE_FOOT: "COP outside the foot",
     QUALITY_RIGID_FAULT: "marker fault in a rigid segment", QUALITY_LOAD_UNKNOWN: "plate force unknown",
     QUALITY_IMPLAUSIBLE_INPUT: "input beyond bounds", QUALITY_SETTLING: "estimates settling after a restart",
-    QUALITY_NOT_SOLVED: "no solution of the model"}
+    QUALITY_NOT_SOLVED: "no solution of the model", QUALITY_NOT_REQUESTED: "not solved on request (solve=False)"}
 NO_KINETICS: Final[int] = (QUALITY_MISSING_MARKERS | QUALITY_SHARED_PLATE | QUALITY_UNMEASURED_CONTACT
                            | QUALITY_COP_OUTSIDE_FOOT | QUALITY_RIGID_FAULT | QUALITY_LOAD_UNKNOWN
                            | QUALITY_IMPLAUSIBLE_INPUT | QUALITY_SETTLING)
@@ -132,6 +143,8 @@ _VECTORS = (("midfoot_a", "v2"), ("midfoot_a", "v10"), ("toes", "v9"), ("rearfoo
             ("rearfoot", ("P5", "P6")), ("midfoot_b", ("P3", "P4")), ("leg_b", "v6"), ("rearfoot", "v5"),
             ("leg_b", "v12"), ("leg_a", "v7"), ("leg_a", ("P8", "P9")))
 """The model vectors the driver kernel measures: (body, slot or (slot a, slot b) for a - b)."""
+_NEWEST: Final[int] = 5
+"""``LegProcessor._solve`` kind of the controller stage: the newest entry, derivatives from the causal rows."""
 _IDX = {m: i for i, m in enumerate(PROTOCOL_MARKERS)}
 _SOLE_OUTLINE = np.array([_IDX[m] for m in SOLE_MARKERS], dtype=np.int64)
 _SOLE_CONTACT = np.array([_IDX[m] for m in SOLE_CONTACT_MARKERS], dtype=np.int64)
@@ -146,20 +159,48 @@ GAP_STEP: Final[float] = 1.5
 the stream restarts (``LegProcessor.push``)."""
 
 
+def _lag_frames(lag_frames: int | None, lag_ms: float | None, rate_hz: float) -> int:
+    """The smoother lag in frames from ``lag_frames`` or ``lag_ms`` (``filters.lag_frames_for``)."""
+    if lag_frames is not None and lag_ms is not None:
+        raise LegConfigError(f"lag: expected lag_frames or lag_ms, not both (got {lag_frames!r} frames and "
+                             f"{lag_ms!r} ms)")
+    if lag_ms is not None:
+        try:
+            return lag_frames_for(lag_ms, rate_hz)
+        except FilterConfigError as exc:
+            raise LegConfigError(str(exc)) from None
+    if lag_frames is None:
+        return lag_frames_for(DEFAULT_LAG_MS, rate_hz)
+    if isinstance(lag_frames, bool) or not isinstance(lag_frames, (int, np.integer)) or lag_frames < 0:
+        raise LegConfigError(f"lag_frames: expected a whole number of frames >= 0, got {lag_frames!r}")
+    return int(lag_frames)
+
+
+def causal_delays(rate_hz: float, marker_cutoff_hz: float, force_cutoff_hz: float) -> tuple[int, int]:
+    """Whole frames by which the causal stage's markers and plates lag their inputs: each filter's
+    group delay at 0 Hz (``filters.group_delay_frames``: a ramp lags by exactly that) rounded to
+    the nearest frame. The compensated causal stage holds the plates back by the difference, so
+    that a frame's load acts on the positions of the same instant, and dates each output by the
+    markers' delay (at 100/150/300 Hz, 6 and 16 Hz: 5/8/16 and 2/3/6 frames)."""
+    return (int(round(group_delay_frames(rate_hz, marker_cutoff_hz))),
+            int(round(group_delay_frames(rate_hz, force_cutoff_hz))))
+
+
 def settle_frames(stage: str, rate_hz: float, marker_cutoff_hz: float, lag_frames: int, padlen: int) -> int:
     """Frames after a stream (re)start whose estimates are not yet valid, by filter stage.
 
     ``fixed_lag``: until the smoother has redone a segment's start from its odd extension (it
     needs ``padlen + 1`` samples of the segment; before that it starts from the first sample's
     steady state), i.e. ``padlen + 1 - lag_frames`` frames, none from a lag of ``padlen + 1``.
-    ``causal``: one period of the marker cutoff (``rate_hz / marker_cutoff_hz`` frames), the
-    time the restarted filter's transient takes to die out. ``zero_phase``: none (every segment
+    ``causal`` and ``controller`` (whose velocities and accelerations are the causal filter's): one
+    period of the marker cutoff (``rate_hz / marker_cutoff_hz`` frames), the time the restarted
+    filter's transient takes to die out. ``zero_phase``: none (every segment
     is filtered whole, with odd padding at both ends). Measured on chiba a03 (docs/guards.md):
     without it, joint moments after a gap were off by up to 36 N·m (fixed lag 10) and 130 N·m
     (causal) in the first frames, under 1 N·m past these counts."""
     if stage == "fixed_lag":
         return max(0, int(padlen) + 1 - int(lag_frames))
-    if stage == "causal":
+    if stage in ("causal", "controller"):  # controller: its derivatives come from a causal filter
         return int(math.ceil(rate_hz / marker_cutoff_hz))
     return 0
 
@@ -244,13 +285,16 @@ class LegProcessor:
     in m, or None) let a planted foot that covers a plate count as on it even with the COP
     between both feet (a plate without an outline uses the COP distance alone)."""
 
-    def __init__(self, calibration: Calibration, *, rate_hz: float, stage: str = "fixed_lag", lag_frames: int = 10,
+    def __init__(self, calibration: Calibration, *, rate_hz: float, stage: str = "fixed_lag",
+                 lag_frames: int | None = None, lag_ms: float | None = None,
                  n_plates: int = 0, plate_outlines: list[Array | None] | None = None,
-                 options: LegOptions | None = None, upstream_settle_frames: int | None = None) -> None:
+                 options: LegOptions | None = None, upstream_settle_frames: int | None = None,
+                 compensate_delay: bool = True) -> None:
         if stage not in STAGES:
             raise LegConfigError(f"stage: expected one of {STAGES}, got {stage!r}")
         if not (isinstance(rate_hz, (int, float, np.floating)) and rate_hz > 0):
             raise LegConfigError(f"rate_hz: expected a positive frame rate, got {rate_hz!r}")
+        lag = _lag_frames(lag_frames, lag_ms, float(rate_hz))
         if isinstance(n_plates, bool) or not isinstance(n_plates, (int, np.integer)) or n_plates < 0:
             raise LegConfigError(f"n_plates: expected a whole number >= 0, got {n_plates!r}")
         self.options = options or LegOptions()
@@ -269,17 +313,42 @@ class LegProcessor:
         n_m = 2 * 3 * len(PROTOCOL_MARKERS)
         n_p = max(9 * self.n_plates, 1)
         o = self.options
+        self.compensate_delay = bool(compensate_delay) and stage == "causal"
+        """The causal stage lines its plates up with its markers and dates its outputs by the markers'
+        group delay (``causal_delays``); False gives the causal stage as it was (for comparison)."""
+        self._plate_delay: DelayLine | None = None
+        self._deriv_filter: CausalButterworth | None = None
+        marker_delay = 0  # frames between the newest input and the state the filtered markers describe
         if stage == "fixed_lag":
-            self._mf = FixedLagSmoother(n_m, rate_hz, o.marker_cutoff_hz, lag_frames)
-            self._pf = FixedLagSmoother(n_p, rate_hz, o.force_cutoff_hz, lag_frames)
-            self.lag_frames = int(lag_frames) + 1
+            self._mf = FixedLagSmoother(n_m, rate_hz, o.marker_cutoff_hz, lag)
+            self._pf = FixedLagSmoother(n_p, rate_hz, o.force_cutoff_hz, lag)
+            marker_delay = lag
         elif stage == "causal":
             self._mf = CausalButterworth(n_m, rate_hz, o.marker_cutoff_hz)
             self._pf = CausalButterworth(n_p, rate_hz, o.force_cutoff_hz)
-            self.lag_frames = 1
-        else:  # none; zero_phase filters the whole trial in run_trial, then pushes it through unfiltered
+            if self.compensate_delay:
+                marker_delay, plate_delay = causal_delays(self.rate_hz, o.marker_cutoff_hz, o.force_cutoff_hz)
+                self._plate_delay = DelayLine(n_p, marker_delay - plate_delay)
+        else:  # none, controller; zero_phase filters the whole trial in run_trial, then pushes it through unfiltered
             self._mf = self._pf = _Identity()
-            self.lag_frames = 1
+            if stage == "controller":  # velocities and accelerations from causally filtered markers of this leg
+                self._deriv_filter = CausalButterworth(3 * len(PROTOCOL_MARKERS), rate_hz, o.marker_cutoff_hz)
+        self._filter_delay = marker_delay
+        self.lag_frames = marker_delay + (0 if stage == "controller" else 1)
+        """Frames between the newest input and the input frame an output describes (``LegFrame.frame``,
+        whose capture time ``LegFrame.time_s`` is): the filter's delay plus the central differences' frame
+        (fixed_lag: lag + 1; causal: the markers' group delay in frames + 1, or 1 without
+        ``compensate_delay``; none: 1; controller: 0)."""
+        self.smoother_lag_frames = lag if stage == "fixed_lag" else 0
+        """The fixed-lag smoother's lag (frames; ``lag_frames`` or ``lag_ms`` at the rate), 0 in other stages."""
+        self.derivative_delay_frames = (int(round(group_delay_frames(self.rate_hz, o.marker_cutoff_hz))) + 1
+                                        if stage == "controller" else 0)
+        """controller: how much older (frames) the state of the velocities and accelerations is than the
+        frame (the causal filter's group delay + the central difference's frame); 0 in other stages."""
+        self.residual_delay_s = (group_delay_frames(self.rate_hz, o.marker_cutoff_hz) - marker_delay) / self.rate_hz \
+            if stage == "causal" else 0.0
+        """How much older (s) the state the filtered markers describe is than the output's ``time_s``: the
+        causal filter's group delay (its rounding to whole frames when compensated), 0 in other stages."""
         if stage == "none":  # the upstream filter's restarts show as gaps in its outputs
             up = (settle_frames("causal", rate_hz, o.marker_cutoff_hz, 0, 0) if upstream_settle_frames is None
                   else upstream_settle_frames)
@@ -287,7 +356,7 @@ class LegProcessor:
                 raise LegConfigError(f"upstream_settle_frames: expected a whole number >= 0, got {up!r}")
             self.settle_frames = int(up)
         else:
-            self.settle_frames = settle_frames(stage, rate_hz, o.marker_cutoff_hz, int(lag_frames),
+            self.settle_frames = settle_frames(stage, rate_hz, o.marker_cutoff_hz, lag,
                                                getattr(self._mf, "padlen", 0))
         """Frames after a restart of the estimates that get no kinetics (``settle_frames``;
         stage ``none``: the upstream filter's, ``upstream_settle_frames``, by default as if causal)."""
@@ -301,6 +370,10 @@ class LegProcessor:
         self._screened: deque[bool] = deque(maxlen=self.lag_frames + 3)
         self._window: deque[_Entry] = deque(maxlen=4)
         self._rows3, self._rows4 = np.empty((3, 19)), np.empty((4, 19))  # driver rows of a derivative stencil
+        self._raw_in: deque[tuple[Array, Array]] = deque(maxlen=self._filter_delay + 1)
+        """causal (compensated): the latest raw inputs (markers, plate filter input), for the end of a stream."""
+        self._deriv_rows: deque[Array | None] = deque(maxlen=3)
+        """controller: driver rows of the causally filtered markers of the latest frames."""
         self._emitted_first = False
         # driver kernel inputs: each model vector as (marker frame, its coordinates in that frame's reference pose)
         self._side_sign = float(side_sign(self.side))
@@ -349,12 +422,16 @@ class LegProcessor:
         self.frames_in = 0
         self.frames_out = 0
         self.frames_without_kinetics = 0
+        self.frames_skipped = 0
+        """Frames that came out unsolved because they were pushed with ``solve=False``."""
         self.counts: dict[int, int] = {bit: 0 for bit in REASONS}
         self.reset()
 
     @property
     def lag_s(self) -> float:
-        """Delay of the outputs behind the inputs, s (causal: plus the filter's group delay)."""
+        """Delay of the outputs behind the inputs, s: ``lag_frames / rate_hz``, from the newest input
+        frame's capture to that of the frame an output describes (causal without
+        ``compensate_delay``: the state is older still by ``residual_delay_s``)."""
         return self.lag_frames / self.rate_hz
 
     def set_plate_outlines(self, plate_outlines: list[Array | None] | None) -> None:
@@ -372,19 +449,25 @@ class LegProcessor:
 
     # ------------------------------------------------------------------ streaming API
     def push(self, time_s: float, own_m: Array, other_m: Array | None = None,
-             plates: Array | None = None) -> LegFrame | None:
+             plates: Array | None = None, *, solve: bool = True) -> LegFrame | None:
         """Take one frame: ``own_m`` and ``other_m`` (13, 3) in ``PROTOCOL_MARKERS`` order (NaN
         when occluded; ``other_m`` None when the other leg is not tracked), ``plates`` (P, 9)
         each plate's force (N), COP (m), free moment (N·m), lab frame, NaN when unknown.
-        Returns the estimate of the frame ``lag_frames`` back, or None while the pipeline fills."""
-        out = self._push(time_s, own_m, other_m, plates, False)
+        Returns the estimate of the frame ``lag_frames`` back (``LegFrame.frame``), or None while
+        the pipeline fills. ``solve=False``: every stateful rule advances (filters, derivative
+        window, plate owners, floors, settling, the restart rule) but the inverse dynamics of the
+        frame that comes out is skipped (``result`` None, flagged ``QUALITY_NOT_REQUESTED``,
+        counted in ``frames_skipped``): a consumer that is behind pushes the frames it will not
+        publish cheaply and solves the newest; a solved frame equals the one of a stream solved
+        throughout."""
+        out = self._push(time_s, own_m, other_m, plates, False, solve)
         return out[-1] if out else None
 
     def push_all(self, time_s: float, own_m: Array, other_m: Array | None = None,
-                 plates: Array | None = None) -> list[LegFrame]:
+                 plates: Array | None = None, *, solve: bool = True) -> list[LegFrame]:
         """``push`` that also returns the stream's first frame: every input frame comes out of
         ``push_all`` + ``flush``, in order."""
-        return self._push(time_s, own_m, other_m, plates, True)
+        return self._push(time_s, own_m, other_m, plates, True, solve)
 
     def _plates_in(self, plates: Array | None) -> tuple[Array, bool]:
         """Filter input (P * 9) of one frame's plates (``plate_filter_input``), screened
@@ -400,7 +483,7 @@ class LegProcessor:
         return plate_filter_input(p, self.threshold_n), screened
 
     def _push(self, time_s: float, own_m: Array, other_m: Array | None, plates: Array | None,
-              first: bool) -> list[LegFrame]:
+              first: bool, solve: bool = True) -> list[LegFrame]:
         own = np.asarray(own_m, dtype=float).reshape(-1)
         other = np.full(39, np.nan) if other_m is None else np.asarray(other_m, dtype=float).reshape(-1)
         if own.shape != (39,) or other.shape != (39,):
@@ -411,39 +494,63 @@ class LegProcessor:
             # frames were lost (or the clock stepped): the filters and derivatives would bridge the step as if
             # it were one frame, so the stream ends here and a new one starts with this frame
             self.restarts += 1
-            restart = self.flush()
+            restart = self._flush(solve)
         self.frames_in += 1
         both = np.concatenate([own, other])
         screened = self.screen.markers(both.reshape(26, 3))
-        mk = self._mf.step(both).reshape(2, 13, 3)
         plate_in, plate_screened = self._plates_in(plates)
         screened = screened or plate_screened
-        pl = self._pf.step(plate_in)
         self._times.append(t)
         fault = self._rigid is not None and _rigid_fault(both[:39].reshape(13, 3), self._rigid_args, self._departures)
         self._faults.append(fault)
         self._screened.append(screened)
         if fault:
             self._recent_faults.append(self.frames_in - 1)
-        delay = self.lag_frames - 1  # filter delay in frames (fixed_lag: its lag; causal, none: 0)
+        if self._deriv_filter is not None:
+            self._controller_derivatives(both)
+        if self._plate_delay is not None:
+            self._raw_in.append((both, plate_in))
+        return restart + self._filtered(both, plate_in, 0, first, solve)
+
+    def _filtered(self, both: Array, plate_in: Array, ahead: int, first: bool, solve: bool) -> list[LegFrame]:
+        """One sample through the filter stage and, once the stage's delay has passed, the entry of
+        the frame it describes into the window; ``ahead``: samples of the stream's end extension
+        (``_flush``) already fed after the newest input frame."""
+        mk = self._mf.step(both).reshape(2, 13, 3)
+        pl = self._pf.step(plate_in)
+        delay = self._filter_delay - ahead  # frames between the newest input and the described one
+        if self._plate_delay is not None:  # the plates' (shorter) group delay made up to the markers'
+            pl = self._plate_delay.step(pl)
+            if len(self._raw_in) > delay:
+                # a plate value unknown as it came in is unknown in the frame it describes (a NaN passes the
+                # filter at once, its values with the group delay)
+                pl = np.where(np.isnan(self._raw_in[-1 - delay][1]), np.nan, pl)
         if len(self._times) <= delay:
-            return restart
+            return []
         self._add(self.frames_in - 1 - delay, self._times[-1 - delay], mk[0], mk[1], pl, self._faults[-1 - delay],
                   self._screened[-1 - delay])
-        return restart + self._due(first)
+        return self._due(first, solve)
 
-    def _due(self, first: bool) -> list[LegFrame]:
+    def _controller_derivatives(self, both: Array) -> None:
+        """controller: this leg's markers through the causal filter, their driver row kept for the
+        velocities and accelerations (``_due``)."""
+        own = self._deriv_filter.step(both[:39])
+        self._deriv_rows.append(self._drivers_of(own.reshape(13, 3)))
+
+    def _due(self, first: bool, solve: bool = True) -> list[LegFrame]:
         """The frames the window completes: its middle one (central differences) and, once per
-        stream, with ``first``, the stream's first frame (one-sided)."""
+        stream, with ``first``, the stream's first frame (one-sided); controller: its newest."""
         w = len(self._window)
+        if self.stage == "controller":
+            return [self._solve(w - 1, _NEWEST, solve)]
         if w < 3:
             return []
         out = []
         if not self._emitted_first:
             self._emitted_first = True
             if first:
-                out.append(self._solve(w - 3, 4))
-        out.append(self._solve(w - 2, 0))
+                out.append(self._solve(w - 3, 4, solve))
+        out.append(self._solve(w - 2, 0, solve))
         return out
 
     def _add(self, frame: int, time_s: float, own: Array, other: Array, plates: Array, raw_fault: bool,
@@ -461,9 +568,14 @@ class LegProcessor:
     def flush(self) -> list[LegFrame]:
         """End the stream: the estimates of every frame still held, oldest first (fixed_lag: the
         smoother takes the newest sample as the end of the signal, as ``zero_phase`` ends a
-        trial; every stage: the last frame with one-sided differences). Then a new stream starts
+        trial; causal: the inputs are continued by their odd extension about the newest sample
+        (as ``zero_phase`` pads a trial's end) through the filters for the frames its delay
+        holds; every stage: the last frame with one-sided differences). Then a new stream starts
         at the next ``push`` (filters, windows, warm start, plate owners and floors reset; frame
         numbers go on)."""
+        return self._flush(True)
+
+    def _flush(self, solve: bool) -> list[LegFrame]:
         out: list[LegFrame] = []
         if isinstance(self._mf, FixedLagSmoother) and self._mf.frames_seen:
             lag = self._mf.lag_frames
@@ -473,21 +585,31 @@ class LegProcessor:
             for j in range(max(0, lag - self._mf.frames_seen), lag):
                 self._add(self.frames_in - lag + j, times[j - lag], mks[j, 0], mks[j, 1], pls[j], faults[j - lag],
                           screened[j - lag])
-                out += self._due(True)
+                out += self._due(True, solve)
+        elif self._plate_delay is not None and self._raw_in:
+            raw = list(self._raw_in)
+            newest_m, newest_p = raw[-1]
+            for i in range(1, self._filter_delay + 1):
+                # the odd extension about the newest sample (about the stream's first sample where it is shorter)
+                back_m, back_p = raw[max(len(raw) - 1 - i, 0)]
+                out += self._filtered(2.0 * newest_m - back_m, 2.0 * newest_p - back_p, i, True, solve)
         w = len(self._window)
-        if w >= 3:
-            out.append(self._solve(w - 1, 1 if w == 4 else 3))
+        if w >= 3 and self.stage != "controller":
+            out.append(self._solve(w - 1, 1 if w == 4 else 3, solve))
         self.reset()
         return out
 
     def reset(self) -> None:
         """Forget the stream (filters, windows, warm start, plate owners, floors); counters stay."""
-        for f in (self._mf, self._pf):
-            f.reset()
+        for f in (self._mf, self._pf, self._plate_delay, self._deriv_filter):
+            if f is not None:
+                f.reset()
         self._times.clear()
         self._faults.clear()
         self._screened.clear()
         self._recent_faults.clear()
+        self._raw_in.clear()
+        self._deriv_rows.clear()
         self._settle_left = self.settle_frames  # a stream's start is a restart of the estimates
         self._window.clear()
         self.solver.reset()
@@ -566,26 +688,38 @@ class LegProcessor:
         row[10:] = leg.reshape(9)
         return row
 
-    def _solve(self, i: int, kind: int) -> LegFrame:
+    def _solve(self, i: int, kind: int, solve: bool = True) -> LegFrame:
         """Kinetics of window entry ``i`` (kind: the derivative stencil of
-        ``kernels.streaming.window_derivatives``; 0 = central around entry i)."""
+        ``kernels.streaming.window_derivatives``; 0 = central around entry i; ``_NEWEST``: the
+        controller's newest entry, its velocities and accelerations from the causal rows)."""
         win = list(self._window)
         cur = win[i]
-        if kind == 0:
+        if kind == _NEWEST:
+            rows = [cur]
+            before, after = (win[i - 1], cur) if i > 0 else (cur, cur)
+        elif kind == 0:
             rows = win[i - 1:i + 2]
         else:
             rows = {1: win[i - 3:i + 1], 2: win[i:i + 4], 3: win[i - 2:i + 1], 4: win[i:i + 3]}[kind]
-        if kind == 0:
+        if kind == _NEWEST:
+            pass
+        elif kind == 0:
             before, after = rows[0], rows[2]
         else:
             k = (1, 3, 0, 2, 0)[kind]
             before, after = (rows[k], rows[k + 1]) if k == 0 else (rows[k - 1], rows[k])
         span = after.time_s - before.time_s
+        if span <= 0.0:  # a stream's first frame: no speed known, taken as at rest
+            span = 1.0 / self.rate_hz
         self.frames_out += 1
         quality = 0
         drivers = None
         if any(e.row is None for e in rows):
             quality |= QUALITY_MISSING_MARKERS
+        elif kind == _NEWEST:
+            drivers, known = self._newest_drivers(cur.row)
+            if not known:  # right after a (re)start: the causal rows' window is not full yet
+                quality |= QUALITY_SETTLING
         else:
             h = (rows[2].time_s - rows[0].time_s) if kind == 0 else (rows[-1].time_s - rows[0].time_s) / (len(rows) - 1)
             r = self._rows3 if len(rows) == 3 else self._rows4
@@ -604,7 +738,7 @@ class LegProcessor:
             quality |= QUALITY_SETTLING
         if cur.raw_fault:
             quality |= QUALITY_RIGID_FAULT
-        elif (self._rigid is not None and self.stage != "none"
+        elif (self._rigid is not None and self.stage not in ("none", "controller")
               and any(abs(f - cur.frame) <= self._fault_support for f in self._recent_faults)
               and _rigid_fault(cur.own, self._rigid_args, self._departures)):
             quality |= QUALITY_RIGID_FAULT
@@ -637,6 +771,11 @@ class LegProcessor:
                     self.counts[bit] += 1
             self.solver.reset()  # the next solved frame is not the successor of the last one
             load = None
+        elif not solve:
+            quality |= QUALITY_NOT_REQUESTED
+            self.frames_skipped += 1
+            self.counts[QUALITY_NOT_REQUESTED] += 1
+            self.solver.reset()
         else:
             try:
                 result = self.solver.solve(drivers, load, time_s=cur.time_s, frame=cur.frame)
@@ -651,6 +790,27 @@ class LegProcessor:
         angles = None if drivers is None else drivers.angles + self.angle_offset
         return LegFrame(cur.time_s, cur.frame, cur.own, drivers, angles, result, load, foot, contact,
                         plate_index if contact else -1, summed, body, on_ground, quality)
+
+    def _newest_drivers(self, row: Array) -> tuple[DriverSample, bool]:
+        """controller: the drivers of the newest frame, its pose from ``row`` (the frame's own
+        markers), its velocities and accelerations the central differences of the causally
+        filtered markers' driver rows of the last three frames (``derivative_delay_frames``
+        older: measured, their age costs far less than their noise would); NaN, and False, until
+        those rows are known."""
+        rows = self._deriv_rows
+        vel, acc, omega, alpha = np.empty(19), np.empty(19), np.empty(3), np.empty(3)
+        known = len(rows) == 3 and all(r is not None for r in rows)
+        if known:
+            r = self._rows3
+            for j in range(3):
+                r[j] = rows[j]
+            stream_kernels.window_derivatives(r, 0, self._times[-1] - self._times[-3], vel, acc, omega, alpha)
+        else:
+            for a in (vel, acc, omega, alpha):
+                a[:] = np.nan
+        drivers = DriverSample(row[:7].copy(), vel[:7], acc[:7], row[7:10].copy(), vel[7:10], acc[7:10],
+                               row[10:19:3].copy(), row[11:19:3].copy(), omega, alpha)
+        return drivers, known
 
     def _foot_load(self, cur: _Entry, before: _Entry, after: _Entry,
                    span: float) -> tuple[Array, int, int, bool, bool]:
@@ -827,4 +987,5 @@ def _rigid_fault(p: Array, ref: RigidReference | tuple, out: Array) -> bool:
 
 __all__ = ["plate_filter_input", "LegProcessor", "LegFrame", "LegOptions", "LegConfigError", "STAGES", "QUALITY_MISSING_MARKERS",
            "QUALITY_FILLED", "QUALITY_SHARED_PLATE", "QUALITY_UNMEASURED_CONTACT", "QUALITY_COP_OUTSIDE_FOOT",
-           "QUALITY_RIGID_FAULT", "QUALITY_LOAD_UNKNOWN", "NO_KINETICS", "REASONS"]
+           "QUALITY_RIGID_FAULT", "QUALITY_LOAD_UNKNOWN", "QUALITY_NOT_REQUESTED", "NO_KINETICS", "REASONS",
+           "DEFAULT_LAG_MS", "causal_delays", "settle_frames"]
