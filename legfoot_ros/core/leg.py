@@ -9,17 +9,24 @@ ground on the foot) come in. Then, once each:
 1. **Filter stage** (``stage``): markers low-pass at ``marker_cutoff_hz``, each plate's force and
    free moment at ``force_cutoff_hz`` over the whole stream and its COP within contact only
    (3rd-order Butterworth). ``zero_phase`` (the whole trial at once, ``run_trial``), ``fixed_lag``
-   (zero phase over a sliding window, ``lag_frames`` of delay), ``causal`` (one pass, no
-   look-ahead) or ``none`` (inputs filtered upstream).
+   (zero phase over a sliding window, a lag of ``lag_frames`` or ``lag_ms``), ``causal`` (one
+   pass, no look-ahead; the plates held back to the markers' group delay and each output dated
+   by it, ``causal_delays``), ``none`` (inputs filtered upstream) or ``controller`` (the newest
+   frame's markers and plates unfiltered: the estimate a controller gets; its velocities and
+   accelerations from a causal filter of the markers, ``derivative_delay_frames`` older).
 2. **Drivers**: joint angles and knee pose from the filtered markers (compiled
    ``segment_frames`` + driver angles), derivatives by central differences over the neighbouring
    frames (one frame of lag; one-sided at the ends of a stream).
+
+An output describes the input frame ``LegFrame.frame`` (captured at ``LegFrame.time_s``),
+``lag_frames`` before the newest input: a consumer stamps it with that frame's capture time.
 3. **Plates to this foot**: per plate, the ownership rule ``forceplates.PlateOwnership`` (which
    foot stands on it, hysteresis, shared plates) on the filtered plate and both feet's sole
    outlines; this foot's plates combined (``combine_wrenches``); contact = the combined vertical
    force at the threshold; the loaded body from where the COP falls (``loaded_region``).
 4. **Planted** (``contact.planted``): a foot on the ground off the plates has an unmeasured load.
-5. **Inverse dynamics** of the frames that have drivers and a known load (warm-started).
+5. **Inverse dynamics** of the frames that have drivers and a known load (each from the
+   forward kinematics of its drivers); skipped on request (``push(..., solve=False)``).
 
 Each frame gets a ``quality`` word (``QUALITY_*``): why it has no kinetics, or that it is
 flagged. Memory is fixed (ring buffers only). ``flush`` ends a stream and gives the frames still
