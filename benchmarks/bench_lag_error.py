@@ -65,7 +65,6 @@ SHORT = {"talocrural_flexion": "talocrural", "midtarsal_flexion": "mt flex", "mi
 POSE = ("angles", "knee_point", "knee_x", "knee_y")
 VELOCITIES = ("angular_velocity", "knee_velocity", "knee_omega")
 ACCELERATIONS = ("angular_acceleration", "knee_acceleration", "knee_alpha")
-TERMS = {"pose": POSE, "velocities": VELOCITIES, "accelerations": ACCELERATIONS}
 
 
 # ----------------------------------------------------------------------------- trials

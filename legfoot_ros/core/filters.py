@@ -12,6 +12,10 @@ force plates (1000 Hz). Three modes are offered here:
 * ``FixedLagSmoother``: streaming zero-phase estimate of the frame ``lag_frames`` back, with
   a fixed, stated delay ``lag_frames / rate_hz`` seconds; velocities and accelerations too.
 
+A lag given in time becomes frames by ``lag_frames_for`` (the one rule of every path);
+``group_delay_frames`` is the causal design's delay of a slow signal, ``DelayLine`` holds a
+signal back by whole frames (the causal leg stage aligns its plates with its markers so).
+
 Frequency-response facts (checked in ``test/test_core_filters.py``):
 
 * a single pass of the Butterworth design of any order is -3.01 dB (|H| = 1/sqrt 2) at the

@@ -290,7 +290,14 @@ class LegProcessor:
 
     ``n_plates`` plates come with every frame; ``plate_outlines`` (P entries of (4, 3) corners
     in m, or None) let a planted foot that covers a plate count as on it even with the COP
-    between both feet (a plate without an outline uses the COP distance alone)."""
+    between both feet (a plate without an outline uses the COP distance alone).
+
+    ``stage`` (``STAGES``); the fixed-lag smoother's lag as ``lag_frames`` or as ``lag_ms``
+    (``filters.lag_frames_for`` at ``rate_hz``; default ``DEFAULT_LAG_MS``); ``compensate_delay``
+    (causal only; False: the causal stage without its group delay compensated, for comparison).
+    What a consumer reads: ``lag_frames`` / ``lag_s`` (how far behind the newest input an output
+    is; its ``LegFrame.frame`` / ``time_s`` are the described frame's), ``residual_delay_s``,
+    ``derivative_delay_frames``, ``settle_frames``, ``frames_skipped``, ``counts``."""
 
     def __init__(self, calibration: Calibration, *, rate_hz: float, stage: str = "fixed_lag",
                  lag_frames: int | None = None, lag_ms: float | None = None,
