@@ -19,7 +19,8 @@ over the plate-stance frames both solve, in % of the offline peak (talocrural an
 first). Then, for the controller, the per-term table: each term of its estimate (pose, load,
 velocities, accelerations) swapped for the offline value of the same frame (what is left), and
 each term alone its own with the rest offline (what it costs), solved with the model's
-``InverseDynamicsSolver``; and two design alternatives measured the same way.
+``InverseDynamicsSolver``; and design alternatives measured the same way (other sources of the
+derivatives, of the pose and load).
 
 Trials: the shared chiba trials at their 150 Hz (walkNorm_NP1023a03 right and left, a04 right;
 left legs without plate stance are skipped), the same trials resampled to 100 and 300 Hz
@@ -27,7 +28,7 @@ left legs without plate stance are skipped), the same trials resampled to 100 an
 untouched, so that the stream box-averages them per new frame as the source would), and the
 synthetic walk written by ``legfoot synth --rate R`` (QTM TSV, read back as ``legfoot
 process`` reads it, with its static trial and the ``legfoot_synthetic`` map) at 100, 150 and
-300 Hz. Run time: about a minute (``--quick``: 150 Hz only).
+300 Hz. Run time: about a minute on the 2-core machine (``--quick``: 150 Hz only).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ from legfoot_ros.core.conventions import DOF_NAMES  # noqa: E402
 from legfoot_ros.core.dynamics import ExternalLoad, InverseDynamicsSolver  # noqa: E402
 from legfoot_ros.core.errors import LegfootError  # noqa: E402
 from legfoot_ros.core.kinematics import DriverSample  # noqa: E402
-from legfoot_ros.core.leg import LegProcessor  # noqa: E402
+from legfoot_ros.core.leg import LegOptions, LegProcessor  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "chiba_msfoot"
 CHIBA = (("walkNorm_NP1023a03.c3d", "right"), ("walkNorm_NP1023a04.c3d", "right"),
@@ -236,28 +237,40 @@ def term_table(result, sp, got, extra: dict[str, dict[int, DriverSample]] | None
 def alternatives(result, inp, sp_ctrl, got_ctrl, rate: float) -> tuple[dict, list[dict]]:
     """Design alternatives to the controller, solved like it: the derivatives of the fixed-lag
     stream at 67 ms, the newest it has at each frame (``lag_frames`` old), in place of the causal
-    ones; and the pose and load of the fixed-lag smoother's newest estimate (lag 0, the window's
-    end) in place of the raw frame's."""
+    ones; and, with the controller's derivatives, the pose and load of the fixed-lag smoother's
+    newest estimate (lag 0, the window's end), of the smoother 2 frames back, and of the causal
+    stage with 15 Hz markers, compensated (a few frames back), in place of the raw frame's."""
     _, fl = stream(result, inp, stage="fixed_lag", lag_ms=67.0)
     lag = LegProcessor(result.calibration, rate_hz=rate, stage="fixed_lag", lag_ms=67.0).lag_frames
     derivs = {k: fl[k - lag].drivers for k in got_ctrl if k - lag in fl and fl[k - lag].drivers is not None}
-    rows = []
-    _, end = stream(result, inp, stage="fixed_lag", lag_frames=0)
     solver = InverseDynamicsSolver(sp_ctrl.model, warm_start="forward_kinematics")
-    moments, used = [], []
-    for k in stance_frames(result, got_ctrl):
-        e = end.get(k)
-        if e is None or e.drivers is None or e.load is None:
-            continue
-        try:
-            r = solver.solve(_mix(e.drivers, got_ctrl[k].drivers, VELOCITIES + ACCELERATIONS), e.load)
-        except LegfootError:
-            continue
-        moments.append(r.joint_moments)
-        used.append(k)
-    rows.append({"case": "pose + load of the fixed-lag smoother's window end (lag 0)", "frames": len(used),
-                 "rms_over_peak_pct": rms_pct(result, used, moments)})
-    return {f"velocities + accelerations of fixed_lag 67 ms ({lag} frames old)": derivs}, rows
+    rows = []
+    fast = LegOptions(marker_cutoff_hz=15.0)
+    for label, kw in (("fixed-lag window end (lag 0)", {"stage": "fixed_lag", "lag_frames": 0}),
+                      ("fixed-lag 2 frames back", {"stage": "fixed_lag", "lag_frames": 2}),
+                      ("causal 15 Hz markers, compensated", {"stage": "causal", "options": fast})):
+        sp, other = stream(result, inp, **kw)
+        delay = sp.lag_frames - (0 if kw["stage"] == "controller" else 1)  # the pose needs no derivative frame
+        moments, used = [], []
+        for k in stance_frames(result, got_ctrl):
+            e = other.get(k)
+            if e is None or e.drivers is None or e.load is None:
+                continue
+            try:
+                r = solver.solve(_mix(e.drivers, got_ctrl[k].drivers, VELOCITIES + ACCELERATIONS), e.load)
+            except LegfootError:
+                continue
+            moments.append(r.joint_moments)
+            used.append(k)
+        rows.append({"case": f"pose + load: {label}, {delay} frames late", "frames": len(used),
+                     "delay_frames": delay, "rms_over_peak_pct": rms_pct(result, used, moments)})
+    age = sp_ctrl.derivative_delay_frames
+    old = {}
+    for k in got_ctrl:
+        if k - age >= 0 and np.isfinite(result.drivers.angles[k - age]).all():
+            old[k] = result.drivers.at(k - age)  # (only its velocities and accelerations are used)
+    return {f"offline velocities + accelerations, {age} frames old (as the controller's)": old,
+            f"velocities + accelerations: fixed_lag 67 ms, {lag} frames old": derivs}, rows
 
 
 # ----------------------------------------------------------------------------- main
@@ -334,7 +347,7 @@ def print_report(doc) -> None:
             print(_line(r["estimator"], r["delay_ms"], r["rms_over_peak_pct"]))
         print("  controller terms (each swapped for the offline value / alone its own):")
         for r in t["controller_terms"]:
-            print(_line("  " + r["case"], None, r["rms_over_peak_pct"], 60))
+            print(_line("  " + r["case"], None, r["rms_over_peak_pct"], 72))
         print()
     print("Worst over the trials of each rate (RMS % of the peak):")
     print(f"  {'rate':>5} {'estimator':<32} {'delay ms':>8} {head}")
