@@ -56,7 +56,7 @@ def main() -> int:
     playlist = capture_playlist(args.trial / "synthetic_walk.tsv", "legfoot_synthetic",
                                 args.trial / "synthetic_static.tsv", 0.0, float("inf"), "frame")
     frames = [[(topic, bytes(msg)) for topic, msg in ev.build(10**18)] for ev in playlist.events]
-    lag = [] if args.lag is None else ["-p", f"lag_frames:={args.lag}", "-p", "lag_ms:=-1.0"]
+    lag = [] if args.lag is None else ["-p", f"lag_frames:={args.lag}"]
     rclpy.init(args=["--ros-args", "-p", f"subject:={subject}", "-p", f"mode:={args.mode}", *lag,
                      "-p", f"controller:={'false' if args.no_controller else 'true'}",
                      "-p", f"filtered:={'true' if args.mode == 'prefiltered' else 'false'}"])

@@ -123,8 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Play the bundled sample recording (bags/synthetic_walk: a synthetic walk "
                                    "made by the model, markers with the lab-style labels R_M1.., 1000 Hz plates) "
                                    "through the node graph, as 'legfoot replay' does: calibrate the subject from "
-                                   "bags/synthetic_static.tsv, start the filter (fixed lag), dynamics and "
-                                   "recorder nodes as separate processes, play the sample in real time and "
+                                   "bags/synthetic_static.tsv, start the dynamics node (fixed lag) and the "
+                                   "recorder as separate processes, play the sample in real time and "
                                    "write DIR/recording/ (rosbag2 MCAP), DIR/legfoot.rrd and DIR/summary.json. "
                                    "With --offline: scale the model, generate the built-in synthetic walk, run "
                                    "whole-trial inverse dynamics in this process and write "
@@ -137,8 +137,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--offline", action="store_true",
                    help="whole-trial inverse dynamics of the built-in walk in this process, no node graph")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor for the graph (default 1)")
-    from legfoot_ros.cli_replay import add_namespace_option
+    from legfoot_ros.cli_replay import _late_ms, add_namespace_option
+    from legfoot_ros.graph import LATE_MS
     add_namespace_option(p)
+    p.add_argument("--late-ms", type=_late_ms, default=LATE_MS, metavar="MS",
+                   help=f"the graph's late bound, as for replay (default {LATE_MS:g})")
     _add_subject_options(p, required=False)
     p.add_argument("--cycles", type=_cycles, default=2, metavar="N",
                    help="number of gait cycles of 1.1 s each (default 2)")
@@ -336,7 +339,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         bags = sample_dir()
         return main(["replay", str(bags / "synthetic_walk"), "--markers", "legfoot_synthetic", "--static",
                      str(bags / "synthetic_static.tsv"), "--out", str(args.out), "--rate", str(args.rate),
-                     "--namespace", args.namespace, *(["--overwrite"] if args.overwrite else [])])
+                     "--namespace", args.namespace, "--late-ms", f"{args.late_ms:g}",
+                     *(["--overwrite"] if args.overwrite else [])])
     import numpy as np
     anth = _scale(args)
     from legfoot_ros.core import LegFootModel, inverse_dynamics_trial

@@ -179,7 +179,7 @@ def _live(args: argparse.Namespace) -> int:
         stages = tuple(n for n in specs if n.startswith("dynamics") or n == "filter")
         respawn = lambda: graph.respawn_dead(stages)  # noqa: E731
         try:
-            check_no_other_run(watch, tuple(specs), env)
+            check_no_other_run(watch, NODE_ROLES if args.nodes is None else tuple(specs), env)
             watch.interrupt = stops.check  # a stop signal while the graph starts ends the wait: stopped as at the end
             try:
                 stops.check()

@@ -651,33 +651,44 @@ def _milliseconds(text: str) -> float:
 
 
 def _late_ms(text: str) -> float:
-    v = _milliseconds(text)
-    if v < 1.0:
-        raise argparse.ArgumentTypeError(f"expected at least 1 ms, got {text!r}")
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected milliseconds, got {text!r}") from None
+    if not (math.isfinite(v) and 1.0 <= v <= 600_000.0):
+        raise argparse.ArgumentTypeError(f"expected 1 to 600000 ms, got {text!r}")
     return v
 
 
 def add_lag_options(p: argparse.ArgumentParser) -> None:
     """``--filter``, ``--lag-ms`` / ``--lag``, ``--late-ms`` of replay and live."""
-    from legfoot_ros.graph import LAG_MS, LATE_MS
+    from legfoot_ros.graph import LATE_MS
 
-    p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag", help="filter mode")
+    p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag",
+                   help="the recorded stream's filter: fixed_lag (default; zero phase over a sliding window, --lag-ms "
+                        "of delay) or causal (no look-ahead, 53-60 ms of group delay, stamped with the state it "
+                        "describes). The controller topic has its own estimate, at once")
     lag = p.add_mutually_exclusive_group()
     lag.add_argument("--lag-ms", type=_milliseconds, default=None, metavar="MS",
-                     help=f"fixed_lag lag in ms, whatever the camera rate (default {LAG_MS:g}; rounded to frames)")
+                     help=f"fixed_lag lag in ms, whatever the camera rate (default {DEFAULT_LAG_HELP} ms: every "
+                          "joint moment within about 1 %% of legfoot process; rounded to whole frames)")
     lag.add_argument("--lag", type=int, default=None, metavar="FRAMES", help="fixed_lag lag in frames instead")
     p.add_argument("--late-ms", type=_late_ms, default=LATE_MS, metavar="MS",
                    help=f"a frame published more than MS past its stated delay counts as late: the run then "
                         f"ends with exit status 1, as for losses (default {LATE_MS:g})")
 
 
+DEFAULT_LAG_HELP = "300"
+"""``core.leg.DEFAULT_LAG_MS`` as the help text states it (the parser loads no numba;
+test_cli checks the two agree)."""
+
+
 def lag_text(args: argparse.Namespace) -> str:
-    """' (lag 67 ms)' / ' (lag 10 frames)' of the console's first line ('' for causal)."""
-    from legfoot_ros.graph import LAG_MS
+    """' (lag 300 ms)' / ' (lag 10 frames)' of the console's first line ('' for causal)."""
     if args.filter != "fixed_lag":
         return ""
     return f" (lag {args.lag} frames)" if args.lag is not None else \
-        f" (lag {LAG_MS if args.lag_ms is None else args.lag_ms:g} ms)"
+        f" (lag {DEFAULT_LAG_HELP if args.lag_ms is None else f'{args.lag_ms:g}'} ms)"
 
 
 def graph_specs(args: argparse.Namespace, subject: Path, plates: int, with_filter: bool = True,
@@ -751,6 +762,23 @@ def _play_source(graph: Graph, watch, source_params: dict, env: dict, logs: Path
                   f"see {where}", file=sys.stderr)
 
 
+def _stop_source_first(graph: Graph, watch, dynamics: tuple[str, ...], timeout_s: float = 10.0) -> None:
+    """An interrupted replay: SIGINT the source (it sends its done message with the frames it
+    played), then wait a little for each dynamics node's done, so the frames its lag holds are
+    published and recorded before the graph stops."""
+    src = graph.procs.get("source")
+    if src is None or src.poll() is not None:
+        return
+    os.killpg(src.pid, signal.SIGINT)
+    try:
+        src.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return
+    for name in dynamics:
+        if name in graph.procs:
+            watch.wait_done(name, timeout_s)
+
+
 def _await_remote_source(args: argparse.Namespace, graph: Graph, watch, stages: tuple[str, ...],
                          local: tuple[str, ...], stops: StopSignals) -> None:
     """No source here (``--nodes``): run until the dynamics node (here or elsewhere) says done,
@@ -817,7 +845,9 @@ def _replay_run(args: argparse.Namespace, watch, stops: StopSignals, inventory, 
              if n.name != "source" and (n.name in local or n.name.startswith("dynamics_"))}
     source_params = next(n.parameters for n in nodes if n.name == "source")
     roles = (*specs, *(("source",) if "source" in local else ()))
-    check_no_other_run(watch, roles, env)
+    # the whole graph here: a legfoot node of any role on the domain is another run's (a filter node
+    # of another run would feed our recorder); with --nodes the others may be this run's, elsewhere
+    check_no_other_run(watch, NODE_ROLES if args.nodes is None else roles, env)
     graph = Graph(specs, env, logs, args.namespace)
     t0 = time.perf_counter()
     stages = tuple(n for n in specs if n.startswith("dynamics") or n == "filter")
@@ -837,7 +867,10 @@ def _replay_run(args: argparse.Namespace, watch, stops: StopSignals, inventory, 
         else:
             _await_remote_source(args, graph, watch, stages, local, stops)
     except RunInterrupted:
-        pass  # stopped as at the end; the summary says what was played
+        # stopped as at the end: the source says done with what it played, the stages flush what
+        # they hold (their lag), then the graph stops; the summary says what was played
+        watch.interrupt = None
+        _stop_source_first(graph, watch, tuple(f"dynamics_{side}" for side in legs) or ("dynamics",))
     finally:
         watch.interrupt = None
         graph.stop_all()

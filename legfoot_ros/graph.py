@@ -14,7 +14,7 @@ from typing import Final
 
 from . import wire
 
-__all__ = ["FILTER_MODES", "FILTER_PLACES", "LAG_MS", "LATE_MS", "NodeSpec", "GraphError", "recorded_outputs", "replay_nodes"]
+__all__ = ["FILTER_MODES", "FILTER_PLACES", "LATE_MS", "NodeSpec", "GraphError", "recorded_outputs", "replay_nodes"]
 
 FILTER_MODES: Final = ("causal", "fixed_lag")
 FILTER_PLACES: Final = ("node", "dynamics")
@@ -62,8 +62,6 @@ def _spec(name: str, module: str, parameters: dict[str, object], namespace: str,
                     {k: (str(v) if isinstance(v, Path) else v) for k, v in parameters.items()}, respawn, namespace)
 
 
-LAG_MS: Final = 67.0
-"""The recorded stream's default lag, ms (``lag_ms``)."""
 LATE_MS: Final = 100.0
 """An output published more than this past its stated delay is late, ms (``nodes._age``)."""
 
@@ -105,8 +103,9 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
         raise GraphError(f"lag_ms: expected a lag of 0 to 10000 ms, got {lag_ms!r}")
     if not (isinstance(late_ms, (int, float)) and 1.0 <= late_ms <= 600_000.0):
         raise GraphError(f"late_ms: expected 1 to 600000 ms, got {late_ms!r}")
-    lag = {"lag_frames": int(lag_frames), "lag_ms": -1.0} if lag_frames is not None else \
-        {"lag_frames": 0, "lag_ms": float(LAG_MS if lag_ms is None else lag_ms)}
+    # no lag given: the nodes' own default (core.leg.DEFAULT_LAG_MS)
+    lag = {"lag_frames": int(lag_frames)} if lag_frames is not None else \
+        ({"lag_ms": float(lag_ms)} if lag_ms is not None else {})
     if not (isinstance(rate, (int, float)) and rate > 0):
         raise GraphError(f"rate: expected a positive rate factor, got {rate!r}")
     out = Path(out)

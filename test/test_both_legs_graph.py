@@ -120,7 +120,7 @@ def test_replay_side_both_runs_a_dynamics_node_per_leg(tmp_path, monkeypatch, ca
     monkeypatch.setenv("ROS_DOMAIN_ID", str(40 + __import__("os").getpid() % 50))
     out = tmp_path / "both"
     assert main(["replay", str(TRIAL), "--markers", "chiba_msfoot", "--side", "both", "--out", str(out), "--rate", "3",
-                 "--no-rrd"]) == 0
+                 "--no-rrd", "--late-ms", "60000"]) == 0
     text = capsys.readouterr().out
     assert "dynamics R frames in 552  out 552" in text and "dynamics L frames in 552  out 552" in text
     doc = json.loads((out / "summary.json").read_text())

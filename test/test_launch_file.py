@@ -75,15 +75,17 @@ def test_the_launch_file_starts_the_launchers_graph(launch_file, tmp_path):
     assert {"input", "subject", "markers", "plates", "out", "rate", "filter_mode", "lag_frames", "filter_in",
             "recorder", "rrd", "namespace"} <= set(declared)
     args = argparse.Namespace(input="trial.c3d", markers="chiba_msfoot", out=Path(values["out"]), filter="fixed_lag",
-                              lag=20, rate=1.0, static=None, no_rrd=False, loop_for=None, namespace="/legfoot")
-    launcher = _replay_nodes(args, Path(values["subject"]), 3, True, True)
+                              lag=20, lag_ms=None, late_ms=100.0, rate=1.0, static=None, no_rrd=False, loop_for=None,
+                              namespace="/legfoot")
+    launcher = _replay_nodes(args, Path(values["subject"]), 3, False, True)
     assert [n.kwargs["executable"] for n in nodes] == [n.executable for n in launcher]
     assert [n.kwargs["name"] for n in nodes] == [n.node_name for n in launcher]
     assert [n.kwargs["parameters"] for n in nodes] == [[n.parameters] for n in launcher]
     assert [n.kwargs["respawn"] for n in nodes] == [n.name in ("filter", "dynamics") for n in launcher]
+    assert "legfoot_filter" not in [n.kwargs["name"] for n in nodes]  # the dynamics node filters (the default)
     assert all(n.kwargs["package"] == "legfoot_ros" for n in nodes)
-    assert [n.kwargs["namespace"] for n in nodes] == [n.namespace for n in launcher] == ["/legfoot"] * 4
-    specs = graph_specs(args, Path(values["subject"]), 3)
+    assert [n.kwargs["namespace"] for n in nodes] == [n.namespace for n in launcher] == ["/legfoot"] * 3
+    specs = graph_specs(args, Path(values["subject"]), 3, with_filter=False)
     by_name = {n.kwargs["name"]: n.kwargs["parameters"][0] for n in nodes}
     assert by_name["legfoot_dynamics"] == specs["dynamics"][1] and by_name["legfoot_recorder"] == specs["recorder"][1]
     assert by_name["legfoot_dynamics"]["filtered"] is False and by_name["legfoot_marker_source"]["exit_when_done"] is True
@@ -95,13 +97,17 @@ def test_the_launch_file_starts_the_launchers_graph(launch_file, tmp_path):
                 (key, v)
 
 
-def test_the_launch_file_leaves_out_the_filter_and_recorder_when_asked(launch_file, tmp_path):
-    """filter_in:=dynamics drops the filter node and recorder:=false the recorder; the source then
-    waits for the one listener left (the dynamics node)."""
+def test_the_launch_file_adds_the_filter_and_leaves_out_the_recorder_when_asked(launch_file, tmp_path):
+    """recorder:=false drops the recorder, and the source then waits for the one listener left
+    (the dynamics node); filter_in:=node adds the filter node, with the lag given in ms."""
     _, nodes = _launched(launch_file, {"input": "t.c3d", "subject": "s.yaml", "markers": "chiba_msfoot",
-                                       "filter_in": "dynamics", "recorder": "false"})
+                                       "recorder": "false"})
     assert [n.kwargs["name"] for n in nodes] == ["legfoot_dynamics", "legfoot_marker_source"]
     assert nodes[1].kwargs["parameters"][0]["wait_for_subscribers"] == 1
+    _, nodes = _launched(launch_file, {"input": "t.c3d", "subject": "s.yaml", "markers": "chiba_msfoot",
+                                       "filter_in": "node", "lag_ms": "150"})
+    params = {n.kwargs["name"]: n.kwargs["parameters"][0] for n in nodes}
+    assert params["legfoot_filter"]["lag_ms"] == params["legfoot_dynamics"]["lag_ms"] == 150.0
 
 
 def test_the_recorder_replaces_an_earlier_recording_only_with_overwrite(launch_file):

@@ -31,9 +31,11 @@ def _env(domain_offset: int) -> dict[str, str]:
 
 
 def _replay(out: Path, env: dict[str, str], rate: float = 0.2) -> subprocess.Popen:
+    """A slow replay (rate 0.2); a short lag (50 ms) so that its first second of playing has
+    joint states out, also when the launcher is killed and nothing is flushed."""
     return subprocess.Popen([sys.executable, "-m", "legfoot_ros.cli", "replay", str(BAGS / "synthetic_walk"),
                              "--markers", "legfoot_synthetic", "--static", str(BAGS / "synthetic_static.tsv"),
-                             "--out", str(out), "--rate", str(rate), "--no-rrd"],
+                             "--out", str(out), "--rate", str(rate), "--no-rrd", "--lag-ms", "50"],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
 
@@ -130,8 +132,9 @@ def test_nodes_die_with_a_killed_launcher(tmp_path, started):
 
 
 def test_a_run_refuses_to_start_beside_the_nodes_of_another(tmp_path):
-    """A filter node of another run alive on the domain (in the graph's namespace): the replay
-    refuses before its source plays, naming the node, the domain and what to do (exit 1)."""
+    """A filter node of another run alive on the domain (in the graph's namespace; this run's graph
+    has none: the dynamics node filters): the replay refuses before its source plays, naming the
+    node, the domain and what to do (exit 1)."""
     from legfoot_ros.cli_replay import _start
 
     env = _env(2)

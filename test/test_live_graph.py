@@ -78,7 +78,7 @@ def _run_live(emu: QtmEmulator, port: int, subject: Path | None, out: Path, duri
     subject options (default --subject SUBJECT). Returns summary.json."""
     cmd = [sys.executable, "-c", "import sys; from legfoot_ros.cli import main; sys.exit(main(sys.argv[1:]))",
            "live", "--qtm", f"127.0.0.1:{port}", "--markers", markers, *(who or ["--subject", str(subject)]),
-           "--out", str(out), "--filter", "fixed_lag", "--lag", str(LAG), "--no-rrd"]
+           "--out", str(out), "--filter", "fixed_lag", "--lag", str(LAG), "--no-rrd", "--late-ms", "60000"]
     out.mkdir(parents=True, exist_ok=True)
     log = open(out / "live.log", "w")
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ))
@@ -167,22 +167,23 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     # no --plates: every plate QTM has (asked before the graph starts), no warning about them
     assert doc["plates"] == {"read": len(trial.plates), "in_qtm": len(trial.plates), "requested": None}
     assert not doc["warnings"], doc["warnings"]
-    assert doc["filter_node"]["frames_out"] == n and doc["dynamics_node"]["frames_out"] == n
+    assert doc["dynamics_node"]["frames_out"] == n
     assert doc["frames_missing"]["frames"] == 0
     lat = doc["latency_ms"]["dynamics"]["processing"]
     assert lat["frames"] > 0.9 * n and lat["median_ms"] > 0
 
-    rec = read_recording(tmp_path / "live" / "recording", topics=[wire.MARKERS_TOPIC, wire.forceplate_topic(1)])
+    rec = read_recording(tmp_path / "live" / "recording", topics=[wire.MARKERS_TOPIC, wire.FORCEPLATES_TOPIC])
     st = _stamps(rec[wire.MARKERS_TOPIC])
     assert len(st) == n
     expected = np.array([round(float(t) * 1e9) for t in trial.markers.time_s], dtype=np.int64)
     assert np.array_equal(st - st[0], expected - expected[0])          # in order, QTM's times
     assert np.all(np.diff(st) == round(1e9 / trial.markers.rate_hz))   # 10 ms exactly
-    assert np.array_equal(_stamps(rec[wire.forceplate_topic(1)]), st)  # one wrench per frame, same stamp
+    assert np.array_equal(_stamps(rec[wire.FORCEPLATES_TOPIC]), st)    # one plate cloud per frame, same stamp
 
     rp = tmp_path / "replay"
     assert main(["replay", str(walk), "--markers", markers, "--subject", str(subject), "--out", str(rp),
-                 "--filter", "fixed_lag", "--lag", str(LAG), "--rate", str(RATE_SCALE), "--no-rrd"]) == 0
+                 "--filter", "fixed_lag", "--lag", str(LAG), "--rate", str(RATE_SCALE), "--no-rrd",
+                 "--late-ms", "60000"]) == 0
     live_m = _moments(tmp_path / "live" / "recording", trial.markers.rate_hz, n)
     replay_m = _moments(rp / "recording", trial.markers.rate_hz, n)
     assert np.array_equal(np.isfinite(live_m), np.isfinite(replay_m))
@@ -272,7 +273,7 @@ def test_duplicate_stray_and_stepped_back_timestamp_are_classified_and_stamps_ne
     assert len(st) == n - 1 and np.all(steps > 0)
     assert np.count_nonzero(np.abs(steps - period) > 1000) == 1          # only the stray's missing frame
     assert abs(int(steps.max()) - 2 * period) <= 1000
-    assert doc["filter_node"]["frames_in"] == doc["filter_node"]["frames_out"] == n - 1
+    assert doc["dynamics_node"]["frames_in"] == doc["dynamics_node"]["frames_out"] == n - 1
     js = _stamps(rec[wire.JOINT_STATES_TOPIC])
     assert len(js) == n - 1 and np.all(np.diff(js) > 0)
     diag = [s for _, m in rec[wire.DIAGNOSTICS_TOPIC] for s in mm.diagnostics_from_msg(m)

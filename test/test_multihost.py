@@ -117,7 +117,7 @@ def test_every_frame_crosses_three_hosts(tmp_path, lab_ok, subject, kind, discov
      ["--nodes: filter", "--filter-in dynamics"]),
     (["replay", str(WALK), "--markers", str(MAP), "--nodes", "recorder", "--no-recorder"], ["--nodes: recorder"]),
     (["replay", str(WALK), "--markers", str(MAP), "--nodes", "source", "--duration", "5"], ["--duration"]),
-    (["live", "--markers", str(MAP), "--nodes", "filter,dynamics"], ["--qtm", "--plates"]),
+    (["live", "--markers", str(MAP), "--nodes", "filter,dynamics", "--filter-in", "node"], ["--qtm", "--plates"]),
     (["live", "--markers", str(MAP), "--nodes", "dynamics", "--plates", "2"], ["--subject", "--static"]),
     (["discovery-server", "--address", "lab-host"], ["--address", "IPv4"]),
 ])

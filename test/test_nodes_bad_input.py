@@ -51,13 +51,12 @@ node = Node("bad_input_publisher")
 stream, latched, fast = _qos.stream(), _qos.latched(), _qos.control()
 pub_labels = node.create_publisher(mm.String, wire.MARKER_LABELS_TOPIC, latched)
 pub_markers = node.create_publisher(mm.PointCloud2, wire.MARKERS_TOPIC, stream)
-pub_wrench = {n: node.create_publisher(mm.WrenchStamped, wire.forceplate_topic(n, "wrench"), stream) for n in (1, 2)}
-pub_cop = {n: node.create_publisher(mm.PointStamped, wire.forceplate_topic(n, "cop"), stream) for n in (1, 2)}
+pub_plates = node.create_publisher(mm.PointCloud2, wire.FORCEPLATES_TOPIC, stream)
 pub_done = node.create_publisher(mm.String, wire.SOURCE_DONE_TOPIC, latched)
 pub_js = node.create_publisher(mm.JointState, wire.JOINT_STATES_BEST_EFFORT_TOPIC, fast)
 pub_labels.publish(mm.labels_msg(labels))
 deadline = time.monotonic() + 60
-while time.monotonic() < deadline and min(pub_markers.get_subscription_count(), pub_wrench[1].get_subscription_count()) < 3:
+while time.monotonic() < deadline and min(pub_markers.get_subscription_count(), pub_plates.get_subscription_count()) < 3:
     rclpy.spin_once(node, timeout_sec=0.05)
 time.sleep(1.0)
 garbage = b"\x00\x01\x00\x00" + bytes(range(7, 60))
@@ -65,17 +64,12 @@ n = len(inp.time_s)
 for k in range(n):
     stamp = mm.seconds_to_ns(inp.time_s[k])
     what = bad.get(k, "")
-    for p in (1, 2):
-        f = inp.plates[k, p - 1].copy()
-        if p == 1 and what == "plate_inf":
-            f[2] = np.inf
-        if p == 1 and what == "plate_huge":
-            f[2] = 3e5
-        if p == 1 and what == "plate_bytes":
-            pub_wrench[p].publish(garbage)
-        else:
-            pub_wrench[p].publish(mm.wrench_msg(f[0:3], f[6:9], stamp))
-        pub_cop[p].publish(mm.point_msg(f[3:6], stamp))
+    plates = inp.plates[k].copy()
+    if what == "plate_inf":
+        plates[0, 2] = np.inf
+    if what == "plate_huge":
+        plates[0, 2] = 3e5
+    pub_plates.publish(garbage if what == "plate_bytes" else mm.plates_cloud(plates, stamp))
     cloud = np.concatenate([inp.own_m[k], inp.other_m[k]])
     if what == "cloud_inf":
         cloud[3, 0] = np.inf
@@ -115,7 +109,7 @@ def run(tmp_path_factory):
     rec = tmp / "rec"
     try:
         g.start("dynamics", "dynamics", subject=subject, plates=2, summary_path=tmp / "dynamics.json")
-        g.start("filter", "filter", plates=2, summary_path=tmp / "filter.json")
+        g.start("filter", "filter", plates=2, summary_path=tmp / "filter.json", lag_frames=10)
         g.start("recorder", "recorder", out=rec, announced_wait_s=5.0,
                 topics=["/legfoot/*", "/diagnostics", "/orthosis/*"])
         g.start("controller", "orthosis_controller")
@@ -148,7 +142,7 @@ def test_every_node_lives_through_the_bad_messages_and_ends_cleanly(run):
 @pytest.mark.parametrize("node", ["dynamics", "filter"])
 def test_each_bad_kind_is_counted_in_the_summary(run, node):
     s = json.loads((run["tmp"] / f"{node}.json").read_text())
-    assert s["messages_malformed_by_topic"] == {"markers": 2, "forceplate1/wrench": 1}
+    assert s["messages_malformed_by_topic"] == {"markers": 2, "forceplates": 1}
     assert s["frames_screened"] == {screen.MARKER_NON_FINITE: 1, screen.MARKER_BEYOND_BOUND: 1,
                                     screen.PLATE_NON_FINITE: 1, screen.PLATE_BEYOND_BOUND: 1}
     assert s["frames_failed"] == {}
@@ -192,6 +186,6 @@ def test_diagnostics_name_the_kinds(run):
 
 def test_the_recorder_counts_what_it_could_not_write(run):
     s = json.loads((run["rec"] / "recorder_summary.json").read_text())
-    assert s["skipped"].get(wire.MARKERS_TOPIC, 0) >= 1 or s["skipped"].get(wire.forceplate_topic(1, "wrench"), 0) >= 1
+    assert s["skipped"].get(wire.MARKERS_TOPIC, 0) >= 1 or s["skipped"].get(wire.FORCEPLATES_TOPIC, 0) >= 1
     commands = _recorded(run["rec"], "/orthosis/ankle_torque_command/stamped")
     assert commands and all(np.isfinite(m.wrench.torque.y) for m in commands)

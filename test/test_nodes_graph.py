@@ -36,9 +36,15 @@ def _local_ros(monkeypatch):
     monkeypatch.setenv("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
 
 
+TEST_LATE_MS = "60000"
+"""The late bound of the graph runs here: their timing is the benchmarks' (bench_realtime); on a
+loaded test machine a replay at 10x falls behind, which is not what these tests check."""
+
+
 def _legfoot(*args: str) -> None:
     from legfoot_ros.cli import main
-    assert main(list(args)) == 0
+    late = ["--late-ms", TEST_LATE_MS] if args[0] in ("replay", "demo") and "--late-ms" not in args else []
+    assert main([*args, *late]) == 0
 
 
 def _held_open(path: Path) -> bool:
@@ -82,8 +88,8 @@ def rehazenter_subject(tmp_path_factory) -> Path:
 @needs_data
 def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path, rehazenter_subject, monkeypatch):
     """A shared real trial (387 frames at 100 Hz) at real time: every frame the source plays goes
-    through the filter (fixed lag 10; it flushes its last 10 frames at the end) and out of the
-    dynamics node, the recording holds a joint state for each of them (read with rosbags and
+    through the filter node (``--filter-in node``, fixed lag; it flushes its last frames at the end)
+    and out of the dynamics node, the recording holds a joint state for each of them (read with rosbags and
     with the mcap reader alike), and the moments are physical: peak plantarflexion 0.8-1.5
     N·m/kg for this slow walker. With ``--cpu-latency-us`` the request is written before the
     graph starts and withdrawn when it has stopped (a stand-in file for the PM QoS device)."""
@@ -95,7 +101,8 @@ def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path
     monkeypatch.setattr(cpu_latency, "DEVICE", device)
     out = tmp_path / "replay"
     _legfoot("replay", str(REHAZENTER / "2014001_C1_01.c3d"), "--markers", "rehazenter_2014001",
-             "--subject", str(rehazenter_subject), "--out", str(out), "--no-rrd", "--cpu-latency-us", "0")
+             "--subject", str(rehazenter_subject), "--out", str(out), "--no-rrd", "--cpu-latency-us", "0",
+             "--filter-in", "node")
     assert device.read_bytes() == b"\x00\x00\x00\x00"
     assert not _held_open(device)
     doc = json.loads((out / "summary.json").read_text())
@@ -168,7 +175,6 @@ def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_ti
     # the probe may join after the first frames (volatile QoS); the recorder, in the namespace, has them all
     assert heard[ns_topic] > 0 and heard[wire.JOINT_STATES_TOPIC] == 0, heard
     assert doc["source_node"]["marker_frames"] == frames
-    assert doc["filter_node"]["frames_out"] == frames
     assert doc["dynamics_node"]["frames_out"] == frames
     assert doc["frames_missing"]["frames"] == 0
     assert (out / "recording" / "metadata.yaml").exists() and (out / "legfoot.rrd").stat().st_size > 0
@@ -287,13 +293,16 @@ def test_fixed_lag_graph_reproduces_legfoot_process(tmp_path, chiba_offline):
 
 @needs_data
 def test_causal_graph_differs_from_legfoot_process_by_a_measured_amount(tmp_path, chiba_offline):
-    """The causal filter (no look-ahead, no lag beyond its group delay) lags the zero-phase
-    offline result: its talocrural moment differs by a few percent of the peak and no DOF by more
-    than 30 % (measured; README, 'Streaming accuracy')."""
+    """The causal filter (no look-ahead) with its group delay compensated (the plates held back
+    to the markers' delay, each output stamped with the frame it describes, core.leg): its
+    talocrural moment is within 1.5 % of the zero-phase offline result's peak and no DOF is off
+    by more than 8 % (the MTP and midfoot rotation moments, small; measured in process at
+    0.8 % and 5.2 %, docs/validation.md). Stamped with the newest frame instead, as before, the
+    talocrural moment was 9-14 % off."""
     from legfoot_ros.core.conventions import DOF_NAMES
     subject, offline = chiba_offline
     rel = _graph_vs_offline(tmp_path, subject, offline, "causal", 0)
-    assert np.all(rel < 0.30) and rel[DOF_NAMES.index("talocrural_flexion")] > 0.02, rel
+    assert np.all(rel < 0.08) and rel[DOF_NAMES.index("talocrural_flexion")] < 0.015, rel
 
 
 @needs_data
@@ -332,7 +341,7 @@ def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_p
     assert [r["node"] for r in doc["restarts"]] == ["dynamics"] and doc["restarts"][0]["exit_status"] == -9
     assert doc["losses"]["frames without a joint state"] == doc["frames_missing"]["frames"]
     frames = 387
-    assert doc["filter_node"]["frames_out"] == frames            # upstream of the kill: untouched
+    assert doc["source_node"]["marker_frames"] == frames         # upstream of the kill: untouched
     gap = doc["frames_missing"]
     assert 0 < gap["frames"] < frames and gap["runs"]
     first_s, last_s, n = gap["runs"][0]
@@ -380,8 +389,7 @@ def test_the_launchers_readiness_comes_from_ros_not_from_the_logs(tmp_path, monk
         docs = {role: watch.ready_of(role, graph.procs[role].pid) for role in specs}
         assert all(d is not None and d["ready"] and not d["waiting_for"] for d in docs.values()), docs
         dyn = docs["dynamics"]["inputs"]
-        assert set(dyn) == {wire.MARKERS_FILTERED_TOPIC} | {wire.forceplate_topic(n, k) for n in (1, 2)
-                                                             for k in ("wrench_filtered", "cop_filtered")}
+        assert set(dyn) == {wire.MARKERS_FILTERED_TOPIC, wire.FORCEPLATES_FILTERED_TOPIC}
         assert all(n >= 1 for n in dyn.values()) and docs["dynamics"]["plates"] == 2
         assert set(docs["recorder"]["inputs"]) == set(wire.RECORDED_OUTPUTS)
         assert all(n >= 1 for n in docs["recorder"]["inputs"].values())

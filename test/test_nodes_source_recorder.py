@@ -238,8 +238,8 @@ def test_graph_replays_the_chiba_trial_and_records_every_frame(tmp_path):
     subscriber: it is started 1.5 s before the recorder, and still no frame is lost. After the
     source's done message (it exits once every message is acknowledged) the recorder gets SIGINT
     and closes a valid bag: exactly 552 marker clouds (rosbags and the mcap reader agree; 1/150 s
-    apart; the points are the mapped protocol markers of both legs), the labels once, 552 wrenches
-    and COPs of each loaded plate (1, 3, 4), the done JSON, a metadata.yaml (version 9, mcap, the
+    apart; the points are the mapped protocol markers of both legs), the labels once, 552 plate
+    clouds with every plate (the loaded ones 1, 3, 4 over 500 N at their peaks), the done JSON, a metadata.yaml (version 9, mcap, the
     same counts) and recorder_summary.json; the .rrd is non-empty, has its footer and holds the
     markers and the GRF arrows."""
     g = Graph(tmp_path, 0)
@@ -275,11 +275,11 @@ def test_graph_replays_the_chiba_trial_and_records_every_frame(tmp_path):
     got = np.stack([mm.markers_from_cloud(m, len(labels)) for _, m in clouds])
     np.testing.assert_allclose(got, expected.astype(np.float32), rtol=0, atol=1e-6, equal_nan=True)
     np.testing.assert_allclose((stamps - stamps[0]) / 1e9, t - t[0], atol=1e-8)
-    for n in (1, 3, 4):
-        wrenches = msgs[forceplate_topic(n, "wrench")]
-        assert len(wrenches) == 552 and len(msgs[forceplate_topic(n, "cop")]) == 552
-        assert max(m.wrench.force.z for _, m in wrenches) > 500.0
-        assert [mm.stamp_ns_of(m) for _, m in wrenches] == stamps.tolist()
+    plates = msgs[wire.FORCEPLATES_TOPIC]
+    assert len(plates) == 552 and not any(wire.plate_number(t) for t in msgs if t != wire.FORCEPLATES_TOPIC)
+    assert [mm.stamp_ns_of(m) for _, m in plates] == stamps.tolist()
+    fz = np.array([mm.plates_from_cloud(m)[:, 2] for _, m in plates])
+    assert fz.shape == (552, 4) and (np.nanmax(fz, axis=0)[[0, 2, 3]] > 500.0).all()
     (done,) = msgs[wire.SOURCE_DONE_TOPIC]
     summary = json.loads(done[1].data)
     assert summary["published"][MARKERS_TOPIC] == 552 and summary["frames_dropped"] == 0
@@ -339,8 +339,9 @@ def test_sigterm_closes_a_valid_bag_of_a_trial_window(tmp_path):
 
 def test_bag_input_is_replayed_with_its_relative_timing(tmp_path):
     """A rosbag2 recording (written by RecordingWriter with trial-time stamps 0, 10, ... 190 ms)
-    given as ``input`` is re-published topic by topic: the recorder gets its 20 clouds, 20
-    wrenches and the latched labels, restamped to stamp_origin + the recorded offset."""
+    given as ``input`` is re-published topic by topic: the recorder gets its 20 clouds, the
+    latched labels and, the recording being of the earlier layout (a plate on a topic of its
+    own), 20 plate clouds made of its wrenches, restamped to stamp_origin + the recorded offset."""
     src = tmp_path / "in_bag"
     with RecordingWriter(src) as w:
         w.write_marker_labels(["M1", "M2"], stamp_ns=0)
@@ -362,12 +363,13 @@ def test_bag_input_is_replayed_with_its_relative_timing(tmp_path):
         g.close()
     msgs = read_recording(out / "recording")
     clouds = msgs[MARKERS_TOPIC]
-    assert len(clouds) == 20 and len(msgs[forceplate_topic(2)]) == 20
+    assert len(clouds) == 20 and len(msgs[wire.FORCEPLATES_TOPIC]) == 20 and forceplate_topic(2) not in msgs
     assert mm.labels_from_msg(msgs[MARKER_LABELS_TOPIC][0][1])[0] == ["M1", "M2"]
     stamps = [mm.stamp_ns_of(m) for _, m in clouds]
     assert stamps == [origin * 10**9 + k * 10_000_000 for k in range(20)]
     assert [mm.markers_from_cloud(m)[0, 0] for _, m in clouds] == list(range(20))
-    assert [m.wrench.force.z for _, m in msgs[forceplate_topic(2)]] == [10.0 * k for k in range(20)]
+    assert [mm.plates_from_cloud(m)[1, 2] for _, m in msgs[wire.FORCEPLATES_TOPIC]] == [10.0 * k for k in range(20)]
+    assert [mm.stamp_ns_of(m) for _, m in msgs[wire.FORCEPLATES_TOPIC]] == stamps
 
 
 PROBE = textwrap.dedent("""

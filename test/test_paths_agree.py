@@ -71,7 +71,7 @@ def test_replay_with_a_long_lag_gives_the_moments_of_process(tmp_path, trial, si
     offline = np.array([[float(r[f"{d}_moment_nm"] or "nan") for d in DOF_NAMES] for r in rows])
     rate = json.loads((tmp_path / "p" / "summary.json").read_text())["rate_hz"]
     _legfoot("replay", str(trial), "--markers", markers, "--side", side, *subject, "--out", str(tmp_path / "r"),
-             "--filter", "fixed_lag", "--lag", str(LONG_LAG), "--rate", "3", "--no-rrd")
+             "--filter", "fixed_lag", "--lag", str(LONG_LAG), "--rate", "3", "--no-rrd", "--late-ms", "60000")
     ours = _replay_moments(tmp_path / "r" / "recording", rate, len(offline))
     doc = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert doc["frames_missing"]["frames"] == 0

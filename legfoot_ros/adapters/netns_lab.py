@@ -218,14 +218,16 @@ def split_replay(lab: NetnsLab, work, *, walk, markers: str, subject, discovery:
         probe = lab.popen("controller", [python, "-m", "legfoot_ros.nodes._probe", str(probe_out), str(timeout_s)],
                           base, logs["controller"])
         if kind == "replay":
-            common = ["replay", str(walk), "--markers", markers, "--rate", str(rate), "--no-rrd"]
+            common = ["replay", str(walk), "--markers", markers, "--rate", str(rate), "--no-rrd", "--filter-in", "node",
+                      "--late-ms", "60000"]
             source_args: list[str] = []
         elif kind == "live":
             emu_log = work / "emulator.log"
             logs["emulator"] = open(emu_log, "w")
             emu = lab.popen("capture", [python, "-c", EMULATE, str(walk), str(QTM_PORT), str(rate)], base,
                             logs["emulator"])
-            common = ["live", "--markers", markers, "--plates", str(plates), "--no-rrd"]
+            common = ["live", "--markers", markers, "--plates", str(plates), "--no-rrd", "--filter-in", "node",
+                      "--late-ms", "60000"]
             source_args = ["--qtm", f"127.0.0.1:{QTM_PORT}"]
         else:
             raise ValueError(f"kind: expected 'replay' or 'live', got {kind!r}")

@@ -31,9 +31,10 @@ it was down), emits the frames its derivative stencil still holds (one-sided at 
 offline), logs ``done: ...``, writes ``summary_path`` and publishes its statistics on
 ``/legfoot/dynamics/done`` (latched). ``timing_path``: per-frame publish times (``_timing``).
 
-Controllers: with ``controller`` true (default) a second leg processor makes the controller
-estimate of each frame (``controller_lag_ms``; the newest frame's state as soon as it is in) for
-``/legfoot/joint_states/best_effort``, before the recorded stream's work for that frame. When the
+Controllers: with ``controller`` true (default) a second leg processor (stage ``controller``: the
+newest frame's pose and load, its velocities and accelerations from the causal filter; no
+delay, core.leg) makes the estimate of each frame for ``/legfoot/joint_states/best_effort``,
+before the recorded stream's work for that frame. When the
 node is behind (several frames waiting: each callback drains both input subscriptions), it
 estimates only the newest and counts the others as ``controller_skipped``; an estimate older than
 ``controller_max_age_ms`` at publish is not sent (``controller_stale``). Ages at publish (the
@@ -67,8 +68,8 @@ from rclpy.node import Node
 from .. import wire
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS, joint_effort
 from ..core.guards import calibration_warnings
-from ..core.leg import (QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING, QUALITY_SHARED_PLATE,
-                        LegOptions, LegProcessor)
+from ..core.leg import (DEFAULT_LAG_MS, QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING,
+                        QUALITY_SHARED_PLATE, LegOptions, LegProcessor)
 from ..core.model import BODY_STRUCTURE, SLOTS
 from ..wire import reaction_topic
 from . import _qos
@@ -89,20 +90,12 @@ MODES = ("fixed_lag", "causal", "prefiltered")
 _STAGE = {"fixed_lag": "fixed_lag", "causal": "causal", "prefiltered": "none"}
 LABELS_GRACE_S = 5.0
 """How long the end of the stream waits for the labels of frames held without them, s."""
-LAG_MS_DEFAULT = 67.0
-"""The recorded stream's lag, ms (``lag_ms``)."""
-CONTROLLER_LAG_MS_DEFAULT = 10.0
-"""The controller estimate's lag, ms (``controller_lag_ms``)."""
 CONTROLLER_MAX_AGE_MS_DEFAULT = 50.0
+"""A controller estimate older than this at publish is withheld, ms (``controller_max_age_ms``)."""
 
 
 def _range(lo: float, hi: float) -> list[FloatingPointRange]:
     return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-
-
-def lag_frames_for(lag_ms: float, rate_hz: float) -> int:
-    """A lag in ms as whole frames at ``rate_hz`` (nearest)."""
-    return max(0, int(round(lag_ms * 1e-3 * rate_hz)))
 
 
 
@@ -122,19 +115,17 @@ class DynamicsNode(FrameInputs, Node):
             description="namespace of the input topics ('' = the node's own; a leg's node of a both-legs graph runs "
                         "in <ns>/<side> and reads <ns>)", read_only=True))
         d("mode", "fixed_lag", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
-        d("lag_frames", 10, ParameterDescriptor(description="fixed_lag window lag in frames (with lag_ms < 0)",
-                                                read_only=True))
-        d("lag_ms", LAG_MS_DEFAULT, ParameterDescriptor(
-            description="fixed_lag window lag in ms, as whole frames at the stream's rate (< 0: lag_frames)",
-            read_only=True, floating_point_range=_range(-1.0, 10_000.0)))
+        d("lag_frames", -1, ParameterDescriptor(
+            description="fixed_lag window lag in frames (-1: unset; give this or lag_ms)", read_only=True))
+        d("lag_ms", -1.0, ParameterDescriptor(
+            description=f"fixed_lag window lag in ms, as whole frames at the stream's rate (-1: unset; neither "
+                        f"set: {DEFAULT_LAG_MS:g} ms)", read_only=True, floating_point_range=_range(-1.0, 10_000.0)))
         d("late_ms", LATE_MS_DEFAULT, ParameterDescriptor(
             description="an output published more than this past its stated delay is counted late, ms",
             read_only=True, floating_point_range=_range(1.0, 600_000.0)))
         d("controller", True, ParameterDescriptor(
             description=f"the controller estimate on {wire.JOINT_STATES_BEST_EFFORT_TOPIC} (false: a copy of "
                         f"{wire.JOINT_STATES_TOPIC})", read_only=True))
-        d("controller_lag_ms", CONTROLLER_LAG_MS_DEFAULT, ParameterDescriptor(
-            description="the controller estimate's lag, ms", read_only=True, floating_point_range=_range(0.0, 1000.0)))
         d("controller_max_age_ms", CONTROLLER_MAX_AGE_MS_DEFAULT, ParameterDescriptor(
             description="a controller estimate older than this at publish is not sent (counted), ms",
             read_only=True, floating_point_range=_range(1.0, 10_000.0)))
@@ -152,6 +143,9 @@ class DynamicsNode(FrameInputs, Node):
         self.add_on_set_parameters_callback(self._check)
         self.add_post_set_parameters_callback(self._applied)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
+        if int(p("lag_frames")) >= 0 and float(p("lag_ms")) >= 0:
+            raise ValueError(f"lag_frames, lag_ms: give the lag in frames or in ms, not both (got {p('lag_frames')} "
+                             f"frames and {p('lag_ms')} ms)")
         for name in ("subject", "plates", "mode", "lag_frames", "rate_hz", "threshold_n", "visualization_rate_hz",
                      "upstream_settle_frames"):
             ok = self._check([self.get_parameter(name)])
@@ -168,7 +162,6 @@ class DynamicsNode(FrameInputs, Node):
         self.lag = int(p("lag_frames"))
         self.lag_ms = float(p("lag_ms"))
         self.with_controller = bool(p("controller"))
-        self.controller_lag_ms = float(p("controller_lag_ms"))
         self.source_clock = SourceClock()
         self.age = AgeStats(float(p("late_ms")))
         """Ages at publish of the recorded stream (joint states)."""
@@ -263,7 +256,8 @@ class DynamicsNode(FrameInputs, Node):
         oprefix = "L_" if self.side == "right" else "R_"
         idx = [trial.markers.labels.index(prefix + m) for m in mm.PROTOCOL_MARKERS]
         oidx = [trial.markers.labels.index(oprefix + m) for m in mm.PROTOCOL_MARKERS]
-        proc = LegProcessor(self.calibration, rate_hz=100.0, stage=_STAGE[self.mode], lag_frames=self.lag,
+        proc = LegProcessor(self.calibration, rate_hz=100.0, stage=_STAGE[self.mode],
+                            **({"lag_frames": self.lag} if self.lag >= 0 else {}),
                             n_plates=max(self.n_plates, 1))
         heel = mm.PROTOCOL_MARKERS.index("M9")
         for k, t in enumerate(trial.markers.time_s):
@@ -285,8 +279,8 @@ class DynamicsNode(FrameInputs, Node):
                 return SetParametersResult(successful=False, reason=f"plates: expected 0..16, got {v!r}")
             if prm.name == "mode" and v not in MODES:
                 return SetParametersResult(successful=False, reason=f"mode: expected one of {MODES}, got {v!r}")
-            if prm.name == "lag_frames" and not (isinstance(v, int) and v >= 0):
-                return SetParametersResult(successful=False, reason=f"lag_frames: expected >= 0, got {v!r}")
+            if prm.name == "lag_frames" and not (isinstance(v, int) and v >= -1):
+                return SetParametersResult(successful=False, reason=f"lag_frames: expected >= 0 (or -1: unset), got {v!r}")
             if prm.name == "rate_hz" and not (isinstance(v, float) and v >= 0.0):
                 return SetParametersResult(successful=False, reason=f"rate_hz: expected >= 0 Hz, got {v!r}")
             if prm.name == "threshold_n" and not (isinstance(v, float) and v > 0.0):
@@ -422,41 +416,44 @@ class DynamicsNode(FrameInputs, Node):
         return [item]
 
     def _make_processors(self, rate: float) -> None:
+        """The recorded stream's processor (``mode``, the lag in ms or frames at the stream's
+        ``rate``) and the controller's (stage ``controller``: the newest frame at once)."""
         up = int(self.get_parameter("upstream_settle_frames").value)
-        lag = lag_frames_for(self.lag_ms, rate) if self.lag_ms >= 0 else self.lag
-        self.lag = lag
-        make = lambda stage, lag_frames: LegProcessor(  # noqa: E731
-            self.calibration, rate_hz=rate, stage=stage, lag_frames=lag_frames, n_plates=self.n_plates,
-            plate_outlines=self.plate_outlines, options=LegOptions(contact_threshold_n=self.threshold_n),
-            upstream_settle_frames=None if up < 0 else up)
-        self.processor = make(_STAGE[self.mode], lag)
+        make = lambda stage, **lag: LegProcessor(  # noqa: E731
+            self.calibration, rate_hz=rate, stage=stage, n_plates=self.n_plates, plate_outlines=self.plate_outlines,
+            options=LegOptions(contact_threshold_n=self.threshold_n), upstream_settle_frames=None if up < 0 else up,
+            **lag)
+        self.processor = make(_STAGE[self.mode], **({"lag_frames": self.lag} if self.lag >= 0 else
+                                                   {"lag_ms": self.lag_ms if self.lag_ms >= 0 else DEFAULT_LAG_MS}))
+        self.lag = self.processor.lag_frames
         self.dt_ns = 1e9 / rate
         self.age.stated_ms = 1e3 * self.source_clock.wall_delay_s(self.processor.lag_s)
         if self.with_controller:
-            self.controller = make("fixed_lag" if self.mode != "prefiltered" else "none",
-                                   lag_frames_for(self.controller_lag_ms, rate))
+            self.controller = make("controller")
             self.controller_age.stated_ms = 1e3 * self.source_clock.wall_delay_s(self.controller.lag_s)
 
     def _control(self, ready: list[tuple]) -> None:
-        """The controller estimate: every frame pushed, only the newest published."""
+        """The controller estimate: every frame pushed (its rules advance), only the newest
+        solved and published; the frames before it in the batch are counted as skipped."""
         proc = self.controller
         newest = None
-        for stamp, own, other, plates in ready:
+        last = len(ready) - 1
+        for i, (stamp, own, other, plates) in enumerate(ready):
             self._controller_stamps[proc.frames_in] = stamp
             if len(self._controller_stamps) > 64 + proc.lag_frames:
                 self._controller_stamps.pop(next(iter(self._controller_stamps)))
             try:
-                outs = proc.push_all(stamp * 1e-9, own, other, plates)
+                outs = proc.push_all(stamp * 1e-9, own, other, plates, solve=i == last)
             except Exception as exc:  # noqa: BLE001 - counted; the estimate restarts, the recorded stream goes on
                 name = type(exc).__name__
                 self.controller_failed[name] = self.controller_failed.get(name, 0) + 1
                 proc.reset()
                 continue
-            if outs:
-                if newest is not None:
-                    self.controller_skipped += 1
-                newest = outs[-1]
+            if i < last:
+                self.controller_skipped += len(outs)
+            elif outs:
                 self.controller_skipped += len(outs) - 1
+                newest = outs[-1]
         if newest is None:
             return
         stamp = self._controller_stamps.get(newest.frame, int(round(newest.time_s * 1e9)))
@@ -486,7 +483,7 @@ class DynamicsNode(FrameInputs, Node):
     def _step(self, item: tuple) -> None:
         stamp, own, other, plates = item
         self._pushed[self.processor.frames_in] = stamp  # frame index -> exact stamp
-        if len(self._pushed) > 64 + self.lag:
+        if len(self._pushed) > 64 + self.processor.lag_frames:
             self._pushed.pop(next(iter(self._pushed)))
         self._newest_stamp = stamp
         for out in self.processor.push_all(stamp * 1e-9, own, other, plates):

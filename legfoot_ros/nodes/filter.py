@@ -40,7 +40,8 @@ from rclpy.node import Node
 
 from .. import wire
 from ..core.filters import CausalButterworth, FixedLagSmoother
-from ..core.leg import GAP_STEP, plate_filter_input
+from ..core.filters import lag_frames_for
+from ..core.leg import DEFAULT_LAG_MS, GAP_STEP, plate_filter_input
 from ..core.screen import FrameScreen
 from . import _qos
 from . import messages as mm
@@ -60,10 +61,11 @@ class FilterNode(FrameInputs, Node):
         super().__init__(wire.NODE_NAMES["filter"])
         d = self.declare_parameter
         d("mode", "fixed_lag", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
-        d("lag_frames", 10, ParameterDescriptor(description="fixed_lag: output delay in frames (with lag_ms < 0)",
-                                                read_only=True))
-        d("lag_ms", -1.0, ParameterDescriptor(description="fixed_lag: output delay in ms, as whole frames at the "
-                                                          "stream's rate (< 0: lag_frames)", read_only=True))
+        d("lag_frames", -1, ParameterDescriptor(description="fixed_lag: output delay in frames (-1: unset; give this "
+                                                                "or lag_ms)", read_only=True))
+        d("lag_ms", -1.0, ParameterDescriptor(description=f"fixed_lag: output delay in ms, as whole frames at the "
+                                                          f"stream's rate (-1: unset; neither set: {DEFAULT_LAG_MS:g} "
+                                                          "ms)", read_only=True))
         d("late_ms", LATE_MS_DEFAULT, ParameterDescriptor(
             description="an output published more than this past the stated lag is counted late, ms", read_only=True))
         d("rate_hz", 0.0, ParameterDescriptor(description="frame rate (0: from the first frames' stamps)", read_only=True))
@@ -141,8 +143,9 @@ class FilterNode(FrameInputs, Node):
         for prm in params:
             v = prm.value
             bad = ((prm.name == "mode" and v not in MODES)
-                   or (prm.name in ("lag_frames", "plates") and not (isinstance(v, int) and v >= 0))
-                   or (prm.name == "lag_ms" and not (isinstance(v, float) and v <= 10_000.0))
+                   or (prm.name == "plates" and not (isinstance(v, int) and v >= 0))
+                   or (prm.name == "lag_frames" and not (isinstance(v, int) and v >= -1))
+                   or (prm.name == "lag_ms" and not (isinstance(v, float) and -1.0 <= v <= 10_000.0))
                    or (prm.name == "late_ms" and not (isinstance(v, float) and v >= 1.0))
                    or (prm.name == "rate_hz" and not (isinstance(v, float) and v >= 0.0))
                    or (prm.name in ("marker_cutoff_hz", "force_cutoff_hz", "threshold_n")
@@ -198,8 +201,8 @@ class FilterNode(FrameInputs, Node):
 
     def _make_filters(self, n_markers: int, rate: float) -> None:
         p = lambda n: float(self.get_parameter(n).value)  # noqa: E731
-        if self.lag_ms >= 0:
-            self.lag = max(0, int(round(self.lag_ms * 1e-3 * rate)))
+        if self.lag < 0:
+            self.lag = lag_frames_for(self.lag_ms if self.lag_ms >= 0 else DEFAULT_LAG_MS, rate)
         nm, nf = 3 * n_markers, 9 * self.n_plates
         if self.mode == "fixed_lag":
             self.mf = FixedLagSmoother(nm, rate, p("marker_cutoff_hz"), self.lag)

@@ -759,19 +759,38 @@ class MarkerSourceNode(Node):
 
     def stop(self) -> None:
         """Stop playback (idempotent) and join the playback thread; stopped before the end (a
-        signal), the summary of what was played is written with ``stopped_early``."""
+        signal), the summary of what was played is written with ``stopped_early`` and sent as the
+        done message (acknowledged within 2 s), so the stages flush what they hold, as at the end."""
         self._stop.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=5.0)
         if self.state not in ("done", "failed") and not self._stopped_summary:
             self._stopped_summary = True
             self._t_end = self._t_end or time.monotonic()
-            self._summary(stopped_early=True)
+            if self._t_start is not None:  # something was played: the stages are told how much
+                self.done_text = json.dumps(self._summary(stopped_early=True))
+                try:
+                    self._done_pub.publish(String(data=self.done_text))
+                    self._done_pub.wait_for_all_acked(Duration(seconds=2.0))
+                except Exception:                    # noqa: BLE001 - the context is shutting down
+                    pass
+            else:
+                self._summary(stopped_early=True)
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console entry point: ``legfoot_marker_source --ros-args -p input:=... -p markers:=...``."""
-    rclpy.init(args=args)
+    """Console entry point: ``legfoot_marker_source --ros-args -p input:=... -p markers:=...``.
+
+    SIGINT and SIGTERM only set a flag (rclpy's own handler would shut the context down first),
+    so that a source stopped early can still send its done message (``MarkerSourceNode.stop``)."""
+    import signal
+
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stopped = {"signal": None}
+    previous = {s: signal.signal(s, lambda signum, _f: stopped.__setitem__("signal", signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     status = 0
     try:
@@ -779,7 +798,7 @@ def main(args: list[str] | None = None) -> int:
         settle_after_start_up()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not node.finished and not launcher_gone():
+        while rclpy.ok() and not node.finished and not launcher_gone() and stopped["signal"] is None:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -794,6 +813,8 @@ def main(args: list[str] | None = None) -> int:
                 node.clock.save(timing)
             node.destroy_node()
         rclpy.try_shutdown()
+        for s, h in previous.items():
+            signal.signal(s, h)
     return status
 
 

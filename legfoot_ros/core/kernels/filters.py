@@ -224,45 +224,59 @@ def fixed_lag_estimate(n, k, derivatives, tables, rings, value, d1, d2):
     C = xr.shape[1]
     n_sec = sos.shape[0]
     oldest = k - L + 1
-    value[:] = np.nan
-    d1[:] = np.nan
-    d2[:] = np.nan
     if n < 0 or n > k:
+        value[:] = np.nan
+        d1[:] = np.nan
+        d2[:] = np.nan
         return
     m_fast = lag + margin + 1
     buf = np.empty(L + pad)
     z = np.empty(L + pad)
     st = np.empty((n_sec, 2))
-    for c in range(C):
-        if run[c] >= L and n == k - lag:
-            e0 = 0.0
-            e1 = 0.0
-            e2 = 0.0
-            f = 0
-            for s in range(m_fast):
-                v = yr[(n - margin + s) % L, c]
-                e0 += weights[0, f] * v
-                e1 += weights[1, f] * v
-                e2 += weights[2, f] * v
-                f += 1
-            for s in range(pad + 1):
-                v = xr[(k - pad + s) % L, c]
-                e0 += weights[0, f] * v
-                e1 += weights[1, f] * v
-                e2 += weights[2, f] * v
-                f += 1
-            ik = k % L
-            for i in range(n_sec):
-                for q in range(2):
+    fast = n == k - lag
+    if not derivatives:
+        d1[:] = np.nan
+        d2[:] = np.nan
+    if fast:
+        # the linear weights over every channel at once, row by row (contiguous rows of the rings);
+        # a channel whose window is not one segment comes out of it wrong (or NaN) and is redone below
+        f = 0
+        for s in range(m_fast + pad + 1):
+            if s < m_fast:
+                row = yr[(n - margin + s) % L]
+            else:
+                row = xr[(k - pad + s - m_fast) % L]
+            w0, w1, w2 = weights[0, f], weights[1, f], weights[2, f]
+            if s == 0:
+                for c in range(C):
+                    value[c] = w0 * row[c]
+                    if derivatives:
+                        d1[c] = w1 * row[c]
+                        d2[c] = w2 * row[c]
+            else:
+                for c in range(C):
+                    value[c] += w0 * row[c]
+                    if derivatives:
+                        d1[c] += w1 * row[c]
+                        d2[c] += w2 * row[c]
+            f += 1
+        ik = k % L
+        for i in range(n_sec):
+            for q in range(2):
+                w0, w1, w2 = weights[0, f], weights[1, f], weights[2, f]
+                for c in range(C):
                     v = sr[ik, i, c, q]
-                    e0 += weights[0, f] * v
-                    e1 += weights[1, f] * v
-                    e2 += weights[2, f] * v
-                    f += 1
-            value[c] = e0
-            d1[c] = e1
-            d2[c] = e2
+                    value[c] += w0 * v
+                    if derivatives:
+                        d1[c] += w1 * v
+                        d2[c] += w2 * v
+                f += 1
+    for c in range(C):
+        if fast and run[c] >= L:
             continue
+        value[c] = np.nan
+        d1[c] = np.nan
+        d2[c] = np.nan
         # segment bounds (window rows, row r = frame oldest + r)
         i = n - oldest
         if not np.isfinite(xr[n % L, c]) or i < 0:
