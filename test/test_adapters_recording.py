@@ -18,10 +18,11 @@ from ruamel.yaml import YAML
 
 from legfoot_ros.adapters import recording as rec
 from legfoot_ros.adapters.recording import (
-    CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC,
-    MARKERS_TOPIC, REACTION_JOINTS, SEGMENT_BODIES, SEGMENTS_TOPIC, SUMMARY_TOPIC, RecordingError,
-    RecordingExistsError, RecordingWriter, forceplate_topic, reaction_topic, read_recording,
-    recording_summary, rotation_to_quaternion,
+    CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATES_FILTERED_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC,
+    MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC, PLATE_POINT_DTYPE, REACTION_JOINTS, SEGMENT_BODIES,
+    SEGMENTS_TOPIC, SUMMARY_TOPIC, RecordingError, RecordingExistsError, RecordingWriter, forceplate_topic,
+    reaction_topic, read_recording, read_recording_plates, read_recording_trial, recording_summary,
+    rotation_to_quaternion,
 )
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
@@ -67,6 +68,13 @@ class Expected:
         self.force = rng.normal(0.0, 300.0, (FRAMES, len(PLATES), 2, 3))   # raw, filtered
         self.torque = rng.normal(0.0, 5.0, (FRAMES, len(PLATES), 2, 3))
         self.cop = rng.normal(0.0, 0.2, (FRAMES, len(PLATES), 3))
+        # the plate clouds (raw, filtered): per frame and plate force N, COP m, free moment N·m;
+        # plate 2 unloaded (COP NaN) for 15 frames, plate 1's signal unknown (all NaN) for 3
+        self.plates = rng.normal(0.0, 200.0, (2, FRAMES, len(PLATES), 9))
+        self.plates[:, :, :, 3:6] = rng.normal(0.0, 0.3, (2, FRAMES, len(PLATES), 3))
+        self.plates[:, 20:35, 1, 3:6] = np.nan
+        self.plates[0, 40:43, 0, :] = np.nan
+        self.plates[1, 5, 0, 2] = -0.0
         self.angle = rng.normal(0.0, 0.3, (FRAMES, 7))
         self.velocity = rng.normal(0.0, 3.0, (FRAMES, 7))
         self.effort = rng.normal(0.0, 50.0, (FRAMES, 7))
@@ -88,7 +96,8 @@ EXPECTED_TYPES = {
     MARKER_LABELS_TOPIC: "std_msgs/msg/String", MARKERS_TOPIC: "sensor_msgs/msg/PointCloud2",
     MARKERS_FILTERED_TOPIC: "sensor_msgs/msg/PointCloud2", JOINT_STATES_TOPIC: "sensor_msgs/msg/JointState",
     SEGMENTS_TOPIC: "geometry_msgs/msg/PoseArray", DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
-    SUMMARY_TOPIC: "std_msgs/msg/String",
+    SUMMARY_TOPIC: "std_msgs/msg/String", FORCEPLATES_TOPIC: "sensor_msgs/msg/PointCloud2",
+    FORCEPLATES_FILTERED_TOPIC: "sensor_msgs/msg/PointCloud2",
     **{forceplate_topic(n, k): "geometry_msgs/msg/PointStamped" if k == "cop" else "geometry_msgs/msg/WrenchStamped"
        for n in PLATES for k in PLATE_KINDS},
     **{reaction_topic(j): "geometry_msgs/msg/WrenchStamped" for j in REACTION_JOINTS},
@@ -102,6 +111,8 @@ def write_full_recording(path: Path, e: Expected) -> dict[str, int]:
         for i, t in enumerate(e.stamps.tolist()):
             w.write_markers(e.markers[i], stamp_ns=t)
             w.write_markers(e.filtered[i], stamp_ns=t, topic=MARKERS_FILTERED_TOPIC)
+            w.write_plates(e.plates[0, i], stamp_ns=t)
+            w.write_plates(e.plates[1, i], stamp_ns=t, topic=FORCEPLATES_FILTERED_TOPIC, frame_id="lab")
             for p, n in enumerate(PLATES):
                 for f, kind in enumerate(("wrench", "wrench_filtered")):
                     w.write_wrench(forceplate_topic(n, kind), stamp_ns=t, frame_id="lab",
@@ -145,6 +156,21 @@ def check_messages(messages: dict[str, list[tuple[int, object]]], e: Expected) -
             assert got.dtype == np.float32
             np.testing.assert_array_equal(got, want.astype(np.float32))     # NaN == NaN here
             np.testing.assert_array_equal(pts["label_index"], np.arange(len(LABELS)))
+        for topic, want in ((FORCEPLATES_TOPIC, e.plates[0, i]), (FORCEPLATES_FILTERED_TOPIC, e.plates[1, i])):
+            ts, m = messages[topic][i]
+            assert ts == t and stamp_ns(m.header) == t and m.header.frame_id == "lab"
+            assert (m.height, m.width, m.is_dense, m.is_bigendian) == (1, len(PLATES), False, False)
+            assert (m.point_step, m.row_step) == (80, 80 * len(PLATES))
+            assert [(f.name, f.offset, f.datatype, f.count) for f in m.fields] == [
+                *((name, 8 * k, 8, 1) for k, name in enumerate(("force_x", "force_y", "force_z", "x", "y", "z",
+                                                                "free_moment_x", "free_moment_y", "free_moment_z"))),
+                ("plate", 72, 6, 1)]
+            raw = m.data.tobytes()
+            pts = np.frombuffer(raw, dtype=PLATE_POINT_DTYPE)
+            got = np.stack([pts[name] for name in PLATE_POINT_DTYPE.names[:9]], axis=-1)
+            assert got.tobytes() == want.tobytes()                          # bit for bit: NaN, -0.0
+            assert pts["plate"].tolist() == list(PLATES)
+            assert all(raw[80 * k + 76:80 * k + 80] == bytes(4) for k in range(len(PLATES)))
         for p, n in enumerate(PLATES):
             for f, kind in enumerate(("wrench", "wrench_filtered")):
                 ts, m = messages[forceplate_topic(n, kind)][i]
@@ -183,6 +209,8 @@ def write_full_recording_batched(path: Path, e: Expected) -> dict[str, int]:
         assert w.write_marker_labels(LABELS, stamp_ns=int(e.stamps[0]))
         w.write_markers_batch(e.markers, stamps_ns=e.stamps)
         w.write_markers_batch(e.filtered, stamps_ns=e.stamps, topic=MARKERS_FILTERED_TOPIC)
+        w.write_plates_batch(e.plates[0], stamps_ns=e.stamps)
+        w.write_plates_batch(e.plates[1], stamps_ns=e.stamps, topic=FORCEPLATES_FILTERED_TOPIC, frame_id="lab")
         for p, n in enumerate(PLATES):
             for f, kind in enumerate(("wrench", "wrench_filtered")):
                 w.write_wrenches(forceplate_topic(n, kind), stamps_ns=e.stamps, frame_id="lab",
@@ -342,25 +370,64 @@ def test_rclpy_deserializes_the_payloads(recorded):
     def get_message(name: str) -> type:
         package, _, typename = name.split("/")
         return getattr(import_module(f"{package}.msg"), typename)
+    from legfoot_ros.nodes import messages as mm
+
     path, e, _ = recorded
     seen = set()
     with mcap_file(path).open("rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages():
-            if schema.name in seen:
+        for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            key = channel.topic if schema.name == "sensor_msgs/msg/PointCloud2" else schema.name
+            if key in seen:
                 continue
-            seen.add(schema.name)
+            seen.add(key)
             msg = deserialize_message(message.data, get_message(schema.name))
-            if schema.name == "sensor_msgs/msg/PointCloud2":
+            if channel.topic == MARKERS_TOPIC:
                 assert msg.width == len(LABELS) and [f.name for f in msg.fields][-1] == "label_index"
                 pts = np.frombuffer(bytes(msg.data), dtype=CLOUD_POINT_DTYPE)
                 np.testing.assert_array_equal(pts["x"], e.markers[0, :, 0].astype(np.float32))
+            elif channel.topic in (FORCEPLATES_TOPIC, FORCEPLATES_FILTERED_TOPIC):
+                # the graph's own decoders read the recorded cloud, from rclpy's message and from the bytes
+                want = e.plates[0 if channel.topic == FORCEPLATES_TOPIC else 1, 0]
+                np.testing.assert_array_equal(mm.plates_from_cloud(msg), want)
+                stamp, rows = mm.plates_from_raw(message.data)
+                assert stamp == e.stamps[0]
+                np.testing.assert_array_equal(rows, want)
             elif schema.name == "sensor_msgs/msg/JointState":
                 assert list(msg.name) == DOF and list(msg.effort) == e.effort[0].tolist()
             elif schema.name == "diagnostic_msgs/msg/DiagnosticArray":
                 assert msg.status[0].level == b"\x00" and msg.status[0].values[0].value == "0"
             elif schema.name == "geometry_msgs/msg/PoseArray":
                 assert msg.poses[0].orientation.w == e.seg_quat[0, 0, 3]
-    assert seen == set(EXPECTED_TYPES.values())
+    assert seen == (set(EXPECTED_TYPES.values()) - {"sensor_msgs/msg/PointCloud2"}) | {
+        MARKERS_TOPIC, MARKERS_FILTERED_TOPIC, FORCEPLATES_TOPIC, FORCEPLATES_FILTERED_TOPIC}
+
+
+def test_recorded_plate_cloud_is_what_the_graph_publishes(recorded):
+    """A recorded plate cloud and the graph's own (``nodes.messages.plates_cloud``, serialized
+    by rclpy, and ``SerializedPlates``) of the same plates and stamp deserialize, in rclpy, to the
+    same message: header, layout and data bytes (rclpy leaves CDR padding unset, so the fields are
+    compared, not the bytes)."""
+    pytest.importorskip("rclpy")
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import PointCloud2
+
+    from legfoot_ros.nodes import messages as mm
+
+    path, e, _ = recorded
+    recorded_raw = {}
+    with mcap_file(path).open("rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=[FORCEPLATES_TOPIC]):
+            recorded_raw[message.log_time] = message.data
+    serialized = mm.SerializedPlates(len(PLATES))
+    for i in (0, 20, 41):
+        t = int(e.stamps[i])
+        ours = deserialize_message(recorded_raw[t], PointCloud2)
+        for theirs in (deserialize_message(serialize_message(mm.plates_cloud(e.plates[0, i], t)), PointCloud2),
+                       deserialize_message(serialized.encode(e.plates[0, i], t), PointCloud2)):
+            assert ours.header == theirs.header and ours.fields == theirs.fields
+            assert (ours.height, ours.width, ours.is_bigendian, ours.point_step, ours.row_step, ours.is_dense) == \
+                (theirs.height, theirs.width, theirs.is_bigendian, theirs.point_step, theirs.row_step, theirs.is_dense)
+            assert bytes(ours.data) == bytes(theirs.data)
 
 
 def test_type_hashes_match_the_jazzy_interfaces(recorded):
@@ -449,6 +516,23 @@ def test_batched_cdr_equals_rosbags_serialize_cdr(frame_id):
                 header=_header(int(s), frame_id), height=1, width=m, fields=fields, is_bigendian=False, point_step=16,
                 row_step=16 * m, data=np.frombuffer(pts.tobytes(), dtype=np.uint8), is_dense=False))
         _same_as_rosbags(cdr_batch.point_cloud(stamps, frame_id, xyz), msgs, "sensor_msgs/msg/PointCloud2")
+    for p in (1, 2, 4):
+        plates = rng.normal(size=(n, p, 9))
+        plates[1, 0, 3:6] = np.nan
+        plates[2, p - 1] = np.nan
+        plates[3, 0, 0] = -0.0
+        msgs = []
+        for i, s in enumerate(stamps):
+            pts = np.zeros(p, dtype=PLATE_POINT_DTYPE)
+            for c, name in enumerate(PLATE_POINT_DTYPE.names[:9]):
+                pts[name] = plates[i, :, c]
+            pts["plate"] = np.arange(1, p + 1)
+            fields = [t["sensor_msgs/msg/PointField"](name=a, offset=b, datatype=c, count=d)
+                      for a, b, c, d in rec.PLATE_CLOUD_FIELDS]
+            msgs.append(t["sensor_msgs/msg/PointCloud2"](
+                header=_header(int(s), frame_id), height=1, width=p, fields=fields, is_bigendian=False, point_step=80,
+                row_step=80 * p, data=np.frombuffer(pts.tobytes(), dtype=np.uint8), is_dense=False))
+        _same_as_rosbags(cdr_batch.plate_cloud(stamps, frame_id, plates), msgs, "sensor_msgs/msg/PointCloud2")
     for b in (0, 1, 6):
         pos, quat = rng.normal(size=(n, b, 3)), rng.normal(size=(n, b, 4))
         if b:
@@ -595,6 +679,14 @@ def test_batched_arguments_are_checked(tmp_path):
             w.write_points("/legfoot/forceplate/1/cop", stamps_ns=[1, 2], frame_id="lab", points_m=z3)
         with pytest.raises(RecordingError, match="labels first"):
             w.write_markers_batch(np.zeros((2, 2, 3)), stamps_ns=[1, 2])
+        with pytest.raises(RecordingError, match=r"plates: expected shape \(2, P, 9\)"):
+            w.write_plates_batch(np.zeros((2, 3, 6)), stamps_ns=[1, 2])
+        with pytest.raises(RecordingError, match=r"plates: expected shape \(2, P, 9\)"):
+            w.write_plates_batch(np.zeros((3, 1, 9)), stamps_ns=[1, 2])
+        with pytest.raises(RecordingError, match=r"P >= 1"):
+            w.write_plates_batch(np.zeros((2, 0, 9)), stamps_ns=[1, 2])
+        with pytest.raises(RecordingError, match=r"plates: expected shape \(P, 9\)"):
+            w.write_plates(np.zeros(9), stamp_ns=1)
         w.write_marker_labels(["A", "B"], stamp_ns=0)
         with pytest.raises(RecordingError, match=r"positions_m: expected shape \(2, 2, 3\)"):
             w.write_markers_batch(np.zeros((2, 3, 3)), stamps_ns=[1, 2])
@@ -619,6 +711,105 @@ def test_batched_arguments_are_checked(tmp_path):
     with pytest.raises(RecordingError, match="closed"):
         w.write_points("/p", stamps_ns=[5], frame_id="lab", points_m=np.zeros((1, 3)))
     assert [t for t, _ in read_recording(tmp_path / "args")["/p"]] == [1, 2]
+
+
+# ---------------------------------------------------------- plates: the cloud and the older layout
+
+def _walk_plates(n: int = 60, rate_hz: float = 1000.0) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps (n,), plates (n, 3, 9)) of three plates at one rate: plate 1 loaded from sample 10
+    to 40 (COP NaN elsewhere, zero free moment as a reader leaves it), plate 2 never, plate 3
+    loaded throughout."""
+    rng = np.random.default_rng(5)
+    stamps = T0 + np.arange(n, dtype=np.int64) * int(round(1e9 / rate_hz))
+    plates = np.zeros((n, 3, 9))
+    plates[:, :, 0:3] = rng.normal(0.0, 2.0, (n, 3, 3))
+    plates[:, :, 3:6] = np.nan
+    plates[10:40, 0, 2] = 700.0 + rng.normal(0.0, 30.0, 30)
+    plates[10:40, 0, 3:6] = [0.3, -0.1, 0.0] + rng.normal(0.0, 0.01, (30, 3))
+    plates[10:40, 0, 8] = rng.normal(0.0, 3.0, 30)
+    plates[:, 2, 2] = 400.0
+    plates[:, 2, 3:6] = [1.5, 0.2, 0.001]
+    return stamps, plates
+
+
+def _write_markers_for(w: RecordingWriter, n: int = 6) -> None:
+    w.write_marker_labels(LABELS, stamp_ns=T0)
+    w.write_markers_batch(np.random.default_rng(1).normal(size=(n, len(LABELS), 3)),
+                          stamps_ns=T0 + DT * np.arange(n, dtype=np.int64))
+
+
+def _write_old_layout(path: Path, stamps: np.ndarray, plates: np.ndarray) -> None:
+    """A recording as they were written before the plate cloud: per plate a wrench per sample
+    and a COP per loaded sample (``legfoot process``, ``legfoot synth`` and the per-plate
+    topics of a replay's recorder), with today's writer methods."""
+    with RecordingWriter(path) as w:
+        _write_markers_for(w)
+        for k in range(plates.shape[1]):
+            w.write_wrenches(forceplate_topic(k + 1), stamps_ns=stamps, frame_id="lab", forces_n=plates[:, k, 0:3],
+                             torques_nm=plates[:, k, 6:9])
+            loaded = np.all(np.isfinite(plates[:, k, 3:6]), axis=1)
+            w.write_points(forceplate_topic(k + 1, "cop"), stamps_ns=stamps[loaded], frame_id="lab",
+                           points_m=plates[loaded, k, 3:6])
+
+
+def test_plates_read_back_from_the_cloud_and_from_older_recordings(tmp_path):
+    """The same plates recorded as the plate cloud (batched and one by one) and in the older
+    per-plate layout read back alike: ``read_recording_plates`` gives each plate's stamps, force,
+    COP (NaN unloaded) and free moment exactly as written, from the cloud when there is one;
+    ``read_recording_trial`` makes the same ForcePlateData of either (rate from the stamps, time
+    from the first marker frame) and says which layout it read; ``input_plates`` (what replay
+    reads by default) counts the same plates and the same loaded ones."""
+    from legfoot_ros.adapters.plate_inventory import input_plates
+
+    stamps, plates = _walk_plates()
+    with RecordingWriter(tmp_path / "cloud") as w:
+        _write_markers_for(w)
+        w.write_plates_batch(plates, stamps_ns=stamps)
+    with RecordingWriter(tmp_path / "cloud_single") as w:
+        _write_markers_for(w)
+        for t, row in zip(stamps.tolist(), plates):
+            w.write_plates(row, stamp_ns=t)
+    _write_old_layout(tmp_path / "old", stamps, plates)
+    with RecordingWriter(tmp_path / "both") as w:     # a recorder that heard both: the cloud wins
+        _write_markers_for(w)
+        w.write_plates_batch(plates, stamps_ns=stamps)
+        w.write_wrenches(forceplate_topic(1), stamps_ns=stamps[:3], frame_id="lab", forces_n=np.ones((3, 3)),
+                         torques_nm=np.ones((3, 3)))
+    for name, topic in (("cloud", FORCEPLATES_TOPIC), ("cloud_single", FORCEPLATES_TOPIC), ("both", FORCEPLATES_TOPIC),
+                        ("old", None)):
+        got = read_recording_plates(tmp_path / name)
+        assert [p.number for p in got] == [1, 2, 3], name
+        for k, plate in enumerate(got):
+            assert plate.topic == (topic or forceplate_topic(k + 1)), name
+            np.testing.assert_array_equal(plate.stamps_ns, stamps)
+            np.testing.assert_array_equal(plate.force_n, plates[:, k, 0:3])
+            np.testing.assert_array_equal(plate.cop_m, plates[:, k, 3:6])
+            np.testing.assert_array_equal(plate.free_moment_nm, plates[:, k, 6:9])
+    assert read_recording_plates(tmp_path / "cloud", filtered=True) == []
+    trials = {name: read_recording_trial(tmp_path / name) for name in ("cloud", "old")}
+    for name, trial in trials.items():
+        assert len(trial.plates) == 3
+        for k, fp in enumerate(trial.plates):
+            assert fp.name == f"plate {k + 1}" and fp.rate_hz == pytest.approx(1000.0)
+            np.testing.assert_allclose(fp.time_s, (stamps - T0) * 1e-9, rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(fp.force_n, plates[:, k, 0:3])
+            np.testing.assert_array_equal(fp.cop_m, plates[:, k, 3:6])
+            np.testing.assert_array_equal(fp.free_moment_nm, plates[:, k, 6:9])
+    np.testing.assert_array_equal(trials["cloud"].plates[0].corners_m, trials["old"].plates[0].corners_m)
+    assert FORCEPLATES_TOPIC in trials["cloud"].notes[0] and forceplate_topic(1) in trials["old"].notes[0]
+    inventories = [input_plates(tmp_path / name) for name in ("cloud", "old")]
+    assert [(i.count, i.loaded) for i in inventories] == [(3, (1, 3)), (3, (1, 3))]
+
+
+def test_a_foreign_plate_cloud_is_refused_naming_the_topic(tmp_path):
+    """A cloud on /legfoot/forceplates that is not of the plate layout (here a marker cloud) is
+    refused by the readers with an error naming the recording, the topic and the fields found."""
+    with RecordingWriter(tmp_path / "foreign") as w:
+        _write_markers_for(w)
+        w.write_markers(np.zeros((len(LABELS), 3)), stamp_ns=T0, topic=FORCEPLATES_TOPIC)
+    with pytest.raises(RecordingError, match=r"foreign: /legfoot/forceplates message 0: expected a force-plate "
+                                             r"cloud.*got fields \['x', 'y', 'z', 'label_index'\]"):
+        read_recording_plates(tmp_path / "foreign")
 
 
 # ------------------------------------------------------------------------------- failure behaviour

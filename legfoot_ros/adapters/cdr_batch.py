@@ -21,10 +21,10 @@ from typing import Final, TypeAlias
 
 import numpy as np
 
-from legfoot_ros.wire import CLOUD_FIELDS, CLOUD_POINT_DTYPE
+from legfoot_ros.wire import CLOUD_FIELDS, CLOUD_POINT_DTYPE, PLATE_CLOUD_FIELDS, PLATE_POINT_DTYPE
 
 __all__ = ["CDR_HEADER", "CdrLayout", "wrench_stamped", "point_stamped", "joint_state", "point_cloud",
-           "pose_array", "Status", "diagnostic_array", "string_message"]
+           "plate_cloud", "pose_array", "Status", "diagnostic_array", "string_message"]
 
 CDR_HEADER: Final = b"\x00\x01\x00\x00"
 """The encapsulation header: CDR, little endian, no options."""
@@ -152,34 +152,56 @@ def joint_state(stamps_ns: np.ndarray, frame_id: str, names: Sequence[str], posi
     return raw
 
 
-def point_cloud(stamps_ns: np.ndarray, frame_id: str, positions: np.ndarray) -> np.ndarray:
-    """``sensor_msgs/msg/PointCloud2`` rows of the marker clouds (the layout of
-    ``wire.CLOUD_FIELDS``: height 1, width M, x y z float32 + label_index uint32 = i, 16-byte
-    points, little endian, is_dense False): positions (N, M, 3) float64, cast to float32."""
-    m = positions.shape[1]
-    step = CLOUD_POINT_DTYPE.itemsize
+def _cloud_layout(frame_id: str, fields: Sequence[tuple[str, int, int, int]], point: np.dtype,
+                  width: int) -> CdrLayout:
+    """The layout of an unordered ``sensor_msgs/msg/PointCloud2`` (height 1, ``width`` points of
+    dtype ``point``, little endian, is_dense False) whose points are the field ``points``."""
+    step = point.itemsize
     lay = CdrLayout()
     lay.header(frame_id)
     lay.const("I", 1)                   # height
-    lay.const("I", m)                   # width
-    lay.const("I", len(CLOUD_FIELDS))
-    for name, offset, datatype, count in CLOUD_FIELDS:
+    lay.const("I", width)               # width
+    lay.const("I", len(fields))
+    for name, offset, datatype, count in fields:
         lay.string(name)
         lay.const("I", offset)
         lay.const("B", datatype)
         lay.const("I", count)
     lay.const("?", False)               # is_bigendian
     lay.const("I", step)                # point_step
-    lay.const("I", step * m)            # row_step
-    lay.const("I", step * m)            # data: uint8[] count
-    lay.field("points", CLOUD_POINT_DTYPE, (m,), align=1)
+    lay.const("I", step * width)        # row_step
+    lay.const("I", step * width)        # data: uint8[] count
+    lay.field("points", point, (width,), align=1)
     lay.const("?", False)               # is_dense
-    raw, view = lay.rows(len(stamps_ns))
+    return lay
+
+
+def point_cloud(stamps_ns: np.ndarray, frame_id: str, positions: np.ndarray) -> np.ndarray:
+    """``sensor_msgs/msg/PointCloud2`` rows of the marker clouds (the layout of
+    ``wire.CLOUD_FIELDS``: height 1, width M, x y z float32 + label_index uint32 = i, 16-byte
+    points, little endian, is_dense False): positions (N, M, 3) float64, cast to float32."""
+    m = positions.shape[1]
+    raw, view = _cloud_layout(frame_id, CLOUD_FIELDS, CLOUD_POINT_DTYPE, m).rows(len(stamps_ns))
     _stamp_fields(view, stamps_ns)
     pts = view["points"]
     for k, axis in enumerate("xyz"):
         pts[axis] = positions[:, :, k]
     pts["label_index"] = np.arange(m, dtype=np.uint32)
+    return raw
+
+
+def plate_cloud(stamps_ns: np.ndarray, frame_id: str, plates: np.ndarray) -> np.ndarray:
+    """``sensor_msgs/msg/PointCloud2`` rows of the force-plate clouds (the layout of
+    ``wire.PLATE_CLOUD_FIELDS``: height 1, width P, 80-byte points of float64 force_x/_y/_z (N),
+    x, y, z (COP, m), free_moment_x/_y/_z (N·m) and uint32 plate = i + 1, the 4 bytes after it
+    zero, little endian, is_dense False): plates (N, P, 9) float64, NaN kept."""
+    p = plates.shape[1]
+    raw, view = _cloud_layout(frame_id, PLATE_CLOUD_FIELDS, PLATE_POINT_DTYPE, p).rows(len(stamps_ns))
+    _stamp_fields(view, stamps_ns)
+    pts = view["points"]
+    for c, name in enumerate(PLATE_POINT_DTYPE.names[:9]):
+        pts[name] = plates[:, :, c]
+    pts["plate"] = np.arange(1, p + 1, dtype=np.uint32)
     return raw
 
 

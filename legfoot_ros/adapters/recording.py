@@ -12,7 +12,7 @@ Foxglove read a recording as it is. Every time is an integer count of nanosecond
 Each typed writer has a batched form that writes N messages of one topic in one call, for a
 recording made from arrays (``legfoot process``): :meth:`RecordingWriter.write_wrenches`,
 :meth:`~RecordingWriter.write_points`, :meth:`~RecordingWriter.write_joint_states`,
-:meth:`~RecordingWriter.write_markers_batch`, :meth:`~RecordingWriter.write_poses_batch` and
+:meth:`~RecordingWriter.write_markers_batch`, :meth:`~RecordingWriter.write_plates_batch`, :meth:`~RecordingWriter.write_poses_batch` and
 :meth:`~RecordingWriter.write_diagnostics_batch`. They serialize with numpy
 (:mod:`legfoot_ros.adapters.cdr_batch`, byte for byte what the single-message writers write
 through rosbags' ``serialize_cdr``) and hand the N records to the MCAP chunk at once. Strings
@@ -30,6 +30,8 @@ topic                                      type
 ``/legfoot/markers`` (MARKERS_TOPIC)       sensor_msgs/msg/PointCloud2
 ``/legfoot/markers/filtered``              sensor_msgs/msg/PointCloud2
 ``/legfoot/markers/labels`` *latched*      std_msgs/msg/String (JSON)
+``/legfoot/forceplates``                   sensor_msgs/msg/PointCloud2 (every plate)
+``/legfoot/forceplates/filtered``          sensor_msgs/msg/PointCloud2 (every plate)
 ``/legfoot/forceplate<n>/wrench``          geometry_msgs/msg/WrenchStamped
 ``/legfoot/forceplate<n>/wrench/filtered`` geometry_msgs/msg/WrenchStamped
 ``/legfoot/forceplate<n>/cop``             geometry_msgs/msg/PointStamped
@@ -41,6 +43,12 @@ topic                                      type
 ``/legfoot/summary`` *latched*             std_msgs/msg/String (JSON)
 =========================================  =====================================
 
+* ``/legfoot/forceplates`` carries every force plate of one camera frame (or plate sample) in
+  one cloud, one point per plate (:meth:`RecordingWriter.write_plates`: force N, COP m, free
+  moment N·m, the plate's number), as the graph publishes it; ``legfoot process`` and
+  ``legfoot synth`` write it at the plate rate. The per-plate topics below are what recordings
+  made before the cloud hold (and what a source asked for them publishes); the readers
+  (:func:`read_recording_plates`, :func:`read_recording_trial`) read either.
 * Force plates are numbered n = 1, 2, ... (:func:`forceplate_topic`), e.g.
   ``/legfoot/forceplate1/wrench``. The number is part of the ``forceplate<n>`` token because
   ROS 2 rejects a topic whose name token starts with a digit (``/legfoot/forceplate/1/wrench``
@@ -72,8 +80,7 @@ Use::
         rec.write_marker_labels(labels, stamp_ns=t0)
         for t, xyz in frames:
             rec.write_markers(xyz, stamp_ns=t)
-        rec.write_wrenches(forceplate_topic(1), stamps_ns=plate_ns, frame_id="lab",
-                           forces_n=force, torques_nm=free_moment)      # (N,), (N, 3), (N, 3)
+        rec.write_plates_batch(plates, stamps_ns=plate_ns)   # (N, P, 9): force, COP, free moment
         rec.write_string(SUMMARY_TOPIC, stamp_ns=t_end, text=json.dumps(summary))
     messages = read_recording("out/walk1")      # {topic: [(stamp_ns, msg), ...]}
 """
@@ -102,8 +109,9 @@ from legfoot_ros.adapters.rosbag2_mcap import (BAG_VERSION, CHUNK_PERIOD_S, MAGI
 from legfoot_ros.core.errors import LegfootError
 from legfoot_ros.core.trial import ForcePlateData, MarkerData, Trial
 from legfoot_ros.wire import (CLOUD_FIELDS, CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATE_KINDS,
-                              JOINT_STATES_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC,
-                              MARKERS_FILTERED_TOPIC, MARKERS_TOPIC, REACTION_JOINTS, SEGMENT_BODIES, SEGMENTS_TOPIC,
+                              FORCEPLATES_FILTERED_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC, LAB_FRAME,
+                              LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC,
+                              PLATE_CLOUD_FIELDS, PLATE_POINT_DTYPE, REACTION_JOINTS, SEGMENT_BODIES, SEGMENTS_TOPIC,
                               SUMMARY_TOPIC, forceplate_topic, reaction_topic)
 
 __all__ = [
@@ -113,7 +121,8 @@ __all__ = [
     "RecordingExistsError", "RecordingWriter", "forceplate_topic", "reaction_topic",
     "rotation_to_quaternion", "read_recording", "recording_summary", "typestore", "check_recording",
     "recover_recording", "RecordingFileError", "RecordingCutShortError", "WRITER_LIBRARY",
-    "written_by_legfoot", "check_recording_path",
+    "written_by_legfoot", "check_recording_path", "FORCEPLATES_TOPIC", "FORCEPLATES_FILTERED_TOPIC",
+    "PLATE_POINT_DTYPE", "RecordedPlate", "read_recording_plates",
 ]
 
 _QOS_LATCHED: Final = wire.LATCHED_QOS
@@ -235,6 +244,20 @@ def _vectors(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
         raise RecordingError(f"{name}: expected numbers of shape {shape}, got {type(value).__name__}") from None
     if arr.shape != shape:
         raise RecordingError(f"{name}: expected shape {shape} (one row per stamp), got {arr.shape}")
+    return arr
+
+
+def _plates(name: str, value: object, n: int | None) -> np.ndarray:
+    """float64 ``(P, 9)`` (``n`` None) or ``(n, P, 9)`` plate rows (force, COP, free moment), P >= 1."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise RecordingError(f"{name}: expected numbers, got {type(value).__name__}") from None
+    want = "(P, 9)" if n is None else f"({n}, P, 9)"
+    if arr.ndim != (2 if n is None else 3) or arr.shape[-1] != 9 or arr.shape[-2] < 1 or (n is not None
+                                                                                          and arr.shape[0] != n):
+        raise RecordingError(f"{name}: expected shape {want} (per plate force N, COP m, free moment N·m; P >= 1"
+                             + ("" if n is None else ", one row per stamp") + f"), got {arr.shape}")
     return arr
 
 
@@ -580,6 +603,46 @@ class RecordingWriter:
                         data=np.frombuffer(points.tobytes(), dtype=np.uint8), is_dense=False)
         self._write(topic, _CLOUD, msg, stamp)
 
+    def write_plates(self, plates: np.ndarray, *, stamp_ns: int, topic: str = FORCEPLATES_TOPIC,
+                     frame_id: str = LAB_FRAME) -> None:
+        """Write the force plates of one camera frame (or plate sample) as one
+        ``sensor_msgs/msg/PointCloud2`` on ``/legfoot/forceplates`` (``FORCEPLATES_TOPIC``; the
+        filter's on ``FORCEPLATES_FILTERED_TOPIC``).
+
+        ``plates`` is ``(P, 9)``, one row per plate 1..P: the force of the ground on the foot
+        (N), the centre of pressure (m, NaN while unloaded) and the free moment about it (N·m),
+        all in ``frame_id``; NaN force where the plate's signal is unknown. The cloud is the
+        graph's (``wire.PLATE_CLOUD_FIELDS``, what ``nodes.messages.plates_cloud`` publishes):
+        height 1, width P, little endian, is_dense False, point_step 80, row_step 80·P, fields
+        (PointField name / offset / datatype / count):
+
+        ==========================================  ==========  ============  =====
+        force_x, force_y, force_z                   0, 8, 16    FLOAT64 (8)   1
+        x, y, z (the COP)                           24, 32, 40  FLOAT64 (8)   1
+        free_moment_x, free_moment_y, free_moment_z 48, 56, 64  FLOAT64 (8)   1
+        plate                                       72          UINT32 (6)    1
+        ==========================================  ==========  ============  =====
+
+        ``plate`` of point i is i + 1 (the last 4 bytes of a point are zero). See
+        :data:`PLATE_POINT_DTYPE`.
+        """
+        stamp = _stamp(stamp_ns)
+        topic = _check_topic(topic)
+        rows = _plates("plates", plates, None)
+        points = np.zeros(rows.shape[0], dtype=PLATE_POINT_DTYPE)
+        for c, name in enumerate(PLATE_POINT_DTYPE.names[:9]):
+            points[name] = rows[:, c]
+        points["plate"] = np.arange(1, rows.shape[0] + 1, dtype=np.uint32)
+        t = self._store.types
+        field = t["sensor_msgs/msg/PointField"]
+        fields = [field(name=name, offset=offset, datatype=datatype, count=count)
+                  for name, offset, datatype, count in PLATE_CLOUD_FIELDS]
+        step = PLATE_POINT_DTYPE.itemsize
+        msg = t[_CLOUD](header=self._header(stamp, frame_id), height=1, width=rows.shape[0], fields=fields,
+                        is_bigendian=False, point_step=step, row_step=step * rows.shape[0],
+                        data=np.frombuffer(points.tobytes(), dtype=np.uint8), is_dense=False)
+        self._write(topic, _CLOUD, msg, stamp)
+
     def write_wrench(self, topic: str, *, stamp_ns: int, frame_id: str, force_n: np.ndarray,
                      torque_nm: np.ndarray) -> None:
         """Write a ``geometry_msgs/msg/WrenchStamped`` (force in N, torque in N·m)."""
@@ -725,6 +788,16 @@ class RecordingWriter:
                                  f"label {list(self._labels)}, got {pos.shape}")
         rows = cdr_batch.point_cloud(stamps, _text("frame_id", frame_id), pos)
         self._write_rows(topic, _CLOUD, stamps, rows)
+
+    def write_plates_batch(self, plates: np.ndarray, *, stamps_ns: np.ndarray, topic: str = FORCEPLATES_TOPIC,
+                           frame_id: str = LAB_FRAME) -> None:
+        """Write N force-plate clouds (the layout of :meth:`write_plates`): ``plates``
+        ``(N, P, 9)`` (per stamp and plate: force N, COP m, free moment N·m, in ``frame_id``;
+        NaN kept), ``stamps_ns`` (N,) integer ns. The messages equal N :meth:`write_plates` calls."""
+        topic = _check_topic(topic)
+        stamps = _stamps(stamps_ns)
+        rows = _plates("plates", plates, len(stamps))
+        self._write_rows(topic, _CLOUD, stamps, cdr_batch.plate_cloud(stamps, _text("frame_id", frame_id), rows))
 
     def write_poses_batch(self, *, stamps_ns: np.ndarray, frame_id: str, positions_m: np.ndarray,
                           quaternions_xyzw: np.ndarray, topic: str = SEGMENTS_TOPIC) -> None:
@@ -948,15 +1021,111 @@ def _cloud_positions(msg: Any, n_labels: int) -> np.ndarray:
     return out
 
 
+@dataclass(frozen=True)
+class RecordedPlate:
+    """One force plate's samples as a recording holds them, lab frame: ``stamps_ns`` (N,) header
+    stamps, ``force_n`` (N, 3) the ground on the foot (N; NaN where the signal was unknown),
+    ``cop_m`` (N, 3) the centre of pressure (m; NaN while unloaded), ``free_moment_nm`` (N, 3)
+    about it (N·m). ``topic`` is where they came from: the plate cloud (``/legfoot/forceplates``,
+    every plate at the cloud's stamps) or, in recordings made before it, the plate's
+    ``/legfoot/forceplate<n>/wrench`` (with the ``cop`` of the same stamp)."""
+
+    number: int
+    topic: str
+    stamps_ns: np.ndarray
+    force_n: np.ndarray
+    cop_m: np.ndarray
+    free_moment_nm: np.ndarray
+
+
+_PLATE_FIELDS = [(name, offset, datatype, count) for name, offset, datatype, count in PLATE_CLOUD_FIELDS]
+
+
+def _cloud_plates(msg: Any, where: str) -> np.ndarray:
+    """(P, 9) plate rows (force, COP, free moment) of a force-plate cloud written as
+    :meth:`RecordingWriter.write_plates` writes them (row n - 1 is the point whose ``plate`` is
+    n; P the largest number; a plate without a point NaN)."""
+    fields = [(f.name, int(f.offset), int(f.datatype), int(f.count)) for f in msg.fields]
+    if fields != _PLATE_FIELDS or bool(msg.is_bigendian) or int(msg.point_step) != PLATE_POINT_DTYPE.itemsize:
+        raise RecordingError(f"{where}: expected a force-plate cloud of fields {[f[0] for f in _PLATE_FIELDS]} "
+                             f"(80-byte little-endian points, wire.PLATE_CLOUD_FIELDS), got fields "
+                             f"{[f[0] for f in fields]} ({msg.point_step}-byte points"
+                             + (", big endian" if msg.is_bigendian else "") + ")")
+    count = int(msg.width) * int(msg.height)
+    data = msg.data.tobytes() if isinstance(msg.data, np.ndarray) else bytes(msg.data)
+    if len(data) < count * PLATE_POINT_DTYPE.itemsize:
+        raise RecordingError(f"{where}: a force-plate cloud of {count} points holds {len(data)} bytes of data")
+    pts = np.frombuffer(data, dtype=PLATE_POINT_DTYPE, count=count)
+    number = pts["plate"].astype(np.int64)
+    if count and number.min() < 1:
+        raise RecordingError(f"{where}: plate number {int(number.min())} in a force-plate cloud, expected 1, 2, ...")
+    out = np.full((int(number.max()) if count else 0, 9), np.nan)
+    for c, name in enumerate(PLATE_POINT_DTYPE.names[:9]):
+        out[number - 1, c] = pts[name]
+    return out
+
+
+def _plate_topics(filtered: bool) -> tuple[str, str, str]:
+    """(cloud, wrench kind, cop kind) of the raw or filtered plates."""
+    if filtered:
+        return FORCEPLATES_FILTERED_TOPIC, "wrench_filtered", "cop_filtered"
+    return FORCEPLATES_TOPIC, "wrench", "cop"
+
+
+def _recorded_plates(rec: Mapping[str, list[tuple[int, Any]]], where: str, filtered: bool) -> list[RecordedPlate]:
+    """The plates of read messages (:func:`read_recording`): from the plate cloud when the
+    recording has one, else from the per-plate topics (plates 1, 2, ... up to the first number
+    without a wrench topic)."""
+    cloud_topic, wrench_kind, cop_kind = _plate_topics(filtered)
+    clouds = rec.get(cloud_topic) or []
+    if clouds:
+        stamps = np.array([_header_ns(m) for _, m in clouds], dtype=np.int64)
+        order = np.argsort(stamps, kind="stable")
+        rows = [_cloud_plates(clouds[i][1], f"{where}: {cloud_topic} message {i}") for i in order]
+        p = max(len(r) for r in rows)
+        table = np.full((len(rows), p, 9), np.nan)
+        for k, r in enumerate(rows):
+            table[k, :len(r)] = r
+        return [RecordedPlate(n + 1, cloud_topic, stamps[order], table[:, n, 0:3].copy(), table[:, n, 3:6].copy(),
+                              table[:, n, 6:9].copy()) for n in range(p)]
+    plates = []
+    n = 1
+    while forceplate_topic(n, wrench_kind) in rec:
+        wr = rec[forceplate_topic(n, wrench_kind)]
+        ws = np.array([_header_ns(m) for _, m in wr], dtype=np.int64)
+        force = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in wr], dtype=float)
+        torque = np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z] for _, m in wr], dtype=float)
+        cops = {_header_ns(m): (m.point.x, m.point.y, m.point.z) for _, m in rec.get(forceplate_topic(n, cop_kind), [])}
+        cop = np.array([cops.get(int(s), (np.nan, np.nan, np.nan)) for s in ws], dtype=float).reshape(-1, 3)
+        plates.append(RecordedPlate(n, forceplate_topic(n, wrench_kind), ws, force.reshape(-1, 3), cop,
+                                    torque.reshape(-1, 3)))
+        n += 1
+    return plates
+
+
+def _plate_read_topics(filtered: bool) -> list[str]:
+    cloud_topic, wrench_kind, cop_kind = _plate_topics(filtered)
+    return [cloud_topic] + [forceplate_topic(n, kind) for n in range(1, 100) for kind in (wrench_kind, cop_kind)]
+
+
+def read_recording_plates(path: str | PathLike, *, filtered: bool = False) -> list[RecordedPlate]:
+    """Every force plate of a recording (``filtered``: the filter's), plate 1 first: from the
+    plate cloud ``/legfoot/forceplates`` (``/filtered``) when the recording has it, else from
+    the per-plate ``/legfoot/forceplate<n>/wrench`` and ``cop`` topics of recordings made before
+    the cloud (or of a source asked for them); [] without plates."""
+    return _recorded_plates(read_recording(path, topics=_plate_read_topics(filtered)), str(path), filtered)
+
+
 def read_recording_trial(path: str | PathLike) -> Trial:
     """A rosbag2 recording of our topics (anyone's that carries them) as a :class:`Trial`, so
     that it can be mapped and processed like a capture file: markers from ``/legfoot/markers``
     with the labels of ``/legfoot/markers/labels`` (the lab's own labels, e.g. ``R_M1``, or
-    protocol labels), the rate from the stamps; each ``/legfoot/forceplate<n>/wrench`` at its
-    own stamps with the ``cop`` of the same stamp (NaN without one: an unloaded plate). Times are
-    from the first marker frame's stamp. Plate corners are not in a recording (NaN)."""
-    rec = read_recording(path)
+    protocol labels), the rate from the stamps; the plates as :func:`read_recording_plates`
+    reads them (the plate cloud, or the per-plate topics of an older recording), each at its
+    own stamps. Times are from the first marker frame's stamp. Plate corners are not in a
+    recording (NaN)."""
     p = Path(path)
+    rec = read_recording(path, topics=[MARKERS_TOPIC, MARKER_LABELS_TOPIC, *_plate_read_topics(False)])
     if not rec.get(MARKERS_TOPIC):
         raise RecordingError(f"{p}: no {MARKERS_TOPIC} messages; a trial needs the marker clouds")
     if not rec.get(MARKER_LABELS_TOPIC):
@@ -971,24 +1140,20 @@ def read_recording_trial(path: str | PathLike) -> Trial:
     positions = np.stack([_cloud_positions(rec[MARKERS_TOPIC][i][1], len(labels)) for i in order])
     t0 = stamps[0]
     rate = 1e9 / float(np.median(np.diff(stamps)))
+    recorded = _recorded_plates(rec, str(p), False)
     plates = []
-    n = 1
-    while forceplate_topic(n, "wrench") in rec:
-        wr = rec[forceplate_topic(n, "wrench")]
-        ws = np.array([_header_ns(m) for _, m in wr], dtype=np.int64)
-        force = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in wr], dtype=float)
-        torque = np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z] for _, m in wr], dtype=float)
-        cops = {_header_ns(m): (m.point.x, m.point.y, m.point.z) for _, m in rec.get(forceplate_topic(n, "cop"), [])}
-        cop = np.array([cops.get(int(s), (np.nan, np.nan, np.nan)) for s in ws], dtype=float).reshape(-1, 3)
+    for plate in recorded:
+        ws = plate.stamps_ns
         prate = 1e9 / float(np.median(np.diff(ws))) if len(ws) > 1 else rate
-        plates.append(ForcePlateData(f"plate {n}", prate, (ws - t0) * 1e-9, force.reshape(-1, 3), cop,
-                                     torque.reshape(-1, 3), _corners_from_cop(cop)))
-        n += 1
+        plates.append(ForcePlateData(f"plate {plate.number}", prate, (ws - t0) * 1e-9, plate.force_n, plate.cop_m,
+                                     plate.free_moment_nm, _corners_from_cop(plate.cop_m)))
+    where = f"the plate cloud {FORCEPLATES_TOPIC}" if recorded and recorded[0].topic == FORCEPLATES_TOPIC else \
+        f"{forceplate_topic(1)} .." if recorded else "no plate topics"
     markers = MarkerData(labels, positions, rate, (stamps - t0) * 1e-9)
     return Trial(source=str(p), markers=markers, plates=plates,
-                 notes=[f"rosbag2 recording {p}: {len(stamps)} marker frames at {rate:.6g} Hz, {len(plates)} plates; "
-                        f"plate corners are not recorded: taken as the bounding box of the recorded centres of "
-                        f"pressure plus {PLATE_MARGIN_M * 100:g} cm"])
+                 notes=[f"rosbag2 recording {p}: {len(stamps)} marker frames at {rate:.6g} Hz, {len(plates)} plates "
+                        f"({where}); plate corners are not recorded: taken as the bounding box of the recorded "
+                        f"centres of pressure plus {PLATE_MARGIN_M * 100:g} cm"])
 
 
 PLATE_MARGIN_M: Final = 0.05
