@@ -1,12 +1,13 @@
 """The MCAP recording of ``legfoot process``: the batched writers against the same messages
-written one by one (the single-message writers), chiba a03 right leg (552 frames, 28,880
-messages), in one process after a warm-up.
+written one by one (the single-message writers), chiba a03 right leg (552 frames; 9,376
+messages since the plates are one cloud per sample, 28,880 before), in one process after a
+warm-up.
 
 Run:  .venv/bin/python benchmarks/bench_recording.py [--json] [--repeats N]
 
 ``batched`` is ``adapters.process_recording.write_process_recording`` (each topic one call:
 numpy CDR, one block of MCAP records); ``per_message`` writes every message with
-``write_markers``, ``write_wrench``, ... as ``write_process_recording`` did before the batched
+``write_markers``, ``write_plates``, ``write_wrench``, ... as ``write_process_recording`` did before the batched
 writers. Both recordings are checked to hold the same messages (CDR bytes and log times per
 topic). Target: ``batched`` <= 150 ms. Prints the median and minimum wall time and the size of
 each recording.
@@ -29,10 +30,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from legfoot_ros.adapters.marker_maps import load_marker_map  # noqa: E402
-from legfoot_ros.adapters.process_recording import _ns, segment_poses, write_process_recording  # noqa: E402
+from legfoot_ros.adapters.process_recording import _ns, _ns_array, segment_poses, write_process_recording  # noqa: E402
 from legfoot_ros.adapters.readers import read_trial  # noqa: E402
-from legfoot_ros.adapters.recording import RecordingWriter, forceplate_topic, reaction_topic  # noqa: E402
-from legfoot_ros.core.conventions import DOF_NAMES, REACTION_JOINTS  # noqa: E402
+from legfoot_ros.adapters.recording import RecordingWriter, plate_rows, reaction_topic  # noqa: E402
+from legfoot_ros.core.conventions import DOF_NAMES, REACTION_JOINTS, joint_effort  # noqa: E402
 from legfoot_ros.core.protocol import PROTOCOL_MARKERS  # noqa: E402
 from legfoot_ros.pipeline import ProcessResult, process_trial  # noqa: E402
 from legfoot_ros.wire import LAB_FRAME, MARKERS_FILTERED_TOPIC, SUMMARY_TOPIC  # noqa: E402
@@ -59,7 +60,8 @@ def write_per_message(result: ProcessResult, trial, path: Path) -> dict[str, int
             w.write_markers(filt[k], stamp_ns=ns, topic=MARKERS_FILTERED_TOPIC)
             if result.valid[k]:
                 w.write_joint_state(stamp_ns=ns, names=list(DOF_NAMES), position=result.drivers.angles[k],
-                                    velocity=result.drivers.angular_velocity[k], effort=kin.joint_moments[k])
+                                    velocity=result.drivers.angular_velocity[k],
+                                    effort=joint_effort(kin.joint_moments[k]))
                 for j, name in enumerate(REACTION_JOINTS):
                     w.write_wrench(reaction_topic(name), stamp_ns=ns, frame_id=LAB_FRAME,
                                    force_n=kin.reaction_forces[k, j], torque_nm=np.zeros(3))
@@ -71,13 +73,9 @@ def write_per_message(result: ProcessResult, trial, path: Path) -> dict[str, int
                 "message": "ok" if result.valid[k] else "no kinetics", "hardware_id": "legfoot_process",
                 "values": {"quality": str(int(result.quality[k])), "constraint_residual": f"{kin.residual[k]:.3e}",
                            "loaded_body": loaded_body[k]}}])
-        for p, plate in enumerate(trial.plates, start=1):
-            for i, t in enumerate(plate.time_s):
-                ns = _ns(float(t))
-                w.write_wrench(forceplate_topic(p, "wrench"), stamp_ns=ns, frame_id=LAB_FRAME,
-                               force_n=plate.force_n[i], torque_nm=plate.free_moment_nm[i])
-                if np.all(np.isfinite(plate.cop_m[i])):
-                    w.write_point(forceplate_topic(p, "cop"), stamp_ns=ns, frame_id=LAB_FRAME, point_m=plate.cop_m[i])
+        plate_ns, plates = plate_rows(trial.plates, [_ns_array(p.time_s) for p in trial.plates])
+        for ns, rows in zip(plate_ns.tolist(), plates):
+            w.write_plates(rows, stamp_ns=ns, frame_id=LAB_FRAME)
         w.write_string(SUMMARY_TOPIC, stamp_ns=_ns(result.time_s[-1]),
                        text=json.dumps({"source": result.source, "side": result.side,
                                         "frames": len(result.time_s), "frames_with_kinetics": int(result.valid.sum())}))

@@ -13,10 +13,11 @@ import pytest
 from legfoot_ros.adapters.marker_maps import load_marker_map
 from legfoot_ros.adapters.process_recording import segment_poses, write_process_recording
 from legfoot_ros.adapters.readers import read_trial
-from legfoot_ros.adapters.recording import (CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC,
-                                            MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC,
-                                            SEGMENTS_TOPIC, SUMMARY_TOPIC, forceplate_topic, reaction_topic,
-                                            read_recording, recording_summary)
+from legfoot_ros.adapters.recording import (CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATES_TOPIC,
+                                            JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC,
+                                            MARKERS_TOPIC, PLATE_POINT_DTYPE, SEGMENTS_TOPIC, SUMMARY_TOPIC,
+                                            reaction_topic, read_recording,
+                                            read_recording_trial, recording_summary)
 from legfoot_ros.core.conventions import DOF_NAMES, REACTION_JOINTS
 from legfoot_ros.core.protocol import PROTOCOL_MARKERS
 from legfoot_ros.pipeline import process_trial
@@ -48,8 +49,9 @@ def _stamp(msg) -> int:
 def test_recording_reads_back_to_the_process_result(processed):
     """Every topic's messages equal the result's arrays: marker clouds (float32, NaN kept) raw and
     filtered per frame, joint states, reaction wrenches and segment poses at the frames with
-    kinetics, diagnostics per frame, each plate's wrench per sample and its COP where loaded, the
-    labels and the summary; header stamp = log time = the sample's time in ns."""
+    kinetics, diagnostics per frame, the plate cloud per plate sample (every plate's force, COP,
+    NaN where unloaded, and free moment, as the trial has them; no per-plate topics: the graph's
+    layout), the labels and the summary; header stamp = log time = the sample's time in ns."""
     result, trial, path, counts = processed
     rec = read_recording(path)
     assert {t: len(v) for t, v in rec.items()} == counts
@@ -108,16 +110,20 @@ def test_recording_reads_back_to_the_process_result(processed):
         assert {kv.key: kv.value for kv in st.values} == {
             "quality": str(int(result.quality[k])), "constraint_residual": f"{kin.residual[k]:.3e}",
             "loaded_body": loaded_body[k]}
-    for p, plate in enumerate(trial.plates, start=1):
-        t, f, m = wrenches(forceplate_topic(p, "wrench"))
-        assert t == _ns(plate.time_s)
-        np.testing.assert_array_equal(f, plate.force_n)
-        np.testing.assert_array_equal(m, plate.free_moment_nm)
-        loaded = np.all(np.isfinite(plate.cop_m), axis=1)
-        cops = rec.get(forceplate_topic(p, "cop"), [])
-        assert [t for t, _ in cops] == [s for s, ok in zip(_ns(plate.time_s), loaded) if ok]
-        np.testing.assert_array_equal(np.array([[c.point.x, c.point.y, c.point.z] for _, c in cops]).reshape(-1, 3),
-                                      plate.cop_m[loaded])
+    assert not [t for t in rec if t.startswith("/legfoot/forceplate") and t != FORCEPLATES_TOPIC]
+    clouds = rec[FORCEPLATES_TOPIC]
+    assert all(np.array_equal(pl.time_s, trial.plates[0].time_s) for pl in trial.plates)  # one analog rate
+    assert [t for t, _ in clouds] == _ns(trial.plates[0].time_s)
+    points = np.stack([np.frombuffer(m.data.tobytes(), dtype=PLATE_POINT_DTYPE) for _, m in clouds])
+    assert points.shape == (len(clouds), len(trial.plates)) and (points["plate"] == np.arange(1, 5)).all()
+    for k, plate in enumerate(trial.plates):
+        got = points[:, k]
+        np.testing.assert_array_equal(np.stack([got["force_x"], got["force_y"], got["force_z"]], -1), plate.force_n)
+        np.testing.assert_array_equal(np.stack([got["x"], got["y"], got["z"]], -1), plate.cop_m)
+        np.testing.assert_array_equal(np.stack([got["free_moment_x"], got["free_moment_y"], got["free_moment_z"]], -1),
+                                      plate.free_moment_nm)
+    cops = np.stack([pl.cop_m for pl in trial.plates])
+    assert np.isnan(cops).any() and np.isfinite(cops).any()                   # unloaded and loaded samples
     summary = json.loads(rec[SUMMARY_TOPIC][0][1].data)
     assert summary == {"source": result.source, "side": result.side, "frames": n,
                        "frames_with_kinetics": int(valid.sum())}
@@ -128,7 +134,25 @@ def test_recording_summary_and_size(processed):
     messages' size (about 1.1 MB for chiba a03, 28,880 messages)."""
     result, trial, path, counts = processed
     s = recording_summary(path)
-    assert s["message_count"] == sum(counts.values()) > 20_000
+    plates = len(trial.plates[0].time_s)                     # one plate cloud per plate sample
+    frames, solved = len(result.time_s), int(result.valid.sum())
+    assert s["message_count"] == sum(counts.values()) == plates + 3 * frames + 7 * solved + 2
     assert {t: v["count"] for t, v in s["topics"].items()} == counts
     size = sum(p.stat().st_size for p in path.iterdir())
     assert size < 2_000_000, size
+
+
+def test_the_recording_reads_back_as_the_trial(processed):
+    """``read_recording_trial`` of a process recording (what ``legfoot process`` and ``replay``
+    read from a bag) gives back the trial's plates from the plate cloud: the same samples and
+    times, force, COP and free moment; rate 1500 Hz."""
+    result, trial, path, _ = processed
+    again = read_recording_trial(path)
+    assert len(again.plates) == len(trial.plates) == 4
+    t0 = result.time_s[0]
+    for a, b in zip(again.plates, trial.plates):
+        assert a.rate_hz == pytest.approx(b.rate_hz) == pytest.approx(1500.0)
+        np.testing.assert_allclose(a.time_s, b.time_s - t0, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(a.force_n, b.force_n)
+        np.testing.assert_array_equal(a.cop_m, b.cop_m)
+        np.testing.assert_array_equal(a.free_moment_nm, b.free_moment_nm)

@@ -1,5 +1,6 @@
 """The rosbag2 MCAP recording of ``legfoot process``: inputs and results on the node graph's
-topics (standard message types only), via ``recording.RecordingWriter``."""
+topics, in the graph's layout (the plates in one cloud per sample, ``/legfoot/forceplates``;
+standard message types only), via ``recording.RecordingWriter``."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from ..core.protocol import PROTOCOL_MARKERS
 from ..core.trial import Trial
 from ..pipeline import ProcessResult
 from ..wire import LAB_FRAME, MARKERS_FILTERED_TOPIC, SUMMARY_TOPIC
-from .recording import RecordingWriter, forceplate_topic, reaction_topic, rotation_to_quaternion
+from .recording import RecordingWriter, plate_rows, reaction_topic, rotation_to_quaternion
 
 
 def _ns(t: float) -> int:
@@ -30,7 +31,8 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path, *,
                             overwrite: bool = False) -> dict[str, int]:
     """Write ``path`` (a rosbag2 directory; an existing one is replaced if this package wrote it,
     or with ``overwrite`` if another tool did, ``recording.check_recording_path``): protocol markers raw and
-    filtered, every plate's wrench at its centre of pressure and the COP at the plate rate, joint
+    filtered, the force plates as the graph's plate cloud (``/legfoot/forceplates``: every plate's
+    force, centre of pressure and free moment in one message) at the plate rate, joint
     states (angle rad, angular velocity rad/s, effort N·m in the angle's sense: ``joint_effort``, -moment), reaction forces of the four
     joints and the knee, the six bodies' poses, diagnostics per frame and a JSON summary.
     Each topic is written as one batch (``RecordingWriter.write_*_batch``, ``write_wrenches``,
@@ -65,13 +67,9 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path, *,
             "message": "ok" if valid[k] else "no kinetics", "hardware_id": "legfoot_process",
             "values": {"quality": str(int(result.quality[k])), "constraint_residual": f"{kin.residual[k]:.3e}",
                        "loaded_body": loaded_body[k]}}] for k in range(n)])
-        for p, plate in enumerate(trial.plates, start=1):
-            ps = _ns_array(plate.time_s)
-            w.write_wrenches(forceplate_topic(p, "wrench"), stamps_ns=ps, frame_id=LAB_FRAME,
-                             forces_n=plate.force_n, torques_nm=plate.free_moment_nm)
-            loaded = np.all(np.isfinite(plate.cop_m), axis=1)
-            w.write_points(forceplate_topic(p, "cop"), stamps_ns=ps[loaded], frame_id=LAB_FRAME,
-                           points_m=plate.cop_m[loaded])
+        if trial.plates:
+            plate_ns, plates = plate_rows(trial.plates, [_ns_array(p.time_s) for p in trial.plates])
+            w.write_plates_batch(plates, stamps_ns=plate_ns, frame_id=LAB_FRAME)
         w.write_string(SUMMARY_TOPIC, stamp_ns=_ns(result.time_s[-1]),
                        text=json.dumps({"source": result.source, "side": result.side,
                                         "frames": len(result.time_s), "frames_with_kinetics": int(result.valid.sum())}))

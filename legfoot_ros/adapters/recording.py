@@ -122,7 +122,7 @@ __all__ = [
     "rotation_to_quaternion", "read_recording", "recording_summary", "typestore", "check_recording",
     "recover_recording", "RecordingFileError", "RecordingCutShortError", "WRITER_LIBRARY",
     "written_by_legfoot", "check_recording_path", "FORCEPLATES_TOPIC", "FORCEPLATES_FILTERED_TOPIC",
-    "PLATE_POINT_DTYPE", "RecordedPlate", "read_recording_plates",
+    "PLATE_POINT_DTYPE", "RecordedPlate", "read_recording_plates", "plate_rows",
 ]
 
 _QOS_LATCHED: Final = wire.LATCHED_QOS
@@ -370,6 +370,31 @@ def _remove_existing(path: Path, *, overwrite: bool, replace_own: bool) -> None:
     """Delete what ``check_recording_path`` allows to be replaced."""
     if check_recording_path(path, overwrite=overwrite, replace_own=replace_own) != "none":
         shutil.rmtree(path)
+
+
+def plate_rows(plates: Sequence[ForcePlateData], stamps_ns: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of a trial's plates as plate clouds (:meth:`RecordingWriter.write_plates_batch`):
+    ``(stamps (N,), rows (N, P, 9))``, one cloud per distinct stamp of ``stamps_ns`` (one (n_p,)
+    integer-ns array per plate, its samples' times), each holding every plate's force (N), COP
+    (m) and free moment (N·m); a plate without a sample at a stamp (plates at other rates) is NaN
+    there. Plates sharing one analog rate give one cloud per sample."""
+    if len(plates) != len(stamps_ns):
+        raise RecordingError(f"plate_rows: {len(plates)} plates and {len(stamps_ns)} stamp arrays")
+    if not plates:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 0, 9))
+    own = [np.asarray(s, dtype=np.int64) for s in stamps_ns]
+    same = all(len(s) == len(own[0]) and np.array_equal(s, own[0]) for s in own)
+    stamps = own[0] if same else np.unique(np.concatenate(own))
+    out = np.full((len(stamps), len(plates), 9), np.nan)
+    for k, (plate, s) in enumerate(zip(plates, own)):
+        at = slice(None) if same else np.searchsorted(stamps, s)
+        for c, values in ((0, plate.force_n), (3, plate.cop_m), (6, plate.free_moment_nm)):
+            v = np.asarray(values, dtype=float)
+            if v.shape != (len(s), 3):
+                raise RecordingError(f"plate_rows: plate {k + 1} ({plate.name}): expected ({len(s)}, 3) values, one "
+                                     f"row per sample, got {v.shape}")
+            out[at, k, c:c + 3] = v
+    return stamps, out
 
 
 # ------------------------------------------------------------------------------------------- writer
