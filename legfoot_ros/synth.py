@@ -654,33 +654,26 @@ def write_recording(trial: Trial, path: str | PathLike) -> dict[str, int]:
     """``trial`` as a rosbag2 MCAP recording on the project's topics (replacing ``path``): the
     latched labels and ``/legfoot/subject`` (JSON: mass_kg, height_m, foot_length_m) at the first
     stamp, one ``/legfoot/markers`` cloud per camera frame (NaN points where occluded), and per
-    plate sample the plate's wrench (ground on foot, free moment, at the COP) and, while loaded,
-    its COP; messages in time order, stamps ``START_NS`` + sample time. Returns the counts."""
-    from .adapters.recording import RecordingWriter, forceplate_topic
+    plate sample one ``/legfoot/forceplates`` cloud of every plate (the ground's force on the
+    foot, the COP, NaN while unloaded, and the free moment about it: the graph's layout);
+    messages in time order, stamps ``START_NS`` + sample time. Returns the counts."""
+    from .adapters.recording import RecordingWriter, plate_rows
 
     mk = trial.markers
-    events: list[tuple[int, int, int, int]] = []  # (stamp, order, kind, index)
-    for i, t in enumerate(mk.time_s):
-        events.append((_ns(float(t)), 0, -1, i))
-    for n, plate in enumerate(trial.plates):
-        for i, t in enumerate(plate.time_s):
-            events.append((_ns(float(t)), 1 + n, n, i))
-    events.sort()
+    plate_ns, plates = plate_rows(trial.plates, [np.array([_ns(float(t)) for t in p.time_s], dtype=np.int64)
+                                                 for p in trial.plates])
+    events = sorted([(_ns(float(t)), 0, i) for i, t in enumerate(mk.time_s)]
+                    + [(int(t), 1, i) for i, t in enumerate(plate_ns)])   # (stamp, kind, index): markers first
     t0 = _ns(float(mk.time_s[0]))
     with RecordingWriter(path, overwrite=True) as w:
         w.write_marker_labels(mk.labels, stamp_ns=t0)
         w.write_string(SUBJECT_TOPIC, stamp_ns=t0, latched=True,
                        text=json.dumps({k: trial.subject[k] for k in ("mass_kg", "height_m", "foot_length_m")}))
-        for stamp, _, kind, i in events:
-            if kind < 0:
+        for stamp, kind, i in events:
+            if kind == 0:
                 w.write_markers(mk.positions_m[i], stamp_ns=stamp)
-                continue
-            plate = trial.plates[kind]
-            w.write_wrench(forceplate_topic(kind + 1, "wrench"), stamp_ns=stamp, frame_id=wire.LAB_FRAME,
-                           force_n=plate.force_n[i], torque_nm=plate.free_moment_nm[i])
-            if np.all(np.isfinite(plate.cop_m[i])):
-                w.write_point(forceplate_topic(kind + 1, "cop"), stamp_ns=stamp, frame_id=wire.LAB_FRAME,
-                              point_m=plate.cop_m[i])
+            else:
+                w.write_plates(plates[i], stamp_ns=stamp, frame_id=wire.LAB_FRAME)
         return dict(w.counts)
 
 
@@ -759,10 +752,12 @@ degree, and the model's own inverse dynamics of the exact motion
 - `{WALK_NAME}/`: rosbag2 (MCAP, metadata version 9) on the project's topics
   (`legfoot_ros/adapters/recording.py`): `{wire.MARKER_LABELS_TOPIC}` (latched JSON),
   `{wire.SUBJECT_TOPIC}` (latched JSON: mass_kg, height_m, foot_length_m), `{wire.MARKERS_TOPIC}`
-  (a PointCloud2 per camera frame, NaN points where occluded), `{wire.FORCEPLATE_PREFIX}<n>/wrench`
-  (per plate sample: the ground's force on the foot and the free moment, at the COP) and
-  `{wire.FORCEPLATE_PREFIX}<n>/cop` (per loaded plate sample). Stamps start at
-  2026-01-01T00:00:00Z.
+  (a PointCloud2 per camera frame, NaN points where occluded) and `{wire.FORCEPLATES_TOPIC}` (a
+  PointCloud2 per plate sample, one point per plate: the ground's force on the foot, the COP,
+  NaN while unloaded, and the free moment about it; `wire.PLATE_CLOUD_FIELDS`). Stamps start at
+  2026-01-01T00:00:00Z. (Recordings made before the plate cloud hold a
+  `{wire.FORCEPLATE_PREFIX}<n>/wrench` per plate sample and a `{wire.FORCEPLATE_PREFIX}<n>/cop` per
+  loaded one instead; the readers take either.)
 - `{WALK_NAME}.tsv`, `{WALK_NAME}_f_1.tsv`, `{WALK_NAME}_f_2.tsv`: the same trial as a QTM TSV
   export (3D file plus one force file per plate, lab coordinates, the subject in DESCRIPTION,
   the true gait events as EVENT lines).

@@ -75,11 +75,12 @@ def test_sample_regenerates_identically_from_the_command(tmp_path, capsys):
     """`legfoot synth --out DIR` with its defaults writes exactly the shipped sample: the same
     files, the text files (QTM TSV, README, metadata.yaml) byte for byte, and a recording with
     the same topics, types, QoS and messages at the same stamps: marker clouds and strings
-    byte-identical, plate wrenches and COPs equal to 1e-9 (on one machine the whole MCAP file
-    is byte-identical; another CPU's floating point may differ in the last bit)."""
+    byte-identical, the plate clouds' layout byte-identical and their values equal to 1e-9 (on
+    one machine the whole MCAP file is byte-identical; another CPU's floating point may differ
+    in the last bit)."""
     from rosbags.rosbag2 import Reader
 
-    from legfoot_ros.adapters.recording import typestore
+    from legfoot_ros.adapters.recording import FORCEPLATES_TOPIC, PLATE_POINT_DTYPE, typestore
 
     out = tmp_path / "bags"
     assert legfoot(["synth", "--out", str(out)]) == 0
@@ -102,14 +103,13 @@ def test_sample_regenerates_identically_from_the_command(tmp_path, capsys):
     for (topic, msgtype, _, raw_a), (_, _, _, raw_b) in zip(msgs_a, msgs_b):
         if raw_a == raw_b:
             continue
-        assert msgtype in ("geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PointStamped"), topic
+        assert topic == FORCEPLATES_TOPIC, topic
         a, b = store.deserialize_cdr(raw_a, msgtype), store.deserialize_cdr(raw_b, msgtype)
-        if msgtype.endswith("WrenchStamped"):
-            va = [a.wrench.force.x, a.wrench.force.y, a.wrench.force.z, a.wrench.torque.z]
-            vb = [b.wrench.force.x, b.wrench.force.y, b.wrench.force.z, b.wrench.torque.z]
-        else:
-            va, vb = [a.point.x, a.point.y, a.point.z], [b.point.x, b.point.y, b.point.z]
-        assert np.allclose(va, vb, rtol=0.0, atol=1e-9), topic
+        assert (a.header, a.fields, a.width, a.point_step) == (b.header, b.fields, b.width, b.point_step)
+        pa, pb = (np.frombuffer(m.data.tobytes(), dtype=PLATE_POINT_DTYPE) for m in (a, b))
+        assert np.array_equal(pa["plate"], pb["plate"])
+        for name in PLATE_POINT_DTYPE.names[:9]:
+            assert np.allclose(pa[name], pb[name], rtol=0.0, atol=1e-9, equal_nan=True), (topic, name)
 
 
 def test_sample_is_a_few_megabytes():
@@ -123,11 +123,13 @@ def test_sample_is_a_few_megabytes():
 def test_recording_reads_back_with_rosbags():
     """The rosbag2 recording reads back with rosbags: one marker cloud per camera frame (331,
     22 labelled points each, the occluded samples NaN), the latched labels R_M*/L_M* (no
-    static-only M10/M11), the subject JSON, and every plate's wrench at 1000 Hz with its COP
-    while loaded; the clouds equal the QTM TSV's markers."""
+    static-only M10/M11), the subject JSON, and a plate cloud of both plates per 1000 Hz sample
+    (no per-plate topics), the COP only while loaded; the clouds equal the QTM TSV's markers and
+    the plates its force files."""
     from legfoot_ros.adapters.qtm_tsv import read_qtm_tsv
-    from legfoot_ros.adapters.recording import (CLOUD_POINT_DTYPE, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
-                                                forceplate_topic, read_recording, recording_summary)
+    from legfoot_ros.adapters.recording import (CLOUD_POINT_DTYPE, FORCEPLATES_TOPIC, MARKER_LABELS_TOPIC,
+                                                MARKERS_TOPIC, read_recording, read_recording_plates,
+                                                recording_summary)
 
     rec = read_recording(RECORDING)
     summary = recording_summary(RECORDING)
@@ -151,12 +153,17 @@ def test_recording_reads_back_with_rosbags():
     assert np.nanmax(np.abs(xyz - tsv.markers.positions_m)) < 1e-5
     subject = json.loads(rec[synth.SUBJECT_TOPIC][0][1].data)
     assert subject == {"mass_kg": 87.0, "height_m": 1.87, "foot_length_m": 0.27}
-    for n in (1, 2):
-        wrenches = rec[forceplate_topic(n, "wrench")]
-        assert len(wrenches) == 3301
-        fz = np.array([m.wrench.force.z for _, m in wrenches])
+    assert sorted(t for t in rec if t.startswith("/legfoot/forceplate")) == [FORCEPLATES_TOPIC]
+    assert len(rec[FORCEPLATES_TOPIC]) == 3301 and {m.width for _, m in rec[FORCEPLATES_TOPIC]} == {2}
+    plates = read_recording_plates(RECORDING)
+    assert [p.number for p in plates] == [1, 2]
+    for plate, file_plate in zip(plates, tsv.plates):
+        assert len(plate.stamps_ns) == 3301
+        np.testing.assert_allclose((plate.stamps_ns - synth.START_NS) * 1e-9, file_plate.time_s, rtol=0, atol=1e-9)
+        fz = plate.force_n[:, 2]
         assert 1.10 < fz.max() / (MASS * G) < 1.16
-        assert len(rec[forceplate_topic(n, "cop")]) == int((fz > 0).sum())
+        assert np.array_equal(np.isfinite(plate.cop_m).all(axis=1), fz > 0)
+        np.testing.assert_allclose(plate.force_n, file_plate.force_n, rtol=0, atol=0.01)   # TSV: 3 decimals
 
 
 # ------------------------------------------------------------------------------ the motion
