@@ -22,9 +22,14 @@ entity                              what
 
 Two ways in, one layout:
 
-* per message (the recorder node, ``legfoot replay`` and ``live``): :meth:`RerunLog.markers`,
-  :meth:`~RerunLog.segments`, :meth:`~RerunLog.plate`, :meth:`~RerunLog.joint_state`, each on
-  the ``capture`` timeline as a timestamp (the message's header stamp);
+* a stream of messages (the recorder node, ``legfoot replay`` and ``live``): :meth:`RerunLog.markers`,
+  :meth:`~RerunLog.segments`, :meth:`~RerunLog.plate`, :meth:`~RerunLog.joint_state` take one
+  message's arrays and keep its rows; :meth:`~RerunLog.send` sends what is kept as columns, one
+  ``rr.send_columns`` per entity (the recorder calls it every ``rerun_period_ms`` and
+  :meth:`~RerunLog.close` at the end), where an ``rr.log`` per message and entity cost about
+  30-70 µs each. The rows are those ``rr.log`` would write (the same components, values and
+  order), on the ``capture`` timeline as a timestamp (the message's header stamp) and on
+  ``log_time`` (the wall time the row was kept, the timeline ``rr.log`` adds);
 * whole trials already in arrays (``legfoot process``, ``adapters.process_rerun``): the
   ``*_columns`` methods, one ``rr.send_columns`` call per entity, on the ``capture`` timeline
   as a duration (s of the trial, results.csv ``time_s``). A scalar series can
@@ -44,7 +49,9 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -55,14 +62,17 @@ import rerun.blueprint as rrb
 from ..core.conventions import DOF_NAMES
 
 __all__ = ["RerunLog", "RerunLogError", "GRF_ARROW_M_PER_N", "REACTION_ARROW_M_PER_N", "TIMELINE", "GAIT_TIMELINE",
-           "blueprint", "series_color"]
+           "LOG_TIME_TIMELINE", "MARKER_RADIUS_M", "blueprint", "series_color"]
 
 GRF_ARROW_M_PER_N = 1e-3
 """Length of the GRF arrow per newton (m/N)."""
 REACTION_ARROW_M_PER_N = GRF_ARROW_M_PER_N
 """Length of a joint reaction-force arrow per newton (m/N): the GRF's scale, so the arrows compare."""
 AXES_LENGTH_M = 0.06
+MARKER_RADIUS_M = 0.007
 TIMELINE = "capture"
+LOG_TIME_TIMELINE = "log_time"
+"""The wall-clock timeline ``rr.log`` adds to every row (a timestamp); the streamed rows carry it too."""
 GAIT_TIMELINE = "gait_phase_pct"
 """The gait-cycle timeline: % of the stride (results.csv ``gait_phase_pct``), 1 s per %."""
 _RIGHT, _LEFT, _OTHER = (220, 60, 40), (40, 110, 230), (200, 200, 200)
@@ -112,6 +122,40 @@ def _rerun_executable() -> str:
     return found
 
 
+def _marker_color(name: str) -> tuple[int, int, int]:
+    return _RIGHT if name.startswith("right/") else _LEFT if name.startswith("left/") else _OTHER
+
+
+@dataclass
+class _Rows:
+    """The rows kept for one entity (or one component set of it) until :meth:`RerunLog.send`:
+    per row its capture stamp and log time (ns) and the values of its components."""
+
+    stamps: list[int] = field(default_factory=list)
+    logged: list[int] = field(default_factory=list)
+    values: list[tuple] = field(default_factory=list)
+
+    def add(self, stamp_ns: int, logged_ns: int, *values: object) -> None:
+        self.stamps.append(stamp_ns)
+        self.logged.append(logged_ns)
+        self.values.append(values)
+
+    def times(self) -> list[rr.TimeColumn]:
+        return [rr.TimeColumn(TIMELINE, timestamp=np.array(self.stamps, dtype="datetime64[ns]")),
+                rr.TimeColumn(LOG_TIME_TIMELINE, timestamp=np.array(self.logged, dtype="datetime64[ns]"))]
+
+
+@dataclass
+class _Kept:
+    """The rows kept until :meth:`RerunLog.send`, per entity path, in the order they came."""
+
+    points: dict[str, _Rows] = field(default_factory=dict)    # /lab/markers: (labels, positions (M, 3))
+    poses: dict[str, _Rows] = field(default_factory=dict)     # /lab/segments/<body>: (translation, quaternion)
+    arrows: dict[str, _Rows] = field(default_factory=dict)    # /lab/grf/forceplate<n>: (origin, vector, label)
+    clears: dict[str, _Rows] = field(default_factory=dict)    # /lab/grf/forceplate<n>: ()
+    scalars: dict[str, _Rows] = field(default_factory=dict)   # a series: (value,)
+
+
 class RerunLog:
     """One rerun recording; ``path`` (``.rrd``) and/or ``spawn_viewer``. Use :meth:`close`.
     ``powers``: the blueprint has the joint-power plot; ``recording_name``: the name the
@@ -141,71 +185,131 @@ class RerunLog:
         self._rec.log("/lab", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._series: set[str] = set()
         self._loaded: dict[int, bool] = {}
+        self._kept = _Kept()
+        self._names: dict[str, str] = {}
+        self.pending = 0
+        """Rows kept and not yet sent (:meth:`send`)."""
         self.closed = False
 
     # -- helpers
-    def _time(self, stamp_ns: int) -> None:
-        self._rec.set_time(TIMELINE, timestamp=np.datetime64(int(stamp_ns), "ns"))
-
     def _style(self, path: str, name: str) -> None:
         """The series' name and colour (:func:`series_color`), once per entity (static)."""
         if path not in self._series:
             self._rec.log(path, rr.SeriesLines(names=name, colors=[series_color(name)]), static=True)
             self._series.add(path)
 
-    def _scalar(self, path: str, name: str, value: float) -> None:
-        self._style(path, name)
-        self._rec.log(path, rr.Scalars(float(value)))
+    def _keep(self, rows: dict[str, _Rows], path: str, stamp_ns: int, logged_ns: int, *values: object) -> None:
+        entity = rows.get(path)
+        if entity is None:
+            entity = rows[path] = _Rows()
+        entity.add(stamp_ns, logged_ns, *values)
+        self.pending += 1
 
-    # -- logging
+    def _scalar(self, path: str, name: str, stamp_ns: int, logged_ns: int, value: float) -> None:
+        self._names.setdefault(path, name)
+        self._keep(self._kept.scalars, path, stamp_ns, logged_ns, float(value))
+
+    # -- a stream of messages: rows kept, sent as columns by send()
     def markers(self, stamp_ns: int, labels: Sequence[str], positions_m: np.ndarray) -> None:
         """A marker cloud: ``positions_m`` (M, 3) m, one row per label; NaN rows are not drawn."""
-        pos = np.asarray(positions_m, dtype=float)
-        ok = np.all(np.isfinite(pos), axis=1)
-        names = [labels[i] if i < len(labels) else f"p{i}" for i in np.flatnonzero(ok)]
-        colors = [_RIGHT if n.startswith("right/") else _LEFT if n.startswith("left/") else _OTHER for n in names]
-        self._time(stamp_ns)
-        self._rec.log("/lab/markers", rr.Points3D(pos[ok], labels=names, colors=colors, radii=0.007,
-                                                  show_labels=False))
+        pos = np.array(positions_m, dtype=float)
+        self._keep(self._kept.points, "/lab/markers", int(stamp_ns), time.time_ns(), labels, pos)
 
     def segments(self, stamp_ns: int, positions_m: np.ndarray, quaternions_xyzw: np.ndarray,
                  names: Sequence[str]) -> None:
-        """Body poses: origins (B, 3) m and unit quaternions (B, 4) x, y, z, w, lab frame."""
-        self._time(stamp_ns)
-        for name, p, q in zip(names, np.asarray(positions_m, dtype=float), np.asarray(quaternions_xyzw, dtype=float)):
-            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
-                continue
-            self._rec.log(f"/lab/segments/{name}", rr.Transform3D(translation=p, quaternion=rr.Quaternion(xyzw=q)),
-                          rr.TransformAxes3D(AXES_LENGTH_M))
+        """Body poses: origins (B, 3) m and unit quaternions (B, 4) x, y, z, w, lab frame; a body
+        with NaN is left out of this frame (its last pose stays drawn)."""
+        now, stamp = time.time_ns(), int(stamp_ns)
+        pos, quat = np.asarray(positions_m, dtype=float), np.asarray(quaternions_xyzw, dtype=float)
+        ok = np.isfinite(pos).all(axis=1) & np.isfinite(quat).all(axis=1)
+        for name, p, q, good in zip(names, pos, quat, ok.tolist()):
+            if good:
+                self._keep(self._kept.poses, f"/lab/segments/{name}", stamp, now, p.copy(), q.copy())
 
     def plate(self, stamp_ns: int, n: int, force_n: np.ndarray, cop_m: np.ndarray) -> None:
-        """Plate ``n``'s ground reaction force (N) at its COP (m); cleared when the COP is NaN."""
-        f = np.asarray(force_n, dtype=float)
-        c = np.asarray(cop_m, dtype=float)
-        self._time(stamp_ns)
-        if np.all(np.isfinite(f)):
-            self._scalar(f"/plates/fz_n/forceplate{n}", f"plate {n}", f[2])
+        """Plate ``n``'s ground reaction force (N) at its COP (m): the vertical force's series and
+        the arrow; the arrow is cleared when the COP (or the force) is NaN."""
+        now, stamp = time.time_ns(), int(stamp_ns)
+        f = np.array(force_n, dtype=float)
+        c = np.array(cop_m, dtype=float)
+        force_ok = bool(np.isfinite(f).all())
+        if force_ok:
+            self._scalar(f"/plates/fz_n/forceplate{n}", f"plate {n}", stamp, now, f[2])
         path = f"/lab/grf/forceplate{n}"
-        if np.all(np.isfinite(c)) and np.all(np.isfinite(f)):
-            self._rec.log(path, rr.Arrows3D(origins=[c], vectors=[f * GRF_ARROW_M_PER_N], colors=[_ARROW],
-                                            labels=[f"{np.linalg.norm(f):.0f} N"], show_labels=False))
+        if force_ok and np.isfinite(c).all():
+            self._keep(self._kept.arrows, path, stamp, now, c, f * GRF_ARROW_M_PER_N, f"{np.linalg.norm(f):.0f} N")
             self._loaded[n] = True
         elif self._loaded.get(n, True):
-            self._rec.log(path, rr.Clear(recursive=False))
+            self._keep(self._kept.clears, path, stamp, now)
             self._loaded[n] = False
 
     def joint_state(self, stamp_ns: int, names: Sequence[str], position_rad: np.ndarray,
                     moment_nm: np.ndarray | None) -> None:
         """Joint angles (rad, plotted in deg) and moments (N·m, Winter's sign as results.csv) by DOF name."""
-        self._time(stamp_ns)
-        pos = np.asarray(position_rad, dtype=float)
-        for name, a in zip(names, pos):
+        now, stamp = time.time_ns(), int(stamp_ns)
+        for name, a in zip(names, np.degrees(np.asarray(position_rad, dtype=float)).tolist()):
             if np.isfinite(a):
-                self._scalar(f"/joints/angle_deg/{name}", name, np.degrees(a))
+                self._scalar(f"/joints/angle_deg/{name}", name, stamp, now, a)
         if moment_nm is not None:
-            for name, m in zip(names, np.asarray(moment_nm, dtype=float)):
+            for name, m in zip(names, np.asarray(moment_nm, dtype=float).tolist()):
                 if np.isfinite(m):
-                    self._scalar(f"/joints/moment_nm/{name}", name, m)
+                    self._scalar(f"/joints/moment_nm/{name}", name, stamp, now, m)
+
+    def send(self) -> int:
+        """Send the rows kept since the last call, one ``rr.send_columns`` per entity (and
+        component set); returns how many rows were sent."""
+        sent = self.pending
+        if not sent:
+            return 0
+        kept, self._kept = self._kept, _Kept()
+        self.pending = 0
+        for path, rows in kept.points.items():
+            self._send_points(path, rows)
+        for path, rows in kept.poses.items():
+            p, q = (np.array(v) for v in zip(*rows.values))
+            self._rec.send_columns(path, indexes=rows.times(), columns=[
+                *rr.Transform3D.columns(translation=p, quaternion=q),
+                *rr.TransformAxes3D.columns(axis_length=np.full(len(p), AXES_LENGTH_M))])
+        for path, rows in kept.arrows.items():
+            origins, vectors, labels = zip(*rows.values)
+            k = len(labels)
+            self._rec.send_columns(path, indexes=rows.times(), columns=rr.Arrows3D.columns(
+                origins=np.array(origins), vectors=np.array(vectors), colors=np.tile(np.array(_ARROW, np.uint8), (k, 1)),
+                labels=list(labels), show_labels=np.zeros(k, dtype=bool)))
+        for path, rows in kept.clears.items():
+            self._rec.send_columns(path, indexes=rows.times(),
+                                   columns=rr.Clear.columns(is_recursive=np.zeros(len(rows.stamps), dtype=bool)))
+        for path, rows in kept.scalars.items():
+            self._style(path, self._names[path])
+            self._rec.send_columns(path, indexes=rows.times(),
+                                   columns=rr.Scalars.columns(scalars=np.array([v for (v,) in rows.values])))
+        return sent
+
+    def _send_points(self, path: str, rows: _Rows) -> None:
+        """Marker clouds: the visible points of each row with their labels and colours, radius
+        and hidden labels once per row (as one ``Points3D`` per frame); rows of one label set
+        (and point count) at a time."""
+        start = 0
+        n = len(rows.values)
+        while start < n:
+            labels, first = rows.values[start]
+            end = start + 1
+            while end < n and rows.values[end][1].shape == first.shape and (rows.values[end][0] is labels
+                                                                          or rows.values[end][0] == labels):
+                end += 1
+            pos = np.stack([v[1] for v in rows.values[start:end]])
+            ok = np.all(np.isfinite(pos), axis=2)
+            m = pos.shape[1]
+            names = np.array([labels[i] if i < len(labels) else f"p{i}" for i in range(m)], dtype=object)
+            colors = np.array([_marker_color(x) for x in names], dtype=np.uint8).reshape(-1, 3)
+            cols = np.nonzero(ok)[1]
+            times = _Rows(rows.stamps[start:end], rows.logged[start:end])
+            k = end - start
+            self._rec.send_columns(path, indexes=times.times(), columns=[
+                *rr.Points3D.columns(positions=pos[ok], labels=names[cols].tolist(),
+                                     colors=colors[cols]).partition(ok.sum(axis=1)),
+                *rr.Points3D.columns(radii=np.full(k, MARKER_RADIUS_M), show_labels=np.zeros(k, dtype=bool))])
+            start = end
 
     # -- whole trials: one rr.send_columns per entity (capture = a duration: s of the trial)
     @staticmethod
@@ -228,9 +332,8 @@ class RerunLog:
         ok = np.all(np.isfinite(pos), axis=2)
         cols = np.nonzero(ok)[1]
         names = np.asarray(list(labels), dtype=object)
-        colors = np.array([_RIGHT if n.startswith("right/") else _LEFT if n.startswith("left/") else _OTHER
-                           for n in labels], dtype=np.uint8).reshape(-1, 3)
-        self._rec.log("/lab/markers", rr.Points3D.from_fields(radii=0.007, show_labels=False), static=True)
+        colors = np.array([_marker_color(n) for n in labels], dtype=np.uint8).reshape(-1, 3)
+        self._rec.log("/lab/markers", rr.Points3D.from_fields(radii=MARKER_RADIUS_M, show_labels=False), static=True)
         self._rec.send_columns("/lab/markers", indexes=self._capture(t), columns=rr.Points3D.columns(
             positions=pos[ok], labels=names[cols].tolist(), colors=colors[cols]).partition(ok.sum(axis=1)))
 
@@ -305,10 +408,11 @@ class RerunLog:
                                columns=rr.Scalars.columns(scalars=v[ok]).partition(ok.astype(np.int64)))
 
     def close(self) -> None:
-        """Flush and close the sinks (the .rrd gets its footer). Idempotent. A spawned viewer
-        keeps running."""
+        """Send the rows still kept (:meth:`send`), flush and close the sinks (the .rrd gets its
+        footer). Idempotent. A spawned viewer keeps running."""
         if self.closed:
             return
+        self.send()
         self.closed = True
         self._rec.flush()
         self._rec.disconnect()

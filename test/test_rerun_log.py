@@ -1,0 +1,230 @@
+"""The recorder's rerun recording sent in columns (``adapters.rerun_log.RerunLog``: rows kept per
+message, one ``rr.send_columns`` per entity at each ``send``) holds what an ``rr.log`` per message
+and entity wrote before: read back with rerun's own reader (``rerun.chunk.RrdReader``), every
+entity has the same components with the same values at the same capture times, in the same
+order, and the same static rows.
+
+The reference is the per-message code the recorder used until then (:class:`PerMessageLog`),
+kept here as the check of the batched one."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+rr = pytest.importorskip("rerun")
+
+from legfoot_ros.adapters import rerun_log  # noqa: E402
+from legfoot_ros.adapters.rerun_log import (AXES_LENGTH_M, GRF_ARROW_M_PER_N, LOG_TIME_TIMELINE, TIMELINE,  # noqa: E402
+                                            RerunLog)
+
+ROW_ID = "rerun.controls.RowId"
+
+
+class PerMessageLog(RerunLog):
+    """The recorder's rerun logging before the columns: one ``rr.log`` per message and entity
+    (the same recording set-up: sinks, blueprint, view coordinates)."""
+
+    def _time(self, stamp_ns: int) -> None:
+        self._rec.set_time(TIMELINE, timestamp=np.datetime64(int(stamp_ns), "ns"))
+
+    def _log_scalar(self, path: str, name: str, value: float) -> None:
+        self._style(path, name)
+        self._rec.log(path, rr.Scalars(float(value)))
+
+    def markers(self, stamp_ns: int, labels: Sequence[str], positions_m: np.ndarray) -> None:
+        pos = np.asarray(positions_m, dtype=float)
+        ok = np.all(np.isfinite(pos), axis=1)
+        names = [labels[i] if i < len(labels) else f"p{i}" for i in np.flatnonzero(ok)]
+        colors = [rerun_log._RIGHT if n.startswith("right/") else rerun_log._LEFT if n.startswith("left/")
+                  else rerun_log._OTHER for n in names]
+        self._time(stamp_ns)
+        self._rec.log("/lab/markers", rr.Points3D(pos[ok], labels=names, colors=colors, radii=0.007,
+                                                  show_labels=False))
+
+    def segments(self, stamp_ns: int, positions_m: np.ndarray, quaternions_xyzw: np.ndarray,
+                 names: Sequence[str]) -> None:
+        self._time(stamp_ns)
+        for name, p, q in zip(names, np.asarray(positions_m, dtype=float), np.asarray(quaternions_xyzw, dtype=float)):
+            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+                continue
+            self._rec.log(f"/lab/segments/{name}", rr.Transform3D(translation=p, quaternion=rr.Quaternion(xyzw=q)),
+                          rr.TransformAxes3D(AXES_LENGTH_M))
+
+    def plate(self, stamp_ns: int, n: int, force_n: np.ndarray, cop_m: np.ndarray) -> None:
+        f = np.asarray(force_n, dtype=float)
+        c = np.asarray(cop_m, dtype=float)
+        self._time(stamp_ns)
+        if np.all(np.isfinite(f)):
+            self._log_scalar(f"/plates/fz_n/forceplate{n}", f"plate {n}", f[2])
+        path = f"/lab/grf/forceplate{n}"
+        if np.all(np.isfinite(c)) and np.all(np.isfinite(f)):
+            self._rec.log(path, rr.Arrows3D(origins=[c], vectors=[f * GRF_ARROW_M_PER_N], colors=[rerun_log._ARROW],
+                                            labels=[f"{np.linalg.norm(f):.0f} N"], show_labels=False))
+            self._loaded[n] = True
+        elif self._loaded.get(n, True):
+            self._rec.log(path, rr.Clear(recursive=False))
+            self._loaded[n] = False
+
+    def joint_state(self, stamp_ns: int, names: Sequence[str], position_rad: np.ndarray,
+                    moment_nm: np.ndarray | None) -> None:
+        self._time(stamp_ns)
+        for name, a in zip(names, np.asarray(position_rad, dtype=float)):
+            if np.isfinite(a):
+                self._log_scalar(f"/joints/angle_deg/{name}", name, np.degrees(a))
+        if moment_nm is not None:
+            for name, m in zip(names, np.asarray(moment_nm, dtype=float)):
+                if np.isfinite(m):
+                    self._log_scalar(f"/joints/moment_nm/{name}", name, m)
+
+
+def rrd_content(path: Path) -> tuple[dict, dict, dict]:
+    """(temporal, static, timelines) of an .rrd read with rerun's reader: per entity and
+    component the rows ``(capture ns, value)`` in (capture time, row id) order; per entity the
+    static components' values; per entity the timelines of its temporal rows (sets)."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    (recording,) = reader.recordings()
+    rows: dict[str, dict[str, list]] = {}
+    static: dict[str, dict[str, list]] = {}
+    timelines: dict[str, set] = {}
+    for chunk in reader.stream(store=recording):
+        rb = chunk.to_record_batch()
+        names = rb.schema.names
+        entity = str(chunk.entity_path)
+        if chunk.is_static:
+            for name in names:
+                if name != ROW_ID:
+                    static.setdefault(entity, {})[name] = rb.column(name).to_pylist()
+            continue
+        times = [n for n in names if pa.types.is_timestamp(rb.column(n).type)]
+        timelines.setdefault(entity, set()).update(times)
+        capture = rb.column(TIMELINE).cast(pa.int64()).to_pylist()
+        row_ids = rb.column(ROW_ID).to_pylist()
+        for name in names:
+            if name == ROW_ID or name in times:
+                continue
+            values = rb.column(name).to_pylist()
+            rows.setdefault(entity, {}).setdefault(name, []).extend(
+                (t, rid, v) for t, rid, v in zip(capture, row_ids, values) if v is not None)
+    for comps in rows.values():
+        for name, items in comps.items():
+            items.sort(key=lambda x: (x[0], x[1]))
+            comps[name] = [(t, v) for t, _, v in items]
+    return rows, static, timelines
+
+
+def _log_times(path: Path) -> list[int]:
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    (recording,) = reader.recordings()
+    out = []
+    for chunk in reader.stream(store=recording):
+        rb = chunk.to_record_batch()
+        if not chunk.is_static and LOG_TIME_TIMELINE in rb.schema.names:
+            out += rb.column(LOG_TIME_TIMELINE).cast(pa.int64()).to_pylist()
+    return out
+
+
+LABELS = [f"right/M{i}" for i in range(1, 5)] + [f"left/M{i}" for i in range(1, 4)] + ["other"]
+DOFS = ["mtp_flexion", "midtarsal_flexion", "talocrural_flexion"]
+BODIES = ["toes", "forefoot", "rearfoot"]
+T0 = 1_767_225_600_000_000_000
+
+
+def feed(log: RerunLog, frames: int = 45, send_every: int = 7) -> None:
+    """A short stream at 300 Hz through the per-message methods: markers with occluded points, a
+    frame with none visible, a label set that changes (and a cloud wider than its labels);
+    segments with a body missing (NaN); two plates, loaded, unloaded (NaN COP) and of unknown
+    signal (NaN force); joint states with NaN angles and frames without moments. ``send`` at
+    uneven intervals (no-op for the per-message log)."""
+    rng = np.random.default_rng(3)
+    labels = list(LABELS)
+    for k in range(frames):
+        t = T0 + k * 3_333_333
+        if k == 30:
+            labels = list(LABELS[:6])              # fewer labels: the clouds' extra points are p6, p7
+        pos = rng.normal(0.0, 0.5, (len(LABELS), 3))
+        pos[(k % 5), :] = np.nan
+        if k == 12:
+            pos[:] = np.nan
+        log.markers(t, labels, pos)
+        sp, sq = rng.normal(size=(3, 3)), rng.normal(size=(3, 4))
+        sq /= np.linalg.norm(sq, axis=1, keepdims=True)
+        if k % 4 == 1:
+            sp[1, 0] = np.nan
+        log.segments(t, sp, sq, BODIES)
+        for n in (1, 2):
+            force = rng.normal(0.0, 50.0, 3) + [0.0, 0.0, 600.0]
+            cop = rng.normal(0.0, 0.1, 3)
+            if n == 2 and 10 <= k < 20 or n == 1 and k < 3:
+                cop[:] = np.nan                   # unloaded: arrow cleared once per unloaded run
+            if n == 1 and k == 25:
+                force[:] = np.nan                 # signal unknown this frame
+            log.plate(t, n, force, cop)
+        angles = rng.normal(0.0, 0.3, len(DOFS))
+        if k % 6 == 0:
+            angles[1] = np.nan
+        moments = None if k % 9 == 4 else rng.normal(0.0, 40.0, len(DOFS))
+        log.joint_state(t, DOFS, angles, moments)
+        if k % send_every == send_every - 1:
+            log.send()
+
+
+def test_columns_hold_what_one_rr_log_per_message_wrote(tmp_path):
+    """The same stream through the per-message reference and through the kept-and-sent rows
+    gives two .rrd files with the same entities; per entity the same components, values and
+    capture times in the same order; the same static rows (view coordinates, series styles,
+    blueprint aside); and every temporal row on the ``capture`` and ``log_time`` timelines, the
+    sent rows' log times those of the wall clock while they were kept."""
+    before, after = tmp_path / "per_message.rrd", tmp_path / "columns.rrd"
+    log = PerMessageLog(before, recording_id="a")
+    feed(log)
+    log.close()
+    start = time.time_ns()
+    log = RerunLog(after, recording_id="b")
+    feed(log)
+    assert log.pending > 0                         # the last rows wait for close()
+    log.close()
+    end = time.time_ns()
+    rows_a, static_a, timelines_a = rrd_content(before)
+    rows_b, static_b, timelines_b = rrd_content(after)
+    assert set(rows_a) == set(rows_b)
+    assert {"/lab/markers", "/lab/segments/forefoot", "/lab/grf/forceplate2", "/plates/fz_n/forceplate1",
+            "/joints/angle_deg/mtp_flexion", "/joints/moment_nm/talocrural_flexion"} <= set(rows_a)
+    for entity in rows_a:
+        assert set(rows_a[entity]) == set(rows_b[entity]), entity
+        for component in rows_a[entity]:
+            assert rows_a[entity][component] == rows_b[entity][component], (entity, component)
+    assert static_a.pop("/__properties").keys() == static_b.pop("/__properties").keys()   # the start times
+    assert static_a == static_b
+    assert timelines_a == timelines_b == {e: {TIMELINE, LOG_TIME_TIMELINE} for e in rows_a}
+    logged = _log_times(after)
+    assert logged and start <= min(logged) and max(logged) <= end
+    # the stream's own features reached the file: clears of the unloaded runs, a frame without points
+    assert [t for t, _ in rows_b["/lab/grf/forceplate2"]["Clear:is_recursive"]] == [T0 + 10 * 3_333_333]
+    assert [] in [v for _, v in rows_b["/lab/markers"]["Points3D:positions"]]
+    assert "p7" in {x for _, v in rows_b["/lab/markers"]["Points3D:labels"] for x in v}
+
+
+def test_send_sends_each_row_once_and_close_the_rest(tmp_path):
+    """``send`` returns the rows it sent and keeps none; a second ``send`` sends nothing;
+    ``close`` sends what is left, so the file has every row once."""
+    log = RerunLog(tmp_path / "x.rrd")
+    log.markers(T0, LABELS, np.zeros((len(LABELS), 3)))
+    log.plate(T0, 1, [0.0, 0.0, 700.0], [0.1, 0.2, 0.0])   # a series row and an arrow row
+    assert log.pending == 3
+    assert log.send() == 3 and log.pending == 0 and log.send() == 0
+    log.joint_state(T0 + 1, DOFS, np.zeros(3), np.ones(3))
+    log.close()
+    rows, _, _ = rrd_content(tmp_path / "x.rrd")
+    assert [t for t, _ in rows["/lab/markers"]["Points3D:positions"]] == [T0]
+    assert [v for _, v in rows["/plates/fz_n/forceplate1"]["Scalars:scalars"]] == [[700.0]]
+    assert [t for t, _ in rows["/joints/moment_nm/mtp_flexion"]["Scalars:scalars"]] == [T0 + 1]
