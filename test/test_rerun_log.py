@@ -228,3 +228,150 @@ def test_send_sends_each_row_once_and_close_the_rest(tmp_path):
     assert [t for t, _ in rows["/lab/markers"]["Points3D:positions"]] == [T0]
     assert [v for _, v in rows["/plates/fz_n/forceplate1"]["Scalars:scalars"]] == [[700.0]]
     assert [t for t, _ in rows["/joints/moment_nm/mtp_flexion"]["Scalars:scalars"]] == [T0 + 1]
+
+
+# ------------------------------------------------------------------ the recorder node, in process
+
+def _recorder(tmp_path: Path, monkeypatch, **params):
+    """A RecorderNode in its own rclpy context (never spun: its handlers are called directly)."""
+    import os
+
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from legfoot_ros.nodes.recorder import RecorderNode
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = RecorderNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    except BaseException:
+        context.try_shutdown()
+        raise
+    return node, context
+
+
+def test_the_recorder_writes_the_plate_cloud_as_received_and_sends_the_per_message_rows(tmp_path, monkeypatch):
+    """The recorder fed (in process, through its polled subscriptions' handlers, in stamp order)
+    the graph's serialized messages of 40 frames at 300 Hz: the marker cloud, the plate cloud of 3
+    plates and its filtered copy, plate 1's own wrench and COP too (a source asked for them), the
+    joint state and the segment poses. The bag holds every message byte for byte as received
+    (both clouds, the per-plate topics); the .rrd, sent in columns every few frames and at the
+    close, holds the rows of the per-message log fed the same values: markers (float32 as on the
+    wire), every plate's GRF at most once per 5 ms of capture time (plate 1 once, though it came
+    twice), unloaded plates cleared, the angles and the moments (-effort)."""
+    from rosbags.rosbag2 import Reader
+
+    from legfoot_ros import wire
+    from legfoot_ros.nodes import messages as mm
+
+    rrd = tmp_path / "view.rrd"
+    node, context = _recorder(tmp_path, monkeypatch, out=str(tmp_path / "rec"), rrd=str(rrd), rerun_period_ms=50.0)
+    rng = np.random.default_rng(9)
+    labels = mm.leg_labels(["right", "left"])
+    cloud, plates_cdr, filtered_cdr = mm.SerializedCloud(len(labels)), mm.SerializedPlates(3), mm.SerializedPlates(3)
+    wrench, point = mm.SerializedWrench(), mm.SerializedPoint()
+    joints, poses = mm.SerializedJointState(list(wire.DOF_NAMES)), mm.SerializedPoses(len(wire.SEGMENT_BODIES))
+    frames = []
+    for k in range(40):
+        t = T0 + k * 3_333_333
+        markers = rng.normal(0.0, 0.5, (len(labels), 3))
+        markers[k % 7] = np.nan
+        plates = rng.normal(0.0, 30.0, (3, 9)) + [0, 0, 600, 0, 0, 0, 0, 0, 0]
+        plates[:, 3:6] = rng.normal(0.0, 0.2, (3, 3))
+        plates[1, 3:6] = np.nan if k < 20 else plates[1, 3:6]    # plate 2 unloaded, then loaded
+        plates[2] = np.nan if k == 9 else plates[2]               # plate 3's signal unknown once
+        angles, effort = rng.normal(0.0, 0.3, 7), rng.normal(0.0, 30.0, 7)
+        pos, quat = rng.normal(0.0, 0.3, (6, 3)), rng.normal(size=(6, 4))
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        frames.append((t, markers, plates, angles, effort, pos, quat, [
+            (wire.MARKERS_TOPIC, cloud.encode(markers, t)),
+            (wire.FORCEPLATES_TOPIC, plates_cdr.encode(plates, t)),
+            (wire.FORCEPLATES_FILTERED_TOPIC, filtered_cdr.encode(plates * 0.9, t)),
+            (wire.forceplate_topic(1, "wrench"), wrench.encode(plates[0, 0:3], plates[0, 6:9], t)),
+            (wire.forceplate_topic(1, "cop"), point.encode(plates[0, 3:6], t)),
+            (wire.JOINT_STATES_TOPIC, joints.encode(angles, np.zeros(7), effort, t)),
+            (wire.SEGMENTS_TOPIC, poses.encode(pos, quat, t))]))
+    handlers = {topic: (sub, handler) for topic, sub, handler in node._polled}
+    sent: dict[str, list[bytes]] = {}
+    try:
+        node._on_message(wire.MARKER_LABELS_TOPIC, node._handler(wire.MARKER_LABELS_TOPIC, wire.STRING),
+                         mm.labels_msg(labels))
+        for k, (*_, messages) in enumerate(frames):
+            for topic, raw in messages:
+                sub, handler = handlers[topic]
+                assert sub.raw, topic                              # subscribed serialized: no decoding in rclpy
+                node._on_message(topic, handler, raw, send=False)
+                sent.setdefault(topic, []).append(raw)
+            if k % 15 == 14:                                      # the rerun timer's period (50 ms = 15 frames)
+                node._send_rerun()
+        assert node.rerun.pending > 0
+        summary = node.close()
+    finally:
+        node.destroy_node()
+        context.try_shutdown()
+    assert not summary["errors"] and not summary["skipped"]
+    got: dict[str, list[bytes]] = {}
+    with Reader(tmp_path / "rec" / "recording") as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for conn, _, raw in reader.messages():
+            got.setdefault(conn.topic, []).append(bytes(raw))
+    assert types[wire.FORCEPLATES_TOPIC] == types[wire.FORCEPLATES_FILTERED_TOPIC] == "sensor_msgs/msg/PointCloud2"
+    for topic, raws in sent.items():
+        assert got[topic] == raws, topic
+    np.testing.assert_array_equal(mm.plates_from_raw(got[wire.FORCEPLATES_TOPIC][3])[1], frames[3][2])
+
+    ref_path = tmp_path / "per_message.rrd"
+    ref = PerMessageLog(ref_path)
+    last: dict[int, int] = {}
+    for t, markers, plates, angles, effort, pos, quat, _ in frames:
+        ref.markers(t, labels, markers.astype(np.float32).astype(float))
+        for n, row in enumerate(plates, start=1):
+            if t - last.get(n, -10**18) >= 5_000_000:
+                last[n] = t
+                ref.plate(t, n, row[0:3], row[3:6])
+        ref.joint_state(t, list(wire.DOF_NAMES), angles, -effort)
+        ref.segments(t, pos, quat, list(wire.SEGMENT_BODIES))
+    ref.close()
+    rows_a, static_a, _ = rrd_content(ref_path)
+    rows_b, static_b, _ = rrd_content(rrd)
+    per_row = ("Points3D:positions", "Transform3D:translation", "Arrows3D:origins", "Clear:is_recursive",
+               "Scalars:scalars")                                   # one of each per row rr.log wrote
+    assert summary["rerun_rows"] == sum(len(c.get(k, [])) for c in rows_b.values() for k in per_row)
+    assert set(rows_a) == set(rows_b)
+    for entity in rows_a:
+        assert rows_a[entity] == rows_b[entity], entity
+    assert len(rows_b["/lab/grf/forceplate1"]["Arrows3D:origins"]) == 20            # every other frame of 40
+    assert [t for t, _ in rows_b["/lab/grf/forceplate2"]["Clear:is_recursive"]] == [T0]
+    static_a.pop("/__properties"), static_b.pop("/__properties")
+    assert static_a == static_b
+
+
+def test_the_rerun_period_is_checked_and_0_sends_with_every_message(tmp_path, monkeypatch):
+    """``rerun_period_ms`` outside 0 or 1..10000 ms ends the recorder at start-up with the
+    reason; 0 sends each message's rows as it is handled (nothing kept)."""
+    from rclpy.exceptions import InvalidParameterValueException
+
+    from legfoot_ros import wire
+    from legfoot_ros.nodes import messages as mm
+
+    for bad in (-1.0, 0.5, 20000.0):
+        with pytest.raises(InvalidParameterValueException, match=r"rerun_period_ms: expected 0 \(after every "
+                                                                 r"message\) or 1..10000 ms"):
+            _recorder(tmp_path, monkeypatch, out=str(tmp_path / f"bad{bad}"), rrd=str(tmp_path / "x.rrd"),
+                      rerun_period_ms=bad)
+    node, context = _recorder(tmp_path, monkeypatch, out=str(tmp_path / "rec"), rrd=str(tmp_path / "y.rrd"),
+                              rerun_period_ms=0.0)
+    try:
+        handlers = {topic: handler for topic, _, handler in node._polled}
+        plates = np.tile([0.0, 0.0, 700.0, 0.1, 0.2, 0.0, 0.0, 0.0, 1.0], (2, 1))
+        node._on_message(wire.FORCEPLATES_TOPIC, handlers[wire.FORCEPLATES_TOPIC], mm.SerializedPlates(2).encode(plates, T0))
+        assert node.rerun.pending == 0 and node.rerun_rows == 4      # per plate its Fz and its arrow
+        summary = node.close()
+    finally:
+        node.destroy_node()
+        context.try_shutdown()
+    assert summary["rerun_rows"] == 4

@@ -436,6 +436,7 @@ class RecordingWriter:
         self._connections: dict[str, _Connection] = {}
         self._counts: dict[str, int] = {}
         self._labels: tuple[str, ...] | None = None
+        self._serialized_ok: set[tuple[str, str]] = set()
 
     # -- state
     @property
@@ -526,9 +527,11 @@ class RecordingWriter:
         """Write a message that is already CDR-serialized (as a ROS 2 subscription receives it
         with ``raw=True``, encapsulation header included): what a recorder does without
         decoding. ``msgtype`` must be a Jazzy standard type."""
-        topic = _check_topic(topic)
-        if msgtype not in DEFINITIONS and msgtype not in self._store.types:
-            raise RecordingError(f"topic {topic}: type {msgtype} is not a ROS 2 Jazzy standard type")
+        if not isinstance(topic, str) or (topic, msgtype) not in self._serialized_ok:   # once per topic and type
+            topic = _check_topic(topic)
+            if msgtype not in DEFINITIONS and msgtype not in self._store.types:
+                raise RecordingError(f"topic {topic}: type {msgtype} is not a ROS 2 Jazzy standard type")
+            self._serialized_ok.add((topic, msgtype))
         if len(data) < 4 or bytes(data[:2]) not in (b"\x00\x01", b"\x00\x00"):
             raise RecordingError(f"topic {topic}: expected CDR bytes (encapsulation 00 01 or 00 00), "
                                  f"got {bytes(data[:4])!r}")

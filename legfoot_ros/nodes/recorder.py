@@ -12,9 +12,10 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   "/legfoot/*/ready"]``: the controller-facing copy of ``/legfoot/joint_states``, the same
   messages, recording it would double the joint-state traffic for nothing; and the nodes' ready
   documents, start-up control; ``[""]`` excludes nothing).
-  The known topics of the wire contract that match (``wire.graph_topics``: markers, labels,
-  plates 1..8 and their filtered versions, joint states, reactions, segments, visualization, summary, done
-  topics, diagnostics) are subscribed at once, each with its contract QoS, so nothing is lost to
+  The known topics of the wire contract that match (``wire.graph_topics``: markers, labels, the
+  plate cloud ``/legfoot/forceplates`` and its filtered copy, the per-plate topics of plates
+  1..8 (published only on request) and their filtered versions, joint states, reactions,
+  segments, visualization, summary, done topics, diagnostics) are subscribed at once, each with its contract QoS, so nothing is lost to
   discovery; other matching topics of a supported type are subscribed when they appear in the
   graph (checked every second).
 * ``legs`` (``[""]``: none): the sides of a both-legs graph, whose dynamics nodes run in
@@ -26,6 +27,12 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   ``wire.RECORDED_OUTPUTS`` and starts the source once the recorder hears them).
 * ``spawn_viewer`` (false) and ``viewer_port`` (9876): also stream to a rerun viewer started on
   127.0.0.1.
+* ``rerun_period_ms`` (100): the rerun rows of the messages handled are kept and sent this often
+  (wall time) as columns, one ``rr.send_columns`` per entity (``RerunLog.send``), and at the
+  close; a viewer sees them up to this much later. 0: after every message (or poll). An
+  ``rr.log`` per message and entity, as before, cost 30-70 µs each: at 300 Hz, both legs, the
+  recorder's CPU per frame fell from 2.5 ms to 0.45 ms with the plate cloud (in process,
+  ``benchmarks/bench_recorder.py``; docs/performance.md).
 * ``qos_depth`` (5000, ``wire.STREAM_DEPTH``): keep-last depth of the reliable
   subscriptions (a deep queue, so that a burst faster than the recorder writes is buffered, not
   dropped).
@@ -48,14 +55,25 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   latency-critical nodes (at 1000 Hz frames it halves its share). 0: a callback per message.
   ``qos_depth`` must hold a poll period of messages.
 
-Every message is converted back to arrays (:mod:`legfoot_ros.nodes.messages`) and written with
-the writer's typed ``write_*`` methods, so the bag has exactly the layouts of a ``legfoot process``
-recording; the header stamp is the log time (String messages, which have none, get the receive
-time). Supported types: PointCloud2 (marker clouds, with the labels of ``/legfoot/markers/labels``;
-clouds that arrive before the labels are held and written after them, and the labels are logged
-no later than the first cloud), WrenchStamped, PointStamped, JointState, PoseArray,
-DiagnosticArray, String and MarkerArray (``/legfoot/visualization``, written as received). The latched topics of the contract (``wire.LATCHED_TOPICS``: the
-labels, ``/legfoot/summary``, the done topics) are subscribed transient local.
+Stamped messages (PointCloud2, WrenchStamped, PointStamped, JointState, PoseArray, MarkerArray:
+:data:`RAW_TYPES`) are subscribed serialized and written as received (CDR bytes, no decoding):
+the graph's messages have the layouts of a ``legfoot process`` recording
+(:mod:`legfoot_ros.nodes.messages` is their live twin), so the bag has them too. The header
+stamp is the log time (String messages, which have none, get the receive time; a MarkerArray
+its first marker's stamp). Marker clouds wait for the labels of ``/legfoot/markers/labels``:
+clouds that arrive before them are held (decoded) and written after them, and the labels are
+logged no later than the first cloud. The force-plate clouds (``/legfoot/forceplates``,
+``/filtered``: every plate of a frame in one message) and the per-plate topics, when a source
+publishes them, are written as received. DiagnosticArray and String are decoded and written
+with the writer's typed methods. The latched topics of the contract (``wire.LATCHED_TOPICS``:
+the labels, ``/legfoot/summary``, the done topics) are subscribed transient local.
+
+The rerun recording (``rrd``, :mod:`legfoot_ros.adapters.rerun_log`) shows the graph's own
+topics, decoded from the same bytes: the marker cloud, the plates' GRF arrows and vertical
+forces (from the plate cloud, decoded at most once per 5 ms of capture time and then one arrow
+per plate; from the per-plate wrench and COP of the same stamp when those come instead, the
+same 5 ms bound per plate), ``/legfoot/joint_states`` (angles, moments) and ``/legfoot/segments``
+(a both-legs graph's ``/legfoot/<side>/...`` outputs are recorded in the bag, not drawn).
 
 ``executor``: ``events`` (default; ``rclpy.experimental.EventsExecutor``, which dispatches about
 twice the messages per second of the other: on the chiba trial it records every plate sample of
@@ -63,8 +81,10 @@ twice the messages per second of the other: on the chiba trial it records every 
 
 SIGINT and SIGTERM end the node cleanly: the handlers only set a flag; the node then processes
 what DDS has already delivered (until no message came for 0.3 s, at most 3 s), and the bag is closed (MCAP summary and ``metadata.yaml``),
-the ``.rrd`` flushed with its footer, the per-topic counts logged and printed and written to
-``recorder_summary.json``.
+the rerun rows still kept sent and the ``.rrd`` flushed with its footer, the per-topic counts
+logged and printed and written to ``recorder_summary.json`` (with ``rerun_rows``, the rows sent to
+the rerun recording; a failure to send them is counted under ``skipped["rerun"]`` and in
+``errors``, never ends the node).
 """
 
 from __future__ import annotations
@@ -87,14 +107,15 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from .. import wire
 from ..core.conventions import moment_from_joint_effort
 from ..adapters.recording import RecordingError, RecordingWriter
 from ..adapters.rosbag2_mcap import CHUNK_PERIOD_S
-from ..wire import (DIAGNOSTICS_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_TOPIC, SEGMENT_BODIES,
-                    SEGMENTS_TOPIC, STREAM_DEPTH, forceplate_topic)
+from ..wire import (DIAGNOSTICS_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
+                    SEGMENT_BODIES, SEGMENTS_TOPIC, STREAM_DEPTH, forceplate_topic)
 from . import _qos
 from . import messages as mm
 from ._ready import Readiness
@@ -112,9 +133,15 @@ DRAIN_MAX_S = 3.0
 LATCHED = wire.LATCHED_TOPICS
 SUPPORTED_TYPES = (wire.POINT_CLOUD2, wire.WRENCH_STAMPED, wire.POINT_STAMPED, wire.JOINT_STATE, wire.POSE_ARRAY,
                    wire.DIAGNOSTIC_ARRAY, wire.STRING, wire.MARKER_ARRAY)
-RAW_TYPES = frozenset({wire.WRENCH_STAMPED, wire.POINT_STAMPED, wire.JOINT_STATE, wire.POSE_ARRAY, wire.MARKER_ARRAY})
-"""Stamped types written as received, without decoding (the stamp is read from the CDR header;
-a MarkerArray's from its first marker's header, the receive time for an empty one)."""
+RAW_TYPES = frozenset({wire.POINT_CLOUD2, wire.WRENCH_STAMPED, wire.POINT_STAMPED, wire.JOINT_STATE, wire.POSE_ARRAY,
+                       wire.MARKER_ARRAY})
+"""Stamped types subscribed serialized and written as received (the stamp is read from the CDR
+header; a MarkerArray's from its first marker's header, the receive time for an empty one);
+what the rerun recording shows is decoded from the same bytes."""
+PLATE_CLOUDS = (wire.FORCEPLATES_TOPIC, wire.FORCEPLATES_FILTERED_TOPIC)
+RERUN_PLATE_PERIOD_NS = 5_000_000
+"""At most one GRF arrow (and Fz sample) per plate per this much capture time in the rerun
+recording (plates may stream at 1-2 kHz)."""
 
 
 def known_topics() -> dict[str, str]:
@@ -161,6 +188,9 @@ class RecorderNode(Node):
         self.declare_parameter("poll_period_ms", 10.0, ParameterDescriptor(
             description="take the stream topics in batches this often, ms (0: a callback per message)",
             additional_constraints="0 or 1..1000", **ro))
+        self.declare_parameter("rerun_period_ms", 100.0, ParameterDescriptor(
+            description="send the rerun rows kept (rr.send_columns per entity) this often, ms of wall time "
+                        "(0: after every message or poll)", additional_constraints="0 or 1..10000", **ro))
         self.declare_parameter("announced_wait_s", 15.0, ParameterDescriptor(
             description="at the end, wait at most this long for joint states the dynamics node's done "
                         "document announced and the recorder has not yet received, s",
@@ -203,6 +233,10 @@ class RecorderNode(Node):
         self._held_clouds: list[tuple[str, Any]] = []
         self._last_wrench: dict[int, tuple[int, np.ndarray]] = {}
         self._rerun_plate_ns: dict[int, int] = {}
+        self._rerun_cloud_ns = -10**18            # the last plate cloud decoded for the rerun recording
+        self.rerun_period_ms = float(g("rerun_period_ms").value)
+        self.rerun_rows = 0
+        """Rows sent to the rerun recording (``RerunLog.send``)."""
         self._subs: dict[str, Any] = {}
         self._t0 = self._last_message = time.monotonic()
         self.legs = [str(v) for v in g("legs").value if v]
@@ -226,6 +260,8 @@ class RecorderNode(Node):
                 self._subscribe(topic, msgtype, wire.topic_qos(topic))
         self.create_timer(1.0, self._discover)
         self.create_timer(min(chunk_period_s, 1.0) / 2, self._flush_chunk)
+        if self.rerun is not None and self.rerun_period_ms > 0:
+            self.create_timer(self.rerun_period_ms * 1e-3, self._send_rerun)
         self.get_logger().info(f"up: recording {len(self._subs)} topics to {self.writer.path}"
                                + (f" and {rrd}" if rrd else ""))
         required = [str(t) for t in g("ready_when_matched").value if t]
@@ -276,6 +312,9 @@ class RecorderNode(Node):
         elif p.name == "poll_period_ms":
             if not isinstance(v, float) or not (v == 0.0 or 1.0 <= v <= 1000.0):
                 return f"expected 0 (a callback per message) or 1..1000 ms, got {v!r}"
+        elif p.name == "rerun_period_ms":
+            if not isinstance(v, float) or not (v == 0.0 or 1.0 <= v <= 10000.0):
+                return f"expected 0 (after every message) or 1..10000 ms, got {v!r}"
         elif p.name == "announced_wait_s":
             if not isinstance(v, float) or not 0.0 <= v <= 600.0:
                 return f"expected 0..600 s, got {v!r}"
@@ -298,14 +337,8 @@ class RecorderNode(Node):
         cls = mm.message_class(msgtype)
         latched = spec.latched
         qos = _qos.profile(spec if latched else spec.with_depth(self.depth))
-        raw = msgtype in RAW_TYPES or msgtype == "sensor_msgs/msg/PointCloud2"
-        raw = raw and not self._rerun_needs(topic)
-        if msgtype == "sensor_msgs/msg/PointCloud2" and raw:
-            handler = self._on_cloud_raw
-        elif raw:  # written as received (CDR bytes), not decoded: several times cheaper per message
-            handler = self._on_raw(msgtype)
-        else:
-            handler = self._handler(topic, msgtype)
+        raw = msgtype in RAW_TYPES  # written as received (CDR bytes): several times cheaper per message
+        handler = self._handler(topic, msgtype)
         name = _qos.wire_name(self, topic)  # the canonical topic under this node's namespace
         if self._streams is not None and not latched:
             # polled: taken in batches by _poll (no callback of its own)
@@ -326,14 +359,24 @@ class RecorderNode(Node):
                     batch.append((_stamp_or_zero(taken[0], msgtype), len(batch), topic, handler, taken[0]))
         batch.sort(key=lambda b: (b[0], b[1]))
         for _, _, topic, handler, msg in batch:
-            self._on_message(topic, handler, msg)
+            self._on_message(topic, handler, msg, send=False)
+        if batch and self.rerun_period_ms == 0:
+            self._send_rerun()
 
-    def _rerun_needs(self, topic: str) -> bool:
-        """Topics whose values the rerun recording shows (decoded for it)."""
-        return self.rerun is not None and (topic in (MARKERS_TOPIC, JOINT_STATES_TOPIC, SEGMENTS_TOPIC)
-                                           or _plate_number(topic) is not None)
+    def _send_rerun(self) -> None:
+        """Send the rerun rows kept since the last time (``RerunLog.send``: one ``rr.send_columns``
+        per entity); a failure is counted in the summary's errors, never ends the node."""
+        if self.rerun is None or self.closed:
+            return
+        try:
+            self.rerun_rows += self.rerun.send()
+        except Exception as exc:  # noqa: BLE001 - the bag matters more than the view
+            self.skipped["rerun"] = self.skipped.get("rerun", 0) + 1
+            if len(self.errors) < 50:
+                self.errors.append(f"rerun: {exc}")
+                self.get_logger().warning(f"rerun rows not sent: {exc}")
 
-    def _on_raw(self, msgtype: str) -> Callable[[str, Any], None]:
+    def _raw_writer(self, msgtype: str) -> Callable[[str, Any], None]:
         def write(topic: str, raw: bytes) -> None:
             if msgtype == wire.MARKER_ARRAY:
                 stamp = mm.marker_array_stamp_from_raw(raw)
@@ -342,6 +385,12 @@ class RecorderNode(Node):
                 stamp, _ = mm.header_of_raw(raw, topic)
             self.writer.write_serialized(topic, msgtype, raw, stamp_ns=stamp)
         return write
+
+    def _write_raw(self, topic: str, msgtype: str, raw: bytes) -> int:
+        """Write a serialized stamped message as received; its header stamp (ns)."""
+        stamp, _ = mm.header_of_raw(raw, topic)
+        self.writer.write_serialized(topic, msgtype, raw, stamp_ns=stamp)
+        return stamp
 
     def _matched_publishers(self, topic: str) -> int:
         """Publishers matched with this node's subscription of ``topic`` (0 while not subscribed)."""
@@ -374,7 +423,7 @@ class RecorderNode(Node):
             self._subscribe(topic, supported[0], spec)
             self.get_logger().info(f"recording {topic} ({supported[0]}) found in the graph")
 
-    def _on_message(self, topic: str, handler: Callable[[str, Any], None], msg: Any) -> None:
+    def _on_message(self, topic: str, handler: Callable[[str, Any], None], msg: Any, send: bool = True) -> None:
         if self.closed:
             return
         self.received[topic] = self.received.get(topic, 0) + 1
@@ -386,14 +435,20 @@ class RecorderNode(Node):
             if len(self.errors) < 50:
                 self.errors.append(f"{topic}: {exc}")
                 self.get_logger().warning(f"{topic}: message not recorded: {exc}")
+        if send and self.rerun_period_ms == 0:
+            self._send_rerun()
 
     def _handler(self, topic: str, msgtype: str) -> Callable[[str, Any], None]:
+        """The handler of a topic: serialized messages (:data:`RAW_TYPES`) for all stamped types,
+        decoded ones for the labels, other strings and diagnostics."""
         if topic == MARKER_LABELS_TOPIC:
             return self._on_labels
-        return {"sensor_msgs/msg/PointCloud2": self._on_cloud, "geometry_msgs/msg/WrenchStamped": self._on_wrench,
-                "geometry_msgs/msg/PointStamped": self._on_point, "sensor_msgs/msg/JointState": self._on_joints,
-                "geometry_msgs/msg/PoseArray": self._on_poses, "diagnostic_msgs/msg/DiagnosticArray": self._on_diag,
-                "std_msgs/msg/String": self._on_string}[msgtype]
+        if msgtype == wire.POINT_CLOUD2:
+            return self._on_plates_raw if topic in PLATE_CLOUDS else self._on_cloud_raw
+        return {wire.WRENCH_STAMPED: self._on_wrench_raw, wire.POINT_STAMPED: self._on_point_raw,
+                wire.JOINT_STATE: self._on_joints_raw, wire.POSE_ARRAY: self._on_poses_raw,
+                wire.MARKER_ARRAY: self._raw_writer(wire.MARKER_ARRAY), wire.DIAGNOSTIC_ARRAY: self._on_diag,
+                wire.STRING: self._on_string}[msgtype]
 
     # -- handlers: message -> arrays -> RecordingWriter (+ rerun)
     def _on_labels(self, topic: str, msg: Any) -> None:
@@ -418,65 +473,70 @@ class RecorderNode(Node):
 
     def _on_cloud_raw(self, topic: str, raw: bytes) -> None:
         """A serialized marker cloud: written as received once the labels are known (decoded
-        and held before, as ``_on_cloud`` holds them)."""
+        and held before them); the graph's own clouds drawn in the rerun recording."""
         stamp, _ = mm.header_of_raw(raw, topic)
         self._flush_pending_labels(stamp)
         if self._labels is None:
-            from rclpy.serialization import deserialize_message
             self._held_clouds.append((topic, deserialize_message(raw, mm.PointCloud2)))
             return
-        self.writer.write_serialized(topic, "sensor_msgs/msg/PointCloud2", raw, stamp_ns=stamp)
-
-    def _on_cloud(self, topic: str, msg: Any) -> None:
-        stamp = mm.stamp_ns_of(msg)
-        self._flush_pending_labels(stamp)
-        if self._labels is None:
-            self._held_clouds.append((topic, msg))
-            return
-        self._on_message_cloud_now(topic, msg)
+        self.writer.write_serialized(topic, wire.POINT_CLOUD2, raw, stamp_ns=stamp)
+        if self.rerun is not None and topic == MARKERS_TOPIC:
+            _, pos = mm.cloud_from_raw(raw, len(self._labels))
+            self.rerun.markers(stamp, self._labels, pos)
 
     def _on_message_cloud_now(self, topic: str, msg: Any) -> None:
+        """A held (decoded) marker cloud, once the labels are known."""
         stamp = mm.stamp_ns_of(msg)
         pos = mm.markers_from_cloud(msg, len(self._labels))
         self.writer.write_markers(pos, stamp_ns=stamp, topic=topic, frame_id=msg.header.frame_id)
         if self.rerun is not None and topic == MARKERS_TOPIC:
             self.rerun.markers(stamp, self._labels, pos)
 
-    def _on_wrench(self, topic: str, msg: Any) -> None:
-        stamp = mm.stamp_ns_of(msg)
-        force, torque = mm.wrench_from_msg(msg)
-        self.writer.write_wrench(topic, stamp_ns=stamp, frame_id=msg.header.frame_id, force_n=force, torque_nm=torque)
+    def _on_plates_raw(self, topic: str, raw: bytes) -> None:
+        """A serialized force-plate cloud (every plate of a frame): written as received; the
+        graph's raw plates are decoded (once) for the rerun recording's GRF when a plate is due."""
+        stamp = self._write_raw(topic, wire.POINT_CLOUD2, raw)
+        if self.rerun is not None and topic == FORCEPLATES_TOPIC and stamp - self._rerun_cloud_ns >= RERUN_PLATE_PERIOD_NS:
+            self._rerun_cloud_ns = stamp
+            _, plates = mm.plates_from_raw(raw)
+            for n, row in enumerate(plates, start=1):
+                self._rerun_plate(stamp, n, row[0:3], row[3:6])
+
+    def _rerun_plate(self, stamp: int, n: int, force: np.ndarray, cop: np.ndarray) -> None:
+        """Plate ``n``'s GRF into the rerun recording, at most once per plate per
+        :data:`RERUN_PLATE_PERIOD_NS` of capture time (whether it came in the plate cloud or on
+        the plate's own topics)."""
+        if stamp - self._rerun_plate_ns.get(n, -10**18) >= RERUN_PLATE_PERIOD_NS:
+            self._rerun_plate_ns[n] = stamp
+            self.rerun.plate(stamp, n, force, cop)
+
+    def _on_wrench_raw(self, topic: str, raw: bytes) -> None:
+        self._write_raw(topic, wire.WRENCH_STAMPED, raw)
         n = _plate_number(topic)
-        if n is not None and topic == forceplate_topic(n, "wrench"):
+        if self.rerun is not None and n is not None and topic == forceplate_topic(n, "wrench"):
+            stamp, force, _ = mm.wrench_from_raw(raw)
             self._last_wrench[n] = (stamp, force)
 
-    def _on_point(self, topic: str, msg: Any) -> None:
-        stamp = mm.stamp_ns_of(msg)
-        point = mm.point_from_msg(msg)
-        self.writer.write_point(topic, stamp_ns=stamp, frame_id=msg.header.frame_id, point_m=point)
+    def _on_point_raw(self, topic: str, raw: bytes) -> None:
+        self._write_raw(topic, wire.POINT_STAMPED, raw)
         n = _plate_number(topic)
         if self.rerun is not None and n is not None and topic == forceplate_topic(n, "cop"):
+            stamp, point = mm.point_from_raw(raw)
             last = self._last_wrench.get(n)
-            # at most one arrow per plate and 5 ms of capture time (plates may stream at 1-2 kHz)
-            if last is not None and last[0] == stamp and stamp - self._rerun_plate_ns.get(n, -10**18) >= 5_000_000:
-                self._rerun_plate_ns[n] = stamp
-                self.rerun.plate(stamp, n, last[1], point)
+            if last is not None and last[0] == stamp:     # the wrench of the same sample
+                self._rerun_plate(stamp, n, last[1], point)
 
-    def _on_joints(self, topic: str, msg: Any) -> None:
-        stamp = mm.stamp_ns_of(msg)
-        names, position, velocity, effort = mm.joint_state_from_msg(msg)
-        self.writer.write_joint_state(stamp_ns=stamp, names=names, position=position, velocity=velocity,
-                                      effort=effort, topic=topic, frame_id=msg.header.frame_id)
+    def _on_joints_raw(self, topic: str, raw: bytes) -> None:
+        stamp = self._write_raw(topic, wire.JOINT_STATE, raw)
         if self.rerun is not None and topic == JOINT_STATES_TOPIC:
+            names, position, _, effort = mm.joint_state_from_msg(deserialize_message(raw, mm.JointState))
             # the plots show moments in results.csv's (Winter's) sign; the effort is -moment
             self.rerun.joint_state(stamp, names, position, None if effort is None else moment_from_joint_effort(effort))
 
-    def _on_poses(self, topic: str, msg: Any) -> None:
-        stamp = mm.stamp_ns_of(msg)
-        pos, quat = mm.poses_from_msg(msg)
-        self.writer.write_poses(stamp_ns=stamp, frame_id=msg.header.frame_id, positions_m=pos,
-                                quaternions_xyzw=quat, topic=topic)
+    def _on_poses_raw(self, topic: str, raw: bytes) -> None:
+        stamp = self._write_raw(topic, wire.POSE_ARRAY, raw)
         if self.rerun is not None and topic == SEGMENTS_TOPIC:
+            pos, quat = mm.poses_from_msg(deserialize_message(raw, mm.PoseArray))
             names = SEGMENT_BODIES if len(pos) == len(SEGMENT_BODIES) else [f"pose{i}" for i in range(len(pos))]
             self.rerun.segments(stamp, pos, quat, names)
 
@@ -606,7 +666,11 @@ class RecorderNode(Node):
         missed = self.missed
         self.writer.close()
         if self.rerun is not None:
-            self.rerun.close()
+            try:
+                self.rerun_rows += self.rerun.send()
+                self.rerun.close()
+            except Exception as exc:  # noqa: BLE001 - the summary is written all the same
+                self.errors.append(f"rerun: {exc}")
         self.summary = {"node": NODE_NAME, "recording": str(self.writer.path), "rrd": self.rrd or None,
                         "written": counts, "messages": int(sum(counts.values())), "received": dict(self.received),
                         "joint_states_announced": announced,
@@ -614,6 +678,7 @@ class RecorderNode(Node):
                                                for s in self.legs}} if self.legs else {}),
                         "source_announced": dict(self.source_announced), "missed": missed,
                         "skipped": dict(self.skipped), "errors": self.errors, "stopped_by": stopped_by,
+                        "rerun_rows": self.rerun_rows if self.rerun is not None else None,
                         "wall_s": round(time.monotonic() - self._t0, 3)}
         (self.out / "recorder_summary.json").write_text(json.dumps(self.summary, indent=2) + "\n", encoding="utf-8")
         return self.summary
