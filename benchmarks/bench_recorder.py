@@ -235,7 +235,7 @@ def over_dds(args: argparse.Namespace) -> dict:
                "-p", f"rrd:={out / 'view.rrd' if not args.no_rrd else ''}",
                "-p", f"legs:={json.dumps(['right', 'left'] if args.side == 'both' else [''])}"]
         rec = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               text=True, start_new_session=True)
+                               text=True, start_new_session=True, cwd=tmp)   # not a checkout: PYTHONPATH's package
         rclpy.init()
         node = rclpy.create_node("bench_recorder_driver")
         stream = QoSProfile(depth=wire.STREAM_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
@@ -282,7 +282,8 @@ def over_dds(args: argparse.Namespace) -> dict:
             "frames": n, "messages_per_frame": round(sum(len(f) for f in frames) / n, 2),
             "sent_s": round(sent_s, 2), "cpu_us_per_frame": round(1e6 * cpu / n, 1),
             "cpu_share_at_rate": round(cpu / sent_s, 3),
-            "markers_recorded": summary["written"].get(wire.MARKERS_TOPIC, 0), "skipped": summary["skipped"]}
+            "markers_recorded": summary["written"].get(wire.MARKERS_TOPIC, 0), "skipped": summary["skipped"],
+            "rerun_in_columns": "rerun_rows" in summary}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,7 +20,8 @@ from legfoot_ros.adapters import recording as rec
 from legfoot_ros.adapters.recording import (
     CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATES_FILTERED_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC,
     MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC, PLATE_POINT_DTYPE, REACTION_JOINTS, SEGMENT_BODIES,
-    SEGMENTS_TOPIC, SUMMARY_TOPIC, RecordingError, RecordingExistsError, RecordingWriter, forceplate_topic,
+    SEGMENTS_TOPIC, SUMMARY_TOPIC, RecordedPlate, RecordingError, RecordingExistsError, RecordingWriter,
+    forceplate_topic,
     reaction_topic, read_recording, read_recording_plates, read_recording_trial, recording_summary,
     rotation_to_quaternion,
 )
@@ -786,6 +787,17 @@ def test_plates_read_back_from_the_cloud_and_from_older_recordings(tmp_path):
             np.testing.assert_array_equal(plate.cop_m, plates[:, k, 3:6])
             np.testing.assert_array_equal(plate.free_moment_nm, plates[:, k, 6:9])
     assert read_recording_plates(tmp_path / "cloud", filtered=True) == []
+    # an older recording's plates as the plate clouds a replay of it publishes: the same table
+    from legfoot_ros.adapters.recording import plate_rows
+    old = read_recording_plates(tmp_path / "old")
+    clouds_ns, rows = plate_rows(old, [p.stamps_ns for p in old])
+    np.testing.assert_array_equal(clouds_ns, stamps)
+    np.testing.assert_array_equal(rows, plates)
+    few = [old[0], RecordedPlate(2, old[1].topic, old[1].stamps_ns[::2], old[1].force_n[::2], old[1].cop_m[::2],
+                                 old[1].free_moment_nm[::2])]   # plate 2 at half the rate: NaN between
+    clouds_ns, rows = plate_rows(few, [p.stamps_ns for p in few])
+    np.testing.assert_array_equal(clouds_ns, stamps)
+    assert np.isnan(rows[1::2, 1]).all() and np.array_equal(rows[::2, 1, :3], plates[::2, 1, :3])
     trials = {name: read_recording_trial(tmp_path / name) for name in ("cloud", "old")}
     for name, trial in trials.items():
         assert len(trial.plates) == 3

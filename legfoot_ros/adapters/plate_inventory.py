@@ -2,8 +2,11 @@
 and ``legfoot live`` read by default (every plate), and what the sources state in their ready
 document (``wire.ready_text``: ``plates``, ``plates_loaded``).
 
-Plates are numbered 1, 2, ... in the input's order, as the sources number their topics
-(``wire.forceplate_topic``). No ROS here.
+Plates are numbered 1, 2, ... in the input's order, as the sources number them (the ``plate``
+field of the plate cloud, ``wire.PLATE_CLOUD_FIELDS``; the per-plate topics,
+``wire.forceplate_topic``). A rosbag2 recording's plates are read from its plate cloud, or from
+the per-plate topics of a recording made before the cloud (``recording.read_recording_plates``).
+No ROS here.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ threshold of the filter and dynamics nodes (``threshold_n``) and of ``legfoot pr
 
 @dataclass(frozen=True)
 class PlateInventory:
-    """``count`` plates (topics forceplate1..count), ``loaded`` the numbers of those that carry a
+    """``count`` plates (numbers 1..count), ``loaded`` the numbers of those that carry a
     load (None: not known, e.g. a live stream before it has sent a frame); ``source`` says where
     the count comes from."""
 

@@ -372,12 +372,16 @@ def _remove_existing(path: Path, *, overwrite: bool, replace_own: bool) -> None:
         shutil.rmtree(path)
 
 
-def plate_rows(plates: Sequence[ForcePlateData], stamps_ns: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """The samples of a trial's plates as plate clouds (:meth:`RecordingWriter.write_plates_batch`):
-    ``(stamps (N,), rows (N, P, 9))``, one cloud per distinct stamp of ``stamps_ns`` (one (n_p,)
-    integer-ns array per plate, its samples' times), each holding every plate's force (N), COP
-    (m) and free moment (N·m); a plate without a sample at a stamp (plates at other rates) is NaN
-    there. Plates sharing one analog rate give one cloud per sample."""
+def plate_rows(plates: Sequence[ForcePlateData | RecordedPlate],
+               stamps_ns: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of plates 1..P as plate clouds (:meth:`RecordingWriter.write_plates_batch`,
+    ``nodes.messages.SerializedPlates``): ``(stamps (N,), rows (N, P, 9))``, one cloud per
+    distinct stamp of ``stamps_ns`` (one (n_p,) integer-ns array per plate, its samples' times),
+    each holding every plate's force (N), COP (m) and free moment (N·m); a plate without a sample
+    at a stamp (plates at other rates) is NaN there. Plates sharing one analog rate give one
+    cloud per sample. ``plates``: a trial's ``ForcePlateData``, or the :class:`RecordedPlate` of
+    :func:`read_recording_plates` (with ``[p.stamps_ns for p in plates]``: an older recording's
+    per-plate topics as plate clouds, what a replay of such a bag publishes)."""
     if len(plates) != len(stamps_ns):
         raise RecordingError(f"plate_rows: {len(plates)} plates and {len(stamps_ns)} stamp arrays")
     if not plates:
@@ -391,8 +395,8 @@ def plate_rows(plates: Sequence[ForcePlateData], stamps_ns: Sequence[np.ndarray]
         for c, values in ((0, plate.force_n), (3, plate.cop_m), (6, plate.free_moment_nm)):
             v = np.asarray(values, dtype=float)
             if v.shape != (len(s), 3):
-                raise RecordingError(f"plate_rows: plate {k + 1} ({plate.name}): expected ({len(s)}, 3) values, one "
-                                     f"row per sample, got {v.shape}")
+                raise RecordingError(f"plate_rows: plate {k + 1}: expected ({len(s)}, 3) values, one row per "
+                                     f"sample, got {v.shape}")
             out[at, k, c:c + 3] = v
     return stamps, out
 
