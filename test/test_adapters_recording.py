@@ -342,6 +342,7 @@ def test_recording_summary(recorded):
     assert s["topics"][MARKER_LABELS_TOPIC]["durability"] == "transient_local"
     assert s["topics"][MARKERS_TOPIC]["durability"] == "volatile"
     assert (s["start_ns"], s["end_ns"], s["duration_ns"]) == (T0, T0 + (FRAMES - 1) * DT, (FRAMES - 1) * DT)
+    assert s["plate_layout"] == "cloud"
     json.dumps(s)
 
 
@@ -809,6 +810,8 @@ def test_plates_read_back_from_the_cloud_and_from_older_recordings(tmp_path):
             np.testing.assert_array_equal(fp.free_moment_nm, plates[:, k, 6:9])
     np.testing.assert_array_equal(trials["cloud"].plates[0].corners_m, trials["old"].plates[0].corners_m)
     assert FORCEPLATES_TOPIC in trials["cloud"].notes[0] and forceplate_topic(1) in trials["old"].notes[0]
+    assert [recording_summary(tmp_path / name)["plate_layout"] for name in ("cloud", "old", "both")] == [
+        "cloud", "per_plate", "cloud"]
     inventories = [input_plates(tmp_path / name) for name in ("cloud", "old")]
     assert [(i.count, i.loaded) for i in inventories] == [(3, (1, 3)), (3, (1, 3))]
 

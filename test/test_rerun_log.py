@@ -368,7 +368,8 @@ def test_the_rerun_period_is_checked_and_0_sends_with_every_message(tmp_path, mo
     try:
         handlers = {topic: handler for topic, _, handler in node._polled}
         plates = np.tile([0.0, 0.0, 700.0, 0.1, 0.2, 0.0, 0.0, 0.0, 1.0], (2, 1))
-        node._on_message(wire.FORCEPLATES_TOPIC, handlers[wire.FORCEPLATES_TOPIC], mm.SerializedPlates(2).encode(plates, T0))
+        node._on_message(wire.FORCEPLATES_TOPIC, handlers[wire.FORCEPLATES_TOPIC],
+                         mm.SerializedPlates(2).encode(plates, T0))
         assert node.rerun.pending == 0 and node.rerun_rows == 4      # per plate its Fz and its arrow
         summary = node.close()
     finally:

@@ -1010,7 +1010,12 @@ def recording_summary(path: str | PathLike) -> dict[str, Any]:
 
         {"path", "storage" ('mcap'), "version" (rosbag2 metadata version), "message_count",
          "start_ns", "end_ns" (first and last log time), "duration_ns", "duration_s",
-         "topics": {topic: {"type", "count", "durability" ('transient_local', 'volatile', ...)}}}
+         "topics": {topic: {"type", "count", "durability" ('transient_local', 'volatile', ...)}},
+         "plate_layout"}
+
+    ``plate_layout`` says how the force plates are recorded: ``"cloud"`` (``/legfoot/forceplates``,
+    the graph's), ``"per_plate"`` (``/legfoot/forceplate<n>/wrench`` and ``cop`` only: a recording
+    made before the cloud) or None (no plates).
     """
     from rosbags.rosbag2 import Reader
     from ruamel.yaml import YAML
@@ -1033,9 +1038,11 @@ def recording_summary(path: str | PathLike) -> dict[str, Any]:
         if meta.is_file():
             info = YAML(typ="safe").load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
             version, storage = info.get("version"), info.get("storage_identifier")
+    layout = ("cloud" if FORCEPLATES_TOPIC in topics else
+              "per_plate" if any(wire.plate_number(t) is not None for t in topics) else None)
     return {"path": str(path), "storage": storage, "version": version, "message_count": count,
             "start_ns": start, "end_ns": end, "duration_ns": end - start, "duration_s": (end - start) / 1e9,
-            "topics": topics}
+            "topics": topics, "plate_layout": layout}
 
 
 def _cloud_positions(msg: Any, n_labels: int) -> np.ndarray:

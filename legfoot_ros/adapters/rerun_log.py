@@ -274,8 +274,9 @@ class RerunLog:
             origins, vectors, labels = zip(*rows.values)
             k = len(labels)
             self._rec.send_columns(path, indexes=rows.times(), columns=rr.Arrows3D.columns(
-                origins=np.array(origins), vectors=np.array(vectors), colors=np.tile(np.array(_ARROW, np.uint8), (k, 1)),
-                labels=list(labels), show_labels=np.zeros(k, dtype=bool)))
+                origins=np.array(origins), vectors=np.array(vectors),
+                colors=np.tile(np.array(_ARROW, np.uint8), (k, 1)), labels=list(labels),
+                show_labels=np.zeros(k, dtype=bool)))
         for path, rows in kept.clears.items():
             self._rec.send_columns(path, indexes=rows.times(),
                                    columns=rr.Clear.columns(is_recursive=np.zeros(len(rows.stamps), dtype=bool)))

@@ -15,8 +15,8 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   The known topics of the wire contract that match (``wire.graph_topics``: markers, labels, the
   plate cloud ``/legfoot/forceplates`` and its filtered copy, the per-plate topics of plates
   1..8 (published only on request) and their filtered versions, joint states, reactions,
-  segments, visualization, summary, done topics, diagnostics) are subscribed at once, each with its contract QoS, so nothing is lost to
-  discovery; other matching topics of a supported type are subscribed when they appear in the
+  segments, visualization, summary, done topics, diagnostics) are subscribed at once, each with
+  its contract QoS, so nothing is lost to discovery; other matching topics of a supported type are subscribed when they appear in the
   graph (checked every second).
 * ``legs`` (``[""]``: none): the sides of a both-legs graph, whose dynamics nodes run in
   ``<ns>/right`` and ``<ns>/left`` (``wire.leg_topics``): their outputs are subscribed at once and
@@ -30,9 +30,10 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
 * ``rerun_period_ms`` (100): the rerun rows of the messages handled are kept and sent this often
   (wall time) as columns, one ``rr.send_columns`` per entity (``RerunLog.send``), and at the
   close; a viewer sees them up to this much later. 0: after every message (or poll). An
-  ``rr.log`` per message and entity, as before, cost 30-70 µs each: at 300 Hz, both legs, the
-  recorder's CPU per frame fell from 2.5 ms to 0.45 ms with the plate cloud (in process,
-  ``benchmarks/bench_recorder.py``; docs/performance.md).
+  ``rr.log`` per message and entity, as before, cost 30-70 µs each; with the columns, the raw
+  writing and the plate cloud the recorder's CPU per frame at 300 Hz (both legs, 4 plates) fell
+  3-5 times in process and 2-3 times as its own process fed over DDS
+  (``benchmarks/bench_recorder.py``, docs/performance.md).
 * ``qos_depth`` (5000, ``wire.STREAM_DEPTH``): keep-last depth of the reliable
   subscriptions (a deep queue, so that a burst faster than the recorder writes is buffered, not
   dropped).
@@ -496,7 +497,8 @@ class RecorderNode(Node):
         """A serialized force-plate cloud (every plate of a frame): written as received; the
         graph's raw plates are decoded (once) for the rerun recording's GRF when a plate is due."""
         stamp = self._write_raw(topic, wire.POINT_CLOUD2, raw)
-        if self.rerun is not None and topic == FORCEPLATES_TOPIC and stamp - self._rerun_cloud_ns >= RERUN_PLATE_PERIOD_NS:
+        if (self.rerun is not None and topic == FORCEPLATES_TOPIC
+                and stamp - self._rerun_cloud_ns >= RERUN_PLATE_PERIOD_NS):
             self._rerun_cloud_ns = stamp
             _, plates = mm.plates_from_raw(raw)
             for n, row in enumerate(plates, start=1):
