@@ -187,8 +187,10 @@ def _live(args: argparse.Namespace) -> int:
                     if name != "source":
                         graph.start(name)
                 watch.wait_ready(graph.procs, logs, warn=warnings.append)
+                absent = {} if args.nodes is not None else {r: -1 for r in ("filter", "recorder")
+                                                             if r not in graph.pids}
                 check_no_other_run(watch, tuple(specs), env,
-                                   {**graph.pids, **({"source": -1} if has_source else {})})
+                                   {**graph.pids, **({"source": -1} if has_source else {}), **absent})
                 if has_source:
                     graph.start("source")
                     watch.wait_ready({"source": graph.procs["source"]}, logs, warn=warnings.append)

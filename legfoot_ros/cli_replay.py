@@ -860,7 +860,8 @@ def _replay_run(args: argparse.Namespace, watch, stops: StopSignals, inventory, 
         # node the filter, the recorder the filter's and dynamics node's outputs)
         watch.wait_ready(graph.procs, logs,
                          warn=lambda text: print(f"legfoot replay: warning: {text}", file=sys.stderr))
-        check_no_other_run(watch, roles, env, {**graph.pids, **({"source": -1} if "source" in local else {})})
+        absent = {} if args.nodes is not None else {r: -1 for r in ("filter", "recorder") if r not in graph.pids}
+        check_no_other_run(watch, roles, env, {**graph.pids, **({"source": -1} if "source" in local else {}), **absent})
         if "source" in local:
             _play_source(graph, watch, source_params, env, logs, stages,
                          tuple(f"dynamics_{side}" for side in legs) or ("dynamics",))

@@ -352,3 +352,18 @@ def test_subject_numbers_beside_a_subject_file_are_a_usage_error(capsys, tmp_pat
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--mass" in err[0] and "--subject" in err[0], err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_lag_options_state_the_core_default_and_refuse_both_lags(capsys, tmp_path):
+    """The help of --lag-ms states the lag the nodes use when none is given (core.leg's, written
+    into the help without loading the compiled core), and a lag in frames and in ms together is a
+    usage error naming both flags."""
+    from legfoot_ros.cli import main
+    from legfoot_ros.cli_replay import DEFAULT_LAG_HELP
+    from legfoot_ros.core.leg import DEFAULT_LAG_MS
+
+    assert float(DEFAULT_LAG_HELP) == DEFAULT_LAG_MS
+    assert main(["replay", "--help"]) == 0
+    assert f"default {DEFAULT_LAG_HELP} ms" in " ".join(capsys.readouterr().out.split())
+    assert main(["replay", "x", "--markers", "m", "--out", str(tmp_path), "--lag", "5", "--lag-ms", "50"]) == 2
+    assert "--lag" in capsys.readouterr().err
