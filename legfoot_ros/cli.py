@@ -10,6 +10,7 @@ Subcommands:
 * ``legfoot process``: a recorded trial to joint angles, moments, reaction forces, a recording
   and report figures (``cli_process``);
 * ``legfoot recording recover DIR``: finish a recording cut short (``cli_recording``);
+* ``legfoot compile-kernels``: compile the numerical kernels into numba's cache (``kernel_cache``);
 * ``legfoot conventions``: the table of joint names and sign conventions.
 
 Exit status: 0 success, 1 failure while running, 2 bad command line or subject parameters.
@@ -131,9 +132,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "DIR/anthropometry.json, DIR/results.csv and DIR/summary.json (the subject "
                                    "options apply only there; the default subject is the thesis's subject 1).")
     p.add_argument("--out", type=output_path, required=True, metavar="DIR",
-                   help="output directory (created if missing; the files the demo writes are overwritten)")
+                   help="output directory (created if missing; the files the demo writes are overwritten, and "
+                        "DIR/recording/ when legfoot wrote it: a recording of another tool is refused)")
     from legfoot_ros.cli_types import add_overwrite_option
-    add_overwrite_option(p, "an existing DIR/recording/ (the graph demo)")
+    add_overwrite_option(p, "an existing DIR/recording/ that another tool wrote (the graph demo)")
     p.add_argument("--offline", action="store_true",
                    help="whole-trial inverse dynamics of the built-in walk in this process, no node graph")
     p.add_argument("--rate", type=float, default=1.0, metavar="R", help="replay rate factor for the graph (default 1)")
@@ -163,6 +165,19 @@ def build_parser() -> argparse.ArgumentParser:
     add_discovery(sub)
     from legfoot_ros.cli_recording import add_parsers as add_recording
     add_recording(sub)
+
+    p = sub.add_parser("compile-kernels", help="compile the numerical kernels into numba's cache (once after installing)",
+                       description="Compile every numerical kernel the commands and nodes use into numba's disk "
+                                   "cache, so that no later run compiles (about a minute on 2 cores, once; "
+                                   "./dev env runs it). Does nothing when they are compiled already for these "
+                                   "sources, this numba and this CPU (a stamp beside the cache). The cache is "
+                                   "__pycache__ beside the package's sources when that is writable, else "
+                                   "$NUMBA_CACHE_DIR or ~/.cache/numba: run it as the user who runs legfoot.")
+    p.add_argument("--force", action="store_true", help="delete the package's cached kernels and compile them again")
+    p.add_argument("--check", action="store_true",
+                   help="only say whether they are compiled (exit 0) or not (exit 1); compile nothing")
+    p.add_argument("--quiet", action="store_true", help="print nothing when there is nothing to do")
+    p.set_defaults(handler=cmd_compile_kernels)
 
     p = sub.add_parser("conventions", help="print the joint names and sign conventions",
                        description="Print the table of degrees of freedom, axes and sign conventions "
@@ -337,6 +352,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
             raise UsageError(f"{PROG} demo: error: {', '.join(given)}: these options apply to --offline only "
                              "(the bundled sample has its own subject and length)")
         bags = sample_dir()
+        if not args.overwrite:  # its own earlier output goes (a recording legfoot wrote), nothing else
+            from legfoot_ros.cli_types import check_output_dir, remove_own_recording
+            check_output_dir(args.out, f"{PROG} demo", overwrite=False, recordings=(args.out / "recording",),
+                             replace_own=True)
+            remove_own_recording(args.out / "recording")
         return main(["replay", str(bags / "synthetic_walk"), "--markers", "legfoot_synthetic", "--static",
                      str(bags / "synthetic_static.tsv"), "--out", str(args.out), "--rate", str(args.rate),
                      "--namespace", args.namespace, "--late-ms", f"{args.late_ms:g}",
@@ -388,6 +408,42 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compile_kernels(args: argparse.Namespace) -> int:
+    """Compile the kernels into numba's cache unless they are (``kernel_cache.compile_kernels``)."""
+    from legfoot_ros import kernel_cache
+
+    prog = f"{PROG} compile-kernels"
+    where = kernel_cache.cache_dir()
+    if where is None:
+        raise kernel_cache.KernelCacheError(kernel_cache.NO_CACHE_DIR)
+    if args.check:
+        done = kernel_cache.compiled()
+        print(f"{prog}: {'compiled' if done else 'not compiled'} (numba's cache in {where})")
+        return 0 if done else 1
+    if not args.force and kernel_cache.compiled():
+        if not args.quiet:
+            print(f"{prog}: compiled already (numba's cache in {where})")
+        return 0
+
+    err = sys.stderr  # the commands the compile step runs print into a buffer meanwhile
+
+    def say(text: str) -> None:
+        print(f"{prog}: {text}", file=err, flush=True)
+
+    if not args.force and kernel_cache.state() == "workload":
+        say(f"checking the cached kernels in {where} (the compile workload changed; seconds) ...")
+    else:
+        say(f"compiling the numerical kernels into numba's cache in {where} (once after installing or upgrading; "
+            f"{kernel_cache.COMPILE_ESTIMATE}) ...")
+    report = kernel_cache.compile_kernels(force=args.force, say=lambda text: say(f"  {text}"))
+    if report.already:
+        say("compiled meanwhile by another process")
+    else:
+        say(f"done in {report.seconds:.0f} s: {report.specializations} kernel specializations in the cache "
+            f"({report.compilations} compilations this time)")
+    return 0
+
+
 def cmd_conventions(args: argparse.Namespace) -> int:
     """Print the sign-convention table."""
     from legfoot_ros.core.conventions import conventions_markdown
@@ -415,17 +471,25 @@ def main(argv: list[str] | None = None) -> int:
         except SystemExit as e:  # --help, --version
             return e.code if isinstance(e.code, int) else 0
         from legfoot_ros.core.errors import InvalidSubjectError, LegfootError, printable
-        from legfoot_ros.core.guards import InputRefusedError
         try:
             return args.handler(args)
         except InvalidSubjectError as e:
             print(_subject_error_message(f"{PROG} {args.command}", e), file=sys.stderr)
             return 2
-        except InputRefusedError as e:  # implausible inputs (wrong side, a static that moves): refused
-            print(f"{PROG} {args.command}: refused: {printable(e, ERROR_LINE_LIMIT)}", file=sys.stderr)
-            return 2
         except LegfootError as e:  # one line, printable: a damaged file's text is escaped, never raw
+            # core.guards (numba) is not imported here for every command: what raised its error imported it
+            guards = sys.modules.get("legfoot_ros.core.guards")
+            if guards is not None and isinstance(e, guards.InputRefusedError):
+                # implausible inputs (wrong side, a static that moves): refused
+                print(f"{PROG} {args.command}: refused: {printable(e, ERROR_LINE_LIMIT)}", file=sys.stderr)
+                return 2
             print(f"{PROG} {args.command}: error: {printable(e, ERROR_LINE_LIMIT)}", file=sys.stderr)
+            return 1
+        except RuntimeError as e:
+            if "no locator available" not in str(e):  # numba: no writable cache directory for a kernel
+                raise
+            from legfoot_ros.kernel_cache import NO_CACHE_DIR
+            print(f"{PROG} {args.command}: error: {NO_CACHE_DIR} (numba: {e})", file=sys.stderr)
             return 1
         except BrokenPipeError:  # e.g. `legfoot anthropometry ... | head`
             _silence_stdout()

@@ -115,6 +115,11 @@ def qtm_plates(host: str, port: int, timeout_s: float = PLATES_PROBE_S):
             time.sleep(0.5)
 
 
+def _progress(text: str) -> None:
+    """A start-up progress line (a node warming up), printed as it comes."""
+    print(f"legfoot live: {text}", file=sys.stderr, flush=True)
+
+
 def cmd_live(args: argparse.Namespace) -> int:
     from legfoot_ros.cli_replay import hold_cpu_latency
 
@@ -186,14 +191,14 @@ def _live(args: argparse.Namespace) -> int:
                 for name in specs:
                     if name != "source":
                         graph.start(name)
-                watch.wait_ready(graph.procs, logs, warn=warnings.append)
+                watch.wait_ready(graph.procs, logs, warn=warnings.append, progress=_progress)
                 absent = {} if args.nodes is not None else {r: -1 for r in ("filter", "recorder")
                                                              if r not in graph.pids}
                 check_no_other_run(watch, tuple(specs), env,
                                    {**graph.pids, **({"source": -1} if has_source else {}), **absent})
                 if has_source:
                     graph.start("source")
-                    watch.wait_ready({"source": graph.procs["source"]}, logs, warn=warnings.append)
+                    watch.wait_ready({"source": graph.procs["source"]}, logs, warn=warnings.append, progress=_progress)
                     print(f"legfoot live: streaming from QTM at {host}:{port} into {out}"
                           + (f" for {args.duration:g} s" if args.duration else "; Ctrl-C to stop"), flush=True)
                 else:

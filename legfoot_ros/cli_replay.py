@@ -859,7 +859,8 @@ def _replay_run(args: argparse.Namespace, watch, stops: StopSignals, inventory, 
         # each node says on its ready topic when it is up and hears what it must (the dynamics
         # node the filter, the recorder the filter's and dynamics node's outputs)
         watch.wait_ready(graph.procs, logs,
-                         warn=lambda text: print(f"legfoot replay: warning: {text}", file=sys.stderr))
+                         warn=lambda text: print(f"legfoot replay: warning: {text}", file=sys.stderr),
+                         progress=lambda text: print(f"legfoot replay: {text}", file=sys.stderr, flush=True))
         absent = {} if args.nodes is not None else {r: -1 for r in ("filter", "recorder") if r not in graph.pids}
         check_no_other_run(watch, roles, env, {**graph.pids, **({"source": -1} if "source" in local else {}), **absent})
         if "source" in local:

@@ -137,3 +137,18 @@ def check_output_dir(out: Path, prog: str, *, overwrite: bool, recordings: tuple
             check_recording_path(path, overwrite=overwrite, replace_own=replace_own)
     except RecordingExistsError as exc:
         raise UsageError(f"{prog}: error: {exc}") from None
+
+
+def remove_own_recording(path: Path) -> bool:
+    """Delete the recording at ``path`` if this package wrote it (``adapters.recording``:
+    ``check_recording_path`` with ``replace_own``; the demo's earlier output); returns whether
+    it did. Anything else there raises ``RecordingExistsError`` and stays (call
+    :func:`check_output_dir` first for the one-line usage error)."""
+    import shutil
+
+    from legfoot_ros.adapters.recording import check_recording_path
+
+    if check_recording_path(path, replace_own=True) != "own":
+        return False
+    shutil.rmtree(path)
+    return True

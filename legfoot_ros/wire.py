@@ -464,8 +464,10 @@ def ready_text(role: str, node: str, *, ready: bool, inputs: Mapping[str, int] |
 
     ``{"role", "node" (ROS node name), "pid", "ready" (bool), "inputs" ({topic: publishers
     matched}), "waiting_for" ([topics without a matched publisher that the node waits for]),
-    ...}`` plus what the node adds (a source: ``plates``, the number of force plates it
-    publishes, ``plates_from``; the filter and dynamics nodes: the ``plates`` they read).
+    "state" (``warming_up`` while it loads or compiles its kernels, ready false; then ``up``, or a
+    source's own: ``waiting``, ``playing``, ...), ...}`` plus what the node adds (a source: ``plates``,
+    the number of force plates it publishes, ``plates_from``; the filter and dynamics nodes: the
+    ``plates`` they read).
     A node publishes it again when something changes (latched, keep last 1: the newest counts).
     """
     import os

@@ -251,6 +251,55 @@ def test_demo_prints_summary(tmp_path, capsys):
     assert 0.5 <= s["dofs"]["talocrural_flexion"]["peak_positive_moment_nm_per_kg"] <= 2.5
 
 
+def test_the_graph_demo_replaces_only_its_own_recording(tmp_path, capsys, monkeypatch):
+    """``legfoot demo`` (the graph) run again over its DIR: a recording legfoot wrote there is
+    deleted before the replay starts (no --overwrite needed); another tool's recording, or a
+    folder with a file that is not a recording, is refused (exit 2, one line naming it) and
+    left as it was, and the replay does not start; --overwrite hands the choice to the replay.
+    The replay itself is a stand-in here."""
+    from mcap.writer import Writer
+
+    import legfoot_ros.cli as cli
+    from legfoot_ros.adapters.recording import RecordingWriter, written_by_legfoot
+
+    replays: list[list[str]] = []
+    real = cli.main
+
+    def stand_in(argv):
+        if argv[0] != "replay":
+            return real(argv)
+        replays.append(argv)
+        return 0
+
+    monkeypatch.setattr(cli, "main", stand_in)
+    out = tmp_path / "demo"
+    rec = out / "recording"
+    with RecordingWriter(rec) as w:
+        w.write_marker_labels(["a"], stamp_ns=1)
+    assert written_by_legfoot(rec)
+    assert real(["demo", "--out", str(out)]) == 0
+    assert not rec.exists() and len(replays) == 1 and "--overwrite" not in replays[0]
+
+    rec.mkdir()
+    with open(rec / "recording.mcap", "wb") as f:  # another tool's: the plain mcap writer's library name
+        w = Writer(f)
+        w.start(profile="ros2")
+        w.finish()
+    (rec / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: 9}\n")
+    before = {q.name: q.read_bytes() for q in rec.iterdir()}
+    capsys.readouterr()
+    assert real(["demo", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(rec) in err[0] and "another tool" in err[0] and "--overwrite" in err[0]
+    assert {q.name: q.read_bytes() for q in rec.iterdir()} == before and len(replays) == 1
+    assert real(["demo", "--out", str(out), "--overwrite"]) == 0 and "--overwrite" in replays[-1]
+
+    (rec / "notes.txt").write_text("mine")
+    assert real(["demo", "--out", str(out)]) == 2
+    assert "notes.txt" in capsys.readouterr().err and (rec / "notes.txt").read_text() == "mine"
+    assert len(replays) == 2
+
+
 # ------------------------------------------------------------------ conventions, help, version
 def test_conventions_prints_table(capsys):
     """conventions prints the Markdown table of the core (one row per DOF)."""

@@ -2,11 +2,15 @@
 contract (``wire.ready_text``), kept up to date.
 
 A node builds a :class:`Readiness` once its subscriptions exist, names the inputs that must hear
-a publisher before it is ready (``required``; none: ready at once) and calls :meth:`start` when
-its start-up work is done (compiled kernels warmed up). From then on a timer checks the
-required subscriptions' matched publishers and publishes the document again whenever what it
-says changes (latched, keep last 1: a launcher that comes later gets the newest). Launchers
-read it instead of the node's log."""
+a publisher before it is ready (``required``; none: ready at once) and what every document says
+besides (``info``: plates, mode, ...), calls :meth:`warming_up`
+before it loads its compiled kernels (the document says ``ready`` false, ``state``
+:data:`WARMING_UP`: a launcher then waits for it longer than for a silent node, since the
+kernels may have to be compiled first) and :meth:`start` when that start-up work is done
+(``state`` :data:`UP`, or the node's own). From then on a timer checks the required
+subscriptions' matched publishers and publishes the document again whenever what it says
+changes (latched, keep last 1: a launcher that comes later gets the newest). Launchers read it
+instead of the node's log."""
 
 from __future__ import annotations
 
@@ -19,6 +23,10 @@ from .. import wire
 from . import _qos
 
 CHECK_PERIOD_S = 0.1
+WARMING_UP = "warming_up"
+"""``state`` of a node loading (or compiling) its compiled kernels: alive, not ready yet."""
+UP = "up"
+"""``state`` of a node whose start-up work is done (a source may say its own: waiting, playing, ...)."""
 
 
 class Readiness:
@@ -36,9 +44,21 @@ class Readiness:
         self._pub = node.create_publisher(String, _qos.wire_name(node, wire.ready_topic(role)), _qos.latched())
         self._timer = None
 
+    def warming_up(self, **info: Any) -> None:
+        """The node starts loading its compiled kernels: say so (``ready`` false, ``state``
+        :data:`WARMING_UP`, ``kernels_compiled``: whether ``legfoot compile-kernels`` has put them
+        in numba's cache, else they are compiled now) before that work, which holds the process."""
+        from ..kernel_cache import compiled
+
+        self.info.update(info, state=WARMING_UP, kernels_compiled=compiled())
+        self.update()
+
     def start(self, **info: Any) -> None:
         """The node's start-up is done: publish now, then keep the document up to date."""
         self.info.update(info)
+        if self.info.get("state", WARMING_UP) == WARMING_UP:
+            self.info["state"] = UP
+        self.info.pop("kernels_compiled", None)
         self.started = True
         self.update()
         if self.required and not self.ready:

@@ -7,8 +7,11 @@ graph is ready and when a stage is done.
 a document published before the watch was discovered still arrives). :meth:`GraphWatch.wait_ready`
 returns once each expected node process has said it is ready (its subscriptions exist and,
 where it matters, its inputs are matched); a process that ends meanwhile is an error naming its
-log. What a node still waits for is reported with the graph API's view of the topic (how many
-publishers the graph has), so a stuck start-up says where it is stuck.
+log. A node that says it is warming up (``state`` ``warming_up``: loading, or on a cold cache
+compiling, its numerical kernels) is waited for up to ``WARM_UP_TIMEOUT_S`` with a progress
+line; one that has said nothing yet, up to ``START_TIMEOUT_S``. What a node still waits for is
+reported with the graph API's view of the topic (how many publishers the graph has), so a stuck
+start-up says where it is stuck.
 
 It has its own ``rclpy.Context`` (and no signal handlers), so it can run inside a process that
 uses rclpy otherwise, e.g. a test.
@@ -34,9 +37,18 @@ from std_msgs.msg import String
 from .. import wire
 from ..core.errors import LegfootError
 from . import _qos
+from ._ready import WARMING_UP
 
 START_TIMEOUT_S = 60.0
-"""How long a node may take to come up (rclpy import, model, compiled kernels warmed up)."""
+"""How long a node may take to say anything on its ready topic (rclpy import, model, subscriptions)."""
+WARM_UP_TIMEOUT_S = 600.0
+"""How long a node that says it is warming up may take (compiling every kernel on a cold cache:
+about a minute on 2 cores, several with the other nodes compiling beside it)."""
+PROGRESS_AFTER_S = 10.0
+"""A node warming up this long gets a progress line (loading cached kernels takes 0.3-2 s, up to 6 s
+with the other nodes starting beside it on 2 cores), then
+every ``PROGRESS_EVERY_S``; at once if it says its kernels are not compiled."""
+PROGRESS_EVERY_S = 15.0
 OTHERS_WAIT_S = 1.0
 """How long after joining the domain the launcher listens for nodes of another run before it starts
 its own (DDS discovery of a running participant on loopback takes 0.2 to 3 s: what is not seen by
@@ -154,21 +166,27 @@ class GraphWatch:
     def _waiting(self, role: str, doc: dict[str, Any] | None) -> str:
         if doc is None:
             return f"{role} (not up: no {self._ready_topics.get(role, role)})"
+        if doc.get("state") == WARMING_UP:
+            return f"{role} (warming up: loading or compiling its kernels)"
         topics = [self._name(t) for t in doc.get("waiting_for") or []]
         seen = ", ".join(f"{t}: {self.node.count_publishers(t)} publisher(s) in the graph" for t in topics)
         return f"{role} (waiting for a matched publisher on {seen or 'its inputs'})"
 
     def wait_ready(self, procs: Mapping[str, subprocess.Popen], logs: Path, *,
                    start_timeout_s: float = START_TIMEOUT_S, match_timeout_s: float = MATCH_TIMEOUT_S,
-                   warn: Callable[[str], None] | None = None) -> None:
+                   warm_up_timeout_s: float = WARM_UP_TIMEOUT_S, warn: Callable[[str], None] | None = None,
+                   progress: Callable[[str], None] | None = None) -> None:
         """Wait until the node process of each role in ``procs`` has published a ready document
         saying ``ready`` (its own: the pid is checked). A process that ends meanwhile raises
-        :class:`NodeEndedError` naming ``logs/<role>.log``; a node not up after
-        ``start_timeout_s`` raises :class:`LegfootError`; one up but with inputs still
-        unmatched ``match_timeout_s`` later is reported to ``warn`` and the run goes on (it may
-        miss the first frames of those inputs)."""
+        :class:`NodeEndedError` naming ``logs/<role>.log``; a node that has said nothing after
+        ``start_timeout_s``, or still says it is warming up after ``warm_up_timeout_s`` (it is
+        alive: loading or compiling its kernels; ``progress`` gets a line about it now and then),
+        raises :class:`LegfootError`; one up but with inputs still unmatched ``match_timeout_s``
+        later is reported to ``warn`` and the run goes on (it may miss the first frames of those
+        inputs)."""
         t0 = time.monotonic()
         up_at: float | None = None
+        told: dict[str, float] = {}  # role -> when its last progress line was given
         while True:
             for role, proc in procs.items():
                 if proc.poll() is not None:
@@ -178,7 +196,19 @@ class GraphWatch:
             if all(d is not None and d["ready"] for d in docs.values()):
                 return
             now = time.monotonic()
-            if all(d is not None for d in docs.values()):
+            silent = [r for r, d in docs.items() if d is None]
+            warming = [r for r, d in docs.items() if d is not None and not d["ready"] and d.get("state") == WARMING_UP]
+            if silent and now - t0 > start_timeout_s:
+                pending = [self._waiting(r, d) for r, d in docs.items() if d is None or not d["ready"]]
+                raise LegfootError(f"nodes not ready after {start_timeout_s:.0f} s: {'; '.join(pending)}; "
+                                   f"see their logs in {logs}")
+            if warming and now - t0 > warm_up_timeout_s:
+                raise LegfootError(f"{', '.join(warming)}: still warming up (loading or compiling the numerical "
+                                   f"kernels) after {warm_up_timeout_s:.0f} s; see {logs}/<node>.log, and run "
+                                   "'legfoot compile-kernels' once before a run")
+            for role in warming:
+                self._tell_warming(role, docs[role], now - t0, told, progress)
+            if not silent and not warming:
                 up_at = up_at if up_at is not None else now
                 if now - up_at > match_timeout_s:
                     pending = [self._waiting(r, d) for r, d in docs.items() if not d["ready"]]
@@ -186,11 +216,21 @@ class GraphWatch:
                         warn(f"after {match_timeout_s:g} s still {'; '.join(pending)}; "
                              "the recording may miss their first frames")
                     return
-            elif now - t0 > start_timeout_s:
-                pending = [self._waiting(r, d) for r, d in docs.items() if d is None or not d["ready"]]
-                raise LegfootError(f"nodes not ready after {start_timeout_s:.0f} s: {'; '.join(pending)}; "
-                                   f"see their logs in {logs}")
             self.spin(0.05)
+
+    @staticmethod
+    def _tell_warming(role: str, doc: dict[str, Any], waited_s: float, told: dict[str, float],
+                      progress: Callable[[str], None] | None) -> None:
+        """A progress line for a node warming up (see ``PROGRESS_AFTER_S``)."""
+        cold = doc.get("kernels_compiled") is False
+        last = told.get(role)
+        due = (waited_s >= PROGRESS_AFTER_S or cold) if last is None else waited_s - last >= PROGRESS_EVERY_S
+        if progress is None or not due:
+            return
+        told[role] = waited_s
+        why = ("compiling the numerical kernels (not in numba's cache: 'legfoot compile-kernels' compiles them "
+               "once, about a minute)" if cold else "loading its compiled kernels")
+        progress(f"the {role.replace('_', ' ')} node is warming up: {why}; {waited_s:.0f} s so far")
 
     def other_nodes(self, names: Collection[str], wait_s: float = OTHERS_WAIT_S) -> list[str]:
         """The legfoot nodes named ``names`` (ROS node names, ``wire.NODE_NAMES``) alive in the

@@ -238,36 +238,28 @@ class DynamicsNode(FrameInputs, Node):
         self.create_timer(0.1, self._check_done)
         # behind the filter node its inputs must hear the filter before a launcher starts the
         # source; straight from the source (filtered false) there is nothing to wait for
-        self.readiness = Readiness(self, "dynamics", inputs if p("filtered") else None)
+        self.readiness = Readiness(self, "dynamics", inputs if p("filtered") else None, side=self.side, mode=self.mode,
+                                   plates=self.n_plates, markers_topic=topic)
+        self.readiness.warming_up()  # a launcher tells this from a dead node while the kernels load or compile
         self.warm_up_s = self._warm_up()
         self.get_logger().info(f"up: {self.side} leg, mode {self.mode}, {self.n_plates} plates, markers on {src(topic)} "
                                f"(compiled kernels warmed up in {self.warm_up_s:.2f} s)")
-        self.readiness.start(side=self.side, mode=self.mode, plates=self.n_plates, markers_topic=topic,
-                             warm_up_s=round(self.warm_up_s, 3))
+        self.readiness.start(warm_up_s=round(self.warm_up_s, 3))
 
     def _warm_up(self) -> float:
-        """Run a throw-away processor over a few frames of a standing foot with a heel load on a
-        plate, so that the first real frames do not wait for the compiled kernels to load
-        (about 0.4 s); returns the time it took, s."""
-        t0 = time.perf_counter()
-        from ..synth import synthetic_static
-        trial = synthetic_static(duration_s=0.1, rate_hz=100.0)
-        prefix = "R_" if self.side == "right" else "L_"
-        oprefix = "L_" if self.side == "right" else "R_"
-        idx = [trial.markers.labels.index(prefix + m) for m in mm.PROTOCOL_MARKERS]
-        oidx = [trial.markers.labels.index(oprefix + m) for m in mm.PROTOCOL_MARKERS]
-        proc = LegProcessor(self.calibration, rate_hz=100.0, stage=_STAGE[self.mode],
-                            **({"lag_frames": self.lag} if self.lag >= 0 else {}),
-                            n_plates=max(self.n_plates, 1))
-        heel = mm.PROTOCOL_MARKERS.index("M9")
-        for k, t in enumerate(trial.markers.time_s):
-            marks = trial.markers.positions_m[k][idx]
-            cop = np.array([marks[heel, 0] + 0.03, marks[heel, 1], 0.0])
-            plates = np.zeros((max(self.n_plates, 1), 9))
-            plates[0] = np.concatenate([[0.0, 0.0, 600.0], cop, [0.0, 0.0, 0.0]])
-            proc.push_all(float(t), marks, trial.markers.positions_m[k][oidx], plates)
-        proc.flush()
-        return time.perf_counter() - t0
+        """Run every per-frame kernel once for each processor the node will run (its stage with its
+        lag, and the controller estimate's; ``warm_up.leg_stream``: a throw-away processor over the
+        subject standing in its calibration pose with a heel load on a plate with an outline, until
+        frames are solved), so that no real frame waits for a kernel to load; returns the time it
+        took, s."""
+        from ..warm_up import leg_stream
+        up = int(self.get_parameter("upstream_settle_frames").value)
+        stages = [(_STAGE[self.mode], {"lag_frames": self.lag} if self.lag >= 0 else
+                   {"lag_ms": self.lag_ms if self.lag_ms >= 0 else DEFAULT_LAG_MS})]
+        if self.with_controller:  # as _make_processors makes them
+            stages.append(("controller", {}))
+        return sum(leg_stream(self.calibration, stage=stage, n_plates=self.n_plates,
+                              upstream_settle_frames=None if up < 0 else up, **lag).seconds for stage, lag in stages)
 
     # ------------------------------------------------------------------ parameters
     def _check(self, params) -> SetParametersResult:

@@ -125,19 +125,14 @@ class FilterNode(FrameInputs, Node):
         self.pub_markers = self.create_publisher(mm.PointCloud2, name(wire.MARKERS_FILTERED_TOPIC), reliable)
         self.pub_plates = (self.create_publisher(mm.PointCloud2, name(wire.FORCEPLATES_FILTERED_TOPIC), reliable)
                            if self.n_plates else None)
-        t0 = time.perf_counter()
-        for cls in (CausalButterworth, FixedLagSmoother):  # load the compiled kernels before the first frame
-            f = cls(3, 100.0, 6.0) if cls is CausalButterworth else cls(3, 100.0, 6.0, max(self.lag, 1))
-            for k in range(3 * max(self.lag, 1) + 40):
-                f.step(np.full(3, np.nan if k == 5 else float(k)))
-            if cls is FixedLagSmoother:
-                f.tail()
-        warm_up_s = time.perf_counter() - t0
+        # its input is the source, which a launcher starts once the graph is ready: nothing to wait for
+        self.readiness = Readiness(self, "filter", plates=self.n_plates, mode=self.mode, lag_frames=self.lag)
+        self.readiness.warming_up()  # a launcher tells this from a dead node while the kernels load or compile
+        from ..warm_up import filter_stream
+        warm_up_s = filter_stream(self.lag, self.n_plates).seconds  # every per-frame kernel before the first frame
         self.get_logger().info(f"up: mode {self.mode}, lag {self.lag} frames, {self.n_plates} plates "
                                f"(kernels warmed up in {warm_up_s:.2f} s)")
-        # its input is the source, which a launcher starts once the graph is ready: nothing to wait for
-        self.readiness = Readiness(self, "filter")
-        self.readiness.start(plates=self.n_plates, mode=self.mode, lag_frames=self.lag, warm_up_s=round(warm_up_s, 3))
+        self.readiness.start(warm_up_s=round(warm_up_s, 3))
 
     def _check(self, params) -> SetParametersResult:
         for prm in params:

@@ -179,6 +179,11 @@ def _warm_up() -> None:
     records = np.frombuffer(np.ones((4, 9), dtype="<f4").tobytes(), dtype="<f4").reshape(4, 9)  # read-only, as a packet's
     plate_records_to_lab(records, 1e-3, np.eye(3), np.zeros(3), True, -1.0, np.eye(3), 20.0,
                          *(np.empty((4, 3)) for _ in range(4)))
+    # the label mapping of every frame (kernels.streaming.protocol_frame): the shipped synthetic map on its own
+    # labels, since QTM's come only with the stream; the kernel's argument types do not depend on the map
+    from ..adapters.marker_maps import load_marker_map
+    labels = tuple(f"{prefix}_{m}" for prefix in ("R", "L") for m in mm.PROTOCOL_MARKERS)
+    LabelMapper(load_marker_map("legfoot_synthetic"), ["right", "left"], labels).positions(np.zeros((len(labels), 3)))
     mm.SerializedCloud(2).encode(np.zeros((2, 3)), 0)
     mm.SerializedWrench().encode(np.zeros(3), np.zeros(3), 0)
     mm.SerializedPoint().encode(np.zeros(3), 0)
@@ -249,6 +254,12 @@ class QtmSourceNode(Node):
         self._done_pub = self.create_publisher(String, _qos.wire_name(self, SOURCE_DONE_TOPIC), _qos.latched())
         self._labels_pub.publish(mm.labels_msg(self.protocol_labels, LAB_FRAME))
 
+        # stamps are QTM's timestamps on an origin taken from the wall clock at the first frame: capture
+        # times on the wall clock, the stages' ages at publish measured from them as they are (_age)
+        clock = {"stamp_ns": 0, "wall_ns": 0, "rate": 1.0} if self._origin_param < 0 else None
+        self.readiness = Readiness(self, "source", clock=clock, qtm=f"{self.host}:{self.port}", plates=int(g("plates")),
+                                   plates_loaded=None, plates_from="parameter", connected=False)
+        self.readiness.warming_up()  # a launcher tells this from a dead node while the kernels load or compile
         _warm_up()
         self.clock = FrameClock()
         # outputs kept serialized, values rewritten in place per frame (messages.Serialized*)
@@ -291,12 +302,7 @@ class QtmSourceNode(Node):
         self.get_logger().info(f"up: QTM at {self.host}:{self.port}, marker map {self.mmap.name!r} "
                                f"(sides {self.sides}), plates {self.plate_mode}"
                                + (f", waiting for {self.wait_for} subscriber(s)" if self.wait_for else ""))
-        self.readiness = Readiness(self, "source")
-        # stamps are QTM's timestamps on an origin taken from the wall clock at the first frame: capture
-        # times on the wall clock, the stages' ages at publish measured from them as they are (_age)
-        clock = {"stamp_ns": 0, "wall_ns": 0, "rate": 1.0} if self._origin_param < 0 else None
-        self.readiness.start(clock=clock, qtm=f"{self.host}:{self.port}", plates=int(g("plates")), plates_loaded=None,
-                             plates_from="parameter", connected=False)
+        self.readiness.start()
         self._thread = threading.Thread(target=self._run_guarded, name="legfoot_qtm_source", daemon=True)
         self._thread.start()
 
