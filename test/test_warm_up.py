@@ -111,17 +111,18 @@ def _result(proc: subprocess.Popen) -> dict:
 
 def test_the_warm_ups_reach_every_kernel_of_a_stream(subject):
     """The dynamics warm-up per stage, fixed_lag, causal and none (the node's modes fixed_lag,
-    causal, prefiltered; its controller estimate runs fixed_lag or none) and controller: it
-    solves frames (its stage settled: the inverse dynamics ran), and the
-    walk after it (both plates stepped on, outlines given, 150-odd frames solved) loads nothing
-    new. The filter node's: both filters over the walk's markers and a loading plate, screened,
-    load nothing new after it. (The four cases run side by side.)"""
+    causal, prefiltered) and controller (its controller estimate's): it solves frames (its stage
+    settled: the inverse dynamics ran), and the walk after it (both plates stepped on, outlines given, 150-odd frames solved; the controller's
+    older frames pushed unsolved, as the node does) loads nothing new. The filter node's: both
+    filters over the walk's markers and a loading plate, screened, load nothing new after it.
+    (The five cases run side by side.)"""
     stages = ("fixed_lag", "causal", "none", "controller")
     procs = {stage: _start(LEG, stage, str(subject)) for stage in stages}
     procs["filter"] = _start(FILTER)
     docs = {name: _result(proc) for name, proc in procs.items()}
     for stage in stages:
-        assert docs[stage]["warm_up_solved"] > 0 and docs[stage]["stream_solved"] > 100, (stage, docs[stage])
+        solved = 40 if stage == "controller" else 100  # the controller here solves one frame in three
+        assert docs[stage]["warm_up_solved"] > 0 and docs[stage]["stream_solved"] > solved, (stage, docs[stage])
     assert {name: doc["new"] for name, doc in docs.items()} == {name: [] for name in docs}
 
 
