@@ -153,12 +153,21 @@ class FakeNode:
 
 def test_the_ready_document_says_warming_up_then_up(monkeypatch):
     """warming_up(): ready false, state warming_up, kernels_compiled as the cache says; start():
-    ready true, state up (a source keeps its own state), kernels_compiled gone."""
+    ready true, state up (a source keeps its own state), kernels_compiled gone, and the objects
+    of start-up frozen out of the garbage collector's generations (no full collection of them on
+    the first frames)."""
+    import gc
+
     monkeypatch.setattr("legfoot_ros.kernel_cache.compiled", lambda: False)
     node = FakeNode()
     r = _ready.Readiness(node, "dynamics")
     r.warming_up()
-    r.start(side="right")
+    gc.unfreeze()
+    try:
+        r.start(side="right")
+        assert gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
     first, second = node.sent
     assert (first["ready"], first["state"], first["kernels_compiled"]) == (False, _ready.WARMING_UP, False)
     assert (second["ready"], second["state"], second["side"]) == (True, _ready.UP, "right")

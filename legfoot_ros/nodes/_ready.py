@@ -7,13 +7,15 @@ besides (``info``: plates, mode, ...), calls :meth:`warming_up`
 before it loads its compiled kernels (the document says ``ready`` false, ``state``
 :data:`WARMING_UP`: a launcher then waits for it longer than for a silent node, since the
 kernels may have to be compiled first) and :meth:`start` when that start-up work is done
-(``state`` :data:`UP`, or the node's own). From then on a timer checks the required
+(``state`` :data:`UP`, or the node's own; the objects of start-up are then frozen out of the
+garbage collector's generations, ``gc.freeze``). From then on a timer checks the required
 subscriptions' matched publishers and publishes the document again whenever what it says
 changes (latched, keep last 1: a launcher that comes later gets the newest). Launchers read it
 instead of the node's log."""
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Mapping
 from typing import Any
 
@@ -60,6 +62,11 @@ class Readiness:
             self.info["state"] = UP
         self.info.pop("kernels_compiled", None)
         self.started = True
+        # what start-up made (modules, kernels, the warm-up's objects) lives as long as the process: it is
+        # moved out of the collector's reach, so that no full collection of it falls on the first frames
+        # (measured in the dynamics node: one of 40-100 ms soon after start-up, 335 ms on a loaded machine)
+        gc.collect()
+        gc.freeze()
         self.update()
         if self.required and not self.ready:
             self._timer = self.node.create_timer(CHECK_PERIOD_S, self.update)
