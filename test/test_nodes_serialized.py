@@ -168,3 +168,25 @@ def test_with_stamp_rewrites_only_the_header_stamp():
     msg = mm.wrench_msg(np.array([1.0, 2.0, 3.0]), np.array([4.0, 5.0, 6.0]), 5, "lab")
     out = deserialize_message(mm.with_stamp(serialize_message(msg), STAMPS[-1]), mm.WrenchStamped)
     assert mm.stamp_ns_of(out) == STAMPS[-1] and out.header.frame_id == "lab" and out.wrench == msg.wrench
+
+
+@pytest.mark.parametrize("kinetics", [True, False])
+def test_the_marker_array_written_directly_is_what_rclpy_serializes(kinetics):
+    """The viewers' MarkerArray written as CDR bytes (``marker_array_cdr``, what the dynamics node
+    publishes) deserializes, with rclpy, to the message rclpy itself serializes of the same
+    markers (``marker_array_msg``): a frame with kinetics (spheres without the NaN marker, the
+    segment lines, GRF and reaction arrows) and one without (the DELETEs)."""
+    from legfoot_ros.core import LegFootModel, scale_subject
+    from legfoot_ros.nodes import visualization as viz
+
+    rng = np.random.default_rng(4)
+    markers = rng.normal(size=(13, 3))
+    markers[3] = np.nan
+    q = LegFootModel(scale_subject(70.0, 1.7, 0.25, "right")).q_reference if kinetics else None
+    specs = viz.frame_markers(markers, q=q, cop_m=np.zeros(3) if kinetics else None,
+                              grf_n=np.array([5.0, -3.0, 700.0]) if kinetics else None,
+                              reaction_forces_n=rng.normal(size=(5, 3)) if kinetics else None, lifetime=0.1)
+    for stamp in STAMPS:
+        ours = deserialize_message(mm.marker_array_cdr(specs, stamp), mm.MarkerArray)
+        theirs = deserialize_message(serialize_message(mm.marker_array_msg(specs, stamp)), mm.MarkerArray)
+        assert ours == theirs and len(ours.markers) == len(specs)

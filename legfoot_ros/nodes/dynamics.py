@@ -527,7 +527,7 @@ class DynamicsNode(FrameInputs, Node):
         specs = viz.frame_markers(out.markers_m, q=None if r is None else r.q,
                                   cop_m=load[3:6] if out.contact else None, grf_n=load[:3] if out.contact else None,
                                   reaction_forces_n=reactions, lifetime=self.viz_lifetime_s)
-        self.pub_viz.publish(mm.marker_array_msg(specs, stamp))
+        self.pub_viz.publish(mm.marker_array_cdr(specs, stamp))
         self.visualizations += 1
 
     # ------------------------------------------------------------------ reporting

@@ -57,7 +57,7 @@ __all__ = [
     "string_msg", "message_class", "message_type_name", "header_of_raw", "wrench_from_raw", "point_from_raw",
     "cloud_from_raw", "SerializedMessage", "SerializedWrench", "SerializedPoint", "SerializedJointState",
     "SerializedPoses", "SerializedCloud", "SerializedPlates", "plates_cloud", "plates_from_cloud",
-    "plates_from_raw", "with_stamp", "HEADER_FIRST_TYPES", "marker_array_msg", "marker_array_stamp_from_raw", "MarkerArray",
+    "plates_from_raw", "with_stamp", "HEADER_FIRST_TYPES", "marker_array_msg", "marker_array_cdr", "marker_array_stamp_from_raw", "MarkerArray",
 ]
 
 _NS = 10**9
@@ -410,6 +410,88 @@ def marker_array_msg(specs: Sequence[Any], stamp_ns: int) -> MarkerArray:
             lifetime=Duration(sec=life // _NS, nanosec=life % _NS), frame_locked=False,
             points=[Point(x=p[0], y=p[1], z=p[2]) for p in np.asarray(sp.points, dtype=float).tolist()]))
     return MarkerArray(markers=out)
+
+
+class _Cdr:
+    """A little-endian CDR writer (encapsulation 00 01): each value aligned to its size from the
+    start of the body, as Fast CDR writes them."""
+
+    __slots__ = ("buf",)
+
+    def __init__(self) -> None:
+        self.buf = bytearray(_CDR_LE + b"\x00\x00")
+
+    def _pad(self, size: int) -> None:
+        self.buf += b"\x00" * (-(len(self.buf) - 4) % size)
+
+    def u32(self, v: int) -> None:
+        self._pad(4)
+        self.buf += _U32.pack(v)
+
+    def i32(self, v: int) -> None:
+        self._pad(4)
+        self.buf += struct.pack("<i", v)
+
+    def string(self, text: str) -> None:
+        data = text.encode() + b"\x00"
+        self.u32(len(data))
+        self.buf += data
+
+    def f64s(self, values: np.ndarray) -> None:
+        self._pad(8)
+        self.buf += np.ascontiguousarray(values, dtype="<f8").tobytes()
+
+    def f32s(self, values: Sequence[float]) -> None:
+        self._pad(4)
+        self.buf += np.asarray(values, dtype="<f4").tobytes()
+
+    def boolean(self, v: bool) -> None:
+        self.buf.append(1 if v else 0)
+
+
+_POSE_IDENTITY = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+
+
+def marker_array_cdr(specs: Sequence[Any], stamp_ns: int) -> bytes:
+    """The CDR bytes of :func:`marker_array_msg` of the same specs (what rclpy would serialize; the
+    tests hold them to rclpy's deserializer), written directly: about 20 times cheaper than making
+    the rclpy messages and converting them (the dynamics node sends one per visualized frame)."""
+    sec, nsec = divmod(int(stamp_ns), _NS)
+    w = _Cdr()
+    w.u32(len(specs))
+    for sp in specs:
+        w.i32(sec)
+        w.u32(nsec)
+        w.string(sp.frame_id)
+        w.string(sp.ns)
+        w.i32(int(sp.id))
+        w.i32(int(sp.type))
+        w.i32(int(sp.action))
+        w.f64s(_POSE_IDENTITY)
+        w.f64s(np.asarray(sp.scale, dtype=float))
+        w.f32s(sp.color)
+        life = max(int(round(float(sp.lifetime_s) * _NS)), 0)
+        w.i32(life // _NS)
+        w.u32(life % _NS)
+        w.boolean(False)
+        pts = np.asarray(sp.points, dtype=float).reshape(-1, 3)
+        w.u32(len(pts))
+        if len(pts):
+            w.f64s(pts)
+        w.u32(0)                  # colors
+        w.string("")              # texture_resource
+        w.i32(0)                  # texture: header stamp
+        w.u32(0)
+        w.string("")              # frame_id
+        w.string("")              # format
+        w.u32(0)                  # data
+        w.u32(0)                  # uv_coordinates
+        w.string("")              # text
+        w.string("")              # mesh_resource
+        w.string("")              # mesh_file: filename
+        w.u32(0)                  # data
+        w.boolean(False)          # mesh_use_embedded_materials
+    return bytes(w.buf)
 
 
 def marker_array_stamp_from_raw(raw: bytes) -> int | None:
