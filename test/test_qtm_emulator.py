@@ -428,3 +428,35 @@ def test_a_connection_holds_a_bounded_partial_packet_and_the_connections_are_bou
         for h in held:
             h.close()
         assert emu.stats["refused_connections"] == 1 and emu.stats["malformed_packets"] == 1
+
+
+def test_retime_serves_the_trial_as_a_faster_capture(synthetic):
+    """``retime`` at rate 2: the parameters say twice the camera and plate rates, the frames come
+    in real time at that rate with timestamps of that rate (frame k at k / (2 x 100 Hz)), and every
+    frame keeps its markers and its force samples (the same packets, retimed)."""
+    async def go():
+        emu = QtmEmulator(synthetic, rate_scale=2.0, retime=True)
+        port = emu.start()
+        try:
+            root = ET.fromstring(emu.parameters_xml(("general", "force")))
+            conn = await connect(port)
+            t0 = time.monotonic()
+            got = await stream(conn, 40)
+            wall = time.monotonic() - t0
+            conn.disconnect()
+        finally:
+            emu.stop()
+        return root, got, wall
+
+    root, got, wall = run(go())
+    rate = synthetic.markers.rate_hz
+    assert float(root.find("General/Frequency").text) == 2 * rate
+    assert [float(p.text) for p in root.iter("Frequency")][1:] == [2 * pl.rate_hz for pl in synthetic.plates]
+    ts = np.array([p.timestamp for p in got], dtype=float)
+    np.testing.assert_allclose(np.diff(ts), 1e6 / (2 * rate), atol=1.0)   # µs: the 200 Hz capture's
+    assert wall < 40 / rate  # 40 frames in less than their 0.4 s at the file's rate (0.2 s at 200 Hz)
+    assert [p.framenumber for p in got] == list(range(1, 41))
+    xyz = np.array([[tuple(m) for m in p.get_3d_markers()[1]] for p in got])
+    np.testing.assert_allclose(xyz, synthetic.markers.positions_m[:40] * 1e3, rtol=2e-7, atol=1e-6, equal_nan=True)
+    per_frame = [sum(len(pl) for _, pl in p.get_force()[1]) for p in got]
+    assert per_frame[1:] == [sum(int(round(pl.rate_hz / rate)) for pl in synthetic.plates)] * 39
