@@ -63,6 +63,8 @@ def add_parsers(sub) -> None:
                      help="subject file from 'legfoot calibrate' (this or --static: required where the dynamics "
                           "node runs)")
     who.add_argument("--static", type=Path, metavar="STATIC", help="static trial to calibrate from")
+    from legfoot_ros.cli_replay import add_subjects_option
+    add_subjects_option(who)
     p.add_argument("--side", choices=("right", "left", "both"), default="right",
                    help="leg for --static (default right); both: both legs at once from --static, one dynamics node "
                         "per leg in <namespace>/right and <namespace>/left")
@@ -143,7 +145,9 @@ def _live(args: argparse.Namespace) -> int:
     if args.qtm is None and (has_source or args.plates is None):
         need = "the qtm source connects to it" if has_source else "to ask QTM's force plates (or give --plates N)"
         raise UsageError(f"legfoot live: error: --qtm HOST[:PORT] is required: {need}")
-    if "dynamics" in local and args.subject is None and args.static is None:
+    if getattr(args, "subjects", None) and args.side != "both":
+        raise UsageError("legfoot live: error: --subjects: one file per leg, for --side both")
+    if "dynamics" in local and args.subject is None and args.static is None and not args.subjects:
         raise UsageError("legfoot live: error: one of the arguments --subject --static is required "
                          "(the dynamics node's subject)")
     host, port = args.qtm if args.qtm is not None else ("", DEFAULT_QTM_PORT)

@@ -47,6 +47,7 @@ def add_parsers(sub) -> None:
     who = p.add_mutually_exclusive_group()
     who.add_argument("--subject", type=Path, metavar="YAML", help="subject file from 'legfoot calibrate'")
     who.add_argument("--static", type=Path, metavar="STATIC", help="static trial to calibrate from")
+    add_subjects_option(who)
     from legfoot_ros.wire import JOINT_STATES_TOPIC, leg_topic
 
     p.add_argument("--side", choices=("right", "left", "auto", "both"), default="right",
@@ -562,12 +563,36 @@ def calibrate_subject(args: argparse.Namespace, subject: Path) -> list:
     return warnings
 
 
+def add_subjects_option(group) -> None:
+    """``--subjects RIGHT.yaml LEFT.yaml`` of replay and live (``--side both``)."""
+    group.add_argument("--subjects", type=Path, nargs=2, metavar="YAML",
+                       help="with --side both: one subject file per leg from 'legfoot calibrate' (each states its "
+                            "side), in place of calibrating both legs from --static")
+
+
+def subjects_by_side(paths: list[Path]) -> dict[str, Path]:
+    """The two files of ``--subjects`` by the side each states: one right and one left leg."""
+    from legfoot_ros.adapters.process_outputs import read_subject
+    sides = {}
+    for path in paths:
+        side = read_subject(path)[0].anthropometry.subject.side
+        if side in sides:
+            raise LegfootError(f"--subjects: {sides[side]} and {path} are both {side} legs; expected one right and "
+                               "one left subject file")
+        sides[side] = path
+    return {side: sides[side] for side in ("right", "left")}
+
+
 def calibrate_legs(args: argparse.Namespace) -> dict[str, Path]:
-    """``--side both``: each leg's subject calibrated as :func:`calibrate_subject` does one leg's,
-    into DIR/subject_right.yaml and DIR/subject_left.yaml; its warnings added to ``args.warnings``."""
+    """``--side both``: each leg's subject from ``--subjects``, or calibrated as
+    :func:`calibrate_subject` does one leg's, into DIR/subject_right.yaml and
+    DIR/subject_left.yaml; its warnings added to ``args.warnings``."""
     if args.subject is not None:
         raise LegfootError(f"{args.subject}: a subject file holds one leg's model; --side both calibrates each leg "
-                           f"from --static" + (" or INPUT" if getattr(args, "input", None) is not None else ""))
+                           f"from --static" + (" or INPUT" if getattr(args, "input", None) is not None else "")
+                           + ", or give --subjects RIGHT.yaml LEFT.yaml")
+    if getattr(args, "subjects", None):
+        return subjects_by_side(args.subjects)
     legs = {}
     for side in ("right", "left"):
         path = args.out / f"subject_{side}.yaml"
