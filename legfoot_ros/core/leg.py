@@ -14,6 +14,8 @@ ground on the foot) come in. Then, once each:
    by it, ``causal_delays``), ``none`` (inputs filtered upstream) or ``controller`` (the newest
    frame's markers and plates unfiltered: the estimate a controller gets; its velocities and
    accelerations from a causal filter of the markers, ``derivative_delay_frames`` older).
+   The streaming stages run ``FilterStage`` (screening, the restart rule, the fixed-lag tail,
+   the causal compensation), the one the filter node publishes too.
 2. **Drivers**: joint angles and knee pose from the filtered markers (compiled
    ``segment_frames`` + driver angles), derivatives by central differences over the neighbouring
    frames (one frame of lag; one-sided at the ends of a stream).
@@ -274,7 +276,7 @@ class _Entry:
 
 
 class _Identity:
-    """The ``none`` stage: inputs were filtered upstream."""
+    """The ``none`` stage: inputs filtered upstream (or not to be filtered)."""
 
     frames_seen = 0
 
@@ -283,6 +285,250 @@ class _Identity:
 
     def reset(self) -> None:
         """Nothing to forget."""
+
+
+FILTER_STAGES: Final[tuple[str, ...]] = ("fixed_lag", "causal", "none")
+"""What a ``FilterStage`` runs: the fixed-lag smoother, the causal filter, or nothing (the
+``none``, ``controller`` and ``zero_phase`` stages of ``LegProcessor`` push unfiltered frames)."""
+
+
+@dataclass(eq=False)
+class FilteredFrame:
+    """One input frame out of the filter stage."""
+
+    index: int
+    """The input frame it describes: its place among the frames pushed into the stage (0 for the
+    first; restarts and flushes do not renumber)."""
+    time_s: float
+    """That frame's capture time, s, as it was pushed."""
+    markers_m: Array
+    """(M, 3) filtered markers, m, NaN where unknown."""
+    plates: Array
+    """(P, 9) filtered plates as ``plate_filter_input`` takes them: force N, COP m (NaN out of
+    contact), free moment N·m, lab frame; NaN where unknown."""
+    screened: bool
+    """A value of that input frame was removed by ``core.screen``."""
+
+
+@dataclass(eq=False)
+class StagePush:
+    """What one ``FilterStage.push`` gives."""
+
+    markers_m: Array
+    """(M, 3) the pushed frame's markers as screened (a removed value NaN), unfiltered; the
+    stage keeps this array (read it, do not change it)."""
+    screened: bool
+    """A value of the pushed frame was removed (``core.screen``)."""
+    restarted: bool
+    """The pushed frame came after a step in the frame times: the stream ended before it."""
+    ended: list[FilteredFrame]
+    """On a restart, the frames the ended stream still held, as ``flush`` gives them."""
+    frames: list[FilteredFrame]
+    """The frames this push completes (of the stream it starts, on a restart), oldest first."""
+
+
+class FilterStage:
+    """The streaming filter stage of one stream of frames: per frame, M markers (M, 3) and P
+    plates (P, 9) screened (``core.screen``: values no capture system measures become gaps,
+    counted by kind in ``screen``) and low-pass filtered, 3rd-order Butterworth: the markers at
+    ``marker_cutoff_hz``, each plate's force and free moment at ``force_cutoff_hz`` over the
+    whole stream and its COP within contact only (``plate_filter_input``, ``threshold_n``).
+    The leg processor (both legs' markers) and the filter node (every marker of the cloud) run it.
+
+    ``stage`` (``FILTER_STAGES``):
+
+    * ``fixed_lag``: zero phase over a sliding window (``FixedLagSmoother``); a frame comes out
+      ``lag_frames`` (or ``lag_ms`` at the rate; neither: ``DEFAULT_LAG_MS``) pushes after it
+      went in; at the end of a stream the smoother takes the newest frame as the signal's end
+      (``FixedLagSmoother.tail``, as ``zero_phase`` ends a trial).
+    * ``causal``: one pass (``CausalButterworth``). With ``compensate_delay`` the plates are held
+      back by the difference of the two filters' group delays and each output describes the
+      frame the markers' group delay back (``causal_delays``), so that its positions and load
+      are of one instant; the end of a stream is continued by the odd extension of the inputs
+      about the newest frame through the filters (as ``zero_phase`` pads a trial's end).
+      Without it each output is the newest frame's, its state ``residual_delay_s`` older.
+    * ``none``: the frames as screened, unfiltered, at once.
+
+    A frame time not within (0, ``GAP_STEP``] periods after the previous one is a step (frames
+    lost, or the clock stepped): the stream ends there (``StagePush.ended``, counted in
+    ``restarts``) and a new one starts with the frame, so the filters never bridge a step as
+    one frame. Every frame pushed comes out once, in order, from ``push`` and ``flush``, dated
+    by ``FilteredFrame.index`` / ``time_s``: ``delay_frames`` (``lag_s``) before the newest
+    input. Memory is fixed (ring buffers)."""
+
+    def __init__(self, n_markers: int, n_plates: int, *, rate_hz: float, stage: str = "fixed_lag",
+                 lag_frames: int | None = None, lag_ms: float | None = None, marker_cutoff_hz: float = 6.0,
+                 force_cutoff_hz: float = 16.0, threshold_n: float = 20.0, compensate_delay: bool = True) -> None:
+        if stage not in FILTER_STAGES:
+            raise LegConfigError(f"stage: expected one of {FILTER_STAGES}, got {stage!r}")
+        if not (isinstance(rate_hz, (int, float, np.floating)) and not isinstance(rate_hz, bool)
+                and math.isfinite(rate_hz) and rate_hz > 0):
+            raise LegConfigError(f"rate_hz: expected a positive frame rate, got {rate_hz!r}")
+        for name, n, least in (("n_markers", n_markers, 1), ("n_plates", n_plates, 0)):
+            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < least:
+                raise LegConfigError(f"{name}: expected a whole number >= {least}, got {n!r}")
+        if not (isinstance(threshold_n, (int, float, np.floating)) and threshold_n > 0):
+            raise LegConfigError(f"threshold_n: expected > 0 N, got {threshold_n!r}")
+        lag = _lag_frames(lag_frames, lag_ms, float(rate_hz))
+        self.stage = stage
+        self.rate_hz = float(rate_hz)
+        self.n_markers, self.n_plates = int(n_markers), int(n_plates)
+        self.threshold_n = float(threshold_n)
+        n_m, n_p = 3 * self.n_markers, max(9 * self.n_plates, 1)
+        self.compensate_delay = bool(compensate_delay) and stage == "causal"
+        """causal: the plates lined up with the markers and each output dated by the markers' group
+        delay (``causal_delays``); False: the causal stage uncompensated (for comparison)."""
+        self._plate_delay: DelayLine | None = None
+        self._raw_in: deque[tuple[Array, Array]] | None = None
+        delay = 0
+        if stage == "fixed_lag":
+            self._mf = FixedLagSmoother(n_m, rate_hz, marker_cutoff_hz, lag)
+            self._pf = FixedLagSmoother(n_p, rate_hz, force_cutoff_hz, lag)
+            delay = lag
+        elif stage == "causal":
+            self._mf = CausalButterworth(n_m, rate_hz, marker_cutoff_hz)
+            self._pf = CausalButterworth(n_p, rate_hz, force_cutoff_hz)
+            if self.compensate_delay:
+                delay, plate_delay = causal_delays(self.rate_hz, marker_cutoff_hz, force_cutoff_hz)
+                self._plate_delay = DelayLine(n_p, delay - plate_delay)
+                self._raw_in = deque(maxlen=delay + 1)  # the latest inputs, for the end of a stream
+        else:
+            self._mf = self._pf = _Identity()
+        self.delay_frames = delay
+        """Frames between the newest input and the input frame an output describes (fixed_lag: the
+        lag; causal: the markers' group delay in whole frames, 0 uncompensated; none: 0)."""
+        self.smoother_lag_frames = lag if stage == "fixed_lag" else 0
+        """The fixed-lag smoother's lag (frames), 0 in other stages."""
+        self.padlen = int(getattr(self._mf, "padlen", 0))
+        """The smoother's odd-extension padding (frames; ``settle_frames``), 0 in other stages."""
+        self.residual_delay_s = ((group_delay_frames(self.rate_hz, marker_cutoff_hz) - delay) / self.rate_hz
+                                 if stage == "causal" else 0.0)
+        """How much older (s) the state the filtered markers describe is than their frame's time:
+        the causal filter's group delay less ``delay_frames``, 0 in other stages."""
+        self._times: deque[float] = deque(maxlen=delay + 3)
+        self._screened: deque[bool] = deque(maxlen=delay + 3)
+        self.screen = FrameScreen()
+        """Counts, per kind, of the frames with a value removed (``core.screen``)."""
+        self.restarts = 0
+        """Steps in the frame times (more than ``GAP_STEP`` periods) after which the stream restarted."""
+        self.frames_in = 0
+        self.frames_out = 0
+        self.frames_dropped = 0
+        """Frames a ``reset`` dropped before they came out (``flush`` gives them instead)."""
+
+    @property
+    def lag_s(self) -> float:
+        """How far an output is behind the newest input, s: ``delay_frames / rate_hz``."""
+        return self.delay_frames / self.rate_hz
+
+    @property
+    def pending(self) -> int:
+        """Frames pushed that have not come out yet (``flush`` gives them)."""
+        return self.frames_in - self.frames_out - self.frames_dropped
+
+    def plate_input(self, plates: Array | None) -> tuple[Array, bool]:
+        """What the filters take of one frame's plates (P, 9) (``plate_filter_input``: (P * 9,);
+        (1,) zeros without plates; NaN for ``None``, plates not known), screened (True when a
+        plate's values were removed; counted in ``screen``)."""
+        p = self._plate_array(plates)
+        if p is None:
+            return (np.zeros(1) if self.n_plates == 0 else np.full(9 * self.n_plates, np.nan)), False
+        screened = self.screen.plates(p, self.threshold_n)
+        return plate_filter_input(p, self.threshold_n), screened
+
+    def _plate_array(self, plates: Array | None) -> Array | None:
+        """A copy of one frame's plates (P, 9), or None (no plates, or not known)."""
+        if self.n_plates == 0 or plates is None:
+            return None
+        p = np.array(plates, dtype=float)
+        if p.shape != (self.n_plates, 9):
+            raise LegConfigError(f"plates: expected shape ({self.n_plates}, 9) (force, COP, free moment), "
+                                 f"got {p.shape}")
+        return p
+
+    def push(self, time_s: float, markers_m: Array, plates: Array | None = None) -> StagePush:
+        """Take one frame: its capture time (s), ``markers_m`` (M, 3) m (NaN when occluded),
+        ``plates`` (P, 9) force N, COP m, free moment N·m, lab frame (NaN or None when unknown).
+        Returns the frames it completes (``StagePush``). The inputs are copied, not changed."""
+        x = np.array(markers_m, dtype=float).reshape(-1)
+        if x.size != 3 * self.n_markers:
+            raise LegConfigError(f"markers: expected ({self.n_markers}, 3), got {np.shape(markers_m)}")
+        p = self._plate_array(plates)
+        t = float(time_s)
+        ended: list[FilteredFrame] = []
+        restarted = bool(self._times) and not 0.0 < t - self._times[-1] <= GAP_STEP / self.rate_hz
+        if restarted:
+            self.restarts += 1
+            ended = self.flush()
+        self.frames_in += 1
+        screened = self.screen.markers(x.reshape(-1, 3))
+        if p is None:
+            plate_in, plate_screened = self.plate_input(None)
+        else:
+            plate_screened = self.screen.plates(p, self.threshold_n)
+            plate_in = plate_filter_input(p, self.threshold_n)
+        screened = screened or plate_screened
+        self._times.append(t)
+        self._screened.append(screened)
+        if self._raw_in is not None:
+            self._raw_in.append((x, plate_in))
+        return StagePush(x.reshape(-1, 3), screened, restarted, ended, self._filtered(x, plate_in, 0))
+
+    def _filtered(self, x: Array, plate_in: Array, ahead: int) -> list[FilteredFrame]:
+        """One sample through the filters and, once the stage's delay has passed, the frame it
+        describes; ``ahead``: samples of the stream's end extension (``flush``) already fed
+        after the newest input."""
+        mk = self._mf.step(x)
+        pl = self._pf.step(plate_in)
+        delay = self.delay_frames - ahead  # frames between the newest input and the described one
+        if self._plate_delay is not None:  # the plates' (shorter) group delay made up to the markers'
+            pl = self._plate_delay.step(pl)
+            if len(self._raw_in) > delay:
+                # a plate value unknown as it came in is unknown in the frame it describes (a NaN passes the
+                # filter at once, its values with the group delay)
+                pl = np.where(np.isnan(self._raw_in[-1 - delay][1]), np.nan, pl)
+        if len(self._times) <= delay:
+            return []
+        return [self._out(self.frames_in - 1 - delay, self._times[-1 - delay], mk, pl, self._screened[-1 - delay])]
+
+    def _out(self, index: int, time_s: float, mk: Array, pl: Array, screened: bool) -> FilteredFrame:
+        self.frames_out += 1
+        return FilteredFrame(index, time_s, mk.reshape(-1, 3), pl[:9 * self.n_plates].reshape(self.n_plates, 9),
+                             screened)
+
+    def flush(self) -> list[FilteredFrame]:
+        """End the stream: every frame still held, oldest first (fixed_lag: the smoother takes the
+        newest sample as the end of the signal; causal, compensated: the inputs continued by
+        their odd extension about the newest sample, about the stream's first where it is
+        shorter, through the filters for the frames its delay holds). Then a new stream starts
+        at the next ``push`` (frame indices go on)."""
+        out: list[FilteredFrame] = []
+        if isinstance(self._mf, FixedLagSmoother) and self._mf.frames_seen:
+            lag = self._mf.lag_frames
+            mks, pls = self._mf.tail(), self._pf.tail()
+            times, screened = list(self._times), list(self._screened)
+            for j in range(max(0, lag - self._mf.frames_seen), lag):
+                out.append(self._out(self.frames_in - lag + j, times[j - lag], mks[j], pls[j], screened[j - lag]))
+        elif self._raw_in:
+            raw = list(self._raw_in)
+            newest_m, newest_p = raw[-1]
+            for i in range(1, self.delay_frames + 1):
+                back_m, back_p = raw[max(len(raw) - 1 - i, 0)]
+                out += self._filtered(2.0 * newest_m - back_m, 2.0 * newest_p - back_p, i)
+        self.reset()
+        return out
+
+    def reset(self) -> None:
+        """Forget the stream (filters, delays, the latest times); the frames still held are
+        dropped (counted in ``frames_dropped``); counters stay."""
+        for f in (self._mf, self._pf, self._plate_delay):
+            if f is not None:
+                f.reset()
+        self._times.clear()
+        self._screened.clear()
+        if self._raw_in is not None:
+            self._raw_in.clear()
+        self.frames_dropped += self.pending
 
 
 class LegProcessor:
@@ -324,43 +570,32 @@ class LegProcessor:
         self.stage = stage
         self.n_plates = int(n_plates)
         self.threshold_n = float(self.options.contact_threshold_n)
-        n_m = 2 * 3 * len(PROTOCOL_MARKERS)
-        n_p = max(9 * self.n_plates, 1)
         o = self.options
-        self.compensate_delay = bool(compensate_delay) and stage == "causal"
+        # none, controller: no filter; zero_phase filters the whole trial in run_trial, then pushes it through
+        self.filter_stage = FilterStage(2 * len(PROTOCOL_MARKERS), self.n_plates, rate_hz=self.rate_hz,
+                                        stage=stage if stage in ("fixed_lag", "causal") else "none", lag_frames=lag,
+                                        marker_cutoff_hz=o.marker_cutoff_hz, force_cutoff_hz=o.force_cutoff_hz,
+                                        threshold_n=self.threshold_n, compensate_delay=compensate_delay)
+        """Both legs' markers and every plate, screened and filtered (``FilterStage``)."""
+        self.compensate_delay = self.filter_stage.compensate_delay
         """The causal stage lines its plates up with its markers and dates its outputs by the markers'
         group delay (``causal_delays``); False gives the causal stage as it was (for comparison)."""
-        self._plate_delay: DelayLine | None = None
         self._deriv_filter: CausalButterworth | None = None
-        marker_delay = 0  # frames between the newest input and the state the filtered markers describe
-        if stage == "fixed_lag":
-            self._mf = FixedLagSmoother(n_m, rate_hz, o.marker_cutoff_hz, lag)
-            self._pf = FixedLagSmoother(n_p, rate_hz, o.force_cutoff_hz, lag)
-            marker_delay = lag
-        elif stage == "causal":
-            self._mf = CausalButterworth(n_m, rate_hz, o.marker_cutoff_hz)
-            self._pf = CausalButterworth(n_p, rate_hz, o.force_cutoff_hz)
-            if self.compensate_delay:
-                marker_delay, plate_delay = causal_delays(self.rate_hz, o.marker_cutoff_hz, o.force_cutoff_hz)
-                self._plate_delay = DelayLine(n_p, marker_delay - plate_delay)
-        else:  # none, controller; zero_phase filters the whole trial in run_trial, then pushes it through unfiltered
-            self._mf = self._pf = _Identity()
-            if stage == "controller":  # velocities and accelerations from causally filtered markers of this leg
-                self._deriv_filter = CausalButterworth(3 * len(PROTOCOL_MARKERS), rate_hz, o.marker_cutoff_hz)
-        self._filter_delay = marker_delay
+        if stage == "controller":  # velocities and accelerations from causally filtered markers of this leg
+            self._deriv_filter = CausalButterworth(3 * len(PROTOCOL_MARKERS), rate_hz, o.marker_cutoff_hz)
+        marker_delay = self.filter_stage.delay_frames  # between the newest input and the state the markers describe
         self.lag_frames = marker_delay + (0 if stage == "controller" else 1)
         """Frames between the newest input and the input frame an output describes (``LegFrame.frame``,
         whose capture time ``LegFrame.time_s`` is): the filter's delay plus the central differences' frame
         (fixed_lag: lag + 1; causal: the markers' group delay in frames + 1, or 1 without
         ``compensate_delay``; none: 1; controller: 0)."""
-        self.smoother_lag_frames = lag if stage == "fixed_lag" else 0
+        self.smoother_lag_frames = self.filter_stage.smoother_lag_frames
         """The fixed-lag smoother's lag (frames; ``lag_frames`` or ``lag_ms`` at the rate), 0 in other stages."""
         self.derivative_delay_frames = (int(round(group_delay_frames(self.rate_hz, o.marker_cutoff_hz))) + 1
                                         if stage == "controller" else 0)
         """controller: how much older (frames) the state of the velocities and accelerations is than the
         frame (the causal filter's group delay + the central difference's frame); 0 in other stages."""
-        self.residual_delay_s = (group_delay_frames(self.rate_hz, o.marker_cutoff_hz) - marker_delay) / self.rate_hz \
-            if stage == "causal" else 0.0
+        self.residual_delay_s = self.filter_stage.residual_delay_s
         """How much older (s) the state the filtered markers describe is than the output's ``time_s``: the
         causal filter's group delay (its rounding to whole frames when compensated), 0 in other stages."""
         if stage == "none":  # the upstream filter's restarts show as gaps in its outputs
@@ -370,22 +605,18 @@ class LegProcessor:
                 raise LegConfigError(f"upstream_settle_frames: expected a whole number >= 0, got {up!r}")
             self.settle_frames = int(up)
         else:
-            self.settle_frames = settle_frames(stage, rate_hz, o.marker_cutoff_hz, lag,
-                                               getattr(self._mf, "padlen", 0))
+            self.settle_frames = settle_frames(stage, rate_hz, o.marker_cutoff_hz, lag, self.filter_stage.padlen)
         """Frames after a restart of the estimates that get no kinetics (``settle_frames``;
         stage ``none``: the upstream filter's, ``upstream_settle_frames``, by default as if causal)."""
         self._settle_left = 0
-        self.screen = FrameScreen()
-        """Counts, per kind, of the frames with a value removed (``core.screen``)."""
-        self.restarts = 0
-        """Steps in the frame times (more than ``GAP_STEP`` periods) after which the stream restarted."""
-        self._times: deque[float] = deque(maxlen=self.lag_frames + 3)
-        self._faults: deque[bool] = deque(maxlen=self.lag_frames + 3)
-        self._screened: deque[bool] = deque(maxlen=self.lag_frames + 3)
+        self._times: deque[float] = deque(maxlen=3)
+        """The latest input frames' times (the controller's derivatives)."""
+        self._faults: dict[int, bool] = {}
+        """Input frame -> its raw markers have a rigid-segment fault, until the frame comes out of the filter stage."""
+        self._trial_frames = 0
+        """Frames ``run_trial`` took at once (zero_phase), past the filter stage: frame numbers go on after them."""
         self._window: deque[_Entry] = deque(maxlen=4)
         self._rows3, self._rows4 = np.empty((3, 19)), np.empty((4, 19))  # driver rows of a derivative stencil
-        self._raw_in: deque[tuple[Array, Array]] = deque(maxlen=self._filter_delay + 1)
-        """causal (compensated): the latest raw inputs (markers, plate filter input), for the end of a stream."""
         self._deriv_rows: deque[Array | None] = deque(maxlen=3)
         """controller: driver rows of the causally filtered markers of the latest frames."""
         self._emitted_first = False
@@ -433,13 +664,27 @@ class LegProcessor:
         impulse response, 1 / cutoff either side, plus the stage's lag)."""
         self._recent_faults: deque[int] = deque(maxlen=64)
         """Input frames of the latest raw marker faults (known as they come in, ahead of the output)."""
-        self.frames_in = 0
         self.frames_out = 0
         self.frames_without_kinetics = 0
         self.frames_skipped = 0
         """Frames that came out unsolved because they were pushed with ``solve=False``."""
         self.counts: dict[int, int] = {bit: 0 for bit in REASONS}
         self.reset()
+
+    @property
+    def frames_in(self) -> int:
+        """Input frames taken so far (pushed, and whole trials of ``run_trial``)."""
+        return self.filter_stage.frames_in + self._trial_frames
+
+    @property
+    def screen(self) -> FrameScreen:
+        """Counts, per kind, of the frames with a value removed (``core.screen``; the filter stage's)."""
+        return self.filter_stage.screen
+
+    @property
+    def restarts(self) -> int:
+        """Steps in the frame times (more than ``GAP_STEP`` periods) after which the stream restarted."""
+        return self.filter_stage.restarts
 
     @property
     def lag_s(self) -> float:
@@ -483,72 +728,40 @@ class LegProcessor:
         ``push_all`` + ``flush``, in order."""
         return self._push(time_s, own_m, other_m, plates, True, solve)
 
-    def _plates_in(self, plates: Array | None) -> tuple[Array, bool]:
-        """Filter input (P * 9) of one frame's plates (``plate_filter_input``), screened
-        (``core.screen``: True when a plate's values were removed)."""
-        if self.n_plates == 0:
-            return np.zeros(1), False
-        if plates is None:
-            return np.full(9 * self.n_plates, np.nan), False
-        p = np.array(plates, dtype=float)
-        if p.shape != (self.n_plates, 9):
-            raise LegConfigError(f"plates: expected shape ({self.n_plates}, 9) (force, COP, free moment), got {p.shape}")
-        screened = self.screen.plates(p, self.threshold_n)
-        return plate_filter_input(p, self.threshold_n), screened
-
     def _push(self, time_s: float, own_m: Array, other_m: Array | None, plates: Array | None,
               first: bool, solve: bool = True) -> list[LegFrame]:
         own = np.asarray(own_m, dtype=float).reshape(-1)
         other = np.full(39, np.nan) if other_m is None else np.asarray(other_m, dtype=float).reshape(-1)
         if own.shape != (39,) or other.shape != (39,):
             raise LegConfigError(f"markers: expected (13, 3) per leg, got {np.shape(own_m)} and {np.shape(other_m)}")
-        t = float(time_s)
-        restart: list[LegFrame] = []
-        if self._times and not 0.0 < t - self._times[-1] <= GAP_STEP / self.rate_hz:
-            # frames were lost (or the clock stepped): the filters and derivatives would bridge the step as if
-            # it were one frame, so the stream ends here and a new one starts with this frame
-            self.restarts += 1
-            restart = self._flush(solve)
-        self.frames_in += 1
-        both = np.concatenate([own, other])
-        screened = self.screen.markers(both.reshape(26, 3))
-        plate_in, plate_screened = self._plates_in(plates)
-        screened = screened or plate_screened
-        self._times.append(t)
-        fault = self._rigid is not None and _rigid_fault(both[:39].reshape(13, 3), self._rigid_args, self._departures)
-        self._faults.append(fault)
-        self._screened.append(screened)
+        step = self.filter_stage.push(time_s, np.concatenate([own, other]), plates)
+        # after a step in the frame times (frames lost, or the clock stepped) the filter stage ended its stream
+        # there, as the derivatives and rules do now, and started a new one with this frame
+        out = self._end_stream(step.ended, solve) if step.restarted else []
+        self._times.append(float(time_s))
+        frame = self.frames_in - 1
+        markers = step.markers_m  # as screened
+        fault = self._rigid is not None and _rigid_fault(markers[:13], self._rigid_args, self._departures)
+        self._faults[frame] = fault
         if fault:
-            self._recent_faults.append(self.frames_in - 1)
+            self._recent_faults.append(frame)
         if self._deriv_filter is not None:
-            self._controller_derivatives(both)
-        if self._plate_delay is not None:
-            self._raw_in.append((both, plate_in))
-        return restart + self._filtered(both, plate_in, 0, first, solve)
+            self._controller_derivatives(markers)
+        for f in step.frames:
+            self._add_filtered(f)
+            out += self._due(first, solve)
+        return out
 
-    def _filtered(self, both: Array, plate_in: Array, ahead: int, first: bool, solve: bool) -> list[LegFrame]:
-        """One sample through the filter stage and, once the stage's delay has passed, the entry of
-        the frame it describes into the window; ``ahead``: samples of the stream's end extension
-        (``_flush``) already fed after the newest input frame."""
-        mk = self._mf.step(both).reshape(2, 13, 3)
-        pl = self._pf.step(plate_in)
-        delay = self._filter_delay - ahead  # frames between the newest input and the described one
-        if self._plate_delay is not None:  # the plates' (shorter) group delay made up to the markers'
-            pl = self._plate_delay.step(pl)
-            if len(self._raw_in) > delay:
-                # a plate value unknown as it came in is unknown in the frame it describes (a NaN passes the
-                # filter at once, its values with the group delay)
-                pl = np.where(np.isnan(self._raw_in[-1 - delay][1]), np.nan, pl)
-        if len(self._times) <= delay:
-            return []
-        self._add(self.frames_in - 1 - delay, self._times[-1 - delay], mk[0], mk[1], pl, self._faults[-1 - delay],
-                  self._screened[-1 - delay])
-        return self._due(first, solve)
+    def _add_filtered(self, f: FilteredFrame) -> None:
+        """A frame out of the filter stage into the derivative window."""
+        frame = f.index + self._trial_frames
+        self._add(frame, f.time_s, f.markers_m[:13], f.markers_m[13:], f.plates, self._faults.pop(frame, False),
+                  f.screened)
 
     def _controller_derivatives(self, both: Array) -> None:
-        """controller: this leg's markers through the causal filter, their driver row kept for the
-        velocities and accelerations (``_due``)."""
-        own = self._deriv_filter.step(both[:39])
+        """controller: this leg's markers (of both legs' (26, 3)) through the causal filter, their
+        driver row kept for the velocities and accelerations (``_due``)."""
+        own = self._deriv_filter.step(both[:13].reshape(-1))
         self._deriv_rows.append(self._drivers_of(own.reshape(13, 3)))
 
     def _due(self, first: bool, solve: bool = True) -> list[LegFrame]:
@@ -569,7 +782,9 @@ class LegProcessor:
 
     def _add(self, frame: int, time_s: float, own: Array, other: Array, plates: Array, raw_fault: bool,
              screened: bool = False) -> None:
-        p = plates[:9 * self.n_plates].reshape(self.n_plates, 9)
+        """Frame ``frame`` (filtered markers of this and the other leg (13, 3), plates (P, 9)) into the
+        derivative window."""
+        p = plates
         row = self._drivers_of(own)
         settling = False
         if row is None:  # a gap in the markers the drivers need: the estimates restart after it
@@ -587,42 +802,33 @@ class LegProcessor:
         holds; every stage: the last frame with one-sided differences). Then a new stream starts
         at the next ``push`` (filters, windows, warm start, plate owners and floors reset; frame
         numbers go on)."""
-        return self._flush(True)
+        return self._end_stream(self.filter_stage.flush(), True)
 
-    def _flush(self, solve: bool) -> list[LegFrame]:
+    def _end_stream(self, held: list[FilteredFrame], solve: bool) -> list[LegFrame]:
+        """The frames the filter stage still held (its ``flush``, or a restart), then the last with
+        one-sided differences; the stream's state reset (the filter stage has reset itself)."""
         out: list[LegFrame] = []
-        if isinstance(self._mf, FixedLagSmoother) and self._mf.frames_seen:
-            lag = self._mf.lag_frames
-            mks = self._mf.tail().reshape(lag, 2, 13, 3)
-            pls = self._pf.tail()
-            times, faults, screened = list(self._times), list(self._faults), list(self._screened)
-            for j in range(max(0, lag - self._mf.frames_seen), lag):
-                self._add(self.frames_in - lag + j, times[j - lag], mks[j, 0], mks[j, 1], pls[j], faults[j - lag],
-                          screened[j - lag])
-                out += self._due(True, solve)
-        elif self._plate_delay is not None and self._raw_in:
-            raw = list(self._raw_in)
-            newest_m, newest_p = raw[-1]
-            for i in range(1, self._filter_delay + 1):
-                # the odd extension about the newest sample (about the stream's first sample where it is shorter)
-                back_m, back_p = raw[max(len(raw) - 1 - i, 0)]
-                out += self._filtered(2.0 * newest_m - back_m, 2.0 * newest_p - back_p, i, True, solve)
+        for f in held:
+            self._add_filtered(f)
+            out += self._due(True, solve)
         w = len(self._window)
         if w >= 3 and self.stage != "controller":
             out.append(self._solve(w - 1, 1 if w == 4 else 3, solve))
-        self.reset()
+        self._reset_stream()
         return out
 
     def reset(self) -> None:
         """Forget the stream (filters, windows, warm start, plate owners, floors); counters stay."""
-        for f in (self._mf, self._pf, self._plate_delay, self._deriv_filter):
-            if f is not None:
-                f.reset()
+        self.filter_stage.reset()
+        self._reset_stream()
+
+    def _reset_stream(self) -> None:
+        """``reset`` but for the filter stage."""
+        if self._deriv_filter is not None:
+            self._deriv_filter.reset()
         self._times.clear()
         self._faults.clear()
-        self._screened.clear()
         self._recent_faults.clear()
-        self._raw_in.clear()
         self._deriv_rows.clear()
         self._settle_left = self.settle_frames  # a stream's start is a restart of the estimates
         self._window.clear()
@@ -667,7 +873,7 @@ class LegProcessor:
             screened = np.array([self.screen.markers(both[k]) for k in range(n)], dtype=bool)
             own = both[:, :13]
             if self.n_plates:
-                ins = [self._plates_in(pl[k]) for k in range(n)]
+                ins = [self.filter_stage.plate_input(pl[k]) for k in range(n)]
                 pin = np.stack([i[0] for i in ins])
                 screened |= np.array([i[1] for i in ins], dtype=bool)
             else:
@@ -675,7 +881,7 @@ class LegProcessor:
             mk, _ = zero_phase(both.reshape(n, -1), self.rate_hz, o.marker_cutoff_hz)
             mk = mk.reshape(n, 2, 13, 3)
             pf, _ = zero_phase(pin, self.rate_hz, o.force_cutoff_hz)
-            self.frames_in += n
+            self._trial_frames += n
             raw = np.array([self._rigid is not None and _rigid_fault(own[k], self._rigid_args, self._departures)
                             for k in range(n)], dtype=bool)
             ahead = iter(np.flatnonzero(raw).tolist() + [n + self._fault_support + 1])
@@ -684,7 +890,8 @@ class LegProcessor:
                 while nxt <= k + self._fault_support:  # faults become known ahead of the frames they smear into
                     self._recent_faults.append(nxt)
                     nxt = next(ahead)
-                self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k], bool(raw[k]), bool(screened[k]))
+                self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k, :9 * self.n_plates].reshape(self.n_plates, 9),
+                          bool(raw[k]), bool(screened[k]))
                 out += self._due(True)
         else:
             for k in range(n):
@@ -999,7 +1206,8 @@ def _rigid_fault(p: Array, ref: RigidReference | tuple, out: Array) -> bool:
     return rigid_frame_departures(p, ref, out) != 0
 
 
-__all__ = ["plate_filter_input", "LegProcessor", "LegFrame", "LegOptions", "LegConfigError", "STAGES", "QUALITY_MISSING_MARKERS",
+__all__ = ["plate_filter_input", "FilterStage", "FilteredFrame", "StagePush", "FILTER_STAGES", "LegProcessor",
+           "LegFrame", "LegOptions", "LegConfigError", "STAGES", "QUALITY_MISSING_MARKERS",
            "QUALITY_FILLED", "QUALITY_SHARED_PLATE", "QUALITY_UNMEASURED_CONTACT", "QUALITY_COP_OUTSIDE_FOOT",
            "QUALITY_RIGID_FAULT", "QUALITY_LOAD_UNKNOWN", "QUALITY_NOT_REQUESTED", "NO_KINETICS", "REASONS",
            "DEFAULT_LAG_MS", "causal_delays", "settle_frames"]
