@@ -118,6 +118,38 @@ def test_push_all_and_flush_give_every_input_frame_once_in_order(offline, stage,
     assert sp.flush() == []  # a flushed processor holds nothing
 
 
+@pytest.mark.parametrize("stage,lag", [("fixed_lag", 20), ("causal", 0), ("none", 0)])
+def test_the_processor_s_filter_stage_is_the_filter_stage(offline, stage, lag):
+    """The leg processor filters with ``FilterStage`` (the filter node publishes the same): fed the
+    trial, with 15 frames lost mid-trial (a restart) and one infinite marker value, every frame's
+    filtered markers are the stage's of both legs' markers of that frame, bit for bit, dated
+    alike (frame, capture time), ``lag_frames`` = the stage's delay + the central difference's
+    frame, and the screen and restart counts are the stage's."""
+    from legfoot_ros.core.leg import FilterStage
+
+    result, legs, plates, pl = offline
+    n = len(result.time_s)
+    keep = np.r_[0:n // 2, n // 2 + 15:n]
+    own, other, pk, t = legs["right"][keep].copy(), legs["left"][keep], pl[keep], result.time_s[keep]
+    own[100, 3, 0] = np.inf
+    sp = LegProcessor(result.calibration, rate_hz=result.rate_hz, stage=stage, lag_frames=lag,
+                      n_plates=len(plates), plate_outlines=[p.corners_m for p in plates])
+    fs = FilterStage(26, len(plates), rate_hz=result.rate_hz, stage=stage, lag_frames=lag)
+    frames, filtered = [], {}
+    for k in range(len(t)):
+        frames += sp.push_all(t[k], own[k], other[k], pk[k])
+        step = fs.push(t[k], np.concatenate([own[k], other[k]]), pk[k])
+        filtered.update({f.index: f for f in step.ended + step.frames})
+    frames += sp.flush()
+    filtered.update({f.index: f for f in fs.flush()})
+    assert [f.frame for f in frames] == list(filtered) == list(range(len(t)))
+    for f in frames:
+        ref = filtered[f.frame]
+        assert f.time_s == ref.time_s and np.array_equal(f.markers_m, ref.markers_m[:13], equal_nan=True)
+    assert sp.lag_frames == fs.delay_frames + 1 and sp.restarts == fs.restarts == 1
+    assert sp.screen.counts == fs.screen.counts and sum(fs.screen.counts.values()) == 1
+
+
 def _reference_drivers(cal, model, side: str, markers: np.ndarray):
     """Joint angles (7), knee point (3) and leg frame (3, 3) of one frame of markers (13, 3), by
     the numpy functions ``segment_frames`` and ``raw_driver_angles`` (the formulas the compiled

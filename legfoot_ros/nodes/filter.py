@@ -1,19 +1,25 @@
 """``legfoot_filter``: streaming Butterworth smoothing of markers and force plates.
 
 Subscribes ``/legfoot/markers`` and (``plates`` > 0) ``/legfoot/forceplates``, the plate cloud;
-each camera frame (markers and plates of one
-stamp) is filtered channel by channel with the offline design (3rd order; ``marker_cutoff_hz``
-6, ``force_cutoff_hz`` 16):
+each camera frame (markers and plates of one stamp) goes through the leg processor's filter
+stage, ``core.leg.FilterStage`` (3rd-order Butterworth; ``marker_cutoff_hz`` 6,
+``force_cutoff_hz`` 16; the same screen of implausible values and the same restart at a step in
+the frame stamps):
 
-* ``mode`` ``causal``: sosfilt with carried state (chunked equals one-shot), no delay beyond the
-  filter's own group delay;
 * ``mode`` ``fixed_lag``: zero-phase smoothing over a sliding window; the output for frame k is
-  published when frame k + ``lag_frames`` has arrived (stated lag ``lag_frames`` frames).
+  published when frame k + ``lag_frames`` has arrived (``lag_frames`` or ``lag_ms``; neither:
+  ``core.leg.DEFAULT_LAG_MS``);
+* ``mode`` ``causal``: one pass, its group delay compensated as the leg processor's causal stage
+  does: the plates held back to the markers' group delay (``core.leg.causal_delays``), each
+  output published for the frame that delay back (5 frames at 100 Hz, 6 Hz), so that its stamp
+  is the capture time of the state it describes and markers and plates are of one instant.
 
-Gap-aware: an occluded marker (NaN) or an unloaded plate does not poison the state. The plates
-are filtered as the leg processor's filter stage takes them (``core.leg.plate_filter_input``):
-force and free moment as measured, the COP only where the vertical force reaches
-``threshold_n`` (undefined, NaN, below it).
+Every input frame is published once, in order: at the end of a stream (a restart, or the
+source's done) the fixed-lag smoother takes the newest frame as the signal's end and the causal
+stage continues the inputs by their odd extension. Gap-aware: an occluded marker (NaN) or an
+unloaded plate does not poison the state. The plates are filtered as the leg processor's filter
+stage takes them (``core.leg.plate_filter_input``): force and free moment as measured, the COP
+only where the vertical force reaches ``threshold_n`` (undefined, NaN, below it).
 Publishes, stamped with the capture time of the frame they estimate, the plate cloud
 ``/legfoot/forceplates/filtered`` first (an unknown or unloaded plate's force as zero, its COP
 NaN), then ``/legfoot/markers/filtered`` (so a consumer has the plates when the markers arrive).
@@ -30,7 +36,6 @@ Topic names and QoS: :mod:`legfoot_ros.wire`.
 from __future__ import annotations
 
 import json
-import struct
 import time
 from collections import deque
 
@@ -39,9 +44,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 
 from .. import wire
-from ..core.filters import CausalButterworth, FixedLagSmoother
-from ..core.filters import lag_frames_for
-from ..core.leg import DEFAULT_LAG_MS, GAP_STEP, plate_filter_input
+from ..core.leg import DEFAULT_LAG_MS, FilteredFrame, FilterStage
 from ..core.screen import FrameScreen
 from . import _qos
 from . import messages as mm
@@ -89,11 +92,13 @@ class FilterNode(FrameInputs, Node):
         self.age = AgeStats(float(p("late_ms")))
         self.n_plates = int(p("plates"))
         self.threshold = float(p("threshold_n"))
-        self._raw_plates = np.full((self.n_plates, 9), np.nan)
         self.assembler = FrameAssembler(self.n_plates)
-        self._stamps: deque[int] = deque(maxlen=self.lag + 2)
+        self.stage: FilterStage | None = None
+        """The filter stage, made once the stream's rate is known (the first frames)."""
+        self._stamp_of: dict[int, int] = {}
+        """The stage's input frame index -> its stamp (ns), until the frame is published."""
         self._first: list = []
-        self.mf = self.ff = None
+        self._screen = FrameScreen()  # the counts before the stage exists (none: nothing screened yet)
         self.frames_in = self.frames_out = 0
         reliable = _qos.stream()  # keep last STREAM_DEPTH: a burst behind is caught up, not lost
         latched = _qos.latched()
@@ -111,9 +116,9 @@ class FilterNode(FrameInputs, Node):
         self.late_frames = 0
         self.malformed = 0
         self.malformed_by_topic: dict[str, int] = {}
-        self.screen = FrameScreen()
-        self.restarts = 0
         self.frames_failed: dict[str, int] = {}
+        self.frames_dropped = 0
+        """Frames the stage held when a frame failed (its stream reset): counted, not published."""
         self._n_markers: int | None = None
         self._recv: dict[int, int] = {}
         self._latency: deque[float] = deque(maxlen=100_000)
@@ -126,12 +131,13 @@ class FilterNode(FrameInputs, Node):
         self.pub_plates = (self.create_publisher(mm.PointCloud2, name(wire.FORCEPLATES_FILTERED_TOPIC), reliable)
                            if self.n_plates else None)
         t0 = time.perf_counter()
-        for cls in (CausalButterworth, FixedLagSmoother):  # load the compiled kernels before the first frame
-            f = cls(3, 100.0, 6.0) if cls is CausalButterworth else cls(3, 100.0, 6.0, max(self.lag, 1))
-            for k in range(3 * max(self.lag, 1) + 40):
-                f.step(np.full(3, np.nan if k == 5 else float(k)))
-            if cls is FixedLagSmoother:
-                f.tail()
+        # load the compiled kernels before the first frame: a stage of this mode through a gap, a restart, its end
+        warm = FilterStage(1, 1, rate_hz=100.0, stage=self.mode, lag_frames=max(self.lag, 1),
+                           threshold_n=self.threshold)
+        for k in range(3 * max(self.lag, 1) + 40):
+            warm.push(0.01 * k + (0.5 if k > 30 else 0.0), np.full(3, np.nan if k == 5 else float(k)),
+                      np.full((1, 9), 100.0 + k))
+        warm.flush()
         warm_up_s = time.perf_counter() - t0
         self.get_logger().info(f"up: mode {self.mode}, lag {self.lag} frames, {self.n_plates} plates "
                                f"(kernels warmed up in {warm_up_s:.2f} s)")
@@ -165,20 +171,26 @@ class FilterNode(FrameInputs, Node):
         self.end.announce(msg.data, time.monotonic())
         self._check_done()
 
+    @property
+    def screen(self) -> FrameScreen:
+        """Counts, per kind, of the frames with a value removed (the filter stage's ``core.screen``)."""
+        return self.stage.screen if self.stage is not None else self._screen
+
+    @property
+    def restarts(self) -> int:
+        """Steps in the frame stamps after which the stream restarted (the stage's rule)."""
+        return self.stage.restarts if self.stage is not None else 0
+
     def _check_done(self) -> None:
         """Once the source's last frame is in (or nothing came for 1 s after its done message):
-        flush what is pending and, for the fixed-lag filter, the last ``lag`` frames (their
-        window ends with the trial, as offline), then say done."""
+        filter what is pending and end the stream (``FilterStage.flush``: the frames the stage
+        still holds, their window ending with the trial, as offline), then say done."""
         if self.flushed or not self.end.due(self.frames_in, self._last_recv, time.monotonic()):
             return
         self.flushed = True
         self._process_batch(self.assembler.flush())
-        n = min(self.delay, len(self._stamps)) if self.mode == "fixed_lag" and self.mf is not None else 0
-        if n > 0:
-            markers = self.mf.tail()[-n:]
-            plates = self.ff.tail()[-n:]
-            for stamp, mk, ld in zip(list(self._stamps)[-n:], markers, plates):
-                self._publish(stamp, mk.reshape(-1, 3), ld)
+        if self.stage is not None:
+            self._publish_all(self.stage.flush(), 0)  # trigger 0: the end of the stream
         self.pub_done.publish(mm.String(data=json.dumps({"frames_in": self.frames_in, "frames_out": self.frames_out,
                                                           "source": self.end.upstream})))
         self.get_logger().info(f"done: {self.frames_in} frames in, {self.frames_out} out")
@@ -199,32 +211,25 @@ class FilterNode(FrameInputs, Node):
         for f in frames:
             self._process(f)
 
-    def _make_filters(self, n_markers: int, rate: float) -> None:
+    def _make_stage(self, n_markers: int, rate: float) -> None:
         p = lambda n: float(self.get_parameter(n).value)  # noqa: E731
-        if self.lag < 0:
-            self.lag = lag_frames_for(self.lag_ms if self.lag_ms >= 0 else DEFAULT_LAG_MS, rate)
-        nm, nf = 3 * n_markers, 9 * self.n_plates
-        if self.mode == "fixed_lag":
-            self.mf = FixedLagSmoother(nm, rate, p("marker_cutoff_hz"), self.lag)
-            self.ff = FixedLagSmoother(max(nf, 1), rate, p("force_cutoff_hz"), self.lag)
-            self.delay = self.lag
-        else:
-            self.mf = CausalButterworth(nm, rate, p("marker_cutoff_hz"))
-            self.ff = CausalButterworth(max(nf, 1), rate, p("force_cutoff_hz"))
-            self.delay = 0
-        self._stamps = deque(maxlen=self.delay + 2)
-        self.dt_ns = 1e9 / rate
-        self.age.stated_ms = 1e3 * self.source_clock.wall_delay_s(self.delay / rate)
+        lag = ({"lag_frames": self.lag} if self.lag >= 0 else {"lag_ms": self.lag_ms} if self.lag_ms >= 0 else {})
+        self.stage = FilterStage(n_markers, self.n_plates, rate_hz=rate, stage=self.mode,
+                                 marker_cutoff_hz=p("marker_cutoff_hz"), force_cutoff_hz=p("force_cutoff_hz"),
+                                 threshold_n=self.threshold, **lag)
+        self.lag = self.stage.smoother_lag_frames  # the fixed-lag smoother's, in frames at the rate (causal: 0)
+        # an output is the stage's delay behind the newest input (causal: the markers' group delay)
+        self.age.stated_ms = 1e3 * self.source_clock.wall_delay_s(self.stage.lag_s)
 
     def _process(self, f) -> None:
-        if self.mf is None:
+        if self.stage is None:
             self._first.append(f)
             rate = float(self.get_parameter("rate_hz").value)
             if rate <= 0.0:
                 if len(self._first) < 2:
                     return
                 rate = 1e9 / (self._first[1].stamp_ns - self._first[0].stamp_ns)
-            self._make_filters(f.markers.shape[0], rate)
+            self._make_stage(f.markers.shape[0], rate)
             first, self._first = self._first, []
             for e in first:
                 self._run(e)
@@ -232,55 +237,42 @@ class FilterNode(FrameInputs, Node):
         self._run(f)
 
     def _run(self, f) -> None:
-        if f.markers.shape[0] * 3 != self.mf.n_channels:
-            self._malformed("markers", f"{f.markers.shape[0]} points, the stream has {self.mf.n_channels // 3}")
+        stage = self.stage
+        if f.markers.shape[0] != stage.n_markers:
+            self._malformed("markers", f"{f.markers.shape[0]} points, the stream has {stage.n_markers}")
             return
-        if self._stamps and not 0 < f.stamp_ns - self._stamps[-1] <= GAP_STEP * self.dt_ns:
-            self._restart()  # frames were lost (or the clock stepped): the filters would bridge the step as one frame
+        index = stage.frames_in
+        self._stamp_of[index] = f.stamp_ns
         try:
-            self._filter(f)
-        except Exception as exc:  # noqa: BLE001 - no frame may end the node: counted, logged, the filters restart
+            # a step in the stamps (frames lost, or the clock stepped) ends the stream there (step.ended), as in the
+            # leg processor: the filters would bridge the step as one frame
+            step = stage.push(1e-9 * f.stamp_ns, f.markers, f.plates_or_nan(self.n_plates))
+        except Exception as exc:  # noqa: BLE001 - no frame may end the node: counted, logged, the stream restarts
             self.frames_failed[type(exc).__name__] = self.frames_failed.get(type(exc).__name__, 0) + 1
             if sum(self.frames_failed.values()) <= 10:
                 self.get_logger().error(f"frame at {f.stamp_ns} ns not filtered ({type(exc).__name__}: {exc})")
-            self._restart(publish=False)
-
-    def _restart(self, publish: bool = True) -> None:
-        """End the filtered stream here (``publish``: the frames the fixed-lag window still holds,
-        as the end of a trial) and start a new one with the next frame."""
-        self.restarts += publish
-        n = min(self.delay, len(self._stamps)) if self.mode == "fixed_lag" and publish else 0
-        if n > 0:
-            for stamp, mk, ld in zip(list(self._stamps)[-n:], self.mf.tail()[-n:], self.ff.tail()[-n:]):
-                self._publish(stamp, mk.reshape(-1, 3), ld)
-        self.mf.reset()
-        self.ff.reset()
-        self._stamps.clear()
-
-    def _filter(self, f) -> None:
-        raw = self._raw_plates
-        raw[:] = f.plates_or_nan(self.n_plates)
-        markers = np.array(f.markers, dtype=float)
-        self.screen.markers(markers)  # values no capture system measures become gaps (counted by kind)
-        self.screen.plates(raw, self.threshold)
-        plates = plate_filter_input(raw, self.threshold) if self.n_plates else np.zeros(1)
-        mk = self.mf.step(markers.reshape(-1)).reshape(-1, 3)
-        ld = self.ff.step(plates)
-        self._stamps.append(f.stamp_ns)
-        if len(self._stamps) <= self.delay:
+            self._stamp_of.pop(index, None)  # counted in frames_failed
+            self.frames_dropped += len(self._stamp_of)  # the frames pushed before it and not yet published
+            self._stamp_of.clear()
+            stage.reset()
             return
-        self._publish(self._stamps[-1 - self.delay], mk, ld)
+        self._publish_all(step.ended + step.frames, f.stamp_ns)
 
-    def _publish(self, stamp: int, mk, ld) -> None:
+    def _publish_all(self, frames: list[FilteredFrame], trigger: int) -> None:
+        """Publish the stage's outputs, each stamped with the capture time of the frame it describes;
+        ``trigger``: the stamp of the input that completed them (0: the end of the stream)."""
+        for out in frames:
+            self._publish(self._stamp_of.pop(out.index), out.markers_m, out.plates, trigger)
+
+    def _publish(self, stamp: int, mk: np.ndarray, plates: np.ndarray, trigger: int) -> None:
         if self._plates_cdr is not None:
-            plates = ld[:9 * self.n_plates].reshape(self.n_plates, 9).copy()
+            plates = plates.copy()
             wrench = plates[:, [0, 1, 2, 6, 7, 8]]
             plates[:, [0, 1, 2, 6, 7, 8]] = np.where(np.isfinite(wrench), wrench, 0.0)  # unknown, unloaded: zero
             self.pub_plates.publish(self._plates_cdr.encode(plates, stamp))
         if self._cloud_cdr is None or self._cloud_cdr.width != mk.shape[0]:
             self._cloud_cdr = mm.SerializedCloud(mk.shape[0])
         self.pub_markers.publish(self._cloud_cdr.encode(mk, stamp))
-        trigger = self._stamps[-1] if self._stamps and not self.flushed else 0  # 0: the end of the stream
         self.clock.mark(stamp, trigger)
         if trigger in self._recv:
             self._latency.append(1e-6 * (time.monotonic_ns() - self._recv[trigger]))
@@ -290,8 +282,11 @@ class FilterNode(FrameInputs, Node):
         self.frames_out += 1
 
     def stats(self) -> dict:
-        return {"mode": self.mode, "lag_frames": self.lag, "frames_in": self.frames_in,
-                "frames_out": self.frames_out, "incomplete_frames": self.assembler.incomplete, "messages_late": self.assembler.late, "frames_late": self.assembler.late_markers,
+        return {"mode": self.mode, "lag_frames": self.lag,
+                "delay_frames": None if self.stage is None else self.stage.delay_frames,
+                "frames_in": self.frames_in, "frames_out": self.frames_out, "frames_dropped": self.frames_dropped,
+                "incomplete_frames": self.assembler.incomplete, "messages_late": self.assembler.late,
+                "frames_late": self.assembler.late_markers,
                 "frames_after_done": self.late_frames, "done": self.flushed, "messages_malformed": self.malformed,
                 "messages_malformed_by_topic": dict(self.malformed_by_topic), "frames_screened": dict(self.screen.counts),
                 "frames_failed": dict(self.frames_failed), "stream_restarts": self.restarts,
