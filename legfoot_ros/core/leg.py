@@ -784,7 +784,6 @@ class LegProcessor:
              screened: bool = False) -> None:
         """Frame ``frame`` (filtered markers of this and the other leg (13, 3), plates (P, 9)) into the
         derivative window."""
-        p = plates
         row = self._drivers_of(own)
         settling = False
         if row is None:  # a gap in the markers the drivers need: the estimates restart after it
@@ -792,7 +791,7 @@ class LegProcessor:
         elif self._settle_left > 0:
             self._settle_left -= 1
             settling = True
-        self._window.append(_Entry(frame, time_s, own, other, p, row, raw_fault, screened, settling))
+        self._window.append(_Entry(frame, time_s, own, other, plates, row, raw_fault, screened, settling))
 
     def flush(self) -> list[LegFrame]:
         """End the stream: the estimates of every frame still held, oldest first (fixed_lag: the
