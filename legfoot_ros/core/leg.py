@@ -292,7 +292,7 @@ FILTER_STAGES: Final[tuple[str, ...]] = ("fixed_lag", "causal", "none")
 ``none``, ``controller`` and ``zero_phase`` stages of ``LegProcessor`` push unfiltered frames)."""
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class FilteredFrame:
     """One input frame out of the filter stage."""
 
@@ -310,7 +310,7 @@ class FilteredFrame:
     """A value of that input frame was removed by ``core.screen``."""
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class StagePush:
     """What one ``FilterStage.push`` gives."""
 
@@ -405,6 +405,7 @@ class FilterStage:
                                  if stage == "causal" else 0.0)
         """How much older (s) the state the filtered markers describe is than their frame's time:
         the causal filter's group delay less ``delay_frames``, 0 in other stages."""
+        self._max_period_s = GAP_STEP / self.rate_hz  # a longer step between frame times restarts the stream
         self._times: deque[float] = deque(maxlen=delay + 3)
         self._screened: deque[bool] = deque(maxlen=delay + 3)
         self.screen = FrameScreen()
@@ -456,12 +457,13 @@ class FilterStage:
         p = self._plate_array(plates)
         t = float(time_s)
         ended: list[FilteredFrame] = []
-        restarted = bool(self._times) and not 0.0 < t - self._times[-1] <= GAP_STEP / self.rate_hz
+        restarted = bool(self._times) and not 0.0 < t - self._times[-1] <= self._max_period_s
         if restarted:
             self.restarts += 1
             ended = self.flush()
         self.frames_in += 1
-        screened = self.screen.markers(x.reshape(-1, 3))
+        m = x.reshape(-1, 3)
+        screened = self.screen.markers(m)
         if p is None:
             plate_in, plate_screened = self.plate_input(None)
         else:
@@ -472,7 +474,7 @@ class FilterStage:
         self._screened.append(screened)
         if self._raw_in is not None:
             self._raw_in.append((x, plate_in))
-        return StagePush(x.reshape(-1, 3), screened, restarted, ended, self._filtered(x, plate_in, 0))
+        return StagePush(m, screened, restarted, ended, self._filtered(x, plate_in, 0))
 
     def _filtered(self, x: Array, plate_in: Array, ahead: int) -> list[FilteredFrame]:
         """One sample through the filters and, once the stage's delay has passed, the frame it
