@@ -124,7 +124,7 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
         nodes = [_spec("dynamics", "dynamics", {"subject": subject, **dynamics,
                                                 "summary_path": out / "dynamics_summary.json"}, namespace, respawn=True)]
     if with_filter:
-        nodes.append(_spec("filter", "filter", {"plates": plates, "mode": filter_mode, **lag,
+        nodes.append(_spec("filter", "filter", {"plates": plates, "mode": filter_mode, **lag, "late_ms": float(late_ms),
                                                 "summary_path": out / "filter_summary.json"}, namespace, respawn=True))
     if recorder:
         sides = tuple(s for s in ("right", "left") if s in (legs or {}))

@@ -83,34 +83,21 @@ def leg_stream(calibration: Any, *, stage: str, n_plates: int, lag_frames: int |
 
 
 def filter_stream(lag_frames: int, n_plates: int = 2) -> WarmUp:
-    """The filter node's per-frame work over synthetic frames: the frame screen, the plates'
-    filter input (``core.leg.plate_filter_input``), both filters (causal and fixed lag, whichever
-    the node runs) stepped through a gap and the fixed-lag tail."""
-    from .core.filters import CausalButterworth, FixedLagSmoother
-    from .core.leg import plate_filter_input
-    from .core.screen import FrameScreen
+    """The filter node's per-frame work over synthetic frames: its filter stage
+    (``core.leg.FilterStage``: the frame screen, the plates' filter input, the filters), in both
+    of its modes, through a gap, a restart and the end of the stream."""
+    from .core.leg import FilterStage
 
     t0 = time.perf_counter()
-    screen = FrameScreen()
     n_pl = max(int(n_plates), 1)
     plates = np.zeros((n_pl, 9))
     plates[0, 2] = 600.0
-    markers = np.zeros((26, 3))
-    screen.markers(markers)
-    screen.plates(plates, 20.0)
-    plate_in = plate_filter_input(plates, 20.0)
     lag = max(int(lag_frames), 1)
     frames = 3 * lag + 40
-    for cls in (CausalButterworth, FixedLagSmoother):
-        mf = cls(markers.size, WARM_UP_RATE_HZ, 6.0) if cls is CausalButterworth \
-            else cls(markers.size, WARM_UP_RATE_HZ, 6.0, lag)
-        pf = cls(plate_in.size, WARM_UP_RATE_HZ, 16.0) if cls is CausalButterworth \
-            else cls(plate_in.size, WARM_UP_RATE_HZ, 16.0, lag)
+    for stage in ("causal", "fixed_lag"):
+        warm = FilterStage(26, n_pl, rate_hz=WARM_UP_RATE_HZ, stage=stage, lag_frames=lag, threshold_n=20.0)
         for k in range(frames):
-            sample = np.full(markers.size, np.nan) if k == 5 else np.full(markers.size, float(k))
-            mf.step(sample)
-            pf.step(plate_in)
-        if cls is FixedLagSmoother:
-            mf.tail()
-            pf.tail()
+            t = k / WARM_UP_RATE_HZ + (0.5 if k > frames // 2 else 0.0)  # a step in the frame times: a restart
+            warm.push(t, np.full((26, 3), np.nan if k == 5 else float(k)), plates)
+        warm.flush()
     return WarmUp(time.perf_counter() - t0, frames, 0)
