@@ -22,9 +22,13 @@ recording adapter and the launcher import it without ROS, and the nodes turn the
 * **Frame ids**: :data:`LAB_FRAME` (Z up, SI) for every stamped message with a frame.
 * **Marker cloud layout**: :data:`CLOUD_FIELDS`, :data:`CLOUD_POINT_DTYPE`; the labels message
   (:func:`labels_text`, :func:`parse_labels_text`) and the source's labels :func:`leg_labels`.
+* **Row clouds** (:class:`RowCloud`: one point of float64 values and a uint32 index per row,
+  80-byte points): the force plates of a frame (:data:`PLATE_CLOUD`, :data:`FORCEPLATES_TOPIC`)
+  and the joint reactions of a frame (:data:`REACTIONS_CLOUD`, :data:`REACTIONS_TOPIC`,
+  :func:`reaction_rows`).
 * **Reported joints**: :data:`REPORTED_JOINTS` (= ``core.conventions.DOF_NAMES``, the names
-  and order of every JointState), :data:`REACTION_JOINTS` (the reaction topics: the core's
-  four joints and the knee), :data:`SEGMENT_BODIES` (the poses of :data:`SEGMENTS_TOPIC`).
+  and order of every JointState), :data:`REACTION_JOINTS` (the points of the reactions cloud:
+  the core's four joints and the knee), :data:`SEGMENT_BODIES` (the poses of :data:`SEGMENTS_TOPIC`).
 * **Readiness and the end of a stream**: every node publishes a latched JSON document on
   ``/legfoot/<role>/ready`` (:func:`ready_topic`, :func:`ready_text`) once its subscriptions
   exist and, where it matters, its inputs are matched; the stages say
@@ -36,7 +40,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Final
 
 import numpy as np
@@ -53,7 +57,8 @@ __all__ = [
     "Qos", "STREAM_DEPTH", "STREAM_QOS", "LATCHED_QOS", "CONTROL_QOS", "RECORDED_STREAM_QOS", "stream_qos",
     "topic_qos", "POINT_CLOUD2", "WRENCH_STAMPED", "POINT_STAMPED", "JOINT_STATE", "POSE_ARRAY",
     "DIAGNOSTIC_ARRAY", "STRING", "MARKER_ARRAY", "graph_topics", "POINTFIELD_UINT32", "POINTFIELD_FLOAT32", "POINTFIELD_FLOAT64", "CLOUD_FIELDS",
-    "PLATE_CLOUD_FIELDS", "PLATE_POINT_DTYPE", "PLATE_POINT_STEP",
+    "PLATE_CLOUD_FIELDS", "PLATE_POINT_DTYPE", "PLATE_POINT_STEP", "RowCloud", "PLATE_CLOUD", "REACTIONS_CLOUD",
+    "REACTIONS_TOPIC", "REACTION_CLOUD_FIELDS", "REACTION_POINT_DTYPE", "REACTION_POINT_STEP", "reaction_rows",
     "CLOUD_POINT_DTYPE", "CLOUD_POINT_STEP", "labels_text", "parse_labels_text", "plate_outlines_of", "leg_labels", "REPORTED_JOINTS",
     "DOF_NAMES", "REACTION_JOINTS", "SEGMENT_BODIES", "ready_text", "parse_ready", "WireError",
     "check_namespace", "relative", "in_namespace", "leg_topic", "dynamics_outputs", "leg_topics",
@@ -95,6 +100,11 @@ FORCEPLATES_TOPIC: Final = "/legfoot/forceplates"
 """Every force plate of one camera frame in one PointCloud2 (:data:`PLATE_CLOUD_FIELDS`: one
 point per plate, its COP as x, y, z so that viewers draw it; the graph's plate input)."""
 FORCEPLATES_FILTERED_TOPIC: Final = FORCEPLATES_TOPIC + FILTERED_SUFFIX
+REACTIONS_TOPIC: Final = "/legfoot/reactions"
+"""Every joint reaction of one frame in one PointCloud2 (:data:`REACTION_CLOUD_FIELDS`: one point
+per joint of :data:`REACTION_JOINTS`, at the joint centre so that viewers draw it; the dynamics
+node's reaction output, one message per frame with kinetics). The per-joint WrenchStamped
+topics (:func:`reaction_topic`) are published only on request."""
 
 FORCEPLATE_PREFIX: Final = "/legfoot/forceplate"
 #: ``kind`` of :func:`forceplate_topic` -> topic suffix.
@@ -186,7 +196,8 @@ READY_PATTERN: Final = f"{NAMESPACE}/*/ready"
 """``fnmatch`` pattern of the ready topics (the recorder leaves them out)."""
 
 REACTION_JOINTS: Final[tuple[str, ...]] = (*_CORE_REACTION_JOINTS, "knee")
-"""Joints with a ``/legfoot/reaction/<joint>`` topic: the core's four (``mtp``, ``midtarsal``,
+"""The joints of the reactions cloud (:data:`REACTIONS_TOPIC`, point i is joint i) and of the
+per-joint ``/legfoot/reaction/<joint>`` topics: the core's four (``mtp``, ``midtarsal``,
 ``talocalcaneal``, ``talocrural``; force of the proximal on the distal body) and the knee
 (force and moment of the thigh on the leg)."""
 
@@ -217,7 +228,9 @@ def plate_number(topic: str) -> int | None:
 
 
 def reaction_topic(joint: str) -> str:
-    """Topic of a joint reaction wrench, ``joint`` in :data:`REACTION_JOINTS`.
+    """Topic of one joint's reaction wrench (WrenchStamped), ``joint`` in :data:`REACTION_JOINTS`:
+    published only on request (the dynamics node's ``reaction_topics``; recordings made before
+    the reactions cloud, :data:`REACTIONS_TOPIC`, hold these).
 
     >>> reaction_topic("knee")
     '/legfoot/reaction/knee'
@@ -233,7 +246,7 @@ def filtered(topic: str) -> str:
 
 
 RECORDED_OUTPUTS: Final[tuple[str, ...]] = (MARKERS_FILTERED_TOPIC, JOINT_STATES_TOPIC, SEGMENTS_TOPIC,
-                                            reaction_topic("talocrural"))
+                                            REACTIONS_TOPIC)
 """Outputs of the filter and dynamics nodes that the recorder must hear (a matched publisher)
 before the source plays, so that the recording misses no frame to discovery. Without a filter
 node the ``/filtered`` ones are left out."""
@@ -323,8 +336,9 @@ MARKER_ARRAY: Final = "visualization_msgs/msg/MarkerArray"
 
 
 def dynamics_outputs() -> dict[str, str]:
-    """The dynamics node's output topics (canonical, one leg in the graph's namespace) -> type."""
-    out = {JOINT_STATES_TOPIC: JOINT_STATE, JOINT_STATES_BEST_EFFORT_TOPIC: JOINT_STATE}
+    """The dynamics node's output topics (canonical, one leg in the graph's namespace) -> type
+    (the per-joint reaction topics are published only on request, the reactions cloud always)."""
+    out = {JOINT_STATES_TOPIC: JOINT_STATE, JOINT_STATES_BEST_EFFORT_TOPIC: JOINT_STATE, REACTIONS_TOPIC: POINT_CLOUD2}
     out.update({reaction_topic(joint): WRENCH_STAMPED for joint in REACTION_JOINTS})
     out.update({SEGMENTS_TOPIC: POSE_ARRAY, VISUALIZATION_TOPIC: MARKER_ARRAY, DYNAMICS_DONE_TOPIC: STRING})
     return out
@@ -338,7 +352,8 @@ def leg_topics(sides: Iterable[str]) -> dict[str, str]:
 
 def graph_topics(plates: int) -> dict[str, str]:
     """The data topics of the graph with plates 1..``plates`` -> message type (no ready topics;
-    the per-plate topics are published only on request, the plate cloud always)."""
+    the per-plate and per-joint reaction topics are published only on request, the plate and
+    reactions clouds always)."""
     out = {MARKERS_TOPIC: POINT_CLOUD2, MARKERS_FILTERED_TOPIC: POINT_CLOUD2, MARKER_LABELS_TOPIC: STRING,
            FORCEPLATES_TOPIC: POINT_CLOUD2, FORCEPLATES_FILTERED_TOPIC: POINT_CLOUD2}
     for n in range(1, int(plates) + 1):
@@ -346,6 +361,7 @@ def graph_topics(plates: int) -> dict[str, str]:
             out[forceplate_topic(n, kind)] = WRENCH_STAMPED if kind.startswith("wrench") else POINT_STAMPED
     out[JOINT_STATES_TOPIC] = JOINT_STATE
     out[JOINT_STATES_BEST_EFFORT_TOPIC] = JOINT_STATE
+    out[REACTIONS_TOPIC] = POINT_CLOUD2
     for joint in REACTION_JOINTS:
         out[reaction_topic(joint)] = WRENCH_STAMPED
     out[SEGMENTS_TOPIC] = POSE_ARRAY
@@ -379,12 +395,51 @@ CLOUD_POINT_DTYPE: Final = np.dtype(
 """One point of a marker cloud (little endian, 16 bytes): the layout of PointCloud2.data."""
 CLOUD_POINT_STEP: Final = CLOUD_POINT_DTYPE.itemsize
 
-# ------------------------------------------------------------------------ the force-plate cloud
+# --------------------------------------------------------------------- row clouds: plates, reactions
+
+
+@dataclass(frozen=True)
+class RowCloud:
+    """The layout of a PointCloud2 of the graph whose points are rows of a table: per point the
+    float64 ``values`` at offsets 0, 8, 16, ..., then the uint32 ``index`` field (the row's
+    number: point of row r has index ``first_index`` + r), padded to a multiple of 8 bytes;
+    height 1, width = the rows, little endian, ``is_dense`` False (NaN kept). ``what`` names the
+    cloud in messages. :attr:`fields` (name, offset, datatype, count) and :attr:`dtype` (one
+    point) follow from these. The plate cloud and the reactions cloud are two of them; their
+    encoders and decoders (``nodes.messages``, ``adapters.cdr_batch``, ``adapters.recording``)
+    are written once for any :class:`RowCloud`."""
+
+    what: str
+    values: tuple[str, ...]
+    index: str
+    first_index: int
+    fields: tuple[tuple[str, int, int, int], ...] = field(init=False, repr=False, compare=False)
+    dtype: np.dtype = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        n = len(self.values)
+        step = -(-(8 * n + 4) // 8) * 8
+        object.__setattr__(self, "fields", (*((name, 8 * i, POINTFIELD_FLOAT64, 1) for i, name in enumerate(self.values)),
+                                            (self.index, 8 * n, POINTFIELD_UINT32, 1)))
+        object.__setattr__(self, "dtype", np.dtype({"names": [*self.values, self.index], "formats": ["<f8"] * n + ["<u4"],
+                                                    "offsets": [8 * i for i in range(n + 1)], "itemsize": step}))
+
+    @property
+    def point_step(self) -> int:
+        """Bytes per point."""
+        return self.dtype.itemsize
+
+    @property
+    def width(self) -> int:
+        """Values per row (the float64 fields)."""
+        return len(self.values)
+
 
 _PLATE_NAMES: Final = ("force_x", "force_y", "force_z", "x", "y", "z", "free_moment_x", "free_moment_y",
                        "free_moment_z")
-PLATE_CLOUD_FIELDS: Final[tuple[tuple[str, int, int, int], ...]] = (
-    *((name, 8 * i, POINTFIELD_FLOAT64, 1) for i, name in enumerate(_PLATE_NAMES)), ("plate", 72, POINTFIELD_UINT32, 1))
+PLATE_CLOUD: Final = RowCloud("force-plate", _PLATE_NAMES, "plate", 1)
+"""The layout of :data:`FORCEPLATES_TOPIC` (:data:`PLATE_CLOUD_FIELDS`)."""
+PLATE_CLOUD_FIELDS: Final[tuple[tuple[str, int, int, int], ...]] = PLATE_CLOUD.fields
 """The PointFields of :data:`FORCEPLATES_TOPIC` (name, offset, datatype, count): one point per
 plate of the graph (height 1, width P, little endian, point_step 80, ``is_dense`` False), in plate
 order; float64 ``force_x``, ``force_y``, ``force_z`` (the ground on the foot, N), ``x``, ``y``,
@@ -393,11 +448,48 @@ order; float64 ``force_x``, ``force_y``, ``force_z`` (the ground on the foot, N)
 whose signal is unknown that frame has NaN force. The first 72 bytes of a point are the core's
 (9,) plate row: force, COP, free moment."""
 
-PLATE_POINT_DTYPE: Final = np.dtype(
-    {"names": [*_PLATE_NAMES, "plate"], "formats": ["<f8"] * 9 + ["<u4"],
-     "offsets": [8 * i for i in range(9)] + [72], "itemsize": 80})
+PLATE_POINT_DTYPE: Final = PLATE_CLOUD.dtype
 """One point of a force-plate cloud (little endian, 80 bytes, 4 of them padding)."""
 PLATE_POINT_STEP: Final = PLATE_POINT_DTYPE.itemsize
+
+_REACTION_NAMES: Final = ("x", "y", "z", "force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")
+REACTIONS_CLOUD: Final = RowCloud("reactions", _REACTION_NAMES, "joint", 0)
+"""The layout of :data:`REACTIONS_TOPIC` (:data:`REACTION_CLOUD_FIELDS`)."""
+REACTION_CLOUD_FIELDS: Final[tuple[tuple[str, int, int, int], ...]] = REACTIONS_CLOUD.fields
+"""The PointFields of :data:`REACTIONS_TOPIC` (name, offset, datatype, count): one point per joint
+of :data:`REACTION_JOINTS` in that order (height 1, width 5, little endian, point_step 80,
+``is_dense`` False); float64 ``x``, ``y``, ``z`` (the joint centre in the solved configuration,
+m: the model point the viewers draw the reaction arrow from, ``nodes.visualization.JOINT_POINT_SLOTS``),
+``force_x``, ``force_y``, ``force_z`` (the force of the proximal on the distal body, N),
+``moment_x``, ``moment_y``, ``moment_z`` (N·m: zero for the four foot joints, the knee moment of
+the thigh on the leg for the knee), all lab frame, and uint32 ``joint`` (its index in
+:data:`REACTION_JOINTS`, 0..4). The first 72 bytes of a point are a row of :func:`reaction_rows`."""
+REACTION_POINT_DTYPE: Final = REACTIONS_CLOUD.dtype
+"""One point of a reactions cloud (little endian, 80 bytes, 4 of them padding)."""
+REACTION_POINT_STEP: Final = REACTION_POINT_DTYPE.itemsize
+
+
+def reaction_rows(centres_m: Any, reaction_forces_n: Any, knee_force_n: Any, knee_moment_nm: Any,
+                  out: np.ndarray | None = None) -> np.ndarray:
+    """The rows of reactions clouds, ``(..., 5, 9)`` in :data:`REACTION_JOINTS` order: joint
+    centre (m), force of the proximal on the distal body (N), moment (N·m), lab frame, from
+    ``centres_m`` (..., 5, 3), the four foot joints' ``reaction_forces_n`` (..., 4, 3) (the core's
+    ``reaction_forces``; their moment is zero: the joints carry no moment), ``knee_force_n`` and
+    ``knee_moment_nm`` (..., 3). ``out``: an array of that shape to write them into (returned)."""
+    c = np.asarray(centres_m, dtype=float)
+    lead = c.shape[:-2]
+    for name, value, shape in (("centres_m", c, (len(REACTION_JOINTS), 3)),
+                               ("reaction_forces_n", reaction_forces_n, (len(_CORE_REACTION_JOINTS), 3)),
+                               ("knee_force_n", knee_force_n, (3,)), ("knee_moment_nm", knee_moment_nm, (3,))):
+        if np.shape(value) != lead + shape:
+            raise WireError(f"reaction_rows: {name}: expected shape {lead + shape}, got {np.shape(value)}")
+    rows = np.empty(lead + (len(REACTION_JOINTS), 9)) if out is None else out
+    rows[..., 0:3] = c
+    rows[..., :-1, 3:6] = reaction_forces_n
+    rows[..., -1, 3:6] = knee_force_n
+    rows[..., :-1, 6:9] = 0.0
+    rows[..., -1, 6:9] = knee_moment_nm
+    return rows
 
 
 def labels_text(labels: Sequence[str], frame_id: str = LAB_FRAME,

@@ -19,10 +19,10 @@ from ruamel.yaml import YAML
 from legfoot_ros.adapters import recording as rec
 from legfoot_ros.adapters.recording import (
     CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATES_FILTERED_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC,
-    MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC, PLATE_POINT_DTYPE, REACTION_JOINTS, SEGMENT_BODIES,
-    SEGMENTS_TOPIC, SUMMARY_TOPIC, RecordedPlate, RecordingError, RecordingExistsError, RecordingWriter,
-    forceplate_topic,
-    reaction_topic, read_recording, read_recording_plates, read_recording_trial, recording_summary,
+    MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC, PLATE_POINT_DTYPE, REACTION_JOINTS,
+    REACTION_POINT_DTYPE, REACTIONS_TOPIC, SEGMENT_BODIES, SEGMENTS_TOPIC, SUMMARY_TOPIC, RecordedPlate, RecordingError,
+    RecordingExistsError, RecordingWriter, forceplate_topic, reaction_topic, read_recording, read_recording_plates,
+    read_recording_reactions, read_recording_trial, recording_summary,
     rotation_to_quaternion,
 )
 
@@ -86,6 +86,12 @@ class Expected:
         q /= np.linalg.norm(q, axis=-1, keepdims=True)
         self.seg_quat = rotation_to_quaternion(quat_to_matrix(q))
         self.summary = json.dumps({"frames": FRAMES, "peak_moment_nm": 123.5})
+        # the reactions clouds: per frame and joint centre m, force N, moment N·m (NaN kept, -0.0 too)
+        self.reactions = rng.normal(0.0, 300.0, (FRAMES, len(REACTION_JOINTS), 9))
+        self.reactions[:, :, 0:3] = rng.normal(0.0, 0.4, (FRAMES, len(REACTION_JOINTS), 3))
+        self.reactions[:, :4, 6:9] = 0.0
+        self.reactions[7, 2, 3:6] = np.nan
+        self.reactions[8, 4, 8] = -0.0
 
     def diagnostics(self, i: int) -> list[dict]:
         return [{"name": "legfoot: solver", "level": i % 3, "message": f"frame {i}",
@@ -98,7 +104,7 @@ EXPECTED_TYPES = {
     MARKERS_FILTERED_TOPIC: "sensor_msgs/msg/PointCloud2", JOINT_STATES_TOPIC: "sensor_msgs/msg/JointState",
     SEGMENTS_TOPIC: "geometry_msgs/msg/PoseArray", DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
     SUMMARY_TOPIC: "std_msgs/msg/String", FORCEPLATES_TOPIC: "sensor_msgs/msg/PointCloud2",
-    FORCEPLATES_FILTERED_TOPIC: "sensor_msgs/msg/PointCloud2",
+    FORCEPLATES_FILTERED_TOPIC: "sensor_msgs/msg/PointCloud2", REACTIONS_TOPIC: "sensor_msgs/msg/PointCloud2",
     **{forceplate_topic(n, k): "geometry_msgs/msg/PointStamped" if k == "cop" else "geometry_msgs/msg/WrenchStamped"
        for n in PLATES for k in PLATE_KINDS},
     **{reaction_topic(j): "geometry_msgs/msg/WrenchStamped" for j in REACTION_JOINTS},
@@ -124,6 +130,7 @@ def write_full_recording(path: Path, e: Expected) -> dict[str, int]:
             for j, joint in enumerate(REACTION_JOINTS):
                 w.write_wrench(reaction_topic(joint), stamp_ns=t, frame_id="lab",
                                force_n=e.reaction_f[i, j], torque_nm=e.reaction_m[i, j])
+            w.write_reactions(e.reactions[i], stamp_ns=t)
             w.write_poses(stamp_ns=t, frame_id="lab", positions_m=e.seg_pos[i], quaternions_xyzw=e.seg_quat[i])
             w.write_diagnostics(stamp_ns=t, statuses=e.diagnostics(i))
         w.write_string(SUMMARY_TOPIC, stamp_ns=int(e.stamps[-1]), text=e.summary)
@@ -193,6 +200,20 @@ def check_messages(messages: dict[str, list[tuple[int, object]]], e: Expected) -
             w = m.wrench
             assert [w.force.x, w.force.y, w.force.z] == e.reaction_f[i, j].tolist()
             assert [w.torque.x, w.torque.y, w.torque.z] == e.reaction_m[i, j].tolist()
+        ts, m = messages[REACTIONS_TOPIC][i]
+        assert ts == t and stamp_ns(m.header) == t and m.header.frame_id == "lab"
+        assert (m.height, m.width, m.is_dense, m.is_bigendian) == (1, len(REACTION_JOINTS), False, False)
+        assert (m.point_step, m.row_step) == (80, 80 * len(REACTION_JOINTS))
+        assert [(f.name, f.offset, f.datatype, f.count) for f in m.fields] == [
+            *((name, 8 * k, 8, 1) for k, name in enumerate(("x", "y", "z", "force_x", "force_y", "force_z",
+                                                            "moment_x", "moment_y", "moment_z"))),
+            ("joint", 72, 6, 1)]
+        raw = m.data.tobytes()
+        pts = np.frombuffer(raw, dtype=REACTION_POINT_DTYPE)
+        got = np.stack([pts[name] for name in REACTION_POINT_DTYPE.names[:9]], axis=-1)
+        assert got.tobytes() == e.reactions[i].tobytes()                    # bit for bit: NaN, -0.0
+        assert pts["joint"].tolist() == list(range(len(REACTION_JOINTS)))
+        assert all(raw[80 * k + 76:80 * k + 80] == bytes(4) for k in range(len(REACTION_JOINTS)))
         ts, m = messages[SEGMENTS_TOPIC][i]
         assert ts == t and stamp_ns(m.header) == t and len(m.poses) == len(SEGMENT_BODIES)
         assert [[p.position.x, p.position.y, p.position.z] for p in m.poses] == e.seg_pos[i].tolist()
@@ -221,6 +242,7 @@ def write_full_recording_batched(path: Path, e: Expected) -> dict[str, int]:
         for j, joint in enumerate(REACTION_JOINTS):
             w.write_wrenches(reaction_topic(joint), stamps_ns=e.stamps, frame_id="lab",
                              forces_n=e.reaction_f[:, j], torques_nm=e.reaction_m[:, j])
+        w.write_reactions_batch(e.reactions, stamps_ns=e.stamps, frame_id="lab")
         w.write_poses_batch(stamps_ns=e.stamps, frame_id="lab", positions_m=e.seg_pos, quaternions_xyzw=e.seg_quat)
         w.write_diagnostics_batch(stamps_ns=e.stamps, statuses=[e.diagnostics(i) for i in range(FRAMES)])
         w.write_string(SUMMARY_TOPIC, stamp_ns=int(e.stamps[-1]), text=e.summary)
@@ -394,6 +416,11 @@ def test_rclpy_deserializes_the_payloads(recorded):
                 stamp, rows = mm.plates_from_raw(message.data)
                 assert stamp == e.stamps[0]
                 np.testing.assert_array_equal(rows, want)
+            elif channel.topic == REACTIONS_TOPIC:  # the graph's decoders read the recorded reactions too
+                np.testing.assert_array_equal(mm.reactions_from_cloud(msg), e.reactions[0])
+                stamp, rows = mm.reactions_from_raw(message.data)
+                assert stamp == e.stamps[0]
+                np.testing.assert_array_equal(rows, e.reactions[0])
             elif schema.name == "sensor_msgs/msg/JointState":
                 assert list(msg.name) == DOF and list(msg.effort) == e.effort[0].tolist()
             elif schema.name == "diagnostic_msgs/msg/DiagnosticArray":
@@ -401,7 +428,7 @@ def test_rclpy_deserializes_the_payloads(recorded):
             elif schema.name == "geometry_msgs/msg/PoseArray":
                 assert msg.poses[0].orientation.w == e.seg_quat[0, 0, 3]
     assert seen == (set(EXPECTED_TYPES.values()) - {"sensor_msgs/msg/PointCloud2"}) | {
-        MARKERS_TOPIC, MARKERS_FILTERED_TOPIC, FORCEPLATES_TOPIC, FORCEPLATES_FILTERED_TOPIC}
+        MARKERS_TOPIC, MARKERS_FILTERED_TOPIC, FORCEPLATES_TOPIC, FORCEPLATES_FILTERED_TOPIC, REACTIONS_TOPIC}
 
 
 def test_recorded_plate_cloud_is_what_the_graph_publishes(recorded):
@@ -430,6 +457,39 @@ def test_recorded_plate_cloud_is_what_the_graph_publishes(recorded):
             assert (ours.height, ours.width, ours.is_bigendian, ours.point_step, ours.row_step, ours.is_dense) == \
                 (theirs.height, theirs.width, theirs.is_bigendian, theirs.point_step, theirs.row_step, theirs.is_dense)
             assert bytes(ours.data) == bytes(theirs.data)
+
+
+def test_recorded_reactions_cloud_is_what_the_dynamics_node_publishes(recorded):
+    """A recorded reactions cloud (``write_reactions``, rosbags' serializer; ``write_reactions_batch``,
+    numpy) and the dynamics node's own (``nodes.messages.SerializedReactions`` of the same centres,
+    forces and moments, and ``reactions_cloud`` serialized by rclpy) deserialize, in rclpy, to the
+    same message: header, layout and data bytes; the readers give back the rows written."""
+    pytest.importorskip("rclpy")
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import PointCloud2
+
+    from legfoot_ros.nodes import messages as mm
+
+    path, e, _ = recorded
+    recorded_raw = {}
+    with mcap_file(path).open("rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=[REACTIONS_TOPIC]):
+            recorded_raw[message.log_time] = message.data
+    serialized = mm.SerializedReactions()
+    for i in (0, 7, 8, 41):
+        t, rows = int(e.stamps[i]), e.reactions[i]
+        ours = deserialize_message(recorded_raw[t], PointCloud2)
+        node = serialized.encode(rows[:, 0:3], rows[:4, 3:6], rows[4, 3:6], rows[4, 6:9], t)
+        for theirs in (deserialize_message(serialize_message(mm.reactions_cloud(rows, t)), PointCloud2),
+                       deserialize_message(node, PointCloud2)):
+            assert ours.header == theirs.header and ours.fields == theirs.fields
+            assert (ours.height, ours.width, ours.is_bigendian, ours.point_step, ours.row_step, ours.is_dense) == \
+                (theirs.height, theirs.width, theirs.is_bigendian, theirs.point_step, theirs.row_step, theirs.is_dense)
+            assert bytes(ours.data) == bytes(theirs.data)
+    got = read_recording_reactions(path)
+    assert (got.topic, got.layout) == (REACTIONS_TOPIC, "cloud")   # the cloud wins over the per-joint topics
+    np.testing.assert_array_equal(got.stamps_ns, e.stamps)
+    np.testing.assert_array_equal(np.concatenate([got.centres_m, got.forces_n, got.moments_nm], -1), e.reactions)
 
 
 def test_type_hashes_match_the_jazzy_interfaces(recorded):
@@ -535,6 +595,21 @@ def test_batched_cdr_equals_rosbags_serialize_cdr(frame_id):
                 header=_header(int(s), frame_id), height=1, width=p, fields=fields, is_bigendian=False, point_step=80,
                 row_step=80 * p, data=np.frombuffer(pts.tobytes(), dtype=np.uint8), is_dense=False))
         _same_as_rosbags(cdr_batch.plate_cloud(stamps, frame_id, plates), msgs, "sensor_msgs/msg/PointCloud2")
+    reactions = rng.normal(size=(n, len(REACTION_JOINTS), 9))
+    reactions[1, 2, 3] = np.nan
+    reactions[2, 0, 0] = -0.0
+    msgs = []
+    for i, s in enumerate(stamps):
+        pts = np.zeros(len(REACTION_JOINTS), dtype=REACTION_POINT_DTYPE)
+        for c, name in enumerate(("x", "y", "z", "force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")):
+            pts[name] = reactions[i, :, c]
+        pts["joint"] = np.arange(len(REACTION_JOINTS))
+        fields = [t["sensor_msgs/msg/PointField"](name=a, offset=b, datatype=c, count=d)
+                  for a, b, c, d in rec.REACTION_CLOUD_FIELDS]
+        msgs.append(t["sensor_msgs/msg/PointCloud2"](
+            header=_header(int(s), frame_id), height=1, width=5, fields=fields, is_bigendian=False, point_step=80,
+            row_step=400, data=np.frombuffer(pts.tobytes(), dtype=np.uint8), is_dense=False))
+    _same_as_rosbags(cdr_batch.reaction_cloud(stamps, frame_id, reactions), msgs, "sensor_msgs/msg/PointCloud2")
     for b in (0, 1, 6):
         pos, quat = rng.normal(size=(n, b, 3)), rng.normal(size=(n, b, 4))
         if b:
@@ -689,6 +764,10 @@ def test_batched_arguments_are_checked(tmp_path):
             w.write_plates_batch(np.zeros((2, 0, 9)), stamps_ns=[1, 2])
         with pytest.raises(RecordingError, match=r"plates: expected shape \(P, 9\)"):
             w.write_plates(np.zeros(9), stamp_ns=1)
+        with pytest.raises(RecordingError, match=r"reactions: expected shape \(2, 5, 9\)"):
+            w.write_reactions_batch(np.zeros((2, 4, 9)), stamps_ns=[1, 2])
+        with pytest.raises(RecordingError, match=r"reactions: expected shape \(5, 9\)"):
+            w.write_reactions(np.zeros((5, 6)), stamp_ns=1)
         w.write_marker_labels(["A", "B"], stamp_ns=0)
         with pytest.raises(RecordingError, match=r"positions_m: expected shape \(2, 2, 3\)"):
             w.write_markers_batch(np.zeros((2, 3, 3)), stamps_ns=[1, 2])
@@ -814,6 +893,65 @@ def test_plates_read_back_from_the_cloud_and_from_older_recordings(tmp_path):
         "cloud", "per_plate", "cloud"]
     inventories = [input_plates(tmp_path / name) for name in ("cloud", "old")]
     assert [(i.count, i.loaded) for i in inventories] == [(3, (1, 3)), (3, (1, 3))]
+
+
+def test_reactions_read_back_from_the_cloud_and_from_older_recordings(tmp_path):
+    """The same joint reactions recorded as the reactions cloud (batched, one by one, and under a
+    leg's namespace) and in the older per-joint layout (a WrenchStamped per joint: force, and the
+    moment, zero at the foot joints) read back alike with ``read_recording_reactions``: stamps,
+    forces and moments exactly as written, the joint centres from the cloud (NaN from the older
+    layout, which has none), a joint message missing at a stamp NaN; ``recording_summary`` says
+    which layout a recording holds."""
+    from legfoot_ros import wire
+
+    rng = np.random.default_rng(11)
+    n = 40
+    stamps = T0 + DT * np.arange(n, dtype=np.int64)
+    centres, feet = rng.normal(0.0, 0.4, (n, 5, 3)), rng.normal(0.0, 500.0, (n, 4, 3))
+    knee_f, knee_m = rng.normal(0.0, 500.0, (n, 3)), rng.normal(0.0, 50.0, (n, 3))
+    rows = wire.reaction_rows(centres, feet, knee_f, knee_m)
+    forces = np.concatenate([feet, knee_f[:, None]], axis=1)
+    moments = np.concatenate([np.zeros((n, 4, 3)), knee_m[:, None]], axis=1)
+    with RecordingWriter(tmp_path / "cloud") as w:
+        w.write_reactions_batch(rows, stamps_ns=stamps)
+        w.write_reactions_batch(rows[::-1] * 2.0, stamps_ns=stamps, topic=wire.leg_topic(REACTIONS_TOPIC, "left"))
+    with RecordingWriter(tmp_path / "cloud_single") as w:
+        for t, r in zip(stamps.tolist(), rows):
+            w.write_reactions(r, stamp_ns=t)
+    with RecordingWriter(tmp_path / "old") as w:  # as the dynamics node published them before the cloud
+        for j, joint in enumerate(REACTION_JOINTS):
+            keep = np.arange(n) != 13 if joint == "talocrural" else np.ones(n, dtype=bool)  # one message lost
+            w.write_wrenches(reaction_topic(joint), stamps_ns=stamps[keep], frame_id="lab", forces_n=forces[keep, j],
+                             torques_nm=moments[keep, j])
+    for name in ("cloud", "cloud_single", "old"):
+        got = read_recording_reactions(tmp_path / name)
+        np.testing.assert_array_equal(got.stamps_ns, stamps)
+        want_f = forces.copy()
+        if name == "old":
+            assert (got.layout, got.topic) == ("per_joint", reaction_topic("mtp"))
+            assert np.isnan(got.centres_m).all()
+            want_f[13, 3] = np.nan
+        else:
+            assert (got.layout, got.topic) == ("cloud", REACTIONS_TOPIC)
+            np.testing.assert_array_equal(got.centres_m, centres)
+        np.testing.assert_array_equal(got.forces_n, want_f)
+        np.testing.assert_array_equal(got.moments_nm[np.arange(n) != 13], moments[np.arange(n) != 13])
+        assert recording_summary(tmp_path / name)["reaction_layout"] == ("per_joint" if name == "old" else "cloud")
+    left = read_recording_reactions(tmp_path / "cloud", side="left")
+    assert left.topic == wire.leg_topic(REACTIONS_TOPIC, "left")
+    np.testing.assert_array_equal(left.forces_n, 2.0 * forces[::-1])
+    none = read_recording_reactions(tmp_path / "cloud", side="right")
+    assert none.layout is None and none.stamps_ns.shape == (0,) and none.forces_n.shape == (0, 5, 3)
+
+
+def test_a_foreign_reactions_cloud_is_refused_naming_the_topic(tmp_path):
+    """A cloud on /legfoot/reactions that is not of the reactions layout (a plate cloud, the same
+    point size) is refused naming the recording, the topic and the fields found."""
+    with RecordingWriter(tmp_path / "foreign") as w:
+        w.write_plates(np.zeros((5, 9)), stamp_ns=T0, topic=REACTIONS_TOPIC)
+    with pytest.raises(RecordingError, match=r"foreign: /legfoot/reactions message 0: expected a reactions cloud of "
+                                             r"fields \['x', 'y', 'z', 'force_x'.*got fields \['force_x'"):
+        read_recording_reactions(tmp_path / "foreign")
 
 
 def test_a_foreign_plate_cloud_is_refused_naming_the_topic(tmp_path):

@@ -75,7 +75,7 @@ def test_two_dynamics_nodes_one_per_leg_each_give_their_legs_moments(tmp_path):
         for side, subject in subjects.items():
             g.start(f"dynamics_{side}", "dynamics", namespace=f"{wire.NAMESPACE}/{side}", subject=str(subject),
                     plates=plates, mode="fixed_lag", lag_frames=LAG, inputs_namespace=wire.NAMESPACE,
-                    summary_path=str(tmp_path / f"dynamics_{side}.json"))
+                    summary_path=str(tmp_path / f"dynamics_{side}.json"), reaction_topics=side == "left")
         for name in ("recorder", "dynamics_right", "dynamics_left"):
             g.wait_for_text(name, "ready on", 90)
         g.start("source", "marker_source", namespace=wire.NAMESPACE, input=str(TRIAL), markers="chiba_msfoot",
@@ -95,7 +95,12 @@ def test_two_dynamics_nodes_one_per_leg_each_give_their_legs_moments(tmp_path):
     for side in subjects:
         topic = wire.leg_topic(wire.JOINT_STATES_TOPIC, side)
         assert summary["legs_announced"][side] == summary["written"][topic] > 500, (side, summary["written"])
-        assert summary["written"][wire.leg_topic(wire.reaction_topic("talocrural"), side)] > 100
+        # the reactions cloud per solved frame; the left leg's node was asked for the per-joint wrenches too
+        dyn = json.loads((tmp_path / f"dynamics_{side}.json").read_text())
+        clouds = summary["written"][wire.leg_topic(wire.REACTIONS_TOPIC, side)]
+        assert clouds == dyn["frames_with_kinetics"] > 100, (side, summary["written"])
+        per_joint = [summary["written"].get(wire.leg_topic(wire.reaction_topic(j), side), 0) for j in wire.REACTION_JOINTS]
+        assert per_joint == [clouds if side == "left" else 0] * len(wire.REACTION_JOINTS), (side, per_joint)
         assert summary["written"][wire.leg_topic(wire.SEGMENTS_TOPIC, side)] > 100
     assert wire.JOINT_STATES_TOPIC not in summary["written"]  # no node in the graph's own namespace published
     for side in subjects:

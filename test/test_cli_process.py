@@ -53,11 +53,11 @@ def test_process_writes_results_summary_recording_and_report(tmp_path, capsys):
     for row in rows:
         if row["kinetics"] == "0":
             assert row["talocrural_flexion_moment_nm"] == ""
-    from legfoot_ros.adapters.recording import FORCEPLATES_TOPIC, read_recording
+    from legfoot_ros.adapters.recording import FORCEPLATES_TOPIC, REACTIONS_TOPIC, read_recording
     rec = read_recording(out / "recording")
     assert len(rec["/legfoot/markers"]) == 552
-    assert len(rec["/legfoot/joint_states"]) == doc["frames_with_kinetics"]
-    assert FORCEPLATES_TOPIC in rec and "/legfoot/reaction/talocrural" in rec
+    assert len(rec["/legfoot/joint_states"]) == len(rec[REACTIONS_TOPIC]) == doc["frames_with_kinetics"]
+    assert FORCEPLATES_TOPIC in rec and "/legfoot/reaction/talocrural" not in rec
     n = len(doc["strides"])
     for name in ("angles", "grf", "moments", "powers", "reaction_forces"):
         counts = [t for t in svg_texts(out / "report" / f"{name}.svg") if t.startswith("n = ")]

@@ -81,3 +81,45 @@ def test_an_estimate_older_than_the_bound_is_withheld(node_and_frames):
     s = node.stats()
     assert s["controller"]["stale"] == node.controller_stale
     assert s["age_at_publish"]["frames_late"] >= 10 and s["age_at_publish"]["max_ms"] > 9000.0
+
+
+def test_the_reactions_cloud_of_a_solved_frame_holds_that_frames_reactions(node_and_frames):
+    """Every frame with kinetics goes out as one reactions cloud (no per-joint wrench without
+    ``reaction_topics``), stamped with the frame, whose bytes (read by rclpy's deserializer) hold
+    per joint of mtp, midtarsal, talocalcaneal, talocrural, knee the joint centre (the model
+    points P2, P4, P7, P8, P9 of the solved configuration), the force of the proximal on the
+    distal body and the moment (zero but at the knee) of the frame's own result."""
+    from rclpy.serialization import deserialize_message
+
+    from legfoot_ros.core.model import SLOTS
+    from legfoot_ros.nodes import messages as mm
+
+    node, frames, _ = node_and_frames
+    assert node.pub_reaction == {} and not [p for p in node.publishers if "/reaction/" in p.topic_name]
+    clouds: list[bytes] = []
+    solved = {}
+    node.pub_reactions.publish = clouds.append
+    publish_frame = node._publish_frame
+
+    def spy(out, trigger_ns):  # the frame's own result, by the stamp it goes out with
+        if out.result is not None:
+            solved[node._pushed.get(out.frame, int(round(out.time_s * 1e9)))] = out.result
+        publish_frame(out, trigger_ns)
+
+    node._publish_frame = spy
+    try:
+        for f in frames[170:300]:
+            node._process_batch([f])
+    finally:
+        del node._publish_frame
+    assert len(clouds) == len(solved) > 20
+    points = [SLOTS.index(p) for p in ("P2", "P4", "P7", "P8", "P9")]
+    for raw in clouds:
+        msg = deserialize_message(raw, mm.PointCloud2)
+        r = solved[mm.stamp_ns_of(msg)]
+        pts = np.frombuffer(bytes(msg.data), dtype=wire.REACTION_POINT_DTYPE)
+        assert pts["joint"].tolist() == [0, 1, 2, 3, 4] and msg.header.frame_id == wire.LAB_FRAME
+        xyz = lambda a: np.stack([pts[f"{a}x"], pts[f"{a}y"], pts[f"{a}z"]], axis=1)  # noqa: E731
+        np.testing.assert_array_equal(xyz(""), r.q.reshape(-1, 3)[points])
+        np.testing.assert_array_equal(xyz("force_"), np.vstack([r.reaction_forces, r.knee_force]))
+        np.testing.assert_array_equal(xyz("moment_"), np.vstack([np.zeros((4, 3)), r.knee_moment]))

@@ -122,7 +122,8 @@ def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path
     assert rec[wire.MARKER_LABELS_TOPIC]
     counts = _mcap_counts(out / "recording")
     assert counts[wire.JOINT_STATES_TOPIC] == counts[wire.MARKERS_TOPIC] == frames
-    assert counts[wire.reaction_topic("talocrural")] == dyn["frames_with_kinetics"]
+    assert counts[wire.REACTIONS_TOPIC] == dyn["frames_with_kinetics"]  # one reactions cloud per solved frame
+    assert not any(t.startswith(wire.reaction_topic("knee")[:-4]) for t in counts)  # per joint: only on request
 
 
 def _count_joint_states(topics: list[str], stop: threading.Event, counts: dict[str, int]) -> None:

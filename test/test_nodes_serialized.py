@@ -190,3 +190,54 @@ def test_the_marker_array_written_directly_is_what_rclpy_serializes(kinetics):
         ours = deserialize_message(mm.marker_array_cdr(specs, stamp), mm.MarkerArray)
         theirs = deserialize_message(serialize_message(mm.marker_array_msg(specs, stamp)), mm.MarkerArray)
         assert ours == theirs and len(ours.markers) == len(specs)
+
+
+def test_reactions_cloud_writer_and_reader_against_rclpy_and_a_field_by_field_decode():
+    """The reactions cloud (``wire.REACTION_CLOUD_FIELDS``): what SerializedReactions writes from
+    one frame's joint centres, foot-joint forces, knee force and knee moment, rclpy's deserializer
+    reads as the cloud reactions_cloud builds of the rows [centre, force, moment] per joint (the
+    foot joints' moment zero); the raw reader reads the rows back (through the fields, then the
+    remembered layout), a plate cloud of as many points is not taken for it, and a cloud of
+    another producer (fields reversed, big endian, points in reverse joint order) decodes by name
+    to the same rows."""
+    from sensor_msgs.msg import PointCloud2, PointField
+
+    rng = np.random.default_rng(9)
+    writer = mm.SerializedReactions()
+    for stamp in STAMPS:
+        centres, feet = rng.normal(size=(5, 3)), rng.normal(size=(4, 3)) * 500.0
+        knee_f, knee_m = rng.normal(size=3) * 500.0, rng.normal(size=3) * 50.0
+        feet[1, 2] = np.nan
+        want = np.zeros((5, 9))
+        want[:, 0:3], want[:4, 3:6], want[4, 3:6], want[4, 6:9] = centres, feet, knee_f, knee_m
+        raw = writer.encode(centres, feet, knee_f, knee_m, stamp)
+        msg = deserialize_message(raw, PointCloud2)
+        assert msg == mm.reactions_cloud(want, stamp)
+        assert [f.name for f in msg.fields] == ["x", "y", "z", "force_x", "force_y", "force_z", "moment_x",
+                                                "moment_y", "moment_z", "joint"]
+        assert (msg.width, msg.point_step, msg.header.frame_id) == (5, 80, "lab")
+        for _ in range(2):
+            got_stamp, got = mm.reactions_from_raw(raw)
+            assert got_stamp == stamp
+            np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(mm.reactions_from_cloud(msg), want)
+        plates = rng.normal(size=(5, 9))  # a plate cloud of 5 plates: the same size, another layout
+        np.testing.assert_array_equal(mm.plates_from_raw(mm.SerializedPlates(5).encode(plates, stamp))[1], plates)
+        with pytest.raises(mm.MessageError, match="reactions PointCloud2: no field"):
+            mm.reactions_from_raw(mm.SerializedPlates(5).encode(plates, stamp))
+    names = ["x", "y", "z", "force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z"]
+    dtype = np.dtype({"names": ["joint", *names[::-1]], "formats": [">u4"] + [">f8"] * 9,
+                      "offsets": [0] + [4 + 8 * i for i in range(9)], "itemsize": 76})
+    pts = np.zeros(5, dtype=dtype)
+    for c, name in enumerate(names):
+        pts[name] = want[::-1, c]
+    pts["joint"] = np.arange(4, -1, -1)
+    other = PointCloud2(height=1, width=5, is_bigendian=True, point_step=76, row_step=380, data=pts.tobytes(),
+                        is_dense=False,
+                        fields=[PointField(name="joint", offset=0, datatype=PointField.UINT32, count=1)]
+                        + [PointField(name=n, offset=4 + 8 * i, datatype=PointField.FLOAT64, count=1)
+                           for i, n in enumerate(names[::-1])])
+    _, got = mm.reactions_from_raw(serialize_message(other))
+    np.testing.assert_array_equal(got, want)
+    with pytest.raises(mm.MessageError, match=r"reactions: expected shape \(5, 9\)"):
+        mm.reactions_cloud(np.zeros((4, 9)), 0)

@@ -15,10 +15,11 @@ from legfoot_ros.adapters.process_recording import segment_poses, write_process_
 from legfoot_ros.adapters.readers import read_trial
 from legfoot_ros.adapters.recording import (CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATES_TOPIC,
                                             JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC,
-                                            MARKERS_TOPIC, PLATE_POINT_DTYPE, SEGMENTS_TOPIC, SUMMARY_TOPIC,
-                                            reaction_topic, read_recording,
+                                            MARKERS_TOPIC, PLATE_POINT_DTYPE, REACTION_POINT_DTYPE, REACTIONS_TOPIC,
+                                            SEGMENTS_TOPIC, SUMMARY_TOPIC, read_recording, read_recording_reactions,
                                             read_recording_trial, recording_summary)
-from legfoot_ros.core.conventions import DOF_NAMES, REACTION_JOINTS
+from legfoot_ros.core.conventions import DOF_NAMES
+from legfoot_ros.core.model import SLOTS
 from legfoot_ros.core.protocol import PROTOCOL_MARKERS
 from legfoot_ros.pipeline import process_trial
 
@@ -48,7 +49,7 @@ def _stamp(msg) -> int:
 
 def test_recording_reads_back_to_the_process_result(processed):
     """Every topic's messages equal the result's arrays: marker clouds (float32, NaN kept) raw and
-    filtered per frame, joint states, reaction wrenches and segment poses at the frames with
+    filtered per frame, joint states, the reactions cloud and segment poses at the frames with
     kinetics, diagnostics per frame, the plate cloud per plate sample (every plate's force, COP,
     NaN where unloaded, and free moment, as the trial has them; no per-plate topics: the graph's
     layout), the labels and the summary; header stamp = log time = the sample's time in ns."""
@@ -80,20 +81,28 @@ def test_recording_reads_back_to_the_process_result(processed):
     velocity = np.stack([m.velocity for _, m in js])
     np.testing.assert_allclose(effort * velocity, result.joint_power_w[valid], rtol=1e-12, atol=1e-9)
 
-    def wrenches(topic):
-        msgs = rec[topic]
-        f = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for _, m in msgs]).reshape(-1, 3)
-        m_ = np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z] for _, m in msgs]).reshape(-1, 3)
-        return [t for t, _ in msgs], f, m_
+    # the reactions cloud per frame with kinetics, point j = joint j of mtp, midtarsal, talocalcaneal,
+    # talocrural, knee: its centre (the model points P2, P4, P7, P8, P9 of docs/model.md in the
+    # solved configuration), the force of the proximal on the distal body, the moment (the knee's only)
     kin = result.kinetics
-    for j, name in enumerate(REACTION_JOINTS):
-        t, f, m = wrenches(reaction_topic(name))
-        assert t == vstamps
-        np.testing.assert_array_equal(f, kin.reaction_forces[valid, j])
-        np.testing.assert_array_equal(m, 0.0)
-    t, f, m = wrenches(reaction_topic("knee"))
-    np.testing.assert_array_equal(f, kin.knee_force[valid])
-    np.testing.assert_array_equal(m, kin.knee_moment[valid])
+    assert not [t for t in rec if t.startswith("/legfoot/reaction/")]  # no per-joint topics: the graph's layout
+    clouds = rec[REACTIONS_TOPIC]
+    assert [t for t, _ in clouds] == vstamps
+    assert all((m.width, m.point_step, m.header.frame_id) == (5, 80, "lab") for _, m in clouds)
+    points = np.stack([np.frombuffer(m.data.tobytes(), dtype=REACTION_POINT_DTYPE) for _, m in clouds])
+    assert (points["joint"] == np.arange(5)).all()
+    q = kin.q[valid].reshape(int(valid.sum()), -1, 3)
+    for j, point in enumerate(("P2", "P4", "P7", "P8", "P9")):
+        got = points[:, j]
+        np.testing.assert_array_equal(np.stack([got["x"], got["y"], got["z"]], -1), q[:, SLOTS.index(point)])
+        force = np.stack([got["force_x"], got["force_y"], got["force_z"]], -1)
+        moment = np.stack([got["moment_x"], got["moment_y"], got["moment_z"]], -1)
+        np.testing.assert_array_equal(force, kin.reaction_forces[valid, j] if j < 4 else kin.knee_force[valid])
+        np.testing.assert_array_equal(moment, 0.0 if j < 4 else kin.knee_moment[valid])
+    back = read_recording_reactions(path)
+    assert back.layout == "cloud" and back.stamps_ns.tolist() == vstamps
+    np.testing.assert_array_equal(back.forces_n[:, :4], kin.reaction_forces[valid])
+    np.testing.assert_array_equal(back.moments_nm[:, 4], kin.knee_moment[valid])
     origins, quats = segment_poses(result)
     poses = rec[SEGMENTS_TOPIC]
     assert [t for t, _ in poses] == vstamps
@@ -131,12 +140,14 @@ def test_recording_reads_back_to_the_process_result(processed):
 
 def test_recording_summary_and_size(processed):
     """recording_summary counts the messages; the zstd-chunked file is a fraction of the raw
-    messages' size (about 1.1 MB for chiba a03, 28,880 messages)."""
+    messages' size (about 0.67 MB for chiba a03, 8,120 messages)."""
     result, trial, path, counts = processed
     s = recording_summary(path)
     plates = len(trial.plates[0].time_s)                     # one plate cloud per plate sample
     frames, solved = len(result.time_s), int(result.valid.sum())
-    assert s["message_count"] == sum(counts.values()) == plates + 3 * frames + 7 * solved + 2
+    # per frame markers raw and filtered, diagnostics; per solved frame joint states, reactions, segments
+    assert s["message_count"] == sum(counts.values()) == plates + 3 * frames + 3 * solved + 2
+    assert s["reaction_layout"] == "cloud" and s["plate_layout"] == "cloud"
     assert {t: v["count"] for t, v in s["topics"].items()} == counts
     size = sum(p.stat().st_size for p in path.iterdir())
     assert size < 2_000_000, size

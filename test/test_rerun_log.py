@@ -376,3 +376,46 @@ def test_the_rerun_period_is_checked_and_0_sends_with_every_message(tmp_path, mo
         node.destroy_node()
         context.try_shutdown()
     assert summary["rerun_rows"] == 4
+
+
+def test_the_recorder_writes_reactions_clouds_as_received_even_before_the_labels(tmp_path, monkeypatch):
+    """The reactions clouds (the graph's dynamics node's and a leg's of a both-legs graph) are not
+    marker clouds waiting for the labels: fed to the recorder (in process, through its polled
+    subscriptions' handlers) before and after the labels, every one is in the bag byte for byte as
+    received, in order, on a PointCloud2 topic of its own, and nothing is skipped or held."""
+    from rosbags.rosbag2 import Reader
+
+    from legfoot_ros import wire
+    from legfoot_ros.nodes import messages as mm
+
+    node, context = _recorder(tmp_path, monkeypatch, out=str(tmp_path / "rec"), legs=["left"])
+    rng = np.random.default_rng(4)
+    reactions = mm.SerializedReactions()
+    left = wire.leg_topic(wire.REACTIONS_TOPIC, "left")
+    sent: dict[str, list[bytes]] = {}
+    handlers = {topic: (sub, handler) for topic, sub, handler in node._polled}
+    try:
+        for k in range(10):
+            if k == 5:
+                node._on_message(wire.MARKER_LABELS_TOPIC, node._handler(wire.MARKER_LABELS_TOPIC, wire.STRING),
+                                 mm.labels_msg(mm.leg_labels(["right"])))
+            for topic in (wire.REACTIONS_TOPIC, left):
+                raw = reactions.encode(rng.normal(size=(5, 3)), rng.normal(size=(4, 3)), rng.normal(size=3),
+                                       rng.normal(size=3), T0 + k * 10_000_000)
+                sub, handler = handlers[topic]
+                assert sub.raw, topic
+                node._on_message(topic, handler, raw, send=False)
+                sent.setdefault(topic, []).append(raw)
+        assert not node._held_clouds
+        summary = node.close()
+    finally:
+        node.destroy_node()
+        context.try_shutdown()
+    assert not summary["errors"] and not summary["skipped"]
+    got: dict[str, list[bytes]] = {}
+    with Reader(tmp_path / "rec" / "recording") as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for conn, _, raw in reader.messages():
+            got.setdefault(conn.topic, []).append(bytes(raw))
+    assert types[wire.REACTIONS_TOPIC] == types[left] == wire.POINT_CLOUD2
+    assert got[wire.REACTIONS_TOPIC] == sent[wire.REACTIONS_TOPIC] and got[left] == sent[left]

@@ -108,6 +108,40 @@ def test_cloud_layout_labels_and_joints():
     assert wire.SEGMENT_BODIES == tuple(BODY_STRUCTURE)
 
 
+def test_row_clouds_plates_and_reactions():
+    """The two row clouds share one layout rule and keep their fields: the plate cloud exactly as
+    before (force, COP, free moment float64 at 0..64, uint32 plate at 72, 80-byte points), the
+    reactions cloud x, y, z, force, moment float64 at 0..64 and uint32 joint at 72, 80 bytes;
+    each dtype agrees with its fields. The reactions cloud is a dynamics output in every list the
+    graph is built from (and the recorder's readiness waits for it); the per-joint topics stay in
+    the contract. reaction_rows puts the foot joints' force with zero moment and the knee's force
+    and moment in REACTION_JOINTS order."""
+    plate = (*((n, 8 * i, 8, 1) for i, n in enumerate(("force_x", "force_y", "force_z", "x", "y", "z", "free_moment_x",
+                                                       "free_moment_y", "free_moment_z"))), ("plate", 72, 6, 1))
+    assert wire.PLATE_CLOUD_FIELDS == plate and wire.PLATE_POINT_STEP == 80
+    reactions = (*((n, 8 * i, 8, 1) for i, n in enumerate(("x", "y", "z", "force_x", "force_y", "force_z", "moment_x",
+                                                           "moment_y", "moment_z"))), ("joint", 72, 6, 1))
+    assert wire.REACTION_CLOUD_FIELDS == reactions and wire.REACTION_POINT_STEP == 80
+    for fields, dt in ((wire.PLATE_CLOUD_FIELDS, wire.PLATE_POINT_DTYPE),
+                       (wire.REACTION_CLOUD_FIELDS, wire.REACTION_POINT_DTYPE)):
+        assert [(n, o) for n, o, _, _ in fields] == [(n, dt.fields[n][1]) for n in dt.names]
+        assert [dt.fields[n][0].str for n in dt.names] == ["<f8"] * 9 + ["<u4"]
+    assert wire.REACTIONS_TOPIC == "/legfoot/reactions"
+    assert wire.graph_topics(2)[wire.REACTIONS_TOPIC] == wire.dynamics_outputs()[wire.REACTIONS_TOPIC] == \
+        wire.POINT_CLOUD2
+    assert wire.leg_topics(["left"])["/legfoot/left/reactions"] == wire.POINT_CLOUD2
+    assert wire.REACTIONS_TOPIC in wire.RECORDED_OUTPUTS
+    assert all(wire.reaction_topic(j) in wire.graph_topics(0) for j in wire.REACTION_JOINTS)
+    centres, feet = np.arange(15.0).reshape(5, 3), -np.arange(12.0).reshape(4, 3)
+    rows = wire.reaction_rows(centres, feet, [1.0, 2.0, 3.0], [4.0, 5.0, 6.0])
+    assert rows.tolist() == [[*centres[j], *feet[j], 0.0, 0.0, 0.0] for j in range(4)] + [
+        [*centres[4], 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]]
+    batch = wire.reaction_rows(np.stack([centres] * 3), np.stack([feet] * 3), np.ones((3, 3)), np.zeros((3, 3)))
+    assert batch.shape == (3, 5, 9)
+    with pytest.raises(wire.WireError, match=r"reaction_forces_n: expected shape \(4, 3\)"):
+        wire.reaction_rows(centres, np.zeros((5, 3)), np.zeros(3), np.zeros(3))
+
+
 def test_ready_documents():
     """A ready document names its role, node and process, says ready or not, and lists the
     inputs matched and still waited for; parse_ready refuses anything else."""

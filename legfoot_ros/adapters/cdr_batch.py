@@ -21,10 +21,10 @@ from typing import Final, TypeAlias
 
 import numpy as np
 
-from legfoot_ros.wire import CLOUD_FIELDS, CLOUD_POINT_DTYPE, PLATE_CLOUD_FIELDS, PLATE_POINT_DTYPE
+from legfoot_ros.wire import CLOUD_FIELDS, CLOUD_POINT_DTYPE, PLATE_CLOUD, REACTIONS_CLOUD, RowCloud
 
 __all__ = ["CDR_HEADER", "CdrLayout", "wrench_stamped", "point_stamped", "joint_state", "point_cloud",
-           "plate_cloud", "pose_array", "Status", "diagnostic_array", "string_message"]
+           "row_cloud", "plate_cloud", "reaction_cloud", "pose_array", "Status", "diagnostic_array", "string_message"]
 
 CDR_HEADER: Final = b"\x00\x01\x00\x00"
 """The encapsulation header: CDR, little endian, no options."""
@@ -190,19 +190,35 @@ def point_cloud(stamps_ns: np.ndarray, frame_id: str, positions: np.ndarray) -> 
     return raw
 
 
-def plate_cloud(stamps_ns: np.ndarray, frame_id: str, plates: np.ndarray) -> np.ndarray:
-    """``sensor_msgs/msg/PointCloud2`` rows of the force-plate clouds (the layout of
-    ``wire.PLATE_CLOUD_FIELDS``: height 1, width P, 80-byte points of float64 force_x/_y/_z (N),
-    x, y, z (COP, m), free_moment_x/_y/_z (N·m) and uint32 plate = i + 1, the 4 bytes after it
-    zero, little endian, is_dense False): plates (N, P, 9) float64, NaN kept."""
-    p = plates.shape[1]
-    raw, view = _cloud_layout(frame_id, PLATE_CLOUD_FIELDS, PLATE_POINT_DTYPE, p).rows(len(stamps_ns))
+def row_cloud(layout: RowCloud, stamps_ns: np.ndarray, frame_id: str, rows: np.ndarray) -> np.ndarray:
+    """``sensor_msgs/msg/PointCloud2`` rows of the clouds of ``layout`` (a ``wire.RowCloud``: height
+    1, width W, points of float64 ``layout.values`` and the uint32 ``layout.index`` =
+    ``layout.first_index`` + i, the padding after it zero, little endian, is_dense False):
+    ``rows`` (N, W, layout.width) float64, NaN kept."""
+    w = rows.shape[1]
+    raw, view = _cloud_layout(frame_id, layout.fields, layout.dtype, w).rows(len(stamps_ns))
     _stamp_fields(view, stamps_ns)
     pts = view["points"]
-    for c, name in enumerate(PLATE_POINT_DTYPE.names[:9]):
-        pts[name] = plates[:, :, c]
-    pts["plate"] = np.arange(1, p + 1, dtype=np.uint32)
+    for c, name in enumerate(layout.values):
+        pts[name] = rows[:, :, c]
+    pts[layout.index] = np.arange(layout.first_index, layout.first_index + w, dtype=np.uint32)
     return raw
+
+
+def plate_cloud(stamps_ns: np.ndarray, frame_id: str, plates: np.ndarray) -> np.ndarray:
+    """``sensor_msgs/msg/PointCloud2`` rows of the force-plate clouds (``wire.PLATE_CLOUD``, the
+    layout of ``wire.PLATE_CLOUD_FIELDS``: height 1, width P, 80-byte points of float64
+    force_x/_y/_z (N), x, y, z (COP, m), free_moment_x/_y/_z (N·m) and uint32 plate = i + 1, the 4
+    bytes after it zero, little endian, is_dense False): plates (N, P, 9) float64, NaN kept."""
+    return row_cloud(PLATE_CLOUD, stamps_ns, frame_id, plates)
+
+
+def reaction_cloud(stamps_ns: np.ndarray, frame_id: str, reactions: np.ndarray) -> np.ndarray:
+    """``sensor_msgs/msg/PointCloud2`` rows of the reactions clouds (``wire.REACTIONS_CLOUD``, the
+    layout of ``wire.REACTION_CLOUD_FIELDS``: height 1, width 5, 80-byte points of float64 x, y, z
+    (joint centre, m), force_x/_y/_z (N), moment_x/_y/_z (N·m) and uint32 joint = i, little
+    endian, is_dense False): reactions (N, 5, 9) float64 (``wire.reaction_rows``), NaN kept."""
+    return row_cloud(REACTIONS_CLOUD, stamps_ns, frame_id, reactions)
 
 
 def pose_array(stamps_ns: np.ndarray, frame_id: str, positions: np.ndarray, quaternions: np.ndarray) -> np.ndarray:

@@ -1,6 +1,7 @@
 """The rosbag2 MCAP recording of ``legfoot process``: inputs and results on the node graph's
-topics, in the graph's layout (the plates in one cloud per sample, ``/legfoot/forceplates``;
-standard message types only), via ``recording.RecordingWriter``."""
+topics, in the graph's layout (the plates in one cloud per sample, ``/legfoot/forceplates``; the
+joint reactions in one cloud per frame, ``/legfoot/reactions``; standard message types only), via
+``recording.RecordingWriter``."""
 
 from __future__ import annotations
 
@@ -9,13 +10,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.conventions import DOF_NAMES, REACTION_JOINTS, joint_effort
+from ..core.conventions import DOF_NAMES, joint_effort
 from ..core.model import BODY_STRUCTURE
 from ..core.protocol import PROTOCOL_MARKERS
 from ..core.trial import Trial
 from ..pipeline import ProcessResult
-from ..wire import LAB_FRAME, MARKERS_FILTERED_TOPIC, SUMMARY_TOPIC
-from .recording import RecordingWriter, plate_rows, reaction_topic, rotation_to_quaternion
+from ..wire import LAB_FRAME, MARKERS_FILTERED_TOPIC, SUMMARY_TOPIC, reaction_rows
+from .recording import RecordingWriter, plate_rows, rotation_to_quaternion
 
 
 def _ns(t: float) -> int:
@@ -33,8 +34,10 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path, *,
     or with ``overwrite`` if another tool did, ``recording.check_recording_path``): protocol markers raw and
     filtered, the force plates as the graph's plate cloud (``/legfoot/forceplates``: every plate's
     force, centre of pressure and free moment in one message) at the plate rate, joint
-    states (angle rad, angular velocity rad/s, effort N·m in the angle's sense: ``joint_effort``, -moment), reaction forces of the four
-    joints and the knee, the six bodies' poses, diagnostics per frame and a JSON summary.
+    states (angle rad, angular velocity rad/s, effort N·m in the angle's sense: ``joint_effort``, -moment), the joint
+    reactions as the graph's reactions cloud (``/legfoot/reactions``: per joint of the four and the
+    knee its centre, :func:`joint_points`, the force of the proximal on the distal body and the
+    moment), the six bodies' poses, diagnostics per frame and a JSON summary.
     Each topic is written as one batch (``RecordingWriter.write_*_batch``, ``write_wrenches``,
     ...); every message's log time is its header stamp. Returns the message count per topic."""
     labels = [m for m in PROTOCOL_MARKERS]
@@ -55,11 +58,9 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path, *,
         w.write_joint_states(stamps_ns=vs, names=list(DOF_NAMES), position=result.drivers.angles[valid],
                              velocity=result.drivers.angular_velocity[valid],
                              effort=joint_effort(kin.joint_moments[valid]))
-        for j, name in enumerate(REACTION_JOINTS):
-            w.write_wrenches(reaction_topic(name), stamps_ns=vs, frame_id=LAB_FRAME,
-                             forces_n=kin.reaction_forces[valid, j], torques_nm=np.zeros((len(vs), 3)))
-        w.write_wrenches(reaction_topic("knee"), stamps_ns=vs, frame_id=LAB_FRAME, forces_n=kin.knee_force[valid],
-                         torques_nm=kin.knee_moment[valid])
+        w.write_reactions_batch(reaction_rows(joint_points(result)[valid], kin.reaction_forces[valid],
+                                              kin.knee_force[valid], kin.knee_moment[valid]),
+                                stamps_ns=vs, frame_id=LAB_FRAME)
         w.write_poses_batch(stamps_ns=vs, frame_id=LAB_FRAME, positions_m=origins[valid],
                             quaternions_xyzw=quats[valid])
         w.write_diagnostics_batch(stamps_ns=stamps, statuses=[[{

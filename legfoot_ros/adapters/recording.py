@@ -12,7 +12,8 @@ Foxglove read a recording as it is. Every time is an integer count of nanosecond
 Each typed writer has a batched form that writes N messages of one topic in one call, for a
 recording made from arrays (``legfoot process``): :meth:`RecordingWriter.write_wrenches`,
 :meth:`~RecordingWriter.write_points`, :meth:`~RecordingWriter.write_joint_states`,
-:meth:`~RecordingWriter.write_markers_batch`, :meth:`~RecordingWriter.write_plates_batch`, :meth:`~RecordingWriter.write_poses_batch` and
+:meth:`~RecordingWriter.write_markers_batch`, :meth:`~RecordingWriter.write_plates_batch`,
+:meth:`~RecordingWriter.write_reactions_batch`, :meth:`~RecordingWriter.write_poses_batch` and
 :meth:`~RecordingWriter.write_diagnostics_batch`. They serialize with numpy
 (:mod:`legfoot_ros.adapters.cdr_batch`, byte for byte what the single-message writers write
 through rosbags' ``serialize_cdr``) and hand the N records to the MCAP chunk at once. Strings
@@ -37,6 +38,7 @@ topic                                      type
 ``/legfoot/forceplate<n>/cop``             geometry_msgs/msg/PointStamped
 ``/legfoot/forceplate<n>/cop/filtered``    geometry_msgs/msg/PointStamped
 ``/legfoot/joint_states``                  sensor_msgs/msg/JointState
+``/legfoot/reactions``                     sensor_msgs/msg/PointCloud2 (every joint)
 ``/legfoot/reaction/<joint>``              geometry_msgs/msg/WrenchStamped
 ``/legfoot/segments``                      geometry_msgs/msg/PoseArray
 ``/diagnostics``                           diagnostic_msgs/msg/DiagnosticArray
@@ -55,8 +57,15 @@ topic                                      type
   cannot be published, nor played back by ``ros2 bag play``). The plate wrench is the
   ground's force on the foot and the free moment, expressed at the centre of pressure, whose
   position the ``cop`` topic carries.
-* ``<joint>`` is one of :data:`REACTION_JOINTS`: mtp, midtarsal, talocalcaneal, talocrural and
-  knee (:func:`reaction_topic`); the wrench is the joint reaction force and moment.
+* ``/legfoot/reactions`` carries the joint reactions of one frame in one cloud, one point per
+  joint of :data:`REACTION_JOINTS` (mtp, midtarsal, talocalcaneal, talocrural, knee;
+  :meth:`RecordingWriter.write_reactions`: the joint centre m, the force of the proximal on the
+  distal body N, the moment N·m, the joint's index), as the dynamics node publishes it;
+  ``legfoot process`` writes it per frame with kinetics. The per-joint
+  ``/legfoot/reaction/<joint>`` wrenches (:func:`reaction_topic`: force and moment) are what
+  recordings made before the cloud hold (and what a dynamics node asked for them publishes);
+  :func:`read_recording_reactions` reads either. A both-legs graph's are under
+  ``/legfoot/<side>/``.
 * Joint states carry the seven DOF of ``legfoot_ros.core.DOF_NAMES``: position in rad, velocity
   in rad/s, effort (the joint moment) in N·m.
 * ``/legfoot/segments`` holds the poses of the six bodies in :data:`SEGMENT_BODIES` order.
@@ -81,6 +90,7 @@ Use::
         for t, xyz in frames:
             rec.write_markers(xyz, stamp_ns=t)
         rec.write_plates_batch(plates, stamps_ns=plate_ns)   # (N, P, 9): force, COP, free moment
+        rec.write_reactions_batch(reactions, stamps_ns=ns)   # (N, 5, 9): centre, force, moment
         rec.write_string(SUMMARY_TOPIC, stamp_ns=t_end, text=json.dumps(summary))
     messages = read_recording("out/walk1")      # {topic: [(stamp_ns, msg), ...]}
 """
@@ -111,8 +121,9 @@ from legfoot_ros.core.trial import ForcePlateData, MarkerData, Trial
 from legfoot_ros.wire import (CLOUD_FIELDS, CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATE_KINDS,
                               FORCEPLATES_FILTERED_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC, LAB_FRAME,
                               LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC,
-                              PLATE_CLOUD_FIELDS, PLATE_POINT_DTYPE, REACTION_JOINTS, SEGMENT_BODIES, SEGMENTS_TOPIC,
-                              SUMMARY_TOPIC, forceplate_topic, reaction_topic)
+                              PLATE_CLOUD, PLATE_CLOUD_FIELDS, PLATE_POINT_DTYPE, REACTION_CLOUD_FIELDS,
+                              REACTION_JOINTS, REACTION_POINT_DTYPE, REACTIONS_CLOUD, REACTIONS_TOPIC, SEGMENT_BODIES,
+                              SEGMENTS_TOPIC, SUMMARY_TOPIC, forceplate_topic, leg_topic, reaction_topic)
 
 __all__ = [
     "MARKERS_TOPIC", "MARKERS_FILTERED_TOPIC", "MARKER_LABELS_TOPIC", "JOINT_STATES_TOPIC",
@@ -122,7 +133,8 @@ __all__ = [
     "rotation_to_quaternion", "read_recording", "recording_summary", "typestore", "check_recording",
     "recover_recording", "RecordingFileError", "RecordingCutShortError", "WRITER_LIBRARY",
     "written_by_legfoot", "check_recording_path", "FORCEPLATES_TOPIC", "FORCEPLATES_FILTERED_TOPIC",
-    "PLATE_POINT_DTYPE", "RecordedPlate", "read_recording_plates", "plate_rows",
+    "PLATE_POINT_DTYPE", "RecordedPlate", "read_recording_plates", "plate_rows", "REACTIONS_TOPIC",
+    "REACTION_CLOUD_FIELDS", "REACTION_POINT_DTYPE", "RecordedReactions", "read_recording_reactions",
 ]
 
 _QOS_LATCHED: Final = wire.LATCHED_QOS
@@ -258,6 +270,20 @@ def _plates(name: str, value: object, n: int | None) -> np.ndarray:
                                                                                           and arr.shape[0] != n):
         raise RecordingError(f"{name}: expected shape {want} (per plate force N, COP m, free moment N·m; P >= 1"
                              + ("" if n is None else ", one row per stamp") + f"), got {arr.shape}")
+    return arr
+
+
+def _reactions(name: str, value: object, n: int | None) -> np.ndarray:
+    """float64 ``(5, 9)`` (``n`` None) or ``(n, 5, 9)`` reaction rows (joint centre, force, moment)."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise RecordingError(f"{name}: expected numbers, got {type(value).__name__}") from None
+    shape = (len(REACTION_JOINTS), 9) if n is None else (n, len(REACTION_JOINTS), 9)
+    if arr.shape != shape:
+        raise RecordingError(f"{name}: expected shape {shape} (per joint of {list(REACTION_JOINTS)}: centre m, "
+                             "force N, moment N·m; wire.reaction_rows" + ("" if n is None else "; one per stamp")
+                             + f"), got {arr.shape}")
     return arr
 
 
@@ -658,22 +684,50 @@ class RecordingWriter:
         ``plate`` of point i is i + 1 (the last 4 bytes of a point are zero). See
         :data:`PLATE_POINT_DTYPE`.
         """
+        self._write_row_cloud(PLATE_CLOUD, _plates("plates", plates, None), stamp_ns, topic, frame_id)
+
+    def _write_row_cloud(self, layout: wire.RowCloud, rows: np.ndarray, stamp_ns: int, topic: str,
+                         frame_id: str) -> None:
+        """One cloud of ``layout`` (``wire.RowCloud``) of checked ``rows`` (W, layout.width),
+        serialized by rosbags (the batched writers' independent twin)."""
         stamp = _stamp(stamp_ns)
         topic = _check_topic(topic)
-        rows = _plates("plates", plates, None)
-        points = np.zeros(rows.shape[0], dtype=PLATE_POINT_DTYPE)
-        for c, name in enumerate(PLATE_POINT_DTYPE.names[:9]):
+        points = np.zeros(rows.shape[0], dtype=layout.dtype)
+        for c, name in enumerate(layout.values):
             points[name] = rows[:, c]
-        points["plate"] = np.arange(1, rows.shape[0] + 1, dtype=np.uint32)
+        points[layout.index] = np.arange(layout.first_index, layout.first_index + rows.shape[0], dtype=np.uint32)
         t = self._store.types
         field = t["sensor_msgs/msg/PointField"]
         fields = [field(name=name, offset=offset, datatype=datatype, count=count)
-                  for name, offset, datatype, count in PLATE_CLOUD_FIELDS]
-        step = PLATE_POINT_DTYPE.itemsize
+                  for name, offset, datatype, count in layout.fields]
+        step = layout.point_step
         msg = t[_CLOUD](header=self._header(stamp, frame_id), height=1, width=rows.shape[0], fields=fields,
                         is_bigendian=False, point_step=step, row_step=step * rows.shape[0],
                         data=np.frombuffer(points.tobytes(), dtype=np.uint8), is_dense=False)
         self._write(topic, _CLOUD, msg, stamp)
+
+    def write_reactions(self, reactions: np.ndarray, *, stamp_ns: int, topic: str = REACTIONS_TOPIC,
+                        frame_id: str = LAB_FRAME) -> None:
+        """Write the joint reactions of one frame as one ``sensor_msgs/msg/PointCloud2`` on
+        ``/legfoot/reactions`` (``REACTIONS_TOPIC``; a leg's of a both-legs graph on
+        ``wire.leg_topic(REACTIONS_TOPIC, side)``), what the dynamics node publishes.
+
+        ``reactions`` is ``(5, 9)``, one row per joint of :data:`REACTION_JOINTS` (mtp,
+        midtarsal, talocalcaneal, talocrural, knee; ``wire.reaction_rows`` makes them): the joint
+        centre (m), the force of the proximal on the distal body (N) and the moment (N·m; zero
+        at the foot joints, the knee moment at the knee), all in ``frame_id``. The cloud
+        (``wire.REACTION_CLOUD_FIELDS``, ``nodes.messages.reactions_cloud``): height 1, width 5,
+        little endian, is_dense False, point_step 80, row_step 400, fields:
+
+        ==========================================  ==========  ============  =====
+        x, y, z (the joint centre)                  0, 8, 16    FLOAT64 (8)   1
+        force_x, force_y, force_z                   24, 32, 40  FLOAT64 (8)   1
+        moment_x, moment_y, moment_z                48, 56, 64  FLOAT64 (8)   1
+        joint                                       72          UINT32 (6)    1
+        ==========================================  ==========  ============  =====
+
+        ``joint`` of point i is i (the last 4 bytes of a point are zero)."""
+        self._write_row_cloud(REACTIONS_CLOUD, _reactions("reactions", reactions, None), stamp_ns, topic, frame_id)
 
     def write_wrench(self, topic: str, *, stamp_ns: int, frame_id: str, force_n: np.ndarray,
                      torque_nm: np.ndarray) -> None:
@@ -830,6 +884,16 @@ class RecordingWriter:
         stamps = _stamps(stamps_ns)
         rows = _plates("plates", plates, len(stamps))
         self._write_rows(topic, _CLOUD, stamps, cdr_batch.plate_cloud(stamps, _text("frame_id", frame_id), rows))
+
+    def write_reactions_batch(self, reactions: np.ndarray, *, stamps_ns: np.ndarray, topic: str = REACTIONS_TOPIC,
+                              frame_id: str = LAB_FRAME) -> None:
+        """Write N reactions clouds (the layout of :meth:`write_reactions`): ``reactions``
+        ``(N, 5, 9)`` (per stamp and joint: centre m, force N, moment N·m, in ``frame_id``; NaN
+        kept), ``stamps_ns`` (N,) integer ns. The messages equal N :meth:`write_reactions` calls."""
+        topic = _check_topic(topic)
+        stamps = _stamps(stamps_ns)
+        rows = _reactions("reactions", reactions, len(stamps))
+        self._write_rows(topic, _CLOUD, stamps, cdr_batch.reaction_cloud(stamps, _text("frame_id", frame_id), rows))
 
     def write_poses_batch(self, *, stamps_ns: np.ndarray, frame_id: str, positions_m: np.ndarray,
                           quaternions_xyzw: np.ndarray, topic: str = SEGMENTS_TOPIC) -> None:
@@ -1011,11 +1075,13 @@ def recording_summary(path: str | PathLike) -> dict[str, Any]:
         {"path", "storage" ('mcap'), "version" (rosbag2 metadata version), "message_count",
          "start_ns", "end_ns" (first and last log time), "duration_ns", "duration_s",
          "topics": {topic: {"type", "count", "durability" ('transient_local', 'volatile', ...)}},
-         "plate_layout"}
+         "plate_layout", "reaction_layout"}
 
     ``plate_layout`` says how the force plates are recorded: ``"cloud"`` (``/legfoot/forceplates``,
     the graph's), ``"per_plate"`` (``/legfoot/forceplate<n>/wrench`` and ``cop`` only: a recording
-    made before the cloud) or None (no plates).
+    made before the cloud) or None (no plates); ``reaction_layout`` the joint reactions:
+    ``"cloud"`` (``/legfoot/reactions``, or a leg's ``/legfoot/<side>/reactions``), ``"per_joint"``
+    (``/legfoot/reaction/<joint>`` only: a recording made before the cloud) or None.
     """
     from rosbags.rosbag2 import Reader
     from ruamel.yaml import YAML
@@ -1040,9 +1106,12 @@ def recording_summary(path: str | PathLike) -> dict[str, Any]:
             version, storage = info.get("version"), info.get("storage_identifier")
     layout = ("cloud" if FORCEPLATES_TOPIC in topics else
               "per_plate" if any(wire.plate_number(t) is not None for t in topics) else None)
+    clouds, joints = zip(*(_reaction_topics(s) for s in (None, "right", "left")))
+    reactions = ("cloud" if any(t in topics for t in clouds) else
+                 "per_joint" if any(t in topics for ts in joints for t in ts) else None)
     return {"path": str(path), "storage": storage, "version": version, "message_count": count,
             "start_ns": start, "end_ns": end, "duration_ns": end - start, "duration_s": (end - start) / 1e9,
-            "topics": topics, "plate_layout": layout}
+            "topics": topics, "plate_layout": layout, "reaction_layout": reactions}
 
 
 def _cloud_positions(msg: Any, n_labels: int) -> np.ndarray:
@@ -1077,31 +1146,37 @@ class RecordedPlate:
     free_moment_nm: np.ndarray
 
 
-_PLATE_FIELDS = [(name, offset, datatype, count) for name, offset, datatype, count in PLATE_CLOUD_FIELDS]
+def _cloud_rows(layout: wire.RowCloud, msg: Any, where: str) -> np.ndarray:
+    """(N, layout.width) rows of a cloud of ``layout`` written as :class:`RecordingWriter` writes
+    them (row r is the point whose index field is ``layout.first_index`` + r; N the largest such
+    r + 1; a row without a point NaN)."""
+    fields = [(f.name, int(f.offset), int(f.datatype), int(f.count)) for f in msg.fields]
+    want = list(layout.fields)
+    if fields != want or bool(msg.is_bigendian) or int(msg.point_step) != layout.point_step:
+        raise RecordingError(f"{where}: expected a {layout.what} cloud of fields {[f[0] for f in want]} "
+                             f"({layout.point_step}-byte little-endian points), got fields {[f[0] for f in fields]} ({msg.point_step}-byte points"
+                             + (", big endian" if msg.is_bigendian else "") + ")")
+    count = int(msg.width) * int(msg.height)
+    data = msg.data.tobytes() if isinstance(msg.data, np.ndarray) else bytes(msg.data)
+    if len(data) < count * layout.point_step:
+        raise RecordingError(f"{where}: a {layout.what} cloud of {count} points holds {len(data)} bytes of data")
+    pts = np.frombuffer(data, dtype=layout.dtype, count=count)
+    row = pts[layout.index].astype(np.int64) - layout.first_index
+    if count and row.min() < 0:
+        first = layout.first_index
+        raise RecordingError(f"{where}: {layout.index} {int(row.min()) + first} in a {layout.what} cloud, expected "
+                             f"{first}, {first + 1}, ...")
+    out = np.full((int(row.max()) + 1 if count else 0, layout.width), np.nan)
+    for c, name in enumerate(layout.values):
+        out[row, c] = pts[name]
+    return out
 
 
 def _cloud_plates(msg: Any, where: str) -> np.ndarray:
     """(P, 9) plate rows (force, COP, free moment) of a force-plate cloud written as
     :meth:`RecordingWriter.write_plates` writes them (row n - 1 is the point whose ``plate`` is
     n; P the largest number; a plate without a point NaN)."""
-    fields = [(f.name, int(f.offset), int(f.datatype), int(f.count)) for f in msg.fields]
-    if fields != _PLATE_FIELDS or bool(msg.is_bigendian) or int(msg.point_step) != PLATE_POINT_DTYPE.itemsize:
-        raise RecordingError(f"{where}: expected a force-plate cloud of fields {[f[0] for f in _PLATE_FIELDS]} "
-                             f"(80-byte little-endian points, wire.PLATE_CLOUD_FIELDS), got fields "
-                             f"{[f[0] for f in fields]} ({msg.point_step}-byte points"
-                             + (", big endian" if msg.is_bigendian else "") + ")")
-    count = int(msg.width) * int(msg.height)
-    data = msg.data.tobytes() if isinstance(msg.data, np.ndarray) else bytes(msg.data)
-    if len(data) < count * PLATE_POINT_DTYPE.itemsize:
-        raise RecordingError(f"{where}: a force-plate cloud of {count} points holds {len(data)} bytes of data")
-    pts = np.frombuffer(data, dtype=PLATE_POINT_DTYPE, count=count)
-    number = pts["plate"].astype(np.int64)
-    if count and number.min() < 1:
-        raise RecordingError(f"{where}: plate number {int(number.min())} in a force-plate cloud, expected 1, 2, ...")
-    out = np.full((int(number.max()) if count else 0, 9), np.nan)
-    for c, name in enumerate(PLATE_POINT_DTYPE.names[:9]):
-        out[number - 1, c] = pts[name]
-    return out
+    return _cloud_rows(PLATE_CLOUD, msg, where)
 
 
 def _plate_topics(filtered: bool) -> tuple[str, str, str]:
@@ -1153,6 +1228,69 @@ def read_recording_plates(path: str | PathLike, *, filtered: bool = False) -> li
     the per-plate ``/legfoot/forceplate<n>/wrench`` and ``cop`` topics of recordings made before
     the cloud (or of a source asked for them); [] without plates."""
     return _recorded_plates(read_recording(path, topics=_plate_read_topics(filtered)), str(path), filtered)
+
+
+@dataclass(frozen=True)
+class RecordedReactions:
+    """The joint reactions of a recording (one leg), lab frame, per frame with kinetics and joint of
+    :data:`REACTION_JOINTS` (mtp, midtarsal, talocalcaneal, talocrural, knee): ``stamps_ns`` (N,)
+    header stamps, ``centres_m`` (N, 5, 3) the joint centres (m; NaN in a recording made before the
+    reactions cloud: its per-joint wrenches have no point), ``forces_n`` (N, 5, 3) the force of the
+    proximal on the distal body (N), ``moments_nm`` (N, 5, 3) (N·m; zero at the foot joints, the
+    knee moment at the knee). ``layout``: ``"cloud"`` (read from ``topic``, the reactions cloud),
+    ``"per_joint"`` (from the per-joint ``/legfoot/reaction/<joint>`` WrenchStamped of a recording
+    made before it; ``topic`` the first of them; a joint without a message at a stamp NaN) or None
+    (no reactions: N = 0)."""
+
+    topic: str | None
+    layout: str | None
+    stamps_ns: np.ndarray
+    centres_m: np.ndarray
+    forces_n: np.ndarray
+    moments_nm: np.ndarray
+
+
+def _reaction_topics(side: str | None) -> tuple[str, list[str]]:
+    """(the reactions cloud, the per-joint topics) of the graph's own leg or of ``side``'s."""
+    if side is None:
+        return REACTIONS_TOPIC, [reaction_topic(j) for j in REACTION_JOINTS]
+    return leg_topic(REACTIONS_TOPIC, side), [leg_topic(reaction_topic(j), side) for j in REACTION_JOINTS]
+
+
+def read_recording_reactions(path: str | PathLike, *, side: str | None = None) -> RecordedReactions:
+    """The joint reactions of a recording: from the reactions cloud ``/legfoot/reactions`` (of a
+    both-legs graph's ``side``: ``/legfoot/<side>/reactions``) when the recording has it, else from
+    the per-joint ``/legfoot/reaction/<joint>`` topics of recordings made before the cloud (or of a
+    dynamics node asked for them); frames in stamp order (:class:`RecordedReactions`). A cloud
+    that is not of the reactions layout is refused naming the recording, topic and message."""
+    cloud_topic, joint_topics = _reaction_topics(side)
+    rec = read_recording(path, topics=[cloud_topic, *joint_topics])
+    n_joints = len(REACTION_JOINTS)
+    clouds = rec.get(cloud_topic) or []
+    if clouds:
+        stamps = np.array([_header_ns(m) for _, m in clouds], dtype=np.int64)
+        order = np.argsort(stamps, kind="stable")
+        table = np.full((len(clouds), n_joints, 9), np.nan)
+        for k, i in enumerate(order):
+            rows = _cloud_rows(REACTIONS_CLOUD, clouds[i][1], f"{path}: {cloud_topic} message {i}")[:n_joints]
+            table[k, :len(rows)] = rows
+        return RecordedReactions(cloud_topic, "cloud", stamps[order], table[:, :, 0:3], table[:, :, 3:6],
+                                 table[:, :, 6:9])
+    present = [t for t in joint_topics if rec.get(t)]
+    if not present:
+        empty = np.zeros((0, n_joints, 3))
+        return RecordedReactions(None, None, np.zeros(0, dtype=np.int64), empty, empty.copy(), empty.copy())
+    per_joint = {t: ([_header_ns(m) for _, m in rec[t]],
+                     [[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,
+                       m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z] for _, m in rec[t]]) for t in present}
+    stamps = np.unique(np.concatenate([np.asarray(v[0], dtype=np.int64) for v in per_joint.values()]))
+    table = np.full((len(stamps), n_joints, 6), np.nan)
+    for j, t in enumerate(joint_topics):
+        if t in per_joint:
+            at = np.searchsorted(stamps, np.asarray(per_joint[t][0], dtype=np.int64))
+            table[at, j] = np.asarray(per_joint[t][1], dtype=float).reshape(-1, 6)
+    return RecordedReactions(present[0], "per_joint", stamps, np.full((len(stamps), n_joints, 3), np.nan),
+                             table[:, :, 0:3], table[:, :, 3:6])
 
 
 def read_recording_trial(path: str | PathLike) -> Trial:

@@ -13,8 +13,10 @@ Publishes (stamp = the frame's capture time): ``/legfoot/joint_states`` (JointSt
 the seven DOF, position rad, velocity rad/s, effort N·m in the sense of position, the ROS
 convention: ``conventions.joint_effort`` = -moment, results.csv keeping Winter's moment sign),
 ``/legfoot/joint_states/best_effort`` (best effort, keep last 1: the controller estimate, below),
-``/legfoot/reaction/<joint>`` for mtp, midtarsal, talocalcaneal, talocrural (force of the
-proximal on the distal body, N, lab frame) and knee (force and moment of the thigh on the leg),
+``/legfoot/reactions`` (PointCloud2, one point per joint: mtp, midtarsal, talocalcaneal,
+talocrural, at the joint centre, force of the proximal on the distal body, N, lab frame, and the
+knee, force and moment of the thigh on the leg; ``wire.REACTION_CLOUD_FIELDS``; with
+``reaction_topics`` true also one WrenchStamped per joint on ``/legfoot/reaction/<joint>``),
 ``/legfoot/segments`` (PoseArray of the six bodies), ``/legfoot/visualization`` (MarkerArray for
 rviz2/Foxglove, lab frame: :mod:`.visualization`; at most ``visualization_rate_hz`` frames per
 second of capture time, default 30, 0 = off; a frame without kinetics deletes the segments and
@@ -136,6 +138,9 @@ class DynamicsNode(FrameInputs, Node):
         d("upstream_settle_frames", -1, ParameterDescriptor(
             description="mode prefiltered: frames the upstream filter takes to settle after a restart (its "
                         "core.leg.settle_frames; -1 = as a causal filter at the stream's rate)", read_only=True))
+        d("reaction_topics", False, ParameterDescriptor(
+            description=f"also publish each joint's reaction as a WrenchStamped of its own ({wire.reaction_topic('knee')}, "
+                        f"...: 5 messages per frame more; the cloud {wire.REACTIONS_TOPIC} always)", read_only=True))
         d("visualization_rate_hz", 30.0, ParameterDescriptor(
             description=f"at most this many MarkerArrays per second of capture time on {wire.VISUALIZATION_TOPIC} "
                         "(0 = off)",
@@ -221,13 +226,15 @@ class DynamicsNode(FrameInputs, Node):
                                         reliable)
         self.pub_js = self.create_publisher(mm.JointState, out(wire.JOINT_STATES_TOPIC), reliable)
         self.pub_fast = self.create_publisher(mm.JointState, out(wire.JOINT_STATES_BEST_EFFORT_TOPIC), fast)
+        self.pub_reactions = self.create_publisher(mm.PointCloud2, out(wire.REACTIONS_TOPIC), reliable)
         self.pub_reaction = {j: self.create_publisher(mm.WrenchStamped, out(reaction_topic(j)), reliable)
-                             for j in wire.REACTION_JOINTS}
+                             for j in wire.REACTION_JOINTS} if p("reaction_topics") else {}
         self.pub_segments = self.create_publisher(mm.PoseArray, out(wire.SEGMENTS_TOPIC), reliable)
         self.pub_viz = (self.create_publisher(mm.MarkerArray, out(wire.VISUALIZATION_TOPIC), reliable)
                         if self.viz_rate.rate_hz > 0 else None)
         # outputs kept serialized, values rewritten in place per frame (messages.Serialized*)
         self._js_cdr = mm.SerializedJointState(list(wire.REPORTED_JOINTS))
+        self._reactions_cdr = mm.SerializedReactions()
         self._reaction_cdr = {j: mm.SerializedWrench() for j in self.pub_reaction}
         self._segments_cdr = mm.SerializedPoses(len(_BODY_ORIGIN))
         self.pub_diag = self.create_publisher(mm.DiagnosticArray, wire.DIAGNOSTICS_TOPIC, reliable)
@@ -510,9 +517,12 @@ class DynamicsNode(FrameInputs, Node):
             self.no_kinetics += 1
             return
         self.with_kinetics += 1
-        for j, name in enumerate(REACTION_JOINTS):
-            self.pub_reaction[name].publish(self._reaction_cdr[name].encode(r.reaction_forces[j], _ZERO3, stamp))
-        self.pub_reaction["knee"].publish(self._reaction_cdr["knee"].encode(r.knee_force, r.knee_moment, stamp))
+        self.pub_reactions.publish(self._reactions_cdr.encode(viz.joint_centres(r.q), r.reaction_forces, r.knee_force,
+                                                              r.knee_moment, stamp))
+        if self.pub_reaction:  # the per-joint wrenches, on request (reaction_topics)
+            for j, name in enumerate(REACTION_JOINTS):
+                self.pub_reaction[name].publish(self._reaction_cdr[name].encode(r.reaction_forces[j], _ZERO3, stamp))
+            self.pub_reaction["knee"].publish(self._reaction_cdr["knee"].encode(r.knee_force, r.knee_moment, stamp))
         positions = r.q.reshape(-1, 3)[_BODY_ORIGIN]
         quat = self.processor.model.frame_quaternions(r.q)[:6]
         self.pub_segments.publish(self._segments_cdr.encode(positions, quat, stamp))

@@ -12,6 +12,11 @@ recording look alike:
 * force plates of one camera frame: ``sensor_msgs/PointCloud2``, one point per plate, point_step
   80, float64 ``force_x/_y/_z`` (N), ``x``, ``y``, ``z`` (the COP, m), ``free_moment_x/_y/_z``
   (N·m) and uint32 ``plate`` (:data:`~legfoot_ros.wire.PLATE_CLOUD_FIELDS`);
+* joint reactions of one frame: ``sensor_msgs/PointCloud2``, one point per joint of
+  ``wire.REACTION_JOINTS``, point_step 80, float64 ``x``, ``y``, ``z`` (the joint centre, m),
+  ``force_x/_y/_z`` (N), ``moment_x/_y/_z`` (N·m) and uint32 ``joint``
+  (:data:`~legfoot_ros.wire.REACTION_CLOUD_FIELDS`); both are row clouds (``wire.RowCloud``:
+  :func:`row_cloud`, :func:`rows_from_cloud`, :func:`rows_from_raw`, :class:`SerializedRows`);
 * marker labels: ``std_msgs/String`` with the JSON text ``{"labels": [...], "frame_id": "lab"}``;
 * plate wrenches ``geometry_msgs/WrenchStamped`` (ground on foot, N, and the free moment, N·m, at
   the COP), COPs ``geometry_msgs/PointStamped`` (m), joint states ``sensor_msgs/JointState``
@@ -56,8 +61,10 @@ __all__ = [
     "joint_state_from_msg", "poses_msg", "poses_from_msg", "diagnostics_msg", "diagnostics_from_msg",
     "string_msg", "message_class", "message_type_name", "header_of_raw", "wrench_from_raw", "point_from_raw",
     "cloud_from_raw", "SerializedMessage", "SerializedWrench", "SerializedPoint", "SerializedJointState",
-    "SerializedPoses", "SerializedCloud", "SerializedPlates", "plates_cloud", "plates_from_cloud",
-    "plates_from_raw", "with_stamp", "HEADER_FIRST_TYPES", "marker_array_msg", "marker_array_cdr", "marker_array_stamp_from_raw", "MarkerArray",
+    "SerializedPoses", "SerializedCloud", "SerializedRows", "SerializedPlates", "SerializedReactions", "row_cloud",
+    "rows_from_cloud", "rows_from_raw", "plates_cloud", "plates_from_cloud", "plates_from_raw", "reactions_cloud",
+    "reactions_from_cloud", "reactions_from_raw", "with_stamp", "HEADER_FIRST_TYPES", "marker_array_msg",
+    "marker_array_cdr", "marker_array_stamp_from_raw", "MarkerArray",
 ]
 
 _NS = 10**9
@@ -196,26 +203,107 @@ def markers_from_cloud(msg: Any, n_labels: int | None = None) -> np.ndarray:
     return out
 
 
-def plates_cloud(plates: np.ndarray, stamp_ns: int, frame_id: str = LAB_FRAME) -> PointCloud2:
-    """The force-plate cloud of one camera frame: ``plates`` (P, 9) per plate force (N), COP (m),
-    free moment (N·m), lab frame, NaN where unknown; point i is plate i + 1."""
-    p = np.asarray(plates, dtype=float)
-    if p.ndim != 2 or p.shape[1] != 9:
-        raise MessageError(f"plates: expected shape (P, 9) (force, COP, free moment), got {p.shape}")
-    points = np.zeros(p.shape[0], dtype=PLATE_POINT_DTYPE)
-    for c, name in enumerate(PLATE_POINT_DTYPE.names[:9]):
-        points[name] = p[:, c]
-    points["plate"] = np.arange(1, p.shape[0] + 1, dtype=np.uint32)
+def row_cloud(layout: wire.RowCloud, rows: np.ndarray, stamp_ns: int, frame_id: str = LAB_FRAME,
+              what: str = "rows") -> PointCloud2:
+    """A cloud of ``layout`` (:class:`legfoot_ros.wire.RowCloud`, e.g. ``wire.PLATE_CLOUD``): ``rows``
+    (N, layout.width) float64, NaN kept; point i holds row i and index ``layout.first_index`` + i.
+    ``what`` names the rows in an error."""
+    r = np.asarray(rows, dtype=float)
+    if r.ndim != 2 or r.shape[1] != layout.width:
+        raise MessageError(f"{what}: expected shape (N, {layout.width}) ({', '.join(layout.values)}), got {r.shape}")
+    points = np.zeros(r.shape[0], dtype=layout.dtype)
+    for c, name in enumerate(layout.values):
+        points[name] = r[:, c]
+    points[layout.index] = np.arange(layout.first_index, layout.first_index + r.shape[0], dtype=np.uint32)
     msg = PointCloud2()
     msg.header = header(stamp_ns, frame_id)
-    msg.height, msg.width = 1, p.shape[0]
-    msg.fields = [PointField(name=n, offset=o, datatype=d, count=c) for n, o, d, c in PLATE_CLOUD_FIELDS]
+    msg.height, msg.width = 1, r.shape[0]
+    msg.fields = [PointField(name=n, offset=o, datatype=d, count=c) for n, o, d, c in layout.fields]
     msg.is_bigendian = False
-    msg.point_step = PLATE_POINT_DTYPE.itemsize
-    msg.row_step = PLATE_POINT_DTYPE.itemsize * p.shape[0]
+    msg.point_step = layout.point_step
+    msg.row_step = layout.point_step * r.shape[0]
     msg.data = points.tobytes()
     msg.is_dense = False
     return msg
+
+
+def rows_from_cloud(layout: wire.RowCloud, msg: Any, n_rows: int | None = None) -> np.ndarray:
+    """(N, layout.width) float64 rows of a cloud of ``layout`` (rclpy or rosbags message, any
+    endianness, field order and numeric datatypes with the layout's names). Row r is the point
+    whose index field is ``layout.first_index`` + r (point order without that field); N is
+    ``n_rows`` if given, else the largest index - first_index + 1. A row without a point is NaN,
+    a point beyond N left out."""
+    fields = {f.name: f for f in msg.fields}
+    names = list(layout.values)
+    what = f"{layout.what} PointCloud2"
+    missing = [n for n in names if n not in fields]
+    if missing:
+        raise MessageError(f"{what}: no field(s) {missing}; fields are {sorted(fields)}")
+    endian = ">" if msg.is_bigendian else "<"
+    formats, offsets = [], []
+    wanted = names + ([layout.index] if layout.index in fields else [])
+    for name in wanted:
+        f = fields[name]
+        code = _FIELD_DTYPES.get(int(f.datatype))
+        if code is None or int(f.count) != 1:
+            raise MessageError(f"{what} field {name!r}: unsupported datatype {f.datatype} / count {f.count}")
+        formats.append(endian + code)
+        offsets.append(int(f.offset))
+    step = int(msg.point_step)
+    n_points = int(msg.width) * int(msg.height)
+    dtype = np.dtype({"names": wanted, "formats": formats, "offsets": offsets, "itemsize": step})
+    raw = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data.tobytes(), dtype=np.uint8)
+    if raw.size < n_points * step:
+        raise MessageError(f"{what}: data holds {raw.size} bytes, expected {n_points} points x {step}")
+    points = raw[: n_points * step].view(dtype)
+    first = layout.first_index
+    row = (points[layout.index].astype(np.int64) - first) if layout.index in wanted else np.arange(n_points)
+    if row.size and row.min() < 0:
+        raise MessageError(f"{what}: {layout.index} {int(row.min()) + first}, expected {first}, {first + 1}, ...")
+    n = int(n_rows) if n_rows is not None else (int(row.max()) + 1 if row.size else 0)
+    out = np.full((n, layout.width), np.nan)
+    keep = row < n
+    for c, name in enumerate(names):
+        out[row[keep], c] = points[name][keep]
+    return out
+
+
+_ROW_LAYOUTS: dict[tuple[str, int], tuple[bytes, int, int]] = {}
+"""Row clouds of our own layouts seen so far: (layout.what, size of the body after the header) ->
+(the layout bytes from height to the data length, points, offset of the points after the
+header) (as ``_OWN_LAYOUTS``)."""
+
+
+def rows_from_raw(layout: wire.RowCloud, raw: bytes, n_rows: int | None = None) -> tuple[int, np.ndarray]:
+    """(stamp ns, rows) of a serialized cloud of ``layout`` (as :func:`rows_from_cloud`; a cloud of
+    the layout of :func:`row_cloud` is read without parsing its fields again)."""
+    body = _cdr_body(raw, "PointCloud2")
+    stamp, o = _after_header(body)
+    o = _align(o, 4)
+    known = _ROW_LAYOUTS.get((layout.what, len(body) - o))
+    if known is not None and body[o:o + len(known[0])] == known[0] and (n_rows is None or n_rows == known[1]):
+        pts = np.frombuffer(body, dtype=layout.dtype, count=known[1], offset=o + known[2])
+        if np.array_equal(pts[layout.index], np.arange(layout.first_index, layout.first_index + known[1])):
+            step, width = layout.point_step, layout.width
+            return stamp, pts.view(np.uint8).reshape(known[1], step)[:, :8 * width].copy().view("<f8").astype(float)
+    cloud = _RawCloud(raw)
+    f = cloud.fields
+    if ([(x.name, x.offset, x.datatype, x.count) for x in f] == list(layout.fields) and not cloud.is_bigendian
+            and int(cloud.point_step) == layout.point_step and int(cloud.height) == 1 and len(_ROW_LAYOUTS) < 64):
+        full = memoryview(raw)[4:]
+        start = cloud.data_start
+        _ROW_LAYOUTS[(layout.what, len(full) - cloud.layout_start)] = (
+            bytes(full[cloud.layout_start:start]), int(cloud.width), start - cloud.layout_start)
+    return cloud.header, rows_from_cloud(layout, cloud, n_rows)
+
+
+def plates_cloud(plates: np.ndarray, stamp_ns: int, frame_id: str = LAB_FRAME) -> PointCloud2:
+    """The force-plate cloud of one camera frame (``wire.PLATE_CLOUD``): ``plates`` (P, 9) per
+    plate force (N), COP (m), free moment (N·m), lab frame, NaN where unknown; point i is plate i + 1."""
+    p = np.asarray(plates, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 9:
+        raise MessageError(f"plates: expected shape (P, 9) (force, COP, free moment), got {p.shape}")
+    return row_cloud(wire.PLATE_CLOUD, p, stamp_ns, frame_id, "plates")
 
 
 def plates_from_cloud(msg: Any, n_plates: int | None = None) -> np.ndarray:
@@ -224,37 +312,37 @@ def plates_from_cloud(msg: Any, n_plates: int | None = None) -> np.ndarray:
     :data:`~legfoot_ros.wire.PLATE_CLOUD_FIELDS`). Row n - 1 is the point whose ``plate`` is n
     (point order without that field); P is ``n_plates`` if given, else the largest plate number.
     A plate without a point, or beyond P, is NaN / left out."""
-    fields = {f.name: f for f in msg.fields}
-    names = list(PLATE_POINT_DTYPE.names[:9])
-    missing = [n for n in names if n not in fields]
-    if missing:
-        raise MessageError(f"force-plate PointCloud2: no field(s) {missing}; fields are {sorted(fields)}")
-    endian = ">" if msg.is_bigendian else "<"
-    formats, offsets = [], []
-    wanted = names + (["plate"] if "plate" in fields else [])
-    for name in wanted:
-        f = fields[name]
-        code = _FIELD_DTYPES.get(int(f.datatype))
-        if code is None or int(f.count) != 1:
-            raise MessageError(f"force-plate PointCloud2 field {name!r}: unsupported datatype {f.datatype} / count {f.count}")
-        formats.append(endian + code)
-        offsets.append(int(f.offset))
-    step = int(msg.point_step)
-    n_points = int(msg.width) * int(msg.height)
-    dtype = np.dtype({"names": wanted, "formats": formats, "offsets": offsets, "itemsize": step})
-    raw = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data.tobytes(), dtype=np.uint8)
-    if raw.size < n_points * step:
-        raise MessageError(f"force-plate PointCloud2: data holds {raw.size} bytes, expected {n_points} points x {step}")
-    points = raw[: n_points * step].view(dtype)
-    number = points["plate"].astype(np.int64) if "plate" in wanted else np.arange(1, n_points + 1)
-    if number.size and number.min() < 1:
-        raise MessageError(f"force-plate PointCloud2: plate number {int(number.min())}, expected 1, 2, ...")
-    p = int(n_plates) if n_plates is not None else (int(number.max()) if number.size else 0)
-    out = np.full((p, 9), np.nan)
-    keep = number <= p
-    for c, name in enumerate(names):
-        out[number[keep] - 1, c] = points[name][keep]
-    return out
+    return rows_from_cloud(wire.PLATE_CLOUD, msg, n_plates)
+
+
+def plates_from_raw(raw: bytes, n_plates: int | None = None) -> tuple[int, np.ndarray]:
+    """(stamp ns, (P, 9) plates) of a serialized force-plate cloud (as :func:`plates_from_cloud`;
+    a cloud of the layout of :func:`plates_cloud` is read without parsing its fields again)."""
+    return rows_from_raw(wire.PLATE_CLOUD, raw, n_plates)
+
+
+def reactions_cloud(rows: np.ndarray, stamp_ns: int, frame_id: str = LAB_FRAME) -> PointCloud2:
+    """The reactions cloud of one frame (``wire.REACTIONS_CLOUD``): ``rows`` (5, 9) per joint of
+    ``wire.REACTION_JOINTS`` its centre (m), force of the proximal on the distal body (N) and
+    moment (N·m), lab frame (``wire.reaction_rows``); point i is joint i."""
+    r = np.asarray(rows, dtype=float)
+    if r.shape != (len(wire.REACTION_JOINTS), 9):
+        raise MessageError(f"reactions: expected shape ({len(wire.REACTION_JOINTS)}, 9) (per joint of "
+                           f"{list(wire.REACTION_JOINTS)}: centre, force, moment), got {r.shape}")
+    return row_cloud(wire.REACTIONS_CLOUD, r, stamp_ns, frame_id, "reactions")
+
+
+def reactions_from_cloud(msg: Any) -> np.ndarray:
+    """(5, 9) per joint of ``wire.REACTION_JOINTS``: centre (m), force (N), moment (N·m) from a
+    reactions cloud (rclpy or rosbags message, any endianness and field order with the names of
+    :data:`~legfoot_ros.wire.REACTION_CLOUD_FIELDS`; row j is the point whose ``joint`` is j, a
+    joint without a point NaN)."""
+    return rows_from_cloud(wire.REACTIONS_CLOUD, msg, len(wire.REACTION_JOINTS))
+
+
+def reactions_from_raw(raw: bytes) -> tuple[int, np.ndarray]:
+    """(stamp ns, (5, 9) rows) of a serialized reactions cloud (as :func:`reactions_from_cloud`)."""
+    return rows_from_raw(wire.REACTIONS_CLOUD, raw, len(wire.REACTION_JOINTS))
 
 
 def labels_msg(labels: Sequence[str], frame_id: str = LAB_FRAME, plate_outlines: Sequence | None = None) -> String:
@@ -604,32 +692,6 @@ def point_from_raw(raw: bytes) -> tuple[int, np.ndarray]:
     return stamp, np.frombuffer(body, dtype="<f8", count=3, offset=_align(o, 8)).copy()
 
 
-_PLATE_LAYOUTS: dict[int, tuple[bytes, int, int]] = {}
-"""Force-plate clouds of our own layout seen so far (as ``_OWN_LAYOUTS``)."""
-
-
-def plates_from_raw(raw: bytes, n_plates: int | None = None) -> tuple[int, np.ndarray]:
-    """(stamp ns, (P, 9) plates) of a serialized force-plate cloud (as :func:`plates_from_cloud`;
-    a cloud of the layout of :func:`plates_cloud` is read without parsing its fields again)."""
-    body = _cdr_body(raw, "PointCloud2")
-    stamp, o = _after_header(body)
-    o = _align(o, 4)
-    known = _PLATE_LAYOUTS.get(len(body) - o)
-    if known is not None and body[o:o + len(known[0])] == known[0] and (n_plates is None or n_plates == known[1]):
-        pts = np.frombuffer(body, dtype=PLATE_POINT_DTYPE, count=known[1], offset=o + known[2])
-        if np.array_equal(pts["plate"], np.arange(1, known[1] + 1)):
-            return stamp, pts.view(np.uint8).reshape(known[1], 80)[:, :72].copy().view("<f8").astype(float)
-    cloud = _RawCloud(raw)
-    f = cloud.fields
-    if ([(x.name, x.offset, x.datatype, x.count) for x in f] == list(PLATE_CLOUD_FIELDS) and not cloud.is_bigendian
-            and int(cloud.point_step) == 80 and int(cloud.height) == 1 and len(_PLATE_LAYOUTS) < 64):
-        full = memoryview(raw)[4:]
-        start = cloud.data_start
-        _PLATE_LAYOUTS[len(full) - cloud.layout_start] = (bytes(full[cloud.layout_start:start]), int(cloud.width),
-                                                           start - cloud.layout_start)
-    return cloud.header, plates_from_cloud(cloud, n_plates)
-
-
 class _Field(NamedTuple):
     """A PointField of a serialized cloud (the attributes :func:`markers_from_cloud` reads)."""
 
@@ -836,27 +898,61 @@ class SerializedPoses(SerializedMessage):
         return self._stamped(stamp_ns)
 
 
-class SerializedPlates(SerializedMessage):
-    """A force-plate cloud of :func:`plates_cloud` (P plates) kept serialized."""
+class SerializedRows(SerializedMessage):
+    """A cloud of ``layout`` (:func:`row_cloud`: ``n_rows`` rows of a :class:`legfoot_ros.wire.RowCloud`)
+    kept serialized; :attr:`values` is the (n_rows, layout.width) float64 view of its rows."""
 
-    __slots__ = ("_values", "width")
+    __slots__ = ("values", "width")
 
-    def __init__(self, n_plates: int, frame_id: str = LAB_FRAME) -> None:
-        n = int(n_plates)
+    def __init__(self, layout: wire.RowCloud, n_rows: int, frame_id: str = LAB_FRAME) -> None:
+        n = int(n_rows)
         if n < 1:
-            raise MessageError(f"n_plates: expected >= 1, got {n_plates!r}")
-        pattern = np.arange(1, 9 * n + 1, dtype=float).reshape(n, 9) * -1.0e300
-        super().__init__(plates_cloud(pattern, 0, frame_id), [])
+            raise MessageError(f"{layout.what} PointCloud2: expected >= 1 rows, got {n_rows!r}")
+        k = layout.width
+        pattern = np.arange(1, k * n + 1, dtype=float).reshape(n, k) * -1.0e300
+        super().__init__(row_cloud(layout, pattern, 0, frame_id), [])
         key = pattern[0].astype("<f8").tobytes()
         at = self._buf.find(key)
         if at < 0 or self._buf.find(key, at + 1) >= 0:
-            raise MessageError(f"force-plate PointCloud2: the data of {n} plates not found once in its serialization")
+            raise MessageError(f"{layout.what} PointCloud2: the data of {n} rows not found once in its serialization")
         self.width = n
-        self._values = np.frombuffer(self._buf, dtype="<f8", count=10 * n, offset=at).reshape(n, 10)[:, :9]
+        step = layout.point_step // 8
+        self.values = np.frombuffer(self._buf, dtype="<f8", count=step * n, offset=at).reshape(n, step)[:, :k]
+
+    def encode_rows(self, rows: Any, stamp_ns: int) -> bytes:
+        """``rows`` (n_rows, layout.width), NaN kept."""
+        self.values[:] = rows
+        return self._stamped(stamp_ns)
+
+
+class SerializedPlates(SerializedRows):
+    """A force-plate cloud of :func:`plates_cloud` (P plates) kept serialized."""
+
+    __slots__ = ()
+
+    def __init__(self, n_plates: int, frame_id: str = LAB_FRAME) -> None:
+        if int(n_plates) < 1:
+            raise MessageError(f"n_plates: expected >= 1, got {n_plates!r}")
+        super().__init__(wire.PLATE_CLOUD, n_plates, frame_id)
 
     def encode(self, plates: Any, stamp_ns: int) -> bytes:
         """``plates`` (P, 9): force N, COP m, free moment N·m per plate (NaN kept)."""
-        self._values[:] = plates
+        return self.encode_rows(plates, stamp_ns)
+
+
+class SerializedReactions(SerializedRows):
+    """The reactions cloud of :func:`reactions_cloud` (the five joints) kept serialized."""
+
+    __slots__ = ()
+
+    def __init__(self, frame_id: str = LAB_FRAME) -> None:
+        super().__init__(wire.REACTIONS_CLOUD, len(wire.REACTION_JOINTS), frame_id)
+
+    def encode(self, centres_m: Any, reaction_forces_n: Any, knee_force_n: Any, knee_moment_nm: Any,
+               stamp_ns: int) -> bytes:
+        """The reactions of one frame (``wire.reaction_rows``, written in place): joint centres
+        (5, 3) m, the foot joints' forces (4, 3) N, the knee force (3,) N and moment (3,) N·m."""
+        wire.reaction_rows(centres_m, reaction_forces_n, knee_force_n, knee_moment_nm, out=self.values)
         return self._stamped(stamp_ns)
 
 

@@ -14,7 +14,8 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   documents, start-up control; ``[""]`` excludes nothing).
   The known topics of the wire contract that match (``wire.graph_topics``: markers, labels, the
   plate cloud ``/legfoot/forceplates`` and its filtered copy, the per-plate topics of plates
-  1..8 (published only on request) and their filtered versions, joint states, reactions,
+  1..8 (published only on request) and their filtered versions, joint states, the reactions
+  cloud ``/legfoot/reactions`` and the per-joint reaction topics (published only on request),
   segments, visualization, summary, done topics, diagnostics) are subscribed at once, each with
   its contract QoS, so nothing is lost to discovery; other matching topics of a supported type are subscribed when they appear in the
   graph (checked every second).
@@ -52,7 +53,7 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
 * ``poll_period_ms`` (10): the stream topics (all but the latched ones) are subscribed on a
   second node, ``legfoot_recorder_streams``, that is never spun; a timer takes what they hold
   every ``poll_period_ms`` and writes it in stamp order. The recorder then wakes 100 times a
-  second instead of for each of the ~15 messages of a frame, which leaves the CPU to the
+  second instead of for each of the 7-10 messages of a frame, which leaves the CPU to the
   latency-critical nodes (at 1000 Hz frames it halves its share). 0: a callback per message.
   ``qos_depth`` must hold a poll period of messages.
 
@@ -65,7 +66,9 @@ its first marker's stamp). Marker clouds wait for the labels of ``/legfoot/marke
 clouds that arrive before them are held (decoded) and written after them, and the labels are
 logged no later than the first cloud. The force-plate clouds (``/legfoot/forceplates``,
 ``/filtered``: every plate of a frame in one message) and the per-plate topics, when a source
-publishes them, are written as received. DiagnosticArray and String are decoded and written
+publishes them, are written as received; so are the reactions clouds (``/legfoot/reactions`` and a
+leg's ``/legfoot/<side>/reactions``: every joint of a frame in one message, :data:`REACTION_CLOUDS`,
+not marker clouds: they never wait for the labels) and the per-joint reaction wrenches. DiagnosticArray and String are decoded and written
 with the writer's typed methods. The latched topics of the contract (``wire.LATCHED_TOPICS``:
 the labels, ``/legfoot/summary``, the done topics) are subscribed transient local.
 
@@ -140,6 +143,9 @@ RAW_TYPES = frozenset({wire.POINT_CLOUD2, wire.WRENCH_STAMPED, wire.POINT_STAMPE
 header; a MarkerArray's from its first marker's header, the receive time for an empty one);
 what the rerun recording shows is decoded from the same bytes."""
 PLATE_CLOUDS = (wire.FORCEPLATES_TOPIC, wire.FORCEPLATES_FILTERED_TOPIC)
+REACTION_CLOUDS = (wire.REACTIONS_TOPIC, *(wire.leg_topic(wire.REACTIONS_TOPIC, side) for side in ("right", "left")))
+"""The reactions clouds (the graph's dynamics node's, and each leg's of a both-legs graph):
+written as received, never held for the marker labels."""
 RERUN_PLATE_PERIOD_NS = 5_000_000
 """At most one GRF arrow (and Fz sample) per plate per this much capture time in the rerun
 recording (plates may stream at 1-2 kHz)."""
@@ -252,7 +258,7 @@ class RecorderNode(Node):
         self._streams: Node | None = None
         if poll_ms > 0:
             # a second node, never spun: its subscriptions are taken by the _poll timer, so the
-            # recorder does not wake for each of the ~15 messages of a frame (CPU the graph's
+            # recorder does not wake for each of the 7-10 messages of a frame (CPU the graph's
             # latency-critical nodes need on a small machine)
             self._streams = rclpy.create_node(NODE_NAME + "_streams", context=self.context)
             self.create_timer(poll_ms * 1e-3, self._poll)
@@ -445,6 +451,8 @@ class RecorderNode(Node):
         if topic == MARKER_LABELS_TOPIC:
             return self._on_labels
         if msgtype == wire.POINT_CLOUD2:
+            if topic in REACTION_CLOUDS:
+                return self._on_reactions_raw
             return self._on_plates_raw if topic in PLATE_CLOUDS else self._on_cloud_raw
         return {wire.WRENCH_STAMPED: self._on_wrench_raw, wire.POINT_STAMPED: self._on_point_raw,
                 wire.JOINT_STATE: self._on_joints_raw, wire.POSE_ARRAY: self._on_poses_raw,
@@ -503,6 +511,10 @@ class RecorderNode(Node):
             _, plates = mm.plates_from_raw(raw)
             for n, row in enumerate(plates, start=1):
                 self._rerun_plate(stamp, n, row[0:3], row[3:6])
+
+    def _on_reactions_raw(self, topic: str, raw: bytes) -> None:
+        """A serialized reactions cloud (every joint of a frame): written as received."""
+        self._write_raw(topic, wire.POINT_CLOUD2, raw)
 
     def _rerun_plate(self, stamp: int, n: int, force: np.ndarray, cop: np.ndarray) -> None:
         """Plate ``n``'s GRF into the rerun recording, at most once per plate per

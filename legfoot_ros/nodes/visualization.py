@@ -32,7 +32,7 @@ from ..wire import LAB_FRAME, REACTION_JOINTS
 __all__ = ["VisualizationError", "MarkerSpec", "ARROW", "LINE_LIST", "SPHERE_LIST", "ADD", "DELETE",
            "GRF_ARROW_M_PER_N", "REACTION_ARROW_M_PER_N", "SEGMENT_LINES", "JOINT_POINT_SLOTS",
            "NS_MARKERS", "NS_SEGMENTS", "NS_GRF", "NS_REACTION", "LIFETIME_PERIODS", "lifetime_s",
-           "frame_markers", "points_of", "RateLimiter"]
+           "frame_markers", "points_of", "joint_centres", "RateLimiter"]
 
 
 class VisualizationError(ValueError):
@@ -121,6 +121,13 @@ def points_of(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     (63,), m, lab frame."""
     p = _shape("q", q, (3 * len(SLOTS),)).reshape(-1, 3)
     return p[_LINE_SLOTS], p[_JOINT_SLOTS]
+
+
+def joint_centres(q: np.ndarray) -> np.ndarray:
+    """The joint centres (5, 3) of :data:`JOINT_POINT_SLOTS` in ``wire.REACTION_JOINTS`` order of a
+    solved configuration ``q`` (63,), m, lab frame: where the reaction arrows start, and the
+    points of the reactions cloud."""
+    return _shape("q", q, (3 * len(SLOTS),)).reshape(-1, 3)[_JOINT_SLOTS]
 
 
 def frame_markers(markers_m: np.ndarray, *, q: np.ndarray | None = None, cop_m: np.ndarray | None = None,
