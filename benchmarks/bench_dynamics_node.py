@@ -64,6 +64,12 @@ def main() -> int:
     try:
         for _ in range(args.repeats):
             node = DynamicsNode()
+            sent: dict[str, int] = {}
+            for pub in node.publishers:  # count what each output publishes (a call's overhead: ~0.1 us)
+                def counted(msg, _publish=pub.publish, _topic=pub.topic_name):
+                    sent[_topic] = sent.get(_topic, 0) + 1
+                    _publish(msg)
+                pub.publish = counted
             for _topic, msg in playlist.latched_messages():
                 node._on_labels(msg)
             inputs = [(node._on_markers_raw if topic == MARKERS_TOPIC else node._on_plates_raw, raw)
@@ -86,9 +92,12 @@ def main() -> int:
     finally:
         rclpy.try_shutdown()
     us = 1e6 * np.array(per_frame)
+    streams = {t: n for t, n in sent.items() if n > 2}  # per-frame outputs (not ready/done/diagnostics)
     print(f"dynamics node, mode {args.mode}, {len(frames)} frames of {args.trial / 'synthetic_walk.tsv'} "
           f"({kinetic} with kinetics), "
           f"{os.cpu_count()} CPUs: {np.median(us):.0f} us per frame (passes: {', '.join(f'{u:.0f}' for u in us)})")
+    print(f"  messages published per frame: {sum(streams.values()) / len(frames):.2f} "
+          f"({', '.join(f'{t} {n}' for t, n in sorted(streams.items()))})")
     return 0
 
 

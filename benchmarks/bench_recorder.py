@@ -1,16 +1,18 @@
 """The recorder's CPU per camera frame, on a fixed message mix (independent of the graph).
 
 Run:  .venv/bin/python benchmarks/bench_recorder.py [--layout cloud|per-plate] [--side both|right]
-                                                   [--rate 300] [--seconds 10] [--plates 4] [--no-rrd]
-                                                   [--dds] [--json]
+                                                   [--reactions cloud|per-joint] [--rate 300] [--seconds 10]
+                                                   [--plates 4] [--no-rrd] [--dds] [--json]
 
 The mix is what the graph sends per camera frame: the marker cloud (26 points) and its filtered
 copy; the force plates either as the plate cloud ``/legfoot/forceplates`` and its filtered copy
 (``--layout cloud``, 2 messages) or as the per-plate topics (``per-plate``: a wrench and a COP
 per plate, raw and filtered, 4 per plate); per leg (``--side both``: ``/legfoot/right/...`` and
 ``/legfoot/left/...``; ``right``: the graph's own topics, which the rerun recording shows) the
-joint state, the segment poses and five reaction wrenches; the labels once and diagnostics at
-1 Hz. Values come from the synthetic walk (``legfoot_ros.synth``, plates resampled to the frames,
+joint state, the segment poses and the joint reactions, either as the reactions cloud
+``/legfoot/reactions`` (``--reactions cloud``, 1 message) or as five reaction wrenches
+(``per-joint``, what the dynamics node published before the cloud); the labels once and
+diagnostics at 1 Hz. Values come from the synthetic walk (``legfoot_ros.synth``, plates resampled to the frames,
 copied to ``--plates``), so the plates are loaded and unloaded as in a walk.
 
 Two ways, both with the rerun recording on (``--no-rrd``: off):
@@ -29,7 +31,8 @@ Two ways, both with the rerun recording on (``--no-rrd``: off):
   the frames it recorded. ROS_DOMAIN_ID from the environment (set one of your own).
 
 The module under test is whatever ``legfoot_ros`` imports (``PYTHONPATH=/other/checkout`` times
-another version; a recorder without the plate cloud needs ``--layout per-plate``).
+another version; a recorder without the plate cloud needs ``--layout per-plate``, one without
+the reactions cloud ``--reactions per-joint``).
 """
 
 from __future__ import annotations
@@ -84,8 +87,9 @@ def frame_arrays(rate_hz: float, seconds: float, n_plates: int) -> dict[str, np.
             "reactions": np.tile(np.sin(phase)[:, :, None], (1, 5, 6)) * 300.0}
 
 
-def message_mix(rate_hz: float, seconds: float, n_plates: int, layout: str, side: str,
-                t0_ns: int) -> tuple[list[list[tuple[str, bytes]]], dict[str, str], list[tuple[str, bytes]]]:
+def message_mix(rate_hz: float, seconds: float, n_plates: int, layout: str, side: str, t0_ns: int,
+                reactions: str = "cloud") -> tuple[list[list[tuple[str, bytes]]], dict[str, str],
+                                                   list[tuple[str, bytes]]]:
     """(per frame the (topic, CDR bytes) it sends, topic -> type, the latched messages)."""
     from rclpy.serialization import serialize_message
 
@@ -96,6 +100,7 @@ def message_mix(rate_hz: float, seconds: float, n_plates: int, layout: str, side
     cloud, plates = mm.SerializedCloud(26), mm.SerializedPlates(n_plates)
     wrench, point = mm.SerializedWrench(), mm.SerializedPoint()
     joints, poses = mm.SerializedJointState(DOFS), mm.SerializedPoses(6)
+    reactions_cdr = mm.SerializedRows(wire.REACTIONS_CLOUD, 5) if reactions == "cloud" else None
     legs = [None] if side == "right" else ["right", "left"]
 
     def leg(topic: str, s: str | None) -> str:
@@ -112,8 +117,11 @@ def message_mix(rate_hz: float, seconds: float, n_plates: int, layout: str, side
     for s in legs:
         types[leg(wire.JOINT_STATES_TOPIC, s)] = wire.JOINT_STATE
         types[leg(wire.SEGMENTS_TOPIC, s)] = wire.POSE_ARRAY
-        for j in wire.REACTION_JOINTS:
-            types[leg(wire.reaction_topic(j), s)] = wire.WRENCH_STAMPED
+        if reactions == "cloud":
+            types[leg(wire.REACTIONS_TOPIC, s)] = wire.POINT_CLOUD2
+        else:
+            for j in wire.REACTION_JOINTS:
+                types[leg(wire.reaction_topic(j), s)] = wire.WRENCH_STAMPED
     types[wire.DIAGNOSTICS_TOPIC] = wire.DIAGNOSTIC_ARRAY
     frames = []
     period = 1e9 / rate_hz
@@ -135,9 +143,14 @@ def message_mix(rate_hz: float, seconds: float, n_plates: int, layout: str, side
             out.append((leg(wire.JOINT_STATES_TOPIC, s),
                         joints.encode(a["angles"][f], a["velocity"][f], a["effort"][f], stamp)))
             out.append((leg(wire.SEGMENTS_TOPIC, s), poses.encode(a["poses"][f, :, :3], a["poses"][f, :, 3:], stamp)))
-            for j, joint in enumerate(wire.REACTION_JOINTS):
-                r = a["reactions"][f, j]
-                out.append((leg(wire.reaction_topic(joint), s), wrench.encode(r[:3], r[3:], stamp)))
+            if reactions_cdr is not None:  # centres (the segment origins stand in), forces, moments
+                r = a["reactions"][f]
+                rows = np.concatenate([a["poses"][f, :5, :3], r], axis=1)
+                out.append((leg(wire.REACTIONS_TOPIC, s), reactions_cdr.encode_rows(rows, stamp)))
+            else:
+                for j, joint in enumerate(wire.REACTION_JOINTS):
+                    r = a["reactions"][f, j]
+                    out.append((leg(wire.reaction_topic(joint), s), wrench.encode(r[:3], r[3:], stamp)))
         if f % int(round(rate_hz)) == 0:
             out.append((wire.DIAGNOSTICS_TOPIC, serialize_message(mm.diagnostics_msg(
                 [{"name": "bench: source", "level": 0, "message": "ok", "values": {"frame": str(f)}}], stamp))))
@@ -166,7 +179,8 @@ def in_process(args: argparse.Namespace) -> dict:
     from legfoot_ros.nodes import messages as mm
 
     t0_ns = time.time_ns()
-    frames, _, latched = message_mix(args.rate, args.seconds, args.plates, args.layout, args.side, t0_ns)
+    frames, _, latched = message_mix(args.rate, args.seconds, args.plates, args.layout, args.side, t0_ns,
+                                     args.reactions)
     with tempfile.TemporaryDirectory() as tmp:
         node = _node(Path(tmp), not args.no_rrd, args.side)
         handlers = {topic: (sub, handler) for topic, sub, handler in node._polled}
@@ -177,7 +191,7 @@ def in_process(args: argparse.Namespace) -> dict:
         missing = sorted({t for f in frames for t, _ in f if t not in handlers})
         if missing:
             raise SystemExit(f"the recorder does not subscribe {missing} (a version without the plate cloud needs "
-                             "--layout per-plate)")
+                             "--layout per-plate, one without the reactions cloud --reactions per-joint)")
         send = getattr(node, "_send_rerun", None)
         per_poll = max(1, int(round(args.rate * POLL_MS / 1000)))
         per_send = max(1, int(round(args.rate * RERUN_MS / 1000)))
@@ -208,7 +222,8 @@ def in_process(args: argparse.Namespace) -> dict:
         summary = node.close()
         node.destroy_node()
     n = len(frames)
-    return {"mode": "in_process", "layout": args.layout, "side": args.side, "rrd": not args.no_rrd,
+    return {"mode": "in_process", "layout": args.layout, "reactions": args.reactions, "side": args.side,
+            "rrd": not args.no_rrd,
             "rate_hz": args.rate, "frames": n, "messages_per_frame": round(messages / n, 2),
             "cpu_us_per_frame": round(1e6 * cpu / n, 1), "wall_us_per_frame": round(1e6 * wall / n, 1),
             "cpu_share_at_rate": round(cpu / n * args.rate, 3), "written": int(summary["messages"]),
@@ -228,7 +243,8 @@ def over_dds(args: argparse.Namespace) -> dict:
     from legfoot_ros.nodes import messages as mm
 
     t0_ns = time.time_ns() + int(5e9)
-    frames, types, latched = message_mix(args.rate, args.seconds, args.plates, args.layout, args.side, t0_ns)
+    frames, types, latched = message_mix(args.rate, args.seconds, args.plates, args.layout, args.side, t0_ns,
+                                         args.reactions)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         cmd = [sys.executable, "-m", "legfoot_ros.nodes.recorder", "--ros-args", "-p", f"out:={out}",
@@ -278,7 +294,8 @@ def over_dds(args: argparse.Namespace) -> dict:
             rclpy.try_shutdown()
         summary = json.loads((out / "recorder_summary.json").read_text())
     n = len(frames)
-    return {"mode": "dds", "layout": args.layout, "side": args.side, "rrd": not args.no_rrd, "rate_hz": args.rate,
+    return {"mode": "dds", "layout": args.layout, "reactions": args.reactions, "side": args.side,
+            "rrd": not args.no_rrd, "rate_hz": args.rate,
             "frames": n, "messages_per_frame": round(sum(len(f) for f in frames) / n, 2),
             "sent_s": round(sent_s, 2), "cpu_us_per_frame": round(1e6 * cpu / n, 1),
             "cpu_share_at_rate": round(cpu / sent_s, 3),
@@ -290,6 +307,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--layout", choices=("cloud", "per-plate"), default="cloud")
     ap.add_argument("--side", choices=("both", "right"), default="both")
+    ap.add_argument("--reactions", choices=("cloud", "per-joint"), default="cloud",
+                    help="the joint reactions as the reactions cloud or as one wrench per joint (before the cloud)")
     ap.add_argument("--rate", type=float, default=300.0, help="camera frames per second")
     ap.add_argument("--seconds", type=float, default=10.0, help="seconds of frames")
     ap.add_argument("--plates", type=int, default=4)
@@ -304,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(res))
     else:
         print(f"recorder, {res['mode']}: {res['frames']} frames at {res['rate_hz']:g} Hz, {res['side']} legs, "
-              f"plates {res['layout']} ({res['messages_per_frame']} messages/frame), rerun "
+              f"plates {res['layout']}, reactions {res['reactions']} ({res['messages_per_frame']} messages/frame), rerun "
               f"{'on' if res['rrd'] else 'off'}; {res['package']}")
         print(f"  CPU {res['cpu_us_per_frame']:.0f} us/frame = {100 * res['cpu_share_at_rate']:.0f} % of a core "
               f"at {res['rate_hz']:g} Hz" + (f"; wall {res['wall_us_per_frame']:.0f} us/frame"

@@ -1,13 +1,13 @@
 """The MCAP recording of ``legfoot process``: the batched writers against the same messages
-written one by one (the single-message writers), chiba a03 right leg (552 frames; 9,376
-messages since the plates are one cloud per sample, 28,880 before), in one process after a
-warm-up.
+written one by one (the single-message writers), chiba a03 right leg (552 frames; 8,120
+messages since the plates are one cloud per sample and the joint reactions one cloud per frame,
+28,880 before either), in one process after a warm-up.
 
 Run:  .venv/bin/python benchmarks/bench_recording.py [--json] [--repeats N]
 
 ``batched`` is ``adapters.process_recording.write_process_recording`` (each topic one call:
 numpy CDR, one block of MCAP records); ``per_message`` writes every message with
-``write_markers``, ``write_plates``, ``write_wrench``, ... as ``write_process_recording`` did before the batched
+``write_markers``, ``write_plates``, ``write_reactions``, ... as ``write_process_recording`` did before the batched
 writers. Both recordings are checked to hold the same messages (CDR bytes and log times per
 topic). Target: ``batched`` <= 150 ms. Prints the median and minimum wall time and the size of
 each recording.
@@ -30,13 +30,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from legfoot_ros.adapters.marker_maps import load_marker_map  # noqa: E402
-from legfoot_ros.adapters.process_recording import _ns, _ns_array, segment_poses, write_process_recording  # noqa: E402
+from legfoot_ros.adapters.process_recording import (_ns, _ns_array, joint_points, segment_poses,  # noqa: E402
+                                                    write_process_recording)
 from legfoot_ros.adapters.readers import read_trial  # noqa: E402
-from legfoot_ros.adapters.recording import RecordingWriter, plate_rows, reaction_topic  # noqa: E402
-from legfoot_ros.core.conventions import DOF_NAMES, REACTION_JOINTS, joint_effort  # noqa: E402
+from legfoot_ros.adapters.recording import RecordingWriter, plate_rows  # noqa: E402
+from legfoot_ros.core.conventions import DOF_NAMES, joint_effort  # noqa: E402
 from legfoot_ros.core.protocol import PROTOCOL_MARKERS  # noqa: E402
 from legfoot_ros.pipeline import ProcessResult, process_trial  # noqa: E402
-from legfoot_ros.wire import LAB_FRAME, MARKERS_FILTERED_TOPIC, SUMMARY_TOPIC  # noqa: E402
+from legfoot_ros.wire import LAB_FRAME, MARKERS_FILTERED_TOPIC, SUMMARY_TOPIC, reaction_rows  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 TRIAL = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
@@ -51,6 +52,7 @@ def write_per_message(result: ProcessResult, trial, path: Path) -> dict[str, int
     rawarr = np.stack([result.markers.raw.get(m, nan) for m in labels], 1)
     origins, quats = segment_poses(result)
     kin = result.kinetics
+    reactions = reaction_rows(joint_points(result), kin.reaction_forces, kin.knee_force, kin.knee_moment)
     loaded_body = result.loaded_body
     with RecordingWriter(path, overwrite=True) as w:
         w.write_marker_labels(labels, stamp_ns=_ns(result.time_s[0]))
@@ -62,11 +64,7 @@ def write_per_message(result: ProcessResult, trial, path: Path) -> dict[str, int
                 w.write_joint_state(stamp_ns=ns, names=list(DOF_NAMES), position=result.drivers.angles[k],
                                     velocity=result.drivers.angular_velocity[k],
                                     effort=joint_effort(kin.joint_moments[k]))
-                for j, name in enumerate(REACTION_JOINTS):
-                    w.write_wrench(reaction_topic(name), stamp_ns=ns, frame_id=LAB_FRAME,
-                                   force_n=kin.reaction_forces[k, j], torque_nm=np.zeros(3))
-                w.write_wrench(reaction_topic("knee"), stamp_ns=ns, frame_id=LAB_FRAME, force_n=kin.knee_force[k],
-                               torque_nm=kin.knee_moment[k])
+                w.write_reactions(reactions[k], stamp_ns=ns, frame_id=LAB_FRAME)
                 w.write_poses(stamp_ns=ns, frame_id=LAB_FRAME, positions_m=origins[k], quaternions_xyzw=quats[k])
             w.write_diagnostics(stamp_ns=ns, statuses=[{
                 "name": "legfoot_process: frame", "level": 0 if result.valid[k] else 1,
