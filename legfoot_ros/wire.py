@@ -430,7 +430,7 @@ class RowCloud:
         return self.dtype.itemsize
 
     @property
-    def width(self) -> int:
+    def n_values(self) -> int:
         """Values per row (the float64 fields)."""
         return len(self.values)
 

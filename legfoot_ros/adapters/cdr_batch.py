@@ -194,7 +194,7 @@ def row_cloud(layout: RowCloud, stamps_ns: np.ndarray, frame_id: str, rows: np.n
     """``sensor_msgs/msg/PointCloud2`` rows of the clouds of ``layout`` (a ``wire.RowCloud``: height
     1, width W, points of float64 ``layout.values`` and the uint32 ``layout.index`` =
     ``layout.first_index`` + i, the padding after it zero, little endian, is_dense False):
-    ``rows`` (N, W, layout.width) float64, NaN kept."""
+    ``rows`` (N, W, layout.n_values) float64, NaN kept."""
     w = rows.shape[1]
     raw, view = _cloud_layout(frame_id, layout.fields, layout.dtype, w).rows(len(stamps_ns))
     _stamp_fields(view, stamps_ns)

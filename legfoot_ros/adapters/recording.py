@@ -688,7 +688,7 @@ class RecordingWriter:
 
     def _write_row_cloud(self, layout: wire.RowCloud, rows: np.ndarray, stamp_ns: int, topic: str,
                          frame_id: str) -> None:
-        """One cloud of ``layout`` (``wire.RowCloud``) of checked ``rows`` (W, layout.width),
+        """One cloud of ``layout`` (``wire.RowCloud``) of checked ``rows`` (W, layout.n_values),
         serialized by rosbags (the batched writers' independent twin)."""
         stamp = _stamp(stamp_ns)
         topic = _check_topic(topic)
@@ -1147,7 +1147,7 @@ class RecordedPlate:
 
 
 def _cloud_rows(layout: wire.RowCloud, msg: Any, where: str) -> np.ndarray:
-    """(N, layout.width) rows of a cloud of ``layout`` written as :class:`RecordingWriter` writes
+    """(N, layout.n_values) rows of a cloud of ``layout`` written as :class:`RecordingWriter` writes
     them (row r is the point whose index field is ``layout.first_index`` + r; N the largest such
     r + 1; a row without a point NaN)."""
     fields = [(f.name, int(f.offset), int(f.datatype), int(f.count)) for f in msg.fields]
@@ -1166,7 +1166,7 @@ def _cloud_rows(layout: wire.RowCloud, msg: Any, where: str) -> np.ndarray:
         first = layout.first_index
         raise RecordingError(f"{where}: {layout.index} {int(row.min()) + first} in a {layout.what} cloud, expected "
                              f"{first}, {first + 1}, ...")
-    out = np.full((int(row.max()) + 1 if count else 0, layout.width), np.nan)
+    out = np.full((int(row.max()) + 1 if count else 0, layout.n_values), np.nan)
     for c, name in enumerate(layout.values):
         out[row, c] = pts[name]
     return out

@@ -206,11 +206,11 @@ def markers_from_cloud(msg: Any, n_labels: int | None = None) -> np.ndarray:
 def row_cloud(layout: wire.RowCloud, rows: np.ndarray, stamp_ns: int, frame_id: str = LAB_FRAME,
               what: str = "rows") -> PointCloud2:
     """A cloud of ``layout`` (:class:`legfoot_ros.wire.RowCloud`, e.g. ``wire.PLATE_CLOUD``): ``rows``
-    (N, layout.width) float64, NaN kept; point i holds row i and index ``layout.first_index`` + i.
+    (N, layout.n_values) float64, NaN kept; point i holds row i and index ``layout.first_index`` + i.
     ``what`` names the rows in an error."""
     r = np.asarray(rows, dtype=float)
-    if r.ndim != 2 or r.shape[1] != layout.width:
-        raise MessageError(f"{what}: expected shape (N, {layout.width}) ({', '.join(layout.values)}), got {r.shape}")
+    if r.ndim != 2 or r.shape[1] != layout.n_values:
+        raise MessageError(f"{what}: expected shape (N, {layout.n_values}) ({', '.join(layout.values)}), got {r.shape}")
     points = np.zeros(r.shape[0], dtype=layout.dtype)
     for c, name in enumerate(layout.values):
         points[name] = r[:, c]
@@ -228,7 +228,7 @@ def row_cloud(layout: wire.RowCloud, rows: np.ndarray, stamp_ns: int, frame_id: 
 
 
 def rows_from_cloud(layout: wire.RowCloud, msg: Any, n_rows: int | None = None) -> np.ndarray:
-    """(N, layout.width) float64 rows of a cloud of ``layout`` (rclpy or rosbags message, any
+    """(N, layout.n_values) float64 rows of a cloud of ``layout`` (rclpy or rosbags message, any
     endianness, field order and numeric datatypes with the layout's names). Row r is the point
     whose index field is ``layout.first_index`` + r (point order without that field); N is
     ``n_rows`` if given, else the largest index - first_index + 1. A row without a point is NaN,
@@ -261,7 +261,7 @@ def rows_from_cloud(layout: wire.RowCloud, msg: Any, n_rows: int | None = None) 
     if row.size and row.min() < 0:
         raise MessageError(f"{what}: {layout.index} {int(row.min()) + first}, expected {first}, {first + 1}, ...")
     n = int(n_rows) if n_rows is not None else (int(row.max()) + 1 if row.size else 0)
-    out = np.full((n, layout.width), np.nan)
+    out = np.full((n, layout.n_values), np.nan)
     keep = row < n
     for c, name in enumerate(names):
         out[row[keep], c] = points[name][keep]
@@ -284,8 +284,8 @@ def rows_from_raw(layout: wire.RowCloud, raw: bytes, n_rows: int | None = None) 
     if known is not None and body[o:o + len(known[0])] == known[0] and (n_rows is None or n_rows == known[1]):
         pts = np.frombuffer(body, dtype=layout.dtype, count=known[1], offset=o + known[2])
         if np.array_equal(pts[layout.index], np.arange(layout.first_index, layout.first_index + known[1])):
-            step, width = layout.point_step, layout.width
-            return stamp, pts.view(np.uint8).reshape(known[1], step)[:, :8 * width].copy().view("<f8").astype(float)
+            return stamp, (pts.view(np.uint8).reshape(known[1], layout.point_step)[:, :8 * layout.n_values].copy()
+                           .view("<f8").astype(float))
     cloud = _RawCloud(raw)
     f = cloud.fields
     if ([(x.name, x.offset, x.datatype, x.count) for x in f] == list(layout.fields) and not cloud.is_bigendian
@@ -900,7 +900,7 @@ class SerializedPoses(SerializedMessage):
 
 class SerializedRows(SerializedMessage):
     """A cloud of ``layout`` (:func:`row_cloud`: ``n_rows`` rows of a :class:`legfoot_ros.wire.RowCloud`)
-    kept serialized; :attr:`values` is the (n_rows, layout.width) float64 view of its rows."""
+    kept serialized; :attr:`values` is the (n_rows, layout.n_values) float64 view of its rows."""
 
     __slots__ = ("values", "width")
 
@@ -908,7 +908,7 @@ class SerializedRows(SerializedMessage):
         n = int(n_rows)
         if n < 1:
             raise MessageError(f"{layout.what} PointCloud2: expected >= 1 rows, got {n_rows!r}")
-        k = layout.width
+        k = layout.n_values
         pattern = np.arange(1, k * n + 1, dtype=float).reshape(n, k) * -1.0e300
         super().__init__(row_cloud(layout, pattern, 0, frame_id), [])
         key = pattern[0].astype("<f8").tobytes()
@@ -920,7 +920,7 @@ class SerializedRows(SerializedMessage):
         self.values = np.frombuffer(self._buf, dtype="<f8", count=step * n, offset=at).reshape(n, step)[:, :k]
 
     def encode_rows(self, rows: Any, stamp_ns: int) -> bytes:
-        """``rows`` (n_rows, layout.width), NaN kept."""
+        """``rows`` (n_rows, layout.n_values), NaN kept."""
         self.values[:] = rows
         return self._stamped(stamp_ns)
 

@@ -66,10 +66,11 @@ its first marker's stamp). Marker clouds wait for the labels of ``/legfoot/marke
 clouds that arrive before them are held (decoded) and written after them, and the labels are
 logged no later than the first cloud. The force-plate clouds (``/legfoot/forceplates``,
 ``/filtered``: every plate of a frame in one message) and the per-plate topics, when a source
-publishes them, are written as received; so are the reactions clouds (``/legfoot/reactions`` and a
-leg's ``/legfoot/<side>/reactions``: every joint of a frame in one message, :data:`REACTION_CLOUDS`,
-not marker clouds: they never wait for the labels) and the per-joint reaction wrenches. DiagnosticArray and String are decoded and written
-with the writer's typed methods. The latched topics of the contract (``wire.LATCHED_TOPICS``:
+publishes them, are written as received; so are the reactions clouds (``/legfoot/reactions`` and
+a leg's ``/legfoot/<side>/reactions``: every joint of a frame in one message,
+:data:`REACTION_CLOUDS`; not marker clouds: they never wait for the labels) and, when a dynamics
+node is asked for them, the per-joint reaction wrenches. DiagnosticArray and String are decoded
+and written with the writer's typed methods. The latched topics of the contract (``wire.LATCHED_TOPICS``:
 the labels, ``/legfoot/summary``, the done topics) are subscribed transient local.
 
 The rerun recording (``rrd``, :mod:`legfoot_ros.adapters.rerun_log`) shows the graph's own
