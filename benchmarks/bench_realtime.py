@@ -138,6 +138,24 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _subjects(work: Path) -> list[Path]:
+    """Each leg's subject of the chiba trial as ``legfoot replay`` calibrates it without a static
+    trial (its quiet stance frame): the trial has no static trial for ``live --static``."""
+    import argparse
+
+    from legfoot_ros.cli_replay import calibrate_subject
+
+    out = []
+    for side in ("right", "left"):
+        path = work / f"subject_{side}.yaml"
+        if not path.exists():
+            calibrate_subject(argparse.Namespace(static=None, input=CHIBA, markers="chiba_msfoot", side=side,
+                                                 mass_kg=None, height_m=None, command="replay", marker_units=None),
+                              path)
+        out.append(path)
+    return out
+
+
 def run_setup(name: str, seconds: float, work: Path, env: dict) -> dict:
     out = work / name
     legs = ("right", "left") if name != "replay1000" else ()
@@ -157,8 +175,9 @@ def run_setup(name: str, seconds: float, work: Path, env: dict) -> dict:
                                      "--retime", "--loop", "--markers", "chiba_msfoot"], env=env,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(2.0)
+        subjects = _subjects(work)
         cmd = [*LEGFOOT, "live", "--qtm", f"127.0.0.1:{port}", "--markers", "chiba_msfoot", "--side", "both",
-               "--static", str(CHIBA), "--duration", f"{seconds:g}", "--out", str(out), "--overwrite"]
+               "--subjects", *map(str, subjects), "--duration", f"{seconds:g}", "--out", str(out), "--overwrite"]
     else:
         trial = work / "synth1000"
         if not (trial / "synthetic_walk.tsv").exists():
