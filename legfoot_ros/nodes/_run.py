@@ -14,6 +14,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from ._parent import launcher_gone
 
@@ -42,16 +43,28 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     parameter writes its statistics there as JSON on the way out, one with a ``clock``
     (``FrameClock``) and a ``timing_path`` parameter its per-frame publish times; it ends too when the launcher that started it has (``_parent``). A bad parameter
     (ValueError at start) is one line on stderr and exit status 2."""
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    state: dict[str, object] = {"spinning": False, "signal": None}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        # While spinning, a callback may be running inside the executor's C++ code: an exception
+        # raised there aborts the process (pybind11 terminate, no summary written); so the spin
+        # loop checks a flag. Before it (the node's warm-up) the signal interrupts at once.
+        state["signal"] = signal.Signals(signum).name
+        if not state["spinning"]:
+            raise KeyboardInterrupt
+
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, on_signal)
     try:
         node = factory()
         settle_after_start_up()
         executor = EventsExecutor()
         executor.add_node(node)
+        state["spinning"] = True
         # spin_once, not spin(): the C++ spin would not return to Python for the signals
-        while rclpy.ok() and not launcher_gone():
+        while rclpy.ok() and not launcher_gone() and state["signal"] is None:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
