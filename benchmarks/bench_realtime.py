@@ -10,9 +10,13 @@ Setups (``--setups``, comma separated):
 * ``live300``: ``legfoot live`` on the QTM emulator serving the same trial as a 300 Hz capture
   (``qtm-emulator --rate 2 --retime --loop``), both legs, ``--duration`` the duration;
 * ``replay1000``: ``legfoot replay`` of a synthetic 1000 Hz trial (``legfoot synth --rate 1000``,
-  2 plates), one leg.
+  2 plates), one leg;
+* ``replay150``: the chiba trial at its own rate (150 Hz), both legs; ``replay100``: a synthetic
+  100 Hz trial, one leg (the controller topic's age at the lower lab rates: the target there is
+  2 frame periods + 5 ms median).
 
-    .venv/bin/python benchmarks/bench_realtime.py                       # every setup, 10 min each
+    .venv/bin/python benchmarks/bench_realtime.py                       # the 300/1000 Hz setups, 10 min each
+    .venv/bin/python benchmarks/bench_realtime.py --setups replay150,replay100 --seconds 120
     .venv/bin/python benchmarks/bench_realtime.py --setups replay300 --seconds 60 [--json]
 
 The listener is a process of its own (``--listen``, started by the benchmark); the age of a
@@ -42,7 +46,8 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 CHIBA = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 LEGFOOT = [sys.executable, "-m", "legfoot_ros.cli"]
-SETUPS = ("replay300", "live300", "replay1000")
+SETUPS = ("replay300", "live300", "replay1000", "replay150", "replay100")
+DEFAULT_SETUPS = SETUPS[:3]
 CONTROLLER_BOUND_MS = 30.0
 """The issue's p99 target at 300 Hz: ages over this are counted apart in the listener's figures."""
 
@@ -158,7 +163,7 @@ def _subjects(work: Path) -> list[Path]:
 
 def run_setup(name: str, seconds: float, work: Path, env: dict) -> dict:
     out = work / name
-    legs = ("right", "left") if name != "replay1000" else ()
+    legs = ("right", "left") if name in ("replay300", "live300", "replay150") else ()
     from legfoot_ros import wire
     topics = [wire.leg_topic(wire.JOINT_STATES_BEST_EFFORT_TOPIC, s) for s in legs] or \
         [wire.JOINT_STATES_BEST_EFFORT_TOPIC]
@@ -166,8 +171,9 @@ def run_setup(name: str, seconds: float, work: Path, env: dict) -> dict:
     listener = subprocess.Popen([sys.executable, __file__, "--listen", ",".join(topics), "--listen-out", str(ages_file)],
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     emulator = None
-    if name == "replay300":
-        cmd = [*LEGFOOT, "replay", str(CHIBA), "--markers", "chiba_msfoot", "--side", "both", "--rate", "2",
+    if name in ("replay300", "replay150"):
+        cmd = [*LEGFOOT, "replay", str(CHIBA), "--markers", "chiba_msfoot", "--side", "both",
+               "--rate", "2" if name == "replay300" else "1",
                "--loop-for", f"{seconds:g}", "--out", str(out), "--overwrite"]
     elif name == "live300":
         port = _free_port()
@@ -179,9 +185,10 @@ def run_setup(name: str, seconds: float, work: Path, env: dict) -> dict:
         cmd = [*LEGFOOT, "live", "--qtm", f"127.0.0.1:{port}", "--markers", "chiba_msfoot", "--side", "both",
                "--subjects", *map(str, subjects), "--duration", f"{seconds:g}", "--out", str(out), "--overwrite"]
     else:
-        trial = work / "synth1000"
+        hz = "1000" if name == "replay1000" else "100"
+        trial = work / f"synth{hz}"
         if not (trial / "synthetic_walk.tsv").exists():
-            subprocess.run([*LEGFOOT, "synth", "--rate", "1000", "--out", str(trial)], env=env, check=True,
+            subprocess.run([*LEGFOOT, "synth", "--rate", hz, "--out", str(trial)], env=env, check=True,
                            stdout=subprocess.DEVNULL)
         cmd = [*LEGFOOT, "replay", str(trial / "synthetic_walk.tsv"), "--markers", "legfoot_synthetic",
                "--static", str(trial / "synthetic_static.tsv"), "--loop-for", f"{seconds:g}", "--out", str(out),
@@ -234,7 +241,8 @@ def _print(r: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--setups", default=",".join(SETUPS), help=f"comma list of {', '.join(SETUPS)}")
+    ap.add_argument("--setups", default=",".join(DEFAULT_SETUPS),
+                    help=f"comma list of {', '.join(SETUPS)} (default {','.join(DEFAULT_SETUPS)})")
     ap.add_argument("--seconds", type=float, default=600.0, help="length of each run, s (default 600)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--domain", type=int, default=77, help="ROS_DOMAIN_ID of the runs (default 77)")
@@ -248,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     bad = [s for s in setups if s not in SETUPS]
     if bad:
         ap.error(f"--setups: unknown {bad}; expected some of {list(SETUPS)}")
-    if any(s != "replay1000" for s in setups) and not CHIBA.exists():
+    if any(s in ("replay300", "live300", "replay150") for s in setups) and not CHIBA.exists():
         print(f"shared data not found: {CHIBA}", file=sys.stderr)
         return 2
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
