@@ -95,21 +95,35 @@ def import_time() -> float:
 
 def report_ms(out: Path, repeats: int) -> dict[str, float]:
     """Best in-process wall time (ms) of the report of the first trial, one leg (the spatiotemporal
-    page and ``write_legs_report``: ``write_process_report``), per figure format."""
+    page and ``write_legs_report``: ``write_process_report``) and its report.html, per figure format, and
+    strides.csv with cycles.csv."""
     from legfoot_ros.adapters.process_report import write_process_report
 
     rel, side, mmap, _, subject = TRIALS[0]
     trial = read_trial(DATA / rel)
     subj = {**trial.subject, **subject}
     r = process_trial(trial, load_marker_map(mmap), side, mass_kg=subj["mass_kg"], height_m=subj["height_m"])
+    from legfoot_ros.adapters.lab_files import write_lab_tables
+    from legfoot_ros.adapters.process_report import write_process_document
+
     best = {}
     for fmt in ("svg", "png"):
-        times = []
+        times, docs = [], []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            write_process_report(r, out / f"report_{fmt}", figure_format=fmt)
-            times.append(time.perf_counter() - t0)
+            pages = write_process_report(r, out / f"report_{fmt}", figure_format=fmt)
+            t1 = time.perf_counter()
+            write_process_document([r], out / f"report_{fmt}.html", pages)
+            times.append(t1 - t0)
+            docs.append(time.perf_counter() - t1)
         best[fmt] = 1e3 * min(times)
+        best[f"{fmt}_document"] = 1e3 * min(docs)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        write_lab_tables([r], out / "lab")
+        times.append(time.perf_counter() - t0)
+    best["strides_and_cycles_csv"] = 1e3 * min(times)
     return best
 
 
@@ -178,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  pipeline only:                     {result['pipeline_only_frames_per_s']:8.0f} frames/s")
         print(f"  recording (MCAP):                  {result['recording_frames_per_s']:8.0f} frames/s")
         print(f"  report svg / png (in process, right leg):  {report['svg']:.0f} / {report['png']:.0f} ms")
+        print(f"  report.html of the svg / png pages:        {report['svg_document']:.1f} / {report['png_document']:.1f} ms")
+        print(f"  strides.csv and cycles.csv:                {report['strides_and_cycles_csv']:.1f} ms")
         print(f"  whole process, {TRIALS[0][0]} right leg (median of {args.repeats}):")
         print(f"    report, recording and rerun file {whole['one_leg_s']:6.2f} s   (target 1.5 s, issue #13)")
         print(f"    --no-rrd (report and recording)  {whole['one_leg_no_rrd_s']:6.2f} s")

@@ -224,8 +224,10 @@ def add_parsers(sub) -> None:
                                    "Butterworth filtering, calibration, joint angles, force plates, inverse "
                                    "dynamics, gait events and strides. Writes DIR/results.csv, "
                                    "DIR/summary.json, DIR/thesis_angles.csv (the thesis's table 5.3/5.5 "
-                                   "marker angles for comparison), DIR/recording/ (rosbag2 MCAP), DIR/legfoot.rrd "
-                                   "(rerun) and DIR/report/ (figures on the gait-cycle axis); both legs: DIR/right/, "
+                                   "marker angles for comparison), DIR/strides.csv (one row per stride), "
+                                   "DIR/cycles.csv (the curves on 101 points per stride), DIR/recording/ (rosbag2 "
+                                   "MCAP), DIR/legfoot.rrd (rerun), DIR/report/ (figures on the gait-cycle axis) and "
+                                   "DIR/report.html (one document); both legs: DIR/right/, "
                                    "DIR/left/ and a report of both; several trials: DIR/<trial>/ each and a report "
                                    "over all. Frames without measured markers or without a measured ground load "
                                    "during contact get no kinetics and a quality flag.")
@@ -476,11 +478,15 @@ def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, s
         write_process_recording(result, trial, out / "recording", overwrite=getattr(args, "overwrite", False))
         written.append("recording/")
         progress("recording", 0.95)
+    from legfoot_ros.adapters.lab_files import write_lab_tables
+    written += write_lab_tables([result], out)
     if not args.no_report:
-        from legfoot_ros.adapters.process_report import write_process_report
-        write_process_report(result, out / "report", figure_format=args.figure_format,
-                             normative=_band_panels(args.bands))
-        written.append("report/")
+        from legfoot_ros.adapters.process_report import write_process_document, write_process_report
+        from legfoot_ros.adapters.report_document import REPORT_HTML
+        pages = write_process_report(result, out / "report", figure_format=args.figure_format,
+                                     normative=_band_panels(args.bands))
+        write_process_document([result], out / REPORT_HTML, pages)
+        written += ["report/", REPORT_HTML]
     if args.export:  # the lab's formats (adapters.exports); the C3D once the run's last leg is done
         from legfoot_ros.adapters.exports import export_leg
         written += export_leg(args.export, result, out, trial_dir=trial_dir or out, legs=legs or (side,))
@@ -503,11 +509,15 @@ def _write_both(args: argparse.Namespace, path: Path, out: Path, results: dict, 
     doc = both_legs_summary({side: r for side, (r, _) in results.items()}, {side: d for side, (_, d) in results.items()})
     (out / "summary.json").write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
     written = [str(out / "summary.json")] + [str(out / side) + "/" for side in results]
+    from legfoot_ros.adapters.lab_files import write_lab_tables
+    written += [str(out / name) for name in write_lab_tables([r for r, _ in results.values()], out)]
     if not args.no_report:
-        from legfoot_ros.adapters.process_report import write_both_legs_report
-        write_both_legs_report({side: r for side, (r, _) in results.items()}, out / "report",
-                               figure_format=args.figure_format, normative=_band_panels(args.bands))
-        written.append(str(out / "report") + "/")
+        from legfoot_ros.adapters.process_report import write_both_legs_report, write_process_document
+        from legfoot_ros.adapters.report_document import REPORT_HTML
+        pages = write_both_legs_report({side: r for side, (r, _) in results.items()}, out / "report",
+                                       figure_format=args.figure_format, normative=_band_panels(args.bands))
+        write_process_document([r for r, _ in results.values()], out / REPORT_HTML, pages)
+        written += [str(out / "report") + "/", str(out / REPORT_HTML)]
     if not quiet:
         print(f"legfoot process: both legs of {path}")
         print(f"  wrote                    {', '.join(written)}")

@@ -62,8 +62,17 @@ def _run(args: argparse.Namespace, path: Path, out: Path, rrd=None) -> dict:
                       "frames": doc["frames"], "frames_with_kinetics": doc["frames_with_kinetics"],
                       "warnings": [w["code"] for w in doc["warnings"]],
                       "curves": leg_curves(result), "mass_kg": result.calibration.anthropometry.subject.mass_kg}
-    return {**entry, "status": "ok", "legs": legs, "wall_s": time.perf_counter() - t0,
+    from legfoot_ros.adapters.visit_tables import trial_sides
+
+    subject = next(iter(done["legs"].values()))[0].calibration.anthropometry.subject
+    visit = {"sides": trial_sides({side: r for side, (r, _) in done["legs"].items()}),
+             "subject": (path.name, subject.mass_kg, subject.height_m)}
+    return {**entry, "status": "ok", "legs": legs, "wall_s": time.perf_counter() - t0, VISIT_KEY: visit,
             **({"rrd_jobs": jobs.jobs} if jobs is not None else {})}
+
+
+VISIT_KEY = "visit_tables"
+"""A worker's entry: what the visit's spatiotemporal table and subjects need (not in the run summary)."""
 
 
 def process_visit(args: argparse.Namespace, paths: list[Path]) -> int:
@@ -113,16 +122,23 @@ def _visit(args: argparse.Namespace, paths: list[Path], rrd, t0: float) -> int:
         except LegfootError as exc:  # a .rrd not written: said, and the run fails
             rrd_error = str(exc)
     ok = [d for d in done if d["status"] == "ok"]
-    written = []
+    from legfoot_ros.adapters.lab_files import concatenate_tables
+    from legfoot_ros.adapters.visit_tables import visit_spatiotemporal, visit_subjects
+
+    written = [str(out / name) for name in concatenate_tables([Path(d["out"]) for d in ok], out)]
+    subjects = visit_subjects([d[VISIT_KEY]["subject"] for d in ok])
+    spatiotemporal = visit_spatiotemporal([d[VISIT_KEY]["sides"] for d in ok]) if ok else {}
     if ok and not args.no_report:
-        written.append(_visit_report(args, ok, out / "report"))
+        written += _visit_report(args, ok, out, subjects, spatiotemporal)
     summary = {
-        "trials": [{k: v for k, v in d.items() if k != "legs"}
+        "trials": [{k: v for k, v in d.items() if k not in ("legs", VISIT_KEY)}
                    | ({"legs": {s: {k: v for k, v in leg.items() if k not in ("curves", "mass_kg")}
                                 for s, leg in d["legs"].items()}} if "legs" in d else {})
                    for d in done],
         "processed": len(ok), "failed": len(done) - len(ok), "jobs": jobs,
         "strides": {side: sum(d["legs"][side]["strides"] for d in ok if side in d["legs"]) for side in ("right", "left")},
+        "subjects": [s.to_dict() for s in subjects],
+        "spatiotemporal": spatiotemporal,
         "wall_s": time.perf_counter() - t0,
         **({"rrd_error": rrd_error} if rrd_error else {}),
     }
@@ -147,18 +163,37 @@ def _visit(args: argparse.Namespace, paths: list[Path], rrd, t0: float) -> int:
     return 0 if len(ok) == len(done) and not rrd_error else 1
 
 
-def _visit_report(args: argparse.Namespace, ok: list[dict], out: Path) -> str:
-    """Every stride of every processed trial, per side, in one report (``report.pool_legs``)."""
+def _visit_report(args: argparse.Namespace, ok: list[dict], out: Path, subjects, spatiotemporal: dict) -> list[str]:
+    """``out/report/``: the visit's spatiotemporal table (``visit_tables``) and every stride of
+    every processed trial, per side, in one report (``report.pool_legs``), each subject's own mass
+    in the footnotes; ``out/report.html``, the document of those pages. Returns what was written."""
+    import csv
     import warnings
 
+    from legfoot_ros.adapters.lab_files import STRIDES_FILE
     from legfoot_ros.adapters.report import pool_legs, write_legs_report
+    from legfoot_ros.adapters.report_document import REPORT_HTML, write_report_html
+    from legfoot_ros.adapters.report_figure import write_table
+    from legfoot_ros.adapters.visit_tables import mass_note, visit_table
     from legfoot_ros.cli_process import _band_panels
 
     legs = [leg for d in ok for leg in d["legs"].values()]
     mass = legs[0]["mass_kg"]
     pooled = pool_legs([leg["curves"] for leg in legs], [leg["mass_kg"] for leg in legs], mass)
+    table = visit_table(spatiotemporal, subjects, len(ok))
+    report = out / "report"
+    report.mkdir(parents=True, exist_ok=True)
+    pages = [write_table(table, report / "spatiotemporal", args.figure_format)]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        write_legs_report(out, pooled, body_mass_kg=mass, title=f"visit: {len(ok)} trials",
-                          normative=_band_panels(args.bands), figure_format=args.figure_format)
-    return str(out) + "/"
+        pages += write_legs_report(report, pooled, body_mass_kg=mass, title=f"visit: {len(ok)} trials",
+                                   normative=_band_panels(args.bands), figure_format=args.figure_format,
+                                   mass_note=mass_note(subjects))
+    rows = []
+    if (out / STRIDES_FILE).is_file():
+        with open(out / STRIDES_FILE, newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+    notes = [f"{len(ok)} trials: " + ", ".join(Path(d["trial"]).name for d in ok)]
+    write_report_html(out / REPORT_HTML, title=f"Visit: {len(ok)} trials", notes=notes, tables=[table], strides=rows,
+                      figures=pages[1:])
+    return [str(report) + "/", str(out / REPORT_HTML)]

@@ -191,7 +191,8 @@ def test_c3d_outputs_sit_beside_nexus_plug_in_gait_on_its_scale(both):
 def test_c3d_keeps_the_original_points_analogs_and_parameters(both):
     """The exported C3D holds the original's points, residuals, camera masks and analogs bit for
     bit and the original's parameters; what changes is documented: POINT:USED, LABELS2/
-    DESCRIPTIONS2 and the model-output lists grow (the old entries first), DATA_START moves, and
+    DESCRIPTIONS2, the model-output lists and the EVENT group grow (the old entries first; EVENT:USED
+    counts the added events), DATA_START moves, and
     ezc3d adds POINT:UNITS2, the EZC3D and ROTATION groups and stores EVENT:GENERIC_FLAGS as
     integers. The package's own C3D reader gives the same markers and plates from both files
     (it leaves the listed model outputs out)."""
@@ -209,7 +210,8 @@ def test_c3d_keeps_the_original_points_analogs_and_parameters(both):
     assert int(p_new["POINT"]["USED"]["value"][0]) == len(_labels(p_new["POINT"])) == n0 + 44
     grown = {("POINT", k) for k in ("LABELS", "LABELS2", "DESCRIPTIONS", "DESCRIPTIONS2", "ANGLES", "MOMENTS",
                                     "POWERS", "FORCES")}
-    skipped = {("POINT", "USED"), ("POINT", "DATA_START"), ("EVENT", "GENERIC_FLAGS")}
+    grown |= {("EVENT", k) for k in ("LABELS", "CONTEXTS", "DESCRIPTIONS", "SUBJECTS", "ICON_IDS", "GENERIC_FLAGS")}
+    skipped = {("POINT", "USED"), ("POINT", "DATA_START"), ("EVENT", "USED"), ("EVENT", "TIMES")}
     for group in p_old:
         assert group in p_new, group
         for name in p_old[group]:
@@ -224,7 +226,9 @@ def test_c3d_keeps_the_original_points_analogs_and_parameters(both):
             else:
                 assert va == vb, (group, name)
             assert a["description"] == b["description"], (group, name)
-    assert np.array_equal(p_new["EVENT"]["GENERIC_FLAGS"]["value"], p_old["EVENT"]["GENERIC_FLAGS"]["value"])
+    n_events = int(p_old["EVENT"]["USED"]["value"][0])
+    times_old, times_new = p_old["EVENT"]["TIMES"]["value"], p_new["EVENT"]["TIMES"]["value"]
+    assert np.array_equal(times_new[:, :n_events], times_old[:, :n_events])
     assert set(p_new) - set(p_old) == {"EZC3D", "ROTATION"}
     assert set(p_new["POINT"]) - set(p_old["POINT"]) == {"UNITS2"}
 
@@ -234,6 +238,39 @@ def test_c3d_keeps_the_original_points_analogs_and_parameters(both):
     assert np.array_equal(a.markers.positions_m, b.markers.positions_m, equal_nan=True)
     assert len(a.plates) == len(b.plates) and all(np.array_equal(pa.force_n, pb.force_n, equal_nan=True)
                                                   for pa, pb in zip(a.plates, b.plates))
+
+
+def test_the_c3d_event_group_holds_the_detected_events(both):
+    """The exported C3D's EVENT group keeps the file's own events and adds every event the run
+    detected (each leg's summary.json ``events`` of its own foot whose source is not the file):
+    LABELS 'Foot Strike' (IC) / 'Foot Off' (TO), CONTEXTS 'Right'/'Left', TIMES (minutes,
+    seconds) of capture time, i.e. the summary's time plus the header's first frame / rate (within
+    float32), ICON_IDS 1/2 as Nexus's; ezc3d reads them, and so does the package's own reader."""
+    path = both / "walkNorm_NP1023a03_legfoot.c3d"
+    old, new = ezc3d.c3d(str(CHIBA03)), ezc3d.c3d(str(path))
+    e0, e1 = old["parameters"]["EVENT"], new["parameters"]["EVENT"]
+    n0, n1 = int(e0["USED"]["value"][0]), int(e1["USED"]["value"][0])
+    start = old["header"]["points"]["first_frame"] / old["header"]["points"]["frame_rate"]
+    expected = []
+    for side in ("right", "left"):
+        doc = json.loads((both / side / "summary.json").read_text())
+        expected += [({"right": "Right", "left": "Left"}[side], {"IC": "Foot Strike", "TO": "Foot Off"}[e["kind"]],
+                      e["time_s"] + start) for e in doc["events"] if e["side"] == side and e["source"] != "file"]
+    expected.sort(key=lambda x: x[2])
+    assert len(expected) >= 4, expected
+    times = new["parameters"]["EVENT"]["TIMES"]["value"]
+    got = [(e1["CONTEXTS"]["value"][i], e1["LABELS"]["value"][i], 60.0 * times[0, i] + times[1, i])
+           for i in range(n0, n1)]
+    assert n1 - n0 == len(expected) and len(e1["LABELS"]["value"]) == n1 and times.shape == (2, n1)
+    for (c, lab, t), (ce, le, te) in zip(got, expected):
+        assert (c, lab) == (ce, le) and abs(t - te) < 2e-6 * max(1.0, te), ((c, lab, t), (ce, le, te))
+    assert [int(v) for v in e1["ICON_IDS"]["value"][n0:]] == [1 if lab == "Foot Strike" else 2 for _, lab, _ in got]
+    assert all(d.startswith("legfoot_ros: ") for d in e1["DESCRIPTIONS"]["value"][n0:])
+
+    from legfoot_ros.adapters.c3d import read_c3d
+    read = [(e.context, e.label, e.time_s) for e in read_c3d(path).events if e.label in ("Foot Strike", "Foot Off")]
+    for (c, lab, t) in expected:
+        assert any(rc == c and rl == lab and abs(rt - (t - start)) < 1e-5 for rc, rl, rt in read), (c, lab, t)
 
 
 def read_storage_text(path: Path) -> tuple[dict[str, str], list[str], np.ndarray]:

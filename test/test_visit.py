@@ -73,3 +73,55 @@ def test_trial_list_skips_force_files_and_the_static(tmp_path):
     empty.mkdir()
     with pytest.raises(LegfootError, match="empty: no trial files"):
         trial_paths([empty])
+
+
+def test_a_visit_of_two_subjects_has_their_masses_and_a_spatiotemporal_table(tmp_path):
+    """A visit of a child (NP1001a16, 28.3 kg) and an adult (NP1023a03, 57 kg), both legs:
+    DIR/summary.json lists the two subjects with their trials and has the visit's spatiotemporal
+    table, per foot the mean ± SD (ddof 1) over every included stride of both trials, equal to
+    pooling the trials' strides.csv here (steps: their summaries' ``per_step``); the report's
+    figures state each subject's own mass (not one mass for all), its first page is that table;
+    DIR/strides.csv and cycles.csv are the trials' rows one after the other; DIR/report.html."""
+    import csv
+
+    import numpy as np
+
+    out = tmp_path / "visit"
+    trials = [CHIBA / "walkNorm_NP1001a16.c3d", CHIBA / "walkNorm_NP1023a03.c3d"]
+    assert main(["process", *map(str, trials), "--markers", "chiba_msfoot", "--jobs", "1", "--out", str(out),
+                 "--no-recording", "--no-rrd"]) == 0
+    doc = json.loads((out / "summary.json").read_text())
+    subjects = {s["mass_kg"]: s for s in doc["subjects"]}
+    assert sorted(subjects) == [28.3, 57.0]
+    assert subjects[28.3]["trials"] == ["walkNorm_NP1001a16.c3d"] and subjects[57.0]["height_m"] == 1.555
+
+    def rows(path):
+        with open(path, newline="", encoding="utf-8") as fh:
+            return list(csv.DictReader(fh))
+
+    per_trial = [rows(out / p.stem / "strides.csv") for p in trials]
+    assert rows(out / "strides.csv") == per_trial[0] + per_trial[1]
+    cycles = [rows(out / p.stem / "cycles.csv") for p in trials]
+    assert rows(out / "cycles.csv") == cycles[0] + cycles[1]
+    for side in ("right", "left"):
+        included = [r for t in per_trial for r in t if r["side"] == side and r["included"] == "1"]
+        table = doc["spatiotemporal"][side]
+        assert table["n_strides"] >= len(included) >= 2 and table["n_trials"] == 2
+        for name in ("stride_time_s", "stride_length_m", "walking_speed_m_s", "cadence_steps_per_min", "stance_pct"):
+            v = np.array([float(r[name]) for r in included if r[name]])
+            assert table[name]["n"] == v.size
+            assert table[name]["mean"] == pytest.approx(v.mean(), rel=1e-5), (side, name)
+            assert table[name]["sd"] == pytest.approx(v.std(ddof=1), rel=1e-4), (side, name)
+        steps = [s["step_length_m"] for p in trials
+                 for s in json.loads((out / p.stem / "summary.json").read_text())["legs"][side]["spatiotemporal"][side][
+                     "per_step"] if s["step_length_m"] is not None]
+        assert table["step_length_m"]["mean"] == pytest.approx(np.mean(steps), rel=1e-5)
+    for name in ("angles", "moments", "grf"):
+        text = "\n".join(svg_texts(out / "report" / f"{name}.svg")).replace("\u00a0", " ")
+        assert "28.3 kg" in text and "57 kg" in text, (name, text[-400:])
+        assert "body mass 28.3 kg; 1 BW" not in text
+    page = svg_texts(out / "report" / "spatiotemporal.svg")
+    assert page[0] == "Spatiotemporal parameters — visit: 2 trials" and "Walking speed" in page
+    assert any("walkNorm_NP1001a16.c3d" in t and "28.3 kg" in t for t in page)
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert html.count("<svg") == 5 and "Walking speed" in html

@@ -20,7 +20,8 @@ are ``R``/``L`` + the joint + ``Angles``/``Moment``/``Power``/``Force`` (``C3D_J
 A frame where an output is not computed is an invalid point (residual -1; ezc3d writes
 (0, 0, 0, -1) and reads NaN). The original points, analogs and parameters are kept; POINT:USED,
 LABELS(2...), DESCRIPTIONS(2...) grow with the new points (``docs/exports.md`` lists what ezc3d
-changes on writing).
+changes on writing). The detected gait events are appended to the EVENT group (``add_events``:
+``Foot Strike`` / ``Foot Off``, contexts ``Right`` / ``Left``), after the file's own.
 
 **OpenSim** (``opensim``, any trial): per leg ``angles.mot`` (deg, ``inDegrees=yes``) and
 ``moments.sto`` (N·m, ``inDegrees=no``) in the leg's directory, storage files version 1
@@ -346,6 +347,8 @@ def write_c3d(source: str | os.PathLike, results: Sequence["ProcessResult"], out
     else:
         point["TYPE_GROUPS"] = _char_param([x for pair in TYPE_GROUPS_PAIRS for x in pair])
 
+    add_events(c["parameters"], export_events(results), start_s=float(c["header"]["points"]["first_frame"]) / rate)
+
     new = np.ones((4, len(points), n_frames))
     new[:3] = np.stack([p.values.T for p in points], axis=1)
     residuals = np.stack([np.where(p.valid, 0.0, -1.0) for p in points])[None]
@@ -365,6 +368,87 @@ def write_c3d(source: str | os.PathLike, results: Sequence["ProcessResult"], out
         tmp.unlink(missing_ok=True)
         raise ExportFileError(f"{out}: ezc3d cannot write the exported C3D ({exc})") from exc
     return out
+
+
+C3D_EVENT_LABELS: dict[str, str] = {"IC": "Foot Strike", "TO": "Foot Off"}
+"""The C3D EVENT:LABELS of the gait events, as Vicon Nexus names them."""
+C3D_EVENT_ICONS: dict[str, int] = {"IC": 1, "TO": 2}
+"""EVENT:ICON_IDS as Nexus writes them (1 foot strike, 2 foot off)."""
+C3D_CONTEXTS: dict[str, str] = {"right": "Right", "left": "Left"}
+_EVENT_DESCRIPTIONS = {"plate": "legfoot_ros: force plate threshold crossing",
+                       "kinematic": "legfoot_ros: foot-velocity algorithm (markers)"}
+
+
+def export_events(results: Sequence["ProcessResult"]) -> list:
+    """The gait events the exported C3D gets (``core.events.GaitEvent``, by time): per foot, the
+    events of that foot's leg's run (the first leg's when the foot was not processed) that are
+    not the file's own (those are in the copied EVENT group already)."""
+    by_side = {r.side: r for r in results}
+    out = []
+    for side in C3D_CONTEXTS:
+        source = by_side.get(side, results[0])
+        out += [e for e in source.events if e.side == side and e.source != "file"]
+    return sorted(out, key=lambda e: e.time_s)
+
+
+def add_events(params: dict, events: Sequence, *, start_s: float) -> int:
+    """Append ``events`` (``GaitEvent``) to the EVENT group of the ezc3d parameters ``params`` (made
+    when the file has none): LABELS ``Foot Strike``/``Foot Off``, CONTEXTS ``Right``/``Left``,
+    TIMES (minutes 0, seconds of capture time: the trial time + ``start_s``, the first frame's),
+    DESCRIPTIONS naming the detector, SUBJECTS the file's subject (SUBJECTS:NAMES, else ''),
+    ICON_IDS as Nexus's, GENERIC_FLAGS 0; USED counts them. The file's own events are kept as they
+    were. Returns the number added."""
+    import ezc3d
+    import numpy as np
+
+    if not events:
+        return 0
+    group = params["EVENT"] if "EVENT" in params else None
+    if group is None:
+        group = {"__METADATA__": {"DESCRIPTION": "gait events", "IS_LOCKED": False}}
+        params["EVENT"] = group
+
+    def old(name: str, default):
+        return group[name]["value"] if name in group else default
+
+    used = old("USED", None)
+    n_old = int(np.asarray(used).ravel()[0]) if used is not None and np.asarray(used).size else len(old("LABELS", []))
+    times = np.asarray(old("TIMES", np.zeros((2, 0))), dtype=float)
+    if times.ndim != 2 or times.shape[0] != 2:  # as c3d.events_from_params reads it: (minutes, seconds) pairs
+        flat = times.ravel(order="F")
+        times = flat.reshape(2, -1, order="F") if flat.size % 2 == 0 else np.vstack([np.zeros(flat.size), flat])
+    n_old = min(n_old, times.shape[1])
+    subjects_group = params["SUBJECTS"] if "SUBJECTS" in params else {}
+    subject = (list(subjects_group["NAMES"]["value"]) or [""])[0] if "NAMES" in subjects_group else ""
+
+    def strings(name: str) -> list[str]:
+        have = [str(s) for s in old(name, [])][:n_old]
+        return have + [""] * (n_old - len(have))
+
+    def numbers(name: str) -> list[int]:
+        have = [int(v) for v in np.asarray(old(name, []), dtype=float).ravel()][:n_old]
+        return have + [0] * (n_old - len(have))
+
+    new_times = np.array([[0.0] * len(events), [e.time_s + start_s for e in events]])
+    values = {
+        "USED": (ezc3d.ezc3d.INT, np.array([n_old + len(events)])),
+        "TIMES": (ezc3d.ezc3d.FLOAT, np.concatenate([times[:, :n_old], new_times], axis=1)),
+        "CONTEXTS": (ezc3d.ezc3d.CHAR, strings("CONTEXTS") + [C3D_CONTEXTS[e.side] for e in events]),
+        "LABELS": (ezc3d.ezc3d.CHAR, strings("LABELS") + [C3D_EVENT_LABELS[e.kind] for e in events]),
+        "DESCRIPTIONS": (ezc3d.ezc3d.CHAR, strings("DESCRIPTIONS")
+                         + [_EVENT_DESCRIPTIONS.get(e.source, f"legfoot_ros: {e.source}") for e in events]),
+        "SUBJECTS": (ezc3d.ezc3d.CHAR, strings("SUBJECTS") + [subject] * len(events)),
+        "ICON_IDS": (ezc3d.ezc3d.INT, np.array(numbers("ICON_IDS") + [C3D_EVENT_ICONS[e.kind] for e in events])),
+        "GENERIC_FLAGS": (ezc3d.ezc3d.INT, np.array(numbers("GENERIC_FLAGS") + [0] * len(events))),
+    }
+    for name, (kind, value) in values.items():
+        if name in group:
+            group[name]["value"] = value
+            if kind != ezc3d.ezc3d.CHAR:
+                group[name]["type"] = kind
+        else:
+            group[name] = {"type": kind, "description": "", "is_locked": False, "value": value}
+    return len(events)
 
 
 def _restore_first_descriptions(path: Path, first: list[str]) -> None:
@@ -420,6 +504,7 @@ def write_storage(path: Path, name: str, time_s, columns: Sequence[str], values,
     return int(rows.size)
 
 
-__all__ = ["EXPORT_KINDS", "C3D_JOINTS", "ExportError", "ExportOptionError", "ExportInputError", "ExportFileError",
+__all__ = ["EXPORT_KINDS", "C3D_JOINTS", "C3D_EVENT_LABELS", "add_events", "export_events", "ExportError",
+           "ExportOptionError", "ExportInputError", "ExportFileError",
            "ExportLabelError", "ExportUnitsError", "export_kinds", "export_leg", "write_c3d", "write_opensim",
            "write_storage", "c3d_labels", "opensim_columns", "c3d_export_path"]

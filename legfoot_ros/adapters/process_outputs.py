@@ -13,6 +13,7 @@ import yaml
 
 from ..core.calibration import Calibration, calibrate
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS
+from ..core.events import Stride
 from ..core.progression import ProgressionFrame
 from ..core.protocol import ProtocolMarkers
 from ..core.leg import QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING
@@ -156,32 +157,43 @@ def write_thesis_angles_csv(result: ProcessResult, path: Path) -> None:
 
 
 def stride_peaks(result: ProcessResult) -> list[dict]:
-    """Per stride: events and, where the stance has kinetics, the peak moments."""
+    """Per stride: events and, where the stance has kinetics, the peak moments (``stride_entry``)."""
+    return [stride_entry(result, s) for s in result.strides]
+
+
+def stride_entry(result: ProcessResult, s: Stride) -> dict:
+    """One stride's summary.json entry (and strides.csv row): events, the stance's kinetics
+    coverage and, where its kinetics count (``stride_kinetics``), the peak moments (N·m, N·m/kg)
+    and powers (W/kg) of the measured DOFs over the stride, the peak vertical GRF (BW) and the work."""
     mass = result.calibration.anthropometry.subject.mass_kg
-    out = []
-    for s in result.strides:
-        inside = (result.time_s >= s.start_s) & (result.time_s <= s.end_s)
-        stance = inside & (result.time_s <= s.toe_off_s)
-        coverage, kinetic = stride_kinetics(result, s)
-        entry = {"start_s": s.start_s, "toe_off_s": s.toe_off_s, "end_s": s.end_s,
-                 "duration_s": s.duration_s, "stance_pct": 100.0 * s.stance_fraction,
-                 "stance_kinetics_coverage": coverage}
-        if kinetic:
-            peaks = {}
-            for j, d in enumerate(DOF_NAMES):
-                m = result.kinetics.joint_moments[inside, j]
-                if np.isfinite(m).any():
-                    peaks[d] = {"max_nm": float(np.nanmax(m)), "min_nm": float(np.nanmin(m)),
-                                "max_nm_per_kg": float(np.nanmax(m) / mass), "min_nm_per_kg": float(np.nanmin(m) / mass)}
-            entry["moment_peaks"] = peaks
-            fz = result.load.force_n[stance, 2]
-            entry["peak_vertical_grf_bw"] = float(np.nanmax(fz) / (mass * 9.81))
-        else:
-            entry["moment_peaks"] = None
-            entry["why_no_kinetics"] = "stance not measured by a force plate (or markers missing)"
-        entry.update(stride_work(result, inside, kinetic))
-        out.append(entry)
-    return out
+    inside = (result.time_s >= s.start_s) & (result.time_s <= s.end_s)
+    stance = inside & (result.time_s <= s.toe_off_s)
+    coverage, kinetic = stride_kinetics(result, s)
+    entry = {"start_s": s.start_s, "toe_off_s": s.toe_off_s, "end_s": s.end_s,
+             "duration_s": s.duration_s, "stance_pct": 100.0 * s.stance_fraction,
+             "stance_kinetics_coverage": coverage}
+    if kinetic:
+        peaks, power_peaks = {}, {}
+        power = result.joint_power_w
+        for j, d in enumerate(DOF_NAMES):
+            m = result.kinetics.joint_moments[inside, j]
+            if np.isfinite(m).any():
+                peaks[d] = {"max_nm": float(np.nanmax(m)), "min_nm": float(np.nanmin(m)),
+                            "max_nm_per_kg": float(np.nanmax(m) / mass), "min_nm_per_kg": float(np.nanmin(m) / mass)}
+            p = power[inside, j]
+            if d in result.measured_dofs and np.isfinite(p).any():
+                power_peaks[d] = {"max_w_per_kg": float(np.nanmax(p) / mass),
+                                  "min_w_per_kg": float(np.nanmin(p) / mass)}
+        entry["moment_peaks"] = peaks
+        entry["power_peaks"] = power_peaks
+        fz = result.load.force_n[stance, 2]
+        entry["peak_vertical_grf_bw"] = float(np.nanmax(fz) / (mass * 9.81))
+    else:
+        entry["moment_peaks"] = None
+        entry["power_peaks"] = None
+        entry["why_no_kinetics"] = "stance not measured by a force plate (or markers missing)"
+    entry.update(stride_work(result, inside, kinetic))
+    return entry
 
 
 MIN_WORK_COVERAGE = 0.9

@@ -1,15 +1,18 @@
 """Report figures of ``legfoot process`` (thesis figures 6.2-6.17 layout), via ``report``:
-SVG by default (no matplotlib), PNG or PDF through matplotlib."""
+SVG by default (no matplotlib), PNG or PDF through matplotlib; and the report document
+(``report.html``: ``report_document``) of the pages."""
 
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
 from ..pipeline import ProcessResult
-from .process_spatiotemporal import write_spatiotemporal_page
+from .process_spatiotemporal import spatiotemporal_table, write_spatiotemporal_page
 from .report import LegCurves, write_legs_report
 
 
@@ -50,3 +53,24 @@ def _write(results: list[ProcessResult], out_dir: Path, reference, normative, fi
         return pages + write_legs_report(out_dir, [leg_curves(r) for r in results],
                                          body_mass_kg=first.calibration.anthropometry.subject.mass_kg, title=title,
                                          reference=reference, normative=normative, figure_format=figure_format)
+
+
+def write_process_document(results: Sequence[ProcessResult], path: Path, pages: Sequence[Path]) -> Path:
+    """``path`` (report.html) of one trial's legs ``results`` and its report ``pages`` (the first the
+    spatiotemporal table page, shown as an HTML table): the spatiotemporal table, every stride of the
+    legs (``lab_files.stride_rows``) and the figures (``report_document``)."""
+    from .lab_files import stride_rows
+    from .report_document import write_report_html
+
+    legs = sorted(results, key=lambda r: 0 if r.side == "right" else 1)
+    first = legs[0]
+    mass = first.calibration.anthropometry.subject.mass_kg
+    title = Path(first.source).name + (" — both legs" if len(legs) > 1 else f" — {first.side} leg")
+    notes = [f"{first.source}; body mass {mass:g} kg (1 BW = m·9.81 = {mass * 9.81:.0f} N); "
+             f"reference pose: {first.calibration.reference}"]
+    figures = [p for p in pages if not p.stem.startswith("spatiotemporal")]
+    table = spatiotemporal_table(first)
+    if len(legs) > 1:  # the page's numbers are the trial's, whichever leg's run gives them
+        table = replace(table, title=table.title.replace(f"(processed: {first.side} leg)", "(both legs processed)"))
+    return write_report_html(path, title=title, notes=notes, tables=[table],
+                             strides=[row for r in legs for row in stride_rows(r)], figures=figures)

@@ -37,9 +37,9 @@ import numpy as np
 from legfoot_ros.core.conventions import DOF_CONVENTIONS, DOF_NAMES, REACTION_JOINTS, SIDES
 
 from .report_figure import FORMATS  # noqa: F401 (the figure formats, as report.FORMATS)
-from .report_figure import (DPI, FIGSIZE_IN, ZERO_COLOR, Band, Curve, FigureView, LegendEntry, PanelView, VLine,
-                            check_format, write_figure)
-from .svg_plot import Margins
+from .report_figure import (DPI, FIGSIZE_IN, PAGE_PAD_PX, SPARE_LEGEND_INSET_PX, ZERO_COLOR, Band, Curve, FigureView,
+                            LegendEntry, PanelView, VLine, check_format, spare_notes_y, write_figure)
+from .svg_plot import LINE_SPACING, PX_PER_PT, Margins, grid_boxes, legend_size, wrap_px
 
 G = 9.81
 """Gravity used for body weight, m/s² (BW = body_mass_kg · G)."""
@@ -413,19 +413,46 @@ def _figure(path: Path, panels: list[_Panel], grid: tuple[int, int], *, suptitle
              for p in panels]
     norm_n = max((n for key, (_, _, n) in norms.items() if any(p.key == key for p in panels)), default=None)
     spare = nrows * ncols > len(panels)
-    if spare:
-        head = "\n".join(textwrap.wrap(suptitle, 120))
-        text = "\n".join(_wrap(line, 34) for line in notes.splitlines())
-    else:
-        head = "\n".join(textwrap.wrap(suptitle, 130) + textwrap.wrap("; ".join(notes.splitlines()), 150))
-        text = ""
     fontsize = 12.0 if spare else 10.0
+    page_w, page_h = FIGSIZE_IN[0] * DPI, FIGSIZE_IN[1] * DPI
+    line_w = WRAP_SAFETY * (page_w - 2 * PAGE_PAD_PX)  # the suptitle is centred: its lines fit the page's width
+    if spare:
+        head = wrap_px(suptitle, line_w, fontsize)
+    else:
+        head = wrap_px(suptitle, line_w, fontsize) + "\n" + wrap_px("; ".join(notes.splitlines()), line_w, fontsize)
     # each suptitle line past three moves the panels down by one line (1.2 font sizes, px -> fraction)
-    top = 0.86 - max(0, head.count("\n") - 2) * 1.2 * fontsize * (DPI / 72) / (FIGSIZE_IN[1] * DPI)
-    view = FigureView(grid, views, "gait cycle (%)" if cycle else "time (s) — no strides",
-                      _legend_entries(cycle, legs, norm_n), head, fontsize, text,
-                      Margins(bottom=0.07 if spare else 0.13, top=top, hspace=0.62 if nrows < 4 else 0.85))
+    top = 0.86 - max(0, head.count("\n") - 2) * 1.2 * fontsize * (DPI / 72) / page_h
+    entries = _legend_entries(cycle, legs, norm_n)
+    view = FigureView(grid, views, "gait cycle (%)" if cycle else "time (s) — no strides", entries, head, fontsize,
+                      "", Margins(bottom=0.07 if spare else 0.13, top=top, hspace=0.62 if nrows < 4 else 0.85))
+    if spare:
+        _fit_spare_cell(view, notes, page_w, page_h)
     return write_figure(view, path, figure_format)
+
+
+WRAP_SAFETY = 0.95
+"""Fraction of the room a wrapped line may fill: ``svg_plot.text_width`` has no kerning, and
+matplotlib's Agg renderer draws a line a few px wider than the font's advance widths."""
+SPARE_FONTS_PT = (9.0, 8.5, 8.0, 7.5, 7.0, 6.5)
+"""Font sizes tried, largest first, for the spare cell's legend and notes until they fit the page."""
+
+
+def _fit_spare_cell(view: FigureView, notes: str, page_w: float, page_h: float) -> None:
+    """The spare cell's legend and notes sized to stay on the page: the legend in the largest
+    font whose width fits between the cell's inset and the page's right edge, the notes wrapped
+    to the width from the cell's left edge to the page's and in the largest font (8 pt at most)
+    whose lines end above the page's bottom edge."""
+    box = grid_boxes(view.grid[0], view.grid[1], view.margins, page_w, page_h)[len(view.panels)]
+    room = WRAP_SAFETY * (page_w - PAGE_PAD_PX - box.x - SPARE_LEGEND_INSET_PX)
+    view.legend_fontsize = next((fs for fs in SPARE_FONTS_PT if legend_size(view.legend, fs)[0] <= room),
+                                SPARE_FONTS_PT[-1])
+    width = WRAP_SAFETY * (page_w - PAGE_PAD_PX - box.x)
+    for fs in (f for f in SPARE_FONTS_PT if f <= 8.0):
+        view.notes_fontsize, view.notes = fs, wrap_px(notes, width, fs)
+        lines = view.notes.count("\n") + 1
+        bottom = spare_notes_y(view, box) + lines * LINE_SPACING * fs * PX_PER_PT
+        if bottom <= page_h - PAGE_PAD_PX:
+            break
 
 
 def write_report(out_dir: str | PathLike, *, time_s, strides: Sequence[tuple[float, float]],
@@ -466,10 +493,11 @@ def write_report(out_dir: str | PathLike, *, time_s, strides: Sequence[tuple[flo
 def write_legs_report(out_dir: str | PathLike, legs: Sequence[LegCurves], *, body_mass_kg: float, title: str,
                       reference: Mapping[str, np.ndarray] | None = None,
                       normative: Mapping[str, tuple] | None = None, points: int = 101,
-                      figure_format: str = "svg") -> list[Path]:
+                      figure_format: str = "svg", mass_note: str | None = None) -> list[Path]:
     """The report of one or both legs on the same axes (both: right green, left red, each its
     own mean ± SD over its strides and its toe-off); see :func:`write_report` for the figures,
-    units and arguments. The power figure is drawn when every leg has powers."""
+    units and arguments. The power figure is drawn when every leg has powers. ``mass_note``: the
+    footnote on body mass instead of ``body_mass_kg``'s (a visit of several subjects states each one's)."""
     if not legs:
         raise ValueError("legs: expected one or two legs, got none")
     check_format(figure_format)
@@ -531,7 +559,7 @@ def write_legs_report(out_dir: str | PathLike, legs: Sequence[LegCurves], *, bod
     else:
         mode = f"{counts[0]} strides, mean ± 1 SD, 0–100 % gait cycle"
     head = f"{title} — {' and '.join(sides)} side{'s' if len(sides) > 1 else ''} — {mode}"
-    base = [f"body mass {m:g} kg; 1 BW = m·9.81 = {bw:.0f} N"]
+    base = [mass_note or f"body mass {m:g}\u00a0kg; 1 BW = m·9.81 = {bw:.0f}\u00a0N"]  # no break before a unit
     if cycle:
         tos = [f"{leg.side} {leg.toe_off:.0f} %" if len(checked) > 1 else f"{leg.toe_off:.0f} %"
                for leg in checked if leg.toe_off is not None]

@@ -99,6 +99,13 @@ class FigureView:
     suptitle_fontsize: float
     notes: str
     margins: Margins
+    legend_fontsize: float = 9.0
+    """pt of the figure's legend (smaller where the spare cell is narrow: ``report._figure`` fits it)."""
+    legend_ncols: int | None = None
+    """Columns of a bottom legend (None: as many as entries, at most 6)."""
+    notes_fontsize: float = 8.0
+    notes_y: float | None = None
+    """px from the top where the spare cell's notes begin (None: below the legend, at least halfway down the cell)."""
 
     @property
     def spare(self) -> bool:
@@ -146,6 +153,31 @@ def _write(view, path: Path, figure_format: str, svg, mpl) -> Path:
 # --------------------------------------------------------------------------- SVG
 
 
+SPARE_LEGEND_INSET_PX = 6.0
+"""The spare cell's legend starts this far right of and below the cell's corner."""
+PAGE_PAD_PX = 6.0
+"""Least distance of a text from the page's edges."""
+
+
+def spare_notes_y(view: FigureView, box: svg_plot.Box) -> float:
+    """px from the top where the spare cell's notes begin: below the legend (one line apart), at
+    least halfway down the cell."""
+    _, h = svg_plot.legend_size(view.legend, view.legend_fontsize)
+    below_legend = box.y + SPARE_LEGEND_INSET_PX + h + 1.5 * view.legend_fontsize * svg_plot.PX_PER_PT
+    return max(box.y + 0.55 * box.h, below_legend)
+
+
+def bottom_legend_ncols(view: FigureView) -> int:
+    """Columns of a bottom legend: ``legend_ncols``, else the most (at most 6, at most one per
+    entry) whose legend fits the page's width."""
+    if view.legend_ncols is not None:
+        return view.legend_ncols
+    for ncols in range(min(len(view.legend), 6), 1, -1):
+        if svg_plot.legend_size(view.legend, view.legend_fontsize, ncols)[0] <= _WIDTH_PX - 2 * PAGE_PAD_PX:
+            return ncols
+    return 1
+
+
 def _below_is_empty(i: int, n: int, grid: tuple[int, int]) -> bool:
     """The panel ``i`` of ``n`` has no panel below it (bottom row or above a spare cell)."""
     return i + grid[1] >= n
@@ -179,11 +211,13 @@ def _svg_figure(view: FigureView) -> svg_plot.Figure:
     del fig.axes[n:]
     if view.spare:
         box = axes[n].box
-        fig.legend(view.legend, box.x + 6, box.y + 6, fontsize=9)
-        below_legend = box.y + 6 + (len(view.legend) + 1) * 1.5 * 9 * svg_plot.PX_PER_PT
-        fig.text(box.x, max(box.y + 0.55 * box.h, below_legend), view.notes, fontsize=8)
+        fig.legend(view.legend, box.x + SPARE_LEGEND_INSET_PX, box.y + SPARE_LEGEND_INSET_PX,
+                   fontsize=view.legend_fontsize)
+        fig.text(box.x, spare_notes_y(view, box) if view.notes_y is None else view.notes_y, view.notes,
+                 fontsize=view.notes_fontsize)
     else:
-        fig.legend(view.legend, _WIDTH_PX / 2, _HEIGHT_PX - 6, fontsize=9, ncols=min(len(view.legend), 6), anchor="s")
+        fig.legend(view.legend, _WIDTH_PX / 2, _HEIGHT_PX - 6, fontsize=view.legend_fontsize,
+                   ncols=bottom_legend_ncols(view), anchor="s")
     fig.suptitle(view.suptitle, fontsize=view.suptitle_fontsize)
     return fig
 
@@ -262,11 +296,14 @@ def _mpl_figure(view: FigureView):
                 flat[i - ncols].tick_params(labelbottom=True)
                 flat[i - ncols].set_xlabel(view.xlabel, fontsize=9)
         box = spare[0]
-        box.legend(handles=handles, loc="upper left", fontsize=9, frameon=False)
-        box.text(0.0, 0.45 if len(handles) <= 5 else 0.2, view.notes, transform=box.transAxes, va="top", ha="left",
-                 fontsize=8)
+        cell = svg_plot.grid_boxes(nrows, ncols, m, _WIDTH_PX, _HEIGHT_PX)[len(view.panels)]
+        box.legend(handles=handles, loc="upper left", fontsize=view.legend_fontsize, frameon=False)
+        top = spare_notes_y(view, cell) if view.notes_y is None else view.notes_y
+        box.text(0.0, 1.0 - (top - cell.y) / cell.h, view.notes, transform=box.transAxes, va="top", ha="left",
+                 fontsize=view.notes_fontsize)
     else:
-        fig.legend(handles=handles, loc="lower center", ncols=min(len(handles), 6), fontsize=9, frameon=False)
+        fig.legend(handles=handles, loc="lower center", ncols=bottom_legend_ncols(view), fontsize=view.legend_fontsize,
+                   frameon=False)
     fig.suptitle(view.suptitle, fontsize=view.suptitle_fontsize)
     return fig
 

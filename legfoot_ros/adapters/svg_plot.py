@@ -74,8 +74,20 @@ def _n(v: float) -> str:
     return "0" if s == "-0" else s
 
 
-_WIDTH_EM = {**{c: 0.636 for c in "0123456789"}, **dict.fromkeys(" .,:;!|'", 0.318),
-             **dict.fromkeys("()[]-", 0.39), **dict.fromkeys("ijlft", 0.3), **dict.fromkeys("mwMW", 0.9)}
+_WIDTH_EM: dict[str, float] = {
+    ' ': 0.318, '!': 0.401, '"': 0.46, '#': 0.838, '$': 0.636, '%': 0.95, '&': 0.78, "'": 0.275, '(': 0.39,
+    ')': 0.39, '*': 0.5, '+': 0.838, ',': 0.318, '-': 0.361, '.': 0.318, '/': 0.337, **dict.fromkeys("0123456789", 0.636),
+    ':': 0.337, ';': 0.337, '<': 0.838, '=': 0.838, '>': 0.838, '?': 0.531, '@': 1.0, 'A': 0.684, 'B': 0.686,
+    'C': 0.698, 'D': 0.77, 'E': 0.632, 'F': 0.575, 'G': 0.775, 'H': 0.752, 'I': 0.295, 'J': 0.295, 'K': 0.656,
+    'L': 0.557, 'M': 0.863, 'N': 0.748, 'O': 0.787, 'P': 0.603, 'Q': 0.787, 'R': 0.695, 'S': 0.635, 'T': 0.611,
+    'U': 0.732, 'V': 0.684, 'W': 0.989, 'X': 0.685, 'Y': 0.611, 'Z': 0.685, '[': 0.39, '\\': 0.337, ']': 0.39,
+    '^': 0.838, '_': 0.5, '`': 0.5, 'a': 0.613, 'b': 0.635, 'c': 0.55, 'd': 0.635, 'e': 0.615, 'f': 0.352,
+    'g': 0.635, 'h': 0.634, 'i': 0.278, 'j': 0.278, 'k': 0.579, 'l': 0.278, 'm': 0.974, 'n': 0.634, 'o': 0.612,
+    'p': 0.635, 'q': 0.635, 'r': 0.411, 's': 0.521, 't': 0.392, 'u': 0.634, 'v': 0.592, 'w': 0.818, 'x': 0.592,
+    'y': 0.592, 'z': 0.525, '{': 0.636, '|': 0.337, '}': 0.636, '~': 0.838, '±': 0.838, '·': 0.318, '–': 0.5,
+    '—': 1.0, '→': 0.838, '°': 0.5, 'µ': 0.636, '×': 0.838, '²': 0.401, '³': 0.401, '≥': 0.838, '≤': 0.838,
+    'Δ': 0.684, '\u00a0': 0.318}
+"""Advance widths (em) of DejaVu Sans's glyphs (the font's hmtx / 2048 units per em), without kerning."""
 
 
 def text_width(text: str, fontsize_pt: float) -> float:
@@ -276,6 +288,47 @@ def _points(px: np.ndarray, py: np.ndarray) -> str:
     return " ".join(f"{a:.2f},{b:.2f}" for a, b in zip(px.tolist(), py.tolist()))
 
 
+def wrap_px(text: str, width_px: float, fontsize_pt: float) -> str:
+    """``text`` with each of its lines broken at spaces into lines of at most ``width_px`` (by
+    :func:`text_width`); a word wider than that stays whole on its own line."""
+    out: list[str] = []
+    for line in text.split("\n"):
+        words, current = line.split(" "), ""
+        for word in words:
+            trial = word if not current else f"{current} {word}"
+            if current and text_width(trial, fontsize_pt) > width_px:
+                out.append(current)
+                current = word
+            else:
+                current = trial
+        out.append(current)
+    return "\n".join(out)
+
+
+def _legend_columns(entries: Sequence[LegendEntry], fontsize_pt: float, ncols: int):
+    """The columns of a legend (matplotlib's split: the first columns one entry longer), their
+    widths, and the legend's width and height, px."""
+    fs = fontsize_pt * PX_PER_PT
+    handle, gap, pitch, colgap, pad = 2.0 * fs, 0.8 * fs, 1.5 * fs, 2.0 * fs, 0.4 * fs
+    ncols = max(1, min(int(ncols), len(entries)))
+    base, large = divmod(len(entries), ncols)
+    sizes = [base + 1] * large + [base] * (ncols - large)
+    starts = np.concatenate(([0], np.cumsum(sizes)))
+    cols = [list(entries[a:b]) for a, b in zip(starts[:-1], starts[1:])]
+    widths = [handle + gap + max(text_width(e.label, fontsize_pt) for e in col) for col in cols]
+    w = sum(widths) + colgap * (ncols - 1) + 2 * pad
+    h = sizes[0] * pitch + 2 * pad - (pitch - fs)
+    return cols, widths, w, h
+
+
+def legend_size(entries: Sequence[LegendEntry], fontsize_pt: float, ncols: int = 1) -> tuple[float, float]:
+    """(width, height) px of the legend :meth:`Figure.legend` draws of ``entries`` (0, 0 for none)."""
+    if not entries:
+        return 0.0, 0.0
+    _, _, w, h = _legend_columns(entries, fontsize_pt, ncols)
+    return w, h
+
+
 def _legend(entries: Sequence[LegendEntry], x: float, y: float, fontsize_pt: float, *, ncols: int = 1,
             anchor: str = "nw", frame: bool = False) -> str:
     """A legend of ``entries`` in ``ncols`` columns with its ``anchor`` corner ("nw", "ne") or
@@ -284,15 +337,7 @@ def _legend(entries: Sequence[LegendEntry], x: float, y: float, fontsize_pt: flo
         return ""
     fs = fontsize_pt * PX_PER_PT
     handle, gap, pitch, colgap, pad = 2.0 * fs, 0.8 * fs, 1.5 * fs, 2.0 * fs, 0.4 * fs
-    ncols = max(1, min(int(ncols), len(entries)))
-    base, large = divmod(len(entries), ncols)  # matplotlib's: the first columns one entry longer
-    sizes = [base + 1] * large + [base] * (ncols - large)
-    starts = np.concatenate(([0], np.cumsum(sizes)))
-    cols = [list(entries[a:b]) for a, b in zip(starts[:-1], starts[1:])]
-    nrows = sizes[0]
-    widths = [handle + gap + max(text_width(e.label, fontsize_pt) for e in col) for col in cols]
-    w = sum(widths) + colgap * (ncols - 1) + 2 * pad
-    h = nrows * pitch + 2 * pad - (pitch - fs)
+    cols, widths, w, h = _legend_columns(entries, fontsize_pt, ncols)
     x0 = {"nw": x, "ne": x - w, "s": x - w / 2}.get(anchor)
     if x0 is None:
         raise SvgPlotError(f"legend anchor: expected nw, ne or s, got {anchor!r}")
@@ -562,4 +607,4 @@ class Figure:
 
 
 __all__ = ["Axes", "Box", "CYCLE", "DPI", "Figure", "LegendEntry", "Margins", "PX_PER_PT", "SvgPlotError", "color",
-           "grid_boxes", "nice_step", "nice_ticks", "text_width", "tick_labels"]
+           "grid_boxes", "legend_size", "nice_step", "nice_ticks", "text_width", "tick_labels", "wrap_px"]

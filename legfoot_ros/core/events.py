@@ -81,6 +81,8 @@ class Stride:
     start_s: float
     toe_off_s: float
     end_s: float
+    excluded: str = ""
+    """Why the stride is left out of the means and curves ('' when it is included): a warning code."""
 
     @property
     def duration_s(self) -> float:
