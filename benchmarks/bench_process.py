@@ -111,9 +111,9 @@ def report_ms(out: Path, repeats: int) -> dict[str, float]:
         times, docs = [], []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            pages = write_process_report(r, out / f"report_{fmt}", figure_format=fmt)
+            write_process_report(r, out / f"report_{fmt}", figure_format=fmt)
             t1 = time.perf_counter()
-            write_process_document([r], out / f"report_{fmt}.html", pages)
+            write_process_document([r], out / f"report_{fmt}.html", out / f"report_{fmt}", figure_format=fmt)
             times.append(t1 - t0)
             docs.append(time.perf_counter() - t1)
         best[fmt] = 1e3 * min(times)

@@ -478,15 +478,12 @@ def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, s
         write_process_recording(result, trial, out / "recording", overwrite=getattr(args, "overwrite", False))
         written.append("recording/")
         progress("recording", 0.95)
-    from legfoot_ros.adapters.lab_files import write_lab_tables
-    written += write_lab_tables([result], out)
     if not args.no_report:
-        from legfoot_ros.adapters.process_report import write_process_document, write_process_report
-        from legfoot_ros.adapters.report_document import REPORT_HTML
-        pages = write_process_report(result, out / "report", figure_format=args.figure_format,
-                                     normative=_band_panels(args.bands))
-        write_process_document([result], out / REPORT_HTML, pages)
-        written += ["report/", REPORT_HTML]
+        from legfoot_ros.adapters.process_report import write_process_report
+        write_process_report(result, out / "report", figure_format=args.figure_format,
+                             normative=_band_panels(args.bands))
+        written.append("report/")
+    written += _lab_files(args, [result], out)
     if args.export:  # the lab's formats (adapters.exports); the C3D once the run's last leg is done
         from legfoot_ros.adapters.exports import export_leg
         written += export_leg(args.export, result, out, trial_dir=trial_dir or out, legs=legs or (side,))
@@ -509,18 +506,29 @@ def _write_both(args: argparse.Namespace, path: Path, out: Path, results: dict, 
     doc = both_legs_summary({side: r for side, (r, _) in results.items()}, {side: d for side, (_, d) in results.items()})
     (out / "summary.json").write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
     written = [str(out / "summary.json")] + [str(out / side) + "/" for side in results]
-    from legfoot_ros.adapters.lab_files import write_lab_tables
-    written += [str(out / name) for name in write_lab_tables([r for r, _ in results.values()], out)]
     if not args.no_report:
-        from legfoot_ros.adapters.process_report import write_both_legs_report, write_process_document
-        from legfoot_ros.adapters.report_document import REPORT_HTML
-        pages = write_both_legs_report({side: r for side, (r, _) in results.items()}, out / "report",
-                                       figure_format=args.figure_format, normative=_band_panels(args.bands))
-        write_process_document([r for r, _ in results.values()], out / REPORT_HTML, pages)
-        written += [str(out / "report") + "/", str(out / REPORT_HTML)]
+        from legfoot_ros.adapters.process_report import write_both_legs_report
+        write_both_legs_report({side: r for side, (r, _) in results.items()}, out / "report",
+                               figure_format=args.figure_format, normative=_band_panels(args.bands))
+        written.append(str(out / "report") + "/")
+    written += [str(out / name) for name in _lab_files(args, [r for r, _ in results.values()], out)]
     if not quiet:
         print(f"legfoot process: both legs of {path}")
         print(f"  wrote                    {', '.join(written)}")
+
+
+def _lab_files(args: argparse.Namespace, results: list, out: Path) -> list[str]:
+    """``out``/strides.csv and cycles.csv of one trial's processed legs ``results`` and, unless
+    --no-report, ``out``/report.html of them and the pages in ``out``/report/; the names written."""
+    from legfoot_ros.adapters.lab_files import write_lab_tables
+
+    written = write_lab_tables(results, out)
+    if not args.no_report:
+        from legfoot_ros.adapters.process_report import write_process_document
+        from legfoot_ros.adapters.report_document import REPORT_HTML
+        written.append(write_process_document(results, out / REPORT_HTML, out / "report",
+                                              figure_format=args.figure_format).name)
+    return written
 
 
 def _band_panels(bands) -> dict | None:

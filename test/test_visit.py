@@ -75,34 +75,56 @@ def test_trial_list_skips_force_files_and_the_static(tmp_path):
         trial_paths([empty])
 
 
-def test_a_visit_of_two_subjects_has_their_masses_and_a_spatiotemporal_table(tmp_path):
-    """A visit of a child (NP1001a16, 28.3 kg) and an adult (NP1023a03, 57 kg), both legs:
-    DIR/summary.json lists the two subjects with their trials and has the visit's spatiotemporal
-    table, per foot the mean ± SD (ddof 1) over every included stride of both trials, equal to
-    pooling the trials' strides.csv here (steps: their summaries' ``per_step``); the report's
-    figures state each subject's own mass (not one mass for all), its first page is that table;
-    DIR/strides.csv and cycles.csv are the trials' rows one after the other; DIR/report.html."""
+TWO_SUBJECTS = [CHIBA / "walkNorm_NP1001a16.c3d", CHIBA / "walkNorm_NP1023a03.c3d"]
+"""A visit of a child (NP1001a16, 28.3 kg) and an adult (NP1023a03, 57 kg)."""
+
+
+@pytest.fixture(scope="module")
+def two_subjects(tmp_path_factory) -> Path:
+    """The visit of ``TWO_SUBJECTS``, both legs, one worker, no recording or rerun file."""
+    out = tmp_path_factory.mktemp("visit") / "two"
+    assert main(["process", *map(str, TWO_SUBJECTS), "--markers", "chiba_msfoot", "--jobs", "1", "--out", str(out),
+                 "--no-recording", "--no-rrd"]) == 0
+    return out
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
     import csv
 
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_a_visit_of_two_subjects_states_each_ones_mass(two_subjects):
+    """The visit report's figures divide each trial's kinetics by its own body mass, so their
+    footnote states each subject's own mass (28.3 kg and 57 kg), not one mass and body weight for
+    all ("body mass 28.3 kg; 1 BW = 278 N"); DIR/summary.json lists the two subjects with their
+    mass, height and trials."""
+    out = two_subjects
+    for name in ("angles", "moments", "grf"):
+        text = "\n".join(svg_texts(out / "report" / f"{name}.svg")).replace("\u00a0", " ")
+        assert "body mass 28.3 kg; 1 BW" not in text, name
+        assert "28.3 kg" in text and "57 kg" in text, (name, text[-400:])
+    doc = json.loads((out / "summary.json").read_text())
+    subjects = sorted(doc["subjects"], key=lambda s: s["mass_kg"])  # the files' float32 masses
+    assert [s["mass_kg"] for s in subjects] == [pytest.approx(28.3, rel=1e-6), pytest.approx(57.0, rel=1e-6)]
+    assert subjects[0]["trials"] == ["walkNorm_NP1001a16.c3d"] and subjects[1]["trials"] == ["walkNorm_NP1023a03.c3d"]
+    assert subjects[1]["height_m"] == pytest.approx(1.555, rel=1e-6)
+
+
+def test_a_visit_has_its_spatiotemporal_table(two_subjects):
+    """The visit's spatiotemporal table, in DIR/summary.json (``spatiotemporal``) and as the
+    report's first page: per foot the mean ± SD (ddof 1) over every included stride of both
+    trials, equal to pooling the trials' strides.csv here (steps: their summaries' ``per_step``);
+    the page names each subject's trials and mass."""
     import numpy as np
 
-    out = tmp_path / "visit"
-    trials = [CHIBA / "walkNorm_NP1001a16.c3d", CHIBA / "walkNorm_NP1023a03.c3d"]
-    assert main(["process", *map(str, trials), "--markers", "chiba_msfoot", "--jobs", "1", "--out", str(out),
-                 "--no-recording", "--no-rrd"]) == 0
+    out = two_subjects
+    page = svg_texts(out / "report" / "spatiotemporal.svg")
+    assert page[0] == "Spatiotemporal parameters — visit: 2 trials" and "Walking speed" in page
+    assert any("walkNorm_NP1001a16.c3d" in t and "28.3 kg" in t for t in page)
     doc = json.loads((out / "summary.json").read_text())
-    subjects = {s["mass_kg"]: s for s in doc["subjects"]}
-    assert sorted(subjects) == [28.3, 57.0]
-    assert subjects[28.3]["trials"] == ["walkNorm_NP1001a16.c3d"] and subjects[57.0]["height_m"] == 1.555
-
-    def rows(path):
-        with open(path, newline="", encoding="utf-8") as fh:
-            return list(csv.DictReader(fh))
-
-    per_trial = [rows(out / p.stem / "strides.csv") for p in trials]
-    assert rows(out / "strides.csv") == per_trial[0] + per_trial[1]
-    cycles = [rows(out / p.stem / "cycles.csv") for p in trials]
-    assert rows(out / "cycles.csv") == cycles[0] + cycles[1]
+    per_trial = [_rows(out / p.stem / "strides.csv") for p in TWO_SUBJECTS]
     for side in ("right", "left"):
         included = [r for t in per_trial for r in t if r["side"] == side and r["included"] == "1"]
         table = doc["spatiotemporal"][side]
@@ -112,16 +134,17 @@ def test_a_visit_of_two_subjects_has_their_masses_and_a_spatiotemporal_table(tmp
             assert table[name]["n"] == v.size
             assert table[name]["mean"] == pytest.approx(v.mean(), rel=1e-5), (side, name)
             assert table[name]["sd"] == pytest.approx(v.std(ddof=1), rel=1e-4), (side, name)
-        steps = [s["step_length_m"] for p in trials
+        steps = [s["step_length_m"] for p in TWO_SUBJECTS
                  for s in json.loads((out / p.stem / "summary.json").read_text())["legs"][side]["spatiotemporal"][side][
                      "per_step"] if s["step_length_m"] is not None]
         assert table["step_length_m"]["mean"] == pytest.approx(np.mean(steps), rel=1e-5)
-    for name in ("angles", "moments", "grf"):
-        text = "\n".join(svg_texts(out / "report" / f"{name}.svg")).replace("\u00a0", " ")
-        assert "28.3 kg" in text and "57 kg" in text, (name, text[-400:])
-        assert "body mass 28.3 kg; 1 BW" not in text
-    page = svg_texts(out / "report" / "spatiotemporal.svg")
-    assert page[0] == "Spatiotemporal parameters — visit: 2 trials" and "Walking speed" in page
-    assert any("walkNorm_NP1001a16.c3d" in t and "28.3 kg" in t for t in page)
+
+
+def test_a_visit_has_the_trials_strides_cycles_and_one_document(two_subjects):
+    """DIR/strides.csv and cycles.csv are the trials' rows one after the other (the header once);
+    DIR/report.html holds the visit's table and its five figure pages inline."""
+    out = two_subjects
+    assert _rows(out / "strides.csv") == [r for p in TWO_SUBJECTS for r in _rows(out / p.stem / "strides.csv")]
+    assert _rows(out / "cycles.csv") == [r for p in TWO_SUBJECTS for r in _rows(out / p.stem / "cycles.csv")]
     html = (out / "report.html").read_text(encoding="utf-8")
-    assert html.count("<svg") == 5 and "Walking speed" in html
+    assert html.count("<svg") == 5 and "Walking speed" in html and "visit: 2 trials" in html

@@ -7,6 +7,7 @@ import json
 import math
 import warnings
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import yaml
@@ -156,44 +157,54 @@ def write_thesis_angles_csv(result: ProcessResult, path: Path) -> None:
             w.writerow([f"{t:.6f}"] + [_fmt(math.degrees(th[k][i])) for k in keys])
 
 
-def stride_peaks(result: ProcessResult) -> list[dict]:
-    """Per stride: events and, where the stance has kinetics, the peak moments (``stride_entry``)."""
-    return [stride_entry(result, s) for s in result.strides]
+def stride_peaks(result: ProcessResult, strides: Sequence[Stride] | None = None) -> list[dict]:
+    """Per stride (``strides``, default the result's): events and, where the stance has
+    kinetics, the peak moments (N·m, N·m/kg) and the measured DOFs' peak powers (W/kg), the peak
+    vertical GRF (BW) and the work; one rule for summary.json and strides.csv."""
+    mass = result.calibration.anthropometry.subject.mass_kg
+    out = []
+    for s in result.strides if strides is None else strides:
+        inside = (result.time_s >= s.start_s) & (result.time_s <= s.end_s)
+        stance = inside & (result.time_s <= s.toe_off_s)
+        coverage, kinetic = stride_kinetics(result, s)
+        entry = {"start_s": s.start_s, "toe_off_s": s.toe_off_s, "end_s": s.end_s,
+                 "duration_s": s.duration_s, "stance_pct": 100.0 * s.stance_fraction,
+                 "stance_kinetics_coverage": coverage}
+        if kinetic:
+            peaks = {}
+            for j, d in enumerate(DOF_NAMES):
+                m = result.kinetics.joint_moments[inside, j]
+                if np.isfinite(m).any():
+                    peaks[d] = {"max_nm": float(np.nanmax(m)), "min_nm": float(np.nanmin(m)),
+                                "max_nm_per_kg": float(np.nanmax(m) / mass), "min_nm_per_kg": float(np.nanmin(m) / mass)}
+            entry["moment_peaks"] = peaks
+            entry["power_peaks"] = power_peaks(result, inside)
+            fz = result.load.force_n[stance, 2]
+            entry["peak_vertical_grf_bw"] = float(np.nanmax(fz) / (mass * 9.81))
+        else:
+            entry["moment_peaks"] = None
+            entry["power_peaks"] = None
+            entry["why_no_kinetics"] = "stance not measured by a force plate (or markers missing)"
+        entry.update(stride_work(result, inside, kinetic))
+        out.append(entry)
+    return out
 
 
 def stride_entry(result: ProcessResult, s: Stride) -> dict:
-    """One stride's summary.json entry (and strides.csv row): events, the stance's kinetics
-    coverage and, where its kinetics count (``stride_kinetics``), the peak moments (N·m, N·m/kg)
-    and powers (W/kg) of the measured DOFs over the stride, the peak vertical GRF (BW) and the work."""
+    """One stride's summary.json entry (``stride_peaks``), also its strides.csv row's values."""
+    return stride_peaks(result, [s])[0]
+
+
+def power_peaks(result: ProcessResult, inside: np.ndarray) -> dict:
+    """{dof: {max_w_per_kg, min_w_per_kg}} of the measured DOFs' joint power over the frames
+    ``inside`` (a DOF without a finite power there is left out)."""
     mass = result.calibration.anthropometry.subject.mass_kg
-    inside = (result.time_s >= s.start_s) & (result.time_s <= s.end_s)
-    stance = inside & (result.time_s <= s.toe_off_s)
-    coverage, kinetic = stride_kinetics(result, s)
-    entry = {"start_s": s.start_s, "toe_off_s": s.toe_off_s, "end_s": s.end_s,
-             "duration_s": s.duration_s, "stance_pct": 100.0 * s.stance_fraction,
-             "stance_kinetics_coverage": coverage}
-    if kinetic:
-        peaks, power_peaks = {}, {}
-        power = result.joint_power_w
-        for j, d in enumerate(DOF_NAMES):
-            m = result.kinetics.joint_moments[inside, j]
-            if np.isfinite(m).any():
-                peaks[d] = {"max_nm": float(np.nanmax(m)), "min_nm": float(np.nanmin(m)),
-                            "max_nm_per_kg": float(np.nanmax(m) / mass), "min_nm_per_kg": float(np.nanmin(m) / mass)}
-            p = power[inside, j]
-            if d in result.measured_dofs and np.isfinite(p).any():
-                power_peaks[d] = {"max_w_per_kg": float(np.nanmax(p) / mass),
-                                  "min_w_per_kg": float(np.nanmin(p) / mass)}
-        entry["moment_peaks"] = peaks
-        entry["power_peaks"] = power_peaks
-        fz = result.load.force_n[stance, 2]
-        entry["peak_vertical_grf_bw"] = float(np.nanmax(fz) / (mass * 9.81))
-    else:
-        entry["moment_peaks"] = None
-        entry["power_peaks"] = None
-        entry["why_no_kinetics"] = "stance not measured by a force plate (or markers missing)"
-    entry.update(stride_work(result, inside, kinetic))
-    return entry
+    out = {}
+    for j, d in enumerate(DOF_NAMES):
+        p = result.joint_power_w[inside, j]
+        if d in result.measured_dofs and np.isfinite(p).any():
+            out[d] = {"max_w_per_kg": float(np.nanmax(p) / mass), "min_w_per_kg": float(np.nanmin(p) / mass)}
+    return out
 
 
 MIN_WORK_COVERAGE = 0.9

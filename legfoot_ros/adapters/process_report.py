@@ -55,10 +55,19 @@ def _write(results: list[ProcessResult], out_dir: Path, reference, normative, fi
                                          reference=reference, normative=normative, figure_format=figure_format)
 
 
-def write_process_document(results: Sequence[ProcessResult], path: Path, pages: Sequence[Path]) -> Path:
-    """``path`` (report.html) of one trial's legs ``results`` and its report ``pages`` (the first the
-    spatiotemporal table page, shown as an HTML table): the spatiotemporal table, every stride of the
-    legs (``lab_files.stride_rows``) and the figures (``report_document``)."""
+def report_pages(report_dir: Path, figure_format: str = "svg") -> list[Path]:
+    """The figure pages in ``report_dir`` of ``figure_format`` in the report's order
+    (``report.FIGURES``; a figure not drawn is left out), without the spatiotemporal table page."""
+    from .report import FIGURES
+
+    return [p for p in (Path(report_dir) / f"{name}.{figure_format}" for name in FIGURES) if p.is_file()]
+
+
+def write_process_document(results: Sequence[ProcessResult], path: Path, report_dir: Path, *,
+                           figure_format: str = "svg") -> Path:
+    """``path`` (report.html) of one trial's legs ``results`` and the report pages in
+    ``report_dir`` (of ``figure_format``): the spatiotemporal table (as an HTML table), every
+    stride of the legs (``lab_files.stride_rows``) and the figure pages (``report_document``)."""
     from .lab_files import stride_rows
     from .report_document import write_report_html
 
@@ -68,9 +77,8 @@ def write_process_document(results: Sequence[ProcessResult], path: Path, pages: 
     title = Path(first.source).name + (" — both legs" if len(legs) > 1 else f" — {first.side} leg")
     notes = [f"{first.source}; body mass {mass:g} kg (1 BW = m·9.81 = {mass * 9.81:.0f} N); "
              f"reference pose: {first.calibration.reference}"]
-    figures = [p for p in pages if not p.stem.startswith("spatiotemporal")]
     table = spatiotemporal_table(first)
     if len(legs) > 1:  # the page's numbers are the trial's, whichever leg's run gives them
         table = replace(table, title=table.title.replace(f"(processed: {first.side} leg)", "(both legs processed)"))
     return write_report_html(path, title=title, notes=notes, tables=[table],
-                             strides=[row for r in legs for row in stride_rows(r)], figures=figures)
+                             strides=[row for r in legs for row in stride_rows(r)], figures=report_pages(report_dir, figure_format))
