@@ -127,7 +127,8 @@ def stride_rows(result: ProcessResult) -> list[dict[str, str]]:
         for d, w in (e["work"] or {}).items():
             row[f"{d}_work_positive_j_per_kg"] = w["positive_j_per_kg"]
             row[f"{d}_work_negative_j_per_kg"] = w["negative_j_per_kg"]
-        row["kinetics_note"] = "; ".join(x for x in (e.get("why_no_kinetics"), e.get("why_no_work")) if x)
+        notes = (e.get("why_no_kinetics"), e.get("why_no_work"))
+        row["kinetics_note"] = "; ".join(dict.fromkeys(x for x in notes if x))
         rows.append({c: _cell(row.get(c)) for c in STRIDE_COLUMNS})
     return rows
 

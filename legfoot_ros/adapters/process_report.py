@@ -79,6 +79,7 @@ def write_process_document(results: Sequence[ProcessResult], path: Path, report_
              f"reference pose: {first.calibration.reference}"]
     table = spatiotemporal_table(first)
     if len(legs) > 1:  # the page's numbers are the trial's, whichever leg's run gives them
-        table = replace(table, title=table.title.replace(f"(processed: {first.side} leg)", "(both legs processed)"))
+        table = replace(table, title=table.title.replace(f"(processed: {first.side} leg)",
+                                                         "(both legs processed)"))
     return write_report_html(path, title=title, notes=notes, tables=[table],
                              strides=[row for r in legs for row in stride_rows(r)], figures=report_pages(report_dir, figure_format))
