@@ -273,6 +273,32 @@ def test_the_c3d_event_group_holds_the_detected_events(both):
         assert any(rc == c and rl == lab and abs(rt - (t - start)) < 1e-5 for rc, rl, rt in read), (c, lab, t)
 
 
+def test_a_c3d_without_an_event_group_gets_one(tmp_path):
+    """rehazenter's static trial has no EVENT group: ``add_events`` makes one that ezc3d writes and
+    reads back (USED 2, the labels, contexts, Nexus's icons and the times in (minutes, seconds)),
+    and the package's reader gives the events at their times."""
+    ezc3d = pytest.importorskip("ezc3d")
+    from legfoot_ros.adapters.c3d import read_c3d
+    from legfoot_ros.adapters.exports import add_events
+    from legfoot_ros.core.events import GaitEvent
+
+    static = DATA / "rehazenter_2014001" / "2014001_ST.c3d"
+    if not static.is_file():
+        pytest.skip(f"shared trial not found: {static}")
+    c = ezc3d.c3d(str(static))
+    assert "EVENT" not in c["parameters"]
+    events = [GaitEvent("right", "IC", 0.25, "plate"), GaitEvent("left", "TO", 0.75, "kinematic")]
+    assert add_events(c["parameters"], events, start_s=0.0) == 2
+    c.write(str(tmp_path / "st.c3d"))
+    e = ezc3d.c3d(str(tmp_path / "st.c3d"))["parameters"]["EVENT"]
+    assert int(e["USED"]["value"][0]) == 2
+    assert list(e["LABELS"]["value"]) == ["Foot Strike", "Foot Off"] and list(e["CONTEXTS"]["value"]) == ["Right", "Left"]
+    assert [int(v) for v in e["ICON_IDS"]["value"]] == [1, 2]
+    assert np.allclose(e["TIMES"]["value"], [[0.0, 0.0], [0.25, 0.75]])
+    read = [(ev.context, ev.label, round(ev.time_s, 6)) for ev in read_c3d(tmp_path / "st.c3d").events]
+    assert read == [("Right", "Foot Strike", 0.25), ("Left", "Foot Off", 0.75)]
+
+
 def read_storage_text(path: Path) -> tuple[dict[str, str], list[str], np.ndarray]:
     """An OpenSim storage file parsed here: header key=value lines (the first line is the name),
     ``endheader``, the column row, rows of numbers (NaN would be an error: Storage cannot read

@@ -213,3 +213,22 @@ def test_every_report_page_of_the_run_has_its_text_inside_the_page(run):
     assert len(pages) == 18
     problems = {p.relative_to(run).as_posix(): text_problems(p) for p in pages}
     assert not any(problems.values()), {k: v[:3] for k, v in problems.items() if v}
+
+
+def test_report_html_inlines_png_and_pdf_pages_as_data(tmp_path):
+    """A report drawn as PNG or PDF (``--figure-format``) is inlined in report.html as a base64
+    ``data:`` URI of the page's own bytes (decoded here), so the page still needs no other file."""
+    import base64
+    import re
+
+    from legfoot_ros.adapters.report_document import write_report_html
+
+    png = tmp_path / "report" / "angles.png"
+    pdf = tmp_path / "report" / "grf.pdf"
+    png.parent.mkdir()
+    png.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)))
+    pdf.write_bytes(b"%PDF-1.4\n" + bytes(range(256)))
+    html = write_report_html(tmp_path / "report.html", title="t", figures=[png, pdf]).read_text(encoding="utf-8")
+    found = re.findall(r'(?:src|data)="data:(image/png|application/pdf);base64,([A-Za-z0-9+/=]+)"', html)
+    assert [(kind, base64.b64decode(data)) for kind, data in found] == [("image/png", png.read_bytes()),
+                                                                        ("application/pdf", pdf.read_bytes())]
