@@ -202,7 +202,7 @@ def run_setup(name: str, seconds: float, work: Path, env: dict) -> dict:
     listener.send_signal(signal.SIGINT)
     listener.wait(timeout=30)
     if emulator is not None:
-        emulator.send_signal(signal.SIGINT)
+        emulator.terminate()  # SIGTERM: a job started in the background of a script ignores SIGINT
         emulator.wait(timeout=30)
     summary = json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else {}
     heard = json.loads(ages_file.read_text()) if ages_file.exists() else {"ages_ms": {}}
