@@ -8,6 +8,23 @@ from pathlib import Path
 from legfoot_ros.cli_types import output_path, subject_number
 from legfoot_ros.core.errors import LegfootError
 
+MAX_MASS_FACTOR = 1.6
+MAX_HEIGHT_FACTOR = 1.2
+"""``core.normative``'s factors, repeated here so that building the parser loads no compiled
+core (test_normative checks they agree)."""
+
+
+def _age_range(text: str) -> tuple[float, float]:
+    """--age: 'Y' or 'MIN-MAX' years, 0 to 120."""
+    parts = text.split("-")
+    try:
+        lo, hi = (float(parts[0]), float(parts[-1])) if len(parts) <= 2 else (None, None)
+    except ValueError:
+        lo = hi = None
+    if lo is None or hi is None or not (0 <= lo <= hi <= 120):
+        raise argparse.ArgumentTypeError(f"expected years as a number or MIN-MAX within 0-120, got {text!r}")
+    return lo, hi
+
 
 def add_parsers(sub) -> None:
     """Register ``normative build`` on the ``legfoot`` subparsers."""
@@ -30,6 +47,12 @@ def add_parsers(sub) -> None:
                    help="body mass for every trial, kg, 2 to 400")
     b.add_argument("--height", dest="height_m", type=subject_number("height_m"), metavar="M",
                    help="body height for every trial, m, 0.4 to 2.8")
+    b.add_argument("--age", dest="age_years", type=_age_range, metavar="YEARS",
+                   help="the controls' age, years: one number or MIN-MAX (the files carry none); recorded in the "
+                        "band file")
+    b.add_argument("--allow-mixed", action="store_true",
+                   help=f"pool subjects whose mass differs by more than {MAX_MASS_FACTOR:g}x or height by more than "
+                        f"{MAX_HEIGHT_FACTOR:g}x (refused without it: one band, one group of subjects)")
     b.add_argument("--out", type=output_path, required=True, metavar="FILE", help="band file to write (JSON)")
     b.set_defaults(handler=cmd_normative_build)
 
@@ -38,17 +61,22 @@ def cmd_normative_build(args: argparse.Namespace) -> int:
     """legfoot normative build TRIAL... --markers MAP --out FILE"""
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.normative_file import write_bands
+    from legfoot_ros.adapters.process_outputs import mean_walking_speed
+    from legfoot_ros.adapters.process_spatiotemporal import spatiotemporal_summary
     from legfoot_ros.adapters.readers import read_trial
     from legfoot_ros.cli_process import _subject_numbers
-    from legfoot_ros.core.normative import POINTS, build_bands
+    from legfoot_ros.core.normative import POINTS, BandConditions, build_bands, check_subjects, value_range
     from legfoot_ros.pipeline import legs_in_trial, process_trial, select_side, stride_curves
 
     mmap = load_marker_map(args.markers)
+    trials = []
+    for path in args.trials:  # every subject is known before anything is processed
+        trial = read_trial(path)
+        trials.append((path, trial, *_subject_numbers(args, trial.subject, path)))
+    mixed = check_subjects([(str(p), m, h) for p, _, m, h in trials], allow_mixed=args.allow_mixed)
     pooled: dict[str, list] = {}
     used = []
-    for path in args.trials:
-        trial = read_trial(path)
-        mass, height = _subject_numbers(args, trial.subject, path)
+    for path, trial, mass, height in trials:
         legs = legs_in_trial(trial, mmap) if args.side == "both" else [args.side]
         if not legs:
             raise LegfootError(f"{path}: marker map {mmap.name!r} finds no leg's markers in the trial")
@@ -59,16 +87,38 @@ def cmd_normative_build(args: argparse.Namespace) -> int:
             for key, strides in curves.items():
                 pooled.setdefault(key, []).extend(strides)
             used.append({"trial": str(path), "side": side, "strides": len(result.strides),
-                         "kinetic_strides": len(curves.get("moments.talocrural_flexion", []))})
+                         "kinetic_strides": len(curves.get("moments.talocrural_flexion", [])),
+                         "mass_kg": mass, "height_m": height, "angle_zero": result.calibration.angle_zero,
+                         "walking_speed_m_s": mean_walking_speed(spatiotemporal_summary(result), side),
+                         "not_measured": sorted(result.not_measured)})
+    zeros = sorted({u["angle_zero"] for u in used})
+    if len(zeros) > 1:
+        raise LegfootError(f"the control legs' angles are zeroed differently ({' and '.join(zeros)}): one band, one "
+                           f"convention")
     bands = build_bands(pooled)
     if not bands:
         raise LegfootError("no curve has two strides: give more control trials (or trials with strides on the "
                            "plates)")
+    conditions = BandConditions(mmap.name, zeros[0], value_range([u["mass_kg"] for u in used]),
+                                value_range([u["height_m"] for u in used]), args.age_years,
+                                value_range([u["walking_speed_m_s"] for u in used]), bool(mixed))
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_bands(args.out, bands, points=POINTS, built_from={"markers": mmap.name, "legs": used})
+    write_bands(args.out, bands, points=POINTS, built_from={"markers": mmap.name, "legs": used, "notes": mixed},
+                conditions=conditions)
     print(f"legfoot normative build: {len(used)} legs of {len(args.trials)} trials, "
           f"{sum(u['strides'] for u in used)} strides ({sum(u['kinetic_strides'] for u in used)} with kinetics)")
     print(f"  curves  {len(bands)} (angles {sum(k.startswith('angles') for k in bands)}, moments "
           f"{sum(k.startswith('moments') for k in bands)}, powers {sum(k.startswith('powers') for k in bands)})")
+    print(f"  subjects {_span(conditions.mass_kg, 'kg')}, {_span(conditions.height_m, 'm')}, age "
+          f"{_span(conditions.age_years, 'years') if conditions.age_years else 'not given (--age)'}; walking "
+          f"{_span(conditions.speed_m_s, 'm/s')}; angles zero at {zeros[0]}")
+    for note in mixed:
+        print(f"  note    {note}")
     print(f"  wrote   {args.out}")
     return 0
+
+
+def _span(r: tuple[float, float] | None, unit: str) -> str:
+    if r is None:
+        return f"? {unit}"
+    return f"{r[0]:.3g} {unit}" if r[0] == r[1] else f"{r[0]:.3g}-{r[1]:.3g} {unit}"

@@ -333,10 +333,11 @@ def cmd_process(args: argparse.Namespace) -> int:
         raise UsageError(refused)
     check_output_dir(args.out, "legfoot process", overwrite=args.overwrite, replace_own=True,
                      find_recordings=not args.no_recording)
-    args.bands = None
+    args.bands = args.band_conditions = None
     if args.normative is not None:
-        from legfoot_ros.adapters.normative_file import read_bands
-        args.bands = read_bands(args.normative)[0]
+        from legfoot_ros.adapters.normative_file import band_conditions, read_bands
+        args.bands, band_doc = read_bands(args.normative)
+        args.band_conditions = band_conditions(band_doc, args.normative)
     paths = trial_paths(args.trials, static=args.static)
     if len(paths) == 1 and (not args.trials[0].is_dir() or _is_recording(args.trials[0])):
         process_one(args, paths[0], args.out, quiet=False)
@@ -479,7 +480,7 @@ def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, s
     if not args.no_report:
         from legfoot_ros.adapters.process_report import write_process_report
         write_process_report(result, out / "report", figure_format=args.figure_format,
-                             normative=_band_panels(args.bands))
+                             normative=_band_panels(args.bands, args.band_conditions, result))
         written.append("report/")
     if args.export:  # the lab's formats (adapters.exports); the C3D once the run's last leg is done
         from legfoot_ros.adapters.exports import export_leg
@@ -488,7 +489,8 @@ def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, s
     timing = {"read_s": t_read - t_start, "process_s": t_done - t_read,
               "frames_per_s": len(result.time_s) / max(t_done - t_read, 1e-9), **result.timing_s}
     doc = write_summary(result, out / "summary.json", timing_s=timing,
-                        normative=None if args.bands is None else (str(args.normative), args.bands))
+                        normative=None if args.bands is None else (str(args.normative), args.bands,
+                                                                   args.band_conditions, mmap.name))
     if not quiet:
         _print_summary(result, doc, out, written)
         print_warnings("legfoot process", result.warnings)
@@ -506,18 +508,26 @@ def _write_both(args: argparse.Namespace, path: Path, out: Path, results: dict, 
     if not args.no_report:
         from legfoot_ros.adapters.process_report import write_both_legs_report
         write_both_legs_report({side: r for side, (r, _) in results.items()}, out / "report",
-                               figure_format=args.figure_format, normative=_band_panels(args.bands))
+                               figure_format=args.figure_format,
+                               normative=_band_panels(args.bands, args.band_conditions,
+                                                      *(r for r, _ in results.values())))
         written.append(str(out / "report") + "/")
     if not quiet:
         print(f"legfoot process: both legs of {path}")
         print(f"  wrote                    {', '.join(written)}")
 
 
-def _band_panels(bands) -> dict | None:
-    """Normative bands as the report's ``normative`` argument ({panel key: (mean, sd, n)})."""
+def _band_panels(bands, conditions=None, *results) -> dict | None:
+    """Normative bands as the report's ``normative`` argument ({panel key: (mean, sd, n)});
+    with ``results`` (processed legs) and the band's ``conditions``, without the angle bands
+    when the band's angle zero is not theirs (``core.normative.band_fit``: not scored, so not
+    drawn either)."""
+    from legfoot_ros.core.normative import angle_zero_mismatch
+
     if bands is None:
         return None
-    return {key: (b.mean, b.sd, b.n) for key, b in bands.items()}
+    skip = any(angle_zero_mismatch(conditions, r.calibration.angle_zero) for r in results)
+    return {key: (b.mean, b.sd, b.n) for key, b in bands.items() if not (skip and key.startswith("angles."))}
 
 
 def print_warnings(prog: str, warnings) -> None:

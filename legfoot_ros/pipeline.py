@@ -35,6 +35,7 @@ from .core.leg import (QUALITY_COP_OUTSIDE_FOOT, QUALITY_FILLED, QUALITY_LOAD_UN
                        QUALITY_RIGID_FAULT,
                        QUALITY_SHARED_PLATE, QUALITY_UNMEASURED_CONTACT, LegFrame, LegOptions, LegProcessor)
 from .core.model import LegFootModel
+from .core.measured import NotMeasured, not_measured_joints, not_measured_warnings
 from .core.power import joint_power
 from .core.progression import ProgressionError, ProgressionFrame, progression_frame
 from .core.protocol import PROTOCOL_MARKERS, MarkerMap, MarkerMapError, ProtocolMarkers, apply_marker_map
@@ -128,6 +129,8 @@ class ProcessResult:
     other_markers: dict[str, Array] = field(default_factory=dict)
     """The other leg's mapped protocol markers (m, lab; NaN where missing; not gap-filled or
     filtered), as the events used them; empty when the other leg is not tracked."""
+    not_measured: dict[str, NotMeasured] = field(default_factory=dict)
+    """The joints the markers do not measure, with why (``core.measured``); ``measured_dofs`` are the others."""
 
     @property
     def joint_power_w(self) -> Array:
@@ -339,13 +342,9 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     step("inverse dynamics", 0.8)
 
     drivers = _driver_arrays(frames)
-    measured = list(DOF_NAMES) if cal.body_frame["toes"] == "toes" else [d for d in DOF_NAMES if d != "mtp_flexion"]
-    for k, name in enumerate(DOF_NAMES):
-        col = drivers.angles[:, k]
-        if name in measured and np.isfinite(col).any() and np.nanmax(col) - np.nanmin(col) < 1e-6:
-            measured.remove(name)
-            notes.append(f"{name}: not measured (the marker set makes this joint rigid: its markers are "
-                         f"constructed from one segment's markers); held at its reference value")
+    not_measured = not_measured_joints(mmap.side(side), cal.body_frame, drivers.angles)  # core.measured
+    measured = [d for d in DOF_NAMES if d not in not_measured]
+    notes += [f"{d}: not measured ({nm.reason})" for d, nm in not_measured.items()]
     kin = _empty_result(pm.time_s)
     for f in frames:
         if f.result is not None:
@@ -370,6 +369,7 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     events = chosen.events
     step("events", 0.9)
     warnings = list(cal.warnings) + proc.warnings(trial.source) + chosen.warnings
+    warnings += not_measured_warnings(not_measured, side, trial.source)
     progression = None
     try:
         # the heels as mapped (this leg's before gap filling and filtering, like the other leg's)
@@ -382,7 +382,8 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
         notes.append(f"no progression frame, the ap/ml/vertical columns are empty: {exc}")
     return ProcessResult(trial.source, side, pm.time_s, pm.rate_hz, cal, proc.model, pm, drivers, kin, load, valid,
                          quality, options, measured, events, strides(events, side), gaps, timing, notes, warnings,
-                         progression, other_markers=other_markers or {}, event_selection=chosen)
+                         progression, other_markers=other_markers or {}, event_selection=chosen,
+                         not_measured=not_measured)
 
 
 def _event_args(trial: Trial, mmap: MarkerMap, options: ProcessOptions) -> dict:

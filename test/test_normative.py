@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 from conftest import svg_texts
 
-from legfoot_ros.adapters.normative_file import NormativeFileError, read_bands
+from legfoot_ros.adapters.normative_file import NormativeFileError, band_conditions, read_bands
 from legfoot_ros.cli import main
-from legfoot_ros.core.normative import SD_FLOOR_FRACTION, Band, NormativeError, build_bands, compare
+from legfoot_ros.core.calibration import ANGLE_ZERO_FRAMES
+from legfoot_ros.core.normative import (MAX_HEIGHT_FACTOR, MAX_MASS_FACTOR, SD_FLOOR_FRACTION, Band,
+                                        MixedSubjectsError, NormativeError, build_bands, check_subjects, compare)
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA = DATA / "chiba_msfoot"
@@ -67,6 +69,9 @@ def test_a_band_from_shared_trials_and_another_trial_checked_against_it(tmp_path
                  "--out", str(band_file)]) == 0
     bands, doc = read_bands(band_file)
     assert {leg["side"] for leg in doc["legs"]} == {"right", "left"}
+    cond = band_conditions(doc, band_file)  # what the band was built from
+    assert cond.markers == "chiba_msfoot" and cond.angle_zero == ANGLE_ZERO_FRAMES and cond.age_years is None
+    assert cond.mass_kg == (57.0, 57.0) and cond.height_m == pytest.approx((1.555, 1.555))
     # the same band from a03's results.csv
     assert main(["process", str(CHIBA / "walkNorm_NP1023a03.c3d"), "--markers", "chiba_msfoot", "--out",
                  str(tmp_path / "a03"), "--no-recording", "--no-report"]) == 0
@@ -78,6 +83,9 @@ def test_a_band_from_shared_trials_and_another_trial_checked_against_it(tmp_path
         for s in json.loads((tmp_path / "a03" / side / "summary.json").read_text())["strides"]:
             if s["moment_peaks"]:
                 strides.append(_cycle(t, m, s["start_s"], s["end_s"]))
+    speeds = [json.loads((tmp_path / "a03" / side / "summary.json").read_text())["spatiotemporal"][side]
+              ["walking_speed_m_s"]["mean"] for side in ("right", "left")]
+    assert cond.speed_m_s == pytest.approx((min(speeds), max(speeds)), abs=1e-6)
     band = bands["moments.talocrural_flexion"]
     assert band.n == len(strides) >= 2
     ok = np.all(np.isfinite(strides), axis=0)
@@ -87,8 +95,11 @@ def test_a_band_from_shared_trials_and_another_trial_checked_against_it(tmp_path
     out = tmp_path / "a04"
     assert main(["process", str(CHIBA / "walkNorm_NP1023a04.c3d"), "--markers", "chiba_msfoot", "--side", "right",
                  "--normative", str(band_file), "--out", str(out), "--no-recording"]) == 0
-    cmp = json.loads((out / "summary.json").read_text())["normative"]["curves"]["moments.talocrural_flexion"]
+    a04 = json.loads((out / "summary.json").read_text())
+    cmp = a04["normative"]["curves"]["moments.talocrural_flexion"]
     assert cmp["rms_z"] < 2.0
+    # the same map and angle zero: no warning of the band's fit
+    assert not [w for w in a04["warnings"] if w["code"] in ("normative_map", "normative_angle_zero")]
     rows = list(csv.DictReader(open(out / "results.csv")))
     t = np.array([float(r["time_s"]) for r in rows])
     m = np.array([float(r["talocrural_flexion_moment_nm_per_kg"] or "nan") for r in rows])
@@ -107,3 +118,57 @@ def test_a_band_from_shared_trials_and_another_trial_checked_against_it(tmp_path
     assert main(["process", str(CHIBA / "walkNorm_NP1023a04.c3d"), "--markers", "chiba_msfoot", "--side", "right",
                  "--normative", str(bad), "--out", str(tmp_path / "x")]) != 0
     assert "bad.json: curves.moments.talocrural_flexion" in capsys.readouterr().err
+
+
+def test_subjects_of_different_groups_are_pooled_only_when_asked():
+    """Heaviest / lightest above MAX_MASS_FACTOR or tallest / shortest above MAX_HEIGHT_FACTOR
+    is refused, naming both subjects and the factor (28.3 kg / 1.28 m child and 57 kg / 1.555 m
+    adult: 2.01x, 1.21x); with allow_mixed the findings come back as notes; adults of 60-85 kg
+    and 1.62-1.88 m pool without a word."""
+    child, adult = ("a16.c3d", 28.3, 1.28), ("a03.c3d", 57.0, 1.555)
+    with pytest.raises(MixedSubjectsError) as err:
+        check_subjects([adult, child])
+    msg = str(err.value)
+    assert "2.01x (28.3 kg: a16.c3d; 57 kg: a03.c3d)" in msg and "1.21x" in msg and "--allow-mixed" in msg
+    assert len(check_subjects([adult, child], allow_mixed=True)) == 2
+    assert check_subjects([("a", 60.0, 1.62), ("b", 85.0, 1.88)]) == []
+    assert 85.0 / 60.0 <= MAX_MASS_FACTOR and 1.88 / 1.62 <= MAX_HEIGHT_FACTOR
+    from legfoot_ros import cli_normative  # its --allow-mixed help states the same factors
+    assert (cli_normative.MAX_MASS_FACTOR, cli_normative.MAX_HEIGHT_FACTOR) == (MAX_MASS_FACTOR, MAX_HEIGHT_FACTOR)
+
+
+@pytest.mark.skipif(not CHIBA.is_dir(), reason=f"shared data not found at {CHIBA}")
+def test_normative_build_refuses_a_child_with_an_adult(tmp_path, capsys):
+    """The issue's case: 'normative build' pooled the 28.3 kg child of a16 with the 57 kg adult
+    of a03 without a word. It now stops before processing anything, names both trials and asks
+    for --allow-mixed; no band file is written."""
+    band = tmp_path / "band.json"
+    argv = ["normative", "build", str(CHIBA / "walkNorm_NP1023a03.c3d"), str(CHIBA / "walkNorm_NP1001a16.c3d"),
+            "--markers", "chiba_msfoot", "--out", str(band)]
+    assert main(argv) != 0
+    err = capsys.readouterr().err
+    assert "--allow-mixed" in err and "walkNorm_NP1001a16.c3d" in err and "2.01x" in err
+    assert not band.exists()
+
+
+def test_band_file_conditions_are_read_and_checked(tmp_path):
+    """A format-2 file's conditions come back as written; a format-1 file (no conditions) reads
+    as None (its comparison then warns normative_conditions_unknown); malformed conditions are
+    refused naming the field."""
+    from legfoot_ros.adapters.normative_file import write_bands
+    from legfoot_ros.core.normative import BandConditions
+
+    x = np.linspace(0, 1, 101)
+    bands = build_bands({"angles.talocrural_flexion": [np.sin(6 * x) + c for c in (-1.0, 0.0, 1.0)]})
+    cond = BandConditions("chiba_msfoot", ANGLE_ZERO_FRAMES, (50.0, 70.0), (1.6, 1.8), (20.0, 30.0), (1.1, 1.4))
+    path = tmp_path / "b.json"
+    write_bands(path, bands, points=101, built_from={"markers": "chiba_msfoot", "legs": []}, conditions=cond)
+    assert band_conditions(read_bands(path)[1], path) == cond
+    doc = json.loads(path.read_text())
+    old = {k: v for k, v in doc.items() if k != "conditions"} | {"format": "legfoot_ros normative 1"}
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    assert band_conditions(read_bands(tmp_path / "old.json")[1], tmp_path / "old.json") is None
+    doc["conditions"]["mass_kg"] = {"min": 70.0, "max": 50.0}
+    path.write_text(json.dumps(doc))
+    with pytest.raises(NormativeFileError, match="b.json: conditions.mass_kg: expected finite min <= max"):
+        read_bands(path)

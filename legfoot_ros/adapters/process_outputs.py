@@ -229,9 +229,9 @@ def summary(result: ProcessResult, *, timing_s: dict[str, float] | None = None) 
         "strides": stride_peaks(result),
         "spatiotemporal": spatiotemporal_summary(result),
         "measured": {"markers": {m: p for m, p in cal.markers.items()}, "geometry": cal.measured,
-                     "joint_angles": result.measured_dofs},
-        "assumed": cal.assumed + [f"{d} held at 0 (not measurable with this marker set)"
-                                  for d in DOF_NAMES if d not in result.measured_dofs],
+                     "joint_angles": result.measured_dofs,
+                     "not_measured": {d: nm.to_dict() for d, nm in result.not_measured.items()}},
+        "assumed": cal.assumed + [f"{d} not measured: {nm.reason}" for d, nm in result.not_measured.items()],
         "reference_pose": cal.reference,
         "progression_frame": None if result.progression is None else result.progression.to_dict(),
         "angle_zero": cal.angle_zero,
@@ -264,20 +264,49 @@ def both_legs_summary(results: dict[str, ProcessResult], docs: dict[str, dict]) 
     return out
 
 
-def normative_comparison(result: ProcessResult, source: str, bands: dict) -> dict:
-    """summary.json 'normative': per curve of the band file, the subject's mean curve over its
-    strides against the band (``core.normative.compare``: RMS z, % of the cycle within 1 SD)."""
-    from ..core.normative import POINTS, compare
-    from ..pipeline import stride_curves
+def mean_walking_speed(spatiotemporal_doc: dict, side: str) -> float | None:
+    """One foot's mean walking speed, m/s, from summary.json ``spatiotemporal`` (None without)."""
+    stat = (spatiotemporal_doc.get(side) or {}).get("walking_speed_m_s") or {}
+    return stat.get("mean")
 
+
+def normative_comparison(result: ProcessResult, source: str, bands: dict, conditions=None, *,
+                         markers: str | None = None, speed_m_s: float | None = None) -> tuple[dict, list]:
+    """summary.json 'normative' and its warnings: per curve of the band file, the subject's mean
+    curve over its strides against the band (``core.normative.compare``: RMS z, % of the cycle
+    within 1 SD); how the band fits the trial (``core.normative.band_fit``: ``conditions`` of
+    the band file, the trial's marker map name ``markers``, angle zero and mean walking speed,
+    m/s); each band curve not compared with why (``not_compared``) and, when none was,
+    ``empty_why`` with a ``normative_empty`` warning."""
+    from ..core.guards import InputWarning
+    from ..core.normative import POINTS, band_fit, compare, empty_reason, why_not_compared
+    from ..pipeline import stride_curves, stride_kinetics
+
+    fit = band_fit(conditions, markers=markers, angle_zero=result.calibration.angle_zero,
+                   speed_m_s=speed_m_s, band_file=source, source=result.source)
     points = next(iter(bands.values())).mean.size if bands else POINTS
     curves = stride_curves(result, points)
     with warnings.catch_warnings():  # a point no stride has is NaN, by design
         warnings.simplefilter("ignore", RuntimeWarning)
-        means = {k: np.nanmean(np.array(v), axis=0) for k, v in curves.items()}
-    return {"file": source, "definition": "z = (subject's mean curve - band mean) / band SD per point of the "
-                                          "gait cycle; rms_z over the cycle, within_1sd_pct of the points",
-            "curves": compare(means, bands)}
+        means = {k: np.nanmean(np.array(v), axis=0) for k, v in curves.items()
+                 if k.split(".")[0] not in fit.skipped_kinds}
+    compared = compare(means, bands)
+    included = [s for s in result.strides if not getattr(s, "excluded", "")]  # the strides of the means
+    not_compared = why_not_compared(sorted(bands), set(compared), n_strides=len(included),
+                                    n_kinetic_strides=sum(stride_kinetics(result, s)[1] for s in included),
+                                    not_measured={d: nm.reason for d, nm in result.not_measured.items()},
+                                    skipped_kinds=fit.skipped_kinds)
+    doc = {"file": source, "definition": "z = (subject's mean curve - band mean) / band SD per point of the "
+                                         "gait cycle; rms_z over the cycle, within_1sd_pct of the points",
+           "curves": compared, "not_compared": not_compared,
+           "warnings": [w.to_dict() for w in fit.warnings]}
+    found = list(fit.warnings)
+    if not compared:
+        doc["empty_why"] = empty_reason(not_compared)
+        found.append(InputWarning("normative_empty", f"{result.source}: {result.side}: nothing compared with band "
+                                                     f"{source}: {doc['empty_why']}"))
+        doc["warnings"].append(found[-1].to_dict())
+    return doc, found
 
 
 def _event_keys(result: ProcessResult) -> dict:
@@ -290,10 +319,18 @@ def _event_keys(result: ProcessResult) -> dict:
     return {"event_selection": sel.selection_dict(), "event_comparison": sel.comparison_dict()}
 
 
-def write_summary(result: ProcessResult, path: Path, *, normative: tuple[str, dict] | None = None, **kw) -> dict:
+def write_summary(result: ProcessResult, path: Path, *, normative: tuple | None = None, **kw) -> dict:
+    """Write summary.json; ``normative``: (band file, bands, ``BandConditions`` or None, marker
+    map name): the comparison is added and its warnings join ``result.warnings`` and the
+    summary's."""
     doc = summary(result, **kw)
     if normative is not None:
-        doc["normative"] = normative_comparison(result, *normative)
+        file, bands, conditions, markers = normative
+        doc["normative"], found = normative_comparison(
+            result, file, bands, conditions, markers=markers,
+            speed_m_s=mean_walking_speed(doc["spatiotemporal"], result.side))
+        result.warnings += found
+        doc["warnings"] += [w.to_dict() for w in found]
     path.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
     return doc
 

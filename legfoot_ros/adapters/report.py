@@ -52,7 +52,9 @@ FIGURES = ("angles", "grf", "moments", "powers", "reaction_forces")
 """The report's figures, one file each: ``<name>.<format>``."""
 CYCLE_TICKS = (0.0, 20.0, 40.0, 60.0, 80.0, 100.0)
 """x ticks of the gait-cycle axis, %."""
-NOT_MEASURED = "not measured\n(the marker set makes\nthis joint rigid)"
+NOT_MEASURED = "not measured\n(its markers do not\nmove this joint)"
+"""A panel's text for a joint the markers do not measure (``core.measured``: rigid by the
+marker set, or an angle range below the floor; summary.json says which)."""
 
 _MEAN_COLOR = "C0"
 _REF_COLORS = ("C3", "C2", "C4", "C1", "C5")
