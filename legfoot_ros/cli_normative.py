@@ -119,6 +119,7 @@ def cmd_normative_build(args: argparse.Namespace) -> int:
 
 
 def _span(r: tuple[float, float] | None, unit: str) -> str:
+    """A range as 'MIN-MAX UNIT' (one value when min = max)."""
     if r is None:
         return f"? {unit}"
-    return f"{r[0]:.3g} {unit}" if r[0] == r[1] else f"{r[0]:.3g}-{r[1]:.3g} {unit}"
+    return f"{r[0]:.4g} {unit}" if r[0] == r[1] else f"{r[0]:.4g}-{r[1]:.4g} {unit}"

@@ -110,5 +110,6 @@ def test_an_empty_comparison_says_why(reha):
     cmp, found = normative_comparison(none, "b.json", _own_band(reha), BandConditions(MAP, ANGLE_ZERO_POSE),
                                       markers=MAP)
     assert cmp["curves"] == {}
-    assert "the trial has no stride" in cmp["empty_why"]
+    assert set(cmp["not_compared"]) == set(_own_band(reha)) and len(set(cmp["not_compared"].values())) == 1
+    assert cmp["empty_why"] == f"the trial has no stride: no gait cycle to compare ({len(_own_band(reha))} curves)"
     assert [w.code for w in found] == ["normative_empty"] and "no stride" in found[0].message

@@ -238,20 +238,21 @@ def band_fit(conditions: BandConditions | None, *, markers: str | None, angle_ze
 
 def why_not_compared(band_keys: Sequence[str], compared: set[str], *, n_strides: int, n_kinetic_strides: int,
                      not_measured: Mapping[str, str], skipped_kinds: Mapping[str, str]) -> dict[str, str]:
-    """Per band curve that was not compared, why: its kind is not scored (``skipped_kinds``),
-    its joint is not measured (``not_measured``: DOF -> reason), the trial has no stride, no
-    stride has a force-plate stance (moments, powers), or no point of the cycle is known in both."""
+    """Per band curve that was not compared, why (the first that applies): the trial has no
+    stride, its kind is not scored (``skipped_kinds``), its joint is not measured
+    (``not_measured``: DOF -> reason), no stride has a force-plate stance (moments, powers), or
+    no point of the cycle is known in both."""
     out = {}
     for key in band_keys:
         if key in compared:
             continue
         kind, dof = key.split(".", 1)
-        if kind in skipped_kinds:
+        if n_strides == 0:
+            out[key] = "the trial has no stride: no gait cycle to compare"
+        elif kind in skipped_kinds:
             out[key] = f"{kind} not scored: {skipped_kinds[kind]}"
         elif dof in not_measured:
             out[key] = f"{dof} not measured: {not_measured[dof]}"
-        elif n_strides == 0:
-            out[key] = "the trial has no stride: no gait cycle to compare"
         elif kind != "angles" and n_kinetic_strides == 0:
             out[key] = "no stride has its stance measured by a force plate: no kinetic curve"
         else:
