@@ -517,16 +517,16 @@ def _write_both(args: argparse.Namespace, path: Path, out: Path, results: dict, 
         print(f"  wrote                    {', '.join(written)}")
 
 
-def _band_panels(bands, conditions=None, *results) -> dict | None:
+def _band_panels(bands, conditions=None, *results, skip_angles: bool = False) -> dict | None:
     """Normative bands as the report's ``normative`` argument ({panel key: (mean, sd, n)});
-    with ``results`` (processed legs) and the band's ``conditions``, without the angle bands
-    when the band's angle zero is not theirs (``core.normative.band_fit``: not scored, so not
-    drawn either)."""
+    without the angle bands when the band's angle zero (``conditions``) is not that of one of
+    ``results`` (processed legs), or ``skip_angles`` (``core.normative.band_fit``: not scored,
+    so not drawn either)."""
     from legfoot_ros.core.normative import angle_zero_mismatch
 
     if bands is None:
         return None
-    skip = any(angle_zero_mismatch(conditions, r.calibration.angle_zero) for r in results)
+    skip = skip_angles or any(angle_zero_mismatch(conditions, r.calibration.angle_zero) for r in results)
     return {key: (b.mean, b.sd, b.n) for key, b in bands.items() if not (skip and key.startswith("angles."))}
 
 

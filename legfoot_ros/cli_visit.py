@@ -160,5 +160,7 @@ def _visit_report(args: argparse.Namespace, ok: list[dict], out: Path) -> str:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         write_legs_report(out, pooled, body_mass_kg=mass, title=f"visit: {len(ok)} trials",
-                          normative=_band_panels(args.bands), figure_format=args.figure_format)
+                          normative=_band_panels(args.bands, skip_angles=any(  # a trial's angles not scored
+                              "normative_angle_zero" in leg["warnings"] for leg in legs)),
+                          figure_format=args.figure_format)
     return str(out) + "/"
