@@ -53,6 +53,10 @@ def add_parsers(sub) -> None:
     b.add_argument("--allow-mixed", action="store_true",
                    help=f"pool subjects whose mass differs by more than {MAX_MASS_FACTOR:g}x or height by more than "
                         f"{MAX_HEIGHT_FACTOR:g}x (refused without it: one band, one group of subjects)")
+    b.add_argument("--static", action="append", type=Path, default=None, metavar="STATIC",
+                   help="static trial to calibrate from (angles zero at its pose, as 'legfoot process --static'): "
+                        "once for every trial, or once per trial in the trials' order; without it each trial's "
+                        "angles are zero at its aligned marker frames")
     b.add_argument("--out", type=output_path, required=True, metavar="FILE", help="band file to write (JSON)")
     b.set_defaults(handler=cmd_normative_build)
 
@@ -69,26 +73,33 @@ def cmd_normative_build(args: argparse.Namespace) -> int:
     from legfoot_ros.pipeline import legs_in_trial, process_trial, select_side, stride_curves
 
     mmap = load_marker_map(args.markers)
+    statics = args.static or []
+    if len(statics) not in (0, 1, len(args.trials)):
+        raise LegfootError(f"--static given {len(statics)} times for {len(args.trials)} trials: give it once (one "
+                           f"subject) or once per trial, in the trials' order")
+    read_static = {p: read_trial(p) for p in dict.fromkeys(statics)}
     trials = []
-    for path in args.trials:  # every subject is known before anything is processed
+    for k, path in enumerate(args.trials):  # every subject is known before anything is processed
         trial = read_trial(path)
-        trials.append((path, trial, *_subject_numbers(args, trial.subject, path)))
-    mixed = check_subjects([(str(p), m, h) for p, _, m, h in trials], allow_mixed=args.allow_mixed)
+        static = read_static[statics[k if len(statics) > 1 else 0]] if statics else None
+        trials.append((path, trial, static, *_subject_numbers(args, trial.subject, path)))
+    mixed = check_subjects([(str(p), m, h) for p, _, _, m, h in trials], allow_mixed=args.allow_mixed)
     pooled: dict[str, list] = {}
     used = []
-    for path, trial, mass, height in trials:
-        legs = legs_in_trial(trial, mmap) if args.side == "both" else [args.side]
+    for path, trial, static, mass, height in trials:
+        legs = legs_in_trial(trial, mmap, static=static) if args.side == "both" else [args.side]
         if not legs:
             raise LegfootError(f"{path}: marker map {mmap.name!r} finds no leg's markers in the trial")
         for side in legs:
-            select_side(trial, mmap, side)  # the geometry confirms the leg
-            result = process_trial(trial, mmap, side, mass_kg=mass, height_m=height)
+            select_side(trial, mmap, side, static=static)  # the geometry confirms the leg
+            result = process_trial(trial, mmap, side, mass_kg=mass, height_m=height, static=static)
             curves = stride_curves(result, POINTS)
             for key, strides in curves.items():
                 pooled.setdefault(key, []).extend(strides)
             used.append({"trial": str(path), "side": side, "strides": len(result.strides),
                          "kinetic_strides": len(curves.get("moments.talocrural_flexion", [])),
                          "mass_kg": mass, "height_m": height, "angle_zero": result.calibration.angle_zero,
+                         "static": None if static is None else str(static.source),
                          "walking_speed_m_s": mean_walking_speed(spatiotemporal_summary(result), side),
                          "not_measured": sorted(result.not_measured)})
     zeros = sorted({u["angle_zero"] for u in used})

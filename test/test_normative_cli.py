@@ -46,6 +46,7 @@ def test_a_band_of_another_angle_zero_and_map_warns_and_leaves_the_angles_unscor
                  "--markers", "rehazenter_2014001", "--side", "left", "--normative", str(band),
                  "--out", str(out), "--no-recording", "--no-rrd"]) == 0
     doc = json.loads((out / "summary.json").read_text())
+    assert "midtarsal_abduction" not in doc["measured"]["joint_angles"]  # M5/M6 constructed: rigid
     assert {"normative_map", "normative_angle_zero", "normative_speed"} <= set(_codes(doc))
     cmp = doc["normative"]
     assert not [k for k in cmp["curves"] if k.startswith("angles.")], cmp["curves"].keys()
@@ -83,3 +84,32 @@ def test_an_empty_comparison_says_why(band, tmp_path):
     assert doc["strides"] == [] and doc["normative"]["curves"] == {}
     assert doc["normative"]["empty_why"].startswith("the trial has no stride")
     assert "normative_empty" in _codes(doc)
+
+
+def test_a_rigid_joint_is_neither_scored_nor_drawn_against_a_band_that_fits(tmp_path):
+    """The issue's case: on rehazenter M5/M6 are constructed from the three fore-foot markers,
+    so midtarsal abduction spans 0.18°; it was listed in measured.joint_angles, drawn and scored
+    against the band. A band of rehazenter's own walk built with its static trial (the same map
+    and angle zero: no warning of the fit) now records its angle zero, scores the measured
+    angles, and leaves the rigid joints out of the band, the score, the figure and
+    measured.joint_angles, listed under measured.not_measured with the reason."""
+    walk, static = str(REHA / "2014001_C1_01.c3d"), str(REHA / "2014001_ST.c3d")
+    band = tmp_path / "band.json"
+    assert main(["normative", "build", walk, "--static", static, "--markers", "rehazenter_2014001",
+                 "--out", str(band)]) == 0
+    built = json.loads(band.read_text())
+    assert built["conditions"]["angle_zero"] == "reference pose"
+    rigid = {"midtarsal_flexion", "midtarsal_abduction", "midfoot_rotation", "mtp_flexion"}
+    assert not {k.split(".")[1] for k in built["curves"]} & rigid
+    out = tmp_path / "reha"
+    assert main(["process", walk, "--static", static, "--markers", "rehazenter_2014001", "--side", "left",
+                 "--normative", str(band), "--out", str(out), "--no-recording", "--no-rrd"]) == 0
+    doc = json.loads((out / "summary.json").read_text())
+    assert not [c for c in _codes(doc) if c.startswith("normative_")], _codes(doc)
+    assert set(doc["measured"]["not_measured"]) == rigid
+    assert doc["measured"]["not_measured"]["midtarsal_abduction"]["code"] == "rigid_by_construction"
+    assert not rigid & set(doc["measured"]["joint_angles"])
+    scored = {k.split(".")[1] for k in doc["normative"]["curves"]}
+    assert "talocrural_flexion" in scored and not scored & rigid
+    texts = svg_texts(out / "report" / "angles.svg")
+    assert sum(t.startswith("not measured") for t in texts) == len(rigid)
