@@ -113,3 +113,13 @@ def test_a_rigid_joint_is_neither_scored_nor_drawn_against_a_band_that_fits(tmp_
     assert "talocrural_flexion" in scored and not scored & rigid
     texts = svg_texts(out / "report" / "angles.svg")
     assert sum(t.startswith("not measured") for t in texts) == len(rigid)
+
+
+def test_static_trials_pair_with_the_trials_or_are_refused(tmp_path, capsys):
+    """--static is given once (every trial) or once per trial; two for three trials is refused
+    by name before anything is read."""
+    trials = [str(CHIBA / n) for n in ("walkNorm_NP1023a03.c3d", "walkNorm_NP1023a04.c3d", "walkNorm_NP1001a16.c3d")]
+    st = str(REHA / "2014001_ST.c3d")
+    assert main(["normative", "build", *trials, "--static", st, "--static", st, "--markers", "chiba_msfoot",
+                 "--out", str(tmp_path / "b.json")]) != 0
+    assert "--static given 2 times for 3 trials" in capsys.readouterr().err
