@@ -13,6 +13,8 @@ import yaml
 
 from ..core.calibration import Calibration, calibrate
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS
+from ..core.guards import InputWarning
+from ..core.normative import BandConditions
 from ..core.progression import ProgressionFrame
 from ..core.protocol import ProtocolMarkers
 from ..core.leg import QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING
@@ -270,15 +272,15 @@ def mean_walking_speed(spatiotemporal_doc: dict, side: str) -> float | None:
     return stat.get("mean")
 
 
-def normative_comparison(result: ProcessResult, source: str, bands: dict, conditions=None, *,
-                         markers: str | None = None, speed_m_s: float | None = None) -> tuple[dict, list]:
+def normative_comparison(result: ProcessResult, source: str, bands: dict, conditions: BandConditions | None = None,
+                         *, markers: str | None = None,
+                         speed_m_s: float | None = None) -> tuple[dict, list[InputWarning]]:
     """summary.json 'normative' and its warnings: per curve of the band file, the subject's mean
     curve over its strides against the band (``core.normative.compare``: RMS z, % of the cycle
     within 1 SD); how the band fits the trial (``core.normative.band_fit``: ``conditions`` of
     the band file, the trial's marker map name ``markers``, angle zero and mean walking speed,
     m/s); each band curve not compared with why (``not_compared``) and, when none was,
     ``empty_why`` with a ``normative_empty`` warning."""
-    from ..core.guards import InputWarning
     from ..core.normative import POINTS, band_fit, compare, empty_reason, why_not_compared
     from ..pipeline import stride_curves, stride_kinetics
 
