@@ -172,3 +172,16 @@ def test_band_file_conditions_are_read_and_checked(tmp_path):
     path.write_text(json.dumps(doc))
     with pytest.raises(NormativeFileError, match="b.json: conditions.mass_kg: expected finite min <= max"):
         read_bands(path)
+
+
+def test_the_controls_age_is_one_number_or_a_range():
+    """--age (the files carry no age): '25' is 25-25 years, '20-30' the range; a reversed or
+    out-of-range value is refused by argparse naming it."""
+    import argparse
+
+    from legfoot_ros.cli_normative import _age_range
+
+    assert _age_range("25") == (25.0, 25.0) and _age_range("20-30") == (20.0, 30.0)
+    for bad in ("30-20", "150", "x", "1-2-3"):
+        with pytest.raises(argparse.ArgumentTypeError, match=repr(bad)):
+            _age_range(bad)

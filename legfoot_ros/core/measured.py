@@ -34,9 +34,10 @@ Array = NDArray[np.float64]
 
 MIN_ANGLE_RANGE_DEG: Final[float] = 1.0
 """Least range (max - min over the trial's frames, deg) of a measured joint angle. The joints
-of walking move several degrees (the smallest ranges on the shared chiba trials are 3-4°:
-docs/normative.md); a joint whose markers cannot move it shows the noise of its marker
-triangle, a few tenths of a degree (rehazenter's constructed midtarsal: 0.18-0.5°)."""
+of walking move several degrees (the smallest range on the shared chiba trials: 4.0°, mid-foot
+rotation; docs/normative.md); a joint whose markers cannot move it shows the noise of its
+marker triangle, a fraction of a degree (rehazenter's constructed midtarsal abduction:
+0.16-0.18°; opensim's one-cluster leg rotation: 0.03-0.05°)."""
 
 DOF_BODIES: Final[dict[str, tuple[str, str]]] = {
     "mtp_flexion": ("midfoot_a", "toes"),
