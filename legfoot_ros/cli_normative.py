@@ -8,8 +8,8 @@ from pathlib import Path
 from legfoot_ros.cli_types import output_path, subject_number
 from legfoot_ros.core.errors import LegfootError
 
-MAX_MASS_FACTOR = 1.6
-MAX_HEIGHT_FACTOR = 1.2
+MAX_MASS_FACTOR = 1.8
+MAX_HEIGHT_FACTOR = 1.25
 """``core.normative``'s factors, repeated here so that building the parser loads no compiled
 core (test_normative checks they agree)."""
 

@@ -122,17 +122,19 @@ def test_a_band_from_shared_trials_and_another_trial_checked_against_it(tmp_path
 
 def test_subjects_of_different_groups_are_pooled_only_when_asked():
     """Heaviest / lightest above MAX_MASS_FACTOR or tallest / shortest above MAX_HEIGHT_FACTOR
-    is refused, naming both subjects and the factor (28.3 kg / 1.28 m child and 57 kg / 1.555 m
-    adult: 2.01x, 1.21x); with allow_mixed the findings come back as notes; adults of 60-85 kg
-    and 1.62-1.88 m pool without a word."""
+    is refused, naming both subjects and the factor (28.3 kg child and 57 kg adult: 2.01x; a
+    1.10 m child with a 1.60 m adult: 1.45x); with allow_mixed the findings come back as notes;
+    an adult group of 50-90 kg and 1.52-1.90 m pools without a word."""
     child, adult = ("a16.c3d", 28.3, 1.28), ("a03.c3d", 57.0, 1.555)
     with pytest.raises(MixedSubjectsError) as err:
         check_subjects([adult, child])
     msg = str(err.value)
-    assert "2.01x (28.3 kg: a16.c3d; 57 kg: a03.c3d)" in msg and "1.21x" in msg and "--allow-mixed" in msg
-    assert len(check_subjects([adult, child], allow_mixed=True)) == 2
-    assert check_subjects([("a", 60.0, 1.62), ("b", 85.0, 1.88)]) == []
-    assert 85.0 / 60.0 <= MAX_MASS_FACTOR and 1.88 / 1.62 <= MAX_HEIGHT_FACTOR
+    assert "mass differs by 2.01x (28.3 kg: a16.c3d; 57 kg: a03.c3d)" in msg and "--allow-mixed" in msg
+    assert "height" not in msg  # 1.555 / 1.28 = 1.21x is within the height factor
+    with pytest.raises(MixedSubjectsError, match=r"height differs by 1.45x \(1.1 m: small; 1.6 m: tall\)"):
+        check_subjects([("small", 40.0, 1.10), ("tall", 60.0, 1.60)])
+    assert len(check_subjects([adult, child], allow_mixed=True)) == 1
+    assert check_subjects([("a", 50.0, 1.52), ("b", 90.0, 1.90), ("c", 70.0, 1.75)]) == []
     from legfoot_ros import cli_normative  # its --allow-mixed help states the same factors
     assert (cli_normative.MAX_MASS_FACTOR, cli_normative.MAX_HEIGHT_FACTOR) == (MAX_MASS_FACTOR, MAX_HEIGHT_FACTOR)
 

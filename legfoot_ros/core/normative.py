@@ -111,13 +111,15 @@ def compare(subject: dict[str, Array], bands: dict[str, Band]) -> dict[str, dict
 
 # --------------------------------------------------------------------------- does a band fit?
 
-MAX_MASS_FACTOR = 1.6
+MAX_MASS_FACTOR = 1.8
 """A band pools subjects whose body masses differ by at most this factor (heaviest / lightest)
-unless asked (``--allow-mixed``): adult control groups commonly span 55-88 kg; a 28 kg child
-with a 57 kg adult (2.0x) is two groups, whose gait differs beyond what dividing by mass removes."""
-MAX_HEIGHT_FACTOR = 1.2
-"""Likewise for body height (tallest / shortest): adult groups span about 1.58-1.90 m (1.2x); the
-1.28 m child and the 1.555 m adult of the shared chiba trials differ by 1.21x."""
+unless asked (``--allow-mixed``): an adult control group of women and men spans about 50-90 kg
+(1.8x); the shared chiba child (28.3 kg) and adult (57 kg) differ by 2.01x, two groups whose
+gait differs beyond what dividing by mass removes."""
+MAX_HEIGHT_FACTOR = 1.25
+"""Likewise for body height (tallest / shortest): an adult group spans about 1.52-1.90 m
+(1.25x); a 1.10 m child with a 1.60 m adult differ by 1.45x (the shared chiba child, 1.28 m,
+and adult, 1.555 m: 1.21x, within it: their 2.01x in mass refuses them)."""
 SPEED_MARGIN = 0.15
 """A subject whose mean walking speed lies outside the controls' range of leg mean speeds
 widened by this fraction on each side gets ``normative_speed``: joint moments and powers grow
