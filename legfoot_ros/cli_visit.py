@@ -187,8 +187,9 @@ def _visit_report(args: argparse.Namespace, ok: list[dict], out: Path, subjects,
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         pages += write_legs_report(report, pooled, body_mass_kg=mass, title=f"visit: {len(ok)} trials",
-                                   normative=_band_panels(args.bands), figure_format=args.figure_format,
-                                   mass_note=mass_note(subjects))
+                                   normative=_band_panels(args.bands, skip_angles=any(  # a trial's angles not scored
+                                       "normative_angle_zero" in leg["warnings"] for leg in legs)),
+                                   figure_format=args.figure_format, mass_note=mass_note(subjects))
     rows = []
     if (out / STRIDES_FILE).is_file():
         with open(out / STRIDES_FILE, newline="", encoding="utf-8") as fh:
