@@ -7,7 +7,8 @@ first font the pages name), independently of the SVG writer's width estimate
 rotation must lie inside the 1200 × 800 px page, and no two texts may overlap. Through matplotlib
 (PNG, PDF) the same pages are drawn and every text artist's window extent must lie inside the
 figure. Pages: one and both legs, with normative bands of n = 123 on every panel, one stride and a
-joint not measured, no strides, a visit pooling two subjects, and table pages.
+joint not measured, no strides, visits pooling 2, 4 and 9 subjects (each one's mass, or their
+range past 4, in the footnote), and table pages.
 """
 
 from __future__ import annotations
@@ -102,7 +103,9 @@ CASES = {
     "one leg, normative": dict(legs=("right",), normative=True),
     "one stride, mtp not measured": dict(legs=("left",), n_strides=1, measured="no mtp"),
     "no strides": dict(legs=("right",), n_strides=0, normative=True),
-    "visit of two subjects": dict(legs=("right", "left"), normative=True, visit=True),
+    "visit of two subjects": dict(legs=("right", "left"), normative=True, visit=2),
+    "visit of four subjects": dict(legs=("right", "left"), normative=True, visit=4),
+    "visit of nine subjects": dict(legs=("right", "left"), normative=True, visit=9),
 }
 
 
@@ -121,8 +124,11 @@ def _write(case: dict, out: Path, figure_format: str = "svg") -> list[Path]:
     if case.get("visit"):
         from legfoot_ros.adapters.visit_tables import VisitSubject, mass_note
 
-        note["mass_note"] = mass_note([VisitSubject(57.0, 1.555, ("walkNorm_NP1023a03.c3d", "walkNorm_NP1023a04.c3d")),
-                                       VisitSubject(28.3, 1.28, ("walkNorm_NP1001a16.c3d",))])
+        subjects = [VisitSubject(57.0, 1.555, ("walkNorm_NP1023a03.c3d", "walkNorm_NP1023a04.c3d")),
+                    VisitSubject(28.3, 1.28, ("walkNorm_NP1001a16.c3d",))]
+        subjects += [VisitSubject(60.25 + k, 1.705, tuple(f"t{j}.c3d" for j in range(12)))
+                     for k in range(case["visit"] - 2)]
+        note["mass_note"] = mass_note(subjects)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return write_legs_report(out, legs, body_mass_kg=57.0, title="walkNorm_NP1023a03.c3d",
@@ -146,7 +152,8 @@ def test_every_text_of_every_figure_page_is_inside_the_page(tmp_path, name):
 
 def test_the_table_pages_stay_inside_the_page(tmp_path):
     """A table page of 10 rows and 14 note lines of 150 characters (the most the spatiotemporal
-    page writes), with long cells, and the visit's table page: inside the page, nothing overlapping."""
+    page writes), with long cells, and the table page of a visit of 6 subjects and 201 trials:
+    inside the page, nothing overlapping."""
     from legfoot_ros.adapters.report_figure import TableView, write_table
     from legfoot_ros.adapters.visit_tables import VisitSubject, visit_table
 
@@ -160,10 +167,10 @@ def test_the_table_pages_stay_inside_the_page(tmp_path):
     doc = {s: {"n_strides": 12, "n_steps": 13, "n_trials": 3, **{p: dict(stat) for p in (
         "walking_speed_m_s", "cadence_steps_per_min", "stride_time_s", "stride_length_m", "step_length_m",
         "step_width_m", "stance_pct", "swing_pct", "double_support_pct")}} for s in ("right", "left")}
-    subjects = [VisitSubject(57.0, 1.555, tuple(f"walkNorm_NP1023a{k:02d}.c3d" for k in range(8))),
-                VisitSubject(28.3, 1.28, ("walkNorm_NP1001a16.c3d",))]
+    subjects = [VisitSubject(57.0 + k, 1.555, tuple(f"walkNorm_NP1023a{k:02d}{j:02d}.c3d" for j in range(40)))
+                for k in range(5)] + [VisitSubject(28.3, 1.28, ("walkNorm_NP1001a16.c3d",))]
     for page in (write_table(view, tmp_path / "table", "svg"),
-                 write_table(visit_table(doc, subjects, 9), tmp_path / "visit", "svg")):
+                 write_table(visit_table(doc, subjects, 201), tmp_path / "visit", "svg")):
         assert not text_problems(page), text_problems(page)[:4]
 
 

@@ -81,10 +81,27 @@ def mass_note(subjects: Sequence[VisitSubject]) -> str:
         m = subjects[0].mass_kg
         return f"body mass {m:g} kg; 1 BW = m·9.81 = {m * G:.0f} N"
     nb = "\u00a0"  # a wrapped footnote keeps a number with its unit
+    if len(subjects) > MAX_SUBJECTS_NAMED:
+        masses = [s.mass_kg for s in subjects]
+        return (f"{len(subjects)} subjects, body mass {min(masses):g}–{max(masses):g}{nb}kg (each one's on the "
+                f"spatiotemporal page); each trial's kinetics per its own body mass (N·m/kg, W/kg; BW = its m·9.81)")
     each = "; ".join(f"{s.mass_kg:g}{nb}kg, {s.height_m:g}{nb}m ({len(s.trials)}{nb}trial"
                      f"{'s' if len(s.trials) != 1 else ''})" for s in subjects)
     return (f"{len(subjects)} subjects: {each}; each trial's kinetics per its own body mass "
             f"(N·m/kg, W/kg; BW = its m·9.81)")
+
+
+MAX_SUBJECTS_NAMED = 4
+"""Subjects whose masses a figure's footnote names; past that, the range (the table page names each)."""
+MAX_TRIALS_NAMED = 6
+"""A subject's trials named on the table page; past that, the count and the first and last
+(summary.json ``subjects`` lists them all)."""
+
+
+def _trial_list(trials: Sequence[str]) -> str:
+    if len(trials) <= MAX_TRIALS_NAMED:
+        return f"trials: {', '.join(trials)}"
+    return f"{len(trials)} trials: {trials[0]} ... {trials[-1]} (all in summary.json)"
 
 
 def _cell(stat: dict, decimals: int) -> str:
@@ -109,7 +126,7 @@ def visit_table(doc: dict, subjects: Sequence[VisitSubject], n_trials: int) -> T
              "parameter as in a trial's own table (docs/spatiotemporal.md)"]
     for k, s in enumerate(subjects, start=1):
         who = f"subject {k}: " if len(subjects) > 1 else "subject: "
-        notes.append(f"{who}body mass {s.mass_kg:g} kg, height {s.height_m:g} m; trials: {', '.join(s.trials)}")
+        notes.append(f"{who}body mass {s.mass_kg:g} kg, height {s.height_m:g} m; {_trial_list(s.trials)}")
     for s in SIDES:
         reasons = {doc[s][n]["reason"] for n in PARAMETERS if doc[s][n].get("reason")}
         notes += [f"{s}: {r}" for r in sorted(reasons)]
