@@ -224,8 +224,10 @@ def add_parsers(sub) -> None:
                                    "Butterworth filtering, calibration, joint angles, force plates, inverse "
                                    "dynamics, gait events and strides. Writes DIR/results.csv, "
                                    "DIR/summary.json, DIR/thesis_angles.csv (the thesis's table 5.3/5.5 "
-                                   "marker angles for comparison), DIR/recording/ (rosbag2 MCAP), DIR/legfoot.rrd "
-                                   "(rerun) and DIR/report/ (figures on the gait-cycle axis); both legs: DIR/right/, "
+                                   "marker angles for comparison), DIR/strides.csv (one row per stride), "
+                                   "DIR/cycles.csv (the curves on 101 points per stride), DIR/recording/ (rosbag2 "
+                                   "MCAP), DIR/legfoot.rrd (rerun), DIR/report/ (figures on the gait-cycle axis) and "
+                                   "DIR/report.html (one document); both legs: DIR/right/, "
                                    "DIR/left/ and a report of both; several trials: DIR/<trial>/ each and a report "
                                    "over all. Frames without measured markers or without a measured ground load "
                                    "during contact get no kinetics and a quality flag.")
@@ -482,6 +484,7 @@ def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, s
         write_process_report(result, out / "report", figure_format=args.figure_format,
                              normative=_band_panels(args.bands, args.band_conditions, result))
         written.append("report/")
+    written += _lab_files(args, [result], out)
     if args.export:  # the lab's formats (adapters.exports); the C3D once the run's last leg is done
         from legfoot_ros.adapters.exports import export_leg
         written += export_leg(args.export, result, out, trial_dir=trial_dir or out, legs=legs or (side,))
@@ -512,9 +515,24 @@ def _write_both(args: argparse.Namespace, path: Path, out: Path, results: dict, 
                                normative=_band_panels(args.bands, args.band_conditions,
                                                       *(r for r, _ in results.values())))
         written.append(str(out / "report") + "/")
+    written += [str(out / name) for name in _lab_files(args, [r for r, _ in results.values()], out)]
     if not quiet:
         print(f"legfoot process: both legs of {path}")
         print(f"  wrote                    {', '.join(written)}")
+
+
+def _lab_files(args: argparse.Namespace, results: list, out: Path) -> list[str]:
+    """``out``/strides.csv and cycles.csv of one trial's processed legs ``results`` and, unless
+    --no-report, ``out``/report.html of them and the pages in ``out``/report/; the names written."""
+    from legfoot_ros.adapters.lab_files import write_lab_tables
+
+    written = write_lab_tables(results, out)
+    if not args.no_report:
+        from legfoot_ros.adapters.process_report import write_process_document
+        from legfoot_ros.adapters.report_document import REPORT_HTML
+        written.append(write_process_document(results, out / REPORT_HTML, out / "report",
+                                              figure_format=args.figure_format).name)
+    return written
 
 
 def _band_panels(bands, conditions=None, *results, skip_angles: bool = False) -> dict | None:

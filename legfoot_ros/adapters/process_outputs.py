@@ -7,12 +7,14 @@ import json
 import math
 import warnings
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import yaml
 
 from ..core.calibration import Calibration, calibrate
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS
+from ..core.events import Stride
 from ..core.guards import InputWarning
 from ..core.normative import BandConditions
 from ..core.progression import ProgressionFrame
@@ -157,11 +159,13 @@ def write_thesis_angles_csv(result: ProcessResult, path: Path) -> None:
             w.writerow([f"{t:.6f}"] + [_fmt(math.degrees(th[k][i])) for k in keys])
 
 
-def stride_peaks(result: ProcessResult) -> list[dict]:
-    """Per stride: events and, where the stance has kinetics, the peak moments."""
+def stride_peaks(result: ProcessResult, strides: Sequence[Stride] | None = None) -> list[dict]:
+    """Per stride (``strides``, default the result's): events and, where the stance has
+    kinetics, the peak moments (N·m, N·m/kg) and the measured DOFs' peak powers (W/kg), the peak
+    vertical GRF (BW) and the work; one rule for summary.json and strides.csv."""
     mass = result.calibration.anthropometry.subject.mass_kg
     out = []
-    for s in result.strides:
+    for s in result.strides if strides is None else strides:
         inside = (result.time_s >= s.start_s) & (result.time_s <= s.end_s)
         stance = inside & (result.time_s <= s.toe_off_s)
         coverage, kinetic = stride_kinetics(result, s)
@@ -176,13 +180,32 @@ def stride_peaks(result: ProcessResult) -> list[dict]:
                     peaks[d] = {"max_nm": float(np.nanmax(m)), "min_nm": float(np.nanmin(m)),
                                 "max_nm_per_kg": float(np.nanmax(m) / mass), "min_nm_per_kg": float(np.nanmin(m) / mass)}
             entry["moment_peaks"] = peaks
+            entry["power_peaks"] = power_peaks(result, inside)
             fz = result.load.force_n[stance, 2]
             entry["peak_vertical_grf_bw"] = float(np.nanmax(fz) / (mass * 9.81))
         else:
             entry["moment_peaks"] = None
+            entry["power_peaks"] = None
             entry["why_no_kinetics"] = "stance not measured by a force plate (or markers missing)"
         entry.update(stride_work(result, inside, kinetic))
         out.append(entry)
+    return out
+
+
+def stride_entry(result: ProcessResult, s: Stride) -> dict:
+    """One stride's summary.json entry (``stride_peaks``), also its strides.csv row's values."""
+    return stride_peaks(result, [s])[0]
+
+
+def power_peaks(result: ProcessResult, inside: np.ndarray) -> dict:
+    """{dof: {max_w_per_kg, min_w_per_kg}} of the measured DOFs' joint power over the frames
+    ``inside`` (a DOF without a finite power there is left out)."""
+    mass = result.calibration.anthropometry.subject.mass_kg
+    out = {}
+    for j, d in enumerate(DOF_NAMES):
+        p = result.joint_power_w[inside, j]
+        if d in result.measured_dofs and np.isfinite(p).any():
+            out[d] = {"max_w_per_kg": float(np.nanmax(p) / mass), "min_w_per_kg": float(np.nanmin(p) / mass)}
     return out
 
 
