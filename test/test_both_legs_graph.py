@@ -19,12 +19,14 @@ from test_nodes_source_recorder import Graph
 
 from legfoot_ros import wire
 from legfoot_ros.core.conventions import DOF_NAMES
+from support import ros_domain
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 TRIAL = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 LAG = 90  # frames: as test_paths_agree, the stream's smoother sees each load segment end first
 
-pytestmark = pytest.mark.skipif(not TRIAL.is_file(), reason=f"shared trial {TRIAL} not present")
+pytestmark = [pytest.mark.graph,
+              pytest.mark.skipif(not TRIAL.is_file(), reason=f"shared trial {TRIAL} not present")]
 
 
 def _subject(tmp: Path, side: str) -> Path:
@@ -66,7 +68,7 @@ def test_two_dynamics_nodes_one_per_leg_each_give_their_legs_moments(tmp_path):
 
     plates = input_plates(TRIAL).count
     subjects = {side: _subject(tmp_path, side) for side in ("right", "left")}
-    g = Graph(tmp_path, 23)
+    g = Graph(tmp_path)
     out = tmp_path / "rec"
     legs_ready = [wire.leg_topic(wire.JOINT_STATES_TOPIC, s) for s in subjects]
     try:
@@ -122,7 +124,7 @@ def test_replay_side_both_runs_a_dynamics_node_per_leg(tmp_path, monkeypatch, ca
     from legfoot_ros.cli import main
 
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(40 + __import__("os").getpid() % 50))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain()))
     out = tmp_path / "both"
     assert main(["replay", str(TRIAL), "--markers", "chiba_msfoot", "--side", "both", "--out", str(out), "--rate", "3",
                  "--no-rrd", "--late-ms", "60000"]) == 0

@@ -4,17 +4,15 @@ written here, and its settings."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from legfoot_ros.core import DOF_NAMES
 from legfoot_ros.core.leg import QUALITY_UNMEASURED_CONTACT, LegConfigError, LegProcessor
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
-pytestmark = pytest.mark.skipif(not CHIBA03.exists(), reason=f"shared data not found: {CHIBA03}")
+from support import CHIBA03, CHIBA04, CHIBA16, OPENSIM, REHAZENTER, needs
+
+pytestmark = needs(CHIBA03)
 
 
 @pytest.fixture(scope="module")
@@ -335,3 +333,49 @@ def test_a_plate_dropout_under_the_foot_gives_no_kinetics(offline, stage):
         assert frames[k].result is None and frames[k].quality & QUALITY_LOAD_UNKNOWN, k
     assert frames[mid - 15].result is not None and frames[mid + 25].result is not None
     assert any(w.code == "plate_force_unknown" for w in sp.warnings())
+
+
+TRIALS = [  # (trial, side, marker map, static trial): each shared lab's files and protocol
+    pytest.param(CHIBA03, "right", "chiba_msfoot", None, id="chiba-a03"),
+    pytest.param(CHIBA04, "right", "chiba_msfoot", None, id="chiba-a04"),
+    pytest.param(CHIBA16, "left", "chiba_msfoot", None, id="chiba-a16"),
+    pytest.param(REHAZENTER / "2014001_C1_01.c3d", "right", "rehazenter_2014001", REHAZENTER / "2014001_ST.c3d",
+                 id="rehazenter"),
+    pytest.param(OPENSIM / "subject01_walk1.trc", "right", "opensim_gait2354", OPENSIM / "subject01_static.trc",
+                 id="opensim"),
+]
+
+
+@needs(CHIBA04, CHIBA16, REHAZENTER, OPENSIM)
+@pytest.mark.parametrize("path,side,markers,static_path", TRIALS)
+def test_a_long_lag_stream_gives_the_whole_trial_moments_on_every_shared_trial(path, side, markers, static_path):
+    """What ``legfoot replay`` with a lag longer than a stance runs per frame (the leg processor fed
+    the raw mapped markers of both legs and every plate box-averaged to the frames), on each
+    lab's trial and protocol (C3D and TRC, left and right, calibrated from the trial or from a
+    static trial): every DOF's moment within 0.1 % RMS of its whole-trial peak over the plate
+    stance, and the same frames carry kinetics (within 2 %). The same through the separate node
+    processes, once: test_paths_agree."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.pipeline import leg_inputs, process_trial
+
+    trial, mmap = read_trial(path), load_marker_map(markers)
+    static = None if static_path is None else read_trial(static_path)
+    subject = {"mass_kg": 72.6, "height_m": 1.80, **trial.subject}  # opensim's TRC has none: its model's
+    result = process_trial(trial, mmap, side, mass_kg=subject["mass_kg"], height_m=subject["height_m"], static=static)
+    inp = leg_inputs(trial, mmap, side, static=static)
+    sp = LegProcessor(result.calibration, rate_hz=result.rate_hz, stage="fixed_lag", lag_frames=90,
+                      n_plates=len(inp.plate_data), plate_outlines=[p.corners_m for p in inp.plate_data])
+    frames = {}
+    for k in range(len(result.time_s)):
+        for f in sp.push_all(result.time_s[k], inp.own_m[k], inp.other_m[k], inp.plates[k]):
+            frames[f.frame] = f
+    for f in sp.flush():
+        frames[f.frame] = f
+    assert sorted(frames) == list(range(len(result.time_s)))
+    rel, count = _rms_over_peak(result, frames)
+    assert count > 50
+    assert np.all(rel < 1e-3), dict(zip(DOF_NAMES, rel))
+    ours = {k for k, f in frames.items() if f.result is not None}
+    theirs = {k for k in frames if result.valid[k]}
+    assert len(ours ^ theirs) <= 0.02 * len(theirs), sorted(ours ^ theirs)

@@ -18,6 +18,9 @@ from pathlib import Path
 import pytest
 
 from legfoot_ros import wire
+from support import ros_domain
+
+pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
@@ -25,9 +28,9 @@ GONE_S = 5.0
 """How soon after the launcher ends its nodes must be gone."""
 
 
-def _env(domain_offset: int) -> dict[str, str]:
+def _env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(ROOT), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-            "ROS_DOMAIN_ID": str(100 + (os.getpid() + domain_offset) % 100)}
+            "ROS_DOMAIN_ID": str(ros_domain())}
 
 
 def _replay(out: Path, env: dict[str, str], rate: float = 0.2) -> subprocess.Popen:
@@ -105,7 +108,7 @@ def test_a_stop_signal_stops_the_graph_as_at_the_end(tmp_path, sig, started):
     reads back with the frames played, the exit status is 128 + the signal and stderr has one
     line about it, no traceback."""
     out = tmp_path / "run"
-    proc = _replay(out, _env(0))
+    proc = _replay(out, _env())
     pids = _wait_playing(proc, out, started)
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=60)
@@ -122,7 +125,7 @@ def test_nodes_die_with_a_killed_launcher(tmp_path, started):
     """SIGKILL of the launcher (nothing of it runs to clean up): each node gets its parent-death
     signal and stops as on SIGINT within a few seconds; the recorder still closes its bag."""
     out = tmp_path / "run"
-    proc = _replay(out, _env(1))
+    proc = _replay(out, _env())
     pids = _wait_playing(proc, out, started)
     proc.kill()
     proc.communicate(timeout=10)
@@ -137,7 +140,7 @@ def test_a_run_refuses_to_start_beside_the_nodes_of_another(tmp_path):
     node, the domain and what to do (exit 1)."""
     from legfoot_ros.cli_replay import _start
 
-    env = _env(2)
+    env = _env()
     other = _start("filter", {"plates": 2}, env, tmp_path / "other.log", namespace=wire.NAMESPACE)
     end = time.monotonic() + 60
     while "ready on" not in (tmp_path / "other.log").read_text(errors="replace"):
@@ -164,7 +167,7 @@ def test_a_node_whose_launcher_is_gone_ends_by_itself(tmp_path):
     from legfoot_ros.nodes._parent import LAUNCHER_PID_ENV
 
     summary = tmp_path / "filter_summary.json"
-    env = {**_env(3), LAUNCHER_PID_ENV: "1"}  # started "by" pid 1: its parent is this process
+    env = {**_env(), LAUNCHER_PID_ENV: "1"}  # started "by" pid 1: its parent is this process
     proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.filter", "--ros-args", "-p", "plates:=2",
                              "-p", f"summary_path:={summary}"], env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)

@@ -26,6 +26,9 @@ pytest.importorskip("qtm_rt")
 from legfoot_ros import wire  # noqa: E402
 from legfoot_ros.adapters.qtm_emulator import QtmEmulator  # noqa: E402
 from legfoot_ros.adapters.readers import read_trial  # noqa: E402
+from support import ros_domain
+
+pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "bags" / "synthetic_walk.tsv"
@@ -39,7 +42,7 @@ REAL = ROOT.parent / "shared" / "data" / "rehazenter_2014001"
 @pytest.fixture(autouse=True)
 def _local_ros(monkeypatch):
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(110 + os.getpid() % 90))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain()))
 
 
 @pytest.fixture(scope="module")

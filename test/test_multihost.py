@@ -31,6 +31,9 @@ import pytest
 
 from legfoot_ros import wire
 from legfoot_ros.adapters.netns_lab import NetnsLab, NetnsUnavailableError, split_replay, unavailable_reason
+from support import ros_domain
+
+pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "bags" / "synthetic_walk.tsv"
@@ -76,7 +79,7 @@ def test_every_frame_crosses_three_hosts(tmp_path, lab_ok, subject, kind, discov
                                        capture_output=True, text=True).stdout
                 assert "MULTICAST" not in links, links
             run = split_replay(lab, tmp_path, walk=WALK, markers=str(MAP), subject=subject, discovery=discovery,
-                               env=dict(os.environ, LEGFOOT_LAB_DOMAIN=str(10 + os.getpid() % 90)), kind=kind,
+                               env=dict(os.environ, LEGFOOT_LAB_DOMAIN=str(ros_domain())), kind=kind,
                                rate=4.0 if kind == "replay" else 2.0)
             names = {lab.ns(h) for h in lab.hosts}
     except NetnsUnavailableError as exc:

@@ -24,6 +24,8 @@ from legfoot_ros.core import screen
 
 from test_nodes_source_recorder import Graph
 
+pytestmark = pytest.mark.graph
+
 ROOT = Path(__file__).resolve().parents[1]
 
 BAD = {  # frame index -> what that frame's message carries instead
@@ -105,7 +107,7 @@ def run(tmp_path_factory):
     subject = tmp / "subject.yaml"
     assert main(["calibrate", str(ROOT / "bags" / "synthetic_static.tsv"), "--markers", "legfoot_synthetic",
                  "--side", "right", "--out", str(subject)]) == 0
-    g = Graph(tmp, 23)
+    g = Graph(tmp)
     rec = tmp / "rec"
     try:
         g.start("dynamics", "dynamics", subject=subject, plates=2, summary_path=tmp / "dynamics.json")

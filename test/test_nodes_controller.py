@@ -11,6 +11,9 @@ import numpy as np
 import pytest
 
 from legfoot_ros.nodes.orthosis_controller import assist_torque
+from support import ros_domain
+
+pytestmark = pytest.mark.graph
 
 
 def test_control_law_assists_push_off_within_limits():
@@ -36,7 +39,7 @@ def test_controller_node_commands_from_best_effort_joint_states(monkeypatch):
     from legfoot_ros.nodes import _qos
     from legfoot_ros.nodes import messages as mm
 
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(150 + os.getpid() % 50))
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(ros_domain()))
     for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID"):
         monkeypatch.setenv(k, env[k])
     proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.orthosis_controller", "--ros-args",

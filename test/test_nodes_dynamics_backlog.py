@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from legfoot_ros import wire
+from support import ros_domain
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
@@ -22,7 +23,7 @@ BAGS = ROOT / "bags"
 @pytest.fixture(scope="module")
 def node_and_frames(tmp_path_factory):
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    os.environ.setdefault("ROS_DOMAIN_ID", str(ros_domain()))
     import rclpy
 
     from legfoot_ros.cli import main

@@ -18,6 +18,7 @@ import pytest
 
 from legfoot_ros.core.filters import group_delay_frames
 from legfoot_ros.core.leg import causal_delays
+from support import ros_domain
 
 RATE = 100.0
 N = 300
@@ -49,7 +50,7 @@ def _run(mode: str, stamps_ns, **params):
     """The node fed ``stamps_ns`` one frame at a time, then told the source is done: (the marker
     and plate messages it published as (stamp, x of marker 0, Fz), the node's stats)."""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+    os.environ.setdefault("ROS_DOMAIN_ID", str(ros_domain()))
     import rclpy
 
     from legfoot_ros.nodes import messages as mm

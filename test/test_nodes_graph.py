@@ -18,6 +18,9 @@ import numpy as np
 import pytest
 
 from legfoot_ros import wire
+from support import ros_domain
+
+pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
@@ -33,7 +36,7 @@ WORDLESS_LOGS = "[{severity}] [{name}]: {time}"
 @pytest.fixture(autouse=True)
 def _local_ros(monkeypatch):
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain()))
 
 
 TEST_LATE_MS = "60000"
@@ -257,53 +260,59 @@ def _moments_by_frame(recording: Path, rate_hz: float, n: int) -> np.ndarray:
     return out
 
 
-@pytest.fixture(scope="module")
-def chiba_offline(tmp_path_factory):
-    """``legfoot process`` of chiba a03 (right leg, 150 Hz, 552 frames), calibrated from the trial
-    itself (no static trial), and its moments; the replays calibrate the same way (no subject)."""
-    from legfoot_ros.core.conventions import DOF_NAMES
-    d = tmp_path_factory.mktemp("chiba")
-    subject = None
-    _legfoot("process", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right",
-             "--out", str(d / "process"), "--no-recording", "--no-report")
-    rows = list(csv.DictReader(open(d / "process" / "results.csv")))
-    moments = np.array([[float(r[f"{dof}_moment_nm"] or "nan") for dof in DOF_NAMES] for r in rows])
-    return subject, moments
+def _leg_processor_in_process(path: Path, markers: str, side: str, lag: int):
+    """What the dynamics node computes for a file replayed without a subject, in this process: the
+    processor of ``legfoot process``'s calibration (the file's own mass and height) fed the mapped
+    markers as the wire carries them (float32 points, ``messages.marker_cloud``) and every plate
+    box-averaged to the frames; by frame index."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.core.leg import LegProcessor
+    from legfoot_ros.pipeline import leg_inputs, process_trial
 
-
-def _graph_vs_offline(tmp_path, subject, offline, mode: str, lag: int) -> np.ndarray:
-    out = tmp_path / mode
-    who = [] if subject is None else ["--subject", str(subject)]
-    _legfoot("replay", str(CHIBA03), "--markers", "chiba_msfoot", *who, "--out", str(out),
-             "--filter", mode, "--lag", str(lag), "--no-rrd")  # every plate (right foot on 1, left on 3, 4)
-    ours = _moments_by_frame(out / "recording", 150.0, len(offline))
-    both = np.isfinite(ours).all(axis=1) & np.isfinite(offline).all(axis=1)
-    assert both.sum() > 250  # the plate stances of both feet's plates under the right foot
-    return np.sqrt(np.mean((ours[both] - offline[both]) ** 2, axis=0)) / np.max(np.abs(offline[both]), axis=0)
-
-
-@needs_data
-def test_fixed_lag_graph_reproduces_legfoot_process(tmp_path, chiba_offline):
-    """The moments of a fixed-lag replay (lag 37 frames = 247 ms at 150 Hz) through the separate
-    filter and dynamics processes match ``legfoot process`` of the same file: RMS difference
-    within 1 % of the peak for every one of the seven DOF, over the frames both give kinetics."""
-    subject, offline = chiba_offline
-    rel = _graph_vs_offline(tmp_path, subject, offline, "fixed_lag", 37)
-    assert np.all(rel <= 0.01), rel
+    trial, mmap = read_trial(path), load_marker_map(markers)
+    result = process_trial(trial, mmap, side, mass_kg=trial.subject["mass_kg"], height_m=trial.subject["height_m"])
+    inp = leg_inputs(trial, mmap, side)
+    own, other = (m.astype(np.float32).astype(np.float64) for m in (inp.own_m, inp.other_m))
+    sp = LegProcessor(result.calibration, rate_hz=result.rate_hz, stage="fixed_lag", lag_frames=lag,
+                      n_plates=len(inp.plate_data), plate_outlines=[p.corners_m for p in inp.plate_data])
+    frames = {}
+    for k in range(len(result.time_s)):
+        frames.update((f.frame, f) for f in sp.push_all(result.time_s[k], own[k], other[k], inp.plates[k]))
+    frames.update((f.frame, f) for f in sp.flush())
+    return result.rate_hz, frames
 
 
 @needs_data
-def test_causal_graph_differs_from_legfoot_process_by_a_measured_amount(tmp_path, chiba_offline):
-    """The causal filter (no look-ahead) with its group delay compensated (the plates held back
-    to the markers' delay, each output stamped with the frame it describes, core.leg): its
-    talocrural moment is within 1.5 % of the zero-phase offline result's peak and no DOF is off
-    by more than 8 % (the MTP and midfoot rotation moments, small; measured in process at
-    0.8 % and 5.2 %, docs/validation.md). Stamped with the newest frame instead, as before, the
-    talocrural moment was 9-14 % off."""
-    from legfoot_ros.core.conventions import DOF_NAMES
-    subject, offline = chiba_offline
-    rel = _graph_vs_offline(tmp_path, subject, offline, "causal", 0)
-    assert np.all(rel < 0.08) and rel[DOF_NAMES.index("talocrural_flexion")] < 0.015, rel
+def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path):
+    """The transport test: a fixed-lag replay of chiba a03 (552 frames, 150 Hz, 4 plates) through
+    the separate source, dynamics and recorder processes on DDS records, for every frame, the
+    joint angles and moments the same leg processor gives in one process for the same inputs
+    (``legfoot process``'s calibration, the markers rounded to the wire's float32): angles within
+    1e-7 rad, moments within 1e-6 of each DOF's peak, NaN (no kinetics) on the same frames.
+    Measured: 7e-9 rad and 7e-5 N·m (an acceleration is 150² times a position's rounding). How
+    close the streaming stages come to ``legfoot process`` is core.leg's, tested in process
+    (test_core_leg); that the graph's defaults reach it on each shared trial, test_paths_agree."""
+    from legfoot_ros.adapters.recording import read_recording
+
+    out = tmp_path / "replay"
+    _legfoot("replay", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right", "--out", str(out),
+             "--filter", "fixed_lag", "--lag", "37", "--no-rrd")
+    rate_hz, frames = _leg_processor_in_process(CHIBA03, "chiba_msfoot", "right", 37)
+    js = read_recording(out / "recording", topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC]
+    st = _stamps(js)
+    index = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
+    assert sorted(index) == sorted(frames) and len(frames) == 552
+    angles = np.array([frames[k].joint_angles for k in index])
+    moments = np.array([np.full(7, np.nan) if frames[k].result is None else frames[k].result.joint_moments
+                        for k in index])
+    got_angles = np.array([np.asarray(m.position, dtype=float) for _, m in js])
+    got_moments = np.array([-np.asarray(m.effort, dtype=float) for _, m in js])  # effort: -moment
+    assert np.array_equal(np.isnan(got_moments), np.isnan(moments))
+    assert np.isfinite(moments).all(axis=1).sum() > 250
+    assert np.max(np.abs(got_angles - angles)) < 1e-7
+    peak = np.nanmax(np.abs(moments), axis=0)
+    assert np.all(np.nanmax(np.abs(got_moments - moments), axis=0) < 1e-6 * peak)
 
 
 @needs_data

@@ -16,6 +16,10 @@ from pathlib import Path
 
 import pytest
 
+from support import ros_domain
+
+pytestmark = pytest.mark.graph
+
 ROOT = Path(__file__).resolve().parents[1]
 
 _NODE = """
@@ -47,7 +51,7 @@ run_node(Busy, "legfoot_test_busy", [])
 def test_a_signal_during_a_callback_ends_the_node_cleanly(tmp_path, sig):
     summary = tmp_path / "summary.json"
     env = {**os.environ, "PYTHONPATH": str(ROOT), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "ROS_DOMAIN_ID": str(100 + os.getpid() % 100)}
+           "ROS_DOMAIN_ID": str(ros_domain())}
     proc = subprocess.Popen([sys.executable, "-c", _NODE, str(summary)], env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     assert proc.stdout is not None

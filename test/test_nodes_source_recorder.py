@@ -25,6 +25,9 @@ from legfoot_ros import wire
 from legfoot_ros.adapters.recording import RecordingWriter, read_recording
 from legfoot_ros.nodes import messages as mm
 from legfoot_ros.wire import CLOUD_POINT_DTYPE, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
+from support import ros_domain
+
+pytestmark = pytest.mark.graph
 
 TRIAL = Path("/work/shared/data/chiba_msfoot/walkNorm_NP1023a03.c3d")
 needs_trial = pytest.mark.skipif(not TRIAL.is_file(), reason=f"shared trial {TRIAL} not present")
@@ -142,9 +145,9 @@ def test_foreign_cloud_layouts_and_protocol_columns():
 
 # ------------------------------------------------------------------------------------- the graph
 
-def _env(offset: int) -> dict[str, str]:
+def _env() -> dict[str, str]:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_DOMAIN_ID=str(1 + (os.getpid() * 7 + offset) % 100), PYTHONUNBUFFERED="1")
+               ROS_DOMAIN_ID=str(ros_domain()), PYTHONUNBUFFERED="1")
     env.pop("ROS_LOCALHOST_ONLY", None)
     return env
 
@@ -152,8 +155,8 @@ def _env(offset: int) -> dict[str, str]:
 class Graph:
     """Processes of one test, each in its own process group; ``close`` kills what is left."""
 
-    def __init__(self, tmp: Path, offset: int) -> None:
-        self.tmp, self.env, self.procs = tmp, _env(offset), {}
+    def __init__(self, tmp: Path) -> None:
+        self.tmp, self.env, self.procs = tmp, _env(), {}
 
     def start(self, name: str, module: str, *, namespace: str | None = None, **params: object) -> subprocess.Popen:
         args = [sys.executable, "-m", f"legfoot_ros.nodes.{module}", "--ros-args"]
@@ -242,7 +245,7 @@ def test_graph_replays_the_chiba_trial_and_records_every_frame(tmp_path):
     clouds with every plate (the loaded ones 1, 3, 4 over 500 N at their peaks), the done JSON, a metadata.yaml (version 9, mcap, the
     same counts) and recorder_summary.json; the .rrd is non-empty, has its footer and holds the
     markers and the GRF arrows."""
-    g = Graph(tmp_path, 0)
+    g = Graph(tmp_path)
     out = tmp_path / "rec"
     rrd = out / "view.rrd"
     try:
@@ -307,7 +310,7 @@ def test_sigterm_closes_a_valid_bag_of_a_trial_window(tmp_path):
     plate rate (plate_samples all: 10 samples per frame and plate, each stamped with its own
     time); once the source has every message acknowledged, the recorder is ended with SIGTERM and
     still leaves a valid bag, with every message, and metadata.yaml."""
-    g = Graph(tmp_path, 1)
+    g = Graph(tmp_path)
     out = tmp_path / "rec"
     try:
         g.start("recorder", "recorder", out=out)
@@ -350,7 +353,7 @@ def test_bag_input_is_replayed_with_its_relative_timing(tmp_path):
             w.write_wrench(forceplate_topic(2), stamp_ns=k * 10_000_000, frame_id="lab",
                            force_n=[0, 0, 10.0 * k], torque_nm=[0, 0, 0])
     origin = 1_800_000_000
-    g = Graph(tmp_path, 2)
+    g = Graph(tmp_path)
     out = tmp_path / "rec"
     try:
         g.start("recorder", "recorder", out=out)
@@ -398,7 +401,7 @@ def test_bad_parameters_are_refused_with_a_reason(tmp_path):
     ``out`` end the node with status 2 and the reason on stderr; on a running source, set_parameters refuses a negative or
     NaN rate and a change of the read-only input, each with a reason, and accepts a new rate
     (integer or float) and loop."""
-    env = _env(3)
+    env = _env()
     run = dict(env=env, stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
     mod = [sys.executable, "-m"]
     procs = {
@@ -484,7 +487,7 @@ def test_the_recorder_ends_on_the_joint_states_the_dynamics_node_announced(tmp_p
     """At SIGINT the recorder has what the dynamics node's done document announced
     (``joint_states_published``): all of them, and no error; or, when fewer came within
     ``announced_wait_s``, the summary names the topic and the shortfall (nothing lost silently)."""
-    g = Graph(tmp_path, 4 + announced)
+    g = Graph(tmp_path)
     out = tmp_path / "rec"
     try:
         g.start("recorder", "recorder", out=out, announced_wait_s=1.0)
@@ -517,7 +520,7 @@ def test_after_the_sources_end_the_recorder_waits_for_the_dynamics_nodes_announc
     as its lag's frames come after the source's end on a loaded machine): the recorder waits for
     that document and records all of them, where it used to stop after 0.3 s of quiet and lose
     them (a replay's `frames_missing` equal to the lag)."""
-    g = Graph(tmp_path, 11)
+    g = Graph(tmp_path)
     out = tmp_path / "rec"
     try:
         g.start("recorder", "recorder", out=out, announced_wait_s=10.0)
@@ -586,7 +589,7 @@ def test_a_recorder_killed_mid_run_leaves_a_recording_recover_finishes(tmp_path)
     from legfoot_ros.cli import main as legfoot
 
     period = 0.5
-    g = Graph(tmp_path, 61)
+    g = Graph(tmp_path)
     out = tmp_path / "rec"
     stamps_file = tmp_path / "stamps.txt"
     try:
@@ -619,7 +622,7 @@ def test_the_recorder_counts_what_the_source_announced_and_it_missed(tmp_path, p
     """The source's done document announces per-topic ``published`` counts: the recorder waits
     for them (at most ``announced_wait_s``) and writes what never came to
     recorder_summary.json's ``missed`` ({topic: n}), its errors and its console lines."""
-    g = Graph(tmp_path, 62 + announced)
+    g = Graph(tmp_path)
     out = tmp_path / "rec"
     topic = forceplate_topic(1, "wrench")
     try:

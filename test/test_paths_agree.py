@@ -1,7 +1,8 @@
 """The same trial gives the same answer by every path: ``legfoot process`` (the leg processor
 over the whole trial, zero-phase stage) against ``legfoot replay`` (the same processor frame by
 frame in the dynamics node, fixed-lag stage), with the defaults of both (no subject file: both
-calibrate the same way), on each shared trial."""
+calibrate the same way), through the node processes on two shared trials (the same processor on
+every shared trial, in one process: test_core_leg)."""
 
 from __future__ import annotations
 
@@ -14,19 +15,18 @@ import numpy as np
 import pytest
 
 from legfoot_ros.core.conventions import DOF_NAMES
+from support import ros_domain
+
+pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 CHIBA = DATA / "chiba_msfoot"
-REHA = DATA / "rehazenter_2014001"
 OSIM = DATA / "opensim_gait2354"
-TRIALS = [
-    pytest.param(CHIBA / "walkNorm_NP1023a03.c3d", "right", "chiba_msfoot", [], id="chiba-a03"),
-    pytest.param(CHIBA / "walkNorm_NP1023a04.c3d", "right", "chiba_msfoot", [], id="chiba-a04"),
-    pytest.param(CHIBA / "walkNorm_NP1001a16.c3d", "left", "chiba_msfoot", [], id="chiba-a16"),
-    pytest.param(REHA / "2014001_C1_01.c3d", "right", "rehazenter_2014001", ["--static", str(REHA / "2014001_ST.c3d")],
-                 id="rehazenter"),
-    pytest.param(OSIM / "subject01_walk1.trc", "right", "opensim_gait2354",
+TRIALS = [  # the per-frame path on every shared trial is test_core_leg's (in one process); here the
+    # whole graph with its defaults, on the two trials whose inputs differ most from the others
+    pytest.param(CHIBA / "walkNorm_NP1001a16.c3d", "left", "chiba_msfoot", [], id="chiba-a16"),  # a child's left leg
+    pytest.param(OSIM / "subject01_walk1.trc", "right", "opensim_gait2354",  # a TRC and a static trial
                  ["--static", str(OSIM / "subject01_static.trc"), "--mass", "72.6", "--height", "1.80"], id="opensim"),
 ]
 LONG_LAG = 90
@@ -37,7 +37,7 @@ load segment end before it estimates the frames in it."""
 @pytest.fixture(autouse=True)
 def _local_ros(monkeypatch):
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(60 + os.getpid() % 40))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain()))
 
 
 def _legfoot(*args: str) -> None:

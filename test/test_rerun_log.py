@@ -22,6 +22,7 @@ rr = pytest.importorskip("rerun")
 from legfoot_ros.adapters import rerun_log  # noqa: E402
 from legfoot_ros.adapters.rerun_log import (AXES_LENGTH_M, GRF_ARROW_M_PER_N, LOG_TIME_TIMELINE, TIMELINE,  # noqa: E402
                                             RerunLog)
+from support import ros_domain  # noqa: E402
 
 ROW_ID = "rerun.controls.RowId"
 
@@ -243,7 +244,7 @@ def _recorder(tmp_path: Path, monkeypatch, **params):
     from legfoot_ros.nodes.recorder import RecorderNode
 
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain()))
     context = Context()
     rclpy.init(context=context)
     try:

@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 import uuid
+from support import ros_domain
 
 PROBE = r'''
 import sys, time
@@ -46,7 +47,7 @@ def test_rclpy_publisher_subscriber_exchange_jointstate():
     subscriber in the same process receives it, intact, within 10 s."""
     topic = f'/legfoot_smoke_{os.getpid()}_{uuid.uuid4().hex[:8]}'
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(os.getpid() % 100))
+               ROS_DOMAIN_ID=str(ros_domain()))
     env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; would conflict with the range
     proc = subprocess.run([sys.executable, '-c', PROBE, topic], env=env,
                           stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)

@@ -1,0 +1,54 @@
+"""What the tests share that is not a fixture: where the shared gait data is, and a ROS domain id
+for each graph a test starts.
+
+The shared trials (``../shared/data`` beside the checkout, or ``LEGFOOT_SHARED_DATA``) are read
+from there, never copied in; a test that needs one is skipped, saying which, when it is absent.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+"""The checkout (the folder of setup.py)."""
+
+DATA = Path(os.environ.get("LEGFOOT_SHARED_DATA") or ROOT.parent / "shared" / "data")
+"""The shared walking trials of other labs (``../shared/data/README.md``)."""
+
+CHIBA = DATA / "chiba_msfoot"
+CHIBA03 = CHIBA / "walkNorm_NP1023a03.c3d"
+CHIBA04 = CHIBA / "walkNorm_NP1023a04.c3d"
+CHIBA16 = CHIBA / "walkNorm_NP1001a16.c3d"
+REHAZENTER = DATA / "rehazenter_2014001"
+OPENSIM = DATA / "opensim_gait2354"
+
+
+def needs(*paths: Path) -> pytest.MarkDecorator:
+    """Skip unless every one of ``paths`` exists (naming the first missing one)."""
+    missing = [p for p in paths if not p.exists()]
+    return pytest.mark.skipif(bool(missing), reason=f"shared data not found: {missing[0] if missing else ''}")
+
+
+DOMAIN_IDS = range(1, 102)
+"""ROS domain ids the tests use: 1-101 (0 is the default a user's own graph is on; above 101 Fast
+DDS' ports can meet Linux's ephemeral ports, ROS 2's "Choosing a domain ID")."""
+
+_next = itertools.count()
+
+
+def ros_domain() -> int:
+    """A domain id in :data:`DOMAIN_IDS` for the next graph of this test process: consecutive
+    calls differ (101 of them before one repeats), and two test processes started together most
+    likely start apart (the offset from the pid)."""
+    return DOMAIN_IDS[(os.getpid() * 37 + next(_next)) % len(DOMAIN_IDS)]
+
+
+def local_ros_env(**extra: str) -> dict[str, str]:
+    """``os.environ`` for a process of a test's graph: discovery on this machine only, a domain of
+    its own (:func:`ros_domain`), unbuffered output."""
+    return {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(ros_domain()),
+            "PYTHONUNBUFFERED": "1", **extra}
