@@ -36,7 +36,7 @@ from legfoot_ros.adapters.readers import read_trial
 
 ROOT = Path(__file__).resolve().parents[1]
 SYNTHETIC = ROOT / "bags" / "synthetic_walk.tsv"
-C3D = Path("/work/shared/data/chiba_msfoot/walkNorm_NP1023a03.c3d")
+C3D = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 WARMUP_S = 0.5
 
 

@@ -18,8 +18,8 @@ from legfoot_ros.adapters.c3d import AnalogCalibration, plate_analogs, read_c3d,
 from legfoot_ros.adapters.errors import (ImplausibleUnitsError, MissingFileError, MissingItemError, TrialFileError,
                                          TruncatedFileError, UnknownFormatError)
 from legfoot_ros.adapters.readers import COP_MIN_VERTICAL_FORCE_N, detect_vertical_axis, plate_frame
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA = ["walkNorm_NP1023a03.c3d", "walkNorm_NP1023a04.c3d", "walkNorm_NP1001a16.c3d"]
 REHA = ["2014001_C1_01.c3d", "2014001_ST.c3d"]
 G = 9.81

@@ -13,8 +13,8 @@ from legfoot_ros.adapters.errors import (ImplausibleUnitsError, MissingFileError
                                          TruncatedFileError, UnknownFormatError)
 from legfoot_ros.adapters.opensim import read_mot, read_opensim, read_trc
 from legfoot_ros.adapters.readers import detect_vertical_axis
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 OSIM = DATA / "opensim_gait2354"
 WALK, STATIC, GRF = OSIM / "subject01_walk1.trc", OSIM / "subject01_static.trc", OSIM / "subject01_walk1_grf.mot"
 Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # p_file = R p_lab

@@ -16,8 +16,8 @@ from legfoot_ros.adapters.errors import (ImplausibleUnitsError, MissingFileError
 from legfoot_ros.adapters.qtm_tsv import (COP_DECIMALS, FORCE_DECIMALS, MARKER_DECIMALS, MOMENT_DECIMALS,
                                           TIME_DECIMALS, find_force_files, read_qtm_tsv, write_qtm_tsv)
 from legfoot_ros.adapters.readers import detect_vertical_axis
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 MARKERS_3D = """\
 FILE_VERSION\t2.0.0

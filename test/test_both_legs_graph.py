@@ -19,9 +19,8 @@ from test_nodes_source_recorder import Graph
 
 from legfoot_ros import wire
 from legfoot_ros.core.conventions import DOF_NAMES
-from support import ros_domain
+from support import DATA, ros_domain
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 TRIAL = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 LAG = 90  # frames: as test_paths_agree, the stream's smoother sees each load segment end first
 

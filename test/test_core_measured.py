@@ -17,8 +17,8 @@ from legfoot_ros.core.measured import (DOF_BODIES, MIN_ANGLE_RANGE_DEG, ONE_MARK
                                        RIGID_BY_CONSTRUCTION, not_measured_joints, not_measured_warnings,
                                        rigid_joints)
 from legfoot_ros.core.protocol import MarkerSource, apply_marker_map, segment_frames
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 REHA = DATA / "rehazenter_2014001"
 needs_data = pytest.mark.skipif(not (CHIBA03.is_file() and REHA.is_dir()), reason=f"shared data not found at {DATA}")

@@ -14,8 +14,8 @@ from legfoot_ros.core.calibration import CalibrationError, calibrate
 from legfoot_ros.core.filters import zero_phase
 from legfoot_ros.core.protocol import MarkerMapError, ProtocolMarkers, apply_marker_map
 from legfoot_ros.core.trial import MarkerData
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 
 

@@ -17,8 +17,8 @@ import pytest
 from legfoot_ros.core import screen
 from legfoot_ros.core.leg import (QUALITY_IMPLAUSIBLE_INPUT, QUALITY_SETTLING, LegConfigError, LegProcessor,
                                   settle_frames)
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 pytestmark = pytest.mark.skipif(not CHIBA03.exists(), reason=f"shared data not found: {CHIBA03}")
 

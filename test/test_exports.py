@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from legfoot_ros.cli import main
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 CHIBA16 = DATA / "chiba_msfoot" / "walkNorm_NP1001a16.c3d"
 REHA = DATA / "rehazenter_2014001"

@@ -35,8 +35,8 @@ from legfoot_ros.core.protocol import MarkerMapError
 from legfoot_ros.core.trial import TrialEvent
 from legfoot_ros.pipeline import ProcessOptions, ProcessResult, process_trial
 from test_core_forceplates import walk
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA = DATA / "chiba_msfoot"
 REHA = DATA / "rehazenter_2014001"
 REHA_TRIAL, REHA_STATIC = REHA / "2014001_C1_01.c3d", REHA / "2014001_ST.c3d"

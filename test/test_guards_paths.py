@@ -13,9 +13,9 @@ import pytest
 import yaml
 
 from legfoot_ros.cli import main
+from support import DATA
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data"
 A03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 REHA = DATA / "rehazenter_2014001" / "2014001_C1_01.c3d"
 REHA_ST = DATA / "rehazenter_2014001" / "2014001_ST.c3d"

@@ -21,8 +21,8 @@ import pytest
 from conftest import svg_texts
 
 from legfoot_ros.cli import main
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 
 pytestmark = pytest.mark.skipif(not CHIBA03.is_file(), reason=f"shared trial not found: {CHIBA03}")

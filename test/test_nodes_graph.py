@@ -18,12 +18,11 @@ import numpy as np
 import pytest
 
 from legfoot_ros import wire
-from support import ros_domain
+from support import DATA, ros_domain
 
 pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data"
 REHAZENTER = DATA / "rehazenter_2014001"
 CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 CHIBA04 = DATA / "chiba_msfoot" / "walkNorm_NP1023a04.c3d"

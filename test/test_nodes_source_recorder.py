@@ -25,11 +25,11 @@ from legfoot_ros import wire
 from legfoot_ros.adapters.recording import RecordingWriter, read_recording
 from legfoot_ros.nodes import messages as mm
 from legfoot_ros.wire import CLOUD_POINT_DTYPE, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
-from support import ros_domain
+from support import CHIBA03, ros_domain
 
 pytestmark = pytest.mark.graph
 
-TRIAL = Path("/work/shared/data/chiba_msfoot/walkNorm_NP1023a03.c3d")
+TRIAL = CHIBA03
 needs_trial = pytest.mark.skipif(not TRIAL.is_file(), reason=f"shared trial {TRIAL} not present")
 SIDES = ["right", "left"]
 

@@ -17,8 +17,8 @@ from legfoot_ros.cli import main
 from legfoot_ros.core.calibration import ANGLE_ZERO_FRAMES
 from legfoot_ros.core.normative import (MAX_HEIGHT_FACTOR, MAX_MASS_FACTOR, SD_FLOOR_FRACTION, Band,
                                         MixedSubjectsError, NormativeError, build_bands, check_subjects, compare)
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA = DATA / "chiba_msfoot"
 
 

@@ -13,8 +13,8 @@ import pytest
 from conftest import svg_texts
 
 from legfoot_ros.cli import main
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA, REHA, OSIM = DATA / "chiba_msfoot", DATA / "rehazenter_2014001", DATA / "opensim_gait2354"
 pytestmark = pytest.mark.skipif(not all(d.is_dir() for d in (CHIBA, REHA, OSIM)),
                                 reason=f"shared data not found at {DATA}")

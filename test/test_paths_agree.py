@@ -15,12 +15,11 @@ import numpy as np
 import pytest
 
 from legfoot_ros.core.conventions import DOF_NAMES
-from support import ros_domain
+from support import DATA, ros_domain
 
 pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data"
 CHIBA = DATA / "chiba_msfoot"
 OSIM = DATA / "opensim_gait2354"
 TRIALS = [  # the per-frame path on every shared trial is test_core_leg's (in one process); here the

@@ -22,8 +22,8 @@ from legfoot_ros.core.conventions import DOF_NAMES
 from legfoot_ros.core.model import SLOTS
 from legfoot_ros.core.protocol import PROTOCOL_MARKERS
 from legfoot_ros.pipeline import process_trial
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 
 pytestmark = pytest.mark.skipif(not CHIBA03.is_file(), reason=f"shared data not found at {DATA}")

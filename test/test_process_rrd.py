@@ -15,8 +15,8 @@ from legfoot_ros.adapters.rerun_log import GAIT_TIMELINE, GRF_ARROW_M_PER_N, REA
 from legfoot_ros.cli import main
 from legfoot_ros.core.conventions import REACTION_JOINTS
 from legfoot_ros.wire import SEGMENT_BODIES
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 
 pytestmark = pytest.mark.skipif(not CHIBA03.is_file(), reason=f"shared trial {CHIBA03} not present")

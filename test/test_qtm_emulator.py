@@ -24,10 +24,11 @@ from qtm_rt.protocol import QRTCommandException  # noqa: E402
 
 from legfoot_ros.adapters.qtm_emulator import QtmEmulator  # noqa: E402
 from legfoot_ros.adapters.readers import read_trial  # noqa: E402
+from support import CHIBA03  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SYNTHETIC = ROOT / "bags" / "synthetic_walk.tsv"
-C3D = Path("/work/shared/data/chiba_msfoot/walkNorm_NP1023a03.c3d")
+C3D = CHIBA03
 
 
 @pytest.fixture(scope="module")

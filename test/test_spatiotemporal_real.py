@@ -17,8 +17,8 @@ from legfoot_ros.adapters.marker_maps import load_marker_map
 from legfoot_ros.adapters.process_outputs import summary
 from legfoot_ros.adapters.readers import read_trial
 from legfoot_ros.pipeline import process_trial
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA = DATA / "chiba_msfoot"
 REHA = DATA / "rehazenter_2014001"
 OSIM = DATA / "opensim_gait2354"

@@ -11,8 +11,8 @@ import pytest
 from conftest import svg_texts
 
 from legfoot_ros.cli import main
+from support import DATA
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA = DATA / "chiba_msfoot"
 
 pytestmark = pytest.mark.skipif(not CHIBA.is_dir(), reason=f"shared data not found at {CHIBA}")

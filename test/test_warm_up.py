@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from support import DATA
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -124,9 +125,6 @@ def test_the_warm_ups_reach_every_kernel_of_a_stream(subject):
         solved = 40 if stage == "controller" else 100  # the controller here solves one frame in three
         assert docs[stage]["warm_up_solved"] > 0 and docs[stage]["stream_solved"] > solved, (stage, docs[stage])
     assert {name: doc["new"] for name, doc in docs.items()} == {name: [] for name in docs}
-
-
-DATA = ROOT.parent / "shared" / "data"
 
 
 @pytest.mark.skipif(not (DATA / "chiba_msfoot").is_dir(), reason="needs ../shared/data")
