@@ -248,7 +248,11 @@ def add_parsers(sub) -> None:
     p.add_argument("--max-gap", type=_frames, default=10, metavar="FRAMES",
                    help="longest marker gap filled, in frames (default 10); longer gaps stay gaps")
     p.add_argument("--threshold", type=_positive, default=20.0, metavar="N",
-                   help="contact threshold on the vertical force in N (default 20)")
+                   help="contact threshold on the vertical force in N for the kinetics (default 20)")
+    from legfoot_ros.core.events import PLATE_EVENT_THRESHOLD_N
+    p.add_argument("--event-threshold", type=_positive, default=PLATE_EVENT_THRESHOLD_N, metavar="N",
+                   help=f"plate gait events: crossings of the unfiltered vertical force at the plate's own rate "
+                        f"through this threshold in N (default {PLATE_EVENT_THRESHOLD_N:g})")
     p.add_argument("--events", choices=("auto", "file", "detect"), default="auto",
                    help="which gait events make the strides: file (the trial file's own, e.g. the C3D EVENT "
                         "group), detect (from the plates and the foot markers), auto (default: per foot the "
@@ -402,7 +406,7 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.process_outputs import read_subject
     from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import ProcessOptions, legs_in_trial
+    from legfoot_ros.pipeline import ProcessOptions, legs_in_trial, trial_events
 
     mmap = load_marker_map(args.markers)
     trial = read_trial(path, force_files=args.force_file, vertical_axis=args.vertical_axis,
@@ -427,7 +431,8 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
     if side is None:
         side = "both" if len(legs_in_trial(trial, mmap, static=static)) == 2 else "auto"
     options = ProcessOptions(args.marker_cutoff, args.force_cutoff, args.max_gap, args.threshold,
-                             events=args.events, event_labels=args.event_labels)
+                             events=args.events, event_labels=args.event_labels,
+                             event_threshold_n=args.event_threshold)
     if side != "both":
         result, doc = _process_leg(args, path, trial, mmap, side, static, calibration, options, mass, height, out,
                                    t_read, t_start, quiet=quiet, rrd=rrd)
@@ -436,11 +441,14 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
     if len(legs) < 2:
         raise LegfootError(f"{path}: --side both: the trial has markers of the {' and '.join(legs) or 'no'} "
                            f"leg only (marker map {mmap.name!r}); give --side {legs[0] if legs else 'right'}")
+    # one event set for the trial: both legs' runs and every file of the run show the same strides
+    events = trial_events(trial, mmap, static=static, options=options, sides=tuple(legs))
     results = {}
     for leg in legs:
         t_leg = time.perf_counter()
         results[leg] = _process_leg(args, path, trial, mmap, leg, static, None, options, mass, height, out / leg,
-                                    t_leg, t_leg, quiet=quiet, rrd=rrd, trial_dir=out, legs=tuple(legs))
+                                    t_leg, t_leg, quiet=quiet, rrd=rrd, trial_dir=out, legs=tuple(legs),
+                                    event_set=events)
     _write_both(args, path, out, results, quiet=quiet)
     return {"legs": results}
 
@@ -448,8 +456,9 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
 def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, static, calibration, options,
                  mass: float, height: float, out: Path, t_read: float, t_start: float, *, quiet: bool,
                  rrd: _RrdWriter | RrdJobs | None = None, trial_dir: Path | None = None,
-                 legs: tuple[str, ...] | None = None):
-    """One leg: select (check) the side, process, write DIR's files; returns (result, summary)."""
+                 legs: tuple[str, ...] | None = None, event_set=None):
+    """One leg: select (check) the side, process, write DIR's files; returns (result, summary).
+    ``event_set``: the trial's events (``pipeline.trial_events``) shared by the run's legs."""
     from legfoot_ros.adapters.process_outputs import write_results_csv, write_summary, write_thesis_angles_csv
     from legfoot_ros.pipeline import process_trial, select_side
 
@@ -460,7 +469,8 @@ def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, s
     show = not quiet and (args.progress or sys.stderr.isatty())
     progress = _Progress(f"legfoot process {path.name} ({side})", enabled=show)
     result = process_trial(trial, mmap, side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
-                           static=static, calibration=calibration, options=options, progress=progress)
+                           static=static, calibration=calibration, options=options, progress=progress,
+                           event_set=event_set)
     t_done = time.perf_counter()
     result.warnings[:0] = side_warnings
     out.mkdir(parents=True, exist_ok=True)
@@ -541,8 +551,10 @@ def _print_summary(result, doc: dict, out: Path, written: list[str]) -> None:
     print(f"legfoot process: {result.source} ({result.side} leg, {mass:g} kg)")
     print(f"  frames                   {len(result.time_s)} at {result.rate_hz:g} Hz, "
           f"{int(result.valid.sum())} with kinetics")
-    print(f"  strides                  {len(result.strides)} "
-          f"({sum(1 for s in doc['strides'] if s.get('moment_peaks'))} with force-plate stance)")
+    n_out = len(result.strides) - len(result.included_strides)
+    print(f"  strides                  {len(result.included_strides)} "
+          f"({sum(1 for s in doc['strides'] if s.get('moment_peaks'))} with force-plate stance"
+          + (f"; {n_out} excluded, see the warnings)" if n_out else ")"))
     print(f"  peak talocrural moment   {peak:.3f} N·m/kg (plantarflexion +)")
     print(f"  peak vertical GRF        {fz:.3f} BW")
     print(f"  reference pose           {result.calibration.reference}")

@@ -6,8 +6,10 @@ Butterworth (3rd order, 6 Hz markers, 16 Hz plates); subject calibration (static
 quiet frame of the walking trial with theoretical talus axes); joint angles and knee pose from
 the markers with derivatives of the filtered signals; plates to feet and, frame by frame, to
 the body of the foot under the centre of pressure; inverse dynamics of the frames that have
-all drivers and a known load; gait events (the file's own or detected: ``ProcessOptions.events``),
-strides and the gait-cycle axis.
+all drivers and a known load. The gait events of both feet are found once per trial
+(``trial_events``: the file's own or detected, ``ProcessOptions.events``; plate events on the
+unfiltered force at the plates' rate), checked (``core.event_checks``), and give every leg's
+run the same strides, gait-cycle axis and spatiotemporal table.
 
 Frames that cannot give kinetics are never made up: they carry NaN and a quality flag.
 """
@@ -25,7 +27,8 @@ from .core.calibration import ANGLE_ZERO_FRAMES, Calibration, calibrate
 from .core.conventions import DOF_NAMES, side_sign
 from .core.dynamics import TrialResult
 from .core.errors import LegfootError
-from .core.events import GaitEvent, Stride, detect_events, strides
+from .core.event_checks import EventCheck, check_events
+from .core.events import PLATE_EVENT_THRESHOLD_N, GaitEvent, Stride, detect_events
 from .core.file_events import EventSelection, event_labels, select_events
 from .core.forceplates import FootLoad, assign_plates, resample_plate, with_outline
 from .core.gaps import fill_gaps
@@ -38,6 +41,7 @@ from .core.model import LegFootModel
 from .core.power import joint_power
 from .core.progression import ProgressionError, ProgressionFrame, progression_frame
 from .core.protocol import PROTOCOL_MARKERS, MarkerMap, MarkerMapError, ProtocolMarkers, apply_marker_map
+from .core.spatiotemporal import Spatiotemporal, spatiotemporal
 from .core.trial import ForcePlateData, Trial
 
 Array = NDArray[np.float64]
@@ -94,6 +98,9 @@ class ProcessOptions:
     """Which events make the strides: 'auto', 'file' or 'detect' (``core.file_events``)."""
     event_labels: dict[str, list[str]] | None = None
     """File-event labels per kind ('IC', 'TO', 'ignore') over the marker map's (``--event-labels``)."""
+    event_threshold_n: float = PLATE_EVENT_THRESHOLD_N
+    """Vertical force whose crossings are the plate events, N (``--event-threshold``; the kinetics'
+    contact threshold is ``contact_threshold_n``)."""
 
 
 @dataclass
@@ -118,6 +125,8 @@ class ProcessResult:
     measured_dofs: list[str]
     events: list[GaitEvent] = field(default_factory=list)
     strides: list[Stride] = field(default_factory=list)
+    """Every stride of this leg, included and excluded (``Stride.excluded`` says why): the means and
+    curves take only the included ones (``included_strides``)."""
     gap_summary: dict[str, list[tuple[int, int, str]]] = field(default_factory=dict)
     timing_s: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
@@ -127,7 +136,7 @@ class ProcessResult:
     """The walking direction's frame (ap, ml, vertical), None when the data gives none (a note says why)."""
     other_markers: dict[str, Array] = field(default_factory=dict)
     """The other leg's mapped protocol markers (m, lab; NaN where missing; not gap-filled or
-    filtered), as the events used them; empty when the other leg is not tracked."""
+    filtered); empty when the other leg is not tracked."""
 
     @property
     def joint_power_w(self) -> Array:
@@ -136,6 +145,13 @@ class ProcessResult:
         return joint_power(self.kinetics.joint_torques, self.drivers.angular_velocity, self.model.anatomical_sign)
     event_selection: EventSelection | None = None
     """Where ``events`` came from (file or detected), the detected ones and their comparison."""
+    trial_events: TrialEvents | None = None
+    """The trial's one event set (both feet, checked; ``trial_events``), shared by every leg's run."""
+
+    @property
+    def included_strides(self) -> list[Stride]:
+        """The strides of this leg that count in the means and curves (not ``Stride.excluded``)."""
+        return [s for s in self.strides if not s.excluded]
 
     @property
     def loaded_body(self) -> list[str]:
@@ -282,16 +298,100 @@ def leg_calibration(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float,
     return cal
 
 
+@dataclass
+class TrialEvents:
+    """The gait events of one trial for both feet, found once (``trial_events``): every leg's run
+    of the trial and every output of the run (each leg's summary and report, the both-legs ones)
+    use these, so they show the same strides and the same spatiotemporal table."""
+
+    selection: EventSelection
+    """The file's events or the detected ones per foot, and their comparison (``file_events``)."""
+    check: EventCheck
+    """The plausibility checks: the events kept, dropped or doubtful, the strides with
+    ``Stride.excluded`` (``event_checks``)."""
+    spatiotemporal: Spatiotemporal
+    """Both feet's spatiotemporal parameters over the included strides (``core.spatiotemporal``)."""
+    plate_threshold_n: float
+    """The vertical force whose crossings are the plate events, N."""
+    plate_rates_hz: list[float] = field(default_factory=list)
+    """The rates of the plates the plate events are timed at (their own, unfiltered), Hz."""
+    notes: list[str] = field(default_factory=list)
+    warnings: list[InputWarning] = field(default_factory=list)
+
+    @property
+    def events(self) -> list[GaitEvent]:
+        """The events kept (both feet, time-ordered)."""
+        return self.check.events
+
+    def strides(self, side: str) -> list[Stride]:
+        """Every stride of ``side`` (included and excluded, ``Stride.excluded``)."""
+        return list(self.check.strides.get(side, []))
+
+    def detection_dict(self) -> dict:
+        """summary.json ``event_detection``: how the detected events were timed."""
+        return {"plate_threshold_n": self.plate_threshold_n,
+                "plate_force": "vertical ground reaction force, unfiltered, at each plate's own rate "
+                               "(threshold crossings interpolated between samples)",
+                "plate_rates_hz": sorted(set(self.plate_rates_hz)),
+                "kinematic": "foot-velocity algorithm (O'Connor et al. 2007) on the heel-toe midpoint, "
+                             "7 Hz low-pass, from the gap-filled mapped markers of each foot",
+                "definitions": "docs/events.md"}
+
+
+def trial_events(trial: Trial, mmap: MarkerMap, *, static: Trial | None = None,
+                 options: ProcessOptions | None = None, sides: str | tuple[str, ...] = ("right", "left"),
+                 ) -> TrialEvents:
+    """The gait events of ``trial`` for both feet, the same whichever leg is processed: both
+    feet's markers mapped and gap-filled alike (not filtered: the foot-velocity algorithm
+    filters its own signal), both feet's plate loads at the plates' own rate, thresholded at
+    ``options.event_threshold_n``; the file's events or the detected ones per foot
+    (``options.events``); the plausibility checks (``core.event_checks``); the spatiotemporal
+    parameters over the included strides. ``sides``: the legs the run processes (with
+    ``--events file`` each must have file events: ``FileEventError`` otherwise, raised before
+    the detection runs)."""
+    options = options or ProcessOptions()
+    wanted = (sides,) if isinstance(sides, str) else tuple(sides)
+    event_args = _event_args(trial, mmap, options)
+    select_events(trial.events, [], wanted, **event_args)  # a file event that cannot be used stops here, not late
+    notes: list[str] = []
+    feet: dict[str, dict[str, Array]] = {}
+    heels: dict[str, Array | None] = {}
+    t = trial.markers.time_s
+    for s in ("right", "left"):
+        if not mmap.sides.get(s):
+            continue
+        try:
+            pm, _, _ = _protocol(trial, mmap, s, static, options)
+        except LegfootError as exc:
+            notes.append(f"{s} foot markers unavailable for the gait events: {exc}")
+            continue
+        feet[s] = dict(pm.positions)
+        heels[s] = pm.raw.get("M9")
+        t = pm.time_s
+    plates = [_with_outline(p, []) for p in trial.plates]
+    threshold = options.event_threshold_n
+    loads = dict(assign_plates(plates, feet, t, threshold_n=threshold).feet) if plates and feet else {}
+    detected = detect_events(t, {s: _event_markers(m) for s, m in feet.items()}, loads, threshold_n=threshold) \
+        if feet else []
+    selection = select_events(trial.events, detected, wanted, **event_args)
+    check = check_events(selection.events, time_s=t, feet=feet, source=trial.source)
+    spt = spatiotemporal(t, {s: heels.get(s) for s in ("right", "left")}, check.events, strides=check.strides,
+                         exclusion_reasons=check.stride_reasons)
+    return TrialEvents(selection, check, spt, threshold, [p.rate_hz for p in plates], notes + selection.notes,
+                       selection.warnings + check.warnings)
+
+
 def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, height_m: float,
                   foot_length_m: float | None = None, static: Trial | None = None,
                   calibration: Calibration | None = None, options: ProcessOptions | None = None,
-                  progress: Callable[[str, float], None] | None = None) -> ProcessResult:
-    """Process one leg of a trial (see the module docstring)."""
+                  progress: Callable[[str, float], None] | None = None,
+                  event_set: TrialEvents | None = None) -> ProcessResult:
+    """Process one leg of a trial (see the module docstring). ``event_set``: the trial's event set
+    (``trial_events``) when the caller processes several legs of it (each uses the same), else it
+    is found here (the same either way)."""
     check_walking_trial(trial)
     options = options or ProcessOptions()
     side_sign(side)
-    event_args = _event_args(trial, mmap, options)
-    select_events(trial.events, [], side, **event_args)  # a file event that cannot be used stops here, not late
     timing: dict[str, float] = {}
     notes: list[str] = list(trial.notes)
     t0 = time.perf_counter()
@@ -301,8 +401,12 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
         if progress is not None:
             progress(name, fraction)
 
+    # before the inverse dynamics: a file event that cannot be used stops the run here, not late
+    te = event_set if event_set is not None else trial_events(trial, mmap, static=static, options=options,
+                                                              sides=side)
+    step("events", 0.1)
+
     pm, filled_any, gaps = _protocol(trial, mmap, side, static, options)
-    other_side = "left" if side == "right" else "right"
     n = len(pm.time_s)
     inp = leg_inputs(trial, mmap, side, static=static)  # the other leg and the plates, as a stream has them
     notes += inp.notes
@@ -357,19 +461,8 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     quality[filled_any] |= QUALITY_FILLED
     valid = np.array([f.result is not None for f in frames])
 
-    feet = {side: pm.positions}
-    if other_markers is not None:
-        feet[other_side] = other_markers
-    # both feet's plate loads: the other foot's plate events are detected too (for the comparison)
-    event_loads = dict(assign_plates(plates, feet, pm.time_s, threshold_n=options.contact_threshold_n).feet) \
-        if plates else {}
-    detected = detect_events(pm.time_s, {s_: _event_markers(m) for s_, m in feet.items()}, event_loads,
-                             threshold_n=options.contact_threshold_n)
-    chosen = select_events(trial.events, detected, side, **event_args)
-    notes += chosen.notes
-    events = chosen.events
-    step("events", 0.9)
-    warnings = list(cal.warnings) + proc.warnings(trial.source) + chosen.warnings
+    notes += te.notes
+    warnings = list(cal.warnings) + proc.warnings(trial.source) + te.warnings
     progression = None
     try:
         # the heels as mapped (this leg's before gap filling and filtering, like the other leg's)
@@ -381,8 +474,8 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
     except ProgressionError as exc:
         notes.append(f"no progression frame, the ap/ml/vertical columns are empty: {exc}")
     return ProcessResult(trial.source, side, pm.time_s, pm.rate_hz, cal, proc.model, pm, drivers, kin, load, valid,
-                         quality, options, measured, events, strides(events, side), gaps, timing, notes, warnings,
-                         progression, other_markers=other_markers or {}, event_selection=chosen)
+                         quality, options, measured, list(te.events), te.strides(side), gaps, timing, notes, warnings,
+                         progression, other_markers=other_markers or {}, event_selection=te.selection, trial_events=te)
 
 
 def _event_args(trial: Trial, mmap: MarkerMap, options: ProcessOptions) -> dict:
@@ -468,10 +561,10 @@ def stride_kinetics(result: ProcessResult, stride: Stride) -> tuple[float, bool]
 
 
 def stride_curves(result: ProcessResult, points: int = 101) -> dict[str, list[Array]]:
-    """Each stride's curves on 0..100 % of its cycle (``events.normalize_to_cycle``), by
-    ``core.normative`` key: ``angles.<dof>`` (deg) of every stride, ``moments.<dof>`` (N·m/kg)
-    and ``powers.<dof>`` (W/kg) of the strides whose kinetics count (``stride_kinetics``); only
-    the DOFs the marker set measures."""
+    """Each included stride's curves on 0..100 % of its cycle (``events.normalize_to_cycle``), by
+    ``core.normative`` key: ``angles.<dof>`` (deg) of every included stride (``Stride.excluded``
+    ones are left out), ``moments.<dof>`` (N·m/kg) and ``powers.<dof>`` (W/kg) of those whose
+    kinetics count (``stride_kinetics``); only the DOFs the marker set measures."""
     from .core.events import normalize_to_cycle
 
     mass = result.calibration.anthropometry.subject.mass_kg
@@ -480,7 +573,7 @@ def stride_curves(result: ProcessResult, points: int = 101) -> dict[str, list[Ar
               "moments": np.where(valid, result.kinetics.joint_moments, np.nan) / mass,
               "powers": np.where(valid, result.joint_power_w, np.nan) / mass}
     out: dict[str, list[Array]] = {}
-    for stride in result.strides:
+    for stride in result.included_strides:
         kinetic = stride_kinetics(result, stride)[1]
         for kind, values in series.items():
             if kind != "angles" and not kinetic:

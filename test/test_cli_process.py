@@ -113,13 +113,20 @@ def test_truncated_c3d_is_named(tmp_path, capsys):
     assert code == 1 and "cut.c3d" in err and "Traceback" not in err
 
 
-def test_both_legs_by_default_equal_each_leg_alone(tmp_path, capsys):
+@pytest.fixture(scope="module")
+def both_run(tmp_path_factory) -> Path:
+    """DIR of ``legfoot process`` of chiba a03 without --side (both legs), with its report."""
+    both = tmp_path_factory.mktemp("both") / "out"
+    assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--out", str(both), "--no-recording"]) == 0
+    return both
+
+
+def test_both_legs_by_default_equal_each_leg_alone(both_run, tmp_path, capsys):
     """Without --side, a map and trial with both legs give DIR/right/ and DIR/left/, each the
     one-leg outputs of --side right and --side left (the same results.csv), DIR/summary.json
     over both (each leg's summary, the warnings with their side) and DIR/report/ with both legs
     on the same axes; --side both with a subject file (one leg's model) is refused."""
-    both = tmp_path / "both"
-    assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--out", str(both), "--no-recording"]) == 0
+    both = both_run
     for side in ("right", "left"):
         alone = tmp_path / side
         assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--side", side, "--out", str(alone),
@@ -142,6 +149,47 @@ def test_both_legs_by_default_equal_each_leg_alone(tmp_path, capsys):
     assert main(["process", str(REHA / "2014001_C1_01.c3d"), "--markers", "rehazenter_2014001", "--subject",
                  str(subject), "--side", "both", "--out", str(tmp_path / "x")]) == 1
     assert "a subject file holds one leg's model (the right leg)" in capsys.readouterr().err
+
+
+def test_every_file_of_a_both_legs_run_shows_the_same_numbers(both_run):
+    """One event set and one spatiotemporal table per trial: each leg's summary.json has the same
+    events and the same spatiotemporal parameters of both feet, the both-legs summary.json the
+    same per foot; the three spatiotemporal pages (each leg's, the both-legs one) show the same
+    table, holding each foot's stride time and speed from the summaries, the both-legs one titled
+    so; every curve page gives each leg the stride count and mean toe-off of its own report.
+    (Before: each leg's run detected both feet's events on its own, from its own filtered markers
+    and the other's raw ones, so the feet's numbers differed between the files of one run and the
+    both-legs table was titled '(processed: right leg)'.)"""
+    import re
+
+    docs = {side: json.loads((both_run / side / "summary.json").read_text()) for side in ("right", "left")}
+    combined = json.loads((both_run / "summary.json").read_text())
+    assert docs["right"]["events"] == docs["left"]["events"] and docs["right"]["events"]
+    assert docs["right"]["spatiotemporal"] == docs["left"]["spatiotemporal"]
+    for side in ("right", "left"):
+        assert combined["spatiotemporal"][side] == docs["right"]["spatiotemporal"][side]
+        assert combined["legs"][side]["spatiotemporal"] == docs["right"]["spatiotemporal"]
+        starts = [s["start_s"] for s in docs[side]["strides"]]
+        assert starts == [s["start_s"] for s in docs[side]["spatiotemporal"][side]["per_stride"]]
+    pages = {where: svg_texts(both_run / where / "spatiotemporal.svg")
+             for where in ("right/report", "left/report", "report")}
+    titles = {where: next(t for t in texts if t.startswith("Spatiotemporal parameters")) for where, texts in pages.items()}
+    assert "(both legs processed)" in titles["report"] and "processed: right leg" not in titles["report"]
+    body = {where: [t for t in texts if t != titles[where]] for where, texts in pages.items()}
+    assert body["right/report"] == body["left/report"] == body["report"]
+    st = docs["right"]["spatiotemporal"]
+    for side in ("right", "left"):
+        for key, dec in (("stride_time_s", 3), ("walking_speed_m_s", 2)):
+            mean = st[side][key]["mean"]
+            assert any(t.startswith(f"{mean:.{dec}f}") for t in body["report"]), (side, key, mean)
+    for name in ("angles.svg", "moments.svg", "grf.svg"):
+        both_text = " ".join(svg_texts(both_run / "report" / name))
+        for side in ("right", "left"):
+            own = " ".join(svg_texts(both_run / side / "report" / name))
+            n = len(docs[side]["strides"])
+            assert re.search(rf"\b{n} strides?\b", own) and re.search(rf"\b{side} {n} strides?\b", both_text), name
+            to = re.search(r"mean toe-off (\d+) %", own)[1]
+            assert re.search(rf"mean toe-off .*\b{side} {to} %", both_text), (name, side, to)
 
 
 def test_process_loads_only_what_it_uses(tmp_path):

@@ -16,6 +16,7 @@ from legfoot_ros.adapters.marker_maps import load_marker_map
 from legfoot_ros.adapters.readers import read_trial
 from legfoot_ros.core import guards
 from legfoot_ros.core.calibration import calibrate
+from legfoot_ros.core.event_checks import DOUBT_CODES, DROP_CODES, STRIDE_CODES
 from legfoot_ros.core.guards import (FOOT_TO_HEIGHT_BOUNDS, LEG_TO_HEIGHT_BOUNDS, STATIC_MAX_SPEED_M_S,
                                      STATIC_MAX_SPREAD_M, WARNING_CODES, InputRefusedError, InputWarning,
                                      MovingStaticError, WrongSideError, check_segment_lengths, check_side,
@@ -106,7 +107,8 @@ def test_warning_and_error_shapes():
     from legfoot_ros.core.leg import WARNING_OF
     emitted = {"foot_length_vs_height", "foot_length_vs_markers", "leg_length_vs_height", "rigid_segment_fault",
                "no_static_trial", "side_auto"} | {code for code, _ in WARNING_OF.values()} | \
-        {"event_label_unmapped", "event_unusable", "events_disagree"}  # core.file_events
+        {"event_label_unmapped", "event_unusable", "events_disagree"} |  # core.file_events
+        set(DROP_CODES) | set(DOUBT_CODES) | set(STRIDE_CODES)  # core.event_checks
     assert emitted == set(WARNING_CODES)
 
 

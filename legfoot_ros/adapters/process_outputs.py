@@ -156,10 +156,11 @@ def write_thesis_angles_csv(result: ProcessResult, path: Path) -> None:
 
 
 def stride_peaks(result: ProcessResult) -> list[dict]:
-    """Per stride: events and, where the stance has kinetics, the peak moments."""
+    """Per included stride (the excluded ones: ``excluded_strides``): events and, where the stance
+    has kinetics, the peak moments."""
     mass = result.calibration.anthropometry.subject.mass_kg
     out = []
-    for s in result.strides:
+    for s in result.included_strides:
         inside = (result.time_s >= s.start_s) & (result.time_s <= s.end_s)
         stance = inside & (result.time_s <= s.toe_off_s)
         coverage, kinetic = stride_kinetics(result, s)
@@ -227,6 +228,7 @@ def summary(result: ProcessResult, *, timing_s: dict[str, float] | None = None) 
                    for e in result.events],
         **_event_keys(result),
         "strides": stride_peaks(result),
+        "excluded_strides": excluded_strides(result),
         "spatiotemporal": spatiotemporal_summary(result),
         "measured": {"markers": {m: p for m, p in cal.markers.items()}, "geometry": cal.measured,
                      "joint_angles": result.measured_dofs},
@@ -285,9 +287,19 @@ def _event_keys(result: ProcessResult) -> dict:
     unmapped and ignored labels) and ``event_comparison`` (each file event against the nearest
     detected one: ``difference_s`` = detected - file, s, null when none within ``window_s``)."""
     sel = result.event_selection
-    if sel is None:
-        return {}
-    return {"event_selection": sel.selection_dict(), "event_comparison": sel.comparison_dict()}
+    out = {} if sel is None else {"event_selection": sel.selection_dict(), "event_comparison": sel.comparison_dict()}
+    if result.trial_events is not None:
+        out["event_detection"] = result.trial_events.detection_dict()
+        out["event_check"] = result.trial_events.check.to_dict()
+    return out
+
+
+def excluded_strides(result: ProcessResult) -> list[dict]:
+    """summary.json ``excluded_strides``: this leg's strides left out of the means and curves, each
+    with its events, the warning code (``Stride.excluded``) and why."""
+    check = result.trial_events.check if result.trial_events is not None else None
+    return [{"start_s": s.start_s, "toe_off_s": s.toe_off_s, "end_s": s.end_s, "excluded": s.excluded,
+             "reason": check.reason(s) if check is not None else ""} for s in result.strides if s.excluded]
 
 
 def write_summary(result: ProcessResult, path: Path, *, normative: tuple[str, dict] | None = None, **kw) -> dict:

@@ -22,8 +22,9 @@ def leg_curves(result: ProcessResult) -> LegCurves:
     powers = np.where(valid, result.joint_power_w, np.nan)
     grf = np.where(valid & result.load.contact[:, None], result.load.force_n, np.where(valid, 0.0, np.nan))
     reactions = np.where(result.valid[:, None, None], result.kinetics.reaction_forces, np.nan)
-    return LegCurves(result.side, result.time_s, [(s.start_s, s.end_s) for s in result.strides],
-                     [100.0 * s.stance_fraction for s in result.strides] or None, result.drivers.angles, moments, grf,
+    included = result.included_strides  # the excluded strides (Stride.excluded) are in no mean
+    return LegCurves(result.side, result.time_s, [(s.start_s, s.end_s) for s in included],
+                     [100.0 * s.stance_fraction for s in included] or None, result.drivers.angles, moments, grf,
                      reactions, powers, result.measured_dofs)
 
 
@@ -43,8 +44,8 @@ def write_both_legs_report(results: dict[str, ProcessResult], out_dir: Path, *, 
 def _write(results: list[ProcessResult], out_dir: Path, reference, normative, figure_format: str) -> list[Path]:
     first = results[0]
     title = Path(first.source).name + ("" if len(results) > 1 else f", {first.side} leg")
-    # the first page: spatiotemporal parameters of both feet (each leg's run has both feet's events)
-    pages = [write_spatiotemporal_page(first, out_dir, figure_format=figure_format)]
+    # the first page: spatiotemporal parameters of both feet (the trial's one table, the same in every run)
+    pages = [write_spatiotemporal_page(first, out_dir, figure_format=figure_format, both_legs=len(results) > 1)]
     with warnings.catch_warnings():  # strides without force-plate stance drop out of the kinetic panels by design
         warnings.simplefilter("ignore", RuntimeWarning)
         return pages + write_legs_report(out_dir, [leg_curves(r) for r in results],

@@ -29,9 +29,12 @@ LABELS = {
 
 
 def spatiotemporal_of(result: ProcessResult) -> Spatiotemporal:
-    """Both feet's parameters from the heel markers as mapped (this leg's before gap filling
-    and filtering, the other leg's as the events used them: the same treatment for both) and
-    the trial's gait events of both feet."""
+    """Both feet's parameters: the trial's one table (``pipeline.trial_events``: both heels as
+    mapped, the checked events of both feet, the excluded strides left out), the same in every
+    leg's run of the trial. A result without the trial's event set (made by hand) gets the
+    table of its own events."""
+    if result.trial_events is not None:
+        return result.trial_events.spatiotemporal
     other = "left" if result.side == "right" else "right"
     own = result.markers.raw.get(HEEL, result.markers.positions.get(HEEL))
     heels = {result.side: own, other: result.other_markers.get(HEEL)}
@@ -55,16 +58,19 @@ def _cell(stat: dict, decimals: int) -> str:
     return f"{stat['mean']:.{decimals}f}{sd}  (n={stat['n']})"
 
 
-def spatiotemporal_table(result: ProcessResult) -> TableView:
+def spatiotemporal_table(result: ProcessResult, *, both_legs: bool = False) -> TableView:
     """The report page's content: the parameters per side (mean ± SD, n), the progression
-    direction and, for each missing value, the reason."""
+    direction and, for each missing or excluded value, the reason. ``both_legs``: the page of a
+    both-legs run (its title says so; the numbers are the same as in each leg's)."""
     doc = spatiotemporal_summary(result)
     sides = ("right", "left")
     rows = []
     for name in PARAMETERS:
         label, unit, dec = LABELS[name]
         rows.append([label, unit] + [_cell(doc[s][name], dec) for s in sides])
-    rows.append(["Strides / steps", ""] + [f"{doc[s]['n_strides']} / {doc[s]['n_steps']}" for s in sides])
+    rows.append(["Strides / steps", ""] + [f"{doc[s]['n_strides']} / {doc[s]['n_steps']}"
+                                          + (f" ({doc[s]['n_excluded_strides']} strides excluded)"
+                                             if doc[s].get("n_excluded_strides") else "") for s in sides])
     prog = doc["progression"]
     notes = []
     if prog["direction"] is not None:
@@ -89,16 +95,18 @@ def spatiotemporal_table(result: ProcessResult) -> TableView:
             for text in texts:
                 why.setdefault(text, []).append(LABELS[name][0].lower())
         notes += [f"{s} {', '.join(names)}: {text}" for text, names in why.items()]
-    return TableView(f"Spatiotemporal parameters — {Path(result.source).name} (processed: {result.side} leg)",
+    processed = "both legs processed" if both_legs else f"processed: {result.side} leg"
+    return TableView(f"Spatiotemporal parameters — {Path(result.source).name} ({processed})",
                      ["parameter", "unit", "right", "left"], rows, [0.24, 0.12, 0.3, 0.3],
                      "\n".join("\n".join(textwrap.wrap(n, 150)) for n in notes[:14]))
 
 
-def write_spatiotemporal_page(result: ProcessResult, out_dir: Path, *, figure_format: str = "svg") -> Path:
+def write_spatiotemporal_page(result: ProcessResult, out_dir: Path, *, figure_format: str = "svg",
+                              both_legs: bool = False) -> Path:
     """``out_dir/spatiotemporal.<figure_format>`` (svg, the default and fast; png or pdf through
     matplotlib): the table of :func:`spatiotemporal_table`."""
     check_format(figure_format)
-    view = spatiotemporal_table(result)
+    view = spatiotemporal_table(result, both_legs=both_legs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return write_table(view, out / FILE, figure_format)

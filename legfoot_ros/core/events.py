@@ -3,8 +3,10 @@
 Two sources, both giving sub-frame times in s (the time base of the inputs):
 
 * plates: IC/TO are the up/down crossings of a foot's vertical ground reaction force through
-  a threshold (default 20 N), linearly interpolated between samples (at the plates' own
-  rate where the FootLoad carries its plate samples); contacts shorter than
+  a threshold (``legfoot process``: :data:`PLATE_EVENT_THRESHOLD_N`), linearly interpolated
+  between samples of the *unfiltered* force at the plates' own (analog) rate where the
+  FootLoad carries its plate samples (``forceplates.assign_plates`` keeps them: the 16 Hz
+  filter of the kinetics never touches the events); contacts shorter than
   ``min_contact_s`` are noise and dropped; an end that touches the trial's edge or unknown
   (NaN) force has no event (a contact interrupted by unknown force, e.g. the other foot
   over the plate, keeps the events of its observed ends);
@@ -26,7 +28,9 @@ Two sources, both giving sub-frame times in s (the time base of the inputs):
 
 ``detect_events`` prefers the plate event where both exist and stores the kinematic
 estimate's error (kinematic - plate) on it. The trial file's own events (source 'file'), the
-choice between them and the detected ones and the comparison of the two: ``file_events``.
+choice between them and the detected ones and the comparison of the two: ``file_events``. The
+plausibility of the events before they make strides (sequence, spacing, the foot's state at a
+kinematic event) and the strides excluded from the means: ``event_checks``.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Mapping
+from typing import Final, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,6 +51,13 @@ Array = NDArray[np.float64]
 
 IC = "IC"
 TO = "TO"
+
+PLATE_EVENT_THRESHOLD_N: Final[float] = 10.0
+"""Vertical force whose crossing is a plate IC/TO in ``legfoot process`` (``--event-threshold``),
+N: the lowest threshold common in gait labs (the chiba files' own plate events use 10 N; 20 N
+is also common). On the unfiltered force at the plate's rate the crossing is timed to a
+fraction of a plate sample; the force's tail at toe-off is slow (about 1.5 N/ms on the chiba
+trials), so 20 N instead puts TO about 7 ms (one frame at 150 Hz) earlier (docs/events.md)."""
 
 
 class InvalidEventInputError(LegfootError, ValueError):
@@ -81,6 +92,8 @@ class Stride:
     start_s: float
     toe_off_s: float
     end_s: float
+    excluded: str = ""
+    """Why the stride is left out of the means and curves ('' when it is included): a warning code."""
 
     @property
     def duration_s(self) -> float:

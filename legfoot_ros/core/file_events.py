@@ -322,15 +322,17 @@ class EventSelection:
                 "events": [m.to_dict() for m in self.comparison]}
 
 
-def select_events(trial_events: Sequence[TrialEvent], detected: Sequence[GaitEvent], side: str, *,
+def select_events(trial_events: Sequence[TrialEvent], detected: Sequence[GaitEvent], side: str | Sequence[str], *,
                   mode: str = "auto", labels: EventLabels | None = None, time_range_s: tuple[float, float],
                   frame_s: float = 0.0, source: str = "",
                   window_s: float = EVENT_MATCH_WINDOW_S,
                   tolerance_s: float = EVENT_AGREEMENT_TOLERANCE_S) -> EventSelection:
-    """The events to process ``side`` with (module docstring), from the file's ``trial_events``
-    and the ``detected`` ones (``events.detect_events``). Raises FileEventError: a mapped file
-    event whose context names no foot (modes 'auto', 'file'); no file IC/TO of ``side`` with
-    mode 'file'. Raises EventLabelError for an unknown mode."""
+    """The events of both feet to process ``side`` (a leg, or the legs of a run: one selection for
+    all of them) with (module docstring), from the file's ``trial_events`` and the ``detected``
+    ones (``events.detect_events``). Raises FileEventError: a mapped file event whose context
+    names no foot (modes 'auto', 'file'); no file IC/TO of a leg of ``side`` with mode 'file'.
+    Raises EventLabelError for an unknown mode."""
+    wanted = (side,) if isinstance(side, str) else tuple(side)
     if mode not in EVENT_MODES:
         raise EventLabelError(f"events mode: expected one of {EVENT_MODES}, got {mode!r}")
     labels = labels or event_labels()
@@ -343,7 +345,7 @@ def select_events(trial_events: Sequence[TrialEvent], detected: Sequence[GaitEve
     detected_sides = {e.side for e in detected}
     sides: dict[str, str] = {}
     if mode == "file":
-        if side not in file_sides:
+        for side in (s for s in wanted if s not in file_sides):
             found = sorted({f"{e.label!r}/{e.context!r}" for e in trial_events}) or ["none"]
             raise FileEventError(f"{source}: --events file: the file has no IC/TO event of the {side} foot "
                                  f"(IC labels {', '.join(labels.ic)}; TO labels {', '.join(labels.to)}; "
@@ -364,7 +366,7 @@ def select_events(trial_events: Sequence[TrialEvent], detected: Sequence[GaitEve
     events = [e for e in fe.events if sides.get(e.side) == "file"] + \
              [e for e in detected if sides.get(e.side) == "detected"]
     events.sort(key=lambda e: (e.time_s, e.side))
-    if not strides(events, side):
+    for side in (s for s in wanted if not strides(events, s)):
         notes.append(f"no {side} stride (IC, TO, next IC of the {side} foot) in the chosen events: no gait-cycle axis")
     comparison = compare_events(fe.events, detected, window_s=window_s, tolerance_s=tolerance_s)
     w = disagreement_warning(comparison, source=source, window_s=window_s, tolerance_s=tolerance_s)

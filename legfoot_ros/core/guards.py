@@ -85,6 +85,22 @@ WARNING_CODES: Final[dict[str, str]] = {
     "events_disagree": "file events whose nearest detected event of the same foot and kind (within 0.25 s) is "
                        "more than 50 ms away: the file and the detection disagree on when the foot lands or "
                        "leaves",
+    # core.event_checks: events dropped or doubtful, strides excluded from the means and curves
+    "event_off_ground": "kinematic gait events where the foot is off the ground (no heel, metatarsal or toe "
+                        "marker near its floor and slow within 50 ms; e.g. a false trough in mid-swing): dropped",
+    "event_out_of_sequence": "a second IC (TO) of a foot too soon after the first, with no TO (IC) between: the "
+                             "less reliable one dropped (equally reliable: both doubtful, their strides excluded)",
+    "event_too_close": "a stance or swing far shorter than the trial's stride time allows: the less reliable of "
+                       "its two events dropped (equally reliable: both doubtful, their strides excluded)",
+    "event_unchecked": "kinematic gait events whose foot has no sole marker tracked around them: kept, their "
+                       "strides excluded",
+    "stride_event_doubtful": "strides made of a doubtful event: excluded from the means and curves",
+    "stride_spans_gap": "strides holding two toe-offs of their foot (an initial contact between was not found): "
+                        "excluded from the means and curves",
+    "stride_time_implausible": "strides whose time is outside 0.70-1.43 x the trial's own stride time (a missed or "
+                               "false event): excluded from the means and curves",
+    "stance_implausible": "strides whose stance is outside 40-90 % of the stride: excluded from the means and "
+                          "curves",
 }
 """Every ``InputWarning.code`` this module emits, with what it means for the user."""
 

@@ -26,20 +26,23 @@ in % of the stride time, cadence in steps/min. Frame: the lab frame, Z up.
 Each parameter is summarised as mean and sample SD (ddof = 1; None below 2 values) over the
 strides (or steps) that give it. A value that cannot be computed (a NaN heel at an event, an
 event of the other foot missing, the other foot not tracked, no progression) is left out with
-the reason; a parameter with no value is None with the reason. Never a made-up number.
+the reason; a parameter with no value is None with the reason. Never a made-up number. A
+stride the event checks exclude (``Stride.excluded``, ``event_checks``) is in no mean and no
+step; it is listed, with why, under each stride parameter's ``excluded``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Final, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import LegfootError
-from .events import IC, TO, GaitEvent, strides
+from .events import IC, TO, GaitEvent, Stride
+from .events import strides as event_strides
 from .progression import MIN_TRAVEL_M, ProgressionError, ProgressionFrame, progression_frame
 
 Array = NDArray[np.float64]
@@ -132,6 +135,8 @@ class SideParameters:
     steps: list[StepParameters]
     reason: str | None = None
     """Why the foot has no strides (then every parameter is None with this reason)."""
+    excluded: list[tuple[Stride, str]] = field(default_factory=list)
+    """The strides left out of the means (``Stride.excluded``) and why, with the numbers."""
 
     def stats(self) -> dict[str, Stat]:
         """Mean ± SD of each of :data:`PARAMETERS`."""
@@ -142,12 +147,21 @@ class SideParameters:
             else:
                 rows = [(f"stride {s.start_s:.3f}-{s.end_s:.3f} s", getattr(s, name), s.notes.get(name))
                         for s in self.strides]
-            out[name] = _stat(rows, self.reason)
+            stat = _stat(rows, self.reason)
+            if name not in STEP_PARAMETERS and self.excluded:
+                stat = replace(stat, excluded=stat.excluded + tuple(
+                    f"stride {s.start_s:.3f}-{s.end_s:.3f} s: excluded ({s.excluded}: {why})"
+                    for s, why in self.excluded))
+            out[name] = stat
         return out
 
     def to_dict(self) -> dict:
         """{n_strides, n_steps, <parameter>: Stat.to_dict(), per_stride, per_step}; JSON-ready."""
         out: dict = {"n_strides": len(self.strides), "n_steps": len(self.steps)}
+        if self.excluded:
+            out["n_excluded_strides"] = len(self.excluded)
+            out["excluded_strides"] = [{"start_s": s.start_s, "toe_off_s": s.toe_off_s, "end_s": s.end_s,
+                                        "excluded": s.excluded, "reason": why} for s, why in self.excluded]
         if self.reason is not None:
             out["reason"] = self.reason
         out.update({k: v.to_dict() for k, v in self.stats().items()})
@@ -267,13 +281,18 @@ def _heel_note(time_s: Array, side: str, what: str, t: float) -> str:
 
 
 def _side(t: Array, side: str, heels: Mapping[str, Array | None], events: Sequence[GaitEvent],
-          prog: Array | None, prog_reason: str | None) -> SideParameters:
+          prog: Array | None, prog_reason: str | None, all_strides: Sequence[Stride],
+          reasons: Mapping[tuple[str, float], str]) -> SideParameters:
     other = "left" if side == "right" else "right"
-    own_strides = strides(list(events), side)
+    own_strides = [s for s in all_strides if not s.excluded]
+    excluded = [(s, reasons.get((side, s.start_s), "")) for s in all_strides if s.excluded]
     if not own_strides:
         n_ic = sum(1 for e in events if e.side == side and e.kind == IC)
-        return SideParameters(side, [], [], f"no {side} strides (an IC, a TO and the next IC of the {side} foot; "
-                                            f"{n_ic} {side} IC in the events)")
+        codes = ", ".join(dict.fromkeys(s.excluded for s, _ in excluded))
+        why = (f"all {len(excluded)} {side} strides are excluded from the means ({codes})"
+               if excluded else f"no {side} strides (an IC, a TO and the next IC of the {side} foot; "
+                                f"{n_ic} {side} IC in the events)")
+        return SideParameters(side, [], [], why, excluded)
     heel = heels.get(side)
     oheel = heels.get(other)
     o_ic = sorted(e.time_s for e in events if e.side == other and e.kind == IC)
@@ -356,19 +375,23 @@ def _side(t: Array, side: str, heels: Mapping[str, Array | None], events: Sequen
         if why is not None:
             notes["step_length_m"] = notes["step_width_m"] = why
         out_steps.append(StepParameters(ic, cic, ic - cic, length, width, notes))
-    return SideParameters(side, out_strides, out_steps)
+    return SideParameters(side, out_strides, out_steps, None, excluded)
 
 
 def spatiotemporal(time_s: Array, heels: Mapping[str, Array | None], events: Sequence[GaitEvent], *,
-                   progression: ProgressionFrame | None = None) -> Spatiotemporal:
+                   progression: ProgressionFrame | None = None,
+                   strides: Mapping[str, Sequence[Stride]] | None = None,
+                   exclusion_reasons: Mapping[tuple[str, float], str] | None = None) -> Spatiotemporal:
     """The parameters of both feet (module docstring).
 
     ``time_s`` (frames,) s, strictly increasing; ``heels`` side -> (frames, 3) heel marker M9
     positions (m, lab, Z up, NaN where not tracked), or None / absent for a foot not tracked;
     ``events`` the gait events of both feet (``events.GaitEvent``). Malformed inputs raise
     SpatiotemporalInputError; missing data gives None values with reasons. ``progression``:
-    the trial's progression frame when the caller has it (``legfoot process``: the one its
-    other outputs use), else it is found from ``heels``."""
+    the trial's progression frame when the caller has it, else it is found from ``heels``.
+    ``strides``: side -> every stride of the foot with ``Stride.excluded`` set (``event_checks``;
+    default ``events.strides`` of ``events``, all included): the excluded ones are left out of
+    the means and listed, with ``exclusion_reasons`` ((side, start_s) -> why)."""
     t = _check_inputs(time_s, heels, events)
     try:
         prog, travel = progression_direction(heels) if progression is None else _direction_of(progression)
@@ -376,5 +399,7 @@ def spatiotemporal(time_s: Array, heels: Mapping[str, Array | None], events: Seq
     except NoProgressionError as exc:
         prog, reason = None, str(exc)
         travel = progression.travel_m if progression is not None else math.nan
-    sides = {s: _side(t, s, heels, events, prog, reason) for s in SIDES}
+    found = {s: list(strides[s]) if strides is not None and s in strides else event_strides(list(events), s)
+             for s in SIDES}
+    sides = {s: _side(t, s, heels, events, prog, reason, found[s], exclusion_reasons or {}) for s in SIDES}
     return Spatiotemporal(sides, prog, travel, reason)
