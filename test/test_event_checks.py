@@ -217,3 +217,80 @@ def test_nothing_real_is_excluded_on_the_shared_trials(case):
         assert te.strides(side) == strides(te.selection.events, side)
         assert all(not s.excluded for s in te.strides(side))
     assert any(te.strides(side) for side in ("right", "left"))
+
+
+# --------------------------------------------------------------------------- a false trough
+
+CUT_S = 3.25
+"""chiba a03 cut here, in the left foot's last swing: its last toe-off is the plate TO at
+2.968 s (FP3), its next initial contact (3.384 s in the full trial) is after the cut."""
+LAST_TO_S = 2.968
+FALSE_IC_S = LAST_TO_S + 0.145
+"""The issue's case: a kinematic IC 0.145 s after the foot's own toe-off, in mid-swing."""
+
+
+def _cut(trial, t_end: float):
+    """The trial up to ``t_end`` (s): markers, plates (to the last frame's half-frame edge) and
+    the file's events."""
+    from legfoot_ros.core.trial import MarkerData
+
+    m = trial.markers
+    k = m.time_s <= t_end
+    plates = []
+    for p in trial.plates:
+        j = p.time_s < m.time_s[k][-1] + 0.49 / m.rate_hz
+        plates.append(dataclasses.replace(p, time_s=p.time_s[j], force_n=p.force_n[j], cop_m=p.cop_m[j],
+                                          free_moment_nm=p.free_moment_nm[j]))
+    return dataclasses.replace(trial, markers=MarkerData(m.labels, m.positions_m[k], m.rate_hz, m.time_s[k]),
+                               plates=plates, events=[e for e in trial.events if e.time_s <= t_end])
+
+
+@needs_data
+def test_a_trial_cut_so_its_last_swing_ends_in_a_false_trough(monkeypatch):
+    """chiba a03 cut at 3.25 s, in the left foot's last swing, and the foot-velocity algorithm
+    given a trough of the foot's vertical velocity 0.145 s after its last toe-off (the issue's
+    300 Hz trial: a kinematic IC mid-swing near the end of the trial). There the heel (LHEE) is
+    19 cm above its lowest point and moving at about 2.9 m/s (computed here from the C3D's
+    marker, by central differences). The stride it closes (2.311-3.113 s: 0.80 s, 0.75 of the
+    trial's stride time, stance 82 %) passes every spacing bound, so only the foot's state can
+    tell it is false. Before: it went into the left strides and means. Now the IC is dropped,
+    ``event_off_ground``, its warning naming the heel's height and speed; no included left
+    stride ends after the left foot's last toe-off (a stride cannot end while the foot is in
+    the air), and the left stride-time mean is that of the real strides only."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.process_spatiotemporal import spatiotemporal_of
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.core import events as events_mod
+    from legfoot_ros.pipeline import process_trial
+
+    trial = _cut(read_trial(CHIBA / "walkNorm_NP1023a03.c3d"), CUT_S)
+    heel = trial.markers.trajectory("LHEE")
+    t = trial.markers.time_s
+    k = int(np.argmin(np.abs(t - FALSE_IC_S)))
+    height = heel[k, 2] - np.nanmin(heel[:, 2])
+    speed = float(np.hypot(*np.gradient(heel[:, :2], t, axis=0)[k]))
+    assert height > 0.15 and speed > 2.0  # mid-swing: the heel far up and fast
+
+    original = events_mod.kinematic_events
+
+    def with_false_trough(time_s, foot_markers, side, **kw):
+        out = original(time_s, foot_markers, side, **kw)
+        if side == "left":
+            out = sorted(out + [GaitEvent("left", IC, FALSE_IC_S, "kinematic")], key=lambda e: e.time_s)
+        return out
+
+    monkeypatch.setattr(events_mod, "kinematic_events", with_false_trough)
+    result = process_trial(trial, load_marker_map("chiba_msfoot"), "left", mass_kg=trial.subject["mass_kg"],
+                           height_m=trial.subject["height_m"])
+    included = [s for s in result.strides if not getattr(s, "excluded", "")]
+    assert included and all(s.end_s <= LAST_TO_S for s in included), [(s.start_s, s.end_s) for s in included]
+    assert all(abs(e.time_s - FALSE_IC_S) > 1e-6 for e in result.events)
+    (w,) = [w for w in result.warnings if w.code == "event_off_ground"]
+    m = re.search(r"left IC \(kinematic\) at ([\d.]+) s: .*heel \(M9\) is ([\d.]+) m above its floor, moving "
+                  r"([\d.]+) m/s", w.message)
+    assert m, w.message
+    assert float(m[1]) == pytest.approx(FALSE_IC_S, abs=1e-3)
+    assert float(m[2]) == pytest.approx(height, abs=0.01) and float(m[3]) == pytest.approx(speed, abs=0.15)
+    st = spatiotemporal_of(result).to_dict()["left"]
+    assert st["stride_time_s"]["n"] == len(included)
+    assert st["stride_time_s"]["mean"] == pytest.approx(np.mean([s.end_s - s.start_s for s in included]))
