@@ -356,6 +356,7 @@ def trial_events(trial: Trial, mmap: MarkerMap, *, static: Trial | None = None,
     notes: list[str] = []
     feet: dict[str, dict[str, Array]] = {}
     heels: dict[str, Array | None] = {}
+    fores: dict[str, list[Array | None]] = {}
     t = trial.markers.time_s
     for s in ("right", "left"):
         if not mmap.sides.get(s):
@@ -367,6 +368,7 @@ def trial_events(trial: Trial, mmap: MarkerMap, *, static: Trial | None = None,
             continue
         feet[s] = dict(pm.positions)
         heels[s] = pm.raw.get("M9")
+        fores.setdefault(s, [pm.raw.get(m, pm.positions.get(m)) for m in ("M3", "M4")])
         t = pm.time_s
     plates = [_with_outline(p, []) for p in trial.plates]
     threshold = options.event_threshold_n
@@ -376,9 +378,25 @@ def trial_events(trial: Trial, mmap: MarkerMap, *, static: Trial | None = None,
     selection = select_events(trial.events, detected, wanted, **event_args)
     check = check_events(selection.events, time_s=t, feet=feet, source=trial.source)
     spt = spatiotemporal(t, {s: heels.get(s) for s in ("right", "left")}, check.events, strides=check.strides,
-                         exclusion_reasons=check.stride_reasons)
+                         exclusion_reasons=check.stride_reasons,
+                         progression=_trial_progression(heels, fores, trial.source))
     return TrialEvents(selection, check, spt, threshold, [p.rate_hz for p in plates], notes + selection.notes,
                        selection.warnings + check.warnings)
+
+
+def _trial_progression(heels: dict[str, Array | None], fores: dict[str, list[Array | None]],
+                       source: str) -> ProgressionFrame | None:
+    """The trial's progression frame for its one spatiotemporal table: both heels as mapped,
+    the first tracked foot's fore-foot (metatarsal heads' midpoint: a treadmill's forward
+    sense); None when the data give none (the table then says why)."""
+    sides = [s for s in ("right", "left") if heels.get(s) is not None]
+    if not sides:
+        return None
+    fore = [f for f in fores.get(sides[0], []) if f is not None]
+    try:
+        return progression_frame([heels[s] for s in sides], np.mean(fore, axis=0) if fore else None, source=source)
+    except ProgressionError:
+        return None
 
 
 def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, height_m: float,

@@ -715,17 +715,18 @@ def reference_assign_plates(plates, feet, t, threshold_n=20.0, max_cop_distance_
             flags["cop_off_foot"][k] = _ref_distance(cop[k, :2], polys[s][k]) > release_distance_m
         body = _ref_body(cop, feet[s]) if all(m in feet[s] for m in ("M9", "M3", "M4", "M5", "M6")) else [""] * n
         samples = {}
-        for ip, p in enumerate(native):
+        for ip, p in enumerate(plates):  # the samples as given: the events' crossings on the force itself
             involved = [owner[ip, k] == s or s in sharing[ip][k] for k in range(n)]
             if not any(involved):
                 continue
             fz = np.zeros(p.time_s.size)
             for i, ti in enumerate(p.time_s):
                 k = int(np.searchsorted(edges, ti, side="right")) - 1
-                if 0 <= k < n and owner[ip, k] == s:
-                    fz[i] = p.force_n[i, 2]
-                elif 0 <= k < n and involved[k]:
-                    fz[i] = np.nan
+                raw = p.force_n[i, 2]
+                if 0 <= k < n and involved[k] and owner[ip, k] != s:
+                    fz[i] = np.nan  # shared with the other foot: unknown
+                elif 0 <= k < n and (owner[ip, k] == s or (np.isfinite(raw) and raw < threshold_n)):
+                    fz[i] = raw  # this foot's frames, and every sample below the threshold (no contact)
             samples[ip] = (p.time_s, fz)
         out[s] = dict(force_n=force, cop_m=cop, free_moment_nm=free, body=body, contact=contact,
                       plate_index=plate_index, flags=flags, plate_samples=samples)

@@ -294,3 +294,55 @@ def test_a_trial_cut_so_its_last_swing_ends_in_a_false_trough(monkeypatch):
     st = spatiotemporal_of(result).to_dict()["left"]
     assert st["stride_time_s"]["n"] == len(included)
     assert st["stride_time_s"]["mean"] == pytest.approx(np.mean([s.end_s - s.start_s for s in included]))
+
+
+# --------------------------------------------------------------------------- plate events against the lab's
+
+WRITER_LAG_FRAMES = {IC: 2, TO: 3}
+"""The chiba files' mFS/mFO are written 2 (FS) and 3 (FO) camera frames after the sample they
+name (docs/events.md, 'The chiba events')."""
+CHIBA_FILE_EVENTS = {IC: "mFS", TO: "mFO"}
+
+
+def _crossing(t, fz, threshold, near, up):
+    """The linearly interpolated time at which ``fz`` (N) crosses ``threshold`` upwards (``up``)
+    or downwards, the crossing nearest ``near`` (s)."""
+    above = fz >= threshold
+    k = np.flatnonzero(above[1:] & ~above[:-1]) if up else np.flatnonzero(above[:-1] & ~above[1:])
+    times = t[k] + (threshold - fz[k]) / (fz[k + 1] - fz[k]) * (t[k + 1] - t[k])
+    return float(times[np.argmin(np.abs(times - near))])
+
+
+@needs_data
+@pytest.mark.parametrize("name", ["walkNorm_NP1023a03.c3d", "walkNorm_NP1023a04.c3d", "walkNorm_NP1001a16.c3d"])
+def test_plate_events_are_the_unfiltered_crossings_within_a_camera_frame_of_the_labs(name):
+    """The trial's plate events (``pipeline.trial_events``) are the crossings of the foot's
+    *unfiltered* vertical force at the plate's 1500 Hz through the stated threshold (10 N,
+    ``event_detection.plate_threshold_n``): within a tenth of a plate sample of the crossing
+    interpolated here on the file's raw FP samples. Against the file's own force-plate events
+    mFS/mFO (the lab's: first and last samples above 10 N, written 2 and 3 frames late), once
+    that lag is removed, within one camera frame (150 Hz). Measured (ours - file, frames, lag
+    removed; a03/a04/a16): IC -0.24/-0.81/-1.00, TO +0.39/+0.07/+0.30. The 20 N threshold of
+    before put TO 1.2-1.3 frames early on a04 and a16 (raw -4.2/-4.3 frames, 28-29 ms)."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.core.events import PLATE_EVENT_THRESHOLD_N
+    from legfoot_ros.pipeline import ProcessOptions, trial_events
+
+    trial = read_trial(CHIBA / name)
+    frame = 1.0 / trial.markers.rate_hz
+    te = trial_events(trial, load_marker_map("chiba_msfoot"), options=ProcessOptions(events="detect"))
+    assert te.plate_threshold_n == PLATE_EVENT_THRESHOLD_N == 10.0
+    assert te.detection_dict()["plate_threshold_n"] == 10.0 and te.detection_dict()["plate_rates_hz"] == [1500.0]
+    file_time = {e.label: e.time_s for e in trial.events if e.context.lower() == "right"}
+    for kind, label in CHIBA_FILE_EVENTS.items():
+        ours = min((e for e in te.events if e.side == "right" and e.kind == kind),
+                   key=lambda e: abs(e.time_s - file_time[label]))
+        assert ours.source == "plate", (name, kind)
+        # the plate under the right foot then: the one loaded above 200 N half-way through the stance
+        mid = 0.5 * (file_time["mFS"] + file_time["mFO"])
+        plate = next(p for p in trial.plates if p.force_n[np.argmin(np.abs(p.time_s - mid)), 2] > 200.0)
+        raw = _crossing(plate.time_s, plate.force_n[:, 2], 10.0, ours.time_s, up=kind == IC)
+        assert abs(ours.time_s - raw) <= 0.1 / plate.rate_hz, (name, kind, ours.time_s, raw)
+        lagged = (ours.time_s - file_time[label]) / frame + WRITER_LAG_FRAMES[kind]
+        assert abs(lagged) <= 1.0 + 1e-6, (name, kind, lagged)

@@ -626,9 +626,10 @@ class FootLoad:
     plate_index: NDArray[np.intp]
     flags: dict[str, BoolArray] = field(default_factory=dict)
     plate_samples: dict[int, tuple[Array, Array]] = field(default_factory=dict)
-    """Per plate index: (time_s, Fz N) at the plate's own rate after the contact threshold,
-    kept at the samples of frames where that plate is this foot's, 0 elsewhere, NaN where
-    shared: the plate events are timed on these (finer than the frames)."""
+    """Per plate index: (time_s, Fz N) at the plate's own rate, unfiltered and not thresholded,
+    kept at the samples of frames where that plate is this foot's and at every sample below the
+    contact threshold, 0 elsewhere, NaN where shared: the plate events are timed on these
+    (finer than the frames; a crossing interpolated between the samples around it)."""
 
     def external_load(self, frame: int) -> "ExternalLoad | None":
         """The load of one frame for the inverse dynamics, or None without a usable load
@@ -741,8 +742,7 @@ def assign_plates(
     sides = [s for s in SIDES if s in feet]
     ns = len(sides)
 
-    native_plates, frame_plates = zip(*[_at_frames(p, t, thr) for p in plates]) if plates else ((), ())
-    native_plates, frame_plates = list(native_plates), list(frame_plates)
+    frame_plates = [_at_frames(p, t, thr)[1] for p in plates]
     hulls = [_hulls(_sole_points(feet[s], n)) for s in sides]
     planted = [_planted(feet[s], t, planted_height_m, planted_speed_m_s) for s in sides]
 
@@ -789,7 +789,7 @@ def assign_plates(
 
     labels = np.array(sides + [SHARED, UNMATCHED, ""], dtype=object)
     owner = labels[code]
-    loads = {s: _foot_load(s, t, frame_plates, native_plates, code == i, shared_by[:, i, :], feet[s], thr,
+    loads = {s: _foot_load(s, t, frame_plates, list(plates), code == i, shared_by[:, i, :], feet[s], thr,
                            hulls[i], release_distance_m) for i, s in enumerate(sides)}
     return PlateAssignment(feet=loads, owner=owner, plates=frame_plates)
 
@@ -896,8 +896,9 @@ def _decide(sides: list[str], dist: list[list[float]], on: list[list[bool]], acq
 def _foot_load(side: str, t: Array, plates: list[ForcePlateData], native: list[ForcePlateData],
                mine: BoolArray, shared_by: BoolArray, markers: Mapping[str, Array], thr: float,
                hull: tuple[Array, NDArray[np.int64]], release_m: float) -> FootLoad:
-    """Load of one foot: ``mine`` (plates, frames) the plates it owns, ``shared_by`` (plates,
-    frames) the plates it shares with the other foot."""
+    """Load of one foot: ``plates`` at the frames (thresholded), ``native`` the plates as given
+    (unfiltered, their own rate, not thresholded: the events' samples), ``mine`` (plates, frames)
+    the plates it owns, ``shared_by`` (plates, frames) the plates it shares with the other foot."""
     n = t.size
     shared = shared_by.any(axis=0)
     if plates:
@@ -933,7 +934,12 @@ def _foot_load(side: str, t: Array, plates: list[ForcePlateData], native: list[F
         frame = np.searchsorted(bounds, pt, side="right") - 1
         inside = (frame >= 0) & (frame < n)
         fr = np.clip(frame, 0, n - 1)
-        fz = np.where(inside & mine[ip][fr], p.force_n[:, 2], 0.0)
+        raw = np.asarray(p.force_n[:, 2], dtype=float)
+        # this foot's frames as measured; elsewhere the samples below the threshold too (no
+        # contact, but the sample before a crossing: the crossing is interpolated on the
+        # force itself, not on a force zeroed below the threshold), the others 0
+        below = np.isfinite(raw) & (raw < thr)
+        fz = np.where(inside & (mine[ip][fr] | below), raw, 0.0)
         fz[inside & involved[fr] & ~mine[ip][fr]] = np.nan
         samples[ip] = (pt.copy(), fz)
     return FootLoad(side=side, time_s=t.copy(), force_n=force, cop_m=cop, free_moment_nm=free, body=body,
