@@ -58,7 +58,7 @@ def cmd_normative_build(args: argparse.Namespace) -> int:
             curves = stride_curves(result, POINTS)
             for key, strides in curves.items():
                 pooled.setdefault(key, []).extend(strides)
-            used.append({"trial": str(path), "side": side, "strides": len(result.strides),
+            used.append({"trial": str(path), "side": side, "strides": len(result.included_strides),
                          "kinetic_strides": len(curves.get("moments.talocrural_flexion", []))})
     bands = build_bands(pooled)
     if not bands:
