@@ -249,10 +249,9 @@ def add_parsers(sub) -> None:
                    help="longest marker gap filled, in frames (default 10); longer gaps stay gaps")
     p.add_argument("--threshold", type=_positive, default=20.0, metavar="N",
                    help="contact threshold on the vertical force in N for the kinetics (default 20)")
-    from legfoot_ros.core.events import PLATE_EVENT_THRESHOLD_N
-    p.add_argument("--event-threshold", type=_positive, default=PLATE_EVENT_THRESHOLD_N, metavar="N",
-                   help=f"plate gait events: crossings of the unfiltered vertical force at the plate's own rate "
-                        f"through this threshold in N (default {PLATE_EVENT_THRESHOLD_N:g})")
+    p.add_argument("--event-threshold", type=_positive, default=None, metavar="N",
+                   help="plate gait events: crossings of the unfiltered vertical force at the plate's own rate "
+                        "through this threshold in N (default 10: core.events.PLATE_EVENT_THRESHOLD_N)")
     p.add_argument("--events", choices=("auto", "file", "detect"), default="auto",
                    help="which gait events make the strides: file (the trial file's own, e.g. the C3D EVENT "
                         "group), detect (from the plates and the foot markers), auto (default: per foot the "
@@ -406,6 +405,7 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.process_outputs import read_subject
     from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.core.events import PLATE_EVENT_THRESHOLD_N
     from legfoot_ros.pipeline import ProcessOptions, legs_in_trial, trial_events
 
     mmap = load_marker_map(args.markers)
@@ -432,7 +432,8 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
         side = "both" if len(legs_in_trial(trial, mmap, static=static)) == 2 else "auto"
     options = ProcessOptions(args.marker_cutoff, args.force_cutoff, args.max_gap, args.threshold,
                              events=args.events, event_labels=args.event_labels,
-                             event_threshold_n=args.event_threshold)
+                             event_threshold_n=PLATE_EVENT_THRESHOLD_N if args.event_threshold is None
+                             else args.event_threshold)
     if side != "both":
         result, doc = _process_leg(args, path, trial, mmap, side, static, calibration, options, mass, height, out,
                                    t_read, t_start, quiet=quiet, rrd=rrd)
