@@ -224,8 +224,10 @@ def add_parsers(sub) -> None:
                                    "Butterworth filtering, calibration, joint angles, force plates, inverse "
                                    "dynamics, gait events and strides. Writes DIR/results.csv, "
                                    "DIR/summary.json, DIR/thesis_angles.csv (the thesis's table 5.3/5.5 "
-                                   "marker angles for comparison), DIR/recording/ (rosbag2 MCAP), DIR/legfoot.rrd "
-                                   "(rerun) and DIR/report/ (figures on the gait-cycle axis); both legs: DIR/right/, "
+                                   "marker angles for comparison), DIR/strides.csv (one row per stride), "
+                                   "DIR/cycles.csv (the curves on 101 points per stride), DIR/recording/ (rosbag2 "
+                                   "MCAP), DIR/legfoot.rrd (rerun), DIR/report/ (figures on the gait-cycle axis) and "
+                                   "DIR/report.html (one document); both legs: DIR/right/, "
                                    "DIR/left/ and a report of both; several trials: DIR/<trial>/ each and a report "
                                    "over all. Frames without measured markers or without a measured ground load "
                                    "during contact get no kinetics and a quality flag.")
@@ -336,10 +338,11 @@ def cmd_process(args: argparse.Namespace) -> int:
         raise UsageError(refused)
     check_output_dir(args.out, "legfoot process", overwrite=args.overwrite, replace_own=True,
                      find_recordings=not args.no_recording)
-    args.bands = None
+    args.bands = args.band_conditions = None
     if args.normative is not None:
-        from legfoot_ros.adapters.normative_file import read_bands
-        args.bands = read_bands(args.normative)[0]
+        from legfoot_ros.adapters.normative_file import band_conditions, read_bands
+        args.bands, band_doc = read_bands(args.normative)
+        args.band_conditions = band_conditions(band_doc, args.normative)
     paths = trial_paths(args.trials, static=args.static)
     if len(paths) == 1 and (not args.trials[0].is_dir() or _is_recording(args.trials[0])):
         process_one(args, paths[0], args.out, quiet=False)
@@ -490,8 +493,9 @@ def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, s
     if not args.no_report:
         from legfoot_ros.adapters.process_report import write_process_report
         write_process_report(result, out / "report", figure_format=args.figure_format,
-                             normative=_band_panels(args.bands))
+                             normative=_band_panels(args.bands, args.band_conditions, result))
         written.append("report/")
+    written += _lab_files(args, [result], out)
     if args.export:  # the lab's formats (adapters.exports); the C3D once the run's last leg is done
         from legfoot_ros.adapters.exports import export_leg
         written += export_leg(args.export, result, out, trial_dir=trial_dir or out, legs=legs or (side,))
@@ -499,7 +503,8 @@ def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, s
     timing = {"read_s": t_read - t_start, "process_s": t_done - t_read,
               "frames_per_s": len(result.time_s) / max(t_done - t_read, 1e-9), **result.timing_s}
     doc = write_summary(result, out / "summary.json", timing_s=timing,
-                        normative=None if args.bands is None else (str(args.normative), args.bands))
+                        normative=None if args.bands is None else (str(args.normative), args.bands,
+                                                                   args.band_conditions, mmap.name))
     if not quiet:
         _print_summary(result, doc, out, written)
         print_warnings("legfoot process", result.warnings)
@@ -517,18 +522,41 @@ def _write_both(args: argparse.Namespace, path: Path, out: Path, results: dict, 
     if not args.no_report:
         from legfoot_ros.adapters.process_report import write_both_legs_report
         write_both_legs_report({side: r for side, (r, _) in results.items()}, out / "report",
-                               figure_format=args.figure_format, normative=_band_panels(args.bands))
+                               figure_format=args.figure_format,
+                               normative=_band_panels(args.bands, args.band_conditions,
+                                                      *(r for r, _ in results.values())))
         written.append(str(out / "report") + "/")
+    written += [str(out / name) for name in _lab_files(args, [r for r, _ in results.values()], out)]
     if not quiet:
         print(f"legfoot process: both legs of {path}")
         print(f"  wrote                    {', '.join(written)}")
 
 
-def _band_panels(bands) -> dict | None:
-    """Normative bands as the report's ``normative`` argument ({panel key: (mean, sd, n)})."""
+def _lab_files(args: argparse.Namespace, results: list, out: Path) -> list[str]:
+    """``out``/strides.csv and cycles.csv of one trial's processed legs ``results`` and, unless
+    --no-report, ``out``/report.html of them and the pages in ``out``/report/; the names written."""
+    from legfoot_ros.adapters.lab_files import write_lab_tables
+
+    written = write_lab_tables(results, out)
+    if not args.no_report:
+        from legfoot_ros.adapters.process_report import write_process_document
+        from legfoot_ros.adapters.report_document import REPORT_HTML
+        written.append(write_process_document(results, out / REPORT_HTML, out / "report",
+                                              figure_format=args.figure_format).name)
+    return written
+
+
+def _band_panels(bands, conditions=None, *results, skip_angles: bool = False) -> dict | None:
+    """Normative bands as the report's ``normative`` argument ({panel key: (mean, sd, n)});
+    without the angle bands when the band's angle zero (``conditions``) is not that of one of
+    ``results`` (processed legs), or ``skip_angles`` (``core.normative.band_fit``: not scored,
+    so not drawn either)."""
+    from legfoot_ros.core.normative import angle_zero_mismatch
+
     if bands is None:
         return None
-    return {key: (b.mean, b.sd, b.n) for key, b in bands.items()}
+    skip = skip_angles or any(angle_zero_mismatch(conditions, r.calibration.angle_zero) for r in results)
+    return {key: (b.mean, b.sd, b.n) for key, b in bands.items() if not (skip and key.startswith("angles."))}
 
 
 def print_warnings(prog: str, warnings) -> None:

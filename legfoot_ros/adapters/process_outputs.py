@@ -7,12 +7,16 @@ import json
 import math
 import warnings
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import yaml
 
 from ..core.calibration import Calibration, calibrate
 from ..core.conventions import DOF_NAMES, REACTION_JOINTS
+from ..core.events import Stride
+from ..core.guards import InputWarning
+from ..core.normative import BandConditions
 from ..core.progression import ProgressionFrame
 from ..core.protocol import ProtocolMarkers
 from ..core.leg import QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING
@@ -155,12 +159,14 @@ def write_thesis_angles_csv(result: ProcessResult, path: Path) -> None:
             w.writerow([f"{t:.6f}"] + [_fmt(math.degrees(th[k][i])) for k in keys])
 
 
-def stride_peaks(result: ProcessResult) -> list[dict]:
-    """Per included stride (the excluded ones: ``excluded_strides``): events and, where the stance
-    has kinetics, the peak moments."""
+def stride_peaks(result: ProcessResult, strides: Sequence[Stride] | None = None) -> list[dict]:
+    """Per stride (``strides``, default the result's included ones; the excluded ones:
+    ``excluded_strides``): events and, where the stance has
+    kinetics, the peak moments (N·m, N·m/kg) and the measured DOFs' peak powers (W/kg), the peak
+    vertical GRF (BW) and the work; one rule for summary.json and strides.csv."""
     mass = result.calibration.anthropometry.subject.mass_kg
     out = []
-    for s in result.included_strides:
+    for s in result.included_strides if strides is None else strides:
         inside = (result.time_s >= s.start_s) & (result.time_s <= s.end_s)
         stance = inside & (result.time_s <= s.toe_off_s)
         coverage, kinetic = stride_kinetics(result, s)
@@ -175,13 +181,32 @@ def stride_peaks(result: ProcessResult) -> list[dict]:
                     peaks[d] = {"max_nm": float(np.nanmax(m)), "min_nm": float(np.nanmin(m)),
                                 "max_nm_per_kg": float(np.nanmax(m) / mass), "min_nm_per_kg": float(np.nanmin(m) / mass)}
             entry["moment_peaks"] = peaks
+            entry["power_peaks"] = power_peaks(result, inside)
             fz = result.load.force_n[stance, 2]
             entry["peak_vertical_grf_bw"] = float(np.nanmax(fz) / (mass * 9.81))
         else:
             entry["moment_peaks"] = None
+            entry["power_peaks"] = None
             entry["why_no_kinetics"] = "stance not measured by a force plate (or markers missing)"
         entry.update(stride_work(result, inside, kinetic))
         out.append(entry)
+    return out
+
+
+def stride_entry(result: ProcessResult, s: Stride) -> dict:
+    """One stride's summary.json entry (``stride_peaks``), also its strides.csv row's values."""
+    return stride_peaks(result, [s])[0]
+
+
+def power_peaks(result: ProcessResult, inside: np.ndarray) -> dict:
+    """{dof: {max_w_per_kg, min_w_per_kg}} of the measured DOFs' joint power over the frames
+    ``inside`` (a DOF without a finite power there is left out)."""
+    mass = result.calibration.anthropometry.subject.mass_kg
+    out = {}
+    for j, d in enumerate(DOF_NAMES):
+        p = result.joint_power_w[inside, j]
+        if d in result.measured_dofs and np.isfinite(p).any():
+            out[d] = {"max_w_per_kg": float(np.nanmax(p) / mass), "min_w_per_kg": float(np.nanmin(p) / mass)}
     return out
 
 
@@ -231,9 +256,9 @@ def summary(result: ProcessResult, *, timing_s: dict[str, float] | None = None) 
         "excluded_strides": excluded_strides(result),
         "spatiotemporal": spatiotemporal_summary(result),
         "measured": {"markers": {m: p for m, p in cal.markers.items()}, "geometry": cal.measured,
-                     "joint_angles": result.measured_dofs},
-        "assumed": cal.assumed + [f"{d} held at 0 (not measurable with this marker set)"
-                                  for d in DOF_NAMES if d not in result.measured_dofs],
+                     "joint_angles": result.measured_dofs,
+                     "not_measured": {d: nm.to_dict() for d, nm in result.not_measured.items()}},
+        "assumed": cal.assumed + [f"{d} not measured: {nm.reason}" for d, nm in result.not_measured.items()],
         "reference_pose": cal.reference,
         "progression_frame": None if result.progression is None else result.progression.to_dict(),
         "angle_zero": cal.angle_zero,
@@ -266,20 +291,49 @@ def both_legs_summary(results: dict[str, ProcessResult], docs: dict[str, dict]) 
     return out
 
 
-def normative_comparison(result: ProcessResult, source: str, bands: dict) -> dict:
-    """summary.json 'normative': per curve of the band file, the subject's mean curve over its
-    strides against the band (``core.normative.compare``: RMS z, % of the cycle within 1 SD)."""
-    from ..core.normative import POINTS, compare
-    from ..pipeline import stride_curves
+def mean_walking_speed(spatiotemporal_doc: dict, side: str) -> float | None:
+    """One foot's mean walking speed, m/s, from summary.json ``spatiotemporal`` (None without)."""
+    stat = (spatiotemporal_doc.get(side) or {}).get("walking_speed_m_s") or {}
+    return stat.get("mean")
 
+
+def normative_comparison(result: ProcessResult, source: str, bands: dict, conditions: BandConditions | None = None,
+                         *, markers: str | None = None,
+                         speed_m_s: float | None = None) -> tuple[dict, list[InputWarning]]:
+    """summary.json 'normative' and its warnings: per curve of the band file, the subject's mean
+    curve over its strides against the band (``core.normative.compare``: RMS z, % of the cycle
+    within 1 SD); how the band fits the trial (``core.normative.band_fit``: ``conditions`` of
+    the band file, the trial's marker map name ``markers``, angle zero and mean walking speed,
+    m/s); each band curve not compared with why (``not_compared``) and, when none was,
+    ``empty_why`` with a ``normative_empty`` warning."""
+    from ..core.normative import POINTS, band_fit, compare, empty_reason, why_not_compared
+    from ..pipeline import stride_curves, stride_kinetics
+
+    fit = band_fit(conditions, markers=markers, angle_zero=result.calibration.angle_zero,
+                   speed_m_s=speed_m_s, band_file=source, source=result.source)
     points = next(iter(bands.values())).mean.size if bands else POINTS
     curves = stride_curves(result, points)
     with warnings.catch_warnings():  # a point no stride has is NaN, by design
         warnings.simplefilter("ignore", RuntimeWarning)
-        means = {k: np.nanmean(np.array(v), axis=0) for k, v in curves.items()}
-    return {"file": source, "definition": "z = (subject's mean curve - band mean) / band SD per point of the "
-                                          "gait cycle; rms_z over the cycle, within_1sd_pct of the points",
-            "curves": compare(means, bands)}
+        means = {k: np.nanmean(np.array(v), axis=0) for k, v in curves.items()
+                 if k.split(".")[0] not in fit.skipped_kinds}
+    compared = compare(means, bands)
+    included = [s for s in result.strides if not getattr(s, "excluded", "")]  # the strides of the means
+    not_compared = why_not_compared(sorted(bands), set(compared), n_strides=len(included),
+                                    n_kinetic_strides=sum(stride_kinetics(result, s)[1] for s in included),
+                                    not_measured={d: nm.reason for d, nm in result.not_measured.items()},
+                                    skipped_kinds=fit.skipped_kinds)
+    doc = {"file": source, "definition": "z = (subject's mean curve - band mean) / band SD per point of the "
+                                         "gait cycle; rms_z over the cycle, within_1sd_pct of the points",
+           "curves": compared, "not_compared": not_compared,
+           "warnings": [w.to_dict() for w in fit.warnings]}
+    found = list(fit.warnings)
+    if not compared:
+        doc["empty_why"] = empty_reason(not_compared)
+        found.append(InputWarning("normative_empty", f"{result.source}: {result.side}: nothing compared with band "
+                                                     f"{source}: {doc['empty_why']}"))
+        doc["warnings"].append(found[-1].to_dict())
+    return doc, found
 
 
 def _event_keys(result: ProcessResult) -> dict:
@@ -302,10 +356,18 @@ def excluded_strides(result: ProcessResult) -> list[dict]:
              "reason": check.reason(s) if check is not None else ""} for s in result.strides if s.excluded]
 
 
-def write_summary(result: ProcessResult, path: Path, *, normative: tuple[str, dict] | None = None, **kw) -> dict:
+def write_summary(result: ProcessResult, path: Path, *, normative: tuple | None = None, **kw) -> dict:
+    """Write summary.json; ``normative``: (band file, bands, ``BandConditions`` or None, marker
+    map name): the comparison is added and its warnings join ``result.warnings`` and the
+    summary's."""
     doc = summary(result, **kw)
     if normative is not None:
-        doc["normative"] = normative_comparison(result, *normative)
+        file, bands, conditions, markers = normative
+        doc["normative"], found = normative_comparison(
+            result, file, bands, conditions, markers=markers,
+            speed_m_s=mean_walking_speed(doc["spatiotemporal"], result.side))
+        result.warnings += found
+        doc["warnings"] += [w.to_dict() for w in found]
     path.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
     return doc
 
