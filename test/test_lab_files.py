@@ -154,7 +154,12 @@ def test_cycles_csv_is_every_curve_on_101_points_per_stride_and_side(run):
                 got = np.array([_num(r[f]) for f in FRAMES])
                 scale = np.nanmax(np.abs(y)) if np.isfinite(y).any() else 1.0
                 both = np.isfinite(expected) & np.isfinite(got)
-                assert np.all(np.abs(got[both] - expected[both]) <= 2e-5 * scale + 1e-9), (r["Label"], r["Cycle"])
+                # results.csv prints time_s to 1 µs: where a curve jumps between two frames (kinetics
+                # starting), that rounding moves the interpolated value by up to 0.5 µs x its slope
+                early, late = np.interp(x - 5e-7, t, y), np.interp(x + 5e-7, t, y)
+                slack = np.abs(late - early)
+                assert np.all(np.abs(got[both] - expected[both]) <= 2e-5 * scale + 1e-9 + slack[both]), \
+                    (r["Label"], r["Cycle"])
                 assert np.array_equal(np.isnan(got), np.isnan(expected)) or kind != "angle_deg"
                 compared += int(both.sum())
     assert compared > 3000
