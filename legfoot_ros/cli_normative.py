@@ -96,7 +96,7 @@ def cmd_normative_build(args: argparse.Namespace) -> int:
             curves = stride_curves(result, POINTS)
             for key, strides in curves.items():
                 pooled.setdefault(key, []).extend(strides)
-            used.append({"trial": str(path), "side": side, "strides": len(result.strides),
+            used.append({"trial": str(path), "side": side, "strides": len(result.included_strides),
                          "kinetic_strides": len(curves.get("moments.talocrural_flexion", [])),
                          "mass_kg": mass, "height_m": height, "angle_zero": result.calibration.angle_zero,
                          "static": None if static is None else str(static.source),
