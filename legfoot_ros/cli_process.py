@@ -8,7 +8,6 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Callable
 
 from legfoot_ros.cli_types import (add_marker_units_option, add_overwrite_option, check_output_dir, file_subject_number,
                                   output_path, subject_number, subject_overrides_error)

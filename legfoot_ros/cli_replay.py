@@ -821,7 +821,6 @@ def _await_remote_source(args: argparse.Namespace, graph: Graph, watch, stages: 
 
 
 def _replay(args: argparse.Namespace) -> int:
-    out: Path = args.out
     inventory = read_input_plates(args.input, args.marker_units)
     plates = choose_plates(args.plates, inventory, "legfoot replay")
     graph_names = [n.name for n in _replay_nodes(args, "", plates, args.filter_in == "node", not args.no_recorder)]

@@ -77,7 +77,7 @@ VISIT_KEY = "visit_tables"
 
 def process_visit(args: argparse.Namespace, paths: list[Path]) -> int:
     """Process ``paths`` into ``args.out`` on ``args.jobs`` workers (default the CPU count)."""
-    from legfoot_ros.cli_process import _Progress, _RrdWriter
+    from legfoot_ros.cli_process import _RrdWriter
 
     t0 = time.perf_counter()
     rrd = None if args.no_rrd else _RrdWriter()  # one import of rerun for the run, before the core loads

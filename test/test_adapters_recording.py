@@ -17,6 +17,7 @@ from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
 
 from legfoot_ros.adapters import recording as rec
+from legfoot_ros.wire import PLATE_CLOUD_FIELDS
 from legfoot_ros.adapters.recording import (
     CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATES_FILTERED_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC,
     MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC, PLATE_POINT_DTYPE, REACTION_JOINTS,
@@ -590,7 +591,7 @@ def test_batched_cdr_equals_rosbags_serialize_cdr(frame_id):
                 pts[name] = plates[i, :, c]
             pts["plate"] = np.arange(1, p + 1)
             fields = [t["sensor_msgs/msg/PointField"](name=a, offset=b, datatype=c, count=d)
-                      for a, b, c, d in rec.PLATE_CLOUD_FIELDS]
+                      for a, b, c, d in PLATE_CLOUD_FIELDS]
             msgs.append(t["sensor_msgs/msg/PointCloud2"](
                 header=_header(int(s), frame_id), height=1, width=p, fields=fields, is_bigendian=False, point_step=80,
                 row_step=80 * p, data=np.frombuffer(pts.tobytes(), dtype=np.uint8), is_dense=False))

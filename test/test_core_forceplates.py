@@ -261,14 +261,14 @@ def test_each_foot_steps_on_its_own_plate(two_plate_walk):
     a = assign_plates(plates, feet, t)
     loaded = [np.flatnonzero(a.plates[i].force_n[:, 2] > 0) for i in range(2)]
     assert set(a.owner[0, loaded[0]]) == {"right"} and set(a.owner[1, loaded[1]]) == {"left"}
-    r, l = a["right"], a["left"]
-    for load, i in ((r, 0), (l, 1)):  # its own plate only, also in double support
+    r, lf = a["right"], a["left"]
+    for load, i in ((r, 0), (lf, 1)):  # its own plate only, also in double support
         own = a.plates[i].force_n[:, 2] > 0
         assert np.allclose(load.force_n[own], a.plates[i].force_n[own]) and np.all(load.force_n[~own] == 0)
     assert (a.plates[0].force_n[:, 2] > 20)[a.plates[1].force_n[:, 2] > 20].any()  # double support happens
-    assert set(r.plate_index[r.contact]) == {0} and set(l.plate_index[l.contact]) == {1}
+    assert set(r.plate_index[r.contact]) == {0} and set(lf.plate_index[lf.contact]) == {1}
     assert np.all(r.plate_index[~(a.plates[0].force_n[:, 2] > 0)] == -1)
-    for load in (r, l):
+    for load in (r, lf):
         assert not any(flag.any() for flag in load.flags.values())
         assert np.all(np.isnan(load.cop_m[~load.contact]))
     k = int(np.flatnonzero(r.contact)[10])

@@ -4,7 +4,6 @@ angle hardly moves, is not measured: not drawn, not scored, listed with the reas
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -9,7 +9,6 @@ change them. Before the restart rule the first frames after a 150-frame gap were
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest

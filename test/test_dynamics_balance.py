@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import configuration
-from legfoot_ros.core import ExternalLoad, InverseDynamicsSolver, LegFootModel, inverse_dynamics_trial, scale_subject
+from legfoot_ros.core import ExternalLoad, InverseDynamicsSolver, LegFootModel, inverse_dynamics_trial
 from legfoot_ros.core.dynamics import external_generalized_force
 from legfoot_ros.core.model import BODY_STRUCTURE, SLOTS
 from legfoot_ros.core.synthetic import synthetic_walk

@@ -140,7 +140,7 @@ def test_stride_time_and_stance_bounds():
     opposite event between): a stride 1.5 T long is excluded ``stride_time_implausible``; one
     1.3 T long whose stance is 0.915 of it is excluded ``stance_implausible``; the others count.
     No markers: the events are plate events (no foot-state check)."""
-    t0, period = 0.0, 1.0
+    period = 1.0
     ics = [0.0, 1.0, 2.0, 3.0, 4.5, 5.8]
     tos = [0.6, 1.6, 2.6, 3.6 + 0.3, 4.5 + 1.19]
     events = [ev(IC, x, "plate") for x in ics] + [ev(TO, x, "plate") for x in tos]

@@ -5,7 +5,6 @@ result's own arrays, message for message."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest

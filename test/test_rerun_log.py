@@ -235,7 +235,6 @@ def test_send_sends_each_row_once_and_close_the_rest(tmp_path):
 
 def _recorder(tmp_path: Path, monkeypatch, **params):
     """A RecorderNode in its own rclpy context (never spun: its handlers are called directly)."""
-    import os
 
     rclpy = pytest.importorskip("rclpy")
     from rclpy.context import Context

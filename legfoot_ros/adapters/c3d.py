@@ -715,7 +715,7 @@ def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, ve
     labels = point_labels(params)
     if len(labels) < n_points:
         labels += [f"POINT{i + 1}" for i in range(len(labels), n_points)]
-        notes.append(f"POINT:LABELS shorter than POINT:USED; unnamed points labelled POINT<n>")
+        notes.append("POINT:LABELS shorter than POINT:USED; unnamed points labelled POINT<n>")
     labels = labels[:n_points]
     model_outputs = set()
     for g in MODEL_OUTPUT_GROUPS:

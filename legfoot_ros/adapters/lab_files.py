@@ -33,7 +33,7 @@ from typing import Sequence
 import numpy as np
 
 from ..core.conventions import DOF_NAMES
-from ..core.events import Stride, normalize_to_cycle
+from ..core.events import normalize_to_cycle
 from ..pipeline import ProcessResult, stride_kinetics
 from .exports import C3D_JOINTS, SIDE_PREFIX
 

@@ -121,7 +121,7 @@ from legfoot_ros.core.trial import ForcePlateData, MarkerData, Trial
 from legfoot_ros.wire import (CLOUD_FIELDS, CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATE_KINDS,
                               FORCEPLATES_FILTERED_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC, LAB_FRAME,
                               LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC,
-                              PLATE_CLOUD, PLATE_CLOUD_FIELDS, PLATE_POINT_DTYPE, REACTION_CLOUD_FIELDS,
+                              PLATE_CLOUD, PLATE_POINT_DTYPE, REACTION_CLOUD_FIELDS,
                               REACTION_JOINTS, REACTION_POINT_DTYPE, REACTIONS_CLOUD, REACTIONS_TOPIC, SEGMENT_BODIES,
                               SEGMENTS_TOPIC, SUMMARY_TOPIC, forceplate_topic, leg_topic, reaction_topic)
 

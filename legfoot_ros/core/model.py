@@ -248,16 +248,16 @@ class LegFootModel:
             self.rows_angle_drivers.append(row)
             if s[0] == "tri":  # F_cos is a triple product, F_sin a dot product
                 _, cos_tris, sin_dots, scale = s
-                for coef, i, j, l in cos_tris:
-                    b.tris.append((row, i, j, l, coef, 1 + k))
+                for coef, i, j, m in cos_tris:
+                    b.tris.append((row, i, j, m, coef, 1 + k))
                 for coef, i, j in sin_dots:
                     b.dots.append((row, i, j, coef, 8 + k))
             else:
                 cos_dots, sin_tris, scale = s
                 for coef, i, j in cos_dots:
                     b.dots.append((row, i, j, coef, 1 + k))
-                for coef, i, j, l in sin_tris:
-                    b.tris.append((row, i, j, l, coef, 8 + k))
+                for coef, i, j, m in sin_tris:
+                    b.tris.append((row, i, j, m, coef, 8 + k))
         self.rows_knee_point = b.linear_rows("driver.knee_point", "driver", [("P9", 1.0)])
         self.rows_knee_x = b.linear_rows("driver.knee_x", "driver", [("v7", 1.0)])
         self.rows_knee_y = b.linear_rows("driver.knee_y", "driver", [("v8", 1.0)])

@@ -58,7 +58,6 @@ then. Topic names, QoS and the reported joints: :mod:`legfoot_ros.wire`.
 from __future__ import annotations
 
 import json
-import struct
 import time
 from collections import deque
 from pathlib import Path

@@ -52,7 +52,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import wire
 from ..core.protocol import PROTOCOL_MARKERS
-from ..wire import CLOUD_FIELDS, CLOUD_POINT_DTYPE, LAB_FRAME, PLATE_CLOUD_FIELDS, PLATE_POINT_DTYPE
+from ..wire import CLOUD_FIELDS, CLOUD_POINT_DTYPE, LAB_FRAME
 
 __all__ = [
     "MessageError", "seconds_to_ns", "ns_to_seconds", "time_msg", "stamp_ns_of", "header",
