@@ -30,24 +30,28 @@ def offline():
     return result, {"right": inp.own_m, "left": inp.other_m}, inp.plate_data, inp.plates
 
 
+def push_trial(sp: LegProcessor, time_s, own, other, plates, every: bool = True) -> dict:
+    """Feed a processor a trial frame by frame (``every``: ``push_all`` and ``flush``, else ``push``):
+    its frames by index, each given once."""
+    out = {}
+    for k in range(len(time_s)):
+        args = (time_s[k], own[k], other[k], plates[k])
+        for frame in sp.push_all(*args) if every else [sp.push(*args)]:
+            if frame is not None:
+                assert frame.frame not in out
+                out[frame.frame] = frame
+    for frame in sp.flush() if every else []:
+        assert frame.frame not in out
+        out[frame.frame] = frame
+    return out
+
+
 def _stream(offline, stage: str, lag: int, every: bool = False):
     """Feed the trial frame by frame; ``every``: with ``push_all`` and ``flush``."""
     result, legs, plates, pl = offline
     sp = LegProcessor(result.calibration, rate_hz=result.rate_hz, stage=stage, lag_frames=lag,
                       n_plates=len(plates), plate_outlines=[p.corners_m for p in plates])
-    out = {}
-    for k in range(len(result.time_s)):
-        args = (result.time_s[k], legs["right"][k], legs["left"][k], pl[k])
-        frames = sp.push_all(*args) if every else [sp.push(*args)]
-        for frame in frames:
-            if frame is not None:
-                assert frame.frame not in out
-                out[frame.frame] = frame
-    if every:
-        for frame in sp.flush():
-            assert frame.frame not in out
-            out[frame.frame] = frame
-    return sp, out
+    return sp, push_trial(sp, result.time_s, legs["right"], legs["left"], pl, every)
 
 
 def _rms_over_peak(result, frames) -> tuple[np.ndarray, int]:
@@ -366,12 +370,7 @@ def test_a_long_lag_stream_gives_the_whole_trial_moments_on_every_shared_trial(p
     inp = leg_inputs(trial, mmap, side, static=static)
     sp = LegProcessor(result.calibration, rate_hz=result.rate_hz, stage="fixed_lag", lag_frames=90,
                       n_plates=len(inp.plate_data), plate_outlines=[p.corners_m for p in inp.plate_data])
-    frames = {}
-    for k in range(len(result.time_s)):
-        for f in sp.push_all(result.time_s[k], inp.own_m[k], inp.other_m[k], inp.plates[k]):
-            frames[f.frame] = f
-    for f in sp.flush():
-        frames[f.frame] = f
+    frames = push_trial(sp, result.time_s, inp.own_m, inp.other_m, inp.plates)
     assert sorted(frames) == list(range(len(result.time_s)))
     rel, count = _rms_over_peak(result, frames)
     assert count > 50

@@ -268,6 +268,7 @@ def _leg_processor_in_process(path: Path, markers: str, side: str, lag: int):
     from legfoot_ros.adapters.readers import read_trial
     from legfoot_ros.core.leg import LegProcessor
     from legfoot_ros.pipeline import leg_inputs, process_trial
+    from test_core_leg import push_trial
 
     trial, mmap = read_trial(path), load_marker_map(markers)
     result = process_trial(trial, mmap, side, mass_kg=trial.subject["mass_kg"], height_m=trial.subject["height_m"])
@@ -275,11 +276,7 @@ def _leg_processor_in_process(path: Path, markers: str, side: str, lag: int):
     own, other = (m.astype(np.float32).astype(np.float64) for m in (inp.own_m, inp.other_m))
     sp = LegProcessor(result.calibration, rate_hz=result.rate_hz, stage="fixed_lag", lag_frames=lag,
                       n_plates=len(inp.plate_data), plate_outlines=[p.corners_m for p in inp.plate_data])
-    frames = {}
-    for k in range(len(result.time_s)):
-        frames.update((f.frame, f) for f in sp.push_all(result.time_s[k], own[k], other[k], inp.plates[k]))
-    frames.update((f.frame, f) for f in sp.flush())
-    return result.rate_hz, frames
+    return result.rate_hz, push_trial(sp, result.time_s, own, other, inp.plates)
 
 
 @needs_data
