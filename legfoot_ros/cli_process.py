@@ -590,6 +590,3 @@ def _print_summary(result, doc: dict, out: Path, written: list[str]) -> None:
           f"({doc['timing_s']['frames_per_s']:.0f} frames/s)")
     print(f"  wrote                    {', '.join(str(out / w) for w in written)}")
 
-
-def _json(o) -> str:
-    return json.dumps(o)

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .conventions import DOF_NAMES, REACTION_JOINTS
 from .errors import ConvergenceError, InvalidDriverError, InvalidForceError, SingularConfigurationError
 from .kinematics import (
     KNEE_ORTHONORMAL_TOLERANCE,
@@ -107,18 +106,6 @@ class FrameResult:
     residual: float
     """max |Phi| at the solved position."""
     iterations: int
-
-    def as_dict(self) -> dict[str, float]:
-        """Flat named values (for tables and messages)."""
-        out: dict[str, float] = {}
-        for k, name in enumerate(DOF_NAMES):
-            out[f"{name}_angle_rad"] = float(self.joint_angles[k])
-            out[f"{name}_moment_nm"] = float(self.joint_moments[k])
-        for j, name in enumerate(REACTION_JOINTS):
-            for a, axis in enumerate("xyz"):
-                out[f"{name}_force_{axis}_n"] = float(self.reaction_forces[j, a])
-        return out
-
 
 def joint_torques_and_moments(model: LegFootModel, lam: Array) -> tuple[Array, Array]:
     """Torques about the joint axes (c · lambda of the angle drivers, proximal on distal, +phi

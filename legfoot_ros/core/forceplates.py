@@ -221,7 +221,6 @@ def resample_plate(plate: ForcePlateData, time_s: Array) -> ForcePlateData:
                    corners_m=np.array(plate.corners_m, dtype=float))
 
 
-
 def box_average(sample_time_s: Array, force_n: Array, cop_m: Array, free_moment_nm: Array,
                 time_s: Array) -> tuple[Array, Array, Array]:
     """The averages of :func:`resample_plate` (force N, COP m, free moment N·m, each (frames, 3))
@@ -559,12 +558,6 @@ def _sole_points(markers: Mapping[str, Array], n: int) -> Array:
 
 
 # --------------------------------------------------------------------------- body under the COP
-
-
-def _marker(markers: Mapping[str, Array], label: str, frames: int) -> Array:
-    if label in markers:
-        return np.asarray(markers[label], dtype=float)
-    return np.full((frames, 3), np.nan)
 
 
 _BODIES = np.array(["", "rearfoot", "midfoot", "toes"], dtype=object)

@@ -70,12 +70,6 @@ class GapReport:
     details: dict[tuple[str, int], str] = field(default_factory=dict)
     rigid_rms_m: dict[tuple[str, int], float] = field(default_factory=dict)
 
-    def by_method(self, method: str) -> list[tuple[str, Gap]]:
-        """(label, gap) pairs treated with ``method`` ('rigid', 'spline' or 'unfilled')."""
-        if method not in METHODS:
-            raise GapFillConfigError(f"method: expected one of {METHODS}, got {method!r}")
-        return [(label, g) for label, gs in self.gaps.items() for g in gs if g.method == method]
-
     def duration_s(self, gap: Gap) -> float:
         """Length of a gap in seconds."""
         return gap.n_frames / self.rate_hz

@@ -145,14 +145,6 @@ class _Builder:
         return rows
 
 
-def _rodrigues(axis: Array, angle: Array) -> Array:
-    """Rotation matrices (..., 3, 3) about a fixed unit axis by angles (...,)."""
-    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s = np.sin(angle)[..., None, None]
-    c = np.cos(angle)[..., None, None]
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
-
-
 class LegFootModel:
     """The model of one subject: fixed structure, constant mass matrix, built once.
 
@@ -457,10 +449,6 @@ class LegFootModel:
         """Anatomical joint angles (..., 7) of a configuration, rad (conventions table)."""
         d = self.driver_angles_raw(q) - self.driver_offsets
         return self.anatomical_sign * np.arctan2(np.sin(d), np.cos(d))
-
-    def driver_targets(self, angles: Array) -> Array:
-        """theta (..., 7): driver angle targets for anatomical joint angles (rad)."""
-        return self.driver_offsets + self.anatomical_sign * angles
 
     def body_frames(self, q: Array) -> Array:
         """Rotation matrices (..., 7, 3, 3) of the bodies and the talus (``FRAME_NAMES``):

@@ -476,19 +476,6 @@ def forward_kinematics(delta, knee_point, kx, ky, tables, out):
 
 # ----------------------------------------------------------------------------- whole-trial loops
 # (the NamedTuple built once per call, the bodies compiled once for the per-frame entries and these)
-@njit(cache=True)
-def factors_batch(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega, alpha, tables, f, knee):
-    """``frame_factors`` of every frame (leading axis of every input and output)."""
-    t = DriverTables(*tables)
-    for k in range(angles.shape[0]):
-        _frame_factors(angles[k], angvel[k], angacc[k], knee_point[k], knee_vel[k], knee_acc[k],
-                       kx[k], ky[k], omega[k], alpha[k], t, f[k], knee[k])
-
-
-@njit(cache=True)
-def forward_kinematics_batch(delta, knee_point, kx, ky, tables, out):
-    for k in range(delta.shape[0]):
-        forward_kinematics(delta[k], knee_point[k], kx[k], ky[k], tables, out[k])
 
 
 @njit(cache=True)
@@ -497,36 +484,6 @@ def position_batch(q, f, knee, tables, phi, jac):
     t = ConstraintTables(*tables)
     for k in range(q.shape[0]):
         _position(q[k], f[k, 0], knee[k, 0], t, phi[k], jac[k])
-
-
-@njit(cache=True)
-def velocity_batch(q, f, knee, tables, nu):
-    t = ConstraintTables(*tables)
-    for k in range(q.shape[0]):
-        _velocity(q[k], f[k, 1], knee[k, 1], t, nu[k])
-
-
-@njit(cache=True)
-def acceleration_batch(q, qd, f, knee, tables, gamma):
-    t = ConstraintTables(*tables)
-    for k in range(q.shape[0]):
-        _acceleration(q[k], qd[k], f[k], knee[k, 2], t, gamma[k])
-
-
-@njit(cache=True)
-def external_force_batch(q, body_slots, body_index, force, point, moment, out):
-    """Add each frame's load (body_index < 0: none) to out (N, 63)."""
-    for k in range(q.shape[0]):
-        b = body_index[k]
-        if b >= 0:
-            external_force(q[k], body_slots[b], force[k], point[k], moment[k], out[k])
-
-
-@njit(cache=True)
-def reactions_batch(q, lam, tables, forces, local, knee_force, knee_moment):
-    t = ReactionTables(*tables)
-    for k in range(q.shape[0]):
-        _reactions(q[k], lam[k], t, forces[k], local[k], knee_force[k], knee_moment[k])
 
 
 @njit(cache=True)
