@@ -23,7 +23,7 @@
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <!-- rosbags, mcap, zstandard, rerun-sdk, qtm-rt and ezc3d have no rosdep keys: install them with
-       `pip install -r requirements.txt` (pinned versions, see README). -->
+       `pip install -r requirements.txt` (pinned versions, see docs/install.md). -->
 
   <test_depend>python3-pytest</test_depend>
 

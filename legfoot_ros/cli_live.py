@@ -10,7 +10,7 @@ dynamics node's done message, stops the graph with SIGINT and writes DIR/summary
 per node, QTM frames skipped, reconnects, latency) beside DIR/recording/ (rosbag2 MCAP) and
 DIR/legfoot.rrd. DDS discovery stays on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE is set
 otherwise in the environment (or ROS_DISCOVERY_SERVER names a discovery server). --nodes runs part
-of the graph here, the rest on other hosts (README "Network"); without the source here the run
+of the graph here, the rest on other hosts (docs/network.md); without the source here the run
 ends when the dynamics node says done (after the remote source stopped), on SIGINT or --duration.
 """
 

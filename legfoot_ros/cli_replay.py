@@ -8,8 +8,7 @@ waits for the source to finish and the dynamics node's done message, stops the n
 SIGINT, and writes DIR/summary.json (frames in and out per node, lags, latency) beside
 DIR/recording/ (rosbag2 MCAP) and DIR/legfoot.rrd. DDS discovery stays on this machine unless
 ROS_AUTOMATIC_DISCOVERY_RANGE is set otherwise in the environment (or ROS_DISCOVERY_SERVER names
-a discovery server). --nodes runs part of the graph here, the rest on other hosts (README
-"Network"); without the source here the run ends when the dynamics node says done.
+a discovery server). --nodes runs part of the graph here, the rest on other hosts (docs/network.md); without the source here the run ends when the dynamics node says done.
 
 Readiness and the end of the run come through ROS (``nodes._watch.GraphWatch``: the ready and
 done topics of ``legfoot_ros.wire``), never from the nodes' log text. The launcher owns its nodes
@@ -130,7 +129,7 @@ def add_nodes_option(p: argparse.ArgumentParser) -> None:
                    help="run only these nodes here, a comma list of source, filter, dynamics, recorder (default "
                         "all): the graph across hosts, e.g. --nodes source on the capture host and --nodes "
                         "filter,dynamics,recorder on another, with the same ROS_DOMAIN_ID and discovery "
-                        "(ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET or ROS_DISCOVERY_SERVER; README 'Network')")
+                        "(ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET or ROS_DISCOVERY_SERVER; docs/network.md)")
 
 
 def chosen_nodes(requested: tuple[str, ...] | None, graph: list[str], prog: str,

@@ -80,7 +80,7 @@ a command writes)."""
 def add_overwrite_option(p: argparse.ArgumentParser, what: str) -> None:
     """``--overwrite`` of the commands that write DIR/recording/ (process, replay, live, demo)."""
     p.add_argument("--overwrite", action="store_true",
-                   help=f"replace {what}; without it a run refuses to start (README 'Reliability'). What is not a "
+                   help=f"replace {what}; without it a run refuses to start (docs/reliability.md). What is not a "
                         "recording, or a symbolic link, is never deleted")
 
 

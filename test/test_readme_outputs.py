@@ -1,6 +1,7 @@
-"""The README's output tables list what ``legfoot process`` writes: every results.csv column
-(the table's patterns expanded: ``<dof>``, ``<joint>``, ``{a,b}``) and every top-level
-summary.json key, and the sign-convention tables are ``legfoot conventions``'s."""
+"""The output tables of docs/outputs.md list what ``legfoot process`` writes: every results.csv
+column (the table's patterns expanded: ``<dof>``, ``<joint>``, ``{a,b}``) and every top-level
+summary.json key, and the sign-convention tables of docs/conventions.md are ``legfoot
+conventions``'s."""
 
 from __future__ import annotations
 
@@ -13,13 +14,15 @@ import pytest
 from legfoot_ros.adapters.process_outputs import results_columns
 from legfoot_ros.core.conventions import DOF_NAMES, REACTION_JOINTS, conventions_markdown
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+OUTPUTS = (DOCS / "outputs.md").read_text(encoding="utf-8")
+CONVENTIONS = (DOCS / "conventions.md").read_text(encoding="utf-8")
 
 
 def _table_after(marker: str) -> list[str]:
     """First cells of the Markdown table that follows ``marker`` in the Outputs section."""
-    outputs = README.index("### Outputs")  # the process outputs' section
-    rest = README[README.index(marker, outputs):].splitlines()[1:]
+    outputs = OUTPUTS.index("## Outputs")  # the process outputs' section
+    rest = OUTPUTS[OUTPUTS.index(marker, outputs):].splitlines()[1:]
     rows, started = [], False
     for line in rest:
         line = line.strip()
@@ -50,8 +53,8 @@ def _expand(cell: str) -> set[str]:
     return out
 
 
-def test_every_results_column_is_in_the_readme_table():
-    """The patterns of the README's results.csv table expand to exactly the written columns."""
+def test_every_results_column_is_in_the_outputs_table():
+    """The patterns of docs/outputs.md's results.csv table expand to exactly the written columns."""
     listed = set().union(*(_expand(c) for c in _table_after("- `results.csv`:")))
     assert listed == set(results_columns()), (set(results_columns()) - listed, listed - set(results_columns()))
 
@@ -60,8 +63,8 @@ CHIBA03 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "chib
 
 
 @pytest.mark.skipif(not CHIBA03.is_file(), reason=f"shared trial not found: {CHIBA03}")
-def test_every_summary_key_is_in_the_readme_table(tmp_path):
-    """Every top-level key of a chiba run's summary.json is named in the README's table."""
+def test_every_summary_key_is_in_the_outputs_table(tmp_path):
+    """Every top-level key of a chiba run's summary.json is named in docs/outputs.md's table."""
     import json
 
     from legfoot_ros.cli import main
@@ -75,6 +78,6 @@ def test_every_summary_key_is_in_the_readme_table(tmp_path):
     assert set(doc) <= listed, set(doc) - listed
 
 
-def test_the_readme_sign_tables_are_the_conventions_module():
-    """The README prints ``conventions_markdown()`` verbatim (one source of the signs)."""
-    assert conventions_markdown() in README
+def test_the_documented_sign_tables_are_the_conventions_module():
+    """docs/conventions.md prints ``conventions_markdown()`` verbatim (one source of the signs)."""
+    assert conventions_markdown() in CONVENTIONS

@@ -71,7 +71,7 @@ PROGRESSION_AXES = ("ap", "ml", "vertical")
 
 
 def results_columns() -> list[str]:
-    """The columns of results.csv, in order (the README's output table lists each)."""
+    """The columns of results.csv, in order (docs/outputs.md's results.csv table lists each)."""
     cols = ["time_s", "gait_phase_pct"]
     for d in DOF_NAMES:
         cols += [f"{d}_angle_deg", f"{d}_velocity_deg_s", f"{d}_moment_nm", f"{d}_moment_nm_per_kg",

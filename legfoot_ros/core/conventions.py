@@ -88,7 +88,7 @@ QUANTITY_CONVENTIONS: Final[tuple[tuple[str, str, str], ...]] = (
     ("`<joint>_force_proximal_{x,y,z}_n`", "N", "the proximal body's axes (the foot frame in the reference pose)"),
 )
 """Signs of the derived quantities (name, unit, + direction): the second table of
-``conventions_markdown`` and of the README."""
+``conventions_markdown`` and of docs/conventions.md."""
 
 JOINT_STATE_CONVENTIONS: Final[tuple[tuple[str, str, str], ...]] = (
     ("`position`", "rad", "the angle's + direction (the table above)"),
@@ -125,7 +125,7 @@ def side_sign(side: str) -> int:
 
 
 def conventions_markdown() -> str:
-    """The convention table as Markdown (the README prints the same table)."""
+    """The convention table as Markdown (docs/conventions.md prints the same table)."""
     lines = [
         "| DOF | proximal → distal | axis (right foot) | angle + | moment + |",
         "|---|---|---|---|---|",
