@@ -3,7 +3,7 @@
 One host: ``legfoot replay`` of the bundled walk (331 frames at 100 Hz, fixed lag 10) with the
 whole graph on this machine (Fast DDS's default transports: shared memory between the
 processes), then the same with DDS over UDPv4 only. Across hosts: the graph split over three
-Linux network namespaces (``adapters.netns_lab``: the source on the capture host; filter,
+Linux network namespaces (``test/netns_lab.py``: the source on the capture host; filter,
 dynamics and recorder on the processing host; the example controller and a probe on the
 controller host), with multicast discovery and with a discovery server. The timing marks are on
 ``CLOCK_MONOTONIC``, which every namespace of one machine shares, so they join across hosts:
@@ -35,6 +35,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+# the network-namespace lab is test code (test/netns_lab.py), not part of the package
+sys.path.insert(0, str(ROOT / "test"))
 WALK = ROOT / "bags" / "synthetic_walk.tsv"
 STATIC = ROOT / "bags" / "synthetic_static.tsv"
 MAP = ROOT / "config" / "markers" / "legfoot_synthetic.yaml"
@@ -81,7 +83,7 @@ def one_host(work: Path, subject: Path, rate: float, udp_only: bool) -> dict:
 
 
 def across(work: Path, subject: Path, rate: float, discovery: str) -> dict:
-    from legfoot_ros.adapters.netns_lab import NetnsLab, split_replay
+    from netns_lab import NetnsLab, split_replay
     from legfoot_ros.adapters.recording import read_recording
     from legfoot_ros.nodes._timing import load_marks, stage_latency
     from legfoot_ros.wire import JOINT_STATES_TOPIC
@@ -113,7 +115,7 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=1.0, help="replay rate factor (default 1: real time)")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     args = ap.parse_args()
-    from legfoot_ros.adapters.netns_lab import unavailable_reason
+    from netns_lab import unavailable_reason
     why = unavailable_reason()
     with tempfile.TemporaryDirectory(prefix="bench_multihost_") as tmp:
         work = Path(tmp)

@@ -1,5 +1,5 @@
 """The node graph across hosts (``legfoot replay --nodes``): three Linux network namespaces on one
-machine (``adapters.netns_lab``: one bridge, a veth pair per host, private 10.213.X.0/24
+machine (``netns_lab`` of the tests: one bridge, a veth pair per host, private 10.213.X.0/24
 addresses, nothing linked to the machine's own interfaces), DDS over UDPv4 only (no shared
 memory between the namespaces).
 
@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 
 from legfoot_ros import wire
-from legfoot_ros.adapters.netns_lab import NetnsLab, NetnsUnavailableError, split_replay, unavailable_reason
+from netns_lab import NetnsLab, NetnsUnavailableError, split_replay, unavailable_reason
 from support import ros_domain
 
 pytestmark = pytest.mark.graph
@@ -137,7 +137,7 @@ def test_discovery_server_runs_the_wheels_tool_and_says_what_to_give_the_nodes(t
     import sys
     import time
 
-    from legfoot_ros.adapters import netns_lab
+    import netns_lab
     from legfoot_ros.cli_discovery import server_command
 
     cmd, env = server_command(11811, "127.0.0.1")

@@ -1,6 +1,7 @@
 """A lab of several hosts on one Linux machine: network namespaces joined by veth pairs.
 
-For the multi-host test and benchmark of the node graph (``legfoot replay/live --nodes``):
+Test code, not part of the package: for the multi-host test (``test_multihost.py``) and
+benchmark (``benchmarks/bench_multihost.py``) of the node graph (``legfoot replay/live --nodes``):
 each "host" is a network namespace with its own loopback and one private IPv4 address on
 10.213.X.0/24; the first namespace holds a bridge that the others' veth pairs join (one
 Ethernet segment, as a lab switch). With ``multicast`` the links carry multicast and each
