@@ -2,7 +2,9 @@
 
 Centre-of-mass accelerations here come from finite differences of centre-of-mass positions
 computed by the test from the anthropometry and the solved body frames' points, not from the
-mass matrix under test.
+mass matrix under test. The minimum-norm multipliers of all 67 rows (the second formulation the
+solver's 63 independent rows are checked against) are computed here, with numpy's SVD least
+squares (``_minimum_norm_frame``).
 """
 
 from __future__ import annotations
@@ -12,7 +14,8 @@ import pytest
 
 from conftest import configuration
 from legfoot_ros.core import ExternalLoad, InverseDynamicsSolver, LegFootModel, inverse_dynamics_trial
-from legfoot_ros.core.dynamics import external_generalized_force
+from legfoot_ros.core.dynamics import external_generalized_force, frame_results
+from legfoot_ros.core.kinematics import POSITION_TOLERANCE, acceleration_rhs, factors_for, position_terms, velocity_rhs
 from legfoot_ros.core.model import BODY_STRUCTURE, SLOTS
 from legfoot_ros.core.synthetic import synthetic_walk
 
@@ -131,6 +134,38 @@ def test_external_force_does_the_right_virtual_power(right_model, motion):
         assert gen @ qd == pytest.approx(f @ vp + t @ omega, rel=1e-10)
 
 
+def _lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The least-squares solution of a x = b of least norm (LAPACK's SVD-based gelsd)."""
+    return np.linalg.lstsq(a, b, rcond=None)[0]
+
+
+def _minimum_norm_frame(model: LegFootModel, d, load: ExternalLoad | None) -> dict[str, np.ndarray]:
+    """One frame on all 67 rows, as Apollo (eq. 4.10): Newton-Raphson, velocities and
+    accelerations by least squares over the whole (consistent, rank 63) system, and the
+    multipliers the minimum-norm solution of Phi_q^T lambda = g - M qdd (63 equations in 67
+    unknowns), all by SVD; the results from the multipliers by ``frame_results``."""
+    fac = factors_for(model, d)
+    q = model.forward_kinematics(d.angles, d.knee_point, d.knee_x, d.knee_y)
+    phi, jac = position_terms(model, q, d, fac)
+    for _ in range(25):
+        if np.max(np.abs(phi)) <= POSITION_TOLERANCE:
+            break
+        q = q - _lstsq(jac, phi)
+        phi, jac = position_terms(model, q, d, fac)
+    assert np.max(np.abs(phi)) <= POSITION_TOLERANCE
+    jac = jac.copy()
+    qd = _lstsq(jac, velocity_rhs(model, q, d, fac))
+    qdd = _lstsq(jac, acceleration_rhs(model, q, qd, d, fac))
+    rhs = model.gravity_force - model.mass_matrix @ qdd
+    if load is not None:
+        rhs = rhs + external_generalized_force(model, q, load)
+    lam = _lstsq(jac.T, rhs)
+    assert np.allclose(jac.T @ lam, rhs, atol=1e-9 * max(1.0, float(np.abs(rhs).max())))
+    torques, moments, forces, local, kf, km = frame_results(model, q, lam)
+    return dict(multipliers=lam, joint_torques=torques, joint_moments=moments, reaction_forces=forces,
+                knee_force=kf, knee_moment=km)
+
+
 def test_minimum_norm_multipliers_give_the_same_physics(model, motion):
     """Solving all 67 rows by SVD least squares / minimum norm re-splits the multipliers of the
     4 redundant rows (so the multiplier vectors differ) but every reported quantity - joint
@@ -140,14 +175,14 @@ def test_minimum_norm_multipliers_give_the_same_physics(model, motion):
     q = configuration(model, d)
     load = ExternalLoad("rearfoot", np.array([30.0, 10.0, 650.0]), q.reshape(-1, 3)[5] + [0.02, 0.0, -0.01],
                         np.array([0.0, 0.0, 1.0]))
-    a = InverseDynamicsSolver(model, redundancy="reduced").solve(d, load)
-    b = InverseDynamicsSolver(model, redundancy="minimum_norm").solve(d, load)
-    assert np.max(np.abs(a.multipliers - b.multipliers)) > 1e-3
-    assert np.allclose(a.joint_torques, b.joint_torques, atol=1e-8)
-    assert np.allclose(a.reaction_forces, b.reaction_forces, atol=1e-7)
-    assert np.allclose(a.knee_force, b.knee_force, atol=1e-7)
-    assert np.allclose(a.knee_moment, b.knee_moment, atol=1e-7)
-    assert np.linalg.norm(b.multipliers) < np.linalg.norm(a.multipliers)
+    a = InverseDynamicsSolver(model).solve(d, load)
+    b = _minimum_norm_frame(model, d, load)
+    assert np.max(np.abs(a.multipliers - b["multipliers"])) > 1e-3
+    assert np.allclose(a.joint_torques, b["joint_torques"], atol=1e-8)
+    assert np.allclose(a.reaction_forces, b["reaction_forces"], atol=1e-7)
+    assert np.allclose(a.knee_force, b["knee_force"], atol=1e-7)
+    assert np.allclose(a.knee_moment, b["knee_moment"], atol=1e-7)
+    assert np.linalg.norm(b["multipliers"]) < np.linalg.norm(a.multipliers)
 
 
 def test_streaming_and_batch_paths_agree(right_model):
@@ -165,10 +200,12 @@ def test_streaming_and_batch_paths_agree(right_model):
 
 
 def test_batch_minimum_norm_equals_reduced(right_model):
-    """The whole-trial path with minimum-norm multipliers gives the reduced path's moments."""
+    """The whole-trial path (63 independent rows) gives, frame by frame, the moments and reaction
+    forces of the minimum-norm multipliers of all 67 rows."""
     trial = synthetic_walk(right_model, cycles=1, rate_hz=25.0)
     a = inverse_dynamics_trial(right_model, trial.time_s, trial.drivers, trial.loads)
-    b = inverse_dynamics_trial(right_model, trial.time_s, trial.drivers, trial.loads, redundancy="minimum_norm")
-    assert np.allclose(a.joint_moments, b.joint_moments, atol=1e-7)
-    assert np.allclose(a.reaction_forces, b.reaction_forces, atol=1e-6)
+    for k in range(len(trial.time_s)):
+        b = _minimum_norm_frame(right_model, trial.drivers.at(k), trial.loads[k])
+        assert np.allclose(a.joint_moments[k], b["joint_moments"], atol=1e-7), k
+        assert np.allclose(a.reaction_forces[k], b["reaction_forces"], atol=1e-6), k
     assert np.array_equal(trial.drivers.at(3).angles, trial.drivers.angles[3])

@@ -27,12 +27,7 @@ from .kinematics import (
     MAX_ITERATIONS,
     POSITION_TOLERANCE,
     DriverSample,
-    Workspace,
-    acceleration_rhs,
     check_driver_sample,
-    factors_for,
-    solve_position,
-    velocity_rhs,
 )
 from .kernels import rows as row_kernels
 from .kernels import solve as solve_kernels
@@ -167,31 +162,25 @@ def _frame_work(model: LegFootModel) -> tuple:
 class InverseDynamicsSolver:
     """Per-frame inverse dynamics of one model (streaming path).
 
-    ``redundancy="reduced"`` (the default) solves a frame in one compiled call
-    (``kernels.solve.frame``); ``"minimum_norm"`` takes the multipliers of all 67 rows by
-    least squares (Python steps, for comparison). The first guess of the position analysis is
-    the closed-form forward kinematics of the drivers (``warm_start="forward_kinematics"``, exact
-    up to rounding, so no Newton step is needed) or the previous frame's solution extrapolated,
-    q + qd·dt + qdd·dt²/2 (``"previous"``, the default), which falls back to forward kinematics
-    when it does not converge.
+    A frame is solved in one compiled call (``kernels.solve.frame``). The first guess of the
+    position analysis is the closed-form forward kinematics of the drivers
+    (``warm_start="forward_kinematics"``, exact up to rounding, so no Newton step is needed) or
+    the previous frame's solution extrapolated, q + qd·dt + qdd·dt²/2 (``"previous"``, the
+    default), which falls back to forward kinematics when it does not converge.
     """
 
-    def __init__(self, model: LegFootModel, *, redundancy: str = "reduced",
-                 tolerance: float = POSITION_TOLERANCE, warm_start: str = "previous") -> None:
+    def __init__(self, model: LegFootModel, *, tolerance: float = POSITION_TOLERANCE,
+                 warm_start: str = "previous") -> None:
         if warm_start not in ("previous", "forward_kinematics"):
             raise ValueError(f"warm_start: expected 'previous' or 'forward_kinematics', got {warm_start!r}")
-        if redundancy not in ("reduced", "minimum_norm"):
-            raise ValueError(f"redundancy: expected 'reduced' or 'minimum_norm', got {redundancy!r}")
         self.warm_start = warm_start
         self.model = model
-        self.redundancy = redundancy
         self.tolerance = tolerance
         self._q: Array | None = None
         self._qd = np.zeros(N_COORDINATES)
         self._qdd = np.zeros(N_COORDINATES)
         self._guess = np.empty(N_COORDINATES)
         self._time: float | None = None
-        self._work = Workspace(model)
         self._frame_work = _frame_work(model)
         self.frames_solved = 0
         self.restarts = 0
@@ -214,8 +203,6 @@ class InverseDynamicsSolver:
 
     def solve(self, drivers: DriverSample, load: ExternalLoad | None = None, *,
               time_s: float | None = None, frame: int | None = None) -> FrameResult:
-        if self.redundancy != "reduced":
-            return self._solve_minimum_norm(drivers, load, time_s, frame)
         d, m = drivers, self.model
         slots = _load_slots(load)
         force, point, moment = (_ZERO3, _ZERO3, _ZERO3) if load is None else (
@@ -246,28 +233,6 @@ class InverseDynamicsSolver:
         self.frames_solved += 1
         return FrameResult(q, qd, qdd, lam, angles, torques, moments, forces, local, kf, km, residual, iterations)
 
-    def _solve_minimum_norm(self, drivers: DriverSample, load: ExternalLoad | None, time_s: float | None,
-                            frame: int | None) -> FrameResult:
-        """The multipliers of all 67 rows by the SVD pseudo-inverse (Apollo's eq. 4.10)."""
-        m = self.model
-        guess = m.forward_kinematics(drivers.angles, drivers.knee_point, drivers.knee_x, drivers.knee_y)
-        w = self._work
-        factors = factors_for(m, drivers, w.factors, frame)
-        pos, system = solve_position(m, guess, drivers, tolerance=self.tolerance, redundancy="minimum_norm",
-                                     frame=frame, factors=factors, work=w)
-        q = pos.q
-        qd = system.solve(velocity_rhs(m, q, drivers, factors, w))
-        qdd = system.solve(acceleration_rhs(m, q, qd, drivers, factors, w))
-        rhs = m.gravity_force - m.mass_matrix @ qdd
-        if load is not None:
-            rhs = rhs + external_generalized_force(m, q, load)
-        lam = system.solve_transposed(rhs)
-        torques, moments, forces, local, kf, km = frame_results(m, q, lam)
-        self._q, self._qd, self._qdd, self._time = q, qd, qdd, time_s
-        self.frames_solved += 1
-        return FrameResult(q, qd, qdd, lam, m.joint_angles(q), torques, moments, forces, local, kf, km,
-                           pos.residual, pos.iterations)
-
 
 @dataclass
 class TrialResult:
@@ -290,7 +255,7 @@ class TrialResult:
 
 def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSample,
                            loads: list[ExternalLoad | None] | None = None, *,
-                           tolerance: float = POSITION_TOLERANCE, redundancy: str = "reduced") -> TrialResult:
+                           tolerance: float = POSITION_TOLERANCE) -> TrialResult:
     """Whole-trial inverse dynamics (batch path): driver arrays over N frames (leading axis of
     every ``DriverSample`` field) and one optional load per frame.
 
@@ -298,8 +263,6 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
     over the frames (``kernels.solve.frames``): each frame starts from the closed-form forward
     kinematics of its drivers, so frames are independent and a failed frame names itself.
     Memory scales with the trial (the outputs; the work arrays are one frame's)."""
-    if redundancy != "reduced":
-        return _trial_frame_by_frame(model, time_s, drivers, loads, tolerance, redundancy)
     m = model
     time_s = np.asarray(time_s, dtype=float)
     n = time_s.shape[0]
@@ -342,22 +305,3 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
         _raise_for(int(status[k]), drivers.at(k), k, int(out.iterations[k]), float(out.residual[k]),
                    float(deviation[k]), tolerance)
     return out
-
-
-def _trial_frame_by_frame(model: LegFootModel, time_s: Array, drivers: DriverSample,
-                          loads: list[ExternalLoad | None] | None, tolerance: float, redundancy: str) -> TrialResult:
-    """The per-frame solver over a trial (used for ``redundancy="minimum_norm"``)."""
-    time_s = np.asarray(time_s, dtype=float)
-    n = time_s.shape[0]
-    if loads is not None and len(loads) != n:
-        raise InvalidForceError(f"loads: expected one entry per frame ({n}), got {len(loads)}")
-    solver = InverseDynamicsSolver(model, redundancy=redundancy, tolerance=tolerance, warm_start="forward_kinematics")
-    frames = [solver.solve(drivers.at(k), None if loads is None else loads[k], time_s=float(time_s[k]), frame=k)
-              for k in range(n)]
-
-    def stack(name: str) -> Array:
-        return np.array([getattr(r, name) for r in frames])
-
-    return TrialResult(time_s, stack("q"), stack("qd"), stack("qdd"), stack("joint_angles"), stack("joint_torques"),
-                       stack("joint_moments"), stack("reaction_forces"), stack("reaction_forces_local"),
-                       stack("knee_force"), stack("knee_moment"), stack("residual"), stack("iterations"))

@@ -160,51 +160,39 @@ class LinearizedSystem:
     """The constraint Jacobian at a solved configuration, factorized once and reused for the
     velocity, acceleration and multiplier solves of that frame.
 
-    ``redundancy="reduced"``: LU of the 63 independent rows (the 4 redundant rows get zero
-    multipliers). ``"minimum_norm"``: SVD pseudo-inverse of all 67 rows (least squares,
-    minimum-norm multipliers, as Apollo's eq. 4.10).
+    LU of the 63 independent rows (the 4 redundant rows get zero multipliers).
     """
 
-    def __init__(self, model: LegFootModel, jac: Array, redundancy: str = "reduced") -> None:
+    def __init__(self, model: LegFootModel, jac: Array) -> None:
         self.model = model
-        self.redundancy = redundancy
         n = model.n_independent
-        if redundancy == "reduced":
-            from scipy.linalg import lapack  # here, not at import: scipy.linalg costs 0.2 s of a process run
+        from scipy.linalg import lapack  # here, not at import: scipy.linalg costs 0.2 s of a process run
 
-            # factor J^T: the transpose of the C-ordered rows is Fortran-ordered, so LAPACK
-            # works in place without a copy; J x = b is then the transposed solve.
-            self.lu, self.piv, info = lapack.dgetrf(jac[:n].T, overwrite_a=1)
-            if info > 0:
-                raise SingularConfigurationError(f"constraint Jacobian is singular (pivot {info})")
-        elif redundancy == "minimum_norm":
-            self.pinv = np.linalg.pinv(jac, rcond=1e-10)
-        else:
-            raise ValueError(f"redundancy: expected 'reduced' or 'minimum_norm', got {redundancy!r}")
+        # factor J^T: the transpose of the C-ordered rows is Fortran-ordered, so LAPACK
+        # works in place without a copy; J x = b is then the transposed solve.
+        self.lu, self.piv, info = lapack.dgetrf(jac[:n].T, overwrite_a=1)
+        if info > 0:
+            raise SingularConfigurationError(f"constraint Jacobian is singular (pivot {info})")
 
     def solve(self, rhs: Array) -> Array:
         """x with Phi_q x = rhs (rhs over all 67 rows)."""
-        if self.redundancy == "reduced":
-            from scipy.linalg import lapack
+        from scipy.linalg import lapack
 
-            x, _ = lapack.dgetrs(self.lu, self.piv, rhs[: self.model.n_independent], trans=1)
-            return x
-        return self.pinv @ rhs
+        x, _ = lapack.dgetrs(self.lu, self.piv, rhs[: self.model.n_independent], trans=1)
+        return x
 
     def solve_transposed(self, rhs: Array) -> Array:
         """lambda (67) with Phi_q^T lambda = rhs (63)."""
-        if self.redundancy == "reduced":
-            from scipy.linalg import lapack
+        from scipy.linalg import lapack
 
-            lam = np.zeros(self.model.n_equations)
-            lam[: self.model.n_independent], _ = lapack.dgetrs(self.lu, self.piv, rhs, trans=0)
-            return lam
-        return self.pinv.T @ rhs
+        lam = np.zeros(self.model.n_equations)
+        lam[: self.model.n_independent], _ = lapack.dgetrs(self.lu, self.piv, rhs, trans=0)
+        return lam
 
 
 def solve_position(model: LegFootModel, q_guess: Array, d: DriverSample, *,
                    tolerance: float = POSITION_TOLERANCE, max_iterations: int = MAX_ITERATIONS,
-                   redundancy: str = "reduced", frame: int | None = None,
+                   frame: int | None = None,
                    factors: FrameFactors | None = None, work: Workspace | None = None
                    ) -> tuple[PositionSolution, LinearizedSystem]:
     """Newton-Raphson on Phi(q, t) = 0 (eq. 4.5) from ``q_guess``.
@@ -219,7 +207,7 @@ def solve_position(model: LegFootModel, q_guess: Array, d: DriverSample, *,
     for it in range(max_iterations + 1):
         phi, jac = position_terms(model, q, d, factors, work)
         residual = float(np.max(np.abs(phi)))
-        system = LinearizedSystem(model, jac, redundancy)
+        system = LinearizedSystem(model, jac)
         if residual <= tolerance:
             return PositionSolution(q, it, residual), system
         if not np.isfinite(residual) or it == max_iterations:

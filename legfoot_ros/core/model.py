@@ -24,10 +24,10 @@ Equations (67 rows, rank 63, so 13 degrees of freedom once the 16 driver rows ar
   all six components of the orthonormal v7, v8 (3 equations for 3 rotational DOF too many).
 
 The solver works on the first 63 rows (square, full rank: LU), which is one exact solution of
-the full redundant system; ``redundancy="minimum_norm"`` solves all 67 rows by SVD least
-squares / minimum norm instead. Every reported physical quantity (joint torques, reaction
-forces, knee wrench) is the same either way (a test checks it): the redundant rows only
-re-split workless internal multipliers.
+the full redundant system. Every reported physical quantity (joint torques, reaction forces,
+knee wrench) is the same as with the minimum-norm multipliers of all 67 rows (SVD least
+squares; a test computes them and checks it): the redundant rows only re-split workless
+internal multipliers.
 
 Joint-angle drivers are true joint coordinates (MODEL-NOTES 2, 4, 13): each is the rotation
 angle phi about the joint axis a from a unit vector u of the proximal body to a vector w of the
