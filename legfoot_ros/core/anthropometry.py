@@ -292,16 +292,15 @@ def scale_subject(mass_kg: float, height_m: float, foot_length_m: float, side: s
                    -math.cos(6 * _DEG) * math.cos(8 * _DEG), -math.sin(8 * _DEG)])
     x_midfoot = _unit(p3 - p4)
     z_leg = _unit(p9 - p8)
+    v3 = _unit(np.cross(v4, x_midfoot))   # z_MFFF2 = v_midtarsal x x_MFFF2 (MODEL-NOTES 14)
     vectors = {
-        "v1": v1, "v2": v1.copy(),
-        "v3": _unit(np.cross(v4, x_midfoot)),   # z_MFFF2 = v_midtarsal x x_MFFF2 (MODEL-NOTES 14)
+        "v1": v1, "v2": v1.copy(), "v3": v3,
         "v4": v4, "v5": _unit(v5), "v6": _unit(v6),
         "v7": np.array([1.0, 0.0, 0.0]), "v8": np.array([0.0, 1.0, 0.0]),
         "v9": _unit(np.cross(v1, _unit(p1 - p2))),  # z_Toes = v_MTP x x_Toes
         "v10": _unit(np.cross(v1, x_midfoot)),      # z_MFFF1 = v_MTP x x_MFFF1
-        "v11": None, "v12": _unit(np.cross(z_leg, v6)),
+        "v11": _unit(np.cross(v3, x_midfoot)), "v12": _unit(np.cross(z_leg, v6)),
     }
-    vectors["v11"] = _unit(np.cross(vectors["v3"], x_midfoot))
 
     seg = segments
     half = lambda s: (seg[s].mass_kg / 2.0, seg[s].inertia_kgm2 / 2.0)  # noqa: E731

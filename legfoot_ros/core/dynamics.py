@@ -147,7 +147,7 @@ def _raise_for(status: int, d: DriverSample, frame: int | None, iterations: int,
         raise InvalidForceError(f"load{where}: expected finite force, point and free moment")
 
 
-def _load_slots(load: ExternalLoad | None) -> Array:
+def _load_slots(load: ExternalLoad | None) -> NDArray[np.intp]:
     if load is None:
         return _NO_LOAD
     try:
@@ -331,7 +331,8 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
                       np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.zeros(n, dtype=np.int64))
     lam = np.empty((n, m.n_equations))
     status, deviation = np.zeros(n, dtype=np.int64), np.zeros(n)
-    solved = solve_kernels.frames(
+    # mypy counts a starred argument of unknown length as filling every parameter
+    solved = solve_kernels.frames(  # type: ignore[call-arg]
         *fields.values(), m.solve_args, body_slots, body_index, force, point, moment, tolerance, MAX_ITERATIONS,
         KNEE_ORTHONORMAL_TOLERANCE, _frame_work(m),
         (out.q, out.qd, out.qdd, lam, out.reaction_forces, out.reaction_forces_local, out.knee_force,

@@ -415,11 +415,11 @@ def _warnings(check: EventCheck, source: str) -> list[InputWarning]:
                                           + "; ".join(f.describe() for f in items)))
     excluded = [s for side in sorted(check.strides) for s in check.strides[side] if s.excluded]
     for code in dict.fromkeys(s.excluded for s in excluded):
-        items = [s for s in excluded if s.excluded == code]
-        out.append(InputWarning(code, f"{where}{len(items)} stride{'s' if len(items) != 1 else ''} excluded from the "
-                                      "means and curves: " +
+        strides = [s for s in excluded if s.excluded == code]
+        out.append(InputWarning(code, f"{where}{len(strides)} stride{'s' if len(strides) != 1 else ''} excluded from "
+                                      "the means and curves: " +
                                       "; ".join(f"{s.side} {s.start_s:.3f}-{s.end_s:.3f} s: {check.reason(s)}"
-                                                for s in items)))
+                                                for s in strides)))
     return out
 
 

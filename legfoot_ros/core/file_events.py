@@ -109,8 +109,7 @@ def label_lists(spec: Mapping[str, object] | None, where: str) -> dict[str, tupl
         if kind is None:
             raise EventLabelError(f"{where}: event kind {key!r}: expected IC, TO or ignore")
         items = [value] if isinstance(value, str) else value
-        ok = isinstance(items, (list, tuple)) and bool(items)
-        if not ok or not all(isinstance(x, str) and x.strip() for x in items):
+        if not isinstance(items, (list, tuple)) or not items or not all(isinstance(x, str) and x.strip() for x in items):
             raise EventLabelError(f"{where}: {key}: expected a label or a list of labels, got {value!r}")
         out[kind] = out.get(kind, ()) + tuple(x.strip() for x in items)
     return out

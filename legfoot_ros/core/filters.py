@@ -444,9 +444,9 @@ class CausalButterworth:
             return np.empty((0, self.n_channels))
         finite = np.isfinite(x)
         if finite.all():
-            start = ~self._active
-            if start.any():
-                self._state[:, start, :] = self._zi_unit[:, None, :] * x[0, start][None, :, None]
+            starting = ~self._active
+            if starting.any():
+                self._state[:, starting, :] = self._zi_unit[:, None, :] * x[0, starting][None, :, None]
             y = dsp.sosfilt(self.sos, x, self._state)  # in place: the kernel's state is this array
             self._active[...] = True
             self._in_gap[...] = False

@@ -753,11 +753,12 @@ def assign_plates(
         cop = np.ascontiguousarray(plate.cop_m, dtype=float)
         dist, on = [], []
         for i in range(ns):
-            d = _distances(*hulls[i], cop, frames)
+            hull, count = hulls[i]
+            d = _distances(hull, count, cop, frames)
             pl = planted[i][frames]
             ov = np.zeros(frames.size)
             if pl.any():
-                ov[pl] = _overlaps(*hulls[i], plate_poly, frames[pl])
+                ov[pl] = _overlaps(hull, count, plate_poly, frames[pl])
             on.append((pl & ((ov >= min_overlap) | (d <= max_cop_distance_m))).tolist())
             dist.append(d.tolist())
         decided = _decide(sides, dist, on, max_cop_distance_m, release_distance_m)

@@ -579,12 +579,12 @@ def segment_lengths(positions: PositionsLike | Calibration) -> SegmentLengths:
     foot length it measured) and P9 -> P8."""
     if isinstance(positions, Calibration):
         pts = positions.anthropometry.points
-        leg = float(np.linalg.norm(pts["P9"] - pts["P8"]))
+        leg_m = float(np.linalg.norm(pts["P9"] - pts["P8"]))
         measured = [s for s in positions.measured if s.startswith("foot length")]
         if measured:
-            return SegmentLengths(positions.anthropometry.subject.foot_length_m, measured[0], leg)
-        foot = float(np.linalg.norm(pts["P3"] - pts["P6"])) / HEEL_TO_MTP_FRACTION
-        return SegmentLengths(foot, f"calcaneus P6 to MTP centre P3 / {HEEL_TO_MTP_FRACTION}", leg)
+            return SegmentLengths(positions.anthropometry.subject.foot_length_m, measured[0], leg_m)
+        foot_m = float(np.linalg.norm(pts["P3"] - pts["P6"])) / HEEL_TO_MTP_FRACTION
+        return SegmentLengths(foot_m, f"calcaneus P6 to MTP centre P3 / {HEEL_TO_MTP_FRACTION}", leg_m)
     p, _ = _as_positions(positions)
     foot, how = None, "no heel and toe markers"
     if "M9" in p and "M1" in p:
@@ -798,8 +798,8 @@ def _trial_reference(p: dict[str, Array], n: int, side: str | None) -> RigidRefe
         offsets, _ = _lateral_offsets(p, n)
         for med, lat, d in offsets.values():
             ok = np.isfinite(d)
-            median = float(np.median(d[ok])) if ok.any() else 0.0
-            s = math.copysign(1.0, median) if abs(median) > PAIR_MIN_OFFSET_M else 0.0
+            median_offset = float(np.median(d[ok])) if ok.any() else 0.0
+            s = math.copysign(1.0, median_offset) if abs(median_offset) > PAIR_MIN_OFFSET_M else 0.0
             pairs.append((PROTOCOL_MARKERS.index(med), PROTOCOL_MARKERS.index(lat), s))
     return _build_reference(shapes, pairs)
 

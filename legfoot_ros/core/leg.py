@@ -380,6 +380,8 @@ class FilterStage:
         delay (``causal_delays``); False: the causal stage uncompensated (for comparison)."""
         self._plate_delay: DelayLine | None = None
         self._raw_in: deque[tuple[Array, Array]] | None = None
+        self._mf: FixedLagSmoother | CausalButterworth | _Identity
+        self._pf: FixedLagSmoother | CausalButterworth | _Identity
         delay = 0
         if stage == "fixed_lag":
             self._mf = FixedLagSmoother(n_m, rate_hz, marker_cutoff_hz, lag)
@@ -484,6 +486,7 @@ class FilterStage:
         pl = self._pf.step(plate_in)
         delay = self.delay_frames - ahead  # frames between the newest input and the described one
         if self._plate_delay is not None:  # the plates' (shorter) group delay made up to the markers'
+            assert self._raw_in is not None  # kept whenever the plates are delayed
             pl = self._plate_delay.step(pl)
             if len(self._raw_in) > delay:
                 # a plate value unknown as it came in is unknown in the frame it describes (a NaN passes the
@@ -505,7 +508,7 @@ class FilterStage:
         shorter, through the filters for the frames its delay holds). Then a new stream starts
         at the next ``push`` (frame indices go on)."""
         out: list[FilteredFrame] = []
-        if isinstance(self._mf, FixedLagSmoother) and self._mf.frames_seen:
+        if isinstance(self._mf, FixedLagSmoother) and isinstance(self._pf, FixedLagSmoother) and self._mf.frames_seen:
             lag = self._mf.lag_frames
             mks, pls = self._mf.tail(), self._pf.tail()
             times, screened = list(self._times), list(self._screened)
@@ -735,7 +738,8 @@ class LegProcessor:
         own = np.asarray(own_m, dtype=float).reshape(-1)
         other = np.full(39, np.nan) if other_m is None else np.asarray(other_m, dtype=float).reshape(-1)
         if own.shape != (39,) or other.shape != (39,):
-            raise LegConfigError(f"markers: expected (13, 3) per leg, got {np.shape(own_m)} and {np.shape(other_m)}")
+            raise LegConfigError(f"markers: expected (13, 3) per leg, got {np.shape(own_m)} and "
+                                 f"{() if other_m is None else np.shape(other_m)}")
         step = self.filter_stage.push(time_s, np.concatenate([own, other]), plates)
         # after a step in the frame times (frames lost, or the clock stepped) the filter stage ended its stream
         # there, as the derivatives and rules do now, and started a new one with this frame
@@ -743,7 +747,7 @@ class LegProcessor:
         self._times.append(float(time_s))
         frame = self.frames_in - 1
         markers = step.markers_m  # as screened
-        fault = self._rigid is not None and _rigid_fault(markers[:13], self._rigid_args, self._departures)
+        fault = self._rigid_args is not None and _rigid_fault(markers[:13], self._rigid_args, self._departures)
         self._faults[frame] = fault
         if fault:
             self._recent_faults.append(frame)
@@ -763,6 +767,7 @@ class LegProcessor:
     def _controller_derivatives(self, both: Array) -> None:
         """controller: this leg's markers (of both legs' (26, 3)) through the causal filter, their
         driver row kept for the velocities and accelerations (``_due``)."""
+        assert self._deriv_filter is not None  # called for the controller stage only, which has one
         own = self._deriv_filter.step(both[:13].reshape(-1))
         self._deriv_rows.append(self._drivers_of(own.reshape(13, 3)))
 
@@ -883,7 +888,7 @@ class LegProcessor:
             mk = mk.reshape(n, 2, 13, 3)
             pf, _ = zero_phase(pin, self.rate_hz, o.force_cutoff_hz)
             self._trial_frames += n
-            raw = np.array([self._rigid is not None and _rigid_fault(own[k], self._rigid_args, self._departures)
+            raw = np.array([self._rigid_args is not None and _rigid_fault(own[k], self._rigid_args, self._departures)
                             for k in range(n)], dtype=bool)
             ahead = iter(np.flatnonzero(raw).tolist() + [n + self._fault_support + 1])
             nxt = next(ahead)
@@ -939,6 +944,7 @@ class LegProcessor:
         if any(e.row is None for e in rows):
             quality |= QUALITY_MISSING_MARKERS
         elif kind == _NEWEST:
+            assert cur.row is not None  # no row is missing here
             drivers, known = self._newest_drivers(cur.row)
             if not known:  # right after a (re)start: the causal rows' window is not full yet
                 quality |= QUALITY_SETTLING
@@ -950,6 +956,7 @@ class LegProcessor:
             vel, acc, omega, alpha = np.empty(19), np.empty(19), np.empty(3), np.empty(3)
             stream_kernels.window_derivatives(r, kind, h, vel, acc, omega, alpha)
             row = cur.row
+            assert row is not None  # no row is missing here
             drivers = DriverSample(row[:7].copy(), vel[:7], acc[:7], row[7:10].copy(), vel[7:10], acc[7:10],
                                    row[10:19:3].copy(), row[11:19:3].copy(), omega, alpha)
         # a marker fault as the frame came in, or left in the filtered frame: the filter spreads a swap over
@@ -960,7 +967,7 @@ class LegProcessor:
             quality |= QUALITY_SETTLING
         if cur.raw_fault:
             quality |= QUALITY_RIGID_FAULT
-        elif (self._rigid is not None and self.stage not in ("none", "controller")
+        elif (self._rigid_args is not None and self.stage not in ("none", "controller")
               and any(abs(f - cur.frame) <= self._fault_support for f in self._recent_faults)
               and _rigid_fault(cur.own, self._rigid_args, self._departures)):
             quality |= QUALITY_RIGID_FAULT

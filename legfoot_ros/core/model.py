@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -194,8 +194,8 @@ class LegFootModel:
             b.dot_row(f"{body}.angle_ru", "rigid", seg, (u,))
             b.dot_row(f"{body}.angle_rv", "rigid", seg, (v,))
         # P7 fixed in the rear-foot: P7 = P6 + c1 (P5 - P6) + c2 v4 + c3 v5
-        x = np.column_stack([ref["P5"] - ref["P6"], ref["v4"], ref["v5"]])
-        c = np.linalg.solve(x, ref["P7"] - ref["P6"])
+        p7_basis = np.column_stack([ref["P5"] - ref["P6"], ref["v4"], ref["v5"]])
+        c = np.linalg.solve(p7_basis, ref["P7"] - ref["P6"])
         b.linear_rows("rearfoot.P7_in_body", "rigid",
                       [("P7", 1.0), ("P6", -(1.0 - c[0])), ("P5", -c[0]), ("v4", -c[1]), ("v5", -c[2])])
         # explicit joints
@@ -213,7 +213,6 @@ class LegFootModel:
         self.n_scleronomic_independent = len(b.rows)
 
         # angle drivers: Phi = S * F_cos - C * F_sin; factor index 1+k -> S_k, 8+k -> -C_k
-        v = lambda e: b.value(e)  # noqa: E731
         l34 = float(np.linalg.norm(ref["P3"] - ref["P4"]))
         l56 = float(np.linalg.norm(ref["P5"] - ref["P6"]))
         l89 = float(np.linalg.norm(ref["P9"] - ref["P8"]))
@@ -222,7 +221,8 @@ class LegFootModel:
         n56 = math.sqrt(1.0 - c56 * c56)
         n45 = math.sqrt(1.0 - c45 * c45)
         e = b.expr
-        spec = {
+        # (cos dots, sin triples, scale), or ("tri", cos triples, sin dots, scale)
+        spec: dict[str, tuple[Any, ...]] = {
             "mtp_flexion": ([(1.0, e("v10"), e("v9"))], [(1.0, e("v10"), e("v9"), e("v1"))], 1.0),
             "midtarsal_flexion": ([(1.0, e("P5", "P6"), e("v3"))], [(1.0, e("P5", "P6"), e("v3"), e("v4"))], l56),
             "midtarsal_abduction": ([(1.0, e("v4"), e("P3", "P4"))], [(1.0, e("v4"), e("P3", "P4"), e("v3"))], l34),
@@ -232,7 +232,6 @@ class LegFootModel:
                                         [(1.0, e("v6"), e("v5"), e("v4"))], n56 * n45),
             "leg_rotation": ([(l89, e("v7"), e("v12"))], [(1.0, e("v7"), e("v12"), e("P8", "P9"))], l89),
         }
-        del v
         self.rows_angle_drivers = []
         for k, name in enumerate(DOF_NAMES):
             s = spec[name]
@@ -315,9 +314,9 @@ class LegFootModel:
         # c = |(F_cos, F_sin)| at the reference pose: the constant of c·sin(theta - phi). It
         # equals |u_p||w_p||a| for the projections of u, w normal to a, which the constraints
         # keep constant (for orthogonal u, a it is the product of the lengths given above).
-        e = self.vector_expressions(self.q_reference)
-        dots = np.einsum("...i,...i->...", e[self.dot_i], e[self.dot_j])
-        tris = _triple(e[self.tri_i], e[self.tri_j], e[self.tri_l])
+        ref_vectors = self.vector_expressions(self.q_reference)
+        dots = np.einsum("...i,...i->...", ref_vectors[self.dot_i], ref_vectors[self.dot_j])
+        tris = _triple(ref_vectors[self.tri_i], ref_vectors[self.tri_j], ref_vectors[self.tri_l])
         self.driver_scale = np.hypot(dots @ self._cos_from_dots + tris @ self._cos_from_tris,
                                      dots @ self._sin_from_dots + tris @ self._sin_from_tris)
 
@@ -365,8 +364,8 @@ class LegFootModel:
         """Maps q (or its derivatives) to each body's centre of mass (bodies x 3 x 63)."""
         for k, name in enumerate(names):
             ri, rj, u, v = BODY_STRUCTURE[name]
-            for w, s in zip(self.body_com_coeffs[name], (ri, rj, u, v)):
-                self.com_matrix[k, :, 3 * _S[s]:3 * _S[s] + 3] += w * np.eye(3)
+            for w, point in zip(self.body_com_coeffs[name], (ri, rj, u, v)):
+                self.com_matrix[k, :, 3 * _S[point]:3 * _S[point] + 3] += w * np.eye(3)
         self.body_masses = np.array([self.body_mass[n] for n in names])
 
     def _build_frames(self, ref: dict[str, Array]) -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -179,9 +180,10 @@ def check_subjects(subjects: Sequence[tuple[str, float, float]], *, allow_mixed:
     for what, unit, idx, limit in (("mass", "kg", 1, MAX_MASS_FACTOR), ("height", "m", 2, MAX_HEIGHT_FACTOR)):
         lo = min(subjects, key=lambda s: s[idx])
         hi = max(subjects, key=lambda s: s[idx])
-        if lo[idx] > 0 and hi[idx] / lo[idx] > limit:
-            found.append(f"the control subjects' {what} differs by {hi[idx] / lo[idx]:.2f}x ({lo[idx]:g} {unit}: "
-                         f"{lo[0]}; {hi[idx]:g} {unit}: {hi[0]}), more than {limit:g}x")
+        lo_v, hi_v = cast(float, lo[idx]), cast(float, hi[idx])  # idx is 1 or 2: a number
+        if lo_v > 0 and hi_v / lo_v > limit:
+            found.append(f"the control subjects' {what} differs by {hi_v / lo_v:.2f}x ({lo_v:g} {unit}: "
+                         f"{lo[0]}; {hi_v:g} {unit}: {hi[0]}), more than {limit:g}x")
     if found and not allow_mixed:
         raise MixedSubjectsError("; ".join(found) + ": a band pools one group of subjects (children and adults "
                                  "walk differently); give --allow-mixed to pool them anyway")

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from collections.abc import Callable, Sequence
-from typing import Final
+from typing import Final, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -193,7 +193,8 @@ def apply_marker_map(markers: MarkerData, mmap: MarkerMap, side: str, *,
         if src.kind == "label":
             positions[m] = get(src.labels[0], markers, m).copy()
         elif src.kind == "combination":
-            positions[m] = sum(w * get(lab, markers, m) for w, lab in zip(src.weights, src.labels))
+            # a weighted sum of marker arrays (weights and labels are never empty)
+            positions[m] = cast(Array, sum(w * get(lab, markers, m) for w, lab in zip(src.weights, src.labels)))
         elif src.kind == "static_cluster":
             local = _static_offset(mmap, side, m, src, static, get)
             if local is None:

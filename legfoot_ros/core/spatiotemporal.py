@@ -289,10 +289,10 @@ def _side(t: Array, side: str, heels: Mapping[str, Array | None], events: Sequen
     if not own_strides:
         n_ic = sum(1 for e in events if e.side == side and e.kind == IC)
         codes = ", ".join(dict.fromkeys(s.excluded for s, _ in excluded))
-        why = (f"all {len(excluded)} {side} strides are excluded from the means ({codes})"
-               if excluded else f"no {side} strides (an IC, a TO and the next IC of the {side} foot; "
-                                f"{n_ic} {side} IC in the events)")
-        return SideParameters(side, [], [], why, excluded)
+        no_strides = (f"all {len(excluded)} {side} strides are excluded from the means ({codes})"
+                      if excluded else f"no {side} strides (an IC, a TO and the next IC of the {side} foot; "
+                                       f"{n_ic} {side} IC in the events)")
+        return SideParameters(side, [], [], no_strides, excluded)
     heel = heels.get(side)
     oheel = heels.get(other)
     o_ic = sorted(e.time_s for e in events if e.side == other and e.kind == IC)
@@ -318,8 +318,9 @@ def _side(t: Array, side: str, heels: Mapping[str, Array | None], events: Sequen
         else:
             a, why_a = pos(heel, side, "IC", s.start_s)
             b, why_b = pos(heel, side, "IC", s.end_s)
-            if why_a or why_b:
-                notes["stride_length_m"] = why_a or why_b  # type: ignore[assignment]
+            why_ab = why_a or why_b
+            if why_ab:
+                notes["stride_length_m"] = why_ab
             else:
                 length = float((b - a) @ prog)
         if "stride_length_m" in notes:
@@ -367,7 +368,7 @@ def _side(t: Array, side: str, heels: Mapping[str, Array | None], events: Sequen
             hx, wx = pos(heel, side, "IC", ic)
             hc, wc = pos(oheel, other, "IC", cic)
             why = wx or wc
-            if why is None:
+            if why is None and prog is not None:  # why is None only with a progression direction
                 d = hx - hc
                 left = np.array([-prog[1], prog[0], 0.0])  # z × p: the subject's left
                 length = float(d @ prog)
