@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -182,7 +182,7 @@ class Anthropometry:
                 return b
         raise KeyError(f"no body named {name!r}; bodies are {[b.name for b in self.bodies]}")
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready description (units in the key names)."""
         s = self.subject
         return {

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +40,9 @@ from .anthropometry import TALUS_LINK, Anthropometry, Body, Segment, Subject, sc
 from .conventions import side_sign
 from .errors import LegfootError
 from .protocol import ProtocolMarkers, segment_frames
+
+if TYPE_CHECKING:
+    from .guards import InputWarning  # guards imports this module
 
 Array = NDArray[np.float64]
 
@@ -82,7 +86,7 @@ class Calibration:
     """Where the joint angles are zero: ``ANGLE_ZERO_POSE`` (the reference pose, a static trial)
     or ``ANGLE_ZERO_FRAMES`` (adjacent segments' marker frames aligned: no static trial)."""
 
-    warnings: list = field(default_factory=list)
+    warnings: list[InputWarning] = field(default_factory=list)
     """``guards.InputWarning`` findings about the inputs the calibration was made from."""
 
     @property
@@ -94,7 +98,7 @@ class Calibration:
         return {m: float(p[2]) for m, p in self.reference_markers_m.items()
                 if m in ("M1", "M2", "M3", "M4", "M5", "M6", "M9") and np.all(np.isfinite(p))}
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """A JSON/YAML-ready record: subject, geometry, and what was measured vs. assumed."""
         return {
             "subject": self.anthropometry.to_dict()["subject"],

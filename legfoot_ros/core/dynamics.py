@@ -17,6 +17,7 @@ and external forces. In M qdd + Phi_q^T lambda = g the constraint forces are -Ph
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -156,7 +157,7 @@ def _load_slots(load: ExternalLoad | None) -> NDArray[np.intp]:
         raise InvalidForceError(f"body: expected one of {sorted(LOADABLE_BODIES)}, got {load.body!r}") from None
 
 
-def _frame_work(model: LegFootModel) -> tuple:
+def _frame_work(model: LegFootModel) -> tuple[NDArray[Any], ...]:
     """Preallocated work arrays of ``kernels.solve.frame``."""
     ne, n = model.n_equations, model.n_independent
     return (np.empty((3, 1 + 2 * N_ANGLE_DRIVERS)), np.empty((3, 9)), np.empty(ne), np.empty((ne, N_COORDINATES)),

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Final, Mapping, Sequence
+from typing import Any, Callable, Final, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -116,7 +116,7 @@ class EventFinding:
         label = f" {e.label!r}" if e.label else ""
         return f"{e.side} {e.kind}{label} ({e.source}) at {e.time_s:.3f} s: {self.reason}"
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         e = self.event
         return {"side": e.side, "kind": e.kind, "time_s": e.time_s, "source": e.source, "label": e.label or None,
                 "code": self.code, "reason": self.reason, "dropped": self.dropped}
@@ -156,7 +156,7 @@ class EventCheck:
         """Why ``stride`` is excluded ('' when it is not)."""
         return self.stride_reasons.get((stride.side, stride.start_s), "") if stride.excluded else ""
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """summary.json ``event_check``."""
         return {
             "stride_time_s": self.stride_time_s,
@@ -285,7 +285,8 @@ def _key(ev: GaitEvent) -> tuple[str, str, float]:
     return ev.side, ev.kind, ev.time_s
 
 
-def _conflicts(own: list[GaitEvent], findings: list[EventFinding], doubt: set, bad, code: str) -> list[GaitEvent]:
+def _conflicts(own: list[GaitEvent], findings: list[EventFinding], doubt: set[tuple[str, str, float]],
+               bad: Callable[[GaitEvent, GaitEvent], str | None], code: str) -> list[GaitEvent]:
     """One pass over a foot's time-ordered events: ``bad(a, b)`` gives why a neighbouring pair
     cannot both be real (None if they can); the less reliable one is dropped (and the pass goes
     on with its neighbours), equally reliable ones are both marked doubtful."""
@@ -383,7 +384,7 @@ def check_events(events: Sequence[GaitEvent], *, time_s: Array | None = None,
     return check
 
 
-def _stride_verdict(s: Stride, tos: list[float], doubt: set, period: float | None) -> tuple[str, str]:
+def _stride_verdict(s: Stride, tos: list[float], doubt: set[tuple[str, str, float]], period: float | None) -> tuple[str, str]:
     """(``Stride.excluded`` code, why) of one stride ('', '' when it counts)."""
     doubtful = [f"{k} at {t:.3f} s" for k, t in ((IC, s.start_s), (TO, s.toe_off_s), (IC, s.end_s))
                 if (s.side, k, t) in doubt]

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field
-from typing import Final, Mapping, Sequence
+from typing import Any, Final, Mapping, Sequence
 
 from .errors import LegfootError
 from .events import IC, TO, GaitEvent, strides
@@ -96,7 +96,7 @@ class EventLabels:
                 return kind
         return None
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {IC: list(self.ic), TO: list(self.to), IGNORE: list(self.ignore), "from": dict(self.origin)}
 
 
@@ -245,7 +245,7 @@ class EventMatch:
     difference_s: float | None
     agrees: bool | None
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"side": self.side, "kind": self.kind, "label": self.label, "time_s": self.time_s,
                 "detected_time_s": self.detected_time_s, "detected_source": self.detected_source,
                 "difference_s": self.difference_s, "agrees": self.agrees}
@@ -308,14 +308,14 @@ class EventSelection:
     notes: list[str] = field(default_factory=list)
     warnings: list[InputWarning] = field(default_factory=list)
 
-    def selection_dict(self) -> dict:
+    def selection_dict(self) -> dict[str, Any]:
         """summary.json ``event_selection``."""
         return {"mode": self.mode, "sides": dict(self.sides), "labels": self.labels.to_dict(),
                 "file_events_used": sum(1 for e in self.events if e.source == "file"),
                 "file_events_read": len(self.file.events), "unmapped_labels": dict(self.file.unmapped),
                 "ignored_labels": dict(self.file.ignored), "unusable": list(self.file.unusable)}
 
-    def comparison_dict(self) -> dict:
+    def comparison_dict(self) -> dict[str, Any]:
         """summary.json ``event_comparison``."""
         return {"tolerance_s": self.tolerance_s, "window_s": self.window_s,
                 "events": [m.to_dict() for m in self.comparison]}

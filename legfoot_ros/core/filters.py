@@ -245,7 +245,8 @@ def zero_phase_derivatives(x: ArrayLike, rate_hz: float, cutoff_hz: float, order
                            *, padlen: int | None = ..., with_report: Literal[True]
                            ) -> tuple[FloatArray, FloatArray, FloatArray, FilterReport]: ...
 def zero_phase_derivatives(x: ArrayLike, rate_hz: float, cutoff_hz: float, order: int = THESIS_ORDER,
-                           axis: int = 0, *, padlen: int | None = None, with_report: bool = False):
+                           axis: int = 0, *, padlen: int | None = None, with_report: bool = False
+                           ) -> tuple[FloatArray, FloatArray, FloatArray] | tuple[FloatArray, FloatArray, FloatArray, FilterReport]:
     """Zero-phase filtered signal and its first and second time derivatives (u, u/s, u/s²).
 
     The derivatives are those of the filtered signal ``zero_phase`` returns: second-order
@@ -587,7 +588,7 @@ class FixedLagSmoother:
     def step(self, sample: ArrayLike, derivatives: Literal[False] = ...) -> FloatArray: ...
     @overload
     def step(self, sample: ArrayLike, derivatives: Literal[True]) -> tuple[FloatArray, FloatArray, FloatArray]: ...
-    def step(self, sample: ArrayLike, derivatives: bool = False):
+    def step(self, sample: ArrayLike, derivatives: bool = False) -> FloatArray | tuple[FloatArray, FloatArray, FloatArray]:
         """Take frame k (n_channels,), return the estimate for frame k - lag.
 
         With ``derivatives=True`` returns (value u, velocity u/s, acceleration u/s²) at k - lag.
@@ -601,7 +602,7 @@ class FixedLagSmoother:
     @overload
     def process(self, block: ArrayLike, derivatives: Literal[True]
                 ) -> tuple[FloatArray, FloatArray, FloatArray]: ...
-    def process(self, block: ArrayLike, derivatives: bool = False):
+    def process(self, block: ArrayLike, derivatives: bool = False) -> FloatArray | tuple[FloatArray, ...]:
         """``step`` over the rows of a block (m, n_channels); row i is the estimate lag frames back."""
         x = _as_signal(block, "block")
         if x.ndim != 2 or x.shape[1] != self.n_channels:
@@ -615,7 +616,7 @@ class FixedLagSmoother:
     def tail(self, derivatives: Literal[False] = ...) -> FloatArray: ...
     @overload
     def tail(self, derivatives: Literal[True]) -> tuple[FloatArray, FloatArray, FloatArray]: ...
-    def tail(self, derivatives: bool = False):
+    def tail(self, derivatives: bool = False) -> FloatArray | tuple[FloatArray, ...]:
         """Estimates of the last ``lag_frames`` frames, taking the newest sample as the end of
         the signal (as ``zero_phase`` ends a trial); shape (lag, n_channels). Changes nothing."""
         k = self.frames_seen - 1

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Final, Mapping, Sequence
+from typing import TYPE_CHECKING, Callable, Final, Mapping, Sequence
 
 import numpy as np
 from numba import njit
@@ -865,7 +865,8 @@ class PlateOwnership:
         return code, ([i for i in range(self.n_feet) if self._who[i]] if code == self.n_feet else [])
 
 
-def _decide(sides: list[str], dist: list[list[float]], on: list[list[bool]], acquire_m: float, release_m: float):
+def _decide(sides: list[str], dist: list[list[float]], on: list[list[bool]], acquire_m: float, release_m: float
+            ) -> Callable[[int, int], tuple[list[int], list[tuple[int, list[int]]]]]:
     """``PlateOwnership`` over the contact frames of one plate: ``dist[i][r]`` COP distance to
     foot i's polygon and ``on[i][r]`` foot i on the plate at contact frame r. Returns a function
     of a run's contact frames [lo, hi) giving (owner codes per frame, [(r - lo, sharing feet)]);

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Final, NamedTuple, Union
+from typing import Any, Final, NamedTuple, Union
 
 import numpy as np
 from numba import njit
@@ -406,7 +406,7 @@ class SideEvidence:
     def pairs_against(self, side: str) -> list[str]:
         return [k for k, v in self.votes.items() if v.side is not None and v.side != side]
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"side": self.side, "agreement": self.agreement, "forward": self.forward,
                 "votes": {k: {"side": v.side, "median_offset_m": v.median_offset_m, "agreement": v.agreement,
                               "frames": v.frames} for k, v in self.votes.items()}}

@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 from numba import njit
@@ -1208,7 +1208,7 @@ def _outline(corners: Array | None) -> Array | None:
     return np.ascontiguousarray(hull[0, :count[0]]) if count[0] >= 3 else None
 
 
-def _rigid_fault(p: Array, ref: RigidReference | tuple, out: Array) -> bool:
+def _rigid_fault(p: Array, ref: RigidReference | tuple[Any, ...], out: Array) -> bool:
     """``guards.rigid_frame_departures`` of one frame's markers (13, 3): a marker off its rigid
     segment's reference shape, or a medial/lateral pair reversed."""
     return rigid_frame_departures(p, ref, out) != 0

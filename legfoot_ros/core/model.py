@@ -129,7 +129,7 @@ class _Builder:
         self.const.append(const)
         return len(self.rows) - 1
 
-    def dot_row(self, name: str, kind: str, x: tuple, y: tuple) -> None:
+    def dot_row(self, name: str, kind: str, x: tuple[str, ...], y: tuple[str, ...]) -> None:
         """Row x·y - (x·y at the reference pose) = 0."""
         ex, ey = self.expr(*x), self.expr(*y)
         row = self.new_row(name, kind, -float(self.value(ex) @ self.value(ey)))
@@ -180,7 +180,7 @@ class LegFootModel:
     # ------------------------------------------------------------------ structure
     def _build_equations(self, ref: dict[str, Array]) -> None:
         b = _Builder(ref)
-        redundant: list[tuple[str, tuple, tuple]] = []
+        redundant: list[tuple[str, tuple[str], tuple[str]]] = []
         for body, (ri, rj, u, v) in BODY_STRUCTURE.items():
             seg = (rj, ri)
             if body not in ("midfoot_b", "leg_b"):  # those share r_i, r_j with the A halves
@@ -482,7 +482,7 @@ class LegFootModel:
                                        self._tree_args, out)
         return out
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         """Counts that state the structure and its redundancy."""
         return {
             "coordinates": N_COORDINATES,

@@ -16,6 +16,7 @@ vertical up), for both legs.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,7 +50,7 @@ class ProgressionFrame:
         """(..., 3) lab vectors -> (..., 3) ap, ml, vertical components (same units)."""
         return np.asarray(vectors, dtype=float) @ self.rotation.T
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"ap_lab": self.rotation[0].tolist(), "ml_lab": self.rotation[1].tolist(),
                 "vertical_lab": self.rotation[2].tolist(), "how": self.how, "heel_travel_m": self.travel_m}
 

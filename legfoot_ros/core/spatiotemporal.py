@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Final, Mapping, Sequence
+from typing import Any, Final, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -83,8 +83,8 @@ class Stat:
     reason: str | None = None
     excluded: tuple[str, ...] = ()
 
-    def to_dict(self) -> dict:
-        out: dict = {"mean": self.mean, "sd": self.sd, "n": self.n}
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"mean": self.mean, "sd": self.sd, "n": self.n}
         if self.reason is not None:
             out["reason"] = self.reason
         if self.excluded:
@@ -155,9 +155,9 @@ class SideParameters:
             out[name] = stat
         return out
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """{n_strides, n_steps, <parameter>: Stat.to_dict(), per_stride, per_step}; JSON-ready."""
-        out: dict = {"n_strides": len(self.strides), "n_steps": len(self.steps)}
+        out: dict[str, Any] = {"n_strides": len(self.strides), "n_steps": len(self.steps)}
         if self.excluded:
             out["n_excluded_strides"] = len(self.excluded)
             out["excluded_strides"] = [{"start_s": s.start_s, "toe_off_s": s.toe_off_s, "end_s": s.end_s,
@@ -181,7 +181,7 @@ class Spatiotemporal:
     """Mean horizontal heel displacement over the trial, m (NaN without a tracked heel)."""
     progression_reason: str | None = None
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         prog = {"direction": None if self.progression is None else [float(x) for x in self.progression],
                 "heel_travel_m": _num(self.heel_travel_m),
                 "from": f"the heels' ({HEEL}) horizontal displacement over the trial"}

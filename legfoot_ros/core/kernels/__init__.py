@@ -34,10 +34,10 @@ editing ``geometry.py`` (called from the other three), delete this package's ``_
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 
-def packed(tables: NamedTuple) -> tuple:
+def packed(tables: NamedTuple) -> tuple[Any, ...]:
     """The plain tuple of a tables NamedTuple, for passing from Python on a per-frame path
     (see the package docstring: typed as fast as positional arrays)."""
     return tuple(tables)
