@@ -17,6 +17,7 @@ and external forces. In M qdd + Phi_q^T lambda = g the constraint forces are -Ph
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -142,7 +143,7 @@ def _raise_for(status: int, d: DriverSample, frame: int | None, iterations: int,
         raise InvalidForceError(f"load{where}: expected finite force, point and free moment")
 
 
-def _load_slots(load: ExternalLoad | None) -> Array:
+def _load_slots(load: ExternalLoad | None) -> NDArray[np.intp]:
     if load is None:
         return _NO_LOAD
     try:
@@ -151,7 +152,7 @@ def _load_slots(load: ExternalLoad | None) -> Array:
         raise InvalidForceError(f"body: expected one of {sorted(LOADABLE_BODIES)}, got {load.body!r}") from None
 
 
-def _frame_work(model: LegFootModel) -> tuple:
+def _frame_work(model: LegFootModel) -> tuple[NDArray[Any], ...]:
     """Preallocated work arrays of ``kernels.solve.frame``."""
     ne, n = model.n_equations, model.n_independent
     return (np.empty((3, 1 + 2 * N_ANGLE_DRIVERS)), np.empty((3, 9)), np.empty(ne), np.empty((ne, N_COORDINATES)),
@@ -294,7 +295,8 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
                       np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.zeros(n, dtype=np.int64))
     lam = np.empty((n, m.n_equations))
     status, deviation = np.zeros(n, dtype=np.int64), np.zeros(n)
-    solved = solve_kernels.frames(
+    # mypy counts a starred argument of unknown length as filling every parameter
+    solved = solve_kernels.frames(  # type: ignore[call-arg]
         *fields.values(), m.solve_args, body_slots, body_index, force, point, moment, tolerance, MAX_ITERATIONS,
         KNEE_ORTHONORMAL_TOLERANCE, _frame_work(m),
         (out.q, out.qd, out.qdd, lam, out.reaction_forces, out.reaction_forces_local, out.knee_force,

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Final, Mapping, Sequence
+from typing import TYPE_CHECKING, Callable, Final, Mapping, Sequence
 
 import numpy as np
 from numba import njit
@@ -753,11 +753,12 @@ def assign_plates(
         cop = np.ascontiguousarray(plate.cop_m, dtype=float)
         dist, on = [], []
         for i in range(ns):
-            d = _distances(*hulls[i], cop, frames)
+            hull, count = hulls[i]
+            d = _distances(hull, count, cop, frames)
             pl = planted[i][frames]
             ov = np.zeros(frames.size)
             if pl.any():
-                ov[pl] = _overlaps(*hulls[i], plate_poly, frames[pl])
+                ov[pl] = _overlaps(hull, count, plate_poly, frames[pl])
             on.append((pl & ((ov >= min_overlap) | (d <= max_cop_distance_m))).tolist())
             dist.append(d.tolist())
         decided = _decide(sides, dist, on, max_cop_distance_m, release_distance_m)
@@ -864,7 +865,8 @@ class PlateOwnership:
         return code, ([i for i in range(self.n_feet) if self._who[i]] if code == self.n_feet else [])
 
 
-def _decide(sides: list[str], dist: list[list[float]], on: list[list[bool]], acquire_m: float, release_m: float):
+def _decide(sides: list[str], dist: list[list[float]], on: list[list[bool]], acquire_m: float, release_m: float
+            ) -> Callable[[int, int], tuple[list[int], list[tuple[int, list[int]]]]]:
     """``PlateOwnership`` over the contact frames of one plate: ``dist[i][r]`` COP distance to
     foot i's polygon and ``on[i][r]`` foot i on the plate at contact frame r. Returns a function
     of a run's contact frames [lo, hi) giving (owner codes per frame, [(r - lo, sharing feet)]);
