@@ -371,7 +371,7 @@ def trial_events(trial: Trial, mmap: MarkerMap, *, static: Trial | None = None,
             continue
         feet[s] = dict(pm.positions)
         heels[s] = pm.raw.get("M9")
-        fores.setdefault(s, [pm.raw.get(m, pm.positions.get(m)) for m in ("M3", "M4")])
+        fores[s] = [pm.raw.get(m, pm.positions.get(m)) for m in ("M3", "M4")]
         t = pm.time_s
     plates = [_with_outline(p, []) for p in trial.plates]
     threshold = options.event_threshold_n
