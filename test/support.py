@@ -33,7 +33,20 @@ def needs(*paths: Path) -> pytest.MarkDecorator:
     return pytest.mark.skipif(bool(missing), reason=f"shared data not found: {missing[0] if missing else ''}")
 
 
-DOMAIN_IDS = range(1, 102)
+def _domain_ids() -> range:
+    """1-101, or the range ``LEGFOOT_TEST_DOMAINS`` gives ("21-40"), so that test runs started
+    side by side (one per worktree, one per pytest-xdist worker) keep to ids of their own."""
+    text = os.environ.get("LEGFOOT_TEST_DOMAINS", "")
+    if not text:
+        return range(1, 102)
+    low, _, high = text.partition("-")
+    ids = range(int(low), int(high or low) + 1)
+    if not ids or ids.start < 1 or ids.stop > 102:
+        raise ValueError(f"LEGFOOT_TEST_DOMAINS: expected a range within 1-101 such as 21-40, got {text!r}")
+    return ids
+
+
+DOMAIN_IDS = _domain_ids()
 """ROS domain ids the tests use: 1-101 (0 is the default a user's own graph is on; above 101 Fast
 DDS' ports can meet Linux's ephemeral ports, ROS 2's "Choosing a domain ID")."""
 
@@ -42,8 +55,8 @@ _next = itertools.count()
 
 def ros_domain() -> int:
     """A domain id in :data:`DOMAIN_IDS` for the next graph of this test process: consecutive
-    calls differ (101 of them before one repeats), and two test processes started together most
-    likely start apart (the offset from the pid)."""
+    calls differ (len(DOMAIN_IDS) of them before one repeats), and two test processes started
+    together most likely start apart (the offset from the pid)."""
     return DOMAIN_IDS[(os.getpid() * 37 + next(_next)) % len(DOMAIN_IDS)]
 
 
