@@ -16,10 +16,10 @@ import pytest
 import scipy.linalg as sla
 
 from legfoot_ros.core import ExternalLoad, InverseDynamicsSolver, LegFootModel, inverse_dynamics_trial, scale_subject
-from legfoot_ros.core.dynamics import external_generalized_force, frame_results
+from row_analysis import external_generalized_force, frame_results
 from legfoot_ros.core.errors import ConvergenceError, InvalidDriverError, InvalidForceError
 from legfoot_ros.core.kernels import solve as solve_kernels
-from legfoot_ros.core.kinematics import acceleration_rhs, factors_for, position_terms, velocity_rhs
+from row_analysis import acceleration_rhs, factors_for, position_terms, velocity_rhs
 from legfoot_ros.core.synthetic import synthetic_walk
 
 N = 63

@@ -14,8 +14,9 @@ import pytest
 
 from conftest import configuration
 from legfoot_ros.core import ExternalLoad, InverseDynamicsSolver, LegFootModel, inverse_dynamics_trial
-from legfoot_ros.core.dynamics import external_generalized_force, frame_results
-from legfoot_ros.core.kinematics import POSITION_TOLERANCE, acceleration_rhs, factors_for, position_terms, velocity_rhs
+from row_analysis import external_generalized_force, frame_results
+from legfoot_ros.core.kinematics import POSITION_TOLERANCE
+from row_analysis import acceleration_rhs, factors_for, position_terms, velocity_rhs
 from legfoot_ros.core.model import BODY_STRUCTURE, SLOTS
 from legfoot_ros.core.synthetic import synthetic_walk
 

@@ -8,13 +8,8 @@ import pytest
 from conftest import configuration, rotation
 from legfoot_ros.core import ConvergenceError, DriverSample, LegFootModel, scale_subject
 from legfoot_ros.core.errors import InvalidDriverError
-from legfoot_ros.core.kinematics import (
-    acceleration_rhs,
-    check_driver_sample,
-    position_terms,
-    solve_position,
-    velocity_rhs,
-)
+from legfoot_ros.core.kinematics import check_driver_sample
+from row_analysis import acceleration_rhs, position_terms, solve_position, velocity_rhs
 
 
 def _driver_rows(model: LegFootModel) -> np.ndarray:
@@ -206,7 +201,7 @@ def test_row_kernels_take_the_tables_as_named_tuple_or_packed(right_model):
     gives each frame's numbers."""
     from legfoot_ros.core.kernels import packed
     from legfoot_ros.core.kernels import rows
-    from legfoot_ros.core.kinematics import factors_for
+    from row_analysis import factors_for
 
     m = right_model
     rng = np.random.default_rng(5)

@@ -30,7 +30,6 @@ from .kinematics import (
     DriverSample,
     check_driver_sample,
 )
-from .kernels import rows as row_kernels
 from .kernels import solve as solve_kernels
 from .model import BODY_STRUCTURE, LOADABLE_BODIES, N_ANGLE_DRIVERS, N_COORDINATES, LegFootModel, _S
 
@@ -53,27 +52,6 @@ class ExternalLoad:
     force: Array
     point: Array
     free_moment: Array
-
-
-def external_generalized_force(model: LegFootModel, q: Array, load: ExternalLoad) -> Array:
-    """Generalized force (63) of a force at a point of a body plus a free moment.
-
-    The point's body coordinates c solve X c = p - r_i with X = [r_j - r_i, u, v]; the force
-    maps by C(c)^T (eq. 4.35). A moment T maps to 1/2 [T]x X^-T on the columns of X (its
-    virtual power is T·omega with [omega]x = dX/dt X^-1)."""
-    try:
-        body = LOADABLE_BODIES[load.body]
-    except KeyError:
-        raise InvalidForceError(f"body: expected one of {sorted(LOADABLE_BODIES)}, got {load.body!r}") from None
-    f = np.asarray(load.force, dtype=float)
-    p = np.asarray(load.point, dtype=float)
-    t = np.asarray(load.free_moment, dtype=float)
-    for name, v in (("force", f), ("point", p), ("free_moment", t)):
-        if v.shape != (3,) or not np.all(np.isfinite(v)):
-            raise InvalidForceError(f"{name}: expected 3 finite values, got {v!r}")
-    out = np.zeros(N_COORDINATES)
-    row_kernels.external_force(q, _BODY_SLOTS[body], f, p, t, out)
-    return out
 
 
 @dataclass
@@ -102,25 +80,6 @@ class FrameResult:
     residual: float
     """max |Phi| at the solved position."""
     iterations: int
-
-def joint_torques_and_moments(model: LegFootModel, lam: Array) -> tuple[Array, Array]:
-    """Torques about the joint axes (c · lambda of the angle drivers, proximal on distal, +phi
-    sense) and Winter's moments (-anatomical_sign · torque), N·m; any leading batch shape."""
-    torques = model.driver_scale * lam[..., model.rows_angle_drivers]
-    return torques, -model.anatomical_sign * torques
-
-
-def frame_results(model: LegFootModel, q: Array, lam: Array) -> tuple[Array, ...]:
-    """Joint torques/moments, reaction forces (lab and proximal frames) and the knee wrench of one
-    frame from its Lagrange multipliers (compiled ``kernels.rows.reactions``)."""
-    torques, moments = joint_torques_and_moments(model, lam)
-    forces = np.empty((4, 3))
-    local = np.empty((4, 3))
-    kf = np.empty(3)
-    km = np.empty(3)
-    row_kernels.reactions(q, lam, model._reaction_args, forces, local, kf, km)
-    return torques, moments, forces, local, kf, km
-
 
 _SOLVE_ERRORS = (solve_kernels.KNEE_NOT_ORTHONORMAL, solve_kernels.NOT_CONVERGED, solve_kernels.SINGULAR,
                  solve_kernels.LOAD_NOT_FINITE)
