@@ -197,8 +197,7 @@ def test_frame_quaternions_match_scipy_rotations(model):
 
 def test_row_kernels_take_the_tables_as_named_tuple_or_packed(right_model):
     """The compiled row kernels take a model's tables as the NamedTuple itself or as its plain
-    tuple (what the per-frame callers pass) and give the same numbers either way; the batch loop
-    gives each frame's numbers."""
+    tuple (what the per-frame callers pass) and give the same numbers either way."""
     from legfoot_ros.core.kernels import packed
     from legfoot_ros.core.kernels import rows
     from row_analysis import factors_for
@@ -219,8 +218,3 @@ def test_row_kernels_take_the_tables_as_named_tuple_or_packed(right_model):
         np.testing.assert_array_equal(a, b)
     assert m.constraint_tables.dot_terms.shape == (len(m.dot_row), 4)
     assert m.constraint_tables.tri_terms.shape == (len(m.tri_row), 5)
-    qs = np.stack([q, q + 1e-3])
-    phis, jacs = np.empty((2, ne)), np.empty((2, ne, 63))
-    rows.position_batch(qs, np.stack([fac.weights] * 2), np.stack([fac.knee] * 2), m._constraint_args, phis, jacs)
-    np.testing.assert_array_equal(phis[0], out["packed"][0])
-    np.testing.assert_array_equal(jacs[0], out["packed"][1])

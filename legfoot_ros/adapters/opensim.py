@@ -35,8 +35,6 @@ from .errors import MissingItemError, TrialFileError, TruncatedFileError, Unknow
 from .readers import (COP_MIN_VERTICAL_FORCE_N, axis_label, check_file, check_marker_units, force_vertical_cue,
                       plate_in_lab, quiet_nan, read_text_lines, resolve_marker_unit, resolve_vertical, select_markers)
 
-TRC_KEYS = ("DataRate", "CameraRate", "NumFrames", "NumMarkers", "Units")
-
 
 @dataclass
 class MotData:

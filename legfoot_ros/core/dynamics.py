@@ -81,9 +81,6 @@ class FrameResult:
     """max |Phi| at the solved position."""
     iterations: int
 
-_SOLVE_ERRORS = (solve_kernels.KNEE_NOT_ORTHONORMAL, solve_kernels.NOT_CONVERGED, solve_kernels.SINGULAR,
-                 solve_kernels.LOAD_NOT_FINITE)
-
 
 def _raise_for(status: int, d: DriverSample, frame: int | None, iterations: int, residual: float,
                deviation: float, tolerance: float) -> None:

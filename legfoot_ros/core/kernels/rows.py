@@ -479,14 +479,6 @@ def forward_kinematics(delta, knee_point, kx, ky, tables, out):
 
 
 @njit(cache=True)
-def position_batch(q, f, knee, tables, phi, jac):
-    """``position`` of every frame: f (N, 3, 15) and knee (N, 3, 9) as ``frame_factors`` gives them."""
-    t = ConstraintTables(*tables)
-    for k in range(q.shape[0]):
-        _position(q[k], f[k, 0], knee[k, 0], t, phi[k], jac[k])
-
-
-@njit(cache=True)
 def driver_angles_batch(q, tables, out):
     t = ConstraintTables(*tables)
     for k in range(q.shape[0]):
