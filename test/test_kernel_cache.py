@@ -15,9 +15,10 @@ from pathlib import Path
 import pytest
 
 from legfoot_ros import kernel_cache
+from legfoot_ros.core.kernels import cache
 from legfoot_ros.cli import main
 
-PACKAGE = Path(kernel_cache.__file__).resolve().parent
+PACKAGE = Path(cache.PACKAGE_DIR).resolve()
 
 
 def _imports_numba(path: Path) -> bool:
@@ -34,12 +35,13 @@ def _imports_numba(path: Path) -> bool:
 
 def test_the_kernel_modules_are_every_module_that_imports_numba():
     """KERNEL_MODULES (whose sources the stamp hashes and whose cache files a stale stamp deletes)
-    are exactly the package's modules that import numba, apart from kernel_cache itself, which
-    counts the kernels."""
+    are exactly the package's modules that import numba, apart from the cache module and the
+    compile step, which count the kernels."""
     found = {".".join(p.relative_to(PACKAGE).with_suffix("").parts) for p in PACKAGE.rglob("*.py")
              if _imports_numba(p)}
-    assert found - {"kernel_cache"} == set(kernel_cache.KERNEL_MODULES)
-    assert all(p.is_file() for p in kernel_cache.kernel_sources())
+    counters = {".".join(Path(m.__file__).resolve().relative_to(PACKAGE).with_suffix("").parts) for m in (cache, kernel_cache)}
+    assert found - counters == set(cache.KERNEL_MODULES)
+    assert all(p.is_file() for p in cache.kernel_sources())
 
 
 def test_the_cache_directory_is_the_one_numba_uses(tmp_path):
@@ -50,9 +52,9 @@ def test_the_cache_directory_is_the_one_numba_uses(tmp_path):
     from legfoot_ros.core import leg
 
     for kernel, module in ((rows.position, rows), (leg._plate_input, leg)):
-        assert Path(kernel._cache._cache_path) == kernel_cache.cache_dir_of(Path(module.__file__))
-    code = ("from pathlib import Path; from legfoot_ros import kernel_cache; from legfoot_ros.core.kernels import rows; "
-            "print(rows.position._cache._cache_path); print(kernel_cache.cache_dir())")
+        assert Path(kernel._cache._cache_path) == cache.cache_dir_of(Path(module.__file__))
+    code = ("from pathlib import Path; from legfoot_ros.core.kernels import cache, rows; "
+            "print(rows.position._cache._cache_path); print(cache.cache_dir())")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "nc")}
     numba_says, ours = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                                       check=True).stdout.split()
@@ -60,10 +62,10 @@ def test_the_cache_directory_is_the_one_numba_uses(tmp_path):
 
 
 def test_the_check_imports_neither_numba_nor_numpy():
-    """The cheap check that ./dev runs before every command (``python -m legfoot_ros.kernel_cache``):
+    """The cheap check that ./dev runs before every command (``python -m legfoot_ros.core.kernels.cache``):
     it hashes a few source files and reads the stamp, without importing numba or numpy."""
-    code = ("import sys, runpy; sys.argv = ['kernel_cache']\n"
-            "try:\n    runpy.run_module('legfoot_ros.kernel_cache', run_name='__main__')\n"
+    code = ("import sys, runpy; sys.argv = ['cache']\n"
+            "try:\n    runpy.run_module('legfoot_ros.core.kernels.cache', run_name='__main__')\n"
             "except SystemExit:\n    pass\n"
             "print(sorted(m for m in ('numba', 'numpy', 'llvmlite') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
@@ -74,10 +76,10 @@ def test_the_check_imports_neither_numba_nor_numpy():
 def package_copy(tmp_path, monkeypatch):
     """The kernel and workload sources copied to a scratch package directory that kernel_cache
     looks at (its cache in the copy's __pycache__), and a stand-in workload that counts its runs."""
-    for rel in [*(str(p.relative_to(PACKAGE)) for p in kernel_cache.kernel_sources()), *kernel_cache.WORKLOAD_FILES]:
+    for rel in [*(str(p.relative_to(PACKAGE)) for p in cache.kernel_sources()), *cache.WORKLOAD_FILES]:
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(PACKAGE / rel, tmp_path / rel)
-    monkeypatch.setattr(kernel_cache, "PACKAGE_DIR", tmp_path)
+    monkeypatch.setattr(cache, "PACKAGE_DIR", tmp_path)
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     runs: list[Path] = []
     monkeypatch.setattr(kernel_cache, "COMPILE_STAGES", (("stand-in", runs.append),))
@@ -91,11 +93,11 @@ def test_a_second_compile_does_nothing_and_a_change_is_noticed(package_copy, mon
     the package's cache files (the callers of an edited kernel would be stale), not others."""
     root, runs = package_copy
     where = root / "core" / "kernels" / "__pycache__"
-    assert kernel_cache.cache_dir() == where and kernel_cache.state() == "missing"
+    assert cache.cache_dir() == where and cache.state() == "missing"
     report = kernel_cache.compile_kernels()
-    assert not report.already and len(runs) == 1 and kernel_cache.state() == "compiled" and kernel_cache.compiled()
-    stamp = json.loads((where / kernel_cache.STAMP_NAME).read_text())
-    assert stamp["fingerprint"] == kernel_cache.fingerprint()
+    assert not report.already and len(runs) == 1 and cache.state() == "compiled" and cache.compiled()
+    stamp = json.loads((where / cache.STAMP_NAME).read_text())
+    assert stamp["fingerprint"] == cache.fingerprint()
     assert kernel_cache.compile_kernels().already and len(runs) == 1
 
     cached = [where / "rows.position-190.py312.nbi", where / "rows.position-190.py312.1.nbc"]
@@ -103,20 +105,20 @@ def test_a_second_compile_does_nothing_and_a_change_is_noticed(package_copy, mon
     for p in (*cached, other):
         p.write_bytes(b"x")
     (root / "warm_up.py").write_text((root / "warm_up.py").read_text() + "\n# changed\n")
-    assert kernel_cache.state() == "workload"
+    assert cache.state() == "workload"
     report = kernel_cache.compile_kernels()
     assert len(runs) == 2 and report.removed == 0 and all(p.exists() for p in cached)
-    assert kernel_cache.compiled()
+    assert cache.compiled()
 
     geometry = root / "core" / "kernels" / "geometry.py"
     geometry.write_text(geometry.read_text() + "\n# edited\n")
-    assert kernel_cache.state() == "stale"
+    assert cache.state() == "stale"
     report = kernel_cache.compile_kernels()
-    assert len(runs) == 3 and not any(p.exists() for p in cached) and other.exists() and kernel_cache.compiled()
+    assert len(runs) == 3 and not any(p.exists() for p in cached) and other.exists() and cache.compiled()
 
-    real = kernel_cache._version
-    monkeypatch.setattr(kernel_cache, "_version", lambda dist: "0.0" if dist == "numba" else real(dist))
-    assert kernel_cache.state() == "stale"
+    real = cache._version
+    monkeypatch.setattr(cache, "_version", lambda dist: "0.0" if dist == "numba" else real(dist))
+    assert cache.state() == "stale"
 
 
 def test_compile_kernels_command(package_copy, capsys):

@@ -158,7 +158,7 @@ def test_the_ready_document_says_warming_up_then_up(monkeypatch):
     the first frames)."""
     import gc
 
-    monkeypatch.setattr("legfoot_ros.kernel_cache.compiled", lambda: False)
+    monkeypatch.setattr("legfoot_ros.core.kernels.cache.compiled", lambda: False)
     node = FakeNode()
     r = _ready.Readiness(node, "dynamics")
     r.warming_up()

@@ -50,7 +50,7 @@ class Readiness:
         """The node starts loading its compiled kernels: say so (``ready`` false, ``state``
         :data:`WARMING_UP`, ``kernels_compiled``: whether ``legfoot compile-kernels`` has put them
         in numba's cache, else they are compiled now) before that work, which holds the process."""
-        from ..kernel_cache import compiled
+        from ..core.kernels.cache import compiled
 
         self.info.update(info, state=WARMING_UP, kernels_compiled=compiled())
         self.update()
