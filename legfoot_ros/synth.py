@@ -665,7 +665,8 @@ def write_recording(trial: Trial, path: str | PathLike) -> dict[str, int]:
     events = sorted([(_ns(float(t)), 0, i) for i, t in enumerate(mk.time_s)]
                     + [(int(t), 1, i) for i, t in enumerate(plate_ns)])   # (stamp, kind, index): markers first
     t0 = _ns(float(mk.time_s[0]))
-    with RecordingWriter(path, overwrite=True) as w:
+    # chunks by size only (no wall-clock period): the same trial gives the same bytes on any machine
+    with RecordingWriter(path, overwrite=True, chunk_period_s=math.inf) as w:
         w.write_marker_labels(mk.labels, stamp_ns=t0)
         w.write_string(SUBJECT_TOPIC, stamp_ns=t0, latched=True,
                        text=json.dumps({k: trial.subject[k] for k in ("mass_kg", "height_m", "foot_length_m")}))

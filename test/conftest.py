@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import pytest
 
@@ -36,6 +38,38 @@ class ManufacturedMotion:
         r = rotation(self.axis, th) @ rotation([0.0, 0.0, 1.0], 0.3)
         return DriverSample(ang, angd, angdd, kp, kv, ka, r[:, 0].copy(), r[:, 1].copy(),
                             self.axis * thd, self.axis * thdd)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The graph tests run one after another on one pytest-xdist worker (``--dist loadgroup``):
+    each starts node processes that keep time, and two graphs at once on two cores would starve
+    each other; the other tests spread over the other workers."""
+    for item in items:
+        if item.get_closest_marker("graph"):
+            item.add_marker(pytest.mark.xdist_group("graph"))
+
+
+class CliRun(NamedTuple):
+    """What one ``legfoot`` command gave: its exit status and what it printed."""
+
+    code: int
+    out: str
+    err: str
+
+
+@pytest.fixture
+def legfoot(capsys):
+    """Run ``legfoot ARGS...`` in this process (``cli.main``) and return its :class:`CliRun`
+    (exit status, stdout, stderr), the test's captured output cleared for the next run."""
+    from legfoot_ros.cli import main
+
+    def run(*args: object) -> CliRun:
+        capsys.readouterr()
+        code = main([str(a) for a in args])
+        captured = capsys.readouterr()
+        return CliRun(code, captured.out, captured.err)
+
+    return run
 
 
 @pytest.fixture(scope="session")

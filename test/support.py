@@ -46,9 +46,21 @@ def _domain_ids() -> range:
     return ids
 
 
-DOMAIN_IDS = _domain_ids()
+def _this_worker(ids: range) -> range:
+    """The share of ``ids`` of this pytest-xdist worker (``gw0``, ``gw1``, ...): workers never
+    share a domain; the whole range without xdist."""
+    worker, count = os.environ.get("PYTEST_XDIST_WORKER", ""), int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    if not worker.startswith("gw") or count <= 1:
+        return ids
+    k = int(worker[2:])
+    share = ids[k * len(ids) // count:(k + 1) * len(ids) // count]
+    return share or ids
+
+
+DOMAIN_IDS = _this_worker(_domain_ids())
 """ROS domain ids the tests use: 1-101 (0 is the default a user's own graph is on; above 101 Fast
-DDS' ports can meet Linux's ephemeral ports, ROS 2's "Choosing a domain ID")."""
+DDS' ports can meet Linux's ephemeral ports, ROS 2's "Choosing a domain ID"), split between
+pytest-xdist workers."""
 
 _next = itertools.count()
 

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 import yaml
 
-from legfoot_ros.cli import main
 from support import DATA
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,16 +30,11 @@ def _map(tmp_path: Path, name: str, edit) -> Path:
     return path
 
 
-def _run(capsys, *args: str) -> tuple[int, str]:
-    code = main(list(args))
-    return code, capsys.readouterr().err
-
-
-def test_a_right_foot_run_as_left_is_refused_by_name(tmp_path, capsys):
+def test_a_right_foot_run_as_left_is_refused_by_name(tmp_path, legfoot):
     """A map whose 'left' entries are the right foot's labels: --side left is refused (exit 2,
     one line) naming the side and the pairs' offsets; nothing is written."""
     swapped = _map(tmp_path, "sides", lambda s: s.update(right=s["left"], left=s["right"]))
-    code, err = _run(capsys, "process", str(A03), "--markers", str(swapped), "--side", "left", "--out",
+    code, _, err = legfoot("process", str(A03), "--markers", str(swapped), "--side", "left", "--out",
                      str(tmp_path / "out"), "--no-report", "--no-recording")
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
@@ -49,7 +43,7 @@ def test_a_right_foot_run_as_left_is_refused_by_name(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("pair", [("M7", "M8"), ("M3", "M4")])
-def test_swapped_medial_and_lateral_labels_are_refused_naming_the_pair(tmp_path, capsys, pair):
+def test_swapped_medial_and_lateral_labels_are_refused_naming_the_pair(tmp_path, legfoot, pair):
     """A map with one medial/lateral pair swapped (the malleoli, the metatarsal heads) is refused
     naming that pair, while the other pairs confirm the side."""
     a, b = pair
@@ -58,30 +52,30 @@ def test_swapped_medial_and_lateral_labels_are_refused_naming_the_pair(tmp_path,
         r = sides["right"]
         r[a], r[b] = r[b], r[a]
 
-    code, err = _run(capsys, "process", str(A03), "--markers", str(_map(tmp_path, "pair", edit)), "--side", "right",
+    code, _, err = legfoot("process", str(A03), "--markers", str(_map(tmp_path, "pair", edit)), "--side", "right",
                      "--out", str(tmp_path / "out"), "--no-report", "--no-recording")
     assert code == 2 and "Traceback" not in err
     assert f"labels of {a}/{b} are swapped" in err
 
 
-def test_a_walking_trial_given_as_static_is_refused(tmp_path, capsys):
+def test_a_walking_trial_given_as_static_is_refused(tmp_path, legfoot):
     """A walking trial as --static (process) or as the static trial of calibrate is refused: the
     message says it is not a static trial and names the fastest marker's speed."""
-    code, err = _run(capsys, "process", str(A03), "--markers", "chiba_msfoot", "--side", "right", "--static", str(A03),
+    code, _, err = legfoot("process", str(A03), "--markers", "chiba_msfoot", "--side", "right", "--static", str(A03),
                      "--out", str(tmp_path / "out"), "--no-report", "--no-recording")
     assert code == 2 and "not a static trial" in err and "m/s" in err
-    code, err = _run(capsys, "calibrate", str(A03), "--markers", "chiba_msfoot", "--side", "right",
+    code, _, err = legfoot("calibrate", str(A03), "--markers", "chiba_msfoot", "--side", "right",
                      "--out", str(tmp_path / "s.yaml"))
     assert code == 2 and "not a static trial" in err and not (tmp_path / "s.yaml").exists()
 
 
-def test_side_auto_and_the_warnings_of_a_trial_without_static(tmp_path, capsys):
+def test_side_auto_and_the_warnings_of_a_trial_without_static(tmp_path, legfoot):
     """--side auto on a map of both legs takes the right leg once the geometry confirms both, and
     says so; without a static trial the angles' reference is stated (summary 'angle_zero') and
     flagged ``no_static_trial``; a foot on the ground off the plates is flagged
     ``contact_off_plates`` with the count of such frames; each warning is on stderr too."""
     out = tmp_path / "out"
-    code, err = _run(capsys, "process", str(A03), "--markers", "chiba_msfoot", "--side", "auto", "--out", str(out),
+    code, _, err = legfoot("process", str(A03), "--markers", "chiba_msfoot", "--side", "auto", "--out", str(out),
                      "--no-report", "--no-recording")
     assert code == 0
     doc = json.loads((out / "summary.json").read_text())
@@ -96,11 +90,11 @@ def test_side_auto_and_the_warnings_of_a_trial_without_static(tmp_path, capsys):
         assert f"warning [{c}]" in err
 
 
-def test_a_wrong_height_flags_the_leg_length(tmp_path, capsys):
+def test_a_wrong_height_flags_the_leg_length(tmp_path, legfoot):
     """A height 30 % too large (a subject mix-up) makes the markers' knee-ankle distance an
     implausible fraction of it: flagged ``leg_length_vs_height`` (the run goes on)."""
     out = tmp_path / "out"
-    code, err = _run(capsys, "process", str(A03), "--markers", "chiba_msfoot", "--side", "right", "--height",
+    code, _, err = legfoot("process", str(A03), "--markers", "chiba_msfoot", "--side", "right", "--height",
                      str(1.555 * 1.3), "--out", str(out), "--no-report", "--no-recording")
     assert code == 0
     doc = json.loads((out / "summary.json").read_text())
@@ -108,11 +102,11 @@ def test_a_wrong_height_flags_the_leg_length(tmp_path, capsys):
     assert "warning [leg_length_vs_height]" in err
 
 
-def test_a_static_trial_gives_a_pose_reference_without_the_no_static_warning(tmp_path, capsys):
+def test_a_static_trial_gives_a_pose_reference_without_the_no_static_warning(tmp_path, legfoot):
     """With a real static trial (rehazenter, one frame) the angles are zero in its pose, and no
     ``no_static_trial`` warning is given."""
     out = tmp_path / "out"
-    code, _ = _run(capsys, "process", str(REHA), "--markers", "rehazenter_2014001", "--side", "right", "--static",
+    code, _, _ = legfoot("process", str(REHA), "--markers", "rehazenter_2014001", "--side", "right", "--static",
                    str(REHA_ST), "--out", str(out), "--no-report", "--no-recording")
     assert code == 0
     doc = json.loads((out / "summary.json").read_text())
@@ -160,12 +154,12 @@ def test_a_label_swap_mid_trial_withholds_those_frames_kinetics(stage):
     assert np.isfinite(frames[mid - 10].result.joint_moments).all()
 
 
-def test_replay_refuses_the_wrong_side_before_any_node_starts(tmp_path, capsys):
+def test_replay_refuses_the_wrong_side_before_any_node_starts(tmp_path, legfoot):
     """``legfoot replay`` checks the side as ``process`` does, before it starts a node: without
     a subject (calibrated from the trial), and with a subject file of the right leg over a map
     whose right entries are the left foot's labels: exit 2, one line, no node logs."""
     swapped = _map(tmp_path, "sides", lambda s: s.update(right=s["left"], left=s["right"]))
-    code, err = _run(capsys, "replay", str(A03), "--markers", str(swapped), "--side", "right",
+    code, _, err = legfoot("replay", str(A03), "--markers", str(swapped), "--side", "right",
                      "--out", str(tmp_path / "r1"), "--no-rrd")
     assert code == 2 and "markers are on a left leg" in err and "Traceback" not in err
     assert not (tmp_path / "r1" / "logs" / "dynamics.log").exists()
@@ -176,7 +170,7 @@ def test_replay_refuses_the_wrong_side_before_any_node_starts(tmp_path, capsys):
     from legfoot_ros.pipeline import leg_calibration
     cal = leg_calibration(read_trial(A03), load_marker_map("chiba_msfoot"), "right", mass_kg=57.0, height_m=1.555)
     write_subject(cal, cal.reference_markers_m, marker_map="chiba_msfoot", static=False, path=subject)
-    code, err = _run(capsys, "replay", str(A03), "--markers", str(swapped), "--subject", str(subject),
+    code, _, err = legfoot("replay", str(A03), "--markers", str(swapped), "--subject", str(subject),
                      "--out", str(tmp_path / "r2"), "--no-rrd")
     assert code == 2 and "markers are on a left leg" in err
     assert not (tmp_path / "r2" / "logs" / "dynamics.log").exists()

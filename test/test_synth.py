@@ -10,13 +10,12 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from legfoot_ros import cli, cli_synth, synth
+from legfoot_ros import cli, synth
 from legfoot_ros.core.conventions import DOF_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
@@ -29,23 +28,6 @@ SAMPLE_FILES = ("README.md", "synthetic_walk.tsv", "synthetic_walk_f_1.tsv", "sy
                 "synthetic_static.tsv", "synthetic_walk/metadata.yaml", "synthetic_walk/synthetic_walk.mcap")
 MASS, G = 87.0, 9.81
 FRAMES = 331  # 3 cycles of 1.1 s at 100 Hz, both ends included
-
-
-def legfoot(argv: list[str]) -> int:
-    """``legfoot ARGV`` in-process: ``cli.main``, with ``synth`` taken from ``cli_synth`` if
-    ``cli.py`` does not register it (yet)."""
-    top = cli.build_parser()
-    registered = any("synth" in (getattr(a, "choices", None) or ()) for a in top._subparsers._group_actions)
-    if argv[0] != "synth" or registered:
-        return cli.main(argv)
-    parser = cli._Parser(prog="legfoot")
-    cli_synth.add_parsers(parser.add_subparsers(dest="command", required=True))
-    try:
-        args = parser.parse_args(argv)
-    except cli.UsageError as e:
-        print(e, file=sys.stderr)
-        return 2
-    return args.handler(args)
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -71,7 +53,7 @@ def processed(tmp_path_factory) -> dict:
 
 # ------------------------------------------------------------------------------ the files
 
-def test_sample_regenerates_identically_from_the_command(tmp_path, capsys):
+def test_sample_regenerates_identically_from_the_command(tmp_path, legfoot):
     """`legfoot synth --out DIR` with its defaults writes exactly the shipped sample: the same
     files, the text files (QTM TSV, README, metadata.yaml) byte for byte, and a recording with
     the same topics, types, QoS and messages at the same stamps: marker clouds and strings
@@ -83,8 +65,8 @@ def test_sample_regenerates_identically_from_the_command(tmp_path, capsys):
     from legfoot_ros.adapters.recording import FORCEPLATES_TOPIC, PLATE_POINT_DTYPE, typestore
 
     out = tmp_path / "bags"
-    assert legfoot(["synth", "--out", str(out)]) == 0
-    assert "synthetic_walk.tsv" in capsys.readouterr().out
+    run = legfoot("synth", "--out", out)
+    assert run.code == 0 and "synthetic_walk.tsv" in run.out
     assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()) == sorted(SAMPLE_FILES)
     for name in SAMPLE_FILES:
         if not name.endswith(".mcap"):
@@ -277,12 +259,11 @@ def test_process_gives_the_grf_and_the_models_own_moments(processed):
 
 # ------------------------------------------------------------------------------ the command
 
-def test_synth_options_and_errors(tmp_path, capsys):
+def test_synth_options_and_errors(tmp_path, legfoot):
     """--cycles/--rate/--seed change the sample (a fourth cycle adds 110 frames; another seed
     other noise, same motion); bad values exit with status 2 and a message naming the flag."""
     out = tmp_path / "s"
-    assert legfoot(["synth", "--out", str(out), "--cycles", "4", "--rate", "50", "--seed", "7"]) == 0
-    capsys.readouterr()
+    assert legfoot("synth", "--out", out, "--cycles", "4", "--rate", "50", "--seed", "7").code == 0
     from legfoot_ros.adapters.qtm_tsv import read_qtm_tsv
     trial = read_qtm_tsv(out / "synthetic_walk.tsv")
     assert len(trial.markers.time_s) == 4 * 55 + 1 and trial.markers.rate_hz == 50
@@ -291,5 +272,5 @@ def test_synth_options_and_errors(tmp_path, capsys):
     d = np.nan_to_num(a.markers.positions_m - b.markers.positions_m)
     assert 0 < np.abs(d).max() < 0.003
     for flag, value in (("--cycles", "2"), ("--rate", "0"), ("--seed", "-1"), ("--cycles", "x")):
-        assert legfoot(["synth", "--out", str(out), flag, value]) == 2
-        assert flag in capsys.readouterr().err
+        run = legfoot("synth", "--out", out, flag, value)
+        assert run.code == 2 and flag in run.err

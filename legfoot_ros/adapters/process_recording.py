@@ -6,6 +6,7 @@ joint reactions in one cloud per frame, ``/legfoot/reactions``; standard message
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +52,8 @@ def write_process_recording(result: ProcessResult, trial: Trial, path: Path, *,
     vs = stamps[valid]
     kin = result.kinetics
     loaded_body = result.loaded_body            # a property computed on each access
-    with RecordingWriter(path, overwrite=overwrite, replace_own=True) as w:
+    # chunks by size only (no wall-clock period): a trial gives the same bytes however busy the machine
+    with RecordingWriter(path, overwrite=overwrite, replace_own=True, chunk_period_s=math.inf) as w:
         w.write_marker_labels(labels, stamp_ns=_ns(result.time_s[0]))
         w.write_markers_batch(rawarr, stamps_ns=stamps)
         w.write_markers_batch(filt, stamps_ns=stamps, topic=MARKERS_FILTERED_TOPIC)
