@@ -249,7 +249,7 @@ def write_demo_results(path: Path, model, trial, result, mass_kg: float, grf) ->
     """results.csv of the demo: the columns of ``legfoot process`` (``process_outputs``), every
     frame with kinetics; the progression frame from the ankle point's travel."""
     import numpy as np
-    from legfoot_ros.adapters.process_outputs import write_results_table
+    from legfoot_ros.adapters.process_outputs import ResultColumns, write_results_table
     from legfoot_ros.core.model import SLOTS
     from legfoot_ros.core.power import joint_power
     from legfoot_ros.core.progression import progression_frame
@@ -258,15 +258,15 @@ def write_demo_results(path: Path, model, trial, result, mass_kg: float, grf) ->
     qs = result.q.reshape(n, -1, 3)
     frame = progression_frame(qs[:, SLOTS.index("P8")], source="synthetic walk")
     free = np.array([ld.free_moment[2] if ld is not None else np.nan for ld in trial.loads])
-    write_results_table(
-        path, time_s=result.time_s, gait_phase_pct=100.0 * np.asarray(trial.gait_phase), angles_rad=result.joint_angles,
+    write_results_table(path, ResultColumns.build(
+        time_s=result.time_s, gait_phase_pct=100.0 * np.asarray(trial.gait_phase), angles_rad=result.joint_angles,
         angular_velocity_rad_s=trial.drivers.angular_velocity, moments_nm=result.joint_moments,
         power_w=joint_power(result.joint_torques, trial.drivers.angular_velocity, model.anatomical_sign),
         mass_kg=mass_kg, reaction_forces_n=result.reaction_forces,
         reaction_forces_proximal_n=result.reaction_forces_local, knee_force_n=result.knee_force,
         knee_moment_nm=result.knee_moment, grf_n=grf, cop_m=trial.cop_m, free_moment_z_nm=free, progression=frame,
         loaded_body=list(trial.loaded_body), kinetics=np.ones(n, dtype=bool), quality=np.zeros(n, dtype=int),
-        residual=result.residual)
+        residual=result.residual))
 
 
 def demo_summary(model, trial, result, grf, processing_s: float, cycles: int) -> dict[str, Any]:

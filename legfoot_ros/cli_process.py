@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 import time
 from pathlib import Path
 
 from legfoot_ros.cli_types import (add_marker_units_option, add_overwrite_option, check_output_dir, file_subject_number,
                                   output_path, subject_number, subject_overrides_error)
+from legfoot_ros.adapters.process_rrd_writer import RrdJobs, RrdWriter
 from legfoot_ros.core.errors import LegfootError
 
 
@@ -30,114 +29,6 @@ class _Progress:
         sys.stderr.flush()
         if fraction >= 1.0:
             sys.stderr.write("\n")
-
-
-class _RrdWriter:
-    """A forked child that imports rerun at once (0.4 s, on another core while this process reads
-    and processes the trial) and then writes each ``.rrd`` whose columns (``process_rerun.RrdColumns``)
-    are sent to it. Where there is no fork, :meth:`submit` writes at once. :meth:`close` waits and
-    raises ``LegfootError`` naming the file that could not be written."""
-
-    def __init__(self) -> None:
-        self._pid: int | None = None
-        if not hasattr(os, "fork"):
-            return
-        sys.stdout.flush()
-        sys.stderr.flush()
-        jobs_r, jobs_w = os.pipe()
-        done_r, done_w = os.pipe()
-        pid = os.fork()
-        if pid == 0:  # the child: never returns
-            os.close(jobs_w)
-            os.close(done_r)
-            os._exit(_rrd_child(jobs_r, done_w))
-        os.close(jobs_r)
-        os.close(done_w)
-        self._pid, self._jobs, self._done = pid, os.fdopen(jobs_w, "wb"), os.fdopen(done_r, "rb")
-
-    def submit(self, result, path: Path) -> None:
-        """Write ``path`` for one processed leg (``ProcessResult``), in the child."""
-        from legfoot_ros.adapters.process_rerun import rrd_columns
-
-        self.submit_columns(rrd_columns(result), path)
-
-    def submit_columns(self, columns, path: Path) -> None:
-        """Write ``path`` from ``process_rerun.RrdColumns``, in the child."""
-        if self._pid is None:  # no fork here
-            from legfoot_ros.adapters.rrd_file import log_rrd
-
-            log_rrd(columns, path)
-            return
-        import pickle
-
-        try:
-            pickle.dump((columns, Path(path)), self._jobs, protocol=pickle.HIGHEST_PROTOCOL)
-            self._jobs.flush()
-        except BrokenPipeError:
-            pass  # the child is gone: close() says why
-
-    def close(self, *, check: bool = True) -> None:
-        if self._pid is None:
-            return
-        import pickle
-
-        pid, self._pid = self._pid, None
-        try:
-            self._jobs.close()
-        except BrokenPipeError:
-            pass
-        try:
-            errors = pickle.load(self._done)
-        except (EOFError, pickle.UnpicklingError):
-            errors = None
-        self._done.close()
-        _, status = os.waitpid(pid, 0)
-        if check and errors:
-            raise LegfootError("; ".join(errors))
-        if check and (errors is None or status != 0):
-            raise LegfootError(f"the rerun file writer process ended with status {status}")
-
-
-class RrdJobs:
-    """Stands in for ``_RrdWriter`` in a visit's worker process: keeps each leg's ``.rrd`` columns
-    for the parent, whose one writer child (one import of rerun per run) writes them."""
-
-    def __init__(self) -> None:
-        self.jobs: list[tuple[object, Path]] = []
-
-    def submit(self, result, path: Path) -> None:
-        from legfoot_ros.adapters.process_rerun import rrd_columns
-
-        self.jobs.append((rrd_columns(result), Path(path)))
-
-    def close(self, *, check: bool = True) -> None:
-        pass
-
-
-def _rrd_child(jobs_fd: int, done_fd: int) -> int:
-    """The body of ``_RrdWriter``'s child: write each job's ``.rrd``; send back the errors."""
-    import pickle
-
-    errors: list[str] = []
-    try:
-        from legfoot_ros.adapters import rerun_log  # noqa: F401 - rerun's import, the slow part, before a job comes
-        from legfoot_ros.adapters.rrd_file import log_rrd
-
-        with os.fdopen(jobs_fd, "rb") as jobs:
-            while True:
-                try:
-                    columns, path = pickle.load(jobs)
-                except EOFError:
-                    break
-                try:
-                    log_rrd(columns, path)
-                except Exception as exc:  # noqa: BLE001 - reported to the parent, which names the file
-                    errors.append(f"{path}: {type(exc).__name__}: {exc}")
-    except BaseException as exc:  # noqa: BLE001
-        errors.append(f"the rerun file writer: {type(exc).__name__}: {exc}")
-    with os.fdopen(done_fd, "wb") as done:
-        pickle.dump(errors, done)
-    return 0
 
 
 def _positive(text: str) -> float:
@@ -308,17 +199,16 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from legfoot_ros.adapters.process_outputs import write_subject
     from legfoot_ros.adapters.readers import read_trial
     from legfoot_ros.core.calibration import reference_pose
-    from legfoot_ros.core.protocol import apply_marker_map
-
-    from legfoot_ros.pipeline import leg_calibration, select_side
+    from legfoot_ros.pipeline import MappedTrial, leg_calibration, select_side
 
     mmap = load_marker_map(args.markers)
     static = read_trial(args.static, vertical_axis=args.vertical_axis, marker_units=args.marker_units)
     mass, height = _subject_numbers(args, static.subject, args.static)
-    args.side, side_warnings = select_side(static, mmap, args.side, static=static)
-    cal = leg_calibration(static, mmap, args.side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
+    mapped = MappedTrial(static, mmap, static)  # the static trial mapped once (its own clusters' reference)
+    args.side, side_warnings = select_side(mapped, mmap, args.side, static=static)
+    cal = leg_calibration(mapped, mmap, args.side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
                           static=static)
-    pm = apply_marker_map(static.markers, mmap, args.side, static=static.markers, source=str(args.static))
+    pm = mapped.static_leg(args.side)
     print_warnings("legfoot calibrate", side_warnings + cal.warnings)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_subject(cal, reference_pose(pm, None), marker_map=mmap.name, static=True, path=args.out)
@@ -337,11 +227,12 @@ def cmd_process(args: argparse.Namespace) -> int:
         raise UsageError(refused)
     check_output_dir(args.out, "legfoot process", overwrite=args.overwrite, replace_own=True,
                      find_recordings=not args.no_recording)
-    args.bands = args.band_conditions = None
+    args.bands = None  # the band file (process_outputs.Normative), read once for the run
     if args.normative is not None:
         from legfoot_ros.adapters.normative_file import band_conditions, read_bands
-        args.bands, band_doc = read_bands(args.normative)
-        args.band_conditions = band_conditions(band_doc, args.normative)
+        from legfoot_ros.adapters.process_outputs import Normative
+        bands, band_doc = read_bands(args.normative)
+        args.bands = Normative(str(args.normative), bands, band_conditions(band_doc, args.normative))
     paths = trial_paths(args.trials, static=args.static)
     if len(paths) == 1 and (not args.trials[0].is_dir() or _is_recording(args.trials[0])):
         process_one(args, paths[0], args.out, quiet=False)
@@ -384,7 +275,7 @@ def trial_paths(given: list[Path], *, static: Path | None = None) -> list[Path]:
 
 
 def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool,
-                rrd: _RrdWriter | RrdJobs | None = None) -> dict:
+                rrd: RrdWriter | RrdJobs | None = None) -> dict:
     """One trial into ``out``: its legs (``--side``), their files, and with both legs the
     both-legs summary and report. Returns {"legs": {side: (ProcessResult, summary)}}. ``rrd``:
     the rerun file writer to use (the caller closes it); by default a new one (forked before the
@@ -392,7 +283,7 @@ def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool,
     t_start = time.perf_counter()
     if rrd is not None or args.no_rrd:
         return _process_trial(args, path, out, rrd, t_start, quiet=quiet)
-    own = _RrdWriter()
+    own = RrdWriter()
     try:
         legs = _process_trial(args, path, out, own, t_start, quiet=quiet)
     except BaseException:
@@ -402,13 +293,24 @@ def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool,
     return legs
 
 
-def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWriter | RrdJobs | None, t_start: float, *,
+def outputs_wanted(args: argparse.Namespace, rrd: RrdWriter | RrdJobs | None, marker_map: str):
+    """What ``legfoot process``'s options ask ``process_outputs.write_outputs`` to write."""
+    from legfoot_ros.adapters.process_outputs import OutputsWanted
+
+    return OutputsWanted(recording=not args.no_recording, report=not args.no_report, figure_format=args.figure_format,
+                         exports=tuple(args.export or ()), rrd=rrd, overwrite=getattr(args, "overwrite", False),
+                         normative=args.bands, marker_map=marker_map)
+
+
+def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: RrdWriter | RrdJobs | None, t_start: float, *,
                    quiet: bool) -> dict:
+    """Read the trial, map it once (``pipeline.MappedTrial``), process its legs and write their
+    files (``process_outputs.write_outputs``; both legs: ``write_trial_outputs`` too)."""
     from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.process_outputs import read_subject
+    from legfoot_ros.adapters.process_outputs import read_subject, write_trial_outputs
     from legfoot_ros.adapters.readers import read_trial
     from legfoot_ros.core.events import PLATE_EVENT_THRESHOLD_N
-    from legfoot_ros.pipeline import ProcessOptions, legs_in_trial, trial_events
+    from legfoot_ros.pipeline import MappedTrial, ProcessOptions, legs_in_trial, trial_events
 
     mmap = load_marker_map(args.markers)
     trial = read_trial(path, force_files=args.force_file, vertical_axis=args.vertical_axis,
@@ -430,132 +332,65 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: _RrdWri
         if args.static is not None:
             static = read_trial(args.static, vertical_axis=args.vertical_axis, marker_units=args.marker_units)
         mass, height = _subject_numbers(args, trial.subject, path)
+    mapped = MappedTrial(trial, mmap, static)  # the map applied once per side, for every step and leg
     if side is None:
-        side = "both" if len(legs_in_trial(trial, mmap, static=static)) == 2 else "auto"
+        side = "both" if len(legs_in_trial(mapped, mmap, static=static)) == 2 else "auto"
     options = ProcessOptions(args.marker_cutoff, args.force_cutoff, args.max_gap, args.threshold,
                              events=args.events, event_labels=args.event_labels,
                              event_threshold_n=PLATE_EVENT_THRESHOLD_N if args.event_threshold is None
                              else args.event_threshold)
+    wanted = outputs_wanted(args, rrd, mmap.name)
     if side != "both":
-        result, doc = _process_leg(args, path, trial, mmap, side, static, calibration, options, mass, height, out,
-                                   t_read, t_start, quiet=quiet, rrd=rrd)
-        return {"legs": {result.side: (result, doc)}}
-    legs = legs_in_trial(trial, mmap, static=static)
+        leg = _process_leg(args, path, mapped, side, calibration, options, mass, height, out, wanted, t_read, t_start,
+                           quiet=quiet)
+        return {"legs": {leg.result.side: (leg.result, leg.summary)}}
+    legs = legs_in_trial(mapped, mmap, static=static)
     if len(legs) < 2:
         raise LegfootError(f"{path}: --side both: the trial has markers of the {' and '.join(legs) or 'no'} "
                            f"leg only (marker map {mmap.name!r}); give --side {legs[0] if legs else 'right'}")
     # one event set for the trial: both legs' runs and every file of the run show the same strides
-    events = trial_events(trial, mmap, static=static, options=options, sides=tuple(legs))
-    results = {}
-    for leg in legs:
+    events = trial_events(mapped, mmap, static=static, options=options, sides=tuple(legs))
+    done = {}
+    for s in legs:
         t_leg = time.perf_counter()
-        results[leg] = _process_leg(args, path, trial, mmap, leg, static, None, options, mass, height, out / leg,
-                                    t_leg, t_leg, quiet=quiet, rrd=rrd, trial_dir=out, legs=tuple(legs),
-                                    event_set=events)
-    _write_both(args, path, out, results, quiet=quiet)
-    return {"legs": results}
+        done[s] = _process_leg(args, path, mapped, s, None, options, mass, height, out / s, wanted, t_leg, t_leg,
+                               quiet=quiet, trial_dir=out, legs=tuple(legs), event_set=events)
+    written = write_trial_outputs(done, out, wanted)
+    if not quiet:
+        print(f"legfoot process: both legs of {path}")
+        print(f"  wrote                    {', '.join(written)}")
+    return {"legs": {s: (leg.result, leg.summary) for s, leg in done.items()}}
 
 
-def _process_leg(args: argparse.Namespace, path: Path, trial, mmap, side: str, static, calibration, options,
-                 mass: float, height: float, out: Path, t_read: float, t_start: float, *, quiet: bool,
-                 rrd: _RrdWriter | RrdJobs | None = None, trial_dir: Path | None = None,
-                 legs: tuple[str, ...] | None = None, event_set=None):
-    """One leg: select (check) the side, process, write DIR's files; returns (result, summary).
-    ``event_set``: the trial's events (``pipeline.trial_events``) shared by the run's legs."""
-    from legfoot_ros.adapters.process_outputs import write_results_csv, write_summary, write_thesis_angles_csv
+def _process_leg(args: argparse.Namespace, path: Path, mapped, side: str, calibration, options, mass: float,
+                 height: float, out: Path, wanted, t_read: float, t_start: float, *, quiet: bool,
+                 trial_dir: Path | None = None, legs: tuple[str, ...] | None = None, event_set=None):
+    """One leg of the mapped trial: select (check) the side, process, write its files
+    (``process_outputs.write_outputs``); returns its ``LegOutputs``. ``event_set``: the trial's
+    events (``pipeline.trial_events``) shared by the run's legs."""
+    from legfoot_ros.adapters.process_outputs import write_outputs
     from legfoot_ros.pipeline import process_trial, select_side
 
-    side, side_warnings = select_side(trial, mmap, side, static=static)
+    mmap, static = mapped.mmap, mapped.static
+    side, side_warnings = select_side(mapped, mmap, side, static=static)
     if calibration is not None and calibration.anthropometry.subject.side != side:
         raise LegfootError(f"{args.subject}: the subject file is for the {calibration.anthropometry.subject.side} "
                            f"leg, --side says {side}")
     show = not quiet and (args.progress or sys.stderr.isatty())
     progress = _Progress(f"legfoot process {path.name} ({side})", enabled=show)
-    result = process_trial(trial, mmap, side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
+    result = process_trial(mapped, mmap, side, mass_kg=mass, height_m=height, foot_length_m=args.foot_length_m,
                            static=static, calibration=calibration, options=options, progress=progress,
                            event_set=event_set)
     t_done = time.perf_counter()
     result.warnings[:0] = side_warnings
-    out.mkdir(parents=True, exist_ok=True)
-    write_results_csv(result, out / "results.csv")
-    write_thesis_angles_csv(result, out / "thesis_angles.csv")
-    written = ["results.csv", "summary.json", "thesis_angles.csv"]
-    if rrd is not None:
-        from legfoot_ros.adapters.process_rerun import RRD_NAME
-        rrd.submit(result, out / RRD_NAME)
-        written.append(RRD_NAME)
-    if not args.no_recording:
-        from legfoot_ros.adapters.process_recording import write_process_recording
-        write_process_recording(result, trial, out / "recording", overwrite=getattr(args, "overwrite", False))
-        written.append("recording/")
-        progress("recording", 0.95)
-    if not args.no_report:
-        from legfoot_ros.adapters.process_report import write_process_report
-        write_process_report(result, out / "report", figure_format=args.figure_format,
-                             normative=_band_panels(args.bands, args.band_conditions, result))
-        written.append("report/")
-    written += _lab_files(args, [result], out)
-    if args.export:  # the lab's formats (adapters.exports); the C3D once the run's last leg is done
-        from legfoot_ros.adapters.exports import export_leg
-        written += export_leg(args.export, result, out, trial_dir=trial_dir or out, legs=legs or (side,))
-    progress("done", 1.0)
     timing = {"read_s": t_read - t_start, "process_s": t_done - t_read,
               "frames_per_s": len(result.time_s) / max(t_done - t_read, 1e-9), **result.timing_s}
-    doc = write_summary(result, out / "summary.json", timing_s=timing,
-                        normative=None if args.bands is None else (str(args.normative), args.bands,
-                                                                   args.band_conditions, mmap.name))
+    leg = write_outputs(result, mapped.trial, out, wanted, timing_s=timing, trial_dir=trial_dir,
+                        legs=legs or (side,), progress=progress)
     if not quiet:
-        _print_summary(result, doc, out, written)
+        _print_summary(result, leg.summary, out, leg.written)
         print_warnings("legfoot process", result.warnings)
-    return result, doc
-
-
-def _write_both(args: argparse.Namespace, path: Path, out: Path, results: dict, *, quiet: bool) -> None:
-    """``out``/summary.json over both legs and, unless --no-report, ``out``/report/ with both
-    legs on the same axes."""
-    from legfoot_ros.adapters.process_outputs import both_legs_summary
-
-    doc = both_legs_summary({side: r for side, (r, _) in results.items()}, {side: d for side, (_, d) in results.items()})
-    (out / "summary.json").write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
-    written = [str(out / "summary.json")] + [str(out / side) + "/" for side in results]
-    if not args.no_report:
-        from legfoot_ros.adapters.process_report import write_both_legs_report
-        write_both_legs_report({side: r for side, (r, _) in results.items()}, out / "report",
-                               figure_format=args.figure_format,
-                               normative=_band_panels(args.bands, args.band_conditions,
-                                                      *(r for r, _ in results.values())))
-        written.append(str(out / "report") + "/")
-    written += [str(out / name) for name in _lab_files(args, [r for r, _ in results.values()], out)]
-    if not quiet:
-        print(f"legfoot process: both legs of {path}")
-        print(f"  wrote                    {', '.join(written)}")
-
-
-def _lab_files(args: argparse.Namespace, results: list, out: Path) -> list[str]:
-    """``out``/strides.csv and cycles.csv of one trial's processed legs ``results`` and, unless
-    --no-report, ``out``/report.html of them and the pages in ``out``/report/; the names written."""
-    from legfoot_ros.adapters.lab_files import write_lab_tables
-
-    written = write_lab_tables(results, out)
-    if not args.no_report:
-        from legfoot_ros.adapters.process_report import write_process_document
-        from legfoot_ros.adapters.report_document import REPORT_HTML
-        written.append(write_process_document(results, out / REPORT_HTML, out / "report",
-                                              figure_format=args.figure_format).name)
-    return written
-
-
-def _band_panels(bands, conditions=None, *results, skip_angles: bool = False) -> dict | None:
-    """Normative bands as the report's ``normative`` argument ({panel key: (mean, sd, n)});
-    without the angle bands when the band's angle zero (``conditions``) is not that of one of
-    ``results`` (processed legs), or ``skip_angles`` (``core.normative.band_fit``: not scored,
-    so not drawn either)."""
-    from legfoot_ros.core.normative import angle_zero_mismatch
-
-    if bands is None:
-        return None
-    skip = skip_angles or any(angle_zero_mismatch(conditions, r.calibration.angle_zero) for r in results)
-    return {key: (b.mean, b.sd, b.n) for key, b in bands.items() if not (skip and key.startswith("angles."))}
+    return leg
 
 
 def print_warnings(prog: str, warnings) -> None:

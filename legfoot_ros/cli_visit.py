@@ -38,7 +38,8 @@ def _run(args: argparse.Namespace, path: Path, out: Path, rrd=None) -> dict:
     (per leg: counts, warnings, the report curves and the body mass). Never raises: an error
     is returned with its kind. ``rrd``: the run's rerun file writer when the trial runs in the
     parent; in a worker the ``.rrd`` columns go back to the parent (``rrd_jobs``)."""
-    from legfoot_ros.cli_process import RrdJobs, process_one
+    from legfoot_ros.adapters.process_rrd_writer import RrdJobs
+    from legfoot_ros.cli_process import process_one
     from legfoot_ros.core.guards import InputRefusedError
 
     t0 = time.perf_counter()
@@ -77,10 +78,10 @@ VISIT_KEY = "visit_tables"
 
 def process_visit(args: argparse.Namespace, paths: list[Path]) -> int:
     """Process ``paths`` into ``args.out`` on ``args.jobs`` workers (default the CPU count)."""
-    from legfoot_ros.cli_process import _RrdWriter
+    from legfoot_ros.adapters.process_rrd_writer import RrdWriter
 
     t0 = time.perf_counter()
-    rrd = None if args.no_rrd else _RrdWriter()  # one import of rerun for the run, before the core loads
+    rrd = None if args.no_rrd else RrdWriter()  # one import of rerun for the run, before the core loads
     try:
         return _visit(args, paths, rrd, t0)
     except BaseException:
@@ -175,7 +176,7 @@ def _visit_report(args: argparse.Namespace, ok: list[dict], out: Path, subjects,
     from legfoot_ros.adapters.report_document import REPORT_HTML, write_report_html
     from legfoot_ros.adapters.report_figure import write_table
     from legfoot_ros.adapters.visit_tables import mass_note, visit_table
-    from legfoot_ros.cli_process import _band_panels
+    from legfoot_ros.adapters.process_outputs import band_panels
 
     legs = [leg for d in ok for leg in d["legs"].values()]
     mass = legs[0]["mass_kg"]
@@ -187,7 +188,7 @@ def _visit_report(args: argparse.Namespace, ok: list[dict], out: Path, subjects,
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         pages += write_legs_report(report, pooled, body_mass_kg=mass, title=f"visit: {len(ok)} trials",
-                                   normative=_band_panels(args.bands, skip_angles=any(  # a trial's angles not scored
+                                   normative=band_panels(args.bands, skip_angles=any(  # a trial's angles not scored
                                        "normative_angle_zero" in leg["warnings"] for leg in legs)),
                                    figure_format=args.figure_format, mass_note=mass_note(subjects))
     rows = []

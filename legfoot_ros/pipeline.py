@@ -161,15 +161,84 @@ class ProcessResult:
         return [b if self.valid[k] and self.load.contact[k] else "" for k, b in enumerate(self.load.body)]
 
 
-def _protocol(trial: Trial, mmap: MarkerMap, side: str, static: Trial | None,
-              options: ProcessOptions) -> tuple[ProtocolMarkers, NDArray[np.bool_], dict]:
+class MappedTrial:
+    """A trial with the marker map applied once per side (``apply_marker_map``): both legs'
+    protocol markers as mapped (m, lab frame; NaN where missing; not gap-filled or filtered), the
+    one mapping every step of ``legfoot process`` reads (``select_side``, ``legs_in_trial``,
+    ``trial_events``, ``leg_calibration``, ``leg_inputs``, ``process_trial``). A side the map
+    cannot apply keeps its error, raised where that side is asked for. ``static``: the static
+    trial, mapped the same way (its markers as the static clusters' reference), or None. The
+    arrays are shared between the steps: none of them writes into them."""
+
+    def __init__(self, trial: Trial, mmap: MarkerMap, static: Trial | None = None) -> None:
+        self.trial, self.mmap, self.static = trial, mmap, static
+        self._legs: dict[str, ProtocolMarkers | LegfootError] = {}
+        # a static trial given as the trial itself (``legfoot calibrate``) is mapped once, too
+        self._static_legs: dict[str, ProtocolMarkers | LegfootError] = self._legs if static is trial else {}
+        self._filled: dict[tuple[str, int], tuple[ProtocolMarkers, NDArray[np.bool_], dict]] = {}
+
+    @staticmethod
+    def of(trial: "Trial | MappedTrial", mmap: MarkerMap, static: Trial | None = None) -> "MappedTrial":
+        """``trial`` if it is mapped already (by ``mmap``, with ``static``), else ``trial`` mapped."""
+        if isinstance(trial, MappedTrial):
+            if trial.mmap is not mmap or trial.static is not static:
+                raise ProcessingError(f"{trial.trial.source}: mapped with marker map {trial.mmap.name!r} and "
+                                      f"{'a' if trial.static is not None else 'no'} static trial, asked for "
+                                      f"{mmap.name!r} and {'a' if static is not None else 'no'} static trial")
+            return trial
+        return MappedTrial(trial, mmap, static)
+
+    def leg(self, side: str) -> ProtocolMarkers:
+        """This trial's protocol markers of ``side`` as mapped (a new object over the shared
+        arrays; the map is applied at the first call for the side); raises the mapping's error
+        (``MarkerMapError`` ...) when the map cannot apply, at every call."""
+        return _copy(_mapped(self._legs, self.trial, self.mmap, side, self.static))
+
+    def static_leg(self, side: str) -> ProtocolMarkers:
+        """The static trial's protocol markers of ``side`` as mapped (``leg``), its own markers
+        the static clusters' reference."""
+        if self.static is None:
+            raise ProcessingError(f"{self.trial.source}: no static trial was given")
+        return _copy(_mapped(self._static_legs, self.static, self.mmap, side, self.static))
+
+    def filled(self, side: str, max_gap_frames: int) -> tuple[ProtocolMarkers, NDArray[np.bool_], dict]:
+        """``side``'s markers gap-filled (``_protocol``), computed once per side and gap length;
+        each call gets its own ``ProtocolMarkers`` object (``process_trial`` replaces its
+        ``positions`` with the filtered markers)."""
+        key = (side, int(max_gap_frames))
+        if key not in self._filled:
+            self._filled[key] = _protocol(self.leg(side), max_gap_frames)
+        pm, mask, gaps = self._filled[key]
+        return _copy(pm), mask, gaps
+
+
+def _mapped(cache: dict[str, ProtocolMarkers | LegfootError], trial: Trial, mmap: MarkerMap, side: str,
+            static: Trial | None) -> ProtocolMarkers:
+    """``apply_marker_map`` of ``side`` once per ``cache``: its markers, or its error raised again."""
+    if side not in cache:
+        try:
+            cache[side] = apply_marker_map(trial.markers, mmap, side, static=None if static is None else static.markers,
+                                           source=trial.source)
+        except LegfootError as exc:
+            cache[side] = exc
+    got = cache[side]
+    if isinstance(got, LegfootError):
+        raise got
+    return got
+
+
+def _copy(pm: ProtocolMarkers) -> ProtocolMarkers:
+    """A new ``ProtocolMarkers`` with new dicts over the same (read-only) arrays."""
+    return ProtocolMarkers(pm.side, pm.time_s, pm.rate_hz, dict(pm.positions), dict(pm.provenance), dict(pm.raw))
+
+
+def _protocol(mapped: ProtocolMarkers, max_gap_frames: int) -> tuple[ProtocolMarkers, NDArray[np.bool_], dict]:
     """Protocol markers of one leg: mapped (``raw``) and gap-filled (``positions``); the filled mask."""
-    pm = apply_marker_map(trial.markers, mmap, side, static=None if static is None else static.markers,
-                          source=trial.source)
+    pm = _copy(mapped)
     names = [m for m in pm.positions]
     stack = np.stack([pm.positions[m] for m in names], axis=1)
     groups = {g: [m for m in ms if m in pm.positions] for g, ms in RIGID_GROUPS.items()}
-    filled, report, mask = fill_gaps(stack, names, pm.rate_hz, max_gap_frames=options.max_gap_frames,
+    filled, report, mask = fill_gaps(stack, names, pm.rate_hz, max_gap_frames=max_gap_frames,
                                      rigid_groups=groups)
     pm.raw = {m: stack[:, i, :] for i, m in enumerate(names)}  # as mapped, before filling and filtering
     pm.positions = {m: filled[:, i, :] for i, m in enumerate(names)}
@@ -206,17 +275,17 @@ class LegInputs:
     notes: list[str] = field(default_factory=list)
 
 
-def leg_inputs(trial: Trial, mmap: MarkerMap, side: str, *, static: Trial | None = None) -> LegInputs:
-    """The raw per-frame inputs of one leg of a trial (no gap filling, no filtering)."""
-    own = apply_marker_map(trial.markers, mmap, side, static=None if static is None else static.markers,
-                           source=trial.source)
+def leg_inputs(trial: Trial | MappedTrial, mmap: MarkerMap, side: str, *, static: Trial | None = None) -> LegInputs:
+    """The raw per-frame inputs of one leg of a trial (no gap filling, no filtering); ``trial``
+    may be mapped already (``MappedTrial``, with this ``mmap`` and ``static``)."""
+    mt = MappedTrial.of(trial, mmap, static)
+    own = mt.leg(side)
     n = len(own.time_s)
     legs = [np.full((n, 13, 3), np.nan), np.full((n, 13, 3), np.nan)]
     other_side = "left" if side == "right" else "right"
     notes: list[str] = []
     try:  # the other foot tells which plate it stands on: its mapped markers suffice
-        other = apply_marker_map(trial.markers, mmap, other_side, static=None if static is None else static.markers,
-                                 source=trial.source).positions
+        other = mt.leg(other_side).positions
     except LegfootError as exc:
         other = {}
         notes.append(f"{other_side} leg markers unavailable for plate assignment: {exc}")
@@ -224,22 +293,22 @@ def leg_inputs(trial: Trial, mmap: MarkerMap, side: str, *, static: Trial | None
         for i, m in enumerate(PROTOCOL_MARKERS):
             if m in pos:
                 leg[:, i] = pos[m]
-    plates = [_with_outline(p, notes) for p in trial.plates]
+    plates = [_with_outline(p, notes) for p in mt.trial.plates]
     return LegInputs(own.time_s, own.rate_hz, legs[0], legs[1], _plates_at_frames(plates, own.time_s),
                      [np.asarray(p.corners_m, dtype=float) for p in plates], plates, notes)
 
 
-def legs_in_trial(trial: Trial, mmap: MarkerMap, *, static: Trial | None = None) -> list[str]:
+def legs_in_trial(trial: Trial | MappedTrial, mmap: MarkerMap, *, static: Trial | None = None) -> list[str]:
     """The legs ('right', 'left', in that order) whose markers the map finds in the trial: every
     label the map needs for that side is there (``apply_marker_map`` does not refuse it) and its
     heel marker M9 is seen."""
+    mt = MappedTrial.of(trial, mmap, static)
     out = []
     for s in ("right", "left"):
         if not mmap.sides.get(s):
             continue
         try:
-            pos = apply_marker_map(trial.markers, mmap, s, static=None if static is None else static.markers,
-                                   source=trial.source).positions
+            pos = mt.leg(s).positions
         except MarkerMapError:
             continue
         if "M9" in pos and np.isfinite(pos["M9"]).all(axis=1).any():
@@ -247,7 +316,7 @@ def legs_in_trial(trial: Trial, mmap: MarkerMap, *, static: Trial | None = None)
     return out
 
 
-def select_side(trial: Trial, mmap: MarkerMap, side: str, *,
+def select_side(trial: Trial | MappedTrial, mmap: MarkerMap, side: str, *,
                 static: Trial | None = None) -> tuple[str, list[InputWarning]]:
     """The leg to process, checked against the marker geometry (``guards.check_side``: the
     medial/lateral markers against the walking direction and the vertical). ``side`` 'right' or
@@ -255,14 +324,14 @@ def select_side(trial: Trial, mmap: MarkerMap, side: str, *,
     and lateral labels are swapped; 'auto' takes the map's only side, or with both sides mapped
     the right one, once the geometry confirms it (the other side is checked too: a map with one
     side's labels swapped is refused either way). ``static``: the static trial, for maps that
-    carry markers of it in segment clusters."""
+    carry markers of it in segment clusters. ``trial`` may be mapped already (``MappedTrial``)."""
+    mt = MappedTrial.of(trial, mmap, static)
+    trial = mt.trial
     for t in (trial, static):  # a walking trial of 0 frames is refused by check_walking_trial before
         if t is not None:
             check_static_trial(t)
-    st = None if static is None else static.markers
-
     def mapped(s: str) -> dict:
-        return apply_marker_map(trial.markers, mmap, s, static=st, source=trial.source).positions
+        return mt.leg(s).positions
 
     if side != "auto":
         check_side(mapped(side), side, source=trial.source)
@@ -278,23 +347,25 @@ def select_side(trial: Trial, mmap: MarkerMap, side: str, *,
                                               f"medial/lateral markers confirm it")]
 
 
-def leg_calibration(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, height_m: float,
+def leg_calibration(trial: Trial | MappedTrial, mmap: MarkerMap, side: str, *, mass_kg: float, height_m: float,
                     foot_length_m: float | None = None, static: Trial | None = None) -> Calibration:
     """The subject's model for one leg, as every path makes it, with the inputs checked
     (``guards``): from the static trial's mean pose (angles zero there; a static trial that moves
     or is the other leg is refused), else from the walking trial's quietest stance frame for the
     geometry with the angles zero where adjacent segments' marker frames align (no frame of the
     walk is taken as neutral; flagged ``no_static_trial``). Segment lengths against the subject's
-    numbers are flagged in ``Calibration.warnings``."""
+    numbers are flagged in ``Calibration.warnings``. ``trial`` may be mapped already (``MappedTrial``)."""
+    mt = MappedTrial.of(trial, mmap, static)
+    trial = mt.trial
     if static is not None:
         check_static_trial(static)
-        pm_static = apply_marker_map(static.markers, mmap, side, static=static.markers, source=static.source)
+        pm_static = mt.static_leg(side)
         check_static(pm_static.positions, pm_static.rate_hz, source=static.source)
         check_side(pm_static.positions, side, source=static.source)
         cal = calibrate(pm_static, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m, static=True,
                         source=static.source)
     else:
-        pm = apply_marker_map(trial.markers, mmap, side, static=None, source=trial.source)
+        pm = mt.leg(side)
         cal = calibrate(pm, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m, static=False,
                         source=trial.source)
     cal.warnings += calibration_warnings(cal, foot_length_m=foot_length_m, source=(static or trial).source)
@@ -341,7 +412,7 @@ class TrialEvents:
                 "definitions": "docs/events.md"}
 
 
-def trial_events(trial: Trial, mmap: MarkerMap, *, static: Trial | None = None,
+def trial_events(trial: Trial | MappedTrial, mmap: MarkerMap, *, static: Trial | None = None,
                  options: ProcessOptions | None = None, sides: str | tuple[str, ...] = ("right", "left"),
                  ) -> TrialEvents:
     """The gait events of ``trial`` for both feet, the same whichever leg is processed: both
@@ -351,7 +422,9 @@ def trial_events(trial: Trial, mmap: MarkerMap, *, static: Trial | None = None,
     (``options.events``); the plausibility checks (``core.event_checks``); the spatiotemporal
     parameters over the included strides. ``sides``: the legs the run processes (with
     ``--events file`` each must have file events: ``FileEventError`` otherwise, raised before
-    the detection runs)."""
+    the detection runs). ``trial`` may be mapped already (``MappedTrial``)."""
+    mt = MappedTrial.of(trial, mmap, static)
+    trial = mt.trial
     options = options or ProcessOptions()
     wanted = (sides,) if isinstance(sides, str) else tuple(sides)
     event_args = _event_args(trial, mmap, options)
@@ -365,7 +438,7 @@ def trial_events(trial: Trial, mmap: MarkerMap, *, static: Trial | None = None,
         if not mmap.sides.get(s):
             continue
         try:
-            pm, _, _ = _protocol(trial, mmap, s, static, options)
+            pm, _, _ = mt.filled(s, options.max_gap_frames)
         except LegfootError as exc:
             notes.append(f"{s} foot markers unavailable for the gait events: {exc}")
             continue
@@ -402,14 +475,17 @@ def _trial_progression(heels: dict[str, Array | None], fores: dict[str, list[Arr
         return None
 
 
-def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, height_m: float,
+def process_trial(trial: Trial | MappedTrial, mmap: MarkerMap, side: str, *, mass_kg: float, height_m: float,
                   foot_length_m: float | None = None, static: Trial | None = None,
                   calibration: Calibration | None = None, options: ProcessOptions | None = None,
                   progress: Callable[[str, float], None] | None = None,
                   event_set: TrialEvents | None = None) -> ProcessResult:
     """Process one leg of a trial (see the module docstring). ``event_set``: the trial's event set
     (``trial_events``) when the caller processes several legs of it (each uses the same), else it
-    is found here (the same either way)."""
+    is found here (the same either way). ``trial`` may be mapped already (``MappedTrial``: the
+    map applied once for every step and every leg of the run)."""
+    mt = MappedTrial.of(trial, mmap, static)
+    trial = mt.trial
     check_walking_trial(trial)
     options = options or ProcessOptions()
     side_sign(side)
@@ -423,13 +499,13 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
             progress(name, fraction)
 
     # before the inverse dynamics: a file event that cannot be used stops the run here, not late
-    te = event_set if event_set is not None else trial_events(trial, mmap, static=static, options=options,
+    te = event_set if event_set is not None else trial_events(mt, mmap, static=static, options=options,
                                                               sides=side)
     step("events", 0.1)
 
-    pm, filled_any, gaps = _protocol(trial, mmap, side, static, options)
+    pm, filled_any, gaps = mt.filled(side, options.max_gap_frames)
     n = len(pm.time_s)
-    inp = leg_inputs(trial, mmap, side, static=static)  # the other leg and the plates, as a stream has them
+    inp = leg_inputs(mt, mmap, side, static=static)  # the other leg and the plates, as a stream has them
     notes += inp.notes
     other_markers = {m: inp.other_m[:, i] for i, m in enumerate(PROTOCOL_MARKERS)
                      if np.isfinite(inp.other_m[:, i]).any()} or None
@@ -439,7 +515,7 @@ def process_trial(trial: Trial, mmap: MarkerMap, side: str, *, mass_kg: float, h
         cal = calibration
         notes.append(f"subject model from a subject file (reference pose: {cal.reference})")
     else:
-        cal = leg_calibration(trial, mmap, side, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m,
+        cal = leg_calibration(mt, mmap, side, mass_kg=mass_kg, height_m=height_m, foot_length_m=foot_length_m,
                               static=static)
     if cal.angle_zero == ANGLE_ZERO_FRAMES:
         notes.append("no static trial: the model's geometry comes from a quiet stance frame of the walk, the joint "
@@ -562,7 +638,8 @@ def _empty_result(time_s: Array) -> TrialResult:
 
 __all__ = ["ProcessOptions", "ProcessResult", "ProcessingError", "process_trial", "DOF_NAMES",
            "QUALITY_MISSING_MARKERS", "QUALITY_FILLED", "QUALITY_SHARED_PLATE", "QUALITY_UNMEASURED_CONTACT",
-           "QUALITY_COP_OUTSIDE_FOOT", "QUALITY_RIGID_FAULT", "QUALITY_LOAD_UNKNOWN", "leg_calibration", "leg_inputs", "LegInputs", "select_side"]
+           "QUALITY_COP_OUTSIDE_FOOT", "QUALITY_RIGID_FAULT", "QUALITY_LOAD_UNKNOWN", "leg_calibration", "leg_inputs", "LegInputs", "select_side",
+           "MappedTrial"]
 
 
 MIN_STANCE_KINETICS = 0.9

@@ -48,6 +48,7 @@ from legfoot_ros.core.errors import LegfootError
 if TYPE_CHECKING:  # numpy and the pipeline are imported when something is written
     import numpy as np
 
+    from legfoot_ros.adapters.process_outputs import ResultColumns
     from legfoot_ros.pipeline import ProcessResult
 
 EXPORT_KINDS: tuple[str, ...] = ("c3d", "opensim")
@@ -135,32 +136,37 @@ def export_kinds(text: str) -> tuple[str, ...]:
 
 # ------------------------------------------------------------------------------ the CLI's one call
 
-_PENDING: dict[Path, dict[str, "ProcessResult"]] = {}
+_PENDING: dict[Path, dict[str, tuple["ProcessResult", "ResultColumns"]]] = {}
 """Legs processed so far of a both-legs run, per exported C3D path (written with the last leg)."""
 
 
 def export_leg(kinds: Sequence[str], result: "ProcessResult", leg_dir: Path, *, trial_dir: Path,
-               legs: Sequence[str]) -> list[str]:
+               legs: Sequence[str], columns: "ResultColumns | None" = None) -> list[str]:
     """The exports of one processed leg: ``angles.mot`` and ``moments.sto`` into ``leg_dir``
     (opensim) and, once the last of ``legs`` (the run's legs, in processing order) is done,
     ``trial_dir/<stem>_legfoot.c3d`` with every leg's outputs (c3d). Returns the written files
-    (names in ``leg_dir``, else absolute paths) for the run's 'wrote' line."""
+    (names in ``leg_dir``, else absolute paths) for the run's 'wrote' line. ``columns``: the
+    leg's ``process_outputs.ResultColumns`` (built here when None), what the files hold."""
+    from .process_outputs import ResultColumns
+
     source = Path(result.source)
     if "c3d" in kinds and not (source.suffix.lower() == ".c3d" and source.is_file()):
         raise ExportInputError(f"--export c3d: needs a C3D trial, got {source} (the C3D export is a copy of the "
                                f"input file with the outputs added); use --export opensim for this trial")
     written: list[str] = []
+    cols = columns if columns is not None else ResultColumns.of(result)
     if "opensim" in kinds:
-        written += [p.name for p in write_opensim(result, leg_dir)]
+        written += [p.name for p in write_opensim(result, leg_dir, cols)]
     if "c3d" in kinds:
         out = c3d_export_path(source, trial_dir)
         if result.side == legs[0]:
             _PENDING[out] = {}
         pending = _PENDING.setdefault(out, {})
-        pending[result.side] = result
+        pending[result.side] = (result, cols)
         if result.side == legs[-1]:
             del _PENDING[out]
-            write_c3d(source, [pending[s] for s in legs if s in pending], out)
+            done = [pending[s] for s in legs if s in pending]
+            write_c3d(source, [r for r, _ in done], out, [c for _, c in done])
             written.append(str(out.absolute()))
     return written
 
@@ -206,18 +212,22 @@ def _components_text(components: dict[str, int], what: str) -> str:
     return "; ".join(parts + ([f"{', '.join(zero)} 0"] if zero else []))
 
 
-def c3d_points(result: "ProcessResult", factors: dict[str, float], units: dict[str, str]) -> list[C3DPoint]:
+def c3d_points(result: "ProcessResult", factors: dict[str, float], units: dict[str, str],
+               columns: "ResultColumns | None" = None) -> list[C3DPoint]:
     """One leg's output points (``C3D_JOINTS``), in the file's units (``factors``: per deg,
-    per N·m/kg, W/kg, N/kg), NaN where not computed."""
+    per N·m/kg, W/kg, N/kg), NaN where not computed; the values from ``columns`` (the leg's
+    ``process_outputs.ResultColumns``, built here when None)."""
     import numpy as np
 
-    mass = result.calibration.anthropometry.subject.mass_kg
-    n = len(result.time_s)
+    from .process_outputs import ResultColumns
+
+    c = columns if columns is not None else ResultColumns.of(result)
+    n = len(c.time_s)
     with np.errstate(invalid="ignore"):
-        angles = np.degrees(result.drivers.angles) * factors["ANGLES"]
-        moments = result.kinetics.joint_moments / mass * factors["MOMENTS"]
-        power = result.joint_power_w / mass * factors["POWERS"]
-        forces = result.kinetics.reaction_forces_local / mass * factors["FORCES"]
+        angles = c.angles_deg * factors["ANGLES"]
+        moments = c.moments_nm_per_kg * factors["MOMENTS"]
+        power = c.power_w_per_kg * factors["POWERS"]
+        forces = c.reaction_forces_proximal_n / c.mass_kg * factors["FORCES"]
     labels = c3d_labels(result.side)
     points: list[C3DPoint] = []
     for group, source, what in (("ANGLES", angles, "angle"), ("MOMENTS", moments, "moment")):
@@ -287,9 +297,11 @@ def _file_units(point: dict, path: Path) -> tuple[dict[str, float], dict[str, st
     return factors, units
 
 
-def write_c3d(source: str | os.PathLike, results: Sequence["ProcessResult"], out: str | os.PathLike) -> Path:
-    """A copy of the C3D ``source`` with the outputs of ``results`` (one per leg) added as points
-    (module docstring); written to ``out`` with ezc3d (through a temporary file, then renamed)."""
+def write_c3d(source: str | os.PathLike, results: Sequence["ProcessResult"], out: str | os.PathLike,
+              columns: Sequence["ResultColumns"] | None = None) -> Path:
+    """A copy of the C3D ``source`` with the outputs of ``results`` (one per leg; ``columns``:
+    their ``ResultColumns``, else built) added as points (module docstring); written to ``out``
+    with ezc3d (through a temporary file, then renamed)."""
     import ezc3d
     import numpy as np
 
@@ -307,7 +319,7 @@ def write_c3d(source: str | os.PathLike, results: Sequence["ProcessResult"], out
             raise ExportFileError(f"{source}: {n_frames} frames at {rate:g} Hz, the {r.side} leg's results have "
                                   f"{len(r.time_s)} at {r.rate_hz:g} Hz (not the same trial?)")
     factors, units = _file_units(point, source)
-    points = [p for r in results for p in c3d_points(r, factors, units)]
+    points = [p for r, c in zip(results, columns or [None] * len(results)) for p in c3d_points(r, factors, units, c)]
 
     label_names = _chunk_names("LABELS", point)
     old_labels = [lab for name in label_names for lab in point[name]["value"]]
@@ -471,15 +483,20 @@ def opensim_columns(side: str) -> tuple[list[str], list[str]]:
     return [f"{d}{sfx}" for d in DOF_NAMES], [f"{d}{sfx}_moment" for d in DOF_NAMES]
 
 
-def write_opensim(result: "ProcessResult", leg_dir: str | os.PathLike) -> list[Path]:
-    """``leg_dir/angles.mot`` (deg) and ``leg_dir/moments.sto`` (N·m, OpenSim's sign) of one leg."""
+def write_opensim(result: "ProcessResult", leg_dir: str | os.PathLike,
+                  columns: "ResultColumns | None" = None) -> list[Path]:
+    """``leg_dir/angles.mot`` (deg) and ``leg_dir/moments.sto`` (N·m, OpenSim's sign) of one leg,
+    from ``columns`` (its ``process_outputs.ResultColumns``, built here when None)."""
     import numpy as np
 
+    from .process_outputs import ResultColumns
+
+    c = columns if columns is not None else ResultColumns.of(result)
     leg_dir = Path(leg_dir)
     leg_dir.mkdir(parents=True, exist_ok=True)
     angle_cols, moment_cols = opensim_columns(result.side)
-    angles = np.degrees(np.asarray(result.drivers.angles, dtype=float))
-    moments = -np.asarray(result.kinetics.joint_moments, dtype=float)
+    angles = np.asarray(c.angles_deg, dtype=float)
+    moments = -np.asarray(c.moments_nm, dtype=float)
     paths = [leg_dir / ANGLES_FILE, leg_dir / MOMENTS_FILE]
     write_storage(paths[0], "Coordinates", result.time_s, angle_cols, angles, in_degrees=True, side=result.side)
     write_storage(paths[1], "Inverse Dynamics Generalized Forces", result.time_s, moment_cols, moments,

@@ -30,12 +30,12 @@ import math
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 
 from ..core.conventions import DOF_NAMES
 from ..core.events import normalize_to_cycle
 from ..pipeline import ProcessResult, stride_kinetics
 from .exports import C3D_JOINTS, SIDE_PREFIX
+from .process_outputs import ResultColumns
 
 STRIDES_FILE = "strides.csv"
 CYCLES_FILE = "cycles.csv"
@@ -145,12 +145,11 @@ def _right_first(results: Sequence[ProcessResult]) -> list[ProcessResult]:
     return sorted(results, key=lambda r: 0 if r.side == "right" else 1)
 
 
-def cycle_lines(result: ProcessResult) -> list[str]:
-    """cycles.csv lines (without the header) of one processed leg (module docstring)."""
-    mass = result.calibration.anthropometry.subject.mass_kg
-    valid = result.valid[:, None]
-    series = (np.degrees(result.drivers.angles), np.where(valid, result.kinetics.joint_moments, np.nan) / mass,
-              np.where(valid, result.joint_power_w, np.nan) / mass)
+def cycle_lines(result: ProcessResult, columns: ResultColumns | None = None) -> list[str]:
+    """cycles.csv lines (without the header) of one processed leg (module docstring), its values
+    from ``columns`` (``process_outputs.ResultColumns`` of ``result``, built here when None)."""
+    c = columns if columns is not None else ResultColumns.of(result)
+    series = (c.angles_deg, c.with_kinetics(c.moments_nm_per_kg), c.with_kinetics(c.power_w_per_kg))
     prefix = SIDE_PREFIX[result.side]
     trial = _csv_text(trial_name(result))
     dofs = [(j, d) for j, d in enumerate(DOF_NAMES) if d in result.measured_dofs]
@@ -169,20 +168,24 @@ def cycle_lines(result: ProcessResult) -> list[str]:
     return lines
 
 
-def write_cycles_csv(results: Sequence[ProcessResult], path: str | Path) -> int:
-    """``path``: cycles.csv of the legs ``results`` (right first); returns the number of rows."""
-    lines = [line for result in _right_first(results) for line in cycle_lines(result)]
+def write_cycles_csv(results: Sequence[ProcessResult], path: str | Path,
+                     columns: Sequence[ResultColumns] | None = None) -> int:
+    """``path``: cycles.csv of the legs ``results`` (right first; ``columns``: their
+    ``ResultColumns`` in the same order, else built); returns the number of rows."""
+    cols = dict(zip((id(r) for r in results), columns or [None] * len(results)))
+    lines = [line for result in _right_first(results) for line in cycle_lines(result, cols[id(result)])]
     Path(path).write_text("\n".join([",".join(CYCLE_ID_COLUMNS + FRAME_COLUMNS)] + lines) + "\n", encoding="utf-8")
     return len(lines)
 
 
-def write_lab_tables(results: Sequence[ProcessResult], out_dir: str | Path) -> list[str]:
-    """``out_dir/strides.csv`` and ``out_dir/cycles.csv`` of the legs ``results`` (one trial);
-    returns the names written."""
+def write_lab_tables(results: Sequence[ProcessResult], out_dir: str | Path,
+                     columns: Sequence[ResultColumns] | None = None) -> list[str]:
+    """``out_dir/strides.csv`` and ``out_dir/cycles.csv`` of the legs ``results`` (one trial;
+    ``columns``: their ``ResultColumns``, else built); returns the names written."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     write_strides_csv(results, out / STRIDES_FILE)
-    write_cycles_csv(results, out / CYCLES_FILE)
+    write_cycles_csv(results, out / CYCLES_FILE, columns)
     return [STRIDES_FILE, CYCLES_FILE]
 
 

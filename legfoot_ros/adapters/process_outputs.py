@@ -6,8 +6,9 @@ import csv
 import json
 import math
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import yaml
@@ -18,6 +19,7 @@ from ..core.events import Stride
 from ..core.guards import InputWarning
 from ..core.normative import BandConditions
 from ..core.progression import ProgressionFrame
+from ..core.trial import Trial
 from ..core.protocol import ProtocolMarkers
 from ..core.leg import QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING
 from ..pipeline import (
@@ -96,46 +98,104 @@ def _formatted(values: np.ndarray) -> np.ndarray:
     return out
 
 
-def write_results_csv(result: ProcessResult, path: Path) -> None:
-    """results.csv of a processed leg (``write_results_table``): empty cells where a value is
-    not computed (no kinetics, no contact)."""
-    k = result.kinetics
-    cop = np.where(result.load.contact[:, None], result.load.cop_m, np.nan)
-    write_results_table(
-        path, time_s=result.time_s, gait_phase_pct=gait_phase_pct(result), angles_rad=result.drivers.angles,
-        angular_velocity_rad_s=result.drivers.angular_velocity, moments_nm=k.joint_moments,
-        power_w=result.joint_power_w, mass_kg=result.calibration.anthropometry.subject.mass_kg,
-        reaction_forces_n=k.reaction_forces, reaction_forces_proximal_n=k.reaction_forces_local,
-        knee_force_n=k.knee_force, knee_moment_nm=k.knee_moment, grf_n=result.load.force_n, cop_m=cop,
-        free_moment_z_nm=result.load.free_moment_nm[:, 2], progression=result.progression,
-        loaded_body=result.loaded_body, kinetics=result.valid, quality=result.quality, residual=k.residual)
+@dataclass(frozen=True)
+class ResultColumns:
+    """One leg's per-frame values as the output files have them, built once (``of``, or ``build``
+    for the demo) and read by results.csv, cycles.csv, the OpenSim and C3D exports and the rerun
+    file. Lab frame, SI; angles and their rates in deg and deg/s; NaN where a value is not
+    computed (no kinetics, no contact). Reaction forces: the proximal on the distal body (lab,
+    the progression frame: NaN without one, the proximal body's frame); GRF: the ground on the
+    foot; moments: Winter's signs; power: generation +."""
+
+    time_s: np.ndarray
+    gait_phase_pct: np.ndarray
+    angles_deg: np.ndarray
+    """(frames, 7)."""
+    velocity_deg_s: np.ndarray
+    moments_nm: np.ndarray
+    moments_nm_per_kg: np.ndarray
+    power_w: np.ndarray
+    power_w_per_kg: np.ndarray
+    reaction_forces_n: np.ndarray
+    """(frames, 4, 3), ``REACTION_JOINTS`` order."""
+    reaction_forces_progression_n: np.ndarray
+    reaction_forces_proximal_n: np.ndarray
+    knee_force_n: np.ndarray
+    knee_moment_nm: np.ndarray
+    grf_n: np.ndarray
+    grf_progression_n: np.ndarray
+    cop_m: np.ndarray
+    """(frames, 3), NaN off contact."""
+    free_moment_z_nm: np.ndarray
+    loaded_body: list[str]
+    kinetics: np.ndarray
+    """(frames,) bool: the frame has kinetics."""
+    quality: np.ndarray
+    residual: np.ndarray
+    mass_kg: float
+
+    @classmethod
+    def build(cls, *, time_s: np.ndarray, gait_phase_pct: np.ndarray, angles_rad: np.ndarray,
+              angular_velocity_rad_s: np.ndarray, moments_nm: np.ndarray, power_w: np.ndarray, mass_kg: float,
+              reaction_forces_n: np.ndarray, reaction_forces_proximal_n: np.ndarray, knee_force_n: np.ndarray,
+              knee_moment_nm: np.ndarray, grf_n: np.ndarray, cop_m: np.ndarray, free_moment_z_nm: np.ndarray,
+              progression: ProgressionFrame | None, loaded_body: list[str], kinetics: np.ndarray,
+              quality: np.ndarray, residual: np.ndarray) -> "ResultColumns":
+        """The columns from the solved arrays (rad, N·m, W, N, m; ``progression``: the walking
+        direction's frame or None): the one rule for the derived ones (deg, per kg, progression
+        components)."""
+        n = len(time_s)
+        if progression is None:
+            rf_prog, grf_prog = np.full((n, 4, 3), np.nan), np.full((n, 3), np.nan)
+        else:
+            rf_prog, grf_prog = progression.components(reaction_forces_n), progression.components(grf_n)
+        return cls(np.asarray(time_s), np.asarray(gait_phase_pct, dtype=float), np.degrees(angles_rad),
+                   np.degrees(angular_velocity_rad_s), moments_nm, moments_nm / mass_kg, power_w, power_w / mass_kg,
+                   reaction_forces_n, rf_prog, reaction_forces_proximal_n, knee_force_n, knee_moment_nm, grf_n,
+                   grf_prog, cop_m, np.asarray(free_moment_z_nm, dtype=float), list(loaded_body),
+                   np.asarray(kinetics, dtype=bool), np.asarray(quality), np.asarray(residual, dtype=float),
+                   float(mass_kg))
+
+    @classmethod
+    def of(cls, result: ProcessResult) -> "ResultColumns":
+        """The columns of a processed leg: its COP only in contact."""
+        k = result.kinetics
+        return cls.build(
+            time_s=result.time_s, gait_phase_pct=gait_phase_pct(result), angles_rad=result.drivers.angles,
+            angular_velocity_rad_s=result.drivers.angular_velocity, moments_nm=k.joint_moments,
+            power_w=result.joint_power_w, mass_kg=result.calibration.anthropometry.subject.mass_kg,
+            reaction_forces_n=k.reaction_forces, reaction_forces_proximal_n=k.reaction_forces_local,
+            knee_force_n=k.knee_force, knee_moment_nm=k.knee_moment, grf_n=result.load.force_n,
+            cop_m=np.where(result.load.contact[:, None], result.load.cop_m, np.nan),
+            free_moment_z_nm=result.load.free_moment_nm[:, 2], progression=result.progression,
+            loaded_body=result.loaded_body, kinetics=result.valid, quality=result.quality, residual=k.residual)
+
+    def with_kinetics(self, values: np.ndarray) -> np.ndarray:
+        """``values`` (frames, ...) where the frame has kinetics, NaN elsewhere."""
+        return np.where(self.kinetics.reshape(-1, *([1] * (np.ndim(values) - 1))), values, np.nan)
 
 
-def write_results_table(path: Path, *, time_s: np.ndarray, gait_phase_pct: np.ndarray, angles_rad: np.ndarray,
-                        angular_velocity_rad_s: np.ndarray, moments_nm: np.ndarray, power_w: np.ndarray,
-                        mass_kg: float, reaction_forces_n: np.ndarray, reaction_forces_proximal_n: np.ndarray,
-                        knee_force_n: np.ndarray, knee_moment_nm: np.ndarray, grf_n: np.ndarray, cop_m: np.ndarray,
-                        free_moment_z_nm: np.ndarray, progression: ProgressionFrame | None, loaded_body: list[str],
-                        kinetics: np.ndarray, quality: np.ndarray, residual: np.ndarray) -> None:
-    """One row per frame, columns ``results_columns`` (SI units in the names; angles and their
-    rates in deg and deg/s), empty cells where a value is NaN. Reaction forces: force of the
-    proximal on the distal body, in the lab frame, the progression frame (``progression``; empty
-    when None) and the proximal body's frame; GRF: force of the ground on the foot; moments:
-    Winter's signs; power: generation +. The one writer of results.csv (process and the demo)."""
-    n = len(time_s)
-    per_dof = np.stack([np.degrees(angles_rad), np.degrees(angular_velocity_rad_s), moments_nm, moments_nm / mass_kg,
-                        power_w, power_w / mass_kg], axis=2)
-    if progression is None:
-        rf_prog, grf_prog = np.full((n, 4, 3), np.nan), np.full((n, 3), np.nan)
-    else:
-        rf_prog, grf_prog = progression.components(reaction_forces_n), progression.components(grf_n)
+def write_results_csv(result: ProcessResult | ResultColumns, path: Path) -> None:
+    """results.csv of a processed leg (``write_results_table`` of its ``ResultColumns``)."""
+    write_results_table(path, result if isinstance(result, ResultColumns) else ResultColumns.of(result))
+
+
+def write_results_table(path: Path, columns: ResultColumns) -> None:
+    """One row per frame, columns ``results_columns`` (``ResultColumns``: SI units in the names;
+    angles and their rates in deg and deg/s), empty cells where a value is NaN. The one writer of
+    results.csv (process and the demo)."""
+    c = columns
+    n = len(c.time_s)
+    per_dof = np.stack([c.angles_deg, c.velocity_deg_s, c.moments_nm, c.moments_nm_per_kg, c.power_w,
+                        c.power_w_per_kg], axis=2)
     numeric = np.concatenate([
-        np.asarray(gait_phase_pct, dtype=float)[:, None], per_dof.reshape(n, -1), reaction_forces_n.reshape(n, -1),
-        rf_prog.reshape(n, -1), reaction_forces_proximal_n.reshape(n, -1), knee_force_n, knee_moment_nm,
-        grf_n, grf_prog, cop_m, np.asarray(free_moment_z_nm, dtype=float)[:, None]], axis=1)
+        c.gait_phase_pct[:, None], per_dof.reshape(n, -1), c.reaction_forces_n.reshape(n, -1),
+        c.reaction_forces_progression_n.reshape(n, -1), c.reaction_forces_proximal_n.reshape(n, -1), c.knee_force_n,
+        c.knee_moment_nm, c.grf_n, c.grf_progression_n, c.cop_m, c.free_moment_z_nm[:, None]], axis=1)
     numeric = np.where(np.isfinite(numeric), numeric, np.nan)
     row_fmt = ",".join(["%.6g"] * numeric.shape[1])
-    res = _formatted(np.asarray(residual, dtype=float))
+    res = _formatted(c.residual)
+    time_s, quality, loaded_body, kinetics = c.time_s, c.quality, c.loaded_body, c.kinetics
     lines = [",".join(results_columns())]
     for i, row in enumerate(numeric.tolist()):
         q = int(quality[i])
@@ -370,6 +430,139 @@ def write_summary(result: ProcessResult, path: Path, *, normative: tuple | None 
         doc["warnings"] += [w.to_dict() for w in found]
     path.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
     return doc
+
+
+# ------------------------------------------------------------------ the files of a run
+
+
+@dataclass(frozen=True)
+class Normative:
+    """A band file of ``legfoot normative build`` (``--normative``): its path, the bands and
+    their conditions (``core.normative.BandConditions`` or None)."""
+
+    file: str
+    bands: dict
+    conditions: BandConditions | None = None
+
+
+@dataclass(frozen=True)
+class OutputsWanted:
+    """What :func:`write_outputs` writes besides results.csv, thesis_angles.csv and summary.json
+    (always): the recording (rosbag2), the report figures and report.html, the rerun file (through
+    ``rrd``, a ``process_rrd_writer.RrdWriter`` or ``RrdJobs``; None: not written), the lab's
+    formats (``exports``: 'c3d', 'opensim'), and the normative comparison."""
+
+    recording: bool = True
+    report: bool = True
+    figure_format: str = "svg"
+    exports: tuple[str, ...] = ()
+    rrd: Any = None
+    overwrite: bool = False
+    """Replace a recording another tool wrote (``recording.check_recording_path``)."""
+    normative: Normative | None = None
+    marker_map: str = ""
+    """The marker map's name (how the normative band fits the trial)."""
+
+
+@dataclass
+class LegOutputs:
+    """One processed leg and what :func:`write_outputs` wrote of it."""
+
+    result: ProcessResult
+    summary: dict
+    """The summary.json content."""
+    columns: ResultColumns
+    written: list[str]
+    """The files written, names in the leg's directory (absolute paths for files elsewhere)."""
+
+
+def band_panels(normative: Normative | None, *results: ProcessResult, skip_angles: bool = False) -> dict | None:
+    """Normative bands as the report's ``normative`` argument ({panel key: (mean, sd, n)});
+    without the angle bands when the band's angle zero (``Normative.conditions``) is not that of
+    one of ``results`` (processed legs), or ``skip_angles`` (``core.normative.band_fit``: not
+    scored, so not drawn either)."""
+    from ..core.normative import angle_zero_mismatch
+
+    if normative is None:
+        return None
+    skip = skip_angles or any(angle_zero_mismatch(normative.conditions, r.calibration.angle_zero) for r in results)
+    return {key: (b.mean, b.sd, b.n) for key, b in normative.bands.items()
+            if not (skip and key.startswith("angles."))}
+
+
+def write_outputs(result: ProcessResult, trial: Trial, out: Path, wanted: OutputsWanted, *,
+                  timing_s: dict[str, float], trial_dir: Path | None = None, legs: tuple[str, ...] | None = None,
+                  progress: Callable[[str, float], None] | None = None) -> LegOutputs:
+    """Every file of one processed leg into ``out`` (created): results.csv, thesis_angles.csv,
+    then as ``wanted`` says legfoot.rrd, recording/, report/, strides.csv and cycles.csv,
+    report.html, the exports, and last summary.json (with ``timing_s``; the normative comparison's
+    warnings join ``result.warnings``). The per-frame files read one ``ResultColumns``.
+    ``trial`` is the trial as read (the recording's plates); ``trial_dir`` and ``legs``: the
+    run's directory and legs (the C3D export holds every leg, written after the last)."""
+    from .lab_files import write_lab_tables
+
+    out.mkdir(parents=True, exist_ok=True)
+    columns = ResultColumns.of(result)
+    write_results_csv(columns, out / "results.csv")
+    write_thesis_angles_csv(result, out / "thesis_angles.csv")
+    written = ["results.csv", "summary.json", "thesis_angles.csv"]
+    if wanted.rrd is not None:
+        from .process_rerun import RRD_NAME
+        wanted.rrd.submit(result, out / RRD_NAME, columns)
+        written.append(RRD_NAME)
+    if wanted.recording:
+        from .process_recording import write_process_recording
+        write_process_recording(result, trial, out / "recording", overwrite=wanted.overwrite)
+        written.append("recording/")
+        if progress is not None:
+            progress("recording", 0.95)
+    if wanted.report:
+        from .process_report import write_process_report
+        write_process_report(result, out / "report", figure_format=wanted.figure_format,
+                             normative=band_panels(wanted.normative, result))
+        written.append("report/")
+    written += write_lab_tables([result], out, [columns])
+    if wanted.report:
+        written.append(_write_document([result], out, wanted))
+    if wanted.exports:  # the lab's formats (adapters.exports); the C3D once the run's last leg is done
+        from .exports import export_leg
+        written += export_leg(wanted.exports, result, out, trial_dir=trial_dir or out, legs=legs or (result.side,),
+                              columns=columns)
+    if progress is not None:
+        progress("done", 1.0)
+    nm = wanted.normative
+    doc = write_summary(result, out / "summary.json", timing_s=timing_s,
+                        normative=None if nm is None else (nm.file, nm.bands, nm.conditions, wanted.marker_map))
+    return LegOutputs(result, doc, columns, written)
+
+
+def write_trial_outputs(legs: dict[str, LegOutputs], out: Path, wanted: OutputsWanted) -> list[str]:
+    """The files of a trial of both legs over its legs' (``write_outputs``): ``out``/summary.json
+    (``both_legs_summary``), unless not ``wanted.report`` ``out``/report/ with the legs on the
+    same axes, strides.csv and cycles.csv of both, and report.html; the paths written."""
+    from .lab_files import write_lab_tables
+
+    results = {side: leg.result for side, leg in legs.items()}
+    doc = both_legs_summary(results, {side: leg.summary for side, leg in legs.items()})
+    (out / "summary.json").write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
+    written = [str(out / "summary.json")] + [str(out / side) + "/" for side in legs]
+    if wanted.report:
+        from .process_report import write_both_legs_report
+        write_both_legs_report(results, out / "report", figure_format=wanted.figure_format,
+                               normative=band_panels(wanted.normative, *results.values()))
+        written.append(str(out / "report") + "/")
+    names = write_lab_tables(list(results.values()), out, [leg.columns for leg in legs.values()])
+    if wanted.report:
+        names.append(_write_document(list(results.values()), out, wanted))
+    return written + [str(out / name) for name in names]
+
+
+def _write_document(results: list[ProcessResult], out: Path, wanted: OutputsWanted) -> str:
+    """``out``/report.html of ``results`` and the pages in ``out``/report/; its name."""
+    from .process_report import write_process_document
+    from .report_document import REPORT_HTML
+
+    return write_process_document(results, out / REPORT_HTML, out / "report", figure_format=wanted.figure_format).name
 
 
 # ------------------------------------------------------------------ subject.yaml

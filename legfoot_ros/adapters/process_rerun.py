@@ -36,7 +36,7 @@ from ..core.conventions import DOF_NAMES, REACTION_JOINTS
 from ..core.protocol import PROTOCOL_MARKERS
 from ..pipeline import ProcessResult
 from ..wire import SEGMENT_BODIES
-from .process_outputs import gait_phase_pct
+from .process_outputs import ResultColumns
 from .process_recording import JOINT_POINTS, joint_points, segment_poses
 from .rrd_file import RrdColumns, RrdSummary, log_rrd
 
@@ -56,9 +56,11 @@ def stride_of_frame(result: ProcessResult) -> np.ndarray:
     return owner
 
 
-def rrd_columns(result: ProcessResult) -> RrdColumns:
-    """The arrays :func:`log_rrd` sends for one processed leg (see the module docstring)."""
-    t = np.asarray(result.time_s, dtype=float)
+def rrd_columns(result: ProcessResult, columns: ResultColumns | None = None) -> RrdColumns:
+    """The arrays :func:`log_rrd` sends for one processed leg (see the module docstring); the
+    per-frame values from ``columns`` (its ``process_outputs.ResultColumns``, built here when None)."""
+    c = columns if columns is not None else ResultColumns.of(result)
+    t = np.asarray(c.time_s, dtype=float)
     n = len(t)
     other = "left" if result.side == "right" else "right"
     labels, columns = [], []
@@ -68,19 +70,15 @@ def rrd_columns(result: ProcessResult) -> RrdColumns:
                 labels.append(f"{side}/{m}")
                 columns.append(np.asarray(markers[m], dtype=float))
     origins, quats = segment_poses(result)
-    load = result.load
-    cop = np.where(load.contact[:, None], load.cop_m, np.nan)  # as results.csv: no COP off contact
-    force = np.asarray(load.force_n, dtype=float)
-    kin = result.kinetics
+    cop = c.cop_m  # as results.csv: no COP off contact
+    force = np.asarray(c.grf_n, dtype=float)
     points = joint_points(result)
-    forces = {**{j: kin.reaction_forces[:, i] for i, j in enumerate(REACTION_JOINTS)}, "knee": kin.knee_force}
-    valid = result.valid[:, None]
-    series = {"angle_deg": np.degrees(result.drivers.angles),
-              "moment_nm": np.where(valid, kin.joint_moments, np.nan),
-              "power_w": np.where(valid, result.joint_power_w, np.nan)}
+    forces = {**{j: c.reaction_forces_n[:, i] for i, j in enumerate(REACTION_JOINTS)}, "knee": c.knee_force_n}
+    series = {"angle_deg": c.angles_deg, "moment_nm": c.with_kinetics(c.moments_nm),
+              "power_w": c.with_kinetics(c.power_w)}
     plots = [(f"/joints/{kind}/{d}", d, values[:, k]) for kind, values in series.items()
              for k, d in enumerate(DOF_NAMES) if d in result.measured_dofs]
-    phase, owner = gait_phase_pct(result), stride_of_frame(result)
+    phase, owner = c.gait_phase_pct, stride_of_frame(result)
     strides = [(owner == k, phase[owner == k]) for k in range(len(result.strides))]
     return RrdColumns(f"{Path(result.source).name} ({result.side} leg)", result.side, t, labels,
                       np.stack(columns, axis=1) if columns else np.zeros((n, 0, 3)), list(SEGMENT_BODIES), origins,
