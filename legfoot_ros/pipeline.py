@@ -1,6 +1,7 @@
 """Markers and force plates -> joint kinetics of one leg, for a whole trial (``legfoot process``).
 
-Steps (thesis chapter V): marker map -> protocol markers of both legs; short gaps filled
+Steps (thesis chapter V): marker map -> protocol markers of both legs (applied once per trial and
+side, ``MappedTrial``, which every step below reads); short gaps filled
 (rigid-body fill from the segment's other markers, else spline), longer gaps kept; zero-phase
 Butterworth (3rd order, 6 Hz markers, 16 Hz plates); subject calibration (static trial, or a
 quiet frame of the walking trial with theoretical talus axes); joint angles and knee pose from
@@ -422,7 +423,15 @@ def trial_events(trial: Trial | MappedTrial, mmap: MarkerMap, *, static: Trial |
     (``options.events``); the plausibility checks (``core.event_checks``); the spatiotemporal
     parameters over the included strides. ``sides``: the legs the run processes (with
     ``--events file`` each must have file events: ``FileEventError`` otherwise, raised before
-    the detection runs). ``trial`` may be mapped already (``MappedTrial``)."""
+    the detection runs). ``trial`` may be mapped already (``MappedTrial``).
+
+    The plates go to the feet by ``forceplates.assign_plates`` over the whole trial: the ownership
+    rule of the leg processor (``forceplates.ownership_step``), but on the plates' unfiltered
+    force at the event threshold, with the edge frames of a loaded run taking the nearest
+    decision. The processor's own per-frame owners agree wherever it has them, but stop at its
+    contact threshold on the filtered force (a few frames short at each contact's ends, where
+    the events are timed): taken for the events they would move the plate events by up to
+    17 ms on the shared trials."""
     mt = MappedTrial.of(trial, mmap, static)
     trial = mt.trial
     options = options or ProcessOptions()

@@ -1,4 +1,6 @@
-"""Files of ``legfoot process``: results.csv, summary.json and subject.yaml (calibration)."""
+"""Files of ``legfoot process``: results.csv, summary.json and subject.yaml (calibration), and
+``write_outputs``, which writes every file of a processed leg (``write_trial_outputs``: those of a
+trial of both legs) from one ``ResultColumns``."""
 
 from __future__ import annotations
 
