@@ -431,7 +431,7 @@ def trial_events(trial: Trial | MappedTrial, mmap: MarkerMap, *, static: Trial |
     decision. The processor's own per-frame owners agree wherever it has them, but stop at its
     contact threshold on the filtered force (a few frames short at each contact's ends, where
     the events are timed): taken for the events they would move the plate events by up to
-    17 ms on the shared trials."""
+    17 ms on the shared trials and split a stance in two where a shared plate's force is unknown."""
     mt = MappedTrial.of(trial, mmap, static)
     trial = mt.trial
     options = options or ProcessOptions()
