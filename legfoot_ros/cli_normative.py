@@ -70,7 +70,7 @@ def cmd_normative_build(args: argparse.Namespace) -> int:
     from legfoot_ros.adapters.readers import read_trial
     from legfoot_ros.cli_process import _subject_numbers
     from legfoot_ros.core.normative import POINTS, BandConditions, build_bands, check_subjects, value_range
-    from legfoot_ros.pipeline import legs_in_trial, process_trial, select_side, stride_curves
+    from legfoot_ros.pipeline import MappedTrial, legs_in_trial, process_trial, select_side, stride_curves
 
     mmap = load_marker_map(args.markers)
     statics = args.static or []
@@ -87,12 +87,13 @@ def cmd_normative_build(args: argparse.Namespace) -> int:
     pooled: dict[str, list] = {}
     used = []
     for path, trial, static, mass, height in trials:
-        legs = legs_in_trial(trial, mmap, static=static) if args.side == "both" else [args.side]
+        mapped = MappedTrial(trial, mmap, static)  # the map applied once per side of the trial
+        legs = legs_in_trial(mapped, mmap, static=static) if args.side == "both" else [args.side]
         if not legs:
             raise LegfootError(f"{path}: marker map {mmap.name!r} finds no leg's markers in the trial")
         for side in legs:
-            select_side(trial, mmap, side, static=static)  # the geometry confirms the leg
-            result = process_trial(trial, mmap, side, mass_kg=mass, height_m=height, static=static)
+            select_side(mapped, mmap, side, static=static)  # the geometry confirms the leg
+            result = process_trial(mapped, mmap, side, mass_kg=mass, height_m=height, static=static)
             curves = stride_curves(result, POINTS)
             for key, strides in curves.items():
                 pooled.setdefault(key, []).extend(strides)
