@@ -6,11 +6,17 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from legfoot_ros.cli_types import (add_marker_units_option, add_overwrite_option, check_output_dir, file_subject_number,
                                   output_path, subject_number, subject_overrides_error)
 from legfoot_ros.adapters.process_rrd_writer import RrdJobs, RrdWriter
 from legfoot_ros.core.errors import LegfootError
+
+if TYPE_CHECKING:  # the pipeline and the writers are imported when a trial is processed
+    from legfoot_ros.adapters.process_outputs import LegOutputs, OutputsWanted
+    from legfoot_ros.core.calibration import Calibration
+    from legfoot_ros.pipeline import MappedTrial, ProcessOptions, TrialEvents
 
 
 class _Progress:
@@ -293,7 +299,7 @@ def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool,
     return legs
 
 
-def outputs_wanted(args: argparse.Namespace, rrd: RrdWriter | RrdJobs | None, marker_map: str):
+def outputs_wanted(args: argparse.Namespace, rrd: RrdWriter | RrdJobs | None, marker_map: str) -> OutputsWanted:
     """What ``legfoot process``'s options ask ``process_outputs.write_outputs`` to write."""
     from legfoot_ros.adapters.process_outputs import OutputsWanted
 
@@ -362,9 +368,11 @@ def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: RrdWrit
     return {"legs": {s: (leg.result, leg.summary) for s, leg in done.items()}}
 
 
-def _process_leg(args: argparse.Namespace, path: Path, mapped, side: str, calibration, options, mass: float,
-                 height: float, out: Path, wanted, t_read: float, t_start: float, *, quiet: bool,
-                 trial_dir: Path | None = None, legs: tuple[str, ...] | None = None, event_set=None):
+def _process_leg(args: argparse.Namespace, path: Path, mapped: MappedTrial, side: str,
+                 calibration: Calibration | None, options: ProcessOptions, mass: float, height: float, out: Path,
+                 wanted: OutputsWanted, t_read: float, t_start: float, *, quiet: bool,
+                 trial_dir: Path | None = None, legs: tuple[str, ...] | None = None,
+                 event_set: TrialEvents | None = None) -> LegOutputs:
     """One leg of the mapped trial: select (check) the side, process, write its files
     (``process_outputs.write_outputs``); returns its ``LegOutputs``. ``event_set``: the trial's
     events (``pipeline.trial_events``) shared by the run's legs."""
