@@ -406,8 +406,8 @@ class RowCloud:
     height 1, width = the rows, little endian, ``is_dense`` False (NaN kept). ``what`` names the
     cloud in messages. :attr:`fields` (name, offset, datatype, count) and :attr:`dtype` (one
     point) follow from these. The plate cloud and the reactions cloud are two of them; their
-    encoders and decoders (``nodes.messages``, ``adapters.cdr_batch``, ``adapters.recording``)
-    are written once for any :class:`RowCloud`."""
+    encoder and decoder (:mod:`legfoot_ros.cdr`: in place, in batches, from raw bytes) and the
+    rclpy builders (``nodes.messages``) are written once for any :class:`RowCloud`."""
 
     what: str
     values: tuple[str, ...]

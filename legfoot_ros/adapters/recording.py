@@ -15,11 +15,11 @@ recording made from arrays (``legfoot process``): :meth:`RecordingWriter.write_w
 :meth:`~RecordingWriter.write_markers_batch`, :meth:`~RecordingWriter.write_plates_batch`,
 :meth:`~RecordingWriter.write_reactions_batch`, :meth:`~RecordingWriter.write_poses_batch` and
 :meth:`~RecordingWriter.write_diagnostics_batch`. They serialize with numpy
-(:mod:`legfoot_ros.adapters.cdr_batch`, byte for byte what the single-message writers write
-through rosbags' ``serialize_cdr``) and hand the N records to the MCAP chunk at once. Strings
-and the batched writers need no rosbags type store (the schemas of the wire types are in
-:mod:`legfoot_ros.adapters.ros2_definitions`), so it is built only for the other writers and
-the readers.
+(:mod:`legfoot_ros.cdr`, the codec of the nodes' messages too: byte for byte rosbags'
+``serialize_cdr``) and hand the N records to the MCAP chunk at once; a single-message writer is
+a batch of one. No writer needs rosbags' type store (the schemas of the wire types are in
+:mod:`legfoot_ros.adapters.ros2_definitions`), so it is built only for the readers and for
+:meth:`RecordingWriter.write_serialized` of another type.
 
 Topics (the constants of the wire contract, :mod:`legfoot_ros.wire`, re-exported here; QoS
 offered is ``wire.RECORDED_STREAM_QOS``: reliable, keep-last 10, volatile, unless marked
@@ -110,8 +110,7 @@ from typing import Any, Final, Literal
 
 import numpy as np
 
-from legfoot_ros import __version__, wire
-from legfoot_ros.adapters import cdr_batch
+from legfoot_ros import __version__, cdr, wire
 from legfoot_ros.adapters.ros2_definitions import DEFINITIONS
 from legfoot_ros.adapters.errors import MissingFileError, RecordingCutShortError, RecordingFileError
 from legfoot_ros.adapters.rosbag2_mcap import (BAG_VERSION, CHUNK_PERIOD_S, MAGIC, McapDamageError, Recovery,
@@ -237,6 +236,11 @@ def _vector(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
     return arr
 
 
+def _one(stamp_ns: int) -> np.ndarray:
+    """The stamps of a batch of one message."""
+    return np.array([stamp_ns], dtype=np.int64)
+
+
 def _stamps(value: object) -> np.ndarray:
     """(N,) int64 of integer nanoseconds, each a valid header stamp (0 <= stamp < 2**31 s)."""
     arr = np.asarray(value)
@@ -293,7 +297,7 @@ def _text(name: str, value: object) -> str:
     return value
 
 
-def _statuses(name: str, statuses: object) -> list[cdr_batch.Status]:
+def _statuses(name: str, statuses: object) -> list[cdr.Status]:
     """Checked diagnostic statuses (dicts, see ``write_diagnostics``) as
     (level, name, message, hardware_id, [(key, value), ...]) tuples."""
     if isinstance(statuses, (str, Mapping)) or not isinstance(statuses, Iterable):
@@ -331,7 +335,6 @@ def _check_topic(topic: object) -> str:
 WRITER_LIBRARY = "legfoot_ros"
 """The start of the MCAP header's ``library`` field of every recording this package writes
 (``legfoot_ros <version>``): how a recording written by this tool is recognised."""
-_MCAP_MAGIC = b"\x89MCAP0\r\n"
 _BAG_FILES = (".mcap", ".db3", ".zstd", ".yaml", ".tmp")
 
 
@@ -352,7 +355,7 @@ def written_by_legfoot(path: str | PathLike) -> bool:
     for m in mcaps:  # magic, then the Header record: opcode 0x01, u64 length, profile, library
         with m.open("rb") as f:
             head = f.read(8 + 1 + 8 + 4)
-            if len(head) < 21 or head[:8] != _MCAP_MAGIC or head[8] != 0x01:
+            if len(head) < 21 or head[:8] != MAGIC or head[8] != 0x01:
                 return False
             f.seek(struct.unpack_from("<I", head, 17)[0], 1)  # the profile
             library = f.read(4 + len(WRITER_LIBRARY))[4:]
@@ -548,11 +551,6 @@ class RecordingWriter:
             raise RecordingError(f"topic {topic}: its QoS was fixed by its first message")
         return conn.id
 
-    def _write(self, topic: str, msgtype: str, msg: object, stamp_ns: int,
-               qos: wire.Qos | None = None) -> None:
-        self._channel(topic, msgtype, qos, create=False)
-        self._write_cdr(topic, msgtype, self._store.serialize_cdr(msg, msgtype), stamp_ns, qos)
-
     def write_serialized(self, topic: str, msgtype: str, data: bytes, *, stamp_ns: int) -> None:
         """Write a message that is already CDR-serialized (as a ROS 2 subscription receives it
         with ``raw=True``, encapsulation header included): what a recorder does without
@@ -574,7 +572,7 @@ class RecordingWriter:
         self._counts[topic] += 1
 
     def _write_rows(self, topic: str, msgtype: str, stamps: np.ndarray, rows: np.ndarray) -> None:
-        """N messages serialized by :mod:`cdr_batch` (rows (N, S) uint8), log times = stamps."""
+        """N messages serialized by :mod:`legfoot_ros.cdr` (rows (N, S) uint8), log times = stamps."""
         cid = self._channel(topic, msgtype, create=len(stamps) > 0)
         if cid is None:
             return
@@ -582,15 +580,9 @@ class RecordingWriter:
         self._bag.write_rows(cid, stamps, rows)
         self._counts[topic] += len(stamps)
 
-    def _header(self, stamp_ns: int, frame_id: object) -> object:
-        t = self._store.types
-        return t["std_msgs/msg/Header"](
-            stamp=t["builtin_interfaces/msg/Time"](sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
-            frame_id=_text("frame_id", frame_id))
-
-    def _vec3(self, name: str, value: object) -> object:
-        x, y, z = _vector(name, value, (3,)).tolist()
-        return self._store.types["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)
+    def _write_one(self, topic: str, msgtype: str, stamp_ns: int, rows: np.ndarray) -> None:
+        """One message encoded as a batch of one (rows (1, S) uint8 of :mod:`legfoot_ros.cdr`)."""
+        self._write_cdr(topic, msgtype, rows[0].tobytes(), stamp_ns, None)
 
     # -- typed writers
     def write_marker_labels(self, labels: Sequence[str], *, stamp_ns: int, frame_id: str = LAB_FRAME) -> bool:
@@ -615,7 +607,7 @@ class RecordingWriter:
         if labels == self._labels:
             return False
         text = wire.labels_text(labels, frame_id)
-        self._write_cdr(MARKER_LABELS_TOPIC, _STRING, cdr_batch.string_message(text), stamp, _QOS_LATCHED)
+        self._write_cdr(MARKER_LABELS_TOPIC, _STRING, cdr.string_message(text), stamp, _QOS_LATCHED)
         self._labels = labels
         return True
 
@@ -648,18 +640,7 @@ class RecordingWriter:
         if pos.shape != (m, 3):
             raise RecordingError(f"positions_m: expected shape ({m}, 3), one row per marker label "
                                  f"{list(self._labels)}, got {pos.shape}")
-        points = np.zeros(m, dtype=CLOUD_POINT_DTYPE)
-        points["x"], points["y"], points["z"] = pos[:, 0], pos[:, 1], pos[:, 2]
-        points["label_index"] = np.arange(m, dtype=np.uint32)
-        t = self._store.types
-        field = t["sensor_msgs/msg/PointField"]
-        fields = [field(name=name, offset=offset, datatype=datatype, count=count)
-                  for name, offset, datatype, count in CLOUD_FIELDS]
-        msg = t[_CLOUD](header=self._header(stamp, frame_id), height=1, width=m, fields=fields,
-                        is_bigendian=False, point_step=CLOUD_POINT_DTYPE.itemsize,
-                        row_step=CLOUD_POINT_DTYPE.itemsize * m,
-                        data=np.frombuffer(points.tobytes(), dtype=np.uint8), is_dense=False)
-        self._write(topic, _CLOUD, msg, stamp)
+        self._write_one(topic, _CLOUD, stamp, cdr.point_cloud(_one(stamp), _text("frame_id", frame_id), pos[None]))
 
     def write_plates(self, plates: np.ndarray, *, stamp_ns: int, topic: str = FORCEPLATES_TOPIC,
                      frame_id: str = LAB_FRAME) -> None:
@@ -688,23 +669,10 @@ class RecordingWriter:
 
     def _write_row_cloud(self, layout: wire.RowCloud, rows: np.ndarray, stamp_ns: int, topic: str,
                          frame_id: str) -> None:
-        """One cloud of ``layout`` (``wire.RowCloud``) of checked ``rows`` (W, layout.n_values),
-        serialized by rosbags (the batched writers' independent twin)."""
+        """One cloud of ``layout`` (``wire.RowCloud``) of checked ``rows`` (W, layout.n_values)."""
         stamp = _stamp(stamp_ns)
         topic = _check_topic(topic)
-        points = np.zeros(rows.shape[0], dtype=layout.dtype)
-        for c, name in enumerate(layout.values):
-            points[name] = rows[:, c]
-        points[layout.index] = np.arange(layout.first_index, layout.first_index + rows.shape[0], dtype=np.uint32)
-        t = self._store.types
-        field = t["sensor_msgs/msg/PointField"]
-        fields = [field(name=name, offset=offset, datatype=datatype, count=count)
-                  for name, offset, datatype, count in layout.fields]
-        step = layout.point_step
-        msg = t[_CLOUD](header=self._header(stamp, frame_id), height=1, width=rows.shape[0], fields=fields,
-                        is_bigendian=False, point_step=step, row_step=step * rows.shape[0],
-                        data=np.frombuffer(points.tobytes(), dtype=np.uint8), is_dense=False)
-        self._write(topic, _CLOUD, msg, stamp)
+        self._write_one(topic, _CLOUD, stamp, cdr.row_cloud(layout, _one(stamp), _text("frame_id", frame_id), rows[None]))
 
     def write_reactions(self, reactions: np.ndarray, *, stamp_ns: int, topic: str = REACTIONS_TOPIC,
                         frame_id: str = LAB_FRAME) -> None:
@@ -734,19 +702,16 @@ class RecordingWriter:
         """Write a ``geometry_msgs/msg/WrenchStamped`` (force in N, torque in N·m)."""
         stamp = _stamp(stamp_ns)
         topic = _check_topic(topic)
-        t = self._store.types
-        msg = t[_WRENCH](header=self._header(stamp, frame_id), wrench=t["geometry_msgs/msg/Wrench"](
-            force=self._vec3("force_n", force_n), torque=self._vec3("torque_nm", torque_nm)))
-        self._write(topic, _WRENCH, msg, stamp)
+        frame = _text("frame_id", frame_id)
+        force, torque = _vector("force_n", force_n, (3,)), _vector("torque_nm", torque_nm, (3,))
+        self._write_one(topic, _WRENCH, stamp, cdr.wrench_stamped(_one(stamp), frame, force[None], torque[None]))
 
     def write_point(self, topic: str, *, stamp_ns: int, frame_id: str, point_m: np.ndarray) -> None:
         """Write a ``geometry_msgs/msg/PointStamped`` (m)."""
         stamp = _stamp(stamp_ns)
         topic = _check_topic(topic)
-        x, y, z = _vector("point_m", point_m, (3,)).tolist()
-        t = self._store.types
-        msg = t[_POINT](header=self._header(stamp, frame_id), point=t["geometry_msgs/msg/Point"](x=x, y=y, z=z))
-        self._write(topic, _POINT, msg, stamp)
+        point = _vector("point_m", point_m, (3,))
+        self._write_one(topic, _POINT, stamp, cdr.point_stamped(_one(stamp), _text("frame_id", frame_id), point[None]))
 
     def write_joint_state(self, *, stamp_ns: int, names: Sequence[str], position: np.ndarray,
                           velocity: np.ndarray | None = None, effort: np.ndarray | None = None,
@@ -762,11 +727,10 @@ class RecordingWriter:
             raise RecordingError(f"names: expected a list of strings, got {names!r}")
         names = [_text("names[]", n) for n in names]
         n = len(names)
-        arrays = {}
-        for key, value in (("position", position), ("velocity", velocity), ("effort", effort)):
-            arrays[key] = np.zeros(0) if value is None and key != "position" else _vector(key, value, (n,))
-        msg = self._store.types[_JOINTS](header=self._header(stamp, frame_id), name=names, **arrays)
-        self._write(topic, _JOINTS, msg, stamp)
+        arrays = {key: None if value is None and key != "position" else _vector(key, value, (n,))[None]
+                  for key, value in (("position", position), ("velocity", velocity), ("effort", effort))}
+        self._write_one(topic, _JOINTS, stamp, cdr.joint_state(_one(stamp), _text("frame_id", frame_id), names,
+                                                               arrays["position"], arrays["velocity"], arrays["effort"]))
 
     def write_poses(self, *, stamp_ns: int, frame_id: str, positions_m: np.ndarray,
                     quaternions_xyzw: np.ndarray, topic: str = SEGMENTS_TOPIC) -> None:
@@ -779,12 +743,8 @@ class RecordingWriter:
         if pos.ndim != 2 or pos.shape[1] != 3:
             raise RecordingError(f"positions_m: expected shape (B, 3), got {pos.shape}")
         quat = _vector("quaternions_xyzw", quaternions_xyzw, (pos.shape[0], 4))
-        t = self._store.types
-        pose, point = t["geometry_msgs/msg/Pose"], t["geometry_msgs/msg/Point"]
-        orient = t["geometry_msgs/msg/Quaternion"]
-        poses = [pose(position=point(x=p[0], y=p[1], z=p[2]), orientation=orient(x=q[0], y=q[1], z=q[2], w=q[3]))
-                 for p, q in zip(pos.tolist(), quat.tolist())]
-        self._write(topic, _POSES, t[_POSES](header=self._header(stamp, frame_id), poses=poses), stamp)
+        self._write_one(topic, _POSES, stamp, cdr.pose_array(_one(stamp), _text("frame_id", frame_id), pos[None],
+                                                             quat[None]))
 
     def write_diagnostics(self, *, stamp_ns: int, statuses: Sequence[Mapping[str, Any]],
                           topic: str = DIAGNOSTICS_TOPIC) -> None:
@@ -796,12 +756,7 @@ class RecordingWriter:
         """
         stamp = _stamp(stamp_ns)
         topic = _check_topic(topic)
-        t = self._store.types
-        status_t, kv = t["diagnostic_msgs/msg/DiagnosticStatus"], t["diagnostic_msgs/msg/KeyValue"]
-        out = [status_t(level=level, name=name, message=message, hardware_id=hardware_id,
-                        values=[kv(key=k, value=v) for k, v in pairs])
-               for level, name, message, hardware_id, pairs in _statuses("statuses", statuses)]
-        self._write(topic, _DIAG, t[_DIAG](header=self._header(stamp, ""), status=out), stamp)
+        self._write_cdr(topic, _DIAG, cdr.diagnostic_array(stamp, "", _statuses("statuses", statuses)), stamp, None)
 
     def write_string(self, topic: str, *, stamp_ns: int, text: str, latched: bool | None = None) -> None:
         """Write a ``std_msgs/msg/String`` (metadata, e.g. the JSON ``/legfoot/summary``).
@@ -814,7 +769,7 @@ class RecordingWriter:
         if topic == MARKER_LABELS_TOPIC:
             raise RecordingError(f"{topic}: write the labels with write_marker_labels")
         qos = None if latched is None else (_QOS_LATCHED if latched else _QOS_STREAM)
-        self._write_cdr(topic, _STRING, cdr_batch.string_message(_text("text", text)), stamp, qos)
+        self._write_cdr(topic, _STRING, cdr.string_message(_text("text", text)), stamp, qos)
 
     # -- batched writers: N messages of one topic at once (CDR by numpy, one block of records)
     def write_wrenches(self, topic: str, *, stamps_ns: np.ndarray, frame_id: str, forces_n: np.ndarray,
@@ -825,7 +780,7 @@ class RecordingWriter:
         topic = _check_topic(topic)
         stamps = _stamps(stamps_ns)
         n = len(stamps)
-        rows = cdr_batch.wrench_stamped(stamps, _text("frame_id", frame_id), _vectors("forces_n", forces_n, (n, 3)),
+        rows = cdr.wrench_stamped(stamps, _text("frame_id", frame_id), _vectors("forces_n", forces_n, (n, 3)),
                                         _vectors("torques_nm", torques_nm, (n, 3)))
         self._write_rows(topic, _WRENCH, stamps, rows)
 
@@ -834,7 +789,7 @@ class RecordingWriter:
         ``(N, 3)`` m in ``frame_id``; the messages equal N :meth:`write_point` calls."""
         topic = _check_topic(topic)
         stamps = _stamps(stamps_ns)
-        rows = cdr_batch.point_stamped(stamps, _text("frame_id", frame_id),
+        rows = cdr.point_stamped(stamps, _text("frame_id", frame_id),
                                        _vectors("points_m", points_m, (len(stamps), 3)))
         self._write_rows(topic, _POINT, stamps, rows)
 
@@ -853,7 +808,7 @@ class RecordingWriter:
         shape = (len(stamps), len(names))
         arrays = {key: None if value is None and key != "position" else _vectors(key, value, shape)
                   for key, value in (("position", position), ("velocity", velocity), ("effort", effort))}
-        rows = cdr_batch.joint_state(stamps, _text("frame_id", frame_id), names, arrays["position"],
+        rows = cdr.joint_state(stamps, _text("frame_id", frame_id), names, arrays["position"],
                                      arrays["velocity"], arrays["effort"])
         self._write_rows(topic, _JOINTS, stamps, rows)
 
@@ -872,7 +827,7 @@ class RecordingWriter:
         if pos.shape != (len(stamps), m, 3):
             raise RecordingError(f"positions_m: expected shape ({len(stamps)}, {m}, 3), one row per stamp and marker "
                                  f"label {list(self._labels)}, got {pos.shape}")
-        rows = cdr_batch.point_cloud(stamps, _text("frame_id", frame_id), pos)
+        rows = cdr.point_cloud(stamps, _text("frame_id", frame_id), pos)
         self._write_rows(topic, _CLOUD, stamps, rows)
 
     def write_plates_batch(self, plates: np.ndarray, *, stamps_ns: np.ndarray, topic: str = FORCEPLATES_TOPIC,
@@ -883,7 +838,7 @@ class RecordingWriter:
         topic = _check_topic(topic)
         stamps = _stamps(stamps_ns)
         rows = _plates("plates", plates, len(stamps))
-        self._write_rows(topic, _CLOUD, stamps, cdr_batch.plate_cloud(stamps, _text("frame_id", frame_id), rows))
+        self._write_rows(topic, _CLOUD, stamps, cdr.plate_cloud(stamps, _text("frame_id", frame_id), rows))
 
     def write_reactions_batch(self, reactions: np.ndarray, *, stamps_ns: np.ndarray, topic: str = REACTIONS_TOPIC,
                               frame_id: str = LAB_FRAME) -> None:
@@ -893,7 +848,7 @@ class RecordingWriter:
         topic = _check_topic(topic)
         stamps = _stamps(stamps_ns)
         rows = _reactions("reactions", reactions, len(stamps))
-        self._write_rows(topic, _CLOUD, stamps, cdr_batch.reaction_cloud(stamps, _text("frame_id", frame_id), rows))
+        self._write_rows(topic, _CLOUD, stamps, cdr.reaction_cloud(stamps, _text("frame_id", frame_id), rows))
 
     def write_poses_batch(self, *, stamps_ns: np.ndarray, frame_id: str, positions_m: np.ndarray,
                           quaternions_xyzw: np.ndarray, topic: str = SEGMENTS_TOPIC) -> None:
@@ -906,7 +861,7 @@ class RecordingWriter:
         if pos.ndim != 3 or pos.shape[0] != len(stamps) or pos.shape[2] != 3:
             raise RecordingError(f"positions_m: expected shape ({len(stamps)}, B, 3), got {pos.shape}")
         quat = _vectors("quaternions_xyzw", quaternions_xyzw, pos.shape[:2] + (4,))
-        rows = cdr_batch.pose_array(stamps, _text("frame_id", frame_id), pos, quat)
+        rows = cdr.pose_array(stamps, _text("frame_id", frame_id), pos, quat)
         self._write_rows(topic, _POSES, stamps, rows)
 
 
@@ -926,7 +881,7 @@ class RecordingWriter:
             return
         assert self._bag is not None
         for stamp, st in zip(stamps.tolist(), checked):
-            self._bag.write(cid, stamp, cdr_batch.diagnostic_array(stamp, "", st))
+            self._bag.write(cid, stamp, cdr.diagnostic_array(stamp, "", st))
         self._counts[topic] += len(stamps)
 
 
