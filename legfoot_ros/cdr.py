@@ -30,7 +30,8 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Sequence
-from typing import Any, Final, NamedTuple, TypeAlias
+from dataclasses import dataclass
+from typing import Any, Final, TypeAlias
 
 import numpy as np
 
@@ -767,7 +768,8 @@ def rows_from_cloud(layout: RowCloud, msg: Any, n_rows: int | None = None) -> np
     return out
 
 
-class _Field(NamedTuple):
+@dataclass(frozen=True, slots=True)
+class _Field:
     """A PointField of a serialized cloud (the attributes :func:`markers_from_cloud` reads)."""
 
     name: str

@@ -17,7 +17,6 @@ from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
 
 from legfoot_ros.adapters import recording as rec
-from legfoot_ros.wire import PLATE_CLOUD_FIELDS
 from legfoot_ros.adapters.recording import (
     CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATES_FILTERED_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC,
     MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC, PLATE_POINT_DTYPE, REACTION_JOINTS,

@@ -117,7 +117,7 @@ from legfoot_ros.adapters.rosbag2_mcap import (BAG_VERSION, CHUNK_PERIOD_S, MAGI
                                                Rosbag2McapStorage, recover_mcap, scan_mcap)
 from legfoot_ros.core.errors import LegfootError
 from legfoot_ros.core.trial import ForcePlateData, MarkerData, Trial
-from legfoot_ros.wire import (CLOUD_FIELDS, CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATE_KINDS,
+from legfoot_ros.wire import (CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATE_KINDS,
                               FORCEPLATES_FILTERED_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC, LAB_FRAME,
                               LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC,
                               PLATE_CLOUD, PLATE_POINT_DTYPE, REACTION_CLOUD_FIELDS,
