@@ -15,7 +15,8 @@ Every message type the graph publishes or a recording holds has one layout descr
   message to message) are written by :class:`CdrWriter`;
 * **decoded** for the hot subscribers: :func:`header_of_raw`, :func:`wrench_from_raw`,
   :func:`point_from_raw`, :func:`cloud_from_raw`, :func:`rows_from_raw` (:func:`plates_from_raw`,
-  :func:`reactions_from_raw`), :func:`marker_array_stamp_from_raw`; :func:`with_stamp` restamps.
+  :func:`reactions_from_raw`), :func:`joint_state_from_raw`, :func:`poses_from_raw`,
+  :func:`marker_array_stamp_from_raw`; :func:`with_stamp` restamps.
 
 The bytes are exactly rosbags' ``typestore.serialize_cdr`` (and what ROS 2's Fast-CDR reads):
 the encapsulation header ``00 01 00 00`` (CDR, little endian), then the fields in order, each
@@ -45,7 +46,7 @@ __all__ = [
     "SerializedMessage", "SerializedWrench", "SerializedPoint", "SerializedJointState", "SerializedPoses",
     "SerializedCloud", "SerializedRows", "SerializedPlates", "SerializedReactions", "HEADER_FIRST_TYPES",
     "header_of_raw", "with_stamp", "wrench_from_raw", "point_from_raw", "cloud_from_raw", "rows_from_raw",
-    "plates_from_raw", "reactions_from_raw", "marker_array_stamp_from_raw", "markers_from_cloud", "rows_from_cloud",
+    "plates_from_raw", "reactions_from_raw", "joint_state_from_raw", "poses_from_raw", "marker_array_stamp_from_raw", "markers_from_cloud", "rows_from_cloud",
     "FIELD_DTYPES",
 ]
 
@@ -671,6 +672,51 @@ def point_from_raw(raw: bytes) -> tuple[int, np.ndarray]:
     body = _cdr_body(raw, "PointStamped")
     stamp, o = _after_header(body)
     return stamp, np.frombuffer(body, dtype="<f8", count=3, offset=_align(o, 8)).copy()
+
+
+def _f64_sequence(body: memoryview, o: int, what: str) -> tuple[np.ndarray, int]:
+    """(float64[] at offset ``o`` of the body, offset after it)."""
+    o = _align(o, 4)
+    (n,) = _U32.unpack_from(body, o)
+    o += 4
+    if n:
+        o = _align(o, 8)
+    if o + 8 * n > len(body):
+        raise MessageError(f"{what}: a sequence of {n} float64 does not fit a {len(body)}-byte message")
+    return np.frombuffer(body, dtype="<f8", count=n, offset=o).astype(float), o + 8 * n
+
+
+def joint_state_from_raw(raw: bytes) -> tuple[int, list[str], np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """(stamp ns, names, position rad, velocity rad/s or None, effort N·m or None) of a serialized
+    sensor_msgs/JointState (an empty array gives None, as ``nodes.messages.joint_state_from_msg``)."""
+    body = _cdr_body(raw, "JointState")
+    stamp, o = _after_header(body)
+    o = _align(o, 4)
+    (n,) = _U32.unpack_from(body, o)
+    o += 4
+    names = []
+    for _ in range(n):
+        o = _align(o, 4)
+        (k,) = _U32.unpack_from(body, o)
+        names.append(bytes(body[o + 4:o + 3 + k]).decode())
+        o += 4 + k
+    position, o = _f64_sequence(body, o, "JointState")
+    velocity, o = _f64_sequence(body, o, "JointState")
+    effort, o = _f64_sequence(body, o, "JointState")
+    return stamp, names, position, (velocity if velocity.size else None), (effort if effort.size else None)
+
+
+def poses_from_raw(raw: bytes) -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp ns, positions (B, 3) m, quaternions (B, 4) x, y, z, w) of a serialized geometry_msgs/PoseArray."""
+    body = _cdr_body(raw, "PoseArray")
+    stamp, o = _after_header(body)
+    o = _align(o, 4)
+    (n,) = _U32.unpack_from(body, o)
+    o = _align(o + 4, 8) if n else o + 4
+    if o + 56 * n > len(body):
+        raise MessageError(f"PoseArray: {n} poses do not fit a {len(body)}-byte message")
+    poses = np.frombuffer(body, dtype="<f8", count=7 * n, offset=o).reshape(n, 7).astype(float)
+    return stamp, poses[:, :3].copy(), poses[:, 3:].copy()
 
 
 def marker_array_stamp_from_raw(raw: bytes) -> int | None:

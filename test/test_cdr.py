@@ -292,6 +292,25 @@ def test_raw_readers_read_what_rclpy_and_rosbags_serialized():
                 s, back = cdr.plates_from_raw(raw)
                 assert s == stamp
                 np.testing.assert_array_equal(back, plates)
+        for names in (["q"], DOF, ["ab", "cde"]):
+            pos, vel, eff = _values(rng, (3, len(names)), 1.0)
+            for v, e in ((vel, eff), (None, None), (vel, None), (None, eff)):
+                for raw in (serialize_message(mm.joint_state_msg(names, pos, stamp, velocity=v, effort=e, frame_id="ab")),
+                            rb_joint_state(stamp, "ab", names, pos, v, e)):
+                    s, got_names, got_pos, got_vel, got_eff = cdr.joint_state_from_raw(raw)
+                    assert s == stamp and got_names == names
+                    np.testing.assert_array_equal(got_pos, pos)
+                    for got, want in ((got_vel, v), (got_eff, e)):
+                        assert (got is None) == (want is None)
+                        if want is not None:
+                            np.testing.assert_array_equal(got, want)
+        for b in (0, 1, 6):
+            pos, quat = _values(rng, (b, 3)), _values(rng, (b, 4), 1.0)
+            for raw in (serialize_message(mm.poses_msg(pos, quat, stamp, "a")), rb_poses(stamp, "a", pos, quat)):
+                s, got_pos, got_quat = cdr.poses_from_raw(raw)
+                assert s == stamp
+                np.testing.assert_array_equal(got_pos, pos.reshape(-1, 3))
+                np.testing.assert_array_equal(got_quat, quat.reshape(-1, 4))
         reactions = _values(rng, (5, 9))
         for raw in (serialize_message(mm.reactions_cloud(reactions, stamp)),
                     rb_cloud(stamp, "lab", wire.REACTIONS_CLOUD.fields, row_points(wire.REACTIONS_CLOUD, reactions))):

@@ -55,7 +55,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from .. import cdr, wire
 from ..cdr import (HEADER_FIRST_TYPES, MessageError, SerializedCloud, SerializedJointState, SerializedMessage,
                    SerializedPlates, SerializedPoint, SerializedPoses, SerializedReactions, SerializedRows,
-                   SerializedWrench, cloud_from_raw, header_of_raw, marker_array_stamp_from_raw, markers_from_cloud,
+                   SerializedWrench, cloud_from_raw, header_of_raw, joint_state_from_raw, marker_array_stamp_from_raw,
+                   markers_from_cloud, poses_from_raw,
                    plates_from_raw, point_from_raw, reactions_from_raw, rows_from_cloud, rows_from_raw, with_stamp,
                    wrench_from_raw)
 from ..core.protocol import PROTOCOL_MARKERS
@@ -71,7 +72,7 @@ __all__ = [
     "SerializedPoses", "SerializedCloud", "SerializedRows", "SerializedPlates", "SerializedReactions", "row_cloud",
     "rows_from_cloud", "rows_from_raw", "plates_cloud", "plates_from_cloud", "plates_from_raw", "reactions_cloud",
     "reactions_from_cloud", "reactions_from_raw", "with_stamp", "HEADER_FIRST_TYPES", "marker_array_msg",
-    "marker_array_cdr", "marker_array_stamp_from_raw", "MarkerArray",
+    "marker_array_cdr", "marker_array_stamp_from_raw", "MarkerArray", "joint_state_from_raw", "poses_from_raw",
 ]
 
 _NS = 10**9

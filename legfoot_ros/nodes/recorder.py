@@ -544,14 +544,14 @@ class RecorderNode(Node):
     def _on_joints_raw(self, topic: str, raw: bytes) -> None:
         stamp = self._write_raw(topic, wire.JOINT_STATE, raw)
         if self.rerun is not None and topic == JOINT_STATES_TOPIC:
-            names, position, _, effort = mm.joint_state_from_msg(deserialize_message(raw, mm.JointState))
+            _, names, position, _, effort = mm.joint_state_from_raw(raw)
             # the plots show moments in results.csv's (Winter's) sign; the effort is -moment
             self.rerun.joint_state(stamp, names, position, None if effort is None else moment_from_joint_effort(effort))
 
     def _on_poses_raw(self, topic: str, raw: bytes) -> None:
         stamp = self._write_raw(topic, wire.POSE_ARRAY, raw)
         if self.rerun is not None and topic == SEGMENTS_TOPIC:
-            pos, quat = mm.poses_from_msg(deserialize_message(raw, mm.PoseArray))
+            _, pos, quat = mm.poses_from_raw(raw)
             names = SEGMENT_BODIES if len(pos) == len(SEGMENT_BODIES) else [f"pose{i}" for i in range(len(pos))]
             self.rerun.segments(stamp, pos, quat, names)
 
