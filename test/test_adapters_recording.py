@@ -17,7 +17,6 @@ from rosbags.typesys import Stores, get_typestore
 from ruamel.yaml import YAML
 
 from legfoot_ros.adapters import recording as rec
-from legfoot_ros.wire import PLATE_CLOUD_FIELDS
 from legfoot_ros.adapters.recording import (
     CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATES_FILTERED_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC,
     MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC, MARKERS_TOPIC, PLATE_POINT_DTYPE, REACTION_JOINTS,
@@ -515,125 +514,7 @@ def test_type_hashes_match_the_jazzy_interfaces(recorded):
 
 # --------------------------------------------------------------------------------- batched writers
 
-FRAME_IDS = ["", "a", "ab", "abc", "lab", "lab_frame", "é"]     # empty, odd and even lengths, UTF-8
-
-
-def _header(stamp: int, frame_id: str):
-    t = STORE.types
-    return t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=stamp // 10**9, nanosec=stamp % 10**9),
-                                    frame_id=frame_id)
-
-
-def _same_as_rosbags(rows: np.ndarray, msgs: list, msgtype: str) -> None:
-    assert rows.dtype == np.uint8 and rows.shape[0] == len(msgs)
-    for i, msg in enumerate(msgs):
-        assert rows[i].tobytes() == STORE.serialize_cdr(msg, msgtype).tobytes(), (msgtype, i)
-
-
-@pytest.mark.parametrize("frame_id", FRAME_IDS)
-def test_batched_cdr_equals_rosbags_serialize_cdr(frame_id):
-    """Every batched serializer gives, per message, exactly the bytes of rosbags'
-    ``serialize_cdr`` of the same message: NaN values kept bit for bit, empty and odd-length
-    frame ids (which change the padding), empty sequences, stamps up to 2**31 s."""
-    from legfoot_ros.adapters import cdr_batch
-    t = STORE.types
-    rng = np.random.default_rng(len(frame_id))
-    n = 7
-    stamps = np.concatenate([[0, 999_999_999, 2**31 * 10**9 - 1], rng.integers(0, 2**31 * 10**9, n - 3)])
-    vec = rng.normal(0.0, 100.0, (n, 4, 3))
-    vec[1, 0, 2] = vec[3, 1, 0] = np.nan
-    vec[4, 2, 1] = -0.0
-
-    def v3(name, x):
-        return t[name](x=x[0], y=x[1], z=x[2])
-    _same_as_rosbags(cdr_batch.wrench_stamped(stamps, frame_id, vec[:, 0], vec[:, 1]), [
-        t["geometry_msgs/msg/WrenchStamped"](header=_header(int(s), frame_id), wrench=t["geometry_msgs/msg/Wrench"](
-            force=v3("geometry_msgs/msg/Vector3", f), torque=v3("geometry_msgs/msg/Vector3", m)))
-        for s, f, m in zip(stamps, vec[:, 0].tolist(), vec[:, 1].tolist())], "geometry_msgs/msg/WrenchStamped")
-    _same_as_rosbags(cdr_batch.point_stamped(stamps, frame_id, vec[:, 0]), [
-        t["geometry_msgs/msg/PointStamped"](header=_header(int(s), frame_id), point=v3("geometry_msgs/msg/Point", p))
-        for s, p in zip(stamps, vec[:, 0].tolist())], "geometry_msgs/msg/PointStamped")
-    for names in ([], ["q"], DOF, ["ab", "cde"]):
-        j = len(names)
-        pos, vel, eff = rng.normal(size=(3, n, j))
-        if j:
-            pos[2, 0] = np.nan
-        for v, f in ((vel, eff), (None, None), (vel, None), (None, eff)):
-            _same_as_rosbags(cdr_batch.joint_state(stamps, frame_id, names, pos, v, f), [
-                t["sensor_msgs/msg/JointState"](header=_header(int(s), frame_id), name=names, position=pos[i],
-                                                velocity=np.zeros(0) if v is None else v[i],
-                                                effort=np.zeros(0) if f is None else f[i])
-                for i, s in enumerate(stamps)], "sensor_msgs/msg/JointState")
-    for m in (0, 1, len(LABELS)):
-        xyz = rng.normal(size=(n, m, 3))
-        if m:
-            xyz[2, 0] = np.nan
-        msgs = []
-        for i, s in enumerate(stamps):
-            pts = np.zeros(m, dtype=CLOUD_POINT_DTYPE)
-            pts["x"], pts["y"], pts["z"] = xyz[i, :, 0], xyz[i, :, 1], xyz[i, :, 2]
-            pts["label_index"] = np.arange(m)
-            fields = [t["sensor_msgs/msg/PointField"](name=a, offset=b, datatype=c, count=d)
-                      for a, b, c, d in rec.CLOUD_FIELDS]
-            msgs.append(t["sensor_msgs/msg/PointCloud2"](
-                header=_header(int(s), frame_id), height=1, width=m, fields=fields, is_bigendian=False, point_step=16,
-                row_step=16 * m, data=np.frombuffer(pts.tobytes(), dtype=np.uint8), is_dense=False))
-        _same_as_rosbags(cdr_batch.point_cloud(stamps, frame_id, xyz), msgs, "sensor_msgs/msg/PointCloud2")
-    for p in (1, 2, 4):
-        plates = rng.normal(size=(n, p, 9))
-        plates[1, 0, 3:6] = np.nan
-        plates[2, p - 1] = np.nan
-        plates[3, 0, 0] = -0.0
-        msgs = []
-        for i, s in enumerate(stamps):
-            pts = np.zeros(p, dtype=PLATE_POINT_DTYPE)
-            for c, name in enumerate(PLATE_POINT_DTYPE.names[:9]):
-                pts[name] = plates[i, :, c]
-            pts["plate"] = np.arange(1, p + 1)
-            fields = [t["sensor_msgs/msg/PointField"](name=a, offset=b, datatype=c, count=d)
-                      for a, b, c, d in PLATE_CLOUD_FIELDS]
-            msgs.append(t["sensor_msgs/msg/PointCloud2"](
-                header=_header(int(s), frame_id), height=1, width=p, fields=fields, is_bigendian=False, point_step=80,
-                row_step=80 * p, data=np.frombuffer(pts.tobytes(), dtype=np.uint8), is_dense=False))
-        _same_as_rosbags(cdr_batch.plate_cloud(stamps, frame_id, plates), msgs, "sensor_msgs/msg/PointCloud2")
-    reactions = rng.normal(size=(n, len(REACTION_JOINTS), 9))
-    reactions[1, 2, 3] = np.nan
-    reactions[2, 0, 0] = -0.0
-    msgs = []
-    for i, s in enumerate(stamps):
-        pts = np.zeros(len(REACTION_JOINTS), dtype=REACTION_POINT_DTYPE)
-        for c, name in enumerate(("x", "y", "z", "force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z")):
-            pts[name] = reactions[i, :, c]
-        pts["joint"] = np.arange(len(REACTION_JOINTS))
-        fields = [t["sensor_msgs/msg/PointField"](name=a, offset=b, datatype=c, count=d)
-                  for a, b, c, d in rec.REACTION_CLOUD_FIELDS]
-        msgs.append(t["sensor_msgs/msg/PointCloud2"](
-            header=_header(int(s), frame_id), height=1, width=5, fields=fields, is_bigendian=False, point_step=80,
-            row_step=400, data=np.frombuffer(pts.tobytes(), dtype=np.uint8), is_dense=False))
-    _same_as_rosbags(cdr_batch.reaction_cloud(stamps, frame_id, reactions), msgs, "sensor_msgs/msg/PointCloud2")
-    for b in (0, 1, 6):
-        pos, quat = rng.normal(size=(n, b, 3)), rng.normal(size=(n, b, 4))
-        if b:
-            quat[0, 0, 3] = np.nan
-        _same_as_rosbags(cdr_batch.pose_array(stamps, frame_id, pos, quat), [
-            t["geometry_msgs/msg/PoseArray"](header=_header(int(s), frame_id), poses=[
-                t["geometry_msgs/msg/Pose"](position=v3("geometry_msgs/msg/Point", p),
-                                            orientation=t["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]))
-                for p, q in zip(pos[i].tolist(), quat[i].tolist())])
-            for i, s in enumerate(stamps)], "geometry_msgs/msg/PoseArray")
-    status_t, kv = t["diagnostic_msgs/msg/DiagnosticStatus"], t["diagnostic_msgs/msg/KeyValue"]
-    for statuses in ([], [(0, "", "", "", [])], [(3, frame_id, "ab" + frame_id, "x", [("k", frame_id), ("", "vé")])],
-                     [(1, "a", "bc", "def", []), (2, "legfoot: solver", "frame 1", "", [("residual", "1.000e-09")])]):
-        for s in stamps.tolist():
-            msg = t["diagnostic_msgs/msg/DiagnosticArray"](header=_header(s, frame_id), status=[
-                status_t(level=lv, name=nm, message=ms, hardware_id=hw, values=[kv(key=k, value=v) for k, v in vals])
-                for lv, nm, ms, hw, vals in statuses])
-            assert cdr_batch.diagnostic_array(s, frame_id, statuses) == \
-                STORE.serialize_cdr(msg, "diagnostic_msgs/msg/DiagnosticArray").tobytes()
-    for text in ("", frame_id, "x" * 5, json.dumps({"labels": LABELS, "é": 1})):
-        assert cdr_batch.string_message(text) == \
-            STORE.serialize_cdr(t["std_msgs/msg/String"](data=text), "std_msgs/msg/String").tobytes()
-
+# (the codec's bytes against rosbags and rclpy: test_cdr.py)
 
 def test_batched_writers_write_the_messages_of_the_single_ones(tmp_path):
     """A recording written with the batched writers holds, per topic, the same message bytes at
