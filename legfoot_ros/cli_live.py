@@ -45,8 +45,10 @@ def parse_qtm(text: str) -> tuple[str, int]:
         n = int(port)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected HOST[:PORT] with a numeric port, got {text!r}") from None
-    if not 1 <= n <= 65535:
-        raise argparse.ArgumentTypeError(f"expected a TCP port of 1 to 65535, got {n}")
+    from legfoot_ros.node_params import QTM_SOURCE
+    reason = QTM_SOURCE["qtm_port"].check(n)  # the qtm_source node's rule
+    if reason:
+        raise argparse.ArgumentTypeError(reason)
     return host, n
 
 
@@ -87,7 +89,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--plate-samples", choices=("frame", "all"), default="frame",
                    help="plates box-averaged per camera frame (default) or every force sample")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
-    p.add_argument("--stamp-origin", type=float, default=-1.0, metavar="EPOCH_S",
+    from legfoot_ros.node_params import QTM_SOURCE, option_type
+    p.add_argument("--stamp-origin", type=option_type(QTM_SOURCE["stamp_origin"], what="an epoch in s"),
+                   default=QTM_SOURCE["stamp_origin"].default, metavar="EPOCH_S",
                    help="stamps = EPOCH_S + QTM's timestamp (default: wall time at the first frame)")
     p.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds (default: SIGINT, SIGTERM or SIGHUP)")
     add_cpu_latency_option(p)

@@ -162,13 +162,9 @@ def _microseconds(text: str) -> int:
 
 
 def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number of plates, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a count >= 0, got {v}")
-    return v
+    """``--plates``: the nodes' ``plates`` rule (``node_params.PLATES``)."""
+    from legfoot_ros.node_params import PLATES, option_type
+    return option_type(PLATES, what="a whole number of plates")(text)
 
 
 def add_plates_option(p: argparse.ArgumentParser, where: str) -> None:
@@ -665,30 +661,30 @@ def add_filter_in_option(p: argparse.ArgumentParser) -> None:
 
 
 def _milliseconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected milliseconds, got {text!r}") from None
-    if not (math.isfinite(v) and 0.0 <= v <= 10_000.0):
-        raise argparse.ArgumentTypeError(f"expected 0 to 10000 ms, got {text!r}")
-    return v
+    """``--lag-ms``: the nodes' ``lag_ms`` rule (``node_params.LAG_MS``, without its unset -1)."""
+    from legfoot_ros.node_params import LAG_MS, option_type
+    return option_type(LAG_MS, what="milliseconds")(text)
 
 
 def _late_ms(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected milliseconds, got {text!r}") from None
-    if not (math.isfinite(v) and 1.0 <= v <= 600_000.0):
-        raise argparse.ArgumentTypeError(f"expected 1 to 600000 ms, got {text!r}")
-    return v
+    """``--late-ms``: the nodes' ``late_ms`` rule (``node_params.LATE_MS``)."""
+    from legfoot_ros.node_params import LATE_MS, option_type
+    return option_type(LATE_MS, what="milliseconds")(text)
+
+
+def _lag_frames(text: str) -> int:
+    """``--lag``: the nodes' ``lag_frames`` rule (``node_params.LAG_FRAMES``, without its unset -1)."""
+    from legfoot_ros.node_params import LAG_FRAMES, option_type
+    return option_type(LAG_FRAMES, what="a whole number of frames")(text)
 
 
 def add_lag_options(p: argparse.ArgumentParser) -> None:
     """``--filter``, ``--lag-ms`` / ``--lag``, ``--late-ms`` of replay and live."""
     from legfoot_ros.graph import LATE_MS
 
-    p.add_argument("--filter", choices=("causal", "fixed_lag"), default="fixed_lag",
+    from legfoot_ros.node_params import FILTER
+
+    p.add_argument("--filter", choices=FILTER["mode"].choices, default=FILTER["mode"].default,
                    help="the recorded stream's filter: fixed_lag (default; zero phase over a sliding window, --lag-ms "
                         "of delay) or causal (no look-ahead, 53-60 ms of group delay, stamped with the state it "
                         "describes). The controller topic has its own estimate, at once")
@@ -696,7 +692,7 @@ def add_lag_options(p: argparse.ArgumentParser) -> None:
     lag.add_argument("--lag-ms", type=_milliseconds, default=None, metavar="MS",
                      help=f"fixed_lag lag in ms, whatever the camera rate (default {DEFAULT_LAG_HELP} ms: every "
                           "joint moment within about 1 %% of legfoot process; rounded to whole frames)")
-    lag.add_argument("--lag", type=int, default=None, metavar="FRAMES", help="fixed_lag lag in frames instead")
+    lag.add_argument("--lag", type=_lag_frames, default=None, metavar="FRAMES", help="fixed_lag lag in frames instead")
     p.add_argument("--late-ms", type=_late_ms, default=LATE_MS, metavar="MS",
                    help=f"a frame published more than MS past its stated delay counts as late: the run then "
                         f"ends with exit status 1, as for losses (default {LATE_MS:g})")

@@ -8,15 +8,16 @@ graph. No rclpy and no ``launch`` here: plain data.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Final
 
-from . import wire
+from . import node_params, wire
+from .node_params import Param
 
 __all__ = ["FILTER_MODES", "FILTER_PLACES", "LATE_MS", "NodeSpec", "GraphError", "recorded_outputs", "replay_nodes"]
 
-FILTER_MODES: Final = ("causal", "fixed_lag")
+FILTER_MODES: Final = node_params.FILTER_MODES
 FILTER_PLACES: Final = ("node", "dynamics")
 """Where the markers are filtered: the dynamics node alone (the default), or also the filter
 node, which publishes the filtered topics for viewers and recordings."""
@@ -62,8 +63,16 @@ def _spec(name: str, module: str, parameters: dict[str, object], namespace: str,
                     {k: (str(v) if isinstance(v, Path) else v) for k, v in parameters.items()}, respawn, namespace)
 
 
-LATE_MS: Final = 100.0
+LATE_MS: Final = node_params.LATE_MS_DEFAULT
 """An output published more than this past its stated delay is late, ms (``nodes._age``)."""
+
+
+def _check(param: Param, value: object, name: str = "") -> None:
+    """``value`` for the nodes' parameter ``param`` by its rule (node_params; an int for a float
+    accepted; its ``unset`` value not: None is unset here), else GraphError naming ``name``."""
+    reason = replace(param, unset=None, numeric=True).check(value)
+    if reason:
+        raise GraphError(f"{name or param.name}: {reason}")
 
 
 def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, plates: int, out: str | Path,
@@ -89,20 +98,18 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
         namespace = wire.check_namespace(namespace)
     except wire.WireError as exc:
         raise GraphError(str(exc)) from None
-    if filter_mode not in FILTER_MODES:
-        raise GraphError(f"filter_mode: expected one of {FILTER_MODES}, got {filter_mode!r}")
+    _check(node_params.FILTER["mode"], filter_mode, "filter_mode")
     if filter_in not in FILTER_PLACES:
         raise GraphError(f"filter_in: expected one of {FILTER_PLACES}, got {filter_in!r}")
-    if isinstance(plates, bool) or not isinstance(plates, int) or plates < 0:
-        raise GraphError(f"plates: expected a whole number of force plates >= 0, got {plates!r}")
-    if lag_frames is not None and (isinstance(lag_frames, bool) or not isinstance(lag_frames, int) or lag_frames < 0):
-        raise GraphError(f"lag_frames: expected a whole number of frames >= 0, got {lag_frames!r}")
-    if lag_frames is not None and lag_ms is not None:
-        raise GraphError("lag_frames, lag_ms: give the lag in frames or in ms, not both")
-    if lag_ms is not None and not (isinstance(lag_ms, (int, float)) and 0.0 <= lag_ms <= 10_000.0):
-        raise GraphError(f"lag_ms: expected a lag of 0 to 10000 ms, got {lag_ms!r}")
-    if not (isinstance(late_ms, (int, float)) and 1.0 <= late_ms <= 600_000.0):
-        raise GraphError(f"late_ms: expected 1 to 600000 ms, got {late_ms!r}")
+    _check(node_params.PLATES, plates)
+    if lag_frames is not None:
+        _check(node_params.LAG_FRAMES, lag_frames)
+    if lag_ms is not None:
+        _check(node_params.LAG_MS, lag_ms)
+    both = node_params.lag_given_once(lag_frames, lag_ms)
+    if both:
+        raise GraphError(both)
+    _check(node_params.LATE_MS, late_ms)
     # no lag given: the nodes' own default (core.leg.DEFAULT_LAG_MS)
     lag = {"lag_frames": int(lag_frames)} if lag_frames is not None else \
         ({"lag_ms": float(lag_ms)} if lag_ms is not None else {})

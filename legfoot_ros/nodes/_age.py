@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from ..node_params import LATE_MS_DEFAULT
+
 IDENTITY_WINDOW_S = 10.0
 """Stamps this close to the wall clock (either way, s) are taken as wall-clock capture times."""
-LATE_MS_DEFAULT = 100.0
-"""A frame published more than this past its stage's stated delay is late, ms."""
 _RING = 1 << 16
 
 

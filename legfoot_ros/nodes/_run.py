@@ -73,12 +73,20 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
         sys.exit(2)
     finally:
         if node is not None:
-            path = node.get_parameter("summary_path").value if node.has_parameter("summary_path") else ""
-            if path and hasattr(node, "stats"):
-                Path(path).write_text(json.dumps(node.stats(), indent=2))
-            timing = node.get_parameter("timing_path").value if node.has_parameter("timing_path") else ""
-            if timing and getattr(node, "clock", None) is not None:
-                node.clock.save(timing)
-            node.destroy_node()
+            finish_node(node)
         if rclpy.ok():
             rclpy.shutdown()
+
+
+def finish_node(node: Node) -> None:
+    """The end of a node's run: a node with ``stats()`` and a ``summary_path`` parameter writes
+    its statistics there as JSON, one with a ``clock`` (``FrameClock``) and a ``timing_path``
+    its per-frame publish times; then it is destroyed (``run_node``, and the tests that run
+    nodes in their own process)."""
+    path = node.get_parameter("summary_path").value if node.has_parameter("summary_path") else ""
+    if path and hasattr(node, "stats"):
+        Path(path).write_text(json.dumps(node.stats(), indent=2))
+    timing = node.get_parameter("timing_path").value if node.has_parameter("timing_path") else ""
+    if timing and getattr(node, "clock", None) is not None:
+        node.clock.save(timing)
+    node.destroy_node()

@@ -61,9 +61,9 @@ import json
 import time
 from collections import deque
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 
 from .. import wire
@@ -72,89 +72,49 @@ from ..core.guards import calibration_warnings
 from ..core.leg import (DEFAULT_LAG_MS, QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING,
                         QUALITY_SHARED_PLATE, LegOptions, LegProcessor)
 from ..core.model import BODY_STRUCTURE, SLOTS
+from ..node_params import DYNAMICS, DYNAMICS_MODES, lag_given_once
 from ..wire import reaction_topic
 from . import _qos
 from . import messages as mm
 from . import visualization as viz
-from ._age import LATE_MS_DEFAULT, AgeStats, SourceClock
+from ._age import AgeStats, SourceClock
 from ._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
 from ._ready import Readiness
 from ._run import run_node
 from ._timing import FrameClock
+from .params import TableParameters, node_kwargs
 
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
 _NAN7 = np.full(7, np.nan)
 _NAN9 = np.full(9, np.nan)
 _ZERO3 = np.zeros(3)
-MODES = ("fixed_lag", "causal", "prefiltered")
+MODES = DYNAMICS_MODES
 """``prefiltered``: the markers and plates come filtered upstream (``markers_topic``/``filtered``)."""
 _STAGE = {"fixed_lag": "fixed_lag", "causal": "causal", "prefiltered": "none"}
 LABELS_GRACE_S = 5.0
 """How long the end of the stream waits for the labels of frames held without them, s."""
-CONTROLLER_MAX_AGE_MS_DEFAULT = 50.0
-"""A controller estimate older than this at publish is withheld, ms (``controller_max_age_ms``)."""
 
 
-def _range(lo: float, hi: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+def subject_file(v: str) -> str:
+    """The named check of ``subject`` (not a range): an existing file ('' when so)."""
+    return "" if v and Path(v).is_file() else f"expected a subject.yaml file, got {v!r}"
 
 
+class DynamicsNode(FrameInputs, TableParameters, Node):
+    """Per-frame inverse dynamics of one leg on the graph (see the module docstring). Keyword
+    arguments: the parameters of ``node_params.DYNAMICS`` (``subject=path, plates=2``) and those
+    of ``rclpy.node.Node`` (``context``, ``namespace``, ...)."""
 
-class DynamicsNode(FrameInputs, Node):
-    """Per-frame inverse dynamics of one leg on the graph (see the module docstring)."""
+    PARAMS = DYNAMICS
 
-    def __init__(self) -> None:
-        super().__init__(wire.NODE_NAMES["dynamics"])
-        d = self.declare_parameter
-        d("subject", "", ParameterDescriptor(description="subject.yaml from 'legfoot calibrate' (required; gives the side)",
-                                             read_only=True))
-        d("plates", 2, ParameterDescriptor(description="number of force plates (topics forceplate1..N)", read_only=True))
-        d("filtered", False, ParameterDescriptor(description="subscribe the filter node's outputs (mode prefiltered)",
-                                                 read_only=True))
-        d("markers_topic", "", ParameterDescriptor(description="marker cloud topic ('' = by 'filtered')", read_only=True))
-        d("inputs_namespace", "", ParameterDescriptor(
-            description="namespace of the input topics ('' = the node's own; a leg's node of a both-legs graph runs "
-                        "in <ns>/<side> and reads <ns>)", read_only=True))
-        d("mode", "fixed_lag", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
-        d("lag_frames", -1, ParameterDescriptor(
-            description="fixed_lag window lag in frames (-1: unset; give this or lag_ms)", read_only=True))
-        d("lag_ms", -1.0, ParameterDescriptor(
-            description=f"fixed_lag window lag in ms, as whole frames at the stream's rate (-1: unset; neither "
-                        f"set: {DEFAULT_LAG_MS:g} ms)", read_only=True, floating_point_range=_range(-1.0, 10_000.0)))
-        d("late_ms", LATE_MS_DEFAULT, ParameterDescriptor(
-            description="an output published more than this past its stated delay is counted late, ms",
-            read_only=True, floating_point_range=_range(1.0, 600_000.0)))
-        d("controller", True, ParameterDescriptor(
-            description=f"the controller estimate on {wire.JOINT_STATES_BEST_EFFORT_TOPIC} (false: a copy of "
-                        f"{wire.JOINT_STATES_TOPIC})", read_only=True))
-        d("controller_max_age_ms", CONTROLLER_MAX_AGE_MS_DEFAULT, ParameterDescriptor(
-            description="a controller estimate older than this at publish is not sent (counted), ms",
-            read_only=True, floating_point_range=_range(1.0, 10_000.0)))
-        d("rate_hz", 0.0, ParameterDescriptor(description="frame rate (0: from the first frames' stamps)", read_only=True))
-        d("threshold_n", 20.0, ParameterDescriptor(description="contact threshold on the vertical force, N"))
-        d("summary_path", "", ParameterDescriptor(description="JSON summary written when done and at shutdown ('' = none)"))
-        d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy) written at shutdown ('' = none)"))
-        d("upstream_settle_frames", -1, ParameterDescriptor(
-            description="mode prefiltered: frames the upstream filter takes to settle after a restart (its "
-                        "core.leg.settle_frames; -1 = as a causal filter at the stream's rate)", read_only=True))
-        d("reaction_topics", False, ParameterDescriptor(
-            description=f"also publish each joint's reaction as a WrenchStamped of its own ({wire.reaction_topic('knee')}, "
-                        f"...: 5 messages per frame more; the cloud {wire.REACTIONS_TOPIC} always)", read_only=True))
-        d("visualization_rate_hz", 30.0, ParameterDescriptor(
-            description=f"at most this many MarkerArrays per second of capture time on {wire.VISUALIZATION_TOPIC} "
-                        "(0 = off)",
-            read_only=True))
-        self.add_on_set_parameters_callback(self._check)
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(wire.NODE_NAMES["dynamics"], **node_kwargs(DYNAMICS, kwargs))
+        self.declare_table({"subject": subject_file})
         self.add_post_set_parameters_callback(self._applied)
         p = lambda n: self.get_parameter(n).value  # noqa: E731
-        if int(p("lag_frames")) >= 0 and float(p("lag_ms")) >= 0:
-            raise ValueError(f"lag_frames, lag_ms: give the lag in frames or in ms, not both (got {p('lag_frames')} "
-                             f"frames and {p('lag_ms')} ms)")
-        for name in ("subject", "plates", "mode", "lag_frames", "rate_hz", "threshold_n", "visualization_rate_hz",
-                     "upstream_settle_frames"):
-            ok = self._check([self.get_parameter(name)])
-            if not ok.successful:
-                raise ValueError(ok.reason)
+        both = lag_given_once(p("lag_frames"), p("lag_ms"))
+        if both:
+            raise ValueError(both)
         from ..adapters.process_outputs import read_subject
         self.calibration, _ = read_subject(Path(p("subject")))
         self.input_warnings = calibration_warnings(self.calibration, source=str(p("subject")))
@@ -268,29 +228,6 @@ class DynamicsNode(FrameInputs, Node):
                               upstream_settle_frames=None if up < 0 else up, **lag).seconds for stage, lag in stages)
 
     # ------------------------------------------------------------------ parameters
-    def _check(self, params) -> SetParametersResult:
-        for prm in params:
-            v = prm.value
-            if prm.name == "subject" and (not v or not Path(v).is_file()):
-                return SetParametersResult(successful=False, reason=f"subject: expected a subject.yaml file, got {v!r}")
-            if prm.name == "plates" and not (isinstance(v, int) and 0 <= v <= 16):
-                return SetParametersResult(successful=False, reason=f"plates: expected 0..16, got {v!r}")
-            if prm.name == "mode" and v not in MODES:
-                return SetParametersResult(successful=False, reason=f"mode: expected one of {MODES}, got {v!r}")
-            if prm.name == "lag_frames" and not (isinstance(v, int) and v >= -1):
-                return SetParametersResult(successful=False, reason=f"lag_frames: expected >= 0 (or -1: unset), got {v!r}")
-            if prm.name == "rate_hz" and not (isinstance(v, float) and v >= 0.0):
-                return SetParametersResult(successful=False, reason=f"rate_hz: expected >= 0 Hz, got {v!r}")
-            if prm.name == "threshold_n" and not (isinstance(v, float) and v > 0.0):
-                return SetParametersResult(successful=False, reason=f"threshold_n: expected > 0 N, got {v!r}")
-            if prm.name == "upstream_settle_frames" and not (isinstance(v, int) and v >= -1):
-                return SetParametersResult(successful=False,
-                                           reason=f"upstream_settle_frames: expected -1 (as causal) or >= 0, got {v!r}")
-            if prm.name == "visualization_rate_hz" and not (isinstance(v, float) and 0.0 <= v <= 1000.0):
-                return SetParametersResult(successful=False,
-                                           reason=f"visualization_rate_hz: expected 0 (off) .. 1000 Hz, got {v!r}")
-        return SetParametersResult(successful=True)
-
     def _applied(self, params) -> None:
         for prm in params:
             if prm.name == "threshold_n":  # takes effect from the next frame

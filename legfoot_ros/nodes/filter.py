@@ -38,54 +38,41 @@ from __future__ import annotations
 import json
 import time
 from collections import deque
+from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 
 from .. import wire
 from ..core.leg import DEFAULT_LAG_MS, FilteredFrame, FilterStage
 from ..core.screen import FrameScreen
+from ..node_params import FILTER, FILTER_MODES, lag_given_once
 from . import _qos
 from . import messages as mm
-from ._age import LATE_MS_DEFAULT, AgeStats, SourceClock
+from ._age import AgeStats, SourceClock
 from ._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
 from ._ready import Readiness
 from ._run import run_node
 from ._timing import FrameClock
+from .params import TableParameters, node_kwargs
 
-MODES = ("causal", "fixed_lag")
+MODES = FILTER_MODES
 
 
-class FilterNode(FrameInputs, Node):
-    """Streaming low-pass filter of the marker and force-plate frames."""
+class FilterNode(FrameInputs, TableParameters, Node):
+    """Streaming low-pass filter of the marker and force-plate frames. Keyword arguments: the
+    parameters of ``node_params.FILTER`` (``mode="causal"``, ``plates=1``) and those of
+    ``rclpy.node.Node`` (``context``, ``namespace``, ...)."""
 
-    def __init__(self) -> None:
-        super().__init__(wire.NODE_NAMES["filter"])
-        d = self.declare_parameter
-        d("mode", "fixed_lag", ParameterDescriptor(description=f"one of {MODES}", read_only=True))
-        d("lag_frames", -1, ParameterDescriptor(description="fixed_lag: output delay in frames (-1: unset; give this "
-                                                                "or lag_ms)", read_only=True))
-        d("lag_ms", -1.0, ParameterDescriptor(description=f"fixed_lag: output delay in ms, as whole frames at the "
-                                                          f"stream's rate (-1: unset; neither set: {DEFAULT_LAG_MS:g} "
-                                                          "ms)", read_only=True))
-        d("late_ms", LATE_MS_DEFAULT, ParameterDescriptor(
-            description="an output published more than this past the stated lag is counted late, ms", read_only=True))
-        d("rate_hz", 0.0, ParameterDescriptor(description="frame rate (0: from the first frames' stamps)", read_only=True))
-        d("marker_cutoff_hz", 6.0, ParameterDescriptor(description="marker cutoff, Hz", read_only=True))
-        d("force_cutoff_hz", 16.0, ParameterDescriptor(description="force-plate cutoff, Hz", read_only=True))
-        d("threshold_n", 20.0, ParameterDescriptor(description="contact threshold on the vertical force, N",
-                                                   read_only=True))
-        d("plates", 2, ParameterDescriptor(description="number of force plates", read_only=True))
-        d("summary_path", "", ParameterDescriptor(description="JSON summary written at shutdown ('' = none)"))
-        d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy) written at shutdown ('' = none)"))
-        for name in ("mode", "lag_frames", "lag_ms", "late_ms", "rate_hz", "marker_cutoff_hz", "force_cutoff_hz",
-                     "threshold_n", "plates"):
-            ok = self._check([self.get_parameter(name)])
-            if not ok.successful:
-                raise ValueError(ok.reason)
-        self.add_on_set_parameters_callback(self._check)
+    PARAMS = FILTER
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(wire.NODE_NAMES["filter"], **node_kwargs(FILTER, kwargs))
+        self.declare_table()
         p = lambda n: self.get_parameter(n).value  # noqa: E731
+        both = lag_given_once(p("lag_frames"), p("lag_ms"))
+        if both:
+            raise ValueError(both)
         self.mode, self.lag = p("mode"), int(p("lag_frames"))
         self.lag_ms = float(p("lag_ms"))
         self.source_clock = SourceClock()
@@ -138,22 +125,6 @@ class FilterNode(FrameInputs, Node):
         self.get_logger().info(f"up: mode {self.mode}, lag {self.lag} frames, {self.n_plates} plates "
                                f"(kernels warmed up in {warm_up_s:.2f} s)")
         self.readiness.start(warm_up_s=round(warm_up_s, 3))
-
-    def _check(self, params) -> SetParametersResult:
-        for prm in params:
-            v = prm.value
-            bad = ((prm.name == "mode" and v not in MODES)
-                   or (prm.name == "plates" and not (isinstance(v, int) and v >= 0))
-                   or (prm.name == "lag_frames" and not (isinstance(v, int) and v >= -1))
-                   or (prm.name == "lag_ms" and not (isinstance(v, float) and -1.0 <= v <= 10_000.0))
-                   or (prm.name == "late_ms" and not (isinstance(v, float) and v >= 1.0))
-                   or (prm.name == "rate_hz" and not (isinstance(v, float) and v >= 0.0))
-                   or (prm.name in ("marker_cutoff_hz", "force_cutoff_hz", "threshold_n")
-                       and not (isinstance(v, float) and v > 0.0)))
-            if bad:
-                return SetParametersResult(successful=False, reason=f"{prm.name}: value {v!r} not accepted "
-                                                                    f"(mode in {MODES}; counts >= 0; Hz and N > 0)")
-        return SetParametersResult(successful=True)
 
     def _on_source_ready(self, msg) -> None:
         try:

@@ -89,7 +89,6 @@ start-up the node then exits with status 2 and the reason on stderr).
 from __future__ import annotations
 
 import json
-import math
 import sys
 import threading
 import time
@@ -99,7 +98,6 @@ from typing import Any, Callable
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -109,19 +107,19 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 
 from .. import wire
-from ..wire import (DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_TOPIC, STREAM_DEPTH,
-                    forceplate_topic)
+from ..node_params import MARKER_SOURCE
+from ..wire import DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
 from . import _qos
 from . import messages as mm
-from ._age import LATE_MS_DEFAULT, AgeStats
+from ._age import AgeStats
 from ._ready import Readiness
 from ._parent import launcher_gone
 from ._run import settle_after_start_up
 from ._timing import FrameClock
+from .params import TableParameters, node_kwargs
 
 NODE_NAME = wire.NODE_NAMES["marker_source"]
 DONE_TOPIC = wire.SOURCE_DONE_TOPIC
-PLATE_MODES = ("frame", "all")
 CAPTURE_SUFFIXES = (".c3d", ".tsv", ".trc")
 #: Topics of a bag that are not replayed (the node publishes its own).
 NOT_REPLAYED = frozenset({DIAGNOSTICS_TOPIC, wire.SOURCE_DONE_TOPIC, wire.FILTER_DONE_TOPIC,
@@ -418,68 +416,37 @@ def load_playlist(input_path: str, markers: str, static: str, start_s: float, st
 
 # ----------------------------------------------------------------------------------------- the node
 
-def _number(p: Parameter) -> float | None:
-    if p.type_ in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER):
-        return float(p.value)
-    return None
+def input_file(v: str) -> str:
+    """The named check of ``input`` (not a range): a capture file or a rosbag2 recording ('' when so)."""
+    if not v:
+        return "required: a capture file (.c3d, .tsv, .trc) or a rosbag2 directory"
+    path = Path(v)
+    if not path.exists():
+        return f"{v}: no such file or directory"
+    if path.is_file() and path.suffix.lower() not in CAPTURE_SUFFIXES + (".mcap",):
+        return (f"{v}: expected a capture file ({', '.join(CAPTURE_SUFFIXES)}) or a rosbag2 directory, "
+                f"got a {path.suffix or 'suffix-less'} file")
+    if path.is_dir() and not (path / "metadata.yaml").is_file() and not list(path.glob("*.mcap")):
+        return f"{v}: a directory but not a rosbag2 recording (no metadata.yaml or .mcap)"
+    return ""
 
 
-class MarkerSourceNode(Node):
-    """Replays ``input`` (see the module docstring) once the parameters are valid."""
+def static_file(v: str) -> str:
+    """The named check of ``static``: '' (none) or an existing file."""
+    return f"expected '' or a static trial file, got {v!r} (no such file)" if v and not Path(v).is_file() else ""
+
+
+class MarkerSourceNode(TableParameters, Node):
+    """Replays ``input`` (see the module docstring) once the parameters are valid. Keyword
+    arguments: the parameters of ``node_params.MARKER_SOURCE`` (``input=path, rate=0.0``) and
+    those of ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...)."""
+
+    PARAMS = MARKER_SOURCE
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **kwargs)
-        self.add_on_set_parameters_callback(self._validate)
+        super().__init__(NODE_NAME, **node_kwargs(MARKER_SOURCE, kwargs))
+        self.declare_table({"input": input_file, "static": static_file})
         self.add_post_set_parameters_callback(self._apply)
-        ro = dict(read_only=True)
-        num = dict(dynamic_typing=True)                # accept 10 as well as 10.0 for a double
-        self.declare_parameter("input", "", ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, description="capture file (.c3d/.tsv/.trc) or rosbag2 directory",
-            **ro))
-        self.declare_parameter("markers", "", ParameterDescriptor(
-            description="marker map: shipped name (e.g. chiba_msfoot) or YAML path; needed for capture files",
-            **ro))
-        self.declare_parameter("static", "", ParameterDescriptor(
-            description="static trial file for static-cluster markers ('' none)", **ro))
-        self.declare_parameter("marker_units", "", ParameterDescriptor(
-            description="mm, cm or m: the capture files' marker unit in place of theirs ('' : theirs, checked "
-                        "against the data)", **ro))
-        self.declare_parameter("rate", 1.0, ParameterDescriptor(
-            description="replay rate factor: 1.0 real time, 2.0 twice as fast, 0 as fast as possible",
-            additional_constraints=">= 0", **num))
-        self.declare_parameter("loop", False, ParameterDescriptor(description="repeat the trial forever"))
-        self.declare_parameter("loop_for_s", 0.0, ParameterDescriptor(
-            description="with loop: stop repeating after this many s of wall time (the pass under way is "
-                        "completed; 0: never)", additional_constraints=">= 0", **ro, **num))
-        self.declare_parameter("start_s", 0.0, ParameterDescriptor(
-            description="start of the replayed window, s of trial time from the first frame", **ro, **num))
-        self.declare_parameter("stop_s", -1.0, ParameterDescriptor(
-            description="end of the replayed window, s of trial time (< 0: to the end)", **ro, **num))
-        self.declare_parameter("wait_for_subscribers", 0, ParameterDescriptor(
-            description=f"hold playback until this many subscribers are matched on {MARKERS_TOPIC}",
-            additional_constraints=">= 0", **ro))
-        self.declare_parameter("stamp_origin", -1.0, ParameterDescriptor(
-            description="epoch (s) added to trial time to stamp frames; < 0: wall time at playback start",
-            **ro, **num))
-        self.declare_parameter("plate_samples", "frame", ParameterDescriptor(
-            description="'frame': plates box-averaged per camera frame; 'all': every plate sample", **ro))
-        self.declare_parameter("plate_topics", False, ParameterDescriptor(
-            description=f"also publish each plate on topics of its own ({wire.FORCEPLATE_PREFIX}<n>/wrench "
-                        f"and /cop) besides {wire.FORCEPLATES_TOPIC}", **ro))
-        self.declare_parameter("qos_depth", STREAM_DEPTH, ParameterDescriptor(
-            description="keep-last depth of the reliable stream topics (the writer history that lost "
-                        "samples are resent from)",
-            additional_constraints=">= 1", **ro))
-        self.declare_parameter("late_ms", LATE_MS_DEFAULT, ParameterDescriptor(
-            description="a frame published more than this after it was due is counted late, ms",
-            additional_constraints=">= 1", **ro, **num))
-        self.declare_parameter("exit_when_done", False, ParameterDescriptor(
-            description="end the process once the done message is acknowledged", **ro))
-        self.declare_parameter("summary_path", "", ParameterDescriptor(
-            description="the done summary (JSON) is also written to this file ('' none)", **ro))
-        self.declare_parameter("timing_path", "", ParameterDescriptor(
-            description="per-frame publish times (.npy, see nodes._timing) written at exit ('' none)", **ro))
-
         g = self.get_parameter
         self.rate = float(g("rate").value)
         self.loop = bool(g("loop").value)
@@ -534,14 +501,6 @@ class MarkerSourceNode(Node):
         self._thread.start()
 
     # -- parameters
-    def _validate(self, params: list[Parameter]) -> SetParametersResult:
-        """on-set callback: refuse a bad value with a reason naming the parameter."""
-        for p in params:
-            reason = self._check(p)
-            if reason:
-                return SetParametersResult(successful=False, reason=f"{p.name}: {reason}")
-        return SetParametersResult(successful=True)
-
     def _apply(self, params: list[Parameter]) -> None:
         """post-set callback: the parameters that may change while playing (rate, loop)."""
         for p in params:
@@ -549,50 +508,6 @@ class MarkerSourceNode(Node):
                 self.rate = float(p.value)
             elif p.name == "loop":
                 self.loop = bool(p.value)
-
-    @staticmethod
-    def _check(p: Parameter) -> str:
-        name, v = p.name, p.value
-        if name in ("rate", "start_s", "stop_s", "stamp_origin", "loop_for_s"):
-            x = _number(p)
-            if x is None or not math.isfinite(x):
-                return f"expected a finite number, got {v!r}"
-            if name == "rate" and not x >= 0.0:
-                return f"expected a replay rate factor >= 0 (1.0 real time, 0 as fast as possible), got {v!r}"
-            if name == "start_s" and x < 0.0:
-                return f"expected a trial time >= 0 s, got {v!r}"
-            if name == "loop_for_s" and x < 0.0:
-                return f"expected a wall time >= 0 s (0: loop until stopped), got {v!r}"
-            if name == "stamp_origin" and x >= 2**31:
-                return f"expected an epoch in s below 2**31 (or < 0 for wall time), got {v!r}"
-        elif name == "input":
-            if not isinstance(v, str) or not v:
-                return "required: a capture file (.c3d, .tsv, .trc) or a rosbag2 directory"
-            path = Path(v)
-            if not path.exists():
-                return f"{v}: no such file or directory"
-            if path.is_file() and path.suffix.lower() not in CAPTURE_SUFFIXES + (".mcap",):
-                return (f"{v}: expected a capture file ({', '.join(CAPTURE_SUFFIXES)}) or a rosbag2 directory, "
-                        f"got a {path.suffix or 'suffix-less'} file")
-            if path.is_dir() and not (path / "metadata.yaml").is_file() and not list(path.glob("*.mcap")):
-                return f"{v}: a directory but not a rosbag2 recording (no metadata.yaml or .mcap)"
-        elif name == "static":
-            if v and not Path(v).is_file():
-                return f"{v}: no such file"
-        elif name == "plate_samples":
-            if v not in PLATE_MODES:
-                return f"expected one of {list(PLATE_MODES)}, got {v!r}"
-        elif name == "late_ms":
-            x = _number(p)
-            if x is None or not (math.isfinite(x) and x >= 1.0):
-                return f"expected a bound of at least 1 ms, got {v!r}"
-        elif name == "wait_for_subscribers":
-            if not isinstance(v, int) or v < 0:
-                return f"expected an integer >= 0, got {v!r}"
-        elif name == "qos_depth":
-            if not isinstance(v, int) or v < 1:
-                return f"expected an integer >= 1, got {v!r}"
-        return ""
 
     # -- playback
     def _play_guarded(self) -> None:

@@ -14,16 +14,19 @@ convention; dorsiflexion + for ``talocrural_flexion``), so the plantarflexion mo
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from .. import wire
 from ..core.conventions import moment_from_joint_effort
+from ..node_params import CONTROLLER
 from . import _qos
 from . import messages as mm
 from ._run import run_node
+from .params import TableParameters, node_kwargs
 
 
 def assist_torque(moment_nm: float, previous_nm: float, dt_s: float, *, gain: float, max_torque_nm: float,
@@ -43,20 +46,15 @@ MOMENT_BOUND_NM = 1000.0
 frame asks for no assistance, as a frame without kinetics does."""
 
 
-class OrthosisControllerNode(Node):
-    """Example controller (see the module docstring)."""
+class OrthosisControllerNode(TableParameters, Node):
+    """Example controller (see the module docstring). Keyword arguments: the parameters of
+    ``node_params.CONTROLLER`` (``gain=0.5``) and those of ``rclpy.node.Node`` (``context``, ...)."""
 
-    def __init__(self) -> None:
-        super().__init__("legfoot_orthosis_controller")
-        d = self.declare_parameter
-        d("gain", 0.3, ParameterDescriptor(description="fraction of the plantarflexion moment to assist (0..1)"))
-        d("max_torque_nm", 30.0, ParameterDescriptor(description="torque limit, N·m (> 0)"))
-        d("max_rate_nm_s", 500.0, ParameterDescriptor(description="torque rate limit, N·m/s (> 0)"))
-        self.add_on_set_parameters_callback(self._check)
-        for name in ("gain", "max_torque_nm", "max_rate_nm_s"):
-            ok = self._check([self.get_parameter(name)])
-            if not ok.successful:
-                raise ValueError(ok.reason)
+    PARAMS = CONTROLLER
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("legfoot_orthosis_controller", **node_kwargs(CONTROLLER, kwargs))
+        self.declare_table()
         self._last = 0.0
         self._last_t: float | None = None
         self.commands = 0
@@ -69,15 +67,6 @@ class OrthosisControllerNode(Node):
         self.pub = self.create_publisher(Float64, "/orthosis/ankle_torque_command", 10)
         self.pub_stamped = self.create_publisher(mm.WrenchStamped, "/orthosis/ankle_torque_command/stamped", 10)
         self.get_logger().info("ready: assisting push-off on /orthosis/ankle_torque_command")
-
-    def _check(self, params) -> SetParametersResult:
-        for p in params:
-            v = p.value
-            if p.name == "gain" and not (isinstance(v, float) and 0.0 <= v <= 1.0):
-                return SetParametersResult(successful=False, reason=f"gain: expected 0..1, got {v!r}")
-            if p.name in ("max_torque_nm", "max_rate_nm_s") and not (isinstance(v, float) and v > 0.0):
-                return SetParametersResult(successful=False, reason=f"{p.name}: expected > 0, got {v!r}")
-        return SetParametersResult(successful=True)
 
     def _ignore(self, kind: str) -> None:
         self.ignored[kind] = self.ignored.get(kind, 0) + 1

@@ -66,7 +66,6 @@ start-up the node exits with status 2 and the reason on stderr).
 from __future__ import annotations
 
 import json
-import math
 import signal
 import sys
 import threading
@@ -76,25 +75,24 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
 from .. import wire
-from ..wire import (DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, MARKERS_TOPIC, SOURCE_DONE_TOPIC, STREAM_DEPTH,
-                    forceplate_topic)
+from ..node_params import QTM_SOURCE
+from ..wire import DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, MARKERS_TOPIC, SOURCE_DONE_TOPIC, forceplate_topic
 from . import _qos
 from . import messages as mm
 from ._ready import Readiness
 from ._parent import launcher_gone
 from ._run import settle_after_start_up
 from ._timing import FrameClock
-from .marker_source import PLATE_MODES, SUBSCRIBER_GRACE_S, _number
+from .marker_source import SUBSCRIBER_GRACE_S, static_file
+from .params import TableParameters, node_kwargs
 
 NODE_NAME = wire.NODE_NAMES["qtm_source"]
 
@@ -103,7 +101,16 @@ class QtmSourceError(ValueError):
     """The live source cannot start as asked (names the parameter, what was expected and what came)."""
 
 
-HANDOFFS = ("inline", "queue")
+
+
+def _host(v: str) -> str:
+    """The named check of ``qtm_host``: not blank."""
+    return "" if v.strip() else f"expected a host name or address, got {v!r}"
+
+
+def _marker_map(v: str) -> str:
+    """The named check of ``markers``: required."""
+    return "" if v else "required: a marker map (shipped name such as legfoot_synthetic, or a YAML path)"
 
 
 class LabelMapper:
@@ -189,45 +196,16 @@ def _warm_up() -> None:
     mm.SerializedPoint().encode(np.zeros(3), 0)
 
 
-class QtmSourceNode(Node):
-    """Publishes QTM's live stream as the replay source publishes a file (module docstring)."""
+class QtmSourceNode(TableParameters, Node):
+    """Publishes QTM's live stream as the replay source publishes a file (module docstring).
+    Keyword arguments: the parameters of ``node_params.QTM_SOURCE`` and those of
+    ``rclpy.node.Node``."""
+
+    PARAMS = QTM_SOURCE
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **kwargs)
-        self.add_on_set_parameters_callback(self._validate)
-        ro = dict(read_only=True)
-        num = dict(dynamic_typing=True)
-        d = self.declare_parameter
-        d("qtm_host", "127.0.0.1", ParameterDescriptor(type=ParameterType.PARAMETER_STRING,
-                                                       description="QTM RT server host name or address", **ro))
-        d("qtm_port", 22223, ParameterDescriptor(description="QTM RT server TCP port (22223: little endian)",
-                                                 additional_constraints="1 to 65535", **ro))
-        d("markers", "", ParameterDescriptor(description="marker map: shipped name or YAML path (required)", **ro))
-        d("static", "", ParameterDescriptor(description="static trial for static-cluster markers ('' none)", **ro))
-        d("plate_samples", "frame", ParameterDescriptor(
-            description="'frame': plates box-averaged per camera frame; 'all': every force sample", **ro))
-        d("plates", 2, ParameterDescriptor(description="plates the graph reads (their topics are created before "
-                                                       "connecting, for discovery)",
-                                           additional_constraints=">= 0", **ro))
-        d("plate_topics", False, ParameterDescriptor(
-            description=f"also publish each plate on topics of its own ({wire.FORCEPLATE_PREFIX}<n>/wrench "
-                        f"and /cop) besides {wire.FORCEPLATES_TOPIC}", **ro))
-        d("stamp_origin", -1.0, ParameterDescriptor(
-            description="epoch (s) added to QTM's timestamps; < 0: wall time at the first frame", **ro, **num))
-        d("wait_for_subscribers", 0, ParameterDescriptor(
-            description=f"connect to QTM only once this many subscribers are matched on {MARKERS_TOPIC}",
-            additional_constraints=">= 0", **ro))
-        d("qos_depth", STREAM_DEPTH, ParameterDescriptor(description="keep-last depth of the reliable stream topics",
-                                                 additional_constraints=">= 1", **ro))
-        d("queue_size", 4096, ParameterDescriptor(description="frames buffered between the QTM thread and ROS "
-                                                              "(handoff 'queue')", additional_constraints=">= 1", **ro))
-        d("handoff", "inline", ParameterDescriptor(
-            description="'inline': each frame is mapped and published in the QTM client's thread as it arrives "
-                        "(no thread hand-over: 0.3-0.5 ms less); 'queue': through the bounded queue to a thread "
-                        "of its own", **ro))
-        d("timing_path", "", ParameterDescriptor(description="per-frame publish times (.npy, nodes._timing)", **ro))
-        d("summary_path", "", ParameterDescriptor(description="the done summary (JSON) also written here", **ro))
-
+        super().__init__(NODE_NAME, **node_kwargs(QTM_SOURCE, kwargs))
+        self.declare_table({"qtm_host": _host, "markers": _marker_map, "static": static_file})
         g = lambda name: self.get_parameter(name).value  # noqa: E731
         self.host, self.port = str(g("qtm_host")), int(g("qtm_port"))
         self.plate_mode = str(g("plate_samples"))
@@ -305,47 +283,6 @@ class QtmSourceNode(Node):
         self.readiness.start()
         self._thread = threading.Thread(target=self._run_guarded, name="legfoot_qtm_source", daemon=True)
         self._thread.start()
-
-    # -- parameters
-    def _validate(self, params: list[Parameter]) -> SetParametersResult:
-        for p in params:
-            reason = self._check(p)
-            if reason:
-                return SetParametersResult(successful=False, reason=f"{p.name}: {reason}")
-        return SetParametersResult(successful=True)
-
-    @staticmethod
-    def _check(p: Parameter) -> str:
-        name, v = p.name, p.value
-        if name == "qtm_host":
-            if not isinstance(v, str) or not v.strip():
-                return f"expected a host name or address, got {v!r}"
-        elif name == "qtm_port":
-            if not isinstance(v, int) or not 1 <= v <= 65535:
-                return f"expected a TCP port of 1 to 65535, got {v!r}"
-        elif name == "markers":
-            if not isinstance(v, str) or not v:
-                return "required: a marker map (shipped name such as legfoot_synthetic, or a YAML path)"
-        elif name == "static":
-            if not isinstance(v, str) or (v and not Path(v).is_file()):
-                return f"expected '' or a static trial file, got {v!r} (no such file)"
-        elif name == "plate_samples":
-            if v not in PLATE_MODES:
-                return f"expected one of {list(PLATE_MODES)}, got {v!r}"
-        elif name == "stamp_origin":
-            x = _number(p)
-            if x is None or not math.isfinite(x) or x >= 2**31:
-                return f"expected a finite epoch in s below 2**31 (or < 0 for wall time), got {v!r}"
-        elif name in ("plates", "wait_for_subscribers"):
-            if not isinstance(v, int) or v < 0:
-                return f"expected an integer >= 0, got {v!r}"
-        elif name == "handoff":
-            if v not in HANDOFFS:
-                return f"expected one of {list(HANDOFFS)}, got {v!r}"
-        elif name in ("qos_depth", "queue_size"):
-            if not isinstance(v, int) or v < 1:
-                return f"expected an integer >= 1, got {v!r}"
-        return ""
 
     def _load_map(self, markers: str, static: str) -> None:
         from ..adapters.marker_maps import load_marker_map

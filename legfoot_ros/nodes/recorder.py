@@ -105,12 +105,10 @@ from typing import Any, Callable
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
@@ -118,21 +116,20 @@ from rclpy.signals import SignalHandlerOptions
 from .. import wire
 from ..core.conventions import moment_from_joint_effort
 from ..adapters.recording import RecordingError, RecordingWriter
-from ..adapters.rosbag2_mcap import CHUNK_PERIOD_S
 from ..wire import (DIAGNOSTICS_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
-                    SEGMENT_BODIES, SEGMENTS_TOPIC, STREAM_DEPTH, forceplate_topic)
+                    SEGMENT_BODIES, SEGMENTS_TOPIC, forceplate_topic)
+from ..node_params import EXECUTORS, RECORDER, RECORDER_EXCLUDE, RECORDER_TOPICS
 from . import _qos
 from . import messages as mm
 from ._ready import Readiness
 from ._parent import launcher_gone
 from ._run import settle_after_start_up
+from .params import TableParameters, node_kwargs
 
 NODE_NAME = wire.NODE_NAMES["recorder"]
-DEFAULT_TOPICS = [wire.NAMESPACE + "/*", DIAGNOSTICS_TOPIC]
-DEFAULT_EXCLUDE = [wire.JOINT_STATES_BEST_EFFORT_TOPIC, wire.leg_topic(wire.JOINT_STATES_BEST_EFFORT_TOPIC, "right"),
-                   wire.leg_topic(wire.JOINT_STATES_BEST_EFFORT_TOPIC, "left"), wire.READY_PATTERN]
+DEFAULT_TOPICS = list(RECORDER_TOPICS)
+DEFAULT_EXCLUDE = list(RECORDER_EXCLUDE)
 MAX_KNOWN_PLATES = 8
-EXECUTORS = ("events", "single_threaded")
 DRAIN_QUIET_S = 0.3
 DRAIN_MAX_S = 3.0
 LATCHED = wire.LATCHED_TOPICS
@@ -170,51 +167,60 @@ def _stamp_or_zero(msg: Any, msgtype: str = "") -> int:
 _plate_number = wire.plate_number
 
 
-class RecorderNode(Node):
-    """Subscribes to the matching topics and writes the bag (and the rerun recording)."""
+def _out_dir(v: str) -> str:
+    """The named check of ``out``: required, a directory or nothing yet."""
+    if not v:
+        return "required: the output directory"
+    return f"{v}: exists and is not a directory" if Path(v).exists() and not Path(v).is_dir() else ""
+
+
+def _rrd_file(v: str) -> str:
+    """The named check of ``rrd``: '' or a file path ending in .rrd."""
+    bad = v and (Path(v).is_dir() or not v.endswith(".rrd"))
+    return f"expected a file path ending in .rrd (or '' for none), got {v!r}" if bad else ""
+
+
+def _topics(v: list[str]) -> str:
+    """The named check of ``topics``: absolute names or patterns, at least one."""
+    if not v or any(not t.startswith("/") for t in v):
+        return f"expected absolute topic names or patterns (e.g. '{wire.NAMESPACE}/*'), got {list(v or [])!r}"
+    return ""
+
+
+def _optional_topics(v: list[str]) -> str:
+    """The named check of ``exclude`` and ``ready_when_matched``: absolute names, or [''] for none."""
+    if any(t and not t.startswith("/") for t in v):
+        return f"expected absolute topic names or patterns, or [''] for none, got {list(v)!r}"
+    return ""
+
+
+def _legs(v: list[str]) -> str:
+    """The named check of ``legs``: right and/or left once each, or [''] for none."""
+    sides = [x for x in v if x]
+    if any(x not in ("right", "left") for x in sides) or len(set(sides)) != len(sides):
+        return f"expected sides right and/or left once each, or [''] for none, got {list(v)!r}"
+    return ""
+
+
+def _zero_or_at_least_1(off: str, top: int) -> Callable[[float], str]:
+    """The named check of a period (a rule that is not one range): 0 (``off``), or 1..``top`` ms."""
+    def check(v: float) -> str:
+        return "" if v == 0.0 or v >= 1.0 else f"expected 0 ({off}) or 1..{top} ms, got {v!r}"
+    return check
+
+
+class RecorderNode(TableParameters, Node):
+    """Subscribes to the matching topics and writes the bag (and the rerun recording). Keyword
+    arguments: the parameters of ``node_params.RECORDER`` (``out=path``) and those of
+    ``rclpy.node.Node``."""
+
+    PARAMS = RECORDER
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **kwargs)
-        self.add_on_set_parameters_callback(self._validate)
-        ro = dict(read_only=True)
-        self.declare_parameter("out", "", ParameterDescriptor(
-            description="output directory: <out>/recording (rosbag2 MCAP), <out>/recorder_summary.json", **ro))
-        self.declare_parameter("rrd", "", ParameterDescriptor(description="rerun .rrd file to write ('' none)", **ro))
-        self.declare_parameter("legs", [""], ParameterDescriptor(
-            description="sides with a dynamics node of their own in <ns>/<side> (both legs at once: right, left; "
-                        "[''] none): their outputs are subscribed at once and their done documents awaited", **ro))
-        self.declare_parameter("topics", DEFAULT_TOPICS, ParameterDescriptor(
-            description="topic names or fnmatch patterns to record", **ro))
-        self.declare_parameter("exclude", DEFAULT_EXCLUDE, ParameterDescriptor(
-            description="topic names or fnmatch patterns not to record ([''] none)", **ro))
-        self.declare_parameter("spawn_viewer", False, ParameterDescriptor(
-            description="also stream to a rerun viewer started on 127.0.0.1", **ro))
-        self.declare_parameter("viewer_port", 9876, ParameterDescriptor(
-            description="port of the spawned rerun viewer", additional_constraints="1..65535", **ro))
-        self.declare_parameter("qos_depth", STREAM_DEPTH, ParameterDescriptor(
-            description="keep-last depth of the reliable subscriptions", additional_constraints=">= 1", **ro))
-        self.declare_parameter("poll_period_ms", 10.0, ParameterDescriptor(
-            description="take the stream topics in batches this often, ms (0: a callback per message)",
-            additional_constraints="0 or 1..1000", **ro))
-        self.declare_parameter("rerun_period_ms", 100.0, ParameterDescriptor(
-            description="send the rerun rows kept (rr.send_columns per entity) this often, ms of wall time "
-                        "(0: after every message or poll)", additional_constraints="0 or 1..10000", **ro))
-        self.declare_parameter("announced_wait_s", 15.0, ParameterDescriptor(
-            description="at the end, wait at most this long for joint states the dynamics node's done "
-                        "document announced and the recorder has not yet received, s",
-            additional_constraints="0..600", **ro))
-        self.declare_parameter("chunk_period_s", CHUNK_PERIOD_S, ParameterDescriptor(
-            description="write (and flush) the open MCAP chunk at least this often, s: a recorder killed "
-                        "loses at most about this much (legfoot recording recover DIR)",
-            additional_constraints="0.05..60", **ro))
-        self.declare_parameter("overwrite", False, ParameterDescriptor(
-            description="replace an existing <out>/recording", **ro))
-        self.declare_parameter("executor", "events", ParameterDescriptor(
-            description="'events' (rclpy.experimental.EventsExecutor, the faster) or "
-                        "'single_threaded' (rclpy.executors.SingleThreadedExecutor)", **ro))
-        self.declare_parameter("ready_when_matched", [""], ParameterDescriptor(
-            description=f"topics whose publishers must be matched before {wire.ready_topic('recorder')} says "
-                        "ready ([''] none)", **ro))
+        super().__init__(NODE_NAME, **node_kwargs(RECORDER, kwargs))
+        self.declare_table({"out": _out_dir, "rrd": _rrd_file, "topics": _topics, "exclude": _optional_topics,
+                            "ready_when_matched": _optional_topics, "legs": _legs, "poll_period_ms": _zero_or_at_least_1("a callback per message", 1000),
+                            "rerun_period_ms": _zero_or_at_least_1("after every message", 10_000)})
         g = self.get_parameter
         self.executor_kind = str(g("executor").value)
         self.out = Path(str(g("out").value))
@@ -275,64 +281,6 @@ class RecorderNode(Node):
         required = [str(t) for t in g("ready_when_matched").value if t]
         self.readiness = Readiness(self, "recorder", {t: (lambda t=t: self._matched_publishers(t)) for t in required})
         self.readiness.start(topics=len(self._subs), recording=str(self.writer.path))
-
-    # -- parameters
-    def _validate(self, params: list[Parameter]) -> SetParametersResult:
-        for p in params:
-            reason = self._check(p)
-            if reason:
-                return SetParametersResult(successful=False, reason=f"{p.name}: {reason}")
-        return SetParametersResult(successful=True)
-
-    @staticmethod
-    def _check(p: Parameter) -> str:
-        v = p.value
-        if p.name == "out":
-            if not v:
-                return "required: the output directory"
-            if Path(v).exists() and not Path(v).is_dir():
-                return f"{v}: exists and is not a directory"
-        elif p.name == "rrd":
-            if v and (Path(v).is_dir() or not v.endswith(".rrd")):
-                return f"expected a file path ending in .rrd (or '' for none), got {v!r}"
-        elif p.name == "topics":
-            bad = [t for t in (v or []) if not isinstance(t, str) or not t.startswith("/")]
-            if not v or bad:
-                return f"expected absolute topic names or patterns (e.g. '{wire.NAMESPACE}/*'), got {list(v or [])!r}"
-        elif p.name == "ready_when_matched":
-            bad = [t for t in (v or []) if not isinstance(t, str) or (t and not t.startswith("/"))]
-            if bad:
-                return f"expected absolute topic names, or [''] for none, got {list(v or [])!r}"
-        elif p.name == "exclude":
-            bad = [t for t in (v or []) if not isinstance(t, str) or (t and not t.startswith("/"))]
-            if bad:
-                return f"expected absolute topic names or patterns, or [''] for none, got {list(v or [])!r}"
-        elif p.name == "legs":
-            bad = [x for x in (v or []) if x not in ("right", "left", "")]
-            if bad or len({x for x in v or [] if x}) != len([x for x in v or [] if x]):
-                return f"expected sides right and/or left once each, or [''] for none, got {list(v or [])!r}"
-        elif p.name == "viewer_port":
-            if not isinstance(v, int) or not 1 <= v <= 65535:
-                return f"expected a port 1..65535, got {v!r}"
-        elif p.name == "executor":
-            if v not in EXECUTORS:
-                return f"expected one of {list(EXECUTORS)}, got {v!r}"
-        elif p.name == "poll_period_ms":
-            if not isinstance(v, float) or not (v == 0.0 or 1.0 <= v <= 1000.0):
-                return f"expected 0 (a callback per message) or 1..1000 ms, got {v!r}"
-        elif p.name == "rerun_period_ms":
-            if not isinstance(v, float) or not (v == 0.0 or 1.0 <= v <= 10000.0):
-                return f"expected 0 (after every message) or 1..10000 ms, got {v!r}"
-        elif p.name == "announced_wait_s":
-            if not isinstance(v, float) or not 0.0 <= v <= 600.0:
-                return f"expected 0..600 s, got {v!r}"
-        elif p.name == "chunk_period_s":
-            if not isinstance(v, float) or not 0.05 <= v <= 60.0:
-                return f"expected 0.05..60 s, got {v!r}"
-        elif p.name == "qos_depth":
-            if not isinstance(v, int) or v < 1:
-                return f"expected an integer >= 1, got {v!r}"
-        return ""
 
     # -- subscriptions
     def _wanted(self, topic: str) -> bool:
