@@ -3,16 +3,15 @@ with, at known frames, one message of each bad kind (unreadable bytes, a cloud w
 contradicts its labels, an infinite and an absurd marker coordinate, an infinite and an absurd
 plate force, unreadable plate bytes) and, for the controller, joint states without its joint,
 with an absurd effort and with a stamp that goes back. The filter, dynamics, recorder and
-controller nodes all run to the end and exit 0 at SIGINT; the filter and dynamics nodes count
+controller nodes (in this process, on one executor, over DDS on this machine) all run to the end
+and end as at SIGINT; the filter and dynamics nodes count
 each kind in their summaries and on /diagnostics, the frame gets no kinetics; the recorder counts
 what it could not write; the controller counts what it ignored and never commands NaN."""
 
 from __future__ import annotations
 
 import json
-import signal
-import subprocess
-import sys
+import threading
 import time
 from pathlib import Path
 
@@ -22,9 +21,7 @@ import pytest
 from legfoot_ros import wire
 from legfoot_ros.core import screen
 
-from test_nodes_source_recorder import Graph
-
-pytestmark = pytest.mark.graph
+from inprocess import Nodes
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,112 +30,114 @@ BAD = {  # frame index -> what that frame's message carries instead
     180: "plate_inf", 200: "plate_huge", 220: "plate_bytes",
 }
 
-PUBLISHER = r"""
-import json, sys, time
-import numpy as np
-import rclpy
-from rclpy.node import Node
-from legfoot_ros import wire
-from legfoot_ros.nodes import _qos, messages as mm
-from legfoot_ros.adapters.marker_maps import load_marker_map
-from legfoot_ros.adapters.readers import read_trial
-from legfoot_ros.pipeline import leg_inputs
+def _publish(node, bad: dict[int, str]) -> None:
+    """The test's stream (module docstring): the bundled synthetic walk, the bad messages at their
+    frames, then the controller's bad joint states and the source's done; from a thread of its
+    own while the test spins the nodes."""
+    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.nodes import _qos
+    from legfoot_ros.nodes import messages as mm
+    from legfoot_ros.pipeline import leg_inputs
 
-bad = {int(k): v for k, v in json.loads(sys.argv[2]).items()}
-trial = read_trial(sys.argv[1])
-inp = leg_inputs(trial, load_marker_map("legfoot_synthetic"), "right")
-labels = [f"right/{m}" for m in mm.PROTOCOL_MARKERS] + [f"left/{m}" for m in mm.PROTOCOL_MARKERS]
-rclpy.init()
-node = Node("bad_input_publisher")
-stream, latched, fast = _qos.stream(), _qos.latched(), _qos.control()
-pub_labels = node.create_publisher(mm.String, wire.MARKER_LABELS_TOPIC, latched)
-pub_markers = node.create_publisher(mm.PointCloud2, wire.MARKERS_TOPIC, stream)
-pub_plates = node.create_publisher(mm.PointCloud2, wire.FORCEPLATES_TOPIC, stream)
-pub_done = node.create_publisher(mm.String, wire.SOURCE_DONE_TOPIC, latched)
-pub_js = node.create_publisher(mm.JointState, wire.JOINT_STATES_BEST_EFFORT_TOPIC, fast)
-pub_labels.publish(mm.labels_msg(labels))
-deadline = time.monotonic() + 60
-while time.monotonic() < deadline and min(pub_markers.get_subscription_count(), pub_plates.get_subscription_count()) < 3:
-    rclpy.spin_once(node, timeout_sec=0.05)
-time.sleep(1.0)
-garbage = b"\x00\x01\x00\x00" + bytes(range(7, 60))
-n = len(inp.time_s)
-for k in range(n):
-    stamp = mm.seconds_to_ns(inp.time_s[k])
-    what = bad.get(k, "")
-    plates = inp.plates[k].copy()
-    if what == "plate_inf":
-        plates[0, 2] = np.inf
-    if what == "plate_huge":
-        plates[0, 2] = 3e5
-    pub_plates.publish(garbage if what == "plate_bytes" else mm.plates_cloud(plates, stamp))
-    cloud = np.concatenate([inp.own_m[k], inp.other_m[k]])
-    if what == "cloud_inf":
-        cloud[3, 0] = np.inf
-    if what == "cloud_huge":
-        cloud[3, 0] = 1e9
-    if what == "cloud_bytes":
-        pub_markers.publish(garbage)
-    elif what == "cloud_width":
-        pub_markers.publish(mm.cloud_from_markers(cloud[:3], stamp))
-    else:
-        pub_markers.publish(mm.cloud_from_markers(cloud, stamp))
-    time.sleep(0.004)
-# the controller's own bad inputs, after the stream
-t_end = mm.seconds_to_ns(inp.time_s[-1])
-names = list(wire.REPORTED_JOINTS)
-for i, (nm, eff, stamp) in enumerate([(names[:2], [1.0, 2.0], t_end + 10**8),
-                                     (names, [1e7] * len(names), t_end + 2 * 10**8),
-                                     (names, [-5.0] * len(names), t_end - 10**9)]):
-    pub_js.publish(mm.joint_state_msg(nm, np.zeros(len(nm)), stamp, effort=np.array(eff)))
-    time.sleep(0.05)
-pub_done.publish(mm.String(data=json.dumps({"frames_out": n - 2})))
-print("sent", flush=True)
-while True:
-    rclpy.spin_once(node, timeout_sec=0.1)
-"""
+    trial = read_trial(ROOT / "bags" / "synthetic_walk.tsv")
+    inp = leg_inputs(trial, load_marker_map("legfoot_synthetic"), "right")
+    labels = [f"right/{m}" for m in mm.PROTOCOL_MARKERS] + [f"left/{m}" for m in mm.PROTOCOL_MARKERS]
+    stream, latched, fast = _qos.stream(), _qos.latched(), _qos.control()
+    pub_labels = node.create_publisher(mm.String, wire.MARKER_LABELS_TOPIC, latched)
+    pub_markers = node.create_publisher(mm.PointCloud2, wire.MARKERS_TOPIC, stream)
+    pub_plates = node.create_publisher(mm.PointCloud2, wire.FORCEPLATES_TOPIC, stream)
+    pub_done = node.create_publisher(mm.String, wire.SOURCE_DONE_TOPIC, latched)
+    pub_js = node.create_publisher(mm.JointState, wire.JOINT_STATES_BEST_EFFORT_TOPIC, fast)
+    pub_labels.publish(mm.labels_msg(labels))
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and min(pub_markers.get_subscription_count(),
+                                              pub_plates.get_subscription_count()) < 3:
+        time.sleep(0.05)
+    time.sleep(1.0)
+    garbage = b"\x00\x01\x00\x00" + bytes(range(7, 60))
+    n = len(inp.time_s)
+    for k in range(n):
+        stamp = mm.seconds_to_ns(inp.time_s[k])
+        what = bad.get(k, "")
+        plates = inp.plates[k].copy()
+        if what == "plate_inf":
+            plates[0, 2] = np.inf
+        if what == "plate_huge":
+            plates[0, 2] = 3e5
+        pub_plates.publish(garbage if what == "plate_bytes" else mm.plates_cloud(plates, stamp))
+        cloud = np.concatenate([inp.own_m[k], inp.other_m[k]])
+        if what == "cloud_inf":
+            cloud[3, 0] = np.inf
+        if what == "cloud_huge":
+            cloud[3, 0] = 1e9
+        if what == "cloud_bytes":
+            pub_markers.publish(garbage)
+        elif what == "cloud_width":
+            pub_markers.publish(mm.cloud_from_markers(cloud[:3], stamp))
+        else:
+            pub_markers.publish(mm.cloud_from_markers(cloud, stamp))
+        time.sleep(0.004)
+    # the controller's own bad inputs, after the stream
+    t_end = mm.seconds_to_ns(inp.time_s[-1])
+    names = list(wire.REPORTED_JOINTS)
+    for nm, eff, stamp in [(names[:2], [1.0, 2.0], t_end + 10**8), (names, [1e7] * len(names), t_end + 2 * 10**8),
+                           (names, [-5.0] * len(names), t_end - 10**9)]:
+        pub_js.publish(mm.joint_state_msg(nm, np.zeros(len(nm)), stamp, effort=np.array(eff)))
+        time.sleep(0.05)
+    pub_done.publish(mm.String(data=json.dumps({"frames_out": n - 2})))
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
+    """The four nodes and the test's publisher in this process, on one executor; each node ended
+    as its main ends it at SIGINT (summaries written, the recording closed)."""
     tmp = tmp_path_factory.mktemp("bad")
     from legfoot_ros.cli import main
+    from legfoot_ros.nodes.dynamics import DynamicsNode
+    from legfoot_ros.nodes.filter import FilterNode
+    from legfoot_ros.nodes.orthosis_controller import OrthosisControllerNode
+    from legfoot_ros.nodes.recorder import RecorderNode
 
     subject = tmp / "subject.yaml"
     assert main(["calibrate", str(ROOT / "bags" / "synthetic_static.tsv"), "--markers", "legfoot_synthetic",
                  "--side", "right", "--out", str(subject)]) == 0
-    g = Graph(tmp)
     rec = tmp / "rec"
-    try:
-        g.start("dynamics", "dynamics", subject=subject, plates=2, summary_path=tmp / "dynamics.json")
-        g.start("filter", "filter", plates=2, summary_path=tmp / "filter.json", lag_frames=10)
-        g.start("recorder", "recorder", out=rec, announced_wait_s=5.0,
-                topics=["/legfoot/*", "/diagnostics", "/orthosis/*"])
-        g.start("controller", "orthosis_controller")
-        for name in ("dynamics", "filter"):
-            g.wait_for_text(name, "up:", 60)
-        o, e = open(tmp / "publisher.out", "w"), open(tmp / "publisher.err", "w")
-        g.procs["publisher"] = (subprocess.Popen(
-            [sys.executable, "-c", PUBLISHER, str(ROOT / "bags" / "synthetic_walk.tsv"), json.dumps(BAD)],
-            env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e, start_new_session=True), o, e)
-        g.wait_for_text("publisher", "sent", 120)
-        g.wait_for_text("dynamics", "done:", 30)
-        time.sleep(2.5)  # a diagnostics period after the end, for the recording
-        alive = {name: g.procs[name][0].poll() for name in ("dynamics", "filter", "recorder", "controller")}
-        for name in ("recorder", "controller", "filter", "dynamics"):
-            g.signal(name, signal.SIGINT)
-        codes = {name: g.wait(name, 40) for name in ("recorder", "controller", "filter", "dynamics")}
-        texts = {name: g.text(name) for name in ("dynamics", "filter", "recorder", "controller", "publisher")}
-    finally:
-        g.close()
-    return {"alive": alive, "codes": codes, "texts": texts, "tmp": tmp, "rec": rec}
+    failed: list[BaseException] = []
+    with Nodes() as nodes:
+        dynamics = nodes.add(DynamicsNode, subject=subject, plates=2, summary_path=tmp / "dynamics.json")
+        nodes.add(FilterNode, plates=2, summary_path=tmp / "filter.json", lag_frames=10)
+        recorder = nodes.add(RecorderNode, out=rec, announced_wait_s=5.0,
+                             topics=["/legfoot/*", "/diagnostics", "/orthosis/*"])
+        controller = nodes.add(OrthosisControllerNode)
+        publisher = nodes.plain("bad_input_publisher")
+
+        def publish() -> None:
+            try:
+                _publish(publisher, BAD)
+            except BaseException as exc:  # noqa: BLE001 - reported by the fixture
+                failed.append(exc)
+
+        thread = threading.Thread(target=publish, daemon=True)
+        thread.start()
+        nodes.spin_until(lambda: not thread.is_alive(), 120, "the publisher's stream")
+        assert not failed, failed
+        nodes.spin_until(lambda: dynamics.done, 30, "the dynamics node's done")
+        nodes.spin_for(2.5)  # a diagnostics period after the end, for the recording
+        nodes.stop_recorder(recorder)
+        ignored = dict(controller.ignored)
+        for node in list(nodes.nodes):
+            if node is not publisher:
+                nodes.finish(node)
+    return {"tmp": tmp, "rec": rec, "ignored": ignored}
 
 
 def test_every_node_lives_through_the_bad_messages_and_ends_cleanly(run):
-    assert run["alive"] == dict.fromkeys(run["alive"], None), run["texts"]
-    assert run["codes"] == dict.fromkeys(run["codes"], 0), run["texts"]
-    for name, text in run["texts"].items():
-        assert "Traceback" not in text, f"{name}:\n{text}"
+    """No callback raised (the executor would have raised it in the fixture), every node ended
+    with its summary written."""
+    for name in ("dynamics.json", "filter.json", "rec/recorder_summary.json"):
+        assert json.loads((run["tmp"] / name).read_text()), name
+    assert run["ignored"]["no talocrural_flexion effort"] == 1
 
 
 @pytest.mark.parametrize("node", ["dynamics", "filter"])

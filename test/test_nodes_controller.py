@@ -1,19 +1,14 @@
-"""The example orthosis controller: its control law and its node on a real (local) graph."""
+"""The example orthosis controller: its control law, and its node in this process on DDS."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 
+from inprocess import Nodes
 from legfoot_ros.nodes.orthosis_controller import assist_torque
-from support import ros_domain
-
-pytestmark = pytest.mark.graph
 
 
 def test_control_law_assists_push_off_within_limits():
@@ -27,48 +22,64 @@ def test_control_law_assists_push_off_within_limits():
     assert assist_torque(float("nan"), 20.0, 0.01, **kw) == pytest.approx(15.0)  # no kinetics: ramps down
 
 
-def test_controller_node_commands_from_best_effort_joint_states(monkeypatch):
+def test_controller_node_commands_from_best_effort_joint_states():
     """A test publisher sends best-effort joint states with a known plantarflexion moment of 40 N·m,
     which is an effort of -40 N·m (effort in the sense of the dorsiflexion-positive angle, the ROS
-    convention); the node (a separate process, localhost discovery) answers with the assisted
-    plantarflexion torque 0.5 x 40. A positive effort (a dorsiflexion moment) gets none."""
-    import rclpy
+    convention); the node (in this process, on the test's executor, over DDS on this machine)
+    answers with the assisted plantarflexion torque 0.5 x 40. A positive effort (a dorsiflexion
+    moment) gets none."""
     from std_msgs.msg import Float64
 
     from legfoot_ros import wire
     from legfoot_ros.nodes import _qos
     from legfoot_ros.nodes import messages as mm
+    from legfoot_ros.nodes.orthosis_controller import OrthosisControllerNode
 
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(ros_domain()))
-    for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID"):
-        monkeypatch.setenv(k, env[k])
-    proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.orthosis_controller", "--ros-args",
-                             "-p", "gain:=0.5", "-p", "max_rate_nm_s:=100000.0"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
-    rclpy.init()
-    try:
-        node = rclpy.create_node("controller_test")
+    with Nodes() as nodes:
+        controller = nodes.add(OrthosisControllerNode, gain=0.5, max_rate_nm_s=100000.0)
+        assert controller.get_parameter("gain").value == 0.5
+        node = nodes.plain("controller_test")
         got: list[float] = []
         node.create_subscription(Float64, "/orthosis/ankle_torque_command", lambda m: got.append(m.data), 10)
         pub = node.create_publisher(mm.JointState, wire.JOINT_STATES_BEST_EFFORT_TOPIC, _qos.profile(wire.CONTROL_QOS))
         effort = np.zeros(7)
-        effort[wire.REPORTED_JOINTS.index("talocrural_flexion")] = -40.0
-        end = time.monotonic() + 20.0
         k = 0
-        while time.monotonic() < end and len(got) < 3:
-            pub.publish(mm.joint_state_msg(list(wire.REPORTED_JOINTS), np.zeros(7), 10**9 + k * 10**7, effort=effort))
-            k += 1
-            rclpy.spin_once(node, timeout_sec=0.05)
+
+        def send(moment_effort: float) -> None:
+            nonlocal k
+            effort[wire.REPORTED_JOINTS.index("talocrural_flexion")] = moment_effort
+            got.clear()
+            end = time.monotonic() + 20.0
+            while time.monotonic() < end and len(got) < 3:
+                pub.publish(mm.joint_state_msg(list(wire.REPORTED_JOINTS), np.zeros(7), 10**9 + k * 10**7,
+                                               effort=effort))
+                k += 1
+                nodes.spin_for(0.05)
+
+        send(-40.0)
         assert got and got[-1] == pytest.approx(20.0)
-        got.clear()
-        effort[wire.REPORTED_JOINTS.index("talocrural_flexion")] = 40.0
-        end = time.monotonic() + 20.0
-        while time.monotonic() < end and len(got) < 3:
-            pub.publish(mm.joint_state_msg(list(wire.REPORTED_JOINTS), np.zeros(7), 10**9 + k * 10**7, effort=effort))
-            k += 1
-            rclpy.spin_once(node, timeout_sec=0.05)
+        send(40.0)
         assert got and got[-1] == 0.0
-    finally:
-        rclpy.shutdown()
-        os.killpg(proc.pid, 2)
-        proc.wait(timeout=20)
+
+
+def test_the_controllers_parameters_are_refused_outside_their_table_ranges():
+    """``gain`` outside 0..1 and a torque limit of 0 are refused at start (ParameterError, a
+    ValueError: status 2 from ``main``) and when set, with the table's reason; rclpy itself holds
+    the ranges (the descriptors' FloatingPointRange)."""
+    from rclpy.parameter import Parameter
+
+    from legfoot_ros.nodes.orthosis_controller import OrthosisControllerNode
+    from legfoot_ros.nodes.params import ParameterError
+
+    with Nodes() as nodes:
+        with pytest.raises(ParameterError, match=r"gain: expected a fraction 0..1, got 1.5"):
+            nodes.add(OrthosisControllerNode, gain=1.5)
+        node = nodes.add(OrthosisControllerNode)
+        r = node.set_parameters([Parameter("max_torque_nm", value=0.0), Parameter("gain", value=0.8)])
+        assert not r[0].successful and "max_torque_nm: expected a torque > 0" in r[0].reason
+        assert r[1].successful and node.get_parameter("gain").value == 0.8
+        rng = node.describe_parameter("gain").floating_point_range[0]
+        assert (rng.from_value, rng.to_value) == (0.0, 1.0)
+        # rclpy's own check, past the node's: what a caller of the services gets too
+        assert not node._apply_descriptor(Parameter("gain", value=1.01), node.describe_parameter("gain"),
+                                          False).successful

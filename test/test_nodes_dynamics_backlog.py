@@ -6,7 +6,6 @@ others counted as skipped) and stamped with it; an estimate older than the bound
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
@@ -14,7 +13,7 @@ import numpy as np
 import pytest
 
 from legfoot_ros import wire
-from support import ros_domain
+from inprocess import Nodes
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
@@ -22,10 +21,6 @@ BAGS = ROOT / "bags"
 
 @pytest.fixture(scope="module")
 def node_and_frames(tmp_path_factory):
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.setdefault("ROS_DOMAIN_ID", str(ros_domain()))
-    import rclpy
-
     from legfoot_ros.cli import main
     from legfoot_ros.nodes import messages as mm
     from legfoot_ros.nodes._framing import FrameAssembler
@@ -43,14 +38,12 @@ def node_and_frames(tmp_path_factory):
         msgs = dict(ev.build(origin))
         frames += assembler.add_markers(*mm.cloud_from_raw(msgs[wire.MARKERS_TOPIC]))
         frames += assembler.add_plates(*mm.plates_from_raw(msgs[wire.FORCEPLATES_TOPIC], 2))
-    rclpy.init(args=["--ros-args", "-p", f"subject:={subject}", "-p", "plates:=2"])  # the node reads them there
-    node = DynamicsNode()
-    node._on_labels(dict(playlist.latched_messages())[wire.MARKER_LABELS_TOPIC])
-    sent: list[bytes] = []
-    node.pub_fast.publish = sent.append  # what the controller topic gets
-    yield node, frames, sent
-    node.destroy_node()
-    rclpy.shutdown()
+    with Nodes() as nodes:
+        node = nodes.add(DynamicsNode, subject=subject, plates=2)
+        node._on_labels(dict(playlist.latched_messages())[wire.MARKER_LABELS_TOPIC])
+        sent: list[bytes] = []
+        node.pub_fast.publish = sent.append  # what the controller topic gets
+        yield node, frames, sent
 
 
 def test_a_backlog_gets_one_controller_estimate_of_its_newest_frame(node_and_frames):

@@ -10,7 +10,6 @@ Every input frame is published once, in order, the end of the stream and a resta
 from __future__ import annotations
 
 import json
-import os
 import time
 
 import numpy as np
@@ -18,7 +17,7 @@ import pytest
 
 from legfoot_ros.core.filters import group_delay_frames
 from legfoot_ros.core.leg import causal_delays
-from support import ros_domain
+from inprocess import Nodes
 
 RATE = 100.0
 N = 300
@@ -49,17 +48,11 @@ def _frames(stamps_ns):
 def _run(mode: str, stamps_ns, **params):
     """The node fed ``stamps_ns`` one frame at a time, then told the source is done: (the marker
     and plate messages it published as (stamp, x of marker 0, Fz), the node's stats)."""
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.setdefault("ROS_DOMAIN_ID", str(ros_domain()))
-    import rclpy
-
     from legfoot_ros.nodes import messages as mm
     from legfoot_ros.nodes.filter import FilterNode
 
-    args = [f"mode:={mode}", "plates:=1", f"rate_hz:={RATE}"] + [f"{k}:={v}" for k, v in params.items()]
-    rclpy.init(args=["--ros-args"] + [a for p in args for a in ("-p", p)])
-    try:
-        node = FilterNode()
+    with Nodes() as nodes:
+        node = nodes.add(FilterNode, mode=mode, plates=1, rate_hz=RATE, **params)
         markers, plates = [], []
         node.pub_markers.publish = markers.append
         node.pub_plates.publish = plates.append
@@ -72,9 +65,6 @@ def _run(mode: str, stamps_ns, **params):
         out_m = [(mm.header_of_raw(b)[0], mm.cloud_from_raw(b)[1][0, 0]) for b in markers]
         out_p = [(s, p[0, 2]) for s, p in (mm.plates_from_raw(b, 1) for b in plates)]
         stats = node.stats()
-        node.destroy_node()
-    finally:
-        rclpy.shutdown()
     return out_m, out_p, truth, stats
 
 
