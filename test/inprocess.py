@@ -78,6 +78,8 @@ class Nodes:
 
         self.executor.remove_node(node)
         self.nodes.remove(node)
+        if hasattr(node, "stop"):  # a source: its playback thread joined, its done summary written
+            node.stop()
         finish_node(node)
 
     def stop_recorder(self, recorder: Any, stopped_by: str = "SIGINT") -> dict[str, Any]:
@@ -97,6 +99,8 @@ class Nodes:
 
         for node in self.nodes:
             self.executor.remove_node(node)
+            if hasattr(node, "stop"):
+                node.stop()
             node.destroy_node()
         self.nodes.clear()
         self.executor.shutdown()

@@ -1,9 +1,11 @@
-"""The marker source and recorder nodes: message conversions (no DDS), then a real graph.
+"""The marker source and recorder nodes: message conversions (no DDS), then the nodes on DDS.
 
-The graph tests start ``legfoot_marker_source`` and ``legfoot_recorder`` as separate processes
-(``python -m legfoot_ros.nodes.<node> --ros-args ...``) with LOCALHOST discovery and a
-ROS_DOMAIN_ID of their own, each in its own process group (killed in ``finally``), and read
-what the recorder wrote with rosbags, the ``mcap`` reader and rerun's footer check.
+The nodes run in the test's process on one executor (``inprocess.Nodes``: LOCALHOST discovery, a
+ROS_DOMAIN_ID of their own); the two tests about signals and kills (``graph``) start
+``legfoot_marker_source`` and ``legfoot_recorder`` as separate processes (``python -m
+legfoot_ros.nodes.<node> --ros-args ...``), each in its own process group (killed in
+``finally``). What the recorder wrote is read with rosbags, the ``mcap`` reader and rerun's
+footer check.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -25,9 +28,9 @@ from legfoot_ros import wire
 from legfoot_ros.adapters.recording import RecordingWriter, read_recording
 from legfoot_ros.nodes import messages as mm
 from legfoot_ros.wire import CLOUD_POINT_DTYPE, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
+from inprocess import Nodes
 from support import CHIBA03, ros_domain
 
-pytestmark = pytest.mark.graph
 
 TRIAL = CHIBA03
 needs_trial = pytest.mark.skipif(not TRIAL.is_file(), reason=f"shared trial {TRIAL} not present")
@@ -238,30 +241,29 @@ def _mapped_trial() -> tuple[np.ndarray, np.ndarray]:
 @needs_trial
 def test_graph_replays_the_chiba_trial_and_records_every_frame(tmp_path):
     """The source replays the chiba trial (552 frames at 150 Hz, rate 10) and waits for one
-    subscriber: it is started 1.5 s before the recorder, and still no frame is lost. After the
-    source's done message (it exits once every message is acknowledged) the recorder gets SIGINT
-    and closes a valid bag: exactly 552 marker clouds (rosbags and the mcap reader agree; 1/150 s
+    subscriber: it is started 1.5 s before the recorder, and still no frame is lost (both in this
+    process, on one executor, over DDS). After the source's done message (it ends once every
+    message is acknowledged) the recorder ends as at SIGINT and closes a valid bag: exactly 552 marker clouds (rosbags and the mcap reader agree; 1/150 s
     apart; the points are the mapped protocol markers of both legs), the labels once, 552 plate
     clouds with every plate (the loaded ones 1, 3, 4 over 500 N at their peaks), the done JSON, a metadata.yaml (version 9, mcap, the
     same counts) and recorder_summary.json; the .rrd is non-empty, has its footer and holds the
     markers and the GRF arrows."""
-    g = Graph(tmp_path)
+    from legfoot_ros.nodes.marker_source import MarkerSourceNode
+    from legfoot_ros.nodes.recorder import RecorderNode
+
     out = tmp_path / "rec"
     rrd = out / "view.rrd"
-    try:
+    with Nodes() as nodes:
         t0 = time.monotonic()
-        g.start("source", "marker_source", input=TRIAL, markers="chiba_msfoot", rate=10.0,
-                wait_for_subscribers=1, exit_when_done=True)
-        time.sleep(1.5)
-        g.start("recorder", "recorder", out=out, rrd=rrd)
-        assert g.wait("source", 60) == 0, g.text("source")
+        source = nodes.add(MarkerSourceNode, input=TRIAL, markers="chiba_msfoot", rate=10.0, wait_for_subscribers=1,
+                           exit_when_done=True)
+        nodes.spin_for(1.5)
+        recorder = nodes.add(RecorderNode, out=out, rrd=rrd)
+        nodes.spin_until(lambda: source.finished, 60, "the source's end")
         t_source = time.monotonic() - t0
-        g.signal("recorder", signal.SIGINT)
-        assert g.wait("recorder", 30) == 0, g.text("recorder")
+        nodes.finish(source)
+        assert nodes.stop_recorder(recorder)["stopped_by"] == "SIGINT"
         print(f"source ran {t_source:.1f} s (start-up, wait, 0.37 s of replay, acknowledgements)")
-    finally:
-        g.close()
-    assert "stopped by SIGINT" in g.text("recorder")
 
     bag = out / "recording"
     msgs = read_recording(bag)
@@ -304,6 +306,7 @@ def test_graph_replays_the_chiba_trial_and_records_every_frame(tmp_path):
     assert {"/lab/markers", "/lab/grf/forceplate1", "/plates/fz_n/forceplate3"} <= entities
 
 
+@pytest.mark.graph
 @needs_trial
 def test_sigterm_closes_a_valid_bag_of_a_trial_window(tmp_path):
     """A window of the trial (start_s 1.0 to stop_s 1.5: 76 frames) at real time, plates at the
@@ -353,17 +356,17 @@ def test_bag_input_is_replayed_with_its_relative_timing(tmp_path):
             w.write_wrench(forceplate_topic(2), stamp_ns=k * 10_000_000, frame_id="lab",
                            force_n=[0, 0, 10.0 * k], torque_nm=[0, 0, 0])
     origin = 1_800_000_000
-    g = Graph(tmp_path)
     out = tmp_path / "rec"
-    try:
-        g.start("recorder", "recorder", out=out)
-        g.start("source", "marker_source", input=src, rate=2.0, stamp_origin=origin, wait_for_subscribers=1,
-                exit_when_done=True)
-        assert g.wait("source", 60) == 0, g.text("source")
-        g.signal("recorder", signal.SIGINT)
-        assert g.wait("recorder", 30) == 0, g.text("recorder")
-    finally:
-        g.close()
+    from legfoot_ros.nodes.marker_source import MarkerSourceNode
+    from legfoot_ros.nodes.recorder import RecorderNode
+
+    with Nodes() as nodes:
+        recorder = nodes.add(RecorderNode, out=out)
+        source = nodes.add(MarkerSourceNode, input=src, rate=2.0, stamp_origin=origin, wait_for_subscribers=1,
+                           exit_when_done=True)
+        nodes.spin_until(lambda: source.finished, 60, "the source's end")
+        nodes.finish(source)
+        nodes.stop_recorder(recorder)
     msgs = read_recording(out / "recording")
     clouds = msgs[MARKERS_TOPIC]
     assert len(clouds) == 20 and len(msgs[wire.FORCEPLATES_TOPIC]) == 20 and forceplate_topic(2) not in msgs
@@ -375,99 +378,93 @@ def test_bag_input_is_replayed_with_its_relative_timing(tmp_path):
     assert [mm.stamp_ns_of(m) for _, m in msgs[wire.FORCEPLATES_TOPIC]] == stamps
 
 
-PROBE = textwrap.dedent("""
-    import json, sys
-    import rclpy
-    from rclpy.parameter import Parameter
-    from legfoot_ros.nodes.marker_source import MarkerSourceNode
-    rclpy.init()
-    node = MarkerSourceNode(parameter_overrides=[
-        Parameter('input', value=sys.argv[1]), Parameter('markers', value='chiba_msfoot'),
-        Parameter('wait_for_subscribers', value=1)])
-    out = {}
-    for name, value in (('rate', -1.0), ('rate', float('nan')), ('rate', 2), ('rate', 0.5),
-                        ('input', '/elsewhere.c3d'), ('loop', True)):
-        r = node.set_parameters([Parameter(name, value=value)])[0]
-        out[f'{name}={value}'] = [r.successful, r.reason]
-    out['rate_now'] = node.rate
-    node.stop(); node.destroy_node(); rclpy.shutdown()
-    print(json.dumps(out))
-""")
-
-
 @needs_trial
 def test_bad_parameters_are_refused_with_a_reason(tmp_path):
     """At start-up a bad rate, a missing input, a negative ``loop_for_s`` and a recorder without
-    ``out`` end the node with status 2 and the reason on stderr; on a running source, set_parameters refuses a negative or
-    NaN rate and a change of the read-only input, each with a reason, and accepts a new rate
-    (integer or float) and loop."""
-    env = _env()
-    run = dict(env=env, stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
-    mod = [sys.executable, "-m"]
-    procs = {
-        "rate": subprocess.Popen(mod + ["legfoot_ros.nodes.marker_source", "--ros-args", "-p", f"input:={TRIAL}",
-                                        "-p", "markers:=chiba_msfoot", "-p", "rate:=-2.0"], env=env,
-                                 stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                 start_new_session=True),
-        "input": subprocess.Popen(mod + ["legfoot_ros.nodes.marker_source", "--ros-args", "-p",
-                                         f"input:={tmp_path / 'missing.c3d'}"], env=env, stdin=subprocess.DEVNULL,
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True),
-        "out": subprocess.Popen(mod + ["legfoot_ros.nodes.recorder"], env=env, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True),
-        "loop_for_s": subprocess.Popen(mod + ["legfoot_ros.nodes.marker_source", "--ros-args", "-p",
-                                              f"input:={TRIAL}", "-p", "markers:=chiba_msfoot", "-p", "loop:=true",
-                                              "-p", "loop_for_s:=-1.0"], env=env, stdin=subprocess.DEVNULL,
-                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                       start_new_session=True),
-    }
-    try:
-        probe = subprocess.run([sys.executable, "-c", PROBE, str(TRIAL)], **run)
-        results = {name: (p.wait(timeout=60), p.stderr.read()) for name, p in procs.items()}
-    finally:
-        for p in procs.values():
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait(timeout=10)
-            p.stdout.close()
-            p.stderr.close()
-    assert results["rate"][0] == 2 and "rate: expected a replay rate factor >= 0" in results["rate"][1]
-    assert results["input"][0] == 2 and "missing.c3d: no such file or directory" in results["input"][1]
-    assert results["loop_for_s"][0] == 2 and "loop_for_s: expected a wall time >= 0 s" in results["loop_for_s"][1]
-    assert results["out"][0] == 2 and "out: required" in results["out"][1]
-    assert probe.returncode == 0, probe.stderr
-    got = json.loads(probe.stdout.strip().splitlines()[-1])
+    ``out`` are refused with the reason (``ParameterError``, a ValueError: the node's main prints
+    it and ends with status 2); on a running source, set_parameters refuses a negative or NaN rate
+    and a change of the read-only input, each with a reason, and accepts a new rate (integer or
+    float) and loop. rclpy holds the ranges too (the descriptors' ranges from the table)."""
+    from rclpy.parameter import Parameter
+
+    from legfoot_ros.nodes.marker_source import MarkerSourceNode
+    from legfoot_ros.nodes.params import ParameterError
+    from legfoot_ros.nodes.recorder import RecorderNode
+
+    good = dict(input=TRIAL, markers="chiba_msfoot")
+    with Nodes() as nodes:
+        for cls, params, reason in [
+                (MarkerSourceNode, dict(good, rate=-2.0), "rate: expected a replay rate factor >= 0"),
+                (MarkerSourceNode, dict(input=tmp_path / "missing.c3d"), "missing.c3d: no such file or directory"),
+                (MarkerSourceNode, dict(good, loop=True, loop_for_s=-1.0), "loop_for_s: expected a wall time >= 0 s"),
+                (RecorderNode, {}, "out: required")]:
+            with pytest.raises(ParameterError) as refused:
+                nodes.add(cls, **params)
+            assert isinstance(refused.value, ValueError) and reason in str(refused.value)
+        node = nodes.add(MarkerSourceNode, **good, wait_for_subscribers=1)
+        got = {}
+        for name, value in (('rate', -1.0), ('rate', float('nan')), ('rate', 2), ('rate', 0.5),
+                            ('input', '/elsewhere.c3d'), ('loop', True)):
+            r = node.set_parameters([Parameter(name, value=value)])[0]
+            got[f'{name}={value}'] = [r.successful, r.reason]
+        assert node.rate == 0.5
+        rng = node.describe_parameter("rate").floating_point_range[0]
+        assert rng.from_value == 0.0 and rng.to_value > 1e300
     assert got["rate=-1.0"][0] is False and "rate: expected a replay rate factor >= 0" in got["rate=-1.0"][1]
     assert got["rate=nan"][0] is False and "finite" in got["rate=nan"][1]
-    assert got["rate=2"] == [True, ""] and got["rate=0.5"] == [True, ""] and got["rate_now"] == 0.5
+    assert got["rate=2"] == [True, ""] and got["rate=0.5"] == [True, ""]
     assert got["input=/elsewhere.c3d"][0] is False and "read-only" in got["input=/elsewhere.c3d"][1]
     assert got["loop=True"][0] is True
 
 
-ANNOUNCER = textwrap.dedent("""
-    import json, sys, time
-    import rclpy
+def _latched():
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _matched(*pubs) -> None:
+    deadline = time.monotonic() + 20
+    while any(p.get_subscription_count() < 1 for p in pubs):
+        if time.monotonic() > deadline:
+            raise AssertionError("no recorder matched")
+        time.sleep(0.05)
+
+
+def _in_thread(target, *args) -> tuple[threading.Thread, list]:
+    """``target(*args)`` in a thread of its own (a test's publisher while the test spins the
+    nodes); the list gets what it raised."""
+    failed: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            target(*args)
+        except BaseException as exc:  # noqa: BLE001 - reported by the test
+            failed.append(exc)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    return thread, failed
+
+
+def _announce(node, announced: int, sent: int, late: float | None = None,
+              source_done_sent: threading.Event | None = None) -> None:
+    """What the dynamics node sends at its end: ``sent`` joint states, then its done document
+    announcing ``announced``; with ``late``, the source's done document first and the rest
+    ``late`` s after it."""
+    import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
-    from legfoot_ros import wire
-    announced, sent = int(sys.argv[1]), int(sys.argv[2])
-    late = float(sys.argv[3]) if len(sys.argv) > 3 else None  # the source's done first, the rest this much later
-    rclpy.init()
-    node = rclpy.create_node("announcer")
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    from rclpy.qos import QoSProfile
+
     joints = node.create_publisher(JointState, wire.JOINT_STATES_TOPIC, QoSProfile(depth=100))
-    done = node.create_publisher(String, wire.DYNAMICS_DONE_TOPIC, latched)
-    source_done = node.create_publisher(String, wire.SOURCE_DONE_TOPIC, latched)
-    deadline = time.monotonic() + 20
-    while joints.get_subscription_count() < 1 or done.get_subscription_count() < 1 or \
-            source_done.get_subscription_count() < 1:
-        rclpy.spin_once(node, timeout_sec=0.05)
-        if time.monotonic() > deadline:
-            sys.exit("no recorder matched")
+    done = node.create_publisher(String, wire.DYNAMICS_DONE_TOPIC, _latched())
+    source_done = node.create_publisher(String, wire.SOURCE_DONE_TOPIC, _latched())
+    _matched(joints, done, source_done)
     if late is not None:
         source_done.publish(String(data=json.dumps({"frames_published": sent})))
         source_done.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
-        print("source done", flush=True)
+        if source_done_sent is not None:
+            source_done_sent.set()
         time.sleep(late)
     for i in range(sent):
         msg = JointState(name=["talocrural_dorsiflexion"], position=[0.1 * i], velocity=[0.0], effort=[1.0])
@@ -476,32 +473,24 @@ ANNOUNCER = textwrap.dedent("""
     done.publish(String(data=json.dumps({"joint_states_published": announced})))
     for pub in (joints, done):
         pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
-    print("sent", flush=True)
-    while True:
-        rclpy.spin_once(node, timeout_sec=0.1)
-""")
 
 
 @pytest.mark.parametrize("announced,sent", [(3, 3), (5, 3)])
 def test_the_recorder_ends_on_the_joint_states_the_dynamics_node_announced(tmp_path, announced, sent):
-    """At SIGINT the recorder has what the dynamics node's done document announced
+    """At its end (as at SIGINT) the recorder has what the dynamics node's done document announced
     (``joint_states_published``): all of them, and no error; or, when fewer came within
     ``announced_wait_s``, the summary names the topic and the shortfall (nothing lost silently)."""
-    g = Graph(tmp_path)
+    from legfoot_ros.nodes.recorder import RecorderNode
+
     out = tmp_path / "rec"
-    try:
-        g.start("recorder", "recorder", out=out, announced_wait_s=1.0)
-        args = [sys.executable, "-c", ANNOUNCER, str(announced), str(sent)]
-        o, e = open(tmp_path / "announcer.out", "w"), open(tmp_path / "announcer.err", "w")
-        g.procs["announcer"] = (subprocess.Popen(args, env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e,
-                                                 start_new_session=True), o, e)
-        g.wait_for_text("announcer", "sent", 60)
+    with Nodes() as nodes:
+        recorder = nodes.add(RecorderNode, out=out, announced_wait_s=1.0)
+        thread, failed = _in_thread(_announce, nodes.plain("announcer"), announced, sent)
+        nodes.spin_until(lambda: not thread.is_alive(), 60, "the announcer")
+        assert not failed, failed
         t0 = time.monotonic()
-        g.signal("recorder", signal.SIGINT)
-        assert g.wait("recorder", 30) == 0, g.text("recorder")
+        nodes.stop_recorder(recorder)
         took = time.monotonic() - t0
-    finally:
-        g.close()
     summary = json.loads((out / "recorder_summary.json").read_text())
     assert summary["joint_states_announced"] == announced
     assert summary["written"][wire.JOINT_STATES_TOPIC] == sent
@@ -515,29 +504,50 @@ def test_the_recorder_ends_on_the_joint_states_the_dynamics_node_announced(tmp_p
 
 
 def test_after_the_sources_end_the_recorder_waits_for_the_dynamics_nodes_announcement(tmp_path):
-    """SIGINT right after the source's done document, while the dynamics node (a publisher on its
-    done topic) is still to send its last joint states and its own done document (1.5 s later,
-    as its lag's frames come after the source's end on a loaded machine): the recorder waits for
-    that document and records all of them, where it used to stop after 0.3 s of quiet and lose
-    them (a replay's `frames_missing` equal to the lag)."""
-    g = Graph(tmp_path)
+    """The recorder ended (as at SIGINT) right after the source's done document, while the
+    dynamics node (a publisher on its done topic) is still to send its last joint states and its
+    own done document (1.5 s later, as its lag's frames come after the source's end on a loaded
+    machine): the recorder waits for that document and records all of them, where it used to stop
+    after 0.3 s of quiet and lose them (a replay's `frames_missing` equal to the lag)."""
+    from legfoot_ros.nodes.recorder import RecorderNode
+
     out = tmp_path / "rec"
-    try:
-        g.start("recorder", "recorder", out=out, announced_wait_s=10.0)
-        args = [sys.executable, "-c", ANNOUNCER, "4", "4", "1.5"]
-        o, e = open(tmp_path / "announcer.out", "w"), open(tmp_path / "announcer.err", "w")
-        g.procs["announcer"] = (subprocess.Popen(args, env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e,
-                                                 start_new_session=True), o, e)
-        g.wait_for_text("announcer", "source done", 60)
-        time.sleep(0.2)  # the recorder has the source's document
-        g.signal("recorder", signal.SIGINT)
-        assert g.wait("recorder", 30) == 0, g.text("recorder")
-    finally:
-        g.close()
+    with Nodes() as nodes:
+        recorder = nodes.add(RecorderNode, out=out, announced_wait_s=10.0)
+        said = threading.Event()
+        thread, failed = _in_thread(_announce, nodes.plain("announcer"), 4, 4, 1.5, said)
+        nodes.spin_until(said.is_set, 60, "the source's done document")
+        nodes.spin_for(0.2)  # the recorder has the source's document
+        nodes.stop_recorder(recorder)
+        thread.join(10)
+        assert not failed, failed
     summary = json.loads((out / "recorder_summary.json").read_text())
     assert summary["joint_states_announced"] == 4
     assert summary["written"][wire.JOINT_STATES_TOPIC] == 4
     assert not [e for e in summary["errors"] if e.startswith(wire.JOINT_STATES_TOPIC)]
+
+
+def _stream(node, count: int, announce: int) -> None:
+    """``count`` plate wrenches at 200 Hz, then the source's done document announcing ``announce``."""
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import String
+
+    topic = wire.forceplate_topic(1, "wrench")
+    pub = node.create_publisher(WrenchStamped, topic, QoSProfile(depth=1000))
+    done = node.create_publisher(String, wire.SOURCE_DONE_TOPIC, _latched())
+    _matched(pub, done)
+    for i in range(count):
+        ns = time.time_ns()
+        msg = WrenchStamped()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+        msg.wrench.force.z = float(i)
+        pub.publish(msg)
+        time.sleep(0.005)
+    pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+    done.publish(String(data=json.dumps({"published": {topic: announce}, "marker_frames": 0})))
+    done.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
 
 
 STREAMER = textwrap.dedent("""
@@ -582,6 +592,7 @@ STREAMER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.graph
 def test_a_recorder_killed_mid_run_leaves_a_recording_recover_finishes(tmp_path):
     """SIGKILL the recorder while a topic streams at 200 Hz: ``legfoot recording recover`` makes
     the bag readable by rosbags and by the mcap reader, holding every message published up to
@@ -621,21 +632,17 @@ def test_a_recorder_killed_mid_run_leaves_a_recording_recover_finishes(tmp_path)
 def test_the_recorder_counts_what_the_source_announced_and_it_missed(tmp_path, published, announced):
     """The source's done document announces per-topic ``published`` counts: the recorder waits
     for them (at most ``announced_wait_s``) and writes what never came to
-    recorder_summary.json's ``missed`` ({topic: n}), its errors and its console lines."""
-    g = Graph(tmp_path)
+    recorder_summary.json's ``missed`` ({topic: n}) and its errors."""
+    from legfoot_ros.nodes.recorder import RecorderNode
+
     out = tmp_path / "rec"
     topic = forceplate_topic(1, "wrench")
-    try:
-        g.start("recorder", "recorder", out=out, announced_wait_s=1.0)
-        args = [sys.executable, "-c", STREAMER, str(tmp_path / "stamps.txt"), str(published), str(announced)]
-        o, e = open(tmp_path / "streamer.out", "w"), open(tmp_path / "streamer.err", "w")
-        g.procs["streamer"] = (subprocess.Popen(args, env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e,
-                                                start_new_session=True), o, e)
-        g.wait_for_text("streamer", "sent", 60)
-        g.signal("recorder", signal.SIGINT)
-        assert g.wait("recorder", 30) == 0, g.text("recorder")
-    finally:
-        g.close()
+    with Nodes() as nodes:
+        recorder = nodes.add(RecorderNode, out=out, announced_wait_s=1.0)
+        thread, failed = _in_thread(_stream, nodes.plain("streamer"), published, announced)
+        nodes.spin_until(lambda: not thread.is_alive(), 60, "the streamer")
+        assert not failed, failed
+        nodes.stop_recorder(recorder)
     summary = json.loads((out / "recorder_summary.json").read_text())
     assert summary["written"][topic] == published
     assert summary["source_announced"] == {topic: announced}
@@ -646,4 +653,3 @@ def test_the_recorder_counts_what_the_source_announced_and_it_missed(tmp_path, p
         assert [x for x in summary["errors"] if x.startswith(topic)] == [
             f"{topic}: {announced - published} of the {announced} messages the source announced on "
             f"{wire.SOURCE_DONE_TOPIC} were not received"]
-        assert f"missed {topic}" in g.text("recorder")
