@@ -2,7 +2,9 @@
 (``wire.leg_topic``), each reading the graph's markers and plates from ``/legfoot``
 (``inputs_namespace``) and publishing its own joint states, reactions and segments under its
 namespace; the recorder (``legs``) writes both legs' topics and waits for both legs' done
-documents. Each leg's moments equal ``legfoot process`` of that leg alone."""
+documents. Each leg's moments equal ``legfoot process`` of that leg alone. The nodes of the first
+test run in this process on one executor; the second is ``legfoot replay --side both`` (a graph
+of processes)."""
 
 from __future__ import annotations
 
@@ -10,22 +12,20 @@ import argparse
 import csv
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from test_nodes_source_recorder import Graph
 
 from legfoot_ros import wire
 from legfoot_ros.core.conventions import DOF_NAMES
+from inprocess import Nodes
 from support import DATA, ros_domain
 
 TRIAL = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 LAG = 90  # frames: as test_paths_agree, the stream's smoother sees each load segment end first
 
-pytestmark = [pytest.mark.graph,
-              pytest.mark.skipif(not TRIAL.is_file(), reason=f"shared trial {TRIAL} not present")]
+pytestmark = pytest.mark.skipif(not TRIAL.is_file(), reason=f"shared trial {TRIAL} not present")
 
 
 def _subject(tmp: Path, side: str) -> Path:
@@ -67,30 +67,27 @@ def test_two_dynamics_nodes_one_per_leg_each_give_their_legs_moments(tmp_path):
 
     plates = input_plates(TRIAL).count
     subjects = {side: _subject(tmp_path, side) for side in ("right", "left")}
-    g = Graph(tmp_path)
+    from legfoot_ros.nodes.dynamics import DynamicsNode
+    from legfoot_ros.nodes.marker_source import MarkerSourceNode
+    from legfoot_ros.nodes.recorder import RecorderNode
+
     out = tmp_path / "rec"
     legs_ready = [wire.leg_topic(wire.JOINT_STATES_TOPIC, s) for s in subjects]
-    try:
-        g.start("recorder", "recorder", namespace=wire.NAMESPACE, out=str(out), legs=list(subjects),
-                ready_when_matched=legs_ready, announced_wait_s=20.0)
-        for side, subject in subjects.items():
-            g.start(f"dynamics_{side}", "dynamics", namespace=f"{wire.NAMESPACE}/{side}", subject=str(subject),
-                    plates=plates, mode="fixed_lag", lag_frames=LAG, inputs_namespace=wire.NAMESPACE,
-                    summary_path=str(tmp_path / f"dynamics_{side}.json"), reaction_topics=side == "left")
-        for name in ("recorder", "dynamics_right", "dynamics_left"):
-            g.wait_for_text(name, "ready on", 90)
-        g.start("source", "marker_source", namespace=wire.NAMESPACE, input=str(TRIAL), markers="chiba_msfoot",
-                rate=3.0, wait_for_subscribers=3, exit_when_done=True)
-        assert g.wait("source", 120) == 0, g.text("source")
-        for side in subjects:
-            deadline = time.monotonic() + 60
-            while not (tmp_path / f"dynamics_{side}.json").exists() and "done:" not in g.text(f"dynamics_{side}"):
-                assert time.monotonic() < deadline, g.text(f"dynamics_{side}")
-                time.sleep(0.1)
-        g.signal("recorder", 2)
-        assert g.wait("recorder", 60) == 0, g.text("recorder")
-    finally:
-        g.close()
+    with Nodes() as nodes:
+        recorder = nodes.add(RecorderNode, namespace=wire.NAMESPACE, out=out, legs=list(subjects),
+                             ready_when_matched=legs_ready, announced_wait_s=20.0)
+        legs = {side: nodes.add(DynamicsNode, namespace=f"{wire.NAMESPACE}/{side}", subject=subject, plates=plates,
+                                mode="fixed_lag", lag_frames=LAG, inputs_namespace=wire.NAMESPACE,
+                                summary_path=tmp_path / f"dynamics_{side}.json", reaction_topics=side == "left")
+                for side, subject in subjects.items()}
+        source = nodes.add(MarkerSourceNode, namespace=wire.NAMESPACE, input=TRIAL, markers="chiba_msfoot", rate=3.0,
+                           wait_for_subscribers=3, exit_when_done=True)
+        nodes.spin_until(lambda: source.finished, 120, "the source's end")
+        nodes.finish(source)
+        nodes.spin_until(lambda: all(leg.done for leg in legs.values()), 60, "both dynamics nodes' done")
+        nodes.stop_recorder(recorder)
+        for leg in legs.values():
+            nodes.finish(leg)
     summary = json.loads((out / "recorder_summary.json").read_text())
     assert not summary["errors"], summary["errors"]
     for side in subjects:
@@ -114,6 +111,7 @@ def test_two_dynamics_nodes_one_per_leg_each_give_their_legs_moments(tmp_path):
         assert np.all(rel <= 0.01), (side, dict(zip(DOF_NAMES, rel.round(4))))
 
 
+@pytest.mark.graph
 def test_replay_side_both_runs_a_dynamics_node_per_leg(tmp_path, monkeypatch, capsys):
     """``legfoot replay --side both``: each leg calibrated (DIR/subject_<side>.yaml) and its own
     dynamics node in /legfoot/<side>; every frame of both legs in the recording under
