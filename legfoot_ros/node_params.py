@@ -140,7 +140,7 @@ class Param:
             return "[" + ", ".join(repr(v) for v in d) + "]"
         if isinstance(d, str):
             return repr(d)
-        return _number_text(d)
+        return repr(d)  # 1.0 for a double, 1 for an int
 
 
 def _number_text(v: float) -> str:
@@ -249,7 +249,7 @@ checks they agree)."""
 PLATES = Param("plates", 2, "number of force plates (topics forceplate1..N; the plate cloud's plates)", "",
                min=0, max=MAX_PLATES, expected="a whole number of force plates")
 LAG_FRAMES = Param("lag_frames", -1, "fixed_lag: lag (output delay) in frames (-1: unset; give this or lag_ms)",
-                   "frames", min=0, unset=-1, expected="a whole number of frames")
+                   min=0, unset=-1, expected="a whole number of frames")
 LAG_MS = Param("lag_ms", -1.0, "fixed_lag: lag in ms, as whole frames at the stream's rate (-1: unset; neither "
                f"set: core.leg.DEFAULT_LAG_MS, {DEFAULT_LAG_MS_TEXT} ms)", "ms", min=0.0, max=10_000.0, unset=-1.0,
                expected="a lag of")
@@ -298,7 +298,7 @@ DYNAMICS = ParamTable("dynamics", (
     SUMMARY_PATH,
     TIMING_PATH,
     Param("upstream_settle_frames", -1, "mode prefiltered: frames the upstream filter takes to settle after a "
-          "restart (its core.leg.settle_frames; -1 = as a causal filter at the stream's rate)", "frames", min=0,
+          "restart (its core.leg.settle_frames; -1 = as a causal filter at the stream's rate)", min=0,
           unset=-1, expected="a whole number of frames"),
     Param("reaction_topics", False, f"also publish each joint's reaction as a WrenchStamped of its own "
           f"({wire.reaction_topic('knee')}, ...: 5 messages per frame more; the cloud {wire.REACTIONS_TOPIC} always)"),
@@ -371,7 +371,7 @@ QTM_SOURCE = ParamTable("qtm_source", (
     replace(WAIT_FOR_SUBSCRIBERS, description=f"connect to QTM only once this many subscribers are matched on "
             f"{wire.MARKERS_TOPIC}"),
     replace(QOS_DEPTH, description="keep-last depth of the reliable stream topics"),
-    Param("queue_size", 4096, "frames buffered between the QTM thread and ROS (handoff 'queue')", "frames", min=1,
+    Param("queue_size", 4096, "frames buffered between the QTM thread and ROS (handoff 'queue')", min=1,
           expected="a queue size"),
     Param("handoff", "inline", "'inline': each frame is mapped and published in the QTM client's thread as it "
           "arrives (no thread hand-over: 0.3-0.5 ms less); 'queue': through the bounded queue to a thread of its "

@@ -44,7 +44,7 @@ import numpy as np
 from rclpy.node import Node
 
 from .. import wire
-from ..core.leg import DEFAULT_LAG_MS, FilteredFrame, FilterStage
+from ..core.leg import FilteredFrame, FilterStage
 from ..core.screen import FrameScreen
 from ..node_params import FILTER, FILTER_MODES, lag_given_once
 from . import _qos

@@ -116,9 +116,9 @@ from rclpy.signals import SignalHandlerOptions
 from .. import wire
 from ..core.conventions import moment_from_joint_effort
 from ..adapters.recording import RecordingError, RecordingWriter
-from ..wire import (DIAGNOSTICS_TOPIC, FORCEPLATES_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
+from ..wire import (FORCEPLATES_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
                     SEGMENT_BODIES, SEGMENTS_TOPIC, forceplate_topic)
-from ..node_params import EXECUTORS, RECORDER, RECORDER_EXCLUDE, RECORDER_TOPICS
+from ..node_params import RECORDER, RECORDER_EXCLUDE, RECORDER_TOPICS
 from . import _qos
 from . import messages as mm
 from ._ready import Readiness
