@@ -359,8 +359,8 @@ def test_the_rerun_period_is_checked_and_0_sends_with_every_message(tmp_path, mo
     from legfoot_ros.nodes import messages as mm
 
     for bad in (-1.0, 0.5, 20000.0):
-        with pytest.raises(InvalidParameterValueException, match=r"rerun_period_ms: expected 0 \(after every "
-                                                                 r"message\) or 1..10000 ms"):
+        with pytest.raises(InvalidParameterValueException, match=r"rerun_period_ms: expected a period of 1..10000 ms "
+                                                                 r"\(or 0: after every message\)"):
             _recorder(tmp_path, monkeypatch, out=str(tmp_path / f"bad{bad}"), rrd=str(tmp_path / "x.rrd"),
                       rerun_period_ms=bad)
     node, context = _recorder(tmp_path, monkeypatch, out=str(tmp_path / "rec"), rrd=str(tmp_path / "y.rrd"),

@@ -202,13 +202,6 @@ def _legs(v: list[str]) -> str:
     return ""
 
 
-def _zero_or_at_least_1(off: str, top: int) -> Callable[[float], str]:
-    """The named check of a period (a rule that is not one range): 0 (``off``), or 1..``top`` ms."""
-    def check(v: float) -> str:
-        return "" if v == 0.0 or v >= 1.0 else f"expected 0 ({off}) or 1..{top} ms, got {v!r}"
-    return check
-
-
 class RecorderNode(TableParameters, Node):
     """Subscribes to the matching topics and writes the bag (and the rerun recording). Keyword
     arguments: the parameters of ``node_params.RECORDER`` (``out=path``) and those of
@@ -219,8 +212,7 @@ class RecorderNode(TableParameters, Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs(RECORDER, kwargs))
         self.declare_table({"out": _out_dir, "rrd": _rrd_file, "topics": _topics, "exclude": _optional_topics,
-                            "ready_when_matched": _optional_topics, "legs": _legs, "poll_period_ms": _zero_or_at_least_1("a callback per message", 1000),
-                            "rerun_period_ms": _zero_or_at_least_1("after every message", 10_000)})
+                            "ready_when_matched": _optional_topics, "legs": _legs})
         g = self.get_parameter
         self.executor_kind = str(g("executor").value)
         self.out = Path(str(g("out").value))
