@@ -86,10 +86,11 @@ def add_parsers(sub) -> None:
     add_plates_option(p, "QTM has")
     add_namespace_option(p)
     add_nodes_option(p)
-    p.add_argument("--plate-samples", choices=("frame", "all"), default="frame",
+    from legfoot_ros.node_params import QTM_SOURCE, option_type
+    p.add_argument("--plate-samples", choices=QTM_SOURCE["plate_samples"].choices,
+                   default=QTM_SOURCE["plate_samples"].default,
                    help="plates box-averaged per camera frame (default) or every force sample")
     p.add_argument("--no-rrd", action="store_true", help="do not write DIR/legfoot.rrd")
-    from legfoot_ros.node_params import QTM_SOURCE, option_type
     p.add_argument("--stamp-origin", type=option_type(QTM_SOURCE["stamp_origin"], what="an epoch in s"),
                    default=QTM_SOURCE["stamp_origin"].default, metavar="EPOCH_S",
                    help="stamps = EPOCH_S + QTM's timestamp (default: wall time at the first frame)")
