@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Final, Union
 
@@ -89,6 +89,7 @@ class Param:
         elif self.min is not None:
             text = f"{'>' if self.min_open else '>='} {fmt(self.min)}{u}"
         else:
+            assert self.max is not None
             text = f"{'<' if self.max_open else '<='} {fmt(self.max)}{u}"
         return text + (f" (or {fmt(self.unset)}: {self.unset_means})" if self.unset is not None else "")
 
@@ -189,7 +190,7 @@ class ParamTable:
             self[name].validate(value)
 
 
-def option_type(param: Param, *, allow_unset: bool = False, what: str = ""):  # noqa: ANN201 - an argparse type
+def option_type(param: Param, *, allow_unset: bool = False, what: str = "") -> Callable[[str], int | float]:
     """An argparse ``type=`` for a command-line option that sets ``param``: the text parsed as
     the parameter's type and checked by its rule (``allow_unset``: its ``unset`` value too);
     a refusal is an ``argparse.ArgumentTypeError`` with the rule's message."""

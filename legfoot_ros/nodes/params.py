@@ -35,7 +35,7 @@ class ParameterError(InvalidParameterValueException, ValueError):
     """A parameter value refused at start (``str``: "name: expected ..., got ..."); a
     ``ValueError`` too, so that ``run_node`` ends the node with status 2 and this line."""
 
-    def __init__(self, name: str, value: object, reason: str) -> None:
+    def __init__(self, name: str, value: Any, reason: str) -> None:
         super().__init__(name, value, reason)
         self.reason = reason
 
@@ -149,7 +149,7 @@ class TableParameters:
         return SetParametersResult(successful=False, reason=reason) if reason else None
 
     def set_parameters(self, parameter_list: list[Parameter]) -> list[SetParametersResult]:
-        out = []
+        out: list[SetParametersResult] = []
         for prm in parameter_list:
             refused = self._refused(prm)
             out += [refused] if refused is not None else super().set_parameters([prm])  # type: ignore[misc]
