@@ -14,7 +14,7 @@ from legfoot_ros.adapters.process_rrd_writer import RrdJobs, RrdWriter
 from legfoot_ros.core.errors import LegfootError
 
 if TYPE_CHECKING:  # the pipeline and the writers are imported when a trial is processed
-    from legfoot_ros.adapters.process_outputs import LegOutputs, OutputsWanted
+    from legfoot_ros.adapters.process_writer import LegOutputs, OutputsWanted
     from legfoot_ros.core.calibration import Calibration
     from legfoot_ros.pipeline import MappedTrial, ProcessOptions, TrialEvents
 
@@ -233,10 +233,10 @@ def cmd_process(args: argparse.Namespace) -> int:
         raise UsageError(refused)
     check_output_dir(args.out, "legfoot process", overwrite=args.overwrite, replace_own=True,
                      find_recordings=not args.no_recording)
-    args.bands = None  # the band file (process_outputs.Normative), read once for the run
+    args.bands = None  # the band file (process_writer.Normative), read once for the run
     if args.normative is not None:
         from legfoot_ros.adapters.normative_file import band_conditions, read_bands
-        from legfoot_ros.adapters.process_outputs import Normative
+        from legfoot_ros.adapters.process_writer import Normative
         bands, band_doc = read_bands(args.normative)
         args.bands = Normative(str(args.normative), bands, band_conditions(band_doc, args.normative))
     paths = trial_paths(args.trials, static=args.static)
@@ -300,8 +300,8 @@ def process_one(args: argparse.Namespace, path: Path, out: Path, *, quiet: bool,
 
 
 def outputs_wanted(args: argparse.Namespace, rrd: RrdWriter | RrdJobs | None, marker_map: str) -> OutputsWanted:
-    """What ``legfoot process``'s options ask ``process_outputs.write_outputs`` to write."""
-    from legfoot_ros.adapters.process_outputs import OutputsWanted
+    """What ``legfoot process``'s options ask ``process_writer.write_outputs`` to write."""
+    from legfoot_ros.adapters.process_writer import OutputsWanted
 
     return OutputsWanted(recording=not args.no_recording, report=not args.no_report, figure_format=args.figure_format,
                          exports=tuple(args.export or ()), rrd=rrd, overwrite=getattr(args, "overwrite", False),
@@ -311,9 +311,10 @@ def outputs_wanted(args: argparse.Namespace, rrd: RrdWriter | RrdJobs | None, ma
 def _process_trial(args: argparse.Namespace, path: Path, out: Path, rrd: RrdWriter | RrdJobs | None, t_start: float, *,
                    quiet: bool) -> dict:
     """Read the trial, map it once (``pipeline.MappedTrial``), process its legs and write their
-    files (``process_outputs.write_outputs``; both legs: ``write_trial_outputs`` too)."""
+    files (``process_writer.write_outputs``; both legs: ``write_trial_outputs`` too)."""
     from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.process_outputs import read_subject, write_trial_outputs
+    from legfoot_ros.adapters.process_outputs import read_subject
+    from legfoot_ros.adapters.process_writer import write_trial_outputs
     from legfoot_ros.adapters.readers import read_trial
     from legfoot_ros.core.events import PLATE_EVENT_THRESHOLD_N
     from legfoot_ros.pipeline import MappedTrial, ProcessOptions, legs_in_trial, trial_events
@@ -374,9 +375,9 @@ def _process_leg(args: argparse.Namespace, path: Path, mapped: MappedTrial, side
                  trial_dir: Path | None = None, legs: tuple[str, ...] | None = None,
                  event_set: TrialEvents | None = None) -> LegOutputs:
     """One leg of the mapped trial: select (check) the side, process, write its files
-    (``process_outputs.write_outputs``); returns its ``LegOutputs``. ``event_set``: the trial's
+    (``process_writer.write_outputs``); returns its ``LegOutputs``. ``event_set``: the trial's
     events (``pipeline.trial_events``) shared by the run's legs."""
-    from legfoot_ros.adapters.process_outputs import write_outputs
+    from legfoot_ros.adapters.process_writer import write_outputs
     from legfoot_ros.pipeline import process_trial, select_side
 
     mmap, static = mapped.mmap, mapped.static

@@ -176,7 +176,7 @@ def _visit_report(args: argparse.Namespace, ok: list[dict], out: Path, subjects,
     from legfoot_ros.adapters.report_document import REPORT_HTML, write_report_html
     from legfoot_ros.adapters.report_figure import write_table
     from legfoot_ros.adapters.visit_tables import mass_note, visit_table
-    from legfoot_ros.adapters.process_outputs import band_panels
+    from legfoot_ros.adapters.process_writer import band_panels
 
     legs = [leg for d in ok for leg in d["legs"].values()]
     mass = legs[0]["mass_kg"]
