@@ -264,9 +264,9 @@ uint8[] data
 
 def generate(msgtypes: list[str]) -> dict[str, tuple[str, str]]:
     """The entries of ``msgtypes`` as rosbags generates them now (what :data:`DEFINITIONS` must hold)."""
-    from legfoot_ros.adapters.recording import typestore
+    from rosbags.typesys import Stores, get_typestore
 
-    store = typestore()
+    store = get_typestore(Stores.ROS2_JAZZY)  # the recording's type store (recording.typestore)
     return {t: (store.generate_msgdef(t, ros_version=2)[0], store.hash_rihs01(t)) for t in msgtypes}
 
 
