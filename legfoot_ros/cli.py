@@ -435,7 +435,7 @@ def cmd_compile_kernels(args: argparse.Namespace) -> int:
     else:
         say(f"compiling the numerical kernels into numba's cache in {where} (once after installing or upgrading; "
             f"{kernel_cache.COMPILE_ESTIMATE}) ...")
-    report = kernel_cache.compile_kernels(force=args.force, say=lambda text: say(f"  {text}"))
+    report = kernel_cache.compile_kernels(force=args.force, say=lambda text: say(f"  {text}"), legfoot=main)
     if report.already:
         say("compiled meanwhile by another process")
     else:

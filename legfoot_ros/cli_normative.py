@@ -68,7 +68,7 @@ def cmd_normative_build(args: argparse.Namespace) -> int:
     from legfoot_ros.adapters.process_outputs import mean_walking_speed
     from legfoot_ros.adapters.process_spatiotemporal import spatiotemporal_summary
     from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.cli_process import _subject_numbers
+    from legfoot_ros.cli_trial import _subject_numbers
     from legfoot_ros.core.normative import POINTS, BandConditions, build_bands, check_subjects, value_range
     from legfoot_ros.pipeline import MappedTrial, legs_in_trial, process_trial, select_side, stride_curves
 

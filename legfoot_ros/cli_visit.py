@@ -39,7 +39,7 @@ def _run(args: argparse.Namespace, path: Path, out: Path, rrd=None) -> dict:
     is returned with its kind. ``rrd``: the run's rerun file writer when the trial runs in the
     parent; in a worker the ``.rrd`` columns go back to the parent (``rrd_jobs``)."""
     from legfoot_ros.adapters.process_rrd_writer import RrdJobs
-    from legfoot_ros.cli_process import process_one
+    from legfoot_ros.cli_trial import process_one
     from legfoot_ros.core.guards import InputRefusedError
 
     t0 = time.perf_counter()
@@ -91,7 +91,7 @@ def process_visit(args: argparse.Namespace, paths: list[Path]) -> int:
 
 
 def _visit(args: argparse.Namespace, paths: list[Path], rrd, t0: float) -> int:
-    from legfoot_ros.cli_process import _Progress
+    from legfoot_ros.cli_trial import _Progress
 
     import legfoot_ros.pipeline  # noqa: F401 - once here, not in every worker: numba and the core
     out: Path = args.out

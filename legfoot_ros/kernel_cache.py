@@ -44,11 +44,16 @@ from .core.kernels.cache import (  # noqa: F401 - the cache's names the compile-
 
 
 # ------------------------------------------------------------------------------ the compile workload
+_legfoot: Callable[[list[str]], int] | None = None
+"""The ``legfoot`` command the workload runs in this process (``compile_kernels(legfoot=...)``: the
+CLI passes its own ``main``, so this module does not import the CLI that imports it)."""
+
+
 def _main(argv: list[str]) -> None:
     """``legfoot ARGV`` in this process; a failure is an error of the compile step."""
-    from .cli import main
-
-    status = main(argv)
+    if _legfoot is None:
+        raise KernelCacheError("compiling the kernels: no legfoot command given (compile_kernels(legfoot=...))")
+    status = _legfoot(argv)
     if status != 0:
         raise LegfootError(f"compiling the kernels: 'legfoot {' '.join(argv)}' failed (exit {status})")
 
@@ -207,10 +212,14 @@ def _lock(where: Path) -> Iterator[None]:
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def compile_kernels(*, force: bool = False, say: Callable[[str], None] | None = None) -> CompileReport:
+def compile_kernels(*, force: bool = False, say: Callable[[str], None] | None = None,
+                    legfoot: Callable[[list[str]], int] | None = None) -> CompileReport:
     """Compile every kernel specialization the package uses at run time into numba's cache
-    (nothing when :func:`compiled`, unless ``force``); ``say`` gets the progress lines. Raises
-    :class:`KernelCacheError` when no cache directory is writable."""
+    (nothing when :func:`compiled`, unless ``force``); ``say`` gets the progress lines, ``legfoot``
+    is the command the workload runs (``cli.main``). Raises :class:`KernelCacheError` when no cache
+    directory is writable."""
+    global _legfoot
+    _legfoot = legfoot
     where = cache_dir()
     if where is None:
         raise KernelCacheError(NO_CACHE_DIR)
