@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any, NoReturn, Sequence
 
 from legfoot_ros import __version__
-from legfoot_ros.cli_types import output_path
+from legfoot_ros.cli_types import UsageError, output_path
 
 PROG = "legfoot"
 
@@ -53,10 +53,6 @@ ERROR_LINE_LIMIT = 2000
 """Characters of an error line at most (``core.errors.printable``)."""
 G_M_S2 = 9.81
 """Standard gravity used for body weight (the model's default lab gravity is (0, 0, -9.81))."""
-
-
-class UsageError(Exception):
-    """A bad command line: reported on one line of stderr, exit status 2."""
 
 
 class _Parser(argparse.ArgumentParser):

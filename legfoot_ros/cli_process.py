@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from legfoot_ros.cli_types import (add_marker_units_option, add_overwrite_option, check_output_dir, output_path,
+from legfoot_ros.cli_types import (UsageError, add_marker_units_option, add_overwrite_option, check_output_dir, output_path,
                                   subject_number, subject_overrides_error)
 from legfoot_ros.cli_trial import _subject_numbers, print_warnings, process_one
 from legfoot_ros.core.errors import LegfootError
@@ -188,7 +188,6 @@ def cmd_process(args: argparse.Namespace) -> int:
     """legfoot process TRIAL [TRIAL ... | FOLDER] ..."""
     refused = subject_overrides_error(args, "legfoot process")
     if refused:
-        from legfoot_ros.cli import UsageError
         raise UsageError(refused)
     check_output_dir(args.out, "legfoot process", overwrite=args.overwrite, replace_own=True,
                      find_recordings=not args.no_recording)

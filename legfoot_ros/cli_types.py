@@ -6,6 +6,10 @@ import argparse
 from pathlib import Path
 
 
+class UsageError(Exception):
+    """A bad command line: reported on one line of stderr, exit status 2."""
+
+
 def output_path(text: str) -> Path:
     """``--out``: a non-empty path (an empty one would write into the working directory)."""
     if not text.strip():
@@ -119,8 +123,6 @@ def check_output_dir(out: Path, prog: str, *, overwrite: bool, recordings: tuple
     ``recording`` folder in DIR as well) may be replaced (``adapters.recording.check_recording_path``:
     ``overwrite`` any recording, ``replace_own`` one this package wrote). Raises ``UsageError``
     (exit 2) with one line."""
-    from legfoot_ros.cli import UsageError
-
     if not out.exists():
         return
     links = links_out_of(out)
