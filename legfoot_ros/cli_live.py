@@ -17,9 +17,6 @@ ends when the dynamics node says done (after the remote source stopped), on SIGI
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import signal
 import sys
 import time
 from pathlib import Path
@@ -117,11 +114,6 @@ def qtm_plates(host: str, port: int, timeout_s: float = PLATES_PROBE_S):
             time.sleep(0.5)
 
 
-def _progress(text: str) -> None:
-    """A start-up progress line (a node warming up), printed as it comes."""
-    print(f"legfoot live: {text}", file=sys.stderr, flush=True)
-
-
 def cmd_live(args: argparse.Namespace) -> int:
     from legfoot_ros.cli_replay import hold_cpu_latency
 
@@ -131,9 +123,11 @@ def cmd_live(args: argparse.Namespace) -> int:
 
 def _live(args: argparse.Namespace) -> int:
     from legfoot_ros.cli import UsageError
-    from legfoot_ros.cli_replay import (NODE_ROLES, Graph, RunInterrupted, StopSignals, calibrate_legs,
-                                        check_no_other_run, choose_plates, chosen_nodes, dynamics_rows, graph_specs,
-                                        prepare_run, print_dynamics_rows, source_plates_check)
+    from legfoot_ros.cli_replay import calibrate_legs, choose_plates, chosen_nodes, lag_text, prepare_run
+    from legfoot_ros.graph import NodeSpec
+    from legfoot_ros.runner import (NODE_ROLES, GraphRunner, RunConfig, StopSignals, collect_nodes, judge,
+                                    loss_status, node_summaries, report, run_graph, source_plates_check, wrote_files)
+    from legfoot_ros.wire import NODE_NAMES
 
     refused = subject_overrides_error(args, "legfoot live")
     if refused:
@@ -165,117 +159,55 @@ def _live(args: argparse.Namespace) -> int:
         return 1
     subject, env, logs = prepared
     legs = calibrate_legs(args) if both else {}
-    all_stages = graph_specs(args, subject or "", plates, with_filter=with_filter, legs=legs or None)
-    stage_specs = {k: v for k, v in all_stages.items() if k in local or k.startswith("dynamics_")}
-    listeners = len(all_stages)  # here or on other hosts
-    specs = {
-        **stage_specs,
-        **({"source": ("qtm_source", {"qtm_host": host, "qtm_port": port, "markers": args.markers,
-                                      "plates": plates, "plate_samples": args.plate_samples,
-                                      "wait_for_subscribers": listeners, "stamp_origin": float(args.stamp_origin),
-                                      "summary_path": out / "source_summary.json"})} if has_source else {}),
-    }
-    dynamics = tuple(f"dynamics_{side}" for side in legs) or ("dynamics",)
+    from legfoot_ros.cli_replay import _replay_nodes
+    stages = [n for n in _replay_nodes(args, subject or "", plates, with_filter, True, legs or None)
+              if n.name != "source"]
+    source = NodeSpec("source", "qtm_source", NODE_NAMES["qtm_source"], NODE_NAMES["qtm_source"],
+                      {"qtm_host": host, "qtm_port": port, "markers": args.markers, "plates": plates,
+                       "plate_samples": args.plate_samples, "wait_for_subscribers": len(stages),  # here or elsewhere
+                       "stamp_origin": float(args.stamp_origin), "summary_path": str(out / "source_summary.json")},
+                      namespace=args.namespace)
+    runner = GraphRunner([n for n in stages if n.name in local or n.name.startswith("dynamics_")]
+                         + ([source] if has_source else []), env, logs, args.namespace, "legfoot live")
+    warnings: list[str] = []
+    told: list[str] = []  # warnings printed as they came (the plates QTM streams)
+    cfg = RunConfig("legfoot live", env, logs, local, whole_graph=args.nodes is None,
+                    dynamics=tuple(f"dynamics_{side}" for side in legs) or ("dynamics",), source_here=has_source,
+                    source_name="qtm source", signal_is_end=True, duration_s=args.duration,
+                    started_line=f"legfoot live: streaming from QTM at {host}:{port} into {out}"
+                                 + (f" for {args.duration:g} s" if args.duration else "; Ctrl-C to stop"),
+                    source_ended="the qtm source ended (exit {exit}); see {log}",
+                    source_stop_timeout_s=SOURCE_STOP_TIMEOUT_S, done_timeout_s=DONE_TIMEOUT_S, warn=warnings.append)
     from legfoot_ros.nodes._watch import GraphWatch
 
-    graph = Graph(specs, env, logs, args.namespace)
     with StopSignals() as stops:  # SIGINT, SIGTERM, SIGHUP: the stop of a live run
-        t0 = time.perf_counter()
-        warnings: list[str] = []
-        told: list[str] = []  # warnings printed as they came (the plates QTM streams)
         watch = GraphWatch(env, namespace=args.namespace, legs=tuple(legs))
-        watch.on_ready.append(source_plates_check(plates, inventory.count if inventory else plates, "legfoot live", told))
-        stages = tuple(n for n in specs if n.startswith("dynamics") or n == "filter")
-        respawn = lambda: graph.respawn_dead(stages)  # noqa: E731
         try:
-            check_no_other_run(watch, NODE_ROLES if args.nodes is None else tuple(specs), env)
-            watch.interrupt = stops.check  # a stop signal while the graph starts ends the wait: stopped as at the end
-            try:
-                stops.check()
-                for name in specs:
-                    if name != "source":
-                        graph.start(name)
-                watch.wait_ready(graph.procs, logs, warn=warnings.append, progress=_progress)
-                absent = {} if args.nodes is not None else {r: -1 for r in ("filter", "recorder")
-                                                             if r not in graph.pids}
-                check_no_other_run(watch, tuple(specs), env,
-                                   {**graph.pids, **({"source": -1} if has_source else {}), **absent})
-                if has_source:
-                    graph.start("source")
-                    watch.wait_ready({"source": graph.procs["source"]}, logs, warn=warnings.append, progress=_progress)
-                    print(f"legfoot live: streaming from QTM at {host}:{port} into {out}"
-                          + (f" for {args.duration:g} s" if args.duration else "; Ctrl-C to stop"), flush=True)
-                else:
-                    print(f"legfoot live: {', '.join(local)} up; waiting for the qtm source on another host (ROS_DOMAIN_ID "
-                          f"{env.get('ROS_DOMAIN_ID', '0')}) until the dynamics node says done"
-                          + (f" or {args.duration:g} s" if args.duration else "") + "; Ctrl-C to stop", flush=True)
-            except RunInterrupted:
-                pass
-            watch.interrupt = None
-            end = None if args.duration is None else time.monotonic() + args.duration
-            src = graph.procs.get("source")
-            while stops.signum is None and (end is None or time.monotonic() < end):
-                if src is not None and src.poll() is not None:
-                    raise LegfootError(f"the qtm source ended (exit {src.returncode}); see {logs / 'source.log'}")
-                if src is None and "dynamics" in watch.done:  # the remote source stopped and the stages finished
-                    break
-                respawn()
-                watch.spin(0.05)
-            if src is not None:
-                # the source first: its done message lets the filter and dynamics finish their last frames
-                if src.poll() is None:
-                    os.killpg(src.pid, signal.SIGINT)
-                try:
-                    src.wait(timeout=SOURCE_STOP_TIMEOUT_S)
-                except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
-                    warnings.append(f"the qtm source did not stop within {SOURCE_STOP_TIMEOUT_S:g} s")
-                for name in dynamics:
-                    if watch.wait_done(name, DONE_TIMEOUT_S, between=respawn) is None:
-                        where = logs / f"{name}.log" if name in specs else "the dynamics node's host"
-                        warnings.append(f"the {name.replace('_', ' ')} node did not say done on its done topic; see {where}")
-            elif "dynamics" not in watch.done:
-                warnings.append("stopped before the dynamics node said done")
+            watch.on_ready.append(source_plates_check(plates, inventory.count if inventory else plates,
+                                                      "legfoot live", told))
+            elapsed = run_graph(cfg, runner, watch, stops)
         finally:
-            graph.stop_all()
             watch.close()
     for w in warnings:
         print(f"legfoot live: warning: {w}", file=sys.stderr)
-    elapsed = time.perf_counter() - t0
-
-    def load(name: str) -> dict:
-        path = out / name
-        return json.loads(path.read_text()) if path.exists() else {}
-
+    load = node_summaries(out)
     src_doc = load("source_summary.json")
     summary = {"qtm": f"{host}:{port}", "markers": args.markers, "filter": args.filter, "lag_frames": args.lag,
                "lag_ms": args.lag_ms, "late_ms": args.late_ms,
                "plate_samples": args.plate_samples,
                "plates": {"read": plates, "in_qtm": inventory.count if inventory else None, "requested": args.plates},
-               "cpu_latency_us": args.cpu_latency_us, "elapsed_s": round(elapsed, 3), "restarts": graph.restarts,
+               "cpu_latency_us": args.cpu_latency_us, "elapsed_s": round(elapsed, 3), "restarts": runner.restarts,
                "stopped_by": stops.name,
                "qtm_frames_skipped": src_doc.get("frames_skipped"), "reconnects": src_doc.get("reconnects"),
                "warnings": told + warnings, "source_node": src_doc, "filter_node": load("filter_summary.json"),
                "recorder_node": load("recorder_summary.json")}
     summary["nodes"] = list(local)
-    rows = dynamics_rows(summary, legs, logs, out / "recording", load)
-    from legfoot_ros.cli_replay import lag_text
-    from legfoot_ros.losses import graph_late, graph_losses, input_faults_of, late_line, loss_lines
-    summary["losses"], summary["input_faults"] = graph_losses(summary), input_faults_of(summary)
-    summary["late"] = graph_late(summary)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    rows = collect_nodes(summary, legs, logs, out / "recording", load)
+    judge(summary, out)
     print(f"legfoot live: QTM {host}:{port}, filter {args.filter}" + lag_text(args) + f", {elapsed:.1f} s")
     print(f"  source    frames {src_doc.get('marker_frames')}  QTM frames skipped {src_doc.get('frames_skipped')}"
           f"  reconnects {src_doc.get('reconnects')}  not mapped {src_doc.get('frames_unmapped')}")
-    if summary["filter_node"]:
-        print(f"  filter    frames in {summary['filter_node'].get('frames_in')}  out "
-              f"{summary['filter_node'].get('frames_out')}")
-    print_dynamics_rows(rows, graph.restarts)
-    wrote = ([out / "recording"] if "recorder" in local else []) + [out / "summary.json"] + \
-        ([out / "legfoot.rrd"] if "recorder" in local and not args.no_rrd else [])
-    print(f"  wrote     {', '.join(map(str, wrote))}")
-    for line in loss_lines(summary):
-        print(line)
-    print(late_line(summary))
+    report(summary, rows, runner.restarts, wrote_files(out, local, not args.no_rrd))
     if has_source:
         print(f"  QTM       duplicates {src_doc.get('duplicates')}  stepped back {src_doc.get('stepped_back')}"
               f"  timestamps back {src_doc.get('timestamps_back')}  protocol errors {src_doc.get('protocol_errors')}"
@@ -287,12 +219,4 @@ def _live(args: argparse.Namespace) -> int:
         if failed:
             print(f"legfoot live: error: {failed}", file=sys.stderr)
             return 1
-    if summary["losses"]:
-        print(f"legfoot live: error: the run lost what it was given ({'; '.join(summary['losses'])}); see "
-              f"{out / 'summary.json'} 'losses'", file=sys.stderr)
-        return 1
-    if summary["late"]:
-        print(f"legfoot live: error: the graph did not keep real time ({'; '.join(summary['late'])}); see "
-              f"{out / 'summary.json'} 'late'", file=sys.stderr)
-        return 1
-    return 0
+    return loss_status("legfoot live", summary, out)

@@ -138,7 +138,7 @@ def test_a_run_refuses_to_start_beside_the_nodes_of_another(tmp_path):
     """A filter node of another run alive on the domain (in the graph's namespace; this run's graph
     has none: the dynamics node filters): the replay refuses before its source plays, naming the
     node, the domain and what to do (exit 1)."""
-    from legfoot_ros.cli_replay import _start
+    from legfoot_ros.runner import _start
 
     env = _env()
     other = _start("filter", {"plates": 2}, env, tmp_path / "other.log", namespace=wire.NAMESPACE)

@@ -412,7 +412,7 @@ def test_plates_are_asked_of_qtm_and_the_live_source_says_what_it_streams(tmp_pa
     connected, QTM's own count (2, ``plates_from`` qtm), and the launcher's check warns on
     stderr that plate 2 is not read."""
     from legfoot_ros.cli_live import qtm_plates
-    from legfoot_ros.cli_replay import source_plates_check
+    from legfoot_ros.runner import source_plates_check
     from legfoot_ros.core.errors import LegfootError
     from legfoot_ros.nodes._watch import GraphWatch
 

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import json
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -117,14 +115,11 @@ def run(tmp_path_factory):
         g.start("controller", "orthosis_controller")
         for name in ("dynamics", "filter"):
             g.wait_for_text(name, "up:", 60)
-        o, e = open(tmp / "publisher.out", "w"), open(tmp / "publisher.err", "w")
-        g.procs["publisher"] = (subprocess.Popen(
-            [sys.executable, "-c", PUBLISHER, str(ROOT / "bags" / "synthetic_walk.tsv"), json.dumps(BAD)],
-            env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e, start_new_session=True), o, e)
+        g.script("publisher", PUBLISHER, str(ROOT / "bags" / "synthetic_walk.tsv"), json.dumps(BAD))
         g.wait_for_text("publisher", "sent", 120)
         g.wait_for_text("dynamics", "done:", 30)
         time.sleep(2.5)  # a diagnostics period after the end, for the recording
-        alive = {name: g.procs[name][0].poll() for name in ("dynamics", "filter", "recorder", "controller")}
+        alive = {name: g.procs[name].poll() for name in ("dynamics", "filter", "recorder", "controller")}
         for name in ("recorder", "controller", "filter", "dynamics"):
             g.signal(name, signal.SIGINT)
         codes = {name: g.wait(name, 40) for name in ("recorder", "controller", "filter", "dynamics")}

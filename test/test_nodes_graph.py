@@ -360,7 +360,7 @@ def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_p
 
 
 def _node_graph(tmp_path: Path, env: dict, specs: dict):
-    from legfoot_ros.cli_replay import Graph
+    from legfoot_ros.runner import GraphRunner as Graph
     logs = tmp_path / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     return Graph(specs, env, logs), logs

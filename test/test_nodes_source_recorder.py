@@ -24,6 +24,7 @@ import yaml
 from legfoot_ros import wire
 from legfoot_ros.adapters.recording import RecordingWriter, read_recording
 from legfoot_ros.nodes import messages as mm
+from legfoot_ros.runner import GraphRunner
 from legfoot_ros.wire import CLOUD_POINT_DTYPE, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
 from support import CHIBA03, ros_domain
 
@@ -153,54 +154,44 @@ def _env() -> dict[str, str]:
 
 
 class Graph:
-    """Processes of one test, each in its own process group; ``close`` kills what is left."""
+    """The processes of one test, started and owned by the graph runner (``runner.GraphRunner``:
+    each in a session of its own, stdout and stderr in ``<tmp>/<name>.log``); ``close`` stops what
+    is left, as a run's end does."""
 
     def __init__(self, tmp: Path) -> None:
-        self.tmp, self.env, self.procs = tmp, _env(), {}
+        self.tmp, self.env = tmp, _env()
+        self.runner = GraphRunner({}, self.env, tmp, prog="test", timing=False)
+        self.procs = self.runner.procs
 
     def start(self, name: str, module: str, *, namespace: str | None = None, **params: object) -> subprocess.Popen:
-        args = [sys.executable, "-m", f"legfoot_ros.nodes.{module}", "--ros-args"]
-        if namespace is not None:
-            args += ["-r", f"__ns:={namespace}"]
-        for key, value in params.items():
-            args += ["-p", f"{key}:={json.dumps(value) if isinstance(value, (list, bool)) else value}"]
-        out = open(self.tmp / f"{name}.out", "w")
-        err = open(self.tmp / f"{name}.err", "w")
-        proc = subprocess.Popen(args, env=self.env, stdin=subprocess.DEVNULL, stdout=out, stderr=err,
-                                start_new_session=True)
-        self.procs[name] = (proc, out, err)
-        return proc
+        self.runner.add(name, module, params, namespace)
+        return self.runner.start(name)
+
+    def script(self, name: str, code: str, *args: str) -> subprocess.Popen:
+        """A Python script (``python -c code args...``) beside the nodes."""
+        return self.runner.spawn(name, [sys.executable, "-c", code, *args])
 
     def text(self, name: str) -> str:
-        return (self.tmp / f"{name}.out").read_text() + (self.tmp / f"{name}.err").read_text()
+        return (self.tmp / f"{name}.log").read_text()
 
     def wait(self, name: str, timeout: float) -> int:
-        proc = self.procs[name][0]
         try:
-            return proc.wait(timeout=timeout)
+            return self.procs[name].wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             pytest.fail(f"{name} did not end within {timeout} s:\n{self.text(name)}")
 
     def signal(self, name: str, sig: int) -> None:
-        os.killpg(self.procs[name][0].pid, sig)
+        os.killpg(self.procs[name].pid, sig)
 
     def wait_for_text(self, name: str, needle: str, timeout: float) -> None:
         deadline = time.monotonic() + timeout
         while needle not in self.text(name):
-            if time.monotonic() > deadline or self.procs[name][0].poll() is not None:
+            if time.monotonic() > deadline or self.procs[name].poll() is not None:
                 pytest.fail(f"{name}: no {needle!r} within {timeout} s:\n{self.text(name)}")
             time.sleep(0.05)
 
     def close(self) -> None:
-        for proc, out, err in self.procs.values():
-            if proc.poll() is None:
-                try:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                proc.wait(timeout=10)
-            out.close()
-            err.close()
+        self.runner.stop_all()
 
 
 def _mcap_counts(bag: Path) -> tuple[dict[str, int], dict[str, tuple[str, str, str]]]:
@@ -491,10 +482,7 @@ def test_the_recorder_ends_on_the_joint_states_the_dynamics_node_announced(tmp_p
     out = tmp_path / "rec"
     try:
         g.start("recorder", "recorder", out=out, announced_wait_s=1.0)
-        args = [sys.executable, "-c", ANNOUNCER, str(announced), str(sent)]
-        o, e = open(tmp_path / "announcer.out", "w"), open(tmp_path / "announcer.err", "w")
-        g.procs["announcer"] = (subprocess.Popen(args, env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e,
-                                                 start_new_session=True), o, e)
+        g.script("announcer", ANNOUNCER, str(announced), str(sent))
         g.wait_for_text("announcer", "sent", 60)
         t0 = time.monotonic()
         g.signal("recorder", signal.SIGINT)
@@ -524,10 +512,7 @@ def test_after_the_sources_end_the_recorder_waits_for_the_dynamics_nodes_announc
     out = tmp_path / "rec"
     try:
         g.start("recorder", "recorder", out=out, announced_wait_s=10.0)
-        args = [sys.executable, "-c", ANNOUNCER, "4", "4", "1.5"]
-        o, e = open(tmp_path / "announcer.out", "w"), open(tmp_path / "announcer.err", "w")
-        g.procs["announcer"] = (subprocess.Popen(args, env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e,
-                                                 start_new_session=True), o, e)
+        g.script("announcer", ANNOUNCER, "4", "4", "1.5")
         g.wait_for_text("announcer", "source done", 60)
         time.sleep(0.2)  # the recorder has the source's document
         g.signal("recorder", signal.SIGINT)
@@ -594,10 +579,7 @@ def test_a_recorder_killed_mid_run_leaves_a_recording_recover_finishes(tmp_path)
     stamps_file = tmp_path / "stamps.txt"
     try:
         g.start("recorder", "recorder", out=out, chunk_period_s=period)
-        args = [sys.executable, "-c", STREAMER, str(stamps_file), "-1", "0"]
-        o, e = open(tmp_path / "streamer.out", "w"), open(tmp_path / "streamer.err", "w")
-        g.procs["streamer"] = (subprocess.Popen(args, env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e,
-                                                start_new_session=True), o, e)
+        g.script("streamer", STREAMER, str(stamps_file), "-1", "0")
         g.wait_for_text("streamer", "streaming", 60)
         time.sleep(3.0)
         kill_ns = time.time_ns()
@@ -627,10 +609,7 @@ def test_the_recorder_counts_what_the_source_announced_and_it_missed(tmp_path, p
     topic = forceplate_topic(1, "wrench")
     try:
         g.start("recorder", "recorder", out=out, announced_wait_s=1.0)
-        args = [sys.executable, "-c", STREAMER, str(tmp_path / "stamps.txt"), str(published), str(announced)]
-        o, e = open(tmp_path / "streamer.out", "w"), open(tmp_path / "streamer.err", "w")
-        g.procs["streamer"] = (subprocess.Popen(args, env=g.env, stdin=subprocess.DEVNULL, stdout=o, stderr=e,
-                                                start_new_session=True), o, e)
+        g.script("streamer", STREAMER, str(tmp_path / "stamps.txt"), str(published), str(announced))
         g.wait_for_text("streamer", "sent", 60)
         g.signal("recorder", signal.SIGINT)
         assert g.wait("recorder", 30) == 0, g.text("recorder")
