@@ -190,7 +190,7 @@ def test_the_launchers_do_not_read_the_nodes_logs():
     """Readiness and the end of a run come through ROS (ready and done topics, graph API): the
     launchers hold no log-text polling: no text they would look for in a node's log ("ready",
     "matched", "done:"), no reading of a log file, no wait_ready/wait_matched of old."""
-    for name in ("cli_replay.py", "cli_live.py"):
+    for name in ("cli_replay.py", "cli_live.py", "runner.py"):
         path = ROOT / "legfoot_ros" / name
         source = path.read_text()
         for line, text in _string_literals(path):  # the phrases once looked for: ready, publisher matched: T, done:
