@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -27,7 +25,7 @@ def test_control_law_assists_push_off_within_limits():
     assert assist_torque(float("nan"), 20.0, 0.01, **kw) == pytest.approx(15.0)  # no kinetics: ramps down
 
 
-def test_controller_node_commands_from_best_effort_joint_states(monkeypatch):
+def test_controller_node_commands_from_best_effort_joint_states(monkeypatch, tmp_path):
     """A test publisher sends best-effort joint states with a known plantarflexion moment of 40 N·m,
     which is an effort of -40 N·m (effort in the sense of the dorsiflexion-positive angle, the ROS
     convention); the node (a separate process, localhost discovery) answers with the assisted
@@ -38,13 +36,12 @@ def test_controller_node_commands_from_best_effort_joint_states(monkeypatch):
     from legfoot_ros import wire
     from legfoot_ros.nodes import _qos
     from legfoot_ros.nodes import messages as mm
+    from legfoot_ros.runner import _start
 
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(ros_domain()))
     for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID"):
         monkeypatch.setenv(k, env[k])
-    proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.orthosis_controller", "--ros-args",
-                             "-p", "gain:=0.5", "-p", "max_rate_nm_s:=100000.0"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = _start("orthosis_controller", {"gain": 0.5, "max_rate_nm_s": 100000.0}, env, tmp_path / "controller.log")
     rclpy.init()
     try:
         node = rclpy.create_node("controller_test")
