@@ -1,0 +1,62 @@
+"""The graph runner's process handling without ROS: the stop order and the parameters' text."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from legfoot_ros.runner import GraphRunner, _param
+
+# a process that says when it got SIGINT (wall time, ns), lingers ``hold`` s as a node draining
+# its queues does, then says when it ended
+_SCRIPT = """
+import signal, sys, time
+name, hold, log = sys.argv[1], float(sys.argv[2]), sys.argv[3]
+def stop(*_):
+    with open(log, "a") as f:
+        f.write(f"{name} sigint {time.time_ns()}\\n")
+    time.sleep(hold)
+    with open(log, "a") as f:
+        f.write(f"{name} ended {time.time_ns()}\\n")
+    sys.exit(0)
+signal.signal(signal.SIGINT, stop)
+print("up", flush=True)
+while True:
+    time.sleep(0.01)
+"""
+
+
+def test_stop_all_stops_the_source_then_the_recorder_then_the_rest(tmp_path: Path) -> None:
+    """``stop_all`` sends SIGINT to the source first and waits for it, then to the recorder and
+    waits until it has ended (it closes its bag while the publishers still live), and only then
+    to the other nodes; every process ends and its pid is in logs/pids.json."""
+    events = tmp_path / "events.txt"
+    runner = GraphRunner({}, {}, tmp_path, prog="test", timing=False)
+    holds = {"dynamics": 0.0, "recorder": 0.5, "source": 0.2, "filter": 0.0}
+    procs = {name: runner.spawn(name, [sys.executable, "-c", _SCRIPT, name, str(hold), str(events)])
+             for name, hold in holds.items()}
+    deadline = time.monotonic() + 30
+    for name in holds:
+        while "up" not in (tmp_path / f"{name}.log").read_text():
+            assert time.monotonic() < deadline and procs[name].poll() is None, (tmp_path / f"{name}.log").read_text()
+            time.sleep(0.02)
+    assert json.loads((tmp_path / "pids.json").read_text()) == {n: p.pid for n, p in procs.items()}
+    runner.stop_all()
+    assert all(p.returncode == 0 for p in procs.values())
+    at = {}
+    for line in events.read_text().split("\n"):
+        if line:
+            name, what, ns = line.split()
+            at[name, what] = int(ns)
+    assert at["source", "ended"] < at["recorder", "sigint"]
+    assert at["recorder", "ended"] < min(at["dynamics", "sigint"], at["filter", "sigint"])
+
+
+def test_parameters_are_written_as_ros_takes_them() -> None:
+    """``-p name:=value`` text: booleans as true/false, lists as YAML flow sequences of strings
+    (JSON), paths and numbers as their text."""
+    assert _param(True) == "true" and _param(False) == "false"
+    assert _param(["/legfoot/markers", Path("/a b")]) == '["/legfoot/markers", "/a b"]'
+    assert _param(Path("/tmp/x.yaml")) == "/tmp/x.yaml" and _param(2) == "2" and _param(0.5) == "0.5"
