@@ -127,7 +127,7 @@ def cmd_live(args: argparse.Namespace) -> int:
 
 
 def _live(args: argparse.Namespace) -> int:
-    from legfoot_ros.cli import UsageError
+    from legfoot_ros.cli_types import UsageError
     from legfoot_ros.cli_replay import calibrate_legs, choose_plates, chosen_nodes, lag_text, prepare_run
     from legfoot_ros.graph import NodeSpec
     from legfoot_ros.runner import (NODE_ROLES, GraphRunner, RunConfig, StopSignals, collect_nodes, judge,

@@ -133,7 +133,7 @@ def chosen_nodes(requested: tuple[str, ...] | None, graph: list[str], prog: str,
         return tuple(graph)
     for name in requested:
         if name not in graph:
-            from legfoot_ros.cli import UsageError
+            from legfoot_ros.cli_types import UsageError
             reason = (why or {}).get(name, "not part of this graph")
             raise UsageError(f"{prog}: error: --nodes: {name}: {reason}")
     return tuple(n for n in graph if n in requested)
@@ -175,7 +175,7 @@ def choose_plates(requested: int | None, inventory, prog: str) -> int:
     if requested is None:
         return inventory.count
     if requested > inventory.count:
-        from legfoot_ros.cli import UsageError
+        from legfoot_ros.cli_types import UsageError
         raise UsageError(f"{prog}: error: --plates {requested}: {inventory.source} has {inventory.count} "
                          f"force plate{'s' if inventory.count != 1 else ''}")
     left = inventory.not_read(requested)
@@ -238,7 +238,7 @@ def calibrate_subject(args: argparse.Namespace, subject: Path) -> list:
     from legfoot_ros.adapters.marker_maps import load_marker_map
     from legfoot_ros.adapters.process_outputs import write_subject
     from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.cli_process import print_warnings
+    from legfoot_ros.cli_trial import print_warnings
     from legfoot_ros.pipeline import leg_calibration, select_side
 
     units = getattr(args, "marker_units", None)
@@ -410,7 +410,7 @@ def _replay_nodes(args: argparse.Namespace, subject: Path, plates: int, with_fil
 def cmd_replay(args: argparse.Namespace) -> int:
     refused = subject_overrides_error(args, "legfoot replay")
     if refused:
-        from legfoot_ros.cli import UsageError
+        from legfoot_ros.cli_types import UsageError
         raise UsageError(refused)
     if not args.rate > 0:
         raise LegfootError(f"--rate: expected a positive rate factor, got {args.rate}")
@@ -442,7 +442,7 @@ def _replay(args: argparse.Namespace) -> int:
                          {"filter": "--filter-in dynamics filters inside the dynamics node (no filter node)",
                           "recorder": "--no-recorder runs the graph without one"})
     if args.duration is not None and "source" in local:
-        from legfoot_ros.cli import UsageError
+        from legfoot_ros.cli_types import UsageError
         raise UsageError("legfoot replay: error: --duration: only for --nodes without source (with the source "
                          "here the run ends when it has played INPUT)")
     both = args.side == "both"
