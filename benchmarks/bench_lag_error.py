@@ -93,9 +93,9 @@ def resample_markers(trial, rate_hz: float):
 
 def chiba_trials(rates):
     """(label, offline ProcessResult, LegInputs) of the chiba trials at each rate."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import leg_inputs, process_trial
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
+    from legfoot_ros.core.pipeline import leg_inputs, process_trial
 
     mmap = load_marker_map("chiba_msfoot")
     out = []
@@ -115,10 +115,10 @@ def chiba_trials(rates):
 
 def synthetic_trials(rates, tmp: Path):
     """(label, ProcessResult, LegInputs) of ``legfoot synth --rate R`` read back from its TSV."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import leg_inputs, process_trial
-    from legfoot_ros.synth import write_sample
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
+    from legfoot_ros.core.pipeline import leg_inputs, process_trial
+    from legfoot_ros.files.synth import write_sample
 
     mmap = load_marker_map("legfoot_synthetic")
     out = []

@@ -67,7 +67,7 @@ def _marks(logs: Path, stage: str) -> np.ndarray:
 
 
 def run(rate_hz: int, seconds: float, lag_ms: float, work: Path, cpu_latency_us: int | None = None) -> dict:
-    from legfoot_ros.adapters.qtm_emulator import FIRST_FRAME_NUMBER, QtmEmulator
+    from legfoot_ros.qtm.emulator import FIRST_FRAME_NUMBER, QtmEmulator
     from legfoot_ros.nodes._timing import stage_latency
 
     cycles = max(3, math.ceil(seconds / 1.1))

@@ -84,7 +84,7 @@ def one_host(work: Path, subject: Path, rate: float, udp_only: bool) -> dict:
 
 def across(work: Path, subject: Path, rate: float, discovery: str) -> dict:
     from netns_lab import NetnsLab, split_replay
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     from legfoot_ros.nodes._timing import load_marks, stage_latency
     from legfoot_ros.wire import JOINT_STATES_TOPIC
 

@@ -25,10 +25,10 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from legfoot_ros.adapters.marker_maps import load_marker_map  # noqa: E402
-from legfoot_ros.adapters.process_outputs import write_results_csv, write_summary  # noqa: E402
-from legfoot_ros.adapters.readers import read_trial  # noqa: E402
-from legfoot_ros.pipeline import process_trial  # noqa: E402
+from legfoot_ros.files.marker_maps import load_marker_map  # noqa: E402
+from legfoot_ros.outputs.process_outputs import write_results_csv, write_summary  # noqa: E402
+from legfoot_ros.files.trials import read_trial  # noqa: E402
+from legfoot_ros.core.pipeline import process_trial  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 TRIALS = [
@@ -52,7 +52,7 @@ def run_once(rel: str, side: str, mmap: str, static: str | None, subject: dict, 
     write_results_csv(r, out / "results.csv")
     write_summary(r, out / "summary.json")
     t3 = time.perf_counter()
-    from legfoot_ros.adapters.process_recording import write_process_recording
+    from legfoot_ros.outputs.process_recording import write_process_recording
     write_process_recording(r, trial, out / "recording")
     t4 = time.perf_counter()
     return {"frames": len(r.time_s), "read_s": t1 - t0, "pipeline_s": t2 - t1, "write_s": t3 - t2,
@@ -84,8 +84,8 @@ def import_time() -> float:
     """Wall time (s) of a new process that imports what ``legfoot process`` loads and exits."""
     import subprocess
 
-    code = ("import legfoot_ros.cli_process, legfoot_ros.pipeline, legfoot_ros.adapters.process_outputs, "
-            "legfoot_ros.adapters.process_recording, legfoot_ros.adapters.process_report")
+    code = ("import legfoot_ros.cli.process, legfoot_ros.core.pipeline, legfoot_ros.outputs.process_outputs, "
+            "legfoot_ros.outputs.process_recording, legfoot_ros.outputs.process_report")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
     t0 = time.perf_counter()
@@ -97,14 +97,14 @@ def report_ms(out: Path, repeats: int) -> dict[str, float]:
     """Best in-process wall time (ms) of the report of the first trial, one leg (the spatiotemporal
     page and ``write_legs_report``: ``write_process_report``) and its report.html, per figure format, and
     strides.csv with cycles.csv."""
-    from legfoot_ros.adapters.process_report import write_process_report
+    from legfoot_ros.outputs.process_report import write_process_report
 
     rel, side, mmap, _, subject = TRIALS[0]
     trial = read_trial(DATA / rel)
     subj = {**trial.subject, **subject}
     r = process_trial(trial, load_marker_map(mmap), side, mass_kg=subj["mass_kg"], height_m=subj["height_m"])
-    from legfoot_ros.adapters.lab_files import write_lab_tables
-    from legfoot_ros.adapters.process_report import write_process_document
+    from legfoot_ros.outputs.lab_files import write_lab_tables
+    from legfoot_ros.outputs.process_report import write_process_document
 
     best = {}
     for fmt in ("svg", "png"):

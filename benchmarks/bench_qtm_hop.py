@@ -30,9 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from legfoot_ros.adapters.qtm_emulator import QtmEmulator
-from legfoot_ros.adapters.qtm_live import QtmLiveThread
-from legfoot_ros.adapters.readers import read_trial
+from legfoot_ros.qtm.emulator import QtmEmulator
+from legfoot_ros.qtm.client import QtmLiveThread
+from legfoot_ros.files.trials import read_trial
 
 ROOT = Path(__file__).resolve().parents[1]
 SYNTHETIC = ROOT / "bags" / "synthetic_walk.tsv"

@@ -148,7 +148,7 @@ def _subjects(work: Path) -> list[Path]:
     trial (its quiet stance frame): the trial has no static trial for ``live --static``."""
     import argparse
 
-    from legfoot_ros.cli_replay import calibrate_subject
+    from legfoot_ros.cli.replay import calibrate_subject
 
     out = []
     for side in ("right", "left"):

@@ -12,7 +12,7 @@ per plate, raw and filtered, 4 per plate); per leg (``--side both``: ``/legfoot/
 joint state, the segment poses and the joint reactions, either as the reactions cloud
 ``/legfoot/reactions`` (``--reactions cloud``, 1 message) or as five reaction wrenches
 (``per-joint``, what the dynamics node published before the cloud); the labels once and
-diagnostics at 1 Hz. Values come from the synthetic walk (``legfoot_ros.synth``, plates resampled to the frames,
+diagnostics at 1 Hz. Values come from the synthetic walk (``legfoot_ros.files.synth``, plates resampled to the frames,
 copied to ``--plates``), so the plates are loaded and unloaded as in a walk.
 
 Two ways, both with the rerun recording on (``--no-rrd``: off):
@@ -62,7 +62,7 @@ FLUSH_S = 0.5
 def frame_arrays(rate_hz: float, seconds: float, n_plates: int) -> dict[str, np.ndarray]:
     """Per frame: markers (F, 26, 3) m, plates (F, P, 9) (force N, COP m, free moment N·m),
     joint angles/velocities/efforts (F, 7), segment poses (F, 6, 7), reactions (F, 5, 6)."""
-    from legfoot_ros.synth import synthetic_trial
+    from legfoot_ros.files.synth import synthetic_trial
 
     trial = synthetic_trial(cycles=3, rate_hz=rate_hz, plate_rate_hz=1000.0, seed=0)
     n_src = len(trial.markers.time_s)

@@ -5,7 +5,7 @@ messages since the plates are one cloud per sample and the joint reactions one c
 
 Run:  .venv/bin/python benchmarks/bench_recording.py [--json] [--repeats N]
 
-``batched`` is ``adapters.process_recording.write_process_recording`` (each topic one call:
+``batched`` is ``outputs.process_recording.write_process_recording`` (each topic one call:
 numpy CDR, one block of MCAP records); ``per_message`` writes every message with
 ``write_markers``, ``write_plates``, ``write_reactions``, ... as ``write_process_recording`` did before the batched
 writers. Both recordings are checked to hold the same messages (CDR bytes and log times per
@@ -29,14 +29,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from legfoot_ros.adapters.marker_maps import load_marker_map  # noqa: E402
-from legfoot_ros.adapters.process_recording import (_ns, _ns_array, joint_points, segment_poses,  # noqa: E402
+from legfoot_ros.files.marker_maps import load_marker_map  # noqa: E402
+from legfoot_ros.outputs.process_recording import (_ns, _ns_array, joint_points, segment_poses,  # noqa: E402
                                                     write_process_recording)
-from legfoot_ros.adapters.readers import read_trial  # noqa: E402
-from legfoot_ros.adapters.recording import RecordingWriter, plate_rows  # noqa: E402
+from legfoot_ros.files.trials import read_trial  # noqa: E402
+from legfoot_ros.recordings.recording import RecordingWriter, plate_rows  # noqa: E402
 from legfoot_ros.core.conventions import DOF_NAMES, joint_effort  # noqa: E402
 from legfoot_ros.core.protocol import PROTOCOL_MARKERS  # noqa: E402
-from legfoot_ros.pipeline import ProcessResult, process_trial  # noqa: E402
+from legfoot_ros.core.pipeline import ProcessResult, process_trial  # noqa: E402
 from legfoot_ros.wire import LAB_FRAME, MARKERS_FILTERED_TOPIC, SUMMARY_TOPIC, reaction_rows  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"

@@ -24,10 +24,10 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
 
-    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.files.marker_maps import load_marker_map
     from legfoot_ros.core import guards
     from legfoot_ros.core.protocol import PROTOCOL_MARKERS, apply_marker_map
-    from legfoot_ros.synth import synthetic_static
+    from legfoot_ros.files.synth import synthetic_static
 
     st = synthetic_static()
     pm = apply_marker_map(st.markers, load_marker_map("legfoot_synthetic"), "right", static=st.markers)

@@ -10,7 +10,7 @@ duration (``--duration``). Every ``--every`` seconds each node's resident memory
 from ``DIR/logs/pids.json``) is sampled. Printed at the end:
 
 * frames the emulator sent, the source published, joint states recorded, and the losses by cause
-  (``legfoot_ros.losses``: the same rule as the live command's last lines and exit status);
+  (``legfoot_ros.run.losses``: the same rule as the live command's last lines and exit status);
 * node restarts by the launcher;
 * per node: RSS once streaming (after the first tenth), at the end, and the slope over the second
   half in MB per hour (a bounded node shows ~0; a per-frame leak a steady slope); the samples
@@ -54,8 +54,8 @@ def slope_mb_per_h(rows: list[tuple[float, float]]) -> tuple[float, float, float
 
 
 def run(*, rate_hz: int, minutes: float, every_s: float, filter_in: str, work: Path) -> dict:
-    from legfoot_ros.adapters.qtm_emulator import QtmEmulator
-    from legfoot_ros.losses import graph_losses, input_faults_of
+    from legfoot_ros.qtm.emulator import QtmEmulator
+    from legfoot_ros.run.losses import graph_losses, input_faults_of
 
     trial = work / f"synth_{rate_hz}"
     if not (trial / "synthetic_walk.tsv").exists():

@@ -43,9 +43,9 @@ TRIAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "chiba_
 
 def real_trial():
     """(offline ProcessResult, LegInputs) of the trial."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import leg_inputs, process_trial
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
+    from legfoot_ros.core.pipeline import leg_inputs, process_trial
 
     trial = read_trial(TRIAL)
     mmap = load_marker_map("chiba_msfoot")

@@ -1,6 +1,6 @@
 """``ros2 launch legfoot_ros legfoot.launch.py input:=TRIAL subject:=subject.yaml markers:=MAP``:
 the graph of ``legfoot replay`` (marker source, filter, dynamics, recorder) for users with a full
-ROS 2 install. The nodes and their parameters come from ``legfoot_ros.graph.replay_nodes``, the
+ROS 2 install. The nodes and their parameters come from ``legfoot_ros.run.graph.replay_nodes``, the
 same definitions the package's own launcher uses, so both start the same graph.
 
 Arguments: ``input`` (a recording, C3D, TSV or TRC), ``subject`` (``legfoot calibrate``'s
@@ -19,7 +19,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from legfoot_ros.graph import replay_nodes
+from legfoot_ros.run.graph import replay_nodes
 
 ARGUMENTS = {
     "input": ("", "the trial or recording to replay"),

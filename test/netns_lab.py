@@ -156,8 +156,8 @@ LAUNCH = "import sys; from legfoot_ros.cli import main; sys.exit(main(sys.argv[1
 
 EMULATE = """
 import sys, time
-from legfoot_ros.adapters.qtm_emulator import QtmEmulator
-from legfoot_ros.adapters.readers import read_trial
+from legfoot_ros.qtm.emulator import QtmEmulator
+from legfoot_ros.files.trials import read_trial
 emu = QtmEmulator(read_trial(sys.argv[1]), host="127.0.0.1", port=int(sys.argv[2]), rate_scale=float(sys.argv[3]))
 emu.start()
 print("listening", flush=True)

@@ -30,7 +30,7 @@ pytestmark = pytest.mark.skipif(not TRIAL.is_file(), reason=f"shared trial {TRIA
 
 def _subject(tmp: Path, side: str) -> Path:
     """The leg's subject file as ``legfoot replay`` makes it without --static (``calibrate_subject``)."""
-    from legfoot_ros.cli_replay import calibrate_subject
+    from legfoot_ros.cli.replay import calibrate_subject
 
     path = tmp / f"subject_{side}.yaml"
     args = argparse.Namespace(static=None, input=TRIAL, markers="chiba_msfoot", side=side, mass_kg=None,
@@ -52,7 +52,7 @@ def _offline(tmp: Path, side: str) -> tuple[np.ndarray, float]:
 
 def _moments(recording: Path, topic: str, rate: float, n: int) -> np.ndarray:
     """Winter moments (n, 7) by frame index from the joint states of ``topic`` (-effort)."""
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
 
     js = read_recording(recording, topics=[topic])[topic]
     st = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in js], dtype=np.int64)
@@ -63,7 +63,7 @@ def _moments(recording: Path, topic: str, rate: float, n: int) -> np.ndarray:
 
 
 def test_two_dynamics_nodes_one_per_leg_each_give_their_legs_moments(tmp_path):
-    from legfoot_ros.adapters.plate_inventory import input_plates
+    from legfoot_ros.files.plate_inventory import input_plates
 
     plates = input_plates(TRIAL).count
     subjects = {side: _subject(tmp_path, side) for side in ("right", "left")}
@@ -117,7 +117,7 @@ def test_replay_side_both_runs_a_dynamics_node_per_leg(tmp_path, monkeypatch, ca
     dynamics node in /legfoot/<side>; every frame of both legs in the recording under
     /legfoot/right/... and /legfoot/left/..., nothing missing, each leg's line in the console,
     the summary's ``legs``; with --subject (one leg's model) it is refused."""
-    from legfoot_ros.adapters.recording import recording_summary
+    from legfoot_ros.recordings.recording import recording_summary
     from legfoot_ros.cli import main
 
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

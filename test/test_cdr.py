@@ -1,4 +1,4 @@
-"""The one CDR codec (``legfoot_ros.cdr``) against two independent references: rosbags'
+"""The one CDR codec (``legfoot_ros.wire.cdr``) against two independent references: rosbags'
 serializer (``typestore.serialize_cdr``, which zeroes padding: the bytes must be equal) and
 rclpy's (``rclpy.serialization``, which leaves padding bytes unset: its deserializer must read
 our bytes as the message the rclpy builders of ``nodes.messages`` make of the same values, and
@@ -18,7 +18,8 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_typestore
 
-from legfoot_ros import cdr, wire
+from legfoot_ros.wire import cdr
+from legfoot_ros import wire
 from legfoot_ros.core.conventions import DOF_NAMES
 from legfoot_ros.nodes import messages as mm
 
@@ -470,6 +471,6 @@ def test_the_codec_imports_without_ros():
     rosbags or the message packages."""
     import subprocess
     import sys
-    code = ("import sys; import legfoot_ros.cdr; bad = [m for m in ('rclpy', 'rosbags', 'sensor_msgs', 'std_msgs') "
+    code = ("import sys; import legfoot_ros.wire.cdr; bad = [m for m in ('rclpy', 'rosbags', 'sensor_msgs', 'std_msgs') "
             "if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)")
     assert subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0

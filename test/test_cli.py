@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 
 from legfoot_ros import __version__
-from legfoot_ros.cli import SIDES, main
+from legfoot_ros.cli import main
+from legfoot_ros.cli.commands import SIDES
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -189,7 +190,7 @@ def test_demo_results_csv_columns_and_rows(demo_dir):
         rows = list(csv.DictReader(f))
     assert len(rows) == summary["frames"] == int(round(2 * 1.1 * 100)) + 1
     cols = set(rows[0])
-    from legfoot_ros.adapters.process_outputs import results_columns
+    from legfoot_ros.outputs.process_outputs import results_columns
     assert list(rows[0]) == results_columns()  # the columns of legfoot process, in its order
     want = {"time_s", "gait_phase_pct", "loaded_body", "constraint_residual"}
     for dof in DOFS:
@@ -260,7 +261,7 @@ def test_the_graph_demo_replaces_only_its_own_recording(tmp_path, capsys, monkey
     from mcap.writer import Writer
 
     import legfoot_ros.cli as cli
-    from legfoot_ros.adapters.recording import RecordingWriter, written_by_legfoot
+    from legfoot_ros.recordings.recording import RecordingWriter, written_by_legfoot
 
     replays: list[list[str]] = []
     real = cli.main
@@ -408,7 +409,7 @@ def test_the_lag_options_state_the_core_default_and_refuse_both_lags(capsys, tmp
     into the help without loading the compiled core), and a lag in frames and in ms together is a
     usage error naming both flags."""
     from legfoot_ros.cli import main
-    from legfoot_ros.cli_replay import DEFAULT_LAG_HELP
+    from legfoot_ros.cli.replay import DEFAULT_LAG_HELP
     from legfoot_ros.core.leg import DEFAULT_LAG_MS
 
     assert float(DEFAULT_LAG_HELP) == DEFAULT_LAG_MS

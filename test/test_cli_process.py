@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import svg_texts
 
-from legfoot_ros.adapters.process_outputs import results_columns
+from legfoot_ros.outputs.process_outputs import results_columns
 from legfoot_ros.cli import main
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -53,7 +53,7 @@ def test_process_writes_results_summary_recording_and_report(tmp_path, capsys):
     for row in rows:
         if row["kinetics"] == "0":
             assert row["talocrural_flexion_moment_nm"] == ""
-    from legfoot_ros.adapters.recording import FORCEPLATES_TOPIC, REACTIONS_TOPIC, read_recording
+    from legfoot_ros.recordings.recording import FORCEPLATES_TOPIC, REACTIONS_TOPIC, read_recording
     rec = read_recording(out / "recording")
     assert len(rec["/legfoot/markers"]) == 552
     assert len(rec["/legfoot/joint_states"]) == len(rec[REACTIONS_TOPIC]) == doc["frames_with_kinetics"]
@@ -418,7 +418,7 @@ def test_process_replaces_only_the_recordings_it_wrote(tmp_path, capsys):
     assert len(err) == 1 and str(rec) in err[0] and "--overwrite" in err[0] and "another tool" in err[0]
     assert {p.name: p.read_bytes() for p in rec.iterdir()} == before
     assert _process(out, "--overwrite") == 0
-    from legfoot_ros.adapters.recording import written_by_legfoot
+    from legfoot_ros.recordings.recording import written_by_legfoot
     assert written_by_legfoot(rec)
     (rec / "notes.txt").write_text("mine")
     assert _process(out, "--overwrite") == 2

@@ -419,13 +419,13 @@ MAP = {"M1": "HLX", "M2": "TOE", "M3": "DMT1", "M4": "DMT5", "M5": "NAV", "M6": 
 
 @lru_cache(maxsize=None)
 def chiba_trial(name: str):
-    """(time_s, feet, plates, events) of a chiba trial: through ``adapters.read_trial`` when the
+    """(time_s, feet, plates, events) of a chiba trial: through ``files.read_trial`` when the
     adapters are importable, else a minimal ezc3d reader (plates as ezc3d computes them)."""
     path = CHIBA / f"{name}.c3d"
     if not path.exists():
         pytest.skip(f"shared data not found: {path}")
     try:
-        from legfoot_ros.adapters.readers import read_trial
+        from legfoot_ros.files.trials import read_trial
     except ImportError:
         read_trial = None
     if read_trial is not None:
@@ -763,8 +763,8 @@ def rehazenter_trial():
     if not path.exists():
         pytest.skip(f"shared data not found: {path}")
     try:
-        from legfoot_ros.adapters.marker_maps import load_marker_map
-        from legfoot_ros.adapters.readers import read_trial
+        from legfoot_ros.files.marker_maps import load_marker_map
+        from legfoot_ros.files.trials import read_trial
     except ImportError:
         pytest.skip("adapters not importable")
     from legfoot_ros.core.protocol import apply_marker_map

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from legfoot_ros.adapters.marker_maps import load_marker_map
-from legfoot_ros.adapters.readers import read_trial
+from legfoot_ros.files.marker_maps import load_marker_map
+from legfoot_ros.files.trials import read_trial
 from legfoot_ros.core import guards
 from legfoot_ros.core.calibration import calibrate
 from legfoot_ros.core.event_checks import DOUBT_CODES, DROP_CODES, STRIDE_CODES
@@ -23,8 +23,8 @@ from legfoot_ros.core.guards import (FOOT_TO_HEIGHT_BOUNDS, LEG_TO_HEIGHT_BOUNDS
                                      check_static, detect_side, rigid_frame_departures, rigid_reference,
                                      rigid_segment_faults, segment_lengths, static_motion)
 from legfoot_ros.core.protocol import PROTOCOL_MARKERS, MarkerMap, ProtocolMarkers, apply_marker_map
-from legfoot_ros.pipeline import leg_calibration
-from legfoot_ros.synth import synthetic_static
+from legfoot_ros.core.pipeline import leg_calibration
+from legfoot_ros.files.synth import synthetic_static
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 CHIBA = DATA / "chiba_msfoot"

@@ -19,9 +19,9 @@ pytestmark = needs(CHIBA03)
 def offline():
     """``legfoot process`` of chiba a03 (right leg) and the raw per-frame inputs a stream gets:
     both legs' mapped markers and every plate box-averaged to the frames."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import leg_inputs, process_trial
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
+    from legfoot_ros.core.pipeline import leg_inputs, process_trial
 
     trial = read_trial(CHIBA03)
     mmap = load_marker_map("chiba_msfoot")
@@ -359,9 +359,9 @@ def test_a_long_lag_stream_gives_the_whole_trial_moments_on_every_shared_trial(p
     static trial): every DOF's moment within 0.1 % RMS of its whole-trial peak over the plate
     stance, and the same frames carry kinetics (within 2 %). The same through the separate node
     processes, once: test_paths_agree."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import leg_inputs, process_trial
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
+    from legfoot_ros.core.pipeline import leg_inputs, process_trial
 
     trial, mmap = read_trial(path), load_marker_map(markers)
     static = None if static_path is None else read_trial(static_path)

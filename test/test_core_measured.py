@@ -8,8 +8,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from legfoot_ros.adapters.marker_maps import load_marker_map
-from legfoot_ros.adapters.readers import read_trial
+from legfoot_ros.files.marker_maps import load_marker_map
+from legfoot_ros.files.trials import read_trial
 from legfoot_ros.core.calibration import BODY_FRAME
 from legfoot_ros.core.conventions import DOF_NAMES
 from legfoot_ros.core.measured import (DOF_BODIES, MIN_ANGLE_RANGE_DEG, ONE_MARKER_FRAME, RANGE_BELOW_FLOOR,

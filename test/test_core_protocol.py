@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import rotation
-from legfoot_ros.adapters.marker_maps import load_marker_map, shipped_marker_maps
+from legfoot_ros.files.marker_maps import load_marker_map, shipped_marker_maps
 from legfoot_ros.core import DOF_NAMES, LegFootModel
 from legfoot_ros.core.calibration import CalibrationError, calibrate
 from legfoot_ros.core.filters import zero_phase

@@ -29,9 +29,9 @@ STAGES = [("fixed_lag", 10), ("causal", 0)]
 
 @pytest.fixture(scope="module")
 def trial():
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import leg_calibration, leg_inputs
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
+    from legfoot_ros.core.pipeline import leg_calibration, leg_inputs
 
     t = read_trial(CHIBA03)
     mmap = load_marker_map("chiba_msfoot")

@@ -21,9 +21,9 @@ RATE = 100.0
 def walk():
     """The synthetic walk at 100 Hz (3 gait cycles, 0.3 mm marker noise, short gaps): its offline
     result (``pipeline.process_trial``, zero phase) and the stream's inputs."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.pipeline import leg_inputs, process_trial
-    from legfoot_ros.synth import synthetic_static, synthetic_trial
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.core.pipeline import leg_inputs, process_trial
+    from legfoot_ros.files.synth import synthetic_static, synthetic_trial
 
     trial, static = synthetic_trial(rate_hz=RATE), synthetic_static(rate_hz=RATE)
     mmap = load_marker_map("legfoot_synthetic")

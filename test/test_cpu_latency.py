@@ -1,4 +1,4 @@
-"""Holding the CPUs' wake-up latency (``adapters.cpu_latency``, ``--cpu-latency-us``): the
+"""Holding the CPUs' wake-up latency (``run.cpu_latency``, ``--cpu-latency-us``): the
 request is written as the kernel's PM QoS interface expects (one native int32, µs), held while
 the file is open and withdrawn on release; a device that is missing or cannot be written is a
 named error before any node starts; on a kernel where this process may write the real device,
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from legfoot_ros.adapters import cpu_latency
-from legfoot_ros.adapters.cpu_latency import CpuLatencyError, CpuLatencyHold, current_bound_us
+from legfoot_ros.run import cpu_latency
+from legfoot_ros.run.cpu_latency import CpuLatencyError, CpuLatencyHold, current_bound_us
 
 ROOT = Path(__file__).resolve().parents[1]
 

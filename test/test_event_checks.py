@@ -204,9 +204,9 @@ def test_nothing_real_is_excluded_on_the_shared_trials(case):
     """On every shared trial as recorded, whatever the events' source (plates, kinematics, the
     file's own), no event is dropped or doubtful and no stride excluded: the checked strides are
     exactly those the chosen events make."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import ProcessOptions, trial_events
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
+    from legfoot_ros.core.pipeline import ProcessOptions, trial_events
 
     path, mmap, static, mode = SHARED[case]
     te = trial_events(read_trial(path), load_marker_map(mmap), static=read_trial(static) if static else None,
@@ -257,11 +257,11 @@ def test_a_trial_cut_so_its_last_swing_ends_in_a_false_trough(monkeypatch):
     ``event_off_ground``, its warning naming the heel's height and speed; no included left
     stride ends after the left foot's last toe-off (a stride cannot end while the foot is in
     the air), and the left stride-time mean is that of the real strides only."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.process_spatiotemporal import spatiotemporal_of
-    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.outputs.process_spatiotemporal import spatiotemporal_of
+    from legfoot_ros.files.trials import read_trial
     from legfoot_ros.core import events as events_mod
-    from legfoot_ros.pipeline import process_trial
+    from legfoot_ros.core.pipeline import process_trial
 
     trial = _cut(read_trial(CHIBA / "walkNorm_NP1023a03.c3d"), CUT_S)
     heel = trial.markers.trajectory("LHEE")
@@ -324,10 +324,10 @@ def test_plate_events_are_the_unfiltered_crossings_within_a_camera_frame_of_the_
     that lag is removed, within one camera frame (150 Hz). Measured (ours - file, frames, lag
     removed; a03/a04/a16): IC -0.24/-0.81/-1.00, TO +0.39/+0.07/+0.30. The 20 N threshold of
     before put TO 1.2-1.3 frames early on a04 and a16 (raw -4.2/-4.3 frames, 28-29 ms)."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
     from legfoot_ros.core.events import PLATE_EVENT_THRESHOLD_N
-    from legfoot_ros.pipeline import ProcessOptions, trial_events
+    from legfoot_ros.core.pipeline import ProcessOptions, trial_events
 
     trial = read_trial(CHIBA / name)
     frame = 1.0 / trial.markers.rate_hz

@@ -5,7 +5,7 @@ with the opensim package and with a parser of the storage format written here, a
 with results.csv: every exported value equals the csv's within its printed precision (6
 significant digits, plus float32 rounding in a C3D), NaN / invalid / no row where the csv is
 empty, and the original markers, analogs and parameters of the input file unchanged. The
-label -> csv column table below is written out here, independently of ``adapters.exports``.
+label -> csv column table below is written out here, independently of ``outputs.exports``.
 """
 
 from __future__ import annotations
@@ -232,7 +232,7 @@ def test_c3d_keeps_the_original_points_analogs_and_parameters(both):
     assert set(p_new) - set(p_old) == {"EZC3D", "ROTATION"}
     assert set(p_new["POINT"]) - set(p_old["POINT"]) == {"UNITS2"}
 
-    from legfoot_ros.adapters.c3d import read_c3d
+    from legfoot_ros.files.c3d import read_c3d
     a, b = read_c3d(CHIBA03), read_c3d(both / "walkNorm_NP1023a03_legfoot.c3d")
     assert a.markers.labels == b.markers.labels
     assert np.array_equal(a.markers.positions_m, b.markers.positions_m, equal_nan=True)
@@ -267,7 +267,7 @@ def test_the_c3d_event_group_holds_the_detected_events(both):
     assert [int(v) for v in e1["ICON_IDS"]["value"][n0:]] == [1 if lab == "Foot Strike" else 2 for _, lab, _ in got]
     assert all(d.startswith("legfoot_ros: ") for d in e1["DESCRIPTIONS"]["value"][n0:])
 
-    from legfoot_ros.adapters.c3d import read_c3d
+    from legfoot_ros.files.c3d import read_c3d
     read = [(e.context, e.label, e.time_s) for e in read_c3d(path).events if e.label in ("Foot Strike", "Foot Off")]
     for (c, lab, t) in expected:
         assert any(rc == c and rl == lab and abs(rt - (t - start)) < 1e-5 for rc, rl, rt in read), (c, lab, t)
@@ -278,8 +278,8 @@ def test_a_c3d_without_an_event_group_gets_one(tmp_path):
     reads back (USED 2, the labels, contexts, Nexus's icons and the times in (minutes, seconds)),
     and the package's reader gives the events at their times."""
     ezc3d = pytest.importorskip("ezc3d")
-    from legfoot_ros.adapters.c3d import read_c3d
-    from legfoot_ros.adapters.exports import add_events
+    from legfoot_ros.files.c3d import read_c3d
+    from legfoot_ros.outputs.exports import add_events
     from legfoot_ros.core.events import GaitEvent
 
     static = DATA / "rehazenter_2014001" / "2014001_ST.c3d"

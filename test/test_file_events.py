@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import yaml
 
-from legfoot_ros.adapters.marker_maps import load_marker_map
-from legfoot_ros.adapters.readers import read_trial
+from legfoot_ros.files.marker_maps import load_marker_map
+from legfoot_ros.files.trials import read_trial
 from legfoot_ros.core.events import IC, TO, GaitEvent, kinematic_events, plate_events, strides
 from legfoot_ros.core.file_events import (
     DEFAULT_EVENT_LABELS,
@@ -33,7 +33,7 @@ from legfoot_ros.core.forceplates import FootLoad
 from legfoot_ros.core.guards import WARNING_CODES
 from legfoot_ros.core.protocol import MarkerMapError
 from legfoot_ros.core.trial import TrialEvent
-from legfoot_ros.pipeline import ProcessOptions, ProcessResult, process_trial
+from legfoot_ros.core.pipeline import ProcessOptions, ProcessResult, process_trial
 from test_core_forceplates import walk
 from support import DATA
 
@@ -317,7 +317,7 @@ def test_rehazenter_file_and_auto_use_the_file_events():
     rehazenter trial with the file's own events (source 'file', its labels), the stride from the
     file's 1.33 to 3.81 s foot strikes with the file's 2.98 s foot off; the gait-phase axis of
     results.csv follows them (0 % at 1.33 s)."""
-    from legfoot_ros.adapters.process_outputs import gait_phase_pct
+    from legfoot_ros.outputs.process_outputs import gait_phase_pct
     tev = read_trial(REHA_TRIAL).events
     for mode in ("file", "auto"):
         r = reha(events=mode)

@@ -122,11 +122,11 @@ def test_a_label_swap_mid_trial_withholds_those_frames_kinetics(stage):
     gives them no kinetics, and its warnings say how many; the same trial unswapped has no such
     frame. The same in every filter stage: the whole trial (process) and the streams (replay,
     live)."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
     from legfoot_ros.core.leg import QUALITY_RIGID_FAULT, LegProcessor
     from legfoot_ros.core.protocol import PROTOCOL_MARKERS
-    from legfoot_ros.pipeline import leg_calibration, leg_inputs
+    from legfoot_ros.core.pipeline import leg_calibration, leg_inputs
 
     trial = read_trial(A03)
     mmap = load_marker_map("chiba_msfoot")
@@ -164,10 +164,10 @@ def test_replay_refuses_the_wrong_side_before_any_node_starts(tmp_path, legfoot)
     assert code == 2 and "markers are on a left leg" in err and "Traceback" not in err
     assert not (tmp_path / "r1" / "logs" / "dynamics.log").exists()
     subject = tmp_path / "subject.yaml"
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.process_outputs import write_subject
-    from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import leg_calibration
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.outputs.process_outputs import write_subject
+    from legfoot_ros.files.trials import read_trial
+    from legfoot_ros.core.pipeline import leg_calibration
     cal = leg_calibration(read_trial(A03), load_marker_map("chiba_msfoot"), "right", mass_kg=57.0, height_m=1.555)
     write_subject(cal, cal.reference_markers_m, marker_map="chiba_msfoot", static=False, path=subject)
     code, _, err = legfoot("replay", str(A03), "--markers", str(swapped), "--subject", str(subject),

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from legfoot_ros import kernel_cache
+from legfoot_ros.cli import kernel_cache
 from legfoot_ros.core.kernels import cache
 from legfoot_ros.cli import main
 
@@ -104,7 +104,7 @@ def test_a_second_compile_does_nothing_and_a_change_is_noticed(package_copy, mon
     other = where / "rows.cpython-312.pyc"
     for p in (*cached, other):
         p.write_bytes(b"x")
-    (root / "warm_up.py").write_text((root / "warm_up.py").read_text() + "\n# changed\n")
+    (root / "core/warm_up.py").write_text((root / "core/warm_up.py").read_text() + "\n# changed\n")
     assert cache.state() == "workload"
     report = kernel_cache.compile_kernels()
     assert len(runs) == 2 and report.removed == 0 and all(p.exists() for p in cached)

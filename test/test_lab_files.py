@@ -226,7 +226,7 @@ def test_report_html_inlines_png_and_pdf_pages_as_data(tmp_path):
     import base64
     import re
 
-    from legfoot_ros.adapters.report_document import write_report_html
+    from legfoot_ros.outputs.report_document import write_report_html
 
     png = tmp_path / "report" / "angles.png"
     pdf = tmp_path / "report" / "grf.pdf"

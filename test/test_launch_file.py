@@ -1,5 +1,5 @@
 """``launch/legfoot.launch.py`` starts the graph of ``legfoot replay``: its nodes and parameters
-come from ``legfoot_ros.graph.replay_nodes``, which the package's launcher uses too. ``launch``
+come from ``legfoot_ros.run.graph.replay_nodes``, which the package's launcher uses too. ``launch``
 and ``launch_ros`` are not on PyPI, so the test stands in for them with small recording classes
 and checks what the file asks ``launch_ros`` to start."""
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from legfoot_ros.cli_replay import _replay_nodes, graph_specs
+from legfoot_ros.cli.replay import _replay_nodes, graph_specs
 
 REPO = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = REPO / "launch" / "legfoot.launch.py"
@@ -121,7 +121,7 @@ def test_the_recorder_replaces_an_earlier_recording_only_with_overwrite(launch_f
 
 
 def test_a_bad_argument_is_named(launch_file):
-    from legfoot_ros.graph import GraphError
+    from legfoot_ros.run.graph import GraphError
 
     with pytest.raises(GraphError, match="filter_mode"):
         _launched(launch_file, {"input": "t.c3d", "subject": "s.yaml", "markers": "m", "filter_mode": "fast"})

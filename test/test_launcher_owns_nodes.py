@@ -97,7 +97,7 @@ def started():
 
 
 def _joint_states(out: Path) -> int:
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     return len(read_recording(out / "recording", topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC])
 
 
@@ -138,7 +138,7 @@ def test_a_run_refuses_to_start_beside_the_nodes_of_another(tmp_path):
     """A filter node of another run alive on the domain (in the graph's namespace; this run's graph
     has none: the dynamics node filters): the replay refuses before its source plays, naming the
     node, the domain and what to do (exit 1)."""
-    from legfoot_ros.runner import _start
+    from legfoot_ros.run.runner import _start
 
     env = _env()
     other = _start("filter", {"plates": 2}, env, tmp_path / "other.log", namespace=wire.NAMESPACE)

@@ -24,8 +24,8 @@ import pytest
 pytest.importorskip("qtm_rt")
 
 from legfoot_ros import wire  # noqa: E402
-from legfoot_ros.adapters.qtm_emulator import QtmEmulator  # noqa: E402
-from legfoot_ros.adapters.readers import read_trial  # noqa: E402
+from legfoot_ros.qtm.emulator import QtmEmulator  # noqa: E402
+from legfoot_ros.files.trials import read_trial  # noqa: E402
 from support import ros_domain
 
 pytestmark = pytest.mark.graph
@@ -65,7 +65,7 @@ def _stamps(msgs) -> np.ndarray:
 def _moments(recording: Path, rate_hz: float, n: int) -> np.ndarray:
     """Joint moments (n, 7) by frame index from the joint states' stamps (NaN: no frame): -effort
     (the effort is in the sense of the joint's position, the moment in Winter's)."""
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     js = read_recording(recording, topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC]
     st = _stamps(js)
     k = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
@@ -148,7 +148,7 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     adapter test shows); differentiated twice at 100 Hz the marker rounding gives ~0.01 m/s²,
     far below 1e-3 of the moments. The box-averaged plate wrench is computed from the live
     samples as from the file's."""
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     from legfoot_ros.cli import main
 
     if which == "real":
@@ -204,7 +204,7 @@ def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames
     show (and the frames published plus skipped are the file's frames); the last /diagnostics of
     the source reports the reconnect and the same count; the graph stays alive and every frame
     after the gap gets a joint state."""
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     from legfoot_ros.nodes import messages as mm
 
     n = len(trial.markers.time_s)
@@ -252,8 +252,8 @@ def test_duplicate_stray_and_stepped_back_timestamp_are_classified_and_stamps_ne
     period per frame number (stamp_rebases 1, no restart); the filter and the dynamics node get
     every published frame; the counts are in the source's summary, its last /diagnostics and
     the console's last lines."""
-    from legfoot_ros.adapters.qtm_emulator import FrameFault
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.qtm.emulator import FrameFault
+    from legfoot_ros.recordings.recording import read_recording
     from legfoot_ros.nodes import messages as mm
 
     n = len(trial.markers.time_s)
@@ -341,7 +341,7 @@ def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp
     fit, at level ERROR), stays alive, and when QTM restarts again with the original labels it
     publishes again, its stamps still increasing (the origin advances over each restart); every
     published frame gets a joint state."""
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     from legfoot_ros.nodes import messages as mm
 
     emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
@@ -385,7 +385,7 @@ def test_label_mapper_equals_the_marker_map_frame_by_frame():
     the whole trial, frame by frame, occluded markers included: renamed labels and static
     clusters (the bundled sample with its static trial) and combinations (rehazenter's navicular
     and cuboid from other markers, shared real trial)."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.files.marker_maps import load_marker_map
     from legfoot_ros.core.protocol import PROTOCOL_MARKERS, apply_marker_map
     from legfoot_ros.nodes.qtm_source import LabelMapper
 
@@ -411,8 +411,8 @@ def test_plates_are_asked_of_qtm_and_the_live_source_says_what_it_streams(tmp_pa
     give --plates). The live source started for 1 plate says so on its ready topic, then, once
     connected, QTM's own count (2, ``plates_from`` qtm), and the launcher's check warns on
     stderr that plate 2 is not read."""
-    from legfoot_ros.cli_live import qtm_plates
-    from legfoot_ros.runner import source_plates_check
+    from legfoot_ros.cli.live import qtm_plates
+    from legfoot_ros.run.runner import source_plates_check
     from legfoot_ros.core.errors import LegfootError
     from legfoot_ros.nodes._watch import GraphWatch
 
@@ -460,7 +460,7 @@ def test_live_side_both_streams_a_dynamics_node_per_leg(tmp_path):
     emulator, each leg calibrated from the static trial and its own dynamics node in
     /legfoot/<side>: every frame out of both, none missing, both legs' joint states recorded
     under /legfoot/right/ and /legfoot/left/."""
-    from legfoot_ros.adapters.recording import recording_summary
+    from legfoot_ros.recordings.recording import recording_summary
 
     if not REAL.is_dir():
         pytest.skip(f"shared data not found at {REAL}")

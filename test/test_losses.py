@@ -1,10 +1,10 @@
-"""What a graph run lost, by cause (``legfoot_ros.losses``, issue #15 point 7): the rule behind the
+"""What a graph run lost, by cause (``legfoot_ros.run.losses``, issue #15 point 7): the rule behind the
 last console lines and the exit status of ``legfoot replay`` and ``legfoot live``. Summaries are
 written here as the nodes write them."""
 
 from __future__ import annotations
 
-from legfoot_ros.losses import graph_losses, input_faults_of, loss_lines
+from legfoot_ros.run.losses import graph_losses, input_faults_of, loss_lines
 
 
 def _summary(**dynamics) -> dict:

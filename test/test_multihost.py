@@ -69,7 +69,7 @@ def _stamps(msgs) -> np.ndarray:
 
 @pytest.mark.parametrize("kind, discovery", [("replay", "multicast"), ("replay", "server"), ("live", "multicast")])
 def test_every_frame_crosses_three_hosts(tmp_path, lab_ok, subject, kind, discovery):
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     from legfoot_ros.nodes._timing import load_marks
 
     try:
@@ -138,7 +138,7 @@ def test_discovery_server_runs_the_wheels_tool_and_says_what_to_give_the_nodes(t
     import time
 
     import netns_lab
-    from legfoot_ros.cli_discovery import server_command
+    from legfoot_ros.cli.discovery import server_command
 
     cmd, env = server_command(11811, "127.0.0.1")
     ldd = subprocess.run(["ldd", cmd[0]], env=env, capture_output=True, text=True).stdout

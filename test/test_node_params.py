@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 from inprocess import Nodes
-from legfoot_ros import node_params as np_
-from legfoot_ros.node_params import Param
+from legfoot_ros.wire import node_params as np_
+from legfoot_ros.wire.node_params import Param
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
@@ -155,9 +155,9 @@ def test_a_value_the_table_refuses_ends_the_node_at_start_with_its_reason(subjec
 def test_the_cli_options_and_the_graph_apply_the_tables_rules():
     """--lag-ms, --late-ms, --lag, --plates and live's --stamp-origin and --qtm port refuse what the
     nodes' parameters refuse, with the same words; ``replay_nodes`` too."""
-    from legfoot_ros.cli_live import parse_qtm
-    from legfoot_ros.cli_replay import _count, _lag_frames, _late_ms, _milliseconds
-    from legfoot_ros.graph import GraphError, replay_nodes
+    from legfoot_ros.cli.live import parse_qtm
+    from legfoot_ros.cli.replay import _count, _lag_frames, _late_ms, _milliseconds
+    from legfoot_ros.run.graph import GraphError, replay_nodes
 
     assert _milliseconds("0") == 0.0 and _milliseconds("10000") == 10_000.0 and _late_ms("1") == 1.0
     for parse, text, why in [(_milliseconds, "-1", "expected a lag of 0..10000 ms, got '-1'"),
@@ -183,7 +183,7 @@ def test_the_cli_options_and_the_graph_apply_the_tables_rules():
 def test_the_constants_the_tables_state_agree_with_their_sources():
     """The default lag the descriptions state is core.leg's; the chunk period the recorder's
     table states is the MCAP writer's (the table module loads neither numba nor the writer)."""
-    from legfoot_ros.adapters.rosbag2_mcap import CHUNK_PERIOD_S
+    from legfoot_ros.recordings.rosbag2_mcap import CHUNK_PERIOD_S
     from legfoot_ros.core.leg import DEFAULT_LAG_MS
 
     assert float(np_.DEFAULT_LAG_MS_TEXT) == DEFAULT_LAG_MS
@@ -211,7 +211,7 @@ def _doc_rows() -> dict[str, dict[str, list[str]]]:
 
 def test_the_ros_interface_page_lists_every_table_as_it_is():
     """Every node's parameters in docs/ros-interface.md with the table's type, default, range,
-    unit and run-time flag (the page's tables are ``python -m legfoot_ros.node_params``)."""
+    unit and run-time flag (the page's tables are ``python -m legfoot_ros.wire.node_params``)."""
     rows = _doc_rows()
     assert set(rows) == set(np_.TABLES)
     for role, table in np_.TABLES.items():

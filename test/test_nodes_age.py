@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from legfoot_ros.losses import graph_late, late_line
+from legfoot_ros.run.losses import graph_late, late_line
 from legfoot_ros.nodes._age import AgeStats, SourceClock
 
 S = 1_000_000_000

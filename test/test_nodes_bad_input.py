@@ -34,11 +34,11 @@ def _publish(node, bad: dict[int, str]) -> None:
     """The test's stream (module docstring): the bundled synthetic walk, the bad messages at their
     frames, then the controller's bad joint states and the source's done; from a thread of its
     own while the test spins the nodes."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
     from legfoot_ros.nodes import _qos
     from legfoot_ros.nodes import messages as mm
-    from legfoot_ros.pipeline import leg_inputs
+    from legfoot_ros.core.pipeline import leg_inputs
 
     trial = read_trial(ROOT / "bags" / "synthetic_walk.tsv")
     inp = leg_inputs(trial, load_marker_map("legfoot_synthetic"), "right")
@@ -150,7 +150,7 @@ def test_each_bad_kind_is_counted_in_the_summary(run, node):
 
 
 def _recorded(rec: Path, topic: str) -> list:
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     return [m for _, m in read_recording(rec / "recording", topics=[topic]).get(topic, [])]
 
 

@@ -95,8 +95,8 @@ def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path
     with the mcap reader alike), and the moments are physical: peak plantarflexion 0.8-1.5
     N·m/kg for this slow walker. With ``--cpu-latency-us`` the request is written before the
     graph starts and withdrawn when it has stopped (a stand-in file for the PM QoS device)."""
-    from legfoot_ros.adapters import cpu_latency
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.run import cpu_latency
+    from legfoot_ros.recordings.recording import read_recording
 
     device = tmp_path / "cpu_dma_latency"
     device.write_bytes(b"")
@@ -194,7 +194,7 @@ def _check_visualization(recording: Path, published: int, duration_s: float) -> 
     sphere, line and reaction-arrow markers."""
     from mcap.reader import make_reader
 
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     (path,) = recording.glob("*.mcap")
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
@@ -219,7 +219,7 @@ def test_replay_loop_for_plays_the_trial_again_until_the_time_is_up(tmp_path, ca
     """``--loop-for``: the bundled sample (331 frames, 3.3 s) at 10x repeats until 0.5 s of wall
     time have passed, the pass under way completed: whole passes, every frame of every pass out
     of the dynamics node and in the recording, stamps increasing from pass to pass."""
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     from legfoot_ros.cli import main
 
     out = tmp_path / "loop"
@@ -250,7 +250,7 @@ def test_demo_subject_options_need_offline(capsys):
 def _moments_by_frame(recording: Path, rate_hz: float, n: int) -> np.ndarray:
     """Joint moments (n, 7) of the recording's joint states, by frame index (NaN: none): -effort
     (the effort is in the sense of the joint's position, the moment in Winter's)."""
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     js = read_recording(recording, topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC]
     st = _stamps(js)
     k = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
@@ -264,10 +264,10 @@ def _leg_processor_in_process(path: Path, markers: str, side: str, lag: int):
     processor of ``legfoot process``'s calibration (the file's own mass and height) fed the mapped
     markers as the wire carries them (float32 points, ``messages.marker_cloud``) and every plate
     box-averaged to the frames; by frame index."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
     from legfoot_ros.core.leg import LegProcessor
-    from legfoot_ros.pipeline import leg_inputs, process_trial
+    from legfoot_ros.core.pipeline import leg_inputs, process_trial
     from test_core_leg import push_trial
 
     trial, mmap = read_trial(path), load_marker_map(markers)
@@ -289,7 +289,7 @@ def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path):
     Measured: 7e-9 rad and 7e-5 N·m (an acceleration is 150² times a position's rounding). How
     close the streaming stages come to ``legfoot process`` is core.leg's, tested in process
     (test_core_leg); that the graph's defaults reach it on each shared trial, test_paths_agree."""
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
 
     out = tmp_path / "replay"
     _legfoot("replay", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right", "--out", str(out),
@@ -317,7 +317,7 @@ def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_p
     restarts it, the restarted node picks up the stream (joint states after the gap), the
     recorder's file stays a valid recording, the summary names the restart and the run of
     frames that have no output, and the run exits 1 with the loss in its summary's ``losses``."""
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
 
     out = tmp_path / "replay"
     result: dict[str, object] = {}
@@ -360,7 +360,7 @@ def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_p
 
 
 def _node_graph(tmp_path: Path, env: dict, specs: dict):
-    from legfoot_ros.runner import GraphRunner as Graph
+    from legfoot_ros.run.runner import GraphRunner as Graph
     logs = tmp_path / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     return Graph(specs, env, logs), logs
@@ -374,7 +374,7 @@ def test_the_launchers_readiness_comes_from_ros_not_from_the_logs(tmp_path, monk
     RECORDED_OUTPUTS matched; the logs hold no "ready" or "matched" for anyone to read. A node
     that ends at start-up (a subject file that is not there) is an error naming its log."""
     from legfoot_ros import wire
-    from legfoot_ros.graph import recorded_outputs
+    from legfoot_ros.run.graph import recorded_outputs
     from legfoot_ros.nodes._watch import GraphWatch, NodeEndedError
 
     subject = tmp_path / "subject.yaml"
@@ -487,9 +487,9 @@ def test_replay_reads_every_plate_by_default(tmp_path, chiba04_offline):
 def test_fewer_plates_than_the_file_has_are_warned_about(tmp_path, capsys):
     """--plates N below the plates of the input is the user's choice, told on stderr when it
     leaves loaded plates out (naming them); more than the input has is refused (exit 2)."""
-    from legfoot_ros.adapters.plate_inventory import input_plates
+    from legfoot_ros.files.plate_inventory import input_plates
     from legfoot_ros.cli import main
-    from legfoot_ros.cli_replay import choose_plates
+    from legfoot_ros.cli.replay import choose_plates
 
     inv = input_plates(CHIBA04)
     assert (inv.count, inv.loaded, inv.not_read(2)) == (4, (1, 3, 4), (3, 4))

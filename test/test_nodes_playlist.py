@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from legfoot_ros import wire
-from legfoot_ros.adapters.recording import RecordingWriter
+from legfoot_ros.recordings.recording import RecordingWriter
 from legfoot_ros.nodes import messages as mm
 from legfoot_ros.nodes.marker_source import bag_playlist, capture_playlist
 

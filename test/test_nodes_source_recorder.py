@@ -25,9 +25,9 @@ import pytest
 import yaml
 
 from legfoot_ros import wire
-from legfoot_ros.adapters.recording import RecordingWriter, read_recording
+from legfoot_ros.recordings.recording import RecordingWriter, read_recording
 from legfoot_ros.nodes import messages as mm
-from legfoot_ros.runner import GraphRunner
+from legfoot_ros.run.runner import GraphRunner
 from legfoot_ros.wire import CLOUD_POINT_DTYPE, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
 from inprocess import Nodes
 from support import CHIBA03, ros_domain
@@ -216,8 +216,8 @@ def _metadata(bag: Path) -> dict:
 
 def _mapped_trial() -> tuple[np.ndarray, np.ndarray]:
     """Time (F,) and the protocol markers of both legs (F, 26, 3) as the source maps them."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
     from legfoot_ros.core.protocol import PROTOCOL_MARKERS, apply_marker_map
     trial = read_trial(TRIAL)
     mmap = load_marker_map("chiba_msfoot")

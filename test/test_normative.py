@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from conftest import svg_texts
 
-from legfoot_ros.adapters.normative_file import NormativeFileError, band_conditions, read_bands
+from legfoot_ros.files.normative_file import NormativeFileError, band_conditions, read_bands
 from legfoot_ros.cli import main
 from legfoot_ros.core.calibration import ANGLE_ZERO_FRAMES
 from legfoot_ros.core.normative import (MAX_HEIGHT_FACTOR, MAX_MASS_FACTOR, SD_FLOOR_FRACTION, Band,
@@ -134,7 +134,7 @@ def test_subjects_of_different_groups_are_pooled_only_when_asked():
         check_subjects([("small", 40.0, 1.10), ("tall", 60.0, 1.60)])
     assert len(check_subjects([adult, child], allow_mixed=True)) == 1
     assert check_subjects([("a", 50.0, 1.52), ("b", 90.0, 1.90), ("c", 70.0, 1.75)]) == []
-    from legfoot_ros import cli_normative  # its --allow-mixed help states the same factors
+    from legfoot_ros.cli import normative as cli_normative  # its --allow-mixed help states the same factors
     assert (cli_normative.MAX_MASS_FACTOR, cli_normative.MAX_HEIGHT_FACTOR) == (MAX_MASS_FACTOR, MAX_HEIGHT_FACTOR)
 
 
@@ -156,7 +156,7 @@ def test_band_file_conditions_are_read_and_checked(tmp_path):
     """A format-2 file's conditions come back as written; a format-1 file (no conditions) reads
     as None (its comparison then warns normative_conditions_unknown); malformed conditions are
     refused naming the field."""
-    from legfoot_ros.adapters.normative_file import write_bands
+    from legfoot_ros.files.normative_file import write_bands
     from legfoot_ros.core.normative import BandConditions
 
     x = np.linspace(0, 1, 101)
@@ -180,7 +180,7 @@ def test_the_controls_age_is_one_number_or_a_range():
     out-of-range value is refused by argparse naming it."""
     import argparse
 
-    from legfoot_ros.cli_normative import _age_range
+    from legfoot_ros.cli.normative import _age_range
 
     assert _age_range("25") == (25.0, 25.0) and _age_range("20-30") == (20.0, 30.0)
     for bad in ("30-20", "150", "x", "1-2-3"):

@@ -12,15 +12,15 @@ import numpy as np
 import pytest
 from conftest import svg_texts
 
-from legfoot_ros.adapters.marker_maps import load_marker_map
-from legfoot_ros.adapters.process_outputs import normative_comparison, summary
-from legfoot_ros.adapters.process_report import write_process_report
-from legfoot_ros.adapters.readers import read_trial
+from legfoot_ros.files.marker_maps import load_marker_map
+from legfoot_ros.outputs.process_outputs import normative_comparison, summary
+from legfoot_ros.outputs.process_report import write_process_report
+from legfoot_ros.files.trials import read_trial
 from legfoot_ros.core.calibration import ANGLE_ZERO_FRAMES, ANGLE_ZERO_POSE
 from legfoot_ros.core.conventions import DOF_NAMES
 from legfoot_ros.core.measured import RIGID_BY_CONSTRUCTION
 from legfoot_ros.core.normative import NORMATIVE_WARNING_CODES, Band, BandConditions
-from legfoot_ros.pipeline import process_trial, stride_curves
+from legfoot_ros.core.pipeline import process_trial, stride_curves
 
 REHA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "rehazenter_2014001"
 pytestmark = pytest.mark.skipif(not REHA.is_dir(), reason=f"shared data not found at {REHA}")

@@ -46,7 +46,7 @@ def _legfoot(*args: str) -> None:
 def _replay_moments(recording: Path, rate_hz: float, n: int) -> np.ndarray:
     """Joint moments (n, 7) by frame index from the recording's joint states (NaN: none), in
     results.csv's (Winter's) sign: the joint state's effort is in the sense of its position, -moment."""
-    from legfoot_ros.adapters.recording import read_recording
+    from legfoot_ros.recordings.recording import read_recording
     js = read_recording(recording, topics=["/legfoot/joint_states"])["/legfoot/joint_states"]
     st = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in js], dtype=np.int64)
     k = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)

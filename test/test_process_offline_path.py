@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from support import CHIBA03, REHAZENTER, needs
 
-import legfoot_ros.pipeline as pipeline
-from legfoot_ros.adapters.marker_maps import load_marker_map
-from legfoot_ros.adapters.readers import read_trial
+import legfoot_ros.core.pipeline as pipeline
+from legfoot_ros.files.marker_maps import load_marker_map
+from legfoot_ros.files.trials import read_trial
 from legfoot_ros.cli import main
 from legfoot_ros.core.protocol import MarkerMap, MarkerMapError
-from legfoot_ros.pipeline import MappedTrial, ProcessingError
+from legfoot_ros.core.pipeline import MappedTrial, ProcessingError
 
 FAST = ["--no-recording", "--no-report", "--no-rrd"]
 

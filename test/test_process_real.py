@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from legfoot_ros.adapters.marker_maps import load_marker_map
-from legfoot_ros.adapters.readers import read_trial
+from legfoot_ros.files.marker_maps import load_marker_map
+from legfoot_ros.files.trials import read_trial
 from legfoot_ros.core import DOF_NAMES
-from legfoot_ros.pipeline import QUALITY_UNMEASURED_CONTACT, ProcessResult, process_trial
+from legfoot_ros.core.pipeline import QUALITY_UNMEASURED_CONTACT, ProcessResult, process_trial
 from support import DATA
 
 CHIBA = DATA / "chiba_msfoot"
@@ -185,7 +185,7 @@ def test_a_short_gap_is_filled_and_a_long_one_is_not():
     """A marker of the leg occluded for 6 frames mid-stance (within the 10-frame fill limit) is
     filled from its rigid segment and those frames keep their kinetics, flagged gap_filled; the
     same marker gone for 30 frames stays a gap: those frames get no kinetics (missing_markers)."""
-    from legfoot_ros.pipeline import QUALITY_FILLED, QUALITY_MISSING_MARKERS
+    from legfoot_ros.core.pipeline import QUALITY_FILLED, QUALITY_MISSING_MARKERS
 
     base = run(CHIBA / "walkNorm_NP1023a03.c3d", "right", "chiba_msfoot")
     stance = np.flatnonzero(_stance(base))

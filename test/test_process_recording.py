@@ -1,4 +1,4 @@
-"""The rosbag2 recording of ``legfoot process`` (``adapters.process_recording``) holds the
+"""The rosbag2 recording of ``legfoot process`` (``outputs.process_recording``) holds the
 ProcessResult: written topic by topic with the batched writers, it reads back (rosbags) to the
 result's own arrays, message for message."""
 
@@ -9,10 +9,10 @@ import json
 import numpy as np
 import pytest
 
-from legfoot_ros.adapters.marker_maps import load_marker_map
-from legfoot_ros.adapters.process_recording import segment_poses, write_process_recording
-from legfoot_ros.adapters.readers import read_trial
-from legfoot_ros.adapters.recording import (CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATES_TOPIC,
+from legfoot_ros.files.marker_maps import load_marker_map
+from legfoot_ros.outputs.process_recording import segment_poses, write_process_recording
+from legfoot_ros.files.trials import read_trial
+from legfoot_ros.recordings.recording import (CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC, FORCEPLATES_TOPIC,
                                             JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_FILTERED_TOPIC,
                                             MARKERS_TOPIC, PLATE_POINT_DTYPE, REACTION_POINT_DTYPE, REACTIONS_TOPIC,
                                             SEGMENTS_TOPIC, SUMMARY_TOPIC, read_recording, read_recording_reactions,
@@ -20,7 +20,7 @@ from legfoot_ros.adapters.recording import (CLOUD_POINT_DTYPE, DIAGNOSTICS_TOPIC
 from legfoot_ros.core.conventions import DOF_NAMES
 from legfoot_ros.core.model import SLOTS
 from legfoot_ros.core.protocol import PROTOCOL_MARKERS
-from legfoot_ros.pipeline import process_trial
+from legfoot_ros.core.pipeline import process_trial
 from support import DATA
 
 CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"

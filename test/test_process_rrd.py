@@ -11,7 +11,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from legfoot_ros.adapters.rerun_log import GAIT_TIMELINE, GRF_ARROW_M_PER_N, REACTION_ARROW_M_PER_N, TIMELINE
+from legfoot_ros.outputs.rerun_log import GAIT_TIMELINE, GRF_ARROW_M_PER_N, REACTION_ARROW_M_PER_N, TIMELINE
 from legfoot_ros.cli import main
 from legfoot_ros.core.conventions import REACTION_JOINTS
 from legfoot_ros.wire import SEGMENT_BODIES
@@ -233,7 +233,7 @@ def test_both_legs_give_one_rrd_per_leg_dir_and_no_rrd_writes_none(tmp_path, cap
 def test_columns_refuse_arrays_of_the_wrong_shape(tmp_path):
     """A ``*_columns`` call whose arrays do not match the frames raises RerunLogError naming
     the expected shape."""
-    from legfoot_ros.adapters.rerun_log import RerunLog, RerunLogError
+    from legfoot_ros.outputs.rerun_log import RerunLog, RerunLogError
 
     log = RerunLog(tmp_path / "x.rrd")
     try:

@@ -22,8 +22,8 @@ qtm_rt = pytest.importorskip("qtm_rt")
 from qtm_rt.packet import QRTComponentType, QRTEvent  # noqa: E402
 from qtm_rt.protocol import QRTCommandException  # noqa: E402
 
-from legfoot_ros.adapters.qtm_emulator import QtmEmulator  # noqa: E402
-from legfoot_ros.adapters.readers import read_trial  # noqa: E402
+from legfoot_ros.qtm.emulator import QtmEmulator  # noqa: E402
+from legfoot_ros.files.trials import read_trial  # noqa: E402
 from support import CHIBA03  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -20,12 +20,12 @@ import pytest
 
 pytest.importorskip("qtm_rt")
 
-from legfoot_ros.adapters.qtm_emulator import QtmEmulator  # noqa: E402
-from legfoot_ros.adapters.qtm_live import (ConnectFailed, Connected, ConnectionLost, FramesSkipped,  # noqa: E402
+from legfoot_ros.qtm.emulator import QtmEmulator  # noqa: E402
+from legfoot_ros.qtm.client import (ConnectFailed, Connected, ConnectionLost, FramesSkipped,  # noqa: E402
                                            LabelsChanged, LiveFrame, MeasurementRestarted, MeasurementStarted,
                                            MeasurementStopped, QtmConnectionError, QtmLiveClient, QtmLiveThread,
                                            QtmStatus, parse_parameters)
-from legfoot_ros.adapters.readers import read_trial  # noqa: E402
+from legfoot_ros.files.trials import read_trial  # noqa: E402
 from support import CHIBA03  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -314,7 +314,7 @@ def test_stalled_stream_is_probed(synthetic, answer_probe):
     """Connected but no data for stall_timeout_s: the adapter sends GetState; answered ->
     a Stalled status (the connection is kept); not answered -> ConnectionLost naming the
     silence, and a new connection attempt."""
-    from legfoot_ros.adapters.qtm_live import Stalled
+    from legfoot_ros.qtm.client import Stalled
     xml = QtmEmulator(synthetic).parameters_xml()
     port, stop = _silent_server(xml, answer_probe)
     th = QtmLiveThread("127.0.0.1", port, stall_timeout_s=0.3, command_timeout_s=0.3, backoff_initial_s=0.05)
@@ -334,8 +334,8 @@ def test_stalled_stream_is_probed(synthetic, answer_probe):
 
 
 # ---------------------------------------------------------------------------- protocol faults (issue #15)
-from legfoot_ros.adapters.qtm_emulator import FrameFault  # noqa: E402
-from legfoot_ros.adapters.qtm_live import FrameDropped, ProtocolError, TimestampSteppedBack  # noqa: E402
+from legfoot_ros.qtm.emulator import FrameFault  # noqa: E402
+from legfoot_ros.qtm.client import FrameDropped, ProtocolError, TimestampSteppedBack  # noqa: E402
 
 
 def test_size_0_header_is_a_protocol_error_the_connection_is_dropped_and_retried(synthetic):
@@ -449,7 +449,7 @@ def test_fetch_parameters_from_a_server_sending_a_size_0_header_fails_at_once(sy
     import socket as _socket
     import threading
 
-    from legfoot_ros.adapters.qtm_live import fetch_parameters
+    from legfoot_ros.qtm.client import fetch_parameters
 
     server = _socket.socket()
     server.bind(("127.0.0.1", 0))

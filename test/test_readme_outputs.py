@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from legfoot_ros.adapters.process_outputs import results_columns
+from legfoot_ros.outputs.process_outputs import results_columns
 from legfoot_ros.core.conventions import DOF_NAMES, REACTION_JOINTS, conventions_markdown
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"

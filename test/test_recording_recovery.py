@@ -17,7 +17,7 @@ import yaml
 from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
 
-from legfoot_ros.adapters.recording import RecordingWriter, forceplate_topic, read_recording
+from legfoot_ros.recordings.recording import RecordingWriter, forceplate_topic, read_recording
 from legfoot_ros.cli import main
 
 SAMPLE = Path(__file__).resolve().parents[1] / "bags" / "synthetic_walk"
@@ -26,7 +26,7 @@ N = 40_000                                  # WrenchStamped of ~100 bytes: sever
 
 
 def scan_mcap(path: Path):
-    from legfoot_ros.adapters.rosbag2_mcap import scan_mcap as scan   # new here: imported where used
+    from legfoot_ros.recordings.rosbag2_mcap import scan_mcap as scan   # new here: imported where used
     return scan(path)
 
 
@@ -189,8 +189,8 @@ def test_another_writers_lz4_mcap_is_accepted_and_gets_its_metadata_rebuilt(tmp_
     writes metadata.yaml, and then the recording passes the check."""
     from mcap.writer import CompressionType, Writer
 
-    from legfoot_ros.adapters.errors import RecordingCutShortError
-    from legfoot_ros.adapters.recording import check_recording, recover_recording
+    from legfoot_ros.files.errors import RecordingCutShortError
+    from legfoot_ros.recordings.recording import check_recording, recover_recording
 
     bag = tmp_path / "other"
     bag.mkdir()

@@ -79,9 +79,9 @@ def text_problems(path: Path) -> list[str]:
 
 
 def _legs(n_strides: int = 3, sides=("right", "left")):
-    from test_adapters_report import _synthetic_trial
+    from test_outputs_report import _synthetic_trial
 
-    from legfoot_ros.adapters.report import LegCurves
+    from legfoot_ros.outputs.report import LegCurves
 
     legs = []
     for side in sides:
@@ -92,7 +92,7 @@ def _legs(n_strides: int = 3, sides=("right", "left")):
 
 
 def _bands(n: int = 123) -> dict:
-    from legfoot_ros.adapters.report import reference_keys
+    from legfoot_ros.outputs.report import reference_keys
 
     x = np.linspace(0, 1, 101)
     return {k: (np.sin(2 * np.pi * x), 0.2 + 0.1 * x, n) for k in reference_keys()}
@@ -112,7 +112,7 @@ CASES = {
 def _write(case: dict, out: Path, figure_format: str = "svg") -> list[Path]:
     import warnings
 
-    from legfoot_ros.adapters.report import write_legs_report
+    from legfoot_ros.outputs.report import write_legs_report
 
     legs = _legs(case.get("n_strides", 3), case["legs"])
     if case.get("measured") == "no mtp":
@@ -122,7 +122,7 @@ def _write(case: dict, out: Path, figure_format: str = "svg") -> list[Path]:
             leg.measured = [d for d in DOF_NAMES if d != "mtp_flexion"]
     note = {}
     if case.get("visit"):
-        from legfoot_ros.adapters.visit_tables import VisitSubject, mass_note
+        from legfoot_ros.outputs.visit_tables import VisitSubject, mass_note
 
         subjects = [VisitSubject(57.0, 1.555, ("walkNorm_NP1023a03.c3d", "walkNorm_NP1023a04.c3d")),
                     VisitSubject(28.3, 1.28, ("walkNorm_NP1001a16.c3d",))]
@@ -154,8 +154,8 @@ def test_the_table_pages_stay_inside_the_page(tmp_path):
     """A table page of 10 rows and 14 note lines of 150 characters (the most the spatiotemporal
     page writes), with long cells, and the table page of a visit of 6 subjects and 201 trials:
     inside the page, nothing overlapping."""
-    from legfoot_ros.adapters.report_figure import TableView, write_table
-    from legfoot_ros.adapters.visit_tables import VisitSubject, visit_table
+    from legfoot_ros.outputs.report_figure import TableView, write_table
+    from legfoot_ros.outputs.visit_tables import VisitSubject, visit_table
 
     rows = [[f"Double support {k}", "steps/min", "123.45 ± 12.34  (n=123)", "123.45 ± 12.34  (n=123)"]
             for k in range(10)]
@@ -180,8 +180,8 @@ def test_the_matplotlib_pages_keep_their_text_inside_the_figure(tmp_path, monkey
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.text import Text
 
-    import legfoot_ros.adapters.report as report
-    from legfoot_ros.adapters.report_figure import _mpl_figure, write_figure
+    import legfoot_ros.outputs.report as report
+    from legfoot_ros.outputs.report_figure import _mpl_figure, write_figure
 
     views = []
 

@@ -1,4 +1,4 @@
-"""The recorder's rerun recording sent in columns (``adapters.rerun_log.RerunLog``: rows kept per
+"""The recorder's rerun recording sent in columns (``outputs.rerun_log.RerunLog``: rows kept per
 message, one ``rr.send_columns`` per entity at each ``send``) holds what an ``rr.log`` per message
 and entity wrote before: read back with rerun's own reader (``rerun.chunk.RrdReader``), every
 entity has the same components with the same values at the same capture times, in the same
@@ -19,8 +19,8 @@ import pytest
 
 rr = pytest.importorskip("rerun")
 
-from legfoot_ros.adapters import rerun_log  # noqa: E402
-from legfoot_ros.adapters.rerun_log import (AXES_LENGTH_M, GRF_ARROW_M_PER_N, LOG_TIME_TIMELINE, TIMELINE,  # noqa: E402
+from legfoot_ros.outputs import rerun_log  # noqa: E402
+from legfoot_ros.outputs.rerun_log import (AXES_LENGTH_M, GRF_ARROW_M_PER_N, LOG_TIME_TIMELINE, TIMELINE,  # noqa: E402
                                             RerunLog)
 from support import ros_domain  # noqa: E402
 

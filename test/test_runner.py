@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from legfoot_ros.runner import GraphRunner, _param
+from legfoot_ros.run.runner import GraphRunner, _param
 
 # a process that says when it got SIGINT (wall time, ns), lingers ``hold`` s as a node draining
 # its queues does, then says when it ended

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 from conftest import svg_texts
 
-from legfoot_ros.adapters.marker_maps import load_marker_map
-from legfoot_ros.adapters.process_outputs import summary
-from legfoot_ros.adapters.readers import read_trial
-from legfoot_ros.pipeline import process_trial
+from legfoot_ros.files.marker_maps import load_marker_map
+from legfoot_ros.outputs.process_outputs import summary
+from legfoot_ros.files.trials import read_trial
+from legfoot_ros.core.pipeline import process_trial
 from support import DATA
 
 CHIBA = DATA / "chiba_msfoot"
@@ -226,7 +226,7 @@ def test_process_writes_the_spatiotemporal_block_and_the_report_page(tmp_path, c
     """``legfoot process`` on chiba NP1023a03 writes summary.json ``spatiotemporal`` with the
     documented keys per side (the values equal the independent ones) and the report page
     report/spatiotemporal.svg (the table's values as text)."""
-    from legfoot_ros.adapters.process_spatiotemporal import FILE
+    from legfoot_ros.outputs.process_spatiotemporal import FILE
     from legfoot_ros.cli import main
 
     path, _, _, _, _, heels, _ = CASES["chiba03"]

@@ -1,4 +1,4 @@
-"""Tests of the report's own SVG writer (``adapters.svg_plot``): the layout maps data to the
+"""Tests of the report's own SVG writer (``outputs.svg_plot``): the layout maps data to the
 panel's pixels, NaN breaks lines and bands, nice ticks, colours, escaping, and the report pages
 drawn with it."""
 
@@ -9,7 +9,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from legfoot_ros.adapters.svg_plot import (Figure, LegendEntry, Margins, SvgPlotError, color, grid_boxes, nice_ticks,
+from legfoot_ros.outputs.svg_plot import (Figure, LegendEntry, Margins, SvgPlotError, color, grid_boxes, nice_ticks,
                                            tick_labels)
 
 SVG = "{http://www.w3.org/2000/svg}"
@@ -154,9 +154,9 @@ def test_report_pages_with_an_all_nan_signal_and_their_legends(tmp_path):
     """A report whose talocrural angle is all NaN is written (that panel has no curve; its title
     says the stride was dropped); the legend goes in the spare grid cell of the 2 × 4 angles page
     and along the bottom of the full 4 × 3 reaction-forces page."""
-    from test_adapters_report import _synthetic_trial
+    from test_outputs_report import _synthetic_trial
 
-    from legfoot_ros.adapters.report import write_report
+    from legfoot_ros.outputs.report import write_report
 
     trial = _synthetic_trial(n_strides=3)
     trial["angles_rad"][:, 4] = np.nan

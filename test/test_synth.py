@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from legfoot_ros import cli, synth
+from legfoot_ros.cli import commands as cli
+from legfoot_ros.files import synth
 from legfoot_ros.core.conventions import DOF_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
@@ -62,7 +63,7 @@ def test_sample_regenerates_identically_from_the_command(tmp_path, legfoot):
     in the last bit)."""
     from rosbags.rosbag2 import Reader
 
-    from legfoot_ros.adapters.recording import FORCEPLATES_TOPIC, PLATE_POINT_DTYPE, typestore
+    from legfoot_ros.recordings.recording import FORCEPLATES_TOPIC, PLATE_POINT_DTYPE, typestore
 
     out = tmp_path / "bags"
     run = legfoot("synth", "--out", out)
@@ -108,8 +109,8 @@ def test_recording_reads_back_with_rosbags():
     static-only M10/M11), the subject JSON, and a plate cloud of both plates per 1000 Hz sample
     (no per-plate topics), the COP only while loaded; the clouds equal the QTM TSV's markers and
     the plates its force files."""
-    from legfoot_ros.adapters.qtm_tsv import read_qtm_tsv
-    from legfoot_ros.adapters.recording import (CLOUD_POINT_DTYPE, FORCEPLATES_TOPIC, MARKER_LABELS_TOPIC,
+    from legfoot_ros.files.qtm_tsv import read_qtm_tsv
+    from legfoot_ros.recordings.recording import (CLOUD_POINT_DTYPE, FORCEPLATES_TOPIC, MARKER_LABELS_TOPIC,
                                                 MARKERS_TOPIC, read_recording, read_recording_plates,
                                                 recording_summary)
 
@@ -186,7 +187,7 @@ def test_static_trial_calibrates_to_the_generating_model():
     joint centres P3, P4, P7 within 1 mm, the knee centre on the leg's long axis (the tibial and
     fibular head markers sit 2 cm below the knee point P9), and the joint axes v1, v4, v5, v6
     within 0.5 deg."""
-    from legfoot_ros.adapters.marker_maps import load_marker_map
+    from legfoot_ros.files.marker_maps import load_marker_map
     from legfoot_ros.core.calibration import calibrate
     from legfoot_ros.core.protocol import apply_marker_map
 
@@ -264,7 +265,7 @@ def test_synth_options_and_errors(tmp_path, legfoot):
     other noise, same motion); bad values exit with status 2 and a message naming the flag."""
     out = tmp_path / "s"
     assert legfoot("synth", "--out", out, "--cycles", "4", "--rate", "50", "--seed", "7").code == 0
-    from legfoot_ros.adapters.qtm_tsv import read_qtm_tsv
+    from legfoot_ros.files.qtm_tsv import read_qtm_tsv
     trial = read_qtm_tsv(out / "synthetic_walk.tsv")
     assert len(trial.markers.time_s) == 4 * 55 + 1 and trial.markers.rate_hz == 50
     assert "legfoot synth --out bags --cycles 4 --rate 50 --seed 7" in (out / "README.md").read_text()

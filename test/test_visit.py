@@ -62,7 +62,7 @@ def test_a_folder_on_two_workers_equals_each_trial_alone_and_survives_a_bad_tria
 def test_trial_list_skips_force_files_and_the_static(tmp_path):
     """A folder's trials: .c3d, .tsv and .trc files, sorted, without QTM force files
     (``*_f_1.tsv``) and without the --static file; an empty folder is an error naming it."""
-    from legfoot_ros.cli_process import trial_paths
+    from legfoot_ros.cli.process import trial_paths
     from legfoot_ros.core.errors import LegfootError
 
     for name in ("b.c3d", "a.tsv", "a_f_1.tsv", "static.c3d", "notes.txt", "c.TRC"):

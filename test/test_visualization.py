@@ -54,7 +54,7 @@ def test_a_frame_with_kinetics_draws_markers_segments_grf_and_reactions_in_lab()
 
 
 def test_joint_points_are_those_of_the_recordings():
-    from legfoot_ros.adapters.process_recording import JOINT_POINTS
+    from legfoot_ros.outputs.process_recording import JOINT_POINTS
     assert viz.JOINT_POINT_SLOTS == JOINT_POINTS and tuple(JOINT_POINTS) == wire.REACTION_JOINTS
 
 

@@ -19,12 +19,13 @@ ROOT = Path(__file__).resolve().parents[1]
 LEG = """
 import json, sys
 import numpy as np
-from legfoot_ros import kernel_cache, warm_up
-from legfoot_ros.adapters.process_outputs import read_subject
+from legfoot_ros.cli import kernel_cache
+from legfoot_ros.core import warm_up
+from legfoot_ros.outputs.process_outputs import read_subject
 from legfoot_ros.core.forceplates import resample_plate
 from legfoot_ros.core.leg import LegProcessor
 from legfoot_ros.core.protocol import PROTOCOL_MARKERS
-from legfoot_ros.synth import synthetic_trial
+from legfoot_ros.files.synth import synthetic_trial
 
 stage, subject = sys.argv[1], sys.argv[2]
 calibration = read_subject(__import__("pathlib").Path(subject))[0]
@@ -61,11 +62,12 @@ print(json.dumps({"warm_up_solved": done.solved, "stream_solved": solved,
 FILTER = """
 import json
 import numpy as np
-from legfoot_ros import kernel_cache, warm_up
+from legfoot_ros.cli import kernel_cache
+from legfoot_ros.core import warm_up
 from legfoot_ros.core.filters import CausalButterworth, FixedLagSmoother
 from legfoot_ros.core.leg import plate_filter_input
 from legfoot_ros.core.screen import FrameScreen
-from legfoot_ros.synth import synthetic_trial
+from legfoot_ros.files.synth import synthetic_trial
 
 trial = synthetic_trial(cycles=3)
 markers = np.full((len(trial.markers.time_s), 26, 3), np.nan)  # both legs' 13 (M10, M11 not in a walk)
@@ -134,10 +136,10 @@ def test_the_dynamics_warm_up_solves_for_the_subject_it_is_given(side):
     rigid-segment and plausibility checks and are solved for any subject: here each leg of a
     real 57 kg adult calibrated from the walk itself (no static trial), in every stage, with 0,
     2 and 4 plates."""
-    from legfoot_ros import warm_up
-    from legfoot_ros.adapters.marker_maps import load_marker_map
-    from legfoot_ros.adapters.readers import read_trial
-    from legfoot_ros.pipeline import leg_calibration
+    from legfoot_ros.core import warm_up
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.trials import read_trial
+    from legfoot_ros.core.pipeline import leg_calibration
 
     trial = read_trial(DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d")
     cal = leg_calibration(trial, load_marker_map("chiba_msfoot"), side, mass_kg=trial.subject["mass_kg"],

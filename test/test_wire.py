@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_the_contract_imports_without_rclpy():
     """The recording adapter and the launcher use the contract without ROS: importing it (and
     the recording adapter) loads no rclpy module."""
-    code = ("import sys, legfoot_ros.wire, legfoot_ros.adapters.recording; "
+    code = ("import sys, legfoot_ros.wire, legfoot_ros.recordings.recording; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rcl_interfaces')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
@@ -59,7 +59,7 @@ def test_qos_is_data_and_becomes_the_same_rclpy_and_rosbags_profiles():
     ``nodes._qos`` and the recording's offered profiles are these."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
-    from legfoot_ros.adapters import recording
+    from legfoot_ros.recordings import recording
     from legfoot_ros.nodes import _qos
 
     assert wire.topic_qos(wire.MARKERS_TOPIC) == wire.Qos("reliable", "volatile", "keep_last", 5000)
@@ -76,7 +76,7 @@ def test_qos_is_data_and_becomes_the_same_rclpy_and_rosbags_profiles():
     p = _qos.latched()
     assert (p.reliability, p.durability, p.depth) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL, 1)
     assert _qos.control().reliability == ReliabilityPolicy.BEST_EFFORT
-    from legfoot_ros.adapters.rosbag2_mcap import qos_profile_v9
+    from legfoot_ros.recordings.rosbag2_mcap import qos_profile_v9
     assert recording._QOS_LATCHED is wire.LATCHED_QOS and recording._QOS_STREAM is wire.RECORDED_STREAM_QOS
     latched = qos_profile_v9(recording._QOS_LATCHED)
     assert (latched["durability"], latched["reliability"], latched["depth"]) == ("transient_local", "reliable", 1)
@@ -178,9 +178,9 @@ def _string_literals(path: Path) -> list[tuple[int, str]]:
 def test_no_topic_literal_outside_the_contract():
     """Every "/legfoot/..." (and "/diagnostics") a node, the recorder, the readers, the
     launcher or a benchmark uses comes from the contract: no such string literal in their code
-    (docstrings aside), only in legfoot_ros/wire.py."""
+    (docstrings aside), only in legfoot_ros/wire/__init__.py."""
     files = [p for p in sorted((ROOT / "legfoot_ros").rglob("*.py")) + sorted((ROOT / "benchmarks").glob("*.py"))
-             if p.name != "wire.py"]
+             if p != ROOT / "legfoot_ros" / "wire" / "__init__.py"]
     found = [f"{p.relative_to(ROOT)}:{line}: {text!r}" for p in files for line, text in _string_literals(p)
              if "/legfoot/" in text or text.startswith("/legfoot") or text == "/diagnostics"]
     assert not found, "\n".join(found)
@@ -190,7 +190,7 @@ def test_the_launchers_do_not_read_the_nodes_logs():
     """Readiness and the end of a run come through ROS (ready and done topics, graph API): the
     launchers hold no log-text polling: no text they would look for in a node's log ("ready",
     "matched", "done:"), no reading of a log file, no wait_ready/wait_matched of old."""
-    for name in ("cli_replay.py", "cli_live.py", "runner.py"):
+    for name in ("cli/replay.py", "cli/live.py", "run/runner.py"):
         path = ROOT / "legfoot_ros" / name
         source = path.read_text()
         for line, text in _string_literals(path):  # the phrases once looked for: ready, publisher matched: T, done:

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from legfoot_ros.adapters.marker_maps import load_marker_map
-from legfoot_ros.adapters.process_outputs import read_subject
-from legfoot_ros.adapters.yaml_files import MAX_YAML_ALIASES, MAX_YAML_BYTES, YamlFileError, read_yaml
+from legfoot_ros.files.marker_maps import load_marker_map
+from legfoot_ros.outputs.process_outputs import read_subject
+from legfoot_ros.files.yaml_files import MAX_YAML_ALIASES, MAX_YAML_BYTES, YamlFileError, read_yaml
 from legfoot_ros.cli import main
 from legfoot_ros.core.errors import LegfootError
 from legfoot_ros.core.protocol import MarkerMapError

@@ -307,7 +307,7 @@ def plate_records_to_lab(records: Array | NDArray[np.float32], length_unit_m: fl
     (M - (p - centre) x F projected on the plate normal; 0 below the threshold or unknown),
     each (samples, 3), filled in place. ``plate_rotation``: plate -> file frame (columns: plate
     axes); ``sign`` -1 for records of the force on the plate; ``lab_to_file``: v_lab = v_file @ it.
-    The compiled form of ``adapters.qtm_tsv``'s force conversion with ``readers.plate_in_lab``."""
+    The compiled form of ``files.qtm_tsv``'s force conversion with ``readers.plate_in_lab``."""
     r, c0, lab = plate_rotation, plate_centre_m, lab_to_file
     nx, ny, nz = r[0, 2], r[1, 2], r[2, 2]
     f = np.empty(3)

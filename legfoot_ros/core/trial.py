@@ -1,6 +1,6 @@
 """In-memory containers of a recorded trial (markers, force plates, subject data, events).
 
-Readers of file formats live in ``legfoot_ros.adapters``; they return these containers with
+Readers of file formats live in ``legfoot_ros.files``; they return these containers with
 every quantity already in SI units and in a right-handed, Z-up lab frame (a Y-up lab is rotated
 into it; ``Trial.lab_to_file`` records the rotation). Occluded marker samples are NaN.
 """

@@ -7,7 +7,7 @@ adapters, and hold no numerics of their own.
   rerun ``.rrd``.
 * :mod:`.messages`: numpy <-> standard message conversions with the layouts of the wire
   contract, ``legfoot_ros.wire`` (topic names, QoS, frame ids, the marker cloud).
-* :mod:`.params`: a node's parameters declared from its table (``legfoot_ros.node_params``):
+* :mod:`.params`: a node's parameters declared from its table (``legfoot_ros.wire.node_params``):
   rclpy descriptors with the ranges, every value checked, constructor keyword arguments.
 * :mod:`._qos`: the contract's QoS data as ``rclpy.qos.QoSProfile``; :mod:`._ready`: a node's
   latched ready document; :mod:`._watch`: the launcher's own node that waits for them.

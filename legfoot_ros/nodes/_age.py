@@ -14,7 +14,7 @@ The *age at publish* of an output is its publish time minus the release time of 
 describes. A stage states its own delay (a fixed lag; the controller estimate's frames back);
 an output whose age exceeds that delay by more than the stage's ``late_ms`` is *late*: counted,
 reported in the summary and on ``/diagnostics``, and a run with late frames ends with exit
-status 1, as one with lost frames (``legfoot_ros.losses``).
+status 1, as one with lost frames (``legfoot_ros.run.losses``).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ..node_params import LATE_MS_DEFAULT
+from legfoot_ros.wire.node_params import LATE_MS_DEFAULT
 
 IDENTITY_WINDOW_S = 10.0
 """Stamps this close to the wall clock (either way, s) are taken as wall-clock capture times."""

@@ -175,7 +175,7 @@ class FrameInputs:
     def _subscribe_frames(self, markers_topic: str, plates_topic: str | None, qos: Any) -> dict[str, Any]:
         """Raw subscriptions of the marker cloud and (``plates_topic`` not None) the plate cloud,
         names on the wire; returns {name: subscription}."""
-        from . import messages as mm
+        from legfoot_ros.nodes import messages as mm
         node: Any = self
         self._markers_sub = node.create_subscription(mm.PointCloud2, markers_topic, self._on_markers_raw, qos,
                                                      raw=True)
@@ -215,7 +215,7 @@ class FrameInputs:
     def _decode(self, raw: bytes, is_markers: bool) -> tuple[int, bool, np.ndarray] | None:
         """(stamp, is_markers, marker positions (M, 3) or plates (P, 9)) of a serialized cloud, or
         None for one that cannot be read (counted per topic)."""
-        from . import messages as mm
+        from legfoot_ros.nodes import messages as mm
         try:
             if is_markers:
                 stamp, value = mm.cloud_from_raw(raw)

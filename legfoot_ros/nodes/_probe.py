@@ -21,9 +21,9 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from std_msgs.msg import String
 
-    from .. import wire
-    from . import _qos
-    from . import messages as mm
+    from legfoot_ros import wire
+    from legfoot_ros.nodes import _qos
+    from legfoot_ros.nodes import messages as mm
 
     rclpy.init()
     node = rclpy.create_node("legfoot_probe")

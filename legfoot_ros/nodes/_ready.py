@@ -21,8 +21,8 @@ from typing import Any
 
 from std_msgs.msg import String
 
-from .. import wire
-from . import _qos
+from legfoot_ros import wire
+from legfoot_ros.nodes import _qos
 
 CHECK_PERIOD_S = 0.1
 WARMING_UP = "warming_up"
@@ -50,7 +50,7 @@ class Readiness:
         """The node starts loading its compiled kernels: say so (``ready`` false, ``state``
         :data:`WARMING_UP`, ``kernels_compiled``: whether ``legfoot compile-kernels`` has put them
         in numba's cache, else they are compiled now) before that work, which holds the process."""
-        from ..core.kernels.cache import compiled
+        from legfoot_ros.core.kernels.cache import compiled
 
         self.info.update(info, state=WARMING_UP, kernels_compiled=compiled())
         self.update()

@@ -16,7 +16,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from ._parent import launcher_gone
+from legfoot_ros.nodes._parent import launcher_gone
 
 
 def settle_after_start_up() -> None:

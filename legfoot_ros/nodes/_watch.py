@@ -34,10 +34,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
-from .. import wire
-from ..core.errors import LegfootError
-from . import _qos
-from ._ready import WARMING_UP
+from legfoot_ros import wire
+from legfoot_ros.core.errors import LegfootError
+from legfoot_ros.nodes import _qos
+from legfoot_ros.nodes._ready import WARMING_UP
 
 START_TIMEOUT_S = 60.0
 """How long a node may take to say anything on its ready topic (rclpy import, model, subscriptions)."""

@@ -66,23 +66,23 @@ from typing import Any
 import numpy as np
 from rclpy.node import Node
 
-from .. import wire
-from ..core.conventions import DOF_NAMES, REACTION_JOINTS, joint_effort
-from ..core.guards import calibration_warnings
-from ..core.leg import (DEFAULT_LAG_MS, QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING,
+from legfoot_ros import wire
+from legfoot_ros.core.conventions import DOF_NAMES, REACTION_JOINTS, joint_effort
+from legfoot_ros.core.guards import calibration_warnings
+from legfoot_ros.core.leg import (DEFAULT_LAG_MS, QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING,
                         QUALITY_SHARED_PLATE, LegOptions, LegProcessor)
-from ..core.model import BODY_STRUCTURE, SLOTS
-from ..node_params import DYNAMICS, DYNAMICS_MODES, lag_given_once
-from ..wire import reaction_topic
-from . import _qos
-from . import messages as mm
-from . import visualization as viz
-from ._age import AgeStats, SourceClock
-from ._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
-from ._ready import Readiness
-from ._run import run_node
-from ._timing import FrameClock
-from .params import TableParameters, node_kwargs
+from legfoot_ros.core.model import BODY_STRUCTURE, SLOTS
+from legfoot_ros.wire.node_params import DYNAMICS, DYNAMICS_MODES, lag_given_once
+from legfoot_ros.wire import reaction_topic
+from legfoot_ros.nodes import _qos
+from legfoot_ros.nodes import messages as mm
+from legfoot_ros.nodes import visualization as viz
+from legfoot_ros.nodes._age import AgeStats, SourceClock
+from legfoot_ros.nodes._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
+from legfoot_ros.nodes._ready import Readiness
+from legfoot_ros.nodes._run import run_node
+from legfoot_ros.nodes._timing import FrameClock
+from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
 _BODY_ORIGIN = [SLOTS.index(BODY_STRUCTURE[b][0]) for b in BODY_STRUCTURE]
 _NAN7 = np.full(7, np.nan)
@@ -115,7 +115,7 @@ class DynamicsNode(FrameInputs, TableParameters, Node):
         both = lag_given_once(p("lag_frames"), p("lag_ms"))
         if both:
             raise ValueError(both)
-        from ..adapters.process_outputs import read_subject
+        from legfoot_ros.outputs.process_outputs import read_subject
         self.calibration, _ = read_subject(Path(p("subject")))
         self.input_warnings = calibration_warnings(self.calibration, source=str(p("subject")))
         self.side = self.calibration.anthropometry.subject.side
@@ -218,7 +218,7 @@ class DynamicsNode(FrameInputs, TableParameters, Node):
         subject standing in its calibration pose with a heel load on a plate with an outline, until
         frames are solved), so that no real frame waits for a kernel to load; returns the time it
         took, s."""
-        from ..warm_up import leg_stream
+        from legfoot_ros.core.warm_up import leg_stream
         up = int(self.get_parameter("upstream_settle_frames").value)
         stages = [(_STAGE[self.mode], {"lag_frames": self.lag} if self.lag >= 0 else
                    {"lag_ms": self.lag_ms if self.lag_ms >= 0 else DEFAULT_LAG_MS})]

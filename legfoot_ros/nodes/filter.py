@@ -43,18 +43,18 @@ from typing import Any
 import numpy as np
 from rclpy.node import Node
 
-from .. import wire
-from ..core.leg import FilteredFrame, FilterStage
-from ..core.screen import FrameScreen
-from ..node_params import FILTER, FILTER_MODES, lag_given_once
-from . import _qos
-from . import messages as mm
-from ._age import AgeStats, SourceClock
-from ._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
-from ._ready import Readiness
-from ._run import run_node
-from ._timing import FrameClock
-from .params import TableParameters, node_kwargs
+from legfoot_ros import wire
+from legfoot_ros.core.leg import FilteredFrame, FilterStage
+from legfoot_ros.core.screen import FrameScreen
+from legfoot_ros.wire.node_params import FILTER, FILTER_MODES, lag_given_once
+from legfoot_ros.nodes import _qos
+from legfoot_ros.nodes import messages as mm
+from legfoot_ros.nodes._age import AgeStats, SourceClock
+from legfoot_ros.nodes._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
+from legfoot_ros.nodes._ready import Readiness
+from legfoot_ros.nodes._run import run_node
+from legfoot_ros.nodes._timing import FrameClock
+from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
 MODES = FILTER_MODES
 
@@ -120,7 +120,7 @@ class FilterNode(FrameInputs, TableParameters, Node):
         # its input is the source, which a launcher starts once the graph is ready: nothing to wait for
         self.readiness = Readiness(self, "filter", plates=self.n_plates, mode=self.mode, lag_frames=self.lag)
         self.readiness.warming_up()  # a launcher tells this from a dead node while the kernels load or compile
-        from ..warm_up import filter_stream
+        from legfoot_ros.core.warm_up import filter_stream
         warm_up_s = filter_stream(self.lag, self.n_plates).seconds  # every per-frame kernel before the first frame
         self.get_logger().info(f"up: mode {self.mode}, lag {self.lag} frames, {self.n_plates} plates "
                                f"(kernels warmed up in {warm_up_s:.2f} s)")

@@ -2,7 +2,7 @@
 
 Input (parameter ``input``):
 
-* a capture file that :func:`~legfoot_ros.adapters.readers.read_trial` reads (.c3d, .tsv, .trc).
+* a capture file that :func:`~legfoot_ros.files.trials.read_trial` reads (.c3d, .tsv, .trc).
   The marker map (``markers``: shipped name or YAML path; required) maps the lab's labels onto the
   protocol markers M1..M13 of **every side the map defines**, and every camera frame becomes one
   marker cloud of both legs (26 points for a two-sided map, labels ``right/M1`` .. ``right/M13``,
@@ -14,7 +14,7 @@ Input (parameter ``input``):
   ``/diagnostics`` and the done and ready topics of the bag (``/legfoot/<role>/done``,
   ``/legfoot/<role>/ready``) are not replayed (the node publishes its own; a recorded stage's end
   would end the live stages). With ``markers``, the recording is read as a trial
-  (``adapters.recording.read_recording_trial``: the clouds with the lab's own labels, the plates
+  (``recordings.recording.read_recording_trial``: the clouds with the lab's own labels, the plates
   at their own rate) and played like a capture file: labels mapped onto the protocol, plates
   per camera frame (the bundled ``bags/synthetic_walk`` has labels ``R_M1``.. and 1000 Hz
   plates).
@@ -106,17 +106,17 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 
-from .. import wire
-from ..node_params import MARKER_SOURCE
-from ..wire import DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
-from . import _qos
-from . import messages as mm
-from ._age import AgeStats
-from ._ready import Readiness
-from ._parent import launcher_gone
-from ._run import settle_after_start_up
-from ._timing import FrameClock
-from .params import TableParameters, node_kwargs
+from legfoot_ros import wire
+from legfoot_ros.wire.node_params import MARKER_SOURCE
+from legfoot_ros.wire import DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
+from legfoot_ros.nodes import _qos
+from legfoot_ros.nodes import messages as mm
+from legfoot_ros.nodes._age import AgeStats
+from legfoot_ros.nodes._ready import Readiness
+from legfoot_ros.nodes._parent import launcher_gone
+from legfoot_ros.nodes._run import settle_after_start_up
+from legfoot_ros.nodes._timing import FrameClock
+from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
 NODE_NAME = wire.NODE_NAMES["marker_source"]
 DONE_TOPIC = wire.SOURCE_DONE_TOPIC
@@ -181,12 +181,12 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
     plate's wrench and COP on its own topics too, and with ``plate_samples`` 'all' every sample of
     that frame there). ``marker_units``: the files' marker unit in place of theirs ('' : theirs,
     checked)."""
-    from ..adapters.marker_maps import load_marker_map
-    from ..adapters.plate_inventory import loaded_plates
-    from ..adapters.readers import read_trial
-    from ..core.errors import LegfootError
-    from ..core.forceplates import resample_plate, with_outline
-    from ..core.protocol import PROTOCOL_MARKERS, apply_marker_map
+    from legfoot_ros.files.marker_maps import load_marker_map
+    from legfoot_ros.files.plate_inventory import loaded_plates
+    from legfoot_ros.files.trials import read_trial
+    from legfoot_ros.core.errors import LegfootError
+    from legfoot_ros.core.forceplates import resample_plate, with_outline
+    from legfoot_ros.core.protocol import PROTOCOL_MARKERS, apply_marker_map
 
     if not markers:
         raise SourceError(f"markers: a marker map (shipped name or YAML path) is needed to replay the capture "
@@ -287,8 +287,8 @@ def bag_playlist(path: Path, start_s: float, stop_s: float, plate_topics: bool =
     ``plate_topics``."""
     from rosbags.rosbag2 import Reader
 
-    from ..adapters.errors import TrialFileError
-    from ..adapters.recording import check_recording
+    from legfoot_ros.files.errors import TrialFileError
+    from legfoot_ros.recordings.recording import check_recording
     try:
         path = check_recording(path)
     except TrialFileError as exc:                   # damaged, empty or cut short: the one check of every reader

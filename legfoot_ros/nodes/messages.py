@@ -1,7 +1,7 @@
 """numpy <-> ROS 2 standard messages (rclpy classes), with the layouts of the wire contract
-(:mod:`legfoot_ros.wire`) that ``adapters.recording`` writes too.
+(:mod:`legfoot_ros.wire`) that ``recordings.recording`` writes too.
 
-Every message built here is the live twin of what :class:`~legfoot_ros.adapters.recording.RecordingWriter`
+Every message built here is the live twin of what :class:`~legfoot_ros.recordings.recording.RecordingWriter`
 writes into a bag, so a node's output recorded by ``legfoot_recorder`` and a ``legfoot process``
 recording look alike:
 
@@ -32,7 +32,7 @@ seconds (float); :func:`time_msg` / :func:`stamp_ns_of` convert to and from
 No DDS is needed for anything here: only the rclpy message classes. The CDR bytes themselves
 (the hot publishers' in-place ``Serialized*`` encoders, the raw ``*_from_raw`` decoders, the
 MarkerArray the dynamics node sends, the generic cloud readers ``markers_from_cloud`` /
-``rows_from_cloud``) are :mod:`legfoot_ros.cdr`'s, re-exported here for the nodes.
+``rows_from_cloud``) are :mod:`legfoot_ros.wire.cdr`'s, re-exported here for the nodes.
 """
 
 from __future__ import annotations
@@ -52,15 +52,16 @@ from builtin_interfaces.msg import Duration
 from std_msgs.msg import ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .. import cdr, wire
-from ..cdr import (HEADER_FIRST_TYPES, MessageError, SerializedCloud, SerializedJointState, SerializedMessage,
+from legfoot_ros.wire import cdr
+from legfoot_ros import wire
+from legfoot_ros.wire.cdr import (HEADER_FIRST_TYPES, MessageError, SerializedCloud, SerializedJointState, SerializedMessage,
                    SerializedPlates, SerializedPoint, SerializedPoses, SerializedReactions, SerializedRows,
                    SerializedWrench, cloud_from_raw, header_of_raw, joint_state_from_raw, marker_array_stamp_from_raw,
                    markers_from_cloud, poses_from_raw,
                    plates_from_raw, point_from_raw, reactions_from_raw, rows_from_cloud, rows_from_raw, with_stamp,
                    wrench_from_raw)
-from ..core.protocol import PROTOCOL_MARKERS
-from ..wire import CLOUD_FIELDS, CLOUD_POINT_DTYPE, LAB_FRAME
+from legfoot_ros.core.protocol import PROTOCOL_MARKERS
+from legfoot_ros.wire import CLOUD_FIELDS, CLOUD_POINT_DTYPE, LAB_FRAME
 
 __all__ = [
     "MessageError", "seconds_to_ns", "ns_to_seconds", "time_msg", "stamp_ns_of", "header",

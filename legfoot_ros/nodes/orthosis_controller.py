@@ -20,13 +20,13 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
-from .. import wire
-from ..core.conventions import moment_from_joint_effort
-from ..node_params import CONTROLLER
-from . import _qos
-from . import messages as mm
-from ._run import run_node
-from .params import TableParameters, node_kwargs
+from legfoot_ros import wire
+from legfoot_ros.core.conventions import moment_from_joint_effort
+from legfoot_ros.wire.node_params import CONTROLLER
+from legfoot_ros.nodes import _qos
+from legfoot_ros.nodes import messages as mm
+from legfoot_ros.nodes._run import run_node
+from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
 
 def assist_torque(moment_nm: float, previous_nm: float, dt_s: float, *, gain: float, max_torque_nm: float,

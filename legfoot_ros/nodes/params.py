@@ -1,4 +1,4 @@
-"""A node's parameters from its table (``legfoot_ros.node_params``): the rclpy descriptors built
+"""A node's parameters from its table (``legfoot_ros.wire.node_params``): the rclpy descriptors built
 from it (``FloatingPointRange``/``IntegerRange``: rclpy itself enforces the ranges; ``read_only``;
 the rule as ``additional_constraints``), every value checked by the table's rule at start and at
 every set, and constructor keyword arguments that become parameter overrides.
@@ -19,7 +19,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
-from ..node_params import FLOAT_MAX, INT_MAX, INT_MIN, Param, ParamTable
+from legfoot_ros.wire.node_params import FLOAT_MAX, INT_MAX, INT_MIN, Param, ParamTable
 
 __all__ = ["ParameterError", "TableParameters", "descriptor", "node_kwargs"]
 

@@ -1,7 +1,7 @@
 """``legfoot_qtm_source``: live marker and force-plate frames from QTM on the graph.
 
 Connects to Qualisys Track Manager's RT server (``qtm_host``:``qtm_port``) through
-:class:`~legfoot_ros.adapters.qtm_live.QtmLiveThread` (asyncio client in a background thread,
+:class:`~legfoot_ros.qtm.client.QtmLiveThread` (asyncio client in a background thread,
 reconnecting with exponential backoff) and publishes each frame from that thread as it arrives
 (``handoff`` ``inline``: rclpy's publishers are thread-safe and a publish does not wait, so
 neither loop blocks; ``queue``: frames go through a bounded queue to a thread of their own, one
@@ -82,17 +82,17 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
-from .. import wire
-from ..node_params import QTM_SOURCE
-from ..wire import DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, MARKERS_TOPIC, SOURCE_DONE_TOPIC, forceplate_topic
-from . import _qos
-from . import messages as mm
-from ._ready import Readiness
-from ._parent import launcher_gone
-from ._run import settle_after_start_up
-from ._timing import FrameClock
-from .marker_source import SUBSCRIBER_GRACE_S, static_file
-from .params import TableParameters, node_kwargs
+from legfoot_ros import wire
+from legfoot_ros.wire.node_params import QTM_SOURCE
+from legfoot_ros.wire import DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, MARKERS_TOPIC, SOURCE_DONE_TOPIC, forceplate_topic
+from legfoot_ros.nodes import _qos
+from legfoot_ros.nodes import messages as mm
+from legfoot_ros.nodes._ready import Readiness
+from legfoot_ros.nodes._parent import launcher_gone
+from legfoot_ros.nodes._run import settle_after_start_up
+from legfoot_ros.nodes._timing import FrameClock
+from legfoot_ros.nodes.marker_source import SUBSCRIBER_GRACE_S, static_file
+from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
 NODE_NAME = wire.NODE_NAMES["qtm_source"]
 
@@ -119,7 +119,7 @@ class LabelMapper:
     ``MarkerMapError`` when the map does not fit the labels)."""
 
     def __init__(self, mmap: Any, sides: list[str], labels: tuple[str, ...], static: Any = None) -> None:
-        from ..core.protocol import FrameMarkerMap
+        from legfoot_ros.core.protocol import FrameMarkerMap
         self.labels = labels
         self._maps = [FrameMarkerMap(labels, mmap, side, static=static, source="QTM") for side in sides]
 
@@ -146,7 +146,7 @@ class PlateAverager:
 
     def frame(self, t_s: float, period_s: float, samples: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(force N, COP m, free moment N·m) of the frame at ``t_s`` (s, QTM's clock)."""
-        from ..core.forceplates import box_average_window
+        from legfoot_ros.core.forceplates import box_average_window
         follows = self._prev_t is not None and abs(t_s - period_s - self._prev_t) < 0.5 * period_s
         prev_t = self._prev_t if follows else t_s - period_s
         parts = [p for p in ((self._prev if follows else None), samples) if p is not None and len(p.time_s)]
@@ -175,20 +175,20 @@ def _warm_up() -> None:
     import qtm_rt.packet  # noqa: F401
     import qtm_rt.protocol  # noqa: F401
 
-    from ..adapters import qtm_live  # noqa: F401
+    from legfoot_ros.qtm import client as qtm_live  # noqa: F401
     av = PlateAverager("warm-up", 1000.0, np.array([[0.0, 0, 0], [0.5, 0, 0], [0.5, 0.5, 0], [0, 0.5, 0]]))
     for k in range(3):
         t = 0.01 * k + 0.001 * np.arange(10)
         force = np.tile([0.0, 0.0, 100.0], (10, 1))
         av.frame(0.01 * k, 0.01, SimpleNamespace(time_s=t, force_n=force, cop_m=np.full((10, 3), 0.2),
                                                  free_moment_nm=np.zeros((10, 3))))
-    from ..core.forceplates import plate_records_to_lab
+    from legfoot_ros.core.forceplates import plate_records_to_lab
     records = np.frombuffer(np.ones((4, 9), dtype="<f4").tobytes(), dtype="<f4").reshape(4, 9)  # read-only, as a packet's
     plate_records_to_lab(records, 1e-3, np.eye(3), np.zeros(3), True, -1.0, np.eye(3), 20.0,
                          *(np.empty((4, 3)) for _ in range(4)))
     # the label mapping of every frame (kernels.streaming.protocol_frame): the shipped synthetic map on its own
     # labels, since QTM's come only with the stream; the kernel's argument types do not depend on the map
-    from ..adapters.marker_maps import load_marker_map
+    from legfoot_ros.files.marker_maps import load_marker_map
     labels = tuple(f"{prefix}_{m}" for prefix in ("R", "L") for m in mm.PROTOCOL_MARKERS)
     LabelMapper(load_marker_map("legfoot_synthetic"), ["right", "left"], labels).positions(np.zeros((len(labels), 3)))
     mm.SerializedCloud(2).encode(np.zeros((2, 3)), 0)
@@ -285,8 +285,8 @@ class QtmSourceNode(TableParameters, Node):
         self._thread.start()
 
     def _load_map(self, markers: str, static: str) -> None:
-        from ..adapters.marker_maps import load_marker_map
-        from ..adapters.readers import read_trial
+        from legfoot_ros.files.marker_maps import load_marker_map
+        from legfoot_ros.files.trials import read_trial
         try:
             self.mmap = load_marker_map(markers)
             self.static = read_trial(static).markers if static else None
@@ -333,7 +333,7 @@ class QtmSourceNode(TableParameters, Node):
             time.sleep(0.01)
 
     def _run(self) -> None:
-        from ..adapters.qtm_live import QtmLiveThread
+        from legfoot_ros.qtm.client import QtmLiveThread
         self._wait_for_subscribers()
         if self._stop.is_set():
             return
@@ -371,7 +371,7 @@ class QtmSourceNode(TableParameters, Node):
             self._handle(frame)
 
     def _handle_statuses(self) -> None:
-        from ..adapters import qtm_live as q
+        from legfoot_ros.qtm import client as q
         assert self.live is not None
         log = self.get_logger()
         for st in self.live.statuses():
@@ -409,7 +409,7 @@ class QtmSourceNode(TableParameters, Node):
                 del self.events[:-50]
 
     def _mapper_for(self, labels: tuple[str, ...]) -> LabelMapper | None:
-        from ..core.protocol import MarkerMapError
+        from legfoot_ros.core.protocol import MarkerMapError
         if self._mapper is not None and self._mapper.labels == labels:
             return self._mapper
         if self._mapper is None and self._mapper_error and self._mapper_labels == labels:
@@ -584,7 +584,7 @@ class QtmSourceNode(TableParameters, Node):
 
     def outcome_error(self) -> str:
         """'' when QTM was reached and sent frames; else the one line saying what did not happen."""
-        from ..adapters.qtm_live import live_outcome_error
+        from legfoot_ros.qtm.client import live_outcome_error
         return live_outcome_error(self.summary())
 
     def stop(self) -> None:

@@ -3,10 +3,10 @@
 Parameters (declared with descriptors, validated; a bad value is refused with a reason):
 
 * ``out`` (required): output directory. The bag is ``<out>/recording`` (rosbag2, MCAP, metadata
-  version 9, written by :class:`~legfoot_ros.adapters.recording.RecordingWriter`), the summary
+  version 9, written by :class:`~legfoot_ros.recordings.recording.RecordingWriter`), the summary
   ``<out>/recorder_summary.json``. An existing ``<out>/recording`` is refused unless
   ``overwrite`` is true.
-* ``rrd``: path of a rerun ``.rrd`` file to write ('' none; :mod:`legfoot_ros.adapters.rerun_log`).
+* ``rrd``: path of a rerun ``.rrd`` file to write ('' none; :mod:`legfoot_ros.outputs.rerun_log`).
 * ``topics``: topic names or ``fnmatch`` patterns (default ``["/legfoot/*", "/diagnostics"]``);
   ``exclude``: names or patterns left out (default ``["/legfoot/joint_states/best_effort",
   "/legfoot/*/ready"]``: the controller-facing copy of ``/legfoot/joint_states``, the same
@@ -73,7 +73,7 @@ node is asked for them, the per-joint reaction wrenches. DiagnosticArray and Str
 and written with the writer's typed methods. The latched topics of the contract (``wire.LATCHED_TOPICS``:
 the labels, ``/legfoot/summary``, the done topics) are subscribed transient local.
 
-The rerun recording (``rrd``, :mod:`legfoot_ros.adapters.rerun_log`) shows the graph's own
+The rerun recording (``rrd``, :mod:`legfoot_ros.outputs.rerun_log`) shows the graph's own
 topics, decoded from the same bytes: the marker cloud, the plates' GRF arrows and vertical
 forces (from the plate cloud, decoded at most once per 5 ms of capture time and then one arrow
 per plate; from the per-plate wrench and COP of the same stamp when those come instead, the
@@ -113,18 +113,18 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
-from .. import wire
-from ..core.conventions import moment_from_joint_effort
-from ..adapters.recording import RecordingError, RecordingWriter
-from ..wire import (FORCEPLATES_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
+from legfoot_ros import wire
+from legfoot_ros.core.conventions import moment_from_joint_effort
+from legfoot_ros.recordings.recording import RecordingError, RecordingWriter
+from legfoot_ros.wire import (FORCEPLATES_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
                     SEGMENT_BODIES, SEGMENTS_TOPIC, forceplate_topic)
-from ..node_params import RECORDER, RECORDER_EXCLUDE, RECORDER_TOPICS
-from . import _qos
-from . import messages as mm
-from ._ready import Readiness
-from ._parent import launcher_gone
-from ._run import settle_after_start_up
-from .params import TableParameters, node_kwargs
+from legfoot_ros.wire.node_params import RECORDER, RECORDER_EXCLUDE, RECORDER_TOPICS
+from legfoot_ros.nodes import _qos
+from legfoot_ros.nodes import messages as mm
+from legfoot_ros.nodes._ready import Readiness
+from legfoot_ros.nodes._parent import launcher_gone
+from legfoot_ros.nodes._run import settle_after_start_up
+from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
 NODE_NAME = wire.NODE_NAMES["recorder"]
 DEFAULT_TOPICS = list(RECORDER_TOPICS)
@@ -227,7 +227,7 @@ class RecorderNode(TableParameters, Node):
         rrd = str(g("rrd").value)
         self.rerun = None
         if rrd or bool(g("spawn_viewer").value):
-            from ..adapters.rerun_log import RerunLog
+            from legfoot_ros.outputs.rerun_log import RerunLog
             self.rerun = RerunLog(rrd or None, spawn_viewer=bool(g("spawn_viewer").value),
                                   port=int(g("viewer_port").value))
         self.rrd = rrd

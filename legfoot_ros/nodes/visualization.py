@@ -26,8 +26,8 @@ from typing import Final
 
 import numpy as np
 
-from ..core.model import SLOTS
-from ..wire import LAB_FRAME, REACTION_JOINTS
+from legfoot_ros.core.model import SLOTS
+from legfoot_ros.wire import LAB_FRAME, REACTION_JOINTS
 
 __all__ = ["VisualizationError", "MarkerSpec", "ARROW", "LINE_LIST", "SPHERE_LIST", "ADD", "DELETE",
            "GRF_ARROW_M_PER_N", "REACTION_ARROW_M_PER_N", "SEGMENT_LINES", "JOINT_POINT_SLOTS",
@@ -46,9 +46,9 @@ ADD: Final = 0          # Marker.ADD
 DELETE: Final = 2       # Marker.DELETE
 
 GRF_ARROW_M_PER_N: Final = 1e-3
-"""Length of the GRF arrow per newton: 1 mm/N (as ``adapters.rerun_log``)."""
+"""Length of the GRF arrow per newton: 1 mm/N (as ``outputs.rerun_log``)."""
 REACTION_ARROW_M_PER_N: Final = 1e-3
-"""Length of a joint reaction arrow per newton: 1 mm/N (as ``adapters.rerun_log``)."""
+"""Length of a joint reaction arrow per newton: 1 mm/N (as ``outputs.rerun_log``)."""
 
 NS_MARKERS: Final = "markers"
 NS_SEGMENTS: Final = "segments"
@@ -60,7 +60,7 @@ SEGMENT_LINES: Final[tuple[tuple[str, str], ...]] = (
 """Model points joined by the segments' lines: toes, midfoot, rear foot (P5-P6-P7), talus, leg."""
 JOINT_POINT_SLOTS: Final[dict[str, str]] = {"mtp": "P2", "midtarsal": "P4", "talocalcaneal": "P7",
                                             "talocrural": "P8", "knee": "P9"}
-"""The model point at each reaction joint's centre (= ``adapters.process_recording.JOINT_POINTS``)."""
+"""The model point at each reaction joint's centre (= ``outputs.process_recording.JOINT_POINTS``)."""
 
 LIFETIME_PERIODS: Final = 3
 """A marker's lifetime in publish periods (:func:`lifetime_s`)."""

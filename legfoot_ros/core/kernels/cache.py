@@ -46,7 +46,7 @@ STAMP_NAME = "legfoot-kernels.json"
 COMPILE_ESTIMATE = "about a minute on 2 cores"
 """What a first compile takes (measured: 45-65 s on a 2-core machine, docs/performance.md)."""
 
-WORKLOAD_FILES: tuple[str, ...] = ("warm_up.py", "kernel_cache.py", "nodes/qtm_source.py")
+WORKLOAD_FILES: tuple[str, ...] = ("core/warm_up.py", "cli/kernel_cache.py", "nodes/qtm_source.py")
 """The files that define what :func:`compile_kernels` runs (relative to the package)."""
 
 _ENV_KEYS = ("NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES", "NUMBA_OPT", "NUMBA_BOUNDSCHECK", "NUMBA_FASTMATH")
