@@ -260,7 +260,7 @@ def test_the_graph_demo_replaces_only_its_own_recording(tmp_path, capsys, monkey
     The replay itself is a stand-in here."""
     from mcap.writer import Writer
 
-    import legfoot_ros.cli as cli
+    from legfoot_ros.cli import commands as cli
     from legfoot_ros.recordings.recording import RecordingWriter, written_by_legfoot
 
     replays: list[list[str]] = []
@@ -358,7 +358,7 @@ def test_the_command_line_parser_loads_no_compiled_core():
     import subprocess
     import sys
 
-    probe = ("import sys\nfrom legfoot_ros.cli import build_parser\nbuild_parser()\n"
+    probe = ("import sys\nfrom legfoot_ros.cli.commands import build_parser\nbuild_parser()\n"
              "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'scipy', 'rclpy')))")
     proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
