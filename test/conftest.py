@@ -40,13 +40,19 @@ class ManufacturedMotion:
                             self.axis * thd, self.axis * thdd)
 
 
+GRAPH_GROUPS = (("test_live_graph", "test_multihost", "test_qtm"), ())
+"""The graph tests' two pytest-xdist groups (modules by name; the rest in the second): the live
+and multi-host graphs on one worker, the replays, launcher and node graphs on another."""
+
+
 def pytest_collection_modifyitems(config, items):
-    """The graph tests run one after another on one pytest-xdist worker (``--dist loadgroup``):
-    each starts node processes that keep time, and two graphs at once on two cores would starve
-    each other; the other tests spread over the other workers."""
+    """The graph tests run in two groups, each one test after another on one pytest-xdist worker
+    (``--dist loadgroup``): each starts node processes that keep time, and more graphs at once on
+    two cores would starve each other; the other tests fill the workers around them."""
     for item in items:
         if item.get_closest_marker("graph"):
-            item.add_marker(pytest.mark.xdist_group("graph"))
+            live = any(item.module.__name__.startswith(m) for m in GRAPH_GROUPS[0])
+            item.add_marker(pytest.mark.xdist_group("graph-live" if live else "graph"))
 
 
 class CliRun(NamedTuple):

@@ -58,6 +58,7 @@ then. Topic names, QoS and the reported joints: :mod:`legfoot_ros.wire`.
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections import deque
 from pathlib import Path
@@ -127,6 +128,8 @@ class DynamicsNode(FrameInputs, TableParameters, Node):
         self.lag_ms = float(p("lag_ms"))
         self.with_controller = bool(p("controller"))
         self.source_clock = SourceClock()
+        self.source_rate_hz = 0.0
+        """The frame rate the source states on its ready topic (``frame_rate_hz``), Hz; 0: none."""
         self.age = AgeStats(float(p("late_ms")))
         """Ages at publish of the recorded stream (joint states)."""
         self.controller_age = AgeStats(float(p("controller_max_age_ms")))
@@ -282,6 +285,9 @@ class DynamicsNode(FrameInputs, TableParameters, Node):
         except wire.WireError:
             return
         self.source_clock.update(doc.get("clock"))
+        rate = doc.get("frame_rate_hz")
+        if isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0:
+            self.source_rate_hz = float(rate)
 
     def _accept_markers(self, stamp: int, markers: np.ndarray) -> bool:
         """A decoded marker cloud: counted, timed, checked against the labels (FrameInputs)."""
@@ -337,10 +343,12 @@ class DynamicsNode(FrameInputs, TableParameters, Node):
         if self.processor is None:
             self._first_stamps.append(f.stamp_ns)
             self._early.append(item)
-            if self.rate_hz <= 0.0 and len(self._first_stamps) < 2:
+            stated = self.rate_hz or self.source_rate_hz  # the parameter, else the source's ready document
+            if stated <= 0.0 and len(self._first_stamps) < 2:
                 self._last_stamp = f.stamp_ns
                 return []
-            rate = self.rate_hz or 1e9 / (self._first_stamps[1] - self._first_stamps[0])
+            # the stamps only when no rate is stated: integer ns make 150 Hz 149.9999925 Hz
+            rate = stated or 1e9 / (self._first_stamps[1] - self._first_stamps[0])
             self._make_processors(rate)
             early, self._early = self._early, []
             self._last_stamp = f.stamp_ns

@@ -157,6 +157,8 @@ class Playlist:
     """Numbers of the plates that carry a load (None: not known)."""
     plates: int = 0
     """Force plates published (points of the plate cloud, plates 1..N)."""
+    rate_hz: float = 0.0
+    """The capture rate of the frames, Hz, as the file states it (0: not stated: a recording)."""
 
     @property
     def span_s(self) -> float:
@@ -276,7 +278,7 @@ def capture_playlist(path: Path, markers: str, static: str, start_s: float, stop
            f"{len(trial.plates)} plates ({plate_samples})"
     return Playlist(what, topics, {MARKER_LABELS_TOPIC: labels_type}, events,
                     lambda: [(MARKER_LABELS_TOPIC, mm.labels_msg(labels, LAB_FRAME, outlines))], period,
-                    list(trial.notes), loaded_plates(trial.plates), n_plates)
+                    list(trial.notes), loaded_plates(trial.plates), n_plates, float(trial.markers.rate_hz))
 
 
 def bag_playlist(path: Path, start_s: float, stop_s: float, plate_topics: bool = False) -> Playlist:
@@ -496,7 +498,7 @@ class MarkerSourceNode(TableParameters, Node):
         self.readiness.start(state=self.state, input=str(g("input").value), plates=self.playlist.plates,
                              plates_loaded=None if self.playlist.plates_loaded is None
                              else list(self.playlist.plates_loaded), plates_from="input",
-                             marker_frames=self.frames_total)
+                             marker_frames=self.frames_total, frame_rate_hz=self.playlist.rate_hz or None)
         self._thread = threading.Thread(target=self._play_guarded, name="legfoot_marker_source_play", daemon=True)
         self._thread.start()
 

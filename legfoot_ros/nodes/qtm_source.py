@@ -379,7 +379,8 @@ class QtmSourceNode(TableParameters, Node):
                 self.connections += 1
                 self.connection_state = "connected"
                 if st.parameters is not None:  # QTM's own plate count (what the stream carries)
-                    self.readiness.set(plates=len(st.parameters.plates), plates_from="qtm", connected=True)
+                    self.readiness.set(plates=len(st.parameters.plates), plates_from="qtm", connected=True,
+                                       frame_rate_hz=st.parameters.camera_rate_hz or None)
                     # the plates' outlines in the lab frame for the plate-to-foot rule, on the latched labels
                     self._labels_pub.publish(mm.labels_msg(self.protocol_labels, LAB_FRAME,
                                                            [p.corners_m.tolist() for p in st.parameters.plates]))

@@ -257,7 +257,8 @@ LAG_MS = Param("lag_ms", -1.0, "fixed_lag: lag in ms, as whole frames at the str
                expected="a lag of")
 LATE_MS = Param("late_ms", LATE_MS_DEFAULT, "an output published more than this past its stated delay is counted "
                 "late", "ms", min=1.0, max=600_000.0, expected="a bound of")
-RATE_HZ = Param("rate_hz", 0.0, "frame rate (0: from the first frames' stamps)", "Hz", min=0.0,
+RATE_HZ = Param("rate_hz", 0.0, "frame rate (0: the source's, from its ready document, else the first frames' "
+                "stamps)", "Hz", min=0.0,
                 expected="a frame rate")
 THRESHOLD_N = Param("threshold_n", 20.0, "contact threshold on the vertical force", "N", min=0.0, min_open=True,
                     expected="a force")
