@@ -23,7 +23,7 @@ from inprocess import Nodes
 from support import DATA, ros_domain
 
 TRIAL = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
-LAG = 90  # frames: as test_paths_agree, the stream's smoother sees each load segment end first
+LAG = 90  # frames: as test_core_leg's long lag, the stream's smoother sees each load segment end first
 
 pytestmark = pytest.mark.skipif(not TRIAL.is_file(), reason=f"shared trial {TRIAL} not present")
 

@@ -357,8 +357,8 @@ def test_a_long_lag_stream_gives_the_whole_trial_moments_on_every_shared_trial(p
     the raw mapped markers of both legs and every plate box-averaged to the frames), on each
     lab's trial and protocol (C3D and TRC, left and right, calibrated from the trial or from a
     static trial): every DOF's moment within 0.1 % RMS of its whole-trial peak over the plate
-    stance, and the same frames carry kinetics (within 2 %). The same through the separate node
-    processes, once: test_paths_agree."""
+    stance, and the same frames carry kinetics (within 2 %). That the node processes publish what
+    this processor computes: the transport test (test_nodes_graph)."""
     from legfoot_ros.files.marker_maps import load_marker_map
     from legfoot_ros.files.trials import read_trial
     from legfoot_ros.core.pipeline import leg_inputs, process_trial

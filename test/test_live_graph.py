@@ -123,22 +123,10 @@ def test_a_closed_terminal_stops_live_as_ctrl_c_does(tmp_path, subject, trial):
     assert left == []
 
 
-@pytest.fixture(scope="module")
-def real(tmp_path_factory):
-    """A shared real trial (387 frames at 100 Hz, 2 plates, the lab's own labels) and its subject."""
-    from legfoot_ros.cli import main
-    if not REAL.is_dir():
-        pytest.skip(f"shared data not found at {REAL}")
-    path = tmp_path_factory.mktemp("real") / "subject.yaml"
-    assert main(["calibrate", str(REAL / "2014001_ST.c3d"), "--markers", "rehazenter_2014001", "--side", "right",
-                 "--mass", "67", "--height", "1.655", "--out", str(path)]) == 0
-    return REAL / "2014001_C1_01.c3d", "rehazenter_2014001", path
-
-
-@pytest.mark.parametrize("which", ["bundled", "real"])
-def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tmp_path, which, request):
-    """The emulator serves a trial once (no loop; the bundled walk, and a shared real trial with
-    its lab's labels and plates in plate axes): the live source publishes every one of its
+def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tmp_path, subject, trial):
+    """The emulator serves the bundled walk once (no loop; that a real trial with its lab's plates
+    in plate axes comes through the QTM client as the file reads is test_qtm_live's, in one
+    process): the live source publishes every one of its
     frames, in order, stamped origin + QTM timestamp (the recording's marker stamps are
     exactly the file's frame times after the first, 10 ms apart), nothing is skipped or lost
     through the filter and the dynamics node, and the joint moments equal those of ``legfoot
@@ -151,12 +139,7 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     from legfoot_ros.recordings.recording import read_recording
     from legfoot_ros.cli import main
 
-    if which == "real":
-        walk, markers, subject = request.getfixturevalue("real")
-        trial = read_trial(walk)
-    else:
-        walk, markers, subject = WALK, str(MAP), request.getfixturevalue("subject")
-        trial = request.getfixturevalue("trial")
+    walk, markers = WALK, str(MAP)
     n = len(trial.markers.time_s)
     emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
     port = emu.start()

@@ -6,7 +6,6 @@ restarted with the gap reported."""
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import signal
@@ -20,7 +19,6 @@ import pytest
 from legfoot_ros import wire
 from support import DATA, ros_domain
 
-pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
 REHAZENTER = DATA / "rehazenter_2014001"
@@ -87,6 +85,7 @@ def rehazenter_subject(tmp_path_factory) -> Path:
     return subject
 
 
+@pytest.mark.graph
 @needs_data
 def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path, rehazenter_subject, monkeypatch):
     """A shared real trial (387 frames at 100 Hz) at real time: every frame the source plays goes
@@ -153,14 +152,18 @@ def _count_joint_states(topics: list[str], stop: threading.Event, counts: dict[s
         rclpy.shutdown(context=context)
 
 
-def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_time(tmp_path):
+@pytest.mark.graph
+def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_time(tmp_path, monkeypatch):
     """``legfoot demo`` (the main job) plays the bundled rosbag2 sample, whose markers carry the
     lab-style labels R_M1.. and whose plates run at 1000 Hz, through the four nodes; at 10x
     (331 frames in 0.33 s) nothing is lost between the nodes or in the recording, and the output
     folder has the recording, the rerun file and the summary. Under ``--namespace
     /lab1/subject_3`` every topic is under it: a listener hears joint states on
     /lab1/subject_3/joint_states and none on /legfoot/joint_states, and the recorder, in that
-    namespace, records every frame under the canonical /legfoot/... names."""
+    namespace, records every frame under the canonical /legfoot/... names. The nodes' log lines are
+    stripped of their words (rcutils' format without the message): readiness and the end of the
+    run come through ROS, so every frame still goes through and the summary is complete."""
+    monkeypatch.setenv("RCUTILS_CONSOLE_OUTPUT_FORMAT", WORDLESS_LOGS)
     out = tmp_path / "demo"
     ns_topic = wire.in_namespace(wire.JOINT_STATES_TOPIC, "/lab1/subject_3")
     assert ns_topic == "/lab1/subject_3/joint_states"
@@ -184,6 +187,9 @@ def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_ti
     assert _mcap_counts(out / "recording")[wire.JOINT_STATES_TOPIC] == frames
     assert doc["dynamics_node"]["frames_with_kinetics"] > 100  # both plate stances of the right foot
     _check_visualization(out / "recording", doc["dynamics_node"]["visualizations_published"], 3.31)
+    assert doc["dynamics_node"]["done"] and doc["plates"]["read"] == 2
+    logs = "".join(p.read_text() for p in (out / "logs").glob("*.log"))
+    assert "legfoot_dynamics]" in logs and not any(w in logs for w in ("ready", "matched", "done:"))
 
 
 def _check_visualization(recording: Path, published: int, duration_s: float) -> None:
@@ -215,6 +221,7 @@ def _check_visualization(recording: Path, published: int, duration_s: float) -> 
     assert {(m.ns, m.type) for m in markers if m.action == 0} >= {("markers", 7), ("segments", 5), ("reaction", 0)}
 
 
+@pytest.mark.graph
 def test_replay_loop_for_plays_the_trial_again_until_the_time_is_up(tmp_path, capsys):
     """``--loop-for``: the bundled sample (331 frames, 3.3 s) at 10x repeats until 0.5 s of wall
     time have passed, the pass under way completed: whole passes, every frame of every pass out
@@ -279,6 +286,7 @@ def _leg_processor_in_process(path: Path, markers: str, side: str, lag: int):
     return result.rate_hz, push_trial(sp, result.time_s, own, other, inp.plates)
 
 
+@pytest.mark.graph
 @needs_data
 def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path):
     """The transport test: a fixed-lag replay of chiba a03 (552 frames, 150 Hz, 4 plates) through
@@ -290,7 +298,8 @@ def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path):
     of 80, on every frame with kinetics; the plates, the calibration and the times are the same,
     the difference is in the solve and not traced), NaN (no kinetics) on the same frames. How close
     the streaming stages come to ``legfoot process`` is core.leg's, tested in process
-    (test_core_leg); that the graph's defaults reach it on each shared trial, test_paths_agree."""
+    (test_core_leg, on every shared trial: a long lag gives process's moments); together the two
+    say replay gives process's answer (the replays that re-proved this over DDS are gone)."""
     from legfoot_ros.recordings.recording import read_recording
 
     out = tmp_path / "replay"
@@ -313,6 +322,7 @@ def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path):
     assert np.all(np.nanmax(np.abs(got_moments - moments), axis=0) < 2e-6 * peak)
 
 
+@pytest.mark.graph
 @needs_data
 def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_path, rehazenter_subject):
     """SIGKILL the dynamics process while the trial plays (at 0.4x, about 10 s): the launcher
@@ -368,6 +378,7 @@ def _node_graph(tmp_path: Path, env: dict, specs: dict):
     return Graph(specs, env, logs), logs
 
 
+@pytest.mark.graph
 def test_the_launchers_readiness_comes_from_ros_not_from_the_logs(tmp_path, monkeypatch):
     """The launcher's readiness function (``GraphWatch.wait_ready``) against filter, dynamics
     and recorder nodes started here, whose logs carry no words (rcutils' format without the
@@ -418,84 +429,25 @@ def test_the_launchers_readiness_comes_from_ros_not_from_the_logs(tmp_path, monk
         watch.close()
 
 
-def test_replay_runs_while_the_nodes_logs_say_nothing(tmp_path, monkeypatch):
-    """``legfoot replay`` of the bundled sample at 10x with the nodes' log lines stripped of
-    their words (rcutils' format without the message): readiness and the end of the run come
-    through ROS, so every frame still goes through, and the summary is complete."""
-    monkeypatch.setenv("RCUTILS_CONSOLE_OUTPUT_FORMAT", WORDLESS_LOGS)
-    out = tmp_path / "wordless"
-    _legfoot("replay", str(ROOT / "bags" / "synthetic_walk"), "--markers", "legfoot_synthetic", "--static",
-             str(ROOT / "bags" / "synthetic_static.tsv"), "--out", str(out), "--rate", "10", "--no-rrd")
-    doc = json.loads((out / "summary.json").read_text())
-    assert doc["source_node"]["marker_frames"] == doc["dynamics_node"]["frames_out"] == 331
-    assert doc["dynamics_node"]["done"] and doc["frames_missing"]["frames"] == 0
-    assert doc["plates"] == {"read": 2, "in_input": 2, "loaded": [1, 2], "requested": None}
-    logs = "".join(p.read_text() for p in (out / "logs").glob("*.log"))
-    assert "[legfoot.legfoot_dynamics]" in logs and not any(w in logs for w in ("ready", "matched", "done:"))
-
-
-@pytest.fixture(scope="module")
-def chiba04_offline(tmp_path_factory):
-    """``legfoot process`` of chiba a04 (right leg: the right foot on plates 3 and 4; 150 Hz):
-    subject (calibrated from the trial itself) and moments by frame."""
-    from legfoot_ros.core.conventions import DOF_NAMES
-    d = tmp_path_factory.mktemp("chiba04")
-    subject = None  # both calibrate from the trial itself (a walking trial is no static trial)
-    _legfoot("process", str(CHIBA04), "--markers", "chiba_msfoot", "--side", "right",
-             "--out", str(d / "process"), "--no-recording", "--no-report")
-    rows = list(csv.DictReader(open(d / "process" / "results.csv")))
-    moments = np.array([[float(r[f"{dof}_moment_nm"] or "nan") for dof in DOF_NAMES] for r in rows])
-    grf_z = np.array([float(r["grf_z_n"] or "nan") for r in rows])
-    return subject, moments, grf_z
-
-
 @needs_a04
-def test_replay_reads_every_plate_by_default(tmp_path, chiba04_offline):
-    """chiba a04 has four plates, the right foot on plates 3 and 4: ``legfoot replay`` without
-    --plates reads all four, so the right foot's stance frames (the 200 frames where ``legfoot
-    process`` of the same trial loads the foot; with the old default of 2 plates 2 of them had
-    kinetics) get kinetics, as does every other frame where ``legfoot process`` has them, and
-    the moments agree with it (fixed lag 10: talocrural within 2 % RMS of its peak, every DOF
-    within 5 %)."""
-    from legfoot_ros.core.conventions import DOF_NAMES
-
-    subject, offline, grf_z = chiba04_offline
-    out = tmp_path / "replay"
-    _legfoot("replay", str(CHIBA04), "--markers", "chiba_msfoot", "--out", str(out),
-             "--no-rrd")
-    doc = json.loads((out / "summary.json").read_text())
-    assert doc["plates"] == {"read": 4, "in_input": 4, "loaded": [1, 3, 4], "requested": None}
-    ours = _moments_by_frame(out / "recording", 150.0, len(offline))
-    theirs = np.isfinite(offline).all(axis=1)
-    mine = np.isfinite(ours).all(axis=1)
-    stance = np.nan_to_num(grf_z) > 20.0  # the right foot on plates 3 and 4
-    print(f"frames with kinetics: process {theirs.sum()}, replay {mine.sum()}, both {(theirs & mine).sum()}; "
-          f"stance {stance.sum()}, with kinetics in the replay {(stance & mine).sum()}")
-    # stance frames flagged by process too (COP outside the foot at its edges) have none in either
-    assert stance.sum() >= 190 and (stance & mine).sum() >= (stance & theirs).sum() - 2 >= stance.sum() - 10
-    assert theirs.sum() > 300 and (theirs & mine).sum() >= theirs.sum() - 3
-    # a few more at the edges of a stance, where the offline rules flag the frame (unmeasured
-    # contact, COP outside the foot) and the streaming node's simpler plate rule does not
-    extra = np.flatnonzero(mine & ~theirs)
-    near = np.array([np.abs(np.flatnonzero(theirs) - i).min() for i in extra], dtype=int)
-    assert len(extra) <= 10 and np.all(near <= 3), (extra, near)
-    both = theirs & mine
-    rel = np.sqrt(np.mean((ours[both] - offline[both]) ** 2, axis=0)) / np.max(np.abs(offline[both]), axis=0)
-    assert rel[DOF_NAMES.index("talocrural_flexion")] < 0.02 and np.all(rel < 0.05), rel
-    assert doc["dynamics_node"]["frames_with_kinetics"] == mine.sum()
-
-
-@needs_a04
-def test_fewer_plates_than_the_file_has_are_warned_about(tmp_path, capsys):
-    """--plates N below the plates of the input is the user's choice, told on stderr when it
-    leaves loaded plates out (naming them); more than the input has is refused (exit 2)."""
+def test_replay_reads_every_plate_by_default_and_fewer_are_warned_about(tmp_path, capsys):
+    """chiba a04 has four plates, the right foot on plates 3 and 4: without --plates replay
+    reads all four: the filter and dynamics nodes are given 4 plates (that the leg processor gives the
+    stance on plates 3 and 4 its kinetics is test_core_leg's, on this trial). --plates N below the
+    plates of the input is the user's choice, told on stderr when it leaves loaded plates out
+    (naming them); more than the input has is refused (exit 2)."""
     from legfoot_ros.files.plate_inventory import input_plates
     from legfoot_ros.cli import main
     from legfoot_ros.cli.replay import choose_plates
+    from legfoot_ros.run.graph import replay_nodes
 
     inv = input_plates(CHIBA04)
     assert (inv.count, inv.loaded, inv.not_read(2)) == (4, (1, 3, 4), (3, 4))
     assert choose_plates(None, inv, "legfoot replay") == 4 and capsys.readouterr().err == ""
+    nodes = replay_nodes(input_path=CHIBA04, markers="chiba_msfoot", subject=tmp_path / "s.yaml", plates=4,
+                         out=tmp_path / "r", filter_in="node")
+    given = {n.name: n.parameters.get("plates") for n in nodes}
+    assert given == {"source": None, "filter": 4, "dynamics": 4, "recorder": None}, given  # the source plays all
     assert choose_plates(2, inv, "legfoot replay") == 2
     err = capsys.readouterr().err
     assert "legfoot replay: warning: --plates 2 leaves out loaded plates 3, 4 of" in err and "no kinetics" in err

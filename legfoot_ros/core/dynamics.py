@@ -171,8 +171,10 @@ class InverseDynamicsSolver:
         out = (np.empty(N_COORDINATES), np.empty(N_COORDINATES), np.empty(N_COORDINATES), np.empty(m.n_equations),
                np.empty((4, 3)), np.empty((4, 3)), np.empty(3), np.empty(3), np.empty(7), np.empty(7), np.empty(7))
         guess = self._guess_for(time_s)
-        args = (d.angles, d.angular_velocity, d.angular_acceleration, d.knee_point, d.knee_velocity,
-                d.knee_acceleration, d.knee_x, d.knee_y, d.knee_omega, d.knee_alpha)
+        # contiguous float64 whatever the caller's views: the kernel's one compiled signature
+        args = tuple(np.ascontiguousarray(v, dtype=float) for v in (
+            d.angles, d.angular_velocity, d.angular_acceleration, d.knee_point, d.knee_velocity,
+            d.knee_acceleration, d.knee_x, d.knee_y, d.knee_omega, d.knee_alpha))
         status, iterations, residual, deviation = solve_kernels.frame(
             *args, guess, m.solve_args, slots, force, point, moment, self.tolerance, MAX_ITERATIONS,
             KNEE_ORTHONORMAL_TOLERANCE, self._frame_work, out)

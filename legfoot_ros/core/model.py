@@ -477,9 +477,9 @@ class LegFootModel:
             return np.array([self.forward_kinematics(a, p, x, y) for a, p, x, y in
                              zip(angles, np.asarray(knee_point), np.asarray(knee_x), np.asarray(knee_y))])
         out = np.empty(N_COORDINATES)
-        row_kernels.forward_kinematics(self.anatomical_sign * angles, np.asarray(knee_point, dtype=float),
-                                       np.asarray(knee_x, dtype=float), np.asarray(knee_y, dtype=float),
-                                       self._tree_args, out)
+        row_kernels.forward_kinematics(self.anatomical_sign * angles, np.ascontiguousarray(knee_point, dtype=float),
+                                       np.ascontiguousarray(knee_x, dtype=float),
+                                       np.ascontiguousarray(knee_y, dtype=float), self._tree_args, out)
         return out
 
     def describe(self) -> dict[str, Any]:
