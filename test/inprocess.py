@@ -22,16 +22,18 @@ from support import ros_domain
 
 class Nodes:
     """One rclpy context and one executor (rclpy's EventsExecutor, as the nodes' own ``main``)
-    for the nodes of a test; ``close`` ends them and the context. A context manager."""
+    for the nodes of a test; ``close`` ends them and the context. A context manager. ``domain_id``:
+    the ROS domain (default: one of its own, ``support.ros_domain``), e.g. the one a probe of the
+    test listens on."""
 
-    def __init__(self) -> None:
+    def __init__(self, domain_id: int | None = None) -> None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         import rclpy
         from rclpy.context import Context
         from rclpy.experimental import EventsExecutor
 
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=ros_domain())
+        rclpy.init(context=self.context, domain_id=ros_domain() if domain_id is None else domain_id)
         self.executor = EventsExecutor(context=self.context)
         self.nodes: list[Any] = []
 

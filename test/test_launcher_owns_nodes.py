@@ -104,7 +104,7 @@ def _joint_states(out: Path) -> int:
 @pytest.mark.parametrize("sig", [signal.SIGINT], ids=["SIGINT"])
 def test_a_stop_signal_stops_the_graph_as_at_the_end(tmp_path, sig, started):
     """Ctrl-C (SIGINT; a closed terminal, SIGHUP, is the same stop request in the same runner:
-    test_live_graph's closed-terminal case) while the trial plays: the nodes are stopped
+    test_live_graph's live moments case) while the trial plays: the nodes are stopped
     in order, every one of them is gone, the summary says what stopped the run, the recording
     reads back with the frames played, the exit status is 128 + the signal and stderr has one
     line about it, no traceback."""

@@ -28,7 +28,6 @@ from legfoot_ros.qtm.emulator import QtmEmulator  # noqa: E402
 from legfoot_ros.files.trials import read_trial  # noqa: E402
 from support import ros_domain
 
-pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "bags" / "synthetic_walk.tsv"
@@ -104,29 +103,13 @@ def _run_live(emu: QtmEmulator, port: int, subject: Path | None, out: Path, duri
     return json.loads((out / "summary.json").read_text())
 
 
-def test_a_closed_terminal_stops_live_as_ctrl_c_does(tmp_path, subject, trial):
-    """SIGHUP (the terminal closed, the SSH session dropped) is a stop request as SIGINT is: the
-    source first, then the graph (recorder first), summary.json written saying so, exit 0, and no
-    node of the run left running (issue #15 point 6)."""
-    emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
-    port = emu.start()
-    try:
-        doc = _run_live(emu, port, subject, tmp_path / "live", sig=signal.SIGHUP)
-    finally:
-        emu.stop()
-    assert doc["stopped_by"] == "SIGHUP" and doc["source_node"]["marker_frames"] == len(trial.markers.time_s)
-    pids = json.loads((tmp_path / "live" / "logs" / "pids.json").read_text())
-    left = [name for name, pid in pids.items() if Path(f"/proc/{pid}").exists()
-            and Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"]
-    for name in left:
-        os.kill(pids[name], signal.SIGKILL)
-    assert left == []
-
-
+@pytest.mark.graph
 def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tmp_path, subject, trial):
     """The emulator serves the bundled walk once (no loop; that a real trial with its lab's plates
     in plate axes comes through the QTM client as the file reads is test_qtm_live's, in one
-    process): the live source publishes every one of its
+    process), and the run is stopped by SIGHUP (the terminal closed, the SSH session dropped: a
+    stop request as SIGINT is; the source first, then the graph, summary.json saying so, exit 0,
+    no node of the run left running): the live source publishes every one of its
     frames, in order, stamped origin + QTM timestamp (the recording's marker stamps are
     exactly the file's frame times after the first, 10 ms apart), nothing is skipped or lost
     through the filter and the dynamics node, and the joint moments equal those of ``legfoot
@@ -144,9 +127,16 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
     port = emu.start()
     try:
-        doc = _run_live(emu, port, subject, tmp_path / "live", markers=markers)
+        doc = _run_live(emu, port, subject, tmp_path / "live", markers=markers, sig=signal.SIGHUP)
     finally:
         emu.stop()
+    assert doc["stopped_by"] == "SIGHUP"
+    pids = json.loads((tmp_path / "live" / "logs" / "pids.json").read_text())
+    left = [name for name, pid in pids.items() if Path(f"/proc/{pid}").exists()
+            and Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"]
+    for name in left:
+        os.kill(pids[name], signal.SIGKILL)
+    assert left == []
     src = doc["source_node"]
     assert src["marker_frames"] == n and src["frames_skipped"] == 0 and src["reconnects"] == 0
     assert src["frames_unmapped"] == 0 and doc["qtm_frames_skipped"] == 0
@@ -180,6 +170,7 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     assert np.all(rel <= 1e-3), rel
 
 
+@pytest.mark.graph
 def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames(tmp_path, subject, trial):
     """The emulator cuts the connection after about 100 frames and refuses new ones for 0.3 s
     (the measurement goes on): the source reconnects, the frames QTM sent meanwhile are counted
@@ -226,6 +217,7 @@ def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames
     assert doc["frames_missing"]["frames"] == 0
 
 
+@pytest.mark.graph
 def test_duplicate_stray_and_stepped_back_timestamp_are_classified_and_stamps_never_go_back(tmp_path, subject,
                                                                                            trial):
     """QTM sends frame 60 twice, frame 120 with the stray frame number 7, and from frame 180 on
@@ -270,6 +262,7 @@ def test_duplicate_stray_and_stepped_back_timestamp_are_classified_and_stamps_ne
     assert "duplicates 1  stepped back 1  timestamps back 1" in console
 
 
+@pytest.mark.graph
 def test_a_source_that_never_connects_exits_1_with_a_line_saying_so(tmp_path):
     """The live source pointed at a port where nothing listens, stopped with SIGINT after a few
     failed attempts: exit status 1 and one stderr line saying it never connected (address and
@@ -299,6 +292,7 @@ def test_a_source_that_never_connects_exits_1_with_a_line_saying_so(tmp_path):
     assert doc["connections"] == 0 and doc["connect_failures"] >= 1 and doc["marker_frames"] == 0
 
 
+@pytest.mark.graph
 def test_live_run_against_an_unreachable_qtm_exits_1_with_a_line_saying_so(tmp_path, subject):
     """``legfoot live --plates 2 --duration 3`` (so QTM is not asked first) with nothing
     listening at --qtm: the graph runs its 3 s, then the run exits 1 with one stderr line saying
@@ -318,6 +312,7 @@ def test_live_run_against_an_unreachable_qtm_exits_1_with_a_line_saying_so(tmp_p
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.graph
 def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp_path, subject, trial):
     """QTM restarts its measurement with R_M1 renamed (the marker map needs R_M1): the source
     publishes none of those frames (counted as not mapped; /diagnostics says the map does not
@@ -388,7 +383,7 @@ def test_label_mapper_equals_the_marker_map_frame_by_frame():
                                              for m in PROTOCOL_MARKERS]) for pm in whole])
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-12, equal_nan=True)
 
-def test_plates_are_asked_of_qtm_and_the_live_source_says_what_it_streams(tmp_path, trial, monkeypatch, capsys):
+def test_plates_are_asked_of_qtm_and_the_live_source_says_what_it_streams(tmp_path, trial, monkeypatch, capfd):
     """``legfoot live`` without --plates asks QTM for its force plates before the graph starts
     (the emulator of the bundled walk: 2; a QTM that cannot be reached is an error that says to
     give --plates). The live source started for 1 plate says so on its ready topic, then, once
@@ -399,45 +394,41 @@ def test_plates_are_asked_of_qtm_and_the_live_source_says_what_it_streams(tmp_pa
     from legfoot_ros.core.errors import LegfootError
     from legfoot_ros.nodes._watch import GraphWatch
 
+    from legfoot_ros.nodes.qtm_source import QtmSourceNode
+    from inprocess import Nodes
+
     emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
     port = emu.start()
-    env = dict(os.environ)
-    watch = GraphWatch(env, name="test_watch")
-    proc = None
+    watch = GraphWatch(dict(os.environ), name="test_watch")
     try:
         inv = qtm_plates("127.0.0.1", port)
         assert (inv.count, inv.loaded) == (len(trial.plates), None) == (2, None)
         assert emu.stats["frames_sent"] == 0 and not emu.running        # asked, nothing streamed
-        log = open(tmp_path / "source.log", "w")
-        proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.qtm_source", "--ros-args", "-p",
-                                 "qtm_host:=127.0.0.1", "-p", f"qtm_port:={port}", "-p", f"markers:={MAP}",
-                                 "-p", "plates:=1"], env=env, stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True)
         seen = []
         watch.on_ready.append(seen.append)
         told: list[str] = []
         watch.on_ready.append(source_plates_check(1, 1, "legfoot live", told))
-        end = time.monotonic() + 40
-        while time.monotonic() < end and not any(d.get("plates_from") == "qtm" for d in seen):
-            assert proc.poll() is None, (tmp_path / "source.log").read_text()
-            watch.spin(0.05)
-        docs = [d for d in seen if d["role"] == "source" and d["pid"] == proc.pid]
+        with Nodes(domain_id=int(os.environ["ROS_DOMAIN_ID"])) as nodes:  # in this process: its ready document names this pid
+            nodes.add(QtmSourceNode, qtm_host="127.0.0.1", qtm_port=port, markers=str(MAP), plates=1)
+            end = time.monotonic() + 40
+            while time.monotonic() < end and not any(d.get("plates_from") == "qtm" for d in seen):
+                nodes.spin_for(0.02)
+                watch.spin(0.02)
+        docs = [d for d in seen if d["role"] == "source" and d["pid"] == os.getpid()]
         # the latched topic keeps the newest document only: the first one (before the source connected)
         # is seen unless the source connects before this node subscribes
         assert docs and all(d["plates"] == 1 for d in docs if d["plates_from"] == "parameter")
         assert docs[-1]["plates"] == 2 and docs[-1]["plates_from"] == "qtm" and docs[-1]["connected"]
         assert told == ["the source publishes 2 force plates (qtm) but the graph reads 1: plate 2 gives no kinetics"]
-        assert "legfoot live: warning: the source publishes 2 force plates" in capsys.readouterr().err
+        assert "legfoot live: warning: the source publishes 2 force plates" in capfd.readouterr().err
     finally:
-        if proc is not None and proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-            proc.wait(timeout=30)
         watch.close()
         emu.stop()
     with pytest.raises(LegfootError, match="give --plates N"):
         qtm_plates("127.0.0.1", port, timeout_s=0.5)
 
 
+@pytest.mark.graph
 def test_live_side_both_streams_a_dynamics_node_per_leg(tmp_path):
     """``legfoot live --side both --static``: the shared real trial (both legs' markers) from the
     emulator, each leg calibrated from the static trial and its own dynamics node in

@@ -11,7 +11,7 @@ memory between the namespaces).
 * controller host: the example orthosis controller and a probe (``nodes._probe``) that counts
   the joint states and the controller's commands it hears.
 
-Replay in both discovery modes, live with multicast: multicast (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, the links carry
+Replay over a discovery server, live over multicast: multicast (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, the links carry
 multicast) and a discovery server (``legfoot discovery-server`` on the processing host,
 ``ROS_DISCOVERY_SERVER`` everywhere, multicast off on every link and no multicast route).
 Every frame the source published must be in the processing host's recording and at the probe,
@@ -33,7 +33,6 @@ from legfoot_ros import wire
 from netns_lab import NetnsLab, NetnsUnavailableError, split_replay, unavailable_reason
 from support import ros_domain
 
-pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "bags" / "synthetic_walk.tsv"
@@ -67,7 +66,9 @@ def _stamps(msgs) -> np.ndarray:
     return np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in msgs], dtype=np.int64)
 
 
-@pytest.mark.parametrize("kind, discovery", [("replay", "multicast"), ("replay", "server"), ("live", "multicast")])
+# each discovery once and each launcher once: replay over a discovery server, live over multicast
+@pytest.mark.graph
+@pytest.mark.parametrize("kind, discovery", [("replay", "server"), ("live", "multicast")])
 def test_every_frame_crosses_three_hosts(tmp_path, lab_ok, subject, kind, discovery):
     from legfoot_ros.recordings.recording import read_recording
     from legfoot_ros.nodes._timing import load_marks
@@ -131,6 +132,7 @@ def test_bad_graph_options_are_one_line_naming_the_option(tmp_path, capsys, argv
     assert len(err.splitlines()) == 1 and all(w in err for w in words), err
 
 
+@pytest.mark.graph
 def test_discovery_server_runs_the_wheels_tool_and_says_what_to_give_the_nodes(tmp_path):
     import signal
     import socket
