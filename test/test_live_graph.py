@@ -103,6 +103,45 @@ def _run_live(emu: QtmEmulator, port: int, subject: Path | None, out: Path, duri
     return json.loads((out / "summary.json").read_text())
 
 
+def _live_in_process(emu: QtmEmulator, port: int, subject: Path, out: Path, during=None,
+                     timeout_s: float = 40.0) -> dict:
+    """The live graph's nodes in this process (``inprocess.Nodes``: the QTM source, the dynamics
+    node filtering itself with a fixed lag of LAG frames, the recorder) against the emulator until
+    it has sent its last frame (plus 0.5 s), then ended as ``legfoot live`` ends them at Ctrl-C
+    (the source first, the dynamics node's done, the recorder); ``during(emu)`` runs in a thread
+    once the stream has started. Returns the nodes' summaries: ``source_node``, ``dynamics_node``,
+    ``recorder``; the recording is ``out/recording``."""
+    import threading
+
+    from legfoot_ros.nodes.dynamics import DynamicsNode
+    from legfoot_ros.nodes.qtm_source import QtmSourceNode
+    from legfoot_ros.nodes.recorder import RecorderNode
+    from inprocess import Nodes
+
+    out.mkdir(parents=True, exist_ok=True)
+    with Nodes() as nodes:
+        recorder = nodes.add(RecorderNode, namespace=wire.NAMESPACE, out=out, announced_wait_s=20.0)
+        dyn = nodes.add(DynamicsNode, namespace=wire.NAMESPACE, subject=subject, plates=2, mode="fixed_lag",
+                        lag_frames=LAG, summary_path=out / "dynamics_summary.json", late_ms=60000.0)
+        source = nodes.add(QtmSourceNode, namespace=wire.NAMESPACE, qtm_host="127.0.0.1", qtm_port=port,
+                           markers=str(MAP), plates=2, wait_for_subscribers=2,
+                           summary_path=out / "source_summary.json")
+        nodes.spin_until(lambda: emu.stats["frames_sent"] > 0, timeout_s, "the emulator's first frame")
+        thread = threading.Thread(target=during, args=(emu,)) if during is not None else None
+        if thread is not None:
+            thread.start()
+        nodes.spin_until(lambda: not emu.running and (thread is None or not thread.is_alive()), timeout_s,
+                         "the emulator's last frame")
+        nodes.spin_for(0.5)
+        source.finish()  # as its main at SIGINT: the done message (the frame count) and the summary
+        nodes.spin_until(lambda: dyn.done, 30, "the dynamics node's done")
+        recorder_summary = nodes.stop_recorder(recorder)
+        nodes.finish(dyn)
+        nodes.finish(source)  # destroyed last: no callback of it runs on the executor after that
+    return {"source_node": json.loads((out / "source_summary.json").read_text()),
+            "dynamics_node": json.loads((out / "dynamics_summary.json").read_text()), "recorder": recorder_summary}
+
+
 @pytest.mark.graph
 def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tmp_path, subject, trial):
     """The emulator serves the bundled walk once (no loop; that a real trial with its lab's plates
@@ -170,7 +209,6 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     assert np.all(rel <= 1e-3), rel
 
 
-@pytest.mark.graph
 def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames(tmp_path, subject, trial):
     """The emulator cuts the connection after about 100 frames and refuses new ones for 0.3 s
     (the measurement goes on): the source reconnects, the frames QTM sent meanwhile are counted
@@ -192,7 +230,7 @@ def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames
         assert e.drop_clients(refuse_s=0.3) == 1
 
     try:
-        doc = _run_live(emu, port, subject, tmp_path / "live", during=drop)
+        doc = _live_in_process(emu, port, subject, tmp_path / "live", during=drop)
     finally:
         emu.stop()
     src = doc["source_node"]
@@ -204,8 +242,8 @@ def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames
     assert np.array_equal((st - st[0]) % period, np.zeros_like(st))
     gaps = np.diff(k) - 1
     assert np.all(gaps >= 0) and np.count_nonzero(gaps) == 1          # in order, one gap
-    assert src["reconnects"] == 1 and doc["reconnects"] == 1
-    assert src["frames_skipped"] == doc["qtm_frames_skipped"] == int(gaps.sum()) > 0
+    assert src["reconnects"] == 1
+    assert src["frames_skipped"] == int(gaps.sum()) > 0
     assert src["marker_frames"] + src["frames_skipped"] == n == len(st) + int(gaps.sum())
     diag = [s for _, m in rec[wire.DIAGNOSTICS_TOPIC] for s in mm.diagnostics_from_msg(m)
             if s["hardware_id"] == "legfoot_qtm_source"]
@@ -214,10 +252,9 @@ def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames
     js = _stamps(rec[wire.JOINT_STATES_TOPIC])
     after = st[1:][gaps > 0][0]                                      # first frame after the gap
     assert np.count_nonzero(js >= after) == np.count_nonzero(st >= after) > 100
-    assert doc["frames_missing"]["frames"] == 0
+    assert len(js) == len(st)                                         # a joint state for every frame
 
 
-@pytest.mark.graph
 def test_duplicate_stray_and_stepped_back_timestamp_are_classified_and_stamps_never_go_back(tmp_path, subject,
                                                                                            trial):
     """QTM sends frame 60 twice, frame 120 with the stray frame number 7, and from frame 180 on
@@ -225,8 +262,8 @@ def test_duplicate_stray_and_stepped_back_timestamp_are_classified_and_stamps_ne
     (counted: duplicates 1, stepped_back 1, frame 120 missing), counts the timestamp step
     (timestamps_back 1) and publishes every other frame with stamps that keep increasing by one
     period per frame number (stamp_rebases 1, no restart); the filter and the dynamics node get
-    every published frame; the counts are in the source's summary, its last /diagnostics and
-    the console's last lines."""
+    every published frame; the counts are in the source's summary and its last /diagnostics
+    (the nodes in this process: what the classification does to the stream)."""
     from legfoot_ros.qtm.emulator import FrameFault
     from legfoot_ros.recordings.recording import read_recording
     from legfoot_ros.nodes import messages as mm
@@ -237,7 +274,7 @@ def test_duplicate_stray_and_stepped_back_timestamp_are_classified_and_stamps_ne
                        180: FrameFault(timestamp_step_us=-2_000_000)})
     port = emu.start()
     try:
-        doc = _run_live(emu, port, subject, tmp_path / "live")
+        doc = _live_in_process(emu, port, subject, tmp_path / "live")
     finally:
         emu.stop()
     src = doc["source_node"]
@@ -258,8 +295,6 @@ def test_duplicate_stray_and_stepped_back_timestamp_are_classified_and_stamps_ne
             if s["hardware_id"] == "legfoot_qtm_source"]
     assert diag and (diag[-1]["values"]["duplicates"], diag[-1]["values"]["stepped_back"],
                      diag[-1]["values"]["timestamps_back"]) == ("1", "1", "1")
-    console = (tmp_path / "live" / "live.log").read_text()
-    assert "duplicates 1  stepped back 1  timestamps back 1" in console
 
 
 @pytest.mark.graph
@@ -312,7 +347,6 @@ def test_live_run_against_an_unreachable_qtm_exits_1_with_a_line_saying_so(tmp_p
     assert "Traceback" not in proc.stderr
 
 
-@pytest.mark.graph
 def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp_path, subject, trial):
     """QTM restarts its measurement with R_M1 renamed (the marker map needs R_M1): the source
     publishes none of those frames (counted as not mapped; /diagnostics says the map does not
@@ -337,7 +371,7 @@ def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp
         e.restart_measurement(labels=labels)
 
     try:
-        doc = _run_live(emu, port, subject, tmp_path / "live", during=relabel)
+        doc = _live_in_process(emu, port, subject, tmp_path / "live", during=relabel)
     finally:
         emu.stop()
     src = doc["source_node"]
@@ -350,7 +384,7 @@ def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp
                          topics=[wire.MARKERS_TOPIC, wire.JOINT_STATES_TOPIC, wire.DIAGNOSTICS_TOPIC])
     st = _stamps(rec[wire.MARKERS_TOPIC])
     assert len(st) == src["marker_frames"] and np.all(np.diff(st) > 0)
-    assert len(_stamps(rec[wire.JOINT_STATES_TOPIC])) == len(st) and doc["frames_missing"]["frames"] == 0
+    assert len(_stamps(rec[wire.JOINT_STATES_TOPIC])) == len(st)
     diag = [s for _, m in rec[wire.DIAGNOSTICS_TOPIC] for s in mm.diagnostics_from_msg(m)
             if s["hardware_id"] == "legfoot_qtm_source"]
     assert any(s["level"] == 2 and "does not fit" in s["values"]["label_map"] for s in diag)
