@@ -56,7 +56,9 @@ def nodes_from_arguments(values: dict[str, str]) -> list:
                          filter_in=values["filter_in"], recorder=_true(values["recorder"]), rrd=_true(values["rrd"]),
                          namespace=values["namespace"], overwrite=_true(values["overwrite"]))
     return [Node(package="legfoot_ros", executable=n.executable, name=n.node_name, namespace=n.namespace,
-                 parameters=[n.parameters], respawn=n.respawn, output="screen") for n in nodes]
+                 parameters=[n.parameters], output="screen",
+                 # a respawned recorder needs a segment of its own (legfoot's runner gives it one)
+                 respawn=n.respawn and n.module != "recorder") for n in nodes]
 
 
 def _nodes(context, *_args, **_kwargs) -> list:

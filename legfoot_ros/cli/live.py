@@ -208,11 +208,13 @@ def _live(args: argparse.Namespace) -> int:
                "recorder_node": load("recorder_summary.json")}
     summary["nodes"] = list(local)
     rows = collect_nodes(summary, legs, logs, out / "recording", load)
-    judge(summary, out)
+    unwritten = judge(summary, out)
     print(f"legfoot live: QTM {host}:{port}, filter {args.filter}" + lag_text(args) + f", {elapsed:.1f} s")
     print(f"  source    frames {src_doc.get('marker_frames')}  QTM frames skipped {src_doc.get('frames_skipped')}"
           f"  reconnects {src_doc.get('reconnects')}  not mapped {src_doc.get('frames_unmapped')}")
     report(summary, rows, runner.restarts, wrote_files(out, local, not args.no_rrd))
+    if unwritten:
+        print(f"legfoot live: error: {unwritten}", file=sys.stderr)
     if has_source:
         print(f"  QTM       duplicates {src_doc.get('duplicates')}  stepped back {src_doc.get('stepped_back')}"
               f"  timestamps back {src_doc.get('timestamps_back')}  protocol errors {src_doc.get('protocol_errors')}"
@@ -224,4 +226,4 @@ def _live(args: argparse.Namespace) -> int:
         if failed:
             print(f"legfoot live: error: {failed}", file=sys.stderr)
             return 1
-    return loss_status("legfoot live", summary, out)
+    return loss_status("legfoot live", summary, out, unwritten)

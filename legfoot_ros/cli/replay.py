@@ -504,15 +504,17 @@ def _replay_run(args: argparse.Namespace, watch, stops, inventory, plates: int, 
     said = [w.to_dict() for w in args.warnings]
     summary["warnings"] = said + [w for _, d, _ in rows for w in d.get("warnings", [])
                                   if w["code"] not in {x["code"] for x in said}]
-    judge(summary, out)
+    unwritten = judge(summary, out)
     print(f"legfoot replay: {args.input} at {args.rate:g}x, filter {args.filter}" + lag_text(args))
     print(f"  source    frames {summary['source_node'].get('marker_frames')}  plates {plates} read of "
           f"{inventory.count}" + (f" (loaded: {', '.join(map(str, inventory.loaded))})" if inventory.loaded else ""))
     report(summary, rows, runner.restarts, wrote_files(out, local, not args.no_rrd))
+    if unwritten:
+        print(f"legfoot replay: error: {unwritten}", file=sys.stderr)
     for w in summary["warnings"][len(args.warnings):]:  # the launcher's own were printed as they came
         print(f"legfoot replay: warning [{w['code']}]: {w['message']}", file=sys.stderr)
     if interrupted is not None:
         print(f"legfoot replay: stopped by {interrupted} before the end of {args.input}: the graph was stopped as at "
               f"the end; {out / 'summary.json'} and the recording hold what was played", file=sys.stderr)
         return 128 + int(stops.signum)
-    return loss_status("legfoot replay", summary, out)
+    return loss_status("legfoot replay", summary, out, unwritten)

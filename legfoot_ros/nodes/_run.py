@@ -16,6 +16,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from legfoot_ros.files.atomic import write_summary
 from legfoot_ros.nodes._parent import launcher_gone
 
 
@@ -85,7 +86,7 @@ def finish_node(node: Node) -> None:
     nodes in their own process)."""
     path = node.get_parameter("summary_path").value if node.has_parameter("summary_path") else ""
     if path and hasattr(node, "stats"):
-        Path(path).write_text(json.dumps(node.stats(), indent=2))
+        write_summary(path, node.stats(), node.get_name())
     timing = node.get_parameter("timing_path").value if node.has_parameter("timing_path") else ""
     if timing and getattr(node, "clock", None) is not None:
         node.clock.save(timing)

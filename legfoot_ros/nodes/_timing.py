@@ -53,8 +53,19 @@ class FrameClock:
         return np.concatenate((self._rows[i:], self._rows[:i]))
 
     def save(self, path: Path | str) -> None:
-        """Write the marks as a .npy file (columns stamp_ns, trigger_ns, monotonic_ns)."""
-        np.save(Path(path), self.rows())
+        """Write the marks as a .npy file (columns stamp_ns, trigger_ns, monotonic_ns), whole or
+        not at all (``files.atomic``); a failure (a full disk) is one line on stderr, not raised:
+        the launcher then says the stage's marks are missing."""
+        import io
+        import sys
+
+        from legfoot_ros.files.atomic import write_bytes_atomic
+        buf = io.BytesIO()
+        np.save(buf, self.rows())
+        try:
+            write_bytes_atomic(Path(path), buf.getvalue())
+        except OSError as exc:
+            print(f"error: cannot write the timing marks: {exc}", file=sys.stderr, flush=True)
 
 
 def load_marks(path: Path | str) -> NDArray[np.int64] | None:

@@ -68,6 +68,7 @@ import numpy as np
 from rclpy.node import Node
 
 from legfoot_ros import wire
+from legfoot_ros.files.atomic import write_summary
 from legfoot_ros.core.conventions import DOF_NAMES, REACTION_JOINTS, joint_effort
 from legfoot_ros.core.guards import calibration_warnings
 from legfoot_ros.core.leg import (DEFAULT_LAG_MS, QUALITY_IMPLAUSIBLE_INPUT, QUALITY_NOT_SOLVED, QUALITY_SETTLING,
@@ -274,7 +275,7 @@ class DynamicsNode(FrameInputs, TableParameters, Node):
         s = self.stats()
         path = self.get_parameter("summary_path").value
         if path:
-            Path(path).write_text(json.dumps(s, indent=2))
+            write_summary(path, s, self.get_name())
         self.pub_done.publish(mm.String(data=json.dumps(s)))
         self.get_logger().info(f"done: {self.frames_in} of {self.expected_frames} frames in, {self.frames_out} out, "
                                f"{self.with_kinetics} with kinetics")

@@ -107,6 +107,7 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 
 from legfoot_ros import wire
+from legfoot_ros.files.atomic import write_summary
 from legfoot_ros.wire.node_params import MARKER_SOURCE
 from legfoot_ros.wire import DIAGNOSTICS_TOPIC, LAB_FRAME, LATCHED_TOPICS, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
 from legfoot_ros.nodes import _qos
@@ -635,7 +636,7 @@ class MarkerSourceNode(TableParameters, Node):
                    "stopped_early": stopped_early}
         path = str(self.get_parameter("summary_path").value)
         if path:
-            Path(path).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+            write_summary(path, summary, self.get_name())
         return summary
 
     def _finish(self) -> None:

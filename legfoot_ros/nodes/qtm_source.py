@@ -83,6 +83,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
 from legfoot_ros import wire
+from legfoot_ros.files.atomic import write_summary
 from legfoot_ros.wire.node_params import QTM_SOURCE
 from legfoot_ros.wire import DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, MARKERS_TOPIC, SOURCE_DONE_TOPIC, forceplate_topic
 from legfoot_ros.nodes import _qos
@@ -575,7 +576,7 @@ class QtmSourceNode(TableParameters, Node):
         text = json.dumps(s)
         path = str(self.get_parameter("summary_path").value)
         if path:
-            Path(path).write_text(json.dumps(s, indent=2) + "\n", encoding="utf-8")
+            write_summary(path, s, self.get_name())
         self._done_pub.publish(String(data=text))
         self._publish_diagnostics()
         self.get_logger().info(f"done: {self.frames_published} marker frames, {self.frames_skipped} skipped, "

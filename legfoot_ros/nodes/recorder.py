@@ -114,6 +114,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from legfoot_ros import wire
+from legfoot_ros.files.atomic import write_summary
 from legfoot_ros.core.conventions import moment_from_joint_effort
 from legfoot_ros.recordings.recording import RecordingError, RecordingWriter
 from legfoot_ros.wire import (FORCEPLATES_TOPIC, JOINT_STATES_TOPIC, MARKER_LABELS_TOPIC, MARKERS_TOPIC,
@@ -222,9 +223,13 @@ class RecorderNode(TableParameters, Node):
         self.announced_wait_s = float(g("announced_wait_s").value)
         self.out.mkdir(parents=True, exist_ok=True)
         chunk_period_s = float(g("chunk_period_s").value)
-        self.writer = RecordingWriter(self.out / "recording", overwrite=bool(g("overwrite").value),
+        self.segment = int(g("segment").value)
+        bag = self.out / wire.recording_name(self.segment)
+        self.writer = RecordingWriter(bag, overwrite=bool(g("overwrite").value) or self.segment > 0,
                                       chunk_period_s=chunk_period_s)
         rrd = str(g("rrd").value)
+        if rrd and self.segment > 0:
+            rrd = str(Path(rrd).with_suffix(f".{self.segment}.rrd"))
         self.rerun = None
         if rrd or bool(g("spawn_viewer").value):
             from legfoot_ros.outputs.rerun_log import RerunLog
@@ -248,6 +253,10 @@ class RecorderNode(TableParameters, Node):
         self.legs = [str(v) for v in g("legs").value if v]
         self.announced: dict[str, int] = {}
         """joint-state topic -> the count its dynamics node's done document announced."""
+        self.write_error: str | None = None
+        """Why the bag stopped (a failed write: a full disk); None while it is written."""
+        self.not_written: dict[str, int] = {}
+        """Messages received after the bag stopped (and the one that failed), per topic."""
         self.source_done = False  # the source said its stream ended (its done document)
         self.source_announced: dict[str, int] = {}
         """stream topic -> messages the source's done document says it published (``published``)."""
@@ -376,8 +385,15 @@ class RecorderNode(TableParameters, Node):
             return
         self.received[topic] = self.received.get(topic, 0) + 1
         self._last_message = time.monotonic()
+        if self.writer.failed is not None:  # the bag stopped at a failed write: counted, not written
+            self.not_written[topic] = self.not_written.get(topic, 0) + 1
+            if isinstance(getattr(msg, "data", None), str):
+                self._note_done(topic, msg.data)  # the end of the stream is still heard
+            return
         try:
             handler(topic, msg)
+        except OSError as exc:  # a full disk: the bag stops here, left as it was cut
+            self._writing_failed(exc, topic)
         except Exception as exc:  # noqa: BLE001 - a message that cannot be written is counted, never ends the node
             self.skipped[topic] = self.skipped.get(topic, 0) + 1
             if len(self.errors) < 50:
@@ -499,14 +515,18 @@ class RecorderNode(TableParameters, Node):
         self.writer.write_diagnostics(stamp_ns=mm.stamp_ns_of(msg), statuses=mm.diagnostics_from_msg(msg), topic=topic)
 
     def _on_string(self, topic: str, msg: Any) -> None:
+        self._note_done(topic, msg.data)
         self.writer.write_string(topic, stamp_ns=time.time_ns(), text=msg.data, latched=topic in LATCHED)
+
+    def _note_done(self, topic: str, text: str) -> None:
+        """What a done document announces (the source's counts, a dynamics node's joint states)."""
         if topic == wire.SOURCE_DONE_TOPIC:
             self.source_done = True
-            self.source_announced = self._published_of(msg.data)
+            self.source_announced = self._published_of(text)
         joints = self._done_topics().get(topic)
         if joints is not None:
             try:
-                announced = json.loads(msg.data).get("joint_states_published")
+                announced = json.loads(text).get("joint_states_published")
             except (ValueError, AttributeError):
                 announced = None
             if isinstance(announced, int) and not isinstance(announced, bool):
@@ -525,8 +545,24 @@ class RecorderNode(TableParameters, Node):
                 and not isinstance(n, bool) and t not in LATCHED and self._wanted(t)}
 
     def _flush_chunk(self) -> None:
-        if not self.closed:
-            self.writer.flush_due()
+        if not self.closed and self.writer.failed is None:
+            try:
+                self.writer.flush_due()
+            except OSError as exc:
+                self._writing_failed(exc, None)
+
+    def _writing_failed(self, exc: OSError, topic: str | None) -> None:
+        """A write of the bag failed (a full disk): nothing more is written to it (its complete
+        chunks stay: ``legfoot recording recover``), the message is counted in ``not_written``
+        (so is every later one), and one line says so."""
+        if topic is not None:
+            self.not_written[topic] = self.not_written.get(topic, 0) + 1
+        if self.write_error is None:
+            self.write_error = str(exc)
+            bag = self.writer.path
+            self.errors.append(f"{bag}: writing stopped: {exc}")
+            self.get_logger().error(f"writing {bag} stopped: {exc}; the recording is left as it was cut: run "
+                                    f"`legfoot recording recover {bag}` once there is room")
 
     @property
     def missed(self) -> dict[str, int]:
@@ -573,8 +609,9 @@ class RecorderNode(TableParameters, Node):
             now = time.monotonic()
             if self._polled:
                 self._poll()
-            waiting = self.source_done and self._awaited_announcements()
-            if (self.announced or self.source_announced) and not waiting:
+            failed = self.writer.failed is not None  # the announced counts cannot be written: the quiet rule
+            waiting = self.source_done and self._awaited_announcements() and not failed
+            if (self.announced or self.source_announced) and not waiting and not failed:
                 if self._all_announced_written() or now - start >= self.announced_wait_s:
                     return
             elif waiting and now - start < self.announced_wait_s:
@@ -590,21 +627,10 @@ class RecorderNode(TableParameters, Node):
         if self._polled:
             self._poll()  # what the polled subscriptions still hold
         self.closed = True
-        if self._pending_labels is not None:
-            self._flush_pending_labels(self._pending_labels[2])
-        if self._held_clouds:                 # no labels ever came: name the points by index
-            width = max(int(m.width) * int(m.height) for _, m in self._held_clouds)
-            first = min(mm.stamp_ns_of(m) for _, m in self._held_clouds)
-            self.writer.write_marker_labels([f"point{i}" for i in range(width)], stamp_ns=first)
-            self._labels = [f"point{i}" for i in range(width)]
-            self.errors.append(f"{MARKER_LABELS_TOPIC}: no labels received; clouds written with labels point0..")
-            held, self._held_clouds = self._held_clouds, []
-            for t, m in held:
-                try:
-                    self._on_message_cloud_now(t, m)
-                except (RecordingError, mm.MessageError) as exc:
-                    self.skipped[t] = self.skipped.get(t, 0) + 1
-                    self.errors.append(f"{t}: {exc}")
+        try:
+            self._close_bag_content()
+        except OSError as exc:
+            self._writing_failed(exc, None)
         counts = self.writer.counts
         done_of = {joints: done for done, joints in self._done_topics().items()}
         for joints, n in self.announced.items():
@@ -619,7 +645,36 @@ class RecorderNode(TableParameters, Node):
                 self.get_logger().warning(self.errors[-1])
         announced = self.joint_states_announced
         missed = self.missed
-        self.writer.close()
+        try:
+            self.writer.close()
+        except OSError as exc:  # the last chunk or the summary did not fit: left as it was cut
+            self._writing_failed(exc, None)
+        return self._close_rest(counts, announced, missed, stopped_by)
+
+    def _close_bag_content(self) -> None:
+        """What the bag still lacks at the end: labels not yet written, clouds held for labels
+        that never came (named by index)."""
+        if self.writer.failed is not None:
+            return
+        if self._pending_labels is not None:
+            self._flush_pending_labels(self._pending_labels[2])
+        if self._held_clouds:                 # no labels ever came: name the points by index
+            width = max(int(m.width) * int(m.height) for _, m in self._held_clouds)
+            first = min(mm.stamp_ns_of(m) for _, m in self._held_clouds)
+            self.writer.write_marker_labels([f"point{i}" for i in range(width)], stamp_ns=first)
+            self._labels = [f"point{i}" for i in range(width)]
+            self.errors.append(f"{MARKER_LABELS_TOPIC}: no labels received; clouds written with labels point0..")
+            held, self._held_clouds = self._held_clouds, []
+            for t, m in held:
+                try:
+                    self._on_message_cloud_now(t, m)
+                except (RecordingError, mm.MessageError) as exc:  # a full disk (OSError) ends the loop
+                    self.skipped[t] = self.skipped.get(t, 0) + 1
+                    self.errors.append(f"{t}: {exc}")
+
+    def _close_rest(self, counts: dict[str, int], announced: int | None, missed: dict[str, int],
+                    stopped_by: str | None) -> dict[str, Any]:
+        """The rerun recording closed and the summary written (``files.atomic.write_summary``)."""
         if self.rerun is not None:
             try:
                 self.rerun_rows += self.rerun.send()
@@ -632,10 +687,11 @@ class RecorderNode(TableParameters, Node):
                         **({"legs_announced": {s: self.announced.get(wire.leg_topic(JOINT_STATES_TOPIC, s))
                                                for s in self.legs}} if self.legs else {}),
                         "source_announced": dict(self.source_announced), "missed": missed,
-                        "skipped": dict(self.skipped), "errors": self.errors, "stopped_by": stopped_by,
+                        "skipped": dict(self.skipped), "write_error": self.write_error,
+                        "not_written": dict(self.not_written), "errors": self.errors, "stopped_by": stopped_by,
                         "rerun_rows": self.rerun_rows if self.rerun is not None else None,
                         "wall_s": round(time.monotonic() - self._t0, 3)}
-        (self.out / "recorder_summary.json").write_text(json.dumps(self.summary, indent=2) + "\n", encoding="utf-8")
+        write_summary(self.out / "recorder_summary.json", self.summary, NODE_NAME)
         return self.summary
 
 

@@ -472,6 +472,7 @@ class RecordingWriter:
         self._counts: dict[str, int] = {}
         self._labels: tuple[str, ...] | None = None
         self._serialized_ok: set[tuple[str, str]] = set()
+        self._failed: OSError | None = None
 
     # -- state
     @property
@@ -509,11 +510,21 @@ class RecordingWriter:
         if self._bag is not None:
             self._bag.flush_due()
 
+    @property
+    def failed(self) -> OSError | None:
+        """The write that failed (a full disk): the recording stopped there, left as it was cut
+        (its complete chunks kept: ``legfoot recording recover``); every later write raises."""
+        return self._bag.failed if self._bag is not None else self._failed
+
     def close(self) -> None:
-        """Finish the bag (last chunk, MCAP summary, ``metadata.yaml``). Idempotent."""
+        """Finish the bag (last chunk, MCAP summary, ``metadata.yaml``). Idempotent. After a
+        failed write nothing more is written (the bag is left as it was cut)."""
         bag, self._bag = self._bag, None
         if bag is not None:
-            bag.close()
+            try:
+                bag.close()
+            finally:
+                self._failed = bag.failed
 
     def __enter__(self) -> RecordingWriter:
         if self._bag is None:

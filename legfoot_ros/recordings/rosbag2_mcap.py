@@ -147,6 +147,9 @@ class Rosbag2McapStorage:
         self._chunk_indexes: list[ChunkIndex] = []
         self._start = 2**64 - 1
         self._end = 0
+        self.failed: OSError | None = None
+        """The write that failed (a full disk): nothing more is written, the file is left as it
+        was cut (complete chunks before it: ``recover_mcap``); every later write raises it."""
         self._f.write(MAGIC)
         self._f.write(self._record(Header(profile="ros2", library=library)))
         self._f.flush()
@@ -162,9 +165,27 @@ class Rosbag2McapStorage:
     def closed(self) -> bool:
         return self._f is None
 
+    def _check_failed(self) -> None:
+        if self.failed is not None:
+            raise OSError(self.failed.errno, f"{self.failed.strerror or self.failed}; nothing written after it",
+                          str(self.mcap_path))
+
+    def _fail(self, exc: OSError) -> None:
+        """A write failed: keep ``exc``, drop the open chunk, close the file without writing more
+        (the torn tail is what ``recover_mcap`` drops)."""
+        self.failed = exc
+        self._chunk = _Chunk()
+        f, self._f = self._f, None
+        if f is not None:
+            try:
+                f.close()             # flushes what the buffer holds, if it can: past the last chunk
+            except OSError:
+                pass
+
     # -- channels and messages
     def add_channel(self, topic: str, msgtype: str, qos: wire.Qos) -> int:
         """A new channel (and the type's schema on its first use); returns its id."""
+        self._check_failed()
         msgdef, digest = self._type_info(msgtype)
         schema = self._schemas.get(msgtype)
         if schema is None:
@@ -186,6 +207,7 @@ class Rosbag2McapStorage:
 
     def write(self, channel_id: int, log_time: int, data: bytes) -> None:
         """One message (CDR bytes, encapsulation header included) at ``log_time`` ns."""
+        self._check_failed()
         chunk = self._chunk
         chunk.singles.setdefault(channel_id, []).append((log_time, chunk.size))
         chunk.start = min(chunk.start, log_time)
@@ -201,6 +223,7 @@ class Rosbag2McapStorage:
     def flush_due(self) -> bool:
         """Close the open chunk (write and flush it) when it is older than the chunk period;
         call it from a timer when messages may stop coming. True when a chunk was written."""
+        self._check_failed()
         chunk = self._chunk
         if chunk.pieces and time.monotonic() - chunk.opened >= self._chunk_period_s:
             self._close_chunk()
@@ -210,6 +233,7 @@ class Rosbag2McapStorage:
     def write_rows(self, channel_id: int, log_times: np.ndarray, rows: np.ndarray) -> None:
         """N messages of one size: ``rows`` (N, S) uint8 (CDR, encapsulation header included),
         ``log_times`` (N,) ns. Split over chunks as they fill."""
+        self._check_failed()
         n, s = rows.shape
         if n == 0:
             return
@@ -246,7 +270,16 @@ class Rosbag2McapStorage:
         self.flush_due()
 
     def _close_chunk(self) -> None:
-        """Compress the chunk and write it with its message indexes (entries by log time)."""
+        """Compress the chunk and write it with its message indexes (entries by log time). A
+        write that fails (OSError: a full disk) stops the file where it is (:meth:`_fail`) and is
+        raised."""
+        try:
+            self._write_chunk()
+        except OSError as exc:
+            self._fail(exc)
+            raise
+
+    def _write_chunk(self) -> None:
         chunk, self._chunk = self._chunk, _Chunk()
         if not chunk.pieces:
             return
@@ -304,7 +337,7 @@ class Rosbag2McapStorage:
         """Write the last chunk, the rosbag2 metadata record, the summary and footer, then
         ``metadata.yaml``. Idempotent."""
         f = self._f
-        if f is None:
+        if f is None:               # closed, or stopped by a failed write (left as it was cut)
             return
         try:
             self._close_chunk()
@@ -316,9 +349,18 @@ class Rosbag2McapStorage:
             meta_end = f.tell()
             f.write(self._record(DataEnd(data_section_crc=0)))
             self._write_summary(f, start, end, count, meta_start, meta_end - meta_start)
-        finally:
             self._f = None
             f.close()
+        except OSError as exc:      # a full disk: left as it was cut (recover_mcap finishes it)
+            self.failed = self.failed or exc
+            self._f = None
+            try:
+                f.close()
+            except OSError:
+                pass
+            raise
+        finally:
+            self._f = None
         write_bag_metadata(self.path, info)
 
     def _write_summary(self, f: BinaryIO, start: int, end: int, count: int, meta_offset: int,

@@ -34,7 +34,9 @@ class NodeSpec:
     recorder), ``module`` (``legfoot_ros.nodes.<module>``), ``executable`` (the console script
     a ROS install runs), ``node_name`` (the ROS node name) and ``parameters`` (ROS parameter
     values: str, int, float, bool or lists of str; paths as str). ``respawn``: restarted if it
-    dies while the graph runs (the stages, not the source or the recorder); ``namespace`` the
+    dies while the graph runs (the stages, not the source; a restarted recorder writes a new
+    segment, ``recording.<n>``, beside the one left unfinished: ``runner.GraphRunner``; ROS launch
+    cannot give it one, so ``launch/legfoot.launch.py`` does not respawn it); ``namespace`` the
     node's ROS namespace."""
 
     name: str
@@ -139,7 +141,8 @@ def replay_nodes(*, input_path: str | Path, markers: str, subject: str | Path, p
         nodes.append(_spec("recorder", "recorder", {"out": out, "overwrite": bool(overwrite),
                                                     "ready_when_matched": recorded_outputs(with_filter, sides),
                                                     **({"legs": list(sides)} if sides else {}),
-                                                    **({"rrd": out / "legfoot.rrd"} if rrd else {})}, namespace))
+                                                    **({"rrd": out / "legfoot.rrd"} if rrd else {})}, namespace,
+                           respawn=True))
     listeners = len(nodes)
     source = {"input": input_path, "markers": markers, "rate": float(rate),
               **({"static": static} if static is not None else {}),

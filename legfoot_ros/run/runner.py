@@ -49,6 +49,10 @@ RECORDER_NICENESS = 10
 """The recorder runs at a lower CPU priority: it is not on the latency path (its queues absorb
 a delay), the filter and dynamics nodes are."""
 
+RESTARTED_RECORDER_WAIT_S = 3.0
+"""A restarted recorder waits at most this long at the end for announced messages (s): most of
+them went into the segment before it (the launcher counts what the segments lack)."""
+
 STOP_TIMEOUT_S = 30.0
 """How long a node may take to end after SIGINT before it gets SIGKILL, s."""
 
@@ -265,6 +269,10 @@ class GraphRunner:
 
     def _params(self, name: str, incarnation: int) -> dict:
         params = dict(self.specs[name].parameters)
+        if incarnation > 0 and self.specs[name].module == "recorder":
+            # a segment of its own beside the bag its predecessor left unfinished; what the source
+            # announced went partly into that one: the wait for it is the quiet drain's
+            params.update(segment=incarnation, announced_wait_s=RESTARTED_RECORDER_WAIT_S)
         if self.timing and self.specs[name].module != "recorder":
             suffix = "" if incarnation == 0 else f".{incarnation}"
             params["timing_path"] = self.logs / f"{name}_timing{suffix}.npy"
@@ -311,7 +319,13 @@ class GraphRunner:
                 continue
             self.restarts.append({"node": name, "exit_status": p.returncode,
                                   "at_s": round(time.monotonic() - self._t0, 3)})
-            print(f"{self.prog}: {name} node ended (exit {p.returncode}); restarting it", file=sys.stderr)
+            also = ""
+            if self.specs[name].module == "recorder":
+                from legfoot_ros.wire import recording_name
+                out = Path(str(self.specs[name].parameters.get("out", "")))
+                also = (f" into {out / recording_name(len(mine) + 1)} ({out / recording_name(len(mine))} is left as it "
+                        f"was cut: `legfoot recording recover` finishes it)")
+            print(f"{self.prog}: {name} node ended (exit {p.returncode}); restarting it{also}", file=sys.stderr)
             self.start(name, incarnation=len(mine) + 1)
 
     def await_done(self, watch, dynamics: Iterable[str], timeout_s: float, warn: Callable[[str], None]) -> None:
@@ -493,17 +507,118 @@ def _stream(cfg: RunConfig, runner: GraphRunner, watch, stops: StopSignals) -> N
 # ------------------------------------------------------------------------------- after the run
 
 def node_summaries(out: Path) -> Callable[[str], dict]:
-    """A reader of the nodes' summary files in ``out`` (``{}`` for one not written)."""
+    """A reader of the nodes' summary files in ``out``: ``{}`` for one not written, ``{"summary_error":
+    "<path>: <why>"}`` for one that cannot be read (empty, cut, not a JSON object); the loss rule
+    counts both as a loss of the stage that ran (``losses.stage_summary_problems``)."""
+    from legfoot_ros.run.losses import SUMMARY_ERROR
+
     def load(name: str) -> dict:
         path = out / name
-        return json.loads(path.read_text()) if path.exists() else {}
+        if not path.exists():
+            return {}
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            why = "an empty file" if isinstance(exc, ValueError) and not path.stat().st_size else str(exc)
+            return {SUMMARY_ERROR: f"{path}: {why}"}
+        return doc if isinstance(doc, dict) and doc else {SUMMARY_ERROR: f"{path}: not a JSON object of counts"}
     return load
+
+
+def recording_segments(recording: Path, restarts: Iterable[Mapping]) -> list[Path]:
+    """The recorder's bags of a run: ``recording``, then one per restart of the recorder
+    (``wire.recording_name``)."""
+    from legfoot_ros.wire import recording_name
+    n = sum(1 for r in restarts if r.get("node") == "recorder")
+    return [recording, *(recording.parent / recording_name(i) for i in range(1, n + 1))]
+
+
+def _segment_state(bag: Path) -> tuple[str, str | None, dict[str, int]]:
+    """(state, error, messages per topic in its complete chunks) of one recording: 'complete',
+    'unfinished' (cut short: its complete chunks counted, nothing changed), 'unreadable' or
+    'absent'."""
+    from legfoot_ros.recordings.recording import RecordingCutShortError, check_recording
+    from legfoot_ros.recordings.rosbag2_mcap import scan_mcap
+
+    if not bag.exists():
+        return "absent", f"{bag}: not written", {}
+    try:
+        check_recording(bag)
+        state, error = "complete", None
+    except RecordingCutShortError as exc:
+        state, error = "unfinished", str(exc)
+    except Exception as exc:  # noqa: BLE001 - the readers' named errors, and what a damaged file raises
+        return "unreadable", str(exc), {}
+    counts: dict[str, int] = {}
+    try:
+        for f in sorted(bag.glob("*.mcap")):
+            scan = scan_mcap(f)
+            for cid, n in scan.counts.items():
+                topic = scan.channels[cid].topic
+                counts[topic] = counts.get(topic, 0) + n
+    except OSError as exc:
+        return "unreadable", f"{bag}: {exc}", {}
+    return state, error, counts
+
+
+def _segment_stamps(bag: Path, state: str, topic: str) -> Any:
+    """The header stamps (ns, int64) of ``topic`` in one recording: a complete one read as it is,
+    an unfinished one from a recovered copy in a temporary directory (the bag itself is left as
+    it was cut, for ``legfoot recording recover``)."""
+    import shutil
+    import tempfile
+
+    import numpy as np
+
+    from legfoot_ros.recordings.recording import read_recording, recover_recording
+
+    def stamps(path: Path) -> Any:
+        rec = read_recording(path, topics=[topic])
+        return np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in rec.get(topic, [])],
+                        dtype=np.int64)
+    if state == "complete":
+        return stamps(bag)
+    with tempfile.TemporaryDirectory(prefix="legfoot_segment_") as tmp:
+        copy = Path(tmp) / bag.name
+        shutil.copytree(bag, copy)
+        recover_recording(copy)
+        return stamps(copy)
+
+
+def recorder_segments(summary: Mapping, recording: Path) -> dict:
+    """The run's recordings (``recording_segments``: the first and one per restart of the
+    recorder), each with its state (``_segment_state``) and message count; those left
+    unfinished (``unfinished``: a killed recorder, a full disk); and, once the recorder was
+    restarted or a recording left unfinished, what the complete chunks of the segments together
+    lack of what the source and the dynamics nodes announced (``missed``, per topic: the gap of
+    the restart and the torn tail)."""
+    segments = recording_segments(recording, summary.get("restarts") or [])
+    out: dict = {"segments": []}
+    total: dict[str, int] = {}
+    for bag in segments:
+        state, error, counts = _segment_state(bag)
+        out["segments"].append({"path": str(bag), "state": state, "error": error, "messages": sum(counts.values())})
+        for t, n in counts.items():
+            total[t] = total.get(t, 0) + n
+    out["unfinished"] = [s["path"] for s in out["segments"] if s["state"] == "unfinished"]
+    if len(segments) > 1 or out["unfinished"]:  # the recorder's own counts are not what the files hold
+        from legfoot_ros.wire import JOINT_STATES_TOPIC, leg_topic
+        r = summary.get("recorder_node") or {}
+        announced = {t: n for t, n in (r.get("source_announced") or {}).items() if isinstance(n, int)}
+        if isinstance(r.get("joint_states_announced"), int):
+            announced[JOINT_STATES_TOPIC] = r["joint_states_announced"]
+        for side, n in (r.get("legs_announced") or {}).items():
+            if isinstance(n, int):
+                announced[leg_topic(JOINT_STATES_TOPIC, side)] = n
+        out["missed"] = {t: n - total.get(t, 0) for t, n in announced.items() if total.get(t, 0) < n}
+    return out
 
 
 def timing_summary(logs: Path, recording: Path, summary: dict, dynamics: str = "dynamics",
                    joint_states_topic: str | None = None) -> dict:
     """Latency percentiles per stage (``nodes._timing``) and the source frames that have no joint
-    state in the recording (frames lost, e.g. while a node was restarting). ``dynamics``: the
+    state in the recording (frames lost, e.g. while a node was restarting): in every segment of
+    it (``recording_segments``, an unfinished one read from a recovered copy). ``dynamics``: the
     dynamics node's name (its timing marks ``<name>_timing*.npy``; ``dynamics_<side>`` with both
     legs), ``joint_states_topic`` its joint states in the recording (default the graph's)."""
     import numpy as np
@@ -513,6 +628,7 @@ def timing_summary(logs: Path, recording: Path, summary: dict, dynamics: str = "
     source = load_marks(logs / "source_timing.npy")
     out: dict = {"latency_ms": {}, "frames_missing": {"frames": None, "runs": []}}
     if source is None:
+        out["frames_missing"]["why"] = f"no source timing marks ({logs / 'source_timing.npy'} not written)"
         return out
     marks = {}
     for stage, name in (("filter", "filter"), ("dynamics", dynamics)):
@@ -532,18 +648,24 @@ def timing_summary(logs: Path, recording: Path, summary: dict, dynamics: str = "
                                                period)
         out["frames_missing"]["from"] = "dynamics node timing marks"
         return out
-    try:
-        from legfoot_ros.recordings.recording import read_recording
-        from legfoot_ros.wire import JOINT_STATES_TOPIC
-        topic = joint_states_topic or JOINT_STATES_TOPIC
-        rec = read_recording(recording, topics=[topic])
-        stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-                           for _, m in rec.get(topic, [])], dtype=np.int64)
-    except Exception as exc:  # noqa: BLE001 - a summary must still be written
-        out["frames_missing"]["error"] = f"{recording}: {exc}"
-        return out
+    from legfoot_ros.wire import JOINT_STATES_TOPIC
+    topic = joint_states_topic or JOINT_STATES_TOPIC
+    parts = []
+    for bag in recording_segments(recording, summary.get("restarts") or []):
+        state, error, _ = _segment_state(bag)
+        if state in ("absent", "unreadable") and bag != recording:
+            continue  # a restarted recorder that wrote nothing readable: its gap is missing frames
+        try:
+            if state in ("absent", "unreadable"):
+                raise LegfootError(error or f"{bag}: unreadable")
+            parts.append(_segment_stamps(bag, state, topic))
+        except Exception as exc:  # noqa: BLE001 - a summary must still be written
+            out["frames_missing"]["error"] = str(exc) if str(bag) in str(exc) else f"{bag}: {exc}"
+            return out
+    stamps = np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
     out["frames_missing"] = missing_frames(source[:, 0], stamps, period)
-    out["frames_missing"]["from"] = "joint states in the recording"
+    out["frames_missing"]["from"] = "joint states in the recording" + (" and its restart segments" if len(parts) > 1
+                                                                       else "")
     return out
 
 
@@ -552,6 +674,8 @@ def collect_nodes(summary: dict, legs: Mapping[str, Path], logs: Path, recording
     """The dynamics node's (or with ``legs`` each leg's) summary, frames missing and latency into
     ``summary`` (``dynamics_node``, or ``legs``); returns (label, node summary, its part) per
     node for the console."""
+    if recording.exists() or any(r.get("node") == "recorder" for r in summary.get("restarts") or []):
+        summary["recorder_segments"] = recorder_segments(summary, recording)
     if not legs:
         summary["dynamics_node"] = load("dynamics_summary.json")
         summary.update(timing_summary(logs, recording, summary))
@@ -567,13 +691,46 @@ def collect_nodes(summary: dict, legs: Mapping[str, Path], logs: Path, recording
     return [(f"dynamics {side[0].upper()}", leg["dynamics_node"], leg) for side, leg in summary["legs"].items()]
 
 
-def judge(summary: dict, out: Path) -> None:
+def judge(summary: dict, out: Path) -> str | None:
     """The run's losses, the input's faults and the late frames (``losses``) into ``summary``,
-    then ``out``/summary.json written."""
+    then ``out``/summary.json written whole or not at all (``files.atomic``). Returns None, or
+    the one line saying it could not be written (:func:`unwritten_line`: a full disk names the
+    path and what was kept); the caller prints it after the report and exits 1."""
+    from legfoot_ros.files.atomic import write_json_atomic
     from legfoot_ros.run.losses import graph_late, graph_losses, input_faults_of
     summary["losses"], summary["input_faults"] = graph_losses(summary), input_faults_of(summary)
     summary["late"] = graph_late(summary)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    try:
+        write_json_atomic(out / "summary.json", summary)
+    except OSError as exc:
+        return unwritten_line(exc, out, summary)
+    return None
+
+
+def unwritten_line(exc: OSError, out: Path, summary: Mapping) -> str:
+    """The one line of a run whose summary.json could not be written: the error as ``legfoot
+    process`` gives it (the OSError, naming the path), then what was kept in ``out`` (the
+    recordings, an unfinished one with the ``legfoot recording recover`` it needs, the node
+    summaries written, the logs) and what was not."""
+    from legfoot_ros.files.atomic import out_of_space
+    from legfoot_ros.run.losses import STAGE_SUMMARY_FILES
+    kept: list[str] = []
+    for seg in (summary.get("recorder_segments") or {}).get("segments", []):
+        if seg["state"] == "complete":
+            kept.append(f"{seg['path']} ({seg['messages']} messages)")
+        elif seg["state"] == "unfinished":
+            kept.append(f"{seg['path']} ({seg['messages']} messages in complete chunks, left as it was cut: run "
+                        f"`legfoot recording recover {seg['path']}` once there is room)")
+    names = [*STAGE_SUMMARY_FILES.values(), "dynamics_summary.json", "dynamics_right_summary.json",
+             "dynamics_left_summary.json"]
+    written = [n for n in names if (out / n).is_file() and (out / n).stat().st_size]
+    kept += written + [f"{out / 'logs'}/"]
+    lost = ["summary.json"]
+    ran = summary.get("nodes") or []
+    lost += [STAGE_SUMMARY_FILES[r] for r in ("source", "filter", "recorder") if r in ran
+             and STAGE_SUMMARY_FILES[r] not in written]
+    why = "no space left on the disk" if out_of_space(exc) else "it could not be written"
+    return f"{exc} ({why}); kept in {out}: {'; '.join(kept)}; not written: {', '.join(lost)}"
 
 
 def report(summary: dict, rows: list[tuple[str, dict, dict]], restarts: list, wrote: list[Path]) -> None:
@@ -610,12 +767,16 @@ def report(summary: dict, rows: list[tuple[str, dict, dict]], restarts: list, wr
 def wrote_files(out: Path, local: Iterable[str], rrd: bool) -> list[Path]:
     """What a run wrote in ``out``: the recording (a recorder here), the summary, the .rrd."""
     here = "recorder" in local
-    return ([out / "recording"] if here else []) + [out / "summary.json"] + ([out / "legfoot.rrd"] if here and rrd else [])
+    files = ([out / "recording"] if here else []) + [out / "summary.json"] + ([out / "legfoot.rrd"] if here and rrd else [])
+    return [f for f in files if f.exists()]
 
 
-def loss_status(prog: str, summary: Mapping, out: Path) -> int:
+def loss_status(prog: str, summary: Mapping, out: Path, unwritten: str | None = None) -> int:
     """The exit status of a run that was not interrupted: 1 when it lost what it was given or
-    did not keep real time (an error line each), else 0."""
+    did not keep real time (an error line each) or its summary.json could not be written
+    (``unwritten``, from :func:`judge`: its line printed already), else 0."""
+    if unwritten:
+        return 1
     if summary["losses"]:
         print(f"{prog}: error: the run lost what it was given ({'; '.join(summary['losses'])}); see "
               f"{out / 'summary.json'} 'losses'", file=sys.stderr)

@@ -53,7 +53,7 @@ __all__ = [
     "JOINT_STATES_TOPIC", "JOINT_STATES_BEST_EFFORT_TOPIC", "SEGMENTS_TOPIC", "VISUALIZATION_TOPIC", "DIAGNOSTICS_TOPIC", "SUMMARY_TOPIC",
     "SUBJECT_TOPIC", "FORCEPLATES_TOPIC", "FORCEPLATES_FILTERED_TOPIC", "FORCEPLATE_PREFIX", "FORCEPLATE_KINDS", "ROLES", "NODE_NAMES", "SOURCE_DONE_TOPIC",
     "FILTER_DONE_TOPIC", "DYNAMICS_DONE_TOPIC", "READY_TOPICS", "READY_PATTERN", "RECORDED_OUTPUTS", "LATCHED_TOPICS",
-    "forceplate_topic", "reaction_topic", "done_topic", "ready_topic", "plate_number", "filtered",
+    "forceplate_topic", "reaction_topic", "done_topic", "ready_topic", "recording_name", "plate_number", "filtered",
     "Qos", "STREAM_DEPTH", "STREAM_QOS", "LATCHED_QOS", "CONTROL_QOS", "RECORDED_STREAM_QOS", "stream_qos",
     "topic_qos", "POINT_CLOUD2", "WRENCH_STAMPED", "POINT_STAMPED", "JOINT_STATE", "POSE_ARRAY",
     "DIAGNOSTIC_ARRAY", "STRING", "MARKER_ARRAY", "graph_topics", "POINTFIELD_UINT32", "POINTFIELD_FLOAT32", "POINTFIELD_FLOAT64", "CLOUD_FIELDS",
@@ -186,6 +186,13 @@ def done_topic(role: str) -> str:
 def ready_topic(role: str) -> str:
     """``/legfoot/<role>/ready``: latched JSON (:func:`ready_text`) of a node that is up."""
     return f"{NAMESPACE}/{_role(role)}/ready"
+
+
+def recording_name(segment: int) -> str:
+    """The recorder's bag directory in its ``out`` for ``segment``: ``recording``, then
+    ``recording.<n>`` for the n-th restart of a recorder by its launcher (the one before is left
+    as it was cut)."""
+    return "recording" if segment == 0 else f"recording.{segment}"
 
 
 SOURCE_DONE_TOPIC: Final = done_topic("source")

@@ -404,6 +404,9 @@ RECORDER = ParamTable("recorder", (
           "killed loses at most about this much (legfoot recording recover DIR)", "s", min=0.05, max=60.0,
           expected="a period of"),
     Param("overwrite", False, "replace an existing <out>/recording"),
+    Param("segment", 0, "0: write <out>/recording; n > 0 (a recorder restarted by its launcher): write "
+          "<out>/recording.<n> (replacing an earlier run's) and the rrd as <name>.<n>.rrd, the first left as it was "
+          "cut", min=0, max=1000, expected="a segment number"),
     Param("executor", "events", "'events' (rclpy.experimental.EventsExecutor, the faster) or 'single_threaded' "
           "(rclpy.executors.SingleThreadedExecutor)", choices=EXECUTORS),
     Param("ready_when_matched", ("",), f"topics whose publishers must be matched before "
