@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["out_of_space", "write_bytes_atomic", "write_json_atomic", "write_summary", "write_text_atomic"]
+__all__ = ["out_of_space", "say", "write_bytes_atomic", "write_json_atomic", "write_summary", "write_text_atomic"]
 
 _NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
@@ -66,7 +66,16 @@ def write_summary(path: str | os.PathLike, doc: Any, who: str) -> str | None:
     try:
         write_json_atomic(path, doc)
     except OSError as exc:
-        text = f"cannot write its summary: {exc}"
-        print(f"{who}: error: {text}", file=sys.stderr, flush=True)
+        text = f"cannot write its summary {path}: {exc.strerror or exc}"
+        say(f"{who}: error: {text}")
         return text
     return None
+
+
+def say(line: str) -> None:
+    """``line`` on stderr, if it can be written: a node's log on a full disk may take no more
+    (an error about the disk must not become a traceback itself)."""
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass

@@ -57,15 +57,14 @@ class FrameClock:
         not at all (``files.atomic``); a failure (a full disk) is one line on stderr, not raised:
         the launcher then says the stage's marks are missing."""
         import io
-        import sys
 
-        from legfoot_ros.files.atomic import write_bytes_atomic
+        from legfoot_ros.files.atomic import say, write_bytes_atomic
         buf = io.BytesIO()
         np.save(buf, self.rows())
         try:
             write_bytes_atomic(Path(path), buf.getvalue())
         except OSError as exc:
-            print(f"error: cannot write the timing marks: {exc}", file=sys.stderr, flush=True)
+            say(f"error: cannot write the timing marks {path}: {exc.strerror or exc}")
 
 
 def load_marks(path: Path | str) -> NDArray[np.int64] | None:

@@ -730,11 +730,18 @@ def main(args: list[str] | None = None) -> int:
             summary = node.close(stop["signal"])
             lines = [f"{NODE_NAME}: {summary['messages']} messages written to {summary['recording']}"
                      + (f" (stopped by {stop['signal']})" if stop["signal"] else "")]
+            if summary["write_error"]:
+                lines[0] = (f"{NODE_NAME}: writing {summary['recording']} stopped ({summary['write_error']}): the "
+                            f"messages in its complete chunks are kept (`legfoot recording recover "
+                            f"{summary['recording']}`); {sum(summary['not_written'].values())} received after it")
             lines += [f"  {topic:45s} {n:8d}" for topic, n in summary["written"].items()]
             lines += [f"  missed {topic:38s} {n:8d}" for topic, n in summary["missed"].items()]
             text = "\n".join(lines)
             node.get_logger().info(lines[0])
-            print(text, flush=True)
+            try:
+                print(text, flush=True)
+            except OSError:  # its log on a full disk
+                pass
             if node._streams is not None:
                 node._streams.destroy_node()
             node.destroy_node()

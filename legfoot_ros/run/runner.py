@@ -724,13 +724,17 @@ def unwritten_line(exc: OSError, out: Path, summary: Mapping) -> str:
     names = [*STAGE_SUMMARY_FILES.values(), "dynamics_summary.json", "dynamics_right_summary.json",
              "dynamics_left_summary.json"]
     written = [n for n in names if (out / n).is_file() and (out / n).stat().st_size]
-    kept += written + [f"{out / 'logs'}/"]
+    rrd = out / "legfoot.rrd"
+    kept += written + ([f"{rrd.name} ({rrd.stat().st_size} bytes, possibly cut)"] if rrd.is_file() else []) \
+        + [f"{out / 'logs'}/"]
     lost = ["summary.json"]
     ran = summary.get("nodes") or []
     lost += [STAGE_SUMMARY_FILES[r] for r in ("source", "filter", "recorder") if r in ran
              and STAGE_SUMMARY_FILES[r] not in written]
+    path = exc.filename or out / "summary.json"
     why = "no space left on the disk" if out_of_space(exc) else "it could not be written"
-    return f"{exc} ({why}); kept in {out}: {'; '.join(kept)}; not written: {', '.join(lost)}"
+    return (f"{path}: {exc.strerror or exc} ({why}); kept in {out}: {'; '.join(kept)}; not written: "
+            f"{', '.join(lost)}")
 
 
 def report(summary: dict, rows: list[tuple[str, dict, dict]], restarts: list, wrote: list[Path]) -> None:
