@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import gc
 import inspect
-import json
 import signal
 import sys
-from pathlib import Path
 from typing import Callable
 
 import rclpy

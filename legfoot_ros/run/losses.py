@@ -47,6 +47,7 @@ SOURCE_LOSSES = {
 FILTER_LOSSES = {
     "incomplete_frames": "filter: frames that went without their late plate messages",
     "frames_failed": "filter: frames that failed",
+    "messages_late": "filter: plate messages after their frame had gone",
     "frames_late": "filter: marker frames stamped at or before one already filtered",
     "frames_dropped": "filter: frames it dropped",
     "frames_after_done": "filter: frames that came after the end of the stream",
@@ -77,7 +78,7 @@ NOT_LOSSES = {
                "connection_losses", "measurement_restarts", "connect_failures", "label_changes",
                "adapter_frames_skipped", "timestamps_back", "stamp_rebases", "last_frame_number", "frames_late",
                "frames_total"},
-    "filter": {"lag_frames", "delay_frames", "frames_in", "frames_out", "messages_late", "messages_malformed",
+    "filter": {"lag_frames", "delay_frames", "frames_in", "frames_out", "messages_malformed",
                "messages_malformed_by_topic", "frames_screened", "stream_restarts"},
     "dynamics": {"frames_in", "frames_out", "frames_without_kinetics", "frames_shared_plate",
                  "frames_dropped_out_of_order", "messages_malformed", "messages_malformed_by_topic",
