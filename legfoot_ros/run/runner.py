@@ -533,10 +533,10 @@ def recording_segments(recording: Path, restarts: Iterable[Mapping]) -> list[Pat
     return [recording, *(recording.parent / recording_name(i) for i in range(1, n + 1))]
 
 
-def _segment_state(bag: Path) -> tuple[str, str | None, dict[str, int]]:
-    """(state, error, messages per topic in its complete chunks) of one recording: 'complete',
-    'unfinished' (cut short: its complete chunks counted, nothing changed), 'unreadable' or
-    'absent'."""
+def _segment_state(bag: Path, counts_too: bool = True) -> tuple[str, str | None, dict[str, int]]:
+    """(state, error, messages per topic in its complete chunks: ``counts_too``, else {}) of one
+    recording: 'complete', 'unfinished' (cut short: its complete chunks counted, nothing
+    changed), 'unreadable' or 'absent'."""
     from legfoot_ros.recordings.recording import RecordingCutShortError, check_recording
     from legfoot_ros.recordings.rosbag2_mcap import scan_mcap
 
@@ -550,6 +550,8 @@ def _segment_state(bag: Path) -> tuple[str, str | None, dict[str, int]]:
     except Exception as exc:  # noqa: BLE001 - the readers' named errors, and what a damaged file raises
         return "unreadable", str(exc), {}
     counts: dict[str, int] = {}
+    if not counts_too:
+        return state, error, counts
     try:
         for f in sorted(bag.glob("*.mcap")):
             scan = scan_mcap(f)
@@ -561,23 +563,25 @@ def _segment_state(bag: Path) -> tuple[str, str | None, dict[str, int]]:
     return state, error, counts
 
 
-def _segment_stamps(bag: Path, state: str, topic: str) -> Any:
+def _segment_stamps(bag: Path, topic: str) -> Any:
     """The header stamps (ns, int64) of ``topic`` in one recording: a complete one read as it is,
-    an unfinished one from a recovered copy in a temporary directory (the bag itself is left as
-    it was cut, for ``legfoot recording recover``)."""
+    one cut short from a recovered copy in a temporary directory (the bag itself is left as it
+    was cut, for ``legfoot recording recover``)."""
     import shutil
     import tempfile
 
     import numpy as np
 
-    from legfoot_ros.recordings.recording import read_recording, recover_recording
+    from legfoot_ros.recordings.recording import RecordingCutShortError, read_recording, recover_recording
 
     def stamps(path: Path) -> Any:
         rec = read_recording(path, topics=[topic])
         return np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in rec.get(topic, [])],
                         dtype=np.int64)
-    if state == "complete":
+    try:
         return stamps(bag)
+    except RecordingCutShortError:
+        pass
     with tempfile.TemporaryDirectory(prefix="legfoot_segment_") as tmp:
         copy = Path(tmp) / bag.name
         shutil.copytree(bag, copy)
@@ -593,15 +597,18 @@ def recorder_segments(summary: Mapping, recording: Path) -> dict:
     lack of what the source and the dynamics nodes announced (``missed``, per topic: the gap of
     the restart and the torn tail)."""
     segments = recording_segments(recording, summary.get("restarts") or [])
-    out: dict = {"segments": []}
+    states = [_segment_state(bag, counts_too=False)[:2] for bag in segments]
+    unfinished = [str(bag) for bag, (state, _) in zip(segments, states) if state == "unfinished"]
+    counted = len(segments) > 1 or bool(unfinished)  # the recorder's own counts are not what the files hold
+    out: dict = {"segments": [], "unfinished": unfinished}
     total: dict[str, int] = {}
-    for bag in segments:
-        state, error, counts = _segment_state(bag)
-        out["segments"].append({"path": str(bag), "state": state, "error": error, "messages": sum(counts.values())})
+    for bag, (state, error) in zip(segments, states):
+        counts = _segment_state(bag)[2] if counted and state in ("complete", "unfinished") else {}
+        out["segments"].append({"path": str(bag), "state": state, "error": error,
+                                "messages": sum(counts.values()) if counted else None})
         for t, n in counts.items():
             total[t] = total.get(t, 0) + n
-    out["unfinished"] = [s["path"] for s in out["segments"] if s["state"] == "unfinished"]
-    if len(segments) > 1 or out["unfinished"]:  # the recorder's own counts are not what the files hold
+    if counted:
         from legfoot_ros.wire import JOINT_STATES_TOPIC, leg_topic
         r = summary.get("recorder_node") or {}
         announced = {t: n for t, n in (r.get("source_announced") or {}).items() if isinstance(n, int)}
@@ -652,13 +659,10 @@ def timing_summary(logs: Path, recording: Path, summary: dict, dynamics: str = "
     topic = joint_states_topic or JOINT_STATES_TOPIC
     parts = []
     for bag in recording_segments(recording, summary.get("restarts") or []):
-        state, error, _ = _segment_state(bag)
-        if state in ("absent", "unreadable") and bag != recording:
-            continue  # a restarted recorder that wrote nothing readable: its gap is missing frames
+        if bag != recording and not bag.exists():
+            continue  # a restarted recorder that wrote nothing: its gap is missing frames
         try:
-            if state in ("absent", "unreadable"):
-                raise LegfootError(error or f"{bag}: unreadable")
-            parts.append(_segment_stamps(bag, state, topic))
+            parts.append(_segment_stamps(bag, topic))
         except Exception as exc:  # noqa: BLE001 - a summary must still be written
             out["frames_missing"]["error"] = str(exc) if str(bag) in str(exc) else f"{bag}: {exc}"
             return out
@@ -674,7 +678,11 @@ def collect_nodes(summary: dict, legs: Mapping[str, Path], logs: Path, recording
     """The dynamics node's (or with ``legs`` each leg's) summary, frames missing and latency into
     ``summary`` (``dynamics_node``, or ``legs``); returns (label, node summary, its part) per
     node for the console."""
-    if recording.exists() or any(r.get("node") == "recorder" for r in summary.get("restarts") or []):
+    r = summary.get("recorder_node") or {}
+    restarted = any(x.get("node") == "recorder" for x in summary.get("restarts") or [])
+    from legfoot_ros.run.losses import SUMMARY_ERROR
+    if restarted or (recording.exists() and (not r or r.get(SUMMARY_ERROR) or r.get("write_error"))):
+        # a recorder that did not close its bag itself: what the files hold is read from them
         summary["recorder_segments"] = recorder_segments(summary, recording)
     if not legs:
         summary["dynamics_node"] = load("dynamics_summary.json")
@@ -715,9 +723,12 @@ def unwritten_line(exc: OSError, out: Path, summary: Mapping) -> str:
     from legfoot_ros.files.atomic import out_of_space
     from legfoot_ros.run.losses import STAGE_SUMMARY_FILES
     kept: list[str] = []
-    for seg in (summary.get("recorder_segments") or {}).get("segments", []):
+    segments = (summary.get("recorder_segments") or {}).get("segments")
+    if segments is None and (out / "recording").is_dir():
+        segments = [{"path": str(out / "recording"), "state": "complete", "messages": None}]
+    for seg in segments or []:
         if seg["state"] == "complete":
-            kept.append(f"{seg['path']} ({seg['messages']} messages)")
+            kept.append(seg["path"] + (f" ({seg['messages']} messages)" if seg["messages"] is not None else ""))
         elif seg["state"] == "unfinished":
             kept.append(f"{seg['path']} ({seg['messages']} messages in complete chunks, left as it was cut: run "
                         f"`legfoot recording recover {seg['path']}` once there is room)")
