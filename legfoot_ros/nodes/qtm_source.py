@@ -42,6 +42,13 @@ numbers are dropped by the client and counted (``duplicates``, ``stepped_back``)
 errors and undecodable packets; the counts are in the done summary and ``/diagnostics``. A source
 that never connected, or never got a frame, exits with status 1 and a line saying so.
 
+Every frame QTM sent that the source did not publish is counted by cause in the summary's
+``frames_not_published`` ({cause: n}, every cause listed): the client's
+(``qtm.client.NOT_DELIVERED_CAUSES``: non-finite values, a 3D component of the wrong marker count,
+undecodable packets, a stuck frame counter, frames beyond the pending queue) and the source's
+(:data:`NOT_PUBLISHED_CAUSES`: a stamp outside [0, 2^31 s), a failure while publishing, a full
+hand-over queue). These are losses of the run (``run.losses``: ``legfoot live`` exits 1 naming them).
+
 Labels: the marker map (``markers``, shipped name or YAML path, required; ``static`` optional for
 static-cluster markers) is applied to each frame with ``core.protocol.apply_marker_map`` — the
 function the file path uses — checked once per label set; a label set the map does not fit is
@@ -95,6 +102,16 @@ from legfoot_ros.nodes.marker_source import SUBSCRIBER_GRACE_S, static_file
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
 NODE_NAME = wire.NODE_NAMES["qtm_source"]
+STAMP_LIMIT_NS = 2**31 * 10**9
+"""Stamps the source can publish: [0, 2^31 s) since the epoch (``builtin_interfaces/Time``'s
+``sec`` is an int32); a frame whose stamp falls outside is not published (``stamp_out_of_range``)."""
+NOT_PUBLISHED_CAUSES = {
+    "stamp_out_of_range": "origin + QTM's timestamp outside [0, 2^31 s) (a Time message's int32 seconds)",
+    "failed": "an error while the frame was mapped or published (logged)",
+    "queue_full": "the hand-over queue was full (handoff queue)",
+}
+"""The source's own causes in the summary's ``frames_not_published``, beside the QTM client's
+(``qtm.client.NOT_DELIVERED_CAUSES``)."""
 
 
 class QtmSourceError(ValueError):
@@ -217,6 +234,7 @@ class QtmSourceNode(TableParameters, Node):
         self._queue_size = int(g("queue_size"))
         self.handoff = str(g("handoff"))
         self.frames_failed = 0
+        self.stamps_out_of_range = 0
         wrench_t, point_t = mm.message_class(wire.WRENCH_STAMPED), mm.message_class(wire.POINT_STAMPED)
         self._wrench_t, self._point_t = wrench_t, point_t
         self._pubs: dict[str, Any] = {MARKERS_TOPIC: self.create_publisher(
@@ -349,11 +367,11 @@ class QtmSourceNode(TableParameters, Node):
             frame = self.live.get(0.05)
             self._handle_statuses()
             if frame is not None:
-                self._handle(frame)
+                self._handle_inline(frame)
 
     def _handle_inline(self, frame: Any) -> None:
-        """``_handle`` in the QTM client's thread: an error is logged and counted (the frame is
-        lost, ``frames_failed``), never raised into the client."""
+        """``_handle`` guarded (in the QTM client's thread, or the queue's): an error is logged and
+        counted (the frame is lost, ``frames_failed``), never raised into the client or the thread."""
         try:
             self._handle(frame)
         except Exception as exc:  # noqa: BLE001 - the client's loop must go on
@@ -368,7 +386,7 @@ class QtmSourceNode(TableParameters, Node):
         self.live.stop()
         self._handle_statuses()
         for frame in self.live.drain():
-            self._handle(frame)
+            self._handle_inline(frame)
 
     def _handle_statuses(self) -> None:
         from legfoot_ros.qtm import client as q
@@ -473,6 +491,15 @@ class QtmSourceNode(TableParameters, Node):
         positions = mapper.positions(np.asarray(frame.positions_m, dtype=float))
         rel_ns = self._offset_ns + ts_ns
         stamp = self._origin_ns + rel_ns
+        last_sample_s = max((float(ps.time_s[-1]) for ps in frame.plates if len(ps.time_s)), default=frame.timestamp_s)
+        if not (0 <= stamp and self._origin_ns + self._offset_ns + mm.seconds_to_ns(last_sample_s) < STAMP_LIMIT_NS):
+            self.stamps_out_of_range += 1
+            if self.stamps_out_of_range <= 10 or self.stamps_out_of_range % 100 == 0:
+                self.get_logger().error(
+                    f"frame {frame.frame_number} not published: expected a stamp in [0, 2^31 s) since the epoch, got "
+                    f"{stamp / 1e9:.3f} s (origin + QTM's timestamp {frame.timestamp_s:.6f} s) "
+                    f"({self.stamps_out_of_range} so far)")
+            return
         self._last_rel_ns = rel_ns
         if self._cloud_cdr is None or self._cloud_cdr.width != positions.shape[0]:
             self._cloud_cdr = mm.SerializedCloud(positions.shape[0])
@@ -520,9 +547,24 @@ class QtmSourceNode(TableParameters, Node):
             self._t_first = time.monotonic()
 
     # -- diagnostics and the end
+    def frames_not_published(self) -> dict[str, int]:
+        """Frames QTM sent that the source did not publish, by cause: the client's
+        (``NOT_DELIVERED_CAUSES``) and the source's (``NOT_PUBLISHED_CAUSES``), every cause
+        listed. Losses of the run (``run.losses``). Not among them: duplicates (their frame was
+        published), strays and frame numbers QTM skipped (``frames_skipped``), label sets the map
+        does not fit (``frames_unmapped``)."""
+        from legfoot_ros.qtm.client import NOT_DELIVERED_CAUSES
+        stats = self.live.stats if self.live is not None else None
+        got = dict(stats.not_delivered) if stats is not None else {}
+        out = {cause: int(got.get(cause, 0)) for cause in NOT_DELIVERED_CAUSES}
+        out.update({"stamp_out_of_range": self.stamps_out_of_range, "failed": self.frames_failed,
+                    "queue_full": stats.queue_dropped if stats is not None else 0})
+        return out
+
     def summary(self) -> dict:
         stats = self.live.stats if self.live is not None else None
         return {"node": self.get_name(), "qtm": f"{self.host}:{self.port}", "marker_frames": self.frames_published,
+                "frames_not_published": self.frames_not_published(),
                 "frames_received": self.frames_received, "frames_skipped": self.frames_skipped,
                 "frames_failed": self.frames_failed,
                 "skips": self.skips[:100], "frames_unmapped": self.frames_unmapped,
@@ -536,6 +578,8 @@ class QtmSourceNode(TableParameters, Node):
                 "protocol_errors": stats.protocol_errors if stats else 0,
                 "packets_malformed": stats.packets_malformed if stats else 0,
                 "internal_errors": stats.internal_errors if stats else 0,
+                "packets_refused": stats.packets_refused if stats else 0,
+                "silent_streams": stats.silent_streams if stats else 0,
                 "last_frame_number": self._last_fn, "published": dict(self.counts),
                 "connection_state": self.connection_state, "label_map": self.label_state,
                 "wall_s": round(time.monotonic() - self._t_first, 4) if self._t_first else 0.0}
@@ -547,8 +591,10 @@ class QtmSourceNode(TableParameters, Node):
         self._last_diag = (now, self.frames_published)
         s = self.summary()
         bad_map = self._mapper_error != ""
-        anomalies = self.frames_skipped + sum(s[k] for k in ("duplicates", "stepped_back", "timestamps_back",
-                                                             "protocol_errors", "packets_malformed"))
+        not_published = sum(s["frames_not_published"].values())
+        anomalies = self.frames_skipped + not_published + sum(
+            s[k] for k in ("duplicates", "stepped_back", "timestamps_back", "protocol_errors", "packets_malformed",
+                           "silent_streams"))
         level = 2 if bad_map or self.connection_state.startswith("failed") else (
             0 if self.connection_state == "connected" and not anomalies else 1)
         values = {k: str(s[k]) for k in ("marker_frames", "frames_received", "frames_skipped", "frames_unmapped",
@@ -557,6 +603,8 @@ class QtmSourceNode(TableParameters, Node):
                                          "stepped_back", "timestamps_back", "stamp_rebases", "protocol_errors",
                                          "packets_malformed")}
         values.update({"frames_published": str(self.frames_published), "connection": self.connection_state,
+                       "frames_not_published": str(not_published),
+                       **{f"not_published_{k}": str(v) for k, v in s["frames_not_published"].items() if v},
                        "label_map": self.label_state, "rate_achieved_fps": f"{fps:.1f}",
                        "last_event": self.events[-1] if self.events else ""})
         status = {"name": f"{self.get_name()}: live", "level": level, "hardware_id": NODE_NAME,

@@ -33,11 +33,17 @@ a row end :meth:`QtmLiveClient.run` with :class:`QtmConnectionError`), :class:`C
 :class:`FramesSkipped` (missing frame numbers: during a connection loss, or frames QTM did not
 send), :class:`MeasurementStarted`, :class:`MeasurementRestarted` (frame numbers went back, or a
 start event of QTM after frames), :class:`MeasurementStopped`, :class:`LabelsChanged`,
-:class:`Stalled` (connected but no data), :class:`QtmEventReceived` (any QTM event),
-:class:`ProtocolError` (bytes the client cannot use: a bad header drops the connection, which is
-then retried; an undecodable Data packet is dropped), :class:`FrameDropped` (a duplicate frame
-number, or a stray one stepping back) and :class:`TimestampSteppedBack` (QTM's timestamp did not
-advance while the frame number did; the frame is delivered). Each is counted in :class:`LiveStats`.
+:class:`Stalled` (connected but no data yet), :class:`QtmEventReceived` (any QTM event),
+:class:`ProtocolError` (bytes the client cannot use: a bad header, one announcing more than
+:data:`MAX_PACKET_BYTES` included, is refused before its payload is read and drops the connection,
+which is then retried; an undecodable Data packet is dropped), :class:`FrameDropped` (a duplicate
+frame, a stray number stepping back, or a frame not delivered for one of
+:data:`NOT_DELIVERED_CAUSES`: a non-finite value, a 3D component of the wrong marker count, an
+undecodable packet, a stuck frame counter) and :class:`TimestampSteppedBack` (QTM's timestamp did
+not advance while the frame number did; the frame is delivered). Each is counted in
+:class:`LiveStats` (frames not delivered by cause in ``not_delivered``). A stream that sent frames
+and then none for ``stall_timeout_s`` without a stop event from QTM is a lost connection
+(``silent_streams``): dropped and reopened.
 No traceback of the SDK or of asyncio reaches stderr: the stream is checked before the SDK parses
 it and the loop's exception handler turns anything else into one status line.
 """
@@ -69,9 +75,13 @@ logging.getLogger("qtm_rt").addHandler(logging.NullHandler())
 DEFAULT_PORT = 22223
 PROTOCOL_VERSION = "1.25"
 COMPONENTS = ("3d", "force")
-MAX_PACKET_BYTES = 16 << 20
-"""A packet header announcing more than this (or fewer than its own 8 bytes) is a protocol error:
-the connection is dropped (and retried) rather than buffered or spun on."""
+MAX_PACKET_BYTES = 1 << 20
+"""A packet header announcing more than this (1 MiB; or fewer than its own 8 bytes) is refused
+before its payload is read: a protocol error, counted (``LiveStats.packets_refused``), the connection
+reset and retried, so a junk header costs at most this much buffer. What QTM sends stays far below
+it: a Data packet of 3D and Force is 12 B per marker plus 36 B per force sample (200 markers and 12
+plates at 2 kHz with a 100 Hz camera: 11 KiB); the parameters XML of General, 3D and Force is tens of
+KiB for a large lab."""
 PACKET_TYPES = range(0, 9)
 """The RT protocol's packet types (Error 0 .. QTMFile 8); any other is a protocol error."""
 
@@ -188,6 +198,28 @@ class LiveStats:
     """Frames delivered whose QTM timestamp did not advance while their frame number did."""
     internal_errors: int = 0
     """Exceptions caught in the client's event loop (logged as one line each)."""
+    packets_refused: int = 0
+    """Packet headers announcing more than :data:`MAX_PACKET_BYTES` (refused unread, connection reset;
+    also in ``protocol_errors``)."""
+    silent_streams: int = 0
+    """Connections dropped (and reopened) because frames had come and then none for
+    ``stall_timeout_s`` with no stop event from QTM (also in ``connection_losses``)."""
+    not_delivered: dict[str, int] = field(default_factory=dict)
+    """Frames QTM sent that were not delivered, by cause (:data:`NOT_DELIVERED_CAUSES`)."""
+
+
+NOT_DELIVERED_CAUSES: dict[str, str] = {
+    "non_finite": "an infinite coordinate or force value (checked on QTM's values, before any unit or axis change; "
+                  "NaN is an occluded marker)",
+    "marker_count": "a 3D component whose marker count differs from the parameters' labels, read again",
+    "undecodable": "a Data packet whose components could not be decoded",
+    "frame_number_stuck": "the previous frame's number again with a later timestamp (QTM's frame counter stuck)",
+    "parameters_pending": "more than 4096 frames came while the parameters were being read again",
+}
+"""The causes of ``LiveStats.not_delivered``: frames received from QTM and not delivered. Not
+among them: a duplicate (the previous frame's number and timestamp again: a packet sent twice, its
+frame was delivered; ``duplicates``) and a stray frame number (``stepped_back``; the frame number
+it took is counted as skipped)."""
 
 
 # ============================================================================ statuses
@@ -277,8 +309,9 @@ class ProtocolError(QtmStatus):
 
 @dataclass
 class FrameDropped(QtmStatus):
-    """A frame not delivered: ``cause`` 'duplicate' (the previous frame number again) or
-    'stepped_back' (one frame number below the previous one, the numbering going on after it)."""
+    """A frame not delivered: ``cause`` 'duplicate' (the previous frame number and timestamp
+    again), 'stepped_back' (one frame number below the previous one, the numbering going on after
+    it) or one of :data:`NOT_DELIVERED_CAUSES`."""
 
     frame_number: int = 0
     previous_frame: int = 0
@@ -416,6 +449,21 @@ def convert_plate(setup: PlateSetup, params: QtmParameters, records: np.ndarray,
     return PlateSamples(setup.index, setup.name, numbers, times, out[0], out[1], out[2], out[3])
 
 
+def _infinite_values(xyz: np.ndarray | None, forces: list[tuple[int, int, np.ndarray]],
+                     labels: tuple[str, ...]) -> str:
+    """'' when QTM's raw values (3D mm, force records) hold no ±inf, else what and where (NaN is
+    QTM's occluded marker, and a plate's missing point: not a fault here)."""
+    if xyz is not None:
+        rows = np.flatnonzero(np.isinf(xyz).any(axis=1))
+        if len(rows):
+            names = [labels[i] if i < len(labels) else f"marker {i + 1}" for i in rows[:3]]
+            return f"{len(rows)} markers with an infinite coordinate ({', '.join(names)}{' ...' if len(rows) > 3 else ''})"
+    for pid, _, rec in forces:
+        if np.isinf(rec).any():
+            return f"an infinite force record value on plate {pid}"
+    return ""
+
+
 # ============================================================================ a bounded receiver
 _GUARDED_PROTOCOL = None
 
@@ -426,16 +474,18 @@ def _guarded_protocol_class():
 
     The SDK's receiver loops forever on a header announcing 0 bytes (it never advances) and
     lets any exception out of ``data_received`` (asyncio then prints a traceback and closes the
-    transport). Here every header is checked (size 8 to :data:`MAX_PACKET_BYTES`, a known type);
-    a bad one, or an exception while the SDK handles a packet, calls ``on_protocol_error`` with
-    a one-line reason and aborts the transport (the client then reconnects)."""
+    transport). Here every header is checked as soon as its 8 bytes are in (size 8 to
+    :data:`MAX_PACKET_BYTES`, a known type), before any of its payload is kept; a bad one, or an
+    exception while the SDK handles a packet, calls ``on_protocol_error`` with a one-line reason
+    (and whether the header announced too many bytes) and aborts the transport (a reset; the client
+    then reconnects)."""
     global _GUARDED_PROTOCOL
     if _GUARDED_PROTOCOL is not None:
         return _GUARDED_PROTOCOL
     from qtm_rt.protocol import QRTCommandException, QTMProtocol
 
     class GuardedProtocol(QTMProtocol):
-        def __init__(self, *, on_protocol_error: Callable[[str], None], **kwargs) -> None:
+        def __init__(self, *, on_protocol_error: Callable[[str, bool], None], **kwargs) -> None:
             super().__init__(**kwargs)
             self.on_protocol_error = on_protocol_error
             self._buf = bytearray()
@@ -451,24 +501,25 @@ def _guarded_protocol_class():
                 size, ptype = _RT_HEADER.unpack_from(buf, pos)
                 if not (8 <= size <= MAX_PACKET_BYTES) or ptype not in PACKET_TYPES:
                     self._fail(f"expected a packet header of 8 to {MAX_PACKET_BYTES} bytes and a type 0 to 8, got "
-                               f"size {size}, type {ptype}")
+                               f"size {size}, type {ptype}", size > MAX_PACKET_BYTES)
                     return
                 if n - pos < size:
                     break
                 pos += size
             if pos == 0:
                 return
-            chunk = bytes(buf[:pos])
+            with memoryview(buf) as view:  # one copy of the whole packets, not two
+                chunk = bytes(view[:pos])
             del buf[:pos]
             try:
                 self._receiver.data_received(chunk)  # whole packets only: the SDK's buffer stays empty
             except Exception as exc:  # noqa: BLE001 - the SDK's (or a callback's) failure: one line, not a traceback
                 self._fail(f"a packet could not be handled: {type(exc).__name__}: {exc}")
 
-        def _fail(self, reason: str) -> None:
+        def _fail(self, reason: str, oversize: bool = False) -> None:
             self._failed = True
             self._buf.clear()
-            self.on_protocol_error(reason)
+            self.on_protocol_error(reason, oversize)
             for future in self.request_queue:  # commands waiting for a reply get the error at once
                 if not future.done():
                     future.set_exception(QRTCommandException(f"protocol error: {reason}"))
@@ -482,7 +533,7 @@ def _guarded_protocol_class():
 
 async def open_connection(host: str, port: int, version: str, timeout_s: float, *,
                           on_event: Callable | None = None, on_disconnect: Callable | None = None,
-                          on_protocol_error: Callable[[str], None] | None = None):
+                          on_protocol_error: Callable[[str, bool], None] | None = None):
     """``qtm_rt.connect`` on :func:`_guarded_protocol_class`'s protocol: a ``QRTConnection``
     with protocol ``version`` set (commands time out after ``timeout_s``), or
     :class:`QtmConnectionError` when the version is refused or the stream is broken."""
@@ -493,7 +544,7 @@ async def open_connection(host: str, port: int, version: str, timeout_s: float, 
     cls = _guarded_protocol_class()
     _, protocol = await loop.create_connection(
         lambda: cls(loop=loop, on_event=on_event, on_disconnect=on_disconnect,
-                    on_protocol_error=on_protocol_error or (lambda reason: None)), host, port)
+                    on_protocol_error=on_protocol_error or (lambda reason, oversize: None)), host, port)
     try:
         await protocol.set_version(version)
     except QRTCommandException as exc:
@@ -520,8 +571,13 @@ class QtmLiveClient:
     ``max_attempts`` connection attempts in a row failed (then raises
     :class:`QtmConnectionError`). Both callbacks are called in the event loop's thread and
     must return quickly. ``frames``: QTM's 'allframes', 'frequency:n' or 'frequencydivisor:n'.
-    ``stall_timeout_s``: no data for that long while a measurement runs -> the connection is
-    probed (GetState, answered by an event); no answer within ``command_timeout_s`` -> lost.
+    ``stall_timeout_s`` (2 s): frames came on this connection and then none for that long, without
+    a stop event from QTM -> the stream is silent: the connection is lost (dropped, reopened,
+    counted in ``stats.silent_streams`` and ``connection_losses``); no frame yet on this connection
+    -> it is probed (GetState, answered by an event): no answer within ``command_timeout_s`` -> lost,
+    an answer -> :class:`Stalled` (no measurement streaming yet; the connection is kept).
+    Frames received and not delivered are counted by cause in ``stats.not_delivered``
+    (:data:`NOT_DELIVERED_CAUSES`).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT, *, version: str = PROTOCOL_VERSION,
@@ -564,12 +620,15 @@ class QtmLiveClient:
         self._pending: collections.deque = collections.deque(maxlen=4096)
         self._refetch: asyncio.Task | None = None
         self._last_packet = 0.0
+        self._session_packets = 0
         self._conn = None
         self._plate_by_id: dict[int, PlateSetup] = {}
         self._mismatch_refetched = False
         self._mismatch_reported = False
         self._probing = False
         self._held: LiveFrame | None = None
+        self._held_stuck = False
+        """The held frame repeats a stuck frame number (dropped as stuck, not as a stray)."""
         self._last_ts: float | None = None
         self._protocol_error = ""
 
@@ -630,8 +689,9 @@ class QtmLiveClient:
         what = f"{type(exc).__name__}: {exc}" if exc is not None else str(context.get("message", "?"))
         self._status(QtmStatus(f"QTM client: {context.get('message', 'error')} ({what})"))
 
-    def _on_protocol_error(self, reason: str) -> None:
+    def _on_protocol_error(self, reason: str, oversize: bool = False) -> None:
         self.stats.protocol_errors += 1
+        self.stats.packets_refused += bool(oversize)
         self._protocol_error = f"protocol error: {reason}"
         self._status(ProtocolError(f"QTM at {self.host}:{self.port}: {reason}; dropping the connection",
                                    reason=reason, dropped=True))
@@ -694,6 +754,7 @@ class QtmLiveClient:
         self.stats.connections += 1
         self._set_parameters(params)
         self._session_first = True
+        self._session_packets = 0
         self._measuring = True
         self._stale = False
         self._pending.clear()
@@ -747,6 +808,14 @@ class QtmLiveClient:
             for w in waiters:
                 w.cancel()
             idle = time.perf_counter() - self._last_packet
+            if self._measuring and idle > self.stall_timeout_s and self._session_packets and not self._lost.is_set():
+                # frames came, then none, and QTM said nothing of a stop: a stream that stopped without closing
+                self.stats.silent_streams += 1
+                self._lost_reason = (f"the stream went silent: no data for {idle:.1f} s (more than "
+                                     f"{self.stall_timeout_s:g} s) after frame {self._last_fn} while no stop event "
+                                     f"came from QTM")
+                self._lost.set()
+                break
             if self._measuring and idle > self.stall_timeout_s and not self._lost.is_set():
                 # GetState is answered with an Event, outside the SDK's command/reply queue (in which an
                 # unanswered StreamFrames would take the reply of any other command)
@@ -783,6 +852,7 @@ class QtmLiveClient:
         self._status(QtmEventReceived(f"QTM event {name}", event=name))
         if name in _START_EVENTS:
             self._measuring = True
+            self._last_packet = time.perf_counter()  # the silence of a new measurement counts from its start
             if self._last_fn is not None and not self._session_first:
                 self._restart_cause = f"QTM event {name}"
         elif name in _STOP_EVENTS:
@@ -820,9 +890,11 @@ class QtmLiveClient:
 
     def _on_packet(self, packet) -> None:
         self._last_packet = time.perf_counter()
+        self._session_packets += 1
         if self._stale:
             if len(self._pending) == self._pending.maxlen:
                 self.stats.frames_discarded += 1
+                self._count_not_delivered("parameters_pending")
             self._pending.append(packet)
             return
         self._handle(packet)
@@ -840,6 +912,7 @@ class QtmLiveClient:
         if c3d is not None and c3d[0] != len(params.labels):
             if self._mismatch_refetched:  # read again already, still not matching: discard
                 self.stats.frames_discarded += 1
+                self._count_not_delivered("marker_count")
                 if not self._mismatch_reported:
                     self._mismatch_reported = True
                     self._status(QtmStatus(f"frame {fn}: expected {len(params.labels)} markers as the parameters "
@@ -853,12 +926,17 @@ class QtmLiveClient:
             return
         self._mismatch_refetched = self._mismatch_reported = False
         try:
+            forces = _component_force(packet) or []
+            bad = _infinite_values(c3d[1] if c3d is not None else None, forces, params.labels)
+            if bad:  # on QTM's own values: the axis change below would turn inf into NaN (inf x 0)
+                self._not_delivered(fn, "non_finite", f"expected finite values (NaN: an occluded marker), got {bad}")
+                return
             if c3d is None:
                 positions = np.full((len(params.labels), 3), np.nan)
             else:
                 positions = (c3d[1].astype(float) * 1e-3) @ params.lab_to_qtm
             plates = []
-            for pid, number, rec in _component_force(packet) or []:
+            for pid, number, rec in forces:
                 setup = self._plate_by_id.get(pid)
                 if setup is None:
                     continue
@@ -874,6 +952,7 @@ class QtmLiveClient:
         """A Data packet whose components cannot be decoded: dropped and counted (the packet's
         size was right, so the stream goes on); reported for the first 10, then every 100th."""
         self.stats.packets_malformed += 1
+        self._count_not_delivered("undecodable")
         n = self.stats.packets_malformed
         if n <= 10 or n % 100 == 0:
             fn = getattr(packet, "framenumber", "?")
@@ -887,6 +966,20 @@ class QtmLiveClient:
         if self.frames.startswith("frequency:") and self.parameters is not None:
             return max(1, math.ceil(self.parameters.camera_rate_hz / float(self.frames.split(":", 1)[1]) - 1e-9))
         return 1
+
+    def _count_not_delivered(self, cause: str) -> int:
+        nd = self.stats.not_delivered
+        nd[cause] = nd.get(cause, 0) + 1
+        return nd[cause]
+
+    def _not_delivered(self, frame_number: int, cause: str, why: str) -> None:
+        """Frame ``frame_number`` not delivered for ``cause`` (:data:`NOT_DELIVERED_CAUSES`):
+        counted; a FrameDropped status for the first 10 of a cause, then every 100th."""
+        n = self._count_not_delivered(cause)
+        if n <= 10 or n % 100 == 0:
+            last = self._last_fn if self._last_fn is not None else 0
+            self._status(FrameDropped(f"frame {frame_number} dropped: {why} ({n} so far)", frame_number=frame_number,
+                                      previous_frame=last, cause=cause))
 
     def _drop(self, frame: LiveFrame, cause: str) -> None:
         last = self._last_fn if self._last_fn is not None else 0
@@ -902,35 +995,56 @@ class QtmLiveClient:
     def _accept(self, frame: LiveFrame) -> None:
         """Classify ``frame`` by its frame number against the previous one and deliver or drop it.
 
-        A duplicate number is dropped ('duplicate'); a number below the previous one is held
+        The previous number again is dropped: with the previous timestamp or an earlier one it
+        is a duplicate ('duplicate': the frame was delivered), with a later timestamp QTM's frame
+        counter is stuck ('frame_number_stuck', a frame not delivered: its place in the stream
+        cannot be told, so gaps and restarts could not be either); a number below the previous one is held
         until the next frame tells: if the numbering goes on from before it was a stray
         (dropped, 'stepped_back'), if it goes on from the held one the measurement restarted
-        (both delivered, one restart counted; the held frame is one frame late). A QTM start
-        event makes the next frame a restart at once."""
+        (both delivered, one restart counted; the held frame is one frame late), if the next frame
+        has the held one's number again with a later timestamp the counter stuck there (both
+        'frame_number_stuck'). A QTM start event makes the next frame a restart at once."""
         cause, self._restart_cause = self._restart_cause, None
         held, self._held = self._held, None
+        held_stuck, self._held_stuck = self._held_stuck, False
         if held is not None:
             last = self._last_fn
             if cause is None and last is not None and held.frame_number < frame.frame_number <= last:
                 self._deliver(held, f"frame numbers went back (expected after {self._last_fn}, got "
                                     f"{held.frame_number}, then {frame.frame_number})")
+            elif held_stuck or (cause is None and frame.frame_number == held.frame_number
+                                and frame.timestamp_s > held.timestamp_s):
+                self._held_stuck = frame.frame_number == held.frame_number
+                self._not_delivered(held.frame_number, "frame_number_stuck",
+                                    f"expected frame numbers going on after {held.frame_number}, got "
+                                    f"{held.frame_number} again for later timestamps")
             else:  # the old numbering went on (or a start event came after it): a stray
                 self._drop(held, "stepped_back")
         last = self._last_fn
         if last is not None and cause is None:
             if frame.frame_number == last:
+                if self._last_ts is not None and frame.timestamp_s > self._last_ts:
+                    self._not_delivered(frame.frame_number, "frame_number_stuck",
+                                        f"expected a frame number after {last} for a later timestamp "
+                                        f"({frame.timestamp_s:.6f} s after {self._last_ts:.6f} s), got {last} again")
+                    return
                 self._drop(frame, "duplicate")
                 return
             if frame.frame_number < last:
                 self._held = frame
                 return
+        self._held_stuck = False
         self._deliver(frame, cause)
 
     def _flush_held(self) -> None:
         """At the end of a connection: a held frame nothing confirmed is dropped as a stray."""
         held, self._held = self._held, None
+        held_stuck, self._held_stuck = self._held_stuck, False
         if held is not None:
-            self._drop(held, "stepped_back")
+            if held_stuck:
+                self._not_delivered(held.frame_number, "frame_number_stuck", "the frame counter stuck at its number")
+            else:
+                self._drop(held, "stepped_back")
 
     def _deliver(self, frame: LiveFrame, restart: str | None) -> None:
         ts = frame.timestamp_s
@@ -1160,5 +1274,5 @@ __all__ = ["QtmLiveClient", "QtmLiveThread", "LiveFrame", "PlateSamples", "Plate
            "LiveStats", "parse_parameters", "convert_plate", "QtmStatus", "Connected", "ConnectFailed",
            "ConnectionLost", "FramesSkipped", "MeasurementStarted", "MeasurementRestarted", "MeasurementStopped",
            "LabelsChanged", "Stalled", "QtmEventReceived", "ProtocolError", "FrameDropped",
-           "TimestampSteppedBack", "QtmLiveError", "QtmConnectionError",
+           "TimestampSteppedBack", "QtmLiveError", "NOT_DELIVERED_CAUSES", "MAX_PACKET_BYTES", "QtmConnectionError",
            "QtmProtocolError", "QtmParametersError", "DEFAULT_PORT", "live_outcome_error"]

@@ -50,7 +50,9 @@ packet is answered with an Error packet naming what was expected and what came; 
 stays open (a header whose size cannot be right, < 8 bytes or > :data:`MAX_PACKET_BYTES`,
 closes that connection after the Error, since the byte stream cannot be re-synchronised: so a
 connection holds at most that much of a partial packet). At most ``max_clients``
-(:data:`MAX_CLIENTS`) connections are served at once; one more gets an Error and is closed.
+(:data:`MAX_CLIENTS`) connections are served at once; one more gets an Error and is closed. A
+connection that neither streams nor sends anything for ``idle_timeout_s`` (:data:`IDLE_TIMEOUT_S`,
+30 s; None: never) gets an Error saying so and is closed, freeing its place.
 
 The measurement is shared by every client, as in QTM: it starts when a client asks for frames
 while none is running (or with ``Start``), runs in real time times ``rate_scale`` whether
@@ -64,7 +66,8 @@ new ones for a while), :meth:`QtmEmulator.restart_measurement` (frame numbers st
 events sent, optionally another label set), :attr:`QtmEmulator.on_frame_sent` (a hook with the
 frame number and ``time.perf_counter()`` just before a frame is written), :attr:`QtmEmulator.faults`
 (:class:`FrameFault` by frame number: another frame number, duplicates, a timestamp step, a corrupt
-Force component, raw bytes such as a size-0 header), :meth:`QtmEmulator.stop`.
+Force component, raw bytes such as a size-0 header, frame numbers stuck from a frame on, a 3D
+component short of markers, a non-finite marker, a stream that goes silent), :meth:`QtmEmulator.stop`.
 Everything binds to 127.0.0.1 unless told otherwise.
 """
 
@@ -98,6 +101,9 @@ MAX_CLIENTS = 32
 """Connections served at once; one more gets an Error packet and is closed."""
 MAX_CLIENT_BACKLOG_BYTES = 4 << 20
 """Frames are skipped for a client whose unsent data exceed this."""
+IDLE_TIMEOUT_S = 30.0
+"""A client that neither streams nor sends a command for this long gets an Error and is closed
+(so that idle connections cannot hold the ``max_clients`` places)."""
 DEFAULT_PORT = 22223
 
 PACKET_ERROR, PACKET_COMMAND, PACKET_XML, PACKET_DATA, PACKET_NO_MORE_DATA = 0, 1, 2, 3, 4
@@ -141,6 +147,18 @@ class FrameFault:
     """The Force component announces 3 plates more than it carries (its size stays right)."""
     raw_before: bytes = b""
     """Bytes written to the client before the packet (e.g. a header announcing 0 bytes)."""
+    frame_numbers_stuck_at: int | None = None
+    """From this frame on (until the measurement restarts) every frame carries this frame number,
+    its timestamp and data going on (a frame counter stuck at 0, say)."""
+    markers_missing: int = 0
+    """The 3D component carries this many markers fewer than the parameters list (its sizes
+    consistent with the count it announces)."""
+    marker_value: float | None = None
+    """The first served marker's x, y and z in the 3D component are this (mm, e.g. inf)."""
+    silence: bool = False
+    """From this frame on, each client streaming now gets no more Data packets on its connection
+    (commands are still answered, the connection stays open: a stream that stops without
+    closing); a new connection streams again."""
 
 
 def packet(ptype: int, payload: bytes = b"") -> bytes:
@@ -220,6 +238,10 @@ class _Client:
     last_g: int | None = None
     frames_sent: int = 0
     frames_skipped: int = 0
+    last_command_s: float = 0.0
+    """Loop time of the connection or of its last packet (the idle timeout's clock)."""
+    silenced: bool = False
+    """A ``FrameFault.silence`` hit this connection: no more Data packets for it."""
 
 
 class _ClientProtocol(asyncio.Protocol):
@@ -256,9 +278,14 @@ class QtmEmulator:
     def __init__(self, trial: Trial, *, host: str = "127.0.0.1", port: int = 0, rate_scale: float = 1.0,
                  loop: bool = False, labels: Sequence[str] | None = None, force_coordinates: str = "plate",
                  retime: bool = False,
-                 cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N, max_clients: int = MAX_CLIENTS) -> None:
+                 cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N, max_clients: int = MAX_CLIENTS,
+                 idle_timeout_s: float | None = IDLE_TIMEOUT_S) -> None:
         if not (isinstance(max_clients, int) and max_clients >= 1):
             raise EmulatorError(f"max_clients: expected an integer >= 1, got {max_clients!r}")
+        if idle_timeout_s is not None and not (isinstance(idle_timeout_s, (int, float))
+                                               and math.isfinite(idle_timeout_s) and idle_timeout_s > 0):
+            raise EmulatorError(f"idle_timeout_s: expected None (never) or a positive number of s, got "
+                                f"{idle_timeout_s!r}")
         if not (isinstance(rate_scale, (int, float)) and math.isfinite(rate_scale) and rate_scale > 0):
             raise EmulatorError(f"rate_scale: expected a positive number, got {rate_scale!r}")
         if force_coordinates not in ("plate", "lab"):
@@ -291,12 +318,15 @@ class QtmEmulator:
         """Called in the server thread after each frame is written: (frame number, perf_counter s
         just before the write)."""
         self.max_clients = max_clients
+        self.idle_timeout_s = None if idle_timeout_s is None else float(idle_timeout_s)
         self.faults: dict[int, FrameFault] = {}
         """Faults to inject, by frame number (:class:`FrameFault`); set before the frame is due."""
         self._ts_shift_us = 0
+        self._stuck_number: int | None = None
+        self._idle_task: asyncio.Task | None = None
         self.stats = {"connections": 0, "commands": 0, "errors_sent": 0, "frames_sent": 0,
                       "measurements": 0, "dropped_connections": 0, "refused_connections": 0,
-                      "malformed_packets": 0}
+                      "malformed_packets": 0, "idle_closed": 0}
         self._clients: list[_Client] = []
         self._aloop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
@@ -431,9 +461,29 @@ class QtmEmulator:
         self._server = await loop.create_server(lambda: _ClientProtocol(self), self.host, self.requested_port)
         self.port = self._server.sockets[0].getsockname()[1]
         self._player = loop.create_task(self._play())
+        if self.idle_timeout_s is not None:
+            self._idle_task = loop.create_task(self._close_idle(self.idle_timeout_s))
+
+    async def _close_idle(self, timeout_s: float) -> None:
+        """Every ``timeout_s`` / 4 (at most 1 s): close the clients idle for ``timeout_s``
+        (not streaming, no packet from them): an Error saying so, then the connection closed."""
+        loop = asyncio.get_running_loop()
+        while True:
+            await asyncio.sleep(min(1.0, timeout_s / 4))
+            now = loop.time()
+            for c in list(self._clients):
+                if c.streaming or c.transport.is_closing() or now - c.last_command_s < timeout_s:
+                    continue
+                self.stats["idle_closed"] += 1
+                self._error(c, f"Idle connection: expected a command or StreamFrames within {timeout_s:g} s, got "
+                               f"nothing for {now - c.last_command_s:.1f} s; closing the connection")
+                c.transport.close()
+                self._client_gone(c)  # its place is free at once
 
     async def _close(self) -> None:
         self._closing = True
+        if self._idle_task is not None:
+            self._idle_task.cancel()
         if self._player is not None:
             self._player.cancel()
             try:
@@ -484,6 +534,7 @@ class QtmEmulator:
         self._state = EVENT_RT_FROM_FILE_STARTED
         self._g_next = 0
         self._ts_shift_us = 0
+        self._stuck_number = None
         self._t0 = asyncio.get_running_loop().time()
         self.stats["measurements"] += 1
         for c in self._clients:
@@ -539,9 +590,14 @@ class QtmEmulator:
         fault = self.faults.get(FIRST_FRAME_NUMBER + g) if self.faults else None
         if fault is not None:
             self._ts_shift_us += fault.timestamp_step_us
+            if fault.frame_numbers_stuck_at is not None:
+                self._stuck_number = int(fault.frame_numbers_stuck_at)
         t_send = time.perf_counter()  # before the write: a client may have the frame before this thread goes on
         for c in self._clients:
-            if not c.streaming or c.transport.is_closing():
+            if not c.streaming or c.transport.is_closing() or c.silenced:
+                continue
+            if fault is not None and fault.silence:
+                c.silenced = True
                 continue
             if not self._wants(c, g):
                 continue
@@ -585,7 +641,11 @@ class QtmEmulator:
             ctype = SERVED_COMPONENTS[name]
             if ctype == COMPONENT_3D:
                 xyz = self._mm[k, self._cols]
-                body = _3D_HEADER.pack(len(self._cols), 0, 0) + xyz.tobytes()
+                if fault is not None and (fault.markers_missing or fault.marker_value is not None):
+                    xyz = np.ascontiguousarray(xyz[:max(len(xyz) - fault.markers_missing, 0)])
+                    if fault.marker_value is not None and len(xyz):
+                        xyz[0] = fault.marker_value
+                body = _3D_HEADER.pack(len(xyz), 0, 0) + xyz.tobytes()
             elif ctype == COMPONENT_3D_RES:
                 xyz = self._mm[k, self._cols]
                 res = np.where(np.isnan(xyz[:, :1]), np.float32("nan"), np.float32(0.0)).astype("<f4")
@@ -611,6 +671,8 @@ class QtmEmulator:
                 body = b"".join(chunks)
             parts.append(_COMPONENT_HEADER.pack(_COMPONENT_HEADER.size + len(body), ctype) + body)
         number = FIRST_FRAME_NUMBER + g if fault is None or fault.frame_number is None else fault.frame_number
+        if self._stuck_number is not None:
+            number = self._stuck_number
         payload = _DATA_HEADER.pack(timestamp_us, number & 0xFFFFFFFF, len(parts)) + b"".join(parts)
         return packet(PACKET_DATA, payload)
 
@@ -696,6 +758,7 @@ class QtmEmulator:
                            f"more; closing the connection")
             c.transport.close()
             return
+        c.last_command_s = asyncio.get_running_loop().time()
         self._clients.append(c)
         self.stats["connections"] += 1
         c.transport.write(text_packet(PACKET_COMMAND, "QTM RT Interface connected"))
@@ -714,6 +777,7 @@ class QtmEmulator:
             c.transport.write(text_packet(PACKET_COMMAND, text))
 
     def _data_received(self, c: _Client, data: bytes) -> None:
+        c.last_command_s = asyncio.get_running_loop().time()
         c.buffer += data
         while len(c.buffer) >= _HEADER.size:
             size, ptype = _HEADER.unpack_from(c.buffer, 0)
@@ -904,6 +968,7 @@ def marker_map_labels(name_or_path: str, available: Sequence[str]) -> list[str]:
     return labels
 
 
-__all__ = ["QtmEmulator", "EmulatorError", "FrameFault", "MAX_CLIENTS", "MAX_PACKET_BYTES", "marker_map_labels",
+__all__ = ["QtmEmulator", "EmulatorError", "FrameFault", "MAX_CLIENTS", "MAX_PACKET_BYTES", "IDLE_TIMEOUT_S",
+           "marker_map_labels",
            "MIN_VERSION", "MAX_VERSION",
            "FIRST_FRAME_NUMBER", "DEFAULT_PORT", "packet", "text_packet"]

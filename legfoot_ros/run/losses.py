@@ -44,6 +44,8 @@ def graph_losses(summary: Mapping) -> dict[str, int]:
     out: dict[str, int] = {}
     missing = (summary.get("frames_missing") or {}).get("frames")
     out["frames without a joint state"] = _count(missing)
+    for cause, n in ((summary.get("source_node") or {}).get("frames_not_published") or {}).items():
+        out[f"source: frames not published ({str(cause).replace('_', ' ')})"] = _count(n)
     for label, d in _nodes(summary):
         out[f"{label}: frames that went without their late plate messages (no kinetics)"] = _count(
             d.get("incomplete_frames"))
