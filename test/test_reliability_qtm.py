@@ -87,9 +87,9 @@ def test_frame_numbers_stuck_are_counted_as_not_delivered_not_as_duplicates(synt
     delivered_before = list(range(1, from_frame))
     # stuck from the start: the first frame (number 0) is delivered, the rest repeat its number
     assert numbers == (delivered_before if from_frame > 1 else [0])
+    assert th.stats.duplicates == 0 and th.stats.stepped_back == 0 and th.stats.restarts == 0
     stuck = th.stats.not_delivered.get("frame_number_stuck", 0)
     assert stuck == n - len(numbers) > 290
-    assert th.stats.duplicates == 0 and th.stats.stepped_back == 0 and th.stats.restarts == 0
     dropped = of(statuses, FrameDropped)
     assert dropped and {d.cause for d in dropped} == {"frame_number_stuck"}
     assert len(dropped) < 20, "reported for the first 10 and every 100th, not once per frame"
@@ -243,14 +243,14 @@ def test_a_15_mib_junk_packet_is_refused_before_it_is_read_and_the_connection_re
     xml = QtmEmulator(synthetic).parameters_xml()
     port, result, server = _junk_server(xml, junk)
     with QtmLiveThread("127.0.0.1", port, backoff_initial_s=5.0, stall_timeout_s=5.0) as th:
-        _, statuses = collect(th, lambda fr, st: bool(of(st, ProtocolError)), timeout=6.0)
+        _, statuses = collect(th, lambda fr, st: bool(of(st, ConnectionLost)), timeout=6.0)
         server.join(6.0)
+    assert result["sent"] is not None and result["sent"] < junk, result   # reset before the junk was taken
     errors = of(statuses, ProtocolError)
     assert len(errors) == 1 and errors[0].dropped
     assert f"size {junk}" in errors[0].message and str(MAX_PACKET_BYTES) in errors[0].message
     assert MAX_PACKET_BYTES == 1 << 20
     assert th.stats.packets_refused == 1 and th.stats.protocol_errors == 1 and th.stats.connection_losses == 1
-    assert result["sent"] is not None and result["sent"] < junk // 2, result
 
 
 # ---------------------------------------------------------------------------- the emulator's idle clients

@@ -37,7 +37,13 @@ def _source_run(trial, faults: dict[int, FrameFault], rate_scale: float = 8.0) -
     with emu, Nodes() as nodes:
         src = nodes.add(QtmSourceNode, qtm_host="127.0.0.1", qtm_port=emu.port, markers=str(MAP))
         nodes.spin_until(lambda: emu.stats["frames_sent"] > 0 and not emu.running, 20.0, "the emulator's last frame")
-        nodes.spin_for(0.3)
+
+        def settled() -> bool:  # the source has taken every frame it will: no new one for 0.5 s
+            before = src.frames_received
+            nodes.spin_for(0.5)
+            return src.frames_received == before
+
+        nodes.spin_until(settled, 20.0, "the source's last frame")
         src.stop()
         src.drain()
         return src.summary()
@@ -51,10 +57,10 @@ def test_frames_whose_stamps_cannot_be_published_are_counted_and_are_losses(tria
     n = len(trial.markers.time_s)
     s = _source_run(trial, {61: FrameFault(timestamp_step_us=3_000_000_000_000_000)})
     assert s["marker_frames"] == 60 and s["frames_received"] == n
-    assert s["frames_not_published"]["stamp_out_of_range"] == n - 60
-    assert s["frames_failed"] == 0 and sum(s["frames_not_published"].values()) == n - 60
     losses = graph_losses({"source_node": s, "frames_missing": {"frames": 0}})
     assert losses == {"source: frames not published (stamp out of range)": n - 60}
+    assert s["frames_not_published"]["stamp_out_of_range"] == n - 60
+    assert s["frames_failed"] == 0 and sum(s["frames_not_published"].values()) == n - 60
     assert "stamp out of range" in loss_lines({"source_node": s, "frames_missing": {"frames": 0}})[0]
 
 
