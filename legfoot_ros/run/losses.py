@@ -44,6 +44,10 @@ SOURCE_LOSSES = {
 }
 """A source's counters (marker source, QTM source) of frames it had and did not publish."""
 
+_IN_NOT_PUBLISHED = frozenset({"frames_failed", "queue_dropped"})
+"""The counters a source that states ``frames_not_published`` by cause (the QTM source) counts
+there too (as ``failed`` and ``queue_full``): read once."""
+
 FILTER_LOSSES = {
     "incomplete_frames": "filter: frames that went without their late plate messages",
     "frames_failed": "filter: frames that failed",
@@ -198,8 +202,13 @@ def graph_losses(summary: Mapping) -> dict[str, int | str]:
         out[missing[0]] = missing[1]
     out.update(stage_summary_problems(summary))
     src = summary.get("source_node") or {}
+    by_cause = src.get("frames_not_published")
     for key, text in SOURCE_LOSSES.items():
+        if isinstance(by_cause, Mapping) and key in _IN_NOT_PUBLISHED:
+            continue  # the QTM source states these among its causes below
         out[text] = _count(src.get(key))
+    for cause, n in (by_cause.items() if isinstance(by_cause, Mapping) else ()):
+        out[f"source: frames not published ({str(cause).replace('_', ' ')})"] = _count(n)
     for label, d in _nodes(summary):
         for key, text in DYNAMICS_LOSSES.items():
             out[f"{label}: {text}"] = _count(d.get(key))
