@@ -475,8 +475,8 @@ def main(argv: list[str] | None = None) -> int:
         except LegfootError as e:  # one line, printable: a damaged file's text is escaped, never raw
             # core.guards (numba) is not imported here for every command: what raised its error imported it
             guards = sys.modules.get("legfoot_ros.core.guards")
-            if guards is not None and isinstance(e, guards.InputRefusedError):
-                # implausible inputs (wrong side, a static that moves): refused
+            if getattr(e, "refused", False) or (guards is not None and isinstance(e, guards.InputRefusedError)):
+                # implausible inputs (wrong side, a static that moves), a ROS domain another run holds: refused
                 print(f"{PROG} {args.command}: refused: {printable(e, ERROR_LINE_LIMIT)}", file=sys.stderr)
                 return 2
             print(f"{PROG} {args.command}: error: {printable(e, ERROR_LINE_LIMIT)}", file=sys.stderr)

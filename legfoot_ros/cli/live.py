@@ -17,6 +17,7 @@ ends when the dynamics node says done (after the remote source stopped), on SIGI
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -127,6 +128,13 @@ def cmd_live(args: argparse.Namespace) -> int:
 
 
 def _live(args: argparse.Namespace) -> int:
+    from legfoot_ros.cli.replay import claim_graph
+
+    with claim_graph(args, "legfoot live") as claim:  # before QTM is asked or any node starts
+        return _live_claimed(args, claim.environ(os.environ))
+
+
+def _live_claimed(args: argparse.Namespace, environ: dict[str, str]) -> int:
     from legfoot_ros.cli.arguments import UsageError
     from legfoot_ros.cli.replay import calibrate_legs, choose_plates, chosen_nodes, lag_text, prepare_run
     from legfoot_ros.run.graph import NodeSpec
@@ -159,7 +167,7 @@ def _live(args: argparse.Namespace) -> int:
     both = args.side == "both"
     if both and args.nodes is not None:
         raise LegfootError("--side both: not with --nodes yet (both legs' dynamics nodes run on one host)")
-    prepared = prepare_run(args, subject_needed="dynamics" in local and not both)
+    prepared = prepare_run(args, subject_needed="dynamics" in local and not both, environ=environ)
     if prepared is None:
         return 1
     subject, env, logs = prepared
@@ -202,7 +210,7 @@ def _live(args: argparse.Namespace) -> int:
                "plate_samples": args.plate_samples,
                "plates": {"read": plates, "in_qtm": inventory.count if inventory else None, "requested": args.plates},
                "cpu_latency_us": args.cpu_latency_us, "elapsed_s": round(elapsed, 3), "restarts": runner.restarts,
-               "stopped_by": stops.name,
+               "unresponsive": runner.unresponsive, "stopped_by": stops.name,
                "qtm_frames_skipped": src_doc.get("frames_skipped"), "reconnects": src_doc.get("reconnects"),
                "warnings": told + warnings, "source_node": src_doc, "filter_node": load("filter_summary.json"),
                "recorder_node": load("recorder_summary.json")}

@@ -6,6 +6,7 @@ import argparse
 import math
 import signal
 import threading
+import time
 from pathlib import Path
 
 
@@ -59,8 +60,41 @@ def add_parsers(sub) -> None:
     p.set_defaults(handler=cmd_qtm_emulator)
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+"""What stops the emulator: Ctrl-C, a kill."""
+
+
+def _take_stop_signals(done: dict[str, int]):
+    """``STOP_SIGNALS`` set ``done["signal"]`` from now on, however many come and whenever (reading the
+    trial, serving, closing the connections): never a KeyboardInterrupt raised into the shutdown (a
+    second Ctrl-C used to end in a traceback). A plain flag, not a ``threading.Event``: the handler
+    runs in the main thread, which may be inside that Event's lock (``Event.wait``) when the signal
+    comes, and ``Event.set`` would then wait for it forever. Returns what to call at the end: a process of its own (Python's
+    default handlers were in place) ignores them from then on, so that one during the interpreter's
+    exit (Python resets its handlers then) neither raises nor kills it; an in-process caller's own
+    handlers are put back. Only in the main thread (another thread keeps its caller's handling)."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = {s: signal.signal(s, lambda signum, _f: done.__setitem__("signal", signum)) for s in STOP_SIGNALS}
+    defaults = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
+
+    def finished() -> None:
+        for s, h in previous.items():
+            signal.signal(s, signal.SIG_IGN if h is defaults[s] else h)
+    return finished
+
+
 def cmd_qtm_emulator(args: argparse.Namespace) -> int:
     """legfoot qtm-emulator TRIAL [--host H] [--port P] [--rate R] [--loop] [--markers MAP]"""
+    done: dict[str, int] = {}
+    finished = _take_stop_signals(done)
+    try:
+        return _serve(args, done)
+    finally:
+        finished()
+
+
+def _serve(args: argparse.Namespace, done: dict[str, int]) -> int:
     from legfoot_ros.qtm.emulator import QtmEmulator, marker_map_labels
     from legfoot_ros.files.trials import read_trial
 
@@ -76,15 +110,10 @@ def cmd_qtm_emulator(args: argparse.Namespace) -> int:
     print(f"  listening on {args.host}:{port} (QTM RT protocol, little endian), "
           + (f"as a {emu.camera_rate_hz:g} Hz capture" if emu.retimed else f"{args.rate_scale:g}x real time")
           + f"{', looping' if args.loop else ''}; Ctrl-C to stop", flush=True)
-    done = threading.Event()
-    previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:
-        while not done.wait(0.5):
-            pass
-    except KeyboardInterrupt:
-        pass
+        while not done:
+            time.sleep(0.1)
     finally:
-        signal.signal(signal.SIGTERM, previous)
         emu.stop()
     s = emu.stats
     print(f"  stopped: {s['connections']} connections, {s['measurements']} measurements, "

@@ -205,13 +205,15 @@ def hold_cpu_latency(max_us: int | None) -> ExitStack:
     return stack
 
 
-def prepare_run(args: argparse.Namespace, subject_needed: bool = True) -> tuple[Path | None, dict[str, str], Path] | None:
+def prepare_run(args: argparse.Namespace, subject_needed: bool = True,
+                environ: dict[str, str] | None = None) -> tuple[Path | None, dict[str, str], Path] | None:
     """What a graph run (replay or live) needs before its nodes start: ``args.out`` checked
     (``cli_types.check_output_dir``: no link out of it, no recording replaced without
     --overwrite) and created, the
     subject (``args.subject``, or calibrated from ``args.static`` into DIR/subject.yaml; None if
     that fails or, ``subject_needed`` False, no dynamics node runs here), the nodes' environment
-    (``runner.run_env``) and DIR/logs/ without the summaries and timing marks of an earlier run."""
+    (``runner.run_env`` of ``environ``, default ``os.environ``: the claimed domain's, ``claim_graph``)
+    and DIR/logs/ without the summaries and timing marks of an earlier run."""
     out: Path = args.out
     nodes = getattr(args, "nodes", None)
     recorder = not getattr(args, "no_recorder", False) and (nodes is None or "recorder" in nodes)
@@ -223,7 +225,7 @@ def prepare_run(args: argparse.Namespace, subject_needed: bool = True) -> tuple[
     if subject is None and subject_needed:  # from --static, or (replay) from INPUT as `legfoot process` does
         subject = out / "subject.yaml"
         args.warnings = calibrate_subject(args, subject)
-    env = run_env(os.environ, is_partial(args))
+    env = run_env(os.environ if environ is None else environ, is_partial(args))
     logs = clean_logs(out)
     return subject, env, logs
 
@@ -433,7 +435,25 @@ def read_input_plates(path: Path, marker_units: str | None = None):
 
 
 
+def claim_graph(args: argparse.Namespace, prog: str):
+    """The run's claim of its ROS domain and namespace (``runner.claim_run``) before anything else
+    of the run: the whole graph's every role, with ``--nodes`` those; another run of this machine
+    holding it refuses this one at once (exit 2, naming it). A stale claim taken over is said."""
+    from legfoot_ros.run.runner import claim_run
+    partial = is_partial(args)
+    roles = tuple(r for r in NODE_ROLES if not partial or r in args.nodes)
+    claim = claim_run(os.environ, partial, args.namespace, roles, args.out, prog)
+    for line in claim.stale_lines():
+        print(f"{prog}: note: {line}", file=sys.stderr)
+    return claim
+
+
 def _replay(args: argparse.Namespace) -> int:
+    with claim_graph(args, "legfoot replay") as claim:
+        return _replay_claimed(args, claim.environ(os.environ))
+
+
+def _replay_claimed(args: argparse.Namespace, environ: dict[str, str]) -> int:
     from legfoot_ros.run.runner import StopSignals, node_env
     inventory = read_input_plates(args.input, args.marker_units)
     plates = choose_plates(args.plates, inventory, "legfoot replay")
@@ -452,24 +472,26 @@ def _replay(args: argparse.Namespace) -> int:
 
     # joined first: DDS discovers the nodes of a run already on the domain while the subject is
     # calibrated (check_no_other_run)
-    watch = GraphWatch(node_env(os.environ, is_partial(args)), namespace=args.namespace,
+    watch = GraphWatch(node_env(environ, is_partial(args)), namespace=args.namespace,
                        legs=("right", "left") if both else ())
     try:
         with StopSignals() as stops:
-            return _replay_run(args, watch, stops, inventory, plates, local)
+            return _replay_run(args, watch, stops, inventory, plates, local, environ)
     finally:
         watch.close()
 
 
-def _replay_run(args: argparse.Namespace, watch, stops, inventory, plates: int, local: tuple[str, ...]) -> int:
+def _replay_run(args: argparse.Namespace, watch, stops, inventory, plates: int, local: tuple[str, ...],
+                environ: dict[str, str]) -> int:
     """The replay once its inputs are checked: the graph run (``runner.run_graph``) with
-    ``watch`` (joined) while ``stops`` catches the stop signals; the summary; the exit status
-    (128 + the signal's number when one interrupted the source's play)."""
+    ``watch`` (joined) while ``stops`` catches the stop signals, the nodes' environment from
+    ``environ`` (the claimed domain); the summary; the exit status (128 + the signal's number when
+    one interrupted the source's play)."""
     from legfoot_ros.run.runner import (GraphRunner, RunConfig, collect_nodes, judge, loss_status, node_summaries, report,
                                     run_graph, source_plates_check, wrote_files)
     out: Path = args.out
     both = args.side == "both"
-    prepared = prepare_run(args, subject_needed="dynamics" in local and not both)
+    prepared = prepare_run(args, subject_needed="dynamics" in local and not both, environ=environ)
     if prepared is None:
         return 1
     subject, env, logs = prepared
@@ -494,8 +516,8 @@ def _replay_run(args: argparse.Namespace, watch, stops, inventory, plates: int, 
                "plates": {"read": plates, "in_input": inventory.count, "loaded": list(inventory.loaded or []),
                           "requested": args.plates},
                "filter_in": args.filter_in, "nodes": list(local), "cpu_latency_us": args.cpu_latency_us,
-               "elapsed_s": round(elapsed, 3), "restarts": runner.restarts, "stopped_by": stops.name,
-               "interrupted": interrupted is not None,
+               "elapsed_s": round(elapsed, 3), "restarts": runner.restarts, "unresponsive": runner.unresponsive,
+               "stopped_by": stops.name, "interrupted": interrupted is not None,
                "source_node": load("source_summary.json"), "filter_node": load("filter_summary.json"),
                "recorder_node": load("recorder_summary.json")}
     rows = collect_nodes(summary, legs, logs, out / ("recording" if "recorder" in runner.specs else "no-recorder"),

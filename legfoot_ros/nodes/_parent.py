@@ -8,6 +8,13 @@ killed (SIGKILL included); :func:`launcher_gone` is the fallback the nodes' spin
 launcher that started it. Either way the node stops as on SIGINT (the recorder closes its bag).
 A node started otherwise (``ros2 run``, a launch file) has no ``LAUNCHER_PID_ENV`` and is not
 watched.
+
+A stop signal may come at any moment of a node's life, also before its ``main`` has its handlers
+(Python's own SIGINT handler would raise KeyboardInterrupt inside an import: a traceback in the
+node's log). So the launcher starts a node with ``STOP_SIGNALS`` blocked (``node_preexec``; the
+mask outlives exec), and the node's main installs its handlers and only then unblocks them
+(:func:`take_stop_signals`): a signal that came meanwhile was held by the kernel and arrives at
+the handler then.
 """
 
 from __future__ import annotations
@@ -15,9 +22,13 @@ from __future__ import annotations
 import os
 import signal
 from collections.abc import Callable
+from typing import Any
 
 LAUNCHER_PID_ENV = "LEGFOOT_LAUNCHER_PID"
 """Environment variable: the pid of the ``legfoot`` launcher that started this node."""
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+"""What stops a node (the launcher's SIGINT, its parent-death signal; SIGTERM of a process manager)."""
 
 _PR_SET_PDEATHSIG = 1
 _launcher = os.environ.get(LAUNCHER_PID_ENV, "")
@@ -30,11 +41,28 @@ def launcher_gone() -> bool:
     return _LAUNCHER_PID is not None and os.getppid() != _LAUNCHER_PID
 
 
-def node_preexec(nice: int = 0, sig: int = signal.SIGINT) -> Callable[[], None]:
-    """A ``subprocess.Popen(preexec_fn=...)`` for a node: its niceness raised by ``nice`` and
+def take_stop_signals(handler: Callable[[int, Any], None]) -> Callable[[], None]:
+    """Install ``handler`` for ``STOP_SIGNALS`` in this (main) thread, then unblock them (a node
+    started by the launcher has them blocked until now: one that came meanwhile is handled now).
+    Returns what to call once the node is finished: it puts the previous handlers back, or in a
+    process the launcher started (it ends after its main) ignores the stop signals from then on: a
+    later one (the parent-death signal of a launcher that was killed meanwhile) must not kill the
+    interpreter's shutdown (Python resets its handlers then) or raise into it."""
+    previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+
+    def finished() -> None:
+        for s, h in previous.items():
+            signal.signal(s, h if _LAUNCHER_PID is None else signal.SIG_IGN)
+    return finished
+
+
+def node_preexec(nice: int = 0, sig: int = signal.SIGINT, block: bool = False) -> Callable[[], None]:
+    """A ``subprocess.Popen(preexec_fn=...)`` for a node: its niceness raised by ``nice``,
     (Linux ``PR_SET_PDEATHSIG``) ``sig`` sent to it when its parent, the launcher's thread that
-    starts it, ends. libc is looked up here, in the launcher: nothing is imported between fork
-    and exec."""
+    starts it, ends, and with ``block`` ``STOP_SIGNALS`` blocked until the node's main takes them
+    (:func:`take_stop_signals`; only for a program that does). libc is looked up here, in the
+    launcher: nothing is imported between fork and exec."""
     prctl = None
     try:
         import ctypes
@@ -44,6 +72,8 @@ def node_preexec(nice: int = 0, sig: int = signal.SIGINT) -> Callable[[], None]:
         pass
 
     def preexec() -> None:
+        if block:
+            signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
         if nice:
             os.nice(nice)
         if prctl is not None:

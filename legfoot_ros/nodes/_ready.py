@@ -10,8 +10,10 @@ kernels may have to be compiled first) and :meth:`start` when that start-up work
 (``state`` :data:`UP`, or the node's own; the objects of start-up are then frozen out of the
 garbage collector's generations, ``gc.freeze``). From then on a timer checks the required
 subscriptions' matched publishers and publishes the document again whenever what it says
-changes (latched, keep last 1: a launcher that comes later gets the newest). Launchers read it
-instead of the node's log."""
+changes (latched, keep last 1: a launcher that comes later gets the newest), and every
+``wire.HEARTBEAT_PERIOD_S`` as it is: the node's heartbeat, published from the node's executor, so
+a node that stops spinning (stopped, hung) stops beating. Launchers read it instead of the node's
+log."""
 
 from __future__ import annotations
 
@@ -45,6 +47,8 @@ class Readiness:
         self._last: tuple | None = None
         self._pub = node.create_publisher(String, _qos.wire_name(node, wire.ready_topic(role)), _qos.latched())
         self._timer = None
+        self._text: str | None = None
+        self._heartbeat = None
 
     def warming_up(self, **info: Any) -> None:
         """The node starts loading its compiled kernels: say so (``ready`` false, ``state``
@@ -70,6 +74,13 @@ class Readiness:
         self.update()
         if self.required and not self.ready:
             self._timer = self.node.create_timer(CHECK_PERIOD_S, self.update)
+        if self._heartbeat is None:
+            self._heartbeat = self.node.create_timer(wire.HEARTBEAT_PERIOD_S, self.beat)
+
+    def beat(self) -> None:
+        """Publish the newest document again (the heartbeat)."""
+        if self._text is not None:
+            self._pub.publish(String(data=self._text))
 
     def set(self, **info: Any) -> None:
         """Change what the document says besides readiness (e.g. a source's plate count)."""
@@ -89,8 +100,9 @@ class Readiness:
             what = f"; inputs matched: {', '.join(counts)}" if counts else ""
             self.node.get_logger().info(f"ready on {_qos.wire_name(self.node, wire.ready_topic(self.role))}{what}")
         self.ready = ready
-        self._pub.publish(String(data=wire.ready_text(self.role, self.node.get_name(), ready=ready, inputs=counts,
-                                                      waiting_for=waiting, **self.info)))
+        self._text = wire.ready_text(self.role, self.node.get_name(), ready=ready, inputs=counts,
+                                     waiting_for=waiting, **self.info)
+        self._pub.publish(String(data=self._text))
         if ready and self._timer is not None:  # matched once is enough: the launcher starts the source now
             self._timer.cancel()
             self._timer = None

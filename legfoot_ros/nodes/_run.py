@@ -16,7 +16,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from legfoot_ros.nodes._parent import launcher_gone
+from legfoot_ros.nodes._parent import launcher_gone, take_stop_signals
 
 
 def settle_after_start_up() -> None:
@@ -39,43 +39,59 @@ def settle_after_start_up() -> None:
 def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
     """Create the node and spin it on rclpy's EventsExecutor (several times less overhead per
     message than the SingleThreadedExecutor: what lets a Python node keep up with 1000 Hz
-    frames); SIGINT/SIGTERM end it cleanly. A node with ``stats()`` and a ``summary_path``
-    parameter writes its statistics there as JSON on the way out, one with a ``clock``
-    (``FrameClock``) and a ``timing_path`` parameter its per-frame publish times; it ends too when the launcher that started it has (``_parent``). A bad parameter
-    (ValueError at start) is one line on stderr and exit status 2."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    frames); SIGINT/SIGTERM end it cleanly at any moment (``_parent.take_stop_signals``: one that
+    came during the imports too), without a traceback. A node with ``stats()`` and a
+    ``summary_path`` parameter writes its statistics there as JSON on the way out, one with a
+    ``clock`` (``FrameClock``) and a ``timing_path`` parameter its per-frame publish times; it ends
+    too when the launcher that started it has (``_parent``). A bad parameter (ValueError at start)
+    is one line on stderr and exit status 2."""
     node = None
-    state: dict[str, object] = {"spinning": False, "signal": None}
+    state: dict[str, object] = {"phase": "starting", "signal": None}
 
     def on_signal(signum: int, _frame: object) -> None:
         # While spinning, a callback may be running inside the executor's C++ code: an exception
         # raised there aborts the process (pybind11 terminate, no summary written); so the spin
-        # loop checks a flag. Before it (the node's warm-up) the signal interrupts at once.
-        state["signal"] = signal.Signals(signum).name
-        if not state["spinning"]:
+        # loop checks a flag. Before it (the node's construction and warm-up) the first signal
+        # interrupts at once; any later one, and any while the node finishes (its summary,
+        # destroy_node), only sets the flag: nothing interrupts the way out.
+        first = state["signal"] is None
+        if first:
+            state["signal"] = signal.Signals(signum).name
+        if first and state["phase"] == "starting":
             raise KeyboardInterrupt
 
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, on_signal)
+    error = None
+    finished = None
     try:
-        node = factory()
-        settle_after_start_up()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        state["spinning"] = True
-        # spin_once, not spin(): the C++ spin would not return to Python for the signals
-        while rclpy.ok() and not launcher_gone() and state["signal"] is None:
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        try:
+            finished = take_stop_signals(on_signal)
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+            node = factory()
+            settle_after_start_up()
+            executor = EventsExecutor()
+            executor.add_node(node)
+            state["phase"] = "spinning"
+            # spin_once, not spin(): the C++ spin would not return to Python for the signals
+            while rclpy.ok() and not launcher_gone() and state["signal"] is None:
+                executor.spin_once(timeout_sec=0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except ValueError as exc:
+            state["phase"] = "finishing"
+            error = f"{name}: error: {exc}"
+        finally:
+            state["phase"] = "finishing"
+            if node is not None:
+                finish_node(node)
+            if rclpy.ok():
+                rclpy.shutdown()
+    except KeyboardInterrupt:  # the first signal in the instant between two of the steps above
         pass
-    except ValueError as exc:
-        print(f"{name}: error: {exc}", file=sys.stderr)
+    if finished is not None:
+        finished()
+    if error is not None:
+        print(error, file=sys.stderr)
         sys.exit(2)
-    finally:
-        if node is not None:
-            finish_node(node)
-        if rclpy.ok():
-            rclpy.shutdown()
 
 
 def finish_node(node: Node) -> None:

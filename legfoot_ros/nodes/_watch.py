@@ -55,6 +55,12 @@ its own (DDS discovery of a running participant on loopback takes 0.2 to 3 s: wh
 then is seen in their ready documents while this run's nodes start, ``OTHERS_SEEN_S``)."""
 OTHERS_SEEN_S = 3.5
 """By then a running participant has been discovered (Fast DDS announces every 3 s)."""
+HEARTBEAT_TIMEOUT_S = 5.0
+"""A node process whose start-up is done and that has not published its ready document (its
+heartbeat, every ``wire.HEARTBEAT_PERIOD_S``) for this long while the launcher listened has stopped
+responding (stopped, hung): the launcher treats it as dead (``runner.GraphRunner.kill_unresponsive``).
+Five heartbeats: a node's executor is never held that long by its own work (a frame takes
+milliseconds; loading kernels happens before start-up is done)."""
 MATCH_TIMEOUT_S = 15.0
 """How long after that the inputs may take to be matched (DDS discovery, a second or two on
 loopback) before the run goes on with a warning."""
@@ -111,6 +117,10 @@ class GraphWatch:
         """Called with every ready document as it arrives (e.g. to compare a source's plates)."""
         self.interrupt: Callable[[], None] | None = None
         """Called before each spin: the launcher's stop check (it raises to end a wait)."""
+        self.heard: dict[int, tuple[float, str | None]] = {}
+        """pid -> (when its newest ready document was heard, monotonic s; the state it says)."""
+        self._listening_since = time.monotonic()
+        self._last_spin: float | None = None
         latched = _qos.latched()
         ready = {role: self._name(wire.ready_topic(role)) for role in wire.ROLES}
         done = {role: self._name(wire.done_topic(role)) for role in ("source", "filter", "dynamics")}
@@ -135,6 +145,7 @@ class GraphWatch:
         self.ready[key or doc["role"]] = doc
         if isinstance(doc.get("pid"), int):
             self.ready_pids.setdefault(key or doc["role"], set()).add(doc["pid"])
+            self.heard[doc["pid"]] = (time.monotonic(), doc.get("state"))
         for f in self.on_ready:
             f(doc)
 
@@ -148,13 +159,28 @@ class GraphWatch:
     # -- waiting
     def spin(self, seconds: float = 0.05) -> None:
         """Handle what has arrived, for about ``seconds``."""
-        end = time.monotonic() + seconds
-        while True:
-            if self.interrupt is not None:
-                self.interrupt()
-            self.executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
-            if time.monotonic() >= end:
-                return
+        start = time.monotonic()
+        if self._last_spin is None or start - self._last_spin > wire.HEARTBEAT_PERIOD_S:
+            self._listening_since = start  # not listening meanwhile: silences count from now
+        end = start + seconds
+        try:
+            while True:
+                if self.interrupt is not None:
+                    self.interrupt()
+                self.executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
+                if time.monotonic() >= end:
+                    return
+        finally:
+            self._last_spin = time.monotonic()
+
+    def silent_for(self, pid: int) -> float | None:
+        """How long the process ``pid`` has not been heard on its ready topic (its heartbeat) while
+        this watch listened, s; None while it has not beaten yet (nothing heard, or it says it is
+        warming up: loading kernels holds a node before its heartbeat starts)."""
+        heard = self.heard.get(pid)
+        if heard is None or heard[1] == WARMING_UP:
+            return None
+        return time.monotonic() - max(heard[0], self._listening_since)
 
     def ready_of(self, role: str, pid: int | None = None) -> dict[str, Any] | None:
         """The newest ready document of ``role`` (of the process ``pid``, when given)."""

@@ -113,7 +113,7 @@ from legfoot_ros.nodes import _qos
 from legfoot_ros.nodes import messages as mm
 from legfoot_ros.nodes._age import AgeStats
 from legfoot_ros.nodes._ready import Readiness
-from legfoot_ros.nodes._parent import launcher_gone
+from legfoot_ros.nodes._parent import launcher_gone, take_stop_signals
 from legfoot_ros.nodes._run import settle_after_start_up
 from legfoot_ros.nodes._timing import FrameClock
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
@@ -700,14 +700,12 @@ def main(args: list[str] | None = None) -> int:
 
     SIGINT and SIGTERM only set a flag (rclpy's own handler would shut the context down first),
     so that a source stopped early can still send its done message (``MarkerSourceNode.stop``)."""
-    import signal
-
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stopped = {"signal": None}
-    previous = {s: signal.signal(s, lambda signum, _f: stopped.__setitem__("signal", signum))
-                for s in (signal.SIGINT, signal.SIGTERM)}
+    # before rclpy: a signal during the start-up (held blocked by the launcher until now) sets the flag
+    finished = take_stop_signals(lambda signum, _f: stopped.__setitem__("signal", signum))
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     status = 0
     try:
@@ -730,8 +728,7 @@ def main(args: list[str] | None = None) -> int:
                 node.clock.save(timing)
             node.destroy_node()
         rclpy.try_shutdown()
-        for s, h in previous.items():
-            signal.signal(s, h)
+        finished()
     return status
 
 

@@ -66,7 +66,6 @@ start-up the node exits with status 2 and the reason on stderr).
 from __future__ import annotations
 
 import json
-import signal
 import sys
 import threading
 import time
@@ -88,7 +87,7 @@ from legfoot_ros.wire import DIAGNOSTICS_TOPIC, LAB_FRAME, MARKER_LABELS_TOPIC, 
 from legfoot_ros.nodes import _qos
 from legfoot_ros.nodes import messages as mm
 from legfoot_ros.nodes._ready import Readiness
-from legfoot_ros.nodes._parent import launcher_gone
+from legfoot_ros.nodes._parent import launcher_gone, take_stop_signals
 from legfoot_ros.nodes._run import settle_after_start_up
 from legfoot_ros.nodes._timing import FrameClock
 from legfoot_ros.nodes.marker_source import SUBSCRIBER_GRACE_S, static_file
@@ -597,10 +596,10 @@ class QtmSourceNode(TableParameters, Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console entry point: ``legfoot_qtm_source --ros-args -p markers:=MAP [-p qtm_host:=H ...]``."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    # before rclpy: a signal during the start-up (held blocked by the launcher until now) sets the flag
+    finished = take_stop_signals(lambda *_: stop.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     status = 0
     try:
@@ -633,6 +632,7 @@ def main(args: list[str] | None = None) -> int:
                 node.clock.save(timing)
             node.destroy_node()
         rclpy.try_shutdown()
+        finished()
     return status
 
 

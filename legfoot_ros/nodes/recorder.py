@@ -122,7 +122,7 @@ from legfoot_ros.wire.node_params import RECORDER, RECORDER_EXCLUDE, RECORDER_TO
 from legfoot_ros.nodes import _qos
 from legfoot_ros.nodes import messages as mm
 from legfoot_ros.nodes._ready import Readiness
-from legfoot_ros.nodes._parent import launcher_gone
+from legfoot_ros.nodes._parent import launcher_gone, take_stop_signals
 from legfoot_ros.nodes._run import settle_after_start_up
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
@@ -644,13 +644,14 @@ def main(args: list[str] | None = None) -> int:
 
     SIGINT and SIGTERM only set a flag (checked between callbacks), so a message being written is
     never cut in half; the bag is then closed into a valid recording."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = {"signal": None}
 
     def on_signal(signum: int, _frame: Any) -> None:
-        stop["signal"] = signal.Signals(signum).name
+        stop["signal"] = stop["signal"] or signal.Signals(signum).name
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    # before rclpy: a signal during the start-up (held blocked by the launcher until now) sets the flag
+    finished = take_stop_signals(on_signal)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     status = 0
     try:
@@ -683,8 +684,7 @@ def main(args: list[str] | None = None) -> int:
                 node._streams.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
-        for s, h in previous.items():
-            signal.signal(s, h)
+        finished()
     return status
 
 

@@ -154,18 +154,53 @@ def source_plates_check(read: int, known: int, prog: str, warnings: list[str] | 
     return check
 
 
+DOMAIN_CHOICES = 200
+"""A whole graph whose ``ROS_DOMAIN_ID`` is not set runs on the first domain from ``pid % 200`` on
+(0-199, wrapping) that no other run of this machine has claimed (:func:`claim_run`)."""
+
+
+def claim_run(environ: Mapping[str, str], partial: bool, namespace: str, roles: Iterable[str], out: Path | None,
+              prog: str, directory: Path | None = None):
+    """The run's claim of its ROS domain and ``namespace`` for ``roles`` (``run.claim``), taken
+    before the launcher joins the domain or starts a node: the domain ``ROS_DOMAIN_ID`` says (a
+    partial graph, ``--nodes``: ROS's default 0 unless set), refused at once
+    (``claim.RunClaimedError``, exit 2) when another run of this machine holds it; a whole graph
+    without ``ROS_DOMAIN_ID`` takes the first free one from :func:`node_env`'s default on. Its
+    ``environ(...)`` gives the environment with that domain. Hold it until the nodes are stopped
+    (a ``with`` block)."""
+    from legfoot_ros.run.claim import RunClaimedError, claim_domain
+
+    given = (environ.get("ROS_DOMAIN_ID") or "").strip()
+    if given or partial:
+        try:
+            domain = int(given or 0)
+        except ValueError:
+            raise LegfootError(f"ROS_DOMAIN_ID: expected a whole number 0-232, got {given!r}") from None
+        return claim_domain(domain, namespace, roles, out=out, prog=prog, directory=directory)
+    first = os.getpid() % DOMAIN_CHOICES
+    refused: RunClaimedError | None = None
+    for k in range(DOMAIN_CHOICES):
+        try:
+            return claim_domain((first + k) % DOMAIN_CHOICES, namespace, roles, out=out, prog=prog,
+                                directory=directory)
+        except RunClaimedError as exc:
+            refused = refused or exc
+    assert refused is not None
+    raise refused
+
+
 def node_env(environ: Mapping[str, str], partial: bool) -> dict[str, str]:
     """The nodes' environment: this machine only (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
     unless the range is set, or ``ROS_DISCOVERY_SERVER`` names a discovery server (then SUBNET:
     the server may be another host). A whole graph gets a domain of its own from the pid
-    unless ``ROS_DOMAIN_ID`` is set; a partial one (``--nodes``) must share the other hosts'
+    unless ``ROS_DOMAIN_ID`` is set (:func:`claim_run` sets the one it claimed); a partial one (``--nodes``) must share the other hosts'
     domain, so it keeps ROS's default (0) unless set."""
     env = dict(environ)
     if env.get("ROS_DISCOVERY_SERVER"):
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if not partial:
-        env.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200))
+        env.setdefault("ROS_DOMAIN_ID", str(os.getpid() % DOMAIN_CHOICES))
     return env
 
 
@@ -201,15 +236,19 @@ def _param(value: object) -> str:
     return json.dumps([str(v) for v in value]) if isinstance(value, (list, tuple)) else str(value)
 
 
-def _spawn(argv: list[str], env: Mapping[str, str], log: Path, append: bool = False, nice: int = 0) -> subprocess.Popen:
+def _spawn(argv: list[str], env: Mapping[str, str], log: Path, append: bool = False, nice: int = 0,
+           node: bool = False) -> subprocess.Popen:
     """One process, in a session of its own (a Ctrl-C at the terminal reaches the launcher only,
     which stops the nodes in order) and owned by this process: it gets SIGINT when this process
-    ends, however it ends (``nodes._parent``); stdout and stderr to ``log``."""
+    ends, however it ends (``nodes._parent``); stdout and stderr to ``log``. A ``node`` starts with
+    its stop signals blocked until its main takes them (``_parent.take_stop_signals``: a signal
+    during its imports is handled, not a KeyboardInterrupt traceback)."""
     from legfoot_ros.nodes._parent import LAUNCHER_PID_ENV, node_preexec
 
     with open(log, "a" if append else "w") as out:
         return subprocess.Popen(argv, env={**env, LAUNCHER_PID_ENV: str(os.getpid())}, stdout=out,
-                                stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=node_preexec(nice))
+                                stderr=subprocess.STDOUT, start_new_session=True,
+                                preexec_fn=node_preexec(nice, block=node))
 
 
 def _start(module: str, params: Mapping[str, object], env: Mapping[str, str], log: Path, append: bool = False,
@@ -221,7 +260,7 @@ def _start(module: str, params: Mapping[str, object], env: Mapping[str, str], lo
         argv += ["-r", f"__ns:={namespace}"]
     for k, v in params.items():
         argv += ["-p", f"{k}:={_param(v)}"]
-    return _spawn(argv, env, log, append, nice)
+    return _spawn(argv, env, log, append, nice, node=True)
 
 
 @dataclass(frozen=True)
@@ -256,6 +295,10 @@ class GraphRunner:
         self.procs: dict[str, subprocess.Popen] = {}
         self.pids: dict[str, int] = {}
         self.restarts: list[dict] = []
+        self.unresponsive: list[dict] = []
+        """The nodes killed because their heartbeat stopped (:meth:`kill_unresponsive`), in order."""
+        self.watch = None
+        """The run's ``nodes._watch.GraphWatch`` (``run_graph`` sets it): its heartbeats are watched."""
         self._t0 = time.monotonic()
 
     @property
@@ -299,9 +342,45 @@ class GraphRunner:
     def write_pids(self) -> None:
         (self.logs / "pids.json").write_text(json.dumps(self.pids))
 
+    def kill_unresponsive(self, timeout_s: float | None = None) -> list[str]:
+        """Kill (SIGKILL) each node process of this graph that has stopped responding: alive, but
+        :attr:`watch` has not heard its heartbeat (its ready document, ``wire.HEARTBEAT_PERIOD_S``)
+        for ``timeout_s`` (default ``nodes._watch.HEARTBEAT_TIMEOUT_S``) while it listened, e.g. a
+        node stopped by SIGSTOP or hung. Each is recorded in :attr:`unresponsive` and said in one
+        line; it is then dead as any dead node is (:meth:`respawn_dead` restarts a stage). Returns
+        their names. Processes that are not nodes (:meth:`spawn`) have no heartbeat: not watched."""
+        if self.watch is None:
+            return []
+        from legfoot_ros.nodes._watch import HEARTBEAT_TIMEOUT_S
+        limit = HEARTBEAT_TIMEOUT_S if timeout_s is None else timeout_s
+        killed = []
+        for name, p in list(self.procs.items()):
+            if name not in self.specs or p.poll() is not None:
+                continue
+            silent = self.watch.silent_for(p.pid)
+            if silent is None or silent <= limit:
+                continue
+            print(f"{self.prog}: the {name.replace('_', ' ')} node stopped responding (no heartbeat on its ready "
+                  f"topic for {silent:.1f} s, the limit is {limit:g} s); killing it (pid {p.pid})",
+                  file=sys.stderr, flush=True)
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            try:
+                p.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                pass
+            self.unresponsive.append({"node": name, "pid": p.pid, "silent_s": round(silent, 3),
+                                      "at_s": round(time.monotonic() - self._t0, 3)})
+            killed.append(name)
+        return killed
+
     def respawn_dead(self, names: Iterable[str] | None = None) -> None:
         """Restart each node of ``names`` (default :attr:`respawned`) that has ended, at most
-        ``MAX_RESTARTS`` times each."""
+        ``MAX_RESTARTS`` times each (after :meth:`kill_unresponsive`: a node that stopped
+        responding is dead)."""
+        self.kill_unresponsive()
         for name in self.respawned if names is None else names:
             p = self.procs.get(name)
             if p is None or p.poll() is None:
@@ -408,6 +487,7 @@ def run_graph(cfg: RunConfig, runner: GraphRunner, watch, stops: StopSignals) ->
     stages = tuple(n for n in runner.specs if n != "source")
     roles = (*stages, *(("source",) if cfg.source_here else ()))
     check_no_other_run(watch, NODE_ROLES if cfg.whole_graph else roles, cfg.env)
+    runner.watch = watch  # its heartbeats: a node that stops responding is dead (respawn_dead)
     t0 = time.perf_counter()
     watch.interrupt = stops.check  # a stop signal ends the wait under way
     try:
@@ -453,6 +533,9 @@ def _play(cfg: RunConfig, runner: GraphRunner, watch, src: subprocess.Popen) -> 
     while src.poll() is None:
         runner.respawn_dead()
         watch.spin(0.05)
+    if any(u["node"] == "source" for u in runner.unresponsive):
+        raise LegfootError(f"the source stopped responding (no heartbeat); it was killed; see "
+                           f"{cfg.logs / 'source.log'}")
     if src.returncode != 0:
         raise LegfootError(cfg.source_ended.format(exit=src.returncode, log=cfg.logs / "source.log"))
     runner.await_done(watch, cfg.dynamics, cfg.done_timeout_s, cfg.warning)

@@ -52,7 +52,7 @@ __all__ = [
     "NAMESPACE", "LAB_FRAME", "MARKERS_TOPIC", "FILTERED_SUFFIX", "MARKERS_FILTERED_TOPIC", "MARKER_LABELS_TOPIC",
     "JOINT_STATES_TOPIC", "JOINT_STATES_BEST_EFFORT_TOPIC", "SEGMENTS_TOPIC", "VISUALIZATION_TOPIC", "DIAGNOSTICS_TOPIC", "SUMMARY_TOPIC",
     "SUBJECT_TOPIC", "FORCEPLATES_TOPIC", "FORCEPLATES_FILTERED_TOPIC", "FORCEPLATE_PREFIX", "FORCEPLATE_KINDS", "ROLES", "NODE_NAMES", "SOURCE_DONE_TOPIC",
-    "FILTER_DONE_TOPIC", "DYNAMICS_DONE_TOPIC", "READY_TOPICS", "READY_PATTERN", "RECORDED_OUTPUTS", "LATCHED_TOPICS",
+    "FILTER_DONE_TOPIC", "DYNAMICS_DONE_TOPIC", "READY_TOPICS", "READY_PATTERN", "HEARTBEAT_PERIOD_S", "RECORDED_OUTPUTS", "LATCHED_TOPICS",
     "forceplate_topic", "reaction_topic", "done_topic", "ready_topic", "plate_number", "filtered",
     "Qos", "STREAM_DEPTH", "STREAM_QOS", "LATCHED_QOS", "CONTROL_QOS", "RECORDED_STREAM_QOS", "stream_qos",
     "topic_qos", "POINT_CLOUD2", "WRENCH_STAMPED", "POINT_STAMPED", "JOINT_STATE", "POSE_ARRAY",
@@ -194,6 +194,9 @@ DYNAMICS_DONE_TOPIC: Final = done_topic("dynamics")
 READY_TOPICS: Final[tuple[str, ...]] = tuple(ready_topic(r) for r in ROLES)
 READY_PATTERN: Final = f"{NAMESPACE}/*/ready"
 """``fnmatch`` pattern of the ready topics (the recorder leaves them out)."""
+HEARTBEAT_PERIOD_S: Final = 1.0
+"""A node whose start-up is done publishes its ready document again this often, changed or not: its
+heartbeat (a launcher that hears none from a node for a while treats it as dead), s."""
 
 REACTION_JOINTS: Final[tuple[str, ...]] = (*_CORE_REACTION_JOINTS, "knee")
 """The joints of the reactions cloud (:data:`REACTIONS_TOPIC`, point i is joint i) and of the
@@ -560,7 +563,8 @@ def ready_text(role: str, node: str, *, ready: bool, inputs: Mapping[str, int] |
     source's own: ``waiting``, ``playing``, ...), ...}`` plus what the node adds (a source: ``plates``,
     the number of force plates it publishes, ``plates_from``; the filter and dynamics nodes: the
     ``plates`` they read).
-    A node publishes it again when something changes (latched, keep last 1: the newest counts).
+    A node publishes it again when something changes (latched, keep last 1: the newest counts), and
+    once its start-up is done every :data:`HEARTBEAT_PERIOD_S` as its heartbeat.
     """
     import os
     doc = {"role": _role(role), "node": node, "pid": os.getpid(), "ready": bool(ready),
