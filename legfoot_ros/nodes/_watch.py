@@ -173,6 +173,11 @@ class GraphWatch:
         finally:
             self._last_spin = time.monotonic()
 
+    def listen_anew(self) -> None:
+        """Count every node's silence from now on (:meth:`silent_for`), as after a pause of the
+        launcher's own listening: e.g. once a node that held the others up was killed."""
+        self._listening_since = time.monotonic()
+
     def silent_for(self, pid: int) -> float | None:
         """How long the process ``pid`` has not been heard on its ready topic (its heartbeat) while
         this watch listened, s; None while it has not beaten yet (nothing heard, or it says it is

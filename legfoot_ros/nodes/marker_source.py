@@ -125,6 +125,23 @@ CAPTURE_SUFFIXES = (".c3d", ".tsv", ".trc")
 NOT_REPLAYED = frozenset({DIAGNOSTICS_TOPIC, wire.SOURCE_DONE_TOPIC, wire.FILTER_DONE_TOPIC,
                           wire.DYNAMICS_DONE_TOPIC, *wire.READY_TOPICS})
 SUBSCRIBER_GRACE_S = 5.0
+ACK_WAIT_S = 5.0
+"""At the end of the input, how long the source waits for its subscribers to acknowledge what it
+published before it ends (all publishers together), s."""
+ACK_SLICE_S = 0.05
+
+
+def wait_acked(pubs: list, timeout_s: float) -> bool:
+    """Wait up to ``timeout_s`` in all until every subscriber of each of ``pubs`` acknowledged what
+    it published; True if they all did. In slices of ``ACK_SLICE_S``: rclpy holds the GIL while it
+    waits, and the node's executor must get it between them (its heartbeat: a reader that died
+    unannounced is acknowledged by no one until DDS drops it)."""
+    deadline = time.monotonic() + timeout_s
+    for pub in pubs:
+        while not pub.wait_for_all_acked(Duration(seconds=ACK_SLICE_S)):
+            if time.monotonic() >= deadline:
+                return False
+    return True
 
 
 class SourceError(ValueError):
@@ -648,8 +665,7 @@ class MarkerSourceNode(TableParameters, Node):
         self._publish_diagnostics()
         self.get_logger().info(f"done: {self.frames_published} marker frames in {elapsed:.3f} s; {counts}")
         if self.exit_when_done:
-            for pub in [*self._pubs.values(), self._done_pub]:
-                pub.wait_for_all_acked(Duration(seconds=5.0))
+            wait_acked([*self._pubs.values(), self._done_pub], ACK_WAIT_S)
             self.finished = True
 
     # -- diagnostics

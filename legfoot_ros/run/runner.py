@@ -343,38 +343,41 @@ class GraphRunner:
         (self.logs / "pids.json").write_text(json.dumps(self.pids))
 
     def kill_unresponsive(self, timeout_s: float | None = None) -> list[str]:
-        """Kill (SIGKILL) each node process of this graph that has stopped responding: alive, but
+        """Kill (SIGKILL) the node process of this graph that has stopped responding: alive, but
         :attr:`watch` has not heard its heartbeat (its ready document, ``wire.HEARTBEAT_PERIOD_S``)
         for ``timeout_s`` (default ``nodes._watch.HEARTBEAT_TIMEOUT_S``) while it listened, e.g. a
-        node stopped by SIGSTOP or hung. Each is recorded in :attr:`unresponsive` and said in one
-        line; it is then dead as any dead node is (:meth:`respawn_dead` restarts a stage). Returns
-        their names. Processes that are not nodes (:meth:`spawn`) have no heartbeat: not watched."""
+        node stopped by SIGSTOP or hung. One at a time, the one silent longest: the nodes it holds
+        up (a source whose reliable reader stopped acknowledging stalls too) get a new
+        ``timeout_s`` from then on (``GraphWatch.listen_anew``). It is recorded in
+        :attr:`unresponsive` and said in one line; it is then dead as any dead node is
+        (:meth:`respawn_dead` restarts a stage). Returns the names killed. Processes that are not
+        nodes (:meth:`spawn`) have no heartbeat: not watched."""
         if self.watch is None:
             return []
         from legfoot_ros.nodes._watch import HEARTBEAT_TIMEOUT_S
         limit = HEARTBEAT_TIMEOUT_S if timeout_s is None else timeout_s
-        killed = []
-        for name, p in list(self.procs.items()):
-            if name not in self.specs or p.poll() is not None:
-                continue
-            silent = self.watch.silent_for(p.pid)
-            if silent is None or silent <= limit:
-                continue
-            print(f"{self.prog}: the {name.replace('_', ' ')} node stopped responding (no heartbeat on its ready "
-                  f"topic for {silent:.1f} s, the limit is {limit:g} s); killing it (pid {p.pid})",
-                  file=sys.stderr, flush=True)
-            try:
-                os.killpg(p.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            try:
-                p.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                pass
-            self.unresponsive.append({"node": name, "pid": p.pid, "silent_s": round(silent, 3),
-                                      "at_s": round(time.monotonic() - self._t0, 3)})
-            killed.append(name)
-        return killed
+        silent = {name: self.watch.silent_for(p.pid) for name, p in self.procs.items()
+                  if name in self.specs and p.poll() is None}
+        over = {name: s for name, s in silent.items() if s is not None and s > limit}
+        if not over:
+            return []
+        name = max(over, key=lambda n: over[n])
+        p = self.procs[name]
+        print(f"{self.prog}: the {name.replace('_', ' ')} node stopped responding (no heartbeat on its ready "
+              f"topic for {over[name]:.1f} s, the limit is {limit:g} s); killing it (pid {p.pid})",
+              file=sys.stderr, flush=True)
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        try:
+            p.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            pass
+        self.unresponsive.append({"node": name, "pid": p.pid, "silent_s": round(over[name], 3),
+                                  "at_s": round(time.monotonic() - self._t0, 3)})
+        self.watch.listen_anew()
+        return [name]
 
     def respawn_dead(self, names: Iterable[str] | None = None) -> None:
         """Restart each node of ``names`` (default :attr:`respawned`) that has ended, at most

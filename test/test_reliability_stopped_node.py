@@ -1,0 +1,80 @@
+"""A node that stops responding is dead to the launcher (issue #23 point 7): SIGSTOP of the dynamics
+node while the trial plays. Its heartbeat (its ready document, every ``wire.HEARTBEAT_PERIOD_S``)
+stops; ``HEARTBEAT_TIMEOUT_S`` later the launcher says so in one line, kills it and restarts it as
+it restarts a node that died; the run ends soon after the trial with the gap counted as lost
+(exit 1). Today the stopped node goes unnoticed: never continued, the run ends after 132 s with
+"did not say done"."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from support import ros_domain
+
+pytestmark = pytest.mark.graph
+
+ROOT = Path(__file__).resolve().parents[1]
+BAGS = ROOT / "bags"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] not in ("Z", "X")
+    except OSError:
+        return False
+
+
+def test_a_stopped_dynamics_node_is_killed_and_restarted(tmp_path, monkeypatch, capsys):
+    from legfoot_ros.nodes._watch import HEARTBEAT_TIMEOUT_S, GraphWatch
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain()))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    out = tmp_path / "replay"
+    result: dict[str, object] = {}
+
+    def run() -> None:
+        from legfoot_ros.cli import main
+        result["status"] = main(["replay", str(BAGS / "synthetic_walk"), "--markers", "legfoot_synthetic",
+                                 "--static", str(BAGS / "synthetic_static.tsv"), "--out", str(out), "--rate", "0.25",
+                                 "--no-rrd", "--lag-ms", "50"])
+
+    watch = GraphWatch(os.environ, name="test_watch")  # the source's state on its ready topic
+    thread = threading.Thread(target=run)
+    pid = None
+    try:
+        thread.start()
+        end = time.monotonic() + 90
+        while time.monotonic() < end and (watch.ready.get("source") or {}).get("state") != "playing":
+            watch.spin(0.02)
+        watch.close()
+        time.sleep(0.5)  # 0.1 s of the trial played (13 s at 0.25x: the restarted node gets its last frames)
+        pid = json.loads((out / "logs" / "pids.json").read_text())["dynamics"]
+        os.kill(pid, signal.SIGSTOP)
+        t_stop = time.monotonic()
+        thread.join(timeout=75)
+        took = time.monotonic() - t_stop
+        assert not thread.is_alive(), "the run did not end within 75 s of the stop"
+    finally:
+        if pid is not None and _alive(pid):
+            os.kill(pid, signal.SIGKILL)  # never leave it stopped
+        thread.join(timeout=120)
+    err = capsys.readouterr().err
+    assert result["status"] == 1, err  # frames were lost while it was stopped: the exit status says so
+    assert not _alive(pid) and (out / "summary.json").is_file(), err
+    doc = json.loads((out / "summary.json").read_text())
+    (dead,) = doc["unresponsive"]
+    assert dead["node"] == "dynamics" and dead["pid"] == pid
+    assert HEARTBEAT_TIMEOUT_S < dead["silent_s"] < HEARTBEAT_TIMEOUT_S + 3.0
+    assert [r["node"] for r in doc["restarts"]] == ["dynamics"] and doc["restarts"][0]["exit_status"] == -9
+    line = [ln for ln in err.splitlines() if "stopped responding" in ln]
+    assert len(line) == 1 and "dynamics node" in line[0] and f"pid {pid}" in line[0], err
+    assert doc["frames_missing"]["frames"] > 0
+    assert doc["losses"]["frames without a joint state"] == doc["frames_missing"]["frames"]
+    assert took < 45.0  # the trial's 13 s, a restart and the stop on a loaded machine; not 132 s
