@@ -114,7 +114,7 @@ from legfoot_ros.nodes import _qos
 from legfoot_ros.nodes import messages as mm
 from legfoot_ros.nodes._age import AgeStats
 from legfoot_ros.nodes._ready import Readiness
-from legfoot_ros.nodes._parent import launcher_gone
+from legfoot_ros.nodes._parent import launcher_gone, take_stop_signals
 from legfoot_ros.nodes._run import settle_after_start_up
 from legfoot_ros.nodes._timing import FrameClock
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
@@ -126,6 +126,23 @@ CAPTURE_SUFFIXES = (".c3d", ".tsv", ".trc")
 NOT_REPLAYED = frozenset({DIAGNOSTICS_TOPIC, wire.SOURCE_DONE_TOPIC, wire.FILTER_DONE_TOPIC,
                           wire.DYNAMICS_DONE_TOPIC, *wire.READY_TOPICS})
 SUBSCRIBER_GRACE_S = 5.0
+ACK_WAIT_S = 5.0
+"""At the end of the input, how long the source waits for its subscribers to acknowledge what it
+published before it ends (all publishers together), s."""
+ACK_SLICE_S = 0.05
+
+
+def wait_acked(pubs: list, timeout_s: float) -> bool:
+    """Wait up to ``timeout_s`` in all until every subscriber of each of ``pubs`` acknowledged what
+    it published; True if they all did. In slices of ``ACK_SLICE_S``: rclpy holds the GIL while it
+    waits, and the node's executor must get it between them (its heartbeat: a reader that died
+    unannounced is acknowledged by no one until DDS drops it)."""
+    deadline = time.monotonic() + timeout_s
+    for pub in pubs:
+        while not pub.wait_for_all_acked(Duration(seconds=ACK_SLICE_S)):
+            if time.monotonic() >= deadline:
+                return False
+    return True
 
 
 class SourceError(ValueError):
@@ -649,8 +666,7 @@ class MarkerSourceNode(TableParameters, Node):
         self._publish_diagnostics()
         self.get_logger().info(f"done: {self.frames_published} marker frames in {elapsed:.3f} s; {counts}")
         if self.exit_when_done:
-            for pub in [*self._pubs.values(), self._done_pub]:
-                pub.wait_for_all_acked(Duration(seconds=5.0))
+            wait_acked([*self._pubs.values(), self._done_pub], ACK_WAIT_S)
             self.finished = True
 
     # -- diagnostics
@@ -701,14 +717,12 @@ def main(args: list[str] | None = None) -> int:
 
     SIGINT and SIGTERM only set a flag (rclpy's own handler would shut the context down first),
     so that a source stopped early can still send its done message (``MarkerSourceNode.stop``)."""
-    import signal
-
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stopped = {"signal": None}
-    previous = {s: signal.signal(s, lambda signum, _f: stopped.__setitem__("signal", signum))
-                for s in (signal.SIGINT, signal.SIGTERM)}
+    # before rclpy: a signal during the start-up (held blocked by the launcher until now) sets the flag
+    finished = take_stop_signals(lambda signum, _f: stopped.__setitem__("signal", signum))
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     status = 0
     try:
@@ -731,8 +745,7 @@ def main(args: list[str] | None = None) -> int:
                 node.clock.save(timing)
             node.destroy_node()
         rclpy.try_shutdown()
-        for s, h in previous.items():
-            signal.signal(s, h)
+        finished()
     return status
 
 
