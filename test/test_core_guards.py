@@ -107,6 +107,7 @@ def test_warning_and_error_shapes():
     from legfoot_ros.core.leg import WARNING_OF
     emitted = ({"foot_length_vs_height", "foot_length_vs_markers", "leg_length_vs_height", "rigid_segment_fault",
                 "no_static_trial", "side_auto"} | {code for code, _ in WARNING_OF.values()}
+               | {"marker_jump"}  # core.leg: a seam of core.jumps
                | {"event_label_unmapped", "event_unusable", "events_disagree"}  # core.file_events
                | set(DROP_CODES) | set(DOUBT_CODES) | set(STRIDE_CODES))  # core.event_checks
     assert emitted == set(WARNING_CODES)

@@ -78,6 +78,9 @@ WARNING_CODES: Final[dict[str, str]] = {
                         "configuration): no kinetics",
     "rigid_segment_fault": "in some frames a marker leaves its rigid segment (a label swap or a jump): those "
                            "frames' kinematics are wrong",
+    "marker_jump": "the markers jumped between two frames further than a walking leg moves (core.jumps: a seam, "
+                   "such as a recording looped back to its start): the estimates restart there, the frames after "
+                   "it settle without kinetics",
     "event_label_unmapped": "file events whose labels map to neither IC nor TO (nor the map's ignore list): not "
                             "used; name them in the marker map's events: section or with --event-labels",
     "event_unusable": "file events outside the trial's frames, or (with --events detect) with a context that "

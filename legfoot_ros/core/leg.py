@@ -60,6 +60,7 @@ from .filters import (CausalButterworth, DelayLine, FilterConfigError, FixedLagS
 from .kernels import packed, streaming as stream_kernels
 from .kernels.streaming import StreamDriverTables
 from .guards import InputWarning, RigidReference, rigid_frame_departures, rigid_reference
+from .jumps import jump_bound_m, jump_frames, jumped
 from .forceplates import (SOLE_MARKERS, _distances, _hulls, _overlaps, combine_wrenches, cop_outside_frame,
                           ownership_step)
 from .kinematics import DriverSample
@@ -320,7 +321,8 @@ class StagePush:
     screened: bool
     """A value of the pushed frame was removed (``core.screen``)."""
     restarted: bool
-    """The pushed frame came after a step in the frame times: the stream ended before it."""
+    """The pushed frame came after a step in the frame times or a marker jump (``core.jumps``): the
+    stream ended before it."""
     ended: list[FilteredFrame]
     """On a restart, the frames the ended stream still held, as ``flush`` gives them."""
     frames: list[FilteredFrame]
@@ -350,9 +352,11 @@ class FilterStage:
     * ``none``: the frames as screened, unfiltered, at once.
 
     A frame time not within (0, ``GAP_STEP``] periods after the previous one is a step (frames
-    lost, or the clock stepped): the stream ends there (``StagePush.ended``, counted in
-    ``restarts``) and a new one starts with the frame, so the filters never bridge a step as
-    one frame. Every frame pushed comes out once, in order, from ``push`` and ``flush``, dated
+    lost, or the clock stepped), and a marker that moves more than ``jump_bound_m`` from the
+    previous frame is a jump (``core.jumps``: a seam, such as a recording or emulator looping
+    back to its start): the stream ends there (``StagePush.ended``, counted in ``restarts``,
+    jumps also in ``jumps``) and a new one starts with the frame, so the filters never bridge a
+    step or a seam as one frame. Every frame pushed comes out once, in order, from ``push`` and ``flush``, dated
     by ``FilteredFrame.index`` / ``time_s``: ``delay_frames`` (``lag_s``) before the newest
     input. Memory is fixed (ring buffers)."""
 
@@ -413,7 +417,13 @@ class FilterStage:
         self.screen = FrameScreen()
         """Counts, per kind, of the frames with a value removed (``core.screen``)."""
         self.restarts = 0
-        """Steps in the frame times (more than ``GAP_STEP`` periods) after which the stream restarted."""
+        """Restarts of the stream: steps in the frame times (more than ``GAP_STEP`` periods) and marker
+        jumps (``jumps``)."""
+        self.jump_bound_m = jump_bound_m(self.rate_hz)
+        """A marker step between consecutive frames beyond this (m) is a seam (``core.jumps``)."""
+        self.jumps = 0
+        """Restarts at a marker jump (``core.jumps``: a step beyond ``jump_bound_m``), within ``restarts``."""
+        self._last_markers: Array | None = None
         self.frames_in = 0
         self.frames_out = 0
         self.frames_dropped = 0
@@ -458,12 +468,6 @@ class FilterStage:
             raise LegConfigError(f"markers: expected ({self.n_markers}, 3), got {np.shape(markers_m)}")
         p = self._plate_array(plates)
         t = float(time_s)
-        ended: list[FilteredFrame] = []
-        restarted = bool(self._times) and not 0.0 < t - self._times[-1] <= self._max_period_s
-        if restarted:
-            self.restarts += 1
-            ended = self.flush()
-        self.frames_in += 1
         m = x.reshape(-1, 3)
         screened = self.screen.markers(m)
         if p is None:
@@ -472,6 +476,18 @@ class FilterStage:
             plate_screened = self.screen.plates(p, self.threshold_n)
             plate_in = plate_filter_input(p, self.threshold_n)
         screened = screened or plate_screened
+        ended: list[FilteredFrame] = []
+        going = bool(self._times)  # a stream is under way (not its first frame, nor the first after a flush)
+        restarted = going and not 0.0 < t - self._times[-1] <= self._max_period_s
+        if going and not restarted and self._last_markers is not None and jumped(self._last_markers, m,
+                                                                                 self.jump_bound_m):
+            restarted = True  # a seam: the markers jumped further than walking moves them in a frame
+            self.jumps += 1
+        if restarted:
+            self.restarts += 1
+            ended = self.flush()
+        self._last_markers = m
+        self.frames_in += 1
         self._times.append(t)
         self._screened.append(screened)
         if self._raw_in is not None:
@@ -530,6 +546,7 @@ class FilterStage:
             if f is not None:
                 f.reset()
         self._times.clear()
+        self._last_markers = None
         self._screened.clear()
         if self._raw_in is not None:
             self._raw_in.clear()
@@ -820,8 +837,22 @@ class LegProcessor:
         w = len(self._window)
         if w >= 3 and self.stage != "controller":
             out.append(self._solve(w - 1, 1 if w == 4 else 3, solve))
+        elif self.stage != "controller":  # a stream of 1 or 2 frames (between two restarts): too short to estimate
+            out += [self._unestimated(e) for e in self._window]
         self._reset_stream()
         return out
+
+    def _unestimated(self, e: _Entry) -> LegFrame:
+        """A frame of a stream too short for its derivatives (1 or 2 frames, as between a marker jump
+        and the jump back): it comes out, without drivers or kinetics, flagged settling."""
+        self.frames_out += 1
+        self.frames_without_kinetics += 1
+        self.counts[QUALITY_SETTLING] += 1
+        quality = QUALITY_SETTLING | (QUALITY_IMPLAUSIBLE_INPUT if e.screened else 0)
+        if e.screened:
+            self.counts[QUALITY_IMPLAUSIBLE_INPUT] += 1
+        foot = np.full(9, np.nan)  # not estimated: unknown
+        return LegFrame(e.time_s, e.frame, e.own, None, None, None, None, foot, False, -1, 0, "", False, quality)
 
     def reset(self) -> None:
         """Forget the stream (filters, windows, warm start, plate owners, floors); counters stay."""
@@ -854,6 +885,12 @@ class LegProcessor:
             k = self.counts[bit]
             if k:
                 out.append(InputWarning(code, f"{where}{k} of {self.frames_out} frames {text} ({self.side} leg)"))
+        jumps = self.filter_stage.jumps
+        if jumps:
+            out.append(InputWarning("marker_jump", f"{where}{jumps} marker jump{'s' if jumps > 1 else ''} of more than "
+                                                   f"{self.filter_stage.jump_bound_m:g} m between two frames (a seam: "
+                                                   f"a recording looped or joined to another): the estimates "
+                                                   f"restart there ({self.side} leg)"))
         return out
 
     # ------------------------------------------------------------------ whole trial
@@ -874,35 +911,55 @@ class LegProcessor:
             raise LegConfigError(f"plates: expected ({n}, {self.n_plates}, 9), got {pl.shape}")
         out: list[LegFrame] = []
         if self.stage == "zero_phase":
-            o = self.options
             both = np.concatenate([own.reshape(n, -1), other.reshape(n, -1)], axis=1).reshape(n, 26, 3)
             screened = np.array([self.screen.markers(both[k]) for k in range(n)], dtype=bool)
-            own = both[:, :13]
             if self.n_plates:
                 ins = [self.filter_stage.plate_input(pl[k]) for k in range(n)]
                 pin = np.stack([i[0] for i in ins])
                 screened |= np.array([i[1] for i in ins], dtype=bool)
             else:
                 pin = np.zeros((n, 1))
-            mk, _ = zero_phase(both.reshape(n, -1), self.rate_hz, o.marker_cutoff_hz)
-            mk = mk.reshape(n, 2, 13, 3)
-            pf, _ = zero_phase(pin, self.rate_hz, o.force_cutoff_hz)
+            # a seam (core.jumps) ends one part of the trial and starts the next, each filtered on its own, as
+            # a stream restarts there
+            seams = jump_frames(both, self.filter_stage.jump_bound_m)
+            self.filter_stage.jumps += len(seams)
+            self.filter_stage.restarts += len(seams)
             self._trial_frames += n
-            raw = np.array([self._rigid_args is not None and _rigid_fault(own[k], self._rigid_args, self._departures)
-                            for k in range(n)], dtype=bool)
-            ahead = iter(np.flatnonzero(raw).tolist() + [n + self._fault_support + 1])
-            nxt = next(ahead)
-            for k in range(n):
-                while nxt <= k + self._fault_support:  # faults become known ahead of the frames they smear into
-                    self._recent_faults.append(nxt)
-                    nxt = next(ahead)
-                self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k, :9 * self.n_plates].reshape(self.n_plates, 9),
-                          bool(raw[k]), bool(screened[k]))
-                out += self._due(True)
+            bounds = [0, *seams, n]
+            for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+                if i:
+                    out += self._end_stream([], True)
+                out += self._zero_phase_part(a, t[a:b], both[a:b], pin[a:b], screened[a:b])
         else:
             for k in range(n):
                 out += self._push(float(t[k]), own[k], other[k], pl[k], True)
         return out + self.flush()
+
+    def _zero_phase_part(self, start: int, t: Array, both: Array, pin: Array, screened: NDArray[np.bool_]
+                         ) -> list[LegFrame]:
+        """``run_trial``'s zero_phase stage over one part of a trial without a seam: its frames
+        ``start`` .. ``start + len(t) - 1``, both legs' screened markers ``both`` (k, 26, 3), the
+        plates' filter input ``pin`` (k, P * 9), which frames were screened; filtered forward-
+        backward over the part and pushed through the per-frame steps."""
+        o = self.options
+        n = t.size
+        mk, _ = zero_phase(both.reshape(n, -1), self.rate_hz, o.marker_cutoff_hz)
+        mk = mk.reshape(n, 2, 13, 3)
+        pf, _ = zero_phase(pin, self.rate_hz, o.force_cutoff_hz)
+        own = both[:, :13]
+        raw = np.array([self._rigid_args is not None and _rigid_fault(own[k], self._rigid_args, self._departures)
+                        for k in range(n)], dtype=bool)
+        ahead = iter(np.flatnonzero(raw).tolist() + [n + self._fault_support + 1])
+        nxt = next(ahead)
+        out: list[LegFrame] = []
+        for k in range(n):
+            while nxt <= k + self._fault_support:  # faults become known ahead of the frames they smear into
+                self._recent_faults.append(start + nxt)
+                nxt = next(ahead)
+            self._add(start + k, float(t[k]), mk[k, 0], mk[k, 1], pf[k, :9 * self.n_plates].reshape(self.n_plates, 9),
+                      bool(raw[k]), bool(screened[k]))
+            out += self._due(True)
+        return out
 
     # ------------------------------------------------------------------ per frame
     def _drivers_of(self, markers: Array) -> Array | None:

@@ -246,6 +246,6 @@ def input_faults(stats: dict) -> dict[str, int]:
         out[kind] = n
     for kind, n in (stats.get("frames_failed") or {}).items():
         out[f"failed {kind}"] = n
-    for key in ("stream_restarts", "stamp_gaps", "frames_dropped_out_of_order"):
+    for key in ("stream_restarts", "marker_jumps", "stamp_gaps", "frames_dropped_out_of_order"):
         out[key] = stats.get(key) or 0
     return {k: v for k, v in out.items() if v}

@@ -499,6 +499,7 @@ class DynamicsNode(FrameInputs, TableParameters, Node):
                 "frames_settling": 0 if self.processor is None else self.processor.counts[QUALITY_SETTLING],
                 "frames_not_solved": 0 if self.processor is None else self.processor.counts[QUALITY_NOT_SOLVED],
                 "stream_restarts": 0 if self.processor is None else self.processor.restarts,
+                "marker_jumps": 0 if self.processor is None else self.processor.filter_stage.jumps,
                 "stamp_gaps": self.gaps, "incomplete_frames": self.assembler.incomplete, "messages_late": self.assembler.late, "frames_late": self.assembler.late_markers,
                 "max_constraint_residual": self._residual, "joint_states_published": self.published,
                 "frames_with_kinetics": self.with_kinetics, "visualizations_published": self.visualizations,

@@ -255,6 +255,7 @@ class FilterNode(FrameInputs, TableParameters, Node):
                 "frames_after_done": self.late_frames, "done": self.flushed, "messages_malformed": self.malformed,
                 "messages_malformed_by_topic": dict(self.malformed_by_topic), "frames_screened": dict(self.screen.counts),
                 "frames_failed": dict(self.frames_failed), "stream_restarts": self.restarts,
+                "marker_jumps": 0 if self.stage is None else self.stage.jumps,
                 "age_at_publish": self.age.stats(), "age_not_measured_why": self.source_clock.reason,
                 "latency_ms_median": float(np.median(self._latency)) if self._latency else None,
                 "latency_ms_p99": float(np.percentile(self._latency, 99)) if self._latency else None}

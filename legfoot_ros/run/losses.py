@@ -105,6 +105,7 @@ def input_faults_of(summary: Mapping) -> dict[str, int]:
         for kind, n in (d.get("frames_screened") or {}).items():
             out[f"{label}: frames with {kind.replace('_', ' ')}"] = _count(n)
         out[f"{label}: frames out of order"] = _count(d.get("frames_dropped_out_of_order"))
+        out[f"{label}: restarts at a marker jump"] = _count(d.get("marker_jumps"))
     return {k: v for k, v in out.items() if v}
 
 
