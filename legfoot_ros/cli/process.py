@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from legfoot_ros.cli.arguments import (UsageError, add_marker_units_option, add_overwrite_option, check_output_dir, output_path,
@@ -189,6 +190,34 @@ def cmd_process(args: argparse.Namespace) -> int:
     refused = subject_overrides_error(args, "legfoot process")
     if refused:
         raise UsageError(refused)
+    from legfoot_ros.outputs.out_lock import OutputLock, OutputLockedError
+
+    created = not args.out.exists()
+    lock = OutputLock(args.out, "legfoot process")
+    try:
+        lock.acquire()  # one writer per --out, before anything in it is checked or written
+    except OutputLockedError as exc:
+        raise UsageError(f"legfoot process: error: --out: {exc}") from None
+    except OSError as exc:
+        raise UsageError(f"legfoot process: error: --out: {args.out}: cannot create the lock file "
+                         f"{lock.path} ({exc.strerror or exc})") from None
+    if lock.took_over is not None:
+        print(f"legfoot process: {args.out}: took over the lock of pid {lock.took_over}, which is no longer "
+              f"running (its run ended without releasing it; its files may be incomplete and are replaced)",
+              file=sys.stderr)
+    try:
+        return _process_locked(args)
+    finally:
+        lock.release()
+        if created:
+            try:
+                args.out.rmdir()  # only when nothing was written (a run refused before writing)
+            except OSError:
+                pass
+
+
+def _process_locked(args: argparse.Namespace) -> int:
+    """``cmd_process`` holding the --out lock."""
     check_output_dir(args.out, "legfoot process", overwrite=args.overwrite, replace_own=True,
                      find_recordings=not args.no_recording)
     args.bands = None  # the band file (process_writer.Normative), read once for the run

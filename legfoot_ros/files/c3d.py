@@ -156,6 +156,7 @@ def c3d_layout(path: Path) -> dict:
     if frames and frames[0] == 2 and count < 0:
         count += 65536.0  # an INT parameter holding an unsigned count
     layout["frames"] = int(count) if int(count) != 0 else max(n_frames, 0)
+    check_frames_fit(path, layout, n_points * 4 + analog_per_frame, word)
     check_indexed_parameters(path, params, analog_per_frame // words[9] if words[9] else 0)
     return layout
 
@@ -679,6 +680,37 @@ def read_c3d(path: str | PathLike, *, markers: Sequence[str] | None = None, vert
                              f"{type(exc).__name__}: {exc}") from exc
 
 
+C3D_MAX_HEADER_FRAMES = 65_535
+"""Most frames the C3D header's 16-bit frame words (and an INT POINT:FRAMES) can say; ezc3d 1.7.2
+reads no more than this many, whatever the file holds."""
+
+
+def check_frames_fit(path: Path, layout: dict, words_per_frame: int, word: int) -> None:
+    """The data section holds the frames the file announces (``layout['frames']``) and not more:
+    a file whose size holds more whole frames than that, beyond the last 512-byte block's padding
+    (a trial over 65,535 frames, which the 16-bit header cannot count and ezc3d reads only 65,535
+    of), is refused naming both counts rather than cut silently. Sets ``layout['frames_in_file']``."""
+    data_start = layout["data_start"]
+    frame_bytes = words_per_frame * word
+    if data_start < 2 or frame_bytes <= 0:
+        return
+    data_bytes = layout["size"] - (data_start - 1) * 512
+    in_file = max(data_bytes, 0) // frame_bytes
+    layout["frames_in_file"] = in_file
+    announced = layout["frames"]
+    if in_file > announced and data_bytes - announced * frame_bytes >= 512:
+        raise TrialFileError(
+            path, "C3D frame count",
+            f"the {announced} frames the header (frames {layout['first_frame']} to {layout['last_frame']}) and "
+            f"POINT:FRAMES announce",
+            f"a data section of {data_bytes} bytes: room for {in_file} frames of {frame_bytes} bytes (its last "
+            f"block's padding included)",
+            f"a trial over {C3D_MAX_HEADER_FRAMES:,} frames: the header cannot count them and ezc3d reads only "
+            f"{C3D_MAX_HEADER_FRAMES:,}; refused rather than cut. Export it in parts of at most "
+            f"{C3D_MAX_HEADER_FRAMES:,} frames" if in_file > C3D_MAX_HEADER_FRAMES else
+            "more frames than announced: refused rather than read in part")
+
+
 def read_ezc3d(p: Path, layout: dict):
     """``ezc3d.c3d(p)``, its exceptions wrapped into TrialFileError naming the file, and
     TruncatedFileError when it read fewer frames than ``layout`` (:func:`c3d_layout`) announces
@@ -690,6 +722,12 @@ def read_ezc3d(p: Path, layout: dict):
     except Exception as exc:  # RuntimeError, ValueError, IndexError ... from the C++ reader
         raise TrialFileError(p, "C3D structure", "a C3D file ezc3d can read", f"{type(exc).__name__}: {exc}") from exc
     n_read = int(np.shape(c["data"]["points"])[2])
+    if n_read < layout["frames"] and n_read == C3D_MAX_HEADER_FRAMES \
+            and layout.get("frames_in_file", 0) >= layout["frames"]:  # POINT:FRAMES (a FLOAT) counts them all
+        raise TrialFileError(p, "C3D frame count", f"the {layout['frames']} frames POINT:FRAMES announces",
+                             f"{n_read} frames read by ezc3d", f"a trial over {C3D_MAX_HEADER_FRAMES:,} frames: "
+                             f"ezc3d reads only {C3D_MAX_HEADER_FRAMES:,}; refused rather than cut. Export it in parts "
+                             f"of at most {C3D_MAX_HEADER_FRAMES:,} frames")
     if n_read < layout["frames"]:
         raise TruncatedFileError(p, "C3D data section", f"{layout['frames']} frames (POINT:FRAMES or the header)",
                                  f"{n_read} complete frames")

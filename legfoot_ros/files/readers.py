@@ -427,12 +427,48 @@ def marker_extent_m(positions_m: Array) -> tuple[str, float] | None:
     return ("coordinates", float(nanmedian(v))) if v.size else None
 
 
+MARKER_SPACING_MIN_M = 0.015
+"""Smallest plausible spacing (m) of a frame's markers: the median distance from each marker to
+its nearest neighbour, median over the frames (:func:`marker_spacing_m`). Markers are balls of 6
+to 25 mm stuck on the skin apart from each other; the shared trials' sets lie 4 to 11 cm apart. A
+set in cm read as mm lies 4 to 11 mm apart while still spanning 0.15-0.25 m like a leg, so the
+span alone does not see it."""
+
+SPACING_MARKERS_MAX = 400
+"""Markers of a frame (at most, the first ones) over which :func:`marker_spacing_m` looks for
+nearest neighbours."""
+
+
+def marker_spacing_m(positions_m: Array) -> float | None:
+    """The median over the frames (every k-th of a long trial, :data:`EXTENT_FRAMES`) of the median
+    distance (m) from each finite marker to its nearest neighbour, over the frames with 3 or more
+    finite markers and a non-zero distance; None without such frames. Markers at one position
+    (virtual points stored twice) are counted once."""
+    p = np.asarray(positions_m, dtype=float)
+    if p.ndim != 3 or p.size == 0:
+        return None
+    p = p[::max(1, len(p) // EXTENT_FRAMES), :SPACING_MARKERS_MAX]
+    found = []
+    with quiet_nan():
+        for frame in p:
+            q = np.unique(frame[np.isfinite(frame).all(axis=1)], axis=0)
+            if len(q) < 3:
+                continue
+            d = q[:, None, :] - q[None, :, :]
+            d2 = np.einsum("ijk,ijk->ij", d, d)
+            np.fill_diagonal(d2, np.inf)
+            found.append(float(np.sqrt(np.median(d2.min(axis=1)))))
+    return float(np.median(found)) if found else None
+
+
 def check_marker_units(path: str | PathLike, field: str, stated: str, positions_m: Array) -> None:
     """Refuse a marker unit the data contradict: ``positions_m`` (frames, markers, 3) are the
     markers converted with the ``stated`` unit of the file's ``field`` (e.g. 'field POINT:UNITS',
     'field Units (line 3)', 'format (QTM TSV: mm)'). Their extent (:func:`marker_extent_m`) must
     lie in :data:`MARKER_SPAN_RANGE_M` (or the coordinates within :data:`MARKER_COORDINATE_MAX_M`),
-    else :class:`ImplausibleUnitsError` says what the data look like. The one unit rule of every
+    and their spacing (:func:`marker_spacing_m`) be at least :data:`MARKER_SPACING_MIN_M` (cm read
+    as mm spans like a leg but lies mm apart), else :class:`ImplausibleUnitsError` says what the
+    data look like. The one unit rule of every
     file reader; ``marker_units=`` (``--marker-units``) replaces the stated unit and skips it."""
     found = marker_extent_m(positions_m)
     if found is None:
@@ -441,6 +477,8 @@ def check_marker_units(path: str | PathLike, field: str, stated: str, positions_
     scale = length_unit_scale(stated) or 1.0
     lo, hi = MARKER_SPAN_RANGE_M if kind == "span" else (0.0, MARKER_COORDINATE_MAX_M)
     if lo <= value <= hi:
+        if kind == "span":
+            _check_marker_spacing(path, field, stated, positions_m, value)
         return
     raw = value / scale  # the same extent in the file's numbers
     fits = [u for u in MARKER_UNITS if lo <= raw * length_unit_scale(u) <= hi and u != stated.strip().lower()]
@@ -452,6 +490,25 @@ def check_marker_units(path: str | PathLike, field: str, stated: str, positions_
         path, field, f"marker coordinates plausible in {stated} ("
         + (f"a frame's markers spanning {lo:g} to {hi:g} m" if kind == "span" else f"coordinates up to {hi:g} m")
         + ")", got, f"give --marker-units {best} if they are" if best else "give --marker-units to state the unit")
+
+
+def _check_marker_spacing(path: str | PathLike, field: str, stated: str, positions_m: Array, span_m: float) -> None:
+    """The second half of :func:`check_marker_units`: markers spanning a plausible extent must also
+    lie :data:`MARKER_SPACING_MIN_M` apart (cm read as mm passes the span test)."""
+    spacing = marker_spacing_m(positions_m)
+    if spacing is None or spacing >= MARKER_SPACING_MIN_M:
+        return
+    scale = length_unit_scale(stated) or 1.0
+    fits = [u for u in MARKER_UNITS if u != stated.strip().lower()
+            and spacing / scale * length_unit_scale(u) >= MARKER_SPACING_MIN_M  # type: ignore[operator]
+            and span_m / scale * length_unit_scale(u) <= MARKER_SPAN_RANGE_M[1]]  # type: ignore[operator]
+    best = min(fits, key=lambda u: length_unit_scale(u) or 1.0) if fits else None
+    raise ImplausibleUnitsError(
+        path, field, f"marker coordinates plausible in {stated} (a frame's markers {MARKER_SPACING_MIN_M * 1e3:g} mm "
+        f"or more from their nearest neighbour)",
+        f"the markers lie {spacing * 1e3:.3g} mm from their nearest neighbour and span {span_m:.3g} m (medians over "
+        f"the frames) read as {stated}" + (f": the data look like {best}" if best else ""),
+        f"give --marker-units {best} if they are" if best else "give --marker-units to state the unit")
 
 
 PLATE_FORCE_MAX_N = 10_000.0

@@ -900,9 +900,10 @@ def _recover_hint(bag: Path) -> str:
 
 
 def check_recording(path: str | PathLike) -> Path:
-    """The rosbag2 directory of ``path`` (a directory, or an ``.mcap`` file in one) once it is
-    known to be readable: its MCAP file(s) start with the MCAP magic, every chunk decompresses
-    and matches its CRC, the file ends with its summary and ``metadata.yaml`` exists.
+    """What to read of ``path`` once it is known to be readable: a rosbag2 directory (its MCAP
+    file(s) start with the MCAP magic, every chunk decompresses and matches its CRC, each ends
+    with its summary, and ``metadata.yaml`` exists), or an ``.mcap`` file given itself (that file
+    only, checked the same way; the other files of its folder are not looked at).
 
     Raises :class:`MissingFileError`, :class:`RecordingFileError` (an empty file or directory,
     not an MCAP file, damaged bytes) or :class:`RecordingCutShortError` (no summary or no
@@ -915,7 +916,8 @@ def check_recording(path: str | PathLike) -> Path:
     bag = _bag_dir(p)
     if not bag.is_dir():
         raise RecordingFileError(p, "recording", "a rosbag2 directory or an .mcap file", "another file")
-    mcaps = sorted(bag.glob("*.mcap"))
+    one_file = bag != p  # an .mcap file given: that file only (its siblings may be other recordings)
+    mcaps = [p] if one_file else sorted(bag.glob("*.mcap"))
     if not mcaps:
         got = "an empty directory" if not any(bag.iterdir()) else "no .mcap file in it"
         raise RecordingFileError(bag, "recording", "a rosbag2 directory of MCAP storage (metadata.yaml and an "
@@ -941,6 +943,8 @@ def check_recording(path: str | PathLike) -> Path:
         raise RecordingCutShortError(f, "end of file", "the MCAP summary and footer (a closed recording)",
                                      f"{scan.damage.reason} at byte {scan.damage.offset}, {kept}: a recording cut "
                                      f"short; {_recover_hint(bag)}")
+    if one_file:
+        return p      # an MCAP file holds its own summary: read without the directory's metadata.yaml
     if not (bag / "metadata.yaml").is_file():
         raise RecordingCutShortError(bag, "metadata.yaml", "the rosbag2 metadata file", "none; "
                                      f"{_recover_hint(bag)} to rebuild it")
@@ -1057,8 +1061,8 @@ def recording_summary(path: str | PathLike) -> dict[str, Any]:
         end = reader.end_time - 1 if count else 0          # rosbags' end_time is exclusive
         meta = path / "metadata.yaml"
         version = None
-        storage = None
-        if meta.is_file():
+        storage = "mcap" if path.is_file() else None
+        if path.is_dir() and meta.is_file():
             info = YAML(typ="safe").load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
             version, storage = info.get("version"), info.get("storage_identifier")
     layout = ("cloud" if FORCEPLATES_TOPIC in topics else
