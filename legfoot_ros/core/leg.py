@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Any, Final, Iterator
 
 import numpy as np
 from numba import njit
@@ -862,7 +862,14 @@ class LegProcessor:
         """A whole trial at once: ``own_m``/``other_m`` (n, 13, 3), ``plates`` (n, P, 9). With the
         ``zero_phase`` stage the markers and plates are filtered forward-backward over the whole
         trial (``zero_phase``, gap-aware) and every frame then goes through the per-frame steps;
-        other stages stream the trial. Returns every frame, in order."""
+        other stages stream the trial. Returns every frame, in order (:meth:`iter_trial` as a list)."""
+        return list(self.iter_trial(time_s, own_m, other_m, plates))
+
+    def iter_trial(self, time_s: Array, own_m: Array, other_m: Array | None = None,
+                   plates: Array | None = None) -> Iterator[LegFrame]:
+        """:meth:`run_trial`'s frames one by one as they are solved, so that a caller keeping only
+        columns of them (``pipeline.process_trial``) never holds every frame's objects at once
+        (about 6 kB a frame: 1 GB for a 10-minute 300 Hz trial)."""
         t = np.asarray(time_s, dtype=float)
         n = t.size
         own = np.asarray(own_m, dtype=float)
@@ -872,7 +879,6 @@ class LegProcessor:
         pl = np.full((n, self.n_plates, 9), np.nan) if plates is None else np.asarray(plates, dtype=float)
         if pl.shape != (n, self.n_plates, 9):
             raise LegConfigError(f"plates: expected ({n}, {self.n_plates}, 9), got {pl.shape}")
-        out: list[LegFrame] = []
         if self.stage == "zero_phase":
             o = self.options
             both = np.concatenate([own.reshape(n, -1), other.reshape(n, -1)], axis=1).reshape(n, 26, 3)
@@ -898,11 +904,11 @@ class LegProcessor:
                     nxt = next(ahead)
                 self._add(k, float(t[k]), mk[k, 0], mk[k, 1], pf[k, :9 * self.n_plates].reshape(self.n_plates, 9),
                           bool(raw[k]), bool(screened[k]))
-                out += self._due(True)
+                yield from self._due(True)
         else:
             for k in range(n):
-                out += self._push(float(t[k]), own[k], other[k], pl[k], True)
-        return out + self.flush()
+                yield from self._push(float(t[k]), own[k], other[k], pl[k], True)
+        yield from self.flush()
 
     # ------------------------------------------------------------------ per frame
     def _drivers_of(self, markers: Array) -> Array | None:

@@ -541,27 +541,30 @@ def process_trial(trial: Trial | MappedTrial, mmap: MarkerMap, side: str, *, mas
                         plate_outlines=inp.plate_outlines,
                         options=LegOptions(options.marker_cutoff_hz, options.force_cutoff_hz,
                                            options.contact_threshold_n))
-    frames = proc.run_trial(pm.time_s, own_filled, inp.other_m, inp.plates)
-    if [f.frame for f in frames] != list(range(n)):
-        raise ProcessingError(f"{trial.source}: the leg processor gave {len(frames)} frames for {n}")
-    pm.positions = {m: np.stack([f.markers_m[i] for f in frames]) for i, m in enumerate(PROTOCOL_MARKERS)
+    # the frames into columns as they are solved: never every frame's objects at once
+    columns = _FrameColumns(pm.time_s)
+    count = 0
+    for f in proc.iter_trial(pm.time_s, own_filled, inp.other_m, inp.plates):
+        if f.frame != count or count >= n:
+            raise ProcessingError(f"{trial.source}: the leg processor gave frame {f.frame} as frame {count} of {n}")
+        columns.add(count, f)
+        count += 1
+    if count != n:
+        raise ProcessingError(f"{trial.source}: the leg processor gave {count} frames for {n}")
+    pm.positions = {m: np.ascontiguousarray(columns.markers[:, i]) for i, m in enumerate(PROTOCOL_MARKERS)
                     if m in pm.positions}
     step("inverse dynamics", 0.8)
 
-    drivers = _driver_arrays(frames)
+    drivers = DriverSample(**columns.drivers)
     not_measured = not_measured_joints(mmap.side(side), cal.body_frame, drivers.angles)  # core.measured
     measured = [d for d in DOF_NAMES if d not in not_measured]
     notes += [f"{d}: not measured ({nm.reason})" for d, nm in not_measured.items()]
-    kin = _empty_result(pm.time_s)
-    for f in frames:
-        if f.result is not None:
-            for name in TrialResult.__dataclass_fields__:
-                if name != "time_s":
-                    getattr(kin, name)[f.frame] = getattr(f.result, name)
-    load = _foot_load(side, pm.time_s, frames)
-    quality = np.array([f.quality for f in frames], dtype=int)
+    kin = columns.kinetics()
+    load = columns.foot_load(side, pm.time_s)
+    quality = columns.quality
     quality[filled_any] |= QUALITY_FILLED
-    valid = np.array([f.result is not None for f in frames])
+    valid = columns.valid
+    del columns
 
     notes += te.notes
     warnings = list(cal.warnings) + proc.warnings(trial.source) + te.warnings
@@ -591,31 +594,60 @@ def _event_args(trial: Trial, mmap: MarkerMap, options: ProcessOptions) -> dict[
                 frame_s=1.0 / trial.markers.rate_hz, source=trial.source)
 
 
-def _driver_arrays(frames: list[LegFrame]) -> DriverSample:
-    """The reported drivers of every frame stacked (angles from the calibration's zero; NaN
-    where the markers were missing)."""
-    n = len(frames)
-    shapes = {"angles": 7, "angular_velocity": 7, "angular_acceleration": 7, "knee_point": 3, "knee_velocity": 3,
-              "knee_acceleration": 3, "knee_x": 3, "knee_y": 3, "knee_omega": 3, "knee_alpha": 3}
-    out = {k: np.full((n, w), np.nan) for k, w in shapes.items()}
-    for k, f in enumerate(frames):
-        if f.drivers is None:
-            continue
-        for name in shapes:
-            out[name][k] = getattr(f.drivers, name)
-        out["angles"][k] = f.joint_angles
-    return DriverSample(**out)
+_DRIVER_WIDTHS: dict[str, int] = {"angles": 7, "angular_velocity": 7, "angular_acceleration": 7, "knee_point": 3,
+                                  "knee_velocity": 3, "knee_acceleration": 3, "knee_x": 3, "knee_y": 3,
+                                  "knee_omega": 3, "knee_alpha": 3}
+_KINETICS_FIELDS: tuple[str, ...] = tuple(name for name in TrialResult.__dataclass_fields__ if name != "time_s")
 
 
-def _foot_load(side: str, time_s: Array, frames: list[LegFrame]) -> FootLoad:
-    """This foot's filtered load at every frame, as the leg processor used it."""
-    fl = np.stack([f.foot_load for f in frames])
-    shared = np.array([bool(f.quality & QUALITY_SHARED_PLATE) for f in frames])
-    multi = np.array([f.plates_summed >= 2 for f in frames])
-    return FootLoad(side, time_s, fl[:, 0:3].copy(), fl[:, 3:6].copy(), fl[:, 6:9].copy(),
-                    [f.loaded_body for f in frames], np.array([f.contact for f in frames]),
-                    np.array([f.plate_index for f in frames], dtype=np.intp),
-                    {"shared": shared, "multi_plate": multi})
+class _FrameColumns:
+    """The leg processor's frames of a trial kept as columns, one frame at a time (``add``): the
+    filtered markers (n, 13, 3), the reported drivers (angles from the calibration's zero; NaN
+    where the markers were missing), the kinetics, this foot's filtered load as the processor
+    used it, the quality bits and which frames have kinetics."""
+
+    def __init__(self, time_s: Array) -> None:
+        n = len(time_s)
+        self.markers = np.full((n, 13, 3), np.nan)
+        self.drivers = {k: np.full((n, w), np.nan) for k, w in _DRIVER_WIDTHS.items()}
+        self._kin = _empty_result(time_s)
+        self._foot = np.empty((n, 9))
+        self._shared = np.zeros(n, dtype=bool)
+        self._multi = np.zeros(n, dtype=bool)
+        self._body: list[str] = [""] * n
+        self._contact = np.zeros(n, dtype=bool)
+        self._plate = np.zeros(n, dtype=np.intp)
+        self.quality = np.zeros(n, dtype=int)
+        self.valid = np.zeros(n, dtype=bool)
+
+    def add(self, k: int, f: LegFrame) -> None:
+        """Frame ``k``'s values (the same numbers ``LegFrame`` holds)."""
+        self.markers[k] = f.markers_m
+        if f.drivers is not None:
+            for name in _DRIVER_WIDTHS:
+                self.drivers[name][k] = getattr(f.drivers, name)
+            self.drivers["angles"][k] = f.joint_angles
+        if f.result is not None:
+            for name in _KINETICS_FIELDS:
+                getattr(self._kin, name)[k] = getattr(f.result, name)
+        self._foot[k] = f.foot_load
+        self._shared[k] = bool(f.quality & QUALITY_SHARED_PLATE)
+        self._multi[k] = f.plates_summed >= 2
+        self._body[k] = f.loaded_body
+        self._contact[k] = f.contact
+        self._plate[k] = f.plate_index
+        self.quality[k] = f.quality
+        self.valid[k] = f.result is not None
+
+    def kinetics(self) -> TrialResult:
+        """The kinetics of every frame (NaN where a frame has none)."""
+        return self._kin
+
+    def foot_load(self, side: str, time_s: Array) -> FootLoad:
+        """This foot's filtered load at every frame, as the leg processor used it."""
+        fl = self._foot
+        return FootLoad(side, time_s, fl[:, 0:3].copy(), fl[:, 3:6].copy(), fl[:, 6:9].copy(), self._body,
+                        self._contact, self._plate, {"shared": self._shared, "multi_plate": self._multi})
 
 
 def _event_markers(markers: dict[str, Array]) -> dict[str, Array]:

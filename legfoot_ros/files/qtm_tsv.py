@@ -85,7 +85,9 @@ class _Parsed:
     events: list[tuple[list[str], int]] = field(default_factory=list)
     columns: list[str] | None = None
     column_line: int | None = None
-    rows: list[tuple[int, list[str]]] = field(default_factory=list)
+    rows: list[tuple[int, str]] = field(default_factory=list)
+    """(line number, line) of each data row: split into cells only when its numbers are read
+    (a 10-minute 300 Hz trial's rows as lists of cell strings took ~700 MB)."""
 
 
 def _is_number(text: str) -> bool:
@@ -105,6 +107,9 @@ def _parse(path: Path, is_column_row) -> _Parsed:
     for n, line in enumerate(lines, start=1):
         if not line.strip():
             continue
+        if in_data:
+            out.rows.append((n, line))
+            continue
         cells = line.split("\t")
         first = cells[0].strip()
         if not in_data:
@@ -121,7 +126,7 @@ def _parse(path: Path, is_column_row) -> _Parsed:
                     out.field_lines[first] = n
                 continue
             in_data = True
-        out.rows.append((n, cells))
+        out.rows.append((n, line))
     return out
 
 
@@ -142,7 +147,8 @@ def _field(path: Path, parsed: _Parsed, key: str, *, required: bool = True, kind
 def _numeric_rows(path: Path, parsed: _Parsed, width: int, names: Sequence[str], what: str) -> Array:
     """(rows, width) floats; empty / NaN / NULL cells → NaN. Errors name the line and column."""
     data = np.empty((len(parsed.rows), width))
-    for r, (line_no, cells) in enumerate(parsed.rows):
+    for r, (line_no, line) in enumerate(parsed.rows):
+        cells = line.split("\t")
         while len(cells) > width and not cells[-1].strip():
             cells = cells[:-1]
         where = f"line {line_no} ({what} {r + 1})"
@@ -225,7 +231,7 @@ def _read_qtm_tsv(marker_tsv, force_tsvs, markers, vertical_axis, force_coordina
     if parsed.columns is not None:
         lead = 2 if len(parsed.columns) > 1 and parsed.columns[1] == "Time" else 1
     elif parsed.rows:
-        cells = parsed.rows[0][1]
+        cells = parsed.rows[0][1].split("\t")
         while len(cells) > 3 * m and not cells[-1].strip():
             cells = cells[:-1]
         lead = {3 * m: 0, 3 * m + 1: 1, 3 * m + 2: 2}.get(len(cells), 2 if len(cells) > 3 * m else 0)
@@ -331,7 +337,7 @@ def _read_force_file(path: Path, coordinates: str) -> dict:
         index = [columns.index(c) for c in FORCE_COLUMNS]
         time_col = columns.index("TIME") if "TIME" in columns else None
     else:
-        cells = parsed.rows[0][1] if parsed.rows else []
+        cells = parsed.rows[0][1].split("\t") if parsed.rows else []
         width = 11 if len([c for c in cells if c.strip()]) >= 11 else 9
         columns = (["SAMPLE", "TIME"] if width == 11 else []) + list(FORCE_COLUMNS)
         index = list(range(width - 9, width))
