@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Any, Final, Iterator
 
 import numpy as np
 from numba import njit
@@ -899,7 +899,14 @@ class LegProcessor:
         """A whole trial at once: ``own_m``/``other_m`` (n, 13, 3), ``plates`` (n, P, 9). With the
         ``zero_phase`` stage the markers and plates are filtered forward-backward over the whole
         trial (``zero_phase``, gap-aware) and every frame then goes through the per-frame steps;
-        other stages stream the trial. Returns every frame, in order."""
+        other stages stream the trial. Returns every frame, in order (:meth:`iter_trial` as a list)."""
+        return list(self.iter_trial(time_s, own_m, other_m, plates))
+
+    def iter_trial(self, time_s: Array, own_m: Array, other_m: Array | None = None,
+                   plates: Array | None = None) -> Iterator[LegFrame]:
+        """:meth:`run_trial`'s frames one by one as they are solved, so that a caller keeping only
+        columns of them (``pipeline.process_trial``) never holds every frame's objects at once
+        (about 6 kB a frame: 1 GB for a 10-minute 300 Hz trial)."""
         t = np.asarray(time_s, dtype=float)
         n = t.size
         own = np.asarray(own_m, dtype=float)
@@ -909,7 +916,6 @@ class LegProcessor:
         pl = np.full((n, self.n_plates, 9), np.nan) if plates is None else np.asarray(plates, dtype=float)
         if pl.shape != (n, self.n_plates, 9):
             raise LegConfigError(f"plates: expected ({n}, {self.n_plates}, 9), got {pl.shape}")
-        out: list[LegFrame] = []
         if self.stage == "zero_phase":
             both = np.concatenate([own.reshape(n, -1), other.reshape(n, -1)], axis=1).reshape(n, 26, 3)
             screened = np.array([self.screen.markers(both[k]) for k in range(n)], dtype=bool)
@@ -928,19 +934,19 @@ class LegProcessor:
             bounds = [0, *seams, n]
             for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
                 if i:
-                    out += self._end_stream([], True)
-                out += self._zero_phase_part(a, t[a:b], both[a:b], pin[a:b], screened[a:b])
+                    yield from self._end_stream([], True)
+                yield from self._zero_phase_part(a, t[a:b], both[a:b], pin[a:b], screened[a:b])
         else:
             for k in range(n):
-                out += self._push(float(t[k]), own[k], other[k], pl[k], True)
-        return out + self.flush()
+                yield from self._push(float(t[k]), own[k], other[k], pl[k], True)
+        yield from self.flush()
 
     def _zero_phase_part(self, start: int, t: Array, both: Array, pin: Array, screened: NDArray[np.bool_]
-                         ) -> list[LegFrame]:
+                         ) -> Iterator[LegFrame]:
         """``run_trial``'s zero_phase stage over one part of a trial without a seam: its frames
         ``start`` .. ``start + len(t) - 1``, both legs' screened markers ``both`` (k, 26, 3), the
         plates' filter input ``pin`` (k, P * 9), which frames were screened; filtered forward-
-        backward over the part and pushed through the per-frame steps."""
+        backward over the part and pushed through the per-frame steps; yields the frames as they are due."""
         o = self.options
         n = t.size
         mk, _ = zero_phase(both.reshape(n, -1), self.rate_hz, o.marker_cutoff_hz)
@@ -951,15 +957,13 @@ class LegProcessor:
                         for k in range(n)], dtype=bool)
         ahead = iter(np.flatnonzero(raw).tolist() + [n + self._fault_support + 1])
         nxt = next(ahead)
-        out: list[LegFrame] = []
         for k in range(n):
             while nxt <= k + self._fault_support:  # faults become known ahead of the frames they smear into
                 self._recent_faults.append(start + nxt)
                 nxt = next(ahead)
             self._add(start + k, float(t[k]), mk[k, 0], mk[k, 1], pf[k, :9 * self.n_plates].reshape(self.n_plates, 9),
                       bool(raw[k]), bool(screened[k]))
-            out += self._due(True)
-        return out
+            yield from self._due(True)
 
     # ------------------------------------------------------------------ per frame
     def _drivers_of(self, markers: Array) -> Array | None:
