@@ -172,9 +172,11 @@ class InverseDynamicsSolver:
                np.empty((4, 3)), np.empty((4, 3)), np.empty(3), np.empty(3), np.empty(7), np.empty(7), np.empty(7))
         guess = self._guess_for(time_s)
         # contiguous float64 whatever the caller's views: the kernel's one compiled signature
-        args = tuple(np.ascontiguousarray(v, dtype=float) for v in (
-            d.angles, d.angular_velocity, d.angular_acceleration, d.knee_point, d.knee_velocity,
-            d.knee_acceleration, d.knee_x, d.knee_y, d.knee_omega, d.knee_alpha))
+        c = np.ascontiguousarray
+        args = (c(d.angles, dtype=float), c(d.angular_velocity, dtype=float), c(d.angular_acceleration, dtype=float),
+                c(d.knee_point, dtype=float), c(d.knee_velocity, dtype=float), c(d.knee_acceleration, dtype=float),
+                c(d.knee_x, dtype=float), c(d.knee_y, dtype=float), c(d.knee_omega, dtype=float),
+                c(d.knee_alpha, dtype=float))
         status, iterations, residual, deviation = solve_kernels.frame(
             *args, guess, m.solve_args, slots, force, point, moment, self.tolerance, MAX_ITERATIONS,
             KNEE_ORTHONORMAL_TOLERANCE, self._frame_work, out)
