@@ -160,7 +160,9 @@ def test_marker_drivers_recover_imposed_joint_angles(chiba, side):
         for m, p in _rigid_markers(model, pose, angles[i], kp, kx, ky).items():
             frames[m][i] = p
         kps.append(kp), kxs.append(kx), kys.append(ky)
-    synth = ProtocolMarkers(side, np.arange(n) / 100.0, 100.0, frames, {m: "measured" for m in frames})
+    # a frame a second: random poses lie further apart than a walking leg moves in 10 ms, which
+    # the restart rule (core.jumps) would take for seams between streams
+    synth = ProtocolMarkers(side, np.arange(n) * 1.0, 1.0, frames, {m: "measured" for m in frames})
     drv = _processor_drivers(cal, synth)
     assert np.allclose(drv.angles, angles, atol=1e-9)
     assert np.allclose(drv.knee_x, np.array(kxs), atol=1e-9)

@@ -126,6 +126,7 @@ class FakeNode:
 
     def __init__(self) -> None:
         self.sent: list[dict] = []
+        self.timers: list[tuple[float, object]] = []
 
     def create_publisher(self, _type, _topic, _qos):
         node = self
@@ -147,13 +148,14 @@ class FakeNode:
                 pass
         return Log()
 
-    def create_timer(self, *_):
-        raise AssertionError("no timer without required inputs")
+    def create_timer(self, period_s, callback):
+        self.timers.append((period_s, callback))
 
 
 def test_the_ready_document_says_warming_up_then_up(monkeypatch):
     """warming_up(): ready false, state warming_up, kernels_compiled as the cache says; start():
-    ready true, state up (a source keeps its own state), kernels_compiled gone, and the objects
+    ready true, state up (a source keeps its own state), kernels_compiled gone, the document
+    published again by a timer of the heartbeat period from then on, and the objects
     of start-up frozen out of the garbage collector's generations (no full collection of them on
     the first frames)."""
     import gc
@@ -172,6 +174,11 @@ def test_the_ready_document_says_warming_up_then_up(monkeypatch):
     assert (first["ready"], first["state"], first["kernels_compiled"]) == (False, _ready.WARMING_UP, False)
     assert (second["ready"], second["state"], second["side"]) == (True, _ready.UP, "right")
     assert "kernels_compiled" not in second
+    # once up, the document again every HEARTBEAT_PERIOD_S (the heartbeat the launcher watches)
+    (period, beat), = node.timers
+    assert period == wire.HEARTBEAT_PERIOD_S
+    beat()
+    assert node.sent[-1] == second
     node = FakeNode()
     r = _ready.Readiness(node, "source")
     r.warming_up()

@@ -698,6 +698,8 @@ def check_frames_fit(path: Path, layout: dict, words_per_frame: int, word: int) 
     in_file = max(data_bytes, 0) // frame_bytes
     layout["frames_in_file"] = in_file
     announced = layout["frames"]
+    if announced < 1:
+        return  # a file announcing no frame is refused as such (a trial needs at least 1)
     if in_file > announced and data_bytes - announced * frame_bytes >= 512:
         raise TrialFileError(
             path, "C3D frame count",

@@ -74,6 +74,7 @@ SOURCE_FAULTS = {
     "stepped_back": "source: frames numbered back dropped",
     "packets_malformed": "source: unreadable QTM packets",
     "protocol_errors": "source: connections dropped for a bad packet",
+    "silent_streams": "source: streams that went silent (the connection reopened)",
 }
 """A source's counters of what its input sent wrong (input faults, not losses)."""
 
@@ -81,9 +82,9 @@ NOT_LOSSES = {
     "source": {"marker_frames", "published", "passes", "frames_received", "connections", "reconnects",
                "connection_losses", "measurement_restarts", "connect_failures", "label_changes",
                "adapter_frames_skipped", "timestamps_back", "stamp_rebases", "last_frame_number", "frames_late",
-               "frames_total"},
+               "frames_total", "packets_refused"},
     "filter": {"lag_frames", "delay_frames", "frames_in", "frames_out", "messages_malformed",
-               "messages_malformed_by_topic", "frames_screened", "stream_restarts"},
+               "messages_malformed_by_topic", "frames_screened", "stream_restarts", "marker_jumps"},
     "dynamics": {"frames_in", "frames_out", "frames_without_kinetics", "frames_shared_plate",
                  "frames_dropped_out_of_order", "messages_malformed", "messages_malformed_by_topic",
                  "frames_screened", "frames_implausible", "frames_settling", "frames_not_solved", "stream_restarts",
@@ -96,10 +97,12 @@ in and out, messages written), the input's faults counted by their kinds elsewhe
 (``messages_malformed`` is the sum of ``messages_malformed_by_topic``), the lateness rule's
 (``frames_late`` of a source, ``frames_late_published``: ``graph_late``), the quality of
 results (frames without kinetics: flagged in the joint states), the restarts of the estimates,
-announced totals."""
+announced totals, the parts of a sum stated elsewhere (a source's ``packets_refused`` are among its
+``protocol_errors``; a filter node's ``marker_jumps`` among its ``stream_restarts``, and the dynamics
+node behind it counts the same seams as input faults)."""
 
 STAGE_COUNTERS = {
-    "source": {**SOURCE_LOSSES, **SOURCE_FAULTS},
+    "source": {**SOURCE_LOSSES, **SOURCE_FAULTS, "frames_not_published": ""},
     "filter": FILTER_LOSSES,
     "dynamics": DYNAMICS_LOSSES,
     "recorder": {"missed": "", "skipped": "", "not_written": ""},
@@ -113,7 +116,7 @@ def unclassified_counters(stage: str, doc: Mapping) -> list[str]:
     would not reach the rule (``test_losses`` checks that there are none)."""
     known = set(STAGE_COUNTERS[stage]) | NOT_LOSSES[stage]
     if stage == "dynamics":
-        known |= {"frames_failed", "frames_screened", "messages_malformed_by_topic"}
+        known |= {"frames_failed", "frames_screened", "messages_malformed_by_topic", "marker_jumps"}
     return sorted(k for k, v in doc.items() if k not in known and _is_count(v))
 
 
