@@ -270,14 +270,15 @@ class QtmEmulator:
     ``retime``: with ``rate_scale`` R, serve the trial as a capture R times faster instead: its
     camera and plate rates (parameters XML) and timestamps are R times the file's, so a 150 Hz
     trial at R = 2 streams as a 300 Hz capture, in real time (the motion is R times faster).
-    ``loop``: start again after the last frame, frame numbers and timestamps increasing.
+    ``loop``: start again after the last frame, frame numbers and timestamps increasing;
+    ``passes``: with ``loop``, end after that many passes of the trial (None: never).
     ``labels``: the marker labels served, in this order (default: all of the trial's).
     ``force_coordinates``: 'plate' (QTM's default) or 'lab' axes for the force data.
     """
 
     def __init__(self, trial: Trial, *, host: str = "127.0.0.1", port: int = 0, rate_scale: float = 1.0,
-                 loop: bool = False, labels: Sequence[str] | None = None, force_coordinates: str = "plate",
-                 retime: bool = False,
+                 loop: bool = False, passes: int | None = None, labels: Sequence[str] | None = None,
+                 force_coordinates: str = "plate", retime: bool = False,
                  cop_threshold_n: float = COP_MIN_VERTICAL_FORCE_N, max_clients: int = MAX_CLIENTS,
                  idle_timeout_s: float | None = IDLE_TIMEOUT_S) -> None:
         if not (isinstance(max_clients, int) and max_clients >= 1):
@@ -286,6 +287,8 @@ class QtmEmulator:
                                                and math.isfinite(idle_timeout_s) and idle_timeout_s > 0):
             raise EmulatorError(f"idle_timeout_s: expected None (never) or a positive number of s, got "
                                 f"{idle_timeout_s!r}")
+        if passes is not None and not (isinstance(passes, int) and not isinstance(passes, bool) and passes >= 1):
+            raise EmulatorError(f"passes: expected None (loop for ever) or an integer >= 1, got {passes!r}")
         if not (isinstance(rate_scale, (int, float)) and math.isfinite(rate_scale) and rate_scale > 0):
             raise EmulatorError(f"rate_scale: expected a positive number, got {rate_scale!r}")
         if force_coordinates not in ("plate", "lab"):
@@ -299,6 +302,7 @@ class QtmEmulator:
         self.requested_port = int(port)
         self.rate_scale = float(rate_scale)
         self.loop = bool(loop)
+        self.passes = passes
         self.force_coordinates = force_coordinates
         self.camera_rate_hz = float(mk.rate_hz)
         self.n_frames = len(mk.time_s)
@@ -566,7 +570,11 @@ class QtmEmulator:
                 await self._wake.wait()
                 continue
             g = self._g_next
-            if not self.loop and g >= self.n_frames:
+            if not self.loop:
+                last: int | None = self.n_frames
+            else:
+                last = None if self.passes is None else self.n_frames * self.passes
+            if last is not None and g >= last:
                 self._end()
                 continue
             due = self._t0 + g / (self.camera_rate_hz * self.rate_scale)
