@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import threading
 import time
 from pathlib import Path
@@ -320,55 +319,6 @@ def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path):
     np.testing.assert_array_equal(got_angles, angles)
     peak = np.nanmax(np.abs(moments), axis=0)
     assert np.all(np.nanmax(np.abs(got_moments - moments), axis=0) < 2e-6 * peak)
-
-
-@pytest.mark.graph
-@needs_data
-def test_dynamics_node_killed_mid_replay_is_restarted_and_the_gap_reported(tmp_path, rehazenter_subject):
-    """SIGKILL the dynamics process while the trial plays (at 0.4x, about 10 s): the launcher
-    restarts it, the restarted node picks up the stream (joint states after the gap), the
-    recorder's file stays a valid recording, the summary names the restart and the run of
-    frames that have no output, and the run exits 1 with the loss in its summary's ``losses``."""
-    from legfoot_ros.recordings.recording import read_recording
-
-    out = tmp_path / "replay"
-    result: dict[str, object] = {}
-
-    def run() -> None:
-        from legfoot_ros.cli import main
-        result["status"] = main(["replay", str(REHAZENTER / "2014001_C1_01.c3d"), "--markers", "rehazenter_2014001",
-                                 "--subject", str(rehazenter_subject), "--out", str(out), "--rate", "0.4", "--no-rrd"])
-
-    from legfoot_ros.nodes._watch import GraphWatch
-
-    watch = GraphWatch(os.environ, name="test_watch")  # the source's state on its ready topic
-    try:
-        thread = threading.Thread(target=run)
-        thread.start()
-        end = time.monotonic() + 60
-        while time.monotonic() < end and (watch.ready.get("source") or {}).get("state") != "playing":
-            watch.spin(0.02)
-    finally:
-        watch.close()
-    time.sleep(1.0)  # 0.4 s of the trial played
-    pid = json.loads((out / "logs" / "pids.json").read_text())["dynamics"]
-    os.kill(pid, signal.SIGKILL)
-    thread.join(timeout=180)
-    assert not thread.is_alive() and result["status"] == 1  # frames were lost: the exit status says so
-    doc = json.loads((out / "summary.json").read_text())
-    assert [r["node"] for r in doc["restarts"]] == ["dynamics"] and doc["restarts"][0]["exit_status"] == -9
-    assert doc["losses"]["frames without a joint state"] == doc["frames_missing"]["frames"]
-    frames = 387
-    assert doc["source_node"]["marker_frames"] == frames         # upstream of the kill: untouched
-    gap = doc["frames_missing"]
-    assert 0 < gap["frames"] < frames and gap["runs"]
-    first_s, last_s, n = gap["runs"][0]
-    assert n >= 10 and last_s < 3.87                             # the restarted node produced the rest
-    rec = read_recording(out / "recording")                      # valid after the publisher vanished
-    js = _stamps(rec[wire.JOINT_STATES_TOPIC])
-    rel = (js - js.min()) * 1e-9
-    assert np.any(rel > last_s) and len(js) == frames - gap["frames"]
-    assert _mcap_counts(out / "recording")[wire.JOINT_STATES_TOPIC] == len(js)
 
 
 def _node_graph(tmp_path: Path, env: dict, specs: dict):

@@ -2,8 +2,10 @@
 node while the trial plays. Its heartbeat (its ready document, every ``wire.HEARTBEAT_PERIOD_S``)
 stops; ``HEARTBEAT_TIMEOUT_S`` later the launcher says so in one line, kills it and restarts it as
 it restarts a node that died; the run ends soon after the trial with the gap counted as lost
-(exit 1). Today the stopped node goes unnoticed: never continued, the run ends after 132 s with
-"did not say done"."""
+(exit 1). Before, the stopped node went unnoticed: never continued, the run ended after 132 s with
+"did not say done". The kill is then a dead node's (SIGKILL, exit -9; a node killed by hand takes
+the same path): the restarted node picks up the stream, the recording stays valid, and every
+frame has a joint state or is counted missing."""
 
 from __future__ import annotations
 
@@ -14,8 +16,11 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from legfoot_ros import wire
+from legfoot_ros.recordings.recording import read_recording
 from support import ros_domain
 
 pytestmark = pytest.mark.graph
@@ -78,3 +83,23 @@ def test_a_stopped_dynamics_node_is_killed_and_restarted(tmp_path, monkeypatch, 
     assert doc["frames_missing"]["frames"] > 0
     assert doc["losses"]["frames without a joint state"] == doc["frames_missing"]["frames"]
     assert took < 45.0  # the trial's 13 s, a restart and the stop on a loaded machine; not 132 s
+    frames = doc["source_node"]["marker_frames"]
+    gap = doc["frames_missing"]
+    assert frames == 331 and gap["frames"] < frames and gap["runs"]  # upstream of the kill: untouched
+    last_s = gap["runs"][0][1]
+    js = read_recording(out / "recording", topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC]
+    stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in js])
+    assert len(stamps) == frames - gap["frames"]                   # every frame: a joint state or counted missing
+    assert np.any((stamps - stamps.min()) * 1e-9 > last_s)          # the restarted node produced the rest
+    assert _mcap_counts(out / "recording")[wire.JOINT_STATES_TOPIC] == len(stamps)  # valid for the plain reader
+
+
+def _mcap_counts(recording: Path) -> dict[str, int]:
+    """Messages per topic read with the plain ``mcap`` reader (no rosbags, no project code)."""
+    from mcap.reader import make_reader
+    counts: dict[str, int] = {}
+    (path,) = recording.glob("*.mcap")
+    with open(path, "rb") as f:
+        for _, channel, _ in make_reader(f).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return counts

@@ -197,13 +197,20 @@ def write_results_table(path: Path, columns: ResultColumns) -> None:
     row_fmt = ",".join(["%.6g"] * numeric.shape[1])
     res = _formatted(c.residual)
     time_s, quality, loaded_body, kinetics = c.time_s, c.quality, c.loaded_body, c.kinetics
-    lines = [",".join(results_columns())]
-    for i, row in enumerate(numeric.tolist()):
-        q = int(quality[i])
-        cells = (row_fmt % tuple(row)).replace("nan", "")  # empty cells where not computed
-        lines.append(f"{time_s[i]:.6f},{cells},{loaded_body[i]},{1 if kinetics[i] else 0},{q},"
-                     f"{quality_text(q)},{res[i]}")
-    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with open(path, "w", encoding="utf-8", newline="\n") as f:
+        f.write(",".join(results_columns()) + "\n")
+        # a block of rows at a time: a 10-minute 300 Hz trial's rows as Python floats at once took ~700 MB
+        for start in range(0, n, _ROWS_PER_BLOCK):
+            lines = []
+            for i, row in enumerate(numeric[start:start + _ROWS_PER_BLOCK].tolist(), start=start):
+                q = int(quality[i])
+                cells = (row_fmt % tuple(row)).replace("nan", "")  # empty cells where not computed
+                lines.append(f"{time_s[i]:.6f},{cells},{loaded_body[i]},{1 if kinetics[i] else 0},{q},"
+                             f"{quality_text(q)},{res[i]}\n")
+            f.write("".join(lines))
+
+
+_ROWS_PER_BLOCK = 4096
 
 
 def write_thesis_angles_csv(result: ProcessResult, path: Path) -> None:
