@@ -298,40 +298,11 @@ def test_duplicate_stray_and_stepped_back_timestamp_are_classified_and_stamps_ne
 
 
 @pytest.mark.graph
-def test_a_source_that_never_connects_exits_1_with_a_line_saying_so(tmp_path):
-    """The live source pointed at a port where nothing listens, stopped with SIGINT after a few
-    failed attempts: exit status 1 and one stderr line saying it never connected (address and
-    the last reason), no traceback; its summary counts the failed attempts and 0 frames."""
-    import socket
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    summary = tmp_path / "source_summary.json"
-    proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.qtm_source", "--ros-args", "-p",
-                             "qtm_host:=127.0.0.1", "-p", f"qtm_port:={port}", "-p", f"markers:={MAP}",
-                             "-p", f"summary_path:={summary}"], env=dict(os.environ), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        time.sleep(4.0)
-        assert proc.poll() is None
-        os.killpg(proc.pid, signal.SIGINT)
-        out, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 1, err
-    lines = [ln for ln in err.splitlines() if "error:" in ln]
-    assert len(lines) == 1 and "never connected to QTM at 127.0.0.1:" + str(port) in lines[0], err
-    assert "Traceback" not in err
-    doc = json.loads(summary.read_text())
-    assert doc["connections"] == 0 and doc["connect_failures"] >= 1 and doc["marker_frames"] == 0
-
-
-@pytest.mark.graph
 def test_live_run_against_an_unreachable_qtm_exits_1_with_a_line_saying_so(tmp_path, subject):
     """``legfoot live --plates 2 --duration 3`` (so QTM is not asked first) with nothing
     listening at --qtm: the graph runs its 3 s, then the run exits 1 with one stderr line saying
-    it never connected to that address, and no traceback."""
+    it never connected to that address, and no traceback; the source's summary counts the failed
+    attempts and no frame (the source node's own exit status 1 is the launcher's reason)."""
     import socket
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -345,6 +316,10 @@ def test_live_run_against_an_unreachable_qtm_exits_1_with_a_line_saying_so(tmp_p
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("legfoot live: error:")]
     assert len(lines) == 1 and f"never connected to QTM at 127.0.0.1:{port}" in lines[0], proc.stderr
     assert "Traceback" not in proc.stderr
+    logs = list((out / "logs").glob("*.log"))
+    assert logs and not [p for p in logs if "Traceback" in p.read_text(errors="replace")]
+    src = json.loads((out / "summary.json").read_text())["source_node"]
+    assert src["connections"] == 0 and src["connect_failures"] >= 1 and src["marker_frames"] == 0
 
 
 def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp_path, subject, trial):

@@ -220,26 +220,31 @@ def _check_visualization(recording: Path, published: int, duration_s: float) -> 
     assert {(m.ns, m.type) for m in markers if m.action == 0} >= {("markers", 7), ("segments", 5), ("reaction", 0)}
 
 
-@pytest.mark.graph
-def test_replay_loop_for_plays_the_trial_again_until_the_time_is_up(tmp_path, capsys):
-    """``--loop-for``: the bundled sample (331 frames, 3.3 s) at 10x repeats until 0.5 s of wall
-    time have passed, the pass under way completed: whole passes, every frame of every pass out
-    of the dynamics node and in the recording, stamps increasing from pass to pass."""
-    from legfoot_ros.recordings.recording import read_recording
+def test_replay_loop_for_is_the_marker_sources_loop(tmp_path, monkeypatch, capsys):
+    """``--loop-for S``: the replay's marker source is given ``loop`` and ``loop_for_s`` S (what the
+    source then plays, whole passes with stamps going on, each loop a seam the estimates restart
+    at, is test_reliability_loop_seams', in one process); without it the source plays once. A
+    time that is not a positive number is refused naming the option."""
     from legfoot_ros.cli import main
+    import legfoot_ros.run.graph as graph
 
-    out = tmp_path / "loop"
-    _legfoot("replay", str(ROOT / "bags" / "synthetic_walk"), "--markers", "legfoot_synthetic", "--static",
-             str(ROOT / "bags" / "synthetic_static.tsv"), "--out", str(out), "--rate", "10", "--loop-for", "0.5",
-             "--no-rrd")
-    doc = json.loads((out / "summary.json").read_text())
-    passes = doc["source_node"]["passes"]
-    assert passes >= 2 and doc["loop_for_s"] == 0.5
-    frames = 331 * passes
-    assert doc["source_node"]["marker_frames"] == frames
-    assert doc["dynamics_node"]["frames_out"] == frames and doc["frames_missing"]["frames"] == 0
-    stamps = _stamps(read_recording(out / "recording")[wire.JOINT_STATES_TOPIC])
-    assert stamps.size == frames and np.all(np.diff(stamps) > 0)
+    class Specs(BaseException):
+        """Raised with the node specs in place of starting the graph."""
+
+    real = graph.replay_nodes
+
+    def specs_only(**kwargs):
+        raise Specs({n.name: n.parameters for n in real(**kwargs)})
+
+    monkeypatch.setattr(graph, "replay_nodes", specs_only)
+    monkeypatch.setenv("LEGFOOT_CLAIM_DIR", str(tmp_path / "claims"))
+    argv = ["replay", str(ROOT / "bags" / "synthetic_walk"), "--markers", "legfoot_synthetic", "--static",
+            str(ROOT / "bags" / "synthetic_static.tsv"), "--no-rrd"]
+    for extra, loop in (([], {}), (["--loop-for", "0.5"], {"loop": True, "loop_for_s": 0.5})):
+        with pytest.raises(Specs) as got:
+            main([*argv, "--out", str(tmp_path / f"r{len(extra)}"), *extra])
+        source = got.value.args[0]["source"]
+        assert {k: source[k] for k in ("loop", "loop_for_s") if k in source} == loop, source
     assert main(["replay", "x", "--markers", "m", "--static", "s", "--out", str(tmp_path / "no"),
                  "--loop-for", "0"]) == 1
     assert "--loop-for: expected a positive number of seconds, got 0.0" in capsys.readouterr().err

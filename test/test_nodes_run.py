@@ -47,8 +47,7 @@ run_node(Busy, "legfoot_test_busy", [])
 """
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_a_signal_during_a_callback_ends_the_node_cleanly(tmp_path, sig):
+def test_a_signal_during_a_callback_ends_the_node_cleanly(tmp_path):
     summary = tmp_path / "summary.json"
     env = {**os.environ, "PYTHONPATH": str(ROOT), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "ROS_DOMAIN_ID": str(ros_domain())}
@@ -57,7 +56,7 @@ def test_a_signal_during_a_callback_ends_the_node_cleanly(tmp_path, sig):
     assert proc.stdout is not None
     assert proc.stdout.readline().strip() == "spinning", proc.communicate(timeout=30)
     time.sleep(0.5)
-    for _ in range(3):  # each lands in a callback's sleep (0.2 s of every 0.21 s)
+    for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGTERM):  # each lands in a callback's sleep (0.2 s of 0.21 s)
         proc.send_signal(sig)
         time.sleep(0.05)
     _out, err = proc.communicate(timeout=30)

@@ -15,7 +15,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import threading
 import time
 from pathlib import Path
@@ -541,79 +540,6 @@ def _stream(node, count: int, announce: int) -> None:
     done.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
 
 
-STREAMER = textwrap.dedent("""
-    import json, sys, time
-    import rclpy
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from geometry_msgs.msg import WrenchStamped
-    from std_msgs.msg import String
-    from legfoot_ros import wire
-    stamps_path, count, announce = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-    rclpy.init()
-    node = rclpy.create_node("streamer")
-    topic = wire.forceplate_topic(1, "wrench")
-    pub = node.create_publisher(WrenchStamped, topic, QoSProfile(depth=1000))
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    done = node.create_publisher(String, wire.SOURCE_DONE_TOPIC, latched)
-    deadline = time.monotonic() + 20
-    while pub.get_subscription_count() < 1 or done.get_subscription_count() < 1:
-        rclpy.spin_once(node, timeout_sec=0.05)
-        if time.monotonic() > deadline:
-            sys.exit("no recorder matched")
-    out = open(stamps_path, "w")
-    i = 0
-    while count < 0 or i < count:          # count < 0: until killed, 200 Hz
-        ns = time.time_ns()
-        msg = WrenchStamped()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
-        msg.wrench.force.z = float(i)
-        pub.publish(msg)
-        out.write(f"{ns}\\n")
-        out.flush()
-        i += 1
-        if i == 50:
-            print("streaming", flush=True)
-        time.sleep(0.005)
-    pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
-    done.publish(String(data=json.dumps({"published": {topic: announce}, "marker_frames": 0})))
-    done.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
-    print("sent", flush=True)
-    while True:
-        rclpy.spin_once(node, timeout_sec=0.1)
-""")
-
-
-@pytest.mark.graph
-def test_a_recorder_killed_mid_run_leaves_a_recording_recover_finishes(tmp_path):
-    """SIGKILL the recorder while a topic streams at 200 Hz: ``legfoot recording recover`` makes
-    the bag readable by rosbags and by the mcap reader, holding every message published up to
-    the chunk period (plus delivery slack) before the kill, without a gap."""
-    from legfoot_ros.cli import main as legfoot
-
-    period = 0.5
-    g = Graph(tmp_path)
-    out = tmp_path / "rec"
-    stamps_file = tmp_path / "stamps.txt"
-    try:
-        g.start("recorder", "recorder", out=out, chunk_period_s=period)
-        g.script("streamer", STREAMER, str(stamps_file), "-1", "0")
-        g.wait_for_text("streamer", "streaming", 60)
-        time.sleep(3.0)
-        kill_ns = time.time_ns()
-        g.signal("recorder", signal.SIGKILL)
-        g.wait("recorder", 10)
-    finally:
-        g.close()
-    bag = out / "recording"
-    assert not (out / "recorder_summary.json").exists()        # it was killed, not closed
-    assert legfoot(["recording", "recover", str(bag)]) == 0
-    topic = forceplate_topic(1, "wrench")
-    recorded = [s for s, _ in read_recording(bag)[topic]]      # rosbags
-    counts, _ = _mcap_counts(bag)                               # the mcap reader
-    assert counts[topic] == len(recorded)
-    published = [int(x) for x in stamps_file.read_text().split()]
-    assert recorded == [s for s in published if s <= recorded[-1]]   # a prefix of what was published, no gap
-    assert recorded[-1] >= kill_ns - int((period + 0.7) * 1e9), (kill_ns - recorded[-1]) / 1e9
 
 
 @pytest.mark.parametrize("published,announced", [(40, 40), (40, 55)])

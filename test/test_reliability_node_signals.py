@@ -18,8 +18,6 @@ import pytest
 from legfoot_ros import wire
 from support import local_ros_env
 
-pytestmark = pytest.mark.graph
-
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
 END_S = 40.0
@@ -47,6 +45,7 @@ SCHEDULES = [
 ]
 
 
+@pytest.mark.graph
 def test_a_signal_at_any_moment_leaves_no_traceback(tmp_path):
     """Every schedule of ``SCHEDULES`` at once (one process each): each process ends with exit 0
     within ``END_S`` and its log has no 'Traceback' and no 'KeyboardInterrupt'."""
@@ -99,24 +98,43 @@ def test_a_signal_at_any_moment_leaves_no_traceback(tmp_path):
                 proc.kill()
 
 
-@pytest.mark.parametrize("second_after_s", [0.0, 0.02, 0.3])
-def test_two_ctrl_c_end_the_qtm_emulator_cleanly(second_after_s):
-    """`legfoot qtm-emulator` serving, SIGINT twice ``second_after_s`` apart (the second while it
-    closes or while the interpreter exits): exit 0, its stopped line, no traceback (today a
-    KeyboardInterrupt inside a lock's release, a killed exit, or a hang in the signal handler)."""
-    proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.cli", "qtm-emulator", str(BAGS / "synthetic_walk.tsv"),
-                             "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=local_ros_env())
-    try:
+def test_two_ctrl_c_end_the_qtm_emulator_cleanly():
+    """`legfoot qtm-emulator` serving, SIGINT twice 0, 0.02 and 0.3 s apart (three emulators at
+    once; the second signal while it closes or while the interpreter exits): each exits 0 with its
+    stopped line and no traceback (before: a KeyboardInterrupt inside a lock's release, a killed
+    exit, or a hang in the signal handler). A process of its own, but no ROS node: a fast test."""
+    import threading
+
+    def serve() -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-m", "legfoot_ros.cli", "qtm-emulator",
+                                 str(BAGS / "synthetic_walk.tsv"), "--port", "0"], stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True, env=local_ros_env())
+
+    procs = {gap: serve() for gap in (0.0, 0.02, 0.3)}
+    outs: dict[float, str] = {}
+
+    def twice(gap: float, proc: subprocess.Popen) -> None:
         assert proc.stdout is not None
         lines = [proc.stdout.readline(), proc.stdout.readline()]
-        assert "listening on" in lines[1], lines
+        if "listening on" not in lines[1]:
+            outs[gap] = "not listening: " + "".join(lines)
+            return
         proc.send_signal(signal.SIGINT)
-        time.sleep(second_after_s)
+        time.sleep(gap)
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=20)
+        outs[gap] = "".join(lines) + proc.communicate(timeout=20)[0]
+
+    threads = [threading.Thread(target=twice, args=item) for item in procs.items()]
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=60)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 0 and "Traceback" not in out and "stopped:" in out, out
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+    for gap, proc in procs.items():
+        out = outs.get(gap, "")
+        assert proc.returncode == 0 and "Traceback" not in out and "stopped:" in out, (gap, out)

@@ -13,6 +13,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from legfoot_ros import wire
@@ -38,12 +39,13 @@ def _joint_state_stamps(bag: Path) -> set[int]:
 
 def test_recorder_killed_mid_replay_is_restarted_its_gap_counted_and_recover_named(tmp_path, capsys):
     """The bundled sample at 0.35x (331 frames at 100 Hz, about 9.5 s; a restarted recorder
-    takes 2-5 s to hear the graph again on a loaded machine): SIGKILL the recorder 0.5 s after
+    takes 2-5 s to hear the graph again on a loaded machine): SIGKILL the recorder 2.5 s after
     the source starts playing. The launcher restarts it into ``recording.1``; the summary lists the
     restart, the first bag as unfinished, and frames without a joint state (the restart's gap
     and the torn tail) counted over both recordings: once the first is recovered, the joint
     states of the two plus the frames counted missing are every frame the source played. The
-    run exits 1, its lost line naming ``legfoot recording recover DIR/recording``."""
+    run exits 1, its lost line naming ``legfoot recording recover DIR/recording``; recovered, the
+first bag holds the frames before the kill without a gap, for rosbags and the plain mcap reader."""
     from legfoot_ros.cli import main
     from legfoot_ros.nodes._watch import GraphWatch
 
@@ -66,7 +68,7 @@ def test_recorder_killed_mid_replay_is_restarted_its_gap_counted_and_recover_nam
             watch.spin(0.02)
     finally:
         watch.close()
-    time.sleep(0.5)
+    time.sleep(2.5)  # past a chunk period (1 s): the first bag holds frames
     pid = json.loads((out / "logs" / "pids.json").read_text())["recorder"]
     os.kill(pid, signal.SIGKILL)
     thread.join(timeout=120)
@@ -91,4 +93,21 @@ def test_recorder_killed_mid_replay_is_restarted_its_gap_counted_and_recover_nam
     assert main(["recording", "recover", str(first)]) == 0     # what the run told the user to do
     in_first, in_second = _joint_state_stamps(first), _joint_state_stamps(second)
     assert in_second and not in_first & in_second                # the restarted recorder took the rest
+    # the recovered bag holds what came before the kill without a gap: consecutive frames, 10 ms apart
+    first_stamps = np.sort(np.fromiter(in_first, dtype=np.int64))
+    assert first_stamps.size >= 10 and np.all(np.abs(np.diff(first_stamps) - 10_000_000) <= 1)
+    assert first_stamps[-1] < min(in_second)
+    counts = _mcap_counts(first)                                   # and readable by the plain mcap reader
+    assert counts[wire.JOINT_STATES_TOPIC] == len(in_first)
     assert len(in_first) + len(in_second) + missing == played
+
+
+def _mcap_counts(recording: Path) -> dict[str, int]:
+    """Messages per topic read with the plain ``mcap`` reader (no rosbags, no project code)."""
+    from mcap.reader import make_reader
+    counts: dict[str, int] = {}
+    (path,) = recording.glob("*.mcap")
+    with open(path, "rb") as f:
+        for _, channel, _ in make_reader(f).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return counts
