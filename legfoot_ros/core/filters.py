@@ -182,6 +182,10 @@ def _frames_first(arr: FloatArray, axis: int) -> tuple[FloatArray, tuple[int, ..
     return np.ascontiguousarray(moved).reshape(moved.shape[0], math.prod(moved.shape[1:])), moved.shape
 
 
+_CHANNELS_PER_PASS = 12
+"""Channels :func:`zero_phase` filters in one pass (a bound on its working memory)."""
+
+
 def zero_phase(x: ArrayLike, rate_hz: float, cutoff_hz: float, order: int = THESIS_ORDER, axis: int = 0,
                *, padlen: int | None = None) -> tuple[FloatArray, FilterReport]:
     """Whole-trial zero-phase low-pass filtering (forward-backward Butterworth, as the thesis did).
@@ -200,13 +204,17 @@ def zero_phase(x: ArrayLike, rate_hz: float, cutoff_hz: float, order: int = THES
     flat, shape = _frames_first(arr, axis)
     out = np.full_like(flat, np.nan)
     segments: list[Segment] = []
-    for cols, runs in _pattern_groups(np.isfinite(flat)):
-        for start, stop in runs:
-            piece = flat[start:stop][:, cols]
-            filtered = stop - start > pad
-            out[start:stop, cols] = dsp.sosfiltfilt(sos, piece, pad, zi) if filtered else piece
-            segments += [Segment(tuple(int(i) for i in np.unravel_index(c, shape[1:])), start, stop, filtered)
-                         for c in cols]
+    for group, runs in _pattern_groups(np.isfinite(flat)):
+        # a few channels at a time: the filter's padded and passed copies of the whole trial's
+        # channels at once were several kB a frame more (each channel is filtered on its own)
+        for c0 in range(0, len(group), _CHANNELS_PER_PASS):
+            cols = group[c0:c0 + _CHANNELS_PER_PASS]
+            for start, stop in runs:
+                piece = flat[start:stop][:, cols]
+                filtered = stop - start > pad
+                out[start:stop, cols] = dsp.sosfiltfilt(sos, piece, pad, zi) if filtered else piece
+                segments += [Segment(tuple(int(i) for i in np.unravel_index(c, shape[1:])), start, stop, filtered)
+                             for c in cols]
     segments.sort(key=lambda s: (s.channel, s.start))
     report = FilterReport(float(rate_hz), float(cutoff_hz), int(order), pad, tuple(segments))
     return np.moveaxis(out.reshape(shape), 0, axis), report

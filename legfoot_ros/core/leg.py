@@ -918,11 +918,13 @@ class LegProcessor:
             raise LegConfigError(f"plates: expected ({n}, {self.n_plates}, 9), got {pl.shape}")
         if self.stage == "zero_phase":
             both = np.concatenate([own.reshape(n, -1), other.reshape(n, -1)], axis=1).reshape(n, 26, 3)
-            screened = np.array([self.screen.markers(both[k]) for k in range(n)], dtype=bool)
+            screened = np.fromiter((self.screen.markers(both[k]) for k in range(n)), dtype=bool, count=n)
             if self.n_plates:
-                ins = [self.filter_stage.plate_input(pl[k]) for k in range(n)]
-                pin = np.stack([i[0] for i in ins])
-                screened |= np.array([i[1] for i in ins], dtype=bool)
+                # filled in place: a list of every frame's (input, screened) was ~0.3 kB a frame more
+                pin = np.empty((n, 9 * self.n_plates))
+                for k in range(n):
+                    pin[k], plate_screened = self.filter_stage.plate_input(pl[k])
+                    screened[k] |= plate_screened
             else:
                 pin = np.zeros((n, 1))
             # a seam (core.jumps) ends one part of the trial and starts the next, each filtered on its own, as

@@ -1,0 +1,77 @@
+"""``legfoot process`` memory grows with the trial and no faster (issue #23 point 7: a 10-minute
+300 Hz trial took 2.41 GB). The peak of Python's traced allocations (tracemalloc: numpy's arrays
+and every Python object) while one leg is processed, and while its results.csv is written, is
+measured on the synthetic walk of 3 and of 9 gait cycles: what a frame adds to the peak is the
+difference over the frames between. The bounds are the columns a frame needs kept, with room:
+
+* processing: the frame's kept float64 columns (the mapped, gap-filled and filtered markers
+  3 x 39, drivers 43, solved coordinates and their rates 3 x 63, moments and forces about 60,
+  the foot's load 9: ~3.6 kB, allocated before the frames are solved) and the whole-trial
+  filter's arrays (both legs' markers, screened and filtered, 12 channels a pass): measured
+  7.0 kB a frame, bound 9 kB; the leg processor's frame objects of the trial held until its end,
+  as before, and the filter's passes over every channel at once gave 10.9-11.2 kB;
+* results.csv: written a block of rows at a time: measured 2.0 kB a frame (its numeric table of
+  ~130 float64 columns and the finite-values copy of it), bound 3.5 kB; all rows as Python floats
+  and their lines at once gave 4.7 kB.
+"""
+
+from __future__ import annotations
+
+import tracemalloc
+
+import pytest
+
+from legfoot_ros.core.pipeline import process_trial
+from legfoot_ros.files.marker_maps import load_marker_map
+from legfoot_ros.files.synth import synthetic_static, synthetic_trial
+from legfoot_ros.outputs.process_outputs import ResultColumns, write_results_table
+
+RATE_HZ = 300.0
+PROCESS_BYTES_PER_FRAME = 9_000
+CSV_BYTES_PER_FRAME = 3_500
+ROWS_PER_BLOCK = 256
+"""The writer's block in this test, smaller than its own (4,096) so that both trials span blocks."""
+
+
+def _peaks(cycles: int, folder) -> tuple[int, int, int]:
+    """(frames, peak bytes above the start while one leg is processed, the same while its
+    results.csv is written)."""
+    trial, static = synthetic_trial(cycles=cycles, rate_hz=RATE_HZ), synthetic_static(rate_hz=RATE_HZ)
+    mmap = load_marker_map("legfoot_synthetic")
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        tracemalloc.reset_peak()
+        result = process_trial(trial, mmap, "right", mass_kg=87.0, height_m=1.87, static=static)
+        processing = tracemalloc.get_traced_memory()[1] - base
+        columns = ResultColumns.of(result)
+        held = tracemalloc.get_traced_memory()[0]
+        tracemalloc.reset_peak()
+        write_results_table(folder / f"results_{cycles}.csv", columns)
+        writing = tracemalloc.get_traced_memory()[1] - held
+    finally:
+        tracemalloc.stop()
+    return len(result.time_s), processing, writing
+
+
+@pytest.fixture(scope="module")
+def peaks(tmp_path_factory):
+    import legfoot_ros.outputs.process_outputs as outputs
+
+    folder = tmp_path_factory.mktemp("memory")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(outputs, "_ROWS_PER_BLOCK", ROWS_PER_BLOCK)
+        return _peaks(3, folder), _peaks(9, folder)
+
+
+def test_processing_a_leg_grows_by_the_columns_a_frame_keeps(peaks):
+    (n1, p1, _), (n2, p2, _) = peaks
+    per_frame = (p2 - p1) / (n2 - n1)
+    assert n2 > 2.5 * n1 > 2000
+    assert 0 < per_frame < PROCESS_BYTES_PER_FRAME, f"{per_frame:.0f} bytes a frame ({p1} B at {n1}, {p2} B at {n2})"
+
+
+def test_writing_results_csv_holds_a_block_of_rows_not_the_trial(peaks):
+    (n1, _, w1), (n2, _, w2) = peaks
+    per_frame = (w2 - w1) / (n2 - n1)
+    assert per_frame < CSV_BYTES_PER_FRAME, f"{per_frame:.0f} bytes a frame ({w1} B at {n1}, {w2} B at {n2})"
