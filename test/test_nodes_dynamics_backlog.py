@@ -18,6 +18,9 @@ from inprocess import Nodes
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
 
+# one node through the module's tests, in order (its stream starts in the first): one xdist worker
+pytestmark = pytest.mark.xdist_group("nodes_dynamics_backlog")
+
 
 @pytest.fixture(scope="module")
 def node_and_frames(tmp_path_factory):

@@ -130,17 +130,16 @@ def cmd_live(args: argparse.Namespace) -> int:
 def _live(args: argparse.Namespace) -> int:
     from legfoot_ros.cli.replay import claim_graph
 
+    local = _live_roles(args)  # the options first: a bad one is said whatever else runs
     with claim_graph(args, "legfoot live") as claim:  # before QTM is asked or any node starts
-        return _live_claimed(args, claim.environ(os.environ))
+        return _live_claimed(args, claim.environ(os.environ), local)
 
 
-def _live_claimed(args: argparse.Namespace, environ: dict[str, str]) -> int:
+def _live_roles(args: argparse.Namespace) -> tuple[str, ...]:
+    """The roles this live run runs here (``--nodes``), its options checked against them."""
     from legfoot_ros.cli.arguments import UsageError
-    from legfoot_ros.cli.replay import calibrate_legs, choose_plates, chosen_nodes, lag_text, prepare_run
-    from legfoot_ros.run.graph import NodeSpec
-    from legfoot_ros.run.runner import (NODE_ROLES, GraphRunner, RunConfig, StopSignals, collect_nodes, judge,
-                                    loss_status, node_summaries, report, run_graph, source_plates_check, wrote_files)
-    from legfoot_ros.wire import NODE_NAMES
+    from legfoot_ros.cli.replay import chosen_nodes
+    from legfoot_ros.run.runner import NODE_ROLES
 
     refused = subject_overrides_error(args, "legfoot live")
     if refused:
@@ -157,6 +156,19 @@ def _live_claimed(args: argparse.Namespace, environ: dict[str, str]) -> int:
     if "dynamics" in local and args.subject is None and args.static is None and not args.subjects:
         raise UsageError("legfoot live: error: one of the arguments --subject --static is required "
                          "(the dynamics node's subject)")
+    if args.side == "both" and args.nodes is not None:
+        raise LegfootError("--side both: not with --nodes yet (both legs' dynamics nodes run on one host)")
+    return local
+
+
+def _live_claimed(args: argparse.Namespace, environ: dict[str, str], local: tuple[str, ...]) -> int:
+    from legfoot_ros.cli.replay import calibrate_legs, choose_plates, lag_text, prepare_run
+    from legfoot_ros.run.graph import NodeSpec
+    from legfoot_ros.run.runner import (GraphRunner, RunConfig, StopSignals, collect_nodes, judge,
+                                    loss_status, node_summaries, report, run_graph, source_plates_check, wrote_files)
+    from legfoot_ros.wire import NODE_NAMES
+
+    has_source = "source" in local
     host, port = args.qtm if args.qtm is not None else ("", DEFAULT_QTM_PORT)
     out: Path = args.out
     if args.plates is None:  # every plate QTM has
@@ -165,15 +177,13 @@ def _live_claimed(args: argparse.Namespace, environ: dict[str, str]) -> int:
     else:  # as asked, without asking QTM; the source says later if QTM has more
         inventory, plates = None, args.plates
     both = args.side == "both"
-    if both and args.nodes is not None:
-        raise LegfootError("--side both: not with --nodes yet (both legs' dynamics nodes run on one host)")
     prepared = prepare_run(args, subject_needed="dynamics" in local and not both, environ=environ)
     if prepared is None:
         return 1
     subject, env, logs = prepared
     legs = calibrate_legs(args) if both else {}
     from legfoot_ros.cli.replay import _replay_nodes
-    stages = [n for n in _replay_nodes(args, subject or "", plates, with_filter, True, legs or None)
+    stages = [n for n in _replay_nodes(args, subject or "", plates, args.filter_in == "node", True, legs or None)
               if n.name != "source"]
     source = NodeSpec("source", "qtm_source", NODE_NAMES["qtm_source"], NODE_NAMES["qtm_source"],
                       {"qtm_host": host, "qtm_port": port, "markers": args.markers, "plates": plates,

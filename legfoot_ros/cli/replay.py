@@ -449,15 +449,14 @@ def claim_graph(args: argparse.Namespace, prog: str):
 
 
 def _replay(args: argparse.Namespace) -> int:
+    local = _replay_roles(args)  # the options first: a bad one is said whatever else runs
     with claim_graph(args, "legfoot replay") as claim:
-        return _replay_claimed(args, claim.environ(os.environ))
+        return _replay_claimed(args, claim.environ(os.environ), local)
 
 
-def _replay_claimed(args: argparse.Namespace, environ: dict[str, str]) -> int:
-    from legfoot_ros.run.runner import StopSignals, node_env
-    inventory = read_input_plates(args.input, args.marker_units)
-    plates = choose_plates(args.plates, inventory, "legfoot replay")
-    graph_names = [n.name for n in _replay_nodes(args, "", plates, args.filter_in == "node", not args.no_recorder)]
+def _replay_roles(args: argparse.Namespace) -> tuple[str, ...]:
+    """The roles this replay runs here (``--nodes``), its options checked against them."""
+    graph_names = [n.name for n in _replay_nodes(args, "", 0, args.filter_in == "node", not args.no_recorder)]
     local = chosen_nodes(args.nodes, graph_names, "legfoot replay",
                          {"filter": "--filter-in dynamics filters inside the dynamics node (no filter node)",
                           "recorder": "--no-recorder runs the graph without one"})
@@ -465,9 +464,16 @@ def _replay_claimed(args: argparse.Namespace, environ: dict[str, str]) -> int:
         from legfoot_ros.cli.arguments import UsageError
         raise UsageError("legfoot replay: error: --duration: only for --nodes without source (with the source "
                          "here the run ends when it has played INPUT)")
-    both = args.side == "both"
-    if both and args.nodes is not None:
+    if args.side == "both" and args.nodes is not None:
         raise LegfootError("--side both: not with --nodes yet (both legs' dynamics nodes run on one host)")
+    return local
+
+
+def _replay_claimed(args: argparse.Namespace, environ: dict[str, str], local: tuple[str, ...]) -> int:
+    from legfoot_ros.run.runner import StopSignals, node_env
+    inventory = read_input_plates(args.input, args.marker_units)
+    plates = choose_plates(args.plates, inventory, "legfoot replay")
+    both = args.side == "both"
     from legfoot_ros.nodes._watch import GraphWatch
 
     # joined first: DDS discovers the nodes of a run already on the domain while the subject is
