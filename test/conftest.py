@@ -40,9 +40,30 @@ class ManufacturedMotion:
                             self.axis * thd, self.axis * thdd)
 
 
-GRAPH_GROUPS = (("test_live_graph", "test_multihost", "test_qtm"), ())
-"""The graph tests' two pytest-xdist groups (modules by name; the rest in the second): the live
-and multi-host graphs on one worker, the replays, launcher and node graphs on another."""
+@pytest.fixture(scope="session", autouse=True)
+def _claims_of_this_worker(tmp_path_factory):
+    """The domain claims (``run.claim``) of this test process's runs, and of the runs it starts, in
+    a directory of its own: a worker's runs never meet another worker's claims (each worker has
+    domains of its own, ``support.DOMAIN_IDS``), nor the claims of a user's runs on this machine."""
+    import os
+
+    from legfoot_ros.run.claim import CLAIM_DIR_ENV
+
+    path = tmp_path_factory.getbasetemp() / "claims"
+    old = os.environ.get(CLAIM_DIR_ENV)
+    os.environ[CLAIM_DIR_ENV] = str(path)
+    yield path
+    if old is None:
+        os.environ.pop(CLAIM_DIR_ENV, None)
+    else:
+        os.environ[CLAIM_DIR_ENV] = old
+
+
+GRAPH_GROUPS = (("test_live_graph", "test_multihost", "test_qtm", "test_reliability_stopped_node",
+                 "test_reliability_recorder_killed", "test_reliability_two_runs"), ())
+"""The graph tests' two pytest-xdist groups (modules by name; the rest in the second), of about
+the same length (2.5-3 minutes each on the 2-core VM): the live and multi-host graphs and the
+killed, stopped and doubled runs on one worker, the replays, launcher and node graphs on another."""
 
 
 def pytest_collection_modifyitems(config, items):
