@@ -55,7 +55,9 @@ def test_each_loop_of_a_replay_is_a_seam_the_estimates_restart_at(subject):
     assert looped["frames_in"] == looped["frames_out"] == passes * once["frames_in"]
     for dof, single in once["peak_moments_nm"].items():
         got = looped["peak_moments_nm"][dof]
-        assert got <= single + 1e-6 * max(1.0, abs(single)), \
+        # each pass's frame times are later ones (the stamps go on): the derivatives' rounding differs
+        # at 1e-6 of a moment; a seam through the filters read hundreds of N·m
+        assert got <= single + 1e-4 * max(1.0, abs(single)), \
             f"{dof}: a moment of {got:.2f} N·m over {passes} passes (single pass {single:.2f} N·m)"
     assert looped["frames_without_kinetics"] == passes * once["frames_without_kinetics"]
     assert looped["marker_jumps"] == looped["stream_restarts"] == passes - 1
