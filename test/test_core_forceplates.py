@@ -225,11 +225,11 @@ def test_compiled_plate_records_to_lab_follow_the_file_readers_formulas(in_plate
     centre = np.array([0.3, 0.2, 0.0])
     lab = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # v_lab = v_file @ lab (Y up -> Z up)
     want = _records_to_lab_reference(rec, 1e-3, rot, centre, in_plate, -1.0, lab, 20.0)
-    for records in (np.frombuffer(rec.tobytes(), dtype=np.float32).reshape(n, 9), rec.astype(float)):
-        outs = [np.empty((n, 3)) for _ in range(4)]  # a packet's read-only float32, or float64
-        plate_records_to_lab(records, 1e-3, rot, centre, in_plate, -1.0, lab, 20.0, *outs)
-        for got, w in zip(outs, want):
-            np.testing.assert_allclose(got, w, rtol=1e-12, atol=1e-9)
+    records = np.frombuffer(rec.tobytes(), dtype=np.float32).reshape(n, 9)  # as a packet's: read-only float32
+    outs = [np.empty((n, 3)) for _ in range(4)]
+    plate_records_to_lab(records, 1e-3, rot, centre, in_plate, -1.0, lab, 20.0, *outs)
+    for got, w in zip(outs, want):
+        np.testing.assert_allclose(got, w, rtol=1e-12, atol=1e-9)
     force, _, cop, free = outs
     assert np.isnan(force[5]).all() and np.isnan(cop[5]).all() and (free[5] == 0).all()
     loaded = force[:, 2] >= 20.0

@@ -15,6 +15,7 @@ import pytest
 from legfoot_ros.files.marker_maps import load_marker_map
 from legfoot_ros.files.trials import read_trial
 from legfoot_ros.core import guards
+from legfoot_ros.core.kernels import packed
 from legfoot_ros.core.calibration import calibrate
 from legfoot_ros.core.event_checks import DOUBT_CODES, DROP_CODES, STRIDE_CODES
 from legfoot_ros.core.guards import (FOOT_TO_HEIGHT_BOUNDS, LEG_TO_HEIGHT_BOUNDS, STATIC_MAX_SPEED_M_S,
@@ -635,7 +636,7 @@ def test_kernel_matches_a_numpy_reference_and_the_trial_is_the_kernel_looped(cas
     out = np.empty(13)
     codes = np.empty(len(x), dtype=int)
     for t, frame in enumerate(x):
-        codes[t] = rigid_frame_departures(frame, ref, out)
+        codes[t] = rigid_frame_departures(frame, packed(ref), out)
         expected, code = numpy_frame(frame, ref)
         np.testing.assert_allclose(out, expected, rtol=0, atol=1e-9, equal_nan=True, err_msg=f"frame {t}")
         assert codes[t] == code, t
@@ -666,7 +667,7 @@ def test_a_medial_lateral_swap_is_judged_only_when_the_foot_is_flat():
     assert 0.1 < 1 - flat.mean() < 0.4
     x = stack13(dict(p, M7=p["M8"], M8=p["M7"]))
     out = np.empty(13)
-    codes = np.array([rigid_frame_departures(frame, ref, out) for frame in x])
+    codes = np.array([rigid_frame_departures(frame, packed(ref), out) for frame in x])
     assert np.all(codes & 1)
     assert np.array_equal((codes & 2) > 0, flat)
 
@@ -687,7 +688,7 @@ def test_rigid_reference_from_a_partial_pose():
     assert [tuple(r) for r in ref.pairs] == [(4, 5), (6, 7)] and list(ref.pair_signs) == [-1.0, -1.0]
     pm = protocol("chiba03", "right")
     out = np.empty(13)
-    rigid_frame_departures(stack13(pm.positions)[100], ref, out)
+    rigid_frame_departures(stack13(pm.positions)[100], packed(ref), out)
     assert np.isnan(out[[0, 3, 9, 10, 12]]).all() and np.isfinite(out[[1, 2, 4, 5, 6, 7, 8, 11]]).all()
     assert not rigid_segment_faults(pm, pm.rate_hz, reference_pose=pose, side="right")[0].any()
     p, n = pm.positions, len(pm.time_s)
@@ -711,7 +712,7 @@ def test_rigid_reference_arguments_are_checked():
     with pytest.raises(GuardArgumentError, match="side"):
         rigid_segment_faults({"M7": np.zeros((5, 3))}, 100.0, reference_pose=pose)
     with pytest.raises(ValueError, match="13"):
-        rigid_frame_departures(np.zeros((12, 3)), rigid_reference(pose, "left"), np.empty(13))
+        rigid_frame_departures(np.zeros((12, 3)), packed(rigid_reference(pose, "left")), np.empty(13))
 
 
 def test_occluded_frames_are_not_faults_and_a_single_frame_passes():

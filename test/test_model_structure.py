@@ -193,28 +193,3 @@ def test_frame_quaternions_match_scipy_rotations(model):
     np.testing.assert_allclose(np.abs(got), np.abs(ref), atol=1e-8)
     assert np.all(got[:, 3] >= 0.0)
     np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-14)
-
-
-def test_row_kernels_take_the_tables_as_named_tuple_or_packed(right_model):
-    """The compiled row kernels take a model's tables as the NamedTuple itself or as its plain
-    tuple (what the per-frame callers pass) and give the same numbers either way."""
-    from legfoot_ros.core.kernels import packed
-    from legfoot_ros.core.kernels import rows
-    from row_analysis import factors_for
-
-    m = right_model
-    rng = np.random.default_rng(5)
-    d = _random_sample(m, rng)
-    q = configuration(m, d) + 1e-3 * rng.normal(size=63)
-    fac = factors_for(m, d)
-    ne = m.n_equations
-    out = {}
-    for form, tables in (("named", m.constraint_tables), ("packed", packed(m.constraint_tables))):
-        phi, jac, angles = np.empty(ne), np.empty((ne, 63)), np.empty(7)
-        rows.position(q, fac.weights[0], fac.knee[0], tables, phi, jac)
-        rows.driver_angles(q, tables, angles)
-        out[form] = (phi, jac, angles)
-    for a, b in zip(out["named"], out["packed"]):
-        np.testing.assert_array_equal(a, b)
-    assert m.constraint_tables.dot_terms.shape == (len(m.dot_row), 4)
-    assert m.constraint_tables.tri_terms.shape == (len(m.tri_row), 5)

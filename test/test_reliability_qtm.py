@@ -35,7 +35,8 @@ def synthetic():
     frames are not held up while it loads, and the end of a stream is where the test waits)."""
     from legfoot_ros.core.forceplates import plate_records_to_lab
     out = [np.empty((2, 3)) for _ in range(4)]
-    plate_records_to_lab(np.ones((2, 9), dtype="<f4"), 1e-3, np.eye(3), np.zeros(3), True, -1.0, np.eye(3), 20.0, *out)
+    records = np.frombuffer(np.ones((2, 9), dtype="<f4").tobytes(), dtype="<f4").reshape(2, 9)  # a packet's
+    plate_records_to_lab(records, 1e-3, np.eye(3), np.zeros(3), True, -1.0, np.eye(3), 20.0, *out)
     return read_trial(SYNTHETIC)
 
 
