@@ -51,7 +51,7 @@ setup(
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
-            'legfoot = legfoot_ros.cli:main',
+            'legfoot = legfoot_ros.cli:run',
             'legfoot_marker_source = legfoot_ros.nodes.marker_source:main',
             'legfoot_qtm_source = legfoot_ros.nodes.qtm_source:main',
             'legfoot_filter = legfoot_ros.nodes.filter:main',

@@ -1,7 +1,5 @@
 """``python -m legfoot_ros.cli ARGS``: the ``legfoot`` command."""
 
-import sys
+from legfoot_ros.cli import run
 
-from legfoot_ros.cli import main
-
-sys.exit(main())
+run()
