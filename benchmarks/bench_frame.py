@@ -4,8 +4,10 @@ Run:  .venv/bin/python benchmarks/bench_frame.py [--json] [--frames N]
   or  .venv/bin/python benchmarks/bench_frame.py
 
 Prints, for one frame on one core (position, velocity and acceleration analysis, multipliers,
-results), the median and 99th percentile in microseconds with the two warm starts (previous
-frame extrapolated, the default; closed-form forward kinematics), and the batch throughput of
+results), the median and 99th percentile in microseconds with the two warm starts: the closed-form
+forward kinematics, the start the leg processor uses (``LegProcessor``: every path, process,
+replay, live), first; then the previous frame extrapolated (the solver's default for its own
+callers: two Newton iterations on most frames), and the batch throughput of
 ``inverse_dynamics_trial`` in frames/s, on the built-in synthetic walk (87 kg, 1.87 m, 0.27 m,
 100 Hz, loads on). Targets on the 2-core reference machine: median <= 250 us, p99 <= 1 ms,
 batch >= 10,000 frames/s. Both are measured in the same run after a warm-up that compiles the
@@ -57,8 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     model = LegFootModel(scale_subject(87.0, 1.87, 0.27, "right"))
     trial = synthetic_walk(model, cycles=2)
     _frame_times(model, trial, "previous", 1)  # warm-up: compile the kernels
-    prev = _frame_times(model, trial, "previous", args.repeats)
     fk = _frame_times(model, trial, "forward_kinematics", args.repeats)
+    prev = _frame_times(model, trial, "previous", args.repeats)
 
     cycles = max(1, int(np.ceil(args.frames / (1.1 * 100.0))))
     long_trial = synthetic_walk(model, cycles=cycles)
@@ -68,13 +70,13 @@ def main(argv: list[str] | None = None) -> int:
     frames = len(long_trial.time_s)
 
     result = {
-        "frame_median_us": float(np.median(prev)),
-        "frame_p99_us": float(np.percentile(prev, 99)),
-        "frame_fk_start_median_us": float(np.median(fk)),
-        "frame_fk_start_p99_us": float(np.percentile(fk, 99)),
+        "frame_median_us": float(np.median(fk)),          # the leg processor's start
+        "frame_p99_us": float(np.percentile(fk, 99)),
+        "frame_previous_start_median_us": float(np.median(prev)),
+        "frame_previous_start_p99_us": float(np.percentile(prev, 99)),
         "batch_frames_per_s": frames / batch_s,
         "batch_frames": frames,
-        "per_frame_samples": int(prev.size),
+        "per_frame_samples": int(fk.size),
         "python": platform.python_version(),
         "machine": platform.machine(),
         "cpus": os.cpu_count(),
@@ -83,10 +85,10 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(result))
     else:
         print("legfoot_ros frame benchmark (synthetic walk, 87 kg, 100 Hz, loads on)")
-        print(f"  per frame, warm start from previous frame: median {result['frame_median_us']:8.1f} us"
+        print(f"  per frame, forward-kinematics start (the leg processor's): median {result['frame_median_us']:8.1f} us"
               f"   p99 {result['frame_p99_us']:8.1f} us   (targets 250 / 1000)")
-        print(f"  per frame, warm start from forward kin.:   median {result['frame_fk_start_median_us']:8.1f} us"
-              f"   p99 {result['frame_fk_start_p99_us']:8.1f} us")
+        print(f"  per frame, previous frame extrapolated:                     median "
+              f"{result['frame_previous_start_median_us']:8.1f} us   p99 {result['frame_previous_start_p99_us']:8.1f} us")
         print(f"  batch ({frames} frames): {result['batch_frames_per_s']:10.0f} frames/s   (target 10000)")
     return 0
 
