@@ -135,7 +135,9 @@ def test_a_recording_cut_by_a_full_disk_stays_recoverable_when_room_comes_back(s
     with pytest.raises(RecordingCutShortError):
         check_recording(bag)
     rec = recover_recording(bag)
-    assert not rec.already_complete and 0 < rec.counts[wire.JOINT_STATES_TOPIC] < handed
+    # handed: the writes that returned; the one that raised may have completed its chunk on the disk
+    # before the write of what follows the chunk (its index) failed: then that chunk is kept too
+    assert not rec.already_complete and 0 < rec.counts[wire.JOINT_STATES_TOPIC] <= handed + 1
     kept = read_recording(bag, topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC]
     assert len(kept) == rec.counts[wire.JOINT_STATES_TOPIC]
     stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in kept]
