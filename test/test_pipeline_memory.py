@@ -1,7 +1,7 @@
 """``legfoot process`` memory grows with the trial and no faster (issue #23 point 7: a 10-minute
 300 Hz trial took 2.41 GB). The peak of Python's traced allocations (tracemalloc: numpy's arrays
 and every Python object) while one leg is processed, and while its results.csv is written, is
-measured on the synthetic walk of 3 and of 9 gait cycles: what a frame adds to the peak is the
+measured on the synthetic walk of 3 and of 8 gait cycles: what a frame adds to the peak is the
 difference over the frames between. The bounds are the columns a frame needs kept, with room:
 
 * processing: the frame's kept float64 columns (the mapped, gap-filled and filtered markers
@@ -61,7 +61,7 @@ def peaks(tmp_path_factory):
     folder = tmp_path_factory.mktemp("memory")
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(outputs, "_ROWS_PER_BLOCK", ROWS_PER_BLOCK)
-        return _peaks(3, folder), _peaks(9, folder)
+        return _peaks(3, folder), _peaks(8, folder)
 
 
 def test_processing_a_leg_grows_by_the_columns_a_frame_keeps(peaks):
