@@ -77,3 +77,34 @@ def local_ros_env(**extra: str) -> dict[str, str]:
     its own (:func:`ros_domain`), unbuffered output."""
     return {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(ros_domain()),
             "PYTHONUNBUFFERED": "1", **extra}
+
+
+def qtm_reply(conn, ptype: int, text: str) -> None:
+    """Send a QTM RT packet of ``ptype`` (1 command, 2 XML, ...) holding ``text``, as a fake QTM
+    server of a test does."""
+    import struct
+
+    body = text.encode() + b"\0"
+    conn.sendall(struct.pack("<II", 8 + len(body), ptype) + body)
+
+
+def qtm_commands(buf: bytes, xml: str, conn) -> tuple[list[str], bytes]:
+    """The whole command packets at the start of ``buf`` that a fake QTM server received: the
+    handshake's Version and GetParameters answered as QTM does (``xml``: the parameters), the
+    other commands returned (lower case) for the test's server to answer; and what is left of
+    ``buf`` (a packet not yet whole)."""
+    import struct
+
+    others: list[str] = []
+    while len(buf) >= 8:
+        size, _ = struct.unpack("<II", buf[:8])
+        if len(buf) < size:
+            break
+        cmd, buf = buf[8:size].rstrip(b"\0").decode().lower(), buf[size:]
+        if cmd.startswith("version"):
+            qtm_reply(conn, 1, "Version set to 1.25")
+        elif cmd.startswith("getparameters"):
+            qtm_reply(conn, 2, xml)
+        else:
+            others.append(cmd)
+    return others, buf

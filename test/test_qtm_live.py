@@ -26,7 +26,7 @@ from legfoot_ros.qtm.client import (ConnectFailed, Connected, ConnectionLost, Fr
                                            MeasurementStopped, QtmConnectionError, QtmLiveClient, QtmLiveThread,
                                            QtmStatus, parse_parameters)
 from legfoot_ros.files.trials import read_trial  # noqa: E402
-from support import CHIBA03  # noqa: E402
+from support import CHIBA03, qtm_commands, qtm_reply  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SYNTHETIC = ROOT / "bags" / "synthetic_walk.tsv"
@@ -264,10 +264,6 @@ def _silent_server(xml: str, answer_probe: bool):
     srv.settimeout(0.1)
     done = threading.Event()
 
-    def reply(conn, ptype, text):
-        body = text.encode() + b"\0"
-        conn.sendall(struct.pack("<II", 8 + len(body), ptype) + body)
-
     def serve():
         conns = []
         while not done.is_set():
@@ -277,7 +273,7 @@ def _silent_server(xml: str, answer_probe: bool):
                 continue
             conns.append(conn)
             conn.settimeout(0.1)
-            reply(conn, 1, "QTM RT Interface connected")
+            qtm_reply(conn, 1, "QTM RT Interface connected")
             buf = b""
             while not done.is_set():
                 try:
@@ -288,17 +284,9 @@ def _silent_server(xml: str, answer_probe: bool):
                     break
                 if not chunk:
                     break
-                buf += chunk
-                while len(buf) >= 8:
-                    size, _ = struct.unpack("<II", buf[:8])
-                    if len(buf) < size:
-                        break
-                    cmd, buf = buf[8:size].rstrip(b"\0").decode().lower(), buf[size:]
-                    if cmd.startswith("version"):
-                        reply(conn, 1, "Version set to 1.25")
-                    elif cmd.startswith("getparameters"):
-                        reply(conn, 2, xml)
-                    elif cmd.startswith("getstate") and answer_probe:
+                commands, buf = qtm_commands(buf + chunk, xml, conn)
+                for cmd in commands:
+                    if cmd.startswith("getstate") and answer_probe:
                         conn.sendall(struct.pack("<II", 9, 6) + bytes([1]))  # Event: Connected
         for c in conns:
             c.close()

@@ -24,6 +24,7 @@ from legfoot_ros.files.trials import read_trial  # noqa: E402
 from legfoot_ros.qtm.client import (Connected, ConnectionLost, FrameDropped, FramesSkipped,  # noqa: E402
                                     LiveFrame, ProtocolError, QtmLiveThread, QtmStatus)
 from legfoot_ros.qtm.emulator import FrameFault, QtmEmulator  # noqa: E402
+from support import qtm_commands, qtm_reply  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SYNTHETIC = ROOT / "bags" / "synthetic_walk.tsv"   # 331 frames at 100 Hz, 22 labels
@@ -190,33 +191,21 @@ def _junk_server(xml: str, junk_size: int) -> tuple[int, dict, threading.Thread]
     srv.settimeout(5)
     result: dict = {"sent": None, "error": ""}
 
-    def reply(conn, ptype: int, text: str) -> None:
-        body = text.encode() + b"\0"
-        conn.sendall(struct.pack("<II", 8 + len(body), ptype) + body)
-
     def serve() -> None:
         try:
             conn, _ = srv.accept()
         except OSError:
             return
         with conn:
-            reply(conn, 1, "QTM RT Interface connected")
+            qtm_reply(conn, 1, "QTM RT Interface connected")
             buf = b""
             while True:
                 chunk = conn.recv(4096)
                 if not chunk:
                     return
-                buf += chunk
-                while len(buf) >= 8:
-                    size, _ = struct.unpack("<II", buf[:8])
-                    if len(buf) < size:
-                        break
-                    cmd, buf = buf[8:size].rstrip(b"\0").decode().lower(), buf[size:]
-                    if cmd.startswith("version"):
-                        reply(conn, 1, "Version set to 1.25")
-                    elif cmd.startswith("getparameters"):
-                        reply(conn, 2, xml)
-                    elif cmd.startswith("streamframes"):
+                commands, buf = qtm_commands(buf + chunk, xml, conn)
+                for cmd in commands:
+                    if cmd.startswith("streamframes"):
                         data = struct.pack("<II", junk_size, 3) + bytes(range(256)) * ((junk_size - 8) // 256)
                         view, sent = memoryview(data), 0
                         try:
