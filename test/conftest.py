@@ -69,11 +69,15 @@ killed, stopped and doubled runs on one worker, the replays, launcher and node g
 def pytest_collection_modifyitems(config, items):
     """The graph tests run in two groups, each one test after another on one pytest-xdist worker
     (``--dist loadgroup``): each starts node processes that keep time, and more graphs at once on
-    two cores would starve each other; the other tests fill the workers around them."""
+    two cores would starve each other. The other tests fill the workers around them a module at a
+    time: a module's fixtures (a calibrated subject, a processed trial, a node) are made once, and
+    its tests run in their order."""
     for item in items:
         if item.get_closest_marker("graph"):
             live = any(item.module.__name__.startswith(m) for m in GRAPH_GROUPS[0])
             item.add_marker(pytest.mark.xdist_group("graph-live" if live else "graph"))
+        elif not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
 
 
 class CliRun(NamedTuple):
