@@ -40,6 +40,21 @@ class ManufacturedMotion:
                             self.axis * thd, self.axis * thdd)
 
 
+@pytest.fixture(scope="session")
+def synthetic_subject(tmp_path_factory):
+    """The bundled synthetic subject's right leg calibrated from its static trial (``legfoot
+    calibrate bags/synthetic_static.tsv``): its subject.yaml, once per test process."""
+    from pathlib import Path
+
+    from legfoot_ros.cli import main
+
+    bags = Path(__file__).resolve().parents[1] / "bags"
+    path = tmp_path_factory.mktemp("synthetic_subject") / "subject.yaml"
+    assert main(["calibrate", str(bags / "synthetic_static.tsv"), "--markers", "legfoot_synthetic", "--side",
+                 "right", "--out", str(path)]) == 0
+    return path
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _claims_of_this_worker(tmp_path_factory):
     """The domain claims (``run.claim``) of this test process's runs, and of the runs it starts, in

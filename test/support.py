@@ -108,3 +108,16 @@ def qtm_commands(buf: bytes, xml: str, conn) -> tuple[list[str], bytes]:
         else:
             others.append(cmd)
     return others, buf
+
+
+def mcap_counts(recording) -> dict[str, int]:
+    """Messages per topic of a recording's one MCAP file, read with the plain ``mcap`` reader (no
+    rosbags, no project code)."""
+    from mcap.reader import make_reader
+
+    counts: dict[str, int] = {}
+    (path,) = recording.glob("*.mcap")
+    with open(path, "rb") as f:
+        for _, channel, _ in make_reader(f).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return counts

@@ -19,13 +19,8 @@ BAGS = Path(__file__).resolve().parents[1] / "bags"
 
 
 @pytest.fixture(scope="module")
-def subject(tmp_path_factory):
-    from legfoot_ros.cli import main
-
-    path = tmp_path_factory.mktemp("loop") / "subject.yaml"
-    assert main(["calibrate", str(BAGS / "synthetic_static.tsv"), "--markers", "legfoot_synthetic", "--side",
-                 "right", "--out", str(path)]) == 0
-    return path
+def subject(synthetic_subject):
+    return synthetic_subject
 
 
 def _replay(subject: Path, **loop: float | bool) -> tuple[dict, dict]:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from legfoot_ros import wire
-from support import ros_domain
+from support import mcap_counts, ros_domain
 
 pytestmark = pytest.mark.graph
 
@@ -97,17 +97,6 @@ first bag holds the frames before the kill without a gap, for rosbags and the pl
     first_stamps = np.sort(np.fromiter(in_first, dtype=np.int64))
     assert first_stamps.size >= 10 and np.all(np.abs(np.diff(first_stamps) - 10_000_000) <= 1)
     assert first_stamps[-1] < min(in_second)
-    counts = _mcap_counts(first)                                   # and readable by the plain mcap reader
+    counts = mcap_counts(first)                                   # and readable by the plain mcap reader
     assert counts[wire.JOINT_STATES_TOPIC] == len(in_first)
     assert len(in_first) + len(in_second) + missing == played
-
-
-def _mcap_counts(recording: Path) -> dict[str, int]:
-    """Messages per topic read with the plain ``mcap`` reader (no rosbags, no project code)."""
-    from mcap.reader import make_reader
-    counts: dict[str, int] = {}
-    (path,) = recording.glob("*.mcap")
-    with open(path, "rb") as f:
-        for _, channel, _ in make_reader(f).iter_messages():
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
-    return counts

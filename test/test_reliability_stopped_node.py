@@ -21,7 +21,7 @@ import pytest
 
 from legfoot_ros import wire
 from legfoot_ros.recordings.recording import read_recording
-from support import ros_domain
+from support import mcap_counts, ros_domain
 
 pytestmark = pytest.mark.graph
 
@@ -91,15 +91,4 @@ def test_a_stopped_dynamics_node_is_killed_and_restarted(tmp_path, monkeypatch, 
     stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in js])
     assert len(stamps) == frames - gap["frames"]                   # every frame: a joint state or counted missing
     assert np.any((stamps - stamps.min()) * 1e-9 > last_s)          # the restarted node produced the rest
-    assert _mcap_counts(out / "recording")[wire.JOINT_STATES_TOPIC] == len(stamps)  # valid for the plain reader
-
-
-def _mcap_counts(recording: Path) -> dict[str, int]:
-    """Messages per topic read with the plain ``mcap`` reader (no rosbags, no project code)."""
-    from mcap.reader import make_reader
-    counts: dict[str, int] = {}
-    (path,) = recording.glob("*.mcap")
-    with open(path, "rb") as f:
-        for _, channel, _ in make_reader(f).iter_messages():
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
-    return counts
+    assert mcap_counts(out / "recording")[wire.JOINT_STATES_TOPIC] == len(stamps)  # valid for the plain reader

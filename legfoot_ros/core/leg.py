@@ -906,7 +906,7 @@ class LegProcessor:
                    plates: Array | None = None) -> Iterator[LegFrame]:
         """:meth:`run_trial`'s frames one by one as they are solved, so that a caller keeping only
         columns of them (``pipeline.process_trial``) never holds every frame's objects at once
-        (about 6 kB a frame: 1 GB for a 10-minute 300 Hz trial)."""
+        (about 4 kB a frame more at the peak: 0.7 GB for a 10-minute 300 Hz trial)."""
         t = np.asarray(time_s, dtype=float)
         n = t.size
         own = np.asarray(own_m, dtype=float)

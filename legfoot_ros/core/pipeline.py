@@ -559,7 +559,7 @@ def process_trial(trial: Trial | MappedTrial, mmap: MarkerMap, side: str, *, mas
     not_measured = not_measured_joints(mmap.side(side), cal.body_frame, drivers.angles)  # core.measured
     measured = [d for d in DOF_NAMES if d not in not_measured]
     notes += [f"{d}: not measured ({nm.reason})" for d, nm in not_measured.items()]
-    kin = columns.kinetics()
+    kin = columns.kinetics
     load = columns.foot_load(side, pm.time_s)
     quality = columns.quality
     quality[filled_any] |= QUALITY_FILLED
@@ -610,7 +610,8 @@ class _FrameColumns:
         n = len(time_s)
         self.markers = np.full((n, 13, 3), np.nan)
         self.drivers = {k: np.full((n, w), np.nan) for k, w in _DRIVER_WIDTHS.items()}
-        self._kin = _empty_result(time_s)
+        self.kinetics = _empty_result(time_s)
+        """The kinetics of every frame (NaN where a frame has none)."""
         self._foot = np.empty((n, 9))
         self._shared = np.zeros(n, dtype=bool)
         self._multi = np.zeros(n, dtype=bool)
@@ -629,7 +630,7 @@ class _FrameColumns:
             self.drivers["angles"][k] = f.joint_angles
         if f.result is not None:
             for name in _KINETICS_FIELDS:
-                getattr(self._kin, name)[k] = getattr(f.result, name)
+                getattr(self.kinetics, name)[k] = getattr(f.result, name)
         self._foot[k] = f.foot_load
         self._shared[k] = bool(f.quality & QUALITY_SHARED_PLATE)
         self._multi[k] = f.plates_summed >= 2
@@ -638,10 +639,6 @@ class _FrameColumns:
         self._plate[k] = f.plate_index
         self.quality[k] = f.quality
         self.valid[k] = f.result is not None
-
-    def kinetics(self) -> TrialResult:
-        """The kinetics of every frame (NaN where a frame has none)."""
-        return self._kin
 
     def foot_load(self, side: str, time_s: Array) -> FootLoad:
         """This foot's filtered load at every frame, as the leg processor used it."""

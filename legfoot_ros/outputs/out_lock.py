@@ -9,13 +9,12 @@ is in it, nobody holds the ``flock``) is taken over, and the caller says so.
 
 from __future__ import annotations
 
-import errno
-import fcntl
 import os
 from pathlib import Path
 from typing import Final
 
 from legfoot_ros.core.errors import LegfootError
+from legfoot_ros.files.locks import lock_exclusive
 
 LOCK_NAME: Final = ".legfoot.lock"
 """The lock file's name in the output directory."""
@@ -59,26 +58,13 @@ class OutputLock:
     def acquire(self) -> OutputLock:
         """Take the lock, or raise :class:`OutputLockedError` naming the holder's pid."""
         self.out.mkdir(parents=True, exist_ok=True)
-        while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | getattr(os, "O_NOFOLLOW", 0), 0o644)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError as exc:
-                os.close(fd)
-                if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                    raise
-                pid = self._holder()
-                who = f"pid {pid}" if pid is not None else "another process"
-                raise OutputLockedError(
-                    f"{self.out}: another {self.what} is writing this directory ({who}, lock file {self.path}); "
-                    f"wait for it to finish or choose another --out", pid) from None
-            try:
-                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
-            except FileNotFoundError:
-                same = False
-            if same:               # not a file its holder unlinked while we waited to lock it
-                break
-            os.close(fd)
+        fd = lock_exclusive(self.path, 0o644, nofollow=True)
+        if fd is None:
+            pid = self._holder()
+            who = f"pid {pid}" if pid is not None else "another process"
+            raise OutputLockedError(
+                f"{self.out}: another {self.what} is writing this directory ({who}, lock file {self.path}); "
+                f"wait for it to finish or choose another --out", pid)
         old = _pid_in(os.pread(fd, 64, 0).decode("ascii", "replace"))
         if old is not None and old != os.getpid() and not _alive(old):
             self.took_over = old

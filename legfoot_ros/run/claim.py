@@ -19,7 +19,6 @@ No rclpy here.
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import tempfile
@@ -29,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from legfoot_ros.core.errors import LegfootError
+from legfoot_ros.files.locks import lock_exclusive
 
 __all__ = ["CLAIM_DIR_ENV", "ClaimError", "DomainClaim", "RunClaimedError", "claim_dir", "claim_domain",
            "claim_path", "holder_text"]
@@ -148,28 +148,6 @@ class DomainClaim:
         self.release()
 
 
-def _lock(path: Path) -> int | None:
-    """The descriptor of ``path`` locked by this process, None when another holds it. A file
-    replaced while we waited for it (someone removed it) is opened again."""
-    while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            return None
-        except BaseException:
-            os.close(fd)
-            raise
-        try:
-            same = os.fstat(fd).st_ino == os.stat(path).st_ino
-        except FileNotFoundError:
-            same = False
-        if same:
-            return fd
-        os.close(fd)
-
-
 def _holder_of(path: Path) -> dict[str, Any]:
     """The record of the run that holds ``path`` (waits up to ``HOLDER_READ_S`` for it to be written)."""
     end = time.monotonic() + HOLDER_READ_S
@@ -202,7 +180,7 @@ def claim_domain(domain: int, namespace: str, roles: Iterable[str], *, out: Path
     try:
         for role in roles:
             path = claim_path(directory, domain, namespace, role)
-            fd = _lock(path)
+            fd = lock_exclusive(path)
             if fd is None:
                 raise RunClaimedError(domain, namespace, role, _holder_of(path))
             held.append((path, fd))

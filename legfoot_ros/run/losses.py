@@ -17,14 +17,14 @@ without a joint state that could not be counted (``frames_missing`` null: a reco
 be read, no source timing marks) and a recording left unfinished (a recorder killed or a full
 disk: the loss names ``legfoot recording recover``). Every counter a stage reports is in one of the
 tables below: a loss (:data:`SOURCE_LOSSES`, ...), an input fault, or neither (counts of what was
-done, stated in :data:`NOT_COUNTED`); ``test_losses`` checks the nodes' summaries against them.
+done, stated in :data:`NOT_LOSSES`); ``test_reliability_loss_counters`` checks the nodes' summaries against them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 
-__all__ = ["DYNAMICS_LOSSES", "FILTER_LOSSES", "SOURCE_LOSSES", "STAGE_SUMMARY_FILES", "graph_losses", "graph_late",
+__all__ = ["DYNAMICS_FAULTS", "DYNAMICS_LOSSES", "FILTER_LOSSES", "SOURCE_LOSSES", "STAGE_SUMMARY_FILES", "graph_losses", "graph_late",
            "input_faults_of", "late_line", "loss_lines", "stage_summary_problems"]
 
 STAGE_SUMMARY_FILES = {"source": "source_summary.json", "filter": "filter_summary.json",
@@ -67,6 +67,13 @@ DYNAMICS_LOSSES = {
 }
 """A dynamics node's counters of loss (each prefixed with the node's label)."""
 
+DYNAMICS_FAULTS = {
+    "frames_dropped_out_of_order": "frames out of order",
+    "marker_jumps": "restarts at a marker jump",
+}
+"""A dynamics node's counters of what its input did wrong (each prefixed with the node's label;
+besides its ``frames_screened`` and ``messages_malformed_by_topic``, by kind)."""
+
 SOURCE_FAULTS = {
     "frames_skipped": "source: frames the input skipped (QTM frame numbers)",
     "frames_unmapped": "source: frames whose markers the map could not label",
@@ -86,8 +93,7 @@ NOT_LOSSES = {
     "filter": {"lag_frames", "delay_frames", "frames_in", "frames_out", "messages_malformed",
                "messages_malformed_by_topic", "frames_screened", "stream_restarts", "marker_jumps"},
     "dynamics": {"frames_in", "frames_out", "frames_without_kinetics", "frames_shared_plate",
-                 "frames_dropped_out_of_order", "messages_malformed", "messages_malformed_by_topic",
-                 "frames_screened", "frames_implausible", "frames_settling", "frames_not_solved", "stream_restarts",
+                 "messages_malformed", "frames_implausible", "frames_settling", "frames_not_solved", "stream_restarts",
                  "stamp_gaps", "joint_states_published", "frames_with_kinetics", "visualizations_published",
                  "frames_late_published", "lag_frames", "frames_expected"},
     "recorder": {"written", "messages", "received", "joint_states_announced", "source_announced", "rerun_rows"},
@@ -104,7 +110,7 @@ node behind it counts the same seams as input faults)."""
 STAGE_COUNTERS = {
     "source": {**SOURCE_LOSSES, **SOURCE_FAULTS, "frames_not_published": ""},
     "filter": FILTER_LOSSES,
-    "dynamics": DYNAMICS_LOSSES,
+    "dynamics": {**DYNAMICS_LOSSES, **DYNAMICS_FAULTS, "frames_screened": "", "messages_malformed_by_topic": ""},
     "recorder": {"missed": "", "skipped": "", "not_written": ""},
 }
 """The counters each stage's summary has that the loss rule (or ``input_faults_of``) reads."""
@@ -115,8 +121,6 @@ def unclassified_counters(stage: str, doc: Mapping) -> list[str]:
     that the loss rule neither reads nor states as :data:`NOT_LOSSES`: each one a counter that
     would not reach the rule (``test_losses`` checks that there are none)."""
     known = set(STAGE_COUNTERS[stage]) | NOT_LOSSES[stage]
-    if stage == "dynamics":
-        known |= {"frames_failed", "frames_screened", "messages_malformed_by_topic", "marker_jumps"}
     return sorted(k for k, v in doc.items() if k not in known and _is_count(v))
 
 
@@ -280,8 +284,8 @@ def input_faults_of(summary: Mapping) -> dict[str, int]:
             out[f"{label}: unreadable {topic} messages"] = _count(n)
         for kind, n in (d.get("frames_screened") or {}).items():
             out[f"{label}: frames with {kind.replace('_', ' ')}"] = _count(n)
-        out[f"{label}: frames out of order"] = _count(d.get("frames_dropped_out_of_order"))
-        out[f"{label}: restarts at a marker jump"] = _count(d.get("marker_jumps"))
+        for key, text in DYNAMICS_FAULTS.items():
+            out[f"{label}: {text}"] = _count(d.get(key))
     src = summary.get("source_node") or {}
     for key, text in SOURCE_FAULTS.items():
         out[text] = _count(src.get(key))

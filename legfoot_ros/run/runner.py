@@ -619,34 +619,34 @@ def recording_segments(recording: Path, restarts: Iterable[Mapping]) -> list[Pat
     return [recording, *(recording.parent / recording_name(i) for i in range(1, n + 1))]
 
 
-def _segment_state(bag: Path, counts_too: bool = True) -> tuple[str, str | None, dict[str, int]]:
-    """(state, error, messages per topic in its complete chunks: ``counts_too``, else {}) of one
-    recording: 'complete', 'unfinished' (cut short: its complete chunks counted, nothing
-    changed), 'unreadable' or 'absent'."""
+def _segment_state(bag: Path) -> tuple[str, str | None]:
+    """(state, error) of one recording: 'complete', 'unfinished' (cut short: nothing changed),
+    'unreadable' or 'absent'."""
     from legfoot_ros.recordings.recording import RecordingCutShortError, check_recording
-    from legfoot_ros.recordings.rosbag2_mcap import scan_mcap
 
     if not bag.exists():
-        return "absent", f"{bag}: not written", {}
+        return "absent", f"{bag}: not written"
     try:
         check_recording(bag)
-        state, error = "complete", None
+        return "complete", None
     except RecordingCutShortError as exc:
-        state, error = "unfinished", str(exc)
+        return "unfinished", str(exc)
     except Exception as exc:  # noqa: BLE001 - the readers' named errors, and what a damaged file raises
-        return "unreadable", str(exc), {}
+        return "unreadable", str(exc)
+
+
+def _segment_counts(bag: Path) -> dict[str, int]:
+    """Messages per topic in the complete chunks of a complete or unfinished recording (OSError
+    when its files cannot be read)."""
+    from legfoot_ros.recordings.rosbag2_mcap import scan_mcap
+
     counts: dict[str, int] = {}
-    if not counts_too:
-        return state, error, counts
-    try:
-        for f in sorted(bag.glob("*.mcap")):
-            scan = scan_mcap(f)
-            for cid, n in scan.counts.items():
-                topic = scan.channels[cid].topic
-                counts[topic] = counts.get(topic, 0) + n
-    except OSError as exc:
-        return "unreadable", f"{bag}: {exc}", {}
-    return state, error, counts
+    for f in sorted(bag.glob("*.mcap")):
+        scan = scan_mcap(f)
+        for cid, n in scan.counts.items():
+            topic = scan.channels[cid].topic
+            counts[topic] = counts.get(topic, 0) + n
+    return counts
 
 
 def _segment_stamps(bag: Path, topic: str) -> Any:
@@ -683,13 +683,18 @@ def recorder_segments(summary: Mapping, recording: Path) -> dict:
     lack of what the source and the dynamics nodes announced (``missed``, per topic: the gap of
     the restart and the torn tail)."""
     segments = recording_segments(recording, summary.get("restarts") or [])
-    states = [_segment_state(bag, counts_too=False)[:2] for bag in segments]
+    states = [_segment_state(bag) for bag in segments]
     unfinished = [str(bag) for bag, (state, _) in zip(segments, states) if state == "unfinished"]
     counted = len(segments) > 1 or bool(unfinished)  # the recorder's own counts are not what the files hold
     out: dict = {"segments": [], "unfinished": unfinished}
     total: dict[str, int] = {}
     for bag, (state, error) in zip(segments, states):
-        counts = _segment_state(bag)[2] if counted and state in ("complete", "unfinished") else {}
+        counts: dict[str, int] = {}
+        if counted and state in ("complete", "unfinished"):
+            try:
+                counts = _segment_counts(bag)
+            except OSError as exc:
+                state, error = "unreadable", f"{bag}: {exc}"
         out["segments"].append({"path": str(bag), "state": state, "error": error,
                                 "messages": sum(counts.values()) if counted else None})
         for t, n in counts.items():
