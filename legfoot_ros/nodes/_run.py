@@ -18,6 +18,21 @@ from legfoot_ros.files.atomic import write_summary
 from legfoot_ros.nodes._parent import launcher_gone, take_stop_signals
 
 
+class TimersEndFirst:
+    """Mixin for an ``rclpy.node.Node``: ``destroy_node`` cancels the node's timers first.
+
+    rclpy's EventsExecutor drops a removed node's timers only when it next updates its entities,
+    and a timer event already queued by then still calls back into the destroyed node (its
+    publishers raise ``InvalidHandle``: seen when a test ends one node of several on one
+    executor); the queued event of a cancelled timer is skipped."""
+
+    def destroy_node(self) -> None:
+        node: Node = self  # type: ignore[assignment]
+        for timer in list(node.timers):
+            timer.cancel()
+        super().destroy_node()  # type: ignore[misc]
+
+
 def settle_after_start_up() -> None:
     """Once a node is built, before its first frame:
 

@@ -82,7 +82,7 @@ from legfoot_ros.nodes import visualization as viz
 from legfoot_ros.nodes._age import AgeStats, SourceClock
 from legfoot_ros.nodes._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
 from legfoot_ros.nodes._ready import Readiness
-from legfoot_ros.nodes._run import run_node
+from legfoot_ros.nodes._run import TimersEndFirst, run_node
 from legfoot_ros.nodes._timing import FrameClock
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
@@ -102,7 +102,7 @@ def subject_file(v: str) -> str:
     return "" if v and Path(v).is_file() else f"expected a subject.yaml file, got {v!r}"
 
 
-class DynamicsNode(FrameInputs, TableParameters, Node):
+class DynamicsNode(FrameInputs, TimersEndFirst, TableParameters, Node):
     """Per-frame inverse dynamics of one leg on the graph (see the module docstring). Keyword
     arguments: the parameters of ``node_params.DYNAMICS`` (``subject=path, plates=2``) and those
     of ``rclpy.node.Node`` (``context``, ``namespace``, ...)."""

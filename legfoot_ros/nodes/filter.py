@@ -52,14 +52,14 @@ from legfoot_ros.nodes import messages as mm
 from legfoot_ros.nodes._age import AgeStats, SourceClock
 from legfoot_ros.nodes._framing import EndOfStream, FrameAssembler, FrameInputs, input_faults
 from legfoot_ros.nodes._ready import Readiness
-from legfoot_ros.nodes._run import run_node
+from legfoot_ros.nodes._run import TimersEndFirst, run_node
 from legfoot_ros.nodes._timing import FrameClock
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
 MODES = FILTER_MODES
 
 
-class FilterNode(FrameInputs, TableParameters, Node):
+class FilterNode(FrameInputs, TimersEndFirst, TableParameters, Node):
     """Streaming low-pass filter of the marker and force-plate frames. Keyword arguments: the
     parameters of ``node_params.FILTER`` (``mode="causal"``, ``plates=1``) and those of
     ``rclpy.node.Node`` (``context``, ``namespace``, ...)."""

@@ -115,7 +115,7 @@ from legfoot_ros.nodes import messages as mm
 from legfoot_ros.nodes._age import AgeStats
 from legfoot_ros.nodes._ready import Readiness
 from legfoot_ros.nodes._parent import launcher_gone, take_stop_signals
-from legfoot_ros.nodes._run import settle_after_start_up
+from legfoot_ros.nodes._run import TimersEndFirst, settle_after_start_up
 from legfoot_ros.nodes._timing import FrameClock
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
@@ -456,7 +456,7 @@ def static_file(v: str) -> str:
     return f"expected '' or a static trial file, got {v!r} (no such file)" if v and not Path(v).is_file() else ""
 
 
-class MarkerSourceNode(TableParameters, Node):
+class MarkerSourceNode(TimersEndFirst, TableParameters, Node):
     """Replays ``input`` (see the module docstring) once the parameters are valid. Keyword
     arguments: the parameters of ``node_params.MARKER_SOURCE`` (``input=path, rate=0.0``) and
     those of ``rclpy.node.Node`` (``context``, ``parameter_overrides``, ...)."""

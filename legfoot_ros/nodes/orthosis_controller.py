@@ -25,7 +25,7 @@ from legfoot_ros.core.conventions import moment_from_joint_effort
 from legfoot_ros.wire.node_params import CONTROLLER
 from legfoot_ros.nodes import _qos
 from legfoot_ros.nodes import messages as mm
-from legfoot_ros.nodes._run import run_node
+from legfoot_ros.nodes._run import TimersEndFirst, run_node
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
 
@@ -46,7 +46,7 @@ MOMENT_BOUND_NM = 1000.0
 frame asks for no assistance, as a frame without kinetics does."""
 
 
-class OrthosisControllerNode(TableParameters, Node):
+class OrthosisControllerNode(TimersEndFirst, TableParameters, Node):
     """Example controller (see the module docstring). Keyword arguments: the parameters of
     ``node_params.CONTROLLER`` (``gain=0.5``) and those of ``rclpy.node.Node`` (``context``, ...)."""
 

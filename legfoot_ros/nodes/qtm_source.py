@@ -95,7 +95,7 @@ from legfoot_ros.nodes import _qos
 from legfoot_ros.nodes import messages as mm
 from legfoot_ros.nodes._ready import Readiness
 from legfoot_ros.nodes._parent import launcher_gone, take_stop_signals
-from legfoot_ros.nodes._run import settle_after_start_up
+from legfoot_ros.nodes._run import TimersEndFirst, settle_after_start_up
 from legfoot_ros.nodes._timing import FrameClock
 from legfoot_ros.nodes.marker_source import SUBSCRIBER_GRACE_S, static_file
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
@@ -212,7 +212,7 @@ def _warm_up() -> None:
     mm.SerializedPoint().encode(np.zeros(3), 0)
 
 
-class QtmSourceNode(TableParameters, Node):
+class QtmSourceNode(TimersEndFirst, TableParameters, Node):
     """Publishes QTM's live stream as the replay source publishes a file (module docstring).
     Keyword arguments: the parameters of ``node_params.QTM_SOURCE`` and those of
     ``rclpy.node.Node``."""

@@ -124,7 +124,7 @@ from legfoot_ros.nodes import _qos
 from legfoot_ros.nodes import messages as mm
 from legfoot_ros.nodes._ready import Readiness
 from legfoot_ros.nodes._parent import launcher_gone, take_stop_signals
-from legfoot_ros.nodes._run import settle_after_start_up
+from legfoot_ros.nodes._run import TimersEndFirst, settle_after_start_up
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
 NODE_NAME = wire.NODE_NAMES["recorder"]
@@ -203,7 +203,7 @@ def _legs(v: list[str]) -> str:
     return ""
 
 
-class RecorderNode(TableParameters, Node):
+class RecorderNode(TimersEndFirst, TableParameters, Node):
     """Subscribes to the matching topics and writes the bag (and the rerun recording). Keyword
     arguments: the parameters of ``node_params.RECORDER`` (``out=path``) and those of
     ``rclpy.node.Node``."""
