@@ -7,9 +7,13 @@ requirements.txt.
 """
 import os
 import re
+import shutil
+import subprocess
+import sys
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.build_py import build_py
 
 package_name = 'legfoot_ros'
 here = os.path.dirname(os.path.abspath(__file__))
@@ -29,6 +33,32 @@ def files_in(directory):
     return sorted(p for p in glob(os.path.join(directory, '*')) if os.path.isfile(p))
 
 
+KERNELS = os.path.join(package_name, 'core', 'kernels')
+
+
+class build_py_with_kernels(build_py):
+    """build_py, then the numerical kernels built ahead of time (legfoot_ros.cli.build_kernels,
+    numba's AOT compiler: a minute or two the first time; nothing when the source tree's build is
+    current) and the built module copied into the build. A failed kernel build is a warning: the
+    package then compiles its kernels with numba at run time (and says so)."""
+
+    def run(self):
+        super().run()
+        if os.environ.get('LEGFOOT_SKIP_KERNEL_BUILD') == '1':
+            return
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([here, os.environ.get('PYTHONPATH', '')]).rstrip(os.pathsep))
+        done = subprocess.run([sys.executable, '-m', 'legfoot_ros.cli.build_kernels'], cwd=here, env=env)
+        built = [p for p in glob(os.path.join(here, KERNELS, '_built*')) if os.path.isfile(p)]
+        if done.returncode != 0 or not built:
+            print('warning: the numerical kernels were not built ahead of time (see above); legfoot will compile '
+                  'them with numba at run time', file=sys.stderr)
+            return
+        target = os.path.join(self.build_lib, KERNELS)
+        os.makedirs(target, exist_ok=True)
+        for path in built:
+            shutil.copy2(path, target)
+
+
 setup(
     name=package_name,
     version=read_version(),
@@ -42,6 +72,7 @@ setup(
         ('share/' + package_name + '/bags', files_in('bags')),
         ('share/' + package_name + '/bags/synthetic_walk', files_in(os.path.join('bags', 'synthetic_walk'))),
     ],
+    cmdclass={'build_py': build_py_with_kernels},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='legfoot_ros developers',

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import os
+
+# every call of a kernel built ahead of time has its arguments' types checked in full, here and
+# in the processes the tests start (core.kernels.compiled: a wrong type is an error, not a crash)
+os.environ["LEGFOOT_KERNELS_CHECK"] = "1"
+
+from typing import NamedTuple  # noqa: E402
 
 import numpy as np
 import pytest

@@ -153,14 +153,14 @@ class FakeNode:
 
 
 def test_the_ready_document_says_warming_up_then_up(monkeypatch):
-    """warming_up(): ready false, state warming_up, kernels_compiled as the cache says; start():
+    """warming_up(): ready false, state warming_up, kernels_compiled false under the JIT; start():
     ready true, state up (a source keeps its own state), kernels_compiled gone, the document
     published again by a timer of the heartbeat period from then on, and the objects
     of start-up frozen out of the garbage collector's generations (no full collection of them on
     the first frames)."""
     import gc
 
-    monkeypatch.setattr("legfoot_ros.core.kernels.cache.compiled", lambda: False)
+    monkeypatch.setattr("legfoot_ros.core.kernels.compiled.mode", lambda: "jit")
     node = FakeNode()
     r = _ready.Readiness(node, "dynamics")
     r.warming_up()

@@ -1,8 +1,8 @@
-"""The nodes' warm-ups reach every kernel their frames use: after ``warm_up.leg_stream`` (the
-dynamics node's, per filter stage) and ``warm_up.filter_stream`` (the filter node's), a stream of
-the synthetic walk through the same per-frame calls loads no further kernel specialization, so no
-live frame waits for one (a load takes milliseconds, a compile seconds). Each case runs in a fresh
-interpreter: what it has loaded is only what its warm-up loaded."""
+"""The nodes' warm-ups and streams on the kernels built ahead of time: after ``warm_up.leg_stream``
+(the dynamics node's, per filter stage) and ``warm_up.filter_stream`` (the filter node's), a
+stream of the synthetic walk through the same per-frame calls runs with numba never imported, so
+no live frame waits for a kernel to be loaded or compiled (the JIT fallback's cost: milliseconds a
+load, seconds a compile). Each case runs in a fresh interpreter, as a node does."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LEG = """
 import json, sys
 import numpy as np
-from legfoot_ros.cli import kernel_cache
+from legfoot_ros.core.kernels import compiled
 from legfoot_ros.core import warm_up
 from legfoot_ros.outputs.process_outputs import read_subject
 from legfoot_ros.core.forceplates import resample_plate
@@ -43,7 +43,6 @@ def leg(prefix):
     return out
 own, other = leg("R_"), leg("L_")
 done = warm_up.leg_stream(calibration, stage=stage, lag_frames=10, n_plates=2)
-before = kernel_cache.specializations_by_kernel()
 # the dynamics node's per-frame calls: the processor (plate outlines from the labels) and the quaternions
 proc = LegProcessor(calibration, rate_hz=100.0, stage=stage, lag_frames=10, n_plates=2,
                     plate_outlines=[p.corners_m for p in trial.plates])
@@ -56,13 +55,13 @@ for k in range(len(t)):
             proc.model.frame_quaternions(out.result.q)
 proc.flush()
 print(json.dumps({"warm_up_solved": done.solved, "stream_solved": solved,
-                  "new": kernel_cache.new_kernels_since(before)}))
+                  "mode": compiled.mode(), "jit": sorted(m for m in ("numba", "llvmlite") if m in sys.modules)}))
 """
 
 FILTER = """
-import json
+import json, sys
 import numpy as np
-from legfoot_ros.cli import kernel_cache
+from legfoot_ros.core.kernels import compiled
 from legfoot_ros.core import warm_up
 from legfoot_ros.core.filters import CausalButterworth, FixedLagSmoother
 from legfoot_ros.core.leg import plate_filter_input
@@ -73,7 +72,6 @@ trial = synthetic_trial(cycles=3)
 markers = np.full((len(trial.markers.time_s), 26, 3), np.nan)  # both legs' 13 (M10, M11 not in a walk)
 markers[:, :22] = trial.markers.positions_m
 warm_up.filter_stream(10, 2)
-before = kernel_cache.specializations_by_kernel()
 screen = FrameScreen()
 for mode in ("causal", "fixed_lag"):  # the filter node's frames (nodes/filter.py _filter)
     mf = CausalButterworth(78, 100.0, 6.0) if mode == "causal" else FixedLagSmoother(78, 100.0, 6.0, 10)
@@ -87,7 +85,7 @@ for mode in ("causal", "fixed_lag"):  # the filter node's frames (nodes/filter.p
         ff.step(plate_filter_input(raw, 20.0))
     if mode == "fixed_lag":
         mf.tail(), ff.tail()
-print(json.dumps({"new": kernel_cache.new_kernels_since(before)}))
+print(json.dumps({"mode": compiled.mode(), "jit": sorted(m for m in ("numba", "llvmlite") if m in sys.modules)}))
 """
 
 
@@ -116,8 +114,8 @@ def test_the_warm_ups_reach_every_kernel_of_a_stream(subject):
     """The dynamics warm-up per stage, fixed_lag, causal and none (the node's modes fixed_lag,
     causal, prefiltered) and controller (its controller estimate's): it solves frames (its stage
     settled: the inverse dynamics ran), and the walk after it (both plates stepped on, outlines given, 150-odd frames solved; the controller's
-    older frames pushed unsolved, as the node does) loads nothing new. The filter node's: both
-    filters over the walk's markers and a loading plate, screened, load nothing new after it.
+    older frames pushed unsolved, as the node does) on the built kernels, numba never imported.
+    The filter node's: both filters over the walk's markers and a loading plate, screened, likewise.
     (The five cases run side by side.)"""
     stages = ("fixed_lag", "causal", "none", "controller")
     procs = {stage: _start(LEG, stage, str(subject)) for stage in stages}
@@ -126,7 +124,7 @@ def test_the_warm_ups_reach_every_kernel_of_a_stream(subject):
     for stage in stages:
         solved = 40 if stage == "controller" else 100  # the controller here solves one frame in three
         assert docs[stage]["warm_up_solved"] > 0 and docs[stage]["stream_solved"] > solved, (stage, docs[stage])
-    assert {name: doc["new"] for name, doc in docs.items()} == {name: [] for name in docs}
+    assert {name: (doc["mode"], doc["jit"]) for name, doc in docs.items()} == {name: ("aot", []) for name in docs}
 
 
 @pytest.mark.skipif(not (DATA / "chiba_msfoot").is_dir(), reason="needs ../shared/data")

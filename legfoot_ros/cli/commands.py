@@ -10,7 +10,7 @@ Subcommands:
 * ``legfoot process``: a recorded trial to joint angles, moments, reaction forces, a recording
   and report figures (``cli_process``);
 * ``legfoot recording recover DIR``: finish a recording cut short (``cli_recording``);
-* ``legfoot compile-kernels``: compile the numerical kernels into numba's cache (``kernel_cache``);
+* ``legfoot compile-kernels``: build the numerical kernels ahead of time (``build_kernels``);
 * ``legfoot conventions``: the table of joint names and sign conventions.
 
 Exit status: 0 success, 1 failure while running, 2 bad command line or subject parameters.
@@ -162,16 +162,15 @@ def build_parser() -> argparse.ArgumentParser:
     from legfoot_ros.cli.recording import add_parsers as add_recording
     add_recording(sub)
 
-    p = sub.add_parser("compile-kernels", help="compile the numerical kernels into numba's cache (once after installing)",
-                       description="Compile every numerical kernel the commands and nodes use into numba's disk "
-                                   "cache, so that no later run compiles (about a minute on 2 cores, once; "
-                                   "./dev env runs it). Does nothing when they are compiled already for these "
-                                   "sources, this numba and this CPU (a stamp beside the cache). The cache is "
-                                   "__pycache__ beside the package's sources when that is writable, else "
-                                   "$NUMBA_CACHE_DIR or ~/.cache/numba: run it as the user who runs legfoot.")
-    p.add_argument("--force", action="store_true", help="delete the package's cached kernels and compile them again")
+    p = sub.add_parser("compile-kernels", help="build the numerical kernels ahead of time (once after installing)",
+                       description="Build every numerical kernel the commands and nodes use ahead of time into one "
+                                   "extension module beside the package's sources (numba's AOT compiler; a minute "
+                                   "or two on 2 cores, once: ./dev env, pip install and colcon build run it). "
+                                   "Without it legfoot compiles them with numba at run time and says so. Does "
+                                   "nothing when the built module is current for these sources and this CPU.")
+    p.add_argument("--force", action="store_true", help="build them again")
     p.add_argument("--check", action="store_true",
-                   help="only say whether they are compiled (exit 0) or not (exit 1); compile nothing")
+                   help="only say whether they are built (exit 0) or not (exit 1); build nothing")
     p.add_argument("--quiet", action="store_true", help="print nothing when there is nothing to do")
     p.set_defaults(handler=cmd_compile_kernels)
 
@@ -405,39 +404,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_compile_kernels(args: argparse.Namespace) -> int:
-    """Compile the kernels into numba's cache unless they are (``kernel_cache.compile_kernels``)."""
-    from legfoot_ros.cli import kernel_cache
+    """Build the kernels ahead of time (``cli.build_kernels``, in a process of its own: it compiles
+    with numba's JIT, which this process may not use)."""
+    import subprocess
 
-    prog = f"{PROG} compile-kernels"
-    where = kernel_cache.cache_dir()
-    if where is None:
-        raise kernel_cache.KernelCacheError(kernel_cache.NO_CACHE_DIR)
-    if args.check:
-        done = kernel_cache.compiled()
-        print(f"{prog}: {'compiled' if done else 'not compiled'} (numba's cache in {where})")
-        return 0 if done else 1
-    if not args.force and kernel_cache.compiled():
-        if not args.quiet:
-            print(f"{prog}: compiled already (numba's cache in {where})")
-        return 0
-
-    err = sys.stderr  # the commands the compile step runs print into a buffer meanwhile
-
-    def say(text: str) -> None:
-        print(f"{prog}: {text}", file=err, flush=True)
-
-    if not args.force and kernel_cache.state() == "workload":
-        say(f"checking the cached kernels in {where} (the compile workload changed; seconds) ...")
-    else:
-        say(f"compiling the numerical kernels into numba's cache in {where} (once after installing or upgrading; "
-            f"{kernel_cache.COMPILE_ESTIMATE}) ...")
-    report = kernel_cache.compile_kernels(force=args.force, say=lambda text: say(f"  {text}"), legfoot=main)
-    if report.already:
-        say("compiled meanwhile by another process")
-    else:
-        say(f"done in {report.seconds:.0f} s: {report.specializations} kernel specializations in the cache "
-            f"({report.compilations} compilations this time)")
-    return 0
+    flags = [f for f, on in (("--force", args.force), ("--check", args.check), ("--quiet", args.quiet)) if on]
+    return subprocess.run([sys.executable, "-m", "legfoot_ros.cli.build_kernels", *flags,
+                           "--prog", f"{PROG} compile-kernels"]).returncode
 
 
 def cmd_conventions(args: argparse.Namespace) -> int:
@@ -484,7 +457,7 @@ def main(argv: list[str] | None = None) -> int:
         except RuntimeError as e:
             if "no locator available" not in str(e):  # numba: no writable cache directory for a kernel
                 raise
-            from legfoot_ros.cli.kernel_cache import NO_CACHE_DIR
+            from legfoot_ros.core.kernels.compiled import NO_CACHE_DIR
             print(f"{PROG} {args.command}: error: {NO_CACHE_DIR} (numba: {e})", file=sys.stderr)
             return 1
         except BrokenPipeError:  # e.g. `legfoot anthropometry ... | head`

@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Final
 
 import numpy as np
-from numba import njit
+from legfoot_ros.core.kernels.compiled import kernel
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
@@ -32,7 +32,7 @@ ON_PLATE_SPEED_M_S: Final[float] = 1.0
 """Horizontal speed limit of a sole marker of a foot standing on (or landing on) a plate, m/s."""
 
 
-@njit(cache=True)
+@kernel
 def planted_frame(z: Array, speed: Array, floor: Array, speed_m_s: float, height_m: float) -> bool:
     """The rule for one frame: some sole marker with height ``z`` (m) within ``height_m`` of its
     ``floor`` (m) and horizontal ``speed`` (m/s) at most ``speed_m_s``; NaN never counts."""
@@ -42,7 +42,7 @@ def planted_frame(z: Array, speed: Array, floor: Array, speed_m_s: float, height
     return False
 
 
-@njit(cache=True)
+@kernel
 def _planted_frames(z, speed, floor, speed_m_s, height_m):
     out = np.zeros(z.shape[0], dtype=np.bool_)
     for k in range(z.shape[0]):

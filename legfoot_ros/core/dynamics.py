@@ -255,8 +255,7 @@ def inverse_dynamics_trial(model: LegFootModel, time_s: Array, drivers: DriverSa
                       np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.zeros(n, dtype=np.int64))
     lam = np.empty((n, m.n_equations))
     status, deviation = np.zeros(n, dtype=np.int64), np.zeros(n)
-    # mypy counts a starred argument of unknown length as filling every parameter
-    solved = solve_kernels.frames(  # type: ignore[call-arg]
+    solved = solve_kernels.frames(
         *fields.values(), m.solve_args, body_slots, body_index, force, point, moment, tolerance, MAX_ITERATIONS,
         KNEE_ORTHONORMAL_TOLERANCE, _frame_work(m),
         (out.q, out.qd, out.qdd, lam, out.reaction_forces, out.reaction_forces_local, out.knee_force,

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Callable, Final, Mapping, Sequence
 
 import numpy as np
-from numba import njit
+from legfoot_ros.core.kernels.compiled import kernel
 from numpy.typing import NDArray
 
 from .contact import planted
@@ -133,7 +133,7 @@ def _frame_bounds(time_s: Array) -> Array:
                            [time_s[-1] + (time_s[-1] - time_s[-2]) / 2]))
 
 
-@njit(cache=True)
+@kernel
 def _sample_terms(force, cop, free, i, v):
     """Sample i's terms of the box average into ``v`` (16,): [valid, F (3), T (3), Fz p (3),
     p x F (3), F of a loaded sample (3)], F and T finite (0 where unknown), the loaded terms only
@@ -157,7 +157,7 @@ def _sample_terms(force, cop, free, i, v):
         v[13], v[14], v[15] = fx, fy, fz
 
 
-@njit(cache=True)
+@kernel
 def _window_sums(force, cop, free, lo, hi):
     """Sums over the frame windows of the per-sample terms of ``resample_plate``, (frames, 16):
     [valid, F (3), T (3), Fz p (3), p x F (3), F of the loaded samples (3)] with F, T the finite
@@ -250,7 +250,7 @@ def box_average(sample_time_s: Array, force_n: Array, cop_m: Array, free_moment_
     p[empty] = np.nan
     return mean_f, p, mean_t
 
-@njit(cache=True)
+@kernel
 def box_average_window(sample_time_s: Array, force_n: Array, cop_m: Array, free_moment_nm: Array,
                        start_s: float, end_s: float, out: Array) -> None:
     """One frame's :func:`box_average` (compiled, for a stream): the samples (sorted times, s)
@@ -295,7 +295,7 @@ def box_average_window(sample_time_s: Array, force_n: Array, cop_m: Array, free_
             out[6 + j] = s[4 + j] / n
 
 
-@njit(cache=True)
+@kernel
 def plate_records_to_lab(records: Array | NDArray[np.float32], length_unit_m: float, plate_rotation: Array,
                          plate_centre_m: Array, in_plate_frame: bool, sign: float, lab_to_file: Array,
                          threshold_n: float, force_n: Array, moment_nm: Array, cop_m: Array,
@@ -383,12 +383,12 @@ def combine_wrenches(forces: Array, cops: Array, free_moments: Array) -> tuple[A
 # (0: no polygon, i.e. fewer than three distinct finite points or all of them collinear).
 
 
-@njit(cache=True)
+@kernel
 def _cross3(ox, oy, ax, ay, bx, by):
     return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
 
 
-@njit(cache=True)
+@kernel
 def _hulls(points):
     """Counter-clockwise convex hulls (Andrew's monotone chain, collinear points dropped) of
     the finite points of each frame, ``points`` (frames, m, 2): (vertices (frames, m, 2),
@@ -446,7 +446,7 @@ def _hulls(points):
     return hull, count
 
 
-@njit(cache=True)
+@kernel
 def _area(poly, c):
     """Signed area of the polygon poly[:c] (positive counter-clockwise)."""
     s1 = 0.0
@@ -458,7 +458,7 @@ def _area(poly, c):
     return 0.5 * (s1 - s2)
 
 
-@njit(cache=True)
+@kernel
 def _distances(hull, count, point, frames):
     """Horizontal distance (m) from ``point[k, :2]`` to the convex CCW polygon of frame k,
     for k in ``frames``: 0 inside (or on the edge), NaN without polygon or point."""
@@ -494,7 +494,7 @@ def _distances(hull, count, point, frames):
     return out
 
 
-@njit(cache=True)
+@kernel
 def _overlaps(hull, count, clipper, frames):
     """Fraction of the area of frame k's convex polygon lying inside the convex CCW polygon
     ``clipper`` (Sutherland-Hodgman clipping), for k in ``frames``; 0 without polygon."""
@@ -788,7 +788,7 @@ def assign_plates(
     return PlateAssignment(feet=loads, owner=owner, plates=frame_plates)
 
 
-@njit(cache=True)
+@kernel
 def ownership_step(state: int, dist: Array, on: NDArray[np.bool_], rank: NDArray[np.int64], acquire_m: float,
                    release_m: float, who: NDArray[np.bool_]) -> tuple[int, int]:
     """The plate ownership rule for one contact frame of one plate (see ``PlateOwnership``):
@@ -954,7 +954,7 @@ COP_BESIDE_AXIS_M: Final[float] = 0.08
 """... or more than this far beside the heel-toe axis (half a foot's width plus margin), m."""
 
 
-@njit(cache=True)
+@kernel
 def cop_outside_frame(cop: Array, p: Array) -> bool:
     """The COP (3,) lies outside the foot of protocol markers p (13, 3): along the horizontal
     heel M9 -> toe axis (M2, else M1, else the MTP centre) more than ``COP_BEHIND_HEEL_M``

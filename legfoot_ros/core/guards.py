@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any, Final, NamedTuple, Union
 
 import numpy as np
-from numba import njit
+from legfoot_ros.core.kernels.compiled import kernel
 from numpy.typing import ArrayLike, NDArray
 
 from .calibration import Calibration
@@ -807,7 +807,7 @@ def _trial_reference(p: dict[str, Array], n: int, side: str | None) -> RigidRefe
     return _build_reference(shapes, pairs)
 
 
-@njit(cache=True)
+@kernel
 def _jacobi_rotation(app, aqq, apq):
     """(c, s, t) of the Jacobi rotation that zeroes a_pq of a symmetric matrix."""
     theta = (aqq - app) / (2.0 * apq)
@@ -818,7 +818,7 @@ def _jacobi_rotation(app, aqq, apq):
     return c, t * c, t
 
 
-@njit(cache=True)
+@kernel
 def _sym3_eigen(a00, a01, a02, a11, a12, a22):
     """Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations (scalars, no
     arrays): (w0, w1, w2, v00, v01, v02, v10, v11, v12, v20, v21, v22), the eigenvalues w_j and
@@ -852,7 +852,7 @@ def _sym3_eigen(a00, a01, a02, a11, a12, a22):
     return a00, a11, a22, v00, v01, v02, v10, v11, v12, v20, v21, v22
 
 
-@njit(cache=True)
+@kernel
 def _kabsch_predict(ref, cur, count, skip, out):
     """Least-squares rigid fit (Kabsch: a rotation, no reflection) of the reference points
     ``ref[s]`` onto ``cur[s]`` for the slots s < ``count`` other than ``skip`` (at least 3;
@@ -929,7 +929,7 @@ def _kabsch_predict(ref, cur, count, skip, out):
     return True
 
 
-@njit(cache=True)
+@kernel
 def _frame(p, ref, dep, offsets, work):
     """The rule, for one frame: ``p`` (13, 3) protocol markers (NaN missing); per group slot
     its departure into ``dep`` (G, 4) (m, NaN unknown), per pair its (lateral - medial) ·
@@ -1012,7 +1012,7 @@ def _frame(p, ref, dep, offsets, work):
     return code
 
 
-@njit(cache=True)
+@kernel
 def rigid_frame_departures(p, ref, out):
     """Judge one frame against the reference shape (compiled; cost: docs/guards.md).
 
@@ -1048,7 +1048,7 @@ def rigid_frame_departures(p, ref, out):
     return code
 
 
-@njit(cache=True)
+@kernel
 def _trial_departures(x, ref, dep, offsets, codes):
     """``_frame`` over the frames of ``x`` (n, 13, 3): ``dep`` (n, G, 4), ``offsets`` (n, P),
     ``codes`` (n,)."""

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 from typing import Any, Final, Iterator
 
 import numpy as np
-from numba import njit
+from legfoot_ros.core.kernels.compiled import kernel
 from numpy.typing import NDArray
 
 from .calibration import Calibration
@@ -1126,7 +1126,7 @@ class LegProcessor:
         return foot, best, count, False, False
 
 
-@njit(cache=True)
+@kernel
 def _one_owned(plates, owned, foot):
     """How many plates this foot owns and the one with the largest vertical force (-1: none);
     with exactly one, its wrench into ``foot`` (9,) (an unknown free moment as 0). Several are
@@ -1145,7 +1145,7 @@ def _one_owned(plates, owned, foot):
     return count, best
 
 
-@njit(cache=True)
+@kernel
 def _on_ground(now, before, after, span, floor):
     """This foot at rest on the ground (``contact.planted_frame`` over ``SOLE_CONTACT_MARKERS``
     with the ground speed limit; horizontal speeds between ``before`` and ``after``, ``span`` s
@@ -1162,7 +1162,7 @@ def _on_ground(now, before, after, span, floor):
     return planted_frame(z, sp, floor, GROUND_SPEED_M_S, PLANTED_HEIGHT_M)
 
 
-@njit(cache=True)
+@kernel
 def _feet_frame(own, other, own_b, own_a, oth_b, oth_a, span, floor_outline, hull, count, on):
     """Sole outlines (hull (2, 7, 2), count (2,)) of this and the other foot and whether each is
     planted on a plate (``contact.planted_frame``, on-plate speed, floors as running minima,
@@ -1188,7 +1188,7 @@ def _feet_frame(own, other, own_b, own_a, oth_b, oth_a, span, floor_outline, hul
         on[f] = planted_frame(z, sp, floor_outline[f], ON_PLATE_SPEED_M_S, PLANTED_HEIGHT_M)
 
 
-@njit(cache=True)
+@kernel
 def _plates_frame(own, other, own_b, own_a, oth_b, oth_a, span, plates, outline_xy, outline_n, states, rank,
                   floor_outline, thr, owned):
     """The plate-to-foot rule of one frame over every plate (P, 9): per loaded plate in contact,
@@ -1251,7 +1251,7 @@ def plate_filter_input(plates: Array, threshold_n: float) -> Array:
     return out
 
 
-@njit(cache=True)
+@kernel
 def _plate_input(plates, threshold_n, out):
     """``plate_filter_input`` into ``out`` (P * 9,)."""
     for i in range(plates.shape[0]):

@@ -1,9 +1,10 @@
 """The per-frame work of the nodes run once over synthetic frames before a stream starts (also
-part of the workload that compiles every kernel, ``kernel_cache.COMPILE_STAGES``). ROS-free.
+part of the workload the kernel build records, ``cli.build_kernels.STAGES``). ROS-free.
 
-A compiled kernel is loaded into a process on its first call (a few ms each from numba's cache,
-up to seconds when it has to be compiled), so a node runs every per-frame code path once before
-it says it is ready: the first real frames then wait for nothing. :func:`leg_stream` is the
+Built ahead of time, the kernels are loaded with the package; under the JIT fallback a kernel is
+loaded on its first call (a few ms each from numba's cache, up to seconds when it has to be
+compiled). Either way a node runs every per-frame code path once before it says it is ready (the
+first frames of each Python path are slower too): the first real frames then wait for nothing. :func:`leg_stream` is the
 dynamics node's (the leg processor over enough frames of a standing subject with a heel load
 that every stage settles and solves: filter, plate rules, drivers, inverse dynamics, segment
 quaternions), :func:`filter_stream` the filter node's; the QTM source has its own

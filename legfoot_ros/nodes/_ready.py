@@ -52,11 +52,11 @@ class Readiness:
 
     def warming_up(self, **info: Any) -> None:
         """The node starts loading its compiled kernels: say so (``ready`` false, ``state``
-        :data:`WARMING_UP`, ``kernels_compiled``: whether ``legfoot compile-kernels`` has put them
-        in numba's cache, else they are compiled now) before that work, which holds the process."""
-        from legfoot_ros.core.kernels.cache import compiled
+        :data:`WARMING_UP`, ``kernels_compiled``: whether they were built ahead of time, else numba
+        compiles them now or loads them from its cache) before that work, which holds the process."""
+        from legfoot_ros.core.kernels import compiled
 
-        self.info.update(info, state=WARMING_UP, kernels_compiled=compiled())
+        self.info.update(info, state=WARMING_UP, kernels_compiled=compiled.mode() == "aot")
         self.update()
 
     def start(self, **info: Any) -> None:

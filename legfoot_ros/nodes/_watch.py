@@ -259,8 +259,8 @@ class GraphWatch:
         if progress is None or not due:
             return
         told[role] = waited_s
-        why = ("compiling the numerical kernels (not in numba's cache: 'legfoot compile-kernels' compiles them "
-               "once, about a minute)" if cold else "loading its compiled kernels")
+        why = ("compiling the numerical kernels with numba (not built ahead of time: 'legfoot compile-kernels' "
+               "builds them once, a minute or two)" if cold else "loading its compiled kernels")
         progress(f"the {role.replace('_', ' ')} node is warming up: {why}; {waited_s:.0f} s so far")
 
     def other_nodes(self, names: Collection[str], wait_s: float = OTHERS_WAIT_S) -> list[str]:

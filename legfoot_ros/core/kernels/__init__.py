@@ -26,10 +26,13 @@ next to the NamedTuple, built once), and every kernel starts by naming it again
 (``ConstraintTables(*tables)``, which only tells the compiler the members' names); a kernel
 therefore takes either form.
 
-Cache: every kernel is ``cache=True`` (compiled once, kept on disk in ``__pycache__``). Numba
-checks only the source file of the cached function, not the files of the kernels it calls: after
-editing ``geometry.py`` (called from the other three), delete this package's ``__pycache__``
-(or touch the calling modules) so the callers are recompiled.
+Compiling: every kernel is decorated with ``compiled.kernel``: built ahead of time into one
+extension module (``legfoot compile-kernels``; ``./dev env``, pip and colcon run it), or, as a
+development fallback, numba's ``@njit(cache=True)`` (see ``compiled``). Under the fallback numba
+checks only the source file of a cached function, not the files of the kernels it calls: after
+editing ``geometry.py`` (called from the other three), delete this package's ``__pycache__`` (or
+touch the calling modules) so the callers are recompiled. The built module is rebuilt after any
+kernel source changes.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from legfoot_ros.core.kernels.compiled import kernel
 
 
 class SosTables(NamedTuple):
@@ -70,7 +70,7 @@ class LagRings(NamedTuple):
     """(C,) int64: consecutive finite samples up to the newest frame."""
 
 
-@njit(cache=True)
+@kernel
 def causal_step(x, tables, data, y):
     """One frame of the gap-aware transposed-direct-form-II ``sosfilt`` over channels.
 
@@ -82,7 +82,7 @@ def causal_step(x, tables, data, y):
     return _causal_step(x, t.sos, t.zi_unit, CausalState(*data), y)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _causal_step(x, sos, zi_unit, d, y):
     """``causal_step`` with the ``CausalState`` itself (also the first part of ``fixed_lag_push``)."""
     state, active, in_gap, gap_count, nan_frames = d.state, d.active, d.in_gap, d.gap_count, d.nan_frames
@@ -115,7 +115,7 @@ def _causal_step(x, sos, zi_unit, d, y):
     return True
 
 
-@njit(cache=True)
+@kernel
 def _sos_run(sos, z, state, out):
     """Filter the 1-D ``z`` through ``sos`` from ``state`` (n_sec, 2; updated) into ``out``."""
     n_sec = sos.shape[0]
@@ -129,7 +129,7 @@ def _sos_run(sos, z, state, out):
         out[t] = v
 
 
-@njit(cache=True)
+@kernel
 def fixed_lag_push(x, j, tables, causal, rings):
     """Take one frame into a ``FixedLagSmoother``'s rings at slot ``j``: causal step (``causal``,
     a ``CausalState``), raw sample, forward output and state; ``rings.run`` counts each
@@ -186,7 +186,7 @@ def fixed_lag_push(x, j, tables, causal, rings):
     return True
 
 
-@njit(cache=True)
+@kernel
 def _stencil_at(z, m, i, dt):
     """First and second derivative at index i of z[:m], the stencils of
     ``filters._stencil_derivatives`` (central inside, one-sided at the ends)."""
@@ -209,7 +209,7 @@ def _stencil_at(z, m, i, dt):
     return d1, d2
 
 
-@njit(cache=True)
+@kernel
 def fixed_lag_estimate(n, k, derivatives, tables, rings, value, d1, d2):
     """Estimates of frame ``n`` (<= newest frame ``k``) of every channel from the rings: the
     linear ``weights`` where the whole window is one segment and n = k - lag; else the explicit
@@ -323,7 +323,7 @@ def fixed_lag_estimate(n, k, derivatives, tables, rings, value, d1, d2):
             d2[c] = g2
 
 
-@njit(cache=True)
+@kernel
 def sos_columns(sos, x, state, out):
     """Filter every column of ``x`` (frames, C) through ``sos`` from ``state`` (n_sec, C, 2;
     updated to the state after the last frame) into ``out`` (frames, C): ``sosfilt`` along

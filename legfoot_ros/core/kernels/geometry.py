@@ -4,23 +4,23 @@ they are called per element, so they inline into the loops that call them)."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from legfoot_ros.core.kernels.compiled import kernel
 
 
-@njit(cache=True)
+@kernel
 def cross(x0, x1, x2, y0, y1, y2):
     """x × y, componentwise."""
     return x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
 
 
-@njit(cache=True)
+@kernel
 def triple(a0, a1, a2, b0, b1, b2, c0, c1, c2):
     """a · (b × c)."""
     g0, g1, g2 = cross(b0, b1, b2, c0, c1, c2)
     return a0 * g0 + a1 * g1 + a2 * g2
 
 
-@njit(cache=True)
+@kernel
 def rotate_about(axis, angle, out):
     """out (3, 3) = the rotation by ``angle`` (rad) about the unit ``axis`` (Rodrigues)."""
     k0, k1, k2 = axis[0], axis[1], axis[2]
@@ -37,7 +37,7 @@ def rotate_about(axis, angle, out):
     out[2, 2] = 1.0 - c * (k0 * k0 + k1 * k1)
 
 
-@njit(cache=True)
+@kernel
 def vee_into(m, out):
     """out (3,) = vee of the skew-symmetric part of m (3, 3)."""
     out[0] = 0.5 * (m[2, 1] - m[1, 2])
@@ -45,7 +45,7 @@ def vee_into(m, out):
     out[2] = 0.5 * (m[1, 0] - m[0, 1])
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(error_model="numpy")
 def frame_into(x0, x1, x2, h0, h1, h2, out):
     """``protocol._frame``: columns x = unit(x), y = unit(hint × x), z = x × y, into out (3, 3)."""
     nx = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
@@ -59,7 +59,7 @@ def frame_into(x0, x1, x2, h0, h1, h2, out):
     out[0, 2], out[1, 2], out[2, 2] = z0, z1, z2
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(error_model="numpy")
 def projected_angle(u, w, a):
     """``drivers._angle`` of one frame: atan2(a·(u_p × w_p), u_p · w_p), projections normal to a."""
     na = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
@@ -72,7 +72,7 @@ def projected_angle(u, w, a):
     return np.arctan2(a0 * c0 + a1 * c1 + a2 * c2, u0 * w0 + u1 * w1 + u2 * w2)
 
 
-@njit(cache=True)
+@kernel
 def quaternions_xyzw(r, out):
     """Unit quaternions out (n, 4), x, y, z, w with w >= 0, of rotation matrices r (n, 3, 3), by
     Shepperd's method (the largest of 4w², 4x², 4y², 4z² from a square root, no division by a

@@ -24,7 +24,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from legfoot_ros.core.kernels.compiled import kernel
 
 from .geometry import cross, rotate_about, triple
 
@@ -106,7 +106,7 @@ class TreeTables(NamedTuple):
 
 
 # ----------------------------------------------------------------------------- rows
-@njit(cache=True)
+@kernel
 def expressions(q, expr):
     """The vector expressions (n_expr, 3) at q."""
     n = expr.shape[0]
@@ -124,7 +124,7 @@ def expressions(q, expr):
     return e
 
 
-@njit(cache=True)
+@kernel
 def _add_grad(jac, row, a, b, w, g0, g1, g2):
     jac[row, 3 * a] += w * g0
     jac[row, 3 * a + 1] += w * g1
@@ -135,14 +135,14 @@ def _add_grad(jac, row, a, b, w, g0, g1, g2):
         jac[row, 3 * b + 2] -= w * g2
 
 
-@njit(cache=True)
+@kernel
 def position(q, f0, knee_b, tables, phi, jac):
     """Fill phi (rows) and jac (rows x 63) at q; f0 (15) row weights, knee_b (9) knee targets,
     ``tables`` the ``ConstraintTables`` (or their packed tuple)."""
     _position(q, f0, knee_b, ConstraintTables(*tables), phi, jac)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _position(q, f0, knee_b, t, phi, jac):
     """``position`` with the NamedTuple itself (also the batch loop's body)."""
     ex, dt, dot_coef, tt, tri_coef = t.expr, t.dot_terms, t.dot_coef, t.tri_terms, t.tri_coef
@@ -183,13 +183,13 @@ def _position(q, f0, knee_b, t, phi, jac):
         _add_grad(jac, r, ex[m, 0], ex[m, 1], w, gz0, gz1, gz2)
 
 
-@njit(cache=True)
+@kernel
 def velocity(q, f1, knee_bd, tables, nu):
     """Fill nu = -dPhi/dt (q held fixed); f1 (15) dw/dt, knee_bd (9) the knee targets' rates."""
     _velocity(q, f1, knee_bd, ConstraintTables(*tables), nu)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _velocity(q, f1, knee_bd, t, nu):
     """``velocity`` with the NamedTuple itself (also the batch loop's body)."""
     dt, dot_coef, tt, tri_coef, knee_rows = t.dot_terms, t.dot_coef, t.tri_terms, t.tri_coef, t.knee_rows
@@ -213,13 +213,13 @@ def _velocity(q, f1, knee_bd, t, nu):
             nu[tt[k, 0]] -= w * (e[i, 0] * g0 + e[i, 1] * g1 + e[i, 2] * g2)
 
 
-@njit(cache=True)
+@kernel
 def acceleration(q, qd, f, knee_bdd, tables, gamma):
     """Fill gamma = -(Phi_tt + 2 Phi_qt qd + (Phi_q qd)_q qd); f is (3, 15): w, dw/dt, d²w/dt²."""
     _acceleration(q, qd, f, knee_bdd, ConstraintTables(*tables), gamma)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _acceleration(q, qd, f, knee_bdd, t, gamma):
     """``acceleration`` with the NamedTuple itself (also the batch loop's body)."""
     dt, dot_coef, tt, tri_coef, knee_rows = t.dot_terms, t.dot_coef, t.tri_terms, t.tri_coef, t.knee_rows
@@ -259,7 +259,7 @@ def _acceleration(q, qd, f, knee_bdd, t, gamma):
         gamma[tt[k, 0]] -= c * (f[2, fa] * v + 2.0 * f[1, fa] * vd + f[0, fa] * vdd)
 
 
-@njit(cache=True)
+@kernel
 def frame_factors(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega, alpha, tables, f, knee):
     """Fill f (3, 15) = row weights [1, sin theta, -cos theta] and their time derivatives, and
     knee (3, 9) = knee driver targets (P9, v7, v8) with first and second derivatives, from one
@@ -269,7 +269,7 @@ def frame_factors(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky
                           DriverTables(*tables), f, knee)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _frame_factors(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega, alpha, t, f, knee):
     """``frame_factors`` with the NamedTuple itself (also the batch loop's body)."""
     offsets, sign = t.offsets, t.sign
@@ -317,14 +317,14 @@ def _frame_factors(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, k
     return dev
 
 
-@njit(cache=True)
+@kernel
 def driver_angles(q, tables, out):
     """out (7) = phi = atan2(F_sin, F_cos) of every angle driver at q, rad (factor 1..n: F_cos,
     n+1..2n: F_sin of driver k, n = out.shape[0])."""
     _driver_angles(q, ConstraintTables(*tables), out)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _driver_angles(q, t, out):
     """``driver_angles`` with the NamedTuple itself (also the batch loop's body)."""
     dt, dot_coef, tt, tri_coef = t.dot_terms, t.dot_coef, t.tri_terms, t.tri_coef
@@ -360,7 +360,7 @@ def _driver_angles(q, t, out):
 
 
 # ----------------------------------------------------------------------------- bodies and loads
-@njit(cache=True)
+@kernel
 def frame_rotation(q, slots, xref_inv, out):
     """out (3, 3) = X X_ref^-1 with X = [r_j - r_i, u, v] from slots (i, j, u, v)."""
     i, j, u, v = 3 * slots[0], 3 * slots[1], 3 * slots[2], 3 * slots[3]
@@ -372,7 +372,7 @@ def frame_rotation(q, slots, xref_inv, out):
             out[r, c] = x0 * xref_inv[0, c] + x1 * xref_inv[1, c] + x2 * xref_inv[2, c]
 
 
-@njit(cache=True)
+@kernel
 def reactions(q, lam, tables, forces, local, knee_force, knee_moment):
     """Reaction forces (4, 3) of the proximal on the distal body (mtp, midtarsal,
     talocalcaneal, talocrural) in the lab and the proximal frames, and the knee wrench, from
@@ -380,7 +380,7 @@ def reactions(q, lam, tables, forces, local, knee_force, knee_moment):
     _reactions(q, lam, ReactionTables(*tables), forces, local, knee_force, knee_moment)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _reactions(q, lam, t, forces, local, knee_force, knee_moment):
     """``reactions`` with the NamedTuple itself (also the batch loop's body)."""
     ls, rl, kx, ky = t.link_slots, t.rows_link, t.rows_knee_x, t.rows_knee_y
@@ -407,7 +407,7 @@ def _reactions(q, lam, t, forces, local, knee_force, knee_moment):
             local[j, c] = rot[0, c] * forces[j, 0] + rot[1, c] * forces[j, 1] + rot[2, c] * forces[j, 2]
 
 
-@njit(cache=True)
+@kernel
 def external_force(q, slots, force, point, moment, out):
     """Add to out (63) the generalized force of ``force`` at ``point`` and a free ``moment`` on
     the basic body with slots (r_i, r_j, u, v)."""
@@ -438,7 +438,7 @@ def external_force(q, slots, force, point, moment, out):
         out[v + r] += c[2] * force[r] + qm[r, 2]
 
 
-@njit(cache=True)
+@kernel
 def forward_kinematics(delta, knee_point, kx, ky, tables, out):
     """Closed-form q (63): rotate the reference pose joint by joint from the knee frame down,
     by the tree joints' angles delta (7, rad, driver sense) from the knee pose.
@@ -478,7 +478,7 @@ def forward_kinematics(delta, knee_point, kx, ky, tables, out):
 # (the NamedTuple built once per call, the bodies compiled once for the per-frame entries and these)
 
 
-@njit(cache=True)
+@kernel
 def driver_angles_batch(q, tables, out):
     t = ConstraintTables(*tables)
     for k in range(q.shape[0]):

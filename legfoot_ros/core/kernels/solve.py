@@ -20,7 +20,7 @@ matrices.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from legfoot_ros.core.kernels.compiled import kernel
 
 from .rows import (ConstraintTables, DriverTables, ReactionTables, _acceleration, _driver_angles, _frame_factors,
                    _position, _reactions, _velocity, external_force, forward_kinematics)
@@ -36,7 +36,7 @@ LOAD_NOT_FINITE = 4
 """The load's force, point or moment is not finite."""
 
 
-@njit(cache=True)
+@kernel
 def lu_factor(a, piv):
     """Factor the square ``a`` in place as P a = L U (unit lower L below the diagonal, U on and
     above it) by partial pivoting; ``piv[k]`` is the row swapped with row k at step k (LAPACK's
@@ -75,7 +75,7 @@ def lu_factor(a, piv):
     return 0
 
 
-@njit(cache=True)
+@kernel
 def lu_compact(lu, indptr, indices, values):
     """The nonzeros of ``lu_factor``'s result by rows (CSR: row i in
     ``indptr[i]:indptr[i + 1]``, the diagonal first, then the rest in column order), so that
@@ -96,7 +96,7 @@ def lu_compact(lu, indptr, indices, values):
     indptr[n] = k
 
 
-@njit(cache=True)
+@kernel
 def lu_solve(piv, indptr, indices, values, b, x):
     """x with A x = b from the compact LU of A (``lu_factor``, ``lu_compact``); b and x may be
     the same array."""
@@ -125,7 +125,7 @@ def lu_solve(piv, indptr, indices, values, b, x):
         x[i] = s / values[indptr[i]]
 
 
-@njit(cache=True)
+@kernel
 def lu_solve_transposed(piv, indptr, indices, values, b, x):
     """x with A^T x = b from the compact LU of A: A^T = U^T L^T P, so U^T y = b, L^T z = y,
     x = P^T z (column sweeps over the rows of U and L); b and x may be the same array."""
@@ -154,7 +154,7 @@ def lu_solve_transposed(piv, indptr, indices, values, b, x):
             x[p] = t
 
 
-@njit(cache=True)
+@kernel
 def frame(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega, alpha, guess, tables,
           load_slots, force, point, moment, tolerance, max_iterations, orthonormal_tolerance, work, out):
     """Inverse dynamics of one frame.
@@ -242,7 +242,7 @@ def frame(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega,
     return OK, iterations, residual, deviation
 
 
-@njit(cache=True)
+@kernel
 def frames(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega, alpha, tables, body_slots,
            body_index, force, point, moment, tolerance, max_iterations, orthonormal_tolerance, work, out, status,
            iterations, residual, deviation):

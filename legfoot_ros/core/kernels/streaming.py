@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from legfoot_ros.core.kernels.compiled import kernel
 
 from .geometry import cross, frame_into, projected_angle, vee_into
 
@@ -51,7 +51,7 @@ class MarkerMapTables(NamedTuple):
     """(n_cluster, 3) m: the marker in the cluster's frame."""
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(error_model="numpy")
 def segment_frames_one(p, s, frames, ok, origins):
     """Table 5.2 frames of one frame of the 13 protocol markers p (13, 3), NaN rows missing, side
     sign s: frames (6, 3, 3) in ``protocol.SEGMENT_FRAMES`` order, ok (6,) where the frame's
@@ -105,7 +105,7 @@ def segment_frames_one(p, s, frames, ok, origins):
         origins[5] = mtp
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(error_model="numpy")
 def stream_drivers(p, tables, angles, knee, leg):
     """Joint angles (7, rad), knee point (3, m) and leg frame (3, 3) of one frame of protocol
     markers p (13, 3), with the ``StreamDriverTables``. The 12 model vectors of
@@ -154,7 +154,7 @@ def stream_drivers(p, tables, angles, knee, leg):
     return True
 
 
-@njit(cache=True)
+@kernel
 def window_derivatives(rows, kind, h, vel, acc, omega, alpha):
     """Time derivatives of one frame's drivers from neighbouring frames, rows (m, 19) = angles (7),
     knee point (3), knee frame R (9, row-major), oldest first; the stencils of
@@ -200,7 +200,7 @@ def window_derivatives(rows, kind, h, vel, acc, omega, alpha):
     vee_into((rdd - w @ w @ R) @ R.T, alpha)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(error_model="numpy")
 def loaded_region(cop, p):
     """The body under the COP (MODEL-NOTES item 8) of one frame: 0 '' (unknown), 1 rearfoot,
     2 midfoot, 3 toes, for the COP (3,) and the 13 protocol markers p (13, 3): along the
@@ -227,7 +227,7 @@ def loaded_region(cop, p):
     return 3
 
 
-@njit(cache=True)
+@kernel
 def loaded_regions(cop, p):
     """``loaded_region`` of every frame: cop (n, 3), p (n, 13, 3) -> (n,) codes."""
     out = np.zeros(cop.shape[0], dtype=np.int64)
@@ -236,7 +236,7 @@ def loaded_regions(cop, p):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(error_model="numpy")
 def protocol_frame(frame_m, tables, out):
     """One frame of ``protocol.FrameMarkerMap.positions``: ``out`` (13, 3) = the frame's label
     positions ``frame_m`` (labels, 3) gathered (absent: NaN), weighted label combinations and
