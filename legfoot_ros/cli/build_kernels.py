@@ -11,8 +11,9 @@ stamp ``_built.json`` (the sources' and the CPU's fingerprints, each kernel's ar
 module: each export is a forwarding function that calls the kernel as numba compiled it.
 
 Nothing is done when the stamp is current (unless ``--force``). Needs numba, a C compiler and the
-Python headers (what ``numba.pycc`` needs); takes a minute and a half on 2 cores with numba's cache
-cold, about 25 s with it warm.
+Python headers (what ``numba.pycc`` needs); takes about a minute and a half on 2 cores (the JIT
+pass starts from an empty numba cache, :func:`clear_jit_cache`, and leaves it filled for the JIT
+fallback).
 """
 
 from __future__ import annotations
@@ -229,6 +230,27 @@ def _forwarder(dispatcher: Any, n: int) -> Any:
     return scope["forward"]
 
 
+def clear_jit_cache() -> int:
+    """Delete numba's cache files of the kernel modules (beside the sources, under
+    ``$NUMBA_CACHE_DIR`` and numba's user cache); returns how many. numba checks only a cached
+    function's own source file, so after an edit of a kernel another one calls, the caller's
+    cached code would be stale: the build compiles its JIT pass from nothing."""
+    from legfoot_ros.core.kernels.compiled import kernel_sources
+
+    stems = {p.stem for p in kernel_sources()}
+    roots = [p.parent / "__pycache__" for p in kernel_sources()]
+    for extra in (os.environ.get("NUMBA_CACHE_DIR"), str(Path("~/.cache/numba").expanduser())):
+        if extra and Path(extra).is_dir():
+            roots += [d for d in Path(extra).rglob("*") if d.is_dir() and "legfoot_ros" in str(d)]
+    removed = 0
+    for root in set(roots):
+        for path in root.glob("*.nb[ic]") if root.is_dir() else ():
+            if path.name.split(".", 1)[0] in stems:
+                path.unlink(missing_ok=True)
+                removed += 1
+    return removed
+
+
 def build(*, force: bool = False, say: Callable[[str], None] = print) -> bool:
     """Build the module unless its stamp is current (or ``force``); True when it built. Raises
     :class:`KernelBuildError`."""
@@ -236,7 +258,9 @@ def build(*, force: bool = False, say: Callable[[str], None] = print) -> bool:
         return False
     t0 = time.perf_counter()
     fingerprint = sources_fingerprint()
-    say("building the numerical kernels ahead of time (once after installing or editing a kernel) ...")
+    say("building the numerical kernels ahead of time (once after installing or editing a kernel; "
+        "a minute and a half on 2 cores) ...")
+    clear_jit_cache()
     run_workload(say)
     from numba.core.registry import CPUDispatcher
     from numba.pycc import CC

@@ -1,5 +1,9 @@
 """Small 3-D geometry kernels shared by the other kernel modules (scalars in, scalars out where
-they are called per element, so they inline into the loops that call them)."""
+they are called per element, so they inline into the loops that call them).
+
+The 3 x 3 products and the inverse are written out: numba's ``@`` and ``np.linalg.inv`` call
+BLAS and LAPACK through scipy, whose import (``scipy.linalg``, about 0.18 s) a process would
+otherwise pay on the first kernel that multiplies two matrices."""
 
 from __future__ import annotations
 
@@ -35,6 +39,43 @@ def rotate_about(axis, angle, out):
     out[2, 0] = -s * k1 + c * k0 * k2
     out[2, 1] = s * k0 + c * k1 * k2
     out[2, 2] = 1.0 - c * (k0 * k0 + k1 * k1)
+
+
+@kernel
+def matmul3_into(a, b, out):
+    """out (3, 3) = a @ b (out distinct from a and b)."""
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = a[r, 0] * b[0, c] + a[r, 1] * b[1, c] + a[r, 2] * b[2, c]
+
+
+@kernel
+def matmul3_bt_into(a, b, out):
+    """out (3, 3) = a @ b.T (out distinct from a and b)."""
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = a[r, 0] * b[c, 0] + a[r, 1] * b[c, 1] + a[r, 2] * b[c, 2]
+
+
+@kernel
+def inv3_into(x, out):
+    """out (3, 3) = x^-1 (the adjugate over the determinant; a singular x raises)."""
+    c00 = x[1, 1] * x[2, 2] - x[1, 2] * x[2, 1]
+    c01 = x[1, 2] * x[2, 0] - x[1, 0] * x[2, 2]
+    c02 = x[1, 0] * x[2, 1] - x[1, 1] * x[2, 0]
+    det = x[0, 0] * c00 + x[0, 1] * c01 + x[0, 2] * c02
+    if det == 0.0:
+        raise ZeroDivisionError("singular 3 x 3 matrix")
+    inv = 1.0 / det
+    out[0, 0] = c00 * inv
+    out[1, 0] = c01 * inv
+    out[2, 0] = c02 * inv
+    out[0, 1] = (x[0, 2] * x[2, 1] - x[0, 1] * x[2, 2]) * inv
+    out[1, 1] = (x[0, 0] * x[2, 2] - x[0, 2] * x[2, 0]) * inv
+    out[2, 1] = (x[0, 1] * x[2, 0] - x[0, 0] * x[2, 1]) * inv
+    out[0, 2] = (x[0, 1] * x[1, 2] - x[0, 2] * x[1, 1]) * inv
+    out[1, 2] = (x[0, 2] * x[1, 0] - x[0, 0] * x[1, 2]) * inv
+    out[2, 2] = (x[0, 0] * x[1, 1] - x[0, 1] * x[1, 0]) * inv
 
 
 @kernel

@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 from legfoot_ros.core.kernels.compiled import kernel
 
-from .geometry import cross, rotate_about, triple
+from .geometry import cross, inv3_into, matmul3_into, rotate_about, triple
 
 _NS = 21  # number of slots (9 points + 12 vectors); index 21 is the zero slot
 
@@ -417,7 +417,8 @@ def external_force(q, slots, force, point, moment, out):
         x[r, 0] = q[j + r] - q[i + r]
         x[r, 1] = q[u + r]
         x[r, 2] = q[v + r]
-    xinv = np.linalg.inv(x)
+    xinv = np.empty((3, 3))
+    inv3_into(x, xinv)
     c = np.zeros(3)
     for r in range(3):
         for k in range(3):
@@ -456,14 +457,18 @@ def forward_kinematics(delta, knee_point, kx, ky, tables, out):
         xl[r, 0] = kx[r]
         xl[r, 1] = ky[r]
     xl[0, 2], xl[1, 2], xl[2, 2] = z0, z1, z2
-    rs[0] = xl @ t.knee_xref_inv
-    ts[0] = knee_point - rs[0] @ t.p9_ref
+    matmul3_into(xl, t.knee_xref_inv, rs[0])
+    p9 = t.p9_ref
+    for r in range(3):
+        ts[0, r] = knee_point[r] - (rs[0, r, 0] * p9[0] + rs[0, r, 1] * p9[1] + rs[0, r, 2] * p9[2])
     rot = np.empty((3, 3))
     for k in range(nj):
         rotate_about(t.axis[k], delta[t.dof[k]], rot)
         p = t.point[k]
-        rs[k + 1] = rs[k] @ rot
-        ts[k + 1] = ts[k] + rs[k] @ p - rs[k + 1] @ p
+        matmul3_into(rs[k], rot, rs[k + 1])
+        for r in range(3):
+            ts[k + 1, r] = (ts[k, r] + (rs[k, r, 0] * p[0] + rs[k, r, 1] * p[1] + rs[k, r, 2] * p[2])
+                            - (rs[k + 1, r, 0] * p[0] + rs[k + 1, r, 1] * p[1] + rs[k + 1, r, 2] * p[2]))
     q_ref = t.q_ref
     for s in range(t.slot_frame.shape[0]):
         fr = t.slot_frame[s]

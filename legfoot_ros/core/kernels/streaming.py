@@ -10,7 +10,7 @@ from typing import NamedTuple
 import numpy as np
 from legfoot_ros.core.kernels.compiled import kernel
 
-from .geometry import cross, frame_into, projected_angle, vee_into
+from .geometry import cross, frame_into, matmul3_bt_into, matmul3_into, projected_angle, vee_into
 
 
 class StreamDriverTables(NamedTuple):
@@ -193,11 +193,21 @@ def window_derivatives(rows, kind, h, vel, acc, omega, alpha):
     R = rows[r, 10:19].copy().reshape(3, 3)
     rd = vel[10:19].copy().reshape(3, 3)
     rdd = acc[10:19].copy().reshape(3, 3)
-    vee_into(rd @ R.T, omega)
+    m = np.empty((3, 3))
+    matmul3_bt_into(rd, R, m)
+    vee_into(m, omega)
     w = np.zeros((3, 3))
     w[0, 1], w[0, 2], w[1, 2] = -omega[2], omega[1], -omega[0]
     w[1, 0], w[2, 0], w[2, 1] = omega[2], -omega[1], omega[0]
-    vee_into((rdd - w @ w @ R) @ R.T, alpha)
+    ww = np.empty((3, 3))
+    matmul3_into(w, w, ww)
+    wwr = np.empty((3, 3))
+    matmul3_into(ww, R, wwr)
+    for i in range(3):
+        for j in range(3):
+            wwr[i, j] = rdd[i, j] - wwr[i, j]
+    matmul3_bt_into(wwr, R, m)
+    vee_into(m, alpha)
 
 
 @kernel(error_model="numpy")
