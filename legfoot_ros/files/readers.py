@@ -438,16 +438,21 @@ SPACING_MARKERS_MAX = 400
 """Markers of a frame (at most, the first ones) over which :func:`marker_spacing_m` looks for
 nearest neighbours."""
 
+SPACING_FRAMES = 24
+"""Frames (at most, evenly spread) over which :func:`marker_spacing_m` takes its median: a frame
+costs a markers x markers distance table (321 points of a C3D with model outputs: 4 ms), and a
+marker set's spacing does not change during a trial the way its extent may."""
+
 
 def marker_spacing_m(positions_m: Array) -> float | None:
-    """The median over the frames (every k-th of a long trial, :data:`EXTENT_FRAMES`) of the median
+    """The median over the frames (at most :data:`SPACING_FRAMES`, evenly spread) of the median
     distance (m) from each finite marker to its nearest neighbour, over the frames with 3 or more
     finite markers and a non-zero distance; None without such frames. Markers at one position
     (virtual points stored twice) are counted once."""
     p = np.asarray(positions_m, dtype=float)
     if p.ndim != 3 or p.size == 0:
         return None
-    p = p[::max(1, len(p) // EXTENT_FRAMES), :SPACING_MARKERS_MAX]
+    p = p[np.unique(np.linspace(0, len(p) - 1, min(len(p), SPACING_FRAMES)).round().astype(int)), :SPACING_MARKERS_MAX]
     found = []
     with quiet_nan():
         for frame in p:
