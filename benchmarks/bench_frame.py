@@ -10,8 +10,8 @@ replay, live), first; then the previous frame extrapolated (the solver's default
 callers: two Newton iterations on most frames), and the batch throughput of
 ``inverse_dynamics_trial`` in frames/s, on the built-in synthetic walk (87 kg, 1.87 m, 0.27 m,
 100 Hz, loads on). Targets on the 2-core reference machine: median <= 250 us, p99 <= 1 ms,
-batch >= 10,000 frames/s. Both are measured in the same run after a warm-up that compiles the
-numba kernels.
+batch >= 10,000 frames/s. Both are measured in the same run after a warm-up (on the kernels
+built ahead of time; under numba's JIT fallback the warm-up compiles them).
 """
 
 from __future__ import annotations

@@ -4,10 +4,11 @@ Run:  .venv/bin/python benchmarks/bench_process.py [--json] [--repeats N]
 
 For every shared trial: reading the file, the pipeline (markers, gaps, filters, calibration,
 drivers, plates, events, inverse dynamics) and writing results.csv + summary.json, timed in
-one process after a warm-up (interpreter start and numba compilation excluded), as frames
+one process after a warm-up (interpreter start and the kernels' load excluded), as frames
 per second of the trial's marker frames. The recording and the report figures are timed
 separately. Target: >= 5,000 frames/s for the full pipeline. Then ``legfoot process`` as a whole
-new process (one trial, one leg, with and without report and recording; the imports alone),
+new process (one trial, one leg, with and without report and recording, and on numba's JIT
+fallback; the imports alone; target 1.0 s with everything, issue #24),
 and visits of the three chiba trials and of 12 (4 copies of each, in a temporary directory) on 1
 and on 2 workers (issue #13: one trial <= 1.5 s, N trials close to N / jobs times one).
 """
@@ -59,16 +60,17 @@ def run_once(rel: str, side: str, mmap: str, static: str | None, subject: dict, 
             "recording_s": t4 - t3, **{f"stage_{k}": v for k, v in r.timing_s.items()}}
 
 
-def whole_process(argv: list[str], out: Path, repeats: int) -> float:
+def whole_process(argv: list[str], out: Path, repeats: int, **extra_env: str) -> float:
     """Median wall time (s) of ``legfoot ARGV --out OUT`` as a new process (interpreter start,
-    imports, numba cache loads, report and recording included)."""
+    imports, the kernels' load, report and recording included); ``extra_env`` e.g.
+    ``LEGFOOT_KERNELS="jit"`` for numba's JIT fallback."""
     import shutil
     import statistics
     import subprocess
 
     # as on a user's machine after the first run: bytecode cached (a session may set
     # PYTHONDONTWRITEBYTECODE, which makes every start compile the package's sources again)
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env = {**{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}, **extra_env}
     times = []
     for k in range(repeats + 1):  # the first run writes the bytecode and is not timed
         shutil.rmtree(out, ignore_errors=True)
@@ -154,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
                 shutil.copyfile(trial, visit / f"{trial.stem}_{k + 1}.c3d")
         one = [str(DATA / TRIALS[0][0]), "--markers", "chiba_msfoot", "--side", "right"]
         whole = {"one_leg_s": whole_process(["process", *one], out / "w1", args.repeats),
+                 "one_leg_jit_s": whole_process(["process", *one], out / "w1j", args.repeats, LEGFOOT_KERNELS="jit"),
                  "one_leg_no_rrd_s": whole_process(["process", *one, "--no-rrd"], out / "w1b", args.repeats),
                  "one_leg_no_report_no_recording_s": whole_process(["process", *one, "--no-report", "--no-recording"],
                                                                    out / "w2", args.repeats),
@@ -195,7 +198,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  report.html of the svg / png pages:        {report['svg_document']:.1f} / {report['png_document']:.1f} ms")
         print(f"  strides.csv and cycles.csv:                {report['strides_and_cycles_csv']:.1f} ms")
         print(f"  whole process, {TRIALS[0][0]} right leg (median of {args.repeats}):")
-        print(f"    report, recording and rerun file {whole['one_leg_s']:6.2f} s   (target 1.5 s, issue #13)")
+        from legfoot_ros.core.kernels import compiled
+
+        print(f"    report, recording and rerun file {whole['one_leg_s']:6.2f} s   (target 1.0 s, issue #24; kernels: "
+              f"{'built ahead of time' if compiled.mode() == 'aot' else 'JIT: ' + compiled.jit_reason()})")
+        print(f"    the same on numba's JIT fallback {whole['one_leg_jit_s']:6.2f} s   (LEGFOOT_KERNELS=jit, numba's cache warm)")
         print(f"    --no-rrd (report and recording)  {whole['one_leg_no_rrd_s']:6.2f} s")
         print(f"    --no-report --no-recording       {whole['one_leg_no_report_no_recording_s']:6.2f} s")
         print(f"    results only (also --no-rrd)     {whole['one_leg_results_only_s']:6.2f} s")

@@ -42,7 +42,9 @@ def node_and_frames(tmp_path_factory):
         frames += assembler.add_markers(*mm.cloud_from_raw(msgs[wire.MARKERS_TOPIC]))
         frames += assembler.add_plates(*mm.plates_from_raw(msgs[wire.FORCEPLATES_TOPIC], 2))
     with Nodes() as nodes:
-        node = nodes.add(DynamicsNode, subject=subject, plates=2)
+        # a bound far above what 60 frames take on a loaded machine (the first test's estimate is as
+        # old as that work; 50 ms, the default, was passed once on CI), far below the second's 10 s
+        node = nodes.add(DynamicsNode, subject=subject, plates=2, controller_max_age_ms=1000.0)
         node._on_labels(dict(playlist.latched_messages())[wire.MARKER_LABELS_TOPIC])
         sent: list[bytes] = []
         node.pub_fast.publish = sent.append  # what the controller topic gets
