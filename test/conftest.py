@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import os
 
-# every call of a kernel built ahead of time has its arguments' types checked in full, here and
-# in the processes the tests start (core.kernels.compiled: a wrong type is an error, not a crash)
+# the kernels built ahead of time check their arguments' writeability too, here and in the
+# processes the tests start (core.kernels.compiled: a read-only array given to a kernel is an error)
 os.environ["LEGFOOT_KERNELS_CHECK"] = "1"
 
 from typing import NamedTuple  # noqa: E402

@@ -2,7 +2,7 @@
 hold kernels, that a command runs on the built module without numba, that the built module gives
 the JIT's results bit for bit, that a wrong argument type is an error and not a misread, and that
 a stale or missing build falls back to the JIT and says so. The suite itself runs on the built
-module (``./dev test`` builds it), with every call's arguments checked (``LEGFOOT_KERNELS_CHECK``)."""
+module (``./dev test`` builds it), the arrays' writeability checked too (``LEGFOOT_KERNELS_CHECK``)."""
 
 from __future__ import annotations
 
@@ -119,7 +119,7 @@ def test_a_wrong_argument_type_is_an_error_naming_the_kernel_and_argument():
     readonly = np.zeros((2, 4))
     readonly.flags.writeable = False
     with pytest.raises(compiled.KernelArgumentError, match="writeable"):
-        geometry.quaternions_xyzw(rot, readonly)  # the suite's strict mode checks writeability
+        geometry.quaternions_xyzw(rot, readonly)  # the suite's mode (LEGFOOT_KERNELS_CHECK) checks writeability
 
 
 @pytest.fixture

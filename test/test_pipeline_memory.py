@@ -17,14 +17,13 @@ difference over the frames between. The bounds are the columns a frame needs kep
 
 from __future__ import annotations
 
-import tracemalloc
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
-
-from legfoot_ros.core.pipeline import process_trial
-from legfoot_ros.files.marker_maps import load_marker_map
-from legfoot_ros.files.synth import synthetic_static, synthetic_trial
-from legfoot_ros.outputs.process_outputs import ResultColumns, write_results_table
 
 RATE_HZ = 300.0
 PROCESS_BYTES_PER_FRAME = 9_000
@@ -33,35 +32,55 @@ ROWS_PER_BLOCK = 256
 """The writer's block in this test, smaller than its own (4,096) so that both trials span blocks."""
 
 
-def _peaks(cycles: int, folder) -> tuple[int, int, int]:
-    """(frames, peak bytes above the start while one leg is processed, the same while its
-    results.csv is written)."""
-    trial, static = synthetic_trial(cycles=cycles, rate_hz=RATE_HZ), synthetic_static(rate_hz=RATE_HZ)
-    mmap = load_marker_map("legfoot_synthetic")
-    tracemalloc.start()
-    try:
-        base = tracemalloc.get_traced_memory()[0]
-        tracemalloc.reset_peak()
-        result = process_trial(trial, mmap, "right", mass_kg=87.0, height_m=1.87, static=static)
-        processing = tracemalloc.get_traced_memory()[1] - base
-        columns = ResultColumns.of(result)
-        held = tracemalloc.get_traced_memory()[0]
-        tracemalloc.reset_peak()
-        write_results_table(folder / f"results_{cycles}.csv", columns)
-        writing = tracemalloc.get_traced_memory()[1] - held
-    finally:
-        tracemalloc.stop()
-    return len(result.time_s), processing, writing
+_PEAKS = """
+import json, sys, tracemalloc
+from pathlib import Path
+import legfoot_ros.outputs.process_outputs as outputs
+from legfoot_ros.core.pipeline import process_trial
+from legfoot_ros.files.marker_maps import load_marker_map
+from legfoot_ros.files.synth import synthetic_static, synthetic_trial
+
+cycles, rate, rows, folder = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3]), Path(sys.argv[4])
+outputs._ROWS_PER_BLOCK = rows
+trial, static = synthetic_trial(cycles=cycles, rate_hz=rate), synthetic_static(rate_hz=rate)
+mmap = load_marker_map("legfoot_synthetic")
+tracemalloc.start()
+base = tracemalloc.get_traced_memory()[0]
+tracemalloc.reset_peak()
+result = process_trial(trial, mmap, "right", mass_kg=87.0, height_m=1.87, static=static)
+processing = tracemalloc.get_traced_memory()[1] - base
+columns = outputs.ResultColumns.of(result)
+held = tracemalloc.get_traced_memory()[0]
+tracemalloc.reset_peak()
+outputs.write_results_table(folder / f"results_{cycles}.csv", columns)
+writing = tracemalloc.get_traced_memory()[1] - held
+tracemalloc.stop()
+print(json.dumps([len(result.time_s), processing, writing]))
+"""
+
+
+def _start(cycles: int, folder: Path) -> subprocess.Popen[str]:
+    """The measurement of ``cycles`` in a process of its own (its result: frames, the peak bytes
+    above the start while one leg is processed, the same while its results.csv is written): the
+    package as a user runs it (the suite's check of the kernels' arguments' writeability,
+    ``LEGFOOT_KERNELS_CHECK``, off), the two side by side."""
+    env = {k: v for k, v in os.environ.items() if k != "LEGFOOT_KERNELS_CHECK"}
+    return subprocess.Popen([sys.executable, "-c", _PEAKS, str(cycles), str(RATE_HZ), str(ROWS_PER_BLOCK), str(folder)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def _result(proc: subprocess.Popen[str]) -> tuple[int, int, int]:
+    out, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err[-3000:]
+    n, processing, writing = json.loads(out.strip().splitlines()[-1])
+    return n, processing, writing
 
 
 @pytest.fixture(scope="module")
 def peaks(tmp_path_factory):
-    import legfoot_ros.outputs.process_outputs as outputs
-
     folder = tmp_path_factory.mktemp("memory")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(outputs, "_ROWS_PER_BLOCK", ROWS_PER_BLOCK)
-        return _peaks(3, folder), _peaks(8, folder)
+    procs = [_start(3, folder), _start(8, folder)]  # side by side
+    return tuple(_result(p) for p in procs)
 
 
 def test_processing_a_leg_grows_by_the_columns_a_frame_keeps(peaks):

@@ -21,7 +21,7 @@ generated check of the arguments' types, what numba's dispatcher checks (an arra
 is the object last checked at its place is not checked again: the preallocated workspace and
 tables passed at every frame cost an identity test); a mismatch raises
 :class:`KernelArgumentError` naming the kernel and the argument. ``LEGFOOT_KERNELS_CHECK=1`` (the
-test suite sets it) checks every argument in full at every call, writeability included.
+test suite sets it) checks each array's writeability too.
 :func:`mode` says which compiler is in use.
 """
 
@@ -248,7 +248,7 @@ def _guarded(key: str, entries: list[Callable[..., Any]], signatures: list[list[
     contiguity of each array (of each member of a tuple), the type of each scalar; an array or
     tuple that is the object last checked at its place is not checked again (a caller's
     preallocated workspace and a model's tables, passed at every frame, are checked once).
-    ``strict``: every argument in full at every call, with each array's writeability."""
+    ``strict``: each array's writeability too (where the kernel may write)."""
     import numpy as np
 
     scope: dict[str, Any] = {"ndarray": np.ndarray, "np": np, "refuse": lambda *a: _refuse(key, signatures, a)}
@@ -291,7 +291,7 @@ def _guarded(key: str, entries: list[Callable[..., Any]], signatures: list[list[
         conds = []
         for i, arg in enumerate(spec):
             cond = expr(f"a{i}", arg)
-            if arg[0] in ("array", "tuple") and not strict:
+            if arg[0] in ("array", "tuple"):
                 k = len(last)
                 last.append(None)
                 cond = f"(a{i} is last[{k}] or ({cond} and not last.__setitem__({k}, a{i})))"
