@@ -352,7 +352,7 @@ def test_the_recorder_writes_the_plate_cloud_as_received_and_sends_the_per_messa
 
 def test_the_rerun_period_is_checked_and_0_sends_with_every_message(tmp_path, monkeypatch):
     """``rerun_period_ms`` outside 0 or 1..10000 ms ends the recorder at start-up with the
-    reason; 0 sends each message's rows as it is handled (nothing kept)."""
+    reason; 0 sends each message's rows as it is handled (nothing kept, once the stream is open)."""
     from rclpy.exceptions import InvalidParameterValueException
 
     from legfoot_ros import wire
@@ -366,6 +366,7 @@ def test_the_rerun_period_is_checked_and_0_sends_with_every_message(tmp_path, mo
     node, context = _recorder(tmp_path, monkeypatch, out=str(tmp_path / "rec"), rrd=str(tmp_path / "y.rrd"),
                               rerun_period_ms=0.0)
     try:
+        node.rerun._opening.join(30)  # the stream opens in a thread (rows before it are kept, then sent)
         handlers = {topic: handler for topic, _, handler in node._polled}
         plates = np.tile([0.0, 0.0, 700.0, 0.1, 0.2, 0.0, 0.0, 0.0, 1.0], (2, 1))
         node._on_message(wire.FORCEPLATES_TOPIC, handlers[wire.FORCEPLATES_TOPIC],
@@ -419,3 +420,49 @@ def test_the_recorder_writes_reactions_clouds_as_received_even_before_the_labels
             got.setdefault(conn.topic, []).append(bytes(raw))
     assert types[wire.REACTIONS_TOPIC] == types[left] == wire.POINT_CLOUD2
     assert got[wire.REACTIONS_TOPIC] == sent[wire.REACTIONS_TOPIC] and got[left] == sent[left]
+
+
+def test_a_log_opened_in_the_background_keeps_the_rows_until_it_is_open(tmp_path, monkeypatch):
+    """``open_now=False`` then ``open_in_background`` (the recorder node: up without waiting 0.45 s
+    for rerun's import): while the stream opens, ``send`` sends nothing and keeps every row; once
+    open it sends them, and ``close`` waits for the opening, so the file has every row once. A
+    stream that cannot be opened is an error of ``send`` and of ``close``, naming why."""
+    import threading
+
+    from legfoot_ros.outputs import rerun_log
+
+    gate = threading.Event()
+    real_open = rerun_log.RerunLog._open
+
+    def slow_open(self):
+        gate.wait(10)
+        real_open(self)
+
+    monkeypatch.setattr(rerun_log.RerunLog, "_open", slow_open)
+    log = RerunLog(tmp_path / "x.rrd", open_now=False)
+    log.open_in_background()
+    log.markers(T0, LABELS, np.zeros((len(LABELS), 3)))
+    assert log.send() == 0 and log.pending == 1          # not open yet: kept
+    gate.set()
+    log._opening.join(10)
+    log.plate(T0 + 5, 1, [0.0, 0.0, 700.0], [0.1, 0.2, 0.0])
+    assert log.send() == 3 and log.pending == 0
+    log.joint_state(T0 + 7, DOFS, np.zeros(3), np.ones(3))
+    log.close()
+    rows, _, _ = rrd_content(tmp_path / "x.rrd")
+    assert [t for t, _ in rows["/lab/markers"]["Points3D:positions"]] == [T0]
+    assert [v for _, v in rows["/plates/fz_n/forceplate1"]["Scalars:scalars"]] == [[700.0]]
+    assert len(rows["/joints/angle_deg/mtp_flexion"]["Scalars:scalars"]) == 1
+
+    def failing_open(self):
+        raise OSError("no space left on device")
+
+    monkeypatch.setattr(rerun_log.RerunLog, "_open", failing_open)
+    bad = RerunLog(tmp_path / "y.rrd", open_now=False)
+    bad.open_in_background()
+    bad.markers(T0, LABELS, np.zeros((len(LABELS), 3)))
+    bad._opening.join(10)
+    with pytest.raises(rerun_log.RerunLogError, match="could not be opened: OSError: no space left on device"):
+        bad.send()
+    with pytest.raises(rerun_log.RerunLogError, match="could not be opened"):
+        bad.close()

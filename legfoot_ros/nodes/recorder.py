@@ -7,6 +7,9 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   ``<out>/recorder_summary.json``. An existing ``<out>/recording`` is refused unless
   ``overwrite`` is true.
 * ``rrd``: path of a rerun ``.rrd`` file to write ('' none; :mod:`legfoot_ros.outputs.rerun_log`).
+  Its stream opens in a thread (rerun's import takes 0.45 s): the node is up without it, the rows
+  of the messages before it opens are kept and sent then; a stream that cannot open is an error
+  of the summary (``errors``, ``skipped["rerun"]``).
 * ``topics``: topic names or ``fnmatch`` patterns (default ``["/legfoot/*", "/diagnostics"]``);
   ``exclude``: names or patterns left out (default ``["/legfoot/joint_states/best_effort",
   "/legfoot/*/ready"]``: the controller-facing copy of ``/legfoot/joint_states``, the same
@@ -233,8 +236,11 @@ class RecorderNode(TimersEndFirst, TableParameters, Node):
         self.rerun = None
         if rrd or bool(g("spawn_viewer").value):
             from legfoot_ros.outputs.rerun_log import RerunLog
+            # rerun (0.45 s to import) opens in a thread: the node is up without waiting for it,
+            # the rows of the first messages are kept and sent once it is open
             self.rerun = RerunLog(rrd or None, spawn_viewer=bool(g("spawn_viewer").value),
-                                  port=int(g("viewer_port").value))
+                                  port=int(g("viewer_port").value), open_now=False)
+            self.rerun.open_in_background()
         self.rrd = rrd
         self.received: dict[str, int] = {}
         self.skipped: dict[str, int] = {}

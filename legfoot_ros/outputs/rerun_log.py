@@ -53,13 +53,32 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
+
+import threading
+from importlib import import_module
 
 import numpy as np
 
-import rerun as rr
-import rerun.blueprint as rrb
-
 from legfoot_ros.core.conventions import DOF_NAMES
+
+
+class _Lazy:
+    """A module imported on its first attribute (rerun's import costs about 0.45 s: the recorder
+    node opens its stream after it is up, ``RerunLog(open_now=False)``)."""
+
+    def __init__(self, name: str) -> None:
+        self._name = name
+        self._module: object | None = None
+
+    def __getattr__(self, attr: str) -> object:
+        if self._module is None:
+            self._module = import_module(self._name)
+        return getattr(self._module, attr)
+
+
+rr: Any = _Lazy("rerun")
+rrb: Any = _Lazy("rerun.blueprint")
 
 __all__ = ["RerunLog", "RerunLogError", "GRF_ARROW_M_PER_N", "REACTION_ARROW_M_PER_N", "TIMELINE", "GAIT_TIMELINE",
            "LOG_TIME_TIMELINE", "MARKER_RADIUS_M", "blueprint", "series_color"]
@@ -163,26 +182,17 @@ class RerunLog:
 
     def __init__(self, path: str | os.PathLike | None = None, *, spawn_viewer: bool = False, port: int = 9876,
                  application_id: str = "legfoot_ros", recording_id: str | None = None,
-                 powers: bool = False, recording_name: str | None = None) -> None:
+                 powers: bool = False, recording_name: str | None = None, open_now: bool = True) -> None:
         if path is None and not spawn_viewer:
             raise ValueError("RerunLog: give a .rrd path, spawn_viewer=True, or both")
         self.path = None if path is None else Path(path)
-        self.viewer: subprocess.Popen | None = None
-        self._rec = rr.RecordingStream(application_id, recording_id=recording_id)
-        bp = blueprint(powers=powers)
-        sinks = []
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(rr.FileSink(str(self.path)))
-        if spawn_viewer:
-            self.viewer = subprocess.Popen([_rerun_executable(), "--bind", "127.0.0.1", "--port", str(int(port)),
-                                            "--expect-data-soon"], stdin=subprocess.DEVNULL,
-                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{int(port)}/proxy"))
-        self._rec.set_sinks(*sinks, default_blueprint=bp)
-        if recording_name:
-            self._rec.send_recording_name(recording_name)
-        self._rec.log("/lab", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.viewer: subprocess.Popen | None = None
+        self._stream_args = (application_id, recording_id, powers, recording_name, spawn_viewer, int(port))
+        self._rec: Any = None
+        self._opening: threading.Thread | None = None
+        self._open_error: BaseException | None = None
         self._series: set[str] = set()
         self._loaded: dict[int, bool] = {}
         self._kept = _Kept()
@@ -190,6 +200,47 @@ class RerunLog:
         self.pending = 0
         """Rows kept and not yet sent (:meth:`send`)."""
         self.closed = False
+        if open_now:
+            self._open()
+
+    def open_in_background(self) -> None:
+        """Import rerun and open the stream in a thread of its own (``open_now=False``): rows are
+        kept meanwhile and :meth:`send` sends nothing until it is open; :meth:`close` waits for it,
+        and a failure to open is raised by :meth:`send` and :meth:`close`."""
+        def opening() -> None:
+            try:
+                self._open()
+            except BaseException as exc:  # noqa: BLE001 - raised again by send() and close()
+                self._open_error = exc
+        self._opening = threading.Thread(target=opening, name="legfoot-rerun-open", daemon=True)
+        self._opening.start()
+
+    def _open(self) -> None:
+        application_id, recording_id, powers, recording_name, spawn_viewer, port = self._stream_args
+        rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        bp = blueprint(powers=powers)
+        sinks = []
+        if self.path is not None:
+            sinks.append(rr.FileSink(str(self.path)))
+        if spawn_viewer:
+            self.viewer = subprocess.Popen([_rerun_executable(), "--bind", "127.0.0.1", "--port", str(port),
+                                            "--expect-data-soon"], stdin=subprocess.DEVNULL,
+                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
+        rec.set_sinks(*sinks, default_blueprint=bp)
+        if recording_name:
+            rec.send_recording_name(recording_name)
+        rec.log("/lab", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._rec = rec  # last: send() sends once the stream is whole
+
+    def _is_open(self, wait: bool = False) -> bool:
+        """The stream is open (``wait``: wait for the thread opening it); a failure to open raises."""
+        if self._opening is not None and wait:
+            self._opening.join()
+        if self._open_error is not None:
+            raise RerunLogError(f"the rerun recording could not be opened: {type(self._open_error).__name__}: "
+                                f"{self._open_error}") from self._open_error
+        return self._rec is not None
 
     # -- helpers
     def _style(self, path: str, name: str) -> None:
@@ -259,7 +310,7 @@ class RerunLog:
         """Send the rows kept since the last call, one ``rr.send_columns`` per entity (and
         component set); returns how many rows were sent."""
         sent = self.pending
-        if not sent:
+        if not sent or not self._is_open():
             return 0
         kept, self._kept = self._kept, _Kept()
         self.pending = 0
@@ -413,6 +464,7 @@ class RerunLog:
         footer). Idempotent. A spawned viewer keeps running."""
         if self.closed:
             return
+        self._is_open(wait=True)
         self.send()
         self.closed = True
         self._rec.flush()
