@@ -78,7 +78,7 @@ TARGET_S = 1.0
 TAG = "bench_start_up:"
 PUB_TAG = "bench_start_up published:"
 CONTROLLER_LAST_TOPIC = "/orthosis/ankle_torque_command/stamped"
-FLOOR_TOPIC = "/legfoot_bench/floor/ready"
+FLOOR_TOPIC = "/bench_start_up/floor/ready"  # the floor node's own, not a topic of the wire contract
 LATE_S = 1.0
 """A document heard more than this after it was published waited for discovery (*late*)."""
 ANNOUNCEMENT_PERIOD_S = 3.0
