@@ -63,6 +63,10 @@ NO_CACHE_DIR = ("no writable cache directory for the kernels numba compiles (the
 """The error when the JIT fallback has nowhere to keep what it compiles (numba then refuses)."""
 
 
+_MEANWHILE = "LEGFOOT_KERNELS=jit runs on numba's JIT meanwhile (please report it)"
+"""The recovery a user has when a built kernel refuses a call: the JIT compiles for any types."""
+
+
 class KernelNotBuiltError(LegfootError):
     """A kernel was called from Python that the build never saw called from Python."""
 
@@ -201,7 +205,7 @@ def kernel(fn: F | None = None, **options: Any) -> Any:
 def _not_built(key: str) -> Callable[..., Any]:
     def missing(*args: Any) -> Any:
         raise KernelNotBuiltError(f"kernel {key} was not built for calls from Python (the build's workload never "
-                                  "called it from Python): add such a call to legfoot_ros.cli.build_kernels")
+                                  f"called it from Python: add such a call to legfoot_ros.cli.build_kernels); {_MEANWHILE}")
     missing.__name__ = key.rsplit(".", 1)[-1]
     return missing
 
@@ -310,4 +314,5 @@ def _refuse(key: str, signatures: list[list[Any]], args: tuple[Any, ...]) -> Non
             continue
         whys.append(next((f"argument {i}: {w}" for i, (a, s) in enumerate(zip(args, spec, strict=True))
                           if (w := _matches(a, s, strict=True))), "the types match (writeability)"))
-    raise KernelArgumentError(f"kernel {key} (built ahead of time for fixed types): " + "; or ".join(whys))
+    raise KernelArgumentError(f"kernel {key} (built ahead of time for fixed types): " + "; or ".join(whys)
+                              + f"; {_MEANWHILE}")
