@@ -76,7 +76,8 @@ def test_a_stopped_dynamics_node_is_killed_and_restarted(tmp_path, monkeypatch, 
     doc = json.loads((out / "summary.json").read_text())
     (dead,) = doc["unresponsive"]
     assert dead["node"] == "dynamics" and dead["pid"] == pid
-    assert HEARTBEAT_TIMEOUT_S < dead["silent_s"] < HEARTBEAT_TIMEOUT_S + 3.0
+    # over the limit when it was killed; the summary rounds to ms (5.0004 s is written 5.0, seen on CI)
+    assert HEARTBEAT_TIMEOUT_S <= dead["silent_s"] < HEARTBEAT_TIMEOUT_S + 3.0
     assert [r["node"] for r in doc["restarts"]] == ["dynamics"] and doc["restarts"][0]["exit_status"] == -9
     line = [ln for ln in err.splitlines() if "stopped responding" in ln]
     assert len(line) == 1 and "dynamics node" in line[0] and f"pid {pid}" in line[0], err

@@ -111,11 +111,12 @@ def test_a_whole_graph_without_a_domain_takes_the_next_free_one(tmp_path):
         assert second.environ({"A": "1"}) == {"A": "1", "ROS_DOMAIN_ID": str(second.domain)}
         with pytest.raises(RunClaimedError):
             claim_run({"ROS_DOMAIN_ID": str(first.domain)}, False, NS, NODE_ROLES, None, "x", directory=tmp_path)
-        with claim_run({}, True, NS, ("source",), None, "x", directory=tmp_path) as split:
-            assert split.domain == 0
     finally:
         first.release()
         second.release()
+    # after them: one of the two holds domain 0 when this pid % 200 is 199 or 0 (seen on CI)
+    with claim_run({}, True, NS, ("source",), None, "x", directory=tmp_path) as split:
+        assert split.domain == 0
 
 
 def test_replay_on_a_claimed_domain_is_refused_at_once(tmp_path, monkeypatch, legfoot):
