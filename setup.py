@@ -14,6 +14,7 @@ from glob import glob
 
 from setuptools import find_packages, setup
 from setuptools.command.build_py import build_py
+from setuptools.command.develop import develop
 
 package_name = 'legfoot_ros'
 here = os.path.dirname(os.path.abspath(__file__))
@@ -36,6 +37,21 @@ def files_in(directory):
 KERNELS = os.path.join(package_name, 'core', 'kernels')
 
 
+def build_kernels():
+    """The kernels built in the source tree (nothing when its build is current); the built files,
+    or [] with a warning when they could not be built (legfoot then compiles them with numba)."""
+    if os.environ.get('LEGFOOT_SKIP_KERNEL_BUILD') == '1':
+        return []
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([here, os.environ.get('PYTHONPATH', '')]).rstrip(os.pathsep))
+    done = subprocess.run([sys.executable, '-m', 'legfoot_ros.cli.build_kernels'], cwd=here, env=env)
+    built = [p for p in glob(os.path.join(here, KERNELS, '_built*')) if os.path.isfile(p)]
+    if done.returncode != 0 or not built:
+        print('warning: the numerical kernels were not built ahead of time (see above); legfoot will compile '
+              'them with numba at run time', file=sys.stderr)
+        return []
+    return built
+
+
 class build_py_with_kernels(build_py):
     """build_py, then the numerical kernels built ahead of time (legfoot_ros.cli.build_kernels,
     numba's AOT compiler: a minute or two the first time; nothing when the source tree's build is
@@ -44,19 +60,21 @@ class build_py_with_kernels(build_py):
 
     def run(self):
         super().run()
-        if os.environ.get('LEGFOOT_SKIP_KERNEL_BUILD') == '1':
-            return
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([here, os.environ.get('PYTHONPATH', '')]).rstrip(os.pathsep))
-        done = subprocess.run([sys.executable, '-m', 'legfoot_ros.cli.build_kernels'], cwd=here, env=env)
-        built = [p for p in glob(os.path.join(here, KERNELS, '_built*')) if os.path.isfile(p)]
-        if done.returncode != 0 or not built:
-            print('warning: the numerical kernels were not built ahead of time (see above); legfoot will compile '
-                  'them with numba at run time', file=sys.stderr)
-            return
+        built = build_kernels()
         target = os.path.join(self.build_lib, KERNELS)
-        os.makedirs(target, exist_ok=True)
+        if built:
+            os.makedirs(target, exist_ok=True)
         for path in built:
             shutil.copy2(path, target)
+
+
+class develop_with_kernels(develop):
+    """develop (colcon build --symlink-install, setup.py develop), then the kernels built in the
+    source tree the develop install points at."""
+
+    def run(self):
+        super().run()
+        build_kernels()
 
 
 setup(
@@ -72,7 +90,7 @@ setup(
         ('share/' + package_name + '/bags', files_in('bags')),
         ('share/' + package_name + '/bags/synthetic_walk', files_in(os.path.join('bags', 'synthetic_walk'))),
     ],
-    cmdclass={'build_py': build_py_with_kernels},
+    cmdclass={'build_py': build_py_with_kernels, 'develop': develop_with_kernels},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='legfoot_ros developers',

@@ -35,7 +35,8 @@ def test_colcon_build_installs_an_importable_ament_package(tmp_path):
     has every source module, the ament index marker, `lib/legfoot_ros/legfoot` (for `ros2 run`), the launch
     file in `share/legfoot_ros/launch` (for `ros2 launch`), and
     `import legfoot_ros` from a foreign cwd with only the install's site-packages on
-    PYTHONPATH loads the installed copy, not the source tree."""
+    PYTHONPATH loads the installed copy, not the source tree, with its kernels built ahead of
+    time (setup.py's build_py: the source tree's build is current, so it is copied)."""
     colcon = shutil.which('colcon', path=str(VENV_BIN)) or shutil.which('colcon')
     assert colcon, 'colcon not found: requirements-dev.txt must install colcon-core + colcon-ros'
 
@@ -85,13 +86,17 @@ def test_colcon_build_installs_an_importable_ament_package(tmp_path):
 
     elsewhere = tmp_path / 'elsewhere'
     elsewhere.mkdir()
+    code = ('import sys, legfoot_ros; from legfoot_ros.core.kernels import compiled; import legfoot_ros.core.leg; '
+            'print(compiled.mode(), "numba" in sys.modules, compiled.jit_reason() or "-"); print(legfoot_ros.__file__)')
     probe = subprocess.run(
-        [sys.executable, '-c', 'import legfoot_ros; print(legfoot_ros.__file__)'],
+        [sys.executable, '-c', code],
         cwd=elsewhere, env=_clean_env(PYTHONPATH=str(site)),
         stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
     assert probe.returncode == 0, probe.stderr
     loaded = Path(probe.stdout.strip().splitlines()[-1]).resolve()
     assert loaded.is_relative_to(site.resolve()), f'imported {loaded}, not from {site}'
+    # the build installed the kernels built ahead of time (setup.py build_py): no numba when they load
+    assert probe.stdout.strip().splitlines()[-2] == 'aot False -', probe.stdout + probe.stderr
 
 
 def test_package_xml_is_valid_format3_with_dependencies():
