@@ -181,13 +181,15 @@ def test_the_matplotlib_pages_keep_their_text_inside_the_figure(tmp_path, monkey
     from matplotlib.text import Text
 
     import legfoot_ros.outputs.report as report
-    from legfoot_ros.outputs.report_figure import _mpl_figure, write_figure
+    from legfoot_ros.outputs.report_figure import _mpl_figure
 
     views = []
 
-    def keep(view, path, figure_format):
+    def keep(view, path, figure_format):  # the page's view; the test draws it itself (once, not twice)
         views.append(view)
-        return write_figure(view, path, figure_format)
+        out = Path(path).with_suffix("." + figure_format)
+        out.touch()
+        return out
 
     monkeypatch.setattr(report, "write_figure", keep)
     _write(CASES["both legs, normative"], tmp_path, "png")
