@@ -87,12 +87,26 @@ the same length (2.5-3 minutes each on the 2-core VM): the live and multi-host g
 killed, stopped and doubled runs on one worker, the replays, launcher and node graphs on another."""
 
 
+LONGEST_FIRST = (
+    "test_core_restart", "test_core_forceplates", "test_cli_process", "test_pipeline_memory", "test_outputs_report",
+    "test_kernels_built", "test_core_guards", "test_exports", "test_layers", "test_synth", "test_file_events",
+    "test_core_filters")
+"""The modules that take longest (``--durations=0`` summed per module, 2026-12-25), collected
+first after the graph tests: the workers take the groups in collection order, so a long one
+taken last is the tail of the run. Only the order changes; a module not listed keeps its place
+after these."""
+
+
 def pytest_collection_modifyitems(config, items):
     """The graph tests run in two groups, each one test after another on one pytest-xdist worker
     (``--dist loadgroup``): each starts node processes that keep time, and more graphs at once on
     two cores would starve each other. The other tests fill the workers around them a module at a
     time: a module's fixtures (a calibrated subject, a processed trial, a node) are made once, and
     its tests run in their order."""
+    first = {m: k for k, m in enumerate(LONGEST_FIRST)}
+    # the graph groups first (each a chain of tests on one worker: the longest), then the longest modules;
+    # a stable sort: the tests of a module keep their order
+    items.sort(key=lambda item: -1 if item.get_closest_marker("graph") else first.get(item.module.__name__, len(first)))
     for item in items:
         if item.get_closest_marker("graph"):
             live = any(item.module.__name__.startswith(m) for m in GRAPH_GROUPS[0])
