@@ -17,6 +17,7 @@ import scipy.linalg as sla
 
 from legfoot_ros.core import ExternalLoad, InverseDynamicsSolver, LegFootModel, inverse_dynamics_trial, scale_subject
 from row_analysis import external_generalized_force, frame_results
+from legfoot_ros.core.dynamics import _frame_work
 from legfoot_ros.core.errors import ConvergenceError, InvalidDriverError, InvalidForceError
 from legfoot_ros.core.kernels import solve as solve_kernels
 from row_analysis import acceleration_rhs, factors_for, position_terms, velocity_rhs
@@ -86,6 +87,122 @@ def test_a_singular_matrix_names_its_column():
     a = np.random.default_rng(3).normal(size=(6, 6))
     a[:, 3] = 0.0
     assert _lu(a)[0] == 4
+
+
+def _jacobians(model, trial):
+    for k in range(len(trial.time_s)):
+        d = trial.drivers.at(k)
+        q = model.forward_kinematics(d.angles, d.knee_point, d.knee_x, d.knee_y)
+        yield k, np.ascontiguousarray(position_terms(model, q, d)[1])
+
+
+def _static_work(model):
+    return _frame_work(model)[-1]
+
+
+def _analyse(a, model, static):
+    """``lu_analyse`` in the row order of partial pivoting on the (square) ``a``."""
+    lu, piv = np.array(a, dtype=float), np.empty(a.shape[0], dtype=np.intp)
+    assert solve_kernels.lu_factor(lu, piv) == 0
+    assert solve_kernels.lu_analyse(piv, model.solve_args[-1], static) == 0
+    return piv
+
+
+def _check_static_solves(jac, static, rng):
+    """The static factors' solves of J x = b and J^T x = b equal LAPACK's to 1e-12 relative."""
+    a = jac[:N]
+    ref = sla.lu_factor(a)
+    _, piv, indptr, indices, values = static[:5]
+    for _ in range(3):
+        b = rng.normal(size=N)
+        x, xt = np.empty(N), np.empty(N)
+        solve_kernels.lu_solve(piv, indptr, indices, values, b, x)
+        solve_kernels.lu_solve_transposed(piv, indptr, indices, values, b, xt)
+        want, want_t = sla.lu_solve(ref, b), sla.lu_solve(ref, b, trans=1)
+        np.testing.assert_allclose(x, want, rtol=0, atol=1e-12 * np.abs(want).max())
+        np.testing.assert_allclose(xt, want_t, rtol=0, atol=1e-12 * np.abs(want_t).max())
+
+
+def test_the_jacobian_pattern_holds_every_nonzero(walk):
+    """``LegFootModel.jacobian_pattern`` (the static LU's fixed pattern) covers every nonzero of
+    Phi_q on a synthetic walk, and is not much more: 330 entries of 3969 in the 63 rows."""
+    model, trial = walk
+    pattern = model.jacobian_pattern
+    for _, jac in _jacobians(model, trial):
+        assert not np.any((jac != 0.0) & ~pattern)
+    indptr, indices = model.solve_args[-1]
+    assert indptr[-1] == indices.shape[0] == pattern[:N].sum() < 0.1 * N * N
+
+
+def test_the_static_lu_of_the_constraint_jacobians_equals_lapack(walk):
+    """The row order of the walk's first frame, kept while its pivots pass the threshold and
+    taken again from partial pivoting when one does not (as ``frame`` does): on every frame the
+    static factors' solves equal LAPACK's to 1e-12 relative, and most frames keep the order."""
+    model, trial = walk
+    rng = np.random.default_rng(4)
+    static = _static_work(model)
+    kept = 0
+    for k, jac in _jacobians(model, trial):
+        if k == 0:
+            assert solve_kernels.lu_refactor(jac, model.solve_args[-1], static) == -1  # not analysed yet
+            _analyse(jac[:N], model, static)
+        status = solve_kernels.lu_refactor(jac, model.solve_args[-1], static)
+        if status != 0:
+            assert 0 < status <= N
+            _analyse(jac[:N], model, static)
+            status = solve_kernels.lu_refactor(jac, model.solve_args[-1], static)
+        else:
+            kept += k > 0
+        assert status == 0
+        _check_static_solves(jac, static, rng)
+    assert kept > 0.8 * (len(trial.time_s) - 1)
+
+
+def _bad_order(model, jac):
+    """A row order (piv) of the pattern whose static pivot is tiny on ``jac``: partial pivoting's
+    order of ``jac`` with its rows scaled by 1e-6 .. 1e6."""
+    scaled = jac[:N] * np.logspace(-6, 6, N)[np.random.default_rng(5).permutation(N)][:, None]
+    lu, piv = scaled.copy(), np.empty(N, dtype=np.intp)
+    assert solve_kernels.lu_factor(lu, piv) == 0
+    return piv
+
+
+def test_a_tiny_static_pivot_falls_back_to_partial_pivoting(walk):
+    """Analysed in a row order whose pivot is tiny on a Jacobian, ``lu_refactor`` refuses it (its
+    pivot's step); partial pivoting then factors it as LAPACK does, and its order analysed
+    again passes and solves as LAPACK."""
+    model, trial = walk
+    rng = np.random.default_rng(6)
+    _, jac = next(_jacobians(model, trial))
+    static = _static_work(model)
+    assert solve_kernels.lu_analyse(_bad_order(model, jac), model.solve_args[-1], static) == 0
+    status = solve_kernels.lu_refactor(jac, model.solve_args[-1], static)
+    assert 0 < status <= N
+    _check_against_lapack(np.ascontiguousarray(jac[:N]), rng)  # the fallback: lu_factor, lu_compact, the solves
+    _analyse(jac[:N], model, static)
+    assert solve_kernels.lu_refactor(jac, model.solve_args[-1], static) == 0
+    _check_static_solves(jac, static, rng)
+
+
+def test_the_frame_falls_back_from_a_bad_static_order(walk):
+    """A solver whose static LU is in a bad row order for the frame still solves it as the
+    step-by-step LAPACK reference (partial pivoting for that frame), and takes that frame's
+    row order (one more analysis)."""
+    model, trial = walk
+    k = 4
+    d, load = trial.drivers.at(k), trial.loads[k]
+    _, jac = list(_jacobians(model, trial))[k]
+    solver = InverseDynamicsSolver(model, warm_start="forward_kinematics")
+    state = solver._frame_work[-1][0]
+    solver.solve(trial.drivers.at(0), trial.loads[0], frame=0)
+    assert state[0] == 1 and state[1] == 1
+    solve_kernels.lu_analyse(_bad_order(model, jac), model.solve_args[-1], solver._frame_work[-1])
+    got = solver.solve(d, load, frame=k)
+    assert state[1] == 3
+    ref = _reference_frame(model, d, load)
+    for name, want in ref.items():
+        np.testing.assert_allclose(getattr(got, name), want, atol=1e-9 * max(1.0, float(np.abs(want).max())),
+                                   err_msg=name)
 
 
 def _reference_frame(model, d, load):

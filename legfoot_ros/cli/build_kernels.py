@@ -172,6 +172,14 @@ def _entries_stage(tmp: Path) -> None:
     solve.lu_compact(a, *compact)
     solve.lu_solve(piv, *compact, np.ones(4), np.empty(4))
     solve.lu_solve_transposed(piv, *compact, np.ones(4), np.empty(4))
+    from legfoot_ros.core.dynamics import _frame_work
+
+    jac = np.eye(m, N_COORDINATES) + 0.1 * model.jacobian_pattern
+    static = _frame_work(model)[-1]
+    piv = np.arange(N_COORDINATES, dtype=np.intp)
+    solve.lu_refactor(jac, model.solve_args[-1], static)
+    solve.lu_analyse(piv, model.solve_args[-1], static)
+    solve.lu_refactor(jac, model.solve_args[-1], static)
 
 
 STAGES: tuple[tuple[str, Callable[[Path], None]], ...] = (

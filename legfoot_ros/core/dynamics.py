@@ -108,12 +108,24 @@ def _load_slots(load: ExternalLoad | None) -> NDArray[np.intp]:
         raise InvalidForceError(f"body: expected one of {sorted(LOADABLE_BODIES)}, got {load.body!r}") from None
 
 
-def _frame_work(model: LegFootModel) -> tuple[NDArray[Any], ...]:
-    """Preallocated work arrays of ``kernels.solve.frame``."""
+STATIC_LU_UPDATES = 4 * N_COORDINATES ** 2
+"""Capacity of the static LU's update list (``kernels.solve.lu_analyse``): the model's Jacobian
+needs about 1,600 in the row orders seen on gait trials (a row order that needs more is not
+kept: its frames are factored by partial pivoting)."""
+
+
+def _frame_work(model: LegFootModel) -> tuple[Any, ...]:
+    """Preallocated work arrays of ``kernels.solve.frame``, with the static LU's (not analysed:
+    the first frame's row order is analysed by the frame)."""
     ne, n = model.n_equations, model.n_independent
+    n_pattern = model.solve_args[-1][1].shape[0]
+    static = (np.zeros(3, dtype=np.intp), np.empty(n, dtype=np.intp), np.empty(n + 1, dtype=np.intp),
+              np.empty(n * n, dtype=np.intp), np.empty(n * n), np.empty(n, dtype=np.intp),
+              np.empty(n_pattern, dtype=np.intp), np.empty(n + 1, dtype=np.intp), np.empty(n * n, dtype=np.intp),
+              np.empty(STATIC_LU_UPDATES, dtype=np.intp))
     return (np.empty((3, 1 + 2 * N_ANGLE_DRIVERS)), np.empty((3, 9)), np.empty(ne), np.empty((ne, N_COORDINATES)),
             np.empty((n, n)), np.empty(n, dtype=np.intp), np.empty(ne), np.empty(n + 1, dtype=np.intp),
-            np.empty(n * n, dtype=np.intp), np.empty(n * n))
+            np.empty(n * n, dtype=np.intp), np.empty(n * n), static)
 
 
 class InverseDynamicsSolver:

@@ -174,7 +174,8 @@ class LegFootModel:
         self._driver_args = packed(self.driver_tables)
         self.solve_args = (self._driver_args, self._tree_args, self._constraint_args, self._reaction_args,
                            _csr(self.mass_matrix), self.gravity_force, self.driver_scale,
-                           np.asarray(self.rows_angle_drivers, dtype=np.intp))
+                           np.asarray(self.rows_angle_drivers, dtype=np.intp),
+                           _csr(self.jacobian_pattern[:self.n_independent].astype(float))[:2])
         """Everything ``kernels.solve.frame`` needs of the model, packed once."""
 
     # ------------------------------------------------------------------ structure
@@ -300,6 +301,9 @@ class LegFootModel:
         )
         """The row structure the compiled row kernels take (``kernels.rows``)."""
         self._constraint_args = packed(self.constraint_tables)  # the form per-frame callers pass
+        self.jacobian_pattern = _jacobian_pattern(self.constraint_tables, self.n_equations)
+        """(n_equations, 63) bool: where Phi_q can be nonzero (every entry ``kernels.rows.position``
+        writes), the same at every configuration: the fixed pattern of the frame's static LU."""
         # F_cos / F_sin of each angle driver as linear maps of the term values
         def split(factor: np.ndarray, coef: np.ndarray, offset: int) -> np.ndarray:
             m = np.zeros((len(factor), N_ANGLE_DRIVERS))
@@ -508,6 +512,21 @@ def _cross(a: Array, b: Array) -> Array:
 
 def _triple(x: Array, y: Array, z: Array) -> Array:
     return np.einsum("...i,...i->...", x, _cross(y, z))
+
+
+def _jacobian_pattern(t: ConstraintTables, n_rows: int) -> NDArray[np.bool_]:
+    """The structural nonzeros of Phi_q: the coordinates of each linear term and of the
+    expressions of each dot and triple term of a row (``kernels.rows.position``)."""
+    pattern = np.zeros((n_rows, N_COORDINATES), dtype=bool)
+    pattern[t.lin_terms[:, 0], t.lin_terms[:, 1]] = True
+    slots = t.expr.shape[1]
+    for terms, n_expr in ((t.dot_terms, 2), (t.tri_terms, 3)):
+        for term in terms:
+            for e in term[1:1 + n_expr]:
+                for s in t.expr[e, :slots]:
+                    if 3 * s < N_COORDINATES:  # slot 21 is the zero slot
+                        pattern[term[0], 3 * s:3 * s + 3] = True
+    return pattern
 
 
 def _csr(a: Array) -> tuple[NDArray[np.intp], NDArray[np.intp], Array]:

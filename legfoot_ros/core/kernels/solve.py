@@ -9,12 +9,18 @@ this module adds the LU and runs them without returning to Python between the st
 Python sequence cost 80-90 us a frame, about half of it call overhead and half LAPACK's dense
 LU of a matrix 8 % full).
 
-The LU (``lu_factor``) is partial pivoting on the dense array that skips the zeros: a row is
-updated only where the multiplier is nonzero, and only over the nonzero columns of the pivot
-row; its nonzeros are then gathered by rows (``lu_compact``) for the four solves of a frame. The constraint Jacobian has 328 nonzeros of 3969 and little fill, so the factorization is
-a few thousand operations instead of the 2/3 n^3 = 167,000 of a dense one. The tests compare it
-with LAPACK's (``scipy.linalg.lu_factor``/``lu_solve``) on the model's Jacobians and on random
-matrices.
+The constraint Jacobian has 328 nonzeros of 3969, at fixed places (``LegFootModel.jacobian_pattern``),
+and little fill. A frame's LU is static where it can be: ``lu_analyse`` takes a row order
+(partial pivoting's on a frame) and computes once the pattern of L + U in that order (about 700
+entries) and the list of its eliminations (about 1,600 updates); ``lu_refactor`` then factors each
+frame's Jacobian over that pattern alone, gathering its 330 entries straight from the Jacobian
+(no pivot search, no scan of zeros, no gather of the factors), and checks every pivot against
+its column (``PIVOT_THRESHOLD``). A frame whose pivot fails (or the first frame of a work set)
+is factored by partial pivoting (``lu_factor``: the dense array, skipping its zeros, then its
+nonzeros gathered by rows, ``lu_compact``), and its row order is analysed for the frames after it:
+on the shared gait trials 7-14 frames of 300-550 per leg. Both give the CSR form the solves take
+(``lu_solve``, ``lu_solve_transposed``). The tests compare them with LAPACK's
+(``scipy.linalg.lu_factor``/``lu_solve``) on the model's Jacobians and on random matrices.
 """
 
 from __future__ import annotations
@@ -96,6 +102,147 @@ def lu_compact(lu, indptr, indices, values):
     indptr[n] = k
 
 
+PIVOT_THRESHOLD = 0.1
+"""The static LU (``lu_refactor``) keeps its pivot k while |U[k, k]| >= this times the largest
+|entry| of column k of the reduced matrix (threshold partial pivoting: growth per step at most
+1 + 1 / threshold, against 2 for partial pivoting); else the frame is factored by ``lu_factor``."""
+
+
+@kernel
+def lu_analyse(piv, pattern, static):
+    """The symbolic LU of the pattern ``pattern`` (CSR (indptr, indices) of A's structural
+    nonzeros) in the row order of ``piv`` (``lu_factor``'s swaps): the pattern of L + U with
+    fill, and the operation lists of ``lu_refactor``, into ``static``:
+
+    (state (3) intp: [1 when analysed, analyses so far, nonzeros of L + U], piv (n), indptr
+    (n + 1), indices, values (capacity >= nonzeros of L + U): the factors in ``lu_compact``'s
+    CSR form (row k: the diagonal, then U's columns, then L's, each ascending), u_end (n): the
+    end of row k's U part, gather (nonzeros of A): the slot of each of A's entries in values,
+    l_ptr (n + 1), l_slot: the slots of column k of L, by rows, update (capacity): for each
+    entry (i, k) of L in order, the slots of row i's (i, j) for the j of row k of U).
+
+    Returns 0, or -1 (``static`` left unanalysed) when the fill exceeds the capacities."""
+    state, s_piv, indptr, indices, values, u_end, gather, l_ptr, l_slot, update = static
+    p_indptr, p_indices = pattern
+    n = piv.shape[0]
+    state[0] = 0
+    state[1] += 1
+    perm = np.arange(n)
+    for k in range(n):
+        s_piv[k] = piv[k]
+        p = piv[k]
+        t = perm[k]
+        perm[k] = perm[p]
+        perm[p] = t
+    filled = np.zeros((n, n), dtype=np.bool_)
+    for k in range(n):
+        r = perm[k]
+        for e in range(p_indptr[r], p_indptr[r + 1]):
+            filled[k, p_indices[e]] = True
+    n_update = 0
+    cols = np.empty(n, dtype=np.intp)
+    for k in range(n):
+        nc = 0
+        for j in range(k + 1, n):
+            if filled[k, j]:
+                cols[nc] = j
+                nc += 1
+        for i in range(k + 1, n):
+            if filled[i, k]:
+                n_update += nc
+                for c in range(nc):
+                    filled[i, cols[c]] = True
+    nnz = 0
+    for i in range(n):
+        filled[i, i] = True
+        for j in range(n):
+            nnz += filled[i, j]
+    if nnz > values.shape[0] or nnz > indices.shape[0] or n_update > update.shape[0]:
+        return -1
+    slot = np.full((n, n), -1, dtype=np.intp)
+    e = 0
+    for i in range(n):
+        indptr[i] = e
+        slot[i, i] = e
+        indices[e] = i
+        e += 1
+        for j in range(i + 1, n):
+            if filled[i, j]:
+                slot[i, j] = e
+                indices[e] = j
+                e += 1
+        u_end[i] = e
+        for j in range(i):
+            if filled[i, j]:
+                slot[i, j] = e
+                indices[e] = j
+                e += 1
+    indptr[n] = e
+    n_l = 0
+    t = 0
+    for k in range(n):
+        l_ptr[k] = n_l
+        for i in range(k + 1, n):
+            if filled[i, k]:
+                if n_l == l_slot.shape[0]:
+                    return -1
+                l_slot[n_l] = slot[i, k]
+                n_l += 1
+                for c in range(indptr[k] + 1, u_end[k]):
+                    update[t] = slot[i, indices[c]]
+                    t += 1
+    l_ptr[n] = n_l
+    for k in range(n):
+        r = perm[k]
+        for e in range(p_indptr[r], p_indptr[r + 1]):
+            gather[e] = slot[k, p_indices[e]]
+    state[0] = 1
+    state[2] = nnz
+    return 0
+
+
+@kernel
+def lu_refactor(a, pattern, static):
+    """P A = L U over the fixed pattern and row order of ``lu_analyse`` (no search, no fill
+    beyond it): A's entries (rows of ``a``, which may have more rows than A) gathered into
+    ``static``'s values, then the eliminations of its operation lists in ``lu_factor``'s order (the
+    same factors as ``lu_factor`` when its pivots are the same). Returns 0, or k + 1 when the
+    static pivot k is zero, not finite or below ``PIVOT_THRESHOLD`` of its column (the factors
+    are then unusable: factor ``a`` by ``lu_factor``), or -1 when ``static`` is not analysed."""
+    state, s_piv, indptr, indices, values, u_end, gather, l_ptr, l_slot, update = static
+    p_indptr, p_indices = pattern
+    if state[0] != 1:
+        return -1
+    n = s_piv.shape[0]
+    for e in range(state[2]):
+        values[e] = 0.0
+    for r in range(n):
+        for e in range(p_indptr[r], p_indptr[r + 1]):
+            values[gather[e]] = a[r, p_indices[e]]
+    t = 0
+    for k in range(n):
+        d = values[indptr[k]]
+        big = 0.0
+        for e in range(l_ptr[k], l_ptr[k + 1]):
+            v = abs(values[l_slot[e]])
+            if v > big:
+                big = v
+        if not (abs(d) >= PIVOT_THRESHOLD * big and d != 0.0):  # NaN too
+            return k + 1
+        inv = 1.0 / d
+        u0 = indptr[k] + 1
+        nu = u_end[k] - u0
+        for e in range(l_ptr[k], l_ptr[k + 1]):
+            s = l_slot[e]
+            f = values[s] * inv
+            values[s] = f
+            if f != 0.0:
+                for c in range(nu):
+                    values[update[t + c]] -= f * values[u0 + c]
+            t += nu
+    return 0
+
+
 @kernel
 def lu_solve(piv, indptr, indices, values, b, x):
     """x with A x = b from the compact LU of A (``lu_factor``, ``lu_compact``); b and x may be
@@ -165,8 +312,10 @@ def frame(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega,
     reaction tables, mass matrix (63, 63) as CSR (indptr, indices, values), generalized gravity (63), driver scale (7), rows of
     the angle drivers (7) intp): ``LegFootModel.solve_args``. ``load_slots`` (4,) intp: slots of the loaded body (r_i, r_j, u, v),
     or empty for no load; ``force`` (N), ``point`` (m), ``moment`` (N·m), lab. ``work``: (f
-    (3, 15), knee (3, 9), phi (67), jac (67, 63), lu (63, 63), piv (63) intp, rhs (67), and
-    the compact LU: indptr (64) intp, indices (3969) intp, values (3969)).
+    (3, 15), knee (3, 9), phi (67), jac (67, 63), lu (63, 63), piv (63) intp, rhs (67), the
+    compact LU: indptr (64) intp, indices (3969) intp, values (3969), and the static LU's tuple
+    (``lu_analyse``), kept from frame to frame: ``dynamics._frame_work``). ``tables`` ends with
+    the pattern of Phi_q's first 63 rows, CSR (indptr, indices).
     ``out``: (q, qd, qdd (63), lam (67), forces, local (4, 3), knee force, knee moment (3),
     joint angles (7, rad), joint torques (7, N·m, +phi sense), joint moments (7, N·m, Winter));
     as ``dynamics.FrameResult`` defines them.
@@ -174,9 +323,10 @@ def frame(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega,
     Returns (status, iterations, residual max |Phi|, knee axes' deviation): status ``OK``,
     ``KNEE_NOT_ORTHONORMAL``, ``NOT_CONVERGED``, ``SINGULAR`` or ``LOAD_NOT_FINITE``.
     """
-    driver_t, tree_t, constraint_t, reaction_t, mass, gravity, scale, angle_rows = tables
+    driver_t, tree_t, constraint_t, reaction_t, mass, gravity, scale, angle_rows, pattern = tables
     mass_indptr, mass_indices, mass_values = mass
-    f, knee, phi, jac, lu, piv, rhs, indptr, indices, values = work
+    f, knee, phi, jac, lu, piv, rhs, indptr, indices, values, static = work
+    static_piv, static_indptr, static_indices, static_values = static[1], static[2], static[3], static[4]
     q, qd, qdd, lam, forces, local, knee_force, knee_moment, joint_angles, torques, moments = out
     dt = DriverTables(*driver_t)
     sign = dt.sign
@@ -203,22 +353,27 @@ def frame(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega,
             v = abs(phi[r])
             if not v <= residual:  # NaN too
                 residual = v
-        lu[:, :] = jac[:n, :]
-        if lu_factor(lu, piv) != 0:
-            return SINGULAR, iterations, residual, deviation
-        lu_compact(lu, indptr, indices, values)
+        if lu_refactor(jac, pattern, static) == 0:
+            f_piv, f_indptr, f_indices, f_values = static_piv, static_indptr, static_indices, static_values
+        else:  # not analysed yet, or a static pivot too small: partial pivoting, and its row order from now on
+            lu[:, :] = jac[:n, :]
+            if lu_factor(lu, piv) != 0:
+                return SINGULAR, iterations, residual, deviation
+            lu_compact(lu, indptr, indices, values)
+            lu_analyse(piv, pattern, static)
+            f_piv, f_indptr, f_indices, f_values = piv, indptr, indices, values
         if residual <= tolerance:
             break
         if not np.isfinite(residual) or iterations == max_iterations:
             return NOT_CONVERGED, iterations, residual, deviation
-        lu_solve(piv, indptr, indices, values, phi[:n], rhs[:n])
+        lu_solve(f_piv, f_indptr, f_indices, f_values, phi[:n], rhs[:n])
         for c in range(n):
             q[c] -= rhs[c]
         iterations += 1
     _velocity(q, f[1], knee[1], ct, rhs)
-    lu_solve(piv, indptr, indices, values, rhs[:n], qd)
+    lu_solve(f_piv, f_indptr, f_indices, f_values, rhs[:n], qd)
     _acceleration(q, qd, f, knee[2], ct, rhs)
-    lu_solve(piv, indptr, indices, values, rhs[:n], qdd)
+    lu_solve(f_piv, f_indptr, f_indices, f_values, rhs[:n], qdd)
     for r in range(n):
         s = gravity[r]
         for k in range(mass_indptr[r], mass_indptr[r + 1]):
@@ -230,7 +385,7 @@ def frame(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega,
                 return LOAD_NOT_FINITE, iterations, residual, deviation
         external_force(q, load_slots, force, point, moment, rhs[:n])
     lam[:] = 0.0
-    lu_solve_transposed(piv, indptr, indices, values, rhs[:n], lam[:n])
+    lu_solve_transposed(f_piv, f_indptr, f_indices, f_values, rhs[:n], lam[:n])
     _reactions(q, lam, ReactionTables(*reaction_t), forces, local, knee_force, knee_moment)
     _driver_angles(q, ct, joint_angles)
     offsets = dt.offsets
