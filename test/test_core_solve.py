@@ -135,27 +135,25 @@ def test_the_jacobian_pattern_holds_every_nonzero(walk):
 
 
 def test_the_static_lu_of_the_constraint_jacobians_equals_lapack(walk):
-    """The row order of the walk's first frame, kept while its pivots pass the threshold and
-    taken again from partial pivoting when one does not (as ``frame`` does): on every frame the
-    static factors' solves equal LAPACK's to 1e-12 relative, and most frames keep the order."""
+    """The row order analysed once, on the reference pose standing (``dynamics._frame_work``), and
+    kept (as ``frame`` does): on every frame of the walk either its pivots pass the threshold and
+    the static factors' solves equal LAPACK's to 1e-12 relative, or it is refused (that frame is
+    factored by partial pivoting, as LAPACK); most frames keep the order."""
     model, trial = walk
     rng = np.random.default_rng(4)
     static = _static_work(model)
+    assert static[0][0] == 1 and static[0][1] == 1  # analysed once, by the work set's priming frame
     kept = 0
     for k, jac in _jacobians(model, trial):
-        if k == 0:
-            assert solve_kernels.lu_refactor(jac, model.solve_args[-1], static) == -1  # not analysed yet
-            _analyse(jac[:N], model, static)
         status = solve_kernels.lu_refactor(jac, model.solve_args[-1], static)
-        if status != 0:
-            assert 0 < status <= N
-            _analyse(jac[:N], model, static)
-            status = solve_kernels.lu_refactor(jac, model.solve_args[-1], static)
+        if status == 0:
+            kept += 1
+            _check_static_solves(jac, static, rng)
         else:
-            kept += k > 0
-        assert status == 0
-        _check_static_solves(jac, static, rng)
-    assert kept > 0.8 * (len(trial.time_s) - 1)
+            assert 0 < status <= N
+            _check_against_lapack(np.ascontiguousarray(jac[:N]), rng)
+    assert static[0][1] == 1
+    assert kept > 0.7 * len(trial.time_s)
 
 
 def _bad_order(model, jac):
@@ -186,23 +184,38 @@ def test_a_tiny_static_pivot_falls_back_to_partial_pivoting(walk):
 
 def test_the_frame_falls_back_from_a_bad_static_order(walk):
     """A solver whose static LU is in a bad row order for the frame still solves it as the
-    step-by-step LAPACK reference (partial pivoting for that frame), and takes that frame's
-    row order (one more analysis)."""
+    step-by-step LAPACK reference (partial pivoting for that frame), and keeps its order (no
+    analysis after the work set's first)."""
     model, trial = walk
     k = 4
     d, load = trial.drivers.at(k), trial.loads[k]
     _, jac = list(_jacobians(model, trial))[k]
     solver = InverseDynamicsSolver(model, warm_start="forward_kinematics")
     state = solver._frame_work[-1][0]
-    solver.solve(trial.drivers.at(0), trial.loads[0], frame=0)
     assert state[0] == 1 and state[1] == 1
     solve_kernels.lu_analyse(_bad_order(model, jac), model.solve_args[-1], solver._frame_work[-1])
+    assert state[1] == 2
     got = solver.solve(d, load, frame=k)
-    assert state[1] == 3
+    assert state[1] == 2
     ref = _reference_frame(model, d, load)
     for name, want in ref.items():
         np.testing.assert_allclose(getattr(got, name), want, atol=1e-9 * max(1.0, float(np.abs(want).max())),
                                    err_msg=name)
+
+
+def test_a_frame_solves_the_same_whatever_was_solved_before_it(walk):
+    """The static LU's order belongs to the model, not to the stream: each frame of the walk
+    solved by one solver in sequence equals, bit for bit, the same frame solved by a fresh one
+    (the processor's restarts, the controller's unsolved frames and a replay then give the same
+    numbers as a whole trial)."""
+    model, trial = walk
+    seq = InverseDynamicsSolver(model, warm_start="forward_kinematics")
+    for k in range(0, len(trial.time_s), 3):
+        got = seq.solve(trial.drivers.at(k), trial.loads[k], frame=k)
+        alone = InverseDynamicsSolver(model, warm_start="forward_kinematics").solve(trial.drivers.at(k),
+                                                                                    trial.loads[k], frame=k)
+        for name in ("q", "qd", "qdd", "multipliers", "joint_moments", "reaction_forces"):
+            assert np.array_equal(getattr(got, name), getattr(alone, name)), (k, name)
 
 
 def _reference_frame(model, d, load):

@@ -29,6 +29,7 @@ from .kinematics import (
     POSITION_TOLERANCE,
     DriverSample,
     check_driver_sample,
+    static_stance_drivers,
 )
 from .kernels import solve as solve_kernels
 from .model import BODY_STRUCTURE, LOADABLE_BODIES, N_ANGLE_DRIVERS, N_COORDINATES, LegFootModel, _S
@@ -115,17 +116,30 @@ kept: its frames are factored by partial pivoting)."""
 
 
 def _frame_work(model: LegFootModel) -> tuple[Any, ...]:
-    """Preallocated work arrays of ``kernels.solve.frame``, with the static LU's (not analysed:
-    the first frame's row order is analysed by the frame)."""
+    """Preallocated work arrays of ``kernels.solve.frame``, with the static LU's, analysed in the
+    row order of partial pivoting on the model's reference pose standing (one frame solved here:
+    the same order for every frame of every stream of the model, so that a frame's result never
+    depends on the frames solved before it)."""
     ne, n = model.n_equations, model.n_independent
     n_pattern = model.solve_args[-1][1].shape[0]
     static = (np.zeros(3, dtype=np.intp), np.empty(n, dtype=np.intp), np.empty(n + 1, dtype=np.intp),
               np.empty(n * n, dtype=np.intp), np.empty(n * n), np.empty(n, dtype=np.intp),
               np.empty(n_pattern, dtype=np.intp), np.empty(n + 1, dtype=np.intp), np.empty(n * n, dtype=np.intp),
               np.empty(STATIC_LU_UPDATES, dtype=np.intp))
-    return (np.empty((3, 1 + 2 * N_ANGLE_DRIVERS)), np.empty((3, 9)), np.empty(ne), np.empty((ne, N_COORDINATES)),
+    work = (np.empty((3, 1 + 2 * N_ANGLE_DRIVERS)), np.empty((3, 9)), np.empty(ne), np.empty((ne, N_COORDINATES)),
             np.empty((n, n)), np.empty(n, dtype=np.intp), np.empty(ne), np.empty(n + 1, dtype=np.intp),
             np.empty(n * n, dtype=np.intp), np.empty(n * n), static)
+    d = static_stance_drivers(model)
+    out = (np.empty(N_COORDINATES), np.empty(N_COORDINATES), np.empty(N_COORDINATES), np.empty(ne),
+           np.empty((4, 3)), np.empty((4, 3)), np.empty(3), np.empty(3), np.empty(7), np.empty(7), np.empty(7))
+    c = np.ascontiguousarray
+    solve_kernels.frame(
+        c(d.angles, dtype=float), c(d.angular_velocity, dtype=float), c(d.angular_acceleration, dtype=float),
+        c(d.knee_point, dtype=float), c(d.knee_velocity, dtype=float), c(d.knee_acceleration, dtype=float),
+        c(d.knee_x, dtype=float), c(d.knee_y, dtype=float), c(d.knee_omega, dtype=float), c(d.knee_alpha, dtype=float),
+        _FORWARD_KINEMATICS, model.solve_args, _NO_LOAD, _ZERO3, _ZERO3, _ZERO3, POSITION_TOLERANCE, MAX_ITERATIONS,
+        KNEE_ORTHONORMAL_TOLERANCE, work, out)
+    return work
 
 
 class InverseDynamicsSolver:

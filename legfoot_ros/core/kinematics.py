@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InvalidDriverError
-from .model import N_ANGLE_DRIVERS
+from .model import N_ANGLE_DRIVERS, LegFootModel
 
 Array = NDArray[np.float64]
 
@@ -74,3 +74,12 @@ def check_driver_sample(d: DriverSample, *, orthonormal_tolerance: float = 1e-6)
     if err > orthonormal_tolerance:
         raise InvalidDriverError(f"knee_x/knee_y: expected orthonormal leg axes, deviation {err:.2e} "
                                  f"> {orthonormal_tolerance:.0e}")
+
+
+def static_stance_drivers(model: LegFootModel, *, knee_height_m: float | None = None) -> DriverSample:
+    """Drivers of the reference pose standing still (all joint angles zero, no motion)."""
+    ref = model.reference_slots
+    h = float(-min(ref["P1"][2], ref["P6"][2])) if knee_height_m is None else knee_height_m
+    z = np.zeros(3)
+    return DriverSample(np.zeros(7), np.zeros(7), np.zeros(7), ref["P9"] + np.array([0.0, 0.0, h]), z, z,
+                        ref["v7"].copy(), ref["v8"].copy(), z, z)

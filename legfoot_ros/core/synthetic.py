@@ -18,7 +18,7 @@ from scipy.interpolate import CubicSpline
 
 from .conventions import DOF_NAMES
 from .dynamics import ExternalLoad
-from .kinematics import DriverSample
+from .kinematics import DriverSample, static_stance_drivers
 from .model import LegFootModel
 
 Array = NDArray[np.float64]
@@ -158,15 +158,6 @@ def synthetic_walk(model: LegFootModel, *, cycles: int = 2, rate_hz: float = 100
         bodies.append(body)
         loads.append(ExternalLoad(body, grf[k].copy(), point, free[k].copy()))
     return SyntheticTrial(t, drivers, loads, grf, cop, bodies, phase, cycle_s)
-
-
-def static_stance_drivers(model: LegFootModel, *, knee_height_m: float | None = None) -> DriverSample:
-    """Drivers of the reference pose standing still (all joint angles zero, no motion)."""
-    ref = model.reference_slots
-    h = float(-min(ref["P1"][2], ref["P6"][2])) if knee_height_m is None else knee_height_m
-    z = np.zeros(3)
-    return DriverSample(np.zeros(7), np.zeros(7), np.zeros(7), ref["P9"] + np.array([0.0, 0.0, h]), z, z,
-                        ref["v7"].copy(), ref["v8"].copy(), z, z)
 
 
 __all__ = ["SyntheticTrial", "synthetic_walk", "static_stance_drivers", "STANCE_FRACTION"]

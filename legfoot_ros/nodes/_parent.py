@@ -44,16 +44,18 @@ def launcher_gone() -> bool:
 def take_stop_signals(handler: Callable[[int, Any], None]) -> Callable[[], None]:
     """Install ``handler`` for ``STOP_SIGNALS`` in this (main) thread, then unblock them (a node
     started by the launcher has them blocked until now: one that came meanwhile is handled now).
-    Returns what to call once the node is finished: it puts the previous handlers back, or in a
-    process the launcher started (it ends after its main) ignores the stop signals from then on: a
-    later one (the parent-death signal of a launcher that was killed meanwhile) must not kill the
-    interpreter's shutdown (Python resets its handlers then) or raise into it."""
-    previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
+    Returns what to call once the node is finished: it ignores the stop signals from then on (the
+    process ends after its main): a later one (a second Ctrl-C, the parent-death signal of a
+    launcher that was killed meanwhile) must not kill the interpreter's shutdown or raise into it.
+    (It put the previous handlers back in a process the launcher had not started: three signals
+    50 ms apart then killed a node that had finished within 100 ms, exit -15.)"""
+    for s in STOP_SIGNALS:
+        signal.signal(s, handler)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
 
     def finished() -> None:
-        for s, h in previous.items():
-            signal.signal(s, h if _LAUNCHER_PID is None else signal.SIG_IGN)
+        for s in STOP_SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
     return finished
 
 

@@ -15,10 +15,11 @@ and little fill. A frame's LU is static where it can be: ``lu_analyse`` takes a 
 entries) and the list of its eliminations (about 1,600 updates); ``lu_refactor`` then factors each
 frame's Jacobian over that pattern alone, gathering its 330 entries straight from the Jacobian
 (no pivot search, no scan of zeros, no gather of the factors), and checks every pivot against
-its column (``PIVOT_THRESHOLD``). A frame whose pivot fails (or the first frame of a work set)
-is factored by partial pivoting (``lu_factor``: the dense array, skipping its zeros, then its
-nonzeros gathered by rows, ``lu_compact``), and its row order is analysed for the frames after it:
-on the shared gait trials 7-14 frames of 300-550 per leg. Both give the CSR form the solves take
+its column (``PIVOT_THRESHOLD``). The row order is analysed once per work set, from the model's
+reference pose standing (``dynamics._frame_work``), and never changed: a frame's result depends on
+that frame alone, whatever was solved before it. A frame whose pivot fails is factored by partial
+pivoting (``lu_factor``: the dense array, skipping its zeros, then its nonzeros gathered by rows,
+``lu_compact``): on the shared gait trials 9-17 % of the frames. Both give the CSR form the solves take
 (``lu_solve``, ``lu_solve_transposed``). The tests compare them with LAPACK's
 (``scipy.linalg.lu_factor``/``lu_solve``) on the model's Jacobians and on random matrices.
 """
@@ -355,12 +356,13 @@ def frame(angles, angvel, angacc, knee_point, knee_vel, knee_acc, kx, ky, omega,
                 residual = v
         if lu_refactor(jac, pattern, static) == 0:
             f_piv, f_indptr, f_indices, f_values = static_piv, static_indptr, static_indices, static_values
-        else:  # not analysed yet, or a static pivot too small: partial pivoting, and its row order from now on
+        else:  # a static pivot too small (or not analysed yet): partial pivoting for this frame
             lu[:, :] = jac[:n, :]
             if lu_factor(lu, piv) != 0:
                 return SINGULAR, iterations, residual, deviation
             lu_compact(lu, indptr, indices, values)
-            lu_analyse(piv, pattern, static)
+            if static[0][0] != 1:  # the work set's first frame (its priming): its order for every frame after
+                lu_analyse(piv, pattern, static)
             f_piv, f_indptr, f_indices, f_values = piv, indptr, indices, values
         if residual <= tolerance:
             break
