@@ -129,17 +129,28 @@ def _frame_work(model: LegFootModel) -> tuple[Any, ...]:
     work = (np.empty((3, 1 + 2 * N_ANGLE_DRIVERS)), np.empty((3, 9)), np.empty(ne), np.empty((ne, N_COORDINATES)),
             np.empty((n, n)), np.empty(n, dtype=np.intp), np.empty(ne), np.empty(n + 1, dtype=np.intp),
             np.empty(n * n, dtype=np.intp), np.empty(n * n), static)
-    d = static_stance_drivers(model)
-    out = (np.empty(N_COORDINATES), np.empty(N_COORDINATES), np.empty(N_COORDINATES), np.empty(ne),
-           np.empty((4, 3)), np.empty((4, 3)), np.empty(3), np.empty(3), np.empty(7), np.empty(7), np.empty(7))
-    c = np.ascontiguousarray
-    solve_kernels.frame(
-        c(d.angles, dtype=float), c(d.angular_velocity, dtype=float), c(d.angular_acceleration, dtype=float),
-        c(d.knee_point, dtype=float), c(d.knee_velocity, dtype=float), c(d.knee_acceleration, dtype=float),
-        c(d.knee_x, dtype=float), c(d.knee_y, dtype=float), c(d.knee_omega, dtype=float), c(d.knee_alpha, dtype=float),
-        _FORWARD_KINEMATICS, model.solve_args, _NO_LOAD, _ZERO3, _ZERO3, _ZERO3, POSITION_TOLERANCE, MAX_ITERATIONS,
-        KNEE_ORTHONORMAL_TOLERANCE, work, out)
+    solve_kernels.frame(*_driver_arrays(static_stance_drivers(model)), _FORWARD_KINEMATICS, model.solve_args, _NO_LOAD,
+                        _ZERO3, _ZERO3, _ZERO3, POSITION_TOLERANCE, MAX_ITERATIONS, KNEE_ORTHONORMAL_TOLERANCE, work,
+                        _frame_out(model))
     return work
+
+
+def _driver_arrays(d: DriverSample) -> tuple[Array, ...]:
+    """The drivers' 10 arrays as ``kernels.solve.frame`` takes them: contiguous float64 whatever
+    the caller's views (the kernel's one compiled signature)."""
+    c = np.ascontiguousarray
+    return (c(d.angles, dtype=float), c(d.angular_velocity, dtype=float), c(d.angular_acceleration, dtype=float),
+            c(d.knee_point, dtype=float), c(d.knee_velocity, dtype=float), c(d.knee_acceleration, dtype=float),
+            c(d.knee_x, dtype=float), c(d.knee_y, dtype=float), c(d.knee_omega, dtype=float),
+            c(d.knee_alpha, dtype=float))
+
+
+def _frame_out(model: LegFootModel) -> tuple[Array, ...]:
+    """New output arrays of one frame of ``kernels.solve.frame`` (q, qd, qdd, lam, forces, local,
+    knee force, knee moment, joint angles, torques, moments)."""
+    n = N_COORDINATES
+    return (np.empty(n), np.empty(n), np.empty(n), np.empty(model.n_equations), np.empty((4, 3)), np.empty((4, 3)),
+            np.empty(3), np.empty(3), np.empty(7), np.empty(7), np.empty(7))
 
 
 class InverseDynamicsSolver:
@@ -194,15 +205,9 @@ class InverseDynamicsSolver:
         if force.shape != (3,) or point.shape != (3,) or moment.shape != (3,):
             raise InvalidForceError(f"load: expected force, point and free_moment of 3 values each, got shapes "
                                     f"{force.shape}, {point.shape}, {moment.shape}")
-        out = (np.empty(N_COORDINATES), np.empty(N_COORDINATES), np.empty(N_COORDINATES), np.empty(m.n_equations),
-               np.empty((4, 3)), np.empty((4, 3)), np.empty(3), np.empty(3), np.empty(7), np.empty(7), np.empty(7))
+        out = _frame_out(m)
         guess = self._guess_for(time_s)
-        # contiguous float64 whatever the caller's views: the kernel's one compiled signature
-        c = np.ascontiguousarray
-        args = (c(d.angles, dtype=float), c(d.angular_velocity, dtype=float), c(d.angular_acceleration, dtype=float),
-                c(d.knee_point, dtype=float), c(d.knee_velocity, dtype=float), c(d.knee_acceleration, dtype=float),
-                c(d.knee_x, dtype=float), c(d.knee_y, dtype=float), c(d.knee_omega, dtype=float),
-                c(d.knee_alpha, dtype=float))
+        args = _driver_arrays(d)
         status, iterations, residual, deviation = solve_kernels.frame(
             *args, guess, m.solve_args, slots, force, point, moment, self.tolerance, MAX_ITERATIONS,
             KNEE_ORTHONORMAL_TOLERANCE, self._frame_work, out)
