@@ -466,3 +466,36 @@ def test_a_log_opened_in_the_background_keeps_the_rows_until_it_is_open(tmp_path
         bad.send()
     with pytest.raises(rerun_log.RerunLogError, match="could not be opened"):
         bad.close()
+
+
+def test_the_recorder_is_ready_once_its_rerun_stream_is_open(tmp_path, monkeypatch):
+    """The recorder's rerun stream opens in a thread (the node up without rerun's 0.45 s import);
+    its ready document waits for it (``RERUN_READY``), so that the import falls before the
+    launcher starts the stream (it made a 1x replay's frames 0.3 s late when it fell on them)."""
+    import json
+    import threading
+
+    from legfoot_ros.nodes.recorder import RERUN_READY
+    from legfoot_ros.outputs import rerun_log
+
+    gate = threading.Event()
+    real_open = rerun_log.RerunLog._open
+
+    def slow_open(self):
+        gate.wait(10)
+        real_open(self)
+
+    monkeypatch.setattr(rerun_log.RerunLog, "_open", slow_open)
+    node, context = _recorder(tmp_path, monkeypatch, out=str(tmp_path / "rec"), rrd=str(tmp_path / "x.rrd"))
+    try:
+        doc = json.loads(node.readiness._text)
+        assert doc["ready"] is False and doc["waiting_for"] == [RERUN_READY], doc
+        gate.set()
+        node.rerun._opening.join(30)
+        node.readiness.update()
+        doc = json.loads(node.readiness._text)
+        assert doc["ready"] is True and doc["waiting_for"] == [], doc
+        node.close()
+    finally:
+        node.destroy_node()
+        context.try_shutdown()

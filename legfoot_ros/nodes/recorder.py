@@ -7,9 +7,10 @@ Parameters (declared with descriptors, validated; a bad value is refused with a 
   ``<out>/recorder_summary.json``. An existing ``<out>/recording`` is refused unless
   ``overwrite`` is true.
 * ``rrd``: path of a rerun ``.rrd`` file to write ('' none; :mod:`legfoot_ros.outputs.rerun_log`).
-  Its stream opens in a thread (rerun's import takes 0.45 s): the node is up without it, the rows
-  of the messages before it opens are kept and sent then; a stream that cannot open is an error
-  of the summary (``errors``, ``skipped["rerun"]``).
+  Its stream opens in a thread (rerun's import takes 0.45 s): the node is up without it (its ready
+  document says it waits for ``rerun stream``, and is ready once it is open, so that the import
+  falls before the launcher starts the stream); rows of messages before it opens are kept and
+  sent then; a stream that cannot open is an error of the summary (``errors``, ``skipped["rerun"]``).
 * ``topics``: topic names or ``fnmatch`` patterns (default ``["/legfoot/*", "/diagnostics"]``);
   ``exclude``: names or patterns left out (default ``["/legfoot/joint_states/best_effort",
   "/legfoot/*/ready"]``: the controller-facing copy of ``/legfoot/joint_states``, the same
@@ -206,6 +207,10 @@ def _legs(v: list[str]) -> str:
     return ""
 
 
+RERUN_READY = "rerun stream"
+"""What the recorder's ready document waits for besides its inputs: its rerun stream open."""
+
+
 class RecorderNode(TimersEndFirst, TableParameters, Node):
     """Subscribes to the matching topics and writes the bag (and the rerun recording). Keyword
     arguments: the parameters of ``node_params.RECORDER`` (``out=path``) and those of
@@ -285,8 +290,13 @@ class RecorderNode(TimersEndFirst, TableParameters, Node):
             self.create_timer(self.rerun_period_ms * 1e-3, self._send_rerun)
         self.get_logger().info(f"up: recording {len(self._subs)} topics to {self.writer.path}"
                                + (f" and {rrd}" if rrd else ""))
-        required = [str(t) for t in g("ready_when_matched").value if t]
-        self.readiness = Readiness(self, "recorder", {t: (lambda t=t: self._matched_publishers(t)) for t in required})
+        required: dict[str, Any] = {t: (lambda t=t: self._matched_publishers(t))
+                                    for t in (str(v) for v in g("ready_when_matched").value) if t}
+        if self.rerun is not None:
+            # ready once the rerun stream is open too: its import (0.45 s of CPU) then falls before the
+            # launcher starts the stream, not on its first frames (it made a 1x replay's frames 0.3 s late)
+            required[RERUN_READY] = lambda: int(self.rerun is None or self.rerun.opened())
+        self.readiness = Readiness(self, "recorder", required)
         self.readiness.start(topics=len(self._subs), recording=str(self.writer.path))
 
     # -- subscriptions

@@ -233,6 +233,10 @@ class RerunLog:
         rec.log("/lab", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._rec = rec  # last: send() sends once the stream is whole
 
+    def opened(self) -> bool:
+        """The stream's opening is over (open, or failed: :meth:`send` and :meth:`close` say why)."""
+        return self._rec is not None or self._open_error is not None
+
     def _is_open(self, wait: bool = False) -> bool:
         """The stream is open (``wait``: wait for the thread opening it); a failure to open raises."""
         if self._opening is not None and wait:
