@@ -499,3 +499,19 @@ def test_the_recorder_is_ready_once_its_rerun_stream_is_open(tmp_path, monkeypat
     finally:
         node.destroy_node()
         context.try_shutdown()
+
+
+def test_rerun_is_imported_on_first_use_or_when_asked():
+    """``outputs.rerun_log`` imports rerun (0.45 s) on its first use, so that the recorder node is
+    up before it; ``import_rerun`` imports it at once (``legfoot process``'s rerun file writer, a
+    forked child, does at its start, while the parent processes the trial: without it the import
+    fell after the trial, 1.40 s against 0.89 s a process)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; import legfoot_ros.outputs.rerun_log as r; a = 'rerun' in sys.modules; "
+            "r.import_rerun(); print(a, 'rerun' in sys.modules, 'rerun.blueprint' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True).stdout
+    assert out.split() == ["False", "True", "True"], out
+    source = (Path(__file__).resolve().parents[1] / "legfoot_ros" / "outputs" / "process_rrd_writer.py").read_text()
+    assert "rerun_log.import_rerun()" in source.split("def _rrd_child", 1)[1].split("pickle.load", 1)[0]

@@ -107,7 +107,9 @@ def _rrd_child(jobs_fd: int, done_fd: int) -> int:
 
     errors: list[str] = []
     try:
-        from legfoot_ros.outputs import rerun_log  # noqa: F401 - rerun's import, the slow part, before a job comes
+        from legfoot_ros.outputs import rerun_log
+
+        rerun_log.import_rerun()  # rerun's import, the slow part, before a job comes
         from legfoot_ros.outputs.rrd_file import log_rrd
 
         with os.fdopen(jobs_fd, "rb") as jobs:

@@ -80,6 +80,13 @@ class _Lazy:
 rr: Any = _Lazy("rerun")
 rrb: Any = _Lazy("rerun.blueprint")
 
+
+def import_rerun() -> None:
+    """Import rerun now (``legfoot process``'s rerun file writer does, at its start, on the other
+    core while the trial is processed: else the import falls after the trial, 0.45 s of the run)."""
+    rr.RecordingStream
+    rrb.Blueprint
+
 __all__ = ["RerunLog", "RerunLogError", "GRF_ARROW_M_PER_N", "REACTION_ARROW_M_PER_N", "TIMELINE", "GAIT_TIMELINE",
            "LOG_TIME_TIMELINE", "MARKER_RADIUS_M", "blueprint", "series_color"]
 
