@@ -422,11 +422,9 @@ def test_the_recorder_writes_reactions_clouds_as_received_even_before_the_labels
     assert got[wire.REACTIONS_TOPIC] == sent[wire.REACTIONS_TOPIC] and got[left] == sent[left]
 
 
-def test_a_log_opened_in_the_background_keeps_the_rows_until_it_is_open(tmp_path, monkeypatch):
-    """``open_now=False`` then ``open_in_background`` (the recorder node: up without waiting 0.45 s
-    for rerun's import): while the stream opens, ``send`` sends nothing and keeps every row; once
-    open it sends them, and ``close`` waits for the opening, so the file has every row once. A
-    stream that cannot be opened is an error of ``send`` and of ``close``, naming why."""
+@pytest.fixture
+def slow_open(monkeypatch):
+    """``RerunLog``'s stream opens only once the returned event is set (the test holds the opening)."""
     import threading
 
     from legfoot_ros.outputs import rerun_log
@@ -434,11 +432,23 @@ def test_a_log_opened_in_the_background_keeps_the_rows_until_it_is_open(tmp_path
     gate = threading.Event()
     real_open = rerun_log.RerunLog._open
 
-    def slow_open(self):
+    def held_open(self):
         gate.wait(10)
         real_open(self)
 
-    monkeypatch.setattr(rerun_log.RerunLog, "_open", slow_open)
+    monkeypatch.setattr(rerun_log.RerunLog, "_open", held_open)
+    return gate
+
+
+def test_a_log_opened_in_the_background_keeps_the_rows_until_it_is_open(tmp_path, monkeypatch, slow_open):
+    """``open_now=False`` then ``open_in_background`` (the recorder node: up without waiting 0.45 s
+    for rerun's import): while the stream opens, ``send`` sends nothing and keeps every row; once
+    open it sends them, and ``close`` waits for the opening, so the file has every row once. A
+    stream that cannot be opened is an error of ``send`` and of ``close``, naming why."""
+
+    from legfoot_ros.outputs import rerun_log
+
+    gate = slow_open
     log = RerunLog(tmp_path / "x.rrd", open_now=False)
     log.open_in_background()
     log.markers(T0, LABELS, np.zeros((len(LABELS), 3)))
@@ -468,24 +478,15 @@ def test_a_log_opened_in_the_background_keeps_the_rows_until_it_is_open(tmp_path
         bad.close()
 
 
-def test_the_recorder_is_ready_once_its_rerun_stream_is_open(tmp_path, monkeypatch):
+def test_the_recorder_is_ready_once_its_rerun_stream_is_open(tmp_path, monkeypatch, slow_open):
     """The recorder's rerun stream opens in a thread (the node up without rerun's 0.45 s import);
     its ready document waits for it (``RERUN_READY``), so that the import falls before the
     launcher starts the stream (it made a 1x replay's frames 0.3 s late when it fell on them)."""
     import json
-    import threading
 
     from legfoot_ros.nodes.recorder import RERUN_READY
-    from legfoot_ros.outputs import rerun_log
 
-    gate = threading.Event()
-    real_open = rerun_log.RerunLog._open
-
-    def slow_open(self):
-        gate.wait(10)
-        real_open(self)
-
-    monkeypatch.setattr(rerun_log.RerunLog, "_open", slow_open)
+    gate = slow_open
     node, context = _recorder(tmp_path, monkeypatch, out=str(tmp_path / "rec"), rrd=str(tmp_path / "x.rrd"))
     try:
         doc = json.loads(node.readiness._text)
