@@ -2,9 +2,9 @@
 (``wire.leg_topic``), each reading the graph's markers and plates from ``/legfoot``
 (``inputs_namespace``) and publishing its own joint states, reactions and segments under its
 namespace; the recorder (``legs``) writes both legs' topics and waits for both legs' done
-documents. Each leg's moments equal ``legfoot process`` of that leg alone. The nodes of the first
-test run in this process on one executor; the second is ``legfoot replay --side both`` (a graph
-of processes)."""
+documents. Each leg's moments equal ``legfoot process`` of that leg alone. The nodes run in this
+process on one executor; ``legfoot replay --side both`` as a graph of processes is
+test_nodes_graph's transport test."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import pytest
 from legfoot_ros import wire
 from legfoot_ros.core.conventions import DOF_NAMES
 from inprocess import Nodes
-from support import DATA, ros_domain
+from support import DATA
 
 TRIAL = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 LAG = 90  # frames: as test_core_leg's long lag, the stream's smoother sees each load segment end first
@@ -111,30 +111,13 @@ def test_two_dynamics_nodes_one_per_leg_each_give_their_legs_moments(tmp_path):
         assert np.all(rel <= 0.01), (side, dict(zip(DOF_NAMES, rel.round(4))))
 
 
-@pytest.mark.graph
-def test_replay_side_both_runs_a_dynamics_node_per_leg(tmp_path, monkeypatch, capsys):
-    """``legfoot replay --side both``: each leg calibrated (DIR/subject_<side>.yaml) and its own
-    dynamics node in /legfoot/<side>; every frame of both legs in the recording under
-    /legfoot/right/... and /legfoot/left/..., nothing missing, each leg's line in the console,
-    the summary's ``legs``; with --subject (one leg's model) it is refused."""
-    from legfoot_ros.recordings.recording import recording_summary
+def test_replay_side_both_with_one_legs_subject_file_is_refused(tmp_path, capsys):
+    """``legfoot replay --side both`` runs a dynamics node per leg, each calibrated from the trial
+    (test_nodes_graph's transport test replays so); with --subject (one leg's model) it is
+    refused before anything starts."""
     from legfoot_ros.cli import main
 
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain()))
-    out = tmp_path / "both"
-    assert main(["replay", str(TRIAL), "--markers", "chiba_msfoot", "--side", "both", "--out", str(out), "--rate", "3",
-                 "--no-rrd", "--late-ms", "60000"]) == 0
-    text = capsys.readouterr().out
-    assert "dynamics R frames in 552  out 552" in text and "dynamics L frames in 552  out 552" in text
-    doc = json.loads((out / "summary.json").read_text())
-    assert doc["frames_missing"]["frames"] == 0 and set(doc["legs"]) == {"right", "left"}
-    counts = recording_summary(out / "recording")["topics"]
-    for side in ("right", "left"):
-        assert (out / f"subject_{side}.yaml").is_file()
-        assert doc["legs"][side]["frames_missing"]["frames"] == 0
-        assert counts[wire.leg_topic(wire.JOINT_STATES_TOPIC, side)]["count"] == 552
-    assert wire.JOINT_STATES_TOPIC not in counts
     assert main(["replay", str(TRIAL), "--markers", "chiba_msfoot", "--side", "both", "--subject",
                  str(tmp_path / "s.yaml"), "--out", str(tmp_path / "x")]) == 1
     assert "a subject file holds one leg" in capsys.readouterr().err
+    assert not (tmp_path / "x" / "logs" / "pids.json").exists()  # no node started

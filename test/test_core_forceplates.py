@@ -636,15 +636,30 @@ def _ref_body(cop, markers) -> list[str]:
     return out
 
 
+_REF_AT_FRAMES: dict[tuple[int, int, float], tuple[ForcePlateData, np.ndarray, ForcePlateData]] = {}
+
+
+def _ref_at_frames(p: ForcePlateData, t: np.ndarray, thr: float) -> ForcePlateData:
+    """The plate thresholded and resampled to the frames, by the reference; kept for the same
+    plate and frame times (the real trials' several parameter variants share it)."""
+    key = (id(p), id(t), thr)
+    hit = _REF_AT_FRAMES.get(key)
+    if hit is not None and hit[0] is p and hit[1] is t:
+        return hit[2]
+    q = _ref_threshold(p, thr)
+    if not (q.time_s.shape == t.shape and np.allclose(q.time_s, t, rtol=0, atol=1e-9)):
+        q = _ref_resample(q, t)
+    _REF_AT_FRAMES[key] = (p, t, q)
+    return q
+
+
 def reference_assign_plates(plates, feet, t, threshold_n=20.0, max_cop_distance_m=0.05, release_distance_m=0.10,
                             min_overlap=0.15, planted_height_m=0.03, planted_speed_m_s=1.0) -> dict:
     """The documented rule of ``assign_plates``, frame by frame; returns owner, frame plates and
     per side force/cop/free/body/contact/plate_index/flags/plate_samples."""
     n = t.size
     sides = [s for s in ("right", "left") if s in feet]
-    native = [_ref_threshold(p, threshold_n) for p in plates]
-    at_frames = [q if q.time_s.shape == t.shape and np.allclose(q.time_s, t, rtol=0, atol=1e-9)
-                 else _ref_resample(q, t) for q in native]
+    at_frames = [_ref_at_frames(p, t, threshold_n) for p in plates]
     polys = {s: [_ref_hull(np.array([feet[s][m][k, :2] if m in feet[s] else (np.nan, np.nan)
                                      for m in ("M1", "M2", "M3", "M4", "M5", "M6", "M9")])) for k in range(n)]
              for s in sides}

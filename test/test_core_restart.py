@@ -9,6 +9,7 @@ change them. Before the restart rule the first frames after a 150-frame gap were
 
 from __future__ import annotations
 
+import copy
 
 import numpy as np
 import pytest
@@ -69,25 +70,55 @@ def unspoiled(trial):
     return {s: _stream(trial, s, lag)[1] for s, lag in STAGES}
 
 
+AFTER_GAP_FRAMES = 120
+"""Frames after a gap's end (plus the lag) whose moments are compared: 0.8 s at 150 Hz, over
+four times the causal settling and many time constants of the 6 Hz filters, so a spike from
+the restart would be inside it."""
+
+
+def _gapped(trial, stage, lag, starts, length):
+    """For each gap start: the unspoiled stream's processor as it was at that frame (a deep copy
+    taken in one pass), fed the rest of the gap and ``AFTER_GAP_FRAMES`` frames after it by the
+    caller. Returns {start: processor}."""
+    cal, inp = trial
+    sp = LegProcessor(cal, rate_hz=inp.rate_hz, stage=stage, lag_frames=lag, n_plates=inp.plates.shape[1],
+                      plate_outlines=inp.plate_outlines)
+    at = {}
+    for k in range(max(starts) + 1):
+        if k in starts:
+            at[k] = copy.deepcopy(sp)
+        sp.push_all(inp.time_s[k], inp.own_m[k], inp.other_m[k], inp.plates[k])
+    return at
+
+
 @pytest.mark.parametrize("stage,lag", STAGES)
 @pytest.mark.parametrize("fault", ["all markers 150 frames", "ankle marker 30 frames", "heel marker 5 frames"])
 def test_no_spike_after_a_marker_gap(trial, unspoiled, stage, lag, fault):
     """A gap anywhere in the trial (every 25 frames): the moments after it stay within
-    ``TOLERANCE_NM`` of the unspoiled stream, and the frames right after it are flagged settling."""
+    ``TOLERANCE_NM`` of the unspoiled stream, and the frames right after it are flagged settling.
+    Each gapped stream is the unspoiled one up to the gap (its processor copied there), so only
+    the gap and the ``AFTER_GAP_FRAMES`` after it are streamed again."""
     _, inp = trial
     n = len(inp.time_s)
     length, cols = {"all markers 150 frames": (150, slice(None)), "ankle marker 30 frames": (30, [3]),
                     "heel marker 5 frames": (5, [8])}[fault]
+    starts = list(range(20, n - length - 40, 25))
+    index = lambda f: round((f.time_s - inp.time_s[0]) * inp.rate_hz)  # noqa: E731
     worst = 0.0
-    for start in range(20, n - length - 40, 25):
+    settling = 0
+    for start, sp in _gapped(trial, stage, lag, starts, length).items():
         own, other = inp.own_m.copy(), inp.other_m.copy()
         own[start:start + length, cols] = np.nan
         if cols == slice(None):
             other[start:start + length] = np.nan
-        sp, got = _stream(trial, stage, lag, own, other)
+        got = {}
+        for k in range(start, min(n, start + length + lag + AFTER_GAP_FRAMES)):
+            for f in sp.push_all(inp.time_s[k], own[k], other[k], inp.plates[k]):
+                got[index(f)] = f
         worst = max(worst, _departure(unspoiled[stage], got))
+        settling += sp.counts[QUALITY_SETTLING] > 0
     assert worst <= TOLERANCE_NM, f"{stage}: a moment {worst:.1f} N·m off the unspoiled stream after a gap"
-    assert sp.counts[QUALITY_SETTLING] > 0
+    assert settling == len(starts)
 
 
 @pytest.mark.parametrize("stage,lag", STAGES)

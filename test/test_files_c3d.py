@@ -945,3 +945,44 @@ def test_plate_channel_units_the_loads_contradict_are_refused(tmp_path, units, w
         read_c3d(path)
     assert str(err.value).startswith(f"{path}: field ANALOG:UNITS (FP1 channels [1, 2, 3, 4, 5, 6]): ")
     assert what in str(err.value)
+
+
+def _full_ezc3d(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(markers (frames, points, 3), analogs (channels, samples)) of ezc3d's own whole-file read."""
+    import ezc3d
+
+    c = ezc3d.c3d(str(path))
+    return c["data"]["points"][:3].transpose(2, 1, 0), c["data"]["analogs"][0]
+
+
+def test_the_data_section_reads_bit_for_bit_as_ezc3d_reads_it(tmp_path):
+    """``read_data_section`` (numpy over the file's words; ezc3d reads only the header and
+    parameters, from a copy of the first blocks) gives ezc3d's own whole-file read bit for bit:
+    every shared C3D trial (float storage; invalid samples NaN on the same samples) and
+    hand-built integer and DEC files, float and integer, signed and unsigned analog formats,
+    two sets of scales and offsets."""
+    from legfoot_ros.files.c3d import c3d_layout, read_data_section, read_ezc3d
+
+    files = [_path(name) for name in CHIBA + REHA if _path(name).is_file()]
+    for seed, (scale, offset, gen, point_scale) in enumerate([([0.5, 2.0, 1.0, -0.25], [10, -5, 0, 3], 1.5, 0.1),
+                                                               ([0.0031, 1.7, 0.3, 3.3], [0, 0, 2, -7], 0.77, 0.037)]):
+        points, analogs = _hand_built_words(5 + seed)
+        for processor, as_float, fmt in ((84, False, "SIGNED"), (84, False, "UNSIGNED"), (84, True, "SIGNED"),
+                                         (85, False, "SIGNED"), (85, True, "SIGNED")):
+            stored = points * np.array([0.1, 0.1, 0.1, 1.0]) if as_float else points
+            path = tmp_path / f"hand_{seed}_{processor}_{'float' if as_float else 'int'}_{fmt}.c3d"
+            path.write_bytes(_c3d_bytes(processor, as_float, stored, analogs, 100.0, point_scale, scale, offset, gen,
+                                        fmt=fmt))
+            files.append(path)
+    assert len(files) >= 10
+    invalid = 0
+    for path in files:
+        layout = c3d_layout(path)
+        c = read_ezc3d(path, layout)
+        markers, samples = read_data_section(path, layout, c["header"], c["parameters"])
+        ez_markers, ez_samples = _full_ezc3d(path)
+        np.testing.assert_array_equal(markers, ez_markers, err_msg=path.name)
+        if ez_samples.shape[0]:
+            np.testing.assert_array_equal(samples, ez_samples, err_msg=path.name)
+        invalid += int(np.isnan(markers).any())
+    assert invalid >= 10  # the hand-built files' invalid sample, the chiba trials' occlusions

@@ -292,38 +292,50 @@ def _leg_processor_in_process(path: Path, markers: str, side: str, lag: int):
 
 @pytest.mark.graph
 @needs_data
-def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path):
-    """The transport test: a fixed-lag replay of chiba a03 (552 frames, 150 Hz, 4 plates) through
-    the separate source, dynamics and recorder processes on DDS records, for every frame, the
-    joint angles and moments the same leg processor gives in one process for the same inputs
-    (``legfoot process``'s calibration, the file's frame rate, the markers rounded to the wire's
-    float32): the angles bit for bit (with the rate from the integer-ns stamps, 149.9999925 Hz, they
-    differed by 7e-9 rad), the moments within 2e-6 of each DOF's peak (measured 1e-6: 7.9e-5 N·m
-    of 80, on every frame with kinetics; the plates, the calibration and the times are the same,
-    the difference is in the solve and not traced), NaN (no kinetics) on the same frames. How close
-    the streaming stages come to ``legfoot process`` is core.leg's, tested in process
-    (test_core_leg, on every shared trial: a long lag gives process's moments); together the two
-    say replay gives process's answer (the replays that re-proved this over DDS are gone)."""
-    from legfoot_ros.recordings.recording import read_recording
+def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path, capsys):
+    """The transport test: a fixed-lag replay of chiba a03 (552 frames, 150 Hz, 4 plates) with
+    ``--side both`` through the separate source, two dynamics nodes (one per leg, in
+    /legfoot/right and /legfoot/left, each leg calibrated into DIR/subject_<side>.yaml) and the
+    recorder on DDS records, for every frame of each leg, the joint angles and moments the same
+    leg processor gives in one process for the same inputs (``legfoot process``'s calibration,
+    the file's frame rate, the markers rounded to the wire's float32): the angles bit for bit
+    (with the rate from the integer-ns stamps, 149.9999925 Hz, they differed by 7e-9 rad), the
+    moments within 2e-6 of each DOF's peak (measured 1e-6: 7.9e-5 N·m of 80, on every frame
+    with kinetics; the plates, the calibration and the times are the same, the difference is in
+    the solve and not traced), NaN (no kinetics) on the same frames. Nothing is missing, each
+    leg has its console line and its place in the summary, and no joint state is published in
+    the graph's own namespace. How close the streaming stages come to ``legfoot process`` is
+    core.leg's, tested in process (test_core_leg, on every shared trial: a long lag gives
+    process's moments); together the two say replay gives process's answer (the replays that
+    re-proved this over DDS are gone)."""
+    from legfoot_ros.recordings.recording import read_recording, recording_summary
 
     out = tmp_path / "replay"
-    _legfoot("replay", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right", "--out", str(out),
+    _legfoot("replay", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "both", "--out", str(out),
              "--filter", "fixed_lag", "--lag", "37", "--no-rrd")
-    rate_hz, frames = _leg_processor_in_process(CHIBA03, "chiba_msfoot", "right", 37)
-    js = read_recording(out / "recording", topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC]
-    st = _stamps(js)
-    index = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
-    assert sorted(index) == sorted(frames) and len(frames) == 552
-    angles = np.array([frames[k].joint_angles for k in index])
-    moments = np.array([np.full(7, np.nan) if frames[k].result is None else frames[k].result.joint_moments
-                        for k in index])
-    got_angles = np.array([np.asarray(m.position, dtype=float) for _, m in js])
-    got_moments = np.array([-np.asarray(m.effort, dtype=float) for _, m in js])  # effort: -moment
-    assert np.array_equal(np.isnan(got_moments), np.isnan(moments))
-    assert np.isfinite(moments).all(axis=1).sum() > 250
-    np.testing.assert_array_equal(got_angles, angles)
-    peak = np.nanmax(np.abs(moments), axis=0)
-    assert np.all(np.nanmax(np.abs(got_moments - moments), axis=0) < 2e-6 * peak)
+    text = capsys.readouterr().out
+    assert "dynamics R frames in 552  out 552" in text and "dynamics L frames in 552  out 552" in text
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["frames_missing"]["frames"] == 0 and set(doc["legs"]) == {"right", "left"}
+    assert wire.JOINT_STATES_TOPIC not in recording_summary(out / "recording")["topics"]
+    for side in ("right", "left"):
+        assert (out / f"subject_{side}.yaml").is_file() and doc["legs"][side]["frames_missing"]["frames"] == 0
+        rate_hz, frames = _leg_processor_in_process(CHIBA03, "chiba_msfoot", side, 37)
+        topic = wire.leg_topic(wire.JOINT_STATES_TOPIC, side)
+        js = read_recording(out / "recording", topics=[topic])[topic]
+        st = _stamps(js)
+        index = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
+        assert sorted(index) == sorted(frames) and len(frames) == 552, side
+        angles = np.array([frames[k].joint_angles for k in index])
+        moments = np.array([np.full(7, np.nan) if frames[k].result is None else frames[k].result.joint_moments
+                            for k in index])
+        got_angles = np.array([np.asarray(m.position, dtype=float) for _, m in js])
+        got_moments = np.array([-np.asarray(m.effort, dtype=float) for _, m in js])  # effort: -moment
+        assert np.array_equal(np.isnan(got_moments), np.isnan(moments)), side
+        assert np.isfinite(moments).all(axis=1).sum() > 250, side
+        np.testing.assert_array_equal(got_angles, angles, err_msg=side)
+        peak = np.nanmax(np.abs(moments), axis=0)
+        assert np.all(np.nanmax(np.abs(got_moments - moments), axis=0) < 2e-6 * peak), side
 
 
 def _node_graph(tmp_path: Path, env: dict, specs: dict):

@@ -1,8 +1,10 @@
 """C3D reader: markers, force plates (computed here), subject data and events.
 
-The file is read by ezc3d (the declared dependency: header, parameters, Intel and DEC processor
-formats, float or integer storage, the header reconciled with POINT:FRAMES/RATE/USED and
-ANALOG:USED/RATE). Before ezc3d sees it, :func:`c3d_layout` checks the header, the size of the
+The header and parameters are read by ezc3d (the declared dependency: Intel and DEC processor
+formats, the header reconciled with POINT:FRAMES/RATE/USED and ANALOG:USED/RATE), from a copy of
+the file's first blocks; the data section (float or integer storage) is read here with numpy,
+exactly as ezc3d reads it (:func:`read_data_section`: ezc3d builds an object per sample, 20 times
+slower; a test compares the two). Before ezc3d sees it, :func:`c3d_layout` checks the header, the size of the
 parameter and data sections and the ANALOG lists ezc3d indexes without a bound check, so that a
 cut or malformed file is refused by name instead of read half (ezc3d stops silently at the end
 of a short file), read as garbage or crashing the process (an ANALOG:OFFSET shorter than
@@ -103,7 +105,8 @@ def c3d_layout(path: Path) -> dict:
     ``analog_per_frame`` (header words), ``first_frame``, ``last_frame``, ``data_start``
     (block), ``size`` (bytes), ``expected_size`` (bytes the header's counts imply),
     ``frames`` (POINT:FRAMES when non-zero, else the header's frame range: what ezc3d reads,
-    unless the file ends first), ``parameters`` (see :func:`parameter_records`).
+    unless the file ends first), ``parameters`` (see :func:`parameter_records`), ``param_end``
+    (the byte after the parameter section) and ``bytes`` (the file's contents).
 
     Raises TruncatedFileError when the file is shorter than its header and parameter section
     announce, UnknownFormatError when it is not a C3D or is a MIPS (big-endian) one, which
@@ -138,7 +141,7 @@ def c3d_layout(path: Path) -> dict:
     word = 4 if is_float else 2
     layout = {"processor": processor, "float": is_float, "points": n_points,
               "analog_per_frame": analog_per_frame, "first_frame": first, "last_frame": last,
-              "data_start": data_start, "size": size}
+              "data_start": data_start, "size": size, "param_end": param_end, "bytes": buf}
     n_frames = last - first + 1
     if data_start >= 2 and n_frames > 0:
         expected = (data_start - 1) * 512 + n_frames * (n_points * 4 + analog_per_frame) * word
@@ -714,26 +717,73 @@ def check_frames_fit(path: Path, layout: dict, words_per_frame: int, word: int) 
 
 
 def read_ezc3d(p: Path, layout: dict):
-    """``ezc3d.c3d(p)``, its exceptions wrapped into TrialFileError naming the file, and
-    TruncatedFileError when it read fewer frames than ``layout`` (:func:`c3d_layout`) announces
-    (ezc3d stops silently at the end of the file)."""
+    """The header and parameters of the file as ezc3d reads them (``c["header"]``,
+    ``c["parameters"]``; its exceptions wrapped into TrialFileError naming the file), from a copy
+    of the file's header and parameter section alone: ezc3d 1.7.2 has no header-only read, and
+    its reading of the data section builds an object per sample (110-140 ms for a 300-point
+    trial, 20 times what :func:`read_data_section` takes). The copy holds the first frame (ezc3d's
+    python layer needs one) and ezc3d reconciles POINT:FRAMES to it: ``layout['frames']``
+    (:func:`c3d_layout`) is the count to use."""
+    import tempfile
+
     import ezc3d
 
-    try:
-        c = ezc3d.c3d(str(p))
-    except Exception as exc:  # RuntimeError, ValueError, IndexError ... from the C++ reader
-        raise TrialFileError(p, "C3D structure", "a C3D file ezc3d can read", f"{type(exc).__name__}: {exc}") from exc
-    n_read = int(np.shape(c["data"]["points"])[2])
-    if n_read < layout["frames"] and n_read == C3D_MAX_HEADER_FRAMES \
-            and layout.get("frames_in_file", 0) >= layout["frames"]:  # POINT:FRAMES (a FLOAT) counts them all
-        raise TrialFileError(p, "C3D frame count", f"the {layout['frames']} frames POINT:FRAMES announces",
-                             f"{n_read} frames read by ezc3d", f"a trial over {C3D_MAX_HEADER_FRAMES:,} frames: "
-                             f"ezc3d reads only {C3D_MAX_HEADER_FRAMES:,}; refused rather than cut. Export it in parts "
-                             f"of at most {C3D_MAX_HEADER_FRAMES:,} frames")
-    if n_read < layout["frames"]:
-        raise TruncatedFileError(p, "C3D data section", f"{layout['frames']} frames (POINT:FRAMES or the header)",
-                                 f"{n_read} complete frames")
-    return c
+    first_frame = (layout["points"] * 4 + layout["analog_per_frame"]) * (4 if layout["float"] else 2)
+    end = max(layout["param_end"], (max(layout["data_start"], 2) - 1) * 512) + first_frame
+    with tempfile.NamedTemporaryFile(prefix="legfoot_c3d_", suffix=".c3d") as copy:
+        try:
+            copy.write(layout["bytes"][:end])  # and one frame: ezc3d's python Data needs a frame 0
+            copy.flush()
+        except OSError as exc:
+            raise TrialFileError(p, "C3D header and parameters", f"a copy of them written to {copy.name}",
+                                 f"{type(exc).__name__}: {exc}") from exc
+        try:
+            return ezc3d.c3d(copy.name)
+        except Exception as exc:  # RuntimeError, ValueError, IndexError ... from the C++ reader
+            raise TrialFileError(p, "C3D structure", "a C3D file ezc3d can read",
+                                 f"{type(exc).__name__}: {exc}") from exc
+
+
+def read_data_section(p: Path, layout: dict, header, params) -> tuple[Array, Array]:
+    """The data section as ezc3d reads it, bit for bit (a test compares the two on every shared
+    trial and on hand-built integer, DEC and float files): (markers (frames, points, 3) float64
+    in POINT:UNITS, NaN where the residual word is negative; analogs (channels, samples) float64,
+    ``(float32(stored) - float32(|OFFSET|)) · SCALE · GEN_SCALE``). Words are float32 (DEC
+    floats: 16-bit halves swapped, / 4) or int16 (markers times POINT:SCALE), frame by frame:
+    the points' x, y, z and residual words, then the analog samples, sample by sample. Raises
+    TruncatedFileError when the file ends before ``layout['frames']`` complete frames."""
+    buf: bytes = layout["bytes"]
+    n_frames = int(layout["frames"])
+    n_points = int(header["points"]["size"])
+    n_channels = int(header["analogs"]["size"])
+    per_frame = int(round(float(header["analogs"]["frame_rate"]) / float(header["points"]["frame_rate"]))) \
+        if n_channels else 0
+    words = 4 * n_points + n_channels * per_frame
+    start = (int(layout["data_start"]) - 1) * 512
+    width = 4 if layout["float"] else 2
+    complete = max(len(buf) - start, 0) // (words * width) if words else n_frames
+    if complete < n_frames:
+        raise TruncatedFileError(p, "C3D data section", f"{n_frames} frames (POINT:FRAMES or the header)",
+                                 f"{complete} complete frames")
+    count = n_frames * words
+    if not layout["float"]:
+        w: Array = np.frombuffer(buf, "<i2", count=count, offset=start).astype(float)
+    elif layout["processor"] == 85:  # DEC: the 16-bit halves of each word swapped, the exponent 2 above IEEE
+        halves = np.frombuffer(buf, "<u2", count=2 * count, offset=start).reshape(-1, 2)[:, ::-1]
+        w = (np.ascontiguousarray(halves).view("<f4").reshape(-1) / np.float32(4.0)).astype(np.float32)
+    else:
+        w = np.frombuffer(buf, "<f4", count=count, offset=start)
+    w = w.reshape(n_frames, words)
+    pts = w[:, :4 * n_points].reshape(n_frames, n_points, 4)
+    if layout["float"]:
+        xyz = pts[..., :3].astype(float)
+    else:
+        xyz = pts[..., :3] * _first_number(_param(params, "POINT", "SCALE", [1.0]))
+    xyz[pts[..., 3] < 0] = np.nan
+    stored = w[:, 4 * n_points:].reshape(n_frames * per_frame, n_channels).T.astype(np.float32)
+    cal = AnalogCalibration.from_params(params, n_channels, layout["float"])
+    analogs = (stored - cal.offset.astype(np.float32)[:, None]).astype(float) * cal.scale[:, None] * cal.gen
+    return xyz, analogs
 
 
 def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, vertical_axis: str,
@@ -741,15 +791,17 @@ def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, ve
                       marker_units: str | None = None) -> Trial:
     import ezc3d
 
-    notes: list[str] = [f"C3D read with ezc3d {ezc3d.__version__}; processor type {layout['processor']} "
+    notes: list[str] = [f"C3D header and parameters read with ezc3d {ezc3d.__version__}, its data section as "
+                        f"ezc3d reads it; processor type {layout['processor']} "
                         f"({PROCESSORS[layout['processor']]}), {'float' if layout['float'] else 'integer'} storage"]
     params = c["parameters"]
     rate = float(c["header"]["points"]["frame_rate"])
     first0 = int(c["header"]["points"]["first_frame"])  # 0-based
-    points = c["data"]["points"]  # (4, points, frames) in file units, NaN where the residual is negative
-    n_points, n_frames = int(points.shape[1]), int(points.shape[2])
     if not rate > 0:
         raise TrialFileError(p, "C3D header point rate", "a positive rate", rate)
+    # (frames, points, 3) in file units, NaN where the residual is negative; (channels, samples) scaled
+    points, analog_samples = read_data_section(p, layout, c["header"], params)
+    n_frames, n_points = int(points.shape[0]), int(points.shape[1])
 
     # ---- markers
     labels = point_labels(params)
@@ -764,7 +816,7 @@ def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, ve
     if len(keep) < n_points:
         notes.append(f"left out {n_points - len(keep)} model-output points (POINT:{'/'.join(MODEL_OUTPUT_GROUPS)})")
     # (frames, markers, 3) as stored, then in m, NaN where the residual is negative or the sample is (0, 0, 0)
-    xyz = np.ascontiguousarray(points[:3, keep, :].transpose(2, 1, 0))
+    xyz = np.ascontiguousarray(points[:, keep, :])
     unit_list = _strings(_param(params, "POINT", "UNITS"))
     stated = unit_list[0] if unit_list and unit_list[0] else None
     if stated is None and marker_units is None:
@@ -800,7 +852,7 @@ def _trial_from_ezc3d(p: Path, c, layout: dict, wanted: Sequence[str] | None, ve
 
     plates: list[ForcePlateData] = []
     if plate_defs:
-        analogs = c["data"]["analogs"][0]  # (channels, samples), scaled by ezc3d
+        analogs = analog_samples
         n_channels = int(analogs.shape[0])
         per_frame = int(round(float(c["header"]["analogs"]["frame_rate"]) / rate))
         analog_rate = per_frame * rate
@@ -930,6 +982,6 @@ def _plate_definitions(p: Path, params, length_scale: float, notes: list[str]) -
     return defs
 
 
-__all__ = ["read_c3d", "c3d_layout", "read_ezc3d", "point_labels", "subject_from_params", "events_from_params",
+__all__ = ["read_c3d", "c3d_layout", "read_ezc3d", "read_data_section", "point_labels", "subject_from_params", "events_from_params",
            "AnalogCalibration", "stored_counts", "plate_analogs", "unwrap_16bit", "plate_wrench",
            "cop_and_free_moment"]
