@@ -74,7 +74,7 @@ def test_calibrate_then_process_with_subject_equals_process_with_static(tmp_path
     assert main(["calibrate", str(static), "--markers", "rehazenter_2014001", "--side", "right",
                  "--mass", "67", "--height", "1.655", "--out", str(subject)]) == 0
     assert "assumed" in capsys.readouterr().out
-    common = ["--markers", "rehazenter_2014001", "--side", "right", "--no-recording", "--no-report"]
+    common = ["--markers", "rehazenter_2014001", "--side", "right", "--no-recording", "--no-report", "--no-rrd"]
     assert main(["process", str(trial), "--static", str(static), "--out", str(tmp_path / "a"), *common]) == 0
     assert main(["process", str(trial), "--subject", str(subject), "--out", str(tmp_path / "b"), *common]) == 0
     a, b = _csv(tmp_path / "a" / "results.csv"), _csv(tmp_path / "b" / "results.csv")
@@ -117,7 +117,8 @@ def test_truncated_c3d_is_named(tmp_path, capsys):
 def both_run(tmp_path_factory) -> Path:
     """DIR of ``legfoot process`` of chiba a03 without --side (both legs), with its report."""
     both = tmp_path_factory.mktemp("both") / "out"
-    assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--out", str(both), "--no-recording"]) == 0
+    assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--out", str(both), "--no-recording",
+                 "--no-rrd"]) == 0
     return both
 
 
@@ -130,7 +131,7 @@ def test_both_legs_by_default_equal_each_leg_alone(both_run, tmp_path, capsys):
     for side in ("right", "left"):
         alone = tmp_path / side
         assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--side", side, "--out", str(alone),
-                     "--no-recording", "--no-report"]) == 0
+                     "--no-recording", "--no-report", "--no-rrd"]) == 0
         assert (both / side / "results.csv").read_text() == (alone / "results.csv").read_text()
         one = json.loads((alone / "summary.json").read_text())
         doc = json.loads((both / "summary.json").read_text())

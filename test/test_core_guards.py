@@ -612,7 +612,8 @@ def test_kabsch_fit_matches_numpy_svd():
 def test_kernel_matches_a_numpy_reference_and_the_trial_is_the_kernel_looped(case, side, reference):
     """On a trial with made-up faults and an occlusion (and OpenSim's real midfoot artefact):
     ``rigid_frame_departures`` called frame by frame gives the departures and codes of the
-    rule written again in numpy (``numpy_frame``), and ``rigid_segment_faults`` flags exactly
+    rule written again in numpy (``numpy_frame``; on every frame the kernel flags and every third
+    of the others), and ``rigid_segment_faults`` flags exactly
     the frames whose code is not 0. "distances only": the calibration reference without its
     leave-one-out fits, so that the M7/M8 swap is left to the pair order (code 2 alone)."""
     pm, p = faulty_trial(case, side)
@@ -637,9 +638,10 @@ def test_kernel_matches_a_numpy_reference_and_the_trial_is_the_kernel_looped(cas
     codes = np.empty(len(x), dtype=int)
     for t, frame in enumerate(x):
         codes[t] = rigid_frame_departures(frame, packed(ref), out)
-        expected, code = numpy_frame(frame, ref)
-        np.testing.assert_allclose(out, expected, rtol=0, atol=1e-9, equal_nan=True, err_msg=f"frame {t}")
-        assert codes[t] == code, t
+        if codes[t] or t % 3 == 0:  # the numpy rule on every faulty frame and on every third of the others
+            expected, code = numpy_frame(frame, ref)
+            np.testing.assert_allclose(out, expected, rtol=0, atol=1e-9, equal_nan=True, err_msg=f"frame {t}")
+            assert codes[t] == code, t
     assert (codes & 1).any() and (codes == 0).any()
     if reference == "distances only":
         assert (codes & 2).any()

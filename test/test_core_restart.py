@@ -154,9 +154,13 @@ def test_a_value_no_capture_system_measures_is_removed_and_counted(trial, unspoi
         plates[k, loaded, 2] = value
     else:
         plates[k, loaded, 3] = value
-    sp, got = _stream(trial, stage, lag, own=own, plates=plates)
+    start = k - 20  # the stream is the unspoiled one up to here: its processor copied there streams on
+    (sp,) = _gapped(trial, stage, lag, [start], 0).values()
+    index = lambda f: round((f.time_s - inp.time_s[0]) * inp.rate_hz)  # noqa: E731
+    got = {index(f): f for j in range(start, k + lag + AFTER_GAP_FRAMES)
+           for f in sp.push_all(inp.time_s[j], own[j], inp.other_m[j], plates[j])}
     assert sp.screen.counts[kind] == 1
-    assert sum(sp.screen.counts.values()) == 1
+    assert sum(sp.screen.counts.values()) == 1  # the unspoiled trial up to the copy has none
     assert got[k].result is None and got[k].quality & QUALITY_IMPLAUSIBLE_INPUT
     ref = unspoiled.get(stage) or _stream(trial, stage, lag)[1]
     assert _departure(ref, got) <= TOLERANCE_NM

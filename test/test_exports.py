@@ -99,7 +99,7 @@ def mismatches(exported: np.ndarray, columns: list[list[str]], scale: float, *, 
 def both(tmp_path_factory) -> Path:
     """chiba NP1023a03 processed with both legs and --export c3d,opensim."""
     out = tmp_path_factory.mktemp("export") / "both"
-    assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--out", str(out), "--no-recording",
+    assert main(["process", "--no-rrd", str(CHIBA03), "--markers", "chiba_msfoot", "--out", str(out), "--no-recording",
                  "--no-report", "--export", "c3d,opensim"]) == 0
     return out
 
@@ -407,7 +407,7 @@ def test_one_leg_over_255_points_and_the_files_units(tmp_path):
     c["parameters"]["POINT"]["MOMENT_UNITS"]["value"] = ["Nm"]
     c.write(str(copy))
     out = tmp_path / "out"
-    assert main(["process", str(copy), "--markers", "chiba_msfoot", "--side", "right", "--out", str(out),
+    assert main(["process", "--no-rrd", str(copy), "--markers", "chiba_msfoot", "--side", "right", "--out", str(out),
                  "--no-recording", "--no-report", "--export", "c3d"]) == 0
     assert not (out / "angles.mot").exists()
     path = out / "np16_legfoot.c3d"
@@ -421,7 +421,7 @@ def test_one_leg_over_255_points_and_the_files_units(tmp_path):
     assert "mtp angles, deg: x mtp_flexion angle; y, z 0" in descriptions[labels.index("RMTPAngles")]
 
     reha = tmp_path / "reha"
-    assert main(["process", str(REHA / "2014001_C1_01.c3d"), "--static", str(REHA / "2014001_ST.c3d"), "--markers",
+    assert main(["process", "--no-rrd", str(REHA / "2014001_C1_01.c3d"), "--static", str(REHA / "2014001_ST.c3d"), "--markers",
                  "rehazenter_2014001", "--side", "right", "--mass", "67", "--height", "1.655", "--out", str(reha),
                  "--no-recording", "--no-report", "--export", "c3d"]) == 0
     path = reha / "2014001_C1_01_legfoot.c3d"
@@ -440,23 +440,23 @@ def test_export_refusals(tmp_path, capsys):
     common = ["--markers", "opensim_gait2354", "--static", str(OSIM / "subject01_static.trc"), "--mass", "72.6",
               "--height", "1.8", "--side", "right", "--no-recording", "--no-report"]
     trc = OSIM / "subject01_walk1.trc"
-    assert main(["process", str(trc), *common, "--out", str(tmp_path / "a"), "--export", "c3d,opensim"]) == 1
+    assert main(["process", "--no-rrd", str(trc), *common, "--out", str(tmp_path / "a"), "--export", "c3d,opensim"]) == 1
     err = capsys.readouterr().err
     assert "--export c3d: needs a C3D trial" in err and "subject01_walk1.trc" in err and "Traceback" not in err
-    assert main(["process", str(trc), *common, "--out", str(tmp_path / "b"), "--export", "opensim"]) == 0
+    assert main(["process", "--no-rrd", str(trc), *common, "--out", str(tmp_path / "b"), "--export", "opensim"]) == 0
     table = _csv(tmp_path / "b" / "results.csv")
     _, cols, vals = read_storage_text(tmp_path / "b" / "moments.sto")
     assert check_storage_against_csv(cols, vals, table, "right", "moments") > 100
 
-    assert main(["process", str(CHIBA03), "--markers", "chiba_msfoot", "--out", "x", "--export", "c3d,vicon"]) == 2
+    assert main(["process", "--no-rrd", str(CHIBA03), "--markers", "chiba_msfoot", "--out", "x", "--export", "c3d,vicon"]) == 2
     err = capsys.readouterr().err
     assert "--export" in err and "c3d, opensim" in err and "'c3d,vicon'" in err
 
     out = tmp_path / "c"
     args = ["--markers", "chiba_msfoot", "--side", "left", "--no-recording", "--no-report", "--export", "c3d"]
-    assert main(["process", str(CHIBA03), *args, "--out", str(out)]) == 0
+    assert main(["process", "--no-rrd", str(CHIBA03), *args, "--out", str(out)]) == 0
     capsys.readouterr()
-    assert main(["process", str(out / "walkNorm_NP1023a03_legfoot.c3d"), *args, "--out", str(tmp_path / "d")]) == 1
+    assert main(["process", "--no-rrd", str(out / "walkNorm_NP1023a03_legfoot.c3d"), *args, "--out", str(tmp_path / "d")]) == 1
     err = capsys.readouterr().err
     assert "already has points LLegAngles, LLegMoment" in err and "Traceback" not in err
     assert not (tmp_path / "d" / "walkNorm_NP1023a03_legfoot_legfoot.c3d").exists()

@@ -440,7 +440,7 @@ def test_cli_events_option_and_summary_keys(tmp_path, capsys):
               "--no-recording", "--no-report"]
     for mode in ("file", "detect"):
         out = tmp_path / mode
-        assert main(["process", *common, "--events", mode, "--out", str(out)]) == 0
+        assert main(["process", "--no-rrd", *common, "--events", mode, "--out", str(out)]) == 0
         doc = json.loads((out / "summary.json").read_text())
         sources = {e["source"] for e in doc["events"]}
         assert sources == ({"file"} if mode == "file" else {"plate", "kinematic"})
@@ -452,5 +452,5 @@ def test_cli_events_option_and_summary_keys(tmp_path, capsys):
                                          "difference_s", "agrees"}
         assert "events_disagree" in [w["code"] for w in doc["warnings"]]
     assert "warning [events_disagree]" in capsys.readouterr().err
-    assert main(["process", *common, "--event-labels", "XX=a", "--out", str(tmp_path / "x")]) == 2
+    assert main(["process", "--no-rrd", *common, "--event-labels", "XX=a", "--out", str(tmp_path / "x")]) == 2
     assert "'XX'" in capsys.readouterr().err

@@ -34,7 +34,7 @@ def test_a_right_foot_run_as_left_is_refused_by_name(tmp_path, legfoot):
     """A map whose 'left' entries are the right foot's labels: --side left is refused (exit 2,
     one line) naming the side and the pairs' offsets; nothing is written."""
     swapped = _map(tmp_path, "sides", lambda s: s.update(right=s["left"], left=s["right"]))
-    code, _, err = legfoot("process", str(A03), "--markers", str(swapped), "--side", "left", "--out",
+    code, _, err = legfoot("process", "--no-rrd", str(A03), "--markers", str(swapped), "--side", "left", "--out",
                      str(tmp_path / "out"), "--no-report", "--no-recording")
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
@@ -52,7 +52,7 @@ def test_swapped_medial_and_lateral_labels_are_refused_naming_the_pair(tmp_path,
         r = sides["right"]
         r[a], r[b] = r[b], r[a]
 
-    code, _, err = legfoot("process", str(A03), "--markers", str(_map(tmp_path, "pair", edit)), "--side", "right",
+    code, _, err = legfoot("process", "--no-rrd", str(A03), "--markers", str(_map(tmp_path, "pair", edit)), "--side", "right",
                      "--out", str(tmp_path / "out"), "--no-report", "--no-recording")
     assert code == 2 and "Traceback" not in err
     assert f"labels of {a}/{b} are swapped" in err
@@ -61,7 +61,7 @@ def test_swapped_medial_and_lateral_labels_are_refused_naming_the_pair(tmp_path,
 def test_a_walking_trial_given_as_static_is_refused(tmp_path, legfoot):
     """A walking trial as --static (process) or as the static trial of calibrate is refused: the
     message says it is not a static trial and names the fastest marker's speed."""
-    code, _, err = legfoot("process", str(A03), "--markers", "chiba_msfoot", "--side", "right", "--static", str(A03),
+    code, _, err = legfoot("process", "--no-rrd", str(A03), "--markers", "chiba_msfoot", "--side", "right", "--static", str(A03),
                      "--out", str(tmp_path / "out"), "--no-report", "--no-recording")
     assert code == 2 and "not a static trial" in err and "m/s" in err
     code, _, err = legfoot("calibrate", str(A03), "--markers", "chiba_msfoot", "--side", "right",
@@ -75,7 +75,7 @@ def test_side_auto_and_the_warnings_of_a_trial_without_static(tmp_path, legfoot)
     flagged ``no_static_trial``; a foot on the ground off the plates is flagged
     ``contact_off_plates`` with the count of such frames; each warning is on stderr too."""
     out = tmp_path / "out"
-    code, _, err = legfoot("process", str(A03), "--markers", "chiba_msfoot", "--side", "auto", "--out", str(out),
+    code, _, err = legfoot("process", "--no-rrd", str(A03), "--markers", "chiba_msfoot", "--side", "auto", "--out", str(out),
                      "--no-report", "--no-recording")
     assert code == 0
     doc = json.loads((out / "summary.json").read_text())
@@ -94,7 +94,7 @@ def test_a_wrong_height_flags_the_leg_length(tmp_path, legfoot):
     """A height 30 % too large (a subject mix-up) makes the markers' knee-ankle distance an
     implausible fraction of it: flagged ``leg_length_vs_height`` (the run goes on)."""
     out = tmp_path / "out"
-    code, _, err = legfoot("process", str(A03), "--markers", "chiba_msfoot", "--side", "right", "--height",
+    code, _, err = legfoot("process", "--no-rrd", str(A03), "--markers", "chiba_msfoot", "--side", "right", "--height",
                      str(1.555 * 1.3), "--out", str(out), "--no-report", "--no-recording")
     assert code == 0
     doc = json.loads((out / "summary.json").read_text())
@@ -106,7 +106,7 @@ def test_a_static_trial_gives_a_pose_reference_without_the_no_static_warning(tmp
     """With a real static trial (rehazenter, one frame) the angles are zero in its pose, and no
     ``no_static_trial`` warning is given."""
     out = tmp_path / "out"
-    code, _, _ = legfoot("process", str(REHA), "--markers", "rehazenter_2014001", "--side", "right", "--static",
+    code, _, _ = legfoot("process", "--no-rrd", str(REHA), "--markers", "rehazenter_2014001", "--side", "right", "--static",
                    str(REHA_ST), "--out", str(out), "--no-report", "--no-recording")
     assert code == 0
     doc = json.loads((out / "summary.json").read_text())

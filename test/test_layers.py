@@ -13,6 +13,7 @@ by importing it in a fresh interpreter.
 from __future__ import annotations
 
 import ast
+import functools
 import json
 import subprocess
 import sys
@@ -68,7 +69,13 @@ def _type_checking_nodes(tree: ast.AST) -> set[int]:
 def imported_names(path: Path, repo: Path = REPO) -> list[tuple[int, str]]:
     """(line, absolute module name) of every import ``path`` runs: import/from-import statements
     (relative ones resolved, ``from pkg import sub`` as ``pkg.sub`` too) and
-    ``importlib.import_module('...')``/``__import__('...')`` with a literal name."""
+    ``importlib.import_module('...')``/``__import__('...')`` with a literal name. Parsed once per
+    version of the file (the layering and the circle checks read every module)."""
+    return list(_imported_names(path, repo, path.stat().st_mtime_ns))
+
+
+@functools.lru_cache(maxsize=None)
+def _imported_names(path: Path, repo: Path, _version: int) -> tuple[tuple[int, str], ...]:
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     module = module_name(path, repo)
     package = module.split(".") if path.name == "__init__.py" else module.split(".")[:-1]
@@ -95,7 +102,7 @@ def imported_names(path: Path, repo: Path = REPO) -> list[tuple[int, str]]:
             if fname in ("import_module", "__import__") and node.args \
                     and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str):
                 names.append((node.lineno, node.args[0].value))
-    return names
+    return tuple(names)
 
 
 def modules(repo: Path = REPO) -> dict[str, Path]:

@@ -72,7 +72,7 @@ def test_a_band_from_shared_trials_and_another_trial_checked_against_it(tmp_path
     assert cond.markers == "chiba_msfoot" and cond.angle_zero == ANGLE_ZERO_FRAMES and cond.age_years is None
     assert cond.mass_kg == (57.0, 57.0) and cond.height_m == pytest.approx((1.555, 1.555))
     # the same band from a03's results.csv
-    assert main(["process", str(CHIBA / "walkNorm_NP1023a03.c3d"), "--markers", "chiba_msfoot", "--out",
+    assert main(["process", "--no-rrd", str(CHIBA / "walkNorm_NP1023a03.c3d"), "--markers", "chiba_msfoot", "--out",
                  str(tmp_path / "a03"), "--no-recording", "--no-report"]) == 0
     strides = []
     for side in ("right", "left"):
@@ -92,7 +92,7 @@ def test_a_band_from_shared_trials_and_another_trial_checked_against_it(tmp_path
     np.testing.assert_allclose(band.sd[ok], np.std(strides, axis=0, ddof=1)[ok], atol=2e-3)
     # another trial against it
     out = tmp_path / "a04"
-    assert main(["process", str(CHIBA / "walkNorm_NP1023a04.c3d"), "--markers", "chiba_msfoot", "--side", "right",
+    assert main(["process", "--no-rrd", str(CHIBA / "walkNorm_NP1023a04.c3d"), "--markers", "chiba_msfoot", "--side", "right",
                  "--normative", str(band_file), "--out", str(out), "--no-recording"]) == 0
     a04 = json.loads((out / "summary.json").read_text())
     cmp = a04["normative"]["curves"]["moments.talocrural_flexion"]
@@ -114,7 +114,7 @@ def test_a_band_from_shared_trials_and_another_trial_checked_against_it(tmp_path
     with pytest.raises(NormativeFileError, match="bad.json: curves.moments.talocrural_flexion: expected 101"):
         read_bands(bad)
     capsys.readouterr()
-    assert main(["process", str(CHIBA / "walkNorm_NP1023a04.c3d"), "--markers", "chiba_msfoot", "--side", "right",
+    assert main(["process", "--no-rrd", str(CHIBA / "walkNorm_NP1023a04.c3d"), "--markers", "chiba_msfoot", "--side", "right",
                  "--normative", str(bad), "--out", str(tmp_path / "x")]) != 0
     assert "bad.json: curves.moments.talocrural_flexion" in capsys.readouterr().err
 

@@ -231,7 +231,7 @@ def test_process_writes_the_spatiotemporal_block_and_the_report_page(tmp_path, c
 
     path, _, _, _, _, heels, _ = CASES["chiba03"]
     out = tmp_path / "out"
-    assert main(["process", str(path), "--markers", "chiba_msfoot", "--side", "right", "--out", str(out),
+    assert main(["process", "--no-rrd", str(path), "--markers", "chiba_msfoot", "--side", "right", "--out", str(out),
                  "--no-recording"]) == 0
     capsys.readouterr()
     doc = json.loads((out / "summary.json").read_text())

@@ -58,14 +58,14 @@ def test_a_damaged_subject_file_and_map_are_one_line_errors(tmp_path, capsys):
     trial = ROOT / "bags" / "synthetic_static.tsv"
     bad_map = tmp_path / "map.yaml"
     bad_map.write_bytes(b"sides:\n  right:\n    M1: \xff\n")
-    assert main(["process", str(trial), "--markers", str(bad_map), "--out", str(tmp_path / "a")]) == 1
+    assert main(["process", "--no-rrd", str(trial), "--markers", str(bad_map), "--out", str(tmp_path / "a")]) == 1
     err = capsys.readouterr().err
     assert f"{bad_map}: the marker map is not UTF-8 text" in err and "Traceback" not in err
     bad_subject = tmp_path / "subject.yaml"
     bad_subject.write_bytes(b"format: legfoot_ros subject 1\nsubject: \xfe\n")
     with pytest.raises(LegfootError, match="the subject file is not UTF-8 text"):
         read_subject(bad_subject)
-    assert main(["process", str(trial), "--markers", "legfoot_synthetic", "--subject", str(bad_subject),
+    assert main(["process", "--no-rrd", str(trial), "--markers", "legfoot_synthetic", "--subject", str(bad_subject),
                  "--out", str(tmp_path / "b")]) == 1
     err = capsys.readouterr().err
     assert f"{bad_subject}: the subject file is not UTF-8 text" in err and "Traceback" not in err
