@@ -1,7 +1,7 @@
 """``legfoot process`` memory grows with the trial and no faster (issue #23 point 7: a 10-minute
 300 Hz trial took 2.41 GB). The peak of Python's traced allocations (tracemalloc: numpy's arrays
 and every Python object) while one leg is processed, and while its results.csv is written, is
-measured on the synthetic walk of 3 and of 6 gait cycles (991 and 1,981 frames): what a frame adds to the peak is the
+measured on the synthetic walk of 3 and of 8 gait cycles: what a frame adds to the peak is the
 difference over the frames between. The bounds are the columns a frame needs kept, with room:
 
 * processing: the frame's kept float64 columns (the mapped, gap-filled and filtered markers
@@ -79,14 +79,14 @@ def _result(proc: subprocess.Popen[str]) -> tuple[int, int, int]:
 @pytest.fixture(scope="module")
 def peaks(tmp_path_factory):
     folder = tmp_path_factory.mktemp("memory")
-    procs = [_start(3, folder), _start(6, folder)]  # side by side
+    procs = [_start(3, folder), _start(8, folder)]  # side by side
     return tuple(_result(p) for p in procs)
 
 
 def test_processing_a_leg_grows_by_the_columns_a_frame_keeps(peaks):
     (n1, p1, _), (n2, p2, _) = peaks
     per_frame = (p2 - p1) / (n2 - n1)
-    assert n2 > 1.9 * n1 > 1800
+    assert n2 > 2.5 * n1 > 2000
     assert 0 < per_frame < PROCESS_BYTES_PER_FRAME, f"{per_frame:.0f} bytes a frame ({p1} B at {n1}, {p2} B at {n2})"
 
 
