@@ -2,7 +2,7 @@
 (the dynamics node's, per filter stage) and ``warm_up.filter_stream`` (the filter node's), a
 stream of the synthetic walk through the same per-frame calls runs with numba never imported, so
 no live frame waits for a kernel to be loaded or compiled (the JIT fallback's cost: milliseconds a
-load, seconds a compile). Each case runs in a fresh interpreter, as a node does."""
+load, seconds a compile). The cases run in fresh interpreters, as a node does."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ from legfoot_ros.core.leg import LegProcessor
 from legfoot_ros.core.protocol import PROTOCOL_MARKERS
 from legfoot_ros.files.synth import synthetic_trial
 
-stage, subject = sys.argv[1], sys.argv[2]
+subject = sys.argv[1]
 calibration = read_subject(__import__("pathlib").Path(subject))[0]
 trial = synthetic_trial(cycles=3)
 t = trial.markers.time_s
@@ -42,20 +42,23 @@ def leg(prefix):
             out[:, j] = trial.markers.positions_m[:, c]
     return out
 own, other = leg("R_"), leg("L_")
-done = warm_up.leg_stream(calibration, stage=stage, lag_frames=10, n_plates=2)
-# the dynamics node's per-frame calls: the processor (plate outlines from the labels) and the quaternions
-proc = LegProcessor(calibration, rate_hz=100.0, stage=stage, lag_frames=10, n_plates=2,
-                    plate_outlines=[p.corners_m for p in trial.plates])
-solved = 0
-for k in range(len(t)):
-    # the controller estimate pushes a batch's older frames unsolved (dynamics node _control)
-    for out in proc.push_all(float(t[k]), own[k], other[k], plates[k], solve=stage != "controller" or k % 3 == 0):
-        if out.result is not None:
-            solved += 1
-            proc.model.frame_quaternions(out.result.q)
-proc.flush()
-print(json.dumps({"warm_up_solved": done.solved, "stream_solved": solved,
-                  "mode": compiled.mode(), "jit": sorted(m for m in ("numba", "llvmlite") if m in sys.modules)}))
+docs = {}
+for stage in sys.argv[2:]:
+    done = warm_up.leg_stream(calibration, stage=stage, lag_frames=10, n_plates=2)
+    # the dynamics node's per-frame calls: the processor (plate outlines from the labels) and the quaternions
+    proc = LegProcessor(calibration, rate_hz=100.0, stage=stage, lag_frames=10, n_plates=2,
+                        plate_outlines=[p.corners_m for p in trial.plates])
+    solved = 0
+    for k in range(len(t)):
+        # the controller estimate pushes a batch's older frames unsolved (dynamics node _control)
+        for out in proc.push_all(float(t[k]), own[k], other[k], plates[k], solve=stage != "controller" or k % 3 == 0):
+            if out.result is not None:
+                solved += 1
+                proc.model.frame_quaternions(out.result.q)
+    proc.flush()
+    docs[stage] = {"warm_up_solved": done.solved, "stream_solved": solved, "mode": compiled.mode(),
+                   "jit": sorted(m for m in ("numba", "llvmlite") if m in sys.modules)}
+print(json.dumps(docs))
 """
 
 FILTER = """
@@ -116,11 +119,11 @@ def test_the_warm_ups_reach_every_kernel_of_a_stream(subject):
     settled: the inverse dynamics ran), and the walk after it (both plates stepped on, outlines given, 150-odd frames solved; the controller's
     older frames pushed unsolved, as the node does) on the built kernels, numba never imported.
     The filter node's: both filters over the walk's markers and a loading plate, screened, likewise.
-    (The five cases run side by side.)"""
+    (The dynamics node's stages one after the other in one interpreter, the filter node's in
+    another, side by side: on the built kernels nothing is loaded late whatever ran before.)"""
     stages = ("fixed_lag", "causal", "none", "controller")
-    procs = {stage: _start(LEG, stage, str(subject)) for stage in stages}
-    procs["filter"] = _start(FILTER)
-    docs = {name: _result(proc) for name, proc in procs.items()}
+    leg_proc, filter_proc = _start(LEG, str(subject), *stages), _start(FILTER)
+    docs = {**_result(leg_proc), "filter": _result(filter_proc)}
     for stage in stages:
         solved = 40 if stage == "controller" else 100  # the controller here solves one frame in three
         assert docs[stage]["warm_up_solved"] > 0 and docs[stage]["stream_solved"] > solved, (stage, docs[stage])
