@@ -61,11 +61,11 @@ def _stamps(msgs) -> np.ndarray:
     return np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in msgs], dtype=np.int64)
 
 
-def _moments(recording: Path, rate_hz: float, n: int) -> np.ndarray:
-    """Joint moments (n, 7) by frame index from the joint states' stamps (NaN: no frame): -effort
-    (the effort is in the sense of the joint's position, the moment in Winter's)."""
+def _moments(recording: Path, rate_hz: float, n: int, topic: str = wire.JOINT_STATES_TOPIC) -> np.ndarray:
+    """Joint moments (n, 7) by frame index from the joint states' stamps on ``topic`` (NaN: no
+    frame): -effort (the effort is in the sense of the joint's position, the moment in Winter's)."""
     from legfoot_ros.recordings.recording import read_recording
-    js = read_recording(recording, topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC]
+    js = read_recording(recording, topics=[topic])[topic]
     st = _stamps(js)
     k = np.round((st - st.min()) * 1e-9 * rate_hz).astype(int)
     out = np.full((n, 7), np.nan)
@@ -143,30 +143,33 @@ def _live_in_process(emu: QtmEmulator, port: int, subject: Path, out: Path, duri
 
 
 @pytest.mark.graph
-def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tmp_path, subject, trial):
-    """The emulator serves the bundled walk once (no loop; that a real trial with its lab's plates
-    in plate axes comes through the QTM client as the file reads is test_qtm_live's, in one
-    process), and the run is stopped by SIGHUP (the terminal closed, the SSH session dropped: a
-    stop request as SIGINT is; the source first, then the graph, summary.json saying so, exit 0,
-    no node of the run left running): the live source publishes every one of its
-    frames, in order, stamped origin + QTM timestamp (the recording's marker stamps are
-    exactly the file's frame times after the first, 10 ms apart), nothing is skipped or lost
-    through the filter and the dynamics node, and the joint moments equal those of ``legfoot
-    replay`` of the same file with the same filter (fixed lag 10) to 1e-3 of each DOF's peak.
-    Why that tolerance: the only difference between the two paths is QTM's wire format, float32
-    marker positions in mm (0.06 µm resolution here) and float32 forces (1e-5 N at 1 kN, as the
-    adapter test shows); differentiated twice at 100 Hz the marker rounding gives ~0.01 m/s²,
-    far below 1e-3 of the moments. The box-averaged plate wrench is computed from the live
-    samples as from the file's."""
-    from legfoot_ros.recordings.recording import read_recording
+def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tmp_path, trial):
+    """``legfoot live --side both --static``: the emulator serves the bundled walk once (no
+    loop; that a real trial with its lab's plates in plate axes comes through the QTM client as
+    the file reads is test_qtm_live's, in one process), each leg is calibrated from the static
+    trial and has its own dynamics node in /legfoot/<side>, and the run is stopped by SIGHUP (the
+    terminal closed, the SSH session dropped: a stop request as SIGINT is; the source first, then
+    the graph, summary.json saying so, exit 0, no node of the run left running): the live source
+    publishes every one of its frames, in order, stamped origin + QTM timestamp (the recording's
+    marker stamps are exactly the file's frame times after the first, 10 ms apart), nothing is
+    skipped or lost through either dynamics node, both legs' joint states are recorded under
+    /legfoot/right/ and /legfoot/left/ (none in the graph's own namespace), and each leg's joint
+    moments equal those of ``legfoot replay --side both`` of the same file with the same filter
+    (fixed lag 10) to 1e-3 of each DOF's peak. Why that tolerance: the only difference between
+    the two paths is QTM's wire format, float32 marker positions in mm (0.06 µm resolution here)
+    and float32 forces (1e-5 N at 1 kN, as the adapter test shows); differentiated twice at 100 Hz
+    the marker rounding gives ~0.01 m/s², far below 1e-3 of the moments. The box-averaged plate
+    wrench is computed from the live samples as from the file's."""
+    from legfoot_ros.recordings.recording import read_recording, recording_summary
     from legfoot_ros.cli import main
 
     walk, markers = WALK, str(MAP)
+    both = ["--static", str(STATIC), "--side", "both"]
     n = len(trial.markers.time_s)
     emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
     port = emu.start()
     try:
-        doc = _run_live(emu, port, subject, tmp_path / "live", markers=markers, sig=signal.SIGHUP)
+        doc = _run_live(emu, port, None, tmp_path / "live", markers=markers, sig=signal.SIGHUP, who=both)
     finally:
         emu.stop()
     assert doc["stopped_by"] == "SIGHUP"
@@ -179,13 +182,18 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     src = doc["source_node"]
     assert src["marker_frames"] == n and src["frames_skipped"] == 0 and src["reconnects"] == 0
     assert src["frames_unmapped"] == 0 and doc["qtm_frames_skipped"] == 0
-    # no --plates: every plate QTM has (asked before the graph starts), no warning about them
+    # no --plates: every plate QTM has (asked before the graph starts), no warning about them or the stream
     assert doc["plates"] == {"read": len(trial.plates), "in_qtm": len(trial.plates), "requested": None}
-    assert not doc["warnings"], doc["warnings"]
-    assert doc["dynamics_node"]["frames_out"] == n
+    assert {w["code"] for w in doc["warnings"]} <= {"contact_off_plates"}, doc["warnings"]
     assert doc["frames_missing"]["frames"] == 0
-    lat = doc["latency_ms"]["dynamics"]["processing"]
-    assert lat["frames"] > 0.9 * n and lat["median_ms"] > 0
+    topics = recording_summary(tmp_path / "live" / "recording")["topics"]
+    assert wire.JOINT_STATES_TOPIC not in topics
+    for side in ("right", "left"):
+        leg = doc["legs"][side]
+        assert leg["dynamics_node"]["frames_out"] == n and leg["frames_missing"]["frames"] == 0, side
+        assert topics[wire.leg_topic(wire.JOINT_STATES_TOPIC, side)]["count"] == n, side
+        lat = leg["latency_ms"]["dynamics"]["processing"]
+        assert lat["frames"] > 0.9 * n and lat["median_ms"] > 0, side
 
     rec = read_recording(tmp_path / "live" / "recording", topics=[wire.MARKERS_TOPIC, wire.FORCEPLATES_TOPIC])
     st = _stamps(rec[wire.MARKERS_TOPIC])
@@ -196,17 +204,19 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     assert np.array_equal(_stamps(rec[wire.FORCEPLATES_TOPIC]), st)    # one plate cloud per frame, same stamp
 
     rp = tmp_path / "replay"
-    assert main(["replay", str(walk), "--markers", markers, "--subject", str(subject), "--out", str(rp),
+    assert main(["replay", str(walk), "--markers", markers, *both, "--out", str(rp),
                  "--filter", "fixed_lag", "--lag", str(LAG), "--rate", str(RATE_SCALE), "--no-rrd",
                  "--late-ms", "60000"]) == 0
-    live_m = _moments(tmp_path / "live" / "recording", trial.markers.rate_hz, n)
-    replay_m = _moments(rp / "recording", trial.markers.rate_hz, n)
-    assert np.array_equal(np.isfinite(live_m), np.isfinite(replay_m))
-    both = np.isfinite(live_m).all(axis=1)
-    assert both.sum() > 100
-    peak = np.max(np.abs(replay_m[both]), axis=0)
-    rel = np.max(np.abs(live_m[both] - replay_m[both]), axis=0) / peak
-    assert np.all(rel <= 1e-3), rel
+    for side in ("right", "left"):
+        topic = wire.leg_topic(wire.JOINT_STATES_TOPIC, side)
+        live_m = _moments(tmp_path / "live" / "recording", trial.markers.rate_hz, n, topic)
+        replay_m = _moments(rp / "recording", trial.markers.rate_hz, n, topic)
+        assert np.array_equal(np.isfinite(live_m), np.isfinite(replay_m)), side
+        solved = np.isfinite(live_m).all(axis=1)
+        assert solved.sum() > 100, side
+        peak = np.max(np.abs(replay_m[solved]), axis=0)
+        rel = np.max(np.abs(live_m[solved] - replay_m[solved]), axis=0) / peak
+        assert np.all(rel <= 1e-3), (side, rel)
 
 
 def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames(tmp_path, subject, trial):
@@ -435,32 +445,3 @@ def test_plates_are_asked_of_qtm_and_the_live_source_says_what_it_streams(tmp_pa
         emu.stop()
     with pytest.raises(LegfootError, match="give --plates N"):
         qtm_plates("127.0.0.1", port, timeout_s=0.5)
-
-
-@pytest.mark.graph
-def test_live_side_both_streams_a_dynamics_node_per_leg(tmp_path):
-    """``legfoot live --side both --static``: the shared real trial (both legs' markers) from the
-    emulator, each leg calibrated from the static trial and its own dynamics node in
-    /legfoot/<side>: every frame out of both, none missing, both legs' joint states recorded
-    under /legfoot/right/ and /legfoot/left/."""
-    from legfoot_ros.recordings.recording import recording_summary
-
-    if not REAL.is_dir():
-        pytest.skip(f"shared data not found at {REAL}")
-    trial = read_trial(REAL / "2014001_C1_01.c3d")
-    n = len(trial.markers.time_s)
-    emu = QtmEmulator(trial, rate_scale=RATE_SCALE)
-    port = emu.start()
-    try:
-        doc = _run_live(emu, port, None, tmp_path / "live", markers="rehazenter_2014001",
-                        who=["--static", str(REAL / "2014001_ST.c3d"), "--mass", "67", "--height", "1.655",
-                             "--side", "both"])
-    finally:
-        emu.stop()
-    assert doc["source_node"]["marker_frames"] == n and doc["frames_missing"]["frames"] == 0
-    topics = recording_summary(tmp_path / "live" / "recording")["topics"]
-    for side in ("right", "left"):
-        assert doc["legs"][side]["dynamics_node"]["frames_out"] == n
-        assert doc["legs"][side]["frames_missing"]["frames"] == 0
-        assert topics[wire.leg_topic(wire.JOINT_STATES_TOPIC, side)]["count"] == n
-    assert wire.JOINT_STATES_TOPIC not in topics
