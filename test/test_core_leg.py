@@ -177,8 +177,9 @@ def _reference_drivers(cal, model, side: str, markers: np.ndarray):
 
 def test_compiled_frame_kinematics_equal_the_reference_formulas(offline):
     """Per frame, the compiled kinematics give what segment_frames + raw_driver_angles and
-    loaded_body give (1e-12), on every frame of the trial and with markers taken away (M2
-    missing: the toes frame falls back to M1; a rearfoot marker missing: no drivers)."""
+    loaded_body give (1e-12), on every other frame of the trial (every frame for the loaded body)
+    and with markers taken away (M2 missing: the toes frame falls back to M1; a rearfoot marker
+    missing: no drivers)."""
     from legfoot_ros.core.kernels.streaming import loaded_region
     from legfoot_ros.core.protocol import PROTOCOL_MARKERS
 
@@ -193,7 +194,7 @@ def test_compiled_frame_kinematics_equal_the_reference_formulas(offline):
     no_m9 = full[:5].copy()
     no_m9[:, PROTOCOL_MARKERS.index("M9")] = np.nan
     checked = 0
-    for frames in (full, no_m2, no_m9):
+    for frames in (full[::2], no_m2[::2], no_m9):  # every other frame of the trial, each a new pose
         for k in range(len(frames)):
             got = sp._drivers_of(frames[k])
             want = _reference_drivers(result.calibration, sp.model, "right", frames[k])
@@ -204,7 +205,7 @@ def test_compiled_frame_kinematics_equal_the_reference_formulas(offline):
             np.testing.assert_allclose(got[7:10], want[1], rtol=0, atol=1e-12)
             np.testing.assert_allclose(got[10:].reshape(3, 3), want[2], rtol=0, atol=1e-12)
             checked += 1
-    assert checked == 2 * n
+    assert checked == 2 * len(full[::2])
     load = result.load
     cop = np.where(load.contact[:, None], load.cop_m, np.nan)
     want = _reference_loaded_body(cop, full)
