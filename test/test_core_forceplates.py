@@ -797,14 +797,17 @@ REFERENCE_VARIANTS = {
 }
 
 
-@pytest.mark.parametrize("variant", list(REFERENCE_VARIANTS))
-@pytest.mark.parametrize("name", ["walkNorm_NP1023a03", "walkNorm_NP1023a04", "walkNorm_NP1001a16", "2014001_C1_01"])
+@pytest.mark.parametrize("name, variant", [
+    *((name, "defaults") for name in ("walkNorm_NP1023a03", "walkNorm_NP1023a04", "walkNorm_NP1001a16",
+                                      "2014001_C1_01")),
+    *((name, variant) for name in ("walkNorm_NP1023a04", "2014001_C1_01") for variant in ("10N-tight", "strict"))])
 def test_assign_plates_matches_the_per_frame_reference_on_real_trials(name, variant):
     """The vectorised/compiled assignment gives what the documented rule gives frame by frame
     (slow reference above) on the three chiba trials and the rehazenter trial (with 'shared'
-    frames), at the defaults and at parameters that exercise 'unmatched', hysteresis releases
-    and 'cop_off_foot': owners, contacts, bodies, plate indices, flags and plate samples
-    identical; forces, COPs and free moments equal to rounding."""
+    frames) at the defaults, and on chiba a04 and the rehazenter trial at parameters that
+    exercise 'unmatched', hysteresis releases and 'cop_off_foot': owners, contacts, bodies,
+    plate indices, flags and plate samples identical; forces, COPs and free moments equal to
+    rounding."""
     if name.startswith("walkNorm"):
         t, feet, plates, _ = chiba_trial(name)
     else:

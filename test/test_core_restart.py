@@ -67,7 +67,7 @@ def _departure(ref: dict, got: dict) -> float:
 
 @pytest.fixture(scope="module")
 def unspoiled(trial):
-    return {s: _stream(trial, s, lag)[1] for s, lag in STAGES}
+    return {s: _stream(trial, s, lag)[1] for s, lag in STAGES + [("none", 0)]}
 
 
 AFTER_GAP_FRAMES = 120
@@ -162,8 +162,7 @@ def test_a_value_no_capture_system_measures_is_removed_and_counted(trial, unspoi
     assert sp.screen.counts[kind] == 1
     assert sum(sp.screen.counts.values()) == 1  # the unspoiled trial up to the copy has none
     assert got[k].result is None and got[k].quality & QUALITY_IMPLAUSIBLE_INPUT
-    ref = unspoiled.get(stage) or _stream(trial, stage, lag)[1]
-    assert _departure(ref, got) <= TOLERANCE_NM
+    assert _departure(unspoiled[stage], got) <= TOLERANCE_NM
 
 
 def test_an_unloaded_plate_s_centre_of_pressure_is_not_screened():
