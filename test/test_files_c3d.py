@@ -986,3 +986,20 @@ def test_the_data_section_reads_bit_for_bit_as_ezc3d_reads_it(tmp_path):
             np.testing.assert_array_equal(samples, ez_samples, err_msg=path.name)
         invalid += int(np.isnan(markers).any())
     assert invalid >= 10  # the hand-built files' invalid sample, the chiba trials' occlusions
+
+
+def test_a_c3d_read_where_no_temporary_copy_can_be_made_is_an_error_naming_the_file(tmp_path, monkeypatch):
+    """ezc3d reads the header and parameters from a copy in a temporary folder: where none can be
+    made (the temporary folder is not there) the read is a TrialFileError naming the trial and
+    the cause, no traceback of an OSError."""
+    from legfoot_ros.files.errors import TrialFileError
+
+    path = tmp_path / "trial.c3d"
+    path.write_bytes(_c3d_bytes(84, True, *(np.array([0.1, 0.1, 0.1, 1.0]) * w if i == 0 else w
+                                          for i, w in enumerate(_hand_built_words())),
+                                100.0, 0.1, [1.0] * 4, [0] * 4, 1.0))
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "no_such_folder"))  # as TMPDIR, were it checked
+    with pytest.raises(TrialFileError, match=r"trial\.c3d: C3D header and parameters: expected a temporary folder"):
+        read_c3d(path, vertical_axis="+z")

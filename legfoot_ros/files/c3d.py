@@ -730,15 +730,20 @@ def read_ezc3d(p: Path, layout: dict):
 
     first_frame = (layout["points"] * 4 + layout["analog_per_frame"]) * (4 if layout["float"] else 2)
     end = max(layout["param_end"], (max(layout["data_start"], 2) - 1) * 512) + first_frame
-    with tempfile.NamedTemporaryFile(prefix="legfoot_c3d_", suffix=".c3d") as copy:
+    try:
+        temporary = tempfile.TemporaryDirectory(prefix="legfoot_c3d_")
+    except OSError as exc:
+        raise TrialFileError(p, "C3D header and parameters", "a temporary folder for a copy of them",
+                             f"{type(exc).__name__}: {exc}") from exc
+    with temporary as folder:
+        copy = Path(folder) / "header.c3d"
         try:
-            copy.write(layout["bytes"][:end])  # and one frame: ezc3d's python Data needs a frame 0
-            copy.flush()
+            copy.write_bytes(layout["bytes"][:end])  # and one frame: ezc3d's python Data needs a frame 0
         except OSError as exc:
-            raise TrialFileError(p, "C3D header and parameters", f"a copy of them written to {copy.name}",
+            raise TrialFileError(p, "C3D header and parameters", f"a copy of them written to {copy}",
                                  f"{type(exc).__name__}: {exc}") from exc
         try:
-            return ezc3d.c3d(copy.name)
+            return ezc3d.c3d(str(copy))
         except Exception as exc:  # RuntimeError, ValueError, IndexError ... from the C++ reader
             raise TrialFileError(p, "C3D structure", "a C3D file ezc3d can read",
                                  f"{type(exc).__name__}: {exc}") from exc
