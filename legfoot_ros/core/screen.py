@@ -16,6 +16,8 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from legfoot_ros.core.kernels.compiled import kernel
+
 Array = NDArray[np.float64]
 
 MARKER_BOUND_M: Final[float] = 100.0
@@ -45,39 +47,71 @@ class FrameScreen:
 
     ``markers``: (M, 3) m, lab frame; ``plates``: (P, 9) force N, COP m, free moment N·m, with
     the contact threshold ``threshold_n`` (N) on the vertical force deciding whether the COP is
-    in use. Both are edited in place (removed values set to NaN)."""
+    in use. Both are edited in place (removed values set to NaN). One compiled call a frame
+    (``_screen_rows``)."""
 
     def __init__(self) -> None:
         self.counts: dict[str, int] = {k: 0 for k in KINDS}
+        self._found = np.zeros(2, dtype=np.int64)
 
     def markers(self, markers: Array) -> bool:
         """Remove the markers with a coordinate that is infinite or beyond ``MARKER_BOUND_M``;
         True when any was removed (the frame's count of each kind found goes up by one)."""
-        beyond = np.abs(markers) > MARKER_BOUND_M  # NaN compares False: an occlusion is no fault
-        if not beyond.any():
-            return False
-        self._count(markers[beyond], MARKER_NON_FINITE, MARKER_BEYOND_BOUND)
-        markers[beyond.any(axis=-1)] = np.nan
-        return True
+        return self._screen(markers, _MARKER_BOUNDS, 3, np.inf, MARKER_NON_FINITE, MARKER_BEYOND_BOUND)
 
     def plates(self, plates: Array, threshold_n: float) -> bool:
         """Remove the plates whose force or free moment is infinite or beyond its bound, or whose
         COP is so while the plate is loaded (vertical force at ``threshold_n`` or more); True
         when any was removed."""
-        if plates.size == 0:
-            return False
-        beyond = np.abs(plates) > _PLATE_BOUNDS
-        loaded = np.abs(plates[:, 2]) >= threshold_n  # a NaN force is not loaded: its COP is not read
-        beyond[:, 3:6] &= loaded[:, None]
-        if not beyond.any():
-            return False
-        self._count(plates[beyond], PLATE_NON_FINITE, PLATE_BEYOND_BOUND)
-        plates[beyond.any(axis=1)] = np.nan
-        return True
+        return self._screen(plates, _PLATE_BOUNDS, 3, float(threshold_n), PLATE_NON_FINITE, PLATE_BEYOND_BOUND)
 
-    def _count(self, removed: Array, non_finite: str, beyond: str) -> None:
-        """One frame more for each kind among the ``removed`` values (infinite, finite beyond a bound)."""
-        if np.isinf(removed).any():
-            self.counts[non_finite] += 1
-        if np.isfinite(removed).any():
-            self.counts[beyond] += 1
+    def _screen(self, rows: Array, bounds: Array, cop_from: int, threshold_n: float, non_finite: str,
+                beyond: str) -> bool:
+        if rows.size == 0:
+            return False
+        flat = rows if rows.flags.c_contiguous and rows.dtype == np.float64 else np.ascontiguousarray(rows, dtype=float)
+        found = self._found
+        removed = _screen_rows(flat.reshape(-1, bounds.size), bounds, cop_from, threshold_n, found)
+        if flat is not rows:
+            rows[...] = flat
+        if removed:
+            if found[0]:
+                self.counts[non_finite] += 1
+            if found[1]:
+                self.counts[beyond] += 1
+        return bool(removed)
+
+
+_MARKER_BOUNDS = np.full(3, MARKER_BOUND_M)
+
+
+@kernel
+def _screen_rows(rows, bounds, cop_from, threshold_n, found):
+    """Screen ``rows`` (R, C) in place against ``bounds`` (C,): a row with a value beyond its
+    bound (|v| > bound; NaN compares False) is set to NaN, except that columns ``cop_from`` to
+    ``cop_from + 2`` count only in a row whose column 2 is at ``threshold_n`` or more in
+    magnitude (a plate's COP while loaded; markers pass an infinite threshold and 3 columns).
+    ``found`` (2,): 1 where a removed value was infinite, 1 where one was finite. Returns whether
+    a row was removed."""
+    found[0] = 0
+    found[1] = 0
+    removed = False
+    n_cols = rows.shape[1]
+    for r in range(rows.shape[0]):
+        loaded = n_cols <= cop_from or abs(rows[r, 2]) >= threshold_n  # a NaN force is not loaded
+        bad = False
+        for c in range(n_cols):
+            if cop_from <= c < cop_from + 3 and not loaded:
+                continue
+            v = rows[r, c]
+            if abs(v) > bounds[c]:
+                bad = True
+                if np.isinf(v):
+                    found[0] = 1
+                else:
+                    found[1] = 1
+        if bad:
+            removed = True
+            for c in range(n_cols):
+                rows[r, c] = np.nan
+    return removed
