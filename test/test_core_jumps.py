@@ -247,3 +247,23 @@ def test_walking_never_jumps(path, map_name, static):
         for name, arr in (("filled", filled), ("streamed", inp.own_m), ("other leg", inp.other_m)):
             step = np.nanmax(np.linalg.norm(np.diff(arr, axis=0), axis=-1))
             assert step < 0.5 * bound, f"{path.name} {side} {name}: a step of {step:.3f} m (bound {bound:.3f} m)"
+
+
+def test_a_streams_jump_decision_is_the_whole_trials_frame_by_frame():
+    """``jumped`` (one frame pair, compiled, as a streaming stage asks) and ``jump_frames`` (a
+    whole trial, numpy) decide alike on every pair of consecutive frames, also for steps a hair
+    either side of the bound and with unknown markers (NaN never jumps)."""
+    from legfoot_ros.core.jumps import jump_frames, jumped
+
+    rng = np.random.default_rng(11)
+    bound = 0.15
+    x = np.cumsum(rng.normal(scale=0.01, size=(3000, 26, 3)), axis=0)
+    for k in range(1, 3000, 7):  # a step of one marker set at the bound's distance, times 1 +- a few ulp
+        j = rng.integers(26)
+        step = rng.normal(size=3)
+        step *= bound / np.sqrt(step[0] * step[0] + step[1] * step[1] + step[2] * step[2])
+        x[k:, j] += step * (1.0 + rng.choice([-4e-16, 0.0, 4e-16, 1e-9, -1e-9]))
+    x[rng.random(x.shape[:2]) < 0.02] = np.nan
+    whole = set(jump_frames(x, bound))
+    stream = {k for k in range(1, len(x)) if jumped(x[k - 1], x[k], bound)}
+    assert stream == whole and 100 < len(whole) < 3000 - 100

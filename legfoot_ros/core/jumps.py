@@ -35,6 +35,8 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from legfoot_ros.core.kernels.compiled import kernel
+
 from .errors import LegfootError
 
 Array = NDArray[np.float64]
@@ -68,8 +70,22 @@ def _squared_steps(before: Array, after: Array) -> Array:
 
 def jumped(before: Array, after: Array, bound_m: float) -> bool:
     """Whether any marker steps more than ``bound_m`` (m) from ``before`` to ``after`` (M, 3) m,
-    among those known (finite) in both."""
-    return bool((_squared_steps(before, after) > bound_m * bound_m).any())  # NaN compares False
+    among those known (finite) in both (one compiled call: a streaming stage asks at every frame)."""
+    c = np.ascontiguousarray
+    return bool(_jumped(c(before, dtype=float), c(after, dtype=float), float(bound_m) * float(bound_m)))
+
+
+@kernel
+def _jumped(before, after, bound_sq):
+    """``jumped`` with the bound squared (m²): the squared step of each marker summed as
+    ``_squared_steps`` sums it (x, y, then z), so a stream and a whole trial decide alike."""
+    for i in range(before.shape[0]):
+        d0 = after[i, 0] - before[i, 0]
+        d1 = after[i, 1] - before[i, 1]
+        d2 = after[i, 2] - before[i, 2]
+        if d0 * d0 + d1 * d1 + d2 * d2 > bound_sq:  # NaN compares False: an unknown marker never jumps
+            return True
+    return False
 
 
 def jump_frames(markers_m: Array, bound_m: float) -> list[int]:

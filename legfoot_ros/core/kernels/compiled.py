@@ -48,7 +48,7 @@ STAMP_PATH = HERE / f"{BUILT_NAME}.json"
 
 KERNEL_MODULES: tuple[str, ...] = (
     "core.kernels.geometry", "core.kernels.rows", "core.kernels.filters", "core.kernels.streaming",
-    "core.kernels.solve", "core.contact", "core.forceplates", "core.guards", "core.leg", "core.screen")
+    "core.kernels.solve", "core.contact", "core.forceplates", "core.guards", "core.jumps", "core.leg", "core.screen")
 """The modules that define kernels (relative to the package; ``test_kernels_built`` checks that
 every module using :func:`kernel` is listed)."""
 
