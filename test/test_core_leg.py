@@ -379,3 +379,41 @@ def test_a_long_lag_stream_gives_the_whole_trial_moments_on_every_shared_trial(p
     ours = {k for k, f in frames.items() if f.result is not None}
     theirs = {k for k in frames if result.valid[k]}
     assert len(ours ^ theirs) <= 0.02 * len(theirs), sorted(ours ^ theirs)
+
+
+def test_a_foot_standing_on_two_plates_gets_their_sum(offline):
+    """The processor's plate rule for one foot over two plates (the heel on A, the forefoot on B,
+    standing still in its calibration pose): both plates are its own, its load is their sum
+    (force added, COP weighted by the vertical forces, the free moment what keeps the moment
+    about the lab origin: computed here from the two wrenches), the plate index the one with
+    more vertical force, two plates summed, in contact, the COP on the foot."""
+    from legfoot_ros.core.protocol import PROTOCOL_MARKERS
+
+    result = offline[0]
+    cal = result.calibration
+    pose = np.array([cal.reference_markers_m.get(m, [np.nan] * 3) for m in PROTOCOL_MARKERS], dtype=float)
+    heel, mtp = pose[8], 0.5 * (pose[2] + pose[3])
+    ca, cb = np.array([heel[0], heel[1], 0.0]), np.array([mtp[0], mtp[1], 0.0])
+    fa, fb = np.array([10.0, 0.0, 400.0]), np.array([-4.0, 3.0, 250.0])
+    ta = np.array([0.0, 0.0, 0.5])
+    split = 0.5 * (ca[0] + cb[0])  # the plates' common edge between heel and forefoot (x)
+
+    def outline(x0, x1):
+        return np.array([[x0, ca[1] - 0.3, 0.0], [x1, ca[1] - 0.3, 0.0], [x1, ca[1] + 0.3, 0.0],
+                         [x0, ca[1] + 0.3, 0.0]])
+
+    lo, hi = sorted((ca[0], cb[0]))
+    heel_first = ca[0] < cb[0]
+    outlines = [outline(lo - 0.3, split) if heel_first else outline(split, hi + 0.3),
+                outline(split, hi + 0.3) if heel_first else outline(lo - 0.3, split)]
+    plates = np.array([np.r_[fa, ca, ta], np.r_[fb, cb, np.zeros(3)]])
+    sp = LegProcessor(cal, rate_hz=100.0, stage="none", n_plates=2, plate_outlines=outlines)
+    frames = [f for k in range(40) for f in sp.push_all(k / 100.0, pose, None, plates)] + sp.flush()
+    force = fa + fb
+    cop = (fa[2] * ca + fb[2] * cb) / (fa[2] + fb[2])
+    free = np.cross(ca, fa) + ta + np.cross(cb, fb) - np.cross(cop, force)
+    for f in frames[3:-3]:
+        assert f.plates_summed == 2 and f.plate_index == 0 and f.contact and f.loaded_body
+        np.testing.assert_allclose(f.foot_load[0:3], force, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(f.foot_load[3:6], cop, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(f.foot_load[6:9], free, rtol=0, atol=1e-9)

@@ -126,8 +126,9 @@ def _sources(tmp: Path) -> None:
 
 def _entries_stage(tmp: Path) -> None:
     """The kernels' Python entries that no command calls: the row kernels one at a time (the
-    tests' second formulation of a frame), the batch driver angles, the rigid-segment guard, and
-    the compiled pieces the tests check one at a time (contact rule, Kabsch fit, LU)."""
+    tests' second formulation of a frame), the batch driver angles, the rigid-segment guard, the
+    compiled pieces the tests check one at a time (contact rule, Kabsch fit, LU) and the leg
+    processor's contact rule for a foot on several plates."""
     import numpy as np
 
     from legfoot_ros.core import guards
@@ -180,6 +181,11 @@ def _entries_stage(tmp: Path) -> None:
     solve.lu_refactor(jac, model.solve_args[-1], static)
     solve.lu_analyse(piv, model.solve_args[-1], static)
     solve.lu_refactor(jac, model.solve_args[-1], static)
+    # the leg processor's contact rule after it combined a foot's several plates (no sample walk has one)
+    from legfoot_ros.core import leg
+
+    leg._foot_contact(np.array([0.0, 0.0, 30.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0]), np.zeros((13, 3)), 20.0,
+                      np.zeros(7, dtype=np.int64))
 
 
 STAGES: tuple[tuple[str, Callable[[Path], None]], ...] = (

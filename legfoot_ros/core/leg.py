@@ -58,7 +58,7 @@ from .errors import (ConvergenceError, InvalidDriverError, InvalidForceError, Le
 from .filters import (CausalButterworth, DelayLine, FilterConfigError, FixedLagSmoother, group_delay_frames,
                       lag_frames_for, zero_phase)
 from .kernels import packed, streaming as stream_kernels
-from .kernels.streaming import StreamDriverTables
+from .kernels.streaming import StreamDriverTables, loaded_region
 from .guards import InputWarning, RigidReference, rigid_frame_departures, rigid_reference
 from .jumps import jump_bound_m, jump_frames, jumped
 from .forceplates import (SOLE_MARKERS, _distances, _hulls, _overlaps, combine_wrenches, cop_outside_frame,
@@ -664,6 +664,7 @@ class LegProcessor:
         self._rank = np.array([0, 1] if self.side < ("left" if self.side == "right" else "right") else [1, 0],
                               dtype=np.int64)  # ties between the feet go by side name, as in assign_plates
         self._owned = np.zeros(self.n_plates, dtype=np.bool_)
+        self._contact_codes = np.zeros(7, dtype=np.int64)  # ``_contact_frame``'s
         self._outline_xy = np.full((max(self.n_plates, 1), 4, 2), np.nan)
         self._outline_n = np.zeros(max(self.n_plates, 1), dtype=np.int64)
         self.set_plate_outlines(plate_outlines)
@@ -1035,19 +1036,29 @@ class LegProcessor:
               and _rigid_fault(cur.own, self._rigid_args, self._departures)):
             quality |= QUALITY_RIGID_FAULT
         # planted: this foot at rest on the ground; both feet on a plate (a faster limit)
-        on_ground = _on_ground(cur.own, before.own, after.own, span, self._floor)
-        foot, plate_index, summed, shared, unknown = self._foot_load(cur, before, after, span)
+        foot = np.empty(9)
+        codes = self._contact_codes
+        _contact_frame(cur.own, cur.other, before.own, after.own, before.other, after.other, span, self._floor,
+                       cur.plates, self.n_plates > 0, self._outline_xy, self._outline_n, self._states, self._rank,
+                       self._floor_outline, self.threshold_n, self._owned, foot, codes)
+        on_ground, shared, unknown = bool(codes[0]), bool(codes[1] & 1), bool(codes[1] & 2)
+        summed, plate_index = int(codes[2]), int(codes[3])
+        if summed > 1:  # several plates under this foot: their wrenches combined, then the contact rule
+            sel = cur.plates[self._owned]
+            f, c, m = combine_wrenches(sel[:, None, 0:3], sel[:, None, 3:6], np.nan_to_num(sel[:, None, 6:9]))
+            foot[0:3], foot[3:6], foot[6:9] = f[0], c[0], m[0]
+            _foot_contact(foot, cur.own, self.threshold_n, codes)
         if shared:
             quality |= QUALITY_SHARED_PLATE
         if unknown:
             quality |= QUALITY_LOAD_UNKNOWN
-        contact = bool(foot[2] >= self.threshold_n) and bool(np.isfinite(foot[3:6]).all())
+        contact = bool(codes[4])
         body = ""
         load = None
         if contact:
-            if cop_outside_frame(foot[3:6], cur.own):
+            if codes[5]:
                 quality |= QUALITY_COP_OUTSIDE_FOOT
-            body = _BODIES[stream_kernels.loaded_region(foot[3:6], cur.own)]
+            body = _BODIES[codes[6]]
             if not body:
                 quality |= QUALITY_MISSING_MARKERS
             load = ExternalLoad(body, foot[0:3].copy(), foot[3:6].copy(), foot[6:9].copy()) if body else None
@@ -1104,26 +1115,52 @@ class LegProcessor:
                                row[10:19:3].copy(), row[11:19:3].copy(), omega, alpha)
         return drivers, known
 
-    def _foot_load(self, cur: _Entry, before: _Entry, after: _Entry,
-                   span: float) -> tuple[Array, int, int, bool, bool]:
-        """This foot's load at ``cur`` from the plates it owns (``_plates_frame``): (load (9,),
-        the plate carrying most of it, plates summed, shared, a held plate's force unknown)."""
-        foot = np.array([0.0, 0.0, 0.0, np.nan, np.nan, np.nan, 0.0, 0.0, 0.0])
-        if self.n_plates == 0:
-            return foot, -1, 0, False, False
-        owned = self._owned
-        flags = _plates_frame(cur.own, cur.other, before.own, after.own, before.other, after.other, span, cur.plates,
-                              self._outline_xy, self._outline_n, self._states, self._rank, self._floor_outline,
-                              self.threshold_n, owned)
-        if flags & 1 or flags & 2:  # shared, or a plate of unknown force that this foot holds
-            foot[:] = np.nan
-            return foot, -1, 0, bool(flags & 1), bool(flags & 2)
-        count, best = _one_owned(cur.plates, owned, foot)
-        if count > 1:
-            sel = cur.plates[owned]
-            f, c, m = combine_wrenches(sel[:, None, 0:3], sel[:, None, 3:6], np.nan_to_num(sel[:, None, 6:9]))
-            foot[0:3], foot[3:6], foot[6:9] = f[0], c[0], m[0]
-        return foot, best, count, False, False
+
+@kernel
+def _contact_frame(own, other, own_b, own_a, oth_b, oth_a, span, floor, plates, with_plates, outline_xy, outline_n,
+                   states, rank, floor_outline, thr, owned, foot, codes):
+    """One frame's ground contact of this foot in one call: on the ground (``_on_ground``, its
+    floors updated), its load from the plates it owns (``_plates_frame``, ``_one_owned``; with
+    ``with_plates`` False none) into ``foot`` (9,: force N, COP m, free moment N·m; the COP NaN,
+    the rest 0 without a load; all NaN when a plate is shared or a held plate's force is
+    unknown), and the contact rule (``_foot_contact``). ``codes`` (7,) int64: on the ground,
+    the plate flags (1 shared, 2 unknown force), plates owned, the plate carrying most (-1
+    none), then ``_foot_contact``'s; with several plates owned the caller combines their
+    wrenches and applies ``_foot_contact`` itself."""
+    codes[0] = 1 if _on_ground(own, own_b, own_a, span, floor) else 0
+    for c in range(9):
+        foot[c] = np.nan if 3 <= c < 6 else 0.0
+    codes[1] = 0
+    codes[2] = 0
+    codes[3] = -1
+    if with_plates:
+        flags = _plates_frame(own, other, own_b, own_a, oth_b, oth_a, span, plates, outline_xy, outline_n, states,
+                              rank, floor_outline, thr, owned)
+        codes[1] = flags
+        if flags & 1 or flags & 2:
+            for c in range(9):
+                foot[c] = np.nan
+        else:
+            count, best = _one_owned(plates, owned, foot)
+            codes[2] = count
+            codes[3] = best
+    _foot_contact(foot, own, thr, codes)
+
+
+@kernel
+def _foot_contact(foot, own, thr, codes):
+    """The contact rule of a foot's load ``foot`` (9,): in contact where the vertical force is at
+    ``thr`` (N) or more and the COP known; then whether the COP lies outside the foot
+    (``cop_outside_frame``) and the body under it (``loaded_region``). Sets ``codes[4:7]``:
+    contact, COP outside, region (0 where not in contact)."""
+    contact = foot[2] >= thr and np.isfinite(foot[3]) and np.isfinite(foot[4]) and np.isfinite(foot[5])
+    codes[4] = 1 if contact else 0
+    codes[5] = 0
+    codes[6] = 0
+    if contact:
+        cop = foot[3:6]
+        codes[5] = 1 if cop_outside_frame(cop, own) else 0
+        codes[6] = loaded_region(cop, own)
 
 
 @kernel
