@@ -76,10 +76,10 @@ four times the causal settling and many time constants of the 6 Hz filters, so a
 the restart would be inside it."""
 
 
-def _gapped(trial, stage, lag, starts, length):
-    """For each gap start: the unspoiled stream's processor as it was at that frame (a deep copy
-    taken in one pass), fed the rest of the gap and ``AFTER_GAP_FRAMES`` frames after it by the
-    caller. Returns {start: processor}."""
+def _gapped(trial, stage, lag, starts):
+    """For each frame of ``starts``: the unspoiled stream's processor as it was before that frame
+    (a deep copy taken in one pass), for the caller to feed the spoiled frames from there.
+    Returns {start: processor}."""
     cal, inp = trial
     sp = LegProcessor(cal, rate_hz=inp.rate_hz, stage=stage, lag_frames=lag, n_plates=inp.plates.shape[1],
                       plate_outlines=inp.plate_outlines)
@@ -87,7 +87,8 @@ def _gapped(trial, stage, lag, starts, length):
     for k in range(max(starts) + 1):
         if k in starts:
             at[k] = copy.deepcopy(sp)
-        sp.push_all(inp.time_s[k], inp.own_m[k], inp.other_m[k], inp.plates[k])
+        if k < max(starts):
+            sp.push_all(inp.time_s[k], inp.own_m[k], inp.other_m[k], inp.plates[k])
     return at
 
 
@@ -106,7 +107,7 @@ def test_no_spike_after_a_marker_gap(trial, unspoiled, stage, lag, fault):
     index = lambda f: round((f.time_s - inp.time_s[0]) * inp.rate_hz)  # noqa: E731
     worst = 0.0
     settling = 0
-    for start, sp in _gapped(trial, stage, lag, starts, length).items():
+    for start, sp in _gapped(trial, stage, lag, starts).items():
         own, other = inp.own_m.copy(), inp.other_m.copy()
         own[start:start + length, cols] = np.nan
         if cols == slice(None):
@@ -155,7 +156,7 @@ def test_a_value_no_capture_system_measures_is_removed_and_counted(trial, unspoi
     else:
         plates[k, loaded, 3] = value
     start = k - 20  # the stream is the unspoiled one up to here: its processor copied there streams on
-    (sp,) = _gapped(trial, stage, lag, [start], 0).values()
+    (sp,) = _gapped(trial, stage, lag, [start]).values()
     index = lambda f: round((f.time_s - inp.time_s[0]) * inp.rate_hz)  # noqa: E731
     got = {index(f): f for j in range(start, k + lag + AFTER_GAP_FRAMES)
            for f in sp.push_all(inp.time_s[j], own[j], inp.other_m[j], plates[j])}

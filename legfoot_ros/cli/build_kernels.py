@@ -178,7 +178,6 @@ def _entries_stage(tmp: Path) -> None:
     jac = np.eye(m, N_COORDINATES) + 0.1 * model.jacobian_pattern
     static = _frame_work(model)[-1]
     piv = np.arange(N_COORDINATES, dtype=np.intp)
-    solve.lu_refactor(jac, model.solve_args[-1], static)
     solve.lu_analyse(piv, model.solve_args[-1], static)
     solve.lu_refactor(jac, model.solve_args[-1], static)
     # the leg processor's contact rule after it combined a foot's several plates (no sample walk has one)

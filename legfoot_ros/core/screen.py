@@ -90,7 +90,7 @@ def _screen_rows(rows, bounds, cop_from, threshold_n, found):
     """Screen ``rows`` (R, C) in place against ``bounds`` (C,): a row with a value beyond its
     bound (|v| > bound; NaN compares False) is set to NaN, except that columns ``cop_from`` to
     ``cop_from + 2`` count only in a row whose column 2 is at ``threshold_n`` or more in
-    magnitude (a plate's COP while loaded; markers pass an infinite threshold and 3 columns).
+    magnitude (a plate's COP while loaded; marker rows have 3 columns, none of them a COP's).
     ``found`` (2,): 1 where a removed value was infinite, 1 where one was finite. Returns whether
     a row was removed."""
     found[0] = 0
@@ -98,7 +98,7 @@ def _screen_rows(rows, bounds, cop_from, threshold_n, found):
     removed = False
     n_cols = rows.shape[1]
     for r in range(rows.shape[0]):
-        loaded = n_cols <= cop_from or abs(rows[r, 2]) >= threshold_n  # a NaN force is not loaded
+        loaded = abs(rows[r, 2]) >= threshold_n  # a NaN force is not loaded
         bad = False
         for c in range(n_cols):
             if cop_from <= c < cop_from + 3 and not loaded:

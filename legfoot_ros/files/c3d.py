@@ -728,8 +728,8 @@ def read_ezc3d(p: Path, layout: dict):
 
     import ezc3d
 
-    first_frame = (layout["points"] * 4 + layout["analog_per_frame"]) * (4 if layout["float"] else 2)
-    end = max(layout["param_end"], (max(layout["data_start"], 2) - 1) * 512) + first_frame
+    frame_bytes = (layout["points"] * 4 + layout["analog_per_frame"]) * (4 if layout["float"] else 2)
+    end = max(layout["param_end"], (max(layout["data_start"], 2) - 1) * 512) + frame_bytes
     try:
         temporary = tempfile.TemporaryDirectory(prefix="legfoot_c3d_")
     except OSError as exc:
