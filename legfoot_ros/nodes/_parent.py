@@ -27,12 +27,22 @@ from typing import Any
 LAUNCHER_PID_ENV = "LEGFOOT_LAUNCHER_PID"
 """Environment variable: the pid of the ``legfoot`` launcher that started this node."""
 
+LAUNCHER_WATCH_ENV = "LEGFOOT_LAUNCHER_WATCH"
+"""Environment variable: the node name of that launcher's watch (``nodes._watch.GraphWatch``),
+which listens to every node's ready topic; a source waits for it before its stream
+(``_ready.Readiness.await_listener``)."""
+
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 """What stops a node (the launcher's SIGINT, its parent-death signal; SIGTERM of a process manager)."""
 
 _PR_SET_PDEATHSIG = 1
 _launcher = os.environ.get(LAUNCHER_PID_ENV, "")
 _LAUNCHER_PID = int(_launcher) if _launcher.isdigit() else None
+
+
+def launcher_watch() -> str | None:
+    """The node name of the launcher's watch (``LAUNCHER_WATCH_ENV``), None for a node started otherwise."""
+    return os.environ.get(LAUNCHER_WATCH_ENV) or None
 
 
 def launcher_gone() -> bool:

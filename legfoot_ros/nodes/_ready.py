@@ -13,11 +13,20 @@ subscriptions' matched publishers and publishes the document again whenever what
 changes (latched, keep last 1: a launcher that comes later gets the newest), and every
 ``wire.HEARTBEAT_PERIOD_S`` as it is: the node's heartbeat, published from the node's executor, so
 a node that stops spinning (stopped, hung) stops beating. Launchers read it instead of the node's
-log."""
+log.
+
+A source waits before its stream until the launcher's watch listens to its ready topic
+(:meth:`Readiness.await_listener`): the first message from one participant to another opens the
+receiver's shared-memory port in Fast DDS, whose health check may sleep a third of its 1 s timeout
+once or twice (``SharedMemGlobal::Port::healthy_check``, Fast DDS 2.14) while it holds the
+participant's sending; a watch matched mid-stream held every publisher of the source for
+0.33-0.67 s in about one demo of eight (late frames)."""
 
 from __future__ import annotations
 
 import gc
+import threading
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -81,6 +90,22 @@ class Readiness:
         """Publish the newest document again (the heartbeat)."""
         if self._text is not None:
             self._pub.publish(String(data=self._text))
+
+    def await_listener(self, name: str, timeout_s: float, stop: threading.Event) -> float | None:
+        """Wait until the node ``name`` subscribes to this ready topic and every subscriber known
+        is matched, then publish the document once more (it leaves once the ports the matching
+        opened are open). Returns the seconds waited; None when ``timeout_s`` passed first or
+        ``stop`` was set. Call it from a thread other than the node's executor."""
+        t0 = time.monotonic()
+        while not stop.is_set():
+            infos = self.node.get_subscriptions_info_by_topic(self._pub.topic_name)
+            if any(i.node_name == name for i in infos) and self._pub.get_subscription_count() >= len(infos):
+                self.beat()
+                return time.monotonic() - t0
+            if time.monotonic() - t0 >= timeout_s:
+                return None
+            time.sleep(0.01)
+        return None
 
     def set(self, **info: Any) -> None:
         """Change what the document says besides readiness (e.g. a source's plate count)."""

@@ -114,7 +114,7 @@ from legfoot_ros.nodes import _qos
 from legfoot_ros.nodes import messages as mm
 from legfoot_ros.nodes._age import AgeStats
 from legfoot_ros.nodes._ready import Readiness
-from legfoot_ros.nodes._parent import launcher_gone, take_stop_signals
+from legfoot_ros.nodes._parent import launcher_gone, launcher_watch, take_stop_signals
 from legfoot_ros.nodes._run import TimersEndFirst, settle_after_start_up
 from legfoot_ros.nodes._timing import FrameClock
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
@@ -126,10 +126,29 @@ CAPTURE_SUFFIXES = (".c3d", ".tsv", ".trc")
 NOT_REPLAYED = frozenset({DIAGNOSTICS_TOPIC, wire.SOURCE_DONE_TOPIC, wire.FILTER_DONE_TOPIC,
                           wire.DYNAMICS_DONE_TOPIC, *wire.READY_TOPICS})
 SUBSCRIBER_GRACE_S = 5.0
+LAUNCHER_WAIT_S = 10.0
+"""How long a source started by a launcher waits for the launcher's watch to listen before its
+stream starts (``_ready.Readiness.await_listener``), s; then it starts anyway and says so."""
 ACK_WAIT_S = 5.0
 """At the end of the input, how long the source waits for its subscribers to acknowledge what it
 published before it ends (all publishers together), s."""
 ACK_SLICE_S = 0.05
+
+
+def await_launcher(node: Node, readiness: Readiness, stop: threading.Event) -> float | None:
+    """Before a source's stream: wait (at most ``LAUNCHER_WAIT_S``) for the watch of the launcher
+    that started ``node`` to listen to its ready topic, so that DDS opens that participant's port
+    before the first frame, not during the stream (``nodes._ready``); warn when it did not. The
+    seconds waited; None for a node no launcher started, or when the wait ran out or was stopped."""
+    name = launcher_watch()
+    if name is None:
+        return None
+    waited = readiness.await_listener(name, LAUNCHER_WAIT_S, stop)
+    if waited is None and not stop.is_set():
+        node.get_logger().warning(f"starting the stream although the launcher's watch ({name}) has not subscribed to "
+                                  f"{_qos.wire_name(node, wire.ready_topic('source'))} after {LAUNCHER_WAIT_S:g} s: "
+                                  "frames may be held up to 0.7 s when it does")
+    return None if waited is None else round(waited, 4)
 
 
 def wait_acked(pubs: list, timeout_s: float) -> bool:
@@ -493,6 +512,8 @@ class MarkerSourceNode(TimersEndFirst, TableParameters, Node):
         self.clock = FrameClock()
         self.frames_dropped = 0
         self.frames_late = 0
+        self.launcher_wait_s: float | None = None
+        """How long the stream waited for the launcher's watch to listen (``await_launcher``), s."""
         self.age = AgeStats(float(g("late_ms").value))
         """Publish time minus due time of each frame (the source's own lateness)."""
         self.passes = 0
@@ -573,6 +594,7 @@ class MarkerSourceNode(TimersEndFirst, TableParameters, Node):
 
     def _play(self) -> None:
         self._wait_for_subscribers()
+        self.launcher_wait_s = await_launcher(self, self.readiness, self._stop)
         if self._stop.is_set():
             return
         events = self.playlist.events
@@ -647,6 +669,7 @@ class MarkerSourceNode(TimersEndFirst, TableParameters, Node):
         summary = {"node": self.get_name(), "input": str(self.get_parameter("input").value),
                    "published": counts, "marker_frames": self.frames_published,
                    "frames_dropped": self.frames_dropped, "frames_late": self.frames_late,
+                   "launcher_wait_s": self.launcher_wait_s,
                    "age_at_publish": self.age.stats(),
                    "passes": self.passes, "wall_s": round(elapsed, 4),
                    "rate_achieved": round(self._trial_played_s / elapsed, 4) if elapsed > 0 else None,

@@ -97,7 +97,7 @@ from legfoot_ros.nodes._ready import Readiness
 from legfoot_ros.nodes._parent import launcher_gone, take_stop_signals
 from legfoot_ros.nodes._run import TimersEndFirst, settle_after_start_up
 from legfoot_ros.nodes._timing import FrameClock
-from legfoot_ros.nodes.marker_source import SUBSCRIBER_GRACE_S, static_file
+from legfoot_ros.nodes.marker_source import SUBSCRIBER_GRACE_S, await_launcher, static_file
 from legfoot_ros.nodes.params import TableParameters, node_kwargs
 
 NODE_NAME = wire.NODE_NAMES["qtm_source"]
@@ -233,6 +233,8 @@ class QtmSourceNode(TimersEndFirst, TableParameters, Node):
         self._queue_size = int(g("queue_size"))
         self.handoff = str(g("handoff"))
         self.frames_failed = 0
+        self.launcher_wait_s: float | None = None
+        """How long the connection waited for the launcher's watch to listen (``await_launcher``), s."""
         self.stamps_out_of_range = 0
         wrench_t, point_t = mm.message_class(wire.WRENCH_STAMPED), mm.message_class(wire.POINT_STAMPED)
         self._wrench_t, self._point_t = wrench_t, point_t
@@ -352,6 +354,7 @@ class QtmSourceNode(TimersEndFirst, TableParameters, Node):
     def _run(self) -> None:
         from legfoot_ros.qtm.client import QtmLiveThread
         self._wait_for_subscribers()
+        self.launcher_wait_s = await_launcher(self, self.readiness, self._stop)
         if self._stop.is_set():
             return
         self.connection_state = "connecting"
@@ -562,7 +565,7 @@ class QtmSourceNode(TimersEndFirst, TableParameters, Node):
 
     def summary(self) -> dict:
         stats = self.live.stats if self.live is not None else None
-        return {"node": self.get_name(), "qtm": f"{self.host}:{self.port}", "marker_frames": self.frames_published,
+        return {"node": self.get_name(), "qtm": f"{self.host}:{self.port}", "launcher_wait_s": self.launcher_wait_s, "marker_frames": self.frames_published,
                 "frames_not_published": self.frames_not_published(),
                 "frames_received": self.frames_received, "frames_skipped": self.frames_skipped,
                 "frames_failed": self.frames_failed,

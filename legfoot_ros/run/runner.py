@@ -324,7 +324,11 @@ class GraphRunner:
     def start(self, name: str, incarnation: int = 0) -> subprocess.Popen:
         """Start the node ``name`` (``incarnation`` > 0: a restart, its log appended)."""
         spec = self.specs[name]
-        self.procs[name] = _start(spec.module, self._params(name, incarnation), self.env, self.logs / f"{name}.log",
+        env = self.env
+        if self.watch is not None:  # a source waits for it before its stream (nodes._ready)
+            from legfoot_ros.nodes._parent import LAUNCHER_WATCH_ENV
+            env = {**env, LAUNCHER_WATCH_ENV: self.watch.node.get_name()}
+        self.procs[name] = _start(spec.module, self._params(name, incarnation), env, self.logs / f"{name}.log",
                                   append=incarnation > 0, nice=RECORDER_NICENESS if spec.module == "recorder" else 0,
                                   namespace=spec.namespace)
         self.pids[name] = self.procs[name].pid
