@@ -179,8 +179,11 @@ def test_no_topic_literal_outside_the_contract():
     """Every "/legfoot/..." (and "/diagnostics") a node, the recorder, the readers, the
     launcher or a benchmark uses comes from the contract: no such string literal in their code
     (docstrings aside), only in legfoot_ros/wire/__init__.py."""
+    # only a file whose text holds the names can hold such a literal (an implicit concatenation
+    # "/leg" "foot/..." aside): the others are not parsed
     files = [p for p in sorted((ROOT / "legfoot_ros").rglob("*.py")) + sorted((ROOT / "benchmarks").glob("*.py"))
-             if p != ROOT / "legfoot_ros" / "wire" / "__init__.py"]
+             if p != ROOT / "legfoot_ros" / "wire" / "__init__.py"
+             and any(name in p.read_text() for name in ("/legfoot", "/diagnostics"))]
     found = [f"{p.relative_to(ROOT)}:{line}: {text!r}" for p in files for line, text in _string_literals(p)
              if "/legfoot/" in text or text.startswith("/legfoot") or text == "/diagnostics"]
     assert not found, "\n".join(found)
