@@ -159,7 +159,8 @@ def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_ti
     folder has the recording, the rerun file and the summary. Under ``--namespace
     /lab1/subject_3`` every topic is under it: a listener hears joint states on
     /lab1/subject_3/joint_states and none on /legfoot/joint_states, and the recorder, in that
-    namespace, records every frame under the canonical /legfoot/... names. The nodes' log lines are
+    namespace, records every frame under the canonical /legfoot/... names. The source plays once
+    the launcher's watch listens to its ready topic (its summary says how long it waited). The nodes' log lines are
     stripped of their words (rcutils' format without the message): readiness and the end of the
     run come through ROS, so every frame still goes through and the summary is complete."""
     monkeypatch.setenv("RCUTILS_CONSOLE_OUTPUT_FORMAT", WORDLESS_LOGS)
@@ -180,6 +181,8 @@ def test_demo_plays_the_bundled_recording_through_the_graph_at_ten_times_real_ti
     # the probe may join after the first frames (volatile QoS); the recorder, in the namespace, has them all
     assert heard[ns_topic] > 0 and heard[wire.JOINT_STATES_TOPIC] == 0, heard
     assert doc["source_node"]["marker_frames"] == frames
+    # the source played once the launcher's watch listened (nodes._ready.Readiness.await_listener)
+    assert doc["source_node"]["launcher_wait_s"] is not None
     assert doc["dynamics_node"]["frames_out"] == frames
     assert doc["frames_missing"]["frames"] == 0
     assert (out / "recording" / "metadata.yaml").exists() and (out / "legfoot.rrd").stat().st_size > 0
