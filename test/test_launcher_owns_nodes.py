@@ -2,8 +2,8 @@
 a user runs it, in a process of its own, then stopped by a signal. Its nodes (their pids are in
 DIR/logs/pids.json) do not outlive it whatever ends it; SIGINT and SIGHUP stop the graph as at the
 end of the trial (summary written, recording readable, exit 128 + the signal's number, one line);
-a run refuses to start while nodes of another run are alive on its domain; a node whose launcher
-is gone ends by itself."""
+a node whose launcher is gone ends by itself. (A run refuses to start while nodes of another run
+are alive on its domain: test_run_claim, in process.)"""
 
 from __future__ import annotations
 
@@ -124,7 +124,17 @@ def test_a_stop_signal_stops_the_graph_as_at_the_end(tmp_path, sig, started):
 
 def test_nodes_die_with_a_killed_launcher(tmp_path, started):
     """SIGKILL of the launcher (nothing of it runs to clean up): each node gets its parent-death
-    signal and stops as on SIGINT within a few seconds; the recorder still closes its bag."""
+    signal and stops as on SIGINT within a few seconds; the recorder still closes its bag.
+    Meanwhile the fallback of the parent-death signal: a node started by a launcher (its pid in
+    the environment) that is not its parent any more ends cleanly on its own (exit 0, its summary
+    written) instead of running on."""
+    from legfoot_ros.nodes._parent import LAUNCHER_PID_ENV
+
+    summary = tmp_path / "filter_summary.json"
+    orphan = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.filter", "--ros-args", "-p", "plates:=2",
+                               "-p", f"summary_path:={summary}"], env={**_env(), LAUNCHER_PID_ENV: "1"},
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    started["orphan"] = orphan.pid  # started "by" pid 1: its parent is this process
     out = tmp_path / "run"
     proc = _replay(out, _env())
     pids = _wait_playing(proc, out, started)
@@ -133,48 +143,4 @@ def test_nodes_die_with_a_killed_launcher(tmp_path, started):
     assert _survivors(pids) == {}
     assert (out / "recording" / "metadata.yaml").is_file()
     assert _joint_states(out) > 0
-
-
-def test_a_run_refuses_to_start_beside_the_nodes_of_another(tmp_path):
-    """A filter node of another run alive on the domain (in the graph's namespace; this run's graph
-    has none: the dynamics node filters): the replay refuses before its source plays, naming the
-    node, the domain and what to do (exit 1)."""
-    from legfoot_ros.run.runner import _start
-
-    env = _env()
-    other = _start("filter", {"plates": 2}, env, tmp_path / "other.log", namespace=wire.NAMESPACE)
-    end = time.monotonic() + 60
-    while "ready on" not in (tmp_path / "other.log").read_text(errors="replace"):
-        assert other.poll() is None and time.monotonic() < end, (tmp_path / "other.log").read_text()
-        time.sleep(0.1)
-    try:
-        out = tmp_path / "run"
-        proc = _replay(out, env)
-        stdout, stderr = proc.communicate(timeout=120)
-        assert proc.returncode == 1, stderr
-        line, = stderr.strip().splitlines()[-1:]
-        assert "filter" in line and f"ROS domain {env['ROS_DOMAIN_ID']}" in line
-        assert "ROS_DOMAIN_ID=" in line and "Traceback" not in stderr
-        assert "source" not in _pids(out)  # nothing played
-    finally:
-        os.killpg(other.pid, signal.SIGINT)
-        other.wait(timeout=30)
-
-
-def test_a_node_whose_launcher_is_gone_ends_by_itself(tmp_path):
-    """The fallback of the parent-death signal: a node started by a launcher (its pid in the
-    environment) that is not its parent any more ends cleanly on its own (exit 0, its summary
-    written) instead of running on."""
-    from legfoot_ros.nodes._parent import LAUNCHER_PID_ENV
-
-    summary = tmp_path / "filter_summary.json"
-    env = {**_env(), LAUNCHER_PID_ENV: "1"}  # started "by" pid 1: its parent is this process
-    proc = subprocess.Popen([sys.executable, "-m", "legfoot_ros.nodes.filter", "--ros-args", "-p", "plates:=2",
-                             "-p", f"summary_path:={summary}"], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    try:
-        assert proc.wait(timeout=60) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert summary.is_file()
+    assert orphan.wait(timeout=60) == 0 and summary.is_file()

@@ -132,8 +132,10 @@ def test_bad_graph_options_are_one_line_naming_the_option(tmp_path, capsys, argv
     assert len(err.splitlines()) == 1 and all(w in err for w in words), err
 
 
-@pytest.mark.graph
 def test_discovery_server_runs_the_wheels_tool_and_says_what_to_give_the_nodes(tmp_path):
+    """``legfoot discovery-server`` runs the Fast DDS wheel's server on 127.0.0.1 (its libraries
+    found), prints the ROS_DISCOVERY_SERVER the nodes need and ends on SIGINT with exit 0. One
+    process, no node: a fast test."""
     import signal
     import socket
     import sys

@@ -92,10 +92,26 @@ def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path
     and out of the dynamics node, the recording holds a joint state for each of them (read with rosbags and
     with the mcap reader alike), and the moments are physical: peak plantarflexion 0.8-1.5
     N·m/kg for this slow walker. With ``--cpu-latency-us`` the request is written before the
-    graph starts and withdrawn when it has stopped (a stand-in file for the PM QoS device)."""
+    graph starts and withdrawn when it has stopped (a stand-in file for the PM QoS device).
+
+    The launcher's readiness comes from ROS, not from the logs: the nodes' log lines carry no
+    words (rcutils' format without the message), and the launcher's wait (``GraphWatch.wait_ready``)
+    returns once each stage's own ready document (its pid) says ready, the recorder's with the
+    outputs it records matched (what each stage's document requires: test_nodes_ready). A node
+    that ends at start-up (a subject file that is not there) is an error naming its log."""
+    from legfoot_ros.nodes._watch import GraphWatch, NodeEndedError
     from legfoot_ros.run import cpu_latency
     from legfoot_ros.recordings.recording import read_recording
 
+    monkeypatch.setenv("RCUTILS_CONSOLE_OUTPUT_FORMAT", WORDLESS_LOGS)
+    heard: dict[str, dict] = {}
+    wait_ready = GraphWatch.wait_ready
+
+    def keep_ready(self, procs, logs, **kw):  # the documents the launcher's wait returned on
+        wait_ready(self, procs, logs, **kw)
+        heard.update({role: self.ready_of(role, proc.pid) for role, proc in procs.items()})
+
+    monkeypatch.setattr(GraphWatch, "wait_ready", keep_ready)
     device = tmp_path / "cpu_dma_latency"
     device.write_bytes(b"")
     monkeypatch.setattr(cpu_latency, "DEVICE", device)
@@ -124,6 +140,24 @@ def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path
     assert counts[wire.JOINT_STATES_TOPIC] == counts[wire.MARKERS_TOPIC] == frames
     assert counts[wire.REACTIONS_TOPIC] == dyn["frames_with_kinetics"]  # one reactions cloud per solved frame
     assert not any(t.startswith(wire.reaction_topic("knee")[:-4]) for t in counts)  # per joint: only on request
+
+    assert set(heard) == {"filter", "dynamics", "recorder"}, heard  # the stages; the source plays once they are
+    assert all(d is not None and d["ready"] and not d["waiting_for"] for d in heard.values()), heard
+    assert wire.JOINT_STATES_TOPIC in heard["recorder"]["inputs"], heard["recorder"]
+    assert all(n >= 1 for n in heard["recorder"]["inputs"].values())
+    text = "".join(p.read_text() for p in (out / "logs").glob("*.log"))
+    assert "legfoot_dynamics]" in text and not any(w in text for w in ("ready", "matched", "up:")), text
+
+    env = dict(os.environ)
+    bad, bad_logs = _node_graph(tmp_path / "bad", env, {"dynamics": ("dynamics", {"subject": tmp_path / "none.yaml"})})
+    watch = GraphWatch(env, name="test_watch")
+    try:
+        bad.start_all()
+        with pytest.raises(NodeEndedError, match=r"the dynamics node ended at start-up \(exit 2\); see .*dynamics\.log"):
+            wait_ready(watch, bad.procs, bad_logs)
+    finally:
+        bad.stop_all()
+        watch.close()
 
 
 def _count_joint_states(topics: list[str], stop: threading.Event, counts: dict[str, int]) -> None:
@@ -346,57 +380,6 @@ def _node_graph(tmp_path: Path, env: dict, specs: dict):
     logs = tmp_path / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     return Graph(specs, env, logs), logs
-
-
-@pytest.mark.graph
-def test_the_launchers_readiness_comes_from_ros_not_from_the_logs(tmp_path, monkeypatch):
-    """The launcher's readiness function (``GraphWatch.wait_ready``) against filter, dynamics
-    and recorder nodes started here, whose logs carry no words (rcutils' format without the
-    message): it returns once each node's own ready document (its pid) says ready, the dynamics
-    node with every input matched to the filter's publishers, the recorder with the outputs of
-    RECORDED_OUTPUTS matched; the logs hold no "ready" or "matched" for anyone to read. A node
-    that ends at start-up (a subject file that is not there) is an error naming its log."""
-    from legfoot_ros import wire
-    from legfoot_ros.run.graph import recorded_outputs
-    from legfoot_ros.nodes._watch import GraphWatch, NodeEndedError
-
-    subject = tmp_path / "subject.yaml"
-    _legfoot("calibrate", str(ROOT / "bags" / "synthetic_static.tsv"), "--markers", "legfoot_synthetic", "--side",
-             "right", "--out", str(subject))
-    monkeypatch.setenv("RCUTILS_CONSOLE_OUTPUT_FORMAT", WORDLESS_LOGS)
-    env = dict(os.environ)
-    specs = {"dynamics": ("dynamics", {"subject": subject, "plates": 2, "filtered": "true", "mode": "prefiltered"}),
-             "filter": ("filter", {"plates": 2}),
-             "recorder": ("recorder", {"out": tmp_path / "rec", "ready_when_matched": recorded_outputs(True)})}
-    graph, logs = _node_graph(tmp_path, env, specs)
-    watch = GraphWatch(env, name="test_watch")
-    try:
-        t0 = time.monotonic()
-        graph.start_all()
-        watch.wait_ready(graph.procs, logs, warn=pytest.fail)
-        print(f"graph ready in {time.monotonic() - t0:.2f} s")
-        docs = {role: watch.ready_of(role, graph.procs[role].pid) for role in specs}
-        assert all(d is not None and d["ready"] and not d["waiting_for"] for d in docs.values()), docs
-        dyn = docs["dynamics"]["inputs"]
-        assert set(dyn) == {wire.MARKERS_FILTERED_TOPIC, wire.FORCEPLATES_FILTERED_TOPIC}
-        assert all(n >= 1 for n in dyn.values()) and docs["dynamics"]["plates"] == 2
-        assert set(docs["recorder"]["inputs"]) == set(wire.RECORDED_OUTPUTS)
-        assert all(n >= 1 for n in docs["recorder"]["inputs"].values())
-    finally:
-        graph.stop_all()
-        watch.close()
-    text = "".join((logs / f"{name}.log").read_text() for name in specs)
-    assert "[INFO] [legfoot_dynamics]" in text and not any(w in text for w in ("ready", "matched", "up:")), text
-
-    bad, bad_logs = _node_graph(tmp_path / "bad", env, {"dynamics": ("dynamics", {"subject": tmp_path / "none.yaml"})})
-    watch = GraphWatch(env, name="test_watch")
-    try:
-        bad.start_all()
-        with pytest.raises(NodeEndedError, match=r"the dynamics node ended at start-up \(exit 2\); see .*dynamics\.log"):
-            watch.wait_ready(bad.procs, bad_logs)
-    finally:
-        bad.stop_all()
-        watch.close()
 
 
 @needs_a04

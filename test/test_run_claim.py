@@ -138,3 +138,32 @@ def test_replay_on_a_claimed_domain_is_refused_at_once(tmp_path, monkeypatch, le
     assert line.startswith("legfoot replay: refused: ") and "ROS domain 51" in line
     assert f"pid {os.getpid()}" in line and f"--out {tmp_path / 'first'}" in line
     assert not (out / "logs").exists() and took < 5.0
+
+
+def test_replay_beside_the_nodes_of_another_run_is_refused_before_it_plays(tmp_path, monkeypatch, capfd):
+    """A filter node of another run alive on the domain (in the graph's namespace; this run's
+    graph has none: the dynamics node filters; here in this process) and no claim of it on this
+    machine: `legfoot replay` finds it through ROS before it starts a node, and ends with exit 1
+    and one line naming the node, the domain and what to do."""
+    from inprocess import Nodes
+    from legfoot_ros.cli import main
+    from legfoot_ros.nodes.filter import FilterNode
+    from support import ros_domain
+
+    domain = ros_domain()
+    monkeypatch.setenv(CLAIM_DIR_ENV, str(tmp_path / "claims"))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    out = tmp_path / "run"
+    with Nodes(domain_id=domain) as nodes:
+        nodes.add(FilterNode, plates=2, namespace=NS)
+        nodes.spin_for(0.5)
+        capfd.readouterr()  # the executor's lines (capfd: the EventsExecutor needs a real stderr)
+        code = main(["replay", str(ROOT / "bags" / "synthetic_walk"), "--markers", "legfoot_synthetic", "--static",
+                     str(ROOT / "bags" / "synthetic_static.tsv"), "--out", str(out), "--no-rrd"])
+        err = capfd.readouterr().err
+    assert code == 1, err
+    line, = [ln for ln in err.strip().splitlines() if ln.startswith("legfoot replay: ")][-1:]
+    assert "filter" in line and f"ROS domain {domain}" in line and "ROS_DOMAIN_ID=" in line, err
+    assert "Traceback" not in err
+    pids = out / "logs" / "pids.json"
+    assert not pids.exists() or "source" not in pids.read_text()  # nothing played

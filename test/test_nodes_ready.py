@@ -1,11 +1,15 @@
-"""A source started by a launcher holds its stream until the launcher's watch listens to its ready
-topic (``nodes._ready.Readiness.await_listener``): Fast DDS opens a participant's shared-memory
-port on the first message to it, and the port's health check can hold every publisher of the
-sending process for 0.33-0.67 s (measured: one demo in eight played 23 frames late when the watch
-was matched mid-stream). In this process, on one executor; the watch is a participant of its own."""
+"""Readiness on ROS (``nodes._ready``), in this process on one executor: a stage's ready document
+says ready once the inputs it needs are matched (the dynamics node's filtered inputs to the
+filter node's publishers, the recorder's recorded outputs), and a source started by a launcher
+holds its stream until the launcher's watch listens to its ready topic
+(``Readiness.await_listener``): Fast DDS opens a participant's shared-memory port on the first
+message to it, and the port's health check can hold every publisher of the sending process for
+0.33-0.67 s (measured: one demo in eight played 23 frames late when the watch was matched
+mid-stream). The watch is a participant of its own."""
 
 from __future__ import annotations
 
+import json
 import os
 import time
 
@@ -15,6 +19,7 @@ from sensor_msgs.msg import PointCloud2
 from inprocess import Nodes
 from legfoot_ros.nodes import _qos
 from legfoot_ros.nodes._parent import LAUNCHER_WATCH_ENV
+from legfoot_ros import wire
 from legfoot_ros.recordings.recording import RecordingWriter
 from legfoot_ros.wire import MARKERS_TOPIC
 from support import ros_domain
@@ -30,6 +35,33 @@ def _bag(path):
 
 def _listener(nodes: Nodes, got: list) -> None:
     nodes.plain("listener").create_subscription(PointCloud2, MARKERS_TOPIC, got.append, _qos.stream())
+
+
+def test_a_stage_is_ready_once_its_inputs_are_matched(tmp_path, synthetic_subject):
+    """The dynamics node on the filter's outputs (``filtered``, mode prefiltered) says it waits for
+    both filtered topics until a filter node publishes them, then ready with each matched; the
+    recorder says ready once every output it records has a publisher (the dynamics node's)."""
+    from legfoot_ros.nodes.dynamics import DynamicsNode
+    from legfoot_ros.nodes.filter import FilterNode
+    from legfoot_ros.nodes.recorder import RecorderNode
+    from legfoot_ros.run.graph import recorded_outputs
+
+    filtered = {wire.MARKERS_FILTERED_TOPIC, wire.FORCEPLATES_FILTERED_TOPIC}
+    with Nodes() as nodes:
+        dyn = nodes.add(DynamicsNode, subject=synthetic_subject, plates=2, filtered=True, mode="prefiltered")
+        nodes.spin_for(1.0)
+        doc = json.loads(dyn.readiness._text)
+        assert not doc["ready"] and set(doc["waiting_for"]) == filtered, doc
+        nodes.add(FilterNode, plates=2)
+        recorder = nodes.add(RecorderNode, out=tmp_path / "rec", ready_when_matched=recorded_outputs(True))
+        nodes.spin_until(lambda: dyn.readiness.ready and recorder.readiness.ready, 30, "both ready")
+        doc = json.loads(dyn.readiness._text)
+        assert doc["ready"] and not doc["waiting_for"] and set(doc["inputs"]) == filtered, doc
+        assert all(n >= 1 for n in doc["inputs"].values()) and doc["plates"] == 2
+        doc = json.loads(recorder.readiness._text)
+        assert doc["ready"] and set(doc["inputs"]) == set(wire.RECORDED_OUTPUTS), doc
+        assert all(n >= 1 for n in doc["inputs"].values())
+        nodes.stop_recorder(recorder)
 
 
 def test_the_stream_starts_once_the_launchers_watch_listens(tmp_path, monkeypatch):
