@@ -101,30 +101,17 @@ def _joint_states(out: Path) -> int:
     return len(read_recording(out / "recording", topics=[wire.JOINT_STATES_TOPIC])[wire.JOINT_STATES_TOPIC])
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT], ids=["SIGINT"])
-def test_a_stop_signal_stops_the_graph_as_at_the_end(tmp_path, sig, started):
-    """Ctrl-C (SIGINT; a closed terminal, SIGHUP, is the same stop request in the same runner:
-    test_live_graph's live moments case) while the trial plays: the nodes are stopped
-    in order, every one of them is gone, the summary says what stopped the run, the recording
-    reads back with the frames played, the exit status is 128 + the signal and stderr has one
-    line about it, no traceback."""
-    out = tmp_path / "run"
-    proc = _replay(out, _env())
-    pids = _wait_playing(proc, out, started)
-    proc.send_signal(sig)
-    stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 128 + sig, stderr
-    assert "Traceback" not in stderr and f"stopped by {signal.Signals(sig).name}" in stderr, stderr
-    assert _survivors(pids, 1.0) == {}
-    doc = json.loads((out / "summary.json").read_text())
-    assert doc["stopped_by"] == signal.Signals(sig).name and doc["interrupted"] is True
-    played = doc["source_node"].get("marker_frames")
-    assert played and _joint_states(out) > 0
+def test_the_nodes_end_with_their_launcher_however_it_ends(tmp_path, started):
+    """Two replays at once, each on a ROS domain of its own, while their trials play:
 
+    * Ctrl-C (SIGINT; a closed terminal, SIGHUP, is the same stop request in the same runner:
+      test_live_graph's live moments case): the nodes are stopped in order, every one of them is
+      gone, the summary says what stopped the run, the recording reads back with the frames
+      played, the exit status is 128 + the signal and stderr has one line about it, no traceback;
+    * SIGKILL of the other launcher (nothing of it runs to clean up): each of its nodes gets its
+      parent-death signal and stops as on SIGINT within a few seconds; the recorder still closes
+      its bag.
 
-def test_nodes_die_with_a_killed_launcher(tmp_path, started):
-    """SIGKILL of the launcher (nothing of it runs to clean up): each node gets its parent-death
-    signal and stops as on SIGINT within a few seconds; the recorder still closes its bag.
     Meanwhile the fallback of the parent-death signal: a node started by a launcher (its pid in
     the environment) that is not its parent any more ends cleanly on its own (exit 0, its summary
     written) instead of running on."""
@@ -135,12 +122,29 @@ def test_nodes_die_with_a_killed_launcher(tmp_path, started):
                                "-p", f"summary_path:={summary}"], env={**_env(), LAUNCHER_PID_ENV: "1"},
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     started["orphan"] = orphan.pid  # started "by" pid 1: its parent is this process
-    out = tmp_path / "run"
-    proc = _replay(out, _env())
-    pids = _wait_playing(proc, out, started)
-    proc.kill()
-    proc.communicate(timeout=10)
-    assert _survivors(pids) == {}
+    outs = {"stopped": tmp_path / "stopped", "killed": tmp_path / "killed"}
+    procs = {run: _replay(out, _env()) for run, out in outs.items()}
+    pids = {}
+    for run, proc in procs.items():
+        mine: dict[str, int] = {}
+        pids[run] = _wait_playing(proc, outs[run], mine)
+        started.update({f"{run}_{name}": pid for name, pid in mine.items()})
+    procs["stopped"].send_signal(signal.SIGINT)
+    procs["killed"].kill()
+    _stdout, stderr = procs["stopped"].communicate(timeout=60)
+    procs["killed"].communicate(timeout=10)
+
+    out = outs["stopped"]
+    assert procs["stopped"].returncode == 128 + signal.SIGINT, stderr
+    assert "Traceback" not in stderr and "stopped by SIGINT" in stderr, stderr
+    assert _survivors(pids["stopped"], 1.0) == {}
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["stopped_by"] == "SIGINT" and doc["interrupted"] is True
+    played = doc["source_node"].get("marker_frames")
+    assert played and _joint_states(out) > 0
+
+    out = outs["killed"]
+    assert _survivors(pids["killed"]) == {}
     assert (out / "recording" / "metadata.yaml").is_file()
     assert _joint_states(out) > 0
     assert orphan.wait(timeout=60) == 0 and summary.is_file()

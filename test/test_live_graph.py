@@ -142,8 +142,23 @@ def _live_in_process(emu: QtmEmulator, port: int, subject: Path, out: Path, duri
             "dynamics_node": json.loads((out / "dynamics_summary.json").read_text()), "recorder": recorder_summary}
 
 
+def _live_unreachable(out: Path, subject: Path, result: dict) -> None:
+    """``legfoot live --plates 2 --duration 3`` (so QTM is not asked first) with nothing listening
+    at --qtm, on a ROS domain of its own; ``result``: the port, the exit status, stderr."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        result["port"] = port = s.getsockname()[1]
+    cmd = [sys.executable, "-c", "import sys; from legfoot_ros.cli import main; sys.exit(main(sys.argv[1:]))",
+           "live", "--qtm", f"127.0.0.1:{port}", "--markers", str(MAP), "--subject", str(subject), "--out", str(out),
+           "--plates", "2", "--duration", "3", "--no-rrd"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180,
+                          env={**os.environ, "ROS_DOMAIN_ID": str(ros_domain())})
+    result["status"], result["err"] = proc.returncode, proc.stdout + proc.stderr
+
+
 @pytest.mark.graph
-def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tmp_path, trial):
+def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tmp_path, trial, subject):
     """``legfoot live --side both --static``: the emulator serves the bundled walk once (no
     loop; that a real trial with its lab's plates in plate axes comes through the QTM client as
     the file reads is test_qtm_live's, in one process), each leg is calibrated from the static
@@ -159,9 +174,22 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
     the two paths is QTM's wire format, float32 marker positions in mm (0.06 µm resolution here)
     and float32 forces (1e-5 N at 1 kN, as the adapter test shows); differentiated twice at 100 Hz
     the marker rounding gives ~0.01 m/s², far below 1e-3 of the moments. The box-averaged plate
-    wrench is computed from the live samples as from the file's."""
+    wrench is computed from the live samples as from the file's.
+
+    Meanwhile, on a domain of its own, a live run against an unreachable QTM (nothing listening at
+    --qtm; ``--plates 2 --duration 3``, so QTM is not asked first): the graph runs its 3 s, then
+    the run exits 1 with one stderr line saying it never connected to that address, and no
+    traceback; the source's summary counts the failed attempts and no frame (the source node's own
+    exit status 1 is the launcher's reason)."""
+    import threading
+
     from legfoot_ros.recordings.recording import read_recording, recording_summary
     from legfoot_ros.cli import main
+
+    unreachable: dict = {}
+    beside = threading.Thread(target=_live_unreachable, args=(tmp_path / "unreachable", subject, unreachable),
+                              daemon=True)
+    beside.start()
 
     walk, markers = WALK, str(MAP)
     both = ["--static", str(STATIC), "--side", "both"]
@@ -217,6 +245,17 @@ def test_live_graph_every_frame_in_order_stamped_by_qtm_and_moments_as_replay(tm
         peak = np.max(np.abs(replay_m[solved]), axis=0)
         rel = np.max(np.abs(live_m[solved] - replay_m[solved]), axis=0) / peak
         assert np.all(rel <= 1e-3), (side, rel)
+
+    beside.join(timeout=180)
+    err, port = unreachable.get("err", ""), unreachable.get("port")
+    assert unreachable.get("status") == 1, unreachable
+    lines = [ln for ln in err.splitlines() if ln.startswith("legfoot live: error:")]
+    assert len(lines) == 1 and f"never connected to QTM at 127.0.0.1:{port}" in lines[0], err
+    assert "Traceback" not in err
+    logs = list((tmp_path / "unreachable" / "logs").glob("*.log"))
+    assert logs and not [p for p in logs if "Traceback" in p.read_text(errors="replace")]
+    src = json.loads((tmp_path / "unreachable" / "summary.json").read_text())["source_node"]
+    assert src["connections"] == 0 and src["connect_failures"] >= 1 and src["marker_frames"] == 0
 
 
 def test_connection_dropped_mid_stream_reconnects_and_reports_the_skipped_frames(tmp_path, subject, trial):
@@ -305,31 +344,6 @@ def test_duplicate_stray_and_stepped_back_timestamp_are_classified_and_stamps_ne
             if s["hardware_id"] == "legfoot_qtm_source"]
     assert diag and (diag[-1]["values"]["duplicates"], diag[-1]["values"]["stepped_back"],
                      diag[-1]["values"]["timestamps_back"]) == ("1", "1", "1")
-
-
-@pytest.mark.graph
-def test_live_run_against_an_unreachable_qtm_exits_1_with_a_line_saying_so(tmp_path, subject):
-    """``legfoot live --plates 2 --duration 3`` (so QTM is not asked first) with nothing
-    listening at --qtm: the graph runs its 3 s, then the run exits 1 with one stderr line saying
-    it never connected to that address, and no traceback; the source's summary counts the failed
-    attempts and no frame (the source node's own exit status 1 is the launcher's reason)."""
-    import socket
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    out = tmp_path / "live"
-    cmd = [sys.executable, "-c", "import sys; from legfoot_ros.cli import main; sys.exit(main(sys.argv[1:]))",
-           "live", "--qtm", f"127.0.0.1:{port}", "--markers", str(MAP), "--subject", str(subject), "--out", str(out),
-           "--plates", "2", "--duration", "3", "--no-rrd"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180, env=dict(os.environ))
-    assert proc.returncode == 1, proc.stdout + proc.stderr
-    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("legfoot live: error:")]
-    assert len(lines) == 1 and f"never connected to QTM at 127.0.0.1:{port}" in lines[0], proc.stderr
-    assert "Traceback" not in proc.stderr
-    logs = list((out / "logs").glob("*.log"))
-    assert logs and not [p for p in logs if "Traceback" in p.read_text(errors="replace")]
-    src = json.loads((out / "summary.json").read_text())["source_node"]
-    assert src["connections"] == 0 and src["connect_failures"] >= 1 and src["marker_frames"] == 0
 
 
 def test_label_set_that_does_not_fit_is_not_published_and_the_graph_recovers(tmp_path, subject, trial):

@@ -11,10 +11,6 @@ footer check.
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -26,10 +22,9 @@ import yaml
 from legfoot_ros import wire
 from legfoot_ros.recordings.recording import RecordingWriter, read_recording
 from legfoot_ros.nodes import messages as mm
-from legfoot_ros.run.runner import GraphRunner
 from legfoot_ros.wire import CLOUD_POINT_DTYPE, MARKER_LABELS_TOPIC, MARKERS_TOPIC, forceplate_topic
 from inprocess import Nodes
-from support import CHIBA03, ros_domain
+from support import CHIBA03
 
 
 TRIAL = CHIBA03
@@ -148,54 +143,6 @@ def test_foreign_cloud_layouts_and_protocol_columns():
 
 # ------------------------------------------------------------------------------------- the graph
 
-def _env() -> dict[str, str]:
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_DOMAIN_ID=str(ros_domain()), PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
-
-
-class Graph:
-    """The processes of one test, started and owned by the graph runner (``runner.GraphRunner``:
-    each in a session of its own, stdout and stderr in ``<tmp>/<name>.log``); ``close`` stops what
-    is left, as a run's end does."""
-
-    def __init__(self, tmp: Path) -> None:
-        self.tmp, self.env = tmp, _env()
-        self.runner = GraphRunner({}, self.env, tmp, prog="test", timing=False)
-        self.procs = self.runner.procs
-
-    def start(self, name: str, module: str, *, namespace: str | None = None, **params: object) -> subprocess.Popen:
-        self.runner.add(name, module, params, namespace)
-        return self.runner.start(name)
-
-    def script(self, name: str, code: str, *args: str) -> subprocess.Popen:
-        """A Python script (``python -c code args...``) beside the nodes."""
-        return self.runner.spawn(name, [sys.executable, "-c", code, *args])
-
-    def text(self, name: str) -> str:
-        return (self.tmp / f"{name}.log").read_text()
-
-    def wait(self, name: str, timeout: float) -> int:
-        try:
-            return self.procs[name].wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            pytest.fail(f"{name} did not end within {timeout} s:\n{self.text(name)}")
-
-    def signal(self, name: str, sig: int) -> None:
-        os.killpg(self.procs[name].pid, sig)
-
-    def wait_for_text(self, name: str, needle: str, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while needle not in self.text(name):
-            if time.monotonic() > deadline or self.procs[name].poll() is not None:
-                pytest.fail(f"{name}: no {needle!r} within {timeout} s:\n{self.text(name)}")
-            time.sleep(0.05)
-
-    def close(self) -> None:
-        self.runner.stop_all()
-
-
 def _mcap_counts(bag: Path) -> tuple[dict[str, int], dict[str, tuple[str, str, str]]]:
     from mcap.reader import make_reader
     counts: dict[str, int] = {}
@@ -296,27 +243,26 @@ def test_graph_replays_the_chiba_trial_and_records_every_frame(tmp_path):
     assert {"/lab/markers", "/lab/grf/forceplate1", "/plates/fz_n/forceplate3"} <= entities
 
 
-@pytest.mark.graph
 @needs_trial
-def test_sigterm_closes_a_valid_bag_of_a_trial_window(tmp_path):
+def test_a_recorder_stopped_as_at_sigterm_leaves_a_valid_bag_of_a_trial_window(tmp_path):
     """A window of the trial (start_s 1.0 to stop_s 1.5: 76 frames) at real time, plates at the
     plate rate (plate_samples all: 10 samples per frame and plate, each stamped with its own
-    time); once the source has every message acknowledged, the recorder is ended with SIGTERM and
-    still leaves a valid bag, with every message, and metadata.yaml."""
-    g = Graph(tmp_path)
+    time); once the source has every message acknowledged, the recorder is ended as its main
+    ends it at SIGTERM (that a recorder process ends so on the signal itself, exit 0, is
+    test_reliability_node_signals') and leaves a valid bag, with every message, and metadata.yaml."""
+    from legfoot_ros.nodes.marker_source import MarkerSourceNode
+    from legfoot_ros.nodes.recorder import RecorderNode
+
     out = tmp_path / "rec"
-    try:
-        g.start("recorder", "recorder", out=out)
-        g.start("source", "marker_source", input=TRIAL, markers="chiba_msfoot", rate=1.0, start_s=1.0,
-                stop_s=1.5, plate_samples="all", wait_for_subscribers=1, exit_when_done=True)
+    with Nodes() as nodes:
+        recorder = nodes.add(RecorderNode, out=out)
+        source = nodes.add(MarkerSourceNode, input=TRIAL, markers="chiba_msfoot", rate=1.0, start_s=1.0, stop_s=1.5,
+                           plate_samples="all", wait_for_subscribers=1, exit_when_done=True)
         # the source ends once the recorder has acknowledged every message (a sample the
-        # transport dropped under load is resent before that), so SIGTERM finds them all in
-        assert g.wait("source", 60) == 0, g.text("source")
-        g.signal("recorder", signal.SIGTERM)
-        assert g.wait("recorder", 30) == 0, g.text("recorder")
-    finally:
-        g.close()
-    assert "stopped by SIGTERM" in g.text("recorder")
+        # transport dropped under load is resent before that), so the stop finds them all in
+        nodes.spin_until(lambda: source.finished, 60, "the source's end")
+        nodes.finish(source)
+        assert nodes.stop_recorder(recorder, "SIGTERM")["stopped_by"] == "SIGTERM"
     bag = out / "recording"
     msgs = read_recording(bag)
     clouds = msgs[MARKERS_TOPIC]

@@ -47,8 +47,11 @@ SCHEDULES = [
     ("filter-mid-run-then-finishing", "filter", [("up", 0.2), ("up", 0.21)]),
     ("recorder-importing", "recorder", [("start", 0.5)]),
     ("recorder-mid-run-then-finishing", "recorder", [("up", 0.2), ("up", 0.203)]),
+    ("recorder-mid-run-sigterm", "recorder", [("up", 0.3)]),
     ("source-importing-twice", "source", [("start", 0.6), ("start", 0.62)]),
 ]
+SIGTERM_OF = {"recorder-mid-run-sigterm"}
+"""The processes given SIGTERM (a process manager's stop) instead of SIGINT; their log says so."""
 
 
 _BUSY_NODE = """
@@ -97,8 +100,9 @@ def _signalled_in_callbacks(summary: Path, env: dict[str, str], result: dict) ->
 
 @pytest.mark.graph
 def test_a_signal_at_any_moment_leaves_no_traceback(tmp_path):
-    """Every schedule of ``SCHEDULES`` at once (one process each): each process ends with exit 0
-    within ``END_S`` and its log has no 'Traceback' and no 'KeyboardInterrupt'; meanwhile the busy
+    """Every schedule of ``SCHEDULES`` at once (one process each; SIGINT, SIGTERM for
+    ``SIGTERM_OF``): each process ends with exit 0 within ``END_S`` and its log has no 'Traceback'
+    and no 'KeyboardInterrupt' (a recorder stopped by SIGTERM says so); meanwhile the busy
     node's three signals inside its callbacks end it with exit 0, its summary written."""
     from legfoot_ros.run.runner import _start
 
@@ -129,7 +133,7 @@ def test_a_signal_at_any_moment_leaves_no_traceback(tmp_path):
                     break
                 when.pop(0)
                 if proc.poll() is None:
-                    proc.send_signal(signal.SIGINT)
+                    proc.send_signal(signal.SIGTERM if name in SIGTERM_OF else signal.SIGINT)
             if not when:
                 del pending[name]
         time.sleep(0.001)
@@ -147,6 +151,8 @@ def test_a_signal_at_any_moment_leaves_no_traceback(tmp_path):
         assert not pending, f"never signalled (not up in {END_S:g} s): {sorted(pending)}"
         for name, (proc, _) in procs.items():
             assert proc.returncode == 0, f"{name}: exit {proc.returncode}\n{logs[name]}"
+        for name in SIGTERM_OF:
+            assert "stopped by SIGTERM" in logs[name], logs[name]
         busy_thread.join(timeout=60)
         assert busy.get("first_line") == "spinning" and busy.get("status") == 0, busy
         assert "terminate called" not in busy["err"] and "Traceback" not in busy["err"], busy["err"]
