@@ -8,7 +8,8 @@ difference over the frames between. The bounds are the columns a frame needs kep
   3 x 39, drivers 43, solved coordinates and their rates 3 x 63, moments and forces about 60,
   the foot's load 9: ~3.6 kB, allocated before the frames are solved) and the whole-trial
   filter's arrays (both legs' markers, screened and filtered, 12 channels a pass): measured
-  7.0 kB a frame, bound 9 kB; the leg processor's frame objects of the trial held until its end,
+  7.0 kB a frame, 8.2 kB on 2026-12-25 (the same 8,236 B a frame between 3, 5, 6 and 8 cycles),
+  bound 9 kB; the leg processor's frame objects of the trial held until its end,
   as before, and the filter's passes over every channel at once gave 10.9-11.2 kB;
 * results.csv: written a block of rows at a time: measured 2.0 kB a frame (its numeric table of
   ~130 float64 columns and the finite-values copy of it), bound 3.5 kB; all rows as Python floats
