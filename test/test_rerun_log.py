@@ -254,7 +254,9 @@ def _recorder(tmp_path: Path, monkeypatch, **params):
     return node, context
 
 
-def test_the_recorder_writes_the_plate_cloud_as_received_and_sends_the_per_message_rows(tmp_path, monkeypatch):
+@pytest.mark.parametrize("open_late", [False, True], ids=["", "stream_open_late"])
+def test_the_recorder_writes_the_plate_cloud_as_received_and_sends_the_per_message_rows(tmp_path, monkeypatch,
+                                                                                        open_late):
     """The recorder fed (in process, through its polled subscriptions' handlers, in stamp order)
     the graph's serialized messages of 40 frames at 300 Hz: the marker cloud, the plate cloud of 3
     plates and its filtered copy, plate 1's own wrench and COP too (a source asked for them), the
@@ -262,8 +264,21 @@ def test_the_recorder_writes_the_plate_cloud_as_received_and_sends_the_per_messa
     (both clouds, the per-plate topics); the .rrd, sent in columns every few frames and at the
     close, holds the rows of the per-message log fed the same values: markers (float32 as on the
     wire), every plate's GRF at most once per 5 ms of capture time (plate 1 once, though it came
-    twice), unloaded plates cleared, the angles and the moments (-effort)."""
+    twice), unloaded plates cleared, the angles and the moments (-effort). The summary's
+    ``rerun_rows`` counts them, also when the rerun stream opens only after the last frame (its
+    import and open take 1 s more here: every row is kept and sent at the close; the count said 0
+    of 951 rows when that happened on a loaded machine)."""
     from rosbags.rosbag2 import Reader
+
+    if open_late:
+        from legfoot_ros.outputs import rerun_log
+        opening = rerun_log.RerunLog._open
+
+        def late(self) -> None:
+            time.sleep(1.0)
+            opening(self)
+
+        monkeypatch.setattr(rerun_log.RerunLog, "_open", late)
 
     from legfoot_ros import wire
     from legfoot_ros.nodes import messages as mm

@@ -693,7 +693,7 @@ class RecorderNode(TimersEndFirst, TableParameters, Node):
         """The rerun recording closed and the summary written (``files.atomic.write_summary``)."""
         if self.rerun is not None:
             try:
-                self.rerun_rows += self.rerun.send()
+                self.rerun_rows += self.rerun.send(wait=True)  # a stream still opening: its rows too
                 self.rerun.close()
             except Exception as exc:  # noqa: BLE001 - the summary is written all the same
                 self.errors.append(f"rerun: {exc}")

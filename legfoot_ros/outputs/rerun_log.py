@@ -316,11 +316,12 @@ class RerunLog:
                 if np.isfinite(m):
                     self._scalar(f"/joints/moment_nm/{name}", name, stamp, now, m)
 
-    def send(self) -> int:
+    def send(self, wait: bool = False) -> int:
         """Send the rows kept since the last call, one ``rr.send_columns`` per entity (and
-        component set); returns how many rows were sent."""
+        component set); returns how many rows were sent (none while the stream opens in the
+        background, unless ``wait``: then once it is open)."""
         sent = self.pending
-        if not sent or not self._is_open():
+        if not sent or not self._is_open(wait):
             return 0
         kept, self._kept = self._kept, _Kept()
         self.pending = 0
