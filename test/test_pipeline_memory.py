@@ -1,14 +1,15 @@
 """``legfoot process`` memory grows with the trial and no faster (issue #23 point 7: a 10-minute
 300 Hz trial took 2.41 GB). The peak of Python's traced allocations (tracemalloc: numpy's arrays
 and every Python object) while one leg is processed, and while its results.csv is written, is
-measured on the synthetic walk of 3 and of 8 gait cycles: what a frame adds to the peak is the
+measured on the synthetic walk of 3 and of 5 gait cycles: what a frame adds to the peak is the
 difference over the frames between. The bounds are the columns a frame needs kept, with room:
 
 * processing: the frame's kept float64 columns (the mapped, gap-filled and filtered markers
   3 x 39, drivers 43, solved coordinates and their rates 3 x 63, moments and forces about 60,
   the foot's load 9: ~3.6 kB, allocated before the frames are solved) and the whole-trial
   filter's arrays (both legs' markers, screened and filtered, 12 channels a pass): measured
-  7.0 kB a frame, 8.2 kB on 2026-12-25 (the same 8,236 B a frame between 3, 5, 6 and 8 cycles),
+  7.0 kB a frame, 8.2 kB on 2026-12-25 (the same 8,236 B a frame between 3, 5, 6 and 8 cycles:
+  the peak grows linearly, so 3 and 5 cycles measure it as 3 and 8 did),
   bound 9 kB; the leg processor's frame objects of the trial held until its end,
   as before, and the filter's passes over every channel at once gave 10.9-11.2 kB;
 * results.csv: written a block of rows at a time: measured 2.0 kB a frame (its numeric table of
@@ -80,14 +81,14 @@ def _result(proc: subprocess.Popen[str]) -> tuple[int, int, int]:
 @pytest.fixture(scope="module")
 def peaks(tmp_path_factory):
     folder = tmp_path_factory.mktemp("memory")
-    procs = [_start(3, folder), _start(8, folder)]  # side by side
+    procs = [_start(3, folder), _start(5, folder)]  # side by side
     return tuple(_result(p) for p in procs)
 
 
 def test_processing_a_leg_grows_by_the_columns_a_frame_keeps(peaks):
     (n1, p1, _), (n2, p2, _) = peaks
     per_frame = (p2 - p1) / (n2 - n1)
-    assert n2 > 2.5 * n1 > 2000
+    assert n2 > 1.6 * n1 > 900  # 991 and 1,651 frames
     assert 0 < per_frame < PROCESS_BYTES_PER_FRAME, f"{per_frame:.0f} bytes a frame ({p1} B at {n1}, {p2} B at {n2})"
 
 
