@@ -565,7 +565,8 @@ class QtmSourceNode(TimersEndFirst, TableParameters, Node):
 
     def summary(self) -> dict:
         stats = self.live.stats if self.live is not None else None
-        return {"node": self.get_name(), "qtm": f"{self.host}:{self.port}", "launcher_wait_s": self.launcher_wait_s, "marker_frames": self.frames_published,
+        return {"node": self.get_name(), "qtm": f"{self.host}:{self.port}", "marker_frames": self.frames_published,
+                "launcher_wait_s": self.launcher_wait_s,
                 "frames_not_published": self.frames_not_published(),
                 "frames_received": self.frames_received, "frames_skipped": self.frames_skipped,
                 "frames_failed": self.frames_failed,
