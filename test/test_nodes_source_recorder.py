@@ -248,8 +248,9 @@ def test_a_recorder_stopped_as_at_sigterm_leaves_a_valid_bag_of_a_trial_window(t
     """A window of the trial (start_s 1.0 to stop_s 1.5: 76 frames) at real time, plates at the
     plate rate (plate_samples all: 10 samples per frame and plate, each stamped with its own
     time); once the source has every message acknowledged, the recorder is ended as its main
-    ends it at SIGTERM (that a recorder process ends so on the signal itself, exit 0, is
-    test_reliability_node_signals') and leaves a valid bag, with every message, and metadata.yaml."""
+    ends it at SIGTERM (SIGINT and SIGTERM are one handler, ``_parent.STOP_SIGNALS``; that a recorder
+    process ends so on a signal, exit 0, is test_reliability_node_signals') and leaves a valid bag,
+    with every message, and metadata.yaml."""
     from legfoot_ros.nodes.marker_source import MarkerSourceNode
     from legfoot_ros.nodes.recorder import RecorderNode
 

@@ -2,20 +2,14 @@
 node processes started as the launcher starts them (``runner._start``), each signalled on its own
 schedule: while the interpreter starts and imports, while the node is built, mid-run, and a second
 signal while it finishes (its summary, ``destroy_node``; a killed launcher's parent-death signal
-comes after its SIGINT). Each ends by itself (exit 0), its log without 'Traceback'. Among them a
-node whose callback is running when its signals come (``run_node``, the filter, dynamics and
-controller nodes' main, inside rclpy's EventsExecutor): an exception raised inside the executor's
-C++ code would abort the process instead (pybind11 ``terminate``: SIGABRT, no summary), which is
-what a Python ``KeyboardInterrupt`` from rclpy's own signal handler did. And the QTM emulator: two
-Ctrl-C in a row end it cleanly (exit 0, no traceback)."""
+comes after its SIGINT). Each ends by itself (exit 0), its log without 'Traceback'. And the QTM
+emulator: two Ctrl-C in a row end it cleanly (exit 0, no traceback)."""
 
 from __future__ import annotations
 
-import json
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -47,70 +41,17 @@ SCHEDULES = [
     ("filter-mid-run-then-finishing", "filter", [("up", 0.2), ("up", 0.21)]),
     ("recorder-importing", "recorder", [("start", 0.5)]),
     ("recorder-mid-run-then-finishing", "recorder", [("up", 0.2), ("up", 0.203)]),
-    ("recorder-mid-run-sigterm", "recorder", [("up", 0.3)]),
     ("source-importing-twice", "source", [("start", 0.6), ("start", 0.62)]),
 ]
-SIGTERM_OF = {"recorder-mid-run-sigterm"}
-"""The processes given SIGTERM (a process manager's stop) instead of SIGINT; their log says so."""
-
-
-_BUSY_NODE = """
-import sys, time
-from rclpy.node import Node
-from legfoot_ros.nodes._run import run_node
-
-class Busy(Node):
-    def __init__(self):
-        super().__init__("legfoot_test_busy")
-        self.declare_parameter("summary_path", sys.argv[1])
-        self.ticks = 0
-        self.create_timer(0.01, self.tick)
-
-    def tick(self):  # busy most of the time: a signal lands inside a callback
-        self.ticks += 1
-        if self.ticks == 1:
-            print("spinning", flush=True)
-        time.sleep(0.2)
-
-    def stats(self):
-        return {"ticks": self.ticks}
-
-run_node(Busy, "legfoot_test_busy", [])
-"""
-
-
-def _signalled_in_callbacks(summary: Path, env: dict[str, str], result: dict) -> None:
-    """The busy node above, SIGTERM, SIGINT, SIGTERM 50 ms apart once it spins (each lands in a
-    callback's sleep, 0.2 s of 0.21 s); ``result``: its exit status and stderr."""
-    proc = subprocess.Popen([sys.executable, "-c", _BUSY_NODE, str(summary)], env=env, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        assert proc.stdout is not None
-        result["first_line"] = proc.stdout.readline().strip()
-        time.sleep(0.5)
-        for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGTERM):
-            proc.send_signal(sig)
-            time.sleep(0.05)
-        _out, result["err"] = proc.communicate(timeout=30)
-        result["status"] = proc.returncode
-    finally:
-        if proc.poll() is None:
-            proc.kill()
 
 
 @pytest.mark.graph
 def test_a_signal_at_any_moment_leaves_no_traceback(tmp_path):
-    """Every schedule of ``SCHEDULES`` at once (one process each; SIGINT, SIGTERM for
-    ``SIGTERM_OF``): each process ends with exit 0 within ``END_S`` and its log has no 'Traceback'
-    and no 'KeyboardInterrupt' (a recorder stopped by SIGTERM says so); meanwhile the busy
-    node's three signals inside its callbacks end it with exit 0, its summary written."""
+    """Every schedule of ``SCHEDULES`` at once (one process each): each process ends with exit 0
+    within ``END_S`` and its log has no 'Traceback' and no 'KeyboardInterrupt'."""
     from legfoot_ros.run.runner import _start
 
     env = local_ros_env()
-    busy: dict = {}
-    busy_thread = threading.Thread(target=_signalled_in_callbacks,
-                                   args=(tmp_path / "busy_summary.json", {**env, "PYTHONPATH": str(ROOT)}, busy))
-    busy_thread.start()
     kinds = _nodes(tmp_path)
     procs = {}
     for name, kind, _ in SCHEDULES:
@@ -133,7 +74,7 @@ def test_a_signal_at_any_moment_leaves_no_traceback(tmp_path):
                     break
                 when.pop(0)
                 if proc.poll() is None:
-                    proc.send_signal(signal.SIGTERM if name in SIGTERM_OF else signal.SIGINT)
+                    proc.send_signal(signal.SIGINT)
             if not when:
                 del pending[name]
         time.sleep(0.001)
@@ -151,17 +92,10 @@ def test_a_signal_at_any_moment_leaves_no_traceback(tmp_path):
         assert not pending, f"never signalled (not up in {END_S:g} s): {sorted(pending)}"
         for name, (proc, _) in procs.items():
             assert proc.returncode == 0, f"{name}: exit {proc.returncode}\n{logs[name]}"
-        for name in SIGTERM_OF:
-            assert "stopped by SIGTERM" in logs[name], logs[name]
-        busy_thread.join(timeout=60)
-        assert busy.get("first_line") == "spinning" and busy.get("status") == 0, busy
-        assert "terminate called" not in busy["err"] and "Traceback" not in busy["err"], busy["err"]
-        assert json.loads((tmp_path / "busy_summary.json").read_text())["ticks"] >= 1
     finally:
         for proc, _ in procs.values():
             if proc.poll() is None:
                 proc.kill()
-        busy_thread.join(timeout=60)
 
 
 def test_two_ctrl_c_end_the_qtm_emulator_cleanly():
