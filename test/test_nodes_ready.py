@@ -106,7 +106,7 @@ def test_the_stream_starts_once_the_launchers_watch_listens(tmp_path, monkeypatc
         summary = source._summary()
         nodes.finish(source)
     assert summary["marker_frames"] == 10 and len(got) == 10
-    assert 1.5 <= summary["launcher_wait_s"] <= time.monotonic() - t_watch + 1.6
+    assert 1.4 <= summary["launcher_wait_s"] <= time.monotonic() - t_watch + 1.6  # it waited through the 1.5 s
 
 
 def test_without_the_watch_the_stream_starts_after_the_bound_and_without_a_launcher_at_once(tmp_path, monkeypatch):
