@@ -7,8 +7,10 @@ from there, never copied in; a test that needs one is skipped, saying which, whe
 
 from __future__ import annotations
 
+import importlib
 import itertools
 import os
+from types import ModuleType
 from pathlib import Path
 
 import pytest
@@ -31,6 +33,21 @@ def needs(*paths: Path) -> pytest.MarkDecorator:
     """Skip unless every one of ``paths`` exists (naming the first missing one)."""
     missing = [p for p in paths if not p.exists()]
     return pytest.mark.skipif(bool(missing), reason=f"shared data not found: {missing[0] if missing else ''}")
+
+
+class LazyModule:
+    """A library imported at its first attribute, not at the test file's import: pytest-xdist
+    collects every test file on every worker, and a reference library such as scipy.signal
+    (1.3 s) or rerun (0.6 s) is then imported only by the worker that runs the tests using it."""
+
+    def __init__(self, name: str) -> None:
+        self._name = name
+
+    def __getattr__(self, attr: str) -> object:
+        if attr.startswith("_"):  # pytest's collection probes every module attribute (__test__, fixture marks)
+            raise AttributeError(attr)
+        module: ModuleType = importlib.import_module(self._name)
+        return getattr(module, attr)
 
 
 def _domain_ids() -> range:

@@ -10,6 +10,10 @@ import pytest
 from legfoot_ros.core import dsp
 
 
+pytestmark = pytest.mark.xdist_group("scipy.signal")
+"""With the other modules checked against scipy.signal, on one worker: one import of it."""
+
+
 @pytest.fixture(scope="module")
 def signal():
     """scipy.signal, the reference (imported by the worker that runs these tests only: 1.2 s)."""

@@ -8,13 +8,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy import signal
+from support import LazyModule
 
 from legfoot_ros.core import screen
 from legfoot_ros.core.filters import group_delay_frames
 from legfoot_ros.core.leg import GAP_STEP, FilterStage, LegConfigError, causal_delays
 
 RATE = 100.0
+
+signal = LazyModule("scipy.signal")
+"""The reference (imported by the worker that runs these tests only)."""
+pytestmark = pytest.mark.xdist_group("scipy.signal")
+"""With the other modules checked against scipy.signal, on one worker: one import of it."""
 
 
 def _smooth(n: int, channels: int, seed: int = 3) -> np.ndarray:

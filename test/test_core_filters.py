@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy import signal
+from support import LazyModule
 
 from legfoot_ros.core.errors import LegfootError
 from legfoot_ros.core.filters import (
@@ -14,6 +14,11 @@ from legfoot_ros.core.filters import (
     default_padlen, group_delay_frames, lag_frames_for, zero_phase, zero_phase_derivatives)
 
 RATE, CUTOFF = 100.0, 6.0
+
+signal = LazyModule("scipy.signal")
+"""The reference (imported by the worker that runs these tests only)."""
+pytestmark = pytest.mark.xdist_group("scipy.signal")
+"""With the other modules checked against scipy.signal, on one worker: one import of it."""
 
 
 def smooth_signal(n: int = 3000, seed: int = 0) -> np.ndarray:
@@ -353,9 +358,10 @@ def _fixed_lag_estimate_reference(sm: FixedLagSmoother, n: int) -> tuple[np.ndar
     def ring(first: int, last: int) -> np.ndarray:
         return np.arange(first, last + 1) % L
 
+    zi = signal.sosfilt_zi(sm.sos)
+
     def backward(a: int, e: int, pad: int, cols: np.ndarray) -> np.ndarray:
-        return _close_segment(sm.sos, signal.sosfilt_zi(sm.sos), y[ring(a, e)][:, cols], x[ring(e - pad, e)][:, cols],
-                              state[e % L][:, cols, :])
+        return _close_segment(sm.sos, zi, y[ring(a, e)][:, cols], x[ring(e - pad, e)][:, cols], state[e % L][:, cols, :])
 
     dt = 1.0 / sm.rate_hz
     oldest = k - L + 1

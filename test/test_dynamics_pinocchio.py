@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from support import LazyModule
 
-pin = pytest.importorskip("pinocchio")
-
-from legfoot_ros.core import (  # noqa: E402
+from legfoot_ros.core import (
     DOF_NAMES, DriverSample, ExternalLoad, InverseDynamicsSolver, LegFootModel, scale_subject,
 )
+
+pin = LazyModule("pinocchio")  # imported by the worker that runs these tests only
 
 REL_TOL = 1e-6
 TIMES = np.linspace(0.0, 0.9, 7)  # s, instants of the manufactured motion

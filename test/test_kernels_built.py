@@ -1,8 +1,9 @@
 """The kernels built ahead of time (``core.kernels.compiled``, ``cli.build_kernels``): which modules
 hold kernels, that a command runs on the built module without numba, that the built module gives
-the JIT's results bit for bit, that a wrong argument type is an error and not a misread, and that
-a stale or missing build falls back to the JIT and says so. The suite itself runs on the built
-module (``./dev test`` builds it), the arrays' writeability checked too (``LEGFOOT_KERNELS_CHECK``)."""
+the JIT's results bit for bit, that a wrong argument type is an error and not a misread, that a
+stale or missing build is named as such, and that a process then falls back to the JIT and says
+so. The suite itself runs on the built module (``./dev test`` builds it), the arrays'
+writeability checked too (``LEGFOOT_KERNELS_CHECK``)."""
 
 from __future__ import annotations
 
@@ -140,28 +141,38 @@ def _mode_in(copy: Path, **env: str) -> tuple[str, str]:
     return done.stdout.strip(), done.stderr.strip()
 
 
-def test_a_stale_or_missing_build_falls_back_to_the_jit_and_says_so(package_copy):
-    """The copy as built: the built module, no numba. A kernel source edited since the build, a
-    build made on another CPU, no build: numba's JIT, and one line on stderr saying why and how to
-    build. ``LEGFOOT_KERNELS=jit`` asks for the JIT: no line."""
+def test_a_stale_or_missing_build_is_not_used_and_the_reason_named(package_copy, monkeypatch):
+    """The stamp of a build is current for the sources and CPU it was made for; a kernel source
+    edited since the build, a build made on another CPU, no build: not current, each reason
+    named (the stamp read in this process, pointed at the copy)."""
     kernels = package_copy / "legfoot_ros" / "core" / "kernels"
+    monkeypatch.setattr(compiled, "PACKAGE_DIR", package_copy / "legfoot_ros")
+    monkeypatch.setattr(compiled, "STAMP_PATH", kernels / "_built.json")
+    stamp = json.loads(compiled.STAMP_PATH.read_text())
+    assert compiled.read_stamp() == (stamp, "")
+    compiled.STAMP_PATH.write_text(json.dumps({**stamp, "cpu": "0" * 16}))
+    assert compiled.read_stamp() == (None, "the kernels were built on another CPU")
+    compiled.STAMP_PATH.write_text(json.dumps(stamp))
+    with open(kernels / "geometry.py", "a", encoding="utf-8") as f:
+        f.write("\n# edited\n")
+    assert compiled.read_stamp() == (None, "a kernel source changed since the kernels were built")
+    for built in kernels.glob("_built*"):
+        built.unlink()
+    assert compiled.read_stamp() == (None, "the kernels are not built")
+
+
+def test_a_process_without_a_current_build_falls_back_to_the_jit_and_says_so(package_copy):
+    """A process on the copy as built: the built module, no numba. With a build made on another
+    CPU: numba's JIT, and one line on stderr saying why and how to build. ``LEGFOOT_KERNELS=jit``
+    asks for the JIT: no line."""
+    stamp_path = package_copy / "legfoot_ros" / "core" / "kernels" / "_built.json"
     assert _mode_in(package_copy) == ("aot False", "")
-    stamp_path = kernels / "_built.json"
     stamp = json.loads(stamp_path.read_text())
     stamp_path.write_text(json.dumps({**stamp, "cpu": "0" * 16}))
     out, err = _mode_in(package_copy)
     assert out == "jit True" and "built on another CPU" in err and "compile-kernels" in err, err
     assert len(err.splitlines()) == 1
-    stamp_path.write_text(json.dumps(stamp))
-    with open(kernels / "geometry.py", "a", encoding="utf-8") as f:
-        f.write("\n# edited\n")
-    out, err = _mode_in(package_copy)
-    assert out == "jit True" and "a kernel source changed since the kernels were built" in err, err
     assert _mode_in(package_copy, LEGFOOT_KERNELS="jit") == ("jit True", "")
-    for built in kernels.glob("_built*"):
-        built.unlink()
-    out, err = _mode_in(package_copy)
-    assert out == "jit True" and "the kernels are not built" in err, err
 
 
 def test_compile_kernels_check_says_whether_they_are_built(package_copy):

@@ -23,6 +23,8 @@ from legfoot_ros.outputs.report import (
     write_report,
 )
 
+pytestmark = pytest.mark.xdist_group("matplotlib")
+"""With the other module drawing through matplotlib, on one worker: one import of it (about 0.7 s)."""
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 

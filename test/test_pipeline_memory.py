@@ -1,7 +1,7 @@
 """``legfoot process`` memory grows with the trial and no faster (issue #23 point 7: a 10-minute
 300 Hz trial took 2.41 GB). The peak of Python's traced allocations (tracemalloc: numpy's arrays
 and every Python object) while one leg is processed, and while its results.csv is written, is
-measured on the synthetic walk of 3 and of 5 gait cycles: what a frame adds to the peak is the
+measured on the synthetic walk of 3 and of 5 gait cycles at 150 Hz: what a frame adds to the peak is the
 difference over the frames between. The bounds are the columns a frame needs kept, with room:
 
 * processing: the frame's kept float64 columns (the mapped, gap-filled and filtered markers
@@ -27,7 +27,9 @@ from pathlib import Path
 
 import pytest
 
-RATE_HZ = 300.0
+RATE_HZ = 150.0
+"""Half the lab rate: tracemalloc costs about 9x the processing time, and what a frame keeps
+does not depend on the rate (8,255 B a frame at 150 Hz, 8,236 at 300 Hz, measured)."""
 PROCESS_BYTES_PER_FRAME = 9_000
 CSV_BYTES_PER_FRAME = 3_500
 ROWS_PER_BLOCK = 256
@@ -88,7 +90,7 @@ def peaks(tmp_path_factory):
 def test_processing_a_leg_grows_by_the_columns_a_frame_keeps(peaks):
     (n1, p1, _), (n2, p2, _) = peaks
     per_frame = (p2 - p1) / (n2 - n1)
-    assert n2 > 1.6 * n1 > 900  # 991 and 1,651 frames
+    assert n2 > 1.6 * n1 > 450  # 496 and 826 frames
     assert 0 < per_frame < PROCESS_BYTES_PER_FRAME, f"{per_frame:.0f} bytes a frame ({p1} B at {n1}, {p2} B at {n2})"
 
 

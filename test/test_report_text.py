@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.xdist_group("matplotlib")
+"""With the other module drawing through matplotlib, on one worker: one import of it (about 0.7 s)."""
 SVG = "{http://www.w3.org/2000/svg}"
 PAGE = (1200.0, 800.0)
 MARGIN_PX = 1.0

@@ -16,13 +16,12 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
+from support import LazyModule, ros_domain
 
-rr = pytest.importorskip("rerun")
+from legfoot_ros.outputs import rerun_log
+from legfoot_ros.outputs.rerun_log import AXES_LENGTH_M, GRF_ARROW_M_PER_N, LOG_TIME_TIMELINE, TIMELINE, RerunLog
 
-from legfoot_ros.outputs import rerun_log  # noqa: E402
-from legfoot_ros.outputs.rerun_log import (AXES_LENGTH_M, GRF_ARROW_M_PER_N, LOG_TIME_TIMELINE, TIMELINE,  # noqa: E402
-                                            RerunLog)
-from support import ros_domain  # noqa: E402
+rr = LazyModule("rerun")  # imported by the worker that runs these tests only
 
 ROW_ID = "rerun.controls.RowId"
 
