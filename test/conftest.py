@@ -80,11 +80,11 @@ def _claims_of_this_worker(tmp_path_factory):
         os.environ[CLAIM_DIR_ENV] = old
 
 
-GRAPH_GROUPS = (("test_live_graph", "test_multihost", "test_qtm", "test_reliability_stopped_node",
-                 "test_reliability_recorder_killed", "test_reliability_two_runs"), ())
+GRAPH_GROUPS = (("test_live_graph", "test_multihost", "test_qtm", "test_reliability_recorder_killed"), ())
 """The graph tests' two pytest-xdist groups (modules by name; the rest in the second), of about
-the same length (2.5-3 minutes each on the 2-core VM): the live and multi-host graphs and the
-killed, stopped and doubled runs on one worker, the replays, launcher and node graphs on another."""
+the same length (75-90 s each on the 2-core VM): the live and multi-host graphs and the doubled
+run with its killed recorder on one worker, the replays, the stopped node, the launcher and the
+signals on another."""
 
 
 LONGEST_FIRST = (

@@ -127,6 +127,8 @@ class NetnsLab:
                 os.killpg(p.pid, signal.SIGINT)
                 return p.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGUSR1)  # a Python program that registered faulthandler: its stacks in its log
+                time.sleep(0.5)
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait(timeout=10)
             except ProcessLookupError:
@@ -166,6 +168,8 @@ while emu.stats["frames_sent"] == 0:
 while emu.running:
     time.sleep(0.02)
 print(f"sent {emu.stats['frames_sent']}", flush=True)
+import faulthandler, signal
+faulthandler.register(signal.SIGUSR1)  # NetnsLab.interrupt's stack dump before a SIGKILL
 try:
     while True:
         time.sleep(0.5)

@@ -89,7 +89,7 @@ def test_every_frame_crosses_three_hosts(tmp_path, lab_ok, subject, kind, discov
     assert not any(n in listed for n in names), listed  # cleaned up
     logs = {h: (tmp_path / f"{h}.log").read_text() for h in ("capture", "processing", "controller")}
     assert run["status"]["capture"] == 0 and run["status"]["processing"] == 0, logs
-    assert run["status"]["probe"] == 0, logs["controller"]
+    assert run["status"]["probe"] == 0 and run["status"]["controller"] == 0, logs["controller"]  # ended by its SIGINT
 
     cap = json.loads((run["capture"] / "summary.json").read_text())
     proc = json.loads((run["processing"] / "summary.json").read_text())

@@ -1,8 +1,10 @@
 """The node graph as separate processes on Fast DDS (this machine only), through ``legfoot
-replay``: marker source -> filter -> dynamics, with the recorder. Shared real trials and the
-bundled sample; every frame in comes out, the recording reads back with rosbags and with the
-mcap reader, the fixed-lag graph reproduces ``legfoot process``, and a killed dynamics node is
-restarted with the gap reported."""
+replay`` and ``legfoot demo``: the transport test (both legs of a shared real trial through the
+source, two dynamics nodes and the recorder: the recorded joint states are what the leg
+processor computes in one process; the launcher's readiness heard from ROS) and the demo (the
+bundled sample at 10x through the four nodes, under a namespace, its recording readable by rviz
+and Foxglove). The filter node's graph runs in test_multihost (``--filter-in node`` on both
+hosts); what the nodes do with their inputs is tested in process (test_nodes_*)."""
 
 from __future__ import annotations
 
@@ -20,10 +22,9 @@ from support import DATA, ros_domain
 
 
 ROOT = Path(__file__).resolve().parents[1]
-REHAZENTER = DATA / "rehazenter_2014001"
 CHIBA03 = DATA / "chiba_msfoot" / "walkNorm_NP1023a03.c3d"
 CHIBA04 = DATA / "chiba_msfoot" / "walkNorm_NP1023a04.c3d"
-needs_data = pytest.mark.skipif(not (REHAZENTER.is_dir() and CHIBA03.exists()), reason=f"shared data not found in {DATA}")
+needs_data = pytest.mark.skipif(not CHIBA03.exists(), reason=f"shared trial {CHIBA03} not found")
 needs_a04 = pytest.mark.skipif(not CHIBA04.exists(), reason=f"shared trial {CHIBA04} not found")
 WORDLESS_LOGS = "[{severity}] [{name}]: {time}"
 """rcutils' console format without the message: the nodes' logs then hold no word they log."""
@@ -74,90 +75,6 @@ def _mcap_counts(recording: Path) -> dict[str, int]:
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
     assert schemas["/legfoot/joint_states"] == "sensor_msgs/msg/JointState"  # self-describing (the contract's name)
     return counts
-
-
-@pytest.fixture(scope="module")
-def rehazenter_subject(tmp_path_factory) -> Path:
-    subject = tmp_path_factory.mktemp("rh") / "subject.yaml"
-    _legfoot("calibrate", str(REHAZENTER / "2014001_ST.c3d"), "--markers", "rehazenter_2014001", "--side", "right",
-             "--mass", "67", "--height", "1.655", "--out", str(subject))
-    return subject
-
-
-@pytest.mark.graph
-@needs_data
-def test_real_trial_replay_every_frame_out_and_the_recording_reads_back(tmp_path, rehazenter_subject, monkeypatch):
-    """A shared real trial (387 frames at 100 Hz) at real time: every frame the source plays goes
-    through the filter node (``--filter-in node``, fixed lag; it flushes its last frames at the end)
-    and out of the dynamics node, the recording holds a joint state for each of them (read with rosbags and
-    with the mcap reader alike), and the moments are physical: peak plantarflexion 0.8-1.5
-    N·m/kg for this slow walker. With ``--cpu-latency-us`` the request is written before the
-    graph starts and withdrawn when it has stopped (a stand-in file for the PM QoS device).
-
-    The launcher's readiness comes from ROS, not from the logs: the nodes' log lines carry no
-    words (rcutils' format without the message), and the launcher's wait (``GraphWatch.wait_ready``)
-    returns once each stage's own ready document (its pid) says ready, the recorder's with the
-    outputs it records matched (what each stage's document requires: test_nodes_ready). A node
-    that ends at start-up (a subject file that is not there) is an error naming its log."""
-    from legfoot_ros.nodes._watch import GraphWatch, NodeEndedError
-    from legfoot_ros.run import cpu_latency
-    from legfoot_ros.recordings.recording import read_recording
-
-    monkeypatch.setenv("RCUTILS_CONSOLE_OUTPUT_FORMAT", WORDLESS_LOGS)
-    heard: dict[str, dict] = {}
-    wait_ready = GraphWatch.wait_ready
-
-    def keep_ready(self, procs, logs, **kw):  # the documents the launcher's wait returned on
-        wait_ready(self, procs, logs, **kw)
-        heard.update({role: self.ready_of(role, proc.pid) for role, proc in procs.items()})
-
-    monkeypatch.setattr(GraphWatch, "wait_ready", keep_ready)
-    device = tmp_path / "cpu_dma_latency"
-    device.write_bytes(b"")
-    monkeypatch.setattr(cpu_latency, "DEVICE", device)
-    out = tmp_path / "replay"
-    _legfoot("replay", str(REHAZENTER / "2014001_C1_01.c3d"), "--markers", "rehazenter_2014001",
-             "--subject", str(rehazenter_subject), "--out", str(out), "--no-rrd", "--cpu-latency-us", "0",
-             "--filter-in", "node")
-    assert device.read_bytes() == b"\x00\x00\x00\x00"
-    assert not _held_open(device)
-    doc = json.loads((out / "summary.json").read_text())
-    assert doc["cpu_latency_us"] == 0
-    frames = 387
-    assert doc["source_node"]["marker_frames"] == frames
-    assert doc["filter_node"]["frames_in"] == doc["filter_node"]["frames_out"] == frames
-    dyn = doc["dynamics_node"]
-    assert dyn["frames_in"] == dyn["frames_out"] == dyn["joint_states_published"] == frames
-    assert dyn["stamp_gaps"] == 0 and dyn["incomplete_frames"] == 0 and dyn["frames_missing"] == 0
-    assert doc["frames_missing"]["frames"] == 0 and not doc["restarts"]
-    lat = doc["latency_ms"]["dynamics"]["processing"]
-    assert lat["frames"] > 0.9 * frames and 0 < lat["median_ms"] < lat["p99_ms"]
-    assert 0.8 < dyn["peak_moments_nm"]["talocrural_flexion"] / 67.0 < 1.5
-    rec = read_recording(out / "recording")
-    assert len(rec[wire.MARKERS_TOPIC]) == len(rec[wire.JOINT_STATES_TOPIC]) == frames
-    assert rec[wire.MARKER_LABELS_TOPIC]
-    counts = _mcap_counts(out / "recording")
-    assert counts[wire.JOINT_STATES_TOPIC] == counts[wire.MARKERS_TOPIC] == frames
-    assert counts[wire.REACTIONS_TOPIC] == dyn["frames_with_kinetics"]  # one reactions cloud per solved frame
-    assert not any(t.startswith(wire.reaction_topic("knee")[:-4]) for t in counts)  # per joint: only on request
-
-    assert set(heard) == {"filter", "dynamics", "recorder"}, heard  # the stages; the source plays once they are
-    assert all(d is not None and d["ready"] and not d["waiting_for"] for d in heard.values()), heard
-    assert wire.JOINT_STATES_TOPIC in heard["recorder"]["inputs"], heard["recorder"]
-    assert all(n >= 1 for n in heard["recorder"]["inputs"].values())
-    text = "".join(p.read_text() for p in (out / "logs").glob("*.log"))
-    assert "legfoot_dynamics]" in text and not any(w in text for w in ("ready", "matched", "up:")), text
-
-    env = dict(os.environ)
-    bad, bad_logs = _node_graph(tmp_path / "bad", env, {"dynamics": ("dynamics", {"subject": tmp_path / "none.yaml"})})
-    watch = GraphWatch(env, name="test_watch")
-    try:
-        bad.start_all()
-        with pytest.raises(NodeEndedError, match=r"the dynamics node ended at start-up \(exit 2\); see .*dynamics\.log"):
-            wait_ready(watch, bad.procs, bad_logs)
-    finally:
-        bad.stop_all()
-        watch.close()
 
 
 def _count_joint_states(topics: list[str], stop: threading.Event, counts: dict[str, int]) -> None:
@@ -329,7 +246,7 @@ def _leg_processor_in_process(path: Path, markers: str, side: str, lag: int):
 
 @pytest.mark.graph
 @needs_data
-def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path, capsys):
+def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path, capsys, monkeypatch):
     """The transport test: a fixed-lag replay of chiba a03 (552 frames, 150 Hz, 4 plates) with
     ``--side both`` through the separate source, two dynamics nodes (one per leg, in
     /legfoot/right and /legfoot/left, each leg calibrated into DIR/subject_<side>.yaml) and the
@@ -344,16 +261,48 @@ def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path, capsys):
     the graph's own namespace. How close the streaming stages come to ``legfoot process`` is
     core.leg's, tested in process (test_core_leg, on every shared trial: a long lag gives
     process's moments); together the two say replay gives process's answer (the replays that
-    re-proved this over DDS are gone)."""
-    from legfoot_ros.recordings.recording import read_recording, recording_summary
+    re-proved this over DDS are gone).
 
+    The launcher's readiness comes from ROS, not from the logs: the nodes' log lines carry no
+    words (rcutils' format without the message), and the launcher's wait (``GraphWatch.wait_ready``)
+    returns once each stage's own ready document (its pid) says ready, the recorder's with the
+    outputs it records matched (what each stage's document requires: test_nodes_ready). With
+    ``--cpu-latency-us`` the request is written before the graph starts and withdrawn when it
+    has stopped (a stand-in file for the PM QoS device). A node that ends at start-up (a subject
+    file that is not there) is an error naming its log."""
+    from legfoot_ros.nodes._watch import GraphWatch, NodeEndedError
+    from legfoot_ros.recordings.recording import read_recording, recording_summary
+    from legfoot_ros.run import cpu_latency
+
+    monkeypatch.setenv("RCUTILS_CONSOLE_OUTPUT_FORMAT", WORDLESS_LOGS)
+    heard: dict[str, dict] = {}
+    wait_ready = GraphWatch.wait_ready
+
+    def keep_ready(self, procs, logs, **kw):  # the documents the launcher's wait returned on
+        wait_ready(self, procs, logs, **kw)
+        heard.update({role: self.ready_of(role, proc.pid) for role, proc in procs.items()})
+
+    monkeypatch.setattr(GraphWatch, "wait_ready", keep_ready)
+    device = tmp_path / "cpu_dma_latency"
+    device.write_bytes(b"")
+    monkeypatch.setattr(cpu_latency, "DEVICE", device)
     out = tmp_path / "replay"
     _legfoot("replay", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "both", "--out", str(out),
-             "--filter", "fixed_lag", "--lag", "37", "--no-rrd")
+             "--filter", "fixed_lag", "--lag", "37", "--no-rrd", "--cpu-latency-us", "0")
+    assert device.read_bytes() == b"\x00\x00\x00\x00"
+    assert not _held_open(device)
     text = capsys.readouterr().out
     assert "dynamics R frames in 552  out 552" in text and "dynamics L frames in 552  out 552" in text
     doc = json.loads((out / "summary.json").read_text())
     assert doc["frames_missing"]["frames"] == 0 and set(doc["legs"]) == {"right", "left"}
+    assert doc["cpu_latency_us"] == 0
+    legs = {side: wire.leg_topic(wire.JOINT_STATES_TOPIC, side) for side in ("right", "left")}
+    assert set(heard) == {"dynamics_right", "dynamics_left", "recorder"}, heard  # the source plays once they are
+    assert all(d is not None and d["ready"] and not d["waiting_for"] for d in heard.values()), heard
+    assert set(legs.values()) <= set(heard["recorder"]["inputs"]), heard["recorder"]
+    assert all(n >= 1 for n in heard["recorder"]["inputs"].values())
+    logs = "".join(p.read_text() for p in (out / "logs").glob("*.log"))
+    assert "legfoot_dynamics]" in logs and not any(w in logs for w in ("ready", "matched", "up:")), logs
     assert wire.JOINT_STATES_TOPIC not in recording_summary(out / "recording")["topics"]
     for side in ("right", "left"):
         assert (out / f"subject_{side}.yaml").is_file() and doc["legs"][side]["frames_missing"]["frames"] == 0
@@ -373,6 +322,17 @@ def test_the_graph_publishes_what_the_leg_processor_computes(tmp_path, capsys):
         np.testing.assert_array_equal(got_angles, angles, err_msg=side)
         peak = np.nanmax(np.abs(moments), axis=0)
         assert np.all(np.nanmax(np.abs(got_moments - moments), axis=0) < 2e-6 * peak), side
+
+    env = dict(os.environ)
+    bad, bad_logs = _node_graph(tmp_path / "bad", env, {"dynamics": ("dynamics", {"subject": tmp_path / "none.yaml"})})
+    watch = GraphWatch(env, name="test_watch")
+    try:
+        bad.start_all()
+        with pytest.raises(NodeEndedError, match=r"the dynamics node ended at start-up \(exit 2\); see .*dynamics\.log"):
+            wait_ready(watch, bad.procs, bad_logs)
+    finally:
+        bad.stop_all()
+        watch.close()
 
 
 def _node_graph(tmp_path: Path, env: dict, specs: dict):

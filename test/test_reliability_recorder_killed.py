@@ -1,15 +1,23 @@
-"""A recorder killed mid-replay (issue #23 point 1): ``kill -9`` of its pid from logs/pids.json.
-Today's launcher said "lost nothing", "missing None" and exit 0 over an unreadable bag. The
-launcher restarts it like the other stages, into a segment of its own (``recording.1``), counts
-the frames without a joint state across both recordings, and names ``legfoot recording recover``
-for the one left unfinished; the run exits 1."""
+"""Faults of a run, in one replay (issue #23 points 1 and 4).
+
+Two ``legfoot replay`` runs started at the same moment on one ROS domain: one runs, the other is
+refused at once (exit 2, one line naming the first run's pid, its --out and the domain) before
+any node of it starts. Before, both failed, one after 65 s of "nodes not ready" without naming
+the other, or the second's nodes joined the first's graph.
+
+In the run that runs, the recorder is killed (``kill -9`` of its pid from logs/pids.json). The
+launcher used to say "lost nothing", "missing None" and exit 0 over an unreadable bag. It restarts
+it like the other stages, into a segment of its own (``recording.1``), counts the frames without
+a joint state across both recordings, and names ``legfoot recording recover`` for the one left
+unfinished; the run exits 1."""
 
 from __future__ import annotations
 
 import json
 import os
 import signal
-import threading
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -23,12 +31,8 @@ pytestmark = pytest.mark.graph
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "bags" / "synthetic_walk"
-
-
-@pytest.fixture(autouse=True)
-def _local_ros(monkeypatch):
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain()))
+REFUSED_WITHIN_S = 8.0
+"""A refusal comes before the run reads its input: the interpreter's start and the imports only."""
 
 
 def _joint_state_stamps(bag: Path) -> set[int]:
@@ -37,45 +41,76 @@ def _joint_state_stamps(bag: Path) -> set[int]:
     return {m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in msgs}
 
 
-def test_recorder_killed_mid_replay_is_restarted_its_gap_counted_and_recover_named(tmp_path, capsys):
+def test_two_runs_one_refused_and_the_recorder_killed_in_the_other(tmp_path):
     """The bundled sample at 0.35x (331 frames at 100 Hz, about 9.5 s; a restarted recorder
-    takes 2-5 s to hear the graph again on a loaded machine): SIGKILL the recorder 2.5 s after
-    the source starts playing. The launcher restarts it into ``recording.1``; the summary lists the
-    restart, the first bag as unfinished, and frames without a joint state (the restart's gap
-    and the torn tail) counted over both recordings: once the first is recovered, the joint
-    states of the two plus the frames counted missing are every frame the source played. The
-    run exits 1, its lost line naming ``legfoot recording recover DIR/recording``; recovered, the
-first bag holds the frames before the kill without a gap, for rosbags and the plain mcap reader."""
+    takes 2-5 s to hear the graph again on a loaded machine), started twice at once: the second
+    to claim the domain is refused within ``REFUSED_WITHIN_S``, having made nothing. 2.5 s after
+    the other's source starts playing its recorder is killed (SIGKILL). The launcher restarts it
+    into ``recording.1``; the summary lists the restart, the first bag as unfinished, and frames
+    without a joint state (the restart's gap and the torn tail) counted over both recordings:
+    once the first is recovered, the joint states of the two plus the frames counted missing are
+    every frame the source played. The run exits 1, its lost line naming ``legfoot recording
+    recover DIR/recording``; recovered, the first bag holds the frames before the kill without a
+    gap, for rosbags and the plain mcap reader."""
     from legfoot_ros.cli import main
     from legfoot_ros.nodes._watch import GraphWatch
 
     subject = tmp_path / "subject.yaml"
     assert main(["calibrate", str(ROOT / "bags" / "synthetic_static.tsv"), "--markers", "legfoot_synthetic",
                  "--side", "right", "--out", str(subject)]) == 0
-    out = tmp_path / "replay"
-    result: dict[str, object] = {}
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+           "ROS_DOMAIN_ID": str(ros_domain()), "LEGFOOT_CLAIM_DIR": str(tmp_path / "claims")}
+    outs = [tmp_path / "a", tmp_path / "b"]
+    printed = [(tmp_path / f"{o.name}.out", tmp_path / f"{o.name}.err") for o in outs]
+    watch = GraphWatch(env, name="test_watch")  # the running source's state on its ready topic
+    t0 = time.monotonic()
+    procs = []
+    for out, (so, se) in zip(outs, printed):
+        with open(so, "w") as fo, open(se, "w") as fe:
+            procs.append(subprocess.Popen(
+                [sys.executable, "-m", "legfoot_ros.cli", "replay", str(SAMPLE), "--markers", "legfoot_synthetic",
+                 "--subject", str(subject), "--out", str(out), "--rate", "0.35", "--no-rrd", "--late-ms", "60000"],
+                env=env, stdout=fo, stderr=fe, start_new_session=True))
+    ended: dict[int, float] = {}
 
-    def run() -> None:
-        result["status"] = main(["replay", str(SAMPLE), "--markers", "legfoot_synthetic", "--subject", str(subject),
-                                 "--out", str(out), "--rate", "0.35", "--no-rrd", "--late-ms", "60000"])
+    def poll() -> None:
+        for i, p in enumerate(procs):
+            if i not in ended and p.poll() is not None:
+                ended[i] = time.monotonic() - t0
 
-    watch = GraphWatch(os.environ, name="test_watch")  # the source's state on its ready topic
     try:
-        thread = threading.Thread(target=run)
-        thread.start()
-        end = time.monotonic() + 60
-        while time.monotonic() < end and (watch.ready.get("source") or {}).get("state") != "playing":
+        while time.monotonic() - t0 < 60 and (watch.ready.get("source") or {}).get("state") != "playing":
             watch.spin(0.02)
+            poll()
+        watch.close()
+        while not ended and time.monotonic() - t0 < 60:
+            time.sleep(0.05)
+            poll()
+        assert len(ended) == 1, f"expected one run refused and one running, ended: {ended}"
+        (loser,) = ended
+        winner = 1 - loser
+        time.sleep(2.5)  # past a chunk period (1 s): the first bag holds frames
+        pid = json.loads((outs[winner] / "logs" / "pids.json").read_text())["recorder"]
+        os.kill(pid, signal.SIGKILL)
+        procs[winner].wait(timeout=120)
     finally:
         watch.close()
-    time.sleep(2.5)  # past a chunk period (1 s): the first bag holds frames
-    pid = json.loads((out / "logs" / "pids.json").read_text())["recorder"]
-    os.kill(pid, signal.SIGKILL)
-    thread.join(timeout=120)
-    assert not thread.is_alive()
-    printed = capsys.readouterr()
-    assert result["status"] == 1, printed.err
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
+    out_text, err_text = ([p.read_text() for p in pair] for pair in zip(*printed))
 
+    # the refused run
+    assert procs[loser].returncode == 2 and ended[loser] < REFUSED_WITHIN_S, (ended, err_text[loser])
+    (line,) = err_text[loser].strip().splitlines()
+    assert line.startswith("legfoot replay: refused: ") and f"ROS domain {env['ROS_DOMAIN_ID']}" in line
+    assert f"pid {procs[winner].pid} " in line and f"--out {outs[winner]}" in line
+    assert not (outs[loser] / "logs").exists()  # refused before anything of the run was made
+
+    # the run whose recorder was killed
+    assert procs[winner].returncode == 1, err_text[winner]
+    out = outs[winner]
     doc = json.loads((out / "summary.json").read_text())
     assert [r["node"] for r in doc["restarts"]] == ["recorder"] and doc["restarts"][0]["exit_status"] == -9
     first, second = out / "recording", out / "recording.1"
@@ -87,7 +122,7 @@ first bag holds the frames before the kill without a gap, for rosbags and the pl
     assert doc["losses"]["frames without a joint state"] == missing
     hint = f"legfoot recording recover {first}"
     assert any(hint in k for k in doc["losses"]), doc["losses"]
-    assert hint in printed.out                                   # the lost line names it
+    assert hint in out_text[winner]                              # the lost line names it
     assert doc["losses"].get("recorder: messages not recorded", 0) > 0
 
     assert main(["recording", "recover", str(first)]) == 0     # what the run told the user to do
