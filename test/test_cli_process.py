@@ -85,12 +85,15 @@ def test_calibrate_then_process_with_subject_equals_process_with_static(tmp_path
     assert np.allclose(va, vb, atol=1e-9, equal_nan=True)
 
 
+# --no-rrd: the rerun writer's child (it imports rerun, 0.6 CPU-s) is left out where no run gets that far;
+# test_truncated_c3d_is_named ends a run that started one
 @pytest.mark.parametrize("argv, needle", [
-    (["process", "nope.c3d", "--markers", "chiba_msfoot", "--side", "right", "--out", "X"], "nope.c3d"),
-    (["process", str(CHIBA03), "--markers", "no_such_map", "--side", "right", "--out", "X"], "no_such_map"),
+    (["process", "nope.c3d", "--markers", "chiba_msfoot", "--side", "right", "--out", "X", "--no-rrd"], "nope.c3d"),
+    (["process", str(CHIBA03), "--markers", "no_such_map", "--side", "right", "--out", "X", "--no-rrd"], "no_such_map"),
     (["process", str(OSIM / "subject01_walk1.trc"), "--markers", "opensim_gait2354", "--side", "right",
-      "--static", str(OSIM / "subject01_static.trc"), "--out", "X"], "--mass"),
-    (["process", str(CHIBA03), "--markers", "rehazenter_2014001", "--side", "right", "--out", "X"], "R_FM1"),
+      "--static", str(OSIM / "subject01_static.trc"), "--out", "X", "--no-rrd"], "--mass"),
+    (["process", str(CHIBA03), "--markers", "rehazenter_2014001", "--side", "right", "--out", "X", "--no-rrd"],
+     "R_FM1"),
     (["process", str(CHIBA03), "--markers", "chiba_msfoot", "--side", "right", "--max-gap", "-1", "--out", "X"],
      "--max-gap"),
 ])
@@ -236,7 +239,8 @@ def test_a_trial_too_short_to_filter_is_refused_by_name(tmp_path, capsys, frames
     13 needed (exit 1), before any node starts; no traceback (a 1-frame C3D used to end in
     ``np.gradient``'s)."""
     short = _first_frames(CHIBA03, frames, tmp_path / f"first{frames}.c3d")
-    for cmd in (["process", str(short), "--markers", "chiba_msfoot", "--side", "right", "--out", str(tmp_path / "p")],
+    for cmd in (["process", str(short), "--markers", "chiba_msfoot", "--side", "right", "--out", str(tmp_path / "p"),
+                 "--no-rrd"],
                 ["replay", str(short), "--markers", "chiba_msfoot", "--out", str(tmp_path / "r")]):
         assert main(cmd) == 1
         err = capsys.readouterr().err

@@ -144,7 +144,8 @@ def test_damaged_recordings_give_one_line_naming_the_file(tmp_path, capsys, kind
     naming the recording and what is wrong, no traceback."""
     bag = _damaged(tmp_path, kind)
     given = bag / f"{SAMPLE.name}.mcap" if kind in ("truncated", "flipped") else bag   # a file or a directory
-    argv = {"process": ["process", str(given), "--markers", "legfoot_synthetic", "--out", str(tmp_path / "out")],
+    argv = {"process": ["process", str(given), "--markers", "legfoot_synthetic", "--out", str(tmp_path / "out"),
+                        "--no-rrd"],  # no rerun writer's child: it imports rerun (0.6 CPU-s) for nothing here
             "calibrate": ["calibrate", str(given), "--markers", "legfoot_synthetic", "--side", "right",
                           "--out", str(tmp_path / "subject.yaml")],
             "replay": ["replay", str(given), "--markers", "legfoot_synthetic", "--out", str(tmp_path / "out")]}[command]
