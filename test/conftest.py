@@ -80,11 +80,11 @@ def _claims_of_this_worker(tmp_path_factory):
         os.environ[CLAIM_DIR_ENV] = old
 
 
-GRAPH_GROUPS = (("test_live_graph", "test_multihost", "test_qtm", "test_reliability_recorder_killed"), ())
+GRAPH_GROUPS = (("test_live_graph", "test_multihost", "test_qtm", "test_reliability_faults"), ())
 """The graph tests' two pytest-xdist groups (modules by name; the rest in the second), of about
-the same length (75-90 s each on the 2-core VM): the live and multi-host graphs and the doubled
-run with its killed recorder on one worker, the replays, the stopped node, the launcher and the
-signals on another."""
+the same length (60-85 s each on the 2-core VM): the live and multi-host graphs and the run of
+faults (a second run refused, the recorder killed, the dynamics node stopped) on one worker, the
+replays, the full disk, the launcher and the signals on another."""
 
 
 LONGEST_FIRST = (
