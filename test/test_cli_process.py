@@ -151,7 +151,7 @@ def test_both_legs_by_default_equal_each_leg_alone(both_run, tmp_path, capsys):
     assert main(["calibrate", str(REHA / "2014001_ST.c3d"), "--markers", "rehazenter_2014001", "--side", "right",
                  "--mass", "67", "--height", "1.655", "--out", str(subject)]) == 0
     assert main(["process", str(REHA / "2014001_C1_01.c3d"), "--markers", "rehazenter_2014001", "--subject",
-                 str(subject), "--side", "both", "--out", str(tmp_path / "x")]) == 1
+                 str(subject), "--side", "both", "--out", str(tmp_path / "x"), "--no-rrd"]) == 1
     assert "a subject file holds one leg's model (the right leg)" in capsys.readouterr().err
 
 

@@ -45,7 +45,7 @@ def processed(tmp_path_factory) -> dict:
     """``legfoot process`` of the shipped sample, right leg, calibrated on the static trial."""
     out = tmp_path_factory.mktemp("synthetic_process")
     rc = cli.main(["process", str(WALK), "--static", str(STATIC), "--markers", str(MARKERS), "--side", "right",
-                   "--out", str(out), "--no-report", "--no-recording"])
+                   "--out", str(out), "--no-report", "--no-recording", "--no-rrd"])
     assert rc == 0
     rows = _rows(out / "results.csv")
     return {"rows": rows, "summary": json.loads((out / "summary.json").read_text()),
