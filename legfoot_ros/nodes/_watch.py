@@ -96,7 +96,7 @@ class GraphWatch:
         legs at once) also each leg's dynamics node's, in ``<namespace>/<side>``, as ``dynamics_<side>``."""
         domain = int(env.get("ROS_DOMAIN_ID") or 0)
         discovery = {k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS",
-                                         "ROS_DISCOVERY_SERVER") if k in env}
+                                         "ROS_DISCOVERY_SERVER", "FASTRTPS_DEFAULT_PROFILES_FILE") if k in env}
         self.context = Context()
         # the DDS participant may be made with the context or the first node: both under the env
         with _environ(discovery):

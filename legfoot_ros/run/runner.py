@@ -193,16 +193,56 @@ def claim_run(environ: Mapping[str, str], partial: bool, namespace: str, roles: 
     raise refused
 
 
+LOCALHOST_ANNOUNCEMENT_S = 0.5
+"""The participants' announcement period on this machine only (Fast DDS's default: 3 s), s."""
+
+LOCALHOST_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="legfoot_localhost" is_default_profile="true">
+    <rtps><builtin><discovery_config>
+      <leaseAnnouncement><sec>0</sec><nanosec>{int(LOCALHOST_ANNOUNCEMENT_S * 1e9)}</nanosec></leaseAnnouncement>
+    </discovery_config></builtin></rtps>
+  </participant>
+</profiles>
+"""
+"""The Fast DDS profile of a run on this machine only: under ``LOCALHOST`` (unicast discovery
+to 127.0.0.1) a new participant is, in about 4 starts of 10, heard only at the others' next
+periodic announcement, 1.5-1.7 s later with the default 3 s period (docs/network.md); every
+0.5 s it is heard within 0.5 s."""
+
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+"""Where Fast DDS reads a user's profiles from; one that is set is left as it is."""
+
+
+def localhost_profile() -> Path:
+    """:data:`LOCALHOST_PROFILE` in a file of the temporary directory (one per user and
+    content, written once, atomically); its path."""
+    import hashlib
+    import tempfile
+
+    digest = hashlib.sha256(LOCALHOST_PROFILE.encode()).hexdigest()[:12]
+    path = Path(tempfile.gettempdir()) / f"legfoot_fastdds_localhost_{os.getuid()}_{digest}.xml"
+    if not path.is_file() or path.read_text(encoding="utf-8") != LOCALHOST_PROFILE:
+        part = path.with_name(f"{path.name}.{os.getpid()}.part")
+        part.write_text(LOCALHOST_PROFILE, encoding="utf-8")
+        os.replace(part, path)
+    return path
+
+
 def node_env(environ: Mapping[str, str], partial: bool) -> dict[str, str]:
     """The nodes' environment: this machine only (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
     unless the range is set, or ``ROS_DISCOVERY_SERVER`` names a discovery server (then SUBNET:
-    the server may be another host). A whole graph gets a domain of its own from the pid
+    the server may be another host); on this machine only, Fast DDS's participants announce
+    themselves every :data:`LOCALHOST_ANNOUNCEMENT_S` (:data:`LOCALHOST_PROFILE`) unless the
+    user gives Fast DDS a profile file. A whole graph gets a domain of its own from the pid
     unless ``ROS_DOMAIN_ID`` is set (:func:`claim_run` sets the one it claimed); a partial one (``--nodes``) must share the other hosts'
     domain, so it keeps ROS's default (0) unless set."""
     env = dict(environ)
     if env.get("ROS_DISCOVERY_SERVER"):
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if env["ROS_AUTOMATIC_DISCOVERY_RANGE"].upper() == "LOCALHOST" and not any(env.get(k) for k in PROFILE_VARIABLES):
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(localhost_profile())
     if not partial:
         env.setdefault("ROS_DOMAIN_ID", str(os.getpid() % DOMAIN_CHOICES))
     return env
