@@ -94,6 +94,12 @@ def test_a_run_on_this_machine_only_gives_fast_dds_a_short_announcement_period(t
         assert given[var] == str(mine) and given.get("FASTRTPS_DEFAULT_PROFILES_FILE", str(mine)) == str(mine)
     for network in ({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, {"ROS_DISCOVERY_SERVER": "10.0.0.2:11811"}):
         assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in node_env({**base, **network}, partial=True)
+    import tempfile
+    from unittest import mock
+    not_a_folder = tmp_path / "a_file"
+    not_a_folder.write_text("")
+    with mock.patch.object(tempfile, "gettempdir", return_value=str(not_a_folder)):  # the profile cannot be written
+        assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in node_env(base, partial=False)  # Fast DDS's defaults
 
     code = ("import rclpy; rclpy.init(); n = rclpy.create_node('profile_check'); "
             "print(n.get_name()); n.destroy_node(); rclpy.shutdown()")

@@ -214,18 +214,22 @@ PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES
 """Where Fast DDS reads a user's profiles from; one that is set is left as it is."""
 
 
-def localhost_profile() -> Path:
+def localhost_profile() -> Path | None:
     """:data:`LOCALHOST_PROFILE` in a file of the temporary directory (one per user and
-    content, written once, atomically); its path."""
+    content, written once, atomically); its path, or None where it cannot be written (Fast
+    DDS's defaults then: discovery as before, slower at times, nothing else changes)."""
     import hashlib
     import tempfile
 
     digest = hashlib.sha256(LOCALHOST_PROFILE.encode()).hexdigest()[:12]
     path = Path(tempfile.gettempdir()) / f"legfoot_fastdds_localhost_{os.getuid()}_{digest}.xml"
-    if not path.is_file() or path.read_text(encoding="utf-8") != LOCALHOST_PROFILE:
-        part = path.with_name(f"{path.name}.{os.getpid()}.part")
-        part.write_text(LOCALHOST_PROFILE, encoding="utf-8")
-        os.replace(part, path)
+    try:
+        if not path.is_file() or path.read_text(encoding="utf-8") != LOCALHOST_PROFILE:
+            part = path.with_name(f"{path.name}.{os.getpid()}.part")
+            part.write_text(LOCALHOST_PROFILE, encoding="utf-8")
+            os.replace(part, path)
+    except OSError:
+        return None
     return path
 
 
@@ -242,7 +246,9 @@ def node_env(environ: Mapping[str, str], partial: bool) -> dict[str, str]:
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if env["ROS_AUTOMATIC_DISCOVERY_RANGE"].upper() == "LOCALHOST" and not any(env.get(k) for k in PROFILE_VARIABLES):
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(localhost_profile())
+        profile = localhost_profile()
+        if profile is not None:
+            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
     if not partial:
         env.setdefault("ROS_DOMAIN_ID", str(os.getpid() % DOMAIN_CHOICES))
     return env
