@@ -50,6 +50,14 @@ class LazyModule:
         return getattr(module, attr)
 
 
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, not yet reaped, is gone)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] not in ("Z", "X")
+    except OSError:
+        return False
+
+
 def _domain_ids() -> range:
     """1-101, or the range ``LEGFOOT_TEST_DOMAINS`` gives ("21-40"), so that test runs started
     side by side (one per worktree, one per pytest-xdist worker) keep to ids of their own."""

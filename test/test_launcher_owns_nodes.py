@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from legfoot_ros import wire
-from support import ros_domain
+from support import alive, ros_domain
 
 pytestmark = pytest.mark.graph
 
@@ -65,21 +65,10 @@ def _wait_playing(proc: subprocess.Popen, out: Path, started: dict[str, int], ti
     return _pids(out)
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:  # a zombie (not yet reaped by init) is gone too
-        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
 def _survivors(pids: dict[str, int], within_s: float = GONE_S) -> dict[str, int]:
     end = time.monotonic() + within_s
     while True:
-        left = {name: pid for name, pid in pids.items() if _alive(pid)}
+        left = {name: pid for name, pid in pids.items() if alive(pid)}
         if not left or time.monotonic() > end:
             return left
         time.sleep(0.1)
@@ -92,7 +81,7 @@ def started():
     pids: dict[str, int] = {}
     yield pids
     for pid in pids.values():
-        if _alive(pid):
+        if alive(pid):
             os.kill(pid, signal.SIGKILL)
 
 

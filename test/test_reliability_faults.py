@@ -32,7 +32,7 @@ import numpy as np
 import pytest
 
 from legfoot_ros import wire
-from support import mcap_counts, ros_domain
+from support import alive, mcap_counts, ros_domain
 
 pytestmark = pytest.mark.graph
 
@@ -40,13 +40,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "bags" / "synthetic_walk"
 REFUSED_WITHIN_S = 8.0
 """A refusal comes before the run reads its input: the interpreter's start and the imports only."""
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] not in ("Z", "X")
-    except OSError:
-        return False
 
 
 def _joint_state_stamps(bag: Path) -> set[int]:
@@ -118,7 +111,7 @@ def test_two_runs_one_refused_and_the_recorder_killed_and_the_dynamics_node_stop
         took = time.monotonic() - t_stop
     finally:
         watch.close()
-        if stopped is not None and _alive(stopped):
+        if stopped is not None and alive(stopped):
             os.kill(stopped, signal.SIGKILL)  # never leave it stopped
         for p in procs:
             if p.poll() is None:
@@ -140,7 +133,7 @@ def test_two_runs_one_refused_and_the_recorder_killed_and_the_dynamics_node_stop
     doc = json.loads((out / "summary.json").read_text())
     assert sorted((r["node"], r["exit_status"]) for r in doc["restarts"]) == [("dynamics", -9), ("recorder", -9)]
     (dead,) = doc["unresponsive"]
-    assert dead["node"] == "dynamics" and dead["pid"] == stopped and not _alive(stopped)
+    assert dead["node"] == "dynamics" and dead["pid"] == stopped and not alive(stopped)
     # over the limit when it was killed; the summary rounds to ms (5.0004 s is written 5.0, seen on CI)
     assert HEARTBEAT_TIMEOUT_S <= dead["silent_s"] < HEARTBEAT_TIMEOUT_S + 3.0
     said = [ln for ln in err_text[winner].splitlines() if "stopped responding" in ln]

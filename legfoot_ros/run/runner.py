@@ -221,13 +221,13 @@ def localhost_profile() -> Path | None:
     import hashlib
     import tempfile
 
+    from legfoot_ros.files.atomic import write_text_atomic
+
     digest = hashlib.sha256(LOCALHOST_PROFILE.encode()).hexdigest()[:12]
     path = Path(tempfile.gettempdir()) / f"legfoot_fastdds_localhost_{os.getuid()}_{digest}.xml"
     try:
         if not path.is_file() or path.read_text(encoding="utf-8") != LOCALHOST_PROFILE:
-            part = path.with_name(f"{path.name}.{os.getpid()}.part")
-            part.write_text(LOCALHOST_PROFILE, encoding="utf-8")
-            os.replace(part, path)
+            write_text_atomic(path, LOCALHOST_PROFILE)
     except OSError:
         return None
     return path
